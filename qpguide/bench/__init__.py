@@ -1,0 +1,54 @@
+"""``qpguide bench``: medians over many repetitions, side by side in one run.
+
+Each section is a module of this package with a ``run(quick: bool) -> str``
+function, registered in :data:`SECTIONS`; sections whose optional
+dependency is missing report that instead of failing the whole run.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import platform
+import sys
+import time
+from collections.abc import Sequence
+
+__all__ = ["SECTIONS", "main"]
+
+SECTIONS: dict[str, str] = {
+    "guidance": "qpguide.bench.guidance",
+}
+"""Section name -> module with ``run(quick: bool) -> str``."""
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,
+         quick: bool = False) -> int:
+    """Run the benchmark sections and print their tables."""
+    names = list(sections) if sections else list(SECTIONS)
+    unknown = [n for n in names if n not in SECTIONS]
+    if unknown:
+        print(f"qpguide bench: unknown section(s) {', '.join(unknown)}; "
+              f"available: {', '.join(SECTIONS)}", file=sys.stderr)
+        return 2
+    print(f"qpguide bench, {time.strftime('%Y-%m-%d %H:%M')} on {_machine()}")
+    print("times per call: median and 99th percentile over many repetitions\n")
+    for n in names:
+        mod = importlib.import_module(SECTIONS[n])
+        t0 = time.perf_counter()
+        text = mod.run(quick)
+        print(f"== {n} ({time.perf_counter() - t0:.1f} s)\n{text}\n")
+    return 0

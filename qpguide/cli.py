@@ -1,0 +1,73 @@
+"""The ``qpguide`` command line: a thin layer over the library, no logic of its own.
+
+Verbs: ``check-model``, ``run``, ``report``, ``bench``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from qpguide.errors import QpguideError
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="qpguide", description=__doc__)
+    sub = p.add_subparsers(dest="verb", required=True)
+
+    c = sub.add_parser("check-model", help="print the Lemma 1 analysis of a robot model file")
+    c.add_argument("file", help="robot model (TOML)")
+
+    r = sub.add_parser("run", help="run a study file and print its metrics table")
+    r.add_argument("study", help="study file (TOML)")
+    r.add_argument("-o", "--output", help="results folder (default: results/<study name>)")
+    r.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    r.add_argument("--executor", choices=("process", "dask"), default="process")
+    r.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
+    r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
+                   help="also write the PDF report (default: reports/<study name>.pdf)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    rep = sub.add_parser("report", help="turn a results folder into a PDF report")
+    rep.add_argument("results", help="results folder written by 'qpguide run'")
+    rep.add_argument("-o", "--output", help="PDF file (default: reports/<study name>.pdf)")
+
+    b = sub.add_parser("bench", help="benchmarks: medians over many repetitions")
+    b.add_argument("sections", nargs="*", help="sections to run (default: all)")
+    b.add_argument("--quick", action="store_true", help="fewer repetitions")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.verb == "check-model":
+            from qpguide.robot.describe import describe_robot
+            from qpguide.robot.loader import load_robot
+
+            robot = load_robot(args.file, analysis_only=True)
+            print(describe_robot(robot))
+            return 1 if robot.singular else 0
+        if args.verb == "run":
+            from qpguide.studies.commands import run_command
+
+            return run_command(args)
+        if args.verb == "report":
+            from qpguide.studies.commands import report_command
+
+            return report_command(args)
+        if args.verb == "bench":
+            from qpguide.bench import main as bench_main
+
+            return bench_main(sections=args.sections, quick=args.quick)
+    except QpguideError as exc:
+        print(f"qpguide {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""What every guidance law is, and the task decomposition they share.
+
+A guidance law maps ``(t, pose, reference)`` to wheel speeds ``qdot`` (N,).
+After each :meth:`GuidanceLaw.command` it exposes what the reports need:
+``weights`` and ``capacities`` of the last step (NaN where a law has no such
+notion), ``saturated`` and the running count of solver ``fallbacks``.
+
+:class:`TaskGuidance` forms the four tasks of the paper once per step,
+eqs. (38)-(41) for position priority and (47)-(50) for heading priority::
+
+    position: qdot_1 = J_l R' rdot_d, qdot_2 = J_l R' Kr e_r,
+              qdot_3 = J_a phidot_d,  qdot_4 = J_a Kphi e_phi
+
+as body twists (each task is ``J`` times a twist with only translational or
+only rotational components) together with their infinity norms in units of
+each wheel's limit. Subclasses only decide the task weights.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpguide.errors import NonFiniteInputError
+from qpguide.references import Reference, RefSample
+from qpguide.robot.model import Robot
+from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
+
+__all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES"]
+
+PRIORITIES = ("position", "heading")
+
+TASK_NAMES: dict[str, tuple[str, str, str, str]] = {
+    "position": ("rdot_d", "Kr e_r", "phidot_d", "Kphi e_phi"),
+    "heading": ("phidot_d", "Kphi e_phi", "rdot_d", "Kr e_r"),
+}
+"""Task lists in decreasing priority: eqs. (38)-(41) and (47)-(50)."""
+
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+
+
+class GuidanceLaw(ABC):
+    """Base class of every controller of the registry.
+
+    Parameters
+    ----------
+    robot : Robot
+        A regular robot (Lemma 1).
+    priority : {"position", "heading"}
+        Which task has priority.
+    kr : float or (2, 2) array_like
+        Position gain ``Kr`` (scalar or symmetric positive definite) [1/s].
+    kphi : float
+        Heading gain ``Kphi`` [1/s].
+
+    Attributes
+    ----------
+    name : str
+        Registry name.
+    uses_priority : bool
+        False for laws whose output does not depend on ``priority`` (the
+        baselines); studies then run them once.
+    weights, capacities : tuple of float
+        Of the last step, in the order of :attr:`task_names`.
+    saturated : bool
+        Whether the last command was limited by the wheel bound.
+    fallbacks : int
+        Number of steps on which a solver failed and a fallback was used.
+    """
+
+    name: ClassVar[str] = ""
+    uses_priority: ClassVar[bool] = True
+
+    def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
+                 kphi: float = 2.0) -> None:
+        robot.require_regular()
+        if priority not in PRIORITIES:
+            raise ValueError(f"priority: unknown value {priority!r}; use 'position' or 'heading'")
+        self.robot = robot
+        self.priority = priority
+        self.position_task = PositionTask.with_gain(kr)
+        self.heading_task = HeadingTask(float(kphi))
+        self.task_names: tuple[str, ...] = TASK_NAMES[priority]
+        self.weights: tuple[float, ...] = _NAN4
+        self.capacities: tuple[float, ...] = _NAN4
+        self.saturated = False
+        self.fallbacks = 0
+
+    def reset(self) -> None:
+        """Forget the state of a previous run (warm starts, counters)."""
+        self.weights = _NAN4
+        self.capacities = _NAN4
+        self.saturated = False
+        self.fallbacks = 0
+
+    @abstractmethod
+    def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
+        """Wheel-speed command ``qdot`` (N,) [rad/s] at time ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        pose : (3,) sequence of float
+            ``(x, y, phi)`` [m, m, rad].
+        reference : callable
+            ``t -> RefSample``.
+
+        Raises
+        ------
+        NonFiniteInputError
+            If the pose or the reference sample holds NaN or infinity.
+        """
+
+    def describe(self) -> dict[str, Any]:
+        """Options of this controller, for result metadata."""
+        return {"name": self.name, "priority": self.priority, "kr": self.position_task.kr,
+                "kphi": self.heading_task.kphi}
+
+
+def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
+    # One sum is finite iff every term is (overflow aside, which deserves the error too).
+    s = pose[0] + pose[1] + pose[2] + ref.r[0] + ref.r[1] + ref.rdot[0] + ref.rdot[1]
+    s += ref.phi + ref.phidot + t
+    if not math.isfinite(s):
+        raise NonFiniteInputError(
+            f"non-finite input at t = {t}: pose = {tuple(pose)}, reference = {tuple(ref)}; "
+            "check the state estimate and the reference"
+        )
+
+
+class TaskGuidance(GuidanceLaw):
+    """A law that weights the paper's four tasks, built once per robot.
+
+    The hot path is plain Python on floats: for N = 3..8 this is several
+    times faster than numpy on such small vectors.
+    """
+
+    def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
+                 kphi: float = 2.0) -> None:
+        super().__init__(robot, priority, kr, kphi)
+        qmax = robot.qdot_max
+        J = robot.J
+        self._rows_n = [(float(J[j, 0] / qmax[j]), float(J[j, 1] / qmax[j]))
+                        for j in range(robot.n_wheels)]
+        self._ja_inf = float(np.max(np.abs(J[:, 2] / qmax)))
+        self._J_rows = [(float(a), float(b), float(c)) for a, b, c in J]
+        self._qmax = [float(q) for q in qmax]
+        self._position_first = priority == "position"
+        self.task_values: tuple[float, ...] = ()
+
+    def _terms(self, t: float, pose: Sequence[float], reference: Reference
+               ) -> tuple[float, float, float, float, float, float, float, float]:
+        """The four tasks as twist components and normalised norms.
+
+        Returns
+        -------
+        (pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)
+            Body-frame ``R' rdot_d`` and ``R' Kr e_r`` [m/s], ``phidot_d`` and
+            ``Kphi e_phi`` [rad/s], and the rotation used.
+        """
+        ref = reference(t)
+        _check_finite(t, pose, ref)
+        phi = pose[2]
+        c, s = math.cos(phi), math.sin(phi)
+        k11, k12, k22 = self.position_task.kr
+        ex, ey = ref.r[0] - pose[0], ref.r[1] - pose[1]
+        fx, fy = k11 * ex + k12 * ey, k12 * ex + k22 * ey
+        vx, vy = ref.rdot
+        return (c * vx + s * vy, c * vy - s * vx, c * fx + s * fy, c * fy - s * fx,
+                ref.phidot, self.heading_task.kphi * wrap_angle(ref.phi - phi), c, s)
+
+    def _translation_norm(self, bx: float, by: float) -> float:
+        """``||J_n,l [bx, by]||_inf`` in units of the wheel limits."""
+        m = 0.0
+        for a, b in self._rows_n:
+            v = a * bx + b * by
+            if v > m:
+                m = v
+            elif -v > m:
+                m = -v
+        return m
+
+    def _wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
+        """``J [vx, vy, w]`` [rad/s]."""
+        return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
+
+    def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self._terms(t, pose, reference)
+        n_pff = self._translation_norm(pffx, pffy)
+        n_pfb = self._translation_norm(pfbx, pfby)
+        n_wff = abs(wff) * self._ja_inf
+        n_wfb = abs(wfb) * self._ja_inf
+        if self._position_first:
+            w1, w2, w3, w4 = self._weights((n_pff, n_pfb, n_wff, n_wfb))
+            a_pff, a_pfb, a_wff, a_wfb = w1, w2, w3, w4
+        else:
+            w1, w2, w3, w4 = self._weights((n_wff, n_wfb, n_pff, n_pfb))
+            a_wff, a_wfb, a_pff, a_pfb = w1, w2, w3, w4
+        return self._finish(a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
+                            a_wff * wff + a_wfb * wfb)
+
+    @abstractmethod
+    def _weights(self, norms: tuple[float, float, float, float]
+                 ) -> tuple[float, float, float, float]:
+        """Task weights from the task norms, both in priority order.
+
+        Must also set ``self.weights``, ``self.capacities``, ``self.saturated``.
+        """
+
+    def _finish(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
+        """Wheel speeds of the weighted twist (subclasses may post-process)."""
+        return self._wheel_speeds(vx, vy, w)

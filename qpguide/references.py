@@ -1,0 +1,358 @@
+"""Reference trajectories: a path ``r_d(t)`` and an independent heading ``phi_d(t)``.
+
+Every reference is a callable ``t -> RefSample`` with exact derivatives.
+Paths (constant point, straight line, circle, lemniscate) and headings
+(constant, constant rate) combine freely: an omnidirectional robot need not
+face along its path (PAPER.md section 3).
+
+:func:`check_feasibility` evaluates the paper's feasibility conditions
+eqs. (36)-(37) along a reference for a given robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from qpguide.robot.model import Robot
+
+__all__ = [
+    "RefSample",
+    "Reference",
+    "Path",
+    "Heading",
+    "ConstantPoint",
+    "StraightLine",
+    "Circle",
+    "Lemniscate",
+    "ConstantHeading",
+    "HeadingRate",
+    "PathHeadingReference",
+    "constant_pose",
+    "straight_line",
+    "circle",
+    "lemniscate",
+    "FeasibilityReport",
+    "check_feasibility",
+]
+
+
+class RefSample(NamedTuple):
+    """One sample of a reference.
+
+    Attributes
+    ----------
+    r : (2,) sequence of float
+        Desired position ``r_d`` in the inertial frame [m].
+    rdot : (2,) sequence of float
+        Its time derivative [m/s].
+    phi : float
+        Desired heading ``phi_d`` [rad].
+    phidot : float
+        Its time derivative [rad/s].
+    """
+
+    r: tuple[float, float]
+    rdot: tuple[float, float]
+    phi: float
+    phidot: float
+
+
+Reference = Callable[[float], RefSample]
+"""Anything that maps time [s] to a :class:`RefSample`."""
+
+
+class Path(Protocol):
+    """A planar path with exact first and second derivatives."""
+
+    def position(self, t: float) -> tuple[float, float]: ...
+    def velocity(self, t: float) -> tuple[float, float]: ...
+    def acceleration(self, t: float) -> tuple[float, float]: ...
+
+
+class Heading(Protocol):
+    """A heading profile with exact first and second derivatives."""
+
+    def angle(self, t: float) -> float: ...
+    def rate(self, t: float) -> float: ...
+    def acceleration(self, t: float) -> float: ...
+
+
+@dataclass(frozen=True)
+class ConstantPoint:
+    """A fixed point ``point`` [m]."""
+
+    point: tuple[float, float] = (0.0, 0.0)
+
+    def position(self, t: float) -> tuple[float, float]:
+        return self.point
+
+    def velocity(self, t: float) -> tuple[float, float]:
+        return (0.0, 0.0)
+
+    def acceleration(self, t: float) -> tuple[float, float]:
+        return (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class StraightLine:
+    """``start + t * vel``, with ``start`` [m] and ``vel`` [m/s]."""
+
+    start: tuple[float, float] = (0.0, 0.0)
+    vel: tuple[float, float] = (0.1, 0.0)
+
+    def position(self, t: float) -> tuple[float, float]:
+        return (self.start[0] + t * self.vel[0], self.start[1] + t * self.vel[1])
+
+    def velocity(self, t: float) -> tuple[float, float]:
+        return self.vel
+
+    def acceleration(self, t: float) -> tuple[float, float]:
+        return (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Circle of ``radius`` [m] about ``center`` [m], travelled at ``speed`` [m/s].
+
+    Counter-clockwise for ``speed > 0``; the path starts at angle
+    ``phase`` [rad] at ``t = 0``.
+    """
+
+    radius: float = 1.0
+    speed: float = 0.2
+    center: tuple[float, float] = (0.0, 0.0)
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.radius > 0:
+            raise ValueError(f"Circle: radius must be > 0 [m], got {self.radius}")
+
+    def _angle(self, t: float) -> float:
+        return self.phase + self.speed / self.radius * t
+
+    def position(self, t: float) -> tuple[float, float]:
+        a = self._angle(t)
+        return (self.center[0] + self.radius * math.cos(a),
+                self.center[1] + self.radius * math.sin(a))
+
+    def velocity(self, t: float) -> tuple[float, float]:
+        a = self._angle(t)
+        return (-self.speed * math.sin(a), self.speed * math.cos(a))
+
+    def acceleration(self, t: float) -> tuple[float, float]:
+        a = self._angle(t)
+        k = self.speed * self.speed / self.radius
+        return (-k * math.cos(a), -k * math.sin(a))
+
+
+@dataclass(frozen=True)
+class Lemniscate:
+    """Lemniscate of Gerono: ``center + a (sin(wt), sin(wt) cos(wt))``.
+
+    ``size`` is ``a`` [m] (half the width), ``frequency`` ``w`` [rad/s].
+    """
+
+    size: float = 1.0
+    frequency: float = 0.2
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def position(self, t: float) -> tuple[float, float]:
+        s = math.sin(self.frequency * t)
+        c = math.cos(self.frequency * t)
+        return (self.center[0] + self.size * s, self.center[1] + self.size * s * c)
+
+    def velocity(self, t: float) -> tuple[float, float]:
+        w = self.frequency
+        th = w * t
+        return (self.size * w * math.cos(th), self.size * w * math.cos(2.0 * th))
+
+    def acceleration(self, t: float) -> tuple[float, float]:
+        w = self.frequency
+        th = w * t
+        return (-self.size * w * w * math.sin(th), -2.0 * self.size * w * w * math.sin(2.0 * th))
+
+
+@dataclass(frozen=True)
+class ConstantHeading:
+    """``phi_d(t) = angle`` [rad]."""
+
+    value: float = 0.0
+
+    def angle(self, t: float) -> float:
+        return self.value
+
+    def rate(self, t: float) -> float:
+        return 0.0
+
+    def acceleration(self, t: float) -> float:
+        return 0.0
+
+
+@dataclass(frozen=True)
+class HeadingRate:
+    """``phi_d(t) = initial + omega * t`` [rad], ``omega`` [rad/s]."""
+
+    initial: float = 0.0
+    omega: float = 0.0
+
+    def angle(self, t: float) -> float:
+        return self.initial + self.omega * t
+
+    def rate(self, t: float) -> float:
+        return self.omega
+
+    def acceleration(self, t: float) -> float:
+        return 0.0
+
+
+@dataclass(frozen=True)
+class PathHeadingReference:
+    """A reference made of a :class:`Path` and a :class:`Heading`.
+
+    Calling it returns the :class:`RefSample` at time ``t``; ``phi_d`` is not
+    wrapped (errors are wrapped where they are formed).
+    """
+
+    path: Path
+    heading: Heading
+    name: str = ""
+
+    def __call__(self, t: float) -> RefSample:
+        return RefSample(
+            self.path.position(t), self.path.velocity(t), self.heading.angle(t),
+            self.heading.rate(t)
+        )
+
+    def acceleration(self, t: float) -> tuple[tuple[float, float], float]:
+        """``(rddot_d, phiddot_d)`` at ``t``."""
+        return self.path.acceleration(t), self.heading.acceleration(t)
+
+
+def _heading(heading: float, heading_rate: float) -> Heading:
+    if heading_rate == 0.0:
+        return ConstantHeading(heading)
+    return HeadingRate(heading, heading_rate)
+
+
+def constant_pose(point: tuple[float, float] = (0.0, 0.0), heading: float = 0.0
+                  ) -> PathHeadingReference:
+    """Regulation to a fixed pose; ``heading`` [rad]."""
+    return PathHeadingReference(ConstantPoint(point), ConstantHeading(heading), "constant_pose")
+
+
+def straight_line(start: tuple[float, float] = (0.0, 0.0),
+                  velocity: tuple[float, float] = (0.1, 0.0),
+                  heading: float = 0.0, heading_rate: float = 0.0) -> PathHeadingReference:
+    """Straight line at constant ``velocity`` [m/s]; heading [rad], rate [rad/s]."""
+    return PathHeadingReference(StraightLine(start, velocity), _heading(heading, heading_rate),
+                                "straight_line")
+
+
+def circle(radius: float = 1.0, speed: float = 0.2, center: tuple[float, float] = (0.0, 0.0),
+           phase: float = 0.0, heading: float = 0.0, heading_rate: float = 0.0
+           ) -> PathHeadingReference:
+    """Circle (see :class:`Circle`) with a constant heading or a heading rate."""
+    return PathHeadingReference(Circle(radius, speed, center, phase),
+                                _heading(heading, heading_rate), "circle")
+
+
+def lemniscate(size: float = 1.0, frequency: float = 0.2,
+               center: tuple[float, float] = (0.0, 0.0), heading: float = 0.0,
+               heading_rate: float = 0.0) -> PathHeadingReference:
+    """Lemniscate of Gerono (see :class:`Lemniscate`)."""
+    return PathHeadingReference(Lemniscate(size, frequency, center),
+                                _heading(heading, heading_rate), "lemniscate")
+
+
+@dataclass(frozen=True)
+class FeasibilityReport:
+    """The feasibility conditions eqs. (36)-(37) along a reference.
+
+    Loads are ``||J_n rdot_d||_inf`` and ``||J_n phidot_d||_inf`` with ``J_n``
+    the wheel Jacobian normalised by each wheel's limit, so each condition reads
+    ``load < 1/2`` and the margin is ``1/2 - load`` (a fraction of the limit).
+
+    Attributes
+    ----------
+    position_load, heading_load : float
+        Worst load over the samples.
+    position_time, heading_time : float
+        Time of the worst load [s].
+    position_margin, heading_margin : float
+        ``1/2 - load``; eqs. (36)-(37) hold when both are positive.
+    heading_independent : bool
+        Whether the position load is the worst case over all robot headings
+        (``|rdot_d| max_j |Jl_j| / qdot_max_j``), which is what the guarantee
+        needs while the heading error is not yet zero; otherwise it is evaluated
+        with the robot on the reference heading.
+    """
+
+    position_load: float
+    position_time: float
+    heading_load: float
+    heading_time: float
+    heading_independent: bool
+
+    @property
+    def position_margin(self) -> float:
+        return 0.5 - self.position_load
+
+    @property
+    def heading_margin(self) -> float:
+        return 0.5 - self.heading_load
+
+    @property
+    def feasible(self) -> bool:
+        return self.position_margin > 0.0 and self.heading_margin > 0.0
+
+    def describe(self) -> str:
+        kind = "any heading" if self.heading_independent else "on the reference heading"
+        verdict = "hold" if self.feasible else "are VIOLATED"
+        return (
+            f"eqs. (36)-(37) {verdict}: position load {self.position_load:.3f} of the limit "
+            f"at t = {self.position_time:.2f} s ({kind}), heading load {self.heading_load:.3f} "
+            f"at t = {self.heading_time:.2f} s; both must stay below 0.5"
+        )
+
+
+def check_feasibility(robot: Robot, reference: Reference, duration: float, dt: float = 0.01,
+                      heading_independent: bool = True) -> FeasibilityReport:
+    """Evaluate eqs. (36)-(37) at every ``dt`` over ``[0, duration]``.
+
+    Parameters
+    ----------
+    robot : Robot
+    reference : Reference
+    duration, dt : float
+        Span and sampling step [s].
+    heading_independent : bool
+        Take the worst case of the position load over every robot heading
+        (default; sound while the heading has not converged), or evaluate it
+        with the robot on the reference heading ``phi_d(t)``.
+    """
+    qmax = robot.qdot_max
+    Jl = robot.Jl / qmax[:, None]
+    ja_inf = float(np.max(np.abs(robot.Ja / qmax)))
+    row_norm = float(np.max(np.hypot(Jl[:, 0], Jl[:, 1])))
+    ts = np.arange(0.0, duration + 0.5 * dt, dt)
+    pl = np.empty(ts.size)
+    hl = np.empty(ts.size)
+    for k, t in enumerate(ts):
+        s = reference(float(t))
+        vx, vy = s.rdot
+        if heading_independent:
+            pl[k] = math.hypot(vx, vy) * row_norm
+        else:
+            c, sn = math.cos(s.phi), math.sin(s.phi)
+            body = np.array([c * vx + sn * vy, -sn * vx + c * vy])
+            pl[k] = float(np.max(np.abs(Jl @ body)))
+        hl[k] = abs(s.phidot) * ja_inf
+    kp, kh = int(np.argmax(pl)), int(np.argmax(hl))
+    return FeasibilityReport(float(pl[kp]), float(ts[kp]), float(hl[kh]), float(ts[kh]),
+                             heading_independent)

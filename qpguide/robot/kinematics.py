@@ -1,0 +1,78 @@
+"""Kinematics of Swedish wheels: the matrix ``M`` of eq. (8) and ``J``.
+
+Conventions (PAPER.md section 1): all vectors are planar and expressed in the
+body frame; ``n_h`` is the hub (spin) axis, ``u_gh = R(gamma_h) n_h`` the free
+roller rolling direction and ``n_gh = R(90 deg + gamma_h) n_h`` the roller
+axis. The body twist is ``xi = [vx, vy, w]`` with ``(vx, vy)`` the velocity of
+the reference point in the body frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation"]
+
+
+def rotation(a: float) -> NDArray[np.float64]:
+    """Planar rotation matrix ``R(a)`` [rad]."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def wheel_row(
+    position: Sequence[float], hub_axis: float, gamma: float
+) -> tuple[float, float, float]:
+    """Row ``h`` of ``M``: ``-[n_gh_x, n_gh_y, b_h . u_gh]``, eqs. (5)-(8).
+
+    Parameters
+    ----------
+    position : (2,) sequence
+        ``b_h``, wheel centre in the body frame [m].
+    hub_axis : float
+        Direction of the hub axis ``n_h`` [rad].
+    gamma : float
+        Roller angle ``gamma_h`` [rad].
+
+    Returns
+    -------
+    tuple of 3 floats
+        Such that ``rho_h cos(gamma_h) qdot_h = row . xi``.
+    """
+    bx, by = float(position[0]), float(position[1])
+    a_g = hub_axis + gamma  # direction of u_gh
+    ugx, ugy = math.cos(a_g), math.sin(a_g)
+    # n_gh = R(90 deg) u_gh
+    ngx, ngy = -ugy, ugx
+    return (-ngx, -ngy, -(bx * ugx + by * ugy))
+
+
+def kinematic_matrix(
+    positions: Sequence[Sequence[float]], hub_axes: Sequence[float], gammas: Sequence[float]
+) -> NDArray[np.float64]:
+    """The paper's ``N x 3`` matrix ``M = [Ml | Ma]``, eq. (8)."""
+    rows = zip(positions, hub_axes, gammas, strict=True)
+    return np.array([wheel_row(b, a, g) for b, a, g in rows])
+
+
+def wheel_jacobian(
+    positions: Sequence[Sequence[float]],
+    hub_axes: Sequence[float],
+    gammas: Sequence[float],
+    radii: Sequence[float],
+) -> NDArray[np.float64]:
+    """``J = diag(1 / (rho_h cos gamma_h)) M`` so that ``qdot = J xi`` (Lemma 1).
+
+    Wheels may differ in radius and (signed) roller angle. A wheel with
+    ``cos gamma_h = 0`` violates C.1; its row is huge or infinite, and the
+    Lemma 1 analysis (:mod:`qpguide.robot.analysis`), not this function,
+    reports it.
+    """
+    M = kinematic_matrix(positions, hub_axes, gammas)
+    scale = np.array([r * math.cos(g) for r, g in zip(radii, gammas, strict=True)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return M / scale[:, None]

@@ -1,0 +1,112 @@
+"""Reading robot model files (TOML, SI units except angles in degrees).
+
+Schema (every key is checked; unknown keys are rejected)::
+
+    name = "volksbot"                 # required
+    description = "..."               # optional
+    [[wheel]]                         # at least 3
+    position = [0.0, 0.25]            # b_h [m], or instead:
+    polar_position = [0.25, 90.0]     # b_h as [distance m, angle deg]
+    hub_axis_deg = 90.0               # n_h direction [deg]
+    gamma_deg = 0.0                   # roller angle [deg], |gamma| < 90
+    radius = 0.05                     # rho_h [m], > 0
+    qdot_max = 8.7                    # wheel speed limit [rad/s], > 0
+
+Optional sections (for example the dynamics parameters) are parsed by the
+functions registered in :data:`SECTION_PARSERS`; their values land in
+``Robot.extras[section]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from qpguide.errors import ModelError
+from qpguide.robot.model import Robot, Wheel
+from qpguide.schema import Fields, read_toml
+
+__all__ = ["load_robot", "parse_robot", "SECTION_PARSERS"]
+
+SectionParser = Callable[[Fields, Fields, list[Fields]], Any]
+"""``parser(section_fields, top_level_fields, wheel_fields) -> value``."""
+
+SECTION_PARSERS: dict[str, SectionParser] = {}
+"""Optional top-level sections of a model file, by name."""
+
+
+def load_robot(path: str | Path, *, analysis_only: bool = False) -> Robot:
+    """Load and validate a robot model file.
+
+    Parameters
+    ----------
+    path : str or Path
+        TOML model file (see the module docstring for the schema).
+    analysis_only : bool
+        Accept a robot that violates Lemma 1, for inspection (``qpguide
+        check-model``); such a robot is refused by every controller.
+
+    Returns
+    -------
+    Robot
+
+    Raises
+    ------
+    ModelError
+        Malformed file: unknown, missing or mistyped key, non-physical value;
+        the message names the file and the field.
+    SingularRobotError
+        The robot violates C.1 or C.2 of Lemma 1 and ``analysis_only`` is false.
+    """
+    source = str(path)
+    data = read_toml(path, ModelError)
+    return parse_robot(data, source, analysis_only=analysis_only)
+
+
+def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = False) -> Robot:
+    """Validate an already parsed model table (see :func:`load_robot`)."""
+    top = Fields(data, source, "", ModelError)
+    name = top.string("name")
+    description = top.string("description", "")
+    wheel_fields = top.table_list("wheel")
+    wheels = [_parse_wheel(wf) for wf in wheel_fields]
+    extras: dict[str, Any] = {}
+    for section, parser in SECTION_PARSERS.items():
+        if top.has(section):
+            extras[section] = parser(top.sub(section), top, wheel_fields)
+    for wf in wheel_fields:
+        wf.finish()
+    top.finish()
+    return Robot(
+        name=name,
+        wheels=tuple(wheels),
+        description=description,
+        source=source,
+        analysis_only=analysis_only,
+        extras=extras,
+    )
+
+
+def _parse_wheel(f: Fields) -> Wheel:
+    if f.has("position") == f.has("polar_position"):
+        raise f.fail("position", "give exactly one of 'position' = [x, y] [m] and "
+                     "'polar_position' = [distance m, angle deg]")
+    if f.has("position"):
+        position = f.vector("position", 2, unit="m")
+    else:
+        dist, ang = f.vector("polar_position", 2, unit="m, deg")
+        if dist < 0:
+            raise f.fail("polar_position", f"distance must be >= 0 [m], got {dist}")
+        a = math.radians(ang)
+        position = (dist * math.cos(a), dist * math.sin(a))
+    hub = f.number("hub_axis_deg", unit="deg")
+    gamma = f.number("gamma_deg", unit="deg")
+    if not -90.0 <= gamma <= 90.0:
+        raise f.fail("gamma_deg", f"must lie in [-90, 90] deg, got {gamma}",
+                     "roller angles are defined modulo 180 deg; use the equivalent value")
+    radius = f.number("radius", positive=True, unit="m")
+    qdot_max = f.number("qdot_max", positive=True, unit="rad/s")
+    return Wheel(position=(position[0], position[1]), hub_axis_deg=hub, gamma_deg=gamma,
+                 radius=radius, qdot_max=qdot_max)

@@ -1,0 +1,202 @@
+"""The robot: its wheels, the kinematic matrices and their Lemma 1 analysis."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.errors import ModelError, SingularRobotError
+from qpguide.robot.analysis import Lemma1Analysis, analyse
+from qpguide.robot.kinematics import kinematic_matrix, wheel_jacobian
+
+__all__ = ["Wheel", "Robot", "MIN_WHEELS"]
+
+MIN_WHEELS = 3
+"""Fewer wheels than this can never satisfy C.2 (``rank M = 3``)."""
+
+
+@dataclass(frozen=True)
+class Wheel:
+    """One Swedish wheel, PAPER.md section 1.
+
+    Attributes
+    ----------
+    position : tuple of 2 floats
+        ``b_h``, wheel centre in the body frame [m].
+    hub_axis_deg : float
+        Direction of the hub axis ``n_h`` [deg].
+    gamma_deg : float
+        Roller angle ``gamma_h`` between rolling direction and hub axis [deg]:
+        0 for an omni wheel, +-45 for mecanum.
+    radius : float
+        ``rho_h`` [m], > 0.
+    qdot_max : float
+        Wheel speed limit [rad/s], > 0.
+    """
+
+    position: tuple[float, float]
+    hub_axis_deg: float
+    gamma_deg: float
+    radius: float
+    qdot_max: float
+
+    def __post_init__(self) -> None:
+        vals = (*self.position, self.hub_axis_deg, self.gamma_deg, self.radius, self.qdot_max)
+        if len(self.position) != 2:
+            raise ModelError(f"position: must have 2 components [m], got {self.position!r}")
+        if not all(math.isfinite(v) for v in vals):
+            raise ModelError(f"wheel has a non-finite value: {self!r}")
+        if not self.radius > 0:
+            raise ModelError(f"radius: must be > 0 [m], got {self.radius}")
+        if not self.qdot_max > 0:
+            raise ModelError(f"qdot_max: must be > 0 [rad/s], got {self.qdot_max}")
+
+    @property
+    def hub_axis(self) -> float:
+        """Hub axis direction [rad]."""
+        return math.radians(self.hub_axis_deg)
+
+    @property
+    def gamma(self) -> float:
+        """Roller angle [rad]."""
+        return math.radians(self.gamma_deg)
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A Swedish-wheeled omnidirectional robot.
+
+    Build it with :func:`qpguide.load_robot` from a model file, or directly
+    from :class:`Wheel` objects. Construction validates the wheels and runs
+    the Lemma 1 analysis; a singular robot raises :class:`SingularRobotError`
+    unless ``analysis_only=True``, in which case it can be inspected but not
+    controlled.
+
+    Attributes
+    ----------
+    name, description : str
+    wheels : tuple of Wheel
+    source : str
+        File the robot was read from (``"<code>"`` otherwise).
+    M : (N, 3) array
+        The paper's matrix, eq. (8): ``M xi = rho cos(gamma) qdot`` row-wise.
+    J : (N, 3) array
+        ``qdot = J xi``, ``J = diag(1 / (rho_h cos gamma_h)) M``.
+    Ml, Ma : (N, 2) and (N, 1) arrays
+        Translational and rotational blocks of ``M``, eqs. (9)-(10).
+    Jl, Ja : (N, 2) and (N,) arrays
+        The same blocks of ``J``.
+    qdot_max : (N,) array
+        Wheel speed limits [rad/s].
+    n_wheels : int
+    J_pinv : (3, N) array
+        Least-squares inverse: the twist a rigid chassis takes when commanded
+        wheel speeds leave ``range(J)`` (N > 3), ``J^-1`` for N = 3.
+    analysis : Lemma1Analysis
+    extras : dict
+        Optional parameter sections (for example dynamics), by name.
+    """
+
+    name: str
+    wheels: tuple[Wheel, ...]
+    description: str = ""
+    source: str = "<code>"
+    analysis_only: bool = False
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    M: NDArray[np.float64] = field(init=False, repr=False)
+    J: NDArray[np.float64] = field(init=False, repr=False)
+    qdot_max: NDArray[np.float64] = field(init=False, repr=False)
+    J_pinv: NDArray[np.float64] = field(init=False, repr=False)
+    analysis: Lemma1Analysis = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        wheels = tuple(self.wheels)
+        object.__setattr__(self, "wheels", wheels)
+        if len(wheels) < MIN_WHEELS:
+            raise ModelError(
+                f"{self.source}: field 'wheel': {len(wheels)} wheel(s) given, at least "
+                f"{MIN_WHEELS} are needed for rank(M) = 3 (add [[wheel]] tables)"
+            )
+        pos = [w.position for w in wheels]
+        hubs = [w.hub_axis for w in wheels]
+        gam = [w.gamma for w in wheels]
+        M = kinematic_matrix(pos, hubs, gam)
+        with np.errstate(all="ignore"):
+            J = wheel_jacobian(pos, hubs, gam, [w.radius for w in wheels])
+        qmax = np.array([w.qdot_max for w in wheels])
+        cosg = np.cos(np.array(gam))
+        an = analyse(M, J, cosg, qmax)
+        for a in (M, J, qmax):
+            a.setflags(write=False)
+        object.__setattr__(self, "M", M)
+        object.__setattr__(self, "J", J)
+        object.__setattr__(self, "qdot_max", qmax)
+        object.__setattr__(self, "analysis", an)
+        if an.singular:
+            if not self.analysis_only:
+                raise SingularRobotError(
+                    f"{self.source}: robot '{self.name}' is singular (Lemma 1): "
+                    + "; ".join(an.problems())
+                    + ". Fix the model, or load it with analysis_only=True to inspect it"
+                )
+            pinv = np.full((3, len(wheels)), np.nan)
+        else:
+            pinv = np.linalg.pinv(J)
+        pinv.setflags(write=False)
+        object.__setattr__(self, "J_pinv", pinv)
+
+    @classmethod
+    def from_wheels(
+        cls, name: str, wheels: Sequence[Wheel], description: str = "", **kwargs: Any
+    ) -> Robot:
+        """Build a robot in code (same validation as a model file)."""
+        return cls(name=name, wheels=tuple(wheels), description=description, **kwargs)
+
+    @property
+    def n_wheels(self) -> int:
+        return len(self.wheels)
+
+    @property
+    def Ml(self) -> NDArray[np.float64]:
+        return self.M[:, :2]
+
+    @property
+    def Ma(self) -> NDArray[np.float64]:
+        return self.M[:, 2:3]
+
+    @property
+    def Jl(self) -> NDArray[np.float64]:
+        return self.J[:, :2]
+
+    @property
+    def Ja(self) -> NDArray[np.float64]:
+        return self.J[:, 2]
+
+    @property
+    def singular(self) -> bool:
+        return self.analysis.singular
+
+    def require_regular(self) -> None:
+        """Raise :class:`SingularRobotError` if the robot cannot be controlled."""
+        if self.singular:
+            raise SingularRobotError(
+                f"{self.source}: robot '{self.name}' was loaded for analysis only and is "
+                f"singular: {'; '.join(self.analysis.problems())}"
+            )
+
+    def twist_from_wheel_speeds(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Body twist realised by wheel speeds ``qdot`` (least squares for N > 3).
+
+        For N > 3 a command outside ``range(J)`` makes the wheels fight; a rigid
+        chassis on slipping wheels then moves with the least-squares twist.
+        """
+        return self.J_pinv @ qdot
+
+    def __repr__(self) -> str:
+        return f"Robot(name={self.name!r}, n_wheels={self.n_wheels}, source={self.source!r})"

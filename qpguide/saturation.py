@@ -1,0 +1,150 @@
+"""The paper's task-priority saturation law, eqs. (31)-(35).
+
+One implementation, shared by the ``sigma`` controller and the generic
+:func:`priority_saturation`: :func:`saturation_weights` turns the infinity
+norms of the (normalised) tasks into weights and capacities.
+
+Per-wheel limits. The paper uses one bound ``qdot_max``. Here each wheel is
+normalised by its own limit, ``qdot_j / qdot_max_j``, and the law runs with
+the common bound 1 on the normalised speeds; for equal limits this is exactly
+the paper's law. Capacities are therefore reported as fractions of the
+wheel-speed limit: ``c_h`` of eq. (34) equals ``capacities[h] * qdot_max``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["sigma", "saturation_weights", "priority_saturation", "SaturationResult"]
+
+
+def sigma(x: float, c: float) -> float:
+    """The saturation function of eq. (31).
+
+    ``sigma(x, c) = 0`` if ``x = 0``; ``1`` if ``0 < |x| < c``; ``c / |x|``
+    otherwise. Hence ``x * sigma(x, c)`` is ``x`` clipped to ``[-c, c]`` and
+    ``sigma(x, 0) = 0``.
+
+    Parameters
+    ----------
+    x : float
+        The quantity to saturate (here the infinity norm of a task).
+    c : float
+        Capacity, ``c >= 0``.
+    """
+    ax = abs(x)
+    if ax == 0.0:
+        return 0.0
+    if ax < c:
+        return 1.0
+    return c / ax
+
+
+def saturation_weights(
+    norms: Sequence[float], c1: float = 1.0
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Task weights and capacities from the task norms, eqs. (33)-(34).
+
+    Parameters
+    ----------
+    norms : sequence of float
+        ``||qdot_h||_inf`` of each task, highest priority first, in units of
+        the wheel-speed limit.
+    c1 : float
+        Capacity of the first task, ``0 <= c1 <= 1`` (eq. (34): ``c_1 <=
+        qdot_max``).
+
+    Returns
+    -------
+    weights : tuple of float
+        ``sigma(||qdot_h||, c_h)`` per task.
+    capacities : tuple of float
+        ``c_h`` per task.
+
+    Notes
+    -----
+    When a task is scaled (``||qdot_h|| >= c_h``) it consumes all of its
+    capacity: eq. (34) gives ``c_{h+1} = c_h - ||qdot_h|| c_h / ||qdot_h|| =
+    0``. That zero is set exactly rather than computed, so rounding cannot
+    leave a residual capacity of 1e-17 that would let a lower task through.
+    """
+    weights = []
+    caps = []
+    c = c1
+    for x in norms:
+        caps.append(c)
+        if x == 0.0:
+            weights.append(0.0)
+        elif x < c:
+            weights.append(1.0)
+            c = c - x
+        else:
+            weights.append(c / x)
+            c = 0.0
+    return tuple(weights), tuple(caps)
+
+
+@dataclass(frozen=True)
+class SaturationResult:
+    """Output of :func:`priority_saturation`.
+
+    Attributes
+    ----------
+    qdot : (N,) array
+        ``sum_h weights[h] * tasks[h]`` [rad/s], eq. (33).
+    weights : (n,) array
+        Task weights, ``sigma(||qdot_h||_inf, c_h)``.
+    capacities : (n,) array
+        Capacities ``c_h`` as fractions of the wheel-speed limit.
+    saturated : bool
+        True when some task was scaled down (weight < 1 on a non-zero task).
+    """
+
+    qdot: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    capacities: NDArray[np.float64]
+    saturated: bool
+
+
+def priority_saturation(
+    tasks: Sequence[ArrayLike], qdot_max: float | ArrayLike, c1: float = 1.0
+) -> SaturationResult:
+    """Combine wheel-speed tasks in strict priority under the wheel limits.
+
+    Implements eqs. (33)-(34) for any number of tasks: ``||qdot_d||_inf <=
+    qdot_max`` always (eq. (35)).
+
+    Parameters
+    ----------
+    tasks : sequence of (N,) arrays
+        Wheel-speed contributions ``qdot_h`` [rad/s], highest priority first.
+    qdot_max : float or (N,) array
+        Wheel speed limit(s) [rad/s]. With per-wheel limits every wheel is
+        normalised by its own limit (see the module docstring).
+    c1 : float
+        Capacity of the first task as a fraction of the limit, in ``[0, 1]``.
+
+    Returns
+    -------
+    SaturationResult
+    """
+    T = np.atleast_2d(np.asarray(tasks, dtype=float))
+    if T.size == 0:
+        raise ValueError("priority_saturation: 'tasks' is empty; pass at least one task")
+    qmax = np.broadcast_to(np.asarray(qdot_max, dtype=float), T.shape[1:])
+    if not np.all(qmax > 0) or not np.all(np.isfinite(qmax)):
+        raise ValueError(f"priority_saturation: qdot_max must be finite and > 0, got {qdot_max!r}")
+    if not np.all(np.isfinite(T)):
+        raise ValueError("priority_saturation: tasks contain NaN or inf")
+    if not 0.0 <= c1 <= 1.0:
+        raise ValueError(f"priority_saturation: c1 must lie in [0, 1], got {c1}")
+    norms = np.max(np.abs(T / qmax), axis=1)
+    w, c = saturation_weights([float(x) for x in norms], c1)
+    weights = np.array(w)
+    qdot = weights @ T
+    saturated = bool(np.any((weights < 1.0) & (norms > 0.0)))
+    return SaturationResult(qdot=qdot, weights=weights, capacities=np.array(c), saturated=saturated)

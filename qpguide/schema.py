@@ -1,0 +1,213 @@
+"""Validation of TOML tables into typed values, naming the file and the field.
+
+Model files and study files are read with :func:`read_toml` and then taken
+apart with :class:`Fields`, which refuses unknown keys (an ignored, misspelt
+key silently changes results) and reports every problem as
+``<file>: field '<path>': <problem> (<fix>)``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+__all__ = ["Fields", "read_toml"]
+
+E = TypeVar("E", bound=Exception)
+T = TypeVar("T")
+
+_MISSING = object()
+
+
+def read_toml(path: str | Path, error: type[Exception]) -> dict[str, Any]:
+    """Read a TOML file, turning I/O and syntax problems into ``error``.
+
+    Parameters
+    ----------
+    path : str or Path
+        File to read.
+    error : type
+        Exception class raised on failure (``ModelError`` or ``StudyError``).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(
+            f"{p}: file not found (check the path; relative paths start at {Path.cwd()})"
+        ) from None
+    except OSError as exc:
+        raise error(f"{p}: cannot be read: {exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{p}: not valid TOML: {exc} (fix the syntax at that line)") from None
+
+
+class Fields:
+    """Typed, exhaustive access to one TOML table.
+
+    Parameters
+    ----------
+    table : Mapping
+        The table to read.
+    source : str
+        File name, used as the prefix of every message.
+    prefix : str
+        Dotted path of this table inside the file (``""`` for the top level).
+    error : type
+        Exception class to raise.
+
+    Notes
+    -----
+    Call :meth:`finish` after the last ``get``: it raises on any key that was
+    not asked for, listing the keys that are allowed.
+    """
+
+    def __init__(
+        self, table: Mapping[str, Any], source: str, prefix: str, error: type[Exception]
+    ) -> None:
+        if not isinstance(table, Mapping):
+            where = prefix or "<top level>"
+            raise error(f"{source}: field '{where}': must be a table, got {type(table).__name__}")
+        self.table = table
+        self.source = source
+        self.prefix = prefix
+        self.error = error
+        self._seen: set[str] = set()
+
+    def path(self, key: str) -> str:
+        """Dotted path of ``key`` inside the file."""
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def fail(self, key: str, problem: str, fix: str = "") -> Exception:
+        """Build (not raise) the error for ``key``."""
+        msg = f"{self.source}: field '{self.path(key)}': {problem}"
+        if fix:
+            msg += f" ({fix})"
+        return self.error(msg)
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        """The value as it is in the file, without type checks."""
+        self._seen.add(key)
+        if key not in self.table:
+            if default is _MISSING:
+                raise self.fail(key, "is missing", "add it")
+            return default
+        return self.table[key]
+
+    def number(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        positive: bool = False,
+        nonnegative: bool = False,
+        unit: str = "",
+    ) -> float:
+        """A finite real number (TOML integer or float)."""
+        v = self.raw(key, default)
+        return self._check_number(key, v, positive=positive, nonnegative=nonnegative, unit=unit)
+
+    def _check_number(
+        self, key: str, v: Any, *, positive: bool, nonnegative: bool, unit: str
+    ) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(key, f"must be a number{_u(unit)}, got {v!r}")
+        x = float(v)
+        if not math.isfinite(x):
+            raise self.fail(key, f"must be finite, got {v!r}")
+        if positive and not x > 0:
+            raise self.fail(key, f"must be > 0{_u(unit)}, got {v!r}", "use a positive value")
+        if nonnegative and not x >= 0:
+            raise self.fail(key, f"must be >= 0{_u(unit)}, got {v!r}", "use a non-negative value")
+        return x
+
+    def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None) -> int:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(key, f"must be an integer, got {v!r}")
+        if minimum is not None and v < minimum:
+            raise self.fail(key, f"must be >= {minimum}, got {v}")
+        return v
+
+    def string(self, key: str, default: Any = _MISSING, *, choices: tuple[str, ...] = ()) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            raise self.fail(key, f"must be a string, got {v!r}")
+        if choices and v not in choices:
+            raise self.fail(key, f"unknown value {v!r}", f"use one of {', '.join(choices)}")
+        return v
+
+    def boolean(self, key: str, default: Any = _MISSING) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise self.fail(key, f"must be true or false, got {v!r}")
+        return v
+
+    def vector(
+        self, key: str, length: int, default: Any = _MISSING, *, unit: str = ""
+    ) -> tuple[float, ...]:
+        """A fixed-length array of finite numbers."""
+        v = self.raw(key, default)
+        if not isinstance(v, list | tuple) or len(v) != length:
+            raise self.fail(key, f"must be an array of {length} numbers{_u(unit)}, got {v!r}")
+        return tuple(
+            self._check_number(f"{key}[{i}]", x, positive=False, nonnegative=False, unit=unit)
+            for i, x in enumerate(v)
+        )
+
+    def string_list(self, key: str, default: Any = _MISSING) -> list[str]:
+        v = self.raw(key, default)
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
+            raise self.fail(key, f"must be a string or an array of strings, got {v!r}")
+        return list(v)
+
+    def table_list(self, key: str, default: Any = _MISSING) -> list[Fields]:
+        """An array of tables (``[[key]]``), each wrapped as :class:`Fields`."""
+        v = self.raw(key, default)
+        if isinstance(v, Mapping):
+            v = [v]
+        if not isinstance(v, list):
+            raise self.fail(key, f"must be an array of tables ([[{key}]]), got {v!r}")
+        return [Fields(t, self.source, f"{self.path(key)}[{i}]", self.error)
+                for i, t in enumerate(v)]
+
+    def sub(self, key: str, default: Any = _MISSING) -> Fields:
+        """A nested table (``[key]``)."""
+        v = self.raw(key, default)
+        return Fields(v, self.source, self.path(key), self.error)
+
+    def finish(self) -> None:
+        """Raise on every key of the table that no ``get`` asked for."""
+        unknown = sorted(set(self.table) - self._seen)
+        if unknown:
+            allowed = ", ".join(sorted(self._seen)) or "none"
+            raise self.fail(
+                unknown[0],
+                "unknown key",
+                f"check the spelling; keys allowed here: {allowed}",
+            )
+
+
+def _u(unit: str) -> str:
+    return f" [{unit}]" if unit else ""
+
+
+def apply(f: Callable[[], T], source: str, error: type[Exception]) -> T:
+    """Run ``f``, prefixing any ``error`` it raises with ``source`` if missing."""
+    try:
+        return f()
+    except error as exc:
+        msg = str(exc)
+        if not msg.startswith(source):
+            raise error(f"{source}: {msg}") from None
+        raise

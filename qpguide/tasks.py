@@ -1,0 +1,130 @@
+"""The two tasks of trajectory tracking, shared by every controller.
+
+Position task (eq. (23)): desired inertial velocity ``rdot_d + Kr e_r`` of the
+reference point, ``e_r = r_d - r``. Heading task (eq. (24)): desired yaw rate
+``phidot_d + Kphi e_phi``, ``e_phi = phi_d - phi`` wrapped to ``(-pi, pi]``.
+Both are split into a feed-forward and a feedback term because the paper's
+saturation law prioritises them separately (eqs. (38)-(41), (47)-(50)).
+
+The closed-form laws, the lexicographic QP and the MPC all take their errors
+and desired velocities from here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from qpguide.references import RefSample
+
+__all__ = ["wrap_angle", "PositionTask", "HeadingTask", "position_gain"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to ``(-pi, pi]`` [rad]."""
+    w = math.fmod(a + math.pi, _TWO_PI)
+    if w <= 0.0:
+        w += _TWO_PI
+    return w - math.pi
+
+
+def position_gain(kr: float | ArrayLike) -> tuple[float, float, float]:
+    """Validate ``Kr`` (scalar > 0 or 2x2 symmetric positive definite).
+
+    Returns
+    -------
+    (k11, k12, k22) : tuple of float
+    """
+    K = np.asarray(kr, dtype=float)
+    if K.ndim == 0:
+        k = float(K)
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f"kr: a scalar gain must be finite and > 0, got {kr!r}")
+        return (k, 0.0, k)
+    if K.shape != (2, 2) or not np.all(np.isfinite(K)):
+        raise ValueError(f"kr: must be a scalar or a finite 2x2 matrix, got {kr!r}")
+    if abs(K[0, 1] - K[1, 0]) > 1e-12 * max(1.0, float(np.abs(K).max())):
+        raise ValueError(f"kr: a matrix gain must be symmetric, got {K.tolist()}")
+    if np.linalg.eigvalsh(K).min() <= 0:
+        raise ValueError(f"kr: a matrix gain must be positive definite, got {K.tolist()}")
+    return (float(K[0, 0]), float(K[0, 1]), float(K[1, 1]))
+
+
+@dataclass(frozen=True)
+class PositionTask:
+    """The position task, eq. (23).
+
+    Attributes
+    ----------
+    kr : (k11, k12, k22)
+        The symmetric positive definite gain ``Kr`` [1/s].
+    """
+
+    kr: tuple[float, float, float]
+
+    @classmethod
+    def with_gain(cls, kr: float | ArrayLike) -> PositionTask:
+        return cls(position_gain(kr))
+
+    @staticmethod
+    def error(pose: Sequence[float], ref: RefSample) -> tuple[float, float]:
+        """``e_r = r_d - r`` in the inertial frame [m]."""
+        r = ref.r
+        return (r[0] - pose[0], r[1] - pose[1])
+
+    def feedback(self, e: tuple[float, float]) -> tuple[float, float]:
+        """``Kr e_r`` [m/s] (inertial)."""
+        k11, k12, k22 = self.kr
+        return (k11 * e[0] + k12 * e[1], k12 * e[0] + k22 * e[1])
+
+    @staticmethod
+    def feedforward(ref: RefSample) -> tuple[float, float]:
+        """``rdot_d`` [m/s] (inertial)."""
+        v = ref.rdot
+        return (v[0], v[1])
+
+    def lyapunov(self, e: tuple[float, float]) -> float:
+        """``V1 = 1/2 e_r' Kr e_r`` [m^2/s]."""
+        k11, k12, k22 = self.kr
+        return 0.5 * (k11 * e[0] * e[0] + 2.0 * k12 * e[0] * e[1] + k22 * e[1] * e[1])
+
+
+@dataclass(frozen=True)
+class HeadingTask:
+    """The heading task, eq. (24).
+
+    Attributes
+    ----------
+    kphi : float
+        Heading gain ``Kphi > 0`` [1/s].
+    """
+
+    kphi: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.kphi) and self.kphi > 0):
+            raise ValueError(f"kphi: must be finite and > 0, got {self.kphi!r}")
+
+    @staticmethod
+    def error(pose: Sequence[float], ref: RefSample) -> float:
+        """``e_phi = phi_d - phi`` wrapped to ``(-pi, pi]`` [rad]."""
+        return wrap_angle(ref.phi - pose[2])
+
+    def feedback(self, e: float) -> float:
+        """``Kphi e_phi`` [rad/s]."""
+        return self.kphi * e
+
+    @staticmethod
+    def feedforward(ref: RefSample) -> float:
+        """``phidot_d`` [rad/s]."""
+        return ref.phidot
+
+    def lyapunov(self, e: float) -> float:
+        """``V2 = 1/2 Kphi e_phi^2`` [rad^2/s]."""
+        return 0.5 * self.kphi * e * e
