@@ -8,6 +8,7 @@ key silently changes results) and reports every problem as
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Callable, Mapping
@@ -98,7 +99,9 @@ class Fields:
         self._seen.add(key)
         if key not in self.table:
             if default is _MISSING:
-                raise self.fail(key, "is missing", "add it")
+                near = difflib.get_close_matches(key, [str(k) for k in self.table], n=1)
+                hint = f"add it; the table has '{near[0]}', a misspelling?" if near else "add it"
+                raise self.fail(key, "is missing", hint)
             return default
         return self.table[key]
 
@@ -190,11 +193,13 @@ class Fields:
         """Raise on every key of the table that no ``get`` asked for."""
         unknown = sorted(set(self.table) - self._seen)
         if unknown:
-            allowed = ", ".join(sorted(self._seen)) or "none"
+            allowed = sorted(self._seen)
+            near = difflib.get_close_matches(unknown[0], allowed, n=1)
+            hint = f"did you mean '{near[0]}'? " if near else ""
             raise self.fail(
                 unknown[0],
                 "unknown key",
-                f"check the spelling; keys allowed here: {allowed}",
+                f"{hint}keys allowed here: {', '.join(allowed) or 'none'}",
             )
 
 

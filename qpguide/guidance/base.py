@@ -43,6 +43,9 @@ TASK_NAMES: dict[str, tuple[str, str, str, str]] = {
 
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
+Terms = tuple[float, float, float, float, float, float, float, float]
+"""``(pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)``, see :meth:`TaskGuidance._terms`."""
+
 
 class GuidanceLaw(ABC):
     """Base class of every controller of the registry.
@@ -148,14 +151,14 @@ class TaskGuidance(GuidanceLaw):
         J = robot.J
         self._rows_n = [(float(J[j, 0] / qmax[j]), float(J[j, 1] / qmax[j]))
                         for j in range(robot.n_wheels)]
-        self._ja_inf = float(np.max(np.abs(J[:, 2] / qmax)))
+        self._ja_n = [float(J[j, 2] / qmax[j]) for j in range(robot.n_wheels)]
+        self._ja_inf = max(abs(g) for g in self._ja_n)
         self._J_rows = [(float(a), float(b), float(c)) for a, b, c in J]
         self._qmax = [float(q) for q in qmax]
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
 
-    def _terms(self, t: float, pose: Sequence[float], reference: Reference
-               ) -> tuple[float, float, float, float, float, float, float, float]:
+    def _terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
         """The four tasks as twist components and normalised norms.
 
         Returns
@@ -164,6 +167,8 @@ class TaskGuidance(GuidanceLaw):
             Body-frame ``R' rdot_d`` and ``R' Kr e_r`` [m/s], ``phidot_d`` and
             ``Kphi e_phi`` [rad/s], and the rotation used.
         """
+        if not math.isfinite(t):
+            raise NonFiniteInputError(f"non-finite time t = {t}")
         ref = reference(t)
         _check_finite(t, pose, ref)
         phi = pose[2]
@@ -191,27 +196,50 @@ class TaskGuidance(GuidanceLaw):
         return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self._terms(t, pose, reference)
+        terms = self._terms(t, pose, reference)
+        return self._apply(self._task_weights(terms), terms)
+
+    def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
+        """Weights in priority order; by default from the task norms via :meth:`_weights`."""
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         n_pff = self._translation_norm(pffx, pffy)
         n_pfb = self._translation_norm(pfbx, pfby)
         n_wff = abs(wff) * self._ja_inf
         n_wfb = abs(wfb) * self._ja_inf
         if self._position_first:
-            w1, w2, w3, w4 = self._weights((n_pff, n_pfb, n_wff, n_wfb))
-            a_pff, a_pfb, a_wff, a_wfb = w1, w2, w3, w4
+            return self._weights((n_pff, n_pfb, n_wff, n_wfb))
+        return self._weights((n_wff, n_wfb, n_pff, n_pfb))
+
+    def _task_vectors(self, terms: Terms) -> tuple[list[float], ...]:
+        """The four tasks as wheel-speed vectors normalised by the limits, priority order."""
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
+        rows = self._rows_n
+        pff = [a * pffx + b * pffy for a, b in rows]
+        pfb = [a * pfbx + b * pfby for a, b in rows]
+        hff = [g * wff for g in self._ja_n]
+        hfb = [g * wfb for g in self._ja_n]
+        if self._position_first:
+            return pff, pfb, hff, hfb
+        return hff, hfb, pff, pfb
+
+    def _apply(self, w: tuple[float, float, float, float], terms: Terms) -> NDArray[np.float64]:
+        """Wheel speeds of the tasks weighted by ``w`` (priority order), eq. (33)."""
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
+        if self._position_first:
+            a_pff, a_pfb, a_wff, a_wfb = w
         else:
-            w1, w2, w3, w4 = self._weights((n_wff, n_wfb, n_pff, n_pfb))
-            a_wff, a_wfb, a_pff, a_pfb = w1, w2, w3, w4
+            a_wff, a_wfb, a_pff, a_pfb = w
         return self._finish(a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
                             a_wff * wff + a_wfb * wfb)
 
-    @abstractmethod
     def _weights(self, norms: tuple[float, float, float, float]
                  ) -> tuple[float, float, float, float]:
         """Task weights from the task norms, both in priority order.
 
-        Must also set ``self.weights``, ``self.capacities``, ``self.saturated``.
+        Laws that weight by norms override this; it must also set
+        ``self.weights``, ``self.capacities`` and ``self.saturated``.
         """
+        raise NotImplementedError(f"{type(self).__name__} does not weight tasks by their norms")
 
     def _finish(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
         """Wheel speeds of the weighted twist (subclasses may post-process)."""

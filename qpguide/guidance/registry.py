@@ -100,3 +100,11 @@ register("unsaturated", _unsaturated)
 register("clip", _clip)
 register("scale", _scale)
 register("sigma", _sigma)
+
+
+def _exact() -> type[GuidanceLaw]:
+    from qpguide.guidance.exact import ExactGuidance
+    return ExactGuidance
+
+
+register("exact", _exact)

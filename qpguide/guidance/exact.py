@@ -1,0 +1,119 @@
+"""``"exact"``: exact sequential priority scaling (the lexicographic optimum of the weights).
+
+Same task lists as the paper's law (eqs. (38)-(41), (47)-(50)); the weight of
+task ``h`` is the largest ``alpha_h`` in ``[0, 1]`` such that
+``|sum_{k<=h} alpha_k qdot_k|_j <= qdot_max_j`` on every wheel, given the
+weights of the tasks above it. It solves "maximise alpha_1, then alpha_2, ..."
+exactly, by a ratio test per wheel, and is never more conservative than
+``sigma``: the paper bounds the partial sum with the triangle inequality,
+``||sum_k alpha_k qdot_k||_inf <= sum_k alpha_k ||qdot_k||_inf``, whose terms can
+sit on different wheels, and so reserves capacity that no wheel needs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from numpy.typing import ArrayLike
+
+from qpguide.guidance.base import Terms, TaskGuidance
+from qpguide.robot.model import Robot
+
+__all__ = ["ExactGuidance", "exact_weights"]
+
+
+def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
+                  ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Largest sequential weights that keep every normalised wheel speed within ``c1``.
+
+    Parameters
+    ----------
+    tasks : sequence of (N,) sequences
+        Task wheel speeds normalised by each wheel's limit, highest priority first.
+    c1 : float
+        Bound on every normalised wheel speed, ``(0, 1]``.
+
+    Returns
+    -------
+    weights : tuple of float
+        ``alpha_h``; a zero task gets weight 0, as ``sigma`` gives it (eq. (31)).
+    capacities : tuple of float
+        ``c1 - max_j |p_j|`` before task ``h``, with ``p`` the weighted sum of
+        the tasks above it: the headroom on the most loaded wheel.
+
+    Notes
+    -----
+    For wheel ``j`` and task entry ``v_j`` the constraint
+    ``-c1 <= p_j + alpha v_j <= c1`` gives ``alpha <= (c1 - p_j) / v_j`` for
+    ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``; ``alpha``
+    is the minimum of these ratios and 1.
+    """
+    w, c, _ = _ratio_test(tasks, c1)
+    return w, c
+
+
+def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
+                ) -> tuple[tuple[float, ...], tuple[float, ...], bool]:
+    """:func:`exact_weights` plus whether a non-zero task was scaled down."""
+    p: Sequence[float] = [0.0] * len(tasks[0])
+    load = 0.0  # max_j |p_j|
+    weights: list[float] = []
+    caps: list[float] = []
+    saturated = False
+    for v in tasks:
+        caps.append(c1 - load)
+        vmax = max(max(v), -min(v))
+        if vmax == 0.0:
+            weights.append(0.0)
+            continue
+        if load + vmax <= c1:  # fits on every wheel whatever the signs
+            alpha = 1.0
+        elif load == 0.0:
+            alpha = c1 / vmax
+            saturated = True
+        else:
+            alpha = 1.0
+            for pj, vj in zip(p, v, strict=False):
+                if vj > 0.0:
+                    r = (c1 - pj) / vj
+                elif vj < 0.0:
+                    r = (c1 + pj) / -vj
+                else:
+                    continue
+                if r < alpha:
+                    alpha = r
+            if alpha < 1.0:
+                saturated = True
+            if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
+                weights.append(0.0)
+                continue
+        weights.append(alpha)
+        p = [pj + alpha * vj for pj, vj in zip(p, v, strict=False)]
+        load = max(max(p), -min(p))
+    return tuple(weights), tuple(caps), saturated
+
+
+class ExactGuidance(TaskGuidance):
+    """Exact sequential priority scaling; see the module docstring.
+
+    Parameters
+    ----------
+    c1 : float
+        Fraction of each wheel's limit available, ``(0, 1]``.
+    """
+
+    name = "exact"
+
+    def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
+                 kphi: float = 2.0, c1: float = 1.0) -> None:
+        super().__init__(robot, priority, kr, kphi)
+        if not 0.0 < c1 <= 1.0:
+            raise ValueError(f"c1: must lie in (0, 1], got {c1}")
+        self.c1 = float(c1)
+
+    def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
+        w, c, sat = _ratio_test(self._task_vectors(terms), self.c1)
+        self.weights = w
+        self.capacities = c
+        self.saturated = sat
+        return (w[0], w[1], w[2], w[3])
