@@ -26,9 +26,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", help="results folder (default: results/<study name>)")
     r.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
     r.add_argument("--executor", choices=("process", "dask"), default="process")
-    r.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
+    r.add_argument("--scheduler", help="Dask scheduler address (with --executor dask; "
+                   "default: a local cluster of --jobs workers)")
     r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
-                   help="also write the PDF report (default: reports/<study name>.pdf)")
+                   help="where to write the PDF report (default: reports/<study name>.pdf)")
+    r.add_argument("--no-report", action="store_true", help="write no PDF report")
+    r.add_argument("--fresh", action="store_true",
+                   help="rerun every run, even those already finished in the results folder")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rep = sub.add_parser("report", help="turn a results folder into a PDF report")

@@ -69,9 +69,9 @@ def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
     Used on solver outputs, which meet the bound only to solver tolerance.
     Scaling (rather than clipping) keeps ``qdot`` in ``range(J)``.
     """
-    load = float(np.max(np.abs(qdot) / qdot_max))
-    if load <= 1.0:
+    if np.all(np.abs(qdot) <= qdot_max):
         return qdot
-    out = qdot / load
-    # Division can round one ulp above the bound; clip that ulp away.
+    load = float(np.max(np.abs(qdot) / qdot_max))
+    out = qdot / load if load > 1.0 else qdot
+    # The ratio and the division can each round one ulp the wrong way; clip that ulp away.
     return np.clip(out, -qdot_max, qdot_max)

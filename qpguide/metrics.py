@@ -84,6 +84,10 @@ class RunMetrics:
         Wall time per ``command`` call [s].
     fallbacks : int
         Solver fallbacks.
+    traction_peak : float
+        Dynamic plant: peak over the run and the wheels of the demanded ground
+        force over ``mu`` times the normal load (> 1: a tyre would slip;
+        :mod:`qpguide.sim.dynamic`); ``nan`` for the kinematic plant.
     """
 
     settle_position: float
@@ -103,6 +107,7 @@ class RunMetrics:
     cmd_time_median: float
     cmd_time_p99: float
     fallbacks: int
+    traction_peak: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -152,4 +157,5 @@ def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
         cmd_time_median=float(np.median(st)),
         cmd_time_p99=float(np.percentile(st, 99)),
         fallbacks=int(result.fallbacks),
+        traction_peak=float(result.meta.get("traction_peak", math.nan)),
     )

@@ -18,6 +18,10 @@ __all__ = ["SECTIONS", "main"]
 
 SECTIONS: dict[str, str] = {
     "guidance": "qpguide.bench.guidance",
+    "mpc": "qpguide.bench.mpc",
+    "qp": "qpguide.bench.qp",
+    "study": "qpguide.bench.study",
+    "dynamic": "qpguide.bench.dynamic",
 }
 """Section name -> module with ``run(quick: bool) -> str``."""
 

@@ -16,10 +16,13 @@ from collections.abc import Sequence
 
 from numpy.typing import ArrayLike
 
-from qpguide.guidance.base import Terms, TaskGuidance
+from qpguide.guidance.base import TaskGuidance, Terms
 from qpguide.robot.model import Robot
 
 __all__ = ["ExactGuidance", "exact_weights"]
+
+_RELATIVE_ZERO = 1e-13
+"""Task entries below this fraction of the task's largest entry count as zero."""
 
 
 def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
@@ -73,10 +76,13 @@ def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
             saturated = True
         else:
             alpha = 1.0
+            # Entries at rounding level (a wheel without lever arm for this task) must not
+            # block the task on a wheel that sits at the bound.
+            tiny = _RELATIVE_ZERO * vmax
             for pj, vj in zip(p, v, strict=False):
-                if vj > 0.0:
+                if vj > tiny:
                     r = (c1 - pj) / vj
-                elif vj < 0.0:
+                elif vj < -tiny:
                     r = (c1 + pj) / -vj
                 else:
                     continue

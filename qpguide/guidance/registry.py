@@ -108,3 +108,19 @@ def _exact() -> type[GuidanceLaw]:
 
 
 register("exact", _exact)
+
+
+def _lexqp() -> type[GuidanceLaw]:
+    from qpguide.guidance.lexqp import LexQPGuidance
+    return LexQPGuidance
+
+
+register("lexqp", _lexqp)
+
+
+def _mpc() -> type[GuidanceLaw]:
+    from qpguide.guidance.mpc import MPCGuidance
+    return MPCGuidance
+
+
+register("mpc", _mpc)

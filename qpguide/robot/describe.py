@@ -60,3 +60,9 @@ def describe_robot(robot: Robot) -> str:
     for d in DESCRIBERS:
         out.append(d(robot))
     return "\n".join(out)
+
+
+# Further sections registered by their own modules (one line each).
+from qpguide.lowlevel.describe import describe_dynamics  # noqa: E402
+
+DESCRIBERS.append(describe_dynamics)

@@ -110,3 +110,9 @@ def _parse_wheel(f: Fields) -> Wheel:
     qdot_max = f.number("qdot_max", positive=True, unit="rad/s")
     return Wheel(position=(position[0], position[1]), hub_axis_deg=hub, gamma_deg=gamma,
                  radius=radius, qdot_max=qdot_max)
+
+
+# Optional sections registered by their own modules (one line each).
+from qpguide.robot import dynparams as _dynparams  # noqa: E402
+
+SECTION_PARSERS[_dynparams.SECTION] = _dynparams.parse_dynamics

@@ -1,0 +1,114 @@
+"""Time per step of ``exact`` and ``lexqp`` beside ``sigma``, on saturated steps.
+
+The states are those of the paper scenario (circle of radius 1 m at 0.2 m/s,
+start at (-1 m, -1 m, 90 deg)) while ``lexqp`` saturates: every law then has
+to limit the command, so ``lexqp`` solves its QP on every timed call, and the
+states follow each other as in closed loop (what warm starts are for). Each
+law runs over the same sequence, several passes, after a reset.
+
+Rows: ``sigma`` and ``exact`` (closed form); ``lexqp`` with OSQP set up once
+and warm-started (level 1 by OSQP, level 2 in closed form); the same with
+the QP re-built and solved from scratch every step through ``qpsolvers``
+(``solve_problem``, which is what ``solve_qp`` calls); DAQP's hierarchical
+mode (both levels in one call); and, to show where the time of the default
+``lexqp`` goes, OSQP's own ``update`` + ``solve`` of level 1 alone.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpguide.bench.timing import Timing, format_table, time_calls
+from qpguide.guidance.base import GuidanceLaw
+from qpguide.guidance.lexqp import LexQPGuidance
+from qpguide.guidance.qp_backends import OsqpBackend
+from qpguide.guidance.registry import make_controller
+from qpguide.references import circle
+from qpguide.robot.loader import load_robot
+from qpguide.robot.model import Robot
+from qpguide.sim.simulate import simulate
+
+__all__ = ["run", "VARIANTS"]
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+POSE0 = (-1.0, -1.0, math.pi / 2)
+
+VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("sigma", "sigma", {}),
+    ("exact", "exact", {}),
+    ("lexqp, OSQP set up once, warm-started", "lexqp", {"solver": "osqp"}),
+    ("lexqp, qpsolvers/OSQP from scratch", "lexqp", {"solver": "qpsolvers:osqp"}),
+    ("lexqp, DAQP hierarchical", "lexqp", {"solver": "daqp-hierarchical"}),
+)
+"""(row label, registry name, options)."""
+
+
+def _saturated_states(robot: Robot, priority: str) -> list[tuple[float, tuple[float, ...]]]:
+    """``(t, pose)`` of the paper scenario at the steps where ``lexqp`` saturates."""
+    c = make_controller("lexqp", robot, priority=priority)
+    res = simulate(robot, c, circle(1.0, 0.2), POSE0, 30.0, 0.01)
+    ks = np.flatnonzero(res.saturated)
+    return [(float(res.t[k]), tuple(float(v) for v in res.pose[k])) for k in ks]
+
+
+def _time_law(c: GuidanceLaw, states: list[tuple[float, tuple[float, ...]]], passes: int
+              ) -> Timing:
+    ref = circle(1.0, 0.2)
+    seq = states * passes
+    c.reset()
+
+    def call(i: int) -> object:
+        t, pose = seq[i]
+        return c.command(t, pose, ref)
+
+    return time_calls(call, len(seq), warmup=0)
+
+
+def _time_level1(c: LexQPGuidance, states: list[tuple[float, tuple[float, ...]]], passes: int
+                 ) -> Timing:
+    """OSQP's ``update`` + ``solve`` of level 1 on the same problems (``lexqp``'s core)."""
+    backend = OsqpBackend(c._Jn, c._first)
+    ref = circle(1.0, 0.2)
+    lo, hi = -np.ones(c.robot.n_wheels), np.ones(c.robot.n_wheels)
+    data = []
+    for t, pose in states:
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = c._terms(t, pose, ref)
+        data.append(np.array([pffx + pfbx, pffy + pfby, wff + wfb]))
+    seq = data * passes
+
+    def call(i: int) -> object:
+        return backend._level1(seq[i], lo, hi)
+
+    return time_calls(call, len(seq), warmup=0)
+
+
+def run(quick: bool) -> str:
+    passes = 2 if quick else 10
+    rows: list[list[str]] = []
+    for model in ("volksbot", "youbot"):
+        robot = load_robot(MODELS / f"{model}.toml")
+        for priority in ("position", "heading"):
+            states = _saturated_states(robot, priority)
+            tag = f"N={robot.n_wheels} {model}, {priority}"
+            base = math.nan
+            for label, name, opts in VARIANTS:
+                c = make_controller(name, robot, priority=priority, **opts)
+                tm = _time_law(c, states, passes)
+                if name == "sigma":
+                    base = tm.median
+                rows.append([f"{label} ({tag})", f"{tm.median * 1e6:.1f}", f"{tm.p99 * 1e6:.1f}",
+                             f"{tm.median / base:.2f}", str(c.fallbacks)])
+            tm = _time_level1(LexQPGuidance(robot, priority), states, passes)
+            rows.append([f"  of which OSQP update+solve, level 1 ({tag})",
+                         f"{tm.median * 1e6:.1f}", f"{tm.p99 * 1e6:.1f}",
+                         f"{tm.median / base:.2f}", "-"])
+            rows.append(["", "", "", "", ""])
+    table = format_table(["per step, saturated steps of the paper scenario", "median [us]",
+                          "p99 [us]", "/ sigma", "fallbacks"], rows[:-1])
+    note = ("lexqp solves a QP on every timed step (all are saturated); "
+            f"{passes} passes over each state sequence, in closed-loop order.")
+    return f"{table}\n{note}"

@@ -1,0 +1,89 @@
+"""C code generation of the nonlinear MPC's NLP functions, compiled once and cached.
+
+CasADi generates C code for the functions a solver evaluates (objective and
+constraints, their derivatives, the Hessian of the Lagrangian); the system C
+compiler turns it into a shared library, which ``nlpsol`` then loads instead
+of evaluating the expression graphs in its virtual machine. The library is
+cached under the user cache directory (``$XDG_CACHE_HOME/qpguide/mpc`` or
+``~/.cache/qpguide/mpc``, never the repository), keyed by a hash of the
+generated source and the compiler, so it is compiled on first use only.
+
+Measured (``qpguide bench mpc``, H = 20, paper scenario): the function
+evaluations of an SQP step take 0.018 ms instead of 0.063 ms (3.5x faster),
+but they are a few per cent of the step, which OSQP's QP solves and the
+Python-side bookkeeping dominate: the median step is unchanged (2.2 ms with,
+2.1 ms without, within the noise). Compiling takes a few seconds (``-O1``),
+once per problem shape; later builds load the cached library in
+milliseconds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+from qpguide.errors import SolverError
+
+__all__ = ["cache_dir", "compiled_nlpsol", "COMPILER_FLAGS"]
+
+COMPILER_FLAGS = ("-O1", "-shared", "-fPIC")
+"""Flags of the compile (``-O1``: most of ``-O2``'s speed at a fraction of its compile time)."""
+
+
+def cache_dir() -> Path:
+    """The directory of the compiled libraries (created on demand)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "qpguide" / "mpc"
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not cc:
+        raise SolverError("codegen=True needs a C compiler (gcc or cc on PATH, or $CC); "
+                          "install one or use codegen=False")
+    return cc
+
+
+def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any], opts: dict[str, Any]) -> Any:
+    """``nlpsol(name, plugin, nlp, opts)`` with its functions compiled to C and cached.
+
+    Parameters
+    ----------
+    name, plugin : str
+        As for :func:`casadi.nlpsol`.
+    nlp : dict
+        The symbolic NLP (``x``, ``p``, ``f``, ``g``).
+    opts : dict
+        Solver options (also used to generate the code, so that e.g. a
+        user-supplied ``hess_lag`` is part of it).
+    """
+    reference = ca.nlpsol(name, plugin, nlp, opts)
+    cc = _compiler()
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / f"{name}.c"
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            reference.generate_dependencies(source.name)
+        finally:
+            os.chdir(cwd)
+        code = source.read_bytes()
+        key = hashlib.sha256(code + cc.encode() + " ".join(COMPILER_FLAGS).encode()).hexdigest()
+        target = cache_dir() / f"{name}-{key[:16]}.so"
+        if not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            partial = target.with_suffix(f".{os.getpid()}.tmp")
+            done = subprocess.run([cc, *COMPILER_FLAGS, str(source), "-o", str(partial)],
+                                  capture_output=True, text=True, check=False)
+            if done.returncode != 0:
+                raise SolverError(f"codegen: compiling the MPC's NLP with {cc} failed:\n"
+                                  f"{done.stderr[-2000:]}\nuse codegen=False", "compile error")
+            partial.replace(target)  # atomic: concurrent first uses never load a partial file
+    return ca.nlpsol(name, plugin, str(target), opts)

@@ -1,0 +1,86 @@
+"""What an MPC solve returns, and the interface both solver backends implement."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Plan", "PlanSolver", "SolveRequest"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SolveRequest:
+    """One MPC problem instance.
+
+    Attributes
+    ----------
+    pose : (3,) tuple
+        Current pose ``x_0`` [m, m, rad].
+    p : (n_p,) array
+        Parameter vector of :class:`~qpguide.guidance.mpc.problem.MPCProblem`.
+    lo, hi : arrays
+        Bounds of the linear constraints ``C z``.
+    guess : (H, 3) array
+        Twists to linearise about (LTV) or to start from (nonlinear)
+        [m/s, m/s, rad/s]: the previous plan shifted to the current time,
+        else the reference's feed-forward plan.
+    time_limit : float or None
+        Wall time allowed for the whole solve [s].
+    """
+
+    pose: tuple[float, float, float]
+    p: Array
+    lo: Array
+    hi: Array
+    guess: Array
+    time_limit: float | None = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """An MPC solution.
+
+    Attributes
+    ----------
+    ok : bool
+        The solver reported success (and met its time limit).
+    status : str
+        The solver's own status (of the failing stage when not ``ok``).
+    twists : (H, 3) array
+        ``u_0..u_{H-1}`` [m/s, m/s, rad/s].
+    poses : (H, 3) array
+        Predicted ``x_1..x_H`` [m, m, rad].
+    costs : dict of str to float
+        ``J_position``, ``J_heading``, ``J_rate`` of the solution.
+    iterations : int
+        Solver iterations over all stages (QP iterations for OSQP, SQP or
+        interior-point iterations for the nonlinear MPC).
+    solves : int
+        Number of solver calls (1, or more in the lexicographic mode).
+    high_bound : float
+        Lexicographic mode: the bound ``(1 + tol) J_high* + atol`` put on the
+        high-priority cost (``nan`` in the weighted mode).
+    """
+
+    ok: bool
+    status: str
+    twists: Array
+    poses: Array
+    costs: dict[str, float] = field(default_factory=dict)
+    iterations: int = 0
+    solves: int = 0
+    high_bound: float = float("nan")
+
+
+class PlanSolver(Protocol):
+    """A backend: built once for a problem, called once per guidance step."""
+
+    def solve(self, request: SolveRequest) -> Plan: ...
+
+    def reset(self) -> None:
+        """Forget warm-start data."""

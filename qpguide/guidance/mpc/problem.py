@@ -1,0 +1,399 @@
+"""The MPC problem shared by both variants: horizon, reference preview, cost, limits.
+
+Decision vector ``z = [x_1, ..., x_H, u_0, ..., u_{H-1}]`` (poses after each
+step, then the body twists held over each step), ``6 H`` entries; the
+current pose ``x_0`` is a parameter. The dynamics (exact step of
+:mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the
+cost is a sum of squared residuals linear in ``(z, p)``::
+
+    residual_g = S_g z + U_g p,     J_g = |residual_g|^2
+
+with ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]`` the parameter vector, for
+the groups ``"position"``, ``"heading"`` and ``"rate"``. The LTV and the
+nonlinear MPC use the very same ``S_g, U_g``.
+
+Task costs. For a task with error ``e`` and gain ``K`` (``Kr`` of eq. (23),
+``Kphi`` of eq. (24), both from :mod:`qpguide.tasks`)::
+
+    J = sum_{k=0}^{H-1} h_k ( |K e_k|^2 + |(e_{k+1} - e_k) / h_k|^2 ) + e_H' K e_H
+
+The second term is the deviation of the realised velocity from the
+reference's mean velocity over the step (the feed-forward ``rdot_d``,
+``phidot_d`` averaged over it). This is the discretised cost of
+``int |K e|^2 + |edot|^2 dt`` whose unconstrained optimum, for the integrator
+``edot = desired velocity - velocity``, is exactly the task's feedback law
+``edot = -K e``, with optimal cost-to-go ``e' K e = 2 V`` (the task's
+Lyapunov function, used as the terminal term). So at long horizons and
+without saturation the MPC reproduces eqs. (23)-(24) with the same gains;
+when the wheels saturate it redistributes the effort over the horizon and
+between the tasks by the priority.
+
+Input-rate regularisation: ``rate_weight sum_k |D (u_k - u_{k-1})|^2``,
+``D = diag(1 / qdot_max) J`` (wheel-speed changes in units of each wheel's
+limit), ``u_{-1}`` the twist of the last command.
+
+Time grid. The first interval is the guidance period ``h_0 = period`` (the
+twist ``u_0`` is the command, held for exactly that long), the others are the
+prediction step ``h_k = step``: a long step looks far ahead, and the command
+is still the optimal twist over the interval it is applied for. (With a
+uniform grid of ``step > period`` the command would be the plan's average
+over ``step`` and a curved reference would be tracked with a bias of about
+``|rddot_d| step / (2 K)``.)
+
+Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``
+and, with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the
+measured time since the last command, ``dt_k = h_{k-1}`` after).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from qpguide.errors import NonFiniteInputError
+from qpguide.guidance.base import PRIORITIES
+from qpguide.guidance.mpc.discretisation import twist_between
+from qpguide.limits import WheelAccelerationLimit, WheelSpeedLimit
+from qpguide.references import Reference
+from qpguide.robot.model import Robot
+from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
+
+__all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL"]
+
+Array = NDArray[np.float64]
+
+GROUPS = ("position", "heading", "rate")
+"""Residual groups of the cost."""
+
+LEXICOGRAPHIC_ATOL = 1e-9
+"""Absolute slack added to the high-priority bound of the lexicographic mode [cost units]."""
+
+
+@dataclass(frozen=True)
+class Preview:
+    """The reference sampled at the grid times ``t_k`` (``t_0 = t``), ``k = 0..H``.
+
+    Attributes
+    ----------
+    r : (H+1, 2) array
+        ``r_d(t_k)`` [m].
+    phi : (H+1,) array
+        ``phi_d(t_k)`` unwrapped to lie within ``pi`` of the robot's heading
+        at ``k = 0`` and continuous along the horizon [rad].
+    twist : (H, 3) array
+        The feed-forward plan: body twists that move the reference pose from
+        ``t_k`` to ``t_{k+1}`` exactly in one interval [m/s, m/s, rad/s].
+    """
+
+    r: Array
+    phi: Array
+    twist: Array
+
+
+@dataclass(frozen=True, eq=False)
+class MPCProblem:
+    """Horizon, cost and limits of the MPC, built once per controller.
+
+    Parameters
+    ----------
+    robot : Robot
+    horizon : int
+        ``H``, number of prediction steps.
+    step : float
+        ``h``, prediction step [s] (of the intervals after the first).
+    period : float
+        ``h_0``, the first interval: the guidance period [s].
+    position_task, heading_task : PositionTask, HeadingTask
+        The tasks of :mod:`qpguide.tasks` (gains ``Kr``, ``Kphi``).
+    priority : {"position", "heading"}
+        The high-priority task.
+    priority_weight : float
+        Weight of the high-priority task cost in the weighted mode (the
+        low-priority task has weight 1).
+    rate_weight : float
+        Weight of the input-rate regularisation.
+    a_max : (N,) array or None
+        Wheel acceleration limits [rad/s^2].
+    """
+
+    robot: Robot
+    horizon: int
+    step: float
+    period: float
+    position_task: PositionTask
+    heading_task: HeadingTask
+    priority: str
+    priority_weight: float = 1000.0
+    rate_weight: float = 1e-3
+    a_max: Array | None = None
+
+    intervals: Array = field(init=False, repr=False)
+    """``h_0..h_{H-1}`` [s]."""
+    offsets: Array = field(init=False, repr=False)
+    """``t_k - t`` for ``k = 0..H`` [s]."""
+    S: dict[str, sp.csc_matrix] = field(init=False, repr=False)
+    U: dict[str, sp.csc_matrix] = field(init=False, repr=False)
+    C: sp.csc_matrix = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.priority not in PRIORITIES:
+            raise ValueError(f"priority: unknown value {self.priority!r}; "
+                             "use 'position' or 'heading'")
+        h = np.full(self.horizon, float(self.step))
+        h[0] = self.period
+        object.__setattr__(self, "intervals", h)
+        object.__setattr__(self, "offsets", np.concatenate([[0.0], np.cumsum(h)]))
+        S, U = self._residuals()
+        object.__setattr__(self, "S", {g: sp.csc_matrix(S[g]) for g in GROUPS})
+        object.__setattr__(self, "U", {g: sp.csc_matrix(U[g]) for g in GROUPS})
+        object.__setattr__(self, "C", sp.csc_matrix(self._constraint_matrix()))
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def n_z(self) -> int:
+        """Number of decision variables, ``6 H``."""
+        return 6 * self.horizon
+
+    @property
+    def n_p(self) -> int:
+        """Number of parameters, ``3 + 3 (H + 1) + 3``."""
+        return 3 * self.horizon + 9
+
+    @property
+    def high(self) -> str:
+        """Residual group of the high-priority task."""
+        return self.priority
+
+    @property
+    def low(self) -> str:
+        """Residual group of the low-priority task."""
+        return "heading" if self.priority == "position" else "position"
+
+    def x_index(self, k: int) -> int:
+        """Offset of ``x_k`` (``k = 1..H``) in ``z``."""
+        return 3 * (k - 1)
+
+    def u_index(self, k: int) -> int:
+        """Offset of ``u_k`` (``k = 0..H-1``) in ``z``."""
+        return 3 * self.horizon + 3 * k
+
+    def split(self, z: Array) -> tuple[Array, Array]:
+        """``(poses x_1..x_H (H, 3), twists u_0..u_{H-1} (H, 3))`` of ``z``."""
+        H = self.horizon
+        return z[:3 * H].reshape(H, 3), z[3 * H:].reshape(H, 3)
+
+    def join(self, poses: Array, twists: Array) -> Array:
+        """Inverse of :meth:`split`."""
+        return np.concatenate([poses.ravel(), twists.ravel()])
+
+    # -------------------------------------------------------------- parameters
+    def preview(self, t: float, pose: tuple[float, float, float], reference: Reference
+                ) -> Preview:
+        """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan."""
+        H, h = self.horizon, self.intervals
+        times = t + self.offsets
+        r = np.empty((H + 1, 2))
+        phi = np.empty(H + 1)
+        prev = 0.0
+        for k in range(H + 1):
+            s = reference(float(times[k]))
+            r[k] = s.r
+            if k == 0:
+                # The heading error of eq. (24), wrapped: the MPC steers the short way.
+                phi[0] = pose[2] + HeadingTask.error(pose, s)
+            else:
+                phi[k] = phi[k - 1] + wrap_angle(s.phi - prev)
+            prev = s.phi
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(phi))):
+            raise NonFiniteInputError(f"non-finite reference sample on the horizon from t = {t}; "
+                                      "check the reference")
+        return Preview(r, phi, twist_between(np.column_stack([r, phi]), h))
+
+
+    def parameters(self, pose: tuple[float, float, float], preview: Preview,
+                   u_prev: Array) -> Array:
+        """The parameter vector ``p = [x_0, r_d (row-major), phi_d, u_prev]``."""
+        return np.concatenate([np.asarray(pose, dtype=float), preview.r.ravel(), preview.phi,
+                               u_prev])
+
+    # -------------------------------------------------------------------- cost
+    def _residuals(self) -> tuple[dict[str, Array], dict[str, Array]]:
+        H = self.horizon
+        n_z, n_p = self.n_z, self.n_p
+        sqrt_h = np.sqrt(self.intervals)
+        # Gain matrices from the tasks themselves (one definition of each task).
+        pt, ht = self.position_task, self.heading_task
+        Kr = np.array([pt.feedback((1.0, 0.0)), pt.feedback((0.0, 1.0))]).T
+        # Terminal weight: the Hessian of 2 V1 (= Kr), and its symmetric square root.
+        P_term = np.diag([2.0 * pt.lyapunov((1.0, 0.0)), 2.0 * pt.lyapunov((0.0, 1.0))])
+        P_term[0, 1] = P_term[1, 0] = pt.lyapunov((1.0, 1.0)) - 0.5 * (P_term[0, 0] + P_term[1, 1])
+        ev, V = np.linalg.eigh(P_term)
+        L_term = V @ np.diag(np.sqrt(ev)) @ V.T
+        kphi = ht.feedback(1.0)
+        l_phi = math.sqrt(2.0 * ht.lyapunov(1.0))
+
+        def r_col(k: int) -> int:  # offset of r_d,k in p
+            return 3 + 2 * k
+
+        def phi_col(k: int) -> int:
+            return 3 + 2 * (H + 1) + k
+
+        up_col = 3 + 3 * (H + 1)
+        S: dict[str, Array] = {}
+        U: dict[str, Array] = {}
+        # Position: the error e_k = r_d,k - r_k; r_0 = x_0[:2] is a parameter.
+        rows_s, rows_u = [], []
+
+        def pos_rows(k: int, G: Array) -> tuple[Array, Array]:
+            """Rows ``G e_k`` split into their z and p parts."""
+            s = np.zeros((2, n_z))
+            u = np.zeros((2, n_p))
+            u[:, r_col(k):r_col(k) + 2] += G
+            if k == 0:
+                u[:, 0:2] -= G
+            else:
+                s[:, self.x_index(k):self.x_index(k) + 2] -= G
+            return s, u
+
+        for k in range(H):
+            sh = sqrt_h[k]
+            a_s, a_u = pos_rows(k, sh * Kr)
+            rows_s.append(a_s)
+            rows_u.append(a_u)
+            b_s, b_u = pos_rows(k + 1, np.eye(2) / sh)
+            c_s, c_u = pos_rows(k, np.eye(2) / sh)
+            rows_s.append(b_s - c_s)
+            rows_u.append(b_u - c_u)
+        t_s, t_u = pos_rows(H, L_term)
+        rows_s.append(t_s)
+        rows_u.append(t_u)
+        S["position"], U["position"] = np.vstack(rows_s), np.vstack(rows_u)
+
+        rows_s, rows_u = [], []
+
+        def phi_row(k: int, g: float) -> tuple[Array, Array]:
+            s = np.zeros((1, n_z))
+            u = np.zeros((1, n_p))
+            u[0, phi_col(k)] += g
+            if k == 0:
+                u[0, 2] -= g
+            else:
+                s[0, self.x_index(k) + 2] -= g
+            return s, u
+
+        for k in range(H):
+            sh = sqrt_h[k]
+            a_s, a_u = phi_row(k, sh * kphi)
+            rows_s.append(a_s)
+            rows_u.append(a_u)
+            b_s, b_u = phi_row(k + 1, 1.0 / sh)
+            c_s, c_u = phi_row(k, 1.0 / sh)
+            rows_s.append(b_s - c_s)
+            rows_u.append(b_u - c_u)
+        t_s, t_u = phi_row(H, l_phi)
+        rows_s.append(t_s)
+        rows_u.append(t_u)
+        S["heading"], U["heading"] = np.vstack(rows_s), np.vstack(rows_u)
+
+        N = self.robot.n_wheels
+        D = math.sqrt(self.rate_weight) * self.robot.J / self.robot.qdot_max[:, None]
+        s_rate = np.zeros((N * H, n_z))
+        u_rate = np.zeros((N * H, n_p))
+        for k in range(H):
+            rows = slice(N * k, N * (k + 1))
+            s_rate[rows, self.u_index(k):self.u_index(k) + 3] = D
+            if k == 0:
+                u_rate[rows, up_col:up_col + 3] = -D
+            else:
+                s_rate[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -D
+        S["rate"], U["rate"] = s_rate, u_rate
+        return S, U
+
+    def residual(self, group: str, z: Array, p: Array) -> Array:
+        """``S_g z + U_g p``."""
+        return self.S[group] @ z + self.U[group] @ p
+
+    def costs(self, z: Array, p: Array) -> dict[str, float]:
+        """``J_g = |S_g z + U_g p|^2`` of every group."""
+        out = {}
+        for g in GROUPS:
+            r = self.residual(g, z, p)
+            out[g] = float(r @ r)
+        return out
+
+    def hessian(self, weights: dict[str, float]) -> Array:
+        """Dense ``2 sum_g w_g S_g' S_g`` (the Hessian of the weighted cost in ``z``)."""
+        P = np.zeros((self.n_z, self.n_z))
+        for g, w in weights.items():
+            if w:
+                S = self.S[g]
+                P += 2.0 * w * (S.T @ S).toarray()
+        return P
+
+    def gradient_map(self, weights: dict[str, float]) -> sp.csr_matrix:
+        """``G`` with ``q = G p`` the gradient of the weighted cost at ``z = 0``."""
+        G = sp.csr_matrix((self.n_z, self.n_p))
+        for g, w in weights.items():
+            if w:
+                G = G + 2.0 * w * (self.S[g].T @ self.U[g])
+        return sp.csr_matrix(G)
+
+    def weighted(self) -> dict[str, float]:
+        """Group weights of the weighted mode."""
+        return {self.high: self.priority_weight, self.low: 1.0, "rate": 1.0}
+
+    # ------------------------------------------------------------- constraints
+    @property
+    def n_speed_rows(self) -> int:
+        return self.robot.n_wheels * self.horizon
+
+    @property
+    def n_constraints(self) -> int:
+        """Rows of :attr:`C`: wheel speeds, then wheel-speed changes (with ``a_max``)."""
+        n = self.n_speed_rows
+        return 2 * n if self.a_max is not None else n
+
+    def _constraint_matrix(self) -> Array:
+        H, N = self.horizon, self.robot.n_wheels
+        J = self.robot.J
+        C = np.zeros((self.n_constraints, self.n_z))
+        for k in range(H):
+            C[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
+        if self.a_max is not None:
+            off = N * H
+            for k in range(H):
+                rows = slice(off + N * k, off + N * (k + 1))
+                C[rows, self.u_index(k):self.u_index(k) + 3] = J
+                if k > 0:
+                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -J
+        return C
+
+    def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
+        """``lo <= C z <= hi``.
+
+        Parameters
+        ----------
+        qdot_prev : (N,) array
+            The last command [rad/s] (the acceleration limit of ``u_0``).
+        period : float
+            Time since the last command [s].
+        """
+        H = self.horizon
+        lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
+        lo = [np.tile(lo_v, H)]
+        hi = [np.tile(hi_v, H)]
+        if self.a_max is not None:
+            lo0, hi0 = WheelAccelerationLimit(self.a_max, period).box(qdot_prev)
+            lo.append(lo0)
+            hi.append(hi0)
+            zero = np.zeros_like(qdot_prev)
+            for k in range(1, H):
+                limit = WheelAccelerationLimit(self.a_max, float(self.intervals[k - 1]))
+                lok, hik = limit.box(zero)
+                lo.append(lok)
+                hi.append(hik)
+        return np.concatenate(lo), np.concatenate(hi)

@@ -1,0 +1,63 @@
+"""What every low-level loop is: wheel-speed references in, motor voltages out."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+from qpguide.robot.dynamics import DynamicModel
+
+__all__ = ["LowLevelController"]
+
+
+class LowLevelController(ABC):
+    """A discrete wheel-speed servo running at ``1 / period``.
+
+    Parameters
+    ----------
+    model : DynamicModel
+        The plant as the controller knows it (computed torque may be given a
+        mismatched one).
+    period : float
+        Sample period [s].
+
+    Notes
+    -----
+    :meth:`voltage` is called once per period with Python lists of floats
+    (this is the simulator's innermost loop; for N = 3..6 plain floats are
+    several times faster than numpy).
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, model: DynamicModel, period: float) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period: must be finite and > 0 [s], got {period}")
+        self.model = model
+        self.period = float(period)
+        self.n_wheels = model.n_wheels
+        self._vmax = [float(v) for v in model.params.motor.supply_voltage]
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget the state of a previous run."""
+
+    @abstractmethod
+    def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
+                qdot: list[float]) -> list[float]:
+        """Motor voltages [V] for one period, within the supply.
+
+        Parameters
+        ----------
+        qdot_ref : list of N float
+            Wheel-speed reference [rad/s].
+        qddot_ref : list of N float
+            Its derivative [rad/s^2] (zero for a held reference).
+        qdot : list of N float
+            Measured wheel speeds [rad/s].
+        """
+
+    def describe(self) -> dict[str, Any]:
+        """Options and gains, for result metadata (JSON-able)."""
+        return {"name": self.name, "period": self.period}

@@ -1,0 +1,116 @@
+"""The ``check-model`` section on dynamics: parameters, derived figures, PID design.
+
+Registered in :data:`qpguide.robot.describe.DESCRIBERS`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from qpguide.errors import ModelError
+from qpguide.lowlevel.pid import design_for_model, design_miss, modal_figures
+from qpguide.robot.dynamics import dynamic_model, joint_space_matrices, plant_substeps
+from qpguide.robot.dynparams import SECTION
+from qpguide.robot.model import Robot
+
+__all__ = ["describe_dynamics"]
+
+
+def _fmt(a: np.ndarray, unit: str) -> str:
+    vals = np.asarray(a, dtype=float)
+    if vals.size and np.allclose(vals, vals[0], rtol=1e-12, atol=0):
+        return f"{vals[0]:.4g} {unit}".rstrip() + " (every wheel)"
+    return ("[" + ", ".join(f"{v:.4g}" for v in vals) + f"] {unit}").rstrip()
+
+
+def describe_dynamics(robot: Robot) -> str:
+    """Dynamics parameters, derived figures and the designed low-level loops."""
+    if SECTION not in robot.extras:
+        return ("dynamics: none (kinematic studies only; add a [dynamics] section, as in "
+                "models/volksbot.toml, for dynamic ones)")
+    try:
+        model = dynamic_model(robot)
+    except ModelError as exc:
+        return f"dynamics: INVALID: {exc}"
+    p = model.params
+    mp = p.motor
+    ll = p.lowlevel
+    out = ["dynamics (PAPER.md section 6):"]
+    out.append(f"  mass {p.mass:.4g} kg, yaw inertia {p.yaw_inertia:.4g} kg m^2 about the "
+               f"centre of mass at ({p.com_offset[0]:.4g}, {p.com_offset[1]:.4g}) m, height "
+               f"{p.com_height:.4g} m, mu {p.mu:.3g}")
+    out.append(f"  wheel spin inertia {_fmt(p.wheel.spin_inertia, 'kg m^2')}, viscous "
+               f"{_fmt(p.wheel.viscous_friction, 'N m s/rad')}, Coulomb "
+               f"{_fmt(p.wheel.coulomb_friction, 'N m')} (tanh, {p.coulomb_speed:.3g} rad/s)")
+    out.append(f"  motor: gear {_fmt(mp.gear_ratio, '')}, efficiency "
+               f"{_fmt(mp.gear_efficiency, '')}, kt {_fmt(mp.torque_constant, 'N m/A')}, ke "
+               f"{_fmt(mp.back_emf_constant, 'V s/rad')}")
+    out.append(f"         R {_fmt(mp.resistance, 'Ohm')}, L {_fmt(mp.inductance, 'H')}, Jm "
+               f"{_fmt(mp.rotor_inertia, 'kg m^2')}, {_fmt(mp.supply_voltage, 'V')}, "
+               f"current limit {_fmt(mp.current_limit, 'A')}")
+    out.append(f"  reflected rotor inertia G^2 Jm {_fmt(mp.reflected_inertia, 'kg m^2')}; "
+               f"Iw = {_fmt(p.wheel_inertia, 'kg m^2')}")
+    nl = mp.no_load_wheel_speed
+    frac = robot.qdot_max / nl
+    out.append(f"  no-load wheel speed Vmax / (ke G) {_fmt(nl, 'rad/s')}: qdot_max is "
+               f"{100 * float(frac.max()):.1f} % of it"
+               + (" (under a tenth: the drive is geared far too fast for the limit)"
+                  if float(frac.max()) < 0.1 else ""))
+    if not mp.quasi_static:
+        tau_e = _fmt(mp.electrical_time_constant * 1e3, "ms")
+        out.append(f"  electrical time constant L / R {tau_e}")
+    inertia, _ = joint_space_matrices(model, 0.0)
+    ev = np.linalg.eigvalsh(inertia)
+    diag = np.diag(inertia)
+    off = float(np.max(np.abs(inertia - np.diag(diag))))
+    out.append(f"  joint-space inertia I: diagonal {_fmt(diag, 'kg m^2')}, largest off-diagonal "
+               f"{off:.4g} ({100 * off / float(diag.min()):.0f} % of the diagonal), eigenvalues "
+               + ", ".join(f"{v:.4g}" for v in ev) + " kg m^2"
+               + ("" if robot.n_wheels == 3 else " (range-space version, N > 3)"))
+    out.append(f"  normal loads at rest {_fmt(model.load_static, 'N')}; traction limit "
+               f"mu N {_fmt(p.mu * model.load_static, 'N')}; ground force at the current limit "
+               f"{_fmt(mp.torque_gain * mp.current_limit * model.force_per_torque, 'N')}")
+    Ts = ll.period
+    n_qs = plant_substeps(dynamic_model(robot, motor_model="quasi_static"), Ts)
+    if model.quasi_static:
+        steps = f"{n_qs} (quasi-static motors, L = 0)"
+    else:
+        steps = f"{plant_substeps(model, Ts)} (inductive), {n_qs} (quasi-static)"
+    out.append(f"  low level at {ll.rate:.6g} Hz; plant RK4 substeps per period: {steps}")
+    try:
+        designs = design_for_model(model, Ts)
+    except ValueError as exc:
+        out.append(f"  pid: DESIGN FAILED: {exc}")
+        return "\n".join(out)
+    d = designs[0]
+    same = all(np.allclose([x.gains.kp, x.gains.ki, x.gains.kd], [d.gains.kp, d.gains.ki,
+                                                              d.gains.kd], rtol=1e-9)
+               for x in designs)
+    out.append(f"  pid (python-control design on the diagonal I_hh = {d.inertia:.4g} kg m^2, "
+               f"targets {d.bandwidth:.4g} rad/s bandwidth, {d.phase_margin:.4g} deg phase "
+               "margin; verified on our own frequency grid):")
+    for h, x in enumerate(designs if not same else designs[:1]):
+        g = x.gains
+        who = "every wheel" if same else f"wheel {h}"
+        out.append(f"    {who}: Kp {g.kp:.4g} V s/rad, Ki {g.ki:.4g} V/rad, Kd {g.kd:.4g}, "
+                   f"anti-windup Tt {g.tt * 1e3:.1f} ms")
+        out.append(f"      achieved: {x.achieved.describe()}")
+    modes = modal_figures(model, d)
+    if modes is None:
+        out.append("    coupled modes: wheels differ, no modal decoupling to report")
+    else:
+        out.append("    on the coupled modes of I (decentralised loops, robot at rest):")
+        for mode in modes:
+            a = mode.achieved
+            out.append(f"      {mode.label:11s} inertia {mode.inertia:.4g} kg m^2: {a.describe()}")
+        worst = design_miss(d, modes)
+        if worst > 0.1:
+            out.append(f"    MISSES THE DESIGN by up to {100 * worst:.0f} % on the coupled modes: "
+                       "the chassis couples the wheels and a per-wheel PID tuned on I_hh "
+                       "cannot see it (computed torque decouples them)")
+    out.append(f"  computed_torque: Kd {ll.computed_torque_kd:.4g} 1/s (bandwidth "
+               f"{ll.computed_torque_kd:.4g} rad/s on every mode, exact model), rise time "
+               f"{math.log(9.0) / ll.computed_torque_kd * 1e3:.1f} ms")
+    return "\n".join(out)

@@ -1,0 +1,165 @@
+"""Margins, bandwidth and rise time of a discrete SISO loop, on our own frequency grid.
+
+python-control 0.10.2's ``margin()`` can report a wrong gain margin for
+discrete-time systems and ``bandwidth()`` fails on them, so every figure here
+is computed from the loop's frequency response ``L(exp(j w Ts))`` on a dense
+logarithmic grid up to the Nyquist frequency, with each crossing refined by
+root finding on the exact response. Only the transfer-function algebra, the
+discretisation and the step response come from python-control.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+__all__ = ["LoopFigures", "analyse_loop", "frequency_response", "rise_time", "GRID_POINTS"]
+
+GRID_POINTS = 4000
+"""Points of the logarithmic frequency grid."""
+
+
+def frequency_response(sys: Any, w: NDArray[np.float64] | float) -> Any:
+    """``sys(exp(j w Ts))`` of a discrete transfer function [complex]."""
+    z = np.exp(1j * np.asarray(w, dtype=float) * sys.dt)
+    num = np.polyval(np.asarray(sys.num[0][0], dtype=float), z)
+    den = np.polyval(np.asarray(sys.den[0][0], dtype=float), z)
+    return num / den
+
+
+@dataclass(frozen=True)
+class LoopFigures:
+    """What a discrete loop achieves.
+
+    Attributes
+    ----------
+    crossover : float
+        Gain crossover ``|L| = 1`` with the smallest phase margin [rad/s] (nan if none).
+    phase_margin : float
+        ``180 + arg L`` there [deg] (inf if ``|L|`` never crosses 1).
+    phase_crossover : float
+        Frequency of the smallest gain margin [rad/s] (nan if none below Nyquist).
+    gain_margin : float
+        ``1 / |L|`` where ``L`` crosses the negative real axis (inf if it does not).
+    bandwidth : float
+        Closed-loop -3 dB bandwidth of ``L / (1 + L)`` [rad/s] (nan if never below).
+    rise_time : float
+        10-90 % rise time of the closed-loop step response [s].
+    stable : bool
+        Every closed-loop pole strictly inside the unit circle.
+    """
+
+    crossover: float
+    phase_margin: float
+    phase_crossover: float
+    gain_margin: float
+    bandwidth: float
+    rise_time: float
+    stable: bool
+
+    def describe(self) -> str:
+        return (f"crossover {self.crossover:.2f} rad/s, phase margin {self.phase_margin:.1f} "
+                f"deg, gain margin {_db(self.gain_margin)}, bandwidth {self.bandwidth:.2f} "
+                f"rad/s, rise time {self.rise_time * 1e3:.1f} ms"
+                + ("" if self.stable else ", UNSTABLE"))
+
+
+def _db(g: float) -> str:
+    return "inf" if not math.isfinite(g) else f"{20 * math.log10(g):.1f} dB"
+
+
+def rise_time(closed_loop: Any, horizon: float | None = None) -> float:
+    """10-90 % rise time of a discrete closed loop's unit step response [s]."""
+    import control
+
+    Ts = closed_loop.dt
+    poles = np.abs(control.poles(closed_loop))
+    slowest = float(poles.max()) if poles.size else 0.0
+    if horizon is None:
+        tau = -Ts / math.log(slowest) if 0 < slowest < 1 else 100 * Ts
+        horizon = max(200 * Ts, 12 * tau)
+    n = int(math.ceil(horizon / Ts)) + 1
+    resp = control.step_response(closed_loop, T=np.arange(n) * Ts)
+    y = np.asarray(resp.outputs, dtype=float).ravel()
+    final = float(y[-1])
+    if not math.isfinite(final) or final == 0:
+        return math.nan
+    t = np.arange(n) * Ts
+
+    def cross(level: float) -> float:
+        k = int(np.argmax(y / final >= level))
+        if k == 0:
+            return 0.0
+        y0, y1 = y[k - 1] / final, y[k] / final
+        return float(t[k - 1] + (level - y0) / (y1 - y0) * Ts)
+
+    return cross(0.9) - cross(0.1)
+
+
+def analyse_loop(loop: Any, w_min: float | None = None) -> LoopFigures:
+    """Margins and bandwidth of the discrete loop gain ``loop`` (python-control TF).
+
+    Parameters
+    ----------
+    loop : control.TransferFunction
+        Discrete-time SISO loop gain ``L(z) = C(z) P(z)``.
+    w_min : float, optional
+        Lowest grid frequency [rad/s]; default ``1e-4`` of Nyquist.
+    """
+    import control
+
+    Ts = float(loop.dt)
+    w_nyq = math.pi / Ts
+    w_lo = w_nyq * 1e-4 if w_min is None else w_min
+    w = np.geomspace(w_lo, w_nyq * (1 - 1e-9), GRID_POINTS)
+    Lw = frequency_response(loop, w)
+
+    def mag1(x: float) -> float:
+        return float(abs(frequency_response(loop, x))) - 1.0
+
+    def imag(x: float) -> float:
+        return float(np.imag(frequency_response(loop, x)))
+
+    # Gain crossovers.
+    g = np.abs(Lw) - 1.0
+    crossings = [brentq(mag1, w[k], w[k + 1]) for k in np.flatnonzero(g[:-1] * g[1:] < 0)]
+    pm, wc = math.inf, math.nan
+    for x in crossings:
+        m = 180.0 + math.degrees(float(np.angle(frequency_response(loop, x))))
+        m = (m + 180.0) % 360.0 - 180.0
+        if m < pm:
+            pm, wc = m, x
+    # Phase crossovers: L on the negative real axis.
+    im = np.imag(Lw)
+    gm, wpc = math.inf, math.nan
+    for k in np.flatnonzero(im[:-1] * im[1:] < 0):
+        x = brentq(imag, w[k], w[k + 1])
+        v = frequency_response(loop, x)
+        if np.real(v) < 0:
+            m = 1.0 / float(abs(v))
+            if m < gm:
+                gm, wpc = m, x
+    closed = control.feedback(loop, 1)
+    stable = bool(np.all(np.abs(control.poles(closed)) < 1.0))
+    T = np.abs(Lw / (1.0 + Lw))
+    t0 = float(abs(frequency_response(closed, 0.0)))
+    below = np.flatnonzero(T < t0 / math.sqrt(2.0))
+    if below.size:
+        kb = int(below[0])
+        level = t0 / math.sqrt(2.0)
+
+        def tmag(x: float) -> float:
+            v = frequency_response(loop, x)
+            return float(abs(v / (1.0 + v))) - level
+
+        bw = brentq(tmag, w[kb - 1], w[kb]) if kb > 0 else float(w[0])
+    else:
+        bw = math.nan
+    return LoopFigures(crossover=wc, phase_margin=pm, phase_crossover=wpc, gain_margin=gm,
+                       bandwidth=bw, rise_time=rise_time(closed) if stable else math.nan,
+                       stable=stable)

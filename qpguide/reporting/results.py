@@ -1,0 +1,117 @@
+"""Reading a results folder written by ``qpguide run``: data only.
+
+The report is built from these files and nothing else (no controller, no
+simulator): the metrics table, the per-run time series, the study file as
+run, the environment record and the copies of the robot model files.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from qpguide.errors import StudyError
+from qpguide.metrics import HEADING_TOL, POSITION_TOL
+from qpguide.robot.loader import load_robot
+from qpguide.robot.model import Robot
+from qpguide.sim.result import SimResult
+from qpguide.studies.table import read_csv
+
+__all__ = ["Results"]
+
+_REQUIRED = ("study.toml", "environment.json", "feasibility.json", "metrics.csv")
+
+
+class Results:
+    """A results folder, read lazily.
+
+    Parameters
+    ----------
+    root : str or Path
+        Folder written by ``qpguide run``.
+
+    Raises
+    ------
+    StudyError
+        The folder does not exist or lacks one of the files ``qpguide run`` writes.
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise StudyError(f"{self.root}: results folder not found (run 'qpguide run "
+                             "STUDY.toml' first, or check the path)")
+        missing = [n for n in _REQUIRED if not (self.root / n).exists()]
+        if missing:
+            raise StudyError(f"{self.root}: not a complete results folder, missing "
+                             f"{', '.join(missing)} (rerun 'qpguide run' on the study to "
+                             "finish it)")
+        self._runs: dict[str, SimResult] = {}
+
+    def _json(self, name: str) -> Any:
+        with open(self.root / name, encoding="utf-8") as f:
+            return json.load(f)
+
+    @cached_property
+    def study(self) -> dict[str, Any]:
+        """The study file as run, parsed."""
+        with open(self.root / "study.toml", "rb") as f:
+            return tomllib.load(f)
+
+    @property
+    def tolerances(self) -> tuple[float, float]:
+        """Position [m] and heading [rad] tolerances of the study (defaults of qpguide.metrics)."""
+        tol = self.study.get("tolerances", {})
+        return (float(tol.get("position", POSITION_TOL)), float(tol.get("heading", HEADING_TOL)))
+
+    @property
+    def name(self) -> str:
+        return str(self.study.get("name", self.root.name))
+
+    @cached_property
+    def environment(self) -> dict[str, Any]:
+        env: dict[str, Any] = self._json("environment.json")
+        return env
+
+    @cached_property
+    def feasibility(self) -> list[dict[str, Any]]:
+        feas: list[dict[str, Any]] = self._json("feasibility.json")
+        return feas
+
+    @cached_property
+    def timing(self) -> dict[str, Any]:
+        if not (self.root / "timing.json").exists():
+            return {}
+        t: dict[str, Any] = self._json("timing.json")
+        return t
+
+    @cached_property
+    def rows(self) -> list[dict[str, Any]]:
+        """The metrics table, one dict per run, in run order."""
+        return read_csv(self.root / "metrics.csv")
+
+    def run(self, run_id: str) -> SimResult:
+        """Time series of one run (cached)."""
+        if run_id not in self._runs:
+            self._runs[run_id] = SimResult.from_npz(self.root / "runs" / f"{run_id}.npz")
+        return self._runs[run_id]
+
+    def record(self, run_id: str) -> dict[str, Any]:
+        """The JSON record of one run (``runs/<id>.json``)."""
+        rec: dict[str, Any] = self._json(f"runs/{run_id}.json")
+        return rec
+
+    def forget(self) -> None:
+        """Drop cached time series (large studies)."""
+        self._runs.clear()
+
+    def robot(self, name: str) -> Robot:
+        """The robot model as copied into the results folder."""
+        return load_robot(self.root / "models" / f"{name}.toml")
+
+    def robots(self) -> list[str]:
+        """Robot labels in run order."""
+        return list(dict.fromkeys(r["robot"] for r in self.rows))

@@ -1,0 +1,270 @@
+"""Tables of a study, from the metrics table alone: printed by ``qpguide run``, drawn in the PDF.
+
+Every function takes the rows of ``metrics.csv`` (dicts) and returns
+:class:`Table` objects; :func:`to_text` gives the plain-text form (pasteable
+into a README), :mod:`qpguide.reporting.pages` draws the same tables.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from qpguide.bench.timing import format_table
+
+__all__ = [
+    "Table",
+    "observed_order",
+    "scenario_of",
+    "metrics_tables",
+    "order_table",
+    "solver_table",
+    "feasibility_table",
+    "failure_table",
+    "to_text",
+    "variant",
+]
+
+Row = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A titled table of strings; ``note`` explains columns or flags."""
+
+    title: str
+    header: list[str]
+    rows: list[list[str]]
+    note: str = ""
+    align_left: int = 2
+    """Number of leading text columns (left-aligned in the PDF)."""
+    highlight: list[int] = field(default_factory=list)
+    """Indices of rows to emphasise (e.g. violations)."""
+
+
+def scenario_of(row: Row) -> tuple[str, str, str, str]:
+    """``(robot, reference, initial, plant)``; random initial conditions form one scenario."""
+    init = "random" if row["initial_kind"] == "random" else row["initial"]
+    return (row["robot"], row["reference"], init, row["plant"])
+
+
+def scenario_title(key: tuple[str, str, str, str]) -> str:
+    robot, ref, init, plant = key
+    init_txt = "random initial conditions" if init == "random" else f"initial '{init}'"
+    return f"robot {robot}, reference '{ref}', {init_txt}, {plant} plant"
+
+
+def observed_order(row: Row) -> str:
+    """Which task settled first, ``"undisturbed"`` when one error never left its tolerance.
+
+    A run where one error starts and stays within its tolerance (settling
+    time 0) says nothing about the convergence order, so it is not counted
+    for or against the expectation.
+    """
+    if row["settle_position"] == 0.0 or row["settle_heading"] == 0.0:
+        return "undisturbed"
+    return str(row["first"])
+
+
+def variant(row: Row) -> tuple[str, str]:
+    """``(label, priority)``: one line of a comparison."""
+    return (row["label"], row["priority"])
+
+
+def _group(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+    out: dict[Any, list[Row]] = {}
+    for r in rows:
+        out.setdefault(key(r), []).append(r)
+    return out
+
+
+def _f(v: float, fmt: str = "{:.2f}", nan: str = "-") -> str:
+    return nan if (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, float | int) and math.isfinite(v)
+
+
+def _settle(v: float) -> str:
+    return _f(v, "{:.2f}", "never")
+
+
+def _us(v: float) -> str:
+    return _f(v * 1e6, "{:.1f}")
+
+
+def _pct(v: float) -> str:
+    return _f(100.0 * v, "{:.0f}")
+
+
+METRICS_HEADER = ["law", "priority", "ts_r [s]", "ts_phi [s]", "first", "IAE_r", "IAE_phi",
+                  "e_r peak", "e_r grow", "e_phi peak", "e_phi grow", "|q|/qmax", "sat %",
+                  "fallbk", "cmd us"]
+
+METRICS_NOTE = ("ts: settling time into the tolerance ('never': not settled by the end); "
+                "first: task that settled first ('undisturbed': one error never left its "
+                "tolerance); IAE: integral of |error| [m s], [rad s]; "
+                "peak: largest error [m], [rad]; grow: largest minus initial error; "
+                "|q|/qmax: largest commanded wheel speed over its limit (> 1: limit violated); "
+                "sat %: steps on which the law limited the command; fallbk: solver fallbacks; "
+                "cmd us: median wall time of one command call [us].")
+
+
+def _metrics_row(r: Row) -> list[str]:
+    if r["status"] != "ok":
+        return [r["label"], r["priority"], "FAILED", r["error"][:60], *[""] * 11]
+    return [r["label"], r["priority"], _settle(r["settle_position"]),
+            _settle(r["settle_heading"]), observed_order(r), _f(r["iae_position"]),
+            _f(r["iae_heading"]), _f(r["peak_e_r"], "{:.3f}"), _f(r["growth_e_r"], "{:.3f}"),
+            _f(r["peak_e_phi"], "{:.3f}"), _f(r["growth_e_phi"], "{:.3f}"),
+            _f(r["max_bound_ratio"], "{:.3f}"), _pct(r["saturated_fraction"]),
+            str(r["fallbacks"]), _us(r["cmd_time_median"])]
+
+
+RANDOM_HEADER = ["law", "priority", "runs", "settled", "as expected", "ts_r med [s]",
+                 "ts_r max [s]", "ts_phi med [s]", "ts_phi max [s]", "IAE_r med",
+                 "IAE_phi med", "|q|/qmax", "sat %", "fallbk", "cmd us"]
+
+RANDOM_NOTE = ("Over the random initial conditions: settled: runs where both errors "
+               "settled; as expected: runs where the high-priority task settled first, of the "
+               "runs that disturbed both tasks (baselines: '-'); med/max over settled runs; "
+               "|q|/qmax: largest over all runs; sat %: mean over runs; other columns as in "
+               "the metrics tables.")
+
+
+def _nanmed(vals: Sequence[float]) -> float:
+    a = np.asarray([v for v in vals if not math.isnan(v)], dtype=float)
+    return float(np.median(a)) if a.size else math.nan
+
+
+def _nanmax(vals: Sequence[float]) -> float:
+    a = np.asarray([v for v in vals if not math.isnan(v)], dtype=float)
+    return float(a.max()) if a.size else math.nan
+
+
+def _random_row(label: str, prio: str, rs: list[Row]) -> list[str]:
+    ok = [r for r in rs if r["status"] == "ok"]
+    settled = [r for r in ok if r["first"] != "unsettled"]
+    tested = [r for r in ok if observed_order(r) != "undisturbed"]
+    expected = "-" if prio == "none" else f"{sum(r['first'] == prio for r in tested)}/" \
+        f"{len(tested)}"
+    return [label, prio, f"{len(ok)}/{len(rs)}", str(len(settled)), expected,
+            _settle(_nanmed([r["settle_position"] for r in ok])),
+            _settle(_nanmax([r["settle_position"] for r in ok])),
+            _settle(_nanmed([r["settle_heading"] for r in ok])),
+            _settle(_nanmax([r["settle_heading"] for r in ok])),
+            _f(_nanmed([r["iae_position"] for r in ok])),
+            _f(_nanmed([r["iae_heading"] for r in ok])),
+            _f(_nanmax([r["max_bound_ratio"] for r in ok]), "{:.3f}"),
+            _pct(float(np.mean([r["saturated_fraction"] for r in ok])) if ok else math.nan),
+            str(sum(int(r["fallbacks"]) for r in ok)),
+            _us(_nanmed([r["cmd_time_median"] for r in ok]))]
+
+
+def metrics_tables(rows: Sequence[Row]) -> list[Table]:
+    """One table per scenario (robot, reference, initial condition, plant).
+
+    Named initial conditions give one line per run; the random initial
+    conditions of a scenario are summarised over their runs.
+    """
+    out = []
+    for key, rs in _group(rows, scenario_of).items():
+        violated = [i for i, r in enumerate(rs) if r["status"] == "ok"
+                    and r["max_bound_ratio"] > 1.0 + 1e-9]
+        if key[2] == "random":
+            groups = _group(rs, variant)
+            body = [_random_row(lab, prio, g) for (lab, prio), g in groups.items()]
+            out.append(Table(f"Metrics: {scenario_title(key)} ({len(rs)} runs)",
+                             RANDOM_HEADER, body, RANDOM_NOTE))
+        else:
+            header, body, note = METRICS_HEADER, [_metrics_row(r) for r in rs], METRICS_NOTE
+            if any(_finite(r.get("traction_peak", math.nan)) for r in rs):
+                header = [*header, "traction peak"]
+                body = [[*b, _f(r.get("traction_peak", math.nan))]
+                        for b, r in zip(body, rs, strict=True)]
+                note += (" traction peak: largest demanded ground force over mu times the "
+                         "normal load (> 1: a wheel would slip).")
+            out.append(Table(f"Metrics: {scenario_title(key)}", header, body, note,
+                             highlight=violated))
+    return out
+
+
+def order_table(rows: Sequence[Row]) -> Table:
+    """Convergence order: the expected high-priority task against the one that settled first."""
+    body = []
+    for (label, prio), rs in _group(rows, variant).items():
+        ok = [r for r in rs if r["status"] == "ok"]
+        count = {k: sum(observed_order(r) == k for r in ok)
+                 for k in ("position", "heading", "tie", "unsettled", "undisturbed")}
+        tested = len(ok) - count["undisturbed"]
+        expected = "-" if prio == "none" else f"{count.get(prio, 0)} of {tested}"
+        body.append([label, prio, str(len(ok)), str(count["position"]), str(count["heading"]),
+                     str(count["tie"]), str(count["unsettled"]), str(count["undisturbed"]),
+                     expected])
+    return Table("Convergence order over all runs: expected high-priority task vs observed",
+                 ["law", "expected first", "runs", "position first", "heading first", "tie",
+                  "unsettled", "undisturbed", "as expected"], body,
+                 "A law with priority p is expected to settle task p first (PAPER.md section "
+                 "4); laws without priorities have no expectation. 'unsettled': at least one "
+                 "error did not settle by the end; 'undisturbed': one error never left its "
+                 "tolerance, so the run does not test the order (not counted in 'as "
+                 "expected').")
+
+
+def solver_table(rows: Sequence[Row]) -> Table:
+    """Command time and solver fallbacks per law and plant."""
+    body = []
+    for (label, prio, plant), rs in _group(rows, lambda r: (*variant(r), r["plant"])).items():
+        ok = [r for r in rs if r["status"] == "ok"]
+        fb = [int(r["fallbacks"]) for r in ok]
+        warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))
+        body.append([label, prio, plant, str(len(ok)), str(len(rs) - len(ok)), str(sum(fb)),
+                     str(sum(f > 0 for f in fb)), str(warned),
+                     _us(_nanmed([r["cmd_time_median"] for r in ok])),
+                     _us(_nanmax([r["cmd_time_p99"] for r in ok])),
+                     _f(sum(r["wall_time"] for r in rs), "{:.2f}")])
+    return Table("Solver time and fallbacks", ["law", "priority", "plant", "runs ok", "failed",
+                 "fallbacks", "runs w/ fallback", "runs w/ warning", "cmd median [us]",
+                 "cmd p99 max [us]", "run wall [s]"], body,
+                 "cmd median: median over runs of the per-run median time of one command call; "
+                 "cmd p99 max: worst per-run 99th percentile; run wall: summed wall time of the "
+                 "runs (simulation included); warnings raised during a run are in its record, "
+                 "runs/<id>.json. Times are measured, not deterministic.",
+                 align_left=3)
+
+
+def feasibility_table(feasibility: Sequence[dict[str, Any]]) -> Table:
+    """Eqs. (36)-(37) per robot and reference."""
+    body, bad = [], []
+    for i, f in enumerate(feasibility):
+        body.append([f["robot"], f["reference"], f"{f['position_load']:.3f}",
+                     f"{f['position_time']:.2f}", f"{f['heading_load']:.3f}",
+                     f"{f['heading_time']:.2f}", "hold" if f["feasible"] else "VIOLATED"])
+        if not f["feasible"]:
+            bad.append(i)
+    return Table("Feasibility of the references, eqs. (36)-(37)",
+                 ["robot", "reference", "position load", "at t [s]", "heading load",
+                  "at t [s]", "eqs. (36)-(37)"], body,
+                 "Load: largest wheel speed the feed-forward alone needs, as a fraction of the "
+                 "limit (position: worst case over the robot heading). The guarantee needs "
+                 "both below 0.5.", highlight=bad)
+
+
+def failure_table(rows: Sequence[Row]) -> Table | None:
+    """Runs that raised, with their error (``None`` if every run succeeded)."""
+    bad = [r for r in rows if r["status"] != "ok"]
+    if not bad:
+        return None
+    return Table("Failed runs", ["run id", "error"],
+                 [[r["run_id"], r["error"][:120]] for r in bad], align_left=2)
+
+
+def to_text(table: Table) -> str:
+    """Plain-text form: title, aligned columns, note."""
+    text = f"{table.title}\n{format_table(table.header, table.rows)}"
+    return text

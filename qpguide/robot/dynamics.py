@@ -1,0 +1,518 @@
+"""Rigid body plus DC motors: the dynamic plant, one implementation for every use.
+
+Body-frame equations for any number of wheels N (PAPER.md section 6, eqs. (11)-(12)
+extended to a centre of mass at ``d = (dx, dy)`` from the reference point ``c``)::
+
+    (Mb + J' Iw J) xidot + Cb(w) xi = J' (tau - tau_f(qdot)),       qdot = J xi
+
+    Mb = [[m, 0, -m dy], [0, m, m dx], [-m dy, m dx, Jz + m |d|^2]]
+    Cb(w) = m w [[0, -1, -dx], [1, 0, -dy], [dx, dy, 0]]            (skew-symmetric)
+    tau_f(qdot) = F qdot + Fc tanh(qdot / coulomb_speed)
+
+with ``xi = (vx, vy, w)`` the body twist of ``c``, ``Iw = diag(spin inertia +
+G^2 Jm)``, ``F`` the diagonal viscous friction, ``Jz`` the yaw inertia about the
+centre of mass. ``Cb(w) xi`` is the rate of change of the momentum seen in the
+rotating body frame; for ``d = 0`` it is PAPER.md's ``m w [-vy, vx, 0]'``. It
+does no work (``xi' Cb xi = 0``), so with ``tau = 0`` and no friction the
+kinetic energy ``1/2 xi' (Mb + J' Iw J) xi`` is conserved. The pose obeys
+``(xdot, ydot) = R(phi) (vx, vy)``, ``phidot = w``.
+
+Joint-space form. For N = 3 (``J`` invertible) the same equations read::
+
+    I qddot + (C(w) + F) qdot + Fc tanh(qdot / coulomb_speed) = tau
+    I = Iw + J^-T Mb J^-1    (positive definite, constant)
+    C(w) = J^-T Cb(w) J^-1   (skew-symmetric, linear in the yaw rate)
+
+Range-space version for N > 3: the wheel speeds of a rigid chassis on
+non-slipping wheels lie in ``range(J)``. With ``J+ = (J'J)^-1 J'`` and
+``P = J J+`` the orthogonal projector onto ``range(J)``, ``I = Iw + J+' Mb J+``
+and ``C(w) = J+' Cb(w) J+``, the equations hold projected onto the range,
+``P (I qddot + (C(w) + F) qdot + tau_c - tau) = 0`` with ``qddot`` in
+``range(J)``; the torque component in ``null(J')`` only loads the rollers
+against each other. Solved: ``qddot = J (J' I J)^-1 J' (tau - C(w) qdot -
+tau_f)``, and ``J' I J = Mb + J' Iw J`` recovers the body form.
+
+State layout of :func:`body_dynamics`: ``x = (x, y, phi, vx, vy, w[, i_1..i_N])``
+(currents only for inductive motors), input ``u`` = N terminal voltages [V].
+
+The equations are written once (:func:`_evaluate`) against the backend
+interface of :mod:`qpguide.robot._ops`: numpy gives the reference functions
+below, CasADi gives :func:`casadi_dynamics` and :func:`casadi_plant_step`
+(the simulator's integrator), so the two cannot drift apart; tests also
+compare them numerically.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import eigh
+
+from qpguide.errors import ModelError
+from qpguide.robot import motor as motor_eqs
+from qpguide.robot._ops import CASADI, NUMPY, Ops
+from qpguide.robot.dynparams import GRAVITY, DynamicsParams, require_dynamics
+from qpguide.robot.model import Robot
+
+__all__ = [
+    "DynamicModel",
+    "dynamic_model",
+    "MOTOR_MODELS",
+    "rigid_body_dynamics",
+    "body_dynamics",
+    "joint_space_dynamics",
+    "joint_space_matrices",
+    "body_coriolis",
+    "kinetic_energy",
+    "friction_torque",
+    "traction",
+    "Traction",
+    "casadi_dynamics",
+    "casadi_plant_step",
+    "plant_substeps",
+    "POSE",
+    "TWIST",
+]
+
+Array = NDArray[np.float64]
+
+MOTOR_MODELS = ("inductive", "quasi_static")
+"""Motor models: with the armature inductance as a state, or ``L = 0``."""
+
+POSE = slice(0, 3)
+"""``(x, y, phi)`` in the state vector."""
+TWIST = slice(3, 6)
+"""``(vx, vy, w)`` in the state vector."""
+
+_LOAD_FLOOR = 1e-9
+"""A normal load at or below this [N] is a lifted wheel: traction ratio ``inf``."""
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicModel:
+    """The plant's constant matrices, precomputed once per robot and parameter set.
+
+    Build it with :func:`dynamic_model`. Every array is read-only.
+
+    Attributes
+    ----------
+    robot : Robot
+    params : DynamicsParams
+    motor_model : {"inductive", "quasi_static"}
+    J, J_pinv : (N, 3), (3, N) arrays
+        ``qdot = J xi`` and its least-squares inverse.
+    Mb : (3, 3) array
+        Chassis mass matrix about ``c`` in body coordinates.
+    Iw : (N,) array
+        Wheel spin inertia including the reflected rotor [kg m^2].
+    M_total, M_total_inv : (3, 3) arrays
+        ``Mb + J' Iw J`` and its inverse.
+    load_static : (N,) array
+        Normal loads at rest [N].
+    load_transfer : (N, 2) array
+        Change of the normal loads per body-frame acceleration of the
+        centre of mass [N / (m/s^2)] (zero when ``com_height = 0``).
+    force_per_torque : (N,) array
+        ``|J_l[h]| = 1 / (rho_h |cos gamma_h|)``: ground force per unit of
+        unbalanced wheel torque [1/m].
+    """
+
+    robot: Robot
+    params: DynamicsParams
+    motor_model: str
+    J: Array
+    J_pinv: Array
+    Mb: Array
+    Iw: Array
+    M_total: Array
+    M_total_inv: Array
+    load_static: Array
+    load_transfer: Array
+    force_per_torque: Array
+
+    @property
+    def n_wheels(self) -> int:
+        return int(self.J.shape[0])
+
+    @property
+    def quasi_static(self) -> bool:
+        return self.motor_model == "quasi_static"
+
+    @property
+    def n_states(self) -> int:
+        """6, plus N currents for inductive motors."""
+        return 6 if self.quasi_static else 6 + self.n_wheels
+
+    @property
+    def mass(self) -> float:
+        return self.params.mass
+
+    @property
+    def com_offset(self) -> Array:
+        return self.params.com_offset
+
+
+def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
+                  motor_model: str | None = None) -> DynamicModel:
+    """Precompute the plant of ``robot``.
+
+    Parameters
+    ----------
+    robot : Robot
+        A regular robot.
+    params : DynamicsParams, optional
+        Default: the robot's ``[dynamics]`` section (:func:`require_dynamics`).
+    motor_model : {"inductive", "quasi_static"}, optional
+        Default: inductive if the motors have an inductance, else quasi-static.
+
+    Raises
+    ------
+    ModelError
+        Missing parameters or parameters for another number of wheels, an
+        inductive model of motors without inductance, or a centre of mass
+        outside the support polygon (a normal load <= 0).
+    """
+    robot.require_regular()
+    p = require_dynamics(robot, params)
+    if motor_model is None:
+        motor_model = "quasi_static" if p.motor.quasi_static else "inductive"
+    if motor_model not in MOTOR_MODELS:
+        raise ValueError(f"motor_model: unknown value {motor_model!r}; use one of "
+                         f"{', '.join(MOTOR_MODELS)}")
+    if motor_model == "inductive" and np.any(p.motor.inductance <= 0):
+        raise ModelError(f"{p.source}: field 'dynamics.motor.inductance': is 0, so the "
+                         "inductive motor model is undefined (use motor='quasi_static' or "
+                         "give the inductance)")
+    J = np.array(robot.J, dtype=float)
+    Jp = np.array(robot.J_pinv, dtype=float)
+    m = p.mass
+    dx, dy = (float(v) for v in p.com_offset)
+    Mb = np.array([[m, 0.0, -m * dy],
+                   [0.0, m, m * dx],
+                   [-m * dy, m * dx, p.yaw_inertia + m * (dx * dx + dy * dy)]])
+    Iw = np.array(p.wheel_inertia, dtype=float)
+    Mt = Mb + J.T @ (Iw[:, None] * J)
+    Mt_inv = np.linalg.inv(Mt)
+    # Normal loads: sum N_h = m g and sum N_h (b_h - d) = -h m a_com (moments about the
+    # centre of mass of a chassis that neither pitches nor rolls); least norm for N > 3.
+    b = np.array([w.position for w in robot.wheels], dtype=float)
+    A = np.vstack([np.ones(robot.n_wheels), b[:, 0] - dx, b[:, 1] - dy])
+    Ap = np.linalg.pinv(A)
+    load_static = Ap @ np.array([m * GRAVITY, 0.0, 0.0])
+    if np.any(load_static <= 0):
+        raise ModelError(
+            f"{p.source}: field 'dynamics.com_offset': the centre of mass "
+            f"{p.com_offset.tolist()} m leaves a wheel without load at rest (normal loads "
+            f"{np.round(load_static, 3).tolist()} N); put it inside the wheels' polygon")
+    load_transfer = -p.com_height * m * Ap[:, 1:3]
+    fpt = np.linalg.norm(J[:, :2], axis=1)
+    arrays = (J, Jp, Mb, Iw, Mt, Mt_inv, load_static, load_transfer, fpt)
+    for a in arrays:
+        a.setflags(write=False)
+    return DynamicModel(robot=robot, params=p, motor_model=motor_model, J=J, J_pinv=Jp, Mb=Mb,
+                        Iw=Iw, M_total=Mt, M_total_inv=Mt_inv, load_static=load_static,
+                        load_transfer=load_transfer, force_per_torque=fpt)
+
+
+# ----------------------------------------------------------------------------------------
+# The equations, once, for both backends.
+
+def friction_torque(qdot: Any, model: DynamicModel, ops: Ops = NUMPY) -> Any:
+    """``tau_f = F qdot + Fc tanh(qdot / coulomb_speed)`` at the wheel axles [N m]."""
+    w = model.params.wheel
+    return (ops.const(w.viscous_friction) * qdot
+            + ops.const(w.coulomb_friction) * ops.tanh(qdot / model.params.coulomb_speed))
+
+
+def _coriolis_force(xi: Any, model: DynamicModel, ops: Ops) -> Any:
+    """``Cb(w) xi = m w [-vy - w dx, vx - w dy, vx dx + vy dy]``."""
+    vx, vy, w = xi[0], xi[1], xi[2]
+    m = model.params.mass
+    dx, dy = (float(v) for v in model.params.com_offset)
+    mw = m * w
+    return ops.vcat([mw * (-vy - w * dx), mw * (vx - w * dy), mw * (vx * dx + vy * dy)])
+
+
+def _pose_rate(phi: Any, xi: Any, ops: Ops) -> Any:
+    """``(xdot, ydot) = R(phi) (vx, vy)``, ``phidot = w``."""
+    c, s = ops.cos(phi), ops.sin(phi)
+    return ops.vcat([c * xi[0] - s * xi[1], s * xi[0] + c * xi[1], xi[2]])
+
+
+def _rigid_body(x: Any, tau: Any, model: DynamicModel, ops: Ops) -> tuple[Any, Any, Any]:
+    """Pose rate, twist rate and wheel speeds under wheel torques ``tau``."""
+    xi = x[3:6]
+    J = ops.const(model.J)
+    qd = ops.mtimes(J, xi)
+    gen = ops.mtimes(ops.const(model.J.T), tau - friction_torque(qd, model, ops))
+    xidot = ops.mtimes(ops.const(model.M_total_inv), gen - _coriolis_force(xi, model, ops))
+    return _pose_rate(x[2], xi, ops), xidot, qd
+
+
+def _evaluate(x: Any, u: Any, model: DynamicModel, ops: Ops, *,
+              applied: bool = False) -> dict[str, Any]:
+    """Every quantity of the motor-driven plant at state ``x`` and voltages ``u``.
+
+    ``applied``: ``u`` is already clipped to the supply (:mod:`qpguide.robot.motor`).
+    """
+    mp = model.params.motor
+    n = model.n_wheels
+    qd = ops.mtimes(ops.const(model.J), x[3:6])
+    if model.quasi_static:
+        i = motor_eqs.quasi_static_current(u, qd, mp, ops, applied=applied)
+        parts: list[Any] = []
+    else:
+        i = x[6:6 + n]
+        parts = [motor_eqs.current_derivative(i, u, qd, mp, ops, applied=applied)]
+    tau = motor_eqs.wheel_torque(i, mp, ops)
+    posedot, xidot, qd = _rigid_body(x, tau, model, ops)
+    return {"xdot": ops.vcat([posedot, xidot, *parts]), "xidot": xidot, "qdot": qd,
+            "current": i, "torque": tau}
+
+
+def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any, Any, Any]:
+    """Ground force per wheel, normal loads and their ratio to ``mu`` times the load.
+
+    The ground force on wheel ``h`` lies along its roller axis and is
+    ``f_h = v_h J_l[h]`` with ``v = tau - tau_f - Iw qddot`` the torque the
+    wheel passes to the ground (virtual power: ``J' v`` is the generalised
+    force on the chassis). The loads follow from the centre-of-mass
+    acceleration ``a = sum_h f_h / m``. A wheel whose load is at most
+    :data:`_LOAD_FLOOR` has lifted off: its ratio is ``inf`` whatever its
+    force (no ground force is available at all).
+    """
+    J = ops.const(model.J)
+    qdd = ops.mtimes(J, terms["xidot"])
+    v = (terms["torque"] - friction_torque(terms["qdot"], model, ops)
+         - ops.const(model.Iw) * qdd)
+    force = ops.fabs(v) * ops.const(model.force_per_torque)
+    a = ops.mtimes(ops.const(model.J[:, :2].T), v) / model.params.mass
+    load = ops.const(model.load_static) + ops.mtimes(ops.const(model.load_transfer), a)
+    limit = model.params.mu * ops.fmax(load, _LOAD_FLOOR)
+    ratio = ops.where(load > _LOAD_FLOOR, force / limit, math.inf)
+    return force, load, ratio
+
+
+# ----------------------------------------------------------------------------------------
+# numpy: the reference functions, (t, x, u, params) convention.
+
+def rigid_body_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
+    """State rate of the rigid body alone under wheel torques.
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (time-invariant).
+    x : (6,) array_like
+        ``(x, y, phi, vx, vy, w)`` [m, m, rad, m/s, m/s, rad/s].
+    u : (N,) array_like
+        Wheel torques ``tau`` [N m].
+    params : DynamicModel
+    """
+    xa = np.asarray(x, dtype=float)
+    posedot, xidot, _ = _rigid_body(xa, np.asarray(u, dtype=float), params, NUMPY)
+    return np.concatenate([posedot, xidot])
+
+
+def body_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
+    """State rate of the motor-driven plant, body-frame form.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    x : (6,) or (6 + N,) array_like
+        Pose, body twist and (inductive motors) armature currents [A].
+    u : (N,) array_like
+        Terminal voltages [V] (clipped to the supply).
+    params : DynamicModel
+    """
+    terms = _evaluate(np.asarray(x, dtype=float), np.asarray(u, dtype=float), params, NUMPY)
+    return np.asarray(terms["xdot"])
+
+
+class Traction(NamedTuple):
+    """Ground contact of each wheel (:func:`traction`)."""
+
+    force: Array
+    """Magnitude of the demanded ground force [N]."""
+    normal_load: Array
+    """Normal load [N]."""
+    ratio: Array
+    """``force / (mu normal_load)``; above 1 the wheel would slip; ``inf`` for a
+    lifted wheel (normal load <= 0)."""
+
+
+def traction(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Traction:
+    """Demanded ground force per wheel against the friction limit ``mu N_h``."""
+    terms = _evaluate(np.asarray(x, dtype=float), np.asarray(u, dtype=float), params, NUMPY)
+    f, n, r = _traction(terms, params, NUMPY)
+    return Traction(np.asarray(f), np.asarray(n), np.asarray(r))
+
+
+def body_coriolis(model: DynamicModel, w: float) -> Array:
+    """``Cb(w)`` (3, 3), skew-symmetric."""
+    dx, dy = (float(v) for v in model.params.com_offset)
+    return model.params.mass * w * np.array([[0.0, -1.0, -dx], [1.0, 0.0, -dy],
+                                             [dx, dy, 0.0]])
+
+
+def joint_space_matrices(model: DynamicModel, w: float) -> tuple[Array, Array]:
+    """``I`` and ``C(w)`` of the joint-space form (range-space version for N > 3).
+
+    Returns
+    -------
+    I : (N, N) array
+        ``Iw + J+' Mb J+``, symmetric positive definite.
+    C : (N, N) array
+        ``J+' Cb(w) J+``, skew-symmetric.
+    """
+    Jp = model.J_pinv
+    inertia = np.diag(model.Iw) + Jp.T @ model.Mb @ Jp
+    return inertia, Jp.T @ body_coriolis(model, w) @ Jp
+
+
+def kinetic_energy(model: DynamicModel, xi: ArrayLike) -> float:
+    """``1/2 xi' (Mb + J' Iw J) xi`` [J]."""
+    v = np.asarray(xi, dtype=float)
+    return float(0.5 * v @ model.M_total @ v)
+
+
+def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
+    """State rate in joint space: ``x = (x, y, phi, qdot_1..N[, i_1..N])``.
+
+    For N = 3 ``qddot = I^-1 (tau - (C(w) + F) qdot - tau_c)``; for N > 3 the
+    range-space solution ``qddot = J (J' I J)^-1 J' (tau - C(w) qdot - tau_f)``
+    (module docstring). An independent formulation of :func:`body_dynamics`,
+    for tests and for model-based controllers.
+    """
+    model = params
+    n = model.n_wheels
+    xa = np.asarray(x, dtype=float)
+    ua = np.asarray(u, dtype=float)
+    qd = xa[3:3 + n]
+    mp = model.params.motor
+    if model.quasi_static:
+        i = motor_eqs.quasi_static_current(ua, qd, mp)
+        tail: list[Array] = []
+    else:
+        i = xa[3 + n:3 + 2 * n]
+        tail = [motor_eqs.current_derivative(i, ua, qd, mp)]
+    tau = motor_eqs.wheel_torque(i, mp)
+    xi = model.J_pinv @ qd
+    inertia, C = joint_space_matrices(model, float(xi[2]))
+    rhs = tau - C @ qd - friction_torque(qd, model)
+    if n == 3:
+        qdd = np.linalg.solve(inertia, rhs)
+    else:
+        J = model.J
+        qdd = J @ np.linalg.solve(J.T @ inertia @ J, J.T @ rhs)
+    return np.concatenate([_pose_rate(xa[2], xi, NUMPY), qdd, *tail])
+
+
+# ----------------------------------------------------------------------------------------
+# CasADi: generated from the same equations.
+
+def casadi_dynamics(model: DynamicModel) -> Any:
+    """``casadi.Function("body_dynamics", [x, u], [xdot])`` of :func:`body_dynamics`.
+
+    Generated from the same code as the numpy function (SX graph), for the
+    MPC and for the simulator's integrator.
+    """
+    ops = CASADI.get()
+    ca = ops.ca
+    x = ca.SX.sym("x", model.n_states)
+    u = ca.SX.sym("u", model.n_wheels)
+    return ca.Function("body_dynamics", [x, u], [_evaluate(x, u, model, ops)["xdot"]],
+                       ["x", "u"], ["xdot"])
+
+
+def plant_substeps(model: DynamicModel, period: float) -> int:
+    """Fixed RK4 substeps per low-level period, suited to the plant's fastest mode.
+
+    The step is at most half the electrical time constant ``L / R`` (inductive
+    motors; RK4 is stable to ``|lambda h| < 2.78``, and at ``lambda h = 1/2``
+    its one-step error on the fastest mode is 3e-4 of the transient) and at
+    most ``1 / lambda_mech``, a bound on the fastest mechanical rate: the
+    largest per-wheel damping (back-EMF, viscous friction and the slope of
+    the regularised Coulomb friction) over the smallest modal inertia, the
+    smallest generalised eigenvalue of the pencil ``(J' I J, J' J)`` (the
+    eigenvalues of ``I`` for N = 3; for N > 3 only the modes in
+    ``range(J)``, which a rigid chassis can move, as :func:`qpguide.lowlevel.pid.modal_figures`
+    does).
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period: must be finite and > 0 [s], got {period}")
+    p = model.params
+    mp = p.motor
+    damping = (mp.torque_gain * mp.emf_gain / mp.resistance + p.wheel.viscous_friction
+               + p.wheel.coulomb_friction / p.coulomb_speed)
+    J = model.J
+    lam_min = float(eigh(model.M_total, J.T @ J, eigvals_only=True).min())
+    h = 1.0 / (float(damping.max()) / lam_min)
+    if not model.quasi_static:
+        h = min(h, 0.5 * float(mp.electrical_time_constant.min()))
+    return max(1, math.ceil(period / h - 1e-9))
+
+
+def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None = None, *,
+                      compiled: bool = False) -> Any:
+    """One low-level period of the plant under a held voltage, as a CasADi function.
+
+    ``plant_step(x, u, peak) -> (x_next, aux, peak_next)``: ``substeps``
+    classical RK4 steps of :func:`body_dynamics` (inductive currents clipped
+    to the driver limit after each); ``aux = [qdot, current, torque]`` (3N)
+    at the end of the period; ``peak_next = max(peak, r_start, r_end)`` per
+    wheel, with ``r`` the traction ratio of :func:`traction` at the start and
+    the end of the period (a running maximum the simulator resets).
+
+    Parameters
+    ----------
+    model : DynamicModel
+    period : float
+        Low-level period [s] (the voltage is held over it).
+    substeps : int, optional
+        Default :func:`plant_substeps`.
+    compiled : bool
+        Generate C and compile it with the system C compiler (CasADi's
+        ``jit``, about 1 s once per function; 4x faster to evaluate). Raises
+        ``RuntimeError`` if no compiler works.
+    """
+    ops = CASADI.get()
+    ca = ops.ca
+    n_sub = plant_substeps(model, period) if substeps is None else int(substeps)
+    if n_sub < 1:
+        raise ValueError(f"substeps: must be >= 1, got {substeps}")
+    h = period / n_sub
+    n = model.n_wheels
+    x0 = ca.SX.sym("x", model.n_states)
+    u = ca.SX.sym("u", n)
+    peak = ca.SX.sym("peak", n)
+    v = ca.SX.sym("v", n)
+    f = ca.Function("f", [x0, v], [_evaluate(x0, v, model, ops, applied=True)["xdot"]])
+    ua = motor_eqs.applied_voltage(u, model.params.motor, ops)  # once per period, held
+    xk = x0
+    for _ in range(n_sub):
+        k1 = f(xk, ua)
+        k2 = f(xk + 0.5 * h * k1, ua)
+        k3 = f(xk + 0.5 * h * k2, ua)
+        k4 = f(xk + h * k3, ua)
+        xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not model.quasi_static:
+            xk = ca.vertcat(xk[:6], motor_eqs.limit_current(xk[6:6 + n], model.params.motor,
+                                                            ops))
+    start = _evaluate(x0, ua, model, ops, applied=True)
+    end = _evaluate(xk, ua, model, ops, applied=True)
+    _, _, r0 = _traction(start, model, ops)
+    _, _, r1 = _traction(end, model, ops)
+    aux = ca.vertcat(end["qdot"], end["current"], end["torque"])
+    opts: dict[str, Any] = {}
+    if compiled:
+        opts = {"jit": True, "compiler": "shell",
+                "jit_options": {"flags": ["-O1"], "verbose": False}}
+    return ca.Function("plant_step", [x0, u, peak], [xk, aux, ca.fmax(peak, ca.fmax(r0, r1))],
+                       ["x", "u", "peak"], ["x_next", "aux", "peak_next"], opts)

@@ -1,0 +1,189 @@
+"""The brushed DC motor behind each wheel, PAPER.md section 6.
+
+Per wheel, with gear ratio ``G`` (motor speed ``G qdot``)::
+
+    L di/dt = u - R i - ke G qdot          tau = eta G kt i
+    |u| <= Vmax (supply)                   |i| <= imax (driver current limit)
+
+``L = 0`` gives the quasi-static motor ``i = (u - ke G qdot) / R``. The driver
+limits the current cycle by cycle, far faster than any loop here, so the
+limit is a clip of ``i`` (of the quasi-static current, or of the inductive
+state after every integration step, :func:`limit_current`).
+
+Limitation (gear efficiency): ``tau = eta G kt i`` applies ``eta`` in all four
+quadrants, as PAPER.md section 6 writes it. When the wheel back-drives the
+motor (``tau qdot < 0``: braking, reversing) a real gear loses power in that
+direction too, and the torque per ampere at the wheel is ``G kt / eta``. The
+model understates it by the factor ``eta^2`` (0.72 for the Volksbot's 0.85):
+decelerations at the current limit take longer than on a real gear, and the
+energy balance of a back-driven wheel is wrong (the motor absorbs ``1 / eta``
+times the power the wheel delivers, so the gear creates energy). The driving
+quadrants are exact within the model.
+
+Every function takes the backend ``ops`` (:mod:`qpguide.robot._ops`) so the
+same equations serve numpy and the CasADi-generated integrator. With
+``applied=True`` the voltage is taken as already clipped to the supply by
+:func:`applied_voltage` (the integrator clips a held voltage once per period
+instead of at every stage).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.robot._ops import NUMPY, Ops
+from qpguide.robot.dynparams import MotorParams
+
+__all__ = [
+    "applied_voltage",
+    "quasi_static_current",
+    "current_derivative",
+    "limit_current",
+    "wheel_torque",
+    "voltage_for_torque",
+    "InverseMotor",
+    "motor_dynamics",
+    "stall_current",
+]
+
+Array = NDArray[np.float64]
+
+
+def applied_voltage(u: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
+    """The terminal voltage the supply can give: ``u`` clipped to ``[-Vmax, Vmax]`` [V]."""
+    V = ops.const(motor.supply_voltage)
+    return ops.clip(u, -V, V)
+
+
+def limit_current(i: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
+    """``i`` clipped to the driver limit ``[-imax, imax]`` [A]."""
+    imax = ops.const(motor.current_limit)
+    return ops.clip(i, -imax, imax)
+
+
+def quasi_static_current(u: Any, qdot: Any, motor: MotorParams, ops: Ops = NUMPY, *,
+                         applied: bool = False) -> Any:
+    """Armature current of the quasi-static motor (``L = 0``) [A].
+
+    Parameters
+    ----------
+    u : (N,) array
+        Commanded terminal voltage [V] (clipped to the supply unless ``applied``).
+    qdot : (N,) array
+        Wheel speed [rad/s].
+    motor : MotorParams
+    ops : backend
+    applied : bool
+        ``u`` is already within the supply (module docstring).
+    """
+    v = u if applied else applied_voltage(u, motor, ops)
+    e = ops.const(motor.emf_gain) * qdot
+    return limit_current((v - e) / ops.const(motor.resistance), motor, ops)
+
+
+def current_derivative(i: Any, u: Any, qdot: Any, motor: MotorParams, ops: Ops = NUMPY, *,
+                       applied: bool = False) -> Any:
+    """``di/dt = (u - R i - ke G qdot) / L`` of the inductive motor [A/s].
+
+    ``u`` is clipped to the supply unless ``applied`` (module docstring).
+    """
+    v = u if applied else applied_voltage(u, motor, ops)
+    e = ops.const(motor.emf_gain) * qdot
+    R = ops.const(motor.resistance)
+    return (v - R * i - e) / ops.const(motor.inductance)
+
+
+def wheel_torque(i: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
+    """``tau = eta G kt i``: torque at the wheel axle [N m].
+
+    ``eta`` applies in every quadrant, also when the wheel back-drives the
+    motor (a limitation, module docstring).
+    """
+    return ops.const(motor.torque_gain) * i
+
+
+class InverseMotor:
+    """Inverse quasi-static motor of every wheel, on plain floats (a low-level loop's inner loop).
+
+    ``i = tau / (eta G kt)`` clipped to the current limit, then
+    ``u = R i + ke G qdot`` clipped to the supply. With ``L > 0`` the current
+    lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a 1 kHz loop
+    does not see. The single implementation behind :func:`voltage_for_torque`
+    and the computed-torque loop; plain floats because numpy costs tens of
+    microseconds per call on three-element arrays.
+
+    Parameters
+    ----------
+    motor : MotorParams
+    """
+
+    def __init__(self, motor: MotorParams) -> None:
+        self._kt = [float(v) for v in motor.torque_gain]
+        self._ke = [float(v) for v in motor.emf_gain]
+        self._R = [float(v) for v in motor.resistance]
+        self._imax = [float(v) for v in motor.current_limit]
+        self._vmax = [float(v) for v in motor.supply_voltage]
+
+    def current(self, tau: list[float]) -> list[float]:
+        """``tau / (eta G kt)`` within the current limit [A]."""
+        out = []
+        for h, t in enumerate(tau):
+            i = t / self._kt[h]
+            imax = self._imax[h]
+            out.append(imax if i > imax else -imax if i < -imax else i)
+        return out
+
+    def voltage(self, current: list[float], qdot: list[float]) -> list[float]:
+        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN)."""
+        out = []
+        for h, i in enumerate(current):
+            u = self._R[h] * i + self._ke[h] * qdot[h]
+            vmax = self._vmax[h]
+            out.append(vmax if u > vmax else -vmax if u < -vmax else u)
+        return out
+
+
+def voltage_for_torque(tau: Array, qdot: Array, motor: MotorParams) -> tuple[Array, Array]:
+    """Inverse quasi-static motor: the voltage that makes torque ``tau`` at speed ``qdot``.
+
+    :class:`InverseMotor` on arrays.
+
+    Returns
+    -------
+    u : (N,) array
+        Voltage [V], within ``[-Vmax, Vmax]``.
+    i : (N,) array
+        Current the voltage asks for [A] (before the supply clip).
+    """
+    inv = InverseMotor(motor)
+    i = inv.current(np.asarray(tau, dtype=float).tolist())
+    u = inv.voltage(i, np.asarray(qdot, dtype=float).tolist())
+    return np.array(u), np.array(i)
+
+
+def motor_dynamics(t: float, x: Array, u: Array, params: MotorParams) -> Array:
+    """``di/dt`` in the ``(t, x, u, params)`` convention.
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (the motor is time-invariant).
+    x : (N,) array
+        Armature currents ``i`` [A].
+    u : (2N,) array
+        Terminal voltages [V] followed by the wheel speeds [rad/s].
+    params : MotorParams
+        With every inductance > 0.
+    """
+    n = params.resistance.size
+    u = np.asarray(u, dtype=float)
+    return np.asarray(current_derivative(np.asarray(x, dtype=float), u[:n], u[n:], params))
+
+
+def stall_current(u: Array, motor: MotorParams) -> Array:
+    """Steady current of a stalled motor (``qdot = 0``): ``u / R`` within the limits [A]."""
+    return np.asarray(quasi_static_current(np.asarray(u, dtype=float),
+                                           np.zeros_like(motor.resistance), motor))

@@ -1,0 +1,81 @@
+"""The ``run`` and ``report`` verbs of the command line (argument handling and printing only)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, TextIO
+
+from qpguide.reporting import tables as tb
+
+__all__ = ["run_command", "report_command", "default_report_path", "print_tables"]
+
+
+def default_report_path(study_name: str) -> Path:
+    """``reports/<study name>.pdf`` (relative to the working directory)."""
+    return Path("reports") / f"{study_name}.pdf"
+
+
+def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
+                 file: TextIO | None = None) -> None:
+    """Print the feasibility, metrics and convergence-order tables as plain text."""
+    out = file if file is not None else sys.stdout
+    blocks = [tb.feasibility_table(feasibility), *tb.metrics_tables(rows), tb.order_table(rows)]
+    failures = tb.failure_table(rows)
+    if failures is not None:
+        blocks.append(failures)
+    for table in blocks:
+        print(tb.to_text(table), end="\n\n", file=out)
+    print(tb.METRICS_NOTE, file=out)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """``qpguide run STUDY.toml [-o DIR] [--jobs N] [--executor dask --scheduler ADDR]``.
+
+    Prints the metrics table and writes the report unless ``--no-report``.
+    Returns 0, 1 if some run failed, 130 if interrupted (rerun to resume).
+    """
+    from qpguide.studies.runner import run_study
+    from qpguide.studies.schema import load_study
+
+    study = load_study(args.study)
+    out = Path(args.output) if args.output else Path("results") / study.name
+    executor = args.executor
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            outcome = run_study(study, out, jobs=args.jobs, executor=executor,
+                                scheduler=args.scheduler, progress=not args.quiet,
+                                fresh=getattr(args, "fresh", False))
+        except KeyboardInterrupt:
+            print(f"qpguide run: interrupted; finished runs are stored in {out}, run the same "
+                  "command again to resume", file=sys.stderr)
+            return 130
+    for w in caught:
+        if issubclass(w.category, UserWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+    print(f"study '{study.name}': {len(outcome.rows)} runs ({outcome.executed} executed, "
+          f"{outcome.skipped} reused, {outcome.failed} failed) in {outcome.wall_time:.1f} s; "
+          f"results in {out}/ ({', '.join(outcome.files)})\n")
+    print_tables(outcome.rows, outcome.feasibility)
+    if not getattr(args, "no_report", False):
+        from qpguide.reporting import write_report
+
+        pdf = Path(args.report) if args.report else default_report_path(study.name)
+        info = write_report(out, pdf)
+        print(f"\nreport: {info.path} ({info.pages} pages)")
+    return 1 if outcome.failed else 0
+
+
+def report_command(args: argparse.Namespace) -> int:
+    """``qpguide report RESULTS_DIR [-o PDF]``."""
+    from qpguide.reporting import write_report
+    from qpguide.reporting.results import Results
+
+    res = Results(args.results)
+    pdf = Path(args.output) if args.output else default_report_path(res.name)
+    info = write_report(res.root, pdf)
+    print(f"report: {info.path} ({info.pages} pages)")
+    return 0

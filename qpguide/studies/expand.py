@@ -1,0 +1,151 @@
+"""A study is the product of its axes: :func:`expand` lists its runs with stable ids.
+
+A run id names its place on every axis,
+``<robot>.<reference>.<initial>.<plant>.<label>.<priority>``, so it does not
+depend on the order of the entries in the file nor on how the runs are
+executed. :meth:`RunSpec.fingerprint` hashes everything that determines the
+result: a finished run is reused on resume only if its fingerprint matches.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from qpguide.studies.schema import (
+    ControllerSpec,
+    InitialSpec,
+    PlantSpec,
+    ReferenceSpec,
+    Study,
+)
+
+__all__ = ["RunSpec", "expand", "AXES"]
+
+AXES = ("robot", "reference", "initial", "plant", "label", "priority")
+"""The axes of a study, in run-id order."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run needs; picklable, so it can go to another process or machine.
+
+    Attributes
+    ----------
+    run_id : str
+    robot : str
+        Robot label (model file stem).
+    robot_path : str
+        Model file, absolute.
+    controller : ControllerSpec
+    priority : str
+        ``"position"``, ``"heading"`` or ``"none"`` (a law that ignores it).
+    plant : PlantSpec
+    reference : ReferenceSpec
+    initial : InitialSpec
+    duration, dt : float
+        [s].
+    kr : float or ((a, b), (b, c))
+        [1/s].
+    kphi : float
+        [1/s].
+    position_tol, heading_tol : float
+        [m], [rad].
+    """
+
+    run_id: str
+    robot: str
+    robot_path: str
+    controller: ControllerSpec
+    priority: str
+    plant: PlantSpec
+    reference: ReferenceSpec
+    initial: InitialSpec
+    duration: float
+    dt: float
+    kr: float | tuple[tuple[float, float], tuple[float, float]]
+    kphi: float
+    position_tol: float
+    heading_tol: float
+
+    @property
+    def axes(self) -> dict[str, Any]:
+        """The run's coordinates on the study axes, plus what the tables group by."""
+        return {
+            "robot": self.robot,
+            "reference": self.reference.name,
+            "initial": self.initial.name,
+            "initial_kind": "named" if self.initial.sample is None else "random",
+            "plant": self.plant.name,
+            "label": self.controller.label,
+            "controller": self.controller.name,
+            "priority": self.priority,
+        }
+
+    def description(self) -> dict[str, Any]:
+        """JSON-able description of the run (stored beside its results)."""
+        return {
+            "run_id": self.run_id,
+            **self.axes,
+            "robot_path": self.robot_path,
+            "controller_options": self.controller.options,
+            "plant_spec": {"plant": self.plant.plant, "lowlevel": self.plant.lowlevel,
+                           "options": self.plant.options},
+            "reference_spec": {"type": self.reference.type, **self.reference.params},
+            "pose0": list(self.initial.pose),
+            "duration": self.duration,
+            "dt": self.dt,
+            "kr": self.kr,
+            "kphi": self.kphi,
+            "position_tol": self.position_tol,
+            "heading_tol": self.heading_tol,
+        }
+
+    def fingerprint(self) -> str:
+        """SHA-256 (16 hex digits) of :meth:`description`, the robot file and the version.
+
+        A code change within one qpguide version does not change it: rerun
+        with ``qpguide run --fresh`` after changing a controller.
+        """
+        from qpguide import __version__
+
+        with open(self.robot_path, "rb") as f:
+            robot_bytes = f.read()
+        h = hashlib.sha256(json.dumps(self.description(), sort_keys=True,
+                                      default=list).encode())
+        h.update(robot_bytes)
+        h.update(__version__.encode())
+        return h.hexdigest()[:16]
+
+
+def _runs_for(study: Study, robot_path: str, robot: str, ref: ReferenceSpec,
+              init: InitialSpec, plant: PlantSpec, ctrl: ControllerSpec) -> list[RunSpec]:
+    return [
+        RunSpec(
+            run_id=".".join((robot, ref.name, init.name, plant.name, ctrl.label, prio)),
+            robot=robot, robot_path=robot_path, controller=ctrl, priority=prio, plant=plant,
+            reference=ref, initial=init, duration=study.duration, dt=study.dt, kr=study.kr,
+            kphi=study.kphi, position_tol=study.position_tol, heading_tol=study.heading_tol,
+        )
+        for prio in ctrl.priorities
+    ]
+
+
+def expand(study: Study) -> list[RunSpec]:
+    """All runs of ``study``, in axis order (robot, reference, initial, plant, controller).
+
+    Named initial conditions come before the random samples of each reference.
+    """
+    runs: list[RunSpec] = []
+    for rp in study.robots:
+        for ref in study.references:
+            inits = list(study.initials)
+            if study.random_initial is not None:
+                inits += study.random_initial.poses(ref)
+            for init in inits:
+                for plant in study.plants:
+                    for ctrl in study.controllers:
+                        runs += _runs_for(study, str(rp), rp.stem, ref, init, plant, ctrl)
+    return runs

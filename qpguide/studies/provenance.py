@@ -1,0 +1,69 @@
+"""What a results folder records about where it came from: versions, revision, machine."""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+__all__ = ["environment", "machine", "versions", "git_revision"]
+
+PACKAGES = ("qpguide", "numpy", "scipy", "casadi", "osqp", "qpsolvers", "matplotlib")
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the packages the results depend on."""
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def git_revision() -> str:
+    """``git describe``-like revision of the qpguide source tree, ``"unknown"`` outside git.
+
+    ``+dirty`` is appended when the tree has uncommitted changes.
+    """
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=10,
+                               check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("+dirty" if dirty else "")
+
+
+def machine() -> dict[str, Any]:
+    """CPU model, core count and operating system."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "system": platform.platform(),
+            "hostname": platform.node()}
+
+
+def environment(seed: int | None) -> dict[str, Any]:
+    """The record written to ``environment.json``."""
+    return {
+        "versions": versions(),
+        "git_revision": git_revision(),
+        "seed": seed,
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "machine": machine(),
+    }

@@ -1,0 +1,261 @@
+"""Running a study: serially, on a process pool, or on a Dask cluster.
+
+:func:`run_study` expands the study, checks the references against
+eqs. (36)-(37) (a violation is warned about and recorded, not refused: the
+``aggressive`` study violates them on purpose), builds every controller once
+so that a misspelt option fails before hours of runs, skips the runs already
+finished in the results folder and executes the rest. Workers only compute
+(:func:`qpguide.studies.execute.execute`); this process writes every file,
+in completion order, and builds the metrics table in run order, so serial,
+``--jobs N`` and Dask give the same folder (wall times aside).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from qpguide.errors import QpguideError, StudyError
+from qpguide.references import check_feasibility
+from qpguide.robot.loader import load_robot
+from qpguide.sim.simulate import simulate
+from qpguide.studies.execute import RunOutcome, build_controller, execute
+from qpguide.studies.expand import RunSpec, expand
+from qpguide.studies.provenance import environment
+from qpguide.studies.schema import Study
+from qpguide.studies.storage import ResultsFolder
+
+__all__ = ["StudyOutcome", "run_study", "feasibility_records", "preflight", "EXECUTORS"]
+
+EXECUTORS = ("serial", "process", "dask")
+
+
+@dataclass
+class StudyOutcome:
+    """Summary of one invocation of :func:`run_study`.
+
+    Attributes
+    ----------
+    rows : list of dict
+        The metrics table (``metrics.csv``), one row per run, in run order.
+    executed, skipped, failed : int
+        Runs executed now, reused from an earlier invocation, and failed.
+    wall_time : float
+        Wall time of the invocation [s].
+    feasibility : list of dict
+        Eqs. (36)-(37) per robot and reference.
+    files : list of str
+        Table files written.
+    """
+
+    rows: list[dict[str, Any]]
+    executed: int
+    skipped: int
+    failed: int
+    wall_time: float
+    feasibility: list[dict[str, Any]] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+
+
+def feasibility_records(study: Study) -> list[dict[str, Any]]:
+    """Eqs. (36)-(37) for every robot and reference of ``study`` (heading-independent)."""
+    out = []
+    for rp in study.robots:
+        robot = load_robot(rp)
+        for ref in study.references:
+            f = check_feasibility(robot, ref.build(), study.duration, study.dt)
+            out.append({"robot": rp.stem, "reference": ref.name,
+                        "position_load": f.position_load, "position_time": f.position_time,
+                        "heading_load": f.heading_load, "heading_time": f.heading_time,
+                        "feasible": f.feasible, "text": f.describe()})
+    return out
+
+
+def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
+    """Build every controller and take one step on every plant before the study runs.
+
+    Raises
+    ------
+    StudyError
+        A controller refuses its options, or a plant its options; the message
+        names the study file and the field.
+    """
+    src = str(study.source)
+    seen_ctrl: set[tuple[str, str]] = set()
+    seen_plant: set[tuple[str, str]] = set()
+    for spec in specs:
+        key = (spec.controller.label, spec.robot)
+        if key not in seen_ctrl:
+            seen_ctrl.add(key)
+            i = study.controllers.index(spec.controller)
+            try:
+                build_controller(spec, load_robot(spec.robot_path))
+            except (TypeError, ValueError) as exc:
+                raise StudyError(f"{src}: field 'controller[{i}].options': {exc} (fix the "
+                                 f"options of controller '{spec.controller.label}')") from None
+        if (spec.plant.name, spec.robot) not in seen_plant:
+            seen_plant.add((spec.plant.name, spec.robot))
+            i = study.plants.index(spec.plant)
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    robot = load_robot(spec.robot_path)
+                    simulate(robot, build_controller(spec, robot), spec.reference.build(),
+                             spec.initial.pose, spec.dt, spec.dt, plant=spec.plant.plant,
+                             lowlevel=spec.plant.lowlevel, **spec.plant.options)
+            except (TypeError, ValueError, ModuleNotFoundError, QpguideError) as exc:
+                raise StudyError(f"{src}: field 'plants[{i}]': plant '{spec.plant.name}' "
+                                 f"on robot '{spec.robot}': {exc} (fix the plant options, "
+                                 "or the robot model the plant needs)") from None
+
+
+def _serial(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
+            ) -> Iterator[RunOutcome]:
+    for spec in todo:
+        yield execute(spec)
+
+
+def _process(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
+             ) -> Iterator[RunOutcome]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    # "spawn": workers start clean (no inherited threads of BLAS, casadi or tqdm).
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = [pool.submit(execute, s) for s in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+    except BrokenProcessPool:
+        # execute() catches every Python exception, so only a crash in native code
+        # (a solver's segfault) or the system killing a worker gets here.
+        raise StudyError("a worker process died (a crash in native code, or out of memory); "
+                         "the finished runs are stored: rerun to resume, or rerun with "
+                         "--jobs 1 to see which run crashes") from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask(todo: Sequence[RunSpec], jobs: int, scheduler: str | None) -> Iterator[RunOutcome]:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise StudyError("--executor dask needs the distributed package "
+                         "(pip install 'dask[distributed]')") from None
+    cluster = None
+    if scheduler in (None, "", "local"):
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=30)
+        except OSError as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect: {exc} (check the "
+                             "address of the Dask scheduler, e.g. tcp://host:8786)") from None
+    try:
+        futures = client.map(execute, list(todo), pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+_BACKENDS: dict[str, Callable[[Sequence[RunSpec], int, str | None], Iterator[RunOutcome]]] = {
+    "serial": _serial, "process": _process, "dask": _dask,
+}
+
+
+def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "process",
+              scheduler: str | None = None, progress: bool = True, fresh: bool = False,
+              on_outcome: Callable[[RunOutcome], None] | None = None) -> StudyOutcome:
+    """Run ``study`` into the results folder ``out``.
+
+    Parameters
+    ----------
+    study : Study
+    out : str or Path
+        Results folder (created; an existing one is resumed).
+    jobs : int
+        Worker processes (``executor="process"``; 1 runs in this process) or
+        Dask workers of a local cluster.
+    executor : {"serial", "process", "dask"}
+    scheduler : str, optional
+        Dask scheduler address; ``None`` or ``"local"`` starts a local cluster.
+    progress : bool
+        Show a progress bar (tqdm) on a terminal.
+    fresh : bool
+        Run every run again, even those finished in ``out``.
+    on_outcome : callable, optional
+        Called with every stored outcome (for tests and tools).
+
+    Returns
+    -------
+    StudyOutcome
+    """
+    if jobs < 1:
+        raise StudyError(f"--jobs: must be >= 1, got {jobs}")
+    if executor not in EXECUTORS:
+        raise StudyError(f"--executor: unknown value {executor!r}; use one of "
+                         f"{', '.join(EXECUTORS)}")
+    if executor == "process" and jobs == 1:
+        executor = "serial"
+    t0 = time.perf_counter()
+    specs = expand(study)
+    ids = [s.run_id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise StudyError(f"{study.source}: two runs have the same id; give the entries "
+                         "distinct names or labels")
+    feas = feasibility_records(study)
+    for f in feas:
+        if not f["feasible"]:
+            warnings.warn(f"{study.source}: robot '{f['robot']}', reference "
+                          f"'{f['reference']}': {f['text']}; the convergence guarantee of "
+                          "the paper does not apply", stacklevel=2)
+    folder = ResultsFolder(out)
+    with folder.lock():
+        folder.prepare(study.text, study.robots, environment(study.seed), feas)
+        todo = [s for s in specs if fresh or not folder.finished(s, s.fingerprint())]
+        skipped = len(specs) - len(todo)
+        if todo:
+            preflight(study, todo)
+        failed = 0
+        bar = _progress(len(specs), skipped, study.name, progress)
+        try:
+            for outcome in _BACKENDS[executor](todo, jobs, scheduler):
+                folder.store(outcome)
+                if outcome.record["status"] != "ok":
+                    failed += 1
+                if on_outcome is not None:
+                    on_outcome(outcome)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        rows = folder.table_rows(specs, feas)
+        files = folder.write_table(rows)
+        wall = time.perf_counter() - t0
+        folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
+                             "runs": len(specs), "executed": len(todo), "skipped": skipped,
+                             "failed": failed})
+        return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
+
+
+def _progress(total: int, initial: int, name: str, enabled: bool) -> Any:
+    if not enabled or total - initial < 2:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    # disable=None: only on a terminal, so logs and pipes stay clean.
+    return tqdm(total=total, initial=initial, desc=name, unit="run", disable=None,
+                dynamic_ncols=True)

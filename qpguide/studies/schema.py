@@ -1,0 +1,514 @@
+"""Study files: TOML in, frozen dataclasses out, every key checked.
+
+A study is the product of its axes (robots x references x initial
+conditions x plants x controllers x priorities); :mod:`qpguide.studies.expand`
+turns it into runs. Paths are relative to the study file. Angles are in
+degrees in the file and in radians in the dataclasses. Unknown keys are
+rejected and every error names the file, the field and the fix.
+
+Schema::
+
+    name = "paper_fig4"              # required; letters, digits, '_' and '-'
+    description = "..."              # optional, shown on the report's title page
+    robots = ["../models/volksbot.toml"]   # one or more robot model files
+    duration = 30.0                  # simulated time [s], a whole number of dt
+    dt = 0.01                        # guidance period [s]
+    priorities = ["position", "heading"]   # default: both
+    plants = ["kinematic"]           # names of qpguide.sim.PLANTS, or tables:
+    # plants = [{ name = "dyn_pid", plant = "dynamic", lowlevel = "pid", <option> = ... }]
+    #   name: label of the plant axis (default: plant, or plant_lowlevel)
+    #   every other key is passed to qpguide.simulate(plant=..., lowlevel=..., **options)
+
+    [gains]                          # optional
+    kr = 2.0                         # Kr [1/s]: scalar or [[a, b], [b, c]] SPD
+    kphi = 2.0                       # Kphi [1/s]
+
+    [tolerances]                     # optional; for settling times
+    position = 0.01                  # [m]
+    heading = 0.01                   # [rad]
+
+    [[controller]]                   # one or more
+    name = "sigma"                   # any of qpguide.available_controllers()
+    label = "sigma"                  # optional, unique; default: name
+    options = {}                     # keyword options of the controller class
+    priorities = ["position"]        # optional override of the study's priorities
+    # laws whose class has uses_priority = False (the baselines) run once.
+
+    [[reference]]                    # one or more
+    name = "circle"                  # label, unique
+    type = "circle"                  # constant_pose | straight_line | circle | lemniscate
+    # parameters by type (defaults in brackets):
+    #   constant_pose: point [0, 0] m, heading_deg [0]
+    #   straight_line: start [0, 0] m, velocity [0.1, 0] m/s, heading_deg [0],
+    #                  heading_rate_deg [0] deg/s
+    #   circle:        radius [1] m, speed [0.2] m/s, center [0, 0] m, phase_deg [0],
+    #                  heading_deg [0], heading_rate_deg [0] deg/s
+    #   lemniscate:    size [1] m, frequency [0.2] rad/s, center [0, 0] m,
+    #                  heading_deg [0], heading_rate_deg [0] deg/s
+
+    [[initial]]                      # named initial poses (optional if random_initial)
+    name = "paper"
+    pose = [-1.0, -1.0, 90.0]        # x [m], y [m], phi [deg]
+
+    [random_initial]                 # optional: seeded initial errors about r_d(0), phi_d(0)
+    count = 100
+    seed = 1
+    position_error = [0.5, 2.0]      # |e_r| range [m]; direction uniform on the circle
+    heading_error_deg = [0.0, 180.0] # |e_phi| range [deg]; sign uniform
+
+Random initial conditions are drawn once per study from ``seed`` (the same
+errors about every reference), so they are part of the study, not of the
+run order: the runs ``random000``, ``random001``, ... are the same however
+the study is executed.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpguide import references
+from qpguide.errors import ModelError, StudyError
+from qpguide.guidance.base import PRIORITIES
+from qpguide.guidance.registry import available_controllers, controller_class
+from qpguide.metrics import HEADING_TOL, POSITION_TOL
+from qpguide.robot.loader import load_robot
+from qpguide.schema import Fields, read_toml
+from qpguide.sim.simulate import PLANTS, _steps
+from qpguide.tasks import position_gain
+
+__all__ = [
+    "Study",
+    "ControllerSpec",
+    "PlantSpec",
+    "ReferenceSpec",
+    "InitialSpec",
+    "RandomInitial",
+    "REFERENCE_TYPES",
+    "load_study",
+    "parse_study",
+]
+
+_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+
+# Parameter tables per reference type: file key -> (kind, default, unit).
+# Kinds: "number", "positive", "vector2", "angle" (deg in the file, rad in code).
+_REF_PARAMS: dict[str, dict[str, tuple[str, Any, str]]] = {
+    "constant_pose": {
+        "point": ("vector2", (0.0, 0.0), "m"),
+        "heading_deg": ("angle", 0.0, "deg"),
+    },
+    "straight_line": {
+        "start": ("vector2", (0.0, 0.0), "m"),
+        "velocity": ("vector2", (0.1, 0.0), "m/s"),
+        "heading_deg": ("angle", 0.0, "deg"),
+        "heading_rate_deg": ("angle", 0.0, "deg/s"),
+    },
+    "circle": {
+        "radius": ("positive", 1.0, "m"),
+        "speed": ("number", 0.2, "m/s"),
+        "center": ("vector2", (0.0, 0.0), "m"),
+        "phase_deg": ("angle", 0.0, "deg"),
+        "heading_deg": ("angle", 0.0, "deg"),
+        "heading_rate_deg": ("angle", 0.0, "deg/s"),
+    },
+    "lemniscate": {
+        "size": ("positive", 1.0, "m"),
+        "frequency": ("number", 0.2, "rad/s"),
+        "center": ("vector2", (0.0, 0.0), "m"),
+        "heading_deg": ("angle", 0.0, "deg"),
+        "heading_rate_deg": ("angle", 0.0, "deg/s"),
+    },
+}
+
+REFERENCE_TYPES: tuple[str, ...] = tuple(_REF_PARAMS)
+"""Reference types a study may use (functions of :mod:`qpguide.references`)."""
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One ``[[controller]]`` entry.
+
+    Attributes
+    ----------
+    name : str
+        Registry name (:func:`qpguide.available_controllers`).
+    label : str
+        Unique label of this entry (tables, legends, run ids).
+    options : dict
+        Keyword options passed to :func:`qpguide.make_controller`.
+    priorities : tuple of str
+        Priorities to run; ``("none",)`` for a law that ignores the priority.
+    """
+
+    name: str
+    label: str
+    options: dict[str, Any]
+    priorities: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """One entry of ``plants``: the plant, its low-level loop and options."""
+
+    name: str
+    plant: str
+    lowlevel: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """One ``[[reference]]`` entry; ``params`` in file units (degrees)."""
+
+    name: str
+    type: str
+    params: dict[str, Any]
+
+    def build(self) -> references.PathHeadingReference:
+        """The reference object of :mod:`qpguide.references`."""
+        kw: dict[str, Any] = {}
+        for key, value in self.params.items():
+            kind = _REF_PARAMS[self.type][key][0]
+            if kind == "angle":
+                kw[key.removesuffix("_deg")] = math.radians(value)
+            elif kind == "vector2":
+                kw[key] = (float(value[0]), float(value[1]))
+            else:
+                kw[key] = float(value)
+        if self.type == "circle":
+            return references.circle(**kw)
+        if self.type == "lemniscate":
+            return references.lemniscate(**kw)
+        if self.type == "straight_line":
+            return references.straight_line(**kw)
+        return references.constant_pose(**kw)
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    """An initial pose ``(x [m], y [m], phi [rad])``; ``sample`` is set for random ones."""
+
+    name: str
+    pose: tuple[float, float, float]
+    sample: int | None = None
+
+
+@dataclass(frozen=True)
+class RandomInitial:
+    """``[random_initial]``: seeded initial errors about the reference at ``t = 0``.
+
+    Attributes
+    ----------
+    count : int
+    seed : int
+    position_error : (lo, hi)
+        Range of ``|e_r(0)|`` [m]; the direction is uniform.
+    heading_error : (lo, hi)
+        Range of ``|e_phi(0)|`` [rad]; the sign is uniform.
+    """
+
+    count: int
+    seed: int
+    position_error: tuple[float, float]
+    heading_error: tuple[float, float]
+
+    def sample_errors(self) -> list[tuple[float, float, float]]:
+        """``(e_x, e_y, e_phi)`` for every sample, in order [m, m, rad]."""
+        rng = np.random.default_rng(self.seed)
+        rad = rng.uniform(*self.position_error, size=self.count)
+        direction = rng.uniform(-math.pi, math.pi, size=self.count)
+        mag = rng.uniform(*self.heading_error, size=self.count)
+        sign = np.where(rng.uniform(size=self.count) < 0.5, -1.0, 1.0)
+        return [(float(r * math.cos(d)), float(r * math.sin(d)), float(s * m))
+                for r, d, m, s in zip(rad, direction, mag, sign, strict=True)]
+
+    def poses(self, ref: ReferenceSpec) -> list[InitialSpec]:
+        """Initial poses ``r_d(0) - e_r``, ``phi_d(0) - e_phi`` about ``ref``."""
+        s0 = ref.build()(0.0)
+        width = len(str(self.count - 1))
+        return [InitialSpec(f"random{k:0{max(width, 3)}d}",
+                            (s0.r[0] - ex, s0.r[1] - ey, s0.phi - ephi), sample=k)
+                for k, (ex, ey, ephi) in enumerate(self.sample_errors())]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file.
+
+    Attributes
+    ----------
+    name, description : str
+    source : Path
+        The study file.
+    text : str
+        The file as read (copied into the results folder).
+    robots : tuple of Path
+        Robot model files, resolved.
+    duration, dt : float
+        Simulated time and guidance period [s].
+    priorities : tuple of str
+    plants : tuple of PlantSpec
+    kr : float or ((a, b), (b, c))
+        ``Kr`` [1/s].
+    kphi : float
+        ``Kphi`` [1/s].
+    position_tol : float
+        [m].
+    heading_tol : float
+        [rad].
+    controllers : tuple of ControllerSpec
+    references : tuple of ReferenceSpec
+    initials : tuple of InitialSpec
+        The named initial poses.
+    random_initial : RandomInitial or None
+    """
+
+    name: str
+    description: str
+    source: Path
+    text: str
+    robots: tuple[Path, ...]
+    duration: float
+    dt: float
+    priorities: tuple[str, ...]
+    plants: tuple[PlantSpec, ...]
+    kr: float | tuple[tuple[float, float], tuple[float, float]]
+    kphi: float
+    position_tol: float
+    heading_tol: float
+    controllers: tuple[ControllerSpec, ...]
+    references: tuple[ReferenceSpec, ...]
+    initials: tuple[InitialSpec, ...]
+    random_initial: RandomInitial | None
+
+    @property
+    def seed(self) -> int | None:
+        """Seed of the random initial conditions (``None`` without them)."""
+        return self.random_initial.seed if self.random_initial else None
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file.
+
+    Raises
+    ------
+    StudyError
+        Malformed file, unknown key, missing or mistyped field, unknown
+        controller or reference type, robot file not found or invalid; the
+        message names the file and the field.
+    """
+    p = Path(path)
+    data = read_toml(p, StudyError)
+    return parse_study(data, p, p.read_text(encoding="utf-8"))
+
+
+def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
+    """Validate an already parsed study table (see :func:`load_study`)."""
+    src = str(source)
+    top = Fields(data, src, "", StudyError)
+    name = _name(top, "name")
+    description = top.string("description", "")
+    robots = tuple(_robot_path(top, i, r, source)
+                   for i, r in enumerate(top.string_list("robots")))
+    if not robots:
+        raise top.fail("robots", "is empty", "list at least one robot model file")
+    if len({r.stem for r in robots}) != len(robots):
+        raise top.fail("robots", "two files have the same name",
+                       "the file stem labels the robot axis; rename one")
+    duration = top.number("duration", positive=True, unit="s")
+    dt = top.number("dt", 0.01, positive=True, unit="s")
+    try:
+        _steps(duration, dt)
+    except ValueError as exc:
+        raise top.fail("dt", str(exc)) from None
+    priorities = _priorities(top, "priorities", PRIORITIES)
+    plants = _plants(top)
+    kr, kphi = _gains(top)
+    position_tol, heading_tol = _tolerances(top)
+    controllers = _controllers(top, priorities)
+    refs = _references(top)
+    initials = tuple(_initial(f) for f in top.table_list("initial", []))
+    _unique(top, "initial", [i.name for i in initials])
+    random_initial = _random_initial(top.sub("random_initial")) if top.has("random_initial") \
+        else None
+    if not initials and random_initial is None:
+        raise top.fail("initial", "is missing",
+                       "add [[initial]] tables with a pose, or a [random_initial] table")
+    if random_initial is not None and any(i.name.startswith("random") for i in initials):
+        raise top.fail("initial", "names starting with 'random' are reserved for "
+                       "[random_initial] samples", "rename the initial condition")
+    top.finish()
+    return Study(name=name, description=description, source=source, text=text, robots=robots,
+                 duration=duration, dt=dt, priorities=priorities, plants=plants, kr=kr,
+                 kphi=kphi, position_tol=position_tol, heading_tol=heading_tol,
+                 controllers=controllers, references=refs, initials=initials,
+                 random_initial=random_initial)
+
+
+def _name(f: Fields, key: str, default: Any = ...) -> str:
+    v = f.string(key) if default is ... else f.string(key, default)
+    if not _NAME.match(v):
+        raise f.fail(key, f"{v!r} is not a valid name",
+                     "use letters, digits, '_' and '-' only (it becomes part of file names)")
+    return v
+
+
+def _unique(f: Fields, key: str, names: list[str]) -> None:
+    seen: set[str] = set()
+    for i, n in enumerate(names):
+        if n in seen:
+            raise f.fail(f"{key}[{i}]", f"duplicate name {n!r}", "give every entry its own name")
+        seen.add(n)
+
+
+def _robot_path(top: Fields, i: int, rel: str, source: Path) -> Path:
+    p = (source.parent / rel).resolve()
+    if not p.is_file():
+        raise top.fail(f"robots[{i}]", f"file {rel!r} not found (looked for {p})",
+                       "paths are relative to the study file")
+    try:
+        load_robot(p)
+    except ModelError as exc:
+        raise top.fail(f"robots[{i}]", f"invalid robot model: {exc}") from None
+    return p
+
+
+def _priorities(f: Fields, key: str, default: Any) -> tuple[str, ...]:
+    vals = f.string_list(key, list(default))
+    if not vals:
+        raise f.fail(key, "is empty", "use 'position', 'heading' or both")
+    for v in vals:
+        if v not in PRIORITIES:
+            raise f.fail(key, f"unknown priority {v!r}", "use 'position' or 'heading'")
+    return tuple(dict.fromkeys(vals))
+
+
+def _plants(top: Fields) -> tuple[PlantSpec, ...]:
+    raw = top.raw("plants", ["kinematic"])
+    if isinstance(raw, str | Mapping):
+        raw = [raw]
+    if not isinstance(raw, list) or not raw:
+        raise top.fail("plants", f"must be a non-empty array of plant names or tables, got "
+                       f"{raw!r}", f"use e.g. plants = [\"kinematic\"]; plants: {PLANTS}")
+    out = []
+    for i, item in enumerate(raw):
+        key = f"plants[{i}]"
+        if isinstance(item, str):
+            if item not in PLANTS:
+                raise top.fail(key, f"unknown plant {item!r}", f"use one of {', '.join(PLANTS)}")
+            out.append(PlantSpec(item, item))
+            continue
+        f = Fields(item, top.source, key, StudyError)
+        plant = f.string("plant", choices=PLANTS)
+        lowlevel = f.string("lowlevel") if f.has("lowlevel") else None
+        default = plant if lowlevel is None else f"{plant}_{lowlevel}"
+        name = _name(f, "name", default)
+        options = {k: v for k, v in item.items() if k not in ("name", "plant", "lowlevel")}
+        out.append(PlantSpec(name, plant, lowlevel, options))
+    _unique(top, "plants", [p.name for p in out])
+    return tuple(out)
+
+
+def _gains(top: Fields) -> tuple[float | tuple[tuple[float, float], tuple[float, float]], float]:
+    if not top.has("gains"):
+        return 2.0, 2.0
+    g = top.sub("gains")
+    raw = g.raw("kr", 2.0)
+    try:
+        k11, k12, k22 = position_gain(raw)
+    except (ValueError, TypeError) as exc:
+        raise g.fail("kr", f"{exc}", "use a positive number or [[a, b], [b, c]] with "
+                     "a > 0 and a c > b^2") from None
+    kr: float | tuple[tuple[float, float], tuple[float, float]]
+    kr = k11 if isinstance(raw, int | float) else ((k11, k12), (k12, k22))
+    kphi = g.number("kphi", 2.0, positive=True, unit="1/s")
+    g.finish()
+    return kr, kphi
+
+
+def _tolerances(top: Fields) -> tuple[float, float]:
+    if not top.has("tolerances"):
+        return POSITION_TOL, HEADING_TOL
+    t = top.sub("tolerances")
+    pos = t.number("position", POSITION_TOL, positive=True, unit="m")
+    head = t.number("heading", HEADING_TOL, positive=True, unit="rad")
+    t.finish()
+    return pos, head
+
+
+def _controllers(top: Fields, priorities: tuple[str, ...]) -> tuple[ControllerSpec, ...]:
+    out = []
+    known = available_controllers()
+    for f in top.table_list("controller"):
+        name = f.string("name")
+        if name not in known:
+            raise f.fail("name", f"unknown controller {name!r}",
+                         f"available: {', '.join(known)}")
+        label = _name(f, "label", name)
+        opts = f.raw("options", {})
+        if not isinstance(opts, Mapping):
+            raise f.fail("options", f"must be a table, got {opts!r}", "use options = { ... }")
+        own = _priorities(f, "priorities", priorities)
+        f.finish()
+        prios = own if controller_class(name).uses_priority else ("none",)
+        out.append(ControllerSpec(name, label, dict(opts), prios))
+    if not out:
+        raise top.fail("controller", "is empty", "add at least one [[controller]] table")
+    _unique(top, "controller", [c.label for c in out])
+    return tuple(out)
+
+
+def _references(top: Fields) -> tuple[ReferenceSpec, ...]:
+    out = []
+    for f in top.table_list("reference"):
+        name = _name(f, "name")
+        rtype = f.string("type", choices=REFERENCE_TYPES)
+        params: dict[str, Any] = {}
+        for key, (kind, default, unit) in _REF_PARAMS[rtype].items():
+            if kind == "vector2":
+                params[key] = f.vector(key, 2, default, unit=unit)
+            else:
+                params[key] = f.number(key, default, positive=kind == "positive", unit=unit)
+        f.finish()
+        spec = ReferenceSpec(name, rtype, params)
+        try:
+            spec.build()
+        except ValueError as exc:
+            raise f.fail("type", f"invalid reference: {exc}") from None
+        out.append(spec)
+    if not out:
+        raise top.fail("reference", "is empty", "add at least one [[reference]] table")
+    _unique(top, "reference", [r.name for r in out])
+    return tuple(out)
+
+
+def _initial(f: Fields) -> InitialSpec:
+    name = _name(f, "name")
+    x, y, phi_deg = f.vector("pose", 3, unit="m, m, deg")
+    f.finish()
+    return InitialSpec(name, (x, y, math.radians(phi_deg)))
+
+
+def _range(f: Fields, key: str, unit: str, upper: float = math.inf) -> tuple[float, float]:
+    lo, hi = f.vector(key, 2, unit=unit)
+    if not 0.0 <= lo <= hi <= upper:
+        bound = f" <= {upper:g}" if math.isfinite(upper) else ""
+        raise f.fail(key, f"must be [lo, hi] with 0 <= lo <= hi{bound} [{unit}], got "
+                     f"[{lo}, {hi}]")
+    return lo, hi
+
+
+def _random_initial(f: Fields) -> RandomInitial:
+    count = f.integer("count", minimum=1)
+    seed = f.integer("seed", minimum=0)
+    pos = _range(f, "position_error", "m")
+    head = _range(f, "heading_error_deg", "deg", 180.0)
+    f.finish()
+    return RandomInitial(count, seed, pos, (math.radians(head[0]), math.radians(head[1])))

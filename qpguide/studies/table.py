@@ -1,0 +1,81 @@
+"""The metrics table: its columns and its CSV form, shared by the runner and the report.
+
+One row per run: the run's axes, its status, every field of
+:class:`~qpguide.metrics.RunMetrics`, the feasibility loads of its robot and
+reference (eqs. (36)-(37)), its wall time and its number of warnings. Floats
+are written with ``repr`` so the CSV round-trips exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+from qpguide.metrics import RunMetrics
+
+__all__ = ["AXIS_COLUMNS", "METRIC_FIELDS", "FEASIBILITY_COLUMNS", "TABLE_COLUMNS",
+           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema"]
+
+AXIS_COLUMNS = ("run_id", "robot", "reference", "initial", "initial_kind", "plant", "label",
+                "controller", "priority")
+METRIC_FIELDS: tuple[str, ...] = tuple(RunMetrics.__dataclass_fields__)
+"""Columns of :class:`~qpguide.metrics.RunMetrics`, in order."""
+FEASIBILITY_COLUMNS = ("position_load", "heading_load", "feasible")
+TABLE_COLUMNS: tuple[str, ...] = (*AXIS_COLUMNS, "status", "error", *METRIC_FIELDS,
+                                  *FEASIBILITY_COLUMNS, "wall_time", "n_warnings")
+"""Columns of ``metrics.csv`` and ``metrics.parquet``, in order."""
+STRING_COLUMNS = frozenset({*AXIS_COLUMNS, "status", "error", "first"})
+WALL_TIME_COLUMNS = frozenset({"cmd_time_median", "cmd_time_p99", "wall_time"})
+"""Columns that measure wall time: they differ between two executions of the same runs."""
+
+
+def _cell(v: Any) -> Any:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return v
+
+
+def to_csv(rows: list[dict[str, Any]]) -> str:
+    """The table as CSV text."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(TABLE_COLUMNS), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _cell(r[k]) for k in TABLE_COLUMNS})
+    return buf.getvalue()
+
+
+def _parse(key: str, text: str) -> Any:
+    if key in STRING_COLUMNS:
+        return text
+    if key == "feasible":
+        return text == "true"
+    if text == "":
+        return math.nan
+    v = float(text)
+    if key in ("fallbacks", "n_warnings") and v.is_integer():
+        return int(v)
+    return v
+
+
+def read_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a ``metrics.csv``, with numbers as numbers."""
+    with open(path, encoding="utf-8", newline="") as f:
+        return [{k: _parse(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def arrow_schema(pa: Any) -> Any:
+    """The Parquet schema (``pa`` is the ``pyarrow`` module).
+
+    Integers (fallbacks, n_warnings) are float64: a failed run has NaN there.
+    """
+    return pa.schema([
+        pa.field(k, pa.string() if k in STRING_COLUMNS
+                 else pa.bool_() if k == "feasible" else pa.float64())
+        for k in TABLE_COLUMNS
+    ])

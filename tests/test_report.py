@@ -1,0 +1,200 @@
+"""The PDF report: reproducible bytes, its sections, its numbers, findings from the table."""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from qpguide.errors import StudyError
+from qpguide.reporting import tables as tb
+from qpguide.reporting import write_report
+from qpguide.reporting.findings import findings
+from qpguide.studies.runner import run_study
+from qpguide.studies.schema import load_study
+from qpguide.studies.table import read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+
+STUDY = f"""
+name = "report_study"
+description = "paper scenario, short: sigma against scale"
+robots = ["{MODELS / 'volksbot.toml'}"]
+duration = 20.0
+dt = 0.02
+priorities = ["position", "heading"]
+[tolerances]
+position = 0.02
+heading = 0.02
+[[controller]]
+name = "scale"
+[[controller]]
+name = "sigma"
+[[reference]]
+name = "circle"
+type = "circle"
+radius = 1.0
+speed = 0.2
+[[initial]]
+name = "paper"
+pose = [-1.0, -1.0, 90.0]
+[random_initial]
+count = 3
+seed = 7
+position_error = [0.5, 1.5]
+heading_error_deg = [20.0, 120.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("report")
+    study_file = tmp / "study.toml"
+    study_file.write_text(STUDY, encoding="utf-8")
+    run_study(load_study(study_file), tmp / "results", progress=False)
+    return tmp / "results"
+
+
+@pytest.fixture(scope="module")
+def report(results: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    pdf = tmp_path_factory.mktemp("pdf") / "r.pdf"
+    info = write_report(results, pdf)
+    return pdf, info
+
+
+def _sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def test_same_results_give_the_byte_identical_pdf(results: Path, report: tuple[Path, Any],
+                                                   tmp_path: Path) -> None:
+    pdf, _ = report
+    again = write_report(results, tmp_path / "again.pdf")
+    assert _sha(again.path) == _sha(pdf)
+
+
+def test_pages_and_sections(report: tuple[Path, Any]) -> None:
+    pypdf = pytest.importorskip("pypdf")
+    pdf, info = report
+    reader = pypdf.PdfReader(pdf)
+    assert len(reader.pages) == info.pages
+    # title, robot, a named scenario x 3 pages, random: box plots + envelopes, tables, findings
+    assert info.sections[:2] == ["title", "robot"]
+    assert info.sections.count("scenario") == 3
+    assert info.sections.count("random") == 2
+    assert "table" in info.sections and info.sections[-2:] == ["findings", "gap"]
+    meta = reader.metadata
+    assert meta is not None and meta.title == "qpguide study report: report_study"
+
+
+def _text(pdf: Path) -> str:
+    pypdf = pytest.importorskip("pypdf")
+    return "\n".join(page.extract_text() for page in pypdf.PdfReader(pdf).pages)
+
+
+def test_pdf_text_holds_the_sections_and_the_numbers_of_the_table(
+        results: Path, report: tuple[Path, Any]) -> None:
+    text = _text(report[0])
+    for heading in ("Study 'report_study'", "What was compared", "Provenance",
+                    "Robot 'volksbot'", "Lemma 1", "Paths and errors", "Wheel speeds against",
+                    "Task weights and capacities", "Settling times over 3 random",
+                    "Feasibility of the references", "Convergence order over all runs",
+                    "Solver time and fallbacks", "Findings", "numpy"):
+        assert heading in text, heading
+    rows = read_csv(results / "metrics.csv")
+    sigma = next(r for r in rows if r["label"] == "sigma" and r["priority"] == "position"
+                 and r["initial"] == "paper")
+    for key in ("settle_position", "settle_heading", "iae_position"):
+        assert f"{sigma[key]:.2f}" in text, key
+    assert f"{sigma['max_bound_ratio']:.3f}" in text
+
+
+def test_findings_state_counts_from_the_rows() -> None:
+    def row(label: str, prio: str, first: str, ts_p: float, ts_h: float, ratio: float,
+            initial: str = "paper", growth_phi: float = 0.0, peak_phi: float = 1.0,
+            fallbacks: int = 0) -> dict[str, Any]:
+        return {"run_id": f"{label}.{prio}.{initial}", "robot": "r", "reference": "c",
+                "initial": initial, "initial_kind": "named", "plant": "kinematic",
+                "label": label, "controller": label, "priority": prio, "status": "ok",
+                "error": "", "first": first, "settle_position": ts_p, "settle_heading": ts_h,
+                "max_bound_ratio": ratio, "growth_e_phi": growth_phi, "peak_e_phi": peak_phi,
+                "growth_e_r": 0.0, "peak_e_r": 1.0, "fallbacks": fallbacks}
+
+    rows = [row("sigma", "position", "position", 3.0, 5.0, 1.0),
+            row("sigma", "position", "heading", 6.0, 5.0, 1.0, initial="other"),
+            row("sigma", "position", "heading", 6.0, 0.0, 0.9, initial="pos_only",
+                peak_phi=0.0),
+            row("clip", "none", "position", 2.0, 4.0, 1.0, initial="pos_only",
+                growth_phi=0.3, peak_phi=0.3, fallbacks=2),
+            row("unsat", "none", "heading", 1.0, 0.5, 3.5)]
+    text = "\n".join(s for _, ss in findings(rows, [], 0.01, 0.01) for s in ss)
+    # the position_only run does not test the order: 1 of 2, not 1 of 3
+    assert "sigma (position): the position error settled first in 1 of 2 runs" in text
+    assert "unsat exceeded the wheel-speed limit in 1 of 1 runs (max |qdot|/qdot_max = 3.500)" \
+        in text
+    assert "e_phi started within its tolerance and grew under clip by 0.3 rad" in text
+    assert "clip: 2 solver fallbacks in 1 of 1 runs." in text
+    order = tb.order_table(rows)
+    sigma = next(r for r in order.rows if r[0] == "sigma")
+    assert sigma[-2:] == ["1", "1 of 2"]
+
+
+def test_text_tables_are_aligned_and_flag_never_settled() -> None:
+    base = {"run_id": "a", "robot": "r", "reference": "c", "initial": "p",
+            "initial_kind": "named", "plant": "kinematic", "label": "sigma",
+            "controller": "sigma", "priority": "heading", "status": "ok", "error": "",
+            "settle_position": math.nan, "settle_heading": 1.5, "first": "unsettled",
+            "iae_position": 1.0, "iae_heading": 0.5, "peak_e_r": 1.0, "growth_e_r": 0.0,
+            "peak_e_phi": 1.0, "growth_e_phi": 0.0, "max_bound_ratio": 1.0,
+            "saturated_fraction": 0.25, "fallbacks": 0, "cmd_time_median": 5e-6}
+    (table,) = tb.metrics_tables([base])
+    text = tb.to_text(table)
+    lines = text.splitlines()
+    assert "never" in lines[3] and "25" in lines[3] and "5.0" in lines[3]
+    assert len({len(line) for line in lines[1:]}) == 1
+
+
+def test_reporting_reads_data_only() -> None:
+    """No module of qpguide.reporting imports a controller, the simulator or the runner."""
+    forbidden = ("qpguide.guidance", "qpguide.sim.simulate", "qpguide.sim.dynamic",
+                 "qpguide.studies.execute", "qpguide.studies.runner", "qpguide.lowlevel")
+    for path in (ROOT / "qpguide" / "reporting").glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for n in names:
+                assert not n.startswith(forbidden), f"{path.name} imports {n}"
+
+
+def test_report_of_a_missing_folder_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(StudyError, match="results folder not found"):
+        write_report(tmp_path / "nothing", tmp_path / "x.pdf")
+    (tmp_path / "half").mkdir()
+    with pytest.raises(StudyError, match="missing study.toml"):
+        write_report(tmp_path / "half", tmp_path / "x.pdf")
+
+
+def test_report_explains_the_conservatism_of_eq_34_at_one_step(results: Path,
+                                                                report: tuple[Path, Any]) -> None:
+    """The runner records, for each sigma run, the step where exact uses the most more of
+    the bound; the report lays it out and the numbers agree with the record."""
+    import json
+
+    pypdf = pytest.importorskip("pypdf")
+    pdf, info = report
+    assert "gap" in info.sections
+    rec = json.loads(next((results / "runs").glob("*.paper.*.sigma.position.json")).read_text())
+    gap = rec["gap"]
+    assert gap["exact_bound_use"] > gap["sigma_bound_use"]
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(pdf).pages)
+    assert "Why the paper's law is conservative" in text
+    assert f"{gap['sigma_bound_use']:.3f}" in text and "first gap at" in text

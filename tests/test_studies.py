@@ -1,0 +1,426 @@
+"""Study files, expansion into runs, the runner, storage and resume."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import qpguide
+from qpguide.errors import StudyError
+from qpguide.studies import execute as execute_mod
+from qpguide.studies.expand import expand
+from qpguide.studies.runner import run_study
+from qpguide.studies.schema import load_study
+from qpguide.studies.storage import ResultsFolder
+from qpguide.studies.table import WALL_TIME_COLUMNS, read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+STUDIES = ROOT / "studies"
+
+TINY = f"""
+name = "tiny"
+description = "two laws, both priorities, a named and two random initial conditions"
+robots = ["{MODELS / 'volksbot.toml'}"]
+duration = 4.0
+dt = 0.02
+priorities = ["position", "heading"]
+plants = ["kinematic"]
+[gains]
+kr = 2.0
+kphi = 2.0
+[tolerances]
+position = 0.05
+heading = 0.05
+[[controller]]
+name = "clip"
+[[controller]]
+name = "sigma"
+[[reference]]
+name = "circle"
+type = "circle"
+radius = 1.0
+speed = 0.2
+heading_deg = 0.0
+[[initial]]
+name = "paper"
+pose = [-1.0, -1.0, 90.0]
+[random_initial]
+count = 2
+seed = 3
+position_error = [0.5, 1.0]
+heading_error_deg = [10.0, 90.0]
+"""
+
+
+def write_study(tmp: Path, text: str = TINY, name: str = "tiny.toml") -> Path:
+    p = tmp / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def comparable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows without the wall-time columns, NaN made comparable."""
+    out = []
+    for r in rows:
+        out.append({k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+                    for k, v in r.items() if k not in WALL_TIME_COLUMNS})
+    return out
+
+
+# ---------------------------------------------------------------- schema: clear errors
+
+def _error(tmp: Path, text: str) -> str:
+    with pytest.raises(StudyError) as exc:
+        load_study(write_study(tmp, text, "bad.toml"))
+    msg = str(exc.value)
+    assert "bad.toml" in msg
+    return msg
+
+
+def test_unknown_key_is_refused_with_field_and_allowed_keys(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("duration = 4.0", "duration = 4.0\ndurration = 3.0"))
+    assert "field 'durration'" in msg and "unknown key" in msg and "duration" in msg
+
+
+def test_unknown_key_in_a_controller_table(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace('name = "sigma"', 'name = "sigma"\noptoins = {}'))
+    assert "field 'controller[1].optoins'" in msg
+
+
+def test_unknown_reference_parameter(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("radius = 1.0", "radius = 1.0\nsize = 2.0"))
+    assert "field 'reference[0].size'" in msg and "radius" in msg
+
+
+def test_missing_key(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("duration = 4.0\n", ""))
+    assert "field 'duration': is missing" in msg
+
+
+def test_wrong_type(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("duration = 4.0", 'duration = "4 s"'))
+    assert "field 'duration'" in msg and "must be a number" in msg
+
+
+def test_unknown_controller_lists_the_available_ones(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace('name = "clip"', 'name = "sigmma"'))
+    assert "field 'controller[0].name'" in msg and "sigmma" in msg
+    for name in qpguide.available_controllers():
+        assert name in msg
+
+
+def test_unknown_reference_type(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace('type = "circle"', 'type = "spiral"'))
+    assert "field 'reference[0].type'" in msg and "lemniscate" in msg
+
+
+def test_bad_robot_path(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace(str(MODELS / "volksbot.toml"), "nowhere/robot.toml"))
+    assert "field 'robots[0]'" in msg and "not found" in msg and "relative to the study" in msg
+
+
+def test_duration_not_a_multiple_of_dt(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("dt = 0.02", "dt = 0.03"))
+    assert "field 'dt'" in msg
+
+
+def test_non_positive_definite_gain(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace("kr = 2.0", "kr = [[1.0, 2.0], [2.0, 1.0]]"))
+    assert "field 'gains.kr'" in msg and "positive definite" in msg
+
+
+def test_duplicate_labels_and_bad_ranges(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace('name = "clip"', 'name = "sigma"'))
+    assert "duplicate" in msg and "controller[1]" in msg
+    msg = _error(tmp_path, TINY.replace("position_error = [0.5, 1.0]",
+                                        "position_error = [1.0, 0.5]"))
+    assert "field 'random_initial.position_error'" in msg
+
+
+def test_unknown_plant_and_priority(tmp_path: Path) -> None:
+    msg = _error(tmp_path, TINY.replace('plants = ["kinematic"]', 'plants = ["kinematik"]'))
+    assert "field 'plants[0]'" in msg and "kinematic" in msg
+    msg = _error(tmp_path, TINY.replace('priorities = ["position", "heading"]',
+                                        'priorities = ["speed"]'))
+    assert "field 'priorities'" in msg
+
+
+def test_unknown_controller_option_fails_before_the_runs(tmp_path: Path) -> None:
+    study = load_study(write_study(tmp_path, TINY.replace(
+        'name = "sigma"', 'name = "sigma"\noptions = { c_1 = 0.5 }')))
+    with pytest.raises(StudyError) as exc:
+        run_study(study, tmp_path / "out", progress=False)
+    assert "field 'controller[1].options'" in str(exc.value) and "c_1" in str(exc.value)
+    assert not list((tmp_path / "out" / "runs").glob("*.json"))
+
+
+@pytest.mark.parametrize("plant, expected", [
+    ('{ plant = "dynamic", lowlevel = "pdi" }', "pdi"),
+    ('{ plant = "dynamic", lowlevel = "pid", bogus = 1 }', "bogus"),
+])
+def test_bad_plant_options_fail_before_the_runs(tmp_path: Path, plant: str,
+                                                expected: str) -> None:
+    study = load_study(write_study(tmp_path, TINY.replace('plants = ["kinematic"]',
+                                                          f"plants = [{plant}]")))
+    with pytest.raises(StudyError) as exc:
+        run_study(study, tmp_path / "out", progress=False)
+    assert "field 'plants[0]'" in str(exc.value) and expected in str(exc.value)
+
+
+def test_shipped_studies_load_and_expand() -> None:
+    counts = {}
+    for p in sorted(STUDIES.glob("*.toml")):
+        study = load_study(p)
+        runs = expand(study)
+        assert len({r.run_id for r in runs}) == len(runs)
+        counts[study.name] = (study, runs)
+    assert {"paper_fig4", "montecarlo", "geometries", "aggressive"} <= set(counts)
+    mc, mc_runs = counts["montecarlo"]
+    assert mc.random_initial is not None and mc.random_initial.count >= 100
+    assert {r.controller.name for r in mc_runs} >= {"sigma", "exact"}
+    geo, _ = counts["geometries"]
+    assert {p.stem for p in geo.robots} == {"volksbot", "robotino", "youbot", "omni4", "omni6"}
+    fig4, _ = counts["paper_fig4"]
+    assert {c.name for c in fig4.controllers} >= {"unsaturated", "clip", "scale", "sigma"}
+
+
+# ---------------------------------------------------------------- expansion
+
+def test_expansion_is_the_product_and_baselines_run_once(tmp_path: Path) -> None:
+    study = load_study(write_study(tmp_path))
+    runs = expand(study)
+    # 3 initial conditions x (clip once + sigma twice)
+    assert len(runs) == 3 * (1 + 2)
+    assert {r.priority for r in runs if r.controller.name == "clip"} == {"none"}
+    assert {r.priority for r in runs if r.controller.name == "sigma"} == {"position", "heading"}
+    assert "volksbot.circle.paper.kinematic.sigma.heading" in {r.run_id for r in runs}
+
+
+def test_run_ids_do_not_depend_on_the_order_in_the_file(tmp_path: Path) -> None:
+    a = load_study(write_study(tmp_path))
+    swapped = TINY.replace('[[controller]]\nname = "clip"\n[[controller]]\nname = "sigma"',
+                           '[[controller]]\nname = "sigma"\n[[controller]]\nname = "clip"')
+    assert swapped != TINY
+    b = load_study(write_study(tmp_path, swapped, "swapped.toml"))
+    fa = {r.run_id: r.fingerprint() for r in expand(a)}
+    fb = {r.run_id: r.fingerprint() for r in expand(b)}
+    assert fa == fb
+
+
+def test_random_initial_conditions_are_seeded_errors_about_the_reference(
+        tmp_path: Path) -> None:
+    study = load_study(write_study(tmp_path, TINY.replace("count = 2", "count = 50")))
+    ri = study.random_initial
+    assert ri is not None
+    ref = study.references[0]
+    poses = ri.poses(ref)
+    again = ri.poses(ref)
+    assert poses == again
+    s0 = ref.build()(0.0)
+    e_r = np.array([math.hypot(s0.r[0] - p.pose[0], s0.r[1] - p.pose[1]) for p in poses])
+    e_phi = np.array([abs(s0.phi - p.pose[2]) for p in poses])
+    assert np.all((e_r >= 0.5 - 1e-12) & (e_r <= 1.0 + 1e-12))
+    assert np.all((e_phi >= math.radians(10) - 1e-12) & (e_phi <= math.radians(90) + 1e-12))
+    signs = {np.sign(s0.phi - p.pose[2]) for p in poses}
+    assert signs == {-1.0, 1.0}
+    other = replace(ri, seed=ri.seed + 1).poses(ref)
+    assert [p.pose for p in other] != [p.pose for p in poses]
+
+
+# ---------------------------------------------------------------- runner and storage
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict[str, Any]]]:
+    tmp = tmp_path_factory.mktemp("serial")
+    study = load_study(write_study(tmp))
+    outcome = run_study(study, tmp / "out", progress=False)
+    assert outcome.executed == 9 and outcome.failed == 0
+    return tmp / "out", outcome.rows
+
+
+def test_results_folder_layout(serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
+    out, rows = serial_run
+    expected = ["study.toml", "environment.json", "feasibility.json", "timing.json",
+                "metrics.csv", "models/volksbot.toml"]
+    if importlib.util.find_spec("pyarrow") is not None:
+        expected.append("metrics.parquet")
+    for name in expected:
+        assert (out / name).exists(), name
+    assert len(list((out / "runs").glob("*.npz"))) == 9
+    assert not list(out.rglob("*.tmp"))
+    env = json.loads((out / "environment.json").read_text())
+    assert {"qpguide", "numpy", "casadi", "osqp", "python"} <= set(env["versions"])
+    assert env["seed"] == 3 and env["git_revision"] and env["date"]
+    assert env["machine"]["cores"] >= 1
+    assert (out / "study.toml").read_text() == TINY
+
+
+def test_metrics_table_matches_compute_metrics_and_round_trips(
+        serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
+    out, rows = serial_run
+    assert comparable(read_csv(out / "metrics.csv")) == comparable(rows)
+    pq = pytest.importorskip("pyarrow.parquet")
+    table = pq.read_table(out / "metrics.parquet").to_pylist()
+    assert [r["run_id"] for r in table] == [r["run_id"] for r in rows]
+    assert [r["iae_position"] for r in table] == [r["iae_position"] for r in rows]
+    for r in rows:
+        res = qpguide.SimResult.from_npz(out / "runs" / f"{r['run_id']}.npz")
+        m = qpguide.compute_metrics(res, 0.05, 0.05)
+        assert m.iae_position == r["iae_position"]
+        assert m.settle_heading == r["settle_heading"] or (
+            math.isnan(m.settle_heading) and math.isnan(r["settle_heading"]))
+        assert res.meta["run_id"] == r["run_id"]
+
+
+def test_a_run_that_raises_is_recorded_and_the_study_goes_on(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    study = load_study(write_study(tmp_path))
+    real = execute_mod.simulate
+    target = "volksbot.circle.random001.kinematic.sigma.position"
+
+    def failing(robot: Any, controller: Any, reference: Any, pose0: Any, *a: Any,
+                **k: Any) -> Any:
+        pose = next(r.initial.pose for r in expand(study) if r.run_id == target)
+        if (tuple(pose0) == pose and controller.name == "sigma"
+                and controller.priority == "position"):
+            raise RuntimeError("injected failure")
+        return real(robot, controller, reference, pose0, *a, **k)
+
+    monkeypatch.setattr(execute_mod, "simulate", failing)
+    outcome = run_study(study, tmp_path / "out", executor="serial", progress=False)
+    bad = [r for r in outcome.rows if r["status"] != "ok"]
+    assert [r["run_id"] for r in bad] == [target]
+    assert "RuntimeError: injected failure" in bad[0]["error"]
+    assert outcome.failed == 1 and len(outcome.rows) == 9
+    rec = json.loads((tmp_path / "out" / "runs" / f"{target}.json").read_text())
+    assert "injected failure" in rec["traceback"]
+    # On resume the failed run, and only it, runs again.
+    monkeypatch.setattr(execute_mod, "simulate", real)
+    again = run_study(study, tmp_path / "out", executor="serial", progress=False)
+    assert (again.executed, again.skipped, again.failed) == (1, 8, 0)
+
+
+def test_interrupted_study_resumes_without_redoing_finished_runs(
+        tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
+    study = load_study(write_study(tmp_path))
+    stored: list[str] = []
+
+    def interrupt(outcome: Any) -> None:
+        stored.append(outcome.run_id)
+        if len(stored) == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study, tmp_path / "out", executor="serial", progress=False,
+                  on_outcome=interrupt)
+    runs = tmp_path / "out" / "runs"
+    before = {p.name: p.read_bytes() for p in runs.glob("*.json")}
+    assert len(before) == 4
+    resumed: list[str] = []
+    outcome = run_study(study, tmp_path / "out", executor="serial", progress=False,
+                        on_outcome=lambda o: resumed.append(o.run_id))
+    assert (outcome.executed, outcome.skipped) == (5, 4)
+    assert not set(resumed) & set(stored)
+    for name, data in before.items():
+        assert (runs / name).read_bytes() == data
+    assert comparable(outcome.rows) == comparable(serial_run[1])
+
+
+def test_killed_study_resumes(tmp_path: Path) -> None:
+    # Longer runs so the process is killed with some runs done and some not.
+    text = TINY.replace("duration = 4.0", "duration = 20.0").replace("dt = 0.02", "dt = 0.002")
+    path = write_study(tmp_path, text)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "qpguide.cli", "run", str(path), "-o",
+                             str(out), "--no-report", "--quiet"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if len(list((out / "runs").glob("*.json"))) >= 2:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = {p.name: p.read_bytes() for p in (out / "runs").glob("*.json")}
+    assert 2 <= len(done) < 9, "kill the study mid-way"
+    assert not (out / "metrics.csv").exists()
+    outcome = run_study(load_study(path), out, executor="serial", progress=False)
+    assert outcome.skipped == len(done) and outcome.executed == 9 - len(done)
+    for name, data in done.items():
+        assert (out / "runs" / name).read_bytes() == data
+
+
+def test_changing_the_study_reruns_only_what_changed(tmp_path: Path) -> None:
+    path = write_study(tmp_path)
+    run_study(load_study(path), tmp_path / "out", progress=False)
+    changed = TINY.replace('[[controller]]\nname = "clip"',
+                           '[[controller]]\nname = "clip"\n[[controller]]\nname = "scale"')
+    outcome = run_study(load_study(write_study(tmp_path, changed)), tmp_path / "out",
+                        progress=False)
+    assert (outcome.executed, outcome.skipped) == (3, 9)
+    outcome = run_study(load_study(write_study(tmp_path, changed.replace(
+        "heading = 0.05", "heading = 0.02"))), tmp_path / "out", progress=False)
+    assert outcome.executed == 12  # tolerances change every run's metrics
+
+
+def test_one_writer_per_results_folder(tmp_path: Path) -> None:
+    study = load_study(write_study(tmp_path))
+    with ResultsFolder(tmp_path / "out").lock():
+        with pytest.raises(StudyError, match="another 'qpguide run' is writing"):
+            run_study(study, tmp_path / "out", progress=False)
+    assert run_study(study, tmp_path / "out", progress=False).executed == 9
+
+
+def test_process_pool_gives_the_serial_metrics(
+        tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
+    study = load_study(write_study(tmp_path))
+    outcome = run_study(study, tmp_path / "out", jobs=2, executor="process", progress=False)
+    assert comparable(outcome.rows) == comparable(serial_run[1])
+    for r in serial_run[1]:
+        a = np.load(serial_run[0] / "runs" / f"{r['run_id']}.npz")
+        b = np.load(tmp_path / "out" / "runs" / f"{r['run_id']}.npz")
+        np.testing.assert_array_equal(a["pose"], b["pose"])
+
+
+def test_dask_local_cluster_gives_the_serial_metrics(
+        tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
+    distributed = pytest.importorskip("distributed")
+    study = load_study(write_study(tmp_path))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        outcome = run_study(study, tmp_path / "out", executor="dask",
+                            scheduler=cluster.scheduler_address, progress=False)
+    assert comparable(outcome.rows) == comparable(serial_run[1])
+
+
+def test_infeasible_reference_is_warned_about_and_recorded(tmp_path: Path) -> None:
+    study = load_study(write_study(tmp_path, TINY.replace("speed = 0.2", "speed = 0.3")))
+    with pytest.warns(UserWarning, match=r"eqs. \(36\)-\(37\)"):
+        outcome = run_study(replace(study, random_initial=None), tmp_path / "out",
+                            progress=False)
+    assert outcome.failed == 0
+    assert all(r["feasible"] is False and r["position_load"] > 0.5 for r in outcome.rows)
+
+
+@pytest.mark.slow
+def test_montecarlo_study_runs_in_parallel(tmp_path: Path) -> None:
+    study = load_study(STUDIES / "montecarlo.toml")
+    outcome = run_study(study, tmp_path / "mc", jobs=2, progress=False)
+    assert outcome.failed == 0 and len(outcome.rows) >= 100 * 4
+    sigma_pos = [r for r in outcome.rows if r["label"] == "sigma" and r["priority"] == "position"]
+    assert len(sigma_pos) == 100
+    assert all(r["max_bound_ratio"] <= 1.0 + 1e-9 for r in sigma_pos)
