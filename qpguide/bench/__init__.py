@@ -8,7 +8,6 @@ dependency is missing report that instead of failing the whole run.
 from __future__ import annotations
 
 import importlib
-import os
 import platform
 import sys
 import time
@@ -27,16 +26,10 @@ SECTIONS: dict[str, str] = {
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    from qpguide.studies.provenance import machine
+
+    m = machine()
+    return f"{m['cpu']}, {m['cores']} cores, Python {platform.python_version()}"
 
 
 def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,

@@ -137,6 +137,13 @@ def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
         )
 
 
+def first_capacity(c1: float) -> float:
+    """Validate ``c_1`` of eq. (34), a fraction of the wheel-speed limit in ``(0, 1]``."""
+    if not 0.0 < c1 <= 1.0:
+        raise ValueError(f"c1: must lie in (0, 1], got {c1}")
+    return float(c1)
+
+
 class TaskGuidance(GuidanceLaw):
     """A law that weights the paper's four tasks, built once per robot.
 

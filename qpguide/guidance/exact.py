@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 from numpy.typing import ArrayLike
 
-from qpguide.guidance.base import TaskGuidance, Terms
+from qpguide.guidance.base import TaskGuidance, Terms, first_capacity
 from qpguide.robot.model import Robot
 
 __all__ = ["ExactGuidance", "exact_weights"]
@@ -113,9 +113,7 @@ class ExactGuidance(TaskGuidance):
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0, c1: float = 1.0) -> None:
         super().__init__(robot, priority, kr, kphi)
-        if not 0.0 < c1 <= 1.0:
-            raise ValueError(f"c1: must lie in (0, 1], got {c1}")
-        self.c1 = float(c1)
+        self.c1 = first_capacity(c1)
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
         w, c, sat = _ratio_test(self._task_vectors(terms), self.c1)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from numpy.typing import ArrayLike
 
-from qpguide.guidance.base import TaskGuidance
+from qpguide.guidance.base import TaskGuidance, first_capacity
 from qpguide.robot.model import Robot
 from qpguide.saturation import saturation_weights
 
@@ -31,9 +31,7 @@ class SigmaGuidance(TaskGuidance):
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0, c1: float = 1.0) -> None:
         super().__init__(robot, priority, kr, kphi)
-        if not 0.0 < c1 <= 1.0:
-            raise ValueError(f"c1: must lie in (0, 1], got {c1}")
-        self.c1 = float(c1)
+        self.c1 = first_capacity(c1)
 
     def _weights(self, norms: tuple[float, float, float, float]
                  ) -> tuple[float, float, float, float]:
