@@ -79,6 +79,7 @@ class Fields:
         self.prefix = prefix
         self.error = error
         self._seen: set[str] = set()
+        self._asked: set[str] = set()  # keys asked about with has(): allowed, maybe absent
 
     def path(self, key: str) -> str:
         """Dotted path of ``key`` inside the file."""
@@ -92,6 +93,8 @@ class Fields:
         return self.error(msg)
 
     def has(self, key: str) -> bool:
+        """Whether ``key`` is present; the key counts as allowed in error messages."""
+        self._asked.add(key)
         return key in self.table
 
     def raw(self, key: str, default: Any = _MISSING) -> Any:
@@ -193,7 +196,7 @@ class Fields:
         """Raise on every key of the table that no ``get`` asked for."""
         unknown = sorted(set(self.table) - self._seen)
         if unknown:
-            allowed = sorted(self._seen)
+            allowed = sorted(self._seen | self._asked)
             near = difflib.get_close_matches(unknown[0], allowed, n=1)
             hint = f"did you mean '{near[0]}'? " if near else ""
             raise self.fail(
