@@ -34,6 +34,14 @@ Two measured defects of the plain LTV scheme, and their fixes:
   feasible reference). Fix: :meth:`LTVSolver._refine` solves the KKT system
   of OSQP's active set exactly.
 
+Active-set shortcut. Before OSQP, :meth:`LTVSolver._shortcut` solves the
+KKT system of the previous solution's active set (none at first), with up to
+:data:`SHORTCUT_CORRECTIONS` primal-dual active-set corrections; a solution
+that is feasible with multipliers of the right signs is the exact optimum of
+the convex QP, and OSQP is skipped. Measured on the paper start (circle,
+30 s): 99 % of the solves, weighted and lexicographic; closed loops identical
+to OSQP followed by an exact refinement of every solve.
+
 Lexicographic mode. Stage 1 minimises ``J_high`` (plus ``1e-6`` times the
 rest, to make the optimum unique) in its own OSQP workspace. Stage 2
 minimises ``J_low + J_rate`` subject to ``J_high <= (1 + tol) J_high* +
@@ -62,7 +70,7 @@ from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.plan import Plan, SolveRequest
 from qpguide.guidance.mpc.problem import LEXICOGRAPHIC_ATOL, MPCProblem
 
-__all__ = ["LTVSolver", "OSQP_SETTINGS", "STAGE1_REGULARISATION"]
+__all__ = ["LTVSolver", "OSQP_SETTINGS", "SHORTCUT_CORRECTIONS", "STAGE1_REGULARISATION"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
@@ -84,6 +92,9 @@ STAGE1_REGULARISATION = 1e-6
 
 """Weight of the low-priority and rate costs in the lexicographic stage 1."""
 
+SHORTCUT_CORRECTIONS = 3
+"""Active-set corrections the shortcut may try before it gives the solve to OSQP."""
+
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED,)
 
 
@@ -98,8 +109,9 @@ class LTVSolver:
         Relative tolerance on the high-priority cost in stage 2.
     settings : dict, optional
         OSQP settings overriding :data:`OSQP_SETTINGS`, and two switches of
-        this backend: ``refine`` (default True, :meth:`_refine`) and
-        ``curvature`` (default True, the dynamics' curvature in ``P``).
+        this backend: ``refine`` (default True, :meth:`_refine`),
+        ``curvature`` (default True, the dynamics' curvature in ``P``) and
+        ``shortcut`` (default True, :meth:`_shortcut`).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",
@@ -113,6 +125,10 @@ class LTVSolver:
         """Add the convexified curvature of the dynamics to ``P`` (module docstring)."""
         self.refined = 0
         """Number of OSQP solutions replaced by the exact active-set solution."""
+        self.shortcut = bool(settings.pop("shortcut", True))
+        """Try the previous / unsaturated active set before OSQP (:meth:`_shortcut`)."""
+        self.shortcuts = 0
+        """Number of QP solves answered by a guessed active set, without OSQP."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.settings = {**OSQP_SETTINGS, **settings}
@@ -192,6 +208,7 @@ class LTVSolver:
         self._P_curv: Array | None = None
         self._lam: dict[int, Array] = {}
         self._pending: dict[int, tuple[Array, Array, Array]] = {}
+        self._active: dict[int, tuple[Index, Index]] = {}
 
     def _curvature_values(self, starts: Array, ubar: Array, lam: Array) -> Array:
         """Values of the eigen-clipped (positive semi-definite) dynamics curvature in ``P``."""
@@ -239,6 +256,7 @@ class LTVSolver:
         self.mu = self.problem.priority_weight
         self._lam = {}
         self._pending = {}
+        self._active = {}
         self._P_curv = None
         self._qp = self._setup(self.problem.weighted())
         self._qp1 = self._setup(self._w1) if self.mode == "lexicographic" else None
@@ -297,9 +315,33 @@ class LTVSolver:
         lam = self._lam.get(id(qp)) if self.curvature else None
         self._P_curv = None if lam is None else self._curvature_values(self._starts, self._ubar,
                                                                         lam)
-        data: dict[str, Array] = {"q": self._q(weights, p)}
-        if new_P or self.curvature:
-            data["Px"] = self._p_values(weights)
+        q = self._q(weights, p)
+        Pv = self._p_values(weights)
+        left = self._remaining(limit, t0)
+        if left is not None and left <= 0:
+            return None, "time budget exhausted"
+        res: Any = self._shortcut(qp, Pv, q)
+        if res is None:
+            res = self._osqp(qp, q, Pv if new_P or self.curvature else None, limit, t0)
+            if res is None:
+                return None, "time budget exhausted"
+            if res.info.status_val in _SOLVED and self.refine:
+                self.refined += self._refine(res, Pv, q)
+        if res.info.status_val in _SOLVED:
+            lo, hi = self._bounds
+            eq = lo == hi
+            self._active[id(qp)] = ((res.y > _active_scale(res.y)) & ~eq,
+                                    (res.y < -_active_scale(res.y)) & ~eq)
+            if self.curvature:
+                self._lam[id(qp)] = res.y[:self._n_eq].reshape(-1, 3).copy()
+        return res, str(res.info.status)
+
+    def _osqp(self, qp: osqp.OSQP, q: Array, Pv: Array | None, limit: float | None,
+              t0: float) -> Any:
+        """One OSQP solve on the current data; None if the time budget is exhausted."""
+        data: dict[str, Array] = {"q": q}
+        if Pv is not None:
+            data["Px"] = Pv
         pending = self._pending.pop(id(qp), None)
         if pending is not None:  # one update, so OSQP factorises its KKT matrix once
             data["Ax"], data["l"], data["u"] = pending
@@ -307,17 +349,100 @@ class LTVSolver:
         left = self._remaining(limit, t0)
         if left is not None:
             if left <= 0:
-                return None, "time budget exhausted"
+                return None
             qp.update_settings(time_limit=left)
-        res = qp.solve(raise_error=False)
-        if res.info.status_val in _SOLVED:
-            if self.refine:
-                self.refined += self._refine(res, weights, p)
-            if self.curvature:
-                self._lam[id(qp)] = res.y[:self._n_eq].reshape(-1, 3).copy()
-        return res, str(res.info.status)
+        return qp.solve(raise_error=False)
 
-    def _refine(self, res: Any, weights: dict[str, float], p: Array) -> int:
+    def _shortcut(self, qp: osqp.OSQP, Pv: Array, q: Array) -> _ActiveSetResult | None:
+        """The exact optimum from a guessed active set, without OSQP, if a guess is right.
+
+        The guess is the active set of ``qp``'s previous solution (no
+        inequality active at the first solve), corrected up to
+        :data:`SHORTCUT_CORRECTIONS` times where it is violated (saturation
+        starting or ending); the KKT system is solved as in
+        :meth:`_refine` (:meth:`_active_set_solution`). A feasible solution with
+        multipliers of the right signs satisfies the KKT conditions of the
+        convex QP (``P`` is positive semi-definite: the task Hessians plus
+        the eigen-clipped curvature), so it is the optimum OSQP would
+        approximate. OSQP is then skipped (no data update, no iterations):
+        its pending constraint data stays queued for its next solve, and its
+        warm start is set to this solution. Counted in :attr:`shortcuts`.
+        """
+        if not self.shortcut:
+            return None
+        guess = self._active.get(id(qp))
+        if guess is None:  # first solve: the unsaturated active set
+            none = np.zeros(self._bounds[0].size, dtype=bool)
+            guess = (none, none)
+        sol = self._active_set_solution(Pv, q, *guess, None, SHORTCUT_CORRECTIONS)
+        if sol is None:
+            return None
+        z, lam = sol
+        self.shortcuts += 1
+        qp.warm_start(x=z, y=lam)
+        return _ActiveSetResult(z, lam)
+
+    def _active_set_solution(self, Pv: Array, q: Array, upper: Index, lower: Index,
+                             scale: float | None, corrections: int = 0
+                             ) -> tuple[Array, Array] | None:
+        """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
+
+        Parameters
+        ----------
+        Pv, q : arrays
+            Values of ``P`` on its pattern (upper triangle) and the linear cost.
+        upper, lower : (m,) bool arrays
+            Inequality rows active at their upper / lower bound (the equality
+            rows are always active; inactive rows get ``lambda_i = 0``).
+        scale : float, optional
+            Tolerance of the multiplier signs; None scales it with the
+            solution's own multipliers.
+        corrections : int
+            How many times a rejected active set may be corrected and solved
+            again: violated inactive rows are added at the bound they cross,
+            active rows with a multiplier of the wrong sign are dropped (a
+            primal-dual active-set step). Only a solution passing the checks
+            is returned, so this changes how often, never what, is accepted.
+
+        Returns
+        -------
+        The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``)
+        and its multipliers have the right signs, else None (also for a
+        singular or non-finite system).
+        """
+        lo, hi = self._bounds
+        eq = lo == hi
+        n = self.problem.n_z
+        tol = 1e-9 * (1.0 + np.abs(hi))
+        for _ in range(corrections + 1):
+            act = eq | upper | lower
+            actf = act.astype(float)
+            Av = self._Ax * actf[self._A_rows]
+            vals = np.concatenate([Pv, Pv[self._P_strict], Av, Av, actf - 1.0])
+            K = sp.csc_matrix((vals[self._K_perm], self._K_indices, self._K_indptr),
+                              shape=self._K_shape)
+            rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
+            try:
+                sol = spla.splu(K).solve(rhs)
+            except RuntimeError:  # singular active set
+                return None
+            if not np.all(np.isfinite(sol)):
+                return None
+            z = sol[:n]
+            lam = sol[n:]
+            Az = np.bincount(self._A_rows, self._Ax * z[self._A_cols], minlength=lo.size)
+            above = ~act & (Az > hi + tol)
+            below = ~act & (Az < lo - tol)
+            s = _active_scale(lam) if scale is None else scale
+            drop_upper = upper & (lam < -s)
+            drop_lower = lower & (lam > s)
+            if not (above.any() or below.any() or drop_upper.any() or drop_lower.any()):
+                return z, lam
+            upper = (upper & ~drop_upper) | above
+            lower = (lower & ~drop_lower) | below
+        return None
+
+    def _refine(self, res: Any, Pv: Array, q: Array) -> int:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.
 
         OSQP's termination test is relative to the largest terms of the KKT
@@ -327,43 +452,22 @@ class LTVSolver:
         lemniscate, with OSQP reporting "solved" and a successful polish).
         The KKT system of the rows OSQP reports active (equalities, and
         inequalities with a non-zero dual) is solved by a sparse LU on a
-        fixed sparsity pattern (inactive rows get ``lambda_i = 0``); the
-        result is kept if it is feasible and its multipliers have the right
-        signs, i.e. if it is the exact optimum.
+        fixed sparsity pattern (:meth:`_active_set_solution`); the result is
+        kept if it is feasible and its multipliers have the right signs,
+        i.e. if it is the exact optimum.
 
         Returns 1 if the solution was replaced, else 0.
         """
         lo, hi = self._bounds
         y = res.y
-        scale = 1e-9 * (1.0 + float(np.max(np.abs(y))))
+        scale = _active_scale(y)
         eq = lo == hi
-        upper = (y > scale) & ~eq
-        lower = (y < -scale) & ~eq
-        act = eq | upper | lower
-        actf = act.astype(float)
-        Pv = self._p_values(weights)
-        Av = self._Ax * actf[self._A_rows]
-        vals = np.concatenate([Pv, Pv[self._P_strict], Av, Av, actf - 1.0])
-        K = sp.csc_matrix((vals[self._K_perm], self._K_indices, self._K_indptr),
-                          shape=self._K_shape)
-        rhs = np.concatenate([-self._q(weights, p), np.where(upper | eq, hi, lo) * actf])
-        try:
-            sol = spla.splu(K).solve(rhs)
-        except RuntimeError:  # singular active set
+        # OSQP's active set can be off by a few rows; the same corrections as the shortcut's.
+        sol = self._active_set_solution(Pv, q, (y > scale) & ~eq, (y < -scale) & ~eq, scale,
+                                        SHORTCUT_CORRECTIONS)
+        if sol is None:
             return 0
-        n = self.problem.n_z
-        z = sol[:n]
-        lam = sol[n:]
-        if not np.all(np.isfinite(sol)):
-            return 0
-        Az = np.bincount(self._A_rows, self._Ax * z[self._A_cols], minlength=lo.size)
-        tol = 1e-9 * (1.0 + np.abs(hi))
-        if np.any(Az > hi + tol) or np.any(Az < lo - tol):
-            return 0
-        if np.any(lam[upper] < -scale) or np.any(lam[lower] > scale):
-            return 0
-        res.x = z
-        res.y = lam  # exact multipliers too (the curvature term uses them)
+        res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
         return 1
 
     def _load(self, qp: osqp.OSQP, Ax: Array, lo: Array, hi: Array) -> None:
@@ -427,6 +531,29 @@ class LTVSolver:
     def _cost(self, group: str, z: Array, p: Array) -> float:
         r = self.problem.residual(group, z, p)
         return float(r @ r)
+
+
+class _ActiveSetInfo:
+    """The ``info`` of an :class:`_ActiveSetResult`: solved, no OSQP iterations."""
+
+    status = "solved"
+    status_val = osqp.SolverStatus.OSQP_SOLVED
+    iter = 0
+
+
+class _ActiveSetResult:
+    """A QP solution from a guessed active set, shaped like OSQP's (``x``, ``y``, ``info``)."""
+
+    info = _ActiveSetInfo()
+
+    def __init__(self, x: Array, y: Array) -> None:
+        self.x = x
+        self.y = y
+
+
+def _active_scale(y: Array) -> float:
+    """Multipliers beyond this magnitude mark a row active (relative to the largest)."""
+    return 1e-9 * (1.0 + float(np.max(np.abs(y))))
 
 
 def _weighted_sum(parts: dict[str, Any], weights: dict[str, float]) -> Array:
