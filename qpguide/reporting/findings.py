@@ -85,14 +85,20 @@ def _bounds(rows: Sequence[Row]) -> list[str]:
     return out
 
 
+def _by_scenario(rows: Sequence[Row], initial_kind: str
+                 ) -> dict[tuple[str, str, str, str], list[Row]]:
+    """Successful runs with ``initial_kind`` ("named" or "random"), grouped by scenario."""
+    out: dict[tuple[str, str, str, str], list[Row]] = {}
+    for r in _ok(rows):
+        if r["initial_kind"] == initial_kind:
+            out.setdefault(scenario_of(r), []).append(r)
+    return out
+
+
 def _decoupling(rows: Sequence[Row], heading_tol: float, position_tol: float) -> list[str]:
     """Growth of an error that started within its tolerance: the sign of lost decoupling."""
     out = []
-    by_scn: dict[tuple[str, str, str, str], list[Row]] = {}
-    for r in _ok(rows):
-        if r["initial_kind"] == "named":
-            by_scn.setdefault(scenario_of(r), []).append(r)
-    for key, rs in by_scn.items():
+    for key, rs in _by_scenario(rows, "named").items():
         for err, peak, growth, tol, unit, name in (
                 ("heading", "peak_e_phi", "growth_e_phi", heading_tol, "rad", "e_phi"),
                 ("position", "peak_e_r", "growth_e_r", position_tol, "m", "e_r")):
@@ -119,11 +125,7 @@ def _decoupling(rows: Sequence[Row], heading_tol: float, position_tol: float) ->
 
 def _fastest(rows: Sequence[Row]) -> list[str]:
     out = []
-    by_scn: dict[tuple[str, str, str, str], list[Row]] = {}
-    for r in _ok(rows):
-        if r["initial_kind"] == "named":
-            by_scn.setdefault(scenario_of(r), []).append(r)
-    for key, rs in by_scn.items():
+    for key, rs in _by_scenario(rows, "named").items():
         cands = [(max(r["settle_position"], r["settle_heading"]), variant_name(*variant(r)))
                  for r in rs if r["first"] != "unsettled"
                  and r["max_bound_ratio"] <= 1.0 + BOUND_SLACK]
@@ -137,11 +139,7 @@ def _fastest(rows: Sequence[Row]) -> list[str]:
 def _random_settling(rows: Sequence[Row]) -> list[str]:
     """Median time to settle both errors over the random initial conditions, per law."""
     out = []
-    by_scn: dict[tuple[str, str, str, str], list[Row]] = {}
-    for r in _ok(rows):
-        if r["initial_kind"] == "random":
-            by_scn.setdefault(scenario_of(r), []).append(r)
-    for key, rs in by_scn.items():
+    for key, rs in _by_scenario(rows, "random").items():
         parts = []
         for v, vr in _variants(rs).items():
             both = sorted(max(r["settle_position"], r["settle_heading"]) for r in vr
