@@ -2,7 +2,26 @@
 
 Every error also subclasses the matching built-in (as python-control does with
 ``ControlDimension(ValueError)``), so ``except ValueError`` keeps working in
-user code. Messages name the file, the field and the fix.
+user code, and ``except qpguide.QpguideError`` catches every error qpguide
+raises for bad input. Messages name the file, the field and the fix.
+
+Hierarchy::
+
+    QpguideError
+    |-- ModelError (ValueError)              a robot model file or object is malformed
+    |   `-- SingularRobotError               Lemma 1 is violated
+    |-- StudyError (ValueError)              a study file is malformed
+    |-- OptionError (ValueError)             a bad option value (controller, plant, simulate)
+    |   |-- UnknownOptionError (TypeError)   an unknown or misspelt option name
+    |   `-- SolverNotFoundError              a solver that is unknown or not installed
+    |-- InvalidInputError (ValueError)       a bad argument of a call (time, pose, reference)
+    |   |-- NonFiniteInputError              NaN or infinity in a pose, reference or state
+    |   `-- InfeasibleReferenceError         a reference violates eqs. (36)-(37) where required
+    |-- SolverError (RuntimeError)           a solver failed and no fallback was available
+    `-- SimulationError (RuntimeError)       a plant became unstable or non-finite
+
+:class:`SolverFallbackWarning` is the warning issued when a solver fails on
+one step and a safe fallback is used instead (counted in ``fallbacks``).
 """
 
 from __future__ import annotations
@@ -12,9 +31,15 @@ __all__ = [
     "ModelError",
     "SingularRobotError",
     "StudyError",
+    "OptionError",
+    "UnknownOptionError",
+    "SolverNotFoundError",
+    "InvalidInputError",
     "NonFiniteInputError",
     "InfeasibleReferenceError",
     "SolverError",
+    "SimulationError",
+    "SolverFallbackWarning",
 ]
 
 
@@ -34,11 +59,30 @@ class StudyError(QpguideError, ValueError):
     """A study file is malformed, or names something that does not exist."""
 
 
-class NonFiniteInputError(QpguideError, ValueError):
+class OptionError(QpguideError, ValueError):
+    """An option of a controller, a plant, a low-level loop or ``simulate`` has a bad value."""
+
+
+class UnknownOptionError(OptionError, TypeError):
+    """An option name that the component does not have (often a misspelling).
+
+    Also a ``TypeError``, which is what Python raises for an unknown keyword.
+    """
+
+
+class SolverNotFoundError(OptionError):
+    """A solver name that is unknown, or whose package is not installed."""
+
+
+class InvalidInputError(QpguideError, ValueError):
+    """An argument of a call (time, pose, reference sample) is invalid."""
+
+
+class NonFiniteInputError(InvalidInputError):
     """A pose, reference sample or state holds NaN or infinity."""
 
 
-class InfeasibleReferenceError(QpguideError, ValueError):
+class InfeasibleReferenceError(InvalidInputError):
     """A reference violates the feasibility conditions eqs. (36)-(37) where they are required."""
 
 
@@ -57,3 +101,15 @@ class SolverError(QpguideError, RuntimeError):
         super().__init__(message)
         self.status = status
         self.problem = problem
+
+
+class SimulationError(QpguideError, RuntimeError):
+    """A plant could not be advanced: its state became non-finite or its physics unstable."""
+
+
+class SolverFallbackWarning(RuntimeWarning):
+    """A solver failed on some step and a fallback was used (counted in ``fallbacks``).
+
+    ``"lexqp"`` falls back to the closed-form ``"exact"`` law; ``"mpc"`` first to
+    its previous plan shifted by one step, then to ``"exact"``. Issued once per run.
+    """

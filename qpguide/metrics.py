@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide import validate
 from qpguide.sim.result import SimResult
 
 __all__ = ["RunMetrics", "compute_metrics", "settling_time", "convergence_order",
@@ -87,7 +88,7 @@ class RunMetrics:
     traction_peak : float
         Dynamic plant: peak over the run and the wheels of the demanded ground
         force over ``mu`` times the normal load (> 1: a tyre would slip;
-        :mod:`qpguide.sim.dynamic`); ``nan`` for the kinematic plant.
+        :mod:`qpguide.sim.plants.dynamic`); ``nan`` for the kinematic plant.
     """
 
     settle_position: float
@@ -130,8 +131,8 @@ def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
     heading_tol : float
         Heading tolerance [rad].
     """
-    if not (position_tol > 0 and heading_tol > 0):
-        raise ValueError("tolerances must be > 0")
+    validate.positive("position_tol", position_tol, "m")
+    validate.positive("heading_tol", heading_tol, "rad")
     t = result.t
     ts_p = settling_time(t, result.e_r, position_tol)
     ts_h = settling_time(t, result.e_phi, heading_tol)

@@ -3,7 +3,7 @@
 Every reference is a callable ``t -> RefSample`` with exact derivatives.
 Paths (constant point, straight line, circle, lemniscate) and headings
 (constant, constant rate) combine freely: an omnidirectional robot need not
-face along its path (PAPER.md section 3).
+face along its path (docs/method.md section 3).
 
 :func:`check_feasibility` evaluates the paper's feasibility conditions
 eqs. (36)-(37) along a reference for a given robot.
@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
+
+from qpguide import validate
 
 if TYPE_CHECKING:
     from qpguide.robot.model import Robot
@@ -130,8 +132,7 @@ class Circle:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.radius > 0:
-            raise ValueError(f"Circle: radius must be > 0 [m], got {self.radius}")
+        validate.positive("Circle: radius", self.radius, "m")
 
     def _angle(self, t: float) -> float:
         return self.phase + self.speed / self.radius * t

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from qpguide.errors import NonFiniteInputError, OptionError
+
 __all__ = ["sigma", "saturation_weights", "priority_saturation", "SaturationResult"]
 
 
@@ -134,14 +136,15 @@ def priority_saturation(
     """
     T = np.atleast_2d(np.asarray(tasks, dtype=float))
     if T.size == 0:
-        raise ValueError("priority_saturation: 'tasks' is empty; pass at least one task")
+        raise OptionError("priority_saturation: 'tasks' is empty; pass at least one task")
     qmax = np.broadcast_to(np.asarray(qdot_max, dtype=float), T.shape[1:])
     if not np.all(qmax > 0) or not np.all(np.isfinite(qmax)):
-        raise ValueError(f"priority_saturation: qdot_max must be finite and > 0, got {qdot_max!r}")
+        raise OptionError(f"priority_saturation: qdot_max must be finite and > 0 [rad/s], "
+                          f"got {qdot_max!r}")
     if not np.all(np.isfinite(T)):
-        raise ValueError("priority_saturation: tasks contain NaN or inf")
+        raise NonFiniteInputError("priority_saturation: tasks contain NaN or inf")
     if not 0.0 <= c1 <= 1.0:
-        raise ValueError(f"priority_saturation: c1 must lie in [0, 1], got {c1}")
+        raise OptionError(f"priority_saturation: c1 must lie in [0, 1], got {c1}")
     norms = np.max(np.abs(T / qmax), axis=1)
     w, c = saturation_weights([float(x) for x in norms], c1)
     weights = np.array(w)

@@ -9,11 +9,12 @@ key silently changes results) and reports every problem as
 from __future__ import annotations
 
 import difflib
-import math
 import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
+
+from qpguide import validate
 
 __all__ = ["Fields", "read_toml"]
 
@@ -119,21 +120,18 @@ class Fields:
     ) -> float:
         """A finite real number (TOML integer or float)."""
         v = self.raw(key, default)
-        return self._check_number(key, v, positive=positive, nonnegative=nonnegative, unit=unit)
+        return self.check_number(key, v, positive=positive, nonnegative=nonnegative, unit=unit)
 
-    def _check_number(
-        self, key: str, v: Any, *, positive: bool, nonnegative: bool, unit: str
-    ) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise self.fail(key, f"must be a number{_u(unit)}, got {v!r}")
-        x = float(v)
-        if not math.isfinite(x):
-            raise self.fail(key, f"must be finite, got {v!r}")
-        if positive and not x > 0:
-            raise self.fail(key, f"must be > 0{_u(unit)}, got {v!r}", "use a positive value")
-        if nonnegative and not x >= 0:
-            raise self.fail(key, f"must be >= 0{_u(unit)}, got {v!r}", "use a non-negative value")
-        return x
+    def check_number(self, key: str, v: Any, *, positive: bool = False,
+                     nonnegative: bool = False, unit: str = "") -> float:
+        """Check that ``v``, the value of ``key``, is a finite number (and > 0 or >= 0)."""
+        name = f"{self.source}: field '{self.path(key)}'"
+        if positive:
+            return validate.positive(name, v, unit, error=self.error, fix="use a positive value")
+        if nonnegative:
+            return validate.nonnegative(name, v, unit, error=self.error,
+                                        fix="use a non-negative value")
+        return validate.number(name, v, unit=unit, error=self.error)
 
     def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None) -> int:
         v = self.raw(key, default)
@@ -165,7 +163,7 @@ class Fields:
         if not isinstance(v, list | tuple) or len(v) != length:
             raise self.fail(key, f"must be an array of {length} numbers{_u(unit)}, got {v!r}")
         return tuple(
-            self._check_number(f"{key}[{i}]", x, positive=False, nonnegative=False, unit=unit)
+            self.check_number(f"{key}[{i}]", x, unit=unit)
             for i, x in enumerate(v)
         )
 

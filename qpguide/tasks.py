@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qpguide import validate
+from qpguide.errors import OptionError
 from qpguide.references import RefSample
 
 __all__ = ["wrap_angle", "PositionTask", "HeadingTask", "position_gain"]
@@ -41,18 +43,23 @@ def position_gain(kr: float | ArrayLike) -> tuple[float, float, float]:
     -------
     (k11, k12, k22) : tuple of float
     """
-    K = np.asarray(kr, dtype=float)
+    if isinstance(kr, bool):
+        raise OptionError(f"kr: must be a number or a 2x2 matrix [1/s], got {kr!r}")
+    try:
+        K = np.asarray(kr, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError(f"kr: must be a number or a 2x2 matrix [1/s], got {kr!r}") from None
     if K.ndim == 0:
         k = float(K)
         if not (math.isfinite(k) and k > 0):
-            raise ValueError(f"kr: a scalar gain must be finite and > 0, got {kr!r}")
+            raise OptionError(f"kr: a scalar gain must be finite and > 0 [1/s], got {kr!r}")
         return (k, 0.0, k)
     if K.shape != (2, 2) or not np.all(np.isfinite(K)):
-        raise ValueError(f"kr: must be a scalar or a finite 2x2 matrix, got {kr!r}")
+        raise OptionError(f"kr: must be a scalar or a finite 2x2 matrix [1/s], got {kr!r}")
     if abs(K[0, 1] - K[1, 0]) > 1e-12 * max(1.0, float(np.abs(K).max())):
-        raise ValueError(f"kr: a matrix gain must be symmetric, got {K.tolist()}")
+        raise OptionError(f"kr: a matrix gain must be symmetric, got {K.tolist()}")
     if np.linalg.eigvalsh(K).min() <= 0:
-        raise ValueError(f"kr: a matrix gain must be positive definite, got {K.tolist()}")
+        raise OptionError(f"kr: a matrix gain must be positive definite, got {K.tolist()}")
     return (float(K[0, 0]), float(K[0, 1]), float(K[1, 1]))
 
 
@@ -70,7 +77,14 @@ class PositionTask:
 
     @classmethod
     def with_gain(cls, kr: float | ArrayLike) -> PositionTask:
+        """The task with gain ``kr`` (validated by :func:`position_gain`)."""
         return cls(position_gain(kr))
+
+    @property
+    def matrix(self) -> list[list[float]]:
+        """``Kr`` as a 2x2 nested list [1/s] (JSON-able; rebuilds the task)."""
+        k11, k12, k22 = self.kr
+        return [[k11, k12], [k12, k22]]
 
     @staticmethod
     def error(pose: Sequence[float], ref: RefSample) -> tuple[float, float]:
@@ -108,8 +122,7 @@ class HeadingTask:
     kphi: float
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.kphi) and self.kphi > 0):
-            raise ValueError(f"kphi: must be finite and > 0, got {self.kphi!r}")
+        object.__setattr__(self, "kphi", validate.positive("kphi", self.kphi, "1/s"))
 
     @staticmethod
     def error(pose: Sequence[float], ref: RefSample) -> float:

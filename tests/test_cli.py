@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from qpguide.cli import main
-from qpguide.studies.table import read_csv
+from qpguide.results.table import read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"

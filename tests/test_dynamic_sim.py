@@ -15,7 +15,6 @@ from qpguide.errors import NonFiniteInputError
 from qpguide.lowlevel import LowLevelController, PIDServo
 from qpguide.references import circle
 from qpguide.robot.dynamics import body_dynamics, dynamic_model
-from qpguide.robot.dynparams import require_dynamics
 from qpguide.robot.motor import quasi_static_current
 from qpguide.sim.result import SimResult
 
@@ -84,7 +83,7 @@ def test_unknown_and_bad_options_are_refused(volksbot, ref) -> None:  # type: ig
         with pytest.raises(ValueError, match=r"delay: must be finite and >= 0 \[s\]"):
             simulate(volksbot, c, ref, POSE0, 0.1, 0.01, plant="dynamic", delay=bad)
     for bad_n in (2.7, 0, math.nan, "3", True):
-        with pytest.raises(ValueError, match="substeps: must be a whole number >= 1"):
+        with pytest.raises(ValueError, match="substeps: must be an integer >= 1"):
             simulate(volksbot, c, ref, POSE0, 0.1, 0.01, plant="dynamic", substeps=bad_n)
     res = simulate(volksbot, c, ref, POSE0, 0.02, 0.01, plant="dynamic", substeps=3.0)
     assert res.meta["substeps"] == 3
@@ -112,7 +111,7 @@ def test_noise_is_seeded_and_delay_delays(volksbot, ref) -> None:  # type: ignor
 
 def test_fast_low_level_approaches_the_kinematic_plant(volksbot, ref) -> None:  # type: ignore[no-untyped-def]
     """Computed torque with Kd -> infinity (and no saturation) is the kinematic plant."""
-    p = require_dynamics(volksbot)
+    p = volksbot.require_dynamics()
     p = replace(p, motor=replace(p.motor, supply_voltage=p.motor.supply_voltage * 10,
                                  current_limit=p.motor.current_limit * 100))
     c = make_controller("sigma", volksbot, priority="position")
@@ -236,7 +235,7 @@ def test_quasi_static_and_inductive_motors_agree(volksbot, ref) -> None:  # type
 
 def test_wheel_lift_is_flagged(volksbot, ref) -> None:  # type: ignore[no-untyped-def]
     """A high centre of mass and the PID's start: a wheel loses its load."""
-    p = replace(require_dynamics(volksbot), com_height=0.6)
+    p = replace(volksbot.require_dynamics(), com_height=0.6)
     c = make_controller("sigma", volksbot, priority="position")
     res = simulate(volksbot, c, ref, POSE0, 0.2, 0.01, plant="dynamic", lowlevel="pid",
                    params=p)

@@ -31,7 +31,6 @@ from qpguide.robot.dynparams import (
     DynamicsParams,
     MotorParams,
     WheelDynamics,
-    require_dynamics,
 )
 from qpguide.robot.loader import parse_robot
 from qpguide.robot.model import Robot, Wheel
@@ -65,7 +64,7 @@ def params_for(n: int, *, com: tuple[float, float] = (0.0, 0.0), friction: bool 
 def ring_robot(n: int, radius: float = 0.25, **kw: object) -> Robot:
     wheels = [Wheel((radius * math.cos(a), radius * math.sin(a)), math.degrees(a), 0.0, 0.05,
                     8.7) for a in np.linspace(0, 2 * math.pi, n, endpoint=False) + 0.3]
-    return Robot.from_wheels(f"ring{n}", wheels, extras={"dynamics": params_for(n, **kw)})
+    return Robot.from_wheels(f"ring{n}", wheels, dynamics=params_for(n, **kw))
 
 
 @st.composite
@@ -83,7 +82,7 @@ def random_robots(draw: st.DrawFn) -> Robot:
     com = (draw(st.floats(-0.05, 0.05)), draw(st.floats(-0.05, 0.05)))
     p = params_for(n, com=com)
     p = replace(p, mass=draw(st.floats(2.0, 40.0)), yaw_inertia=draw(st.floats(0.05, 2.0)))
-    return Robot.from_wheels("random", wheels, extras={"dynamics": p})
+    return Robot.from_wheels("random", wheels, dynamics=p)
 
 
 def _model_or_skip(robot: Robot) -> object:
@@ -97,7 +96,7 @@ def _model_or_skip(robot: Robot) -> object:
 
 def test_volksbot_parameters_parse() -> None:
     robot = load_robot(MODELS / "volksbot.toml")
-    p = require_dynamics(robot)
+    p = robot.require_dynamics()
     assert p.mass == 8.0 and p.n_wheels == 3
     np.testing.assert_allclose(p.motor.gear_ratio, 8.0)
     np.testing.assert_allclose(p.wheel_inertia, 2.5e-4 + 64 * 6.79e-6)
@@ -120,7 +119,7 @@ def test_per_wheel_array_and_wrong_length() -> None:
     data = _volksbot_data()
     data["dynamics"]["wheel"]["viscous_friction"] = [1e-3, 2e-3, 3e-3]
     r = parse_robot(data, "v.toml")
-    np.testing.assert_allclose(require_dynamics(r).wheel.viscous_friction, [1e-3, 2e-3, 3e-3])
+    np.testing.assert_allclose(r.require_dynamics().wheel.viscous_friction, [1e-3, 2e-3, 3e-3])
     data["dynamics"]["wheel"]["viscous_friction"] = [1e-3, 2e-3]
     with pytest.raises(ModelError, match="dynamics.wheel.viscous_friction.*3 numbers"):
         parse_robot(data, "v.toml")
@@ -148,9 +147,9 @@ def test_dynamics_optional_but_required_by_dynamic_studies() -> None:
     data = _volksbot_data()
     del data["dynamics"]
     robot = parse_robot(data, "k.toml")
-    assert "dynamics" not in robot.extras
+    assert robot.dynamics is None
     with pytest.raises(ModelError, match=r"k\.toml.*no \[dynamics\] section"):
-        require_dynamics(robot)
+        robot.require_dynamics()
     with pytest.raises(ModelError, match="no \\[dynamics\\]"):
         dynamic_model(robot)
 
@@ -161,7 +160,7 @@ def test_parameters_built_in_code_are_validated() -> None:
         replace(p, mass=0.0)
     with pytest.raises(ModelError, match="dynamics.motor.resistance"):
         replace(p, motor=replace(p.motor, resistance=np.array([0.6, 0.0, 0.6])))
-    with pytest.raises(ModelError, match="dynamics.wheel.viscous_friction.*3 finite"):
+    with pytest.raises(ModelError, match="dynamics.wheel.viscous_friction.*3 numbers"):
         replace(p, wheel=replace(p.wheel, viscous_friction=np.ones(2)))
     robot = ring_robot(4)
     with pytest.raises(ModelError, match="3 wheels"):
@@ -433,7 +432,7 @@ def test_stalled_motor_in_the_plant_draws_u_over_R_and_gives_its_torque(motor: s
     np.testing.assert_allclose(tau, eta * G * kt * u / R, rtol=1e-12)
     # Through the simulator's integrator, on a locked chassis (so qdot stays ~0), with
     # the supply (-30 V -> -24 V) and the driver (39 A -> 10 A) clipping: steady state.
-    locked = dynamic_model(robot, replace(require_dynamics(robot), mass=1e9, yaw_inertia=1e9),
+    locked = dynamic_model(robot, replace(robot.require_dynamics(), mass=1e9, yaw_inertia=1e9),
                            motor_model=motor)
     step = casadi_plant_step(locked, 1e-3)
     ub = np.array([24.0, -30.0, 3.0])

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from qpguide import RefSample, compute_metrics, make_controller, simulate
+from qpguide.analysis.gap import explain_step, largest_gap
 from qpguide.guidance.exact import exact_weights
-from qpguide.guidance.gap import explain_step, largest_gap
 from qpguide.references import Reference
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
@@ -131,6 +131,13 @@ def test_exact_agrees_with_a_sequence_of_osqp_qps_and_of_lps(
     # Compare what each weight puts on the wheels, alpha_h ||qdot_h||: a weight of a tiny
     # task is ill-determined (a sliver of 1e-11 left by rounding allows alpha ~ 1e-5).
     norms = np.max(np.abs(tasks), axis=1)
+    # The references' feasibility tolerances (HiGHS 1e-7, OSQP 1e-9) cannot resolve a lever
+    # far below them: a task entry of 1e-12 on a wheel that sits exactly at its bound (a
+    # heading error of 1e-13 rad turns a position task by that much) blocks the task in exact
+    # arithmetic, as in `exact`, and not within the references' tolerance. Compare only
+    # where every non-zero entry is resolvable.
+    entries = np.abs(tasks[norms > 0])
+    assume(not np.any((entries > 0) & (entries < 1e-6)))
     # OSQP meets each bound to ~1e-9 of the limit; the next task's ratio test divides that
     # residual by the task's entry on the binding wheel, so the error on alpha_h ||qdot_h||
     # is amplified by up to ||qdot_h|| / min_j |qdot_hj| (a wheel with little lever arm).
@@ -144,7 +151,15 @@ def test_exact_agrees_with_a_sequence_of_osqp_qps_and_of_lps(
     np.testing.assert_allclose(q, np.array(c.weights) @ (tasks * robot.qdot_max),
                                atol=1e-9 * float(robot.qdot_max.max()))
     w, _ = exact_weights([list(v) for v in tasks], c1)
-    np.testing.assert_allclose(w, c.weights, rtol=0, atol=1e-12)
+    # The same weights from the numpy transcription of the tasks, where a weight is
+    # determined: a task below 1e-12 of the limit (e.g. a feed-forward of 1e-80 m/s) may
+    # round to 0 in one transcription and not in the other, and its weight is then set by
+    # rounding alone; what it puts on the wheels agrees either way.
+    determined = norms > 1e-12
+    np.testing.assert_allclose(np.array(w)[determined], np.array(c.weights)[determined],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array(w) * norms, np.array(c.weights) * norms, rtol=0,
+                               atol=1e-12)
 
 
 @settings(max_examples=200, deadline=None)

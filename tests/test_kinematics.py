@@ -1,4 +1,4 @@
-"""Kinematics: PAPER.md test vectors, the rolling constraint, Lemma 1 and the speed limits."""
+"""Kinematics: docs/method.md test vectors, the rolling constraint, Lemma 1 and the speed limits."""
 
 from __future__ import annotations
 

@@ -15,9 +15,9 @@ from scipy.spatial import ConvexHull
 
 import qpguide
 from qpguide import RefSample, compute_metrics, make_controller, simulate
-from qpguide.guidance.qp_backends import (
-    SolverFallbackWarning,
-    backend_names,
+from qpguide.errors import SolverFallbackWarning
+from qpguide.guidance.lexqp import backend_names
+from qpguide.guidance.lexqp.geometry import (
     clamp_to_interval,
     project_onto_polygon,
     pull_into_box,
@@ -327,7 +327,7 @@ def test_weights_are_achieved_fractions() -> None:
 def test_acceleration_limit_is_respected(solver: str, priority: str) -> None:
     robot = volksbot()
     a_max, dt = 40.0, 0.01
-    c = make_controller("lexqp", robot, priority=priority, solver=solver, a_max=a_max, dt=dt)
+    c = make_controller("lexqp", robot, priority=priority, solver=solver, a_max=a_max)
     res = simulate(robot, c, paper_reference(), PAPER_POSE0, 10.0, dt)
     steps = np.diff(np.vstack([np.zeros(robot.n_wheels), res.qdot_cmd]), axis=0)
     assert np.max(np.abs(steps)) <= a_max * dt * (1 + 1e-12)
@@ -342,7 +342,7 @@ def test_acceleration_limit_is_respected(solver: str, priority: str) -> None:
 def test_acceleration_limit_per_wheel_and_during_fallback() -> None:
     robot = youbot()
     a = np.array([30.0, 60.0, 30.0, 60.0])
-    c = make_controller("lexqp", robot, a_max=a, dt=0.01, max_iter=1)
+    c = make_controller("lexqp", robot, a_max=a, max_iter=1)
     with pytest.warns(SolverFallbackWarning):
         res = simulate(robot, c, paper_reference(), PAPER_POSE0, 2.0, 0.01)
     assert res.fallbacks > 0
@@ -433,18 +433,20 @@ def test_options_are_validated() -> None:
         make_controller("lexqp", robot, solvr="osqp")
     with pytest.raises(ValueError, match="solver"):
         make_controller("lexqp", robot, solver="gurobi-please")
-    with pytest.raises(ValueError, match="needs dt"):
-        make_controller("lexqp", robot, a_max=10.0)
-    with pytest.raises(ValueError, match="dt: only used with a_max"):
-        make_controller("lexqp", robot, dt=0.01)
+    with pytest.raises(ValueError, match="solver: unknown value 'proxqp'.*'qpsolvers:proxqp'"):
+        make_controller("lexqp", robot, solver="proxqp")  # one spelling per solver
+    with pytest.raises(TypeError, match="unknown option.*dt"):
+        make_controller("lexqp", robot, a_max=10.0, dt=0.01)  # the period is the loop's
     with pytest.raises(ValueError, match="a_max"):
-        make_controller("lexqp", robot, a_max=-1.0, dt=0.01)
+        make_controller("lexqp", robot, a_max=-1.0)
     with pytest.raises(ValueError, match="a_max"):
-        make_controller("lexqp", robot, a_max=[1.0, 2.0], dt=0.01)
-    with pytest.raises(ValueError, match="dt"):
-        make_controller("lexqp", robot, a_max=1.0, dt=0.0)
+        make_controller("lexqp", robot, a_max=[1.0, 2.0])
     with pytest.raises(ValueError, match="max_iter"):
         make_controller("lexqp", robot, max_iter=0)
     assert "qpsolvers:osqp" in backend_names() and "osqp" in backend_names()
-    d = make_controller("lexqp", robot, solver="daqp-hierarchical", a_max=5.0, dt=0.01).describe()
+    d = make_controller("lexqp", robot, solver="daqp-hierarchical", a_max=5.0).describe()
     assert d["solver"] == "daqp-hierarchical" and d["a_max"] == [5.0, 5.0, 5.0]
+    # Without the loop's period the first command cannot be rate limited: a clear error.
+    c = make_controller("lexqp", robot, a_max=5.0)
+    with pytest.raises(qpguide.OptionError, match="start_run"):
+        c.command(0.0, PAPER_POSE0, paper_reference())

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from qpguide import ModelError, load_robot
 from qpguide.lowlevel import ComputedTorque, PIDServo, make_lowlevel
 from qpguide.lowlevel.loop import analyse_loop
-from qpguide.lowlevel.pid import (
+from qpguide.lowlevel.pid_design import (
     PIDGains,
     controller_tf,
     design_for_model,
@@ -24,7 +24,6 @@ from qpguide.lowlevel.pid import (
     wheel_plant,
 )
 from qpguide.robot.dynamics import body_dynamics, dynamic_model
-from qpguide.robot.dynparams import require_dynamics
 from qpguide.robot.loader import parse_robot
 from qpguide.schema import read_toml
 
@@ -76,7 +75,8 @@ def test_pid_design_refuses_the_impossible() -> None:
     with pytest.raises(ValueError, match="lower the bandwidth"):
         design_pid(PLANT, TS, 2000.0, 60.0)
     for pm in (0.0, 180.0, 200.0):
-        with pytest.raises(ValueError, match=r"phase_margin: must lie in \(0, 180\)"):
+        with pytest.raises(ValueError,
+                           match=r"phase_margin: must be a finite number in \(0, 180\)"):
             design_pid(PLANT, TS, 30.0, pm)
     # Beyond 180 deg plus the plant's phase at the crossover no PI with positive gains helps.
     with pytest.raises(ValueError, match="no PI reaches.*phase margin 110"):
@@ -96,16 +96,17 @@ def test_pi_exceeds_90_degrees_of_phase_margin_on_the_wheel() -> None:
 def test_phase_margin_field_is_checked_once_naming_the_file() -> None:
     data = read_toml(MODELS / "volksbot.toml", ModelError)
     data["dynamics"]["lowlevel"]["pid_phase_margin"] = 95.0
-    assert require_dynamics(parse_robot(data, "v.toml")).lowlevel.pid_phase_margin == 95.0
+    assert parse_robot(data, "v.toml").require_dynamics().lowlevel.pid_phase_margin == 95.0
     data["dynamics"]["lowlevel"]["pid_phase_margin"] = 190.0
     with pytest.raises(ModelError, match=r"v\.toml: field 'dynamics\.lowlevel\."
-                                         r"pid_phase_margin': must be < 180"):
+                                         r"pid_phase_margin': must be a finite number in "
+                                         r"\(0, 180\)"):
         parse_robot(data, "v.toml")
 
 
 def test_design_verification_checks_the_bandwidth(monkeypatch: pytest.MonkeyPatch) -> None:
     """A design whose verified bandwidth misses the target is refused, like a missed margin."""
-    import qpguide.lowlevel.pid as pid
+    import qpguide.lowlevel.pid_design as pid
 
     real = pid.analyse_loop
 
@@ -287,7 +288,7 @@ def test_decentralised_pid_misses_its_design_on_the_coupled_modes(volksbot_model
     assert tra.phase_margin < d.phase_margin - 5.0  # translation modes less damped
     # With a gear of 1:80 (the same motor, reflected inertia 100x) the design holds.
     robot = volksbot_model.robot
-    p = require_dynamics(robot)
+    p = robot.require_dynamics()
     geared = replace(p, motor=replace(p.motor, gear_ratio=p.motor.gear_ratio * 10))
     m80 = dynamic_model(robot, geared)
     d80 = design_for_model(m80, TS, bandwidth=250.0)[0]  # above its faster open-loop pole
@@ -321,7 +322,7 @@ def _smooth_reference(model, t: float) -> tuple[np.ndarray, np.ndarray]:  # type
 def test_computed_torque_with_exact_model_tracks_to_1e6(n_wheels_model: str) -> None:
     """Continuous closed loop: the law cancels the dynamics exactly, through the motor."""
     robot = load_robot(MODELS / f"{n_wheels_model}.toml")
-    p = require_dynamics(robot)
+    p = robot.require_dynamics()
     p = replace(p, motor=replace(p.motor, supply_voltage=p.motor.supply_voltage * 100,
                                  current_limit=p.motor.current_limit * 100))
     model = dynamic_model(robot, p, motor_model="quasi_static")
@@ -377,7 +378,7 @@ def _rise(t: np.ndarray, y: np.ndarray) -> float:
 def test_coupled_modes_show_in_the_nonlinear_plant(volksbot_model) -> None:  # type: ignore[no-untyped-def]
     """A rotation step rises faster, a translation step slower, than the per-wheel design."""
     robot = volksbot_model.robot
-    p = require_dynamics(robot)
+    p = robot.require_dynamics()
     p = replace(p, wheel=replace(p.wheel, coulomb_friction=p.wheel.coulomb_friction * 0))
     model = dynamic_model(robot, p, motor_model="inductive")
     servo = PIDServo(model, TS)

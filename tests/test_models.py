@@ -71,16 +71,16 @@ def test_singular_robot_loads_for_analysis_only_and_is_refused_by_controllers(na
 
 
 def test_check_model_cli_prints_the_analysis_and_flags_singular_robots() -> None:
-    ok = subprocess.run([sys.executable, "-m", "qpguide.cli", "check-model",
+    ok = subprocess.run([sys.executable, "-m", "qpguide", "check-model",
                          str(MODELS / "volksbot.toml")], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     assert "0.5023 m/s" in ok.stdout and "99.7 deg/s" in ok.stdout
     assert "C.2 rank(M) = 3" in ok.stdout
-    bad = subprocess.run([sys.executable, "-m", "qpguide.cli", "check-model",
+    bad = subprocess.run([sys.executable, "-m", "qpguide", "check-model",
                           str(INVALID / "parallel_hubs.toml")], capture_output=True, text=True)
     assert bad.returncode == 1
     assert "SINGULAR" in bad.stdout and "C.2 violated" in bad.stdout
-    broken = subprocess.run([sys.executable, "-m", "qpguide.cli", "check-model",
+    broken = subprocess.run([sys.executable, "-m", "qpguide", "check-model",
                              str(INVALID / "wrong_type.toml")], capture_output=True, text=True)
     assert broken.returncode == 2
     assert "wheel[1].radius" in broken.stderr

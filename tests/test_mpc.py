@@ -11,11 +11,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import qpguide
 from qpguide import check_feasibility, make_controller, simulate
+from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
 from qpguide.guidance.mpc.plan import Plan
 from qpguide.guidance.mpc.problem import LEXICOGRAPHIC_ATOL
-from qpguide.guidance.qp_backends import SolverFallbackWarning
 from qpguide.references import circle, constant_pose
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
@@ -145,7 +146,7 @@ def test_wheel_bound_holds_for_any_robot_pose_and_reference(robot: Robot,
                                                             pose: tuple[float, float, float],
                                                             ref: object, mode: str,
                                                             priority: str, t: float) -> None:
-    c = MPCGuidance(robot, priority=priority, priority_mode=mode, horizon=8)
+    c = MPCGuidance(robot, priority=priority, priority_mode=mode, horizon=8, period=0.01)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SolverFallbackWarning)
         q = c.command(t, pose, ref)  # type: ignore[arg-type]
@@ -211,7 +212,7 @@ def test_ltv_and_nonlinear_agree_near_the_reference_to_second_order() -> None:
         for variant, solver in VARIANTS:
             opts = {"max_iter": 50} if solver == "sqpmethod" else {}
             c = make_controller("mpc", robot, variant=variant, solver=solver,
-                                solver_options=opts)
+                                solver_options=opts, period=0.01)
             q[solver] = c.command(0.0, pose, ref)
         gaps.append(float(np.max(np.abs(q["osqp"] - q["sqpmethod"]))))
         # The two nonlinear solvers solve the same NLP.
@@ -257,7 +258,7 @@ def test_lexicographic_high_priority_cost_not_above_weighted(variant: str, solve
     for mode in MODES:
         c = make_controller("mpc", robot, priority=priority, variant=variant, solver=solver,
                             priority_mode=mode, priority_weight=weight, lexicographic_tol=tol,
-                            solver_options=opts)
+                            solver_options=opts, period=0.01)
         c.command(0.0, pose, ref)
         assert c.last_plan is not None and c.last_plan.ok
         plans[mode] = c.last_plan
@@ -341,8 +342,14 @@ def test_options_are_validated() -> None:
                            or "variant" not in opts else "solver"):
             make_controller("mpc", robot, **opts)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="hessian_approximation"):
-        make_controller("mpc", robot, variant="nonlinear",
+        make_controller("mpc", robot, variant="nonlinear", period=0.01,
                         solver_options={"hessian_approximation": "bfgs"})
+    # A period of its own that contradicts the loop's is refused, not silently used.
+    c = make_controller("mpc", robot, period=0.01, horizon=5)
+    with pytest.raises(qpguide.OptionError, match="period=0.05"):
+        simulate(robot, c, paper_reference(), PAPER_POSE0, 0.1, 0.05)
+    with pytest.raises(qpguide.OptionError, match="start_run"):
+        make_controller("mpc", robot, horizon=5).command(0.0, PAPER_POSE0, paper_reference())
 
 
 def test_run_is_reproducible_and_described() -> None:
@@ -365,14 +372,15 @@ def test_codegen_gives_the_same_commands_and_is_cached(tmp_path: object,
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     robot = volksbot()
-    plain = make_controller("mpc", robot, variant="nonlinear", horizon=8)
-    compiled = make_controller("mpc", robot, variant="nonlinear", horizon=8, codegen=True)
+    plain = make_controller("mpc", robot, variant="nonlinear", horizon=8, period=0.01)
+    compiled = make_controller("mpc", robot, variant="nonlinear", horizon=8, codegen=True,
+                               period=0.01)
     libs = sorted(cache_dir().glob("*.so"))
     assert len(libs) == 1 and str(tmp_path) in str(libs[0])
     stamp = libs[0].stat().st_mtime_ns
     a = simulate(robot, plain, paper_reference(), PAPER_POSE0, 0.3)
     b = simulate(robot, compiled, paper_reference(), PAPER_POSE0, 0.3)
     np.testing.assert_allclose(a.qdot_cmd, b.qdot_cmd, rtol=0, atol=1e-9)
-    make_controller("mpc", robot, variant="nonlinear", horizon=8, codegen=True)
+    make_controller("mpc", robot, variant="nonlinear", horizon=8, codegen=True, period=0.01)
     assert sorted(cache_dir().glob("*.so")) == libs
     assert libs[0].stat().st_mtime_ns == stamp

@@ -17,7 +17,7 @@ from qpguide.guidance.mpc.discretisation import (
     rollout,
     twist_between,
 )
-from qpguide.sim.kinematic import integrate_pose
+from qpguide.robot.kinematics import integrate_pose
 
 _x = ca.SX.sym("x", 3)
 _u = ca.SX.sym("u", 3)

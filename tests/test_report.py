@@ -14,9 +14,9 @@ from qpguide.errors import StudyError
 from qpguide.reporting import tables as tb
 from qpguide.reporting import write_report
 from qpguide.reporting.findings import findings
+from qpguide.results.table import read_csv
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
-from qpguide.studies.table import read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"

@@ -14,7 +14,7 @@ import qpguide
 from qpguide import make_controller, simulate
 from qpguide.metrics import compute_metrics, convergence_order, settling_time
 from qpguide.references import PathHeadingReference
-from qpguide.sim.kinematic import integrate_pose
+from qpguide.robot.kinematics import integrate_pose
 from qpguide.sim.result import SimResult
 from tests.factories import PAPER_POSE0, paper_reference, references, volksbot, youbot
 

@@ -19,12 +19,12 @@ import pytest
 
 import qpguide
 from qpguide.errors import StudyError
+from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.studies import execute as execute_mod
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
 from qpguide.studies.storage import ResultsFolder
-from qpguide.studies.table import WALL_TIME_COLUMNS, read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -345,7 +345,7 @@ def test_killed_study_resumes(tmp_path: Path) -> None:
     path = write_study(tmp_path, text)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "qpguide.cli", "run", str(path), "-o",
+    proc = subprocess.Popen([sys.executable, "-m", "qpguide", "run", str(path), "-o",
                              str(out), "--no-report", "--quiet"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60

@@ -26,7 +26,7 @@ SECTIONS: dict[str, str] = {
 
 
 def _machine() -> str:
-    from qpguide.studies.provenance import machine
+    from qpguide.util.provenance import machine
 
     m = machine()
     return f"{m['cpu']}, {m['cores']} cores, Python {platform.python_version()}"
@@ -34,7 +34,22 @@ def _machine() -> str:
 
 def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,
          quick: bool = False) -> int:
-    """Run the benchmark sections and print their tables."""
+    """Run the benchmark sections and print their tables.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Command-line arguments ``[SECTION ...] [--quick]`` (``python -m
+        qpguide.bench``); when given, they replace ``sections`` and ``quick``.
+    sections : sequence of str, optional
+        Sections to run (default: all).
+    quick : bool
+        Fewer repetitions.
+    """
+    if argv is not None:
+        args = list(argv)
+        quick = "--quick" in args
+        sections = [a for a in args if a != "--quick"]
     names = list(sections) if sections else list(SECTIONS)
     unknown = [n for n in names if n not in SECTIONS]
     if unknown:

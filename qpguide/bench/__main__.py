@@ -1,7 +1,7 @@
-"""``python -m qpguide.bench`` is ``qpguide bench``."""
+"""``python -m qpguide.bench [SECTION ...] [--quick]`` is ``qpguide bench``."""
 
 import sys
 
-from qpguide.cli import main
+from qpguide.bench import main
 
-sys.exit(main(["bench", *sys.argv[1:]]))
+sys.exit(main(sys.argv[1:]))

@@ -14,12 +14,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from qpguide.bench.timing import format_table
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.dynamics import dynamic_model, plant_substeps
 from qpguide.robot.loader import load_robot
 from qpguide.sim.simulate import simulate
+from qpguide.util.text_table import format_table
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 TARGET = 20.0

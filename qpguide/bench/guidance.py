@@ -6,12 +6,13 @@ import math
 import time
 from pathlib import Path
 
-from qpguide.bench.timing import format_table, time_calls
+from qpguide.bench.timing import time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
 from qpguide.sim.simulate import simulate
+from qpguide.util.text_table import format_table
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 CONTROLLERS = ("unsaturated", "clip", "scale", "sigma")

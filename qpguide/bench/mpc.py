@@ -30,16 +30,16 @@ from typing import Any
 
 import numpy as np
 
-from qpguide.bench.timing import format_table
+from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
 from qpguide.guidance.mpc.ltv import LTVSolver
 from qpguide.guidance.mpc.nonlinear import NonlinearSolver
 from qpguide.guidance.mpc.plan import Plan, SolveRequest
-from qpguide.guidance.qp_backends import SolverFallbackWarning
 from qpguide.references import circle
+from qpguide.robot.kinematics import integrate_pose
 from qpguide.robot.loader import load_robot
-from qpguide.sim.kinematic import integrate_pose
 from qpguide.sim.simulate import simulate
+from qpguide.util.text_table import format_table
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 POSE0 = (-1.0, -1.0, math.pi / 2)
@@ -61,7 +61,7 @@ def _step_times(quick: bool) -> str:
     for label, opts in paths:
         medians = {}
         for H in HORIZONS:
-            c = MPCGuidance(robot, horizon=H, **opts)  # type: ignore[arg-type]
+            c = MPCGuidance(robot, horizon=H, period=0.01, **opts)  # type: ignore[arg-type]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SolverFallbackWarning)
                 res = simulate(robot, c, _reference(), POSE0, duration, 0.01)
@@ -85,8 +85,9 @@ def _step_times(quick: bool) -> str:
 def _paper_requests(robot: Any, H: int, steps: int) -> Iterator[tuple[MPCGuidance, SolveRequest,
                                                                       Plan]]:
     """Closed loop under IPOPT; yields each step's request and IPOPT's plan."""
-    lead = MPCGuidance(robot, variant="nonlinear", solver="ipopt", horizon=H)
+    lead = MPCGuidance(robot, variant="nonlinear", solver="ipopt", horizon=H, period=0.01)
     captured: list[tuple[SolveRequest, Plan]] = []
+    assert lead.backend is not None
     solve = lead.backend.solve
 
     def spy(req: SolveRequest) -> Plan:
@@ -129,7 +130,8 @@ def _sqp_study(quick: bool) -> str:
     solvers: list[tuple[str, NonlinearSolver]] = []
     stats: list[list[tuple[float, int, bool, float, float, bool]]] = []
     for label, opts in configs:
-        probe = MPCGuidance(robot, horizon=H)
+        probe = MPCGuidance(robot, horizon=H, period=0.01)
+        assert probe.problem is not None
         solvers.append((label, NonlinearSolver(probe.problem, "weighted", 1e-6, "sqpmethod",
                                                opts)))
         stats.append([])
@@ -193,20 +195,12 @@ def _warm_start_study() -> str:
     import scipy.sparse as sp
 
     robot = load_robot(MODELS / "volksbot.toml")
-    c = MPCGuidance(robot, horizon=20)
+    c = MPCGuidance(robot, horizon=20, period=0.01)
     c.command(0.0, POSE0, _reference())  # a saturated LTV QP instance
     be = c.backend
     assert isinstance(be, LTVSolver)
-    P = be._P_pattern.copy()
-    P.data = be._p_values(c.problem.weighted())
-    A = be._A_pattern.copy()
-    A.data = be._Ax
-    lo, hi = be._bounds
-    plan = c.last_plan
-    assert plan is not None
-    p = c.problem.parameters(POSE0, c.problem.preview(0.0, POSE0, _reference()),
-                             np.zeros(3))
-    q = be._q(c.problem.weighted(), p)
+    qp_data = be.last_qp()
+    P, q, A, lo, hi = qp_data.P, qp_data.q, qp_data.A, qp_data.l, qp_data.u
     rows = []
     settings = dict(eps_abs=1e-6, eps_rel=1e-6, polishing=False, check_termination=1,
                     verbose=False, scaling=10)
@@ -250,14 +244,14 @@ def _codegen_study() -> str:
     rows = []
     for codegen in (False, True):
         t0 = time.perf_counter()
-        c = MPCGuidance(robot, variant="nonlinear", horizon=20, codegen=codegen)
+        c = MPCGuidance(robot, variant="nonlinear", horizon=20, codegen=codegen, period=0.01)
         build = time.perf_counter() - t0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SolverFallbackWarning)
             res = simulate(robot, c, _reference(), POSE0, 10.0, 0.01)
         be = c.backend
         assert isinstance(be, NonlinearSolver)
-        stats = be._solvers["main"].stats()
+        stats = be.solver_stats()
         funcs = sum(v for k, v in stats.items() if k.startswith("t_wall_nlp"))
         rows.append([f"sqpmethod+OSQP, H=20, codegen={codegen}", f"{build:.2f}",
                      f"{np.median(res.solve_time) * 1e3:.3f}",

@@ -22,15 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from qpguide.bench.timing import Timing, format_table, time_calls
+from qpguide.bench.timing import Timing, time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.lexqp import LexQPGuidance
-from qpguide.guidance.qp_backends import OsqpBackend
+from qpguide.guidance.lexqp.osqp_ import OsqpBackend
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.simulate import simulate
+from qpguide.util.text_table import format_table
 
 __all__ = ["run", "VARIANTS"]
 
@@ -71,17 +72,19 @@ def _time_law(c: GuidanceLaw, states: list[tuple[float, tuple[float, ...]]], pas
 def _time_level1(c: LexQPGuidance, states: list[tuple[float, tuple[float, ...]]], passes: int
                  ) -> Timing:
     """OSQP's ``update`` + ``solve`` of level 1 on the same problems (``lexqp``'s core)."""
-    backend = OsqpBackend(c._Jn, c._first)
+    robot = c.robot
+    first = (0, 1) if c.priority == "position" else (2,)
+    backend = OsqpBackend(robot.J / robot.qdot_max[:, None], first)
     ref = circle(1.0, 0.2)
     lo, hi = -np.ones(c.robot.n_wheels), np.ones(c.robot.n_wheels)
     data = []
     for t, pose in states:
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = c._terms(t, pose, ref)
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = c.task_terms(t, pose, ref)
         data.append(np.array([pffx + pfbx, pffy + pfby, wff + wfb]))
     seq = data * passes
 
     def call(i: int) -> object:
-        return backend._level1(seq[i], lo, hi)
+        return backend.level1(seq[i], lo, hi)
 
     return time_calls(call, len(seq), warmup=0)
 

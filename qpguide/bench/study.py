@@ -16,10 +16,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from qpguide.bench.timing import format_table
 from qpguide.reporting import write_report
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import PlantSpec, Study, load_study
+from qpguide.util.text_table import format_table
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 

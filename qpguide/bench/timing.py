@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Timing", "time_calls", "format_table"]
+__all__ = ["Timing", "time_calls"]
 
 
 @dataclass(frozen=True)
@@ -34,15 +34,3 @@ def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
         fn(i)
         out[i] = clock() - t0
     return Timing(float(np.median(out)), float(np.percentile(out, 99)), n)
-
-
-def format_table(header: list[str], rows: list[list[str]]) -> str:
-    """Plain-text table with right-aligned columns (first column left-aligned)."""
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    lines = []
-    for r in [header, *rows]:
-        cells = [str(c).ljust(w) if i == 0 else str(c).rjust(w)
-                 for i, (c, w) in enumerate(zip(r, widths, strict=True))]
-        lines.append("  ".join(cells))
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)

@@ -1,6 +1,9 @@
 """What every guidance law is, and the task decomposition they share.
 
 A guidance law maps ``(t, pose, reference)`` to wheel speeds ``qdot`` (N,).
+A run begins with :meth:`GuidanceLaw.start_run`, which forgets the previous
+run and announces the loop's period (laws with an acceleration limit need it
+for the first command; later commands use the time that really elapsed).
 After each :meth:`GuidanceLaw.command` it exposes what the reports need:
 ``weights`` and ``capacities`` of the last step (NaN where a law has no such
 notion), ``saturated`` and the running count of solver ``fallbacks``.
@@ -26,6 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from qpguide import validate
 from qpguide.errors import NonFiniteInputError
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
@@ -44,7 +48,8 @@ TASK_NAMES: dict[str, tuple[str, str, str, str]] = {
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 Terms = tuple[float, float, float, float, float, float, float, float]
-"""``(pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)``, see :meth:`TaskGuidance._terms`."""
+"""``(pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)``
+(:meth:`TaskGuidance.task_terms`)."""
 
 
 class GuidanceLaw(ABC):
@@ -74,6 +79,8 @@ class GuidanceLaw(ABC):
         Whether the last command was limited by the wheel bound.
     fallbacks : int
         Number of steps on which a solver failed and a fallback was used.
+    run_period : float or None
+        The period announced by :meth:`start_run` [s] (``None`` before).
     """
 
     name: ClassVar[str] = ""
@@ -82,8 +89,8 @@ class GuidanceLaw(ABC):
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0) -> None:
         robot.require_regular()
-        if priority not in PRIORITIES:
-            raise ValueError(f"priority: unknown value {priority!r}; use 'position' or 'heading'")
+        validate.choice("priority", priority, PRIORITIES)
+        self.run_period: float | None = None
         self.robot = robot
         self.priority = priority
         self.position_task = PositionTask.with_gain(kr)
@@ -95,11 +102,37 @@ class GuidanceLaw(ABC):
         self.fallbacks = 0
 
     def reset(self) -> None:
-        """Forget the state of a previous run (warm starts, counters)."""
+        """Forget the state of a previous run (warm starts, counters).
+
+        The period announced by the last :meth:`start_run` is kept.
+        """
         self.weights = _NAN4
         self.capacities = _NAN4
         self.saturated = False
         self.fallbacks = 0
+
+    def start_run(self, period: float | None = None) -> None:
+        """Begin a run: :meth:`reset`, and announce the loop's period.
+
+        Parameters
+        ----------
+        period : float, optional
+            Time between two commands of this run [s], as the caller will
+            call :meth:`command` (``qpguide.simulate`` passes its ``dt``).
+            Laws with an acceleration limit allow the first command a change
+            of ``a_max * period`` from rest; later commands use the time that
+            really elapsed. The MPC builds its horizon grid on it when it was
+            built without a ``period`` of its own.
+
+        Raises
+        ------
+        OptionError
+            ``period`` is not finite and > 0, or contradicts the law's own.
+        """
+        if period is not None:
+            period = validate.positive("period", period, "s")
+        self.run_period = period
+        self.reset()
 
     @abstractmethod
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
@@ -121,8 +154,13 @@ class GuidanceLaw(ABC):
         """
 
     def describe(self) -> dict[str, Any]:
-        """Options of this controller, for result metadata."""
-        return {"name": self.name, "priority": self.priority, "kr": self.position_task.kr,
+        """The registry name and every option, JSON-able: exactly what rebuilds this law.
+
+        ``d = law.describe(); name = d.pop("name"); make_controller(name,
+        robot, **d).describe() == law.describe()``. ``kr`` is the 2x2 gain
+        matrix as a nested list.
+        """
+        return {"name": self.name, "priority": self.priority, "kr": self.position_task.matrix,
                 "kphi": self.heading_task.kphi}
 
 
@@ -139,9 +177,7 @@ def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
 
 def first_capacity(c1: float) -> float:
     """Validate ``c_1`` of eq. (34), a fraction of the wheel-speed limit in ``(0, 1]``."""
-    if not 0.0 < c1 <= 1.0:
-        raise ValueError(f"c1: must lie in (0, 1], got {c1}")
-    return float(c1)
+    return validate.fraction("c1", c1, fix="c_1 is a fraction of the wheel-speed limit")
 
 
 class TaskGuidance(GuidanceLaw):
@@ -165,8 +201,8 @@ class TaskGuidance(GuidanceLaw):
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
 
-    def _terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
-        """The four tasks as twist components and normalised norms.
+    def task_terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
+        """The four tasks as body-frame twist components, eqs. (23)-(24) and (38)-(41).
 
         Returns
         -------
@@ -203,7 +239,7 @@ class TaskGuidance(GuidanceLaw):
         return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
-        terms = self._terms(t, pose, reference)
+        terms = self.task_terms(t, pose, reference)
         return self._apply(self._task_weights(terms), terms)
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
@@ -217,8 +253,19 @@ class TaskGuidance(GuidanceLaw):
             return self._weights((n_pff, n_pfb, n_wff, n_wfb))
         return self._weights((n_wff, n_wfb, n_pff, n_pfb))
 
-    def _task_vectors(self, terms: Terms) -> tuple[list[float], ...]:
-        """The four tasks as wheel-speed vectors normalised by the limits, priority order."""
+    def task_vectors(self, terms: Terms) -> tuple[list[float], ...]:
+        """The four tasks as wheel-speed vectors normalised by the limits, priority order.
+
+        Parameters
+        ----------
+        terms : Terms
+            Of :meth:`task_terms`.
+
+        Returns
+        -------
+        4 lists of N floats
+            ``qdot_h / qdot_max`` of each task, highest priority first.
+        """
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         rows = self._rows_n
         pff = [a * pffx + b * pffy for a, b in rows]

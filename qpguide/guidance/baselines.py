@@ -30,7 +30,7 @@ class _UnsaturatedTwist(TaskGuidance):
     def _twist(self, t: float, pose: Sequence[float], reference: Reference
                ) -> tuple[float, float, float]:
         """The unsaturated body twist of eqs. (23)-(24), ``R' v_c`` and ``w``."""
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self._terms(t, pose, reference)
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self.task_terms(t, pose, reference)
         return pffx + pfbx, pffy + pfby, wff + wfb
 
 

@@ -13,6 +13,7 @@ sit on different wheels, and so reserves capacity that no wheel needs.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from numpy.typing import ArrayLike
 
@@ -115,8 +116,11 @@ class ExactGuidance(TaskGuidance):
         super().__init__(robot, priority, kr, kphi)
         self.c1 = first_capacity(c1)
 
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "c1": self.c1}
+
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
-        w, c, sat = _ratio_test(self._task_vectors(terms), self.c1)
+        w, c, sat = _ratio_test(self.task_vectors(terms), self.c1)
         self.weights = w
         self.capacities = c
         self.saturated = sat

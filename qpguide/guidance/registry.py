@@ -1,44 +1,85 @@
-"""One registry of guidance laws: ``make_controller(name, robot, ...)``."""
+"""One registry of guidance laws: ``make_controller(name, robot, ...)``.
+
+The built-in laws are listed by module path and class name, imported on
+first use (the MPC imports CasADi; a law that is never asked for costs
+nothing). No law imports this module: the registry sits above the laws it
+lists. Research code adds its own laws with :func:`register`.
+"""
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from collections.abc import Callable
 from typing import Any
 
 from numpy.typing import ArrayLike
 
+from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
 
-__all__ = ["make_controller", "register", "available_controllers", "controller_class"]
+__all__ = ["make_controller", "register", "available_controllers", "controller_class",
+           "controller_options",
+           "BUILTIN_CONTROLLERS"]
 
-_REGISTRY: dict[str, Callable[[], type[GuidanceLaw]]] = {}
+BUILTIN_CONTROLLERS: dict[str, str] = {
+    "unsaturated": "qpguide.guidance.baselines:UnsaturatedGuidance",
+    "clip": "qpguide.guidance.baselines:ClipGuidance",
+    "scale": "qpguide.guidance.baselines:ScaleGuidance",
+    "sigma": "qpguide.guidance.sigma_law:SigmaGuidance",
+    "exact": "qpguide.guidance.exact:ExactGuidance",
+    "lexqp": "qpguide.guidance.lexqp.controller:LexQPGuidance",
+    "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
+}
+"""The laws qpguide ships: name -> ``"module:Class"``."""
+
+_REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
 
 def register(name: str, loader: Callable[[], type[GuidanceLaw]]) -> None:
-    """Register a controller class under ``name``.
+    """Register a controller class under ``name`` (research code's own laws).
 
     ``loader`` returns the class; it is called on first use, so a controller
     whose optional dependency is missing costs nothing until asked for.
+
+    Raises
+    ------
+    OptionError
+        ``name`` is a built-in law's.
     """
-    _REGISTRY[name] = loader
+    if name in BUILTIN_CONTROLLERS:
+        raise OptionError(f"register: {name!r} is a built-in controller; choose another name")
+    _REGISTERED[name] = loader
 
 
 def available_controllers() -> tuple[str, ...]:
     """Names accepted by :func:`make_controller`."""
-    return tuple(_REGISTRY)
+    return (*BUILTIN_CONTROLLERS, *_REGISTERED)
 
 
 def controller_class(name: str) -> type[GuidanceLaw]:
-    """The class registered under ``name``."""
-    try:
-        loader = _REGISTRY[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown controller {name!r}; available: {', '.join(_REGISTRY)}"
-        ) from None
-    return loader()
+    """The class registered under ``name``.
+
+    Raises
+    ------
+    OptionError
+        Unknown name.
+    """
+    if name in BUILTIN_CONTROLLERS:
+        module, cls = BUILTIN_CONTROLLERS[name].split(":")
+        law: type[GuidanceLaw] = getattr(importlib.import_module(module), cls)
+        return law
+    if name in _REGISTERED:
+        return _REGISTERED[name]()
+    raise OptionError(f"unknown controller {name!r}; available: "
+                      f"{', '.join(available_controllers())}")
+
+
+def controller_options(name: str) -> tuple[str, ...]:
+    """Keyword options of controller ``name`` beyond ``priority``, ``kr`` and ``kphi``."""
+    params = inspect.signature(controller_class(name).__init__).parameters
+    return tuple(p for p in params if p not in ("self", "robot", "priority", "kr", "kphi"))
 
 
 def make_controller(name: str, robot: Robot, priority: str = "position",
@@ -51,8 +92,8 @@ def make_controller(name: str, robot: Robot, priority: str = "position",
     name : str
         ``"unsaturated"`` (eq. (26)), ``"clip"`` (per-wheel clipping),
         ``"scale"`` (uniform scaling), ``"sigma"`` (the paper's law,
-        eqs. (31)-(34)), and further laws as registered (see
-        :func:`available_controllers`).
+        eqs. (31)-(34)), ``"exact"``, ``"lexqp"``, ``"mpc"``, and further
+        laws as registered (see :func:`available_controllers`).
     robot : Robot
         A regular robot.
     priority : {"position", "heading"}
@@ -61,66 +102,22 @@ def make_controller(name: str, robot: Robot, priority: str = "position",
     kphi : float
         ``Kphi`` [1/s].
     **options
-        Controller-specific options; an unknown option raises ``TypeError``
-        (an ignored, misspelt option would silently change results).
+        Controller-specific options (those :meth:`GuidanceLaw.describe`
+        reports).
+
+    Raises
+    ------
+    UnknownOptionError
+        An option the law does not have (an ignored, misspelt option would
+        silently change results); also a ``TypeError``.
+    OptionError
+        Unknown controller or a bad option value.
     """
     cls = controller_class(name)
-    params = inspect.signature(cls.__init__).parameters
-    known = {p for p in params if p not in ("self", "robot", "priority", "kr", "kphi")}
-    unknown = sorted(set(options) - known)
+    known = controller_options(name)
+    unknown = sorted(set(options) - set(known))
     if unknown:
-        raise TypeError(
+        raise UnknownOptionError(
             f"make_controller({name!r}): unknown option(s) {', '.join(unknown)}; "
-            f"options of {name!r}: {', '.join(sorted(known)) or 'none'}"
-        )
+            f"options of {name!r}: {', '.join(sorted(known)) or 'none'}")
     return cls(robot, priority=priority, kr=kr, kphi=kphi, **options)
-
-
-def _sigma() -> type[GuidanceLaw]:
-    from qpguide.guidance.sigma_law import SigmaGuidance
-    return SigmaGuidance
-
-
-def _unsaturated() -> type[GuidanceLaw]:
-    from qpguide.guidance.baselines import UnsaturatedGuidance
-    return UnsaturatedGuidance
-
-
-def _clip() -> type[GuidanceLaw]:
-    from qpguide.guidance.baselines import ClipGuidance
-    return ClipGuidance
-
-
-def _scale() -> type[GuidanceLaw]:
-    from qpguide.guidance.baselines import ScaleGuidance
-    return ScaleGuidance
-
-
-register("unsaturated", _unsaturated)
-register("clip", _clip)
-register("scale", _scale)
-register("sigma", _sigma)
-
-
-def _exact() -> type[GuidanceLaw]:
-    from qpguide.guidance.exact import ExactGuidance
-    return ExactGuidance
-
-
-register("exact", _exact)
-
-
-def _lexqp() -> type[GuidanceLaw]:
-    from qpguide.guidance.lexqp import LexQPGuidance
-    return LexQPGuidance
-
-
-register("lexqp", _lexqp)
-
-
-def _mpc() -> type[GuidanceLaw]:
-    from qpguide.guidance.mpc import MPCGuidance
-    return MPCGuidance
-
-
-register("mpc", _mpc)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from numpy.typing import ArrayLike
 
 from qpguide.guidance.base import TaskGuidance, first_capacity
@@ -32,6 +34,9 @@ class SigmaGuidance(TaskGuidance):
                  kphi: float = 2.0, c1: float = 1.0) -> None:
         super().__init__(robot, priority, kr, kphi)
         self.c1 = first_capacity(c1)
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "c1": self.c1}
 
     def _weights(self, norms: tuple[float, float, float, float]
                  ) -> tuple[float, float, float, float]:

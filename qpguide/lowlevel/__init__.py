@@ -10,9 +10,11 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
+from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.lowlevel.base import LowLevelController
 from qpguide.lowlevel.computed_torque import ComputedTorque
-from qpguide.lowlevel.pid import PIDGains, PIDServo
+from qpguide.lowlevel.pid import PIDServo
+from qpguide.lowlevel.pid_design import PIDGains
 from qpguide.robot.dynamics import DynamicModel
 
 __all__ = ["LowLevelController", "PIDServo", "PIDGains", "ComputedTorque", "LOWLEVELS",
@@ -31,20 +33,20 @@ def make_lowlevel(name: str, model: DynamicModel, period: float,
 
     Raises
     ------
-    ValueError
-        Unknown name.
-    TypeError
-        Unknown option.
+    OptionError
+        Unknown name or bad option value.
+    UnknownOptionError
+        Unknown option (also a ``TypeError``).
     """
     try:
         cls = LOWLEVELS[name]
-    except KeyError:
-        raise ValueError(f"lowlevel: unknown value {name!r}; use one of "
-                         f"{', '.join(LOWLEVELS)}") from None
+    except (KeyError, TypeError):
+        raise OptionError(f"lowlevel: unknown value {name!r}; use one of "
+                          f"{', '.join(LOWLEVELS)}") from None
     params = inspect.signature(cls.__init__).parameters
     known = {p for p in params if p not in ("self", "model", "period")}
     unknown = sorted(set(options) - known)
     if unknown:
-        raise TypeError(f"lowlevel {name!r}: unknown option(s) {', '.join(unknown)}; "
-                        f"options of {name!r}: {', '.join(sorted(known))}")
+        raise UnknownOptionError(f"lowlevel {name!r}: unknown option(s) {', '.join(unknown)}; "
+                                 f"options of {name!r}: {', '.join(sorted(known))}")
     return cls(model, period, **options)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
+from qpguide import validate
 from qpguide.robot.dynamics import DynamicModel
 
 __all__ = ["LowLevelController"]
@@ -32,10 +32,8 @@ class LowLevelController(ABC):
     name: ClassVar[str] = ""
 
     def __init__(self, model: DynamicModel, period: float) -> None:
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"period: must be finite and > 0 [s], got {period}")
         self.model = model
-        self.period = float(period)
+        self.period = validate.positive("period", period, "s")
         self.n_wheels = model.n_wheels
         self._vmax = [float(v) for v in model.params.motor.supply_voltage]
 

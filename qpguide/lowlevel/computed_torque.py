@@ -1,6 +1,6 @@
 """``"computed_torque"``: model-based wheel torques, mapped to voltage by the inverse motor.
 
-PAPER.md section 6: with the joint-space model ``I qddot + (C(w) + F) qdot +
+``docs/method.md`` section 6: with the joint-space model ``I qddot + (C(w) + F) qdot +
 tau_c = tau`` (range-space version for N > 3, :mod:`qpguide.robot.dynamics`)::
 
     tau = (C(w) + F) qdot + tau_c(qdot) + I (qddot_ref + Kd (qdot_ref - qdot))
@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from qpguide import validate
 from qpguide.lowlevel.base import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, dynamic_model, joint_space_matrices
 from qpguide.robot.motor import InverseMotor
@@ -51,11 +52,11 @@ class ComputedTorque(LowLevelController):
                  mass_factor: float = 1.0, inertia_factor: float = 1.0,
                  friction_factor: float = 1.0) -> None:
         super().__init__(model, period)
-        kd = model.params.lowlevel.computed_torque_kd if kd is None else float(kd)
-        if not (math.isfinite(kd) and kd > 0):
-            raise ValueError(f"kd: must be finite and > 0 [1/s], got {kd}")
-        self.kd = kd
-        self.factors = (float(mass_factor), float(inertia_factor), float(friction_factor))
+        kd = model.params.lowlevel.computed_torque_kd if kd is None else kd
+        self.kd = validate.positive("kd", kd, "1/s")
+        self.factors = (validate.positive("mass_factor", mass_factor),
+                        validate.positive("inertia_factor", inertia_factor),
+                        validate.positive("friction_factor", friction_factor))
         if self.factors == (1.0, 1.0, 1.0):
             inner = model
         else:

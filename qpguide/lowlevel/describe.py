@@ -1,6 +1,7 @@
 """The ``check-model`` section on dynamics: parameters, derived figures, PID design.
 
-Registered in :data:`qpguide.robot.describe.DESCRIBERS`.
+Put together with the other sections by
+:func:`qpguide.analysis.model_check.describe_model`.
 """
 
 from __future__ import annotations
@@ -9,10 +10,9 @@ import math
 
 import numpy as np
 
-from qpguide.errors import ModelError
-from qpguide.lowlevel.pid import design_for_model, design_miss, modal_figures
+from qpguide.errors import ModelError, OptionError
+from qpguide.lowlevel.pid_design import design_for_model, design_miss, modal_figures
 from qpguide.robot.dynamics import dynamic_model, joint_space_matrices, plant_substeps
-from qpguide.robot.dynparams import SECTION
 from qpguide.robot.model import Robot
 
 __all__ = ["describe_dynamics"]
@@ -27,7 +27,7 @@ def _fmt(a: np.ndarray, unit: str) -> str:
 
 def describe_dynamics(robot: Robot) -> str:
     """Dynamics parameters, derived figures and the designed low-level loops."""
-    if SECTION not in robot.extras:
+    if robot.dynamics is None:
         return ("dynamics: none (kinematic studies only; add a [dynamics] section, as in "
                 "models/volksbot.toml, for dynamic ones)")
     try:
@@ -37,7 +37,7 @@ def describe_dynamics(robot: Robot) -> str:
     p = model.params
     mp = p.motor
     ll = p.lowlevel
-    out = ["dynamics (PAPER.md section 6):"]
+    out = ["dynamics (docs/method.md section 6):"]
     out.append(f"  mass {p.mass:.4g} kg, yaw inertia {p.yaw_inertia:.4g} kg m^2 about the "
                f"centre of mass at ({p.com_offset[0]:.4g}, {p.com_offset[1]:.4g}) m, height "
                f"{p.com_height:.4g} m, mu {p.mu:.3g}")
@@ -81,7 +81,7 @@ def describe_dynamics(robot: Robot) -> str:
     out.append(f"  low level at {ll.rate:.6g} Hz; plant RK4 substeps per period: {steps}")
     try:
         designs = design_for_model(model, Ts)
-    except ValueError as exc:
+    except OptionError as exc:
         out.append(f"  pid: DESIGN FAILED: {exc}")
         return "\n".join(out)
     d = designs[0]

@@ -1,16 +1,21 @@
 """Margins, bandwidth and rise time of a discrete SISO loop, on our own frequency grid.
 
 python-control 0.10.2's ``margin()`` can report a wrong gain margin for
-discrete-time systems and ``bandwidth()`` fails on them, so every figure here
-is computed from the loop's frequency response ``L(exp(j w Ts))`` on a dense
+discrete-time systems and its ``bandwidth()`` refuses them (it is defined for
+continuous-time systems only in that release), so every figure here is
+computed from the loop's frequency response ``L(exp(j w Ts))`` on a dense
 logarithmic grid up to the Nyquist frequency, with each crossing refined by
 root finding on the exact response. Only the transfer-function algebra, the
 discretisation and the step response come from python-control.
+
+:func:`closed_loop_bandwidth` is the one -3 dB routine, used by the analysis
+here and by the gain design (:mod:`qpguide.lowlevel.pid_design`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,7 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-__all__ = ["LoopFigures", "analyse_loop", "frequency_response", "rise_time", "GRID_POINTS"]
+__all__ = ["LoopFigures", "analyse_loop", "closed_loop_bandwidth", "frequency_response",
+           "rise_time", "GRID_POINTS"]
 
 GRID_POINTS = 4000
 """Points of the logarithmic frequency grid."""
@@ -101,6 +107,46 @@ def rise_time(closed_loop: Any, horizon: float | None = None) -> float:
     return cross(0.9) - cross(0.1)
 
 
+def closed_loop_bandwidth(loop_response: Callable[[Any], Any], grid: NDArray[np.float64],
+                          dc_gain: float) -> float | None:
+    """-3 dB frequency of the closed loop ``L / (1 + L)`` [rad/s].
+
+    The first grid frequency where ``|L / (1 + L)|`` falls below
+    ``dc_gain / sqrt(2)``, refined by root finding between it and its
+    predecessor (the grid's first point if it is already below).
+
+    Parameters
+    ----------
+    loop_response : callable
+        ``w -> L(exp(j w Ts))`` for a frequency or an array of them [rad/s].
+    grid : array
+        Increasing frequencies [rad/s].
+    dc_gain : float
+        ``|L / (1 + L)|`` at zero frequency (1 with an integrator).
+
+    Returns
+    -------
+    float or None
+        ``None`` if the response never falls below the level on the grid.
+    """
+    level = dc_gain / math.sqrt(2.0)
+    Lw = loop_response(grid)
+    below = np.flatnonzero(np.abs(Lw / (1.0 + Lw)) < level)
+    if not below.size:
+        return None
+    kb = int(below[0])
+    if kb == 0:
+        return float(grid[0])
+
+    def tmag(x: float) -> float:
+        v = loop_response(x)
+        # numpy's ufunc, as on the grid: the scalar abs() of a numpy complex rounds its
+        # hypot differently in the last bit.
+        return float(np.abs(v / (1.0 + v)) - level)
+
+    return float(brentq(tmag, grid[kb - 1], grid[kb]))
+
+
 def analyse_loop(loop: Any, w_min: float | None = None) -> LoopFigures:
     """Margins and bandwidth of the discrete loop gain ``loop`` (python-control TF).
 
@@ -146,20 +192,9 @@ def analyse_loop(loop: Any, w_min: float | None = None) -> LoopFigures:
                 gm, wpc = m, x
     closed = control.feedback(loop, 1)
     stable = bool(np.all(np.abs(control.poles(closed)) < 1.0))
-    T = np.abs(Lw / (1.0 + Lw))
     t0 = float(abs(frequency_response(closed, 0.0)))
-    below = np.flatnonzero(T < t0 / math.sqrt(2.0))
-    if below.size:
-        kb = int(below[0])
-        level = t0 / math.sqrt(2.0)
-
-        def tmag(x: float) -> float:
-            v = frequency_response(loop, x)
-            return float(abs(v / (1.0 + v))) - level
-
-        bw = brentq(tmag, w[kb - 1], w[kb]) if kb > 0 else float(w[0])
-    else:
-        bw = math.nan
+    found = closed_loop_bandwidth(lambda x: frequency_response(loop, x), w, t0)
+    bw = math.nan if found is None else found
     return LoopFigures(crossover=wc, phase_margin=pm, phase_crossover=wpc, gain_margin=gm,
                        bandwidth=bw, rise_time=rise_time(closed) if stable else math.nan,
                        stable=stable)

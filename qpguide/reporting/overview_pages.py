@@ -9,12 +9,12 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
+from qpguide.analysis.model_check import describe_model
 from qpguide.reporting import tables as tb
 from qpguide.reporting.layout import footer, page, tolerances
 from qpguide.reporting.results import Results
 from qpguide.reporting.robot_figure import draw_polytope, draw_robot, draw_top_speed
 from qpguide.reporting.style import PAGE, variant_name
-from qpguide.robot.describe import describe_robot
 
 __all__ = ["title_page", "robot_page"]
 
@@ -101,7 +101,7 @@ def robot_page(res: Results, name: str) -> Figure:
     draw_polytope(ax2, robot, speeds)
     ax3 = fig.add_axes((0.73, 0.44, 0.22, 0.42), projection="polar")
     draw_top_speed(ax3, robot)
-    lines = describe_robot(robot).splitlines()
+    lines = describe_model(robot).splitlines()
     split = next((i for i, line in enumerate(lines) if line.startswith("Lemma 1")),
                  (len(lines) + 1) // 2)
     end = next((i + 1 for i, line in enumerate(lines) if "top yaw rate" in line), len(lines))

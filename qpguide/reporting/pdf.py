@@ -20,7 +20,7 @@ from matplotlib.backends.backend_pdf import PdfPages
 from qpguide.reporting.pages import report_pages
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC
-from qpguide.studies.atomic import atomic_write
+from qpguide.util.atomic import atomic_write
 
 __all__ = ["ReportInfo", "write_report"]
 
@@ -54,7 +54,7 @@ def write_report(results: str | Path, pdf: str | Path) -> ReportInfo:
         Output file; its folder is created.
     """
     res = Results(results)
-    from qpguide import __version__
+    from qpguide.version import __version__
 
     date = _results_date(res)
     metadata = {

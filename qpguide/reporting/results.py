@@ -15,10 +15,10 @@ from typing import Any
 
 from qpguide.errors import StudyError
 from qpguide.metrics import HEADING_TOL, POSITION_TOL
+from qpguide.results.table import read_csv
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
-from qpguide.studies.table import read_csv
 
 __all__ = ["Results"]
 

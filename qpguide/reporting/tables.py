@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from qpguide.bench.timing import format_table
+from qpguide.util.text_table import format_table
 
 __all__ = [
     "Table",
@@ -209,7 +209,7 @@ def order_table(rows: Sequence[Row]) -> Table:
     return Table("Convergence order over all runs: expected high-priority task vs observed",
                  ["law", "expected first", "runs", "position first", "heading first", "tie",
                   "unsettled", "undisturbed", "as expected"], body,
-                 "A law with priority p is expected to settle task p first (PAPER.md section "
+                 "A law with priority p is expected to settle task p first (docs/method.md section "
                  "4); laws without priorities have no expectation. 'unsettled': at least one "
                  "error did not settle by the end; 'undisturbed': one error never left its "
                  "tolerance, so the run does not test the order (not counted in 'as "

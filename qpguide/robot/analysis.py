@@ -56,7 +56,7 @@ class Lemma1Analysis:
         ``J`` (what the wheel-speed tasks see; equal for identical wheels).
         Zero when ``Ma`` is orthogonal to ``span(Ml)``.
     ma_orthogonal : bool
-        The controller's design assumption holds (PAPER.md section 2), on ``J``.
+        The controller's design assumption holds (docs/method.md section 2), on ``J``.
     top_speed_best : float
         Largest translational speed at zero yaw rate, best direction [m/s].
     best_direction : float

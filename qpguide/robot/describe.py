@@ -1,18 +1,19 @@
-"""Plain-text description of a robot and its Lemma 1 analysis (``qpguide check-model``)."""
+"""Plain-text description of a robot's kinematics and its Lemma 1 analysis.
+
+The first part of ``qpguide check-model``; the dynamics, the low-level loops
+and the contact settings are described by the layers that own them and
+put together by :func:`qpguide.analysis.model_check.describe_model`.
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
 from qpguide.robot.model import Robot
 
-__all__ = ["describe_robot", "DESCRIBERS"]
-
-DESCRIBERS: list[Callable[[Robot], str]] = []
-"""Further sections of the description (e.g. dynamics, low-level gains), in order."""
+__all__ = ["describe_robot"]
 
 
 def _matrix(name: str, A: np.ndarray) -> list[str]:
@@ -57,12 +58,4 @@ def describe_robot(robot: Robot) -> str:
                f"(worst direction {math.degrees(a.worst_direction):.1f} deg)")
     out.append(f"  top yaw rate at zero translation: {a.top_yaw_rate:.4f} rad/s = "
                f"{math.degrees(a.top_yaw_rate):.1f} deg/s")
-    for d in DESCRIBERS:
-        out.append(d(robot))
     return "\n".join(out)
-
-
-# Further sections registered by their own modules (one line each).
-from qpguide.lowlevel.describe import describe_dynamics  # noqa: E402
-
-DESCRIBERS.append(describe_dynamics)

@@ -1,6 +1,6 @@
 """Rigid body plus DC motors: the dynamic plant, one implementation for every use.
 
-Body-frame equations for any number of wheels N (PAPER.md section 6, eqs. (11)-(12)
+Body-frame equations for any number of wheels N (docs/method.md section 6, eqs. (11)-(12)
 extended to a centre of mass at ``d = (dx, dy)`` from the reference point ``c``)::
 
     (Mb + J' Iw J) xidot + Cb(w) xi = J' (tau - tau_f(qdot)),       qdot = J xi
@@ -12,7 +12,7 @@ extended to a centre of mass at ``d = (dx, dy)`` from the reference point ``c``)
 with ``xi = (vx, vy, w)`` the body twist of ``c``, ``Iw = diag(spin inertia +
 G^2 Jm)``, ``F`` the diagonal viscous friction, ``Jz`` the yaw inertia about the
 centre of mass. ``Cb(w) xi`` is the rate of change of the momentum seen in the
-rotating body frame; for ``d = 0`` it is PAPER.md's ``m w [-vy, vx, 0]'``. It
+rotating body frame; for ``d = 0`` it is the method's (docs/method.md) ``m w [-vy, vx, 0]'``. It
 does no work (``xi' Cb xi = 0``), so with ``tau = 0`` and no friction the
 kinetic energy ``1/2 xi' (Mb + J' Iw J) xi`` is conserved. The pose obeys
 ``(xdot, ydot) = R(phi) (vx, vy)``, ``phidot = w``.
@@ -36,7 +36,7 @@ State layout of :func:`body_dynamics`: ``x = (x, y, phi, vx, vy, w[, i_1..i_N])`
 (currents only for inductive motors), input ``u`` = N terminal voltages [V].
 
 The equations are written once (:func:`_evaluate`) against the backend
-interface of :mod:`qpguide.robot._ops`: numpy gives the reference functions
+interface of :mod:`qpguide.robot.backends`: numpy gives the reference functions
 below, CasADi gives :func:`casadi_dynamics` and :func:`casadi_plant_step`
 (the simulator's integrator), so the two cannot drift apart; tests also
 compare them numerically.
@@ -52,10 +52,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import eigh
 
+from qpguide import validate
 from qpguide.errors import ModelError
 from qpguide.robot import motor as motor_eqs
-from qpguide.robot._ops import CASADI, NUMPY, Ops
-from qpguide.robot.dynparams import GRAVITY, DynamicsParams, require_dynamics
+from qpguide.robot.backends import CASADI, NUMPY, Ops
+from qpguide.robot.dynparams import GRAVITY, DynamicsParams
 from qpguide.robot.model import Robot
 
 __all__ = [
@@ -165,7 +166,7 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
     robot : Robot
         A regular robot.
     params : DynamicsParams, optional
-        Default: the robot's ``[dynamics]`` section (:func:`require_dynamics`).
+        Default: the robot's ``[dynamics]`` section (:meth:`Robot.require_dynamics`).
     motor_model : {"inductive", "quasi_static"}, optional
         Default: inductive if the motors have an inductance, else quasi-static.
 
@@ -177,12 +178,10 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
         outside the support polygon (a normal load <= 0).
     """
     robot.require_regular()
-    p = require_dynamics(robot, params)
+    p = robot.require_dynamics(params)
     if motor_model is None:
         motor_model = "quasi_static" if p.motor.quasi_static else "inductive"
-    if motor_model not in MOTOR_MODELS:
-        raise ValueError(f"motor_model: unknown value {motor_model!r}; use one of "
-                         f"{', '.join(MOTOR_MODELS)}")
+    validate.choice("motor_model", motor_model, MOTOR_MODELS)
     if motor_model == "inductive" and np.any(p.motor.inductance <= 0):
         raise ModelError(f"{p.source}: field 'dynamics.motor.inductance': is 0, so the "
                          "inductive motor model is undefined (use motor='quasi_static' or "
@@ -445,8 +444,7 @@ def plant_substeps(model: DynamicModel, period: float) -> int:
     ``range(J)``, which a rigid chassis can move, as :func:`qpguide.lowlevel.pid.modal_figures`
     does).
     """
-    if not (math.isfinite(period) and period > 0):
-        raise ValueError(f"period: must be finite and > 0 [s], got {period}")
+    validate.positive("period", period, "s")
     p = model.params
     mp = p.motor
     damping = (mp.torque_gain * mp.emf_gain / mp.resistance + p.wheel.viscous_friction
@@ -485,8 +483,7 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
     ops = CASADI.get()
     ca = ops.ca
     n_sub = plant_substeps(model, period) if substeps is None else int(substeps)
-    if n_sub < 1:
-        raise ValueError(f"substeps: must be >= 1, got {substeps}")
+    validate.integer("substeps", n_sub, minimum=1)
     h = period / n_sub
     n = model.n_wheels
     x0 = ca.SX.sym("x", model.n_states)

@@ -1,9 +1,10 @@
 """Dynamics parameters of a robot: frozen dataclasses and their model-file section.
 
-A model file may carry a ``[dynamics]`` section (PAPER.md section 6); it is
-optional for kinematic studies and required, through :func:`require_dynamics`,
-by every dynamic one. Schema (every key is checked; unknown keys are
-rejected; per-wheel keys take one number for every wheel or an array of N)::
+A model file may carry a ``[dynamics]`` section (``docs/method.md``, section 6);
+it is optional for kinematic studies and required, through
+:meth:`qpguide.Robot.require_dynamics`, by every dynamic one. Schema (every
+key is checked; unknown keys are rejected; per-wheel keys take one number for
+every wheel or an array of N)::
 
     [dynamics]
     mass = 8.0                    # m, whole robot including wheels [kg]
@@ -34,18 +35,25 @@ rejected; per-wheel keys take one number for every wheel or an array of N)::
     pid_bandwidth = 30.0          # closed-loop -3 dB bandwidth of the wheel PID [rad/s]
     pid_phase_margin = 60.0       # its phase margin [deg]
     computed_torque_kd = 30.0     # Kd of computed torque [1/s]
+
+Validation lives in one place: the dataclasses check every range in their
+``__post_init__`` (so parameters built in code are checked exactly as those
+read from a file); the parser only checks types and the number of per-wheel
+values, and prefixes the file name to every message.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide import validate
 from qpguide.errors import ModelError
-from qpguide.schema import Fields
+from qpguide.schema import Fields, apply
 
 __all__ = [
     "DynamicsParams",
@@ -53,13 +61,12 @@ __all__ = [
     "MotorParams",
     "LowLevelParams",
     "parse_dynamics",
-    "require_dynamics",
     "SECTION",
     "GRAVITY",
 ]
 
 SECTION = "dynamics"
-"""Name of the model-file section and of the ``Robot.extras`` key."""
+"""Name of the model-file section."""
 
 GRAVITY = 9.81
 """Standard gravity [m/s^2]."""
@@ -67,10 +74,25 @@ GRAVITY = 9.81
 Array = NDArray[np.float64]
 
 
-def _frozen(a: Array) -> Array:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
+def _frozen(a: Any) -> Array:
+    out = np.array(a, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def _field(path: str) -> str:
+    return f"field 'dynamics.{path}'"
+
+
+def _check_per_wheel(group: str, obj: Any, n: int, rules: dict[str, tuple[str, float, bool]]
+                     ) -> None:
+    """Check the per-wheel arrays of ``obj``: ``key -> (unit, lo, lo_open)``, ``n`` values."""
+    for key, (unit, lo, lo_open) in rules.items():
+        a = getattr(obj, key)
+        allow_inf = key == "current_limit"
+        validate.per_wheel(_field(f"{group}.{key}"), a.tolist() if a.ndim else float(a), n,
+                           unit=unit, lo=lo, lo_open=lo_open, allow_inf=allow_inf,
+                           error=ModelError)
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,11 +102,11 @@ class WheelDynamics:
     Attributes
     ----------
     spin_inertia : (N,) array
-        Wheel about its axle, without the rotor [kg m^2].
+        Wheel about its axle, without the rotor [kg m^2], >= 0.
     viscous_friction : (N,) array
-        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad].
+        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad], >= 0.
     coulomb_friction : (N,) array
-        Coulomb friction torque [N m] (regularised, see
+        Coulomb friction torque [N m], >= 0 (regularised, see
         :attr:`DynamicsParams.coulomb_speed`).
     """
 
@@ -92,14 +114,19 @@ class WheelDynamics:
     viscous_friction: Array
     coulomb_friction: Array
 
+    RULES = {"spin_inertia": ("kg m^2", 0.0, False),
+             "viscous_friction": ("N m s/rad", 0.0, False),
+             "coulomb_friction": ("N m", 0.0, False)}
+
     def __post_init__(self) -> None:
-        for k in ("spin_inertia", "viscous_friction", "coulomb_friction"):
+        for k in self.RULES:
             object.__setattr__(self, k, _frozen(getattr(self, k)))
+        _check_per_wheel("wheel", self, self.spin_inertia.size, self.RULES)
 
 
 @dataclass(frozen=True, eq=False)
 class MotorParams:
-    """Per-wheel brushed DC motor and gear, PAPER.md section 6.
+    """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6.
 
     ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``, ``|u| <= Vmax``,
     ``|i| <= imax``.
@@ -107,23 +134,23 @@ class MotorParams:
     Attributes
     ----------
     gear_ratio : (N,) array
-        ``G`` [-].
+        ``G`` [-], > 0.
     gear_efficiency : (N,) array
         ``eta`` in (0, 1] [-].
     torque_constant : (N,) array
-        ``kt`` [N m/A].
+        ``kt`` [N m/A], > 0.
     back_emf_constant : (N,) array
-        ``ke`` [V s/rad].
+        ``ke`` [V s/rad], > 0.
     resistance : (N,) array
-        ``R`` [Ohm].
+        ``R`` [Ohm], > 0.
     inductance : (N,) array
-        ``L`` [H]; all zero means quasi-static motors.
+        ``L`` [H], >= 0; all zero means quasi-static motors (no mixing).
     rotor_inertia : (N,) array
-        ``Jm`` [kg m^2].
+        ``Jm`` [kg m^2], >= 0.
     supply_voltage : (N,) array
-        ``Vmax`` [V].
+        ``Vmax`` [V], > 0.
     current_limit : (N,) array
-        ``imax`` [A] (``inf``: no limit).
+        ``imax`` [A], > 0 (``inf``: no limit).
     """
 
     gear_ratio: Array
@@ -136,9 +163,25 @@ class MotorParams:
     supply_voltage: Array
     current_limit: Array
 
+    RULES = {"gear_ratio": ("-", 0.0, True), "gear_efficiency": ("-", 0.0, True),
+             "torque_constant": ("N m/A", 0.0, True),
+             "back_emf_constant": ("V s/rad", 0.0, True), "resistance": ("Ohm", 0.0, True),
+             "inductance": ("H", 0.0, False), "rotor_inertia": ("kg m^2", 0.0, False),
+             "supply_voltage": ("V", 0.0, True), "current_limit": ("A", 0.0, True)}
+
     def __post_init__(self) -> None:
-        for k in self.__dataclass_fields__:
+        for k in self.RULES:
             object.__setattr__(self, k, _frozen(getattr(self, k)))
+        n = self.gear_ratio.size
+        _check_per_wheel("motor", self, n, self.RULES)
+        if np.any(self.gear_efficiency > 1):
+            raise ModelError(f"{_field('motor.gear_efficiency')}: must be <= 1, got "
+                             f"{self.gear_efficiency.tolist()} (an efficiency lies in (0, 1])")
+        L = self.inductance
+        if np.any(L > 0) and np.any(L == 0):
+            raise ModelError(f"{_field('motor.inductance')}: mixes zero and non-zero values "
+                             f"{L.tolist()} (give every motor an inductance, or 0 for all: "
+                             "quasi-static)")
 
     @property
     def torque_gain(self) -> Array:
@@ -178,19 +221,19 @@ class LowLevelParams:
     Attributes
     ----------
     rate : float
-        Low-level loop rate [Hz].
+        Low-level loop rate [Hz], > 0.
     pid_bandwidth : float
-        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s].
+        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s], > 0.
     pid_phase_margin : float
         Phase margin of the per-wheel PID loop [deg], in (0, 180). Which
         margins are reachable depends on the wheel: the design
-        (:func:`qpguide.lowlevel.pid.design_pid`) places the crossover with
-        a PI of positive gains, whose phase lies between -90 and 0 deg, so
-        less than ``180 deg`` plus the plant's phase at the crossover is
-        reachable (about 99.5 deg for the Volksbot wheel at 30 rad/s); the
-        design says so when a target is out of reach.
+        (:func:`qpguide.lowlevel.pid_design.design_pid`) places the
+        crossover with a PI of positive gains, whose phase lies between -90
+        and 0 deg, so less than ``180 deg`` plus the plant's phase at the
+        crossover is reachable (about 99.5 deg for the Volksbot wheel at
+        30 rad/s); the design says so when a target is out of reach.
     computed_torque_kd : float
-        ``Kd`` of computed torque [1/s].
+        ``Kd`` of computed torque [1/s], > 0.
     """
 
     rate: float = 1000.0
@@ -199,15 +242,12 @@ class LowLevelParams:
     computed_torque_kd: float = 30.0
 
     def __post_init__(self) -> None:
-        for k in ("rate", "pid_bandwidth", "pid_phase_margin", "computed_torque_kd"):
-            v = getattr(self, k)
-            if not (math.isfinite(v) and v > 0):
-                raise ModelError(f"field 'dynamics.lowlevel.{k}': must be finite and > 0, "
-                                 f"got {v}")
-        if not self.pid_phase_margin < 180.0:
-            raise ModelError(f"field 'dynamics.lowlevel.pid_phase_margin': must be < 180 deg, "
-                             f"got {self.pid_phase_margin} (a phase margin lies in (0, 180) "
-                             "deg)")
+        units = {"rate": "Hz", "pid_bandwidth": "rad/s", "computed_torque_kd": "1/s"}
+        for k, unit in units.items():
+            validate.positive(_field(f"lowlevel.{k}"), getattr(self, k), unit, error=ModelError)
+        validate.number(_field("lowlevel.pid_phase_margin"), self.pid_phase_margin, unit="deg",
+                        lo=0.0, hi=180.0, lo_open=True, hi_open=True, error=ModelError,
+                        fix="a phase margin lies in (0, 180) deg")
 
     @property
     def period(self) -> float:
@@ -222,19 +262,19 @@ class DynamicsParams:
     Attributes
     ----------
     mass : float
-        ``m`` [kg], the whole robot.
+        ``m`` [kg], the whole robot, > 0.
     yaw_inertia : float
-        ``Jz`` about the vertical axis through the centre of mass [kg m^2].
+        ``Jz`` about the vertical axis through the centre of mass [kg m^2], > 0.
     com_offset : (2,) array
         Centre of mass from the reference point ``c``, body frame [m].
     com_height : float
-        Height of the centre of mass [m] (load transfer under acceleration).
+        Height of the centre of mass [m], >= 0 (load transfer under acceleration).
     mu : float
-        Tyre-floor friction coefficient; a wheel slips when its ground force
-        exceeds ``mu`` times its normal load.
+        Tyre-floor friction coefficient, > 0; a wheel slips when its ground
+        force exceeds ``mu`` times its normal load.
     coulomb_speed : float
         Coulomb friction ``Fc sign(qdot)`` is regularised as
-        ``Fc tanh(qdot / coulomb_speed)`` [rad/s].
+        ``Fc tanh(qdot / coulomb_speed)`` [rad/s], > 0.
     wheel : WheelDynamics
     motor : MotorParams
     lowlevel : LowLevelParams
@@ -254,38 +294,23 @@ class DynamicsParams:
     source: str = "<code>"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "com_offset", _frozen(self.com_offset))
-        where = f"{self.source}: field 'dynamics"
-        if self.com_offset.shape != (2,) or not np.all(np.isfinite(self.com_offset)):
-            raise ModelError(f"{where}.com_offset': must have 2 finite components [m], got "
-                             f"{self.com_offset.tolist()}")
-        for k, lo in (("mass", 0.0), ("yaw_inertia", 0.0), ("mu", 0.0), ("coulomb_speed", 0.0)):
-            v = getattr(self, k)
-            if not (math.isfinite(v) and v > lo):
-                raise ModelError(f"{where}.{k}': must be finite and > 0, got {v}")
-        if not (math.isfinite(self.com_height) and self.com_height >= 0):
-            raise ModelError(f"{where}.com_height': must be finite and >= 0 [m], got "
-                             f"{self.com_height}")
+        com = np.asarray(self.com_offset, dtype=float)
+        if com.shape != (2,):
+            raise ModelError(f"{_field('com_offset')}: must have 2 components [m], got "
+                             f"{com.tolist()}")
+        for i, v in enumerate(com):
+            validate.number(_field(f"com_offset[{i}]"), float(v), unit="m", error=ModelError)
+        object.__setattr__(self, "com_offset", _frozen(com))
+        for k, unit in (("mass", "kg"), ("yaw_inertia", "kg m^2"), ("mu", "-"),
+                        ("coulomb_speed", "rad/s")):
+            object.__setattr__(self, k, validate.positive(_field(k), getattr(self, k), unit,
+                                                          error=ModelError))
+        object.__setattr__(self, "com_height", validate.nonnegative(
+            _field("com_height"), self.com_height, "m", error=ModelError))
         n = self.wheel.spin_inertia.size
-        groups = (("wheel", self.wheel, ("spin_inertia", "viscous_friction",
-                                          "coulomb_friction"), False),
-                  ("motor", self.motor, ("gear_ratio", "gear_efficiency", "torque_constant",
-                                         "back_emf_constant", "resistance",
-                                         "supply_voltage", "current_limit"), True))
-        for group, obj, keys, positive in groups:
-            for k in (*keys, *(("inductance", "rotor_inertia") if group == "motor" else ())):
-                a = getattr(obj, k)
-                strict = positive and k not in ("inductance", "rotor_inertia")
-                bad = a.shape != (n,) or np.any(np.isnan(a)) or (
-                    np.any(a <= 0) if strict else np.any(a < 0))
-                if k != "current_limit":
-                    bad = bad or not np.all(np.isfinite(a))
-                if bad:
-                    raise ModelError(f"{where}.{group}.{k}': must be {n} finite values "
-                                     f"{'> 0' if strict else '>= 0'}, got {a.tolist()}")
-        if np.any(self.motor.gear_efficiency > 1):
-            raise ModelError(f"{where}.motor.gear_efficiency': must be <= 1, got "
-                             f"{self.motor.gear_efficiency.tolist()}")
+        if self.motor.gear_ratio.size != n:
+            raise ModelError(f"{_field('motor')}: parameters for {self.motor.gear_ratio.size} "
+                             f"wheels, the wheel section has {n}")
 
     @property
     def n_wheels(self) -> int:
@@ -310,8 +335,7 @@ class DynamicsParams:
             Factor on the viscous and Coulomb friction.
         """
         for name, v in (("mass", mass), ("inertia", inertia), ("friction", friction)):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} factor: must be finite and > 0, got {v}")
+            validate.positive(f"{name} factor", v, "-")
         w = self.wheel
         return replace(
             self,
@@ -323,131 +347,73 @@ class DynamicsParams:
         )
 
 
-def _per_wheel(f: Fields, key: str, n: int, *, unit: str, positive: bool = False,
-               nonnegative: bool = False, at_most_one: bool = False,
-               allow_inf: bool = False, default: float | str | None = None) -> Array:
-    """One number for every wheel, or an array of ``n`` numbers."""
+def _per_wheel(f: Fields, key: str, n: int, *, unit: str, default: Any = None) -> Any:
+    """The raw value of a per-wheel key: one number (any type checks later) or ``n`` of them."""
     v = f.raw(key) if default is None else f.raw(key, default)
-    if allow_inf and isinstance(v, str) and v == "inf":
-        return np.full(n, math.inf)
+    if isinstance(v, str) and v == "inf":
+        return math.inf
+    if isinstance(v, list) and len(v) != n:
+        raise f.fail(key, f"must be one number or an array of {n} numbers (one per wheel) "
+                     f"[{unit}], got {len(v)} values")
     if isinstance(v, list):
-        if len(v) != n:
-            raise f.fail(key, f"must be one number or an array of {n} numbers (one per "
-                         f"wheel) [{unit}], got {len(v)} values")
-        vals = [f._check_number(f"{key}[{i}]", x, positive=positive, nonnegative=nonnegative,
-                                unit=unit) for i, x in enumerate(v)]
-    else:
-        vals = [f._check_number(key, v, positive=positive, nonnegative=nonnegative,
-                                unit=unit)] * n
-    a = np.array(vals, dtype=float)
-    if at_most_one and np.any(a > 1.0):
-        raise f.fail(key, f"must be <= 1, got {a.tolist()}", "an efficiency lies in (0, 1]")
-    return a
+        return [f.check_number(f"{key}[{i}]", x, unit=unit) for i, x in enumerate(v)]
+    return f.check_number(key, v, unit=unit)
 
 
-def parse_dynamics(section: Fields, top: Fields, wheels: list[Fields]) -> DynamicsParams:
-    """Parse the ``[dynamics]`` section (the :data:`~qpguide.robot.loader.SECTION_PARSERS` hook).
+def parse_dynamics(section: Fields, n_wheels: int) -> DynamicsParams:
+    """Parse the ``[dynamics]`` section of a model file.
 
     Parameters
     ----------
     section : Fields
         The ``[dynamics]`` table.
-    top : Fields
-        The whole file (unused: the section is self-contained).
-    wheels : list of Fields
-        The ``[[wheel]]`` tables; their number sets the length of per-wheel arrays.
+    n_wheels : int
+        Number of ``[[wheel]]`` tables: the length of per-wheel arrays.
 
     Raises
     ------
     ModelError
         Naming the file and the field.
     """
-    n = len(wheels)
+    n = n_wheels
     f = section
-    mass = f.number("mass", positive=True, unit="kg")
-    yaw_inertia = f.number("yaw_inertia", positive=True, unit="kg m^2")
-    com = f.vector("com_offset", 2, [0.0, 0.0], unit="m")
-    com_height = f.number("com_height", 0.0, nonnegative=True, unit="m")
-    mu = f.number("mu", positive=True, unit="-")
-    coulomb_speed = f.number("coulomb_speed", 0.05, positive=True, unit="rad/s")
-
+    top: dict[str, Any] = {
+        "mass": f.number("mass", unit="kg"),
+        "yaw_inertia": f.number("yaw_inertia", unit="kg m^2"),
+        "com_offset": np.array(f.vector("com_offset", 2, [0.0, 0.0], unit="m")),
+        "com_height": f.number("com_height", 0.0, unit="m"),
+        "mu": f.number("mu", unit="-"),
+        "coulomb_speed": f.number("coulomb_speed", 0.05, unit="rad/s"),
+    }
     w = f.sub("wheel")
-    wheel = WheelDynamics(
-        spin_inertia=_per_wheel(w, "spin_inertia", n, unit="kg m^2", nonnegative=True),
-        viscous_friction=_per_wheel(w, "viscous_friction", n, unit="N m s/rad",
-                                    nonnegative=True),
-        coulomb_friction=_per_wheel(w, "coulomb_friction", n, unit="N m", nonnegative=True,
-                                    default=0.0),
-    )
+    wheel_raw = {"spin_inertia": _per_wheel(w, "spin_inertia", n, unit="kg m^2"),
+                 "viscous_friction": _per_wheel(w, "viscous_friction", n, unit="N m s/rad"),
+                 "coulomb_friction": _per_wheel(w, "coulomb_friction", n, unit="N m",
+                                                default=0.0)}
     w.finish()
-
     m = f.sub("motor")
-    motor = MotorParams(
-        gear_ratio=_per_wheel(m, "gear_ratio", n, unit="-", positive=True),
-        gear_efficiency=_per_wheel(m, "gear_efficiency", n, unit="-", positive=True,
-                                   at_most_one=True),
-        torque_constant=_per_wheel(m, "torque_constant", n, unit="N m/A", positive=True),
-        back_emf_constant=_per_wheel(m, "back_emf_constant", n, unit="V s/rad", positive=True),
-        resistance=_per_wheel(m, "resistance", n, unit="Ohm", positive=True),
-        inductance=_per_wheel(m, "inductance", n, unit="H", nonnegative=True),
-        rotor_inertia=_per_wheel(m, "rotor_inertia", n, unit="kg m^2", nonnegative=True),
-        supply_voltage=_per_wheel(m, "supply_voltage", n, unit="V", positive=True),
-        current_limit=_per_wheel(m, "current_limit", n, unit="A", positive=True,
-                                 allow_inf=True, default="inf"),
-    )
-    L = motor.inductance
-    if np.any(L > 0) and np.any(L == 0):
-        raise m.fail("inductance", f"mixes zero and non-zero values {L.tolist()}",
-                     "give every motor an inductance, or 0 for all (quasi-static)")
+    motor_units = {"gear_ratio": "-", "gear_efficiency": "-", "torque_constant": "N m/A",
+                   "back_emf_constant": "V s/rad", "resistance": "Ohm", "inductance": "H",
+                   "rotor_inertia": "kg m^2", "supply_voltage": "V"}
+    motor_raw = {k: _per_wheel(m, k, n, unit=u) for k, u in motor_units.items()}
+    motor_raw["current_limit"] = _per_wheel(m, "current_limit", n, unit="A", default="inf")
     m.finish()
-
-    lowlevel = LowLevelParams()
+    low: dict[str, float] = {}
     if f.has("lowlevel"):
         lf = f.sub("lowlevel")
-        values = {
-            "rate": lf.number("rate", 1000.0, positive=True, unit="Hz"),
-            "pid_bandwidth": lf.number("pid_bandwidth", 30.0, positive=True, unit="rad/s"),
-            "pid_phase_margin": lf.number("pid_phase_margin", 60.0, positive=True, unit="deg"),
-            "computed_torque_kd": lf.number("computed_torque_kd", 30.0, positive=True,
-                                            unit="1/s"),
-        }
+        low = {k: lf.number(k, d, unit=u) for k, d, u in (
+            ("rate", 1000.0, "Hz"), ("pid_bandwidth", 30.0, "rad/s"),
+            ("pid_phase_margin", 60.0, "deg"), ("computed_torque_kd", 30.0, "1/s"))}
         lf.finish()
-        try:
-            lowlevel = LowLevelParams(**values)
-        except ModelError as exc:  # name the file, as every other field does
-            raise ModelError(f"{f.source}: {exc}") from None
     f.finish()
-    return DynamicsParams(mass=mass, yaw_inertia=yaw_inertia, com_offset=np.array(com),
-                          com_height=com_height, mu=mu, wheel=wheel, motor=motor,
-                          coulomb_speed=coulomb_speed, lowlevel=lowlevel, source=f.source)
 
+    def build() -> DynamicsParams:
+        def arr(v: Any) -> Array:
+            return np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
 
-def require_dynamics(robot: object, params: DynamicsParams | None = None) -> DynamicsParams:
-    """The dynamics parameters of ``robot``, or a :class:`ModelError` saying how to add them.
+        wheel = WheelDynamics(**{k: arr(v) for k, v in wheel_raw.items()})
+        motor = MotorParams(**{k: arr(v) for k, v in motor_raw.items()})
+        return DynamicsParams(**top, wheel=wheel, motor=motor, lowlevel=LowLevelParams(**low),
+                              source=f.source)
 
-    Parameters
-    ----------
-    robot : Robot
-    params : DynamicsParams, optional
-        Parameters given in code instead of the robot's own: checked against
-        the robot in the same way (type and number of wheels).
-    """
-    source = getattr(robot, "source", "<code>")
-    name = getattr(robot, "name", "?")
-    if params is None:
-        params = getattr(robot, "extras", {}).get(SECTION)
-    if params is None:
-        raise ModelError(
-            f"{source}: robot '{name}' has no [dynamics] section, which a dynamic study "
-            "needs (add [dynamics], [dynamics.wheel] and [dynamics.motor] tables as in "
-            "models/volksbot.toml, or build the robot with extras={'dynamics': "
-            "DynamicsParams(...)}; kinematic studies need none)"
-        )
-    if not isinstance(params, DynamicsParams):
-        raise ModelError(f"{source}: robot '{name}': extras['dynamics'] must be a "
-                         f"DynamicsParams, got {type(params).__name__}")
-    n = getattr(robot, "n_wheels", params.n_wheels)
-    if params.n_wheels != n:
-        raise ModelError(f"{source}: robot '{name}': the dynamics parameters are for "
-                         f"{params.n_wheels} wheels, the robot has {n}")
-    return params
+    return apply(build, f.source, ModelError)

@@ -1,10 +1,13 @@
 """Kinematics of Swedish wheels: the matrix ``M`` of eq. (8) and ``J``.
 
-Conventions (PAPER.md section 1): all vectors are planar and expressed in the
+Conventions (docs/method.md section 1): all vectors are planar and expressed in the
 body frame; ``n_h`` is the hub (spin) axis, ``u_gh = R(gamma_h) n_h`` the free
 roller rolling direction and ``n_gh = R(90 deg + gamma_h) n_h`` the roller
 axis. The body twist is ``xi = [vx, vy, w]`` with ``(vx, vy)`` the velocity of
 the reference point in the body frame.
+
+:func:`integrate_pose` moves a pose under a body twist held over a step: the
+kinematic plant's step, and the MPC's prediction model.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation"]
+__all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose"]
 
 
 def rotation(a: float) -> NDArray[np.float64]:
@@ -76,3 +79,35 @@ def wheel_jacobian(
     scale = np.array([r * math.cos(g) for r, g in zip(radii, gammas, strict=True)])
     with np.errstate(divide="ignore", invalid="ignore"):
         return M / scale[:, None]
+
+
+def integrate_pose(x: float, y: float, phi: float, vx: float, vy: float, w: float,
+                   dt: float) -> tuple[float, float, float]:
+    """Exact pose after ``dt`` under a constant body twist ``(vx, vy, w)``.
+
+    The body-frame velocity rotates with the chassis, so the inertial
+    displacement is ``R(phi) [[sin(w dt), cos(w dt) - 1], [1 - cos(w dt),
+    sin(w dt)]] [vx, vy] / w``; for ``|w dt| < 1e-4`` a fourth-order series
+    replaces the division (error below 1e-17 relative).
+
+    Parameters
+    ----------
+    x, y, phi : float
+        Pose [m, m, rad].
+    vx, vy, w : float
+        Body twist [m/s, m/s, rad/s].
+    dt : float
+        Step [s].
+    """
+    th = w * dt
+    if abs(th) < 1e-4:
+        th2 = th * th
+        a = dt * (1.0 - th2 / 6.0 + th2 * th2 / 120.0)  # sin(th) / w
+        b = dt * th * (0.5 - th2 / 24.0)  # (1 - cos(th)) / w
+    else:
+        a = math.sin(th) / w
+        b = (1.0 - math.cos(th)) / w
+    dxb = a * vx - b * vy
+    dyb = b * vx + a * vy
+    c, s = math.cos(phi), math.sin(phi)
+    return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th

@@ -12,29 +12,23 @@ Schema (every key is checked; unknown keys are rejected)::
     radius = 0.05                     # rho_h [m], > 0
     qdot_max = 8.7                    # wheel speed limit [rad/s], > 0
 
-Optional sections (for example the dynamics parameters) are parsed by the
-functions registered in :data:`SECTION_PARSERS`; their values land in
-``Robot.extras[section]``.
+Optional sections: ``[dynamics]`` (:mod:`qpguide.robot.dynparams`), which
+becomes :attr:`Robot.dynamics`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from qpguide.errors import ModelError
+from qpguide.robot.dynparams import SECTION as DYNAMICS
+from qpguide.robot.dynparams import DynamicsParams, parse_dynamics
 from qpguide.robot.model import Robot, Wheel
 from qpguide.schema import Fields, read_toml
 
-__all__ = ["load_robot", "parse_robot", "SECTION_PARSERS"]
-
-SectionParser = Callable[[Fields, Fields, list[Fields]], Any]
-"""``parser(section_fields, top_level_fields, wheel_fields) -> value``."""
-
-SECTION_PARSERS: dict[str, SectionParser] = {}
-"""Optional top-level sections of a model file, by name."""
+__all__ = ["load_robot", "parse_robot"]
 
 
 def load_robot(path: str | Path, *, analysis_only: bool = False) -> Robot:
@@ -72,10 +66,9 @@ def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = Fals
     description = top.string("description", "")
     wheel_fields = top.table_list("wheel")
     wheels = [_parse_wheel(wf) for wf in wheel_fields]
-    extras: dict[str, Any] = {}
-    for section, parser in SECTION_PARSERS.items():
-        if top.has(section):
-            extras[section] = parser(top.sub(section), top, wheel_fields)
+    dynamics: DynamicsParams | None = None
+    if top.has(DYNAMICS):
+        dynamics = parse_dynamics(top.sub(DYNAMICS), len(wheel_fields))
     for wf in wheel_fields:
         wf.finish()
     top.finish()
@@ -85,7 +78,7 @@ def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = Fals
         description=description,
         source=source,
         analysis_only=analysis_only,
-        extras=extras,
+        dynamics=dynamics,
     )
 
 
@@ -110,9 +103,3 @@ def _parse_wheel(f: Fields) -> Wheel:
     qdot_max = f.number("qdot_max", positive=True, unit="rad/s")
     return Wheel(position=(position[0], position[1]), hub_axis_deg=hub, gamma_deg=gamma,
                  radius=radius, qdot_max=qdot_max)
-
-
-# Optional sections registered by their own modules (one line each).
-from qpguide.robot import dynparams as _dynparams  # noqa: E402
-
-SECTION_PARSERS[_dynparams.SECTION] = _dynparams.parse_dynamics

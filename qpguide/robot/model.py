@@ -10,8 +10,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide import validate
 from qpguide.errors import ModelError, SingularRobotError
 from qpguide.robot.analysis import Lemma1Analysis, analyse
+from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.kinematics import kinematic_matrix, wheel_jacobian
 
 __all__ = ["Wheel", "Robot", "MIN_WHEELS"]
@@ -22,7 +24,7 @@ MIN_WHEELS = 3
 
 @dataclass(frozen=True)
 class Wheel:
-    """One Swedish wheel, PAPER.md section 1.
+    """One Swedish wheel, ``docs/method.md`` section 1.
 
     Attributes
     ----------
@@ -46,15 +48,14 @@ class Wheel:
     qdot_max: float
 
     def __post_init__(self) -> None:
-        vals = (*self.position, self.hub_axis_deg, self.gamma_deg, self.radius, self.qdot_max)
         if len(self.position) != 2:
             raise ModelError(f"position: must have 2 components [m], got {self.position!r}")
-        if not all(math.isfinite(v) for v in vals):
-            raise ModelError(f"wheel has a non-finite value: {self!r}")
-        if not self.radius > 0:
-            raise ModelError(f"radius: must be > 0 [m], got {self.radius}")
-        if not self.qdot_max > 0:
-            raise ModelError(f"qdot_max: must be > 0 [rad/s], got {self.qdot_max}")
+        for i, v in enumerate(self.position):
+            validate.number(f"position[{i}]", v, unit="m", error=ModelError)
+        validate.number("hub_axis_deg", self.hub_axis_deg, unit="deg", error=ModelError)
+        validate.number("gamma_deg", self.gamma_deg, unit="deg", error=ModelError)
+        validate.positive("radius", self.radius, "m", error=ModelError)
+        validate.positive("qdot_max", self.qdot_max, "rad/s", error=ModelError)
 
     @property
     def hub_axis(self) -> float:
@@ -98,8 +99,10 @@ class Robot:
         Least-squares inverse: the twist a rigid chassis takes when commanded
         wheel speeds leave ``range(J)`` (N > 3), ``J^-1`` for N = 3.
     analysis : Lemma1Analysis
-    extras : dict
-        Optional parameter sections (for example dynamics), by name.
+    dynamics : DynamicsParams or None
+        The ``[dynamics]`` section: mass, inertias, friction, motors and the
+        low-level design targets; ``None`` for a kinematic-only model
+        (:meth:`require_dynamics` says how to add it).
     """
 
     name: str
@@ -107,7 +110,7 @@ class Robot:
     description: str = ""
     source: str = "<code>"
     analysis_only: bool = False
-    extras: dict[str, Any] = field(default_factory=dict)
+    dynamics: DynamicsParams | None = None
 
     M: NDArray[np.float64] = field(init=False, repr=False)
     J: NDArray[np.float64] = field(init=False, repr=False)
@@ -138,6 +141,14 @@ class Robot:
         object.__setattr__(self, "J", J)
         object.__setattr__(self, "qdot_max", qmax)
         object.__setattr__(self, "analysis", an)
+        if self.dynamics is not None:
+            if not isinstance(self.dynamics, DynamicsParams):
+                raise ModelError(f"{self.source}: robot '{self.name}': dynamics must be a "
+                                 f"DynamicsParams, got {type(self.dynamics).__name__}")
+            if self.dynamics.n_wheels != len(wheels):
+                raise ModelError(f"{self.source}: robot '{self.name}': the dynamics parameters "
+                                 f"are for {self.dynamics.n_wheels} wheels, the robot has "
+                                 f"{len(wheels)}")
         if an.singular:
             if not self.analysis_only:
                 raise SingularRobotError(
@@ -189,6 +200,30 @@ class Robot:
                 f"{self.source}: robot '{self.name}' was loaded for analysis only and is "
                 f"singular: {'; '.join(self.analysis.problems())}"
             )
+
+    def require_dynamics(self, params: DynamicsParams | None = None) -> DynamicsParams:
+        """The dynamics parameters, or a :class:`ModelError` saying how to add them.
+
+        Parameters
+        ----------
+        params : DynamicsParams, optional
+            Parameters given in code instead of the robot's own: checked
+            against the robot in the same way (number of wheels).
+        """
+        p = self.dynamics if params is None else params
+        if p is None:
+            raise ModelError(
+                f"{self.source}: robot '{self.name}' has no [dynamics] section, which a dynamic "
+                "plant needs (add [dynamics], [dynamics.wheel] and [dynamics.motor] tables as in "
+                "models/volksbot.toml, or build the robot with dynamics=DynamicsParams(...); "
+                "kinematic studies need none)")
+        if not isinstance(p, DynamicsParams):
+            raise ModelError(f"{self.source}: robot '{self.name}': dynamics parameters must be "
+                             f"a DynamicsParams, got {type(p).__name__}")
+        if p.n_wheels != self.n_wheels:
+            raise ModelError(f"{self.source}: robot '{self.name}': the dynamics parameters are "
+                             f"for {p.n_wheels} wheels, the robot has {self.n_wheels}")
+        return p
 
     def twist_from_wheel_speeds(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
         """Body twist realised by wheel speeds ``qdot`` (least squares for N > 3).

@@ -1,4 +1,4 @@
-"""The brushed DC motor behind each wheel, PAPER.md section 6.
+"""The brushed DC motor behind each wheel, docs/method.md section 6.
 
 Per wheel, with gear ratio ``G`` (motor speed ``G qdot``)::
 
@@ -11,7 +11,7 @@ limit is a clip of ``i`` (of the quasi-static current, or of the inductive
 state after every integration step, :func:`limit_current`).
 
 Limitation (gear efficiency): ``tau = eta G kt i`` applies ``eta`` in all four
-quadrants, as PAPER.md section 6 writes it. When the wheel back-drives the
+quadrants, as docs/method.md section 6 writes it. When the wheel back-drives the
 motor (``tau qdot < 0``: braking, reversing) a real gear loses power in that
 direction too, and the torque per ampere at the wheel is ``G kt / eta``. The
 model understates it by the factor ``eta^2`` (0.72 for the Volksbot's 0.85):
@@ -20,7 +20,7 @@ energy balance of a back-driven wheel is wrong (the motor absorbs ``1 / eta``
 times the power the wheel delivers, so the gear creates energy). The driving
 quadrants are exact within the model.
 
-Every function takes the backend ``ops`` (:mod:`qpguide.robot._ops`) so the
+Every function takes the backend ``ops`` (:mod:`qpguide.robot.backends`) so the
 same equations serve numpy and the CasADi-generated integrator. With
 ``applied=True`` the voltage is taken as already clipped to the supply by
 :func:`applied_voltage` (the integrator clips a held voltage once per period
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.robot._ops import NUMPY, Ops
+from qpguide.robot.backends import NUMPY, Ops
 from qpguide.robot.dynparams import MotorParams
 
 __all__ = [

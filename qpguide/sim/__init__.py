@@ -1,7 +1,7 @@
-"""Closed-loop simulation: plants, the simulator and its result type."""
+"""Closed-loop simulation: plants, sensing, the simulator and its result type."""
 
-from qpguide.sim.kinematic import integrate_pose
+from qpguide.sim.plants import PLANTS, Plant, PlantRun, make_plant
 from qpguide.sim.result import SimResult
-from qpguide.sim.simulate import PLANTS, simulate
+from qpguide.sim.simulate import simulate, step_count
 
-__all__ = ["PLANTS", "SimResult", "integrate_pose", "simulate"]
+__all__ = ["PLANTS", "Plant", "PlantRun", "SimResult", "make_plant", "simulate", "step_count"]

@@ -4,10 +4,10 @@
 - :mod:`~qpguide.studies.expand`: the product of the axes, :class:`RunSpec`;
 - :mod:`~qpguide.studies.execute`: one run, anywhere;
 - :mod:`~qpguide.studies.runner`: serial, process pool or Dask;
-- :mod:`~qpguide.studies.storage`: the results folder, atomic writes, resume;
-- :mod:`~qpguide.studies.table`: the metrics table shared with the report;
-- :mod:`~qpguide.studies.commands`: the ``run`` and ``report`` verbs.
+- :mod:`~qpguide.studies.storage`: the results folder, atomic writes, resume.
 
-Import the submodules directly; this package imports nothing itself, so
-that the report can read the table format without loading the runner.
+The metrics table format (:mod:`qpguide.results.table`) is shared with the
+report; the ``run`` verb is in :mod:`qpguide.cli`.
+
+Import the submodules directly; this package imports nothing itself.
 """

@@ -28,11 +28,11 @@ import numpy as np
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.registry import make_controller
 from qpguide.metrics import RunMetrics, compute_metrics
+from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec
-from qpguide.studies.table import METRIC_FIELDS, STRING_COLUMNS
 
 __all__ = ["RunOutcome", "execute", "build_controller"]
 
@@ -116,10 +116,10 @@ def _gap_record(spec: RunSpec, robot: Robot, result: Any) -> dict[str, Any]:
     """Where the paper's law leaves the most of the bound unused, wheel by wheel.
 
     Replays the run's states through ``sigma`` and ``exact``
-    (:func:`qpguide.guidance.gap.largest_gap`); the text goes into the run's
+    (:func:`qpguide.analysis.gap.largest_gap`); the text goes into the run's
     record, so the report can show it without importing a controller.
     """
-    from qpguide.guidance.gap import largest_gap
+    from qpguide.analysis.gap import largest_gap
 
     kr = np.array(spec.kr) if isinstance(spec.kr, tuple) else spec.kr
     try:

@@ -109,7 +109,7 @@ class RunSpec:
         A code change within one qpguide version does not change it: rerun
         with ``qpguide run --fresh`` after changing a controller.
         """
-        from qpguide import __version__
+        from qpguide.version import __version__
 
         with open(self.robot_path, "rb") as f:
             robot_bytes = f.read()

@@ -25,9 +25,9 @@ from qpguide.robot.loader import load_robot
 from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute
 from qpguide.studies.expand import RunSpec, expand
-from qpguide.studies.provenance import environment
 from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder
+from qpguide.util.provenance import environment
 
 __all__ = ["StudyOutcome", "run_study", "feasibility_records", "preflight", "EXECUTORS"]
 

@@ -73,14 +73,15 @@ from typing import Any
 
 import numpy as np
 
-from qpguide import references
+import qpguide.references as references
 from qpguide.errors import ModelError, StudyError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
 from qpguide.metrics import HEADING_TOL, POSITION_TOL
 from qpguide.robot.loader import load_robot
 from qpguide.schema import Fields, read_toml
-from qpguide.sim.simulate import PLANTS, _steps
+from qpguide.sim.plants import PLANTS
+from qpguide.sim.simulate import step_count
 from qpguide.tasks import position_gain
 
 __all__ = [
@@ -325,7 +326,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     duration = top.number("duration", positive=True, unit="s")
     dt = top.number("dt", 0.01, positive=True, unit="s")
     try:
-        _steps(duration, dt)
+        step_count(duration, dt)
     except ValueError as exc:
         raise top.fail("dt", str(exc)) from None
     priorities = _priorities(top, "priorities", PRIORITIES)
@@ -396,7 +397,8 @@ def _plants(top: Fields) -> tuple[PlantSpec, ...]:
         raw = [raw]
     if not isinstance(raw, list) or not raw:
         raise top.fail("plants", f"must be a non-empty array of plant names or tables, got "
-                       f"{raw!r}", f"use e.g. plants = [\"kinematic\"]; plants: {PLANTS}")
+                       f"{raw!r}",
+                       f"use e.g. plants = [\"kinematic\"]; plants: {', '.join(PLANTS)}")
     out = []
     for i, item in enumerate(raw):
         key = f"plants[{i}]"
@@ -406,7 +408,7 @@ def _plants(top: Fields) -> tuple[PlantSpec, ...]:
             out.append(PlantSpec(item, item))
             continue
         f = Fields(item, top.source, key, StudyError)
-        plant = f.string("plant", choices=PLANTS)
+        plant = f.string("plant", choices=tuple(PLANTS))
         lowlevel = f.string("lowlevel") if f.has("lowlevel") else None
         default = plant if lowlevel is None else f"{plant}_{lowlevel}"
         name = _name(f, "name", default)

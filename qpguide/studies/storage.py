@@ -29,16 +29,16 @@ from pathlib import Path
 from typing import Any
 
 from qpguide.errors import StudyError
-from qpguide.studies.atomic import atomic_write
-from qpguide.studies.execute import RunOutcome
-from qpguide.studies.expand import RunSpec
-from qpguide.studies.table import (
+from qpguide.results.table import (
     FEASIBILITY_COLUMNS,
     METRIC_FIELDS,
     TABLE_COLUMNS,
     arrow_schema,
     to_csv,
 )
+from qpguide.studies.execute import RunOutcome
+from qpguide.studies.expand import RunSpec
+from qpguide.util.atomic import atomic_write
 
 __all__ = ["ResultsFolder"]
 

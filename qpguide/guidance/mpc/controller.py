@@ -8,7 +8,14 @@ exceeds the time budget falls back to the previous plan at the current time
 ``"exact"`` controller; each fallback is counted in ``fallbacks`` and the
 first of a run is warned about. The command is always projected onto the
 wheel bound (:func:`qpguide.limits.project_to_bound`) and, with ``a_max``,
-its change is scaled onto the acceleration bound.
+its change is scaled onto the acceleration bound over the time that elapsed
+since the previous command (:mod:`qpguide.limits`).
+
+The guidance period. The first prediction interval is the period over which
+the command is held. Built without ``period``, the MPC takes it from the
+loop that runs it (:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`,
+which :func:`qpguide.simulate` calls with its ``dt``) and builds its problem
+then; built with ``period``, it refuses a loop of another period.
 """
 
 from __future__ import annotations
@@ -22,12 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qpguide.errors import NonFiniteInputError
+from qpguide import validate
+from qpguide.errors import NonFiniteInputError, OptionError, SolverFallbackWarning
 from qpguide.guidance.base import GuidanceLaw
+from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
 from qpguide.guidance.mpc.problem import MPCProblem
-from qpguide.guidance.qp_backends import SolverFallbackWarning
-from qpguide.limits import project_to_bound
+from qpguide.limits import CommandHistory, acceleration_limit, project_to_bound
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
@@ -42,13 +50,6 @@ SOLVERS: dict[str, tuple[str, ...]] = {"ltv": ("osqp",), "nonlinear": ("sqpmetho
 
 AT_BOUND = 1.0 - 1e-4
 """A command using this fraction of a wheel's limit counts as saturated (solver tolerance)."""
-
-
-def _positive(name: str, value: float, unit: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name}: must be finite and > 0 [{unit}], got {value!r}")
-    return v
 
 
 class MPCGuidance(GuidanceLaw):
@@ -86,11 +87,11 @@ class MPCGuidance(GuidanceLaw):
     lexicographic_tol : float
         Lexicographic mode: the high-priority cost may exceed its optimum by
         this fraction (plus ``1e-9``).
-    period : float
+    period : float, optional
         Guidance period [s]: the length of the first prediction interval
-        (the command is held that long; :mod:`.problem`), and the time
-        assumed since the previous command at the first call (the
-        acceleration limit of later calls uses the measured time).
+        (the command is held that long; :mod:`.problem`). Default: the
+        period of the loop, announced by :meth:`start_run` (module
+        docstring).
     solver_options : dict, optional
         Options passed to the backend (OSQP settings for ``"ltv"``, CasADi
         ``nlpsol`` options for ``"nonlinear"``).
@@ -107,62 +108,60 @@ class MPCGuidance(GuidanceLaw):
                  priority_mode: str = "weighted", solver: str | None = None,
                  a_max: float | ArrayLike | None = None, time_budget: float | None = None,
                  priority_weight: float = 1000.0, rate_weight: float = 1e-3,
-                 lexicographic_tol: float = 1e-3, period: float = 0.01,
+                 lexicographic_tol: float = 1e-3, period: float | None = None,
                  solver_options: dict[str, Any] | None = None, codegen: bool = False) -> None:
         super().__init__(robot, priority, kr, kphi)
-        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-            raise ValueError(f"horizon: must be an integer >= 1 (steps), got {horizon!r}")
-        step = _positive("step", step, "s")
-        if variant not in VARIANTS:
-            raise ValueError(f"variant: unknown value {variant!r}; use 'ltv' or 'nonlinear'")
-        if priority_mode not in PRIORITY_MODES:
-            raise ValueError(f"priority_mode: unknown value {priority_mode!r}; "
-                             "use 'weighted' or 'lexicographic'")
+        self.horizon = validate.integer("horizon", horizon, minimum=1,
+                                        fix="the number of prediction steps")
+        self.step = validate.positive("step", step, "s")
+        self.variant = validate.choice("variant", variant, VARIANTS)
+        self.priority_mode = validate.choice("priority_mode", priority_mode, PRIORITY_MODES)
         solver = SOLVERS[variant][0] if solver is None else solver
         if solver not in SOLVERS[variant]:
-            raise ValueError(f"solver: {solver!r} is not a solver of variant {variant!r}; "
-                             f"use one of {', '.join(SOLVERS[variant])}")
-        amax: Array | None = None
-        if a_max is not None:
-            amax = np.asarray(a_max, dtype=float)
-            if amax.ndim == 0:
-                amax = np.full(robot.n_wheels, float(amax))
-            if amax.shape != (robot.n_wheels,):
-                raise ValueError(f"a_max: give one value or one per wheel ({robot.n_wheels}) "
-                                 f"[rad/s^2], got {a_max!r}")
-            if not (np.all(np.isfinite(amax)) and np.all(amax > 0)):
-                raise ValueError(f"a_max: must be finite and > 0 [rad/s^2] for every wheel, "
-                                 f"got {a_max!r}")
-        if time_budget is not None:
-            time_budget = _positive("time_budget", time_budget, "s")
-        priority_weight = _positive("priority_weight", priority_weight, "1")
-        if not (math.isfinite(rate_weight) and rate_weight >= 0):
-            raise ValueError(f"rate_weight: must be finite and >= 0, got {rate_weight!r}")
-        lexicographic_tol = _positive("lexicographic_tol", lexicographic_tol, "1")
-        self.period = _positive("period", period, "s")
-        if codegen and variant != "nonlinear":
-            raise ValueError("codegen: only the 'nonlinear' variant generates code; "
-                             "drop codegen=True or set variant='nonlinear'")
-        self.codegen = bool(codegen)
-        self.horizon = int(horizon)
-        self.step = step
-        self.variant = variant
-        self.priority_mode = priority_mode
+            raise OptionError(f"solver: {solver!r} is not a solver of variant {variant!r}; "
+                              f"use one of {', '.join(SOLVERS[variant])}")
         self.solver = solver
-        self.a_max = amax
-        self.time_budget = time_budget
-        self.problem = MPCProblem(robot, self.horizon, step, self.period, self.position_task,
-                                  self.heading_task, priority, priority_weight,
-                                  float(rate_weight), amax)
-        self.lexicographic_tol = lexicographic_tol
-        self.backend: PlanSolver = self._backend(solver_options or {})
+        limit = acceleration_limit(a_max, robot.n_wheels)
+        self.a_max: Array | None = None if limit is None else limit.a_max
+        self.accel_limit = limit
+        self.time_budget = (None if time_budget is None
+                            else validate.positive("time_budget", time_budget, "s"))
+        self.priority_weight = validate.positive("priority_weight", priority_weight)
+        self.rate_weight = validate.nonnegative("rate_weight", rate_weight)
+        self.lexicographic_tol = validate.positive("lexicographic_tol", lexicographic_tol)
+        self.period_option = None if period is None else validate.positive("period", period,
+                                                                           "s")
+        """The ``period`` option as given (``None``: the loop's)."""
+        if solver_options is not None and not isinstance(solver_options, dict):
+            raise OptionError(f"solver_options: must be a dict, got {solver_options!r}")
+        self.solver_options = dict(solver_options or {})
+        if validate.boolean("codegen", codegen) and variant != "nonlinear":
+            raise OptionError("codegen: only the 'nonlinear' variant generates code; "
+                              "drop codegen=True or set variant='nonlinear'")
+        self.codegen = bool(codegen)
+        self.period: float | None = None
+        """The guidance period the problem is built for [s] (``None`` until known)."""
+        self.problem: MPCProblem | None = None
+        self.backend: PlanSolver | None = None
+        self.history = CommandHistory(robot.n_wheels)
         self._exact: GuidanceLaw | None = None
         self.last_plan: Plan | None = None
         """The plan of the last successful solve."""
         self.last_status = ""
+        if self.period_option is not None:
+            self._build(self.period_option)
         self._reset_run()
 
+    def _build(self, period: float) -> None:
+        """Build the problem and the solver for the guidance period ``period`` [s]."""
+        self.period = period
+        self.problem = MPCProblem(self.robot, self.horizon, self.step, period,
+                                  self.position_task, self.heading_task, self.priority,
+                                  self.priority_weight, self.rate_weight, self.a_max)
+        self.backend = self._backend(self.solver_options)
+
     def _backend(self, options: dict[str, Any]) -> PlanSolver:
+        assert self.problem is not None
         if self.variant == "ltv":
             from qpguide.guidance.mpc.ltv import LTVSolver
 
@@ -175,27 +174,46 @@ class MPCGuidance(GuidanceLaw):
     def _reset_run(self) -> None:
         self._plan: Plan | None = None
         self._t_plan = 0.0
-        self._t_last: float | None = None
-        self._qdot_prev = np.zeros(self.robot.n_wheels)
+        self.history.reset(self.period)
         self._warned = False
         self.last_plan = None
 
+    def start_run(self, period: float | None = None) -> None:
+        """Begin a run; ``period`` [s] builds the problem if the MPC was built without one.
+
+        Raises
+        ------
+        OptionError
+            ``period`` differs from the ``period`` option the MPC was built with.
+        """
+        if period is not None and self.period_option is not None:
+            if abs(period - self.period_option) > 1e-9 * self.period_option:
+                raise OptionError(
+                    f"mpc: built with period = {self.period_option} s, but the loop runs "
+                    f"every {period} s; build it with period={period}, or without a period to "
+                    "take the loop's")
+        if period is not None and self.period_option is None and period != self.period:
+            validate.positive("period", period, "s")
+            self._build(period)
+        super().start_run(period)
+
     def reset(self) -> None:
         super().reset()
-        self.backend.reset()
+        if self.backend is not None:
+            self.backend.reset()
         if self._exact is not None:
             self._exact.reset()
         self._reset_run()
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
-        pb = self.problem
         d.update(horizon=self.horizon, step=self.step, variant=self.variant,
                  priority_mode=self.priority_mode, solver=self.solver,
-                 a_max=None if self.a_max is None else tuple(self.a_max.tolist()),
-                 time_budget=self.time_budget, priority_weight=pb.priority_weight,
-                 rate_weight=pb.rate_weight, lexicographic_tol=self.lexicographic_tol,
-                 period=self.period, codegen=self.codegen)
+                 a_max=None if self.a_max is None else self.a_max.tolist(),
+                 time_budget=self.time_budget, priority_weight=self.priority_weight,
+                 rate_weight=self.rate_weight, lexicographic_tol=self.lexicographic_tol,
+                 period=self.period_option, solver_options=dict(self.solver_options),
+                 codegen=self.codegen)
         return d
 
     # ---------------------------------------------------------------- command
@@ -204,14 +222,23 @@ class MPCGuidance(GuidanceLaw):
         if not (math.isfinite(t) and all(math.isfinite(v) for v in x)):
             raise NonFiniteInputError(f"non-finite input at t = {t}: pose = {tuple(pose)}; "
                                       "check the state estimate")
+        if self.problem is None:
+            if self.run_period is None:
+                raise OptionError("mpc: the guidance period is unknown: build it with "
+                                  "period=..., or call start_run(period=dt) before the first "
+                                  "command (qpguide.simulate does)")
+            self._build(self.run_period)
+            self.history.reset(self.period)
         pb = self.problem
+        assert pb is not None and self.backend is not None and self.period is not None
         period = self.period
-        if self._t_last is not None and t > self._t_last:
-            period = t - self._t_last
+        if self.accel_limit is not None:
+            period = self.history.elapsed(t, "mpc")
+        qdot_prev = self.history.qdot_prev
         preview = pb.preview(t, x, reference)
-        u_prev = self.robot.J_pinv @ self._qdot_prev
+        u_prev = self.robot.J_pinv @ qdot_prev
         p = pb.parameters(x, preview, u_prev)
-        lo, hi = pb.bounds(self._qdot_prev, period)
+        lo, hi = pb.bounds(qdot_prev, period)
         guess = self._guess(t, preview.twist)
         t0 = time.perf_counter()
         plan = self.backend.solve(SolveRequest(x, p, lo, hi, guess, self.time_budget))
@@ -229,12 +256,12 @@ class MPCGuidance(GuidanceLaw):
             qdot = self._fallback(t, x, reference, plan.status)
         qdot = self._limit(qdot, period)
         self.saturated = bool(np.max(np.abs(qdot) / self.robot.qdot_max) >= AT_BOUND)
-        self._qdot_prev = qdot
-        self._t_last = t
+        self.history.remember(qdot, t)
         return qdot
 
     def _plan_index(self, t: float) -> int:
         """Index of the interval of the stored plan that contains ``t`` (``H`` if past its end)."""
+        assert self.problem is not None
         j = int(np.searchsorted(self.problem.offsets, t - self._t_plan + 1e-9, side="right")) - 1
         return min(max(j, 0), self.horizon)
 
@@ -244,6 +271,7 @@ class MPCGuidance(GuidanceLaw):
             return feedforward
         if t == self._t_plan:
             return self._plan.twists
+        assert self.problem is not None
         offsets = self.problem.offsets
         j = np.searchsorted(offsets, t - self._t_plan + offsets[:-1] + 1e-9, side="right") - 1
         inside = j < self.horizon
@@ -270,23 +298,15 @@ class MPCGuidance(GuidanceLaw):
 
     def _exact_controller(self) -> GuidanceLaw:
         if self._exact is None:
-            from qpguide.guidance.registry import make_controller
-
-            pt = self.position_task.kr
-            kr = np.array([[pt[0], pt[1]], [pt[1], pt[2]]])
-            self._exact = make_controller("exact", self.robot, priority=self.priority, kr=kr,
-                                          kphi=self.heading_task.kphi)
+            self._exact = ExactGuidance(self.robot, priority=self.priority,
+                                        kr=self.position_task.matrix,
+                                        kphi=self.heading_task.kphi)
         return self._exact
 
     def _limit(self, qdot: Array, period: float) -> Array:
-        """Scale the change onto the acceleration bound, then project onto the wheel bound."""
+        """Project onto the wheel bound, then scale the change onto the acceleration bound."""
         qmax = self.robot.qdot_max
         qdot = project_to_bound(np.asarray(qdot, dtype=float), qmax)
-        if self.a_max is not None:
-            dq = qdot - self._qdot_prev
-            room = self.a_max * period
-            load = float(np.max(np.abs(dq) / room))
-            if load > 1.0:
-                qdot = self._qdot_prev + dq / load
-            qdot = project_to_bound(qdot, qmax)
+        if self.accel_limit is not None:
+            qdot = self.accel_limit.limit_change(qdot, self.history.qdot_prev, period, qmax)
         return qdot

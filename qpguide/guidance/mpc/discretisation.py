@@ -1,7 +1,7 @@
 """Exact discretisation of the pose kinematics under a body twist held over a step.
 
 The pose ``x = (x, y, phi)`` moves under a constant body twist ``u = (vx, vy, w)``
-by (see :func:`qpguide.sim.kinematic.integrate_pose`, the plant's own step)::
+by (see :func:`qpguide.robot.kinematics.integrate_pose`, the plant's own step)::
 
     x+ = x + R(phi) [[a, -b], [b, a]] [vx, vy],   phi+ = phi + w h,
     a = sin(w h) / w,   b = (1 - cos(w h)) / w
@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.sim.kinematic import integrate_pose
+from qpguide.robot.kinematics import integrate_pose
 
 __all__ = ["SERIES_THRESHOLD", "pose_step", "pose_step_jacobians", "pose_step_curvature",
            "twist_between", "pose_step_casadi", "rollout"]

@@ -65,10 +65,16 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.errors import OptionError
 from qpguide.guidance.mpc.discretisation import pose_step_casadi, rollout
 from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.plan import Plan, SolveRequest
-from qpguide.guidance.mpc.problem import GROUPS, LEXICOGRAPHIC_ATOL, MPCProblem
+from qpguide.guidance.mpc.problem import (
+    GROUPS,
+    LEXICOGRAPHIC_ATOL,
+    STAGE1_REGULARISATION,
+    MPCProblem,
+)
 
 __all__ = ["NonlinearSolver", "SQP_OPTIONS", "IPOPT_OPTIONS", "QP_OSQP_OPTIONS"]
 
@@ -110,8 +116,6 @@ IPOPT_OPTIONS: dict[str, Any] = {
     "error_on_fail": False,
 }
 """IPOPT options (warm-started, interior point started close to the boundary)."""
-
-STAGE1_REGULARISATION = 1e-6
 
 PRIMAL_TOL = 1e-6
 """Largest wheel-limit violation of a kept SQP iterate [rad/s] (the command is projected anyway)."""
@@ -172,7 +176,7 @@ class NonlinearSolver:
         opts = dict(options or {})
         hess = opts.pop("hessian_approximation", "gauss-newton")
         if hess not in HESSIANS:
-            raise ValueError(f"solver_options: hessian_approximation must be one of "
+            raise OptionError(f"solver_options: hessian_approximation must be one of "
                              f"{', '.join(HESSIANS)}, got {hess!r}")
         self.hessian = hess
         self._opts = opts
@@ -276,6 +280,12 @@ class NonlinearSolver:
         # sqpmethod wants the full symmetric matrix (it asserts a symmetric sparsity).
         return ca.Function("hess_lag", [z, p, lam_f, lam_g], [ca.SX(Hl)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+
+    def solver_stats(self, stage: str = "main") -> dict[str, Any]:
+        """CasADi's statistics of the last solve of ``stage`` (``"main"``, ``"stage1"``,
+        ``"stage2"``): iteration counts, wall times of the functions and the QPs."""
+        stats: dict[str, Any] = self._solvers[stage].stats()
+        return stats
 
     def reset(self) -> None:
         self._warm = {k: None for k in self._solvers}

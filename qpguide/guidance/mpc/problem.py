@@ -54,6 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from qpguide import validate
 from qpguide.errors import NonFiniteInputError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.mpc.discretisation import twist_between
@@ -62,7 +63,7 @@ from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
 
-__all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL"]
+__all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGULARISATION"]
 
 Array = NDArray[np.float64]
 
@@ -71,6 +72,10 @@ GROUPS = ("position", "heading", "rate")
 
 LEXICOGRAPHIC_ATOL = 1e-9
 """Absolute slack added to the high-priority bound of the lexicographic mode [cost units]."""
+
+STAGE1_REGULARISATION = 1e-6
+"""Weight of the low-priority and rate costs in stage 1 of the lexicographic mode (both
+backends): makes the stage-1 optimum unique."""
 
 
 @dataclass(frozen=True)
@@ -140,9 +145,7 @@ class MPCProblem:
     C: sp.csc_matrix = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.priority not in PRIORITIES:
-            raise ValueError(f"priority: unknown value {self.priority!r}; "
-                             "use 'position' or 'heading'")
+        validate.choice("priority", self.priority, PRIORITIES)
         h = np.full(self.horizon, float(self.step))
         h[0] = self.period
         object.__setattr__(self, "intervals", h)
@@ -387,13 +390,13 @@ class MPCProblem:
         lo = [np.tile(lo_v, H)]
         hi = [np.tile(hi_v, H)]
         if self.a_max is not None:
-            lo0, hi0 = WheelAccelerationLimit(self.a_max, period).box(qdot_prev)
+            limit = WheelAccelerationLimit(self.a_max)
+            lo0, hi0 = limit.box(qdot_prev, period)
             lo.append(lo0)
             hi.append(hi0)
             zero = np.zeros_like(qdot_prev)
             for k in range(1, H):
-                limit = WheelAccelerationLimit(self.a_max, float(self.intervals[k - 1]))
-                lok, hik = limit.box(zero)
+                lok, hik = limit.box(zero, float(self.intervals[k - 1]))
                 lo.append(lok)
                 hi.append(hik)
         return np.concatenate(lo), np.concatenate(hi)

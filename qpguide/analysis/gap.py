@@ -191,8 +191,8 @@ def explain_step(robot: Robot, pose: Sequence[float], sample: RefSample,
     qmax = robot.qdot_max
     q_sigma = sig.command(t, pose, ref) / qmax
     q_exact = ex.command(t, pose, ref) / qmax
-    terms = sig._terms(t, pose, ref)
-    tasks = np.array(sig._task_vectors(terms), dtype=float)
+    terms = sig.task_terms(t, pose, ref)
+    tasks = np.array(sig.task_vectors(terms), dtype=float)
     norms = np.max(np.abs(tasks), axis=1)
     ws = np.array(sig.weights)
     partial = np.cumsum(ws[:, None] * tasks, axis=0)

@@ -1,6 +1,7 @@
 """The ``qpguide`` command line: a thin layer over the library, no logic of its own.
 
-Verbs: ``check-model``, ``run``, ``report``, ``bench``.
+Verbs: ``check-model``, ``run``, ``report``, ``bench``. ``python -m qpguide``
+is the same command.
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ __all__ = ["main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="qpguide", description=__doc__)
+    from qpguide.version import __version__
+
+    p = argparse.ArgumentParser(
+        prog="qpguide",
+        description="Design, compare and report guidance laws of omnidirectional robots.")
+    p.add_argument("--version", action="version", version=f"qpguide {__version__}")
     sub = p.add_subparsers(dest="verb", required=True)
 
     c = sub.add_parser("check-model", help="print the Lemma 1 analysis of a robot model file")
@@ -49,18 +55,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.verb == "check-model":
-            from qpguide.robot.describe import describe_robot
+            from qpguide.analysis.model_check import describe_model
             from qpguide.robot.loader import load_robot
 
             robot = load_robot(args.file, analysis_only=True)
-            print(describe_robot(robot))
+            print(describe_model(robot))
             return 1 if robot.singular else 0
         if args.verb == "run":
-            from qpguide.studies.commands import run_command
+            from qpguide.cli.run import run_command
 
             return run_command(args)
         if args.verb == "report":
-            from qpguide.studies.commands import report_command
+            from qpguide.cli.run import report_command
 
             return report_command(args)
         if args.verb == "bench":

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Ops", "NUMPY", "CASADI"]
+__all__ = ["Ops", "CasadiOps", "NUMPY", "CASADI"]
 
 
 class Ops:
-    """The numpy backend; :class:`_CasadiOps` overrides each operation."""
+    """The numpy backend; :class:`CasadiOps` overrides each operation."""
 
     name = "numpy"
 
@@ -59,7 +59,9 @@ class Ops:
         return np.cos(x)
 
 
-class _CasadiOps(Ops):
+class CasadiOps(Ops):
+    """The CasADi backend: every operation builds a symbolic expression."""
+
     name = "casadi"
 
     def __init__(self) -> None:
@@ -107,11 +109,12 @@ NUMPY = Ops()
 class _LazyCasadi:
     """Import CasADi on first use only."""
 
-    _ops: _CasadiOps | None = None
+    _ops: CasadiOps | None = None
 
-    def get(self) -> _CasadiOps:
+    def get(self) -> CasadiOps:
+        """The backend (CasADi is imported on the first call)."""
         if self._ops is None:
-            self._ops = _CasadiOps()
+            self._ops = CasadiOps()
         return self._ops
 
 

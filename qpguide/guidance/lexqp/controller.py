@@ -4,10 +4,11 @@ Decision variable: the body twist ``xi = [vx, vy, w]``, so the wheel speeds
 ``qdot = J xi`` stay in ``range(J)`` (no fighting wheels for N > 3). Hard
 constraints from :mod:`qpguide.limits`: ``|J xi|_j <= qdot_max_j``
 (:class:`~qpguide.limits.WheelSpeedLimit`) and, with the ``a_max`` option,
-``|J xi - qdot_prev|_j <= a_max_j dt``
-(:class:`~qpguide.limits.WheelAccelerationLimit`). The desired velocities are
+``|J xi - qdot_prev|_j <= a_max_j dt`` with ``dt`` the time since the
+previous command (:class:`~qpguide.limits.WheelAccelerationLimit`,
+:class:`~qpguide.limits.CommandHistory`). The desired velocities are
 those of the paper's tasks, eqs. (23)-(24) (:mod:`qpguide.tasks`, through
-:meth:`TaskGuidance._terms`)::
+:meth:`TaskGuidance.task_terms`)::
 
     position task:  v_d = rdot_d + Kr e_r  (inertial), i.e.  R(phi)' v_d  in the body frame
     heading task:   w_d = phidot_d + Kphi e_phi
@@ -23,7 +24,8 @@ Keeping level 1's optimum. The level-1 objective is strictly convex in the
 high-priority task's velocity, so its optimal value ``t1*`` is unique; level
 2 imposes the *equality* ``xi[I1] = t1*`` (by substitution, see
 :mod:`qpguide.guidance.qp_backends`), and is then a projection onto an
-interval or a polygon, solved exactly in closed form. The only slack is the
+interval or a polygon, solved exactly in closed form
+(:mod:`qpguide.guidance.lexqp.backend`). The only slack is the
 solver's on level 1: its solution is moved into the box before level 2 by at
 most about ``2e-7`` of the wheel limit (OSQP's tolerances are ``1e-7``), so
 the level-1 error exceeds the level-1 optimum by about ``1e-6`` at most (the
@@ -53,8 +55,8 @@ solver, so ``lexqp`` equals ``unsaturated`` there.
 Solver failure (status other than solved, e.g. the iteration limit): the
 step uses ``"exact"`` (moved towards the previous command until it meets the
 acceleration limit, if one is set), ``fallbacks`` counts it, and a
-:class:`~qpguide.guidance.qp_backends.SolverFallbackWarning` is issued once
-per run (:meth:`reset` re-arms it).
+:class:`~qpguide.errors.SolverFallbackWarning` is issued once per run
+(:meth:`reset` re-arms it).
 """
 
 from __future__ import annotations
@@ -67,15 +69,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qpguide.errors import SolverError
+from qpguide.errors import OptionError, SolverError, SolverFallbackWarning
 from qpguide.guidance.base import TaskGuidance
-from qpguide.guidance.qp_backends import (
-    DEFAULT_SOLVER,
-    SolverFallbackWarning,
-    make_backend,
-)
-from qpguide.guidance.registry import controller_class
-from qpguide.limits import WheelAccelerationLimit, WheelSpeedLimit, project_to_bound
+from qpguide.guidance.exact import ExactGuidance
+from qpguide.guidance.lexqp.solvers import DEFAULT_SOLVER, make_backend
+from qpguide.limits import CommandHistory, WheelSpeedLimit, acceleration_limit, project_to_bound
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
@@ -102,18 +100,20 @@ class LexQPGuidance(TaskGuidance):
     solver : str
         ``"osqp"`` (default): OSQP's own API, set up once, updated and
         warm-started every step. ``"daqp-hierarchical"``: DAQP's
-        hierarchical mode, both levels in one call. ``"qpsolvers:NAME"`` (or
-        a bare ``NAME`` other than ``"osqp"``): any installed ``qpsolvers``
-        backend, the QP re-built and solved from scratch every step. See
-        :func:`~qpguide.guidance.qp_backends.backend_names`.
+        hierarchical mode, both levels in one call. ``"qpsolvers:NAME"``:
+        any installed ``qpsolvers`` backend, the QP re-built and solved from
+        scratch every step. See
+        :func:`~qpguide.guidance.lexqp.solvers.backend_names`.
     a_max : float or (N,) array_like, optional
-        Wheel acceleration limit [rad/s^2]; needs ``dt``. The previous
-        command is that of the previous call (zero after :meth:`reset`: the
-        robot starts at rest).
-    dt : float, optional
-        Guidance period [s] over which ``a_max`` applies.
+        Wheel acceleration limit [rad/s^2]: a command may differ from the
+        previous one by at most ``a_max`` times the time elapsed between
+        them (the first command of a run from rest, over the period given to
+        :meth:`start_run`).
     max_iter : int, optional
         Iteration limit of the solver (its default when ``None``).
+    solver_options : dict, optional
+        Settings of the solver, overriding the backend's own (OSQP settings,
+        ``qpsolvers`` keyword arguments, or DAQP settings).
 
     Attributes
     ----------
@@ -132,31 +132,38 @@ class LexQPGuidance(TaskGuidance):
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0, solver: str = DEFAULT_SOLVER,
-                 a_max: float | ArrayLike | None = None, dt: float | None = None,
-                 max_iter: int | None = None) -> None:
+                 a_max: float | ArrayLike | None = None, max_iter: int | None = None,
+                 solver_options: dict[str, Any] | None = None) -> None:
         super().__init__(robot, priority, kr, kphi)
         n = robot.n_wheels
         qmax = np.array(robot.qdot_max, dtype=float)
         self.speed_limit = WheelSpeedLimit(qmax)
-        self.accel_limit = _acceleration_limit(a_max, dt, n)
+        self.accel_limit = acceleration_limit(a_max, n)
+        self.history = CommandHistory(n)
+        """The previous command and its time (the acceleration limit's reference)."""
         self.solver = solver
         self.max_iter = max_iter
+        if solver_options is not None and not isinstance(solver_options, dict):
+            raise OptionError(f"solver_options: must be a dict, got {solver_options!r}")
+        self.solver_options = dict(solver_options or {})
         self._qmax_arr = qmax
         self._J = np.array(robot.J, dtype=float)
         self._Jn = self._J / qmax[:, None]
         self._first = (0, 1) if self._position_first else (2,)
         lo, hi = self.speed_limit.box()
         self._lo_n, self._hi_n = lo / qmax, hi / qmax
-        self._backend = make_backend(solver, self._Jn, self._first, max_iter)
-        self._exact = controller_class("exact")(robot, priority, kr, kphi)
+        self._backend = make_backend(solver, self._Jn, self._first, max_iter,
+                                     self.solver_options)
+        self._exact = ExactGuidance(robot, priority, kr, kphi)
         self.task_names = LEVEL_NAMES[priority]
         self._init_run_state()
 
     def _init_run_state(self) -> None:
         self.weights = _NAN2
         self.capacities = _NAN2
-        self._qdot_prev = np.zeros(self.robot.n_wheels)
+        self.history.reset(self.run_period)
         self._xi_prev = np.zeros(3)
+        self._elapsed = 0.0
         self._warned = False
 
     def reset(self) -> None:
@@ -165,14 +172,14 @@ class LexQPGuidance(TaskGuidance):
         self._exact.reset()
         # A fresh workspace: warm starts and OSQP's adapted rho must not leak into the next
         # run, so that a rerun reproduces a run bit for bit.
-        self._backend = make_backend(self.solver, self._Jn, self._first, self.max_iter)
+        self._backend = make_backend(self.solver, self._Jn, self._first, self.max_iter,
+                                     self.solver_options)
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
         acc = self.accel_limit
-        d.update(solver=self.solver, max_iter=self.max_iter,
-                 a_max=None if acc is None else acc.a_max.tolist(),
-                 dt=None if acc is None else acc.dt)
+        d.update(solver=self.solver, a_max=None if acc is None else acc.a_max.tolist(),
+                 max_iter=self.max_iter, solver_options=dict(self.solver_options))
         return d
 
     def _box(self) -> tuple[Array, Array]:
@@ -180,11 +187,11 @@ class LexQPGuidance(TaskGuidance):
         lo, hi = self.speed_limit.box()
         if self.accel_limit is None:
             return lo, hi
-        alo, ahi = self.accel_limit.box(self._qdot_prev)
+        alo, ahi = self.accel_limit.box(self.history.qdot_prev, self._elapsed)
         return np.maximum(lo, alo), np.minimum(hi, ahi)
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self._terms(t, pose, reference)
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self.task_terms(t, pose, reference)
         dx, dy, dw = pffx + pfbx, pffy + pfby, wff + wfb
         # The unsaturated twist, eq. (26), computed exactly as it would be returned.
         q = [a * dx + b * dy + c * dw for a, b, c in self._J_rows]
@@ -192,6 +199,7 @@ class LexQPGuidance(TaskGuidance):
             lo, hi = self._lo_n, self._hi_n
             admissible = all(abs(v) <= m for v, m in zip(q, self._qmax, strict=True))
         else:
+            self._elapsed = self.history.elapsed(t, "lexqp")
             blo, bhi = self._box()
             admissible = all(l_ <= v <= h_ for v, l_, h_
                              in zip(q, blo.tolist(), bhi.tolist(), strict=True))
@@ -200,7 +208,7 @@ class LexQPGuidance(TaskGuidance):
             self.saturated = False
             self._set_weights((dx, dy, dw), (dx, dy, dw))
             qdot = np.array(q)
-            self._remember(qdot, np.array([dx, dy, dw]))
+            self._remember(qdot, np.array([dx, dy, dw]), t)
             return qdot
         self.saturated = True
         xi: Array | None
@@ -215,11 +223,14 @@ class LexQPGuidance(TaskGuidance):
         if any(abs(v) > m for v, m in zip(qdot.tolist(), self._qmax, strict=True)):
             qdot, xi = project_to_bound(qdot, self._qmax_arr), None
         if self.accel_limit is not None:
-            qdot, xi = self._limit_change(qdot), None
+            limited = self.accel_limit.limit_change(qdot, self.history.qdot_prev, self._elapsed,
+                                                    self._qmax_arr)
+            if limited is not qdot:
+                qdot, xi = limited, None
         if xi is None:
             xi = self.robot.J_pinv @ qdot
         self._set_weights(xi.tolist(), (dx, dy, dw))
-        self._remember(qdot, xi)
+        self._remember(qdot, xi, t)
         return qdot
 
     def _fall_back(self, t: float, pose: Sequence[float], reference: Reference,
@@ -234,23 +245,6 @@ class LexQPGuidance(TaskGuidance):
                 SolverFallbackWarning, stacklevel=3)
         return np.asarray(self._exact.command(t, pose, reference), dtype=float)
 
-    def _limit_change(self, qdot: Array) -> Array:
-        """Move from the previous command towards ``qdot`` as far as ``a_max`` allows.
-
-        A convex combination of two commands within the speed bound and in
-        ``range(J)`` stays so.
-        """
-        acc = self.accel_limit
-        assert acc is not None  # only called with an acceleration limit
-        dq = qdot - self._qdot_prev
-        step = acc.a_max * acc.dt
-        excess = float(np.max(np.abs(dq) / step))
-        if excess <= 1.0:
-            return qdot
-        out = self._qdot_prev + dq / excess
-        lo, hi = acc.box(self._qdot_prev)
-        return np.clip(out, np.maximum(lo, -self._qmax_arr), np.minimum(hi, self._qmax_arr))
-
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:
         """Achieved fraction ``<a, d> / |d|^2`` of each level's desired velocity ``d``.
 
@@ -262,29 +256,10 @@ class LexQPGuidance(TaskGuidance):
         fw = xi[2] / d[2] if d[2] != 0.0 else math.nan
         self.weights = (fv, fw) if self._position_first else (fw, fv)
 
-    def _remember(self, qdot: Array, xi: Array) -> None:
+    def _remember(self, qdot: Array, xi: Array, t: float) -> None:
         if self.accel_limit is not None:
-            self._qdot_prev = qdot
+            self.history.remember(qdot, t)
             self._xi_prev = xi
 
 
 _ZERO3 = np.zeros(3)
-
-
-def _acceleration_limit(a_max: float | ArrayLike | None, dt: float | None,
-                        n: int) -> WheelAccelerationLimit | None:
-    if a_max is None:
-        if dt is not None:
-            raise ValueError("dt: only used with a_max; pass a_max [rad/s^2] as well, or drop dt")
-        return None
-    a = np.broadcast_to(np.asarray(a_max, dtype=float), (n,)).copy() if np.ndim(a_max) == 0 \
-        else np.asarray(a_max, dtype=float)
-    if a.shape != (n,) or not np.all(np.isfinite(a)) or not np.all(a > 0):
-        raise ValueError(f"a_max: must be a finite value > 0 or {n} such values [rad/s^2], "
-                         f"got {a_max!r}")
-    if dt is None:
-        raise ValueError("a_max: needs dt, the guidance period [s] over which the wheel "
-                         "speed may change by a_max * dt")
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt: must be finite and > 0 [s], got {dt!r}")
-    return WheelAccelerationLimit(a, float(dt))

@@ -1,0 +1,146 @@
+"""Closed-form geometry of the level-2 problems: boxes, intervals and polygons.
+
+After the level-1 task value is substituted, level 2 of the lexicographic QP
+(:mod:`qpguide.guidance.lexqp.backend`) has one or two variables and is a
+Euclidean projection onto an interval or a polygon; these functions solve it
+exactly. :func:`pull_into_box` makes a level-1 solution feasible for level 2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["pull_into_box", "pull_factor", "clamp_to_interval", "project_onto_polygon"]
+
+Array = NDArray[np.float64]
+
+
+def pull_into_box(x: Array, anchor: Array, Jn: Array, lo: Array, hi: Array) -> Array:
+    """Move ``x`` towards ``anchor`` until ``lo <= Jn x <= hi`` holds.
+
+    Returns ``anchor + s (x - anchor)`` with the largest ``s`` in ``[0, 1]``
+    that keeps every row in the box (a ratio test per wheel). ``anchor``
+    must satisfy the box; ``x`` is returned unchanged if it already does.
+
+    Parameters
+    ----------
+    x, anchor : (3,) arrays
+        Twists [m/s, m/s, rad/s].
+    Jn : (N, 3) array
+        Normalised wheel Jacobian.
+    lo, hi : (N,) arrays
+        Box on ``Jn x`` [fraction of the wheel limit].
+    """
+    s = pull_factor(Jn.tolist(), x.tolist(), anchor.tolist(), lo.tolist(), hi.tolist())
+    if s >= 1.0:
+        return x
+    return anchor + s * (x - anchor)
+
+
+def pull_factor(rows: list[list[float]], x: list[float], anchor: list[float],
+                 lo: list[float], hi: list[float]) -> float:
+    """The ``s`` of :func:`pull_into_box` (plain floats: N <= 8 rows are faster so)."""
+    x0, x1, x2 = x
+    a0, a1, a2 = anchor
+    s = 1.0
+    for (r0, r1, r2), lj, hj in zip(rows, lo, hi, strict=True):
+        pj = r0 * a0 + r1 * a1 + r2 * a2
+        qj = r0 * x0 + r1 * x1 + r2 * x2
+        if qj > hj and qj > pj:
+            s = min(s, (hj - pj) / (qj - pj))
+        elif qj < lj and qj < pj:
+            s = min(s, (lj - pj) / (qj - pj))
+    return max(s, 0.0)
+
+
+def clamp_to_interval(a: Sequence[float], lo: Sequence[float], hi: Sequence[float],
+                      target: float, feasible: float) -> float:
+    """Exact solution of ``min (z - target)^2  s.t.  lo <= a z <= hi`` (one variable).
+
+    The constraints leave the interval ``[max_j l_j, min_j u_j]`` with ``l_j, u_j``
+    the row bounds divided by ``a_j`` (swapped for ``a_j < 0``); the minimiser is
+    ``target`` clamped to it. ``feasible`` is a point known to satisfy the
+    constraints; it is returned if rounding empties the interval.
+    """
+    zl, zh = -math.inf, math.inf
+    for aj, lj, hj in zip(a, lo, hi, strict=True):
+        if aj > 0.0:
+            zl, zh = max(zl, lj / aj), min(zh, hj / aj)
+        elif aj < 0.0:
+            zl, zh = max(zl, hj / aj), min(zh, lj / aj)
+    if zl > zh:
+        return feasible
+    return min(max(target, zl), zh)
+
+
+def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
+                         hi: Sequence[float], p: Sequence[float], feasible: Sequence[float],
+                         tol: float = 1e-12) -> tuple[float, float]:
+    """Exact solution of ``min |v - p|^2  s.t.  lo <= A v <= hi`` for ``v`` in the plane.
+
+    If ``p`` is outside, the closest point ``v*`` lies on the boundary, and
+    ``p - v*`` is in the cone of the outward normals of the lines active at
+    ``v*``, so ``p`` violates at least one of them, say line ``i``; ``v*`` is
+    then also the point of the polygon's edge on line ``i`` closest to ``p``.
+    For each violated line the edge is the segment of the line that the
+    other constraints leave (a one-dimensional clamp), and its point closest
+    to ``p`` is the foot of ``p`` clamped to it; the solution is the closest
+    of these points. ``feasible`` is a point known to satisfy the
+    constraints; it is returned if rounding leaves every edge empty.
+
+    Parameters
+    ----------
+    A : (N, 2) sequence
+    lo, hi : (N,) sequences
+    p, feasible : (2,) sequences
+    tol : float
+        Feasibility tolerance, in the units of ``A v``.
+    """
+    px, py = p
+    lines: list[tuple[float, float, float]] = []  # a . v <= b, outward normal a
+    violated: list[int] = []
+    for (a0, a1), lj, hj in zip(A, lo, hi, strict=True):
+        if a0 == 0.0 and a1 == 0.0:
+            continue
+        av = a0 * px + a1 * py
+        if av > hj + tol:
+            violated.append(len(lines))
+        elif av < lj - tol:
+            violated.append(len(lines) + 1)
+        lines.append((a0, a1, hj))
+        lines.append((-a0, -a1, -lj))
+    if not violated:
+        return (px, py)
+    best, best_d = (float(feasible[0]), float(feasible[1])), math.inf
+    for i in violated:
+        a0, a1, b = lines[i]
+        nn = a0 * a0 + a1 * a1
+        f = (a0 * px + a1 * py - b) / nn
+        x0, y0 = px - f * a0, py - f * a1  # foot of p on line i
+        u0, u1 = -a1, a0  # direction of line i
+        tmin, tmax = -math.inf, math.inf
+        for k, (c0, c1, e) in enumerate(lines):
+            if k == i:
+                continue
+            cu = c0 * u0 + c1 * u1
+            slack = e - (c0 * x0 + c1 * y0)
+            if abs(cu) <= 1e-15 * nn:
+                if slack < -tol:
+                    tmin, tmax = math.inf, -math.inf  # parallel and outside: no edge
+                    break
+            elif cu > 0.0:
+                tmax = min(tmax, (slack + tol) / cu)
+            else:
+                tmin = max(tmin, (slack + tol) / cu)
+        if tmin > tmax:
+            continue
+        tt = min(max(0.0, tmin), tmax)
+        x, y = x0 + tt * u0, y0 + tt * u1
+        dd = (x - px) ** 2 + (y - py) ** 2
+        if dd < best_d:
+            best, best_d = (x, y), dd
+    return best

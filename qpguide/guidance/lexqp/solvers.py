@@ -1,0 +1,87 @@
+"""The ``solver`` option of ``"lexqp"``: names, and the backend each one builds.
+
+``"osqp"`` (default): OSQP's own API, set up once, warm-started
+(:mod:`.osqp_`). ``"daqp-hierarchical"``: DAQP's hierarchical mode
+(:mod:`.daqp_`). ``"qpsolvers:NAME"``: ``qpsolvers`` backend ``NAME``,
+re-built every step (:mod:`.qpsolvers_`); ``"qpsolvers:osqp"`` is OSQP
+re-built every step. One spelling per solver: a bare ``NAME`` is refused
+with the spelling to use.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.errors import SolverNotFoundError
+from qpguide.guidance.lexqp.backend import LexBackend, check_max_iter
+from qpguide.guidance.lexqp.daqp_ import DAQP_HIERARCHICAL, DaqpHierarchicalBackend
+from qpguide.guidance.lexqp.osqp_ import OsqpBackend
+from qpguide.guidance.lexqp.qpsolvers_ import QpsolversBackend
+
+__all__ = ["DEFAULT_SOLVER", "DAQP_HIERARCHICAL", "QPSOLVERS_PREFIX", "backend_names",
+           "make_backend"]
+
+Array = NDArray[np.float64]
+
+DEFAULT_SOLVER = "osqp"
+QPSOLVERS_PREFIX = "qpsolvers:"
+
+
+def backend_names() -> tuple[str, ...]:
+    """Accepted values of the ``solver`` option of ``"lexqp"`` on this installation."""
+    import qpsolvers
+
+    names = [DEFAULT_SOLVER]
+    try:
+        import daqp  # noqa: F401
+        names.append(DAQP_HIERARCHICAL)
+    except ImportError:
+        pass
+    names += [QPSOLVERS_PREFIX + s for s in qpsolvers.available_solvers]
+    return tuple(names)
+
+
+def make_backend(solver: str, Jn: Array, first: Sequence[int],
+                 max_iter: int | None = None,
+                 solver_options: Mapping[str, Any] | None = None) -> LexBackend:
+    """The backend named by ``solver`` (module docstring).
+
+    Parameters
+    ----------
+    solver : str
+    Jn, first, max_iter, solver_options
+        See :class:`~.backend.LexBackend`.
+
+    Raises
+    ------
+    SolverNotFoundError
+        Unknown name, a bare ``qpsolvers`` name, or a solver that is not installed.
+    """
+    check_max_iter(max_iter)
+    if not isinstance(solver, str):
+        raise SolverNotFoundError(f"solver: must be a string, got {solver!r}")
+    if solver == DEFAULT_SOLVER:
+        return OsqpBackend(Jn, first, max_iter, solver_options)
+    if solver == DAQP_HIERARCHICAL:
+        try:
+            return DaqpHierarchicalBackend(Jn, first, max_iter, solver_options)
+        except ImportError:
+            raise SolverNotFoundError("solver: 'daqp-hierarchical' needs DAQP; install it with "
+                                      "`pip install daqp`") from None
+    import qpsolvers
+
+    if not solver.startswith(QPSOLVERS_PREFIX):
+        hint = (f"; for the qpsolvers backend write '{QPSOLVERS_PREFIX}{solver}'"
+                if solver in qpsolvers.available_solvers else "")
+        raise SolverNotFoundError(f"solver: unknown value {solver!r}{hint}; use one of "
+                                  f"{', '.join(backend_names())}")
+    name = solver[len(QPSOLVERS_PREFIX):]
+    if name not in qpsolvers.available_solvers:
+        raise SolverNotFoundError(
+            f"solver: unknown value {solver!r}; use one of {', '.join(backend_names())} "
+            f"(other qpsolvers backends: `pip install qpsolvers[{name}]`)")
+    return QpsolversBackend(Jn, first, max_iter, solver_options, solver=name)

@@ -1,0 +1,114 @@
+"""Exact solutions of the LTV MPC's QP from an active set: one sparse LU of its KKT system.
+
+OSQP's termination test is relative to the largest terms of the KKT
+conditions; with task weights of 1000 : 1 that leaves errors in the
+low-priority directions which the closed loop integrates (0.15 m of position
+drift in 2 s on a feasible lemniscate, with OSQP reporting "solved"). Given
+a guess of the active set (OSQP's, or the previous step's), the KKT system
+of that set is solved exactly; the solution is accepted only if it is
+primal feasible and its multipliers have the right signs, i.e. if it is the
+optimum of the convex QP. Rejected sets are corrected by primal-dual
+active-set steps, a bounded number of times.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from qpguide.guidance.mpc.ltv.patterns import QPPatterns
+
+__all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS"]
+
+Array = NDArray[np.float64]
+Index = NDArray[Any]
+
+SHORTCUT_CORRECTIONS = 3
+"""Active-set corrections tried before a guess is given up."""
+
+
+def active_scale(y: Array) -> float:
+    """Multipliers beyond this magnitude mark a row active (relative to the largest)."""
+    return 1e-9 * (1.0 + float(np.max(np.abs(y))))
+
+
+def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
+                        hi: Array, upper: Index, lower: Index, scale: float | None,
+                        corrections: int = 0) -> tuple[Array, Array] | None:
+    """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
+
+    Parameters
+    ----------
+    patterns : QPPatterns
+    Pv, q : arrays
+        Values of ``P`` on its pattern (upper triangle) and the linear cost.
+    Ax, lo, hi : arrays
+        Values of ``A`` on its pattern and the row bounds.
+    upper, lower : (m,) bool arrays
+        Inequality rows active at their upper / lower bound (the equality
+        rows are always active; inactive rows get ``lambda_i = 0``).
+    scale : float, optional
+        Tolerance of the multiplier signs; None scales it with the
+        solution's own multipliers.
+    corrections : int
+        How many times a rejected active set may be corrected and solved
+        again: violated inactive rows are added at the bound they cross,
+        active rows with a multiplier of the wrong sign are dropped (a
+        primal-dual active-set step). Only a solution passing the checks is
+        returned, so this changes how often, never what, is accepted.
+
+    Returns
+    -------
+    The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``) and
+    its multipliers have the right signs, else None (also for a singular or
+    non-finite system).
+    """
+    eq = lo == hi
+    n = patterns.problem.n_z
+    tol = 1e-9 * (1.0 + np.abs(hi))
+    for _ in range(corrections + 1):
+        act = eq | upper | lower
+        actf = act.astype(float)
+        K = patterns.kkt_matrix(Pv, Ax, actf)
+        rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
+        try:
+            sol = spla.splu(K).solve(rhs)
+        except RuntimeError:  # singular active set
+            return None
+        if not np.all(np.isfinite(sol)):
+            return None
+        z = sol[:n]
+        lam = sol[n:]
+        Az = patterns.A_times(Ax, z)
+        above = ~act & (Az > hi + tol)
+        below = ~act & (Az < lo - tol)
+        s = active_scale(lam) if scale is None else scale
+        drop_upper = upper & (lam < -s)
+        drop_lower = lower & (lam > s)
+        if not (above.any() or below.any() or drop_upper.any() or drop_lower.any()):
+            return z, lam
+        upper = (upper & ~drop_upper) | above
+        lower = (lower & ~drop_lower) | below
+    return None
+
+
+class ActiveSetInfo:
+    """The ``info`` of an :class:`ActiveSetResult`: solved, no OSQP iterations."""
+
+    status = "solved"
+    status_val = osqp.SolverStatus.OSQP_SOLVED
+    iter = 0
+
+
+class ActiveSetResult:
+    """A QP solution from a guessed active set, shaped like OSQP's (``x``, ``y``, ``info``)."""
+
+    info = ActiveSetInfo()
+
+    def __init__(self, x: Array, y: Array) -> None:
+        self.x = x
+        self.y = y

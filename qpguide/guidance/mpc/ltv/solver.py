@@ -1,0 +1,349 @@
+"""The linear time-varying MPC on OSQP: one QP per step on fixed patterns.
+
+The exact step is linearised about a nominal trajectory: the nominal twists
+``ubar_k`` (the previous plan shifted to the current time, else the
+reference's feed-forward plan) and the poses ``xbar_k`` they reach from the
+measured pose (:func:`~qpguide.guidance.mpc.discretisation.rollout`), so the
+nominal is dynamically exact and the linearisation error is second order in
+the deviation from it::
+
+    x_{k+1} = xbar_{k+1} + A_k (x_k - xbar_k) + B_k (u_k - ubar_k)
+
+OSQP sees ``min 1/2 z' P z + q' z`` s.t. ``l <= [E_k; C] z <= u`` on a
+sparsity fixed at construction (:mod:`.patterns`); every step only the
+values change, through OSQP's own ``update``: ``q``, ``l``, ``u``, the
+``A_k``, ``B_k`` blocks, and ``P`` by the curvature term (:mod:`.curvature`).
+OSQP warm-starts from the nominal (which satisfies the linearised dynamics
+exactly) and keeps its previous duals (:mod:`.workspace`).
+
+Exact answers (:mod:`.active_set`). Before OSQP, the KKT system of the
+previous solution's active set (none at first) is solved, with up to
+:data:`~.active_set.SHORTCUT_CORRECTIONS` corrections; a solution that is
+feasible with multipliers of the right signs is the exact optimum and OSQP
+is skipped (measured on the paper start, circle, 30 s: 99 % of the solves,
+weighted and lexicographic). When OSQP runs, its solution is replaced by the
+exact solution of its own active set, when that passes the same checks.
+
+Lexicographic mode. Stage 1 minimises ``J_high`` (plus ``1e-6`` times the
+rest, to make the optimum unique) in its own OSQP workspace. Stage 2
+minimises ``J_low + J_rate`` subject to ``J_high <= (1 + tol) J_high* +
+atol`` through the scalarised problems of :mod:`..lexicographic`, updating
+only ``P`` and ``q`` of a second workspace between solves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from qpguide.guidance.mpc.discretisation import pose_step_jacobians, rollout
+from qpguide.guidance.mpc.lexicographic import search_multiplier
+from qpguide.guidance.mpc.ltv.active_set import (
+    SHORTCUT_CORRECTIONS,
+    ActiveSetResult,
+    active_scale,
+    active_set_solution,
+)
+from qpguide.guidance.mpc.ltv.curvature import curvature_values
+from qpguide.guidance.mpc.ltv.patterns import QPPatterns
+from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
+from qpguide.guidance.mpc.plan import Plan, SolveRequest
+from qpguide.guidance.mpc.problem import (
+    LEXICOGRAPHIC_ATOL,
+    STAGE1_REGULARISATION,
+    MPCProblem,
+)
+
+__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION"]
+
+Array = NDArray[np.float64]
+
+OSQP_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
+    "max_iter": 4000,
+    "polishing": True,
+    "polish_refine_iter": 3,
+    "warm_starting": True,
+    "adaptive_rho": True,
+    "check_termination": 5,
+    "verbose": False,
+}
+"""OSQP settings of the LTV MPC; override any of them with ``solver_options``."""
+
+_SOLVED = (osqp.SolverStatus.OSQP_SOLVED,)
+
+
+@dataclass(frozen=True)
+class QPData:
+    """One assembled QP ``min 1/2 z'Pz + q'z  s.t.  l <= A z <= u`` (P upper triangle)."""
+
+    P: sp.csc_matrix
+    q: Array
+    A: sp.csc_matrix
+    l: Array
+    u: Array
+
+
+class LTVSolver:
+    """OSQP backend of the MPC (see the module docstring).
+
+    Parameters
+    ----------
+    problem : MPCProblem
+    mode : {"weighted", "lexicographic"}
+    lexicographic_tol : float
+        Relative tolerance on the high-priority cost in stage 2.
+    settings : dict, optional
+        OSQP settings overriding :data:`OSQP_SETTINGS`, and three switches of
+        this backend: ``refine`` (default True: replace OSQP's solution by
+        the exact one of its active set), ``curvature`` (default True: the
+        dynamics' curvature in ``P``) and ``shortcut`` (default True: try the
+        previous active set before OSQP).
+    """
+
+    def __init__(self, problem: MPCProblem, mode: str = "weighted",
+                 lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None
+                 ) -> None:
+        self.problem = problem
+        settings = dict(settings or {})
+        self.refine = bool(settings.pop("refine", True))
+        """Replace OSQP's solution by the exact solution of its active set."""
+        self.curvature = bool(settings.pop("curvature", True))
+        """Add the convexified curvature of the dynamics to ``P``."""
+        self.refined = 0
+        """Number of OSQP solutions replaced by the exact active-set solution."""
+        self.shortcut = bool(settings.pop("shortcut", True))
+        """Try the previous / unsaturated active set before OSQP."""
+        self.shortcuts = 0
+        """Number of QP solves answered by a guessed active set, without OSQP."""
+        self.mode = mode
+        self.tol = lexicographic_tol
+        self.settings = {**OSQP_SETTINGS, **settings}
+        self.patterns = QPPatterns(problem)
+        pb = problem
+        eps = STAGE1_REGULARISATION
+        self._w1 = {pb.high: 1.0, pb.low: eps, "rate": eps}
+        self._P_curv: Array | None = None
+        self._new_workspaces()
+        self.mu = problem.priority_weight
+        """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
+
+    def _new_workspaces(self) -> None:
+        # Weighted / stage 2 (P changes with mu) and, lexicographic only, stage 1 (P fixed).
+        self._qp = QPWorkspace(self.patterns, self.settings,
+                               self._p_values(self.problem.weighted()))
+        self._qp1 = (QPWorkspace(self.patterns, self.settings, self._p_values(self._w1))
+                     if self.mode == "lexicographic" else None)
+
+    def reset(self) -> None:
+        """Forget warm starts: multiplier, curvature, and OSQP's own iterates (new workspaces)."""
+        self.mu = self.problem.priority_weight
+        self._P_curv = None
+        self._new_workspaces()
+
+    # ------------------------------------------------------------ cost pieces
+    def _p_values(self, weights: dict[str, float]) -> Array:
+        vals = _weighted_sum(self.patterns.P_group_values, weights)
+        return vals + self._P_curv if self._P_curv is not None else vals
+
+    def _q(self, weights: dict[str, float], p: Array) -> Array:
+        G = self.patterns.gradient_maps
+        q = _weighted_sum({g: G[g] @ p for g in weights}, weights)
+        if self._P_curv is not None:
+            # The curvature term is 1/2 (z - zbar)' C (z - zbar) about the nominal zbar.
+            q = q - self.patterns.sym_times(self._P_curv, self._z_nominal)
+        return q
+
+    def last_qp(self) -> QPData:
+        """The weighted QP of the last solve, as OSQP saw it (for benchmarks and tests)."""
+        weights = self.problem.weighted()
+        P = self.patterns.P_pattern.copy()
+        P.data = self._p_values(weights)
+        A = self.patterns.A_pattern.copy()
+        A.data = self._Ax
+        lo, hi = self._bounds
+        return QPData(P, self._q(weights, self._p), A, lo, hi)
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, request: SolveRequest) -> Plan:
+        pb = self.problem
+        t0 = time.perf_counter()
+        h = pb.intervals
+        ubar = request.guess
+        xbar = rollout(request.pose, ubar, h)
+        starts = np.vstack([np.asarray(request.pose, dtype=float)[None, :], xbar[:-1]])
+        A, B = pose_step_jacobians(starts, ubar, h)
+        # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left side
+        # as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
+        d = xbar - np.einsum("kij,kj->ki", B, ubar)
+        d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
+        Ax = self.patterns.A_values(A, B)
+        deq = d.ravel()
+        lo = np.concatenate([deq, request.lo])
+        hi = np.concatenate([deq, request.hi])
+        x_ws = pb.join(xbar, ubar)
+        self._starts, self._ubar, self._z_nominal = starts, ubar, x_ws
+        p = request.p
+        self._p = p
+        limit = request.time_limit
+        if self.mode == "weighted":
+            return self._solve_one(self._qp, pb.weighted(), p, Ax, lo, hi, x_ws, limit, t0)
+        return self._solve_lexicographic(p, Ax, lo, hi, x_ws, limit, t0)
+
+    def _remaining(self, limit: float | None, t0: float) -> float | None:
+        if limit is None:
+            return None
+        return limit - (time.perf_counter() - t0)
+
+    def _run(self, ws: QPWorkspace, weights: dict[str, float], p: Array, limit: float | None,
+             t0: float, new_P: bool) -> tuple[Any, str]:
+        lam = ws.multipliers if self.curvature else None
+        self._P_curv = None if lam is None else curvature_values(self.patterns, self._starts,
+                                                                  self._ubar, lam)
+        q = self._q(weights, p)
+        Pv = self._p_values(weights)
+        left = self._remaining(limit, t0)
+        if left is not None and left <= 0:
+            return None, "time budget exhausted"
+        res: Any = self._shortcut(ws, Pv, q)
+        if res is None:
+            res = ws.solve(q, Pv if new_P or self.curvature else None,
+                           lambda: self._remaining(limit, t0))
+            if res is None:
+                return None, "time budget exhausted"
+            if res.info.status_val in _SOLVED and self.refine:
+                self.refined += self._refine(res, Pv, q)
+        if res.info.status_val in _SOLVED:
+            lo, hi = self._bounds
+            eq = lo == hi
+            ws.active = ((res.y > active_scale(res.y)) & ~eq,
+                         (res.y < -active_scale(res.y)) & ~eq)
+            if self.curvature:
+                ws.multipliers = res.y[:self.patterns.n_eq].reshape(-1, 3).copy()
+        return res, str(res.info.status)
+
+    def _shortcut(self, ws: QPWorkspace, Pv: Array, q: Array) -> ActiveSetResult | None:
+        """The exact optimum from a guessed active set, without OSQP, if a guess is right.
+
+        The guess is the active set of the workspace's previous solution (no
+        inequality active at the first solve), corrected up to
+        :data:`SHORTCUT_CORRECTIONS` times where it is violated (saturation
+        starting or ending). A feasible solution with multipliers of the
+        right signs satisfies the KKT conditions of the convex QP (``P`` is
+        positive semi-definite: the task Hessians plus the eigen-clipped
+        curvature), so it is the optimum OSQP would approximate. OSQP is
+        then skipped: its queued constraint data waits for its next solve,
+        and its warm start is set to this solution.
+        """
+        if not self.shortcut:
+            return None
+        guess = ws.active
+        if guess is None:  # first solve: the unsaturated active set
+            none = np.zeros(self._bounds[0].size, dtype=bool)
+            guess = (none, none)
+        lo, hi = self._bounds
+        sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, *guess, None,
+                                  SHORTCUT_CORRECTIONS)
+        if sol is None:
+            return None
+        z, lam = sol
+        self.shortcuts += 1
+        ws.osqp.warm_start(x=z, y=lam)
+        return ActiveSetResult(z, lam)
+
+    def _refine(self, res: Any, Pv: Array, q: Array) -> int:
+        """Replace OSQP's solution by the exact solution of its active set, if that is valid.
+
+        The rows OSQP reports active (equalities, and inequalities with a
+        non-zero dual), corrected as in the shortcut. Returns 1 if the
+        solution was replaced, else 0.
+        """
+        lo, hi = self._bounds
+        y = res.y
+        scale = active_scale(y)
+        eq = lo == hi
+        sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
+                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS)
+        if sol is None:
+            return 0
+        res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
+        return 1
+
+    def _load(self, ws: QPWorkspace, Ax: Array, lo: Array, hi: Array) -> None:
+        """Queue the constraint data for ``ws``'s next solve (and keep it for the exact solves)."""
+        ws.queue(Ax, lo, hi)
+        self._Ax = Ax
+        self._bounds = (lo, hi)
+
+    def _solve_one(self, ws: QPWorkspace, weights: dict[str, float], p: Array, Ax: Array,
+                   lo: Array, hi: Array, x_ws: Array, limit: float | None, t0: float) -> Plan:
+        self._load(ws, Ax, lo, hi)
+        # Primal warm start from the nominal; OSQP keeps the previous duals itself.
+        ws.osqp.warm_start(x=x_ws)
+        res, status = self._run(ws, weights, p, limit, t0, False)
+        return self._plan(res, status, p, res.info.iter if res is not None else 0, 1)
+
+    def _plan(self, res: Any, status: str, p: Array, iters: int, solves: int,
+              bound: float = math.nan) -> Plan:
+        pb = self.problem
+        H = pb.horizon
+        if res is None or res.info.status_val not in _SOLVED:
+            nan = np.full((H, 3), np.nan)
+            return Plan(False, status, nan, nan, {}, iters, solves, bound)
+        z = res.x.copy()
+        poses, twists = pb.split(z)
+        return Plan(True, status, twists, poses, pb.costs(z, p), iters, solves, bound)
+
+    def _solve_lexicographic(self, p: Array, Ax: Array, lo: Array, hi: Array, x_ws: Array,
+                             limit: float | None, t0: float) -> Plan:
+        pb = self.problem
+        hi_g, lo_g = pb.high, pb.low
+        ws1 = self._qp1
+        assert ws1 is not None
+        self._load(ws1, Ax, lo, hi)
+        ws1.osqp.warm_start(x=x_ws)
+        res1, status1 = self._run(ws1, self._w1, p, limit, t0, False)
+        if res1 is None or res1.info.status_val not in _SOLVED:
+            return self._plan(None, f"stage 1: {status1}", p, 0, 1)
+        iters = [int(res1.info.iter)]
+        z1 = res1.x.copy()
+        j_star = self._cost(hi_g, z1, p)
+        bound = (1.0 + self.tol) * j_star + LEXICOGRAPHIC_ATOL
+        ws = self._qp
+        self._load(ws, Ax, lo, hi)
+        ws.osqp.warm_start(x=z1)
+
+        def scalarised(mu: float) -> tuple[Any, float] | None:
+            res, _ = self._run(ws, {hi_g: mu, lo_g: 1.0, "rate": 1.0}, p, limit, t0, True)
+            if res is None or res.info.status_val not in _SOLVED:
+                return None
+            iters.append(int(res.info.iter))
+            return res, self._cost(hi_g, res.x, p)
+
+        out = search_multiplier(scalarised, j_star, bound, self.mu)
+        self.mu = out.mu
+        if out.result is None:
+            # No scalarised solve met the bound: stage 1's solution does.
+            return self._plan(res1, "solved (stage 1)", p, sum(iters), 1 + out.evaluations, bound)
+        return self._plan(out.result, "solved", p, sum(iters), 1 + out.evaluations, bound)
+
+    def _cost(self, group: str, z: Array, p: Array) -> float:
+        r = self.problem.residual(group, z, p)
+        return float(r @ r)
+
+
+def _weighted_sum(parts: dict[str, Any], weights: dict[str, float]) -> Array:
+    out: Array | None = None
+    for g, w in weights.items():
+        term = w * parts[g]
+        out = term if out is None else out + term
+    assert out is not None
+    return out

@@ -1,0 +1,82 @@
+"""One OSQP problem of the LTV MPC and the state that belongs to it between steps."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import osqp
+from numpy.typing import NDArray
+
+from qpguide.guidance.mpc.ltv.patterns import QPPatterns
+
+__all__ = ["QPWorkspace"]
+
+Array = NDArray[np.float64]
+Index = NDArray[Any]
+
+
+class QPWorkspace:
+    """An OSQP problem set up once on the fixed patterns, and its warm-start state.
+
+    The weighted MPC has one; the lexicographic MPC two (stage 1 with a fixed
+    ``P``, stage 2 whose ``P`` changes with the multiplier).
+
+    Parameters
+    ----------
+    patterns : QPPatterns
+    settings : dict
+        OSQP settings.
+    P_values : array
+        Initial values of ``P`` on its pattern.
+
+    Attributes
+    ----------
+    osqp : osqp.OSQP
+    multipliers : (H, 3) array or None
+        Dynamics multipliers of the last solution (the curvature term's ``lambda``).
+    active : (upper, lower) bool arrays or None
+        Active set of the last solution (the active-set shortcut's guess).
+    pending : (Ax, lo, hi) or None
+        Constraint data queued for the next OSQP solve: a step answered by
+        the shortcut does not touch OSQP, so its data waits here.
+    """
+
+    def __init__(self, patterns: QPPatterns, settings: dict[str, Any], P_values: Array) -> None:
+        qp = osqp.OSQP()
+        P = patterns.P_pattern.copy()
+        P.data = P_values
+        A = patterns.A_pattern.copy()
+        A.data = np.ones_like(A.data)
+        m = A.shape[0]
+        qp.setup(P, np.zeros(patterns.problem.n_z), A, -np.ones(m), np.ones(m), **settings)
+        self.osqp = qp
+        self.multipliers: Array | None = None
+        self.active: tuple[Index, Index] | None = None
+        self.pending: tuple[Array, Array, Array] | None = None
+
+    def queue(self, Ax: Array, lo: Array, hi: Array) -> None:
+        """Queue this step's constraint data for the next OSQP solve."""
+        self.pending = (Ax, lo, hi)
+
+    def solve(self, q: Array, Pv: Array | None, time_left: Callable[[], float | None]) -> Any:
+        """One OSQP solve on the queued data; ``None`` if no time is left.
+
+        ``Pv``: new values of ``P`` (``None`` keeps the current ones);
+        ``time_left()``: the remaining time budget [s] (``None``: no budget),
+        asked after the data update.
+        """
+        data: dict[str, Array] = {"q": q}
+        if Pv is not None:
+            data["Px"] = Pv
+        if self.pending is not None:  # one update, so OSQP factorises its KKT matrix once
+            data["Ax"], data["l"], data["u"] = self.pending
+            self.pending = None
+        self.osqp.update(**data)
+        left = time_left()
+        if left is not None:
+            if left <= 0:
+                return None
+            self.osqp.update_settings(time_limit=left)
+        return self.osqp.solve(raise_error=False)

@@ -1,0 +1,88 @@
+"""Plants: the physics a guidance law is run on, one module each.
+
+- ``"kinematic"`` (:mod:`.kinematic`): the wheels realise every command at once;
+- ``"dynamic"`` (:mod:`.dynamic`): rigid body and DC motors, no slip;
+- ``"mujoco"`` (:mod:`.mujoco_`): contact physics on MuJoCo, rollers that
+  slip (imported only when asked for).
+
+:func:`make_plant` builds one by name and refuses options the plant does not
+have; :mod:`.base` says what a plant is.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from typing import Any
+
+from qpguide.errors import OptionError, UnknownOptionError
+from qpguide.robot.model import Robot
+from qpguide.sim.plants.base import Plant, PlantRun
+
+__all__ = ["PLANTS", "Plant", "PlantRun", "make_plant", "plant_class", "plant_options"]
+
+PLANTS: dict[str, str] = {
+    "kinematic": "qpguide.sim.plants.kinematic:KinematicPlant",
+    "dynamic": "qpguide.sim.plants.dynamic:DynamicPlant",
+    "mujoco": "qpguide.sim.plants.mujoco_:MujocoPlant",
+}
+"""Plant name -> ``"module:Class"``."""
+
+
+def plant_class(name: str) -> type[Plant]:
+    """The class of plant ``name``.
+
+    Raises
+    ------
+    OptionError
+        Unknown name.
+    """
+    if not isinstance(name, str) or name not in PLANTS:
+        raise OptionError(f"plant: unknown value {name!r}; use one of {', '.join(PLANTS)}")
+    module, cls = PLANTS[name].split(":")
+    plant: type[Plant] = getattr(importlib.import_module(module), cls)
+    return plant
+
+
+def plant_options(name: str) -> tuple[str, ...]:
+    """Keyword options of plant ``name`` (including those of its base classes)."""
+    out: list[str] = []
+    for cls in plant_class(name).__mro__:
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            continue
+        for p in inspect.signature(init).parameters.values():
+            if p.name in ("self", "robot") or p.kind in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
+                continue
+            if p.name not in out:
+                out.append(p.name)
+    if "feedback" not in out and any(c.__name__ == "MotorDrivenPlant"
+                                     for c in plant_class(name).__mro__):
+        from qpguide.sim.sensing import sensor_options
+
+        out += [p for p in inspect.signature(sensor_options).parameters if p not in out]
+    return tuple(out)
+
+
+def make_plant(name: str, robot: Robot, **options: Any) -> Plant:
+    """Build plant ``name`` for ``robot``.
+
+    Raises
+    ------
+    UnknownOptionError
+        An option the plant does not have (also a ``TypeError``).
+    OptionError
+        Unknown plant or a bad option value.
+    ModelError
+        The robot lacks what the plant needs (e.g. a ``[dynamics]`` section).
+    """
+    cls = plant_class(name)
+    known = plant_options(name)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        if not known:
+            raise UnknownOptionError(f"simulate: {', '.join(unknown)} only apply to "
+                                     f"plant='dynamic' or plant='mujoco', not {name!r}")
+        raise UnknownOptionError(f"simulate(plant={name!r}): unknown option(s) "
+                                 f"{', '.join(unknown)}; options: {', '.join(known)}")
+    return cls(robot, **options)

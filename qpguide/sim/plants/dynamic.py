@@ -1,0 +1,240 @@
+"""The dynamic plant: rigid body plus DC motors, no slip, integrated by generated RK4 code.
+
+The rigid-body and motor equations of :mod:`qpguide.robot.dynamics` are
+integrated with fixed-step RK4 inside each low-level period, through a
+CasADi function generated from the same equations as
+:func:`~qpguide.robot.dynamics.body_dynamics`
+(:func:`~qpguide.robot.dynamics.casadi_plant_step`) and called through a
+preallocated buffer, so the Python loop only runs the low-level law: the
+1 kHz loop simulates tens of times faster than real time. The common loop
+structure (rates, motors, low-level loops, sensing) is
+:mod:`~qpguide.sim.plants.motor_driven`.
+
+Motors: the inductive model integrates the armature current with RK4 steps
+of at most ``L / (2R)``; the quasi-static model is the default when ``L / R``
+is small (the Volksbot's, omni4's and omni6's 0.19 ms against 1 ms; the
+Robotino's and the youBot's 0.6 ms are not, so they run inductive, with 4
+RK4 substeps per period). On the paper scenario (Volksbot, circle, sigma
+law, position priority, 10 s) the two motor models differ by at most
+8.4e-5 m in ``e_r`` with ``pid`` and 3.4e-5 m with ``computed_torque``
+(largest in the first 3 s, while the wheels spin up), and by under 1 % in
+the traction peak
+(``tests/test_dynamic_sim.py::test_quasi_static_and_inductive_motors_agree``).
+
+The result's ``qdot`` and ``twist`` are the values at ``t_{k+1}``;
+``signals`` hold, per guidance step (K rows): ``voltage`` (last applied)
+[V], ``current`` [A] and ``torque`` [N m] at ``t_{k+1}``,
+``traction_ratio`` (peak over the step of demanded ground force over ``mu``
+times the normal load, per wheel; > 1 means the tyre would slip) and
+``pose_measured`` (what the guidance saw). ``meta`` adds ``traction_peak``
+and ``traction_exceeded`` for the whole run, and ``wheel_lift``: a wheel's
+normal load fell to zero or below at some period boundary (its traction
+ratio is then ``inf``, so ``traction_exceeded`` holds too; the no-slip,
+no-tilt model is invalid from there on).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide import validate
+from qpguide.errors import OptionError, SimulationError
+from qpguide.lowlevel import LowLevelController
+from qpguide.robot.dynamics import DynamicModel, casadi_plant_step, plant_substeps
+from qpguide.robot.model import Robot
+from qpguide.sim.plants.base import PlantRun
+from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, check_voltage
+from qpguide.sim.sensing import PoseSensor
+from qpguide.util.jsonable import jsonable
+
+__all__ = ["DynamicPlant"]
+
+Array = NDArray[np.float64]
+
+_STEP_CACHE: dict[tuple[Any, ...], tuple[Any, DynamicModel]] = {}
+_STEP_CACHE_SIZE = 16
+
+
+def _plant_step(model: DynamicModel, period: float, substeps: int, compiled: bool) -> Any:
+    """The generated plant step, cached per robot, parameters, motor model and step."""
+    key = (id(model.robot), id(model.params), model.motor_model, period, substeps, compiled)
+    hit = _STEP_CACHE.get(key)
+    if hit is not None and hit[1].robot is model.robot and hit[1].params is model.params:
+        return hit[0]
+    try:
+        fn = casadi_plant_step(model, period, substeps, compiled=compiled)
+    except RuntimeError as exc:
+        if not compiled:
+            raise
+        raise OptionError(f"compiled=True: CasADi could not compile the plant step ({exc}); "
+                          "install a C compiler (gcc) or use compiled=False") from None
+    if len(_STEP_CACHE) >= _STEP_CACHE_SIZE:
+        _STEP_CACHE.pop(next(iter(_STEP_CACHE)))
+    _STEP_CACHE[key] = (fn, model)
+    return fn
+
+
+class _DynamicRun(PlantRun):
+    """One run: two state buffers that feed each other through the generated step."""
+
+    def __init__(self, plant: DynamicPlant, pose0: tuple[float, float, float], dt: float,
+                 n_steps: int, timing: LoopTiming, model: DynamicModel, n_sub: int,
+                 ll: LowLevelController) -> None:
+        N = plant.robot.n_wheels
+        self.N = N
+        self.dt = dt
+        self.Ts = timing.period
+        self.ticks = timing.ticks
+        self.ll = ll
+        self.n_sub = n_sub
+        self.model = model
+        self.compiled = plant.compiled
+        step = _plant_step(model, self.Ts, n_sub, plant.compiled)
+        # Two buffers that feed each other: tick j reads state[s] and writes state[1 - s],
+        # so no array is copied in the loop.
+        self.states = (np.zeros(model.n_states), np.zeros(model.n_states))
+        self.states[0][0:3] = pose0
+        self.peaks = (np.zeros(N), np.zeros(N))
+        self.auxs = (np.zeros(3 * N), np.zeros(3 * N))
+        self.ub = np.zeros(N)
+        self.evals = []
+        self._keep = []
+        for a in (0, 1):
+            buf, ev = step.buffer()
+            buf.set_arg(0, self.states[a].data)
+            buf.set_arg(1, self.ub.data)
+            buf.set_arg(2, self.peaks[a].data)
+            buf.set_res(0, self.states[1 - a].data)
+            buf.set_res(1, self.auxs[a].data)
+            buf.set_res(2, self.peaks[1 - a].data)
+            self.evals.append(ev)
+            self._keep.append(buf)
+        self.sensor = PoseSensor(plant.sensing, pose0, plant.robot.J_pinv, self.Ts,
+                                 timing.delay_ticks)
+        K = n_steps
+        self.voltage = np.empty((K, N))
+        self.current = np.empty((K, N))
+        self.torque = np.empty((K, N))
+        self.ratio = np.empty((K, N))
+        self.measured = np.empty((K, 3))
+        self.zeros = [0.0] * N
+        self.qd: list[float] = self.zeros
+        self.volt: list[float] = self.zeros
+        self.s = 0
+        self.pose = pose0
+        self.twist = (0.0, 0.0, 0.0)
+        self.qdot = np.zeros(N)
+        ll.reset()
+
+    def measured_pose(self) -> tuple[float, float, float]:
+        m = self.sensor.measure()
+        self._k_measured = m
+        return m
+
+    def advance(self, k: int, qdot_cmd: Array) -> None:
+        self.measured[k] = self._k_measured
+        N, ll, ticks, Ts = self.N, self.ll, self.ticks, self.Ts
+        states, peaks, auxs, evals, ub = self.states, self.peaks, self.auxs, self.evals, self.ub
+        sensor = self.sensor
+        per_tick = sensor.per_tick
+        odometry = sensor.odometry
+        zeros = self.zeros
+        qd = self.qd
+        volt = self.volt
+        s = self.s
+        t = k * self.dt
+        qref = qdot_cmd.tolist()
+        peaks[s].fill(0.0)
+        aux = auxs[s]
+        for j in range(ticks):
+            volt = ll.voltage(qref, zeros, qd)
+            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
+                check_voltage(volt, ll, t + j * Ts)
+            ub[:] = volt
+            evals[s]()
+            aux = auxs[s]
+            s ^= 1
+            qd_new = aux[:N].tolist()
+            if per_tick:
+                xn = states[s]
+                inc = ([0.5 * (a + b) * Ts for a, b in zip(qd, qd_new, strict=True)]
+                       if odometry else zeros)
+                sensor.tick((float(xn[0]), float(xn[1]), float(xn[2])), inc)
+            qd = qd_new
+        xb = states[s]
+        if not math.isfinite(float(xb.sum())):
+            raise SimulationError(
+                f"dynamic plant: the state became non-finite at t = {t + self.dt:.4g} s "
+                f"(state {xb.tolist()}); raise 'substeps' or check the dynamics parameters")
+        pose = (float(xb[0]), float(xb[1]), float(xb[2]))
+        sensor.end_step(pose)
+        self.pose = pose
+        self.twist = (float(xb[3]), float(xb[4]), float(xb[5]))
+        self.qdot = aux[:N]
+        self.voltage[k] = volt
+        self.current[k] = aux[N:2 * N]
+        self.torque[k] = aux[2 * N:3 * N]
+        self.ratio[k] = peaks[s]
+        self.qd, self.volt, self.s = qd, volt, s
+
+    def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
+        ratio = self.ratio
+        K = ratio.shape[0]
+        peak_all = float(ratio.max()) if K else 0.0
+        meta = {
+            "plant": "dynamic",
+            "lowlevel": self.ll.name,
+            "lowlevel_rate": 1.0 / self.Ts,
+            "lowlevel_options": jsonable(self.ll.describe()),
+            "motor": self.model.motor_model,
+            "substeps": self.n_sub,
+            "compiled": self.compiled,
+            **jsonable(self.sensor.options.describe()),
+            "traction_peak": peak_all,
+            "traction_exceeded": bool(peak_all > 1.0),
+            "traction_exceeded_fraction": float(np.mean(ratio.max(axis=1) > 1.0)) if K else 0.0,
+            "wheel_lift": bool(np.isinf(ratio).any()),
+        }
+        signals = {"voltage": self.voltage, "current": self.current, "torque": self.torque,
+                   "traction_ratio": ratio, "pose_measured": self.measured}
+        return meta, signals
+
+
+class DynamicPlant(MotorDrivenPlant):
+    """Rigid body plus DC motors behind a low-level loop (module docstring).
+
+    Parameters
+    ----------
+    robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
+        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
+    substeps : int, optional
+        RK4 steps per low-level period; default from the time constants
+        (:func:`~qpguide.robot.dynamics.plant_substeps`).
+    compiled : bool
+        Compile the plant step to C (:func:`~qpguide.robot.dynamics.casadi_plant_step`).
+    **sensing
+        ``feedback`` and the camera options (:mod:`qpguide.sim.sensing`).
+    """
+
+    name = "dynamic"
+
+    def __init__(self, robot: Robot, lowlevel: str | LowLevelController | None = None, *,
+                 substeps: int | None = None, compiled: bool = False, **options: Any) -> None:
+        super().__init__(robot, lowlevel, **options)
+        if substeps is not None:
+            substeps = validate.integer("substeps", substeps, minimum=1,
+                                        fix="a whole number >= 1 of RK4 steps per low-level "
+                                            "period")
+        self.substeps = substeps
+        self.compiled = validate.boolean("compiled", compiled)
+
+    def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
+        timing = self.timing(dt)
+        model = self.motor_model(timing.period)
+        ll = self.lowlevel_loop(model, timing.period)
+        n_sub = plant_substeps(model, timing.period) if self.substeps is None else self.substeps
+        return _DynamicRun(self, pose0, dt, n_steps, timing, model, n_sub, ll)

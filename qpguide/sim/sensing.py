@@ -1,0 +1,282 @@
+"""What the guidance law sees of the pose: feedback, delay and noise.
+
+The pose a motor-driven plant feeds back (``feedback``):
+
+``"truth"`` (default)
+    The true pose.
+``"odometry"``
+    Dead reckoning from the wheel encoders: every low-level period the
+    wheel-angle increments ``dq`` give the body twist ``J^+ dq / Ts``
+    (least squares for N > 3), and the estimate moves by it exactly
+    (:func:`~qpguide.robot.kinematics.integrate_pose`). Wheel slip, and the
+    geometric error of tilted rollers, make it drift.
+``"odometry+camera"``
+    Odometry corrected by absolute pose fixes, as on the paper's robot (a
+    30 Hz omnidirectional camera): a fix of the true pose plus seeded noise
+    ``camera_noise`` is taken at ``camera_rate`` and arrives
+    ``camera_delay`` later; it is propagated to the present by the odometry
+    recorded since it was taken (a delayed measurement is not stale), and
+    the estimate moves ``camera_gain`` of the way to it (1: replaced).
+
+On top of the fed-back pose, the guidance sees it ``delay`` seconds old (a
+whole number of low-level periods) with seeded Gaussian noise
+``pose_noise``. Metrics are always computed on the true pose; the result
+keeps what the guidance saw as ``signals["pose_measured"]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide import validate
+from qpguide.errors import OptionError
+from qpguide.robot.kinematics import integrate_pose
+from qpguide.tasks import wrap_angle
+
+__all__ = ["FEEDBACK", "SensorOptions", "PoseSensor", "sensor_options", "compose", "relative"]
+
+FEEDBACK = ("truth", "odometry", "odometry+camera")
+"""Values of the ``feedback`` option."""
+
+Pose = tuple[float, float, float]
+Array = NDArray[np.float64]
+
+
+def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        if value != 0:
+            raise OptionError(f"{name}: give (sigma_position [m], sigma_heading [rad]), got the "
+                              f"single number {value}")
+        return 0.0, 0.0
+    try:
+        vals = tuple(value)
+    except TypeError:
+        raise OptionError(f"{name}: must be (sigma_position [m], sigma_heading [rad]), got "
+                          f"{value!r}") from None
+    if len(vals) != 2:
+        raise OptionError(f"{name}: must be (sigma_position [m], sigma_heading [rad]), finite "
+                          f"and >= 0, got {value!r}")
+    return (validate.nonnegative(f"{name}[0]", vals[0], units.split(",")[0]),
+            validate.nonnegative(f"{name}[1]", vals[1], units.split(",")[1].strip()))
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """The validated sensing options of a plant (module docstring).
+
+    Attributes
+    ----------
+    pose_noise : (float, float)
+        Standard deviations of the measured position [m] and heading [rad].
+    delay : float
+        Measurement delay [s].
+    seed : object
+        Seed of the noise (anything ``numpy.random.default_rng`` takes).
+    feedback : str
+        One of :data:`FEEDBACK`.
+    camera_rate, camera_delay : float
+        Fix rate [Hz] and delay [s] (``"odometry+camera"``).
+    camera_noise : (float, float)
+        Standard deviations of a fix [m], [rad].
+    camera_gain : float
+        Fraction of the way the estimate moves to a fix, in (0, 1].
+    """
+
+    pose_noise: tuple[float, float]
+    delay: float
+    seed: Any
+    feedback: str = "truth"
+    camera_rate: float = 30.0
+    camera_delay: float = 0.0
+    camera_noise: tuple[float, float] = (0.0, 0.0)
+    camera_gain: float = 1.0
+
+    def check_period(self, Ts: float) -> None:
+        """Check the camera options against the low-level period ``Ts`` [s]."""
+        if self.feedback != "odometry+camera":
+            return
+        if self.camera_rate * Ts > 1.0 + 1e-12:
+            raise OptionError(f"camera_rate: {self.camera_rate} Hz is faster than the low-level "
+                              f"loop ({1 / Ts:g} Hz); lower it")
+        ticks = round(self.camera_delay / Ts)
+        if abs(ticks * Ts - self.camera_delay) > 1e-9:
+            raise OptionError(f"camera_delay: must be a whole number of low-level periods {Ts} "
+                              f"s, got {self.camera_delay}")
+
+    def describe(self) -> dict[str, Any]:
+        """The options as result metadata."""
+        seed = self.seed if isinstance(self.seed, int | None) else repr(self.seed)
+        out: dict[str, Any] = {"pose_noise": list(self.pose_noise), "delay": self.delay,
+                               "seed": seed, "feedback": self.feedback}
+        if self.feedback == "odometry+camera":
+            out.update(camera_rate=self.camera_rate, camera_delay=self.camera_delay,
+                       camera_noise=list(self.camera_noise), camera_gain=self.camera_gain)
+        return out
+
+
+def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any = 0,
+                   feedback: str = "truth", camera_rate: Any = None, camera_delay: Any = None,
+                   camera_noise: Any = None, camera_gain: Any = None) -> SensorOptions:
+    """Validate the sensing options (module docstring).
+
+    Raises
+    ------
+    OptionError
+        A bad value, or a camera option without ``feedback="odometry+camera"``.
+    """
+    noise = _noise_pair("pose_noise", pose_noise, "m, rad")
+    d = validate.nonnegative("delay", delay, "s")
+    try:
+        np.random.default_rng(seed)
+    except (TypeError, ValueError) as exc:
+        raise OptionError(f"seed: must be a non-negative integer or None, got {seed!r} "
+                          f"({exc})") from None
+    mode = validate.choice("feedback", feedback, FEEDBACK)
+    camera = {"camera_rate": camera_rate, "camera_delay": camera_delay,
+              "camera_noise": camera_noise, "camera_gain": camera_gain}
+    given = sorted(k for k, v in camera.items() if v is not None)
+    if mode != "odometry+camera":
+        if given:
+            raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
+                              f"feedback={mode!r}")
+        return SensorOptions(noise, d, seed, mode)
+    return SensorOptions(
+        noise, d, seed, mode,
+        camera_rate=30.0 if camera_rate is None else validate.positive("camera_rate",
+                                                                       camera_rate, "Hz"),
+        camera_delay=0.0 if camera_delay is None else validate.nonnegative(
+            "camera_delay", camera_delay, "s"),
+        camera_noise=(0.0, 0.0) if camera_noise is None else _noise_pair(
+            "camera_noise", camera_noise, "m, rad"),
+        camera_gain=1.0 if camera_gain is None else validate.fraction("camera_gain",
+                                                                      camera_gain))
+
+
+def compose(a: Pose, b: Pose) -> Pose:
+    """``a o b`` in SE(2): ``b`` expressed in the frame of ``a``, then moved to the world."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
+
+
+def relative(a: Pose, b: Pose) -> Pose:
+    """``a^-1 o b``: the pose ``b`` seen from ``a``."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return (c * dx + s * dy, -s * dx + c * dy, b[2] - a[2])
+
+
+class PoseSensor:
+    """The pose measurement of one run (module docstring).
+
+    Parameters
+    ----------
+    options : SensorOptions
+    pose0 : (x, y, phi)
+        Initial pose (the robot starts at rest; estimators start on the truth).
+    J_pinv : (3, N) array
+        Least-squares inverse of the wheel Jacobian (odometry).
+    period : float
+        Low-level period ``Ts`` [s].
+    delay_ticks : int
+        Measurement delay in low-level periods.
+
+    Attributes
+    ----------
+    per_tick : bool
+        Whether the plant must call :meth:`tick` every low-level period
+        (delay or odometry); otherwise :meth:`end_step` after each guidance step.
+    """
+
+    def __init__(self, options: SensorOptions, pose0: Pose, J_pinv: Array, period: float,
+                 delay_ticks: int) -> None:
+        self.options = options
+        self.sig_r, self.sig_phi = options.pose_noise
+        self.rng = np.random.default_rng(options.seed)
+        self.delay_ticks = delay_ticks
+        self.history: deque[Pose] = deque([pose0] * (delay_ticks + 1), maxlen=delay_ticks + 1)
+        self.odometry = options.feedback != "truth"
+        self.camera = options.feedback == "odometry+camera"
+        self.per_tick = bool(delay_ticks) or self.odometry
+        self.Ts = period
+        self._Jp = [[float(v) for v in row] for row in J_pinv]
+        self.estimate: Pose = pose0
+        self.dead_reckoning: Pose = pose0
+        self._tick = 0
+        if self.camera:
+            o = options
+            self._cam_rng = np.random.default_rng(np.random.SeedSequence(
+                None if o.seed is None else o.seed).spawn(1)[0])
+            self._cam_delay = round(o.camera_delay / period)
+            self._cam_next = 0.0  # time of the next fix [s]
+            self._cam_queue: deque[tuple[int, Pose, Pose]] = deque()
+            self.fixes = 0
+
+    def _dead_reckon(self, wheel_increment: Any) -> None:
+        Ts = self.Ts
+        (a, b, c) = self._Jp
+        dq = wheel_increment
+        vx = sum(a[h] * dq[h] for h in range(len(dq))) / Ts
+        vy = sum(b[h] * dq[h] for h in range(len(dq))) / Ts
+        w = sum(c[h] * dq[h] for h in range(len(dq))) / Ts
+        e, d = self.estimate, self.dead_reckoning
+        self.estimate = integrate_pose(e[0], e[1], e[2], vx, vy, w, Ts)
+        self.dead_reckoning = integrate_pose(d[0], d[1], d[2], vx, vy, w, Ts)
+
+    def _camera(self, true_pose: Pose) -> None:
+        o = self.options
+        k = self._tick
+        t = k * self.Ts
+        if t + 1e-12 >= self._cam_next:
+            self._cam_next += 1.0 / o.camera_rate
+            sr, sp = o.camera_noise
+            fix = true_pose
+            if sr or sp:
+                e = self._cam_rng.standard_normal(3)
+                fix = (fix[0] + sr * e[0], fix[1] + sr * e[1], fix[2] + sp * e[2])
+            self._cam_queue.append((k + self._cam_delay, fix, self.dead_reckoning))
+        while self._cam_queue and self._cam_queue[0][0] <= k:
+            _, fix, odo_then = self._cam_queue.popleft()
+            target = compose(fix, relative(odo_then, self.dead_reckoning))
+            g = o.camera_gain
+            est = self.estimate
+            self.estimate = (est[0] + g * (target[0] - est[0]),
+                             est[1] + g * (target[1] - est[1]),
+                             est[2] + g * wrap_angle(target[2] - est[2]))
+            self.fixes += 1
+
+    def tick(self, true_pose: Pose, wheel_increment: Any) -> None:
+        """One low-level period has passed: the true pose now, the wheel-angle increments [rad]."""
+        self._tick += 1
+        fed: Pose
+        if self.odometry:
+            self._dead_reckon(wheel_increment)
+            if self.camera:
+                self._camera(true_pose)
+            fed = self.estimate
+        else:
+            fed = true_pose
+        if self.delay_ticks:
+            self.history.append(fed)
+        elif self.odometry:
+            self.history.append(fed)
+
+    def end_step(self, true_pose: Pose) -> None:
+        """One guidance step has passed (only needed when not :attr:`per_tick`)."""
+        if not self.per_tick:
+            self.history.append(true_pose)
+
+    def measure(self) -> Pose:
+        """The pose the guidance sees now."""
+        mx, my, mphi = self.history[0]
+        if self.sig_r or self.sig_phi:
+            e = self.rng.standard_normal(3)
+            mx += self.sig_r * e[0]
+            my += self.sig_r * e[1]
+            mphi += self.sig_phi * e[2]
+        return (mx, my, mphi)

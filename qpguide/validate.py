@@ -1,0 +1,172 @@
+"""Validation of option values: one implementation of "finite and > 0" and its relatives.
+
+Every check raises an error of the given class (default
+:class:`~qpguide.errors.OptionError`) whose message reads
+``<name>: must be <condition> [<unit>], got <value>`` plus, where one is
+given, a hint on the fix. Callers that know the file prefix it
+(:mod:`qpguide.schema` for model and study files).
+
+Booleans are not numbers here: ``True`` is refused where a number is expected
+(``bool`` is a subclass of ``int`` in Python, which would make ``c1 = true``
+mean 1).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.errors import OptionError
+
+__all__ = ["number", "positive", "nonnegative", "fraction", "integer", "choice", "per_wheel",
+           "boolean"]
+
+
+def _unit(unit: str) -> str:
+    return f" [{unit}]" if unit else ""
+
+
+def _fail(error: type[Exception], name: str, condition: str, unit: str, value: Any,
+          fix: str) -> Exception:
+    msg = f"{name}: must be {condition}{_unit(unit)}, got {value!r}"
+    return error(msg + (f" ({fix})" if fix else ""))
+
+
+def _real(value: Any) -> float | None:
+    """``value`` as a float if it is a real number (not a bool), else None."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return None
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond the float range
+        return math.inf if str(value)[0] != "-" else -math.inf
+
+
+def number(name: str, value: Any, *, unit: str = "", lo: float = -math.inf,
+           hi: float = math.inf, lo_open: bool = False, hi_open: bool = False,
+           error: type[Exception] = OptionError, fix: str = "") -> float:
+    """A finite real number in ``[lo, hi]`` (an end is excluded with ``lo_open``/``hi_open``).
+
+    Parameters
+    ----------
+    name : str
+        What the value is (option or field name), first word of the message.
+    value : object
+        The value to check.
+    unit : str
+        Unit shown in the message.
+    lo, hi : float
+        Bounds.
+    lo_open, hi_open : bool
+        Exclude the bound.
+    error : type
+        Exception class raised.
+    fix : str
+        Hint appended to the message.
+
+    Returns
+    -------
+    float
+    """
+    if math.isfinite(lo) and math.isfinite(hi):
+        left, right = "(" if lo_open else "[", ")" if hi_open else "]"
+        cond = f"a finite number in {left}{lo:g}, {hi:g}{right}"
+    elif math.isfinite(lo):
+        cond = f"finite and {'>' if lo_open else '>='} {lo:g}"
+    elif math.isfinite(hi):
+        cond = f"finite and {'<' if hi_open else '<='} {hi:g}"
+    else:
+        cond = "finite"
+    x = _real(value)
+    if x is None:
+        raise _fail(error, name, "a number" if cond == "finite" else f"a number, {cond}", unit,
+                    value, fix)
+    below = x <= lo if lo_open else x < lo
+    above = x >= hi if hi_open else x > hi
+    if not math.isfinite(x) or below or above:
+        raise _fail(error, name, cond, unit, value, fix)
+    return x
+
+
+def positive(name: str, value: Any, unit: str = "", *,
+             error: type[Exception] = OptionError, fix: str = "") -> float:
+    """A finite number > 0."""
+    return number(name, value, unit=unit, lo=0.0, lo_open=True, error=error, fix=fix)
+
+
+def nonnegative(name: str, value: Any, unit: str = "", *,
+                error: type[Exception] = OptionError, fix: str = "") -> float:
+    """A finite number >= 0."""
+    return number(name, value, unit=unit, lo=0.0, error=error, fix=fix)
+
+
+def fraction(name: str, value: Any, *, error: type[Exception] = OptionError,
+             fix: str = "") -> float:
+    """A number in ``(0, 1]``."""
+    return number(name, value, lo=0.0, hi=1.0, lo_open=True, error=error, fix=fix)
+
+
+def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None,
+            error: type[Exception] = OptionError, fix: str = "") -> int:
+    """A whole number (an ``int``, or a float with an integral value) within the bounds."""
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if not ok and isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        ok = True
+    cond = "an integer"
+    if minimum is not None:
+        cond += f" >= {minimum}"
+    if maximum is not None:
+        cond += f" <= {maximum}" if minimum is None else f" and <= {maximum}"
+    if not ok:
+        raise _fail(error, name, cond, "", value, fix)
+    v = int(value)
+    if (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
+        raise _fail(error, name, cond, "", value, fix)
+    return v
+
+
+def boolean(name: str, value: Any, *, error: type[Exception] = OptionError) -> bool:
+    """``True`` or ``False`` (numpy booleans too); strings such as ``"no"`` are refused."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise _fail(error, name, "true or false", "", value, "")
+
+
+def choice(name: str, value: Any, choices: Iterable[str], *,
+           error: type[Exception] = OptionError) -> str:
+    """One of ``choices``."""
+    options = tuple(choices)
+    if not isinstance(value, str) or value not in options:
+        raise error(f"{name}: unknown value {value!r}; use one of {', '.join(options)}")
+    return value
+
+
+def per_wheel(name: str, value: Any, n: int, *, unit: str = "", lo: float = -math.inf,
+              hi: float = math.inf, lo_open: bool = False, allow_inf: bool = False,
+              error: type[Exception] = OptionError) -> NDArray[np.float64]:
+    """One number for every wheel, or ``n`` numbers; returned as an ``(n,)`` array.
+
+    ``allow_inf``: ``+inf`` is accepted (a limit that does not bind).
+    """
+    arr = np.asarray(value, dtype=object)
+    if arr.ndim == 0:
+        items = [value] * n
+    elif arr.ndim == 1 and arr.size == n:
+        items = list(value)
+    else:
+        raise error(f"{name}: must be one number or {n} numbers (one per wheel)"
+                    f"{_unit(unit)}, got {value!r}")
+    out = np.empty(n)
+    for h, v in enumerate(items):
+        label = name if arr.ndim == 0 else f"{name}[{h}]"
+        x = _real(v)
+        if allow_inf and x == math.inf:
+            out[h] = math.inf
+            continue
+        out[h] = number(label, v, unit=unit, lo=lo, hi=hi, lo_open=lo_open, error=error)
+    return out

@@ -1,0 +1,118 @@
+"""Controller options round-trip through describe(); every bad input is a QpguideError."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import qpguide
+from qpguide import available_controllers, make_controller, simulate
+from tests.factories import PAPER_POSE0, paper_reference, volksbot, youbot
+
+NON_DEFAULT: dict[str, dict[str, object]] = {
+    "unsaturated": {},
+    "clip": {},
+    "scale": {},
+    "sigma": {"c1": 0.7},
+    "exact": {"c1": 0.8},
+    "lexqp": {"solver": "daqp-hierarchical", "a_max": [20.0, 30.0, 40.0], "max_iter": 50},
+    "mpc": {"horizon": 6, "step": 0.05, "priority_mode": "lexicographic", "a_max": 25.0,
+            "time_budget": 0.5, "priority_weight": 500.0, "rate_weight": 0.0,
+            "lexicographic_tol": 1e-4, "period": 0.02, "solver_options": {"refine": True}},
+}
+
+
+def test_every_controller_has_its_non_default_options_listed() -> None:
+    assert set(NON_DEFAULT) == set(available_controllers())
+
+
+@pytest.mark.parametrize("name", available_controllers())
+@pytest.mark.parametrize("variant", ["defaults", "non-default"])
+def test_describe_rebuilds_the_controller(name: str, variant: str) -> None:
+    """``make_controller(d.pop("name"), robot, **d).describe() == law.describe()``, JSON-able."""
+    robot = volksbot()
+    opts = {} if variant == "defaults" else dict(NON_DEFAULT[name])
+    law = make_controller(name, robot, priority="heading", kr=[[2.0, 0.5], [0.5, 3.0]],
+                          kphi=1.5, **opts)
+    d = law.describe()
+    assert json.loads(json.dumps(d)) == d  # JSON-serialisable, and unchanged by JSON
+    assert d["kr"] == [[2.0, 0.5], [0.5, 3.0]] and d["kphi"] == 1.5
+    args = dict(d)
+    rebuilt = make_controller(args.pop("name"), robot, **args)
+    assert rebuilt.describe() == d
+    if name in ("sigma", "exact"):
+        assert d["c1"] == opts.get("c1", 1.0)
+
+
+def test_a_run_records_exactly_the_options_that_rebuild_it() -> None:
+    robot = volksbot()
+    law = make_controller("sigma", robot, priority="heading", c1=0.9)
+    res = simulate(robot, law, paper_reference(), PAPER_POSE0, 0.2)
+    d = dict(res.meta["controller_options"])
+    again = make_controller(d.pop("name"), robot, **d)
+    b = simulate(robot, again, paper_reference(), PAPER_POSE0, 0.2)
+    np.testing.assert_array_equal(res.qdot_cmd, b.qdot_cmd)
+
+
+@pytest.mark.parametrize("name", ["lexqp", "mpc"])
+@pytest.mark.parametrize("dt", [0.01, 0.05])
+def test_acceleration_limit_uses_the_period_of_the_loop(name: str, dt: float) -> None:
+    """Built without any period, a law obeys ``a_max`` at any simulate step, and reaches it.
+
+    Before, ``lexqp`` took the period as an option (``dt=0.01``); run by ``simulate`` at
+    ``dt = 0.05`` it changed a wheel speed by at most ``a_max * 0.01`` per step: an
+    effective limit of a fifth of ``a_max``.
+    """
+    robot = volksbot()
+    a_max = 40.0
+    opts = {"horizon": 8} if name == "mpc" else {}
+    law = make_controller(name, robot, a_max=a_max, **opts)
+    res = simulate(robot, law, paper_reference(), PAPER_POSE0, 3.0, dt)
+    steps = np.abs(np.diff(np.vstack([np.zeros(robot.n_wheels), res.qdot_cmd]), axis=0))
+    assert steps.max() <= a_max * dt * (1 + 1e-12)
+    assert steps.max() >= a_max * dt * (1 - 1e-9)  # the limit binds, at the loop's period
+    assert np.all(np.abs(res.qdot_cmd) <= robot.qdot_max)
+    # From rest the first command may change by a_max * dt, not more.
+    assert np.abs(res.qdot_cmd[0]).max() <= a_max * dt * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("call", [
+    lambda r: make_controller("sigma", r, kphi=-1.0),
+    lambda r: make_controller("sigma", r, kphi=math.nan),
+    lambda r: make_controller("sigma", r, kr=[[1.0, 2.0], [0.0, 1.0]]),
+    lambda r: make_controller("sigma", r, c1=0.0),
+    lambda r: make_controller("sigma", r, c1=True),
+    lambda r: make_controller("sigma", r, priority="speed"),
+    lambda r: make_controller("sigam", r),
+    lambda r: make_controller("sigma", r, kphii=2.0),
+    lambda r: make_controller("lexqp", r, solver="gurobi"),
+    lambda r: make_controller("mpc", r, horizon=2.5),
+    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
+                       0.3),
+    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
+                       -0.01),
+    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                       plant="dynamic", pose_nois=(0.01, 0.0)),
+    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                       plant="dynamic", compiled="no"),
+    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                       plant="warp"),
+])
+def test_bad_input_raises_a_qpguide_error_that_is_also_a_builtin(call: object) -> None:
+    robot = volksbot()
+    with pytest.raises(qpguide.QpguideError) as info:
+        call(robot)  # type: ignore[operator]
+    assert isinstance(info.value, ValueError | TypeError)
+
+
+def test_unknown_option_is_also_a_type_error_and_solver_names_are_options() -> None:
+    robot = youbot()
+    with pytest.raises(qpguide.UnknownOptionError) as info:
+        make_controller("exact", robot, cl=0.5)
+    assert isinstance(info.value, TypeError) and isinstance(info.value, qpguide.OptionError)
+    assert "c1" in str(info.value)
+    with pytest.raises(qpguide.SolverNotFoundError):
+        make_controller("lexqp", robot, solver="qpsolvers:not-a-solver")
