@@ -16,6 +16,20 @@ every law that takes ``a_max``:
   issued, so that ``dt`` is always the real period of the loop that calls
   the law (the first command of a run uses the period the simulator
   announces with :meth:`~qpguide.guidance.base.GuidanceLaw.start_run`).
+
+Traction (:class:`TractionModel`): the ground force each wheel needs for given
+wheel accelerations, and its normal load, from the rigid-body model of
+:mod:`qpguide.robot.dynamics` (``docs/method.md`` section 6), both linear in
+the accelerations. :func:`traction_acceleration_limit` turns them into
+per-wheel acceleration bounds that keep every wheel within ``mu N_h`` for
+any combination of accelerations within them; the QP and the MPC can take
+the force constraints themselves (``traction=True``), which are less
+conservative. Assumptions, stated where they are used: the wheels roll
+without slip on a rigid chassis, and the Coriolis and centripetal forces of
+the yaw motion (``m w v``) are left out (they are quadratic in the speeds, not
+linear in the accelerations: 0.04 m/s^2 on the paper's circle, against
+``mu g`` = 5.9 m/s^2; at the Volksbot's top speeds they would take up to
+0.87 m/s^2, 15 % of the traction).
 """
 
 from __future__ import annotations
@@ -28,9 +42,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import InvalidInputError, OptionError
+from qpguide.robot.dynamics import dynamic_model
+from qpguide.robot.model import Robot
 
-__all__ = ["WheelSpeedLimit", "WheelAccelerationLimit", "CommandHistory",
-           "acceleration_limit", "project_to_bound"]
+__all__ = ["WheelSpeedLimit", "WheelAccelerationLimit", "CommandHistory", "TractionModel",
+           "traction_model", "traction_acceleration_limit", "acceleration_limit",
+           "project_to_bound", "TRACTION"]
+
+TRACTION = "traction"
+"""``a_max="traction"``: the bounds of :func:`traction_acceleration_limit`."""
 
 Array = NDArray[np.float64]
 
@@ -98,21 +118,141 @@ class WheelAccelerationLimit:
         return np.clip(out, np.maximum(lo, -qdot_max), np.minimum(hi, qdot_max))
 
 
-def acceleration_limit(a_max: float | ArrayLike | None, n: int
+def acceleration_limit(a_max: float | ArrayLike | str | None, robot: Robot
                        ) -> WheelAccelerationLimit | None:
-    """Validate the ``a_max`` option: ``None``, one value, or one per wheel [rad/s^2].
+    """Validate the ``a_max`` option: ``None``, one value, one per wheel [rad/s^2], or
+    ``"traction"`` (:func:`traction_acceleration_limit` of ``robot``).
 
     Raises
     ------
     OptionError
-        Not finite and > 0, or not ``n`` values.
+        Not finite and > 0, not one value per wheel, or another string.
+    ModelError
+        ``"traction"`` for a robot without a ``[dynamics]`` section.
     """
+    n = robot.n_wheels
     if a_max is None:
         return None
     if isinstance(a_max, str):
-        raise OptionError(f"a_max: must be a number or {n} numbers [rad/s^2], got {a_max!r}")
+        if a_max != TRACTION:
+            raise OptionError(f"a_max: must be a number, {n} numbers [rad/s^2] or "
+                              f"'{TRACTION}', got {a_max!r}")
+        return WheelAccelerationLimit(traction_acceleration_limit(robot))
     return WheelAccelerationLimit(validate.per_wheel("a_max", a_max, n, unit="rad/s^2",
                                                      lo=0.0, lo_open=True))
+
+
+@dataclass(frozen=True, eq=False)
+class TractionModel:
+    """Ground forces and normal loads as linear functions of the wheel accelerations.
+
+    For wheel accelerations ``qdd`` in ``range(J)`` (a rigid chassis), the
+    ground torques are ``v = A qdd`` with ``A = J+' Mb J+`` (the chassis's
+    mass matrix seen from the wheels; the least-norm distribution for
+    N > 3), wheel ``h`` pushes on the floor with ``|v_h| / (rho_h |cos
+    gamma_h|)`` along its roller axis, and its normal load is ``N0_h +
+    (L qdd)_h`` with ``L`` the load transfer of the centre of mass's
+    acceleration (:func:`qpguide.robot.dynamics.dynamic_model`). Coriolis
+    and centripetal forces are left out (module docstring).
+
+    Attributes
+    ----------
+    A : (N, N) array
+        Ground torque per wheel acceleration [N m / (rad/s^2)].
+    force_per_torque : (N,) array
+        ``1 / (rho_h |cos gamma_h|)`` [1/m].
+    static_load : (N,) array
+        ``N0`` [N].
+    load_transfer : (N, N) array
+        ``L`` [N / (rad/s^2)].
+    mu : float
+    """
+
+    A: Array
+    force_per_torque: Array
+    static_load: Array
+    load_transfer: Array
+    mu: float
+
+    def rows(self) -> tuple[Array, Array]:
+        """``G qdd <= h``: ``|force_h| <= mu N_h`` as two rows per wheel (``2N x N``, ``2N``).
+
+        Row ``h`` is ``(f_h A_h - mu L_h) qdd <= mu N0_h``, row ``N + h`` the
+        same with ``-A_h``.
+        """
+        F = self.force_per_torque[:, None] * self.A
+        muL = self.mu * self.load_transfer
+        return (np.vstack([F - muL, -F - muL]),
+                np.concatenate([self.mu * self.static_load, self.mu * self.static_load]))
+
+    def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float) -> Array:
+        """Move from ``qdot_prev`` towards ``qdot`` as far as every wheel's traction allows.
+
+        The rows of :meth:`rows` are homogeneous in the change ``qdot -
+        qdot_prev`` with positive right-hand sides, so a uniformly shorter
+        change keeps them (and, by convexity, any box both commands are in).
+        ``elapsed``: time since the previous command [s].
+        """
+        G, h = self.rows()
+        lhs = G @ (qdot - qdot_prev)
+        excess = float(np.max(lhs / (h * elapsed)))
+        if excess <= 1.0:
+            return qdot
+        return qdot_prev + (qdot - qdot_prev) / excess
+
+    def worst_ratio(self, qdd_bound: Array) -> Array:
+        """Largest force over ``mu N_h`` of each wheel for any ``|qdd_k| <= qdd_bound_k``.
+
+        Exact: the largest value of ``|a . qdd| - mu c . qdd`` over a box is
+        ``max(sum_k |a_k - mu c_k|, sum_k |a_k + mu c_k|) qdd_bound_k``.
+        """
+        G, h = self.rows()
+        worst = np.abs(G) @ qdd_bound
+        n = self.A.shape[0]
+        return np.maximum(worst[:n] / h[:n], worst[n:] / h[n:])
+
+
+def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
+    """The :class:`TractionModel` of ``robot`` (``mu`` default: ``dynamics.mu``).
+
+    Raises
+    ------
+    ModelError
+        No ``[dynamics]`` section.
+    """
+    model = dynamic_model(robot, motor_model="quasi_static")
+    p = model.params
+    mu_ = p.mu if mu is None else validate.positive("mu", mu, "-")
+    Jp = model.J_pinv
+    A = Jp.T @ model.Mb @ Jp
+    # Centre-of-mass acceleration (body frame) of the ground torques v: J_l' v / m.
+    B = model.J[:, :2].T @ A / p.mass
+    L = model.load_transfer @ B
+    return TractionModel(A=A, force_per_torque=np.array(model.force_per_torque),
+                         static_load=np.array(model.load_static), load_transfer=L, mu=mu_)
+
+
+def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
+    """Per-wheel wheel-acceleration bounds [rad/s^2] that keep every wheel from slipping.
+
+    For any wheel accelerations with ``|qdd_k| <= a_k`` every wheel's ground
+    force stays within ``mu N_h`` (:class:`TractionModel`, whose assumptions
+    hold: no slip, rigid chassis, Coriolis and centripetal forces left out).
+    The bounds share one spin-up time ``T``: ``a_k = qdot_max_k / T``, with
+    ``T`` the shortest for which the worst case over the box meets the limit
+    on every wheel.
+
+    Parameters
+    ----------
+    robot : Robot
+        With a ``[dynamics]`` section.
+    mu : float, optional
+        Friction coefficient; default ``dynamics.mu``.
+    """
+    tm = traction_model(robot, mu)
+    ratio = tm.worst_ratio(np.asarray(robot.qdot_max, dtype=float))
+    scale = float(np.max(ratio))
+    return np.asarray(robot.qdot_max, dtype=float) / scale
 
 
 class CommandHistory:

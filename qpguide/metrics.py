@@ -89,6 +89,12 @@ class RunMetrics:
         Dynamic plant: peak over the run and the wheels of the demanded ground
         force over ``mu`` times the normal load (> 1: a tyre would slip;
         :mod:`qpguide.sim.plants.dynamic`); ``nan`` for the kinematic plant.
+        Contact-physics plant: the measured tangential impulse over ``mu``
+        times the normal impulse, per guidance step (1 at gross slip).
+    slip_peak, slip_rms : float
+        Contact-physics plant: largest and root-mean-square slip speed of the
+        wheels over the run [m/s] (:mod:`qpguide.sim.plants.mujoco_`); ``nan``
+        for the plants without slip.
     """
 
     settle_position: float
@@ -109,6 +115,8 @@ class RunMetrics:
     cmd_time_p99: float
     fallbacks: int
     traction_peak: float = math.nan
+    slip_peak: float = math.nan
+    slip_rms: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -159,4 +167,6 @@ def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
         cmd_time_p99=float(np.percentile(st, 99)),
         fallbacks=int(result.fallbacks),
         traction_peak=float(result.meta.get("traction_peak", math.nan)),
+        slip_peak=float(result.meta.get("slip_peak", math.nan)),
+        slip_rms=float(result.meta.get("slip_rms", math.nan)),
     )

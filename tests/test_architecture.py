@@ -18,7 +18,7 @@ def test_import_linter_contracts_are_kept() -> None:
 
     done = subprocess.run(
         [sys.executable, "-c", "import sys; from importlinter.cli import lint_imports_command; "
-         "sys.exit(lint_imports_command())", "--config", str(ROOT / "pyproject.toml"),
+         "sys.exit(lint_imports_command())", str(ROOT / "pyproject.toml"),
          "--no-cache"], capture_output=True, text=True, cwd=ROOT, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "0 broken" in done.stdout

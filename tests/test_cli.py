@@ -94,6 +94,15 @@ def test_report_verb_rebuilds_the_same_pdf_and_its_text_has_the_numbers(
     assert "Findings" in text and "clip" in text
 
 
+def test_reports_go_beside_their_results_by_default(ran: tuple[Path, str],
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """Not into reports/, whose example reports are under version control."""
+    tmp, _ = ran
+    assert main(["report", str(tmp / "results")]) == 0
+    assert (tmp / "results" / "report.pdf").exists()
+    assert f"report: {tmp / 'results' / 'report.pdf'}" in capsys.readouterr().out
+
+
 def test_second_run_reuses_everything(ran: tuple[Path, str],
                                       capsys: pytest.CaptureFixture[str]) -> None:
     tmp, _ = ran

@@ -106,7 +106,7 @@ def test_exact_weights_dominate_sigma_and_both_keep_the_bound(
     q_ex, q_sig = ex.command(t, pose, ref), sig.command(t, pose, ref)
     assert np.all(np.array(ex.weights) >= np.array(sig.weights) - 1e-12)
     for q in (q_ex, q_sig):
-        assert np.all(np.abs(q) <= robot.qdot_max * (1 + 1e-12))
+        assert np.all(np.abs(q) <= robot.qdot_max)
     # exact scales a task only as far as the bound forces: after the first scaled task
     # the most loaded wheel is at its limit (later tasks may then unload it).
     tasks = normalised_tasks(robot, pose, ref(t), kr, kphi, priority)
@@ -221,7 +221,7 @@ def test_paper_experiment_with_exact(priority: str) -> None:
                                    paper_reference(), PAPER_POSE0, 30.0, 0.01))
     assert m.first == priority
     assert m.final_e_r < 0.01 and m.final_e_phi < 0.01
-    assert m.max_bound_ratio <= 1 + 1e-12
+    assert m.max_bound_ratio <= 1.0
     assert m.bound_use_saturated == pytest.approx(1.0, abs=1e-9)
     assert sig.bound_use_saturated < 0.7  # the paper's law leaves a third of the bound unused
     assert not math.isnan(m.settle_position) and not math.isnan(m.settle_heading)

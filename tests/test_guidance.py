@@ -18,7 +18,7 @@ from qpguide.robot.model import Robot
 from qpguide.tasks import wrap_angle
 from tests.factories import poses, references, robots, volksbot
 
-SATURATING = ["clip", "scale", "sigma", "exact"]
+SATURATING = ["clip", "scale", "sigma", "exact", "lexqp"]
 gains = st.floats(0.2, 5.0)
 
 
@@ -41,7 +41,9 @@ def test_every_saturating_law_keeps_the_wheel_bound(
         kphi: float, priority: str) -> None:
     for name in SATURATING:
         q = make_controller(name, robot, priority=priority, kr=kr, kphi=kphi).command(t, pose, ref)
-        assert np.all(np.abs(q) <= robot.qdot_max * (1 + 1e-12)), name
+        # Exactly, not to a tolerance: before, rounding put sigma, exact and scale a few ulps
+        # beyond the limit (1 + 4.4e-16 in the shipped studies).
+        assert np.all(np.abs(q) <= robot.qdot_max), name
 
 
 @settings(max_examples=150, deadline=None)

@@ -162,6 +162,7 @@ def test_level1_error_is_never_worse_than_exact_or_sigma(
     # is exact's (counted), and the inequality still holds.
 
 
+@pytest.mark.filterwarnings("ignore::qpguide.SolverFallbackWarning")  # counted, skipped below
 @settings(max_examples=40, deadline=None)
 @given(robots(3, 6), poses(), references(), st.floats(0, 20), st.sampled_from(PRIORITIES))
 def test_every_backend_finds_the_same_optimum(

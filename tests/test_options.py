@@ -17,9 +17,11 @@ NON_DEFAULT: dict[str, dict[str, object]] = {
     "clip": {},
     "scale": {},
     "sigma": {"c1": 0.7},
-    "exact": {"c1": 0.8},
-    "lexqp": {"solver": "daqp-hierarchical", "a_max": [20.0, 30.0, 40.0], "max_iter": 50},
+    "exact": {"c1": 0.8, "a_max": "traction"},
+    "lexqp": {"solver": "daqp-hierarchical", "a_max": [20.0, 30.0, 40.0], "max_iter": 50,
+              "traction": True, "solver_options": {"primal_tol": 1e-8}},
     "mpc": {"horizon": 6, "step": 0.05, "priority_mode": "lexicographic", "a_max": 25.0,
+            "traction": True,
             "time_budget": 0.5, "priority_weight": 500.0, "rate_weight": 0.0,
             "lexicographic_tol": 1e-4, "period": 0.02, "solver_options": {"refine": True}},
 }
@@ -57,7 +59,7 @@ def test_a_run_records_exactly_the_options_that_rebuild_it() -> None:
     np.testing.assert_array_equal(res.qdot_cmd, b.qdot_cmd)
 
 
-@pytest.mark.parametrize("name", ["lexqp", "mpc"])
+@pytest.mark.parametrize("name", ["exact", "lexqp", "mpc"])
 @pytest.mark.parametrize("dt", [0.01, 0.05])
 def test_acceleration_limit_uses_the_period_of_the_loop(name: str, dt: float) -> None:
     """Built without any period, a law obeys ``a_max`` at any simulate step, and reaches it.

@@ -28,7 +28,7 @@ def test_high_priority_task_converges_first_and_both_converge(priority: str) -> 
     m = _metrics("sigma", priority, PAPER_POSE0)
     assert m.first == priority
     assert m.final_e_r < 0.01 and m.final_e_phi < 0.01
-    assert m.max_bound_ratio <= 1 + 1e-12
+    assert m.max_bound_ratio <= 1.0
     assert m.saturated_fraction * 30.0 > 3.0  # saturated for several seconds
 
 
@@ -41,7 +41,7 @@ def test_sigma_keeps_the_decoupling_when_only_the_position_is_disturbed(priority
 
 def test_clipping_breaks_the_decoupling() -> None:
     m = _metrics("clip", "position", POSITION_ONLY)
-    assert m.max_bound_ratio <= 1 + 1e-12
+    assert m.max_bound_ratio <= 1.0
     # The heading error grows from zero although only the position was disturbed.
     assert m.growth_e_phi > math.radians(10)
 

@@ -144,6 +144,44 @@ def test_findings_state_counts_from_the_rows() -> None:
     assert sigma[-2:] == ["1", "1 of 2"]
 
 
+def test_contact_findings_compare_the_traction_aware_laws_on_the_same_scenarios() -> None:
+    def row(label: str, initial: str, slip: float, ts_p: float, first: str = "position",
+            feedback: str = "truth", final: float = 0.001, ts_h: float = 8.0,
+            peak: float = 1.0) -> dict[str, Any]:
+        return {"run_id": f"{label}.{initial}.{feedback}", "robot": "r", "reference": "c",
+                "initial": initial, "initial_kind": "named", "plant": f"mujoco_{feedback}",
+                "plant_type": "mujoco", "feedback": feedback, "label": label,
+                "controller": label.removesuffix("_traction"), "priority": "position",
+                "status": "ok", "error": "", "first": first, "settle_position": ts_p,
+                "settle_heading": ts_h, "max_bound_ratio": 1.0, "growth_e_phi": 0.0,
+                "peak_e_phi": 1.0, "growth_e_r": 0.002, "peak_e_r": 2.0, "fallbacks": 0,
+                "slip_rms": slip, "slip_peak": 10 * slip, "traction_peak": peak,
+                "final_e_r": final, "iae_position": 1.0, "iae_heading": 1.0,
+                "saturated_fraction": 0.1, "cmd_time_median": 1e-5}
+
+    rows = [row("lexqp", "a", 0.020, 6.0), row("lexqp_traction", "a", 0.005, 6.2, peak=0.9),
+            row("lexqp", "b", 0.010, 5.0), row("lexqp_traction", "b", 0.004, 5.1),
+            row("lexqp", "c", 0.010, 5.0, ts_h=0.0, first="heading"),
+            row("lexqp_traction", "c", 0.002, 5.1, ts_h=0.0, first="heading"),
+            row("lexqp", "a", 0.02, math.nan, "unsettled", "odometry", final=0.08),
+            row("lexqp", "b", 0.02, 7.0, "position", "odometry", final=0.002)]
+    text = "\n".join(s for _, ss in findings(rows, [], 0.01, 0.01) for s in ss)
+    # ratios 0.25, 0.4, 0.2: median 0.25; settling +0.2, +0.1, +0.1: median +0.1;
+    # scenario c leaves the heading undisturbed, so it does not count for the order
+    assert ("lexqp_traction (position) against lexqp (position) on the same 3 scenarios: "
+            "slip rms x 0.25 (median), high-priority settling +0.10 s (median); the position "
+            "error settled first in 2 of the 2 that disturbed both tasks") in text
+    assert ("feedback 'odometry': the high-priority error (true pose) settled first in 1 of 2 "
+            "runs that disturbed both tasks, and in 1 the true errors never both settled") in text
+    assert "41.0 mm (median), 80.0 mm (largest)" in text
+    # a wheel at the friction limit shades the row even within the wheel-speed bound
+    assert tb.traction_exceeded(rows[0]) and not tb.traction_exceeded({**rows[0],
+                                                                     "traction_peak": 0.9})
+    table = tb.metrics_tables(rows)[0]
+    assert "initial 'a'" in table.title and "mujoco_truth" in table.title
+    assert table.highlight == [0]
+
+
 def test_text_tables_are_aligned_and_flag_never_settled() -> None:
     base = {"run_id": "a", "robot": "r", "reference": "c", "initial": "p",
             "initial_kind": "named", "plant": "kinematic", "label": "sigma",

@@ -122,7 +122,7 @@ def test_metrics_of_a_saturating_run() -> None:
     robot = volksbot()
     res = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0, 30.0)
     m = compute_metrics(res)
-    assert m.max_bound_ratio <= 1 + 1e-12
+    assert m.max_bound_ratio <= 1.0
     assert 0 < m.saturated_fraction < 1
     # IAE by the trapezoidal rule, checked against a direct sum.
     iae = float(np.sum((res.e_r[1:] + res.e_r[:-1]) / 2) * 0.01)

@@ -192,9 +192,54 @@ def test_shipped_studies_load_and_expand() -> None:
     assert mc.random_initial is not None and mc.random_initial.count >= 100
     assert {r.controller.name for r in mc_runs} >= {"sigma", "exact"}
     geo, _ = counts["geometries"]
-    assert {p.stem for p in geo.robots} == {"volksbot", "robotino", "youbot", "omni4", "omni6"}
+    assert {r.name for r in geo.robots} == {"volksbot", "robotino", "youbot", "omni4", "omni6"}
     fig4, _ = counts["paper_fig4"]
     assert {c.name for c in fig4.controllers} >= {"unsaturated", "clip", "scale", "sigma"}
+
+
+def test_robot_tables_label_and_override_the_model_file(tmp_path: Path) -> None:
+    vb = MODELS / "volksbot.toml"
+    text = TINY.replace(f'robots = ["{vb}"]', f"""robots = [
+    "{vb}",
+    {{ file = "{vb}", name = "volksbot_mu03", set = {{ "dynamics.mu" = 0.3 }} }},
+]""")
+    study = load_study(write_study(tmp_path, text))
+    assert [r.name for r in study.robots] == ["volksbot", "volksbot_mu03"]
+    runs = expand(study)
+    by_robot = {r.robot: r for r in runs}
+    assert execute_mod.run_robot(by_robot["volksbot_mu03"]).require_dynamics().mu == 0.3
+    assert execute_mod.run_robot(by_robot["volksbot"]).require_dynamics().mu != 0.3
+    # the override is part of the run's identity: changing it reruns the run
+    changed = expand(load_study(write_study(tmp_path, text.replace("0.3", "0.4"))))
+    fp = {r.run_id: r.fingerprint() for r in runs}
+    assert all(fp[r.run_id] != r.fingerprint() for r in changed if r.robot == "volksbot_mu03")
+    assert all(fp[r.run_id] == r.fingerprint() for r in changed if r.robot == "volksbot")
+
+
+@pytest.mark.parametrize("entry, field, words", [
+    ('{ file = "VB", set = { "dynamics.muu" = 0.3 } }', "robots[0]", "muu"),
+    ('{ file = "VB", set = 0.3 }', "robots[0].set", "table of dotted keys"),
+    ('{ file = "VB", nmae = "x" }', "robots[0].nmae", "unknown key"),
+])
+def test_bad_robot_tables_name_the_field(tmp_path: Path, entry: str, field: str,
+                                         words: str) -> None:
+    vb = MODELS / "volksbot.toml"
+    msg = _error(tmp_path, TINY.replace(f'robots = ["{vb}"]',
+                                        f"robots = [{entry.replace('VB', str(vb))}]"))
+    assert f"field '{field}'" in msg and words in msg
+
+
+def test_a_plant_can_run_a_subset_of_the_controllers(tmp_path: Path) -> None:
+    text = TINY.replace('plants = ["kinematic"]', """plants = [
+    "kinematic",
+    { plant = "dynamic", lowlevel = "pid", controllers = ["sigma"] },
+]""")
+    runs = expand(load_study(write_study(tmp_path, text)))
+    on_dynamic = {r.controller.label for r in runs if r.plant.name == "dynamic_pid"}
+    on_kinematic = {r.controller.label for r in runs if r.plant.name == "kinematic"}
+    assert on_dynamic == {"sigma"} and on_kinematic == {"clip", "sigma"}
+    msg = _error(tmp_path, text.replace('controllers = ["sigma"]', 'controllers = ["sigmaa"]'))
+    assert "field 'plants[1].controllers[0]'" in msg and "sigmaa" in msg and "clip" in msg
 
 
 # ---------------------------------------------------------------- expansion

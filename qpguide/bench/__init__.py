@@ -21,6 +21,7 @@ SECTIONS: dict[str, str] = {
     "qp": "qpguide.bench.qp",
     "study": "qpguide.bench.study",
     "dynamic": "qpguide.bench.dynamic",
+    "mujoco": "qpguide.bench.mujoco",
 }
 """Section name -> module with ``run(quick: bool) -> str``."""
 

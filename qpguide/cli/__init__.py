@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", help="Dask scheduler address (with --executor dask; "
                    "default: a local cluster of --jobs workers)")
     r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
-                   help="where to write the PDF report (default: reports/<study name>.pdf)")
+                   help="where to write the PDF report (default: report.pdf in the results folder)")
     r.add_argument("--no-report", action="store_true", help="write no PDF report")
     r.add_argument("--fresh", action="store_true",
                    help="rerun every run, even those already finished in the results folder")
@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="turn a results folder into a PDF report")
     rep.add_argument("results", help="results folder written by 'qpguide run'")
-    rep.add_argument("-o", "--output", help="PDF file (default: reports/<study name>.pdf)")
+    rep.add_argument("-o", "--output", help="PDF file (default: report.pdf in the results folder)")
 
     b = sub.add_parser("bench", help="benchmarks: medians over many repetitions")
     b.add_argument("sections", nargs="*", help="sections to run (default: all)")

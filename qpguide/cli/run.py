@@ -13,9 +13,13 @@ from qpguide.reporting import tables as tb
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables"]
 
 
-def default_report_path(study_name: str) -> Path:
-    """``reports/<study name>.pdf`` (relative to the working directory)."""
-    return Path("reports") / f"{study_name}.pdf"
+def default_report_path(results: Path) -> Path:
+    """``<results folder>/report.pdf``: beside the results it was made from.
+
+    Not ``reports/``, which holds the committed example reports: a user's run
+    must not overwrite files under version control.
+    """
+    return Path(results) / "report.pdf"
 
 
 def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
@@ -29,6 +33,8 @@ def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
     for table in blocks:
         print(tb.to_text(table), end="\n\n", file=out)
     print(tb.METRICS_NOTE, file=out)
+    if any("traction peak" in t.header for t in blocks):
+        print(tb.TRACTION_NOTE, file=out)
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -63,7 +69,7 @@ def run_command(args: argparse.Namespace) -> int:
     if not getattr(args, "no_report", False):
         from qpguide.reporting import write_report
 
-        pdf = Path(args.report) if args.report else default_report_path(study.name)
+        pdf = Path(args.report) if args.report else default_report_path(out)
         info = write_report(out, pdf)
         print(f"\nreport: {info.path} ({info.pages} pages)")
     return 1 if outcome.failed else 0
@@ -75,7 +81,7 @@ def report_command(args: argparse.Namespace) -> int:
     from qpguide.reporting.results import Results
 
     res = Results(args.results)
-    pdf = Path(args.output) if args.output else default_report_path(res.name)
+    pdf = Path(args.output) if args.output else default_report_path(res.root)
     info = write_report(res.root, pdf)
     print(f"report: {info.path} ({info.pages} pages)")
     return 0

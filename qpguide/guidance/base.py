@@ -296,5 +296,19 @@ class TaskGuidance(GuidanceLaw):
         raise NotImplementedError(f"{type(self).__name__} does not weight tasks by their norms")
 
     def _finish(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
-        """Wheel speeds of the weighted twist (subclasses may post-process)."""
-        return self._wheel_speeds(vx, vy, w)
+        """Wheel speeds of the weighted twist, held within the bound exactly."""
+        return self._bounded_wheel_speeds(vx, vy, w)
+
+    def _bounded_wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
+        """``J [vx, vy, w]`` [rad/s] with every ``|qdot_j| <= qdot_max_j`` exactly.
+
+        For a twist the law has scaled onto the bound: the weights reach the
+        bound in exact arithmetic, and the rounding of the weighted sums can
+        put a wheel up to a few ulps beyond it (1 + 4.4e-16 of its limit);
+        that residue is clipped, so the bound holds bit for bit.
+        """
+        out = []
+        for (a, b, c), m in zip(self._J_rows, self._qmax, strict=True):
+            v = a * vx + b * vy + c * w
+            out.append(m if v > m else -m if v < -m else v)
+        return np.array(out)

@@ -79,4 +79,4 @@ class ScaleGuidance(_UnsaturatedTwist):
         s = 1.0 / load if load > 1.0 else 1.0
         self.saturated = load > 1.0
         self.weights = (s, s, s, s)
-        return self._wheel_speeds(s * vx, s * vy, s * w)
+        return self._bounded_wheel_speeds(s * vx, s * vy, s * w)

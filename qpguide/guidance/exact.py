@@ -8,6 +8,22 @@ exactly, by a ratio test per wheel, and is never more conservative than
 ``sigma``: the paper bounds the partial sum with the triangle inequality,
 ``||sum_k alpha_k qdot_k||_inf <= sum_k alpha_k ||qdot_k||_inf``, whose terms can
 sit on different wheels, and so reserves capacity that no wheel needs.
+
+With ``a_max`` (a wheel-acceleration limit, or ``"traction"``) each command
+also stays in the box ``[qdot_prev - a_max dt, qdot_prev + a_max dt]``, ``dt``
+the time since the previous command (:mod:`qpguide.limits`): the ratio test
+runs on the wheel-speed bound as without ``a_max``, and the change from the
+previous command is then scaled onto the box
+(:meth:`~qpguide.limits.WheelAccelerationLimit.limit_change`), which keeps
+the task structure and the direction of the change. A ratio test on the box
+itself cannot: the box need not contain zero, so the partial sums start
+outside it. Measured on the paper start (Volksbot, circle, traction bounds,
+dynamic plant): weighting each task by the largest ``alpha_h`` that keeps the
+wheels it moves in the box settled the heading first under position priority
+(3.85 s against 8.39 s) and the position first under heading priority, in
+every run; starting the sum at the box point nearest to rest left both tasks
+unsettled. Scaling the change keeps the priorities and settles the position
+in 6.06 s (5.97 s without the limit).
 """
 
 from __future__ import annotations
@@ -15,9 +31,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from numpy.typing import ArrayLike
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from qpguide.guidance.base import TaskGuidance, Terms, first_capacity
+from qpguide.limits import CommandHistory, acceleration_limit
+from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
 __all__ = ["ExactGuidance", "exact_weights"]
@@ -107,17 +126,47 @@ class ExactGuidance(TaskGuidance):
     ----------
     c1 : float
         Fraction of each wheel's limit available, ``(0, 1]``.
+    a_max : float, (N,) array_like or "traction", optional
+        Wheel acceleration limit [rad/s^2] over the time since the previous
+        command (:mod:`qpguide.limits`); ``"traction"``: the bounds of
+        :func:`~qpguide.limits.traction_acceleration_limit`.
     """
 
     name = "exact"
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
-                 kphi: float = 2.0, c1: float = 1.0) -> None:
+                 kphi: float = 2.0, c1: float = 1.0,
+                 a_max: float | ArrayLike | str | None = None) -> None:
         super().__init__(robot, priority, kr, kphi)
         self.c1 = first_capacity(c1)
+        self.a_max_option = a_max if isinstance(a_max, str) or a_max is None else None
+        self.accel_limit = acceleration_limit(a_max, robot)
+        self.history = CommandHistory(robot.n_wheels)
+        self._qmax_arr = np.array(robot.qdot_max, dtype=float)
+
+    def reset(self) -> None:
+        super().reset()
+        self.history.reset(self.run_period)
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "c1": self.c1}
+        acc = self.accel_limit
+        a_max = (self.a_max_option if self.a_max_option is not None
+                 else None if acc is None else acc.a_max.tolist())
+        return {**super().describe(), "c1": self.c1, "a_max": a_max}
+
+    def command(self, t: float, pose: Sequence[float], reference: Reference
+                ) -> NDArray[np.float64]:
+        if self.accel_limit is None:
+            return super().command(t, pose, reference)
+        elapsed = self.history.elapsed(t, "exact")
+        prev = self.history.qdot_prev
+        q = super().command(t, pose, reference)
+        limited = self.accel_limit.limit_change(q, prev, elapsed, self._qmax_arr)
+        if limited is not q:
+            self.saturated = True
+            q = limited
+        self.history.remember(q, t)
+        return q
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
         w, c, sat = _ratio_test(self.task_vectors(terms), self.c1)

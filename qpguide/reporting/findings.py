@@ -7,11 +7,18 @@ says what the runs show and nothing more.
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 from typing import Any
 
 from qpguide.reporting.style import variant_name
-from qpguide.reporting.tables import observed_order, scenario_of, scenario_title, variant
+from qpguide.reporting.tables import (
+    observed_order,
+    scenario_of,
+    scenario_title,
+    traction_exceeded,
+    variant,
+)
 
 __all__ = ["findings"]
 
@@ -179,34 +186,135 @@ def _feasibility(feas: Sequence[dict[str, Any]], rows: Sequence[Row]) -> list[st
 
 
 def _traction(rows: Sequence[Row]) -> list[str]:
-    """Dynamic plant: runs whose demanded ground force exceeded the friction limit."""
+    """Runs that slipped (contact physics) or would have (no-slip dynamic plant), per plant."""
     out = []
-    plants: dict[str, list[tuple[float, str]]] = {}
-    for (label, prio, plant), rs in _by_plant(_ok(rows)).items():
-        for r in rs:
-            p = r.get("traction_peak", math.nan)
-            # inf marks a wheel that lifted off (zero or negative normal load).
-            if isinstance(p, float) and not math.isnan(p):
-                plants.setdefault(plant, []).append((p, variant_name(label, prio)))
-    for plant, peaks in plants.items():
-        slip = [x for x in peaks if x[0] > 1.0]
-        lifted = [x for x in peaks if math.isinf(x[0])]
-        finite = [x for x in peaks if math.isfinite(x[0])]
-        text = (f"{plant} plant: the demanded ground force exceeded mu times the normal "
-                f"load (a wheel would slip) in {len(slip)} of {len(peaks)} runs")
+    plants: dict[str, list[Row]] = {}
+    for r in _ok(rows):
+        p = r.get("traction_peak", math.nan)
+        # inf marks a wheel that lifted off (zero or negative normal load).
+        if isinstance(p, float) and not math.isnan(p):
+            plants.setdefault(r["plant"], []).append(r)
+    for plant, rs in plants.items():
+        over = [r for r in rs if traction_exceeded(r)]
+        lifted = [r for r in rs if math.isinf(r["traction_peak"])]
+        finite = [r for r in rs if math.isfinite(r["traction_peak"])]
+        contact = bool(_slipping(rs))
+        if contact:
+            text = (f"{plant} plant: a wheel reached the friction limit (it slipped) in "
+                    f"{len(over)} of {len(rs)} runs")
+        else:
+            text = (f"{plant} plant: the demanded ground force exceeded mu times the normal "
+                    f"load (a wheel would slip) in {len(over)} of {len(rs)} runs")
         if lifted:
             text += f", a wheel lifted off in {len(lifted)} of them"
-        if finite:
-            lo, hi = min(finite), max(finite)
-            text += f"; finite traction peaks from {lo[0]:.2f} ({lo[1]}) to {hi[0]:.2f} ({hi[1]})"
+        if finite and not contact:
+            lo = min(finite, key=lambda r: r["traction_peak"])
+            hi = max(finite, key=lambda r: r["traction_peak"])
+            text += (f"; finite traction peaks from {lo['traction_peak']:.2f} "
+                     f"({variant_name(*variant(lo))}) to {hi['traction_peak']:.2f} "
+                     f"({variant_name(*variant(hi))})")
         out.append(text + ".")
     return out
 
 
-def _by_plant(rows: Sequence[Row]) -> dict[tuple[str, str, str], list[Row]]:
-    out: dict[tuple[str, str, str], list[Row]] = {}
-    for r in rows:
-        out.setdefault((*variant(r), r["plant"]), []).append(r)
+def _median(vals: Sequence[float]) -> float:
+    """Median of the non-NaN values (NaN if none)."""
+    v = [x for x in vals if not math.isnan(x)]
+    return statistics.median(v) if v else math.nan
+
+
+def _slipping(rows: Sequence[Row]) -> list[Row]:
+    """Successful runs on a plant where wheels can slip (contact physics)."""
+    return [r for r in _ok(rows) if isinstance(r.get("slip_rms"), float)
+            and math.isfinite(r["slip_rms"])]
+
+
+def _contact(rows: Sequence[Row]) -> list[str]:
+    """Contact physics: slip per law, what traction-aware limits buy, feedback, agreement."""
+    slip = _slipping(rows)
+    if not slip:
+        return []
+    out = []
+    truth = [r for r in slip if r.get("feedback", "truth") == "truth"]
+    by_robot: dict[str, list[Row]] = {}
+    for r in truth:
+        by_robot.setdefault(r["robot"], []).append(r)
+    for robot, rs in by_robot.items():
+        per = {}
+        for v, vr in _variants(rs).items():
+            per[variant_name(*v)] = (_median([r["slip_rms"] for r in vr]),
+                                     max(r["slip_peak"] for r in vr))
+        txt = ", ".join(f"{n} {1e3 * m:.1f} (peak {1e3 * pk:.0f})" for n, (m, pk) in
+                        sorted(per.items(), key=lambda x: x[1][0]))
+        out.append(f"robot {robot}: slip speed of the wheels, root mean square over a run "
+                   f"(median over its runs) and largest, in mm/s: {txt}.")
+    # Traction-aware variants: a label ending in "_traction" beside the plain one.
+    pairs = []
+    labels = {r["label"] for r in truth}
+    for lab in sorted(labels):
+        base = lab.removesuffix("_traction")
+        if lab != base and base in labels:
+            pairs.append((base, lab))
+    for base, aware in pairs:
+        for prio in ("position", "heading"):
+            a = {(r["robot"], r["initial"], r["plant"]): r for r in truth
+                 if r["label"] == base and r["priority"] == prio}
+            b = {(r["robot"], r["initial"], r["plant"]): r for r in truth
+                 if r["label"] == aware and r["priority"] == prio}
+            keys = sorted(set(a) & set(b))
+            if not keys:
+                continue
+            ratio = _median([b[k]["slip_rms"] / a[k]["slip_rms"] for k in keys
+                             if a[k]["slip_rms"] > 0])
+            cost = _median([b[k][f"settle_{prio}"] - a[k][f"settle_{prio}"] for k in keys])
+            both = [k for k in keys if observed_order(b[k]) != "undisturbed"]
+            kept = sum(b[k]["first"] == prio for k in both)
+            out.append(f"{variant_name(aware, prio)} against {variant_name(base, prio)} on the "
+                       f"same {len(keys)} scenarios: slip rms x {ratio:.2f} (median), "
+                       f"high-priority settling {cost:+.2f} s (median); the {prio} error "
+                       f"settled first in {kept} of the {len(both)} that disturbed both tasks.")
+    # Early growth of the position error under position priority, per plant.
+    grow: dict[str, list[float]] = {}
+    for r in _ok(rows):
+        if r["priority"] == "position" and r["initial_kind"] == "named":
+            e0 = r["peak_e_r"] - r["growth_e_r"]
+            if e0 > 0.1:  # a start far from the path, as in the paper
+                grow.setdefault(r["plant"], []).append(r["growth_e_r"])
+    if len(grow) > 1:
+        txt = ", ".join(f"{plant} {1e3 * max(g):.1f} mm" for plant, g in grow.items())
+        out.append(f"The paper's robot saw the position error grow during the first seconds "
+                   f"even under position priority. Here its largest growth above the start "
+                   f"(over the laws, from starts far from the path) is: {txt}; slip does not "
+                   f"reproduce a growth of that duration.")
+    # Odometry: how often the order survives, and the final true error.
+    for fb in sorted({r.get("feedback", "truth") for r in slip} - {"truth"}):
+        rs = [r for r in slip if r.get("feedback") == fb and r["priority"] != "none"
+              and observed_order(r) != "undisturbed"]
+        if rs:
+            kept = sum(r["first"] == r["priority"] for r in rs)
+            unsettled = sum(r["first"] == "unsettled" for r in rs)
+            final = _median([r["final_e_r"] for r in rs])
+            worst = max(r["final_e_r"] for r in rs)
+            out.append(f"feedback '{fb}': the high-priority error (true pose) settled first in "
+                       f"{kept} of {len(rs)} runs that disturbed both tasks, and in {unsettled} "
+                       f"the true errors never both settled (the fed-back pose drifted); true "
+                       f"position error at the end {1e3 * final:.1f} mm (median), "
+                       f"{1e3 * worst:.1f} mm (largest).")
+    # No-slip plant against contact physics on the same scenarios, where nothing slipped.
+    dyn = {(r["robot"], r["reference"], r["initial"], r["label"], r["priority"]): r
+           for r in _ok(rows) if r.get("plant_type") == "dynamic"
+           and r.get("feedback", "truth") == "truth"}
+    diffs = []
+    for r in truth:
+        k = (r["robot"], r["reference"], r["initial"], r["label"], r["priority"])
+        if k in dyn and r["traction_peak"] < 0.999 and dyn[k]["traction_peak"] <= 1.0:
+            diffs.append((abs(r["iae_position"] - dyn[k]["iae_position"]),
+                          abs(r["peak_e_r"] - dyn[k]["peak_e_r"]), r))
+    if diffs:
+        out.append(f"Below the traction limit ({len(diffs)} runs where no wheel slipped on "
+                   f"either plant) the no-slip dynamic plant and contact physics differ by at "
+                   f"most {max(d[0] for d in diffs):.4f} m s in IAE_r and "
+                   f"{1e3 * max(d[1] for d in diffs):.2f} mm in the largest position error.")
     return out
 
 
@@ -238,7 +346,8 @@ def findings(rows: Sequence[Row], feasibility: Sequence[dict[str, Any]],
                                                                position_tol)),
         ("Settling", _fastest(rows) + _random_settling(rows)),
         ("Infeasible references", _feasibility(feasibility, rows)),
-        ("Traction (dynamic plant)", _traction(rows)),
+        ("Traction", _traction(rows)),
+        ("Contact physics: slip, traction-aware limits, feedback", _contact(rows)),
         ("Solvers and failures", _solver(rows)),
     ]
     return [(h, s) for h, s in sections if s]

@@ -109,8 +109,10 @@ class Results:
         self._runs.clear()
 
     def robot(self, name: str) -> Robot:
-        """The robot model as copied into the results folder."""
-        return load_robot(self.root / "models" / f"{name}.toml")
+        """The robot model as copied into the results folder (with the study's overrides)."""
+        extra = self.root / "models" / f"{name}.overrides.json"
+        overrides = json.loads(extra.read_text(encoding="utf-8")) if extra.exists() else None
+        return load_robot(self.root / "models" / f"{name}.toml", overrides=overrides)
 
     def robots(self) -> list[str]:
         """Robot labels in run order."""

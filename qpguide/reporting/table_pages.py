@@ -60,8 +60,6 @@ def _draw_table(fig: Figure, table: tb.Table, chunk: list[list[str]], first_row:
             cell.set_facecolor("#fde0dc")
     y -= h + 0.008
     note = table.note
-    if table.highlight and chunk:
-        note += " Shaded rows: wheel limit violated or condition not met."
     if note:
         lines = textwrap.wrap(note, 200)
         fig.text(0.03, y, "\n".join(lines), fontsize=6.5, color="#333333", va="top")

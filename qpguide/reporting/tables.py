@@ -187,11 +187,35 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
                 header = [*header, "traction peak"]
                 body = [[*b, _f(r.get("traction_peak", math.nan))]
                         for b, r in zip(body, rs, strict=True)]
-                note += (" traction peak: largest demanded ground force over mu times the "
-                         "normal load (> 1: a wheel would slip).")
+                if any(_finite(r.get("slip_rms", math.nan)) for r in rs):
+                    header = [*header, "slip rms [mm/s]"]
+                    body = [[*b, _f(1e3 * r.get("slip_rms", math.nan), "{:.1f}")]
+                            for b, r in zip(body, rs, strict=True)]
+                    note += (" traction peak: largest ratio over the run of a wheel's "
+                             "tangential contact impulse to mu times its normal impulse (1: "
+                             "the wheel slips); slip rms: root mean square of the wheels' "
+                             "slip speeds.")
+                else:
+                    note += (" traction peak: largest demanded ground force over mu times "
+                             "the normal load (> 1: a wheel would slip).")
+                violated = sorted(set(violated) | {i for i, r in enumerate(rs)
+                                                   if traction_exceeded(r)})
+                if violated:
+                    note += " Shaded: the wheel bound was violated or a wheel slipped."
+            elif violated:
+                note += " Shaded: the wheel bound was violated."
             out.append(Table(f"Metrics: {scenario_title(key)}", header, body, note,
                              highlight=violated))
     return out
+
+
+def traction_exceeded(r: Row) -> bool:
+    """The run slipped (contact physics: ratio at 1) or would have (no-slip plant: > 1)."""
+    peak = r.get("traction_peak", math.nan)
+    if not _finite(peak) and not (isinstance(peak, float) and math.isinf(peak)):
+        return False
+    slipping = _finite(r.get("slip_rms", math.nan))
+    return bool(peak >= 1.0 - 1e-3) if slipping else bool(peak > 1.0)
 
 
 def order_table(rows: Sequence[Row]) -> Table:
@@ -252,7 +276,8 @@ def feasibility_table(feasibility: Sequence[dict[str, Any]]) -> Table:
                   "at t [s]", "eqs. (36)-(37)"], body,
                  "Load: largest wheel speed the feed-forward alone needs, as a fraction of the "
                  "limit (position: worst case over the robot heading). The guarantee needs "
-                 "both below 0.5.", highlight=bad)
+                 "both below 0.5." + (" Shaded: the condition does not hold." if bad else ""),
+                 highlight=bad)
 
 
 def failure_table(rows: Sequence[Row]) -> Table | None:
@@ -265,6 +290,16 @@ def failure_table(rows: Sequence[Row]) -> Table | None:
 
 
 def to_text(table: Table) -> str:
-    """Plain-text form: title, aligned columns, note."""
-    text = f"{table.title}\n{format_table(table.header, table.rows)}"
-    return text
+    """Plain-text form: title and aligned columns; a shaded row of the PDF ends in ``!!``."""
+    if not table.highlight:
+        return f"{table.title}\n{format_table(table.header, table.rows)}"
+    rows = [[*r, "!!" if i in table.highlight else ""] for i, r in enumerate(table.rows)]
+    return f"{table.title}\n{format_table([*table.header, ''], rows)}"
+
+
+TRACTION_NOTE = ("traction peak: on the dynamic plant, the largest ground force the model "
+                 "demands over mu times the normal load (> 1: a real wheel would slip); on "
+                 "contact physics, the largest ratio of a wheel's tangential contact impulse "
+                 "over a step to mu times its normal impulse (1: the wheel slips). slip rms: "
+                 "root mean square of the wheels' slip speeds [mm/s]. !!: the wheel bound was "
+                 "violated, or a wheel slipped (shaded in the PDF).")

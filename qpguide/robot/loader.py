@@ -13,25 +13,59 @@ Schema (every key is checked; unknown keys are rejected)::
     qdot_max = 8.7                    # wheel speed limit [rad/s], > 0
 
 Optional sections: ``[dynamics]`` (:mod:`qpguide.robot.dynparams`), which
-becomes :attr:`Robot.dynamics`.
+becomes :attr:`Robot.dynamics`, and ``[contact]`` (:mod:`qpguide.robot.contact`),
+which becomes :attr:`Robot.contact`.
 """
 
 from __future__ import annotations
 
+import copy
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from qpguide.errors import ModelError
+from qpguide.robot.contact import SECTION as CONTACT
+from qpguide.robot.contact import ContactParams, parse_contact
 from qpguide.robot.dynparams import SECTION as DYNAMICS
 from qpguide.robot.dynparams import DynamicsParams, parse_dynamics
 from qpguide.robot.model import Robot, Wheel
 from qpguide.schema import Fields, read_toml
 
-__all__ = ["load_robot", "parse_robot"]
+__all__ = ["load_robot", "parse_robot", "apply_overrides"]
 
 
-def load_robot(path: str | Path, *, analysis_only: bool = False) -> Robot:
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str
+                    ) -> dict[str, Any]:
+    """A copy of the parsed model ``data`` with dotted keys replaced.
+
+    ``{"dynamics.mu": 0.3, "contact.rollers": 24}`` sets ``mu`` in the
+    ``[dynamics]`` table and ``rollers`` in ``[contact]`` (created if absent).
+    The result is validated like a file, so a misspelt key is refused by the
+    parser (naming it).
+
+    Raises
+    ------
+    ModelError
+        A key whose path runs through a value that is not a table.
+    """
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        parts = str(key).split(".")
+        table = out
+        for i, part in enumerate(parts[:-1]):
+            nxt = table.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ModelError(f"{source}: override {key!r}: '{'.'.join(parts[:i + 1])}' is "
+                                 "not a table (use dotted keys of tables, e.g. 'dynamics.mu')")
+            table = nxt
+        table[parts[-1]] = value
+    return out
+
+
+def load_robot(path: str | Path, *, analysis_only: bool = False,
+               overrides: Mapping[str, Any] | None = None) -> Robot:
     """Load and validate a robot model file.
 
     Parameters
@@ -41,6 +75,9 @@ def load_robot(path: str | Path, *, analysis_only: bool = False) -> Robot:
     analysis_only : bool
         Accept a robot that violates Lemma 1, for inspection (``qpguide
         check-model``); such a robot is refused by every controller.
+    overrides : mapping, optional
+        Values replacing those of the file, by dotted key
+        (:func:`apply_overrides`), e.g. ``{"dynamics.mu": 0.3}``.
 
     Returns
     -------
@@ -56,6 +93,8 @@ def load_robot(path: str | Path, *, analysis_only: bool = False) -> Robot:
     """
     source = str(path)
     data = read_toml(path, ModelError)
+    if overrides:
+        data = apply_overrides(data, overrides, source)
     return parse_robot(data, source, analysis_only=analysis_only)
 
 
@@ -69,6 +108,9 @@ def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = Fals
     dynamics: DynamicsParams | None = None
     if top.has(DYNAMICS):
         dynamics = parse_dynamics(top.sub(DYNAMICS), len(wheel_fields))
+    contact: ContactParams | None = None
+    if top.has(CONTACT):
+        contact = parse_contact(top.sub(CONTACT), len(wheel_fields), source)
     for wf in wheel_fields:
         wf.finish()
     top.finish()
@@ -79,6 +121,7 @@ def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = Fals
         source=source,
         analysis_only=analysis_only,
         dynamics=dynamics,
+        contact=contact,
     )
 
 

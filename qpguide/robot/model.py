@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.errors import ModelError, SingularRobotError
 from qpguide.robot.analysis import Lemma1Analysis, analyse
+from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.kinematics import kinematic_matrix, wheel_jacobian
 
@@ -103,6 +104,9 @@ class Robot:
         The ``[dynamics]`` section: mass, inertias, friction, motors and the
         low-level design targets; ``None`` for a kinematic-only model
         (:meth:`require_dynamics` says how to add it).
+    contact : ContactParams or None
+        The ``[contact]`` section for the contact-physics plant (``None``: its
+        defaults).
     """
 
     name: str
@@ -111,6 +115,7 @@ class Robot:
     source: str = "<code>"
     analysis_only: bool = False
     dynamics: DynamicsParams | None = None
+    contact: ContactParams | None = None
 
     M: NDArray[np.float64] = field(init=False, repr=False)
     J: NDArray[np.float64] = field(init=False, repr=False)

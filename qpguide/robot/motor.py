@@ -29,6 +29,7 @@ instead of at every stage).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,7 @@ __all__ = [
     "wheel_torque",
     "voltage_for_torque",
     "InverseMotor",
+    "MotorDrive",
     "motor_dynamics",
     "stall_current",
 ]
@@ -143,6 +145,78 @@ class InverseMotor:
             u = self._R[h] * i + self._ke[h] * qdot[h]
             vmax = self._vmax[h]
             out.append(vmax if u > vmax else -vmax if u < -vmax else u)
+        return out
+
+
+class MotorDrive:
+    """The motors of every wheel under held voltages, stepped exactly, on plain floats.
+
+    For a plant that advances in steps ``h`` with the wheel speed known at the
+    start of each step (the contact-physics plant). The quasi-static motor
+    gives ``i = clip((u - ke G qdot) / R, -imax, imax)``. The inductive motor
+    is integrated exactly over the step with ``u`` and ``qdot`` held:
+    ``i(h) = i_ss + (i_0 - i_ss) exp(-h R / L)``, ``i_ss = (u - ke G qdot) / R``
+    (stable for any ``h``, also ``h >> L / R``); the torque of the step uses
+    the mean current over it. Both clip the current to the driver limit.
+    Plain floats, as in :class:`InverseMotor`: this is a plant's inner loop.
+
+    Parameters
+    ----------
+    motor : MotorParams
+    quasi_static : bool
+        Use ``L = 0`` even if the motors have an inductance.
+    step : float
+        ``h`` [s].
+    """
+
+    def __init__(self, motor: MotorParams, quasi_static: bool, step: float) -> None:
+        self.n = int(motor.resistance.size)
+        self._kt = [float(v) for v in motor.torque_gain]
+        self._ke = [float(v) for v in motor.emf_gain]
+        self._R = [float(v) for v in motor.resistance]
+        self._imax = [float(v) for v in motor.current_limit]
+        self._vmax = [float(v) for v in motor.supply_voltage]
+        self.quasi_static = quasi_static or motor.quasi_static
+        if not self.quasi_static:
+            tau = [float(v) for v in motor.electrical_time_constant]
+            self._decay = [math.exp(-step / t) for t in tau]
+            self._mean = [t / step * (1.0 - d) for t, d in zip(tau, self._decay, strict=True)]
+        self.current = [0.0] * self.n
+
+    def reset(self) -> None:
+        """Zero currents (the robot starts at rest)."""
+        self.current = [0.0] * self.n
+
+    def applied(self, u: list[float]) -> list[float]:
+        """The voltages within the supply [V] (NaN stays NaN)."""
+        out = []
+        for h, v in enumerate(u):
+            vm = self._vmax[h]
+            out.append(vm if v > vm else -vm if v < -vm else v)
+        return out
+
+    def torque(self, u: list[float], qdot: list[float]) -> list[float]:
+        """Wheel torques [N m] over the next step under applied voltages ``u`` [V].
+
+        ``u`` must already be within the supply (:meth:`applied`).
+        """
+        out = []
+        cur = self.current
+        ke, R = self._ke, self._R
+        for h in range(self.n):
+            iss = (u[h] - ke[h] * qdot[h]) / R[h]
+            imax = self._imax[h]
+            if self.quasi_static:
+                i = imax if iss > imax else -imax if iss < -imax else iss
+                cur[h] = i
+                out.append(self._kt[h] * i)
+                continue
+            i0 = cur[h]
+            i1 = iss + (i0 - iss) * self._decay[h]
+            mean = iss + (i0 - iss) * self._mean[h]
+            cur[h] = imax if i1 > imax else -imax if i1 < -imax else i1
+            mean = imax if mean > imax else -imax if mean < -imax else mean
+            out.append(self._kt[h] * mean)
         return out
 
 

@@ -13,6 +13,7 @@ change here.
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import tempfile
@@ -34,7 +35,7 @@ from qpguide.robot.model import Robot
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec
 
-__all__ = ["RunOutcome", "execute", "build_controller"]
+__all__ = ["RunOutcome", "execute", "build_controller", "run_robot"]
 
 
 @dataclass
@@ -59,8 +60,13 @@ class RunOutcome:
 
 
 @lru_cache(maxsize=32)
-def _robot(path: str) -> Robot:
-    return load_robot(path)
+def _load(path: str, overrides_json: str) -> Robot:
+    return load_robot(path, overrides=json.loads(overrides_json))
+
+
+def run_robot(spec: RunSpec) -> Robot:
+    """The run's robot: its model file with the study's overrides (cached per process)."""
+    return _load(spec.robot_path, json.dumps(spec.robot_overrides, sort_keys=True))
 
 
 def build_controller(spec: RunSpec, robot: Robot) -> GuidanceLaw:
@@ -78,7 +84,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            robot = _robot(spec.robot_path)
+            robot = run_robot(spec)
             controller = build_controller(spec, robot)
             result = simulate(robot, controller, spec.reference.build(), spec.initial.pose,
                               spec.duration, spec.dt, plant=spec.plant.plant,

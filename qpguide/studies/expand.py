@@ -19,6 +19,7 @@ from qpguide.studies.schema import (
     InitialSpec,
     PlantSpec,
     ReferenceSpec,
+    RobotSpec,
     Study,
 )
 
@@ -36,9 +37,11 @@ class RunSpec:
     ----------
     run_id : str
     robot : str
-        Robot label (model file stem).
+        Robot label (model file stem, or its ``name`` in the study).
     robot_path : str
         Model file, absolute.
+    robot_overrides : dict
+        Values replacing the model file's, by dotted key.
     controller : ControllerSpec
     priority : str
         ``"position"``, ``"heading"`` or ``"none"`` (a law that ignores it).
@@ -58,6 +61,7 @@ class RunSpec:
     run_id: str
     robot: str
     robot_path: str
+    robot_overrides: dict[str, Any]
     controller: ControllerSpec
     priority: str
     plant: PlantSpec
@@ -79,6 +83,8 @@ class RunSpec:
             "initial": self.initial.name,
             "initial_kind": "named" if self.initial.sample is None else "random",
             "plant": self.plant.name,
+            "plant_type": self.plant.plant,
+            "feedback": str(self.plant.options.get("feedback", "truth")),
             "label": self.controller.label,
             "controller": self.controller.name,
             "priority": self.priority,
@@ -90,6 +96,7 @@ class RunSpec:
             "run_id": self.run_id,
             **self.axes,
             "robot_path": self.robot_path,
+            "robot_overrides": self.robot_overrides,
             "controller_options": self.controller.options,
             "plant_spec": {"plant": self.plant.plant, "lowlevel": self.plant.lowlevel,
                            "options": self.plant.options},
@@ -120,12 +127,15 @@ class RunSpec:
         return h.hexdigest()[:16]
 
 
-def _runs_for(study: Study, robot_path: str, robot: str, ref: ReferenceSpec,
-              init: InitialSpec, plant: PlantSpec, ctrl: ControllerSpec) -> list[RunSpec]:
+def _runs_for(study: Study, robot: RobotSpec, ref: ReferenceSpec, init: InitialSpec,
+              plant: PlantSpec, ctrl: ControllerSpec) -> list[RunSpec]:
+    if plant.controllers is not None and ctrl.label not in plant.controllers:
+        return []
     return [
         RunSpec(
-            run_id=".".join((robot, ref.name, init.name, plant.name, ctrl.label, prio)),
-            robot=robot, robot_path=robot_path, controller=ctrl, priority=prio, plant=plant,
+            run_id=".".join((robot.name, ref.name, init.name, plant.name, ctrl.label, prio)),
+            robot=robot.name, robot_path=str(robot.path), robot_overrides=dict(robot.overrides),
+            controller=ctrl, priority=prio, plant=plant,
             reference=ref, initial=init, duration=study.duration, dt=study.dt, kr=study.kr,
             kphi=study.kphi, position_tol=study.position_tol, heading_tol=study.heading_tol,
         )
@@ -139,7 +149,7 @@ def expand(study: Study) -> list[RunSpec]:
     Named initial conditions come before the random samples of each reference.
     """
     runs: list[RunSpec] = []
-    for rp in study.robots:
+    for robot in study.robots:
         for ref in study.references:
             inits = list(study.initials)
             if study.random_initial is not None:
@@ -147,5 +157,5 @@ def expand(study: Study) -> list[RunSpec]:
             for init in inits:
                 for plant in study.plants:
                     for ctrl in study.controllers:
-                        runs += _runs_for(study, str(rp), rp.stem, ref, init, plant, ctrl)
+                        runs += _runs_for(study, robot, ref, init, plant, ctrl)
     return runs

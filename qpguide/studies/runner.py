@@ -21,9 +21,8 @@ from typing import Any
 
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
-from qpguide.robot.loader import load_robot
 from qpguide.sim.simulate import simulate
-from qpguide.studies.execute import RunOutcome, build_controller, execute
+from qpguide.studies.execute import RunOutcome, build_controller, execute, run_robot
 from qpguide.studies.expand import RunSpec, expand
 from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder
@@ -64,11 +63,11 @@ class StudyOutcome:
 def feasibility_records(study: Study) -> list[dict[str, Any]]:
     """Eqs. (36)-(37) for every robot and reference of ``study`` (heading-independent)."""
     out = []
-    for rp in study.robots:
-        robot = load_robot(rp)
+    for rs in study.robots:
+        robot = rs.load()
         for ref in study.references:
             f = check_feasibility(robot, ref.build(), study.duration, study.dt)
-            out.append({"robot": rp.stem, "reference": ref.name,
+            out.append({"robot": rs.name, "reference": ref.name,
                         "position_load": f.position_load, "position_time": f.position_time,
                         "heading_load": f.heading_load, "heading_time": f.heading_time,
                         "feasible": f.feasible, "text": f.describe()})
@@ -93,7 +92,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
             seen_ctrl.add(key)
             i = study.controllers.index(spec.controller)
             try:
-                build_controller(spec, load_robot(spec.robot_path))
+                build_controller(spec, run_robot(spec))
             except (TypeError, ValueError) as exc:
                 raise StudyError(f"{src}: field 'controller[{i}].options': {exc} (fix the "
                                  f"options of controller '{spec.controller.label}')") from None
@@ -103,7 +102,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    robot = load_robot(spec.robot_path)
+                    robot = run_robot(spec)
                     simulate(robot, build_controller(spec, robot), spec.reference.build(),
                              spec.initial.pose, spec.dt, spec.dt, plant=spec.plant.plant,
                              lowlevel=spec.plant.lowlevel, **spec.plant.options)

@@ -10,13 +10,18 @@ Schema::
 
     name = "paper_fig4"              # required; letters, digits, '_' and '-'
     description = "..."              # optional, shown on the report's title page
-    robots = ["../models/volksbot.toml"]   # one or more robot model files
+    robots = ["../models/volksbot.toml"]   # one or more robot model files, or tables:
+    # robots = [{ file = "../models/volksbot.toml", name = "volksbot_mu03",
+    #             set = { "dynamics.mu" = 0.3 } }]
+    #   name: label of the robot axis (default: the file's stem)
+    #   set: values replacing the file's, by dotted key (e.g. "dynamics.mu", "contact.rollers")
     duration = 30.0                  # simulated time [s], a whole number of dt
     dt = 0.01                        # guidance period [s]
     priorities = ["position", "heading"]   # default: both
     plants = ["kinematic"]           # names of qpguide.sim.PLANTS, or tables:
     # plants = [{ name = "dyn_pid", plant = "dynamic", lowlevel = "pid", <option> = ... }]
     #   name: label of the plant axis (default: plant, or plant_lowlevel)
+    #   controllers: labels of the [[controller]] entries run on this plant (default: all)
     #   every other key is passed to qpguide.simulate(plant=..., lowlevel=..., **options)
 
     [gains]                          # optional
@@ -79,6 +84,7 @@ from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
 from qpguide.metrics import HEADING_TOL, POSITION_TOL
 from qpguide.robot.loader import load_robot
+from qpguide.robot.model import Robot
 from qpguide.schema import Fields, read_toml
 from qpguide.sim.plants import PLANTS
 from qpguide.sim.simulate import step_count
@@ -86,6 +92,7 @@ from qpguide.tasks import position_gain
 
 __all__ = [
     "Study",
+    "RobotSpec",
     "ControllerSpec",
     "PlantSpec",
     "ReferenceSpec",
@@ -155,13 +162,40 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class RobotSpec:
+    """One entry of ``robots``: a model file, its label and the values that replace its own.
+
+    Attributes
+    ----------
+    name : str
+        Label of the robot axis.
+    path : Path
+        The model file, resolved.
+    overrides : dict
+        Dotted key -> value (:func:`qpguide.robot.loader.apply_overrides`).
+    """
+
+    name: str
+    path: Path
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def load(self) -> Robot:
+        """The robot, with the overrides applied."""
+        return load_robot(self.path, overrides=self.overrides)
+
+
+@dataclass(frozen=True)
 class PlantSpec:
-    """One entry of ``plants``: the plant, its low-level loop and options."""
+    """One entry of ``plants``: the plant, its low-level loop and options.
+
+    ``controllers``: the labels of the controllers run on it (``None``: all).
+    """
 
     name: str
     plant: str
     lowlevel: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
+    controllers: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -250,8 +284,8 @@ class Study:
         The study file.
     text : str
         The file as read (copied into the results folder).
-    robots : tuple of Path
-        Robot model files, resolved.
+    robots : tuple of RobotSpec
+        Robot model files, resolved, with their labels and overrides.
     duration, dt : float
         Simulated time and guidance period [s].
     priorities : tuple of str
@@ -275,7 +309,7 @@ class Study:
     description: str
     source: Path
     text: str
-    robots: tuple[Path, ...]
+    robots: tuple[RobotSpec, ...]
     duration: float
     dt: float
     priorities: tuple[str, ...]
@@ -316,13 +350,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     top = Fields(data, src, "", StudyError)
     name = _name(top, "name")
     description = top.string("description", "")
-    robots = tuple(_robot_path(top, i, r, source)
-                   for i, r in enumerate(top.string_list("robots")))
-    if not robots:
-        raise top.fail("robots", "is empty", "list at least one robot model file")
-    if len({r.stem for r in robots}) != len(robots):
-        raise top.fail("robots", "two files have the same name",
-                       "the file stem labels the robot axis; rename one")
+    robots = _robots(top, source)
     duration = top.number("duration", positive=True, unit="s")
     dt = top.number("dt", 0.01, positive=True, unit="s")
     try:
@@ -334,6 +362,13 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     kr, kphi = _gains(top)
     position_tol, heading_tol = _tolerances(top)
     controllers = _controllers(top, priorities)
+    labels = {c.label for c in controllers}
+    for i, plant in enumerate(plants):
+        for j, label in enumerate(plant.controllers or ()):
+            if label not in labels:
+                raise top.fail(f"plants[{i}].controllers[{j}]", f"no controller labelled "
+                               f"{label!r}", f"use labels of [[controller]]: "
+                               f"{', '.join(sorted(labels))}")
     refs = _references(top)
     initials = tuple(_initial(f) for f in top.table_list("initial", []))
     _unique(top, "initial", [i.name for i in initials])
@@ -369,16 +404,42 @@ def _unique(f: Fields, key: str, names: list[str]) -> None:
         seen.add(n)
 
 
-def _robot_path(top: Fields, i: int, rel: str, source: Path) -> Path:
-    p = (source.parent / rel).resolve()
-    if not p.is_file():
-        raise top.fail(f"robots[{i}]", f"file {rel!r} not found (looked for {p})",
-                       "paths are relative to the study file")
-    try:
-        load_robot(p)
-    except ModelError as exc:
-        raise top.fail(f"robots[{i}]", f"invalid robot model: {exc}") from None
-    return p
+def _robots(top: Fields, source: Path) -> tuple[RobotSpec, ...]:
+    raw = top.raw("robots")
+    if isinstance(raw, str | Mapping):
+        raw = [raw]
+    if not isinstance(raw, list) or not raw:
+        raise top.fail("robots", f"must be a non-empty array of model files or tables, got "
+                       f"{raw!r}", 'use e.g. robots = ["../models/volksbot.toml"]')
+    out = []
+    for i, item in enumerate(raw):
+        key = f"robots[{i}]"
+        if isinstance(item, str):
+            rel, name, overrides = item, None, {}
+        else:
+            f = Fields(item, top.source, key, StudyError)
+            rel = f.string("file")
+            name = _name(f, "name") if f.has("name") else None
+            table = f.raw("set", {})
+            if not isinstance(table, Mapping):
+                raise f.fail("set", f"must be a table of dotted keys, got {table!r}",
+                             'use e.g. set = { "dynamics.mu" = 0.3 }')
+            overrides = dict(table)
+            f.finish()
+        p = (source.parent / rel).resolve()
+        if not p.is_file():
+            raise top.fail(key, f"file {rel!r} not found (looked for {p})",
+                           "paths are relative to the study file")
+        spec = RobotSpec(name or p.stem, p, overrides)
+        try:
+            spec.load()
+        except ModelError as exc:
+            raise top.fail(key, f"invalid robot model: {exc}") from None
+        out.append(spec)
+    if len({r.name for r in out}) != len(out):
+        raise top.fail("robots", "two entries have the same label",
+                       "the file stem (or 'name') labels the robot axis; give each its own")
+    return tuple(out)
 
 
 def _priorities(f: Fields, key: str, default: Any) -> tuple[str, ...]:
@@ -412,8 +473,10 @@ def _plants(top: Fields) -> tuple[PlantSpec, ...]:
         lowlevel = f.string("lowlevel") if f.has("lowlevel") else None
         default = plant if lowlevel is None else f"{plant}_{lowlevel}"
         name = _name(f, "name", default)
-        options = {k: v for k, v in item.items() if k not in ("name", "plant", "lowlevel")}
-        out.append(PlantSpec(name, plant, lowlevel, options))
+        controllers = tuple(f.string_list("controllers")) if f.has("controllers") else None
+        options = {k: v for k, v in item.items()
+                   if k not in ("name", "plant", "lowlevel", "controllers")}
+        out.append(PlantSpec(name, plant, lowlevel, options, controllers))
     _unique(top, "plants", [p.name for p in out])
     return tuple(out)
 

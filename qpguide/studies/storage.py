@@ -38,6 +38,7 @@ from qpguide.results.table import (
 )
 from qpguide.studies.execute import RunOutcome
 from qpguide.studies.expand import RunSpec
+from qpguide.studies.schema import RobotSpec
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["ResultsFolder"]
@@ -57,15 +58,24 @@ class ResultsFolder:
     def run_file(self, run_id: str, suffix: str) -> Path:
         return self.runs / f"{run_id}{suffix}"
 
-    def prepare(self, study_text: str, robots: Iterable[Path], environment: dict[str, Any],
+    def prepare(self, study_text: str, robots: Iterable[RobotSpec], environment: dict[str, Any],
                 feasibility: list[dict[str, Any]]) -> None:
-        """Write the study file as run, the environment, robot copies and feasibility."""
+        """Write the study file as run, the environment, robot copies and feasibility.
+
+        A robot with overrides gets its file as it is, and the overrides beside
+        it (``models/<name>.overrides.json``).
+        """
         self.runs.mkdir(parents=True, exist_ok=True)
         atomic_write(self.root / "study.toml", study_text.encode())
         atomic_write(self.root / "environment.json", _json_bytes(environment))
         atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
-        for rp in robots:
-            atomic_write(self.root / "models" / f"{rp.stem}.toml", rp.read_bytes())
+        for rs in robots:
+            atomic_write(self.root / "models" / f"{rs.name}.toml", rs.path.read_bytes())
+            extra = self.root / "models" / f"{rs.name}.overrides.json"
+            if rs.overrides:
+                atomic_write(extra, _json_bytes(rs.overrides))
+            elif extra.exists():
+                extra.unlink()
 
     def record(self, run_id: str) -> dict[str, Any] | None:
         """The stored record of a run, or ``None``."""

@@ -10,14 +10,21 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from qpguide.version import __version__
+
 __all__ = ["environment", "machine", "versions", "git_revision"]
 
-PACKAGES = ("qpguide", "numpy", "scipy", "casadi", "osqp", "qpsolvers", "matplotlib")
+PACKAGES = ("numpy", "scipy", "casadi", "osqp", "qpsolvers", "daqp", "mujoco", "control",
+            "matplotlib")
 
 
 def versions() -> dict[str, str]:
-    """Versions of Python and of the packages the results depend on."""
-    out = {"python": platform.python_version()}
+    """Versions of Python, of the running qpguide and of the packages results depend on.
+
+    qpguide's is the version of the code that runs (``qpguide.__version__``),
+    not the installed metadata, which an editable install leaves stale.
+    """
+    out = {"python": platform.python_version(), "qpguide": __version__}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)

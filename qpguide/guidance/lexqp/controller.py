@@ -69,11 +69,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from qpguide import validate
 from qpguide.errors import OptionError, SolverError, SolverFallbackWarning
 from qpguide.guidance.base import TaskGuidance
 from qpguide.guidance.exact import ExactGuidance
-from qpguide.guidance.lexqp.solvers import DEFAULT_SOLVER, make_backend
-from qpguide.limits import CommandHistory, WheelSpeedLimit, acceleration_limit, project_to_bound
+from qpguide.guidance.lexqp.solvers import DAQP_HIERARCHICAL, DEFAULT_SOLVER, make_backend
+from qpguide.limits import (
+    CommandHistory,
+    WheelSpeedLimit,
+    acceleration_limit,
+    project_to_bound,
+    traction_model,
+)
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
@@ -97,18 +104,29 @@ class LexQPGuidance(TaskGuidance):
     ----------
     robot, priority, kr, kphi
         As for every controller (:class:`~qpguide.guidance.base.GuidanceLaw`).
-    solver : str
-        ``"osqp"`` (default): OSQP's own API, set up once, updated and
-        warm-started every step. ``"daqp-hierarchical"``: DAQP's
+    solver : str, optional
+        ``"osqp"`` (the default without ``traction``): OSQP's own API, set
+        up once, updated and warm-started every step. With ``traction`` the
+        default is ``"daqp-hierarchical"``: the traction rows barely
+        constrain the yaw rate, and on that degenerate level 1 OSQP's ADMM
+        hits its 4000 iterations on 11 of the 1500 steps of the paper start
+        (DAQP's active set solves every one). ``"daqp-hierarchical"``: DAQP's
         hierarchical mode, both levels in one call. ``"qpsolvers:NAME"``:
         any installed ``qpsolvers`` backend, the QP re-built and solved from
         scratch every step. See
         :func:`~qpguide.guidance.lexqp.solvers.backend_names`.
-    a_max : float or (N,) array_like, optional
+    a_max : float, (N,) array_like or "traction", optional
         Wheel acceleration limit [rad/s^2]: a command may differ from the
         previous one by at most ``a_max`` times the time elapsed between
         them (the first command of a run from rest, over the period given to
-        :meth:`start_run`).
+        :meth:`start_run`); ``"traction"``: the bounds of
+        :func:`~qpguide.limits.traction_acceleration_limit`.
+    traction : bool
+        Add the per-wheel ground-force constraints of the rigid-body model
+        (:class:`~qpguide.limits.TractionModel`): ``|f_h| <= mu N_h`` for the
+        wheel accelerations ``(J xi - qdot_prev) / dt``, with load transfer;
+        linear in the command, and less conservative than a box on the
+        accelerations. Needs the robot's ``[dynamics]``.
     max_iter : int, optional
         Iteration limit of the solver (its default when ``None``).
     solver_options : dict, optional
@@ -131,16 +149,24 @@ class LexQPGuidance(TaskGuidance):
     name = "lexqp"
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
-                 kphi: float = 2.0, solver: str = DEFAULT_SOLVER,
-                 a_max: float | ArrayLike | None = None, max_iter: int | None = None,
+                 kphi: float = 2.0, solver: str | None = None,
+                 a_max: float | ArrayLike | str | None = None, traction: bool = False,
+                 max_iter: int | None = None,
                  solver_options: dict[str, Any] | None = None) -> None:
         super().__init__(robot, priority, kr, kphi)
         n = robot.n_wheels
         qmax = np.array(robot.qdot_max, dtype=float)
         self.speed_limit = WheelSpeedLimit(qmax)
-        self.accel_limit = acceleration_limit(a_max, n)
+        self.a_max_option = a_max if isinstance(a_max, str) else None
+        self.accel_limit = acceleration_limit(a_max, robot)
+        self.traction = validate.boolean("traction", traction)
+        self.traction_model = traction_model(robot) if self.traction else None
         self.history = CommandHistory(n)
         """The previous command and its time (the acceleration limit's reference)."""
+        self.solver_option = solver
+        """The ``solver`` option as given (``None``: the default for the constraints)."""
+        if solver is None:
+            solver = DAQP_HIERARCHICAL if self.traction else DEFAULT_SOLVER
         self.solver = solver
         self.max_iter = max_iter
         if solver_options is not None and not isinstance(solver_options, dict):
@@ -149,10 +175,18 @@ class LexQPGuidance(TaskGuidance):
         self._qmax_arr = qmax
         self._J = np.array(robot.J, dtype=float)
         self._Jn = self._J / qmax[:, None]
+        rows = self._Jn
+        if self.traction_model is not None:
+            G, self._traction_h = self.traction_model.rows()
+            self._traction_G = G
+            GJ = G @ self._J
+            self._traction_norm = np.linalg.norm(GJ, axis=1)
+            rows = np.vstack([self._Jn, GJ / self._traction_norm[:, None]])
+        self._rows = rows
         self._first = (0, 1) if self._position_first else (2,)
         lo, hi = self.speed_limit.box()
         self._lo_n, self._hi_n = lo / qmax, hi / qmax
-        self._backend = make_backend(solver, self._Jn, self._first, max_iter,
+        self._backend = make_backend(solver, self._rows, self._first, max_iter,
                                      self.solver_options)
         self._exact = ExactGuidance(robot, priority, kr, kphi)
         self.task_names = LEVEL_NAMES[priority]
@@ -172,13 +206,15 @@ class LexQPGuidance(TaskGuidance):
         self._exact.reset()
         # A fresh workspace: warm starts and OSQP's adapted rho must not leak into the next
         # run, so that a rerun reproduces a run bit for bit.
-        self._backend = make_backend(self.solver, self._Jn, self._first, self.max_iter,
+        self._backend = make_backend(self.solver, self._rows, self._first, self.max_iter,
                                      self.solver_options)
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
         acc = self.accel_limit
-        d.update(solver=self.solver, a_max=None if acc is None else acc.a_max.tolist(),
+        a_max = (self.a_max_option if self.a_max_option is not None
+                 else None if acc is None else acc.a_max.tolist())
+        d.update(solver=self.solver_option, a_max=a_max, traction=self.traction,
                  max_iter=self.max_iter, solver_options=dict(self.solver_options))
         return d
 
@@ -195,7 +231,8 @@ class LexQPGuidance(TaskGuidance):
         dx, dy, dw = pffx + pfbx, pffy + pfby, wff + wfb
         # The unsaturated twist, eq. (26), computed exactly as it would be returned.
         q = [a * dx + b * dy + c * dw for a, b, c in self._J_rows]
-        if self.accel_limit is None:
+        rate_limited = self.accel_limit is not None or self.traction_model is not None
+        if not rate_limited:
             lo, hi = self._lo_n, self._hi_n
             admissible = all(abs(v) <= m for v, m in zip(q, self._qmax, strict=True))
         else:
@@ -204,6 +241,13 @@ class LexQPGuidance(TaskGuidance):
             admissible = all(l_ <= v <= h_ for v, l_, h_
                              in zip(q, blo.tolist(), bhi.tolist(), strict=True))
             lo, hi = blo / self._qmax_arr, bhi / self._qmax_arr
+            if self.traction_model is not None:
+                tb = self._traction_bounds()
+                admissible = admissible and bool(np.all(
+                    self._traction_G @ (np.array(q) - self.history.qdot_prev) <= self._traction_h
+                    * self._elapsed))
+                lo = np.concatenate([lo, np.full(tb.size, -math.inf)])
+                hi = np.concatenate([hi, tb])
         if admissible:
             self.saturated = False
             self._set_weights((dx, dy, dw), (dx, dy, dw))
@@ -214,7 +258,7 @@ class LexQPGuidance(TaskGuidance):
         xi: Array | None
         try:
             xi = self._backend.solve(np.array([dx, dy, dw]), lo, hi,
-                                     self._xi_prev if self.accel_limit else _ZERO3)
+                                     self._xi_prev if rate_limited else _ZERO3)
             qdot = self._J @ xi
         except SolverError as exc:
             xi = None
@@ -227,6 +271,10 @@ class LexQPGuidance(TaskGuidance):
                                                     self._qmax_arr)
             if limited is not qdot:
                 qdot, xi = limited, None
+        if self.traction_model is not None:
+            held = self.traction_model.limit_change(qdot, self.history.qdot_prev, self._elapsed)
+            if held is not qdot:
+                qdot, xi = held, None
         if xi is None:
             xi = self.robot.J_pinv @ qdot
         self._set_weights(xi.tolist(), (dx, dy, dw))
@@ -256,8 +304,13 @@ class LexQPGuidance(TaskGuidance):
         fw = xi[2] / d[2] if d[2] != 0.0 else math.nan
         self.weights = (fv, fw) if self._position_first else (fw, fv)
 
+    def _traction_bounds(self) -> Array:
+        """Right-hand sides of the normalised traction rows on the twist for this step."""
+        G, h = self._traction_G, self._traction_h
+        return (h * self._elapsed + G @ self.history.qdot_prev) / self._traction_norm
+
     def _remember(self, qdot: Array, xi: Array, t: float) -> None:
-        if self.accel_limit is not None:
+        if self.accel_limit is not None or self.traction_model is not None:
             self.history.remember(qdot, t)
             self._xi_prev = xi
 

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide.errors import SolverError
-from qpguide.guidance.lexqp.backend import LexBackend
+from qpguide.guidance.lexqp.backend import LexBackend, solver_bounds
 
 __all__ = ["DaqpHierarchicalBackend", "DAQP_HIERARCHICAL"]
 
@@ -66,8 +66,7 @@ class DaqpHierarchicalBackend(LexBackend):
     def solve(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
         n = self._n
         target = d[self._order]
-        self._bu[:n] = hi
-        self._bl[:n] = lo
+        self._bl[:n], self._bu[:n] = solver_bounds(lo, hi)
         self._bu[n:] = target
         self._bl[n:] = target
         self._model.update(bupper=self._bu, blower=self._bl)

@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpguide.errors import OptionError, SolverError
-from qpguide.guidance.lexqp.backend import EPS, SequentialBackend
+from qpguide.guidance.lexqp.backend import EPS, SequentialBackend, solver_bounds
 
 __all__ = ["OsqpBackend", "OsqpWorkspace"]
 
@@ -110,7 +110,7 @@ class OsqpBackend(SequentialBackend):
         self.settings = settings
 
     def level1(self, d: Array, lo: Array, hi: Array) -> Array:
-        x, status, iters = self.level1_workspace.solve(-self._mask1 * d, lo, hi)
+        x, status, iters = self.level1_workspace.solve(-self._mask1 * d, *solver_bounds(lo, hi))
         if x is None:
             raise SolverError(f"OSQP level 1: {status} after {iters} iterations",
                               status=status, problem=("level 1", d, lo, hi))

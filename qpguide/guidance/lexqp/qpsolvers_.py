@@ -96,5 +96,6 @@ class QpsolversBackend(SequentialBackend):
         return np.asarray(sol.x, dtype=float)
 
     def level1(self, d: Array, lo: Array, hi: Array) -> Array:
-        return self._solve("level 1", self._P1, -self._mask1 * d, self._G1,
-                           np.concatenate([hi, -lo]))
+        h = np.concatenate([hi, -lo])
+        keep = np.isfinite(h)  # an unbounded side is no constraint
+        return self._solve("level 1", self._P1, -self._mask1 * d, self._G1[keep], h[keep])

@@ -35,7 +35,7 @@ from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
 from qpguide.guidance.mpc.problem import MPCProblem
-from qpguide.limits import CommandHistory, acceleration_limit, project_to_bound
+from qpguide.limits import CommandHistory, acceleration_limit, project_to_bound, traction_model
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
@@ -75,8 +75,14 @@ class MPCGuidance(GuidanceLaw):
     solver : str, optional
         ``"osqp"`` for ``"ltv"``; ``"sqpmethod"`` (SQP with OSQP as QP
         solver, default) or ``"ipopt"`` for ``"nonlinear"``.
-    a_max : float or (N,) array_like, optional
-        Wheel acceleration limits [rad/s^2]; ``None`` for none.
+    a_max : float, (N,) array_like or "traction", optional
+        Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``None``
+        for none; ``"traction"``: the bounds of
+        :func:`~qpguide.limits.traction_acceleration_limit`.
+    traction : bool
+        Constrain every step's ground forces within ``mu`` times the normal
+        loads (:class:`~qpguide.limits.TractionModel`); needs the robot's
+        ``[dynamics]``.
     time_budget : float, optional
         Wall time allowed per solve [s]; a slower solve is discarded and
         counted as a fallback. ``None``: no budget.
@@ -106,7 +112,8 @@ class MPCGuidance(GuidanceLaw):
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0, horizon: int = 20, step: float = 0.1, variant: str = "ltv",
                  priority_mode: str = "weighted", solver: str | None = None,
-                 a_max: float | ArrayLike | None = None, time_budget: float | None = None,
+                 a_max: float | ArrayLike | str | None = None, traction: bool = False,
+                 time_budget: float | None = None,
                  priority_weight: float = 1000.0, rate_weight: float = 1e-3,
                  lexicographic_tol: float = 1e-3, period: float | None = None,
                  solver_options: dict[str, Any] | None = None, codegen: bool = False) -> None:
@@ -121,9 +128,12 @@ class MPCGuidance(GuidanceLaw):
             raise OptionError(f"solver: {solver!r} is not a solver of variant {variant!r}; "
                               f"use one of {', '.join(SOLVERS[variant])}")
         self.solver = solver
-        limit = acceleration_limit(a_max, robot.n_wheels)
+        self.a_max_option = a_max if isinstance(a_max, str) else None
+        limit = acceleration_limit(a_max, robot)
         self.a_max: Array | None = None if limit is None else limit.a_max
         self.accel_limit = limit
+        self.traction = validate.boolean("traction", traction)
+        self.traction_model = traction_model(robot) if self.traction else None
         self.time_budget = (None if time_budget is None
                             else validate.positive("time_budget", time_budget, "s"))
         self.priority_weight = validate.positive("priority_weight", priority_weight)
@@ -157,7 +167,8 @@ class MPCGuidance(GuidanceLaw):
         self.period = period
         self.problem = MPCProblem(self.robot, self.horizon, self.step, period,
                                   self.position_task, self.heading_task, self.priority,
-                                  self.priority_weight, self.rate_weight, self.a_max)
+                                  self.priority_weight, self.rate_weight, self.a_max,
+                                  self.traction_model)
         self.backend = self._backend(self.solver_options)
 
     def _backend(self, options: dict[str, Any]) -> PlanSolver:
@@ -209,7 +220,9 @@ class MPCGuidance(GuidanceLaw):
         d = super().describe()
         d.update(horizon=self.horizon, step=self.step, variant=self.variant,
                  priority_mode=self.priority_mode, solver=self.solver,
-                 a_max=None if self.a_max is None else self.a_max.tolist(),
+                 a_max=(self.a_max_option if self.a_max_option is not None
+                        else None if self.a_max is None else self.a_max.tolist()),
+                 traction=self.traction,
                  time_budget=self.time_budget, priority_weight=self.priority_weight,
                  rate_weight=self.rate_weight, lexicographic_tol=self.lexicographic_tol,
                  period=self.period_option, solver_options=dict(self.solver_options),
@@ -232,7 +245,7 @@ class MPCGuidance(GuidanceLaw):
         pb = self.problem
         assert pb is not None and self.backend is not None and self.period is not None
         period = self.period
-        if self.accel_limit is not None:
+        if self.accel_limit is not None or self.traction_model is not None:
             period = self.history.elapsed(t, "mpc")
         qdot_prev = self.history.qdot_prev
         preview = pb.preview(t, x, reference)
@@ -309,4 +322,6 @@ class MPCGuidance(GuidanceLaw):
         qdot = project_to_bound(np.asarray(qdot, dtype=float), qmax)
         if self.accel_limit is not None:
             qdot = self.accel_limit.limit_change(qdot, self.history.qdot_prev, period, qmax)
+        if self.traction_model is not None:
+            qdot = self.traction_model.limit_change(qdot, self.history.qdot_prev, period)
         return qdot

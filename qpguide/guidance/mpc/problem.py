@@ -40,9 +40,12 @@ uniform grid of ``step > period`` the command would be the plan's average
 over ``step`` and a curved reference would be tracked with a bias of about
 ``|rddot_d| step / (2 K)``.)
 
-Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``
-and, with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the
-measured time since the last command, ``dt_k = h_{k-1}`` after).
+Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``;
+with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the
+measured time since the last command, ``dt_k = h_{k-1}`` after); with
+``traction``, each wheel's ground force within ``mu`` times its load for the
+wheel accelerations ``J (u_k - u_{k-1}) / dt_k``
+(:class:`~qpguide.limits.TractionModel`, two rows per wheel and step).
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ from qpguide import validate
 from qpguide.errors import NonFiniteInputError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.mpc.discretisation import twist_between
-from qpguide.limits import WheelAccelerationLimit, WheelSpeedLimit
+from qpguide.limits import TractionModel, WheelAccelerationLimit, WheelSpeedLimit
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
@@ -72,6 +75,9 @@ GROUPS = ("position", "heading", "rate")
 
 LEXICOGRAPHIC_ATOL = 1e-9
 """Absolute slack added to the high-priority bound of the lexicographic mode [cost units]."""
+
+UNBOUNDED = 1e30
+"""Bound of a constraint row's open side (OSQP's ``OSQP_INFTY``)."""
 
 STAGE1_REGULARISATION = 1e-6
 """Weight of the low-priority and rate costs in stage 1 of the lexicographic mode (both
@@ -123,6 +129,8 @@ class MPCProblem:
         Weight of the input-rate regularisation.
     a_max : (N,) array or None
         Wheel acceleration limits [rad/s^2].
+    traction : TractionModel or None
+        Ground-force constraints of every step.
     """
 
     robot: Robot
@@ -135,6 +143,7 @@ class MPCProblem:
     priority_weight: float = 1000.0
     rate_weight: float = 1e-3
     a_max: Array | None = None
+    traction: TractionModel | None = None
 
     intervals: Array = field(init=False, repr=False)
     """``h_0..h_{H-1}`` [s]."""
@@ -356,9 +365,17 @@ class MPCProblem:
 
     @property
     def n_constraints(self) -> int:
-        """Rows of :attr:`C`: wheel speeds, then wheel-speed changes (with ``a_max``)."""
+        """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction."""
         n = self.n_speed_rows
-        return 2 * n if self.a_max is not None else n
+        return n * (1 + (self.a_max is not None) + 2 * (self.traction is not None))
+
+    def _traction_rows(self) -> tuple[Array, Array, Array]:
+        """``G J`` normalised to unit rows, the norms, and ``G`` of the traction model."""
+        assert self.traction is not None
+        G, _ = self.traction.rows()
+        GJ = G @ self.robot.J
+        norm = np.linalg.norm(GJ, axis=1)
+        return GJ / norm[:, None], norm, G
 
     def _constraint_matrix(self) -> Array:
         H, N = self.horizon, self.robot.n_wheels
@@ -366,13 +383,21 @@ class MPCProblem:
         C = np.zeros((self.n_constraints, self.n_z))
         for k in range(H):
             C[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
+        off = N * H
         if self.a_max is not None:
-            off = N * H
             for k in range(H):
                 rows = slice(off + N * k, off + N * (k + 1))
                 C[rows, self.u_index(k):self.u_index(k) + 3] = J
                 if k > 0:
                     C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -J
+            off += N * H
+        if self.traction is not None:
+            R, _, _ = self._traction_rows()
+            for k in range(H):
+                rows = slice(off + 2 * N * k, off + 2 * N * (k + 1))
+                C[rows, self.u_index(k):self.u_index(k) + 3] = R
+                if k > 0:
+                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -R
         return C
 
     def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
@@ -399,4 +424,12 @@ class MPCProblem:
                 lok, hik = limit.box(zero, float(self.intervals[k - 1]))
                 lo.append(lok)
                 hi.append(hik)
+        if self.traction is not None:
+            _, norm, G = self._traction_rows()
+            _, h = self.traction.rows()
+            for k in range(H):
+                dtk = period if k == 0 else float(self.intervals[k - 1])
+                rhs = h * dtk + (G @ qdot_prev if k == 0 else 0.0)
+                lo.append(np.full(rhs.size, -UNBOUNDED))
+                hi.append(rhs / norm)
         return np.concatenate(lo), np.concatenate(hi)

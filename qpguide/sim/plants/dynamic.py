@@ -47,9 +47,13 @@ from qpguide.lowlevel import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, casadi_plant_step, plant_substeps
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, check_voltage
+from qpguide.sim.plants.motor_driven import (
+    LoopTiming,
+    MotorDrivenPlant,
+    check_voltage,
+    loop_record,
+)
 from qpguide.sim.sensing import PoseSensor
-from qpguide.util.jsonable import jsonable
 
 __all__ = ["DynamicPlant"]
 
@@ -182,25 +186,11 @@ class _DynamicRun(PlantRun):
         self.qd, self.volt, self.s = qd, volt, s
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
-        ratio = self.ratio
-        K = ratio.shape[0]
-        peak_all = float(ratio.max()) if K else 0.0
-        meta = {
-            "plant": "dynamic",
-            "lowlevel": self.ll.name,
-            "lowlevel_rate": 1.0 / self.Ts,
-            "lowlevel_options": jsonable(self.ll.describe()),
-            "motor": self.model.motor_model,
-            "substeps": self.n_sub,
-            "compiled": self.compiled,
-            **jsonable(self.sensor.options.describe()),
-            "traction_peak": peak_all,
-            "traction_exceeded": bool(peak_all > 1.0),
-            "traction_exceeded_fraction": float(np.mean(ratio.max(axis=1) > 1.0)) if K else 0.0,
-            "wheel_lift": bool(np.isinf(ratio).any()),
-        }
-        signals = {"voltage": self.voltage, "current": self.current, "torque": self.torque,
-                   "traction_ratio": ratio, "pose_measured": self.measured}
+        # The no-slip model demands a force; above mu N (strictly) a real wheel slips.
+        meta, signals = loop_record("dynamic", self.ll, self.Ts, self.model.motor_model,
+                                    self.sensor.options, self.ratio, np.nextafter(1.0, 2.0),
+                                    self.voltage, self.current, self.torque, self.measured)
+        meta.update(substeps=self.n_sub, compiled=self.compiled)
         return meta, signals
 
 

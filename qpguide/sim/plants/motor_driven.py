@@ -35,6 +35,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.lowlevel import LowLevelController, make_lowlevel
@@ -196,3 +199,50 @@ def check_voltage(volt: Any, ll: LowLevelController, t: float) -> None:
             f"voltage(s) {[float(volt[h]) for h in bad]} for wheel(s) {bad} at "
             f"t = {t:.6g} s; a low-level loop must return finite voltages [V]")
 
+
+
+def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
+                sensing: SensorOptions, traction_ratio: NDArray[np.float64], slipped: float,
+                voltage: NDArray[np.float64], current: NDArray[np.float64],
+                torque: NDArray[np.float64], pose_measured: NDArray[np.float64]
+                ) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
+    """The ``meta`` and ``signals`` every motor-driven plant records.
+
+    Parameters
+    ----------
+    plant : str
+        The plant's name.
+    ll : LowLevelController
+        The low-level loop that ran.
+    Ts : float
+        Its period [s].
+    motor : str
+        Motor model that ran (``"quasi_static"`` or ``"inductive"``).
+    sensing : SensorOptions
+        The feedback and its options.
+    traction_ratio : ndarray, shape (K, N)
+        Per guidance step and wheel, the plant's traction ratio.
+    slipped : float
+        A wheel counts as slipping (``traction_exceeded``) where its ratio is at
+        least this.
+    voltage, current, torque, pose_measured : ndarray
+        The signals of that name, per guidance step.
+    """
+    K = traction_ratio.shape[0]
+    peak = float(traction_ratio.max()) if K else 0.0
+    meta = {
+        "plant": plant,
+        "lowlevel": ll.name,
+        "lowlevel_rate": 1.0 / Ts,
+        "lowlevel_options": jsonable(ll.describe()),
+        "motor": motor,
+        **jsonable(sensing.describe()),
+        "traction_peak": peak,
+        "traction_exceeded": bool(peak >= slipped),
+        "traction_exceeded_fraction": (float(np.mean(traction_ratio.max(axis=1) >= slipped))
+                                       if K else 0.0),
+        "wheel_lift": bool(np.isinf(traction_ratio).any()),
+    }
+    signals = {"voltage": voltage, "current": current, "torque": torque,
+               "traction_ratio": traction_ratio, "pose_measured": pose_measured}
+    return meta, signals

@@ -124,6 +124,8 @@ class LTVSolver:
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
+        self.dense_solves = 0
+        """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.settings = {**OSQP_SETTINGS, **settings}
@@ -221,6 +223,16 @@ class LTVSolver:
                 return None, "time budget exhausted"
             if res.info.status_val in _SOLVED and self.refine:
                 self.refined += self._refine(res, Pv, q)
+            elif self.refine and _finite(res.x) and _finite(res.y) and self._refine(res, Pv, q):
+                # OSQP stopped short ("solved inaccurate", iteration limit), but the
+                # active set of its iterate has an exact solution that passes the KKT
+                # checks: the optimum, whatever OSQP's status.
+                self.refined += 1
+                res = ActiveSetResult(res.x, res.y)
+            elif res.info.status_val not in _SOLVED:
+                dense = self._dense_solve(Pv, q)
+                if dense is not None:
+                    res = dense
         if res.info.status_val in _SOLVED:
             lo, hi = self._bounds
             eq = lo == hi
@@ -276,6 +288,43 @@ class LTVSolver:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
         return 1
+
+    def _dense_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
+        """The QP solved densely by DAQP's dual active-set method, when OSQP could not.
+
+        OSQP's ADMM can stall on this QP (its Hessian's condition number
+        reaches 1e8 with 1000 : 1 weights); DAQP's active set is exact and
+        costs a few milliseconds at these sizes. Counted in :attr:`dense_solves`;
+        ``None`` if DAQP fails too (the controller then falls back).
+        """
+        import daqp
+
+        pat = self.patterns
+        P = pat.P_pattern.copy()
+        P.data = Pv
+        H = (P + sp.triu(P, 1).T).toarray()
+        A = pat.A_pattern.copy()
+        A.data = self._Ax
+        lo, hi = self._bounds
+        sense = np.where(lo == hi, 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
+        bu = np.minimum(hi, 1e30)
+        bl = np.maximum(lo, -1e30)
+        x, _, flag, info = daqp.solve(H + 1e-12 * np.eye(H.shape[0]), q, A.toarray(), bu, bl,
+                                      sense)
+        if flag not in (1, 2) or not _finite(x):
+            return None
+        self.dense_solves += 1
+        z = np.asarray(x, dtype=float)
+        # Multipliers in this module's convention, from the exact solution of DAQP's active set
+        # (read off the primal residuals): the curvature term and the next shortcut use them.
+        Az = pat.A_times(self._Ax, z)
+        tol = 1e-9 * (1.0 + np.abs(hi))
+        eq = lo == hi
+        sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
+                                  (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS)
+        if sol is not None:
+            return ActiveSetResult(*sol)
+        return ActiveSetResult(z, np.zeros(lo.size))
 
     def _load(self, ws: QPWorkspace, Ax: Array, lo: Array, hi: Array) -> None:
         """Queue the constraint data for ``ws``'s next solve (and keep it for the exact solves)."""
@@ -338,6 +387,10 @@ class LTVSolver:
     def _cost(self, group: str, z: Array, p: Array) -> float:
         r = self.problem.residual(group, z, p)
         return float(r @ r)
+
+
+def _finite(a: Any) -> bool:
+    return a is not None and bool(np.all(np.isfinite(a)))
 
 
 def _weighted_sum(parts: dict[str, Any], weights: dict[str, float]) -> Array:

@@ -1,0 +1,378 @@
+"""The contact-physics plant on MuJoCo: passive rollers, friction, wheels that slip.
+
+The robot of :mod:`.mujoco_model` (generated from the model file, or a user's
+MJCF) runs behind the same DC motors and low-level loops as the dynamic plant
+(:mod:`.motor_driven`): every low-level period the loop maps the wheel-speed
+reference and the measured wheel speeds (the hinges' velocities: encoders) to
+voltages; the motors (:class:`~qpguide.robot.motor.MotorDrive`) turn them into
+axle torques at every physics step; MuJoCo advances the chassis, the wheels
+and every roller against the floor. Computed torque keeps the project's
+rigid-body, no-slip model (:mod:`qpguide.robot.dynamics`) as its internal
+model, so here it meets a plant it does not know exactly. The PID gains are
+designed on the same rigid-body model.
+
+Result (``t_{k+1}`` values, like the dynamic plant): ``pose``, body ``twist``
+(the yaw-frame velocity of ``c`` and the vertical angular velocity) and the
+wheel speeds ``qdot``. ``signals`` per guidance step: ``voltage`` [V],
+``current`` [A], ``torque`` [N m]; ``slip`` [m/s], the residual of the rolling
+constraint ``rho_h cos gamma_h ((J xi)_h - qdot_h)`` of each wheel (its slip
+speed along the driven direction; zero without slip); ``traction_ratio``, each
+wheel's tangential contact impulse over the step against ``mu`` times its
+normal impulse (1 at gross slip, ``inf`` for a wheel without contact over the
+whole step); ``normal_force`` [N], its mean over the step; ``height`` [m] and
+``tilt`` [rad] of the chassis; ``pose_measured`` (what the guidance saw).
+``meta`` adds the peaks.
+
+Impulses over a step rather than forces of a physics step: MuJoCo's convex
+contact model (which drops strict complementarity, so that slip can only
+start with some motion along the normal) makes a sliding roller chatter on
+the floor; under gross slip its normal force alternates between zero and a
+multiple of its load from one millisecond to the next, while its impulse over
+a guidance step stays the load and obeys Coulomb's law
+(``tests/test_mujoco.py`` measures both).
+
+A MuJoCo warning (an unstable or non-finite state, which MuJoCo answers by
+resetting the simulation) stops the run with a
+:class:`~qpguide.errors.SimulationError`, never a silent wrong number.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide import validate
+from qpguide.errors import OptionError, SimulationError
+from qpguide.lowlevel import LowLevelController
+from qpguide.robot.dynamics import DynamicModel
+from qpguide.robot.model import Robot
+from qpguide.robot.motor import MotorDrive
+from qpguide.sim.plants.base import PlantRun
+from qpguide.sim.plants.motor_driven import (
+    LoopTiming,
+    MotorDrivenPlant,
+    check_voltage,
+    loop_record,
+)
+from qpguide.sim.plants.mujoco_model import MujocoModel, build_model, quat_mul, yaw_quat
+from qpguide.sim.sensing import PoseSensor
+from qpguide.tasks import wrap_angle
+
+__all__ = ["MujocoPlant"]
+
+Array = NDArray[np.float64]
+
+_NO_LOAD = 1e-9
+"""A wheel whose normal force is at or below this [N] has lost contact."""
+
+
+def _yaw(q: Any) -> float:
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class _MujocoRun(PlantRun):
+    def __init__(self, plant: MujocoPlant, pose0: tuple[float, float, float], dt: float,
+                 n_steps: int, timing: LoopTiming, model: DynamicModel,
+                 ll: LowLevelController, mm: MujocoModel) -> None:
+        import mujoco
+
+        self.mj = mujoco
+        self.mm = mm
+        self.m = mm.model
+        self.d = mujoco.MjData(self.m)
+        N = plant.robot.n_wheels
+        self.N = N
+        self.dt = dt
+        self.Ts = timing.period
+        self.ticks = timing.ticks
+        self.substeps = plant.substeps(timing.period)
+        self.ll = ll
+        self.rigid = model
+        self.motor = MotorDrive(model.params.motor, model.quasi_static, float(self.m.opt.timestep))
+        d = self.d
+        d.qpos[:] = mm.settled
+        fq = mm.free_qpos
+        d.qpos[fq] = pose0[0]
+        d.qpos[fq + 1] = pose0[1]
+        d.qpos[fq + 3:fq + 7] = quat_mul(yaw_quat(pose0[2]), mm.settled[fq + 3:fq + 7])
+        mujoco.mj_forward(self.m, d)
+        self.dofs = mm.wheel_dofs.tolist()
+        self._dof_index = mm.wheel_dofs
+        self.qadr = mm.wheel_qpos.tolist()
+        self.fq, self.fd = fq, mm.free_dof
+        self.J = plant.robot.J
+        self.rc = np.array([w.radius * math.cos(w.gamma) for w in plant.robot.wheels])
+        self.sensor = PoseSensor(plant.sensing, pose0, plant.robot.J_pinv, self.Ts,
+                                 timing.delay_ticks)
+        K = n_steps
+        self.voltage = np.empty((K, N))
+        self.current = np.empty((K, N))
+        self.torque = np.empty((K, N))
+        self.ratio = np.empty((K, N))
+        self.normal = np.empty((K, N))
+        self.slip = np.empty((K, N))
+        self.height = np.empty(K)
+        self.tilt = np.empty(K)
+        self.measured = np.empty((K, 3))
+        self.zeros = [0.0] * N
+        self.qd = [float(d.qvel[j]) for j in self.dofs]
+        self.angles = [float(d.qpos[j]) for j in self.qadr]
+        self.volt = self.zeros
+        self.tau = self.zeros
+        self.yaw = _yaw(d.qpos[fq + 3:fq + 7])
+        self.phi = float(pose0[2])
+        self.pose = pose0
+        self.twist = (0.0, 0.0, 0.0)
+        self.qdot = np.zeros(N)
+        W = mujoco.mjtWarning
+        self._bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
+        self._geom_wheel = mm.geom_wheel.tolist()
+        self._acc_n = [0.0] * N
+        self._acc_l = [0.0] * N
+        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
+        ll.reset()
+        self.motor.reset()
+
+    # ---------------------------------------------------------------- contacts
+    def _accumulate_contacts(self) -> None:
+        """Add this tick's contact forces of each wheel to the step's impulse sums.
+
+        The floor contacts of a wheel's rollers: normal force, ``mu`` times it,
+        and the tangential force vector in the world frame (plain floats: a
+        handful of contacts, where numpy's call overhead would dominate).
+        """
+        d = self.d
+        n = d.ncon
+        if n == 0:
+            return
+        con = d.contact
+        geom = con.geom.tolist()
+        adr = con.efc_address.tolist()
+        frame = con.frame.tolist()
+        friction = con.friction.tolist()
+        f = d.efc_force
+        gw = self._geom_wheel
+        acc_n, acc_l, acc_t = self._acc_n, self._acc_l, self._acc_t
+        for i in range(n):
+            g0, g1 = geom[i]
+            h = gw[g0] if gw[g0] >= 0 else gw[g1]
+            if h < 0:
+                continue
+            a = adr[i]
+            fn, f1, f2 = float(f[a]), float(f[a + 1]), float(f[a + 2])
+            fm = frame[i]
+            acc_n[h] += fn
+            acc_l[h] += friction[i][0] * fn
+            t = acc_t[h]
+            t[0] += f1 * fm[3] + f2 * fm[6]
+            t[1] += f1 * fm[4] + f2 * fm[7]
+            t[2] += f1 * fm[5] + f2 * fm[8]
+
+    def _step_contacts(self, ticks: int) -> tuple[Array, Array]:
+        """Mean normal force [N] and traction ratio of each wheel over the step; then zero.
+
+        The ratio is the step's tangential impulse over ``mu`` times its normal
+        impulse: MuJoCo's convex contact model makes a sliding contact chatter
+        in the normal direction (slip can only start with some normal motion),
+        so single-step forces of a slipping wheel are impulsive; their sums
+        over a guidance step obey Coulomb's law. ``inf`` for a wheel without
+        any normal impulse over the step (lifted).
+        """
+        N = self.N
+        normal = np.array(self._acc_n) / ticks
+        ratio = np.empty(N)
+        for h in range(N):
+            t = self._acc_t[h]
+            lim = self._acc_l[h]
+            tang = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+            ratio[h] = tang / lim if lim > _NO_LOAD else math.inf
+        self._acc_n = [0.0] * N
+        self._acc_l = [0.0] * N
+        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
+        return normal, ratio
+
+    # ------------------------------------------------------------------- run
+    def measured_pose(self) -> tuple[float, float, float]:
+        m = self.sensor.measure()
+        self._k_measured = m
+        return m
+
+    def advance(self, k: int, qdot_cmd: Array) -> None:
+        self.measured[k] = self._k_measured
+        mj, d = self.mj, self.d
+        sensor, motor = self.sensor, self.motor
+        qvel, qpos = d.qvel, d.qpos
+        fq = self.fq
+        t = k * self.dt
+        # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory
+        # unless a handler takes them; here they become this run's error.
+        heard: list[str] = []
+        previous = mj.get_mju_user_warning()
+        mj.set_mju_user_warning(heard.append)
+        try:
+            qd, volt, tau, angles = self._physics_ticks(t, qdot_cmd.tolist())
+        except SimulationError as error:
+            if heard:
+                raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
+            raise
+        finally:
+            mj.set_mju_user_warning(previous)
+        if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
+            raise SimulationError(f"mujoco plant: the state became non-finite at t = "
+                                  f"{t + self.dt:.4g} s; lower [contact] timestep")
+        pose = self._planar_pose()
+        sensor.end_step(pose)
+        self.pose = pose
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        v = qvel[self.fd:self.fd + 3]
+        quat = qpos[fq + 3:fq + 7]
+        w_, x_, y_, z_ = (float(a) for a in quat)
+        wz_row = (2.0 * (x_ * z_ - w_ * y_), 2.0 * (y_ * z_ + w_ * x_),
+                  1.0 - 2.0 * (x_ * x_ + y_ * y_))
+        om = qvel[self.fd + 3:self.fd + 6]
+        w = float(wz_row[0] * om[0] + wz_row[1] * om[1] + wz_row[2] * om[2])
+        vx, vy = float(c * v[0] + s * v[1]), float(-s * v[0] + c * v[1])
+        self.twist = (vx, vy, w)
+        qdot = np.array(qd)
+        self.qdot = qdot
+        self.slip[k] = self.rc * (self.J @ np.array(self.twist) - qdot)
+        self.voltage[k] = volt
+        self.current[k] = motor.current
+        self.torque[k] = tau
+        normal, ratio = self._step_contacts(self.ticks)
+        self.ratio[k] = ratio
+        self.normal[k] = normal
+        self.height[k] = float(qpos[fq + 2])
+        self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
+        self.qd, self.volt, self.tau, self.angles = qd, volt, tau, angles
+
+    def _physics_ticks(self, t: float, qref: list[float]
+                       ) -> tuple[list[float], list[float], list[float], list[float]]:
+        """One guidance step of low-level periods, motor updates and physics steps.
+
+        Returns the wheel speeds, voltages, torques and wheel angles at its end.
+        """
+        mj, m, d = self.mj, self.m, self.d
+        ll, motor, sensor = self.ll, self.motor, self.sensor
+        qadr = self.qadr
+        Ts, sub = self.Ts, self.substeps
+        per_tick, odometry = sensor.per_tick, sensor.odometry
+        zeros = self.zeros
+        qd, volt, tau = self.qd, self.volt, self.tau
+        angles = self.angles
+        qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
+        step = mj.mj_step
+        index = self._dof_index
+        warnings = [d.warning[w] for w in self._bad]
+        for j in range(self.ticks):
+            volt = ll.voltage(qref, zeros, qd)
+            if not math.isfinite(sum(volt)):
+                check_voltage(volt, ll, t + j * Ts)
+            u = motor.applied(volt)
+            for s_ in range(sub):
+                if s_:
+                    qd = qvel[index].tolist()
+                tau = motor.torque(u, qd)
+                qfrc[index] = tau
+                step(m, d)
+            if warnings[0].number or warnings[1].number or warnings[2].number or warnings[3].number:
+                raise SimulationError(
+                    f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
+                    f"t = {t + (j + 1) * Ts:.4g} s (an unstable simulation, which MuJoCo answers "
+                    "by resetting its state): lower [contact] timestep or soften the contact "
+                    "(time_constant)")
+            qd = qvel[index].tolist()
+            self._accumulate_contacts()
+            if per_tick:
+                new = [float(qpos[i]) for i in qadr]
+                inc = [a - b for a, b in zip(new, angles, strict=True)] if odometry else zeros
+                angles = new
+                sensor.tick(self._planar_pose(), inc)
+        return qd, volt, tau, angles
+
+    def _planar_pose(self) -> tuple[float, float, float]:
+        """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped."""
+        q = self.d.qpos
+        fq = self.fq
+        yaw = _yaw(q[fq + 3:fq + 7])
+        self.phi += wrap_angle(yaw - self.yaw)
+        self.yaw = yaw
+        return (float(q[fq]), float(q[fq + 1]), self.phi)
+
+    def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
+        # Contact physics caps the ratio at 1 (Coulomb); at 1 the wheel slides.
+        meta, signals = loop_record("mujoco", self.ll, self.Ts, self.rigid.motor_model,
+                                    self.sensor.options, self.ratio, 1.0 - 1e-3, self.voltage,
+                                    self.current, self.torque, self.measured)
+        slip = np.abs(self.slip)
+        K = slip.shape[0]
+        meta.update({
+            "physics_step": float(self.m.opt.timestep),
+            "mujoco_model": self.mm.source,
+            "mu": self.mm.mu,
+            "slip_peak": float(slip.max()) if K else 0.0,
+            "slip_rms": float(np.sqrt(np.mean(slip * slip))) if K else 0.0,
+        })
+        if self.sensor.camera:
+            meta["camera_fixes"] = self.sensor.fixes
+        signals.update(slip=self.slip, normal_force=self.normal, height=self.height,
+                       tilt=self.tilt)
+        return meta, signals
+
+
+class MujocoPlant(MotorDrivenPlant):
+    """Contact physics on MuJoCo behind DC motors and a low-level loop (module docstring).
+
+    Parameters
+    ----------
+    robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
+        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
+    floor_friction : float, optional
+        The floor's friction coefficient [-], replacing the model file's
+        (``[contact] floor_friction``, else ``dynamics.mu``).
+    **sensing
+        ``feedback`` and the camera options (:mod:`qpguide.sim.sensing`).
+
+    Raises
+    ------
+    ModelError
+        No ``[dynamics]`` section, or a user MJCF file that does not match.
+    """
+
+    name = "mujoco"
+
+    def __init__(self, robot: Robot, lowlevel: str | LowLevelController | None = None, *,
+                 floor_friction: float | None = None, **options: Any) -> None:
+        super().__init__(robot, lowlevel, **options)
+        self.floor_friction = (None if floor_friction is None else validate.number(
+            "floor_friction", floor_friction, unit="-", lo=0.0, hi=10.0, lo_open=True))
+        self.model = build_model(robot, self.floor_friction)
+
+    def substeps(self, Ts: float) -> int:
+        """Physics steps per low-level period.
+
+        Raises
+        ------
+        OptionError
+            The physics step does not divide the low-level period.
+        """
+        h = float(self.model.model.opt.timestep)
+        n = round(Ts / h)
+        if n < 1 or abs(n * h - Ts) > 1e-9 * Ts:
+            raise OptionError(f"{self.robot.source}: field 'contact.timestep': {h} s does not "
+                              f"divide the low-level period {Ts} s; choose a timestep that does")
+        return n
+
+    def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
+        timing = self.timing(dt)
+        self.substeps(timing.period)
+        model = self.motor_model(timing.period)
+        ll = self.lowlevel_loop(model, timing.period)
+        return _MujocoRun(self, pose0, dt, n_steps, timing, model, ll, self.model)
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "floor_friction": self.floor_friction}

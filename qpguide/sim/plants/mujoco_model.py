@@ -1,0 +1,456 @@
+"""The MuJoCo model of a robot: generated from its model file, or a user's own MJCF file.
+
+Generated model (any number of wheels, omni and mecanum/Swedish wheels):
+
+- **chassis**: a body with a free joint whose origin is the reference point
+  ``c`` on the floor, body frame as in the kinematic model (``docs/method.md``
+  section 1). Its mass and centre of mass make the whole robot's mass ``m``
+  and centre of mass (``dynamics.com_offset``, ``dynamics.com_height``); its
+  yaw inertia makes the whole robot's (wheels locked) ``dynamics.yaw_inertia``;
+  its roll and pitch inertias are half of that (a flat chassis; an assumption,
+  the model file has no such figures).
+- **wheel h**: a body at ``b_h`` and height ``rho_h`` on a hinge about the hub
+  axis ``n_h`` (positive rotation moves the robot along ``u_h = n_h x k``),
+  with the reflected rotor inertia ``G^2 Jm`` as armature, the viscous
+  friction as damping and the Coulomb friction as MuJoCo's dry
+  ``frictionloss``. Its mass is ``2 I / rho^2`` (a disc with the wheel's spin
+  inertia ``I``; an assumption), 30 % of it in the rollers; the hub's inertia
+  makes the wheel's spin inertia exactly ``dynamics.wheel.spin_inertia``.
+- **rollers**: ``n`` passive rollers per wheel on their own hinges, as
+  ellipsoids of semi-axes ``(r, r, h)`` with ``r = rho sin(pi / n)`` and
+  ``h^2 = r^2 + r (rho - r) / cos^2 gamma`` (the ellipsoid's profile then has
+  the wheel's curvature at the contact), centred at ``rho - r`` from the hub in
+  the wheel plane, the roller axis tangent to the wheel circle turned by
+  ``gamma`` about the radius (so that at the contact it is ``n_gh``). Rollers
+  collide only with the floor (``contype 0``, ``conaffinity 1``).
+- **physics**: ``implicitfast`` integration, elliptic friction cones, the
+  Newton solver; contact stiffness and impedance from ``[contact]``
+  (:mod:`qpguide.robot.contact`).
+
+A user's MJCF file (``[contact] mjcf``) is loaded as it is; ``wheel_joints``
+names its wheel hinges in ``[[wheel]]`` order and the chassis is the body of
+its free joint (or ``chassis_body``). Every geom below a wheel joint's body
+counts as that wheel's for the contact forces.
+
+Before a run the robot settles on its rollers at rest (:attr:`MujocoModel.settled`),
+so a run does not start with a drop into the soft contact.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.errors import ModelError
+from qpguide.robot.contact import ContactParams
+from qpguide.robot.dynparams import GRAVITY
+from qpguide.robot.model import Robot
+
+__all__ = ["MujocoModel", "build_model", "generate_mjcf", "ROLLER_MASS_FRACTION",
+           "SETTLE_TIME"]
+
+Array = NDArray[np.float64]
+
+ROLLER_MASS_FRACTION = 0.3
+"""Share of a wheel's mass in its rollers (generated model)."""
+
+SETTLE_TIME = 0.3
+"""Time the robot is left at rest on its rollers before a run [s]."""
+
+_TINY_INERTIA = 1e-9
+
+
+def _v(x: Any) -> str:
+    return " ".join(f"{float(v):.12g}" for v in np.atleast_1d(x))
+
+
+@dataclass(frozen=True)
+class RollerGeometry:
+    """Rollers of one wheel: count, radius ``r`` and semi-length ``h`` [m]."""
+
+    count: int
+    radius: float
+    half_length: float
+
+
+def roller_geometry(rho: float, gamma: float, count: int) -> RollerGeometry:
+    """Rollers of a wheel of radius ``rho`` [m], roller angle ``gamma`` [rad] (module docstring)."""
+    r = rho * math.sin(math.pi / count)
+    h = math.sqrt(r * r + r * (rho - r) / math.cos(gamma) ** 2)
+    return RollerGeometry(count, r, h)
+
+
+def _roller_frames(gamma: float, count: int) -> list[tuple[Array, Array, Array]]:
+    """``(e_r, x_axis, y_axis)`` of each roller in the wheel frame (z = hub axis, x = up)."""
+    out = []
+    ez = np.array([0.0, 0.0, 1.0])
+    for j in range(count):
+        th = 2.0 * math.pi * j / count
+        er = np.array([math.cos(th), math.sin(th), 0.0])
+        et = np.array([-math.sin(th), math.cos(th), 0.0])
+        axis = math.cos(gamma) * et - math.sin(gamma) * ez
+        yr = np.cross(axis, er)
+        out.append((er, er, yr))
+    return out
+
+
+def _wheel_masses(spin: float, rho: float, gamma: float, geo: RollerGeometry
+                  ) -> tuple[float, float, float, float, float]:
+    """``(wheel mass, roller mass, roller I_perp, roller I_axis, hub spin inertia)``.
+
+    The rollers' share of the spin inertia about the hub axis is computed
+    exactly from their inertia tensors; the hub takes the rest.
+    """
+    m_w = 2.0 * spin / (rho * rho)
+    frac = ROLLER_MASS_FRACTION
+    while True:
+        m_r = frac * m_w / geo.count
+        r, h = geo.radius, geo.half_length
+        i_perp = m_r * (r * r + h * h) / 5.0  # about axes across the roller
+        i_axis = 2.0 * m_r * r * r / 5.0  # about the roller's own axis
+        # The hub axis makes the angle 90 deg + gamma with the roller axis.
+        s = math.sin(gamma)
+        per_roller = i_perp * (1.0 - s * s) + i_axis * s * s + m_r * (rho - r) ** 2
+        hub = spin - geo.count * per_roller
+        if hub >= 0.1 * spin:
+            return m_w, m_r, i_perp, i_axis, hub
+        frac *= 0.5
+
+
+def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | None = None,
+                  chassis_yaw_inertia: float | None = None) -> str:
+    """The MJCF text of ``robot``'s generated model (module docstring).
+
+    Parameters
+    ----------
+    robot : Robot
+        With a ``[dynamics]`` section.
+    contact : ContactParams
+    floor_friction : float, optional
+        Overrides the floor's friction coefficient.
+    chassis_yaw_inertia : float, optional
+        The chassis body's own yaw inertia [kg m^2]; :func:`build_model`
+        computes it so that the whole robot's is ``dynamics.yaw_inertia``.
+    """
+    p = robot.require_dynamics()
+    mu_roller, mu_floor = contact.friction(p.mu)
+    if floor_friction is not None:
+        mu_floor = floor_friction
+    solref = _v([contact.time_constant, contact.damping_ratio])
+    solimp = _v(contact.impedance)
+    rollers = contact.rollers_per_wheel(robot.n_wheels)
+    root = ET.Element("mujoco", model=f"qpguide-{robot.name}")
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    ET.SubElement(root, "option", timestep=_v(contact.timestep), integrator="implicitfast",
+                  cone="elliptic", solver="Newton", gravity=_v([0.0, 0.0, -GRAVITY]))
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 1", contype="1",
+                  conaffinity="0", condim="3", friction=_v([mu_floor, 0.0, 0.0]),
+                  solref=solref, solimp=solimp)
+    chassis = ET.SubElement(world, "body", name="chassis", pos="0 0 0")
+    ET.SubElement(chassis, "freejoint", name="chassis")
+    wheel_bodies = []
+    m_wheels = 0.0
+    z_moment = 0.0
+    for h, w in enumerate(robot.wheels):
+        rho, gamma = w.radius, w.gamma
+        geo = roller_geometry(rho, gamma, rollers[h])
+        m_w, m_r, i_perp, i_axis, hub = _wheel_masses(float(p.wheel.spin_inertia[h]), rho,
+                                                      gamma, geo)
+        m_wheels += m_w
+        z_moment += m_w * rho
+        n = np.array([math.cos(w.hub_axis), math.sin(w.hub_axis), 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        u = np.cross(n, up)
+        body = ET.Element("body", name=f"wheel{h}", pos=_v([w.position[0], w.position[1], rho]),
+                          xyaxes=_v([*up, *u]))
+        ET.SubElement(body, "joint", name=f"wheel{h}", type="hinge", axis="0 0 1",
+                      armature=_v(p.motor.reflected_inertia[h]),
+                      damping=_v(p.wheel.viscous_friction[h]),
+                      frictionloss=_v(p.wheel.coulomb_friction[h]))
+        m_hub = m_w - geo.count * m_r
+        # A hub of some thickness: its inertia about a diameter a little over half its spin's.
+        ET.SubElement(body, "inertial", pos="0 0 0", mass=_v(m_hub),
+                      diaginertia=_v([max(0.55 * hub, _TINY_INERTIA),
+                                      max(0.55 * hub, _TINY_INERTIA), max(hub, _TINY_INERTIA)]))
+        for j, (er, xr, yr) in enumerate(_roller_frames(gamma, geo.count)):
+            rb = ET.SubElement(body, "body", name=f"wheel{h}_roller{j}",
+                               pos=_v((rho - geo.radius) * er), xyaxes=_v([*xr, *yr]))
+            ET.SubElement(rb, "joint", name=f"wheel{h}_roller{j}", type="hinge", axis="0 0 1",
+                          damping=_v(contact.roller_damping))
+            ET.SubElement(rb, "inertial", pos="0 0 0", mass=_v(m_r),
+                          diaginertia=_v([i_perp, i_perp, i_axis]))
+            ET.SubElement(rb, "geom", type="ellipsoid",
+                          size=_v([geo.radius, geo.radius, geo.half_length]), contype="0",
+                          conaffinity="1", condim="3", friction=_v([mu_roller, 0.0, 0.0]),
+                          solref=solref, solimp=solimp, mass="0")
+        wheel_bodies.append(body)
+    m_c = p.mass - m_wheels
+    if m_c <= 0.05 * p.mass:
+        raise ModelError(
+            f"{robot.source}: field 'dynamics.mass': {p.mass} kg leaves "
+            f"{m_c:.3g} kg for the chassis once the wheels take {m_wheels:.3g} kg (2 I / rho^2 "
+            "each, from dynamics.wheel.spin_inertia); raise the mass or lower the spin inertia")
+    z_c = (p.mass * p.com_height - z_moment) / m_c
+    dx, dy = (float(v) for v in p.com_offset)
+    # The total centre of mass must be com_offset: shift the chassis's for the wheels'.
+    wx = sum(m_w_of(robot, h) * robot.wheels[h].position[0] for h in range(robot.n_wheels))
+    wy = sum(m_w_of(robot, h) * robot.wheels[h].position[1] for h in range(robot.n_wheels))
+    cx = (p.mass * dx - wx) / m_c
+    cy = (p.mass * dy - wy) / m_c
+    iz = p.yaw_inertia if chassis_yaw_inertia is None else chassis_yaw_inertia
+    ET.SubElement(chassis, "inertial", pos=_v([cx, cy, z_c]), mass=_v(m_c),
+                  diaginertia=_v([p.yaw_inertia / 2, p.yaw_inertia / 2, max(iz, _TINY_INERTIA)]))
+    for body in wheel_bodies:
+        chassis.append(body)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def m_w_of(robot: Robot, h: int) -> float:
+    """Mass of wheel ``h`` of the generated model [kg]: ``2 I / rho^2``."""
+    p = robot.require_dynamics()
+    rho = robot.wheels[h].radius
+    return 2.0 * float(p.wheel.spin_inertia[h]) / (rho * rho)
+
+
+@dataclass(frozen=True, eq=False)
+class MujocoModel:
+    """A compiled MuJoCo model of a robot and what the plant needs to read it.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    xml : str
+        The MJCF text (generated, or the user's file).
+    source : str
+        Where it came from (``"generated"`` or the file).
+    wheel_dofs, wheel_qpos : (N,) int arrays
+        Velocity and position addresses of the wheel hinges.
+    free_qpos, free_dof : int
+        Addresses of the chassis's free joint.
+    chassis_body : int
+    geom_wheel : (ngeom,) int array
+        Wheel of each geom (-1 for geoms of no wheel, e.g. the floor).
+    rollers : tuple of RollerGeometry
+        Generated rollers (empty for a user's model).
+    settled : (nq,) array
+        ``qpos`` of the robot at rest on its rollers at the origin, heading 0.
+    mu : float
+        Friction coefficient of the wheel-floor contacts (the larger of the pair).
+    """
+
+    model: Any
+    xml: str
+    source: str
+    wheel_dofs: NDArray[np.int64]
+    wheel_qpos: NDArray[np.int64]
+    free_qpos: int
+    free_dof: int
+    chassis_body: int
+    geom_wheel: NDArray[np.int64]
+    rollers: tuple[RollerGeometry, ...]
+    settled: Array
+    mu: float
+
+    @property
+    def n_wheels(self) -> int:
+        return int(self.wheel_dofs.size)
+
+    def describe(self) -> str:
+        """A summary for ``check-model``."""
+        m = self.model
+        opt = m.opt
+        lines = [f"contact physics (MuJoCo {_mujoco().__version__}, {self.source} model): "
+                 f"{m.nbody - 1} bodies, {m.nv} degrees of freedom, step {opt.timestep * 1e3:g} "
+                 f"ms, {_integrator(opt.integrator)}, elliptic cones, Newton solver"]
+        if self.rollers:
+            g = self.rollers[0]
+            same = all(r == g for r in self.rollers)
+            for h, r in enumerate(self.rollers if not same else self.rollers[:1]):
+                who = "every wheel" if same else f"wheel {h + 1}"
+                lines.append(f"  {who}: {r.count} rollers, ellipsoids r = {r.radius * 1e3:.2f} "
+                             f"mm, h = {r.half_length * 1e3:.2f} mm")
+        g0 = int(np.flatnonzero(self.geom_wheel >= 0)[0])
+        lines.append(f"  friction {self.mu:.3g} (roller-floor), contact solref "
+                     f"{_v(m.geom_solref[g0])}, solimp {_v(m.geom_solimp[g0])}")
+        z0 = float(self.settled[self.free_qpos + 2])
+        lines.append(f"  at rest the rollers sink {abs(z0) * 1e3:.3f} mm into the soft contact")
+        return "\n".join(lines)
+
+
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError:
+        raise ModelError("plant='mujoco' needs MuJoCo: pip install mujoco") from None
+    return mujoco
+
+
+def _integrator(code: int) -> str:
+    mj = _mujoco()
+    return str(mj.mjtIntegrator(code).name).removeprefix("mjINT_").lower()
+
+
+def _compile(xml: str, where: str, assets: dict[str, bytes] | None = None) -> Any:
+    mj = _mujoco()
+    try:
+        return mj.MjModel.from_xml_string(xml, assets or {})
+    except ValueError as exc:
+        raise ModelError(f"{where}: MuJoCo refused the model: {exc}") from None
+
+
+def _subtree_geoms(model: Any, body: int) -> list[int]:
+    bodies = {body}
+    for b in range(model.nbody):
+        parent = b
+        while parent > 0:
+            if parent in bodies:
+                bodies.add(b)
+                break
+            parent = int(model.body_parentid[parent])
+    return [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies]
+
+
+def _locate(model: Any, robot: Robot, contact: ContactParams, where: str
+            ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, int, int, NDArray[np.int64]]:
+    """Wheel dofs and qpos addresses, the free joint, the chassis body, the geom-wheel map."""
+    mj = _mujoco()
+    names = contact.wheel_joints or tuple(f"wheel{h}" for h in range(robot.n_wheels))
+    dofs, qpos, bodies = [], [], []
+    for h, name in enumerate(names):
+        jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            known = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
+            raise ModelError(f"{where}: field 'contact.wheel_joints[{h}]': no joint {name!r} in "
+                             f"the MJCF model (its joints: {', '.join(n for n in known if n)})")
+        if int(model.jnt_type[jid]) != int(mj.mjtJoint.mjJNT_HINGE):
+            raise ModelError(f"{where}: field 'contact.wheel_joints[{h}]': joint {name!r} is not "
+                             "a hinge; name the wheel's hinge joint")
+        dofs.append(int(model.jnt_dofadr[jid]))
+        qpos.append(int(model.jnt_qposadr[jid]))
+        bodies.append(int(model.jnt_bodyid[jid]))
+    free = [j for j in range(model.njnt) if int(model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_FREE)]
+    if contact.chassis_body is not None:
+        cid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, contact.chassis_body)
+        if cid < 0:
+            raise ModelError(f"{where}: field 'contact.chassis_body': no body "
+                             f"{contact.chassis_body!r} in the MJCF model")
+        free = [j for j in free if int(model.jnt_bodyid[j]) == cid]
+    if len(free) != 1:
+        raise ModelError(f"{where}: field 'contact.chassis_body': the MJCF model needs exactly one "
+                         f"free joint on the chassis, found {len(free)} (name the chassis body)")
+    fj = free[0]
+    geom_wheel = np.full(model.ngeom, -1, dtype=np.int64)
+    for h, b in enumerate(bodies):
+        for g in _subtree_geoms(model, b):
+            geom_wheel[g] = h
+    if np.any(np.bincount(geom_wheel[geom_wheel >= 0], minlength=len(bodies)) == 0):
+        raise ModelError(f"{where}: field 'contact.wheel_joints': a wheel joint's body has no "
+                         "geoms that could touch the floor")
+    return (np.array(dofs), np.array(qpos), int(model.jnt_qposadr[fj]), int(model.jnt_dofadr[fj]),
+            int(model.jnt_bodyid[fj]), geom_wheel)
+
+
+def _settle(model: Any, free_qpos: int, free_dof: int) -> Array:
+    """``qpos`` at rest on the rollers: drop from contact and let the soft contact settle."""
+    mj = _mujoco()
+    data = mj.MjData(model)
+    steps = max(1, round(SETTLE_TIME / model.opt.timestep))
+    for _ in range(steps):
+        mj.mj_step(model, data)
+    if data.warning[mj.mjtWarning.mjWARN_BADQACC].number or not np.all(np.isfinite(data.qpos)):
+        raise ModelError("the MuJoCo model is unstable at rest (check the contact settings)")
+    q = data.qpos.copy()
+    q[free_qpos:free_qpos + 2] = 0.0  # back to the origin, heading 0 (tilt kept)
+    w, x, y, z = q[free_qpos + 3:free_qpos + 7]
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    q[free_qpos + 3:free_qpos + 7] = quat_mul(yaw_quat(-yaw), q[free_qpos + 3:free_qpos + 7])
+    return q
+
+
+def yaw_quat(phi: float) -> Array:
+    """Quaternion ``(w, x, y, z)`` of a rotation by ``phi`` [rad] about the vertical."""
+    return np.array([math.cos(phi / 2.0), 0.0, 0.0, math.sin(phi / 2.0)])
+
+
+def quat_mul(a: Array, b: Array) -> Array:
+    """Hamilton product ``a b`` of quaternions ``(w, x, y, z)``."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+_CACHE: dict[tuple[Any, ...], MujocoModel] = {}
+
+
+def build_model(robot: Robot, floor_friction: float | None = None) -> MujocoModel:
+    """The compiled, settled MuJoCo model of ``robot`` (cached per robot and friction).
+
+    Raises
+    ------
+    ModelError
+        No ``[dynamics]`` section, a user MJCF file whose joints do not match,
+        or parameters MuJoCo cannot simulate.
+    """
+    key = (id(robot), robot.source, floor_friction)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        return hit
+    mj = _mujoco()
+    p = robot.require_dynamics()
+    contact = robot.contact or ContactParams()
+    where = robot.source
+    if contact.mjcf is not None:
+        xml = contact.mjcf.read_text(encoding="utf-8")
+        try:
+            model = mj.MjModel.from_xml_path(str(contact.mjcf))
+        except ValueError as exc:
+            raise ModelError(f"{where}: field 'contact.mjcf': MuJoCo refused {contact.mjcf}: "
+                             f"{exc}") from None
+        source = str(contact.mjcf)
+        rollers: tuple[RollerGeometry, ...] = ()
+    else:
+        first = generate_mjcf(robot, contact, floor_friction)
+        model = _compile(first, where)
+        # Second pass: the chassis's own yaw inertia that makes the whole robot's Jz.
+        data = mj.MjData(model)
+        mj.mj_forward(model, data)
+        M = np.zeros((model.nv, model.nv))
+        mj.mj_fullM(model, data, M)
+        dx, dy = (float(v) for v in p.com_offset)
+        chassis_iz = float(model.body_inertia[1][2])
+        others = M[5, 5] - chassis_iz - p.mass * (dx * dx + dy * dy)
+        iz = p.yaw_inertia - others
+        if iz <= 0.0:
+            raise ModelError(
+                f"{where}: field 'dynamics.yaw_inertia': {p.yaw_inertia} kg m^2 is less than the "
+                f"wheels alone give about the centre of mass ({others:.4g} kg m^2); raise it")
+        xml = generate_mjcf(robot, contact, floor_friction, chassis_yaw_inertia=iz)
+        model = _compile(xml, where)
+        source = "generated"
+        rollers = tuple(roller_geometry(w.radius, w.gamma, n) for w, n in
+                        zip(robot.wheels, contact.rollers_per_wheel(robot.n_wheels), strict=True))
+    dofs, qpos, free_qpos, free_dof, chassis, geom_wheel = _locate(model, robot, contact, where)
+    if contact.mjcf is not None:
+        # The plant's wheel speeds and the rigid-body model share the wheels' directions.
+        pass
+    settled = _settle(model, free_qpos, free_dof)
+    wheel_geoms = np.flatnonzero(geom_wheel >= 0)
+    floor = [g for g in range(model.ngeom) if geom_wheel[g] < 0]
+    mu_w = float(np.max(model.geom_friction[wheel_geoms, 0]))
+    mu_f = float(np.max(model.geom_friction[floor, 0])) if floor else mu_w
+    out = MujocoModel(model=model, xml=xml, source=source, wheel_dofs=dofs, wheel_qpos=qpos,
+                      free_qpos=free_qpos, free_dof=free_dof, chassis_body=chassis,
+                      geom_wheel=geom_wheel, rollers=rollers, settled=settled,
+                      mu=max(mu_w, mu_f))
+    if len(_CACHE) >= 16:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = out
+    return out

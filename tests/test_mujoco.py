@@ -1,0 +1,230 @@
+"""The contact-physics plant on MuJoCo (real MuJoCo, nothing mocked)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import qpguide
+from qpguide import ModelError, make_controller, make_plant, simulate
+from qpguide.guidance.base import GuidanceLaw
+from qpguide.references import Reference, circle, constant_pose
+from qpguide.robot.dynparams import GRAVITY
+from qpguide.robot.loader import parse_robot
+from qpguide.schema import read_toml
+from qpguide.sim.plants.mujoco_model import build_model
+from tests.factories import MODELS, PAPER_POSE0, paper_reference, volksbot, youbot
+
+mujoco = pytest.importorskip("mujoco")
+
+
+class Constant(GuidanceLaw):
+    """Holds one wheel-speed command (from ``t_on`` to ``t_off``, zero otherwise)."""
+
+    name = "constant"
+
+    def __init__(self, robot: qpguide.Robot, qdot: Any, t_off: float = math.inf) -> None:
+        super().__init__(robot)
+        self.q = np.asarray(qdot, dtype=float)
+        self.t_off = t_off
+
+    def command(self, t: float, pose: Any, reference: Reference) -> np.ndarray:
+        return self.q if t < self.t_off else np.zeros_like(self.q)
+
+
+def with_contact(name: str, **contact: Any) -> qpguide.Robot:
+    data = read_toml(MODELS / f"{name}.toml", ModelError)
+    data["contact"] = contact
+    return parse_robot(data, str(MODELS / f"{name}.toml"))
+
+
+def twist_error(robot: qpguide.Robot, xi: list[float]) -> float:
+    """Relative error of the achieved twist against ``J^+ qdot`` at constant wheel speeds."""
+    res = simulate(robot, Constant(robot, robot.J @ np.array(xi)), constant_pose(), (0, 0, 0),
+                   3.0, 0.01, plant="mujoco", lowlevel="pid")
+    half = res.t.size // 2
+    twist, qdot = res.twist[half:].mean(axis=0), res.qdot[half:].mean(axis=0)
+    assert res.signals["traction_ratio"][half:].max() < 0.5  # far below the traction limit
+    pred = robot.J_pinv @ qdot
+    return float(np.linalg.norm(twist - pred) / np.linalg.norm(pred))
+
+
+@pytest.mark.parametrize("name", ["volksbot", "youbot", "omni4", "omni6", "robotino"])
+def test_generated_model_has_the_inertias_of_the_model_file(name: str) -> None:
+    robot = qpguide.load_robot(MODELS / f"{name}.toml")
+    mm = build_model(robot)
+    m = mm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = mm.settled
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    p = robot.require_dynamics()
+    assert mujoco.mj_getTotalmass(m) == pytest.approx(p.mass, rel=1e-10)  # 12 digits in MJCF
+    # Yaw inertia of the whole robot about its centre of mass, wheels locked.
+    off = float(np.sum(p.com_offset ** 2))
+    assert M[mm.free_dof + 5, mm.free_dof + 5] - p.mass * off == pytest.approx(p.yaw_inertia,
+                                                                               rel=1e-9)
+    spin = [M[j, j] - m.dof_armature[j] for j in mm.wheel_dofs]
+    np.testing.assert_allclose(spin, p.wheel.spin_inertia, rtol=1e-9)
+    np.testing.assert_allclose(m.dof_armature[mm.wheel_dofs], p.motor.reflected_inertia)
+    com = d.subtree_com[mm.chassis_body]
+    np.testing.assert_allclose(com[:2], p.com_offset, atol=1e-12)
+    assert com[2] == pytest.approx(p.com_height, abs=2e-4)  # less the rollers' sinkage
+
+
+def test_constant_wheel_speeds_give_the_kinematic_twist() -> None:
+    """Volksbot within 0.5 %; the youBot's tilted rollers err by about (pi / n)^2 / 6."""
+    vb = volksbot()
+    directions = [[0.3, 0.0, 0.0], [0.0, 0.3, 0.0], [0.0, 0.0, 1.0], [0.2, 0.1, 0.5]]
+    errors = [twist_error(vb, xi) for xi in directions]
+    assert max(errors) < 5e-3  # measured: 0.10-0.13 %
+    side = [0.0, 0.3, 0.0]
+    e12 = twist_error(youbot(), side)
+    e24 = twist_error(with_contact("youbot", rollers=24), side)
+    assert 0.5 * (math.pi / 12) ** 2 / 6 < e12 < 2.0 * (math.pi / 12) ** 2 / 6  # 1.19 %
+    assert e24 < e12 / 2.5  # 0.38 %: falls with the roller count
+
+
+def test_mujoco_and_the_no_slip_plant_agree_below_the_traction_limit() -> None:
+    robot = volksbot()
+    ref = circle(1.0, 0.1, heading=0.0, heading_rate=0.1)
+    s = ref(0.0)
+    runs = {}
+    for plant in ("dynamic", "mujoco"):
+        c = make_controller("sigma", robot)
+        runs[plant] = simulate(robot, c, ref, (s.r[0], s.r[1], s.phi), 10.0, plant=plant,
+                               lowlevel="pid")
+    a, b = runs["dynamic"], runs["mujoco"]
+    assert a.meta["traction_peak"] < 0.5 and b.meta["traction_peak"] < 0.5
+    rms = np.sqrt(np.mean((a.twist - b.twist) ** 2, axis=0))
+    assert np.all(rms[:2] < 2e-3)  # [m/s] of 0.1 m/s; measured 1.0-1.1 mm/s
+    assert rms[2] < 1e-2  # [rad/s] of 0.1 rad/s; measured 3.4 mrad/s
+    assert np.abs(a.pose - b.pose).max() < 1e-3
+
+
+def test_gross_slip_obeys_coulomb_over_a_step_and_the_no_slip_plant_does_not() -> None:
+    """Computed torque asks for 0.45 m/s from rest at once: the wheels slip.
+
+    MuJoCo's convex contact model makes sliding rollers chatter in the normal direction,
+    so accelerations over one millisecond are impulsive; over a guidance step (10 ms) the
+    chassis acceleration stays within mu g.
+    """
+    robot = volksbot()
+    mu = robot.require_dynamics().mu
+    law = Constant(robot, robot.J @ np.array([0.45, 0.0, 0.0]), t_off=0.5)
+    res = simulate(robot, law, constant_pose(), (0, 0, 0), 0.6, 0.01, plant="mujoco",
+                   lowlevel="computed_torque")
+    assert res.signals["traction_ratio"][:5].max() >= 0.99  # gross slip at the start
+    assert np.abs(res.signals["slip"]).max() > 0.1  # [m/s]
+    accel = np.linalg.norm(np.diff(res.twist[:, :2], axis=0), axis=1) / 0.01
+    assert accel.max() <= mu * GRAVITY * 1.02  # measured 0.93 mu g
+    dyn = simulate(robot, law, constant_pose(), (0, 0, 0), 0.6, 0.01, plant="dynamic",
+                   lowlevel="computed_torque")
+    accel_dyn = np.linalg.norm(np.diff(dyn.twist[:, :2], axis=0), axis=1) / 0.01
+    assert accel_dyn.max() > 1.2 * mu * GRAVITY  # the no-slip plant has no such limit
+    assert dyn.meta["traction_peak"] > 1.0
+
+
+def test_at_rest_the_chassis_keeps_its_height_and_place() -> None:
+    robot = volksbot()
+    res = simulate(robot, Constant(robot, np.zeros(3)), constant_pose(), (0.5, -0.2, 0.3), 2.0,
+                   plant="mujoco")
+    h = res.signals["height"]
+    rest = float(build_model(robot).settled[2])
+    assert np.abs(h - rest).max() < 1e-4
+    assert np.abs(res.pose - res.pose[0]).max() < 1e-6
+    np.testing.assert_allclose(res.signals["normal_force"].mean(axis=0),
+                               robot.require_dynamics().mass * GRAVITY / 3, rtol=1e-3)
+
+
+def test_the_same_inputs_give_bit_identical_results() -> None:
+    robot = volksbot()
+    out = []
+    for _ in range(2):
+        c = make_controller("exact", robot)
+        out.append(simulate(robot, c, paper_reference(), PAPER_POSE0, 1.0, plant="mujoco",
+                            lowlevel="pid", feedback="odometry+camera", camera_noise=(1e-3, 1e-3),
+                            pose_noise=(1e-3, 1e-3), seed=7))
+    a, b = out
+    for key in ("pose", "twist", "qdot", "qdot_cmd"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key])
+
+
+@pytest.mark.parametrize("name", ["sigma", "exact", "lexqp", "scale", "clip"])
+def test_every_law_runs_where_wheels_slip_and_respects_its_limit(name: str) -> None:
+    robot = volksbot()
+    c = make_controller(name, robot)
+    res = simulate(robot, c, paper_reference(), PAPER_POSE0, 1.0, plant="mujoco",
+                   lowlevel="computed_torque")
+    assert np.all(np.abs(res.qdot_cmd) <= robot.qdot_max)
+    assert np.all(np.isfinite(res.pose))
+    assert res.meta["plant"] == "mujoco" and res.signals["slip"].shape == (100, 3)
+
+
+def test_odometry_drifts_under_slip_and_the_camera_corrects_it() -> None:
+    robot = volksbot()
+    kw: dict[str, Any] = {"plant": "mujoco", "lowlevel": "computed_torque"}
+    truth = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0,
+                     3.0, **kw)
+    odo = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0,
+                   3.0, feedback="odometry", **kw)
+    cam = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0,
+                   3.0, feedback="odometry+camera", camera_rate=30.0, camera_delay=0.03, **kw)
+    np.testing.assert_array_equal(truth.signals["pose_measured"], truth.pose[:-1])
+    drift = np.hypot(*(odo.signals["pose_measured"] - odo.pose[:-1])[:, :2].T)
+    fixed = np.hypot(*(cam.signals["pose_measured"] - cam.pose[:-1])[:, :2].T)
+    assert drift[-1] > 5e-3  # slip at the start puts the dead reckoning off [m]
+    assert fixed[-50:].max() < drift[-50:].min() / 3
+    assert cam.meta["camera_fixes"] == pytest.approx(3.0 * 30.0, abs=2)
+
+
+def test_bad_contact_sections_and_models_are_refused(tmp_path: Path) -> None:
+    for contact, match in (({"rolers": 12}, "contact.rolers"),
+                           ({"rollers": 2}, "contact.rollers.*>= 3"),
+                           ({"timestep": 0.1}, "contact.timestep"),
+                           ({"time_constant": 0.001}, "contact.time_constant"),
+                           ({"impedance": [0.9, 1.2, 0.001]}, r"contact.impedance\[1\]"),
+                           ({"wheel_joints": ["a", "b", "c"]}, "only with 'mjcf'")):
+        with pytest.raises(ModelError, match=match):
+            with_contact("volksbot", **contact)
+    kinematic = qpguide.Robot.from_wheels("k", volksbot().wheels, source="k.toml")
+    with pytest.raises(ModelError, match=r"k\.toml.*no \[dynamics\]"):
+        make_plant("mujoco", kinematic)
+    # A user's own MJCF: the generated one, saved with other joint names.
+    xml = build_model(volksbot()).xml
+    for h in range(3):
+        xml = xml.replace(f'name="wheel{h}" type="hinge"', f'name="axle_{h}" type="hinge"')
+    (tmp_path / "mine.xml").write_text(xml)
+    data = read_toml(MODELS / "volksbot.toml", ModelError)
+    data["contact"] = {"mjcf": "mine.xml", "wheel_joints": ["axle_0", "axle_1", "wrong"]}
+    source = str(tmp_path / "volksbot.toml")
+    with pytest.raises(ModelError, match=r"contact.wheel_joints\[2\].*no joint 'wrong'"):
+        make_plant("mujoco", parse_robot(data, source))
+    data["contact"]["wheel_joints"] = ["axle_0", "axle_1", "axle_2"]
+    mine = parse_robot(data, source)
+    res = simulate(mine, make_controller("sigma", mine), paper_reference(), PAPER_POSE0, 0.3,
+                   plant="mujoco")
+    gen = simulate(volksbot(), make_controller("sigma", volksbot()), paper_reference(),
+                   PAPER_POSE0, 0.3, plant="mujoco")
+    np.testing.assert_allclose(res.pose, gen.pose, atol=1e-12)
+    assert res.meta["mujoco_model"].endswith("mine.xml")
+
+
+def test_an_unstable_state_stops_the_run_with_a_clear_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    robot = volksbot()
+    plant = make_plant("mujoco", robot)
+    run = plant.start((0.0, 0.0, 0.0), 0.01, 3)
+    run.d.qvel[0] = math.nan  # MuJoCo would reset the state and carry on
+    run.measured_pose()
+    with pytest.raises(qpguide.SimulationError, match=r"non-finite.*\[MuJoCo: Nan, Inf"):
+        run.advance(0, np.zeros(3))
+    assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT in the user's directory
