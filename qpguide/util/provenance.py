@@ -33,18 +33,26 @@ def versions() -> dict[str, str]:
     return out
 
 
+RESULT_SOURCES = ("qpguide", "models", "studies", "pyproject.toml")
+"""Paths of the source tree whose changes can change a result."""
+
+
 def git_revision() -> str:
     """``git describe``-like revision of the qpguide source tree, ``"unknown"`` outside git.
 
-    ``+dirty`` is appended when the tree has uncommitted changes.
+    ``+dirty`` is appended when what results depend on has uncommitted changes:
+    the package, the model and study files, ``pyproject.toml``
+    (:data:`RESULT_SOURCES`). Generated reports and documents do not count, so
+    rebuilding the committed reports one after another from a clean tree
+    stays clean.
     """
     root = Path(__file__).resolve().parents[2]
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=root, capture_output=True, text=True, timeout=10,
-                               check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                *RESULT_SOURCES], cwd=root, capture_output=True, text=True,
+                               timeout=10, check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return rev + ("+dirty" if dirty else "")
