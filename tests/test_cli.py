@@ -103,6 +103,19 @@ def test_reports_go_beside_their_results_by_default(ran: tuple[Path, str],
     assert f"report: {tmp / 'results' / 'report.pdf'}" in capsys.readouterr().out
 
 
+def test_check_model_takes_overrides(capsys: pytest.CaptureFixture[str]) -> None:
+    vb = str(MODELS / "volksbot.toml")
+    assert main(["check-model", vb]) == 0
+    plain = capsys.readouterr().out
+    assert main(["check-model", vb, "--set", "dynamics.mu=0.3"]) == 0
+    slippery = capsys.readouterr().out
+    assert "mu 0.6)" in plain and "mu 0.3)" in slippery
+    assert main(["check-model", vb, "--set", "dynamics.mu"]) == 2
+    assert "give KEY=VALUE" in capsys.readouterr().err
+    assert main(["check-model", vb, "--set", "dynamics.muu=0.3"]) == 2
+    assert "muu" in capsys.readouterr().err
+
+
 def test_second_run_reuses_everything(ran: tuple[Path, str],
                                       capsys: pytest.CaptureFixture[str]) -> None:
     tmp, _ = ran

@@ -172,7 +172,8 @@ def test_contact_findings_compare_the_traction_aware_laws_on_the_same_scenarios(
             "slip rms x 0.25 (median), high-priority settling +0.10 s (median); the position "
             "error settled first in 2 of the 2 that disturbed both tasks") in text
     assert ("feedback 'odometry': the high-priority error (true pose) settled first in 1 of 2 "
-            "runs that disturbed both tasks, and in 1 the true errors never both settled") in text
+            "runs that disturbed both tasks; in 1 of them the true errors did not both "
+            "settle") in text
     assert "41.0 mm (median), 80.0 mm (largest)" in text
     # a wheel at the friction limit shades the row even within the wheel-speed bound
     assert tb.traction_exceeded(rows[0]) and not tb.traction_exceeded({**rows[0],
@@ -180,6 +181,41 @@ def test_contact_findings_compare_the_traction_aware_laws_on_the_same_scenarios(
     table = tb.metrics_tables(rows)[0]
     assert "initial 'a'" in table.title and "mujoco_truth" in table.title
     assert table.highlight == [0]
+
+
+def test_contact_findings_pair_only_true_twins() -> None:
+    """A contact-physics run is compared with the dynamic run of the same scenario, law and
+    low-level loop; a second reference is its own scenario; an ambiguous twin is skipped."""
+    def row(plant: str, plant_type: str, lowlevel: str, reference: str, iae: float,
+            label: str = "sigma", peak: float = 0.5) -> dict[str, Any]:
+        return {"run_id": f"{plant}.{reference}.{label}", "robot": "r", "reference": reference,
+                "initial": "p", "initial_kind": "named", "plant": plant,
+                "plant_type": plant_type, "lowlevel": lowlevel, "feedback": "truth",
+                "label": label, "controller": label.removesuffix("_traction"),
+                "priority": "position", "status": "ok", "error": "", "first": "position",
+                "settle_position": 5.0, "settle_heading": 6.0, "max_bound_ratio": 1.0,
+                "growth_e_phi": 0.0, "peak_e_phi": 1.0, "growth_e_r": 0.0, "peak_e_r": 1.0,
+                "fallbacks": 0, "traction_peak": peak,
+                "slip_rms": math.nan if plant_type == "dynamic" else 0.01,
+                "slip_peak": math.nan if plant_type == "dynamic" else 0.1,
+                "final_e_r": 0.001, "iae_position": iae, "iae_heading": 1.0,
+                "saturated_fraction": 0.1, "cmd_time_median": 1e-5}
+
+    rows = [row("mj_pid", "mujoco", "pid", "c", 1.00), row("mj_ct", "mujoco", "computed_torque",
+                                                          "c", 1.00),
+            row("dyn_pid", "dynamic", "pid", "c", 1.01),
+            row("dyn_ct", "dynamic", "computed_torque", "c", 1.50),
+            # reference d: two dynamic pid plants, no single twin
+            row("mj_pid", "mujoco", "pid", "d", 1.00), row("dyn_pid", "dynamic", "pid", "d", 9.0),
+            row("dyn_pid2", "dynamic", "pid", "d", 9.0),
+            # traction-aware pairs on two references: 2 scenarios, not 1 (as when keyed without it)
+            row("mj_pid", "mujoco", "pid", "c", 1.0, "sigma_traction"),
+            row("mj_pid", "mujoco", "pid", "d", 1.0, "sigma_traction")]
+    text = "\n".join(s for _, ss in findings(rows, [], 0.01, 0.01) for s in ss)
+    # pid with pid (0.01), computed torque with computed torque (0.50); d not compared
+    assert ("Below the traction limit (2 runs where no wheel slipped on either plant) the "
+            "no-slip dynamic plant and contact physics differ by at most 0.5000 m s") in text
+    assert "sigma_traction (position) against sigma (position) on the same 2 scenarios" in text
 
 
 def test_text_tables_are_aligned_and_flag_never_settled() -> None:

@@ -229,6 +229,57 @@ def test_bad_robot_tables_name_the_field(tmp_path: Path, entry: str, field: str,
     assert f"field '{field}'" in msg and words in msg
 
 
+def test_a_users_mjcf_is_part_of_the_fingerprint_and_of_the_results_folder(
+        tmp_path: Path) -> None:
+    from qpguide.reporting.results import Results
+    from qpguide.sim.plants.mujoco_model import build_model
+
+    vb = qpguide.load_robot(MODELS / "volksbot.toml")
+    xml = build_model(vb).xml
+    for h in range(3):
+        xml = xml.replace(f'name="wheel{h}" type="hinge"', f'name="axle_{h}" type="hinge"')
+    (tmp_path / "mine.xml").write_text(xml)
+    model = (MODELS / "volksbot.toml").read_text() + (
+        '\n[contact]\nmjcf = "mine.xml"\nwheel_joints = ["axle_0", "axle_1", "axle_2"]\n')
+    (tmp_path / "mine.toml").write_text(model)
+    text = (TINY.replace(str(MODELS / "volksbot.toml"), str(tmp_path / "mine.toml"))
+            .replace('[[controller]]\nname = "clip"\n', "")
+            .replace('plants = ["kinematic"]',
+                     'plants = [{ plant = "mujoco", lowlevel = "pid" }]')
+            .replace("duration = 4.0", "duration = 0.2"))
+    text = text[:text.index("[random_initial]")]
+    study = load_study(write_study(tmp_path, text))
+    runs = expand(study)
+    assert runs and all(r.robot_assets == (str(tmp_path / "mine.xml"),) for r in runs)
+    before = {r.run_id: r.fingerprint() for r in runs}
+    run_study(study, tmp_path / "out", progress=False)
+    # the copy in the results folder rebuilds the same robot, MJCF included
+    res = Results(tmp_path / "out")
+    robot = res.robot("mine")
+    assert robot.contact is not None and robot.contact.mjcf is not None
+    assert robot.contact.mjcf.parent == (tmp_path / "out" / "models").resolve()
+    assert robot.contact.mjcf.read_text() == xml
+    assert res.robot_overrides("mine") == {"contact.mjcf": "mine.mine.xml"}
+    from qpguide.reporting.overview_pages import robot_page
+
+    page = "\n".join(t.get_text() for t in robot_page(res, "mine").texts)
+    assert 'models/mine.toml --set contact.mjcf="mine.mine.xml"' in page
+    # editing the MJCF changes every fingerprint, so a resume reruns the runs
+    (tmp_path / "mine.xml").write_text(xml + "<!-- edited -->\n")
+    assert all(before[r.run_id] != r.fingerprint() for r in expand(study))
+
+
+def test_runs_record_their_low_level_loop(tmp_path: Path) -> None:
+    text = TINY.replace('plants = ["kinematic"]', """plants = [
+    "kinematic",
+    { plant = "dynamic" },
+    { plant = "dynamic", lowlevel = "computed_torque" },
+]""")
+    runs = expand(load_study(write_study(tmp_path, text)))
+    assert {r.plant.name: r.axes["lowlevel"] for r in runs} == {
+        "kinematic": "", "dynamic": "pid", "dynamic_computed_torque": "computed_torque"}
+
+
 def test_a_plant_can_run_a_subset_of_the_controllers(tmp_path: Path) -> None:
     text = TINY.replace('plants = ["kinematic"]', """plants = [
     "kinematic",

@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
-from qpguide.errors import QpguideError
+from qpguide.errors import OptionError, QpguideError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_settings"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check-model", help="print the Lemma 1 analysis of a robot model file")
     c.add_argument("file", help="robot model (TOML)")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="replace a value of the file, by dotted key (a TOML value, e.g. "
+                        "dynamics.mu=0.3); repeat for several")
 
     r = sub.add_parser("run", help="run a study file and print its metrics table")
     r.add_argument("study", help="study file (TOML)")
@@ -51,6 +55,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
+    """``["dynamics.mu=0.3", ...]`` as dotted key -> value (a TOML value, else the text).
+
+    Raises
+    ------
+    OptionError
+        An item without ``=`` or without a key.
+    """
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in settings:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise OptionError(f"--set {item!r}: give KEY=VALUE, e.g. --set dynamics.mu=0.3")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -58,7 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from qpguide.analysis.model_check import describe_model
             from qpguide.robot.loader import load_robot
 
-            robot = load_robot(args.file, analysis_only=True)
+            robot = load_robot(args.file, analysis_only=True,
+                               overrides=parse_settings(args.set))
             print(describe_model(robot))
             return 1 if robot.singular else 0
         if args.verb == "run":

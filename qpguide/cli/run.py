@@ -35,6 +35,8 @@ def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
     print(tb.METRICS_NOTE, file=out)
     if any("traction peak" in t.header for t in blocks):
         print(tb.TRACTION_NOTE, file=out)
+    if any(t.highlight for t in blocks):
+        print(tb.HIGHLIGHT_NOTE, file=out)
 
 
 def run_command(args: argparse.Namespace) -> int:

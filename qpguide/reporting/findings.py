@@ -7,12 +7,13 @@ says what the runs show and nothing more.
 from __future__ import annotations
 
 import math
-import statistics
 from collections.abc import Sequence
 from typing import Any
 
 from qpguide.reporting.style import variant_name
 from qpguide.reporting.tables import (
+    group_rows,
+    nanmedian,
     observed_order,
     scenario_of,
     scenario_title,
@@ -149,12 +150,10 @@ def _random_settling(rows: Sequence[Row]) -> list[str]:
     for key, rs in _by_scenario(rows, "random").items():
         parts = []
         for v, vr in _variants(rs).items():
-            both = sorted(max(r["settle_position"], r["settle_heading"]) for r in vr
-                          if r["first"] != "unsettled")
+            both = [max(r["settle_position"], r["settle_heading"]) for r in vr
+                    if r["first"] != "unsettled"]
             if both:
-                parts.append((both[len(both) // 2] if len(both) % 2 else
-                              0.5 * (both[len(both) // 2 - 1] + both[len(both) // 2]),
-                              variant_name(*v), len(both), len(vr)))
+                parts.append((nanmedian(both), variant_name(*v), len(both), len(vr)))
         if parts:
             txt = ", ".join(f"{name} {m:.2f} s" + ("" if n == k else f" ({n} of {k} settled)")
                             for m, name, n, k in sorted(parts))
@@ -217,12 +216,6 @@ def _traction(rows: Sequence[Row]) -> list[str]:
     return out
 
 
-def _median(vals: Sequence[float]) -> float:
-    """Median of the non-NaN values (NaN if none)."""
-    v = [x for x in vals if not math.isnan(x)]
-    return statistics.median(v) if v else math.nan
-
-
 def _slipping(rows: Sequence[Row]) -> list[Row]:
     """Successful runs on a plant where wheels can slip (contact physics)."""
     return [r for r in _ok(rows) if isinstance(r.get("slip_rms"), float)
@@ -236,56 +229,37 @@ def _contact(rows: Sequence[Row]) -> list[str]:
         return []
     out = []
     truth = [r for r in slip if r.get("feedback", "truth") == "truth"]
-    by_robot: dict[str, list[Row]] = {}
-    for r in truth:
-        by_robot.setdefault(r["robot"], []).append(r)
-    for robot, rs in by_robot.items():
+    for robot, rs in group_rows(truth, lambda r: r["robot"]).items():
         per = {}
         for v, vr in _variants(rs).items():
-            per[variant_name(*v)] = (_median([r["slip_rms"] for r in vr]),
+            per[variant_name(*v)] = (nanmedian([r["slip_rms"] for r in vr]),
                                      max(r["slip_peak"] for r in vr))
         txt = ", ".join(f"{n} {1e3 * m:.1f} (peak {1e3 * pk:.0f})" for n, (m, pk) in
                         sorted(per.items(), key=lambda x: x[1][0]))
         out.append(f"robot {robot}: slip speed of the wheels, root mean square over a run "
                    f"(median over its runs) and largest, in mm/s: {txt}.")
     # Traction-aware variants: a label ending in "_traction" beside the plain one.
-    pairs = []
     labels = {r["label"] for r in truth}
-    for lab in sorted(labels):
-        base = lab.removesuffix("_traction")
-        if lab != base and base in labels:
-            pairs.append((base, lab))
+    pairs = [(lab.removesuffix("_traction"), lab) for lab in sorted(labels)
+             if lab.endswith("_traction") and lab.removesuffix("_traction") in labels]
     for base, aware in pairs:
         for prio in ("position", "heading"):
-            a = {(r["robot"], r["initial"], r["plant"]): r for r in truth
-                 if r["label"] == base and r["priority"] == prio}
-            b = {(r["robot"], r["initial"], r["plant"]): r for r in truth
-                 if r["label"] == aware and r["priority"] == prio}
+            a = _unique_by(truth, _scenario_key, label=base, priority=prio)
+            b = _unique_by(truth, _scenario_key, label=aware, priority=prio)
             keys = sorted(set(a) & set(b))
-            if not keys:
-                continue
-            ratio = _median([b[k]["slip_rms"] / a[k]["slip_rms"] for k in keys
-                             if a[k]["slip_rms"] > 0])
-            cost = _median([b[k][f"settle_{prio}"] - a[k][f"settle_{prio}"] for k in keys])
-            both = [k for k in keys if observed_order(b[k]) != "undisturbed"]
-            kept = sum(b[k]["first"] == prio for k in both)
-            out.append(f"{variant_name(aware, prio)} against {variant_name(base, prio)} on the "
-                       f"same {len(keys)} scenarios: slip rms x {ratio:.2f} (median), "
-                       f"high-priority settling {cost:+.2f} s (median); the {prio} error "
-                       f"settled first in {kept} of the {len(both)} that disturbed both tasks.")
+            if keys:
+                out.append(_traction_pair(a, b, keys, base, aware, prio))
     # Early growth of the position error under position priority, per plant.
-    grow: dict[str, list[float]] = {}
-    for r in _ok(rows):
-        if r["priority"] == "position" and r["initial_kind"] == "named":
-            e0 = r["peak_e_r"] - r["growth_e_r"]
-            if e0 > 0.1:  # a start far from the path, as in the paper
-                grow.setdefault(r["plant"], []).append(r["growth_e_r"])
+    grow = group_rows((r for r in _ok(rows) if r["priority"] == "position"
+                       and r["initial_kind"] == "named"
+                       and r["peak_e_r"] - r["growth_e_r"] > 0.1),  # far from the path
+                      lambda r: r["plant"])
     if len(grow) > 1:
-        txt = ", ".join(f"{plant} {1e3 * max(g):.1f} mm" for plant, g in grow.items())
+        txt = ", ".join(f"{plant} {1e3 * max(r['growth_e_r'] for r in g):.1f} mm"
+                        for plant, g in grow.items())
         out.append(f"The paper's robot saw the position error grow during the first seconds "
-                   f"even under position priority. Here its largest growth above the start "
-                   f"(over the laws, from starts far from the path) is: {txt}; slip does not "
-                   f"reproduce a growth of that duration.")
+                   f"even under position priority. Here its largest growth above the initial "
+                   f"error (over the laws, from starts far from the path) is: {txt}.")
     # Odometry: how often the order survives, and the final true error.
     for fb in sorted({r.get("feedback", "truth") for r in slip} - {"truth"}):
         rs = [r for r in slip if r.get("feedback") == fb and r["priority"] != "none"
@@ -293,29 +267,66 @@ def _contact(rows: Sequence[Row]) -> list[str]:
         if rs:
             kept = sum(r["first"] == r["priority"] for r in rs)
             unsettled = sum(r["first"] == "unsettled" for r in rs)
-            final = _median([r["final_e_r"] for r in rs])
+            final = nanmedian([r["final_e_r"] for r in rs])
             worst = max(r["final_e_r"] for r in rs)
             out.append(f"feedback '{fb}': the high-priority error (true pose) settled first in "
-                       f"{kept} of {len(rs)} runs that disturbed both tasks, and in {unsettled} "
-                       f"the true errors never both settled (the fed-back pose drifted); true "
-                       f"position error at the end {1e3 * final:.1f} mm (median), "
-                       f"{1e3 * worst:.1f} mm (largest).")
-    # No-slip plant against contact physics on the same scenarios, where nothing slipped.
-    dyn = {(r["robot"], r["reference"], r["initial"], r["label"], r["priority"]): r
-           for r in _ok(rows) if r.get("plant_type") == "dynamic"
-           and r.get("feedback", "truth") == "truth"}
+                       f"{kept} of {len(rs)} runs that disturbed both tasks; in {unsettled} of "
+                       f"them the true errors did not both settle; true position error at the "
+                       f"end {1e3 * final:.1f} mm (median), {1e3 * worst:.1f} mm (largest).")
+    # No-slip plant against contact physics on the same scenario, law and low-level loop,
+    # where no wheel slipped on either.
+    dyn = _unique_by([r for r in _ok(rows) if r.get("plant_type") == "dynamic"
+                      and r.get("feedback", "truth") == "truth"], _plant_pair_key)
     diffs = []
     for r in truth:
-        k = (r["robot"], r["reference"], r["initial"], r["label"], r["priority"])
-        if k in dyn and r["traction_peak"] < 0.999 and dyn[k]["traction_peak"] <= 1.0:
-            diffs.append((abs(r["iae_position"] - dyn[k]["iae_position"]),
-                          abs(r["peak_e_r"] - dyn[k]["peak_e_r"]), r))
+        d = dyn.get(_plant_pair_key(r))
+        if d is not None and not traction_exceeded(r) and not traction_exceeded(d):
+            diffs.append((abs(r["iae_position"] - d["iae_position"]),
+                          abs(r["peak_e_r"] - d["peak_e_r"])))
     if diffs:
         out.append(f"Below the traction limit ({len(diffs)} runs where no wheel slipped on "
                    f"either plant) the no-slip dynamic plant and contact physics differ by at "
                    f"most {max(d[0] for d in diffs):.4f} m s in IAE_r and "
                    f"{1e3 * max(d[1] for d in diffs):.2f} mm in the largest position error.")
     return out
+
+
+def _scenario_key(r: Row) -> tuple[str, ...]:
+    """Robot, reference, initial condition and plant of a run."""
+    return (r["robot"], r["reference"], r["initial"], r["plant"])
+
+
+def _plant_pair_key(r: Row) -> tuple[str, ...]:
+    """What a dynamic-plant run must share with a contact-physics run to be its twin."""
+    return (r["robot"], r["reference"], r["initial"], r["label"], r["priority"],
+            r.get("lowlevel", ""))
+
+
+def _unique_by(rows: Sequence[Row], key: Any, **match: str) -> dict[Any, Row]:
+    """The rows matching ``match`` by ``key(row)``, leaving out keys held by several rows.
+
+    A key shared by two runs (say, two dynamic plants that differ only in an
+    option) has no single twin, so it is not compared at all.
+    """
+    groups = group_rows((r for r in rows if all(r[k] == v for k, v in match.items())), key)
+    return {k: g[0] for k, g in groups.items() if len(g) == 1}
+
+
+def _traction_pair(a: dict[Any, Row], b: dict[Any, Row], keys: Sequence[Any], base: str,
+                   aware: str, prio: str) -> str:
+    """One sentence: a traction-aware variant against its plain law on the same scenarios."""
+    ratio = nanmedian([b[k]["slip_rms"] / a[k]["slip_rms"] for k in keys
+                       if a[k]["slip_rms"] > 0])
+    costs = [b[k][f"settle_{prio}"] - a[k][f"settle_{prio}"] for k in keys]
+    settled = [c for c in costs if math.isfinite(c)]
+    cost = (f"high-priority settling {nanmedian(settled):+.2f} s (median"
+            + ("" if len(settled) == len(keys) else f" over the {len(settled)} where both "
+               "settled") + ")") if settled else "the high-priority task never settled under both"
+    both = [k for k in keys if observed_order(b[k]) != "undisturbed"]
+    kept = sum(b[k]["first"] == prio for k in both)
+    return (f"{variant_name(aware, prio)} against {variant_name(base, prio)} on the same "
+            f"{len(keys)} scenarios: slip rms x {ratio:.2f} (median), {cost}; the {prio} "
+            f"error settled first in {kept} of the {len(both)} that disturbed both tasks.")
 
 
 def _solver(rows: Sequence[Row]) -> list[str]:

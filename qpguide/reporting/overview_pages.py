@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import textwrap
 from collections.abc import Sequence
@@ -9,12 +10,12 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from qpguide.analysis.model_check import describe_model
 from qpguide.reporting import tables as tb
 from qpguide.reporting.layout import footer, page, tolerances
 from qpguide.reporting.results import Results
 from qpguide.reporting.robot_figure import draw_polytope, draw_robot, draw_top_speed
 from qpguide.reporting.style import PAGE, variant_name
+from qpguide.robot.describe import describe_robot
 
 __all__ = ["title_page", "robot_page"]
 
@@ -101,14 +102,15 @@ def robot_page(res: Results, name: str) -> Figure:
     draw_polytope(ax2, robot, speeds)
     ax3 = fig.add_axes((0.73, 0.44, 0.22, 0.42), projection="polar")
     draw_top_speed(ax3, robot)
-    lines = describe_model(robot).splitlines()
+    lines = describe_robot(robot).splitlines()
     split = next((i for i, line in enumerate(lines) if line.startswith("Lemma 1")),
                  (len(lines) + 1) // 2)
-    end = next((i + 1 for i, line in enumerate(lines) if "top yaw rate" in line), len(lines))
-    right = lines[split:end]
-    if end < len(lines):
-        right += ["", "(further model sections: qpguide check-model",
-                  f" <results folder>/models/{name}.toml)"]
+    right = lines[split:]
+    if robot.dynamics is not None:
+        settings = "".join(f" --set {k}={json.dumps(v)}"
+                           for k, v in res.robot_overrides(name).items())
+        right += ["", "(dynamics, PID design, traction and contact: qpguide check-model",
+                  f" <results folder>/models/{name}.toml{settings})"]
     for x, chunk in ((0.03, lines[:split]), (0.60, right)):
         fig.text(x, 0.33, "\n".join(_clip(line, 120) for line in chunk[:30]),
                  fontsize=6.5, family="monospace", va="top")

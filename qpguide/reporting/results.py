@@ -110,9 +110,29 @@ class Results:
 
     def robot(self, name: str) -> Robot:
         """The robot model as copied into the results folder (with the study's overrides)."""
+        return load_robot(self.root / "models" / f"{name}.toml",
+                          overrides=self.robot_overrides(name))
+
+    def robot_overrides(self, name: str) -> dict[str, Any]:
+        """The dotted keys that rebuild robot ``name`` from its copy in ``models/``.
+
+        Raises
+        ------
+        StudyError
+            ``models/<name>.overrides.json`` is not a JSON table.
+        """
         extra = self.root / "models" / f"{name}.overrides.json"
-        overrides = json.loads(extra.read_text(encoding="utf-8")) if extra.exists() else None
-        return load_robot(self.root / "models" / f"{name}.toml", overrides=overrides)
+        if not extra.exists():  # a results folder from before overrides existed
+            return {}
+        try:
+            data = json.loads(extra.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise StudyError(f"{extra}: not valid JSON ({exc}); run the study again to "
+                             "rewrite it") from None
+        if not isinstance(data, dict):
+            raise StudyError(f"{extra}: must be a JSON object of dotted keys; run the study "
+                             "again to rewrite it")
+        return data
 
     def robots(self) -> list[str]:
         """Robot labels in run order."""

@@ -75,7 +75,8 @@ def variant(row: Row) -> tuple[str, str]:
     return (row["label"], row["priority"])
 
 
-def _group(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+def group_rows(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+    """The rows by ``key(row)``, groups and rows in first-seen order."""
     out: dict[Any, list[Row]] = {}
     for r in rows:
         out.setdefault(key(r), []).append(r)
@@ -105,6 +106,13 @@ def _pct(v: float) -> str:
 METRICS_HEADER = ["law", "priority", "ts_r [s]", "ts_phi [s]", "first", "IAE_r", "IAE_phi",
                   "e_r peak", "e_r grow", "e_phi peak", "e_phi grow", "|q|/qmax", "sat %",
                   "fallbk", "cmd us"]
+
+NO_SLIP_TRACTION_NOTE = ("traction peak (no-slip dynamic plant): largest demanded ground force "
+                         "over mu times the normal load (> 1: a wheel would slip).")
+CONTACT_TRACTION_NOTE = ("traction peak (contact physics): largest ratio over the run of a "
+                         "wheel's tangential contact impulse over a step to mu times its "
+                         "normal impulse (1: the wheel slips).")
+SLIP_NOTE = "slip rms: root mean square of the wheels' slip speeds [mm/s]."
 
 METRICS_NOTE = ("ts: settling time into the tolerance ('never': not settled by the end); "
                 "first: task that settled first ('undisturbed': one error never left its "
@@ -137,7 +145,8 @@ RANDOM_NOTE = ("Over the random initial conditions: settled: runs where both err
                "the metrics tables.")
 
 
-def _nanmed(vals: Sequence[float]) -> float:
+def nanmedian(vals: Iterable[float]) -> float:
+    """Median of the non-NaN values (NaN if none)."""
     a = np.asarray([v for v in vals if not math.isnan(v)], dtype=float)
     return float(np.median(a)) if a.size else math.nan
 
@@ -154,16 +163,16 @@ def _random_row(label: str, prio: str, rs: list[Row]) -> list[str]:
     expected = "-" if prio == "none" else f"{sum(r['first'] == prio for r in tested)}/" \
         f"{len(tested)}"
     return [label, prio, f"{len(ok)}/{len(rs)}", str(len(settled)), expected,
-            _settle(_nanmed([r["settle_position"] for r in ok])),
+            _settle(nanmedian([r["settle_position"] for r in ok])),
             _settle(_nanmax([r["settle_position"] for r in ok])),
-            _settle(_nanmed([r["settle_heading"] for r in ok])),
+            _settle(nanmedian([r["settle_heading"] for r in ok])),
             _settle(_nanmax([r["settle_heading"] for r in ok])),
-            _f(_nanmed([r["iae_position"] for r in ok])),
-            _f(_nanmed([r["iae_heading"] for r in ok])),
+            _f(nanmedian([r["iae_position"] for r in ok])),
+            _f(nanmedian([r["iae_heading"] for r in ok])),
             _f(_nanmax([r["max_bound_ratio"] for r in ok]), "{:.3f}"),
             _pct(float(np.mean([r["saturated_fraction"] for r in ok])) if ok else math.nan),
             str(sum(int(r["fallbacks"]) for r in ok)),
-            _us(_nanmed([r["cmd_time_median"] for r in ok]))]
+            _us(nanmedian([r["cmd_time_median"] for r in ok]))]
 
 
 def metrics_tables(rows: Sequence[Row]) -> list[Table]:
@@ -173,11 +182,11 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
     conditions of a scenario are summarised over their runs.
     """
     out = []
-    for key, rs in _group(rows, scenario_of).items():
+    for key, rs in group_rows(rows, scenario_of).items():
         violated = [i for i, r in enumerate(rs) if r["status"] == "ok"
                     and r["max_bound_ratio"] > 1.0 + 1e-9]
         if key[2] == "random":
-            groups = _group(rs, variant)
+            groups = group_rows(rs, variant)
             body = [_random_row(lab, prio, g) for (lab, prio), g in groups.items()]
             out.append(Table(f"Metrics: {scenario_title(key)} ({len(rs)} runs)",
                              RANDOM_HEADER, body, RANDOM_NOTE))
@@ -191,13 +200,9 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
                     header = [*header, "slip rms [mm/s]"]
                     body = [[*b, _f(1e3 * r.get("slip_rms", math.nan), "{:.1f}")]
                             for b, r in zip(body, rs, strict=True)]
-                    note += (" traction peak: largest ratio over the run of a wheel's "
-                             "tangential contact impulse to mu times its normal impulse (1: "
-                             "the wheel slips); slip rms: root mean square of the wheels' "
-                             "slip speeds.")
+                    note += f" {CONTACT_TRACTION_NOTE} {SLIP_NOTE}"
                 else:
-                    note += (" traction peak: largest demanded ground force over mu times "
-                             "the normal load (> 1: a wheel would slip).")
+                    note += f" {NO_SLIP_TRACTION_NOTE}"
                 violated = sorted(set(violated) | {i for i, r in enumerate(rs)
                                                    if traction_exceeded(r)})
                 if violated:
@@ -221,7 +226,7 @@ def traction_exceeded(r: Row) -> bool:
 def order_table(rows: Sequence[Row]) -> Table:
     """Convergence order: the expected high-priority task against the one that settled first."""
     body = []
-    for (label, prio), rs in _group(rows, variant).items():
+    for (label, prio), rs in group_rows(rows, variant).items():
         ok = [r for r in rs if r["status"] == "ok"]
         count = {k: sum(observed_order(r) == k for r in ok)
                  for k in ("position", "heading", "tie", "unsettled", "undisturbed")}
@@ -243,13 +248,13 @@ def order_table(rows: Sequence[Row]) -> Table:
 def solver_table(rows: Sequence[Row]) -> Table:
     """Command time and solver fallbacks per law and plant."""
     body = []
-    for (label, prio, plant), rs in _group(rows, lambda r: (*variant(r), r["plant"])).items():
+    for (label, prio, plant), rs in group_rows(rows, lambda r: (*variant(r), r["plant"])).items():
         ok = [r for r in rs if r["status"] == "ok"]
         fb = [int(r["fallbacks"]) for r in ok]
         warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))
         body.append([label, prio, plant, str(len(ok)), str(len(rs) - len(ok)), str(sum(fb)),
                      str(sum(f > 0 for f in fb)), str(warned),
-                     _us(_nanmed([r["cmd_time_median"] for r in ok])),
+                     _us(nanmedian([r["cmd_time_median"] for r in ok])),
                      _us(_nanmax([r["cmd_time_p99"] for r in ok])),
                      _f(sum(r["wall_time"] for r in rs), "{:.2f}")])
     return Table("Solver time and fallbacks", ["law", "priority", "plant", "runs ok", "failed",
@@ -297,9 +302,10 @@ def to_text(table: Table) -> str:
     return f"{table.title}\n{format_table([*table.header, ''], rows)}"
 
 
-TRACTION_NOTE = ("traction peak: on the dynamic plant, the largest ground force the model "
-                 "demands over mu times the normal load (> 1: a real wheel would slip); on "
-                 "contact physics, the largest ratio of a wheel's tangential contact impulse "
-                 "over a step to mu times its normal impulse (1: the wheel slips). slip rms: "
-                 "root mean square of the wheels' slip speeds [mm/s]. !!: the wheel bound was "
-                 "violated, or a wheel slipped (shaded in the PDF).")
+TRACTION_NOTE = f"{NO_SLIP_TRACTION_NOTE} {CONTACT_TRACTION_NOTE} {SLIP_NOTE}"
+"""Key of the traction and slip columns, for the terminal (any plant)."""
+
+HIGHLIGHT_NOTE = ("!! (shaded in the PDF): in a metrics table, the law violated the wheel "
+                  "bound or a wheel slipped; in the feasibility table, eqs. (36)-(37) do not "
+                  "hold.")
+"""Key of the ``!!`` mark of :func:`to_text`."""

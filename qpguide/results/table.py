@@ -20,7 +20,7 @@ __all__ = ["AXIS_COLUMNS", "METRIC_FIELDS", "FEASIBILITY_COLUMNS", "TABLE_COLUMN
            "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema"]
 
 AXIS_COLUMNS = ("run_id", "robot", "reference", "initial", "initial_kind", "plant",
-                "plant_type", "feedback", "label", "controller", "priority")
+                "plant_type", "lowlevel", "feedback", "label", "controller", "priority")
 METRIC_FIELDS: tuple[str, ...] = tuple(RunMetrics.__dataclass_fields__)
 """Columns of :class:`~qpguide.metrics.RunMetrics`, in order."""
 FEASIBILITY_COLUMNS = ("position_load", "heading_load", "feasible")

@@ -14,6 +14,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from qpguide.sim.plants.motor_driven import DEFAULT_LOWLEVEL
 from qpguide.studies.schema import (
     ControllerSpec,
     InitialSpec,
@@ -42,6 +43,9 @@ class RunSpec:
         Model file, absolute.
     robot_overrides : dict
         Values replacing the model file's, by dotted key.
+    robot_assets : tuple of str
+        Other files the robot is read from (a user's MJCF), absolute; their
+        bytes are part of the fingerprint.
     controller : ControllerSpec
     priority : str
         ``"position"``, ``"heading"`` or ``"none"`` (a law that ignores it).
@@ -73,6 +77,7 @@ class RunSpec:
     kphi: float
     position_tol: float
     heading_tol: float
+    robot_assets: tuple[str, ...] = ()
 
     @property
     def axes(self) -> dict[str, Any]:
@@ -84,6 +89,8 @@ class RunSpec:
             "initial_kind": "named" if self.initial.sample is None else "random",
             "plant": self.plant.name,
             "plant_type": self.plant.plant,
+            "lowlevel": ("" if self.plant.plant == "kinematic"
+                         else self.plant.lowlevel or DEFAULT_LOWLEVEL),
             "feedback": str(self.plant.options.get("feedback", "truth")),
             "label": self.controller.label,
             "controller": self.controller.name,
@@ -111,7 +118,7 @@ class RunSpec:
         }
 
     def fingerprint(self) -> str:
-        """SHA-256 (16 hex digits) of :meth:`description`, the robot file and the version.
+        """SHA-256 (16 hex digits) of :meth:`description`, the robot's files and the version.
 
         A code change within one qpguide version does not change it: rerun
         with ``qpguide run --fresh`` after changing a controller.
@@ -123,12 +130,15 @@ class RunSpec:
         h = hashlib.sha256(json.dumps(self.description(), sort_keys=True,
                                       default=list).encode())
         h.update(robot_bytes)
+        for asset in self.robot_assets:
+            with open(asset, "rb") as f:
+                h.update(f.read())
         h.update(__version__.encode())
         return h.hexdigest()[:16]
 
 
-def _runs_for(study: Study, robot: RobotSpec, ref: ReferenceSpec, init: InitialSpec,
-              plant: PlantSpec, ctrl: ControllerSpec) -> list[RunSpec]:
+def _runs_for(study: Study, robot: RobotSpec, assets: tuple[str, ...], ref: ReferenceSpec,
+              init: InitialSpec, plant: PlantSpec, ctrl: ControllerSpec) -> list[RunSpec]:
     if plant.controllers is not None and ctrl.label not in plant.controllers:
         return []
     return [
@@ -138,6 +148,7 @@ def _runs_for(study: Study, robot: RobotSpec, ref: ReferenceSpec, init: InitialS
             controller=ctrl, priority=prio, plant=plant,
             reference=ref, initial=init, duration=study.duration, dt=study.dt, kr=study.kr,
             kphi=study.kphi, position_tol=study.position_tol, heading_tol=study.heading_tol,
+            robot_assets=assets,
         )
         for prio in ctrl.priorities
     ]
@@ -150,6 +161,7 @@ def expand(study: Study) -> list[RunSpec]:
     """
     runs: list[RunSpec] = []
     for robot in study.robots:
+        assets = tuple(str(p) for p in robot.assets())
         for ref in study.references:
             inits = list(study.initials)
             if study.random_initial is not None:
@@ -157,5 +169,5 @@ def expand(study: Study) -> list[RunSpec]:
             for init in inits:
                 for plant in study.plants:
                     for ctrl in study.controllers:
-                        runs += _runs_for(study, robot, ref, init, plant, ctrl)
+                        runs += _runs_for(study, robot, assets, ref, init, plant, ctrl)
     return runs

@@ -183,6 +183,11 @@ class RobotSpec:
         """The robot, with the overrides applied."""
         return load_robot(self.path, overrides=self.overrides)
 
+    def assets(self) -> tuple[Path, ...]:
+        """Files besides the model file that the robot is read from (a user's MJCF)."""
+        contact = self.load().contact
+        return () if contact is None or contact.mjcf is None else (Path(contact.mjcf),)
+
 
 @dataclass(frozen=True)
 class PlantSpec:

@@ -62,20 +62,26 @@ class ResultsFolder:
                 feasibility: list[dict[str, Any]]) -> None:
         """Write the study file as run, the environment, robot copies and feasibility.
 
-        A robot with overrides gets its file as it is, and the overrides beside
-        it (``models/<name>.overrides.json``).
+        Each robot gets its model file as it is (``models/<name>.toml``), a copy
+        of any other file it is read from (a user's MJCF, as
+        ``models/<name>.<file name>``), and ``models/<name>.overrides.json``:
+        the dotted keys that rebuild the study's robot from these copies (its
+        overrides, and the MJCF pointed at the copy). The overrides are written
+        first, so a copy never sits beside overrides of an older run.
         """
         self.runs.mkdir(parents=True, exist_ok=True)
         atomic_write(self.root / "study.toml", study_text.encode())
         atomic_write(self.root / "environment.json", _json_bytes(environment))
         atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
+        models = self.root / "models"
         for rs in robots:
-            atomic_write(self.root / "models" / f"{rs.name}.toml", rs.path.read_bytes())
-            extra = self.root / "models" / f"{rs.name}.overrides.json"
-            if rs.overrides:
-                atomic_write(extra, _json_bytes(rs.overrides))
-            elif extra.exists():
-                extra.unlink()
+            overrides = dict(rs.overrides)
+            for asset in rs.assets():
+                copy = f"{rs.name}.{asset.name}"
+                atomic_write(models / copy, asset.read_bytes())
+                overrides["contact.mjcf"] = copy
+            atomic_write(models / f"{rs.name}.overrides.json", _json_bytes(overrides))
+            atomic_write(models / f"{rs.name}.toml", rs.path.read_bytes())
 
     def record(self, run_id: str) -> dict[str, Any] | None:
         """The stored record of a run, or ``None``."""
