@@ -15,7 +15,13 @@ every law that takes ``a_max``:
 - :class:`CommandHistory` remembers the previous command and when it was
   issued, so that ``dt`` is always the real period of the loop that calls
   the law (the first command of a run uses the period the simulator
-  announces with :meth:`~qpguide.guidance.base.GuidanceLaw.start_run`).
+  announces with :meth:`~qpguide.guidance.base.GuidanceLaw.start_run`);
+- :func:`limit_command` is the chain every solver-based law applies to its
+  command: onto the wheel-speed bound, then onto the acceleration box, then
+  within traction.
+
+:data:`SOLVER_INFINITY` and :func:`solver_bounds` are what the QP and the MPC
+give a solver for the open side of a constraint row.
 
 Traction (:class:`TractionModel`): the ground force each wheel needs for given
 wheel accelerations, and its normal load, from the rigid-body model of
@@ -35,7 +41,7 @@ linear in the accelerations: 0.04 m/s^2 on the paper's circle, against
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,10 +53,13 @@ from qpguide.robot.model import Robot
 
 __all__ = ["WheelSpeedLimit", "WheelAccelerationLimit", "CommandHistory", "TractionModel",
            "traction_model", "traction_acceleration_limit", "acceleration_limit",
-           "project_to_bound", "TRACTION"]
+           "project_to_bound", "limit_command", "solver_bounds", "TRACTION", "SOLVER_INFINITY"]
 
 TRACTION = "traction"
 """``a_max="traction"``: the bounds of :func:`traction_acceleration_limit`."""
+
+SOLVER_INFINITY = 1e30
+"""What a solver is given for an unbounded side of a constraint row (OSQP's ``OSQP_INFTY``)."""
 
 Array = NDArray[np.float64]
 
@@ -80,9 +89,17 @@ class WheelAccelerationLimit:
     ----------
     a_max : (N,) array
         Wheel acceleration limits [rad/s^2].
+    option : str, optional
+        The named option the limits were built from (``"traction"``), ``None``
+        when they were given as numbers (:func:`acceleration_limit`).
     """
 
     a_max: Array
+    option: str | None = None
+
+    def describe(self) -> str | list[float]:
+        """The ``a_max`` option that rebuilds this limit: its name, or one value per wheel."""
+        return self.option if self.option is not None else self.a_max.tolist()
 
     def box(self, qdot_prev: ArrayLike, elapsed: float) -> tuple[Array, Array]:
         """``qdot_prev -+ a_max elapsed`` [rad/s]: where the next command may go."""
@@ -137,7 +154,7 @@ def acceleration_limit(a_max: float | ArrayLike | str | None, robot: Robot
         if a_max != TRACTION:
             raise OptionError(f"a_max: must be a number, {n} numbers [rad/s^2] or "
                               f"'{TRACTION}', got {a_max!r}")
-        return WheelAccelerationLimit(traction_acceleration_limit(robot))
+        return WheelAccelerationLimit(traction_acceleration_limit(robot), option=TRACTION)
     return WheelAccelerationLimit(validate.per_wheel("a_max", a_max, n, unit="rad/s^2",
                                                      lo=0.0, lo_open=True))
 
@@ -173,17 +190,58 @@ class TractionModel:
     static_load: Array
     load_transfer: Array
     mu: float
+    _rows: tuple[Array, Array] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        F = self.force_per_torque[:, None] * self.A
+        muL = self.mu * self.load_transfer
+        G = np.vstack([F - muL, -F - muL])
+        h = np.concatenate([self.mu * self.static_load, self.mu * self.static_load])
+        G.setflags(write=False)
+        h.setflags(write=False)
+        object.__setattr__(self, "_rows", (G, h))
 
     def rows(self) -> tuple[Array, Array]:
         """``G qdd <= h``: ``|force_h| <= mu N_h`` as two rows per wheel (``2N x N``, ``2N``).
 
         Row ``h`` is ``(f_h A_h - mu L_h) qdd <= mu N0_h``, row ``N + h`` the
-        same with ``-A_h``.
+        same with ``-A_h``. Computed once (read-only arrays).
         """
-        F = self.force_per_torque[:, None] * self.A
-        muL = self.mu * self.load_transfer
-        return (np.vstack([F - muL, -F - muL]),
-                np.concatenate([self.mu * self.static_load, self.mu * self.static_load]))
+        return self._rows
+
+    def twist_rows(self, J: Array) -> tuple[Array, Array]:
+        """The traction rows on the body twist: ``G J`` normalised to unit rows, and the norms.
+
+        For ``qdot = J xi`` the rows of :meth:`rows` on the change ``J xi -
+        qdot_prev`` read ``(G J / ||G J||) xi <= (h dt + G qdot_prev) / ||G
+        J||`` (:meth:`change_bounds`), row by row.
+
+        Parameters
+        ----------
+        J : (N, 3) array
+            Wheel Jacobian [rad/m, rad/m, rad/rad].
+
+        Returns
+        -------
+        rows : (2N, 3) array
+            ``G J / ||G J||`` (row norms 1).
+        norm : (2N,) array
+            ``||G J||`` of every row.
+        """
+        G, _ = self._rows
+        GJ = G @ J
+        norm = np.linalg.norm(GJ, axis=1)
+        return GJ / norm[:, None], norm
+
+    def change_bounds(self, qdot_prev: Array, elapsed: float, norm: Array) -> Array:
+        """Right-hand sides of the rows of :meth:`twist_rows` for one step.
+
+        ``(h elapsed + G qdot_prev) / norm``: the command ``J xi`` may change
+        from ``qdot_prev`` by what keeps every wheel within traction over
+        ``elapsed`` [s]; ``norm`` is the second output of :meth:`twist_rows`.
+        """
+        G, h = self._rows
+        return (h * elapsed + G @ qdot_prev) / norm
 
     def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float) -> Array:
         """Move from ``qdot_prev`` towards ``qdot`` as far as every wheel's traction allows.
@@ -193,7 +251,7 @@ class TractionModel:
         change keeps them (and, by convexity, any box both commands are in).
         ``elapsed``: time since the previous command [s].
         """
-        G, h = self.rows()
+        G, h = self._rows
         lhs = G @ (qdot - qdot_prev)
         excess = float(np.max(lhs / (h * elapsed)))
         if excess <= 1.0:
@@ -206,7 +264,7 @@ class TractionModel:
         Exact: the largest value of ``|a . qdd| - mu c . qdd`` over a box is
         ``max(sum_k |a_k - mu c_k|, sum_k |a_k + mu c_k|) qdd_bound_k``.
         """
-        G, h = self.rows()
+        G, h = self._rows
         worst = np.abs(G) @ qdd_bound
         n = self.A.shape[0]
         return np.maximum(worst[:n] / h[:n], worst[n:] / h[n:])
@@ -323,3 +381,43 @@ def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
     out = qdot / load if load > 1.0 else qdot
     # The ratio and the division can each round one ulp the wrong way; clip that ulp away.
     return np.clip(out, -qdot_max, qdot_max)
+
+
+def limit_command(qdot: Array, qdot_max: Array, qdot_prev: Array, elapsed: float,
+                  accel: WheelAccelerationLimit | None = None,
+                  traction: TractionModel | None = None) -> Array:
+    """The limits applied to a solver's command, in order, each from the previous command.
+
+    :func:`project_to_bound` onto ``|qdot_j| <= qdot_max_j``, then
+    :meth:`WheelAccelerationLimit.limit_change` (with ``accel``), then
+    :meth:`TractionModel.limit_change` (with ``traction``).
+
+    Parameters
+    ----------
+    qdot : (N,) array
+        The command [rad/s].
+    qdot_max : (N,) array
+        Wheel speed limits [rad/s].
+    qdot_prev : (N,) array
+        The previous command [rad/s].
+    elapsed : float
+        Time since the previous command [s] (unused without ``accel`` and ``traction``).
+    accel, traction : optional
+        The limits of the law, ``None`` for none.
+
+    Returns
+    -------
+    (N,) array
+        ``qdot`` itself (the same object) when no limit changed it.
+    """
+    out = project_to_bound(qdot, qdot_max)
+    if accel is not None:
+        out = accel.limit_change(out, qdot_prev, elapsed, qdot_max)
+    if traction is not None:
+        out = traction.limit_change(out, qdot_prev, elapsed)
+    return out
+
+
+def solver_bounds(lo: Array, hi: Array) -> tuple[Array, Array]:
+    """``lo``, ``hi`` with infinite entries replaced by ``-+SOLVER_INFINITY``."""
+    return (np.maximum(lo, -SOLVER_INFINITY), np.minimum(hi, SOLVER_INFINITY))

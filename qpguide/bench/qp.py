@@ -72,9 +72,7 @@ def _time_law(c: GuidanceLaw, states: list[tuple[float, tuple[float, ...]]], pas
 def _time_level1(c: LexQPGuidance, states: list[tuple[float, tuple[float, ...]]], passes: int
                  ) -> Timing:
     """OSQP's ``update`` + ``solve`` of level 1 on the same problems (``lexqp``'s core)."""
-    robot = c.robot
-    first = (0, 1) if c.priority == "position" else (2,)
-    backend = OsqpBackend(robot.J / robot.qdot_max[:, None], first)
+    backend = OsqpBackend(c.constraint_rows, c.high_priority)
     ref = circle(1.0, 0.2)
     lo, hi = -np.ones(c.robot.n_wheels), np.ones(c.robot.n_wheels)
     data = []

@@ -30,12 +30,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError
+from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
 
-__all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES"]
+__all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES", "solver_settings"]
 
 PRIORITIES = ("position", "heading")
 
@@ -131,8 +131,17 @@ class GuidanceLaw(ABC):
         """
         if period is not None:
             period = validate.positive("period", period, "s")
+        self._prepare_run(period)
         self.run_period = period
         self.reset()
+
+    def _prepare_run(self, period: float | None) -> None:
+        """Check or build what a run at ``period`` needs, before :meth:`reset`.
+
+        Called by :meth:`start_run` with the validated period (``None`` if
+        none was announced); nothing by default.
+        """
+        return None
 
     @abstractmethod
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
@@ -173,6 +182,19 @@ def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
             f"non-finite input at t = {t}: pose = {tuple(pose)}, reference = {tuple(ref)}; "
             "check the state estimate and the reference"
         )
+
+
+def solver_settings(value: Any, name: str = "solver_options") -> dict[str, Any]:
+    """Validate a solver-settings option: ``None`` (none) or a dict; returns a copy.
+
+    Raises
+    ------
+    OptionError
+        Anything but ``None`` or a dict.
+    """
+    if value is not None and not isinstance(value, dict):
+        raise OptionError(f"{name}: must be a dict, got {value!r}")
+    return dict(value or {})
 
 
 def first_capacity(c1: float) -> float:

@@ -139,7 +139,6 @@ class ExactGuidance(TaskGuidance):
                  a_max: float | ArrayLike | str | None = None) -> None:
         super().__init__(robot, priority, kr, kphi)
         self.c1 = first_capacity(c1)
-        self.a_max_option = a_max if isinstance(a_max, str) or a_max is None else None
         self.accel_limit = acceleration_limit(a_max, robot)
         self.history = CommandHistory(robot.n_wheels)
         self._qmax_arr = np.array(robot.qdot_max, dtype=float)
@@ -150,9 +149,8 @@ class ExactGuidance(TaskGuidance):
 
     def describe(self) -> dict[str, Any]:
         acc = self.accel_limit
-        a_max = (self.a_max_option if self.a_max_option is not None
-                 else None if acc is None else acc.a_max.tolist())
-        return {**super().describe(), "c1": self.c1, "a_max": a_max}
+        return {**super().describe(), "c1": self.c1,
+                "a_max": None if acc is None else acc.describe()}
 
     def command(self, t: float, pose: Sequence[float], reference: Reference
                 ) -> NDArray[np.float64]:

@@ -78,7 +78,12 @@ def controller_class(name: str) -> type[GuidanceLaw]:
 
 def controller_options(name: str) -> tuple[str, ...]:
     """Keyword options of controller ``name`` beyond ``priority``, ``kr`` and ``kphi``."""
-    params = inspect.signature(controller_class(name).__init__).parameters
+    return _options_of(controller_class(name))
+
+
+def _options_of(cls: type[GuidanceLaw]) -> tuple[str, ...]:
+    """Keyword options of the constructor of ``cls`` beyond ``priority``, ``kr`` and ``kphi``."""
+    params = inspect.signature(cls.__init__).parameters
     return tuple(p for p in params if p not in ("self", "robot", "priority", "kr", "kphi"))
 
 
@@ -114,7 +119,7 @@ def make_controller(name: str, robot: Robot, priority: str = "position",
         Unknown controller or a bad option value.
     """
     cls = controller_class(name)
-    known = controller_options(name)
+    known = _options_of(cls)
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise UnknownOptionError(

@@ -108,7 +108,7 @@ def rise_time(closed_loop: Any, horizon: float | None = None) -> float:
 
 
 def closed_loop_bandwidth(loop_response: Callable[[Any], Any], grid: NDArray[np.float64],
-                          dc_gain: float) -> float | None:
+                          dc_gain: float, grid_response: Any = None) -> float | None:
     """-3 dB frequency of the closed loop ``L / (1 + L)`` [rad/s].
 
     The first grid frequency where ``|L / (1 + L)|`` falls below
@@ -123,6 +123,8 @@ def closed_loop_bandwidth(loop_response: Callable[[Any], Any], grid: NDArray[np.
         Increasing frequencies [rad/s].
     dc_gain : float
         ``|L / (1 + L)|`` at zero frequency (1 with an integrator).
+    grid_response : complex array, optional
+        ``loop_response(grid)``, if the caller has it already.
 
     Returns
     -------
@@ -130,7 +132,7 @@ def closed_loop_bandwidth(loop_response: Callable[[Any], Any], grid: NDArray[np.
         ``None`` if the response never falls below the level on the grid.
     """
     level = dc_gain / math.sqrt(2.0)
-    Lw = loop_response(grid)
+    Lw = loop_response(grid) if grid_response is None else grid_response
     below = np.flatnonzero(np.abs(Lw / (1.0 + Lw)) < level)
     if not below.size:
         return None
@@ -193,7 +195,7 @@ def analyse_loop(loop: Any, w_min: float | None = None) -> LoopFigures:
     closed = control.feedback(loop, 1)
     stable = bool(np.all(np.abs(control.poles(closed)) < 1.0))
     t0 = float(abs(frequency_response(closed, 0.0)))
-    found = closed_loop_bandwidth(lambda x: frequency_response(loop, x), w, t0)
+    found = closed_loop_bandwidth(lambda x: frequency_response(loop, x), w, t0, Lw)
     bw = math.nan if found is None else found
     return LoopFigures(crossover=wc, phase_margin=pm, phase_crossover=wpc, gain_margin=gm,
                        bandwidth=bw, rise_time=rise_time(closed) if stable else math.nan,

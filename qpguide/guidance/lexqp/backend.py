@@ -53,8 +53,7 @@ from qpguide import validate
 from qpguide.errors import OptionError
 from qpguide.guidance.lexqp.geometry import clamp_to_interval, project_onto_polygon, pull_factor
 
-__all__ = ["EPS", "LexBackend", "SequentialBackend", "check_max_iter", "SOLVER_INFINITY",
-           "solver_bounds"]
+__all__ = ["EPS", "LexBackend", "SequentialBackend", "check_max_iter"]
 
 Array = NDArray[np.float64]
 
@@ -151,15 +150,6 @@ class LexBackend(ABC):
         for i, v in zip(self.second, z, strict=True):
             xi[i] = v
         return np.array(xi)
-
-
-SOLVER_INFINITY = 1e30
-"""What a solver is given for an unbounded side of a constraint row (OSQP's OSQP_INFTY)."""
-
-
-def solver_bounds(lo: Array, hi: Array) -> tuple[Array, Array]:
-    """``lo``, ``hi`` with infinite entries replaced by ``-+SOLVER_INFINITY``."""
-    return (np.maximum(lo, -SOLVER_INFINITY), np.minimum(hi, SOLVER_INFINITY))
 
 
 def check_max_iter(max_iter: int | None) -> None:

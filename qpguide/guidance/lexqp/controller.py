@@ -23,9 +23,9 @@ heading priority the other way round; every level subject to the limits.
 Keeping level 1's optimum. The level-1 objective is strictly convex in the
 high-priority task's velocity, so its optimal value ``t1*`` is unique; level
 2 imposes the *equality* ``xi[I1] = t1*`` (by substitution, see
-:mod:`qpguide.guidance.qp_backends`), and is then a projection onto an
+:mod:`qpguide.guidance.lexqp.backend`), and is then a projection onto an
 interval or a polygon, solved exactly in closed form
-(:mod:`qpguide.guidance.lexqp.backend`). The only slack is the
+(:mod:`qpguide.guidance.lexqp.geometry`). The only slack is the
 solver's on level 1: its solution is moved into the box before level 2 by at
 most about ``2e-7`` of the wheel limit (OSQP's tolerances are ``1e-7``), so
 the level-1 error exceeds the level-1 optimum by about ``1e-6`` at most (the
@@ -70,15 +70,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
-from qpguide.errors import OptionError, SolverError, SolverFallbackWarning
-from qpguide.guidance.base import TaskGuidance
+from qpguide.errors import SolverError, SolverFallbackWarning
+from qpguide.guidance.base import TaskGuidance, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.lexqp.solvers import DAQP_HIERARCHICAL, DEFAULT_SOLVER, make_backend
 from qpguide.limits import (
     CommandHistory,
     WheelSpeedLimit,
     acceleration_limit,
-    project_to_bound,
+    limit_command,
     traction_model,
 )
 from qpguide.references import Reference
@@ -144,6 +144,13 @@ class LexQPGuidance(TaskGuidance):
         The unsaturated twist violated a limit, so the QP (or the fallback) ran.
     fallbacks : int
         Steps on which the solver failed and ``"exact"`` was used.
+    constraint_rows : (M, 3) array
+        The constraint rows on the twist given to the solver: ``J`` with
+        row ``j`` divided by ``qdot_max_j``, then (with ``traction``) the
+        unit traction rows of :meth:`~qpguide.limits.TractionModel.twist_rows`.
+    high_priority : tuple of int
+        The twist components of the high-priority task (level 1): ``(0,
+        1)`` for position priority, ``(2,)`` for heading priority.
     """
 
     name = "lexqp"
@@ -157,7 +164,6 @@ class LexQPGuidance(TaskGuidance):
         n = robot.n_wheels
         qmax = np.array(robot.qdot_max, dtype=float)
         self.speed_limit = WheelSpeedLimit(qmax)
-        self.a_max_option = a_max if isinstance(a_max, str) else None
         self.accel_limit = acceleration_limit(a_max, robot)
         self.traction = validate.boolean("traction", traction)
         self.traction_model = traction_model(robot) if self.traction else None
@@ -169,25 +175,18 @@ class LexQPGuidance(TaskGuidance):
             solver = DAQP_HIERARCHICAL if self.traction else DEFAULT_SOLVER
         self.solver = solver
         self.max_iter = max_iter
-        if solver_options is not None and not isinstance(solver_options, dict):
-            raise OptionError(f"solver_options: must be a dict, got {solver_options!r}")
-        self.solver_options = dict(solver_options or {})
+        self.solver_options = solver_settings(solver_options)
         self._qmax_arr = qmax
         self._J = np.array(robot.J, dtype=float)
-        self._Jn = self._J / qmax[:, None]
-        rows = self._Jn
+        rows = self._J / qmax[:, None]
         if self.traction_model is not None:
-            G, self._traction_h = self.traction_model.rows()
-            self._traction_G = G
-            GJ = G @ self._J
-            self._traction_norm = np.linalg.norm(GJ, axis=1)
-            rows = np.vstack([self._Jn, GJ / self._traction_norm[:, None]])
-        self._rows = rows
-        self._first = (0, 1) if self._position_first else (2,)
+            traction_rows, self._traction_norm = self.traction_model.twist_rows(self._J)
+            rows = np.vstack([rows, traction_rows])
+        self.constraint_rows: Array = rows
+        self.high_priority: tuple[int, ...] = (0, 1) if self._position_first else (2,)
         lo, hi = self.speed_limit.box()
         self._lo_n, self._hi_n = lo / qmax, hi / qmax
-        self._backend = make_backend(solver, self._rows, self._first, max_iter,
-                                     self.solver_options)
+        self._new_backend()
         self._exact = ExactGuidance(robot, priority, kr, kphi)
         self.task_names = LEVEL_NAMES[priority]
         self._init_run_state()
@@ -200,21 +199,26 @@ class LexQPGuidance(TaskGuidance):
         self._elapsed = 0.0
         self._warned = False
 
+    def _new_backend(self) -> None:
+        """A fresh solver workspace (also validates ``solver``, ``max_iter``, the options)."""
+        self._backend = make_backend(self.solver, self.constraint_rows, self.high_priority,
+                                     self.max_iter, self.solver_options)
+        self._backend_used = False
+
     def reset(self) -> None:
         super().reset()
         self._init_run_state()
         self._exact.reset()
         # A fresh workspace: warm starts and OSQP's adapted rho must not leak into the next
-        # run, so that a rerun reproduces a run bit for bit.
-        self._backend = make_backend(self.solver, self._rows, self._first, self.max_iter,
-                                     self.solver_options)
+        # run, so that a rerun reproduces a run bit for bit. One that never solved is fresh.
+        if self._backend_used:
+            self._new_backend()
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
         acc = self.accel_limit
-        a_max = (self.a_max_option if self.a_max_option is not None
-                 else None if acc is None else acc.a_max.tolist())
-        d.update(solver=self.solver_option, a_max=a_max, traction=self.traction,
+        d.update(solver=self.solver_option, a_max=None if acc is None else acc.describe(),
+                 traction=self.traction,
                  max_iter=self.max_iter, solver_options=dict(self.solver_options))
         return d
 
@@ -242,10 +246,11 @@ class LexQPGuidance(TaskGuidance):
                              in zip(q, blo.tolist(), bhi.tolist(), strict=True))
             lo, hi = blo / self._qmax_arr, bhi / self._qmax_arr
             if self.traction_model is not None:
-                tb = self._traction_bounds()
+                G, h = self.traction_model.rows()
+                tb = self.traction_model.change_bounds(self.history.qdot_prev, self._elapsed,
+                                                       self._traction_norm)
                 admissible = admissible and bool(np.all(
-                    self._traction_G @ (np.array(q) - self.history.qdot_prev) <= self._traction_h
-                    * self._elapsed))
+                    G @ (np.array(q) - self.history.qdot_prev) <= h * self._elapsed))
                 lo = np.concatenate([lo, np.full(tb.size, -math.inf)])
                 hi = np.concatenate([hi, tb])
         if admissible:
@@ -256,6 +261,7 @@ class LexQPGuidance(TaskGuidance):
             return qdot
         self.saturated = True
         xi: Array | None
+        self._backend_used = True
         try:
             xi = self._backend.solve(np.array([dx, dy, dw]), lo, hi,
                                      self._xi_prev if rate_limited else _ZERO3)
@@ -263,18 +269,12 @@ class LexQPGuidance(TaskGuidance):
         except SolverError as exc:
             xi = None
             qdot = self._fall_back(t, pose, reference, exc)
-        # Solver output meets the bound to its tolerance (exact's to rounding): make it exact.
-        if any(abs(v) > m for v, m in zip(qdot.tolist(), self._qmax, strict=True)):
-            qdot, xi = project_to_bound(qdot, self._qmax_arr), None
-        if self.accel_limit is not None:
-            limited = self.accel_limit.limit_change(qdot, self.history.qdot_prev, self._elapsed,
-                                                    self._qmax_arr)
-            if limited is not qdot:
-                qdot, xi = limited, None
-        if self.traction_model is not None:
-            held = self.traction_model.limit_change(qdot, self.history.qdot_prev, self._elapsed)
-            if held is not qdot:
-                qdot, xi = held, None
+        # Solver output meets the bound to its tolerance (exact's to rounding): make it exact,
+        # and hold the change within the rate limits.
+        limited = limit_command(qdot, self._qmax_arr, self.history.qdot_prev, self._elapsed,
+                                self.accel_limit, self.traction_model)
+        if limited is not qdot:
+            qdot, xi = limited, None
         if xi is None:
             xi = self.robot.J_pinv @ qdot
         self._set_weights(xi.tolist(), (dx, dy, dw))
@@ -303,11 +303,6 @@ class LexQPGuidance(TaskGuidance):
         fv = (xi[0] * d[0] + xi[1] * d[1]) / dv if dv > 0.0 else math.nan
         fw = xi[2] / d[2] if d[2] != 0.0 else math.nan
         self.weights = (fv, fw) if self._position_first else (fw, fv)
-
-    def _traction_bounds(self) -> Array:
-        """Right-hand sides of the normalised traction rows on the twist for this step."""
-        G, h = self._traction_G, self._traction_h
-        return (h * self._elapsed + G @ self.history.qdot_prev) / self._traction_norm
 
     def _remember(self, qdot: Array, xi: Array, t: float) -> None:
         if self.accel_limit is not None or self.traction_model is not None:

@@ -10,7 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide.errors import SolverError
-from qpguide.guidance.lexqp.backend import LexBackend, solver_bounds
+from qpguide.guidance.lexqp.backend import LexBackend
+from qpguide.limits import solver_bounds
 
 __all__ = ["DaqpHierarchicalBackend", "DAQP_HIERARCHICAL"]
 

@@ -10,7 +10,8 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpguide.errors import OptionError, SolverError
-from qpguide.guidance.lexqp.backend import EPS, SequentialBackend, solver_bounds
+from qpguide.guidance.lexqp.backend import EPS, SequentialBackend
+from qpguide.limits import solver_bounds
 
 __all__ = ["OsqpBackend", "OsqpWorkspace"]
 

@@ -31,11 +31,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, SolverFallbackWarning
-from qpguide.guidance.base import GuidanceLaw
+from qpguide.guidance.base import GuidanceLaw, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
 from qpguide.guidance.mpc.problem import MPCProblem
-from qpguide.limits import CommandHistory, acceleration_limit, project_to_bound, traction_model
+from qpguide.limits import CommandHistory, acceleration_limit, limit_command, traction_model
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
@@ -128,10 +128,7 @@ class MPCGuidance(GuidanceLaw):
             raise OptionError(f"solver: {solver!r} is not a solver of variant {variant!r}; "
                               f"use one of {', '.join(SOLVERS[variant])}")
         self.solver = solver
-        self.a_max_option = a_max if isinstance(a_max, str) else None
-        limit = acceleration_limit(a_max, robot)
-        self.a_max: Array | None = None if limit is None else limit.a_max
-        self.accel_limit = limit
+        self.accel_limit = acceleration_limit(a_max, robot)
         self.traction = validate.boolean("traction", traction)
         self.traction_model = traction_model(robot) if self.traction else None
         self.time_budget = (None if time_budget is None
@@ -142,9 +139,7 @@ class MPCGuidance(GuidanceLaw):
         self.period_option = None if period is None else validate.positive("period", period,
                                                                            "s")
         """The ``period`` option as given (``None``: the loop's)."""
-        if solver_options is not None and not isinstance(solver_options, dict):
-            raise OptionError(f"solver_options: must be a dict, got {solver_options!r}")
-        self.solver_options = dict(solver_options or {})
+        self.solver_options = solver_settings(solver_options)
         if validate.boolean("codegen", codegen) and variant != "nonlinear":
             raise OptionError("codegen: only the 'nonlinear' variant generates code; "
                               "drop codegen=True or set variant='nonlinear'")
@@ -153,6 +148,7 @@ class MPCGuidance(GuidanceLaw):
         """The guidance period the problem is built for [s] (``None`` until known)."""
         self.problem: MPCProblem | None = None
         self.backend: PlanSolver | None = None
+        self._backend_used = False
         self.history = CommandHistory(robot.n_wheels)
         self._exact: GuidanceLaw | None = None
         self.last_plan: Plan | None = None
@@ -167,9 +163,10 @@ class MPCGuidance(GuidanceLaw):
         self.period = period
         self.problem = MPCProblem(self.robot, self.horizon, self.step, period,
                                   self.position_task, self.heading_task, self.priority,
-                                  self.priority_weight, self.rate_weight, self.a_max,
+                                  self.priority_weight, self.rate_weight, self.accel_limit,
                                   self.traction_model)
         self.backend = self._backend(self.solver_options)
+        self._backend_used = False
 
     def _backend(self, options: dict[str, Any]) -> PlanSolver:
         assert self.problem is not None
@@ -189,29 +186,31 @@ class MPCGuidance(GuidanceLaw):
         self._warned = False
         self.last_plan = None
 
-    def start_run(self, period: float | None = None) -> None:
-        """Begin a run; ``period`` [s] builds the problem if the MPC was built without one.
+    def _prepare_run(self, period: float | None) -> None:
+        """``period`` [s] builds the problem if the MPC was built without one.
 
         Raises
         ------
         OptionError
             ``period`` differs from the ``period`` option the MPC was built with.
         """
-        if period is not None and self.period_option is not None:
+        if period is None:
+            return
+        if self.period_option is not None:
             if abs(period - self.period_option) > 1e-9 * self.period_option:
                 raise OptionError(
                     f"mpc: built with period = {self.period_option} s, but the loop runs "
                     f"every {period} s; build it with period={period}, or without a period to "
                     "take the loop's")
-        if period is not None and self.period_option is None and period != self.period:
-            validate.positive("period", period, "s")
+        elif period != self.period:
             self._build(period)
-        super().start_run(period)
 
     def reset(self) -> None:
         super().reset()
-        if self.backend is not None:
+        # A backend that never solved is as fresh as a reset would make it.
+        if self.backend is not None and self._backend_used:
             self.backend.reset()
+            self._backend_used = False
         if self._exact is not None:
             self._exact.reset()
         self._reset_run()
@@ -220,8 +219,7 @@ class MPCGuidance(GuidanceLaw):
         d = super().describe()
         d.update(horizon=self.horizon, step=self.step, variant=self.variant,
                  priority_mode=self.priority_mode, solver=self.solver,
-                 a_max=(self.a_max_option if self.a_max_option is not None
-                        else None if self.a_max is None else self.a_max.tolist()),
+                 a_max=None if self.accel_limit is None else self.accel_limit.describe(),
                  traction=self.traction,
                  time_budget=self.time_budget, priority_weight=self.priority_weight,
                  rate_weight=self.rate_weight, lexicographic_tol=self.lexicographic_tol,
@@ -236,12 +234,10 @@ class MPCGuidance(GuidanceLaw):
             raise NonFiniteInputError(f"non-finite input at t = {t}: pose = {tuple(pose)}; "
                                       "check the state estimate")
         if self.problem is None:
-            if self.run_period is None:
-                raise OptionError("mpc: the guidance period is unknown: build it with "
-                                  "period=..., or call start_run(period=dt) before the first "
-                                  "command (qpguide.simulate does)")
-            self._build(self.run_period)
-            self.history.reset(self.period)
+            # start_run(period) builds it, so only a law never told its period gets here.
+            raise OptionError("mpc: the guidance period is unknown: build it with "
+                              "period=..., or call start_run(period=dt) before the first "
+                              "command (qpguide.simulate does)")
         pb = self.problem
         assert pb is not None and self.backend is not None and self.period is not None
         period = self.period
@@ -254,6 +250,7 @@ class MPCGuidance(GuidanceLaw):
         lo, hi = pb.bounds(qdot_prev, period)
         guess = self._guess(t, preview.twist)
         t0 = time.perf_counter()
+        self._backend_used = True
         plan = self.backend.solve(SolveRequest(x, p, lo, hi, guess, self.time_budget))
         elapsed = time.perf_counter() - t0
         self.last_status = plan.status
@@ -318,10 +315,6 @@ class MPCGuidance(GuidanceLaw):
 
     def _limit(self, qdot: Array, period: float) -> Array:
         """Project onto the wheel bound, then scale the change onto the acceleration bound."""
-        qmax = self.robot.qdot_max
-        qdot = project_to_bound(np.asarray(qdot, dtype=float), qmax)
-        if self.accel_limit is not None:
-            qdot = self.accel_limit.limit_change(qdot, self.history.qdot_prev, period, qmax)
-        if self.traction_model is not None:
-            qdot = self.traction_model.limit_change(qdot, self.history.qdot_prev, period)
-        return qdot
+        return limit_command(np.asarray(qdot, dtype=float), self.robot.qdot_max,
+                             self.history.qdot_prev, period, self.accel_limit,
+                             self.traction_model)

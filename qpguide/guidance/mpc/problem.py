@@ -61,7 +61,7 @@ from qpguide import validate
 from qpguide.errors import NonFiniteInputError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.mpc.discretisation import twist_between
-from qpguide.limits import TractionModel, WheelAccelerationLimit, WheelSpeedLimit
+from qpguide.limits import SOLVER_INFINITY, TractionModel, WheelAccelerationLimit, WheelSpeedLimit
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
@@ -75,9 +75,6 @@ GROUPS = ("position", "heading", "rate")
 
 LEXICOGRAPHIC_ATOL = 1e-9
 """Absolute slack added to the high-priority bound of the lexicographic mode [cost units]."""
-
-UNBOUNDED = 1e30
-"""Bound of a constraint row's open side (OSQP's ``OSQP_INFTY``)."""
 
 STAGE1_REGULARISATION = 1e-6
 """Weight of the low-priority and rate costs in stage 1 of the lexicographic mode (both
@@ -127,8 +124,8 @@ class MPCProblem:
         low-priority task has weight 1).
     rate_weight : float
         Weight of the input-rate regularisation.
-    a_max : (N,) array or None
-        Wheel acceleration limits [rad/s^2].
+    accel_limit : WheelAccelerationLimit or None
+        Wheel acceleration limits.
     traction : TractionModel or None
         Ground-force constraints of every step.
     """
@@ -142,7 +139,7 @@ class MPCProblem:
     priority: str
     priority_weight: float = 1000.0
     rate_weight: float = 1e-3
-    a_max: Array | None = None
+    accel_limit: WheelAccelerationLimit | None = None
     traction: TractionModel | None = None
 
     intervals: Array = field(init=False, repr=False)
@@ -152,6 +149,11 @@ class MPCProblem:
     S: dict[str, sp.csc_matrix] = field(init=False, repr=False)
     U: dict[str, sp.csc_matrix] = field(init=False, repr=False)
     C: sp.csc_matrix = field(init=False, repr=False)
+    _traction_twist: tuple[Array, Array] | None = field(init=False, repr=False)
+    """``TractionModel.twist_rows(J)``: the unit traction rows and their norms."""
+    _bounds_fixed: tuple[Array, Array] = field(init=False, repr=False)
+    """The bounds of :meth:`bounds` but for the rows of ``u_0``'s change (which :meth:`bounds`
+    writes every step)."""
 
     def __post_init__(self) -> None:
         validate.choice("priority", self.priority, PRIORITIES)
@@ -162,7 +164,10 @@ class MPCProblem:
         S, U = self._residuals()
         object.__setattr__(self, "S", {g: sp.csc_matrix(S[g]) for g in GROUPS})
         object.__setattr__(self, "U", {g: sp.csc_matrix(U[g]) for g in GROUPS})
+        object.__setattr__(self, "_traction_twist", None if self.traction is None
+                           else self.traction.twist_rows(self.robot.J))
         object.__setattr__(self, "C", sp.csc_matrix(self._constraint_matrix()))
+        object.__setattr__(self, "_bounds_fixed", self._fixed_bounds())
 
     # ------------------------------------------------------------------ layout
     @property
@@ -367,15 +372,7 @@ class MPCProblem:
     def n_constraints(self) -> int:
         """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction."""
         n = self.n_speed_rows
-        return n * (1 + (self.a_max is not None) + 2 * (self.traction is not None))
-
-    def _traction_rows(self) -> tuple[Array, Array, Array]:
-        """``G J`` normalised to unit rows, the norms, and ``G`` of the traction model."""
-        assert self.traction is not None
-        G, _ = self.traction.rows()
-        GJ = G @ self.robot.J
-        norm = np.linalg.norm(GJ, axis=1)
-        return GJ / norm[:, None], norm, G
+        return n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
 
     def _constraint_matrix(self) -> Array:
         H, N = self.horizon, self.robot.n_wheels
@@ -384,15 +381,15 @@ class MPCProblem:
         for k in range(H):
             C[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
         off = N * H
-        if self.a_max is not None:
+        if self.accel_limit is not None:
             for k in range(H):
                 rows = slice(off + N * k, off + N * (k + 1))
                 C[rows, self.u_index(k):self.u_index(k) + 3] = J
                 if k > 0:
                     C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -J
             off += N * H
-        if self.traction is not None:
-            R, _, _ = self._traction_rows()
+        if self._traction_twist is not None:
+            R, _ = self._traction_twist
             for k in range(H):
                 rows = slice(off + 2 * N * k, off + 2 * N * (k + 1))
                 C[rows, self.u_index(k):self.u_index(k) + 3] = R
@@ -400,8 +397,45 @@ class MPCProblem:
                     C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -R
         return C
 
+    def _fixed_bounds(self) -> tuple[Array, Array]:
+        """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go.
+
+        The wheel-speed box of every step, and the acceleration and traction
+        bounds of the steps after the first: fixed by the problem. Read-only.
+        """
+        H = self.horizon
+        lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
+        lo = [np.tile(lo_v, H)]
+        hi = [np.tile(hi_v, H)]
+        N = self.robot.n_wheels
+        if self.accel_limit is not None:
+            lo.append(np.zeros(N))
+            hi.append(np.zeros(N))
+            zero = np.zeros(N)
+            for k in range(1, H):
+                lok, hik = self.accel_limit.box(zero, float(self.intervals[k - 1]))
+                lo.append(lok)
+                hi.append(hik)
+        if self.traction is not None:
+            assert self._traction_twist is not None
+            _, norm = self._traction_twist
+            _, h = self.traction.rows()
+            lo.append(np.zeros(2 * N))
+            hi.append(np.zeros(2 * N))
+            for k in range(1, H):
+                rhs = h * float(self.intervals[k - 1])
+                lo.append(np.full(rhs.size, -SOLVER_INFINITY))
+                hi.append(rhs / norm)
+        out = np.concatenate(lo), np.concatenate(hi)
+        for a in out:
+            a.setflags(write=False)
+        return out
+
     def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
         """``lo <= C z <= hi``.
+
+        The fixed rows come from the problem; only those of ``u_0``'s change
+        (acceleration box, traction) depend on the step.
 
         Parameters
         ----------
@@ -410,26 +444,15 @@ class MPCProblem:
         period : float
             Time since the last command [s].
         """
-        H = self.horizon
-        lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
-        lo = [np.tile(lo_v, H)]
-        hi = [np.tile(hi_v, H)]
-        if self.a_max is not None:
-            limit = WheelAccelerationLimit(self.a_max)
-            lo0, hi0 = limit.box(qdot_prev, period)
-            lo.append(lo0)
-            hi.append(hi0)
-            zero = np.zeros_like(qdot_prev)
-            for k in range(1, H):
-                lok, hik = limit.box(zero, float(self.intervals[k - 1]))
-                lo.append(lok)
-                hi.append(hik)
+        N = self.robot.n_wheels
+        lo, hi = (b.copy() for b in self._bounds_fixed)
+        off = self.n_speed_rows
+        if self.accel_limit is not None:
+            lo[off:off + N], hi[off:off + N] = self.accel_limit.box(qdot_prev, period)
+            off += self.n_speed_rows
         if self.traction is not None:
-            _, norm, G = self._traction_rows()
-            _, h = self.traction.rows()
-            for k in range(H):
-                dtk = period if k == 0 else float(self.intervals[k - 1])
-                rhs = h * dtk + (G @ qdot_prev if k == 0 else 0.0)
-                lo.append(np.full(rhs.size, -UNBOUNDED))
-                hi.append(rhs / norm)
-        return np.concatenate(lo), np.concatenate(hi)
+            assert self._traction_twist is not None
+            lo[off:off + 2 * N] = -SOLVER_INFINITY
+            hi[off:off + 2 * N] = self.traction.change_bounds(qdot_prev, period,
+                                                              self._traction_twist[1])
+        return lo, hi

@@ -38,7 +38,8 @@ def active_scale(y: Array) -> float:
 
 def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
                         hi: Array, upper: Index, lower: Index, scale: float | None,
-                        corrections: int = 0) -> tuple[Array, Array] | None:
+                        corrections: int = 0, *, equality: Index | None = None
+                        ) -> tuple[Array, Array] | None:
     """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
 
     Parameters
@@ -60,6 +61,8 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
         active rows with a multiplier of the wrong sign are dropped (a
         primal-dual active-set step). Only a solution passing the checks is
         returned, so this changes how often, never what, is accepted.
+    equality : (m,) bool array, optional
+        The equality rows; default ``lo == hi``.
 
     Returns
     -------
@@ -67,7 +70,7 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     its multipliers have the right signs, else None (also for a singular or
     non-finite system).
     """
-    eq = lo == hi
+    eq = lo == hi if equality is None else equality
     n = patterns.problem.n_z
     tol = 1e-9 * (1.0 + np.abs(hi))
     for _ in range(corrections + 1):

@@ -60,6 +60,7 @@ from qpguide.guidance.mpc.problem import (
     STAGE1_REGULARISATION,
     MPCProblem,
 )
+from qpguide.limits import solver_bounds
 
 __all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION"]
 
@@ -133,6 +134,9 @@ class LTVSolver:
         pb = problem
         eps = STAGE1_REGULARISATION
         self._w1 = {pb.high: 1.0, pb.low: eps, "rate": eps}
+        n_eq = self.patterns.n_eq
+        self._equality = np.arange(n_eq + pb.n_constraints) < n_eq
+        """The rows with ``lo == hi``: the dynamics (the limits' bounds never meet)."""
         self._P_curv: Array | None = None
         self._new_workspaces()
         self.mu = problem.priority_weight
@@ -234,10 +238,9 @@ class LTVSolver:
                 if dense is not None:
                     res = dense
         if res.info.status_val in _SOLVED:
-            lo, hi = self._bounds
-            eq = lo == hi
-            ws.active = ((res.y > active_scale(res.y)) & ~eq,
-                         (res.y < -active_scale(res.y)) & ~eq)
+            scale = active_scale(res.y)
+            inequality = ~self._equality
+            ws.active = ((res.y > scale) & inequality, (res.y < -scale) & inequality)
             if self.curvature:
                 ws.multipliers = res.y[:self.patterns.n_eq].reshape(-1, 3).copy()
         return res, str(res.info.status)
@@ -263,7 +266,7 @@ class LTVSolver:
             guess = (none, none)
         lo, hi = self._bounds
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, *guess, None,
-                                  SHORTCUT_CORRECTIONS)
+                                  SHORTCUT_CORRECTIONS, equality=self._equality)
         if sol is None:
             return None
         z, lam = sol
@@ -281,9 +284,9 @@ class LTVSolver:
         lo, hi = self._bounds
         y = res.y
         scale = active_scale(y)
-        eq = lo == hi
+        eq = self._equality
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
-                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS)
+                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
@@ -306,9 +309,9 @@ class LTVSolver:
         A = pat.A_pattern.copy()
         A.data = self._Ax
         lo, hi = self._bounds
-        sense = np.where(lo == hi, 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
-        bu = np.minimum(hi, 1e30)
-        bl = np.maximum(lo, -1e30)
+        eq = self._equality
+        sense = np.where(eq, 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
+        bl, bu = solver_bounds(lo, hi)
         x, _, flag, info = daqp.solve(H + 1e-12 * np.eye(H.shape[0]), q, A.toarray(), bu, bl,
                                       sense)
         if flag not in (1, 2) or not _finite(x):
@@ -319,9 +322,9 @@ class LTVSolver:
         # (read off the primal residuals): the curvature term and the next shortcut use them.
         Az = pat.A_times(self._Ax, z)
         tol = 1e-9 * (1.0 + np.abs(hi))
-        eq = lo == hi
         sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
-                                  (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS)
+                                  (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
+                                  equality=eq)
         if sol is not None:
             return ActiveSetResult(*sol)
         return ActiveSetResult(z, np.zeros(lo.size))
