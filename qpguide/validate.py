@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from qpguide.errors import OptionError
 
 __all__ = ["number", "positive", "nonnegative", "fraction", "integer", "choice", "per_wheel",
-           "boolean"]
+           "boolean", "whole_multiple"]
 
 
 def _unit(unit: str) -> str:
@@ -128,6 +128,33 @@ def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int |
     if (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
         raise _fail(error, name, cond, "", value, fix)
     return v
+
+
+def whole_multiple(total: float, step: float, *, tol: float, minimum: int = 0) -> int | None:
+    """How many ``step`` make ``total``, if that is a whole number; else ``None``.
+
+    ``n = round(total / step)`` counts if ``n >= minimum`` and
+    ``|n step - total| <= tol``. The caller raises its own error (it knows
+    what the two periods are) and chooses the tolerance, absolute or
+    relative to one of them.
+
+    Parameters
+    ----------
+    total, step : float
+        Finite, ``step > 0`` (validated by the caller).
+    tol : float
+        Largest accepted ``|n step - total|``, in the unit of ``total``.
+    minimum : int
+        Smallest accepted ``n``.
+
+    Returns
+    -------
+    int or None
+    """
+    n = round(total / step)
+    if n < minimum or abs(n * step - total) > tol:
+        return None
+    return n
 
 
 def boolean(name: str, value: Any, *, error: type[Exception] = OptionError) -> bool:

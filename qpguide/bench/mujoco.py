@@ -22,6 +22,7 @@ from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
 from qpguide.sim.plants.mujoco_ import MujocoPlant
+from qpguide.sim.plants.mujoco_model import MujocoModel, build_model
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
@@ -30,9 +31,23 @@ TARGET = 15.0
 """Required speed-up over real time (Volksbot, 12 rollers, 1 ms physics)."""
 
 
-def run(quick: bool) -> str:
+def _physics_alone(mm: MujocoModel, reps: int) -> float:
+    """Real-time factor of ``mj_step`` alone: the robot at rest on the floor."""
     import mujoco
 
+    m = mm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = mm.settled
+    steps = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(500):
+            mujoco.mj_step(m, d)
+        steps.append((time.perf_counter() - t0) / 500)
+    return float(m.opt.timestep) / float(np.median(steps))
+
+
+def run(quick: bool) -> str:
     duration = 3.0 if quick else 10.0
     reps = 3 if quick else 5
     ref = circle(radius=1.0, speed=0.2, heading=0.0)
@@ -40,6 +55,8 @@ def run(quick: bool) -> str:
     rows = []
     for name, rollers in (("volksbot", 12), ("volksbot", 24), ("youbot", 12)):
         robot = load_robot(MODELS / f"{name}.toml", overrides={"contact.rollers": rollers})
+        mm = build_model(robot)  # built once: the plants of this robot get it from the cache
+        physics = _physics_alone(mm, reps)
         for lowlevel in ("pid", "computed_torque"):
             plant = MujocoPlant(robot, lowlevel)
             c = make_controller("sigma", robot, priority="position")
@@ -50,19 +67,9 @@ def run(quick: bool) -> str:
                 simulate(robot, c, ref, pose0, duration, 0.01, plant=plant)
                 walls.append(time.perf_counter() - t0)
             per = np.median(walls) / duration
-            m = plant.model.model
-            d = mujoco.MjData(m)
-            d.qpos[:] = plant.model.settled
-            steps = []
-            for _ in range(reps):
-                t0 = time.perf_counter()
-                for _ in range(500):
-                    mujoco.mj_step(m, d)
-                steps.append((time.perf_counter() - t0) / 500)
-            physics = float(np.median(steps)) / m.opt.timestep
             target = TARGET if (name, rollers) == ("volksbot", 12) else None
             rows.append([f"{name}, {rollers} rollers, {lowlevel}", f"{per:.4f}", f"{1 / per:.1f}x",
-                         f"{1 / physics:.1f}x",
+                         f"{physics:.1f}x",
                          "-" if target is None else ("yes" if 1 / per >= target else "NO")])
     return format_table(
         [f"mujoco plant, sigma, guidance 100 Hz, low level 1 kHz, physics 1 ms, {duration:g} s",

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from qpguide import validate
 from qpguide.errors import ModelError
 from qpguide.schema import Fields
 
-__all__ = ["ContactParams", "parse_contact", "SECTION", "DEFAULT_ROLLERS"]
+__all__ = ["ContactParams", "parse_contact", "friction_coefficient", "SECTION",
+           "DEFAULT_ROLLERS"]
 
 SECTION = "contact"
 """Name of the model-file section."""
@@ -42,8 +44,27 @@ DEFAULT_ROLLERS = 12
 MIN_ROLLERS, MAX_ROLLERS = 3, 64
 
 
+MAX_FRICTION = 10.0
+"""Largest friction coefficient accepted [-]."""
+
+
 def _field(key: str) -> str:
     return f"field 'contact.{key}'"
+
+
+def friction_coefficient(name: str, value: Any, *, error: type[Exception] = ModelError) -> float:
+    """A friction coefficient: a number in ``(0, MAX_FRICTION]`` [-].
+
+    Parameters
+    ----------
+    name : str
+        The field or option, first word of the message.
+    value : object
+    error : type
+        Exception class raised (an option of a plant raises ``OptionError``).
+    """
+    return validate.number(name, value, unit="-", lo=0.0, hi=MAX_FRICTION, lo_open=True,
+                           error=error)
 
 
 @dataclass(frozen=True)
@@ -87,14 +108,16 @@ class ContactParams:
     chassis_body: str | None = None
 
     def __post_init__(self) -> None:
-        for h, n in enumerate(self.rollers):
-            validate.integer(_field(f"rollers[{h}]"), n, minimum=MIN_ROLLERS,
-                             maximum=MAX_ROLLERS, error=ModelError)
+        rollers = tuple(self.rollers)
+        one = len(rollers) == 1
+        object.__setattr__(self, "rollers", tuple(
+            validate.integer(_field("rollers" if one else f"rollers[{h}]"), n,
+                             minimum=MIN_ROLLERS, maximum=MAX_ROLLERS, error=ModelError)
+            for h, n in enumerate(rollers)))
         for key in ("roller_friction", "floor_friction"):
             v = getattr(self, key)
             if v is not None:
-                validate.number(_field(key), v, unit="-", lo=0.0, hi=10.0, lo_open=True,
-                                error=ModelError)
+                friction_coefficient(_field(key), v)
         validate.number(_field("timestep"), self.timestep, unit="s", lo=1e-5, hi=0.01,
                         error=ModelError, fix="MuJoCo needs small steps for stiff contacts")
         validate.number(_field("time_constant"), self.time_constant, unit="s",
@@ -149,9 +172,7 @@ def parse_contact(section: Fields, n_wheels: int, source: str) -> ContactParams:
         if isinstance(raw, list) and len(raw) != n_wheels:
             raise f.fail("rollers", f"must be one number or {n_wheels} numbers (one per wheel), "
                          f"got {len(raw)}")
-        kw["rollers"] = tuple(validate.integer(
-            f"{source}: {_field('rollers')}", v, minimum=MIN_ROLLERS, maximum=MAX_ROLLERS,
-            error=ModelError) for v in items)
+        kw["rollers"] = tuple(items)  # checked by ContactParams
     for key, unit in (("roller_friction", "-"), ("floor_friction", "-"),
                       ("time_constant", "s"), ("damping_ratio", "-"), ("timestep", "s"),
                       ("roller_damping", "N m s/rad")):

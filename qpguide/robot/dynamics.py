@@ -72,6 +72,7 @@ __all__ = [
     "friction_torque",
     "traction",
     "Traction",
+    "normal_load_change",
     "casadi_dynamics",
     "casadi_plant_step",
     "plant_substeps",
@@ -273,6 +274,19 @@ def _evaluate(x: Any, u: Any, model: DynamicModel, ops: Ops, *,
             "current": i, "torque": tau}
 
 
+def normal_load_change(ground_torque: Any, model: DynamicModel, ops: Ops = NUMPY) -> Any:
+    """Change of the wheels' normal loads [N] under the ground torques ``v`` [N m].
+
+    The load transfer of the centre-of-mass acceleration they cause,
+    ``load_transfer (J_l' v / m)`` (:func:`dynamic_model`; zero for
+    ``com_height = 0``). ``v`` is one torque per wheel, ``(N,)``, or a matrix
+    ``(N, k)`` whose columns are mapped one by one (``(N, k)`` loads per unit
+    of each column).
+    """
+    a = ops.mtimes(ops.const(model.J[:, :2].T), ground_torque) / model.params.mass
+    return ops.mtimes(ops.const(model.load_transfer), a)
+
+
 def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any, Any, Any]:
     """Ground force per wheel, normal loads and their ratio to ``mu`` times the load.
 
@@ -289,8 +303,7 @@ def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any
     v = (terms["torque"] - friction_torque(terms["qdot"], model, ops)
          - ops.const(model.Iw) * qdd)
     force = ops.fabs(v) * ops.const(model.force_per_torque)
-    a = ops.mtimes(ops.const(model.J[:, :2].T), v) / model.params.mass
-    load = ops.const(model.load_static) + ops.mtimes(ops.const(model.load_transfer), a)
+    load = ops.const(model.load_static) + normal_load_change(v, model, ops)
     limit = model.params.mu * ops.fmax(load, _LOAD_FLOOR)
     ratio = ops.where(load > _LOAD_FLOOR, force / limit, math.inf)
     return force, load, ratio

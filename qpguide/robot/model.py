@@ -147,13 +147,7 @@ class Robot:
         object.__setattr__(self, "qdot_max", qmax)
         object.__setattr__(self, "analysis", an)
         if self.dynamics is not None:
-            if not isinstance(self.dynamics, DynamicsParams):
-                raise ModelError(f"{self.source}: robot '{self.name}': dynamics must be a "
-                                 f"DynamicsParams, got {type(self.dynamics).__name__}")
-            if self.dynamics.n_wheels != len(wheels):
-                raise ModelError(f"{self.source}: robot '{self.name}': the dynamics parameters "
-                                 f"are for {self.dynamics.n_wheels} wheels, the robot has "
-                                 f"{len(wheels)}")
+            self._check_dynamics(self.dynamics)
         if an.singular:
             if not self.analysis_only:
                 raise SingularRobotError(
@@ -222,12 +216,16 @@ class Robot:
                 "plant needs (add [dynamics], [dynamics.wheel] and [dynamics.motor] tables as in "
                 "models/volksbot.toml, or build the robot with dynamics=DynamicsParams(...); "
                 "kinematic studies need none)")
+        return self._check_dynamics(p)
+
+    def _check_dynamics(self, p: Any) -> DynamicsParams:
+        """``p`` if it is a :class:`DynamicsParams` for this robot's wheels, else a ModelError."""
         if not isinstance(p, DynamicsParams):
             raise ModelError(f"{self.source}: robot '{self.name}': dynamics parameters must be "
                              f"a DynamicsParams, got {type(p).__name__}")
-        if p.n_wheels != self.n_wheels:
+        if p.n_wheels != len(self.wheels):
             raise ModelError(f"{self.source}: robot '{self.name}': the dynamics parameters are "
-                             f"for {p.n_wheels} wheels, the robot has {self.n_wheels}")
+                             f"for {p.n_wheels} wheels, the robot has {len(self.wheels)}")
         return p
 
     def twist_from_wheel_speeds(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -107,15 +107,11 @@ def wheel_torque(i: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
     return ops.const(motor.torque_gain) * i
 
 
-class InverseMotor:
-    """Inverse quasi-static motor of every wheel, on plain floats (a low-level loop's inner loop).
+class _WheelMotors:
+    """The per-wheel motor constants as plain floats, and the supply clip.
 
-    ``i = tau / (eta G kt)`` clipped to the current limit, then
-    ``u = R i + ke G qdot`` clipped to the supply. With ``L > 0`` the current
-    lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a 1 kHz loop
-    does not see. The single implementation behind :func:`voltage_for_torque`
-    and the computed-torque loop; plain floats because numpy costs tens of
-    microseconds per call on three-element arrays.
+    Plain floats because numpy costs tens of microseconds per call on
+    three-element arrays, and these run in a plant's or a loop's inner loop.
 
     Parameters
     ----------
@@ -123,11 +119,35 @@ class InverseMotor:
     """
 
     def __init__(self, motor: MotorParams) -> None:
+        self.n = int(motor.resistance.size)
         self._kt = [float(v) for v in motor.torque_gain]
         self._ke = [float(v) for v in motor.emf_gain]
         self._R = [float(v) for v in motor.resistance]
         self._imax = [float(v) for v in motor.current_limit]
         self._vmax = [float(v) for v in motor.supply_voltage]
+
+    def applied(self, u: list[float]) -> list[float]:
+        """The voltages ``u`` within the supply [V] (NaN stays NaN)."""
+        out = []
+        for h, v in enumerate(u):
+            vm = self._vmax[h]
+            out.append(vm if v > vm else -vm if v < -vm else v)
+        return out
+
+
+class InverseMotor(_WheelMotors):
+    """Inverse quasi-static motor of every wheel, on plain floats (a low-level loop's inner loop).
+
+    ``i = tau / (eta G kt)`` clipped to the current limit, then
+    ``u = R i + ke G qdot`` clipped to the supply. With ``L > 0`` the current
+    lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a 1 kHz loop
+    does not see. The single implementation behind :func:`voltage_for_torque`
+    and the computed-torque loop.
+
+    Parameters
+    ----------
+    motor : MotorParams
+    """
 
     def current(self, tau: list[float]) -> list[float]:
         """``tau / (eta G kt)`` within the current limit [A]."""
@@ -140,15 +160,11 @@ class InverseMotor:
 
     def voltage(self, current: list[float], qdot: list[float]) -> list[float]:
         """``R i + ke G qdot`` within the supply [V] (NaN stays NaN)."""
-        out = []
-        for h, i in enumerate(current):
-            u = self._R[h] * i + self._ke[h] * qdot[h]
-            vmax = self._vmax[h]
-            out.append(vmax if u > vmax else -vmax if u < -vmax else u)
-        return out
+        R, ke = self._R, self._ke
+        return self.applied([R[h] * i + ke[h] * qdot[h] for h, i in enumerate(current)])
 
 
-class MotorDrive:
+class MotorDrive(_WheelMotors):
     """The motors of every wheel under held voltages, stepped exactly, on plain floats.
 
     For a plant that advances in steps ``h`` with the wheel speed known at the
@@ -159,6 +175,7 @@ class MotorDrive:
     (stable for any ``h``, also ``h >> L / R``); the torque of the step uses
     the mean current over it. Both clip the current to the driver limit.
     Plain floats, as in :class:`InverseMotor`: this is a plant's inner loop.
+    :meth:`applied` clips the voltages to the supply.
 
     Parameters
     ----------
@@ -170,12 +187,7 @@ class MotorDrive:
     """
 
     def __init__(self, motor: MotorParams, quasi_static: bool, step: float) -> None:
-        self.n = int(motor.resistance.size)
-        self._kt = [float(v) for v in motor.torque_gain]
-        self._ke = [float(v) for v in motor.emf_gain]
-        self._R = [float(v) for v in motor.resistance]
-        self._imax = [float(v) for v in motor.current_limit]
-        self._vmax = [float(v) for v in motor.supply_voltage]
+        super().__init__(motor)
         self.quasi_static = quasi_static or motor.quasi_static
         if not self.quasi_static:
             tau = [float(v) for v in motor.electrical_time_constant]
@@ -186,14 +198,6 @@ class MotorDrive:
     def reset(self) -> None:
         """Zero currents (the robot starts at rest)."""
         self.current = [0.0] * self.n
-
-    def applied(self, u: list[float]) -> list[float]:
-        """The voltages within the supply [V] (NaN stays NaN)."""
-        out = []
-        for h, v in enumerate(u):
-            vm = self._vmax[h]
-            out.append(vm if v > vm else -vm if v < -vm else v)
-        return out
 
     def torque(self, u: list[float], qdot: list[float]) -> list[float]:
         """Wheel torques [N m] over the next step under applied voltages ``u`` [V].

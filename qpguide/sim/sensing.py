@@ -26,6 +26,7 @@ keeps what the guidance saw as ``signals["pose_measured"]``.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -39,7 +40,8 @@ from qpguide.errors import OptionError
 from qpguide.robot.kinematics import integrate_pose
 from qpguide.tasks import wrap_angle
 
-__all__ = ["FEEDBACK", "SensorOptions", "PoseSensor", "sensor_options", "compose", "relative"]
+__all__ = ["FEEDBACK", "SensorOptions", "PoseSensor", "sensor_options", "SENSOR_OPTIONS",
+           "compose", "relative"]
 
 FEEDBACK = ("truth", "odometry", "odometry+camera")
 """Values of the ``feedback`` option."""
@@ -104,8 +106,7 @@ class SensorOptions:
         if self.camera_rate * Ts > 1.0 + 1e-12:
             raise OptionError(f"camera_rate: {self.camera_rate} Hz is faster than the low-level "
                               f"loop ({1 / Ts:g} Hz); lower it")
-        ticks = round(self.camera_delay / Ts)
-        if abs(ticks * Ts - self.camera_delay) > 1e-9:
+        if validate.whole_multiple(self.camera_delay, Ts, tol=1e-9) is None:
             raise OptionError(f"camera_delay: must be a whole number of low-level periods {Ts} "
                               f"s, got {self.camera_delay}")
 
@@ -158,6 +159,10 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
                                                                       camera_gain))
 
 
+SENSOR_OPTIONS: tuple[str, ...] = tuple(inspect.signature(sensor_options).parameters)
+"""The keyword options of :func:`sensor_options`, in order."""
+
+
 def compose(a: Pose, b: Pose) -> Pose:
     """``a o b`` in SE(2): ``b`` expressed in the frame of ``a``, then moved to the world."""
     c, s = math.cos(a[2]), math.sin(a[2])
@@ -191,6 +196,14 @@ class PoseSensor:
     per_tick : bool
         Whether the plant must call :meth:`tick` every low-level period
         (delay or odometry); otherwise :meth:`end_step` after each guidance step.
+    odometry, camera : bool
+        The feedback dead-reckons from the wheels; it also takes camera fixes.
+    estimate : (x, y, phi)
+        The odometry's pose estimate (corrected by the fixes with the camera).
+    dead_reckoning : (x, y, phi)
+        With the camera, the uncorrected dead reckoning the fixes are propagated
+        with; without it, the estimate is the dead reckoning and this stays
+        at the initial pose.
     """
 
     def __init__(self, options: SensorOptions, pose0: Pose, J_pinv: Array, period: float,
@@ -224,9 +237,11 @@ class PoseSensor:
         vx = sum(a[h] * dq[h] for h in range(len(dq))) / Ts
         vy = sum(b[h] * dq[h] for h in range(len(dq))) / Ts
         w = sum(c[h] * dq[h] for h in range(len(dq))) / Ts
-        e, d = self.estimate, self.dead_reckoning
+        e = self.estimate
         self.estimate = integrate_pose(e[0], e[1], e[2], vx, vy, w, Ts)
-        self.dead_reckoning = integrate_pose(d[0], d[1], d[2], vx, vy, w, Ts)
+        if self.camera:  # without fixes the estimate is the dead reckoning itself
+            d = self.dead_reckoning
+            self.dead_reckoning = integrate_pose(d[0], d[1], d[2], vx, vy, w, Ts)
 
     def _camera(self, true_pose: Pose) -> None:
         o = self.options
@@ -251,20 +266,18 @@ class PoseSensor:
             self.fixes += 1
 
     def tick(self, true_pose: Pose, wheel_increment: Any) -> None:
-        """One low-level period has passed: the true pose now, the wheel-angle increments [rad]."""
+        """One low-level period has passed: the true pose now, the wheel-angle increments [rad].
+
+        Only called when :attr:`per_tick` (a delay or odometry).
+        """
         self._tick += 1
-        fed: Pose
         if self.odometry:
             self._dead_reckon(wheel_increment)
             if self.camera:
                 self._camera(true_pose)
-            fed = self.estimate
+            self.history.append(self.estimate)
         else:
-            fed = true_pose
-        if self.delay_ticks:
-            self.history.append(fed)
-        elif self.odometry:
-            self.history.append(fed)
+            self.history.append(true_pose)
 
     def end_step(self, true_pose: Pose) -> None:
         """One guidance step has passed (only needed when not :attr:`per_tick`)."""

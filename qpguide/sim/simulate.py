@@ -29,11 +29,11 @@ def step_count(duration: float, dt: float) -> int:
     """
     validate.positive("duration", duration, "s")
     validate.positive("dt", dt, "s")
-    n = round(duration / dt)
-    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+    n = validate.whole_multiple(duration, dt, tol=1e-9 * max(1.0, duration), minimum=1)
+    if n is None:
         raise OptionError(f"duration {duration} s is not a whole number of steps dt = {dt} s; "
                           "choose dt that divides the duration")
-    return int(n)
+    return n
 
 
 def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,

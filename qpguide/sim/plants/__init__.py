@@ -45,10 +45,15 @@ def plant_class(name: str) -> type[Plant]:
 
 
 def plant_options(name: str) -> tuple[str, ...]:
-    """Keyword options of plant ``name`` (including those of its base classes)."""
+    """Keyword options of plant ``name``.
+
+    Those of its constructor and its base classes' constructors, then the
+    options they pass on (:attr:`Plant.extra_options`).
+    """
+    cls = plant_class(name)
     out: list[str] = []
-    for cls in plant_class(name).__mro__:
-        init = cls.__dict__.get("__init__")
+    for c in cls.__mro__:
+        init = c.__dict__.get("__init__")
         if init is None:
             continue
         for p in inspect.signature(init).parameters.values():
@@ -56,11 +61,7 @@ def plant_options(name: str) -> tuple[str, ...]:
                 continue
             if p.name not in out:
                 out.append(p.name)
-    if "feedback" not in out and any(c.__name__ == "MotorDrivenPlant"
-                                     for c in plant_class(name).__mro__):
-        from qpguide.sim.sensing import sensor_options
-
-        out += [p for p in inspect.signature(sensor_options).parameters if p not in out]
+    out += [p for p in cls.extra_options if p not in out]
     return tuple(out)
 
 

@@ -77,9 +77,13 @@ class Plant(ABC):
     ----------
     name : str
         Registry name (``"kinematic"``, ``"dynamic"``, ``"mujoco"``).
+    extra_options : tuple of str
+        Keyword options the constructor passes on through ``**kwargs`` (so its
+        signature does not list them), for :func:`qpguide.sim.plants.plant_options`.
     """
 
     name: ClassVar[str] = ""
+    extra_options: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, robot: Robot) -> None:
         robot.require_regular()

@@ -47,17 +47,16 @@ from qpguide.lowlevel import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, casadi_plant_step, plant_substeps
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.plants.motor_driven import (
-    LoopTiming,
-    MotorDrivenPlant,
-    check_voltage,
-    loop_record,
-)
-from qpguide.sim.sensing import PoseSensor
+from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, MotorDrivenRun
 
-__all__ = ["DynamicPlant"]
+__all__ = ["DynamicPlant", "TRACTION_LIMIT"]
 
 Array = NDArray[np.float64]
+
+TRACTION_LIMIT = 1.0
+"""The dynamic plant's slip rule: the no-slip model demands a ground force, and a
+wheel counts as slipping (``traction_exceeded``) where that force is strictly above
+``mu`` times its normal load, a traction ratio strictly above this."""
 
 _STEP_CACHE: dict[tuple[Any, ...], tuple[Any, DynamicModel]] = {}
 _STEP_CACHE_SIZE = 16
@@ -82,18 +81,14 @@ def _plant_step(model: DynamicModel, period: float, substeps: int, compiled: boo
     return fn
 
 
-class _DynamicRun(PlantRun):
+class _DynamicRun(MotorDrivenRun):
     """One run: two state buffers that feed each other through the generated step."""
 
     def __init__(self, plant: DynamicPlant, pose0: tuple[float, float, float], dt: float,
                  n_steps: int, timing: LoopTiming, model: DynamicModel, n_sub: int,
                  ll: LowLevelController) -> None:
-        N = plant.robot.n_wheels
-        self.N = N
-        self.dt = dt
-        self.Ts = timing.period
-        self.ticks = timing.ticks
-        self.ll = ll
+        super().__init__(plant, pose0, dt, n_steps, timing, ll)
+        N = self.N
         self.n_sub = n_sub
         self.model = model
         self.compiled = plant.compiled
@@ -117,36 +112,18 @@ class _DynamicRun(PlantRun):
             buf.set_res(2, self.peaks[1 - a].data)
             self.evals.append(ev)
             self._keep.append(buf)
-        self.sensor = PoseSensor(plant.sensing, pose0, plant.robot.J_pinv, self.Ts,
-                                 timing.delay_ticks)
-        K = n_steps
-        self.voltage = np.empty((K, N))
-        self.current = np.empty((K, N))
-        self.torque = np.empty((K, N))
-        self.ratio = np.empty((K, N))
-        self.measured = np.empty((K, 3))
-        self.zeros = [0.0] * N
         self.qd: list[float] = self.zeros
-        self.volt: list[float] = self.zeros
         self.s = 0
-        self.pose = pose0
-        self.twist = (0.0, 0.0, 0.0)
-        self.qdot = np.zeros(N)
-        ll.reset()
-
-    def measured_pose(self) -> tuple[float, float, float]:
-        m = self.sensor.measure()
-        self._k_measured = m
-        return m
 
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
-        N, ll, ticks, Ts = self.N, self.ll, self.ticks, self.Ts
+        N, ticks, Ts = self.N, self.ticks, self.Ts
         states, peaks, auxs, evals, ub = self.states, self.peaks, self.auxs, self.evals, self.ub
         sensor = self.sensor
         per_tick = sensor.per_tick
         odometry = sensor.odometry
         zeros = self.zeros
+        voltage = self.lowlevel_voltage
         qd = self.qd
         volt = self.volt
         s = self.s
@@ -155,9 +132,7 @@ class _DynamicRun(PlantRun):
         peaks[s].fill(0.0)
         aux = auxs[s]
         for j in range(ticks):
-            volt = ll.voltage(qref, zeros, qd)
-            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
-                check_voltage(volt, ll, t + j * Ts)
+            volt = voltage(qref, qd, t + j * Ts)
             ub[:] = volt
             evals[s]()
             aux = auxs[s]
@@ -186,10 +161,8 @@ class _DynamicRun(PlantRun):
         self.qd, self.volt, self.s = qd, volt, s
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
-        # The no-slip model demands a force; above mu N (strictly) a real wheel slips.
-        meta, signals = loop_record("dynamic", self.ll, self.Ts, self.model.motor_model,
-                                    self.sensor.options, self.ratio, np.nextafter(1.0, 2.0),
-                                    self.voltage, self.current, self.torque, self.measured)
+        meta, signals = self.record("dynamic", self.model.motor_model, TRACTION_LIMIT,
+                                    inclusive=False)
         meta.update(substeps=self.n_sub, compiled=self.compiled)
         return meta, signals
 

@@ -44,11 +44,14 @@ from qpguide.lowlevel import LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import MOTOR_MODELS, DynamicModel, dynamic_model
 from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.model import Robot
-from qpguide.sim.plants.base import Plant
-from qpguide.sim.sensing import SensorOptions, sensor_options
+from qpguide.sim.plants.base import Plant, PlantRun
+from qpguide.sim.sensing import SENSOR_OPTIONS, PoseSensor, SensorOptions, sensor_options
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["MotorDrivenPlant", "LoopTiming", "DEFAULT_LOWLEVEL", "SETTLED_FRACTION"]
+__all__ = ["MotorDrivenPlant", "MotorDrivenRun", "LoopTiming", "DEFAULT_LOWLEVEL",
+           "SETTLED_FRACTION", "check_voltage", "loop_record"]
+
+Array = NDArray[np.float64]
 
 DEFAULT_LOWLEVEL = "pid"
 """What the paper's robot ran."""
@@ -106,6 +109,8 @@ class MotorDrivenPlant(Plant):
         Feedback options of :func:`qpguide.sim.sensing.sensor_options`.
     """
 
+    extra_options = SENSOR_OPTIONS
+
     def __init__(self, robot: Robot, lowlevel: str | LowLevelController | None = None, *,
                  lowlevel_options: Mapping[str, Any] | None = None,
                  lowlevel_rate: float | None = None, motor: str | None = None,
@@ -148,14 +153,14 @@ class MotorDrivenPlant(Plant):
             ``dt`` is not a whole number of low-level periods, or the delay is not.
         """
         Ts = 1.0 / self.rate
-        ticks = round(dt / Ts)
-        if ticks < 1 or abs(ticks * Ts - dt) > 1e-9 * dt:
+        ticks = validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
+        if ticks is None:
             raise OptionError(f"dt = {dt} s is not a whole number of low-level periods "
                               f"{Ts} s (lowlevel_rate {self.rate} Hz); choose rates that divide")
         Ts = dt / ticks
         delay = self.sensing.delay
-        delay_ticks = round(delay / Ts)
-        if abs(delay_ticks * Ts - delay) > 1e-9:
+        delay_ticks = validate.whole_multiple(delay, Ts, tol=1e-9)
+        if delay_ticks is None:
             raise OptionError(f"delay: must be a whole number of low-level periods {Ts} s, got "
                               f"{delay}")
         self.sensing.check_period(Ts)
@@ -190,6 +195,72 @@ class MotorDrivenPlant(Plant):
                 **jsonable(self.sensing.describe())}
 
 
+class MotorDrivenRun(PlantRun):
+    """What a run of every motor-driven plant shares.
+
+    The pose sensor, the per-step signal arrays (``voltage``, ``current``,
+    ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``), the
+    measurement the guidance saw at each step, and the checked call of the
+    low-level loop. A plant's run fills the arrays in its :meth:`advance`.
+
+    Parameters
+    ----------
+    plant : MotorDrivenPlant
+    pose0 : (x, y, phi)
+        Initial pose, at rest.
+    dt : float
+        Guidance period [s].
+    n_steps : int
+        ``K``, guidance steps.
+    timing : LoopTiming
+    ll : LowLevelController
+        The run's low-level loop (reset here).
+    """
+
+    def __init__(self, plant: MotorDrivenPlant, pose0: tuple[float, float, float], dt: float,
+                 n_steps: int, timing: LoopTiming, ll: LowLevelController) -> None:
+        N = plant.robot.n_wheels
+        self.N = N
+        self.dt = dt
+        self.Ts = timing.period
+        self.ticks = timing.ticks
+        self.ll = ll
+        self.sensor = PoseSensor(plant.sensing, pose0, plant.robot.J_pinv, self.Ts,
+                                 timing.delay_ticks)
+        K = n_steps
+        self.voltage = np.empty((K, N))
+        self.current = np.empty((K, N))
+        self.torque = np.empty((K, N))
+        self.ratio = np.empty((K, N))
+        self.measured = np.empty((K, 3))
+        self._k_measured = pose0
+        self.zeros = [0.0] * N
+        self.volt: list[float] = self.zeros
+        self.pose = pose0
+        self.twist = (0.0, 0.0, 0.0)
+        self.qdot = np.zeros(N)
+        ll.reset()
+
+    def measured_pose(self) -> tuple[float, float, float]:
+        m = self.sensor.measure()
+        self._k_measured = m
+        return m
+
+    def lowlevel_voltage(self, qref: list[float], qd: list[float], t: float) -> list[float]:
+        """The low-level loop's voltages [V] for wheel speeds ``qd``, checked finite at ``t``."""
+        volt: list[float] = self.ll.voltage(qref, self.zeros, qd)
+        if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
+            check_voltage(volt, self.ll, t)
+        return volt
+
+    def record(self, plant: str, motor: str, threshold: float, *, inclusive: bool
+               ) -> tuple[dict[str, Any], dict[str, Array]]:
+        """:func:`loop_record` of this run, with the plant's slip rule."""
+        return loop_record(plant, self.ll, self.Ts, motor, self.sensor.options, self.ratio,
+                           threshold, self.voltage, self.current, self.torque, self.measured,
+                           inclusive=inclusive)
+
+
 def check_voltage(volt: Any, ll: LowLevelController, t: float) -> None:
     """Raise if a voltage from the low-level loop is not finite."""
     bad = [h for h, v in enumerate(volt) if not math.isfinite(float(v))]
@@ -202,10 +273,9 @@ def check_voltage(volt: Any, ll: LowLevelController, t: float) -> None:
 
 
 def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
-                sensing: SensorOptions, traction_ratio: NDArray[np.float64], slipped: float,
-                voltage: NDArray[np.float64], current: NDArray[np.float64],
-                torque: NDArray[np.float64], pose_measured: NDArray[np.float64]
-                ) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
+                sensing: SensorOptions, traction_ratio: Array, threshold: float,
+                voltage: Array, current: Array, torque: Array, pose_measured: Array, *,
+                inclusive: bool) -> tuple[dict[str, Any], dict[str, Array]]:
     """The ``meta`` and ``signals`` every motor-driven plant records.
 
     Parameters
@@ -222,14 +292,20 @@ def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
         The feedback and its options.
     traction_ratio : ndarray, shape (K, N)
         Per guidance step and wheel, the plant's traction ratio.
-    slipped : float
-        A wheel counts as slipping (``traction_exceeded``) where its ratio is at
-        least this.
+    threshold : float
+        The plant's slip rule: a wheel counts as slipping (``traction_exceeded``)
+        where its ratio is above this (``inclusive``: at least this).
     voltage, current, torque, pose_measured : ndarray
         The signals of that name, per guidance step.
+    inclusive : bool
+        Whether a ratio equal to ``threshold`` counts as slipping.
     """
     K = traction_ratio.shape[0]
     peak = float(traction_ratio.max()) if K else 0.0
+
+    def exceeded(ratio: Any) -> Any:
+        return ratio >= threshold if inclusive else ratio > threshold
+
     meta = {
         "plant": plant,
         "lowlevel": ll.name,
@@ -238,8 +314,8 @@ def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
         "motor": motor,
         **jsonable(sensing.describe()),
         "traction_peak": peak,
-        "traction_exceeded": bool(peak >= slipped),
-        "traction_exceeded_fraction": (float(np.mean(traction_ratio.max(axis=1) >= slipped))
+        "traction_exceeded": bool(exceeded(peak)),
+        "traction_exceeded_fraction": (float(np.mean(exceeded(traction_ratio.max(axis=1))))
                                        if K else 0.0),
         "wheel_lift": bool(np.isinf(traction_ratio).any()),
     }

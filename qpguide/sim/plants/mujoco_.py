@@ -47,50 +47,48 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.errors import OptionError, SimulationError
 from qpguide.lowlevel import LowLevelController
+from qpguide.robot.contact import friction_coefficient
 from qpguide.robot.dynamics import DynamicModel
 from qpguide.robot.model import Robot
 from qpguide.robot.motor import MotorDrive
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.plants.motor_driven import (
-    LoopTiming,
-    MotorDrivenPlant,
-    check_voltage,
-    loop_record,
+from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, MotorDrivenRun
+from qpguide.sim.plants.mujoco_model import (
+    MujocoModel,
+    build_model,
+    quat_mul,
+    quat_yaw,
+    yaw_quat,
 )
-from qpguide.sim.plants.mujoco_model import MujocoModel, build_model, quat_mul, yaw_quat
-from qpguide.sim.sensing import PoseSensor
 from qpguide.tasks import wrap_angle
 
-__all__ = ["MujocoPlant"]
+__all__ = ["MujocoPlant", "SLIPPING_RATIO"]
 
 Array = NDArray[np.float64]
+
+SLIPPING_RATIO = 1.0 - 1e-3
+"""The MuJoCo plant's slip rule: a wheel counts as slipping (``traction_exceeded``)
+where its traction ratio is at least this. Contact physics caps the ratio at 1
+(Coulomb's law), and a sliding contact sits at 1 to within the solver's
+tolerance, so the test allows 0.1 % below it."""
 
 _NO_LOAD = 1e-9
 """A wheel whose normal force is at or below this [N] has lost contact."""
 
 
-def _yaw(q: Any) -> float:
-    w, x, y, z = (float(v) for v in q)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-class _MujocoRun(PlantRun):
+class _MujocoRun(MotorDrivenRun):
     def __init__(self, plant: MujocoPlant, pose0: tuple[float, float, float], dt: float,
                  n_steps: int, timing: LoopTiming, model: DynamicModel,
-                 ll: LowLevelController, mm: MujocoModel) -> None:
+                 ll: LowLevelController, mm: MujocoModel, substeps: int) -> None:
         import mujoco
 
+        super().__init__(plant, pose0, dt, n_steps, timing, ll)
+        N = self.N
         self.mj = mujoco
         self.mm = mm
         self.m = mm.model
         self.d = mujoco.MjData(self.m)
-        N = plant.robot.n_wheels
-        self.N = N
-        self.dt = dt
-        self.Ts = timing.period
-        self.ticks = timing.ticks
-        self.substeps = plant.substeps(timing.period)
-        self.ll = ll
+        self.substeps = substeps
         self.rigid = model
         self.motor = MotorDrive(model.params.motor, model.quasi_static, float(self.m.opt.timestep))
         d = self.d
@@ -106,35 +104,21 @@ class _MujocoRun(PlantRun):
         self.fq, self.fd = fq, mm.free_dof
         self.J = plant.robot.J
         self.rc = np.array([w.radius * math.cos(w.gamma) for w in plant.robot.wheels])
-        self.sensor = PoseSensor(plant.sensing, pose0, plant.robot.J_pinv, self.Ts,
-                                 timing.delay_ticks)
         K = n_steps
-        self.voltage = np.empty((K, N))
-        self.current = np.empty((K, N))
-        self.torque = np.empty((K, N))
-        self.ratio = np.empty((K, N))
         self.normal = np.empty((K, N))
         self.slip = np.empty((K, N))
         self.height = np.empty(K)
         self.tilt = np.empty(K)
-        self.measured = np.empty((K, 3))
-        self.zeros = [0.0] * N
         self.qd = [float(d.qvel[j]) for j in self.dofs]
         self.angles = [float(d.qpos[j]) for j in self.qadr]
-        self.volt = self.zeros
-        self.tau = self.zeros
-        self.yaw = _yaw(d.qpos[fq + 3:fq + 7])
+        self.yaw = quat_yaw(d.qpos[fq + 3:fq + 7])
         self.phi = float(pose0[2])
-        self.pose = pose0
-        self.twist = (0.0, 0.0, 0.0)
-        self.qdot = np.zeros(N)
         W = mujoco.mjtWarning
         self._bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
         self._geom_wheel = mm.geom_wheel.tolist()
         self._acc_n = [0.0] * N
         self._acc_l = [0.0] * N
         self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
-        ll.reset()
         self.motor.reset()
 
     # ---------------------------------------------------------------- contacts
@@ -196,11 +180,6 @@ class _MujocoRun(PlantRun):
         return normal, ratio
 
     # ------------------------------------------------------------------- run
-    def measured_pose(self) -> tuple[float, float, float]:
-        m = self.sensor.measure()
-        self._k_measured = m
-        return m
-
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
         mj, d = self.mj, self.d
@@ -214,7 +193,7 @@ class _MujocoRun(PlantRun):
         previous = mj.get_mju_user_warning()
         mj.set_mju_user_warning(heard.append)
         try:
-            qd, volt, tau, angles = self._physics_ticks(t, qdot_cmd.tolist())
+            qd, volt, tau, angles, pose = self._physics_ticks(t, qdot_cmd.tolist())
         except SimulationError as error:
             if heard:
                 raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
@@ -224,7 +203,8 @@ class _MujocoRun(PlantRun):
         if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
-        pose = self._planar_pose()
+        if pose is None:  # not sensed per tick
+            pose = self._planar_pose()
         sensor.end_step(pose)
         self.pose = pose
         c, s = math.cos(self.yaw), math.sin(self.yaw)
@@ -248,30 +228,33 @@ class _MujocoRun(PlantRun):
         self.normal[k] = normal
         self.height[k] = float(qpos[fq + 2])
         self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
-        self.qd, self.volt, self.tau, self.angles = qd, volt, tau, angles
+        self.qd, self.volt, self.angles = qd, volt, angles
 
     def _physics_ticks(self, t: float, qref: list[float]
-                       ) -> tuple[list[float], list[float], list[float], list[float]]:
+                       ) -> tuple[list[float], list[float], list[float], list[float],
+                                  tuple[float, float, float] | None]:
         """One guidance step of low-level periods, motor updates and physics steps.
 
-        Returns the wheel speeds, voltages, torques and wheel angles at its end.
+        Returns the wheel speeds, voltages, torques and wheel angles at its end,
+        and the planar pose there if the sensor took it (per tick), else ``None``.
         """
         mj, m, d = self.mj, self.m, self.d
-        ll, motor, sensor = self.ll, self.motor, self.sensor
+        motor, sensor = self.motor, self.sensor
         qadr = self.qadr
         Ts, sub = self.Ts, self.substeps
         per_tick, odometry = sensor.per_tick, sensor.odometry
         zeros = self.zeros
-        qd, volt, tau = self.qd, self.volt, self.tau
+        voltage = self.lowlevel_voltage
+        qd, volt = self.qd, self.volt
+        tau: list[float] = zeros
         angles = self.angles
+        pose = None
         qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
         step = mj.mj_step
         index = self._dof_index
         warnings = [d.warning[w] for w in self._bad]
         for j in range(self.ticks):
-            volt = ll.voltage(qref, zeros, qd)
-            if not math.isfinite(sum(volt)):
-                check_voltage(volt, ll, t + j * Ts)
+            volt = voltage(qref, qd, t + j * Ts)
             u = motor.applied(volt)
             for s_ in range(sub):
                 if s_:
@@ -288,26 +271,27 @@ class _MujocoRun(PlantRun):
             qd = qvel[index].tolist()
             self._accumulate_contacts()
             if per_tick:
-                new = [float(qpos[i]) for i in qadr]
-                inc = [a - b for a, b in zip(new, angles, strict=True)] if odometry else zeros
-                angles = new
-                sensor.tick(self._planar_pose(), inc)
-        return qd, volt, tau, angles
+                inc = zeros
+                if odometry:
+                    new = [float(qpos[i]) for i in qadr]
+                    inc = [a - b for a, b in zip(new, angles, strict=True)]
+                    angles = new
+                pose = self._planar_pose()
+                sensor.tick(pose, inc)
+        return qd, volt, tau, angles, pose
 
     def _planar_pose(self) -> tuple[float, float, float]:
         """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped."""
         q = self.d.qpos
         fq = self.fq
-        yaw = _yaw(q[fq + 3:fq + 7])
+        yaw = quat_yaw(q[fq + 3:fq + 7])
         self.phi += wrap_angle(yaw - self.yaw)
         self.yaw = yaw
         return (float(q[fq]), float(q[fq + 1]), self.phi)
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
-        # Contact physics caps the ratio at 1 (Coulomb); at 1 the wheel slides.
-        meta, signals = loop_record("mujoco", self.ll, self.Ts, self.rigid.motor_model,
-                                    self.sensor.options, self.ratio, 1.0 - 1e-3, self.voltage,
-                                    self.current, self.torque, self.measured)
+        meta, signals = self.record("mujoco", self.rigid.motor_model, SLIPPING_RATIO,
+                                    inclusive=True)
         slip = np.abs(self.slip)
         K = slip.shape[0]
         meta.update({
@@ -348,8 +332,8 @@ class MujocoPlant(MotorDrivenPlant):
     def __init__(self, robot: Robot, lowlevel: str | LowLevelController | None = None, *,
                  floor_friction: float | None = None, **options: Any) -> None:
         super().__init__(robot, lowlevel, **options)
-        self.floor_friction = (None if floor_friction is None else validate.number(
-            "floor_friction", floor_friction, unit="-", lo=0.0, hi=10.0, lo_open=True))
+        self.floor_friction = (None if floor_friction is None else friction_coefficient(
+            "floor_friction", floor_friction, error=OptionError))
         self.model = build_model(robot, self.floor_friction)
 
     def substeps(self, Ts: float) -> int:
@@ -361,18 +345,18 @@ class MujocoPlant(MotorDrivenPlant):
             The physics step does not divide the low-level period.
         """
         h = float(self.model.model.opt.timestep)
-        n = round(Ts / h)
-        if n < 1 or abs(n * h - Ts) > 1e-9 * Ts:
+        n = validate.whole_multiple(Ts, h, tol=1e-9 * Ts, minimum=1)
+        if n is None:
             raise OptionError(f"{self.robot.source}: field 'contact.timestep': {h} s does not "
                               f"divide the low-level period {Ts} s; choose a timestep that does")
         return n
 
     def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
         timing = self.timing(dt)
-        self.substeps(timing.period)
+        substeps = self.substeps(timing.period)
         model = self.motor_model(timing.period)
         ll = self.lowlevel_loop(model, timing.period)
-        return _MujocoRun(self, pose0, dt, n_steps, timing, model, ll, self.model)
+        return _MujocoRun(self, pose0, dt, n_steps, timing, model, ll, self.model, substeps)
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "floor_friction": self.floor_friction}

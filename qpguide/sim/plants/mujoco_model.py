@@ -52,7 +52,7 @@ from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.model import Robot
 
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "ROLLER_MASS_FRACTION",
-           "SETTLE_TIME"]
+           "SETTLE_TIME", "wheel_mass", "quat_yaw", "yaw_quat", "quat_mul"]
 
 Array = NDArray[np.float64]
 
@@ -99,6 +99,15 @@ def _roller_frames(gamma: float, count: int) -> list[tuple[Array, Array, Array]]
     return out
 
 
+def wheel_mass(spin: float, rho: float) -> float:
+    """Mass of a wheel of the generated model [kg]: ``2 I / rho^2``.
+
+    A disc of radius ``rho`` [m] with the wheel's spin inertia ``I`` [kg m^2]
+    (an assumption, module docstring).
+    """
+    return 2.0 * spin / (rho * rho)
+
+
 def _wheel_masses(spin: float, rho: float, gamma: float, geo: RollerGeometry
                   ) -> tuple[float, float, float, float, float]:
     """``(wheel mass, roller mass, roller I_perp, roller I_axis, hub spin inertia)``.
@@ -106,7 +115,7 @@ def _wheel_masses(spin: float, rho: float, gamma: float, geo: RollerGeometry
     The rollers' share of the spin inertia about the hub axis is computed
     exactly from their inertia tensors; the hub takes the rest.
     """
-    m_w = 2.0 * spin / (rho * rho)
+    m_w = wheel_mass(spin, rho)
     frac = ROLLER_MASS_FRACTION
     while True:
         m_r = frac * m_w / geo.count
@@ -155,6 +164,7 @@ def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | 
     chassis = ET.SubElement(world, "body", name="chassis", pos="0 0 0")
     ET.SubElement(chassis, "freejoint", name="chassis")
     wheel_bodies = []
+    masses = []
     m_wheels = 0.0
     z_moment = 0.0
     for h, w in enumerate(robot.wheels):
@@ -162,6 +172,7 @@ def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | 
         geo = roller_geometry(rho, gamma, rollers[h])
         m_w, m_r, i_perp, i_axis, hub = _wheel_masses(float(p.wheel.spin_inertia[h]), rho,
                                                       gamma, geo)
+        masses.append(m_w)
         m_wheels += m_w
         z_moment += m_w * rho
         n = np.array([math.cos(w.hub_axis), math.sin(w.hub_axis), 0.0])
@@ -199,8 +210,8 @@ def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | 
     z_c = (p.mass * p.com_height - z_moment) / m_c
     dx, dy = (float(v) for v in p.com_offset)
     # The total centre of mass must be com_offset: shift the chassis's for the wheels'.
-    wx = sum(m_w_of(robot, h) * robot.wheels[h].position[0] for h in range(robot.n_wheels))
-    wy = sum(m_w_of(robot, h) * robot.wheels[h].position[1] for h in range(robot.n_wheels))
+    wx = sum(m_w * w.position[0] for m_w, w in zip(masses, robot.wheels, strict=True))
+    wy = sum(m_w * w.position[1] for m_w, w in zip(masses, robot.wheels, strict=True))
     cx = (p.mass * dx - wx) / m_c
     cy = (p.mass * dy - wy) / m_c
     iz = p.yaw_inertia if chassis_yaw_inertia is None else chassis_yaw_inertia
@@ -210,13 +221,6 @@ def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | 
         chassis.append(body)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
-
-
-def m_w_of(robot: Robot, h: int) -> float:
-    """Mass of wheel ``h`` of the generated model [kg]: ``2 I / rho^2``."""
-    p = robot.require_dynamics()
-    rho = robot.wheels[h].radius
-    return 2.0 * float(p.wheel.spin_inertia[h]) / (rho * rho)
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,10 +372,15 @@ def _settle(model: Any, free_qpos: int, free_dof: int) -> Array:
         raise ModelError("the MuJoCo model is unstable at rest (check the contact settings)")
     q = data.qpos.copy()
     q[free_qpos:free_qpos + 2] = 0.0  # back to the origin, heading 0 (tilt kept)
-    w, x, y, z = q[free_qpos + 3:free_qpos + 7]
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = quat_yaw(q[free_qpos + 3:free_qpos + 7])
     q[free_qpos + 3:free_qpos + 7] = quat_mul(yaw_quat(-yaw), q[free_qpos + 3:free_qpos + 7])
     return q
+
+
+def quat_yaw(q: Any) -> float:
+    """Heading [rad] of the quaternion ``q = (w, x, y, z)``: the yaw of its z-y-x Euler angles."""
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def yaw_quat(phi: float) -> Array:
@@ -438,9 +447,6 @@ def build_model(robot: Robot, floor_friction: float | None = None) -> MujocoMode
         rollers = tuple(roller_geometry(w.radius, w.gamma, n) for w, n in
                         zip(robot.wheels, contact.rollers_per_wheel(robot.n_wheels), strict=True))
     dofs, qpos, free_qpos, free_dof, chassis, geom_wheel = _locate(model, robot, contact, where)
-    if contact.mjcf is not None:
-        # The plant's wheel speeds and the rigid-body model share the wheels' directions.
-        pass
     settled = _settle(model, free_qpos, free_dof)
     wheel_geoms = np.flatnonzero(geom_wheel >= 0)
     floor = [g for g in range(model.ngeom) if geom_wheel[g] < 0]
