@@ -178,6 +178,17 @@ def test_contact_findings_compare_the_traction_aware_laws_on_the_same_scenarios(
     # a wheel at the friction limit shades the row even within the wheel-speed bound
     assert tb.traction_exceeded(rows[0]) and not tb.traction_exceeded({**rows[0],
                                                                      "traction_peak": 0.9})
+    # each plant's own rule: contact physics slips at SLIPPING_RATIO, the no-slip plant
+    # only above 1
+    from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
+
+    contact = {**rows[0], "traction_peak": SLIPPING_RATIO}
+    assert tb.traction_exceeded(contact)
+    assert not tb.traction_exceeded({**contact, "traction_peak": SLIPPING_RATIO - 1e-6})
+    no_slip = {**rows[0], "plant_type": "dynamic", "slip_rms": math.nan, "traction_peak": 1.0}
+    assert not tb.traction_exceeded(no_slip)
+    assert tb.traction_exceeded({**no_slip, "traction_peak": 1.0 + 1e-9})
+    assert tb.traction_exceeded({**no_slip, "traction_peak": math.inf})  # a wheel lifted
     table = tb.metrics_tables(rows)[0]
     assert "initial 'a'" in table.title and "mujoco_truth" in table.title
     assert table.highlight == [0]

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
 from qpguide.util.text_table import format_table
 
 __all__ = [
@@ -215,12 +216,17 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
 
 
 def traction_exceeded(r: Row) -> bool:
-    """The run slipped (contact physics: ratio at 1) or would have (no-slip plant: > 1)."""
+    """The run slipped or would have, by its plant's own rule.
+
+    Contact physics (``plant_type`` ``"mujoco"``, or a row with a slip
+    column): the traction ratio reached :data:`~qpguide.sim.plants.mujoco_.SLIPPING_RATIO`.
+    The no-slip dynamic plant: the demanded ground force exceeded ``mu N``.
+    """
     peak = r.get("traction_peak", math.nan)
-    if not _finite(peak) and not (isinstance(peak, float) and math.isinf(peak)):
+    if not isinstance(peak, float | int) or math.isnan(peak):
         return False
-    slipping = _finite(r.get("slip_rms", math.nan))
-    return bool(peak >= 1.0 - 1e-3) if slipping else bool(peak > 1.0)
+    contact = r.get("plant_type") == "mujoco" or _finite(r.get("slip_rms", math.nan))
+    return bool(peak >= SLIPPING_RATIO) if contact else bool(peak > 1.0)
 
 
 def order_table(rows: Sequence[Row]) -> Table:
