@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from qpguide import compute_metrics, load_robot, make_controller, simulate
-from qpguide.errors import NonFiniteInputError
+from qpguide import compute_metrics, load_robot, make_controller, make_plant, simulate
+from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.lowlevel import LowLevelController, PIDServo
 from qpguide.references import circle
 from qpguide.robot.dynamics import body_dynamics, dynamic_model
@@ -107,6 +107,29 @@ def test_noise_is_seeded_and_delay_delays(volksbot, ref) -> None:  # type: ignor
     late = simulate(volksbot, c, ref, POSE0, 1.0, 0.01, plant="dynamic", delay=0.03)
     np.testing.assert_allclose(late.signals["pose_measured"][3:], late.pose[:-4], atol=1e-15)
     np.testing.assert_allclose(late.signals["pose_measured"][:3], [POSE0] * 3)
+
+
+def test_a_seed_is_an_integer_or_none(volksbot) -> None:  # type: ignore[no-untyped-def]
+    for bad in (np.random.default_rng(1), np.random.SeedSequence(1), -1, 2.5, "3", True):
+        with pytest.raises(OptionError, match="seed: must be an integer >= 0"):
+            make_plant("dynamic", volksbot, feedback="odometry+camera", seed=bad)
+    for ok in (None, 0, 7, np.int64(7)):
+        run = make_plant("dynamic", volksbot, feedback="odometry+camera", seed=ok).start(
+            POSE0, 0.01, 2)
+        run.measured_pose()
+    assert make_plant("dynamic", volksbot, seed=np.int64(7)).describe()["seed"] == 7
+
+
+def test_the_wheel_speeds_of_a_step_stay_what_they_were(volksbot) -> None:  # type: ignore[no-untyped-def]
+    """A run's ``qdot`` is a value, not a view of a buffer the next step overwrites."""
+    run = make_plant("dynamic", volksbot).start((0.0, 0.0, 0.0), 0.01, 3)
+    kept = []
+    for k, cmd in enumerate(([1.0, 2.0, 3.0], [-3.0, 0.5, 2.0], [0.0, 0.0, 0.0])):
+        run.measured_pose()
+        run.advance(k, np.array(cmd))
+        kept.append((run.qdot, np.array(run.qdot)))
+    for live, copy in kept:
+        np.testing.assert_array_equal(live, copy)
 
 
 def test_fast_low_level_approaches_the_kinematic_plant(volksbot, ref) -> None:  # type: ignore[no-untyped-def]

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from qpguide import ModelError, load_robot
+from qpguide import ModelError, OptionError, load_robot
 from qpguide.robot.dynamics import (
     body_coriolis,
     body_dynamics,
@@ -387,6 +387,13 @@ def test_plant_step_matches_accurate_integration() -> None:
     # The step is suited to the electrical time constant: h <= L / (2 R).
     m = dynamic_model(robot)
     assert 1e-3 / plant_substeps(m, 1e-3) <= 0.5 * 0.119e-3 / 0.611
+
+
+def test_plant_step_refuses_a_fractional_substep_count() -> None:
+    model = dynamic_model(load_robot(MODELS / "volksbot.toml"))
+    for bad in (2.5, 0, True):
+        with pytest.raises(OptionError, match="substeps: must be an integer >= 1"):
+            casadi_plant_step(model, 1e-3, bad)  # type: ignore[arg-type]
 
 
 # --- motor --------------------------------------------------------------------------------

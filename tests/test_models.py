@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 import qpguide
 from qpguide.errors import ModelError, SingularRobotError
-from tests.factories import INVALID, MODELS
+from qpguide.robot.contact import ContactParams
+from tests.factories import INVALID, MODELS, volksbot
 
 SHIPPED = ["volksbot", "volksbot_offset", "youbot", "robotino", "omni4", "omni6"]
 
@@ -84,3 +86,17 @@ def test_check_model_cli_prints_the_analysis_and_flags_singular_robots() -> None
                              str(INVALID / "wrong_type.toml")], capture_output=True, text=True)
     assert broken.returncode == 2
     assert "wheel[1].radius" in broken.stderr
+
+
+def test_a_robot_built_in_code_checks_its_contact_section_against_its_wheels() -> None:
+    wheels = volksbot().wheels
+    for ok in ((), (12,), (12, 16, 20)):
+        qpguide.Robot.from_wheels("v", wheels, contact=ContactParams(rollers=ok))
+    with pytest.raises(ModelError, match=r"x\.toml.*contact\.rollers.*2 numbers for 3 wheels"):
+        qpguide.Robot.from_wheels("v", wheels, source="x.toml",
+                                  contact=ContactParams(rollers=(12, 24)))
+    mine = ContactParams(mjcf=Path("mine.xml"), wheel_joints=("a", "b"))
+    with pytest.raises(ModelError, match=r"contact\.wheel_joints.*2 joints for 3 wheels"):
+        qpguide.Robot.from_wheels("v", wheels, contact=mine)
+    with pytest.raises(ModelError, match="must be a ContactParams"):
+        qpguide.Robot.from_wheels("v", wheels, contact={"rollers": 12})  # type: ignore[arg-type]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import gc
 import math
 from pathlib import Path
 from typing import Any
@@ -13,6 +15,7 @@ import qpguide
 from qpguide import ModelError, make_controller, make_plant, simulate
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.references import Reference, circle, constant_pose
+from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.loader import parse_robot
 from qpguide.schema import read_toml
@@ -40,6 +43,14 @@ def with_contact(name: str, **contact: Any) -> qpguide.Robot:
     data = read_toml(MODELS / f"{name}.toml", ModelError)
     data["contact"] = contact
     return parse_robot(data, str(MODELS / f"{name}.toml"))
+
+
+def user_robot(folder: Path, xml: str, name: str = "mine.xml") -> qpguide.Robot:
+    """The Volksbot on a user's MJCF file ``xml`` (the generated model's joint names)."""
+    (folder / name).write_text(xml)
+    data = read_toml(MODELS / "volksbot.toml", ModelError)
+    data["contact"] = {"mjcf": name, "wheel_joints": ["wheel0", "wheel1", "wheel2"]}
+    return parse_robot(data, str(folder / "volksbot.toml"))
 
 
 def twist_error(robot: qpguide.Robot, xi: list[float]) -> float:
@@ -228,3 +239,119 @@ def test_an_unstable_state_stops_the_run_with_a_clear_error(
     with pytest.raises(qpguide.SimulationError, match=r"non-finite.*\[MuJoCo: Nan, Inf"):
         run.advance(0, np.zeros(3))
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT in the user's directory
+
+
+def test_user_models_whose_contact_forces_cannot_be_read_are_refused(tmp_path: Path) -> None:
+    """The plant reads normal, tangent, tangent: elliptic cones with condim >= 3 only.
+
+    A pyramidal user model once gave a summed normal force of 21.8 N for m g = 78.5 N.
+    """
+    xml = build_model(volksbot()).xml
+    pyramidal = user_robot(tmp_path, xml.replace('cone="elliptic"', 'cone="pyramidal"'),
+                           "pyramidal.xml")
+    with pytest.raises(ModelError, match=r"volksbot\.toml: field 'contact\.mjcf'.*pyramidal\.xml"
+                       r" uses pyramidal friction cones.*<option cone=\"elliptic\"/>"):
+        build_model(pyramidal)
+    rollers = 'conaffinity="1" condim="3"'
+    assert rollers in xml
+    frictionless = user_robot(tmp_path, xml.replace(rollers, 'conaffinity="1" condim="1"'),
+                              "condim1.xml")
+    with pytest.raises(ModelError, match=r"field 'contact\.mjcf'.*condim1\.xml.*condim 1.*"
+                       r"condim=\"3\""):
+        make_plant("mujoco", frictionless)
+
+
+def test_contacts_outside_the_solver_carry_no_force(tmp_path: Path) -> None:
+    """Contacts within a roller's margin but beyond its gap have efc_address -1."""
+    xml = build_model(volksbot()).xml.replace(
+        'conaffinity="1" condim="3"', 'conaffinity="1" margin="0.01" gap="0.01" condim="3"')
+    robot = user_robot(tmp_path, xml)
+    mm = build_model(robot)
+    d = mujoco.MjData(mm.model)
+    d.qpos[:] = mm.settled
+    mujoco.mj_forward(mm.model, d)
+    assert np.any(d.contact.efc_address[:d.ncon] < 0) and np.any(d.contact.efc_address >= 0)
+    res = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0, 0.5,
+                   plant="mujoco", lowlevel="computed_torque")
+    assert res.signals["traction_ratio"].max() <= 1.0 + 1e-6  # read f[-1]: 1.53
+    weight = robot.require_dynamics().mass * GRAVITY
+    assert res.signals["normal_force"][-10:].sum(axis=1).mean() == pytest.approx(weight, rel=0.05)
+
+
+def test_a_new_robot_never_gets_the_model_of_a_dead_one(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """The model cache is keyed on id(robot), and a dead robot's id is soon reused.
+
+    Seen with robots replaced in a loop (12 and 24 rollers in turn, gc.collect() between);
+    here every robot gets the same id, which is what reuse amounts to.
+    """
+    import qpguide.sim.plants.mujoco_model as mujoco_model
+
+    monkeypatch.setattr(mujoco_model, "id", lambda obj: 1, raising=False)
+    base = volksbot()
+    for n in (12, 24, 12):
+        robot = dataclasses.replace(base, contact=ContactParams(rollers=(n,)))
+        assert [g.count for g in build_model(robot).rollers] == [n, n, n]
+        del robot
+        gc.collect()
+
+
+def vertical_speed(run: Any) -> float:
+    """Vertical speed of the whole robot's centre of mass in a MuJoCo run [m/s]."""
+    mujoco.mj_forward(run.m, run.d)  # derived quantities only; the next step recomputes them
+    mujoco.mj_subtreeVel(run.m, run.d)
+    return float(run.d.subtree_linvel[run.mm.chassis_body][2])
+
+
+def test_contact_impulses_sum_every_physics_step() -> None:
+    """With physics steps shorter than the low-level period, every step's forces count.
+
+    The summed normal impulse over a guidance step is the change of the robot's vertical
+    momentum plus the weight's impulse (the floor's normal is vertical). Sampling one
+    physics step per low-level period missed this by 6 % at 2 steps and 16 % at 4.
+    """
+    for timestep in (0.0005, 0.00025):
+        robot = with_contact("volksbot", timestep=timestep)
+        mass = robot.require_dynamics().mass
+        dt = 0.01
+        run = make_plant("mujoco", robot, lowlevel="computed_torque").start((0, 0, 0), dt, 30)
+        assert run.substeps == round(1e-3 / timestep)
+        command = robot.J @ np.array([0.45, 0.0, 0.0])  # gross slip: chattering contacts
+        for k in range(30):
+            v0 = vertical_speed(run)
+            run.measured_pose()
+            run.advance(k, command)
+            impulse = float(run.normal[k].sum()) * dt
+            expected = mass * (vertical_speed(run) - v0) + mass * GRAVITY * dt
+            assert impulse == pytest.approx(expected, rel=1e-3)
+
+
+def test_a_lifted_wheel_is_judged_by_its_mean_normal_force() -> None:
+    """No load means a mean normal force at most _NO_LOAD [N], whatever mu and the count."""
+    run = make_plant("mujoco", volksbot()).start((0.0, 0.0, 0.0), 0.01, 1)
+    steps = 10
+    # Wheel 0: 0.5 nN on average (lifted); wheel 1: 10 nN at mu = 0.05 (in contact).
+    run._acc_n = [5e-10 * steps, 1e-8 * steps, 10.0 * steps]
+    run._acc_l = [0.6 * 5e-10 * steps, 0.05 * 1e-8 * steps, 0.6 * 10.0 * steps]
+    run._acc_t = [[1e-10, 0.0, 0.0], [1e-10, 0.0, 0.0], [1.0, 0.0, 0.0]]
+    normal, ratio = run._step_contacts(steps)
+    np.testing.assert_allclose(normal, [5e-10, 1e-8, 10.0])
+    assert math.isinf(ratio[0])
+    assert ratio[1] == pytest.approx(1e-10 / (0.05 * 1e-8 * steps))
+    assert ratio[2] == pytest.approx(1.0 / (6.0 * steps))
+
+
+def test_an_unstable_model_at_rest_writes_no_mujoco_log(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    xml = build_model(volksbot()).xml
+    assert 'gravity="0 0 -9.81"' in xml
+    robot = user_robot(tmp_path, xml.replace('gravity="0 0 -9.81"', 'gravity="0 0 -1e12"'))
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    with pytest.raises(ModelError, match="unstable at rest") as error:
+        build_model(robot)
+    assert list(cwd.iterdir()) == []  # no MUJOCO_LOG.TXT in the user's directory
+    assert mujoco.get_mju_user_warning() is None  # the handler is MuJoCo's own again
+    assert str(error.value).startswith(f"{tmp_path / 'volksbot.toml'}: ")
+    assert "[MuJoCo: Nan, Inf or huge value in QACC" in str(error.value)

@@ -22,7 +22,7 @@ from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
 from qpguide.sim.plants.mujoco_ import MujocoPlant
-from qpguide.sim.plants.mujoco_model import MujocoModel, build_model
+from qpguide.sim.plants.mujoco_model import MujocoModel, build_model, mujoco_warnings
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
@@ -56,7 +56,8 @@ def run(quick: bool) -> str:
     for name, rollers in (("volksbot", 12), ("volksbot", 24), ("youbot", 12)):
         robot = load_robot(MODELS / f"{name}.toml", overrides={"contact.rollers": rollers})
         mm = build_model(robot)  # built once: the plants of this robot get it from the cache
-        physics = _physics_alone(mm, reps)
+        with mujoco_warnings():  # not into MUJOCO_LOG.TXT in the working directory
+            physics = _physics_alone(mm, reps)
         for lowlevel in ("pid", "computed_torque"):
             plant = MujocoPlant(robot, lowlevel)
             c = make_controller("sigma", robot, priority="position")

@@ -495,8 +495,8 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
     """
     ops = CASADI.get()
     ca = ops.ca
-    n_sub = plant_substeps(model, period) if substeps is None else int(substeps)
-    validate.integer("substeps", n_sub, minimum=1)
+    n_sub = (plant_substeps(model, period) if substeps is None
+             else validate.integer("substeps", substeps, minimum=1))
     h = period / n_sub
     n = model.n_wheels
     x0 = ca.SX.sym("x", model.n_states)

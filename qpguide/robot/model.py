@@ -106,7 +106,8 @@ class Robot:
         (:meth:`require_dynamics` says how to add it).
     contact : ContactParams or None
         The ``[contact]`` section for the contact-physics plant (``None``: its
-        defaults).
+        defaults); its per-wheel roller counts and wheel joints are checked
+        against the wheels.
     """
 
     name: str
@@ -148,6 +149,8 @@ class Robot:
         object.__setattr__(self, "analysis", an)
         if self.dynamics is not None:
             self._check_dynamics(self.dynamics)
+        if self.contact is not None:
+            self._check_contact(self.contact)
         if an.singular:
             if not self.analysis_only:
                 raise SingularRobotError(
@@ -217,6 +220,21 @@ class Robot:
                 "models/volksbot.toml, or build the robot with dynamics=DynamicsParams(...); "
                 "kinematic studies need none)")
         return self._check_dynamics(p)
+
+    def _check_contact(self, c: Any) -> None:
+        """Raise unless ``c`` is a :class:`ContactParams` for this robot's wheels."""
+        where = f"{self.source}: robot '{self.name}'"
+        if not isinstance(c, ContactParams):
+            raise ModelError(f"{where}: contact parameters must be a ContactParams, got "
+                             f"{type(c).__name__}")
+        n = len(self.wheels)
+        if len(c.rollers) not in (0, 1, n):
+            raise ModelError(f"{where}: field 'contact.rollers': {len(c.rollers)} numbers for "
+                             f"{n} wheels (give one number for every wheel, or one per wheel)")
+        if c.wheel_joints and len(c.wheel_joints) != n:
+            raise ModelError(f"{where}: field 'contact.wheel_joints': names "
+                             f"{len(c.wheel_joints)} joints for {n} wheels (name one hinge "
+                             "joint per wheel, in order)")
 
     def _check_dynamics(self, p: Any) -> DynamicsParams:
         """``p`` if it is a :class:`DynamicsParams` for this robot's wheels, else a ModelError."""

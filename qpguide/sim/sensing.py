@@ -78,8 +78,8 @@ class SensorOptions:
         Standard deviations of the measured position [m] and heading [rad].
     delay : float
         Measurement delay [s].
-    seed : object
-        Seed of the noise (anything ``numpy.random.default_rng`` takes).
+    seed : int or None
+        Seed of the noise, an integer >= 0 (``None``: fresh entropy).
     feedback : str
         One of :data:`FEEDBACK`.
     camera_rate, camera_delay : float
@@ -92,7 +92,7 @@ class SensorOptions:
 
     pose_noise: tuple[float, float]
     delay: float
-    seed: Any
+    seed: int | None
     feedback: str = "truth"
     camera_rate: float = 30.0
     camera_delay: float = 0.0
@@ -112,9 +112,8 @@ class SensorOptions:
 
     def describe(self) -> dict[str, Any]:
         """The options as result metadata."""
-        seed = self.seed if isinstance(self.seed, int | None) else repr(self.seed)
         out: dict[str, Any] = {"pose_noise": list(self.pose_noise), "delay": self.delay,
-                               "seed": seed, "feedback": self.feedback}
+                               "seed": self.seed, "feedback": self.feedback}
         if self.feedback == "odometry+camera":
             out.update(camera_rate=self.camera_rate, camera_delay=self.camera_delay,
                        camera_noise=list(self.camera_noise), camera_gain=self.camera_gain)
@@ -126,6 +125,8 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
                    camera_noise: Any = None, camera_gain: Any = None) -> SensorOptions:
     """Validate the sensing options (module docstring).
 
+    ``seed`` is an integer >= 0 or ``None``.
+
     Raises
     ------
     OptionError
@@ -133,11 +134,10 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
     """
     noise = _noise_pair("pose_noise", pose_noise, "m, rad")
     d = validate.nonnegative("delay", delay, "s")
-    try:
-        np.random.default_rng(seed)
-    except (TypeError, ValueError) as exc:
-        raise OptionError(f"seed: must be a non-negative integer or None, got {seed!r} "
-                          f"({exc})") from None
+    if seed is not None:
+        # An int: the camera's stream is spawned from SeedSequence(seed), which takes no
+        # Generator or SeedSequence, and a run must be reproducible from its metadata.
+        seed = validate.integer("seed", seed, minimum=0, fix="or None for fresh entropy")
     mode = validate.choice("feedback", feedback, FEEDBACK)
     camera = {"camera_rate": camera_rate, "camera_delay": camera_delay,
               "camera_noise": camera_noise, "camera_gain": camera_gain}
@@ -223,8 +223,7 @@ class PoseSensor:
         self._tick = 0
         if self.camera:
             o = options
-            self._cam_rng = np.random.default_rng(np.random.SeedSequence(
-                None if o.seed is None else o.seed).spawn(1)[0])
+            self._cam_rng = np.random.default_rng(np.random.SeedSequence(o.seed).spawn(1)[0])
             self._cam_delay = round(o.camera_delay / period)
             self._cam_next = 0.0  # time of the next fix [s]
             self._cam_queue: deque[tuple[int, Pose, Pose]] = deque()

@@ -153,7 +153,7 @@ class _DynamicRun(MotorDrivenRun):
         sensor.end_step(pose)
         self.pose = pose
         self.twist = (float(xb[3]), float(xb[4]), float(xb[5]))
-        self.qdot = aux[:N]
+        self.qdot = aux[:N].copy()  # aux is a buffer the next step overwrites
         self.voltage[k] = volt
         self.current[k] = aux[N:2 * N]
         self.torque[k] = aux[2 * N:3 * N]

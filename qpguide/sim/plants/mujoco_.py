@@ -56,6 +56,7 @@ from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, MotorD
 from qpguide.sim.plants.mujoco_model import (
     MujocoModel,
     build_model,
+    mujoco_warnings,
     quat_mul,
     quat_yaw,
     yaw_quat,
@@ -97,7 +98,8 @@ class _MujocoRun(MotorDrivenRun):
         d.qpos[fq] = pose0[0]
         d.qpos[fq + 1] = pose0[1]
         d.qpos[fq + 3:fq + 7] = quat_mul(yaw_quat(pose0[2]), mm.settled[fq + 3:fq + 7])
-        mujoco.mj_forward(self.m, d)
+        with mujoco_warnings():
+            mujoco.mj_forward(self.m, d)
         self.dofs = mm.wheel_dofs.tolist()
         self._dof_index = mm.wheel_dofs
         self.qadr = mm.wheel_qpos.tolist()
@@ -123,11 +125,15 @@ class _MujocoRun(MotorDrivenRun):
 
     # ---------------------------------------------------------------- contacts
     def _accumulate_contacts(self) -> None:
-        """Add this tick's contact forces of each wheel to the step's impulse sums.
+        """Add this physics step's contact forces of each wheel to the step's impulse sums.
 
         The floor contacts of a wheel's rollers: normal force, ``mu`` times it,
         and the tangential force vector in the world frame (plain floats: a
-        handful of contacts, where numpy's call overhead would dominate).
+        handful of contacts, where numpy's call overhead would dominate). A
+        contact's forces are read as normal, tangent, tangent (elliptic cones,
+        ``condim >= 3``, which :func:`.build_model` ensures); a contact outside
+        the solver (``efc_address < 0``, e.g. within a geom's margin but not
+        its gap) carries no force.
         """
         d = self.d
         n = d.ncon
@@ -147,6 +153,8 @@ class _MujocoRun(MotorDrivenRun):
             if h < 0:
                 continue
             a = adr[i]
+            if a < 0:
+                continue
             fn, f1, f2 = float(f[a]), float(f[a + 1]), float(f[a + 2])
             fm = frame[i]
             acc_n[h] += fn
@@ -156,24 +164,25 @@ class _MujocoRun(MotorDrivenRun):
             t[1] += f1 * fm[4] + f2 * fm[7]
             t[2] += f1 * fm[5] + f2 * fm[8]
 
-    def _step_contacts(self, ticks: int) -> tuple[Array, Array]:
+    def _step_contacts(self, steps: int) -> tuple[Array, Array]:
         """Mean normal force [N] and traction ratio of each wheel over the step; then zero.
 
-        The ratio is the step's tangential impulse over ``mu`` times its normal
-        impulse: MuJoCo's convex contact model makes a sliding contact chatter
-        in the normal direction (slip can only start with some normal motion),
-        so single-step forces of a slipping wheel are impulsive; their sums
-        over a guidance step obey Coulomb's law. ``inf`` for a wheel without
-        any normal impulse over the step (lifted).
+        ``steps``: the physics steps the sums ran over. The ratio is the step's
+        tangential impulse over ``mu`` times its normal impulse: MuJoCo's
+        convex contact model makes a sliding contact chatter in the normal
+        direction (slip can only start with some normal motion), so
+        single-step forces of a slipping wheel are impulsive; their sums over
+        a guidance step obey Coulomb's law. ``inf`` for a wheel whose mean
+        normal force over the step is at most :data:`_NO_LOAD` (lifted).
         """
         N = self.N
-        normal = np.array(self._acc_n) / ticks
+        normal = np.array(self._acc_n) / steps
         ratio = np.empty(N)
         for h in range(N):
             t = self._acc_t[h]
             lim = self._acc_l[h]
             tang = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-            ratio[h] = tang / lim if lim > _NO_LOAD else math.inf
+            ratio[h] = tang / lim if normal[h] > _NO_LOAD else math.inf
         self._acc_n = [0.0] * N
         self._acc_l = [0.0] * N
         self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
@@ -182,24 +191,19 @@ class _MujocoRun(MotorDrivenRun):
     # ------------------------------------------------------------------- run
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
-        mj, d = self.mj, self.d
+        d = self.d
         sensor, motor = self.sensor, self.motor
         qvel, qpos = d.qvel, d.qpos
         fq = self.fq
         t = k * self.dt
-        # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory
-        # unless a handler takes them; here they become this run's error.
-        heard: list[str] = []
-        previous = mj.get_mju_user_warning()
-        mj.set_mju_user_warning(heard.append)
-        try:
-            qd, volt, tau, angles, pose = self._physics_ticks(t, qdot_cmd.tolist())
-        except SimulationError as error:
-            if heard:
-                raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
-            raise
-        finally:
-            mj.set_mju_user_warning(previous)
+        # MuJoCo's warnings become this run's error (not MUJOCO_LOG.TXT in the cwd).
+        with mujoco_warnings() as heard:
+            try:
+                qd, volt, tau, angles, pose = self._physics_ticks(t, qdot_cmd.tolist())
+            except SimulationError as error:
+                if heard:
+                    raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
+                raise
         if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
@@ -223,7 +227,7 @@ class _MujocoRun(MotorDrivenRun):
         self.voltage[k] = volt
         self.current[k] = motor.current
         self.torque[k] = tau
-        normal, ratio = self._step_contacts(self.ticks)
+        normal, ratio = self._step_contacts(self.ticks * self.substeps)
         self.ratio[k] = ratio
         self.normal[k] = normal
         self.height[k] = float(qpos[fq + 2])
@@ -251,6 +255,7 @@ class _MujocoRun(MotorDrivenRun):
         pose = None
         qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
         step = mj.mj_step
+        accumulate = self._accumulate_contacts
         index = self._dof_index
         warnings = [d.warning[w] for w in self._bad]
         for j in range(self.ticks):
@@ -262,6 +267,7 @@ class _MujocoRun(MotorDrivenRun):
                 tau = motor.torque(u, qd)
                 qfrc[index] = tau
                 step(m, d)
+                accumulate()
             if warnings[0].number or warnings[1].number or warnings[2].number or warnings[3].number:
                 raise SimulationError(
                     f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
@@ -269,7 +275,6 @@ class _MujocoRun(MotorDrivenRun):
                     "by resetting its state): lower [contact] timestep or soften the contact "
                     "(time_constant)")
             qd = qvel[index].tolist()
-            self._accumulate_contacts()
             if per_tick:
                 inc = zeros
                 if odometry:

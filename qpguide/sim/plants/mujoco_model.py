@@ -30,7 +30,14 @@ Generated model (any number of wheels, omni and mecanum/Swedish wheels):
 A user's MJCF file (``[contact] mjcf``) is loaded as it is; ``wheel_joints``
 names its wheel hinges in ``[[wheel]]`` order and the chassis is the body of
 its free joint (or ``chassis_body``). Every geom below a wheel joint's body
-counts as that wheel's for the contact forces.
+counts as that wheel's for the contact forces. The plant reads a contact's
+force as normal, tangent, tangent, which holds for elliptic friction cones
+with ``condim >= 3``: a model with another cone, or wheel geoms of a lower
+``condim``, is refused.
+
+MuJoCo's warnings (an unstable state, which it answers by resetting the
+simulation) go to :func:`mujoco_warnings` wherever this package steps or
+evaluates a model, never to ``MUJOCO_LOG.TXT`` in the working directory.
 
 Before a run the robot settles on its rollers at rest (:attr:`MujocoModel.settled`),
 so a run does not start with a drop into the soft contact.
@@ -40,7 +47,10 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,8 +61,9 @@ from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.model import Robot
 
-__all__ = ["MujocoModel", "build_model", "generate_mjcf", "ROLLER_MASS_FRACTION",
-           "SETTLE_TIME", "wheel_mass", "quat_yaw", "yaw_quat", "quat_mul"]
+__all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
+           "ROLLER_MASS_FRACTION", "SETTLE_TIME", "wheel_mass", "quat_yaw", "yaw_quat",
+           "quat_mul"]
 
 Array = NDArray[np.float64]
 
@@ -361,15 +372,39 @@ def _locate(model: Any, robot: Robot, contact: ContactParams, where: str
             int(model.jnt_bodyid[fj]), geom_wheel)
 
 
-def _settle(model: Any, free_qpos: int, free_dof: int) -> Array:
+@contextmanager
+def mujoco_warnings() -> Iterator[list[str]]:
+    """Inside the block, MuJoCo's warnings are collected in the list it yields.
+
+    Without a handler MuJoCo appends every warning to ``MUJOCO_LOG.TXT`` in
+    the working directory; with this one the caller decides (the plant turns
+    them into its error). The previous handler is restored on exit.
+    """
+    mj = _mujoco()
+    heard: list[str] = []
+    previous = mj.get_mju_user_warning()
+    mj.set_mju_user_warning(heard.append)
+    try:
+        yield heard
+    finally:
+        mj.set_mju_user_warning(previous)
+
+
+def _settle(model: Any, free_qpos: int, free_dof: int, where: str) -> Array:
     """``qpos`` at rest on the rollers: drop from contact and let the soft contact settle."""
     mj = _mujoco()
     data = mj.MjData(model)
     steps = max(1, round(SETTLE_TIME / model.opt.timestep))
-    for _ in range(steps):
-        mj.mj_step(model, data)
-    if data.warning[mj.mjtWarning.mjWARN_BADQACC].number or not np.all(np.isfinite(data.qpos)):
-        raise ModelError("the MuJoCo model is unstable at rest (check the contact settings)")
+    with mujoco_warnings() as heard:
+        for _ in range(steps):
+            mj.mj_step(model, data)
+    W = mj.mjtWarning
+    bad = any(data.warning[w].number for w in (W.mjWARN_BADQACC, W.mjWARN_BADQPOS,
+                                                W.mjWARN_BADQVEL))
+    if bad or not np.all(np.isfinite(data.qpos)):
+        said = f" [MuJoCo: {heard[0].strip()}]" if heard else ""
+        raise ModelError(f"{where}: the MuJoCo model is unstable at rest{said}; check the "
+                         "contact settings ([contact] timestep, time_constant) or the model")
     q = data.qpos.copy()
     q[free_qpos:free_qpos + 2] = 0.0  # back to the origin, heading 0 (tilt kept)
     yaw = quat_yaw(q[free_qpos + 3:free_qpos + 7])
@@ -396,67 +431,114 @@ def quat_mul(a: Array, b: Array) -> Array:
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
-_CACHE: dict[tuple[Any, ...], MujocoModel] = {}
+_CACHE: dict[tuple[Any, ...], tuple[Robot, MujocoModel]] = {}
+_CACHE_SIZE = 16
+
+_FIX_CONE = ('use <option cone="elliptic"/> and condim="3" (or more) on the wheels\' '
+             'roller geoms')
+
+
+def _user_model(path: Path, where: str) -> tuple[Any, str]:
+    """The compiled user MJCF file ``path`` and its text; refused unless its cones are elliptic."""
+    mj = _mujoco()
+    xml = path.read_text(encoding="utf-8")
+    try:
+        model = mj.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise ModelError(f"{where}: field 'contact.mjcf': MuJoCo refused {path}: "
+                         f"{exc}") from None
+    if int(model.opt.cone) != int(mj.mjtCone.mjCONE_ELLIPTIC):
+        cone = str(mj.mjtCone(int(model.opt.cone)).name).removeprefix("mjCONE_").lower()
+        raise ModelError(f"{where}: field 'contact.mjcf': {path} uses {cone} friction cones; "
+                         f"the plant reads contact forces of elliptic cones only ({_FIX_CONE})")
+    return model, xml
+
+
+def _check_user_condim(model: Any, geom_wheel: NDArray[np.int64], path: Path,
+                       where: str) -> None:
+    """Refuse wheel geoms whose contacts lack the two tangential directions (``condim < 3``)."""
+    low = [g for g in np.flatnonzero(geom_wheel >= 0).tolist() if int(model.geom_condim[g]) < 3]
+    if low:
+        mj = _mujoco()
+        names = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_GEOM, g) or f"#{g}" for g in low[:5]]
+        raise ModelError(f"{where}: field 'contact.mjcf': {path}: the wheel geoms "
+                         f"{', '.join(names)}{' ...' if len(low) > 5 else ''} have condim "
+                         f"{int(model.geom_condim[low[0]])}, without tangential friction "
+                         f"directions ({_FIX_CONE})")
+
+
+def _generated_model(robot: Robot, contact: ContactParams, floor_friction: float | None,
+                     where: str) -> tuple[Any, str]:
+    """The compiled generated model and its MJCF text (two passes, module docstring)."""
+    mj = _mujoco()
+    p = robot.require_dynamics()
+    first = generate_mjcf(robot, contact, floor_friction)
+    model = _compile(first, where)
+    # Second pass: the chassis's own yaw inertia that makes the whole robot's Jz.
+    data = mj.MjData(model)
+    mj.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mj.mj_fullM(model, data, M)
+    dx, dy = (float(v) for v in p.com_offset)
+    chassis_iz = float(model.body_inertia[1][2])
+    others = M[5, 5] - chassis_iz - p.mass * (dx * dx + dy * dy)
+    iz = p.yaw_inertia - others
+    if iz <= 0.0:
+        raise ModelError(
+            f"{where}: field 'dynamics.yaw_inertia': {p.yaw_inertia} kg m^2 is less than the "
+            f"wheels alone give about the centre of mass ({others:.4g} kg m^2); raise it")
+    xml = generate_mjcf(robot, contact, floor_friction, chassis_yaw_inertia=iz)
+    return _compile(xml, where), xml
 
 
 def build_model(robot: Robot, floor_friction: float | None = None) -> MujocoModel:
     """The compiled, settled MuJoCo model of ``robot`` (cached per robot and friction).
 
+    The cache holds the robot itself, so a new robot never gets the model of
+    a dead one whose ``id`` it reuses.
+
     Raises
     ------
     ModelError
-        No ``[dynamics]`` section, a user MJCF file whose joints do not match,
-        or parameters MuJoCo cannot simulate.
+        No ``[dynamics]`` section, a user MJCF file whose joints do not match
+        or whose contacts the plant cannot read (module docstring), or
+        parameters MuJoCo cannot simulate.
     """
     key = (id(robot), robot.source, floor_friction)
     hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
-    mj = _mujoco()
-    p = robot.require_dynamics()
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    with mujoco_warnings():
+        out = _build(robot, floor_friction)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = (robot, out)
+    return out
+
+
+def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
+    """:func:`build_model` without the cache."""
+    robot.require_dynamics()
     contact = robot.contact or ContactParams()
     where = robot.source
     if contact.mjcf is not None:
-        xml = contact.mjcf.read_text(encoding="utf-8")
-        try:
-            model = mj.MjModel.from_xml_path(str(contact.mjcf))
-        except ValueError as exc:
-            raise ModelError(f"{where}: field 'contact.mjcf': MuJoCo refused {contact.mjcf}: "
-                             f"{exc}") from None
+        model, xml = _user_model(contact.mjcf, where)
         source = str(contact.mjcf)
         rollers: tuple[RollerGeometry, ...] = ()
     else:
-        first = generate_mjcf(robot, contact, floor_friction)
-        model = _compile(first, where)
-        # Second pass: the chassis's own yaw inertia that makes the whole robot's Jz.
-        data = mj.MjData(model)
-        mj.mj_forward(model, data)
-        M = np.zeros((model.nv, model.nv))
-        mj.mj_fullM(model, data, M)
-        dx, dy = (float(v) for v in p.com_offset)
-        chassis_iz = float(model.body_inertia[1][2])
-        others = M[5, 5] - chassis_iz - p.mass * (dx * dx + dy * dy)
-        iz = p.yaw_inertia - others
-        if iz <= 0.0:
-            raise ModelError(
-                f"{where}: field 'dynamics.yaw_inertia': {p.yaw_inertia} kg m^2 is less than the "
-                f"wheels alone give about the centre of mass ({others:.4g} kg m^2); raise it")
-        xml = generate_mjcf(robot, contact, floor_friction, chassis_yaw_inertia=iz)
-        model = _compile(xml, where)
+        model, xml = _generated_model(robot, contact, floor_friction, where)
         source = "generated"
         rollers = tuple(roller_geometry(w.radius, w.gamma, n) for w, n in
                         zip(robot.wheels, contact.rollers_per_wheel(robot.n_wheels), strict=True))
     dofs, qpos, free_qpos, free_dof, chassis, geom_wheel = _locate(model, robot, contact, where)
-    settled = _settle(model, free_qpos, free_dof)
+    if contact.mjcf is not None:
+        _check_user_condim(model, geom_wheel, contact.mjcf, where)
+    settled = _settle(model, free_qpos, free_dof, where)
     wheel_geoms = np.flatnonzero(geom_wheel >= 0)
     floor = [g for g in range(model.ngeom) if geom_wheel[g] < 0]
     mu_w = float(np.max(model.geom_friction[wheel_geoms, 0]))
     mu_f = float(np.max(model.geom_friction[floor, 0])) if floor else mu_w
-    out = MujocoModel(model=model, xml=xml, source=source, wheel_dofs=dofs, wheel_qpos=qpos,
-                      free_qpos=free_qpos, free_dof=free_dof, chassis_body=chassis,
-                      geom_wheel=geom_wheel, rollers=rollers, settled=settled,
-                      mu=max(mu_w, mu_f))
-    if len(_CACHE) >= 16:
-        _CACHE.pop(next(iter(_CACHE)))
-    _CACHE[key] = out
-    return out
+    return MujocoModel(model=model, xml=xml, source=source, wheel_dofs=dofs, wheel_qpos=qpos,
+                       free_qpos=free_qpos, free_dof=free_dof, chassis_body=chassis,
+                       geom_wheel=geom_wheel, rollers=rollers, settled=settled,
+                       mu=max(mu_w, mu_f))
