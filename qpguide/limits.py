@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
-from qpguide.errors import InvalidInputError, OptionError
+from qpguide.errors import InvalidInputError, NonFiniteInputError, OptionError
 from qpguide.robot.dynamics import dynamic_model
 from qpguide.robot.model import Robot
 
@@ -374,10 +374,17 @@ def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
 
     Used on solver outputs, which meet the bound only to solver tolerance.
     Scaling (rather than clipping) keeps ``qdot`` in ``range(J)``.
+
+    Raises
+    ------
+    NonFiniteInputError
+        ``qdot`` holds NaN or infinity (no scaling holds it within the bound).
     """
     if np.all(np.abs(qdot) <= qdot_max):
         return qdot
     load = float(np.max(np.abs(qdot) / qdot_max))
+    if not math.isfinite(load):
+        raise NonFiniteInputError(f"project_to_bound: the command is not finite: {qdot.tolist()}")
     out = qdot / load if load > 1.0 else qdot
     # The ratio and the division can each round one ulp the wrong way; clip that ulp away.
     return np.clip(out, -qdot_max, qdot_max)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from hypothesis import strategies as st
 import qpguide
 from qpguide import RefSample, make_controller, priority_saturation
 from qpguide.errors import NonFiniteInputError
+from qpguide.limits import limit_command, project_to_bound
 from qpguide.references import Reference
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
@@ -120,6 +122,45 @@ def test_non_finite_pose_or_reference_is_refused(name: str, bad: float) -> None:
         c.command(0.0, (0.0, 0.0, 0.0), broken)
     with pytest.raises(NonFiniteInputError):
         c.command(bad, (0.0, 0.0, 0.0), ref)
+
+
+@pytest.mark.parametrize("name", ["clip", "scale", "sigma", "exact", "lexqp", "mpc"])
+@pytest.mark.parametrize("r", [(1e308, 0.0), (0.0, -1e308), (1e308, 1e308)])
+def test_a_command_that_overflows_is_refused_not_returned_as_nan(
+        name: str, r: tuple[float, float]) -> None:
+    """Finite inputs whose command is not finite: an error naming them, not NaN wheel speeds.
+
+    Before, sigma, exact, scale and clip returned NaN (``0 * inf`` in the weighting) and the
+    wheel bound let it through.
+    """
+    robot = volksbot()
+    opts = {"period": 0.01, "horizon": 5} if name == "mpc" else {}
+    c = make_controller(name, robot, **opts)  # type: ignore[arg-type]
+    ref = qpguide.references.constant_pose(r, 0.0)
+    pose = (0.5, -0.25, math.pi / 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qpguide.SolverFallbackWarning)
+        with pytest.raises(NonFiniteInputError) as info:
+            c.command(0.25, pose, ref)
+    msg = str(info.value)
+    assert "t = 0.25" in msg and f"pose = {pose}" in msg and "reference = " in msg
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_projection_onto_the_wheel_bound_refuses_a_non_finite_command(bad: float) -> None:
+    """Before, ``project_to_bound`` returned NaN as it was (and infinity as NaN)."""
+    qmax = np.array([10.0, 10.0, 10.0])
+    with pytest.raises(NonFiniteInputError, match="not finite"):
+        project_to_bound(np.array([1.0, bad, 30.0]), qmax)
+    with pytest.raises(NonFiniteInputError, match="not finite"):
+        limit_command(np.array([bad, 0.0, 0.0]), qmax, np.zeros(3), 0.01)
+
+
+@pytest.mark.parametrize("kphi", [True, "abc", "2.0", None])
+def test_heading_gain_is_validated_once_and_not_coerced(kphi: object) -> None:
+    """``kphi`` goes to the task as given: ``True`` is not 1, a string is an OptionError."""
+    with pytest.raises(qpguide.OptionError, match="kphi"):
+        make_controller("sigma", volksbot(), kphi=kphi)  # type: ignore[arg-type]
 
 
 def test_position_priority_zeroes_the_heading_while_saturated() -> None:

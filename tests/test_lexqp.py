@@ -451,3 +451,27 @@ def test_options_are_validated() -> None:
     c = make_controller("lexqp", robot, a_max=5.0)
     with pytest.raises(qpguide.OptionError, match="start_run"):
         c.command(0.0, PAPER_POSE0, paper_reference())
+
+
+@pytest.mark.parametrize("solver", ["osqp", "daqp-hierarchical", "qpsolvers:osqp"])
+def test_max_iter_is_the_validated_int(solver: str) -> None:
+    """``max_iter=4000.0`` (as a TOML or JSON file may give it) reaches the solver as ``4000``.
+
+    Before, the float was validated and then passed on as it was: OSQP refused it at set-up
+    ("incompatible function arguments", reported as bad solver_options), and through
+    qpsolvers every saturated step fell back to ``exact``.
+    """
+    robot = volksbot()
+    law = make_controller("lexqp", robot, solver=solver, max_iter=4000.0)
+    assert law.max_iter == 4000 and type(law.max_iter) is int
+    assert law.describe()["max_iter"] == 4000
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SolverFallbackWarning)
+        res = simulate(robot, law, paper_reference(), PAPER_POSE0, 0.3)
+    assert res.saturated.any() and res.fallbacks == 0
+
+
+@pytest.mark.parametrize("bad", [50.5, 0, 0.0, -3, True, "50", math.inf, math.nan])
+def test_max_iter_that_is_not_a_whole_number_is_refused(bad: object) -> None:
+    with pytest.raises(qpguide.OptionError, match="max_iter: must be an integer >= 1"):
+        make_controller("lexqp", volksbot(), max_iter=bad)  # type: ignore[arg-type]

@@ -384,3 +384,45 @@ def test_codegen_gives_the_same_commands_and_is_cached(tmp_path: object,
     make_controller("mpc", robot, variant="nonlinear", horizon=8, codegen=True, period=0.01)
     assert sorted(cache_dir().glob("*.so")) == libs
     assert libs[0].stat().st_mtime_ns == stamp
+
+
+def test_an_active_set_solve_that_misses_its_kkt_system_is_refused(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The exact answer is accepted only if it solves its KKT system, not merely if it is
+    feasible with multipliers of the right signs.
+
+    A factorisation can go wrong (SuperLU reports "On entry to DTRSV parameter number 6 had
+    an illegal value" on some) and still return finite numbers; an error in the equality
+    multipliers would pass every other check.
+    """
+    from qpguide.guidance.mpc.ltv import active_set
+
+    robot = volksbot()
+    law = make_controller("mpc", robot, horizon=5, period=0.01)
+    law.start_run(0.01)
+    ref = paper_reference()
+    s = ref(0.0)
+    law.command(0.0, (s.r[0], s.r[1], s.phi), ref)  # on the reference: nothing saturates
+    solver = law.backend
+    qp = solver.last_qp()  # type: ignore[union-attr]
+    none = np.zeros(qp.l.size, dtype=bool)
+    args = (solver.patterns, qp.P.data, qp.q, qp.A.data, qp.l, qp.u,  # type: ignore[union-attr]
+            none, none, None)
+    assert active_set.active_set_solution(*args) is not None
+    n_z, n_eq = law.problem.n_z, solver.patterns.n_eq  # type: ignore[union-attr]
+    splu = active_set.spla.splu
+
+    class Wrong:
+        """A factorisation whose solve is finite but off in the equality multipliers."""
+
+        def __init__(self, K: object) -> None:
+            self.lu = splu(K)
+
+        def solve(self, rhs: np.ndarray) -> np.ndarray:
+            sol = self.lu.solve(rhs)
+            # 100 times the residual accepted; no other check looks at these multipliers.
+            sol[n_z:n_z + n_eq] += 1e-6 * (1.0 + np.abs(rhs).max())
+            return sol
+
+    monkeypatch.setattr(active_set.spla, "splu", Wrong)
+    assert active_set.active_set_solution(*args) is None

@@ -35,7 +35,8 @@ from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
 
-__all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES", "solver_settings"]
+__all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES", "solver_settings",
+           "non_finite_command"]
 
 PRIORITIES = ("position", "heading")
 
@@ -94,7 +95,7 @@ class GuidanceLaw(ABC):
         self.robot = robot
         self.priority = priority
         self.position_task = PositionTask.with_gain(kr)
-        self.heading_task = HeadingTask(float(kphi))
+        self.heading_task = HeadingTask(kphi)  # validates kphi (refuses bools and strings)
         self.task_names: tuple[str, ...] = TASK_NAMES[priority]
         self.weights: tuple[float, ...] = _NAN4
         self.capacities: tuple[float, ...] = _NAN4
@@ -184,6 +185,19 @@ def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
         )
 
 
+def non_finite_command(t: float, pose: Sequence[float], ref: RefSample) -> NonFiniteInputError:
+    """The error for a command that is NaN or infinite although its inputs are finite.
+
+    Finite but extreme inputs (a reference ``1e308`` m away) overflow in the
+    task terms, and the weighting turns ``0 * inf`` into NaN, which no wheel
+    bound can hold; the message names the inputs as :func:`_check_finite` does.
+    """
+    return NonFiniteInputError(
+        f"non-finite command at t = {t}: pose = {tuple(pose)}, reference = {tuple(ref)}; the "
+        "inputs are finite but the command overflows: check the state estimate and the "
+        "reference")
+
+
 def solver_settings(value: Any, name: str = "solver_options") -> dict[str, Any]:
     """Validate a solver-settings option: ``None`` (none) or a dict; returns a copy.
 
@@ -222,6 +236,8 @@ class TaskGuidance(GuidanceLaw):
         self._qmax = [float(q) for q in qmax]
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
+        self._inputs: tuple[float, Sequence[float], RefSample] | None = None
+        """``(t, pose, reference sample)`` of the current command (for its error messages)."""
 
     def task_terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
         """The four tasks as body-frame twist components, eqs. (23)-(24) and (38)-(41).
@@ -236,6 +252,7 @@ class TaskGuidance(GuidanceLaw):
             raise NonFiniteInputError(f"non-finite time t = {t}")
         ref = reference(t)
         _check_finite(t, pose, ref)
+        self._inputs = (t, pose, ref)
         phi = pose[2]
         c, s = math.cos(phi), math.sin(phi)
         k11, k12, k22 = self.position_task.kr
@@ -328,9 +345,25 @@ class TaskGuidance(GuidanceLaw):
         bound in exact arithmetic, and the rounding of the weighted sums can
         put a wheel up to a few ulps beyond it (1 + 4.4e-16 of its limit);
         that residue is clipped, so the bound holds bit for bit.
+
+        Raises
+        ------
+        NonFiniteInputError
+            A wheel speed is NaN or infinite (:func:`non_finite_command`).
         """
         out = []
+        total = 0.0
         for (a, b, c), m in zip(self._J_rows, self._qmax, strict=True):
             v = a * vx + b * vy + c * w
+            total += v
             out.append(m if v > m else -m if v < -m else v)
+        # One sum is finite iff every term is (overflow aside, which deserves the error too).
+        if not math.isfinite(total):
+            raise self._non_finite_command()
         return np.array(out)
+
+    def _non_finite_command(self) -> NonFiniteInputError:
+        """:func:`non_finite_command` for the inputs of the current command."""
+        if self._inputs is None:
+            return NonFiniteInputError("non-finite command")
+        return non_finite_command(*self._inputs)

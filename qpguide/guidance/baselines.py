@@ -6,6 +6,7 @@ eq. (26), which sums all four tasks.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -58,6 +59,8 @@ class ClipGuidance(_UnsaturatedTwist):
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
         qdot = self._wheel_speeds(*self._twist(t, pose, reference))
+        if not math.isfinite(sum(qdot.tolist())):  # np.clip would pass NaN on
+            raise self._non_finite_command()
         qmax = self.robot.qdot_max
         self.saturated = bool(np.any(np.abs(qdot) > qmax))
         self.weights = _NAN4

@@ -152,10 +152,21 @@ class LexBackend(ABC):
         return np.array(xi)
 
 
-def check_max_iter(max_iter: int | None) -> None:
-    """Validate the ``max_iter`` option: ``None`` or an integer >= 1."""
-    if max_iter is not None:
-        validate.integer("max_iter", max_iter, minimum=1)
+def check_max_iter(max_iter: int | None) -> int | None:
+    """Validate the ``max_iter`` option: ``None`` or an integer >= 1, returned as an ``int``.
+
+    A float with an integral value (``50.0``, as a TOML or JSON file may give
+    it) becomes that ``int``, which is what the solvers take.
+
+    Raises
+    ------
+    OptionError
+        Anything else, e.g. ``0``, ``50.5`` or ``True``.
+    """
+    if max_iter is None:
+        return None
+    return validate.integer("max_iter", max_iter, minimum=1,
+                            fix="the iteration limit of the solver, a whole number")
 
 
 class SequentialBackend(LexBackend):

@@ -73,6 +73,7 @@ from qpguide import validate
 from qpguide.errors import SolverError, SolverFallbackWarning
 from qpguide.guidance.base import TaskGuidance, solver_settings
 from qpguide.guidance.exact import ExactGuidance
+from qpguide.guidance.lexqp.backend import check_max_iter
 from qpguide.guidance.lexqp.solvers import DAQP_HIERARCHICAL, DEFAULT_SOLVER, make_backend
 from qpguide.limits import (
     CommandHistory,
@@ -174,7 +175,8 @@ class LexQPGuidance(TaskGuidance):
         if solver is None:
             solver = DAQP_HIERARCHICAL if self.traction else DEFAULT_SOLVER
         self.solver = solver
-        self.max_iter = max_iter
+        self.max_iter = check_max_iter(max_iter)
+        """The ``max_iter`` option, validated (an ``int``, or ``None``)."""
         self.solver_options = solver_settings(solver_options)
         self._qmax_arr = qmax
         self._J = np.array(robot.J, dtype=float)
@@ -235,6 +237,8 @@ class LexQPGuidance(TaskGuidance):
         dx, dy, dw = pffx + pfbx, pffy + pfby, wff + wfb
         # The unsaturated twist, eq. (26), computed exactly as it would be returned.
         q = [a * dx + b * dy + c * dw for a, b, c in self._J_rows]
+        if not math.isfinite(sum(q)):  # finite inputs, but the desired twist overflows
+            raise self._non_finite_command()
         rate_limited = self.accel_limit is not None or self.traction_model is not None
         if not rate_limited:
             lo, hi = self._lo_n, self._hi_n

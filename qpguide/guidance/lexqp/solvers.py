@@ -61,7 +61,7 @@ def make_backend(solver: str, Jn: Array, first: Sequence[int],
     SolverNotFoundError
         Unknown name, a bare ``qpsolvers`` name, or a solver that is not installed.
     """
-    check_max_iter(max_iter)
+    max_iter = check_max_iter(max_iter)
     if not isinstance(solver, str):
         raise SolverNotFoundError(f"solver: must be a string, got {solver!r}")
     if solver == DEFAULT_SOLVER:

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, SolverFallbackWarning
-from qpguide.guidance.base import GuidanceLaw, solver_settings
+from qpguide.guidance.base import GuidanceLaw, non_finite_command, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
 from qpguide.guidance.mpc.problem import MPCProblem
@@ -264,6 +264,8 @@ class MPCGuidance(GuidanceLaw):
             qdot = self.robot.J @ plan.twists[0]
         else:
             qdot = self._fallback(t, x, reference, plan.status)
+        if not math.isfinite(sum(np.asarray(qdot, dtype=float).tolist())):
+            raise non_finite_command(t, x, reference(t))
         qdot = self._limit(qdot, period)
         self.saturated = bool(np.max(np.abs(qdot) / self.robot.qdot_max) >= AT_BOUND)
         self.history.remember(qdot, t)

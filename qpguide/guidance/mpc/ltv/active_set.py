@@ -5,10 +5,11 @@ conditions; with task weights of 1000 : 1 that leaves errors in the
 low-priority directions which the closed loop integrates (0.15 m of position
 drift in 2 s on a feasible lemniscate, with OSQP reporting "solved"). Given
 a guess of the active set (OSQP's, or the previous step's), the KKT system
-of that set is solved exactly; the solution is accepted only if it is
-primal feasible and its multipliers have the right signs, i.e. if it is the
-optimum of the convex QP. Rejected sets are corrected by primal-dual
-active-set steps, a bounded number of times.
+of that set is solved exactly; the solution is accepted only if it solves
+that system (:data:`KKT_RESIDUAL_TOL`), is primal feasible and its
+multipliers have the right signs, i.e. if it is the optimum of the convex QP.
+Rejected sets are corrected by primal-dual active-set steps, a bounded number
+of times.
 """
 
 from __future__ import annotations
@@ -22,13 +23,29 @@ from numpy.typing import NDArray
 
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
-__all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS"]
+__all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS",
+           "KKT_RESIDUAL_TOL"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
 
 SHORTCUT_CORRECTIONS = 3
 """Active-set corrections tried before a guess is given up."""
+
+KKT_RESIDUAL_TOL = 1e-8
+"""A KKT solve counts only if ``max|K sol - rhs| <= KKT_RESIDUAL_TOL (1 + max|rhs|)``.
+
+SuperLU can report an illegal argument of a triangular solve ("On entry to
+DTRSV parameter number 6 had an illegal value") and still return a finite
+vector. The residuals measured on those solves are about ``1e-11``: the check
+rejects none of today's solves, and no solve that misses its system is accepted
+as the optimum."""
+
+
+def _solves(K: Any, sol: Array, rhs: Array) -> bool:
+    """Whether ``sol`` solves ``K sol = rhs`` to :data:`KKT_RESIDUAL_TOL`."""
+    residual = float(np.max(np.abs(K @ sol - rhs)))
+    return residual <= KKT_RESIDUAL_TOL * (1.0 + float(np.max(np.abs(rhs))))
 
 
 def active_scale(y: Array) -> float:
@@ -68,7 +85,8 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     -------
     The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``) and
     its multipliers have the right signs, else None (also for a singular or
-    non-finite system).
+    non-finite system, or a solve whose KKT residual exceeds
+    :data:`KKT_RESIDUAL_TOL`).
     """
     eq = lo == hi if equality is None else equality
     n = patterns.problem.n_z
@@ -82,7 +100,7 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
             sol = spla.splu(K).solve(rhs)
         except RuntimeError:  # singular active set
             return None
-        if not np.all(np.isfinite(sol)):
+        if not np.all(np.isfinite(sol)) or not _solves(K, sol, rhs):
             return None
         z = sol[:n]
         lam = sol[n:]
