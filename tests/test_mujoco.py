@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -19,10 +20,9 @@ from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.loader import parse_robot
 from qpguide.schema import read_toml
+from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
 from qpguide.sim.plants.mujoco_model import build_model
 from tests.factories import MODELS, PAPER_POSE0, paper_reference, volksbot, youbot
-
-mujoco = pytest.importorskip("mujoco")
 
 
 class Constant(GuidanceLaw):
@@ -177,6 +177,11 @@ def test_every_law_runs_where_wheels_slip_and_respects_its_limit(name: str) -> N
     assert np.all(np.abs(res.qdot_cmd) <= robot.qdot_max)
     assert np.all(np.isfinite(res.pose))
     assert res.meta["plant"] == "mujoco" and res.signals["slip"].shape == (100, 3)
+    # The wheels do slip here: a plant without slip fails this test.
+    assert res.meta["traction_peak"] >= SLIPPING_RATIO and res.meta["traction_exceeded"]
+    assert res.signals["traction_ratio"].max() <= 1.0 + 1e-6  # Coulomb caps it
+    assert np.abs(res.signals["slip"]).max() > 0.1  # [m/s]; measured 0.32-0.43
+    assert res.meta["slip_rms"] > 0.01  # [m/s]; measured 0.03-0.07
 
 
 def test_odometry_drifts_under_slip_and_the_camera_corrects_it() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,12 +15,19 @@ from qpguide.sim.plants import PLANTS, plant_options
 from qpguide.sim.plants.dynamic import DynamicPlant
 from tests.factories import PAPER_POSE0, paper_reference, volksbot
 
+OPTIONS: dict[str, dict[str, Any]] = {
+    "kinematic": {},
+    "dynamic": {"lowlevel": "computed_torque", "pose_noise": (0.002, 0.001), "seed": 5},
+    "mujoco": {"lowlevel": "pid", "pose_noise": (0.002, 0.001), "seed": 5,
+               "feedback": "odometry+camera", "camera_noise": (0.003, 0.002),
+               "floor_friction": 0.5},
+}
 
-@pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
+
+@pytest.mark.parametrize("plant", ["kinematic", "dynamic", "mujoco"])
 def test_a_plant_object_gives_what_the_keyword_spelling_gives(plant: str) -> None:
     robot = volksbot()
-    opts = {"lowlevel": "computed_torque", "pose_noise": (0.002, 0.001), "seed": 5} \
-        if plant == "dynamic" else {}
+    opts = OPTIONS[plant]
     c = make_controller("sigma", robot)
     a = simulate(robot, c, paper_reference(), PAPER_POSE0, 0.5, plant=plant, **opts)
     obj = make_plant(plant, robot, **opts)
@@ -30,6 +38,8 @@ def test_a_plant_object_gives_what_the_keyword_spelling_gives(plant: str) -> Non
         np.testing.assert_array_equal(a.qdot_cmd, r.qdot_cmd)
         assert r.meta["plant"] == plant
         assert set(r.signals) == set(a.signals)
+        for key in a.signals:
+            np.testing.assert_array_equal(a.signals[key], r.signals[key])
 
 
 def test_plant_objects_check_their_robot_and_their_options() -> None:
@@ -55,14 +65,37 @@ def test_plant_objects_check_their_robot_and_their_options() -> None:
         simulate(robot, c, paper_reference(), PAPER_POSE0, 0.1, plant=late)
 
 
+MOTOR_DRIVEN = ("lowlevel", "lowlevel_options", "lowlevel_rate", "motor", "pose_noise", "delay",
+                "seed", "params", "feedback", "camera_rate", "camera_delay", "camera_noise",
+                "camera_gain")
+
+
 def test_every_plant_lists_its_options() -> None:
-    assert set(PLANTS) >= {"kinematic", "dynamic"}
+    assert set(PLANTS) >= {"kinematic", "dynamic", "mujoco"}
     assert plant_options("kinematic") == ()
     opts = plant_options("dynamic")
-    for name in ("lowlevel", "lowlevel_options", "lowlevel_rate", "motor", "substeps",
-                 "compiled", "pose_noise", "delay", "seed", "params", "feedback",
-                 "camera_rate", "camera_delay", "camera_noise", "camera_gain"):
+    for name in (*MOTOR_DRIVEN, "substeps", "compiled"):
         assert name in opts
+    assert "floor_friction" not in opts
+    mj = plant_options("mujoco")
+    assert set(mj) == {*MOTOR_DRIVEN, "floor_friction"}
+    assert len(mj) == len(set(mj))
+
+
+def test_the_mujoco_plant_checks_its_options() -> None:
+    robot = volksbot()
+    for name in ("substeps", "compiled"):  # the dynamic plant's own
+        with pytest.raises(qpguide.UnknownOptionError, match=f"{name}.*floor_friction"):
+            make_plant("mujoco", robot, **{name: 2})
+    for bad in (0.0, -0.3, 11.0, "high"):
+        with pytest.raises(qpguide.OptionError, match=r"floor_friction: must be a"):
+            make_plant("mujoco", robot, floor_friction=bad)
+    with pytest.raises(qpguide.OptionError, match="seed: must be an integer >= 0"):
+        make_plant("mujoco", robot, seed=np.random.default_rng(0))
+    with pytest.raises(qpguide.OptionError, match="only with feedback='odometry\\+camera'"):
+        make_plant("mujoco", robot, camera_delay=0.03)
+    plant = make_plant("mujoco", robot, floor_friction=0.9, feedback="odometry")
+    assert plant.describe()["floor_friction"] == 0.9 and plant.model.mu == 0.9
 
 
 def test_command_line_version_and_module_entry_point() -> None:

@@ -322,7 +322,10 @@ class MujocoPlant(MotorDrivenPlant):
         As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
     floor_friction : float, optional
         The floor's friction coefficient [-], replacing the model file's
-        (``[contact] floor_friction``, else ``dynamics.mu``).
+        (``[contact] floor_friction``, else ``dynamics.mu``). MuJoCo takes the
+        larger of it and the rollers' friction, so a value below the rollers'
+        changes nothing (:mod:`qpguide.robot.contact`); a user's MJCF keeps
+        its own.
     **sensing
         ``feedback`` and the camera options (:mod:`qpguide.sim.sensing`).
 
