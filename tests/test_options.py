@@ -10,6 +10,7 @@ import pytest
 
 import qpguide
 from qpguide import available_controllers, make_controller, simulate
+from qpguide.guidance.registry import controller_options
 from tests.factories import PAPER_POSE0, paper_reference, volksbot, youbot
 
 NON_DEFAULT: dict[str, dict[str, object]] = {
@@ -29,6 +30,18 @@ NON_DEFAULT: dict[str, dict[str, object]] = {
 
 def test_every_controller_has_its_non_default_options_listed() -> None:
     assert set(NON_DEFAULT) == set(available_controllers())
+    for name, opts in NON_DEFAULT.items():  # every option of every law is exercised
+        # (bar the nonlinear MPC's, which need CasADi builds: test_mpc rebuilds those)
+        skip = {"variant", "solver", "codegen"} if name == "mpc" else set()
+        assert set(opts) | skip >= set(controller_options(name)), name
+
+
+def _described(option: str, value: object, n_wheels: int) -> object:
+    """What describe() reports for an option given as ``value``: the JSON form, with one
+    ``a_max`` number given per wheel (the form that rebuilds every kind of limit)."""
+    if option == "a_max" and isinstance(value, int | float) and not isinstance(value, bool):
+        return [float(value)] * n_wheels
+    return json.loads(json.dumps(value))
 
 
 @pytest.mark.parametrize("name", available_controllers())
@@ -37,10 +50,15 @@ def test_describe_rebuilds_the_controller(name: str, variant: str) -> None:
     """``make_controller(d.pop("name"), robot, **d).describe() == law.describe()``, JSON-able."""
     robot = volksbot()
     opts = {} if variant == "defaults" else dict(NON_DEFAULT[name])
-    law = make_controller(name, robot, priority="heading", kr=[[2.0, 0.5], [0.5, 3.0]],
-                          kphi=1.5, **opts)
+    given = {"priority": "heading", "kr": [[2.0, 0.5], [0.5, 3.0]], "kphi": 1.5, **opts}
+    law = make_controller(name, robot, **given)  # type: ignore[arg-type]
     d = law.describe()
     assert json.loads(json.dumps(d)) == d  # JSON-serialisable, and unchanged by JSON
+    # Every option, given or not, is described; a given one with the value it was given.
+    assert set(controller_options(name)) <= set(d), name
+    for option, value in given.items():
+        assert option in d, (name, option)
+        assert d[option] == _described(option, value, robot.n_wheels), (name, option)
     assert d["kr"] == [[2.0, 0.5], [0.5, 3.0]] and d["kphi"] == 1.5
     args = dict(d)
     rebuilt = make_controller(args.pop("name"), robot, **args)
@@ -81,33 +99,41 @@ def test_acceleration_limit_uses_the_period_of_the_loop(name: str, dt: float) ->
     assert np.abs(res.qdot_cmd[0]).max() <= a_max * dt * (1 + 1e-12)
 
 
-@pytest.mark.parametrize("call", [
-    lambda r: make_controller("sigma", r, kphi=-1.0),
-    lambda r: make_controller("sigma", r, kphi=math.nan),
-    lambda r: make_controller("sigma", r, kr=[[1.0, 2.0], [0.0, 1.0]]),
-    lambda r: make_controller("sigma", r, c1=0.0),
-    lambda r: make_controller("sigma", r, c1=True),
-    lambda r: make_controller("sigma", r, priority="speed"),
-    lambda r: make_controller("sigam", r),
-    lambda r: make_controller("sigma", r, kphii=2.0),
-    lambda r: make_controller("lexqp", r, solver="gurobi"),
-    lambda r: make_controller("mpc", r, horizon=2.5),
-    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
-                       0.3),
-    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
-                       -0.01),
-    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
-                       plant="dynamic", pose_nois=(0.01, 0.0)),
-    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
-                       plant="dynamic", compiled="no"),
-    lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
-                       plant="warp"),
+@pytest.mark.parametrize(("call", "named"), [
+    (lambda r: make_controller("sigma", r, kphi=-1.0), "kphi"),
+    (lambda r: make_controller("sigma", r, kphi=math.nan), "kphi"),
+    (lambda r: make_controller("sigma", r, kphi=True), "kphi"),
+    (lambda r: make_controller("sigma", r, kr=[[1.0, 2.0], [0.0, 1.0]]), "kr"),
+    (lambda r: make_controller("sigma", r, c1=0.0), "c1"),
+    (lambda r: make_controller("sigma", r, c1=True), "c1"),
+    (lambda r: make_controller("sigma", r, priority="speed"), "priority"),
+    (lambda r: make_controller("sigam", r), "'sigam'"),
+    (lambda r: make_controller("sigma", r, kphii=2.0), "kphii"),
+    (lambda r: make_controller("lexqp", r, solver="gurobi"), "solver"),
+    (lambda r: make_controller("lexqp", r, max_iter=2.5), "max_iter"),
+    (lambda r: make_controller("lexqp", r, solver_options=[("eps_abs", 1e-6)]),
+     "solver_options"),
+    (lambda r: make_controller("exact", r, a_max="grip"), "a_max"),
+    (lambda r: make_controller("mpc", r, horizon=2.5), "horizon"),
+    (lambda r: make_controller("mpc", r, solver_options="fast"), "solver_options"),
+    (lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
+                        0.3), "dt"),
+    (lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 1.0,
+                        -0.01), "dt"),
+    (lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                        plant="dynamic", pose_nois=(0.01, 0.0)), "pose_nois"),
+    (lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                        plant="dynamic", compiled="no"), "compiled"),
+    (lambda r: simulate(r, make_controller("sigma", r), paper_reference(), PAPER_POSE0, 0.1,
+                        plant="warp"), "plant"),
 ])
-def test_bad_input_raises_a_qpguide_error_that_is_also_a_builtin(call: object) -> None:
+def test_bad_input_raises_a_qpguide_error_that_is_also_a_builtin(call: object,
+                                                                 named: str) -> None:
     robot = volksbot()
     with pytest.raises(qpguide.QpguideError) as info:
         call(robot)  # type: ignore[operator]
     assert isinstance(info.value, ValueError | TypeError)
+    assert named in str(info.value)  # the message names what was wrong
 
 
 def test_unknown_option_is_also_a_type_error_and_solver_names_are_options() -> None:

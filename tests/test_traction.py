@@ -49,7 +49,12 @@ def test_traction_limit_keeps_every_wheel_within_mu_n_and_is_tight() -> None:
 
 
 def test_traction_rows_are_the_force_limits() -> None:
-    """``G qdd <= h`` holds exactly where the ratio of the dynamics module is <= 1."""
+    """``G qdd <= h`` holds exactly where the ratio of the dynamics module is <= 1.
+
+    Random samples fall 1 to 2 % or more from the boundary, so they alone would pass rows
+    that are off by that much; samples scaled onto the boundary (``max(G qdd / h) = 1``)
+    must put the most loaded wheel exactly at ``mu N``.
+    """
     robot = volksbot()
     tm = traction_model(robot)
     G, h = tm.rows()
@@ -58,6 +63,9 @@ def test_traction_rows_are_the_force_limits() -> None:
         qdd = rng.normal(scale=30.0, size=3)
         inside = bool(np.all(G @ qdd <= h))
         assert inside == bool(np.all(_ratio_at_rest(robot, qdd) <= 1.0))
+        on_boundary = qdd / float(np.max(G @ qdd / h))
+        assert float(np.max(G @ on_boundary / h)) == pytest.approx(1.0, abs=1e-12)
+        assert float(_ratio_at_rest(robot, on_boundary).max()) == pytest.approx(1.0, abs=1e-9)
 
 
 @pytest.mark.parametrize(("name", "opts"), [("lexqp", {"traction": True}),
@@ -74,9 +82,12 @@ def test_traction_aware_laws_command_only_what_the_floor_can_take(name, opts, ro
     if opts.get("traction"):
         G, h = traction_model(robot).rows()
         assert np.all(dq @ G.T <= h * 0.01 * (1 + 1e-9) + 1e-12)
+        used = dq @ G.T / (h * 0.01)  # fraction of each wheel's traction, per step
     else:
         a = traction_acceleration_limit(robot)
         assert np.all(np.abs(dq) <= a * 0.01 * (1 + 1e-12))
+        used = np.abs(dq) / (a * 0.01)
+    assert used.max() >= 0.99  # and the limit binds: the law does not just stay slow
     assert np.all(np.abs(res.qdot_cmd) <= robot.qdot_max)
     assert res.fallbacks == 0
 
@@ -89,4 +100,4 @@ def test_traction_aware_laws_cut_the_slip_on_mujoco() -> None:
         res = simulate(robot, law, paper_reference(), PAPER_POSE0, 3.0, plant="mujoco",
                        lowlevel="computed_torque")
         out[label] = res.meta["slip_rms"]
-    assert out["aware"] < out["free"] / 5  # measured 0.9 against 17 mm/s over 15 s
+    assert out["aware"] < out["free"] / 5  # measured 1.1 against 38 mm/s over these 3 s
