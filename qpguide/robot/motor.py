@@ -159,9 +159,18 @@ class InverseMotor(_WheelMotors):
         return out
 
     def voltage(self, current: list[float], qdot: list[float]) -> list[float]:
-        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN)."""
-        R, ke = self._R, self._ke
-        return self.applied([R[h] * i + ke[h] * qdot[h] for h, i in enumerate(current)])
+        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN).
+
+        The clip is :meth:`applied`'s, written into this loop: a computed-torque
+        loop calls this every period, and a second pass costs it twice the time.
+        """
+        out = []
+        R, ke, vmax = self._R, self._ke, self._vmax
+        for h, i in enumerate(current):
+            u = R[h] * i + ke[h] * qdot[h]
+            vm = vmax[h]
+            out.append(vm if u > vm else -vm if u < -vm else u)
+        return out
 
 
 class MotorDrive(_WheelMotors):

@@ -47,7 +47,12 @@ from qpguide.lowlevel import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, casadi_plant_step, plant_substeps
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, MotorDrivenRun
+from qpguide.sim.plants.motor_driven import (
+    LoopTiming,
+    MotorDrivenPlant,
+    MotorDrivenRun,
+    check_voltage,
+)
 
 __all__ = ["DynamicPlant", "TRACTION_LIMIT"]
 
@@ -123,7 +128,7 @@ class _DynamicRun(MotorDrivenRun):
         per_tick = sensor.per_tick
         odometry = sensor.odometry
         zeros = self.zeros
-        voltage = self.lowlevel_voltage
+        ll = self.ll
         qd = self.qd
         volt = self.volt
         s = self.s
@@ -132,7 +137,9 @@ class _DynamicRun(MotorDrivenRun):
         peaks[s].fill(0.0)
         aux = auxs[s]
         for j in range(ticks):
-            volt = voltage(qref, qd, t + j * Ts)
+            volt = ll.voltage(qref, zeros, qd)
+            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
+                check_voltage(volt, ll, t + j * Ts)
             ub[:] = volt
             evals[s]()
             aux = auxs[s]

@@ -200,8 +200,11 @@ class MotorDrivenRun(PlantRun):
 
     The pose sensor, the per-step signal arrays (``voltage``, ``current``,
     ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``), the
-    measurement the guidance saw at each step, and the checked call of the
-    low-level loop. A plant's run fills the arrays in its :meth:`advance`.
+    measurement the guidance saw at each step and the run's record. A
+    plant's run fills the arrays in its :meth:`advance`, whose loop calls
+    the low-level law every period and :func:`check_voltage` when a voltage
+    sum is not finite (written out in each loop: a method call per period
+    would slow it).
 
     Parameters
     ----------
@@ -245,13 +248,6 @@ class MotorDrivenRun(PlantRun):
         m = self.sensor.measure()
         self._k_measured = m
         return m
-
-    def lowlevel_voltage(self, qref: list[float], qd: list[float], t: float) -> list[float]:
-        """The low-level loop's voltages [V] for wheel speeds ``qd``, checked finite at ``t``."""
-        volt: list[float] = self.ll.voltage(qref, self.zeros, qd)
-        if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
-            check_voltage(volt, self.ll, t)
-        return volt
 
     def record(self, plant: str, motor: str, threshold: float, *, inclusive: bool
                ) -> tuple[dict[str, Any], dict[str, Array]]:

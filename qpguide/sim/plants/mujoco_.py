@@ -52,7 +52,12 @@ from qpguide.robot.dynamics import DynamicModel
 from qpguide.robot.model import Robot
 from qpguide.robot.motor import MotorDrive
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.plants.motor_driven import LoopTiming, MotorDrivenPlant, MotorDrivenRun
+from qpguide.sim.plants.motor_driven import (
+    LoopTiming,
+    MotorDrivenPlant,
+    MotorDrivenRun,
+    check_voltage,
+)
 from qpguide.sim.plants.mujoco_model import (
     MujocoModel,
     build_model,
@@ -248,7 +253,7 @@ class _MujocoRun(MotorDrivenRun):
         Ts, sub = self.Ts, self.substeps
         per_tick, odometry = sensor.per_tick, sensor.odometry
         zeros = self.zeros
-        voltage = self.lowlevel_voltage
+        ll = self.ll
         qd, volt = self.qd, self.volt
         tau: list[float] = zeros
         angles = self.angles
@@ -259,7 +264,9 @@ class _MujocoRun(MotorDrivenRun):
         index = self._dof_index
         warnings = [d.warning[w] for w in self._bad]
         for j in range(self.ticks):
-            volt = voltage(qref, qd, t + j * Ts)
+            volt = ll.voltage(qref, zeros, qd)
+            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
+                check_voltage(volt, ll, t + j * Ts)
             u = motor.applied(volt)
             for s_ in range(sub):
                 if s_:

@@ -47,8 +47,6 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -372,22 +370,27 @@ def _locate(model: Any, robot: Robot, contact: ContactParams, where: str
             int(model.jnt_bodyid[fj]), geom_wheel)
 
 
-@contextmanager
-def mujoco_warnings() -> Iterator[list[str]]:
+class mujoco_warnings:  # noqa: N801 -- used as a function: ``with mujoco_warnings() as heard``
     """Inside the block, MuJoCo's warnings are collected in the list it yields.
 
     Without a handler MuJoCo appends every warning to ``MUJOCO_LOG.TXT`` in
     the working directory; with this one the caller decides (the plant turns
-    them into its error). The previous handler is restored on exit.
+    them into its error). The previous handler is restored on exit. A class
+    rather than a generator: the plant enters it once per guidance step.
     """
-    mj = _mujoco()
-    heard: list[str] = []
-    previous = mj.get_mju_user_warning()
-    mj.set_mju_user_warning(heard.append)
-    try:
-        yield heard
-    finally:
-        mj.set_mju_user_warning(previous)
+
+    def __init__(self) -> None:
+        self._mj = _mujoco()
+        self.heard: list[str] = []
+        self._previous: Any = None
+
+    def __enter__(self) -> list[str]:
+        self._previous = self._mj.get_mju_user_warning()
+        self._mj.set_mju_user_warning(self.heard.append)
+        return self.heard
+
+    def __exit__(self, *exc: object) -> None:
+        self._mj.set_mju_user_warning(self._previous)
 
 
 def _settle(model: Any, free_qpos: int, free_dof: int, where: str) -> Array:
