@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import InvalidInputError, NonFiniteInputError, OptionError
-from qpguide.robot.dynamics import dynamic_model
+from qpguide.robot.dynamics import dynamic_model, normal_load_change
 from qpguide.robot.model import Robot
 
 __all__ = ["WheelSpeedLimit", "WheelAccelerationLimit", "CommandHistory", "TractionModel",
@@ -283,9 +283,7 @@ def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
     mu_ = p.mu if mu is None else validate.positive("mu", mu, "-")
     Jp = model.J_pinv
     A = Jp.T @ model.Mb @ Jp
-    # Centre-of-mass acceleration (body frame) of the ground torques v: J_l' v / m.
-    B = model.J[:, :2].T @ A / p.mass
-    L = model.load_transfer @ B
+    L = normal_load_change(A, model)  # load change per unit of each column of A
     return TractionModel(A=A, force_per_torque=np.array(model.force_per_torque),
                          static_load=np.array(model.load_static), load_transfer=L, mu=mu_)
 
