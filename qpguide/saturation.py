@@ -21,7 +21,44 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide.errors import NonFiniteInputError, OptionError
 
-__all__ = ["sigma", "saturation_weights", "priority_saturation", "SaturationResult"]
+__all__ = ["sigma", "saturation_weights", "priority_saturation", "SaturationResult", "IDLE_TASK",
+           "report_weights"]
+
+IDLE_TASK = 1e-12
+"""Task norm [fraction of the wheel-speed limit] below which a task counts as idle.
+
+Tasks at round-off level (a converged heading error of 4e-16 rad gives
+``||Ma Kphi e_phi||_inf ~ 5e-16`` of the limit) have weights set by rounding
+alone: ``sigma`` jumps between 0 (``x = 0``) and 1 (``0 < x < c``), and a
+ratio test divides a capacity residue of 2e-16 by them (``exact``'s 0.435 on
+the paper's ``position_only`` start). 1e-12 of the limit (8.7e-12 rad/s on the
+Volksbot) is far below anything a wheel can realise and four orders above
+the rounding of the normalised sums (~1e-16), so the weights of the tasks
+above it are determined to 1e-4 or better.
+"""
+
+
+def report_weights(factors: Sequence[float], norms: Sequence[float],
+                   threshold: float = IDLE_TASK) -> tuple[float, ...]:
+    """The reported weights: the law's factors, with every idle task's set to 0.
+
+    Parameters
+    ----------
+    factors : sequence of float
+        The factors the law multiplies each task by, priority order.
+    norms : sequence of float
+        ``||qdot_h||_inf`` of each task in units of the wheel limit.
+    threshold : float
+        :data:`IDLE_TASK` by default.
+
+    Returns
+    -------
+    tuple of float
+        ``factors[h]`` where ``norms[h] >= threshold``, else 0. What the idle
+        tasks contribute to the command is below ``threshold`` of the limit
+        each, so the weights reproduce the command to that.
+    """
+    return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
 
 
 def sigma(x: float, c: float) -> float:

@@ -18,7 +18,7 @@ from qpguide.guidance.exact import exact_weights
 from qpguide.references import Reference
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
-from qpguide.saturation import saturation_weights
+from qpguide.saturation import IDLE_TASK, report_weights, saturation_weights
 from qpguide.tasks import wrap_angle
 from tests.factories import PAPER_POSE0, paper_reference, poses, references, robots, volksbot
 
@@ -111,7 +111,7 @@ def test_exact_weights_dominate_sigma_and_both_keep_the_bound(
     # the most loaded wheel is at its limit (later tasks may then unload it).
     tasks = normalised_tasks(robot, pose, ref(t), kr, kphi, priority)
     w = np.array(ex.weights)
-    scaled = [h for h in range(4) if w[h] < 1.0 and np.any(tasks[h])]
+    scaled = [h for h in range(4) if w[h] < 1.0 and np.max(np.abs(tasks[h])) >= IDLE_TASK]
     if scaled:
         partial = w[: scaled[0] + 1] @ tasks[: scaled[0] + 1]
         assert float(np.max(np.abs(partial))) == pytest.approx(1.0, abs=1e-9)
@@ -169,21 +169,24 @@ def test_exact_agrees_with_a_sequence_of_osqp_qps_and_of_lps(
 def test_exact_weights_are_lexicographically_maximal(tasks: list[list[float]],
                                                      c1: float) -> None:
     """No weight can grow without a wheel leaving the bound, given the weights above it;
-    and the capacities are the headroom of the most loaded wheel."""
+    and the capacities are the headroom of the most loaded wheel. An idle task (below
+    IDLE_TASK of the limit) reports 0, whatever factor the command gives it."""
     w, caps = exact_weights(tasks, c1)
     T = np.array(tasks)
     p = np.zeros(T.shape[1])
     for h, v in enumerate(T):
         assert caps[h] == pytest.approx(c1 - float(np.max(np.abs(p))), abs=1e-12)
+        assert caps[h] == 0.0 or caps[h] >= IDLE_TASK
         assert 0.0 <= w[h] <= 1.0
         p = p + w[h] * v
         assert float(np.max(np.abs(p))) <= c1 * (1 + 1e-12)
-        if np.any(v) and w[h] < 1.0:
+        if float(np.max(np.abs(v))) < IDLE_TASK:
+            assert w[h] == 0.0  # as sigma(0, c) = 0, eq. (31)
+        elif w[h] < 1.0:
             grown = p + 1e-9 * v
             assert float(np.max(np.abs(grown))) > c1 * (1 - 1e-12)
-        if not np.any(v):
-            assert w[h] == 0.0  # as sigma(0, c) = 0, eq. (31)
-    sw, _ = saturation_weights([float(np.max(np.abs(v))) for v in T], c1)
+    norms = [float(np.max(np.abs(v))) for v in T]
+    sw = report_weights(saturation_weights(norms, c1)[0], norms)
     assert all(a >= b - 1e-12 for a, b in zip(w, sw, strict=True))
 
 

@@ -17,6 +17,7 @@ from qpguide.limits import limit_command, project_to_bound
 from qpguide.references import Reference
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
+from qpguide.saturation import IDLE_TASK
 from qpguide.tasks import wrap_angle
 from tests.factories import poses, references, robots, volksbot
 
@@ -62,7 +63,10 @@ def test_laws_match_the_paper_written_in_numpy(
     sig = make_controller("sigma", robot, **kw)
     expected = priority_saturation(tasks, robot.qdot_max)
     np.testing.assert_allclose(sig.command(t, pose, ref), expected.qdot, **tol)
-    np.testing.assert_allclose(sig.weights, expected.weights, rtol=1e-9, atol=1e-9)
+    # Reported weights: the law's factors, an idle task (below IDLE_TASK of the limit) 0.
+    norms = np.max(np.abs(np.array(tasks) / robot.qdot_max), axis=1)
+    np.testing.assert_allclose(sig.weights, np.where(norms < IDLE_TASK, 0.0, expected.weights),
+                               rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(sig.capacities, expected.capacities, rtol=1e-9, atol=1e-9)
     assert sig.saturated == expected.saturated
 

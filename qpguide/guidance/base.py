@@ -6,7 +6,9 @@ run and announces the loop's period (laws with an acceleration limit need it
 for the first command; later commands use the time that really elapsed).
 After each :meth:`GuidanceLaw.command` it exposes what the reports need:
 ``weights`` and ``capacities`` of the last step (NaN where a law has no such
-notion), ``saturated`` and the running count of solver ``fallbacks``.
+notion), ``saturated`` and the running count of solver ``fallbacks``. Each
+law defines its weights in its docstring; ``docs/method.md``, "Weights",
+collects the definitions. Every weight is in ``[0, 1]`` or NaN.
 
 :class:`TaskGuidance` forms the four tasks of the paper once per step,
 eqs. (38)-(41) for position priority and (47)-(50) for heading priority::
@@ -75,7 +77,9 @@ class GuidanceLaw(ABC):
         False for laws whose output does not depend on ``priority`` (the
         baselines); studies then run them once.
     weights, capacities : tuple of float
-        Of the last step, in the order of :attr:`task_names`.
+        Of the last step, in the order of :attr:`task_names`; each weight in
+        ``[0, 1]`` or NaN, as the law's docstring defines it
+        (``docs/method.md``, "Weights").
     saturated : bool
         Whether the last command was limited by the wheel bound.
     fallbacks : int

@@ -2,6 +2,12 @@
 
 None of them depends on the priority: they act on the unsaturated command of
 eq. (26), which sums all four tasks.
+
+Weights (``docs/method.md``, "Weights"): the factor the command multiplies
+every task by: 1 for ``unsaturated``, the common scale ``s`` in ``(0, 1]`` for
+``scale`` (idle tasks included: the factor does not depend on the task), NaN
+for ``clip``, whose command is not a weighted sum of the tasks. Capacities:
+NaN (no capacity bookkeeping).
 """
 
 from __future__ import annotations
@@ -36,7 +42,10 @@ class _UnsaturatedTwist(TaskGuidance):
 
 
 class UnsaturatedGuidance(_UnsaturatedTwist):
-    """``"unsaturated"``: eq. (26) as it stands; ignores the wheel limits."""
+    """``"unsaturated"``: eq. (26) as it stands; ignores the wheel limits.
+
+    ``weights``: 1 for every task (each enters the command whole).
+    """
 
     name = "unsaturated"
 
@@ -53,6 +62,8 @@ class ClipGuidance(_UnsaturatedTwist):
     Breaks the translation/rotation decoupling: the realised twist is no
     longer the commanded one, in a direction that depends on which wheels
     clip. For N > 3 the clipped speeds leave ``range(J)`` (wheels fight).
+
+    ``weights``: NaN: the clipped command is no weighted sum of the tasks.
     """
 
     name = "clip"
@@ -71,6 +82,9 @@ class ScaleGuidance(_UnsaturatedTwist):
     """``"scale"``: the whole command scaled uniformly so the fastest wheel meets its limit.
 
     Keeps the direction of the twist, slows every task alike, ignores priorities.
+
+    ``weights``: the scale ``s = min(1, 1 / max_j (|qdot_j| / qdot_max_j))`` on
+    every task, in ``(0, 1]``.
     """
 
     name = "scale"

@@ -24,6 +24,17 @@ wheels it moves in the box settled the heading first under position priority
 every run; starting the sum at the box point nearest to rest left both tasks
 unsettled. Scaling the change keeps the priorities and settles the position
 in 6.06 s (5.97 s without the limit).
+
+Weights (``docs/method.md``, "Weights"). ``weights[h]`` is ``alpha_h``, the
+factor the command multiplies task ``h`` by (``qdot = J sum_h alpha_h task_h``),
+in ``[0, 1]``; an idle task (``||qdot_h||_inf`` below
+:data:`~qpguide.saturation.IDLE_TASK` of the limit) reports 0, as eq. (31)
+gives a zero task, whatever factor rounding gave it. ``capacities[h]`` is the
+headroom ``c1 - max_j |p_j|`` before task ``h``, reported as 0 below
+:data:`~qpguide.saturation.IDLE_TASK` (a residue of rounding, or a negative
+ulp). With ``a_max`` the weights are those of the speed-bounded target
+``q``; the command is ``qdot_prev + s (q - qdot_prev)`` with the ``s`` in
+``(0, 1]`` of :meth:`~qpguide.limits.WheelAccelerationLimit.limit_change`.
 """
 
 from __future__ import annotations
@@ -38,6 +49,7 @@ from qpguide.guidance.base import TaskGuidance, Terms, first_capacity
 from qpguide.limits import CommandHistory, acceleration_limit
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
+from qpguide.saturation import IDLE_TASK, report_weights
 
 __all__ = ["ExactGuidance", "exact_weights"]
 
@@ -59,10 +71,13 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
     Returns
     -------
     weights : tuple of float
-        ``alpha_h``; a zero task gets weight 0, as ``sigma`` gives it (eq. (31)).
+        ``alpha_h`` in ``[0, 1]``, as :class:`ExactGuidance` reports them: an
+        idle task (norm below :data:`~qpguide.saturation.IDLE_TASK`) gets 0,
+        as ``sigma`` gives a zero task (eq. (31)).
     capacities : tuple of float
         ``c1 - max_j |p_j|`` before task ``h``, with ``p`` the weighted sum of
-        the tasks above it: the headroom on the most loaded wheel.
+        the tasks above it: the headroom on the most loaded wheel (0 below
+        :data:`~qpguide.saturation.IDLE_TASK`).
 
     Notes
     -----
@@ -71,21 +86,31 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
     ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``; ``alpha``
     is the minimum of these ratios and 1.
     """
-    w, c, _ = _ratio_test(tasks, c1)
-    return w, c
+    w, c, _, norms = _ratio_test(tasks, c1)
+    return _reported(w, c, norms)
+
+
+def _reported(weights: tuple[float, ...], caps: tuple[float, ...], norms: Sequence[float]
+              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The weights and capacities as reported (see the module docstring)."""
+    return (report_weights(weights, norms),
+            tuple(c if c >= IDLE_TASK else 0.0 for c in caps))
 
 
 def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
-                ) -> tuple[tuple[float, ...], tuple[float, ...], bool]:
-    """:func:`exact_weights` plus whether a non-zero task was scaled down."""
+                ) -> tuple[tuple[float, ...], tuple[float, ...], bool, list[float]]:
+    """The factors the command uses, the capacities, whether a non-zero task was
+    scaled down, and the task norms ``||v||_inf``."""
     p: Sequence[float] = [0.0] * len(tasks[0])
     load = 0.0  # max_j |p_j|
     weights: list[float] = []
     caps: list[float] = []
+    norms: list[float] = []
     saturated = False
     for v in tasks:
         caps.append(c1 - load)
         vmax = max(max(v), -min(v))
+        norms.append(vmax)
         if vmax == 0.0:
             weights.append(0.0)
             continue
@@ -116,11 +141,16 @@ def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
         weights.append(alpha)
         p = [pj + alpha * vj for pj, vj in zip(p, v, strict=False)]
         load = max(max(p), -min(p))
-    return tuple(weights), tuple(caps), saturated
+    return tuple(weights), tuple(caps), saturated, norms
 
 
 class ExactGuidance(TaskGuidance):
     """Exact sequential priority scaling; see the module docstring.
+
+    ``weights``: ``alpha_h``, the factor applied to task ``h`` (priority
+    order), in ``[0, 1]``; 0 for an idle task (below
+    :data:`~qpguide.saturation.IDLE_TASK` of the limit). ``capacities``: the
+    headroom before each task, 0 below :data:`~qpguide.saturation.IDLE_TASK`.
 
     Parameters
     ----------
@@ -167,8 +197,7 @@ class ExactGuidance(TaskGuidance):
         return q
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
-        w, c, sat = _ratio_test(self.task_vectors(terms), self.c1)
-        self.weights = w
-        self.capacities = c
+        w, c, sat, norms = _ratio_test(self.task_vectors(terms), self.c1)
+        self.weights, self.capacities = _reported(w, c, norms)
         self.saturated = sat
         return (w[0], w[1], w[2], w[3])

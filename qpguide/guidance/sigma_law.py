@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike
 
 from qpguide.guidance.base import TaskGuidance, first_capacity
 from qpguide.robot.model import Robot
-from qpguide.saturation import saturation_weights
+from qpguide.saturation import report_weights, saturation_weights
 
 __all__ = ["SigmaGuidance"]
 
@@ -20,6 +20,13 @@ class SigmaGuidance(TaskGuidance):
     (heading priority); capacities by eq. (34) with ``c_1 = 1`` (the whole
     wheel-speed limit; see :mod:`qpguide.saturation` for per-wheel limits).
     ``||qdot||_inf <= qdot_max`` holds at every step, eq. (35).
+
+    ``weights``: ``sigma(||qdot_h||_inf, c_h)`` of eq. (33), the factor the
+    command multiplies task ``h`` by, in ``[0, 1]``; an idle task (norm below
+    :data:`~qpguide.saturation.IDLE_TASK` of the limit) reports 0, as eq. (31)
+    gives a zero task, although the command may carry it with factor 1 (what
+    it adds is below ``IDLE_TASK`` of the limit). ``capacities``: ``c_h`` of
+    eq. (34), as the law computes them (``docs/method.md``, "Weights").
 
     Parameters
     ----------
@@ -41,7 +48,7 @@ class SigmaGuidance(TaskGuidance):
     def _weights(self, norms: tuple[float, float, float, float]
                  ) -> tuple[float, float, float, float]:
         w, c = saturation_weights(norms, self.c1)
-        self.weights = w
+        self.weights = report_weights(w, norms)
         self.capacities = c
         self.saturated = any(wi < 1.0 and n > 0.0 for wi, n in zip(w, norms, strict=True))
         return (w[0], w[1], w[2], w[3])

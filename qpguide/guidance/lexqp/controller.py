@@ -52,6 +52,21 @@ When the unsaturated twist ``(R' v_d, w_d)`` is admissible it is the unique
 optimum of both levels (both errors zero) and is returned without calling a
 solver, so ``lexqp`` equals ``unsaturated`` there.
 
+Weights (``docs/method.md``, "Weights"). The QP has no task factors, so the
+weight of a level is the fraction of its desired velocity ``d`` that the
+command realises along ``d``: with ``a`` the level's components of the
+realised twist (``[vx, vy]`` against ``R(phi)' v_d``, or ``w`` against
+``w_d``), ``clip(<a, d> / |d|^2, 0, 1)``. 1 when the level is met (and when
+``a`` overshoots along ``d``), ``alpha`` when ``a = alpha d``, 0 when nothing
+of ``d`` is realised or the level is driven backwards (the QP may spin the
+robot against its heading reference to free headroom for the translation:
+the raw ratio reached -51.6 on the paper's ``position_only`` start, where
+``w_d`` is small). The clip keeps the weight a fraction in ``[0, 1]`` and
+continuous in ``a`` and ``d``; the sign of a backwards level shows in its
+error. NaN ("level idle", a gap in the plots) when ``||J_n d||_inf``, the
+desired velocity in units of the wheel limit, is below :data:`LEVEL_IDLE`:
+the solver's accuracy, under which the ratio is solver noise.
+
 Solver failure (status other than solved, e.g. the iteration limit): the
 step uses ``"exact"`` (moved towards the previous command until it meets the
 acceleration limit, if one is set), ``fallbacks`` counts it, and a
@@ -85,7 +100,7 @@ from qpguide.limits import (
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
-__all__ = ["LexQPGuidance", "LEVEL_NAMES"]
+__all__ = ["LexQPGuidance", "LEVEL_NAMES", "LEVEL_IDLE"]
 
 Array = NDArray[np.float64]
 
@@ -96,6 +111,11 @@ LEVEL_NAMES: dict[str, tuple[str, str]] = {
 """The two levels, highest priority first: the order of ``weights``."""
 
 _NAN2 = (math.nan, math.nan)
+
+LEVEL_IDLE = 1e-6
+"""Desired velocity of a level [fraction of the wheel limit, ``||J_n d||_inf``] below
+which its weight is NaN: level 1 is accurate to ~1e-6 (see the module docstring), so
+``<a, d> / |d|^2`` below this is solver noise (8.7e-6 rad/s on the Volksbot)."""
 
 
 class LexQPGuidance(TaskGuidance):
@@ -137,8 +157,9 @@ class LexQPGuidance(TaskGuidance):
     Attributes
     ----------
     weights : (2,) tuple of float
-        Achieved fraction ``<a, d> / |d|^2`` of each level's desired velocity
-        (priority order, :data:`LEVEL_NAMES`); NaN when nothing is desired.
+        Achieved fraction ``clip(<a, d> / |d|^2, 0, 1)`` of each level's desired
+        velocity ``d`` (priority order, :data:`LEVEL_NAMES`); NaN when ``d`` is
+        below :data:`LEVEL_IDLE` of the wheel limit (see the module docstring).
     capacities : (2,) tuple of float
         NaN: the QP has no capacity bookkeeping.
     saturated : bool
@@ -298,14 +319,17 @@ class LexQPGuidance(TaskGuidance):
         return np.asarray(self._exact.command(t, pose, reference), dtype=float)
 
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:
-        """Achieved fraction ``<a, d> / |d|^2`` of each level's desired velocity ``d``.
+        """Achieved fraction ``clip(<a, d> / |d|^2, 0, 1)`` of each level's desired ``d``.
 
-        1 when the task is met, ``alpha`` when ``a = alpha d``, below 0 when the
-        task is driven backwards, NaN when nothing is desired (``d = 0``).
+        1 when the level is met or overshot along ``d``, ``alpha`` when ``a =
+        alpha d``, 0 when none of it is realised or it is driven backwards; NaN
+        when ``d`` is below :data:`LEVEL_IDLE` of the wheel limit.
         """
-        dv = d[0] * d[0] + d[1] * d[1]
-        fv = (xi[0] * d[0] + xi[1] * d[1]) / dv if dv > 0.0 else math.nan
-        fw = xi[2] / d[2] if d[2] != 0.0 else math.nan
+        if self._translation_norm(d[0], d[1]) >= LEVEL_IDLE:
+            fv = _fraction((xi[0] * d[0] + xi[1] * d[1]) / (d[0] * d[0] + d[1] * d[1]))
+        else:
+            fv = math.nan
+        fw = _fraction(xi[2] / d[2]) if abs(d[2]) * self._ja_inf >= LEVEL_IDLE else math.nan
         self.weights = (fv, fw) if self._position_first else (fw, fv)
 
     def _remember(self, qdot: Array, xi: Array, t: float) -> None:
@@ -315,3 +339,8 @@ class LexQPGuidance(TaskGuidance):
 
 
 _ZERO3 = np.zeros(3)
+
+
+def _fraction(f: float) -> float:
+    """``f`` clipped to ``[0, 1]``."""
+    return 0.0 if f < 0.0 else 1.0 if f > 1.0 else f

@@ -16,6 +16,10 @@ the command is held. Built without ``period``, the MPC takes it from the
 loop that runs it (:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`,
 which :func:`qpguide.simulate` calls with its ``dt``) and builds its problem
 then; built with ``period``, it refuses a loop of another period.
+
+Weights and capacities are NaN (``docs/method.md``, "Weights"): the MPC
+weighs the tasks' costs over a horizon, and no factor per task and step
+exists.
 """
 
 from __future__ import annotations
