@@ -39,7 +39,7 @@ def test_result_has_the_kinematic_type_and_dynamic_signals(volksbot, ref, lowlev
     res = simulate(volksbot, c, ref, POSE0, 2.0, 0.01, plant="dynamic", lowlevel=lowlevel)
     kin = simulate(volksbot, c, ref, POSE0, 2.0, 0.01)
     assert type(res) is type(kin) is SimResult
-    for name in SimResult._ARRAYS:
+    for name in SimResult.ARRAYS:
         assert getattr(res, name).shape == getattr(kin, name).shape, name
     K, N = 200, 3
     for key in ("voltage", "current", "torque", "traction_ratio"):

@@ -361,6 +361,10 @@ def test_results_folder_layout(serial_run: tuple[Path, list[dict[str, Any]]]) ->
     assert {"qpguide", "numpy", "casadi", "osqp", "python"} <= set(env["versions"])
     assert env["seed"] == 3 and env["git_revision"] and env["date"]
     assert env["machine"]["cores"] >= 1
+    assert env["provenance"]["runs"] == 9 and env["provenance"]["text"].startswith("9 runs ")
+    rec = json.loads(next((out / "runs").glob("*.json")).read_text())
+    assert rec["provenance"]["date"] == env["date"]
+    assert env["git_revision"].startswith(rec["provenance"]["git_revision"])
     assert (out / "study.toml").read_text() == TINY
 
 
@@ -487,9 +491,10 @@ def test_process_pool_gives_the_serial_metrics(
     outcome = run_study(study, tmp_path / "out", jobs=2, executor="process", progress=False)
     assert comparable(outcome.rows) == comparable(serial_run[1])
     for r in serial_run[1]:
-        a = np.load(serial_run[0] / "runs" / f"{r['run_id']}.npz")
-        b = np.load(tmp_path / "out" / "runs" / f"{r['run_id']}.npz")
-        np.testing.assert_array_equal(a["pose"], b["pose"])
+        a = qpguide.SimResult.from_npz(serial_run[0] / "runs" / f"{r['run_id']}.npz")
+        b = qpguide.SimResult.from_npz(tmp_path / "out" / "runs" / f"{r['run_id']}.npz")
+        np.testing.assert_array_equal(a.pose, b.pose)
+        np.testing.assert_array_equal(a.e_r, b.e_r)
 
 
 def test_dask_local_cluster_gives_the_serial_metrics(

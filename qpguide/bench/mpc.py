@@ -52,7 +52,7 @@ def _reference() -> Any:
 
 def _step_times(quick: bool) -> str:
     robot = load_robot(MODELS / "volksbot.toml")
-    duration = 3.0 if quick else 10.0
+    duration = 1.5 if quick else 10.0
     paths = [("LTV / OSQP", dict(variant="ltv")),
              ("LTV / OSQP, lexicographic", dict(variant="ltv", priority_mode="lexicographic")),
              ("nonlinear / sqpmethod+OSQP", dict(variant="nonlinear", solver="sqpmethod")),
@@ -113,7 +113,7 @@ def _weighted_cost(plan: Plan, w: float) -> float:
 def _sqp_study(quick: bool) -> str:
     robot = load_robot(MODELS / "volksbot.toml")
     H = 20
-    steps = 40 if quick else 150
+    steps = 20 if quick else 150
     quiet = {"osqp": {"verbose": False}}
     unscaled = {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True,
                          "check_termination": 5, "scaling": 0}}

@@ -2,9 +2,19 @@
 
 Targets (issue 6): near-linear speed-up of ``montecarlo`` on 2 cores, and the
 kinematic paper study plus its report in under 30 s. Every study runs into a
-fresh temporary folder, so nothing is reused from an earlier run. The summed
-run time per law shows where the time goes (the study machinery itself is
-the difference between the wall time and the sum over the laws).
+fresh temporary folder, so nothing is reused from an earlier run.
+
+The parallel speed-up of a sample of the runs is not the speed-up of the
+study: a pool pays a fixed start-up (spawning the workers, each importing
+qpguide, NumPy, SciPy and CasADi and building its first controllers) that a
+sample of a few seconds cannot amortise; ``--quick`` used to show 0.93x for
+a study that runs 2.1x faster in full. So the start-up is measured on its
+own (the same study cut to two steps per run, pool against serial) and the
+table gives the speed-up measured on the sample, the speed-up of the runs
+(start-up taken out) and the one predicted for the whole study (start-up
+paid once). The load average is printed: other processes on the cores
+lower every parallel figure. The summed run time per law shows where the
+time goes.
 """
 
 from __future__ import annotations
@@ -17,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from qpguide.reporting import write_report
+from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import PlantSpec, Study, load_study
 from qpguide.util.text_table import format_table
@@ -53,28 +64,69 @@ def _per_law(rows: list[dict[str, Any]]) -> str:
     return ", ".join(f"{k} {v:.1f}" for k, v in sorted(sums.items(), key=lambda x: -x[1]))
 
 
+def _startup(study: Study, jobs: int) -> float:
+    """Fixed cost of a pool of ``jobs`` workers over this process [s].
+
+    The study cut to two guidance steps per run (same laws, same number of
+    runs), once with the pool and once serially: the difference is what the
+    pool adds besides computing the runs.
+    """
+    tiny = replace(study, duration=2 * study.dt)
+    serial = _run(tiny, 1, report=False).run
+    pooled = _run(tiny, jobs, report=False).run
+    return max(pooled - serial, 0.0)
+
+
+def _load() -> str:
+    try:
+        one, _, _ = os.getloadavg()
+    except (AttributeError, OSError):
+        return "load average unknown"
+    return f"load average {one:.2f} before the runs"
+
+
 def run(quick: bool) -> str:
+    from qpguide.studies.runner import usable_cores
+
+    load = _load()
     mc = load_study(STUDIES / "montecarlo.toml")
+    full_runs = len(expand(mc))
     if quick and mc.random_initial is not None:
-        mc = replace(mc, random_initial=replace(mc.random_initial, count=20))
+        mc = replace(mc, random_initial=replace(mc.random_initial, count=15))
     rows = []
+    _run(replace(mc, duration=2 * mc.dt), 1, report=False)  # imports and caches warm
     m1 = _run(mc, 1, report=False)
     m2 = _run(mc, 2, report=False)
+    start = _startup(mc, 2)
     n = len(m1.rows)
-    rows.append([f"montecarlo, {n} runs, --jobs 1", f"{m1.run:.1f}", ""])
-    rows.append([f"montecarlo, {n} runs, --jobs 2", f"{m2.run:.1f}",
-                 f"speed-up {m1.run / m2.run:.2f}x"])
-    paper = load_study(STUDIES / "paper_fig4.toml")
-    kin = replace(paper, plants=(PlantSpec("kinematic", "kinematic"),))
+    k = full_runs / n
+    runs_only = m1.run / max(m2.run - start, 1e-9)
+    predicted = m1.run * k / (start + max(m2.run - start, 1e-9) * k)
+    what = f"montecarlo, {n} of {full_runs} runs" if n < full_runs else f"montecarlo, {n} runs"
+    rows.append([f"{what}, --jobs 1", f"{m1.run:.1f}", ""])
+    rows.append([f"{what}, --jobs 2", f"{m2.run:.1f}",
+                 f"speed-up {m1.run / m2.run:.2f}x measured"])
+    rows.append(["  of which pool start-up", f"{start:.1f}",
+                 f"speed-up of the runs {runs_only:.2f}x"])
+    if n < full_runs:
+        rows.append([f"  predicted: all {full_runs} runs, --jobs 2", "",
+                     f"speed-up {predicted:.2f}x (start-up paid once)"])
     laws = ""
-    for jobs in (1, 2):
-        p = _run(kin, jobs, report=True)
-        rows.append([f"paper_fig4 kinematic, {len(p.rows)} runs, --jobs {jobs}: run",
-                     f"{p.run:.1f}", ""])
-        rows.append(["  + report", f"{p.report:.1f}",
-                     f"total {p.run + p.report:.1f} s (target < 30 s)"])
-        if jobs == 1:
-            laws = _per_law(p.rows)
+    if not quick:
+        paper = load_study(STUDIES / "paper_fig4.toml")
+        kin = replace(paper, plants=(PlantSpec("kinematic", "kinematic"),))
+        for jobs in (1, 2):
+            p = _run(kin, jobs, report=True)
+            rows.append([f"paper_fig4 kinematic, {len(p.rows)} runs, --jobs {jobs}: run",
+                         f"{p.run:.1f}", ""])
+            rows.append(["  + report", f"{p.report:.1f}",
+                         f"total {p.run + p.report:.1f} s (target < 30 s)"])
+            if jobs == 1:
+                laws = _per_law(p.rows)
+    else:
+        laws = _per_law(m1.rows)
     table = format_table(["study", "wall [s]", ""], rows)
-    return (f"{table}\nsummed run time per law in the serial paper study [s]: {laws}\n"
-            f"({os.cpu_count()} cores; wall times include process start-up)")
+    where = ("serial paper study" if not quick else
+             "serial montecarlo sample (--quick: no paper study)")
+    return (f"{table}\nsummed run time per law in the {where} [s]: {laws}\n"
+            f"({usable_cores()} usable cores, {load}; wall times include process start-up)")

@@ -7,51 +7,121 @@ is the same command.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 from qpguide.errors import OptionError, QpguideError
 
-__all__ = ["main", "build_parser", "parse_settings"]
+__all__ = ["main", "build_parser", "parse_settings", "usable_cores"]
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more, got {n}")
+    return n
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the system has one).
+
+    The same as :func:`qpguide.studies.runner.usable_cores`, without importing
+    the simulator just to print the help or the version.
+    """
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from qpguide.bench import SECTIONS
     from qpguide.version import __version__
 
+    cores = usable_cores()
     p = argparse.ArgumentParser(
         prog="qpguide",
-        description="Design, compare and report guidance laws of omnidirectional robots.")
-    p.add_argument("--version", action="version", version=f"qpguide {__version__}")
-    sub = p.add_subparsers(dest="verb", required=True)
+        description="Guidance laws for omnidirectional (Swedish-wheeled) robots: check a "
+                    "robot model, run a study that compares laws, robots, references and "
+                    "initial conditions, and turn its results into a PDF report.",
+        epilog="Examples: qpguide check-model models/volksbot.toml; qpguide run "
+               "studies/paper_fig4.toml; qpguide report results/paper_fig4. "
+               "Run 'qpguide COMMAND --help' for the options of a command.")
+    p.add_argument("--version", action="version", version=f"qpguide {__version__}",
+                   help="print the version of qpguide and exit")
+    sub = p.add_subparsers(dest="verb", required=True, metavar="COMMAND")
 
-    c = sub.add_parser("check-model", help="print the Lemma 1 analysis of a robot model file")
-    c.add_argument("file", help="robot model (TOML)")
+    c = sub.add_parser(
+        "check-model", help="check a robot model file (Lemma 1, speed limits, dynamics)",
+        description="Check a robot model against Lemma 1 of the paper (C.1: no wheel "
+                    "with a roller angle of 90 deg; C.2: no chassis motion that turns no "
+                    "wheel) and print its speed limits, its dynamics and the "
+                    "low-level loops designed for it. Exit status: 0 for a regular model, "
+                    "1 for a singular one, 2 if the file cannot be read.")
+    c.add_argument("file", help="robot model file (TOML), e.g. models/volksbot.toml")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="replace a value of the file, by dotted key (a TOML value, e.g. "
-                        "dynamics.mu=0.3); repeat for several")
+                   help="change one value of the model without editing the file: a dotted "
+                        "key and a TOML value, e.g. --set dynamics.mu=0.3; repeat the "
+                        "option to change several values")
 
-    r = sub.add_parser("run", help="run a study file and print its metrics table")
-    r.add_argument("study", help="study file (TOML)")
-    r.add_argument("-o", "--output", help="results folder (default: results/<study name>)")
-    r.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
-    r.add_argument("--executor", choices=("process", "dask"), default="process")
-    r.add_argument("--scheduler", help="Dask scheduler address (with --executor dask; "
-                   "default: a local cluster of --jobs workers)")
+    r = sub.add_parser(
+        "run", help="run a study file, print its metrics tables and write its report",
+        description="Run every combination of robots, laws, priorities, references, "
+                    "initial conditions and plants of a study file, store the results in a "
+                    "folder, print the metrics tables and write a PDF report. Running the "
+                    "same command again reuses the finished runs (an interrupted study "
+                    "resumes). Exit status: 0 if every run succeeded, 1 if some run "
+                    "failed, 2 for an error in the study file, 130 if interrupted.")
+    r.add_argument("study", help="study file (TOML), e.g. studies/paper_fig4.toml")
+    r.add_argument("-o", "--output", metavar="FOLDER",
+                   help="results folder (default: results/STUDY-NAME in the current "
+                        "folder); runs already finished there are reused")
+    r.add_argument("--jobs", type=_jobs, default=cores, metavar="N",
+                   help="number of runs computed at the same time, each in its own "
+                        f"process (default: {cores}, the CPU cores this process may use); "
+                        "1 computes the runs one after another in this process")
+    r.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help="where the runs are computed: 'process' (default) in worker "
+                        "processes on this computer, 'dask' on the workers of a Dask "
+                        "cluster (needs the distributed package; see --scheduler)")
+    r.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler, e.g. tcp://host:8786, with "
+                        "--executor dask (default: start a local cluster of N workers, "
+                        "N from --jobs)")
     r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
-                   help="where to write the PDF report (default: report.pdf in the results folder)")
-    r.add_argument("--no-report", action="store_true", help="write no PDF report")
+                   help="write the PDF report to this file (default: report.pdf in the "
+                        "results folder)")
+    r.add_argument("--no-report", action="store_true",
+                   help="write no PDF report (the metrics tables are still printed)")
     r.add_argument("--fresh", action="store_true",
-                   help="rerun every run, even those already finished in the results folder")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+                   help="compute every run again, even those already finished in the "
+                        "results folder")
+    r.add_argument("--quiet", action="store_true",
+                   help="show no progress: neither the progress bar on a terminal nor "
+                        "the line printed every 5 s when the output goes to a file or pipe")
 
-    rep = sub.add_parser("report", help="turn a results folder into a PDF report")
-    rep.add_argument("results", help="results folder written by 'qpguide run'")
-    rep.add_argument("-o", "--output", help="PDF file (default: report.pdf in the results folder)")
+    rep = sub.add_parser(
+        "report", help="turn a results folder into a PDF report",
+        description="Write the PDF report of a results folder written by 'qpguide run' "
+                    "(the same folder always gives the same file).")
+    rep.add_argument("results", metavar="FOLDER", help="results folder written by 'qpguide run'")
+    rep.add_argument("-o", "--output", metavar="PDF",
+                     help="PDF file to write (default: report.pdf in the results folder)")
 
-    b = sub.add_parser("bench", help="benchmarks: medians over many repetitions")
-    b.add_argument("sections", nargs="*", help="sections to run (default: all)")
-    b.add_argument("--quick", action="store_true", help="fewer repetitions")
+    b = sub.add_parser(
+        "bench", help="time the laws, solvers, plants and whole studies on this computer",
+        description="Benchmarks: medians and 99th percentiles of the time per call of "
+                    "every guidance law, solver and plant, and the wall time of whole "
+                    "studies serially and on two processes.")
+    b.add_argument("sections", nargs="*", metavar="SECTION",
+                   help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
+    b.add_argument("--quick", action="store_true",
+                   help="fewer repetitions and smaller studies, to finish in about a minute")
     return p
 
 
@@ -82,13 +152,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.verb == "check-model":
-            from qpguide.analysis.model_check import describe_model
-            from qpguide.robot.loader import load_robot
+            from qpguide.cli.check_model import check_model
 
-            robot = load_robot(args.file, analysis_only=True,
-                               overrides=parse_settings(args.set))
-            print(describe_model(robot))
-            return 1 if robot.singular else 0
+            return check_model(args.file, parse_settings(args.set))
         if args.verb == "run":
             from qpguide.cli.run import run_command
 

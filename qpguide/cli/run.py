@@ -23,10 +23,15 @@ def default_report_path(results: Path) -> Path:
 
 
 def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
-                 file: TextIO | None = None) -> None:
-    """Print the feasibility, metrics and convergence-order tables as plain text."""
+                 file: TextIO | None = None, period: float | None = None) -> None:
+    """Print the feasibility, metrics, convergence-order and solver tables as plain text.
+
+    ``period`` is the guidance period [s]: solver lines whose 99th-percentile
+    command time exceeds it are flagged.
+    """
     out = file if file is not None else sys.stdout
-    blocks = [tb.feasibility_table(feasibility), *tb.metrics_tables(rows), tb.order_table(rows)]
+    blocks = [tb.feasibility_table(feasibility), *tb.metrics_tables(rows), tb.order_table(rows),
+              tb.solver_table(rows, period)]
     failures = tb.failure_table(rows)
     if failures is not None:
         blocks.append(failures)
@@ -67,7 +72,7 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"study '{study.name}': {len(outcome.rows)} runs ({outcome.executed} executed, "
           f"{outcome.skipped} reused, {outcome.failed} failed) in {outcome.wall_time:.1f} s; "
           f"results in {out}/ ({', '.join(outcome.files)})\n")
-    print_tables(outcome.rows, outcome.feasibility)
+    print_tables(outcome.rows, outcome.feasibility, period=study.dt)
     if not getattr(args, "no_report", False):
         from qpguide.reporting import write_report
 

@@ -77,6 +77,29 @@ class Results:
         return env
 
     @cached_property
+    def provenance(self) -> str:
+        """Which code computed the runs, and when: one sentence from ``environment.json``.
+
+        E.g. "110 runs computed at a07be60 (clean) on 2026-12-15 11:13 UTC", or
+        runs per revision when they differ. A folder written before runs kept
+        their provenance states the one revision and date it recorded.
+        """
+        env = self.environment
+        prov = env.get("provenance")
+        if isinstance(prov, dict) and prov.get("text"):
+            return str(prov["text"])
+        rev = str(env.get("git_revision", "unknown"))
+        if rev in ("", "unknown"):
+            at = "an unknown revision"
+        else:
+            state = "uncommitted changes" if rev.endswith("+dirty") else "clean"
+            at = f"{rev.removesuffix('+dirty')[:7]} ({state})"
+        date = str(env.get("date", ""))[:16]
+        n = len(self.rows)
+        return (f"{n} {'run' if n == 1 else 'runs'} computed at {at} on "
+                f"{date + ' UTC' if date else 'an unknown date'}")
+
+    @cached_property
     def feasibility(self) -> list[dict[str, Any]]:
         feas: list[dict[str, Any]] = self._json("feasibility.json")
         return feas

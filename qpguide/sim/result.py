@@ -6,14 +6,15 @@ Reporting reads this type and nothing else (graphics read only data).
 from __future__ import annotations
 
 import json
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SimResult"]
+__all__ = ["SimResult", "COMPACT_FORMAT", "FIXED_BITS"]
 
 Array = NDArray[np.float64]
 
@@ -85,7 +86,7 @@ class SimResult:
     meta: dict[str, Any] = field(default_factory=dict)
     signals: dict[str, Array] = field(default_factory=dict)
 
-    _ARRAYS = ("t", "pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r", "e_phi",
+    ARRAYS = ("t", "pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r", "e_phi",
                "qdot_cmd", "qdot", "twist", "weights", "capacities", "saturated",
                "solve_time", "qdot_max")
 
@@ -94,21 +95,274 @@ class SimResult:
         """Guidance period [s]."""
         return float(self.t[1] - self.t[0])
 
-    def to_npz(self, path: str | Path) -> None:
-        """Write to ``path`` (``.npz``, no pickles). Not atomic: see the study runner."""
-        arrays = {k: getattr(self, k) for k in self._ARRAYS}
-        arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
-        header = {"task_names": self.task_names, "fallbacks": self.fallbacks, "meta": self.meta}
-        arrays["header_json"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-        with open(path, "wb") as f:
-            np.savez_compressed(f, **arrays)
+    def to_npz(self, path: str | Path | BinaryIO, *, compact: bool = False) -> None:
+        """Write to ``path`` (a file name or a binary file object; ``.npz``, no pickles).
+
+        Not atomic: see the study runner.
+
+        Parameters
+        ----------
+        path : str, Path or binary file
+        compact : bool
+            ``False`` (default): every array as it is, in float64, one
+            ``.npy`` entry each (``np.load`` reads them by name).
+            ``True``: the compact format of the results folders (format 2,
+            :data:`COMPACT_FORMAT`): the arrays the report and the metrics
+            difference or threshold kept bit-exact (``t``, ``e_r``,
+            ``e_phi``, ``qdot_max``, ``saturated``, and the zero pattern of
+            ``weights`` and ``capacities``), the others at float32 precision;
+            about 10 times smaller. :meth:`from_npz` reads both.
+        """
+        if compact:
+            arrays = _compact_arrays(self)
+        else:
+            arrays = {k: getattr(self, k) for k in self.ARRAYS}
+            arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
+            header = {"task_names": self.task_names, "fallbacks": self.fallbacks,
+                      "meta": self.meta}
+            arrays["header_json"] = _json_array(header)
+        if isinstance(path, (str, Path)):
+            with open(path, "wb") as f:
+                _save(f, arrays, compact)
+        else:
+            _save(path, arrays, compact)
 
     @classmethod
-    def from_npz(cls, path: str | Path) -> SimResult:
-        """Read a file written by :meth:`to_npz`."""
+    def from_npz(cls, path: str | Path | BinaryIO) -> SimResult:
+        """Read a file written by :meth:`to_npz` (either format, and files of earlier versions).
+
+        Raises
+        ------
+        ValueError
+            The file is not a SimResult ``.npz`` or is of a newer format.
+        """
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["header_json"]).decode())
-            kw: dict[str, Any] = {k: z[k] for k in cls._ARRAYS}
-            signals = {k[len("signal__"):]: z[k] for k in z.files if k.startswith("signal__")}
+            if "storage" in header:
+                kw, signals = _decode_compact(header["storage"], z["payload"], path)
+            else:
+                kw = {k: z[k] for k in cls.ARRAYS}
+                signals = {k[len("signal__"):]: z[k] for k in z.files
+                           if k.startswith("signal__")}
         return cls(**kw, task_names=list(header["task_names"]), fallbacks=int(header["fallbacks"]),
                    meta=dict(header["meta"]), signals=signals)
+
+
+# ---------------------------------------------------------------- the compact format
+
+COMPACT_FORMAT = 2
+"""Version of the compact ``.npz`` format written by ``to_npz(compact=True)``."""
+
+FIXED_BITS = 24
+"""Significant bits of a ``fixed`` column: float32's, at the column's largest magnitude."""
+
+_EXACT = ("t", "e_r", "e_phi")
+"""Kept bit-exact (float64): the metrics and the report's error plots threshold them
+(``t`` is usually stored as ``arange(K + 1) * dt``, checked to be bit-identical)."""
+
+_FLOAT32 = ("weights", "capacities")
+"""float32, with zero, sign and NaN kept exactly (the report masks ``w == 0 & c > 0``)."""
+
+_RAW = ("saturated", "qdot_max")
+"""Stored as they are (bool; the wheel limits in float64)."""
+
+
+def _save(f: BinaryIO, arrays: dict[str, Any], compact: bool) -> None:
+    if compact:  # the payload is compressed already: stored as it is
+        np.savez(f, **arrays)
+    else:
+        np.savez_compressed(f, **arrays)
+
+
+def _json_array(obj: Any) -> NDArray[np.uint8]:
+    return np.frombuffer(json.dumps(obj).encode(), dtype=np.uint8)
+
+
+def _shuffle(v: NDArray[Any]) -> bytes:
+    """Bytes of ``v`` grouped by significance (byte 0 of every value, then byte 1, ...)."""
+    n = v.dtype.itemsize
+    return np.ascontiguousarray(v).view(np.uint8).reshape(-1, n).T.tobytes()
+
+
+def _unshuffle(b: bytes, dtype: Any, count: int) -> NDArray[Any]:
+    n = np.dtype(dtype).itemsize
+    return np.frombuffer(b, dtype=np.uint8).reshape(n, count).T.copy().view(dtype).ravel()
+
+
+def _columns(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` as (columns, samples): time runs along the last axis."""
+    return np.ascontiguousarray(a.reshape(a.shape[0], -1).T)
+
+
+def _delta(v: NDArray[Any], order: int) -> NDArray[Any]:
+    """``order``-fold differences along the last axis, first values kept (wrapping ints)."""
+    v = v.copy()
+    for _ in range(order):
+        v[:, 1:] = v[:, 1:] - v[:, :-1]
+    return v
+
+
+def _undelta(v: NDArray[Any], order: int) -> NDArray[Any]:
+    for _ in range(order):
+        v = np.cumsum(v, axis=1, dtype=v.dtype)
+    return v
+
+
+def _narrowest(u: NDArray[np.uint64]) -> NDArray[Any]:
+    top = int(u.max()) if u.size else 0
+    for dt in (np.uint8, np.uint16, np.uint32):
+        if top <= np.iinfo(dt).max:
+            return u.astype(dt)
+    return u
+
+
+def _encode_bits(a: NDArray[Any], dtype: Any, order: int) -> tuple[dict[str, Any], bytes]:
+    """Lossless: the bit patterns of ``a`` (as ``dtype``), differenced along time."""
+    uint = np.uint32 if np.dtype(dtype).itemsize == 4 else np.uint64
+    v = _delta(_columns(a.astype(dtype)).view(uint), order)
+    return {"order": order}, _shuffle(v)
+
+
+def _decode_bits(info: dict[str, Any], b: bytes, dtype: Any, shape: tuple[int, ...]
+                 ) -> NDArray[Any]:
+    uint = np.uint32 if np.dtype(dtype).itemsize == 4 else np.uint64
+    n = int(np.prod(shape))
+    ncol = n // shape[0] if shape[0] else 0
+    v = _unshuffle(b, uint, n).reshape(ncol, shape[0])
+    v = _undelta(v, int(info["order"]))
+    return np.ascontiguousarray(v.view(dtype).T).reshape(shape)
+
+
+def _encode_fixed(a: NDArray[np.float64]) -> tuple[dict[str, Any], bytes] | None:
+    """Integer multiples of a power of two per column, rounded toward zero.
+
+    The step of a column is ``2**(ceil(log2 max|x|) - FIXED_BITS)``: the
+    error is below one step (below ``2**(1 - FIXED_BITS) max|x|``) and a
+    stored value is never larger in magnitude than the computed one (bounds
+    such as ``|qdot_cmd| <= qdot_max`` still hold). ``None`` for arrays with
+    non-finite values.
+    """
+    cols = _columns(a)
+    if not np.all(np.isfinite(cols)):
+        return None
+    peak = np.max(np.abs(cols), axis=1) if cols.shape[1] else np.zeros(cols.shape[0])
+    exps = [int(np.frexp(p)[1]) - FIXED_BITS if p > 0 else 0 for p in peak]
+    steps = np.ldexp(1.0, np.array(exps, dtype=np.int64))[:, None]
+    q = np.trunc(cols / steps).astype(np.int64)
+    d = _delta(q, 3)
+    zigzag = ((d << 1) ^ (d >> 63)).view(np.uint64)
+    packed = _narrowest(zigzag)
+    return {"exponents": exps, "int": packed.dtype.str}, _shuffle(packed)
+
+
+def _decode_fixed(info: dict[str, Any], b: bytes, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    n = int(np.prod(shape))
+    ncol = n // shape[0] if shape[0] else 0
+    u = _unshuffle(b, np.dtype(info["int"]), n).astype(np.uint64).reshape(ncol, shape[0])
+    d = (u >> np.uint64(1)).view(np.int64) ^ -(u & np.uint64(1)).view(np.int64)
+    q = _undelta(d, 3)
+    steps = np.ldexp(1.0, np.array(info["exponents"], dtype=np.int64))[:, None]
+    return np.ascontiguousarray((q * steps).T).reshape(shape)
+
+
+def _float32_keeps_pattern(a: NDArray[np.float64]) -> bool:
+    """float32 keeps where ``a`` is zero, its signs and its NaNs (and overflows nothing)."""
+    b = a.astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        return bool(np.array_equal(a == 0, b == 0) and np.array_equal(a > 0, b > 0)
+                    and np.array_equal(a < 0, b < 0)
+                    and np.array_equal(np.isnan(a), np.isnan(b))
+                    and np.array_equal(np.isinf(a), np.isinf(b)))
+
+
+def _encode(name: str, a: NDArray[Any], meta: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
+    """The codec of one array (see :func:`qpguide.studies.storage` for the list)."""
+    a = np.asarray(a)
+    entry: dict[str, Any] = {"shape": list(a.shape), "dtype": a.dtype.str}
+    if name == "t":
+        dt = meta.get("dt")
+        if (isinstance(dt, float) and a.ndim == 1
+                and np.array_equal(a, np.arange(a.shape[0], dtype=float) * dt)):
+            return {**entry, "codec": "arange", "dt": dt}, b""
+    if name == "solve_time" and a.size and np.all(np.isfinite(a)) and np.all(a >= 0) \
+            and float(a.max()) < 1e9:
+        ns = np.round(a * 1e9).astype(np.uint64)
+        return {**entry, "codec": "nanoseconds", "int": _narrowest(ns).dtype.str}, \
+            _shuffle(_narrowest(ns))
+    if a.dtype != np.float64 or a.ndim == 0 or a.shape[0] < 4 or name in _RAW:
+        return {**entry, "codec": "raw"}, a.tobytes()
+    if name in _EXACT:
+        info, data = _encode_bits(a, np.float64, 3)
+        return {**entry, "codec": "float64", **info}, data
+    if name in _FLOAT32:
+        if _float32_keeps_pattern(a):
+            info, data = _encode_bits(a, np.float32, 2)
+            return {**entry, "codec": "float32", **info}, data
+        info, data = _encode_bits(a, np.float64, 3)
+        return {**entry, "codec": "float64", **info}, data
+    fixed = _encode_fixed(a)
+    if fixed is not None:
+        return {**entry, "codec": "fixed", **fixed[0]}, fixed[1]
+    info, data = _encode_bits(a, np.float32, 2)
+    return {**entry, "codec": "float32", **info}, data
+
+
+def _decode(entry: dict[str, Any], b: bytes) -> NDArray[Any]:
+    shape = tuple(int(n) for n in entry["shape"])
+    dtype = np.dtype(entry["dtype"])
+    codec = entry["codec"]
+    if codec == "arange":
+        return np.arange(shape[0], dtype=float) * float(entry["dt"])
+    if codec == "raw":
+        return np.frombuffer(b, dtype=dtype).reshape(shape).copy()
+    if codec == "nanoseconds":
+        ns = _unshuffle(b, np.dtype(entry["int"]), int(np.prod(shape)))
+        return (ns.astype(np.float64) / 1e9).reshape(shape)
+    if codec == "float64":
+        return _decode_bits(entry, b, np.float64, shape)
+    if codec == "float32":
+        return _decode_bits(entry, b, np.float32, shape).astype(np.float64)
+    if codec == "fixed":
+        return _decode_fixed(entry, b, shape)
+    raise ValueError(f"unknown codec {codec!r}")
+
+
+def _compact_arrays(res: SimResult) -> dict[str, NDArray[Any]]:
+    """The entries of a compact ``.npz``: ``header_json`` and one zlib-compressed ``payload``."""
+    chunks: list[bytes] = []
+    index: dict[str, Any] = {}
+    offset = 0
+    named = [(k, getattr(res, k)) for k in res.ARRAYS]
+    named += [(f"signal__{k}", v) for k, v in res.signals.items()]
+    for name, a in named:
+        entry, data = _encode(name, a, res.meta)
+        blob = zlib.compress(data, 9) if data else b""
+        entry.update(offset=offset, length=len(blob))
+        index[name] = entry
+        chunks.append(blob)
+        offset += len(blob)
+    header = {"task_names": res.task_names, "fallbacks": res.fallbacks, "meta": res.meta,
+              "storage": {"format": COMPACT_FORMAT, "arrays": index}}
+    return {"header_json": _json_array(header),
+            "payload": np.frombuffer(b"".join(chunks), dtype=np.uint8)}
+
+
+def _decode_compact(storage: dict[str, Any], payload: NDArray[np.uint8], path: Any
+                    ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+    fmt = storage.get("format")
+    if fmt != COMPACT_FORMAT:
+        raise ValueError(f"{path}: SimResult file format {fmt!r}, this qpguide reads "
+                         f"{COMPACT_FORMAT} and the plain format (update qpguide, or rerun "
+                         "the study with --fresh)")
+    raw = payload.tobytes()
+    kw: dict[str, Any] = {}
+    signals: dict[str, NDArray[Any]] = {}
+    for name, entry in storage["arrays"].items():
+        start, n = int(entry["offset"]), int(entry["length"])
+        data = zlib.decompress(raw[start:start + n]) if n else b""
+        a = _decode(entry, data)
+        if name.startswith("signal__"):
+            signals[name[len("signal__"):]] = a
+        else:
+            kw[name] = a
+    return kw, signals

@@ -15,8 +15,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
-import tempfile
 import time
 import traceback
 import warnings
@@ -50,8 +48,8 @@ class RunOutcome:
         ``"error"``), ``error`` text and traceback, warnings, metrics and the
         wall time of the run [s].
     npz : bytes or None
-        The :class:`~qpguide.sim.result.SimResult` as ``.npz`` bytes (``None``
-        if the run raised).
+        The :class:`~qpguide.sim.result.SimResult` as ``.npz`` bytes in the
+        compact format (``to_npz(compact=True)``; ``None`` if the run raised).
     """
 
     run_id: str
@@ -94,7 +92,7 @@ def execute(spec: RunSpec) -> RunOutcome:
                                plant_label=spec.plant.name)
             metrics = compute_metrics(result, spec.position_tol, spec.heading_tol)
             buf = io.BytesIO()
-            _write_npz(result, buf)
+            result.to_npz(buf, compact=True)
             npz: bytes | None = buf.getvalue()
             record.update(status="ok", error="", traceback="",
                           metrics=_jsonable_metrics(metrics))
@@ -134,18 +132,6 @@ def _gap_record(spec: RunSpec, robot: Robot, result: Any) -> dict[str, Any]:
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"t": g.t, "priority": g.priority, "sigma_bound_use": g.sigma_bound_use,
             "exact_bound_use": g.exact_bound_use, "text": g.describe()}
-
-
-def _write_npz(result: Any, buf: io.BytesIO) -> None:
-    # SimResult.to_npz writes to a path: go through a private temporary file.
-    fd, tmp = tempfile.mkstemp(suffix=".npz")
-    os.close(fd)
-    try:
-        result.to_npz(tmp)
-        with open(tmp, "rb") as f:
-            buf.write(f.read())
-    finally:
-        os.unlink(tmp)
 
 
 def _jsonable_metrics(m: RunMetrics) -> dict[str, Any]:

@@ -12,6 +12,9 @@ in completion order, and builds the metrics table in run order, so serial,
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -25,12 +28,56 @@ from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute, run_robot
 from qpguide.studies.expand import RunSpec, expand
 from qpguide.studies.schema import Study
-from qpguide.studies.storage import ResultsFolder
-from qpguide.util.provenance import environment
+from qpguide.studies.storage import ResultsFolder, run_provenance
+from qpguide.util import provenance
 
-__all__ = ["StudyOutcome", "run_study", "feasibility_records", "preflight", "EXECUTORS"]
+__all__ = ["StudyOutcome", "run_study", "feasibility_records", "preflight", "EXECUTORS",
+           "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
+
+PROGRESS_INTERVAL = 5.0
+"""Seconds between the progress lines printed when stderr is not a terminal."""
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(0.5)
+
+
+def _worker_init(parent: int) -> None:
+    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL).
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGTERM)``, the kernel's signal to a
+    child whose parent died. Elsewhere (or if that fails) a daemon thread
+    that ends the worker once ``os.getppid()`` is no longer the parent.
+    """
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            pr_set_pdeathsig = 1
+            armed = libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                         name="qpguide-parent-watch").start()
 
 
 @dataclass
@@ -125,7 +172,9 @@ def _process(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
     from concurrent.futures.process import BrokenProcessPool
 
     # "spawn": workers start clean (no inherited threads of BLAS, casadi or tqdm).
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    # The initializer ends a worker with this process, so a killed study leaves no orphans.
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(),))
     try:
         futures = [pool.submit(execute, s) for s in todo]
         for fut in as_completed(futures):
@@ -189,7 +238,9 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     scheduler : str, optional
         Dask scheduler address; ``None`` or ``"local"`` starts a local cluster.
     progress : bool
-        Show a progress bar (tqdm) on a terminal.
+        Show progress on stderr: a progress bar (tqdm) on a terminal, else a
+        plain line every :data:`PROGRESS_INTERVAL` seconds and at the end
+        (runs done, failed, total, estimated time left).
     fresh : bool
         Run every run again, even those finished in ``out``.
     on_outcome : callable, optional
@@ -220,27 +271,30 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
                           "the paper does not apply", stacklevel=2)
     folder = ResultsFolder(out)
     with folder.lock():
-        folder.prepare(study.text, study.robots, environment(study.seed), feas)
+        previous = folder.environment()
+        folder.prepare(study.text, study.robots, feas)
         todo = [s for s in specs if fresh or not folder.finished(s, s.fingerprint())]
         skipped = len(specs) - len(todo)
         if todo:
             preflight(study, todo)
+        # read once: every run of this invocation carries the same revision and date
+        stamp = run_provenance(provenance.environment(study.seed)) if todo else {}
         failed = 0
-        bar = _progress(len(specs), skipped, study.name, progress)
+        bar = _Progress(study.name, len(specs), skipped, progress)
         try:
             for outcome in _BACKENDS[executor](todo, jobs, scheduler):
+                outcome.record["provenance"] = stamp
                 folder.store(outcome)
                 if outcome.record["status"] != "ok":
                     failed += 1
                 if on_outcome is not None:
                     on_outcome(outcome)
-                if bar is not None:
-                    bar.update(1)
+                bar.update(outcome.record["status"] != "ok")
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
         rows = folder.table_rows(specs, feas)
         files = folder.write_table(rows)
+        folder.write_environment(folder.summarise(specs, study.seed, previous))
         wall = time.perf_counter() - t0
         folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
                              "runs": len(specs), "executed": len(todo), "skipped": skipped,
@@ -248,13 +302,83 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
 
 
-def _progress(total: int, initial: int, name: str, enabled: bool) -> Any:
-    if not enabled or total - initial < 2:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    # disable=None: only on a terminal, so logs and pipes stay clean.
-    return tqdm(total=total, initial=initial, desc=name, unit="run", disable=None,
-                dynamic_ncols=True)
+def _duration(seconds: float) -> str:
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+class _Progress:
+    """Progress of a study on stderr: tqdm on a terminal, plain lines otherwise.
+
+    The plain lines (a pipe, a log file, a batch job) come every
+    :data:`PROGRESS_INTERVAL` seconds from a timer thread, so a long run is
+    not silent, and once at the end.
+    """
+
+    def __init__(self, name: str, total: int, reused: int, enabled: bool) -> None:
+        self.name, self.total, self.reused = name, total, reused
+        self.done = self.failed = 0
+        self.t0 = time.perf_counter()
+        self.bar: Any = None
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.thread: threading.Thread | None = None
+        self.plain = False
+        if not enabled or total - reused < 1:
+            return
+        stream = sys.stderr
+        if stream is not None and stream.isatty():
+            if total - reused < 2:
+                return
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                return
+            self.bar = tqdm(total=total, initial=reused, desc=name, unit="run",
+                            dynamic_ncols=True, file=stream)
+            return
+        self.plain = True
+        self.thread = threading.Thread(target=self._tick, daemon=True,
+                                       name="qpguide-progress")
+        self.thread.start()
+
+    def _tick(self) -> None:
+        while not self.stop.wait(PROGRESS_INTERVAL):
+            self._line()
+
+    def _line(self, final: bool = False) -> None:
+        with self.lock:
+            elapsed = time.perf_counter() - self.t0
+            done = self.reused + self.done
+            head = (f"{self.name}: {done}/{self.total} runs done ({self.failed} failed, "
+                    f"{self.reused} reused)")
+            if final:
+                text = f"{head} in {_duration(elapsed)}"
+            elif self.done == 0:
+                text = f"{head}, {_duration(elapsed)} elapsed, time left not known yet"
+            else:
+                left = elapsed / self.done * (self.total - done)
+                text = f"{head}, {_duration(elapsed)} elapsed, about {_duration(left)} left"
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # stderr closed: progress is not worth failing for
+            pass
+
+    def update(self, failed: bool) -> None:
+        with self.lock:
+            self.done += 1
+            self.failed += int(failed)
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.thread is not None:
+            self.stop.set()
+            self.thread.join()
+            self._line(final=True)

@@ -1,0 +1,131 @@
+"""The ``check-model`` verb: the full description of a regular model, the cause of a singular one.
+
+A regular model gets :func:`qpguide.analysis.model_check.describe_model`. A
+singular one gets its wheels, ``M``, the Lemma 1 checks and, once, what is
+wrong and what to change: ``J`` is left out when some ``cos(gamma)`` is 0
+(it divides by it, and would show entries of 1e17), and so are the speed
+limits, the condition number and the dynamics, which do not exist for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpguide.robot.model import Robot
+
+__all__ = ["check_model", "describe_singular", "singular_causes"]
+
+PARALLEL_TOL = 1e-9
+"""Rows of ``M`` whose sine of the angle between them is below this drive along one line."""
+
+
+def check_model(file: str | Path, overrides: dict[str, Any]) -> int:
+    """Print the check of the model ``file``; 0 if regular, 1 if singular."""
+    from qpguide.analysis.model_check import describe_model
+    from qpguide.robot.loader import load_robot
+
+    robot = load_robot(file, analysis_only=True, overrides=overrides)
+    if robot.singular:
+        print(describe_singular(robot))
+        return 1
+    print(describe_model(robot))
+    return 0
+
+
+def _rows(name: str, A: np.ndarray) -> list[str]:
+    return [f"{name} =", *("  [" + ", ".join(f"{v: .6f}" for v in row) + "]" for row in A)]
+
+
+def _same_line(M: np.ndarray) -> list[tuple[int, int]]:
+    """Pairs of wheels whose rows of ``M`` are parallel: they push along the same line."""
+    pairs = []
+    for h in range(len(M)):
+        for k in range(h + 1, len(M)):
+            a, b = M[h], M[k]
+            na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+            if na == 0.0 or nb == 0.0:
+                continue
+            sine = float(np.linalg.norm(np.cross(a, b))) / (na * nb)
+            if sine < PARALLEL_TOL:
+                pairs.append((h, k))
+    return pairs
+
+
+def singular_causes(robot: Robot) -> list[str]:
+    """What makes ``robot`` singular, one sentence per cause, each with its remedy."""
+    a = robot.analysis
+    out = []
+    bad = [h for h, ok in enumerate(a.c1_ok) if not ok]
+    for h in bad:
+        out.append(f"wheel {h}: C.1 violated: gamma = {robot.wheels[h].gamma_deg:g} deg, so "
+                   "cos(gamma) = 0: its rollers roll along the direction it drives, so its "
+                   "speed does not follow from the chassis motion and J, which divides by "
+                   "cos(gamma), does not exist. Use a roller angle with |gamma| < 90 deg.")
+    if a.c2_ok:
+        return out
+    if bad:
+        omni = Robot.from_wheels(robot.name, [replace(w, gamma_deg=0.0) if h in bad else w
+                                              for h, w in enumerate(robot.wheels)],
+                                 analysis_only=True)
+        if not omni.singular:  # the C.2 failure comes from the same roller angles
+            out[-1] += (" (That also makes rank(M) < 3 here; with gamma = 0 on "
+                        f"{'that wheel' if len(bad) == 1 else 'those wheels'} the model is "
+                        "regular.)")
+            return out
+    if a.rank < 2:
+        out.append(f"C.2 violated: rank(M) = {a.rank}: the wheel speeds determine only "
+                   f"{a.rank} of the 3 components of the chassis twist. Spread the wheels "
+                   "around the chassis and turn their hub axes in different directions.")
+        return out
+    _, _, vt = np.linalg.svd(robot.M)
+    vx, vy, w = vt[-1]
+    reach = max(max(math.hypot(*wh.position) for wh in robot.wheels), 1e-3)
+    if abs(w) * reach <= 1e-9 * math.hypot(vx, vy):
+        heading = round(math.degrees(math.atan2(vy, vx)) % 180.0, 1) % 180.0
+        out.append("C.2 violated: rank(M) = 2: every wheel drives perpendicular to the "
+                   f"direction {heading:.1f} deg (body frame), so the chassis can translate "
+                   "along it without turning any wheel. Turn a hub axis (or change a roller "
+                   "angle) so that some wheel drives along that direction.")
+        return out
+    px, py = round(-vy / w, 4) + 0.0, round(vx / w, 4) + 0.0
+    pairs = _same_line(robot.M)
+    lines = (f"wheels {pairs[0][0]} and {pairs[0][1]} push along the same line, and it "
+             "and the lines of the other wheels" if pairs else
+             "the lines along which the wheels push")
+    move = f"wheel {pairs[0][1]}" if pairs else "a wheel"
+    out.append(f"C.2 violated: rank(M) = 2: {lines} all pass through the point ({px:.4f}, "
+               f"{py:.4f}) m (body frame), so the chassis can rotate about it without "
+               f"turning any wheel. Move {move}, or turn its hub axis, so that its line "
+               "misses that point.")
+    return out
+
+
+def describe_singular(robot: Robot) -> str:
+    """What ``check-model`` prints for a singular model."""
+    a = robot.analysis
+    out = [f"robot: {robot.name} ({robot.source})"]
+    if robot.description:
+        out.append(f"  {robot.description}")
+    out.append(f"wheels: {robot.n_wheels}")
+    for h, w in enumerate(robot.wheels):
+        out.append(f"  [{h}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
+                   f"{w.hub_axis_deg:7.2f} deg, gamma {w.gamma_deg:6.1f} deg, rho "
+                   f"{w.radius:.4f} m, qdot_max {w.qdot_max:.3f} rad/s")
+    out += _rows("M (eq. 8)", robot.M)
+    if all(a.c1_ok):
+        out += _rows("J (qdot = J xi)", robot.J)
+    out.append("Lemma 1:")
+    for h, ok in enumerate(a.c1_ok):
+        out.append(f"  C.1 wheel {h}: cos(gamma) != 0  {'ok' if ok else 'VIOLATED'}")
+    sv = ", ".join(f"{s:.3g}" for s in a.singular_values)
+    out.append(f"  C.2 rank(M) = 3: rank {a.rank}, singular values {sv}  "
+               f"{'ok' if a.c2_ok else 'VIOLATED'}")
+    out.append("SINGULAR: the guidance laws need a regular model; no speed limits, dynamics "
+               "or low-level loops are computed for this one.")
+    out += [f"  - {c}" for c in singular_causes(robot)]
+    return "\n".join(out)
