@@ -80,6 +80,10 @@ def test_no_module_imports_itself_through_others() -> None:
                                                                             ["a", "b"])
 
 
+PUBLIC_UNDERSCORE = frozenset({"os._exit"})
+"""Documented public functions whose names start with an underscore."""
+
+
 def test_no_private_names_are_used_across_modules() -> None:
     """No ``from qpguide.x import _y``; no ``obj._attr`` on anything but ``self``/``cls``."""
     found = []
@@ -91,6 +95,7 @@ def test_no_private_names_are_used_across_modules() -> None:
                           if a.name.startswith("_") and not a.name.startswith("__")]
             if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                     and not node.attr.startswith("__")
+                    and ast.unparse(node) not in PUBLIC_UNDERSCORE
                     and not (isinstance(node.value, ast.Name)
                              and node.value.id in ("self", "cls"))):
                 found.append(f"{f.name}:{node.lineno} {ast.unparse(node)}")

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import hashlib
 import io
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -86,8 +92,15 @@ def test_report_verb_rebuilds_the_same_pdf_and_its_text_has_the_numbers(
     assert hashlib.sha256(pdf.read_bytes()).digest() == hashlib.sha256(first).digest()
     reader = pypdf.PdfReader(pdf)
     text = "\n".join(p.extract_text() for p in reader.pages)
-    # title, robot, scenario x3, tables, findings, the conservatism step of the sigma run
-    assert len(reader.pages) == 1 + 1 + 3 + 1 + 1 + 1
+    # summary (+ contents), robot, scenario x 4, tables, findings, the conservatism step
+    # of the sigma run, appendix A-C: one outline entry per part
+    assert "Study 'cli_tiny': summary" in reader.pages[0].extract_text()
+    titles = [o.title for o in reader.outline]
+    assert titles[:3] == ["Summary", "Contents", "Robot 'volksbot': geometry, Lemma 1, "
+                                                 "feasible twists"]
+    assert titles[-3:] == ["Appendix A: the study as run", "Appendix B: robot models",
+                           "Appendix C: provenance"]
+    assert len(reader.pages) >= 1 + 1 + 4 + 1 + 1 + 1 + 3
     rows = read_csv(tmp / "results" / "metrics.csv")
     for r in rows:
         assert f"{r['iae_position']:.2f}" in text
@@ -153,3 +166,142 @@ def test_missing_study_file_and_results_folder(tmp_path: Path,
     assert "file not found" in capsys.readouterr().err
     assert main(["report", str(tmp_path / "none")]) == 2
     assert "results folder not found" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- what a user sees
+
+def test_version_and_python_m(capsys: pytest.CaptureFixture[str]) -> None:
+    from qpguide.version import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"qpguide {__version__}"
+    out = subprocess.run([sys.executable, "-m", "qpguide", "--version"], capture_output=True,
+                         text=True, check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.stdout.strip() == f"qpguide {__version__}"
+
+
+@pytest.mark.parametrize("verb", ["check-model", "run", "report", "bench"])
+def test_every_option_has_a_help_text_for_users(verb: str) -> None:
+    from qpguide.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    p = sub.choices[verb]
+    assert p.description and "`" not in p.description
+    for action in p._actions:
+        if isinstance(action, argparse._HelpAction):
+            continue
+        assert action.help, f"{verb} {action.option_strings or action.dest}: no help text"
+        assert "`" not in action.help and "TODO" not in action.help
+    text = p.format_help()
+    if verb == "run":
+        from qpguide.studies.runner import usable_cores
+
+        assert f"(default: {usable_cores()}, the CPU cores" in text
+        assert "--executor" in text and "Dask" in text
+
+
+def test_jobs_defaults_to_the_usable_cores_and_refuses_zero(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from qpguide.cli import build_parser
+
+    args = build_parser().parse_args(["run", "x.toml"])
+    assert args.jobs == (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                         else os.cpu_count())
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["run", "x.toml", "--jobs", "0"])
+    assert "must be 1 or more" in capsys.readouterr().err
+
+
+def test_progress_lines_when_stderr_is_not_a_terminal(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from qpguide.studies import runner
+
+    monkeypatch.setattr(runner, "PROGRESS_INTERVAL", 0.05)
+    path = tmp_path / "p.toml"
+    path.write_text(STUDY.format(robot=MODELS / "volksbot.toml").replace(
+        "dt = 0.02", "dt = 0.005"))
+    assert main(["run", str(path), "-o", str(tmp_path / "r"), "--no-report",
+                 "--jobs", "1"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    lines = [x for x in err if x.startswith("cli_tiny: ")]
+    assert len(lines) >= 2, err
+    assert lines[-1].startswith("cli_tiny: 3/3 runs done (0 failed, 0 reused) in ")
+    assert any("left" in x or "not known yet" in x for x in lines[:-1])
+    assert main(["run", str(path), "-o", str(tmp_path / "q"), "--no-report", "--jobs", "1",
+                 "--quiet"]) == 0
+    assert "runs done" not in capsys.readouterr().err
+
+
+def _singular_copy(tmp_path: Path) -> Path:
+    text = (MODELS / "volksbot.toml").read_text()
+    text = text.replace("polar_position = [0.25, 210.0]", "polar_position = [0.25, 90.0]")
+    text = text.replace("hub_axis_deg = 210.0", "hub_axis_deg = 90.0")  # wheel 1 = wheel 0
+    p = tmp_path / "twins.toml"
+    p.write_text(text)
+    return p
+
+
+def test_check_model_of_a_singular_model_states_the_cause_once(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check-model", str(_singular_copy(tmp_path))]) == 1
+    out = capsys.readouterr().out
+    assert out.count("wheels 0 and 1 push along the same line") == 1
+    assert out.count("SINGULAR") == 1 and out.count("rank(M) = 2") == 1
+    assert "not all parallel" not in out and "Move wheel 1" in out
+    gamma = (MODELS / "volksbot.toml").read_text().replace("gamma_deg = 0.0",
+                                                           "gamma_deg = 90.0", 1)
+    (tmp_path / "g.toml").write_text(gamma)
+    assert main(["check-model", str(tmp_path / "g.toml")]) == 1
+    out = capsys.readouterr().out
+    assert "J (qdot" not in out  # it divides by cos(gamma) = 0
+    assert "e+1" not in out and "e17" not in out
+    assert all(len(x) < 40 or max(abs(float(v)) for v in x.strip(" []").split(",")) < 1e3
+               for x in out.splitlines() if x.startswith("  [") and "," in x and "b =" not in x)
+    assert out.count("C.1 violated: gamma = 90 deg, so cos(gamma) = 0") == 1
+    assert "with gamma = 0 on that wheel the model is regular" in out
+    assert "Move a wheel" not in out
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True,
+                         text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and ps")
+def test_a_killed_run_leaves_no_worker_processes(tmp_path: Path) -> None:
+    # runs of a few seconds each, so a worker is mid-run when its parent is killed
+    path = tmp_path / "long.toml"
+    path.write_text(STUDY.format(robot=MODELS / "volksbot.toml").replace(
+        "duration = 12.0", "duration = 300.0").replace("dt = 0.02", "dt = 0.002"))
+    proc = subprocess.Popen([sys.executable, "-m", "qpguide", "run", str(path), "-o",
+                             str(tmp_path / "r"), "--jobs", "2", "--no-report", "--quiet"],
+                            env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    workers: list[int] = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = [c for c in _children(proc.pid)
+                   if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode(
+                       errors="replace")] if proc.poll() is None else []
+    assert len(workers) >= 2, "the workers did not start"
+    time.sleep(1.0)  # inside their first runs
+    everyone = _children(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(_alive(p) for p in everyone):
+        time.sleep(0.1)
+    assert not [p for p in everyone if _alive(p)], "orphaned worker processes"

@@ -23,7 +23,7 @@ MODELS = ROOT / "models"
 
 STUDY = f"""
 name = "report_study"
-description = "paper scenario, short: sigma against scale"
+description = "paper scenario, short: sigma against scale and exact"
 robots = ["{MODELS / 'volksbot.toml'}"]
 duration = 20.0
 dt = 0.02
@@ -35,6 +35,8 @@ heading = 0.02
 name = "scale"
 [[controller]]
 name = "sigma"
+[[controller]]
+name = "exact"
 [[reference]]
 name = "circle"
 type = "circle"
@@ -83,13 +85,79 @@ def test_pages_and_sections(report: tuple[Path, Any]) -> None:
     pdf, info = report
     reader = pypdf.PdfReader(pdf)
     assert len(reader.pages) == info.pages
-    # title, robot, a named scenario x 3 pages, random: box plots + envelopes, tables, findings
-    assert info.sections[:2] == ["title", "robot"]
-    assert info.sections.count("scenario") == 3
+    # summary (+ contents), robot, a named scenario x 3 pages, random: box plots +
+    # envelopes, tables, findings, the conservatism step, the appendix
+    assert info.sections[0] == "summary"
+    assert "contents" in info.sections[:3] or info.sections[:2] == ["summary", "summary"]
+    assert info.sections.index("robot") < info.sections.index("scenario")
+    assert info.sections.count("scenario") == 4
     assert info.sections.count("random") == 2
-    assert "table" in info.sections and info.sections[-2:] == ["findings", "gap"]
+    order = [s for i, s in enumerate(info.sections) if s not in info.sections[:i]]
+    assert order[-5:] == ["random", "table", "findings", "gap", "appendix"]
     meta = reader.metadata
     assert meta is not None and meta.title == "qpguide study report: report_study"
+    assert meta.creation_date is not None
+
+
+def test_contents_and_outline_point_at_their_pages(report: tuple[Path, Any]) -> None:
+    """Every outline entry is on the contents page with its page number, and the page it
+    points at carries the entry's heading."""
+    pypdf = pytest.importorskip("pypdf")
+    pdf, info = report
+    reader = pypdf.PdfReader(pdf)
+    entries = [(o.title, reader.get_destination_page_number(o)) for o in reader.outline]
+    titles = [t for t, _ in entries]
+    assert titles[:2] == ["Summary", "Contents"]
+    for needed in ("Robot 'volksbot': geometry, Lemma 1, feasible twists", "Comparison tables",
+                   "Findings (generated from the metrics table)", "Appendix A: the study as run",
+                   "Appendix C: provenance"):
+        assert needed in titles, needed
+    contents = next(i for t, i in entries if t == "Contents")
+    toc_text = " ".join(reader.pages[contents].extract_text().split())
+    for title, index in entries:
+        assert f"{title} {index + 1}" in toc_text, title
+        if title.startswith(("Robot '", "Comparison", "Findings", "Appendix")):
+            page_text = " ".join(reader.pages[index].extract_text().split())
+            assert title.split(":")[0] in page_text, title
+    assert [i for _, i in entries] == sorted(i for _, i in entries)
+
+
+def test_summary_states_the_numbers_of_the_metrics_table(results: Path,
+                                                         report: tuple[Path, Any]) -> None:
+    """Page 1-2 carry the headline numbers, read from metrics.csv."""
+    pypdf = pytest.importorskip("pypdf")
+    pdf, info = report
+    reader = pypdf.PdfReader(pdf)
+    n = info.sections.count("summary")
+    text = " ".join(" ".join(p.extract_text() for p in reader.pages[:n]).split())
+    rows = read_csv(results / "metrics.csv")
+    assert f"{len(rows)} runs ({len(rows)} succeeded)" in text
+    sigma = next(r for r in rows if r["label"] == "sigma" and r["priority"] == "position"
+                 and r["initial"] == "paper")
+    assert f"sigma {sigma['settle_position']:.2f} s against" in text
+    assert f"sigma (position) {sigma['bound_use_saturated']:.2f}" in text
+    tested = [r for r in rows if r["label"] == "sigma" and r["priority"] == "position"
+              and tb.observed_order(r) != "undisturbed"]
+    first = sum(r["first"] == "position" for r in tested)
+    assert f"sigma {first} of {len(tested)}" in text
+    assert "PAPER.md" not in text and "../shared" not in text
+
+
+def test_solver_table_flags_command_times_beyond_the_period() -> None:
+    def row(label: str, p99: float) -> dict[str, Any]:
+        return {"run_id": label, "robot": "r", "reference": "c", "initial": "p",
+                "initial_kind": "named", "plant": "kinematic", "label": label,
+                "controller": label, "priority": "position", "status": "ok", "error": "",
+                "fallbacks": 0, "n_warnings": 0, "cmd_time_median": 1e-3,
+                "cmd_time_p99": p99, "wall_time": 1.0}
+
+    rows = [row("fast", 0.0099), row("slow", 0.0105), row("edge", 0.01)]
+    table = tb.solver_table(rows, period=0.01)
+    assert table.highlight == [1]
+    assert "exceeds the guidance period (10 ms)" in table.note
+    assert tb.solver_table(rows).highlight == []
+    lines = tb.to_text(table).splitlines()
+    assert lines[4].rstrip().endswith("!!") and not lines[3].rstrip().endswith("!!")
 
 
 def _text(pdf: Path) -> str:
@@ -100,7 +168,8 @@ def _text(pdf: Path) -> str:
 def test_pdf_text_holds_the_sections_and_the_numbers_of_the_table(
         results: Path, report: tuple[Path, Any]) -> None:
     text = _text(report[0])
-    for heading in ("Study 'report_study'", "What was compared", "Provenance",
+    for heading in ("Study 'report_study': summary", "Findings in numbers", "Contents",
+                    "Appendix A: the study as run", "Appendix C: provenance",
                     "Robot 'volksbot'", "Lemma 1", "Paths and errors", "Wheel speeds against",
                     "Task weights and capacities", "Settling times over 3 random",
                     "Feasibility of the references", "Convergence order over all runs",

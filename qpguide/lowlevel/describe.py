@@ -93,7 +93,7 @@ def describe_dynamics(robot: Robot) -> str:
                "margin; verified on our own frequency grid):")
     for h, x in enumerate(designs if not same else designs[:1]):
         g = x.gains
-        who = "every wheel" if same else f"wheel {h}"
+        who = "every wheel" if same else f"wheel {h + 1}"
         out.append(f"    {who}: Kp {g.kp:.4g} V s/rad, Ki {g.ki:.4g} V/rad, Kd {g.kd:.4g}, "
                    f"anti-windup Tt {g.tt * 1e3:.1f} ms")
         out.append(f"      achieved: {x.achieved.describe()}")

@@ -21,7 +21,7 @@ from qpguide.reporting.tables import (
     variant,
 )
 
-__all__ = ["findings"]
+__all__ = ["findings", "decoupling_findings", "slipping_runs"]
 
 Row = dict[str, Any]
 
@@ -103,7 +103,7 @@ def _by_scenario(rows: Sequence[Row], initial_kind: str
     return out
 
 
-def _decoupling(rows: Sequence[Row], heading_tol: float, position_tol: float) -> list[str]:
+def decoupling_findings(rows: Sequence[Row], heading_tol: float, position_tol: float) -> list[str]:
     """Growth of an error that started within its tolerance: the sign of lost decoupling."""
     out = []
     for key, rs in _by_scenario(rows, "named").items():
@@ -197,7 +197,7 @@ def _traction(rows: Sequence[Row]) -> list[str]:
         over = [r for r in rs if traction_exceeded(r)]
         lifted = [r for r in rs if math.isinf(r["traction_peak"])]
         finite = [r for r in rs if math.isfinite(r["traction_peak"])]
-        contact = bool(_slipping(rs))
+        contact = bool(slipping_runs(rs))
         if contact:
             text = (f"{plant} plant: a wheel reached the friction limit (it slipped) in "
                     f"{len(over)} of {len(rs)} runs")
@@ -216,7 +216,7 @@ def _traction(rows: Sequence[Row]) -> list[str]:
     return out
 
 
-def _slipping(rows: Sequence[Row]) -> list[Row]:
+def slipping_runs(rows: Sequence[Row]) -> list[Row]:
     """Successful runs on a plant where wheels can slip (contact physics)."""
     return [r for r in _ok(rows) if isinstance(r.get("slip_rms"), float)
             and math.isfinite(r["slip_rms"])]
@@ -224,7 +224,7 @@ def _slipping(rows: Sequence[Row]) -> list[Row]:
 
 def _contact(rows: Sequence[Row]) -> list[str]:
     """Contact physics: slip per law, what traction-aware limits buy, feedback, agreement."""
-    slip = _slipping(rows)
+    slip = slipping_runs(rows)
     if not slip:
         return []
     out = []
@@ -353,7 +353,7 @@ def findings(rows: Sequence[Row], feasibility: Sequence[dict[str, Any]],
     sections = [
         ("Convergence order", _order(rows)),
         ("Wheel-speed limit", _bounds(rows)),
-        ("Decoupling of translation and rotation", _decoupling(rows, heading_tol,
+        ("Decoupling of translation and rotation", decoupling_findings(rows, heading_tol,
                                                                position_tol)),
         ("Settling", _fastest(rows) + _random_settling(rows)),
         ("Infeasible references", _feasibility(feasibility, rows)),

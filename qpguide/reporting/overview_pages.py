@@ -1,89 +1,20 @@
-"""The overview pages: the title page and one page per robot."""
+"""The overview pages: one page per robot (geometry, Lemma 1, the feasible twists)."""
 
 from __future__ import annotations
 
 import json
 import math
-import textwrap
-from collections.abc import Sequence
 from typing import Any
 
 from matplotlib.figure import Figure
 
-from qpguide.reporting import tables as tb
-from qpguide.reporting.layout import footer, page, tolerances
+from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
 from qpguide.reporting.robot_figure import draw_polytope, draw_robot, draw_top_speed
-from qpguide.reporting.style import PAGE, variant_name
+from qpguide.reporting.style import PAGE
 from qpguide.robot.describe import describe_robot
 
-__all__ = ["title_page", "robot_page"]
-
-
-def _kv_block(fig: Figure, x: float, y: float, title: str, items: Sequence[tuple[str, str]],
-              width: int = 70) -> float:
-    fig.text(x, y, title, fontsize=10, fontweight="bold", va="top")
-    y -= 0.032
-    for k, v in items:
-        lines = textwrap.wrap(v, width) or [""]
-        fig.text(x, y, k, fontsize=8, va="top", color="#333333")
-        for line in lines:
-            fig.text(x + 0.13, y, line, fontsize=8, va="top", family="monospace")
-            y -= 0.024
-    return y - 0.015
-
-
-def title_page(res: Results) -> Figure:
-    s = res.study
-    env = res.environment
-    rows = res.rows
-    fig = Figure(figsize=PAGE)
-    fig.text(0.05, 0.93, f"Study '{res.name}'", fontsize=20, fontweight="bold", va="top")
-    desc = textwrap.wrap(str(s.get("description", "")), 130)
-    fig.text(0.05, 0.87, "\n".join(desc), fontsize=9, va="top", style="italic")
-    y_top = 0.87 - 0.024 * len(desc) - 0.03
-    variants = list(dict.fromkeys(variant_name(*tb.variant(r)) for r in rows))
-    plants = list(dict.fromkeys(r["plant"] for r in rows))
-    named = list(dict.fromkeys(r["initial"] for r in rows if r["initial_kind"] == "named"))
-    n_random = len({r["initial"] for r in rows if r["initial_kind"] == "random"})
-    inits = ", ".join([*named, *([f"{n_random} random"] if n_random else [])])
-    gains = s.get("gains", {})
-    ptol, htol = tolerances(res)
-    n_ok = sum(r["status"] == "ok" for r in rows)
-    compared = [
-        ("laws", ", ".join(variants)),
-        ("robots", ", ".join(res.robots())),
-        ("references", ", ".join(dict.fromkeys(r["reference"] for r in rows))),
-        ("initial conds.", inits),
-        ("plants", ", ".join(plants)),
-        ("time", f"duration {s.get('duration')} s, guidance period dt = "
-                 f"{s.get('dt', 0.01)} s"),
-        ("gains", f"Kr = {gains.get('kr', 2.0)} 1/s, Kphi = {gains.get('kphi', 2.0)} 1/s"),
-        ("tolerances", f"position {ptol:g} m, heading {htol:g} rad (settling times)"),
-        ("runs", f"{len(rows)} ({n_ok} succeeded, {len(rows) - n_ok} failed)"),
-    ]
-    y = _kv_block(fig, 0.05, y_top, "What was compared", compared, 120)
-    vers = env.get("versions", {})
-    mach = env.get("machine", {})
-    timing = res.timing
-    provenance = [
-        ("versions", ", ".join(f"{k} {v}" for k, v in vers.items())),
-        ("git revision", str(env.get("git_revision", "unknown"))),
-        ("results date", str(env.get("date", ""))),
-        ("machine", f"{mach.get('cpu', '?')}, {mach.get('cores', '?')} cores, "
-                    f"{mach.get('system', '')}"),
-        ("seed", str(env.get("seed"))),
-    ]
-    if timing:
-        provenance.append(("last run", f"{timing.get('executed')} runs executed, "
-                           f"{timing.get('skipped')} reused, {timing.get('executor')} "
-                           f"executor, {timing.get('jobs')} jobs, "
-                           f"{timing.get('wall_time', math.nan):.1f} s wall"))
-    _kv_block(fig, 0.05, y, "Provenance", provenance, 120)
-    fig.text(0.05, 0.03, "Method: G. Indiveri, 'Swedish Wheeled Omnidirectional Mobile Robots: "
-             "Kinematics Analysis and Control', IEEE T-RO 25(1), 2009. Equation numbers refer "
-             "to that paper.", fontsize=7, color="#555555")
-    return fig
+__all__ = ["robot_page"]
 
 
 # ---------------------------------------------------------------- robot page
@@ -109,11 +40,14 @@ def robot_page(res: Results, name: str) -> Figure:
     if robot.dynamics is not None:
         settings = "".join(f" --set {k}={json.dumps(v)}"
                            for k, v in res.robot_overrides(name).items())
-        right += ["", "(dynamics, PID design, traction and contact: qpguide check-model",
-                  f" <results folder>/models/{name}.toml{settings})"]
+        right += ["", "(dynamics, PID design, traction and contact: Appendix B, or qpguide",
+                  f" check-model <results folder>/models/{name}.toml{settings})"]
+    # The text fills the band below the figures (0.31 of the page) at most at 6.5 pt.
+    n_lines = max(len(lines[:split]), len(right[:30]))
+    size = min(6.5, 0.29 * PAGE[1] * 72.0 / (1.18 * max(n_lines, 1)))
     for x, chunk in ((0.03, lines[:split]), (0.60, right)):
         fig.text(x, 0.33, "\n".join(_clip(line, 120) for line in chunk[:30]),
-                 fontsize=6.5, family="monospace", va="top")
+                 fontsize=size, family="monospace", va="top")
     footer(fig, res, f"robot {name}")
     return fig
 

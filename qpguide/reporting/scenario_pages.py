@@ -1,67 +1,293 @@
-"""Per-scenario pages: paths and errors, wheel speeds, task weights; random initial conditions."""
+"""Per-scenario pages: paths and errors, error phase, wheel speeds, task weights; random
+initial conditions.
+
+Laws are compared in small multiples: one column (or panel) per law family
+(:func:`~qpguide.reporting.style.family_of`: the laws without task priorities
+together, then each task-priority controller under both priorities), the
+other laws drawn thin and grey behind. Time axes end where the runs of the
+scenario stop changing (:func:`~qpguide.reporting.timeseries.transient_end`),
+never at a hard-coded time.
+"""
 
 from __future__ import annotations
 
+import inspect
 import math
 import textwrap
 from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from qpguide.reporting import tables as tb
 from qpguide.reporting.layout import footer, grid, hide_unused, page, tolerances
 from qpguide.reporting.results import Results
-from qpguide.reporting.style import VariantStyle, variant_name
+from qpguide.reporting.style import (
+    ABS_E_PHI,
+    E_PHI,
+    E_R,
+    QDOT,
+    QDOT_MAX,
+    VariantStyle,
+    family_of,
+    variant_name,
+)
 from qpguide.reporting.timeseries import (
+    CONTEXT,
     ERROR_FLOOR,
+    LIMIT_LABEL,
     draw_error,
     draw_paths,
+    draw_phase,
     draw_weights,
     draw_wheel_speeds,
+    time_window,
+    transient_end,
 )
+from qpguide.sim.result import SimResult
 
-__all__ = ["paths_page", "wheels_page", "weights_page", "random_pages"]
+__all__ = ["paths_page", "phase_page", "wheels_page", "weights_page", "random_pages"]
 
 Row = dict[str, Any]
+Run = tuple[Row, SimResult, dict[str, Any]]
+
+NOTE: dict[str, Any] = {"fontsize": 7, "color": "#333333"}
+NOTE_CHARS = 140
+"""Characters per line of a page note: it ends left of the footer (bottom right)."""
 
 
-def _scenario_runs(res: Results, rows: Sequence[Row], styles: dict[tuple[str, str], VariantStyle]
-                   ) -> list[tuple[Row, Any, dict[str, Any]]]:
+def _note(fig: Figure, text: str, x: float = 0.06) -> float:
+    """A note at the bottom left, wrapped clear of the footer; returns the figure y of its top."""
+    lines = textwrap.wrap(text, NOTE_CHARS)
+    fig.text(x, 0.012, "\n".join(lines), va="bottom", linespacing=1.25, **NOTE)
+    return 0.012 + len(lines) * 7 * 1.25 * 1.15 / (72 * fig.get_figheight()) + 0.006
+
+
+def _scenario_runs(res: Results, rows: Sequence[Row],
+                   styles: dict[tuple[str, str], VariantStyle]) -> list[Run]:
+    """The successful runs with their plot styles, grouped by law family."""
     out = []
     for r in rows:
         if r["status"] != "ok":
             continue
         out.append((r, res.run(r["run_id"]), dict(styles[tb.variant(r)])))
-    return out
+    order = list(dict.fromkeys(_family(r) for r, _, _ in out))
+    return sorted(out, key=lambda x: order.index(_family(x[0])))
 
+
+def _top(fig: Figure, artist: Any) -> float:
+    """Figure height (0..1) of the top of a drawn legend or text."""
+    return float(artist.get_window_extent().y1 / fig.bbox.height)
+
+
+def _height(fig: Figure, artist: Any) -> float:
+    """Figure height (0..1) of a drawn legend or text."""
+    return float(artist.get_window_extent().height / fig.bbox.height)
+
+
+AXIS_ROOM = 0.07
+"""Figure height kept under the lowest axes for its tick labels and x label."""
+
+
+def _family(r: Row) -> str:
+    return family_of(str(r.get("controller", r["label"])), str(r["priority"]))
+
+
+def _families(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    fam: dict[str, list[Run]] = {}
+    for run in runs:
+        fam.setdefault(_family(run[0]), []).append(run)
+    return fam
+
+
+def _window(runs: Sequence[Run], tols: tuple[float, float]) -> tuple[float, float, bool, float]:
+    """``(t0, t1, cut, event)``: the time axes of a scenario, decided from its runs.
+
+    ``event``: the time by which every run settled, reached its final error level
+    and stopped limiting its command.
+    """
+    sims = [sim for _, sim, _ in runs]
+    settle = [float(r[c]) for r, _, _ in runs for c in ("settle_position", "settle_heading")]
+    for sim in sims:
+        sat = np.nonzero(sim.saturated)[0]
+        if sat.size:
+            settle.append(float(sim.t[min(sat[-1] + 1, len(sim.t) - 1)]))
+    event = transient_end(sims, settle, tols)
+    t0 = float(sims[0].t[0])
+    duration = max(float(s.t[-1]) for s in sims)
+    t1, cut = time_window(duration - t0, event - t0)
+    return t0, t0 + t1, cut, event
+
+
+def _window_note(t0: float, t1: float, cut: bool, event: float, duration: float,
+                 saturation: bool = True) -> str:
+    if not cut:
+        return f"Time axes: the whole run ({duration:g} s; the errors change until its end)."
+    what = ("settled, reached its final error level and stopped saturating" if saturation
+            else "settled and reached its final error level")
+    return (f"Time axes cut at {t1 - t0:g} s of {duration:g} s: every run has {what} by "
+            f"t = {event:.3g} s (the rest of the run is flat).")
+
+
+def _family_title(name: str, runs: Sequence[Run]) -> str:
+    if name == "no task priority":
+        return name
+    labels = list(dict.fromkeys(r["label"] for r, _, _ in runs))
+    return name if labels == [name] else f"{name}: {', '.join(labels)}"
+
+
+def _legend_column(fig: Figure, ax: Axes, runs: Sequence[Run]) -> Any:
+    """The laws of one column, in a legend centred under it (placed by the caller)."""
+    handles = [Line2D([], [], **{k: v for k, v in st.items() if k != "label"})
+               for _, _, st in runs]
+    labels = [st["label"] for _, _, st in runs]
+    box = ax.get_position()
+    return fig.legend(handles, labels, loc="upper center",
+                      bbox_to_anchor=(box.x0 + box.width / 2, 0.5), ncol=1, frameon=False,
+                      fontsize=7, handlelength=2.2, borderaxespad=0.0)
+
+
+def _square_limits(runs: Sequence[Run]) -> tuple[tuple[float, float], tuple[float, float]]:
+    xs = np.concatenate([np.concatenate([s.pose[:, 0], s.ref_r[:, 0]]) for _, s, _ in runs])
+    ys = np.concatenate([np.concatenate([s.pose[:, 1], s.ref_r[:, 1]]) for _, s, _ in runs])
+    xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
+    pad = 0.05 * max(float(np.ptp(xs)), float(np.ptp(ys)), 1e-3)
+    return ((float(xs.min()) - pad, float(xs.max()) + pad),
+            (float(ys.min()) - pad, float(ys.max()) + pad))
+
+
+def _column_grid(n: int, max_cols: int = 6) -> list[list[int]]:
+    """Indices of the families drawn in each column (at most ``max_cols`` columns)."""
+    per = math.ceil(n / max_cols)
+    return [list(range(i, min(n, i + per))) for i in range(0, n, per)]
 
 
 def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
                styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
+    """Paths, ``e_r`` and ``|e_phi|``: one column per law family, the others grey behind."""
     runs = _scenario_runs(res, rows, styles)
     if not runs:
         return None
     ptol, htol = tolerances(res)
+    fams = _families(runs)
+    names = list(fams)
+    cols = _column_grid(len(names))
+    col_runs = [[run for i in c for run in fams[names[i]]] for c in cols]
+    col_title = [" / ".join(_family_title(names[i], fams[names[i]]) for i in c) for c in cols]
+    t0, t1, cut, event = _window(runs, tolerances(res))
+    duration = max(float(s.t[-1]) for _, s, _ in runs)
     fig = page("Paths and errors", tb.scenario_title(key))
-    axp = fig.add_axes((0.05, 0.20, 0.40, 0.70))
-    draw_paths(axp, [(sim, st) for _, sim, st in runs])
-    axp.set_title("paths in the plane (robot reference point c)")
-    ax_r = fig.add_axes((0.53, 0.58, 0.44, 0.32))
-    ax_phi = fig.add_axes((0.53, 0.20, 0.44, 0.32), sharex=ax_r)
-    draw_error(ax_r, [(sim, st) for _, sim, st in runs], "e_r", ptol)
-    draw_error(ax_phi, [(sim, st) for _, sim, st in runs], "e_phi", htol)
-    ax_r.set_title(f"position error (log scale; below {ERROR_FLOOR:g} drawn at it)")
-    ax_phi.set_title("heading error (log scale)")
-    ax_phi.set_xlabel("t [s]")
-    handles, labels = axp.get_legend_handles_labels()
-    h2, l2 = ax_r.get_legend_handles_labels()
-    handles += [h for h, lab in zip(h2, l2, strict=True) if lab.startswith("tolerance")]
-    labels += ["tolerance (settling)"]
-    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)),
-               bbox_to_anchor=(0.5, 0.015), frameon=False)
+    nc = len(cols)
+    gs = fig.add_gridspec(2, nc, left=0.055, right=0.99, top=0.885, bottom=0.25,
+                          height_ratios=(1.55, 2.0), hspace=0.2, wspace=0.08)
+    xlim, ylim = _square_limits(runs)
+    ax_r0: Axes | None = None
+    ax_p0: Axes | None = None
+    col_axes: list[Axes] = []
+    for j, crs in enumerate(col_runs):
+        axp = fig.add_subplot(gs[0, j])
+        ge = gs[1, j].subgridspec(2, 1, hspace=0.1)
+        draw_paths(axp, [(sim, st) for _, sim, st in crs])
+        axp.set_xlim(*xlim)
+        axp.set_ylim(*ylim)
+        axp.set_aspect("equal", adjustable="box")
+        axp.set_title(col_title[j], fontsize=8.5)
+        others = [sim for r, sim, _ in runs if all(r is not c[0] for c in crs)]
+        ax_r = fig.add_subplot(ge[0], sharex=ax_r0, sharey=ax_r0)
+        ax_phi = fig.add_subplot(ge[1], sharex=ax_r0 if ax_r0 is not None else ax_r,
+                                 sharey=ax_p0)
+        draw_error(ax_r, [(sim, st) for _, sim, st in crs], "e_r", ptol, others)
+        draw_error(ax_phi, [(sim, st) for _, sim, st in crs], "e_phi", htol, others)
+        ax_r.tick_params(labelbottom=False)
+        ax_phi.set_xlabel("$t$ [s]")
+        if j > 0:
+            for ax in (axp, ax_r, ax_phi):
+                ax.set_ylabel("")
+                ax.tick_params(labelleft=False)
+        ax_r0 = ax_r0 if ax_r0 is not None else ax_r
+        ax_p0 = ax_p0 if ax_p0 is not None else ax_phi
+        col_axes.append(ax_phi)
+    assert ax_r0 is not None
+    ax_r0.set_xlim(t0, t1)
+    common = [
+        Line2D([], [], color="black", linewidth=2.2, alpha=0.3),
+        Line2D([], [], marker="o", color="black", markersize=4, linestyle="none"),
+        Line2D([], [], marker="x", color="black", markersize=5, linestyle="none"),
+        Line2D([], [], color="black", linestyle=":", linewidth=0.9),
+        Line2D([], [], **CONTEXT),
+    ]
+    note = (f"Errors on log scales, below {ERROR_FLOOR:g} drawn at it. "
+            + _window_note(t0, t1, cut, event, duration))
+    if any(r.get("lowlevel") == "pid" for r in rows):
+        note += " " + PID_REVERSAL_NOTE
+    top = _note(fig, note, x=0.055)
+    leg = fig.legend(common, ["reference $r_d$", "start $r(0)$", "$r_d(0)$",
+                              f"tolerance ({E_R}: {ptol:g} m, {ABS_E_PHI}: {htol:g} rad)",
+                              "the other laws"],
+                     loc="lower left", bbox_to_anchor=(0.05, top), ncol=5, frameon=False,
+                     fontsize=7, borderaxespad=0.0)
+    legs = [_legend_column(fig, ax, crs) for ax, crs in zip(col_axes, col_runs, strict=True)]
+    y = _top(fig, leg) + 0.01 + max(_height(fig, lg) for lg in legs)
+    for ax, lg in zip(col_axes, legs, strict=True):
+        box = ax.get_position()
+        lg.set_bbox_to_anchor((box.x0 + box.width / 2, y), transform=fig.transFigure)
+    gs.update(bottom=y + AXIS_ROOM)
     footer(fig, res, "paths and errors")
+    return fig
+
+
+def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+               styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
+    """``e_r`` against ``|e_phi|`` (log-log), one panel per law family: which task settles first."""
+    runs = _scenario_runs(res, rows, styles)
+    if not runs:
+        return None
+    ptol, htol = tolerances(res)
+    fams = _families(runs)
+    nr, nc = grid(len(fams))
+    fig = page(f"Error phase: {E_R} against {ABS_E_PHI}", tb.scenario_title(key))
+    axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.15, hspace=0.32,
+                        wspace=0.1)
+    for i, (name, frs) in enumerate(fams.items()):
+        ax = axes[i // nc][i % nc]
+        others = [sim for r, sim, _ in runs if _family(r) != name]
+        draw_phase(ax, [(sim, st) for _, sim, st in frs], (ptol, htol), others)
+        ax.set_title(_family_title(name, frs))
+        ax.legend(loc="best", fontsize=6.5, framealpha=0.85)
+    hide_unused(axes, len(fams), nr, nc)
+    for i in range(len(fams)):
+        ax = axes[i // nc][i % nc]
+        if i % nc:
+            ax.set_ylabel("")
+        if i + nc < len(fams):
+            ax.set_xlabel("")
+        else:
+            ax.set_xlabel(ABS_E_PHI + " [rad]")
+    lo = ERROR_FLOOR * 0.5
+    axes[0][0].set_xlim(left=lo)
+    axes[0][0].set_ylim(bottom=lo)
+    for i in range(len(fams)):
+        ax = axes[i // nc][i % nc]
+        ax.fill_between([lo, htol], lo, ptol, color="#2ca02c", alpha=0.1, linewidth=0,
+                        zorder=0)
+    top = _note(fig, "Each run goes from its start (circle) towards the lower left. A path "
+                "that falls below the horizontal line while right of the vertical one settled "
+                f"the position first ({E_R} in tolerance, {ABS_E_PHI} not); one that crosses "
+                "the vertical line first settled the heading first. Errors below "
+                f"{ERROR_FLOOR:g} are drawn at it.", x=0.07)
+    leg = fig.legend([Line2D([], [], color="black", linestyle=":", linewidth=0.9),
+                Line2D([], [], marker="o", color="black", markersize=3.5, linestyle="none"),
+                Line2D([], [], **CONTEXT)],
+               [f"tolerances ({E_R}: {ptol:g} m, {ABS_E_PHI}: {htol:g} rad; both met: "
+                "green)", "start", "the other laws"],
+               loc="lower left", bbox_to_anchor=(0.07, top), ncol=3, frameon=False,
+               borderaxespad=0.0)
+    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
+    footer(fig, res, "error phase")
     return fig
 
 
@@ -70,57 +296,105 @@ def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row
     runs = _scenario_runs(res, rows, styles)
     if not runs:
         return None
+    t0, t1, cut, event = _window(runs, tolerances(res))
+    duration = max(float(s.t[-1]) for _, s, _ in runs)
     nr, nc = grid(len(runs))
     fig = page("Wheel speeds against the limits", tb.scenario_title(key))
     axes = fig.subplots(nr, nc, squeeze=False, sharex=True)
-    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.12, hspace=0.55, wspace=0.28)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.15, hspace=0.62, wspace=0.28)
     for i, (r, sim, st) in enumerate(runs):
         ax = axes[i // nc][i % nc]
         ratio = r["max_bound_ratio"]
-        draw_wheel_speeds(ax, sim, f"{st['label']}\nmax |qdot|/qmax = {ratio:.2f}")
+        draw_wheel_speeds(ax, sim, f"{st['label']}\n$\\max\\,|\\dot q_j|/\\dot q_{{\\max}}$"
+                                   f" = {ratio:.2f}")
+        if i % nc:
+            ax.set_ylabel("")
+    axes[0][0].set_xlim(t0, t1)
     hide_unused(axes, len(runs), nr, nc)
+    for j in range(len(runs)):
+        if j + nc >= len(runs):
+            axes[j // nc][j % nc].set_xlabel("$t$ [s]")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    handles.append(axes[0][0].get_lines()[-1])
-    labels.append("limit +-qdot_max")
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 7), frameon=False,
-               bbox_to_anchor=(0.5, 0.01))
+    handles.append(Line2D([], [], color="#d62728", linestyle="--", linewidth=0.9))
+    labels.append(LIMIT_LABEL)
+    top = _note(fig, f"{QDOT}: commanded speed of wheel $j$ (wheels numbered 1..N as on the "
+                f"robot page); {QDOT_MAX}: its limit. "
+                + _window_note(t0, t1, cut, event, duration))
+    leg = fig.legend(handles, labels, loc="lower left", ncol=min(len(labels), 7),
+                     frameon=False, bbox_to_anchor=(0.06, top), borderaxespad=0.0)
+    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
     footer(fig, res, "wheel speeds")
     return fig
 
 
+WEIGHTS_NOTE = (
+    "Weight (docs/method.md section 8): for sigma, the factor of each task in eq. (33) "
+    "(tasks in decreasing priority, eqs. (38)-(41) or (47)-(50)); for exact, the factor the "
+    "command applies to the task; for scale, the common factor; for lexqp, the fraction of a "
+    "level's desired velocity the command achieves, clipped to [0, 1] (the raw ratio is "
+    "unbounded as the level's demand vanishes). A task below 1e-12 of the wheel limit is idle: "
+    "weight 0 for sigma and exact (eq. (31) gives it 0; before, round-off ratios made it "
+    "flicker), a gap for lexqp (below 1e-6, the solver's accuracy). Capacity: $c_j$ of "
+    "eq. (34) (sigma) or the headroom left on the most loaded wheel (exact), as a fraction "
+    "of the wheel limit; a zero weight under a positive capacity is not drawn.")
+"""The note of the weights page: what "weight" means for each law."""
+
+PID_REVERSAL_NOTE = (
+    "With PID wheel loops the errors show short spikes about 0.2 s after each wheel-speed "
+    "reversal (six per lap of a circle at constant heading): Coulomb friction holds the wheel "
+    "until the integral term overcomes it. Measured on the paper's circle: spikes of about "
+    "1 mm in e_r 0.22-0.23 s after each reversal, for every law; they vanish with "
+    "dynamics.wheel.coulomb_friction = 0.")
+"""The note of a paths page with PID wheel loops: the cause of the periodic error spikes."""
+
+
 def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
                  styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
-    runs = [x for x in _scenario_runs(res, rows, styles)
+    all_runs = _scenario_runs(res, rows, styles)
+    runs = [x for x in all_runs
             if np.any(np.isfinite(x[1].weights)) or np.any(np.isfinite(x[1].capacities))]
     if not runs:
         return None
+    t0, t1, cut, event = _window(all_runs, tolerances(res))
+    duration = max(float(s.t[-1]) for _, s, _ in all_runs)
     without = [variant_name(*tb.variant(r)) for r in rows if r["status"] == "ok"
                and variant_name(*tb.variant(r)) not in {st["label"] for _, _, st in runs}]
     nr, nc = grid(len(runs))
     fig = page("Task weights and capacities", tb.scenario_title(key))
-    axes = fig.subplots(nr, nc, squeeze=False, sharex=True)
-    fig.subplots_adjust(left=0.06, right=0.98, top=0.89, bottom=0.2, hspace=0.45, wspace=0.25)
+    axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.89, bottom=0.2, hspace=0.45, wspace=0.1)
     legend: dict[str, Any] = {}
     for i, (_r, sim, st) in enumerate(runs):
         ax = axes[i // nc][i % nc]
         draw_weights(ax, sim, st["label"])
+        if i % nc:
+            ax.set_ylabel("")
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(lab, h)
+    axes[0][0].set_xlim(t0, t1)
     hide_unused(axes, len(runs), nr, nc)
+    for j in range(len(runs)):
+        if j + nc >= len(runs):
+            axes[j // nc][j % nc].set_xlabel("$t$ [s]")
     order = sorted(legend, key=lambda lab: (lab.startswith("capacity"), lab))
-    fig.legend([legend[k] for k in order], order, loc="lower center", ncol=4, frameon=False,
-               bbox_to_anchor=(0.5, 0.05))
-    note = ("Weight: the factor of each task in eq. (33) (tasks in decreasing priority, eqs. "
-            "(38)-(41) or (47)-(50)); capacity: c_j of eq. (34) as a fraction of the wheel "
-            "limit. The weight of a task that is zero is not drawn (eq. (31) gives it 0).")
+    note = (WEIGHTS_NOTE + " " + _window_note(t0, t1, cut, event, duration))
     if without:
         note += f" Not shown (no weights or capacities): {', '.join(without)}."
-    fig.text(0.06, 0.012, textwrap.fill(note, 170), fontsize=7, color="#333333")
+    top = _note(fig, note)
+    leg = fig.legend([legend[k] for k in order], order, loc="lower center", ncol=4,
+                     frameon=False, bbox_to_anchor=(0.5, top), borderaxespad=0.0)
+    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
     footer(fig, res, "weights and capacities")
     return fig
 
 
 # ---------------------------------------------------------------- random initial conditions
+
+_HORIZONTAL: dict[str, Any] = (
+    {"orientation": "horizontal"} if "orientation" in inspect.signature(Axes.boxplot).parameters
+    else {"vert": False})
+"""Horizontal boxes (law names read horizontally), for every supported matplotlib."""
+
 
 def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
                  styles: dict[tuple[str, str], VariantStyle]) -> Iterator[Figure]:
@@ -130,29 +404,36 @@ def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
     names = [variant_name(*v) for v in groups]
     fig = page(f"Settling times over {len({r['initial'] for r in rows})} random initial "
                 "conditions", tb.scenario_title(key))
-    axes = fig.subplots(1, 2)
-    fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.28, wspace=0.18)
-    for ax, col, what in ((axes[0], "settle_position", "position error $e_r$"),
-                          (axes[1], "settle_heading", "heading error $e_\\phi$")):
+    axes = fig.subplots(1, 2, sharey=True)
+    fig.subplots_adjust(left=0.2, right=0.98, top=0.88, bottom=0.12, wspace=0.06)
+    for ax, col, what in ((axes[0], "settle_position", f"position error {E_R}"),
+                          (axes[1], "settle_heading", f"heading error {E_PHI}")):
         data, ticks = [], []
         for rs, name in zip(groups.values(), names, strict=True):
             vals = [r[col] for r in rs if r["status"] == "ok" and not math.isnan(r[col])]
             data.append(vals if vals else [math.nan])
-            ticks.append(f"{name}\n{len(vals)}/{len(rs)} settled")
-        bp = ax.boxplot(data, patch_artist=True, widths=0.6)
+            ticks.append(f"{name}: {len(vals)}/{len(rs)} settled")
+        bp = ax.boxplot(data, patch_artist=True, widths=0.6, **_HORIZONTAL,
+                        medianprops={"color": "black", "linewidth": 1.8,
+                                     "solid_capstyle": "butt"},
+                        flierprops={"marker": "o", "markersize": 3.5,
+                                    "markerfacecolor": "none"})
         for patch, v in zip(bp["boxes"], groups, strict=True):
             patch.set_facecolor(styles[v]["color"])
             patch.set_alpha(0.45)
+            patch.set_edgecolor(styles[v]["color"])
             if v[1] == "heading":
                 patch.set_hatch("///")
-        ax.set_xticks(range(1, len(ticks) + 1), ticks, rotation=35, ha="right", fontsize=6.5)
-        ax.set_ylabel("settling time [s]")
+        for med in bp["medians"]:
+            med.set_zorder(5)
+        ax.set_yticks(range(1, len(ticks) + 1), ticks, fontsize=7)
+        ax.set_xlabel("settling time [s]")
         ax.set_title(f"settling time of the {what}")
-    fig.text(0.07, 0.02, textwrap.fill(
-        "Boxes: quartiles over the runs that settled (hatched: heading priority); whiskers "
-        "1.5 IQR; circles: outliers. Runs that did not settle by the end are counted under "
-        "each box, not drawn.", 170),
-        fontsize=7)
+    axes[0].invert_yaxis()
+    axes[1].tick_params(labelleft=False)
+    _note(fig, "Boxes: quartiles over the runs that settled (hatched: heading priority), black "
+          "line: the median; whiskers 1.5 IQR; circles: outliers. Runs that did not settle by "
+          "the end are counted under each box, not drawn.", x=0.07)
     footer(fig, res, "settling times")
     yield fig
     yield _envelope_page(res, key, groups, styles)
@@ -167,21 +448,22 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
     nr, nc = grid(len(groups))
     axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
     fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.14, hspace=0.4, wspace=0.12)
-    t_end = 0.0
+    event = 0.0
     t_all = None
     for i, (v, rs) in enumerate(groups.items()):
         ax = axes[i // nc][i % nc]
         ok = [r for r in rs if r["status"] == "ok"]
-        for r in ok:
-            t_end = max(t_end, _finite(r["settle_position"]), _finite(r["settle_heading"]))
         if not ok:
             ax.text(0.5, 0.5, "no successful run", ha="center", transform=ax.transAxes)
             continue
         sims = [res.run(r["run_id"]) for r in ok]
+        event = max(event, transient_end(
+            sims, [float(r[c]) for r in ok for c in ("settle_position", "settle_heading")],
+            (ptol, htol)))
         t_all = sims[0].t
         for arr, color, lab, tol in (
-                (np.array([s.e_r for s in sims]), "#1f77b4", "$e_r$ [m]", ptol),
-                (np.array([np.abs(s.e_phi) for s in sims]), "#d62728", "$|e_\\phi|$ [rad]",
+                (np.array([s.e_r for s in sims]), "#1f77b4", f"{E_R} [m]", ptol),
+                (np.array([np.abs(s.e_phi) for s in sims]), "#d62728", f"{ABS_E_PHI} [rad]",
                  htol)):
             arr = np.maximum(arr, ERROR_FLOOR)
             ax.fill_between(t_all, np.percentile(arr, 10, axis=0),
@@ -192,19 +474,20 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
         res.forget()
         ax.set_title(f"{styles[v]['label']} ({len(ok)} runs)")
     hide_unused(axes, len(groups), nr, nc)
+    note = "Shaded: 10-90 % of the runs at each time; dotted: the tolerances."
     if t_all is not None:
-        axes[0][0].set_xlim(0.0, min(float(t_all[-1]), max(1.0, 1.25 * t_end)))
+        t0 = float(t_all[0])
+        duration = float(t_all[-1]) - t0
+        t1, cut = time_window(duration, event - t0)
+        axes[0][0].set_xlim(t0, t0 + t1)
         axes[0][0].set_ylim(bottom=ERROR_FLOOR * 0.5)
+        note += " " + _window_note(t0, t0 + t1, cut, event, duration, saturation=False)
     for row in axes:
         row[0].set_ylabel("error [m] / [rad]")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False,
-               bbox_to_anchor=(0.5, 0.04))
-    fig.text(0.07, 0.015, "Shaded: 10-90 % of the runs at each time; dotted: the tolerances; "
-             "time axis cut 25 % after the last settling time of any run.", fontsize=7)
+    top = _note(fig, note, x=0.07)
+    leg = fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False,
+                     bbox_to_anchor=(0.5, top), borderaxespad=0.0)
+    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
     footer(fig, res, "error envelopes")
     return fig
-
-
-def _finite(v: float) -> float:
-    return 0.0 if math.isnan(v) else float(v)

@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 from typing import Any
 
-__all__ = ["PAGE", "RC", "VariantStyle", "variant_styles", "variant_name"]
+__all__ = ["PAGE", "RC", "VariantStyle", "variant_styles", "variant_name", "family_of",
+           "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI"]
+
+QDOT = r"$\dot q_j$"
+"""Speed of wheel ``j`` (wheels numbered 1..N in every figure)."""
+QDOT_MAX = r"$\dot q_{\max}$"
+E_R = r"$e_r$"
+E_PHI = r"$e_\phi$"
+ABS_E_PHI = r"$|e_\phi|$"
 
 PAGE = (11.69, 8.27)
 """A4 landscape [in]."""
@@ -54,3 +63,42 @@ def variant_styles(variants: Iterable[tuple[str, str]]) -> dict[tuple[str, str],
                                           linestyle=_LINESTYLES.get(prio, "-"),
                                           label=variant_name(label, prio))
     return out
+
+
+def family_of(controller: str, priority: str) -> str:
+    """The panel a law is drawn in when laws are compared in small multiples.
+
+    Laws without task priorities (unsaturated, clip, scale) share one panel;
+    every task-priority controller (sigma, exact, lexqp, mpc, ...) has its own,
+    holding its labels (``mpc_weighted``, ``mpc_lex``) under both priorities.
+    """
+    return "no task priority" if priority == "none" else controller
+
+
+_GREEK = {"phi", "theta", "omega", "gamma", "rho", "sigma", "psi", "alpha", "beta", "xi"}
+
+
+def _token(tok: str) -> str:
+    """One ASCII symbol (``rdot_d``, ``Kphi``, ``e_phi``, ``qdot_max``) as mathtext."""
+    m = re.fullmatch(r"([A-Za-z]+?)(dot)?(?:_([A-Za-z0-9]+))?", tok)
+    if m is None:
+        return r"\mathrm{" + tok.replace("_", r"\_") + "}"
+    base, dot, sub = m.groups()
+    if base[0].isupper() and len(base) > 1 and sub is None:  # gains: Kr, Kphi
+        base, sub = base[0], base[1:]
+
+    def sym(x: str) -> str:
+        return "\\" + x if x in _GREEK else x
+
+    if len(base) > 1 and base not in _GREEK:
+        return r"\mathrm{" + tok.replace("_", r"\_") + "}"
+    out = (r"\dot{" + sym(base) + "}") if dot else sym(base)
+    if sub:
+        sub_txt = r"\max" if sub == "max" else sym(sub)
+        out += "_{" + sub_txt + "}"
+    return out
+
+
+def math_symbol(name: str) -> str:
+    """An ASCII task or signal name as mathtext: ``"Kphi e_phi"`` -> ``$K_{\\phi} e_{\\phi}$``."""
+    return "$" + r"\,".join(_token(t) for t in name.split()) + "$"

@@ -251,26 +251,45 @@ def order_table(rows: Sequence[Row]) -> Table:
                  "expected').")
 
 
-def solver_table(rows: Sequence[Row]) -> Table:
-    """Command time and solver fallbacks per law and plant."""
-    body = []
+def solver_table(rows: Sequence[Row], period: float | None = None) -> Table:
+    """Command time and solver fallbacks per law and plant.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Rows of the metrics table.
+    period : float, optional
+        Guidance period [s]. A line whose worst 99th-percentile command time
+        exceeds it is flagged (shaded, ``!!``): such a law could not run in
+        real time at that period on the machine that measured it.
+    """
+    body: list[list[str]] = []
+    slow: list[int] = []
     for (label, prio, plant), rs in group_rows(rows, lambda r: (*variant(r), r["plant"])).items():
         ok = [r for r in rs if r["status"] == "ok"]
         fb = [int(r["fallbacks"]) for r in ok]
         warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))
+        p99 = _nanmax([r["cmd_time_p99"] for r in ok])
+        if period is not None and p99 > period:
+            slow.append(len(body))
         body.append([label, prio, plant, str(len(ok)), str(len(rs) - len(ok)), str(sum(fb)),
                      str(sum(f > 0 for f in fb)), str(warned),
-                     _us(nanmedian([r["cmd_time_median"] for r in ok])),
-                     _us(_nanmax([r["cmd_time_p99"] for r in ok])),
+                     _us(nanmedian([r["cmd_time_median"] for r in ok])), _us(p99),
                      _f(sum(r["wall_time"] for r in rs), "{:.2f}")])
+    note = ("cmd median: median over runs of the per-run median time of one command call; "
+            "cmd p99 max: worst per-run 99th percentile; run wall: summed wall time of the "
+            "runs (simulation included); warnings raised during a run are in its record, "
+            "runs/<id>.json. Times are measured, not deterministic.")
+    if slow:
+        note += (f" {SLOW_NOTE.format(period=1e3 * period if period is not None else 0.0)}")
     return Table("Solver time and fallbacks", ["law", "priority", "plant", "runs ok", "failed",
                  "fallbacks", "runs w/ fallback", "runs w/ warning", "cmd median [us]",
-                 "cmd p99 max [us]", "run wall [s]"], body,
-                 "cmd median: median over runs of the per-run median time of one command call; "
-                 "cmd p99 max: worst per-run 99th percentile; run wall: summed wall time of the "
-                 "runs (simulation included); warnings raised during a run are in its record, "
-                 "runs/<id>.json. Times are measured, not deterministic.",
-                 align_left=3)
+                 "cmd p99 max [us]", "run wall [s]"], body, note, align_left=3, highlight=slow)
+
+
+SLOW_NOTE = ("Shaded: the 99th-percentile command time exceeds the guidance period "
+             "({period:g} ms), so at this period the law would miss deadlines in real time on "
+             "this machine.")
 
 
 def feasibility_table(feasibility: Sequence[dict[str, Any]]) -> Table:
@@ -312,6 +331,8 @@ TRACTION_NOTE = f"{NO_SLIP_TRACTION_NOTE} {CONTACT_TRACTION_NOTE} {SLIP_NOTE}"
 """Key of the traction and slip columns, for the terminal (any plant)."""
 
 HIGHLIGHT_NOTE = ("!! (shaded in the PDF): in a metrics table, the law violated the wheel "
-                  "bound or a wheel slipped; in the feasibility table, eqs. (36)-(37) do not "
-                  "hold.")
+                  "bound or a wheel slipped (traction peak at or above the plant's slip "
+                  "threshold); in the feasibility table, eqs. (36)-(37) do not hold; in the "
+                  "solver table, the 99th-percentile command time exceeds the guidance "
+                  "period.")
 """Key of the ``!!`` mark of :func:`to_text`."""

@@ -32,7 +32,7 @@ def describe_robot(robot: Robot) -> str:
     out.append(f"wheels: {robot.n_wheels}")
     for h, w in enumerate(robot.wheels):
         out.append(
-            f"  [{h}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
+            f"  [{h + 1}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
             f"{w.hub_axis_deg:7.2f} deg, gamma {w.gamma_deg:6.1f} deg, rho {w.radius:.4f} m, "
             f"qdot_max {w.qdot_max:.3f} rad/s"
         )
@@ -40,7 +40,7 @@ def describe_robot(robot: Robot) -> str:
     out += _matrix("J (qdot = J xi)", robot.J)
     out.append("Lemma 1:")
     for h, (c, ok) in enumerate(zip(a.cos_gamma, a.c1_ok, strict=True)):
-        out.append(f"  C.1 wheel {h}: cos(gamma) = {c:.6f}  {'ok' if ok else 'VIOLATED'}")
+        out.append(f"  C.1 wheel {h + 1}: cos(gamma) = {c:.6f}  {'ok' if ok else 'VIOLATED'}")
     sv = ", ".join(f"{s:.6g}" for s in a.singular_values)
     out.append(f"  C.2 rank(M) = {a.rank} (singular values {sv})  "
                f"{'ok' if a.c2_ok else 'VIOLATED'}")
