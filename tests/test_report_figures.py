@@ -20,6 +20,7 @@ from qpguide.reporting import tables as tb
 from qpguide.reporting.pages import report_pages
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, family_of, math_symbol, variant_styles
+from qpguide.reporting.summary_pages import contents_fit, contents_pages, summary_pages
 from qpguide.reporting.text_check import describe, text_items, text_problems
 from qpguide.reporting.timeseries import time_window, transient_end
 from qpguide.studies.runner import run_study
@@ -61,7 +62,15 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Results:
 def _pages(res: Results) -> Iterator[tuple[str, Figure]]:
     """Every page of the report, and the error-phase page of every named scenario."""
     with matplotlib.rc_context(RC):  # type: ignore[arg-type]
-        yield from report_pages(res)
+        toc: list[tuple[str, int]] = []
+        yield from report_pages(res, toc)
+        # the front pages as write_report lays them out: summary, then the contents
+        front, free = summary_pages(res)
+        entries = [("Summary", 0), ("Contents", len(front)), *toc]
+        shared = len(front) == 2 and contents_fit(len(entries), free)
+        contents = contents_pages(res, entries, front[-1] if shared else None, free)
+        for fig in [*front, *contents]:
+            yield "summary", fig
         styles = variant_styles(tb.variant(r) for r in res.rows)
         scenarios: dict[Any, list[dict[str, Any]]] = {}
         for r in res.rows:

@@ -31,7 +31,7 @@ METHOD = ("Method: G. Indiveri, 'Swedish Wheeled Omnidirectional Mobile Robots: 
           "Analysis and Control', IEEE T-RO 25(1), 2009; qpguide's conventions and the "
           "equations with the paper's numbers: docs/method.md.")
 
-LINES_PER_PAGE = 58
+LINES_PER_PAGE = 62
 """Monospace lines of one appendix page."""
 
 

@@ -221,7 +221,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
     ]
     note = (f"Errors on log scales, below {ERROR_FLOOR:g} drawn at it. "
             + _window_note(t0, t1, cut, event, duration))
-    if any(r.get("lowlevel") == "pid" for r in rows):
+    if any(r.get("lowlevel") == "pid" and r.get("plant_type") == "dynamic" for r in rows):
         note += " " + PID_REVERSAL_NOTE
     top = _note(fig, note, x=0.055)
     leg = fig.legend(common, ["reference $r_d$", "start $r(0)$", "$r_d(0)$",
@@ -340,12 +340,10 @@ WEIGHTS_NOTE = (
 """The note of the weights page: what "weight" means for each law."""
 
 PID_REVERSAL_NOTE = (
-    "With PID wheel loops the errors show short spikes about 0.2 s after each wheel-speed "
-    "reversal (six per lap of a circle at constant heading): Coulomb friction holds the wheel "
-    "until the integral term overcomes it. Measured on the paper's circle: spikes of about "
-    "1 mm in e_r 0.22-0.23 s after each reversal, for every law; they vanish with "
-    "dynamics.wheel.coulomb_friction = 0.")
-"""The note of a paths page with PID wheel loops: the cause of the periodic error spikes."""
+    "PID wheel loops: the short error spikes 0.2 s after each wheel-speed reversal come from "
+    "Coulomb friction (they vanish with dynamics.wheel.coulomb_friction = 0).")
+"""The note of a no-slip dynamic-plant paths page with PID wheel loops: the cause of the
+periodic error spikes (measured there; on contact physics they are lost in the chatter)."""
 
 
 def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],

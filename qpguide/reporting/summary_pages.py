@@ -55,9 +55,9 @@ def _draw_headline(ax: Axes, h: Headline, duration: float) -> None:
         use = "-" if not math.isfinite(ln.bound_use) else f"{ln.bound_use:.2f}"
         ax.text(right * 0.985, yi, use, ha="right", va="center", fontsize=7,
                 family="monospace")
-    ax.text(right * 0.985, y[0] + 0.75, "bound\nused", ha="right", va="bottom", fontsize=6.5,
+    ax.text(right * 0.985, y[0] + 0.55, "bound\nused", ha="right", va="bottom", fontsize=6.5,
             color="#333333")
-    ax.set_ylim(-0.7, len(lines) + 0.3)
+    ax.set_ylim(-0.7, len(lines) + 0.9)
     ax.grid(axis="y", visible=False)
     ax.legend(loc="lower right", bbox_to_anchor=(0.86, 0.0), fontsize=7, frameon=True)
     ax.set_title("Settling time of each task\n(outlined: high-priority task; hatched: never "
