@@ -14,7 +14,10 @@ table gives the speed-up measured on the sample, the speed-up of the runs
 (start-up taken out) and the one predicted for the whole study (start-up
 paid once). The load average is printed: other processes on the cores
 lower every parallel figure. The summed run time per law shows where the
-time goes.
+time goes. ``--quick`` runs 40 of the 100 random starts (320 runs, about 40 s in all):
+with 15 starts (120 runs) the sample's speed-up depended on which starts it drew (1.40x
+measured against 1.89x for the real 800-run study on a quiet machine); with 40 it
+measured 1.97x.
 """
 
 from __future__ import annotations
@@ -92,7 +95,7 @@ def run(quick: bool) -> str:
     mc = load_study(STUDIES / "montecarlo.toml")
     full_runs = len(expand(mc))
     if quick and mc.random_initial is not None:
-        mc = replace(mc, random_initial=replace(mc.random_initial, count=15))
+        mc = replace(mc, random_initial=replace(mc.random_initial, count=40))
     rows = []
     _run(replace(mc, duration=2 * mc.dt), 1, report=False)  # imports and caches warm
     m1 = _run(mc, 1, report=False)
