@@ -238,7 +238,7 @@ def test_progress_lines_when_stderr_is_not_a_terminal(
 def _singular_copy(tmp_path: Path) -> Path:
     text = (MODELS / "volksbot.toml").read_text()
     text = text.replace("polar_position = [0.25, 210.0]", "polar_position = [0.25, 90.0]")
-    text = text.replace("hub_axis_deg = 210.0", "hub_axis_deg = 90.0")  # wheel 1 = wheel 0
+    text = text.replace("hub_axis_deg = 210.0", "hub_axis_deg = 90.0")  # wheel 2 = wheel 1
     p = tmp_path / "twins.toml"
     p.write_text(text)
     return p
@@ -248,9 +248,10 @@ def test_check_model_of_a_singular_model_states_the_cause_once(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check-model", str(_singular_copy(tmp_path))]) == 1
     out = capsys.readouterr().out
-    assert out.count("wheels 0 and 1 push along the same line") == 1
-    assert out.count("SINGULAR") == 1 and out.count("rank(M) = 2") == 1
-    assert "not all parallel" not in out and "Move wheel 1" in out
+    # wheels numbered 1..N, as in every other output
+    assert out.count("wheels 1 and 2 push along the same line") == 1
+    assert out.count("SINGULAR") == 1 and out.count("rank(M) = 2:") == 1
+    assert "not all parallel" not in out and "Move wheel 2" in out
     gamma = (MODELS / "volksbot.toml").read_text().replace("gamma_deg = 0.0",
                                                            "gamma_deg = 90.0", 1)
     (tmp_path / "g.toml").write_text(gamma)

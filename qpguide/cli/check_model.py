@@ -42,7 +42,7 @@ def _rows(name: str, A: np.ndarray) -> list[str]:
 
 
 def _same_line(M: np.ndarray) -> list[tuple[int, int]]:
-    """Pairs of wheels whose rows of ``M`` are parallel: they push along the same line."""
+    """Pairs of wheels (0-based) whose rows of ``M`` are parallel: they push along one line."""
     pairs = []
     for h in range(len(M)):
         for k in range(h + 1, len(M)):
@@ -61,11 +61,14 @@ def singular_causes(robot: Robot) -> list[str]:
     a = robot.analysis
     out = []
     bad = [h for h, ok in enumerate(a.c1_ok) if not ok]
-    for h in bad:
-        out.append(f"wheel {h}: C.1 violated: gamma = {robot.wheels[h].gamma_deg:g} deg, so "
-                   "cos(gamma) = 0: its rollers roll along the direction it drives, so its "
-                   "speed does not follow from the chassis motion and J, which divides by "
-                   "cos(gamma), does not exist. Use a roller angle with |gamma| < 90 deg.")
+    if bad:
+        which = ", ".join(str(h + 1) for h in bad)
+        gammas = ", ".join(dict.fromkeys(f"{robot.wheels[h].gamma_deg:g}" for h in bad))
+        out.append(f"wheel{'s' if len(bad) > 1 else ''} {which}: C.1 violated: gamma = "
+                   f"{gammas} deg, so cos(gamma) = 0: the rollers roll along the direction "
+                   "the wheel drives, so its speed does not follow from the chassis motion "
+                   "and J, which divides by cos(gamma), does not exist. Use a roller angle "
+                   "with |gamma| < 90 deg.")
     if a.c2_ok:
         return out
     if bad:
@@ -94,10 +97,10 @@ def singular_causes(robot: Robot) -> list[str]:
         return out
     px, py = round(-vy / w, 4) + 0.0, round(vx / w, 4) + 0.0
     pairs = _same_line(robot.M)
-    lines = (f"wheels {pairs[0][0]} and {pairs[0][1]} push along the same line, and it "
+    lines = (f"wheels {pairs[0][0] + 1} and {pairs[0][1] + 1} push along the same line, and it "
              "and the lines of the other wheels" if pairs else
              "the lines along which the wheels push")
-    move = f"wheel {pairs[0][1]}" if pairs else "a wheel"
+    move = f"wheel {pairs[0][1] + 1}" if pairs else "a wheel"
     out.append(f"C.2 violated: rank(M) = 2: {lines} all pass through the point ({px:.4f}, "
                f"{py:.4f}) m (body frame), so the chassis can rotate about it without "
                f"turning any wheel. Move {move}, or turn its hub axis, so that its line "
@@ -113,7 +116,7 @@ def describe_singular(robot: Robot) -> str:
         out.append(f"  {robot.description}")
     out.append(f"wheels: {robot.n_wheels}")
     for h, w in enumerate(robot.wheels):
-        out.append(f"  [{h}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
+        out.append(f"  [{h + 1}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
                    f"{w.hub_axis_deg:7.2f} deg, gamma {w.gamma_deg:6.1f} deg, rho "
                    f"{w.radius:.4f} m, qdot_max {w.qdot_max:.3f} rad/s")
     out += _rows("M (eq. 8)", robot.M)
@@ -121,9 +124,9 @@ def describe_singular(robot: Robot) -> str:
         out += _rows("J (qdot = J xi)", robot.J)
     out.append("Lemma 1:")
     for h, ok in enumerate(a.c1_ok):
-        out.append(f"  C.1 wheel {h}: cos(gamma) != 0  {'ok' if ok else 'VIOLATED'}")
+        out.append(f"  C.1 wheel {h + 1}: cos(gamma) != 0  {'ok' if ok else 'VIOLATED'}")
     sv = ", ".join(f"{s:.3g}" for s in a.singular_values)
-    out.append(f"  C.2 rank(M) = 3: rank {a.rank}, singular values {sv}  "
+    out.append(f"  C.2 rank(M) = {a.rank} (needs 3; singular values {sv})  "
                f"{'ok' if a.c2_ok else 'VIOLATED'}")
     out.append("SINGULAR: the guidance laws need a regular model; no speed limits, dynamics "
                "or low-level loops are computed for this one.")
