@@ -140,7 +140,9 @@ def test_summary_states_the_numbers_of_the_metrics_table(results: Path,
               and tb.observed_order(r) != "undisturbed"]
     first = sum(r["first"] == "position" for r in tested)
     assert f"sigma {first} of {len(tested)}" in text
-    assert "PAPER.md" not in text and "../shared" not in text
+    # the method is cited from the project's own documentation, nothing outside the clone
+    full = " ".join(" ".join(p.extract_text() for p in reader.pages).split())
+    assert "docs/method.md" in full and "../" not in full
 
 
 def test_solver_table_flags_command_times_beyond_the_period() -> None:
