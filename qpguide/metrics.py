@@ -13,12 +13,18 @@ from qpguide import validate
 from qpguide.sim.result import SimResult
 
 __all__ = ["RunMetrics", "compute_metrics", "settling_time", "convergence_order",
-           "POSITION_TOL", "HEADING_TOL"]
+           "decided_order", "POSITION_TOL", "HEADING_TOL", "ORDER_MARGIN", "TRIVIAL"]
 
 POSITION_TOL = 0.01
 """Default position tolerance [m]."""
 HEADING_TOL = 0.01
 """Default heading tolerance [rad]."""
+
+ORDER_MARGIN = 10.0
+"""Default of ``order_margin``: a run tests the convergence order only when both errors
+start at least this many times their tolerances (see :func:`decided_order`)."""
+TRIVIAL = "trivial"
+"""The order of a run that does not test it (:func:`decided_order`)."""
 
 SATURATION_LEVEL = 1.0 - 1e-9
 """A wheel at or above this fraction of its limit counts as at the bound."""
@@ -49,6 +55,36 @@ def convergence_order(ts_position: float, ts_heading: float) -> str:
     if ts_heading < ts_position:
         return "heading"
     return "tie"
+
+
+def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
+                  heading_tol: float, margin: float = ORDER_MARGIN) -> str:
+    """The convergence order a run tests: :func:`convergence_order`, or ``"trivial"``.
+
+    A task whose error starts close to its tolerance settles within a second
+    or so whatever the priority (an exponential decay at gain ``K`` needs
+    ``ln(e0 / tol) / K``: 1.15 s from ten tolerances at ``K = 2 /s``), so
+    "it settled first" says nothing about the law there. The order is
+    therefore decided only when both errors start at least ``margin`` times
+    their tolerances; otherwise the run is ``"trivial"``.
+
+    Parameters
+    ----------
+    first : str
+        :func:`convergence_order` of the run.
+    e_r0, e_phi0 : float
+        Initial position [m] and absolute heading [rad] errors.
+    position_tol, heading_tol : float
+        The settling tolerances [m], [rad].
+    margin : float
+        Multiple of the tolerances (at least 1; default :data:`ORDER_MARGIN`).
+        With ``margin = 1`` only runs where an error starts within its
+        tolerance (settling time 0) are trivial.
+    """
+    validate.number("order_margin", margin, lo=1.0)
+    if e_r0 < margin * position_tol or e_phi0 < margin * heading_tol:
+        return TRIVIAL
+    return first
 
 
 @dataclass(frozen=True)

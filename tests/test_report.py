@@ -241,9 +241,9 @@ def test_contact_findings_compare_the_traction_aware_laws_on_the_same_scenarios(
     # scenario c leaves the heading undisturbed, so it does not count for the order
     assert ("lexqp_traction (position) against lexqp (position) on the same 3 scenarios: "
             "slip rms x 0.25 (median), high-priority settling +0.10 s (median); the position "
-            "error settled first in 2 of the 2 that disturbed both tasks") in text
+            "error settled first in 2 of the 2 that test the order") in text
     assert ("feedback 'odometry': the high-priority error (true pose) settled first in 1 of 2 "
-            "runs that disturbed both tasks; in 1 of them the true errors did not both "
+            "runs that test the order; in 1 of them the true errors did not both "
             "settle") in text
     assert "41.0 mm (median), 80.0 mm (largest)" in text
     # a wheel at the friction limit shades the row even within the wheel-speed bound

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpguide.reporting import tables as tb
+from qpguide.results.table import with_order
 
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables"]
 
@@ -72,7 +73,9 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"study '{study.name}': {len(outcome.rows)} runs ({outcome.executed} executed, "
           f"{outcome.skipped} reused, {outcome.failed} failed) in {outcome.wall_time:.1f} s; "
           f"results in {out}/ ({', '.join(outcome.files)})\n")
-    print_tables(outcome.rows, outcome.feasibility, period=study.dt)
+    rows = with_order(outcome.rows, study.position_tol, study.heading_tol,
+                      study.order_margin)
+    print_tables(rows, outcome.feasibility, period=study.dt)
     if not getattr(args, "no_report", False):
         from qpguide.reporting import write_report
 

@@ -10,6 +10,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+from qpguide.metrics import TRIVIAL
 from qpguide.reporting.style import variant_name
 from qpguide.reporting.tables import (
     group_rows,
@@ -46,14 +47,14 @@ def _order(rows: Sequence[Row]) -> list[str]:
         if prio == "none":
             continue
         order = [observed_order(r) for r in rs]
-        tested = [o for o in order if o != "undisturbed"]
+        tested = [o for o in order if o != TRIVIAL]
         if not tested:
             continue
         n_first = sum(o == prio for o in tested)
         other = sum(o not in (prio, "unsettled", "tie") for o in tested)
         uns = sum(o == "unsettled" for o in tested)
         s = (f"{variant_name(label, prio)}: the {prio} error settled first in {n_first} of "
-             f"{len(tested)} runs that disturbed both tasks")
+             f"{len(tested)} runs that test the order")
         extra = []
         if other:
             low = "e_phi" if prio == "position" else "e_r"
@@ -61,7 +62,7 @@ def _order(rows: Sequence[Row]) -> list[str]:
             peak, growth = ("peak_e_phi", "growth_e_phi") if prio == "position" \
                 else ("peak_e_r", "growth_e_r")
             e0 = [r[peak] - r[growth] for r, o in zip(rs, order, strict=True)
-                  if o not in (prio, "unsettled", "tie", "undisturbed")]
+                  if o not in (prio, "unsettled", "tie", TRIVIAL)]
             span = (f"= {e0[0]:.3g} {unit}" if len(e0) == 1
                     else f"between {min(e0):.3g} and {max(e0):.3g} {unit}")
             extra.append(f"the other task first in {other}, which started with {low}(0) "
@@ -263,14 +264,14 @@ def _contact(rows: Sequence[Row]) -> list[str]:
     # Odometry: how often the order survives, and the final true error.
     for fb in sorted({r.get("feedback", "truth") for r in slip} - {"truth"}):
         rs = [r for r in slip if r.get("feedback") == fb and r["priority"] != "none"
-              and observed_order(r) != "undisturbed"]
+              and observed_order(r) != TRIVIAL]
         if rs:
             kept = sum(r["first"] == r["priority"] for r in rs)
             unsettled = sum(r["first"] == "unsettled" for r in rs)
             final = nanmedian([r["final_e_r"] for r in rs])
             worst = max(r["final_e_r"] for r in rs)
             out.append(f"feedback '{fb}': the high-priority error (true pose) settled first in "
-                       f"{kept} of {len(rs)} runs that disturbed both tasks; in {unsettled} of "
+                       f"{kept} of {len(rs)} runs that test the order; in {unsettled} of "
                        f"them the true errors did not both settle; true position error at the "
                        f"end {1e3 * final:.1f} mm (median), {1e3 * worst:.1f} mm (largest).")
     # No-slip plant against contact physics on the same scenario, law and low-level loop,
@@ -322,11 +323,11 @@ def _traction_pair(a: dict[Any, Row], b: dict[Any, Row], keys: Sequence[Any], ba
     cost = (f"high-priority settling {nanmedian(settled):+.2f} s (median"
             + ("" if len(settled) == len(keys) else f" over the {len(settled)} where both "
                "settled") + ")") if settled else "the high-priority task never settled under both"
-    both = [k for k in keys if observed_order(b[k]) != "undisturbed"]
+    both = [k for k in keys if observed_order(b[k]) != TRIVIAL]
     kept = sum(b[k]["first"] == prio for k in both)
     return (f"{variant_name(aware, prio)} against {variant_name(base, prio)} on the same "
             f"{len(keys)} scenarios: slip rms x {ratio:.2f} (median), {cost}; the {prio} "
-            f"error settled first in {kept} of the {len(both)} that disturbed both tasks.")
+            f"error settled first in {kept} of the {len(both)} that test the order.")
 
 
 def _solver(rows: Sequence[Row]) -> list[str]:

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from qpguide.errors import StudyError
-from qpguide.metrics import HEADING_TOL, POSITION_TOL
-from qpguide.results.table import read_csv
+from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
+from qpguide.results.table import read_csv, with_order
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
@@ -111,10 +111,17 @@ class Results:
         t: dict[str, Any] = self._json("timing.json")
         return t
 
+    @property
+    def order_margin(self) -> float:
+        """``[tolerances] order_margin`` of the study (default of qpguide.metrics)."""
+        return float(self.study.get("tolerances", {}).get("order_margin", ORDER_MARGIN))
+
     @cached_property
     def rows(self) -> list[dict[str, Any]]:
-        """The metrics table, one dict per run, in run order."""
-        return read_csv(self.root / "metrics.csv")
+        """The metrics table, one dict per run, in run order, with the order each run tests
+        (``"order"``, :func:`qpguide.results.table.with_order`)."""
+        return with_order(read_csv(self.root / "metrics.csv"), *self.tolerances,
+                          self.order_margin)
 
     def run(self, run_id: str) -> SimResult:
         """Time series of one run (cached)."""

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from qpguide.metrics import TRIVIAL
 from qpguide.reporting.findings import decoupling_findings, slipping_runs
 from qpguide.reporting.style import variant_name
 from qpguide.reporting.tables import (
@@ -88,7 +89,7 @@ def _headline_rows(rows: Sequence[Row]) -> tuple[tuple[str, str, str, str], list
     kin = [r for r in ok if _is_kinematic(r)] or ok
     scenarios = group_rows(kin, scenario_of)
     for key, rs in scenarios.items():  # first named start that disturbs both tasks
-        if key[2] != "random" and sum(observed_order(r) != "undisturbed" for r in rs) * 2 > len(rs):
+        if key[2] != "random" and sum(observed_order(r) != TRIVIAL for r in rs) * 2 > len(rs):
             return key, rs
     for key, rs in scenarios.items():
         if key[2] == "random":
@@ -107,7 +108,7 @@ def headline(rows: Sequence[Row]) -> Headline | None:
     lines = []
     for (label, prio), vr in group_rows(rs, variant).items():
         if random:
-            tested = [r for r in vr if observed_order(r) != "undisturbed"]
+            tested = [r for r in vr if observed_order(r) != TRIVIAL]
             first = ("-" if prio == "none"
                      else f"{sum(r['first'] == prio for r in tested)}/{len(tested)}")
         else:
@@ -158,28 +159,28 @@ def experiment_sentences(rows: Sequence[Row], study: dict[str, Any],
 # ------------------------------------------------------------------ findings in numbers
 
 def _order_numbers(rows: Sequence[Row]) -> list[str]:
-    """Which task settled first, per law, counted over every run that disturbed both."""
+    """Which task settled first, per law, counted over every run that tests the order."""
     out = []
     by_prio = group_rows(_ok(rows), lambda r: r["priority"])
     for prio in ("position", "heading"):
         parts = []
         for (label, _), rs in group_rows(by_prio.get(prio, []), variant).items():
-            tested = [r for r in rs if observed_order(r) != "undisturbed"]
+            tested = [r for r in rs if observed_order(r) != TRIVIAL]
             if tested:
                 parts.append(f"{label} {sum(r['first'] == prio for r in tested)} of "
                              f"{len(tested)}")
         if parts:
             out.append(f"{prio.capitalize()} priority: the {prio} error settled first in "
-                       f"{'; '.join(parts)} runs that disturbed both tasks.")
+                       f"{'; '.join(parts)} runs that test the order.")
     parts = []
     for (label, _), rs in group_rows(by_prio.get("none", []), variant).items():
-        orders = [observed_order(r) for r in rs if observed_order(r) != "undisturbed"]
+        orders = [observed_order(r) for r in rs if observed_order(r) != TRIVIAL]
         if orders:
             counts = {k: orders.count(k) for k in ("position", "heading")}
             parts.append(f"{label} position {counts['position']}, heading {counts['heading']}")
     if parts:
         out.append(f"Laws without priorities (which task settled first, of the runs that "
-                   f"disturbed both): {'; '.join(parts)}.")
+                   f"test the order): {'; '.join(parts)}.")
     return out
 
 
@@ -261,18 +262,18 @@ def _plant_changes(rows: Sequence[Row]) -> list[str]:
                 parts.append(f"under position priority the position error grows by up to "
                              f"{1e3 * grow:.1f} mm above its start (kinematic plant "
                              f"{1e3 * kin_grow:.1f} mm)")
-            tested = [r for r, _ in prio_pairs if observed_order(r) != "undisturbed"]
+            tested = [r for r, _ in prio_pairs if observed_order(r) != TRIVIAL]
             if tested:
                 parts.append(f"the high-priority task settles first in "
                              f"{sum(r['first'] == r['priority'] for r in tested)} of "
-                             f"{len(tested)} runs that disturbed both")
+                             f"{len(tested)} runs that test the order")
         if not pairs:
             tested = [r for r in rs if r["priority"] != "none"
-                      and observed_order(r) != "undisturbed"]
+                      and observed_order(r) != TRIVIAL]
             if tested:
                 parts.append(f"the high-priority task settles first in "
                              f"{sum(r['first'] == r['priority'] for r in tested)} of "
-                             f"{len(tested)} runs that disturbed both")
+                             f"{len(tested)} runs that test the order")
         traction = [r for r in rs if isinstance(r.get("traction_peak"), float)
                     and not math.isnan(r["traction_peak"])]
         if traction:

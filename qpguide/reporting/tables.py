@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.metrics import TRIVIAL
 from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
 from qpguide.util.text_table import format_table
 
@@ -60,14 +61,18 @@ def scenario_title(key: tuple[str, str, str, str]) -> str:
 
 
 def observed_order(row: Row) -> str:
-    """Which task settled first, ``"undisturbed"`` when one error never left its tolerance.
+    """The convergence order the run tests, ``"trivial"`` when it tests none.
 
-    A run where one error starts and stays within its tolerance (settling
-    time 0) says nothing about the convergence order, so it is not counted
-    for or against the expectation.
+    ``row["order"]`` (:func:`qpguide.results.table.with_order`: both errors
+    must start at least ``order_margin`` times their tolerances); a row
+    without it (built by hand) is trivial when one error never left its
+    tolerance (settling time 0). A trivial run is not counted for or against
+    the expectation.
     """
+    if "order" in row:
+        return str(row["order"])
     if row["settle_position"] == 0.0 or row["settle_heading"] == 0.0:
-        return "undisturbed"
+        return TRIVIAL
     return str(row["first"])
 
 
@@ -116,8 +121,9 @@ CONTACT_TRACTION_NOTE = ("traction peak (contact physics): largest ratio over th
 SLIP_NOTE = "slip rms: root mean square of the wheels' slip speeds [mm/s]."
 
 METRICS_NOTE = ("ts: settling time into the tolerance ('never': not settled by the end); "
-                "first: task that settled first ('undisturbed': one error never left its "
-                "tolerance); IAE: integral of |error| [m s], [rad s]; "
+                "first: task that settled first ('trivial': one error started within "
+                "order_margin tolerances, so the run does not test the order); "
+                "IAE: integral of |error| [m s], [rad s]; "
                 "peak: largest error [m], [rad]; grow: largest minus initial error; "
                 "|q|/qmax: largest commanded wheel speed over its limit (> 1: limit violated); "
                 "sat %: steps on which the law limited the command; fallbk: solver fallbacks; "
@@ -141,7 +147,7 @@ RANDOM_HEADER = ["law", "priority", "runs", "settled", "as expected", "ts_r med 
 
 RANDOM_NOTE = ("Over the random initial conditions: settled: runs where both errors "
                "settled; as expected: runs where the high-priority task settled first, of the "
-               "runs that disturbed both tasks (baselines: '-'); med/max over settled runs; "
+               "runs that test the order (baselines: '-'); med/max over settled runs; "
                "|q|/qmax: largest over all runs; sat %: mean over runs; other columns as in "
                "the metrics tables.")
 
@@ -160,7 +166,7 @@ def _nanmax(vals: Sequence[float]) -> float:
 def _random_row(label: str, prio: str, rs: list[Row]) -> list[str]:
     ok = [r for r in rs if r["status"] == "ok"]
     settled = [r for r in ok if r["first"] != "unsettled"]
-    tested = [r for r in ok if observed_order(r) != "undisturbed"]
+    tested = [r for r in ok if observed_order(r) != TRIVIAL]
     expected = "-" if prio == "none" else f"{sum(r['first'] == prio for r in tested)}/" \
         f"{len(tested)}"
     return [label, prio, f"{len(ok)}/{len(rs)}", str(len(settled)), expected,
@@ -235,20 +241,21 @@ def order_table(rows: Sequence[Row]) -> Table:
     for (label, prio), rs in group_rows(rows, variant).items():
         ok = [r for r in rs if r["status"] == "ok"]
         count = {k: sum(observed_order(r) == k for r in ok)
-                 for k in ("position", "heading", "tie", "unsettled", "undisturbed")}
-        tested = len(ok) - count["undisturbed"]
+                 for k in ("position", "heading", "tie", "unsettled", TRIVIAL)}
+        tested = len(ok) - count[TRIVIAL]
         expected = "-" if prio == "none" else f"{count.get(prio, 0)} of {tested}"
         body.append([label, prio, str(len(ok)), str(count["position"]), str(count["heading"]),
-                     str(count["tie"]), str(count["unsettled"]), str(count["undisturbed"]),
+                     str(count["tie"]), str(count["unsettled"]), str(count[TRIVIAL]),
                      expected])
     return Table("Convergence order over all runs: expected high-priority task vs observed",
                  ["law", "expected first", "runs", "position first", "heading first", "tie",
-                  "unsettled", "undisturbed", "as expected"], body,
+                  "unsettled", "trivial", "as expected"], body,
                  "A law with priority p is expected to settle task p first (docs/method.md section "
                  "4); laws without priorities have no expectation. 'unsettled': at least one "
-                 "error did not settle by the end; 'undisturbed': one error never left its "
-                 "tolerance, so the run does not test the order (not counted in 'as "
-                 "expected').")
+                 "error did not settle by the end; 'trivial': one error started within "
+                 "order_margin times its tolerance ([tolerances] order_margin of the study, "
+                 "default 10; qpguide.metrics.decided_order), so the run does not test the "
+                 "order (not counted in 'as expected' nor in the first two counts).")
 
 
 def solver_table(rows: Sequence[Row], period: float | None = None) -> Table:

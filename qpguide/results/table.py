@@ -14,10 +14,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from qpguide.metrics import RunMetrics
+from qpguide.metrics import RunMetrics, decided_order
 
 __all__ = ["AXIS_COLUMNS", "METRIC_FIELDS", "FEASIBILITY_COLUMNS", "TABLE_COLUMNS",
-           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema"]
+           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema",
+           "with_order"]
 
 AXIS_COLUMNS = ("run_id", "robot", "reference", "initial", "initial_kind", "plant",
                 "plant_type", "lowlevel", "feedback", "label", "controller", "priority")
@@ -79,3 +80,24 @@ def arrow_schema(pa: Any) -> Any:
                  else pa.bool_() if k == "feasible" else pa.float64())
         for k in TABLE_COLUMNS
     ])
+
+
+def with_order(rows: list[dict[str, Any]], position_tol: float, heading_tol: float,
+               margin: float) -> list[dict[str, Any]]:
+    """The rows with an ``"order"`` entry: the convergence order each run tests.
+
+    :func:`qpguide.metrics.decided_order` of the row's ``first`` and initial
+    errors (its peak minus its growth); a failed run gets ``""``. The order
+    is derived, not stored, so a study's ``order_margin`` can change without
+    rerunning anything.
+    """
+    out = []
+    for r in rows:
+        if r.get("status") != "ok":
+            out.append({**r, "order": ""})
+            continue
+        e_r0 = float(r["peak_e_r"]) - float(r["growth_e_r"])
+        e_phi0 = float(r["peak_e_phi"]) - float(r["growth_e_phi"])
+        out.append({**r, "order": decided_order(str(r["first"]), e_r0, e_phi0, position_tol,
+                                                heading_tol, margin)})
+    return out

@@ -31,6 +31,9 @@ Schema::
     [tolerances]                     # optional; for settling times
     position = 0.01                  # [m]
     heading = 0.01                   # [rad]
+    order_margin = 10.0              # a run tests the convergence order only when both
+                                     # errors start at least this many tolerances away
+                                     # (qpguide.metrics.decided_order; at least 1)
 
     [[controller]]                   # one or more
     name = "sigma"                   # any of qpguide.available_controllers()
@@ -82,7 +85,7 @@ import qpguide.references as references
 from qpguide.errors import ModelError, StudyError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
-from qpguide.metrics import HEADING_TOL, POSITION_TOL
+from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.schema import Fields, read_toml
@@ -303,6 +306,9 @@ class Study:
         [m].
     heading_tol : float
         [rad].
+    order_margin : float
+        :func:`qpguide.metrics.decided_order`: a run tests the convergence
+        order only when both errors start at least this many tolerances away.
     controllers : tuple of ControllerSpec
     references : tuple of ReferenceSpec
     initials : tuple of InitialSpec
@@ -327,6 +333,7 @@ class Study:
     references: tuple[ReferenceSpec, ...]
     initials: tuple[InitialSpec, ...]
     random_initial: RandomInitial | None
+    order_margin: float = ORDER_MARGIN
 
     @property
     def seed(self) -> int | None:
@@ -365,7 +372,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     priorities = _priorities(top, "priorities", PRIORITIES)
     plants = _plants(top)
     kr, kphi = _gains(top)
-    position_tol, heading_tol = _tolerances(top)
+    position_tol, heading_tol, order_margin = _tolerances(top)
     controllers = _controllers(top, priorities)
     labels = {c.label for c in controllers}
     for i, plant in enumerate(plants):
@@ -390,7 +397,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
                  duration=duration, dt=dt, priorities=priorities, plants=plants, kr=kr,
                  kphi=kphi, position_tol=position_tol, heading_tol=heading_tol,
                  controllers=controllers, references=refs, initials=initials,
-                 random_initial=random_initial)
+                 random_initial=random_initial, order_margin=order_margin)
 
 
 def _name(f: Fields, key: str, default: Any = ...) -> str:
@@ -503,14 +510,19 @@ def _gains(top: Fields) -> tuple[float | tuple[tuple[float, float], tuple[float,
     return kr, kphi
 
 
-def _tolerances(top: Fields) -> tuple[float, float]:
+def _tolerances(top: Fields) -> tuple[float, float, float]:
     if not top.has("tolerances"):
-        return POSITION_TOL, HEADING_TOL
+        return POSITION_TOL, HEADING_TOL, ORDER_MARGIN
     t = top.sub("tolerances")
     pos = t.number("position", POSITION_TOL, positive=True, unit="m")
     head = t.number("heading", HEADING_TOL, positive=True, unit="rad")
+    margin = t.number("order_margin", ORDER_MARGIN, positive=True)
+    if margin < 1.0:
+        raise t.fail("order_margin", f"is {margin:g}, below 1",
+                     "use 1 (only errors that start within their tolerance make a run "
+                     "trivial) or more")
     t.finish()
-    return pos, head
+    return pos, head, margin
 
 
 def _controllers(top: Fields, priorities: tuple[str, ...]) -> tuple[ControllerSpec, ...]:
