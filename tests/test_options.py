@@ -20,7 +20,7 @@ NON_DEFAULT: dict[str, dict[str, object]] = {
     "sigma": {"c1": 0.7},
     "exact": {"c1": 0.8, "a_max": "traction"},
     "lexqp": {"solver": "daqp-hierarchical", "a_max": [20.0, 30.0, 40.0], "max_iter": 50,
-              "traction": True, "solver_options": {"primal_tol": 1e-8}},
+              "traction": True, "solver_options": {"primal_tol": 1e-8}, "decoupled": True},
     "mpc": {"horizon": 6, "step": 0.05, "priority_mode": "lexicographic", "a_max": 25.0,
             "traction": True,
             "time_budget": 0.5, "priority_weight": 500.0, "rate_weight": 0.0,

@@ -36,6 +36,22 @@ level 2 this happened on 2 to 8 % of the steps of random-walk stress tests
 on random robots; the closed forms have no such case. Level 1 (three
 variables, a singular Hessian) is the QP, and goes to the solver.
 
+Decoupled problem (the ``decoupled`` option of ``"lexqp"``). Each level may
+move only its own task's components; the others are held: at the value the
+level above chose, and, on level 1, at ``h = anchor[I2]`` (``0`` without
+rate limits, the previous twist with them: the one twist known to meet
+them)::
+
+    level 1:  t1* = argmin ||t - d[I1]||^2   s.t.  lo <= Jn[:, I1] t + Jn[:, I2] h   <= hi
+    level 2:  z*  = argmin ||z - d[I2]||^2   s.t.  lo <= Jn[:, I1] t1* + Jn[:, I2] z <= hi
+
+and ``xi[I1] = t1*``, ``xi[I2] = z*``. After the substitution of the held
+components both levels have the form of level 2 above, a projection onto an
+interval or a polygon, and both are solved by the same closed forms
+(:meth:`LexBackend.solve_decoupled`, shared by every backend): exact, with no
+iterative solver and no failure; level 1's set contains ``anchor[I1]`` and
+level 2's contains ``h``, so neither is empty.
+
 The solvers, one per module: :mod:`.osqp_` (the default), :mod:`.qpsolvers_`,
 :mod:`.daqp_`; :mod:`.solvers` parses the ``solver`` option.
 """
@@ -143,6 +159,31 @@ class LexBackend(ABC):
         hi2 = [hj - sj for hj, sj in zip(hi_, shifts, strict=True)]
         return xs, t1, lo2, hi2
 
+    def solve_decoupled(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
+        """The optimum ``xi`` (3,) of the decoupled problem (module docstring).
+
+        Level 1 chooses ``xi[I1]`` with ``xi[I2]`` held at ``anchor[I2]``; level 2
+        chooses ``xi[I2]`` with ``xi[I1]`` held at level 1's choice. Each level is
+        the projection of its desired components onto the set the held ones leave,
+        solved exactly (:func:`~.geometry.clamp_to_interval`,
+        :func:`~.geometry.project_onto_polygon`); no solver is called.
+
+        Parameters
+        ----------
+        d, lo, hi, anchor
+            As for :meth:`solve`; ``Jn anchor`` must lie in the box.
+        """
+        an = anchor.tolist()
+        lo_, hi_ = lo.tolist(), hi.tolist()
+        first, second = self.first, self.second
+        held = [an[i] for i in second]
+        lo1, hi1 = _shifted_box(lo_, hi_, self._cols2, held)
+        t1 = _project(self._cols1, lo1, hi1, [float(d[i]) for i in first],
+                      [an[i] for i in first])
+        lo2, hi2 = _shifted_box(lo_, hi_, self._cols1, t1)
+        z = _project(self._cols2, lo2, hi2, [float(d[i]) for i in second], held)
+        return self._assemble(t1, z)
+
     def _assemble(self, t1: Sequence[float], z: Sequence[float]) -> Array:
         xi = [0.0, 0.0, 0.0]
         for i, v in zip(self.first, t1, strict=True):
@@ -150,6 +191,26 @@ class LexBackend(ABC):
         for i, v in zip(self.second, z, strict=True):
             xi[i] = v
         return np.array(xi)
+
+
+def _shifted_box(lo: list[float], hi: list[float], cols: list[list[float]],
+                 held: Sequence[float]) -> tuple[list[float], list[float]]:
+    """The box ``lo <= A z + C h <= hi`` as a box on ``A z``: ``lo - C h``, ``hi - C h``."""
+    shifts = [sum(c * v for c, v in zip(row, held, strict=True)) for row in cols]
+    return ([lj - sj for lj, sj in zip(lo, shifts, strict=True)],
+            [hj - sj for hj, sj in zip(hi, shifts, strict=True)])
+
+
+def _project(cols: list[list[float]], lo: list[float], hi: list[float],
+             target: Sequence[float], feasible: Sequence[float]) -> list[float]:
+    """``argmin |z - target|^2  s.t.  lo <= A z <= hi`` for one or two variables, exactly.
+
+    ``A`` has the rows ``cols``; ``feasible`` is a point of the set, returned if
+    rounding empties it.
+    """
+    if len(target) == 1:
+        return [clamp_to_interval([c[0] for c in cols], lo, hi, target[0], feasible[0])]
+    return list(project_onto_polygon(cols, lo, hi, target, feasible))
 
 
 def check_max_iter(max_iter: int | None) -> int | None:

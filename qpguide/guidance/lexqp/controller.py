@@ -20,6 +20,39 @@ Position priority::
 
 heading priority the other way round; every level subject to the limits.
 
+Decoupled (option ``decoupled=True``). Each level may move only its own
+task's part of the twist, ``t = [vx, vy]`` for the position task, ``w`` for
+the heading task; the other part is held at what the level above chose, and
+on level 1 at ``h``: ``0`` (with ``a_max`` or ``traction``: the previous
+command's component, the one value known to meet the rate limits). With
+``Jn = [Jl | Ja]`` (``J`` with row ``j`` divided by ``qdot_max_j``), position
+priority::
+
+    level 1:  t* = argmin |t - R(phi)' v_d|^2   s.t.  |Jl t + Ja h|_j  <= 1   (h = 0)
+    level 2:  w* = argmin (w - w_d)^2          s.t.  |Jl t* + Ja w|_j <= 1
+
+heading priority::
+
+    level 1:  w* = argmin (w - w_d)^2          s.t.  |Jl h + Ja w|_j  <= 1   (h = 0)
+    level 2:  t* = argmin |t - R(phi)' v_d|^2   s.t.  |Jl t + Ja w*|_j <= 1
+
+(with ``a_max`` the bounds are the box of the speed and acceleration limits,
+with ``traction`` the traction rows are added, as for the coupled problem).
+A level therefore never spends the other task's component: under position
+priority the yaw rate is never used to free headroom for the translation,
+so an undisturbed heading stays undisturbed (as with ``sigma`` and
+``exact``). Unlike ``exact``, a level still chooses the direction of its own
+part (the closest point of a polygon to ``R' v_d``, not a point on the ray
+through it); ``exact``'s high-priority velocity, with the lower task at
+zero, is admissible for level 1, so level 1's error is never larger than
+``exact``'s high-priority error. Both levels are projections onto an
+interval or a polygon and are solved exactly in closed form
+(:meth:`~qpguide.guidance.lexqp.backend.LexBackend.solve_decoupled`): the
+``solver`` options do not change the result, and no step falls back. The
+unsaturated twist is returned when it solves both levels: when it is
+admissible *and* so is its level-1 part with the other part held at ``h``
+(``saturated`` is False exactly then).
+
 Keeping level 1's optimum. The level-1 objective is strictly convex in the
 high-priority task's velocity, so its optimal value ``t1*`` is unique; level
 2 imposes the *equality* ``xi[I1] = t1*`` (by substitution, see
@@ -153,6 +186,13 @@ class LexQPGuidance(TaskGuidance):
     solver_options : dict, optional
         Settings of the solver, overriding the backend's own (OSQP settings,
         ``qpsolvers`` keyword arguments, or DAQP settings).
+    decoupled : bool
+        Each level chooses only its own task's part of the twist (``[vx,
+        vy]`` or ``w``), the other part held at what the level above chose (on
+        level 1 at 0, or with ``a_max``/``traction`` at the previous
+        command's): the problems of the module docstring, "Decoupled", solved
+        exactly in closed form whatever ``solver`` says. ``False`` (default):
+        level 1 chooses the whole twist.
 
     Attributes
     ----------
@@ -163,7 +203,8 @@ class LexQPGuidance(TaskGuidance):
     capacities : (2,) tuple of float
         NaN: the QP has no capacity bookkeeping.
     saturated : bool
-        The unsaturated twist violated a limit, so the QP (or the fallback) ran.
+        The unsaturated twist violated a limit (with ``decoupled``: or its level-1
+        part did with the other part held), so the QP (or the fallback) ran.
     fallbacks : int
         Steps on which the solver failed and ``"exact"`` was used.
     constraint_rows : (M, 3) array
@@ -181,7 +222,7 @@ class LexQPGuidance(TaskGuidance):
                  kphi: float = 2.0, solver: str | None = None,
                  a_max: float | ArrayLike | str | None = None, traction: bool = False,
                  max_iter: int | None = None,
-                 solver_options: dict[str, Any] | None = None) -> None:
+                 solver_options: dict[str, Any] | None = None, decoupled: bool = False) -> None:
         super().__init__(robot, priority, kr, kphi)
         n = robot.n_wheels
         qmax = np.array(robot.qdot_max, dtype=float)
@@ -189,6 +230,7 @@ class LexQPGuidance(TaskGuidance):
         self.accel_limit = acceleration_limit(a_max, robot)
         self.traction = validate.boolean("traction", traction)
         self.traction_model = traction_model(robot) if self.traction else None
+        self.decoupled = validate.boolean("decoupled", decoupled)
         self.history = CommandHistory(n)
         """The previous command and its time (the acceleration limit's reference)."""
         self.solver_option = solver
@@ -242,7 +284,8 @@ class LexQPGuidance(TaskGuidance):
         acc = self.accel_limit
         d.update(solver=self.solver_option, a_max=None if acc is None else acc.describe(),
                  traction=self.traction,
-                 max_iter=self.max_iter, solver_options=dict(self.solver_options))
+                 max_iter=self.max_iter, solver_options=dict(self.solver_options),
+                 decoupled=self.decoupled)
         return d
 
     def _box(self) -> tuple[Array, Array]:
@@ -261,23 +304,25 @@ class LexQPGuidance(TaskGuidance):
         if not math.isfinite(sum(q)):  # finite inputs, but the desired twist overflows
             raise self._non_finite_command()
         rate_limited = self.accel_limit is not None or self.traction_model is not None
+        anchor = self._xi_prev if rate_limited else _ZERO3
         if not rate_limited:
             lo, hi = self._lo_n, self._hi_n
-            admissible = all(abs(v) <= m for v, m in zip(q, self._qmax, strict=True))
+            admissible = self._fits(q)
+            if admissible and self.decoupled:  # level 1 must meet its part, the rest held
+                admissible = self._fits(self._held_level1((dx, dy, dw), anchor))
         else:
             self._elapsed = self.history.elapsed(t, "lexqp")
             blo, bhi = self._box()
-            admissible = all(l_ <= v <= h_ for v, l_, h_
-                             in zip(q, blo.tolist(), bhi.tolist(), strict=True))
             lo, hi = blo / self._qmax_arr, bhi / self._qmax_arr
             if self.traction_model is not None:
-                G, h = self.traction_model.rows()
                 tb = self.traction_model.change_bounds(self.history.qdot_prev, self._elapsed,
                                                        self._traction_norm)
-                admissible = admissible and bool(np.all(
-                    G @ (np.array(q) - self.history.qdot_prev) <= h * self._elapsed))
                 lo = np.concatenate([lo, np.full(tb.size, -math.inf)])
                 hi = np.concatenate([hi, tb])
+            admissible = self._fits_rate_limited(q, blo, bhi)
+            if admissible and self.decoupled:
+                admissible = self._fits_rate_limited(
+                    self._held_level1((dx, dy, dw), anchor), blo, bhi)
         if admissible:
             self.saturated = False
             self._set_weights((dx, dy, dw), (dx, dy, dw))
@@ -288,8 +333,8 @@ class LexQPGuidance(TaskGuidance):
         xi: Array | None
         self._backend_used = True
         try:
-            xi = self._backend.solve(np.array([dx, dy, dw]), lo, hi,
-                                     self._xi_prev if rate_limited else _ZERO3)
+            solve = self._backend.solve_decoupled if self.decoupled else self._backend.solve
+            xi = solve(np.array([dx, dy, dw]), lo, hi, anchor)
             qdot = self._J @ xi
         except SolverError as exc:
             xi = None
@@ -305,6 +350,26 @@ class LexQPGuidance(TaskGuidance):
         self._set_weights(xi.tolist(), (dx, dy, dw))
         self._remember(qdot, xi, t)
         return qdot
+
+    def _fits(self, q: Sequence[float]) -> bool:
+        """``|q_j| <= qdot_max_j`` on every wheel."""
+        return all(abs(v) <= m for v, m in zip(q, self._qmax, strict=True))
+
+    def _fits_rate_limited(self, q: Sequence[float], blo: Array, bhi: Array) -> bool:
+        """``q`` in the speed/acceleration box ``[blo, bhi]`` and within the traction rows."""
+        ok = all(l_ <= v <= h_ for v, l_, h_ in zip(q, blo.tolist(), bhi.tolist(), strict=True))
+        if ok and self.traction_model is not None:
+            G, h = self.traction_model.rows()
+            ok = bool(np.all(G @ (np.array(q) - self.history.qdot_prev) <= h * self._elapsed))
+        return ok
+
+    def _held_level1(self, d: Sequence[float], anchor: Array) -> list[float]:
+        """Wheel speeds of level 1's desired part with the other part held at ``anchor``'s."""
+        if self._position_first:
+            x, y, w = d[0], d[1], float(anchor[2])
+        else:
+            x, y, w = float(anchor[0]), float(anchor[1]), d[2]
+        return [a * x + b * y + c * w for a, b, c in self._J_rows]
 
     def _fall_back(self, t: float, pose: Sequence[float], reference: Reference,
                    exc: SolverError) -> Array:
