@@ -24,7 +24,8 @@ NON_DEFAULT: dict[str, dict[str, object]] = {
     "mpc": {"horizon": 6, "step": 0.05, "priority_mode": "lexicographic", "a_max": 25.0,
             "traction": True,
             "time_budget": 0.5, "priority_weight": 500.0, "rate_weight": 0.0,
-            "lexicographic_tol": 1e-4, "period": 0.02, "solver_options": {"refine": True}},
+            "lexicographic_tol": 1e-4, "period": 0.02, "solver_options": {"refine": True},
+            "decoupled": True},
 }
 
 

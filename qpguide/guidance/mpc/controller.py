@@ -38,7 +38,7 @@ from qpguide.errors import NonFiniteInputError, OptionError, SolverFallbackWarni
 from qpguide.guidance.base import GuidanceLaw, non_finite_command, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
-from qpguide.guidance.mpc.problem import MPCProblem
+from qpguide.guidance.mpc.problem import MPCProblem, Preview
 from qpguide.limits import CommandHistory, acceleration_limit, limit_command, traction_model
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
@@ -109,6 +109,14 @@ class MPCGuidance(GuidanceLaw):
         Nonlinear MPC only: generate C code of the NLP functions, compile it
         with the system C compiler at first use and load it; cached in the
         user cache directory (:mod:`.codegen`).
+    decoupled : bool
+        LTV MPC only: a task's part of every stage's twist may only be what
+        that task alone asks, scaled by a factor in ``[0, 1]``: the yaw rate
+        always, the body velocity under heading priority (under position
+        priority it stays free; :mod:`.problem`, ``docs/method.md``
+        section 7). The command's confined parts are exactly scaled eqs.
+        (23), (24) at the measured pose: a task with zero error and a
+        reference at rest asks for nothing and is not moved.
     """
 
     name = "mpc"
@@ -120,7 +128,8 @@ class MPCGuidance(GuidanceLaw):
                  time_budget: float | None = None,
                  priority_weight: float = 1000.0, rate_weight: float = 1e-3,
                  lexicographic_tol: float = 1e-3, period: float | None = None,
-                 solver_options: dict[str, Any] | None = None, codegen: bool = False) -> None:
+                 solver_options: dict[str, Any] | None = None, codegen: bool = False,
+                 decoupled: bool = False) -> None:
         super().__init__(robot, priority, kr, kphi)
         self.horizon = validate.integer("horizon", horizon, minimum=1,
                                         fix="the number of prediction steps")
@@ -148,6 +157,11 @@ class MPCGuidance(GuidanceLaw):
             raise OptionError("codegen: only the 'nonlinear' variant generates code; "
                               "drop codegen=True or set variant='nonlinear'")
         self.codegen = bool(codegen)
+        if validate.boolean("decoupled", decoupled) and variant != "ltv":
+            raise OptionError("decoupled: only the 'ltv' variant has the decoupled rows (they "
+                              "are linear along its nominal trajectory); drop decoupled=True "
+                              "or set variant='ltv'")
+        self.decoupled = bool(decoupled)
         self.period: float | None = None
         """The guidance period the problem is built for [s] (``None`` until known)."""
         self.problem: MPCProblem | None = None
@@ -168,7 +182,7 @@ class MPCGuidance(GuidanceLaw):
         self.problem = MPCProblem(self.robot, self.horizon, self.step, period,
                                   self.position_task, self.heading_task, self.priority,
                                   self.priority_weight, self.rate_weight, self.accel_limit,
-                                  self.traction_model)
+                                  self.traction_model, self.decoupled)
         self.backend = self._backend(self.solver_options)
         self._backend_used = False
 
@@ -228,7 +242,7 @@ class MPCGuidance(GuidanceLaw):
                  time_budget=self.time_budget, priority_weight=self.priority_weight,
                  rate_weight=self.rate_weight, lexicographic_tol=self.lexicographic_tol,
                  period=self.period_option, solver_options=dict(self.solver_options),
-                 codegen=self.codegen)
+                 codegen=self.codegen, decoupled=self.decoupled)
         return d
 
     # ---------------------------------------------------------------- command
@@ -255,7 +269,7 @@ class MPCGuidance(GuidanceLaw):
         guess = self._guess(t, preview.twist)
         t0 = time.perf_counter()
         self._backend_used = True
-        plan = self.backend.solve(SolveRequest(x, p, lo, hi, guess, self.time_budget))
+        plan = self.backend.solve(SolveRequest(x, p, lo, hi, guess, self.time_budget, preview))
         elapsed = time.perf_counter() - t0
         self.last_status = plan.status
         if plan.ok and self.time_budget is not None and elapsed > self.time_budget:
@@ -265,7 +279,10 @@ class MPCGuidance(GuidanceLaw):
         if plan.ok:
             self._plan, self._t_plan = plan, t
             self.last_plan = plan
-            qdot = self.robot.J @ plan.twists[0]
+            u0 = plan.twists[0]
+            if pb.decoupled:
+                u0 = self._decouple(u0, x, t, reference, preview)
+            qdot = self.robot.J @ u0
         else:
             qdot = self._fallback(t, x, reference, plan.status)
         if not math.isfinite(sum(np.asarray(qdot, dtype=float).tolist())):
@@ -274,6 +291,16 @@ class MPCGuidance(GuidanceLaw):
         self.saturated = bool(np.max(np.abs(qdot) / self.robot.qdot_max) >= AT_BOUND)
         self.history.remember(qdot, t)
         return qdot
+
+    def _decouple(self, u: Array, pose: tuple[float, float, float], t: float,
+                  reference: Reference, preview: Preview | None = None) -> Array:
+        """``u`` with its low-priority part projected onto that task's own ask at ``pose``."""
+        pb = self.problem
+        assert pb is not None
+        if preview is None:
+            preview = pb.preview(t, pose, reference)
+        own = pb.decoupled_rows(np.asarray([pose], dtype=float), preview).own[0]
+        return pb.decouple(u, own)
 
     def _plan_index(self, t: float) -> int:
         """Index of the interval of the stored plan that contains ``t`` (``H`` if past its end)."""
@@ -308,8 +335,11 @@ class MPCGuidance(GuidanceLaw):
                           "controller.fallbacks; further ones in this run are not warned about",
                           SolverFallbackWarning, stacklevel=3)
         if use_plan:
-            assert self._plan is not None
-            return self.robot.J @ self._plan.twists[j]
+            assert self._plan is not None and self.problem is not None
+            u = self._plan.twists[j]
+            if self.problem.decoupled:
+                u = self._decouple(u, pose, t, reference)
+            return self.robot.J @ u
         return self._exact_controller().command(t, pose, reference)
 
     def _exact_controller(self) -> GuidanceLaw:

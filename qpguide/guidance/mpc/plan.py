@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["Plan", "PlanSolver", "SolveRequest"]
+
+if TYPE_CHECKING:
+    from qpguide.guidance.mpc.problem import Preview
 
 Array = NDArray[np.float64]
 
@@ -31,6 +34,9 @@ class SolveRequest:
         else the reference's feed-forward plan.
     time_limit : float or None
         Wall time allowed for the whole solve [s].
+    preview : Preview or None
+        The reference on the grid; needed by the decoupled rows, whose values
+        and bounds the LTV backend computes along its nominal trajectory.
     """
 
     pose: tuple[float, float, float]
@@ -39,6 +45,7 @@ class SolveRequest:
     hi: Array
     guess: Array
     time_limit: float | None = None
+    preview: Preview | None = None
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,27 @@ measured time since the last command, ``dt_k = h_{k-1}`` after); with
 ``traction``, each wheel's ground force within ``mu`` times its load for the
 wheel accelerations ``J (u_k - u_{k-1}) / dt_k``
 (:class:`~qpguide.limits.TractionModel`, two rows per wheel and step).
+
+Decoupled (``decoupled=True``, ``docs/method.md`` section 7). A task's part
+of a stage's twist may only be what that task alone asks, scaled by a factor
+in ``[0, 1]``. The yaw rate is confined under both priorities: ``w_k = s_k
+wbar_k``, ``wbar_k = phidot_d(t_k) + Kphi (phi_d,k - phi_k)`` (eq. (24)), one
+row per stage (``w_k`` between ``0`` and ``wbar_k``). Under heading priority
+the body velocity is confined too: ``(vx, vy)_k = s'_k vbar_k``, ``vbar_k =
+R(phi_k)' (rdot_d(t_k) + Kr (r_d,k - r_k))`` (eq. (23)), two more rows per
+stage, ``e_k . v_k`` in ``[0, |vbar_k|]`` along ``e_k = vbar_k / |vbar_k|``
+and ``n_k . v_k = 0`` across it (``e_k = (1, 0)`` if ``vbar_k = 0``, which
+gives ``v_k = 0``). Under position priority the body velocity is free. The
+asymmetry is the kinematics': the heading enters the translation (``R(phi)``
+in the step and the body-frame wheel bound), so a free yaw rate is spent on
+the translation under either priority (measured: 0.89 rad under position
+priority, 1e-3 rad under heading priority, weighted, on the
+``position_only`` start), while the translation never enters the heading and
+can serve it only through the wheel bound, which the low-priority
+translation of heading priority would do. The pose ``x_k`` in ``wbar_k``,
+``vbar_k`` is the LTV MPC's nominal one (:meth:`MPCProblem.decoupled_rows`),
+so the rows are linear and always feasible (``s_k = 0``); at ``k = 0`` it is
+the measured pose, so the command itself is decoupled exactly.
 """
 
 from __future__ import annotations
@@ -66,7 +87,8 @@ from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
 
-__all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGULARISATION"]
+__all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGULARISATION",
+           "DecoupledRows"]
 
 Array = NDArray[np.float64]
 
@@ -95,11 +117,39 @@ class Preview:
     twist : (H, 3) array
         The feed-forward plan: body twists that move the reference pose from
         ``t_k`` to ``t_{k+1}`` exactly in one interval [m/s, m/s, rad/s].
+    rdot : (H+1, 2) array
+        ``rdot_d(t_k)`` [m/s] (the decoupled rows).
+    phidot : (H+1,) array
+        ``phidot_d(t_k)`` [rad/s] (the decoupled rows).
     """
 
     r: Array
     phi: Array
     twist: Array
+    rdot: Array
+    phidot: Array
+
+
+@dataclass(frozen=True)
+class DecoupledRows:
+    """The decoupled rows of one step (:meth:`MPCProblem.decoupled_rows`).
+
+    Attributes
+    ----------
+    coefficients : (m, 3) array
+        Row ``i`` of stage ``k`` is ``coefficients[i] . u_k``
+        (``m = rows_per_stage H``).
+    lo, hi : (m,) arrays
+        Its bounds.
+    own : (H, 3) array
+        The low-priority task's own part of the twist of each stage
+        (``(0, 0, wbar_k)`` or ``(vbar_k, 0)``) at the nominal poses.
+    """
+
+    coefficients: Array
+    lo: Array
+    hi: Array
+    own: Array
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,6 +178,8 @@ class MPCProblem:
         Wheel acceleration limits.
     traction : TractionModel or None
         Ground-force constraints of every step.
+    decoupled : bool
+        Add the decoupled rows (module docstring) after the other limits.
     """
 
     robot: Robot
@@ -141,6 +193,7 @@ class MPCProblem:
     rate_weight: float = 1e-3
     accel_limit: WheelAccelerationLimit | None = None
     traction: TractionModel | None = None
+    decoupled: bool = False
 
     intervals: Array = field(init=False, repr=False)
     """``h_0..h_{H-1}`` [s]."""
@@ -215,20 +268,25 @@ class MPCProblem:
         times = t + self.offsets
         r = np.empty((H + 1, 2))
         phi = np.empty(H + 1)
+        rdot = np.empty((H + 1, 2))
+        phidot = np.empty(H + 1)
         prev = 0.0
         for k in range(H + 1):
             s = reference(float(times[k]))
             r[k] = s.r
+            rdot[k] = self.position_task.feedforward(s)
+            phidot[k] = self.heading_task.feedforward(s)
             if k == 0:
                 # The heading error of eq. (24), wrapped: the MPC steers the short way.
                 phi[0] = pose[2] + HeadingTask.error(pose, s)
             else:
                 phi[k] = phi[k - 1] + wrap_angle(s.phi - prev)
             prev = s.phi
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(phi))):
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(phi))
+                and np.all(np.isfinite(rdot)) and np.all(np.isfinite(phidot))):
             raise NonFiniteInputError(f"non-finite reference sample on the horizon from t = {t}; "
                                       "check the reference")
-        return Preview(r, phi, twist_between(np.column_stack([r, phi]), h))
+        return Preview(r, phi, twist_between(np.column_stack([r, phi]), h), rdot, phidot)
 
 
     def parameters(self, pose: tuple[float, float, float], preview: Preview,
@@ -369,10 +427,25 @@ class MPCProblem:
         return self.robot.n_wheels * self.horizon
 
     @property
+    def decoupled_rows_per_stage(self) -> int:
+        """Decoupled rows per stage: 1 (``w_k``, position priority), 3 (``v_k``, then ``w_k``,
+        heading priority), 0 if off."""
+        if not self.decoupled:
+            return 0
+        return 1 if self.priority == "position" else 3
+
+    @property
+    def decoupled_offset(self) -> int:
+        """First row of the decoupled rows in :attr:`C` (they come last)."""
+        return self.n_constraints - self.decoupled_rows_per_stage * self.horizon
+
+    @property
     def n_constraints(self) -> int:
-        """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction."""
+        """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction,
+        decoupled rows."""
         n = self.n_speed_rows
-        return n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
+        return (n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
+                + self.decoupled_rows_per_stage * self.horizon)
 
     def _constraint_matrix(self) -> Array:
         H, N = self.horizon, self.robot.n_wheels
@@ -395,6 +468,16 @@ class MPCProblem:
                 C[rows, self.u_index(k):self.u_index(k) + 3] = R
                 if k > 0:
                     C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -R
+            off += 2 * N * H
+        m = self.decoupled_rows_per_stage
+        for k in range(H):
+            # Placeholders with the pattern of every step's rows (decoupled_rows gives values).
+            iu = self.u_index(k)
+            if m == 1:
+                C[off + k, iu + 2] = 1.0
+            elif m == 3:
+                C[off + 3 * k:off + 3 * k + 2, iu:iu + 2] = 1.0
+                C[off + 3 * k + 2, iu + 2] = 1.0
         return C
 
     def _fixed_bounds(self) -> tuple[Array, Array]:
@@ -426,6 +509,9 @@ class MPCProblem:
                 rhs = h * float(self.intervals[k - 1])
                 lo.append(np.full(rhs.size, -SOLVER_INFINITY))
                 hi.append(rhs / norm)
+        n_dec = self.decoupled_rows_per_stage * H
+        lo.append(np.zeros(n_dec))  # written by decoupled_rows every step
+        hi.append(np.zeros(n_dec))
         out = np.concatenate(lo), np.concatenate(hi)
         for a in out:
             a.setflags(write=False)
@@ -435,7 +521,9 @@ class MPCProblem:
         """``lo <= C z <= hi``.
 
         The fixed rows come from the problem; only those of ``u_0``'s change
-        (acceleration box, traction) depend on the step.
+        (acceleration box, traction) depend on the step. The decoupled rows'
+        bounds are zero here: they depend on the nominal trajectory, and the
+        LTV backend writes them (:meth:`decoupled_rows`).
 
         Parameters
         ----------
@@ -456,3 +544,67 @@ class MPCProblem:
             hi[off:off + 2 * N] = self.traction.change_bounds(qdot_prev, period,
                                                               self._traction_twist[1])
         return lo, hi
+
+    # ------------------------------------------------------------- decoupled
+    def decoupled_rows(self, starts: Array, preview: Preview) -> DecoupledRows:
+        """The decoupled rows (module docstring) about the nominal poses ``starts``.
+
+        Parameters
+        ----------
+        starts : (K, 3) array
+            Pose at the start of each interval: ``x_0`` (measured), then the
+            nominal ``xbar_1..xbar_{H-1}`` [m, m, rad] (``K = H``; fewer
+            rows give the rows of the first ``K`` stages).
+        preview : Preview
+            The reference on the grid.
+        """
+        H = starts.shape[0]
+        phi = starts[:, 2]
+        m = self.decoupled_rows_per_stage
+        own = np.zeros((H, 3))
+        coef = np.zeros((m * H, 3))
+        lo = np.zeros(m * H)
+        hi = np.zeros(m * H)
+        # eq. (24) along the nominal; phi_d is unwrapped as in the heading cost, and at k = 0
+        # phi_d,0 - phi_0 is the wrapped error of HeadingTask. The yaw row is the last one.
+        wbar = preview.phidot[:H] + self.heading_task.feedback(1.0) * (preview.phi[:H] - phi)
+        own[:, 2] = wbar
+        coef[m - 1::m, 2] = 1.0
+        lo[m - 1::m] = np.minimum(wbar, 0.0)
+        hi[m - 1::m] = np.maximum(wbar, 0.0)
+        if m == 1:
+            return DecoupledRows(coef, lo, hi, own)
+        # eq. (23) along the nominal, in the body frame.
+        k11, k12, k22 = self.position_task.kr
+        e = preview.r[:H] - starts[:, :2]
+        vin = preview.rdot[:H] + np.column_stack([k11 * e[:, 0] + k12 * e[:, 1],
+                                                  k12 * e[:, 0] + k22 * e[:, 1]])
+        c, s = np.cos(phi), np.sin(phi)
+        vb = np.column_stack([c * vin[:, 0] + s * vin[:, 1], -s * vin[:, 0] + c * vin[:, 1]])
+        norm = np.hypot(vb[:, 0], vb[:, 1])
+        zero = norm == 0.0
+        unit = np.where(zero[:, None], np.array([1.0, 0.0]),
+                        vb / np.where(zero, 1.0, norm)[:, None])
+        own[:, :2] = vb
+        coef[0::m, 0:2] = unit  # along vbar: 0 <= e . v <= |vbar|
+        coef[1::m, 0] = -unit[:, 1]  # across: n . v = 0
+        coef[1::m, 1] = unit[:, 0]
+        hi[0::m] = norm
+        return DecoupledRows(coef, lo, hi, own)
+
+    def decouple(self, twist: Array, own: Array) -> Array:
+        """``twist`` with its low-priority part projected onto ``s own``, ``s`` in ``[0, 1]``.
+
+        Applied to the command (``own`` of stage 0, at the measured pose): it
+        removes the solver's tolerance from the decoupling, and moves nothing
+        the QP's exact solution already has there.
+        """
+        out = np.array(twist, dtype=float)
+        out[2] = min(max(out[2], min(own[2], 0.0)), max(own[2], 0.0))
+        if self.priority == "position":
+            return out
+        v = own[:2]
+        n2 = float(v @ v)
+        s = 0.0 if n2 == 0.0 else min(max(float(out[:2] @ v) / n2, 0.0), 1.0)
+        out[:2] = s * v
+        return out

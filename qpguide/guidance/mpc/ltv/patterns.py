@@ -88,6 +88,14 @@ class QPPatterns:
         c = np.concatenate(cols)
         self.n_eq = 3 * H
         self.constraint_values = Cc.data.astype(float)
+        # Entries of the decoupled rows (their values change every step): where they sit in
+        # constraint_values, and which entry of DecoupledRows.coefficients (m, 3) they take.
+        dec = Cc.row >= pb.decoupled_offset
+        self.decoupled_entries = np.flatnonzero(dec)
+        m = pb.decoupled_rows_per_stage
+        stage = (Cc.row[dec] - pb.decoupled_offset) // max(m, 1)
+        self.decoupled_take = (3 * (Cc.row[dec] - pb.decoupled_offset)
+                               + Cc.col[dec] - pb.u_index(0) - 3 * stage)
         ids = sp.coo_matrix((np.arange(1, r.size + 1, dtype=float), (r, c)),
                             shape=(3 * H + pb.n_constraints, pb.n_z)).tocsc()
         self.A_perm = ids.data.astype(np.int64) - 1
@@ -155,11 +163,18 @@ class QPPatterns:
         self.K_indptr = ids.indptr.copy()
         self.K_shape = (n + m, n + m)
 
-    def A_values(self, A: Array, B: Array) -> Array:
-        """Values of ``A`` in its pattern for the dynamics Jacobians ``A_k`` (H, 3, 3), ``B_k``."""
+    def A_values(self, A: Array, B: Array, decoupled: Array | None = None) -> Array:
+        """Values of ``A`` in its pattern for the dynamics Jacobians ``A_k`` (H, 3, 3), ``B_k``.
+
+        ``decoupled``: the ``(m, 3)`` coefficients of the decoupled rows
+        (:meth:`~qpguide.guidance.mpc.problem.MPCProblem.decoupled_rows`).
+        """
         H = self.problem.horizon
-        vals = np.concatenate([np.ones(3 * H), -A[1:].ravel(), -B.ravel(),
-                               self.constraint_values])
+        cvals = self.constraint_values
+        if decoupled is not None:
+            cvals = cvals.copy()
+            cvals[self.decoupled_entries] = decoupled.ravel()[self.decoupled_take]
+        vals = np.concatenate([np.ones(3 * H), -A[1:].ravel(), -B.ravel(), cvals])
         return vals[self.A_perm]
 
     def sym_times(self, upper_values: Array, z: Array) -> Array:

@@ -24,6 +24,11 @@ is skipped (measured on the paper start, circle, 30 s: 99 % of the solves,
 weighted and lexicographic). When OSQP runs, its solution is replaced by the
 exact solution of its own active set, when that passes the same checks.
 
+Decoupled rows (``decoupled=True``, :mod:`..problem`): their coefficients
+and bounds are computed along the same nominal trajectory, every step; rows
+whose bounds meet (a task that asks for nothing pins its part of the twist)
+are treated as equalities by the active-set solves.
+
 Lexicographic mode. Stage 1 minimises ``J_high`` (plus ``1e-6`` times the
 rest, to make the optimum unique) in its own OSQP workspace. Stage 2
 minimises ``J_low + J_rate`` subject to ``J_high <= (1 + tol) J_high* +
@@ -135,8 +140,10 @@ class LTVSolver:
         eps = STAGE1_REGULARISATION
         self._w1 = {pb.high: 1.0, pb.low: eps, "rate": eps}
         n_eq = self.patterns.n_eq
-        self._equality = np.arange(n_eq + pb.n_constraints) < n_eq
-        """The rows with ``lo == hi``: the dynamics (the limits' bounds never meet)."""
+        self._dynamics_rows = np.arange(n_eq + pb.n_constraints) < n_eq
+        self._equality = self._dynamics_rows
+        """The rows with ``lo == hi``: the dynamics (the limits' bounds never meet), and with
+        ``decoupled`` the decoupled rows that pin a part of the twist (set every step)."""
         self._P_curv: Array | None = None
         self._new_workspaces()
         self.mu = problem.priority_weight
@@ -191,10 +198,19 @@ class LTVSolver:
         # as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
         d = xbar - np.einsum("kij,kj->ki", B, ubar)
         d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
-        Ax = self.patterns.A_values(A, B)
         deq = d.ravel()
         lo = np.concatenate([deq, request.lo])
         hi = np.concatenate([deq, request.hi])
+        coefficients = None
+        if pb.decoupled:
+            if request.preview is None:
+                raise ValueError("decoupled MPC: the solve request carries no preview")
+            rows = pb.decoupled_rows(starts, request.preview)
+            coefficients = rows.coefficients
+            off = self.patterns.n_eq + pb.decoupled_offset
+            lo[off:], hi[off:] = rows.lo, rows.hi
+            self._equality = self._dynamics_rows | (lo == hi)
+        Ax = self.patterns.A_values(A, B, coefficients)
         x_ws = pb.join(xbar, ubar)
         self._starts, self._ubar, self._z_nominal = starts, ubar, x_ws
         p = request.p
