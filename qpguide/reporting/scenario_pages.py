@@ -136,7 +136,10 @@ def _family_title(name: str, runs: Sequence[Run]) -> str:
     if name == "no task priority":
         return name
     labels = list(dict.fromkeys(r["label"] for r, _, _ in runs))
-    return name if labels == [name] else f"{name}: {', '.join(labels)}"
+    if labels == [name]:
+        return name
+    # one line per few labels, so that the titles of neighbouring columns never meet
+    return "\n".join(textwrap.wrap(f"{name}: {', '.join(labels)}", 30))
 
 
 def _legend_column(fig: Figure, ax: Axes, runs: Sequence[Run]) -> Any:
@@ -235,6 +238,11 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         box = ax.get_position()
         lg.set_bbox_to_anchor((box.x0 + box.width / 2, y), transform=fig.transFigure)
     gs.update(bottom=y + AXIS_ROOM)
+    # GridSpec.update moves only the axes of gs itself, not those of its sub-gridspecs
+    for ax in fig.axes:
+        spec = ax.get_subplotspec()
+        if spec is not None:
+            ax.set_position(spec.get_position(fig))
     footer(fig, res, "paths and errors")
     return fig
 

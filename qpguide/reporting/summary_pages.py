@@ -122,7 +122,7 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
                  "law exceeded the wheel bound)", fontsize=6.5, color="#333333", va="bottom")
     fig.text(0.47, y, "Findings in numbers (from the metrics table)", fontsize=10,
              fontweight="bold", va="top")
-    rest, _ = _flow(fig, _findings_lines(res), 0.47, y - 0.035, 118)
+    rest, _ = _flow(fig, _findings_lines(res), 0.47, y - 0.035, 108)
     footer(fig, res, "summary")
     figs = [fig]
     free = 0.0
