@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from qpguide.errors import OptionError
 
 __all__ = ["number", "positive", "nonnegative", "fraction", "integer", "choice", "per_wheel",
-           "boolean", "whole_multiple"]
+           "boolean", "whole_multiple", "within", "show"]
 
 
 def _unit(unit: str) -> str:
@@ -33,7 +33,9 @@ def _unit(unit: str) -> str:
 
 def _fail(error: type[Exception], name: str, condition: str, unit: str, value: Any,
           fix: str) -> Exception:
-    msg = f"{name}: must be {condition}{_unit(unit)}, got {value!r}"
+    shown = show(value)
+    shown = shown if len(shown) <= 80 else shown[:80] + "..."
+    msg = f"{name}: must be {condition}{_unit(unit)}, got {shown}"
     return error(msg + (f" ({fix})" if fix else ""))
 
 
@@ -90,6 +92,56 @@ def number(name: str, value: Any, *, unit: str = "", lo: float = -math.inf,
     above = x >= hi if hi_open else x > hi
     if not math.isfinite(x) or below or above:
         raise _fail(error, name, cond, unit, value, fix)
+    return x
+
+
+def show(value: Any) -> str:
+    """``value`` for a message: ``5e-324``, ``1000000000000``, ``about 1e400`` for huge ints."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**16:
+        exponent = int((abs(value).bit_length() - 1) * math.log10(2))
+        return f"{'-' if value < 0 else ''}about 1e{exponent}"
+    return repr(value)
+
+
+def within(name: str, value: Any, lo: float, hi: float, *, unit: str = "",
+           error: type[Exception] = OptionError, fix: str = "", zero_ok: bool = False) -> float:
+    """A finite number in the plausible range ``[lo, hi]`` (``0`` too if ``zero_ok``).
+
+    A value of the wrong sign gets the message of :func:`positive` or
+    :func:`nonnegative` (``must be finite and > 0``); a finite value of the
+    right sign outside the range reads
+    ``<name>: <value> <unit> is outside <lo>..<hi> <unit> (fix: <fix>)``.
+
+    Parameters
+    ----------
+    name : str
+        What the value is, first word of the message.
+    value : object
+    lo, hi : float
+        The plausible range, ``0 <= lo <= hi`` or ``lo < 0``.
+    unit : str
+        Unit shown in the message (``"-"`` for a pure number: not shown).
+    error : type
+        Exception class raised.
+    fix : str
+        What to do instead.
+    zero_ok : bool
+        ``0`` is accepted besides ``[lo, hi]`` (e.g. an inductance of 0: quasi-static).
+    """
+    if lo > 0 and not zero_ok:
+        x = positive(name, value, unit, error=error, fix=fix)
+    elif lo >= 0:
+        x = nonnegative(name, value, unit, error=error, fix=fix)
+    else:
+        x = number(name, value, unit=unit, error=error, fix=fix)
+    if zero_ok and x == 0.0:
+        return x
+    if not lo <= x <= hi:
+        u = f" {unit}" if unit and unit != "-" else ""
+        shown = show(value) if isinstance(value, numbers.Integral) else repr(x)
+        also = " or 0" if zero_ok else ""
+        msg = f"{name}: {shown}{u} is outside {lo:g}..{hi:g}{u}{also}"
+        raise error(msg + (f" (fix: {fix})" if fix else ""))
     return x
 
 

@@ -2,6 +2,13 @@
 
 Verbs: ``check-model``, ``run``, ``report``, ``bench``. ``python -m qpguide``
 is the same command.
+
+Errors never show a traceback unless asked for: bad input (a model, study or
+option error, or a file or folder that cannot be read or written) prints
+``qpguide VERB: error: <message>`` and exits 2; any other exception inside a
+command prints ``qpguide: internal error: <Type>: <message> (run with --debug
+for the traceback)`` and exits 1. ``--debug`` (before the verb) or the
+environment variable ``QPGUIDE_DEBUG=1`` prints the full traceback as well.
 """
 
 from __future__ import annotations
@@ -9,12 +16,21 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import Any
 
 from qpguide.errors import OptionError, QpguideError
 
-__all__ = ["main", "build_parser", "parse_settings", "usable_cores"]
+__all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled"]
+
+DEBUG_ENV = "QPGUIDE_DEBUG"
+"""Environment variable that, set to 1, makes every error print its traceback."""
+
+
+def debug_enabled(flag: bool = False) -> bool:
+    """``--debug`` was given, or ``QPGUIDE_DEBUG`` is set to something other than 0."""
+    return flag or os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no")
 
 
 def _jobs(text: str) -> int:
@@ -54,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
                "Run 'qpguide COMMAND --help' for the options of a command.")
     p.add_argument("--version", action="version", version=f"qpguide {__version__}",
                    help="print the version of qpguide and exit")
+    p.add_argument("--debug", action="store_true",
+                   help="print the full traceback of an error (also with the environment "
+                        f"variable {DEBUG_ENV}=1); give it before the command")
     sub = p.add_subparsers(dest="verb", required=True, metavar="COMMAND")
 
     c = sub.add_parser(
@@ -148,28 +167,71 @@ def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _one_line(text: str, limit: int = 300) -> str:
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[:limit] + "..."
+
+
+def _with_source(msg: str, source: str | None) -> str:
+    """``msg`` prefixed by ``source`` (the file the command read) unless it names it."""
+    if not source or source in msg:
+        return msg
+    return f"{source}: {msg}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; the exit status (module docstring)."""
     args = build_parser().parse_args(argv)
+    debug = debug_enabled(getattr(args, "debug", False))
+    source = {"check-model": getattr(args, "file", None),
+              "run": getattr(args, "study", None)}.get(args.verb)
     try:
-        if args.verb == "check-model":
-            from qpguide.cli.check_model import check_model
-
-            return check_model(args.file, parse_settings(args.set))
-        if args.verb == "run":
-            from qpguide.cli.run import run_command
-
-            return run_command(args)
-        if args.verb == "report":
-            from qpguide.cli.run import report_command
-
-            return report_command(args)
-        if args.verb == "bench":
-            from qpguide.bench import main as bench_main
-
-            return bench_main(sections=args.sections, quick=args.quick)
+        return _dispatch(args)
     except QpguideError as exc:
-        print(f"qpguide {args.verb}: error: {exc}", file=sys.stderr)
+        if debug:
+            traceback.print_exc()
+        print(f"qpguide {args.verb}: error: {_with_source(str(exc), source)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        # A file or folder that cannot be read or written (read-only results folder, a file
+        # where a folder should be, disk full): the user's to fix, not a bug.
+        if debug:
+            traceback.print_exc()
+        path = exc.filename if exc.filename is not None else ""
+        reason = exc.strerror or str(exc)
+        where = f"{path}: " if path else ""
+        print(f"qpguide {args.verb}: error: {where}{reason} (check that the path exists, is of "
+              "the right kind and may be written)", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"qpguide {args.verb}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the last line of defence of the command line
+        if debug:
+            traceback.print_exc()
+        print(f"qpguide: internal error: {type(exc).__name__}: {_one_line(str(exc))} (run "
+              "with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the verb of ``args``."""
+    if args.verb == "check-model":
+        from qpguide.cli.check_model import check_model
+
+        return check_model(args.file, parse_settings(args.set))
+    if args.verb == "run":
+        from qpguide.cli.run import run_command
+
+        return run_command(args)
+    if args.verb == "report":
+        from qpguide.cli.run import report_command
+
+        return report_command(args)
+    if args.verb == "bench":
+        from qpguide.bench import main as bench_main
+
+        return bench_main(sections=args.sections, quick=args.quick)
     return 2
 
 

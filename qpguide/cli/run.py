@@ -3,15 +3,43 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
+from qpguide.errors import OptionError
 from qpguide.reporting import tables as tb
 from qpguide.results.table import with_order
 
-__all__ = ["run_command", "report_command", "default_report_path", "print_tables"]
+__all__ = ["run_command", "report_command", "default_report_path", "print_tables",
+           "check_writable_folder"]
+
+
+def check_writable_folder(folder: Path, what: str) -> None:
+    """Raise :class:`OptionError` naming ``folder`` if it cannot be a writable folder.
+
+    Creates nothing: ``folder`` must be a folder or not exist, and the nearest
+    existing folder above it must be writable (the results folder is created
+    and checked again by :mod:`qpguide.studies.storage`). ``what`` names the
+    option in the message (``"-o"``).
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OptionError(f"{what} {folder}: is a file, not a folder (give the path of a "
+                          "folder for the results, or move the file away)")
+    probe = folder
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise OptionError(f"{what} {folder}: {probe} is a file, not a folder (give a path "
+                          "whose parents are folders)")
+    if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
+        raise OptionError(f"{what} {folder}: the folder {probe} is not writable (choose a "
+                          "results folder you may write to, with -o)")
 
 
 def default_report_path(results: Path) -> Path:
@@ -56,6 +84,9 @@ def run_command(args: argparse.Namespace) -> int:
 
     study = load_study(args.study)
     out = Path(args.output) if args.output else Path("results") / study.name
+    check_writable_folder(out, "-o" if args.output else "results folder")
+    if args.report and Path(args.report).is_dir():
+        raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
     executor = args.executor
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

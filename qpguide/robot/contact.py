@@ -6,13 +6,16 @@ rejected)::
 
     [contact]
     rollers = 12                  # passive rollers per wheel (one number, or one per wheel), 3-64
-    roller_friction = 0.6         # roller (tyre) friction coefficient [-]; default dynamics.mu
-    floor_friction = 0.6          # floor friction coefficient [-]; default dynamics.mu
-    time_constant = 0.005         # contact stiffness: MuJoCo's solref time constant [s]
-    damping_ratio = 1.0           # contact damping: MuJoCo's solref damping ratio [-]
-    impedance = [0.9, 0.95, 0.001] # MuJoCo's solimp: d0, dwidth [-] and width [m]
-    timestep = 0.001              # physics step [s]; divides the low-level period
-    roller_damping = 1e-5         # viscous friction of a roller on its axle [N m s/rad]
+    roller_friction = 0.6         # roller (tyre) friction coefficient [-], (0, 10];
+                                  #   default dynamics.mu
+    floor_friction = 0.6          # floor friction coefficient [-], (0, 10]; default dynamics.mu
+    time_constant = 0.005         # contact stiffness: MuJoCo's solref time constant [s],
+                                  #   2 timestep..1 s
+    damping_ratio = 1.0           # contact damping: MuJoCo's solref damping ratio [-], (0, 10]
+    impedance = [0.9, 0.95, 0.001] # MuJoCo's solimp: d0, dwidth [-] in (0, 1) and
+                                  #   width [m] in (0, 0.1]
+    timestep = 0.001              # physics step [s], 1e-5..0.01 s; divides the low-level period
+    roller_damping = 1e-5         # viscous friction of a roller on its axle [N m s/rad], 0..1
     # A detailed model of your own instead of the generated one (paths relative to this file):
     # mjcf = "my_robot.xml"
     # wheel_joints = ["wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr"]   # in [[wheel]] order
@@ -46,6 +49,9 @@ MIN_ROLLERS, MAX_ROLLERS = 3, 64
 
 MAX_FRICTION = 10.0
 """Largest friction coefficient accepted [-]."""
+
+MAX_ROLLER_DAMPING = 1.0
+"""Largest viscous friction of a roller on its axle accepted [N m s/rad]."""
 
 
 def _field(key: str) -> str:
@@ -134,8 +140,9 @@ class ContactParams:
                             hi_open=True, error=ModelError)
         validate.number(_field("impedance[2]"), width, unit="m", lo=0.0, hi=0.1, lo_open=True,
                         error=ModelError)
-        validate.nonnegative(_field("roller_damping"), self.roller_damping, "N m s/rad",
-                             error=ModelError)
+        validate.within(_field("roller_damping"), self.roller_damping, 0.0, MAX_ROLLER_DAMPING,
+                        unit="N m s/rad", error=ModelError,
+                        fix="give the roller's axle friction in N m s/rad, e.g. 1e-5")
         if self.mjcf is None and (self.wheel_joints or self.chassis_body):
             raise ModelError(f"{_field('wheel_joints')}: only with 'mjcf' (a model of your own)")
         if self.mjcf is not None and not self.wheel_joints:

@@ -7,34 +7,43 @@ key is checked; unknown keys are rejected; per-wheel keys take one number for
 every wheel or an array of N)::
 
     [dynamics]
-    mass = 8.0                    # m, whole robot including wheels [kg]
-    yaw_inertia = 0.25            # Jz about the vertical axis through the centre of mass [kg m^2]
-    com_offset = [0.0, 0.0]       # centre of mass from the reference point c, body frame [m]
-    com_height = 0.10             # height of the centre of mass, for load transfer [m]
-    mu = 0.6                      # tyre-floor friction coefficient [-]
-    coulomb_speed = 0.05          # Coulomb friction regularised as tanh(qdot / this) [rad/s]
+    mass = 8.0                    # m, whole robot including wheels [kg], 0.1..1e4 kg
+    yaw_inertia = 0.25            # Jz about the vertical axis through the centre of mass
+                                  #   [kg m^2], 1e-5..1e5 kg m^2
+    com_offset = [0.0, 0.0]       # centre of mass from the reference point c, body frame [m],
+                                  #   each -10..10 m
+    com_height = 0.10             # height of the centre of mass, for load transfer [m], 0..10 m
+    mu = 0.6                      # tyre-floor friction coefficient [-], 0.001..10
+    coulomb_speed = 0.05          # Coulomb friction regularised as tanh(qdot / this) [rad/s],
+                                  #   1e-4..100 rad/s
 
     [dynamics.wheel]              # per wheel
-    spin_inertia = 2.5e-4         # wheel (hub and rollers) about its axle [kg m^2]
-    viscous_friction = 2.0e-3     # at the wheel axle [N m s/rad]
-    coulomb_friction = 0.04       # at the wheel axle [N m]
+    spin_inertia = 2.5e-4         # wheel (hub and rollers) about its axle [kg m^2], 0..100
+    viscous_friction = 2.0e-3     # at the wheel axle [N m s/rad], 0..1000 N m s/rad
+    coulomb_friction = 0.04       # at the wheel axle [N m], 0..1000 N m
 
     [dynamics.motor]              # per wheel
-    gear_ratio = 8.0              # G: motor speed = G qdot [-]
-    gear_efficiency = 0.85        # eta: tau = eta G kt i [-]
-    torque_constant = 0.0302      # kt [N m/A]
-    back_emf_constant = 0.0302    # ke [V s/rad]
-    resistance = 0.611            # R, armature (terminal) resistance [Ohm]
-    inductance = 0.119e-3         # L, armature inductance [H]; 0 means quasi-static
-    rotor_inertia = 6.79e-6       # Jm, motor rotor [kg m^2]; reflected as G^2 Jm
-    supply_voltage = 24.0         # Vmax: |u| <= Vmax [V]
-    current_limit = 10.0          # imax: driver current limit [A]
+    gear_ratio = 8.0              # G: motor speed = G qdot [-], 0.1..1e4
+    gear_efficiency = 0.85        # eta: tau = eta G kt i [-], 0.01..1
+    torque_constant = 0.0302      # kt [N m/A], 1e-4..10 N m/A
+    back_emf_constant = 0.0302    # ke [V s/rad], 1e-4..10 V s/rad
+    resistance = 0.611            # R, armature (terminal) resistance [Ohm], 1e-4..1000 Ohm
+    inductance = 0.119e-3         # L, armature inductance [H], 1e-7..1 H; 0 means quasi-static
+    rotor_inertia = 6.79e-6       # Jm, motor rotor [kg m^2], 0..1; reflected as G^2 Jm
+    supply_voltage = 24.0         # Vmax: |u| <= Vmax [V], 0.1..1000 V
+    current_limit = 10.0          # imax: driver current limit [A], 0.001..1e4 A or "inf"
 
     [dynamics.lowlevel]           # optional: design targets of the low-level loops
-    rate = 1000.0                 # low-level loop rate [Hz]
-    pid_bandwidth = 30.0          # closed-loop -3 dB bandwidth of the wheel PID [rad/s]
-    pid_phase_margin = 60.0       # its phase margin [deg]
-    computed_torque_kd = 30.0     # Kd of computed torque [1/s]
+    rate = 1000.0                 # low-level loop rate [Hz], 1..1e5 Hz (100 kHz)
+    pid_bandwidth = 30.0          # closed-loop -3 dB bandwidth of the wheel PID [rad/s],
+                                  #   0.01..1e5 rad/s
+    pid_phase_margin = 60.0       # its phase margin [deg], in (0, 180) deg
+    computed_torque_kd = 30.0     # Kd of computed torque [1/s], 0.01..1e5 1/s
+
+Every number has a plausible range (beside it above; :data:`RANGES`): a value
+outside is refused naming the file, the field, the range and the fix (a
+friction or torque constant of 1e12, or a loop rate of 1e12 Hz, would make a
+simulation overflow or run for ever).
 
 Validation lives in one place: the dataclasses check every range in their
 ``__post_init__`` (so parameters built in code are checked exactly as those
@@ -63,6 +72,7 @@ __all__ = [
     "parse_dynamics",
     "SECTION",
     "GRAVITY",
+    "RANGES",
 ]
 
 SECTION = "dynamics"
@@ -72,6 +82,41 @@ GRAVITY = 9.81
 """Standard gravity [m/s^2]."""
 
 Array = NDArray[np.float64]
+
+RANGES: dict[str, tuple[float, float, str, str]] = {
+    # [dynamics]
+    "mass": (0.1, 1e4, "kg", "give the mass of the whole robot in kg"),
+    "yaw_inertia": (1e-5, 1e5, "kg m^2", "give the yaw inertia in kg m^2"),
+    "com_offset": (-10.0, 10.0, "m", "give the centre of mass offset in metres"),
+    "com_height": (0.0, 10.0, "m", "give the centre of mass height in metres"),
+    "mu": (1e-3, 10.0, "-", "a friction coefficient is a plain number, e.g. 0.6"),
+    "coulomb_speed": (1e-4, 100.0, "rad/s", "give the regularisation speed in rad/s, e.g. "
+                                            "0.05"),
+    # [dynamics.wheel]
+    "wheel.spin_inertia": (0.0, 100.0, "kg m^2", "give the wheel inertia in kg m^2"),
+    "wheel.viscous_friction": (0.0, 1e3, "N m s/rad", "give the viscous friction in N m s/rad"),
+    "wheel.coulomb_friction": (0.0, 1e3, "N m", "give the Coulomb friction torque in N m"),
+    # [dynamics.motor]
+    "motor.gear_ratio": (0.1, 1e4, "-", "give the gear ratio G as a plain number, e.g. 8"),
+    "motor.gear_efficiency": (0.01, 1.0, "-", "an efficiency lies in (0, 1]"),
+    "motor.torque_constant": (1e-4, 10.0, "N m/A", "give the torque constant in N m/A"),
+    "motor.back_emf_constant": (1e-4, 10.0, "V s/rad", "give the back-EMF constant in V s/rad"),
+    "motor.resistance": (1e-4, 1e3, "Ohm", "give the armature resistance in Ohm"),
+    "motor.inductance": (1e-7, 1.0, "H", "give the armature inductance in H, or 0 for all "
+                                         "motors (quasi-static)"),
+    "motor.rotor_inertia": (0.0, 1.0, "kg m^2", "give the rotor inertia in kg m^2"),
+    "motor.supply_voltage": (0.1, 1e3, "V", "give the supply voltage in V"),
+    "motor.current_limit": (1e-3, 1e4, "A", 'give the current limit in A, or "inf" for none'),
+    # [dynamics.lowlevel]
+    "lowlevel.rate": (1.0, 1e5, "Hz", "give the loop rate in Hz, at most 100 kHz"),
+    "lowlevel.pid_bandwidth": (1e-2, 1e5, "rad/s", "give the closed-loop bandwidth in rad/s"),
+    "lowlevel.computed_torque_kd": (1e-2, 1e5, "1/s", "give Kd in 1/s"),
+}
+"""Plausible range of every dynamics field: ``dotted key -> (lo, hi, unit, fix)``.
+
+``motor.inductance`` may also be 0 (quasi-static) and ``motor.current_limit``
+infinite (no limit); ``lowlevel.pid_phase_margin`` lies in (0, 180) deg.
+"""
 
 
 def _frozen(a: Any) -> Array:
@@ -84,15 +129,29 @@ def _field(path: str) -> str:
     return f"field 'dynamics.{path}'"
 
 
-def _check_per_wheel(group: str, obj: Any, n: int, rules: dict[str, tuple[str, float, bool]]
-                     ) -> None:
-    """Check the per-wheel arrays of ``obj``: ``key -> (unit, lo, lo_open)``, ``n`` values."""
-    for key, (unit, lo, lo_open) in rules.items():
+def _in_range(key: str, value: Any, *, label: str | None = None) -> float:
+    """``value`` of the field ``key`` of :data:`RANGES`, checked against its range."""
+    lo, hi, unit, fix = RANGES[key]
+    return validate.within(_field(label or key), value, lo, hi, unit=unit, error=ModelError,
+                           fix=fix, zero_ok=key == "motor.inductance")
+
+
+def _check_per_wheel(group: str, obj: Any, n: int, keys: Any) -> None:
+    """Check the per-wheel arrays ``keys`` of ``obj``: ``n`` values each within :data:`RANGES`."""
+    for key in keys:
         a = getattr(obj, key)
-        allow_inf = key == "current_limit"
-        validate.per_wheel(_field(f"{group}.{key}"), a.tolist() if a.ndim else float(a), n,
-                           unit=unit, lo=lo, lo_open=lo_open, allow_inf=allow_inf,
-                           error=ModelError)
+        values = a.tolist() if a.ndim else [float(a)]
+        if a.ndim > 1 or len(values) != n:
+            raise ModelError(f"{_field(f'{group}.{key}')}: must be one number or {n} numbers "
+                             f"(one per wheel) [{RANGES[f'{group}.{key}'][2]}], got {values!r}")
+        uniform = len(set(values)) <= 1
+        for h, v in enumerate(values):
+            if key == "current_limit" and v == math.inf:
+                continue
+            label = f"{group}.{key}" if uniform else f"{group}.{key}[{h}]"
+            _in_range(f"{group}.{key}", v, label=label)
+            if uniform:
+                break
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,11 +161,11 @@ class WheelDynamics:
     Attributes
     ----------
     spin_inertia : (N,) array
-        Wheel about its axle, without the rotor [kg m^2], >= 0.
+        Wheel about its axle, without the rotor [kg m^2], 0 to 100.
     viscous_friction : (N,) array
-        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad], >= 0.
+        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad], 0 to 1000.
     coulomb_friction : (N,) array
-        Coulomb friction torque [N m], >= 0 (regularised, see
+        Coulomb friction torque [N m], 0 to 1000 (regularised, see
         :attr:`DynamicsParams.coulomb_speed`).
     """
 
@@ -114,9 +173,7 @@ class WheelDynamics:
     viscous_friction: Array
     coulomb_friction: Array
 
-    RULES = {"spin_inertia": ("kg m^2", 0.0, False),
-             "viscous_friction": ("N m s/rad", 0.0, False),
-             "coulomb_friction": ("N m", 0.0, False)}
+    RULES = ("spin_inertia", "viscous_friction", "coulomb_friction")
 
     def __post_init__(self) -> None:
         for k in self.RULES:
@@ -134,23 +191,23 @@ class MotorParams:
     Attributes
     ----------
     gear_ratio : (N,) array
-        ``G`` [-], > 0.
+        ``G`` [-], 0.1 to 1e4.
     gear_efficiency : (N,) array
-        ``eta`` in (0, 1] [-].
+        ``eta`` [-], 0.01 to 1.
     torque_constant : (N,) array
-        ``kt`` [N m/A], > 0.
+        ``kt`` [N m/A], 1e-4 to 10.
     back_emf_constant : (N,) array
-        ``ke`` [V s/rad], > 0.
+        ``ke`` [V s/rad], 1e-4 to 10.
     resistance : (N,) array
-        ``R`` [Ohm], > 0.
+        ``R`` [Ohm], 1e-4 to 1000.
     inductance : (N,) array
-        ``L`` [H], >= 0; all zero means quasi-static motors (no mixing).
+        ``L`` [H], 1e-7 to 1, or 0; all zero means quasi-static motors (no mixing).
     rotor_inertia : (N,) array
-        ``Jm`` [kg m^2], >= 0.
+        ``Jm`` [kg m^2], 0 to 1.
     supply_voltage : (N,) array
-        ``Vmax`` [V], > 0.
+        ``Vmax`` [V], 0.1 to 1000.
     current_limit : (N,) array
-        ``imax`` [A], > 0 (``inf``: no limit).
+        ``imax`` [A], 1e-3 to 1e4 (``inf``: no limit).
     """
 
     gear_ratio: Array
@@ -163,11 +220,8 @@ class MotorParams:
     supply_voltage: Array
     current_limit: Array
 
-    RULES = {"gear_ratio": ("-", 0.0, True), "gear_efficiency": ("-", 0.0, True),
-             "torque_constant": ("N m/A", 0.0, True),
-             "back_emf_constant": ("V s/rad", 0.0, True), "resistance": ("Ohm", 0.0, True),
-             "inductance": ("H", 0.0, False), "rotor_inertia": ("kg m^2", 0.0, False),
-             "supply_voltage": ("V", 0.0, True), "current_limit": ("A", 0.0, True)}
+    RULES = ("gear_ratio", "gear_efficiency", "torque_constant", "back_emf_constant",
+             "resistance", "inductance", "rotor_inertia", "supply_voltage", "current_limit")
 
     def __post_init__(self) -> None:
         for k in self.RULES:
@@ -221,9 +275,9 @@ class LowLevelParams:
     Attributes
     ----------
     rate : float
-        Low-level loop rate [Hz], > 0.
+        Low-level loop rate [Hz], 1 Hz to 100 kHz.
     pid_bandwidth : float
-        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s], > 0.
+        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s], 0.01 to 1e5.
     pid_phase_margin : float
         Phase margin of the per-wheel PID loop [deg], in (0, 180). Which
         margins are reachable depends on the wheel: the design
@@ -233,7 +287,7 @@ class LowLevelParams:
         crossover is reachable (about 99.5 deg for the Volksbot wheel at
         30 rad/s); the design says so when a target is out of reach.
     computed_torque_kd : float
-        ``Kd`` of computed torque [1/s], > 0.
+        ``Kd`` of computed torque [1/s], 0.01 to 1e5.
     """
 
     rate: float = 1000.0
@@ -242,9 +296,8 @@ class LowLevelParams:
     computed_torque_kd: float = 30.0
 
     def __post_init__(self) -> None:
-        units = {"rate": "Hz", "pid_bandwidth": "rad/s", "computed_torque_kd": "1/s"}
-        for k, unit in units.items():
-            validate.positive(_field(f"lowlevel.{k}"), getattr(self, k), unit, error=ModelError)
+        for k in ("rate", "pid_bandwidth", "computed_torque_kd"):
+            _in_range(f"lowlevel.{k}", getattr(self, k))
         validate.number(_field("lowlevel.pid_phase_margin"), self.pid_phase_margin, unit="deg",
                         lo=0.0, hi=180.0, lo_open=True, hi_open=True, error=ModelError,
                         fix="a phase margin lies in (0, 180) deg")
@@ -262,19 +315,19 @@ class DynamicsParams:
     Attributes
     ----------
     mass : float
-        ``m`` [kg], the whole robot, > 0.
+        ``m`` [kg], the whole robot, 0.1 kg to 10 t.
     yaw_inertia : float
-        ``Jz`` about the vertical axis through the centre of mass [kg m^2], > 0.
+        ``Jz`` about the vertical axis through the centre of mass [kg m^2], 1e-5 to 1e5.
     com_offset : (2,) array
-        Centre of mass from the reference point ``c``, body frame [m].
+        Centre of mass from the reference point ``c``, body frame [m], each within +-10 m.
     com_height : float
-        Height of the centre of mass [m], >= 0 (load transfer under acceleration).
+        Height of the centre of mass [m], 0 to 10 m (load transfer under acceleration).
     mu : float
-        Tyre-floor friction coefficient, > 0; a wheel slips when its ground
+        Tyre-floor friction coefficient, 0.001 to 10; a wheel slips when its ground
         force exceeds ``mu`` times its normal load.
     coulomb_speed : float
         Coulomb friction ``Fc sign(qdot)`` is regularised as
-        ``Fc tanh(qdot / coulomb_speed)`` [rad/s], > 0.
+        ``Fc tanh(qdot / coulomb_speed)`` [rad/s], 1e-4 to 100.
     wheel : WheelDynamics
     motor : MotorParams
     lowlevel : LowLevelParams
@@ -299,14 +352,10 @@ class DynamicsParams:
             raise ModelError(f"{_field('com_offset')}: must have 2 components [m], got "
                              f"{com.tolist()}")
         for i, v in enumerate(com):
-            validate.number(_field(f"com_offset[{i}]"), float(v), unit="m", error=ModelError)
+            _in_range("com_offset", float(v), label=f"com_offset[{i}]")
         object.__setattr__(self, "com_offset", _frozen(com))
-        for k, unit in (("mass", "kg"), ("yaw_inertia", "kg m^2"), ("mu", "-"),
-                        ("coulomb_speed", "rad/s")):
-            object.__setattr__(self, k, validate.positive(_field(k), getattr(self, k), unit,
-                                                          error=ModelError))
-        object.__setattr__(self, "com_height", validate.nonnegative(
-            _field("com_height"), self.com_height, "m", error=ModelError))
+        for k in ("mass", "yaw_inertia", "mu", "coulomb_speed", "com_height"):
+            object.__setattr__(self, k, _in_range(k, getattr(self, k)))
         n = self.wheel.spin_inertia.size
         if self.motor.gear_ratio.size != n:
             raise ModelError(f"{_field('motor')}: parameters for {self.motor.gear_ratio.size} "

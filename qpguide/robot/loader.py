@@ -5,12 +5,19 @@ Schema (every key is checked; unknown keys are rejected)::
     name = "volksbot"                 # required
     description = "..."               # optional
     [[wheel]]                         # at least 3
-    position = [0.0, 0.25]            # b_h [m], or instead:
-    polar_position = [0.25, 90.0]     # b_h as [distance m, angle deg]
-    hub_axis_deg = 90.0               # n_h direction [deg]
-    gamma_deg = 0.0                   # roller angle [deg], |gamma| < 90
-    radius = 0.05                     # rho_h [m], > 0
-    qdot_max = 8.7                    # wheel speed limit [rad/s], > 0
+    position = [0.0, 0.25]            # b_h [m], each -10..10 m, or instead:
+    polar_position = [0.25, 90.0]     # b_h as [distance 0..10 m, angle -360..360 deg]
+    hub_axis_deg = 90.0               # n_h direction [deg], -360..360 deg
+    gamma_deg = 0.0                   # roller angle [deg], -90..90 deg
+    radius = 0.05                     # rho_h [m], 0.001..2 m
+    qdot_max = 8.7                    # wheel speed limit [rad/s], 0.001..1e4 rad/s
+
+Every number has a plausible range (above, and in the docstrings of
+:mod:`qpguide.robot.dynparams` and :mod:`qpguide.robot.contact`); a value
+outside is refused naming the file, the field, the range and the fix, e.g.
+``models/x.toml: field 'wheel[0].radius': 5e-324 m is outside 0.001..2 m (fix:
+give the wheel radius in metres)``. The file must be UTF-8 TOML, nested at most
+:data:`qpguide.schema.MAX_DEPTH` levels, with integers within 64 bits.
 
 Optional sections: ``[dynamics]`` (:mod:`qpguide.robot.dynparams`), which
 becomes :attr:`Robot.dynamics`, and ``[contact]`` (:mod:`qpguide.robot.contact`),
@@ -30,8 +37,8 @@ from qpguide.robot.contact import SECTION as CONTACT
 from qpguide.robot.contact import ContactParams, parse_contact
 from qpguide.robot.dynparams import SECTION as DYNAMICS
 from qpguide.robot.dynparams import DynamicsParams, parse_dynamics
-from qpguide.robot.model import Robot, Wheel
-from qpguide.schema import Fields, read_toml
+from qpguide.robot.model import WHEEL_RANGES, Robot, Wheel
+from qpguide.schema import Fields, check_tree, read_toml
 
 __all__ = ["load_robot", "parse_robot", "apply_overrides"]
 
@@ -50,6 +57,7 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: 
     ModelError
         A key whose path runs through a value that is not a table.
     """
+    check_tree(dict(overrides), f"{source}: override", ModelError)
     out = copy.deepcopy(data)
     for key, value in overrides.items():
         parts = str(key).split(".")
@@ -129,20 +137,26 @@ def _parse_wheel(f: Fields) -> Wheel:
     if f.has("position") == f.has("polar_position"):
         raise f.fail("position", "give exactly one of 'position' = [x, y] [m] and "
                      "'polar_position' = [distance m, angle deg]")
+    def rng(key: str) -> dict[str, Any]:
+        lo, hi, unit, fix = WHEEL_RANGES[key]
+        return {"within": (lo, hi), "unit": unit, "fix": fix}
+
     if f.has("position"):
-        position = f.vector("position", 2, unit="m")
+        position = f.vector("position", 2, **rng("position"))
     else:
         dist, ang = f.vector("polar_position", 2, unit="m, deg")
         if dist < 0:
             raise f.fail("polar_position", f"distance must be >= 0 [m], got {dist}")
+        dist = f.check_number("polar_position[0]", dist, **rng("polar_distance"))
+        ang = f.check_number("polar_position[1]", ang, **rng("polar_angle"))
         a = math.radians(ang)
         position = (dist * math.cos(a), dist * math.sin(a))
-    hub = f.number("hub_axis_deg", unit="deg")
+    hub = f.number("hub_axis_deg", **rng("hub_axis_deg"))
     gamma = f.number("gamma_deg", unit="deg")
     if not -90.0 <= gamma <= 90.0:
         raise f.fail("gamma_deg", f"must lie in [-90, 90] deg, got {gamma}",
                      "roller angles are defined modulo 180 deg; use the equivalent value")
-    radius = f.number("radius", positive=True, unit="m")
-    qdot_max = f.number("qdot_max", positive=True, unit="rad/s")
+    radius = f.number("radius", **rng("radius"))
+    qdot_max = f.number("qdot_max", **rng("qdot_max"))
     return Wheel(position=(position[0], position[1]), hub_axis_deg=hub, gamma_deg=gamma,
                  radius=radius, qdot_max=qdot_max)

@@ -17,10 +17,26 @@ from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.kinematics import kinematic_matrix, wheel_jacobian
 
-__all__ = ["Wheel", "Robot", "MIN_WHEELS"]
+__all__ = ["Wheel", "Robot", "MIN_WHEELS", "WHEEL_RANGES"]
 
 MIN_WHEELS = 3
 """Fewer wheels than this can never satisfy C.2 (``rank M = 3``)."""
+
+WHEEL_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "position": (-10.0, 10.0, "m", "give the wheel centre in metres from the reference point"),
+    "polar_distance": (0.0, 10.0, "m", "give the distance in metres"),
+    "polar_angle": (-360.0, 360.0, "deg", "give the angle in degrees"),
+    "hub_axis_deg": (-360.0, 360.0, "deg", "give the hub axis direction in degrees"),
+    "gamma_deg": (-90.0, 90.0, "deg", "roller angles are defined modulo 180 deg; use the "
+                                      "equivalent value"),
+    "radius": (1e-3, 2.0, "m", "give the wheel radius in metres"),
+    "qdot_max": (1e-3, 1e4, "rad/s", "give the wheel speed limit in rad/s"),
+}
+"""Plausible range of every wheel field: ``field -> (lo, hi, unit, fix)``.
+
+Values outside are refused (a wheel radius of 5e-324 m or a speed limit of
+1e12 rad/s makes the guidance and the plants overflow or run forever).
+"""
 
 
 @dataclass(frozen=True)
@@ -37,9 +53,13 @@ class Wheel:
         Roller angle ``gamma_h`` between rolling direction and hub axis [deg]:
         0 for an omni wheel, +-45 for mecanum.
     radius : float
-        ``rho_h`` [m], > 0.
+        ``rho_h`` [m], 0.001 to 2 m.
     qdot_max : float
-        Wheel speed limit [rad/s], > 0.
+        Wheel speed limit [rad/s], 1e-3 to 1e4 rad/s.
+
+    Every field has a plausible range (:data:`WHEEL_RANGES`): position
+    components within +-10 m, hub axis within +-360 deg, roller angle within
+    +-90 deg.
     """
 
     position: tuple[float, float]
@@ -52,11 +72,12 @@ class Wheel:
         if len(self.position) != 2:
             raise ModelError(f"position: must have 2 components [m], got {self.position!r}")
         for i, v in enumerate(self.position):
-            validate.number(f"position[{i}]", v, unit="m", error=ModelError)
-        validate.number("hub_axis_deg", self.hub_axis_deg, unit="deg", error=ModelError)
-        validate.number("gamma_deg", self.gamma_deg, unit="deg", error=ModelError)
-        validate.positive("radius", self.radius, "m", error=ModelError)
-        validate.positive("qdot_max", self.qdot_max, "rad/s", error=ModelError)
+            lo, hi, unit, fix = WHEEL_RANGES["position"]
+            validate.within(f"position[{i}]", v, lo, hi, unit=unit, error=ModelError, fix=fix)
+        for key in ("hub_axis_deg", "gamma_deg", "radius", "qdot_max"):
+            lo, hi, unit, fix = WHEEL_RANGES[key]
+            validate.within(key, getattr(self, key), lo, hi, unit=unit, error=ModelError,
+                            fix=fix)
 
     @property
     def hub_axis(self) -> float:

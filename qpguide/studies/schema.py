@@ -15,37 +15,48 @@ Schema::
     #             set = { "dynamics.mu" = 0.3 } }]
     #   name: label of the robot axis (default: the file's stem)
     #   set: values replacing the file's, by dotted key (e.g. "dynamics.mu", "contact.rollers")
-    duration = 30.0                  # simulated time [s], a whole number of dt
-    dt = 0.01                        # guidance period [s]
+    duration = 30.0                  # simulated time [s], 0.001..1e6 s, a whole number of dt
+    dt = 0.01                        # guidance period [s], 1e-4..10 s; at most MAX_STEPS
+                                     # (10^6) steps of dt per run
     priorities = ["position", "heading"]   # default: both
     plants = ["kinematic"]           # names of qpguide.sim.PLANTS, or tables:
     # plants = [{ name = "dyn_pid", plant = "dynamic", lowlevel = "pid", <option> = ... }]
     #   name: label of the plant axis (default: plant, or plant_lowlevel)
     #   controllers: labels of the [[controller]] entries run on this plant (default: all)
-    #   every other key is passed to qpguide.simulate(plant=..., lowlevel=..., **options)
+    #   every other key is passed to qpguide.simulate(plant=..., lowlevel=..., **options);
+    #   the options known here are checked here too (PLANT_OPTION_RANGES): compiled
+    #   (true/false), substeps (1..10000), seed (integer >= 0), lowlevel_rate (1..1e5 Hz),
+    #   delay and camera_delay (0..10 s), camera_rate (0.1..1e4 Hz),
+    #   lowlevel_options.anti_windup (true/false)
 
     [gains]                          # optional
-    kr = 2.0                         # Kr [1/s]: scalar or [[a, b], [b, c]] SPD
-    kphi = 2.0                       # Kphi [1/s]
+    kr = 2.0                         # Kr [1/s]: scalar or [[a, b], [b, c]] SPD; 0.001..1000
+                                     # (every entry of the matrix within +-1000)
+    kphi = 2.0                       # Kphi [1/s], 0.001..1000
 
     [tolerances]                     # optional; for settling times
-    position = 0.01                  # [m]
-    heading = 0.01                   # [rad]
+    position = 0.01                  # [m], 1e-9..10 m
+    heading = 0.01                   # [rad], 1e-9..3.15 rad
     order_margin = 10.0              # a run tests the convergence order only when both
                                      # errors start at least this many tolerances away
-                                     # (qpguide.metrics.decided_order; at least 1)
+                                     # (qpguide.metrics.decided_order; 1..1e6)
 
     [[controller]]                   # one or more
     name = "sigma"                   # any of qpguide.available_controllers()
     label = "sigma"                  # optional, unique; default: name
-    options = {}                     # keyword options of the controller class
+    options = {}                     # keyword options of the controller class; the
+                                     # boolean ones (traction, decoupled, codegen) must be
+                                     # true or false
     priorities = ["position"]        # optional override of the study's priorities
     # laws whose class has uses_priority = False (the baselines) run once.
 
     [[reference]]                    # one or more
     name = "circle"                  # label, unique
     type = "circle"                  # constant_pose | straight_line | circle | lemniscate
-    # parameters by type (defaults in brackets):
+    # parameters by type (defaults in brackets); ranges: points (point, start, center)
+    # within +-1e4 m, velocity components and speed within +-100 m/s, radius and size
+    # 0.001..1e4 m, frequency within +-100 rad/s, angles within +-3600 deg and angular
+    # rates within +-3600 deg/s:
     #   constant_pose: point [0, 0] m, heading_deg [0]
     #   straight_line: start [0, 0] m, velocity [0.1, 0] m/s, heading_deg [0],
     #                  heading_rate_deg [0] deg/s
@@ -56,13 +67,17 @@ Schema::
 
     [[initial]]                      # named initial poses (optional if random_initial)
     name = "paper"
-    pose = [-1.0, -1.0, 90.0]        # x [m], y [m], phi [deg]
+    pose = [-1.0, -1.0, 90.0]        # x [m], y [m] within +-1e4 m, phi [deg] within +-3600
 
     [random_initial]                 # optional: seeded initial errors about r_d(0), phi_d(0)
-    count = 100
-    seed = 1
-    position_error = [0.5, 2.0]      # |e_r| range [m]; direction uniform on the circle
-    heading_error_deg = [0.0, 180.0] # |e_phi| range [deg]; sign uniform
+    count = 100                      # 1..10000
+    seed = 1                         # 0..2^63-1
+    position_error = [0.5, 2.0]      # |e_r| range [m], within 0..1000 m; direction uniform
+    heading_error_deg = [0.0, 180.0] # |e_phi| range [deg], within 0..180 deg; sign uniform
+
+Every number has a plausible range (above): a value outside is refused naming
+the file, the field, the range and the fix. Booleans are TOML booleans
+(``compiled = "no"`` is an error, not true). The file is read as UTF-8.
 
 Random initial conditions are drawn once per study from ``seed`` (the same
 errors about every reference), so they are part of the study, not of the
@@ -82,13 +97,14 @@ from typing import Any
 import numpy as np
 
 import qpguide.references as references
+from qpguide import validate
 from qpguide.errors import ModelError, StudyError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
-from qpguide.schema import Fields, read_toml
+from qpguide.schema import Fields, read_toml_text
 from qpguide.sim.plants import PLANTS
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import position_gain
@@ -104,7 +120,60 @@ __all__ = [
     "REFERENCE_TYPES",
     "load_study",
     "parse_study",
+    "MAX_STEPS",
+    "RANGES",
+    "PLANT_OPTION_RANGES",
+    "CONTROLLER_BOOLEANS",
 ]
+
+MAX_STEPS = 10**6
+"""Most guidance steps (``duration / dt``) of one run: a run records a few dozen numbers per
+step, so 10^6 steps are some hundred MB; more would exhaust the memory."""
+
+RANGES: dict[str, tuple[float, float, str, str]] = {
+    "duration": (1e-3, 1e6, "s", "give the simulated time in seconds"),
+    "dt": (1e-4, 10.0, "s", "give the guidance period in seconds, e.g. 0.01"),
+    "kr": (1e-3, 1e3, "1/s", "give the position gain in 1/s, e.g. 2"),
+    "kr_entry": (-1e3, 1e3, "1/s", "give the position gain in 1/s"),
+    "kphi": (1e-3, 1e3, "1/s", "give the heading gain in 1/s, e.g. 2"),
+    "position_tol": (1e-9, 10.0, "m", "give the position tolerance in metres"),
+    "heading_tol": (1e-9, 3.15, "rad", "give the heading tolerance in radians"),
+    "order_margin": (1.0, 1e6, "-", "use 1 (only errors that start within their tolerance "
+                                    "make a run trivial) or more"),
+    "point": (-1e4, 1e4, "m", "give positions in metres"),
+    "speed": (-100.0, 100.0, "m/s", "give speeds in m/s"),
+    "length": (1e-3, 1e4, "m", "give the size in metres"),
+    "frequency": (-100.0, 100.0, "rad/s", "give the frequency in rad/s"),
+    "angle": (-3600.0, 3600.0, "deg", "give angles in degrees"),
+    "angle_rate": (-3600.0, 3600.0, "deg/s", "give angular rates in deg/s"),
+    "pose_phi": (-3600.0, 3600.0, "deg", "give the heading in degrees"),
+    "position_error": (0.0, 1e3, "m", "give the error range in metres"),
+}
+"""Plausible range of every study number: ``name -> (lo, hi, unit, fix)``."""
+
+# Reference parameter -> its range in RANGES.
+_REF_RANGE = {"point": "point", "start": "point", "center": "point", "velocity": "speed",
+              "speed": "speed", "radius": "length", "size": "length",
+              "frequency": "frequency", "heading_deg": "angle", "phase_deg": "angle",
+              "heading_rate_deg": "angle_rate"}
+
+PLANT_OPTION_RANGES: dict[str, tuple[str, float, float, str]] = {
+    "compiled": ("bool", 0, 0, ""),
+    "substeps": ("int", 1, 10_000, "-"),
+    "seed": ("int", 0, 2**63 - 1, "-"),
+    "lowlevel_rate": ("number", 1.0, 1e5, "Hz"),
+    "delay": ("number", 0.0, 10.0, "s"),
+    "camera_rate": ("number", 0.1, 1e4, "Hz"),
+    "camera_delay": ("number", 0.0, 10.0, "s"),
+}
+"""Plant options checked at the study file (the plants check them again):
+``option -> (kind, lo, hi, unit)``; other options are checked by the plant."""
+
+LOWLEVEL_BOOLEANS = ("anti_windup",)
+"""Boolean keys of a plant's ``lowlevel_options``."""
+
+CONTROLLER_BOOLEANS = ("traction", "decoupled", "codegen")
+"""Boolean keyword options of the controllers (the controllers check them again)."""
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -352,8 +421,8 @@ def load_study(path: str | Path) -> Study:
         message names the file and the field.
     """
     p = Path(path)
-    data = read_toml(p, StudyError)
-    return parse_study(data, p, p.read_text(encoding="utf-8"))
+    data, text = read_toml_text(p, StudyError)
+    return parse_study(data, p, text)
 
 
 def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
@@ -363,12 +432,15 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     name = _name(top, "name")
     description = top.string("description", "")
     robots = _robots(top, source)
-    duration = top.number("duration", positive=True, unit="s")
-    dt = top.number("dt", 0.01, positive=True, unit="s")
+    duration = top.number("duration", **_rng("duration"))
+    dt = top.number("dt", 0.01, **_rng("dt"))
     try:
-        step_count(duration, dt)
+        steps = step_count(duration, dt)
     except ValueError as exc:
         raise top.fail("dt", str(exc)) from None
+    if steps > MAX_STEPS:
+        raise top.fail("dt", f"duration {duration:g} s at dt = {dt:g} s is {steps} steps, "
+                       f"more than {MAX_STEPS}", "fix: a larger dt or a shorter duration")
     priorities = _priorities(top, "priorities", PRIORITIES)
     plants = _plants(top)
     kr, kphi = _gains(top)
@@ -398,6 +470,12 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
                  kphi=kphi, position_tol=position_tol, heading_tol=heading_tol,
                  controllers=controllers, references=refs, initials=initials,
                  random_initial=random_initial, order_margin=order_margin)
+
+
+def _rng(name: str) -> dict[str, Any]:
+    """Keyword arguments of :meth:`Fields.number` for the range ``name`` of :data:`RANGES`."""
+    lo, hi, unit, fix = RANGES[name]
+    return {"within": (lo, hi), "unit": unit, "fix": fix}
 
 
 def _name(f: Fields, key: str, default: Any = ...) -> str:
@@ -488,9 +566,31 @@ def _plants(top: Fields) -> tuple[PlantSpec, ...]:
         controllers = tuple(f.string_list("controllers")) if f.has("controllers") else None
         options = {k: v for k, v in item.items()
                    if k not in ("name", "plant", "lowlevel", "controllers")}
+        _plant_options(f, options)
         out.append(PlantSpec(name, plant, lowlevel, options, controllers))
     _unique(top, "plants", [p.name for p in out])
     return tuple(out)
+
+
+def _plant_options(f: Fields, options: Mapping[str, Any]) -> None:
+    """Check the plant options this module knows (:data:`PLANT_OPTION_RANGES`)."""
+    for key, value in options.items():
+        name = f"{f.source}: field '{f.path(key)}'"
+        if key in PLANT_OPTION_RANGES:
+            kind, lo, hi, unit = PLANT_OPTION_RANGES[key]
+            if kind == "bool":
+                validate.boolean(name, value, error=StudyError)
+            elif kind == "int":
+                validate.integer(name, value, minimum=int(lo), maximum=int(hi),
+                                 error=StudyError)
+            else:
+                validate.within(name, value, lo, hi, unit=unit, error=StudyError,
+                                fix=f"give {key} in {unit}")
+        elif key == "lowlevel_options" and isinstance(value, Mapping):
+            for k in LOWLEVEL_BOOLEANS:
+                if k in value:
+                    validate.boolean(f"{f.source}: field '{f.path(key)}.{k}'", value[k],
+                                     error=StudyError)
 
 
 def _gains(top: Fields) -> tuple[float | tuple[tuple[float, float], tuple[float, float]], float]:
@@ -504,8 +604,13 @@ def _gains(top: Fields) -> tuple[float | tuple[tuple[float, float], tuple[float,
         raise g.fail("kr", f"{exc}", "use a positive number or [[a, b], [b, c]] with "
                      "a > 0 and a c > b^2") from None
     kr: float | tuple[tuple[float, float], tuple[float, float]]
-    kr = k11 if isinstance(raw, int | float) else ((k11, k12), (k12, k22))
-    kphi = g.number("kphi", 2.0, positive=True, unit="1/s")
+    if isinstance(raw, int | float):
+        kr = g.check_number("kr", raw, **_rng("kr"))
+    else:
+        for name, v in (("kr[0][0]", k11), ("kr[0][1]", k12), ("kr[1][1]", k22)):
+            g.check_number(name, v, **_rng("kr_entry"))
+        kr = ((k11, k12), (k12, k22))
+    kphi = g.number("kphi", 2.0, **_rng("kphi"))
     g.finish()
     return kr, kphi
 
@@ -514,13 +619,14 @@ def _tolerances(top: Fields) -> tuple[float, float, float]:
     if not top.has("tolerances"):
         return POSITION_TOL, HEADING_TOL, ORDER_MARGIN
     t = top.sub("tolerances")
-    pos = t.number("position", POSITION_TOL, positive=True, unit="m")
-    head = t.number("heading", HEADING_TOL, positive=True, unit="rad")
+    pos = t.number("position", POSITION_TOL, **_rng("position_tol"))
+    head = t.number("heading", HEADING_TOL, **_rng("heading_tol"))
     margin = t.number("order_margin", ORDER_MARGIN, positive=True)
     if margin < 1.0:
         raise t.fail("order_margin", f"is {margin:g}, below 1",
                      "use 1 (only errors that start within their tolerance make a run "
                      "trivial) or more")
+    margin = t.check_number("order_margin", margin, **_rng("order_margin"))
     t.finish()
     return pos, head, margin
 
@@ -537,6 +643,10 @@ def _controllers(top: Fields, priorities: tuple[str, ...]) -> tuple[ControllerSp
         opts = f.raw("options", {})
         if not isinstance(opts, Mapping):
             raise f.fail("options", f"must be a table, got {opts!r}", "use options = { ... }")
+        for k in CONTROLLER_BOOLEANS:
+            if k in opts:
+                validate.boolean(f"{f.source}: field '{f.path('options')}.{k}'", opts[k],
+                                 error=StudyError)
         own = _priorities(f, "priorities", priorities)
         f.finish()
         prios = own if controller_class(name).uses_priority else ("none",)
@@ -554,10 +664,11 @@ def _references(top: Fields) -> tuple[ReferenceSpec, ...]:
         rtype = f.string("type", choices=REFERENCE_TYPES)
         params: dict[str, Any] = {}
         for key, (kind, default, unit) in _REF_PARAMS[rtype].items():
+            lo, hi, _, fix = RANGES[_REF_RANGE[key]]
             if kind == "vector2":
-                params[key] = f.vector(key, 2, default, unit=unit)
+                params[key] = f.vector(key, 2, default, unit=unit, within=(lo, hi), fix=fix)
             else:
-                params[key] = f.number(key, default, positive=kind == "positive", unit=unit)
+                params[key] = f.number(key, default, unit=unit, within=(lo, hi), fix=fix)
         f.finish()
         spec = ReferenceSpec(name, rtype, params)
         try:
@@ -574,6 +685,9 @@ def _references(top: Fields) -> tuple[ReferenceSpec, ...]:
 def _initial(f: Fields) -> InitialSpec:
     name = _name(f, "name")
     x, y, phi_deg = f.vector("pose", 3, unit="m, m, deg")
+    for i, v in enumerate((x, y)):
+        f.check_number(f"pose[{i}]", v, **_rng("point"))
+    f.check_number("pose[2]", phi_deg, **_rng("pose_phi"))
     f.finish()
     return InitialSpec(name, (x, y, math.radians(phi_deg)))
 
@@ -588,9 +702,10 @@ def _range(f: Fields, key: str, unit: str, upper: float = math.inf) -> tuple[flo
 
 
 def _random_initial(f: Fields) -> RandomInitial:
-    count = f.integer("count", minimum=1)
-    seed = f.integer("seed", minimum=0)
-    pos = _range(f, "position_error", "m")
+    count = f.integer("count", minimum=1, maximum=10_000,
+                      fix="at most 10000 random initial conditions per study")
+    seed = f.integer("seed", minimum=0, maximum=2**63 - 1)
+    pos = _range(f, "position_error", "m", RANGES["position_error"][1])
     head = _range(f, "heading_error_deg", "deg", 180.0)
     f.finish()
     return RandomInitial(count, seed, pos, (math.radians(head[0]), math.radians(head[1])))
