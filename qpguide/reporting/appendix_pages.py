@@ -70,7 +70,7 @@ def _first_records(res: Results, key: Any) -> dict[Any, dict[str, Any]]:
 
 RUN_KEYS = frozenset({"robot", "robot_source", "controller", "priority", "dt",
                       "controller_options", "run_id", "label", "reference", "initial",
-                      "plant_label", "traction_peak", "traction_exceeded",
+                      "plant_label", "fingerprint", "traction_peak", "traction_exceeded",
                       "traction_exceeded_fraction", "wheel_lift", "camera_fixes", "slip_peak",
                       "slip_rms"})
 """Keys of a run's time-series ``meta`` that are not plant settings (or are results)."""

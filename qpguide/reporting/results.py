@@ -3,10 +3,18 @@
 The report is built from these files and nothing else (no controller, no
 simulator): the metrics table, the per-run time series, the study file as
 run, the environment record and the copies of the robot model files.
+
+Opening a folder verifies it (:meth:`Results.verify`): every run of the
+metrics table has a record that parses, and every finished run a time
+series that belongs to it (the SHA-256 its record keeps, and the run id
+and fingerprint in the series' ``meta``); a damaged folder is refused with
+a :class:`~qpguide.errors.StudyError` naming the file, rather than drawn
+from the wrong data or failing halfway through the report.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import tomllib
 from functools import cached_property
@@ -15,6 +23,7 @@ from typing import Any
 
 from qpguide.errors import StudyError
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
+from qpguide.results.integrity import SERIES_CHECKSUM, record_problem, series_bytes_problem
 from qpguide.results.table import read_csv, with_order
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
@@ -23,7 +32,6 @@ from qpguide.sim.result import SimResult
 __all__ = ["Results"]
 
 _REQUIRED = ("study.toml", "environment.json", "feasibility.json", "metrics.csv")
-
 
 class Results:
     """A results folder, read lazily.
@@ -36,7 +44,9 @@ class Results:
     Raises
     ------
     StudyError
-        The folder does not exist or lacks one of the files ``qpguide run`` writes.
+        The folder does not exist, lacks one of the files ``qpguide run``
+        writes, or a run's record or time series is damaged or does not
+        belong to its run (:meth:`verify`).
     """
 
     def __init__(self, root: str | Path) -> None:
@@ -50,6 +60,8 @@ class Results:
                              f"{', '.join(missing)} (rerun 'qpguide run' on the study to "
                              "finish it)")
         self._runs: dict[str, SimResult] = {}
+        self._records: dict[str, dict[str, Any]] = {}
+        self.verify()
 
     def _json(self, name: str) -> Any:
         with open(self.root / name, encoding="utf-8") as f:
@@ -123,15 +135,94 @@ class Results:
         return with_order(read_csv(self.root / "metrics.csv"), *self.tolerances,
                           self.order_margin)
 
+    def _refuse(self, path: Path, problem: str) -> StudyError:
+        return StudyError(f"{path}: {problem}; rerun `qpguide run STUDY -o {self.root}` (STUDY: "
+                          "the study file of these results) to recompute it")
+
+    def verify(self) -> None:
+        """Check that every run of the metrics table has its files, and that they belong to it.
+
+        For every row of ``metrics.csv``: ``runs/<id>.json`` parses (a JSON
+        object with a ``status`` of ``"ok"`` or ``"error"``, a string
+        ``fingerprint`` and, if it has one, this run id); for a finished run
+        ``runs/<id>.npz`` exists, has the SHA-256 the record keeps
+        (``"series_sha256"``), opens, and its ``meta`` names this run and
+        the record's fingerprint.
+
+        Folders of earlier versions are verified as far as they carry the
+        data: a record without a checksum has the CRCs of its zip checked
+        instead, and a series whose ``meta`` has no fingerprint (or no run
+        id) is not compared on it. Such folders still load.
+
+        Reading every series once costs about as much as hashing it: well
+        under a second for the 35 MB of an 800-run study.
+
+        Raises
+        ------
+        StudyError
+            Naming the file, what is wrong with it and the fix (rerun the
+            study into this folder: the resume recomputes exactly the damaged
+            runs).
+        """
+        for row in self.rows:
+            run_id = str(row["run_id"])
+            rec = self.record(run_id)
+            if rec["status"] != "ok" and row.get("status") != "ok":
+                continue
+            self._series_bytes(run_id, rec)
+
+    def _series_bytes(self, run_id: str, rec: dict[str, Any]) -> bytes:
+        """The verified bytes of ``runs/<id>.npz`` (:meth:`verify`)."""
+        path = self.root / "runs" / f"{run_id}.npz"
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise self._refuse(path, "the time series of this finished run is missing") from None
+        except OSError as exc:
+            raise self._refuse(path, f"the run's time series cannot be read "
+                                     f"({exc.strerror or exc})") from None
+        problem = series_bytes_problem(data, run_id, rec["fingerprint"],
+                                       rec.get(SERIES_CHECKSUM))
+        if problem is not None:
+            raise self._refuse(path, f"the run's time series {problem}")
+        return data
+
     def run(self, run_id: str) -> SimResult:
-        """Time series of one run (cached)."""
+        """Time series of one run (cached), verified against its record (:meth:`verify`)."""
         if run_id not in self._runs:
-            self._runs[run_id] = SimResult.from_npz(self.root / "runs" / f"{run_id}.npz")
+            data = self._series_bytes(run_id, self.record(run_id))
+            try:
+                sim = SimResult.from_npz(io.BytesIO(data))
+            except ValueError as exc:
+                raise self._refuse(self.root / "runs" / f"{run_id}.npz",
+                                   f"the run's time series cannot be decoded ({exc})") from None
+            self._runs[run_id] = sim
         return self._runs[run_id]
 
     def record(self, run_id: str) -> dict[str, Any]:
-        """The JSON record of one run (``runs/<id>.json``)."""
-        rec: dict[str, Any] = self._json(f"runs/{run_id}.json")
+        """The JSON record of one run (``runs/<id>.json``; cached).
+
+        Raises
+        ------
+        StudyError
+            The record is missing, is not JSON, or lacks a key or has one of
+            the wrong type (:meth:`verify`).
+        """
+        if run_id in self._records:
+            return self._records[run_id]
+        path = self.root / "runs" / f"{run_id}.json"
+        try:
+            with open(path, encoding="utf-8") as f:
+                rec = json.load(f)
+        except FileNotFoundError:
+            raise self._refuse(path, "the record of this run is missing") from None
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            raise self._refuse(path, f"the run's record is not readable JSON "
+                                     f"({type(exc).__name__}: {exc})") from None
+        problem = record_problem(rec, run_id)
+        if problem is not None:
+            raise self._refuse(path, f"the run's record {problem}")
+        self._records[run_id] = rec
         return rec
 
     def forget(self) -> None:

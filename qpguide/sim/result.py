@@ -6,6 +6,7 @@ Reporting reads this type and nothing else (graphics read only data).
 from __future__ import annotations
 
 import json
+import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,18 +135,32 @@ class SimResult:
         Raises
         ------
         ValueError
-            The file is not a SimResult ``.npz`` or is of a newer format.
+            The file is not a SimResult ``.npz`` (not a zip, truncated,
+            damaged, entries missing or malformed) or is of a newer format;
+            the message names the file.
+        OSError
+            The file cannot be opened (missing, no permission).
         """
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(bytes(z["header_json"]).decode())
-            if "storage" in header:
-                kw, signals = _decode_compact(header["storage"], z["payload"], path)
-            else:
-                kw = {k: z[k] for k in cls.ARRAYS}
-                signals = {k[len("signal__"):]: z[k] for k in z.files
-                           if k.startswith("signal__")}
-        return cls(**kw, task_names=list(header["task_names"]), fallbacks=int(header["fallbacks"]),
-                   meta=dict(header["meta"]), signals=signals)
+        name = path if isinstance(path, (str, Path)) else getattr(path, "name", "<file>")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                header = json.loads(bytes(z["header_json"]).decode())
+                if "storage" in header:
+                    kw, signals = _decode_compact(header["storage"], z["payload"], name)
+                else:
+                    kw = {k: z[k] for k in cls.ARRAYS}
+                    signals = {k[len("signal__"):]: z[k] for k in z.files
+                               if k.startswith("signal__")}
+            return cls(**kw, task_names=list(header["task_names"]),
+                       fallbacks=int(header["fallbacks"]), meta=dict(header["meta"]),
+                       signals=signals)
+        except (FileNotFoundError, PermissionError, IsADirectoryError, _NewerFormatError):
+            raise  # cannot be opened, or a newer format: not damage, and named already
+        except (ValueError, KeyError, TypeError, IndexError, AttributeError, EOFError,
+                zipfile.BadZipFile, zlib.error, OSError) as exc:
+            raise ValueError(f"{name}: not a readable SimResult file ({type(exc).__name__}: "
+                             f"{exc}); it is damaged or truncated (rerun the study to "
+                             "recompute it)") from None
 
 
 # ---------------------------------------------------------------- the compact format
@@ -347,11 +362,15 @@ def _compact_arrays(res: SimResult) -> dict[str, NDArray[Any]]:
             "payload": np.frombuffer(b"".join(chunks), dtype=np.uint8)}
 
 
+class _NewerFormatError(ValueError):
+    """A compact file of another format version (:meth:`SimResult.from_npz` passes it on)."""
+
+
 def _decode_compact(storage: dict[str, Any], payload: NDArray[np.uint8], path: Any
                     ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
     fmt = storage.get("format")
     if fmt != COMPACT_FORMAT:
-        raise ValueError(f"{path}: SimResult file format {fmt!r}, this qpguide reads "
+        raise _NewerFormatError(f"{path}: SimResult file format {fmt!r}, this qpguide reads "
                          f"{COMPACT_FORMAT} and the plain format (update qpguide, or rerun "
                          "the study with --fresh)")
     raw = payload.tobytes()

@@ -87,7 +87,8 @@ def execute(spec: RunSpec) -> RunOutcome:
             result = simulate(robot, controller, spec.reference.build(), spec.initial.pose,
                               spec.duration, spec.dt, plant=spec.plant.plant,
                               lowlevel=spec.plant.lowlevel, **spec.plant.options)
-            result.meta.update(run_id=spec.run_id, label=spec.controller.label,
+            result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
+                               label=spec.controller.label,
                                reference=spec.reference.name, initial=spec.initial.name,
                                plant_label=spec.plant.name)
             metrics = compute_metrics(result, spec.position_tol, spec.heading_tol)

@@ -4,7 +4,10 @@
 eqs. (36)-(37) (a violation is warned about and recorded, not refused: the
 ``aggressive`` study violates them on purpose), builds every controller once
 so that a misspelt option fails before hours of runs, skips the runs already
-finished in the results folder and executes the rest. Workers only compute
+finished in the results folder (and whose files are intact: a damaged,
+edited or swapped record or time series is computed again, with a warning
+naming the file; :meth:`~qpguide.studies.storage.ResultsFolder.check`) and
+executes the rest. Workers only compute
 (:func:`qpguide.studies.execute.execute`); this process writes every file,
 in completion order, and builds the metrics table in run order, so serial,
 ``--jobs N`` and Dask give the same folder (wall times aside).
@@ -249,6 +252,14 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     Returns
     -------
     StudyOutcome
+
+    Raises
+    ------
+    StudyError
+        Bad arguments, a misspelt option (:func:`preflight`), or a results
+        folder that cannot be written (a file in the way of it or of its
+        ``runs/``, read-only, no space: checked before any run starts, and
+        again for every file written), naming the path.
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
@@ -273,7 +284,16 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     with folder.lock():
         previous = folder.environment()
         folder.prepare(study.text, study.robots, feas)
-        todo = [s for s in specs if fresh or not folder.finished(s, s.fingerprint())]
+        todo = []
+        for s in specs:
+            if fresh:
+                todo.append(s)
+                continue
+            reuse, problem = folder.check(s, s.fingerprint())
+            if problem is not None:
+                warnings.warn(problem, stacklevel=2)
+            if not reuse:
+                todo.append(s)
         skipped = len(specs) - len(todo)
         if todo:
             preflight(study, todo)
@@ -293,12 +313,13 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         finally:
             bar.close()
         rows = folder.table_rows(specs, feas)
-        files = folder.write_table(rows)
-        folder.write_environment(folder.summarise(specs, study.seed, previous))
-        wall = time.perf_counter() - t0
-        folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
-                             "runs": len(specs), "executed": len(todo), "skipped": skipped,
-                             "failed": failed})
+        with folder.writing("the metrics table and the environment record"):
+            files = folder.write_table(rows)
+            folder.write_environment(folder.summarise(specs, study.seed, previous))
+            wall = time.perf_counter() - t0
+            folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
+                                 "runs": len(specs), "executed": len(todo),
+                                 "skipped": skipped, "failed": failed})
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
 
 

@@ -19,6 +19,27 @@ resumed study skips a run whose record exists with status ``"ok"`` and the
 same fingerprint (changing the study or the robot file reruns it). Runs that
 raised are recorded with their error and run again on resume.
 
+Verified results
+----------------
+A run's record keeps the SHA-256 of its ``.npz`` (``"series_sha256"``), and
+the ``meta`` of the ``.npz`` keeps the run id and fingerprint of its record
+(``run_id``, ``fingerprint``). A resumed study reuses a run only if its
+record parses (a JSON object with ``status``, ``error``, ``fingerprint``,
+``metrics`` and ``wall_time`` of the right types), its ``.npz`` has that
+checksum and its ``meta`` names the same run and fingerprint
+(:meth:`ResultsFolder.check`); otherwise the run is computed again, with a
+warning naming the file when the file is damaged rather than merely out of
+date. Records of earlier versions have no checksum: for them the zip's own
+CRCs are checked instead, and the ``meta`` as far as it goes (files without
+a fingerprint in their ``meta`` are compared by run id only). ``qpguide
+report`` checks the same (:class:`qpguide.reporting.results.Results`) and
+refuses a damaged folder.
+
+Before any run, :meth:`ResultsFolder.check_writable` makes the folder and
+``runs/`` and creates and removes a file in each: a file in the way, a
+read-only folder or a full disk is a :class:`~qpguide.errors.StudyError`
+naming the path, not an ``OSError`` after the first run.
+
 Provenance
 ----------
 Each run record has ``"provenance"``: the git revision (``git_revision``,
@@ -75,13 +96,22 @@ The montecarlo study (800 runs of 3001 samples) takes about 35 MB instead of
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
+import os
+import secrets
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from qpguide.errors import StudyError
+from qpguide.results.integrity import (
+    SERIES_CHECKSUM,
+    record_problem,
+    series_fingerprint,
+    series_problem,
+)
 from qpguide.results.table import (
     FEASIBILITY_COLUMNS,
     METRIC_FIELDS,
@@ -94,8 +124,8 @@ from qpguide.studies.expand import RunSpec
 from qpguide.studies.schema import RobotSpec
 from qpguide.util.atomic import atomic_write
 
-__all__ = ["ResultsFolder", "run_provenance", "summarise_provenance", "describe_provenance"]
-
+__all__ = ["ResultsFolder", "run_provenance", "summarise_provenance", "describe_provenance",
+           "record_problem", "series_problem", "SERIES_CHECKSUM"]
 
 def _json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, sort_keys=False, default=list) + "\n").encode()
@@ -205,9 +235,58 @@ class ResultsFolder:
     def run_file(self, run_id: str, suffix: str) -> Path:
         return self.runs / f"{run_id}{suffix}"
 
+    def check_writable(self) -> None:
+        """Make the folder and ``runs/``, and create and remove a file in each.
+
+        Raises
+        ------
+        StudyError
+            A file is in the way of the folder or of ``runs/``, or a folder
+            cannot be created or written (read-only, no space left); the
+            message names the path.
+        """
+        fix = "choose another -o folder"
+        for d, what in ((self.root, "the results folder"), (self.runs, "its runs/ folder")):
+            if d.exists() and not d.is_dir():
+                raise StudyError(f"{d}: a file is in the way of {what}; move it away or "
+                                 f"{fix}")
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise StudyError(f"{exc.filename or d}: cannot create {what} "
+                                 f"({exc.strerror or exc}); {fix}") from None
+        for d in (self.root, self.runs):
+            probe = d / f".probe.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+            try:
+                fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                try:
+                    with os.fdopen(fd, "wb") as f:
+                        f.write(b"\0" * 4096)
+                        f.flush()
+                        os.fsync(f.fileno())
+                finally:
+                    probe.unlink(missing_ok=True)
+            except OSError as exc:
+                raise StudyError(f"{d}: cannot write to this folder ({exc.strerror or exc}); "
+                                 f"make it writable, free some space, or {fix}") from None
+
+    @contextlib.contextmanager
+    def writing(self, what: str) -> Iterator[None]:
+        """Turn an ``OSError`` while writing into a :class:`StudyError` naming the file."""
+        try:
+            yield
+        except StudyError:
+            raise
+        except OSError as exc:
+            path = exc.filename or self.root
+            raise StudyError(f"{path}: cannot write {what} ({exc.strerror or exc}); the "
+                             "finished runs are stored: free some space or make the folder "
+                             "writable, then rerun the same command to resume") from None
+
     def prepare(self, study_text: str, robots: Iterable[RobotSpec],
                 feasibility: list[dict[str, Any]]) -> None:
-        """Write the study file as run, robot copies and feasibility.
+        """Check the folder can be written, then write the study file, robot copies and
+        feasibility.
 
         ``environment.json`` is not touched here: it describes the runs
         present and is written at the end (:meth:`write_environment`).
@@ -218,45 +297,109 @@ class ResultsFolder:
         the dotted keys that rebuild the study's robot from these copies (its
         overrides, and the MJCF pointed at the copy). The overrides are written
         first, so a copy never sits beside overrides of an older run.
+
+        Raises
+        ------
+        StudyError
+            The folder cannot be written (:meth:`check_writable`).
         """
-        self.runs.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.root / "study.toml", study_text.encode())
-        atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
-        models = self.root / "models"
-        for rs in robots:
-            overrides = dict(rs.overrides)
-            for asset in rs.assets():
-                copy = f"{rs.name}.{asset.name}"
-                atomic_write(models / copy, asset.read_bytes())
-                overrides["contact.mjcf"] = copy
-            atomic_write(models / f"{rs.name}.overrides.json", _json_bytes(overrides))
-            atomic_write(models / f"{rs.name}.toml", rs.path.read_bytes())
+        self.check_writable()
+        with self.writing("the study's files"):
+            atomic_write(self.root / "study.toml", study_text.encode())
+            atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
+            models = self.root / "models"
+            if models.exists() and not models.is_dir():
+                raise StudyError(f"{models}: a file is in the way of the models/ folder; "
+                                 "move it away or choose another -o folder")
+            for rs in robots:
+                overrides = dict(rs.overrides)
+                for asset in rs.assets():
+                    copy = f"{rs.name}.{asset.name}"
+                    atomic_write(models / copy, asset.read_bytes())
+                    overrides["contact.mjcf"] = copy
+                atomic_write(models / f"{rs.name}.overrides.json", _json_bytes(overrides))
+                atomic_write(models / f"{rs.name}.toml", rs.path.read_bytes())
+
+    def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, str | None]:
+        """The stored record of a run and ``None``, or ``None`` and what is wrong with it
+        (``None`` and ``None``: there is no record)."""
+        p = self.run_file(run_id, ".json")
+        try:
+            with open(p, encoding="utf-8") as f:
+                rec = json.load(f)
+        except FileNotFoundError:
+            return None, None
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            return None, f"is not a readable JSON record ({type(exc).__name__}: {exc})"
+        problem = record_problem(rec, run_id)
+        if problem is not None:
+            return None, problem
+        return rec, None
 
     def record(self, run_id: str) -> dict[str, Any] | None:
-        """The stored record of a run, or ``None``."""
-        p = self.run_file(run_id, ".json")
-        if not p.exists():
-            return None
-        with open(p, encoding="utf-8") as f:
-            rec: dict[str, Any] = json.load(f)
-        return rec
+        """The stored record of a run, or ``None`` (none, or one that does not parse:
+        :func:`record_problem`)."""
+        return self._read_record(run_id)[0]
+
+    def check(self, spec: RunSpec, fingerprint: str) -> tuple[bool, str | None]:
+        """Whether ``spec`` can be reused, and a warning if its files are damaged.
+
+        Returns
+        -------
+        reuse : bool
+            The run finished with status ``"ok"`` and this fingerprint, and
+            its ``.npz`` belongs to its record (:func:`series_problem`).
+        warning : str or None
+            Why the run is computed again when a file is damaged, edited or
+            does not belong to its run (naming the file); ``None`` when it is
+            reused, has no record, failed, or was computed for another study
+            or robot (the usual reasons to run it again).
+        """
+        json_path = self.run_file(spec.run_id, ".json")
+        npz_path = self.run_file(spec.run_id, ".npz")
+        rerun = "; computing the run again"
+        rec, problem = self._read_record(spec.run_id)
+        if problem is not None:
+            return False, f"{json_path}: the run's record {problem}{rerun}"
+        if rec is None or rec["status"] != "ok":
+            return False, None
+        checksum = rec.get(SERIES_CHECKSUM)
+        if rec["fingerprint"] != fingerprint:
+            # a changed study or robot, unless the series says the record was edited
+            if series_fingerprint(npz_path) == fingerprint:
+                return False, (f"{json_path}: the run's record has fingerprint "
+                               f"{rec['fingerprint']!r}, its time series {fingerprint!r} "
+                               f"(the record was edited){rerun}")
+            return False, None
+        problem = series_problem(npz_path, spec.run_id, fingerprint, checksum)
+        if problem is not None:
+            return False, f"{npz_path}: the run's time series {problem}{rerun}"
+        return True, None
 
     def finished(self, spec: RunSpec, fingerprint: str) -> bool:
-        """Whether ``spec`` already ran successfully with this fingerprint."""
-        rec = self.record(spec.run_id)
-        return (rec is not None and rec.get("status") == "ok"
-                and rec.get("fingerprint") == fingerprint
-                and self.run_file(spec.run_id, ".npz").exists())
+        """Whether ``spec`` already ran successfully with this fingerprint (:meth:`check`)."""
+        return self.check(spec, fingerprint)[0]
 
     def store(self, outcome: RunOutcome) -> None:
-        """Write a run's time series (if any) and then its record, each atomically."""
-        if outcome.npz is not None:
-            atomic_write(self.run_file(outcome.run_id, ".npz"), outcome.npz)
-        else:
-            stale = self.run_file(outcome.run_id, ".npz")
-            if stale.exists():
-                stale.unlink()
-        atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
+        """Write a run's time series (if any) and then its record, each atomically.
+
+        The record gets the SHA-256 of the series (``"series_sha256"``).
+
+        Raises
+        ------
+        StudyError
+            A file cannot be written (no space left, the folder became read-only).
+        """
+        with self.writing(f"run {outcome.run_id}"):
+            if outcome.npz is not None:
+                outcome.record[SERIES_CHECKSUM] = hashlib.sha256(outcome.npz).hexdigest()
+                atomic_write(self.run_file(outcome.run_id, ".npz"), outcome.npz)
+            else:
+                outcome.record.pop(SERIES_CHECKSUM, None)
+                stale = self.run_file(outcome.run_id, ".npz")
+                if stale.exists():
+                    stale.unlink()
+            atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
@@ -265,15 +408,21 @@ class ResultsFolder:
         Raises
         ------
         StudyError
-            Another process holds the lock.
+            Another process holds the lock, or the folder cannot be written
+            (:meth:`check_writable`).
         """
-        self.root.mkdir(parents=True, exist_ok=True)
+        self.check_writable()
         try:
             import fcntl
         except ImportError:  # not POSIX: no lock, as before
             yield
             return
-        with open(self.root / ".lock", "w") as f:
+        try:
+            f = open(self.root / ".lock", "w")  # noqa: SIM115 - closed below
+        except OSError as exc:
+            raise StudyError(f"{self.root / '.lock'}: cannot create the lock file "
+                             f"({exc.strerror or exc}); choose another -o folder") from None
+        with f:
             try:
                 fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:

@@ -1,0 +1,298 @@
+"""A damaged results folder: resume recomputes exactly the damaged runs, the report refuses it."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import shutil
+import warnings
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from qpguide.errors import StudyError
+from qpguide.reporting import write_report
+from qpguide.reporting.results import Results
+from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
+from qpguide.sim.result import SimResult
+from qpguide.studies import runner as runner_mod
+from qpguide.studies.runner import StudyOutcome, run_study
+from qpguide.studies.schema import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+
+STUDY = f"""
+name = "integrity"
+description = "four short runs"
+robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
+duration = 1.0
+dt = 0.02
+priorities = ["position"]
+[[controller]]
+name = "clip"
+[[controller]]
+name = "sigma"
+[[reference]]
+name = "circle"
+type = "circle"
+radius = 1.0
+speed = 0.2
+[[initial]]
+name = "paper"
+pose = [-1.0, -1.0, 90.0]
+[[initial]]
+name = "near"
+pose = [1.0, 0.1, 0.0]
+"""
+
+
+def _comparable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+             for k, v in r.items() if k not in WALL_TIME_COLUMNS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A finished results folder (copied by each test) and its study file."""
+    tmp = tmp_path_factory.mktemp("integrity")
+    study = tmp / "integrity.toml"
+    study.write_text(STUDY, encoding="utf-8")
+    out = run_study(load_study(study), tmp / "out", progress=False)
+    assert (out.executed, out.failed) == (4, 0)
+    return tmp / "out", study
+
+
+@pytest.fixture
+def folder(pristine: tuple[Path, Path], tmp_path: Path) -> tuple[Path, Path]:
+    out = tmp_path / "out"
+    shutil.copytree(pristine[0], out)
+    return out, pristine[1]
+
+
+def _npz(out: Path) -> list[Path]:
+    return sorted((out / "runs").glob("*.npz"))
+
+
+def _resume(out: Path, study: Path) -> tuple[StudyOutcome, list[str]]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        outcome = run_study(load_study(study), out, progress=False)
+    return outcome, [str(w.message) for w in caught]
+
+
+def _table(out: Path) -> list[dict[str, Any]]:
+    return _comparable(read_csv(out / "metrics.csv"))
+
+
+def test_records_keep_the_checksum_and_series_the_run_id_and_fingerprint(
+        folder: tuple[Path, Path]) -> None:
+    out, _ = folder
+    import hashlib
+
+    for npz in _npz(out):
+        rec = json.loads(npz.with_suffix(".json").read_text())
+        assert rec["series_sha256"] == hashlib.sha256(npz.read_bytes()).hexdigest()
+        meta = SimResult.from_npz(npz).meta
+        assert meta["run_id"] == rec["run_id"] == npz.stem
+        assert meta["fingerprint"] == rec["fingerprint"]
+    # the report leaves the fingerprint out of the meta it shows as the run's settings
+    assert "fingerprint" not in Results(out).run(_npz(out)[0].stem).meta
+
+
+def test_a_truncated_series_is_refused_by_the_report_and_recomputed_on_resume(
+        folder: tuple[Path, Path], tmp_path: Path) -> None:
+    out, study = folder
+    before = _table(out)
+    victim = _npz(out)[1]
+    data = victim.read_bytes()
+    victim.write_bytes(data[: len(data) // 2])
+    with pytest.raises(StudyError) as err:
+        write_report(out, tmp_path / "r.pdf")
+    assert str(victim) in str(err.value) and "qpguide run STUDY -o" in str(err.value)
+    assert not (tmp_path / "r.pdf").exists()
+    with pytest.raises(ValueError, match="not a readable SimResult file"):
+        SimResult.from_npz(victim)
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+    assert any(str(victim) in m for m in messages)
+    assert _comparable(outcome.rows) == before == _table(out)
+    assert victim.read_bytes() != data[: len(data) // 2]
+    Results(out)  # verified again
+    # a changed study reruns every run, without a warning about damage
+    changed = tmp_path / "changed.toml"
+    changed.write_text(STUDY.replace("duration = 1.0", "duration = 0.8"), encoding="utf-8")
+    outcome, messages = _resume(out, changed)
+    assert outcome.executed == 4
+    assert not any("computing the run again" in m for m in messages)
+
+
+def test_another_runs_series_copied_over_is_detected(folder: tuple[Path, Path]) -> None:
+    out, study = folder
+    before = _table(out)
+    a, b = _npz(out)[:2]
+    original = b.read_bytes()
+    shutil.copyfile(a, b)
+    with pytest.raises(StudyError, match="checksum") as err:
+        Results(out)
+    assert str(b) in str(err.value)
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+    assert any(str(b) in m for m in messages)
+    assert _table(out) == before
+    assert SimResult.from_npz(b).meta["run_id"] == b.stem
+    assert len(original) > 0
+
+
+def test_a_copied_series_is_detected_by_run_id_when_the_checksum_is_copied_too(
+        folder: tuple[Path, Path]) -> None:
+    out, study = folder
+    a, b = _npz(out)[:2]
+    shutil.copyfile(a, b)
+    rec_b = b.with_suffix(".json")
+    rec = json.loads(rec_b.read_text())
+    rec["series_sha256"] = json.loads(a.with_suffix(".json").read_text())["series_sha256"]
+    rec_b.write_text(json.dumps(rec))
+    with pytest.raises(StudyError, match=f"time series of run '{a.stem}'"):
+        Results(out)
+    outcome, _ = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+
+
+@pytest.mark.parametrize("damage", ["garbage", "missing_keys", "wrong_type", "fingerprint",
+                                    "not_an_object"])
+def test_a_damaged_record_is_rerun_with_a_warning(folder: tuple[Path, Path], tmp_path: Path,
+                                                  damage: str) -> None:
+    out, study = folder
+    before = _table(out)
+    victim = _npz(out)[2].with_suffix(".json")
+    rec = json.loads(victim.read_text())
+    if damage == "garbage":
+        victim.write_bytes(b"{\"run_id\": \x00\xff garbage")
+    elif damage == "missing_keys":
+        del rec["metrics"], rec["status"]
+        victim.write_text(json.dumps(rec))
+    elif damage == "wrong_type":
+        rec["metrics"] = "fast"
+        victim.write_text(json.dumps(rec))
+    elif damage == "fingerprint":
+        rec["fingerprint"] = "0123456789abcdef"
+        victim.write_text(json.dumps(rec))
+    else:
+        victim.write_text("[1, 2, 3]")
+    with pytest.raises(StudyError) as err:
+        write_report(out, tmp_path / "r.pdf")
+    assert str(victim) in str(err.value) or str(victim.with_suffix(".npz")) in str(err.value)
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+    assert any(str(victim) in m and "computing the run again" in m for m in messages), messages
+    assert _table(out) == before
+    Results(out)
+
+
+def _no_run(spec: Any) -> Any:
+    raise AssertionError("a run started")
+
+
+def test_an_output_path_that_is_a_file_fails_before_any_run(
+        tmp_path: Path, pristine: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    study = load_study(pristine[1])
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("not a folder")
+    with pytest.raises(StudyError, match="in the way") as err:
+        run_study(study, a_file, progress=False)
+    assert str(a_file) in str(err.value)
+    assert a_file.read_text() == "not a folder"
+
+    below = a_file / "out"  # a file in the way of a parent folder
+    with pytest.raises(StudyError) as err:
+        run_study(study, below, progress=False)
+    assert str(a_file) in str(err.value)
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "runs").write_text("")
+    with pytest.raises(StudyError, match="in the way") as err:
+        run_study(study, out, progress=False)
+    assert str(out / "runs") in str(err.value)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root writes to read-only folders")
+def test_a_read_only_folder_fails_before_any_run(
+        tmp_path: Path, pristine: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    out = tmp_path / "ro"
+    out.mkdir()
+    out.chmod(0o555)
+    try:
+        with pytest.raises(StudyError, match="cannot") as err:
+            run_study(load_study(pristine[1]), out, progress=False)
+        assert str(out) in str(err.value)
+    finally:
+        out.chmod(0o755)
+
+
+def test_a_full_disk_fails_before_any_run(tmp_path: Path, pristine: tuple[Path, Path],
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    from qpguide.studies import storage
+
+    real_open = os.open
+
+    def full(path: Any, flags: int, mode: int = 0o777) -> int:
+        if ".probe." in str(path):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return real_open(path, flags, mode)
+
+    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    monkeypatch.setattr(storage.os, "open", full)
+    out = tmp_path / "out"
+    with pytest.raises(StudyError, match="No space left") as err:
+        run_study(load_study(pristine[1]), out, progress=False)
+    assert str(out) in str(err.value)
+    assert not list(out.rglob("*.probe.*"))
+
+
+def _make_old(out: Path) -> None:
+    """Records and series as earlier versions wrote them: no checksum, no fingerprint."""
+    for npz in _npz(out):
+        rec_path = npz.with_suffix(".json")
+        rec = json.loads(rec_path.read_text())
+        del rec["series_sha256"]
+        rec_path.write_text(json.dumps(rec, indent=2) + "\n")
+        sim = SimResult.from_npz(npz)
+        del sim.meta["fingerprint"]
+        buf = io.BytesIO()
+        sim.to_npz(buf, compact=True)
+        npz.write_bytes(buf.getvalue())
+
+
+def test_an_old_folder_without_checksums_still_reports_and_resumes(
+        folder: tuple[Path, Path], tmp_path: Path) -> None:
+    out, study = folder
+    _make_old(out)
+    info = write_report(out, tmp_path / "old.pdf")
+    assert info.pages > 0 and info.path.stat().st_size > 0
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (0, 4)
+    assert not any("computing the run again" in m for m in messages)
+    # what an old folder does carry is still checked: the run id, the zip's CRCs
+    a, b = _npz(out)[:2]
+    shutil.copyfile(a, b)
+    with pytest.raises(StudyError, match=f"time series of run '{a.stem}'"):
+        Results(out)
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+    c = _npz(out)[3]
+    data = bytearray(c.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    c.write_bytes(bytes(data))
+    with pytest.raises(StudyError) as err:
+        Results(out)
+    assert str(c) in str(err.value)
