@@ -99,8 +99,10 @@ def test_records_keep_the_checksum_and_series_the_run_id_and_fingerprint(
         meta = SimResult.from_npz(npz).meta
         assert meta["run_id"] == rec["run_id"] == npz.stem
         assert meta["fingerprint"] == rec["fingerprint"]
-    # the report leaves the fingerprint out of the meta it shows as the run's settings
-    assert "fingerprint" not in Results(out).run(_npz(out)[0].stem).meta
+    # the report reads the series through the same checks
+    first = _npz(out)[0]
+    own = json.loads(first.with_suffix(".json").read_text())
+    assert Results(out).run(first.stem).meta["fingerprint"] == own["fingerprint"]
 
 
 def test_a_truncated_series_is_refused_by_the_report_and_recomputed_on_resume(
