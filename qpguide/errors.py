@@ -13,9 +13,11 @@ Hierarchy::
     |-- StudyError (ValueError)              a study file is malformed
     |-- OptionError (ValueError)             a bad option value (controller, plant, simulate)
     |   |-- UnknownOptionError (TypeError)   an unknown or misspelt option name
-    |   `-- SolverNotFoundError              a solver that is unknown or not installed
+    |   |-- SolverNotFoundError              a solver that is unknown or not installed
+    |   `-- SizeLimitError                   a derived size (substeps, ticks, steps) over its limit
     |-- InvalidInputError (ValueError)       a bad argument of a call (time, pose, reference)
     |   |-- NonFiniteInputError              NaN or infinity in a pose, reference or state
+    |   |   `-- NonFiniteCommandError        a law would return a NaN or infinite command
     |   `-- InfeasibleReferenceError         a reference violates eqs. (36)-(37) where required
     |-- SolverError (RuntimeError)           a solver failed and no fallback was available
     `-- SimulationError (RuntimeError)       a plant became unstable or non-finite
@@ -34,8 +36,10 @@ __all__ = [
     "OptionError",
     "UnknownOptionError",
     "SolverNotFoundError",
+    "SizeLimitError",
     "InvalidInputError",
     "NonFiniteInputError",
+    "NonFiniteCommandError",
     "InfeasibleReferenceError",
     "SolverError",
     "SimulationError",
@@ -74,12 +78,29 @@ class SolverNotFoundError(OptionError):
     """A solver name that is unknown, or whose package is not installed."""
 
 
+class SizeLimitError(OptionError):
+    """A size derived from the options or the model exceeds its stated limit.
+
+    RK4 substeps per low-level period (:data:`qpguide.robot.dynamics.MAX_SUBSTEPS`),
+    low-level ticks per guidance step, simulation steps and samples, MPC horizon
+    steps: the message names the parameter that made it large and the fix.
+    """
+
+
 class InvalidInputError(QpguideError, ValueError):
     """An argument of a call (time, pose, reference sample) is invalid."""
 
 
 class NonFiniteInputError(InvalidInputError):
     """A pose, reference sample or state holds NaN or infinity."""
+
+
+class NonFiniteCommandError(NonFiniteInputError):
+    """A guidance law would return NaN or infinite wheel speeds from finite inputs.
+
+    Raised by the common command path of :class:`qpguide.guidance.base.GuidanceLaw`;
+    the message names the law, the time, the pose and the wheel limits.
+    """
 
 
 class InfeasibleReferenceError(InvalidInputError):

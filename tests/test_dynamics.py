@@ -75,8 +75,9 @@ def random_robots(draw: st.DrawFn) -> Robot:
     for h in range(n):
         ang = base + 2 * math.pi * h / n + draw(st.floats(-0.3, 0.3))
         r = draw(st.floats(0.15, 0.4))
+        hub = math.degrees(ang) + draw(st.floats(-40, 40))
         wheels.append(Wheel((r * math.cos(ang), r * math.sin(ang)),
-                            math.degrees(ang) + draw(st.floats(-40, 40)),
+                            (hub + 180.0) % 360.0 - 180.0,  # within the model files' range
                             draw(st.sampled_from([0.0, 45.0, -45.0, 30.0])),
                             draw(st.floats(0.03, 0.08)), 10.0))
     com = (draw(st.floats(-0.05, 0.05)), draw(st.floats(-0.05, 0.05)))
@@ -139,7 +140,7 @@ def test_bad_values_are_refused(key: str, value: object, match: str) -> None:
 def test_efficiency_above_one_is_refused() -> None:
     data = _volksbot_data()
     data["dynamics"]["motor"]["gear_efficiency"] = 1.2
-    with pytest.raises(ModelError, match="gear_efficiency.*<= 1"):
+    with pytest.raises(ModelError, match=r"gear_efficiency.*outside 0\.01\.\.1"):
         parse_robot(data, "v.toml")
 
 
@@ -439,8 +440,10 @@ def test_stalled_motor_in_the_plant_draws_u_over_R_and_gives_its_torque(motor: s
     np.testing.assert_allclose(tau, eta * G * kt * u / R, rtol=1e-12)
     # Through the simulator's integrator, on a locked chassis (so qdot stays ~0), with
     # the supply (-30 V -> -24 V) and the driver (39 A -> 10 A) clipping: steady state.
-    locked = dynamic_model(robot, replace(robot.require_dynamics(), mass=1e9, yaw_inertia=1e9),
-                           motor_model=motor)
+    # Locked: the twist's inertia a billion times the robot's (beyond any plausible robot,
+    # so the derived model is scaled rather than the parameters).
+    free = dynamic_model(robot, motor_model=motor)
+    locked = replace(free, M_total=free.M_total * 1e9, M_total_inv=free.M_total_inv * 1e-9)
     step = casadi_plant_step(locked, 1e-3)
     ub = np.array([24.0, -30.0, 3.0])
     xs = np.zeros(locked.n_states)

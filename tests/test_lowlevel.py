@@ -323,7 +323,9 @@ def test_computed_torque_with_exact_model_tracks_to_1e6(n_wheels_model: str) -> 
     """Continuous closed loop: the law cancels the dynamics exactly, through the motor."""
     robot = load_robot(MODELS / f"{n_wheels_model}.toml")
     p = robot.require_dynamics()
-    p = replace(p, motor=replace(p.motor, supply_voltage=p.motor.supply_voltage * 100,
+    # The largest plausible supply (1000 V) and a 100x current limit: nothing saturates.
+    p = replace(p, motor=replace(p.motor, supply_voltage=np.full_like(p.motor.supply_voltage,
+                                                                      1000.0),
                                  current_limit=p.motor.current_limit * 100))
     model = dynamic_model(robot, p, motor_model="quasi_static")
     errors = {}

@@ -35,7 +35,7 @@ MODES = ["weighted", "lexicographic"]
 PRIORITIES = ["position", "heading"]
 
 
-def fast_robot(robot: Robot, qdot_max: float = 1e6) -> Robot:
+def fast_robot(robot: Robot, qdot_max: float = 1e4) -> Robot:
     """The same geometry with wheel limits that never bind."""
     wheels = [dataclasses.replace(w, qdot_max=qdot_max) for w in robot.wheels]
     return Robot.from_wheels(robot.name + "-unlimited", wheels)

@@ -70,7 +70,7 @@ def singular_causes(robot: Robot) -> list[str]:
                    "and J, which divides by cos(gamma), does not exist. Use a roller angle "
                    "with |gamma| < 90 deg.")
     if a.c2_ok:
-        return out
+        return out + list(a.numeric)
     if bad:
         omni = Robot.from_wheels(robot.name, [replace(w, gamma_deg=0.0) if h in bad else w
                                               for h, w in enumerate(robot.wheels)],

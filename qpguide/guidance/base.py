@@ -23,6 +23,7 @@ each wheel's limit. Subclasses only decide the task weights.
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -32,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError, OptionError
+from qpguide.errors import NonFiniteCommandError, NonFiniteInputError, OptionError
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
@@ -90,6 +91,17 @@ class GuidanceLaw(ABC):
 
     name: ClassVar[str] = ""
     uses_priority: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Route every law's own :meth:`command` through :func:`_checked_command`.
+
+        The common command path: whatever a law computes, a NaN or infinite
+        wheel speed never leaves :meth:`command` (:class:`NonFiniteCommandError`).
+        """
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("command")
+        if own is not None and own not in _CHECKED:
+            cls.command = _checked_command(own)  # type: ignore[method-assign]
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0) -> None:
@@ -176,6 +188,40 @@ class GuidanceLaw(ABC):
         """
         return {"name": self.name, "priority": self.priority, "kr": self.position_task.matrix,
                 "kphi": self.heading_task.kphi}
+
+
+_CHECKED: set[Any] = set()
+"""The wrappers :func:`_checked_command` made (a subclass that reassigns one is not
+wrapped twice)."""
+
+
+def _checked_command(command: Any) -> Any:
+    """``command`` that raises :class:`NonFiniteCommandError` instead of returning NaN/inf."""
+
+    @functools.wraps(command)
+    def checked(self: GuidanceLaw, t: float, pose: Sequence[float], reference: Reference
+                ) -> NDArray[np.float64]:
+        q = command(self, t, pose, reference)
+        # One sum is finite iff every entry is (a sum that overflows deserves the error too);
+        # on floats of a list this costs 0.3 us, np.sum 3 us.
+        if not math.isfinite(sum(q.tolist() if isinstance(q, np.ndarray) else q)):
+            raise _non_finite_output(self, t, pose, q)
+        return q
+
+    _CHECKED.add(checked)
+    return checked
+
+
+def _non_finite_output(law: GuidanceLaw, t: float, pose: Sequence[float], q: Any
+                       ) -> NonFiniteCommandError:
+    qmax = law.robot.qdot_max
+    return NonFiniteCommandError(
+        f"{law.name or type(law).__name__}: non-finite wheel-speed command "
+        f"{np.asarray(q, dtype=float).tolist()} at t = {t}, pose = {tuple(pose)}, with wheel "
+        f"limits qdot_max = {np.asarray(qmax).tolist()} rad/s and cond(J) = "
+        f"{law.robot.analysis.condition_number:.3g}; the law's arithmetic overflowed: check "
+        "the pose and the reference (far poses), the gains Kr/Kphi and the robot's radii and "
+        "limits")
 
 
 def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:

@@ -10,9 +10,14 @@ import math
 
 import numpy as np
 
-from qpguide.errors import ModelError, OptionError
+from qpguide.errors import ModelError, OptionError, SizeLimitError
 from qpguide.lowlevel.pid_design import design_for_model, design_miss, modal_figures
-from qpguide.robot.dynamics import dynamic_model, joint_space_matrices, plant_substeps
+from qpguide.robot.dynamics import (
+    DynamicModel,
+    dynamic_model,
+    joint_space_matrices,
+    plant_substeps,
+)
 from qpguide.robot.model import Robot
 
 __all__ = ["describe_dynamics"]
@@ -62,26 +67,40 @@ def describe_dynamics(robot: Robot) -> str:
         tau_e = _fmt(mp.electrical_time_constant * 1e3, "ms")
         out.append(f"  electrical time constant L / R {tau_e}")
     inertia, _ = joint_space_matrices(model, 0.0)
+    if not np.all(np.isfinite(inertia)):
+        out.append("  joint-space inertia I: INVALID: not finite (fields 'dynamics.mass', "
+                   "'dynamics.yaw_inertia', 'dynamics.wheel.spin_inertia', "
+                   "'dynamics.motor.rotor_inertia' out of scale)")
+        return "\n".join(out)
     ev = np.linalg.eigvalsh(inertia)
     diag = np.diag(inertia)
     off = float(np.max(np.abs(inertia - np.diag(diag))))
+    dmin = float(diag.min())
+    share = f"{100 * off / dmin:.0f} %" if dmin > 0 else "inf %"
     out.append(f"  joint-space inertia I: diagonal {_fmt(diag, 'kg m^2')}, largest off-diagonal "
-               f"{off:.4g} ({100 * off / float(diag.min()):.0f} % of the diagonal), eigenvalues "
+               f"{off:.4g} ({share} of the diagonal), eigenvalues "
                + ", ".join(f"{v:.4g}" for v in ev) + " kg m^2"
                + ("" if robot.n_wheels == 3 else " (range-space version, N > 3)"))
     out.append(f"  normal loads at rest {_fmt(model.load_static, 'N')}; traction limit "
                f"mu N {_fmt(p.mu * model.load_static, 'N')}; ground force at the current limit "
                f"{_fmt(mp.torque_gain * mp.current_limit * model.force_per_torque, 'N')}")
     Ts = ll.period
-    n_qs = plant_substeps(dynamic_model(robot, motor_model="quasi_static"), Ts)
+
+    def substeps(m: DynamicModel) -> str:
+        try:
+            return str(plant_substeps(m, Ts))
+        except (SizeLimitError, ModelError) as exc:
+            return f"TOO MANY ({exc})"
+
+    n_qs = substeps(dynamic_model(robot, motor_model="quasi_static"))
     if model.quasi_static:
         steps = f"{n_qs} (quasi-static motors, L = 0)"
     else:
-        steps = f"{plant_substeps(model, Ts)} (inductive), {n_qs} (quasi-static)"
+        steps = f"{substeps(model)} (inductive), {n_qs} (quasi-static)"
     out.append(f"  low level at {ll.rate:.6g} Hz; plant RK4 substeps per period: {steps}")
     try:
         designs = design_for_model(model, Ts)
-    except OptionError as exc:
+    except (OptionError, ModelError) as exc:
         out.append(f"  pid: DESIGN FAILED: {exc}")
         return "\n".join(out)
     d = designs[0]

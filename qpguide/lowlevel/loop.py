@@ -24,10 +24,18 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 __all__ = ["LoopFigures", "analyse_loop", "closed_loop_bandwidth", "frequency_response",
-           "rise_time", "GRID_POINTS"]
+           "rise_time", "GRID_POINTS", "MAX_RESPONSE_SAMPLES"]
 
 GRID_POINTS = 4000
 """Points of the logarithmic frequency grid."""
+
+MAX_RESPONSE_SAMPLES = 20_000
+"""Most samples of the step response :func:`rise_time` simulates.
+
+The horizon is 12 time constants of the slowest closed-loop pole; a pole
+within 1e-6 of the unit circle (a huge wheel inertia, a tiny gain) would ask
+for millions of samples and make ``check-model`` take many seconds. Past the
+cap the rise time is ``nan`` unless the response has already crossed 90 %."""
 
 
 def frequency_response(sys: Any, w: NDArray[np.float64] | float) -> Any:
@@ -89,12 +97,19 @@ def rise_time(closed_loop: Any, horizon: float | None = None) -> float:
     if horizon is None:
         tau = -Ts / math.log(slowest) if 0 < slowest < 1 else 100 * Ts
         horizon = max(200 * Ts, 12 * tau)
-    n = int(math.ceil(horizon / Ts)) + 1
+    steps = horizon / Ts
+    n = MAX_RESPONSE_SAMPLES if not steps < MAX_RESPONSE_SAMPLES else int(math.ceil(steps)) + 1
     resp = control.step_response(closed_loop, T=np.arange(n) * Ts)
     y = np.asarray(resp.outputs, dtype=float).ravel()
     final = float(y[-1])
     if not math.isfinite(final) or final == 0:
         return math.nan
+    if n == MAX_RESPONSE_SAMPLES and not steps < MAX_RESPONSE_SAMPLES:
+        # Truncated: the end is not the final value; use the DC gain if it is known.
+        dc = complex(control.dcgain(closed_loop)) if closed_loop.ninputs == 1 else math.nan
+        final = float(dc.real) if isinstance(dc, complex) and math.isfinite(dc.real) else final
+        if not (final and np.any(y / final >= 0.9)):
+            return math.nan
     t = np.arange(n) * Ts
 
     def cross(level: float) -> float:

@@ -22,6 +22,9 @@ __all__ = [
     "C1_TOL",
     "RANK_TOL",
     "ORTHOGONALITY_TOL",
+    "MAX_CONDITION",
+    "NUMERIC_RANGE",
+    "numeric_problems",
 ]
 
 C1_TOL = 1e-9
@@ -30,6 +33,18 @@ RANK_TOL = 1e-9
 """Singular values of ``M`` below ``RANK_TOL * sigma_max`` count as zero (C.2)."""
 ORTHOGONALITY_TOL = 1e-9
 """``|P_span(Ml) Ma| / |Ma|`` below this counts as orthogonal."""
+MAX_CONDITION = 1e8
+"""A robot whose ``cond(J)`` exceeds this is refused as numerically singular.
+
+Beyond it the least-squares inverse ``J+``, the QP solvers (OSQP factorises
+``J' J``-like KKT matrices) and the closed-form laws lose more than half of
+the double-precision digits: a wheel with ``|gamma|`` within about 1e-8 rad
+of 90 deg, or wheels of radii many decades apart, get here."""
+NUMERIC_RANGE = 1e100
+"""Every row of ``J`` and of ``J / qdot_max`` must have a norm in
+``[1 / NUMERIC_RANGE, NUMERIC_RANGE]`` (and be finite): then the products the
+laws form (a task twist times a row, a limit times a top speed) neither
+overflow nor underflow in double precision (range 1e-308..1e308)."""
 
 
 @dataclass(frozen=True)
@@ -83,11 +98,21 @@ class Lemma1Analysis:
     top_speed_isotropic: float
     worst_direction: float
     top_yaw_rate: float
+    numeric: tuple[str, ...] = ()
+    """Why the numerics cannot handle the robot although Lemma 1 holds (non-finite
+    or out-of-range ``J`` or ``J / qdot_max``, ``cond(J) > MAX_CONDITION``);
+    empty when they can (:func:`numeric_problems`)."""
 
     @property
     def singular(self) -> bool:
-        """True when C.1 fails for some wheel or C.2 fails."""
-        return not (all(self.c1_ok) and self.c2_ok)
+        """True when C.1 fails for some wheel, C.2 fails, or the robot is numerically
+        singular (:attr:`numeric`: ill-conditioned or out of the float range)."""
+        return not (all(self.c1_ok) and self.c2_ok) or bool(self.numeric)
+
+    @property
+    def ill_conditioned(self) -> bool:
+        """Lemma 1 holds but the numerics cannot handle the robot (:attr:`numeric`)."""
+        return bool(self.numeric)
 
     def problems(self) -> list[str]:
         """Human-readable list of Lemma 1 violations (empty when regular)."""
@@ -104,6 +129,7 @@ class Lemma1Analysis:
                 "produce zero wheel speed. Move the wheels or turn the hub axes so that they "
                 "are not all parallel and their lines do not all meet in one point"
             )
+        out.extend(self.numeric)
         return out
 
 
@@ -174,6 +200,50 @@ def _projection_ratio(T: NDArray[np.float64], a: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(T @ coef)) / na
 
 
+def numeric_problems(J: NDArray[np.float64], qdot_max: NDArray[np.float64]) -> list[str]:
+    """Why ``J`` and ``qdot_max`` are beyond what the numerics can handle (empty if not).
+
+    Checked before any SVD, pseudo-inverse or solver sees ``J`` (an SVD of a
+    matrix holding ``inf`` may never return): every entry finite, every row
+    norm of ``J`` and of ``J / qdot_max`` within :data:`NUMERIC_RANGE`, and
+    ``cond(J) <= MAX_CONDITION``. Each message names the wheel or the
+    figure, the threshold and what to change.
+    """
+    out: list[str] = []
+    with np.errstate(all="ignore"):
+        Jn = J / qdot_max[:, None]
+        rows = np.linalg.norm(J, axis=1) if np.all(np.isfinite(J)) else None
+        rows_n = np.linalg.norm(Jn, axis=1) if np.all(np.isfinite(Jn)) else None
+    lo, hi = 1.0 / NUMERIC_RANGE, NUMERIC_RANGE
+    for name, A, R, fix in (
+            ("J", J, rows, "check the wheel radius [m] and the roller angle (|gamma| < 90 "
+                           "deg, not within 1e-8 deg of it)"),
+            ("J / qdot_max", Jn, rows_n, "check the wheel radius [m] and the speed limit "
+                                         "qdot_max [rad/s]")):
+        if R is None:
+            bad = sorted({int(h) for h in np.flatnonzero(~np.all(np.isfinite(A), axis=1))})
+            out.append(f"numerically singular: {name} has non-finite entries in row(s) "
+                       f"{', '.join(f'wheel[{h}]' for h in bad)} (1 / (radius cos gamma) "
+                       f"overflows); {fix}")
+            return out
+        bad = [h for h, v in enumerate(R) if not lo <= v <= hi]
+        if bad:
+            out.append(f"numerically singular: row norm(s) of {name} "
+                       + ", ".join(f"wheel[{h}] {R[h]:.3g}" for h in bad)
+                       + f" outside [{lo:.0e}, {hi:.0e}] (NUMERIC_RANGE): products of such "
+                       f"numbers under- or overflow; {fix}")
+            return out
+    sv = np.linalg.svd(J, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if not cond <= MAX_CONDITION:
+        out.append(f"ill-conditioned: cond(J) = {cond:.3g} exceeds {MAX_CONDITION:.0e} "
+                   "(MAX_CONDITION): the pseudo-inverse and the solvers would lose most "
+                   "digits. Make the wheel radii and the roller angles less extreme "
+                   "(|gamma| away from 90 deg, radii within a few decades of each other) "
+                   "or move the wheels so that their rows of M are less nearly dependent")
+    return out
+
+
 def analyse(
     M: NDArray[np.float64],
     J: NDArray[np.float64],
@@ -198,6 +268,8 @@ def analyse(
     rank = int(np.sum(sv > RANK_TOL * max(sv[0], 1e-300)))
     c2 = rank == 3
     regular = all(c1) and c2
+    numeric: list[str] = numeric_problems(J, qdot_max) if regular else []
+    regular = regular and not numeric
     if regular:
         svj = np.linalg.svd(J, compute_uv=False)
         cond = float(svj[0] / svj[-1])
@@ -229,4 +301,5 @@ def analyse(
         top_speed_isotropic=v_iso,
         worst_direction=worst,
         top_yaw_rate=w_top,
+        numeric=tuple(numeric),
     )

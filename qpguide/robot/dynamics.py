@@ -53,7 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import eigh
 
 from qpguide import validate
-from qpguide.errors import ModelError
+from qpguide.errors import ModelError, SizeLimitError
 from qpguide.robot import motor as motor_eqs
 from qpguide.robot.backends import CASADI, NUMPY, Ops
 from qpguide.robot.dynparams import GRAVITY, DynamicsParams
@@ -76,6 +76,7 @@ __all__ = [
     "casadi_dynamics",
     "casadi_plant_step",
     "plant_substeps",
+    "MAX_SUBSTEPS",
     "POSE",
     "TWIST",
 ]
@@ -89,6 +90,16 @@ POSE = slice(0, 3)
 """``(x, y, phi)`` in the state vector."""
 TWIST = slice(3, 6)
 """``(vx, vy, w)`` in the state vector."""
+
+MAX_SUBSTEPS = 2000
+"""Most RK4 substeps per low-level period :func:`plant_substeps` accepts.
+
+The CasADi plant step is unrolled over its substeps, so building it costs
+time and memory in proportion (about 1.5 ms per substep); 2000 substeps per
+period cover a 1 kHz loop down to a 1 us step (the Volksbot needs 11).
+More means a time constant far below the period (a friction, a torque
+constant or an inductance out of scale, or a slow low-level rate), and
+:func:`plant_substeps` raises :class:`~qpguide.errors.SizeLimitError` naming it."""
 
 _LOAD_FLOOR = 1e-9
 """A normal load at or below this [N] is a lifted wheel: traction ratio ``inf``."""
@@ -196,12 +207,17 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
                    [-m * dy, m * dx, p.yaw_inertia + m * (dx * dx + dy * dy)]])
     Iw = np.array(p.wheel_inertia, dtype=float)
     Mt = Mb + J.T @ (Iw[:, None] * J)
-    Mt_inv = np.linalg.inv(Mt)
+    Mt_inv = _inverse_mass(Mt, p.source)
     # Normal loads: sum N_h = m g and sum N_h (b_h - d) = -h m a_com (moments about the
     # centre of mass of a chassis that neither pitches nor rolls); least norm for N > 3.
     b = np.array([w.position for w in robot.wheels], dtype=float)
     A = np.vstack([np.ones(robot.n_wheels), b[:, 0] - dx, b[:, 1] - dy])
-    Ap = np.linalg.pinv(A)
+    try:
+        Ap = np.linalg.pinv(A)
+    except np.linalg.LinAlgError:  # non-finite positions cannot pass the loaders; be safe
+        raise ModelError(f"{p.source}: field 'dynamics.com_offset': the normal loads cannot "
+                         "be computed from the wheel positions and the centre of mass (check "
+                         "both)") from None
     load_static = Ap @ np.array([m * GRAVITY, 0.0, 0.0])
     if np.any(load_static <= 0):
         raise ModelError(
@@ -216,6 +232,28 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
     return DynamicModel(robot=robot, params=p, motor_model=motor_model, J=J, J_pinv=Jp, Mb=Mb,
                         Iw=Iw, M_total=Mt, M_total_inv=Mt_inv, load_static=load_static,
                         load_transfer=load_transfer, force_per_torque=fpt)
+
+
+def _inverse_mass(Mt: Array, source: str) -> Array:
+    """``Mt^-1``, or a :class:`ModelError` naming the mass and inertias if it is singular."""
+    finite = bool(np.all(np.isfinite(Mt)))
+    eig = np.linalg.eigvalsh(Mt).tolist() if finite else "non-finite"
+    bad = ModelError(
+        f"{source}: fields 'dynamics.mass', 'dynamics.yaw_inertia', "
+        "'dynamics.wheel.spin_inertia': the chassis mass matrix Mb + J' Iw J is singular or "
+        f"ill-conditioned (eigenvalues {eig}); give a mass and inertias of comparable scale "
+        "(kg, kg m^2)")
+    if not finite:
+        raise bad
+    try:
+        if np.linalg.cond(Mt) > 1e12:
+            raise bad
+        inv: Array = np.asarray(np.linalg.inv(Mt), dtype=float)
+    except np.linalg.LinAlgError:
+        raise bad from None
+    if not np.all(np.isfinite(inv)):
+        raise bad
+    return inv
 
 
 # ----------------------------------------------------------------------------------------
@@ -460,14 +498,42 @@ def plant_substeps(model: DynamicModel, period: float) -> int:
     validate.positive("period", period, "s")
     p = model.params
     mp = p.motor
-    damping = (mp.torque_gain * mp.emf_gain / mp.resistance + p.wheel.viscous_friction
-               + p.wheel.coulomb_friction / p.coulomb_speed)
+    src = p.source
+    with np.errstate(all="ignore"):
+        damping = (mp.torque_gain * mp.emf_gain / mp.resistance + p.wheel.viscous_friction
+                   + p.wheel.coulomb_friction / p.coulomb_speed)
     J = model.J
-    lam_min = float(eigh(model.M_total, J.T @ J, eigvals_only=True).min())
-    h = 1.0 / (float(damping.max()) / lam_min)
+    try:
+        lam_min = float(eigh(model.M_total, J.T @ J, eigvals_only=True).min())
+    except (np.linalg.LinAlgError, ValueError):
+        lam_min = math.nan
+    if not (math.isfinite(lam_min) and lam_min > 0):
+        raise ModelError(f"{src}: fields 'dynamics.mass', 'dynamics.yaw_inertia', "
+                         "'dynamics.wheel.spin_inertia': the smallest modal inertia of the "
+                         f"wheels is {lam_min:.3g} kg m^2, not > 0; give positive inertias")
+    d_max = float(damping.max())
+    if not math.isfinite(d_max):
+        raise ModelError(f"{src}: fields 'dynamics.wheel.viscous_friction', "
+                         "'dynamics.wheel.coulomb_friction', 'dynamics.coulomb_speed', "
+                         "'dynamics.motor': the wheel damping overflows; check their scale")
+    # The fastest mechanical rate d_max / lam_min; a wheel without any damping has none.
+    h = math.inf if d_max <= 0 else lam_min / d_max
+    cause = ("the mechanical time constant (modal inertia / damping: back-EMF kt ke G^2 eta / R, "
+             "'dynamics.wheel.viscous_friction', 'dynamics.wheel.coulomb_friction' / "
+             "'dynamics.coulomb_speed')")
     if not model.quasi_static:
-        h = min(h, 0.5 * float(mp.electrical_time_constant.min()))
-    return max(1, math.ceil(period / h - 1e-9))
+        h_el = 0.5 * float(mp.electrical_time_constant.min())
+        if h_el < h:
+            h, cause = h_el, ("the electrical time constant L / R ('dynamics.motor.inductance' "
+                              "over 'dynamics.motor.resistance')")
+    ratio = period / h if h > 0 else math.inf
+    if not ratio <= MAX_SUBSTEPS:
+        raise SizeLimitError(
+            f"{src}: the plant needs {ratio:.3g} RK4 substeps per low-level period "
+            f"{period:.3g} s, more than MAX_SUBSTEPS = {MAX_SUBSTEPS}: {cause} is {h:.3g} s. "
+            "Check those parameters (units!), raise 'dynamics.lowlevel.rate', or use "
+            "motor='quasi_static' if the electrical time constant is the cause")
+    return max(1, math.ceil(ratio - 1e-9))
 
 
 def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None = None, *,
@@ -497,6 +563,10 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
     ca = ops.ca
     n_sub = (plant_substeps(model, period) if substeps is None
              else validate.integer("substeps", substeps, minimum=1))
+    if n_sub > MAX_SUBSTEPS:
+        raise SizeLimitError(f"substeps: {n_sub} RK4 substeps per period exceed MAX_SUBSTEPS = "
+                             f"{MAX_SUBSTEPS} (the CasADi step is unrolled over them); give "
+                             "fewer or raise the low-level rate")
     h = period / n_sub
     n = model.n_wheels
     x0 = ca.SX.sym("x", model.n_states)

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError, OptionError
+from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
@@ -16,7 +16,17 @@ from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
 
-__all__ = ["simulate", "step_count", "PLANTS"]
+__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES"]
+
+MAX_STEPS = 10_000_000
+"""Most guidance steps (``duration / dt``) one :func:`simulate` run accepts.
+
+At a few microseconds per step of the fastest law this is about a minute of
+computing; far more is a ``dt`` or a ``duration`` in the wrong unit."""
+
+MAX_SAMPLES = 50_000_000
+"""Most ``steps x wheels`` samples one run records (the recorder preallocates
+several arrays of that size: 50 M samples are 400 MB per array)."""
 
 
 def step_count(duration: float, dt: float) -> int:
@@ -29,10 +39,17 @@ def step_count(duration: float, dt: float) -> int:
     """
     validate.positive("duration", duration, "s")
     validate.positive("dt", dt, "s")
+    if not duration / dt <= MAX_STEPS + 0.5:  # before round(), which overflows on inf
+        raise SizeLimitError(f"duration {duration} s at dt = {dt} s is {duration / dt:.3g} "
+                             f"guidance steps, more than MAX_STEPS = {MAX_STEPS}; raise dt or "
+                             "shorten the duration")
     n = validate.whole_multiple(duration, dt, tol=1e-9 * max(1.0, duration), minimum=1)
     if n is None:
         raise OptionError(f"duration {duration} s is not a whole number of steps dt = {dt} s; "
                           "choose dt that divides the duration")
+    if n > MAX_STEPS:
+        raise SizeLimitError(f"duration {duration} s at dt = {dt} s is {n} guidance steps, more "
+                             f"than MAX_STEPS = {MAX_STEPS}; raise dt or shorten the duration")
     return n
 
 
@@ -79,6 +96,11 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
         A non-finite initial pose.
     """
     n = step_count(duration, dt)
+    if n * robot.n_wheels > MAX_SAMPLES:
+        raise SizeLimitError(f"duration {duration} s at dt = {dt} s is {n} steps x "
+                             f"{robot.n_wheels} wheels = {n * robot.n_wheels} samples per "
+                             f"recorded signal, more than MAX_SAMPLES = {MAX_SAMPLES}; raise dt "
+                             "or shorten the duration")
     try:
         x, y, phi = (float(v) for v in pose0)
     except (TypeError, ValueError):

@@ -380,7 +380,7 @@ class LexQPGuidance(TaskGuidance):
                 f"lexqp: solver {self.solver!r} failed at t = {t} s ({exc}); this step and "
                 "any further failure of this run use the closed-form 'exact' law, counted in "
                 "'fallbacks'. Raise max_iter or choose another solver if this recurs",
-                SolverFallbackWarning, stacklevel=3)
+                SolverFallbackWarning, stacklevel=4)  # + the common command path
         return np.asarray(self._exact.command(t, pose, reference), dtype=float)
 
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:

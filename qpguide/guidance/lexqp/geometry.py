@@ -14,9 +14,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["pull_into_box", "pull_factor", "clamp_to_interval", "project_onto_polygon"]
+__all__ = ["pull_into_box", "pull_factor", "clamp_to_interval", "project_onto_polygon", "FAR"]
 
 Array = NDArray[np.float64]
+
+FAR = 1e6
+"""A projection target farther than this many polygon sizes is moved in along its ray
+(:func:`project_onto_polygon`)."""
 
 
 def pull_into_box(x: Array, anchor: Array, Jn: Array, lo: Array, hi: Array) -> Array:
@@ -92,6 +96,14 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
     of these points. ``feasible`` is a point known to satisfy the
     constraints; it is returned if rounding leaves every edge empty.
 
+    Scale: a target farther than :data:`FAR` times the polygon's size from
+    ``feasible`` is first moved along the ray from ``feasible`` to that
+    distance (error coordinates). Along a ray the projection onto a bounded
+    polygon is eventually constant, so this changes the answer only for a
+    ray within about ``1 / FAR`` rad of a vertex's normal cone boundary, and
+    it keeps every foot point exact where ``p - f a`` at ``|p| = 1e200`` would
+    cancel all digits (and ``**`` overflow). A non-finite ``p`` gives ``feasible``.
+
     Parameters
     ----------
     A : (N, 2) sequence
@@ -101,6 +113,18 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
         Feasibility tolerance, in the units of ``A v``.
     """
     px, py = p
+    if not (math.isfinite(px) and math.isfinite(py)):
+        return (float(feasible[0]), float(feasible[1]))
+    fx, fy = float(feasible[0]), float(feasible[1])
+    ex, ey = px - fx, py - fy
+    dist = math.hypot(ex, ey)
+    size = max(1.0, abs(fx), abs(fy), *(
+        max(abs(lj), abs(hj)) / math.hypot(a0, a1)
+        for (a0, a1), lj, hj in zip(A, lo, hi, strict=True)
+        if (a0 != 0.0 or a1 != 0.0) and math.isfinite(lj) and math.isfinite(hj)))
+    if dist > FAR * size:
+        k = FAR * size / dist
+        px, py = fx + ex * k, fy + ey * k
     lines: list[tuple[float, float, float]] = []  # a . v <= b, outward normal a
     violated: list[int] = []
     for (a0, a1), lj, hj in zip(A, lo, hi, strict=True):
@@ -140,7 +164,9 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
             continue
         tt = min(max(0.0, tmin), tmax)
         x, y = x0 + tt * u0, y0 + tt * u1
-        dd = (x - px) ** 2 + (y - py) ** 2
+        # hypot, not a sum of squares: a point 1e200 away must not overflow (``**``
+        # raises OverflowError on floats) nor make every distance inf.
+        dd = math.hypot(x - px, y - py)
         if dd < best_d:
             best, best_d = (x, y), dd
     return best

@@ -42,7 +42,21 @@ class OsqpWorkspace:
         self._ext = ext if fast else None
 
     def solve(self, q: Array, lo: Array, hi: Array) -> tuple[Array | None, str, int]:
-        """``(x, status, iterations)``; ``x`` is None unless OSQP reports "solved"."""
+        """``(x, status, iterations)``; ``x`` is None unless OSQP reports "solved".
+
+        An exception of OSQP itself (``OSQPException`` on data it cannot take)
+        and a "solved" ``x`` that is not finite are failures too (``x`` None,
+        the status says which), so the caller's fallback counts them.
+        """
+        try:
+            x, status, iters = self._solve(q, lo, hi)
+        except Exception as exc:  # the backend boundary: nothing of OSQP's own escapes
+            return None, f"{type(exc).__name__}: {exc}", 0
+        if x is not None and not np.all(np.isfinite(x)):
+            return None, "solved, but the solution is not finite", iters
+        return x, status, iters
+
+    def _solve(self, q: Array, lo: Array, hi: Array) -> tuple[Array | None, str, int]:
         ext = self._ext
         if ext is not None:
             ext.update_data_vec(q=q, l=lo, u=hi)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.errors import SolverNotFoundError
+from qpguide.errors import QpguideError, SolverError, SolverNotFoundError
 from qpguide.guidance.lexqp.backend import LexBackend, check_max_iter
 from qpguide.guidance.lexqp.daqp_ import DAQP_HIERARCHICAL, DaqpHierarchicalBackend
 from qpguide.guidance.lexqp.osqp_ import OsqpBackend
@@ -46,6 +46,39 @@ def backend_names() -> tuple[str, ...]:
 
 
 def make_backend(solver: str, Jn: Array, first: Sequence[int],
+                 max_iter: int | None = None,
+                 solver_options: Mapping[str, Any] | None = None) -> LexBackend:
+    """The backend named by ``solver`` (module docstring), built at the backend boundary.
+
+    Every failure of the solver's own setup (OSQP's ``OSQPException`` on an
+    ill-conditioned or degenerate ``Jn``, a backend's ``RuntimeError``) is a
+    :class:`~qpguide.errors.SolverError`; qpguide's own errors pass unchanged.
+
+    Parameters
+    ----------
+    solver : str
+    Jn, first, max_iter, solver_options
+        See :class:`~.backend.LexBackend`.
+
+    Raises
+    ------
+    SolverNotFoundError
+        Unknown name, a bare ``qpsolvers`` name, or a solver that is not installed.
+    SolverError
+        The solver refused to set up the problem.
+    """
+    try:
+        return _make_backend(solver, Jn, first, max_iter, solver_options)
+    except (QpguideError, ImportError):
+        raise
+    except Exception as exc:
+        raise SolverError(f"lexqp: setting up solver {solver!r} failed: {type(exc).__name__}: "
+                          f"{exc}; the normalised wheel Jacobian J / qdot_max may be too "
+                          "ill-conditioned or extreme (check the radii and the limits)",
+                          status=type(exc).__name__, problem=Jn) from exc
+
+
+def _make_backend(solver: str, Jn: Array, first: Sequence[int],
                  max_iter: int | None = None,
                  solver_options: Mapping[str, Any] | None = None) -> LexBackend:
     """The backend named by ``solver`` (module docstring).

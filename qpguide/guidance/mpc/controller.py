@@ -34,7 +34,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError, OptionError, SolverFallbackWarning
+from qpguide.errors import (
+    NonFiniteInputError,
+    OptionError,
+    QpguideError,
+    SizeLimitError,
+    SolverError,
+    SolverFallbackWarning,
+)
 from qpguide.guidance.base import GuidanceLaw, non_finite_command, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.mpc.plan import Plan, PlanSolver, SolveRequest
@@ -43,7 +50,12 @@ from qpguide.limits import CommandHistory, acceleration_limit, limit_command, tr
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 
-__all__ = ["MPCGuidance", "VARIANTS", "PRIORITY_MODES", "SOLVERS", "AT_BOUND"]
+__all__ = ["MPCGuidance", "VARIANTS", "PRIORITY_MODES", "SOLVERS", "AT_BOUND", "MAX_HORIZON"]
+
+MAX_HORIZON = 1000
+"""Most prediction steps ``horizon`` the MPC accepts: its QP has ``6 H`` variables
+and ``(N + 9) H``-odd rows, set up (and factorised) once; at 1000 steps setup
+takes seconds and every solve milliseconds. The default is 20."""
 
 Array = NDArray[np.float64]
 
@@ -133,6 +145,9 @@ class MPCGuidance(GuidanceLaw):
         super().__init__(robot, priority, kr, kphi)
         self.horizon = validate.integer("horizon", horizon, minimum=1,
                                         fix="the number of prediction steps")
+        if self.horizon > MAX_HORIZON:
+            raise SizeLimitError(f"horizon: {self.horizon} prediction steps exceed MAX_HORIZON = "
+                                 f"{MAX_HORIZON}; use fewer steps and a longer 'step'")
         self.step = validate.positive("step", step, "s")
         self.variant = validate.choice("variant", variant, VARIANTS)
         self.priority_mode = validate.choice("priority_mode", priority_mode, PRIORITY_MODES)
@@ -183,7 +198,16 @@ class MPCGuidance(GuidanceLaw):
                                   self.position_task, self.heading_task, self.priority,
                                   self.priority_weight, self.rate_weight, self.accel_limit,
                                   self.traction_model, self.decoupled)
-        self.backend = self._backend(self.solver_options)
+        try:
+            self.backend = self._backend(self.solver_options)
+        except QpguideError:
+            raise
+        except Exception as exc:  # the solver's own setup error (e.g. OSQPException)
+            raise SolverError(
+                f"mpc: setting up solver {self.solver!r} (variant {self.variant!r}) failed: "
+                f"{type(exc).__name__}: {exc}; the robot's J / qdot_max may be too "
+                f"ill-conditioned (cond(J) = {self.robot.analysis.condition_number:.3g}) or the "
+                "options extreme (horizon, step, weights)", status=type(exc).__name__) from exc
         self._backend_used = False
 
     def _backend(self, options: dict[str, Any]) -> PlanSolver:
@@ -333,7 +357,7 @@ class MPCGuidance(GuidanceLaw):
             warnings.warn(f"mpc ({self.variant}/{self.solver}): solve failed at t = {t:.3f} s "
                           f"({status}); using {what}. Fallbacks are counted in "
                           "controller.fallbacks; further ones in this run are not warned about",
-                          SolverFallbackWarning, stacklevel=3)
+                          SolverFallbackWarning, stacklevel=4)  # + the common command path
         if use_plan:
             assert self._plan is not None and self.problem is not None
             u = self._plan.twists[j]

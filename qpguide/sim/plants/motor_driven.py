@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError, OptionError
+from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.lowlevel import LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import MOTOR_MODELS, DynamicModel, dynamic_model
 from qpguide.robot.dynparams import DynamicsParams
@@ -49,12 +49,21 @@ from qpguide.sim.sensing import SENSOR_OPTIONS, PoseSensor, SensorOptions, senso
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["MotorDrivenPlant", "MotorDrivenRun", "LoopTiming", "DEFAULT_LOWLEVEL",
+           "MAX_TICKS_PER_STEP",
            "SETTLED_FRACTION", "check_voltage", "loop_record"]
 
 Array = NDArray[np.float64]
 
 DEFAULT_LOWLEVEL = "pid"
 """What the paper's robot ran."""
+
+MAX_TICKS_PER_STEP = 10_000
+"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts.
+
+Each tick is a Python-level low-level law call plus a plant step (about 10 us
+or more), so 10 000 ticks cost 0.1 s per guidance step; a guidance step of
+10 ms at 1 kHz has 10. More means a low-level rate (or a guidance period)
+out of scale: :class:`~qpguide.errors.SizeLimitError` names both."""
 
 SETTLED_FRACTION = 0.25
 """Default motor model: quasi-static when ``L / R`` is at most this fraction of the
@@ -153,10 +162,22 @@ class MotorDrivenPlant(Plant):
             ``dt`` is not a whole number of low-level periods, or the delay is not.
         """
         Ts = 1.0 / self.rate
+        if not dt / Ts <= MAX_TICKS_PER_STEP + 0.5:
+            raise SizeLimitError(
+                f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
+                f"lowlevel_rate option) with dt = {dt} s makes {dt / Ts:.3g} low-level ticks "
+                f"per guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; "
+                "lower the low-level rate or the guidance period dt")
         ticks = validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
         if ticks is None:
             raise OptionError(f"dt = {dt} s is not a whole number of low-level periods "
                               f"{Ts} s (lowlevel_rate {self.rate} Hz); choose rates that divide")
+        if ticks > MAX_TICKS_PER_STEP:
+            raise SizeLimitError(
+                f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
+                f"lowlevel_rate option) with dt = {dt} s makes {ticks} low-level ticks per "
+                f"guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; lower "
+                "the low-level rate or the guidance period dt")
         Ts = dt / ticks
         delay = self.sensing.delay
         delay_ticks = validate.whole_multiple(delay, Ts, tol=1e-9)

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide import validate
-from qpguide.errors import OptionError, SimulationError
+from qpguide.errors import OptionError, SimulationError, SizeLimitError
 from qpguide.lowlevel import LowLevelController
 from qpguide.robot.contact import friction_coefficient
 from qpguide.robot.dynamics import DynamicModel
@@ -68,7 +68,14 @@ from qpguide.sim.plants.mujoco_model import (
 )
 from qpguide.tasks import wrap_angle
 
-__all__ = ["MujocoPlant", "SLIPPING_RATIO"]
+__all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS"]
+
+MAX_PHYSICS_STEPS = 20_000
+"""Most MuJoCo steps per guidance step (low-level ticks x physics steps per tick).
+
+A MuJoCo step of the generated robot costs tens of microseconds, so this is
+about a second of computing per guidance step; more is a ``[contact]
+timestep`` far below the guidance period (:class:`~qpguide.errors.SizeLimitError`)."""
 
 Array = NDArray[np.float64]
 
@@ -360,6 +367,10 @@ class MujocoPlant(MotorDrivenPlant):
             The physics step does not divide the low-level period.
         """
         h = float(self.model.model.opt.timestep)
+        if not Ts / h <= MAX_PHYSICS_STEPS + 0.5:
+            raise SizeLimitError(f"{self.robot.source}: field 'contact.timestep': {h} s is "
+                                 f"{Ts / h:.3g} physics steps per low-level period {Ts} s, more "
+                                 f"than MAX_PHYSICS_STEPS = {MAX_PHYSICS_STEPS}; raise it")
         n = validate.whole_multiple(Ts, h, tol=1e-9 * Ts, minimum=1)
         if n is None:
             raise OptionError(f"{self.robot.source}: field 'contact.timestep': {h} s does not "
@@ -369,6 +380,12 @@ class MujocoPlant(MotorDrivenPlant):
     def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
         timing = self.timing(dt)
         substeps = self.substeps(timing.period)
+        if timing.ticks * substeps > MAX_PHYSICS_STEPS:
+            raise SizeLimitError(
+                f"{self.robot.source}: field 'contact.timestep': "
+                f"{float(self.model.model.opt.timestep)} s makes {timing.ticks} x {substeps} = "
+                f"{timing.ticks * substeps} physics steps per guidance step dt = {dt} s, more "
+                f"than MAX_PHYSICS_STEPS = {MAX_PHYSICS_STEPS}; raise the timestep or lower dt")
         model = self.motor_model(timing.period)
         ll = self.lowlevel_loop(model, timing.period)
         return _MujocoRun(self, pose0, dt, n_steps, timing, model, ll, self.model, substeps)

@@ -60,13 +60,18 @@ from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.model import Robot
 
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
-           "ROLLER_MASS_FRACTION", "SETTLE_TIME", "wheel_mass", "quat_yaw", "yaw_quat",
+           "ROLLER_MASS_FRACTION", "SETTLE_TIME", "MAX_SETTLE_STEPS", "wheel_mass", "quat_yaw",
+           "yaw_quat",
            "quat_mul"]
 
 Array = NDArray[np.float64]
 
 ROLLER_MASS_FRACTION = 0.3
 """Share of a wheel's mass in its rollers (generated model)."""
+
+MAX_SETTLE_STEPS = 200_000
+"""Most MuJoCo steps of the settling drop (``SETTLE_TIME / timestep``); a ``[contact]
+timestep`` so small that settling would take more is refused (ModelError)."""
 
 SETTLE_TIME = 0.3
 """Time the robot is left at rest on its rollers before a run [s]."""
@@ -397,7 +402,12 @@ def _settle(model: Any, free_qpos: int, free_dof: int, where: str) -> Array:
     """``qpos`` at rest on the rollers: drop from contact and let the soft contact settle."""
     mj = _mujoco()
     data = mj.MjData(model)
-    steps = max(1, round(SETTLE_TIME / model.opt.timestep))
+    ratio = SETTLE_TIME / float(model.opt.timestep)
+    if not ratio <= MAX_SETTLE_STEPS:
+        raise ModelError(f"{where}: field 'contact.timestep': {float(model.opt.timestep)} s needs "
+                         f"{ratio:.3g} steps to settle the robot on its rollers, more than "
+                         f"MAX_SETTLE_STEPS = {MAX_SETTLE_STEPS}; raise the timestep")
+    steps = max(1, round(ratio))
     with mujoco_warnings() as heard:
         for _ in range(steps):
             mj.mj_step(model, data)
