@@ -202,3 +202,28 @@ def test_shipped_models_and_studies_still_load() -> None:
         load_robot(f, analysis_only=True)
     for f in sorted(STUDIES.glob("*.toml")):
         load_study(f)
+
+
+def test_a_pid_design_that_fails_at_simulate_time_names_the_model_file() -> None:
+    from qpguide import load_robot, make_controller, simulate
+    from qpguide.errors import OptionError
+    from qpguide.references import circle
+
+    robot = load_robot(MODELS / "volksbot.toml")
+    law = make_controller("sigma", robot, priority="position")
+    with pytest.raises(OptionError, match=r"volksbot\.toml: design_pid: no PI reaches"):
+        simulate(robot, law, circle(radius=1.0, speed=0.2), (-1.0, -1.0, 1.57), 0.05, 0.01,
+                 plant="dynamic", lowlevel="pid", lowlevel_options={"bandwidth": 5000.0})
+
+
+@pytest.mark.parametrize("key", ["refine", "curvature", "shortcut"])
+def test_mpc_solver_switches_are_booleans(key: str) -> None:
+    from qpguide import load_robot, make_controller
+    from qpguide.errors import OptionError
+
+    from qpguide.references import circle
+
+    robot = load_robot(MODELS / "volksbot.toml")
+    with pytest.raises(OptionError, match=rf"solver_options\.{key}.*true or false"):
+        law = make_controller("mpc", robot, horizon=3, period=0.01, solver_options={key: "no"})
+        law.command(0.0, (-1.0, -1.0, 1.57), circle(radius=1.0, speed=0.2))

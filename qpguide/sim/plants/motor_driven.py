@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide import validate
-from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
+from qpguide.errors import NonFiniteInputError, OptionError, QpguideError, SizeLimitError
 from qpguide.lowlevel import LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import MOTOR_MODELS, DynamicModel, dynamic_model
 from qpguide.robot.dynparams import DynamicsParams
@@ -207,8 +207,15 @@ class MotorDrivenPlant(Plant):
             return ll
         key = (Ts, model.motor_model)
         if key not in self._lowlevels:
-            self._lowlevels[key] = make_lowlevel(self.lowlevel, model, Ts,
-                                                 **self.lowlevel_options)
+            try:
+                self._lowlevels[key] = make_lowlevel(self.lowlevel, model, Ts,
+                                                     **self.lowlevel_options)
+            except QpguideError as exc:
+                # A design that fails here fails for the model: say which file it came from.
+                source = str(model.robot.source)
+                if source and source not in str(exc):
+                    raise type(exc)(f"{source}: {exc}") from None
+                raise
         return self._lowlevels[key]
 
     def describe(self) -> dict[str, Any]:

@@ -48,6 +48,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from qpguide import validate
 from qpguide.guidance.mpc.discretisation import pose_step_jacobians, rollout
 from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.ltv.active_set import (
@@ -120,13 +121,15 @@ class LTVSolver:
                  ) -> None:
         self.problem = problem
         settings = dict(settings or {})
-        self.refine = bool(settings.pop("refine", True))
+        self.refine = validate.boolean("solver_options.refine", settings.pop("refine", True))
         """Replace OSQP's solution by the exact solution of its active set."""
-        self.curvature = bool(settings.pop("curvature", True))
+        self.curvature = validate.boolean("solver_options.curvature",
+                                          settings.pop("curvature", True))
         """Add the convexified curvature of the dynamics to ``P``."""
         self.refined = 0
         """Number of OSQP solutions replaced by the exact active-set solution."""
-        self.shortcut = bool(settings.pop("shortcut", True))
+        self.shortcut = validate.boolean("solver_options.shortcut",
+                                         settings.pop("shortcut", True))
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
