@@ -220,7 +220,6 @@ def test_a_pid_design_that_fails_at_simulate_time_names_the_model_file() -> None
 def test_mpc_solver_switches_are_booleans(key: str) -> None:
     from qpguide import load_robot, make_controller
     from qpguide.errors import OptionError
-
     from qpguide.references import circle
 
     robot = load_robot(MODELS / "volksbot.toml")
