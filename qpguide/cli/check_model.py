@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.robot.describe import describe_wheels, matrix_lines
 from qpguide.robot.model import Robot
 
 __all__ = ["check_model", "describe_singular", "singular_causes"]
@@ -35,10 +36,6 @@ def check_model(file: str | Path, overrides: dict[str, Any]) -> int:
         return 1
     print(describe_model(robot))
     return 0
-
-
-def _rows(name: str, A: np.ndarray) -> list[str]:
-    return [f"{name} =", *("  [" + ", ".join(f"{v: .6f}" for v in row) + "]" for row in A)]
 
 
 def _same_line(M: np.ndarray) -> list[tuple[int, int]]:
@@ -111,17 +108,10 @@ def singular_causes(robot: Robot) -> list[str]:
 def describe_singular(robot: Robot) -> str:
     """What ``check-model`` prints for a singular model."""
     a = robot.analysis
-    out = [f"robot: {robot.name} ({robot.source})"]
-    if robot.description:
-        out.append(f"  {robot.description}")
-    out.append(f"wheels: {robot.n_wheels}")
-    for h, w in enumerate(robot.wheels):
-        out.append(f"  [{h + 1}] b = ({w.position[0]: .4f}, {w.position[1]: .4f}) m, hub axis "
-                   f"{w.hub_axis_deg:7.2f} deg, gamma {w.gamma_deg:6.1f} deg, rho "
-                   f"{w.radius:.4f} m, qdot_max {w.qdot_max:.3f} rad/s")
-    out += _rows("M (eq. 8)", robot.M)
+    out = describe_wheels(robot)
+    out += matrix_lines("M (eq. 8)", robot.M)
     if all(a.c1_ok):
-        out += _rows("J (qdot = J xi)", robot.J)
+        out += matrix_lines("J (qdot = J xi)", robot.J)
     out.append("Lemma 1:")
     for h, ok in enumerate(a.c1_ok):
         out.append(f"  C.1 wheel {h + 1}: cos(gamma) != 0  {'ok' if ok else 'VIOLATED'}")

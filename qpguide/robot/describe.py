@@ -13,19 +13,19 @@ import numpy as np
 
 from qpguide.robot.model import Robot
 
-__all__ = ["describe_robot"]
+__all__ = ["describe_robot", "describe_wheels", "matrix_lines"]
 
 
-def _matrix(name: str, A: np.ndarray) -> list[str]:
+def matrix_lines(name: str, A: np.ndarray) -> list[str]:
+    """``name =`` and one line per row of ``A``, as ``check-model`` prints matrices."""
     lines = [f"{name} ="]
     for row in np.atleast_2d(A):
         lines.append("  [" + ", ".join(f"{v: .6f}" for v in row) + "]")
     return lines
 
 
-def describe_robot(robot: Robot) -> str:
-    """The Lemma 1 analysis and the speed limits, as ``check-model`` prints them."""
-    a = robot.analysis
+def describe_wheels(robot: Robot) -> list[str]:
+    """The robot's name, source and description, and one line per wheel (numbered 1..N)."""
     out = [f"robot: {robot.name} ({robot.source})"]
     if robot.description:
         out.append(f"  {robot.description}")
@@ -36,8 +36,15 @@ def describe_robot(robot: Robot) -> str:
             f"{w.hub_axis_deg:7.2f} deg, gamma {w.gamma_deg:6.1f} deg, rho {w.radius:.4f} m, "
             f"qdot_max {w.qdot_max:.3f} rad/s"
         )
-    out += _matrix("M (eq. 8)", robot.M)
-    out += _matrix("J (qdot = J xi)", robot.J)
+    return out
+
+
+def describe_robot(robot: Robot) -> str:
+    """The Lemma 1 analysis and the speed limits, as ``check-model`` prints them."""
+    a = robot.analysis
+    out = describe_wheels(robot)
+    out += matrix_lines("M (eq. 8)", robot.M)
+    out += matrix_lines("J (qdot = J xi)", robot.J)
     out.append("Lemma 1:")
     for h, (c, ok) in enumerate(zip(a.cos_gamma, a.c1_ok, strict=True)):
         out.append(f"  C.1 wheel {h + 1}: cos(gamma) = {c:.6f}  {'ok' if ok else 'VIOLATED'}")
