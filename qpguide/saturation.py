@@ -182,7 +182,11 @@ def priority_saturation(
         raise NonFiniteInputError("priority_saturation: tasks contain NaN or inf")
     if not 0.0 <= c1 <= 1.0:
         raise OptionError(f"priority_saturation: c1 must lie in [0, 1], got {c1}")
-    norms = np.max(np.abs(T / qmax), axis=1)
+    scaled = np.abs(T / qmax)
+    # A non-zero entry must not underflow to 0 (a subnormal task over a limit > 1): eq. (31)
+    # gives weight 0 to the zero task only.
+    scaled[(scaled == 0.0) & (T != 0.0)] = np.finfo(float).smallest_subnormal
+    norms = np.max(scaled, axis=1)
     w, c = saturation_weights([float(x) for x in norms], c1)
     weights = np.array(w)
     qdot = weights @ T

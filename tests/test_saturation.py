@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -50,6 +50,7 @@ def _literal_law(tasks: list[np.ndarray], qmax: float) -> tuple[np.ndarray, list
 
 @settings(max_examples=300)
 @given(task_sets, st.floats(0.5, 20))
+@example(tasks=[np.array([5e-324, 5e-324])], qmax=2.0)  # a subnormal task must not become 0
 def test_priority_saturation_keeps_the_properties_under_eq_35(
         tasks: list[np.ndarray], qmax: float) -> None:
     res = priority_saturation(tasks, qmax)
