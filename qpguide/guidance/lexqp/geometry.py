@@ -118,13 +118,15 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
     fx, fy = float(feasible[0]), float(feasible[1])
     ex, ey = px - fx, py - fy
     dist = math.hypot(ex, ey)
-    size = max(1.0, abs(fx), abs(fy), *(
-        max(abs(lj), abs(hj)) / math.hypot(a0, a1)
-        for (a0, a1), lj, hj in zip(A, lo, hi, strict=True)
-        if (a0 != 0.0 or a1 != 0.0) and math.isfinite(lj) and math.isfinite(hj)))
-    if dist > FAR * size:
-        k = FAR * size / dist
-        px, py = fx + ex * k, fy + ey * k
+    # The polygon's size only matters for a far target: the cheap lower bound first.
+    if dist > FAR * max(1.0, abs(fx), abs(fy)):
+        size = max(1.0, abs(fx), abs(fy), *(
+            max(abs(lj), abs(hj)) / math.hypot(a0, a1)
+            for (a0, a1), lj, hj in zip(A, lo, hi, strict=True)
+            if (a0 != 0.0 or a1 != 0.0) and math.isfinite(lj) and math.isfinite(hj)))
+        if dist > FAR * size:
+            k = FAR * size / dist
+            px, py = fx + ex * k, fy + ey * k
     lines: list[tuple[float, float, float]] = []  # a . v <= b, outward normal a
     violated: list[int] = []
     for (a0, a1), lj, hj in zip(A, lo, hi, strict=True):
@@ -164,9 +166,11 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
             continue
         tt = min(max(0.0, tmin), tmax)
         x, y = x0 + tt * u0, y0 + tt * u1
-        # hypot, not a sum of squares: a point 1e200 away must not overflow (``**``
-        # raises OverflowError on floats) nor make every distance inf.
-        dd = math.hypot(x - px, y - py)
+        # A sum of products, as before the far clamp: the same rounding, so the same
+        # choice between near-tied candidates; the clamp above keeps it finite (``*``
+        # never raises, unlike ``**``).
+        dx, dy = x - px, y - py
+        dd = dx * dx + dy * dy
         if dd < best_d:
             best, best_d = (x, y), dd
     return best

@@ -49,6 +49,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpguide import validate
+from qpguide.errors import SolverError
 from qpguide.guidance.mpc.discretisation import pose_step_jacobians, rollout
 from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.ltv.active_set import (
@@ -207,7 +208,8 @@ class LTVSolver:
         coefficients = None
         if pb.decoupled:
             if request.preview is None:
-                raise ValueError("decoupled MPC: the solve request carries no preview")
+                raise SolverError("decoupled MPC: the solve request carries no preview (a "
+                                  "decoupled problem needs the reference preview)")
             rows = pb.decoupled_rows(starts, request.preview)
             coefficients = rows.coefficients
             off = self.patterns.n_eq + pb.decoupled_offset
