@@ -247,3 +247,20 @@ def test_a_folder_without_per_run_provenance_still_loads_and_keeps_its_own(
         assert env["date"] == old["date"] and env["versions"] == old["versions"]
         assert Results(out).provenance == ("4 runs computed at b12c3d4 (uncommitted changes) "
                                            "on 2025-01-02 03:04 UTC")
+
+
+def test_a_subnormal_column_is_stored_exactly_without_warnings() -> None:
+    """The fixed-point step of a column of subnormal values would underflow to 0."""
+    import warnings
+
+    from qpguide.sim.result import _decode_fixed, _encode_fixed
+
+    a = np.column_stack([np.full(5, 5e-324), np.linspace(-8.7, 8.7, 5)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        encoded = _encode_fixed(a)
+    assert encoded is not None
+    info, data = encoded
+    back = _decode_fixed(info, data, a.shape)
+    assert np.array_equal(back[:, 0], a[:, 0])
+    assert np.all(np.abs(back) <= np.abs(a))

@@ -251,17 +251,19 @@ def _decode_bits(info: dict[str, Any], b: bytes, dtype: Any, shape: tuple[int, .
 def _encode_fixed(a: NDArray[np.float64]) -> tuple[dict[str, Any], bytes] | None:
     """Integer multiples of a power of two per column, rounded toward zero.
 
-    The step of a column is ``2**(ceil(log2 max|x|) - FIXED_BITS)``: the
+    The step of a column is ``2**(floor(log2 max|x|) + 1 - FIXED_BITS)``: the
     error is below one step (below ``2**(1 - FIXED_BITS) max|x|``) and a
     stored value is never larger in magnitude than the computed one (bounds
     such as ``|qdot_cmd| <= qdot_max`` still hold). ``None`` for arrays with
-    non-finite values.
+    non-finite values. A column of subnormal values is stored exactly (its
+    step is the smallest subnormal, 2**-1074).
     """
     cols = _columns(a)
     if not np.all(np.isfinite(cols)):
         return None
     peak = np.max(np.abs(cols), axis=1) if cols.shape[1] else np.zeros(cols.shape[0])
-    exps = [int(np.frexp(p)[1]) - FIXED_BITS if p > 0 else 0 for p in peak]
+    # A column of subnormal values takes the smallest subnormal as its step (exact).
+    exps = [max(int(np.frexp(p)[1]) - FIXED_BITS, -1074) if p > 0 else 0 for p in peak]
     steps = np.ldexp(1.0, np.array(exps, dtype=np.int64))[:, None]
     q = np.trunc(cols / steps).astype(np.int64)
     d = _delta(q, 3)

@@ -80,7 +80,7 @@ earlier versions (one float64 ``.npy`` entry per array). Per array:
 - ``solve_time``: integer nanoseconds (the clock's resolution; error <= 0.5 ns);
 - ``pose``, ``ref_r``, ``ref_rdot``, ``ref_phi``, ``ref_phidot``,
   ``qdot_cmd``, ``qdot``, ``twist`` and every plant signal: per column,
-  integer multiples of ``2**(ceil(log2 max|x|) - 24)`` rounded toward zero,
+  integer multiples of ``2**(floor(log2 max|x|) + 1 - 24)`` rounded toward zero,
   i.e. float32's precision at the column's largest magnitude (error below
   ``2**-23 max|x|``; a stored value is never larger in magnitude than the
   computed one, so ``|qdot_cmd| <= qdot_max`` still holds); a column with
