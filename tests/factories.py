@@ -21,6 +21,34 @@ PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 """The paper study's initial pose: saturates the Volksbot for several seconds."""
 
 
+def four_run_study(name: str, description: str) -> str:
+    """A study file of four short kinematic runs: clip and sigma (position priority) on the
+    paper's circle, from the paper's start and from a start near the path."""
+    return f"""
+name = "{name}"
+description = "{description}"
+robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
+duration = 1.0
+dt = 0.02
+priorities = ["position"]
+[[controller]]
+name = "clip"
+[[controller]]
+name = "sigma"
+[[reference]]
+name = "circle"
+type = "circle"
+radius = 1.0
+speed = 0.2
+[[initial]]
+name = "paper"
+pose = [-1.0, -1.0, 90.0]
+[[initial]]
+name = "near"
+pose = [1.0, 0.1, 0.0]
+"""
+
+
 def volksbot() -> Robot:
     return qpguide.load_robot(MODELS / "volksbot.toml")
 

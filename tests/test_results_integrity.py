@@ -21,33 +21,9 @@ from qpguide.sim.result import SimResult
 from qpguide.studies import runner as runner_mod
 from qpguide.studies.runner import StudyOutcome, run_study
 from qpguide.studies.schema import load_study
+from tests.factories import four_run_study
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
-
-STUDY = f"""
-name = "integrity"
-description = "four short runs"
-robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
-duration = 1.0
-dt = 0.02
-priorities = ["position"]
-[[controller]]
-name = "clip"
-[[controller]]
-name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-[[initial]]
-name = "near"
-pose = [1.0, 0.1, 0.0]
-"""
+STUDY = four_run_study("integrity", "four short runs")
 
 
 def _comparable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

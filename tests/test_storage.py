@@ -19,6 +19,7 @@ from qpguide.sim.simulate import simulate
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
 from qpguide.util import provenance
+from tests.factories import four_run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -145,29 +146,7 @@ def test_old_plain_files_still_load(tmp_path: Path) -> None:
 
 # ---------------------------------------------------------------- provenance
 
-STUDY = f"""
-name = "prov"
-description = "provenance"
-robots = ["{MODELS / 'volksbot.toml'}"]
-duration = 1.0
-dt = 0.02
-priorities = ["position"]
-[[controller]]
-name = "clip"
-[[controller]]
-name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-[[initial]]
-name = "near"
-pose = [1.0, 0.1, 0.0]
-"""
+STUDY = four_run_study("prov", "provenance")
 
 CLEAN = "a07be60d15a70e6a0fc220ac8072c9ec19ce91c5"
 OTHER = "b12c3d4e5f60718293a4b5c6d7e8f90123456789"

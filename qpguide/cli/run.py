@@ -119,10 +119,10 @@ def run_command(args: argparse.Namespace) -> int:
 def report_command(args: argparse.Namespace) -> int:
     """``qpguide report RESULTS_DIR [-o PDF]``."""
     from qpguide.reporting import write_report
-    from qpguide.reporting.results import Results
 
-    res = Results(args.results)
-    pdf = Path(args.output) if args.output else default_report_path(res.root)
-    info = write_report(res.root, pdf)
+    # write_report opens (and verifies) the folder once; a second Results would hash it twice
+    results = Path(args.results)
+    pdf = Path(args.output) if args.output else default_report_path(results)
+    info = write_report(results, pdf)
     print(f"report: {info.path} ({info.pages} pages)")
     return 0

@@ -81,19 +81,7 @@ def make_backend(solver: str, Jn: Array, first: Sequence[int],
 def _make_backend(solver: str, Jn: Array, first: Sequence[int],
                  max_iter: int | None = None,
                  solver_options: Mapping[str, Any] | None = None) -> LexBackend:
-    """The backend named by ``solver`` (module docstring).
-
-    Parameters
-    ----------
-    solver : str
-    Jn, first, max_iter, solver_options
-        See :class:`~.backend.LexBackend`.
-
-    Raises
-    ------
-    SolverNotFoundError
-        Unknown name, a bare ``qpsolvers`` name, or a solver that is not installed.
-    """
+    """:func:`make_backend` without its translation of the solver's own set-up errors."""
     max_iter = check_max_iter(max_iter)
     if not isinstance(solver, str):
         raise SolverNotFoundError(f"solver: must be a string, got {solver!r}")
