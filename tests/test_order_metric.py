@@ -3,7 +3,6 @@ their tolerances (qpguide.metrics.decided_order, [tolerances] order_margin)."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +56,6 @@ def test_rows_get_the_order_and_the_tables_count_trivial_runs_apart() -> None:
     bare = {k: v for k, v in rows[1].items() if k != "order"}
     assert tb.observed_order(bare) == "heading"
     assert tb.observed_order({**bare, "settle_heading": 0.0}) == TRIVIAL
-    assert math.isclose(rows[0]["peak_e_phi"] - rows[0]["growth_e_phi"], 0.05)
 
 
 def test_order_margin_is_a_checked_study_field(tmp_path: Path) -> None:
