@@ -34,7 +34,7 @@ from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder, run_provenance
 from qpguide.util import provenance
 
-__all__ = ["StudyOutcome", "run_study", "feasibility_records", "preflight", "EXECUTORS",
+__all__ = ["StudyOutcome", "run_study", "run_specs", "feasibility_records", "preflight", "EXECUTORS",
            "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
@@ -140,7 +140,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
         key = (spec.controller.label, spec.robot)
         if key not in seen_ctrl:
             seen_ctrl.add(key)
-            i = study.controllers.index(spec.controller)
+            i = _entry_index(study.controllers, spec.controller)
             try:
                 build_controller(spec, run_robot(spec))
             except (TypeError, ValueError) as exc:
@@ -148,7 +148,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
                                  f"options of controller '{spec.controller.label}')") from None
         if (spec.plant.name, spec.robot) not in seen_plant:
             seen_plant.add((spec.plant.name, spec.robot))
-            i = study.plants.index(spec.plant)
+            i = _entry_index(study.plants, spec.plant)
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
@@ -160,6 +160,18 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
                 raise StudyError(f"{src}: field 'plants[{i}]': plant '{spec.plant.name}' "
                                  f"on robot '{spec.robot}': {exc} (fix the plant options, "
                                  "or the robot model the plant needs)") from None
+
+
+def _entry_index(entries: Sequence[Any], entry: Any) -> int | str:
+    """Index of ``entry`` in the study's list, by equality, else by name or label (a run
+    derived from the entry, e.g. a design candidate with other options), else ``"?"``."""
+    if entry in entries:
+        return list(entries).index(entry)
+    key = getattr(entry, "label", None) or getattr(entry, "name", None)
+    for i, e in enumerate(entries):
+        if (getattr(e, "label", None) or getattr(e, "name", None)) == key:
+            return i
+    return "?"
 
 
 def _serial(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
@@ -261,6 +273,22 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         ``runs/``, read-only, no space: checked before any run starts, and
         again for every file written), naming the path.
     """
+    return run_specs(study, expand(study), out, jobs=jobs, executor=executor,
+                     scheduler=scheduler, progress=progress, fresh=fresh,
+                     on_outcome=on_outcome)
+
+
+def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: int = 1,
+              executor: str = "process", scheduler: str | None = None, progress: bool = True,
+              fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None
+              ) -> StudyOutcome:
+    """Run the runs ``specs`` of ``study`` into the results folder ``out``.
+
+    :func:`run_study` with its runs given: ``expand(study)``, or runs derived
+    from them (a design's candidates, :mod:`qpguide.design`, with their own
+    run ids and gains). The folder, resumption, executors and outputs are
+    those of :func:`run_study`, whose parameters these are.
+    """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
     if executor not in EXECUTORS:
@@ -269,7 +297,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     if executor == "process" and jobs == 1:
         executor = "serial"
     t0 = time.perf_counter()
-    specs = expand(study)
+    specs = list(specs)
     ids = [s.run_id for s in specs]
     if len(set(ids)) != len(ids):
         raise StudyError(f"{study.source}: two runs have the same id; give the entries "
