@@ -10,10 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide import validate
+from qpguide.sim.batch import BatchResult
 from qpguide.sim.result import SimResult
 
-__all__ = ["RunMetrics", "compute_metrics", "settling_time", "convergence_order",
-           "decided_order", "POSITION_TOL", "HEADING_TOL", "ORDER_MARGIN", "TRIVIAL"]
+__all__ = ["RunMetrics", "MetricSeries", "series_metrics", "batch_series", "compute_metrics",
+           "settling_time", "convergence_order", "decided_order", "POSITION_TOL", "HEADING_TOL",
+           "ORDER_MARGIN", "TRIVIAL"]
 
 POSITION_TOL = 0.01
 """Default position tolerance [m]."""
@@ -131,6 +133,15 @@ class RunMetrics:
         Contact-physics plant: largest and root-mean-square slip speed of the
         wheels over the run [m/s] (:mod:`qpguide.sim.plants.mujoco_`); ``nan``
         for the plants without slip.
+    command_tv : float
+        Control effort as the total variation of the wheel commands:
+        ``sum_k sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N``
+        from rest (``qdot_cmd[-1] = 0``), per wheel in units of its limit (a
+        command that swings the wheels from limit to limit once adds 2).
+        Grows with measurement noise and chatter.
+    peak_wheel_accel : float
+        ``max_k,j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / dt`` [rad/s^2] from
+        rest: the largest commanded change of a wheel speed per period.
     """
 
     settle_position: float
@@ -153,19 +164,169 @@ class RunMetrics:
     traction_peak: float = math.nan
     slip_peak: float = math.nan
     slip_rms: float = math.nan
+    command_tv: float = math.nan
+    peak_wheel_accel: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def _iae(t: NDArray[np.float64], e: NDArray[np.float64]) -> float:
+@dataclass(frozen=True)
+class MetricSeries:
+    """What the metrics are computed from, for ``B`` runs on one time grid.
+
+    Every array has one row per run (the time axis last, contiguous), so
+    ``B = 1`` reproduces a single run's sums exactly.
+
+    Attributes
+    ----------
+    t : (K+1,) array
+        Time [s].
+    e_r, e_phi : (B, K+1) arrays
+        Position error norm [m] and wrapped heading error [rad].
+    load : (B, K) array
+        ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
+    saturated : (B, K) bool array
+        The law limited the command on the step.
+    solve_time : (B, K) array
+        Wall time per command [s].
+    change_load : (B, K) array
+        ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (the
+        command's change at step ``k``, per wheel, in units of the limits;
+        ``qdot_cmd[-1] = 0``: the robot starts at rest).
+    change_peak : (B, K) array
+        ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s].
+    fallbacks : (B,) int array
+    traction_peak, slip_peak, slip_rms : (B,) arrays
+        The plant's measurements (NaN where the plant has none).
+    """
+
+    t: NDArray[np.float64]
+    e_r: NDArray[np.float64]
+    e_phi: NDArray[np.float64]
+    load: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    solve_time: NDArray[np.float64]
+    change_load: NDArray[np.float64]
+    change_peak: NDArray[np.float64]
+    fallbacks: NDArray[np.int64]
+    traction_peak: NDArray[np.float64]
+    slip_peak: NDArray[np.float64]
+    slip_rms: NDArray[np.float64]
+
+    @classmethod
+    def of_result(cls, result: SimResult) -> MetricSeries:
+        """The series of one run (``B = 1``)."""
+        q = result.qdot_cmd
+        load = np.max(np.abs(q) / result.qdot_max, axis=1)
+        dq = np.abs(np.diff(q, axis=0, prepend=np.zeros((1, q.shape[1]))))  # from rest
+        n = max(q.shape[1], 1)
+        meta = result.meta
+
+        def one(key: str) -> NDArray[np.float64]:
+            return np.array([float(meta.get(key, math.nan))])
+
+        return cls(t=result.t, e_r=result.e_r[None, :], e_phi=result.e_phi[None, :],
+                   load=load[None, :], saturated=np.asarray(result.saturated)[None, :],
+                   solve_time=result.solve_time[None, :],
+                   change_load=(np.sum(dq / result.qdot_max, axis=1) / n)[None, :],
+                   change_peak=np.max(dq, axis=1)[None, :],
+                   fallbacks=np.array([int(result.fallbacks)]),
+                   traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
+                   slip_rms=one("slip_rms"))
+
+
+def batch_series(batch: BatchResult) -> MetricSeries:
+    """The series of every run of a :func:`~qpguide.sim.batch.simulate_batch` batch."""
+    B = len(batch)
+    nan = np.full(B, math.nan)
+    return MetricSeries(t=batch.t, e_r=batch.e_r, e_phi=batch.e_phi, load=batch.load,
+                        saturated=batch.saturated, solve_time=batch.solve_time,
+                        change_load=batch.change_load, change_peak=batch.change_peak,
+                        fallbacks=np.zeros(B, dtype=np.int64), traction_peak=nan,
+                        slip_peak=nan, slip_rms=nan)
+
+
+def _settling_times(t: NDArray[np.float64], err: NDArray[np.float64], tol: float
+                    ) -> NDArray[np.float64]:
+    """:func:`settling_time` of every row of ``err`` (B, K+1)."""
+    above = np.abs(err) > tol
+    n = err.shape[1]
+    last = n - 1 - np.argmax(above[:, ::-1], axis=1)  # last index above tol (if any)
+    out = np.where(last == n - 1, math.nan, t[np.minimum(last + 1, n - 1)])
+    return np.where(above.any(axis=1), out, 0.0)
+
+
+def _iae_rows(t: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
     a = np.abs(e)
-    return float(np.sum(0.5 * (a[1:] + a[:-1]) * np.diff(t)))
+    return np.sum(0.5 * (a[:, 1:] + a[:, :-1]) * np.diff(t), axis=1)
+
+
+def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
+                   heading_tol: float = HEADING_TOL) -> list[RunMetrics]:
+    """:class:`RunMetrics` of each run of ``series``: the one implementation of the metrics.
+
+    Parameters
+    ----------
+    series : MetricSeries
+    position_tol : float
+        Position tolerance [m] for the settling time.
+    heading_tol : float
+        Heading tolerance [rad].
+    """
+    validate.positive("position_tol", position_tol, "m")
+    validate.positive("heading_tol", heading_tol, "rad")
+    t = series.t
+    dt = float(t[1] - t[0])
+    ts_p = _settling_times(t, series.e_r, position_tol)
+    ts_h = _settling_times(t, series.e_phi, heading_tol)
+    iae_p = _iae_rows(t, series.e_r)
+    iae_h = _iae_rows(t, series.e_phi)
+    abs_phi = np.abs(series.e_phi)
+    peak_r = series.e_r.max(axis=1)
+    peak_phi = abs_phi.max(axis=1)
+    load, sat = series.load, series.saturated
+    max_load = load.max(axis=1)
+    sat_frac = np.mean(sat, axis=1)
+    n_sat = sat.sum(axis=1)
+    st_med = np.median(series.solve_time, axis=1)
+    st_p99 = np.percentile(series.solve_time, 99, axis=1)
+    tv = series.change_load.sum(axis=1)
+    accel = series.change_peak.max(axis=1) / dt
+    out = []
+    for i in range(load.shape[0]):
+        # the mean numpy takes of the saturated steps alone (as compute_metrics always did)
+        use = float(load[i][sat[i]].mean()) if n_sat[i] > 0 else math.nan
+        out.append(RunMetrics(
+            settle_position=float(ts_p[i]),
+            settle_heading=float(ts_h[i]),
+            first=convergence_order(float(ts_p[i]), float(ts_h[i])),
+            iae_position=float(iae_p[i]),
+            iae_heading=float(iae_h[i]),
+            peak_e_r=float(peak_r[i]),
+            peak_e_phi=float(peak_phi[i]),
+            growth_e_r=float(peak_r[i] - series.e_r[i, 0]),
+            growth_e_phi=float(peak_phi[i] - abs_phi[i, 0]),
+            final_e_r=float(series.e_r[i, -1]),
+            final_e_phi=float(abs_phi[i, -1]),
+            max_bound_ratio=float(max_load[i]),
+            saturated_fraction=float(sat_frac[i]),
+            bound_use_saturated=use,
+            cmd_time_median=float(st_med[i]),
+            cmd_time_p99=float(st_p99[i]),
+            fallbacks=int(series.fallbacks[i]),
+            traction_peak=float(series.traction_peak[i]),
+            slip_peak=float(series.slip_peak[i]),
+            slip_rms=float(series.slip_rms[i]),
+            command_tv=float(tv[i]),
+            peak_wheel_accel=float(accel[i]),
+        ))
+    return out
 
 
 def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
                     heading_tol: float = HEADING_TOL) -> RunMetrics:
-    """Compute :class:`RunMetrics` of one run.
+    """Compute :class:`RunMetrics` of one run (:func:`series_metrics` of its series).
 
     Parameters
     ----------
@@ -175,34 +336,4 @@ def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
     heading_tol : float
         Heading tolerance [rad].
     """
-    validate.positive("position_tol", position_tol, "m")
-    validate.positive("heading_tol", heading_tol, "rad")
-    t = result.t
-    ts_p = settling_time(t, result.e_r, position_tol)
-    ts_h = settling_time(t, result.e_phi, heading_tol)
-    load = np.max(np.abs(result.qdot_cmd) / result.qdot_max, axis=1)
-    sat = result.saturated
-    abs_phi = np.abs(result.e_phi)
-    st = result.solve_time
-    return RunMetrics(
-        settle_position=ts_p,
-        settle_heading=ts_h,
-        first=convergence_order(ts_p, ts_h),
-        iae_position=_iae(t, result.e_r),
-        iae_heading=_iae(t, result.e_phi),
-        peak_e_r=float(result.e_r.max()),
-        peak_e_phi=float(abs_phi.max()),
-        growth_e_r=float(result.e_r.max() - result.e_r[0]),
-        growth_e_phi=float(abs_phi.max() - abs_phi[0]),
-        final_e_r=float(result.e_r[-1]),
-        final_e_phi=float(abs_phi[-1]),
-        max_bound_ratio=float(load.max()),
-        saturated_fraction=float(np.mean(sat)),
-        bound_use_saturated=float(load[sat].mean()) if sat.any() else math.nan,
-        cmd_time_median=float(np.median(st)),
-        cmd_time_p99=float(np.percentile(st, 99)),
-        fallbacks=int(result.fallbacks),
-        traction_peak=float(result.meta.get("traction_peak", math.nan)),
-        slip_peak=float(result.meta.get("slip_peak", math.nan)),
-        slip_rms=float(result.meta.get("slip_rms", math.nan)),
-    )
+    return series_metrics(MetricSeries.of_result(result), position_tol, heading_tol)[0]

@@ -17,13 +17,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import OptionError
 from qpguide.references import RefSample
 
-__all__ = ["wrap_angle", "PositionTask", "HeadingTask", "position_gain"]
+__all__ = ["wrap_angle", "wrap_angles", "PositionTask", "HeadingTask", "position_gain"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -33,6 +33,13 @@ def wrap_angle(a: float) -> float:
     w = math.fmod(a + math.pi, _TWO_PI)
     if w <= 0.0:
         w += _TWO_PI
+    return w - math.pi
+
+
+def wrap_angles(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`wrap_angle` of every entry of an array, by the same ``fmod`` steps."""
+    w = np.fmod(a + math.pi, _TWO_PI)
+    w = np.where(w <= 0.0, w + _TWO_PI, w)
     return w - math.pi
 
 

@@ -18,7 +18,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose"]
+__all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose",
+           "integrate_poses"]
 
 
 def rotation(a: float) -> NDArray[np.float64]:
@@ -110,4 +111,35 @@ def integrate_pose(x: float, y: float, phi: float, vx: float, vy: float, w: floa
     dxb = a * vx - b * vy
     dyb = b * vx + a * vy
     c, s = math.cos(phi), math.sin(phi)
+    return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th
+
+
+def integrate_poses(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64],
+                    vx: NDArray[np.float64], vy: NDArray[np.float64], w: NDArray[np.float64],
+                    dt: float, cos_phi: NDArray[np.float64] | None = None,
+                    sin_phi: NDArray[np.float64] | None = None
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`integrate_pose` of every entry of equally shaped arrays: the same steps.
+
+    Parameters
+    ----------
+    x, y, phi : arrays
+        Poses [m, m, rad].
+    vx, vy, w : arrays
+        Body twists held over the step [m/s, m/s, rad/s].
+    dt : float
+        Step [s].
+    cos_phi, sin_phi : arrays, optional
+        ``cos(phi)`` and ``sin(phi)`` if the caller has them already.
+    """
+    th = w * dt
+    small = np.abs(th) < 1e-4
+    th2 = th * th
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(small, dt * (1.0 - th2 / 6.0 + th2 * th2 / 120.0), np.sin(th) / w)
+        b = np.where(small, dt * th * (0.5 - th2 / 24.0), (1.0 - np.cos(th)) / w)
+    dxb = a * vx - b * vy
+    dyb = b * vx + a * vy
+    c = np.cos(phi) if cos_phi is None else cos_phi
+    s = np.sin(phi) if sin_phi is None else sin_phi
     return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th

@@ -34,8 +34,8 @@ from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder, run_provenance
 from qpguide.util import provenance
 
-__all__ = ["StudyOutcome", "run_study", "run_specs", "feasibility_records", "preflight", "EXECUTORS",
-           "usable_cores", "PROGRESS_INTERVAL"]
+__all__ = ["StudyOutcome", "run_study", "run_specs", "feasibility_records", "preflight",
+           "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
 

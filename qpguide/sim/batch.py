@@ -1,0 +1,292 @@
+"""Many closed-loop runs at once: :func:`simulate_batch`.
+
+``B`` runs of one closed-form law (:data:`~qpguide.guidance.batch.BATCHABLE`)
+on the kinematic plant, from ``B`` start poses and optionally with ``B``
+sets of gains, advance together: every guidance step is a handful of numpy
+operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
+equals :func:`~qpguide.sim.simulate.simulate` from its start (poses within
+round-off: ``tests/test_batch.py``); the loop is the same as there: the law
+sees the true pose at ``t_k``, the command is held over the step, the body
+twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
+exactly under it (:func:`~qpguide.robot.kinematics.integrate_poses`).
+
+The reference is sampled once per guidance instant for the whole batch.
+``solve_time`` of every run is the batch's command time of the step divided
+by ``B`` (the cost per run; no single run's command is timed alone).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
+from qpguide.guidance.base import GuidanceLaw
+from qpguide.guidance.batch import BatchLaw
+from qpguide.references import Reference
+from qpguide.robot.kinematics import integrate_poses
+from qpguide.robot.model import Robot
+from qpguide.sim.result import SimResult
+from qpguide.sim.simulate import step_count
+from qpguide.tasks import wrap_angles
+from qpguide.util.jsonable import jsonable
+
+__all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "MAX_BATCH_SAMPLES"]
+
+Array = NDArray[np.float64]
+
+RECORD_MODES = ("full", "metrics")
+"""What :func:`simulate_batch` keeps: every series of a :class:`SimResult`, or only
+what the metrics are computed from (:class:`BatchResult`)."""
+
+MAX_BATCH_SAMPLES = 400_000_000
+"""Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
+more is refused with the advice to record metrics only or to split the batch."""
+
+
+@dataclass
+class BatchResult:
+    """The runs of one :func:`simulate_batch` call.
+
+    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
+    :class:`SimResult` when every series was recorded (``record="full"``).
+    The per-step series the metrics need are kept in both modes, one row per
+    run (``qpguide.metrics.MetricSeries.of_batch`` turns them into metrics).
+
+    Attributes
+    ----------
+    t : (K+1,) array
+        Time [s].
+    e_r, e_phi : (B, K+1) arrays
+        Position error norm [m] and wrapped heading error [rad] of each run.
+    load : (B, K) array
+        ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
+    saturated : (B, K) bool array
+    change_load : (B, K) array
+        ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (from rest).
+    change_peak : (B, K) array
+        ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
+    step_time : (K,) array
+        Wall time of each step's batched command [s] (all runs together).
+    final_pose : (B, 3) array
+        Pose of each run at the end.
+    record : {"full", "metrics"}
+    """
+
+    t: Array
+    e_r: Array
+    e_phi: Array
+    load: Array
+    saturated: NDArray[np.bool_]
+    change_load: Array
+    change_peak: Array
+    step_time: Array
+    final_pose: Array
+    record: str
+    _robot: Robot = field(repr=False)
+    _law: BatchLaw = field(repr=False)
+    _series: dict[str, Array] = field(default_factory=dict, repr=False)
+
+    def __len__(self) -> int:
+        return int(self.e_r.shape[0])
+
+    @property
+    def solve_time(self) -> Array:
+        """(B, K) array: each run's share of the step's command time, ``step_time / B`` [s]."""
+        return np.broadcast_to(self.step_time / len(self), (len(self), self.step_time.size))
+
+    def result(self, i: int) -> SimResult:
+        """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
+
+        Raises
+        ------
+        OptionError
+            Only the metrics' series were recorded (``record="metrics"``).
+        IndexError
+            No run ``i``.
+        """
+        if self.record != "full":
+            raise OptionError("BatchResult.result: only the metrics' series were recorded; "
+                              "run simulate_batch with record='full' for the time series")
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"run {i} of a batch of {n}")
+        s = self._series
+        robot, law = self._robot, self._law
+        controller = law.controller
+        twist = np.ascontiguousarray(s["twist"][:, :, i])
+        options = controller.describe()
+        options.update(law.gains(i))
+        meta = {
+            "robot": robot.name,
+            "robot_source": robot.source,
+            "controller": controller.name,
+            "priority": controller.priority if controller.uses_priority else "none",
+            "dt": float(self.t[1] - self.t[0]),
+            "controller_options": jsonable(options),
+            "plant": "kinematic",
+            "batch_size": n,
+        }
+        return SimResult(
+            t=self.t.copy(), pose=np.ascontiguousarray(s["pose"][:, :, i]),
+            ref_r=s["ref_r"].copy(), ref_rdot=s["ref_rdot"].copy(),
+            ref_phi=s["ref_phi"].copy(), ref_phidot=s["ref_phidot"].copy(),
+            e_r=self.e_r[i].copy(), e_phi=self.e_phi[i].copy(),
+            qdot_cmd=np.ascontiguousarray(s["qdot_cmd"][:, :, i]), qdot=twist @ robot.J.T,
+            twist=twist, weights=np.ascontiguousarray(s["weights"][:, :, i]),
+            capacities=np.ascontiguousarray(s["capacities"][:, :, i]),
+            saturated=self.saturated[i].copy(), solve_time=self.step_time / n,
+            qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
+            fallbacks=0, meta=meta, signals={},
+        )
+
+    def __iter__(self) -> Iterator[SimResult]:
+        for i in range(len(self)):
+            yield self.result(i)
+
+
+def _start_poses(poses0: ArrayLike) -> Array:
+    try:
+        P = np.array(poses0, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError("poses0: must be a (B, 3) array of start poses (x [m], y [m], "
+                          "phi [rad])") from None
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1:
+        raise OptionError(f"poses0: must be a (B, 3) array of start poses with B >= 1, got "
+                          f"shape {P.shape}")
+    bad = ~np.isfinite(P).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise NonFiniteInputError(f"poses0[{i}]: must be finite, got {P[i].tolist()}")
+    return P
+
+
+def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
+                   poses0: ArrayLike, duration: float, dt: float = 0.01, *,
+                   kr: ArrayLike | None = None, kphi: ArrayLike | None = None,
+                   c1: ArrayLike | None = None, record: str = "full") -> BatchResult:
+    """Simulate ``B`` runs of ``controller`` on the kinematic plant at once.
+
+    Parameters
+    ----------
+    robot : Robot
+        The plant's robot (and the controller's).
+    controller : GuidanceLaw
+        A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its kind,
+        priority, gains and ``c1`` (where the batch gives none).
+    reference : callable
+        ``t -> RefSample``, shared by every run.
+    poses0 : (B, 3) array_like
+        Start poses ``(x, y, phi)`` [m, m, rad]; every run starts at rest.
+    duration : float
+        Simulated time [s], a whole number of ``dt``.
+    dt : float
+        Guidance period [s].
+    kr : (B,) or (B, 2, 2) array_like, optional
+        Each run's ``Kr`` [1/s].
+    kphi : (B,) array_like, optional
+        Each run's ``Kphi`` [1/s].
+    c1 : (B,) array_like, optional
+        Each run's ``c_1`` (``sigma`` and ``exact``).
+    record : {"full", "metrics"}
+        ``"full"``: every series, so that :meth:`BatchResult.result` gives
+        each run's :class:`SimResult` (about ``8 (3N + 20) K B`` bytes);
+        ``"metrics"``: only what the metrics need (about ``50 K B`` bytes).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    OptionError
+        A law without a batched form, gains of the wrong shape, a bad step,
+        duration or ``record``, or the controller built for another robot.
+    NonFiniteInputError
+        A non-finite start pose or reference sample.
+    SizeLimitError
+        More than :data:`MAX_BATCH_SAMPLES` samples to record.
+    """
+    if record not in RECORD_MODES:
+        raise OptionError(f"record: unknown value {record!r}; use one of "
+                          f"{', '.join(RECORD_MODES)}")
+    if controller.robot is not robot:
+        raise OptionError(f"simulate_batch: the controller was built for robot "
+                          f"'{controller.robot.name}', not for '{robot.name}'")
+    n = step_count(duration, dt)
+    P = _start_poses(poses0)
+    B, N = P.shape[0], robot.n_wheels
+    law = BatchLaw(controller, B, kr=kr, kphi=kphi, c1=c1)
+    per_step = 3 * N + 20 if record == "full" else 6
+    if n * B * per_step > MAX_BATCH_SAMPLES:
+        raise SizeLimitError(f"simulate_batch: {B} runs x {n} steps x {per_step} series "
+                             f"entries = {n * B * per_step} samples, more than "
+                             f"MAX_BATCH_SAMPLES = {MAX_BATCH_SAMPLES}; record='metrics', or "
+                             "split the start poses into smaller batches")
+    refs = [reference(k * dt) for k in range(n + 1)]
+    ref_r = np.array([s.r for s in refs], dtype=float)
+    ref_phi = np.array([s.phi for s in refs], dtype=float)
+    x, y, phi = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+    e_r = np.empty((n + 1, B))
+    e_phi = np.empty((n + 1, B))
+    load = np.empty((n, B))
+    saturated = np.empty((n, B), dtype=bool)
+    change_load = np.empty((n, B))
+    change_peak = np.empty((n, B))
+    step_time = np.empty(n)
+    full = record == "full"
+    if full:
+        pose = np.empty((n + 1, 3, B))
+        qdot_cmd = np.empty((n, N, B))
+        twist = np.empty((n, 3, B))
+        weights = np.empty((n, 4, B))
+        capacities = np.empty((n, 4, B))
+        pose[0] = P.T
+    qmax = law.qmax
+    Jp = robot.J_pinv
+    q_prev = np.zeros((N, B))
+    clock = time.perf_counter
+
+    for k in range(n):
+        t0 = clock()
+        cmd = law.command(k * dt, x, y, phi, refs[k])
+        step_time[k] = clock() - t0
+        q = cmd.qdot
+        e_r[k] = np.hypot(cmd.ex, cmd.ey)  # the errors of the true pose at t_k
+        e_phi[k] = cmd.e_phi
+        xi = Jp @ q
+        load[k] = (np.abs(q) / qmax).max(axis=0)
+        dq = np.abs(q - q_prev)
+        change_load[k] = (dq / qmax).sum(axis=0) / N
+        change_peak[k] = dq.max(axis=0)
+        saturated[k] = cmd.saturated
+        q_prev = q
+        if full:
+            qdot_cmd[k] = q
+            twist[k] = xi
+            weights[k], capacities[k] = cmd.weights_and_capacities
+        x, y, phi = integrate_poses(x, y, phi, xi[0], xi[1], xi[2], dt, cmd.cos_phi,
+                                    cmd.sin_phi)
+        if full:
+            pose[k + 1, 0], pose[k + 1, 1], pose[k + 1, 2] = x, y, phi
+    e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
+    e_phi[n] = wrap_angles(ref_phi[n] - phi)
+    series: dict[str, Array] = {}
+    if full:
+        series = {"pose": pose, "qdot_cmd": qdot_cmd, "twist": twist, "weights": weights,
+                  "capacities": capacities, "ref_r": ref_r,
+                  "ref_rdot": np.array([s.rdot for s in refs], dtype=float),
+                  "ref_phi": ref_phi,
+                  "ref_phidot": np.array([s.phidot for s in refs], dtype=float)}
+    return BatchResult(
+        t=np.arange(n + 1, dtype=float) * dt, e_r=np.ascontiguousarray(e_r.T),
+        e_phi=np.ascontiguousarray(e_phi.T), load=np.ascontiguousarray(load.T),
+        saturated=np.ascontiguousarray(saturated.T),
+        change_load=np.ascontiguousarray(change_load.T),
+        change_peak=np.ascontiguousarray(change_peak.T), step_time=step_time,
+        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=robot, _law=law,
+        _series=series)
