@@ -177,7 +177,7 @@ def _no_run(spec: Any) -> Any:
 
 def test_an_output_path_that_is_a_file_fails_before_any_run(
         tmp_path: Path, pristine: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
     study = load_study(pristine[1])
     a_file = tmp_path / "results.txt"
     a_file.write_text("not a folder")
@@ -203,7 +203,7 @@ def test_an_output_path_that_is_a_file_fails_before_any_run(
                     reason="root writes to read-only folders")
 def test_a_read_only_folder_fails_before_any_run(
         tmp_path: Path, pristine: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
     out = tmp_path / "ro"
     out.mkdir()
     out.chmod(0o555)
@@ -228,7 +228,7 @@ def test_a_full_disk_fails_before_any_run(tmp_path: Path, pristine: tuple[Path, 
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         return real_open(path, flags, mode)
 
-    monkeypatch.setattr(runner_mod, "execute", _no_run)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
     monkeypatch.setattr(storage.os, "open", full)
     out = tmp_path / "out"
     with pytest.raises(StudyError, match="No space left") as err:

@@ -24,6 +24,7 @@ from typing import Any
 from qpguide.errors import StudyError
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
 from qpguide.results.integrity import SERIES_CHECKSUM, record_problem, series_bytes_problem
+from qpguide.results.packs import pack_files, read_pack
 from qpguide.results.table import read_csv, with_order
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
@@ -61,6 +62,7 @@ class Results:
                              "finish it)")
         self._runs: dict[str, SimResult] = {}
         self._records: dict[str, dict[str, Any]] = {}
+        self._packed: dict[str, tuple[Any, Path]] | None = None
         self.verify()
 
     def _json(self, name: str) -> Any:
@@ -169,7 +171,19 @@ class Results:
             rec = self.record(run_id)
             if rec["status"] != "ok" and row.get("status") != "ok":
                 continue
+            if not self.has_series(run_id):
+                continue
             self._series_bytes(run_id, rec)
+
+    def has_series(self, run_id: str) -> bool:
+        """Whether the run kept a time series (not with ``[storage] series = "none"``)."""
+        return self.record(run_id).get("series", "full") != "none"
+
+    def series_kept(self) -> str:
+        """``[storage] series`` of the study: ``"full"``, ``"decimated"`` or ``"none"``."""
+        storage = self.study.get("storage", {})
+        value = storage.get("series", "full") if isinstance(storage, dict) else "full"
+        return str(value)
 
     def _series_bytes(self, run_id: str, rec: dict[str, Any]) -> bytes:
         """The verified bytes of ``runs/<id>.npz`` (:meth:`verify`)."""
@@ -188,7 +202,18 @@ class Results:
         return data
 
     def run(self, run_id: str) -> SimResult:
-        """Time series of one run (cached), verified against its record (:meth:`verify`)."""
+        """Time series of one run (cached), verified against its record (:meth:`verify`).
+
+        Raises
+        ------
+        StudyError
+            The run kept no time series (:meth:`has_series`), or its file is
+            missing or damaged.
+        """
+        if not self.has_series(run_id):
+            raise StudyError(f"{self.root}: run {run_id} kept its metrics only ([storage] "
+                             "series = \"none\" in the study); set series = \"full\" or "
+                             "\"decimated\" and rerun the study for its time series")
         if run_id not in self._runs:
             data = self._series_bytes(run_id, self.record(run_id))
             try:
@@ -215,7 +240,10 @@ class Results:
             with open(path, encoding="utf-8") as f:
                 rec = json.load(f)
         except FileNotFoundError:
-            raise self._refuse(path, "the record of this run is missing") from None
+            packed = self._packs().get(run_id)
+            if packed is None:
+                raise self._refuse(path, "the record of this run is missing") from None
+            rec, path = packed
         except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise self._refuse(path, f"the run's record is not readable JSON "
                                      f"({type(exc).__name__}: {exc})") from None
@@ -224,6 +252,24 @@ class Results:
             raise self._refuse(path, f"the run's record {problem}")
         self._records[run_id] = rec
         return rec
+
+    def _packs(self) -> dict[str, tuple[Any, Path]]:
+        """Run id -> (record, pack file) of the record packs (:mod:`qpguide.results.packs`).
+
+        Raises
+        ------
+        StudyError
+            A pack that cannot be read, naming it.
+        """
+        if self._packed is None:
+            packed: dict[str, tuple[Any, Path]] = {}
+            for path in pack_files(self.root / "runs"):
+                records, problem = read_pack(path)
+                if records is None:
+                    raise self._refuse(path, f"the pack of run records {problem}")
+                packed.update((k, (v, path)) for k, v in records.items())
+            self._packed = packed
+        return self._packed
 
     def forget(self) -> None:
         """Drop cached time series (large studies)."""

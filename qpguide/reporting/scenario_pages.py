@@ -68,10 +68,11 @@ def _note(fig: Figure, text: str, x: float = 0.06) -> float:
 
 def _scenario_runs(res: Results, rows: Sequence[Row],
                    styles: dict[tuple[str, str], VariantStyle]) -> list[Run]:
-    """The successful runs with their plot styles, grouped by law family."""
+    """The successful runs that kept a time series, with their plot styles, grouped by law
+    family."""
     out = []
     for r in rows:
-        if r["status"] != "ok":
+        if r["status"] != "ok" or not res.has_series(r["run_id"]):
             continue
         out.append((r, res.run(r["run_id"]), dict(styles[tb.variant(r)])))
     order = list(dict.fromkeys(_family(r) for r, _, _ in out))
@@ -442,7 +443,8 @@ def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
           "the end are counted under each box, not drawn.", x=0.07)
     footer(fig, res, "settling times")
     yield fig
-    yield _envelope_page(res, key, groups, styles)
+    if any(res.has_series(r["run_id"]) for r in rows if r["status"] == "ok"):
+        yield _envelope_page(res, key, groups, styles)
 
 
 def _envelope_page(res: Results, key: tuple[str, str, str, str],
@@ -458,9 +460,10 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
     t_all = None
     for i, (v, rs) in enumerate(groups.items()):
         ax = axes[i // nc][i % nc]
-        ok = [r for r in rs if r["status"] == "ok"]
+        ok = [r for r in rs if r["status"] == "ok" and res.has_series(r["run_id"])]
         if not ok:
-            ax.text(0.5, 0.5, "no successful run", ha="center", transform=ax.transAxes)
+            ax.text(0.5, 0.5, "no successful run with a time series", ha="center",
+                    transform=ax.transAxes)
             continue
         sims = [res.run(r["run_id"]) for r in ok]
         event = max(event, transient_end(

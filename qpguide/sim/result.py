@@ -15,7 +15,15 @@ from typing import Any, BinaryIO
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SimResult", "COMPACT_FORMAT", "FIXED_BITS"]
+__all__ = ["SimResult", "COMPACT_FORMAT", "FIXED_BITS", "DECIMATED_INSTANTS"]
+
+DECIMATED_INSTANTS = 301
+"""Instants a decimated run keeps at most (:meth:`SimResult.decimated`): 0.1 s steps
+over 30 s, enough for every plot of the report."""
+
+_STATE_ARRAYS = frozenset({"t", "pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r",
+                           "e_phi"})
+"""The arrays sampled at the ``K + 1`` instants (the others have ``K`` rows)."""
 
 Array = NDArray[np.float64]
 
@@ -93,8 +101,41 @@ class SimResult:
 
     @property
     def dt(self) -> float:
-        """Guidance period [s]."""
+        """Guidance period [s] (of the stored samples: ``decimation`` periods when decimated)."""
         return float(self.t[1] - self.t[0])
+
+    def decimated(self, max_instants: int = DECIMATED_INSTANTS) -> SimResult:
+        """This run at every ``m``-th guidance instant, at most ``max_instants`` of them.
+
+        ``m = ceil(K / (max_instants - 1))``; the instants ``0, m, 2m, ...``
+        and the last one are kept, with the commands held from them (rows
+        ``0, m, 2m, ...`` of the ``K``-row arrays), so the pose, errors and
+        reference keep their values and the wheel speeds are sampled, not
+        averaged. ``meta["decimation"]`` is ``m``. A run of at most
+        ``max_instants`` instants is returned as it is.
+
+        Parameters
+        ----------
+        max_instants : int
+            At least 3.
+        """
+        if max_instants < 3:
+            raise ValueError(f"max_instants: must be at least 3, got {max_instants}")
+        K = self.qdot_cmd.shape[0]
+        if K + 1 <= max_instants:
+            return self
+        m = -(-K // (max_instants - 1))
+        states = np.arange(0, K + 1, m)
+        if states[-1] != K:
+            states = np.append(states, K)
+        rows = states[:-1]
+        kw = {k: (getattr(self, k)[states] if k in _STATE_ARRAYS else getattr(self, k)[rows])
+              for k in self.ARRAYS if k != "qdot_max"}
+        signals = {k: v[rows] if v.shape[:1] == (K,) else v[states] if v.shape[:1] == (K + 1,)
+                   else v for k, v in self.signals.items()}
+        return SimResult(**kw, qdot_max=self.qdot_max, task_names=list(self.task_names),
+                         fallbacks=self.fallbacks, meta={**self.meta, "decimation": int(m)},
+                         signals=signals)
 
     def to_npz(self, path: str | Path | BinaryIO, *, compact: bool = False) -> None:
         """Write to ``path`` (a file name or a binary file object; ``.npz``, no pickles).

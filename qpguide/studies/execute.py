@@ -18,22 +18,27 @@ import math
 import time
 import traceback
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from qpguide.guidance.base import GuidanceLaw
+from qpguide.guidance.batch import BATCHABLE
 from qpguide.guidance.registry import make_controller
-from qpguide.metrics import RunMetrics, compute_metrics
+from qpguide.metrics import RunMetrics, batch_series, compute_metrics, series_metrics
 from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
+from qpguide.sim.batch import simulate_batch
+from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec
 
-__all__ = ["RunOutcome", "execute", "build_controller", "run_robot"]
+__all__ = ["RunOutcome", "execute", "execute_batch", "execute_work", "plan_work", "batch_key",
+           "series_bytes", "build_controller", "run_robot", "MIN_BATCH", "MAX_BATCH"]
 
 
 @dataclass
@@ -79,6 +84,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     """Run ``spec``; an exception is caught and recorded, never raised."""
     record: dict[str, Any] = {**spec.description(), "fingerprint": spec.fingerprint()}
     t0 = time.perf_counter()
+    npz: bytes | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -92,9 +98,7 @@ def execute(spec: RunSpec) -> RunOutcome:
                                reference=spec.reference.name, initial=spec.initial.name,
                                plant_label=spec.plant.name)
             metrics = compute_metrics(result, spec.position_tol, spec.heading_tol)
-            buf = io.BytesIO()
-            result.to_npz(buf, compact=True)
-            npz: bytes | None = buf.getvalue()
+            npz = series_bytes(result, spec.series)
             record.update(status="ok", error="", traceback="",
                           metrics=_jsonable_metrics(metrics))
             if _explains_gap(spec):
@@ -108,6 +112,139 @@ def execute(spec: RunSpec) -> RunOutcome:
     record["wall_time"] = time.perf_counter() - t0
     record["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     return RunOutcome(spec.run_id, record, npz)
+
+
+def series_bytes(result: SimResult, series: str) -> bytes | None:
+    """What a run keeps of its time series: the compact ``.npz`` of ``result``, of its
+    decimated copy (:meth:`~qpguide.sim.result.SimResult.decimated`), or nothing."""
+    if series == "none":
+        return None
+    if series == "decimated":
+        result = result.decimated()
+    buf = io.BytesIO()
+    result.to_npz(buf, compact=True)
+    return buf.getvalue()
+
+
+# -- batches ------------------------------------------------------------------------------
+
+MIN_BATCH = 8
+"""Fewest runs worth a batch: below, :func:`~qpguide.sim.batch.simulate_batch` costs
+more than the runs one by one (break-even near 20 runs on the paper's robot)."""
+
+MAX_BATCH = 1000
+"""Most runs in one batch: about 150 MB of series per 30 s run at 100 Hz while metrics
+only are kept, and a whole batch is lost when a study is interrupted during it."""
+
+
+def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
+    """What runs must share to be executed as one batch, or ``None`` if ``spec`` cannot be.
+
+    A closed-form law (:data:`~qpguide.guidance.batch.BATCHABLE`, only ``c1``
+    among its options, so ``exact`` without ``a_max``) on the kinematic plant
+    without options; the runs of a batch share everything but the start pose,
+    the gains ``Kr``, ``Kphi``, the capacity ``c1`` and the controller label.
+    """
+    ctrl = spec.controller
+    if (ctrl.name not in BATCHABLE or set(ctrl.options) - {"c1"}
+            or spec.plant.plant != "kinematic" or spec.plant.options or spec.plant.lowlevel):
+        return None
+    return (spec.robot, spec.robot_path, json.dumps(spec.robot_overrides, sort_keys=True),
+            spec.robot_assets, ctrl.name, spec.priority, spec.plant.name,
+            spec.reference.name, spec.reference.type,
+            json.dumps(spec.reference.params, sort_keys=True, default=list), spec.duration,
+            spec.dt, spec.position_tol, spec.heading_tol, spec.series)
+
+
+def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
+    """Run ``specs`` (one :func:`batch_key`) as one batch; an exception is never raised.
+
+    Each outcome is the one :func:`execute` gives its run (metrics equal
+    within round-off: ``tests/test_batch.py``), with ``"batch_size"`` in its
+    record and the batch's wall time shared equally. If the batch raises,
+    every run is executed alone, so that each failure is recorded with its run.
+    """
+    if len(specs) == 1:
+        return [execute(specs[0])]
+    t0 = time.perf_counter()
+    first = specs[0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            robot = run_robot(first)
+            laws = [build_controller(s, robot) for s in specs]
+            kr = [np.array(law.position_task.matrix) for law in laws]
+            kphi = [law.heading_task.kphi for law in laws]
+            c1 = [cast(Any, law).c1 for law in laws] if hasattr(laws[0], "c1") else None
+            reference = first.reference.build()
+            gap = [_explains_gap(s) for s in specs]
+            full = first.series != "none" or any(gap)
+            batch = simulate_batch(robot, laws[0], reference,
+                                   np.array([s.initial.pose for s in specs]), first.duration,
+                                   first.dt, kr=np.array(kr), kphi=kphi, c1=c1,
+                                   record="full" if full else "metrics")
+            metrics = series_metrics(batch_series(batch), first.position_tol,
+                                     first.heading_tol)
+        except Exception:  # noqa: BLE001 - every run again alone, each failure with its run
+            return [execute(s) for s in specs]
+    texts = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+    outcomes = []
+    for i, spec in enumerate(specs):
+        record: dict[str, Any] = {**spec.description(), "fingerprint": spec.fingerprint(),
+                                  "status": "ok", "error": "", "traceback": "",
+                                  "metrics": _jsonable_metrics(metrics[i]),
+                                  "batch_size": len(specs)}
+        npz = None
+        if full:
+            result = batch.result(i)
+            result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
+                               label=spec.controller.label, reference=spec.reference.name,
+                               initial=spec.initial.name, plant_label=spec.plant.name)
+            npz = series_bytes(result, spec.series)
+            if gap[i]:
+                record["gap"] = _gap_record(spec, robot, result)
+        record["warnings"] = texts
+        outcomes.append(RunOutcome(spec.run_id, record, npz))
+    wall = (time.perf_counter() - t0) / len(specs)
+    for o in outcomes:
+        o.record["wall_time"] = wall
+    return outcomes
+
+
+def execute_work(item: Sequence[RunSpec]) -> list[RunOutcome]:
+    """Run one item of work: one run (:func:`execute`) or a batch (:func:`execute_batch`)."""
+    if len(item) == 1:
+        return [execute(item[0])]
+    return execute_batch(item)
+
+
+def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...]]:
+    """The items of work of ``specs``: batches of runs that share a :func:`batch_key`,
+    single runs for the rest.
+
+    A group is split into about equal batches of at most :data:`MAX_BATCH`
+    runs, at least one per worker (so ``--jobs 2`` shares a group between
+    two workers) and of at least :data:`MIN_BATCH` runs; groups smaller than
+    that run one by one. Batches come first, in the order of their first run.
+    """
+    groups: dict[tuple[Any, ...], list[RunSpec]] = {}
+    singles: list[tuple[RunSpec, ...]] = []
+    for spec in specs:
+        key = batch_key(spec)
+        if key is None:
+            singles.append((spec,))
+        else:
+            groups.setdefault(key, []).append(spec)
+    batches: list[tuple[RunSpec, ...]] = []
+    for group in groups.values():
+        n = len(group)
+        if n < MIN_BATCH:
+            singles.extend((s,) for s in group)
+            continue
+        parts = max(-(-n // MAX_BATCH), min(max(workers, 1), n // MIN_BATCH))
+        size = -(-n // parts)
+        batches.extend(tuple(group[i:i + size]) for i in range(0, n, size))
+    return batches + singles
 
 
 def _explains_gap(spec: RunSpec) -> bool:

@@ -60,6 +60,9 @@ class RunSpec:
         [1/s].
     position_tol, heading_tol : float
         [m], [rad].
+    robot_assets : tuple of str
+    series : {"full", "decimated", "none"}
+        The time series the run keeps (``[storage] series``).
     """
 
     run_id: str
@@ -78,6 +81,7 @@ class RunSpec:
     position_tol: float
     heading_tol: float
     robot_assets: tuple[str, ...] = ()
+    series: str = "full"
 
     @property
     def axes(self) -> dict[str, Any]:
@@ -98,8 +102,12 @@ class RunSpec:
         }
 
     def description(self) -> dict[str, Any]:
-        """JSON-able description of the run (stored beside its results)."""
-        return {
+        """JSON-able description of the run (stored beside its results).
+
+        ``series`` appears only when it is not ``"full"``, so runs of studies
+        without a ``[storage]`` section keep the fingerprints they had.
+        """
+        out: dict[str, Any] = {
             "run_id": self.run_id,
             **self.axes,
             "robot_path": self.robot_path,
@@ -116,6 +124,9 @@ class RunSpec:
             "position_tol": self.position_tol,
             "heading_tol": self.heading_tol,
         }
+        if self.series != "full":
+            out["series"] = self.series
+        return out
 
     def fingerprint(self) -> str:
         """SHA-256 (16 hex digits) of :meth:`description`, the robot's files and the version.
@@ -148,7 +159,7 @@ def _runs_for(study: Study, robot: RobotSpec, assets: tuple[str, ...], ref: Refe
             controller=ctrl, priority=prio, plant=plant,
             reference=ref, initial=init, duration=study.duration, dt=study.dt, kr=study.kr,
             kphi=study.kphi, position_tol=study.position_tol, heading_tol=study.heading_tol,
-            robot_assets=assets,
+            robot_assets=assets, series=study.series,
         )
         for prio in ctrl.priorities
     ]

@@ -28,7 +28,7 @@ from typing import Any
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
 from qpguide.sim.simulate import simulate
-from qpguide.studies.execute import RunOutcome, build_controller, execute, run_robot
+from qpguide.studies.execute import RunOutcome, build_controller, execute_work, plan_work, run_robot
 from qpguide.studies.expand import RunSpec, expand
 from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder, run_provenance
@@ -174,14 +174,16 @@ def _entry_index(entries: Sequence[Any], entry: Any) -> int | str:
     return "?"
 
 
-def _serial(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
-            ) -> Iterator[RunOutcome]:
-    for spec in todo:
-        yield execute(spec)
+Work = Sequence[tuple[RunSpec, ...]]
+"""Items of work (:func:`~qpguide.studies.execute.plan_work`): a run, or a batch of runs."""
 
 
-def _process(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
-             ) -> Iterator[RunOutcome]:
+def _serial(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
+    for item in todo:
+        yield execute_work(item)
+
+
+def _process(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -191,7 +193,7 @@ def _process(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init, initargs=(os.getpid(),))
     try:
-        futures = [pool.submit(execute, s) for s in todo]
+        futures = [pool.submit(execute_work, item) for item in todo]
         for fut in as_completed(futures):
             yield fut.result()
     except BrokenProcessPool:
@@ -204,7 +206,7 @@ def _process(todo: Sequence[RunSpec], jobs: int, scheduler: str | None
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _dask(todo: Sequence[RunSpec], jobs: int, scheduler: str | None) -> Iterator[RunOutcome]:
+def _dask(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -222,7 +224,7 @@ def _dask(todo: Sequence[RunSpec], jobs: int, scheduler: str | None) -> Iterator
             raise StudyError(f"--scheduler {scheduler}: cannot connect: {exc} (check the "
                              "address of the Dask scheduler, e.g. tcp://host:8786)") from None
     try:
-        futures = client.map(execute, list(todo), pure=False)
+        futures = client.map(execute_work, list(todo), pure=False)
         for fut in as_completed(futures):
             yield fut.result()
     finally:
@@ -231,7 +233,7 @@ def _dask(todo: Sequence[RunSpec], jobs: int, scheduler: str | None) -> Iterator
             cluster.close()
 
 
-_BACKENDS: dict[str, Callable[[Sequence[RunSpec], int, str | None], Iterator[RunOutcome]]] = {
+_BACKENDS: dict[str, Callable[[Work, int, str | None], Iterator[list[RunOutcome]]]] = {
     "serial": _serial, "process": _process, "dask": _dask,
 }
 
@@ -322,6 +324,8 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
                 warnings.warn(problem, stacklevel=2)
             if not reuse:
                 todo.append(s)
+        for problem in folder.pack_problems:
+            warnings.warn(problem, stacklevel=2)
         skipped = len(specs) - len(todo)
         if todo:
             preflight(study, todo)
@@ -330,14 +334,16 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         failed = 0
         bar = _Progress(study.name, len(specs), skipped, progress)
         try:
-            for outcome in _BACKENDS[executor](todo, jobs, scheduler):
-                outcome.record["provenance"] = stamp
-                folder.store(outcome)
-                if outcome.record["status"] != "ok":
-                    failed += 1
-                if on_outcome is not None:
-                    on_outcome(outcome)
-                bar.update(outcome.record["status"] != "ok")
+            for outcomes in _BACKENDS[executor](plan_work(todo, jobs), jobs, scheduler):
+                for outcome in outcomes:
+                    outcome.record["provenance"] = stamp
+                folder.store_batch(outcomes)
+                for outcome in outcomes:
+                    if outcome.record["status"] != "ok":
+                        failed += 1
+                    if on_outcome is not None:
+                        on_outcome(outcome)
+                    bar.update(outcome.record["status"] != "ok")
         finally:
             bar.close()
         rows = folder.table_rows(specs, feas)

@@ -75,6 +75,15 @@ Schema::
     position_error = [0.5, 2.0]      # |e_r| range [m], within 0..1000 m; direction uniform
     heading_error_deg = [0.0, 180.0] # |e_phi| range [deg], within 0..180 deg; sign uniform
 
+    [storage]                        # optional: what each run keeps besides its metrics
+    series = "full"                  # "full" (default): every time series, for the report's
+                                     # plots; "decimated": every series at most 301 instants
+                                     # (metrics from the full run); "none": metrics only
+
+    [design]                         # optional: a controller design for 'qpguide tune';
+                                     # its keys are documented and checked in
+                                     # qpguide.design.schema
+
 Every number has a plausible range (above): a value outside is refused naming
 the file, the field, the range and the fix. Booleans are TOML booleans
 (``compiled = "no"`` is an error, not true). The file is read as UTF-8.
@@ -111,6 +120,7 @@ from qpguide.tasks import position_gain
 
 __all__ = [
     "Study",
+    "SERIES_MODES",
     "RobotSpec",
     "ControllerSpec",
     "PlantSpec",
@@ -383,6 +393,11 @@ class Study:
     initials : tuple of InitialSpec
         The named initial poses.
     random_initial : RandomInitial or None
+    design : Mapping or None
+        The ``[design]`` table as written (:mod:`qpguide.design.schema` checks it).
+    series : {"full", "decimated", "none"}
+        ``[storage] series``: the time series each run keeps
+        (:data:`SERIES_MODES`).
     """
 
     name: str
@@ -403,6 +418,8 @@ class Study:
     initials: tuple[InitialSpec, ...]
     random_initial: RandomInitial | None
     order_margin: float = ORDER_MARGIN
+    design: Mapping[str, Any] | None = None
+    series: str = "full"
 
     @property
     def seed(self) -> int | None:
@@ -464,12 +481,31 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     if random_initial is not None and any(i.name.startswith("random") for i in initials):
         raise top.fail("initial", "names starting with 'random' are reserved for "
                        "[random_initial] samples", "rename the initial condition")
+    # [design]: kept as written here, parsed and checked by qpguide.design.schema
+    design = top.raw("design", None)
+    if design is not None and not isinstance(design, Mapping):
+        raise top.fail("design", f"must be a table, got {design!r}", "use a [design] table")
+    series = _storage(top)
     top.finish()
     return Study(name=name, description=description, source=source, text=text, robots=robots,
                  duration=duration, dt=dt, priorities=priorities, plants=plants, kr=kr,
                  kphi=kphi, position_tol=position_tol, heading_tol=heading_tol,
                  controllers=controllers, references=refs, initials=initials,
-                 random_initial=random_initial, order_margin=order_margin)
+                 random_initial=random_initial, order_margin=order_margin,
+                 design=design, series=series)
+
+
+SERIES_MODES = ("full", "decimated", "none")
+"""Values of ``[storage] series``: every time series, a decimated copy, or none."""
+
+
+def _storage(top: Fields) -> str:
+    if not top.has("storage"):
+        return "full"
+    f = top.sub("storage")
+    series = f.string("series", "full", choices=SERIES_MODES)
+    f.finish()
+    return series
 
 
 def _rng(name: str) -> dict[str, Any]:

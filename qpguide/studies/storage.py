@@ -112,6 +112,7 @@ from qpguide.results.integrity import (
     series_fingerprint,
     series_problem,
 )
+from qpguide.results.packs import pack_bytes, pack_files, pack_name, read_pack
 from qpguide.results.table import (
     FEASIBILITY_COLUMNS,
     METRIC_FIELDS,
@@ -231,6 +232,9 @@ class ResultsFolder:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.runs = self.root / "runs"
+        self._packed: dict[str, tuple[dict[str, Any], Path]] | None = None
+        self.pack_problems: list[str] = []
+        """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
         return self.runs / f"{run_id}{suffix}"
@@ -320,15 +324,37 @@ class ResultsFolder:
                 atomic_write(models / f"{rs.name}.overrides.json", _json_bytes(overrides))
                 atomic_write(models / f"{rs.name}.toml", rs.path.read_bytes())
 
+    def _packs(self) -> dict[str, tuple[dict[str, Any], Path]]:
+        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`)."""
+        if self._packed is None:
+            self._packed = {}
+            for path in pack_files(self.runs):
+                records, problem = read_pack(path)
+                if records is None:
+                    self.pack_problems.append(f"{path}: the pack of run records {problem}; "
+                                              "its runs are computed again")
+                    continue
+                for run_id, rec in records.items():
+                    self._packed[run_id] = (rec, path)
+        return self._packed
+
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, str | None]:
         """The stored record of a run and ``None``, or ``None`` and what is wrong with it
-        (``None`` and ``None``: there is no record)."""
+        (``None`` and ``None``: there is no record). ``runs/<id>.json`` first, then the
+        record packs."""
         p = self.run_file(run_id, ".json")
         try:
             with open(p, encoding="utf-8") as f:
                 rec = json.load(f)
         except FileNotFoundError:
-            return None, None
+            packed = self._packs().get(run_id)
+            if packed is None:
+                return None, None
+            rec, pack = packed
+            problem = record_problem(rec, run_id)
+            if problem is not None:
+                return None, f"(in the pack {pack.name}) {problem}"
+            return rec, None
         except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             return None, f"is not a readable JSON record ({type(exc).__name__}: {exc})"
         problem = record_problem(rec, run_id)
@@ -364,6 +390,8 @@ class ResultsFolder:
         if rec is None or rec["status"] != "ok":
             return False, None
         checksum = rec.get(SERIES_CHECKSUM)
+        if rec["fingerprint"] == fingerprint and rec.get("series", "full") == "none":
+            return True, None  # metrics only: there is no time series to check
         if rec["fingerprint"] != fingerprint:
             # a changed study or robot, unless the series says the record was edited
             if series_fingerprint(npz_path) == fingerprint:
@@ -400,6 +428,60 @@ class ResultsFolder:
                 if stale.exists():
                     stale.unlink()
             atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
+            self._unpack({outcome.run_id})
+
+    def store_batch(self, outcomes: Sequence[RunOutcome]) -> None:
+        """Write the time series of a batch of runs (those that keep one), then their
+        records as one pack (:mod:`qpguide.results.packs`), each file atomically.
+
+        Records of these runs stored earlier elsewhere (their own ``.json``, or
+        another pack) are removed afterwards, so every record lives in one place.
+
+        Raises
+        ------
+        StudyError
+            A file cannot be written (no space left, the folder became read-only).
+        """
+        if len(outcomes) == 1:
+            self.store(outcomes[0])
+            return
+        ids = [o.run_id for o in outcomes]
+        name = pack_name(ids)
+        with self.writing(f"the batch of runs {ids[0]} ... ({len(ids)} runs)"):
+            for o in outcomes:
+                stale = self.run_file(o.run_id, ".npz")
+                if o.npz is not None:
+                    o.record[SERIES_CHECKSUM] = hashlib.sha256(o.npz).hexdigest()
+                    atomic_write(stale, o.npz)
+                else:
+                    o.record.pop(SERIES_CHECKSUM, None)
+                    if stale.exists():
+                        stale.unlink()
+            path = self.runs / name
+            atomic_write(path, pack_bytes({o.run_id: o.record for o in outcomes}))
+            for run_id in ids:
+                self.run_file(run_id, ".json").unlink(missing_ok=True)
+            self._unpack(set(ids), keep=path)
+            packed = self._packs()
+            for o in outcomes:
+                packed[o.run_id] = (o.record, path)
+
+    def _unpack(self, run_ids: set[str], keep: Path | None = None) -> None:
+        """Remove ``run_ids`` from every pack but ``keep`` (they are stored anew)."""
+        packed = self._packs()
+        touched = {packed[r][1] for r in run_ids if r in packed and packed[r][1] != keep}
+        for path in touched:
+            records, _ = read_pack(path)
+            for r in run_ids:
+                if r in packed and packed[r][1] == path:
+                    del packed[r]
+            if records is None:
+                continue
+            rest = {k: v for k, v in records.items() if k not in run_ids}
+            if rest:
+                atomic_write(path, pack_bytes(rest))
+            else:
+                path.unlink(missing_ok=True)
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:

@@ -1,0 +1,63 @@
+"""Record packs: the records of one batch of runs in one file, ``runs/batch-<id>.json``.
+
+A batch of runs (:func:`qpguide.sim.batch.simulate_batch`, executed by the
+study runner) finishes all at once, and a study of 10^4 metrics-only runs
+would otherwise write 10^4 small files (each taking a whole file-system
+block, about 40 MB, and one ``fsync`` each). Its records are therefore
+written together, atomically, as one JSON object::
+
+    {"format": "qpguide run records", "version": 1, "records": {run_id: record, ...}}
+
+Each record is exactly what ``runs/<run_id>.json`` would hold, and is
+checked the same way (:func:`~qpguide.results.integrity.record_problem`).
+A run's record lives in one place only: the writer that stores a run again
+(alone or in another batch) removes it from the pack that held it
+(:mod:`qpguide.studies.storage`); readers look at ``runs/<run_id>.json``
+first, then the packs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+__all__ = ["PACK_FORMAT", "PACK_PREFIX", "pack_name", "pack_bytes", "read_pack", "pack_files"]
+
+PACK_FORMAT = "qpguide run records"
+PACK_PREFIX = "batch-"
+
+
+def pack_name(run_ids: Iterable[str]) -> str:
+    """File name of the pack of these runs: ``batch-<16 hex digits of their ids>.json``."""
+    h = hashlib.sha256("\n".join(sorted(run_ids)).encode()).hexdigest()[:16]
+    return f"{PACK_PREFIX}{h}.json"
+
+
+def pack_bytes(records: Mapping[str, dict[str, Any]]) -> bytes:
+    """The pack file of ``records`` (run id -> record)."""
+    return json.dumps({"format": PACK_FORMAT, "version": 1, "records": dict(records)},
+                      allow_nan=True, separators=(",", ":")).encode()
+
+
+def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The records of a pack (run id -> record, each unchecked) and ``None``, or ``None``
+    and what is wrong with the file."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError) as exc:
+        return None, f"is not readable JSON ({type(exc).__name__}: {exc})"
+    if (not isinstance(data, dict) or data.get("format") != PACK_FORMAT
+            or not isinstance(data.get("records"), dict)):
+        return None, "is not a pack of run records (no 'format' and 'records')"
+    return data["records"], None
+
+
+def pack_files(runs: Path) -> list[Path]:
+    """The pack files of a ``runs/`` folder, by name."""
+    if not runs.is_dir():
+        return []
+    return sorted(runs.glob(f"{PACK_PREFIX}*.json"))
