@@ -68,6 +68,9 @@ def _first_records(res: Results, key: Any) -> dict[Any, dict[str, Any]]:
     return out
 
 
+MAX_LISTED_STARTS = 200
+"""Start poses listed in Appendix A (a 10^4-run study lists the first ones and the count)."""
+
 RUN_KEYS = frozenset({"robot", "robot_source", "controller", "priority", "dt",
                       "controller_options", "run_id", "label", "reference", "initial",
                       "plant_label", "fingerprint", "traction_peak", "traction_exceeded",
@@ -129,7 +132,7 @@ def setup_lines(res: Results) -> list[str]:
     if rand:
         lines.append(f"  random starts drawn by the study: {_json(rand)}")
     cells = []
-    for (robot, init), rec in poses.items():
+    for (robot, init), rec in list(poses.items())[:MAX_LISTED_STARTS]:
         x, y, phi = rec.get("pose0", (math.nan,) * 3)
         robot_txt = f"{robot} " if len(res.robots()) > 1 else ""
         cells.append(f"{robot_txt}{init}: ({x:+.4f}, {y:+.4f}, {_deg(phi):+8.3f})")
@@ -137,6 +140,9 @@ def setup_lines(res: Results) -> list[str]:
     per_line = max(1, 170 // max(width, 1))
     for i in range(0, len(cells), per_line):
         lines.append("  " + "".join(c.ljust(width) for c in cells[i:i + per_line]))
+    if len(poses) > MAX_LISTED_STARTS:
+        lines.append(f"  ... and {len(poses) - MAX_LISTED_STARTS} more: every run's record "
+                     "(runs/) holds its pose0, and the seeded draw above reproduces them")
     return lines
 
 

@@ -5,6 +5,7 @@ Reporting reads this type and nothing else (graphics read only data).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import zipfile
 import zlib
@@ -111,8 +112,8 @@ class SimResult:
         and the last one are kept, with the commands held from them (rows
         ``0, m, 2m, ...`` of the ``K``-row arrays), so the pose, errors and
         reference keep their values and the wheel speeds are sampled, not
-        averaged. ``meta["decimation"]`` is ``m``. A run of at most
-        ``max_instants`` instants is returned as it is.
+        averaged. ``meta["decimation"]`` is ``m`` (1: a run of at most
+        ``max_instants`` instants, kept whole).
 
         Parameters
         ----------
@@ -123,7 +124,7 @@ class SimResult:
             raise ValueError(f"max_instants: must be at least 3, got {max_instants}")
         K = self.qdot_cmd.shape[0]
         if K + 1 <= max_instants:
-            return self
+            return dataclasses.replace(self, meta={**self.meta, "decimation": 1})
         m = -(-K // (max_instants - 1))
         states = np.arange(0, K + 1, m)
         if states[-1] != K:
@@ -208,6 +209,11 @@ class SimResult:
 
 COMPACT_FORMAT = 2
 """Version of the compact ``.npz`` format written by ``to_npz(compact=True)``."""
+
+ZLIB_LEVEL = 3
+"""zlib level of the compact payload. Measured on a 30 s sigma run of 3001 samples:
+level 9 takes 18 ms for 41.4 kB, level 3 5.6 ms for 44.5 kB; compressing was the
+largest cost of a batched run."""
 
 FIXED_BITS = 24
 """Significant bits of a ``fixed`` column: float32's, at the column's largest magnitude."""
@@ -394,7 +400,7 @@ def _compact_arrays(res: SimResult) -> dict[str, NDArray[Any]]:
     named += [(f"signal__{k}", v) for k, v in res.signals.items()]
     for name, a in named:
         entry, data = _encode(name, a, res.meta)
-        blob = zlib.compress(data, 9) if data else b""
+        blob = zlib.compress(data, ZLIB_LEVEL) if data else b""
         entry.update(offset=offset, length=len(blob))
         index[name] = entry
         chunks.append(blob)

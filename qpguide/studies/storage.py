@@ -10,11 +10,24 @@ Layout::
     <results>/runs/<id>.npz       time series of one run (compact format, below)
     <results>/runs/<id>.json      its record: description, fingerprint, status, metrics,
                                   provenance
+    <results>/runs/batch-<h>.json the records of one batch of runs, together
+                                  (:mod:`qpguide.results.packs`)
     <results>/metrics.csv         one row per run (and metrics.parquet)
+
+What a run keeps of its time series is the study's ``[storage] series``:
+``"full"`` (default) every series as below; ``"decimated"`` the run at every
+``m``-th guidance instant, at most 301 of them
+(:meth:`~qpguide.sim.result.SimResult.decimated`), enough for the report's
+plots; ``"none"`` no ``.npz`` at all (the record says ``"series": "none"``).
+Metrics are always computed from the full run. Runs executed as one batch
+(:func:`~qpguide.studies.execute.execute_batch`) are stored with
+:meth:`ResultsFolder.store_batch`: their series one file each, then their
+records in one pack file; a record lives in one place only.
 
 Every file is written to a temporary name in the same folder and moved into
 place with :func:`os.replace`, so a killed study leaves whole files only. A
-run's ``.json`` is written after its ``.npz`` and marks it finished; a
+run's ``.json`` (or its batch's pack) is written after its ``.npz`` and marks
+it finished; a
 resumed study skips a run whose record exists with status ``"ok"`` and the
 same fingerprint (changing the study or the robot file reruns it). Runs that
 raised are recorded with their error and run again on resume.
@@ -89,8 +102,8 @@ earlier versions (one float64 ``.npy`` entry per array). Per array:
 Metrics are computed in the worker from the full-precision series and
 stored in the run's ``.json``; the report reads them from ``metrics.csv``
 and draws the series (none of it differences the reduced-precision arrays).
-The montecarlo study (800 runs of 3001 samples) takes about 35 MB instead of
-332 MB.
+The montecarlo study (800 runs of 3001 samples) took about 35 MB instead of
+332 MB in this format; it now keeps decimated series (1000 runs, about 17 MB).
 """
 
 from __future__ import annotations

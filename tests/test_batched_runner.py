@@ -1,0 +1,186 @@
+"""The study runner's batches: same results as one run at a time, resumable, storage modes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qpguide.studies.execute as execute_mod
+from factories import MODELS
+from qpguide.errors import StudyError
+from qpguide.reporting.pdf import write_report
+from qpguide.reporting.results import Results
+from qpguide.results.packs import pack_files
+from qpguide.sim.result import SimResult
+from qpguide.studies.execute import MIN_BATCH, plan_work
+from qpguide.studies.expand import expand
+from qpguide.studies.runner import run_study
+from qpguide.studies.schema import load_study
+
+STARTS = 2 * MIN_BATCH + 3
+
+
+def _study(tmp_path: Path, series: str = "full", name: str = "batched") -> Path:
+    text = f"""
+name = "{name}"
+robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
+duration = 2.0
+dt = 0.02
+priorities = ["position", "heading"]
+[storage]
+series = "{series}"
+[[controller]]
+name = "sigma"
+[[controller]]
+name = "exact"
+label = "exact_c1"
+options = {{ c1 = 0.8 }}
+[[controller]]
+name = "lexqp"
+[[reference]]
+name = "circle"
+type = "circle"
+radius = 1.0
+speed = 0.2
+[[initial]]
+name = "paper"
+pose = [-1.0, -1.0, 90.0]
+[random_initial]
+count = {STARTS}
+seed = 3
+position_error = [0.5, 2.0]
+heading_error_deg = [0.0, 180.0]
+"""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _rows(folder: Path) -> dict[str, dict[str, str]]:
+    with open(folder / "metrics.csv", newline="") as f:
+        return {r["run_id"]: r for r in csv.DictReader(f)}
+
+
+def test_plan_work_batches_the_closed_forms_only(tmp_path: Path) -> None:
+    specs = expand(load_study(_study(tmp_path)))
+    items = plan_work(specs, workers=2)
+    assert sorted(s.run_id for item in items for s in item) == sorted(s.run_id for s in specs)
+    batches = [item for item in items if len(item) > 1]
+    assert batches and all(len(b) >= MIN_BATCH for b in batches)
+    for b in batches:
+        assert {s.controller.name for s in b} <= {"sigma", "exact"}
+        assert len({(s.controller.name, s.priority) for s in b}) == 1
+    # each (law, priority) group of 1 + STARTS runs is shared between the two workers
+    assert len(batches) == 2 * 2 * 2
+    assert all(len(item) == 1 and item[0].controller.name == "lexqp"
+               for item in items if len(item) == 1)
+
+
+def test_batches_give_the_metrics_of_single_runs(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    study = load_study(_study(tmp_path))
+    batched = run_study(study, tmp_path / "batched", progress=False)
+    assert batched.failed == 0
+    packs = pack_files(tmp_path / "batched" / "runs")
+    assert packs, "the closed-form runs were not batched"
+    monkeypatch.setattr(execute_mod, "MIN_BATCH", 10**9)  # every run alone
+    single = run_study(study, tmp_path / "single", progress=False)
+    assert not pack_files(tmp_path / "single" / "runs")
+    a, b = _rows(tmp_path / "batched"), _rows(tmp_path / "single")
+    assert a.keys() == b.keys() and batched.executed == single.executed == len(a)
+    timing = {"cmd_time_median", "cmd_time_p99", "wall_time"}
+    for run_id, ra in a.items():
+        for col, va in ra.items():
+            vb = b[run_id][col]
+            if col in timing or va == vb:
+                continue
+            assert float(va) == pytest.approx(float(vb), rel=0, abs=1e-9), (run_id, col)
+    # the time series too, and the report reads both folders
+    rid = next(r for r in a if ".random004." in r and ".sigma.heading" in r)
+    sa = SimResult.from_npz(tmp_path / "batched" / "runs" / f"{rid}.npz")
+    sb = SimResult.from_npz(tmp_path / "single" / "runs" / f"{rid}.npz")
+    np.testing.assert_allclose(sa.pose, sb.pose, rtol=0, atol=1e-6)  # fixed-point storage
+    np.testing.assert_allclose(sa.e_r, sb.e_r, rtol=0, atol=1e-9)
+    assert sa.meta["run_id"] == rid and sa.meta["batch_size"] > 1
+
+
+def test_a_batched_study_resumes_and_recomputes_what_is_lost(tmp_path: Path) -> None:
+    study = load_study(_study(tmp_path))
+    out = tmp_path / "out"
+    first = run_study(study, out, progress=False)
+    again = run_study(study, out, progress=False)
+    assert again.executed == 0 and again.skipped == first.executed
+    packs = pack_files(out / "runs")
+    lost = json.loads(packs[0].read_text())["records"]
+    packs[0].unlink()
+    third = run_study(study, out, progress=False)
+    assert third.executed == len(lost)
+    # a damaged pack is named, and its runs computed again
+    pack = pack_files(out / "runs")[0]
+    n = len(json.loads(pack.read_text())["records"])
+    pack.write_text("{not json")
+    with pytest.warns(UserWarning, match=pack.name):
+        fourth = run_study(study, out, progress=False)
+    assert fourth.executed == n
+    Results(out)  # the folder verifies
+
+
+def test_a_run_stored_again_alone_leaves_its_pack(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    study = load_study(_study(tmp_path))
+    out = tmp_path / "out"
+    run_study(study, out, progress=False)
+    monkeypatch.setattr(execute_mod, "MIN_BATCH", 10**9)
+    run_study(study, out, progress=False, fresh=True)
+    assert not pack_files(out / "runs")  # every record moved to its own file
+    assert len(list((out / "runs").glob("*.json"))) == len(expand(study))
+    Results(out)
+
+
+def test_a_failing_batch_runs_its_runs_alone(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("batch failed")
+
+    monkeypatch.setattr(execute_mod, "simulate_batch", broken)
+    outcome = run_study(load_study(_study(tmp_path)), tmp_path / "out", progress=False)
+    assert outcome.failed == 0
+    packs = pack_files(tmp_path / "out" / "runs")
+    assert packs  # stored together, as they came back
+    for pack in packs:
+        for rec in json.loads(pack.read_text())["records"].values():
+            assert rec["status"] == "ok" and "batch_size" not in rec  # each computed alone
+
+
+def test_metrics_only_storage(tmp_path: Path) -> None:
+    study = load_study(_study(tmp_path, "none", "lean"))
+    out = tmp_path / "out"
+    outcome = run_study(study, out, progress=False)
+    assert outcome.failed == 0
+    assert not list((out / "runs").glob("*.npz"))
+    res = Results(out)
+    rid = next(r["run_id"] for r in res.rows if r["controller"] == "sigma")
+    assert not res.has_series(rid)
+    with pytest.raises(StudyError, match='series = "none"'):
+        res.run(rid)
+    info = write_report(out, tmp_path / "lean.pdf")
+    assert "scenario" not in info.sections and "random" in info.sections
+    assert run_study(study, out, progress=False).executed == 0  # resumes without series
+
+
+def test_decimated_storage(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_study(load_study(_study(tmp_path, "decimated", "thin")), out, progress=False)
+    for rid, row in _rows(out).items():
+        sim = SimResult.from_npz(out / "runs" / f"{rid}.npz")
+        assert sim.t.size <= 301 and sim.meta["decimation"] >= 1
+        assert sim.t[-1] == pytest.approx(2.0)
+        # metrics come from the full run: its settling time is on the 0.02 s grid
+        ts = float(row["settle_position"])
+        if not math.isnan(ts):
+            assert round(ts / 0.02) == pytest.approx(ts / 0.02, abs=1e-6)
