@@ -17,6 +17,7 @@ __all__ = ["SECTIONS", "main"]
 
 SECTIONS: dict[str, str] = {
     "guidance": "qpguide.bench.guidance",
+    "batch": "qpguide.bench.batch",
     "mpc": "qpguide.bench.mpc",
     "qp": "qpguide.bench.qp",
     "study": "qpguide.bench.study",

@@ -211,11 +211,11 @@ class BatchLaw:
         errors = (ex, ey, e_phi, c, s)
         if kind in ("unsaturated", "clip", "scale"):
             return self._baseline(pffx + pfbx, pffy + pfby, wff + wfb, errors)
-        tasks = self._tasks(pffx, pffy, pfbx, pfby, wff, wfb)
+        tasks, norms = self._tasks(pffx, pffy, pfbx, pfby, wff, wfb)
         if kind == "sigma":
-            w, report, sat = self._sigma_weights(tasks)
+            w, report, sat = self._sigma_weights(norms)
         else:
-            w, report, sat = self._exact_weights(tasks)
+            w, report, sat = self._exact_weights(tasks, norms)
         if self.position_first:
             a_pff, a_pfb, a_wff, a_wfb = w
         else:
@@ -227,16 +227,26 @@ class BatchLaw:
     # -- the tasks ------------------------------------------------------------------------
 
     def _tasks(self, pffx: Array, pffy: Array, pfbx: Array, pfby: Array, wff: Array,
-               wfb: Array) -> list[Array]:
-        """The four normalised task vectors (N, B), priority order (``task_vectors``)."""
+               wfb: Array) -> tuple[list[Array], list[Array]]:
+        """The four normalised task vectors (N, B) and their norms ``max_j |v_j|`` (B,),
+        priority order (``task_vectors``).
+
+        A rotation task is ``ja_n w``: its norm is ``|w| max_j |ja_n_j|``, equal
+        bit for bit to the largest ``|ja_n_j w|`` (rounding is monotone and
+        sign-symmetric), and one product per run instead of N.
+        """
         a, b = self.rows_a, self.rows_b
         pff = a * pffx + b * pffy
         pfb = a * pfbx + b * pfby
         hff = self.ja_n * wff
         hfb = self.ja_n * wfb
+        n_pff = np.abs(pff).max(axis=0)  # = max(max(v), -min(v)) of the scalar law, exactly
+        n_pfb = np.abs(pfb).max(axis=0)
+        n_hff = np.abs(wff) * self.ja_inf
+        n_hfb = np.abs(wfb) * self.ja_inf
         if self.position_first:
-            return [pff, pfb, hff, hfb]
-        return [hff, hfb, pff, pfb]
+            return [pff, pfb, hff, hfb], [n_pff, n_pfb, n_hff, n_hfb]
+        return [hff, hfb, pff, pfb], [n_hff, n_hfb, n_pff, n_pfb]
 
     def _wheels(self, vx: Array, vy: Array, w: Array) -> Array:
         J = self.J
@@ -260,58 +270,69 @@ class BatchLaw:
 
     # -- the weights ----------------------------------------------------------------------
 
-    def _sigma_weights(self, tasks: list[Array]) -> tuple[list[Array], Report, NDArray[np.bool_]]:
+    def _sigma_weights(self, norms: list[Array]
+                       ) -> tuple[list[Array], Report, NDArray[np.bool_]]:
         """Eqs. (31)-(34) per run (:func:`~qpguide.saturation.saturation_weights`)."""
-        # ``max_j |v_j|``: for the rotation tasks this equals the scalar law's
-        # ``|w| max_j |ja_j|`` bit for bit (rounding is monotone and sign-symmetric)
-        norms = [np.max(np.abs(v), axis=0) for v in tasks]
         c = self.c1.copy()
         weights, caps = [], []
         sat = np.zeros(self.size, dtype=bool)
+        zeros = np.zeros(self.size)
         with np.errstate(divide="ignore", invalid="ignore"):
             for x in norms:
                 caps.append(c)
+                if not x.any():  # the task is zero in every run
+                    weights.append(zeros)
+                    continue
                 zero = x == 0.0
                 below = x < c
                 w = np.where(zero, 0.0, np.where(below, 1.0, c / x))
                 c = np.where(zero, c, np.where(below, c - x, 0.0))
                 weights.append(w)
-                sat |= (w < 1.0) & (x > 0.0)
+                sat |= (w < 1.0) & ~zero
+
         def report() -> tuple[Array, Array]:
             return _idle_zero(weights, norms), np.array(caps)
 
         return weights, report, sat
 
-    def _exact_weights(self, tasks: list[Array]) -> tuple[list[Array], Report, NDArray[np.bool_]]:
+    def _exact_weights(self, tasks: list[Array], norms: list[Array]
+                       ) -> tuple[list[Array], Report, NDArray[np.bool_]]:
         """The ratio test of ``exact`` per run (:func:`~qpguide.guidance.exact.exact_weights`).
 
         Exact rewrites of the scalar steps that save array operations: on the
         first task ``p = 0``, so ``alpha = min(1, c1 / ||v||)`` and the new load
         is ``alpha ||v||`` (rounding is monotone); a ratio
         ``(c1 + p_j) / -v_j`` is computed as ``(c1 - sign(v_j) p_j) / |v_j|``
-        (negation and multiplication by -1 are exact).
+        (negation and multiplication by -1 are exact); a task that is zero in
+        every run, or fits in every run, skips the ratio test.
         """
         c1 = self.c1
-        weights, caps, norms = [], [], []
+        weights, caps = [], []
+        zeros, ones = np.zeros(self.size), np.ones(self.size)
         with np.errstate(divide="ignore", invalid="ignore"):
-            v = tasks[0]
-            vmax = np.maximum(np.max(v, axis=0), -np.min(v, axis=0))
+            v, vmax = tasks[0], norms[0]
             over = vmax > c1
             alpha = np.where(over, c1 / vmax, np.where(vmax == 0.0, 0.0, 1.0))
             sat = over.copy()
             caps.append(c1.copy())
-            norms.append(vmax)
             weights.append(alpha)
             p = alpha * v
             load = alpha * vmax
-            for v in tasks[1:]:
+            for v, vmax in zip(tasks[1:], norms[1:], strict=True):
                 caps.append(c1 - load)
-                vmax = np.maximum(np.max(v, axis=0), -np.min(v, axis=0))
-                norms.append(vmax)
-                zero = vmax == 0.0
+                if not vmax.any():  # zero in every run: p and the load stay
+                    weights.append(zeros)
+                    continue
                 fits = load + vmax <= c1
+                if fits.all():
+                    weights.append(ones)
+                    p = p + v
+                    load = np.abs(p).max(axis=0)
+                    continue
+                zero = vmax == 0.0
                 first = load == 0.0
-                alpha = np.where(fits, 1.0, c1 / vmax)  # the value where it fits or is first
+                # 1 where it fits (then c1 / vmax >= 1), c1 / vmax where it is first
+                alpha = np.minimum(1.0, c1 / vmax)
                 test = ~(fits | first | zero)  # the ratio test proper
                 if test.any():
                     av = np.abs(v)
@@ -324,7 +345,8 @@ class BatchLaw:
                 alpha = np.where(zero | (alpha <= 0.0), 0.0, alpha)
                 weights.append(alpha)
                 p = p + alpha * v
-                load = np.maximum(np.max(p, axis=0), -np.min(p, axis=0))
+                load = np.abs(p).max(axis=0)
+
         def report() -> tuple[Array, Array]:
             return (_idle_zero(weights, norms),
                     np.array([np.where(cc >= IDLE_TASK, cc, 0.0) for cc in caps]))

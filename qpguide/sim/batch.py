@@ -194,8 +194,9 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         Each run's ``c_1`` (``sigma`` and ``exact``).
     record : {"full", "metrics"}
         ``"full"``: every series, so that :meth:`BatchResult.result` gives
-        each run's :class:`SimResult` (about ``8 (3N + 20) K B`` bytes);
-        ``"metrics"``: only what the metrics need (about ``50 K B`` bytes).
+        each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
+        steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
+        metrics need (``41 K B`` bytes).
 
     Returns
     -------
@@ -221,7 +222,7 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     P = _start_poses(poses0)
     B, N = P.shape[0], robot.n_wheels
     law = BatchLaw(controller, B, kr=kr, kphi=kphi, c1=c1)
-    per_step = 3 * N + 20 if record == "full" else 6
+    per_step = N + 20 if record == "full" else 6  # float64 samples per run-step
     if n * B * per_step > MAX_BATCH_SAMPLES:
         raise SizeLimitError(f"simulate_batch: {B} runs x {n} steps x {per_step} series "
                              f"entries = {n * B * per_step} samples, more than "
