@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -168,7 +168,8 @@ class RunMetrics:
     peak_wheel_accel: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields by name (``dataclasses.asdict`` without its deep copies: 10x faster)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from factories import paper_reference, poses, references, robots, volksbot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from factories import paper_reference, poses, references, robots, volksbot
 from qpguide import make_controller, simulate
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.batch import BATCHABLE, batchable

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from factories import MODELS
 
 import qpguide.studies.execute as execute_mod
-from factories import MODELS
 from qpguide.errors import StudyError
 from qpguide.reporting.pdf import write_report
 from qpguide.reporting.results import Results

@@ -391,7 +391,7 @@ def test_an_active_set_solve_that_misses_its_kkt_system_is_refused(
     """The exact answer is accepted only if it solves its KKT system, not merely if it is
     feasible with multipliers of the right signs.
 
-    A factorisation can go wrong (SuperLU reports "On entry to DTRSV parameter number 6 had
+    A factorisation can go wrong (SuperLU reported "On entry to DTRSV parameter number 6 had
     an illegal value" on some) and still return finite numbers; an error in the equality
     multipliers would pass every other check.
     """
@@ -410,19 +410,16 @@ def test_an_active_set_solve_that_misses_its_kkt_system_is_refused(
             none, none, None)
     assert active_set.active_set_solution(*args) is not None
     n_z, n_eq = law.problem.n_z, solver.patterns.n_eq  # type: ignore[union-attr]
-    splu = active_set.spla.splu
+    solve = active_set.kkt_solve
 
-    class Wrong:
+    def wrong(patterns: object, values: np.ndarray, rhs: np.ndarray,
+              active: object = None) -> np.ndarray | None:
         """A factorisation whose solve is finite but off in the equality multipliers."""
+        sol = solve(patterns, values, rhs, active)  # type: ignore[arg-type]
+        assert sol is not None
+        # 100 times the residual accepted; no other check looks at these multipliers.
+        sol[n_z:n_z + n_eq] += 1e-6 * (1.0 + np.abs(rhs).max())
+        return sol
 
-        def __init__(self, K: object) -> None:
-            self.lu = splu(K)
-
-        def solve(self, rhs: np.ndarray) -> np.ndarray:
-            sol = self.lu.solve(rhs)
-            # 100 times the residual accepted; no other check looks at these multipliers.
-            sol[n_z:n_z + n_eq] += 1e-6 * (1.0 + np.abs(rhs).max())
-            return sol
-
-    monkeypatch.setattr(active_set.spla, "splu", Wrong)
+    monkeypatch.setattr(active_set, "kkt_solve", wrong)
     assert active_set.active_set_solution(*args) is None

@@ -2,6 +2,14 @@
 
 Tables:
 
+0. the LTV MPC against a plain warm-started OSQP loop of the same problem
+   (:mod:`.mpc_plain`) for H = 5, 10, 20, 40, 80, both priorities, in one
+   run: both closed loops step in lockstep (so both see the same machine
+   load), time per ``command`` (median, p90) and the ratio; and what the plain
+   loop's eps 1e-6 answers cost: the difference of its command from the exact
+   optimum of the very QP it solved (by the MPC's active-set solver, checked),
+   and its closed loop's final position error and IAEs against the exact
+   MPC's closed loop;
 1. time per ``command`` call (median, p99) for H = 10, 20, 40 on the paper
    scenario (Volksbot, circle, large initial error: the first seconds
    saturate), for the LTV/OSQP path and the nonlinear CasADi path
@@ -30,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.bench.mpc_plain import ExactQP, PlainOSQPMPC
 from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
 from qpguide.guidance.mpc.ltv import LTVSolver
@@ -44,6 +53,101 @@ from qpguide.util.text_table import format_table
 MODELS = Path(__file__).resolve().parents[2] / "models"
 POSE0 = (-1.0, -1.0, math.pi / 2)
 HORIZONS = (10, 20, 40)
+PLAIN_HORIZONS = (5, 10, 20, 40, 80)
+
+
+def _plain_comparison(quick: bool) -> str:
+    """Table 0 (module docstring)."""
+    robot = load_robot(MODELS / "volksbot.toml")
+    duration = 2.0 if quick else 10.0
+    dt = 0.01
+    n = int(round(duration / dt))
+    ref = _reference()
+    Jp = robot.J_pinv
+    rows = []
+    priorities = ("position",) if quick else ("position", "heading")
+    clock = time.perf_counter
+    for priority in priorities:
+        for H in PLAIN_HORIZONS:
+            mpc = MPCGuidance(robot, priority=priority, horizon=H, period=dt)
+            plain = PlainOSQPMPC(robot, priority=priority, horizon=H, period=dt)
+            exact = ExactQP(plain)
+            for law in (mpc, plain):
+                law.start_run(dt)
+            x_m = x_p = POSE0
+            t_m, t_p = np.empty(n), np.empty(n)
+            e_m, e_p = np.empty(n + 1), np.empty(n + 1)
+            f_m, f_p = np.empty(n + 1), np.empty(n + 1)
+            dq = np.empty(n)
+            iters = np.empty(n)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SolverFallbackWarning)
+                for k in range(n):
+                    t = k * dt
+                    s = ref(t)
+                    e_m[k] = math.hypot(s.r[0] - x_m[0], s.r[1] - x_m[1])
+                    e_p[k] = math.hypot(s.r[0] - x_p[0], s.r[1] - x_p[1])
+                    f_m[k] = abs(math.remainder(s.phi - x_m[2], 2 * math.pi))
+                    f_p[k] = abs(math.remainder(s.phi - x_p[2], 2 * math.pi))
+                    # Alternate who goes first, so neither always finds the caches warm.
+                    if k % 2:
+                        c0 = clock()
+                        q_m = mpc.command(t, x_m, ref)
+                        c1 = clock()
+                        q_p = plain.command(t, x_p, ref)
+                        c2 = clock()
+                        t_m[k], t_p[k] = c1 - c0, c2 - c1
+                    else:
+                        c0 = clock()
+                        q_p = plain.command(t, x_p, ref)
+                        c1 = clock()
+                        q_m = mpc.command(t, x_m, ref)
+                        c2 = clock()
+                        t_p[k], t_m[k] = c1 - c0, c2 - c1
+                    iters[k] = plain.last_result.info.iter
+                    # The exact optimum of the very QP the plain loop solved.
+                    u0 = exact.first_twist()
+                    dq[k] = (math.nan if u0 is None or plain.last_result.info.status_val != 1
+                             else float(np.max(np.abs(robot.J @ (plain.last_result.x[
+                                 3 * H:3 * H + 3] - u0)))))
+                    x_m = _step(x_m, Jp @ q_m, dt)
+                    x_p = _step(x_p, Jp @ q_p, dt)
+            s = ref(n * dt)
+            e_m[n] = math.hypot(s.r[0] - x_m[0], s.r[1] - x_m[1])
+            e_p[n] = math.hypot(s.r[0] - x_p[0], s.r[1] - x_p[1])
+            f_m[n] = abs(math.remainder(s.phi - x_m[2], 2 * math.pi))
+            f_p[n] = abs(math.remainder(s.phi - x_p[2], 2 * math.pi))
+            med_m, med_p = float(np.median(t_m)), float(np.median(t_p))
+            rows.append([priority, str(H), f"{med_m * 1e3:.3f}", f"{med_p * 1e3:.3f}",
+                         f"{med_m / med_p:.2f}x",
+                         f"{np.percentile(t_m, 90) * 1e3:.3f}",
+                         f"{np.percentile(t_p, 90) * 1e3:.3f}",
+                         f"{np.median(iters):.0f}",
+                         f"{np.nanmedian(dq):.1e} / {np.nanmax(dq):.1e}",
+                         f"{e_m[n]:.1e} / {e_p[n]:.1e}",
+                         f"{_iae(e_m, dt):.4f} / {_iae(e_p, dt):.4f}",
+                         f"{_iae(f_m, dt):.4f} / {_iae(f_p, dt):.4f}",
+                         f"{mpc.fallbacks} / {plain.failures} / {exact.failures}"])
+    head = [f"LTV MPC vs plain OSQP loop (volksbot, paper start, {duration:.0f} s at 100 Hz)",
+            "H", "mpc median [ms]", "plain median [ms]", "ratio", "mpc p90 [ms]",
+            "plain p90 [ms]", "plain OSQP iters",
+            "|J (u0_osqp - u0_exact)| same QP, median / max [rad/s]",
+            "final e_r exact / plain [m]", "IAE_r exact / plain", "IAE_phi exact / plain",
+            "fallbacks mpc / plain / exact not found"]
+    return format_table(head, rows)
+
+
+def _step(pose: tuple[float, float, float], twist: Any, dt: float
+          ) -> tuple[float, float, float]:
+    """The kinematic plant's step: the pose after ``dt`` under ``twist``."""
+    vx, vy, w = (float(v) for v in twist)
+    return integrate_pose(pose[0], pose[1], pose[2], vx, vy, w, dt)
+
+
+def _iae(e: Any, dt: float) -> float:
+    """Integral of ``|e|`` by the trapezoid rule."""
+    a = np.abs(np.asarray(e, dtype=float))
+    return float(dt * (a.sum() - 0.5 * (a[0] + a[-1])))
 
 
 def _reference() -> Any:
@@ -263,7 +367,8 @@ def _codegen_study() -> str:
 
 
 def run(quick: bool) -> str:
-    parts = [_step_times(quick), _sqp_study(quick), _warm_start_study()]
+    parts = [_plain_comparison(quick), _step_times(quick), _sqp_study(quick),
+             _warm_start_study()]
     if not quick:
         parts.append(_codegen_study())
     return "\n\n".join(parts)

@@ -153,6 +153,14 @@ def experiment_sentences(rows: Sequence[Row], study: dict[str, Any],
     s3 = (f"A task has settled when its error stays below {ptol:g} m (position) or "
           f"{htol:g} rad (heading) until the end of the {study.get('duration')} s run; "
           f"the guidance period is {study.get('dt', 0.01)} s.")
+    storage = study.get("storage", {})
+    series = storage.get("series", "full") if isinstance(storage, dict) else "full"
+    if series == "none":
+        s3 += (" The runs kept their metrics only ([storage] series = \"none\"), so this "
+               "report has no time-series pages.")
+    elif series == "decimated":
+        s3 += (" The runs kept their time series at 301 instants at most ([storage] series = "
+               "\"decimated\"); the metrics come from the full runs.")
     return [s1, s2, s3]
 
 

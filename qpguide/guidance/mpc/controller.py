@@ -312,7 +312,7 @@ class MPCGuidance(GuidanceLaw):
         if not math.isfinite(sum(np.asarray(qdot, dtype=float).tolist())):
             raise non_finite_command(t, x, reference(t))
         qdot = self._limit(qdot, period)
-        self.saturated = bool(np.max(np.abs(qdot) / self.robot.qdot_max) >= AT_BOUND)
+        self.saturated = bool((np.abs(qdot) / self.robot.qdot_max).max() >= AT_BOUND)
         self.history.remember(qdot, t)
         return qdot
 

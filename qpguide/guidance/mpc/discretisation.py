@@ -17,6 +17,7 @@ the two agree to rounding.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -26,7 +27,7 @@ from numpy.typing import NDArray
 from qpguide.robot.kinematics import integrate_pose
 
 __all__ = ["SERIES_THRESHOLD", "pose_step", "pose_step_jacobians", "pose_step_curvature",
-           "twist_between", "pose_step_casadi", "rollout"]
+           "twist_between", "pose_step_casadi", "rollout", "Linearisation", "linearise"]
 
 Array = NDArray[np.float64]
 
@@ -58,19 +59,62 @@ def rollout(pose: Sequence[float], twists: Array, h: Array) -> Array:
 
 def _ab(w: Array, h: Array | float) -> tuple[Array, Array, Array, Array]:
     """``a, b`` and their derivatives in ``w``, elementwise, for the steps ``h``."""
+    a, b, da, db, _, _ = _ab_terms(w, h, 1)
+    assert da is not None and db is not None
+    return a, b, da, db
+
+
+def _ab_terms(w: Array, h: Array | float, order: int
+              ) -> tuple[Array, Array, Array | None, Array | None, Array | None, Array | None]:
+    """``a, b`` and their first (``order >= 1``) and second (``order >= 2``) derivatives in ``w``.
+
+    Each quantity is its series where ``|w h|`` is below the threshold and
+    its closed form elsewhere, evaluated only where needed: a branch that no
+    element takes is not computed (the values are those of ``np.where`` over
+    both, to the bit).
+    """
     th = w * h
     th2 = th * th
-    small = np.abs(th) < SERIES_THRESHOLD
-    jsmall = np.abs(th) < _JAC_SERIES
-    ws = np.where(small, 1.0, w)
-    wj = np.where(jsmall, 1.0, w)
-    a = np.where(small, h * (1.0 - th2 / 6.0 + th2 * th2 / 120.0), np.sin(th) / ws)
-    b = np.where(small, h * th * (0.5 - th2 / 24.0), (1.0 - np.cos(th)) / ws)
-    da = np.where(jsmall, h * h * th * (-1.0 / 3.0 + th2 / 30.0 - th2 * th2 / 840.0),
-                  (th * np.cos(th) - np.sin(th)) / (wj * wj))
-    db = np.where(jsmall, h * h * (0.5 - th2 / 8.0 + th2 * th2 / 144.0),
-                  (th * np.sin(th) - 1.0 + np.cos(th)) / (wj * wj))
-    return a, b, da, db
+    ath = np.abs(th)
+    trig: list[Array] = []
+
+    def sin_cos() -> tuple[Array, Array]:
+        if not trig:
+            trig.extend((np.sin(th), np.cos(th)))
+        return trig[0], trig[1]
+
+    def pick(mask: NDArray[np.bool_], series: Any, direct: Any) -> Array:
+        taken = np.count_nonzero(mask)
+        if taken == mask.size:
+            out: Array = series()
+            return out
+        if taken == 0:
+            out = direct(w)
+            return out
+        out = np.where(mask, series(), direct(np.where(mask, 1.0, w)))
+        return out
+
+    small = ath < SERIES_THRESHOLD
+    a = pick(small, lambda: h * (1.0 - th2 / 6.0 + th2 * th2 / 120.0),
+             lambda ws: sin_cos()[0] / ws)
+    b = pick(small, lambda: h * th * (0.5 - th2 / 24.0), lambda ws: (1.0 - sin_cos()[1]) / ws)
+    if order < 1:
+        return a, b, None, None, None, None
+    jsmall = ath < _JAC_SERIES
+    da = pick(jsmall, lambda: h * h * th * (-1.0 / 3.0 + th2 / 30.0 - th2 * th2 / 840.0),
+              lambda wj: (th * sin_cos()[1] - sin_cos()[0]) / (wj * wj))
+    db = pick(jsmall, lambda: h * h * (0.5 - th2 / 8.0 + th2 * th2 / 144.0),
+              lambda wj: (th * sin_cos()[0] - 1.0 + sin_cos()[1]) / (wj * wj))
+    if order < 2:
+        return a, b, da, db, None, None
+    h3 = h * h * h
+    dda = pick(jsmall, lambda: h3 * (-1.0 / 3.0 + th2 / 10.0 - th2 * th2 / 168.0),
+               lambda wj: (2.0 * sin_cos()[0] - 2.0 * th * sin_cos()[1] - th2 * sin_cos()[0])
+               / (wj * wj * wj))
+    ddb = pick(jsmall, lambda: h3 * th * (-0.25 + th2 / 36.0 - th2 * th2 / 960.0),
+               lambda wj: (th2 * sin_cos()[1] - 2.0 * th * sin_cos()[0] + 2.0
+                           - 2.0 * sin_cos()[1]) / (wj * wj * wj))
+    return a, b, da, db, dda, ddb
 
 
 def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
@@ -118,16 +162,8 @@ def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
 
 def _ab2(w: Array, h: Array | float) -> tuple[Array, Array]:
     """Second derivatives of ``a`` and ``b`` in ``w``, elementwise."""
-    th = w * h
-    th2 = th * th
-    jsmall = np.abs(th) < _JAC_SERIES
-    wj = np.where(jsmall, 1.0, w)
-    s, c = np.sin(th), np.cos(th)
-    h3 = h * h * h
-    dda = np.where(jsmall, h3 * (-1.0 / 3.0 + th2 / 10.0 - th2 * th2 / 168.0),
-                   (2.0 * s - 2.0 * th * c - th2 * s) / (wj * wj * wj))
-    ddb = np.where(jsmall, h3 * th * (-0.25 + th2 / 36.0 - th2 * th2 / 960.0),
-                   (th2 * c - 2.0 * th * s + 2.0 - 2.0 * c) / (wj * wj * wj))
+    _, _, _, _, dda, ddb = _ab_terms(w, h, 2)
+    assert dda is not None and ddb is not None
     return dda, ddb
 
 
@@ -174,6 +210,110 @@ def pose_step_curvature(poses: Array, twists: Array, h: Array | float, lam: Arra
     return Hs
 
 
+@dataclass(frozen=True)
+class Linearisation:
+    """A nominal trajectory and the exact step's derivatives along it (:func:`linearise`).
+
+    Attributes
+    ----------
+    poses : (K, 3) array
+        ``xbar_1..xbar_K`` reached from the start pose under the twists.
+    starts : (K, 3) array
+        ``xbar_0..xbar_{K-1}``: the pose at the start of each step.
+    A, B : (K, 3, 3) arrays
+        :func:`pose_step_jacobians` at ``(starts, twists)``.
+    """
+
+    poses: Array
+    starts: Array
+    A: Array
+    B: Array
+    _terms: tuple[Array, ...] | None = None
+
+    def curvature_entries(self, lam: Array) -> Array:
+        """The seven distinct entries (7, K) of :func:`pose_step_curvature` for ``lam`` (K, 3).
+
+        In the order ``(0,0), (0,1), (0,2), (0,3), (1,3), (2,3), (3,3)`` of the
+        ``(phi, vx, vy, w)`` Hessian; the others are zero or their mirror. The
+        same expressions as :func:`pose_step_curvature`, so the same values.
+        """
+        if self._terms is None:
+            raise ValueError("linearise(..., curvature=False) keeps no curvature terms")
+        c, s, a, b, da, db, dxb, dyb, dxw, dyw, dxww, dyww = self._terms
+        l0, l1 = lam[:, 0], lam[:, 1]
+        p1 = c * l0 + s * l1
+        p2 = -s * l0 + c * l1
+        out = np.empty((7, c.size))
+        out[0] = -(p1 * dxb + p2 * dyb)
+        out[1] = p2 * a - p1 * b
+        out[2] = -p2 * b - p1 * a
+        out[3] = p2 * dxw - p1 * dyw
+        out[4] = p1 * da + p2 * db
+        out[5] = -p1 * db + p2 * da
+        out[6] = p1 * dxww + p2 * dyww
+        return out
+
+
+def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = True
+              ) -> Linearisation:
+    """The nominal trajectory of ``twists`` (K, 3) from ``pose`` and its Jacobians, vectorised.
+
+    One evaluation of ``a, b`` and their derivatives serves the rollout, the
+    Jacobians and (``curvature=True``) the curvature of the step. The poses
+    equal :func:`rollout`'s to rounding (the headings exactly: the same sums
+    in the same order), ``A, B`` those of :func:`pose_step_jacobians` at
+    these poses.
+
+    Parameters
+    ----------
+    pose : (3,) sequence of float
+        Start pose [m, m, rad].
+    twists : (K, 3) array
+        Body twists [m/s, m/s, rad/s].
+    h : (K,) array
+        Step lengths [s].
+    curvature : bool
+        Keep what :meth:`Linearisation.curvature_entries` needs.
+    """
+    K = twists.shape[0]
+    vx, vy, w = twists[:, 0], twists[:, 1], twists[:, 2]
+    a, b, da, db, dda, ddb = _ab_terms(w, h, 2 if curvature else 1)
+    assert da is not None and db is not None
+    th = w * h
+    # The trajectory: each column the running sum of its increments from the start pose.
+    traj = np.empty((K + 1, 3))
+    traj[0] = pose[0], pose[1], pose[2]
+    traj[1:, 2] = th
+    np.add.accumulate(traj[:, 2], out=traj[:, 2])
+    phi = traj[:-1, 2]
+    c, s = np.cos(phi), np.sin(phi)
+    dxb = a * vx - b * vy
+    dyb = b * vx + a * vy
+    traj[1:, 0] = c * dxb - s * dyb
+    traj[1:, 1] = s * dxb + c * dyb
+    np.add.accumulate(traj[:, :2], axis=0, out=traj[:, :2])
+    A = np.zeros((K, 3, 3))
+    A[:, 0, 0] = A[:, 1, 1] = A[:, 2, 2] = 1.0
+    A[:, 0, 2] = -s * dxb - c * dyb
+    A[:, 1, 2] = c * dxb - s * dyb
+    B = np.zeros((K, 3, 3))
+    B[:, 0, 0] = c * a - s * b
+    B[:, 1, 0] = s * a + c * b
+    B[:, 0, 1] = -c * b - s * a
+    B[:, 1, 1] = -s * b + c * a
+    dxw = da * vx - db * vy
+    dyw = db * vx + da * vy
+    B[:, 0, 2] = c * dxw - s * dyw
+    B[:, 1, 2] = s * dxw + c * dyw
+    B[:, 2, 2] = h
+    terms = None
+    if curvature:
+        assert dda is not None and ddb is not None
+        terms = (c, s, a, b, da, db, dxb, dyb, dxw, dyw, dda * vx - ddb * vy,
+                 ddb * vx + dda * vy)
+    return Linearisation(traj[1:], traj[:-1], A, B, terms)
+
+
 def twist_between(poses: Array, h: Array | float) -> Array:
     """The twists that move ``poses[k]`` to ``poses[k + 1]`` in one step ``h`` exactly.
 
@@ -193,15 +333,19 @@ def twist_between(poses: Array, h: Array | float) -> Array:
     (K, 3) array
         Body twists [m/s, m/s, rad/s].
     """
-    d = np.diff(poses, axis=0)
+    d = poses[1:] - poses[:-1]
     phi = poses[:-1, 2]
     w = d[:, 2] / h
-    a, b, _, _ = _ab(w, h)
+    a, b, _, _, _, _ = _ab_terms(w, h, 0)
     c, s = np.cos(phi), np.sin(phi)
     dxb = c * d[:, 0] + s * d[:, 1]
     dyb = -s * d[:, 0] + c * d[:, 1]
     det = a * a + b * b
-    return np.column_stack([(a * dxb + b * dyb) / det, (a * dyb - b * dxb) / det, w])
+    out = np.empty((w.size, 3))
+    out[:, 0] = (a * dxb + b * dyb) / det
+    out[:, 1] = (a * dyb - b * dxb) / det
+    out[:, 2] = w
+    return out
 
 
 def pose_step_casadi(pose: Any, twist: Any, h: Any) -> Any:

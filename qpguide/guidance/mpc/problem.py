@@ -83,7 +83,16 @@ from qpguide.errors import NonFiniteInputError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.mpc.discretisation import twist_between
 from qpguide.limits import SOLVER_INFINITY, TractionModel, WheelAccelerationLimit, WheelSpeedLimit
-from qpguide.references import Reference
+from qpguide.references import (
+    Circle,
+    ConstantHeading,
+    ConstantPoint,
+    HeadingRate,
+    Lemniscate,
+    PathHeadingReference,
+    Reference,
+    StraightLine,
+)
 from qpguide.robot.model import Robot
 from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
 
@@ -263,15 +272,56 @@ class MPCProblem:
     # -------------------------------------------------------------- parameters
     def preview(self, t: float, pose: tuple[float, float, float], reference: Reference
                 ) -> Preview:
-        """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan."""
-        H, h = self.horizon, self.intervals
+        """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
+
+        A :class:`~qpguide.references.PathHeadingReference` of the library's
+        own path and heading types (or a wrapper of one that names it as its
+        ``wrapped`` attribute) is evaluated vectorised from their attributes
+        (the same formulas); the reference is still called at ``t``, and if it
+        does not give what the formulas give there, or for any other
+        reference, it is called once per grid time.
+        """
+        h = self.intervals
         times = t + self.offsets
-        r = np.empty((H + 1, 2))
-        phi = np.empty(H + 1)
-        rdot = np.empty((H + 1, 2))
-        phidot = np.empty(H + 1)
+        sampled = _sample_vectorised(reference, times)
+        if sampled is None:
+            r, phi, rdot, phidot = self._sample_each(times, pose, reference)
+        else:
+            r, rdot, phid, phidot = sampled
+            # The reference is still called at t (a recording wrapper keeps that sample), and
+            # must give what the formulas gave there; else it is sampled time by time.
+            s0 = reference(float(times[0]))
+            if not (s0.r[0] == r[0, 0] and s0.r[1] == r[0, 1] and s0.rdot[0] == rdot[0, 0]
+                    and s0.rdot[1] == rdot[0, 1] and s0.phi == phid[0]
+                    and s0.phidot == phidot[0]):
+                r, phi, rdot, phidot = self._sample_each(times, pose, reference)
+                sampled = None
+        if sampled is not None:
+            # The heading error of eq. (24), wrapped: the MPC steers the short way; then the
+            # wrapped increments, summed in the order of the per-sample loop.
+            phi = np.empty(times.size)
+            phi[0] = pose[2] + wrap_angle(float(phid[0]) - pose[2])
+            phi[1:] = _wrap_array(phid[1:] - phid[:-1])
+            np.add.accumulate(phi, out=phi)
+        if not (np.isfinite(r).all() and np.isfinite(phi).all() and np.isfinite(rdot).all()
+                and np.isfinite(phidot).all()):
+            raise NonFiniteInputError(f"non-finite reference sample on the horizon from t = {t}; "
+                                      "check the reference")
+        poses = np.empty((times.size, 3))
+        poses[:, :2] = r
+        poses[:, 2] = phi
+        return Preview(r, phi, twist_between(poses, h), rdot, phidot)
+
+    def _sample_each(self, times: Array, pose: tuple[float, float, float],
+                     reference: Reference) -> tuple[Array, Array, Array, Array]:
+        """``r, phi, rdot, phidot`` on the grid, one call of ``reference`` per time."""
+        n = times.size
+        r = np.empty((n, 2))
+        phi = np.empty(n)
+        rdot = np.empty((n, 2))
+        phidot = np.empty(n)
         prev = 0.0
-        for k in range(H + 1):
+        for k in range(n):
             s = reference(float(times[k]))
             r[k] = s.r
             rdot[k] = self.position_task.feedforward(s)
@@ -282,12 +332,7 @@ class MPCProblem:
             else:
                 phi[k] = phi[k - 1] + wrap_angle(s.phi - prev)
             prev = s.phi
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(phi))
-                and np.all(np.isfinite(rdot)) and np.all(np.isfinite(phidot))):
-            raise NonFiniteInputError(f"non-finite reference sample on the horizon from t = {t}; "
-                                      "check the reference")
-        return Preview(r, phi, twist_between(np.column_stack([r, phi]), h), rdot, phidot)
-
+        return r, phi, rdot, phidot
 
     def parameters(self, pose: tuple[float, float, float], preview: Preview,
                    u_prev: Array) -> Array:
@@ -608,3 +653,77 @@ class MPCProblem:
         s = 0.0 if n2 == 0.0 else min(max(float(out[:2] @ v) / n2, 0.0), 1.0)
         out[:2] = s * v
         return out
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_array(a: Array) -> Array:
+    """:func:`~qpguide.tasks.wrap_angle` elementwise (the same operations)."""
+    w = np.fmod(a + math.pi, _TWO_PI)
+    out: Array = np.where(w <= 0.0, w + _TWO_PI, w) - math.pi
+    return out
+
+
+def _sample_vectorised(reference: Reference, times: Array
+                       ) -> tuple[Array, Array, Array, Array] | None:
+    """``r_d, rdot_d`` (n, 2), ``phi_d, phidot_d`` (n,) at ``times``, or None.
+
+    Only for a :class:`~qpguide.references.PathHeadingReference` whose path
+    and heading are exactly of the library's types (a subclass may override
+    a method): their formulas, evaluated on the array, from their public
+    attributes. None: the caller samples the reference one time at a time.
+    """
+    base: object = reference
+    for _ in range(8):  # a wrapper that names what it wraps, as the simulator's recorder
+        if type(base) is PathHeadingReference:
+            break
+        base = getattr(base, "wrapped", None)
+    if type(base) is not PathHeadingReference:
+        return None
+    assert isinstance(base, PathHeadingReference)
+    path, heading = base.path, base.heading
+    n = times.size
+    r = np.empty((n, 2))
+    rdot = np.empty((n, 2))
+    tp = type(path)
+    if tp is Circle:
+        assert isinstance(path, Circle)
+        a = path.phase + path.speed / path.radius * times
+        ca, sa = np.cos(a), np.sin(a)
+        r[:, 0] = path.center[0] + path.radius * ca
+        r[:, 1] = path.center[1] + path.radius * sa
+        rdot[:, 0] = -path.speed * sa
+        rdot[:, 1] = path.speed * ca
+    elif tp is StraightLine:
+        assert isinstance(path, StraightLine)
+        r[:, 0] = path.start[0] + times * path.vel[0]
+        r[:, 1] = path.start[1] + times * path.vel[1]
+        rdot[:] = path.vel
+    elif tp is ConstantPoint:
+        assert isinstance(path, ConstantPoint)
+        r[:] = path.point
+        rdot[:] = 0.0
+    elif tp is Lemniscate:
+        assert isinstance(path, Lemniscate)
+        f = path.frequency
+        th = f * times
+        sn, cs = np.sin(th), np.cos(th)
+        r[:, 0] = path.center[0] + path.size * sn
+        r[:, 1] = path.center[1] + path.size * sn * cs
+        rdot[:, 0] = path.size * f * cs
+        rdot[:, 1] = path.size * f * np.cos(2.0 * th)
+    else:
+        return None
+    th_type = type(heading)
+    if th_type is ConstantHeading:
+        assert isinstance(heading, ConstantHeading)
+        phi = np.full(n, float(heading.value))
+        phidot = np.zeros(n)
+    elif th_type is HeadingRate:
+        assert isinstance(heading, HeadingRate)
+        phi = heading.initial + heading.omega * times
+        phidot = np.full(n, float(heading.omega))
+    else:
+        return None
+    return r, rdot, phi, phidot

@@ -10,6 +10,12 @@ that system (:data:`KKT_RESIDUAL_TOL`), is primal feasible and its
 multipliers have the right signs, i.e. if it is the optimum of the convex QP.
 Rejected sets are corrected by primal-dual active-set steps, a bounded number
 of times.
+
+The KKT system is solved by a banded LU with partial pivoting (LAPACK
+``gbsv``) in the stage-wise order of :class:`~.patterns.QPPatterns`, whose
+band does not grow with the horizon: ``O(H)`` work, no sparse matrix built
+per solve (:func:`kkt_solve`). A system the banded LU finds singular is given
+to SuperLU, as all of them were before; either way the residual is checked.
 """
 
 from __future__ import annotations
@@ -18,13 +24,15 @@ from typing import Any
 
 import numpy as np
 import osqp
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS",
-           "KKT_RESIDUAL_TOL"]
+           "KKT_RESIDUAL_TOL", "kkt_solve"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
@@ -42,15 +50,50 @@ rejects none of today's solves, and no solve that misses its system is accepted
 as the optimum."""
 
 
-def _solves(K: Any, sol: Array, rhs: Array) -> bool:
+_GBSV = lapack.get_lapack_funcs("gbsv", dtype=np.float64)
+
+
+def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | None = None
+              ) -> Array | None:
+    """The solution of the KKT system with the values ``values`` (:meth:`~.QPPatterns.kkt_values`).
+
+    Banded LU in the stage-wise order (module docstring) of the rows that
+    are active (``active``, a bool per row of ``A``; None: all rows): an
+    inactive row's equation is ``-lambda_i = 0`` and its multiplier is set to
+    zero, so it is left out of the factorisation. SuperLU on the whole system
+    if the banded LU finds it singular; ``None`` if both do (a singular
+    active set). Not checked here: :func:`active_set_solution` checks the
+    residual of whatever this returns.
+    """
+    nk = rhs.size
+    band = patterns.band_system(active)
+    sol = np.zeros(nk)
+    ab = np.zeros((band.order.size, band.ld))  # its transpose: Fortran-ordered band storage
+    ab.ravel()[band.index] = values[band.entries]
+    _, _, x, info = _GBSV(band.kl, band.ku, ab.T, rhs[band.order], overwrite_ab=True,
+                          overwrite_b=True)
+    if info == 0:
+        sol[band.order] = x
+        return sol
+    if info < 0:  # an argument LAPACK refused: a bug, not a singular set
+        raise ValueError(f"gbsv: argument {-info} is illegal")
+    K = sp.csc_matrix((values, patterns.K_indices, patterns.K_indptr), shape=patterns.K_shape)
+    try:
+        out: Array = spla.splu(K).solve(rhs)
+    except RuntimeError:  # singular active set
+        return None
+    return out
+
+
+def _solves(patterns: QPPatterns, values: Array, sol: Array, rhs: Array) -> bool:
     """Whether ``sol`` solves ``K sol = rhs`` to :data:`KKT_RESIDUAL_TOL`."""
-    residual = float(np.max(np.abs(K @ sol - rhs)))
-    return residual <= KKT_RESIDUAL_TOL * (1.0 + float(np.max(np.abs(rhs))))
+    residual = float(np.abs(patterns.kkt_times(values, sol) - rhs).max())
+    return residual <= KKT_RESIDUAL_TOL * (1.0 + float(np.abs(rhs).max()))
 
 
 def active_scale(y: Array) -> float:
     """Multipliers beyond this magnitude mark a row active (relative to the largest)."""
-    return 1e-9 * (1.0 + float(np.max(np.abs(y))))
+    return 1e-9 * (1.0 + float(np.abs(y).max()))
 
 
 def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
@@ -94,13 +137,10 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     for _ in range(corrections + 1):
         act = eq | upper | lower
         actf = act.astype(float)
-        K = patterns.kkt_matrix(Pv, Ax, actf)
+        values = patterns.kkt_values(Pv, Ax, actf)
         rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
-        try:
-            sol = spla.splu(K).solve(rhs)
-        except RuntimeError:  # singular active set
-            return None
-        if not np.all(np.isfinite(sol)) or not _solves(K, sol, rhs):
+        sol = kkt_solve(patterns, values, rhs, act)
+        if sol is None or not np.isfinite(sol).all() or not _solves(patterns, values, sol, rhs):
             return None
         z = sol[:n]
         lam = sol[n:]
@@ -110,7 +150,7 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
         s = active_scale(lam) if scale is None else scale
         drop_upper = upper & (lam < -s)
         drop_lower = lower & (lam > s)
-        if not (above.any() or below.any() or drop_upper.any() or drop_lower.any()):
+        if not np.count_nonzero(above | below | drop_upper | drop_lower):
             return z, lam
         upper = (upper & ~drop_upper) | above
         lower = (lower & ~drop_lower) | below

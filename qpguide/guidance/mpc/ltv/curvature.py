@@ -16,31 +16,56 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.guidance.mpc.discretisation import pose_step_curvature
+from qpguide.guidance.mpc.discretisation import Linearisation
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["curvature_values"]
 
 Array = NDArray[np.float64]
 
+_ENTRIES = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3), (3, 3))
+"""The distinct entries of a block (:meth:`Linearisation.curvature_entries`)."""
+_FLAT = np.array([4 * i + j for i, j in _ENTRIES])
+_MIRROR = np.array([4 * j + i for i, j in _ENTRIES])
 
-def curvature_values(patterns: QPPatterns, starts: Array, ubar: Array, lam: Array) -> Array:
-    """Values on ``P``'s pattern of the eigen-clipped dynamics curvature.
+
+def curvature_values(patterns: QPPatterns, lin: Linearisation, lam: Array, z_nominal: Array
+                     ) -> tuple[Array, Array]:
+    """Values on ``P``'s pattern of the eigen-clipped dynamics curvature ``C``, and ``C zbar``.
 
     Parameters
     ----------
     patterns : QPPatterns
-    starts : (H, 3) array
-        Nominal poses at the start of each interval.
-    ubar : (H, 3) array
-        Nominal twists.
+    lin : Linearisation
+        The nominal trajectory (:func:`~qpguide.guidance.mpc.discretisation.linearise`).
     lam : (H, 3) array
         Multipliers of the dynamics rows ``x_{k+1} - F(x_k, u_k)`` of the previous solve.
+    z_nominal : (6 H,) array
+        The nominal ``zbar`` (the curvature term is ``1/2 (z - zbar)' C (z - zbar)``).
+
+    Returns
+    -------
+    values : (nnz(P),) array
+        ``C`` on ``P``'s pattern (upper triangle).
+    c_zbar : (6 H,) array
+        ``C zbar``.
     """
+    H = lam.shape[0]
     # The Lagrangian term of the rows x_{k+1} - F(x_k, u_k) is -lam' F.
-    blocks = -pose_step_curvature(starts, ubar, patterns.problem.intervals, lam)
+    entries = -lin.curvature_entries(lam)
+    flat = np.zeros((H, 16))
+    flat[:, _FLAT] = entries.T
+    flat[:, _MIRROR] = entries.T
+    blocks = flat.reshape(H, 4, 4)
     blocks[0, 0, :] = blocks[0, :, 0] = 0.0  # phi_0 is data, not a variable
     w, V = np.linalg.eigh(blocks)
     clipped = np.einsum("kij,kj,klj->kil", V, np.maximum(w, 0.0), V)
-    result: Array = patterns.curvature_scatter @ clipped.ravel()
-    return result
+    clipped[0, 0, :] = clipped[0, :, 0] = 0.0  # (rounding): no entry of P there
+    values = np.zeros(patterns.P_rows.size)
+    values[patterns.curvature_slots] = clipped.reshape(-1)[patterns.curvature_take]
+    idx = patterns.curvature_index  # (H, 4): phi_k (0 for k = 0, unused), u_k
+    c_zbar = np.zeros(z_nominal.size)
+    prod = np.einsum("kij,kj->ki", clipped, z_nominal[idx])
+    c_zbar[idx[:, 1:]] = prod[:, 1:]
+    c_zbar[idx[1:, 0]] = prod[1:, 0]
+    return values, c_zbar

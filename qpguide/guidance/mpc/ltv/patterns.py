@@ -11,11 +11,15 @@ never builds a sparse matrix from coordinates:
 - ``P``: the union of the task Hessians, the rate Hessian and the 4x4
   blocks of the dynamics' curvature on ``(phi_k, u_k)`` (upper triangle);
 - the KKT matrix ``[[P, A'], [A, -diag(1 - active)]]`` of an active set
-  (:mod:`.active_set`).
+  (:mod:`.active_set`), and its banded form: a stage-wise order of the
+  unknowns whose band does not grow with the horizon, the rows of the
+  inactive limits left out (:meth:`QPPatterns.band_system`, one index
+  computation per active set, kept).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,13 +28,43 @@ from numpy.typing import NDArray
 
 from qpguide.guidance.mpc.problem import MPCProblem
 
-__all__ = ["QPPatterns", "COST_GROUPS"]
+__all__ = ["QPPatterns", "COST_GROUPS", "BandSystem", "BAND_CACHE"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
 
 COST_GROUPS = ("position", "heading", "rate")
 """Cost groups whose Hessians and gradient maps are precomputed."""
+
+
+BAND_CACHE = 16
+"""Band forms of this many active sets are kept per problem (:meth:`QPPatterns.band_system`)."""
+
+
+@dataclass(frozen=True)
+class BandSystem:
+    """The KKT system of one active set in LAPACK band storage (:meth:`QPPatterns.band_system`).
+
+    Attributes
+    ----------
+    order : int array
+        The KKT unknowns kept (``z`` and the active rows' multipliers), in band order.
+    entries : int array
+        The stored KKT entries (in the order of :meth:`QPPatterns.kkt_values`) between them.
+    index : int array
+        Where each of those entries goes in the band array ``(len(order), ld)``
+        (the transpose of LAPACK's Fortran-ordered ``AB``), flattened.
+    kl, ku, ld : int
+        Lower and upper bandwidth, and rows of ``AB`` (``2 kl + ku + 1``, room for the
+        pivoting's fill).
+    """
+
+    order: NDArray[Any]
+    entries: NDArray[Any]
+    index: NDArray[Any]
+    kl: int
+    ku: int
+    ld: int
 
 
 class QPPatterns:
@@ -60,8 +94,13 @@ class QPPatterns:
         Values of each group's Hessian on ``P``'s pattern.
     gradient_maps : dict
         ``q = G p`` of each group at ``z = 0``.
-    curvature_scatter : csr_matrix
-        Maps the ``16 H`` entries of the curvature blocks to ``P``'s values.
+    curvature_slots, curvature_take : int arrays
+        ``values[curvature_slots] = blocks.ravel()[curvature_take]`` puts the
+        ``(H, 4, 4)`` curvature blocks into ``P``'s values.
+    curvature_index : (H, 4) int array
+        The variables ``(phi_k, u_k)`` of each block (``phi_0``: data).
+    band_order : int array
+        The stage-wise order of the KKT unknowns (:meth:`band_system`).
     """
 
     def __init__(self, problem: MPCProblem) -> None:
@@ -124,27 +163,44 @@ class QPPatterns:
         self._build_kkt()
 
     def _build_curvature_scatter(self) -> None:
-        """Scatter of the 4x4 curvature blocks on ``(phi_k, u_k)`` into ``P``'s values."""
+        """Where the 4x4 curvature blocks on ``(phi_k, u_k)`` go in ``P``'s values.
+
+        ``values[curvature_slots] = blocks.reshape(H, 16)[:, curvature_take]``
+        (the blocks do not overlap, so every slot takes one entry);
+        ``curvature_index`` (H, 4) holds the variables of each block
+        (``phi_0`` is data: index 0 stands in, and its row and column are
+        zero).
+        """
         pb = self.problem
         H = pb.horizon
         pr, pc = self.P_rows, self.P_cols
         where = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(pr, pc, strict=True))}
-        rows, cols = [], []
+        index = np.zeros((H, 4), dtype=np.int64)
+        slots: list[list[int]] = []
+        take: list[int] = []
         for k in range(H):
             iu = pb.u_index(k)
             idx = [-1, iu, iu + 1, iu + 2] if k == 0 else [pb.x_index(k) + 2, iu, iu + 1, iu + 2]
+            index[k] = [max(i, 0) for i in idx]
+            row: list[int] = []
             for a in range(4):
                 for b in range(4):
                     ia, ib = idx[a], idx[b]
                     if ia < 0 or ib < 0 or ia > ib:
                         continue
-                    rows.append(where[(ia, ib)])
-                    cols.append(16 * k + 4 * a + b)
-        self.curvature_scatter = sp.csr_matrix((np.ones(len(rows)), (rows, cols)),
-                                               shape=(pr.size, 16 * H))
-
+                    row.append(where[(ia, ib)])
+                    if k == 0:
+                        take.append(4 * a + b)
+            slots.append(row)
+        # Block 0 lacks phi_0's row; the others take the same entries as block 1.
+        take1 = [4 * a + b for a in range(4) for b in range(4) if a <= b]
+        self.curvature_index = index
+        self.curvature_slots = np.array(slots[0] + [s for row in slots[1:] for s in row],
+                                        dtype=np.int64)
+        flat = np.array(take + [16 * k + t for k in range(1, H) for t in take1], dtype=np.int64)
+        self.curvature_take = flat
     def _build_kkt(self) -> None:
-        """Fixed sparsity of ``[[P, A'], [A, -diag(1 - active)]]``."""
+        """Fixed sparsity of ``[[P, A'], [A, -diag(1 - active)]]``, and its band form."""
         n = self.problem.n_z
         A = self.A_pattern
         m = A.shape[0]
@@ -162,6 +218,118 @@ class QPPatterns:
         self.K_indices = ids.indices.copy()
         self.K_indptr = ids.indptr.copy()
         self.K_shape = (n + m, n + m)
+        self.K_cols = np.repeat(np.arange(n + m), np.diff(self.K_indptr))
+        self._build_band()
+
+    def _build_band(self) -> None:
+        """A stage-wise order of the KKT unknowns that makes the KKT matrix banded.
+
+        Every row and column of the KKT system belongs to a stage ``k``: ``u_k``,
+        the dynamics row ``x_{k+1} - A_k x_k - B_k u_k`` and ``x_{k+1}``, and
+        each limit row to the last stage whose twist it holds. Ordered stage by
+        stage, the matrix has a bandwidth of about two stages, whatever the
+        horizon, and a banded LU with partial pivoting (LAPACK ``gbsv``)
+        factorises it in ``O(H)``. Of the 24 orders of the four kinds of
+        unknowns within a stage, the one of the smallest band is kept.
+
+        Sets ``band_order``, the KKT unknown at each position
+        (:meth:`band_system` gives the band form of an active set).
+        """
+        import itertools
+
+        pb = self.problem
+        H, n = pb.horizon, pb.n_z
+        nk = self.K_shape[0]
+        stage = np.empty(nk, dtype=np.int64)
+        kind = np.empty(nk, dtype=np.int64)
+        stage[:3 * H] = np.arange(3 * H) // 3  # x_{k+1} at 3k..3k+2
+        kind[:3 * H] = 3
+        stage[3 * H:n] = np.arange(3 * H) // 3  # u_k
+        kind[3 * H:n] = 0
+        stage[n:n + self.n_eq] = np.arange(self.n_eq) // 3  # dynamics row k
+        kind[n:n + self.n_eq] = 2
+        limit = self.A_rows >= self.n_eq
+        rows_c = self.A_rows[limit] - self.n_eq
+        last = np.full(pb.n_constraints, -1, dtype=np.int64)
+        np.maximum.at(last, rows_c, (self.A_cols[limit] - 3 * H) // 3)
+        stage[n + self.n_eq:] = np.maximum(last, 0)
+        kind[n + self.n_eq:] = 1
+        Kr, Kc = self.K_indices, self.K_cols
+        best: tuple[int, int, int, NDArray[Any]] | None = None
+        # The band of the whole system, and of the system of the equality rows alone (no limit
+        # active: the common case, whose inactive rows kkt_solve leaves out).
+        eq_only = (Kr < n + self.n_eq) & (Kc < n + self.n_eq)
+        for rank in itertools.permutations(range(4)):
+            order = np.lexsort((np.arange(nk), np.asarray(rank)[kind], stage))
+            pos = np.empty(nk, dtype=np.int64)
+            pos[order] = np.arange(nk)
+            cost = 0
+            for sel in (slice(None), eq_only):
+                d = pos[Kr[sel]] - pos[Kc[sel]]
+                kl, ku = int(np.max(d)), int(np.max(-d))
+                cost += kl * (kl + ku + 1)
+            if best is None or cost < best[0]:
+                best = (cost, kl, ku, order)
+        assert best is not None
+        order = best[3]
+        self.band_order = order
+        self._K = sp.csc_matrix((np.zeros(self.K_perm.size), self.K_indices, self.K_indptr),
+                                shape=self.K_shape)
+        """The residual check multiplies by the KKT matrix in its own order: one CSC object
+        whose values every check replaces (:meth:`kkt_times`), never rebuilt."""
+        self._bands: dict[bytes, BandSystem] = {}
+
+    def band_system(self, active: Index | None = None) -> BandSystem:
+        """The band form of the KKT system of the active rows ``active`` (None: all rows).
+
+        The unknowns kept are ``z`` and the multipliers of the active rows, in
+        :attr:`band_order`; computed once per active set and kept (the active
+        set rarely changes from one solve to the next; at most
+        :data:`BAND_CACHE` sets are kept).
+        """
+        n = self.problem.n_z
+        nk = self.K_shape[0]
+        key = b"" if active is None else np.packbits(active).tobytes()
+        band = self._bands.get(key)
+        if band is not None:
+            return band
+        keep = np.ones(nk, dtype=bool)
+        if active is not None:
+            keep[n:] = active
+        order = self.band_order[keep[self.band_order]]
+        pos = np.full(nk, -1, dtype=np.int64)
+        pos[order] = np.arange(order.size)
+        Kr, Kc = self.K_indices, self.K_cols
+        entries = np.flatnonzero(keep[Kr] & keep[Kc])
+        bi, bj = pos[Kr[entries]], pos[Kc[entries]]
+        kl = int(np.max(bi - bj))
+        ku = int(np.max(bj - bi))
+        ld = 2 * kl + ku + 1
+        # LAPACK: AB(kl + ku + i - j, j) = K(i, j) (0-based), AB Fortran-ordered (ld, n).
+        band = BandSystem(order, entries, bj * ld + (kl + ku + bi - bj), kl, ku, ld)
+        if len(self._bands) >= BAND_CACHE:
+            self._bands.pop(next(iter(self._bands)))
+        self._bands[key] = band
+        return band
+
+    def kkt_values(self, Pv: Array, Ax: Array, active: Array) -> Array:
+        """Values of the KKT matrix of an active set, in the order of its CSC pattern."""
+        Av = Ax * active[self.A_rows]
+        vals = np.concatenate([Pv, Pv[self.P_strict], Av, Av, active - 1.0])
+        out: Array = vals[self.K_perm]
+        return out
+
+    def kkt_times(self, values: Array, x: Array) -> Array:
+        """``K x`` for the KKT values ``values`` (:meth:`kkt_values`)."""
+        K = self._K
+        K.data = values
+        out: Array = K @ x
+        return out
+
+    def kkt_matrix(self, Pv: Array, Ax: Array, active: Array) -> sp.csc_matrix:
+        """The KKT matrix of an active set (``active``: float 0/1 per row of ``A``)."""
+        return sp.csc_matrix((self.kkt_values(Pv, Ax, active), self.K_indices, self.K_indptr),
+                             shape=self.K_shape)
 
     def A_values(self, A: Array, B: Array, decoupled: Array | None = None) -> Array:
         """Values of ``A`` in its pattern for the dynamics Jacobians ``A_k`` (H, 3, 3), ``B_k``.
@@ -183,13 +351,6 @@ class QPPatterns:
         out = np.bincount(pr, upper_values * z[pc], minlength=n).astype(float)
         strict = self.P_strict
         return out + np.bincount(pc[strict], upper_values[strict] * z[pr[strict]], minlength=n)
-
-    def kkt_matrix(self, Pv: Array, Ax: Array, active: Array) -> sp.csc_matrix:
-        """The KKT matrix of an active set (``active``: float 0/1 per row of ``A``)."""
-        Av = Ax * active[self.A_rows]
-        vals = np.concatenate([Pv, Pv[self.P_strict], Av, Av, active - 1.0])
-        return sp.csc_matrix((vals[self.K_perm], self.K_indices, self.K_indptr),
-                             shape=self.K_shape)
 
     def A_times(self, Ax: Array, z: Array) -> Array:
         """``A z`` for the values ``Ax`` on ``A``'s pattern."""

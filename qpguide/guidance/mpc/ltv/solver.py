@@ -3,9 +3,10 @@
 The exact step is linearised about a nominal trajectory: the nominal twists
 ``ubar_k`` (the previous plan shifted to the current time, else the
 reference's feed-forward plan) and the poses ``xbar_k`` they reach from the
-measured pose (:func:`~qpguide.guidance.mpc.discretisation.rollout`), so the
-nominal is dynamically exact and the linearisation error is second order in
-the deviation from it::
+measured pose (:func:`~qpguide.guidance.mpc.discretisation.linearise`, the
+rollout and the Jacobians in one vectorised pass), so the nominal is
+dynamically exact and the linearisation error is second order in the
+deviation from it::
 
     x_{k+1} = xbar_{k+1} + A_k (x_k - xbar_k) + B_k (u_k - ubar_k)
 
@@ -21,8 +22,13 @@ previous solution's active set (none at first) is solved, with up to
 :data:`~.active_set.SHORTCUT_CORRECTIONS` corrections; a solution that is
 feasible with multipliers of the right signs is the exact optimum and OSQP
 is skipped (measured on the paper start, circle, 30 s: 99 % of the solves,
-weighted and lexicographic). When OSQP runs, its solution is replaced by the
-exact solution of its own active set, when that passes the same checks.
+weighted and lexicographic). The KKT systems are solved by a banded LU
+(:mod:`.active_set`), ``O(H)``; per step the values are computed once
+(``G_g p`` and ``U_g p`` of every group, kept for the lexicographic stages'
+solves) and scattered into fixed patterns, and OSQP is touched only when it
+solves (its data and warm start wait in :mod:`.workspace`). When OSQP runs,
+its solution is replaced by the exact solution of its own active set, when
+that passes the same checks.
 
 Decoupled rows (``decoupled=True``, :mod:`..problem`): their coefficients
 and bounds are computed along the same nominal trajectory, every step; rows
@@ -50,7 +56,7 @@ from numpy.typing import NDArray
 
 from qpguide import validate
 from qpguide.errors import SolverError
-from qpguide.guidance.mpc.discretisation import pose_step_jacobians, rollout
+from qpguide.guidance.mpc.discretisation import Linearisation, linearise
 from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.ltv.active_set import (
     SHORTCUT_CORRECTIONS,
@@ -59,7 +65,7 @@ from qpguide.guidance.mpc.ltv.active_set import (
     active_set_solution,
 )
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
-from qpguide.guidance.mpc.ltv.patterns import QPPatterns
+from qpguide.guidance.mpc.ltv.patterns import COST_GROUPS, QPPatterns
 from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
 from qpguide.guidance.mpc.plan import Plan, SolveRequest
 from qpguide.guidance.mpc.problem import (
@@ -149,6 +155,20 @@ class LTVSolver:
         """The rows with ``lo == hi``: the dynamics (the limits' bounds never meet), and with
         ``decoupled`` the decoupled rows that pin a part of the twist (set every step)."""
         self._P_curv: Array | None = None
+        self._q_curv: Array | None = None
+        """``C zbar`` of the curvature term (with :attr:`_P_curv`)."""
+        # The gradient maps and the residual matrices of the groups, stacked: one product
+        # per step gives every group's part (the rows are those of each group's own matrix).
+        groups = self.patterns.gradient_maps
+        self._G_all = sp.csr_matrix(sp.vstack([groups[g] for g in COST_GROUPS]))
+        self._S_all = sp.csr_matrix(sp.vstack([pb.S[g] for g in COST_GROUPS]))
+        self._U_all = sp.csr_matrix(sp.vstack([pb.U[g] for g in COST_GROUPS]))
+        n_res = np.cumsum([0] + [pb.S[g].shape[0] for g in COST_GROUPS])
+        self._res_slices = {g: slice(int(n_res[i]), int(n_res[i + 1]))
+                            for i, g in enumerate(COST_GROUPS)}
+        self._Gp: dict[str, Array] = {}
+        self._Up = np.zeros(int(n_res[-1]))
+        self._lin: Linearisation | None = None
         self._new_workspaces()
         self.mu = problem.priority_weight
         """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
@@ -164,6 +184,7 @@ class LTVSolver:
         """Forget warm starts: multiplier, curvature, and OSQP's own iterates (new workspaces)."""
         self.mu = self.problem.priority_weight
         self._P_curv = None
+        self._q_curv = None
         self._new_workspaces()
 
     # ------------------------------------------------------------ cost pieces
@@ -171,13 +192,27 @@ class LTVSolver:
         vals = _weighted_sum(self.patterns.P_group_values, weights)
         return vals + self._P_curv if self._P_curv is not None else vals
 
+    def _set_parameters(self, p: Array) -> None:
+        """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
+        self._p = p
+        n = self.problem.n_z
+        Gp = self._G_all @ p
+        self._Gp = {g: Gp[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)}
+        self._Up = self._U_all @ p
+
     def _q(self, weights: dict[str, float], p: Array) -> Array:
-        G = self.patterns.gradient_maps
-        q = _weighted_sum({g: G[g] @ p for g in weights}, weights)
-        if self._P_curv is not None:
+        if p is not self._p:
+            self._set_parameters(p)
+        q = _weighted_sum(self._Gp, weights)
+        if self._q_curv is not None:
             # The curvature term is 1/2 (z - zbar)' C (z - zbar) about the nominal zbar.
-            q = q - self.patterns.sym_times(self._P_curv, self._z_nominal)
+            q = q - self._q_curv
         return q
+
+    def _costs(self, z: Array) -> dict[str, float]:
+        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
+        r = self._S_all @ z + self._Up
+        return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
     def last_qp(self) -> QPData:
         """The weighted QP of the last solve, as OSQP saw it (for benchmarks and tests)."""
@@ -195,9 +230,8 @@ class LTVSolver:
         t0 = time.perf_counter()
         h = pb.intervals
         ubar = request.guess
-        xbar = rollout(request.pose, ubar, h)
-        starts = np.vstack([np.asarray(request.pose, dtype=float)[None, :], xbar[:-1]])
-        A, B = pose_step_jacobians(starts, ubar, h)
+        lin = linearise(request.pose, ubar, h, curvature=self.curvature)
+        xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
         # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left side
         # as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
         d = xbar - np.einsum("kij,kj->ki", B, ubar)
@@ -217,9 +251,9 @@ class LTVSolver:
             self._equality = self._dynamics_rows | (lo == hi)
         Ax = self.patterns.A_values(A, B, coefficients)
         x_ws = pb.join(xbar, ubar)
-        self._starts, self._ubar, self._z_nominal = starts, ubar, x_ws
+        self._lin, self._z_nominal = lin, x_ws
         p = request.p
-        self._p = p
+        self._set_parameters(p)
         limit = request.time_limit
         if self.mode == "weighted":
             return self._solve_one(self._qp, pb.weighted(), p, Ax, lo, hi, x_ws, limit, t0)
@@ -233,8 +267,12 @@ class LTVSolver:
     def _run(self, ws: QPWorkspace, weights: dict[str, float], p: Array, limit: float | None,
              t0: float, new_P: bool) -> tuple[Any, str]:
         lam = ws.multipliers if self.curvature else None
-        self._P_curv = None if lam is None else curvature_values(self.patterns, self._starts,
-                                                                  self._ubar, lam)
+        if lam is None:
+            self._P_curv = self._q_curv = None
+        else:
+            assert self._lin is not None
+            self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
+                                                          self._z_nominal)
         q = self._q(weights, p)
         Pv = self._p_values(weights)
         left = self._remaining(limit, t0)
@@ -277,7 +315,7 @@ class LTVSolver:
         positive semi-definite: the task Hessians plus the eigen-clipped
         curvature), so it is the optimum OSQP would approximate. OSQP is
         then skipped: its queued constraint data waits for its next solve,
-        and its warm start is set to this solution.
+        and so does its warm start, this solution.
         """
         if not self.shortcut:
             return None
@@ -292,7 +330,7 @@ class LTVSolver:
             return None
         z, lam = sol
         self.shortcuts += 1
-        ws.osqp.warm_start(x=z, y=lam)
+        ws.warm_start(x=z, y=lam)
         return ActiveSetResult(z, lam)
 
     def _refine(self, res: Any, Pv: Array, q: Array) -> int:
@@ -360,7 +398,7 @@ class LTVSolver:
                    lo: Array, hi: Array, x_ws: Array, limit: float | None, t0: float) -> Plan:
         self._load(ws, Ax, lo, hi)
         # Primal warm start from the nominal; OSQP keeps the previous duals itself.
-        ws.osqp.warm_start(x=x_ws)
+        ws.warm_start(x=x_ws)
         res, status = self._run(ws, weights, p, limit, t0, False)
         return self._plan(res, status, p, res.info.iter if res is not None else 0, 1)
 
@@ -373,7 +411,7 @@ class LTVSolver:
             return Plan(False, status, nan, nan, {}, iters, solves, bound)
         z = res.x.copy()
         poses, twists = pb.split(z)
-        return Plan(True, status, twists, poses, pb.costs(z, p), iters, solves, bound)
+        return Plan(True, status, twists, poses, self._costs(z), iters, solves, bound)
 
     def _solve_lexicographic(self, p: Array, Ax: Array, lo: Array, hi: Array, x_ws: Array,
                              limit: float | None, t0: float) -> Plan:
@@ -382,7 +420,7 @@ class LTVSolver:
         ws1 = self._qp1
         assert ws1 is not None
         self._load(ws1, Ax, lo, hi)
-        ws1.osqp.warm_start(x=x_ws)
+        ws1.warm_start(x=x_ws)
         res1, status1 = self._run(ws1, self._w1, p, limit, t0, False)
         if res1 is None or res1.info.status_val not in _SOLVED:
             return self._plan(None, f"stage 1: {status1}", p, 0, 1)
@@ -392,7 +430,7 @@ class LTVSolver:
         bound = (1.0 + self.tol) * j_star + LEXICOGRAPHIC_ATOL
         ws = self._qp
         self._load(ws, Ax, lo, hi)
-        ws.osqp.warm_start(x=z1)
+        ws.warm_start(x=z1)
 
         def scalarised(mu: float) -> tuple[Any, float] | None:
             res, _ = self._run(ws, {hi_g: mu, lo_g: 1.0, "rate": 1.0}, p, limit, t0, True)
@@ -409,7 +447,9 @@ class LTVSolver:
         return self._plan(out.result, "solved", p, sum(iters), 1 + out.evaluations, bound)
 
     def _cost(self, group: str, z: Array, p: Array) -> float:
-        r = self.problem.residual(group, z, p)
+        if p is not self._p:
+            self._set_parameters(p)
+        r = self.problem.S[group] @ z + self._Up[self._res_slices[group]]
         return float(r @ r)
 
 

@@ -41,6 +41,8 @@ class QPWorkspace:
     pending : (Ax, lo, hi) or None
         Constraint data queued for the next OSQP solve: a step answered by
         the shortcut does not touch OSQP, so its data waits here.
+    warm : (x, y or None) or None
+        The warm start queued for the next OSQP solve (:meth:`warm_start`).
     """
 
     def __init__(self, patterns: QPPatterns, settings: dict[str, Any], P_values: Array) -> None:
@@ -55,6 +57,17 @@ class QPWorkspace:
         self.multipliers: Array | None = None
         self.active: tuple[Index, Index] | None = None
         self.pending: tuple[Array, Array, Array] | None = None
+        self.warm: tuple[Array, Array | None] | None = None
+
+    def warm_start(self, x: Array, y: Array | None = None) -> None:
+        """Queue OSQP's warm start: ``x``, and ``y`` if given (else the duals stay).
+
+        Applied just before the next solve's data update, where OSQP's own
+        ``warm_start`` calls made since the last solve would have left it: the
+        last ``x``, the last ``y`` given (else OSQP's own iterate).
+        """
+        y_prev = None if self.warm is None else self.warm[1]
+        self.warm = (x, y if y is not None else y_prev)
 
     def queue(self, Ax: Array, lo: Array, hi: Array) -> None:
         """Queue this step's constraint data for the next OSQP solve."""
@@ -67,6 +80,13 @@ class QPWorkspace:
         ``time_left()``: the remaining time budget [s] (``None``: no budget),
         asked after the data update.
         """
+        if self.warm is not None:
+            x, y = self.warm
+            self.warm = None
+            if y is None:
+                self.osqp.warm_start(x=x)
+            else:
+                self.osqp.warm_start(x=x, y=y)
         data: dict[str, Array] = {"q": q}
         if Pv is not None:
             data["Px"] = Pv
