@@ -66,6 +66,20 @@ def _rows(folder: Path) -> dict[str, dict[str, str]]:
         return {r["run_id"]: r for r in csv.DictReader(f)}
 
 
+def _assert_same_rows(one: Path, other: Path) -> dict[str, dict[str, str]]:
+    """The metrics tables of two folders agree within 1e-9 (wall times aside)."""
+    a, b = _rows(one), _rows(other)
+    assert a.keys() == b.keys()
+    timing = {"cmd_time_median", "cmd_time_p99", "wall_time"}
+    for run_id, ra in a.items():
+        for col, va in ra.items():
+            vb = b[run_id][col]
+            if col in timing or va == vb:
+                continue
+            assert float(va) == pytest.approx(float(vb), rel=0, abs=1e-9), (run_id, col)
+    return a
+
+
 def test_plan_work_batches_the_closed_forms_only(tmp_path: Path) -> None:
     specs = expand(load_study(_study(tmp_path)))
     items = plan_work(specs, workers=2)
@@ -91,15 +105,8 @@ def test_batches_give_the_metrics_of_single_runs(tmp_path: Path,
     monkeypatch.setattr(execute_mod, "MIN_BATCH", 10**9)  # every run alone
     single = run_study(study, tmp_path / "single", progress=False)
     assert not pack_files(tmp_path / "single" / "runs")
-    a, b = _rows(tmp_path / "batched"), _rows(tmp_path / "single")
-    assert a.keys() == b.keys() and batched.executed == single.executed == len(a)
-    timing = {"cmd_time_median", "cmd_time_p99", "wall_time"}
-    for run_id, ra in a.items():
-        for col, va in ra.items():
-            vb = b[run_id][col]
-            if col in timing or va == vb:
-                continue
-            assert float(va) == pytest.approx(float(vb), rel=0, abs=1e-9), (run_id, col)
+    a = _assert_same_rows(tmp_path / "batched", tmp_path / "single")
+    assert batched.executed == single.executed == len(a)
     # the time series too, and the report reads both folders
     rid = next(r for r in a if ".random004." in r and ".sigma.heading" in r)
     sa = SimResult.from_npz(tmp_path / "batched" / "runs" / f"{rid}.npz")
@@ -184,3 +191,15 @@ def test_decimated_storage(tmp_path: Path) -> None:
         ts = float(row["settle_position"])
         if not math.isnan(ts):
             assert round(ts / 0.02) == pytest.approx(ts / 0.02, abs=1e-6)
+
+
+def test_batches_on_a_dask_cluster(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    study = load_study(_study(tmp_path, "none", "lean"))
+    run_study(study, tmp_path / "serial", progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        outcome = run_study(study, tmp_path / "dask", jobs=2, executor="dask",
+                            scheduler=cluster.scheduler_address, progress=False)
+    assert outcome.failed == 0 and pack_files(tmp_path / "dask" / "runs")
+    _assert_same_rows(tmp_path / "serial", tmp_path / "dask")

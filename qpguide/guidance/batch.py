@@ -32,7 +32,7 @@ from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.guidance.base import GuidanceLaw, TaskGuidance, first_capacity
 from qpguide.guidance.baselines import ClipGuidance, ScaleGuidance, UnsaturatedGuidance
-from qpguide.guidance.exact import _RELATIVE_ZERO, ExactGuidance
+from qpguide.guidance.exact import RELATIVE_ZERO, ExactGuidance
 from qpguide.guidance.sigma_law import SigmaGuidance
 from qpguide.references import RefSample
 from qpguide.saturation import IDLE_TASK
@@ -337,7 +337,7 @@ class BatchLaw:
                 if test.any():
                     av = np.abs(v)
                     r = (c1 - np.sign(v) * p) / av
-                    r = np.where(av > _RELATIVE_ZERO * vmax, r, np.inf)
+                    r = np.where(av > RELATIVE_ZERO * vmax, r, np.inf)
                     general = np.minimum(1.0, np.min(r, axis=0))
                     alpha = np.where(test, general, alpha)
                     sat |= test & (general < 1.0)
