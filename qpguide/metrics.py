@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.sim.batch import BatchResult
 from qpguide.sim.result import SimResult
+from qpguide.util.arrays import sum_in_order
 
 __all__ = ["RunMetrics", "MetricSeries", "series_metrics", "batch_series", "compute_metrics",
            "settling_time", "convergence_order", "decided_order", "POSITION_TOL", "HEADING_TOL",
@@ -230,7 +231,7 @@ class MetricSeries:
         return cls(t=result.t, e_r=result.e_r[None, :], e_phi=result.e_phi[None, :],
                    load=load[None, :], saturated=np.asarray(result.saturated)[None, :],
                    solve_time=result.solve_time[None, :],
-                   change_load=(np.sum(dq / result.qdot_max, axis=1) / n)[None, :],
+                   change_load=(sum_in_order((dq / result.qdot_max).T) / n)[None, :],
                    change_peak=np.max(dq, axis=1)[None, :],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),

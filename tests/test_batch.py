@@ -1,9 +1,12 @@
 """simulate_batch against simulate: every run of a batch is the serial run from its start.
 
 The serial laws (plain Python on floats) and the batched ones (numpy over the
-batch) are independent implementations of the same equations; they must
-agree on every series, every flag and every metric, for random robots,
-references, starts, gains and both priorities.
+batch) are independent implementations of the same equations, with the same
+operations in the same order; they must agree bit for bit on every series,
+every flag and every metric (command times aside), for random robots,
+references, starts, gains and both priorities. (Bit for bit, not merely
+within 1e-9: an unstable closed loop, such as ``clip`` on a nearly singular
+robot, amplifies any rounding difference to centimetres within two seconds.)
 """
 
 from __future__ import annotations
@@ -22,22 +25,15 @@ from qpguide.guidance.batch import BATCHABLE, batchable
 from qpguide.metrics import batch_series, compute_metrics, series_metrics
 from qpguide.sim.batch import simulate_batch
 
-TOL = 1e-9
 SERIES = ("pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r", "e_phi", "qdot_cmd",
           "qdot", "twist")
 
 
 def _assert_same_run(serial, batched, what: str) -> None:
-    for name in SERIES:
+    for name in (*SERIES, "weights", "capacities", "saturated"):
         a, b = getattr(serial, name), getattr(batched, name)
         assert a.shape == b.shape, (what, name)
-        np.testing.assert_allclose(b, a, rtol=0, atol=TOL, err_msg=f"{what}: {name}")
-    for name in ("weights", "capacities"):
-        a, b = getattr(serial, name), getattr(batched, name)
-        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=f"{what}: {name}")
-        np.testing.assert_allclose(np.nan_to_num(b), np.nan_to_num(a), rtol=0, atol=TOL,
-                                   err_msg=f"{what}: {name}")
-    np.testing.assert_array_equal(serial.saturated, batched.saturated, err_msg=what)
+        np.testing.assert_array_equal(b, a, err_msg=f"{what}: {name}")
     assert serial.task_names == batched.task_names
     for key in ("robot", "controller", "priority", "plant"):
         assert serial.meta[key] == batched.meta[key], (what, key)
@@ -49,12 +45,10 @@ def _assert_same_metrics(a, b, what: str) -> None:
         vb = b.as_dict()[k]
         if k.startswith("cmd_time"):
             continue
-        if isinstance(va, str):
-            assert va == vb, (what, k)
-        elif math.isnan(va):
+        if isinstance(va, float) and math.isnan(va):
             assert math.isnan(vb), (what, k)
         else:
-            assert vb == pytest.approx(va, rel=0, abs=TOL), (what, k)
+            assert va == vb, (what, k, va, vb)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -6,7 +6,9 @@ run and announces the loop's period (laws with an acceleration limit need it
 for the first command; later commands use the time that really elapsed).
 After each :meth:`GuidanceLaw.command` it exposes what the reports need:
 ``weights`` and ``capacities`` of the last step (NaN where a law has no such
-notion), ``saturated`` and the running count of solver ``fallbacks``. Each
+notion), ``saturated``, the running count of solver ``fallbacks``, and the
+``inputs`` it used (time, pose and reference sample; the simulator records
+the reference from them instead of sampling it again). Each
 law defines its weights in its docstring; ``docs/method.md``, "Weights",
 collects the definitions. Every weight is in ``[0, 1]`` or NaN.
 
@@ -87,6 +89,11 @@ class GuidanceLaw(ABC):
         Number of steps on which a solver failed and a fallback was used.
     run_period : float or None
         The period announced by :meth:`start_run` [s] (``None`` before).
+    inputs : tuple or None
+        ``(t, pose, reference(t))`` of the last command whose own time the law
+        sampled (:class:`TaskGuidance` on every command), the very objects it
+        used; ``None`` for a law that does not report them (the simulator then
+        samples the reference itself).
     """
 
     name: ClassVar[str] = ""
@@ -117,6 +124,7 @@ class GuidanceLaw(ABC):
         self.capacities: tuple[float, ...] = _NAN4
         self.saturated = False
         self.fallbacks = 0
+        self.inputs: tuple[float, Sequence[float], RefSample] | None = None
 
     def reset(self) -> None:
         """Forget the state of a previous run (warm starts, counters).
@@ -127,6 +135,7 @@ class GuidanceLaw(ABC):
         self.capacities = _NAN4
         self.saturated = False
         self.fallbacks = 0
+        self.inputs = None
 
     def start_run(self, period: float | None = None) -> None:
         """Begin a run: :meth:`reset`, and announce the loop's period.
@@ -286,8 +295,6 @@ class TaskGuidance(GuidanceLaw):
         self._qmax = [float(q) for q in qmax]
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
-        self._inputs: tuple[float, Sequence[float], RefSample] | None = None
-        """``(t, pose, reference sample)`` of the current command (for its error messages)."""
 
     def task_terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
         """The four tasks as body-frame twist components, eqs. (23)-(24) and (38)-(41).
@@ -302,7 +309,7 @@ class TaskGuidance(GuidanceLaw):
             raise NonFiniteInputError(f"non-finite time t = {t}")
         ref = reference(t)
         _check_finite(t, pose, ref)
-        self._inputs = (t, pose, ref)
+        self.inputs = (t, pose, ref)
         phi = pose[2]
         c, s = math.cos(phi), math.sin(phi)
         k11, k12, k22 = self.position_task.kr
@@ -414,6 +421,6 @@ class TaskGuidance(GuidanceLaw):
 
     def _non_finite_command(self) -> NonFiniteInputError:
         """:func:`non_finite_command` for the inputs of the current command."""
-        if self._inputs is None:
+        if self.inputs is None:
             return NonFiniteInputError("non-finite command")
-        return non_finite_command(*self._inputs)
+        return non_finite_command(*self.inputs)

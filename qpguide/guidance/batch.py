@@ -283,10 +283,13 @@ class BatchLaw:
                 if not x.any():  # the task is zero in every run
                     weights.append(zeros)
                     continue
+                # sigma(x, c) = 1 below c, c / x above; the capacity left is
+                # max(c - x, 0) (exactly 0 once the task is scaled, eq. (34))
+                w = np.minimum(1.0, c / x)
                 zero = x == 0.0
-                below = x < c
-                w = np.where(zero, 0.0, np.where(below, 1.0, c / x))
-                c = np.where(zero, c, np.where(below, c - x, 0.0))
+                if zero.any():
+                    w[zero] = 0.0
+                c = np.maximum(c - x, 0.0)
                 weights.append(w)
                 sat |= (w < 1.0) & ~zero
 
@@ -311,9 +314,11 @@ class BatchLaw:
         zeros, ones = np.zeros(self.size), np.ones(self.size)
         with np.errstate(divide="ignore", invalid="ignore"):
             v, vmax = tasks[0], norms[0]
-            over = vmax > c1
-            alpha = np.where(over, c1 / vmax, np.where(vmax == 0.0, 0.0, 1.0))
-            sat = over.copy()
+            sat = vmax > c1
+            alpha = np.minimum(1.0, c1 / vmax)
+            zero = vmax == 0.0
+            if zero.any():
+                alpha[zero] = 0.0
             caps.append(c1.copy())
             weights.append(alpha)
             p = alpha * v
@@ -338,11 +343,13 @@ class BatchLaw:
                     av = np.abs(v)
                     r = (c1 - np.sign(v) * p) / av
                     r = np.where(av > RELATIVE_ZERO * vmax, r, np.inf)
-                    general = np.minimum(1.0, np.min(r, axis=0))
-                    alpha = np.where(test, general, alpha)
+                    general = np.minimum(1.0, r.min(axis=0))
+                    alpha[test] = general[test]
                     sat |= test & (general < 1.0)
                 sat |= ~zero & ~fits & first
-                alpha = np.where(zero | (alpha <= 0.0), 0.0, alpha)
+                alpha = np.maximum(alpha, 0.0)  # <= 0 from rounding only: p is within the bound
+                if zero.any():
+                    alpha[zero] = 0.0
                 weights.append(alpha)
                 p = p + alpha * v
                 load = np.abs(p).max(axis=0)

@@ -51,10 +51,14 @@ from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.saturation import IDLE_TASK, report_weights
 
-__all__ = ["ExactGuidance", "exact_weights"]
+__all__ = ["ExactGuidance", "exact_weights", "RELATIVE_ZERO"]
 
-_RELATIVE_ZERO = 1e-13
+RELATIVE_ZERO = 1e-13
 """Task entries below this fraction of the task's largest entry count as zero."""
+
+_Task = tuple[list[float] | None, float, float]
+"""``(normalised wheel vector or None, heading rate, norm)`` of one task
+(:meth:`ExactGuidance._task_weights`)."""
 
 
 def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
@@ -123,7 +127,7 @@ def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
             alpha = 1.0
             # Entries at rounding level (a wheel without lever arm for this task) must not
             # block the task on a wheel that sits at the bound.
-            tiny = _RELATIVE_ZERO * vmax
+            tiny = RELATIVE_ZERO * vmax
             for pj, vj in zip(p, v, strict=False):
                 if vj > tiny:
                     r = (c1 - pj) / vj
@@ -172,6 +176,7 @@ class ExactGuidance(TaskGuidance):
         self.accel_limit = acceleration_limit(a_max, robot)
         self.history = CommandHistory(robot.n_wheels)
         self._qmax_arr = np.array(robot.qdot_max, dtype=float)
+        self._zeros = [0.0] * robot.n_wheels
 
     def reset(self) -> None:
         super().reset()
@@ -184,12 +189,15 @@ class ExactGuidance(TaskGuidance):
 
     def command(self, t: float, pose: Sequence[float], reference: Reference
                 ) -> NDArray[np.float64]:
+        # The task path inline rather than through super().command, which is wrapped by the
+        # finiteness check too: one check per command, not two.
+        terms = self.task_terms(t, pose, reference)
+        q = self._apply(self._task_weights(terms), terms)
         if self.accel_limit is None:
-            return super().command(t, pose, reference)
+            return q
         elapsed = self.history.elapsed(t, "exact")
-        prev = self.history.qdot_prev
-        q = super().command(t, pose, reference)
-        limited = self.accel_limit.limit_change(q, prev, elapsed, self._qmax_arr)
+        limited = self.accel_limit.limit_change(q, self.history.qdot_prev, elapsed,
+                                                self._qmax_arr)
         if limited is not q:
             self.saturated = True
             q = limited
@@ -197,7 +205,102 @@ class ExactGuidance(TaskGuidance):
         return q
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
-        w, c, sat, norms = _ratio_test(self.task_vectors(terms), self.c1)
-        self.weights, self.capacities = _reported(w, c, norms)
-        self.saturated = sat
+        """The ratio test of :func:`_ratio_test` on the four tasks; sets the reports.
+
+        The arithmetic of :func:`_ratio_test` on :meth:`task_vectors`, operation for
+        operation, so weights and capacities are the same bit for bit; what the
+        generic version pays for is left out:
+
+        - a heading task's norm is ``|w| max_j |J_a,j|`` (rounding is monotone,
+          so this is the largest ``|J_a,j w|`` exactly), and its wheel vector is
+          formed only when a ratio test or a partial sum needs it;
+        - each norm and the partial sum's load come out of the loop that forms
+          the vector, not from ``max``/``min`` over a list;
+        - the partial sum after the last task is not formed;
+        - weights, reported weights and capacities go straight into their slots.
+        """
+        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
+        pff: list[float] = []
+        pfb: list[float] = []
+        n_ff = n_fb = 0.0
+        for a, b in self._rows_n:
+            z = a * pffx + b * pffy
+            pff.append(z)
+            if z > n_ff:
+                n_ff = z
+            elif -z > n_ff:
+                n_ff = -z
+            z = a * pfbx + b * pfby
+            pfb.append(z)
+            if z > n_fb:
+                n_fb = z
+            elif -z > n_fb:
+                n_fb = -z
+        ginf = self._ja_inf
+        # (wheel vector, or None for a heading task; its rate; its norm), priority order
+        tr1: _Task = (pff, 0.0, n_ff)
+        tr2: _Task = (pfb, 0.0, n_fb)
+        hd1: _Task = (None, wff, abs(wff) * ginf)
+        hd2: _Task = (None, wfb, abs(wfb) * ginf)
+        tasks = (tr1, tr2, hd1, hd2) if self._position_first else (hd1, hd2, tr1, tr2)
+        c1 = self.c1
+        ja = self._ja_n
+        p = self._zeros  # the partial sum (never modified in place)
+        load = 0.0  # max_j |p_j|
+        saturated = False
+        w = [0.0, 0.0, 0.0, 0.0]
+        reported = [0.0, 0.0, 0.0, 0.0]
+        caps = [0.0, 0.0, 0.0, 0.0]
+        h = -1
+        for v, rate, vmax in tasks:
+            h += 1
+            cap = c1 - load
+            caps[h] = cap if cap >= IDLE_TASK else 0.0
+            if vmax == 0.0:
+                continue
+            if load + vmax <= c1:  # fits on every wheel whatever the signs
+                alpha = 1.0
+            elif load == 0.0:
+                alpha = c1 / vmax
+                saturated = True
+            else:
+                alpha = 1.0
+                tiny = RELATIVE_ZERO * vmax  # see _ratio_test
+                # zip without a keyword: strict= doubles its cost; both lists have N entries
+                for pj, vj in zip(p, v if v is not None else [g * rate for g in ja]):  # noqa: B905
+                    if vj > tiny:
+                        r = (c1 - pj) / vj
+                    elif vj < -tiny:
+                        r = (c1 + pj) / -vj
+                    else:
+                        continue
+                    if r < alpha:
+                        alpha = r
+                if alpha < 1.0:
+                    saturated = True
+                if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
+                    continue
+            w[h] = alpha
+            if vmax >= IDLE_TASK:
+                reported[h] = alpha
+            if h == 3:
+                break
+            if v is None:
+                v = [g * rate for g in ja]
+            if load == 0.0 and alpha == 1.0:
+                p, load = v, vmax  # 0 + 1 v_j is v_j (up to the sign of a zero)
+                continue
+            q: list[float] = []
+            load = 0.0
+            for pj, vj in zip(p, v):  # noqa: B905
+                z = pj + alpha * vj
+                q.append(z)
+                if z > load:
+                    load = z
+                elif -z > load:
+                    load = -z
+            p = q
+        self.weights = (reported[0], reported[1], reported[2], reported[3])
+        self.capacities = (caps[0], caps[1], caps[2], caps[3])
+        self.saturated = saturated
         return (w[0], w[1], w[2], w[3])

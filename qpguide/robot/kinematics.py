@@ -13,13 +13,14 @@ kinematic plant's step, and the MPC's prediction model.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose",
-           "integrate_poses"]
+           "integrate_poses", "twist_map", "twists"]
 
 
 def rotation(a: float) -> NDArray[np.float64]:
@@ -143,3 +144,45 @@ def integrate_poses(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray
     c = np.cos(phi) if cos_phi is None else cos_phi
     s = np.sin(phi) if sin_phi is None else sin_phi
     return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th
+
+
+def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
+                                                        tuple[float, float, float]]:
+    """``qdot -> J^+ qdot`` as a function of plain floats, summed in wheel order.
+
+    ``vx = P[0, 0] q_0 + P[0, 1] q_1 + ...`` left to right, with no fused
+    multiply-add, so that :func:`twists` (its numpy form over a batch) gives
+    the same bits; a BLAS product may fuse or reorder. The function is
+    generated once per matrix, unrolled (a quarter of a microsecond for
+    three wheels, half of ``J_pinv.dot``).
+
+    Parameters
+    ----------
+    J_pinv : (3, N) array
+        The pseudo-inverse of the wheel Jacobian.
+    """
+    P = np.asarray(J_pinv, dtype=float)
+    n = P.shape[1]
+    consts = {f"p{i}_{j}": float(P[i, j]) for i in range(3) for j in range(n)}
+    qs = ", ".join(f"q{j}" for j in range(n))
+    rows = [" + ".join(f"p{i}_{j} * q{j}" for j in range(n)) for i in range(3)]
+    src = (f"def twist(qdot):\n    {qs}{',' if n == 1 else ''} = qdot.tolist()\n"
+           f"    return ({rows[0]}, {rows[1]}, {rows[2]})\n")
+    scope: dict[str, Any] = dict(consts)
+    exec(compile(src, "<qpguide.robot.kinematics.twist_map>", "exec"), scope)  # noqa: S102
+    fn: Callable[[NDArray[np.float64]], tuple[float, float, float]] = scope["twist"]
+    return fn
+
+
+def twists(J_pinv: NDArray[np.float64], qdot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``J^+ qdot`` for each column of ``qdot`` (N, B), summed as :func:`twist_map` does.
+
+    Returns
+    -------
+    (3, B) array
+    """
+    P = np.asarray(J_pinv, dtype=float)
+    acc = P[:, 0:1] * qdot[0]
+    for j in range(1, P.shape[1]):
+        acc = acc + P[:, j:j + 1] * qdot[j]
+    return acc

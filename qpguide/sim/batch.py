@@ -28,11 +28,12 @@ from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.batch import BatchLaw
 from qpguide.references import Reference
-from qpguide.robot.kinematics import integrate_poses
+from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
+from qpguide.util.arrays import sum_in_order
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "MAX_BATCH_SAMPLES"]
@@ -259,10 +260,10 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         q = cmd.qdot
         e_r[k] = np.hypot(cmd.ex, cmd.ey)  # the errors of the true pose at t_k
         e_phi[k] = cmd.e_phi
-        xi = Jp @ q
+        xi = twists(Jp, q)  # summed as the kinematic plant sums it
         load[k] = (np.abs(q) / qmax).max(axis=0)
         dq = np.abs(q - q_prev)
-        change_load[k] = (dq / qmax).sum(axis=0) / N
+        change_load[k] = sum_in_order(dq / qmax) / N
         change_peak[k] = dq.max(axis=0)
         saturated[k] = cmd.saturated
         q_prev = q

@@ -13,6 +13,7 @@ from qpguide.guidance.base import GuidanceLaw
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import PLANTS, Plant, make_plant
+from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
 
@@ -25,8 +26,8 @@ At a few microseconds per step of the fastest law this is about a minute of
 computing; far more is a ``dt`` or a ``duration`` in the wrong unit."""
 
 MAX_SAMPLES = 50_000_000
-"""Most ``steps x wheels`` samples one run records (the recorder preallocates
-several arrays of that size: 50 M samples are 400 MB per array)."""
+"""Most ``steps x wheels`` samples one run records (the recorder holds several
+series of that size: 50 M samples are 400 MB per array)."""
 
 
 def step_count(duration: float, dt: float) -> int:
@@ -124,15 +125,38 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     run = physics.start((x, y, phi), dt, n)
     rec = Recorder(n, robot.n_wheels, len(controller.task_names), (x, y, phi))
     controller.start_run(dt)
-    clock = time.perf_counter
-    command = controller.command
-    for k in range(n):
-        pose = run.measured_pose()
-        t0 = clock()
-        q = command(k * dt, pose, reference)
-        elapsed = clock() - t0
-        rec.command(k, q, controller, elapsed)
-        run.advance(k, q)
-        rec.state(k, run.pose, run.twist, run.qdot)
+    _loop(n, dt, controller, reference, run, rec)
     meta, signals = run.finish()
     return rec.result(robot, controller, reference, dt, meta, signals)
+
+
+def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,
+          rec: Recorder) -> None:
+    """The ``n`` guidance steps: measure, command (timed), record, advance, record.
+
+    Its cost beyond the ``command`` calls is the simulator's overhead per
+    step; every name the loop uses is bound to a local first.
+    """
+    clock = time.perf_counter
+    command = controller.command
+    measured_pose = run.measured_pose
+    advance = run.advance
+    qdot_cmd = rec.qdot_cmd
+    weights, capacities, saturated, solve_time, inputs = rec.command_sinks()
+    poses, twists, qdots = rec.state_sinks()
+    for k in range(n):
+        pose = measured_pose()
+        t = k * dt
+        t0 = clock()
+        q = command(t, pose, reference)
+        elapsed = clock() - t0
+        qdot_cmd[k] = q
+        weights(controller.weights)
+        capacities(controller.capacities)
+        saturated(controller.saturated)
+        solve_time(elapsed)
+        inputs(controller.inputs)
+        advance(k, q)
+        poses(run.pose)
+        twists(run.twist)
+        qdots(run.qdot)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.robot.kinematics import integrate_pose
+from qpguide.robot.kinematics import integrate_pose, twist_map
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import Plant, PlantRun
 
@@ -25,7 +25,8 @@ Array = NDArray[np.float64]
 
 class _KinematicRun(PlantRun):
     def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float) -> None:
-        self._Jp = robot.J_pinv
+        # summed in wheel order, as simulate_batch sums it: the same bits
+        self._twist_of = twist_map(robot.J_pinv)
         self._dt = dt
         self.pose = pose0
         self.twist = (0.0, 0.0, 0.0)
@@ -35,7 +36,7 @@ class _KinematicRun(PlantRun):
         return self.pose
 
     def advance(self, k: int, qdot_cmd: Array) -> None:
-        vx, vy, w = (self._Jp @ qdot_cmd).tolist()
+        vx, vy, w = self._twist_of(qdot_cmd)
         self.twist = (vx, vy, w)
         x, y, phi = self.pose
         self.pose = integrate_pose(x, y, phi, vx, vy, w, self._dt)
