@@ -1,6 +1,6 @@
 """The ``qpguide`` command line: a thin layer over the library, no logic of its own.
 
-Verbs: ``check-model``, ``run``, ``report``, ``bench``. ``python -m qpguide``
+Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``bench``. ``python -m qpguide``
 is the same command.
 
 Errors never show a traceback unless asked for: bad input (a model, study or
@@ -124,6 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show no progress: neither the progress bar on a terminal nor "
                         "the line printed every 5 s when the output goes to a file or pipe")
 
+    from qpguide.cli.tune import add_tune_parser
+
+    add_tune_parser(sub, cores, _jobs)
+
     rep = sub.add_parser(
         "report", help="turn a results folder into a PDF report",
         description="Write the PDF report of a results folder written by 'qpguide run' "
@@ -184,7 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     debug = debug_enabled(getattr(args, "debug", False))
     source = {"check-model": getattr(args, "file", None),
-              "run": getattr(args, "study", None)}.get(args.verb)
+              "run": getattr(args, "study", None),
+              "tune": getattr(args, "study", None)}.get(args.verb)
     try:
         return _dispatch(args)
     except QpguideError as exc:
@@ -224,6 +229,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from qpguide.cli.run import run_command
 
         return run_command(args)
+    if args.verb == "tune":
+        from qpguide.cli.tune import tune_command
+
+        return tune_command(args)
     if args.verb == "report":
         from qpguide.cli.run import report_command
 

@@ -19,6 +19,7 @@ import matplotlib
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
+from qpguide.reporting.design_pages import is_design_folder, write_design_pdf
 from qpguide.reporting.pages import report_pages
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC
@@ -74,7 +75,8 @@ def write_report(results: str | Path, pdf: str | Path) -> ReportInfo:
     Parameters
     ----------
     results : str or Path
-        Folder written by ``qpguide run``.
+        Folder written by ``qpguide run``, or by ``qpguide tune`` (then the
+        design report, :mod:`~qpguide.reporting.design_pages`).
     pdf : str or Path
         Output file; its folder is created.
     """
@@ -82,6 +84,9 @@ def write_report(results: str | Path, pdf: str | Path) -> ReportInfo:
 
     from qpguide.version import __version__
 
+    if is_design_folder(results):  # a folder of 'qpguide tune': the design report
+        n, design_sections = write_design_pdf(results, pdf)
+        return ReportInfo(Path(pdf), n, design_sections)
     res = Results(results)
     date = _results_date(res)
     metadata = {

@@ -1,0 +1,107 @@
+"""The ``tune`` verb of the command line (argument handling and printing only)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+from qpguide.errors import OptionError
+
+__all__ = ["add_tune_parser", "tune_command"]
+
+
+def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
+    """Add ``qpguide tune`` to the subparsers ``sub``."""
+    t = sub.add_parser(
+        "tune", help="tune a controller's gains and options over a study's scenarios",
+        description="Search the decision variables of the study file's [design] section "
+                    "(gains, controller options) for the design whose objective, a per-run "
+                    "metric aggregated over every scenario of the study, is least while "
+                    "the constraints hold in every scenario. Every evaluation is stored "
+                    "like a study run, so running the same command again resumes. Writes "
+                    "the best design with its metrics per scenario, the convergence "
+                    "history, the Pareto front of a second objective, sensitivity sweeps, "
+                    "a study file that runs the tuned design, and a PDF report. Exit "
+                    "status: 0 when every problem has a feasible design, 2 for an error in "
+                    "the study file or an infeasible design, 130 if interrupted.")
+    t.add_argument("study", help="study file (TOML) with a [design] section, e.g. "
+                                 "studies/tune_paper.toml")
+    t.add_argument("-o", "--output", metavar="FOLDER",
+                   help="design folder (default: results/STUDY-NAME); evaluations already "
+                        "stored there are reused")
+    t.add_argument("--jobs", type=jobs_type, default=cores, metavar="N",
+                   help=f"runs computed at the same time (default: {cores}); 1 computes "
+                        "them in this process")
+    t.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help="'process' (default): a pool of worker processes per batch of "
+                        "candidates; 'dask': one Dask cluster for the whole design (a "
+                        "local one of N workers unless --scheduler)")
+    t.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler, with --executor dask")
+    t.add_argument("--report", metavar="PDF",
+                   help="write the PDF report to this file (default: report.pdf in the "
+                        "design folder)")
+    t.add_argument("--no-report", action="store_true", help="write no PDF report")
+    t.add_argument("--fresh", action="store_true",
+                   help="simulate every evaluation again, even those stored in the folder")
+    t.add_argument("--quiet", action="store_true",
+                   help="print no progress (neither per batch nor per run)")
+
+
+def tune_command(args: argparse.Namespace) -> int:
+    """``qpguide tune STUDY.toml [-o DIR] [--jobs N] [--executor dask ...]``."""
+    from qpguide.cli.run import check_writable_folder, default_report_path
+    from qpguide.design import InfeasibleDesignError, tune
+    from qpguide.design.tune import default_folder
+    from qpguide.reporting import write_report
+    from qpguide.reporting.design_pages import DesignFolder, design_tables, scenario_table
+    from qpguide.reporting.tables import to_text
+    from qpguide.studies.schema import load_study
+
+    study = load_study(args.study)
+    out = Path(args.output) if args.output else default_folder(study)
+    check_writable_folder(out, "-o" if args.output else "design folder")
+    if args.report and Path(args.report).is_dir():
+        raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
+
+    def log(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    infeasible: InfeasibleDesignError | None = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = tune(study, out, jobs=args.jobs, executor=args.executor,
+                          scheduler=args.scheduler, progress=False, fresh=args.fresh,
+                          log=None if args.quiet else log)
+        except KeyboardInterrupt:
+            print(f"qpguide tune: interrupted; the evaluations so far are stored in {out}, "
+                  "run the same command again to resume", file=sys.stderr)
+            return 130
+        except InfeasibleDesignError as exc:
+            if exc.result is None:
+                raise
+            infeasible, result = exc, exc.result
+    for message in dict.fromkeys(str(w.message) for w in caught
+                                 if issubclass(w.category, UserWarning)):
+        print(f"warning: {message}", file=sys.stderr)
+    print(f"design '{study.name}': {sum(len(p.history) for p in result.problems.values())} "
+          f"candidates ({result.executed} runs simulated, {result.reused} reused) in "
+          f"{result.wall_time:.1f} s; results in {out}/\n")
+    folder = DesignFolder(out)
+    for table in design_tables(folder):
+        print(to_text(table), end="\n\n")
+    for p in folder.problems:
+        print(to_text(scenario_table(folder, p)), end="\n\n")
+        if p.get("tuned_study"):
+            print(f"tuned study: {out / p['tuned_study']}\n")
+    if not args.no_report:
+        pdf = Path(args.report) if args.report else default_report_path(out)
+        info = write_report(out, pdf)
+        print(f"report: {info.path} ({info.pages} pages)")
+    if infeasible is not None:
+        raise infeasible
+    return 0

@@ -1,0 +1,139 @@
+"""The design folder: what ``qpguide tune`` writes, and ``qpguide report`` reads.
+
+Layout::
+
+    <design>/design.json         the design: objective, constraints, optimiser, timing,
+                                 and per problem its best design, baseline, convergence,
+                                 Pareto front, sensitivity sweeps and the metrics of the
+                                 best and the baseline design on every scenario
+    <design>/evaluations.json    every evaluation: problem, candidate id, role, batch,
+                                 values, objective, second objective, feasibility,
+                                 violation per constraint, failing scenarios
+    <design>/evaluations.csv     the same, one row per evaluation (a column per variable)
+    <design>/tuned/<study>_<label>_<priority>.toml
+                                 a study file that runs the best design of a problem
+    <design>/evaluations/        a results folder (qpguide.studies.storage) holding every
+                                 run of every candidate, <candidate>.<run id>
+    <design>/report.pdf          the report (qpguide report <design>)
+
+``design.json`` has ``"kind": "qpguide-design"``, by which ``qpguide
+report`` tells a design folder from a study's. Every file is written
+atomically; floats are written as JSON numbers (``NaN`` and ``Infinity``
+where a value is undefined or infinite).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from qpguide.design.evaluate import Evaluation
+from qpguide.design.result import DesignResult, ProblemResult
+from qpguide.design.schema import DesignSpec, Objective
+from qpguide.studies.schema import Study
+from qpguide.util.atomic import atomic_write
+from qpguide.util.jsonable import jsonable
+
+__all__ = ["write_design_folder", "DESIGN_KIND", "FORMAT", "EVALUATIONS_FOLDER"]
+
+DESIGN_KIND = "qpguide-design"
+FORMAT = 1
+EVALUATIONS_FOLDER = "evaluations"
+
+
+def _json(obj: Any) -> bytes:
+    return (json.dumps(jsonable(obj), indent=1) + "\n").encode()
+
+
+def _objective(o: Objective) -> dict[str, Any]:
+    return {"metric": o.metric, "aggregate": o.aggregate, "q": o.q, "text": o.describe()}
+
+
+def evaluation_record(ev: Evaluation) -> dict[str, Any]:
+    """One evaluation as JSON (without its rows)."""
+    s = ev.score
+    return {"problem": ev.problem, "candidate": ev.candidate, "role": ev.role,
+            "batch": ev.batch, "index": ev.index, "values": ev.values,
+            "objective": s.objective, "second": s.second, "feasible": s.feasible,
+            "violation": s.violation, "violations": s.violations,
+            "failing": {k: v for k, v in s.failing.items() if v}, "errors": s.errors}
+
+
+def _summary(ev: Evaluation | None) -> dict[str, Any] | None:
+    if ev is None:
+        return None
+    rec = evaluation_record(ev)
+    rec["scenarios"] = ev.rows
+    return rec
+
+
+def _problem(pr: ProblemResult, root: Path) -> dict[str, Any]:
+    p = pr.problem
+    return {
+        "key": p.key, "label": p.controller.label, "controller": p.controller.name,
+        "priority": p.priority, "options": p.controller.options,
+        "variables": [{"name": v.name, "lo": v.lo, "hi": v.hi, "scale": v.scale,
+                       "integer": v.integer} for v in p.variables],
+        "status": "ok" if pr.best is not None else "infeasible",
+        "best": pr.best, "objective": pr.objective,
+        "best_evaluation": _summary(pr.best_evaluation),
+        "baseline": _summary(pr.baseline),
+        "evaluations": len(pr.history),
+        "convergence": pr.convergence,
+        "pareto": [e.candidate for e in pr.pareto],
+        "sensitivity": {k: [e.candidate for e in v] for k, v in pr.sensitivity.items()},
+        "tuned_study": (pr.tuned_study.relative_to(root).as_posix()
+                        if pr.tuned_study is not None else None),
+    }
+
+
+def _csv(records: list[dict[str, Any]]) -> str:
+    names = sorted({k for r in records for k in r["values"]})
+    cols = ["problem", "candidate", "role", "batch", "index", *names, "objective", "second",
+            "feasible", "violation", "failing"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in records:
+        row = {k: r[k] for k in cols if k in r and k != "failing"}
+        row.update({k: r["values"].get(k, "") for k in names})
+        row["objective"] = repr(float(r["objective"]))
+        row["second"] = "" if r["second"] is None else repr(float(r["second"]))
+        row["feasible"] = "true" if r["feasible"] else "false"
+        row["violation"] = repr(float(r["violation"]))
+        row["failing"] = "; ".join(f"{k}: {len(v)}" for k, v in r["failing"].items())
+        w.writerow(row)
+    return buf.getvalue()
+
+
+def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
+                        timing: Mapping[str, Any]) -> list[Path]:
+    """Write ``design.json``, ``evaluations.json`` and ``evaluations.csv``; the files."""
+    root = result.folder
+    records = [evaluation_record(e) for pr in result.problems.values() for e in pr.history]
+    doc = {
+        "kind": DESIGN_KIND, "format": FORMAT,
+        "study": {"name": study.name, "description": study.description,
+                  "source": str(study.source), "duration": study.duration, "dt": study.dt,
+                  "position_tol": study.position_tol, "heading_tol": study.heading_tol,
+                  "order_margin": study.order_margin},
+        "objective": _objective(design.objective),
+        "constraints": [c.text for c in design.constraints],
+        "optimizer": {k: getattr(design.optimizer, k) for k in
+                      ("method", "seed", "maxiter", "popsize", "tol", "init", "points")},
+        "pareto": None if design.pareto is None else {
+            **_objective(design.pareto.objective), "method": design.pareto.method,
+            "points": design.pareto.points, "maxiter": design.pareto.maxiter},
+        "sensitivity": {"points": design.sensitivity.points, "span": design.sensitivity.span},
+        "timing": dict(timing),
+        "problems": [_problem(pr, root) for pr in result.problems.values()],
+    }
+    files = [root / "evaluations.json", root / "evaluations.csv", root / "design.json"]
+    atomic_write(files[0], _json(records))
+    atomic_write(files[1], _csv(records).encode())
+    atomic_write(files[2], _json(doc))  # last: marks the folder complete
+    return files

@@ -1,0 +1,67 @@
+"""The Pareto front of a design's two objectives, and the pick of its best design.
+
+Two ways to a front (``[design.pareto] method``), both scipy-only:
+
+``"archive"`` (default)
+    The non-dominated designs among every feasible candidate evaluated
+    (initial population, generations, sensitivity sweeps): no extra runs,
+    but only as dense as the search sampled.
+``"epsilon"``
+    The epsilon-constraint method: for ``points`` levels of the second
+    objective, evenly spaced between its smallest and largest value on the
+    archive front, differential evolution minimises the first objective
+    subject to ``second <= level`` (a constraint beside the design's own),
+    ``maxiter`` generations each, with the design's seed. The front is then
+    again the non-dominated set of everything evaluated.
+
+A multi-objective evolutionary library (pymoo's NSGA-II) would need a
+population of dozens for tens of generations, several thousand runs per
+front: too many for the motor-driven plants that make the trade-off real.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from qpguide.design.evaluate import Evaluation
+
+__all__ = ["nondominated", "best_of", "epsilon_levels"]
+
+
+def nondominated(evaluations: Sequence[Evaluation]) -> list[Evaluation]:
+    """Feasible evaluations that no other feasible one dominates in (objective, second),
+    sorted by the objective (duplicates of a point keep the first evaluated)."""
+    pts = [e for e in evaluations if e.feasible and e.score.second is not None
+           and math.isfinite(e.objective) and math.isfinite(float(e.score.second))]
+    pts.sort(key=lambda e: (e.objective, float(e.score.second or 0.0), e.index))
+    front: list[Evaluation] = []
+    best_second = math.inf
+    for e in pts:
+        s = float(e.score.second or 0.0)
+        if s < best_second:
+            front.append(e)
+            best_second = s
+    return front
+
+
+def best_of(evaluations: Sequence[Evaluation]) -> Evaluation | None:
+    """The feasible evaluation of least objective; ties go to the smaller second
+    objective, then to the earlier evaluation. ``None`` if none is feasible."""
+    ok = [e for e in evaluations if e.feasible and math.isfinite(e.objective)]
+    if not ok:
+        return None
+    return min(ok, key=lambda e: (e.objective,
+                                  float(e.score.second) if e.score.second is not None else 0.0,
+                                  e.index))
+
+
+def epsilon_levels(front: Sequence[Evaluation], points: int) -> list[float]:
+    """``points`` levels of the second objective spanning the ``front`` (ends included);
+    fewer when the front has a single value."""
+    seconds = sorted({float(e.score.second) for e in front if e.score.second is not None})
+    if len(seconds) < 2:
+        return seconds
+    return [float(v) for v in np.linspace(seconds[0], seconds[-1], points)]

@@ -1,0 +1,261 @@
+"""``tune``: solve every problem of a study's ``[design]`` and write the design folder.
+
+Per problem (a controller label under one priority):
+
+1. the study's own values of the variables (the *baseline*) and the
+   optimiser's first batch are evaluated together;
+2. differential evolution (or the grid) searches the bounds
+   (:mod:`qpguide.design.optimizers`);
+3. with ``[design.pareto] method = "epsilon"``, one further search per
+   level of the second objective (:mod:`qpguide.design.pareto`);
+4. the sensitivity sweeps through the best design
+   (:mod:`qpguide.design.sensitivity`), as one batch;
+5. the best design is the feasible evaluation of least objective in the
+   search space (:func:`~qpguide.design.pareto.best_of`), and is written
+   back as a study file (:mod:`qpguide.design.writeback`).
+
+Every run is stored in ``<design>/evaluations/`` like a study run, so a
+second invocation (after an interruption, or to rebuild the folder) reads
+the evaluations back instead of simulating them, and, the optimiser being
+seeded, proposes the same candidates.
+
+The problems are searched side by side (:mod:`qpguide.design.lockstep`):
+each runner call holds one batch of every problem. With
+``executor="dask"`` and no scheduler, one local cluster serves every batch
+of the design (started once, not per batch).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+
+from qpguide.design.candidates import baseline_values, problem_specs
+from qpguide.design.evaluate import Evaluation, Evaluator, Request
+from qpguide.design.folder import EVALUATIONS_FOLDER, write_design_folder
+from qpguide.design.lockstep import run_side_by_side
+from qpguide.design.optimizers import differential_evolution_search, grid_search
+from qpguide.design.pareto import best_of, epsilon_levels, nondominated
+from qpguide.design.result import DesignResult, InfeasibleDesignError, ProblemResult, in_bounds
+from qpguide.design.schema import DesignSpec, Problem, parse_design
+from qpguide.design.sensitivity import sweep_points
+from qpguide.design.writeback import write_tuned_study
+from qpguide.errors import StudyError
+from qpguide.studies.expand import RunSpec, expand
+from qpguide.studies.runner import EXECUTORS, run_specs
+from qpguide.studies.schema import Study, load_study
+
+__all__ = ["tune", "default_folder"]
+
+Log = Callable[[str], None]
+
+
+def default_folder(study: Study) -> Path:
+    """``results/<study name>``, as for ``qpguide run``."""
+    return Path("results") / study.name
+
+
+@contextlib.contextmanager
+def _scheduler(executor: str, jobs: int, scheduler: str | None) -> Iterator[str | None]:
+    """The scheduler address every batch uses: a local Dask cluster started once."""
+    if executor != "dask" or scheduler not in (None, "", "local"):
+        yield scheduler
+        return
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        raise StudyError("--executor dask needs the distributed package "
+                         "(pip install 'dask[distributed]')") from None
+    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    try:
+        yield str(cluster.scheduler_address)
+    finally:
+        cluster.close()
+
+
+def _describe(values: Mapping[str, float]) -> str:
+    return ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
+
+
+def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int = 1,
+         executor: str = "process", scheduler: str | None = None, progress: bool = False,
+         fresh: bool = False, log: Log | None = None) -> DesignResult:
+    """Tune the ``[design]`` of ``study``: search, store every evaluation, write the folder.
+
+    Parameters
+    ----------
+    study : Study, str or Path
+        A loaded study, or the path of a study file, with a ``[design]`` table
+        (:mod:`qpguide.design.schema`).
+    out : str or Path, optional
+        The design folder (default ``results/<study name>``); an existing one
+        is resumed: its stored runs are reused.
+    jobs, executor, scheduler, progress, fresh
+        As for :func:`qpguide.studies.runner.run_study` (``progress``: the
+        runner's progress display, per batch).
+    log : callable, optional
+        Called with one line per batch (problem, batch, best so far).
+
+    Returns
+    -------
+    DesignResult
+
+    Raises
+    ------
+    StudyError
+        A bad study or ``[design]`` section, naming the file, the field and
+        the fix.
+    InfeasibleDesignError
+        No candidate of some problem satisfies the constraints in every
+        scenario; the folder is written first, and the error names the
+        closest candidate and the constraints it violates.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(study, Study):
+        study = load_study(study)
+    design = parse_design(study)
+    if executor not in EXECUTORS:
+        raise StudyError(f"--executor: unknown value {executor!r}; use one of "
+                         f"{', '.join(EXECUTORS)}")
+    folder = Path(out) if out is not None else default_folder(study)
+    specs = expand(study)
+    base = {p.key: problem_specs(specs, p) for p in design.problems}
+    for p in design.problems:
+        if not base[p.key]:
+            raise StudyError(f"{study.source}: field 'design.controller': controller "
+                             f"'{p.controller.label}' has no run under {p.priority} priority "
+                             "(fix: list it in the plants' 'controllers', or its priority "
+                             "in 'priorities')")
+    problems: dict[str, ProblemResult] = {}
+    with _scheduler(executor, jobs, scheduler) as address:
+        evaluator = Evaluator(study, design, base, folder / EVALUATIONS_FOLDER,
+                              {"jobs": jobs, "executor": executor, "scheduler": address,
+                               "progress": progress, "fresh": fresh},
+                              on_batch=_logger(log) if log is not None else None)
+        solvers = [functools.partial(_solve, study, design, p, evaluator)
+                   for p in design.problems]
+        for pr in run_side_by_side(solvers, evaluator.evaluate):
+            problems[pr.key] = pr
+        _consolidate(study, evaluator.specs, folder / EVALUATIONS_FOLDER)
+    for p in design.problems:
+        pr = problems[p.key]
+        if pr.best is not None:
+            target = folder / "tuned" / f"{study.name}_{p.controller.label}_{p.priority}.toml"
+            pr.tuned_study = write_tuned_study(study.text, study.source, target, p, pr.best)
+    wall = time.perf_counter() - t0
+    result = DesignResult(study.name, folder, problems, wall, evaluator.executed,
+                          evaluator.reused)
+    timing = {"wall_time": wall, "executor": executor, "jobs": jobs,
+              "executed": evaluator.executed, "reused": evaluator.reused,
+              "evaluations": sum(len(p.history) for p in problems.values()),
+              "runs": len({s.run_id for s in evaluator.specs})}
+    write_design_folder(result, design, study, timing)
+    for pr in problems.values():
+        if pr.best is None:
+            raise InfeasibleDesignError(_infeasible(study, design, pr), result)
+    return result
+
+
+def _logger(log: Log) -> Callable[[list[Evaluation]], None]:
+    best: dict[str, float] = {}
+
+    def on_batch(new: list[Evaluation]) -> None:
+        by_problem: dict[str, list[Evaluation]] = {}
+        for e in new:
+            by_problem.setdefault(e.problem, []).append(e)
+        for key, evs in by_problem.items():
+            ok = [e for e in evs if e.feasible and math.isfinite(e.objective)]
+            if ok:
+                best[key] = min(best.get(key, math.inf), min(e.objective for e in ok))
+            so_far = best.get(key, math.nan)
+            roles = "+".join(dict.fromkeys(e.role for e in evs))
+            log(f"{key}: batch {evs[0].batch} ({roles}): {len(evs)} candidates, "
+                f"{len(ok)} feasible; best so far {so_far:.6g}")
+
+    return on_batch
+
+
+def _solve(study: Study, design: DesignSpec, problem: Problem, ev: Evaluator,
+           submit: Callable[[list[Request]], list[Evaluation]]) -> ProblemResult:
+    """Search one problem; ``submit`` evaluates a batch (:func:`run_side_by_side`)."""
+    pending: list[Request] = []
+    start = baseline_values(study, problem)
+    if start is not None:
+        pending.append((problem, start, "baseline"))
+
+    def batch_of(role: str) -> Callable[[list[dict[str, float]]], list[Evaluation]]:
+        def batch(cands: list[dict[str, float]]) -> list[Evaluation]:
+            requests: list[Request] = [*pending, *((problem, c, role) for c in cands)]
+            pending.clear()
+            return submit(requests)[len(requests) - len(cands):]
+        return batch
+
+    n_cons = len(design.constraints)
+    if design.optimizer.method == "grid":
+        grid_search(problem, batch_of("search"), design.optimizer)
+    else:
+        differential_evolution_search(problem, batch_of("search"), design.optimizer, n_cons)
+    history = ev.history[problem.key]
+
+    def searchable() -> list[Evaluation]:
+        return [e for e in history if in_bounds(problem, e.values)]
+
+    found = best_of(searchable())
+    if found is not None and design.pareto is not None and design.pareto.method == "epsilon":
+        for level in epsilon_levels(nondominated(searchable()), design.pareto.points):
+            def extra(e: Evaluation, level: float = level) -> float:
+                s = e.score.second
+                return math.inf if s is None else max(0.0, float(s) - level)
+            differential_evolution_search(problem, batch_of("pareto"), design.optimizer,
+                                          n_cons, maxiter=design.pareto.maxiter, extra=extra)
+        found = best_of(searchable())
+    sweeps: dict[str, list[Evaluation]] = {}
+    if found is not None:
+        plan = sweep_points(problem, found.values, design.sensitivity)
+        flat = [c for cands in plan.values() for c in cands]
+        if flat:
+            done = batch_of("sensitivity")(flat)
+            i = 0
+            for name, cands in plan.items():
+                sweeps[name] = done[i:i + len(cands)]
+                i += len(cands)
+        found = best_of(searchable())
+    baseline = None
+    if start is not None:
+        baseline = next(e for e in history if e.values == start)
+    front = nondominated(searchable()) if design.pareto is not None else []
+    return ProblemResult(problem, dict(found.values) if found else None,
+                         found.objective if found else math.nan, found, baseline,
+                         list(history), front, sweeps)
+
+
+def _consolidate(study: Study, specs: list[RunSpec], folder: Path) -> None:
+    """One last runner call over every run evaluated (all stored already, so nothing is
+    simulated): the evaluations folder's metrics table and provenance then cover them all."""
+    unique = sorted({s.run_id: s for s in specs}.values(), key=lambda s: s.run_id)
+    if unique:
+        run_specs(study, unique, folder, jobs=1, executor="serial", progress=False)
+
+
+def _infeasible(study: Study, design: DesignSpec, pr: ProblemResult) -> str:
+    p = pr.problem
+    closest = min(pr.history, key=lambda e: (len(e.score.errors), e.score.violation, e.index),
+                  default=None)
+    if closest is None:
+        detail = "nothing was evaluated"
+    elif closest.score.errors:
+        detail = f"every candidate has failed runs, e.g. {closest.score.errors[0]}"
+    else:
+        broken = [f"'{k}' in {len(v)} of {len(closest.rows)} scenarios (e.g. {v[0]})"
+                  for k, v in closest.score.failing.items() if v]
+        detail = (f"the closest, {_describe(closest.values)}, violates "
+                  f"{'; '.join(broken) or 'the constraints'}")
+    return (f"{study.source}: field 'design.constraints': no candidate of {p.key} satisfies "
+            f"the constraints in every scenario ({len(pr.history)} evaluated); {detail} "
+            "(fix: widen [design.variables], relax or drop the constraint, or change the "
+            "scenarios)")

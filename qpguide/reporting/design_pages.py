@@ -1,0 +1,586 @@
+"""The report of a design folder (``qpguide tune``): tables, pages and the PDF.
+
+Reads the files :mod:`qpguide.design.folder` writes (``design.json``,
+``evaluations.json``, ``evaluations/environment.json``) and nothing else, so
+the report can be rebuilt from the folder alone; the same folder gives the
+same bytes (the PDF dates are those of the evaluations). Pages: a summary of
+every problem (study's values against tuned ones), then per problem the
+search (convergence and the candidates evaluated), the sensitivity of the
+objective along each variable through the optimum, the Pareto front of the
+two objectives (with ``[design.pareto]``) and the metrics of the best and
+the baseline design on every scenario; last the design as run and its
+provenance.
+"""
+
+from __future__ import annotations
+
+import datetime
+import io
+import json
+import math
+import textwrap
+from collections.abc import Iterator, Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Any, cast
+
+import matplotlib
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
+
+from qpguide.errors import StudyError
+from qpguide.reporting.layout import page
+from qpguide.reporting.style import RC
+from qpguide.reporting.tables import Table
+from qpguide.util.atomic import atomic_write
+
+__all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
+           "design_pages", "write_design_pdf", "DESIGN_KIND"]
+
+DESIGN_KIND = "qpguide-design"
+"""``design.json["kind"]`` of a design folder (:mod:`qpguide.design.folder`)."""
+
+Doc = dict[str, Any]
+
+_UNITS = {"settle": "s", "iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
+          "iae_low": "", "peak_e_r": "m", "peak_e_phi": "rad", "peak_wheel_accel": "rad/s^2"}
+
+
+def is_design_folder(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a ``design.json`` of ``qpguide tune``."""
+    p = Path(folder) / "design.json"
+    if not p.is_file():
+        return False
+    try:
+        return json.loads(p.read_text(encoding="utf-8")).get("kind") == DESIGN_KIND
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _unit(metric: str) -> str:
+    if metric.startswith("settle"):
+        return "s"
+    return _UNITS.get(metric, "")
+
+
+def _fmt(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, str):
+        return v
+    x = float(v)
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}g}"
+
+
+def _values(values: Mapping[str, float]) -> str:
+    return ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
+
+
+class DesignFolder:
+    """A design folder, read.
+
+    Raises
+    ------
+    StudyError
+        Not a design folder, or a file that does not parse; naming the file.
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not is_design_folder(self.root):
+            raise StudyError(f"{self.root}: not a design folder (no design.json of 'qpguide "
+                             "tune'; run 'qpguide tune STUDY.toml' first)")
+        self.doc: Doc = self._read("design.json")
+        evals = self._read("evaluations.json")
+        self.evaluations: list[Doc] = list(evals) if isinstance(evals, list) else []
+
+    def _read(self, name: str) -> Any:
+        p = self.root / name
+        try:
+            return json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise StudyError(f"{p}: missing (rerun 'qpguide tune' on the study to write "
+                             "it)") from None
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"{p}: cannot be read ({exc}); rerun 'qpguide tune' on the "
+                             "study (the stored runs are reused)") from None
+
+    @property
+    def name(self) -> str:
+        return str(self.doc["study"]["name"])
+
+    @property
+    def problems(self) -> list[Doc]:
+        return list(self.doc["problems"])
+
+    @cached_property
+    def environment(self) -> Doc:
+        p = self.root / "evaluations" / "environment.json"
+        try:
+            env = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return {}
+        return env if isinstance(env, dict) else {}
+
+    def of(self, problem: str) -> list[Doc]:
+        """The evaluations of a problem, in order."""
+        return [e for e in self.evaluations if e["problem"] == problem]
+
+    def by_candidate(self, problem: str) -> dict[str, Doc]:
+        return {e["candidate"]: e for e in self.of(problem)}
+
+
+# --- tables ---------------------------------------------------------------------------
+
+def design_tables(d: DesignFolder) -> list[Table]:
+    """The summary table of every problem (baseline and tuned objective, best values)."""
+    doc = d.doc
+    obj = doc["objective"]
+    second = doc.get("pareto")
+    header = ["problem", "variables (bounds)", "study's values", "objective", "tuned values",
+              "objective", "change", "evaluations"]
+    if second:
+        header.insert(6, "second objective")
+    rows = []
+    for p in d.problems:
+        base = p.get("baseline")
+        best = p.get("best_evaluation")
+        bounds = ", ".join(f"{v['name']} {_fmt(v['lo'])}..{_fmt(v['hi'])}"
+                           + (" log" if v["scale"] == "log" else "") for v in p["variables"])
+        b_obj = base["objective"] if base else math.nan
+        b_txt = "-" if not base else (_fmt(b_obj) + ("" if base["feasible"] else
+                                                     " (infeasible)"))
+        t_obj = p["objective"] if p["best"] is not None else math.nan
+        change = "-"
+        if base and p["best"] is not None and math.isfinite(b_obj) and b_obj != 0:
+            change = f"{100 * (t_obj - b_obj) / abs(b_obj):+.1f} %"
+        row = [p["key"], bounds, _values(base["values"]) if base else "-", b_txt,
+               _values(p["best"]) if p["best"] else "none feasible", _fmt(t_obj), change,
+               str(p["evaluations"])]
+        if second:
+            row.insert(6, _fmt(best["second"]) if best else "-")
+        rows.append(row)
+    cons = "; ".join(doc["constraints"]) or "none"
+    second_text = f" Second objective (of the tuned design): {second['text']}." if second \
+        else ""
+    note = (f"Objective: {obj['text']} over the scenarios [{_unit(obj['metric'])}]."
+            f"{second_text} Constraints in every scenario: {cons}. Study's values: its own "
+            "gains and options (outside the bounds they are shown, not searched). A settling "
+            "time that never settles counts as the run's duration. change: tuned against "
+            "the study's values.")
+    return [Table(f"Design '{d.name}': tuned against the study's values", header, rows,
+                  note, align_left=3)]
+
+
+SCENARIO_COLUMNS = ("settle_position", "settle_heading", "order", "iae_position",
+                    "iae_heading", "max_bound_ratio", "saturated_fraction")
+
+
+def scenario_table(d: DesignFolder, problem: Doc, which: str = "best_evaluation") -> Table:
+    """Metrics of the best (or ``"baseline"``) design of ``problem`` on every scenario."""
+    ev = problem.get(which)
+    extra = []
+    pareto = d.doc.get("pareto")
+    if pareto and pareto["metric"] not in SCENARIO_COLUMNS:
+        extra.append(pareto["metric"])
+    metric = d.doc["objective"]["metric"]
+    cols = [*SCENARIO_COLUMNS, *(m for m in (metric,) if m not in SCENARIO_COLUMNS
+                                 and not m.endswith(("_high", "_low"))), *extra]
+    header = ["scenario", *cols]
+    rows = []
+    scenarios = list(ev.get("scenarios", [])) if ev else []
+    names = short_names([str(r["scenario"]) for r in scenarios])
+    for name, r in zip(names, scenarios, strict=True):
+        order = _order(r, d.doc["study"])
+        rows.append([name, *(order if c == "order" else _fmt(r.get(c)) for c in cols)])
+    kind = "best" if which == "best_evaluation" else "baseline"
+    values = _values(ev["values"]) if ev else "-"
+    return Table(f"{problem['key']}: the {kind} design ({values}) on every scenario",
+                 header, rows, "scenario: the parts of the run id that differ between the "
+                 "scenarios (robot.reference.initial.plant). order: the task that settled "
+                 "first, 'trivial' when an error started within order_margin tolerances "
+                 "(qpguide.metrics.decided_order).", align_left=1)
+
+
+def short_names(run_ids: Sequence[str]) -> list[str]:
+    """The parts of the run ids (``robot.reference.initial.plant.label.priority``) that
+    differ between them; the initial condition when they all agree."""
+    parts = [r.split(".") for r in run_ids]
+    if not parts or len({len(p) for p in parts}) != 1:
+        return list(run_ids)
+    keep = [i for i in range(len(parts[0])) if len({p[i] for p in parts}) > 1]
+    if not keep:
+        keep = [2] if len(parts[0]) > 2 else list(range(len(parts[0])))
+    return [".".join(p[i] for i in keep) for p in parts]
+
+
+def _order(row: Mapping[str, Any], study: Mapping[str, Any]) -> str:
+    if row.get("status") != "ok":
+        return "failed"
+    e_r0 = float(row["peak_e_r"]) - float(row["growth_e_r"])
+    e_phi0 = float(row["peak_e_phi"]) - float(row["growth_e_phi"])
+    margin = float(study.get("order_margin", 10.0))
+    if e_r0 < margin * float(study["position_tol"]) or \
+            e_phi0 < margin * float(study["heading_tol"]):
+        return "trivial"
+    return str(row["first"])
+
+
+# --- pages ----------------------------------------------------------------------------
+
+def _footer(fig: Figure, d: DesignFolder, label: str) -> None:
+    fig.text(0.98, 0.012, f"qpguide design report: {d.name} / {label}", ha="right",
+             fontsize=6.5, color="#666666")
+
+
+def _draw_table(fig: Figure, table: Table, y: float, max_rows: int = 24) -> float:
+    fig.text(0.03, y, table.title, fontsize=9.5, fontweight="bold", va="top")
+    y -= 0.03
+    chunk = table.rows[:max_rows] or [["-"] * len(table.header)]
+    h = (len(chunk) + 1.8) * 0.026
+    ax = fig.add_axes((0.03, y - h, 0.94, h))
+    ax.axis("off")
+    lens = [max(7, min(40, max(len(str(c)) for c in col)))
+            for col in zip(table.header, *chunk, strict=True)]
+    widths = [n / sum(lens) for n in lens]
+    tab = ax.table(cellText=chunk, colLabels=[textwrap.fill(c, 16) for c in table.header],
+                   colWidths=widths, cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))
+    tab.auto_set_font_size(False)
+    tab.set_fontsize(6.8)
+    n = len(chunk) + 1.8
+    for (i, j), cell in tab.get_celld().items():
+        cell.set_linewidth(0.3)
+        cell.set_height((1.8 if i == 0 else 1.0) / n)
+        if i == 0:
+            cell.set_facecolor("#e8edf3")
+            cell.set_text_props(fontweight="bold")
+        if j < table.align_left:
+            cell.set_text_props(ha="left")
+    y -= h + 0.008
+    if len(table.rows) > max_rows:
+        fig.text(0.03, y, f"... {len(table.rows) - max_rows} more rows in design.json",
+                 fontsize=6.5, va="top")
+        y -= 0.02
+    if table.note:
+        lines = textwrap.wrap(table.note, 190)
+        fig.text(0.03, y, "\n".join(lines), fontsize=6.5, color="#333333", va="top")
+        y -= 0.016 * len(lines)
+    return y - 0.025
+
+
+def _summary_page(d: DesignFolder) -> Figure:
+    doc = d.doc
+    fig = page(f"Design '{d.name}'", textwrap.shorten(str(doc["study"].get("description", "")),
+                                                      150))
+    opt = doc["optimizer"]
+    t = doc.get("timing", {})
+    if opt["method"] == "grid":
+        how = f"grid search, points {opt['points']}"
+    else:
+        how = (f"scipy differential_evolution (vectorised, seed {opt['seed']}, maxiter "
+               f"{opt['maxiter']}, popsize {opt['popsize']}, tol {opt['tol']}, init "
+               f"{opt['init']}, no polish)")
+    lines = [f"Search: {how}.",
+             f"Scenarios: every run of the study per problem; duration "
+             f"{_fmt(doc['study']['duration'])} s, dt {_fmt(doc['study']['dt'])} s, "
+             f"tolerances {_fmt(doc['study']['position_tol'])} m, "
+             f"{_fmt(doc['study']['heading_tol'])} rad.",
+             f"Evaluations: {t.get('evaluations', '?')} candidates, {t.get('runs', '?')} "
+             f"runs ({t.get('executed', '?')} simulated by the last invocation, "
+             f"{t.get('reused', '?')} read back); wall time of the last invocation "
+             f"{_fmt(t.get('wall_time'), 3)} s ({t.get('executor', '?')}, jobs "
+             f"{t.get('jobs', '?')})."]
+    if doc.get("pareto"):
+        p = doc["pareto"]
+        lines.append(f"Second objective: {p['text']} (Pareto front by '{p['method']}').")
+    y = 0.9
+    for line in lines:
+        for w in textwrap.wrap(line, 170):
+            fig.text(0.03, y, w, fontsize=8, va="top")
+            y -= 0.022
+    y -= 0.01
+    for table in design_tables(d):
+        y = _draw_table(fig, table, y)
+    _summary_bars(fig, d, y)
+    _footer(fig, d, "summary")
+    return fig
+
+
+def _summary_bars(fig: Figure, d: DesignFolder, top: float) -> None:
+    """The objective at the study's values beside the tuned one, per problem."""
+    probs = d.problems
+    if top < 0.3 or not probs:
+        return
+    ax = fig.add_axes((0.08, 0.08, 0.5, top - 0.14))
+    xs = range(len(probs))
+    base = [float((p.get("baseline") or {}).get("objective", math.nan)) for p in probs]
+    tuned = [float(p["objective"]) if p["best"] is not None else math.nan for p in probs]
+    ax.bar([x - 0.2 for x in xs], base, width=0.4, color="#bbbbbb", label="study's values")
+    ax.bar([x + 0.2 for x in xs], tuned, width=0.4, color="#1f77b4", label="tuned")
+    for x, b, t in zip(xs, base, tuned, strict=True):
+        for dx, v in ((-0.2, b), (0.2, t)):
+            if math.isfinite(v):
+                ax.text(x + dx, v, _fmt(v, 3), ha="center", va="bottom", fontsize=6.5)
+    ax.set_xticks(list(xs), [p["key"] for p in probs])
+    obj = d.doc["objective"]
+    ax.set_ylabel(f"{obj['text']} [{_unit(obj['metric'])}]")
+    ax.legend(loc="upper right")
+
+
+def _evaluations_xy(evs: Sequence[Doc]) -> tuple[list[float], list[float], list[bool]]:
+    xs = [float(e["index"]) for e in evs]
+    ys = [float(e["objective"]) for e in evs]
+    ok = [bool(e["feasible"]) for e in evs]
+    return xs, ys, ok
+
+
+def _search_page(d: DesignFolder, p: Doc) -> Figure:
+    obj = d.doc["objective"]
+    fig = page(f"{p['key']}: the search",
+               f"objective: {obj['text']} [{_unit(obj['metric'])}]; constraints: "
+               f"{'; '.join(d.doc['constraints']) or 'none'}")
+    evs = d.of(p["key"])
+    ax = fig.add_axes((0.06, 0.1, 0.4, 0.76))
+    xs, ys, ok = _evaluations_xy(evs)
+    finite = [y for y in ys if math.isfinite(y)]
+    top = max(finite) if finite else 1.0
+    ax.scatter([x for x, f in zip(xs, ok, strict=True) if f],
+               [y for y, f in zip(ys, ok, strict=True) if f], s=10, color="#1f77b4",
+               label="feasible")
+    ax.scatter([x for x, f in zip(xs, ok, strict=True) if not f],
+               [min(y, top) for y, f in zip(ys, ok, strict=True) if not f], s=12,
+               marker="x", color="#999999", label="violates a constraint")
+    conv = p.get("convergence", [])
+    cx = [c["evaluations"] - 1 for c in conv]
+    cy = [c["best"] for c in conv]
+    ax.step(cx, cy, where="post", color="#d62728", label="best feasible so far")
+    ax.set_xlabel("evaluation (in order)")
+    ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']})")
+    ax.set_title("convergence")
+    ax.legend(loc="upper right")
+    ax2 = fig.add_axes((0.55, 0.1, 0.4, 0.76))
+    names = [v["name"] for v in p["variables"]]
+    best = p.get("best") or {}
+    base = (p.get("baseline") or {}).get("values") or {}
+    if len(names) >= 2:
+        a, b = names[0], names[1]
+        fe = [e for e in evs if e["feasible"] and math.isfinite(float(e["objective"]))]
+        sc = ax2.scatter([e["values"][a] for e in fe], [e["values"][b] for e in fe],
+                         c=[e["objective"] for e in fe], s=14, cmap="viridis")
+        inf = [e for e in evs if not e["feasible"]]
+        ax2.scatter([e["values"][a] for e in inf], [e["values"][b] for e in inf], s=12,
+                    marker="x", color="#999999")
+        if best:
+            ax2.scatter([best[a]], [best[b]], marker="*", s=160, color="#d62728",
+                        label="best", zorder=5)
+        if base:
+            ax2.scatter([base[a]], [base[b]], marker="D", s=40, facecolor="none",
+                        edgecolor="k", label="baseline", zorder=5)
+        fig.colorbar(sc, ax=ax2, label=obj["metric"])
+        for axis, v in ((ax2.xaxis, p["variables"][0]), (ax2.yaxis, p["variables"][1])):
+            if v["scale"] == "log":
+                (ax2.set_xscale if axis is ax2.xaxis else ax2.set_yscale)("log")
+                _plain_log(axis)
+        ax2.set_xlabel(a)
+        ax2.set_ylabel(b)
+        extra = f" ({', '.join(names[2:])} not shown)" if len(names) > 2 else ""
+        ax2.set_title(f"candidates evaluated{extra}; x: violates a constraint")
+        ax2.legend(loc="upper right")
+    else:
+        a = names[0]
+        ax2.scatter([e["values"][a] for e in evs if e["feasible"]],
+                    [e["objective"] for e in evs if e["feasible"]], s=12, color="#1f77b4")
+        ax2.scatter([e["values"][a] for e in evs if not e["feasible"]],
+                    [min(float(e["objective"]), top) for e in evs if not e["feasible"]],
+                    s=12, marker="x", color="#999999")
+        if best:
+            ax2.axvline(best[a], color="#d62728", label="best")
+        if p["variables"][0]["scale"] == "log":
+            ax2.set_xscale("log")
+            _plain_log(ax2.xaxis)
+        ax2.set_xlabel(a)
+        ax2.set_ylabel(obj["metric"])
+        ax2.set_title("candidates evaluated")
+        ax2.legend(loc="upper right")
+    _footer(fig, d, p["key"])
+    return fig
+
+
+def _plain_log(axis: Any) -> None:
+    """Tick labels of a log axis as plain numbers (2, 5, 10), not powers of ten."""
+    from matplotlib.ticker import FuncFormatter
+
+    fmt = FuncFormatter(lambda x, _: f"{x:g}")
+    axis.set_major_formatter(fmt)
+    axis.set_minor_formatter(fmt)
+
+
+def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
+    sweeps = p.get("sensitivity") or {}
+    if not sweeps:
+        return None
+    obj = d.doc["objective"]
+    by_id = d.by_candidate(p["key"])
+    fig = page(f"{p['key']}: sensitivity around the optimum",
+               "the objective along each variable, the others at the best design; hollow: "
+               "violates a constraint in some scenario")
+    n = len(sweeps)
+    variables = {v["name"]: v for v in p["variables"]}
+    best = p.get("best") or {}
+    for i, (name, ids) in enumerate(sweeps.items()):
+        w = 0.88 / n
+        ax = fig.add_axes((0.06 + i * w, 0.12, w - 0.06, 0.72))
+        evs = [by_id[c] for c in ids if c in by_id]
+        xs = [e["values"][name] for e in evs]
+        ys = [float(e["objective"]) for e in evs]
+        ax.plot(xs, ys, color="#1f77b4", linewidth=0.8)
+        ax.scatter([x for x, e in zip(xs, evs, strict=True) if e["feasible"]],
+                   [y for y, e in zip(ys, evs, strict=True) if e["feasible"]], s=16,
+                   color="#1f77b4")
+        ax.scatter([x for x, e in zip(xs, evs, strict=True) if not e["feasible"]],
+                   [y for y, e in zip(ys, evs, strict=True) if not e["feasible"]], s=16,
+                   facecolor="none", edgecolor="#1f77b4")
+        if name in best:
+            ax.axvline(best[name], color="#d62728", linewidth=0.8, label="best")
+        if variables[name]["scale"] == "log":
+            ax.set_xscale("log")
+            _plain_log(ax.xaxis)
+        ax.set_xlabel(name)
+        if i == 0:
+            ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']}) [{_unit(obj['metric'])}]")
+        ax.legend(loc="upper right")
+    _footer(fig, d, p["key"])
+    return fig
+
+
+def _pareto_page(d: DesignFolder, p: Doc) -> Figure | None:
+    second = d.doc.get("pareto")
+    if not second:
+        return None
+    obj = d.doc["objective"]
+    evs = [e for e in d.of(p["key"]) if e["feasible"] and e["second"] is not None]
+    by_id = d.by_candidate(p["key"])
+    front = [by_id[c] for c in p.get("pareto", []) if c in by_id]
+    fig = page(f"{p['key']}: Pareto front",
+               f"{obj['text']} against {second['text']}, feasible designs only; the front: "
+               f"no other feasible design is better in both ({second['method']})")
+    ax = fig.add_axes((0.07, 0.1, 0.55, 0.76))
+    ax.scatter([e["second"] for e in evs], [e["objective"] for e in evs], s=10,
+               color="#9ecae1", label="feasible designs evaluated")
+    ax.plot([e["second"] for e in front], [e["objective"] for e in front], "o-",
+            color="#d62728", markersize=4, label="non-dominated")
+    base = p.get("baseline")
+    if base and base["second"] is not None and base["feasible"]:
+        ax.scatter([base["second"]], [base["objective"]], marker="D", s=40,
+                   facecolor="none", edgecolor="k", label="baseline", zorder=5)
+    ax.set_xlabel(f"{second['metric']} ({second['aggregate']})")
+    ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']})")
+    ax.legend(loc="upper right")
+    names = [v["name"] for v in p["variables"]]
+    rows = [[_fmt(e["second"]), _fmt(e["objective"]),
+             *(_fmt(e["values"][n]) for n in names)] for e in front]
+    header = [second["metric"], obj["metric"], *names]
+    tx = fig.add_axes((0.66, 0.1, 0.31, 0.76))
+    tx.axis("off")
+    tx.set_title("the non-dominated designs")
+    if rows:
+        tab = tx.table(cellText=rows[:30], colLabels=header, cellLoc="right",
+                       bbox=Bbox.from_bounds(0, max(0.0, 1 - 0.04 * (len(rows[:30]) + 1)),
+                                             1, min(1.0, 0.04 * (len(rows[:30]) + 1))))
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(6.8)
+    _footer(fig, d, p["key"])
+    return fig
+
+
+def _scenario_page(d: DesignFolder, p: Doc) -> Figure:
+    fig = page(f"{p['key']}: the best and the baseline design on every scenario")
+    y = 0.9
+    y = _draw_table(fig, scenario_table(d, p), y, max_rows=12)
+    if p.get("baseline"):
+        _draw_table(fig, scenario_table(d, p, "baseline"), y, max_rows=12)
+    _footer(fig, d, p["key"])
+    return fig
+
+
+def _appendix_page(d: DesignFolder) -> Figure:
+    fig = page("Appendix: the design as run, and provenance")
+    env = d.environment
+    prov = env.get("provenance", {}) if isinstance(env.get("provenance"), dict) else {}
+    lines = [f"Study file: {d.doc['study']['source']}",
+             f"Runs: {prov.get('text', 'unknown')}",
+             f"git revision: {env.get('git_revision', 'unknown')}; date "
+             f"{env.get('date', 'unknown')}",
+             "Versions: " + ", ".join(f"{k} {v}" for k, v in
+                                      sorted(dict(env.get("versions", {})).items())),
+             "Tuned study files: " + ", ".join(str(p.get("tuned_study")) for p in d.problems
+                                               if p.get("tuned_study")),
+             "Every evaluation: evaluations.json / evaluations.csv; every run: "
+             "evaluations/runs/<candidate>.<run id>.json and .npz."]
+    y = 0.9
+    for line in lines:
+        for w in textwrap.wrap(line, 170):
+            fig.text(0.03, y, w, fontsize=7.5, va="top")
+            y -= 0.02
+    y -= 0.02
+    design = json.dumps({k: d.doc[k] for k in ("objective", "constraints", "optimizer",
+                                                "pareto", "sensitivity")}, indent=1)
+    body = design.splitlines()[:60]
+    fig.text(0.03, y, "\n".join(body), fontsize=6.0, family="monospace", va="top")
+    _footer(fig, d, "appendix")
+    return fig
+
+
+def design_pages(d: DesignFolder) -> Iterator[tuple[str, Figure]]:
+    """``(section, figure)`` of every page of the design report, in order."""
+    yield "summary", _summary_page(d)
+    for p in d.problems:
+        yield f"{p['key']}: search", _search_page(d, p)
+        for kind, fig in (("sensitivity", _sensitivity_page(d, p)),
+                          ("pareto", _pareto_page(d, p))):
+            if fig is not None:
+                yield f"{p['key']}: {kind}", fig
+        yield f"{p['key']}: scenarios", _scenario_page(d, p)
+    yield "appendix", _appendix_page(d)
+
+
+def _date(d: DesignFolder) -> datetime.datetime:
+    text = str(d.environment.get("date", ""))
+    try:
+        return datetime.datetime.strptime(text, "%Y-%m-%d %H:%M:%S UTC").replace(
+            tzinfo=datetime.UTC)
+    except ValueError:
+        return datetime.datetime(2000, 1, 1, tzinfo=datetime.UTC)
+
+
+def write_design_pdf(folder: str | Path, pdf: str | Path) -> tuple[int, list[str]]:
+    """Write the design report of ``folder`` to ``pdf`` (atomically).
+
+    Returns
+    -------
+    pages : int
+    sections : list of str
+        The section of each page.
+    """
+    from qpguide.version import __version__
+
+    d = DesignFolder(folder)
+    date = _date(d)
+    metadata = {"Title": f"qpguide design report: {d.name}", "Author": "qpguide",
+                "Subject": str(d.doc["study"].get("description", ""))[:200],
+                "Creator": f"qpguide {__version__}",
+                "Producer": f"matplotlib {matplotlib.__version__}",
+                "CreationDate": date, "ModDate": date}
+    sections: list[str] = []
+    buf = io.BytesIO()
+    with matplotlib.rc_context(cast(Any, RC)), PdfPages(buf, metadata=metadata) as pages:
+        for section, fig in design_pages(d):
+            sections.append(section)
+            pages.savefig(fig)
+    atomic_write(Path(pdf), buf.getvalue())
+    return len(sections), sections
