@@ -7,6 +7,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
@@ -141,8 +143,8 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
     command = controller.command
     measured_pose = run.measured_pose
     advance = run.advance
-    qdot_cmd = rec.qdot_cmd
-    weights, capacities, saturated, solve_time, inputs = rec.command_sinks()
+    ndarray = np.ndarray
+    commands, weights, capacities, saturated, solve_time, inputs = rec.command_sinks()
     poses, twists, qdots = rec.state_sinks()
     for k in range(n):
         pose = measured_pose()
@@ -150,7 +152,7 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
         t0 = clock()
         q = command(t, pose, reference)
         elapsed = clock() - t0
-        qdot_cmd[k] = q
+        commands(q.tolist() if type(q) is ndarray else list(q))  # a copy: q may be reused
         weights(controller.weights)
         capacities(controller.capacities)
         saturated(controller.saturated)
