@@ -177,26 +177,28 @@ class RunMetrics:
 class MetricSeries:
     """What the metrics are computed from, for ``B`` runs on one time grid.
 
-    Every array has one row per run (the time axis last, contiguous), so
-    ``B = 1`` reproduces a single run's sums exactly.
+    Time runs down the first axis, one column per run (the layout a batch
+    fills step by step). Sums over time are taken in time order
+    (:func:`_time_sum`), the same for one column as for many, so a run's
+    metrics do not depend on the batch it ran in.
 
     Attributes
     ----------
     t : (K+1,) array
         Time [s].
-    e_r, e_phi : (B, K+1) arrays
+    e_r, e_phi : (K+1, B) arrays
         Position error norm [m] and wrapped heading error [rad].
-    load : (B, K) array
+    load : (K, B) array
         ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
-    saturated : (B, K) bool array
+    saturated : (K, B) bool array
         The law limited the command on the step.
-    solve_time : (B, K) array
+    solve_time : (K, B) array
         Wall time per command [s].
-    change_load : (B, K) array
+    change_load : (K, B) array
         ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (the
         command's change at step ``k``, per wheel, in units of the limits;
         ``qdot_cmd[-1] = 0``: the robot starts at rest).
-    change_peak : (B, K) array
+    change_peak : (K, B) array
         ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s].
     fallbacks : (B,) int array
     traction_peak, slip_peak, slip_rms : (B,) arrays
@@ -228,11 +230,11 @@ class MetricSeries:
         def one(key: str) -> NDArray[np.float64]:
             return np.array([float(meta.get(key, math.nan))])
 
-        return cls(t=result.t, e_r=result.e_r[None, :], e_phi=result.e_phi[None, :],
-                   load=load[None, :], saturated=np.asarray(result.saturated)[None, :],
-                   solve_time=result.solve_time[None, :],
-                   change_load=(sum_in_order((dq / result.qdot_max).T) / n)[None, :],
-                   change_peak=np.max(dq, axis=1)[None, :],
+        return cls(t=result.t, e_r=result.e_r[:, None], e_phi=result.e_phi[:, None],
+                   load=load[:, None], saturated=np.asarray(result.saturated)[:, None],
+                   solve_time=result.solve_time[:, None],
+                   change_load=(sum_in_order((dq / result.qdot_max).T) / n)[:, None],
+                   change_peak=np.max(dq, axis=1)[:, None],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
                    slip_rms=one("slip_rms"))
@@ -251,17 +253,23 @@ def batch_series(batch: BatchResult) -> MetricSeries:
 
 def _settling_times(t: NDArray[np.float64], err: NDArray[np.float64], tol: float
                     ) -> NDArray[np.float64]:
-    """:func:`settling_time` of every row of ``err`` (B, K+1)."""
+    """:func:`settling_time` of every column of ``err`` (K+1, B)."""
     above = np.abs(err) > tol
-    n = err.shape[1]
-    last = n - 1 - np.argmax(above[:, ::-1], axis=1)  # last index above tol (if any)
+    n = err.shape[0]
+    last = n - 1 - np.argmax(above[::-1], axis=0)  # last index above tol (if any)
     out = np.where(last == n - 1, math.nan, t[np.minimum(last + 1, n - 1)])
-    return np.where(above.any(axis=1), out, 0.0)
+    return np.where(above.any(axis=0), out, 0.0)
 
 
 def _iae_rows(t: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
     a = np.abs(e)
-    return np.sum(0.5 * (a[:, 1:] + a[:, :-1]) * np.diff(t), axis=1)
+    return _time_sum(0.5 * (a[1:] + a[:-1]) * np.diff(t)[:, None])
+
+
+def _time_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Column sums of ``x`` (K, B) in time order: ``np.sum`` along the first axis sums
+    one column pairwise but several row by row, so a run's sum would depend on its batch."""
+    return np.cumsum(x, axis=0)[-1] if x.shape[0] else np.zeros(x.shape[1])
 
 
 def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
@@ -285,20 +293,20 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
     iae_p = _iae_rows(t, series.e_r)
     iae_h = _iae_rows(t, series.e_phi)
     abs_phi = np.abs(series.e_phi)
-    peak_r = series.e_r.max(axis=1)
-    peak_phi = abs_phi.max(axis=1)
+    peak_r = series.e_r.max(axis=0)
+    peak_phi = abs_phi.max(axis=0)
     load, sat = series.load, series.saturated
-    max_load = load.max(axis=1)
-    sat_frac = np.mean(sat, axis=1)
-    n_sat = sat.sum(axis=1)
-    st_med = np.median(series.solve_time, axis=1)
-    st_p99 = np.percentile(series.solve_time, 99, axis=1)
-    tv = series.change_load.sum(axis=1)
-    accel = series.change_peak.max(axis=1) / dt
+    max_load = load.max(axis=0)
+    n_sat = sat.sum(axis=0)
+    sat_frac = n_sat / sat.shape[0]
+    st_med = np.median(series.solve_time, axis=0)
+    st_p99 = np.percentile(series.solve_time, 99, axis=0)
+    tv = _time_sum(series.change_load)
+    accel = series.change_peak.max(axis=0) / dt
     out = []
-    for i in range(load.shape[0]):
+    for i in range(load.shape[1]):
         # the mean numpy takes of the saturated steps alone (as compute_metrics always did)
-        use = float(load[i][sat[i]].mean()) if n_sat[i] > 0 else math.nan
+        use = float(load[:, i][sat[:, i]].mean()) if n_sat[i] > 0 else math.nan
         out.append(RunMetrics(
             settle_position=float(ts_p[i]),
             settle_heading=float(ts_h[i]),
@@ -307,10 +315,10 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
             iae_heading=float(iae_h[i]),
             peak_e_r=float(peak_r[i]),
             peak_e_phi=float(peak_phi[i]),
-            growth_e_r=float(peak_r[i] - series.e_r[i, 0]),
-            growth_e_phi=float(peak_phi[i] - abs_phi[i, 0]),
-            final_e_r=float(series.e_r[i, -1]),
-            final_e_phi=float(abs_phi[i, -1]),
+            growth_e_r=float(peak_r[i] - series.e_r[0, i]),
+            growth_e_phi=float(peak_phi[i] - abs_phi[0, i]),
+            final_e_r=float(series.e_r[-1, i]),
+            final_e_phi=float(abs_phi[-1, i]),
             max_bound_ratio=float(max_load[i]),
             saturated_fraction=float(sat_frac[i]),
             bound_use_saturated=use,

@@ -167,12 +167,18 @@ class BatchLaw:
         J = robot.J
         qmax = np.asarray(robot.qdot_max, dtype=float)
         self.qmax = qmax[:, None]
+        self._neg_qmax = -self.qmax
+        self._zeros = np.zeros(size)  # shared weights of tasks that are zero or fit everywhere
+        self._ones = np.ones(size)  # (never written to)
+        self._zero_tasks = np.zeros((robot.n_wheels, size))
+        self._still = False
         # the normalised rows of TaskGuidance, as (N, 1) columns
         self.rows_a = (J[:, 0] / qmax)[:, None]
         self.rows_b = (J[:, 1] / qmax)[:, None]
         self.ja_n = (J[:, 2] / qmax)[:, None]
         self.ja_inf = float(np.max(np.abs(J[:, 2] / qmax)))
         self.J = J
+        self._J_cols = (J[:, 0:1], J[:, 1:2], J[:, 2:3])
         self.position_first = controller.priority == "position" or not controller.uses_priority
 
     def gains(self, i: int) -> dict[str, Any]:
@@ -204,7 +210,8 @@ class BatchLaw:
         vx, vy = ref.rdot
         pffx, pffy = c * vx + s * vy, c * vy - s * vx
         pfbx, pfby = c * fx + s * fy, c * fy - s * fx
-        wff = np.full(self.size, float(ref.phidot))
+        self._still = ref.phidot == 0.0  # a constant heading: the task phidot_d is zero
+        wff = self._zeros if self._still else np.full(self.size, float(ref.phidot))
         e_phi = wrap_angles(ref.phi - phi)
         wfb = self.kphi * e_phi
         kind = self.kind
@@ -238,7 +245,7 @@ class BatchLaw:
         a, b = self.rows_a, self.rows_b
         pff = a * pffx + b * pffy
         pfb = a * pfbx + b * pfby
-        hff = self.ja_n * wff
+        hff = self._zero_tasks if self._still else self.ja_n * wff
         hfb = self.ja_n * wfb
         n_pff = np.abs(pff).max(axis=0)  # = max(max(v), -min(v)) of the scalar law, exactly
         n_pfb = np.abs(pfb).max(axis=0)
@@ -249,14 +256,20 @@ class BatchLaw:
         return [hff, hfb, pff, pfb], [n_hff, n_hfb, n_pff, n_pfb]
 
     def _wheels(self, vx: Array, vy: Array, w: Array) -> Array:
-        J = self.J
-        return J[:, 0:1] * vx + J[:, 1:2] * vy + J[:, 2:3] * w
+        """``J [vx, vy, w]``, (N, B), summed as the scalar law sums it."""
+        a, b, c = self._J_cols
+        return a * vx + b * vy + c * w
+
+    def _clip(self, q: Array) -> Array:
+        """Each wheel within ``[-qdot_max_j, qdot_max_j]`` (``np.clip``'s values, without
+        its dispatch cost: 16 us for 3000 entries against 4)."""
+        return np.minimum(np.maximum(q, self._neg_qmax), self.qmax)
 
     def _bounded(self, vx: Array, vy: Array, w: Array) -> Array:
         """``J [vx, vy, w]`` with the rounding residue beyond the bound clipped."""
         q = self._wheels(vx, vy, w)
         self._check_finite(q)
-        return np.clip(q, -self.qmax, self.qmax)
+        return self._clip(q)
 
     @staticmethod
     def _check_finite(q: Array) -> None:
@@ -276,7 +289,7 @@ class BatchLaw:
         c = self.c1.copy()
         weights, caps = [], []
         sat = np.zeros(self.size, dtype=bool)
-        zeros = np.zeros(self.size)
+        zeros = self._zeros
         with np.errstate(divide="ignore", invalid="ignore"):
             for x in norms:
                 caps.append(c)
@@ -311,7 +324,7 @@ class BatchLaw:
         """
         c1 = self.c1
         weights, caps = [], []
-        zeros, ones = np.zeros(self.size), np.ones(self.size)
+        zeros, ones = self._zeros, self._ones
         with np.errstate(divide="ignore", invalid="ignore"):
             v, vmax = tasks[0], norms[0]
             sat = vmax > c1
@@ -344,7 +357,7 @@ class BatchLaw:
                     r = (c1 - np.sign(v) * p) / av
                     r = np.where(av > RELATIVE_ZERO * vmax, r, np.inf)
                     general = np.minimum(1.0, r.min(axis=0))
-                    alpha[test] = general[test]
+                    alpha = np.where(test, general, alpha)
                     sat |= test & (general < 1.0)
                 sat |= ~zero & ~fits & first
                 alpha = np.maximum(alpha, 0.0)  # <= 0 from rounding only: p is within the bound
@@ -376,7 +389,7 @@ class BatchLaw:
         sat = np.any(np.abs(q) > self.qmax, axis=0)
         if self.kind == "unsaturated":
             return BatchCommand(q, sat, *errors, lambda: (np.ones((4, self.size)), nan))
-        return BatchCommand(np.clip(q, -self.qmax, self.qmax), sat, *errors,
+        return BatchCommand(self._clip(q), sat, *errors,
                             lambda: (nan, nan))
 
 

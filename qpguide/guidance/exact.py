@@ -49,16 +49,16 @@ from qpguide.guidance.base import TaskGuidance, Terms, first_capacity
 from qpguide.limits import CommandHistory, acceleration_limit
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
-from qpguide.saturation import IDLE_TASK, report_weights
+from qpguide.saturation import IDLE_TASK
 
-__all__ = ["ExactGuidance", "exact_weights", "RELATIVE_ZERO"]
+__all__ = ["ExactGuidance", "exact_weights", "sequential_weights", "RELATIVE_ZERO"]
 
 RELATIVE_ZERO = 1e-13
 """Task entries below this fraction of the task's largest entry count as zero."""
 
 _Task = tuple[list[float] | None, float, float]
 """``(normalised wheel vector or None, heading rate, norm)`` of one task
-(:meth:`ExactGuidance._task_weights`)."""
+(:func:`sequential_weights`)."""
 
 
 def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
@@ -90,33 +90,64 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
     ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``; ``alpha``
     is the minimum of these ratios and 1.
     """
-    w, c, _, norms = _ratio_test(tasks, c1)
-    return _reported(w, c, norms)
-
-
-def _reported(weights: tuple[float, ...], caps: tuple[float, ...], norms: Sequence[float]
-              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The weights and capacities as reported (see the module docstring)."""
-    return (report_weights(weights, norms),
-            tuple(c if c >= IDLE_TASK else 0.0 for c in caps))
-
-
-def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
-                ) -> tuple[tuple[float, ...], tuple[float, ...], bool, list[float]]:
-    """The factors the command uses, the capacities, whether a non-zero task was
-    scaled down, and the task norms ``||v||_inf``."""
-    p: Sequence[float] = [0.0] * len(tasks[0])
-    load = 0.0  # max_j |p_j|
-    weights: list[float] = []
-    caps: list[float] = []
-    norms: list[float] = []
-    saturated = False
+    specs: list[_Task] = []
     for v in tasks:
-        caps.append(c1 - load)
-        vmax = max(max(v), -min(v))
-        norms.append(vmax)
+        vl = [float(x) for x in v]
+        specs.append((vl, 0.0, max(max(vl), -min(vl))))
+    n = len(tasks[0]) if len(tasks) else 0
+    _, reported, caps, _ = sequential_weights(specs, c1, [0.0] * n, ())
+    return tuple(reported), tuple(caps)
+
+
+def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
+                       ja: Sequence[float]) -> tuple[list[float], list[float], list[float], bool]:
+    """The ratio test: each task's largest weight given the weighted sum of those above.
+
+    The one implementation behind :func:`exact_weights` and
+    :class:`ExactGuidance` (plain floats: for N = 3..8 several times faster
+    than numpy on such short vectors). What it saves over a literal version:
+
+    - a heading task is given by its rate ``w`` (``v = None``): its norm is
+      ``|w| max_j |J_a,j|`` (rounding is monotone, so this is the largest
+      ``|J_a,j w|`` exactly) and its wheel vector is formed only when a ratio
+      test or a partial sum needs it;
+    - the partial sum's load comes out of the loop that forms it, and the
+      partial sum after the last task is not formed.
+
+    Parameters
+    ----------
+    tasks : sequence of (vector or None, rate, norm)
+        Each task's normalised wheel vector (or ``None`` and its heading rate)
+        and its norm ``max_j |v_j|``, priority order.
+    c1 : float
+        Bound on every normalised wheel speed.
+    zeros : list of float
+        ``N`` zeros (the partial sum before the first task; not modified).
+    ja : sequence of float
+        ``J_a,j / qdot_max_j`` (for the heading tasks; empty if there are none).
+
+    Returns
+    -------
+    weights, reported, capacities : lists of float
+        The factors the command uses; those reported (0 for an idle task);
+        the headroom before each task (0 below :data:`~qpguide.saturation.IDLE_TASK`).
+    saturated : bool
+        A non-zero task was scaled down.
+    """
+    n_tasks = len(tasks)
+    p = zeros  # the partial sum (never modified in place)
+    load = 0.0  # max_j |p_j|
+    saturated = False
+    w = [0.0] * n_tasks
+    reported = [0.0] * n_tasks
+    caps = [0.0] * n_tasks
+    last = n_tasks - 1
+    h = -1
+    for v, rate, vmax in tasks:
+        h += 1
+        cap = c1 - load
+        caps[h] = cap if cap >= IDLE_TASK else 0.0
         if vmax == 0.0:
-            weights.append(0.0)
             continue
         if load + vmax <= c1:  # fits on every wheel whatever the signs
             alpha = 1.0
@@ -128,7 +159,8 @@ def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
             # Entries at rounding level (a wheel without lever arm for this task) must not
             # block the task on a wheel that sits at the bound.
             tiny = RELATIVE_ZERO * vmax
-            for pj, vj in zip(p, v, strict=False):
+            # zip without a keyword: strict= doubles its cost; both lists have N entries
+            for pj, vj in zip(p, v if v is not None else [g * rate for g in ja]):  # noqa: B905
                 if vj > tiny:
                     r = (c1 - pj) / vj
                 elif vj < -tiny:
@@ -140,12 +172,28 @@ def _ratio_test(tasks: Sequence[Sequence[float]], c1: float
             if alpha < 1.0:
                 saturated = True
             if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
-                weights.append(0.0)
                 continue
-        weights.append(alpha)
-        p = [pj + alpha * vj for pj, vj in zip(p, v, strict=False)]
-        load = max(max(p), -min(p))
-    return tuple(weights), tuple(caps), saturated, norms
+        w[h] = alpha
+        if vmax >= IDLE_TASK:
+            reported[h] = alpha
+        if h == last:
+            break
+        if v is None:
+            v = [g * rate for g in ja]
+        if load == 0.0 and alpha == 1.0:
+            p, load = v, vmax  # 0 + 1 v_j is v_j (up to the sign of a zero)
+            continue
+        q: list[float] = []
+        load = 0.0
+        for pj, vj in zip(p, v):  # noqa: B905
+            z = pj + alpha * vj
+            q.append(z)
+            if z > load:
+                load = z
+            elif -z > load:
+                load = -z
+        p = q
+    return w, reported, caps, saturated
 
 
 class ExactGuidance(TaskGuidance):
@@ -205,20 +253,9 @@ class ExactGuidance(TaskGuidance):
         return q
 
     def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
-        """The ratio test of :func:`_ratio_test` on the four tasks; sets the reports.
-
-        The arithmetic of :func:`_ratio_test` on :meth:`task_vectors`, operation for
-        operation, so weights and capacities are the same bit for bit; what the
-        generic version pays for is left out:
-
-        - a heading task's norm is ``|w| max_j |J_a,j|`` (rounding is monotone,
-          so this is the largest ``|J_a,j w|`` exactly), and its wheel vector is
-          formed only when a ratio test or a partial sum needs it;
-        - each norm and the partial sum's load come out of the loop that forms
-          the vector, not from ``max``/``min`` over a list;
-        - the partial sum after the last task is not formed;
-        - weights, reported weights and capacities go straight into their slots.
-        """
+        """:func:`sequential_weights` of the four tasks (:meth:`task_vectors`, with the
+        translation norms formed in the loop that forms the vectors, and the heading
+        tasks by their rates); sets the reports."""
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         pff: list[float] = []
         pfb: list[float] = []
@@ -243,63 +280,8 @@ class ExactGuidance(TaskGuidance):
         hd1: _Task = (None, wff, abs(wff) * ginf)
         hd2: _Task = (None, wfb, abs(wfb) * ginf)
         tasks = (tr1, tr2, hd1, hd2) if self._position_first else (hd1, hd2, tr1, tr2)
-        c1 = self.c1
-        ja = self._ja_n
-        p = self._zeros  # the partial sum (never modified in place)
-        load = 0.0  # max_j |p_j|
-        saturated = False
-        w = [0.0, 0.0, 0.0, 0.0]
-        reported = [0.0, 0.0, 0.0, 0.0]
-        caps = [0.0, 0.0, 0.0, 0.0]
-        h = -1
-        for v, rate, vmax in tasks:
-            h += 1
-            cap = c1 - load
-            caps[h] = cap if cap >= IDLE_TASK else 0.0
-            if vmax == 0.0:
-                continue
-            if load + vmax <= c1:  # fits on every wheel whatever the signs
-                alpha = 1.0
-            elif load == 0.0:
-                alpha = c1 / vmax
-                saturated = True
-            else:
-                alpha = 1.0
-                tiny = RELATIVE_ZERO * vmax  # see _ratio_test
-                # zip without a keyword: strict= doubles its cost; both lists have N entries
-                for pj, vj in zip(p, v if v is not None else [g * rate for g in ja]):  # noqa: B905
-                    if vj > tiny:
-                        r = (c1 - pj) / vj
-                    elif vj < -tiny:
-                        r = (c1 + pj) / -vj
-                    else:
-                        continue
-                    if r < alpha:
-                        alpha = r
-                if alpha < 1.0:
-                    saturated = True
-                if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
-                    continue
-            w[h] = alpha
-            if vmax >= IDLE_TASK:
-                reported[h] = alpha
-            if h == 3:
-                break
-            if v is None:
-                v = [g * rate for g in ja]
-            if load == 0.0 and alpha == 1.0:
-                p, load = v, vmax  # 0 + 1 v_j is v_j (up to the sign of a zero)
-                continue
-            q: list[float] = []
-            load = 0.0
-            for pj, vj in zip(p, v):  # noqa: B905
-                z = pj + alpha * vj
-                q.append(z)
-                if z > load:
-                    load = z
-                elif -z > load:
-                    load = -z
-            p = q
+        w, reported, caps, saturated = sequential_weights(tasks, self.c1, self._zeros,
+                                                          self._ja_n)
         self.weights = (reported[0], reported[1], reported[2], reported[3])
         self.capacities = (caps[0], caps[1], caps[2], caps[3])
         self.saturated = saturated

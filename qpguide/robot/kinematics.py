@@ -134,11 +134,15 @@ def integrate_poses(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray
         ``cos(phi)`` and ``sin(phi)`` if the caller has them already.
     """
     th = w * dt
-    small = np.abs(th) < 1e-4
-    th2 = th * th
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.where(small, dt * (1.0 - th2 / 6.0 + th2 * th2 / 120.0), np.sin(th) / w)
-        b = np.where(small, dt * th * (0.5 - th2 / 24.0), (1.0 - np.cos(th)) / w)
+        a = np.sin(th) / w
+        b = (1.0 - np.cos(th)) / w
+    small = np.abs(th) < 1e-4
+    if small.any():  # the series of integrate_pose, on those entries only
+        ts = th[small]
+        t2 = ts * ts
+        a[small] = dt * (1.0 - t2 / 6.0 + t2 * t2 / 120.0)
+        b[small] = dt * ts * (0.5 - t2 / 24.0)
     dxb = a * vx - b * vy
     dyb = b * vx + a * vy
     c = np.cos(phi) if cos_phi is None else cos_phi

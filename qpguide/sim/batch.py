@@ -55,21 +55,22 @@ class BatchResult:
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
     :class:`SimResult` when every series was recorded (``record="full"``).
-    The per-step series the metrics need are kept in both modes, one row per
-    run (``qpguide.metrics.MetricSeries.of_batch`` turns them into metrics).
+    The per-step series the metrics need are kept in both modes, time down
+    the first axis and one column per run (``qpguide.metrics.batch_series``
+    turns them into metrics).
 
     Attributes
     ----------
     t : (K+1,) array
         Time [s].
-    e_r, e_phi : (B, K+1) arrays
+    e_r, e_phi : (K+1, B) arrays
         Position error norm [m] and wrapped heading error [rad] of each run.
-    load : (B, K) array
+    load : (K, B) array
         ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
-    saturated : (B, K) bool array
-    change_load : (B, K) array
+    saturated : (K, B) bool array
+    change_load : (K, B) array
         ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (from rest).
-    change_peak : (B, K) array
+    change_peak : (K, B) array
         ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
     step_time : (K,) array
         Wall time of each step's batched command [s] (all runs together).
@@ -93,12 +94,13 @@ class BatchResult:
     _series: dict[str, Array] = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
-        return int(self.e_r.shape[0])
+        return int(self.e_r.shape[1])
 
     @property
     def solve_time(self) -> Array:
-        """(B, K) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return np.broadcast_to(self.step_time / len(self), (len(self), self.step_time.size))
+        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
+        return np.broadcast_to((self.step_time / len(self))[:, None],
+                               (self.step_time.size, len(self)))
 
     def result(self, i: int) -> SimResult:
         """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
@@ -136,11 +138,11 @@ class BatchResult:
             t=self.t.copy(), pose=np.ascontiguousarray(s["pose"][:, :, i]),
             ref_r=s["ref_r"].copy(), ref_rdot=s["ref_rdot"].copy(),
             ref_phi=s["ref_phi"].copy(), ref_phidot=s["ref_phidot"].copy(),
-            e_r=self.e_r[i].copy(), e_phi=self.e_phi[i].copy(),
+            e_r=self.e_r[:, i].copy(), e_phi=self.e_phi[:, i].copy(),
             qdot_cmd=np.ascontiguousarray(s["qdot_cmd"][:, :, i]), qdot=twist @ robot.J.T,
             twist=twist, weights=np.ascontiguousarray(s["weights"][:, :, i]),
             capacities=np.ascontiguousarray(s["capacities"][:, :, i]),
-            saturated=self.saturated[i].copy(), solve_time=self.step_time / n,
+            saturated=self.saturated[:, i].copy(), solve_time=self.step_time / n,
             qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
             fallbacks=0, meta=meta, signals={},
         )
@@ -285,10 +287,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                   "ref_phi": ref_phi,
                   "ref_phidot": np.array([s.phidot for s in refs], dtype=float)}
     return BatchResult(
-        t=np.arange(n + 1, dtype=float) * dt, e_r=np.ascontiguousarray(e_r.T),
-        e_phi=np.ascontiguousarray(e_phi.T), load=np.ascontiguousarray(load.T),
-        saturated=np.ascontiguousarray(saturated.T),
-        change_load=np.ascontiguousarray(change_load.T),
-        change_peak=np.ascontiguousarray(change_peak.T), step_time=step_time,
+        t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
+        saturated=saturated, change_load=change_load, change_peak=change_peak,
+        step_time=step_time,
         final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=robot, _law=law,
         _series=series)
