@@ -327,7 +327,8 @@ class LexQPGuidance(TaskGuidance):
             self.saturated = False
             self._set_weights((dx, dy, dw), (dx, dy, dw))
             qdot = np.array(q)
-            self._remember(qdot, np.array([dx, dy, dw]), t)
+            if rate_limited:
+                self._remember(qdot, np.array([dx, dy, dw]), t)
             return qdot
         self.saturated = True
         xi: Array | None
@@ -353,7 +354,10 @@ class LexQPGuidance(TaskGuidance):
 
     def _fits(self, q: Sequence[float]) -> bool:
         """``|q_j| <= qdot_max_j`` on every wheel."""
-        return all(abs(v) <= m for v, m in zip(q, self._qmax, strict=True))
+        for v, m in zip(q, self._qmax):  # noqa: B905 - both have N entries; strict= costs
+            if not -m <= v <= m:
+                return False
+        return True
 
     def _fits_rate_limited(self, q: Sequence[float], blo: Array, bhi: Array) -> bool:
         """``q`` in the speed/acceleration box ``[blo, bhi]`` and within the traction rows."""
