@@ -141,7 +141,16 @@ def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
     c, s = np.cos(phi), np.sin(phi)
     dxb = a * vx - b * vy
     dyb = b * vx + a * vy
-    K = poses.shape[0]
+    A, B, _, _ = _step_jacobians(c, s, a, b, da, db, vx, vy, dxb, dyb, h)
+    return A, B
+
+
+def _step_jacobians(c: Array, s: Array, a: Array, b: Array, da: Array, db: Array, vx: Array,
+                    vy: Array, dxb: Array, dyb: Array, h: Array | float
+                    ) -> tuple[Array, Array, Array, Array]:
+    """``A = dx_{k+1}/dx_k`` and ``B = dx_{k+1}/du_k`` (K, 3, 3) of the exact step, from
+    its terms; also ``d(dxb, dyb)/dw`` (for the curvature)."""
+    K = a.shape[0]
     A = np.zeros((K, 3, 3))
     A[:, 0, 0] = A[:, 1, 1] = A[:, 2, 2] = 1.0
     A[:, 0, 2] = -s * dxb - c * dyb
@@ -152,12 +161,12 @@ def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
     B[:, 1, 0] = s * a + c * b
     B[:, 0, 1] = -c * b - s * a
     B[:, 1, 1] = -s * b + c * a
-    ddx = da * vx - db * vy
-    ddy = db * vx + da * vy
-    B[:, 0, 2] = c * ddx - s * ddy
-    B[:, 1, 2] = s * ddx + c * ddy
+    dxw = da * vx - db * vy
+    dyw = db * vx + da * vy
+    B[:, 0, 2] = c * dxw - s * dyw
+    B[:, 1, 2] = s * dxw + c * dyw
     B[:, 2, 2] = h
-    return A, B
+    return A, B, dxw, dyw
 
 
 def _ab2(w: Array, h: Array | float) -> tuple[Array, Array]:
@@ -292,20 +301,7 @@ def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = 
     traj[1:, 0] = c * dxb - s * dyb
     traj[1:, 1] = s * dxb + c * dyb
     np.add.accumulate(traj[:, :2], axis=0, out=traj[:, :2])
-    A = np.zeros((K, 3, 3))
-    A[:, 0, 0] = A[:, 1, 1] = A[:, 2, 2] = 1.0
-    A[:, 0, 2] = -s * dxb - c * dyb
-    A[:, 1, 2] = c * dxb - s * dyb
-    B = np.zeros((K, 3, 3))
-    B[:, 0, 0] = c * a - s * b
-    B[:, 1, 0] = s * a + c * b
-    B[:, 0, 1] = -c * b - s * a
-    B[:, 1, 1] = -s * b + c * a
-    dxw = da * vx - db * vy
-    dyw = db * vx + da * vy
-    B[:, 0, 2] = c * dxw - s * dyw
-    B[:, 1, 2] = s * dxw + c * dyw
-    B[:, 2, 2] = h
+    A, B, dxw, dyw = _step_jacobians(c, s, a, b, da, db, vx, vy, dxb, dyb, h)
     terms = None
     if curvature:
         assert dda is not None and ddb is not None
