@@ -203,3 +203,32 @@ def test_batches_on_a_dask_cluster(tmp_path: Path) -> None:
                             scheduler=cluster.scheduler_address, progress=False)
     assert outcome.failed == 0 and pack_files(tmp_path / "dask" / "runs")
     _assert_same_rows(tmp_path / "serial", tmp_path / "dask")
+
+
+@pytest.mark.parametrize(("table", "match"), [
+    ('[storage]\nseries = "some"\n',
+     r"storage\.series.*unknown value 'some'.*full, decimated, none"),
+    ('[storage]\nseriess = "none"\n', r"storage\.seriess.*unknown key.*did you mean 'series'"),
+])
+def test_bad_storage_sections_name_the_field(tmp_path: Path, table: str, match: str) -> None:
+    path = _study(tmp_path)
+    path.write_text(path.read_text().replace('[storage]\nseries = "full"\n', table))
+    with pytest.raises(StudyError, match=match):
+        load_study(path)
+
+
+def test_decimation_keeps_the_ends_and_refuses_too_few_instants() -> None:
+    from factories import PAPER_POSE0, paper_reference, volksbot
+
+    import qpguide
+
+    robot = volksbot()
+    run = qpguide.simulate(robot, qpguide.make_controller("sigma", robot), paper_reference(),
+                           PAPER_POSE0, 10.03, 0.01)
+    thin = run.decimated(101)
+    assert thin.meta["decimation"] == 11 and thin.t.size == 93
+    assert thin.t[0] == 0.0 and thin.t[-1] == run.t[-1]
+    np.testing.assert_array_equal(thin.pose[-1], run.pose[-1])
+    np.testing.assert_array_equal(thin.qdot_cmd, run.qdot_cmd[::11])
+    with pytest.raises(ValueError, match="at least 3"):
+        run.decimated(2)

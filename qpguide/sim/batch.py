@@ -4,8 +4,8 @@
 on the kinematic plant, from ``B`` start poses and optionally with ``B``
 sets of gains, advance together: every guidance step is a handful of numpy
 operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
-equals :func:`~qpguide.sim.simulate.simulate` from its start (poses within
-round-off: ``tests/test_batch.py``); the loop is the same as there: the law
+equals :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
+(``tests/test_batch.py``): the loop is the same as there, the law
 sees the true pose at ``t_k``, the command is held over the step, the body
 twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
 exactly under it (:func:`~qpguide.robot.kinematics.integrate_poses`).

@@ -159,8 +159,8 @@ def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
 def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
     """Run ``specs`` (one :func:`batch_key`) as one batch; an exception is never raised.
 
-    Each outcome is the one :func:`execute` gives its run (metrics equal
-    within round-off: ``tests/test_batch.py``), with ``"batch_size"`` in its
+    Each outcome is the one :func:`execute` gives its run (the same series
+    and metrics, bit for bit: ``tests/test_batch.py``), with ``"batch_size"`` in its
     record and the batch's wall time shared equally. If the batch raises,
     every run is executed alone, so that each failure is recorded with its run.
     """
