@@ -232,3 +232,22 @@ def test_decimation_keeps_the_ends_and_refuses_too_few_instants() -> None:
     np.testing.assert_array_equal(thin.qdot_cmd, run.qdot_cmd[::11])
     with pytest.raises(ValueError, match="at least 3"):
         run.decimated(2)
+
+
+def test_runs_on_a_shared_worker_pool(tmp_path: Path) -> None:
+    """Two run_specs calls on one worker_pool: the serial results, and the pool lives on."""
+    import os
+
+    from qpguide.studies.runner import run_specs, worker_pool
+
+    study = load_study(_study(tmp_path, "none", "lean"))
+    specs = expand(study)
+    run_study(study, tmp_path / "serial", progress=False)
+    with worker_pool(2) as pool:
+        first = run_specs(study, specs[: len(specs) // 2], tmp_path / "pooled", jobs=2,
+                          pool=pool, progress=False)
+        second = run_specs(study, specs, tmp_path / "pooled", jobs=2, pool=pool,
+                           progress=False)
+        assert pool.submit(os.getpid).result() != os.getpid()  # still up, in a worker
+    assert first.executed + second.executed == len(specs) and second.skipped == first.executed
+    _assert_same_rows(tmp_path / "serial", tmp_path / "pooled")

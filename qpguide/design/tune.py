@@ -33,6 +33,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 from qpguide.design.candidates import baseline_values, problem_specs
 from qpguide.design.evaluate import Evaluation, Evaluator, Request
@@ -46,7 +47,7 @@ from qpguide.design.sensitivity import sweep_points
 from qpguide.design.writeback import write_tuned_study
 from qpguide.errors import StudyError
 from qpguide.studies.expand import RunSpec, expand
-from qpguide.studies.runner import EXECUTORS, run_specs
+from qpguide.studies.runner import EXECUTORS, run_specs, worker_pool
 from qpguide.studies.schema import Study, load_study
 
 __all__ = ["tune", "default_folder"]
@@ -57,6 +58,18 @@ Log = Callable[[str], None]
 def default_folder(study: Study) -> Path:
     """``results/<study name>``, as for ``qpguide run``."""
     return Path("results") / study.name
+
+
+@contextlib.contextmanager
+def _workers(executor: str, jobs: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
+    """What every batch runs on, started once for the whole design: a process pool
+    (:func:`~qpguide.studies.runner.worker_pool`) or a local Dask cluster."""
+    if executor == "process" and jobs > 1:
+        with worker_pool(jobs) as pool:
+            yield {"scheduler": scheduler, "pool": pool}
+        return
+    with _scheduler(executor, jobs, scheduler) as address:
+        yield {"scheduler": address}
 
 
 @contextlib.contextmanager
@@ -132,9 +145,9 @@ def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int 
                              "(fix: list it in the plants' 'controllers', or its priority "
                              "in 'priorities')")
     problems: dict[str, ProblemResult] = {}
-    with _scheduler(executor, jobs, scheduler) as address:
+    with _workers(executor, jobs, scheduler) as workers:
         evaluator = Evaluator(study, design, base, folder / EVALUATIONS_FOLDER,
-                              {"jobs": jobs, "executor": executor, "scheduler": address,
+                              {"jobs": jobs, "executor": executor, **workers,
                                "progress": progress, "fresh": fresh},
                               on_batch=_logger(log) if log is not None else None)
         solvers = [functools.partial(_solve, study, design, p, evaluator)

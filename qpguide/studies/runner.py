@@ -15,6 +15,8 @@ in completion order, and builds the metrics table in run order, so serial,
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import sys
 import threading
@@ -34,8 +36,8 @@ from qpguide.studies.schema import Study
 from qpguide.studies.storage import ResultsFolder, run_provenance
 from qpguide.util import provenance
 
-__all__ = ["StudyOutcome", "run_study", "run_specs", "feasibility_records", "preflight",
-           "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
+__all__ = ["StudyOutcome", "run_study", "run_specs", "worker_pool", "feasibility_records",
+           "preflight", "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
 
@@ -183,15 +185,49 @@ def _serial(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOu
         yield execute_work(item)
 
 
-def _process(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
+def _new_pool(jobs: int) -> Any:
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+    from concurrent.futures import ProcessPoolExecutor
 
     # "spawn": workers start clean (no inherited threads of BLAS, casadi or tqdm).
     # The initializer ends a worker with this process, so a killed study leaves no orphans.
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+    return ProcessPoolExecutor(max_workers=jobs,
+                               mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init, initargs=(os.getpid(),))
+
+
+@contextlib.contextmanager
+def worker_pool(jobs: int) -> Iterator[Any]:
+    """Worker processes shared by several :func:`run_specs` calls (``pool=``).
+
+    Each call of the process executor otherwise starts its own pool, and a
+    spawned worker takes about a second to import qpguide: a design that
+    evaluates one generation per call pays that every generation. The
+    workers end with this process, as those of a single call do.
+
+    Parameters
+    ----------
+    jobs : int
+        Worker processes (>= 1).
+    """
+    if jobs < 1:
+        raise StudyError(f"--jobs: must be >= 1, got {jobs}")
+    pool = _new_pool(jobs)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _process(todo: Work, jobs: int, scheduler: str | None, pool: Any = None
+             ) -> Iterator[list[RunOutcome]]:
+    from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    own = pool is None
+    if own:
+        pool = _new_pool(jobs)
+    futures = []
     try:
         futures = [pool.submit(execute_work, item) for item in todo]
         for fut in as_completed(futures):
@@ -203,7 +239,11 @@ def _process(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunO
                          "the finished runs are stored: rerun to resume, or rerun with "
                          "--jobs 1 to see which run crashes") from None
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if own:
+            pool.shutdown(wait=True, cancel_futures=True)
+        else:  # a shared pool stays up: only this call's work that has not started goes
+            for fut in futures:
+                fut.cancel()
 
 
 def _dask(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
@@ -282,21 +322,23 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
 
 def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: int = 1,
               executor: str = "process", scheduler: str | None = None, progress: bool = True,
-              fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None
-              ) -> StudyOutcome:
+              fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None,
+              pool: Any = None) -> StudyOutcome:
     """Run the runs ``specs`` of ``study`` into the results folder ``out``.
 
     :func:`run_study` with its runs given: ``expand(study)``, or runs derived
     from them (a design's candidates, :mod:`qpguide.design`, with their own
     run ids and gains). The folder, resumption, executors and outputs are
-    those of :func:`run_study`, whose parameters these are.
+    those of :func:`run_study`, whose parameters these are; ``pool`` (with
+    ``executor="process"``) is a :func:`worker_pool` to run them on instead
+    of a pool of this call's own.
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
     if executor not in EXECUTORS:
         raise StudyError(f"--executor: unknown value {executor!r}; use one of "
                          f"{', '.join(EXECUTORS)}")
-    if executor == "process" and jobs == 1:
+    if executor == "process" and jobs == 1 and pool is None:
         executor = "serial"
     t0 = time.perf_counter()
     specs = list(specs)
@@ -334,7 +376,9 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         failed = 0
         bar = _Progress(study.name, len(specs), skipped, progress)
         try:
-            for outcomes in _BACKENDS[executor](plan_work(todo, jobs), jobs, scheduler):
+            backend = (_BACKENDS[executor] if pool is None or executor != "process"
+                       else functools.partial(_process, pool=pool))
+            for outcomes in backend(plan_work(todo, jobs), jobs, scheduler):
                 for outcome in outcomes:
                     outcome.record["provenance"] = stamp
                 folder.store_batch(outcomes)
