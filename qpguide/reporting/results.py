@@ -179,12 +179,6 @@ class Results:
         """Whether the run kept a time series (not with ``[storage] series = "none"``)."""
         return self.record(run_id).get("series", "full") != "none"
 
-    def series_kept(self) -> str:
-        """``[storage] series`` of the study: ``"full"``, ``"decimated"`` or ``"none"``."""
-        storage = self.study.get("storage", {})
-        value = storage.get("series", "full") if isinstance(storage, dict) else "full"
-        return str(value)
-
     def _series_bytes(self, run_id: str, rec: dict[str, Any]) -> bytes:
         """The verified bytes of ``runs/<id>.npz`` (:meth:`verify`)."""
         path = self.root / "runs" / f"{run_id}.npz"
