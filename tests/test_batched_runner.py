@@ -91,8 +91,11 @@ def test_plan_work_batches_the_closed_forms_only(tmp_path: Path) -> None:
         assert len({(s.controller.name, s.priority) for s in b}) == 1
     # each (law, priority) group of 1 + STARTS runs is shared between the two workers
     assert len(batches) == 2 * 2 * 2
-    assert all(len(item) == 1 and item[0].controller.name == "lexqp"
-               for item in items if len(item) == 1)
+    # alone: lexqp, and sigma from the named start (its record explains the gap to exact
+    # from its whole series, which a batch keeping metrics only would not keep)
+    singles = [item[0] for item in items if len(item) == 1]
+    assert {(s.controller.name, s.initial.name) for s in singles if s.controller.name != "lexqp"
+            } == {("sigma", "paper")}
 
 
 def test_batches_give_the_metrics_of_single_runs(tmp_path: Path,

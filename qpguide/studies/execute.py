@@ -231,7 +231,9 @@ def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...
     singles: list[tuple[RunSpec, ...]] = []
     for spec in specs:
         key = batch_key(spec)
-        if key is None:
+        # a run whose record explains the sigma-exact gap needs its whole series; alone,
+        # it does not make a metrics-only batch keep every series
+        if key is None or _explains_gap(spec):
             singles.append((spec,))
         else:
             groups.setdefault(key, []).append(spec)
