@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -254,3 +255,59 @@ def test_runs_on_a_shared_worker_pool(tmp_path: Path) -> None:
         assert pool.submit(os.getpid).result() != os.getpid()  # still up, in a worker
     assert first.executed + second.executed == len(specs) and second.skipped == first.executed
     _assert_same_rows(tmp_path / "serial", tmp_path / "pooled")
+
+
+def _holders(folder: Path) -> dict[str, int]:
+    """How many places (own record file or pack) hold each run's record."""
+    count: dict[str, int] = {}
+    for f in (folder / "runs").glob("*.json"):
+        if f in pack_files(folder / "runs"):
+            ids = list(json.loads(f.read_text())["records"])
+        else:
+            ids = [f.name.removesuffix(".json")]
+        for i in ids:
+            count[i] = count.get(i, 0) + 1
+    return count
+
+
+def test_a_fresh_rerun_split_otherwise_leaves_one_record_per_run(tmp_path: Path) -> None:
+    study = load_study(_study(tmp_path, "none", "lean"))
+    out = tmp_path / "out"
+    run_study(study, out, jobs=1, progress=False)  # one batch per group
+    # --jobs 2 splits each group in two: other packs, the old ones emptied and removed
+    run_study(study, out, jobs=2, executor="serial", fresh=True, progress=False)
+    holders = _holders(out)
+    assert set(holders) == {s.run_id for s in expand(study)}
+    assert set(holders.values()) == {1}
+    assert run_study(study, out, jobs=1, progress=False).executed == 0
+    Results(out)
+
+
+def test_a_damaged_pack_is_moved_aside_and_the_folder_recovers(tmp_path: Path) -> None:
+    study = load_study(_study(tmp_path, "none", "lean"))
+    out = tmp_path / "out"
+    run_study(study, out, jobs=1, progress=False)
+    pack = pack_files(out / "runs")[0]
+    pack.write_text("{not json")
+    with pytest.warns(UserWarning, match="damaged"):
+        run_study(study, out, jobs=2, executor="serial", progress=False)  # another split
+    assert (out / "runs" / f"{pack.name}.damaged").exists() and not pack.exists()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert run_study(study, out, jobs=2, executor="serial", progress=False).executed == 0
+    Results(out)  # the report reads the folder again
+
+
+def test_a_robot_called_batch_is_not_a_pack(tmp_path: Path) -> None:
+    path = _study(tmp_path, "none", "lean")
+    text = path.read_text().replace(
+        f'robots = ["{(MODELS / "volksbot.toml").as_posix()}"]',
+        f'robots = [{{ file = "{(MODELS / "volksbot.toml").as_posix()}", name = "batch-bot" }}]')
+    path.write_text(text)
+    study = load_study(path)
+    out = tmp_path / "out"
+    run_study(study, out, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert run_study(study, out, progress=False).executed == 0
+    Results(out)

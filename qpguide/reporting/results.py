@@ -257,7 +257,9 @@ class Results:
         """
         if self._packed is None:
             packed: dict[str, tuple[Any, Path]] = {}
-            for path in pack_files(self.root / "runs"):
+            # oldest first: where a run is in two packs (a write interrupted before the
+            # older copy was removed) the newer record counts, as for the runner
+            for path in sorted(pack_files(self.root / "runs"), key=lambda f: f.stat().st_mtime):
                 records, problem = read_pack(path)
                 if records is None:
                     raise self._refuse(path, f"the pack of run records {problem}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ __all__ = ["PACK_FORMAT", "PACK_PREFIX", "pack_name", "pack_bytes", "read_pack",
 
 PACK_FORMAT = "qpguide run records"
 PACK_PREFIX = "batch-"
+_PACK_NAME = re.compile(r"batch-[0-9a-f]{16}\.json")
 
 
 def pack_name(run_ids: Iterable[str]) -> str:
@@ -57,7 +59,11 @@ def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
 
 
 def pack_files(runs: Path) -> list[Path]:
-    """The pack files of a ``runs/`` folder, by name."""
+    """The pack files of a ``runs/`` folder, by name: ``batch-`` and 16 hex digits.
+
+    A run's own record is never taken for one: run ids have a dot between
+    each of their six parts (a robot may well be called ``batch-bot``).
+    """
     if not runs.is_dir():
         return []
-    return sorted(runs.glob(f"{PACK_PREFIX}*.json"))
+    return sorted(p for p in runs.glob(f"{PACK_PREFIX}*.json") if _PACK_NAME.fullmatch(p.name))

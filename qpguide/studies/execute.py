@@ -32,7 +32,7 @@ from qpguide.metrics import RunMetrics, batch_series, compute_metrics, series_me
 from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
-from qpguide.sim.batch import simulate_batch
+from qpguide.sim.batch import BatchResult, simulate_batch
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec
@@ -188,27 +188,41 @@ def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
         except Exception:  # noqa: BLE001 - every run again alone, each failure with its run
             return [execute(s) for s in specs]
     texts = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
-    outcomes = []
+    outcomes: list[RunOutcome] = []
+    alone: list[RunOutcome] = []
     for i, spec in enumerate(specs):
-        record: dict[str, Any] = {**spec.description(), "fingerprint": spec.fingerprint(),
-                                  "status": "ok", "error": "", "traceback": "",
-                                  "metrics": _jsonable_metrics(metrics[i]),
-                                  "batch_size": len(specs)}
-        npz = None
-        if full:
-            result = batch.result(i)
-            result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
-                               label=spec.controller.label, reference=spec.reference.name,
-                               initial=spec.initial.name, plant_label=spec.plant.name)
-            npz = series_bytes(result, spec.series)
-            if gap[i]:
-                record["gap"] = _gap_record(spec, robot, result)
-        record["warnings"] = texts
-        outcomes.append(RunOutcome(spec.run_id, record, npz))
+        try:
+            outcomes.append(_batched_outcome(spec, i, batch, metrics[i], full, gap[i], robot,
+                                             texts))
+        except Exception:  # noqa: BLE001 - this run again alone, its failure recorded with it
+            alone.append(execute(spec))
     wall = (time.perf_counter() - t0) / len(specs)
     for o in outcomes:
         o.record["wall_time"] = wall
-    return outcomes
+    return outcomes + alone
+
+
+def _batched_outcome(spec: RunSpec, i: int, batch: BatchResult, metrics: RunMetrics, full: bool,
+                     gap: bool, robot: Robot, warning_texts: list[str]) -> RunOutcome:
+    """Run ``i`` of a batch as :func:`execute` records it (``wall_time`` set by the caller).
+
+    The batch's warnings are recorded with each of its runs (a batch has one
+    command path; which run a warning came from is not known).
+    """
+    record: dict[str, Any] = {**spec.description(), "fingerprint": spec.fingerprint(),
+                              "status": "ok", "error": "", "traceback": "",
+                              "metrics": _jsonable_metrics(metrics), "batch_size": len(batch)}
+    npz = None
+    if full:
+        result = batch.result(i)
+        result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
+                           label=spec.controller.label, reference=spec.reference.name,
+                           initial=spec.initial.name, plant_label=spec.plant.name)
+        npz = series_bytes(result, spec.series)
+        if gap:
+            record["gap"] = _gap_record(spec, robot, result)
+    record["warnings"] = warning_texts
+    return RunOutcome(spec.run_id, record, npz)
 
 
 def execute_work(item: Sequence[RunSpec]) -> list[RunOutcome]:
@@ -244,8 +258,12 @@ def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...
             singles.extend((s,) for s in group)
             continue
         parts = max(-(-n // MAX_BATCH), min(max(workers, 1), n // MIN_BATCH))
-        size = -(-n // parts)
-        batches.extend(tuple(group[i:i + size]) for i in range(0, n, size))
+        base, extra = divmod(n, parts)  # sizes differ by one at most, none below MIN_BATCH
+        start = 0
+        for i in range(parts):
+            size = base + (i < extra)
+            batches.append(tuple(group[start:start + size]))
+            start += size
     return batches + singles
 
 

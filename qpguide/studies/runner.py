@@ -366,7 +366,7 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
                 warnings.warn(problem, stacklevel=2)
             if not reuse:
                 todo.append(s)
-        for problem in folder.pack_problems:
+        for problem in folder.damaged_packs():
             warnings.warn(problem, stacklevel=2)
         skipped = len(specs) - len(todo)
         if todo:

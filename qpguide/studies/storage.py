@@ -141,6 +141,13 @@ from qpguide.util.atomic import atomic_write
 __all__ = ["ResultsFolder", "run_provenance", "summarise_provenance", "describe_provenance",
            "record_problem", "series_problem", "SERIES_CHECKSUM"]
 
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
 def _json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, sort_keys=False, default=list) + "\n").encode()
 
@@ -246,6 +253,7 @@ class ResultsFolder:
         self.root = Path(root)
         self.runs = self.root / "runs"
         self._packed: dict[str, tuple[dict[str, Any], Path]] | None = None
+        self._holders: dict[str, set[Path]] = {}
         self.pack_problems: list[str] = []
         """Packs that could not be read (their runs count as not run), one text each."""
 
@@ -338,18 +346,37 @@ class ResultsFolder:
                 atomic_write(models / f"{rs.name}.toml", rs.path.read_bytes())
 
     def _packs(self) -> dict[str, tuple[dict[str, Any], Path]]:
-        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`)."""
+        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`).
+
+        Read once. A pack that cannot be read is renamed ``<name>.damaged`` (kept
+        for inspection, out of the way of the report) and its problem noted in
+        :attr:`pack_problems`: its runs count as not run. Where a run is in
+        several packs (a write interrupted before the older copy was removed),
+        the newest pack's record counts; :meth:`_unpack` removes every copy.
+        """
         if self._packed is None:
             self._packed = {}
-            for path in pack_files(self.runs):
+            self._holders = {}
+            files = pack_files(self.runs)
+            for path in sorted(files, key=_mtime):
                 records, problem = read_pack(path)
                 if records is None:
                     self.pack_problems.append(f"{path}: the pack of run records {problem}; "
-                                              "its runs are computed again")
+                                              f"its runs are computed again (the file is "
+                                              f"kept as {path.name}.damaged)")
+                    with contextlib.suppress(OSError):
+                        path.replace(path.with_name(path.name + ".damaged"))
                     continue
                 for run_id, rec in records.items():
                     self._packed[run_id] = (rec, path)
+                    self._holders.setdefault(run_id, set()).add(path)
         return self._packed
+
+    def damaged_packs(self) -> list[str]:
+        """What is wrong with each record pack that cannot be read (moved aside, its runs
+        computed again), one text each naming the file."""
+        self._packs()
+        return list(self.pack_problems)
 
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, str | None]:
         """The stored record of a run and ``None``, or ``None`` and what is wrong with it
@@ -460,6 +487,7 @@ class ResultsFolder:
             return
         ids = [o.run_id for o in outcomes]
         name = pack_name(ids)
+        self._packs()  # where these runs are stored now, read before anything is written
         with self.writing(f"the batch of runs {ids[0]} ... ({len(ids)} runs)"):
             for o in outcomes:
                 stale = self.run_file(o.run_id, ".npz")
@@ -478,16 +506,25 @@ class ResultsFolder:
             packed = self._packs()
             for o in outcomes:
                 packed[o.run_id] = (o.record, path)
+                self._holders[o.run_id] = {path}
 
     def _unpack(self, run_ids: set[str], keep: Path | None = None) -> None:
         """Remove ``run_ids`` from every pack but ``keep`` (they are stored anew)."""
         packed = self._packs()
-        touched = {packed[r][1] for r in run_ids if r in packed and packed[r][1] != keep}
+        touched: set[Path] = set()
+        for r in run_ids:
+            touched |= self._holders.get(r, set())
+        if keep is not None:
+            touched.discard(keep)
+        for r in run_ids:
+            held = self._holders.get(r)
+            if held is not None:
+                held.intersection_update({keep} if keep is not None else set())
+                if not held:
+                    del self._holders[r]
+                    packed.pop(r, None)
         for path in touched:
             records, _ = read_pack(path)
-            for r in run_ids:
-                if r in packed and packed[r][1] == path:
-                    del packed[r]
             if records is None:
                 continue
             rest = {k: v for k, v in records.items() if k not in run_ids}
