@@ -133,8 +133,10 @@ MIN_BATCH = 8
 more than the runs one by one (break-even near 20 runs on the paper's robot)."""
 
 MAX_BATCH = 1000
-"""Most runs in one batch: about 150 MB of series per 30 s run at 100 Hz while metrics
-only are kept, and a whole batch is lost when a study is interrupted during it."""
+"""Most runs in one batch. 1000 runs of 30 s at 100 Hz on three wheels hold about 120 MB
+of series while they keep metrics only and about 530 MB while they keep every series
+(also for a decimated study, which decimates afterwards); and a whole batch is lost when
+a study is interrupted during it."""
 
 
 def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
