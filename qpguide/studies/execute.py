@@ -128,9 +128,11 @@ def series_bytes(result: SimResult, series: str) -> bytes | None:
 
 # -- batches ------------------------------------------------------------------------------
 
-MIN_BATCH = 8
+MIN_BATCH = 12
 """Fewest runs worth a batch: below, :func:`~qpguide.sim.batch.simulate_batch` costs
-more than the runs one by one (break-even near 20 runs on the paper's robot)."""
+more than the runs one by one. Measured on the paper's robot, 10 s at 100 Hz, every
+series kept: a batch of 8 runs ran at 0.76 times the speed of the same runs one by one,
+of 16 at 1.47 times, of 32 at 2.9 times; break-even near 11."""
 
 MAX_BATCH = 1000
 """Most runs in one batch. 1000 runs of 30 s at 100 Hz on three wheels hold about 120 MB
