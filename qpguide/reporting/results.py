@@ -24,7 +24,7 @@ from typing import Any
 from qpguide.errors import StudyError
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
 from qpguide.results.integrity import SERIES_CHECKSUM, record_problem, series_bytes_problem
-from qpguide.results.packs import pack_files, read_pack
+from qpguide.results.packs import index_packs
 from qpguide.results.table import read_csv, with_order
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
@@ -256,15 +256,11 @@ class Results:
             A pack that cannot be read, naming it.
         """
         if self._packed is None:
-            packed: dict[str, tuple[Any, Path]] = {}
-            # oldest first: where a run is in two packs (a write interrupted before the
-            # older copy was removed) the newer record counts, as for the runner
-            for path in sorted(pack_files(self.root / "runs"), key=lambda f: f.stat().st_mtime):
-                records, problem = read_pack(path)
-                if records is None:
-                    raise self._refuse(path, f"the pack of run records {problem}")
-                packed.update((k, (v, path)) for k, v in records.items())
-            self._packed = packed
+            index = index_packs(self.root / "runs")
+            if index.damaged:
+                path, problem = index.damaged[0]
+                raise self._refuse(path, f"the pack of run records {problem}")
+            self._packed = index.records
         return self._packed
 
     def forget(self) -> None:

@@ -22,10 +22,12 @@ import hashlib
 import json
 import re
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PACK_FORMAT", "PACK_PREFIX", "pack_name", "pack_bytes", "read_pack", "pack_files"]
+__all__ = ["PACK_FORMAT", "PACK_PREFIX", "pack_name", "pack_bytes", "read_pack", "pack_files",
+           "PackIndex", "index_packs"]
 
 PACK_FORMAT = "qpguide run records"
 PACK_PREFIX = "batch-"
@@ -67,3 +69,44 @@ def pack_files(runs: Path) -> list[Path]:
     if not runs.is_dir():
         return []
     return sorted(p for p in runs.glob(f"{PACK_PREFIX}*.json") if _PACK_NAME.fullmatch(p.name))
+
+
+@dataclass
+class PackIndex:
+    """Where every packed record of a ``runs/`` folder is (:func:`index_packs`).
+
+    Attributes
+    ----------
+    records : dict
+        Run id -> (record, pack file). Where a run is in several packs (a write
+        interrupted before the older copy was removed), the newest pack's.
+    holders : dict
+        Run id -> every pack file that holds it.
+    damaged : list of (Path, str)
+        Packs that cannot be read, and what is wrong with each.
+    """
+
+    records: dict[str, tuple[Any, Path]] = field(default_factory=dict)
+    holders: dict[str, set[Path]] = field(default_factory=dict)
+    damaged: list[tuple[Path, str]] = field(default_factory=list)
+
+
+def index_packs(runs: Path) -> PackIndex:
+    """Read every pack of ``runs`` once, oldest first (by modification time)."""
+    index = PackIndex()
+    for path in sorted(pack_files(runs), key=_mtime):
+        records, problem = read_pack(path)
+        if records is None:
+            index.damaged.append((path, problem or "cannot be read"))
+            continue
+        for run_id, rec in records.items():
+            index.records[run_id] = (rec, path)
+            index.holders.setdefault(run_id, set()).add(path)
+    return index
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return 0.0

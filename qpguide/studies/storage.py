@@ -125,7 +125,7 @@ from qpguide.results.integrity import (
     series_fingerprint,
     series_problem,
 )
-from qpguide.results.packs import pack_bytes, pack_files, pack_name, read_pack
+from qpguide.results.packs import index_packs, pack_bytes, pack_name, read_pack
 from qpguide.results.table import (
     FEASIBILITY_COLUMNS,
     METRIC_FIELDS,
@@ -140,13 +140,6 @@ from qpguide.util.atomic import atomic_write
 
 __all__ = ["ResultsFolder", "run_provenance", "summarise_provenance", "describe_provenance",
            "record_problem", "series_problem", "SERIES_CHECKSUM"]
-
-def _mtime(path: Path) -> float:
-    try:
-        return path.stat().st_mtime
-    except OSError:
-        return 0.0
-
 
 def _json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, sort_keys=False, default=list) + "\n").encode()
@@ -355,21 +348,14 @@ class ResultsFolder:
         the newest pack's record counts; :meth:`_unpack` removes every copy.
         """
         if self._packed is None:
-            self._packed = {}
-            self._holders = {}
-            files = pack_files(self.runs)
-            for path in sorted(files, key=_mtime):
-                records, problem = read_pack(path)
-                if records is None:
-                    self.pack_problems.append(f"{path}: the pack of run records {problem}; "
-                                              f"its runs are computed again (the file is "
-                                              f"kept as {path.name}.damaged)")
-                    with contextlib.suppress(OSError):
-                        path.replace(path.with_name(path.name + ".damaged"))
-                    continue
-                for run_id, rec in records.items():
-                    self._packed[run_id] = (rec, path)
-                    self._holders.setdefault(run_id, set()).add(path)
+            index = index_packs(self.runs)
+            self._packed, self._holders = index.records, index.holders
+            for path, problem in index.damaged:
+                self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
+                                          f"runs are computed again (the file is kept as "
+                                          f"{path.name}.damaged)")
+                with contextlib.suppress(OSError):
+                    path.replace(path.with_name(path.name + ".damaged"))
         return self._packed
 
     def damaged_packs(self) -> list[str]:
