@@ -31,7 +31,7 @@ from matplotlib.transforms import Bbox
 
 from qpguide.errors import StudyError
 from qpguide.reporting.layout import page
-from qpguide.reporting.style import RC
+from qpguide.reporting.style import RC, style_table_cells
 from qpguide.reporting.tables import Table
 from qpguide.util.atomic import atomic_write
 
@@ -252,15 +252,7 @@ def _draw_table(fig: Figure, table: Table, y: float, max_rows: int = 24) -> floa
                    colWidths=widths, cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))
     tab.auto_set_font_size(False)
     tab.set_fontsize(6.8)
-    n = len(chunk) + 1.8
-    for (i, j), cell in tab.get_celld().items():
-        cell.set_linewidth(0.3)
-        cell.set_height((1.8 if i == 0 else 1.0) / n)
-        if i == 0:
-            cell.set_facecolor("#e8edf3")
-            cell.set_text_props(fontweight="bold")
-        if j < table.align_left:
-            cell.set_text_props(ha="left")
+    style_table_cells(tab, len(chunk), table.align_left)
     y -= h + 0.008
     if len(table.rows) > max_rows:
         fig.text(0.03, y, f"... {len(table.rows) - max_rows} more rows in design.json",

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 from typing import Any
 
-__all__ = ["PAGE", "RC", "VariantStyle", "variant_styles", "variant_name", "family_of",
-           "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI"]
+__all__ = ["style_table_cells", "PAGE", "RC", "VariantStyle", "variant_styles", "variant_name",
+           "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI"]
 
 QDOT = r"$\dot q_j$"
 """Speed of wheel ``j`` (wheels numbered 1..N in every figure)."""
@@ -102,3 +102,30 @@ def _token(tok: str) -> str:
 def math_symbol(name: str) -> str:
     """An ASCII task or signal name as mathtext: ``"Kphi e_phi"`` -> ``$K_{\\phi} e_{\\phi}$``."""
     return "$" + r"\,".join(_token(t) for t in name.split()) + "$"
+
+
+def style_table_cells(tab: Any, n_rows: int, align_left: int,
+                      highlight: Collection[int] = ()) -> None:
+    """The look of every table of the reports: thin lines, a bold shaded header row
+    taller than the others, the first ``align_left`` columns left-aligned, and the
+    body rows ``highlight`` (1 = the first) shaded red.
+
+    Parameters
+    ----------
+    tab : matplotlib.table.Table
+    n_rows : int
+        Body rows drawn.
+    align_left : int
+    highlight : collection of int
+    """
+    n = n_rows + 1.8
+    for (i, j), cell in tab.get_celld().items():
+        cell.set_linewidth(0.3)
+        cell.set_height((1.8 if i == 0 else 1.0) / n)
+        if i == 0:
+            cell.set_facecolor("#e8edf3")
+            cell.set_text_props(fontweight="bold")
+        if j < align_left:
+            cell.set_text_props(ha="left")
+        if i > 0 and i in highlight:
+            cell.set_facecolor("#fde0dc")

@@ -13,6 +13,7 @@ from qpguide.reporting import tables as tb
 from qpguide.reporting.findings import findings
 from qpguide.reporting.layout import footer, page, tolerances
 from qpguide.reporting.results import Results
+from qpguide.reporting.style import style_table_cells
 
 __all__ = ["tables_pages", "findings_pages"]
 
@@ -47,17 +48,8 @@ def _draw_table(fig: Figure, table: tb.Table, chunk: list[list[str]], first_row:
                    cellLoc="right", bbox=Bbox.from_bounds(0.0, 0.0, 1.0, 1.0))
     tab.auto_set_font_size(False)
     tab.set_fontsize(6.8 if len(table.header) > 10 else 7.5)
-    n = len(chunk) + 1.8
-    for (i, j), cell in tab.get_celld().items():
-        cell.set_linewidth(0.3)
-        cell.set_height((1.8 if i == 0 else 1.0) / n)
-        if i == 0:
-            cell.set_facecolor("#e8edf3")
-            cell.set_text_props(fontweight="bold")
-        if j < table.align_left:
-            cell.set_text_props(ha="left")
-        if i > 0 and (first_row + i - 1) in table.highlight:
-            cell.set_facecolor("#fde0dc")
+    style_table_cells(tab, len(chunk), table.align_left,
+                      {i for i in range(1, len(chunk) + 1) if first_row + i - 1 in table.highlight})
     y -= h + 0.008
     note = table.note
     if note:
