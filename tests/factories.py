@@ -21,17 +21,24 @@ PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 """The paper study's initial pose: saturates the Volksbot for several seconds."""
 
 
-def four_run_study(name: str, description: str) -> str:
-    """A study file of four short kinematic runs: clip and sigma (position priority) on the
-    paper's circle, from the paper's start and from a start near the path."""
+def study_preamble(name: str, description: str = "", duration: float = 1.0, dt: float = 0.02,
+                   priorities: tuple[str, ...] = ("position",)) -> str:
+    """The top of a test study file on the Volksbot: name, robot, duration, step, priorities."""
+    prios = ", ".join(f'"{p}"' for p in priorities)
     return f"""
 name = "{name}"
 description = "{description}"
 robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
-duration = 1.0
-dt = 0.02
-priorities = ["position"]
-[[controller]]
+duration = {duration}
+dt = {dt}
+priorities = [{prios}]
+"""
+
+
+def four_run_study(name: str, description: str) -> str:
+    """A study file of four short kinematic runs: clip and sigma (position priority) on the
+    paper's circle, from the paper's start and from a start near the path."""
+    return study_preamble(name, description) + """[[controller]]
 name = "clip"
 [[controller]]
 name = "sigma"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from factories import MODELS
+from factories import MODELS, study_preamble
 
 import qpguide.studies.execute as execute_mod
 from qpguide.errors import StudyError
@@ -26,13 +26,9 @@ from qpguide.studies.schema import load_study
 STARTS = 2 * MIN_BATCH + 3
 
 
-def _study(tmp_path: Path, series: str = "full", name: str = "batched") -> Path:
-    text = f"""
-name = "{name}"
-robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
-duration = 2.0
-dt = 0.02
-priorities = ["position", "heading"]
+def _study(tmp_path: Path, series: str = "full", name: str = "batched",
+           dt: float = 0.02) -> Path:
+    text = study_preamble(name, duration=2.0, dt=dt, priorities=("position", "heading")) + f"""
 [storage]
 series = "{series}"
 [[controller]]
@@ -185,18 +181,26 @@ def test_metrics_only_storage(tmp_path: Path) -> None:
 
 
 def test_decimated_storage(tmp_path: Path) -> None:
+    """Series at every second instant (400 steps), metrics of the full runs."""
+    from qpguide.metrics import compute_metrics
+
     out = tmp_path / "out"
-    run_study(load_study(_study(tmp_path, "decimated", "thin")), out, progress=False)
-    for rid, row in _rows(out).items():
+    study = load_study(_study(tmp_path, "decimated", "thin", dt=0.005))
+    run_study(study, out, progress=False)
+    rows = _rows(out)
+    full = tmp_path / "full"
+    run_study(load_study(_study(tmp_path, "full", "thin", dt=0.005)), full, progress=False)
+    told_apart = 0
+    for rid, row in rows.items():
         sim = SimResult.from_npz(out / "runs" / f"{rid}.npz")
-        assert sim.t.size <= 301 and sim.meta["decimation"] >= 1
-        assert sim.t[-1] == pytest.approx(2.0)
-        # metrics come from the full run: its settling time is on the 0.02 s grid
-        ts = float(row["settle_position"])
-        if not math.isnan(ts):
-            assert round(ts / 0.02) == pytest.approx(ts / 0.02, abs=1e-6)
-
-
+        whole = SimResult.from_npz(full / "runs" / f"{rid}.npz")
+        assert sim.meta["decimation"] == 2 and sim.t.size == 201
+        np.testing.assert_array_equal(sim.e_r, whole.e_r[::2])
+        assert float(row["settle_position"]) == pytest.approx(
+            compute_metrics(whole).settle_position, nan_ok=True)
+        thin, stored = compute_metrics(sim).settle_position, float(row["settle_position"])
+        told_apart += not (thin == stored or (math.isnan(thin) and math.isnan(stored)))
+    assert told_apart > 0  # metrics of the decimated series would differ: these are not
 def test_batches_on_a_dask_cluster(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     study = load_study(_study(tmp_path, "none", "lean"))
