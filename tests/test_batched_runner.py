@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import warnings
 from pathlib import Path
 
@@ -196,11 +195,10 @@ def test_decimated_storage(tmp_path: Path) -> None:
         whole = SimResult.from_npz(full / "runs" / f"{rid}.npz")
         assert sim.meta["decimation"] == 2 and sim.t.size == 201
         np.testing.assert_array_equal(sim.e_r, whole.e_r[::2])
-        assert float(row["settle_position"]) == pytest.approx(
-            compute_metrics(whole).settle_position, nan_ok=True)
-        thin, stored = compute_metrics(sim).settle_position, float(row["settle_position"])
-        told_apart += not (thin == stored or (math.isnan(thin) and math.isnan(stored)))
-    assert told_apart > 0  # metrics of the decimated series would differ: these are not
+        stored = float(row["iae_position"])
+        assert stored == compute_metrics(whole).iae_position
+        told_apart += compute_metrics(sim).iae_position != stored
+    assert told_apart == len(rows)  # the decimated series' IAE differs: these are not it
 def test_batches_on_a_dask_cluster(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     study = load_study(_study(tmp_path, "none", "lean"))
