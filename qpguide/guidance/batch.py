@@ -261,8 +261,8 @@ class BatchLaw:
         return a * vx + b * vy + c * w
 
     def _clip(self, q: Array) -> Array:
-        """Each wheel within ``[-qdot_max_j, qdot_max_j]`` (``np.clip``'s values, without
-        its dispatch cost: 16 us for 3000 entries against 4)."""
+        """Each wheel within ``[-qdot_max_j, qdot_max_j]``: ``np.clip``'s values, at less
+        cost (timeit, 3000 entries: 4.6 us against 5.8)."""
         return np.minimum(np.maximum(q, self._neg_qmax), self.qmax)
 
     def _bounded(self, vx: Array, vy: Array, w: Array) -> Array:
