@@ -109,10 +109,19 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
 
     - a heading task is given by its rate ``w`` (``v = None``): its norm is
       ``|w| max_j |J_a,j|`` (rounding is monotone, so this is the largest
-      ``|J_a,j w|`` exactly) and its wheel vector is formed only when a ratio
-      test or a partial sum needs it;
+      ``|J_a,j w|`` exactly); its ratio test forms the entries ``J_a,j w``
+      one by one (the same products, no list: the loop is written twice,
+      for a heading and for a wheel vector), and its wheel vector is formed
+      only when a partial sum needs it;
+    - a ratio ``(c1 + p_j) / -v_j`` is computed as ``(-c1 - p_j) / v_j``,
+      the same float (negation is exact and rounding symmetric), without
+      negating ``v_j``; the test stops at the first ratio ``<= 0``, which
+      sets the weight to 0 whatever the other wheels give;
     - the partial sum's load comes out of the loop that forms it, and the
       partial sum after the last task is not formed.
+
+    Together these bring ``exact`` to the price of ``sigma`` (``qpguide bench
+    guidance``, "exact against sigma").
 
     Parameters
     ----------
@@ -135,6 +144,7 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
         A non-zero task was scaled down.
     """
     n_tasks = len(tasks)
+    nc1 = -c1
     p = zeros  # the partial sum (never modified in place)
     load = 0.0  # max_j |p_j|
     saturated = False
@@ -159,16 +169,33 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
             # Entries at rounding level (a wheel without lever arm for this task) must not
             # block the task on a wheel that sits at the bound.
             tiny = RELATIVE_ZERO * vmax
+            ntiny = -tiny
             # zip without a keyword: strict= doubles its cost; both lists have N entries
-            for pj, vj in zip(p, v if v is not None else [g * rate for g in ja]):  # noqa: B905
-                if vj > tiny:
-                    r = (c1 - pj) / vj
-                elif vj < -tiny:
-                    r = (c1 + pj) / -vj
-                else:
-                    continue
-                if r < alpha:
-                    alpha = r
+            if v is None:
+                for pj, g in zip(p, ja):  # noqa: B905
+                    vj = g * rate
+                    if vj > tiny:
+                        r = (c1 - pj) / vj
+                    elif vj < ntiny:
+                        r = (nc1 - pj) / vj
+                    else:
+                        continue
+                    if r < alpha:
+                        alpha = r
+                        if r <= 0.0:
+                            break
+            else:
+                for pj, vj in zip(p, v):  # noqa: B905
+                    if vj > tiny:
+                        r = (c1 - pj) / vj
+                    elif vj < ntiny:
+                        r = (nc1 - pj) / vj
+                    else:
+                        continue
+                    if r < alpha:
+                        alpha = r
+                        if r <= 0.0:
+                            break
             if alpha < 1.0:
                 saturated = True
             if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
@@ -280,9 +307,8 @@ class ExactGuidance(TaskGuidance):
         hd1: _Task = (None, wff, abs(wff) * ginf)
         hd2: _Task = (None, wfb, abs(wfb) * ginf)
         tasks = (tr1, tr2, hd1, hd2) if self._position_first else (hd1, hd2, tr1, tr2)
-        w, reported, caps, saturated = sequential_weights(tasks, self.c1, self._zeros,
-                                                          self._ja_n)
-        self.weights = (reported[0], reported[1], reported[2], reported[3])
-        self.capacities = (caps[0], caps[1], caps[2], caps[3])
-        self.saturated = saturated
-        return (w[0], w[1], w[2], w[3])
+        w, reported, caps, self.saturated = sequential_weights(tasks, self.c1, self._zeros,
+                                                               self._ja_n)
+        self.weights = tuple(reported)
+        self.capacities = tuple(caps)
+        return w  # type: ignore[return-value]  # a list of four: _apply only unpacks it
