@@ -166,6 +166,10 @@ def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
         The pseudo-inverse of the wheel Jacobian.
     """
     P = np.asarray(J_pinv, dtype=float)
+    key = (P.shape, P.tobytes())
+    known = _TWIST_MAPS.get(key)
+    if known is not None:
+        return known
     n = P.shape[1]
     consts = {f"p{i}_{j}": float(P[i, j]) for i in range(3) for j in range(n)}
     qs = ", ".join(f"q{j}" for j in range(n))
@@ -175,7 +179,13 @@ def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
     scope: dict[str, Any] = dict(consts)
     exec(compile(src, "<qpguide.robot.kinematics.twist_map>", "exec"), scope)  # noqa: S102
     fn: Callable[[NDArray[np.float64]], tuple[float, float, float]] = scope["twist"]
+    if len(_TWIST_MAPS) < 256:  # one per robot of a study: generating one costs 60 us
+        _TWIST_MAPS[key] = fn
     return fn
+
+
+_TWIST_MAPS: dict[tuple[tuple[int, ...], bytes], Callable[[NDArray[np.float64]],
+                                                          tuple[float, float, float]]] = {}
 
 
 def twists(J_pinv: NDArray[np.float64], qdot: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -1,54 +1,58 @@
 """The one recorder of a closed-loop run: collects the time series of a :class:`SimResult`.
 
-The simulator writes each command through :meth:`Recorder.command` and each
-state the plant reaches through :meth:`Recorder.state`, whatever the plant.
-The result is assembled once, at the end, with the errors formed from the true
-poses. The reference samples at the guidance instants are those the law used
+The simulator writes what each command and each plant step produce through
+the recorder's *sinks* (:meth:`Recorder.command_sinks`,
+:meth:`Recorder.state_sinks`), whatever the plant. The result is assembled
+once, at the end, with the errors formed from the true poses. The reference
+samples at the guidance instants are those the law used
 (:attr:`~qpguide.guidance.base.GuidanceLaw.inputs`); only the instants it did
 not report (the final one ``t_K``, every instant of a law that reports none,
 such as the MPC) are sampled at the end.
 
-Recording is part of the simulator's overhead per step, so it is cheap: a
-command's wheel speeds are copied into a preallocated array, everything else
-goes into flat lists (:meth:`Recorder.command_sinks`, :meth:`Recorder.state_sinks`),
-converted to arrays once.
+Recording is part of the simulator's overhead per step, so it is cheap: the
+numbers go into :class:`array.array` buffers of C doubles at once, while
+they are in the cache, and nothing a step produced outlives it. Kept as
+Python floats and converted at the end, the same numbers cost three times
+as much (the conversion walks objects scattered over the heap), and the
+tuples kept (the law's inputs) woke the garbage collector, whose passes
+over them cost as much again.
 """
 
 from __future__ import annotations
 
-import array
-import itertools
-import operator
+import math
+from array import array
 from collections.abc import Callable, Sequence
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from qpguide.guidance.base import GuidanceLaw
-from qpguide.references import Reference, RefSample
+from qpguide.references import Reference
+from qpguide.robot.kinematics import twists
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
 from qpguide.tasks import wrap_angles
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["Recorder"]
+__all__ = ["Recorder", "REFERENCE_FIELDS", "NO_SAMPLE"]
 
 Array = NDArray[np.float64]
 
-Inputs = tuple[float, Sequence[float], RefSample] | None
-"""``(t, pose, reference sample)`` a law reports (:attr:`GuidanceLaw.inputs`)."""
+REFERENCE_FIELDS = 6
+"""Floats of a reference sample as the recorder keeps it: ``r``, ``rdot``, ``phi``, ``phidot``."""
 
-_first, _second, _third, _fourth = (operator.itemgetter(i) for i in range(4))
+NO_SAMPLE = [math.nan] * REFERENCE_FIELDS
+"""What the loop records for an instant whose reference sample the law did not report."""
 
 
 class Recorder:
     """The time series of a run of ``n_steps`` guidance steps.
 
-    The loop records a step through the *sinks*, bound ``append`` and
-    ``extend`` methods of flat lists: no Python call of the recorder's own,
-    and nothing kept per step that the garbage collector would have to scan
-    again and again (floats and flat lists, not a tuple per step).
+    The loop records a step through the *sinks*: bound methods of
+    :class:`array.array` buffers (and of one list, of the saturation flags),
+    called directly, with no Python call of the recorder's own.
 
     Parameters
     ----------
@@ -59,9 +63,6 @@ class Recorder:
         Length of the controller's ``weights`` and ``capacities``.
     pose0 : (3,) sequence
         Initial pose.
-
-    The lists become arrays once, at the end, through :class:`array.array`
-    (twice as fast as ``np.array`` of a list of floats).
     """
 
     def __init__(self, n_steps: int, n_wheels: int, n_tasks: int, pose0: Sequence[float]
@@ -69,85 +70,78 @@ class Recorder:
         self.n_steps = n_steps
         self.n_wheels = n_wheels
         self.n_tasks = n_tasks
-        self._commands: list[float] = []
-        self._weights: list[float] = []
-        self._capacities: list[float] = []
+        self._commands = array("d")
+        self._weights = array("d")
+        self._capacities = array("d")
         self._saturated: list[bool] = []
-        self._solve_time: list[float] = []
-        self._inputs: list[Inputs] = []
-        self._poses: list[float] = [float(v) for v in pose0]
-        self._twists: list[float] = []
-        self._qdots: list[Sequence[float] | Array | None] = []
+        self._solve_time = array("d")
+        self._reference = array("d")
+        self._unreported: list[int] = []
+        self._poses = array("d", [float(v) for v in pose0])
+        self._twists = array("d")
+        self._qdots: list[Sequence[float] | Array] = []
 
-    def command_sinks(self) -> tuple[Callable[[Sequence[float]], None],
-                                     Callable[[Sequence[float]], None],
-                                     Callable[[Sequence[float]], None],
+    def command_sinks(self) -> tuple[Callable[[bytes], None], Callable[[list[Any]], None],
+                                     Callable[[list[float]], None],
+                                     Callable[[list[float]], None],
                                      Callable[[bool], None], Callable[[float], None],
-                                     Callable[[Inputs], None]]:
+                                     Callable[[list[float]], None], Callable[[int], None]]:
         """Where the loop puts what the controller reports about each command.
 
         Returns
         -------
-        command : callable
-            Takes the command's ``N`` wheel speeds as floats (a copy: a law
-            may return a buffer it reuses).
+        command_bytes : callable
+            Takes the command's ``N`` wheel speeds as the bytes of float64
+            values (``q.tobytes()`` of a float64 array: a copy, so a law may
+            reuse its buffer).
+        command_list : callable
+            Takes them as a list of numbers (a command that is not a float64 array).
         weights, capacities : callable
-            Take the law's ``weights`` and ``capacities`` (``n_tasks`` floats each).
+            Take lists of the law's ``weights`` and ``capacities`` (``n_tasks`` floats).
         saturated, solve_time : callable
             Take ``saturated`` and the wall time of the ``command`` call [s].
-        inputs : callable
-            Takes the law's :attr:`~qpguide.guidance.base.GuidanceLaw.inputs`
-            (the object itself, kept until the end).
+        reference : callable
+            Takes the law's reference sample at ``t_k`` as the list
+            ``[x_d, y_d, xdot_d, ydot_d, phi_d, phidot_d]``
+            (:data:`REFERENCE_FIELDS` floats; NaN where the law reported none).
+        unreported : callable
+            Takes ``k`` when the law did not report its sample of ``t_k``
+            (the recorder then samples the reference there, at the end).
         """
-        return (self._commands.extend, self._weights.extend, self._capacities.extend,
-                self._saturated.append,
-                self._solve_time.append, self._inputs.append)
+        return (self._commands.frombytes, self._commands.fromlist, self._weights.fromlist,
+                self._capacities.fromlist, self._saturated.append, self._solve_time.append,
+                self._reference.fromlist, self._unreported.append)
 
-    def state_sinks(self) -> tuple[Callable[[Sequence[float]], None],
-                                   Callable[[Sequence[float]], None],
-                                   Callable[[Sequence[float] | Array | None], None]]:
+    def state_sinks(self) -> tuple[Callable[[list[float]], None],
+                                   Callable[[list[float]], None],
+                                   Callable[[Sequence[float] | Array], None]]:
         """Where the loop puts the true state at ``t_{k+1}`` after step ``k``.
 
         Returns
         -------
         pose, twist : callable
-            Take the plant's pose and body twist (3 floats each).
+            Take lists of the plant's pose and body twist (3 floats each); the
+            twist only from a plant whose twist is not the rigid-body
+            projection of the command (:attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`).
         qdot : callable
             Takes its wheel speeds, kept until the end (so a plant gives a new
             array each step, as :class:`~qpguide.sim.plants.PlantRun` does),
-            or ``None``: the wheels roll without slip on a rigid chassis, and
-            their speeds are ``J xi`` of the recorded twist (formed once, at
-            the end).
+            only from a plant that reports them (``qdot`` not ``None``): the
+            others roll without slip on a rigid chassis, and their speeds are
+            ``J xi`` of the recorded twist (formed once, at the end).
         """
-        return self._poses.extend, self._twists.extend, self._qdots.append
+        return self._poses.fromlist, self._twists.fromlist, self._qdots.append
 
-    def _reference_samples(self, reference: Reference, inputs: Sequence[Inputs], t: Array
-                           ) -> list[RefSample]:
-        """The samples at ``t_0..t_K``: those the law used, the others from ``reference``.
-
-        A step's ``inputs`` count when they are that step's (their time is
-        ``t_k``; a law that took no sample on a step still reports its last one).
-        """
+    def _reference_samples(self, reference: Reference, t: Array) -> Array:
+        """``(K+1, 6)``: the samples at ``t_0..t_K``, those the law used and the others
+        (``t_K`` at least) from ``reference``."""
         n = self.n_steps
-        tk = t[:n]
-        used: list[RefSample | None]
-        try:  # the common case: the law reports its inputs on every step
-            # map with itemgetter: several times faster than zip(*inputs) on long runs
-            reported = cast("list[Any]", inputs)
-            fresh = np.fromiter(map(_first, reported), float, n) == tk
-            used = list(map(_third, reported))
-        except TypeError:  # steps without inputs (None)
-            fresh = np.array([inp is not None and inp[0] == s
-                              for inp, s in zip(inputs, tk.tolist(), strict=True)], dtype=bool)
-            used = [None if inp is None else inp[2] for inp in inputs]
-        samples: list[RefSample]
-        if fresh.all():
-            samples = cast("list[RefSample]", used)
-        else:
-            samples = [s if ok and s is not None else reference(ti) for s, ok, ti
-                       in zip(used, fresh.tolist(), tk.tolist(), strict=True)]
-        samples.append(reference(float(t[n])))
-        return samples
+        out = np.empty((n + 1, REFERENCE_FIELDS))
+        out[:n] = np.frombuffer(self._reference, dtype=float).reshape(n, REFERENCE_FIELDS)
+        for k in [*self._unreported, n]:
+            s = reference(float(t[k]))
+            out[k] = (s.r[0], s.r[1], s.rdot[0], s.rdot[1], s.phi, s.phidot)
+        return out
 
     def result(self, robot: Robot, controller: GuidanceLaw, reference: Reference, dt: float,
                meta: dict[str, Any], signals: dict[str, Array]) -> SimResult:
@@ -160,32 +154,32 @@ class Recorder:
             report, ``t_K`` at least.
         """
         n, m, N = self.n_steps, self.n_tasks, self.n_wheels
-        if len(self._solve_time) != n or len(self._qdots) != n:
+        if len(self._solve_time) != n or len(self._poses) != 3 * (n + 1):
             raise ValueError(f"Recorder: {len(self._solve_time)} commands and "
-                             f"{len(self._qdots)} states recorded, {n} steps expected")
+                             f"{len(self._poses) // 3 - 1} states recorded, {n} steps expected")
         name = controller.name or type(controller).__name__
-        w, c, cmd = _floats(self._weights), _floats(self._capacities), _floats(self._commands)
+        w, c = _floats(self._weights), _floats(self._capacities)
+        cmd = _floats(self._commands)
         if w.size != n * m or c.size != n * m:
             raise ValueError(f"{name}: weights and capacities must have {m} entries (one per "
                              "task) at every step")
         if cmd.size != n * N:
             raise ValueError(f"{name}: every command must have {N} wheel speeds (one per "
                              "wheel)")
+        cmd = cmd.reshape(n, N)
         pose = _floats(self._poses).reshape(n + 1, 3)
-        twist = _floats(self._twists).reshape(n, 3)
-        qdots = self._qdots
-        if qdots[0] is None or any(q is None for q in qdots):
-            qdot = twist @ robot.J.T
+        if self._twists:
+            twist = _floats(self._twists).reshape(n, 3)
+        else:  # the rigid-body projection J^+ qdot_cmd, summed as the plant summed it
+            twist = np.ascontiguousarray(twists(robot.J_pinv, cmd.T).T)
+        if self._qdots:
+            qdot = np.array(self._qdots, dtype=float).reshape(n, N)
         else:
-            qdot = np.array(qdots, dtype=float).reshape(n, N)
+            qdot = twist @ robot.J.T
         t = np.arange(n + 1, dtype=float) * dt
-        samples = self._reference_samples(reference, self._inputs, t)
-        chain = itertools.chain.from_iterable
-        ref_r = np.fromiter(chain(map(_first, samples)), float, 2 * (n + 1)).reshape(n + 1, 2)
-        ref_rdot = np.fromiter(chain(map(_second, samples)), float,
-                               2 * (n + 1)).reshape(n + 1, 2)
-        ref_phi = np.fromiter(map(_third, samples), float, n + 1)
-        ref_phidot = np.fromiter(map(_fourth, samples), float, n + 1)
+        ref = self._reference_samples(reference, t)
+        ref_r = ref[:, 0:2].copy()
+        ref_phi = ref[:, 4].copy()
         e = ref_r - pose[:, :2]
         e_phi = wrap_angles(ref_phi - pose[:, 2])
         full_meta = {
@@ -198,9 +192,9 @@ class Recorder:
         }
         full_meta.update(meta)
         return SimResult(
-            t=t, pose=pose, ref_r=ref_r, ref_rdot=ref_rdot, ref_phi=ref_phi,
-            ref_phidot=ref_phidot, e_r=np.hypot(e[:, 0], e[:, 1]), e_phi=e_phi,
-            qdot_cmd=cmd.reshape(n, N), qdot=qdot, twist=twist, weights=w.reshape(n, m),
+            t=t, pose=pose, ref_r=ref_r, ref_rdot=ref[:, 2:4].copy(), ref_phi=ref_phi,
+            ref_phidot=ref[:, 5].copy(), e_r=np.hypot(e[:, 0], e[:, 1]), e_phi=e_phi,
+            qdot_cmd=cmd, qdot=qdot, twist=twist, weights=w.reshape(n, m),
             capacities=c.reshape(n, m), saturated=np.array(self._saturated, dtype=bool),
             solve_time=_floats(self._solve_time),
             qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
@@ -208,7 +202,6 @@ class Recorder:
         )
 
 
-def _floats(values: list[float]) -> Array:
-    """A list of floats as a float64 array (through :class:`array.array`: a quarter of a
-    microsecond per thousand values, half of ``np.array``'s time)."""
-    return np.frombuffer(array.array("d", values), dtype=float)
+def _floats(values: array[float]) -> Array:
+    """A buffer of C doubles as a float64 array (a view: the buffer is not grown again)."""
+    return np.frombuffer(values, dtype=float)

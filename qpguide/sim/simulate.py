@@ -16,7 +16,7 @@ from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.recorder import Recorder
+from qpguide.sim.recorder import NO_SAMPLE, Recorder
 from qpguide.sim.result import SimResult
 
 __all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES"]
@@ -137,28 +137,44 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
     """The ``n`` guidance steps: measure, command (timed), record, advance, record.
 
     Its cost beyond the ``command`` calls is the simulator's overhead per
-    step; every name the loop uses is bound to a local first.
+    step; every name the loop uses is bound to a local first, and what a step
+    records goes into the recorder's buffers at once (:mod:`qpguide.sim.recorder`).
     """
     clock = time.perf_counter
     command = controller.command
     measured_pose = run.measured_pose
     advance = run.advance
-    ndarray = np.ndarray
-    commands, weights, capacities, saturated, solve_time, inputs = rec.command_sinks()
+    ndarray, f8 = np.ndarray, np.dtype(np.float64)
+    (command_bytes, command_list, weights, capacities, saturated, solve_time, reference_sample,
+     unreported) = rec.command_sinks()
     poses, twists, qdots = rec.state_sinks()
+    record_twist = not run.rigid_twist
+    no_sample = NO_SAMPLE
     for k in range(n):
         pose = measured_pose()
         t = k * dt
         t0 = clock()
         q = command(t, pose, reference)
         elapsed = clock() - t0
-        commands(q.tolist() if type(q) is ndarray else list(q))  # a copy: q may be reused
-        weights(controller.weights)
-        capacities(controller.capacities)
+        if type(q) is ndarray and q.dtype is f8:
+            command_bytes(q.tobytes())
+        else:
+            command_list(list(q))
+        weights(list(controller.weights))
+        capacities(list(controller.capacities))
         saturated(controller.saturated)
         solve_time(elapsed)
-        inputs(controller.inputs)
+        inputs = controller.inputs
+        if inputs is not None and inputs[0] == t:
+            r, rdot, phi, phidot = inputs[2]
+            reference_sample([r[0], r[1], rdot[0], rdot[1], phi, phidot])
+        else:
+            reference_sample(no_sample)
+            unreported(k)
         advance(k, q)
-        poses(run.pose)
-        twists(run.twist)
-        qdots(run.qdot)
+        poses(list(run.pose))
+        if record_twist:
+            twists(list(run.twist))
+        qdot = run.qdot
+        if qdot is not None:
+            qdots(qdot)

@@ -11,6 +11,7 @@ have; :mod:`.base` says what a plant is.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 from typing import Any
@@ -50,7 +51,11 @@ def plant_options(name: str) -> tuple[str, ...]:
     Those of its constructor and its base classes' constructors, then the
     options they pass on (:attr:`Plant.extra_options`).
     """
-    cls = plant_class(name)
+    return _constructor_options(plant_class(name))
+
+
+@functools.cache  # a class's signature does not change; inspecting it costs 0.1 ms a run
+def _constructor_options(cls: type[Plant]) -> tuple[str, ...]:
     out: list[str] = []
     for c in cls.__mro__:
         init = c.__dict__.get("__init__")

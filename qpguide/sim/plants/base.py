@@ -42,7 +42,8 @@ class PlantRun(ABC):
         True pose ``(x, y, phi)`` at the current instant [m, m, rad]; ``phi``
         is not wrapped.
     twist : tuple of 3 floats
-        True body twist ``(vx, vy, w)`` held or reached over the last step.
+        True body twist ``(vx, vy, w)`` held or reached over the last step
+        (see :attr:`rigid_twist`).
     qdot : sequence of N floats or None
         True wheel speeds [rad/s]; ``None`` when they are ``J xi`` of the twist
         (no slip, rigid chassis: the recorder computes them once).
@@ -51,6 +52,11 @@ class PlantRun(ABC):
     pose: tuple[float, float, float]
     twist: tuple[float, float, float]
     qdot: Sequence[float] | Array | None
+    rigid_twist: ClassVar[bool] = False
+    """``True``: :attr:`twist` is always the rigid-body projection ``J^+ qdot_cmd`` of
+    the step's command, summed in wheel order
+    (:func:`~qpguide.robot.kinematics.twist_map`); the recorder then forms
+    the twists from the commands at the end instead of recording them."""
 
     @abstractmethod
     def measured_pose(self) -> tuple[float, float, float]:

@@ -24,6 +24,8 @@ Array = NDArray[np.float64]
 
 
 class _KinematicRun(PlantRun):
+    rigid_twist = True  # J^+ qdot_cmd: the recorder forms the twists from the commands
+
     def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float) -> None:
         # summed in wheel order, as simulate_batch sums it: the same bits
         self._twist_of = twist_map(robot.J_pinv)
