@@ -1,8 +1,9 @@
 """The simulator's cheap recording: the same result, bit for bit, as a plain loop.
 
 ``simulate`` records the reference samples the law used (``GuidanceLaw.inputs``)
-instead of sampling the reference again, and keeps the series in flat lists;
-these tests hold it to a straightforward loop that samples everything anew.
+instead of sampling the reference again, writes the series into buffers of C
+doubles at once and forms the kinematic plant's twists from the commands at the
+end; these tests hold it to a straightforward loop that samples everything anew.
 """
 
 from __future__ import annotations
@@ -171,6 +172,24 @@ def test_commands_are_copied_when_a_law_reuses_its_buffer() -> None:
     expected = simulate(robot, make_controller("sigma", robot), ref, PAPER_POSE0, 1.0, 0.01)
     assert np.array_equal(res.qdot_cmd, expected.qdot_cmd)
     assert len({tuple(r) for r in res.qdot_cmd.tolist()}) > 10
+
+
+class _Float32(SigmaGuidance):
+    """Commands as float32 arrays: the recorder must not take their bytes for float64."""
+
+    def command(self, t: float, pose: Sequence[float], reference) -> np.ndarray:
+        return super().command(t, pose, reference).astype(np.float32)
+
+
+def test_commands_that_are_not_float64_arrays_are_recorded_by_value() -> None:
+    robot = volksbot()
+    ref = circle(1.0, 0.2)
+    res = simulate(robot, _Float32(robot), ref, PAPER_POSE0, 1.0, 0.01)
+    law = _Float32(robot)
+    law.start_run(0.01)
+    for k in (0, 37, 99):
+        q = law.command(k * 0.01, tuple(res.pose[k]), ref)
+        np.testing.assert_array_equal(res.qdot_cmd[k], np.asarray(q, dtype=float))
 
 
 class _FiveWeights(SigmaGuidance):
