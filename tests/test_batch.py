@@ -1,9 +1,10 @@
 """simulate_batch against simulate: every run of a batch is the serial run from its start.
 
 The serial laws (plain Python on floats) and the batched ones (numpy over the
-batch) are independent implementations of the same equations, with the same
-operations in the same order; they must agree bit for bit on every series,
-every flag and every metric (command times aside), for random robots,
+batch, and the compiled kernel where numba is installed) are independent
+implementations of the same equations, with the same operations in the same
+order; they must agree bit for bit on every series, every flag and every
+metric (command times aside), for random robots,
 references, starts, gains and both priorities. (Bit for bit, not merely
 within 1e-9: an unstable closed loop, such as ``clip`` on a nearly singular
 robot, amplifies any rounding difference to centimetres within two seconds.)
@@ -21,9 +22,15 @@ from hypothesis import strategies as st
 
 from qpguide import make_controller, simulate
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
+from qpguide.guidance import compiled
 from qpguide.guidance.batch import BATCHABLE, batchable
 from qpguide.metrics import batch_series, compute_metrics, series_metrics
 from qpguide.sim.batch import simulate_batch
+
+KERNELS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not compiled.available(), reason="numba is not installed"))]
+"""Both paths of simulate_batch, each held to simulate (the numba kernel also to the numpy
+path, in tests/test_batch_kernel.py)."""
 
 SERIES = ("pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r", "e_phi", "qdot_cmd",
           "qdot", "twist")
@@ -56,13 +63,16 @@ def _assert_same_metrics(a, b, what: str) -> None:
        law=st.sampled_from(BATCHABLE), priority=st.sampled_from(["position", "heading"]),
        gains=st.lists(st.tuples(st.floats(0.2, 8.0), st.floats(0.2, 8.0), st.floats(0.3, 1.0)),
                       min_size=5, max_size=5))
-def test_batch_equals_serial_runs(robot, reference, starts, law, priority, gains) -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_batch_equals_serial_runs(kernel, robot, reference, starts, law, priority,
+                                  gains) -> None:
     B = len(starts)
     kr = np.array([g[0] for g in gains[:B]])
     kphi = np.array([g[1] for g in gains[:B]])
     c1 = np.array([g[2] for g in gains[:B]]) if law in ("sigma", "exact") else None
     batch = simulate_batch(robot, make_controller(law, robot, priority=priority), reference,
-                           np.array(starts), 2.0, 0.01, kr=kr, kphi=kphi, c1=c1)
+                           np.array(starts), 2.0, 0.01, kr=kr, kphi=kphi, c1=c1,
+                           kernel=kernel)
     metrics = series_metrics(batch_series(batch))
     for i, start in enumerate(starts):
         opts = {} if c1 is None else {"c1": float(c1[i])}
@@ -74,15 +84,16 @@ def test_batch_equals_serial_runs(robot, reference, starts, law, priority, gains
         _assert_same_metrics(compute_metrics(serial), metrics[i], what)
 
 
-def test_matrix_gain_and_the_metrics_mode() -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_matrix_gain_and_the_metrics_mode(kernel: str) -> None:
     """A 2x2 ``Kr`` per run; ``record="metrics"`` gives the same metrics, no series."""
     robot = volksbot()
     ref = paper_reference()
     starts = np.array([[-1.0, -1.0, math.pi / 2], [1.0, 0.0, 0.0], [0.3, -0.4, 2.5]])
     kr = np.array([[[2.0, 0.3], [0.3, 1.0]], [[1.0, 0.0], [0.0, 3.0]], [[4.0, -1.0], [-1.0, 2.0]]])
     law = make_controller("exact", robot, priority="heading")
-    full = simulate_batch(robot, law, ref, starts, 5.0, kr=kr)
-    lean = simulate_batch(robot, law, ref, starts, 5.0, kr=kr, record="metrics")
+    full = simulate_batch(robot, law, ref, starts, 5.0, kr=kr, kernel=kernel)
+    lean = simulate_batch(robot, law, ref, starts, 5.0, kr=kr, record="metrics", kernel=kernel)
     for i in range(3):
         serial = simulate(robot, make_controller("exact", robot, priority="heading",
                                                  kr=kr[i]), ref, starts[i], 5.0)

@@ -3,16 +3,28 @@
 One process (one core). A run-step is one guidance step of one run (a
 command and a plant step). ``simulate`` runs one run at a time, so its rate
 does not depend on ``B``: it is measured on a sample of the same starts.
-``simulate_batch`` advances all ``B`` runs together; it is measured keeping
-only the metrics' series (what a metrics-only study does) and, up to
-``B = 1000``, keeping every series. The starts are seeded random errors as in
+``simulate_batch`` advances all ``B`` runs together, with each of its
+kernels side by side in the same run: ``numpy`` (the reference path) and
+``numba`` (the compiled loop, where numba is installed); each is measured
+keeping only the metrics' series (what a metrics-only study does) and
+keeping every series. The starts are seeded random errors as in
 ``montecarlo`` (most runs saturate for seconds), on the paper's Volksbot and
 circle, 10 s at 100 Hz.
+
+The numba rates exclude compiling the loop: it is compiled (or loaded from
+numba's disk cache) by a first call before any timing, and that first
+call's time is printed once, with the time to compile the loop from an
+empty cache and to load it from the cache in a new process (each measured in
+a child process of its own, with a fresh ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +42,30 @@ from qpguide.util.text_table import format_table
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SIZES = (1, 100, 1000, 10000)
 LAWS = ("sigma", "exact")
+RECORDS = ("metrics", "full")
+
+# A child process: import numba, then the first and a second call of the kernel [s].
+_FIRST_CALL = """
+import sys, time
+t0 = time.perf_counter()
+import numba
+t1 = time.perf_counter()
+import numpy as np
+from qpguide.guidance.registry import make_controller
+from qpguide.references import circle
+from qpguide.robot.loader import load_robot
+from qpguide.sim.batch import simulate_batch
+robot = load_robot(sys.argv[1])
+law = make_controller("sigma", robot)
+def call():
+    simulate_batch(robot, law, circle(1.0, 0.2), np.zeros((2, 3)), 0.1, kernel="numba")
+t2 = time.perf_counter()
+call()
+t3 = time.perf_counter()
+call()
+t4 = time.perf_counter()
+print(t1 - t0, t3 - t2, t4 - t3)
+"""
 
 
 def _starts(n: int, seed: int = 1) -> NDArray[np.float64]:
@@ -50,14 +86,53 @@ def _median_wall(fn: Callable[[], object], reps: int) -> float:
     return float(np.median(walls))
 
 
+def _numba_available() -> bool:
+    from qpguide.guidance import compiled
+
+    return compiled.available()
+
+
+def _first_calls(robot_file: Path) -> str:
+    """The kernel's first call in this process, and compile / cache-load times measured in
+    child processes on a fresh cache."""
+    robot = load_robot(robot_file)
+    law = make_controller("sigma", robot)
+    t0 = time.perf_counter()
+    simulate_batch(robot, law, circle(1.0, 0.2), np.zeros((2, 3)), 0.1, kernel="numba")
+    first = time.perf_counter() - t0
+    from qpguide.sim.batch_kernel import loaded_from_cache
+
+    how = "loaded from the cache" if loaded_from_cache() else "compiled"
+    lines = [f"numba kernel, first call in this process: {first:.2f} s ({how}; numba imported "
+             "before)"]
+    with tempfile.TemporaryDirectory(prefix="qpguide-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        times = []
+        for _ in range(2):
+            done = subprocess.run([sys.executable, "-c", _FIRST_CALL, str(robot_file)],
+                                  capture_output=True, text=True, env=env, timeout=600)
+            if done.returncode != 0:
+                return "\n".join(lines + [f"(child process failed: {done.stderr.strip()[-300:]})"])
+            times.append([float(v) for v in done.stdout.split()])
+    (imp, compile_s, again), (_, load_s, _) = times
+    lines.append(f"numba kernel, new process: compile {compile_s:.2f} s (empty cache), load "
+                 f"{load_s:.2f} s (cached), then {again * 1e3:.2f} ms per call of 2 runs x 10 "
+                 f"steps; import numba {imp:.2f} s")
+    return "\n".join(lines)
+
+
 def run(quick: bool) -> str:
-    robot = load_robot(MODELS / "volksbot.toml")
+    robot_file = MODELS / "volksbot.toml"
+    robot = load_robot(robot_file)
     ref = circle(1.0, 0.2)
     duration, dt = (2.0, 0.01) if quick else (10.0, 0.01)
     steps = round(duration / dt)
     sizes = SIZES[:3] if quick else SIZES
+    kernels = ("numpy", "numba") if _numba_available() else ("numpy",)
+    notes = _first_calls(robot_file) if "numba" in kernels else (
+        "numba is not installed (pip install 'qpguide[fast]'): the numpy kernel only")
     rows = []
-    rates: dict[tuple[str, int], float] = {}
+    rates: dict[tuple[str, str, str, int], float] = {}
     for name in LAWS:
         law = make_controller(name, robot, priority="position")
         sample = _starts(10 if quick else 30)
@@ -69,21 +144,35 @@ def run(quick: bool) -> str:
             reps = 3 if B >= 10000 else 5 if B >= 1000 else 9 if B > 1 else 21
             if quick:
                 reps = max(3, reps // 3)
-            lean = _median_wall(lambda law=law, starts=starts: simulate_batch(  # type: ignore[misc]
-                robot, law, ref, starts, duration, dt, record="metrics"), reps)
-            lean_rate = B * steps / lean
-            rates[(name, B)] = lean_rate
-            full_txt = "-"
-            if B <= 1000:
-                full = _median_wall(lambda law=law, starts=starts: simulate_batch(  # type: ignore[misc]
-                    robot, law, ref, starts, duration, dt, record="full"), reps)
-                full_txt = f"{B * steps / full / 1e6:.2f}"
-            rows.append([name, str(B), f"{serial_rate / 1e6:.3f}", f"{lean_rate / 1e6:.2f}",
-                         full_txt, f"{lean_rate / serial_rate:.1f}x"])
+            cells = [name, str(B), f"{serial_rate / 1e6:.3f}"]
+            for kernel in ("numpy", "numba"):
+                for record in RECORDS:
+                    if kernel not in kernels:
+                        cells.append("-")
+                        continue
+                    wall = _median_wall(
+                        lambda law=law, starts=starts, kernel=kernel, record=record:  # type: ignore[misc]
+                        simulate_batch(robot, law, ref, starts, duration, dt, record=record,
+                                       kernel=kernel), reps)
+                    rates[(name, kernel, record, B)] = B * steps / wall
+                    cells.append(f"{B * steps / wall / 1e6:.2f}")
+            for record in RECORDS:
+                if "numba" in kernels:
+                    ratio = rates[(name, "numba", record, B)] / rates[(name, "numpy", record, B)]
+                    cells.append(f"{ratio:.1f}x")
+                else:
+                    cells.append("-")
+            rows.append(cells)
     table = format_table(
-        ["law", "B", "simulate [M/s]", "batch, metrics [M/s]", "batch, full [M/s]",
-         "batch / simulate"], rows)
-    ratio = [[str(B), f"{rates[('sigma', B)] / rates[('exact', B)]:.2f}"] for B in sizes]
-    ratios = format_table(["B", "exact / sigma (time, batch, metrics)"], ratio)
-    return (f"run-steps per second on one core, {duration:g} s runs at {1 / dt:g} Hz, "
-            f"median over repetitions\n{table}\n\n{ratios}")
+        ["law", "B", "simulate", "numpy, metrics", "numpy, full", "numba, metrics",
+         "numba, full", "numba / numpy, metrics", "numba / numpy, full"], rows)
+    def slower(kernel: str, B: int) -> str:
+        sigma, exact = (rates[(law, kernel, "metrics", B)] for law in ("sigma", "exact"))
+        return f"{sigma / exact:.2f}"
+
+    ratio_rows = [[str(B)] + [slower(k, B) for k in kernels] for B in sizes]
+    ratios = format_table(["B"] + [f"exact / sigma (time, {k}, metrics)" for k in kernels],
+                          ratio_rows)
+    return (f"run-steps per second on one core [M/s], {duration:g} s runs at {1 / dt:g} Hz, "
+            f"median over repetitions; numba rates exclude compiling\n{notes}\n{table}\n\n"
+            f"{ratios}")

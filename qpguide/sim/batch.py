@@ -13,6 +13,23 @@ exactly under it (:func:`~qpguide.robot.kinematics.integrate_poses`).
 The reference is sampled once per guidance instant for the whole batch.
 ``solve_time`` of every run is the batch's command time of the step divided
 by ``B`` (the cost per run; no single run's command is timed alone).
+
+Two kernels (``kernel=``) compute the same runs:
+
+- ``"numpy"``: the loop below, over :class:`~qpguide.guidance.batch.BatchLaw`;
+  the reference implementation, always available;
+- ``"numba"``: one compiled loop over steps and runs
+  (:mod:`qpguide.sim.batch_kernel`, with the per-run arithmetic of
+  :mod:`qpguide.guidance.compiled`), several times faster (``qpguide bench
+  batch``); it needs numba (``pip install 'qpguide[fast]'``). Its results are
+  those of the numpy path bit for bit (``tests/test_batch_kernel.py``).
+  A compiled loop has no per-step time: each step's ``step_time`` is the
+  loop's wall time divided by the number of steps. The first call in a
+  process compiles the loop (a few seconds), or loads it from numba's disk
+  cache (a few tenths), before the loop is timed.
+
+``kernel=None`` (the default) takes ``"numba"`` where numba is installed and
+``"numpy"`` otherwise.
 """
 
 from __future__ import annotations
@@ -20,6 +37,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.batch import BatchLaw
-from qpguide.references import Reference
+from qpguide.references import Reference, RefSample
 from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
@@ -36,13 +54,16 @@ from qpguide.tasks import wrap_angles
 from qpguide.util.arrays import sum_in_order
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "MAX_BATCH_SAMPLES"]
+__all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "KERNELS", "MAX_BATCH_SAMPLES"]
 
 Array = NDArray[np.float64]
 
 RECORD_MODES = ("full", "metrics")
 """What :func:`simulate_batch` keeps: every series of a :class:`SimResult`, or only
 what the metrics are computed from (:class:`BatchResult`)."""
+
+KERNELS = ("numpy", "numba")
+"""The implementations of :func:`simulate_batch` (``kernel=``; module docstring)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
 """Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
@@ -73,10 +94,14 @@ class BatchResult:
     change_peak : (K, B) array
         ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
     step_time : (K,) array
-        Wall time of each step's batched command [s] (all runs together).
+        Wall time of each step's batched command [s] (all runs together);
+        with the compiled kernel, which has no per-step time, the wall time
+        of its whole loop (commands and plant steps) divided by ``K``.
     final_pose : (B, 3) array
         Pose of each run at the end.
     record : {"full", "metrics"}
+    kernel : {"numpy", "numba"}
+        The implementation that computed the runs.
     """
 
     t: Array
@@ -92,6 +117,7 @@ class BatchResult:
     _robot: Robot = field(repr=False)
     _law: BatchLaw = field(repr=False)
     _series: dict[str, Array] = field(default_factory=dict, repr=False)
+    kernel: str = "numpy"
 
     def __len__(self) -> int:
         return int(self.e_r.shape[1])
@@ -168,10 +194,46 @@ def _start_poses(poses0: ArrayLike) -> Array:
     return P
 
 
+def _kernel(kernel: str | None) -> str:
+    """The kernel ``kernel=`` selects (module docstring)."""
+    if kernel is not None and kernel not in KERNELS:
+        raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
+                          f"{', '.join(KERNELS)}, or None (numba where installed)")
+    if kernel == "numpy":
+        return kernel
+    from qpguide.guidance import compiled  # imports numba where installed
+
+    if compiled.available():
+        return "numba"
+    if kernel == "numba":
+        raise OptionError("kernel='numba' needs numba, which is not installed: "
+                          "pip install 'qpguide[fast]' (or kernel='numpy')")
+    return "numpy"
+
+
+def _reference_error(dt: float, ref: Array, n: int) -> int:
+    """The first step whose reference sample :meth:`BatchLaw.command` refuses, else ``n``.
+
+    The same sum as there, element by element (so the same overflow to inf).
+    """
+    t = np.arange(n, dtype=float) * dt
+    s0 = t + ref[:n, 0] + ref[:n, 1] + ref[:n, 2] + ref[:n, 3] + ref[:n, 4] + ref[:n, 5]
+    bad = np.flatnonzero(~np.isfinite(s0))
+    return int(bad[0]) if bad.size else n
+
+
+def _overflow(run: int) -> NonFiniteInputError:
+    """:meth:`BatchLaw.command`'s error for run ``run``'s non-finite command."""
+    return NonFiniteInputError(f"non-finite command of run {run} of the batch: the inputs "
+                               "are finite but the command overflows: check the start "
+                               "poses and the reference")
+
+
 def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                    poses0: ArrayLike, duration: float, dt: float = 0.01, *,
                    kr: ArrayLike | None = None, kphi: ArrayLike | None = None,
-                   c1: ArrayLike | None = None, record: str = "full") -> BatchResult:
+                   c1: ArrayLike | None = None, record: str = "full",
+                   kernel: str | None = None) -> BatchResult:
     """Simulate ``B`` runs of ``controller`` on the kinematic plant at once.
 
     Parameters
@@ -200,6 +262,12 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
         steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
+    kernel : {"numpy", "numba"}, optional
+        The implementation (module docstring): ``"numpy"``, the reference;
+        ``"numba"``, the compiled loop (the same results, bit for bit,
+        several times faster; ``step_time`` is its wall time per step).
+        ``None`` (default): ``"numba"`` where numba is installed, else
+        ``"numpy"``.
 
     Returns
     -------
@@ -209,9 +277,11 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     ------
     OptionError
         A law without a batched form, gains of the wrong shape, a bad step,
-        duration or ``record``, or the controller built for another robot.
+        duration, ``record`` or ``kernel``, ``kernel="numba"`` without numba,
+        or the controller built for another robot.
     NonFiniteInputError
-        A non-finite start pose or reference sample.
+        A non-finite start pose or reference sample, or a command that
+        overflows (the same error from either kernel).
     SizeLimitError
         More than :data:`MAX_BATCH_SAMPLES` samples to record.
     """
@@ -221,6 +291,7 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     if controller.robot is not robot:
         raise OptionError(f"simulate_batch: the controller was built for robot "
                           f"'{controller.robot.name}', not for '{robot.name}'")
+    which = _kernel(kernel)
     n = step_count(duration, dt)
     P = _start_poses(poses0)
     B, N = P.shape[0], robot.n_wheels
@@ -233,23 +304,59 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                              "split the start poses into smaller batches")
     refs = [reference(k * dt) for k in range(n + 1)]
     ref_r = np.array([s.r for s in refs], dtype=float)
+    ref_rdot = np.array([s.rdot for s in refs], dtype=float)
     ref_phi = np.array([s.phi for s in refs], dtype=float)
-    x, y, phi = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+    ref_phidot = np.array([s.phidot for s in refs], dtype=float)
     e_r = np.empty((n + 1, B))
     e_phi = np.empty((n + 1, B))
     load = np.empty((n, B))
     saturated = np.empty((n, B), dtype=bool)
     change_load = np.empty((n, B))
     change_peak = np.empty((n, B))
-    step_time = np.empty(n)
     full = record == "full"
+    out: dict[str, Any] = {"e_r": e_r, "e_phi": e_phi, "load": load, "saturated": saturated,
+                           "change_load": change_load, "change_peak": change_peak}
     if full:
-        pose = np.empty((n + 1, 3, B))
-        qdot_cmd = np.empty((n, N, B))
-        twist = np.empty((n, 3, B))
-        weights = np.empty((n, 4, B))
-        capacities = np.empty((n, 4, B))
-        pose[0] = P.T
+        out.update(pose=np.empty((n + 1, 3, B)), qdot_cmd=np.empty((n, N, B)),
+                   twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
+                   capacities=np.empty((n, 4, B)))
+        out["pose"][0] = P.T
+    if which == "numba":
+        step_time, (x, y, phi) = _run_compiled(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot,
+                                               n, dt, P, full, out)
+    else:
+        step_time, (x, y, phi) = _run_numpy(law, refs, n, dt, P, full, out)
+    e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
+    e_phi[n] = wrap_angles(ref_phi[n] - phi)
+    series: dict[str, Array] = {}
+    if full:
+        series = {name: out[name] for name in ("pose", "qdot_cmd", "twist", "weights",
+                                               "capacities")}
+        series.update(ref_r=ref_r, ref_rdot=ref_rdot, ref_phi=ref_phi, ref_phidot=ref_phidot)
+    return BatchResult(
+        t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
+        saturated=saturated, change_load=change_load, change_peak=change_peak,
+        step_time=step_time,
+        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=robot, _law=law,
+        _series=series, kernel=which)
+
+
+def _run_numpy(law: BatchLaw, refs: list[RefSample], n: int, dt: float, P: Array, full: bool,
+               out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
+    """The reference loop: :class:`BatchLaw` over the batch, step by step.
+
+    Returns each step's command time and the final poses.
+    """
+    robot = law.controller.robot
+    N = robot.n_wheels
+    B = P.shape[0]
+    x, y, phi = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+    e_r, e_phi, load, saturated = out["e_r"], out["e_phi"], out["load"], out["saturated"]
+    change_load, change_peak = out["change_load"], out["change_peak"]
+    if full:
+        pose, qdot_cmd, twist = out["pose"], out["qdot_cmd"], out["twist"]
+        weights, capacities = out["weights"], out["capacities"]
+    step_time = np.empty(n)
     qmax = law.qmax
     Jp = robot.J_pinv
     q_prev = np.zeros((N, B))
@@ -277,18 +384,33 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                                     cmd.sin_phi)
         if full:
             pose[k + 1, 0], pose[k + 1, 1], pose[k + 1, 2] = x, y, phi
-    e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
-    e_phi[n] = wrap_angles(ref_phi[n] - phi)
-    series: dict[str, Array] = {}
-    if full:
-        series = {"pose": pose, "qdot_cmd": qdot_cmd, "twist": twist, "weights": weights,
-                  "capacities": capacities, "ref_r": ref_r,
-                  "ref_rdot": np.array([s.rdot for s in refs], dtype=float),
-                  "ref_phi": ref_phi,
-                  "ref_phidot": np.array([s.phidot for s in refs], dtype=float)}
-    return BatchResult(
-        t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
-        saturated=saturated, change_load=change_load, change_peak=change_peak,
-        step_time=step_time,
-        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=robot, _law=law,
-        _series=series)
+    return step_time, (x, y, phi)
+
+
+def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
+                  ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
+                  out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
+    """The compiled loop (:mod:`qpguide.sim.batch_kernel`), with the numpy path's errors.
+
+    Returns each step's share of the loop's wall time (compiling or loading the loop
+    excluded) and the final poses.
+    """
+    from qpguide.sim import batch_kernel
+
+    robot = law.controller.robot
+    ref = np.column_stack([ref_r, ref_rdot, ref_phi, ref_phidot])
+    # the numpy path refuses the first non-finite reference sample when it reaches it:
+    # run up to it, and raise its error unless a command overflowed before
+    stop = _reference_error(dt, ref, n)
+    c1 = law.c1 if law.kind in ("sigma", "exact") else np.ones(P.shape[0])
+    final, bad_step, bad_run, wall = batch_kernel.run(
+        law.kind, law.position_first, ref, stop, dt, P,
+        (law.k11, law.k12, law.k22, law.kphi, c1), robot.J, robot.J_pinv,
+        np.asarray(robot.qdot_max, dtype=float), full, out)
+    if bad_step >= 0:
+        raise _overflow(bad_run)
+    if stop < n:
+        t, s = stop * dt, refs[stop]
+        raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(s)}; "
+                                  "check the reference")
+    return np.full(n, wall / n), (final[:, 0], final[:, 1], final[:, 2])

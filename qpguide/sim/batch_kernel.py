@@ -1,0 +1,293 @@
+"""The compiled closed loop of :func:`~qpguide.sim.batch.simulate_batch` (numba, optional).
+
+``simulate_batch(..., kernel="numba")`` (the default where numba is
+installed) runs here: one compiled function advances every run of the batch
+through every step, with the per-run arithmetic of
+:mod:`qpguide.guidance.compiled`. Per step and per run it does what the numpy
+path (:class:`~qpguide.guidance.batch.BatchLaw` and ``simulate_batch``'s loop)
+does, operation for operation:
+
+- the law's command from the true pose and the reference sample of the step
+  (the reference is sampled once per instant in Python and passed as a
+  ``(K + 1, 6)`` array ``(r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d)``);
+- the body twist ``J^+ qdot_cmd``, summed in wheel order
+  (:func:`~qpguide.robot.kinematics.twists`, :func:`~qpguide.robot.kinematics.twist_map`);
+- the exact pose step (:func:`~qpguide.robot.kinematics.integrate_pose`,
+  with its series for ``|w dt| < 1e-4``);
+- the series of :class:`~qpguide.sim.batch.BatchResult`: ``e_r``, ``e_phi``,
+  ``load``, ``saturated``, ``change_load``, ``change_peak`` and, with
+  ``full``, the pose, ``qdot_cmd``, the twist and the (4, B) weights and
+  capacities as :attr:`~qpguide.guidance.batch.BatchCommand.weights_and_capacities`
+  gives them.
+
+The loop runs the batch in blocks of :data:`BLOCK` runs, each block through
+every step, run by run within a step (the series are stored time first, one
+column per run, so a step's writes are contiguous within a block), on one
+core. A command that is not finite (the arithmetic overflowed) stops the loop;
+:func:`run` returns the step and the run, and the caller raises the numpy
+path's error. Each run's command is checked as the scalar law checks it (its
+sum in wheel order is finite); the numpy path checks the sum over the whole
+batch, which differs only where finite wheel speeds of 1e300 rad/s and more sum
+to infinity.
+
+Importing this module imports numba where it is installed
+(:func:`qpguide.guidance.compiled.available`). The first call in a process
+compiles the loop (about 5 s) or loads it from numba's on-disk cache (about
+0.25 s; ``cache=True``, in ``__pycache__`` beside this file, or under
+``NUMBA_CACHE_DIR``), so that worker processes load it instead of compiling;
+:func:`run` does that before it times the loop. The cached loop is keyed by
+this file and by the contents of :mod:`qpguide.guidance.compiled`, whose
+functions it inlines (:func:`_loop_with`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.guidance import compiled
+from qpguide.guidance.compiled import (
+    EXACT,
+    KINDS,
+    ROW_CAPACITIES,
+    ROW_Q,
+    ROW_WEIGHTS,
+    SIGMA,
+    baseline_command,
+    errors_and_tasks,
+    exact_command,
+    jit,
+    sigma_command,
+    workspace,
+)
+
+__all__ = ["run", "closed_loop", "BLOCK", "loaded_from_cache"]
+
+Array = NDArray[np.float64]
+
+
+BLOCK = 256
+"""Runs advanced together through every step, so that their state (poses, gains, previous
+commands) stays in the core's cache: on the paper's robot, 10 s at 100 Hz, a batch of
+10000 runs took 53 ns per run-step of sigma and 70 of exact in blocks of 256, 80 and 102
+step by step over the whole batch (blocks of 64 to 512 are within a few ns of 256)."""
+
+
+def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
+    """:func:`closed_loop`, with ``source_digest`` in its closure.
+
+    numba keys a cached function by its own file and bytecode, not by the
+    functions it inlines from another file; it does key it by the contents
+    of its closure. So the digest of :mod:`qpguide.guidance.compiled` is
+    there, and an edit of a law is compiled, not served stale from the cache.
+    """
+
+    @jit
+    def closed_loop(kind: int, position_first: bool, refs: Array, steps: int, dt: float,
+                    x: Array, y: Array, phi: Array, k11: Array, k12: Array, k22: Array,
+                    kphi: Array, c1: Array, J: Array, J_pinv: Array, qmax: Array, full: bool,
+                    e_r: Array, e_phi: Array, load: Array, saturated: NDArray[np.bool_],
+                    change_load: Array, change_peak: Array, pose: Array, qdot_cmd: Array,
+                    twist: Array, weights: Array, capacities: Array, block: int
+                    ) -> tuple[int, int]:
+        """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps.
+
+        The runs go in blocks of ``block``: each block through every step, run
+        by run within a step (the runs are independent: the order changes no
+        result). The series are written at rows ``0 .. steps - 1`` (``pose`` at
+        rows ``1 .. steps``; row 0 is the caller's); with ``full`` False the full
+        series' arrays are not touched (they may be empty).
+
+        Returns
+        -------
+        (step, run)
+            ``(-1, -1)``, or the first step at which a command is not finite and,
+            within it, the first such run (as the numpy path, step by step over
+            the whole batch, meets it). The poses and series are then partial.
+        """
+        if source_digest == "":  # never: the digest only keys numba's cache (_loop_with)
+            return -2, -2
+        B = x.size
+        N = qmax.size
+        ws, ja_inf = workspace(J, qmax)
+        q_prev = np.zeros((B, N))
+        bad_step, bad_run = -1, -1
+        for first in range(0, B, block):
+            last = min(first + block, B)
+            # after a refused command, a block need not run past the step it was refused at
+            n_steps = steps if bad_step < 0 else bad_step + 1
+            refused = False
+            for k in range(n_steps):
+                r_x, r_y, rdot_x, rdot_y = refs[k, 0], refs[k, 1], refs[k, 2], refs[k, 3]
+                phi_d, phidot_d = refs[k, 4], refs[k, 5]
+                for i in range(first, last):
+                    phi_i = phi[i]
+                    ex, ey, eph, c, s, pffx, pffy, pfbx, pfby, wff, wfb = errors_and_tasks(
+                        x[i], y[i], phi_i, r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d, k11[i],
+                        k12[i], k22[i], kphi[i])
+                    # the law's command into ws[ROW_Q], its reports into ws[ROW_WEIGHTS] and
+                    # ws[ROW_CAPACITIES] (one branch per law: see qpguide.guidance.compiled)
+                    if kind == SIGMA:
+                        sat, ok = sigma_command(position_first, c1[i], pffx, pffy, pfbx, pfby, wff,
+                                                wfb, ws, N, ja_inf)
+                    elif kind == EXACT:
+                        sat, ok = exact_command(position_first, c1[i], pffx, pffy, pfbx, pfby, wff,
+                                                wfb, ws, N, ja_inf)
+                    else:
+                        sat, ok = baseline_command(kind, pffx + pfbx, pffy + pfby, wff + wfb, ws,
+                                                   N)
+                    if not ok:
+                        if bad_step < 0 or k < bad_step:  # (blocks go in run order)
+                            bad_step, bad_run = k, i
+                        refused = True
+                        break
+                    e_r[k, i] = math.hypot(ex, ey)  # the errors of the true pose at t_k
+                    e_phi[k, i] = eph
+                    # J^+ q, summed in wheel order (twists / twist_map)
+                    q0 = ws[ROW_Q, 0]
+                    vx = J_pinv[0, 0] * q0
+                    vy = J_pinv[1, 0] * q0
+                    om = J_pinv[2, 0] * q0
+                    for j in range(1, N):
+                        qj = ws[ROW_Q, j]
+                        vx = vx + J_pinv[0, j] * qj
+                        vy = vy + J_pinv[1, j] * qj
+                        om = om + J_pinv[2, j] * qj
+                    # the metrics' series: the bound's load, the change from the previous command
+                    peak_load = 0.0
+                    cl = 0.0
+                    cp = 0.0
+                    for j in range(N):
+                        qj = ws[ROW_Q, j]
+                        m = qmax[j]
+                        z = math.fabs(qj) / m
+                        d = math.fabs(qj - q_prev[i, j])
+                        dn = d / m
+                        if j == 0:
+                            peak_load, cl, cp = z, dn, d
+                        else:
+                            if z > peak_load:
+                                peak_load = z
+                            cl = cl + dn
+                            if d > cp:
+                                cp = d
+                        q_prev[i, j] = qj
+                    load[k, i] = peak_load
+                    change_load[k, i] = cl / N
+                    change_peak[k, i] = cp
+                    saturated[k, i] = sat
+                    if full:
+                        for j in range(N):
+                            qdot_cmd[k, j, i] = ws[ROW_Q, j]
+                        twist[k, 0, i] = vx
+                        twist[k, 1, i] = vy
+                        twist[k, 2, i] = om
+                        for h in range(4):
+                            weights[k, h, i] = ws[ROW_WEIGHTS, h]
+                            capacities[k, h, i] = ws[ROW_CAPACITIES, h]
+                    # the exact pose step under the twist held over dt (integrate_pose)
+                    th = om * dt
+                    if math.fabs(th) < 1e-4:
+                        t2 = th * th
+                        a = dt * (1.0 - t2 / 6.0 + t2 * t2 / 120.0)  # sin(th) / w
+                        b = dt * th * (0.5 - t2 / 24.0)  # (1 - cos(th)) / w
+                    else:
+                        a = math.sin(th) / om
+                        b = (1.0 - math.cos(th)) / om
+                    dxb = a * vx - b * vy
+                    dyb = b * vx + a * vy
+                    xn = x[i] + c * dxb - s * dyb
+                    yn = y[i] + s * dxb + c * dyb
+                    pn = phi_i + th
+                    x[i] = xn
+                    y[i] = yn
+                    phi[i] = pn
+                    if full:
+                        pose[k + 1, 0, i] = xn
+                        pose[k + 1, 1, i] = yn
+                        pose[k + 1, 2, i] = pn
+                if refused:
+                    break
+        return bad_step, bad_run
+
+    return closed_loop
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+closed_loop = _loop_with(_digest(Path(compiled.__file__)))
+"""The compiled loop (its docstring says what it computes)."""
+
+
+def run(kind: str, position_first: bool, refs: Array, steps: int, dt: float,
+        poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
+        J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]]
+        ) -> tuple[Array, int, int, float]:
+    """:func:`closed_loop` on writable C-contiguous float64 copies of the inputs.
+
+    Copies, so that every call has the one signature that is compiled and
+    cached (a read-only or strided array would be another).
+
+    Parameters
+    ----------
+    kind : str
+        The law (:data:`qpguide.guidance.compiled.KINDS`).
+    position_first : bool
+    refs : (K + 1, 6) array
+        The reference samples.
+    steps : int
+        Steps to run (at most ``K``).
+    dt : float
+    poses0 : (B, 3) array
+    gains : (k11, k12, k22, kphi, c1), each (B,)
+    J, J_pinv, qmax : arrays of the robot
+    full : bool
+    out : dict of arrays
+        ``e_r``, ``e_phi``, ``load``, ``saturated``, ``change_load``,
+        ``change_peak`` and, with ``full``, ``pose``, ``qdot_cmd``, ``twist``,
+        ``weights``, ``capacities`` (as :func:`~qpguide.sim.batch.simulate_batch`
+        allocates them), written in place.
+
+    Returns
+    -------
+    final_pose : (B, 3) array
+    step, run : int
+        As :func:`closed_loop` returns them.
+    wall : float
+        Wall time of the loop [s]: not of compiling it, or loading it from the
+        cache (a call of no steps does that first).
+    """
+    def f64(a: NDArray[np.generic]) -> Array:
+        return np.array(a, dtype=np.float64, order="C", copy=True)
+
+    empty3 = np.empty((0, 0, 0))
+    P = f64(poses0)
+    x, y, phi = f64(P[:, 0]), f64(P[:, 1]), f64(P[:, 2])
+    k11, k12, k22, kphi, c1 = (f64(g) for g in gains)
+    args: tuple[Any, ...] = (
+        f64(refs), int(steps), float(dt), x, y, phi, k11, k12, k22, kphi, c1, f64(J),
+        f64(J_pinv), f64(qmax), bool(full), out["e_r"], out["e_phi"], out["load"],
+        out["saturated"], out["change_load"], out["change_peak"], out.get("pose", empty3),
+        out.get("qdot_cmd", empty3), out.get("twist", empty3), out.get("weights", empty3),
+        out.get("capacities", empty3), BLOCK)
+    law, first = KINDS[kind], bool(position_first)
+    closed_loop(law, first, args[0], 0, *args[2:])  # compiles or loads: not timed
+    t0 = time.perf_counter()
+    bad_step, bad_run = closed_loop(law, first, *args)
+    wall = time.perf_counter() - t0
+    return np.stack([x, y, phi], axis=1), int(bad_step), int(bad_run), wall
+
+
+def loaded_from_cache() -> bool:
+    """Whether this process loaded the loop from numba's disk cache (not compiled it)."""
+    stats: Any = getattr(closed_loop, "stats", None)
+    return stats is not None and sum(stats.cache_hits.values()) > 0
