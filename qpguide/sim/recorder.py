@@ -9,18 +9,21 @@ samples at the guidance instants are those the law used
 not report (the final one ``t_K``, every instant of a law that reports none,
 such as the MPC) are sampled at the end.
 
-Recording is part of the simulator's overhead per step, so it is cheap: the
-numbers go into :class:`array.array` buffers of C doubles at once, while
-they are in the cache, and nothing a step produced outlives it. Kept as
-Python floats and converted at the end, the same numbers cost three times
-as much (the conversion walks objects scattered over the heap), and the
-tuples kept (the law's inputs) woke the garbage collector, whose passes
-over them cost as much again.
+Recording is part of the simulator's overhead per step, so it is cheap: what
+a step produces goes into :class:`array.array` buffers of C doubles at once,
+while it is in the cache, and nothing a step made outlives it. Most of it is
+one *row* per step, packed by one :class:`struct.Struct` call: the true pose
+at ``t_k``, the command, the law's weights, capacities and saturation flag,
+the command's wall time and the reference sample the law used. Kept as
+Python floats and converted at the end, the same numbers cost three times as
+much (the conversion walks objects scattered over the heap), and the tuples
+kept (the law's inputs) woke the garbage collector, whose passes over them
+cost as much again.
 """
 
 from __future__ import annotations
 
-import math
+import struct
 from array import array
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -36,23 +39,21 @@ from qpguide.sim.result import SimResult
 from qpguide.tasks import wrap_angles
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["Recorder", "REFERENCE_FIELDS", "NO_SAMPLE"]
+__all__ = ["Recorder", "REFERENCE_FIELDS"]
 
 Array = NDArray[np.float64]
 
 REFERENCE_FIELDS = 6
 """Floats of a reference sample as the recorder keeps it: ``r``, ``rdot``, ``phi``, ``phidot``."""
 
-NO_SAMPLE = [math.nan] * REFERENCE_FIELDS
-"""What the loop records for an instant whose reference sample the law did not report."""
-
 
 class Recorder:
     """The time series of a run of ``n_steps`` guidance steps.
 
     The loop records a step through the *sinks*: bound methods of
-    :class:`array.array` buffers (and of one list, of the saturation flags),
-    called directly, with no Python call of the recorder's own.
+    :class:`array.array` buffers (and of lists, of the saturation flags and
+    the unreported instants), called directly, with no Python call of the
+    recorder's own.
 
     Parameters
     ----------
@@ -61,68 +62,58 @@ class Recorder:
     n_wheels : int
     n_tasks : int
         Length of the controller's ``weights`` and ``capacities``.
-    pose0 : (3,) sequence
-        Initial pose.
+
+    Attributes
+    ----------
+    pack_row : callable
+        ``pack_row(x, y, phi, *qdot_cmd, *weights, *capacities, saturated,
+        solve_time, x_d, y_d, xdot_d, ydot_d, phi_d, phidot_d) -> bytes``: a
+        step's row (:attr:`row_size` floats) for the ``row`` sink;
+        :class:`struct.error` if the law's command, weights or capacities
+        have another length, or are not numbers.
+    row_size : int
+        ``3 + n_wheels + 2 n_tasks + 2 + REFERENCE_FIELDS``.
     """
 
-    def __init__(self, n_steps: int, n_wheels: int, n_tasks: int, pose0: Sequence[float]
-                 ) -> None:
+    def __init__(self, n_steps: int, n_wheels: int, n_tasks: int) -> None:
         self.n_steps = n_steps
         self.n_wheels = n_wheels
         self.n_tasks = n_tasks
-        self._commands = array("d")
-        self._weights = array("d")
-        self._capacities = array("d")
-        self._saturated: list[bool] = []
-        self._solve_time = array("d")
-        self._reference = array("d")
+        self.row_size = 3 + n_wheels + 2 * n_tasks + 2 + REFERENCE_FIELDS
+        self.pack_row = struct.Struct(f"{self.row_size}d").pack
+        self._rows = array("d")
         self._unreported: list[int] = []
-        self._poses = array("d", [float(v) for v in pose0])
+        self._final_pose: list[float] | None = None
         self._twists = array("d")
         self._qdots: list[Sequence[float] | Array] = []
 
-    def command_sinks(self) -> tuple[Callable[[bytes], None], Callable[[list[Any]], None],
-                                     Callable[[list[float]], None],
-                                     Callable[[list[float]], None],
-                                     Callable[[bool], None], Callable[[float], None],
-                                     Callable[[list[float]], None], Callable[[int], None]]:
-        """Where the loop puts what the controller reports about each command.
+    def command_sinks(self) -> tuple[Callable[[bytes], None], Callable[[int], None]]:
+        """Where the loop puts what each step produces before the plant moves.
 
         Returns
         -------
-        command_bytes : callable
-            Takes the command's ``N`` wheel speeds as the bytes of float64
-            values (``q.tobytes()`` of a float64 array: a copy, so a law may
-            reuse its buffer).
-        command_list : callable
-            Takes them as a list of numbers (a command that is not a float64 array).
-        weights, capacities : callable
-            Take lists of the law's ``weights`` and ``capacities`` (``n_tasks`` floats).
-        saturated, solve_time : callable
-            Take ``saturated`` and the wall time of the ``command`` call [s].
-        reference : callable
-            Takes the law's reference sample at ``t_k`` as the list
-            ``[x_d, y_d, xdot_d, ydot_d, phi_d, phidot_d]``
-            (:data:`REFERENCE_FIELDS` floats; NaN where the law reported none).
+        row : callable
+            Takes the step's row, from :attr:`pack_row`: the true pose at
+            ``t_k``, the command ``qdot_cmd`` [rad/s], the law's weights,
+            capacities and ``saturated``, the wall time of the ``command``
+            call [s], and the reference sample the law used at ``t_k`` (NaN
+            where it reported none).
         unreported : callable
             Takes ``k`` when the law did not report its sample of ``t_k``
             (the recorder then samples the reference there, at the end).
         """
-        return (self._commands.frombytes, self._commands.fromlist, self._weights.fromlist,
-                self._capacities.fromlist, self._saturated.append, self._solve_time.append,
-                self._reference.fromlist, self._unreported.append)
+        return self._rows.frombytes, self._unreported.append
 
     def state_sinks(self) -> tuple[Callable[[list[float]], None],
-                                   Callable[[list[float]], None],
                                    Callable[[Sequence[float] | Array], None]]:
-        """Where the loop puts the true state at ``t_{k+1}`` after step ``k``.
+        """Where the loop puts what the plant reports after step ``k``, beyond its pose.
 
         Returns
         -------
-        pose, twist : callable
-            Take lists of the plant's pose and body twist (3 floats each); the
-            twist only from a plant whose twist is not the rigid-body
-            projection of the command (:attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`).
+        twist : callable
+            Takes a list of the plant's body twist (3 floats), only from a plant
+            whose twist is not the rigid-body projection of the command
+            (:attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`).
         qdot : callable
             Takes its wheel speeds, kept until the end (so a plant gives a new
             array each step, as :class:`~qpguide.sim.plants.PlantRun` does),
@@ -130,14 +121,18 @@ class Recorder:
             others roll without slip on a rigid chassis, and their speeds are
             ``J xi`` of the recorded twist (formed once, at the end).
         """
-        return self._poses.fromlist, self._twists.fromlist, self._qdots.append
+        return self._twists.fromlist, self._qdots.append
 
-    def _reference_samples(self, reference: Reference, t: Array) -> Array:
-        """``(K+1, 6)``: the samples at ``t_0..t_K``, those the law used and the others
-        (``t_K`` at least) from ``reference``."""
+    def final_pose(self, pose: Sequence[float]) -> None:
+        """The true pose at ``t_K``, after the last step."""
+        self._final_pose = [float(v) for v in pose]
+
+    def _reference_samples(self, reference: Reference, t: Array, recorded: Array) -> Array:
+        """``(K+1, 6)``: the samples at ``t_0..t_K``, those the law used (``recorded``,
+        ``(K, 6)``) and the others (``t_K`` at least) from ``reference``."""
         n = self.n_steps
         out = np.empty((n + 1, REFERENCE_FIELDS))
-        out[:n] = np.frombuffer(self._reference, dtype=float).reshape(n, REFERENCE_FIELDS)
+        out[:n] = recorded
         for k in [*self._unreported, n]:
             s = reference(float(t[k]))
             out[k] = (s.r[0], s.r[1], s.rdot[0], s.rdot[1], s.phi, s.phidot)
@@ -154,20 +149,20 @@ class Recorder:
             report, ``t_K`` at least.
         """
         n, m, N = self.n_steps, self.n_tasks, self.n_wheels
-        if len(self._solve_time) != n or len(self._poses) != 3 * (n + 1):
-            raise ValueError(f"Recorder: {len(self._solve_time)} commands and "
-                             f"{len(self._poses) // 3 - 1} states recorded, {n} steps expected")
-        name = controller.name or type(controller).__name__
-        w, c = _floats(self._weights), _floats(self._capacities)
-        cmd = _floats(self._commands)
-        if w.size != n * m or c.size != n * m:
-            raise ValueError(f"{name}: weights and capacities must have {m} entries (one per "
-                             "task) at every step")
-        if cmd.size != n * N:
-            raise ValueError(f"{name}: every command must have {N} wheel speeds (one per "
-                             "wheel)")
-        cmd = cmd.reshape(n, N)
-        pose = _floats(self._poses).reshape(n + 1, 3)
+        rows = _floats(self._rows)
+        if rows.size != n * self.row_size or self._final_pose is None:
+            raise ValueError(f"Recorder: {rows.size // self.row_size} steps recorded, {n} "
+                             "expected")
+        rows = rows.reshape(n, self.row_size)
+        N3, m3 = 3 + N, 3 + N + m
+        pose = np.empty((n + 1, 3))
+        pose[:n] = rows[:, 0:3]
+        pose[n] = self._final_pose
+        cmd = rows[:, 3:N3].copy()
+        w = rows[:, N3:m3].copy()
+        c = rows[:, m3:m3 + m].copy()
+        saturated = rows[:, m3 + m] != 0.0
+        solve_time = rows[:, m3 + m + 1].copy()
         if self._twists:
             twist = _floats(self._twists).reshape(n, 3)
         else:  # the rigid-body projection J^+ qdot_cmd, summed as the plant summed it
@@ -177,7 +172,7 @@ class Recorder:
         else:
             qdot = twist @ robot.J.T
         t = np.arange(n + 1, dtype=float) * dt
-        ref = self._reference_samples(reference, t)
+        ref = self._reference_samples(reference, t, rows[:, m3 + m + 2:])
         ref_r = ref[:, 0:2].copy()
         ref_phi = ref[:, 4].copy()
         e = ref_r - pose[:, :2]
@@ -194,9 +189,8 @@ class Recorder:
         return SimResult(
             t=t, pose=pose, ref_r=ref_r, ref_rdot=ref[:, 2:4].copy(), ref_phi=ref_phi,
             ref_phidot=ref[:, 5].copy(), e_r=np.hypot(e[:, 0], e[:, 1]), e_phi=e_phi,
-            qdot_cmd=cmd, qdot=qdot, twist=twist, weights=w.reshape(n, m),
-            capacities=c.reshape(n, m), saturated=np.array(self._saturated, dtype=bool),
-            solve_time=_floats(self._solve_time),
+            qdot_cmd=cmd, qdot=qdot, twist=twist, weights=w, capacities=c,
+            saturated=saturated, solve_time=solve_time,
             qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
             fallbacks=int(controller.fallbacks), meta=full_meta, signals=signals,
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -16,7 +17,7 @@ from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
-from qpguide.sim.recorder import NO_SAMPLE, Recorder
+from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
 
 __all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES"]
@@ -125,7 +126,7 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
             options["lowlevel"] = lowlevel
         physics = make_plant(plant, robot, **options)
     run = physics.start((x, y, phi), dt, n)
-    rec = Recorder(n, robot.n_wheels, len(controller.task_names), (x, y, phi))
+    rec = Recorder(n, robot.n_wheels, len(controller.task_names))
     controller.start_run(dt)
     _loop(n, dt, controller, reference, run, rec)
     meta, signals = run.finish()
@@ -138,43 +139,68 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
 
     Its cost beyond the ``command`` calls is the simulator's overhead per
     step; every name the loop uses is bound to a local first, and what a step
-    records goes into the recorder's buffers at once (:mod:`qpguide.sim.recorder`).
+    records goes into the recorder's buffers at once (:mod:`qpguide.sim.recorder`),
+    most of it as one packed row.
     """
     clock = time.perf_counter
     command = controller.command
     measured_pose = run.measured_pose
     advance = run.advance
-    ndarray, f8 = np.ndarray, np.dtype(np.float64)
-    (command_bytes, command_list, weights, capacities, saturated, solve_time, reference_sample,
-     unreported) = rec.command_sinks()
-    poses, twists, qdots = rec.state_sinks()
+    ndarray = np.ndarray
+    row, unreported = rec.command_sinks()
+    twists, qdots = rec.state_sinks()
+    pack_row = rec.pack_row
     record_twist = not run.rigid_twist
-    no_sample = NO_SAMPLE
-    for k in range(n):
-        pose = measured_pose()
-        t = k * dt
-        t0 = clock()
-        q = command(t, pose, reference)
-        elapsed = clock() - t0
-        if type(q) is ndarray and q.dtype is f8:
-            command_bytes(q.tobytes())
-        else:
-            command_list(list(q))
-        weights(list(controller.weights))
-        capacities(list(controller.capacities))
-        saturated(controller.saturated)
-        solve_time(elapsed)
-        inputs = controller.inputs
-        if inputs is not None and inputs[0] == t:
-            r, rdot, phi, phidot = inputs[2]
-            reference_sample([r[0], r[1], rdot[0], rdot[1], phi, phidot])
-        else:
-            reference_sample(no_sample)
-            unreported(k)
-        advance(k, q)
-        poses(list(run.pose))
-        if record_twist:
-            twists(list(run.twist))
-        qdot = run.qdot
-        if qdot is not None:
-            qdots(qdot)
+    sees_truth = run.measures_truth
+    nan = math.nan
+    k = 0
+    try:
+        for k in range(n):
+            true_pose = run.pose
+            pose = true_pose if sees_truth else measured_pose()
+            t = k * dt
+            t0 = clock()
+            q = command(t, pose, reference)
+            elapsed = clock() - t0
+            values = q.tolist() if type(q) is ndarray else list(q)  # a copy: q may be reused
+            inputs = controller.inputs
+            if inputs is not None and inputs[0] == t:
+                r, rdot, phi, phidot = inputs[2]
+                row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
+                             controller.saturated, elapsed, *r, *rdot, phi, phidot))
+            else:
+                row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
+                             controller.saturated, elapsed, nan, nan, nan, nan, nan, nan))
+                unreported(k)
+            advance(k, q)
+            if record_twist:
+                twists(list(run.twist))
+            qdot = run.qdot
+            if qdot is not None:
+                qdots(qdot)
+    except struct.error:
+        raise _bad_report(controller, rec.n_wheels, rec.n_tasks, k) from None
+    rec.final_pose(run.pose)
+
+
+def _bad_report(controller: GuidanceLaw, n_wheels: int, n_tasks: int, k: int) -> ValueError:
+    """The error for a step whose command or reports do not fit the recorder's row."""
+    name = controller.name or type(controller).__name__
+    for what in ("weights", "capacities"):
+        value = getattr(controller, what)
+        if not _numbers(value, n_tasks):
+            return ValueError(f"{name}: weights and capacities must have {n_tasks} entries "
+                              f"(one per task) at every step; at step {k} {what} = {value!r}")
+    return ValueError(f"{name}: step {k}: every command must have {n_wheels} wheel speeds (one "
+                      "per wheel), as numbers, and the reference sample the law reports "
+                      f"(inputs = {controller.inputs!r}) must be (r, rdot, phi, phidot) of "
+                      "numbers, r and rdot of 2 entries each")
+
+
+def _numbers(value: Any, size: int) -> bool:
+    """Whether ``value`` is ``size`` real numbers."""
+    try:
+        return len(value) == size and all(isinstance(v, int | float | np.number)
+                                          for v in value)
+    except TypeError:
+        return False

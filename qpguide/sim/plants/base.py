@@ -52,6 +52,9 @@ class PlantRun(ABC):
     pose: tuple[float, float, float]
     twist: tuple[float, float, float]
     qdot: Sequence[float] | Array | None
+    measures_truth: ClassVar[bool] = False
+    """``True``: :meth:`measured_pose` is always :attr:`pose` (no sensor model); the
+    simulator then reads :attr:`pose` instead of calling it."""
     rigid_twist: ClassVar[bool] = False
     """``True``: :attr:`twist` is always the rigid-body projection ``J^+ qdot_cmd`` of
     the step's command, summed in wheel order

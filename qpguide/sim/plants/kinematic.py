@@ -25,6 +25,7 @@ Array = NDArray[np.float64]
 
 class _KinematicRun(PlantRun):
     rigid_twist = True  # J^+ qdot_cmd: the recorder forms the twists from the commands
+    measures_truth = True  # the guidance sees the true pose
 
     def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float) -> None:
         # summed in wheel order, as simulate_batch sums it: the same bits
