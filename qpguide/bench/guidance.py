@@ -7,8 +7,9 @@ Four tables, side by side in one run:
    steps both saturate and on the steps neither does, timed in alternating
    blocks, with the ratio per block pair;
 3. the 30 s paper scenario at 100 Hz (Sec. IV, Fig. 4) on the kinematic
-   plant: wall time, and the simulator's overhead per step beyond the
-   ``command`` calls, ``(wall - sum of command times) / steps``;
+   plant: wall time, the mean command time per step (which shows how fast
+   the machine runs in that minute), and the simulator's overhead per step
+   beyond the ``command`` calls, ``(wall - sum of command times) / steps``;
 4. every law of the registry on regular N-gons of omni wheels, N = 3 to 16:
    the median command time in closed loop on the paper scenario.
 """
@@ -157,6 +158,7 @@ def _paper_scenario(quick: bool) -> str:
     steps = 3000
     walls: dict[str, list[float]] = {name: [] for name in CONTROLLERS}
     over: dict[str, list[float]] = {name: [] for name in CONTROLLERS}
+    cmd: dict[str, list[float]] = {name: [] for name in CONTROLLERS}
     laws = {name: make_controller(name, robot, priority="position") for name in CONTROLLERS}
     for _ in range(reps):  # the laws interleaved, run after run
         for name, law in laws.items():
@@ -165,10 +167,14 @@ def _paper_scenario(quick: bool) -> str:
             wall = time.perf_counter() - t0
             walls[name].append(wall)
             over[name].append((wall - float(np.sum(res.solve_time))) / steps)
+            cmd[name].append(float(np.sum(res.solve_time)) / steps)
     rows = [[name, f"{statistics.median(walls[name]):.4f}",
+             f"{statistics.median(cmd[name]) * 1e6:.2f}",
              f"{statistics.median(over[name]) * 1e6:.2f}"] for name in CONTROLLERS]
+    # The command times say how fast the machine ran in this minute: its speed drifts, and
+    # the overhead with it.
     return format_table(["30 s paper scenario at 100 Hz (volksbot)", "median wall [s]",
-                         "overhead beyond command() [us/step]"], rows)
+                         "command() [us/step]", "overhead beyond command() [us/step]"], rows)
 
 
 def _law_cost(robot: Robot, name: str, options: dict[str, Any], duration: float,
