@@ -205,6 +205,28 @@ def test_weights_of_the_wrong_length_are_refused() -> None:
         simulate(robot, _FiveWeights(robot), circle(1.0, 0.2), PAPER_POSE0, 0.1, 0.01)
 
 
+class _FourWheels(SigmaGuidance):
+    def command(self, t: float, pose: Sequence[float], reference) -> np.ndarray:
+        return np.append(super().command(t, pose, reference), 0.0)
+
+
+class _TextReport(SigmaGuidance):
+    def command(self, t: float, pose: Sequence[float], reference) -> np.ndarray:
+        q = super().command(t, pose, reference)
+        self.capacities = ("full", *self.capacities[1:])
+        return q
+
+
+@pytest.mark.parametrize(("law", "message"), [
+    (_FourWheels, "step 0: every command must have 3 wheel speeds"),
+    (_TextReport, r"at step 0 capacities = \('full'"),
+])
+def test_a_report_that_does_not_fit_is_refused_with_the_step(law, message: str) -> None:
+    robot = volksbot()
+    with pytest.raises(ValueError, match=message):
+        simulate(robot, law(robot), circle(1.0, 0.2), PAPER_POSE0, 0.1, 0.01)
+
+
 def test_dynamic_plant_reference_and_errors_match_a_fresh_sampling() -> None:
     robot = volksbot()
     ref = lemniscate(1.0, 0.3)
