@@ -133,10 +133,10 @@ MIN_BATCH = 12
 more than the runs one by one. Measured on the paper's robot, 10 s at 100 Hz, every
 series kept: a batch of 8 runs ran at 0.76 times the speed of the same runs one by one,
 of 16 at 1.47 times, of 32 at 2.9 times; break-even near 11. That is the numpy path's; the
-compiled kernel (numba) already runs a single run 3.6 times as fast as ``simulate``
-(``qpguide bench batch``), but each worker pays once for loading it (0.3 s, about 20
-serial runs of that length; 4-6 s to compile on a fresh install), so a study with few
-batchable runs is faster without it, and the threshold stays."""
+compiled kernel (numba) already runs a single run 3.6 (sigma) to 5.1 (exact) times as fast
+as ``simulate`` (``qpguide bench batch``), but each worker pays once for loading it (0.3 s,
+about 20 serial runs of that length; 4-6 s to compile on a fresh install), so a study with
+few batchable runs is faster without it, and the threshold stays."""
 
 MAX_BATCH = 1000
 """Most runs in one batch. 1000 runs of 30 s at 100 Hz on three wheels hold about 120 MB
