@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -150,12 +151,22 @@ def test_default_kernel_and_step_time() -> None:
     assert batch.solve_time.shape == (100, 4)
 
 
-def test_the_cached_loop_is_keyed_by_the_laws_source() -> None:
+def test_the_cached_loop_is_keyed_by_the_laws_source(monkeypatch) -> None:
     """numba keys a cached loop by its closure: it holds the digest of compiled.py, whose
-    functions the loop inlines (an edit of a law is compiled, not loaded stale)."""
-    digest = hashlib.sha256(Path(compiled.__file__).read_bytes()).hexdigest()
+    functions the loop inlines, and of the constants they take from exact.py and
+    saturation.py, which numba freezes into the machine code (an edit of either is
+    compiled, not loaded stale)."""
+    from qpguide import saturation
+    from qpguide.guidance import exact
+
+    h = hashlib.sha256(Path(compiled.__file__).read_bytes())
+    h.update(repr({"RELATIVE_ZERO": exact.RELATIVE_ZERO,
+                   "IDLE_TASK": saturation.IDLE_TASK}).encode())
     cells = [c.cell_contents for c in batch_kernel.closed_loop.py_func.__closure__]
-    assert digest in cells
+    assert h.hexdigest() in cells
+    assert batch_kernel.cache_key() == h.hexdigest()
+    monkeypatch.setitem(compiled.FROZEN_CONSTANTS, "IDLE_TASK", 0.5)
+    assert batch_kernel.cache_key() != h.hexdigest()
 
 
 def test_bad_kernels_are_refused(monkeypatch) -> None:
@@ -194,6 +205,30 @@ else:
 """
     done = subprocess.run([sys.executable, "-c", code, str(ROOT / "models" / "volksbot.toml")],
                           capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_without_a_writable_cache_the_kernel_compiles_per_process(tmp_path: Path) -> None:
+    """numba finds no place for its cache (a read-only install): the kernel still runs,
+    compiled in the process, with the numpy path's results."""
+    code = """
+import sys
+import numpy as np
+from qpguide import load_robot, make_controller, simulate_batch
+from qpguide.references import circle
+robot = load_robot(sys.argv[1])
+law = make_controller("exact", robot)
+starts = np.array([[-1.0, -1.0, 1.5], [0.5, 0.2, -2.0]])
+a = simulate_batch(robot, law, circle(1.0, 0.2), starts, 0.5, kernel=None)
+b = simulate_batch(robot, law, circle(1.0, 0.2), starts, 0.5, kernel="numpy")
+assert a.kernel == "numba", a.kernel
+assert np.array_equal(a.e_r, b.e_r) and np.array_equal(a.final_pose, b.final_pose)
+"""
+    missing = tmp_path / "no-such-folder" / "cache"
+    env = {**os.environ, "NUMBA_CACHE_LOCATOR_CLASSES": "UserProvidedCacheLocator",
+           "NUMBA_CACHE_DIR": f"/proc/{missing.name}"}
+    done = subprocess.run([sys.executable, "-c", code, str(ROOT / "models" / "volksbot.toml")],
+                          capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr
 
 

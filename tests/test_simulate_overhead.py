@@ -210,6 +210,13 @@ class _FourWheels(SigmaGuidance):
         return np.append(super().command(t, pose, reference), 0.0)
 
 
+class _NoFlag(SigmaGuidance):
+    def command(self, t: float, pose: Sequence[float], reference) -> np.ndarray:
+        q = super().command(t, pose, reference)
+        self.saturated = None
+        return q
+
+
 class _TextReport(SigmaGuidance):
     def command(self, t: float, pose: Sequence[float], reference) -> np.ndarray:
         q = super().command(t, pose, reference)
@@ -218,8 +225,9 @@ class _TextReport(SigmaGuidance):
 
 
 @pytest.mark.parametrize(("law", "message"), [
-    (_FourWheels, "step 0: every command must have 3 wheel speeds"),
+    (_FourWheels, "every command must have 3 wheel speeds .*; at step 0 it is"),
     (_TextReport, r"at step 0 capacities = \('full'"),
+    (_NoFlag, "saturated must be True or False; at step 0 it is None"),
 ])
 def test_a_report_that_does_not_fit_is_refused_with_the_step(law, message: str) -> None:
     robot = volksbot()

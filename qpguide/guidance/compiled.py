@@ -22,10 +22,13 @@ results agree bit for bit (``tests/test_batch_kernel.py``):
   x86-64 with FMA units: the compiled loop has no ``vfmadd`` instruction);
 - IEEE division (``error_model="numpy"``: ``x / 0`` is ``inf``, not an
   exception);
-- ``math.sin``, ``math.cos`` and ``math.hypot`` of the C library that Python's
-  ``math`` and numpy call too (LLVM merges a ``sin`` and a ``cos`` of one angle
-  into the library's ``sincos``, which gives the same bits), and ``np.fmod``
-  as the C library's ``fmod``;
+- ``math.sin``, ``math.cos`` of the C library that Python's ``math`` and
+  numpy call too (LLVM merges a ``sin`` and a ``cos`` of one angle into the
+  library's ``sincos``, which gives the same bits), ``math.hypot`` as the C
+  library's ``hypot``, which ``np.hypot`` calls (Python's own ``math.hypot``
+  differs from it in the last bit on about 0.2 % of arguments; the errors of
+  every path come from ``np.hypot`` or from this), and ``np.fmod`` as the C
+  library's ``fmod``;
 - where numpy propagates a NaN through ``np.minimum`` / ``np.maximum``, so do
   these functions (only an overflowing command, which is refused, has one).
 
@@ -53,10 +56,11 @@ try:  # optional: the compiled kernel only
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
-__all__ = ["available", "jit", "inline", "KINDS", "UNSATURATED", "CLIP", "SCALE", "SIGMA",
-           "EXACT", "workspace", "WS_ROWS", "ROW_Q", "ROW_WEIGHTS", "ROW_CAPACITIES",
-           "wrap_angle", "task_terms", "translation_norm", "bounded_wheel_speeds", "sigma_step",
-           "errors_and_tasks", "baseline_command", "sigma_command", "exact_command"]
+__all__ = ["available", "jit", "inline", "FROZEN_CONSTANTS", "KINDS", "UNSATURATED", "CLIP",
+           "SCALE", "SIGMA", "EXACT", "workspace", "WS_ROWS", "ROW_Q", "ROW_WEIGHTS",
+           "ROW_CAPACITIES", "wrap_angle", "task_terms", "translation_norm",
+           "bounded_wheel_speeds", "sigma_step", "errors_and_tasks", "baseline_command",
+           "sigma_command", "exact_command"]
 
 Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -65,6 +69,11 @@ UNSATURATED, CLIP, SCALE, SIGMA, EXACT = 0, 1, 2, 3, 4
 KINDS = {"unsaturated": UNSATURATED, "clip": CLIP, "scale": SCALE, "sigma": SIGMA,
          "exact": EXACT}
 """Registry name of a batched law -> the integer the compiled functions branch on."""
+
+FROZEN_CONSTANTS = {"RELATIVE_ZERO": RELATIVE_ZERO, "IDLE_TASK": IDLE_TASK}
+"""The constants these functions take from other modules: numba freezes them into the
+compiled code, so the cache key holds their values
+(:func:`qpguide.sim.batch_kernel.cache_key`)."""
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi  # as qpguide.tasks has it
@@ -79,20 +88,28 @@ def available() -> bool:
 def jit(fn: F) -> F:
     """``numba.njit`` as this package compiles: cached on disk, IEEE division, no fastmath.
 
-    Without numba, ``fn`` itself.
+    Without numba, ``fn`` itself. Where numba finds no writable place for its
+    cache (a read-only install without ``NUMBA_CACHE_DIR``), not cached: each
+    process compiles.
     """
-    if numba is None:
-        return fn
-    return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(fn))
+    return _njit(fn)
 
 
 def inline(fn: F) -> F:
     """:func:`jit`, inlined into its callers by numba (not left to LLVM's cost model: a
     call with array arguments costs reference counting on each of them)."""
+    return _njit(fn, inline="always")
+
+
+def _njit(fn: F, **options: Any) -> F:
     if numba is None:
         return fn
-    return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True,
-                              inline="always")(fn))
+    try:
+        return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True,
+                                  **options)(fn))
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return cast(F, numba.njit(cache=False, error_model="numpy", nogil=True,
+                                  **options)(fn))
 
 
 # -- the workspace ------------------------------------------------------------------------

@@ -286,7 +286,9 @@ def solver_table(rows: Sequence[Row], period: float | None = None) -> Table:
     note = ("cmd median: median over runs of the per-run median time of one command call; "
             "cmd p99 max: worst per-run 99th percentile; run wall: summed wall time of the "
             "runs (simulation included); warnings raised during a run are in its record, "
-            "runs/<id>.json. Times are measured, not deterministic.")
+            "runs/<id>.json. Times are measured, not deterministic. A batched run's command "
+            "time is its share of the batch's time per step (with the compiled kernel, of "
+            "the whole step, the same at every step).")
     if slow:
         note += (f" {SLOW_NOTE.format(period=1e3 * period if period is not None else 0.0)}")
     return Table("Solver time and fallbacks", ["law", "priority", "plant", "runs ok", "failed",

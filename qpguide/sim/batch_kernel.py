@@ -36,8 +36,9 @@ compiles the loop (about 5 s) or loads it from numba's on-disk cache (about
 0.25 s; ``cache=True``, in ``__pycache__`` beside this file, or under
 ``NUMBA_CACHE_DIR``), so that worker processes load it instead of compiling;
 :func:`run` does that before it times the loop. The cached loop is keyed by
-this file and by the contents of :mod:`qpguide.guidance.compiled`, whose
-functions it inlines (:func:`_loop_with`).
+this file, by the contents of :mod:`qpguide.guidance.compiled`, whose
+functions it inlines, and by the constants those take from other modules
+(:func:`cache_key`, :func:`_loop_with`).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ from qpguide.guidance.compiled import (
     workspace,
 )
 
-__all__ = ["run", "closed_loop", "BLOCK", "loaded_from_cache"]
+__all__ = ["run", "closed_loop", "cache_key", "BLOCK", "loaded_from_cache"]
 
 Array = NDArray[np.float64]
 
@@ -84,9 +85,10 @@ def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
     """:func:`closed_loop`, with ``source_digest`` in its closure.
 
     numba keys a cached function by its own file and bytecode, not by the
-    functions it inlines from another file; it does key it by the contents
-    of its closure. So the digest of :mod:`qpguide.guidance.compiled` is
-    there, and an edit of a law is compiled, not served stale from the cache.
+    functions it inlines from another file, nor by the globals they freeze;
+    it does key it by the contents of its closure. So :func:`cache_key` is
+    there, and an edit of a law or of one of its constants is compiled, not
+    served stale from the cache.
     """
 
     @jit
@@ -220,11 +222,17 @@ def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
     return closed_loop
 
 
-def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def cache_key() -> str:
+    """What the cached loop is keyed by beyond this file: the digest of
+    :mod:`qpguide.guidance.compiled` and the values of the constants it takes from
+    other modules (numba freezes globals into the machine code), so that an edit of
+    either is compiled, not loaded stale from the cache."""
+    h = hashlib.sha256(Path(compiled.__file__).read_bytes())
+    h.update(repr(compiled.FROZEN_CONSTANTS).encode())
+    return h.hexdigest()
 
 
-closed_loop = _loop_with(_digest(Path(compiled.__file__)))
+closed_loop = _loop_with(cache_key())
 """The compiled loop (its docstring says what it computes)."""
 
 

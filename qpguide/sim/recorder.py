@@ -51,9 +51,9 @@ class Recorder:
     """The time series of a run of ``n_steps`` guidance steps.
 
     The loop records a step through the *sinks*: bound methods of
-    :class:`array.array` buffers (and of lists, of the saturation flags and
-    the unreported instants), called directly, with no Python call of the
-    recorder's own.
+    :class:`array.array` buffers (and of lists, of the unreported instants and
+    of the wheel speeds a plant reports), called directly, with no Python call
+    of the recorder's own.
 
     Parameters
     ----------
@@ -119,7 +119,8 @@ class Recorder:
             array each step, as :class:`~qpguide.sim.plants.PlantRun` does),
             only from a plant that reports them (``qdot`` not ``None``): the
             others roll without slip on a rigid chassis, and their speeds are
-            ``J xi`` of the recorded twist (formed once, at the end).
+            ``J xi`` of the recorded twist (formed once, at the end; so too
+            for a plant that reports them on some steps only).
         """
         return self._twists.fromlist, self._qdots.append
 
@@ -167,7 +168,7 @@ class Recorder:
             twist = _floats(self._twists).reshape(n, 3)
         else:  # the rigid-body projection J^+ qdot_cmd, summed as the plant summed it
             twist = np.ascontiguousarray(twists(robot.J_pinv, cmd.T).T)
-        if self._qdots:
+        if len(self._qdots) == n:
             qdot = np.array(self._qdots, dtype=float).reshape(n, N)
         else:
             qdot = twist @ robot.J.T

@@ -153,17 +153,16 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
     record_twist = not run.rigid_twist
     sees_truth = run.measures_truth
     nan = math.nan
-    k = 0
-    try:
-        for k in range(n):
-            true_pose = run.pose
-            pose = true_pose if sees_truth else measured_pose()
-            t = k * dt
-            t0 = clock()
-            q = command(t, pose, reference)
-            elapsed = clock() - t0
-            values = q.tolist() if type(q) is ndarray else list(q)  # a copy: q may be reused
-            inputs = controller.inputs
+    for k in range(n):
+        true_pose = run.pose
+        pose = true_pose if sees_truth else measured_pose()
+        t = k * dt
+        t0 = clock()
+        q = command(t, pose, reference)
+        elapsed = clock() - t0
+        values = q.tolist() if type(q) is ndarray else list(q)  # a copy: q may be reused
+        inputs = controller.inputs
+        try:
             if inputs is not None and inputs[0] == t:
                 r, rdot, phi, phidot = inputs[2]
                 row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
@@ -172,18 +171,19 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
                 row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
                              controller.saturated, elapsed, nan, nan, nan, nan, nan, nan))
                 unreported(k)
-            advance(k, q)
-            if record_twist:
-                twists(list(run.twist))
-            qdot = run.qdot
-            if qdot is not None:
-                qdots(qdot)
-    except struct.error:
-        raise _bad_report(controller, rec.n_wheels, rec.n_tasks, k) from None
+        except (struct.error, TypeError, ValueError) as exc:
+            raise _bad_report(controller, values, rec.n_wheels, rec.n_tasks, k) from exc
+        advance(k, q)
+        if record_twist:
+            twists(list(run.twist))
+        qdot = run.qdot
+        if qdot is not None:
+            qdots(qdot)
     rec.final_pose(run.pose)
 
 
-def _bad_report(controller: GuidanceLaw, n_wheels: int, n_tasks: int, k: int) -> ValueError:
+def _bad_report(controller: GuidanceLaw, values: list[Any], n_wheels: int, n_tasks: int,
+                k: int) -> ValueError:
     """The error for a step whose command or reports do not fit the recorder's row."""
     name = controller.name or type(controller).__name__
     for what in ("weights", "capacities"):
@@ -191,10 +191,15 @@ def _bad_report(controller: GuidanceLaw, n_wheels: int, n_tasks: int, k: int) ->
         if not _numbers(value, n_tasks):
             return ValueError(f"{name}: weights and capacities must have {n_tasks} entries "
                               f"(one per task) at every step; at step {k} {what} = {value!r}")
-    return ValueError(f"{name}: step {k}: every command must have {n_wheels} wheel speeds (one "
-                      "per wheel), as numbers, and the reference sample the law reports "
-                      f"(inputs = {controller.inputs!r}) must be (r, rdot, phi, phidot) of "
-                      "numbers, r and rdot of 2 entries each")
+    if not isinstance(controller.saturated, bool | np.bool_):
+        return ValueError(f"{name}: saturated must be True or False; at step {k} it is "
+                          f"{controller.saturated!r}")
+    if not _numbers(values, n_wheels):
+        return ValueError(f"{name}: every command must have {n_wheels} wheel speeds (one per "
+                          f"wheel), as numbers; at step {k} it is {values!r}")
+    return ValueError(f"{name}: step {k}: the reference sample the law reports (inputs = "
+                      f"{controller.inputs!r}) must be (r, rdot, phi, phidot) of numbers, r "
+                      "and rdot of 2 entries each")
 
 
 def _numbers(value: Any, size: int) -> bool:

@@ -54,7 +54,9 @@ class PlantRun(ABC):
     qdot: Sequence[float] | Array | None
     measures_truth: ClassVar[bool] = False
     """``True``: :meth:`measured_pose` is always :attr:`pose` (no sensor model); the
-    simulator then reads :attr:`pose` instead of calling it."""
+    simulator then reads :attr:`pose` instead of calling it. A subclass that
+    overrides :meth:`measured_pose` (or :meth:`advance`, for :attr:`rigid_twist`)
+    sets the flag back to ``False``."""
     rigid_twist: ClassVar[bool] = False
     """``True``: :attr:`twist` is always the rigid-body projection ``J^+ qdot_cmd`` of
     the step's command, summed in wheel order
