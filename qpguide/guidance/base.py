@@ -338,7 +338,7 @@ class TaskGuidance(GuidanceLaw):
         terms = self.task_terms(t, pose, reference)
         return self._apply(self._task_weights(terms), terms)
 
-    def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
+    def _task_weights(self, terms: Terms) -> Sequence[float]:
         """Weights in priority order; by default from the task norms via :meth:`_weights`."""
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         n_pff = self._translation_norm(pffx, pffy)
@@ -372,8 +372,8 @@ class TaskGuidance(GuidanceLaw):
             return pff, pfb, hff, hfb
         return hff, hfb, pff, pfb
 
-    def _apply(self, w: tuple[float, float, float, float], terms: Terms) -> NDArray[np.float64]:
-        """Wheel speeds of the tasks weighted by ``w`` (priority order), eq. (33)."""
+    def _apply(self, w: Sequence[float], terms: Terms) -> NDArray[np.float64]:
+        """Wheel speeds of the tasks weighted by ``w`` (four, priority order), eq. (33)."""
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         if self._position_first:
             a_pff, a_pfb, a_wff, a_wfb = w

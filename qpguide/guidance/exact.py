@@ -279,7 +279,7 @@ class ExactGuidance(TaskGuidance):
         self.history.remember(q, t)
         return q
 
-    def _task_weights(self, terms: Terms) -> tuple[float, float, float, float]:
+    def _task_weights(self, terms: Terms) -> list[float]:
         """:func:`sequential_weights` of the four tasks (:meth:`task_vectors`, with the
         translation norms formed in the loop that forms the vectors, and the heading
         tasks by their rates); sets the reports."""
@@ -311,4 +311,4 @@ class ExactGuidance(TaskGuidance):
                                                                self._ja_n)
         self.weights = tuple(reported)
         self.capacities = tuple(caps)
-        return w  # type: ignore[return-value]  # a list of four: _apply only unpacks it
+        return w

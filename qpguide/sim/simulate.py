@@ -13,7 +13,7 @@ import numpy as np
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
-from qpguide.references import Reference
+from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
@@ -152,7 +152,7 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
     pack_row = rec.pack_row
     record_twist = not run.rigid_twist
     sees_truth = run.measures_truth
-    nan = math.nan
+    no_sample = _NO_SAMPLE
     for k in range(n):
         true_pose = run.pose
         pose = true_pose if sees_truth else measured_pose()
@@ -162,15 +162,15 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
         elapsed = clock() - t0
         values = q.tolist() if type(q) is ndarray else list(q)  # a copy: q may be reused
         inputs = controller.inputs
+        if inputs is not None and inputs[0] == t:
+            sample = inputs[2]
+        else:
+            sample = no_sample
+            unreported(k)
         try:
-            if inputs is not None and inputs[0] == t:
-                r, rdot, phi, phidot = inputs[2]
-                row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
-                             controller.saturated, elapsed, *r, *rdot, phi, phidot))
-            else:
-                row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
-                             controller.saturated, elapsed, nan, nan, nan, nan, nan, nan))
-                unreported(k)
+            r, rdot, phi, phidot = sample
+            row(pack_row(*true_pose, *values, *controller.weights, *controller.capacities,
+                         controller.saturated, elapsed, *r, *rdot, phi, phidot))
         except (struct.error, TypeError, ValueError) as exc:
             raise _bad_report(controller, values, rec.n_wheels, rec.n_tasks, k) from exc
         advance(k, q)
@@ -180,6 +180,11 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
         if qdot is not None:
             qdots(qdot)
     rec.final_pose(run.pose)
+
+
+_NO_SAMPLE = RefSample((math.nan, math.nan), (math.nan, math.nan), math.nan, math.nan)
+"""What the loop records for an instant whose reference sample the law did not report
+(the recorder samples the reference there at the end)."""
 
 
 def _bad_report(controller: GuidanceLaw, values: list[Any], n_wheels: int, n_tasks: int,
