@@ -152,14 +152,16 @@ def test_default_kernel_and_step_time() -> None:
 
 
 def test_the_cached_loop_is_keyed_by_the_laws_source(monkeypatch) -> None:
-    """numba keys a cached loop by its closure: it holds the digest of compiled.py, whose
-    functions the loop inlines, and of the constants they take from exact.py and
-    saturation.py, which numba freezes into the machine code (an edit of either is
-    compiled, not loaded stale)."""
+    """numba keys a cached loop by its closure: it holds the digest of compiled.py and of
+    kinematics.py, whose functions the loop inlines, and of the constants the laws take
+    from exact.py and saturation.py, which numba freezes into the machine code (an edit
+    of any is compiled, not loaded stale)."""
     from qpguide import saturation
     from qpguide.guidance import exact
+    from qpguide.robot import kinematics
 
     h = hashlib.sha256(Path(compiled.__file__).read_bytes())
+    h.update(Path(kinematics.__file__).read_bytes())
     h.update(repr({"RELATIVE_ZERO": exact.RELATIVE_ZERO,
                    "IDLE_TASK": saturation.IDLE_TASK}).encode())
     cells = [c.cell_contents for c in batch_kernel.closed_loop.py_func.__closure__]

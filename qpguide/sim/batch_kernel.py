@@ -64,15 +64,23 @@ from qpguide.guidance.compiled import (
     baseline_command,
     errors_and_tasks,
     exact_command,
+    inline,
     jit,
     sigma_command,
     workspace,
 )
+from qpguide.robot import kinematics
+from qpguide.robot.kinematics import integrate_pose
 
 __all__ = ["run", "closed_loop", "cache_key", "BLOCK", "loaded_from_cache"]
 
 Array = NDArray[np.float64]
 
+
+pose_step = inline(integrate_pose)
+""":func:`~qpguide.robot.kinematics.integrate_pose` itself, compiled and inlined into the
+loop (the one implementation of the pose step; LLVM shares its ``cos(phi)``, ``sin(phi)``
+with the law's)."""
 
 BLOCK = 256
 """Runs advanced together through every step, so that their state (poses, gains, previous
@@ -131,7 +139,7 @@ def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
                 phi_d, phidot_d = refs[k, 4], refs[k, 5]
                 for i in range(first, last):
                     phi_i = phi[i]
-                    ex, ey, eph, c, s, pffx, pffy, pfbx, pfby, wff, wfb = errors_and_tasks(
+                    ex, ey, eph, _, _, pffx, pffy, pfbx, pfby, wff, wfb = errors_and_tasks(
                         x[i], y[i], phi_i, r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d, k11[i],
                         k12[i], k22[i], kphi[i])
                     # the law's command into ws[ROW_Q], its reports into ws[ROW_WEIGHTS] and
@@ -194,20 +202,8 @@ def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
                         for h in range(4):
                             weights[k, h, i] = ws[ROW_WEIGHTS, h]
                             capacities[k, h, i] = ws[ROW_CAPACITIES, h]
-                    # the exact pose step under the twist held over dt (integrate_pose)
-                    th = om * dt
-                    if math.fabs(th) < 1e-4:
-                        t2 = th * th
-                        a = dt * (1.0 - t2 / 6.0 + t2 * t2 / 120.0)  # sin(th) / w
-                        b = dt * th * (0.5 - t2 / 24.0)  # (1 - cos(th)) / w
-                    else:
-                        a = math.sin(th) / om
-                        b = (1.0 - math.cos(th)) / om
-                    dxb = a * vx - b * vy
-                    dyb = b * vx + a * vy
-                    xn = x[i] + c * dxb - s * dyb
-                    yn = y[i] + s * dxb + c * dyb
-                    pn = phi_i + th
+                    # the exact pose step under the twist held over dt
+                    xn, yn, pn = pose_step(x[i], y[i], phi_i, vx, vy, om, dt)
                     x[i] = xn
                     y[i] = yn
                     phi[i] = pn
@@ -224,10 +220,12 @@ def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
 
 def cache_key() -> str:
     """What the cached loop is keyed by beyond this file: the digest of
-    :mod:`qpguide.guidance.compiled` and the values of the constants it takes from
-    other modules (numba freezes globals into the machine code), so that an edit of
-    either is compiled, not loaded stale from the cache."""
+    :mod:`qpguide.guidance.compiled` and of :mod:`qpguide.robot.kinematics` (whose
+    :func:`~qpguide.robot.kinematics.integrate_pose` it inlines) and the values of the
+    constants the laws take from other modules (numba freezes globals into the machine
+    code), so that an edit of any is compiled, not loaded stale from the cache."""
     h = hashlib.sha256(Path(compiled.__file__).read_bytes())
+    h.update(Path(kinematics.__file__).read_bytes())
     h.update(repr(compiled.FROZEN_CONSTANTS).encode())
     return h.hexdigest()
 
