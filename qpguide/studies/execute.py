@@ -135,7 +135,7 @@ series kept: a batch of 8 runs ran at 0.76 times the speed of the same runs one 
 of 16 at 1.47 times, of 32 at 2.9 times; break-even near 11. That is the numpy path's; the
 compiled kernel (numba) already runs a single run 3.6 (sigma) to 5.1 (exact) times as fast
 as ``simulate`` (``qpguide bench batch``), but each worker pays once for loading it (0.3 s,
-about 20 serial runs of that length; 4-6 s to compile on a fresh install), so a study with
+about 35 serial runs of that length; 4-6 s to compile on a fresh install), so a study with
 few batchable runs is faster without it, and the threshold stays."""
 
 MAX_BATCH = 1000
