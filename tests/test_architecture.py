@@ -1,4 +1,4 @@
-"""The package's structure: one-way layers, no import cycles, no private names across modules."""
+"""What lint-imports (run by CI) does not check: cycles through a package, private names."""
 
 from __future__ import annotations
 
@@ -11,73 +11,29 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "qpguide"
 
 
-def test_import_linter_contracts_are_kept() -> None:
-    """The layers contract of pyproject.toml: an upward import fails here and in CI."""
-    import subprocess
-    import sys
-
-    done = subprocess.run(
-        [sys.executable, "-c", "import sys; from importlinter.cli import lint_imports_command; "
-         "sys.exit(lint_imports_command())", str(ROOT / "pyproject.toml"),
-         "--no-cache"], capture_output=True, text=True, cwd=ROOT, check=False)
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "0 broken" in done.stdout
-
-
-def _strongly_connected(graph: dict[str, set[str]]) -> list[list[str]]:
-    """Tarjan's algorithm (iterative): the strongly connected components of ``graph``."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    on_stack: set[str] = set()
-    stack: list[str] = []
-    out: list[list[str]] = []
-    counter = 0
-    for root in graph:
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph[root])))]
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            node, children = work[-1]
-            child = next(children, None)
-            if child is not None:
-                if child not in index:
-                    index[child] = low[child] = counter
-                    counter += 1
-                    stack.append(child)
-                    on_stack.add(child)
-                    work.append((child, iter(sorted(graph.get(child, ())))))
-                elif child in on_stack:
-                    low[node] = min(low[node], index[child])
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[node])
-            if low[node] == index[node]:
-                comp = []
-                while True:
-                    m = stack.pop()
-                    on_stack.discard(m)
-                    comp.append(m)
-                    if m == node:
-                        break
-                out.append(comp)
-    return out
-
-
 def test_no_module_imports_itself_through_others() -> None:
-    """No cycle in the module import graph (every import, also inside functions)."""
+    """No cycle in the module import graph, every import counted (also inside functions).
+
+    lint-imports' ``acyclic_siblings`` contract sees cycles between siblings only; this
+    also sees a package and its own submodule importing each other
+    (``qpguide.sim`` -> ``qpguide.sim.batch`` -> ``qpguide.sim``).
+    """
     grimp = pytest.importorskip("grimp")
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     g = grimp.build_graph("qpguide")
-    graph = {m: set(g.find_modules_directly_imported_by(m)) for m in g.modules}
-    cycles = [sorted(c) for c in _strongly_connected(graph) if len(c) > 1]
-    assert cycles == []
-    # The check sees a cycle when there is one.
-    assert _strongly_connected({"a": {"b"}, "b": {"a"}, "c": set()})[0] in (["b", "a"],
-                                                                            ["a", "b"])
+    modules = sorted(g.modules)
+    index = {m: i for i, m in enumerate(modules)}
+    edges = [(index[a], index[b]) for a in modules
+             for b in g.find_modules_directly_imported_by(a)]
+    rows, cols = zip(*edges, strict=True)
+    adjacency = coo_matrix(([1] * len(edges), (rows, cols)), shape=(len(modules),) * 2)
+    _, labels = connected_components(adjacency, directed=True, connection="strong")
+    members: dict[int, list[str]] = {}
+    for m, label in zip(modules, labels, strict=True):
+        members.setdefault(int(label), []).append(m)
+    assert [c for c in members.values() if len(c) > 1] == []
 
 
 PUBLIC_UNDERSCORE = frozenset({"os._exit"})

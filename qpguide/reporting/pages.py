@@ -28,6 +28,7 @@ from qpguide.reporting.scenario_pages import (
     wheels_page,
 )
 from qpguide.reporting.style import variant_styles
+from qpguide.reporting.sweep_pages import sweep_pages
 from qpguide.reporting.table_pages import findings_pages, gap_pages, tables_pages
 
 __all__ = ["report_pages"]
@@ -81,7 +82,8 @@ def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
     failures = tb.failure_table(rows)
     if failures is not None:
         tables.append(failures)
-    sections = (("Comparison tables", "table", tables_pages(res, tables)),
+    sections = (("Sweeps of plant options", "sweeps", sweep_pages(res)),
+                ("Comparison tables", "table", tables_pages(res, tables)),
                 ("Findings (generated from the metrics table)", "findings", findings_pages(res)),
                 ("Why the paper's law is conservative: one step per sigma run", "gap",
                  gap_pages(res)),

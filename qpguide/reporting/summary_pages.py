@@ -12,8 +12,11 @@ from matplotlib.figure import Figure
 
 from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
-from qpguide.reporting.style import PAGE
+from qpguide.reporting.style import PAGE, variant_styles
 from qpguide.reporting.summary import Headline, experiment_sentences, headline, summary_findings
+from qpguide.reporting.sweep_pages import draw_growth
+from qpguide.reporting.sweeps import plant_sweeps, sweep_findings, sweep_lines
+from qpguide.reporting.tables import variant
 
 __all__ = ["summary_pages", "contents_pages", "contents_page_count", "contents_fit",
            "CONTENTS_LINES", "TocEntry"]
@@ -67,6 +70,10 @@ def _draw_headline(ax: Axes, h: Headline, duration: float) -> None:
 def _findings_lines(res: Results) -> list[tuple[str, str]]:
     ptol, htol = res.tolerances
     out: list[tuple[str, str]] = []
+    swept = sweep_findings(res.study, res.rows)
+    if swept:
+        out.append(("h", "Sweeps of plant options"))
+        out += [("b", s) for s in swept]
     for heading, sentences in summary_findings(res.rows, ptol, htol):
         out.append(("h", heading))
         out += [("b", s) for s in sentences]
@@ -111,8 +118,18 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
     text = textwrap.wrap(" ".join(experiment_sentences(rows, res.study, (ptol, htol))), 185)
     fig.text(0.03, 0.915, "\n".join(text), fontsize=8, va="top")
     y = 0.915 - 0.021 * len(text) - 0.02
-    h = headline(rows)
-    if h is not None:
+    sweeps = [(s, ls) for s in plant_sweeps(res.study) if (ls := sweep_lines(s, rows))]
+    h = None if sweeps else headline(rows)
+    if sweeps:
+        styles = variant_styles(variant(r) for r in rows)
+        fig.text(0.03, y, "Growth of the position error after the start, by swept option",
+                 fontsize=8.5, fontweight="bold", va="top")
+        top, bottom = y - 0.05, 0.08
+        height = (top - bottom) / len(sweeps)
+        for k, (sweep, lines) in enumerate(sweeps):
+            ax = fig.add_axes((0.08, top - (k + 1) * height + 0.055, 0.34, height - 0.085))
+            draw_growth(ax, sweep, lines, styles, legend=k == 0)
+    elif h is not None:
         fig.text(0.03, y, "\n".join(textwrap.wrap(h.title, 75)), fontsize=8.5,
                  fontweight="bold", va="top")
         ax = fig.add_axes((0.13, 0.12, 0.30, y - 0.2))
