@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -16,9 +17,11 @@ import pytest
 from qpguide.errors import StudyError
 from qpguide.reporting import write_report
 from qpguide.reporting.results import Results
+from qpguide.results.packs import PACK_FORMAT, pack_name
 from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.sim.result import SimResult
 from qpguide.studies import runner as runner_mod
+from qpguide.studies.expand import expand
 from qpguide.studies.runner import StudyOutcome, run_study
 from qpguide.studies.schema import load_study
 from tests.factories import four_run_study
@@ -219,7 +222,7 @@ def test_a_full_disk_fails_before_any_run(tmp_path: Path, pristine: tuple[Path, 
                                           monkeypatch: pytest.MonkeyPatch) -> None:
     import errno
 
-    from qpguide.studies import storage
+    from qpguide.results import folder as folder_mod
 
     real_open = os.open
 
@@ -229,7 +232,7 @@ def test_a_full_disk_fails_before_any_run(tmp_path: Path, pristine: tuple[Path, 
         return real_open(path, flags, mode)
 
     monkeypatch.setattr(runner_mod, "execute_work", _no_run)
-    monkeypatch.setattr(storage.os, "open", full)
+    monkeypatch.setattr(folder_mod.os, "open", full)
     out = tmp_path / "out"
     with pytest.raises(StudyError, match="No space left") as err:
         run_study(load_study(pristine[1]), out, progress=False)
@@ -238,39 +241,124 @@ def test_a_full_disk_fails_before_any_run(tmp_path: Path, pristine: tuple[Path, 
 
 
 def _make_old(out: Path) -> None:
-    """Records and series as earlier versions wrote them: no checksum, no fingerprint."""
+    """The folder as the first format wrote it: records without a format number or a
+    checksum, series without a fingerprint, environment.json without a format number."""
     for npz in _npz(out):
         rec_path = npz.with_suffix(".json")
         rec = json.loads(rec_path.read_text())
-        del rec["series_sha256"]
+        del rec["series_sha256"], rec["format"]
         rec_path.write_text(json.dumps(rec, indent=2) + "\n")
         sim = SimResult.from_npz(npz)
         del sim.meta["fingerprint"]
         buf = io.BytesIO()
         sim.to_npz(buf, compact=True)
         npz.write_bytes(buf.getvalue())
+    env = json.loads((out / "environment.json").read_text())
+    del env["format"]
+    (out / "environment.json").write_text(json.dumps(env))
 
 
-def test_an_old_folder_without_checksums_still_reports_and_resumes(
-        folder: tuple[Path, Path], tmp_path: Path) -> None:
+def _rebuild_message(err: pytest.ExceptionInfo[StudyError], path: Path, out: Path) -> None:
+    text = str(err.value)
+    assert text.startswith(f"{path}: ")
+    assert "older format" in text
+    assert f"`qpguide run STUDY --fresh -o {out}`" in text
+
+
+def test_a_folder_of_the_older_format_is_refused_and_rebuilt_with_fresh(
+        folder: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
     out, study = folder
+    before = _table(out)
     _make_old(out)
-    info = write_report(out, tmp_path / "old.pdf")
-    assert info.pages > 0 and info.path.stat().st_size > 0
-    outcome, messages = _resume(out, study)
-    assert (outcome.executed, outcome.skipped) == (0, 4)
-    assert not any("computing the run again" in m for m in messages)
-    # what an old folder does carry is still checked: the run id, the zip's CRCs
-    a, b = _npz(out)[:2]
-    shutil.copyfile(a, b)
-    with pytest.raises(StudyError, match=f"time series of run '{a.stem}'"):
-        Results(out)
-    outcome, messages = _resume(out, study)
-    assert (outcome.executed, outcome.skipped) == (1, 3)
-    c = _npz(out)[3]
-    data = bytearray(c.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    c.write_bytes(bytes(data))
     with pytest.raises(StudyError) as err:
         Results(out)
-    assert str(c) in str(err.value)
+    _rebuild_message(err, out / "environment.json", out)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
+    with pytest.raises(StudyError) as err:
+        run_study(load_study(study), out, progress=False)
+    first = expand(load_study(study))[0].run_id  # the runs are checked in run order
+    _rebuild_message(err, out / "runs" / f"{first}.json", out)
+    monkeypatch.undo()
+    outcome = run_study(load_study(study), out, progress=False, fresh=True)
+    assert (outcome.executed, outcome.skipped) == (4, 0)
+    assert _table(out) == before
+    Results(out)
+
+
+def test_a_record_of_the_older_format_is_refused_by_the_report_and_the_resume(
+        folder: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    out, study = folder
+    victim = sorted((out / "runs").glob("*.json"))[2]
+    rec = json.loads(victim.read_text())
+    rec["format"] = 1
+    victim.write_text(json.dumps(rec))
+    with pytest.raises(StudyError) as err:
+        Results(out)
+    _rebuild_message(err, victim, out)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
+    with pytest.raises(StudyError) as err:
+        run_study(load_study(study), out, progress=False)
+    _rebuild_message(err, victim, out)
+
+
+def test_a_plain_format_series_is_refused_before_it_is_decoded(
+        folder: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    out, study = folder
+    npz = _npz(out)[1]
+    SimResult.from_npz(npz).to_npz(npz)  # the plain format, as the first results folders kept
+    rec_path = npz.with_suffix(".json")
+    rec = json.loads(rec_path.read_text())
+    rec["series_sha256"] = hashlib.sha256(npz.read_bytes()).hexdigest()
+    rec_path.write_text(json.dumps(rec))
+
+    def undecodable(*args: Any, **kwargs: Any) -> SimResult:
+        raise AssertionError("an unverified series was decoded")
+
+    monkeypatch.setattr(SimResult, "from_npz", undecodable)
+    with pytest.raises(StudyError) as err:
+        Results(out)
+    _rebuild_message(err, npz, out)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
+    with pytest.raises(StudyError) as err:
+        run_study(load_study(study), out, progress=False)
+    _rebuild_message(err, npz, out)
+
+
+def test_a_record_without_its_checksum_is_never_read_unchecked(
+        folder: tuple[Path, Path]) -> None:
+    out, study = folder
+    before = _table(out)
+    victim = _npz(out)[0].with_suffix(".json")
+    rec = json.loads(victim.read_text())
+    del rec["series_sha256"]
+    victim.write_text(json.dumps(rec))
+    with pytest.raises(StudyError, match="lacks the checksum of its time series") as err:
+        Results(out)
+    assert str(victim) in str(err.value)
+    outcome, messages = _resume(out, study)
+    assert (outcome.executed, outcome.skipped) == (1, 3)
+    assert any(str(victim) in m and "computing the run again" in m for m in messages)
+    assert _table(out) == before
+    Results(out)
+
+
+def test_a_pack_of_the_older_format_is_refused(folder: tuple[Path, Path]) -> None:
+    out, _ = folder
+    records = {p.stem: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
+    for p in (out / "runs").glob("*.json"):
+        p.unlink()
+    pack = out / "runs" / pack_name(records)
+    pack.write_text(json.dumps({"format": PACK_FORMAT, "version": 1, "records": records}))
+    with pytest.raises(StudyError) as err:
+        Results(out)
+    _rebuild_message(err, pack, out)
+
+
+def test_a_folder_without_the_overrides_of_its_models_is_refused(
+        folder: tuple[Path, Path]) -> None:
+    out, _ = folder
+    extra = out / "models" / "volksbot.overrides.json"
+    extra.unlink()
+    with pytest.raises(StudyError) as err:
+        Results(out).robot("volksbot")
+    _rebuild_message(err, extra, out)

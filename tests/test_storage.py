@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import qpguide
+from qpguide.errors import StudyError
 from qpguide.metrics import compute_metrics
 from qpguide.reporting.results import Results
 from qpguide.sim.result import SimResult
@@ -129,11 +130,11 @@ def test_non_finite_values_and_file_objects(tmp_path: Path) -> None:
     assert odd[3] == np.inf and odd[4] == -2.0
 
 
-def test_old_plain_files_still_load(tmp_path: Path) -> None:
+def test_plain_files_load(tmp_path: Path) -> None:
     robot = qpguide.load_robot(MODELS / "volksbot.toml")
     ref = qpguide.references.circle(radius=1.0, speed=0.2, heading=0.0)
     res = simulate(robot, qpguide.make_controller("sigma", robot), ref, POSE0, 0.5, 0.01)
-    # the format of earlier versions, written by hand
+    # the plain format (to_npz without compact), written by hand
     arrays = {k: getattr(res, k) for k in SimResult.ARRAYS}
     header = {"task_names": res.task_names, "fallbacks": 0, "meta": res.meta}
     arrays["header_json"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
@@ -205,27 +206,23 @@ def test_reusing_runs_keeps_their_provenance_and_a_recomputed_run_mixes_it(
             assert after[name] == data
 
 
-def test_a_folder_without_per_run_provenance_still_loads_and_keeps_its_own(
+def test_a_folder_without_per_run_provenance_is_refused(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "out"
     _run(tmp_path, monkeypatch, CLEAN)
-    # make it a folder of an earlier version: records without provenance, the old environment
-    for p in (out / "runs").glob("*.json"):
+    # records without provenance: the folder is not read, its runs are computed again
+    victims = sorted((out / "runs").glob("*.json"))
+    for p in victims:
         rec = json.loads(p.read_text())
         del rec["provenance"]
         p.write_text(json.dumps(rec))
-    old = {"versions": {"qpguide": "0.1.0"}, "git_revision": OTHER + "+dirty", "seed": None,
-           "date": "2025-01-02 03:04:05 UTC", "machine": {"cores": 2}}
-    (out / "environment.json").write_text(json.dumps(old))
-    assert Results(out).provenance == ("4 runs computed at b12c3d4 (uncommitted changes) on "
-                                       "2025-01-02 03:04 UTC")
-    for rev in (CLEAN, CLEAN + "+dirty"):  # reused twice: the old provenance stays
-        assert _run(tmp_path, monkeypatch, rev).executed == 0
-        env = json.loads((out / "environment.json").read_text())
-        assert env["git_revision"] == OTHER + "+dirty"
-        assert env["date"] == old["date"] and env["versions"] == old["versions"]
-        assert Results(out).provenance == ("4 runs computed at b12c3d4 (uncommitted changes) "
-                                           "on 2025-01-02 03:04 UTC")
+    with pytest.raises(StudyError, match="lacks 'provenance'") as err:
+        Results(out)
+    assert str(err.value).split(": ")[0] in {str(p) for p in victims}
+    with pytest.warns(UserWarning, match="lacks 'provenance'; computing the run again"):
+        again = _run(tmp_path, monkeypatch, OTHER)
+    assert (again.executed, again.skipped) == (4, 0)
+    assert Results(out).provenance.startswith("4 runs computed at b12c3d4 (clean)")
 
 
 def test_a_subnormal_column_is_stored_exactly_without_warnings() -> None:

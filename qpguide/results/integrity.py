@@ -1,16 +1,20 @@
-"""Whether a run's record and time series are whole and belong together.
+"""Whether a run's record and time series are whole, of this format, and belong together.
 
-One set of checks, used by the runner on resume
-(:class:`qpguide.studies.storage.ResultsFolder`: a run that fails them is
-computed again) and by the report (:class:`qpguide.reporting.results.Results`:
-a folder that fails them is refused):
+One set of checks, used by the owner of a results folder
+(:class:`qpguide.results.folder.ResultsFolder`) for the runner on resume (a
+damaged run is computed again) and for the report (a damaged folder is
+refused):
 
-- a record is a JSON object with the keys of :data:`RECORD_TYPES` of their
-  types (:func:`record_problem`);
-- its ``.npz`` has the SHA-256 the record keeps under :data:`SERIES_CHECKSUM`
-  (records of earlier versions have none: the zip's own CRCs are checked
-  instead), opens, and its ``meta`` names the run and the record's
-  fingerprint where it has them (:func:`series_problem`).
+- a record has ``"format": RECORD_FORMAT`` (:func:`format_problem`: a
+  record of another format is never read, the folder is rebuilt), and is a
+  JSON object with the keys of :data:`RECORD_TYPES` of their types
+  (:func:`record_problem`);
+- every record of a run that kept a time series carries the SHA-256 (hex)
+  of its ``.npz`` under :data:`SERIES_CHECKSUM`; the ``.npz`` has it, is of
+  the compact format :data:`~qpguide.sim.result.COMPACT_FORMAT`, and its
+  ``meta`` names the run and the record's fingerprint
+  (:func:`series_problem`). No file is decompressed before its checksum
+  matched.
 """
 
 from __future__ import annotations
@@ -25,27 +29,61 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SERIES_CHECKSUM", "RECORD_TYPES", "record_problem", "series_problem",
-           "series_bytes_problem", "series_fingerprint"]
+from qpguide.sim.result import COMPACT_FORMAT
+
+__all__ = ["RECORD_FORMAT", "SERIES_CHECKSUM", "RECORD_TYPES", "SERIES_KINDS", "OtherFormatError",
+           "format_problem", "record_problem", "series_problem", "series_bytes_problem"]
+
+RECORD_FORMAT = 2
+"""Version of the run records (``"format"`` of each). Records without one are of the
+first version, which kept no checksum for every series."""
 
 SERIES_CHECKSUM = "series_sha256"
 """Key of a run record holding the SHA-256 (hex) of its ``.npz``."""
 
+SERIES_KINDS = ("full", "decimated", "none")
+"""What a run keeps of its time series (``[storage] series`` of the study)."""
+
 RECORD_TYPES: dict[str, tuple[type, ...]] = {
-    "status": (str,), "error": (str,), "fingerprint": (str,), "metrics": (dict,),
-    "wall_time": (int, float),
+    "format": (int,), "run_id": (str,), "status": (str,), "error": (str,),
+    "fingerprint": (str,), "metrics": (dict,), "wall_time": (int, float), "series": (str,),
+    "warnings": (list,), "provenance": (dict,),
 }
 """The keys every run record has, and their JSON types."""
 
 
-def record_problem(rec: Any, run_id: str | None = None) -> str | None:
-    """What is wrong with a parsed run record, or ``None`` if it is usable.
+class OtherFormatError(ValueError):
+    """A file of a results folder is of another format than this qpguide writes.
 
-    A usable record is a JSON object with the keys of ``RECORD_TYPES`` of
-    their types, ``status`` ``"ok"`` or ``"error"``, the run id ``run_id``
-    (when it has one and ``run_id`` is given) and, if it has a checksum, a
-    string one. ``provenance``, ``warnings`` and the checksum are optional
-    (records of earlier versions lack them).
+    Its text says what was found; ``path`` is the file, where the check knows
+    it. The owner of the folder names the file and the command that rebuilds
+    the folder.
+    """
+
+    def __init__(self, text: str, path: Path | None = None) -> None:
+        super().__init__(text)
+        self.text = text
+        self.path = path
+
+
+def format_problem(found: Any, expected: int, what: str) -> str | None:
+    """Why a ``what`` with format number ``found`` is not of format ``expected``, or ``None``."""
+    if found == expected and not isinstance(found, bool):
+        return None
+    if isinstance(found, int) and not isinstance(found, bool) and found > expected:
+        return (f"is {what} of format {found}, newer than this qpguide's {expected} (update "
+                "qpguide)")
+    number = "no format number" if found is None else f"format {found!r}"
+    return f"is {what} of an older format ({number}; this qpguide reads format {expected})"
+
+
+def record_problem(rec: Any, run_id: str | None = None) -> str | None:
+    """What is wrong with a parsed run record of format :data:`RECORD_FORMAT`, or ``None``.
+
+    A usable record is a JSON object with the keys of :data:`RECORD_TYPES`
+    of their types, ``status`` ``"ok"`` or ``"error"``, ``series`` one of
+    :data:`SERIES_KINDS`, the run id ``run_id`` (when given) and, when the
+    run finished and kept a time series, its checksum (a string).
     """
     if not isinstance(rec, dict):
         return f"is not a JSON object but {type(rec).__name__}"
@@ -58,32 +96,35 @@ def record_problem(rec: Any, run_id: str | None = None) -> str | None:
             return f"has {k!r} of type {type(v).__name__}"
     if rec["status"] not in ("ok", "error"):
         return f"has status {rec['status']!r} (not 'ok' or 'error')"
-    if run_id is not None and "run_id" in rec and rec["run_id"] != run_id:
+    if rec["series"] not in SERIES_KINDS:
+        return f"has series {rec['series']!r} (not one of {', '.join(SERIES_KINDS)})"
+    if run_id is not None and rec["run_id"] != run_id:
         return f"is the record of run {rec['run_id']!r}"
-    if SERIES_CHECKSUM in rec and not isinstance(rec[SERIES_CHECKSUM], str):
-        return f"has {SERIES_CHECKSUM!r} of type {type(rec[SERIES_CHECKSUM]).__name__}"
-    for k, types in (("warnings", (list,)), ("provenance", (dict,))):
-        if k in rec and not isinstance(rec[k], types):
-            return f"has {k!r} of type {type(rec[k]).__name__}"
+    if rec["status"] == "ok" and rec["series"] != "none":
+        if SERIES_CHECKSUM not in rec:
+            return f"lacks the checksum of its time series ({SERIES_CHECKSUM!r})"
+        if not isinstance(rec[SERIES_CHECKSUM], str):
+            return (f"has {SERIES_CHECKSUM!r} of type "
+                    f"{type(rec[SERIES_CHECKSUM]).__name__}")
     return None
 
 
-def series_problem(path: Path, run_id: str, fingerprint: str | None,
-                   checksum: str | None) -> str | None:
+def series_problem(path: Path, run_id: str, fingerprint: str, checksum: str) -> str | None:
     """What is wrong with the time series of a run, or ``None`` if it belongs to its record.
 
     Parameters
     ----------
     path : Path
         ``runs/<id>.npz``.
-    run_id : str
-        The run it must hold (``meta["run_id"]``, if the file has one).
-    fingerprint : str or None
-        The fingerprint of its record (``meta["fingerprint"]``, if the file
-        has one; files of earlier versions do not).
-    checksum : str or None
-        The SHA-256 of its record; ``None`` (records of earlier versions):
-        the CRCs of the zip entries are checked instead.
+    run_id, fingerprint : str
+        What its ``meta`` must name (``meta["run_id"]``, ``meta["fingerprint"]``).
+    checksum : str
+        The SHA-256 its record keeps.
+
+    Raises
+    ------
+    OtherFormatError
+        The file has its checksum but is not of the compact format of this qpguide.
     """
     try:
         data = path.read_bytes()
@@ -94,37 +135,30 @@ def series_problem(path: Path, run_id: str, fingerprint: str | None,
     return series_bytes_problem(data, run_id, fingerprint, checksum)
 
 
-def series_bytes_problem(data: bytes, run_id: str, fingerprint: str | None,
-                         checksum: str | None) -> str | None:
+def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: str
+                         ) -> str | None:
     """:func:`series_problem` of the bytes of a run's ``.npz`` already read."""
-    if checksum is not None and hashlib.sha256(data).hexdigest() != checksum:
+    if hashlib.sha256(data).hexdigest() != checksum:
         return ("does not have the checksum (sha256) in its record: it is damaged, "
                 "truncated or was replaced")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            if checksum is None and z.zip.testzip() is not None:
-                return "is damaged (a CRC of the zip does not match)"
             header = json.loads(bytes(z["header_json"]).decode())
         meta = header["meta"]
+        storage = header.get("storage")
         if not isinstance(meta, dict):
             raise TypeError("meta is not a table")
-    except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile,
-            zlib.error) as exc:
+    except (OSError, EOFError, ValueError, KeyError, TypeError, AttributeError,
+            zipfile.BadZipFile, zlib.error) as exc:
         return f"is not a readable time-series file ({type(exc).__name__}: {exc})"
-    if "run_id" in meta and meta["run_id"] != run_id:
-        return f"holds the time series of run {meta['run_id']!r}, not of this run"
-    if fingerprint is not None and "fingerprint" in meta and meta["fingerprint"] != fingerprint:
-        return (f"was computed with fingerprint {meta['fingerprint']!r}, its record says "
+    found = storage.get("format") if isinstance(storage, dict) else None
+    problem = format_problem(found, COMPACT_FORMAT, "a time-series file")
+    if problem is not None:
+        raise OtherFormatError(problem)
+    if meta.get("run_id") != run_id:
+        return f"holds the time series of run {meta.get('run_id')!r}, not of this run"
+    if meta.get("fingerprint") != fingerprint:
+        return (f"was computed with fingerprint {meta.get('fingerprint')!r}, its record says "
                 f"{fingerprint!r}")
     return None
 
-
-def series_fingerprint(path: Path) -> str | None:
-    """``meta["fingerprint"]`` of a readable ``.npz``, or ``None``."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            fp = json.loads(bytes(z["header_json"]).decode())["meta"].get("fingerprint")
-    except (OSError, EOFError, ValueError, KeyError, TypeError, AttributeError,
-            zipfile.BadZipFile, zlib.error):
-        return None
-    return fp if isinstance(fp, str) else None

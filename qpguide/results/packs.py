@@ -6,7 +6,7 @@ would otherwise write 10^4 small files (each taking a whole file-system
 block, about 40 MB, and one ``fsync`` each). Its records are therefore
 written together, atomically, as one JSON object::
 
-    {"format": "qpguide run records", "version": 1, "records": {run_id: record, ...}}
+    {"format": "qpguide run records", "version": 2, "records": {run_id: record, ...}}
 
 Each record is exactly what ``runs/<run_id>.json`` would hold, and is
 checked the same way (:func:`~qpguide.results.integrity.record_problem`).
@@ -26,10 +26,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PACK_FORMAT", "PACK_PREFIX", "pack_name", "pack_bytes", "read_pack", "pack_files",
-           "PackIndex", "index_packs"]
+from qpguide.results.integrity import RECORD_FORMAT, OtherFormatError, format_problem
+
+__all__ = ["PACK_FORMAT", "PACK_VERSION", "PACK_PREFIX", "pack_name", "pack_bytes",
+           "read_pack", "pack_files", "PackIndex", "index_packs"]
 
 PACK_FORMAT = "qpguide run records"
+PACK_VERSION = RECORD_FORMAT
+"""Version of the pack format: that of the records it holds."""
 PACK_PREFIX = "batch-"
 _PACK_NAME = re.compile(r"batch-[0-9a-f]{16}\.json")
 
@@ -42,13 +46,19 @@ def pack_name(run_ids: Iterable[str]) -> str:
 
 def pack_bytes(records: Mapping[str, dict[str, Any]]) -> bytes:
     """The pack file of ``records`` (run id -> record)."""
-    return json.dumps({"format": PACK_FORMAT, "version": 1, "records": dict(records)},
+    return json.dumps({"format": PACK_FORMAT, "version": PACK_VERSION, "records": dict(records)},
                       allow_nan=True, separators=(",", ":")).encode()
 
 
 def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     """The records of a pack (run id -> record, each unchecked) and ``None``, or ``None``
-    and what is wrong with the file."""
+    and what is wrong with the file.
+
+    Raises
+    ------
+    OtherFormatError
+        The file is a pack of another version than :data:`PACK_VERSION`.
+    """
     try:
         with open(path, encoding="utf-8") as f:
             data = json.load(f)
@@ -57,6 +67,9 @@ def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     if (not isinstance(data, dict) or data.get("format") != PACK_FORMAT
             or not isinstance(data.get("records"), dict)):
         return None, "is not a pack of run records (no 'format' and 'records')"
+    problem = format_problem(data.get("version"), PACK_VERSION, "a pack of run records")
+    if problem is not None:
+        raise OtherFormatError(problem, path)
     return data["records"], None
 
 
@@ -84,18 +97,26 @@ class PackIndex:
         Run id -> every pack file that holds it.
     damaged : list of (Path, str)
         Packs that cannot be read, and what is wrong with each.
+    other_format : list of (Path, str)
+        Packs of another version (:func:`read_pack`), and what was found;
+        their records are not read.
     """
 
     records: dict[str, tuple[Any, Path]] = field(default_factory=dict)
     holders: dict[str, set[Path]] = field(default_factory=dict)
     damaged: list[tuple[Path, str]] = field(default_factory=list)
+    other_format: list[tuple[Path, str]] = field(default_factory=list)
 
 
 def index_packs(runs: Path) -> PackIndex:
     """Read every pack of ``runs`` once, oldest first (by modification time)."""
     index = PackIndex()
     for path in sorted(pack_files(runs), key=_mtime):
-        records, problem = read_pack(path)
+        try:
+            records, problem = read_pack(path)
+        except OtherFormatError as exc:
+            index.other_format.append((path, exc.text))
+            continue
         if records is None:
             index.damaged.append((path, problem or "cannot be read"))
             continue

@@ -340,7 +340,7 @@ def _float32_keeps_pattern(a: NDArray[np.float64]) -> bool:
 
 
 def _encode(name: str, a: NDArray[Any], meta: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
-    """The codec of one array (see :func:`qpguide.studies.storage` for the list)."""
+    """The codec of one array (see :mod:`qpguide.studies.storage` for the list)."""
     a = np.asarray(a)
     entry: dict[str, Any] = {"shape": list(a.shape), "dtype": a.dtype.str}
     if name == "t":

@@ -20,7 +20,6 @@ import traceback
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any, cast
 
 import numpy as np
@@ -30,12 +29,11 @@ from qpguide.guidance.batch import BATCHABLE
 from qpguide.guidance.registry import make_controller
 from qpguide.metrics import RunMetrics, batch_series, compute_metrics, series_metrics
 from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
-from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.batch import BatchResult, simulate_batch
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import simulate
-from qpguide.studies.expand import RunSpec
+from qpguide.studies.expand import RunSpec, robot_model
 
 __all__ = ["RunOutcome", "execute", "execute_batch", "execute_work", "plan_work", "batch_key",
            "series_bytes", "build_controller", "run_robot", "MIN_BATCH", "MAX_BATCH"]
@@ -62,14 +60,10 @@ class RunOutcome:
     npz: bytes | None = field(default=None, repr=False)
 
 
-@lru_cache(maxsize=32)
-def _load(path: str, overrides_json: str) -> Robot:
-    return load_robot(path, overrides=json.loads(overrides_json))
-
-
 def run_robot(spec: RunSpec) -> Robot:
-    """The run's robot: its model file with the study's overrides (cached per process)."""
-    return _load(spec.robot_path, json.dumps(spec.robot_overrides, sort_keys=True))
+    """The run's robot: its model file with the study's overrides (parsed once per process,
+    :func:`~qpguide.studies.expand.robot_model`)."""
+    return robot_model(spec.robot_path, spec.robot_overrides)
 
 
 def build_controller(spec: RunSpec, robot: Robot) -> GuidanceLaw:

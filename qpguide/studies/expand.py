@@ -5,15 +5,25 @@ A run id names its place on every axis,
 depend on the order of the entries in the file nor on how the runs are
 executed. :meth:`RunSpec.fingerprint` hashes everything that determines the
 result: a finished run is reused on resume only if its fingerprint matches.
+
+A study reads each robot file once: :func:`robot_model` parses a model file
+with its overrides once per content (memoised by resolved path, overrides
+and the SHA-256 of the file), and :func:`with_fingerprints` computes the
+fingerprint of every run once, reading each model file once.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
+from qpguide.robot.model import Robot
 from qpguide.sim.plants.motor_driven import DEFAULT_LOWLEVEL
 from qpguide.studies.schema import (
     ControllerSpec,
@@ -24,7 +34,7 @@ from qpguide.studies.schema import (
     Study,
 )
 
-__all__ = ["RunSpec", "expand", "AXES"]
+__all__ = ["RunSpec", "expand", "AXES", "robot_model", "model_assets", "with_fingerprints"]
 
 AXES = ("robot", "reference", "initial", "plant", "label", "priority")
 """The axes of a study, in run-id order."""
@@ -102,12 +112,8 @@ class RunSpec:
         }
 
     def description(self) -> dict[str, Any]:
-        """JSON-able description of the run (stored beside its results).
-
-        ``series`` appears only when it is not ``"full"``, so runs of studies
-        without a ``[storage]`` section keep the fingerprints they had.
-        """
-        out: dict[str, Any] = {
+        """JSON-able description of the run (stored beside its results)."""
+        return {
             "run_id": self.run_id,
             **self.axes,
             "robot_path": self.robot_path,
@@ -123,29 +129,88 @@ class RunSpec:
             "kphi": self.kphi,
             "position_tol": self.position_tol,
             "heading_tol": self.heading_tol,
+            "series": self.series,
         }
-        if self.series != "full":
-            out["series"] = self.series
-        return out
 
     def fingerprint(self) -> str:
         """SHA-256 (16 hex digits) of :meth:`description`, the robot's files and the version.
 
-        A code change within one qpguide version does not change it: rerun
-        with ``qpguide run --fresh`` after changing a controller.
+        The value :func:`with_fingerprints` fixed for this run, if it did, else
+        computed from the files now. A code change within one qpguide version
+        does not change it: rerun with ``qpguide run --fresh`` after changing a
+        controller.
         """
-        from qpguide.version import __version__
+        fixed = self.__dict__.get("_fingerprint")
+        if isinstance(fixed, str):
+            return fixed
+        return _fingerprint(self, _read_model)
 
-        with open(self.robot_path, "rb") as f:
-            robot_bytes = f.read()
-        h = hashlib.sha256(json.dumps(self.description(), sort_keys=True,
-                                      default=list).encode())
-        h.update(robot_bytes)
-        for asset in self.robot_assets:
-            with open(asset, "rb") as f:
-                h.update(f.read())
-        h.update(__version__.encode())
-        return h.hexdigest()[:16]
+
+def _read_model(path: str) -> bytes:
+    """The bytes of a model file (or another file a robot is read from)."""
+    return Path(path).read_bytes()
+
+
+def _fingerprint(spec: RunSpec, read: Callable[[str], bytes]) -> str:
+    """:meth:`RunSpec.fingerprint` with the files read by ``read``."""
+    from qpguide.version import __version__
+
+    h = hashlib.sha256(json.dumps(spec.description(), sort_keys=True, default=list).encode())
+    h.update(read(spec.robot_path))
+    for asset in spec.robot_assets:
+        h.update(read(asset))
+    h.update(__version__.encode())
+    return h.hexdigest()[:16]
+
+
+def with_fingerprints(specs: Sequence[RunSpec]) -> list[RunSpec]:
+    """Copies of ``specs`` that carry their fingerprint, computed once each.
+
+    Each model file (and other robot file) is read once for all the runs.
+    The fingerprint travels with the copy to the worker that executes it
+    (a process pool or a Dask worker unpickles it), which reads no file for
+    it; ``specs`` themselves are left as they are.
+    """
+    files: dict[str, bytes] = {}
+
+    def read(path: str) -> bytes:
+        if path not in files:
+            files[path] = _read_model(path)
+        return files[path]
+
+    out = []
+    for spec in specs:
+        copy = dataclasses.replace(spec)
+        object.__setattr__(copy, "_fingerprint", _fingerprint(copy, read))
+        out.append(copy)
+    return out
+
+
+@lru_cache(maxsize=32)
+def _parse(path: str, overrides_json: str, digest: str) -> Robot:
+    return RobotSpec(Path(path).stem, Path(path), json.loads(overrides_json)).load()
+
+
+def robot_model(path: str | Path, overrides: Mapping[str, Any]) -> Robot:
+    """The robot of a model file with ``overrides``, parsed once per content in a process.
+
+    Memoised by the resolved path, the overrides and the SHA-256 of the file,
+    so an edited model file is parsed again.
+
+    Raises
+    ------
+    ModelError
+        The model file is invalid (:meth:`RobotSpec.load`).
+    """
+    p = Path(path).resolve()
+    digest = hashlib.sha256(_read_model(str(p))).hexdigest()
+    return _parse(str(p), json.dumps(dict(overrides), sort_keys=True, default=list), digest)
+
+
+def model_assets(robot: Robot) -> tuple[Path, ...]:
+    """Files besides the model file that ``robot`` is read from (a user's MJCF)."""
+    contact = robot.contact
+    return () if contact is None or contact.mjcf is None else (Path(contact.mjcf),)
 
 
 def _runs_for(study: Study, robot: RobotSpec, assets: tuple[str, ...], ref: ReferenceSpec,
@@ -172,7 +237,7 @@ def expand(study: Study) -> list[RunSpec]:
     """
     runs: list[RunSpec] = []
     for robot in study.robots:
-        assets = tuple(str(p) for p in robot.assets())
+        assets = tuple(str(p) for p in model_assets(robot_model(robot.path, robot.overrides)))
         for ref in study.references:
             inits = list(study.initials)
             if study.random_initial is not None:

@@ -6,11 +6,17 @@ eqs. (36)-(37) (a violation is warned about and recorded, not refused: the
 so that a misspelt option fails before hours of runs, skips the runs already
 finished in the results folder (and whose files are intact: a damaged,
 edited or swapped record or time series is computed again, with a warning
-naming the file; :meth:`~qpguide.studies.storage.ResultsFolder.check`) and
+naming the file; :meth:`~qpguide.results.folder.ResultsFolder.check`) and
 executes the rest. Workers only compute
-(:func:`qpguide.studies.execute.execute`); this process writes every file,
+(:func:`qpguide.studies.execute.execute`); this process writes every file
+through the folder's owner (:class:`~qpguide.results.folder.ResultsFolder`),
 in completion order, and builds the metrics table in run order, so serial,
 ``--jobs N`` and Dask give the same folder (wall times aside).
+
+Each robot file is parsed once in this process
+(:func:`~qpguide.studies.expand.robot_model`) and each run's fingerprint
+computed once (:func:`~qpguide.studies.expand.with_fingerprints`); the
+workers receive it with the run.
 """
 
 from __future__ import annotations
@@ -29,15 +35,16 @@ from typing import Any
 
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
+from qpguide.results.folder import ModelCopy, ResultsFolder
+from qpguide.results.provenance import run_provenance
 from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute_work, plan_work, run_robot
-from qpguide.studies.expand import RunSpec, expand
+from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
 from qpguide.studies.schema import Study
-from qpguide.studies.storage import ResultsFolder, run_provenance
 from qpguide.util import provenance
 
 __all__ = ["StudyOutcome", "run_study", "run_specs", "worker_pool", "feasibility_records",
-           "preflight", "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
+           "preflight", "study_models", "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
 
@@ -116,7 +123,7 @@ def feasibility_records(study: Study) -> list[dict[str, Any]]:
     """Eqs. (36)-(37) for every robot and reference of ``study`` (heading-independent)."""
     out = []
     for rs in study.robots:
-        robot = rs.load()
+        robot = robot_model(rs.path, rs.overrides)
         for ref in study.references:
             f = check_feasibility(robot, ref.build(), study.duration, study.dt)
             out.append({"robot": rs.name, "reference": ref.name,
@@ -124,6 +131,13 @@ def feasibility_records(study: Study) -> list[dict[str, Any]]:
                         "heading_load": f.heading_load, "heading_time": f.heading_time,
                         "feasible": f.feasible, "text": f.describe()})
     return out
+
+
+def study_models(study: Study) -> list[ModelCopy]:
+    """The robots of ``study`` as its results folder keeps them (model file, overrides and
+    the other files each is read from)."""
+    return [ModelCopy(rs.name, rs.path, rs.overrides,
+                      model_assets(robot_model(rs.path, rs.overrides))) for rs in study.robots]
 
 
 def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
@@ -313,7 +327,10 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         Bad arguments, a misspelt option (:func:`preflight`), or a results
         folder that cannot be written (a file in the way of it or of its
         ``runs/``, read-only, no space: checked before any run starts, and
-        again for every file written), naming the path.
+        again for every file written), naming the path; or a results folder
+        of another format (a record, pack or series written by another
+        version), naming the file and the command that rebuilds the folder,
+        ``qpguide run STUDY --fresh -o FOLDER`` (with ``fresh`` it is rebuilt).
     """
     return run_specs(study, expand(study), out, jobs=jobs, executor=executor,
                      scheduler=scheduler, progress=progress, fresh=fresh,
@@ -341,7 +358,7 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
     if executor == "process" and jobs == 1 and pool is None:
         executor = "serial"
     t0 = time.perf_counter()
-    specs = list(specs)
+    specs = with_fingerprints(specs)
     ids = [s.run_id for s in specs]
     if len(set(ids)) != len(ids):
         raise StudyError(f"{study.source}: two runs have the same id; give the entries "
@@ -352,16 +369,15 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
             warnings.warn(f"{study.source}: robot '{f['robot']}', reference "
                           f"'{f['reference']}': {f['text']}; the convergence guarantee of "
                           "the paper does not apply", stacklevel=2)
-    folder = ResultsFolder(out)
+    folder = ResultsFolder(out, rebuild=fresh)
     with folder.lock():
-        previous = folder.environment()
-        folder.prepare(study.text, study.robots, feas)
+        folder.prepare(study.text, study_models(study), feas)
         todo = []
         for s in specs:
             if fresh:
                 todo.append(s)
                 continue
-            reuse, problem = folder.check(s, s.fingerprint())
+            reuse, problem = folder.check(s.run_id, s.fingerprint())
             if problem is not None:
                 warnings.warn(problem, stacklevel=2)
             if not reuse:
@@ -390,10 +406,10 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
                     bar.update(outcome.record["status"] != "ok")
         finally:
             bar.close()
-        rows = folder.table_rows(specs, feas)
+        rows = folder.table_rows([(s.run_id, s.axes) for s in specs], feas)
         with folder.writing("the metrics table and the environment record"):
             files = folder.write_table(rows)
-            folder.write_environment(folder.summarise(specs, study.seed, previous))
+            folder.write_environment(folder.summarise(ids, study.seed))
             wall = time.perf_counter() - t0
             folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
                                  "runs": len(specs), "executed": len(todo),

@@ -1,0 +1,729 @@
+"""The results folder of a study: its one writer and reader, :class:`ResultsFolder`.
+
+Layout::
+
+    <results>/study.toml          the study file as run (verbatim)
+    <results>/environment.json    provenance of the runs present, versions, seed, format
+                                  (:mod:`qpguide.results.provenance`)
+    <results>/feasibility.json    eqs. (36)-(37) per robot and reference
+    <results>/timing.json         wall time of the last invocation, jobs, executor
+    <results>/models/<robot>.toml copies of the robot model files (for the report), with
+                                  <robot>.overrides.json and any other file it is read from
+    <results>/runs/<id>.npz       time series of one run (compact format,
+                                  :meth:`qpguide.SimResult.to_npz`)
+    <results>/runs/<id>.json      its record: description, fingerprint, status, metrics,
+                                  provenance, format, checksum of the ``.npz``
+    <results>/runs/batch-<h>.json the records of one batch of runs, together
+                                  (:mod:`qpguide.results.packs`)
+    <results>/metrics.csv         one row per run (and metrics.parquet)
+    <results>/.lock               held by the one writer (:meth:`ResultsFolder.lock`)
+
+The study runner (:mod:`qpguide.studies.runner`) writes the folder through
+this class and the report (:class:`qpguide.reporting.results.Results`)
+reads it through it; no other module opens its files.
+
+Writing
+-------
+Every file is written to a temporary name in the same folder and moved into
+place with :func:`os.replace`, so a killed study leaves whole files only. A
+run's record (its ``.json``, or its batch's pack) is written after its
+``.npz`` and marks it finished; a record lives in one place only. Before any
+run, :meth:`ResultsFolder.check_writable` makes the folder and ``runs/`` and
+creates and removes a file in each: a file in the way, a read-only folder or
+a full disk is a :class:`~qpguide.errors.StudyError` naming the path.
+
+Verified results
+----------------
+Every record has ``"format": 2`` (:data:`~qpguide.results.integrity.RECORD_FORMAT`)
+and, when its run kept a time series, the SHA-256 of its ``.npz``
+(``"series_sha256"``); the ``meta`` of the ``.npz`` keeps the run id and
+fingerprint of its record. A resumed study reuses a run only if its record
+parses, its fingerprint is the run's, its ``.npz`` has that checksum and its
+``meta`` names the same run and fingerprint (:meth:`ResultsFolder.check`);
+otherwise the run is computed again, with a warning naming the file when the
+file is damaged rather than merely out of date. The report checks the same
+and refuses a damaged folder.
+
+A file of another format (a record, a pack, a series, ``environment.json``
+or a model's overrides written by another version of qpguide) is never read:
+the folder is refused, naming the file and the command that rebuilds it,
+``qpguide run STUDY --fresh -o FOLDER``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import math
+import os
+import secrets
+import tomllib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from qpguide.errors import StudyError
+from qpguide.results.integrity import (
+    RECORD_FORMAT,
+    SERIES_CHECKSUM,
+    OtherFormatError,
+    format_problem,
+    record_problem,
+    series_bytes_problem,
+)
+from qpguide.results.packs import index_packs, pack_bytes, pack_name, read_pack
+from qpguide.results.provenance import summarise_provenance
+from qpguide.results.table import (
+    FEASIBILITY_COLUMNS,
+    METRIC_FIELDS,
+    TABLE_COLUMNS,
+    arrow_schema,
+    read_csv,
+    to_csv,
+)
+from qpguide.robot.loader import load_robot
+from qpguide.robot.model import Robot
+from qpguide.sim.result import SimResult
+from qpguide.util.atomic import atomic_write
+
+__all__ = ["ResultsFolder", "ModelCopy", "Outcome", "REQUIRED_FILES"]
+
+REQUIRED_FILES = ("study.toml", "environment.json", "feasibility.json", "metrics.csv")
+"""The files of a finished results folder (``timing.json`` is written last of all)."""
+
+
+def _json_bytes(obj: Any) -> bytes:
+    return (json.dumps(obj, indent=2, sort_keys=False, default=list) + "\n").encode()
+
+
+@dataclass(frozen=True)
+class ModelCopy:
+    """A robot of the study as the folder keeps it (:meth:`ResultsFolder.prepare`).
+
+    Attributes
+    ----------
+    name : str
+        Label of the robot axis.
+    path : Path
+        Its model file.
+    overrides : mapping
+        Dotted keys replacing the model file's values.
+    assets : tuple of Path
+        Other files the robot is read from (a user's MJCF).
+    """
+
+    name: str
+    path: Path
+    overrides: Mapping[str, Any]
+    assets: tuple[Path, ...] = ()
+
+
+class Outcome(Protocol):
+    """A computed run as the folder stores it (:class:`qpguide.studies.execute.RunOutcome`)."""
+
+    run_id: str
+    record: dict[str, Any]
+    npz: bytes | None
+
+
+class ResultsFolder:
+    """The one writer and reader of a study's results folder (the module docstring).
+
+    Parameters
+    ----------
+    root : str or Path
+        The folder.
+    rebuild : bool
+        The writer computes every run again (``qpguide run --fresh``): packs
+        of another format are removed instead of refused.
+    """
+
+    def __init__(self, root: str | Path, *, rebuild: bool = False) -> None:
+        self.root = Path(root)
+        self.runs = self.root / "runs"
+        self.models = self.root / "models"
+        self.rebuild = rebuild
+        self._packed: dict[str, tuple[Any, Path]] | None = None
+        self._holders: dict[str, set[Path]] = {}
+        self._records: dict[str, dict[str, Any]] = {}
+        self._damaged: list[tuple[Path, str]] = []
+        self.pack_problems: list[str] = []
+        """Packs that could not be read (their runs count as not run), one text each."""
+
+    def run_file(self, run_id: str, suffix: str) -> Path:
+        """``runs/<run_id><suffix>``."""
+        return self.runs / f"{run_id}{suffix}"
+
+    def refuse_format(self, path: Path, problem: str) -> StudyError:
+        """The error refusing a file of another format: it names the file and the rebuild."""
+        return StudyError(f"{path}: {problem}; this qpguide reads no results of another "
+                          f"format: rebuild the folder with `qpguide run STUDY --fresh -o "
+                          f"{self.root}` (STUDY: the study file of these results)")
+
+    def refuse_damage(self, path: Path, problem: str) -> StudyError:
+        """The error of the report refusing a damaged file: it names the file and the fix."""
+        return StudyError(f"{path}: {problem}; rerun `qpguide run STUDY -o {self.root}` (STUDY: "
+                          "the study file of these results) to recompute it")
+
+    # -- writing ---------------------------------------------------------------------------
+
+    def check_writable(self) -> None:
+        """Make the folder and ``runs/``, and create and remove a file in each.
+
+        Raises
+        ------
+        StudyError
+            A file is in the way of the folder or of ``runs/``, or a folder
+            cannot be created or written (read-only, no space left); the
+            message names the path.
+        """
+        fix = "choose another -o folder"
+        for d, what in ((self.root, "the results folder"), (self.runs, "its runs/ folder")):
+            if d.exists() and not d.is_dir():
+                raise StudyError(f"{d}: a file is in the way of {what}; move it away or "
+                                 f"{fix}")
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise StudyError(f"{exc.filename or d}: cannot create {what} "
+                                 f"({exc.strerror or exc}); {fix}") from None
+        for d in (self.root, self.runs):
+            probe = d / f".probe.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+            try:
+                fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                try:
+                    with os.fdopen(fd, "wb") as f:
+                        f.write(b"\0" * 4096)
+                        f.flush()
+                        os.fsync(f.fileno())
+                finally:
+                    probe.unlink(missing_ok=True)
+            except OSError as exc:
+                raise StudyError(f"{d}: cannot write to this folder ({exc.strerror or exc}); "
+                                 f"make it writable, free some space, or {fix}") from None
+
+    @contextlib.contextmanager
+    def writing(self, what: str) -> Iterator[None]:
+        """Turn an ``OSError`` while writing into a :class:`StudyError` naming the file."""
+        try:
+            yield
+        except StudyError:
+            raise
+        except OSError as exc:
+            path = exc.filename or self.root
+            raise StudyError(f"{path}: cannot write {what} ({exc.strerror or exc}); the "
+                             "finished runs are stored: free some space or make the folder "
+                             "writable, then rerun the same command to resume") from None
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold an exclusive lock on the folder (one writer at a time; POSIX ``flock``).
+
+        Raises
+        ------
+        StudyError
+            Another process holds the lock, or the folder cannot be written
+            (:meth:`check_writable`).
+        """
+        self.check_writable()
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            yield
+            return
+        try:
+            f = open(self.root / ".lock", "w")  # noqa: SIM115 - closed below
+        except OSError as exc:
+            raise StudyError(f"{self.root / '.lock'}: cannot create the lock file "
+                             f"({exc.strerror or exc}); choose another -o folder") from None
+        with f:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise StudyError(f"{self.root}: another 'qpguide run' is writing to this "
+                                 "results folder; wait for it, or use another -o folder"
+                                 ) from None
+            try:
+                yield
+            finally:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+    def prepare(self, study_text: str, models: Iterable[ModelCopy],
+                feasibility: list[dict[str, Any]]) -> None:
+        """Check the folder can be written, then write the study file, robot copies and
+        feasibility.
+
+        ``environment.json`` is not touched here: it describes the runs
+        present and is written at the end (:meth:`write_environment`).
+
+        Each robot gets its model file as it is (``models/<name>.toml``), a copy
+        of any other file it is read from (a user's MJCF, as
+        ``models/<name>.<file name>``), and ``models/<name>.overrides.json``:
+        the dotted keys that rebuild the study's robot from these copies (its
+        overrides, and the MJCF pointed at the copy). The overrides are written
+        first, so a copy never sits beside overrides of an older run.
+
+        Raises
+        ------
+        StudyError
+            The folder cannot be written (:meth:`check_writable`).
+        """
+        self.check_writable()
+        with self.writing("the study's files"):
+            atomic_write(self.root / "study.toml", study_text.encode())
+            atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
+            if self.models.exists() and not self.models.is_dir():
+                raise StudyError(f"{self.models}: a file is in the way of the models/ folder; "
+                                 "move it away or choose another -o folder")
+            for m in models:
+                overrides = dict(m.overrides)
+                for asset in m.assets:
+                    copy = f"{m.name}.{asset.name}"
+                    atomic_write(self.models / copy, asset.read_bytes())
+                    overrides["contact.mjcf"] = copy
+                atomic_write(self.models / f"{m.name}.overrides.json", _json_bytes(overrides))
+                atomic_write(self.models / f"{m.name}.toml", m.path.read_bytes())
+
+    def _stamp(self, outcome: Outcome) -> None:
+        """Give the record its format and the checksum of its series; write the series."""
+        outcome.record["format"] = RECORD_FORMAT
+        path = self.run_file(outcome.run_id, ".npz")
+        if outcome.npz is not None:
+            outcome.record[SERIES_CHECKSUM] = hashlib.sha256(outcome.npz).hexdigest()
+            atomic_write(path, outcome.npz)
+        else:
+            outcome.record.pop(SERIES_CHECKSUM, None)
+            path.unlink(missing_ok=True)
+        self._records.pop(outcome.run_id, None)
+
+    def store(self, outcome: Outcome) -> None:
+        """Write a run's time series (if any) and then its record, each atomically.
+
+        The record gets ``"format"`` and the SHA-256 of the series (``"series_sha256"``).
+
+        Raises
+        ------
+        StudyError
+            A file cannot be written (no space left, the folder became read-only).
+        """
+        with self.writing(f"run {outcome.run_id}"):
+            self._stamp(outcome)
+            atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
+            self._unpack({outcome.run_id})
+
+    def store_batch(self, outcomes: Sequence[Outcome]) -> None:
+        """Write the time series of a batch of runs (those that keep one), then their
+        records as one pack (:mod:`qpguide.results.packs`), each file atomically.
+
+        Records of these runs stored earlier elsewhere (their own ``.json``, or
+        another pack) are removed afterwards, so every record lives in one place.
+
+        Raises
+        ------
+        StudyError
+            A file cannot be written (no space left, the folder became read-only).
+        """
+        if len(outcomes) == 1:
+            self.store(outcomes[0])
+            return
+        ids = [o.run_id for o in outcomes]
+        self._packs()  # where these runs are stored now, read before anything is written
+        with self.writing(f"the batch of runs {ids[0]} ... ({len(ids)} runs)"):
+            for o in outcomes:
+                self._stamp(o)
+            path = self.runs / pack_name(ids)
+            atomic_write(path, pack_bytes({o.run_id: o.record for o in outcomes}))
+            for run_id in ids:
+                self.run_file(run_id, ".json").unlink(missing_ok=True)
+            self._unpack(set(ids), keep=path)
+            packed = self._packs()
+            for o in outcomes:
+                packed[o.run_id] = (o.record, path)
+                self._holders[o.run_id] = {path}
+
+    def _packs(self) -> dict[str, tuple[Any, Path]]:
+        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`).
+
+        Read once. The runs of a pack that cannot be read count as not run
+        (:meth:`damaged_packs`). Where a run is in
+        several packs (a write interrupted before the older copy was removed),
+        the newest pack's record counts; :meth:`_unpack` removes every copy.
+
+        Raises
+        ------
+        StudyError
+            A pack of another format (unless :attr:`rebuild`: then it is removed).
+        """
+        if self._packed is None:
+            index = index_packs(self.runs)
+            for path, problem in index.other_format:
+                if not self.rebuild:
+                    raise self.refuse_format(path, problem)
+                path.unlink(missing_ok=True)
+            self._packed, self._holders = index.records, index.holders
+            self._damaged = index.damaged
+        return self._packed
+
+    def damaged_packs(self) -> list[str]:
+        """Move each record pack that cannot be read aside (``<name>.damaged``, kept for
+        inspection, out of the way of the report; its runs are computed again), and say
+        what is wrong with it: one text each naming the file. For the writer."""
+        self._packs()
+        for path, problem in self._damaged:
+            self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
+                                      f"runs are computed again (the file is kept as "
+                                      f"{path.name}.damaged)")
+            with contextlib.suppress(OSError):
+                path.replace(path.with_name(path.name + ".damaged"))
+        self._damaged = []
+        return list(self.pack_problems)
+
+    def _unpack(self, run_ids: set[str], keep: Path | None = None) -> None:
+        """Remove ``run_ids`` from every pack but ``keep`` (they are stored anew)."""
+        packed = self._packs()
+        touched: set[Path] = set()
+        for r in run_ids:
+            touched |= self._holders.get(r, set())
+        if keep is not None:
+            touched.discard(keep)
+        for r in run_ids:
+            held = self._holders.get(r)
+            if held is not None:
+                held.intersection_update({keep} if keep is not None else set())
+                if not held:
+                    del self._holders[r]
+                    packed.pop(r, None)
+        for path in touched:
+            records, _ = read_pack(path)
+            if records is None:
+                continue
+            rest = {k: v for k, v in records.items() if k not in run_ids}
+            if rest:
+                atomic_write(path, pack_bytes(rest))
+            else:
+                path.unlink(missing_ok=True)
+
+    def write_table(self, rows: list[dict[str, Any]]) -> list[str]:
+        """Write ``metrics.csv`` and ``metrics.parquet``; returns the files written."""
+        atomic_write(self.root / "metrics.csv", to_csv(rows).encode())
+        written = ["metrics.csv"]
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            return written
+        table = pa.Table.from_pylist([{k: r[k] for k in TABLE_COLUMNS} for r in rows],
+                                     schema=arrow_schema(pa))
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink)
+        atomic_write(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
+        written.append("metrics.parquet")
+        return written
+
+    def write_environment(self, environment: dict[str, Any]) -> None:
+        """Write ``environment.json`` (:meth:`summarise`)."""
+        atomic_write(self.root / "environment.json", _json_bytes(environment))
+
+    def write_timing(self, timing: dict[str, Any]) -> None:
+        """Write ``timing.json``: wall time, executor, jobs and run counts of the invocation."""
+        atomic_write(self.root / "timing.json", _json_bytes(timing))
+
+    # -- records ---------------------------------------------------------------------------
+
+    def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, Path, str | None]:
+        """The stored record of a run, where it is and ``None``; or ``None``, the file and
+        what is wrong with it (``None``, the file and ``None``: there is no record).
+        ``runs/<id>.json`` first, then the record packs.
+
+        Raises
+        ------
+        StudyError
+            The record is of another format (:meth:`refuse_format`).
+        """
+        path = self.run_file(run_id, ".json")
+        if run_id in self._records:
+            return self._records[run_id], path, None
+        try:
+            with open(path, encoding="utf-8") as f:
+                rec = json.load(f)
+        except FileNotFoundError:
+            packed = self._packs().get(run_id)
+            if packed is None:
+                return None, path, None
+            rec, pack = packed
+            path = pack
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            return None, path, f"is not a readable JSON record ({type(exc).__name__}: {exc})"
+        where = "" if path.suffix == ".json" and path.stem == run_id else \
+            f"(in the pack {path.name}) "
+        if isinstance(rec, dict):
+            problem = format_problem(rec.get("format"), RECORD_FORMAT, "a run record")
+            if problem is not None:
+                raise self.refuse_format(path, f"the record of run {run_id} {where}{problem}")
+        problem = record_problem(rec, run_id)
+        if problem is not None:
+            return None, path, f"{where}{problem}"
+        self._records[run_id] = rec
+        return rec, path, None
+
+    def record(self, run_id: str) -> dict[str, Any] | None:
+        """The stored record of a run, or ``None`` (none, or one that does not parse:
+        :func:`~qpguide.results.integrity.record_problem`).
+
+        Raises
+        ------
+        StudyError
+            The record is of another format.
+        """
+        return self._read_record(run_id)[0]
+
+    def check(self, run_id: str, fingerprint: str) -> tuple[bool, str | None]:
+        """Whether run ``run_id`` can be reused, and a warning if its files are damaged.
+
+        Returns
+        -------
+        reuse : bool
+            The run finished with status ``"ok"`` and this fingerprint, and
+            its ``.npz`` belongs to its record.
+        warning : str or None
+            Why the run is computed again when a file is damaged, edited or
+            does not belong to its run (naming the file); ``None`` when it is
+            reused, has no record, failed, or was computed for another study
+            or robot (the usual reasons to run it again).
+
+        Raises
+        ------
+        StudyError
+            A record or series of another format (:meth:`refuse_format`).
+        """
+        npz_path = self.run_file(run_id, ".npz")
+        rerun = "; computing the run again"
+        rec, path, problem = self._read_record(run_id)
+        if problem is not None:
+            return False, f"{path}: the run's record {problem}{rerun}"
+        if rec is None or rec["status"] != "ok":
+            return False, None
+        if rec["fingerprint"] == fingerprint and rec["series"] == "none":
+            return True, None  # metrics only: there is no time series to check
+        if rec["series"] == "none":
+            return False, None
+        problem = self._series_problem(npz_path, run_id, fingerprint, rec[SERIES_CHECKSUM])
+        if rec["fingerprint"] != fingerprint:
+            # a changed study or robot, unless the series says the record was edited
+            if problem is None:
+                return False, (f"{path}: the run's record has fingerprint "
+                               f"{rec['fingerprint']!r}, its time series {fingerprint!r} "
+                               f"(the record was edited){rerun}")
+            return False, None
+        if problem is not None:
+            return False, f"{npz_path}: the run's time series {problem}{rerun}"
+        return True, None
+
+    def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
+                        ) -> str | None:
+        """What is wrong with ``path`` as the series of this run, or ``None``.
+
+        Raises
+        ------
+        StudyError
+            The file has its checksum but is of another format.
+        """
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return "is missing"
+        except OSError as exc:
+            return f"cannot be read ({exc.strerror or exc})"
+        try:
+            return series_bytes_problem(data, run_id, fingerprint, checksum)
+        except OtherFormatError as exc:
+            raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
+                                     ) from None
+
+    def summarise(self, run_ids: Sequence[str], seed: int | None) -> dict[str, Any]:
+        """The ``environment.json`` of the runs ``run_ids`` present (those without a record
+        are left out; :func:`~qpguide.results.provenance.summarise_provenance`)."""
+        stamps = []
+        for run_id in run_ids:
+            rec = self.record(run_id)
+            if rec is not None:
+                stamps.append(rec["provenance"])
+        return summarise_provenance(stamps, seed)
+
+    def table_rows(self, runs: Sequence[tuple[str, Mapping[str, Any]]],
+                   feasibility: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        """One row of ``metrics.csv`` per run (run id, its axes) that has a record, in order."""
+        feas = {(f["robot"], f["reference"]): f for f in feasibility}
+        rows = []
+        for run_id, axes in runs:
+            rec = self.record(run_id)
+            if rec is None:
+                continue
+            f = feas.get((axes["robot"], axes["reference"]), {})
+            row: dict[str, Any] = {"run_id": run_id, **axes, "status": rec["status"],
+                                   "error": rec["error"]}
+            row.update({k: rec["metrics"].get(k, math.nan) for k in METRIC_FIELDS})
+            row.update({k: f.get(k, math.nan) for k in FEASIBILITY_COLUMNS})
+            row["wall_time"] = rec["wall_time"]
+            row["n_warnings"] = len(rec["warnings"])
+            rows.append(row)
+        return rows
+
+    # -- reading (the report) ----------------------------------------------------------------
+
+    def require_complete(self) -> None:
+        """Check the folder exists and holds :data:`REQUIRED_FILES` of this format.
+
+        Raises
+        ------
+        StudyError
+            The folder is missing or incomplete, or its ``environment.json``
+            is of another format.
+        """
+        if not self.root.is_dir():
+            raise StudyError(f"{self.root}: results folder not found (run 'qpguide run "
+                             "STUDY.toml' first, or check the path)")
+        missing = [n for n in REQUIRED_FILES if not (self.root / n).exists()]
+        if missing:
+            raise StudyError(f"{self.root}: not a complete results folder, missing "
+                             f"{', '.join(missing)} (rerun 'qpguide run' on the study to "
+                             "finish it)")
+        env = self.read_json("environment.json")
+        found = env.get("format") if isinstance(env, dict) else None
+        problem = format_problem(found, RECORD_FORMAT, "a results folder")
+        if problem is not None:
+            raise self.refuse_format(self.root / "environment.json", problem)
+
+    def read_json(self, name: str) -> Any:
+        """A JSON file of the folder, parsed.
+
+        Raises
+        ------
+        StudyError
+            It is missing or not JSON, naming it.
+        """
+        p = self.root / name
+        try:
+            with open(p, encoding="utf-8") as f:
+                return json.load(f)
+        except FileNotFoundError:
+            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
+                             ) from None
+        except (OSError, ValueError) as exc:
+            raise self.refuse_damage(p, f"not readable JSON ({type(exc).__name__}: {exc})"
+                                     ) from None
+
+    def environment(self) -> dict[str, Any] | None:
+        """The stored ``environment.json``, or ``None`` (none yet, or not readable)."""
+        try:
+            env = self.read_json("environment.json")
+        except StudyError:
+            return None
+        return env if isinstance(env, dict) else None
+
+    def timing(self) -> dict[str, Any]:
+        """``timing.json``, or ``{}`` before the first invocation finished."""
+        if not (self.root / "timing.json").exists():
+            return {}
+        t: dict[str, Any] = self.read_json("timing.json")
+        return t
+
+    def study(self) -> dict[str, Any]:
+        """The study file as run, parsed."""
+        with open(self.root / "study.toml", "rb") as f:
+            return tomllib.load(f)
+
+    def table(self) -> list[dict[str, Any]]:
+        """The rows of ``metrics.csv``, numbers as numbers."""
+        return read_csv(self.root / "metrics.csv")
+
+    def verified_record(self, run_id: str) -> dict[str, Any]:
+        """The record of a run, for the report.
+
+        Raises
+        ------
+        StudyError
+            The record is missing, is not JSON, lacks a key or has one of the
+            wrong type (:meth:`refuse_damage`), or is of another format.
+        """
+        rec, path, problem = self._read_record(run_id)
+        if problem is not None:
+            raise self.refuse_damage(path, f"the run's record {problem}")
+        if rec is None:
+            if self._damaged:
+                pack, why = self._damaged[0]
+                raise self.refuse_damage(pack, f"the pack of run records {why}")
+            raise self.refuse_damage(path, "the record of this run is missing")
+        return rec
+
+    def verified_series(self, run_id: str) -> bytes:
+        """The bytes of ``runs/<id>.npz``, checked against the run's record.
+
+        Raises
+        ------
+        StudyError
+            The run kept no series, or its file is missing, damaged, of another
+            run or fingerprint, or of another format.
+        """
+        rec = self.verified_record(run_id)
+        path = self.run_file(run_id, ".npz")
+        if rec["series"] == "none" or rec["status"] != "ok":
+            raise StudyError(f"{self.root}: run {run_id} kept its metrics only ([storage] "
+                             "series = \"none\" in the study, or a failed run); set series = "
+                             "\"full\" or \"decimated\" and rerun the study for its time series")
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise self.refuse_damage(path, "the time series of this finished run is missing"
+                                     ) from None
+        except OSError as exc:
+            raise self.refuse_damage(path, f"the run's time series cannot be read "
+                                     f"({exc.strerror or exc})") from None
+        try:
+            problem = series_bytes_problem(data, run_id, rec["fingerprint"], rec[SERIES_CHECKSUM])
+        except OtherFormatError as exc:
+            raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
+                                     ) from None
+        if problem is not None:
+            raise self.refuse_damage(path, f"the run's time series {problem}")
+        return data
+
+    def series(self, run_id: str) -> SimResult:
+        """The time series of a run, verified (:meth:`verified_series`) and decoded."""
+        data = self.verified_series(run_id)
+        try:
+            return SimResult.from_npz(io.BytesIO(data))
+        except ValueError as exc:
+            raise self.refuse_damage(self.run_file(run_id, ".npz"),
+                                     f"the run's time series cannot be decoded ({exc})"
+                                     ) from None
+
+    def model_overrides(self, name: str) -> dict[str, Any]:
+        """The dotted keys that rebuild robot ``name`` from its copy in ``models/``.
+
+        Raises
+        ------
+        StudyError
+            ``models/<name>.overrides.json`` is missing (a folder of an older
+            format) or not a JSON table.
+        """
+        extra = self.models / f"{name}.overrides.json"
+        try:
+            data = json.loads(extra.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise self.refuse_format(extra, "missing: the copy of robot "
+                                     f"'{name}' of a folder of an older format") from None
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"{extra}: not valid JSON ({exc}); run the study again to "
+                             "rewrite it") from None
+        if not isinstance(data, dict):
+            raise StudyError(f"{extra}: must be a JSON object of dotted keys; run the study "
+                             "again to rewrite it")
+        return data
+
+    def robot(self, name: str) -> Robot:
+        """The robot model as copied into the folder, with the study's overrides."""
+        return load_robot(self.models / f"{name}.toml", overrides=self.model_overrides(name))

@@ -1,0 +1,112 @@
+"""Provenance of a results folder: which code computed its runs, and when.
+
+Each run record has ``"provenance"`` (:func:`run_provenance`): the git
+revision (``git_revision``, without ``+dirty``), ``dirty`` (uncommitted
+changes to the package, models, studies or ``pyproject.toml``; ``None``
+outside git), ``date`` (UTC) and the package versions and machine of the
+invocation that computed the run. A reused run keeps its record untouched.
+``environment.json`` is written at the end of every invocation from the
+records of the study's runs only (:func:`summarise_provenance`), so an
+invocation that reuses every run writes it unchanged: ``git_revision``
+(with ``+dirty``) when all runs share one revision, else ``"mixed: ..."``;
+``date`` the latest and ``first_date`` the earliest computation date;
+``versions`` and ``machine`` those of the latest computation;
+``provenance`` the runs per revision and date range and a sentence
+(``text``) such as "110 runs computed at a07be60 (clean) on 2026-12-15
+11:13 UTC".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from qpguide.results.integrity import RECORD_FORMAT
+
+__all__ = ["run_provenance", "summarise_provenance", "describe_provenance"]
+
+
+def run_provenance(environment: dict[str, Any]) -> dict[str, Any]:
+    """What a run's record keeps of the environment of the invocation that computed it."""
+    rev = str(environment.get("git_revision", "unknown"))
+    dirty: bool | None = rev.endswith("+dirty")
+    rev = rev.removesuffix("+dirty")
+    if rev == "unknown":
+        dirty = None
+    return {"git_revision": rev, "dirty": dirty, "date": str(environment.get("date", "")),
+            "versions": environment.get("versions", {}),
+            "machine": environment.get("machine", {})}
+
+
+def _revision_text(rev: str, dirty: bool | None) -> str:
+    if rev == "unknown" or not rev:
+        return "an unknown revision (not a git checkout)"
+    state = "uncommitted changes" if dirty else "clean"
+    return f"{rev[:7]} ({state})"
+
+
+def _date_text(first: str, last: str) -> str:
+    a, b = first[:16], last[:16]  # minutes: "2026-12-15 11:13"
+    if not a:
+        return "an unknown date"
+    if a == b:
+        return f"{a} UTC"
+    return f"{a} - {b} UTC" if a[:10] != b[:10] else f"{a} - {b[11:]} UTC"
+
+
+def describe_provenance(groups: Sequence[dict[str, Any]], total: int) -> str:
+    """One sentence: how many runs were computed at which revision, when.
+
+    ``groups`` as in ``environment.json`` (``provenance.groups``): one per
+    revision and dirty state, with ``runs``, ``first`` and ``last`` dates.
+    """
+    if not groups:
+        return "no runs"
+    parts = [f"{g['runs']} {'run' if g['runs'] == 1 else 'runs'} computed at "
+             f"{_revision_text(g['git_revision'], g['dirty'])} on "
+             f"{_date_text(g['first'], g['last'])}" for g in groups]
+    if len(parts) == 1:
+        return parts[0]
+    return f"{total} runs: " + "; ".join(parts)
+
+
+def summarise_provenance(stamps: Sequence[dict[str, Any]], seed: int | None) -> dict[str, Any]:
+    """``environment.json`` from the provenance of each run present (the module docstring).
+
+    It has ``"format"``: the format of the folder
+    (:data:`~qpguide.results.integrity.RECORD_FORMAT`).
+    """
+    groups: dict[tuple[str, bool | None], dict[str, Any]] = {}
+    for p in stamps:
+        key = (str(p.get("git_revision", "unknown")), p.get("dirty"))
+        date = str(p.get("date", ""))
+        g = groups.setdefault(key, {"git_revision": key[0], "dirty": key[1], "runs": 0,
+                                    "first": date, "last": date})
+        g["runs"] += 1
+        g["first"] = min(g["first"], date)
+        g["last"] = max(g["last"], date)
+    ordered = sorted(groups.values(), key=lambda g: (g["first"], g["git_revision"]))
+    latest = max(stamps, key=lambda p: str(p.get("date", "")), default=run_provenance({}))
+
+    def full(g: dict[str, Any]) -> str:
+        return g["git_revision"] + ("+dirty" if g["dirty"] else "")
+
+    if len(ordered) == 1:
+        revision = full(ordered[0])
+    elif ordered:
+        revision = "mixed: " + ", ".join(f"{g['runs']} at {full(g)}" for g in ordered)
+    else:
+        revision = "unknown"
+    prov: dict[str, Any] = {"runs": len(stamps), "groups": ordered,
+                            "text": describe_provenance(ordered, len(stamps))}
+    return {
+        "format": RECORD_FORMAT,
+        "versions": latest.get("versions", {}),
+        "git_revision": revision,
+        "dirty": any(bool(g["dirty"]) for g in ordered),
+        "seed": seed,
+        "date": max((g["last"] for g in ordered), default=""),
+        "first_date": min((g["first"] for g in ordered), default=""),
+        "machine": latest.get("machine", {}),
+        "provenance": prov,
+    }
