@@ -130,6 +130,30 @@ def test_non_finite_values_and_file_objects(tmp_path: Path) -> None:
     assert odd[3] == np.inf and odd[4] == -2.0
 
 
+@pytest.mark.parametrize(("version", "word"), [(1, "older"), (3, "newer")])
+def test_a_compact_file_of_another_version_is_refused_by_name(
+        tmp_path: Path, version: int, word: str) -> None:
+    robot = qpguide.load_robot(MODELS / "volksbot.toml")
+    ref = qpguide.references.circle(radius=1.0, speed=0.2, heading=0.0)
+    res = simulate(robot, qpguide.make_controller("sigma", robot), ref, POSE0, 0.2, 0.01)
+    buf = io.BytesIO()
+    res.to_npz(buf, compact=True)
+    buf.seek(0)
+    with np.load(buf) as z:
+        header = json.loads(bytes(z["header_json"]).decode())
+        payload = z["payload"]
+    header["storage"]["format"] = version
+    path = tmp_path / "other.npz"
+    with open(path, "wb") as f:
+        np.savez(f, header_json=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+                 payload=payload)
+    with pytest.raises(ValueError, match=f"of format {version}, {word} than this qpguide's 2"
+                       ) as err:
+        SimResult.from_npz(path)
+    assert str(err.value).startswith(f"{path}: ")
+    assert "--fresh" in str(err.value)
+
+
 def test_plain_files_load(tmp_path: Path) -> None:
     robot = qpguide.load_robot(MODELS / "volksbot.toml")
     ref = qpguide.references.circle(radius=1.0, speed=0.2, heading=0.0)

@@ -1,32 +1,15 @@
-"""The design folder: what ``qpguide tune`` writes, and ``qpguide report`` reads.
+"""The design folder's contents: what ``qpguide tune`` writes and ``qpguide report`` reads.
 
-Layout::
-
-    <design>/design.json         the design: objective, constraints, optimiser, timing,
-                                 and per problem its best design, baseline, convergence,
-                                 Pareto front, sensitivity sweeps and the metrics of the
-                                 best and the baseline design on every scenario
-    <design>/evaluations.json    every evaluation: problem, candidate id, role, batch,
-                                 values, objective, second objective, feasibility,
-                                 violation per constraint, failing scenarios
-    <design>/evaluations.csv     the same, one row per evaluation (a column per variable)
-    <design>/tuned/<study>_<label>_<priority>.toml
-                                 a study file that runs the best design of a problem
-    <design>/evaluations/        a results folder (qpguide.studies.storage) holding every
-                                 run of every candidate, <candidate>.<run id>
-    <design>/report.pdf          the report (qpguide report <design>)
-
-``design.json`` has ``"kind": "qpguide-design"``, by which ``qpguide
-report`` tells a design folder from a study's. Every file is written
-atomically; floats are written as JSON numbers (``NaN`` and ``Infinity``
-where a value is undefined or infinite).
+The layout, the format and the files are
+:class:`qpguide.results.design.DesignFolder`'s, which writes and reads them;
+this module turns a :class:`~qpguide.design.result.DesignResult` into the
+documents it writes.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -34,19 +17,11 @@ from typing import Any
 from qpguide.design.evaluate import Evaluation
 from qpguide.design.result import DesignResult, ProblemResult
 from qpguide.design.schema import DesignSpec, Objective
+from qpguide.results.design import DESIGN_FORMAT as FORMAT
+from qpguide.results.design import DESIGN_KIND, EVALUATIONS_FOLDER, DesignFolder
 from qpguide.studies.schema import Study
-from qpguide.util.atomic import atomic_write
-from qpguide.util.jsonable import jsonable
 
 __all__ = ["write_design_folder", "DESIGN_KIND", "FORMAT", "EVALUATIONS_FOLDER"]
-
-DESIGN_KIND = "qpguide-design"
-FORMAT = 1
-EVALUATIONS_FOLDER = "evaluations"
-
-
-def _json(obj: Any) -> bytes:
-    return (json.dumps(jsonable(obj), indent=1) + "\n").encode()
 
 
 def _objective(o: Objective) -> dict[str, Any]:
@@ -116,7 +91,6 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
     root = result.folder
     records = [evaluation_record(e) for pr in result.problems.values() for e in pr.history]
     doc = {
-        "kind": DESIGN_KIND, "format": FORMAT,
         "study": {"name": study.name, "description": study.description,
                   "source": str(study.source), "duration": study.duration, "dt": study.dt,
                   "position_tol": study.position_tol, "heading_tol": study.heading_tol,
@@ -132,8 +106,4 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
         "timing": dict(timing),
         "problems": [_problem(pr, root) for pr in result.problems.values()],
     }
-    files = [root / "evaluations.json", root / "evaluations.csv", root / "design.json"]
-    atomic_write(files[0], _json(records))
-    atomic_write(files[1], _csv(records).encode())
-    atomic_write(files[2], _json(doc))  # last: marks the folder complete
-    return files
+    return DesignFolder(root).write(doc, records, _csv(records))

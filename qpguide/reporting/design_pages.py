@@ -1,7 +1,8 @@
 """The report of a design folder (``qpguide tune``): tables, pages and the PDF.
 
-Reads the files :mod:`qpguide.design.folder` writes (``design.json``,
-``evaluations.json``, ``evaluations/environment.json``) and nothing else, so
+Reads, through :class:`qpguide.results.design.DesignFolder`, the files
+``qpguide tune`` writes (``design.json``, ``evaluations.json``,
+``evaluations/environment.json``) and nothing else, so
 the report can be rebuilt from the folder alone; the same folder gives the
 same bytes (the PDF dates are those of the evaluations). Pages: a summary of
 every problem (study's values against tuned ones), then per problem the
@@ -20,7 +21,6 @@ import json
 import math
 import textwrap
 from collections.abc import Iterator, Mapping, Sequence
-from functools import cached_property
 from pathlib import Path
 from typing import Any, cast
 
@@ -29,33 +29,20 @@ from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 
-from qpguide.errors import StudyError
 from qpguide.reporting.layout import page
 from qpguide.reporting.style import RC, style_table_cells
 from qpguide.reporting.tables import Table
+from qpguide.results.design import DESIGN_KIND, is_design_folder
+from qpguide.results.design import DesignFolder as DesignFiles
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
            "design_pages", "write_design_pdf", "DESIGN_KIND"]
 
-DESIGN_KIND = "qpguide-design"
-"""``design.json["kind"]`` of a design folder (:mod:`qpguide.design.folder`)."""
-
 Doc = dict[str, Any]
 
 _UNITS = {"settle": "s", "iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
           "iae_low": "", "peak_e_r": "m", "peak_e_phi": "rad", "peak_wheel_accel": "rad/s^2"}
-
-
-def is_design_folder(folder: str | Path) -> bool:
-    """Whether ``folder`` holds a ``design.json`` of ``qpguide tune``."""
-    p = Path(folder) / "design.json"
-    if not p.is_file():
-        return False
-    try:
-        return json.loads(p.read_text(encoding="utf-8")).get("kind") == DESIGN_KIND
-    except (OSError, ValueError, AttributeError):
-        return False
 
 
 def _unit(metric: str) -> str:
@@ -81,34 +68,19 @@ def _values(values: Mapping[str, float]) -> str:
     return ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
 
 
-class DesignFolder:
-    """A design folder, read.
+class DesignFolder(DesignFiles):
+    """A design folder, read (through :class:`qpguide.results.design.DesignFolder`).
 
     Raises
     ------
     StudyError
-        Not a design folder, or a file that does not parse; naming the file.
+        Not a design folder, a file that does not parse, or a folder of
+        another format; naming the file.
     """
 
     def __init__(self, root: str | Path) -> None:
-        self.root = Path(root)
-        if not is_design_folder(self.root):
-            raise StudyError(f"{self.root}: not a design folder (no design.json of 'qpguide "
-                             "tune'; run 'qpguide tune STUDY.toml' first)")
-        self.doc: Doc = self._read("design.json")
-        evals = self._read("evaluations.json")
-        self.evaluations: list[Doc] = list(evals) if isinstance(evals, list) else []
-
-    def _read(self, name: str) -> Any:
-        p = self.root / name
-        try:
-            return json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise StudyError(f"{p}: missing (rerun 'qpguide tune' on the study to write "
-                             "it)") from None
-        except (OSError, ValueError) as exc:
-            raise StudyError(f"{p}: cannot be read ({exc}); rerun 'qpguide tune' on the "
-                             "study (the stored runs are reused)") from None
+        super().__init__(root)
+        self.doc  # noqa: B018 - read now: a folder that is not one fails here
 
     @property
     def name(self) -> str:
@@ -117,15 +89,6 @@ class DesignFolder:
     @property
     def problems(self) -> list[Doc]:
         return list(self.doc["problems"])
-
-    @cached_property
-    def environment(self) -> Doc:
-        p = self.root / "evaluations" / "environment.json"
-        try:
-            env = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return {}
-        return env if isinstance(env, dict) else {}
 
     def of(self, problem: str) -> list[Doc]:
         """The evaluations of a problem, in order."""

@@ -158,10 +158,19 @@ class ResultsFolder:
         return self.runs / f"{run_id}{suffix}"
 
     def refuse_format(self, path: Path, problem: str) -> StudyError:
-        """The error refusing a file of another format: it names the file and the rebuild."""
+        """The error refusing a file of another format: it names the file and the rebuild.
+
+        The rebuild is ``qpguide run STUDY --fresh -o FOLDER``; for the
+        evaluations of a design folder, ``qpguide tune STUDY --fresh -o DESIGN``.
+        """
+        design = self.root.parent
+        if self.root.name == "evaluations" and (design / "design.json").is_file():
+            command, what = f"qpguide tune STUDY --fresh -o {design}", "design"
+        else:
+            command, what = f"qpguide run STUDY --fresh -o {self.root}", "results"
         return StudyError(f"{path}: {problem}; this qpguide reads no results of another "
-                          f"format: rebuild the folder with `qpguide run STUDY --fresh -o "
-                          f"{self.root}` (STUDY: the study file of these results)")
+                          f"format: rebuild the folder with `{command}` (STUDY: the study "
+                          f"file of these {what})")
 
     def refuse_damage(self, path: Path, problem: str) -> StudyError:
         """The error of the report refusing a damaged file: it names the file and the fix."""

@@ -172,14 +172,17 @@ class SimResult:
 
     @classmethod
     def from_npz(cls, path: str | Path | BinaryIO) -> SimResult:
-        """Read a file written by :meth:`to_npz` (either format, and files of earlier versions).
+        """Read a file written by :meth:`to_npz` (plain, or compact of :data:`COMPACT_FORMAT`).
+
+        A results folder keeps the compact format only, and checks it before
+        this reads it (:class:`qpguide.results.folder.ResultsFolder`).
 
         Raises
         ------
         ValueError
             The file is not a SimResult ``.npz`` (not a zip, truncated,
-            damaged, entries missing or malformed) or is of a newer format;
-            the message names the file.
+            damaged, entries missing or malformed) or is compact of another
+            format version; the message names the file.
         OSError
             The file cannot be opened (missing, no permission).
         """
@@ -197,7 +200,7 @@ class SimResult:
                        fallbacks=int(header["fallbacks"]), meta=dict(header["meta"]),
                        signals=signals)
         except (FileNotFoundError, PermissionError, IsADirectoryError, _NewerFormatError):
-            raise  # cannot be opened, or a newer format: not damage, and named already
+            raise  # cannot be opened, or another format: not damage, and named already
         except (ValueError, KeyError, TypeError, IndexError, AttributeError, EOFError,
                 zipfile.BadZipFile, zlib.error, OSError) as exc:
             raise ValueError(f"{name}: not a readable SimResult file ({type(exc).__name__}: "
@@ -419,9 +422,12 @@ def _decode_compact(storage: dict[str, Any], payload: NDArray[np.uint8], path: A
                     ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
     fmt = storage.get("format")
     if fmt != COMPACT_FORMAT:
-        raise _NewerFormatError(f"{path}: SimResult file format {fmt!r}, this qpguide reads "
-                         f"{COMPACT_FORMAT} and the plain format (update qpguide, or rerun "
-                         "the study with --fresh)")
+        newer = isinstance(fmt, int) and fmt > COMPACT_FORMAT
+        raise _NewerFormatError(f"{path}: compact SimResult file of format {fmt!r}, "
+                                f"{'newer' if newer else 'older'} than this qpguide's "
+                                f"{COMPACT_FORMAT} ({'update qpguide, or ' if newer else ''}"
+                                "rebuild its results folder with `qpguide run STUDY --fresh "
+                                "-o FOLDER`)")
     raw = payload.tobytes()
     kw: dict[str, Any] = {}
     signals: dict[str, NDArray[Any]] = {}

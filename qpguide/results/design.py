@@ -1,0 +1,149 @@
+"""The design folder of ``qpguide tune``: its one writer and reader, :class:`DesignFolder`.
+
+Layout::
+
+    <design>/design.json         the design: objective, constraints, optimiser, timing,
+                                 and per problem its best design, baseline, convergence,
+                                 Pareto front, sensitivity sweeps and the metrics of the
+                                 best and the baseline design on every scenario
+    <design>/evaluations.json    every evaluation: problem, candidate id, role, batch,
+                                 values, objective, second objective, feasibility,
+                                 violation per constraint, failing scenarios
+    <design>/evaluations.csv     the same, one row per evaluation (a column per variable)
+    <design>/tuned/<study>_<label>_<priority>.toml
+                                 a study file that runs the best design of a problem
+    <design>/evaluations/        a results folder (:class:`~qpguide.results.folder.ResultsFolder`)
+                                 holding every run of every candidate, <candidate>.<run id>
+    <design>/report.pdf          the report (qpguide report <design>)
+
+``design.json`` has ``"kind": "qpguide-design"`` (:data:`DESIGN_KIND`), by
+which ``qpguide report`` tells a design folder from a study's, and
+``"format"`` (:data:`DESIGN_FORMAT`): a folder of another format is refused,
+naming the file and the command that rebuilds it. Every file is written
+atomically, ``design.json`` last (it marks the folder complete); floats are
+written as JSON numbers (``NaN`` and ``Infinity`` where a value is undefined
+or infinite).
+
+The design (:func:`qpguide.design.folder.write_design_folder`) writes the
+folder through this class and the report
+(:mod:`qpguide.reporting.design_pages`) reads it through it.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from qpguide.errors import StudyError
+from qpguide.results.folder import ResultsFolder
+from qpguide.results.integrity import format_problem
+from qpguide.util.atomic import atomic_write
+from qpguide.util.jsonable import jsonable
+
+__all__ = ["DesignFolder", "is_design_folder", "DESIGN_KIND", "DESIGN_FORMAT",
+           "EVALUATIONS_FOLDER"]
+
+DESIGN_KIND = "qpguide-design"
+"""``design.json["kind"]`` of a design folder."""
+
+DESIGN_FORMAT = 2
+"""``design.json["format"]``: the version of the design folder's files (2: its
+evaluations are a results folder of run records of format 2,
+:data:`~qpguide.results.integrity.RECORD_FORMAT`)."""
+
+EVALUATIONS_FOLDER = "evaluations"
+"""The results folder of the candidates' runs, inside the design folder."""
+
+Doc = dict[str, Any]
+
+
+def is_design_folder(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a ``design.json`` of ``qpguide tune``."""
+    p = Path(folder) / "design.json"
+    if not p.is_file():
+        return False
+    try:
+        return json.loads(p.read_text(encoding="utf-8")).get("kind") == DESIGN_KIND
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+class DesignFolder:
+    """A design folder: written by ``qpguide tune``, read by its report.
+
+    Parameters
+    ----------
+    root : str or Path
+        The folder.
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.evaluations_folder = ResultsFolder(self.root / EVALUATIONS_FOLDER)
+        """The results folder of every candidate's runs."""
+
+    # -- writing ---------------------------------------------------------------------------
+
+    def write(self, doc: Doc, evaluations: list[Doc], evaluations_csv: str) -> list[Path]:
+        """Write ``evaluations.json``, ``evaluations.csv`` and then ``design.json``.
+
+        ``doc`` gets ``"kind"`` and ``"format"``. Returns the files written.
+        """
+        files = [self.root / "evaluations.json", self.root / "evaluations.csv",
+                 self.root / "design.json"]
+        atomic_write(files[0], _json(evaluations))
+        atomic_write(files[1], evaluations_csv.encode())
+        atomic_write(files[2], _json({"kind": DESIGN_KIND, "format": DESIGN_FORMAT, **doc}))
+        return files
+
+    # -- reading ---------------------------------------------------------------------------
+
+    def _read(self, name: str) -> Any:
+        p = self.root / name
+        try:
+            return json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise StudyError(f"{p}: missing (rerun 'qpguide tune' on the study to write "
+                             "it)") from None
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"{p}: cannot be read ({exc}); rerun 'qpguide tune' on the "
+                             "study (the stored runs are reused)") from None
+
+    @cached_property
+    def doc(self) -> Doc:
+        """``design.json``, parsed.
+
+        Raises
+        ------
+        StudyError
+            Not a design folder, a file that does not parse, or a folder of
+            another format; naming the file.
+        """
+        if not is_design_folder(self.root):
+            raise StudyError(f"{self.root}: not a design folder (no design.json of 'qpguide "
+                             "tune'; run 'qpguide tune STUDY.toml' first)")
+        doc: Doc = self._read("design.json")
+        problem = format_problem(doc.get("format"), DESIGN_FORMAT, "a design folder")
+        if problem is not None:
+            raise StudyError(f"{self.root / 'design.json'}: {problem}; this qpguide reads no "
+                             "design of another format: rebuild the folder with `qpguide "
+                             f"tune STUDY --fresh -o {self.root}` (STUDY: the study file of "
+                             "this design)")
+        return doc
+
+    @cached_property
+    def evaluations(self) -> list[Doc]:
+        """``evaluations.json``: every evaluation, in order."""
+        evals = self._read("evaluations.json")
+        return list(evals) if isinstance(evals, list) else []
+
+    @cached_property
+    def environment(self) -> Doc:
+        """``environment.json`` of the evaluations' results folder, or ``{}``."""
+        return self.evaluations_folder.environment() or {}
+
+
+def _json(obj: Any) -> bytes:
+    return (json.dumps(jsonable(obj), indent=1) + "\n").encode()
