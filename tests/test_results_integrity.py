@@ -265,6 +265,18 @@ def _rebuild_message(err: pytest.ExceptionInfo[StudyError], path: Path, out: Pat
     assert f"`qpguide run STUDY --fresh -o {out}`" in text
 
 
+def _refused_by_report_and_resume(out: Path, study: Path, path: Path,
+                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The report and a resume (which computes nothing) both refuse ``out`` naming ``path``."""
+    with pytest.raises(StudyError) as err:
+        Results(out)
+    _rebuild_message(err, path, out)
+    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
+    with pytest.raises(StudyError) as err:
+        run_study(load_study(study), out, progress=False)
+    _rebuild_message(err, path, out)
+
+
 def test_a_folder_of_the_older_format_is_refused_and_rebuilt_with_fresh(
         folder: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
     out, study = folder
@@ -292,13 +304,7 @@ def test_a_record_of_the_older_format_is_refused_by_the_report_and_the_resume(
     rec = json.loads(victim.read_text())
     rec["format"] = 1
     victim.write_text(json.dumps(rec))
-    with pytest.raises(StudyError) as err:
-        Results(out)
-    _rebuild_message(err, victim, out)
-    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
-    with pytest.raises(StudyError) as err:
-        run_study(load_study(study), out, progress=False)
-    _rebuild_message(err, victim, out)
+    _refused_by_report_and_resume(out, study, victim, monkeypatch)
 
 
 def test_a_plain_format_series_is_refused_before_it_is_decoded(
@@ -315,13 +321,7 @@ def test_a_plain_format_series_is_refused_before_it_is_decoded(
         raise AssertionError("an unverified series was decoded")
 
     monkeypatch.setattr(SimResult, "from_npz", undecodable)
-    with pytest.raises(StudyError) as err:
-        Results(out)
-    _rebuild_message(err, npz, out)
-    monkeypatch.setattr(runner_mod, "execute_work", _no_run)
-    with pytest.raises(StudyError) as err:
-        run_study(load_study(study), out, progress=False)
-    _rebuild_message(err, npz, out)
+    _refused_by_report_and_resume(out, study, npz, monkeypatch)
 
 
 def test_a_record_without_its_checksum_is_never_read_unchecked(

@@ -174,14 +174,7 @@ class Results:
         return self.folder.robot(name)
 
     def robot_overrides(self, name: str) -> dict[str, Any]:
-        """The dotted keys that rebuild robot ``name`` from its copy in ``models/``.
-
-        Raises
-        ------
-        StudyError
-            ``models/<name>.overrides.json`` is missing (a folder of an older
-            format) or not a JSON table.
-        """
+        """:meth:`qpguide.results.folder.ResultsFolder.model_overrides` of the folder."""
         return self.folder.model_overrides(name)
 
     def robots(self) -> list[str]:

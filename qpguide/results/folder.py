@@ -73,6 +73,7 @@ from qpguide.results.integrity import (
     format_problem,
     record_problem,
     series_bytes_problem,
+    series_problem,
 )
 from qpguide.results.packs import index_packs, pack_bytes, pack_name, read_pack
 from qpguide.results.provenance import summarise_provenance
@@ -101,19 +102,9 @@ def _json_bytes(obj: Any) -> bytes:
 
 @dataclass(frozen=True)
 class ModelCopy:
-    """A robot of the study as the folder keeps it (:meth:`ResultsFolder.prepare`).
-
-    Attributes
-    ----------
-    name : str
-        Label of the robot axis.
-    path : Path
-        Its model file.
-    overrides : mapping
-        Dotted keys replacing the model file's values.
-    assets : tuple of Path
-        Other files the robot is read from (a user's MJCF).
-    """
+    """A robot of the study as the folder keeps it (:meth:`ResultsFolder.prepare`): its
+    label ``name``, its model file ``path``, the dotted keys ``overrides`` replacing the
+    file's values, and the other files it is read from, ``assets`` (a user's MJCF)."""
 
     name: str
     path: Path
@@ -541,13 +532,7 @@ class ResultsFolder:
             The file has its checksum but is of another format.
         """
         try:
-            data = path.read_bytes()
-        except FileNotFoundError:
-            return "is missing"
-        except OSError as exc:
-            return f"cannot be read ({exc.strerror or exc})"
-        try:
-            return series_bytes_problem(data, run_id, fingerprint, checksum)
+            return series_problem(path, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
             raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
                                      ) from None
