@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -84,6 +85,21 @@ def test_a_study_parses_each_robot_once_and_computes_each_fingerprint_once(
     edited = run_study(study, tmp_path / "out", jobs=1, progress=False)
     assert (edited.executed, edited.skipped) == (4, 0)
     assert parsed == {"bot.toml": 1}
+
+
+def test_a_fixed_fingerprint_travels_with_the_run_to_a_worker(tmp_path: Path) -> None:
+    study_file = _study(tmp_path)
+    specs = expand(load_study(study_file))
+    fixed = with_fingerprints(specs)
+    assert [s.fingerprint() for s in fixed] == [s.fingerprint() for s in specs]
+    assert all("_fingerprint" not in s.__dict__ for s in specs)  # the originals untouched
+    (tmp_path / "bot.toml").unlink()
+    # unpickled (a process pool, a Dask worker), it needs no model file for its fingerprint
+    moved = pickle.loads(pickle.dumps(fixed))
+    assert [s.fingerprint() for s in moved] == [s.fingerprint() for s in fixed]
+    assert moved == fixed
+    with pytest.raises(FileNotFoundError):
+        specs[0].fingerprint()
 
 
 def test_what_the_owner_stores_it_reads_back_and_reuses(tmp_path: Path) -> None:
