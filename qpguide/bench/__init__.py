@@ -7,13 +7,14 @@ dependency is missing report that instead of failing the whole run.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import platform
 import sys
 import time
 from collections.abc import Sequence
 
-__all__ = ["SECTIONS", "main"]
+__all__ = ["SECTIONS", "build_parser", "main"]
 
 SECTIONS: dict[str, str] = {
     "guidance": "qpguide.bench.guidance",
@@ -34,6 +35,20 @@ def _machine() -> str:
     return f"{m['cpu']}, {m['cores']} cores, Python {platform.python_version()}"
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m qpguide.bench [SECTION ...] [--quick]``."""
+    p = argparse.ArgumentParser(
+        prog="python -m qpguide.bench",
+        description="Benchmarks: medians and 99th percentiles of the time per call of "
+                    "every guidance law, solver and plant, and the wall time of whole "
+                    "studies serially and on two processes. The same as 'qpguide bench'.")
+    p.add_argument("sections", nargs="*", metavar="SECTION",
+                   help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer repetitions and smaller studies")
+    return p
+
+
 def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,
          quick: bool = False) -> int:
     """Run the benchmark sections and print their tables.
@@ -43,15 +58,21 @@ def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = Non
     argv : sequence of str, optional
         Command-line arguments ``[SECTION ...] [--quick]`` (``python -m
         qpguide.bench``); when given, they replace ``sections`` and ``quick``.
+        ``--help`` prints the usage and exits.
     sections : sequence of str, optional
         Sections to run (default: all).
     quick : bool
         Fewer repetitions.
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 2 for an unknown section.
     """
     if argv is not None:
-        args = list(argv)
-        quick = "--quick" in args
-        sections = [a for a in args if a != "--quick"]
+        args = build_parser().parse_args(list(argv))
+        quick = args.quick
+        sections = args.sections
     names = list(sections) if sections else list(SECTIONS)
     unknown = [n for n in names if n not in SECTIONS]
     if unknown:
