@@ -14,7 +14,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-__all__ = ["SECTIONS", "build_parser", "main"]
+__all__ = ["SECTIONS", "add_arguments", "build_parser", "main"]
 
 SECTIONS: dict[str, str] = {
     "guidance": "qpguide.bench.guidance",
@@ -35,18 +35,23 @@ def _machine() -> str:
     return f"{m['cpu']}, {m['cores']} cores, Python {platform.python_version()}"
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the bench's arguments, ``[SECTION ...] [--quick]``, to ``parser``."""
+    parser.add_argument("sections", nargs="*", metavar="SECTION",
+                        help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer repetitions and smaller studies")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``python -m qpguide.bench [SECTION ...] [--quick]``."""
-    p = argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(
         prog="python -m qpguide.bench",
         description="Benchmarks: medians and 99th percentiles of the time per call of "
                     "every guidance law, solver and plant, and the wall time of whole "
                     "studies serially and on two processes. The same as 'qpguide bench'.")
-    p.add_argument("sections", nargs="*", metavar="SECTION",
-                   help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
-    p.add_argument("--quick", action="store_true",
-                   help="fewer repetitions and smaller studies")
-    return p
+    add_arguments(parser)
+    return parser
 
 
 def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,
