@@ -52,7 +52,8 @@ markdown_extensions:
   - pymdownx.details
 
 validation:
-  omitted_files: warn
+  # A page outside nav (e.g. a new docs/guide/ page) is built and reported, not an error.
+  omitted_files: info
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
@@ -68,7 +69,8 @@ nav:
       - Design: user-guide/design.md
       - Storage: user-guide/storage.md
       - Command line: user-guide/command-line.md
-  # Pages under docs/guide/ (one per topic) go here, e.g.
+  # Pages under docs/guide/ (one per topic) go here; until listed they are built but not
+  # in the navigation, e.g.
   # - Guides:
   #     - guide/TOPIC.md
   - Method: method.md
