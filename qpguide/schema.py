@@ -1,27 +1,40 @@
-"""Validation of TOML tables into typed values, naming the file and the field.
+"""File schemas: pydantic models that read model and study files and say what they hold.
 
-Model files and study files are read with :func:`read_toml` and then taken
-apart with :class:`Fields`, which refuses unknown keys (an ignored, misspelt
-key silently changes results) and reports every problem as
-``<file>: field '<path>': <problem> (<fix>)``.
+A file kind is a tree of :class:`Table` models whose fields carry their checks
+as metadata (:class:`Num`, :class:`Int`, :class:`Bool`, :class:`Str`,
+:class:`StrList`, :class:`Vec`, :class:`Tagged`). The same declaration
+
+- validates a value with a message naming the file, the field's dotted path,
+  the range or the allowed values and the fix,
+  ``<file>: field '<path>': <problem> (<fix>)`` (:func:`validate_file`);
+  unknown keys are refused with the nearest allowed key (``difflib``);
+- gives the JSON Schema (draft 2020-12) of the file kind (:func:`json_schema`);
+- gives its reference table in Markdown (:func:`reference_markdown`).
+
+Files are read with :func:`read_toml_text`: UTF-8 TOML, nested at most
+:data:`MAX_DEPTH` levels, with integers within 64 bits.
 """
 
 from __future__ import annotations
 
 import difflib
+import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic.json_schema import GenerateJsonSchema
+from pydantic_core import CoreSchema, core_schema
 
 from qpguide import validate
 
-__all__ = ["Fields", "read_toml", "read_toml_text", "check_tree", "MAX_DEPTH", "MAX_INT"]
-
-E = TypeVar("E", bound=Exception)
-T = TypeVar("T")
-
-_MISSING = object()
+__all__ = ["read_toml", "read_toml_text", "check_tree", "MAX_DEPTH", "MAX_INT", "Table",
+           "Check", "Num", "Int", "Bool", "Str", "StrList", "Vec", "Tagged", "PerWheel",
+           "FreeTable", "Floats", "OneOrMany", "one_or_many", "FieldValueError", "problem",
+           "validate_file", "field_error", "check_value", "json_schema", "reference_markdown"]
 
 
 MAX_FILE_BYTES = 4 * 1024 * 1024
@@ -90,7 +103,7 @@ def check_tree(data: Any, source: str, error: type[Exception]) -> None:
     """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond :data:`MAX_INT`.
 
     Run by :func:`read_toml_text` on every file; call it on values from
-    elsewhere (command-line overrides) before they reach :class:`Fields`.
+    elsewhere (command-line overrides) before they are validated.
     """
     stack: list[tuple[Any, str, int]] = [(data, "", 0)]
     while stack:
@@ -110,199 +123,614 @@ def check_tree(data: Any, source: str, error: type[Exception]) -> None:
                         "range in the file format's documentation)")
 
 
-class Fields:
-    """Typed, exhaustive access to one TOML table.
+class FieldValueError(ValueError):
+    """A value's problem, raised by a check; ``loc`` continues the field's path."""
 
-    Parameters
-    ----------
-    table : Mapping
-        The table to read.
-    source : str
-        File name, used as the prefix of every message.
-    prefix : str
-        Dotted path of this table inside the file (``""`` for the top level).
-    error : type
-        Exception class to raise.
-
-    Notes
-    -----
-    Call :meth:`finish` after the last ``get``: it raises on any key that was
-    not asked for, listing the keys that are allowed.
-    """
-
-    def __init__(
-        self, table: Mapping[str, Any], source: str, prefix: str, error: type[Exception]
-    ) -> None:
-        if not isinstance(table, Mapping):
-            where = prefix or "<top level>"
-            raise error(f"{source}: field '{where}': must be a table, got {type(table).__name__}")
-        self.table = table
-        self.source = source
-        self.prefix = prefix
-        self.error = error
-        self._seen: set[str] = set()
-        self._asked: set[str] = set()  # keys asked about with has(): allowed, maybe absent
-
-    def path(self, key: str) -> str:
-        """Dotted path of ``key`` inside the file."""
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def fail(self, key: str, problem: str, fix: str = "") -> Exception:
-        """Build (not raise) the error for ``key``."""
-        msg = f"{self.source}: field '{self.path(key)}': {problem}"
-        if fix:
-            msg += f" ({fix})"
-        return self.error(msg)
-
-    def has(self, key: str) -> bool:
-        """Whether ``key`` is present; the key counts as allowed in error messages."""
-        self._asked.add(key)
-        return key in self.table
-
-    def raw(self, key: str, default: Any = _MISSING) -> Any:
-        """The value as it is in the file, without type checks."""
-        self._seen.add(key)
-        if key not in self.table:
-            if default is _MISSING:
-                near = difflib.get_close_matches(key, [str(k) for k in self.table], n=1)
-                hint = f"add it; the table has '{near[0]}', a misspelling?" if near else "add it"
-                raise self.fail(key, "is missing", hint)
-            return default
-        return self.table[key]
-
-    def number(
-        self,
-        key: str,
-        default: Any = _MISSING,
-        *,
-        positive: bool = False,
-        nonnegative: bool = False,
-        unit: str = "",
-        within: tuple[float, float] | None = None,
-        fix: str = "",
-        zero_ok: bool = False,
-    ) -> float:
-        """A finite real number (TOML integer or float).
-
-        ``within=(lo, hi)``: its plausible range (:func:`qpguide.validate.within`),
-        ``fix`` the hint given when it is outside, ``zero_ok`` accepts 0 besides.
-        """
-        v = self.raw(key, default)
-        return self.check_number(key, v, positive=positive, nonnegative=nonnegative, unit=unit,
-                                 within=within, fix=fix, zero_ok=zero_ok)
-
-    def check_number(self, key: str, v: Any, *, positive: bool = False,
-                     nonnegative: bool = False, unit: str = "",
-                     within: tuple[float, float] | None = None, fix: str = "",
-                     zero_ok: bool = False) -> float:
-        """Check that ``v``, the value of ``key``, is a finite number (and > 0 or >= 0)."""
-        name = f"{self.source}: field '{self.path(key)}'"
-        if within is not None:
-            return validate.within(name, v, within[0], within[1], unit=unit, error=self.error,
-                                   fix=fix, zero_ok=zero_ok)
-        if positive:
-            return validate.positive(name, v, unit, error=self.error, fix="use a positive value")
-        if nonnegative:
-            return validate.nonnegative(name, v, unit, error=self.error,
-                                        fix="use a non-negative value")
-        return validate.number(name, v, unit=unit, error=self.error)
-
-    def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None,
-                maximum: int | None = None, fix: str = "") -> int:
-        """A TOML integer in ``[minimum, maximum]``."""
-        v = self.raw(key, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(key, f"must be an integer, got {_short(v)}", fix)
-        if minimum is not None and v < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {validate.show(v)}", fix)
-        if maximum is not None and v > maximum:
-            raise self.fail(key, f"{validate.show(v)} is outside {minimum}..{maximum}",
-                            f"fix: {fix}" if fix else "")
-        return v
-
-    def string(self, key: str, default: Any = _MISSING, *, choices: tuple[str, ...] = ()) -> str:
-        v = self.raw(key, default)
-        if not isinstance(v, str):
-            raise self.fail(key, f"must be a string, got {_short(v)}")
-        if choices and v not in choices:
-            raise self.fail(key, f"unknown value {_short(v)}", f"use one of {', '.join(choices)}")
-        return v
-
-    def boolean(self, key: str, default: Any = _MISSING) -> bool:
-        v = self.raw(key, default)
-        if not isinstance(v, bool):
-            raise self.fail(key, f"must be true or false, got {_short(v)}")
-        return v
-
-    def vector(
-        self, key: str, length: int, default: Any = _MISSING, *, unit: str = "",
-        within: tuple[float, float] | None = None, fix: str = "",
-    ) -> tuple[float, ...]:
-        """A fixed-length array of finite numbers (each in ``within`` if given)."""
-        v = self.raw(key, default)
-        if not isinstance(v, list | tuple) or len(v) != length:
-            raise self.fail(key, f"must be an array of {length} numbers{_u(unit)}, got "
-                            f"{_short(v)}")
-        units = unit.split(", ") if ", " in unit else [unit] * length
-        return tuple(
-            self.check_number(f"{key}[{i}]", x, unit=units[i] if len(units) == length else unit,
-                              within=within, fix=fix)
-            for i, x in enumerate(v)
-        )
-
-    def string_list(self, key: str, default: Any = _MISSING) -> list[str]:
-        v = self.raw(key, default)
-        if isinstance(v, str):
-            v = [v]
-        if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
-            raise self.fail(key, f"must be a string or an array of strings, got {_short(v)}")
-        return list(v)
-
-    def table_list(self, key: str, default: Any = _MISSING) -> list[Fields]:
-        """An array of tables (``[[key]]``), each wrapped as :class:`Fields`."""
-        v = self.raw(key, default)
-        if isinstance(v, Mapping):
-            v = [v]
-        if not isinstance(v, list):
-            raise self.fail(key, f"must be an array of tables ([[{key}]]), got {_short(v)}")
-        return [Fields(t, self.source, f"{self.path(key)}[{i}]", self.error)
-                for i, t in enumerate(v)]
-
-    def sub(self, key: str, default: Any = _MISSING) -> Fields:
-        """A nested table (``[key]``)."""
-        v = self.raw(key, default)
-        return Fields(v, self.source, self.path(key), self.error)
-
-    def finish(self) -> None:
-        """Raise on every key of the table that no ``get`` asked for."""
-        unknown = sorted(set(self.table) - self._seen)
-        if unknown:
-            allowed = sorted(self._seen | self._asked)
-            near = difflib.get_close_matches(unknown[0], allowed, n=1)
-            hint = f"did you mean '{near[0]}'? " if near else ""
-            raise self.fail(
-                unknown[0],
-                "unknown key",
-                f"{hint}keys allowed here: {', '.join(allowed) or 'none'}",
-            )
+    def __init__(self, text: str, loc: tuple[str | int, ...] = ()) -> None:
+        super().__init__(text)
+        self.text = text
+        self.loc = loc
 
 
-def _u(unit: str) -> str:
-    return f" [{unit}]" if unit else ""
+def problem(text: str, fix: str = "", loc: tuple[str | int, ...] = ()) -> FieldValueError:
+    """``FieldValueError("<text> (<fix>)")``."""
+    return FieldValueError(text + (f" ({fix})" if fix else ""), loc)
 
 
-def _short(v: Any, limit: int = 80) -> str:
+_NAME = "\x00"
+
+
+class _RawError(ValueError):
+    pass
+
+
+def _validated(check: Callable[..., Any], *args: Any, loc: tuple[str | int, ...] = (),
+               **kwargs: Any) -> Any:
+    """A :mod:`qpguide.validate` check, its message as a :class:`FieldValueError`."""
+    try:
+        return check(_NAME, *args, error=_RawError, **kwargs)
+    except _RawError as exc:
+        raise FieldValueError(str(exc).removeprefix(_NAME + ": "), loc) from None
+
+
+def short(v: Any, limit: int = 80) -> str:
     """``repr(v)`` cut to ``limit`` characters (a mutated file may hold a huge value)."""
     r = validate.show(v)
     return r if len(r) <= limit else r[:limit] + "..."
 
 
-def apply(f: Callable[[], T], source: str, error: type[Exception]) -> T:
-    """Run ``f``, prefixing any ``error`` it raises with ``source`` if missing."""
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+class Check:
+    """Metadata of a field: its check, its JSON Schema and its range for the reference."""
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> CoreSchema:
+        inner = self.input_schema(handler)
+        return core_schema.no_info_plain_validator_function(
+            self.check, json_schema_input_schema=inner)
+
+    def __get_pydantic_json_schema__(self, cs: CoreSchema, handler: Any) -> dict[str, Any]:
+        js = self.json()
+        return js if js is not None else dict(handler(cs))
+
+    def input_schema(self, handler: Any) -> CoreSchema | None:
+        return None
+
+    def check(self, v: Any) -> Any:
+        raise NotImplementedError
+
+    def json(self) -> dict[str, Any] | None:
+        return None
+
+    def range(self) -> str:
+        return ""
+
+
+@dataclass(frozen=True)
+class Num(Check):
+    """A finite real number (TOML integer or float, not a boolean) within ``[lo, hi]``.
+
+    ``lo_open``/``hi_open`` exclude a bound; ``zero_ok`` accepts 0 besides;
+    ``inf_ok`` accepts the string ``"inf"`` (a limit that does not bind);
+    ``interval``: a value outside reads "must be a finite number in [lo, hi]"
+    rather than "is outside lo..hi".
+    """
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    unit: str = ""
+    fix: str = ""
+    lo_open: bool = False
+    hi_open: bool = False
+    zero_ok: bool = False
+    inf_ok: bool = False
+    interval: bool = False
+
+    @classmethod
+    def of(cls, spec: tuple[float, float, str, str], **kw: Any) -> Num:
+        """From a ``(lo, hi, unit, fix)`` range table entry."""
+        lo, hi, unit, fix = spec
+        return cls(lo, hi, unit, fix, **kw)
+
+    def check(self, v: Any, loc: tuple[str | int, ...] = ()) -> float:
+        if self.inf_ok and v == "inf":
+            return math.inf
+        if (self.lo_open or self.hi_open or self.interval
+                or not (math.isfinite(self.lo) and math.isfinite(self.hi))):
+            return float(_validated(validate.number, v, unit=self.unit, lo=self.lo, hi=self.hi,
+                                    lo_open=self.lo_open, hi_open=self.hi_open, fix=self.fix,
+                                    loc=loc))
+        return float(_validated(validate.within, v, self.lo, self.hi, unit=self.unit,
+                                fix=self.fix, zero_ok=self.zero_ok, loc=loc))
+
+    def json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": "number"}
+        if math.isfinite(self.lo):
+            out["exclusiveMinimum" if self.lo_open else "minimum"] = self.lo
+        if math.isfinite(self.hi):
+            out["exclusiveMaximum" if self.hi_open else "maximum"] = self.hi
+        if self.zero_ok:
+            out = {"anyOf": [{"const": 0}, out]}
+        if self.inf_ok:
+            out = {"anyOf": [out, {"const": "inf"}]}
+        if self.unit and self.unit != "-":
+            out["unit"] = self.unit
+        return out
+
+    def range(self) -> str:
+        if not (math.isfinite(self.lo) or math.isfinite(self.hi)):
+            return ""
+        if math.isfinite(self.lo) and math.isfinite(self.hi):
+            if self.lo_open or self.hi_open or self.interval:
+                text = (f"{'(' if self.lo_open else '['}{_g(self.lo)}, {_g(self.hi)}"
+                        f"{')' if self.hi_open else ']'}")
+            else:
+                text = f"{_g(self.lo)}..{_g(self.hi)}"
+        elif math.isfinite(self.lo):
+            text = f"{'>' if self.lo_open else '>='} {_g(self.lo)}"
+        else:
+            text = f"{'<' if self.hi_open else '<='} {_g(self.hi)}"
+        return ("0 or " if self.zero_ok else "") + text + (' or "inf"' if self.inf_ok else "")
+
+
+@dataclass(frozen=True)
+class Int(Check):
+    """A TOML integer in ``[lo, hi]`` (``whole``: an integral float too)."""
+
+    lo: int | None = None
+    hi: int | None = None
+    fix: str = ""
+    whole: bool = False
+
+    def check(self, v: Any) -> int:
+        if self.whole:
+            return int(_validated(validate.integer, v, minimum=self.lo, maximum=self.hi,
+                                  fix=self.fix))
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise problem(f"must be an integer, got {short(v)}", self.fix)
+        if self.lo is not None and v < self.lo:
+            raise problem(f"must be >= {self.lo}, got {validate.show(v)}", self.fix)
+        if self.hi is not None and v > self.hi:
+            raise problem(f"{validate.show(v)} is outside {self.lo}..{self.hi}",
+                          f"fix: {self.fix}" if self.fix else "")
+        return v
+
+    def json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": "integer"}
+        if self.lo is not None:
+            out["minimum"] = self.lo
+        if self.hi is not None:
+            out["maximum"] = self.hi
+        return out
+
+    def range(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return f"{self.lo}..{self.hi}"
+        return f">= {self.lo}" if self.lo is not None else ""
+
+
+@dataclass(frozen=True)
+class Bool(Check):
+    """A TOML boolean: ``"no"``, 0 and 1 are refused."""
+
+    def check(self, v: Any) -> bool:
+        return bool(_validated(validate.boolean, v))
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "boolean"}
+
+
+@dataclass(frozen=True)
+class Str(Check):
+    """A string, one of ``choices`` if given (``what`` names it in the message)."""
+
+    choices: tuple[str, ...] = ()
+    what: str = "value"
+    pattern: str = ""
+    pattern_fix: str = ""
+
+    def check(self, v: Any) -> str:
+        if not isinstance(v, str):
+            raise problem(f"must be a string, got {short(v)}")
+        if self.choices and v not in self.choices:
+            raise problem(f"unknown {self.what} {short(v)}",
+                          f"use one of {', '.join(self.choices)}")
+        if self.pattern:
+            import re
+
+            if not re.fullmatch(self.pattern, v):
+                raise problem(f"{v!r} is not a valid name", self.pattern_fix)
+        return v
+
+    def json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": "string"}
+        if len(self.choices) == 1:
+            out["const"] = self.choices[0]
+        elif self.choices:
+            out["enum"] = list(self.choices)
+        if self.pattern:
+            out["pattern"] = f"^{self.pattern}$"
+        return out
+
+    def range(self) -> str:
+        return " \\| ".join(f"`{c}`" for c in self.choices)
+
+
+@dataclass(frozen=True)
+class StrList(Check):
+    """A string or an array of strings (a tuple), each one of ``choices`` if given."""
+
+    choices: tuple[str, ...] = ()
+    what: str = "value"
+    fix: str = ""
+    nonempty: bool = False
+
+    def check(self, v: Any) -> tuple[str, ...]:
+        items = [v] if isinstance(v, str) else v
+        if not isinstance(items, list) or not all(isinstance(s, str) for s in items):
+            raise problem(f"must be a string or an array of strings, got {short(v)}")
+        if self.nonempty and not items:
+            raise problem("is empty", self.fix)
+        for s in items:
+            if self.choices and s not in self.choices:
+                raise problem(f"unknown {self.what} {s!r}",
+                              self.fix or f"use one of {', '.join(self.choices)}")
+        return tuple(items)
+
+    def json(self) -> dict[str, Any]:
+        one: dict[str, Any] = {"type": "string"}
+        if self.choices:
+            one["enum"] = list(self.choices)
+        many: dict[str, Any] = {"type": "array", "items": one}
+        if self.nonempty:
+            many["minItems"] = 1
+        return {"anyOf": [one, many]}
+
+    def range(self) -> str:
+        return " \\| ".join(f"`{c}`" for c in self.choices)
+
+
+@dataclass(frozen=True)
+class Vec(Check):
+    """A fixed-length array of numbers, component ``i`` checked by ``parts[i]``."""
+
+    parts: tuple[Num, ...]
+    at_least: bool = False
+
+    @classmethod
+    def of(cls, n: int, num: Num) -> Vec:
+        return cls((num,) * n)
+
+    def check(self, v: Any) -> tuple[float, ...]:
+        n = len(self.parts)
+        units = ", ".join(dict.fromkeys(p.unit for p in self.parts if p.unit))
+        if not isinstance(v, list | tuple) or len(v) != n:
+            raise problem(f"must be an array of {n} numbers{f' [{units}]' if units else ''}, "
+                          f"got {short(v)}")
+        return tuple(p.check(x, (i,)) for i, (p, x) in enumerate(zip(self.parts, v,
+                                                                     strict=True)))
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "array", "prefixItems": [p.json() for p in self.parts],
+                "minItems": len(self.parts), "maxItems": len(self.parts)}
+
+    def range(self) -> str:
+        ranges = [p.range() for p in self.parts]
+        return ranges[0] if len(set(ranges)) == 1 else ", ".join(ranges)
+
+
+@dataclass(frozen=True)
+class Tagged(Check):
+    """A table whose ``key`` (e.g. ``type``) picks its model; ``other`` checks a value that
+    is not a table (a model file's name instead of a robot table)."""
+
+    key: str
+    members: Mapping[str, type[BaseModel]]
+    other: Check | None = None
+
+    def input_schema(self, handler: Any) -> CoreSchema:
+        schemas = [handler.generate_schema(m) for m in self.members.values()]
+        if self.other is not None:
+            schemas.insert(0, core_schema.any_schema())
+        return core_schema.union_schema(schemas)
+
+    def check(self, v: Any) -> Any:
+        if not isinstance(v, Mapping) and self.other is not None:
+            return self.other.check(v)
+        if not isinstance(v, Mapping):
+            raise problem(f"must be a table, got {short(v)}")
+        if len(self.members) == 1:
+            return next(iter(self.members.values())).model_validate(v)
+        if self.key not in v:
+            raise problem("is missing", f"add it: one of {', '.join(self.members)}", (self.key,))
+        tag = v[self.key]
+        if not isinstance(tag, str) or tag not in self.members:
+            raise problem(f"unknown value {short(tag)}", f"use one of {', '.join(self.members)}",
+                          (self.key,))
+        return self.members[tag].model_validate(v)
+
+    def __get_pydantic_json_schema__(self, cs: CoreSchema, handler: Any) -> dict[str, Any]:
+        js = dict(handler(cs))
+        if self.other is not None:
+            js["anyOf"] = [self.other.json(), *js["anyOf"][1:]]
+        return js
+
+
+@dataclass(frozen=True)
+class PerWheel(Check):
+    """One value for every wheel, or an array of one per wheel (the length is checked later)."""
+
+    item: Num | Int
+
+    def check(self, v: Any) -> Any:
+        if isinstance(v, list):
+            return tuple(self._one(x, (i,)) for i, x in enumerate(v))
+        return self._one(v, ())
+
+    def _one(self, v: Any, loc: tuple[str | int, ...]) -> Any:
+        if isinstance(self.item, Num):
+            return self.item.check(v, loc)
+        try:
+            return self.item.check(v)
+        except FieldValueError as exc:
+            raise FieldValueError(exc.text, loc) from None
+
+    def json(self) -> dict[str, Any]:
+        one = self.item.json()
+        return {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
+
+    def range(self) -> str:
+        return self.item.range()
+
+
+@dataclass(frozen=True)
+class FreeTable(Check):
+    """A table of keys checked elsewhere (options passed on), its ``bools`` TOML booleans."""
+
+    what: str = "a table"
+    fix: str = ""
+    bools: tuple[str, ...] = ()
+
+    def check(self, v: Any) -> dict[str, Any]:
+        if not isinstance(v, Mapping):
+            raise problem(f"must be {self.what}, got {short(v)}", self.fix)
+        for k in self.bools:
+            if k in v:
+                try:
+                    Bool().check(v[k])
+                except FieldValueError as exc:
+                    raise FieldValueError(exc.text, (k,)) from None
+        return dict(v)
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "object", "properties": {k: {"type": "boolean"} for k in self.bools}}
+
+
+@dataclass(frozen=True)
+class Floats(Check):
+    """An array of numbers, each checked by ``item``, at least ``min_items`` of them."""
+
+    item: Num
+    min_items: int = 1
+
+    def check(self, v: Any) -> tuple[float, ...]:
+        if not isinstance(v, list) or len(v) < self.min_items:
+            raise problem(f"must be an array of at least {self.min_items} numbers, got "
+                          f"{short(v)}")
+        return tuple(self.item.check(x, (i,)) for i, x in enumerate(v))
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "array", "items": self.item.json(), "minItems": self.min_items}
+
+    def range(self) -> str:
+        return self.item.range()
+
+
+def one_or_many(v: Any) -> Any:
+    """``[v]`` for a single string or table (``robots = "x.toml"``, one ``[wheel]``)."""
+    return [v] if isinstance(v, str | Mapping) else v
+
+
+class OneOrMany:
+    """Metadata of an array that may also be written as a single item (:func:`one_or_many`)."""
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> CoreSchema:
+        return core_schema.no_info_before_validator_function(one_or_many, handler(source))
+
+    def __get_pydantic_json_schema__(self, cs: CoreSchema, handler: Any) -> dict[str, Any]:
+        js = dict(handler(cs))
+        return {"anyOf": [js["items"], js]} if "items" in js else js
+
+
+class Table(BaseModel):
+    """A TOML table: unknown keys refused (with a misspelling hint), missing keys named.
+
+    Subclasses declare their keys as fields (alias: the key in the file when
+    it is not a Python name); ``fields`` is the key list shown in messages.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True,
+                              arbitrary_types_allowed=True)
+
+    @classmethod
+    def keys(cls) -> list[str]:
+        return [f.alias or name for name, f in cls.model_fields.items()]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _check_keys(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping):
+            raise problem(f"must be a table, got {short(data)}")
+        for name, f in cls.model_fields.items():
+            key = f.alias or name
+            if f.is_required() and key not in data:
+                near = difflib.get_close_matches(key, [str(k) for k in data], n=1)
+                hint = f"add it; the table has '{near[0]}', a misspelling?" if near else "add it"
+                raise problem("is missing", hint, (key,))
+        keys = cls.keys()
+        unknown = sorted(str(k) for k in data if k not in keys)
+        if unknown and cls.model_config.get("extra") == "forbid":
+            near = difflib.get_close_matches(unknown[0], keys, n=1)
+            hint = f"did you mean '{near[0]}'? " if near else ""
+            raise problem("unknown key", f"{hint}keys allowed here: {', '.join(sorted(keys))}",
+                          (unknown[0],))
+        return data
+
+
+def path_of(loc: Sequence[str | int]) -> str:
+    """``("wheel", 0, "radius") -> "wheel[0].radius"``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif not str(part).startswith("function-"):
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def _message(exc: ValidationError) -> tuple[str, str]:
+    """The path and the problem of the first error of ``exc``."""
+    e = exc.errors(include_url=False)[0]
+    loc = tuple(e["loc"])
+    err = e.get("ctx", {}).get("error")
+    if isinstance(err, FieldValueError):
+        return path_of(loc + err.loc), err.text
+    kind = e["type"]
+    if kind == "list_type":
+        return path_of(loc), f"must be an array, got {short(e['input'])}"
+    if kind == "missing":
+        return path_of(loc), "is missing (add it)"
+    return path_of(loc), e["msg"]
+
+
+def validate_file(model: type[Table] | Any, data: Any, source: str, error: type[Exception],
+                  prefix: str = "") -> Any:
+    """``model`` validated from ``data``, or ``error("<source>: field '<path>': ...")``."""
     try:
-        return f()
-    except error as exc:
-        msg = str(exc)
-        if not msg.startswith(source):
-            raise error(f"{source}: {msg}") from None
-        raise
+        return model.model_validate(data)
+    except ValidationError as exc:
+        path, text = _message(exc)
+        path = ".".join(p for p in (prefix, path) if p) or "<top level>"
+        raise error(f"{source}: field '{path.replace('.[', '[')}': {text}") from None
+
+
+def field_error(error: type[Exception], source: str, path: str, text: str,
+                fix: str = "") -> Exception:
+    """The error (not raised) for a check across fields, as :func:`validate_file` words it."""
+    return error(f"{source}: field '{path}': {text}" + (f" ({fix})" if fix else ""))
+
+
+def check_value(check: Check, value: Any, path: str, error: type[Exception]) -> Any:
+    """``check`` applied to a value built in code: ``error("field '<path>': ...")``."""
+    try:
+        return check.check(value)
+    except FieldValueError as exc:
+        raise error(f"field '{path_of((path, *exc.loc))}': {exc.text}") from None
+
+
+class _Schema(GenerateJsonSchema):
+    def field_title_should_be_set(self, schema: Any) -> bool:
+        return False
+
+
+def json_schema(model: type[BaseModel], title: str) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a file kind whose top table is ``model``."""
+    out = model.model_json_schema(schema_generator=_Schema)
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, **out}
+    _drop_nulls(out)
+    return out
+
+
+def _drop_nulls(node: Any) -> None:
+    if isinstance(node, dict):
+        if node.get("default", 0) is None:
+            del node["default"]
+        for v in node.values():
+            _drop_nulls(v)
+    elif isinstance(node, list):
+        for v in node:
+            _drop_nulls(v)
+
+
+def _type_of(js: Mapping[str, Any]) -> str:
+    if "$ref" in js:
+        return "table"
+    if "anyOf" in js:
+        return " or ".join(dict.fromkeys(_type_of(s) for s in js["anyOf"]))
+    if "const" in js and "type" not in js:
+        return repr(js["const"]).replace("'", '"')
+    t = js.get("type", "any")
+    if t == "array":
+        items = js.get("items") or (js.get("prefixItems") or [{}])[0]
+        n = f"{js['minItems']} " if js.get("minItems") == js.get("maxItems") and \
+            "prefixItems" in js else ""
+        return f"array of {n}{_type_of(items)}"
+    return {"number": "number", "integer": "integer", "string": "string",
+            "boolean": "bool", "object": "table"}.get(t, str(t))
+
+
+def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> str:
+    """The reference of a file kind as Markdown: one table per TOML table.
+
+    Columns: key, type, unit, range (or allowed values), default, description;
+    the key of a table inside another reads ``wheel[].radius`` or ``gains.kr``.
+    """
+    lines = [f"## {title}", ""]
+    for key, sub in _tables(model, root):
+        doc = (sub.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+        lines += [f"### `[{key}]`" if key else "### top level", "", doc, "",
+                  "| key | type | unit | range | default | description |",
+                  "|---|---|---|---|---|---|"]
+        for name, f in sub.model_fields.items():
+            k = f.alias or name
+            check = next((m for m in f.metadata if isinstance(m, Check)), None)
+            js: dict[str, Any] = check.json() or {} if check else {}
+            unit = js.get("unit", "") or next((p.unit for p in getattr(check, "parts", ())
+                                               if p.unit), "")
+            kind = _type_of(js) if js else _py_type(f.annotation)
+            rng = check.range() if check else ""
+            default = "required" if f.is_required() else _show_default(f.default,
+                                                                        f.default_factory)
+            desc = (f.description or "").replace("\n", " ").replace("|", "\\|")
+            lines.append(f"| `{k}` | {kind} | {unit} | {rng} | {default} | {desc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _py_type(annotation: Any) -> str:
+    name = getattr(annotation, "__name__", str(annotation))
+    return {"dict": "table", "str": "string", "float": "number"}.get(name, "table")
+
+
+def _show_default(default: Any, factory: Any) -> str:
+    v = factory() if factory is not None else default
+    if v is None or v == () or v == {} or v == []:
+        return "none"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return f'`"{v}"`'
+    return f"`{list(v) if isinstance(v, tuple) else v}`".replace("'", '"')
+
+
+def _tables(model: type[BaseModel], key: str) -> list[tuple[str, type[BaseModel]]]:
+    """``model`` and every table model below it, with their dotted keys."""
+    out = [(key, model)]
+    for name, f in model.model_fields.items():
+        k = f.alias or name
+        for sub, suffix in _models_in(f):
+            out += _tables(sub, f"{key}.{k}{suffix}".lstrip("."))
+    return out
+
+
+def _models_in(f: Any) -> list[tuple[type[BaseModel], str]]:
+    import typing
+
+    found: list[tuple[type[BaseModel], str]] = []
+    for m in f.metadata:
+        if isinstance(m, Tagged):
+            found += [(sub, f"[] ({m.key} = \"{tag}\")" if len(m.members) > 1 else "[]")
+                      for tag, sub in m.members.items()]
+    if found:
+        return found
+    stack: list[tuple[Any, str]] = [(f.annotation, "")]
+    while stack:
+        t, suffix = stack.pop()
+        if isinstance(t, type) and issubclass(t, BaseModel):
+            found.append((t, suffix))
+            continue
+        origin = typing.get_origin(t)
+        args = typing.get_args(t)
+        if origin is typing.Annotated:
+            stack.append((args[0], suffix))
+            for m in args[1:]:
+                if isinstance(m, Tagged):
+                    found += [(sub, f"{suffix}[] ({m.key} = \"{tag}\")")
+                              for tag, sub in m.members.items()]
+        elif origin in (list, tuple):
+            stack += [(a, suffix + "[]") for a in args if a is not Ellipsis]
+        else:
+            stack += [(a, suffix) for a in args]
+    return found

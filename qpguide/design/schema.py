@@ -6,55 +6,10 @@ error names the file, the field and the fix. The scenario set of a design is
 the study itself: its robots, references, initial conditions (named and
 random) and plants; a candidate design is evaluated on every one of them.
 
-Schema::
-
-    [design]
-    controller = "sigma"            # label of a [[controller]] entry, or a list of labels:
-                                    # each label (x each priority) is tuned on its own
-    priority = "position"           # "position" | "heading", or a list (default: the
-                                    # controller entry's priorities)
-    objective = "settle_position"   # a per-run metric (METRIC_FIELDS) or a derived one:
-                                    # settle_high, settle_low, iae_high, iae_low (the task
-                                    # of high / low priority of the run)
-    aggregate = "max"               # over the scenarios: max | mean | quantile
-    q = 0.9                         # with aggregate = "quantile", in [0, 1]
-    constraints = ["first == priority", "max_bound_ratio <= 1.0"]
-                                    # each must hold in every scenario: "first == priority"
-                                    # (also "order == priority"), or "<metric> <op> <number>"
-                                    # with op one of <= < >= > ==
-
-    [design.variables]              # one or more; bounds [lo, hi] with lo < hi
-    kr = [0.5, 8.0]                 # the study's gains Kr, Kphi [1/s]
-    kphi = { bounds = [0.5, 8.0], scale = "log" }   # scale: "linear" (default) | "log"
-    c1 = { bounds = [0.2, 1.0], controllers = ["sigma"] }
-                                    # any other name is a keyword option of the controller
-                                    # (sigma: c1; mpc: horizon, step, priority_weight, ...);
-                                    # controllers: the labels it applies to (default: all)
-    horizon = { bounds = [5, 40], integer = true }  # integer: whole values only
-
-    [design.optimizer]
-    method = "differential_evolution"   # default; or "grid"
-    seed = 1                        # integer >= 0 (default 0)
-    maxiter = 30                    # DE generations after the initial population (1..10000)
-    popsize = 15                    # DE: members per variable (scipy's popsize, 1..1000)
-    tol = 0.01                      # DE: relative convergence tolerance (0..1)
-    init = "latinhypercube"         # DE: latinhypercube | sobol | halton | random
-    points = 9                      # grid: points per variable (2..1000), or a table
-                                    # { kr = 17, kphi = 5 }; at most MAX_GRID candidates
-
-    [design.pareto]                 # optional: a second objective (speed against effort)
-    objective = "command_tv"        # a metric, as objective
-    aggregate = "max"               # as above (q = ... with quantile)
-    method = "archive"              # archive: the non-dominated designs among all
-                                    # evaluated; epsilon: also minimise the objective
-                                    # under `points` levels of the second one
-    points = 5                      # epsilon levels (2..50)
-    maxiter = 5                     # DE generations per level (epsilon)
-
-    [design.sensitivity]            # optional; the objective along each variable
-    points = 7                      # through the optimum, the others held (0: none; 3..101)
-    span = 0.25                     # half-width as a fraction of the variable's range
-                                    # (in its scale; 0..1)
+Its keys, units, ranges and defaults are declared once, in
+:class:`DesignSection` and the tables below it: they make the reference
+``docs/guide/file_formats.md`` and the JSON Schema printed by ``qpguide schema
+design`` (and the ``design`` property of ``qpguide schema study``).
 
 Unsettled runs. A settling time that is ``nan`` (the error never stays
 within its tolerance) counts as the run's duration: a censored value, worse
@@ -73,20 +28,38 @@ out of tolerance and settled first.
 
 from __future__ import annotations
 
+import difflib
+import inspect
 import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import Field
 
 from qpguide.errors import StudyError
 from qpguide.guidance.registry import controller_class
 from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
-from qpguide.schema import Fields
+from qpguide.schema import (
+    Bool,
+    Check,
+    FieldValueError,
+    Int,
+    Num,
+    Str,
+    StrList,
+    Table,
+    Tagged,
+    field_error,
+    problem,
+    short,
+    validate_file,
+)
 from qpguide.studies.schema import RANGES, ControllerSpec, Study
 
 __all__ = ["DesignSpec", "Problem", "Variable", "Constraint", "Objective", "OptimizerSpec",
-           "ParetoSpec", "SensitivitySpec", "parse_design", "DERIVED_METRICS",
+           "ParetoSpec", "SensitivitySpec", "parse_design", "DesignSection", "DERIVED_METRICS",
            "NUMERIC_METRICS", "AGGREGATES", "METHODS", "MAX_GRID", "GAINS"]
 
 DERIVED_METRICS: dict[str, tuple[str, str]] = {
@@ -266,6 +239,152 @@ class DesignSpec:
     source: str
 
 
+@dataclass(frozen=True)
+class Metric(Check):
+    """A per-run metric (:data:`NUMERIC_METRICS`) or a derived one (:data:`DERIVED_METRICS`)."""
+
+    def check(self, v: Any) -> str:
+        if v in NUMERIC_METRICS or v in DERIVED_METRICS:
+            return str(v)
+        if not isinstance(v, str):
+            raise problem(f"must be a string, got {short(v)}")
+        known = [*NUMERIC_METRICS, *DERIVED_METRICS]
+        near = difflib.get_close_matches(v, known, n=1)
+        hint = f"did you mean '{near[0]}'? " if near else ""
+        raise problem(f"unknown metric {v!r}", f"{hint}use a per-run metric: {', '.join(known)}")
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "string", "enum": [*NUMERIC_METRICS, *DERIVED_METRICS]}
+
+    def range(self) -> str:
+        return "a per-run metric, or settle_high, settle_low, iae_high, iae_low"
+
+
+@dataclass(frozen=True)
+class Bounds(Check):
+    """``[lo, hi]`` with ``lo < hi``."""
+
+    def check(self, v: Any) -> tuple[float, float]:
+        if not isinstance(v, list | tuple) or len(v) != 2:
+            raise problem(f"must be [lo, hi], got {short(v)}", "e.g. kr = [0.5, 8.0]")
+        lo, hi = (Num().check(x, (i,)) for i, x in enumerate(v))
+        if not lo < hi:
+            raise problem(f"must have lo < hi, got [{lo:g}, {hi:g}]",
+                          "give the lower bound first, and a range of positive width")
+        return lo, hi
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+
+
+@dataclass(frozen=True)
+class GridPoints(Check):
+    """Grid points per variable: one number for all, or a table by variable name."""
+
+    def check(self, v: Any) -> int | dict[str, int]:
+        one = Int(2, 1000, "give 2..1000 points")
+        if not isinstance(v, Mapping):
+            return one.check(v)
+        out = {}
+        for k, n in v.items():
+            try:
+                out[str(k)] = one.check(n)
+            except FieldValueError as exc:
+                raise FieldValueError(exc.text, (str(k),)) from None
+        return out
+
+    def json(self) -> dict[str, Any]:
+        one = Int(2, 1000).json()
+        return {"anyOf": [one, {"type": "object", "additionalProperties": one}]}
+
+    def range(self) -> str:
+        return "2..1000"
+
+
+_AGGREGATE = Annotated[str, Str(AGGREGATES)]
+_Q = Annotated[float | None, Num(0.0, 1.0, fix="give the quantile as a fraction, e.g. 0.9")]
+
+
+class VariableTable(Table):
+    """A variable of ``[design.variables]`` written as a table."""
+
+    bounds: Annotated[tuple[float, float], Bounds()] = Field(description="[lo, hi], lo < hi")
+    scale: Annotated[str, Str(SCALES)] = Field(
+        "linear", description="log: the optimiser searches log10 of the value")
+    integer: Annotated[bool, Bool()] = Field(False, description="whole values only")
+    controllers: Annotated[tuple[str, ...] | None, StrList()] = Field(
+        None, description="labels of the controllers it applies to (default: all)")
+
+
+class OptimizerTable(Table):
+    """``[design.optimizer]``: the search."""
+
+    method: Annotated[str, Str(METHODS)] = Field("differential_evolution",
+                                                 description="the optimiser")
+    seed: Annotated[int, Int(0, 2**32 - 1, "give a seed between 0 and 2^32 - 1")] = Field(
+        0, description="seed of the search")
+    maxiter: Annotated[int, Int(1, 10_000, "give 1..10000 generations")] = Field(
+        30, description="DE: generations after the initial population")
+    popsize: Annotated[int, Int(1, 1000, "give 1..1000 members per variable")] = Field(
+        15, description="DE: members per variable (scipy's popsize)")
+    tol: Annotated[float, Num(0.0, 1.0, fix="give a fraction, e.g. 0.01")] = Field(
+        0.01, description="DE: relative convergence tolerance")
+    init: Annotated[str, Str(DE_INITS)] = Field("latinhypercube",
+                                                description="DE: initial population")
+    points: Annotated[int | dict[str, int], GridPoints()] = Field(
+        9, description=f"grid: points per variable, or a table by variable; at most {MAX_GRID} "
+                       "candidates")
+
+
+class ParetoTable(Table):
+    """``[design.pareto]``: a second objective (speed against effort)."""
+
+    objective: Annotated[str, Metric()] = Field(description="the second metric")
+    aggregate: _AGGREGATE = Field("max", description="over the scenarios")
+    q: _Q = Field(None, description="with aggregate = \"quantile\"")
+    method: Annotated[str, Str(PARETO_METHODS)] = Field(
+        "archive", description="archive: the non-dominated designs among all evaluated; "
+                               "epsilon: also minimise under `points` levels of the second")
+    points: Annotated[int, Int(2, 50, "give 2..50 levels")] = Field(
+        5, description="epsilon levels")
+    maxiter: Annotated[int, Int(1, 10_000, "give 1..10000")] = Field(
+        5, description="DE generations per level (epsilon)")
+
+
+class SensitivityTable(Table):
+    """``[design.sensitivity]``: the objective along each variable through the optimum."""
+
+    points: Annotated[int, Int(0, 101, "give 0 (none) or 3..101")] = Field(
+        7, description="points per variable (0: none)")
+    span: Annotated[float, Num(0.0, 1.0, fix="give a fraction of the range, e.g. 0.25",
+                               lo_open=True)] = Field(
+        0.25, description="half-width as a fraction of the variable's range (in its scale)")
+
+
+class DesignSection(Table):
+    """``[design]``: what to tune, against what, under which limits."""
+
+    controller: Annotated[tuple[str, ...], StrList(nonempty=True,
+                                                   fix="name a [[controller]] label")] = \
+        Field(description="label of a [[controller]] entry, or a list: each is tuned on its own")
+    priority: Annotated[tuple[str, ...] | None, StrList()] = Field(
+        None, description="position, heading, or a list (default: the entry's priorities)")
+    objective: Annotated[str, Metric()] = Field(description="the metric minimised")
+    aggregate: _AGGREGATE = Field("max", description="over the scenarios")
+    q: _Q = Field(None, description="with aggregate = \"quantile\"")
+    constraints: Annotated[tuple[str, ...], StrList()] = Field(
+        (), description='each must hold in every scenario: "first == priority", or "<metric> '
+                        '<op> <number>" with op one of <= < >= > ==')
+    variables: dict[str, Annotated[tuple[float, float] | VariableTable, Tagged(
+        "bounds", {"bounds": VariableTable}, Bounds())]] | None = Field(
+        None, description="name -> [lo, hi] or a table: kr, kphi, or a keyword option of the "
+                          "controller")
+    optimizer: OptimizerTable = Field(OptimizerTable.model_validate({}), description="the search")
+    pareto: ParetoTable | None = Field(None, description="a second objective")
+    sensitivity: SensitivityTable = Field(SensitivityTable.model_validate({}),
+                                          description="curves through the optimum")
+
+
 def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> DesignSpec:
     """Check the ``[design]`` section of ``study`` (or ``table`` in its place).
 
@@ -282,23 +401,35 @@ def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> Design
         raise StudyError(f"{src}: field 'design': is missing (add a [design] table naming "
                          "the controller, the objective and [design.variables]; see "
                          "qpguide.design.schema)")
-    f = Fields(raw, src, "design", StudyError)
-    controllers = _controllers(f, study)
-    priorities = _priorities(f, controllers)
-    objective = _objective(f, "objective")
-    constraints = _constraints(f, priorities)
-    variables = _variables(f, controllers)
-    optimizer = _optimizer(f, variables)
-    pareto = _pareto(f.sub("pareto")) if f.has("pareto") else None
-    sensitivity = _sensitivity(f.sub("sensitivity")) if f.has("sensitivity") \
-        else SensitivitySpec()
-    f.finish()
+    d: DesignSection = validate_file(DesignSection, raw, src, StudyError, "design")
+
+    def fail(path: str, text: str, fix: str = "") -> Exception:
+        return field_error(StudyError, src, f"design.{path}", text, fix)
+
+    controllers = _controllers(d, study, fail)
+    priorities = _priorities(d, controllers, fail)
+    objective = _objective(d, "", fail)
+    constraints = _constraints(d, priorities, fail)
+    variables = _variables(d, controllers, fail)
+    optimizer = _optimizer(d.optimizer, variables, fail)
+    pareto = None
+    if d.pareto is not None:
+        _only(d.pareto, ("points", "maxiter"), d.pareto.method == "archive",
+              "applies to method = \"epsilon\" only", "remove it, or set method = \"epsilon\"",
+              "pareto.", fail)
+        pareto = ParetoSpec(_objective(d.pareto, "pareto.", fail), d.pareto.method,
+                            d.pareto.points, d.pareto.maxiter)
+    s = d.sensitivity
+    if s.points in (1, 2):
+        raise fail("sensitivity.points", f"{s.points} points show no curve",
+                   "give 0 (none) or 3..101")
+    sensitivity = SensitivitySpec(s.points, s.span)
     problems = []
     for ctrl in controllers:
         own = tuple(v for v in variables if v.controllers is None or ctrl.label in v.controllers)
         if not own:
-            raise f.fail("variables", f"no variable applies to controller '{ctrl.label}'",
-                         "add a variable without 'controllers', or list the label in one")
+            raise fail("variables", f"no variable applies to controller '{ctrl.label}'",
+                       "add a variable without 'controllers', or list the label in one")
         for prio in priorities[ctrl.label]:
             problems.append(Problem(ctrl, prio, own))
     derived = [(k, o.metric) for k, o in (("objective", objective),
@@ -306,17 +437,16 @@ def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> Design
                if o and o.metric in DERIVED_METRICS]
     for key, metric in derived:
         if any(p.priority == "none" for p in problems):
-            raise f.fail(key, f"{metric!r} needs a task-priority law (a controller of the "
-                         "design ignores the priority)", "name the task's own metric, e.g. "
-                         "settle_position")
+            raise fail(key, f"{metric!r} needs a task-priority law (a controller of the design "
+                       "ignores the priority)", "name the task's own metric, e.g. "
+                       "settle_position")
     if optimizer.method == "grid":
         total = max(_grid_size(p.variables, optimizer.points) for p in problems)
         if total > MAX_GRID:
-            raise f.fail("optimizer.points", f"the grid has {total} candidates, more than "
-                         f"{MAX_GRID}", "use fewer points or differential_evolution")
+            raise fail("optimizer.points", f"the grid has {total} candidates, more than "
+                       f"{MAX_GRID}", "use fewer points or differential_evolution")
     return DesignSpec(tuple(problems), objective, constraints, optimizer, pareto, sensitivity,
                       src)
-
 
 def _grid_size(variables: Sequence[Variable], points: Mapping[str, int] | int) -> int:
     n = 1
@@ -333,237 +463,167 @@ def grid_points(v: Variable, points: Mapping[str, int] | int) -> int:
     return n
 
 
-def _controllers(f: Fields, study: Study) -> list[ControllerSpec]:
-    labels = f.string_list("controller")
+def _controllers(d: DesignSection, study: Study, fail: Any) -> list[ControllerSpec]:
     by_label = {c.label: c for c in study.controllers}
-    if not labels:
-        raise f.fail("controller", "is empty", "name a [[controller]] label")
     out = []
-    for i, label in enumerate(labels):
-        key = "controller" if len(labels) == 1 else f"controller[{i}]"
+    for i, label in enumerate(d.controller):
+        key = "controller" if len(d.controller) == 1 else f"controller[{i}]"
         if label not in by_label:
-            raise f.fail(key, f"no [[controller]] labelled {label!r}",
-                         f"use one of {', '.join(sorted(by_label))}, or add a [[controller]] "
-                         f"entry with name = \"{label}\"")
+            raise fail(key, f"no [[controller]] labelled {label!r}",
+                       f"use one of {', '.join(sorted(by_label))}, or add a [[controller]] "
+                       f"entry with name = \"{label}\"")
         out.append(by_label[label])
     if len({c.label for c in out}) != len(out):
-        raise f.fail("controller", "names a label twice", "name every label once")
+        raise fail("controller", "names a label twice", "name every label once")
     return out
 
 
-def _priorities(f: Fields, controllers: list[ControllerSpec]) -> dict[str, tuple[str, ...]]:
+def _priorities(d: DesignSection, controllers: list[ControllerSpec], fail: Any
+                ) -> dict[str, tuple[str, ...]]:
     out: dict[str, tuple[str, ...]] = {}
-    given = tuple(dict.fromkeys(f.string_list("priority"))) if f.has("priority") else None
+    given = tuple(dict.fromkeys(d.priority)) if d.priority is not None else None
     for c in controllers:
         if c.priorities == ("none",):
             if given is not None and given != ("none",):
-                raise f.fail("priority", f"controller '{c.label}' ({c.name}) ignores the "
-                             "priority", "leave 'priority' out for it")
+                raise fail("priority", f"controller '{c.label}' ({c.name}) ignores the "
+                           "priority", "leave 'priority' out for it")
             out[c.label] = ("none",)
             continue
         prios = given if given is not None else c.priorities
         for p in prios:
             if p not in ("position", "heading"):
-                raise f.fail("priority", f"unknown priority {p!r}",
-                             "use 'position', 'heading' or both")
+                raise fail("priority", f"unknown priority {p!r}",
+                           "use 'position', 'heading' or both")
         out[c.label] = prios
     return out
 
 
-def _metric(f: Fields, key: str, name: str) -> str:
-    if name in NUMERIC_METRICS or name in DERIVED_METRICS:
-        return name
-    import difflib
-
-    known = [*NUMERIC_METRICS, *DERIVED_METRICS]
-    near = difflib.get_close_matches(name, known, n=1)
-    hint = f"did you mean '{near[0]}'? " if near else ""
-    raise f.fail(key, f"unknown metric {name!r}",
-                 f"{hint}use a per-run metric: {', '.join(known)}")
-
-
-def _objective(f: Fields, key: str) -> Objective:
-    metric = _metric(f, key, f.string(key))
-    aggregate = f.string("aggregate", "max", choices=AGGREGATES)
-    if aggregate == "quantile":
-        q = f.number("q", within=(0.0, 1.0), fix="give the quantile as a fraction, e.g. 0.9")
-    else:
-        if f.has("q"):
-            raise f.fail("q", f"applies to aggregate = \"quantile\" only, not {aggregate!r}",
-                         "remove it, or set aggregate = \"quantile\"")
-        q = 1.0
-    return Objective(metric, aggregate, q)
+def _objective(t: DesignSection | ParetoTable, prefix: str, fail: Any) -> Objective:
+    if t.aggregate == "quantile":
+        if t.q is None:
+            raise fail(f"{prefix}q", "is missing", "give the quantile as a fraction, e.g. 0.9")
+        return Objective(t.objective, t.aggregate, t.q)
+    if t.q is not None:
+        raise fail(f"{prefix}q", f"applies to aggregate = \"quantile\" only, not "
+                   f"{t.aggregate!r}", "remove it, or set aggregate = \"quantile\"")
+    return Objective(t.objective, t.aggregate, 1.0)
 
 
-def _constraints(f: Fields, priorities: Mapping[str, tuple[str, ...]]) -> tuple[Constraint, ...]:
-    texts = f.string_list("constraints", [])
+def _constraints(d: DesignSection, priorities: Mapping[str, tuple[str, ...]], fail: Any
+                 ) -> tuple[Constraint, ...]:
     out = []
-    for i, text in enumerate(texts):
+    for i, text in enumerate(d.constraints):
         key = f"constraints[{i}]"
         m = _CONSTRAINT.match(text)
         if m is None:
-            raise f.fail(key, f"cannot read {text!r}",
-                         "write \"first == priority\" or \"<metric> <op> <number>\" with op "
-                         f"one of {' '.join(_OPS)}, e.g. \"max_bound_ratio <= 1.0\"")
+            raise fail(key, f"cannot read {text!r}",
+                       "write \"first == priority\" or \"<metric> <op> <number>\" with op "
+                       f"one of {' '.join(_OPS)}, e.g. \"max_bound_ratio <= 1.0\"")
         name, op, rhs = m.groups()
         if name in _ORDER_NAMES:
             if op != "==" or rhs != "priority":
-                raise f.fail(key, f"{text!r}: the order constraint is \"{name} == priority\"",
-                             "write it so, or constrain a numeric metric")
+                raise fail(key, f"{text!r}: the order constraint is \"{name} == priority\"",
+                           "write it so, or constrain a numeric metric")
             if any(p == ("none",) for p in priorities.values()):
-                raise f.fail(key, "a controller of the design ignores the priority",
-                             "remove the order constraint, or tune a task-priority law")
+                raise fail(key, "a controller of the design ignores the priority",
+                           "remove the order constraint, or tune a task-priority law")
             out.append(Constraint(text, "first", "=="))
             continue
-        metric = _metric(f, key, name)
+        try:
+            metric = Metric().check(name)
+        except FieldValueError as exc:
+            raise fail(key, exc.text) from None
         try:
             bound = float(rhs)
         except ValueError:
-            raise f.fail(key, f"{text!r}: {rhs!r} is not a number",
-                         "compare a metric with a number, e.g. \"traction_peak <= 1\"") from None
+            raise fail(key, f"{text!r}: {rhs!r} is not a number",
+                       "compare a metric with a number, e.g. \"traction_peak <= 1\"") from None
         if not math.isfinite(bound):
-            raise f.fail(key, f"{text!r}: the bound must be finite", "give a finite number")
+            raise fail(key, f"{text!r}: the bound must be finite", "give a finite number")
         out.append(Constraint(text, metric, op, bound))
     return tuple(out)
 
 
-def _bounds_of(v: Fields, key: str, name: str) -> tuple[float, float]:
-    raw = v.raw(key)
-    if not isinstance(raw, list) or len(raw) != 2:
-        raise v.fail(key, f"must be [lo, hi], got {raw!r}", f"e.g. {name} = [0.5, 8.0]")
-    lo, hi = (v.check_number(f"{key}[{i}]", x) for i, x in enumerate(raw))
-    if not lo < hi:
-        raise v.fail(key, f"must have lo < hi, got [{lo:g}, {hi:g}]",
-                     "give the lower bound first, and a range of positive width")
-    return lo, hi
-
-
-def _variables(f: Fields, controllers: list[ControllerSpec]) -> tuple[Variable, ...]:
-    if not f.has("variables"):
-        raise f.fail("variables", "is missing", "add [design.variables], e.g. kr = [0.5, 8.0]")
-    table = f.sub("variables")
-    names = [str(k) for k in table.table]
-    if not names:
-        raise f.fail("variables", "has no variable", "add one, e.g. kr = [0.5, 8.0]")
+def _variables(d: DesignSection, controllers: list[ControllerSpec], fail: Any
+               ) -> tuple[Variable, ...]:
+    if d.variables is None:
+        raise fail("variables", "is missing", "add [design.variables], e.g. kr = [0.5, 8.0]")
+    if not d.variables:
+        raise fail("variables", "has no variable", "add one, e.g. kr = [0.5, 8.0]")
     labels = {c.label for c in controllers}
     out = []
-    for name in names:
-        raw = table.raw(name)
-        if isinstance(raw, Mapping):
-            v = table.sub(name)
-            lo, hi = _bounds_of(v, "bounds", name)
-            scale = v.string("scale", "linear", choices=SCALES)
-            integer = v.boolean("integer", False)
-            only = tuple(v.string_list("controllers")) if v.has("controllers") else None
-            v.finish()
+    for name, v in d.variables.items():
+        if isinstance(v, VariableTable):
+            (lo, hi), scale, integer, only = v.bounds, v.scale, v.integer, v.controllers
             where = f"variables.{name}.bounds"
         else:
-            lo, hi = _bounds_of(table, name, name)
-            scale, integer, only = "linear", False, None
+            (lo, hi), scale, integer, only = v, "linear", False, None
             where = f"variables.{name}"
-        if only is not None:
-            for label in only:
-                if label not in labels:
-                    raise f.fail(f"variables.{name}.controllers", f"{label!r} is not a "
-                                 "controller of the design",
-                                 f"use labels of design.controller: {', '.join(sorted(labels))}")
+        for label in only or ():
+            if label not in labels:
+                raise fail(f"variables.{name}.controllers", f"{label!r} is not a controller "
+                           "of the design",
+                           f"use labels of design.controller: {', '.join(sorted(labels))}")
         if scale == "log" and lo <= 0:
-            raise f.fail(where, f"a log scale needs lo > 0, got {lo:g}",
-                         "give positive bounds or scale = \"linear\"")
+            raise fail(where, f"a log scale needs lo > 0, got {lo:g}",
+                       "give positive bounds or scale = \"linear\"")
         if integer and math.floor(hi) < math.ceil(lo):
-            raise f.fail(where, f"[{lo:g}, {hi:g}] holds no whole number",
-                         "widen the bounds or drop integer = true")
+            raise fail(where, f"[{lo:g}, {hi:g}] holds no whole number",
+                       "widen the bounds or drop integer = true")
         var = Variable(name, lo, hi, scale, integer, only)
-        _check_variable(f, where, var, controllers)
+        _check_variable(where, var, controllers, fail)
         out.append(var)
-    table.finish()
     return tuple(out)
 
 
-def _check_variable(f: Fields, where: str, var: Variable,
-                    controllers: list[ControllerSpec]) -> None:
+def _check_variable(where: str, var: Variable, controllers: list[ControllerSpec],
+                    fail: Any) -> None:
     """Bounds within the study's ranges; controller options that the controller has."""
     if var.is_gain:
         lo, hi, unit, _ = RANGES[var.name]
         if var.lo < lo or var.hi > hi:
-            raise f.fail(where, f"[{var.lo:g}, {var.hi:g}] leaves {lo:g}..{hi:g} {unit}",
-                         f"give {var.name} bounds within {lo:g}..{hi:g} {unit}")
+            raise fail(where, f"[{var.lo:g}, {var.hi:g}] leaves {lo:g}..{hi:g} {unit}",
+                       f"give {var.name} bounds within {lo:g}..{hi:g} {unit}")
         return
-    import inspect
-
     for ctrl in controllers:
         if var.controllers is not None and ctrl.label not in var.controllers:
             continue
         params = inspect.signature(controller_class(ctrl.name).__init__).parameters
         if var.name not in params or var.name in ("self", "robot", "priority"):
             opts = sorted(p for p in params if p not in ("self", "robot", "priority"))
-            raise f.fail(f"variables.{var.name}", f"controller '{ctrl.label}' "
-                         f"({ctrl.name}) has no option {var.name!r}",
-                         f"use one of {', '.join(opts)}, or restrict the variable with "
-                         "controllers = [...]")
+            raise fail(f"variables.{var.name}", f"controller '{ctrl.label}' ({ctrl.name}) has "
+                       f"no option {var.name!r}", f"use one of {', '.join(opts)}, or restrict "
+                       "the variable with controllers = [...]")
         if var.name == "c1" and not (var.lo > 0.0 and var.hi <= 1.0):
-            raise f.fail(where, f"c1 is the first task's share of the capacity, in (0, 1]; "
-                         f"got [{var.lo:g}, {var.hi:g}]", "give bounds within (0, 1]")
+            raise fail(where, f"c1 is the first task's share of the capacity, in (0, 1]; got "
+                       f"[{var.lo:g}, {var.hi:g}]", "give bounds within (0, 1]")
         if var.name == "horizon" and not (var.integer and var.lo >= 1):
-            raise f.fail(where, "the MPC horizon is a whole number of steps >= 1",
-                         "give bounds >= 1 and integer = true")
+            raise fail(where, "the MPC horizon is a whole number of steps >= 1",
+                       "give bounds >= 1 and integer = true")
 
 
-def _optimizer(f: Fields, variables: tuple[Variable, ...]) -> OptimizerSpec:
-    if not f.has("optimizer"):
-        return OptimizerSpec()
-    o = f.sub("optimizer")
-    method = o.string("method", "differential_evolution", choices=METHODS)
-    seed = o.integer("seed", 0, minimum=0, maximum=2**32 - 1,
-                     fix="give a seed between 0 and 2^32 - 1")
-    maxiter = o.integer("maxiter", 30, minimum=1, maximum=10_000,
-                        fix="give 1..10000 generations")
-    popsize = o.integer("popsize", 15, minimum=1, maximum=1000,
-                        fix="give 1..1000 members per variable")
-    tol = o.number("tol", 0.01, within=(0.0, 1.0), fix="give a fraction, e.g. 0.01")
-    init = o.string("init", "latinhypercube", choices=DE_INITS)
-    points: Mapping[str, int] | int = 9
-    if o.has("points"):
-        raw = o.raw("points")
-        if isinstance(raw, Mapping):
-            p = o.sub("points")
-            points = {v.name: p.integer(v.name, minimum=2, maximum=1000,
-                                        fix="give 2..1000 points") for v in variables}
-            p.finish()
-        else:
-            points = o.integer("points", minimum=2, maximum=1000, fix="give 2..1000 points")
-    if method != "grid" and o.has("points"):
-        raise o.fail("points", "applies to method = \"grid\" only",
-                     "remove it, or set method = \"grid\"")
-    if method == "grid":
-        for name in ("maxiter", "popsize", "tol", "init"):
-            if o.has(name):
-                raise o.fail(name, "applies to method = \"differential_evolution\" only",
-                             "remove it, or use differential_evolution")
-    o.finish()
-    return OptimizerSpec(method, seed, maxiter, popsize, tol, init, points)
+def _only(t: Table, keys: Sequence[str], applies: bool, text: str, fix: str, prefix: str,
+          fail: Any) -> None:
+    """Refuse the keys of ``t`` that were written but do not apply."""
+    for k in keys:
+        if applies and k in t.model_fields_set:
+            raise fail(f"{prefix}{k}", text, fix)
 
 
-def _pareto(p: Fields) -> ParetoSpec:
-    objective = _objective(p, "objective")
-    method = p.string("method", "archive", choices=PARETO_METHODS)
-    points = p.integer("points", 5, minimum=2, maximum=50, fix="give 2..50 levels")
-    maxiter = p.integer("maxiter", 5, minimum=1, maximum=10_000, fix="give 1..10000")
-    if method == "archive":
-        for name in ("points", "maxiter"):
-            if p.has(name):
-                raise p.fail(name, "applies to method = \"epsilon\" only",
-                             "remove it, or set method = \"epsilon\"")
-    p.finish()
-    return ParetoSpec(objective, method, points, maxiter)
-
-
-def _sensitivity(s: Fields) -> SensitivitySpec:
-    points = s.integer("points", 7, minimum=0, maximum=101, fix="give 0 (none) or 3..101")
-    if points in (1, 2):
-        raise s.fail("points", f"{points} points show no curve", "give 0 (none) or 3..101")
-    span = s.number("span", 0.25, within=(0.0, 1.0), fix="give a fraction of the range")
-    if span <= 0:
-        raise s.fail("span", "must be > 0", "give a fraction of the range, e.g. 0.25")
-    s.finish()
-    return SensitivitySpec(points, span)
+def _optimizer(o: OptimizerTable, variables: tuple[Variable, ...], fail: Any) -> OptimizerSpec:
+    _only(o, ("points",), o.method != "grid", "applies to method = \"grid\" only",
+          "remove it, or set method = \"grid\"", "optimizer.", fail)
+    _only(o, ("maxiter", "popsize", "tol", "init"), o.method == "grid",
+          "applies to method = \"differential_evolution\" only",
+          "remove it, or use differential_evolution", "optimizer.", fail)
+    points = o.points
+    if isinstance(points, dict):
+        names = [v.name for v in variables]
+        for k in points:
+            if k not in names:
+                raise fail(f"optimizer.points.{k}", "unknown key",
+                           f"keys allowed here: {', '.join(names)}")
+        for n in names:
+            if n not in points:
+                raise fail(f"optimizer.points.{n}", "is missing", "add it")
+    return OptimizerSpec(o.method, o.seed, o.maxiter, o.popsize, o.tol, o.init, points)

@@ -1,25 +1,9 @@
 """Contact parameters of a robot for the contact-physics plant: the ``[contact]`` section.
 
 Optional in a model file; :mod:`qpguide.sim.plants.mujoco_` uses the defaults
-below when it is absent. Schema (every key is checked; unknown keys are
-rejected)::
-
-    [contact]
-    rollers = 12                  # passive rollers per wheel (one number, or one per wheel), 3-64
-    roller_friction = 0.6         # roller (tyre) friction coefficient [-], (0, 10];
-                                  #   default dynamics.mu
-    floor_friction = 0.6          # floor friction coefficient [-], (0, 10]; default dynamics.mu
-    time_constant = 0.005         # contact stiffness: MuJoCo's solref time constant [s],
-                                  #   2 timestep..1 s
-    damping_ratio = 1.0           # contact damping: MuJoCo's solref damping ratio [-], (0, 10]
-    impedance = [0.9, 0.95, 0.001] # MuJoCo's solimp: d0, dwidth [-] in (0, 1) and
-                                  #   width [m] in (0, 0.1]
-    timestep = 0.001              # physics step [s], 1e-5..0.01 s; divides the low-level period
-    roller_damping = 1e-5         # viscous friction of a roller on its axle [N m s/rad], 0..1
-    # A detailed model of your own instead of the generated one (paths relative to this file):
-    # mjcf = "my_robot.xml"
-    # wheel_joints = ["wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr"]   # in [[wheel]] order
-    # chassis_body = "base"       # default: the body of the model's free joint
+below when it is absent. Its keys are declared in :class:`ContactSection`
+(reference: ``docs/guide/file_formats.md``); a detailed model of your own
+(``mjcf``, ``wheel_joints``, ``chassis_body``) may replace the generated one.
 
 MuJoCo takes the larger of the two friction coefficients of a contact; the
 plant's traction ratio is measured against that coefficient.
@@ -29,14 +13,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import Field
 
 from qpguide import validate
 from qpguide.errors import ModelError
-from qpguide.schema import Fields
+from qpguide.schema import Int, Num, PerWheel, Str, StrList, Table, Vec, check_value
 
-__all__ = ["ContactParams", "parse_contact", "friction_coefficient", "SECTION",
-           "DEFAULT_ROLLERS"]
+__all__ = ["ContactParams", "ContactSection", "parse_contact", "friction_coefficient",
+           "SECTION", "DEFAULT_ROLLERS"]
 
 SECTION = "contact"
 """Name of the model-file section."""
@@ -54,8 +40,23 @@ MAX_ROLLER_DAMPING = 1.0
 """Largest viscous friction of a roller on its axle accepted [N m s/rad]."""
 
 
+ROLLERS = Int(MIN_ROLLERS, MAX_ROLLERS, whole=True)
+FRICTION = Num(0.0, MAX_FRICTION, "-", lo_open=True)
+TIMESTEP = Num(1e-5, 0.01, "s", "MuJoCo needs small steps for stiff contacts", interval=True)
+TIME_CONSTANT = Num(0.0, 1.0, "s", "MuJoCo needs at least twice the timestep", interval=True)
+DAMPING_RATIO = Num(0.0, 10.0, "-", lo_open=True)
+IMPEDANCE = Vec((Num(0.0, 1.0, lo_open=True, hi_open=True),
+                 Num(0.0, 1.0, lo_open=True, hi_open=True), Num(0.0, 0.1, "m", lo_open=True)))
+ROLLER_DAMPING = Num(0.0, MAX_ROLLER_DAMPING, "N m s/rad",
+                     "give the roller's axle friction in N m s/rad, e.g. 1e-5")
+
+
 def _field(key: str) -> str:
     return f"field 'contact.{key}'"
+
+
+def _check(check: Any, key: str, value: Any) -> Any:
+    return check_value(check, value, f"contact.{key}", ModelError)
 
 
 def friction_coefficient(name: str, value: Any, *, error: type[Exception] = ModelError) -> float:
@@ -117,32 +118,18 @@ class ContactParams:
         rollers = tuple(self.rollers)
         one = len(rollers) == 1
         object.__setattr__(self, "rollers", tuple(
-            validate.integer(_field("rollers" if one else f"rollers[{h}]"), n,
-                             minimum=MIN_ROLLERS, maximum=MAX_ROLLERS, error=ModelError)
+            _check(ROLLERS, "rollers" if one else f"rollers[{h}]", n)
             for h, n in enumerate(rollers)))
         for key in ("roller_friction", "floor_friction"):
-            v = getattr(self, key)
-            if v is not None:
-                friction_coefficient(_field(key), v)
-        validate.number(_field("timestep"), self.timestep, unit="s", lo=1e-5, hi=0.01,
-                        error=ModelError, fix="MuJoCo needs small steps for stiff contacts")
+            if getattr(self, key) is not None:
+                _check(FRICTION, key, getattr(self, key))
+        _check(TIMESTEP, "timestep", self.timestep)
         validate.number(_field("time_constant"), self.time_constant, unit="s",
                         lo=2.0 * self.timestep, hi=1.0, error=ModelError,
-                        fix="MuJoCo needs at least twice the timestep")
-        validate.number(_field("damping_ratio"), self.damping_ratio, unit="-", lo=0.0,
-                        hi=10.0, lo_open=True, error=ModelError)
-        if len(self.impedance) != 3:
-            raise ModelError(f"{_field('impedance')}: must be [d0, dwidth, width], got "
-                             f"{list(self.impedance)}")
-        d0, dw, width = self.impedance
-        for i, v in enumerate((d0, dw)):
-            validate.number(_field(f"impedance[{i}]"), v, lo=0.0, hi=1.0, lo_open=True,
-                            hi_open=True, error=ModelError)
-        validate.number(_field("impedance[2]"), width, unit="m", lo=0.0, hi=0.1, lo_open=True,
-                        error=ModelError)
-        validate.within(_field("roller_damping"), self.roller_damping, 0.0, MAX_ROLLER_DAMPING,
-                        unit="N m s/rad", error=ModelError,
-                        fix="give the roller's axle friction in N m s/rad, e.g. 1e-5")
+                        fix=TIME_CONSTANT.fix)
+        _check(DAMPING_RATIO, "damping_ratio", self.damping_ratio)
+        _check(IMPEDANCE, "impedance", list(self.impedance))
+        _check(ROLLER_DAMPING, "roller_damping", self.roller_damping)
         if self.mjcf is None and (self.wheel_joints or self.chassis_body):
             raise ModelError(f"{_field('wheel_joints')}: only with 'mjcf' (a model of your own)")
         if self.mjcf is not None and not self.wheel_joints:
@@ -163,47 +150,62 @@ class ContactParams:
                 mu if self.floor_friction is None else self.floor_friction)
 
 
-def parse_contact(section: Fields, n_wheels: int, source: str) -> ContactParams:
-    """Parse the ``[contact]`` section of a model file (paths relative to ``source``).
+class ContactSection(Table):
+    """``[contact]``: contact parameters of the contact-physics plant (MuJoCo)."""
+
+    rollers: Annotated[int | tuple[int, ...], PerWheel(ROLLERS)] = Field(
+        DEFAULT_ROLLERS, description="passive rollers per wheel (one number, or one per wheel)")
+    roller_friction: Annotated[float | None, FRICTION] = Field(
+        None, description="roller (tyre) friction coefficient; default dynamics.mu")
+    floor_friction: Annotated[float | None, FRICTION] = Field(
+        None, description="floor friction coefficient; default dynamics.mu")
+    time_constant: Annotated[float, TIME_CONSTANT] = Field(
+        0.005, description="contact stiffness: MuJoCo's solref time constant, at least "
+                           "twice timestep")
+    damping_ratio: Annotated[float, DAMPING_RATIO] = Field(
+        1.0, description="contact damping: MuJoCo's solref damping ratio")
+    impedance: Annotated[tuple[float, float, float], IMPEDANCE] = Field(
+        (0.9, 0.95, 0.001), description="MuJoCo's solimp: d0, dwidth [-] and width [m]")
+    timestep: Annotated[float, TIMESTEP] = Field(
+        0.001, description="physics step; divides the low-level period")
+    roller_damping: Annotated[float, ROLLER_DAMPING] = Field(
+        1e-5, description="viscous friction of a roller on its axle")
+    mjcf: Annotated[str | None, Str()] = Field(
+        None, description="an MJCF model of your own instead of the generated one (path "
+                          "relative to the model file)")
+    wheel_joints: Annotated[tuple[str, ...], StrList()] = Field(
+        (), description="with mjcf: its wheel hinge joints, in [[wheel]] order")
+    chassis_body: Annotated[str | None, Str()] = Field(
+        None, description="with mjcf: its chassis body (default: the body of its free joint)")
+
+
+def parse_contact(section: ContactSection, n_wheels: int, source: str) -> ContactParams:
+    """The :class:`ContactParams` of a validated ``[contact]`` section (paths relative to
+    ``source``).
 
     Raises
     ------
     ModelError
         Naming the file and the field.
     """
-    f = section
-    kw: dict[str, object] = {}
-    if f.has("rollers"):
-        raw = f.raw("rollers")
-        items = raw if isinstance(raw, list) else [raw]
-        if isinstance(raw, list) and len(raw) != n_wheels:
-            raise f.fail("rollers", f"must be one number or {n_wheels} numbers (one per wheel), "
-                         f"got {len(raw)}")
-        kw["rollers"] = tuple(items)  # checked by ContactParams
-    for key, unit in (("roller_friction", "-"), ("floor_friction", "-"),
-                      ("time_constant", "s"), ("damping_ratio", "-"), ("timestep", "s"),
-                      ("roller_damping", "N m s/rad")):
-        if f.has(key):
-            kw[key] = f.number(key, unit=unit)
-    if f.has("impedance"):
-        kw["impedance"] = f.vector("impedance", 3, unit="-, -, m")
-    if f.has("mjcf"):
-        path = Path(source).parent / f.string("mjcf")
+    kw = section.model_dump(exclude_unset=True)
+    if "rollers" in kw:
+        raw = kw["rollers"]
+        if isinstance(raw, tuple) and len(raw) != n_wheels:
+            raise ModelError(f"{source}: field 'contact.rollers': must be one number or "
+                             f"{n_wheels} numbers (one per wheel), got {len(raw)}")
+        kw["rollers"] = raw if isinstance(raw, tuple) else (raw,)
+    if "mjcf" in kw:
+        path = Path(source).parent / kw["mjcf"]
         if not path.is_file():
-            raise f.fail("mjcf", f"file {str(path)!r} not found",
-                         "give the path of your MJCF file relative to the model file")
+            raise ModelError(f"{source}: field 'contact.mjcf': file {str(path)!r} not found "
+                             "(give the path of your MJCF file relative to the model file)")
         kw["mjcf"] = path
-    if f.has("wheel_joints"):
-        names = f.string_list("wheel_joints")
-        if len(names) != n_wheels:
-            raise f.fail("wheel_joints", f"names {len(names)} joints, the model has {n_wheels} "
-                         "[[wheel]] tables", "name one hinge joint per wheel, in order")
-        kw["wheel_joints"] = tuple(names)
-    if f.has("chassis_body"):
-        kw["chassis_body"] = f.string("chassis_body")
-    f.finish()
+    if "wheel_joints" in kw and len(kw["wheel_joints"]) != n_wheels:
+        raise ModelError(f"{source}: field 'contact.wheel_joints': names "
+                         f"{len(kw['wheel_joints'])} joints, the model has {n_wheels} [[wheel]] "
+                         "tables (name one hinge joint per wheel, in order)")
     try:
-        return ContactParams(**kw)  # type: ignore[arg-type]
+        return ContactParams(**kw)
     except ModelError as exc:
         raise ModelError(f"{source}: {exc}") from None
-

@@ -2,67 +2,31 @@
 
 A model file may carry a ``[dynamics]`` section (``docs/method.md``, section 6);
 it is optional for kinematic studies and required, through
-:meth:`qpguide.Robot.require_dynamics`, by every dynamic one. Schema (every
-key is checked; unknown keys are rejected; per-wheel keys take one number for
-every wheel or an array of N)::
+:meth:`qpguide.Robot.require_dynamics`, by every dynamic one. Its keys, units
+and ranges are declared once, in :class:`DynamicsSection` and the tables
+below it (``qpguide schema model`` prints them as a JSON Schema; the
+reference is ``docs/guide/file_formats.md``); per-wheel keys take one number
+for every wheel or an array of N.
 
-    [dynamics]
-    mass = 8.0                    # m, whole robot including wheels [kg], 0.1..1e4 kg
-    yaw_inertia = 0.25            # Jz about the vertical axis through the centre of mass
-                                  #   [kg m^2], 1e-5..1e5 kg m^2
-    com_offset = [0.0, 0.0]       # centre of mass from the reference point c, body frame [m],
-                                  #   each -10..10 m
-    com_height = 0.10             # height of the centre of mass, for load transfer [m], 0..10 m
-    mu = 0.6                      # tyre-floor friction coefficient [-], 0.001..10
-    coulomb_speed = 0.05          # Coulomb friction regularised as tanh(qdot / this) [rad/s],
-                                  #   1e-4..100 rad/s
-
-    [dynamics.wheel]              # per wheel
-    spin_inertia = 2.5e-4         # wheel (hub and rollers) about its axle [kg m^2], 0..100
-    viscous_friction = 2.0e-3     # at the wheel axle [N m s/rad], 0..1000 N m s/rad
-    coulomb_friction = 0.04       # at the wheel axle [N m], 0..1000 N m
-
-    [dynamics.motor]              # per wheel
-    gear_ratio = 8.0              # G: motor speed = G qdot [-], 0.1..1e4
-    gear_efficiency = 0.85        # eta: tau = eta G kt i [-], 0.01..1
-    torque_constant = 0.0302      # kt [N m/A], 1e-4..10 N m/A
-    back_emf_constant = 0.0302    # ke [V s/rad], 1e-4..10 V s/rad
-    resistance = 0.611            # R, armature (terminal) resistance [Ohm], 1e-4..1000 Ohm
-    inductance = 0.119e-3         # L, armature inductance [H], 1e-7..1 H; 0 means quasi-static
-    rotor_inertia = 6.79e-6       # Jm, motor rotor [kg m^2], 0..1; reflected as G^2 Jm
-    supply_voltage = 24.0         # Vmax: |u| <= Vmax [V], 0.1..1000 V
-    current_limit = 10.0          # imax: driver current limit [A], 0.001..1e4 A or "inf"
-
-    [dynamics.lowlevel]           # optional: design targets of the low-level loops
-    rate = 1000.0                 # low-level loop rate [Hz], 1..1e5 Hz (100 kHz)
-    pid_bandwidth = 30.0          # closed-loop -3 dB bandwidth of the wheel PID [rad/s],
-                                  #   0.01..1e5 rad/s
-    pid_phase_margin = 60.0       # its phase margin [deg], in (0, 180) deg
-    computed_torque_kd = 30.0     # Kd of computed torque [1/s], 0.01..1e5 1/s
-
-Every number has a plausible range (beside it above; :data:`RANGES`): a value
-outside is refused naming the file, the field, the range and the fix (a
-friction or torque constant of 1e12, or a loop rate of 1e12 Hz, would make a
-simulation overflow or run for ever).
-
-Validation lives in one place: the dataclasses check every range in their
-``__post_init__`` (so parameters built in code are checked exactly as those
-read from a file); the parser only checks types and the number of per-wheel
-values, and prefixes the file name to every message.
+The ranges live in one place, :data:`RANGES`: the file tables check them
+naming the file, and the dataclasses check them again in their
+``__post_init__``, so parameters built in code are checked exactly as those
+read from a file.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from qpguide import validate
 from qpguide.errors import ModelError
-from qpguide.schema import Fields, apply
+from qpguide.schema import Num, PerWheel, Table, Vec, check_value
 
 __all__ = [
     "DynamicsParams",
@@ -70,6 +34,7 @@ __all__ = [
     "MotorParams",
     "LowLevelParams",
     "parse_dynamics",
+    "DynamicsSection",
     "SECTION",
     "GRAVITY",
     "RANGES",
@@ -117,6 +82,11 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
 ``motor.inductance`` may also be 0 (quasi-static) and ``motor.current_limit``
 infinite (no limit); ``lowlevel.pid_phase_margin`` lies in (0, 180) deg.
 """
+
+
+PHASE_MARGIN = Num(0.0, 180.0, "deg", "a phase margin lies in (0, 180) deg", lo_open=True,
+                   hi_open=True)
+"""Range of ``lowlevel.pid_phase_margin``."""
 
 
 def _frozen(a: Any) -> Array:
@@ -298,9 +268,8 @@ class LowLevelParams:
     def __post_init__(self) -> None:
         for k in ("rate", "pid_bandwidth", "computed_torque_kd"):
             _in_range(f"lowlevel.{k}", getattr(self, k))
-        validate.number(_field("lowlevel.pid_phase_margin"), self.pid_phase_margin, unit="deg",
-                        lo=0.0, hi=180.0, lo_open=True, hi_open=True, error=ModelError,
-                        fix="a phase margin lies in (0, 180) deg")
+        check_value(PHASE_MARGIN, self.pid_phase_margin, "dynamics.lowlevel.pid_phase_margin",
+                    ModelError)
 
     @property
     def period(self) -> float:
@@ -396,73 +365,120 @@ class DynamicsParams:
         )
 
 
-def _per_wheel(f: Fields, key: str, n: int, *, unit: str, default: Any = None) -> Any:
-    """The raw value of a per-wheel key: one number (any type checks later) or ``n`` of them."""
-    v = f.raw(key) if default is None else f.raw(key, default)
-    if isinstance(v, str) and v == "inf":
-        return math.inf
-    if isinstance(v, list) and len(v) != n:
-        raise f.fail(key, f"must be one number or an array of {n} numbers (one per wheel) "
-                     f"[{unit}], got {len(v)} values")
-    if isinstance(v, list):
-        return [f.check_number(f"{key}[{i}]", x, unit=unit) for i, x in enumerate(v)]
-    return f.check_number(key, v, unit=unit)
+def _num(key: str) -> Any:
+    return Num.of(RANGES[key], zero_ok=key == "motor.inductance",
+                  inf_ok=key == "motor.current_limit")
 
 
-def parse_dynamics(section: Fields, n_wheels: int) -> DynamicsParams:
-    """Parse the ``[dynamics]`` section of a model file.
+PW = float | tuple[float, ...]
+"""A per-wheel value: one for every wheel, or one per wheel."""
+
+
+def _wheels(key: str) -> PerWheel:
+    return PerWheel(_num(key))
+
+
+class WheelSection(Table):
+    """``[dynamics.wheel]``: per-wheel mechanical parameters, referred to the wheel axle."""
+
+    spin_inertia: Annotated[PW, _wheels("wheel.spin_inertia")] = Field(
+        description="spin inertia of the wheel (hub and rollers) about its axle, without the rotor")
+    viscous_friction: Annotated[PW, _wheels("wheel.viscous_friction")] = Field(
+        description="viscous friction at the wheel axle (diagonal of F)")
+    coulomb_friction: Annotated[PW, _wheels("wheel.coulomb_friction")] = Field(
+        0.0, description="Coulomb friction torque at the axle, regularised by coulomb_speed")
+
+
+class MotorSection(Table):
+    """``[dynamics.motor]``: per-wheel brushed DC motor and gear (``docs/method.md`` section 6)."""
+
+    gear_ratio: Annotated[PW, _wheels("motor.gear_ratio")] = Field(
+        description="G: motor speed = G qdot")
+    gear_efficiency: Annotated[PW, _wheels("motor.gear_efficiency")] = Field(
+        description="eta: tau = eta G kt i")
+    torque_constant: Annotated[PW, _wheels("motor.torque_constant")] = Field(description="kt")
+    back_emf_constant: Annotated[PW, _wheels("motor.back_emf_constant")] = Field(description="ke")
+    resistance: Annotated[PW, _wheels("motor.resistance")] = Field(
+        description="R, armature (terminal) resistance")
+    inductance: Annotated[PW, _wheels("motor.inductance")] = Field(
+        description="L, armature inductance; 0 for every motor means quasi-static")
+    rotor_inertia: Annotated[PW, _wheels("motor.rotor_inertia")] = Field(
+        description="Jm, motor rotor; reflected to the wheel as G^2 Jm")
+    supply_voltage: Annotated[PW, _wheels("motor.supply_voltage")] = Field(
+        description="Vmax: |u| <= Vmax")
+    current_limit: Annotated[PW, _wheels("motor.current_limit")] = Field(
+        math.inf, description='imax, the driver\'s current limit ("inf": none)')
+
+
+class LowLevelSection(Table):
+    """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`)."""
+
+    rate: Annotated[float, _num("lowlevel.rate")] = Field(
+        1000.0, description="low-level loop rate")
+    pid_bandwidth: Annotated[float, _num("lowlevel.pid_bandwidth")] = Field(
+        30.0, description="closed-loop -3 dB bandwidth of the wheel PID")
+    pid_phase_margin: Annotated[float, PHASE_MARGIN] = Field(
+        60.0, description="phase margin of the wheel PID loop")
+    computed_torque_kd: Annotated[float, _num("lowlevel.computed_torque_kd")] = Field(
+        30.0, description="Kd of computed torque")
+
+
+class DynamicsSection(Table):
+    """``[dynamics]``: mass, inertia, friction and motors, for the dynamic plants."""
+
+    mass: Annotated[float, _num("mass")] = Field(
+        description="m, the whole robot including its wheels")
+    yaw_inertia: Annotated[float, _num("yaw_inertia")] = Field(
+        description="Jz about the vertical axis through the centre of mass")
+    com_offset: Annotated[tuple[float, float], Vec.of(2, _num("com_offset"))] = Field(
+        (0.0, 0.0), description="centre of mass from the reference point c, body frame")
+    com_height: Annotated[float, _num("com_height")] = Field(
+        0.0, description="height of the centre of mass, for load transfer")
+    mu: Annotated[float, _num("mu")] = Field(description="tyre-floor friction coefficient")
+    coulomb_speed: Annotated[float, _num("coulomb_speed")] = Field(
+        0.05, description="Coulomb friction is regularised as tanh(qdot / coulomb_speed)")
+    wheel: WheelSection = Field(description="per-wheel mechanical parameters")
+    motor: MotorSection = Field(description="per-wheel motors")
+    lowlevel: LowLevelSection | None = Field(None, description="low-level design targets")
+
+
+def parse_dynamics(section: DynamicsSection, n_wheels: int, source: str) -> DynamicsParams:
+    """The :class:`DynamicsParams` of a validated ``[dynamics]`` section.
 
     Parameters
     ----------
-    section : Fields
-        The ``[dynamics]`` table.
+    section : DynamicsSection
+        The validated table.
     n_wheels : int
         Number of ``[[wheel]]`` tables: the length of per-wheel arrays.
+    source : str
+        The model file, first word of every message.
 
     Raises
     ------
     ModelError
-        Naming the file and the field.
+        A per-wheel array of another length, or values that disagree
+        (inductances zero and non-zero), naming the file and the field.
     """
     n = n_wheels
-    f = section
-    top: dict[str, Any] = {
-        "mass": f.number("mass", unit="kg"),
-        "yaw_inertia": f.number("yaw_inertia", unit="kg m^2"),
-        "com_offset": np.array(f.vector("com_offset", 2, [0.0, 0.0], unit="m")),
-        "com_height": f.number("com_height", 0.0, unit="m"),
-        "mu": f.number("mu", unit="-"),
-        "coulomb_speed": f.number("coulomb_speed", 0.05, unit="rad/s"),
-    }
-    w = f.sub("wheel")
-    wheel_raw = {"spin_inertia": _per_wheel(w, "spin_inertia", n, unit="kg m^2"),
-                 "viscous_friction": _per_wheel(w, "viscous_friction", n, unit="N m s/rad"),
-                 "coulomb_friction": _per_wheel(w, "coulomb_friction", n, unit="N m",
-                                                default=0.0)}
-    w.finish()
-    m = f.sub("motor")
-    motor_units = {"gear_ratio": "-", "gear_efficiency": "-", "torque_constant": "N m/A",
-                   "back_emf_constant": "V s/rad", "resistance": "Ohm", "inductance": "H",
-                   "rotor_inertia": "kg m^2", "supply_voltage": "V"}
-    motor_raw = {k: _per_wheel(m, k, n, unit=u) for k, u in motor_units.items()}
-    motor_raw["current_limit"] = _per_wheel(m, "current_limit", n, unit="A", default="inf")
-    m.finish()
-    low: dict[str, float] = {}
-    if f.has("lowlevel"):
-        lf = f.sub("lowlevel")
-        low = {k: lf.number(k, d, unit=u) for k, d, u in (
-            ("rate", 1000.0, "Hz"), ("pid_bandwidth", 30.0, "rad/s"),
-            ("pid_phase_margin", 60.0, "deg"), ("computed_torque_kd", 30.0, "1/s"))}
-        lf.finish()
-    f.finish()
 
-    def build() -> DynamicsParams:
-        def arr(v: Any) -> Array:
-            return np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
+    def arr(group: str, key: str, v: Any) -> Array:
+        if isinstance(v, tuple) and len(v) != n:
+            unit = RANGES[f"{group}.{key}"][2]
+            raise ModelError(f"{source}: field 'dynamics.{group}.{key}': must be one number or "
+                             f"an array of {n} numbers (one per wheel) [{unit}], got "
+                             f"{len(v)} values")
+        return np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
 
-        wheel = WheelDynamics(**{k: arr(v) for k, v in wheel_raw.items()})
-        motor = MotorParams(**{k: arr(v) for k, v in motor_raw.items()})
-        return DynamicsParams(**top, wheel=wheel, motor=motor, lowlevel=LowLevelParams(**low),
-                              source=f.source)
+    def group(name: str, table: Table) -> dict[str, Array]:
+        return {k: arr(name, k, getattr(table, k)) for k in type(table).model_fields}
 
-    return apply(build, f.source, ModelError)
+    wheel = group("wheel", section.wheel)
+    motor = group("motor", section.motor)
+    top = section.model_dump(exclude={"wheel", "motor", "lowlevel"})
+    low = section.lowlevel.model_dump() if section.lowlevel else {}
+    try:
+        return DynamicsParams(**top, wheel=WheelDynamics(**wheel), motor=MotorParams(**motor),
+                              lowlevel=LowLevelParams(**low), source=source)
+    except ModelError as exc:
+        raise ModelError(f"{source}: {exc}") from None

@@ -1,27 +1,18 @@
 """Reading robot model files (TOML, SI units except angles in degrees).
 
-Schema (every key is checked; unknown keys are rejected)::
-
-    name = "volksbot"                 # required
-    description = "..."               # optional
-    [[wheel]]                         # at least 3
-    position = [0.0, 0.25]            # b_h [m], each -10..10 m, or instead:
-    polar_position = [0.25, 90.0]     # b_h as [distance 0..10 m, angle -360..360 deg]
-    hub_axis_deg = 90.0               # n_h direction [deg], -360..360 deg
-    gamma_deg = 0.0                   # roller angle [deg], -90..90 deg
-    radius = 0.05                     # rho_h [m], 0.001..2 m
-    qdot_max = 8.7                    # wheel speed limit [rad/s], 0.001..1e4 rad/s
-
-Every number has a plausible range (above, and in the docstrings of
-:mod:`qpguide.robot.dynparams` and :mod:`qpguide.robot.contact`); a value
-outside is refused naming the file, the field, the range and the fix, e.g.
-``models/x.toml: field 'wheel[0].radius': 5e-324 m is outside 0.001..2 m (fix:
-give the wheel radius in metres)``. The file must be UTF-8 TOML, nested at most
+The keys are declared once, in :class:`ModelFile` and the tables below it
+(:class:`WheelTable`, :class:`qpguide.robot.dynparams.DynamicsSection`,
+:class:`qpguide.robot.contact.ContactSection`): their units, ranges and
+descriptions make the reference ``docs/guide/file_formats.md`` and the JSON
+Schema printed by ``qpguide schema model``. Every key is checked and unknown
+keys are rejected; a value outside its plausible range is refused naming the
+file, the field, the range and the fix, e.g. ``models/x.toml: field
+'wheel[0].radius': 5e-324 m is outside 0.001..2 m (fix: give the wheel radius
+in metres)``. The file must be UTF-8 TOML, nested at most
 :data:`qpguide.schema.MAX_DEPTH` levels, with integers within 64 bits.
 
-Optional sections: ``[dynamics]`` (:mod:`qpguide.robot.dynparams`), which
-becomes :attr:`Robot.dynamics`, and ``[contact]`` (:mod:`qpguide.robot.contact`),
-which becomes :attr:`Robot.contact`.
+The optional ``[dynamics]`` section becomes :attr:`Robot.dynamics` and
+``[contact]`` becomes :attr:`Robot.contact`.
 """
 
 from __future__ import annotations
@@ -30,17 +21,79 @@ import copy
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import Field, model_validator
 
 from qpguide.errors import ModelError
-from qpguide.robot.contact import SECTION as CONTACT
-from qpguide.robot.contact import ContactParams, parse_contact
-from qpguide.robot.dynparams import SECTION as DYNAMICS
-from qpguide.robot.dynparams import DynamicsParams, parse_dynamics
+from qpguide.robot.contact import ContactSection, parse_contact
+from qpguide.robot.dynparams import DynamicsSection, parse_dynamics
 from qpguide.robot.model import WHEEL_RANGES, Robot, Wheel
-from qpguide.schema import Fields, check_tree, read_toml
+from qpguide.schema import (
+    Num,
+    OneOrMany,
+    Str,
+    Table,
+    Vec,
+    check_tree,
+    problem,
+    read_toml,
+    validate_file,
+)
 
-__all__ = ["load_robot", "parse_robot", "apply_overrides"]
+__all__ = ["load_robot", "parse_robot", "apply_overrides", "ModelFile", "WheelTable"]
+
+
+def _wheel(key: str, **kw: Any) -> Num:
+    return Num.of(WHEEL_RANGES[key], **kw)
+
+
+class WheelTable(Table):
+    """``[[wheel]]``: one Swedish wheel (at least 3); give ``position`` or ``polar_position``."""
+
+    position: Annotated[tuple[float, float] | None, Vec.of(2, _wheel("position"))] = Field(
+        None, description="b_h, the wheel centre in the body frame")
+    polar_position: Annotated[tuple[float, float] | None, Vec(
+        (_wheel("polar_distance"), _wheel("polar_angle")))] = Field(
+        None, description="b_h as [distance, angle] instead of position")
+    hub_axis_deg: Annotated[float, _wheel("hub_axis_deg")] = Field(
+        description="direction of the hub axis n_h")
+    gamma_deg: Annotated[float, _wheel("gamma_deg", interval=True)] = Field(
+        description="roller angle gamma_h between rolling direction and hub axis (0: omni, "
+                    "+-45: mecanum)")
+    radius: Annotated[float, _wheel("radius")] = Field(description="rho_h")
+    qdot_max: Annotated[float, _wheel("qdot_max")] = Field(description="wheel speed limit")
+
+    @model_validator(mode="after")
+    def _one_position(self) -> WheelTable:
+        if (self.position is None) == (self.polar_position is None):
+            raise problem("give exactly one of 'position' = [x, y] [m] and 'polar_position' "
+                          "= [distance m, angle deg]", loc=("position",))
+        return self
+
+    def wheel(self) -> Wheel:
+        if self.polar_position is not None:
+            dist, ang = self.polar_position
+            a = math.radians(ang)
+            position = (dist * math.cos(a), dist * math.sin(a))
+        else:
+            assert self.position is not None
+            position = self.position
+        return Wheel(position=position, hub_axis_deg=self.hub_axis_deg,
+                     gamma_deg=self.gamma_deg, radius=self.radius, qdot_max=self.qdot_max)
+
+
+class ModelFile(Table):
+    """A robot model file."""
+
+    name: Annotated[str, Str()] = Field(description="the robot's name")
+    description: Annotated[str, Str()] = Field("", description="free text")
+    wheel: Annotated[list[WheelTable], OneOrMany()] = Field(
+        description="the wheels, [[wheel]] tables (at least 3)")
+    dynamics: DynamicsSection | None = Field(
+        None, description="mass, inertia, friction, motors: needed by the dynamic plants")
+    contact: ContactSection | None = Field(
+        None, description="contact parameters of the contact-physics plant")
 
 
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str
@@ -108,55 +161,14 @@ def load_robot(path: str | Path, *, analysis_only: bool = False,
 
 def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = False) -> Robot:
     """Validate an already parsed model table (see :func:`load_robot`)."""
-    top = Fields(data, source, "", ModelError)
-    name = top.string("name")
-    description = top.string("description", "")
-    wheel_fields = top.table_list("wheel")
-    wheels = [_parse_wheel(wf) for wf in wheel_fields]
-    dynamics: DynamicsParams | None = None
-    if top.has(DYNAMICS):
-        dynamics = parse_dynamics(top.sub(DYNAMICS), len(wheel_fields))
-    contact: ContactParams | None = None
-    if top.has(CONTACT):
-        contact = parse_contact(top.sub(CONTACT), len(wheel_fields), source)
-    for wf in wheel_fields:
-        wf.finish()
-    top.finish()
+    f: ModelFile = validate_file(ModelFile, data, source, ModelError)
+    n = len(f.wheel)
     return Robot(
-        name=name,
-        wheels=tuple(wheels),
-        description=description,
+        name=f.name,
+        wheels=tuple(w.wheel() for w in f.wheel),
+        description=f.description,
         source=source,
         analysis_only=analysis_only,
-        dynamics=dynamics,
-        contact=contact,
+        dynamics=None if f.dynamics is None else parse_dynamics(f.dynamics, n, source),
+        contact=None if f.contact is None else parse_contact(f.contact, n, source),
     )
-
-
-def _parse_wheel(f: Fields) -> Wheel:
-    if f.has("position") == f.has("polar_position"):
-        raise f.fail("position", "give exactly one of 'position' = [x, y] [m] and "
-                     "'polar_position' = [distance m, angle deg]")
-    def rng(key: str) -> dict[str, Any]:
-        lo, hi, unit, fix = WHEEL_RANGES[key]
-        return {"within": (lo, hi), "unit": unit, "fix": fix}
-
-    if f.has("position"):
-        position = f.vector("position", 2, **rng("position"))
-    else:
-        dist, ang = f.vector("polar_position", 2, unit="m, deg")
-        if dist < 0:
-            raise f.fail("polar_position", f"distance must be >= 0 [m], got {dist}")
-        dist = f.check_number("polar_position[0]", dist, **rng("polar_distance"))
-        ang = f.check_number("polar_position[1]", ang, **rng("polar_angle"))
-        a = math.radians(ang)
-        position = (dist * math.cos(a), dist * math.sin(a))
-    hub = f.number("hub_axis_deg", **rng("hub_axis_deg"))
-    gamma = f.number("gamma_deg", unit="deg")
-    if not -90.0 <= gamma <= 90.0:
-        raise f.fail("gamma_deg", f"must lie in [-90, 90] deg, got {gamma}",
-                     "roller angles are defined modulo 180 deg; use the equivalent value")
-    radius = f.number("radius", **rng("radius"))
-    qdot_max = f.number("qdot_max", **rng("qdot_max"))
-    return Wheel(position=(position[0], position[1]), hub_axis_deg=hub, gamma_deg=gamma,
-                 radius=radius, qdot_max=qdot_max)

@@ -173,7 +173,7 @@ def expand(study: Study) -> list[RunSpec]:
     runs: list[RunSpec] = []
     for robot in study.robots:
         assets = tuple(str(p) for p in robot.assets())
-        for ref in study.references:
+        for ref in (r.for_robot(robot) for r in study.references):
             inits = list(study.initials)
             if study.random_initial is not None:
                 inits += study.random_initial.poses(ref)

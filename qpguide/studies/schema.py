@@ -3,90 +3,12 @@
 A study is the product of its axes (robots x references x initial
 conditions x plants x controllers x priorities); :mod:`qpguide.studies.expand`
 turns it into runs. Paths are relative to the study file. Angles are in
-degrees in the file and in radians in the dataclasses. Unknown keys are
-rejected and every error names the file, the field and the fix.
-
-Schema::
-
-    name = "paper_fig4"              # required; letters, digits, '_' and '-'
-    description = "..."              # optional, shown on the report's title page
-    robots = ["../models/volksbot.toml"]   # one or more robot model files, or tables:
-    # robots = [{ file = "../models/volksbot.toml", name = "volksbot_mu03",
-    #             set = { "dynamics.mu" = 0.3 } }]
-    #   name: label of the robot axis (default: the file's stem)
-    #   set: values replacing the file's, by dotted key (e.g. "dynamics.mu", "contact.rollers")
-    duration = 30.0                  # simulated time [s], 0.001..1e6 s, a whole number of dt
-    dt = 0.01                        # guidance period [s], 1e-4..10 s; at most MAX_STEPS
-                                     # (10^6) steps of dt per run
-    priorities = ["position", "heading"]   # default: both
-    plants = ["kinematic"]           # names of qpguide.sim.PLANTS, or tables:
-    # plants = [{ name = "dyn_pid", plant = "dynamic", lowlevel = "pid", <option> = ... }]
-    #   name: label of the plant axis (default: plant, or plant_lowlevel)
-    #   controllers: labels of the [[controller]] entries run on this plant (default: all)
-    #   every other key is passed to qpguide.simulate(plant=..., lowlevel=..., **options);
-    #   the options known here are checked here too (PLANT_OPTION_RANGES): compiled
-    #   (true/false), substeps (1..10000), seed (integer >= 0), lowlevel_rate (1..1e5 Hz),
-    #   delay and camera_delay (0..10 s), camera_rate (0.1..1e4 Hz),
-    #   lowlevel_options.anti_windup (true/false)
-
-    [gains]                          # optional
-    kr = 2.0                         # Kr [1/s]: scalar or [[a, b], [b, c]] SPD; 0.001..1000
-                                     # (every entry of the matrix within +-1000)
-    kphi = 2.0                       # Kphi [1/s], 0.001..1000
-
-    [tolerances]                     # optional; for settling times
-    position = 0.01                  # [m], 1e-9..10 m
-    heading = 0.01                   # [rad], 1e-9..3.15 rad
-    order_margin = 10.0              # a run tests the convergence order only when both
-                                     # errors start at least this many tolerances away
-                                     # (qpguide.metrics.decided_order; 1..1e6)
-
-    [[controller]]                   # one or more
-    name = "sigma"                   # any of qpguide.available_controllers()
-    label = "sigma"                  # optional, unique; default: name
-    options = {}                     # keyword options of the controller class; the
-                                     # boolean ones (traction, decoupled, codegen) must be
-                                     # true or false
-    priorities = ["position"]        # optional override of the study's priorities
-    # laws whose class has uses_priority = False (the baselines) run once.
-
-    [[reference]]                    # one or more
-    name = "circle"                  # label, unique
-    type = "circle"                  # constant_pose | straight_line | circle | lemniscate
-    # parameters by type (defaults in brackets); ranges: points (point, start, center)
-    # within +-1e4 m, velocity components and speed within +-100 m/s, radius and size
-    # 0.001..1e4 m, frequency within +-100 rad/s, angles within +-3600 deg and angular
-    # rates within +-3600 deg/s:
-    #   constant_pose: point [0, 0] m, heading_deg [0]
-    #   straight_line: start [0, 0] m, velocity [0.1, 0] m/s, heading_deg [0],
-    #                  heading_rate_deg [0] deg/s
-    #   circle:        radius [1] m, speed [0.2] m/s, center [0, 0] m, phase_deg [0],
-    #                  heading_deg [0], heading_rate_deg [0] deg/s
-    #   lemniscate:    size [1] m, frequency [0.2] rad/s, center [0, 0] m,
-    #                  heading_deg [0], heading_rate_deg [0] deg/s
-
-    [[initial]]                      # named initial poses (optional if random_initial)
-    name = "paper"
-    pose = [-1.0, -1.0, 90.0]        # x [m], y [m] within +-1e4 m, phi [deg] within +-3600
-
-    [random_initial]                 # optional: seeded initial errors about r_d(0), phi_d(0)
-    count = 100                      # 1..10000
-    seed = 1                         # 0..2^63-1
-    position_error = [0.5, 2.0]      # |e_r| range [m], within 0..1000 m; direction uniform
-    heading_error_deg = [0.0, 180.0] # |e_phi| range [deg], within 0..180 deg; sign uniform
-
-    [storage]                        # optional: what each run keeps besides its metrics
-    series = "full"                  # "full" (default): every time series, for the report's
-                                     # plots; "decimated": every series at most 301 instants
-                                     # (metrics from the full run); "none": metrics only
-
-    [design]                         # optional: a controller design for 'qpguide tune';
-                                     # its keys are documented and checked in
-                                     # qpguide.design.schema
-
-Every number has a plausible range (above): a value outside is refused naming
-the file, the field, the range and the fix. Booleans are TOML booleans
-(``compiled = "no"`` is an error, not true). The file is read as UTF-8.
+degrees in the file and in radians in the dataclasses. The keys, their units,
+ranges and defaults are declared once, in :class:`StudyFile` and the tables
+below it: they make the reference ``docs/guide/file_formats.md`` and the JSON
+Schema printed by ``qpguide schema study``. Unknown keys are rejected and
+every error names the file, the field and the fix; booleans are TOML booleans
+(``compiled = "no"`` is an error, not true).
 
 Random initial conditions are drawn once per study from ``seed`` (the same
 errors about every reference), so they are part of the study, not of the
@@ -97,29 +19,47 @@ the study is executed.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import ConfigDict, Field, model_validator
 
 import qpguide.references as references
-from qpguide import validate
 from qpguide.errors import ModelError, StudyError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
-from qpguide.schema import Fields, read_toml_text
+from qpguide.schema import (
+    Bool,
+    Check,
+    Floats,
+    FreeTable,
+    Int,
+    Num,
+    OneOrMany,
+    Str,
+    StrList,
+    Table,
+    Tagged,
+    Vec,
+    field_error,
+    problem,
+    read_toml_text,
+    short,
+    validate_file,
+)
 from qpguide.sim.plants import PLANTS
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import position_gain
 
 __all__ = [
     "Study",
+    "StudyFile",
     "SERIES_MODES",
     "RobotSpec",
     "ControllerSpec",
@@ -128,6 +68,8 @@ __all__ = [
     "InitialSpec",
     "RandomInitial",
     "REFERENCE_TYPES",
+    "REFERENCE_TABLES",
+    "ROBOT_REFERENCES",
     "load_study",
     "parse_study",
     "MAX_STEPS",
@@ -158,67 +100,424 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
     "angle_rate": (-3600.0, 3600.0, "deg/s", "give angular rates in deg/s"),
     "pose_phi": (-3600.0, 3600.0, "deg", "give the heading in degrees"),
     "position_error": (0.0, 1e3, "m", "give the error range in metres"),
+    "time": (0.0, 1e6, "s", "give the sample times in seconds"),
 }
 """Plausible range of every study number: ``name -> (lo, hi, unit, fix)``."""
-
-# Reference parameter -> its range in RANGES.
-_REF_RANGE = {"point": "point", "start": "point", "center": "point", "velocity": "speed",
-              "speed": "speed", "radius": "length", "size": "length",
-              "frequency": "frequency", "heading_deg": "angle", "phase_deg": "angle",
-              "heading_rate_deg": "angle_rate"}
-
-PLANT_OPTION_RANGES: dict[str, tuple[str, float, float, str]] = {
-    "compiled": ("bool", 0, 0, ""),
-    "substeps": ("int", 1, 10_000, "-"),
-    "seed": ("int", 0, 2**63 - 1, "-"),
-    "lowlevel_rate": ("number", 1.0, 1e5, "Hz"),
-    "delay": ("number", 0.0, 10.0, "s"),
-    "camera_rate": ("number", 0.1, 1e4, "Hz"),
-    "camera_delay": ("number", 0.0, 10.0, "s"),
-}
-"""Plant options checked at the study file (the plants check them again):
-``option -> (kind, lo, hi, unit)``; other options are checked by the plant."""
-
-LOWLEVEL_BOOLEANS = ("anti_windup",)
-"""Boolean keys of a plant's ``lowlevel_options``."""
 
 CONTROLLER_BOOLEANS = ("traction", "decoupled", "codegen")
 """Boolean keyword options of the controllers (the controllers check them again)."""
 
-_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+LOWLEVEL_BOOLEANS = ("anti_windup",)
+"""Boolean keys of a plant's ``lowlevel_options``."""
 
-# Parameter tables per reference type: file key -> (kind, default, unit).
-# Kinds: "number", "positive", "vector2", "angle" (deg in the file, rad in code).
-_REF_PARAMS: dict[str, dict[str, tuple[str, Any, str]]] = {
-    "constant_pose": {
-        "point": ("vector2", (0.0, 0.0), "m"),
-        "heading_deg": ("angle", 0.0, "deg"),
-    },
-    "straight_line": {
-        "start": ("vector2", (0.0, 0.0), "m"),
-        "velocity": ("vector2", (0.1, 0.0), "m/s"),
-        "heading_deg": ("angle", 0.0, "deg"),
-        "heading_rate_deg": ("angle", 0.0, "deg/s"),
-    },
-    "circle": {
-        "radius": ("positive", 1.0, "m"),
-        "speed": ("number", 0.2, "m/s"),
-        "center": ("vector2", (0.0, 0.0), "m"),
-        "phase_deg": ("angle", 0.0, "deg"),
-        "heading_deg": ("angle", 0.0, "deg"),
-        "heading_rate_deg": ("angle", 0.0, "deg/s"),
-    },
-    "lemniscate": {
-        "size": ("positive", 1.0, "m"),
-        "frequency": ("number", 0.2, "rad/s"),
-        "center": ("vector2", (0.0, 0.0), "m"),
-        "heading_deg": ("angle", 0.0, "deg"),
-        "heading_rate_deg": ("angle", 0.0, "deg/s"),
-    },
-}
+SERIES_MODES = ("full", "decimated", "none")
+"""Values of ``[storage] series``: every time series, a decimated copy, or none."""
 
-REFERENCE_TYPES: tuple[str, ...] = tuple(_REF_PARAMS)
+
+def _r(name: str, **kw: Any) -> Num:
+    return Num.of(RANGES[name], **kw)
+
+
+NAME = Str(pattern=r"[A-Za-z0-9_-]+",
+           pattern_fix="use letters, digits, '_' and '-' only (it becomes part of file names)")
+POINT = Vec.of(2, _r("point"))
+Point = Annotated[tuple[float, float], POINT]
+Angle = Annotated[float, _r("angle")]
+AngleRate = Annotated[float, _r("angle_rate")]
+Label = Annotated[str, NAME]
+PRIORITY_LIST = StrList(PRIORITIES, what="priority", fix="use 'position', 'heading' or both",
+                        nonempty=True)
+
+
+@dataclass(frozen=True)
+class ControllerName(Check):
+    """A name of :func:`qpguide.available_controllers` (registered ones included)."""
+
+    def check(self, v: Any) -> str:
+        known = available_controllers()
+        if not isinstance(v, str) or v not in known:
+            raise problem(f"unknown controller {short(v)}", f"available: {', '.join(known)}")
+        return v
+
+    def json(self) -> dict[str, Any]:
+        return {"type": "string", "enum": list(available_controllers())}
+
+    def range(self) -> str:
+        return "`qpguide.available_controllers()`"
+
+
+@dataclass(frozen=True)
+class Gain(Check):
+    """``Kr``: a number, or ``[[a, b], [b, c]]`` symmetric positive definite."""
+
+    def check(self, v: Any) -> float | tuple[tuple[float, float], tuple[float, float]]:
+        try:
+            k11, k12, k22 = position_gain(v)
+        except (ValueError, TypeError) as exc:
+            raise problem(f"{exc}", "use a positive number or [[a, b], [b, c]] with a > 0 and "
+                          "a c > b^2") from None
+        if isinstance(v, int | float):
+            return _r("kr").check(v)
+        entry = _r("kr_entry")
+        for loc, x in (((0, 0), k11), ((0, 1), k12), ((1, 1), k22)):
+            entry.check(x, loc)
+        return ((k11, k12), (k12, k22))
+
+    def json(self) -> dict[str, Any]:
+        row = {"type": "array", "items": _r("kr_entry").json(), "minItems": 2, "maxItems": 2}
+        return {"anyOf": [_r("kr").json(), {"type": "array", "items": row, "minItems": 2,
+                                            "maxItems": 2}], "unit": "1/s"}
+
+    def range(self) -> str:
+        return _r("kr").range()
+
+
+@dataclass(frozen=True)
+class ErrorRange(Check):
+    """``[lo, hi]`` with ``0 <= lo <= hi <= upper``."""
+
+    upper: float
+    unit: str
+
+    def check(self, v: Any) -> tuple[float, float]:
+        lo, hi = Vec.of(2, Num(unit=self.unit)).check(v)
+        if not 0.0 <= lo <= hi <= self.upper:
+            raise problem(f"must be [lo, hi] with 0 <= lo <= hi <= {self.upper:g} [{self.unit}], "
+                          f"got [{lo}, {hi}]")
+        return lo, hi
+
+    def json(self) -> dict[str, Any]:
+        one = {"type": "number", "minimum": 0, "maximum": self.upper}
+        return {"type": "array", "prefixItems": [one, one], "minItems": 2, "maxItems": 2,
+                "unit": self.unit}
+
+    def range(self) -> str:
+        return f"0 <= lo <= hi <= {self.upper:g}"
+
+
+class RobotTable(Table):
+    """An entry of ``robots`` written as a table: a model file, its label and overrides."""
+
+    file: Annotated[str, Str()] = Field(description="the model file, relative to the study")
+    name: Label | None = Field(None, description="label of the robot axis (default: the "
+                                                 "file's stem)")
+    overrides: Annotated[dict[str, Any], FreeTable(
+        "a table of dotted keys", 'use e.g. set = { "dynamics.mu" = 0.3 }')] = Field(
+        default_factory=dict, alias="set",
+        description='values replacing the file\'s, by dotted key, e.g. { "dynamics.mu" = 0.3 }')
+
+
+class PlantTable(Table):
+    """An entry of ``plants`` written as a table; keys besides these are passed to
+    :func:`qpguide.simulate` as options of the plant (and checked by it)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    plant: Annotated[str, Str(tuple(PLANTS))] = Field(description="the plant")
+    lowlevel: Annotated[str | None, Str()] = Field(
+        None, description="the low-level loop of a dynamic plant (pid, computed_torque)")
+    name: Label | None = Field(None, description="label of the plant axis (default: plant, or "
+                                                 "plant_lowlevel)")
+    controllers: Annotated[tuple[str, ...] | None, StrList()] = Field(
+        None, description="labels of the [[controller]] entries run on this plant (default: "
+                          "all)")
+    compiled: Annotated[bool | None, Bool()] = Field(None, description="compiled plant loop")
+    substeps: Annotated[int | None, Int(1, 10_000, whole=True)] = Field(
+        None, description="integration substeps per guidance step")
+    seed: Annotated[int | None, Int(0, 2**63 - 1, whole=True)] = Field(
+        None, description="seed of the plant's noise")
+    lowlevel_rate: Annotated[float | None, Num(1.0, 1e5, "Hz", "give lowlevel_rate in Hz")] = \
+        Field(None, description="rate of the low-level loop")
+    delay: Annotated[float | None, Num(0.0, 10.0, "s", "give delay in s")] = Field(
+        None, description="delay of the pose feedback")
+    camera_rate: Annotated[float | None, Num(0.1, 1e4, "Hz", "give camera_rate in Hz")] = \
+        Field(None, description="rate of the camera fixes (odometry+camera feedback)")
+    camera_delay: Annotated[float | None, Num(0.0, 10.0, "s", "give camera_delay in s")] = \
+        Field(None, description="latency of a camera fix")
+    actuation_delay: Annotated[float | None, Num(0.0, 10.0, "s",
+                                                 "give actuation_delay in s")] = Field(
+        None, description="delay between the guidance command and the wheels")
+    start_delay: Annotated[float | None, Num(0.0, 1e6, "s", "give start_delay in s")] = Field(
+        None, description="time the robot stands still before the guidance starts")
+    estimate_error: Annotated[tuple[float, float, float] | None, Vec(
+        (_r("point"), _r("point"), _r("angle")))] = Field(
+        None, description="error of the initial pose estimate [dx m, dy m, dphi deg] "
+                          "(meaningful with odometry feedback); passed on in radians")
+    lowlevel_options: Annotated[dict[str, Any] | None, FreeTable(bools=LOWLEVEL_BOOLEANS)] = \
+        Field(None, description="options of the low-level loop (checked by it)")
+
+
+PLANT_OPTION_RANGES: dict[str, Check] = {
+    k: next(m for m in f.metadata if isinstance(m, Check))
+    for k, f in PlantTable.model_fields.items()
+    if k not in ("plant", "lowlevel", "name", "controllers", "lowlevel_options")}
+"""Plant options checked at the study file (the plants check them again): ``option ->
+check``; other options are checked by the plant."""
+
+
+class GainsTable(Table):
+    """``[gains]``: the guidance gains."""
+
+    kr: Annotated[float | tuple[tuple[float, float], tuple[float, float]], Gain()] = Field(
+        2.0, description="Kr: a number or [[a, b], [b, c]] symmetric positive definite (every "
+                         "entry within +-1000)")
+    kphi: Annotated[float, _r("kphi")] = Field(2.0, description="Kphi")
+
+
+class TolerancesTable(Table):
+    """``[tolerances]``: the tolerances of the settling times."""
+
+    position: Annotated[float, _r("position_tol")] = Field(
+        POSITION_TOL, description="position tolerance")
+    heading: Annotated[float, _r("heading_tol")] = Field(HEADING_TOL,
+                                                         description="heading tolerance")
+    order_margin: Annotated[float, _r("order_margin")] = Field(
+        ORDER_MARGIN, description="a run tests the convergence order only when both errors "
+                                  "start at least this many tolerances away "
+                                  "(qpguide.metrics.decided_order)")
+
+
+class ControllerTable(Table):
+    """``[[controller]]``: a guidance law (laws that ignore the priority run once)."""
+
+    name: Annotated[str, ControllerName()] = Field(description="the law")
+    label: Label | None = Field(None, description="unique label (default: name)")
+    options: Annotated[dict[str, Any], FreeTable(bools=CONTROLLER_BOOLEANS)] = Field(
+        default_factory=dict, description="keyword options of the law's class (its boolean "
+                                          "ones true or false)")
+    priorities: Annotated[tuple[str, ...] | None, PRIORITY_LIST] = Field(
+        None, description="override of the study's priorities")
+
+
+REFERENCE_TYPES: tuple[str, ...] = ("constant_pose", "straight_line", "circle", "lemniscate",
+                                     "samples", "waypoints")
 """Reference types a study may use (functions of :mod:`qpguide.references`)."""
+
+
+def _api(name: str) -> Any:
+    """``qpguide.references.<name>``, looked up when a reference is built."""
+    fn = getattr(references, name, None)
+    if fn is None:
+        raise ValueError(f"this version of qpguide has no qpguide.references.{name}")
+    return fn
+
+
+class ReferenceTable(Table):
+    """``[[reference]]``: a reference; its keys depend on ``type``."""
+
+    name: Label = Field(description="label, unique")
+    type: Annotated[str, Str(REFERENCE_TYPES)] = Field(description="the reference type")
+
+    def build(self, robot: Robot | None) -> Any:
+        raise NotImplementedError
+
+
+class ConstantPose(ReferenceTable):
+    """``type = "constant_pose"``: regulation to a fixed pose."""
+
+    type: Annotated[str, Str(("constant_pose",))]
+    point: Point = Field((0.0, 0.0), description="the position")
+    heading_deg: Angle = Field(0.0, description="the heading")
+
+    def build(self, robot: Robot | None) -> Any:
+        return references.constant_pose(self.point, math.radians(self.heading_deg))
+
+
+class StraightLine(ReferenceTable):
+    """``type = "straight_line"``: a straight line at constant velocity."""
+
+    type: Annotated[str, Str(("straight_line",))]
+    start: Point = Field((0.0, 0.0), description="position at t = 0")
+    velocity: Annotated[tuple[float, float], Vec.of(2, _r("speed"))] = Field(
+        (0.1, 0.0), description="velocity")
+    heading_deg: Angle = Field(0.0, description="heading at t = 0")
+    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
+
+    def build(self, robot: Robot | None) -> Any:
+        return references.straight_line(self.start, self.velocity,
+                                        math.radians(self.heading_deg),
+                                        math.radians(self.heading_rate_deg))
+
+
+class Circle(ReferenceTable):
+    """``type = "circle"``: a circle at constant speed."""
+
+    type: Annotated[str, Str(("circle",))]
+    radius: Annotated[float, _r("length")] = Field(1.0, description="radius")
+    speed: Annotated[float, _r("speed")] = Field(0.2, description="speed along the circle")
+    center: Point = Field((0.0, 0.0), description="centre")
+    phase_deg: Angle = Field(0.0, description="angle of the start on the circle")
+    heading_deg: Angle = Field(0.0, description="heading at t = 0")
+    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
+
+    def build(self, robot: Robot | None) -> Any:
+        return references.circle(self.radius, self.speed, self.center,
+                                 math.radians(self.phase_deg), math.radians(self.heading_deg),
+                                 math.radians(self.heading_rate_deg))
+
+
+class Lemniscate(ReferenceTable):
+    """``type = "lemniscate"``: a lemniscate of Gerono."""
+
+    type: Annotated[str, Str(("lemniscate",))]
+    size: Annotated[float, _r("length")] = Field(1.0, description="half-width")
+    frequency: Annotated[float, _r("frequency")] = Field(0.2, description="angular frequency")
+    center: Point = Field((0.0, 0.0), description="centre")
+    heading_deg: Angle = Field(0.0, description="heading at t = 0")
+    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
+
+    def build(self, robot: Robot | None) -> Any:
+        return references.lemniscate(self.size, self.frequency, self.center,
+                                     math.radians(self.heading_deg),
+                                     math.radians(self.heading_rate_deg))
+
+
+_INLINE = ("t", "x", "y", "phi_deg")
+
+
+class Samples(ReferenceTable):
+    """``type = "samples"``: a sampled trajectory, from a file or from inline arrays."""
+
+    type: Annotated[str, Str(("samples",))]
+    file: Annotated[str | None, Str()] = Field(
+        None, description="CSV with a header t,x,y,phi or npz with arrays t, x, y, phi (phi "
+                          "in rad), relative to the study file; or the inline arrays")
+    t: Annotated[tuple[float, ...] | None, Floats(_r("time"))] = Field(
+        None, description="inline sample times")
+    x: Annotated[tuple[float, ...] | None, Floats(_r("point"))] = Field(
+        None, description="inline x")
+    y: Annotated[tuple[float, ...] | None, Floats(_r("point"))] = Field(
+        None, description="inline y")
+    phi_deg: Annotated[tuple[float, ...] | None, Floats(_r("angle"))] = Field(
+        None, description="inline heading")
+    hold_last: Annotated[bool, Bool()] = Field(
+        False, description="hold the last sample after the end (else a study longer than the "
+                           "samples is refused)")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Samples:
+        given = [k for k in _INLINE if getattr(self, k) is not None]
+        if (self.file is None) == (not given):
+            raise problem("give exactly one of 'file' and the inline arrays t, x, y, phi_deg",
+                          "a CSV or npz file, or the four arrays", ("file",))
+        if self.file is not None:
+            if Path(self.file).suffix not in (".csv", ".npz"):
+                raise problem(f"{self.file!r} is neither .csv nor .npz",
+                              "give a CSV file with a header t,x,y,phi or an npz file", ("file",))
+            return self
+        for k in _INLINE:
+            v = getattr(self, k)
+            if v is None:
+                raise problem("is missing", "inline samples need t, x, y and phi_deg", (k,))
+            if self.t is not None and len(v) != len(self.t):
+                raise problem(f"has {len(v)} values, t has {len(self.t)}",
+                              "give one value per sample time", (k,))
+        return self
+
+    def build(self, robot: Robot | None) -> Any:
+        if self.file is not None:
+            return _api("load_samples")(Path(self.file), hold_last=self.hold_last)
+        assert self.phi_deg is not None
+        return _api("from_samples")(self.t, self.x, self.y,
+                                    [math.radians(p) for p in self.phi_deg],
+                                    hold_last=self.hold_last)
+
+
+class Waypoints(ReferenceTable):
+    """``type = "waypoints"``: the time-optimal path through waypoints, planned per robot."""
+
+    type: Annotated[str, Str(("waypoints",))]
+    points: list[Annotated[tuple[float, float, float], Vec(
+        (_r("point"), _r("point"), _r("angle")))]] = Field(
+        min_length=2, description="the waypoints [[x m, y m, phi deg], ...], at least 2")
+    speed_fraction: Annotated[float, Num(0.0, 1.0, lo_open=True)] = Field(
+        0.8, description="fraction of the robot's wheel speed limits used")
+    acceleration: Annotated[float | None, Num(0.0, math.inf, "rad/s^2", lo_open=True)] = Field(
+        None, description="wheel acceleration limit")
+    traction: Annotated[bool, Bool()] = Field(
+        False, description="use the robot's traction acceleration limit")
+    hold_last: Annotated[bool, Bool()] = Field(True, description="hold the last waypoint")
+
+    def build(self, robot: Robot | None) -> Any:
+        points = [(x, y, math.radians(p)) for x, y, p in self.points]
+        return _api("time_optimal")(robot, points, speed_fraction=self.speed_fraction,
+                                    acceleration=self.acceleration, traction=self.traction,
+                                    hold_last=self.hold_last)
+
+
+REFERENCE_TABLES: dict[str, type[ReferenceTable]] = {
+    "constant_pose": ConstantPose, "straight_line": StraightLine, "circle": Circle,
+    "lemniscate": Lemniscate, "samples": Samples, "waypoints": Waypoints}
+"""The table of every reference type (:data:`REFERENCE_TYPES`)."""
+
+ROBOT_REFERENCES = ("waypoints",)
+"""Reference types planned for a robot: one reference per robot of the study."""
+
+
+class InitialTable(Table):
+    """``[[initial]]``: a named initial pose."""
+
+    name: Label = Field(description="label, unique")
+    pose: Annotated[tuple[float, float, float], Vec(
+        (_r("point"), _r("point"), _r("pose_phi")))] = Field(description="[x m, y m, phi deg]")
+
+
+class RandomTable(Table):
+    """``[random_initial]``: seeded initial errors about the reference at t = 0."""
+
+    count: Annotated[int, Int(1, 10_000, "at most 10000 random initial conditions per "
+                                         "study")] = Field(description="number of samples")
+    seed: Annotated[int, Int(0, 2**63 - 1)] = Field(description="seed of the draw")
+    position_error: Annotated[tuple[float, float], ErrorRange(RANGES["position_error"][1],
+                                                              "m")] = Field(
+        description="range of |e_r(0)|; the direction is uniform")
+    heading_error_deg: Annotated[tuple[float, float], ErrorRange(180.0, "deg")] = Field(
+        description="range of |e_phi(0)|; the sign is uniform")
+
+
+class StorageTable(Table):
+    """``[storage]``: what each run keeps besides its metrics."""
+
+    series: Annotated[str, Str(SERIES_MODES)] = Field(
+        "full", description='"full": every time series (the report\'s plots); "decimated": '
+                            'at most 301 instants each; "none": metrics only')
+
+
+class StudyFile(Table):
+    """A study file."""
+
+    name: Label = Field(description="the study's name")
+    description: Annotated[str, Str()] = Field("", description="shown on the report's title "
+                                                               "page")
+    robots: Annotated[list[Annotated[str | RobotTable, Tagged("file", {"file": RobotTable},
+                                                              Str())]],
+                      OneOrMany()] = Field(
+        description="model files (relative to the study), or tables")
+    duration: Annotated[float, _r("duration")] = Field(
+        description="simulated time, a whole number of dt")
+    dt: Annotated[float, _r("dt")] = Field(0.01, description=f"guidance period; at most "
+                                                              f"{MAX_STEPS} steps per run")
+    priorities: Annotated[tuple[str, ...], PRIORITY_LIST] = Field(
+        PRIORITIES, description="the task given priority")
+    plants: Annotated[list[Annotated[str | PlantTable, Tagged(
+        "plant", {"plant": PlantTable}, Str(tuple(PLANTS), what="plant"))]],
+        OneOrMany()] = Field(
+        ["kinematic"], description="plant names, or tables with options")
+    gains: GainsTable = Field(GainsTable.model_validate({}), description="the gains")
+    tolerances: TolerancesTable = Field(TolerancesTable.model_validate({}),
+                                        description="tolerances of the settling times")
+    controller: Annotated[list[ControllerTable], OneOrMany()] = Field(
+        description="the laws, [[controller]] tables")
+    reference: Annotated[list[Annotated[ReferenceTable, Tagged("type", REFERENCE_TABLES)]],
+                         OneOrMany()] = Field(
+        description="the references, [[reference]] tables")
+    initial: Annotated[list[InitialTable], OneOrMany()] = Field(
+        default_factory=list, description="named initial poses (optional with random_initial)")
+    random_initial: RandomTable | None = Field(None, description="seeded initial errors")
+    storage: StorageTable = Field(StorageTable.model_validate({}),
+                                  description="what each run keeps")
+    design: Annotated[dict[str, Any] | None, FreeTable(fix="use a [design] table")] = Field(
+        None, description="a controller design for 'qpguide tune' (qpguide.design.schema)")
 
 
 @dataclass(frozen=True)
@@ -287,30 +586,32 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """One ``[[reference]]`` entry; ``params`` in file units (degrees)."""
+    """One ``[[reference]]`` entry; ``params`` in file units (degrees), paths resolved.
+
+    ``robot`` is the robot a time-optimal (``waypoints``) reference is planned
+    for: :func:`qpguide.studies.expand.expand` binds every robot of the study
+    in turn (:meth:`for_robot`); a study with one robot binds it at load time.
+    """
 
     name: str
     type: str
     params: dict[str, Any]
+    robot: RobotSpec | None = field(default=None, compare=False, repr=False)
 
-    def build(self) -> references.PathHeadingReference:
-        """The reference object of :mod:`qpguide.references`."""
-        kw: dict[str, Any] = {}
-        for key, value in self.params.items():
-            kind = _REF_PARAMS[self.type][key][0]
-            if kind == "angle":
-                kw[key.removesuffix("_deg")] = math.radians(value)
-            elif kind == "vector2":
-                kw[key] = (float(value[0]), float(value[1]))
-            else:
-                kw[key] = float(value)
-        if self.type == "circle":
-            return references.circle(**kw)
-        if self.type == "lemniscate":
-            return references.lemniscate(**kw)
-        if self.type == "straight_line":
-            return references.straight_line(**kw)
-        return references.constant_pose(**kw)
+    def for_robot(self, robot: RobotSpec) -> ReferenceSpec:
+        """This reference for ``robot`` (itself unless it is planned per robot)."""
+        return replace(self, robot=robot) if self.type in ROBOT_REFERENCES else self
+
+    def build(self, robot: Robot | None = None) -> Any:
+        """The reference object of :mod:`qpguide.references` (for ``robot`` if given)."""
+        table = REFERENCE_TABLES[self.type].model_validate(
+            {"name": self.name, "type": self.type, **self.params})
+        if robot is None and self.type in ROBOT_REFERENCES:
+            if self.robot is None:
+                raise StudyError(f"reference '{self.name}': a {self.type} reference is planned "
+                                 "for a robot: use build(robot) or for_robot(spec)")
+            robot = self.robot.load()
+        return table.build(robot)
 
 
 @dataclass(frozen=True)
@@ -445,303 +746,147 @@ def load_study(path: str | Path) -> Study:
 def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     """Validate an already parsed study table (see :func:`load_study`)."""
     src = str(source)
-    top = Fields(data, src, "", StudyError)
-    name = _name(top, "name")
-    description = top.string("description", "")
-    robots = _robots(top, source)
-    duration = top.number("duration", **_rng("duration"))
-    dt = top.number("dt", 0.01, **_rng("dt"))
+    f: StudyFile = validate_file(StudyFile, data, src, StudyError)
+
+    def fail(path: str, text: str, fix: str = "") -> Exception:
+        return field_error(StudyError, src, path, text, fix)
+
     try:
-        steps = step_count(duration, dt)
+        steps = step_count(f.duration, f.dt)
     except ValueError as exc:
-        raise top.fail("dt", str(exc)) from None
+        raise fail("dt", str(exc)) from None
     if steps > MAX_STEPS:
-        raise top.fail("dt", f"duration {duration:g} s at dt = {dt:g} s is {steps} steps, "
-                       f"more than {MAX_STEPS}", "fix: a larger dt or a shorter duration")
-    priorities = _priorities(top, "priorities", PRIORITIES)
-    plants = _plants(top)
-    kr, kphi = _gains(top)
-    position_tol, heading_tol, order_margin = _tolerances(top)
-    controllers = _controllers(top, priorities)
+        raise fail("dt", f"duration {f.duration:g} s at dt = {f.dt:g} s is {steps} steps, more "
+                   f"than {MAX_STEPS}", "fix: a larger dt or a shorter duration")
+    robots = _robots(f, source, fail)
+    priorities = tuple(dict.fromkeys(f.priorities))
+    plants = _plants(f, fail)
+    controllers = _controllers(f, priorities, fail)
     labels = {c.label for c in controllers}
     for i, plant in enumerate(plants):
         for j, label in enumerate(plant.controllers or ()):
             if label not in labels:
-                raise top.fail(f"plants[{i}].controllers[{j}]", f"no controller labelled "
-                               f"{label!r}", f"use labels of [[controller]]: "
-                               f"{', '.join(sorted(labels))}")
-    refs = _references(top)
-    initials = tuple(_initial(f) for f in top.table_list("initial", []))
-    _unique(top, "initial", [i.name for i in initials])
-    random_initial = _random_initial(top.sub("random_initial")) if top.has("random_initial") \
-        else None
+                raise fail(f"plants[{i}].controllers[{j}]", f"no controller labelled {label!r}",
+                           f"use labels of [[controller]]: {', '.join(sorted(labels))}")
+    refs = _references(f, source, robots, fail)
+    initials = tuple(InitialSpec(i.name, (i.pose[0], i.pose[1], math.radians(i.pose[2])))
+                     for i in f.initial)
+    _unique("initial", [i.name for i in initials], fail)
+    ri = f.random_initial
+    random_initial = None if ri is None else RandomInitial(
+        ri.count, ri.seed, ri.position_error,
+        (math.radians(ri.heading_error_deg[0]), math.radians(ri.heading_error_deg[1])))
     if not initials and random_initial is None:
-        raise top.fail("initial", "is missing",
-                       "add [[initial]] tables with a pose, or a [random_initial] table")
+        raise fail("initial", "is missing",
+                   "add [[initial]] tables with a pose, or a [random_initial] table")
     if random_initial is not None and any(i.name.startswith("random") for i in initials):
-        raise top.fail("initial", "names starting with 'random' are reserved for "
-                       "[random_initial] samples", "rename the initial condition")
-    # [design]: kept as written here, parsed and checked by qpguide.design.schema
-    design = top.raw("design", None)
-    if design is not None and not isinstance(design, Mapping):
-        raise top.fail("design", f"must be a table, got {design!r}", "use a [design] table")
-    series = _storage(top)
-    top.finish()
-    return Study(name=name, description=description, source=source, text=text, robots=robots,
-                 duration=duration, dt=dt, priorities=priorities, plants=plants, kr=kr,
-                 kphi=kphi, position_tol=position_tol, heading_tol=heading_tol,
+        raise fail("initial", "names starting with 'random' are reserved for [random_initial] "
+                   "samples", "rename the initial condition")
+    return Study(name=f.name, description=f.description, source=source, text=text,
+                 robots=robots, duration=f.duration, dt=f.dt, priorities=priorities,
+                 plants=plants, kr=f.gains.kr, kphi=f.gains.kphi,
+                 position_tol=f.tolerances.position, heading_tol=f.tolerances.heading,
                  controllers=controllers, references=refs, initials=initials,
-                 random_initial=random_initial, order_margin=order_margin,
-                 design=design, series=series)
+                 random_initial=random_initial, order_margin=f.tolerances.order_margin,
+                 design=f.design, series=f.storage.series)
 
 
-SERIES_MODES = ("full", "decimated", "none")
-"""Values of ``[storage] series``: every time series, a decimated copy, or none."""
-
-
-def _storage(top: Fields) -> str:
-    if not top.has("storage"):
-        return "full"
-    f = top.sub("storage")
-    series = f.string("series", "full", choices=SERIES_MODES)
-    f.finish()
-    return series
-
-
-def _rng(name: str) -> dict[str, Any]:
-    """Keyword arguments of :meth:`Fields.number` for the range ``name`` of :data:`RANGES`."""
-    lo, hi, unit, fix = RANGES[name]
-    return {"within": (lo, hi), "unit": unit, "fix": fix}
-
-
-def _name(f: Fields, key: str, default: Any = ...) -> str:
-    v = f.string(key) if default is ... else f.string(key, default)
-    if not _NAME.match(v):
-        raise f.fail(key, f"{v!r} is not a valid name",
-                     "use letters, digits, '_' and '-' only (it becomes part of file names)")
-    return v
-
-
-def _unique(f: Fields, key: str, names: list[str]) -> None:
+def _unique(key: str, names: list[str], fail: Any) -> None:
     seen: set[str] = set()
     for i, n in enumerate(names):
         if n in seen:
-            raise f.fail(f"{key}[{i}]", f"duplicate name {n!r}", "give every entry its own name")
+            raise fail(f"{key}[{i}]", f"duplicate name {n!r}", "give every entry its own name")
         seen.add(n)
 
 
-def _robots(top: Fields, source: Path) -> tuple[RobotSpec, ...]:
-    raw = top.raw("robots")
-    if isinstance(raw, str | Mapping):
-        raw = [raw]
-    if not isinstance(raw, list) or not raw:
-        raise top.fail("robots", f"must be a non-empty array of model files or tables, got "
-                       f"{raw!r}", 'use e.g. robots = ["../models/volksbot.toml"]')
+def _robots(f: StudyFile, source: Path, fail: Any) -> tuple[RobotSpec, ...]:
+    if not f.robots:
+        raise fail("robots", "must be a non-empty array of model files or tables, got []",
+                   'use e.g. robots = ["../models/volksbot.toml"]')
     out = []
-    for i, item in enumerate(raw):
-        key = f"robots[{i}]"
-        if isinstance(item, str):
-            rel, name, overrides = item, None, {}
-        else:
-            f = Fields(item, top.source, key, StudyError)
-            rel = f.string("file")
-            name = _name(f, "name") if f.has("name") else None
-            table = f.raw("set", {})
-            if not isinstance(table, Mapping):
-                raise f.fail("set", f"must be a table of dotted keys, got {table!r}",
-                             'use e.g. set = { "dynamics.mu" = 0.3 }')
-            overrides = dict(table)
-            f.finish()
+    for i, item in enumerate(f.robots):
+        rel, name, overrides = (item, None, {}) if isinstance(item, str) else \
+            (item.file, item.name, item.overrides)
         p = (source.parent / rel).resolve()
         if not p.is_file():
-            raise top.fail(key, f"file {rel!r} not found (looked for {p})",
-                           "paths are relative to the study file")
-        spec = RobotSpec(name or p.stem, p, overrides)
+            raise fail(f"robots[{i}]", f"file {rel!r} not found (looked for {p})",
+                       "paths are relative to the study file")
+        spec = RobotSpec(name or p.stem, p, dict(overrides))
         try:
             spec.load()
         except ModelError as exc:
-            raise top.fail(key, f"invalid robot model: {exc}") from None
+            raise fail(f"robots[{i}]", f"invalid robot model: {exc}") from None
         out.append(spec)
     if len({r.name for r in out}) != len(out):
-        raise top.fail("robots", "two entries have the same label",
-                       "the file stem (or 'name') labels the robot axis; give each its own")
+        raise fail("robots", "two entries have the same label",
+                   "the file stem (or 'name') labels the robot axis; give each its own")
     return tuple(out)
 
 
-def _priorities(f: Fields, key: str, default: Any) -> tuple[str, ...]:
-    vals = f.string_list(key, list(default))
-    if not vals:
-        raise f.fail(key, "is empty", "use 'position', 'heading' or both")
-    for v in vals:
-        if v not in PRIORITIES:
-            raise f.fail(key, f"unknown priority {v!r}", "use 'position' or 'heading'")
-    return tuple(dict.fromkeys(vals))
-
-
-def _plants(top: Fields) -> tuple[PlantSpec, ...]:
-    raw = top.raw("plants", ["kinematic"])
-    if isinstance(raw, str | Mapping):
-        raw = [raw]
-    if not isinstance(raw, list) or not raw:
-        raise top.fail("plants", f"must be a non-empty array of plant names or tables, got "
-                       f"{raw!r}",
-                       f"use e.g. plants = [\"kinematic\"]; plants: {', '.join(PLANTS)}")
+def _plants(f: StudyFile, fail: Any) -> tuple[PlantSpec, ...]:
+    if not f.plants:
+        raise fail("plants", "must be a non-empty array of plant names or tables, got []",
+                   f"use e.g. plants = [\"kinematic\"]; plants: {', '.join(PLANTS)}")
     out = []
-    for i, item in enumerate(raw):
-        key = f"plants[{i}]"
+    for item in f.plants:
         if isinstance(item, str):
-            if item not in PLANTS:
-                raise top.fail(key, f"unknown plant {item!r}", f"use one of {', '.join(PLANTS)}")
             out.append(PlantSpec(item, item))
             continue
-        f = Fields(item, top.source, key, StudyError)
-        plant = f.string("plant", choices=tuple(PLANTS))
-        lowlevel = f.string("lowlevel") if f.has("lowlevel") else None
-        default = plant if lowlevel is None else f"{plant}_{lowlevel}"
-        name = _name(f, "name", default)
-        controllers = tuple(f.string_list("controllers")) if f.has("controllers") else None
-        options = {k: v for k, v in item.items()
+        default = item.plant if item.lowlevel is None else f"{item.plant}_{item.lowlevel}"
+        # the options as written (they are part of every run's fingerprint), angles in rad
+        options = {k: v for k, v in item.model_dump(exclude_unset=True).items()
                    if k not in ("name", "plant", "lowlevel", "controllers")}
-        _plant_options(f, options)
-        out.append(PlantSpec(name, plant, lowlevel, options, controllers))
-    _unique(top, "plants", [p.name for p in out])
+        options.update(item.model_extra or {})
+        if item.estimate_error is not None:
+            dx, dy, dphi = item.estimate_error
+            options["estimate_error"] = (dx, dy, math.radians(dphi))
+        out.append(PlantSpec(item.name or default, item.plant, item.lowlevel, options,
+                             item.controllers))
+    _unique("plants", [p.name for p in out], fail)
     return tuple(out)
 
 
-def _plant_options(f: Fields, options: Mapping[str, Any]) -> None:
-    """Check the plant options this module knows (:data:`PLANT_OPTION_RANGES`)."""
-    for key, value in options.items():
-        name = f"{f.source}: field '{f.path(key)}'"
-        if key in PLANT_OPTION_RANGES:
-            kind, lo, hi, unit = PLANT_OPTION_RANGES[key]
-            if kind == "bool":
-                validate.boolean(name, value, error=StudyError)
-            elif kind == "int":
-                validate.integer(name, value, minimum=int(lo), maximum=int(hi),
-                                 error=StudyError)
-            else:
-                validate.within(name, value, lo, hi, unit=unit, error=StudyError,
-                                fix=f"give {key} in {unit}")
-        elif key == "lowlevel_options" and isinstance(value, Mapping):
-            for k in LOWLEVEL_BOOLEANS:
-                if k in value:
-                    validate.boolean(f"{f.source}: field '{f.path(key)}.{k}'", value[k],
-                                     error=StudyError)
-
-
-def _gains(top: Fields) -> tuple[float | tuple[tuple[float, float], tuple[float, float]], float]:
-    if not top.has("gains"):
-        return 2.0, 2.0
-    g = top.sub("gains")
-    raw = g.raw("kr", 2.0)
-    try:
-        k11, k12, k22 = position_gain(raw)
-    except (ValueError, TypeError) as exc:
-        raise g.fail("kr", f"{exc}", "use a positive number or [[a, b], [b, c]] with "
-                     "a > 0 and a c > b^2") from None
-    kr: float | tuple[tuple[float, float], tuple[float, float]]
-    if isinstance(raw, int | float):
-        kr = g.check_number("kr", raw, **_rng("kr"))
-    else:
-        for name, v in (("kr[0][0]", k11), ("kr[0][1]", k12), ("kr[1][1]", k22)):
-            g.check_number(name, v, **_rng("kr_entry"))
-        kr = ((k11, k12), (k12, k22))
-    kphi = g.number("kphi", 2.0, **_rng("kphi"))
-    g.finish()
-    return kr, kphi
-
-
-def _tolerances(top: Fields) -> tuple[float, float, float]:
-    if not top.has("tolerances"):
-        return POSITION_TOL, HEADING_TOL, ORDER_MARGIN
-    t = top.sub("tolerances")
-    pos = t.number("position", POSITION_TOL, **_rng("position_tol"))
-    head = t.number("heading", HEADING_TOL, **_rng("heading_tol"))
-    margin = t.number("order_margin", ORDER_MARGIN, positive=True)
-    if margin < 1.0:
-        raise t.fail("order_margin", f"is {margin:g}, below 1",
-                     "use 1 (only errors that start within their tolerance make a run "
-                     "trivial) or more")
-    margin = t.check_number("order_margin", margin, **_rng("order_margin"))
-    t.finish()
-    return pos, head, margin
-
-
-def _controllers(top: Fields, priorities: tuple[str, ...]) -> tuple[ControllerSpec, ...]:
+def _controllers(f: StudyFile, priorities: tuple[str, ...], fail: Any
+                 ) -> tuple[ControllerSpec, ...]:
     out = []
-    known = available_controllers()
-    for f in top.table_list("controller"):
-        name = f.string("name")
-        if name not in known:
-            raise f.fail("name", f"unknown controller {name!r}",
-                         f"available: {', '.join(known)}")
-        label = _name(f, "label", name)
-        opts = f.raw("options", {})
-        if not isinstance(opts, Mapping):
-            raise f.fail("options", f"must be a table, got {opts!r}", "use options = { ... }")
-        for k in CONTROLLER_BOOLEANS:
-            if k in opts:
-                validate.boolean(f"{f.source}: field '{f.path('options')}.{k}'", opts[k],
-                                 error=StudyError)
-        own = _priorities(f, "priorities", priorities)
-        f.finish()
-        prios = own if controller_class(name).uses_priority else ("none",)
-        out.append(ControllerSpec(name, label, dict(opts), prios))
+    for c in f.controller:
+        own = tuple(dict.fromkeys(c.priorities)) if c.priorities is not None else priorities
+        prios = own if controller_class(c.name).uses_priority else ("none",)
+        out.append(ControllerSpec(c.name, c.label or c.name, dict(c.options), prios))
     if not out:
-        raise top.fail("controller", "is empty", "add at least one [[controller]] table")
-    _unique(top, "controller", [c.label for c in out])
+        raise fail("controller", "is empty", "add at least one [[controller]] table")
+    _unique("controller", [c.label for c in out], fail)
     return tuple(out)
 
 
-def _references(top: Fields) -> tuple[ReferenceSpec, ...]:
+def _references(f: StudyFile, source: Path, robots: tuple[RobotSpec, ...], fail: Any
+                ) -> tuple[ReferenceSpec, ...]:
     out = []
-    for f in top.table_list("reference"):
-        name = _name(f, "name")
-        rtype = f.string("type", choices=REFERENCE_TYPES)
-        params: dict[str, Any] = {}
-        for key, (kind, default, unit) in _REF_PARAMS[rtype].items():
-            lo, hi, _, fix = RANGES[_REF_RANGE[key]]
-            if kind == "vector2":
-                params[key] = f.vector(key, 2, default, unit=unit, within=(lo, hi), fix=fix)
-            else:
-                params[key] = f.number(key, default, unit=unit, within=(lo, hi), fix=fix)
-        f.finish()
-        spec = ReferenceSpec(name, rtype, params)
-        try:
-            spec.build()
-        except ValueError as exc:
-            raise f.fail("type", f"invalid reference: {exc}") from None
+    for i, table in enumerate(f.reference):
+        params = table.model_dump(exclude={"name", "type"}, exclude_none=True)
+        if isinstance(table, Samples) and table.file is not None:
+            path = (source.parent / table.file).resolve()
+            if not path.is_file():
+                raise fail(f"reference[{i}].file", f"file {table.file!r} not found (looked for "
+                           f"{path})", "paths are relative to the study file")
+            params["file"] = str(path)
+        spec = ReferenceSpec(table.name, table.type, params)
+        if spec.type in ROBOT_REFERENCES and len(robots) == 1:
+            spec = spec.for_robot(robots[0])
+        for robot in robots if spec.type in ROBOT_REFERENCES else (None,):
+            try:
+                ref = spec.build(None if robot is None else robot.load())
+            except (ValueError, TypeError) as exc:
+                where = "" if robot is None else f" for robot '{robot.name}'"
+                raise fail(f"reference[{i}].type", f"invalid reference{where}: {exc}") from None
+            covered = getattr(ref, "duration", math.inf)
+            if not params.get("hold_last", True) and covered < f.duration:
+                what = params.get("file", "the inline samples")
+                raise fail(f"reference[{i}]", f"{what} cover {covered:g} s, the study's "
+                           f"duration is {f.duration:g} s", "set hold_last = true to hold the "
+                           "last sample, or shorten duration")
         out.append(spec)
     if not out:
-        raise top.fail("reference", "is empty", "add at least one [[reference]] table")
-    _unique(top, "reference", [r.name for r in out])
+        raise fail("reference", "is empty", "add at least one [[reference]] table")
+    _unique("reference", [r.name for r in out], fail)
     return tuple(out)
-
-
-def _initial(f: Fields) -> InitialSpec:
-    name = _name(f, "name")
-    x, y, phi_deg = f.vector("pose", 3, unit="m, m, deg")
-    for i, v in enumerate((x, y)):
-        f.check_number(f"pose[{i}]", v, **_rng("point"))
-    f.check_number("pose[2]", phi_deg, **_rng("pose_phi"))
-    f.finish()
-    return InitialSpec(name, (x, y, math.radians(phi_deg)))
-
-
-def _range(f: Fields, key: str, unit: str, upper: float = math.inf) -> tuple[float, float]:
-    lo, hi = f.vector(key, 2, unit=unit)
-    if not 0.0 <= lo <= hi <= upper:
-        bound = f" <= {upper:g}" if math.isfinite(upper) else ""
-        raise f.fail(key, f"must be [lo, hi] with 0 <= lo <= hi{bound} [{unit}], got "
-                     f"[{lo}, {hi}]")
-    return lo, hi
-
-
-def _random_initial(f: Fields) -> RandomInitial:
-    count = f.integer("count", minimum=1, maximum=10_000,
-                      fix="at most 10000 random initial conditions per study")
-    seed = f.integer("seed", minimum=0, maximum=2**63 - 1)
-    pos = _range(f, "position_error", "m", RANGES["position_error"][1])
-    head = _range(f, "heading_error_deg", "deg", 180.0)
-    f.finish()
-    return RandomInitial(count, seed, pos, (math.radians(head[0]), math.radians(head[1])))
