@@ -393,8 +393,12 @@ class Vec(Check):
                                                                      strict=True)))
 
     def json(self) -> dict[str, Any]:
-        return {"type": "array", "prefixItems": [p.json() for p in self.parts],
-                "minItems": len(self.parts), "maxItems": len(self.parts)}
+        out: dict[str, Any] = {"type": "array", "prefixItems": [p.json() for p in self.parts],
+                               "minItems": len(self.parts), "maxItems": len(self.parts)}
+        units = [p.unit for p in self.parts]
+        if any(u and u != "-" for u in units):
+            out["unit"] = units[0] if len(set(units)) == 1 else ", ".join(u or "-" for u in units)
+        return out
 
     def range(self) -> str:
         ranges = [p.range() for p in self.parts]
@@ -459,7 +463,8 @@ class PerWheel(Check):
 
     def json(self) -> dict[str, Any]:
         one = self.item.json()
-        return {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
+        out = {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
+        return {**out, "unit": one["unit"]} if "unit" in one else out
 
     def range(self) -> str:
         return self.item.range()
@@ -496,13 +501,15 @@ class Floats(Check):
     min_items: int = 1
 
     def check(self, v: Any) -> tuple[float, ...]:
-        if not isinstance(v, list) or len(v) < self.min_items:
+        if not isinstance(v, list | tuple) or len(v) < self.min_items:
             raise problem(f"must be an array of at least {self.min_items} numbers, got "
                           f"{short(v)}")
         return tuple(self.item.check(x, (i,)) for i, x in enumerate(v))
 
     def json(self) -> dict[str, Any]:
-        return {"type": "array", "items": self.item.json(), "minItems": self.min_items}
+        one = self.item.json()
+        out = {"type": "array", "items": one, "minItems": self.min_items}
+        return {**out, "unit": one["unit"]} if "unit" in one else out
 
     def range(self) -> str:
         return self.item.range()
@@ -618,15 +625,23 @@ class _Schema(GenerateJsonSchema):
 def json_schema(model: type[BaseModel], title: str) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a file kind whose top table is ``model``."""
     out = model.model_json_schema(schema_generator=_Schema)
-    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, **out}
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **out, "title": title}
     _drop_nulls(out)
     return out
 
 
 def _drop_nulls(node: Any) -> None:
+    """Drop ``null`` (TOML has none) from defaults and alternatives, in place."""
     if isinstance(node, dict):
         if node.get("default", 0) is None:
             del node["default"]
+        if "anyOf" in node:
+            alts = [a for a in node["anyOf"] if a != {"type": "null"}]
+            if len(alts) == 1:
+                del node["anyOf"]
+                node.update(alts[0])
+            else:
+                node["anyOf"] = alts
         for v in node.values():
             _drop_nulls(v)
     elif isinstance(node, list):
@@ -655,37 +670,54 @@ def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> st
     """The reference of a file kind as Markdown: one table per TOML table.
 
     Columns: key, type, unit, range (or allowed values), default, description;
-    the key of a table inside another reads ``wheel[].radius`` or ``gains.kr``.
+    a table inside another is headed by its dotted key (``[dynamics.motor]``,
+    ``[[wheel]]``, ``[[reference]] type = "circle"``).
     """
     lines = [f"## {title}", ""]
     for key, sub in _tables(model, root):
-        doc = (sub.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
-        lines += [f"### `[{key}]`" if key else "### top level", "", doc, "",
+        doc = (sub.__doc__ or "").strip().split("\n\n")[0]
+        doc = " ".join(doc.split()).replace("``", "`").replace(":class:", "")
+        head = f"[[{key[:-2]}]]" if key.endswith("[]") else f"[{key}]"
+        if key.endswith(")"):
+            base, tag = key.split(" (", 1)
+            head = f"[[{base.removesuffix('[]')}]] {tag[:-1]}"
+        lines += [f"### `{head}`" if key else "### top level", "", doc, "",
                   "| key | type | unit | range | default | description |",
                   "|---|---|---|---|---|---|"]
+        props = sub.model_json_schema(schema_generator=_Schema)["properties"]
+        _drop_nulls(props)
         for name, f in sub.model_fields.items():
             k = f.alias or name
-            check = next((m for m in f.metadata if isinstance(m, Check)), None)
-            js: dict[str, Any] = check.json() or {} if check else {}
-            unit = js.get("unit", "") or next((p.unit for p in getattr(check, "parts", ())
-                                               if p.unit), "")
-            kind = _type_of(js) if js else _py_type(f.annotation)
-            rng = check.range() if check else ""
+            check = _check_of(f.annotation, f.metadata)
+            js = props.get(k, {})
             default = "required" if f.is_required() else _show_default(f.default,
                                                                         f.default_factory)
             desc = (f.description or "").replace("\n", " ").replace("|", "\\|")
-            lines.append(f"| `{k}` | {kind} | {unit} | {rng} | {default} | {desc} |")
+            lines.append(f"| `{k}` | {_type_of(js)} | {js.get('unit', '')} | "
+                         f"{check.range() if check else ''} | {default} | {desc} |")
         lines.append("")
     return "\n".join(lines)
 
 
-def _py_type(annotation: Any) -> str:
-    name = getattr(annotation, "__name__", str(annotation))
-    return {"dict": "table", "str": "string", "float": "number"}.get(name, "table")
+def _check_of(annotation: Any, metadata: Sequence[Any]) -> Check | None:
+    """The :class:`Check` of a field, also inside ``X | None``."""
+    import typing
+
+    for m in metadata:
+        if isinstance(m, Check):
+            return m
+    for a in typing.get_args(annotation):
+        if typing.get_origin(a) is typing.Annotated:
+            found = _check_of(None, a.__metadata__)
+            if found is not None:
+                return found
+    return None
 
 
 def _show_default(default: Any, factory: Any) -> str:
     v = factory() if factory is not None else default
+    if isinstance(v, BaseModel):
+        return "see below"
     if v is None or v == () or v == {} or v == []:
         return "none"
     if isinstance(v, bool):
@@ -699,38 +731,28 @@ def _tables(model: type[BaseModel], key: str) -> list[tuple[str, type[BaseModel]
     """``model`` and every table model below it, with their dotted keys."""
     out = [(key, model)]
     for name, f in model.model_fields.items():
-        k = f.alias or name
-        for sub, suffix in _models_in(f):
-            out += _tables(sub, f"{key}.{k}{suffix}".lstrip("."))
+        k = f"{key}.{f.alias or name}".lstrip(".")
+        for sub, suffix in _models_in(f.annotation, list(f.metadata)):
+            out += _tables(sub, k + suffix)
     return out
 
 
-def _models_in(f: Any) -> list[tuple[type[BaseModel], str]]:
+def _models_in(t: Any, metadata: list[Any]) -> list[tuple[type[BaseModel], str]]:
+    """The table models of an annotation, with the key suffix of each (``[]``, a tag)."""
     import typing
 
-    found: list[tuple[type[BaseModel], str]] = []
-    for m in f.metadata:
+    for m in metadata:
         if isinstance(m, Tagged):
-            found += [(sub, f"[] ({m.key} = \"{tag}\")" if len(m.members) > 1 else "[]")
-                      for tag, sub in m.members.items()]
-    if found:
-        return found
-    stack: list[tuple[Any, str]] = [(f.annotation, "")]
-    while stack:
-        t, suffix = stack.pop()
-        if isinstance(t, type) and issubclass(t, BaseModel):
-            found.append((t, suffix))
-            continue
-        origin = typing.get_origin(t)
-        args = typing.get_args(t)
-        if origin is typing.Annotated:
-            stack.append((args[0], suffix))
-            for m in args[1:]:
-                if isinstance(m, Tagged):
-                    found += [(sub, f"{suffix}[] ({m.key} = \"{tag}\")")
-                              for tag, sub in m.members.items()]
-        elif origin in (list, tuple):
-            stack += [(a, suffix + "[]") for a in args if a is not Ellipsis]
-        else:
-            stack += [(a, suffix) for a in args]
-    return found
+            if len(m.members) == 1:
+                return [(next(iter(m.members.values())), "")]
+            return [(sub, f" ({m.key} = \"{tag}\")") for tag, sub in m.members.items()]
+    if isinstance(t, type) and issubclass(t, BaseModel):
+        return [(t, "")]
+    origin, args = typing.get_origin(t), typing.get_args(t)
+    if origin is typing.Annotated:
+        return _models_in(args[0], list(t.__metadata__))
+    if origin is dict:
+        return [(m, ".<name>" + s) for m, s in _models_in(args[1], [])]
+    if origin in (list, tuple):
+        return [(m, "[]" + s) for a in args if a is not Ellipsis for m, s in _models_in(a, [])]
+    return [found for a in args for found in _models_in(a, [])]

@@ -128,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_tune_parser(sub, cores, _jobs)
 
+    from qpguide.cli.schema import add_schema_parser
+
+    add_schema_parser(sub)
+
     rep = sub.add_parser(
         "report", help="turn a results folder into a PDF report",
         description="Write the PDF report of a results folder written by 'qpguide run' "
@@ -237,6 +241,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from qpguide.cli.run import report_command
 
         return report_command(args)
+    if args.verb == "schema":
+        from qpguide.cli.schema import schema_command
+
+        return schema_command(args)
     if args.verb == "bench":
         from qpguide.bench import main as bench_main
 

@@ -48,12 +48,14 @@ from qpguide.schema import (
     Tagged,
     Vec,
     field_error,
+    one_or_many,
     problem,
     read_toml_text,
     short,
     validate_file,
 )
 from qpguide.sim.plants import PLANTS
+from qpguide.sim.sensing import FEEDBACK
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import position_gain
 
@@ -207,6 +209,9 @@ class RobotTable(Table):
         description='values replacing the file\'s, by dotted key, e.g. { "dynamics.mu" = 0.3 }')
 
 
+NOISE = Vec((Num(0.0, math.inf, "m"), Num(0.0, math.inf, "rad")))
+
+
 class PlantTable(Table):
     """An entry of ``plants`` written as a table; keys besides these are passed to
     :func:`qpguide.simulate` as options of the plant (and checked by it)."""
@@ -243,6 +248,15 @@ class PlantTable(Table):
         (_r("point"), _r("point"), _r("angle")))] = Field(
         None, description="error of the initial pose estimate [dx m, dy m, dphi deg] "
                           "(meaningful with odometry feedback); passed on in radians")
+    feedback: Annotated[str | None, Str(FEEDBACK)] = Field(
+        None, description="what the guidance sees: the true pose, odometry, or odometry with "
+                          "camera fixes")
+    pose_noise: Annotated[tuple[float, float] | None, NOISE] = Field(
+        None, description="standard deviations of the measured position and heading")
+    camera_noise: Annotated[tuple[float, float] | None, NOISE] = Field(
+        None, description="standard deviations of a camera fix")
+    camera_gain: Annotated[float | None, Num(0.0, 1.0, lo_open=True)] = Field(
+        None, description="fraction of the way the estimate moves to a camera fix")
     lowlevel_options: Annotated[dict[str, Any] | None, FreeTable(bools=LOWLEVEL_BOOLEANS)] = \
         Field(None, description="options of the low-level loop (checked by it)")
 
@@ -760,7 +774,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
                    f"than {MAX_STEPS}", "fix: a larger dt or a shorter duration")
     robots = _robots(f, source, fail)
     priorities = tuple(dict.fromkeys(f.priorities))
-    plants = _plants(f, fail)
+    plants = _plants(f, one_or_many(data.get("plants", [])), fail)
     controllers = _controllers(f, priorities, fail)
     labels = {c.label for c in controllers}
     for i, plant in enumerate(plants):
@@ -823,20 +837,19 @@ def _robots(f: StudyFile, source: Path, fail: Any) -> tuple[RobotSpec, ...]:
     return tuple(out)
 
 
-def _plants(f: StudyFile, fail: Any) -> tuple[PlantSpec, ...]:
+def _plants(f: StudyFile, raw: list[Any], fail: Any) -> tuple[PlantSpec, ...]:
     if not f.plants:
         raise fail("plants", "must be a non-empty array of plant names or tables, got []",
                    f"use e.g. plants = [\"kinematic\"]; plants: {', '.join(PLANTS)}")
     out = []
-    for item in f.plants:
+    for item, written in zip(f.plants, raw or ["kinematic"], strict=True):
         if isinstance(item, str):
             out.append(PlantSpec(item, item))
             continue
         default = item.plant if item.lowlevel is None else f"{item.plant}_{item.lowlevel}"
         # the options as written (they are part of every run's fingerprint), angles in rad
-        options = {k: v for k, v in item.model_dump(exclude_unset=True).items()
+        options = {k: v for k, v in written.items()
                    if k not in ("name", "plant", "lowlevel", "controllers")}
-        options.update(item.model_extra or {})
         if item.estimate_error is not None:
             dx, dy, dphi = item.estimate_error
             options["estimate_error"] = (dx, dy, math.radians(dphi))

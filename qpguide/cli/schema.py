@@ -1,0 +1,83 @@
+"""``qpguide schema``: the JSON Schema and the reference of each file kind.
+
+The schemas are those that validate the files (:mod:`qpguide.schema`):
+:class:`qpguide.robot.loader.ModelFile`, :class:`qpguide.studies.schema.StudyFile`
+and :class:`qpguide.design.schema.DesignSection`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from pydantic import BaseModel
+
+from qpguide.design.schema import DesignSection
+from qpguide.robot.loader import ModelFile
+from qpguide.schema import json_schema, reference_markdown
+from qpguide.studies.schema import StudyFile
+
+__all__ = ["KINDS", "file_schema", "reference", "add_schema_parser", "schema_command"]
+
+KINDS: dict[str, tuple[type[BaseModel], str]] = {
+    "model": (ModelFile, "Robot model file"),
+    "study": (StudyFile, "Study file"),
+    "design": (DesignSection, "The [design] section of a study file"),
+}
+"""File kind -> (top table, title)."""
+
+
+def file_schema(kind: str) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of ``kind`` (:data:`KINDS`).
+
+    The study schema holds the design schema as its ``design`` property.
+    """
+    model, title = KINDS[kind]
+    out = json_schema(model, f"qpguide: {title}")
+    if kind == "study":
+        design = json_schema(DesignSection, KINDS["design"][1])
+        defs = design.pop("$defs", {})
+        assert not set(defs) & set(out["$defs"]), "a table name is used by both schemas"
+        out["$defs"].update(defs)
+        design.pop("$schema")
+        out["properties"]["design"] = {**design, "description": DESIGN_NOTE}
+    return out
+
+
+DESIGN_NOTE = "a controller design for 'qpguide tune'"
+
+
+def reference(kind: str) -> str:
+    """The Markdown reference of ``kind``: one table per TOML table (:func:`reference_markdown`)."""
+    model, title = KINDS[kind]
+    return reference_markdown(model, title, "design" if kind == "design" else "")
+
+
+def add_schema_parser(sub: Any) -> None:
+    s = sub.add_parser(
+        "schema", help="print the JSON Schema of model, study or design files",
+        description="Print the JSON Schema (draft 2020-12) of a file kind: 'model' (robot "
+                    "model files), 'study' (study files, the [design] section included) or "
+                    "'design' (the [design] section alone). The schema is the one qpguide "
+                    "validates the files with: keys, types, units, ranges, defaults and "
+                    "descriptions. Editors that read JSON Schema complete and check TOML "
+                    "files with it, e.g. Taplo / Even Better TOML: save it with 'qpguide "
+                    "schema study > study.schema.json' and put the line '#:schema "
+                    "./study.schema.json' at the top of a study file, or associate it with "
+                    "studies/*.toml in .taplo.toml. Checks across keys (dt divides "
+                    "duration, labels exist, files are found) are made by qpguide only.",
+        epilog="Examples: qpguide schema study > study.schema.json; qpguide schema model "
+               "--markdown (the reference tables of the model file).")
+    s.add_argument("kind", choices=tuple(KINDS), help="the file kind")
+    s.add_argument("--markdown", action="store_true",
+                   help="print the reference of the file kind as Markdown tables (key, type, "
+                        "unit, range, default, description) instead of the JSON Schema")
+
+
+def schema_command(args: argparse.Namespace) -> int:
+    if args.markdown:
+        print(reference(args.kind))
+    else:
+        print(json.dumps(file_schema(args.kind), indent=2))
+    return 0
