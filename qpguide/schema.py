@@ -18,7 +18,9 @@ Files are read with :func:`read_toml_text`: UTF-8 TOML, nested at most
 from __future__ import annotations
 
 import difflib
+import json
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -159,10 +161,6 @@ def short(v: Any, limit: int = 80) -> str:
     return r if len(r) <= limit else r[:limit] + "..."
 
 
-def _g(x: float) -> str:
-    return f"{x:g}"
-
-
 class Check:
     """Metadata of a field: its check, its JSON Schema and its range for the reference."""
 
@@ -184,8 +182,6 @@ class Check:
     def json(self) -> dict[str, Any] | None:
         return None
 
-    def range(self) -> str:
-        return ""
 
 
 @dataclass(frozen=True)
@@ -239,20 +235,6 @@ class Num(Check):
             out["unit"] = self.unit
         return out
 
-    def range(self) -> str:
-        if not (math.isfinite(self.lo) or math.isfinite(self.hi)):
-            return ""
-        if math.isfinite(self.lo) and math.isfinite(self.hi):
-            if self.lo_open or self.hi_open or self.interval:
-                text = (f"{'(' if self.lo_open else '['}{_g(self.lo)}, {_g(self.hi)}"
-                        f"{')' if self.hi_open else ']'}")
-            else:
-                text = f"{_g(self.lo)}..{_g(self.hi)}"
-        elif math.isfinite(self.lo):
-            text = f"{'>' if self.lo_open else '>='} {_g(self.lo)}"
-        else:
-            text = f"{'<' if self.hi_open else '<='} {_g(self.hi)}"
-        return ("0 or " if self.zero_ok else "") + text + (' or "inf"' if self.inf_ok else "")
 
 
 @dataclass(frozen=True)
@@ -285,10 +267,6 @@ class Int(Check):
             out["maximum"] = self.hi
         return out
 
-    def range(self) -> str:
-        if self.lo is not None and self.hi is not None:
-            return f"{self.lo}..{self.hi}"
-        return f">= {self.lo}" if self.lo is not None else ""
 
 
 @dataclass(frozen=True)
@@ -318,8 +296,6 @@ class Str(Check):
             raise problem(f"unknown {self.what} {short(v)}",
                           f"use one of {', '.join(self.choices)}")
         if self.pattern:
-            import re
-
             if not re.fullmatch(self.pattern, v):
                 raise problem(f"{v!r} is not a valid name", self.pattern_fix)
         return v
@@ -334,8 +310,6 @@ class Str(Check):
             out["pattern"] = f"^{self.pattern}$"
         return out
 
-    def range(self) -> str:
-        return " \\| ".join(f"`{c}`" for c in self.choices)
 
 
 @dataclass(frozen=True)
@@ -368,8 +342,6 @@ class StrList(Check):
             many["minItems"] = 1
         return {"anyOf": [one, many]}
 
-    def range(self) -> str:
-        return " \\| ".join(f"`{c}`" for c in self.choices)
 
 
 @dataclass(frozen=True)
@@ -400,9 +372,6 @@ class Vec(Check):
             out["unit"] = units[0] if len(set(units)) == 1 else ", ".join(u or "-" for u in units)
         return out
 
-    def range(self) -> str:
-        ranges = [p.range() for p in self.parts]
-        return ranges[0] if len(set(ranges)) == 1 else ", ".join(ranges)
 
 
 @dataclass(frozen=True)
@@ -466,8 +435,6 @@ class PerWheel(Check):
         out = {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
         return {**out, "unit": one["unit"]} if "unit" in one else out
 
-    def range(self) -> str:
-        return self.item.range()
 
 
 @dataclass(frozen=True)
@@ -511,8 +478,6 @@ class Floats(Check):
         out = {"type": "array", "items": one, "minItems": self.min_items}
         return {**out, "unit": one["unit"]} if "unit" in one else out
 
-    def range(self) -> str:
-        return self.item.range()
 
 
 def one_or_many(v: Any) -> Any:
@@ -676,7 +641,7 @@ def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> st
     lines = [f"## {title}", ""]
     for key, sub in _tables(model, root):
         doc = (sub.__doc__ or "").strip().split("\n\n")[0]
-        doc = " ".join(doc.split()).replace("``", "`").replace(":class:", "")
+        doc = re.sub(r":\w+:`", "`", " ".join(doc.split()).replace("``", "`"))
         head = f"[[{key[:-2]}]]" if key.endswith("[]") else f"[{key}]"
         if key.endswith(")"):
             base, tag = key.split(" (", 1)
@@ -688,30 +653,39 @@ def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> st
         _drop_nulls(props)
         for name, f in sub.model_fields.items():
             k = f.alias or name
-            check = _check_of(f.annotation, f.metadata)
             js = props.get(k, {})
             default = "required" if f.is_required() else _show_default(f.default,
                                                                         f.default_factory)
             desc = (f.description or "").replace("\n", " ").replace("|", "\\|")
             lines.append(f"| `{k}` | {_type_of(js)} | {js.get('unit', '')} | "
-                         f"{check.range() if check else ''} | {default} | {desc} |")
+                         f"{_range_of(js)} | {default} | {desc} |")
         lines.append("")
     return "\n".join(lines)
 
 
-def _check_of(annotation: Any, metadata: Sequence[Any]) -> Check | None:
-    """The :class:`Check` of a field, also inside ``X | None``."""
-    import typing
-
-    for m in metadata:
-        if isinstance(m, Check):
-            return m
-    for a in typing.get_args(annotation):
-        if typing.get_origin(a) is typing.Annotated:
-            found = _check_of(None, a.__metadata__)
-            if found is not None:
-                return found
-    return None
+def _range_of(js: Mapping[str, Any]) -> str:
+    """The range or the allowed values of a JSON Schema node, as the reference shows them."""
+    if "anyOf" in js:
+        return " or ".join(dict.fromkeys(r for a in js["anyOf"] if (r := _range_of(a))))
+    if "const" in js:
+        return f"`{json.dumps(js['const'])}`"
+    if "enum" in js:
+        return " \\| ".join(f"`{c}`" for c in js["enum"])
+    if "prefixItems" in js:
+        parts = [_range_of(p) for p in js["prefixItems"]]
+        return parts[0] if len(set(parts)) == 1 else ", ".join(parts)
+    if "items" in js:
+        return _range_of(js["items"])
+    lo, hi = (js.get(k, js.get(f"exclusive{k.title()}")) for k in ("minimum", "maximum"))
+    lo_open, hi_open = "exclusiveMinimum" in js, "exclusiveMaximum" in js
+    a, b = (str(x) if isinstance(x, int) else f"{x:g}" for x in (lo or 0, hi or 0))
+    if lo is not None and hi is not None:
+        if lo_open or hi_open:
+            return f"{'(' if lo_open else '['}{a}, {b}{')' if hi_open else ']'}"
+        return f"{a}..{b}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {a}"
+    return "" if hi is None else f"{'<' if hi_open else '<='} {b}"
 
 
 def _show_default(default: Any, factory: Any) -> str:

@@ -124,7 +124,7 @@ def test_the_reference_names_every_key_the_loaders_accept(kind: str) -> None:
 def test_the_reference_gives_units_ranges_and_defaults() -> None:
     text = reference("model")
     assert "| `radius` | number | m | 0.001..2 | required |" in text
-    assert '| A | 0.001..10000 or "inf" | `inf` |' in text
+    assert '| A | 0.001..10000 or `"inf"` | `inf` |' in text
     study = reference("study")
     assert "| `dt` | number | s | 0.0001..10 | `0.01` |" in study
     assert '### `[[reference]] type = "waypoints"`' in study
@@ -319,3 +319,12 @@ def test_plant_options_are_checked_and_passed_on_in_radians(tmp_path: Path) -> N
     ]:
         _refused(_study(tmp_path, CIRCLE, top=plants.replace(old, new)),
                  [f"field '{field}'", *words])
+
+
+def test_the_reference_page_is_the_generated_one() -> None:
+    from qpguide.cli.schema import reference_page
+
+    page = (ROOT / "docs" / "guide" / "file_formats.md").read_text(encoding="utf-8")
+    assert page == reference_page(), ("docs/guide/file_formats.md is stale: regenerate it with "
+                                      "qpguide schema all --markdown > "
+                                      "docs/guide/file_formats.md")

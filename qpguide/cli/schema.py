@@ -14,11 +14,13 @@ from typing import Any
 from pydantic import BaseModel
 
 from qpguide.design.schema import DesignSection
+from qpguide.errors import OptionError
 from qpguide.robot.loader import ModelFile
 from qpguide.schema import json_schema, reference_markdown
 from qpguide.studies.schema import StudyFile
 
-__all__ = ["KINDS", "file_schema", "reference", "add_schema_parser", "schema_command"]
+__all__ = ["KINDS", "file_schema", "reference", "reference_page", "add_schema_parser",
+           "schema_command"]
 
 KINDS: dict[str, tuple[type[BaseModel], str]] = {
     "model": (ModelFile, "Robot model file"),
@@ -54,6 +56,32 @@ def reference(kind: str) -> str:
     return reference_markdown(model, title, "design" if kind == "design" else "")
 
 
+PAGE_INTRO = """# File formats: robot models and studies
+
+Generated from the schemas that validate the files (`qpguide.schema`); do not edit by hand,
+regenerate with `qpguide schema all --markdown > docs/guide/file_formats.md`.
+
+Model and study files are UTF-8 TOML. Lengths are in metres, times in seconds and angles
+in degrees in the files (keys ending in `_deg`); every number has a plausible range, and a
+value outside it, an unknown key (with the nearest allowed key) or a value of the wrong type
+(booleans are `true` / `false`, not `"no"`) is refused with a message naming the file, the
+field, the range and the fix. Paths are relative to the file that names them. The same
+schemas are printed as JSON Schema (draft 2020-12) by `qpguide schema model|study|design`,
+for editors that complete and check TOML files (Taplo / Even Better TOML: put
+`#:schema ./study.schema.json` at the top of a study file).
+
+A range `a..b` is closed; `(a, b]` excludes `a`; a key whose default is "none" may be left
+out. The checks across keys (`duration` a whole number of `dt`, labels that exist, files
+that are found, per-wheel arrays of N values, a samples reference covering the study's
+`duration`) are made when the file is loaded.
+"""
+
+
+def reference_page() -> str:
+    """``docs/guide/file_formats.md``: the reference of every file kind."""
+    return "\n".join([PAGE_INTRO, *(reference(k) for k in KINDS)])
+
+
 def add_schema_parser(sub: Any) -> None:
     s = sub.add_parser(
         "schema", help="print the JSON Schema of model, study or design files",
@@ -69,14 +97,20 @@ def add_schema_parser(sub: Any) -> None:
                     "duration, labels exist, files are found) are made by qpguide only.",
         epilog="Examples: qpguide schema study > study.schema.json; qpguide schema model "
                "--markdown (the reference tables of the model file).")
-    s.add_argument("kind", choices=tuple(KINDS), help="the file kind")
+    s.add_argument("kind", choices=(*KINDS, "all"),
+                   help="the file kind ('all': with --markdown, the whole reference page)")
     s.add_argument("--markdown", action="store_true",
                    help="print the reference of the file kind as Markdown tables (key, type, "
                         "unit, range, default, description) instead of the JSON Schema")
 
 
 def schema_command(args: argparse.Namespace) -> int:
-    if args.markdown:
+    if args.kind == "all":
+        if not args.markdown:
+            raise OptionError("qpguide schema all: give --markdown (there is one JSON Schema "
+                              "per file kind: model, study or design)")
+        print(reference_page(), end="")
+    elif args.markdown:
         print(reference(args.kind))
     else:
         print(json.dumps(file_schema(args.kind), indent=2))

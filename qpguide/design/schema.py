@@ -175,28 +175,11 @@ class Constraint:
 
 
 @dataclass(frozen=True)
-class OptimizerSpec:
-    method: str = "differential_evolution"
-    seed: int = 0
-    maxiter: int = 30
-    popsize: int = 15
-    tol: float = 0.01
-    init: str = "latinhypercube"
-    points: Mapping[str, int] | int = 9
-
-
-@dataclass(frozen=True)
 class ParetoSpec:
     objective: Objective
     method: str = "archive"
     points: int = 5
     maxiter: int = 5
-
-
-@dataclass(frozen=True)
-class SensitivitySpec:
-    points: int = 7
-    span: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -256,8 +239,6 @@ class Metric(Check):
     def json(self) -> dict[str, Any]:
         return {"type": "string", "enum": [*NUMERIC_METRICS, *DERIVED_METRICS]}
 
-    def range(self) -> str:
-        return "a per-run metric, or settle_high, settle_low, iae_high, iae_low"
 
 
 @dataclass(frozen=True)
@@ -297,8 +278,6 @@ class GridPoints(Check):
         one = Int(2, 1000).json()
         return {"anyOf": [one, {"type": "object", "additionalProperties": one}]}
 
-    def range(self) -> str:
-        return "2..1000"
 
 
 _AGGREGATE = Annotated[str, Str(AGGREGATES)]
@@ -316,7 +295,7 @@ class VariableTable(Table):
         None, description="labels of the controllers it applies to (default: all)")
 
 
-class OptimizerTable(Table):
+class OptimizerSpec(Table):
     """``[design.optimizer]``: the search."""
 
     method: Annotated[str, Str(METHODS)] = Field("differential_evolution",
@@ -351,7 +330,7 @@ class ParetoTable(Table):
         5, description="DE generations per level (epsilon)")
 
 
-class SensitivityTable(Table):
+class SensitivitySpec(Table):
     """``[design.sensitivity]``: the objective along each variable through the optimum."""
 
     points: Annotated[int, Int(0, 101, "give 0 (none) or 3..101")] = Field(
@@ -379,9 +358,9 @@ class DesignSection(Table):
         "bounds", {"bounds": VariableTable}, Bounds())]] | None = Field(
         None, description="name -> [lo, hi] or a table: kr, kphi, or a keyword option of the "
                           "controller")
-    optimizer: OptimizerTable = Field(OptimizerTable.model_validate({}), description="the search")
+    optimizer: OptimizerSpec = Field(OptimizerSpec.model_validate({}), description="the search")
     pareto: ParetoTable | None = Field(None, description="a second objective")
-    sensitivity: SensitivityTable = Field(SensitivityTable.model_validate({}),
+    sensitivity: SensitivitySpec = Field(SensitivitySpec.model_validate({}),
                                           description="curves through the optimum")
 
 
@@ -423,7 +402,7 @@ def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> Design
     if s.points in (1, 2):
         raise fail("sensitivity.points", f"{s.points} points show no curve",
                    "give 0 (none) or 3..101")
-    sensitivity = SensitivitySpec(s.points, s.span)
+    sensitivity = s
     problems = []
     for ctrl in controllers:
         own = tuple(v for v in variables if v.controllers is None or ctrl.label in v.controllers)
@@ -610,7 +589,7 @@ def _only(t: Table, keys: Sequence[str], applies: bool, text: str, fix: str, pre
             raise fail(f"{prefix}{k}", text, fix)
 
 
-def _optimizer(o: OptimizerTable, variables: tuple[Variable, ...], fail: Any) -> OptimizerSpec:
+def _optimizer(o: OptimizerSpec, variables: tuple[Variable, ...], fail: Any) -> OptimizerSpec:
     _only(o, ("points",), o.method != "grid", "applies to method = \"grid\" only",
           "remove it, or set method = \"grid\"", "optimizer.", fail)
     _only(o, ("maxiter", "popsize", "tol", "init"), o.method == "grid",
@@ -626,4 +605,4 @@ def _optimizer(o: OptimizerTable, variables: tuple[Variable, ...], fail: Any) ->
         for n in names:
             if n not in points:
                 raise fail(f"optimizer.points.{n}", "is missing", "add it")
-    return OptimizerSpec(o.method, o.seed, o.maxiter, o.popsize, o.tol, o.init, points)
+    return o

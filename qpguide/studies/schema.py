@@ -144,8 +144,6 @@ class ControllerName(Check):
     def json(self) -> dict[str, Any]:
         return {"type": "string", "enum": list(available_controllers())}
 
-    def range(self) -> str:
-        return "`qpguide.available_controllers()`"
 
 
 @dataclass(frozen=True)
@@ -170,8 +168,6 @@ class Gain(Check):
         return {"anyOf": [_r("kr").json(), {"type": "array", "items": row, "minItems": 2,
                                             "maxItems": 2}], "unit": "1/s"}
 
-    def range(self) -> str:
-        return _r("kr").range()
 
 
 @dataclass(frozen=True)
@@ -193,8 +189,6 @@ class ErrorRange(Check):
         return {"type": "array", "prefixItems": [one, one], "minItems": 2, "maxItems": 2,
                 "unit": self.unit}
 
-    def range(self) -> str:
-        return f"0 <= lo <= hi <= {self.upper:g}"
 
 
 class RobotTable(Table):
