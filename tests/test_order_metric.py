@@ -70,5 +70,6 @@ def test_order_margin_is_a_checked_study_field(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("[tolerances]", "[tolerances]\norder_margin = 0.5"),
                    encoding="utf-8")
-    with pytest.raises(StudyError, match=r"bad\.toml.*order_margin.*below 1"):
+    with pytest.raises(StudyError, match=r"bad\.toml: field .tolerances\.order_margin.: 0\.5 is "
+                       r"outside 1\.\.1e\+06 \(fix: use 1"):
         load_study(bad)
