@@ -331,23 +331,30 @@ class ConstantPose(ReferenceTable):
         return references.constant_pose(self.point, math.radians(self.heading_deg))
 
 
-class StraightLine(ReferenceTable):
+class _Heading(ReferenceTable):
+    """A moving reference's heading: constant, or turning at a constant rate."""
+
+    heading_deg: Angle = Field(0.0, description="heading at t = 0")
+    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
+
+    def heading(self) -> dict[str, float]:
+        return {"heading": math.radians(self.heading_deg),
+                "heading_rate": math.radians(self.heading_rate_deg)}
+
+
+class StraightLine(_Heading):
     """``type = "straight_line"``: a straight line at constant velocity."""
 
     type: Annotated[str, Str(("straight_line",))]
     start: Point = Field((0.0, 0.0), description="position at t = 0")
     velocity: Annotated[tuple[float, float], Vec.of(2, _r("speed"))] = Field(
         (0.1, 0.0), description="velocity")
-    heading_deg: Angle = Field(0.0, description="heading at t = 0")
-    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
 
     def build(self, robot: Robot | None) -> Any:
-        return references.straight_line(self.start, self.velocity,
-                                        math.radians(self.heading_deg),
-                                        math.radians(self.heading_rate_deg))
+        return references.straight_line(self.start, self.velocity, **self.heading())
 
 
-class Circle(ReferenceTable):
+class Circle(_Heading):
     """``type = "circle"``: a circle at constant speed."""
 
     type: Annotated[str, Str(("circle",))]
@@ -355,29 +362,22 @@ class Circle(ReferenceTable):
     speed: Annotated[float, _r("speed")] = Field(0.2, description="speed along the circle")
     center: Point = Field((0.0, 0.0), description="centre")
     phase_deg: Angle = Field(0.0, description="angle of the start on the circle")
-    heading_deg: Angle = Field(0.0, description="heading at t = 0")
-    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
 
     def build(self, robot: Robot | None) -> Any:
         return references.circle(self.radius, self.speed, self.center,
-                                 math.radians(self.phase_deg), math.radians(self.heading_deg),
-                                 math.radians(self.heading_rate_deg))
+                                 math.radians(self.phase_deg), **self.heading())
 
 
-class Lemniscate(ReferenceTable):
+class Lemniscate(_Heading):
     """``type = "lemniscate"``: a lemniscate of Gerono."""
 
     type: Annotated[str, Str(("lemniscate",))]
     size: Annotated[float, _r("length")] = Field(1.0, description="half-width")
     frequency: Annotated[float, _r("frequency")] = Field(0.2, description="angular frequency")
     center: Point = Field((0.0, 0.0), description="centre")
-    heading_deg: Angle = Field(0.0, description="heading at t = 0")
-    heading_rate_deg: AngleRate = Field(0.0, description="heading rate")
 
     def build(self, robot: Robot | None) -> Any:
-        return references.lemniscate(self.size, self.frequency, self.center,
-                                     math.radians(self.heading_deg),
-                                     math.radians(self.heading_rate_deg))
+        return references.lemniscate(self.size, self.frequency, self.center, **self.heading())
 
 
 _INLINE = ("t", "x", "y", "phi_deg")
