@@ -162,7 +162,7 @@ def short(v: Any, limit: int = 80) -> str:
 
 
 class Check:
-    """Metadata of a field: its check, its JSON Schema and its range for the reference."""
+    """Metadata of a field: its check and its JSON Schema (the reference reads it)."""
 
     def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> CoreSchema:
         inner = self.input_schema(handler)
@@ -181,7 +181,6 @@ class Check:
 
     def json(self) -> dict[str, Any] | None:
         return None
-
 
 
 @dataclass(frozen=True)
@@ -236,7 +235,6 @@ class Num(Check):
         return out
 
 
-
 @dataclass(frozen=True)
 class Int(Check):
     """A TOML integer in ``[lo, hi]`` (``whole``: an integral float too)."""
@@ -266,7 +264,6 @@ class Int(Check):
         if self.hi is not None:
             out["maximum"] = self.hi
         return out
-
 
 
 @dataclass(frozen=True)
@@ -311,7 +308,6 @@ class Str(Check):
         return out
 
 
-
 @dataclass(frozen=True)
 class StrList(Check):
     """A string or an array of strings (a tuple), each one of ``choices`` if given."""
@@ -343,7 +339,6 @@ class StrList(Check):
         return {"anyOf": [one, many]}
 
 
-
 @dataclass(frozen=True)
 class Vec(Check):
     """A fixed-length array of numbers, component ``i`` checked by ``parts[i]``."""
@@ -371,7 +366,6 @@ class Vec(Check):
         if any(u and u != "-" for u in units):
             out["unit"] = units[0] if len(set(units)) == 1 else ", ".join(u or "-" for u in units)
         return out
-
 
 
 @dataclass(frozen=True)
@@ -436,7 +430,6 @@ class PerWheel(Check):
         return {**out, "unit": one["unit"]} if "unit" in one else out
 
 
-
 @dataclass(frozen=True)
 class FreeTable(Check):
     """A table of keys checked elsewhere (options passed on), its ``bools`` TOML booleans."""
@@ -477,7 +470,6 @@ class Floats(Check):
         one = self.item.json()
         out = {"type": "array", "items": one, "minItems": self.min_items}
         return {**out, "unit": one["unit"]} if "unit" in one else out
-
 
 
 def one_or_many(v: Any) -> Any:

@@ -240,7 +240,6 @@ class Metric(Check):
         return {"type": "string", "enum": [*NUMERIC_METRICS, *DERIVED_METRICS]}
 
 
-
 @dataclass(frozen=True)
 class Bounds(Check):
     """``[lo, hi]`` with ``lo < hi``."""
@@ -277,7 +276,6 @@ class GridPoints(Check):
     def json(self) -> dict[str, Any]:
         one = Int(2, 1000).json()
         return {"anyOf": [one, {"type": "object", "additionalProperties": one}]}
-
 
 
 _AGGREGATE = Annotated[str, Str(AGGREGATES)]

@@ -145,7 +145,6 @@ class ControllerName(Check):
         return {"type": "string", "enum": list(available_controllers())}
 
 
-
 @dataclass(frozen=True)
 class Gain(Check):
     """``Kr``: a number, or ``[[a, b], [b, c]]`` symmetric positive definite."""
@@ -169,7 +168,6 @@ class Gain(Check):
                                             "maxItems": 2}], "unit": "1/s"}
 
 
-
 @dataclass(frozen=True)
 class ErrorRange(Check):
     """``[lo, hi]`` with ``0 <= lo <= hi <= upper``."""
@@ -188,7 +186,6 @@ class ErrorRange(Check):
         one = {"type": "number", "minimum": 0, "maximum": self.upper}
         return {"type": "array", "prefixItems": [one, one], "minItems": 2, "maxItems": 2,
                 "unit": self.unit}
-
 
 
 class RobotTable(Table):
