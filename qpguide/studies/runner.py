@@ -125,7 +125,7 @@ def feasibility_records(study: Study) -> list[dict[str, Any]]:
     for rs in study.robots:
         robot = robot_model(rs.path, rs.overrides)
         for ref in study.references:
-            f = check_feasibility(robot, ref.build(), study.duration, study.dt)
+            f = check_feasibility(robot, ref.build(robot), study.duration, study.dt)
             out.append({"robot": rs.name, "reference": ref.name,
                         "position_load": f.position_load, "position_time": f.position_time,
                         "heading_load": f.heading_load, "heading_time": f.heading_time,
