@@ -17,7 +17,7 @@ from typing import Any
 
 from mkdocs.exceptions import PluginError
 
-RENDER = "qpguide.schema:render_markdown"
+RENDER = "qpguide.cli.schema:reference_tables"
 """``module:function``; ``function(kind) -> str`` renders a Markdown table per file kind."""
 
 PAGE = "reference/file-formats.md"

@@ -626,11 +626,12 @@ def _type_of(js: Mapping[str, Any]) -> str:
 def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> str:
     """The reference of a file kind as Markdown: one table per TOML table.
 
-    Columns: key, type, unit, range (or allowed values), default, description;
+    Headed ``## title`` unless ``title`` is empty. Columns: key, type, unit, range (or
+    allowed values), default, description;
     a table inside another is headed by its dotted key (``[dynamics.motor]``,
     ``[[wheel]]``, ``[[reference]] type = "circle"``).
     """
-    lines = [f"## {title}", ""]
+    lines = [f"## {title}", ""] if title else []
     for key, sub in _tables(model, root):
         doc = (sub.__doc__ or "").strip().split("\n\n")[0]
         doc = re.sub(r":\w+:`", "`", " ".join(doc.split()).replace("``", "`"))

@@ -23,7 +23,7 @@ import pytest
 
 import qpguide.references
 from qpguide.cli import main
-from qpguide.cli.schema import KINDS, file_schema, reference
+from qpguide.cli.schema import KINDS, file_schema, reference, reference_tables
 from qpguide.errors import StudyError
 from qpguide.schema import _tables
 from qpguide.studies.expand import expand
@@ -321,10 +321,17 @@ def test_plant_options_are_checked_and_passed_on_in_radians(tmp_path: Path) -> N
                  [f"field '{field}'", *words])
 
 
-def test_the_reference_page_is_the_generated_one() -> None:
-    from qpguide.cli.schema import reference_page
+def test_the_documentation_page_is_rendered_from_the_schema() -> None:
+    """The MkDocs hook replaces each marker of the file-format page by the schema's tables."""
+    pytest.importorskip("mkdocs")
+    import importlib.util
 
-    page = (ROOT / "docs" / "guide" / "file_formats.md").read_text(encoding="utf-8")
-    assert page == reference_page(), ("docs/guide/file_formats.md is stale: regenerate it with "
-                                      "qpguide schema all --markdown > "
-                                      "docs/guide/file_formats.md")
+    spec = importlib.util.spec_from_file_location("hooks", ROOT / "docs" / "hooks.py")
+    assert spec is not None and spec.loader is not None
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    page = (ROOT / "docs" / "reference" / "file-formats.md").read_text(encoding="utf-8")
+    rendered = hooks.render_tables(page)
+    assert "schema-table" not in rendered
+    for kind in ("model", "study", "design"):
+        assert reference_tables(kind).strip() in rendered

@@ -19,8 +19,8 @@ from qpguide.robot.loader import ModelFile
 from qpguide.schema import json_schema, reference_markdown
 from qpguide.studies.schema import StudyFile
 
-__all__ = ["KINDS", "file_schema", "reference", "reference_page", "add_schema_parser",
-           "schema_command"]
+__all__ = ["KINDS", "file_schema", "reference", "reference_tables", "reference_page",
+           "add_schema_parser", "schema_command"]
 
 KINDS: dict[str, tuple[type[BaseModel], str]] = {
     "model": (ModelFile, "Robot model file"),
@@ -50,16 +50,25 @@ def file_schema(kind: str) -> dict[str, Any]:
 DESIGN_NOTE = "a controller design for 'qpguide tune'"
 
 
-def reference(kind: str) -> str:
-    """The Markdown reference of ``kind``: one table per TOML table (:func:`reference_markdown`)."""
-    model, title = KINDS[kind]
-    return reference_markdown(model, title, "design" if kind == "design" else "")
+def reference(kind: str, title: bool = True) -> str:
+    """The Markdown reference of ``kind``: one table per TOML table (:func:`reference_markdown`).
+
+    The documentation's file-format page is built from it (``docs/hooks.py``), headed
+    by the page's own sections (``title=False``).
+    """
+    model, name = KINDS[kind]
+    return reference_markdown(model, name if title else "", "design" if kind == "design" else "")
+
+
+def reference_tables(kind: str) -> str:
+    """:func:`reference` without its heading, for a page that heads it itself."""
+    return reference(kind, title=False)
 
 
 PAGE_INTRO = """# File formats: robot models and studies
 
-Generated from the schemas that validate the files (`qpguide.schema`); do not edit by hand,
-regenerate with `qpguide schema all --markdown > docs/guide/file_formats.md`.
+Generated from the schemas that validate the files (`qpguide.schema`) by
+`qpguide schema all --markdown`.
 
 Model and study files are UTF-8 TOML. Lengths are in metres, times in seconds and angles
 in degrees in the files (keys ending in `_deg`); every number has a plausible range, and a
@@ -78,7 +87,7 @@ that are found, per-wheel arrays of N values, a samples reference covering the s
 
 
 def reference_page() -> str:
-    """``docs/guide/file_formats.md``: the reference of every file kind."""
+    """The reference of every file kind, as one page (``qpguide schema all --markdown``)."""
     return "\n".join([PAGE_INTRO, *(reference(k) for k in KINDS)])
 
 
