@@ -1,12 +1,9 @@
-"""Reference trajectories: a path ``r_d(t)`` and an independent heading ``phi_d(t)``.
+"""Analytic references: a path ``r_d(t)`` and an independent heading ``phi_d(t)``.
 
 Every reference is a callable ``t -> RefSample`` with exact derivatives.
 Paths (constant point, straight line, circle, lemniscate) and headings
 (constant, constant rate) combine freely: an omnidirectional robot need not
 face along its path (docs/method.md section 3).
-
-:func:`check_feasibility` evaluates the paper's feasibility conditions
-eqs. (36)-(37) along a reference for a given robot.
 """
 
 from __future__ import annotations
@@ -14,14 +11,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple, Protocol
-
-import numpy as np
+from typing import NamedTuple, Protocol
 
 from qpguide import validate
-
-if TYPE_CHECKING:
-    from qpguide.robot.model import Robot
 
 __all__ = [
     "RefSample",
@@ -39,8 +31,6 @@ __all__ = [
     "straight_line",
     "circle",
     "lemniscate",
-    "FeasibilityReport",
-    "check_feasibility",
 ]
 
 
@@ -269,91 +259,3 @@ def lemniscate(size: float = 1.0, frequency: float = 0.2,
     """Lemniscate of Gerono (see :class:`Lemniscate`)."""
     return PathHeadingReference(Lemniscate(size, frequency, center),
                                 _heading(heading, heading_rate), "lemniscate")
-
-
-@dataclass(frozen=True)
-class FeasibilityReport:
-    """The feasibility conditions eqs. (36)-(37) along a reference.
-
-    Loads are ``||J_n rdot_d||_inf`` and ``||J_n phidot_d||_inf`` with ``J_n``
-    the wheel Jacobian normalised by each wheel's limit, so each condition reads
-    ``load < 1/2`` and the margin is ``1/2 - load`` (a fraction of the limit).
-
-    Attributes
-    ----------
-    position_load, heading_load : float
-        Worst load over the samples.
-    position_time, heading_time : float
-        Time of the worst load [s].
-    position_margin, heading_margin : float
-        ``1/2 - load``; eqs. (36)-(37) hold when both are positive.
-    heading_independent : bool
-        Whether the position load is the worst case over all robot headings
-        (``|rdot_d| max_j |Jl_j| / qdot_max_j``), which is what the guarantee
-        needs while the heading error is not yet zero; otherwise it is evaluated
-        with the robot on the reference heading.
-    """
-
-    position_load: float
-    position_time: float
-    heading_load: float
-    heading_time: float
-    heading_independent: bool
-
-    @property
-    def position_margin(self) -> float:
-        return 0.5 - self.position_load
-
-    @property
-    def heading_margin(self) -> float:
-        return 0.5 - self.heading_load
-
-    @property
-    def feasible(self) -> bool:
-        return self.position_margin > 0.0 and self.heading_margin > 0.0
-
-    def describe(self) -> str:
-        kind = "any heading" if self.heading_independent else "on the reference heading"
-        verdict = "hold" if self.feasible else "are VIOLATED"
-        return (
-            f"eqs. (36)-(37) {verdict}: position load {self.position_load:.3f} of the limit "
-            f"at t = {self.position_time:.2f} s ({kind}), heading load {self.heading_load:.3f} "
-            f"at t = {self.heading_time:.2f} s; both must stay below 0.5"
-        )
-
-
-def check_feasibility(robot: Robot, reference: Reference, duration: float, dt: float = 0.01,
-                      heading_independent: bool = True) -> FeasibilityReport:
-    """Evaluate eqs. (36)-(37) at every ``dt`` over ``[0, duration]``.
-
-    Parameters
-    ----------
-    robot : Robot
-    reference : Reference
-    duration, dt : float
-        Span and sampling step [s].
-    heading_independent : bool
-        Take the worst case of the position load over every robot heading
-        (default; sound while the heading has not converged), or evaluate it
-        with the robot on the reference heading ``phi_d(t)``.
-    """
-    qmax = robot.qdot_max
-    Jl = robot.Jl / qmax[:, None]
-    ja_inf = float(np.max(np.abs(robot.Ja / qmax)))
-    row_norm = float(np.max(np.hypot(Jl[:, 0], Jl[:, 1])))
-    ts = np.arange(0.0, duration + 0.5 * dt, dt)
-    pl = np.empty(ts.size)
-    hl = np.empty(ts.size)
-    for k, t in enumerate(ts):
-        s = reference(float(t))
-        vx, vy = s.rdot
-        if heading_independent:
-            pl[k] = math.hypot(vx, vy) * row_norm
-        else:
-            c, sn = math.cos(s.phi), math.sin(s.phi)
-            body = np.array([c * vx + sn * vy, -sn * vx + c * vy])
-            pl[k] = float(np.max(np.abs(Jl @ body)))
-        hl[k] = abs(s.phidot) * ja_inf
-    kp, kh = int(np.argmax(pl)), int(np.argmax(hl))
-    return FeasibilityReport(float(pl[kp]), float(ts[kp]), float(hl[kh]), float(ts[kh]),
-                             heading_independent)

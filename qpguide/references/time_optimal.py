@@ -1,0 +1,281 @@
+"""Time-optimal references through waypoints under the wheel limits, with toppra.
+
+:func:`time_optimal` joins waypoints ``(x, y, phi)`` by one geometric path,
+a C2 cubic spline of position and heading together in a path parameter
+``s`` (the chord length of ``(x, y, l phi)``, ``l`` the robot's largest
+wheel distance from its centre, so that a pure turn advances ``s`` too),
+and gives it the fastest timing ``s(t)`` that keeps every wheel within
+``speed_fraction * qdot_max_j``, computed by toppra's reachability analysis
+(TOPP-RA). The wheel speeds of the path are those of the body-frame twist
+(docs/method.md section 2)::
+
+    qdot = J xi,   xi = (R(phi)^T rdot, phidot)
+         = (Jl R(phi(s))^T r'(s) + Ja phi'(s)) sdot          (= q'(s) sdot)
+
+so the path toppra sees has the wheel angles as its joints, with
+derivatives ``q'(s)`` as above and ``q''(s) = Jl (R^T r'' + dR^T/dphi phi' r')
++ Ja phi''``; the speed limit is toppra's joint-velocity constraint on it,
+a wheel acceleration limit (given, or the traction limit of
+:func:`~qpguide.limits.traction_acceleration_limit`) its joint-acceleration
+constraint. The reference starts and ends at rest.
+
+The timed path is sampled on a uniform time grid and fitted by
+:func:`~qpguide.references.sampled.from_samples`, so the result is a
+:class:`~qpguide.references.sampled.SampledReference` like any other. Toppra
+enforces the limits at its grid points and the spline of the samples
+differs slightly from the timed path between them, so the fitted reference's
+wheel speeds are then evaluated on a grid :data:`CHECK_DENSITY` times finer
+than the samples and its time axis stretched uniformly (which scales every
+velocity by the same factor and leaves the spline's shape unchanged) so
+that the largest is ``1 - SPEED_MARGIN`` of the bound: it reaches the bound
+on some wheel and exceeds it on none.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpguide import validate
+from qpguide.errors import InvalidInputError, OptionError
+from qpguide.references.sampled import SampledReference, from_samples
+
+if TYPE_CHECKING:
+    from qpguide.robot.model import Robot
+
+__all__ = ["time_optimal", "wheel_speeds", "SPEED_MARGIN", "CHECK_DENSITY", "GRID_POINTS",
+           "SAMPLE_STEP"]
+
+Array = NDArray[np.float64]
+
+SPEED_MARGIN = 1e-4
+"""Fraction of the scaled wheel bound the time-optimal reference's largest wheel speed stays
+below (what the dense check cannot see between its points is far smaller)."""
+
+CHECK_DENSITY = 8
+"""Evaluation points per sample interval of the check of the fitted reference."""
+
+GRID_POINTS = 400
+"""Grid points of toppra's discretisation of the path (at least 50 per waypoint interval)."""
+
+SAMPLE_STEP = 0.005
+"""Largest time step [s] between the samples the reference is fitted to."""
+
+
+def wheel_speeds(robot: Robot, rdot: Array, phi: Array, phidot: Array) -> Array:
+    """``J xi`` (n, N) of world-frame velocities ``rdot`` (n, 2), headings and rates (n,).
+
+    The body twist is ``xi = (R(phi)^T rdot, phidot)`` (docs/method.md section 2).
+    """
+    c, s = np.cos(phi), np.sin(phi)
+    body = np.column_stack([c * rdot[:, 0] + s * rdot[:, 1], -s * rdot[:, 0] + c * rdot[:, 1],
+                            phidot])
+    out: Array = body @ robot.J.T
+    return out
+
+
+class _WheelPath:
+    """The geometric path as toppra sees it: the wheel angles as functions of ``s``.
+
+    Only the derivatives matter to the constraints; order 0 returns the
+    pose path itself padded to the wheels' count (toppra never reads it
+    here, since the timing is taken from its profile).
+    """
+
+    def __init__(self, spline: Any, robot: Robot) -> None:
+        self.spline = spline
+        self.Jl = robot.Jl
+        self.Ja = robot.Ja
+        self.n = robot.n_wheels
+        self.interval = np.array([float(spline.x[0]), float(spline.x[-1])])
+
+    @property
+    def dof(self) -> int:
+        return self.n
+
+    @property
+    def path_interval(self) -> Array:
+        return self.interval
+
+    @property
+    def waypoints(self) -> None:
+        return None
+
+    def __call__(self, s: Any, order: int = 0) -> Array:
+        ss = np.atleast_1d(np.asarray(s, dtype=float))
+        p = self.spline(ss)
+        d1 = self.spline(ss, 1)
+        phi = p[:, 2]
+        c, sn = np.cos(phi), np.sin(phi)
+        if order == 0:
+            out = np.zeros((ss.size, self.n))
+        elif order == 1:
+            bx = c * d1[:, 0] + sn * d1[:, 1]
+            by = -sn * d1[:, 0] + c * d1[:, 1]
+            out = np.outer(bx, self.Jl[:, 0]) + np.outer(by, self.Jl[:, 1]) + np.outer(
+                d1[:, 2], self.Ja)
+        elif order == 2:
+            d2 = self.spline(ss, 2)
+            w = d1[:, 2]
+            # d/ds of R(phi)^T r' = R^T r'' + phi' dR^T/dphi r'
+            bx = c * d2[:, 0] + sn * d2[:, 1] + w * (-sn * d1[:, 0] + c * d1[:, 1])
+            by = -sn * d2[:, 0] + c * d2[:, 1] + w * (-c * d1[:, 0] - sn * d1[:, 1])
+            out = np.outer(bx, self.Jl[:, 0]) + np.outer(by, self.Jl[:, 1]) + np.outer(
+                d2[:, 2], self.Ja)
+        else:
+            raise ValueError(f"order {order} not available")
+        return out if np.ndim(s) else out[0]
+
+    def eval(self, s: Any) -> Array:
+        return self(s, 0)
+
+    def evald(self, s: Any) -> Array:
+        return self(s, 1)
+
+    def evaldd(self, s: Any) -> Array:
+        return self(s, 2)
+
+
+def _waypoints(waypoints: ArrayLike) -> Array:
+    try:
+        w = np.asarray(waypoints, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError("waypoints: must be an (n, 3) array of x [m], y [m], phi [rad]"
+                                ) from None
+    if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
+        raise InvalidInputError(f"waypoints: must be an (n, 3) array of x [m], y [m], phi "
+                                f"[rad] with n >= 2, got shape {w.shape}")
+    bad = np.flatnonzero(~np.isfinite(w).all(axis=1))
+    if bad.size:
+        r = int(bad[0])
+        raise InvalidInputError(f"waypoints: row {r}: {w[r].tolist()} is not finite; give "
+                                "finite x, y, phi")
+    w = w.copy()
+    w[:, 2] = np.unwrap(w[:, 2])
+    return w
+
+
+def _acceleration_bound(robot: Robot, acceleration: Any, traction: bool) -> Array | None:
+    """Per-wheel acceleration limits [rad/s^2]: the given ones, the traction ones, or both."""
+    from qpguide.limits import acceleration_limit, traction_acceleration_limit
+
+    bounds = []
+    if acceleration is not None:
+        limit = acceleration_limit(acceleration, robot)
+        assert limit is not None
+        bounds.append(limit.a_max)
+    if validate.boolean("traction", traction):
+        bounds.append(traction_acceleration_limit(robot))
+    if not bounds:
+        return None
+    return np.minimum.reduce(bounds)
+
+
+def _timing(ss: Array, sd: Array) -> tuple[Array, Array]:
+    """Grid times and path accelerations of a profile with constant ``sddot`` per interval."""
+    ds = np.diff(ss)
+    dt = 2.0 * ds / (sd[:-1] + sd[1:])
+    acc = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    return np.concatenate([[0.0], np.cumsum(dt)]), acc
+
+
+def _path_position(times: Array, grid_t: Array, ss: Array, sd: Array, acc: Array) -> Array:
+    """``s(t)`` of the constant-acceleration profile at ``times``."""
+    i = np.clip(np.searchsorted(grid_t, times, side="right") - 1, 0, ss.size - 2)
+    tau = times - grid_t[i]
+    s: Array = np.minimum(ss[i] + sd[i] * tau + 0.5 * acc[i] * tau * tau, ss[i + 1])
+    return s
+
+
+def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 0.8,
+                 acceleration: float | ArrayLike | None = None, traction: bool = False,
+                 hold_last: bool = True) -> SampledReference:
+    """The fastest reference through ``waypoints`` within the wheel limits (module docstring).
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot whose wheels bound the reference.
+    waypoints : (n, 3) array_like
+        Poses ``x`` [m], ``y`` [m], ``phi`` [rad] the path passes through, in
+        order, ``n >= 2``; the heading is unwrapped.
+    speed_fraction : float
+        In (0, 1]: every wheel stays within ``speed_fraction * qdot_max_j``
+        (the rest is left to the feedback; eqs. (36)-(37) ask for 1/2).
+    acceleration : float or (N,) array_like, optional
+        Wheel acceleration limits [rad/s^2], one or one per wheel.
+    traction : bool
+        Also bound the wheel accelerations by the traction limit
+        (:func:`~qpguide.limits.traction_acceleration_limit`; needs the
+        model's ``[dynamics]``).
+    hold_last : bool
+        Hold the last waypoint at rest after the end (the reference ends at
+        rest either way), as for :func:`~qpguide.references.from_samples`.
+
+    Returns
+    -------
+    SampledReference
+        ``duration`` is the time the path takes.
+
+    Raises
+    ------
+    InvalidInputError
+        Waypoints that are not an (n, 3) finite array, or two consecutive
+        equal poses.
+    OptionError
+        A bad limit option, or toppra finds no parametrisation.
+    """
+    import toppra
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    from scipy.interpolate import CubicSpline
+
+    robot.require_regular()
+    w = _waypoints(waypoints)
+    frac = validate.number("speed_fraction", speed_fraction, lo=0.0, hi=1.0, lo_open=True)
+    alim = _acceleration_bound(robot, acceleration, traction)
+    scale = max(math.hypot(*wh.position) for wh in robot.wheels)
+    steps = np.diff(w, axis=0) * np.array([1.0, 1.0, scale])
+    ds = np.linalg.norm(steps, axis=1)
+    same = np.flatnonzero(ds <= 1e-9 * max(1.0, float(ds.max())))
+    if same.size:
+        r = int(same[0])
+        raise InvalidInputError(f"waypoints: rows {r} and {r + 1} are the same pose "
+                                f"{w[r].tolist()}; drop the repeated row")
+    knots = np.concatenate([[0.0], np.cumsum(ds)])
+    spline = CubicSpline(knots, w, axis=0)  # not-a-knot; a line or a parabola for n = 2, 3
+    path = _WheelPath(spline, robot)
+    bound = frac * np.asarray(robot.qdot_max, dtype=float)
+    constraints: list[Any] = [constraint.JointVelocityConstraint(np.column_stack([-bound,
+                                                                                  bound]))]
+    if alim is not None:
+        constraints.append(constraint.JointAccelerationConstraint(np.column_stack([-alim,
+                                                                                   alim])))
+    gridpoints = np.linspace(knots[0], knots[-1], max(GRID_POINTS, 50 * (len(w) - 1) + 1))
+    toppra.setup_logging("WARNING")
+    instance = algo.TOPPRA(constraints, path, gridpoints=gridpoints, solver_wrapper="seidel")
+    _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise OptionError("time_optimal: toppra found no parametrisation of the path within "
+                          "the limits; check the acceleration limits and the waypoints")
+    sd = np.maximum(np.asarray(sd, dtype=float), 0.0)
+    grid_t, acc = _timing(gridpoints, sd)
+    duration = float(grid_t[-1])
+    n = max(int(math.ceil(duration / SAMPLE_STEP)), 8)
+    times = np.linspace(0.0, duration, n + 1)
+    times[-1] = duration
+    poses = spline(_path_position(times, grid_t, gridpoints, sd, acc))
+    poses[-1] = w[-1]
+    ref = from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
+                       source="time_optimal")
+    check = np.linspace(0.0, duration, CHECK_DENSITY * n + 1)
+    _, rdot, phi, phidot = ref.samples(check)
+    ratio = float(np.max(np.abs(wheel_speeds(robot, rdot, phi, phidot)) / bound))
+    stretch = ratio / (1.0 - SPEED_MARGIN)
+    times = times * stretch
+    times[0] = 0.0
+    return from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
+                        source="time_optimal")
