@@ -66,13 +66,13 @@ def test_plant_objects_check_their_robot_and_their_options() -> None:
 
 
 MOTOR_DRIVEN = ("lowlevel", "lowlevel_options", "lowlevel_rate", "motor", "pose_noise", "delay",
-                "seed", "params", "feedback", "camera_rate", "camera_delay", "camera_noise",
-                "camera_gain")
+                "seed", "params", "actuation_delay", "start_delay", "feedback", "camera_rate",
+                "camera_delay", "camera_noise", "camera_gain", "estimate_error")
 
 
 def test_every_plant_lists_its_options() -> None:
     assert set(PLANTS) >= {"kinematic", "dynamic", "mujoco"}
-    assert plant_options("kinematic") == ()
+    assert plant_options("kinematic") == ("actuation_delay", "start_delay", "estimate_error")
     opts = plant_options("dynamic")
     for name in (*MOTOR_DRIVEN, "substeps", "compiled"):
         assert name in opts

@@ -18,6 +18,12 @@ The pose a motor-driven plant feeds back (``feedback``):
     recorded since it was taken (a delayed measurement is not stale), and
     the estimate moves ``camera_gain`` of the way to it (1: replaced).
 
+The odometry starts on the true pose, or off it by ``estimate_error = (dx,
+dy, dphi)`` [m, m, rad] (world frame: the initial estimate is ``(x0 + dx,
+y0 + dy, phi0 + dphi)``), as a robot whose initial pose was measured
+wrongly; the camera's fixes then pull it back. With ``feedback="truth"``
+there is no estimate and the option is refused.
+
 On top of the fed-back pose, the guidance sees it ``delay`` seconds old (a
 whole number of low-level periods) with seeded Gaussian noise
 ``pose_noise``. Metrics are always computed on the true pose; the result
@@ -41,7 +47,7 @@ from qpguide.robot.kinematics import integrate_pose
 from qpguide.tasks import wrap_angle
 
 __all__ = ["FEEDBACK", "SensorOptions", "PoseSensor", "sensor_options", "SENSOR_OPTIONS",
-           "compose", "relative"]
+           "compose", "relative", "estimate_offset"]
 
 FEEDBACK = ("truth", "odometry", "odometry+camera")
 """Values of the ``feedback`` option."""
@@ -68,6 +74,24 @@ def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
             validate.nonnegative(f"{name}[1]", vals[1], units.split(",")[1].strip()))
 
 
+def estimate_offset(value: Any) -> tuple[float, float, float]:
+    """Validate ``estimate_error``: three finite numbers ``(dx [m], dy [m], dphi [rad])``.
+
+    Raises
+    ------
+    OptionError
+    """
+    try:
+        vals = tuple(value)
+    except TypeError:
+        vals = ()
+    if len(vals) != 3:
+        raise OptionError(f"estimate_error: must be (dx [m], dy [m], dphi [rad]), got {value!r}")
+    return (validate.number("estimate_error[0]", vals[0], unit="m"),
+            validate.number("estimate_error[1]", vals[1], unit="m"),
+            validate.number("estimate_error[2]", vals[2], unit="rad"))
+
+
 @dataclass(frozen=True)
 class SensorOptions:
     """The validated sensing options of a plant (module docstring).
@@ -88,6 +112,8 @@ class SensorOptions:
         Standard deviations of a fix [m], [rad].
     camera_gain : float
         Fraction of the way the estimate moves to a fix, in (0, 1].
+    estimate_error : (float, float, float)
+        Initial error of the odometry's estimate [m, m, rad].
     """
 
     pose_noise: tuple[float, float]
@@ -98,6 +124,7 @@ class SensorOptions:
     camera_delay: float = 0.0
     camera_noise: tuple[float, float] = (0.0, 0.0)
     camera_gain: float = 1.0
+    estimate_error: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def check_period(self, Ts: float) -> None:
         """Check the camera options against the low-level period ``Ts`` [s]."""
@@ -114,6 +141,8 @@ class SensorOptions:
         """The options as result metadata."""
         out: dict[str, Any] = {"pose_noise": list(self.pose_noise), "delay": self.delay,
                                "seed": self.seed, "feedback": self.feedback}
+        if self.feedback != "truth":
+            out["estimate_error"] = list(self.estimate_error)
         if self.feedback == "odometry+camera":
             out.update(camera_rate=self.camera_rate, camera_delay=self.camera_delay,
                        camera_noise=list(self.camera_noise), camera_gain=self.camera_gain)
@@ -122,7 +151,8 @@ class SensorOptions:
 
 def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any = 0,
                    feedback: str = "truth", camera_rate: Any = None, camera_delay: Any = None,
-                   camera_noise: Any = None, camera_gain: Any = None) -> SensorOptions:
+                   camera_noise: Any = None, camera_gain: Any = None,
+                   estimate_error: Any = (0.0, 0.0, 0.0)) -> SensorOptions:
     """Validate the sensing options (module docstring).
 
     ``seed`` is an integer >= 0 or ``None``.
@@ -130,7 +160,8 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
     Raises
     ------
     OptionError
-        A bad value, or a camera option without ``feedback="odometry+camera"``.
+        A bad value, a camera option without ``feedback="odometry+camera"``, or
+        a non-zero ``estimate_error`` with ``feedback="truth"``.
     """
     noise = _noise_pair("pose_noise", pose_noise, "m, rad")
     d = validate.nonnegative("delay", delay, "s")
@@ -139,6 +170,11 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         # Generator or SeedSequence, and a run must be reproducible from its metadata.
         seed = validate.integer("seed", seed, minimum=0, fix="or None for fresh entropy")
     mode = validate.choice("feedback", feedback, FEEDBACK)
+    offset = estimate_offset(estimate_error)
+    if mode == "truth" and any(offset):
+        raise OptionError(f"estimate_error: {list(offset)} needs an estimate, but "
+                          "feedback='truth' feeds back the true pose; use "
+                          "feedback='odometry' or 'odometry+camera'")
     camera = {"camera_rate": camera_rate, "camera_delay": camera_delay,
               "camera_noise": camera_noise, "camera_gain": camera_gain}
     given = sorted(k for k, v in camera.items() if v is not None)
@@ -146,7 +182,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         if given:
             raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
                               f"feedback={mode!r}")
-        return SensorOptions(noise, d, seed, mode)
+        return SensorOptions(noise, d, seed, mode, estimate_error=offset)
     return SensorOptions(
         noise, d, seed, mode,
         camera_rate=30.0 if camera_rate is None else validate.positive("camera_rate",
@@ -156,7 +192,8 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         camera_noise=(0.0, 0.0) if camera_noise is None else _noise_pair(
             "camera_noise", camera_noise, "m, rad"),
         camera_gain=1.0 if camera_gain is None else validate.fraction("camera_gain",
-                                                                      camera_gain))
+                                                                      camera_gain),
+        estimate_error=offset)
 
 
 SENSOR_OPTIONS: tuple[str, ...] = tuple(inspect.signature(sensor_options).parameters)
@@ -183,7 +220,8 @@ class PoseSensor:
     ----------
     options : SensorOptions
     pose0 : (x, y, phi)
-        Initial pose (the robot starts at rest; estimators start on the truth).
+        Initial pose (the robot starts at rest; the odometry starts on it plus
+        ``options.estimate_error``).
     J_pinv : (3, N) array
         Least-squares inverse of the wheel Jacobian (odometry).
     period : float
@@ -212,8 +250,11 @@ class PoseSensor:
         self.sig_r, self.sig_phi = options.pose_noise
         self.rng = np.random.default_rng(options.seed)
         self.delay_ticks = delay_ticks
-        self.history: deque[Pose] = deque([pose0] * (delay_ticks + 1), maxlen=delay_ticks + 1)
         self.odometry = options.feedback != "truth"
+        if self.odometry:
+            dx, dy, dphi = options.estimate_error
+            pose0 = (pose0[0] + dx, pose0[1] + dy, pose0[2] + dphi)
+        self.history: deque[Pose] = deque([pose0] * (delay_ticks + 1), maxlen=delay_ticks + 1)
         self.camera = options.feedback == "odometry+camera"
         self.per_tick = bool(delay_ticks) or self.odometry
         self.Ts = period

@@ -19,8 +19,9 @@ from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
+from qpguide.tasks import wrap_angles
 
-__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES"]
+__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES", "errors_between"]
 
 MAX_STEPS = 10_000_000
 """Most guidance steps (``duration / dt``) one :func:`simulate` run accepts.
@@ -90,6 +91,12 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Returns
     -------
     SimResult
+        A motor-driven plant's result also holds, per guidance step ``k``, the
+        largest errors over its low-level periods ``(t_k, t_{k+1}]``:
+        ``signals["e_r_between"]`` [m] and ``signals["e_phi_between"]`` (of
+        ``|e_phi|``) [rad] (:func:`errors_between`), so that a peak between
+        guidance instants is not missed
+        (:func:`~qpguide.metrics.compute_metrics` takes them).
 
     Raises
     ------
@@ -130,7 +137,52 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     controller.start_run(dt)
     _loop(n, dt, controller, reference, run, rec)
     meta, signals = run.finish()
+    between = signals.pop("pose_between", None)
+    if between is not None:
+        signals.update(errors_between(reference, between, dt))
     return rec.result(robot, controller, reference, dt, meta, signals)
+
+
+def errors_between(reference: Reference, poses: np.ndarray, dt: float
+                   ) -> dict[str, np.ndarray]:
+    """The largest errors of each guidance step on the plant's own time grid.
+
+    Parameters
+    ----------
+    reference : Reference
+        Sampled at every period (at once where it has a vectorised
+        ``samples(times)`` method, as the sampled references do).
+    poses : (K, P, 3) array
+        True pose at the end of each of the ``P`` periods of every step:
+        ``poses[k, j]`` at ``t_k + (j + 1) dt / P``.
+    dt : float
+        Guidance period [s].
+
+    Returns
+    -------
+    dict
+        ``"e_r_between"`` (K,): ``max_j |r_d - r|`` [m]; ``"e_phi_between"``
+        (K,): ``max_j |wrap(phi_d - phi)|`` [rad].
+    """
+    K, P = poses.shape[0], poses.shape[1]
+    times = (np.arange(K, dtype=float)[:, None] * dt
+             + np.arange(1, P + 1, dtype=float)[None, :] * (dt / P)).ravel()
+    sample = getattr(reference, "samples", None)
+    if callable(sample):
+        r, _, phi, _ = sample(times)
+        r, phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
+    else:
+        r = np.empty((times.size, 2))
+        phi = np.empty(times.size)
+        for i, t in enumerate(times.tolist()):
+            s = reference(t)
+            r[i] = s.r
+            phi[i] = s.phi
+    flat = poses.reshape(-1, 3)
+    e_r = np.hypot(r[:, 0] - flat[:, 0], r[:, 1] - flat[:, 1]).reshape(K, P)
+    e_phi = np.abs(wrap_angles(phi - flat[:, 2])).reshape(K, P)
+    return {"e_r_between": e_r.max(axis=1) if P else np.zeros(K),
+            "e_phi_between": e_phi.max(axis=1) if P else np.zeros(K)}
 
 
 def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,

@@ -86,9 +86,31 @@ def make_plant(name: str, robot: Robot, **options: Any) -> Plant:
     known = plant_options(name)
     unknown = sorted(set(options) - set(known))
     if unknown:
-        if not known:
-            raise UnknownOptionError(f"simulate: {', '.join(unknown)} only apply to "
-                                     f"plant='dynamic' or plant='mujoco', not {name!r}")
-        raise UnknownOptionError(f"simulate(plant={name!r}): unknown option(s) "
-                                 f"{', '.join(unknown)}; options: {', '.join(known)}")
+        raise UnknownOptionError(_unknown_message(name, unknown, known))
     return cls(robot, **options)
+
+
+def _unknown_message(name: str, unknown: list[str], known: tuple[str, ...]) -> str:
+    """Which plants have the options ``name`` does not (or that none has them)."""
+    elsewhere: dict[str, list[str]] = {}
+    for other in PLANTS:
+        if other != name:
+            try:
+                others = plant_options(other)
+            except ImportError:  # a plant whose package is missing cannot say
+                continue
+            for option in unknown:
+                if option in others:
+                    elsewhere.setdefault(option, []).append(other)
+    parts = []
+    nowhere = [o for o in unknown if o not in elsewhere]
+    if nowhere:
+        parts.append(f"unknown option(s) {', '.join(nowhere)}")
+    by_plants: dict[tuple[str, ...], list[str]] = {}
+    for option, plants in elsewhere.items():
+        by_plants.setdefault(tuple(plants), []).append(option)
+    for owners, opts in by_plants.items():
+        which = " or ".join(f"plant={p!r}" for p in owners)
+        parts.append(f"{', '.join(opts)} only apply to {which}, not {name!r}")
+    return (f"simulate(plant={name!r}): " + "; ".join(parts)
+            + f"; the options of plant={name!r}: {', '.join(known) or 'none'}")

@@ -19,16 +19,22 @@ The simulator (:func:`qpguide.simulate`) records everything in one
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide import validate
+from qpguide.errors import OptionError
 from qpguide.robot.model import Robot
 
-__all__ = ["Plant", "PlantRun"]
+__all__ = ["Plant", "PlantRun", "ActuationTiming", "actuation_timing", "whole_periods",
+           "SetpointQueue", "ACTUATION_OPTIONS"]
 
 Array = NDArray[np.float64]
 
@@ -114,3 +120,114 @@ class Plant(ABC):
     def describe(self) -> dict[str, Any]:
         """The plant's name and options (JSON-able), for result metadata."""
         return {"plant": self.name}
+
+
+# ------------------------------------------------------------------ actuation timing
+
+ACTUATION_OPTIONS = ("actuation_delay", "start_delay")
+"""The actuation timing options every plant takes (:func:`actuation_timing`)."""
+
+
+@dataclass(frozen=True)
+class ActuationTiming:
+    """When the wheel set-points reach the wheels.
+
+    Attributes
+    ----------
+    actuation_delay : float
+        Latency [s] from a command to the loop that realises it (the
+        low-level loop of a motor-driven plant, the wheels of the kinematic
+        one): a FIFO of whole periods of that loop, empty (zero set-points)
+        at the start.
+    start_delay : float
+        Dead time [s] at the start: until then the wheels get zero
+        set-points, while the reference clock runs and the guidance keeps
+        computing.
+    """
+
+    actuation_delay: float = 0.0
+    start_delay: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self.actuation_delay > 0.0 or self.start_delay > 0.0
+
+    def describe(self) -> dict[str, float]:
+        """The options as result metadata."""
+        return {"actuation_delay": self.actuation_delay, "start_delay": self.start_delay}
+
+
+def actuation_timing(actuation_delay: Any = 0.0, start_delay: Any = 0.0) -> ActuationTiming:
+    """Validate the actuation timing options (finite and >= 0 [s]).
+
+    Whether they are whole numbers of periods is checked when a run starts
+    (:func:`whole_periods`), since the period is the run's.
+    """
+    return ActuationTiming(validate.nonnegative("actuation_delay", actuation_delay, "s"),
+                           validate.nonnegative("start_delay", start_delay, "s"))
+
+
+def whole_periods(name: str, value: float, period: float, what: str) -> int:
+    """``value / period`` if it is a whole number, else an error naming the nearest valid values.
+
+    Parameters
+    ----------
+    name : str
+        The option (``"actuation_delay"``).
+    value, period : float
+        [s].
+    what : str
+        What the period is (``"low-level periods"``, ``"guidance periods"``).
+
+    Raises
+    ------
+    OptionError
+    """
+    n = validate.whole_multiple(value, period, tol=1e-9 * max(period, value))
+    if n is None:
+        below = math.floor(value / period) * period
+        above = math.ceil(value / period) * period
+        raise OptionError(f"{name}: {value} s is not a whole number of {what} ({period:g} s); "
+                          f"use {below:.6g} s or {above:.6g} s")
+    return n
+
+
+class SetpointQueue:
+    """The set-point each period of a run's actuation loop receives (:class:`ActuationTiming`).
+
+    Period ``i`` of step ``k`` (``i = k P + j``, ``P`` periods per guidance
+    step) receives the command of step ``(i - d) // P`` (``d`` the delay in
+    periods), or zeros while ``i < d`` or ``i < s`` (the start delay in
+    periods).
+
+    Parameters
+    ----------
+    delay, start : int
+        ``d`` and ``s`` [periods].
+    per_step : int
+        ``P``.
+    zeros : list of float
+        The zero set-point (one per wheel).
+    """
+
+    def __init__(self, delay: int, start: int, per_step: int, zeros: list[float]) -> None:
+        self.delay, self.start, self.per_step = delay, start, per_step
+        self.zeros = zeros
+        self._cmds: deque[Any] = deque(maxlen=delay // per_step + 2)
+        self._first = 0  # the step of self._cmds[0]
+
+    def step(self, k: int, qref: Any) -> list[Any] | None:
+        """The set-points of the ``P`` periods of step ``k`` whose command is ``qref``.
+
+        ``None`` when every period receives ``qref`` itself (no delay, past the start).
+        """
+        if len(self._cmds) == self._cmds.maxlen:
+            self._first += 1
+        self._cmds.append(qref)
+        P, d = self.per_step, self.delay
+        i0 = k * P
+        if d == 0 and i0 >= self.start:
+            return None
+        lo = max(d, self.start)
+        cmds, first = self._cmds, self._first
+        return [self.zeros if i < lo else cmds[(i - d) // P - first] for i in range(i0, i0 + P)]

@@ -134,9 +134,13 @@ class _DynamicRun(MotorDrivenRun):
         s = self.s
         t = k * self.dt
         qref = qdot_cmd.tolist()
+        late = None if self.setpoints is None else self.setpoints.step(k, qref)
+        between = self.between[k]
         peaks[s].fill(0.0)
         aux = auxs[s]
         for j in range(ticks):
+            if late is not None:
+                qref = late[j]
             volt = ll.voltage(qref, zeros, qd)
             if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
                 check_voltage(volt, ll, t + j * Ts)
@@ -145,8 +149,9 @@ class _DynamicRun(MotorDrivenRun):
             aux = auxs[s]
             s ^= 1
             qd_new = aux[:N].tolist()
+            xn = states[s]
+            between[j] = xn[:3]
             if per_tick:
-                xn = states[s]
                 inc = ([0.5 * (a + b) * Ts for a, b in zip(qd, qd_new, strict=True)]
                        if odometry else zeros)
                 sensor.tick((float(xn[0]), float(xn[1]), float(xn[2])), inc)
@@ -180,6 +185,8 @@ class DynamicPlant(MotorDrivenPlant):
     Parameters
     ----------
     robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
+        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
+    actuation_delay, start_delay
         As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
     substeps : int, optional
         RK4 steps per low-level period; default from the time constants

@@ -5,6 +5,12 @@ The body twist of a command is the rigid-body projection ``J^+ qdot_cmd``
 chassis takes the least-squares twist), held over the step; the pose moves
 exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`). The
 guidance sees the true pose.
+
+Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`): with
+``actuation_delay`` (a whole number of guidance periods) the wheels realise
+the command of that many steps before, zero before the first; with
+``start_delay`` (a whole number of guidance periods) they stay at rest until
+then. ``estimate_error`` is refused: this plant feeds back the true pose.
 """
 
 from __future__ import annotations
@@ -14,9 +20,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.errors import OptionError
 from qpguide.robot.kinematics import integrate_pose, twist_map
 from qpguide.robot.model import Robot
-from qpguide.sim.plants.base import Plant, PlantRun
+from qpguide.sim.plants.base import (
+    ActuationTiming,
+    Plant,
+    PlantRun,
+    SetpointQueue,
+    actuation_timing,
+    whole_periods,
+)
+from qpguide.sim.sensing import estimate_offset
 
 __all__ = ["KinematicPlant"]
 
@@ -34,6 +49,7 @@ class _KinematicRun(PlantRun):
         self.pose = pose0
         self.twist = (0.0, 0.0, 0.0)
         self.qdot = None
+        self.meta: dict[str, Any] = {"plant": "kinematic"}
 
     def measured_pose(self) -> tuple[float, float, float]:
         return self.pose
@@ -45,13 +61,62 @@ class _KinematicRun(PlantRun):
         self.pose = integrate_pose(x, y, phi, vx, vy, w, self._dt)
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
-        return {"plant": "kinematic"}, {}
+        return dict(self.meta), {}
+
+
+class _DelayedKinematicRun(_KinematicRun):
+    """A run whose wheels realise the commands late (:class:`SetpointQueue`, one per step)."""
+
+    rigid_twist = False  # the twist is that of an earlier command: recorded as it happens
+
+    def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float,
+                 queue: SetpointQueue, timing: ActuationTiming) -> None:
+        super().__init__(robot, pose0, dt)
+        self.queue = queue
+        self.meta.update(timing.describe())
+
+    def advance(self, k: int, qdot_cmd: Array) -> None:
+        late = self.queue.step(k, qdot_cmd.tolist())
+        super().advance(k, qdot_cmd if late is None else np.asarray(late[0], dtype=float))
 
 
 class KinematicPlant(Plant):
-    """The kinematic plant (module docstring); it has no options."""
+    """The kinematic plant (module docstring).
+
+    Parameters
+    ----------
+    robot : Robot
+    actuation_delay, start_delay : float
+        [s], whole numbers of guidance periods
+        (:class:`~qpguide.sim.plants.base.ActuationTiming`).
+    estimate_error : (float, float, float)
+        Only ``(0, 0, 0)``: this plant feeds back the true pose.
+    """
 
     name = "kinematic"
 
+    def __init__(self, robot: Robot, *, actuation_delay: float = 0.0, start_delay: float = 0.0,
+                 estimate_error: Any = (0.0, 0.0, 0.0)) -> None:
+        super().__init__(robot)
+        self.actuation = actuation_timing(actuation_delay, start_delay)
+        if any(estimate_offset(estimate_error)):
+            raise OptionError("estimate_error: the kinematic plant feeds back the true pose, "
+                              "which has no estimate to start wrong; use plant='dynamic' or "
+                              "'mujoco' with feedback='odometry' or 'odometry+camera'")
+
     def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
-        return _KinematicRun(self.robot, pose0, dt)
+        a = self.actuation
+        if not a.active:
+            return _KinematicRun(self.robot, pose0, dt)
+        delay = whole_periods("actuation_delay", a.actuation_delay, dt, "guidance periods")
+        start = whole_periods("start_delay", a.start_delay, dt, "guidance periods")
+        queue = SetpointQueue(delay, start, 1, [0.0] * self.robot.n_wheels)
+        return _DelayedKinematicRun(self.robot, pose0, dt, queue, a)
+
+    def describe(self) -> dict[str, Any]:
+        """The plant's name and, where set, its actuation timing (the default run records
+        only the name, as :func:`~qpguide.sim.batch.simulate_batch` does)."""
+        out: dict[str, Any] = {"plant": self.name}
+        if self.actuation.active:
+            out.update(self.actuation.describe())
+        return out

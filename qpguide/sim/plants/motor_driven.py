@@ -23,6 +23,18 @@ Sensing (:mod:`qpguide.sim.sensing`): the guidance sees the pose ``delay``
 seconds old (a whole number of low-level periods) plus seeded Gaussian
 noise ``pose_noise``.
 
+Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`):
+``actuation_delay`` (a whole number of low-level periods) is a FIFO between
+the guidance and the low-level loop, whose set-point is the command of that
+many periods before (zero before the first); ``start_delay`` (a whole
+number of low-level periods) gives the loop zero set-points until then,
+while the guidance and the reference clock run.
+
+Between guidance instants: every run records the true pose at every
+low-level period (``signals["pose_between"]``, ``(K, ticks, 3)``: step
+``k``'s periods end at ``t_k + (j + 1) Ts``), from which
+:func:`qpguide.simulate` takes the error peaks between the guidance instants.
+
 Every voltage a low-level loop returns is checked: a non-finite one raises
 :class:`~qpguide.errors.NonFiniteInputError` at once (a clip would silently
 turn NaN into a bound).
@@ -44,7 +56,14 @@ from qpguide.lowlevel import LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import MOTOR_MODELS, DynamicModel, dynamic_model
 from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.model import Robot
-from qpguide.sim.plants.base import Plant, PlantRun
+from qpguide.sim.plants.base import (
+    ActuationTiming,
+    Plant,
+    PlantRun,
+    SetpointQueue,
+    actuation_timing,
+    whole_periods,
+)
 from qpguide.sim.sensing import SENSOR_OPTIONS, PoseSensor, SensorOptions, sensor_options
 from qpguide.util.jsonable import jsonable
 
@@ -83,11 +102,15 @@ class LoopTiming:
         Low-level periods per guidance step.
     delay_ticks : int
         Pose measurement delay in low-level periods.
+    actuation_ticks, start_ticks : int
+        Actuation delay and start delay in low-level periods.
     """
 
     period: float
     ticks: int
     delay_ticks: int
+    actuation_ticks: int = 0
+    start_ticks: int = 0
 
 
 class MotorDrivenPlant(Plant):
@@ -114,6 +137,8 @@ class MotorDrivenPlant(Plant):
         Seed of the measurement noise.
     params : DynamicsParams, optional
         Parameters replacing the robot's own.
+    actuation_delay, start_delay : float
+        [s], whole numbers of low-level periods (module docstring).
     **sensing
         Feedback options of :func:`qpguide.sim.sensing.sensor_options`.
     """
@@ -124,8 +149,10 @@ class MotorDrivenPlant(Plant):
                  lowlevel_options: Mapping[str, Any] | None = None,
                  lowlevel_rate: float | None = None, motor: str | None = None,
                  pose_noise: Any = (0.0, 0.0), delay: float = 0.0, seed: Any = 0,
-                 params: DynamicsParams | None = None, **sensing: Any) -> None:
+                 params: DynamicsParams | None = None, actuation_delay: float = 0.0,
+                 start_delay: float = 0.0, **sensing: Any) -> None:
         super().__init__(robot)
+        self.actuation: ActuationTiming = actuation_timing(actuation_delay, start_delay)
         self.params = params
         self.base_model = dynamic_model(robot, params, motor_model="quasi_static")
         self.rate = (self.base_model.params.lowlevel.rate if lowlevel_rate is None
@@ -185,7 +212,11 @@ class MotorDrivenPlant(Plant):
             raise OptionError(f"delay: must be a whole number of low-level periods {Ts} s, got "
                               f"{delay}")
         self.sensing.check_period(Ts)
-        return LoopTiming(Ts, ticks, delay_ticks)
+        a = self.actuation
+        return LoopTiming(Ts, ticks, delay_ticks,
+                          whole_periods("actuation_delay", a.actuation_delay, Ts,
+                                        "low-level periods"),
+                          whole_periods("start_delay", a.start_delay, Ts, "low-level periods"))
 
     def motor_model(self, Ts: float) -> DynamicModel:
         """The plant's rigid-body model with the run's motor model (module docstring)."""
@@ -220,14 +251,16 @@ class MotorDrivenPlant(Plant):
 
     def describe(self) -> dict[str, Any]:
         return {"plant": self.name, "lowlevel_rate": self.rate,
-                **jsonable(self.sensing.describe())}
+                **jsonable(self.sensing.describe()), **self.actuation.describe()}
 
 
 class MotorDrivenRun(PlantRun):
     """What a run of every motor-driven plant shares.
 
-    The pose sensor, the per-step signal arrays (``voltage``, ``current``,
-    ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``), the
+    The pose sensor, the actuation queue (:attr:`setpoints`, ``None``
+    without actuation timing), the per-step signal arrays (``voltage``,
+    ``current``, ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``;
+    ``between``: ``(K, ticks, 3)``, the true pose after each period), the
     measurement the guidance saw at each step and the run's record. A
     plant's run fills the arrays in its :meth:`advance`, whose loop calls
     the low-level law every period and :func:`check_voltage` when a voltage
@@ -264,6 +297,10 @@ class MotorDrivenRun(PlantRun):
         self.torque = np.empty((K, N))
         self.ratio = np.empty((K, N))
         self.measured = np.empty((K, 3))
+        self.between = np.empty((K, timing.ticks, 3))
+        self.actuation = plant.actuation
+        self.setpoints = (SetpointQueue(timing.actuation_ticks, timing.start_ticks, timing.ticks,
+                                        [0.0] * N) if plant.actuation.active else None)
         self._k_measured = pose0
         self.zeros = [0.0] * N
         self.volt: list[float] = self.zeros
@@ -280,9 +317,12 @@ class MotorDrivenRun(PlantRun):
     def record(self, plant: str, motor: str, threshold: float, *, inclusive: bool
                ) -> tuple[dict[str, Any], dict[str, Array]]:
         """:func:`loop_record` of this run, with the plant's slip rule."""
-        return loop_record(plant, self.ll, self.Ts, motor, self.sensor.options, self.ratio,
-                           threshold, self.voltage, self.current, self.torque, self.measured,
-                           inclusive=inclusive)
+        meta, signals = loop_record(plant, self.ll, self.Ts, motor, self.sensor.options,
+                                    self.ratio, threshold, self.voltage, self.current,
+                                    self.torque, self.measured, inclusive=inclusive)
+        meta.update(self.actuation.describe())
+        signals["pose_between"] = self.between
+        return meta, signals
 
 
 def check_voltage(volt: Any, ll: LowLevelController, t: float) -> None:

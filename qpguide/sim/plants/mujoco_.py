@@ -211,7 +211,7 @@ class _MujocoRun(MotorDrivenRun):
         # MuJoCo's warnings become this run's error (not MUJOCO_LOG.TXT in the cwd).
         with mujoco_warnings() as heard:
             try:
-                qd, volt, tau, angles, pose = self._physics_ticks(t, qdot_cmd.tolist())
+                qd, volt, tau, angles, pose = self._physics_ticks(k, t, qdot_cmd.tolist())
             except SimulationError as error:
                 if heard:
                     raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
@@ -219,8 +219,6 @@ class _MujocoRun(MotorDrivenRun):
         if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
-        if pose is None:  # not sensed per tick
-            pose = self._planar_pose()
         sensor.end_step(pose)
         self.pose = pose
         c, s = math.cos(self.yaw), math.sin(self.yaw)
@@ -246,13 +244,13 @@ class _MujocoRun(MotorDrivenRun):
         self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
         self.qd, self.volt, self.angles = qd, volt, angles
 
-    def _physics_ticks(self, t: float, qref: list[float]
+    def _physics_ticks(self, k: int, t: float, qref: list[float]
                        ) -> tuple[list[float], list[float], list[float], list[float],
-                                  tuple[float, float, float] | None]:
-        """One guidance step of low-level periods, motor updates and physics steps.
+                                  tuple[float, float, float]]:
+        """Guidance step ``k`` of low-level periods, motor updates and physics steps.
 
-        Returns the wheel speeds, voltages, torques and wheel angles at its end,
-        and the planar pose there if the sensor took it (per tick), else ``None``.
+        Returns the wheel speeds, voltages, torques, wheel angles and the planar
+        pose at its end.
         """
         mj, m, d = self.mj, self.m, self.d
         motor, sensor = self.motor, self.sensor
@@ -264,13 +262,17 @@ class _MujocoRun(MotorDrivenRun):
         qd, volt = self.qd, self.volt
         tau: list[float] = zeros
         angles = self.angles
-        pose = None
+        pose = self.pose
+        late = None if self.setpoints is None else self.setpoints.step(k, qref)
+        between = self.between[k]
         qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
         step = mj.mj_step
         accumulate = self._accumulate_contacts
         index = self._dof_index
         warnings = [d.warning[w] for w in self._bad]
         for j in range(self.ticks):
+            if late is not None:
+                qref = late[j]
             volt = ll.voltage(qref, zeros, qd)
             if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
                 check_voltage(volt, ll, t + j * Ts)
@@ -289,13 +291,14 @@ class _MujocoRun(MotorDrivenRun):
                     "by resetting its state): lower [contact] timestep or soften the contact "
                     "(time_constant)")
             qd = qvel[index].tolist()
+            pose = self._planar_pose()
+            between[j] = pose
             if per_tick:
                 inc = zeros
                 if odometry:
                     new = [float(qpos[i]) for i in qadr]
                     inc = [a - b for a, b in zip(new, angles, strict=True)]
                     angles = new
-                pose = self._planar_pose()
                 sensor.tick(pose, inc)
         return qd, volt, tau, angles, pose
 
