@@ -107,9 +107,12 @@ def describe_dynamics(robot: Robot) -> str:
     same = all(np.allclose([x.gains.kp, x.gains.ki, x.gains.kd], [d.gains.kp, d.gains.ki,
                                                               d.gains.kd], rtol=1e-9)
                for x in designs)
+    how = ("" if d.method == "phase_margin" else
+           "; below the motor's pole, so the PI's zero cancels it and the margin is at least "
+           "the target (pole cancellation)")
     out.append(f"  pid (python-control design on the diagonal I_hh = {d.inertia:.4g} kg m^2, "
                f"targets {d.bandwidth:.4g} rad/s bandwidth, {d.phase_margin:.4g} deg phase "
-               "margin; verified on our own frequency grid):")
+               f"margin{how}; verified on our own frequency grid):")
     for h, x in enumerate(designs if not same else designs[:1]):
         g = x.gains
         who = "every wheel" if same else f"wheel {h + 1}"

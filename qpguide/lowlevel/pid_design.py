@@ -9,6 +9,20 @@ the phase margin is exact and the closed-loop -3 dB bandwidth meets the
 target. Margins and bandwidth are then verified on our own frequency grid
 (:mod:`qpguide.lowlevel.loop`).
 
+Low bandwidths (a slow servo, below the motor's own pole): the motor with
+its back-EMF is already a first-order lag ``K / (tau s + 1)`` of bandwidth
+``1 / tau`` (7.8 rad/s on the Volksbot wheel), and far below that pole it
+lags by less than the PI can make up, so no PI of positive gains puts the
+phase margin as low as asked there (the margin of any PI crossing over at
+``wc << 1 / tau`` is near 90 deg or more). There the PI's zero cancels the
+motor pole instead (``Ti = Kp / Ki = tau``, internal-model or lambda tuning):
+the loop is an integrator ``Kp K / (tau s)`` up to the fast electrical pole
+and the hold, the closed loop a first-order lag, and ``Kp`` is placed (by
+root finding on the verified -3 dB frequency) so that its bandwidth is the
+target; the phase margin is then what that loop has, near 90 deg and at
+least the target (:attr:`PIDDesign.method` ``"pole_cancellation"``; the
+exact-margin design is ``"phase_margin"``).
+
 Known trap (:func:`modal_figures`): the design plant uses the diagonal entry
 ``I_hh`` of the joint-space inertia, but the wheels are coupled through the
 chassis. With identical wheels the decentralised loops decouple along the
@@ -41,7 +55,10 @@ from qpguide.robot.dynamics import DynamicModel, joint_space_matrices
 
 __all__ = ["PIDGains", "PIDDesign", "ModalLoop", "wheel_plant", "design_pid",
            "design_for_model", "controller_tf", "modal_figures", "design_miss",
-           "BANDWIDTH_TOLERANCE"]
+           "BANDWIDTH_TOLERANCE", "DESIGN_METHODS"]
+
+DESIGN_METHODS = ("phase_margin", "pole_cancellation")
+"""How a PI was placed (:attr:`PIDDesign.method`, module docstring)."""
 
 BANDWIDTH_TOLERANCE = 1e-3
 """Relative deviation of the verified bandwidth from its target that a design accepts."""
@@ -94,6 +111,10 @@ class PIDDesign:
         Wheel inertia of the design plant, ``I_hh`` [kg m^2].
     achieved : LoopFigures
         Verified on the design plant.
+    method : str
+        ``"phase_margin"``: the margin is the target; ``"pole_cancellation"``:
+        a bandwidth below the motor's pole, the margin at least the target
+        (module docstring).
     """
 
     gains: PIDGains
@@ -102,6 +123,7 @@ class PIDDesign:
     period: float
     inertia: float
     achieved: LoopFigures
+    method: str = "phase_margin"
 
 
 def wheel_plant(torque_gain: float, emf_gain: float, resistance: float, inductance: float,
@@ -174,6 +196,9 @@ def _design_cached(torque_gain: float, emf_gain: float, resistance: float, induc
     bracket = next(((float(grid[k]), float(grid[k + 1])) for k in range(grid.size - 1)
                     if math.isfinite(errs[k]) and math.isfinite(errs[k + 1])
                     and errs[k] * errs[k + 1] <= 0), None)
+    tau = _motor_time_constant(P)
+    if bracket is None and bandwidth * tau < 1.0:
+        return _pole_cancellation(P, Pd, tau, Ts, bandwidth, phase_margin, inertia)
     if bracket is None:
         raise OptionError(
             f"design_pid: no PI reaches bandwidth {bandwidth} rad/s with phase margin "
@@ -192,6 +217,41 @@ def _design_cached(torque_gain: float, emf_gain: float, resistance: float, induc
             f"{bandwidth} rad/s, {phase_margin} deg; lower the bandwidth")
     return PIDDesign(gains=gains, bandwidth=bandwidth, phase_margin=phase_margin, period=Ts,
                      inertia=inertia, achieved=achieved)
+
+
+def _motor_time_constant(P: Any) -> float:
+    """``tau`` [s] of the slowest pole of the wheel plant (the mechanical one, with back-EMF)."""
+    import control
+
+    return 1.0 / float(np.min(np.abs(np.real(control.poles(P)))))
+
+
+def _pole_cancellation(P: Any, Pd: Any, tau: float, Ts: float, bandwidth: float,
+                       phase_margin: float, inertia: float) -> PIDDesign:
+    """The PI whose zero cancels the motor pole, at the target bandwidth (module docstring)."""
+    Ti = tau
+    dc = float(np.real(frequency_response(Pd, 1e-9)))
+
+    def err(kp: float) -> float:
+        return _closed_bandwidth(Pd, kp, kp / Ti, Ts) - bandwidth
+
+    kp0 = bandwidth * Ti / dc  # the integrator Kp K / (Ti s) crosses over at the target
+    lo, hi = kp0 / 4.0, kp0 * 4.0
+    if not (err(lo) < 0.0 < err(hi)):
+        raise OptionError(
+            f"design_pid: no PI with its zero on the motor pole ({1 / tau:.3g} rad/s) reaches "
+            f"bandwidth {bandwidth} rad/s at Ts = {Ts} s on this wheel; raise the low-level "
+            "rate or change the bandwidth")
+    kp = brentq(err, lo, hi, xtol=1e-9 * kp0)
+    gains = PIDGains(kp=kp, ki=kp / Ti, tt=Ti)
+    achieved = analyse_loop(controller_tf(gains, Ts) * Pd, w_min=bandwidth / 100.0)
+    if (not achieved.stable or achieved.phase_margin < phase_margin - 0.1
+            or not abs(achieved.bandwidth / bandwidth - 1.0) <= BANDWIDTH_TOLERANCE):
+        raise OptionError(
+            f"design_pid: verification failed ({achieved.describe()}) for the pole-cancelling "
+            f"PI at {bandwidth} rad/s with at least {phase_margin} deg; change the bandwidth")
+    return PIDDesign(gains=gains, bandwidth=bandwidth, phase_margin=phase_margin, period=Ts,
+                     inertia=inertia, achieved=achieved, method="pole_cancellation")
 
 
 def design_pid(plant: tuple[float, float, float, float, float, float], period: float,
@@ -219,13 +279,15 @@ def design_pid(plant: tuple[float, float, float, float, float, float], period: f
     -------
     PIDDesign
         Its ``achieved`` figures are verified on our own frequency grid: stable,
-        phase margin within 0.1 deg and bandwidth within
-        :data:`BANDWIDTH_TOLERANCE` of the targets.
+        bandwidth within :data:`BANDWIDTH_TOLERANCE` of the target, phase margin
+        within 0.1 deg of the target (``method="phase_margin"``) or, below the
+        motor's pole where that margin is out of a PI's reach, at least the
+        target (``method="pole_cancellation"``, module docstring).
 
     Raises
     ------
     OptionError
-        If no PI meets both targets at this sample rate, or a target is out of range.
+        If no PI meets the targets at this sample rate, or a target is out of range.
     """
     validate.positive("bandwidth", bandwidth, "rad/s")
     validate.number("phase_margin", phase_margin, unit="deg", lo=0.0, hi=180.0, lo_open=True,
@@ -308,11 +370,15 @@ def modal_figures(model: DynamicModel, design: PIDDesign) -> list[ModalLoop] | N
 def design_miss(design: PIDDesign, modes: list[ModalLoop]) -> float:
     """Largest relative miss of the design over the coupled modes.
 
-    ``max(|bandwidth / target - 1|, |phase margin - target| / target)``.
+    ``max(|bandwidth / target - 1|, |phase margin - target| / target)``; the
+    margin's target is the design's achieved margin where the design did not
+    place it (``method="pole_cancellation"``).
     """
+    pm = (design.phase_margin if design.method == "phase_margin"
+          else design.achieved.phase_margin)
     worst = 0.0
     for mode in modes:
         a = mode.achieved
         worst = max(worst, abs(a.bandwidth / design.bandwidth - 1.0),
-                    abs(a.phase_margin - design.phase_margin) / design.phase_margin)
+                    abs(a.phase_margin - pm) / pm)
     return worst
