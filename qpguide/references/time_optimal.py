@@ -19,13 +19,15 @@ a wheel acceleration limit (given, or the traction limit of
 :func:`~qpguide.limits.traction_acceleration_limit`) its joint-acceleration
 constraint. The reference starts and ends at rest.
 
-The timed path is sampled on a uniform time grid and fitted by
+The timed path is sampled at toppra's grid times and :data:`SUBDIVISIONS`
+times between each two, and fitted by
 :func:`~qpguide.references.sampled.from_samples`, so the result is a
 :class:`~qpguide.references.sampled.SampledReference` like any other. Toppra
 enforces the limits at its grid points and the spline of the samples
 differs slightly from the timed path between them, so the fitted reference's
 wheel speeds are then evaluated on a grid :data:`CHECK_DENSITY` times finer
-than the samples and its time axis stretched uniformly (which scales every
+than the samples, each maximum refined by a bounded scalar search, and its
+time axis stretched uniformly (which scales every
 velocity by the same factor and leaves the spline's shape unchanged) so
 that the largest is ``1 - SPEED_MARGIN`` of the bound: it reaches the bound
 on some wheel and exceeds it on none.
@@ -46,8 +48,9 @@ from qpguide.references.sampled import SampledReference, from_samples
 if TYPE_CHECKING:
     from qpguide.robot.model import Robot
 
-__all__ = ["time_optimal", "wheel_speeds", "SPEED_MARGIN", "CHECK_DENSITY", "GRID_POINTS",
-           "SAMPLE_STEP"]
+__all__ = ["time_optimal", "wheel_speeds", "SPEED_MARGIN", "CHECK_DENSITY", "REFINE_WITHIN",
+           "REFINED_PEAKS",
+           "GRID_POINTS", "SAMPLE_STEP", "SUBDIVISIONS", "END_SUBDIVISIONS"]
 
 Array = NDArray[np.float64]
 
@@ -55,14 +58,29 @@ SPEED_MARGIN = 1e-4
 """Fraction of the scaled wheel bound the time-optimal reference's largest wheel speed stays
 below (what the dense check cannot see between its points is far smaller)."""
 
-CHECK_DENSITY = 8
+CHECK_DENSITY = 16
 """Evaluation points per sample interval of the check of the fitted reference."""
+
+REFINE_WITHIN = 0.01
+"""The check refines every grid maximum of the wheel load within this fraction of the
+largest (a narrow peak between grid points is found by the refinement), the
+:data:`REFINED_PEAKS` largest of them."""
+
+REFINED_PEAKS = 20
+"""Most grid maxima the check refines (a path whose load is flat has one at every point)."""
 
 GRID_POINTS = 400
 """Grid points of toppra's discretisation of the path (at least 50 per waypoint interval)."""
 
 SAMPLE_STEP = 0.005
 """Largest time step [s] between the samples the reference is fitted to."""
+
+SUBDIVISIONS = 16
+"""Samples per interval of toppra's grid, at least (:func:`_sample_times`)."""
+
+END_SUBDIVISIONS = 256
+"""Samples in the first and the last interval of toppra's grid, at least: there the profile
+leaves and reaches rest, within one interval when no acceleration limit is given."""
 
 
 def wheel_speeds(robot: Robot, rdot: Array, phi: Array, phidot: Array) -> Array:
@@ -182,12 +200,57 @@ def _timing(ss: Array, sd: Array) -> tuple[Array, Array]:
     return np.concatenate([[0.0], np.cumsum(dt)]), acc
 
 
+def _sample_times(grid_t: Array) -> Array:
+    """Toppra's grid times, each interval cut into :data:`SUBDIVISIONS` or more equal parts.
+
+    The profile's acceleration jumps at the grid times (at rest to the bound in one
+    interval when no acceleration limit is given); samples inside every interval let the
+    spline follow such a ramp instead of overshooting it (the first and the last,
+    :data:`END_SUBDIVISIONS`). No step is longer than :data:`SAMPLE_STEP`.
+    """
+    steps = np.diff(grid_t)
+    parts = np.maximum(SUBDIVISIONS, np.ceil(steps / SAMPLE_STEP)).astype(int)
+    parts[[0, -1]] = np.maximum(parts[[0, -1]], END_SUBDIVISIONS)
+    pieces = [grid_t[i] + steps[i] * np.arange(parts[i]) / parts[i] for i in range(steps.size)]
+    out: Array = np.concatenate([*pieces, grid_t[-1:]])
+    return out
+
+
 def _path_position(times: Array, grid_t: Array, ss: Array, sd: Array, acc: Array) -> Array:
     """``s(t)`` of the constant-acceleration profile at ``times``."""
     i = np.clip(np.searchsorted(grid_t, times, side="right") - 1, 0, ss.size - 2)
     tau = times - grid_t[i]
     s: Array = np.minimum(ss[i] + sd[i] * tau + 0.5 * acc[i] * tau * tau, ss[i + 1])
     return s
+
+
+def _largest_load(robot: Robot, ref: SampledReference, bound: Array, n: int) -> float:
+    """``max_t max_j |J xi_d(t)|_j / bound_j`` of ``ref`` (``n`` sample intervals).
+
+    On a grid :data:`CHECK_DENSITY` times finer than the samples, then refined
+    by bounded scalar maximisation around the grid maxima within
+    :data:`REFINE_WITHIN` of the largest.
+    """
+    from scipy.optimize import minimize_scalar
+
+    def load(times: Array) -> Array:
+        _, rdot, phi, phidot = ref.samples(times)
+        out: Array = np.max(np.abs(wheel_speeds(robot, rdot, phi, phidot)) / bound, axis=1)
+        return out
+
+    grid = np.linspace(0.0, ref.duration, CHECK_DENSITY * n + 1)
+    values = load(grid)
+    top = float(values.max())
+    peaks = [k for k in range(1, grid.size - 1)
+             if values[k] >= values[k - 1] and values[k] >= values[k + 1]
+             and values[k] >= (1.0 - REFINE_WITHIN) * top]
+    peaks = sorted(peaks, key=lambda k: -values[k])[:REFINED_PEAKS]
+    for k in peaks:
+        best = minimize_scalar(lambda t: -float(load(np.array([t]))[0]),
+                               bounds=(float(grid[k - 1]), float(grid[k + 1])),
+                               method="bounded", options={"xatol": 1e-10 * ref.duration})
+        top = max(top, -float(best.fun))
+    return top
 
 
 def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 0.8,
@@ -245,36 +308,45 @@ def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 
         r = int(same[0])
         raise InvalidInputError(f"waypoints: rows {r} and {r + 1} are the same pose "
                                 f"{w[r].tolist()}; drop the repeated row")
-    knots = np.concatenate([[0.0], np.cumsum(ds)])
-    spline = CubicSpline(knots, w, axis=0)  # not-a-knot; a line or a parabola for n = 2, 3
-    path = _WheelPath(spline, robot)
     bound = frac * np.asarray(robot.qdot_max, dtype=float)
     constraints: list[Any] = [constraint.JointVelocityConstraint(np.column_stack([-bound,
                                                                                   bound]))]
     if alim is not None:
         constraints.append(constraint.JointAccelerationConstraint(np.column_stack([-alim,
                                                                                    alim])))
-    gridpoints = np.linspace(knots[0], knots[-1], max(GRID_POINTS, 50 * (len(w) - 1) + 1))
     toppra.setup_logging("WARNING")
-    instance = algo.TOPPRA(constraints, path, gridpoints=gridpoints, solver_wrapper="seidel")
-    _, sd, _ = instance.compute_parameterization(0.0, 0.0)
-    if sd is None or not np.all(np.isfinite(sd)):
-        raise OptionError("time_optimal: toppra found no parametrisation of the path within "
-                          "the limits; check the acceleration limits and the waypoints")
-    sd = np.maximum(np.asarray(sd, dtype=float), 0.0)
-    grid_t, acc = _timing(gridpoints, sd)
-    duration = float(grid_t[-1])
-    n = max(int(math.ceil(duration / SAMPLE_STEP)), 8)
-    times = np.linspace(0.0, duration, n + 1)
-    times[-1] = duration
-    poses = spline(_path_position(times, grid_t, gridpoints, sd, acc))
-    poses[-1] = w[-1]
+    # The path stops where it goes back on itself (a cusp): one timed segment per leg.
+    cusps = [i + 1 for i in range(len(steps) - 1) if float(steps[i] @ steps[i + 1]) < 0.0]
+    all_times: list[Array] = []
+    all_poses: list[Array] = []
+    t0 = 0.0
+    for a, b in zip([0, *cusps], [*cusps, len(w) - 1], strict=True):
+        leg = w[a:b + 1]
+        knots = np.concatenate([[0.0], np.cumsum(ds[a:b])])
+        spline = CubicSpline(knots, leg, axis=0)  # not-a-knot; a line or a parabola for 2, 3
+        gridpoints = np.linspace(0.0, knots[-1], max(GRID_POINTS, 50 * (len(leg) - 1) + 1))
+        instance = algo.TOPPRA(constraints, _WheelPath(spline, robot), gridpoints=gridpoints,
+                               solver_wrapper="seidel")
+        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+        if sd is None or not np.all(np.isfinite(sd)):
+            raise OptionError("time_optimal: toppra found no parametrisation of the path "
+                              "within the limits; check the acceleration limits and the "
+                              "waypoints")
+        sd = np.maximum(np.asarray(sd, dtype=float), 0.0)
+        grid_t, acc = _timing(gridpoints, sd)
+        times = _sample_times(grid_t)
+        poses = spline(_path_position(times, grid_t, gridpoints, sd, acc))
+        poses[-1] = leg[-1]
+        skip = 1 if all_times else 0  # a leg starts where the previous one stopped
+        all_times.append(t0 + times[skip:])
+        all_poses.append(poses[skip:])
+        t0 += float(grid_t[-1])
+    times = np.concatenate(all_times)
+    poses = np.concatenate(all_poses)
+    n = times.size - 1
     ref = from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
                        source="time_optimal")
-    check = np.linspace(0.0, duration, CHECK_DENSITY * n + 1)
-    _, rdot, phi, phidot = ref.samples(check)
-    ratio = float(np.max(np.abs(wheel_speeds(robot, rdot, phi, phidot)) / bound))
-    stretch = ratio / (1.0 - SPEED_MARGIN)
+    stretch = _largest_load(robot, ref, bound, n) / (1.0 - SPEED_MARGIN)
     times = times * stretch
     times[0] = 0.0
     return from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
