@@ -22,7 +22,9 @@ FRACTION = 0.8
 
 def _wheel_load(robot: Robot, ref: SampledReference, n: int = 20001
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Times, ``max_j |J xi_d|_j / (fraction qdot_max_j)`` and the path speed ``|(rdot, l phidot)|``.
+    """Times, ``max_j |J xi_d|_j / (fraction qdot_max_j)`` and the path speed.
+
+    The path speed is ``|(rdot, l phidot)|``, ``l`` the largest wheel distance.
 
     Written out here from the body twist ``xi = (R(phi)^T rdot, phidot)``, not from the module.
     """
