@@ -107,7 +107,7 @@ class RunMetrics:
     peak_e_r, peak_e_phi : float
         Largest errors over the run [m], [rad]: at the guidance instants and,
         on the motor-driven plants, at every low-level period between them
-        (``signals["e_r_between"]``, :func:`qpguide.simulate`).
+        (``meta["peak_e_r_between"]``, :func:`qpguide.simulate`).
     growth_e_r, growth_e_phi : float
         Largest error (as ``peak_e_r``, ``peak_e_phi``) minus the initial error
         (> 0: the error grew at some point; the sign of decoupling loss when
@@ -209,10 +209,10 @@ class MetricSeries:
     fallbacks : (B,) int array
     traction_peak, slip_peak, slip_rms : (B,) arrays
         The plant's measurements (NaN where the plant has none).
-    e_r_between, e_phi_between : (K, B) arrays or None
-        The largest ``e_r`` and ``|e_phi|`` over each step's low-level periods
-        (motor-driven plants); ``None`` where the guidance instants are the
-        plant's whole time grid.
+    peak_e_r_between, peak_e_phi_between : (B,) arrays
+        The largest ``e_r`` and ``|e_phi|`` over every low-level period of the
+        run (motor-driven plants; NaN where the guidance instants are the
+        plant's whole time grid).
     """
 
     t: NDArray[np.float64]
@@ -227,8 +227,8 @@ class MetricSeries:
     traction_peak: NDArray[np.float64]
     slip_peak: NDArray[np.float64]
     slip_rms: NDArray[np.float64]
-    e_r_between: NDArray[np.float64] | None = None
-    e_phi_between: NDArray[np.float64] | None = None
+    peak_e_r_between: NDArray[np.float64] | None = None
+    peak_e_phi_between: NDArray[np.float64] | None = None
 
     @classmethod
     def of_result(cls, result: SimResult) -> MetricSeries:
@@ -242,10 +242,6 @@ class MetricSeries:
         def one(key: str) -> NDArray[np.float64]:
             return np.array([float(meta.get(key, math.nan))])
 
-        def between(key: str) -> NDArray[np.float64] | None:
-            v = result.signals.get(key)
-            return None if v is None else np.asarray(v, dtype=float)[:, None]
-
         return cls(t=result.t, e_r=result.e_r[:, None], e_phi=result.e_phi[:, None],
                    load=load[:, None], saturated=np.asarray(result.saturated)[:, None],
                    solve_time=result.solve_time[:, None],
@@ -253,8 +249,8 @@ class MetricSeries:
                    change_peak=np.max(dq, axis=1)[:, None],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
-                   slip_rms=one("slip_rms"), e_r_between=between("e_r_between"),
-                   e_phi_between=between("e_phi_between"))
+                   slip_rms=one("slip_rms"), peak_e_r_between=one("peak_e_r_between"),
+                   peak_e_phi_between=one("peak_e_phi_between"))
 
 
 def batch_series(batch: BatchResult) -> MetricSeries:
@@ -312,10 +308,10 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
     abs_phi = np.abs(series.e_phi)
     peak_r = series.e_r.max(axis=0)
     peak_phi = abs_phi.max(axis=0)
-    if series.e_r_between is not None and series.e_r_between.shape[0]:
-        peak_r = np.maximum(peak_r, series.e_r_between.max(axis=0))
-    if series.e_phi_between is not None and series.e_phi_between.shape[0]:
-        peak_phi = np.maximum(peak_phi, series.e_phi_between.max(axis=0))
+    if series.peak_e_r_between is not None:  # fmax: NaN where the plant has no finer grid
+        peak_r = np.fmax(peak_r, series.peak_e_r_between)
+    if series.peak_e_phi_between is not None:
+        peak_phi = np.fmax(peak_phi, series.peak_e_phi_between)
     load, sat = series.load, series.saturated
     max_load = load.max(axis=0)
     n_sat = sat.sum(axis=0)

@@ -46,33 +46,42 @@ def test_a_peak_between_guidance_instants_is_seen() -> None:
     m = compute_metrics(res)
     assert m.growth_e_r == pytest.approx(BUMP, rel=1e-9)  # 0.125 s is a low-level instant
     assert m.peak_e_r == pytest.approx(BUMP, rel=1e-9)
+    assert res.meta["peak_e_r_between_time"] == pytest.approx(CENTRE, abs=1e-12)
     kinematic = simulate(ROBOT, make_controller("sigma", ROBOT), ref, (0.0, 0.0, 0.0), 0.3, 0.05)
     assert compute_metrics(kinematic).growth_e_r < 1e-15  # no finer grid on that plant
 
 
 def test_the_errors_between_are_those_of_the_true_poses() -> None:
-    """Against the reference and poses written out; each step's last period is its instant."""
+    """Against the reference and poses written out."""
     ref = circle(1.0, 0.2)
     K, P, dt = 4, 5, 0.1
     rng = np.random.default_rng(5)
     poses = rng.normal(size=(K, P, 3))
     out = errors_between(ref, poses, dt)
+    e_r, e_phi = {}, {}
     for k in range(K):
-        e_r, e_phi = [], []
         for j in range(P):
-            s = ref(k * dt + (j + 1) * dt / P)
-            e_r.append(math.hypot(s.r[0] - poses[k, j, 0], s.r[1] - poses[k, j, 1]))
-            e_phi.append(abs(math.remainder(s.phi - poses[k, j, 2], 2 * math.pi)))
-        assert out["e_r_between"][k] == pytest.approx(max(e_r), rel=1e-12)
-        assert out["e_phi_between"][k] == pytest.approx(max(e_phi), rel=1e-12)
+            t = k * dt + (j + 1) * dt / P
+            s = ref(t)
+            e_r[t] = math.hypot(s.r[0] - poses[k, j, 0], s.r[1] - poses[k, j, 1])
+            e_phi[t] = abs(math.remainder(s.phi - poses[k, j, 2], 2 * math.pi))
+    for name, errors in (("e_r", e_r), ("e_phi", e_phi)):
+        t_peak = max(errors, key=errors.get)
+        assert out[f"peak_{name}_between"] == pytest.approx(errors[t_peak], rel=1e-12)
+        assert out[f"peak_{name}_between_time"] == pytest.approx(t_peak, abs=1e-15)
 
 
-def test_the_peaks_include_the_guidance_instants() -> None:
+def test_the_peaks_include_the_guidance_instants_and_survive_storage(tmp_path) -> None:
     law = make_controller("sigma", ROBOT, priority="position")
     res = simulate(ROBOT, law, circle(1.0, 0.2), PAPER_POSE0, 1.0, plant="dynamic")
-    assert res.signals["e_r_between"].shape == (100,)
-    assert np.all(res.signals["e_r_between"] >= res.e_r[1:] - 1e-12)
-    assert np.all(res.signals["e_phi_between"] >= np.abs(res.e_phi[1:]) - 1e-12)
+    assert res.meta["peak_e_r_between"] >= float(res.e_r[1:].max()) - 1e-12
+    assert res.meta["peak_e_phi_between"] >= float(np.abs(res.e_phi[1:]).max()) - 1e-12
+    assert "pose_between" not in res.signals
     m = compute_metrics(res)
     assert m.peak_e_r >= float(res.e_r.max())
     assert m.growth_e_r == pytest.approx(m.peak_e_r - res.e_r[0], abs=0.0)
+    path = tmp_path / "run.npz"
+    res.to_npz(path, compact=True)
+    back = compute_metrics(type(res).from_npz(path))
+    for k in ("peak_e_r", "peak_e_phi", "growth_e_r", "growth_e_phi"):
+        assert getattr(back, k) == getattr(m, k), k  # meta is kept exactly

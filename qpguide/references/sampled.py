@@ -171,7 +171,9 @@ def from_samples(t: ArrayLike, x: ArrayLike, y: ArrayLike, phi: ArrayLike, *,
         Desired heading [rad]; unwrapped before the fit.
     hold_last : bool
         Past the last sample, hold its pose at zero velocity (the spline is then
-        clamped to zero velocity there); ``False``: a query past it is an error.
+        clamped to zero velocity there); ``False``: a query past it is an error
+        (a law that previews the reference, as the MPC does over its horizon,
+        queries it that far past the run's last instant).
     source : str, optional
         Named in every error (a file name); default ``"samples"``.
 

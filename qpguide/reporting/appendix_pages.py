@@ -75,7 +75,8 @@ RUN_KEYS = frozenset({"robot", "robot_source", "controller", "priority", "dt",
                       "controller_options", "run_id", "label", "reference", "initial",
                       "plant_label", "fingerprint", "traction_peak", "traction_exceeded",
                       "traction_exceeded_fraction", "wheel_lift", "camera_fixes", "slip_peak",
-                      "slip_rms"})
+                      "slip_rms", "peak_e_r_between", "peak_e_r_between_time",
+                      "peak_e_phi_between", "peak_e_phi_between_time"})
 """Keys of a run's time-series ``meta`` that are not plant settings (or are results)."""
 
 

@@ -91,11 +91,12 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Returns
     -------
     SimResult
-        A motor-driven plant's result also holds, per guidance step ``k``, the
-        largest errors over its low-level periods ``(t_k, t_{k+1}]``:
-        ``signals["e_r_between"]`` [m] and ``signals["e_phi_between"]`` (of
-        ``|e_phi|``) [rad] (:func:`errors_between`), so that a peak between
-        guidance instants is not missed
+        A motor-driven plant's result also holds the largest errors over every
+        low-level period of the run, and when they occur, in its ``meta``:
+        ``peak_e_r_between`` [m], ``peak_e_r_between_time`` [s],
+        ``peak_e_phi_between`` (of ``|e_phi|``) [rad] and
+        ``peak_e_phi_between_time`` [s] (:func:`errors_between`), so that a peak
+        between guidance instants is not missed
         (:func:`~qpguide.metrics.compute_metrics` takes them).
 
     Raises
@@ -139,13 +140,12 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     meta, signals = run.finish()
     between = signals.pop("pose_between", None)
     if between is not None:
-        signals.update(errors_between(reference, between, dt))
+        meta = {**meta, **errors_between(reference, between, dt)}
     return rec.result(robot, controller, reference, dt, meta, signals)
 
 
-def errors_between(reference: Reference, poses: np.ndarray, dt: float
-                   ) -> dict[str, np.ndarray]:
-    """The largest errors of each guidance step on the plant's own time grid.
+def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[str, float]:
+    """The largest errors of a run on the plant's own time grid, and when they occur.
 
     Parameters
     ----------
@@ -161,12 +161,17 @@ def errors_between(reference: Reference, poses: np.ndarray, dt: float
     Returns
     -------
     dict
-        ``"e_r_between"`` (K,): ``max_j |r_d - r|`` [m]; ``"e_phi_between"``
-        (K,): ``max_j |wrap(phi_d - phi)|`` [rad].
+        ``peak_e_r_between``: ``max |r_d - r|`` [m] over those instants, and
+        ``peak_e_r_between_time`` [s]; ``peak_e_phi_between``:
+        ``max |wrap(phi_d - phi)|`` [rad], and ``peak_e_phi_between_time`` [s]
+        (NaN for a run of no steps).
     """
     K, P = poses.shape[0], poses.shape[1]
     times = (np.arange(K, dtype=float)[:, None] * dt
              + np.arange(1, P + 1, dtype=float)[None, :] * (dt / P)).ravel()
+    if times.size == 0:
+        return {k: math.nan for k in ("peak_e_r_between", "peak_e_r_between_time",
+                                      "peak_e_phi_between", "peak_e_phi_between_time")}
     sample = getattr(reference, "samples", None)
     if callable(sample):
         r, _, phi, _ = sample(times)
@@ -179,10 +184,11 @@ def errors_between(reference: Reference, poses: np.ndarray, dt: float
             r[i] = s.r
             phi[i] = s.phi
     flat = poses.reshape(-1, 3)
-    e_r = np.hypot(r[:, 0] - flat[:, 0], r[:, 1] - flat[:, 1]).reshape(K, P)
-    e_phi = np.abs(wrap_angles(phi - flat[:, 2])).reshape(K, P)
-    return {"e_r_between": e_r.max(axis=1) if P else np.zeros(K),
-            "e_phi_between": e_phi.max(axis=1) if P else np.zeros(K)}
+    e_r = np.hypot(r[:, 0] - flat[:, 0], r[:, 1] - flat[:, 1])
+    e_phi = np.abs(wrap_angles(phi - flat[:, 2]))
+    kr, kp = int(np.argmax(e_r)), int(np.argmax(e_phi))
+    return {"peak_e_r_between": float(e_r[kr]), "peak_e_r_between_time": float(times[kr]),
+            "peak_e_phi_between": float(e_phi[kp]), "peak_e_phi_between_time": float(times[kp])}
 
 
 def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,

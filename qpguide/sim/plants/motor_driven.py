@@ -33,7 +33,8 @@ while the guidance and the reference clock run.
 Between guidance instants: every run records the true pose at every
 low-level period (``signals["pose_between"]``, ``(K, ticks, 3)``: step
 ``k``'s periods end at ``t_k + (j + 1) Ts``), from which
-:func:`qpguide.simulate` takes the error peaks between the guidance instants.
+:func:`qpguide.simulate` takes the error peaks between the guidance instants
+(into the result's ``meta``; the poses themselves are not kept).
 
 Every voltage a low-level loop returns is checked: a non-finite one raises
 :class:`~qpguide.errors.NonFiniteInputError` at once (a clip would silently

@@ -337,6 +337,8 @@ class MujocoPlant(MotorDrivenPlant):
     ----------
     robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
         As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
+    actuation_delay, start_delay
+        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
     floor_friction : float, optional
         The floor's friction coefficient [-], replacing the model file's
         (``[contact] floor_friction``, else ``dynamics.mu``). MuJoCo takes the
