@@ -9,7 +9,8 @@ sensing (odometry corrected by a 30 Hz camera, fixes 33 ms old with 5 mm and 0.0
 noise, as in studies/tune_paper.toml), and sweeps one mechanism at a time:
 
 - a dead time at the start (``start_delay``, 0 to 0.6 s);
-- a persistent actuation latency (``actuation_delay``, 0 to 0.1 s);
+- a persistent actuation latency (``actuation_delay``, 0 to 0.1 s, and 0.5 s to compare
+  with a start delay of the same size);
 - slow wheel servos (the PID's ``bandwidth``, 30 down to 0.5 rad/s).
 
 For each run it prints the growth of the position error above its initial value, when
@@ -42,7 +43,7 @@ SENSING = {"feedback": "odometry+camera", "camera_rate": 30.0, "camera_delay": 0
 SWEEP: list[tuple[str, dict]] = [
     ("nominal", {}),
     *[(f"start_delay {d:.1f} s", {"start_delay": d}) for d in (0.2, 0.4, 0.5, 0.6)],
-    *[(f"actuation_delay {d:.2f} s", {"actuation_delay": d}) for d in (0.02, 0.05, 0.1)],
+    *[(f"actuation_delay {d:.2f} s", {"actuation_delay": d}) for d in (0.02, 0.05, 0.1, 0.5)],
     *[(f"pid bandwidth {b:g} rad/s", {"lowlevel_options": {"bandwidth": b}})
       for b in (5.0, 2.0, 1.0, 0.5)],
 ]
