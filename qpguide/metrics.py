@@ -105,11 +105,13 @@ class RunMetrics:
     iae_heading : float
         ``int |e_phi| dt`` [rad s].
     peak_e_r, peak_e_phi : float
-        Largest errors over the run [m], [rad].
+        Largest errors over the run [m], [rad]: at the guidance instants and,
+        on the motor-driven plants, at every low-level period between them
+        (``meta["peak_e_r_between"]``, :func:`qpguide.simulate`).
     growth_e_r, growth_e_phi : float
-        Largest error minus the initial error (> 0: the error grew at some
-        point; the sign of decoupling loss when only the other task was
-        disturbed) [m], [rad].
+        Largest error (as ``peak_e_r``, ``peak_e_phi``) minus the initial error
+        (> 0: the error grew at some point; the sign of decoupling loss when
+        only the other task was disturbed) [m], [rad].
     final_e_r, final_e_phi : float
         Errors at the end [m], [rad].
     max_bound_ratio : float
@@ -207,6 +209,10 @@ class MetricSeries:
     fallbacks : (B,) int array
     traction_peak, slip_peak, slip_rms : (B,) arrays
         The plant's measurements (NaN where the plant has none).
+    peak_e_r_between, peak_e_phi_between : (B,) arrays
+        The largest ``e_r`` and ``|e_phi|`` over every low-level period of the
+        run (motor-driven plants; NaN where the guidance instants are the
+        plant's whole time grid).
     """
 
     t: NDArray[np.float64]
@@ -221,6 +227,8 @@ class MetricSeries:
     traction_peak: NDArray[np.float64]
     slip_peak: NDArray[np.float64]
     slip_rms: NDArray[np.float64]
+    peak_e_r_between: NDArray[np.float64] | None = None
+    peak_e_phi_between: NDArray[np.float64] | None = None
 
     @classmethod
     def of_result(cls, result: SimResult) -> MetricSeries:
@@ -241,7 +249,8 @@ class MetricSeries:
                    change_peak=np.max(dq, axis=1)[:, None],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
-                   slip_rms=one("slip_rms"))
+                   slip_rms=one("slip_rms"), peak_e_r_between=one("peak_e_r_between"),
+                   peak_e_phi_between=one("peak_e_phi_between"))
 
 
 def batch_series(batch: BatchResult) -> MetricSeries:
@@ -299,6 +308,10 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
     abs_phi = np.abs(series.e_phi)
     peak_r = series.e_r.max(axis=0)
     peak_phi = abs_phi.max(axis=0)
+    if series.peak_e_r_between is not None:  # fmax: NaN where the plant has no finer grid
+        peak_r = np.fmax(peak_r, series.peak_e_r_between)
+    if series.peak_e_phi_between is not None:
+        peak_phi = np.fmax(peak_phi, series.peak_e_phi_between)
     load, sat = series.load, series.saturated
     max_load = load.max(axis=0)
     n_sat = sat.sum(axis=0)

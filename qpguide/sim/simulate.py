@@ -19,8 +19,9 @@ from qpguide.sim.plants import PLANTS, Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
+from qpguide.tasks import wrap_angles
 
-__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES"]
+__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES", "errors_between"]
 
 MAX_STEPS = 10_000_000
 """Most guidance steps (``duration / dt``) one :func:`simulate` run accepts.
@@ -90,6 +91,13 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Returns
     -------
     SimResult
+        A motor-driven plant's result also holds the largest errors over every
+        low-level period of the run, and when they occur, in its ``meta``:
+        ``peak_e_r_between`` [m], ``peak_e_r_between_time`` [s],
+        ``peak_e_phi_between`` (of ``|e_phi|``) [rad] and
+        ``peak_e_phi_between_time`` [s] (:func:`errors_between`), so that a peak
+        between guidance instants is not missed
+        (:func:`~qpguide.metrics.compute_metrics` takes them).
 
     Raises
     ------
@@ -130,7 +138,57 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     controller.start_run(dt)
     _loop(n, dt, controller, reference, run, rec)
     meta, signals = run.finish()
+    between = signals.pop("pose_between", None)
+    if between is not None:
+        meta = {**meta, **errors_between(reference, between, dt)}
     return rec.result(robot, controller, reference, dt, meta, signals)
+
+
+def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[str, float]:
+    """The largest errors of a run on the plant's own time grid, and when they occur.
+
+    Parameters
+    ----------
+    reference : Reference
+        Sampled at every period (at once where it has a vectorised
+        ``samples(times)`` method, as the sampled references do).
+    poses : (K, P, 3) array
+        True pose at the end of each of the ``P`` periods of every step:
+        ``poses[k, j]`` at ``t_k + (j + 1) dt / P``.
+    dt : float
+        Guidance period [s].
+
+    Returns
+    -------
+    dict
+        ``peak_e_r_between``: ``max |r_d - r|`` [m] over those instants, and
+        ``peak_e_r_between_time`` [s]; ``peak_e_phi_between``:
+        ``max |wrap(phi_d - phi)|`` [rad], and ``peak_e_phi_between_time`` [s]
+        (NaN for a run of no steps).
+    """
+    K, P = poses.shape[0], poses.shape[1]
+    times = (np.arange(K, dtype=float)[:, None] * dt
+             + np.arange(1, P + 1, dtype=float)[None, :] * (dt / P)).ravel()
+    if times.size == 0:
+        return {k: math.nan for k in ("peak_e_r_between", "peak_e_r_between_time",
+                                      "peak_e_phi_between", "peak_e_phi_between_time")}
+    sample = getattr(reference, "samples", None)
+    if callable(sample):
+        r, _, phi, _ = sample(times)
+        r, phi = np.asarray(r, dtype=float), np.asarray(phi, dtype=float)
+    else:
+        r = np.empty((times.size, 2))
+        phi = np.empty(times.size)
+        for i, t in enumerate(times.tolist()):
+            s = reference(t)
+            r[i] = s.r
+            phi[i] = s.phi
+    flat = poses.reshape(-1, 3)
+    e_r = np.hypot(r[:, 0] - flat[:, 0], r[:, 1] - flat[:, 1])
+    e_phi = np.abs(wrap_angles(phi - flat[:, 2]))
+    kr, kp = int(np.argmax(e_r)), int(np.argmax(e_phi))
+    return {"peak_e_r_between": float(e_r[kr]), "peak_e_r_between_time": float(times[kr]),
+            "peak_e_phi_between": float(e_phi[kp]), "peak_e_phi_between_time": float(times[kp])}
 
 
 def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,
