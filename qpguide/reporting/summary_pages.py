@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
@@ -124,11 +125,15 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
         styles = variant_styles(variant(r) for r in rows)
         fig.text(0.03, y, "Growth of the position error after the start, by swept option",
                  fontsize=8.5, fontweight="bold", va="top")
-        top, bottom = y - 0.05, 0.08
+        top, bottom = y - 0.07, 0.08
         height = (top - bottom) / len(sweeps)
         for k, (sweep, lines) in enumerate(sweeps):
             ax = fig.add_axes((0.08, top - (k + 1) * height + 0.055, 0.34, height - 0.085))
-            draw_growth(ax, sweep, lines, styles, legend=k == 0)
+            draw_growth(ax, sweep, lines, styles, legend=False)
+        names = {ln.name: ln.variant for _, ls in sweeps for ln in ls}
+        fig.legend([Line2D([], [], **{**styles[v], "label": n}) for n, v in names.items()],
+                   list(names), loc="upper left", bbox_to_anchor=(0.03, y - 0.02),
+                   ncol=4, fontsize=6.5, frameon=False)
     elif h is not None:
         fig.text(0.03, y, "\n".join(textwrap.wrap(h.title, 75)), fontsize=8.5,
                  fontweight="bold", va="top")

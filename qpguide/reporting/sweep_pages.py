@@ -48,6 +48,8 @@ def _draw(ax: Axes, sweep: Sweep, lines: Sequence[SweepLine],
         ax.plot(x[~ok], y[~ok], "o", markerfacecolor="none", markeredgecolor=st["color"],
                 markersize=4.5)
     ax.set_xlabel(_xlabel(sweep), fontsize=7)
+    if min(sweep.values) > 0 and max(sweep.values) >= 20 * min(sweep.values):
+        ax.set_xscale("log")  # e.g. servo bandwidths from 0.5 to 30 rad/s
     ax.tick_params(labelsize=6.5)
     if legend and lines:
         ax.legend(fontsize=6, loc="best")

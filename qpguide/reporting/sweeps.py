@@ -31,6 +31,10 @@ OPTION_UNITS = {"start_delay": "s", "actuation_delay": "s", "delay": "s", "camer
                 "lowlevel_options.bandwidth": "rad/s"}
 """Units of the plant options a sweep is drawn along (others are shown bare)."""
 
+SWEEP_ORDER = ("start_delay", "actuation_delay", "lowlevel_options.bandwidth", "delay",
+               "camera_delay")
+"""Options drawn and stated first, in this order (the timing of the drive first)."""
+
 _NOT_OPTIONS = frozenset({"name", "controllers"})
 GROWTH_SEEN = 0.01
 """Position-error growth [m] counted as an early growth like the paper's (1 cm)."""
@@ -47,7 +51,8 @@ class Sweep:
     plants : tuple of (str, float)
         ``(plant label, option value)``, by increasing value.
     fixed : str
-        What the entries share, e.g. ``"dynamic, pid, camera_rate=30"``.
+        The plant the entries share, e.g. ``"dynamic pid"``; every shared option
+        where two sweeps of one option would otherwise read the same.
     """
 
     option: str
@@ -70,6 +75,7 @@ class SweepLine:
     growth_e_r: tuple[float, ...]
     settle_position: tuple[float, ...]
     settle_heading: tuple[float, ...]
+    first: tuple[str, ...]
 
     def settled(self) -> tuple[bool, ...]:
         """Per value: did both errors settle?"""
@@ -118,10 +124,20 @@ def plant_sweeps(study: Mapping[str, Any]) -> list[Sweep]:
         for rest, members in groups.items():
             if len({v for _, v in members}) < 3:
                 continue
-            fixed = ", ".join(v.strip("'") if k in ("plant", "lowlevel") else f"{k}={v}"
-                              for k, v in rest)
+            plant = dict(rest)
+            fixed = " ".join(plant[k].strip("'") for k in ("plant", "lowlevel") if k in plant)
             out.append(Sweep(key, tuple(sorted(members, key=lambda m: m[1])), fixed))
-    return out
+    # Two sweeps of one option on the same plant differ in some other option: name them all.
+    out.sort(key=lambda s: (SWEEP_ORDER.index(s.option) if s.option in SWEEP_ORDER
+                            else len(SWEEP_ORDER), s.option))
+    names = [(s.option, s.fixed) for s in out]
+    return [s if names.count((s.option, s.fixed)) == 1 else
+            Sweep(s.option, s.plants, _described(flats[s.plants[0][0]], s.option))
+            for s in out]
+
+
+def _described(flat: Mapping[str, Any], option: str) -> str:
+    return ", ".join(f"{k}={v}" for k, v in sorted(flat.items()) if k != option)
 
 
 def sweep_lines(sweep: Sweep, rows: Sequence[Row]) -> list[SweepLine]:
@@ -139,60 +155,79 @@ def sweep_lines(sweep: Sweep, rows: Sequence[Row]) -> list[SweepLine]:
                 name=name, variant=var, x=tuple(value[r["plant"]] for r in vs),
                 growth_e_r=tuple(float(r["growth_e_r"]) for r in vs),
                 settle_position=tuple(float(r["settle_position"]) for r in vs),
-                settle_heading=tuple(float(r["settle_heading"]) for r in vs)))
+                settle_heading=tuple(float(r["settle_heading"]) for r in vs),
+                first=tuple(str(r["first"]) for r in vs)))
     return out
 
 
-def _span(values: Sequence[float], scale: float, unit: str) -> str:
-    lo, hi = min(values) * scale, max(values) * scale
-    return f"{lo:.3g} {unit}" if math.isclose(lo, hi) else f"{lo:.3g}-{hi:.3g} {unit}"
+def _values(values: Sequence[float], unit: str) -> str:
+    return ", ".join(f"{v:g}" for v in sorted(set(values))) + (f" {unit}" if unit else "")
 
 
 def _line_sentence(sweep: Sweep, line: SweepLine) -> str:
-    ok = line.settled()
-    grown = [x for x, g, s in zip(line.x, line.growth_e_r, ok, strict=True)
-             if g >= GROWTH_SEEN and s]
     unit = OPTION_UNITS.get(sweep.option, "")
-    s = (f"{line.name}: over {sweep.option} = {_span(line.x, 1, unit).strip()}, the position error "
-         f"grows by {_span(line.growth_e_r, 1e3, 'mm')} after the start; both errors settle "
-         f"in {sum(ok)} of {len(ok)} runs")
+    ok = line.settled()
+    lo, hi = min(line.growth_e_r) * 1e3, max(line.growth_e_r) * 1e3
+    s = (f"{line.name}, {sweep.fixed}: {sweep.option} {min(line.x):g}-{max(line.x):g}"
+         f"{' ' + unit if unit else ''}: e_r grows by {lo:.3g}-{hi:.3g} mm after the start; "
+         f"both errors settle in {sum(ok)} of {len(ok)} runs")
+    notes = []
     if not all(ok):
-        never = [x for x, k in zip(line.x, ok, strict=True) if not k]
-        s += f" (not both at {sweep.option} = {', '.join(f'{x:g}' for x in never)})"
-    if grown:
-        s += (f"; a growth of at least {GROWTH_SEEN * 100:g} cm with both errors settling "
-              f"at {', '.join(f'{x:g}' for x in grown)}")
-    return s + "."
+        notes.append(f"not at {_values([x for x, k in zip(line.x, ok, strict=True) if not k], '')}")
+    prio = line.variant[1]
+    swapped = [x for x, k, f in zip(line.x, ok, line.first, strict=True)
+               if k and prio != "none" and f not in (prio, "tie")]
+    if swapped:
+        notes.append(f"the other task first at {_values(swapped, '')}")
+    return s + (f" ({'; '.join(notes)})" if notes else "") + "."
 
 
 def sweep_findings(study: Mapping[str, Any], rows: Sequence[Row]) -> list[str]:
-    """Sentences on every sweep, then which swept options reproduce an early growth.
+    """Which swept options reproduce an early growth of the position error, then each line.
 
-    An option *reproduces* the early growth when some run along it grows the
-    position error by at least :data:`GROWTH_SEEN` and still settles both
-    errors; one that grows it only in runs that do not settle is named apart.
+    An option *reproduces* the paper's observation at a value when, under
+    position priority (the error grows "even under position priority"; all
+    lines if no run has it), a run at that value grows the position error by
+    at least :data:`GROWTH_SEEN`, settles both errors and settles the
+    high-priority task first (as in the paper's run), while another run of the
+    same line grows it by less (so the option, not the start, makes the
+    difference). Values at which it grows but an error never settles or the
+    order breaks are named apart.
     """
-    out: list[str] = []
+    sweeps = [(s, ls) for s in plant_sweeps(study) if (ls := sweep_lines(s, rows))]
+    if not sweeps:
+        return []
+    lines = [ln for _, ls in sweeps for ln in ls]
+    focus = "position" if any(ln.variant[1] == "position" for ln in lines) else None
     reproduces: dict[str, list[float]] = {}
-    only_unsettled: dict[str, list[float]] = {}
-    for sweep in plant_sweeps(study):
-        for line in sweep_lines(sweep, rows):
-            out.append(_line_sentence(sweep, line))
-            for x, g, ok in zip(line.x, line.growth_e_r, line.settled(), strict=True):
+    unsettled: dict[str, list[float]] = {}
+    for sweep, ls in sweeps:
+        for ln in ls:
+            if ((focus is not None and ln.variant[1] != focus)
+                    or min(ln.growth_e_r) >= GROWTH_SEEN):
+                continue
+            for x, g, ok, first in zip(ln.x, ln.growth_e_r, ln.settled(), ln.first,
+                                       strict=True):
                 if g >= GROWTH_SEEN:
-                    (reproduces if ok else only_unsettled).setdefault(sweep.option,
-                                                                      []).append(x)
-    if not out:
-        return out
+                    kept = ok and first in (ln.variant[1], "tie")
+                    (reproduces if kept else unsettled).setdefault(sweep.option, []).append(x)
     if reproduces:
-        out.insert(0, "Early growth of the position error (at least "
-                   f"{GROWTH_SEEN * 100:g} cm) with both errors settling is reproduced by: "
-                   + "; ".join(f"{k} (from {min(v):g})" for k, v in reproduces.items()) + ".")
+        who = "Under position priority, an" if focus else "An"
+        head = (f"{who} early growth of the position error (at least {GROWTH_SEEN * 100:g} cm "
+                "where the nominal plant grows it by less) with both errors settling, the "
+                "high-priority one first, is reproduced by "
+                + "; ".join(f"{k} at {_values(v, OPTION_UNITS.get(k, ''))}"
+                            for k, v in reproduces.items()) + ".")
     else:
-        out.insert(0, f"No swept option grows the position error by {GROWTH_SEEN * 100:g} cm "
-                   "in a run where both errors settle.")
-    apart = {k: v for k, v in only_unsettled.items() if k not in reproduces}
-    if apart:
-        out.insert(1, "Grows it only in runs where an error does not settle: "
-                   + "; ".join(f"{k} (from {min(v):g})" for k, v in apart.items()) + ".")
-    return out
+        who = "Under position priority, no" if focus else "No"
+        head = (f"{who} swept option grows the position error by {GROWTH_SEEN * 100:g} cm "
+                "in a run where both errors settle, the high-priority one first.")
+    out = [head]
+    if unsettled:
+        where = "; ".join(f"{k} = {_values(v, OPTION_UNITS.get(k, ''))}"
+                          for k, v in unsettled.items())
+        out.append(f"It grows by {GROWTH_SEEN * 100:g} cm or more, but an error then never "
+                   f"settles or the other task settles first, at {where}.")
+    order = sorted(((s, ln) for s, ls in sweeps for ln in ls),
+                   key=lambda p: p[1].variant[1] != focus)
+    return out + [_line_sentence(s, ln) for s, ln in order]
