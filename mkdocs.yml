@@ -69,14 +69,14 @@ nav:
       - Design: user-guide/design.md
       - Storage: user-guide/storage.md
       - Command line: user-guide/command-line.md
-  # Pages under docs/guide/ (one per topic) go here; until listed they are built but not
-  # in the navigation, e.g.
-  # - Guides:
-  #     - guide/TOPIC.md
+  - Guides:
+      - Your trajectory and your hardware's timing: guide/user_problem.md
+      - Results and design folders: guide/results-folders.md
   - Method: method.md
   - Findings:
       - The paper's experiment: findings/paper-experiment.md
       - Contact physics: findings/contact-physics.md
+      - The paper's early growth: findings/paper-hardware.md
       - Design by optimisation: findings/design.md
   - Performance: performance.md
   - Reliability: reliability.md
