@@ -1,6 +1,8 @@
 """The paper's task-priority saturation law, eqs. (31)-(35).
 
-One implementation, shared by the ``sigma`` controller and the generic
+One implementation, :func:`sigma_step` (one task of eqs. (31)-(34)), shared
+by the ``sigma`` controller (:mod:`qpguide.guidance.sigma_law`, plain Python
+and compiled into ``simulate_batch``) and the generic
 :func:`priority_saturation`: :func:`saturation_weights` turns the infinity
 norms of the (normalised) tasks into weights and capacities.
 
@@ -20,9 +22,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpguide.errors import NonFiniteInputError, OptionError
+from qpguide.util.jit import kernel
 
-__all__ = ["sigma", "saturation_weights", "priority_saturation", "SaturationResult", "IDLE_TASK",
-           "report_weights"]
+__all__ = ["sigma", "sigma_step", "saturation_weights", "priority_saturation",
+           "SaturationResult", "IDLE_TASK", "report_weights"]
 
 IDLE_TASK = 1e-12
 """Task norm [fraction of the wheel-speed limit] below which a task counts as idle.
@@ -75,12 +78,39 @@ def sigma(x: float, c: float) -> float:
     c : float
         Capacity, ``c >= 0``.
     """
-    ax = abs(x)
-    if ax == 0.0:
-        return 0.0
-    if ax < c:
-        return 1.0
-    return c / ax
+    return sigma_step(abs(x), c)[0]
+
+
+@kernel
+def sigma_step(x: float, c: float) -> tuple[float, float, bool]:
+    """One task of eqs. (31)-(34): ``(sigma(x, c), c_{h+1}, scaled)``.
+
+    Parameters
+    ----------
+    x : float
+        ``||qdot_h||_inf`` of the task, in units of the wheel-speed limit.
+    c : float
+        Its capacity ``c_h``.
+
+    Returns
+    -------
+    weight : float
+        ``sigma(x, c)``: 0 for a zero task, 1 below ``c``, ``c / x`` above.
+    capacity : float
+        ``c_{h+1} = c_h - x sigma(x, c_h)`` of eq. (34). When the task is
+        scaled (``x >= c``) it consumes all of its capacity: eq. (34) gives
+        ``c - x c / x = 0``. That zero is set exactly rather than computed,
+        so rounding cannot leave a residual capacity of 1e-17 that would let
+        a lower task through.
+    scaled : bool
+        The task was scaled down (weight < 1 on a non-zero task).
+    """
+    if x == 0.0:
+        return 0.0, c, False
+    if x < c:
+        return 1.0, c - x, False
+    w = c / x
+    return w, 0.0, w < 1.0
 
 
 def saturation_weights(
@@ -106,24 +136,15 @@ def saturation_weights(
 
     Notes
     -----
-    When a task is scaled (``||qdot_h|| >= c_h``) it consumes all of its
-    capacity: eq. (34) gives ``c_{h+1} = c_h - ||qdot_h|| c_h / ||qdot_h|| =
-    0``. That zero is set exactly rather than computed, so rounding cannot
-    leave a residual capacity of 1e-17 that would let a lower task through.
+    :func:`sigma_step` task by task.
     """
     weights = []
     caps = []
     c = c1
     for x in norms:
         caps.append(c)
-        if x == 0.0:
-            weights.append(0.0)
-        elif x < c:
-            weights.append(1.0)
-            c = c - x
-        else:
-            weights.append(c / x)
-            c = 0.0
+        w, c, _ = sigma_step(x, c)
+        weights.append(w)
     return tuple(weights), tuple(caps)
 
 

@@ -7,7 +7,9 @@ Both are split into a feed-forward and a feedback term because the paper's
 saturation law prioritises them separately (eqs. (38)-(41), (47)-(50)).
 
 The closed-form laws, the lexicographic QP and the MPC all take their errors
-and desired velocities from here.
+and desired velocities from here; :func:`wrap_angle` and :func:`task_terms`
+are :func:`~qpguide.util.jit.kernel` functions, run as plain Python by the
+controllers and compiled into the batch loop.
 """
 
 from __future__ import annotations
@@ -22,18 +24,66 @@ from numpy.typing import ArrayLike, NDArray
 from qpguide import validate
 from qpguide.errors import OptionError
 from qpguide.references import RefSample
+from qpguide.util.jit import kernel
 
-__all__ = ["wrap_angle", "wrap_angles", "PositionTask", "HeadingTask", "position_gain"]
+__all__ = ["wrap_angle", "wrap_angles", "task_terms", "PositionTask", "HeadingTask",
+           "position_gain"]
 
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
 
+@kernel
 def wrap_angle(a: float) -> float:
-    """Wrap an angle to ``(-pi, pi]`` [rad]."""
-    w = math.fmod(a + math.pi, _TWO_PI)
+    """Wrap an angle to ``(-pi, pi]`` [rad].
+
+    ``fmod(x, 2 pi)`` is ``x`` itself (exactly, signed zeros included) for
+    ``|x| < 2 pi``, the usual case; the library call is made only beyond.
+    """
+    w = a + _PI
+    if not -_TWO_PI < w < _TWO_PI:
+        w = math.fmod(w, _TWO_PI)
     if w <= 0.0:
         w += _TWO_PI
-    return w - math.pi
+    return w - _PI
+
+
+@kernel
+def task_terms(x: float, y: float, phi: float, r_x: float, r_y: float, rdot_x: float,
+               rdot_y: float, phi_d: float, phidot_d: float, k11: float, k12: float,
+               k22: float, kphi: float
+               ) -> tuple[float, float, float, float, float, float, float, float, float,
+                          float, float]:
+    """The errors of eqs. (23)-(24) and the four tasks as body-frame twist components.
+
+    Parameters
+    ----------
+    x, y, phi : float
+        The pose [m, m, rad].
+    r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d : float
+        The reference sample ``r_d`` [m], ``rdot_d`` [m/s], ``phi_d`` [rad],
+        ``phidot_d`` [rad/s].
+    k11, k12, k22 : float
+        ``Kr`` [1/s] (symmetric).
+    kphi : float
+        ``Kphi`` [1/s].
+
+    Returns
+    -------
+    (ex, ey, e_phi, cos_phi, sin_phi, pff_x, pff_y, pfb_x, pfb_y, wff, wfb)
+        ``e_r = r_d - r`` [m] (inertial), ``e_phi`` wrapped to ``(-pi, pi]``
+        [rad], the rotation used, body-frame ``R' rdot_d`` and ``R' Kr e_r``
+        [m/s], ``phidot_d`` and ``Kphi e_phi`` [rad/s] (eqs. (38)-(41)).
+    """
+    c = math.cos(phi)
+    s = math.sin(phi)
+    ex = r_x - x
+    ey = r_y - y
+    e_phi = wrap_angle(phi_d - phi)
+    fx = k11 * ex + k12 * ey
+    fy = k12 * ex + k22 * ey
+    return (ex, ey, e_phi, c, s, c * rdot_x + s * rdot_y, c * rdot_y - s * rdot_x,
+            c * fx + s * fy, c * fy - s * fx, phidot_d, kphi * e_phi)
 
 
 def wrap_angles(a: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -4,8 +4,8 @@ One process (one core). A run-step is one guidance step of one run (a
 command and a plant step). ``simulate`` runs one run at a time, so its rate
 does not depend on ``B``: it is measured on a sample of the same starts.
 ``simulate_batch`` advances all ``B`` runs together, with each of its
-kernels side by side in the same run: ``numpy`` (the reference path) and
-``numba`` (the compiled loop, where numba is installed); each is measured
+kernels side by side in the same run: ``numpy`` (the loop in numpy over the
+batch) and ``numba`` (the compiled loop); each is measured
 keeping only the metrics' series (what a metrics-only study does) and
 keeping every series. The starts are seeded random errors as in
 ``montecarlo`` (most runs saturate for seconds), on the paper's Volksbot and
@@ -86,12 +86,6 @@ def _median_wall(fn: Callable[[], object], reps: int) -> float:
     return float(np.median(walls))
 
 
-def _numba_available() -> bool:
-    from qpguide.guidance import compiled
-
-    return compiled.available()
-
-
 def _first_calls(robot_file: Path) -> str:
     """The kernel's first call in this process, and compile / cache-load times measured in
     child processes on a fresh cache."""
@@ -102,7 +96,7 @@ def _first_calls(robot_file: Path) -> str:
     first = time.perf_counter() - t0
     from qpguide.sim.batch_kernel import loaded_from_cache
 
-    how = "loaded from the cache" if loaded_from_cache() else "compiled"
+    how = "loaded from the cache" if loaded_from_cache(type(law).kernel) else "compiled"
     lines = [f"numba kernel, first call in this process: {first:.2f} s ({how}; numba imported "
              "before)"]
     with tempfile.TemporaryDirectory(prefix="qpguide-numba-") as cache:
@@ -128,9 +122,8 @@ def run(quick: bool) -> str:
     duration, dt = (2.0, 0.01) if quick else (10.0, 0.01)
     steps = round(duration / dt)
     sizes = SIZES[:3] if quick else SIZES
-    kernels = ("numpy", "numba") if _numba_available() else ("numpy",)
-    notes = _first_calls(robot_file) if "numba" in kernels else (
-        "numba is not installed (pip install 'qpguide[fast]'): the numpy kernel only")
+    kernels = ("numpy", "numba")
+    notes = _first_calls(robot_file)
     rows = []
     rates: dict[tuple[str, str, str, int], float] = {}
     for name in LAWS:

@@ -36,9 +36,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import NonFiniteCommandError, NonFiniteInputError, OptionError
+from qpguide.guidance.workspace import (
+    ROW_CAPACITIES,
+    ROW_Q,
+    ROW_TASKS,
+    ROW_WEIGHTS,
+    task_rows,
+    translation_norm,
+    workspace,
+)
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
-from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
+from qpguide.tasks import HeadingTask, PositionTask, task_terms
+from qpguide.util.jit import compiled
 
 __all__ = ["GuidanceLaw", "TaskGuidance", "PRIORITIES", "TASK_NAMES", "solver_settings",
            "non_finite_command"]
@@ -211,8 +221,7 @@ def _checked_command(command: Any) -> Any:
     def checked(self: GuidanceLaw, t: float, pose: Sequence[float], reference: Reference
                 ) -> NDArray[np.float64]:
         q = command(self, t, pose, reference)
-        # One sum is finite iff every entry is (a sum that overflows deserves the error too);
-        # on floats of a list this costs 0.3 us, np.sum 3 us.
+        # One sum is finite iff every entry is (a sum that overflows deserves the error too).
         if not math.isfinite(sum(q.tolist() if isinstance(q, np.ndarray) else q)):
             raise _non_finite_output(self, t, pose, q)
         return q
@@ -278,23 +287,43 @@ def first_capacity(c1: float) -> float:
 class TaskGuidance(GuidanceLaw):
     """A law that weights the paper's four tasks, built once per robot.
 
-    The hot path is plain Python on floats: for N = 3..8 this is several
-    times faster than numpy on such small vectors.
+    A closed-form law declares its per-run arithmetic as :attr:`kernel`
+    (:mod:`qpguide.guidance.workspace`): :meth:`command` runs it for one run,
+    compiled, and ``simulate_batch`` inlines the same function into its loop
+    over runs. Declaring it makes the law batchable (:meth:`batchable`).
+
+    Attributes
+    ----------
+    kernel : function or None
+        ``law_command(ws, n, ja_inf, position_first, c1, pffx, pffy, pfbx,
+        pfby, wff, wfb) -> (saturated, finite)``, a
+        :func:`~qpguide.util.jit.kernel`; ``None`` for a law that computes its
+        command otherwise (an optimiser).
+    batch_options : tuple of str
+        The options of the law a batch may set per run (beyond ``kr`` and
+        ``kphi``); a batched run with any other option is run alone.
     """
+
+    kernel: ClassVar[Any] = None
+    batch_options: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0) -> None:
         super().__init__(robot, priority, kr, kphi)
-        qmax = robot.qdot_max
+        qmax = np.asarray(robot.qdot_max, dtype=float)
         J = robot.J
-        self._rows_n = [(float(J[j, 0] / qmax[j]), float(J[j, 1] / qmax[j]))
-                        for j in range(robot.n_wheels)]
-        self._ja_n = [float(J[j, 2] / qmax[j]) for j in range(robot.n_wheels)]
-        self._ja_inf = max(abs(g) for g in self._ja_n)
+        self._n = robot.n_wheels
+        self._ws, self._ja_inf = workspace(np.asarray(J, dtype=float), qmax)
         self._J_rows = [(float(a), float(b), float(c)) for a, b, c in J]
         self._qmax = [float(q) for q in qmax]
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
+
+    def batchable(self) -> bool:
+        """Whether ``simulate_batch`` can run this law: its class declares its own
+        :attr:`kernel` (a subclass that inherits one may change the command, so it
+        is not batched)."""
+        return "kernel" in type(self).__dict__ and type(self).kernel is not None
 
     def task_terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
         """The four tasks as body-frame twist components, eqs. (23)-(24) and (38)-(41).
@@ -303,51 +332,48 @@ class TaskGuidance(GuidanceLaw):
         -------
         (pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)
             Body-frame ``R' rdot_d`` and ``R' Kr e_r`` [m/s], ``phidot_d`` and
-            ``Kphi e_phi`` [rad/s], and the rotation used.
+            ``Kphi e_phi`` [rad/s], and the rotation used
+            (:func:`~qpguide.tasks.task_terms`).
         """
         if not math.isfinite(t):
             raise NonFiniteInputError(f"non-finite time t = {t}")
         ref = reference(t)
         _check_finite(t, pose, ref)
         self.inputs = (t, pose, ref)
-        phi = pose[2]
-        c, s = math.cos(phi), math.sin(phi)
         k11, k12, k22 = self.position_task.kr
-        ex, ey = ref.r[0] - pose[0], ref.r[1] - pose[1]
-        fx, fy = k11 * ex + k12 * ey, k12 * ex + k22 * ey
-        vx, vy = ref.rdot
-        return (c * vx + s * vy, c * vy - s * vx, c * fx + s * fy, c * fy - s * fx,
-                ref.phidot, self.heading_task.kphi * wrap_angle(ref.phi - phi), c, s)
+        _, _, _, c, s, pffx, pffy, pfbx, pfby, wff, wfb = task_terms(
+            pose[0], pose[1], pose[2], ref.r[0], ref.r[1], ref.rdot[0], ref.rdot[1], ref.phi,
+            ref.phidot, k11, k12, k22, self.heading_task.kphi)
+        return (pffx, pffy, pfbx, pfby, wff, wfb, c, s)
 
     def _translation_norm(self, bx: float, by: float) -> float:
         """``||J_n,l [bx, by]||_inf`` in units of the wheel limits."""
-        m = 0.0
-        for a, b in self._rows_n:
-            v = a * bx + b * by
-            if v > m:
-                m = v
-            elif -v > m:
-                m = -v
-        return m
-
-    def _wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
-        """``J [vx, vy, w]`` [rad/s]."""
-        return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
+        return float(translation_norm(self._ws, self._n, bx, by))
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
-        terms = self.task_terms(t, pose, reference)
-        return self._apply(self._task_weights(terms), terms)
+        return self._law_command(self.task_terms(t, pose, reference))
 
-    def _task_weights(self, terms: Terms) -> Sequence[float]:
-        """Weights in priority order; by default from the task norms via :meth:`_weights`."""
+    def _law_command(self, terms: Terms, refuse_overflow: bool = True) -> NDArray[np.float64]:
+        """:attr:`kernel` of ``terms``, compiled; sets the reports.
+
+        Raises
+        ------
+        NonFiniteInputError
+            A wheel speed is NaN or infinite (:func:`non_finite_command`), unless
+            ``refuse_overflow`` is False.
+        """
+        law = type(self).kernel
+        if law is None:
+            raise NotImplementedError(f"{type(self).__name__} declares no kernel")
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
-        n_pff = self._translation_norm(pffx, pffy)
-        n_pfb = self._translation_norm(pfbx, pfby)
-        n_wff = abs(wff) * self._ja_inf
-        n_wfb = abs(wfb) * self._ja_inf
-        if self._position_first:
-            return self._weights((n_pff, n_pfb, n_wff, n_wfb))
-        return self._weights((n_wff, n_wfb, n_pff, n_pfb))
+        ws = self._ws
+        self.saturated, finite = compiled(law)(ws, self._n, self._ja_inf, self._position_first,
+                                               getattr(self, "c1", 1.0), pffx, pffy, pfbx, pfby, wff, wfb)
+        if refuse_overflow and not finite:
+            raise self._non_finite_command()
+        self.weights = tuple(ws[ROW_WEIGHTS, :4].tolist())
+        self.capacities = tuple(ws[ROW_CAPACITIES, :4].tolist())
+        return ws[ROW_Q, :self._n].copy()
 
     def task_vectors(self, terms: Terms) -> tuple[list[float], ...]:
         """The four tasks as wheel-speed vectors normalised by the limits, priority order.
@@ -360,64 +386,14 @@ class TaskGuidance(GuidanceLaw):
         Returns
         -------
         4 lists of N floats
-            ``qdot_h / qdot_max`` of each task, highest priority first.
+            ``qdot_h / qdot_max`` of each task, highest priority first
+            (:func:`~qpguide.guidance.workspace.task_rows`).
         """
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
-        rows = self._rows_n
-        pff = [a * pffx + b * pffy for a, b in rows]
-        pfb = [a * pfbx + b * pfby for a, b in rows]
-        hff = [g * wff for g in self._ja_n]
-        hfb = [g * wfb for g in self._ja_n]
-        if self._position_first:
-            return pff, pfb, hff, hfb
-        return hff, hfb, pff, pfb
-
-    def _apply(self, w: Sequence[float], terms: Terms) -> NDArray[np.float64]:
-        """Wheel speeds of the tasks weighted by ``w`` (four, priority order), eq. (33)."""
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
-        if self._position_first:
-            a_pff, a_pfb, a_wff, a_wfb = w
-        else:
-            a_wff, a_wfb, a_pff, a_pfb = w
-        return self._finish(a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
-                            a_wff * wff + a_wfb * wfb)
-
-    def _weights(self, norms: tuple[float, float, float, float]
-                 ) -> tuple[float, float, float, float]:
-        """Task weights from the task norms, both in priority order.
-
-        Laws that weight by norms override this; it must also set
-        ``self.weights``, ``self.capacities`` and ``self.saturated``.
-        """
-        raise NotImplementedError(f"{type(self).__name__} does not weight tasks by their norms")
-
-    def _finish(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
-        """Wheel speeds of the weighted twist, held within the bound exactly."""
-        return self._bounded_wheel_speeds(vx, vy, w)
-
-    def _bounded_wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
-        """``J [vx, vy, w]`` [rad/s] with every ``|qdot_j| <= qdot_max_j`` exactly.
-
-        For a twist the law has scaled onto the bound: the weights reach the
-        bound in exact arithmetic, and the rounding of the weighted sums can
-        put a wheel up to a few ulps beyond it (1 + 4.4e-16 of its limit);
-        that residue is clipped, so the bound holds bit for bit.
-
-        Raises
-        ------
-        NonFiniteInputError
-            A wheel speed is NaN or infinite (:func:`non_finite_command`).
-        """
-        out = []
-        total = 0.0
-        for (a, b, c), m in zip(self._J_rows, self._qmax, strict=True):
-            v = a * vx + b * vy + c * w
-            total += v
-            out.append(m if v > m else -m if v < -m else v)
-        # One sum is finite iff every term is (overflow aside, which deserves the error too).
-        if not math.isfinite(total):
-            raise self._non_finite_command()
-        return np.array(out)
+        ws = self._ws.copy()
+        task_rows(ws, self._n, self._ja_inf, self._position_first, pffx, pffy, pfbx, pfby,
+                  wff, wfb)
+        return tuple(ws[ROW_TASKS + h, :self._n].tolist() for h in range(4))
 
     def _non_finite_command(self) -> NonFiniteInputError:
         """:func:`non_finite_command` for the inputs of the current command."""

@@ -45,13 +45,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qpguide.guidance.base import TaskGuidance, Terms, first_capacity
+from qpguide.guidance.base import TaskGuidance, first_capacity
+from qpguide.guidance.workspace import (
+    MIN_WIDTH,
+    ROW_CAPACITIES,
+    ROW_FACTORS,
+    ROW_NORMS,
+    ROW_P,
+    ROW_TASKS,
+    ROW_WEIGHTS,
+    task_rows,
+    weighted_command,
+)
 from qpguide.limits import CommandHistory, acceleration_limit
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.saturation import IDLE_TASK
+from qpguide.util.jit import compiled, kernel
 
-__all__ = ["ExactGuidance", "exact_weights", "sequential_weights", "RELATIVE_ZERO"]
+__all__ = ["ExactGuidance", "exact_command", "sequential_scaling", "exact_weights",
+           "sequential_weights", "RELATIVE_ZERO"]
 
 RELATIVE_ZERO = 1e-13
 """Task entries below this fraction of the task's largest entry count as zero."""
@@ -59,6 +72,136 @@ RELATIVE_ZERO = 1e-13
 _Task = tuple[list[float] | None, float, float]
 """``(normalised wheel vector or None, heading rate, norm)`` of one task
 (:func:`sequential_weights`)."""
+
+
+@kernel
+def sequential_scaling(ws: NDArray[np.float64], n: int, n_tasks: int, c1: float) -> bool:
+    """The ratio test: each task's largest weight given the weighted sum of those above.
+
+    The one implementation of the law's weights (:func:`exact_command`,
+    :func:`exact_weights`).
+
+    Parameters
+    ----------
+    ws : array
+        A workspace (:mod:`qpguide.guidance.workspace`) whose task rows hold
+        the ``n_tasks`` normalised task vectors (``N = n`` entries each) and
+        whose norms row holds their norms ``max_j |v_j|``, priority order.
+        The factors row receives the weights the command uses, the weights
+        row those reported (0 for an idle task), the capacities row the
+        headroom ``c1 - max_j |p_j|`` before each task (0 below
+        :data:`~qpguide.saturation.IDLE_TASK`), ``p`` the weighted sum of the
+        tasks above it.
+    n, n_tasks : int
+        Wheels and tasks.
+    c1 : float
+        Bound on every normalised wheel speed.
+
+    Returns
+    -------
+    bool
+        A non-zero task was scaled down.
+
+    Notes
+    -----
+    For wheel ``j`` and task entry ``v_j`` the constraint
+    ``-c1 <= p_j + alpha v_j <= c1`` gives ``alpha <= (c1 - p_j) / v_j`` for
+    ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``, computed
+    as ``(-c1 - p_j) / v_j`` (the same float: negation is exact and rounding
+    symmetric); ``alpha`` is the minimum of these ratios and 1. The test stops
+    at the first ratio ``<= 0``, which sets the weight to 0 whatever the other
+    wheels give; a task that fits on every wheel whatever the signs
+    (``load + ||v|| <= c1``) needs no test, and the first task scaled from
+    rest has ``alpha = c1 / ||v||``.
+    """
+    nc1 = -c1
+    load = 0.0  # max_j |p_j|
+    saturated = False
+    for j in range(n):
+        ws[ROW_P, j] = 0.0
+    for h in range(n_tasks):
+        row = ROW_TASKS + h
+        vmax = ws[ROW_NORMS, h]
+        cap = c1 - load
+        ws[ROW_CAPACITIES, h] = cap if cap >= IDLE_TASK else 0.0
+        ws[ROW_FACTORS, h] = 0.0
+        ws[ROW_WEIGHTS, h] = 0.0
+        if vmax == 0.0:
+            continue
+        if load + vmax <= c1:  # fits on every wheel whatever the signs
+            alpha = 1.0
+        elif load == 0.0:
+            alpha = c1 / vmax
+            saturated = True
+        else:
+            alpha = 1.0
+            # Entries at rounding level (a wheel without lever arm for this task) must not
+            # block the task on a wheel that sits at the bound.
+            tiny = RELATIVE_ZERO * vmax
+            ntiny = -tiny
+            for j in range(n):
+                vj = ws[row, j]
+                pj = ws[ROW_P, j]
+                if vj > tiny:
+                    r = (c1 - pj) / vj
+                elif vj < ntiny:
+                    r = (nc1 - pj) / vj
+                else:
+                    continue
+                if r < alpha:
+                    alpha = r
+                    if r <= 0.0:
+                        break
+            if alpha < 1.0:
+                saturated = True
+            if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
+                continue
+        ws[ROW_FACTORS, h] = alpha
+        if vmax >= IDLE_TASK:
+            ws[ROW_WEIGHTS, h] = alpha
+        if h == n_tasks - 1:
+            break
+        if load == 0.0 and alpha == 1.0:  # 0 + 1 v_j is v_j (up to the sign of a zero)
+            for j in range(n):
+                ws[ROW_P, j] = ws[row, j]
+            load = vmax
+            continue
+        load = 0.0
+        for j in range(n):
+            z = ws[ROW_P, j] + alpha * ws[row, j]
+            ws[ROW_P, j] = z
+            if z > load:
+                load = z
+            elif -z > load:
+                load = -z
+    return saturated
+
+
+@kernel
+def exact_command(ws: NDArray[np.float64], n: int, ja_inf: float, position_first: bool,
+                  c1: float, pffx: float, pffy: float, pfbx: float, pfby: float, wff: float,
+                  wfb: float) -> tuple[bool, bool]:
+    """``exact``'s command for one run (without ``a_max``): the four tasks
+    (:func:`~qpguide.guidance.workspace.task_rows`), their weights by
+    :func:`sequential_scaling`, the weighted command held within the bound.
+    Returns ``(saturated, finite)``."""
+    task_rows(ws, n, ja_inf, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
+    saturated = sequential_scaling(ws, n, 4, c1)
+    return saturated, weighted_command(ws, n, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
+
+
+def _scaled(vectors: Sequence[Sequence[float]], norms: Sequence[float], c1: float
+            ) -> tuple[list[float], list[float], list[float], bool]:
+    """:func:`sequential_scaling` of task vectors given as sequences."""
+    n_tasks = len(vectors)
+    n = len(vectors[0]) if n_tasks else 0
+    ws = np.zeros((ROW_TASKS + max(n_tasks, 1), max(n, n_tasks, MIN_WIDTH)))
+    for h, v in enumerate(vectors):
+        ws[ROW_TASKS + h, :n] = v
+        ws[ROW_NORMS, h] = norms[h]
+    saturated = bool(compiled(sequential_scaling)(ws, n, n_tasks, float(c1)))
+    return (ws[ROW_FACTORS, :n_tasks].tolist(), ws[ROW_WEIGHTS, :n_tasks].tolist(),
+            ws[ROW_CAPACITIES, :n_tasks].tolist(), saturated)
 
 
 def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
@@ -85,53 +228,27 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
 
     Notes
     -----
-    For wheel ``j`` and task entry ``v_j`` the constraint
-    ``-c1 <= p_j + alpha v_j <= c1`` gives ``alpha <= (c1 - p_j) / v_j`` for
-    ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``; ``alpha``
-    is the minimum of these ratios and 1.
+    :func:`sequential_scaling`, the ratio test of :class:`ExactGuidance`.
     """
-    specs: list[_Task] = []
-    for v in tasks:
-        vl = [float(x) for x in v]
-        specs.append((vl, 0.0, max(max(vl), -min(vl))))
-    n = len(tasks[0]) if len(tasks) else 0
-    _, reported, caps, _ = sequential_weights(specs, c1, [0.0] * n, ())
+    vectors = [[float(x) for x in v] for v in tasks]
+    _, reported, caps, _ = _scaled(vectors, [max(max(v), -min(v)) for v in vectors], c1)
     return tuple(reported), tuple(caps)
 
 
 def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
                        ja: Sequence[float]) -> tuple[list[float], list[float], list[float], bool]:
-    """The ratio test: each task's largest weight given the weighted sum of those above.
-
-    The one implementation behind :func:`exact_weights` and
-    :class:`ExactGuidance` (plain floats: for N = 3..8 several times faster
-    than numpy on such short vectors). What it saves over a literal version:
-
-    - a heading task is given by its rate ``w`` (``v = None``): its norm is
-      ``|w| max_j |J_a,j|`` (rounding is monotone, so this is the largest
-      ``|J_a,j w|`` exactly); its ratio test forms the entries ``J_a,j w``
-      one by one (the same products, no list: the loop is written twice,
-      for a heading and for a wheel vector), and its wheel vector is formed
-      only when a partial sum needs it;
-    - a ratio ``(c1 + p_j) / -v_j`` is computed as ``(-c1 - p_j) / v_j``,
-      the same float (negation is exact and rounding symmetric), without
-      negating ``v_j``; the test stops at the first ratio ``<= 0``, which
-      sets the weight to 0 whatever the other wheels give;
-    - the partial sum's load comes out of the loop that forms it, and the
-      partial sum after the last task is not formed.
-
-    Together these bring ``exact`` to the price of ``sigma`` (``qpguide bench
-    guidance``, "exact against sigma").
+    """:func:`sequential_scaling` of tasks given as ``(vector or None, rate, norm)``.
 
     Parameters
     ----------
     tasks : sequence of (vector or None, rate, norm)
-        Each task's normalised wheel vector (or ``None`` and its heading rate)
-        and its norm ``max_j |v_j|``, priority order.
+        Each task's normalised wheel vector (or ``None`` and its heading rate,
+        whose vector is ``J_a,j / qdot_max_j`` times the rate) and its norm
+        ``max_j |v_j|``, priority order.
     c1 : float
         Bound on every normalised wheel speed.
     zeros : list of float
-        ``N`` zeros (the partial sum before the first task; not modified).
+        ``N`` zeros (gives the wheel count).
     ja : sequence of float
         ``J_a,j / qdot_max_j`` (for the heading tasks; empty if there are none).
 
@@ -143,84 +260,13 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
     saturated : bool
         A non-zero task was scaled down.
     """
-    n_tasks = len(tasks)
-    nc1 = -c1
-    p = zeros  # the partial sum (never modified in place)
-    load = 0.0  # max_j |p_j|
-    saturated = False
-    w = [0.0] * n_tasks
-    reported = [0.0] * n_tasks
-    caps = [0.0] * n_tasks
-    last = n_tasks - 1
-    h = -1
-    for v, rate, vmax in tasks:
-        h += 1
-        cap = c1 - load
-        caps[h] = cap if cap >= IDLE_TASK else 0.0
-        if vmax == 0.0:
-            continue
-        if load + vmax <= c1:  # fits on every wheel whatever the signs
-            alpha = 1.0
-        elif load == 0.0:
-            alpha = c1 / vmax
-            saturated = True
-        else:
-            alpha = 1.0
-            # Entries at rounding level (a wheel without lever arm for this task) must not
-            # block the task on a wheel that sits at the bound.
-            tiny = RELATIVE_ZERO * vmax
-            ntiny = -tiny
-            # zip without a keyword: strict= doubles its cost; both lists have N entries
-            if v is None:
-                for pj, g in zip(p, ja):  # noqa: B905
-                    vj = g * rate
-                    if vj > tiny:
-                        r = (c1 - pj) / vj
-                    elif vj < ntiny:
-                        r = (nc1 - pj) / vj
-                    else:
-                        continue
-                    if r < alpha:
-                        alpha = r
-                        if r <= 0.0:
-                            break
-            else:
-                for pj, vj in zip(p, v):  # noqa: B905
-                    if vj > tiny:
-                        r = (c1 - pj) / vj
-                    elif vj < ntiny:
-                        r = (nc1 - pj) / vj
-                    else:
-                        continue
-                    if r < alpha:
-                        alpha = r
-                        if r <= 0.0:
-                            break
-            if alpha < 1.0:
-                saturated = True
-            if alpha <= 0.0:  # < 0 from rounding only: p is within the bound
-                continue
-        w[h] = alpha
-        if vmax >= IDLE_TASK:
-            reported[h] = alpha
-        if h == last:
-            break
-        if v is None:
-            v = [g * rate for g in ja]
-        if load == 0.0 and alpha == 1.0:
-            p, load = v, vmax  # 0 + 1 v_j is v_j (up to the sign of a zero)
-            continue
-        q: list[float] = []
-        load = 0.0
-        for pj, vj in zip(p, v):  # noqa: B905
-            z = pj + alpha * vj
-            q.append(z)
-            if z > load:
-                load = z
-            elif -z > load:
-                load = -z
-        p = q
-    return w, reported, caps, saturated
+    vectors = [v if v is not None else [g * rate for g in ja] for v, rate, _ in tasks]
+    if not tasks:
+        vectors = []
+    elif len(vectors[0]) != len(zeros):
+        raise ValueError(f"sequential_weights: tasks of {len(vectors[0])} wheels, "
+                         f"{len(zeros)} zeros")
+    return _scaled(vectors, [vmax for _, _, vmax in tasks], c1)
 
 
 class ExactGuidance(TaskGuidance):
@@ -242,6 +288,8 @@ class ExactGuidance(TaskGuidance):
     """
 
     name = "exact"
+    kernel = staticmethod(exact_command)
+    batch_options = ("c1",)
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0, c1: float = 1.0,
@@ -251,7 +299,6 @@ class ExactGuidance(TaskGuidance):
         self.accel_limit = acceleration_limit(a_max, robot)
         self.history = CommandHistory(robot.n_wheels)
         self._qmax_arr = np.array(robot.qdot_max, dtype=float)
-        self._zeros = [0.0] * robot.n_wheels
 
     def reset(self) -> None:
         super().reset()
@@ -262,12 +309,14 @@ class ExactGuidance(TaskGuidance):
         return {**super().describe(), "c1": self.c1,
                 "a_max": None if acc is None else acc.describe()}
 
+    def batchable(self) -> bool:
+        """Batchable without an acceleration limit only: with one, the command depends
+        on the previous one through a time-varying box."""
+        return super().batchable() and self.accel_limit is None
+
     def command(self, t: float, pose: Sequence[float], reference: Reference
                 ) -> NDArray[np.float64]:
-        # The task path inline rather than through super().command, which is wrapped by the
-        # finiteness check too: one check per command, not two.
-        terms = self.task_terms(t, pose, reference)
-        q = self._apply(self._task_weights(terms), terms)
+        q = self._law_command(self.task_terms(t, pose, reference))
         if self.accel_limit is None:
             return q
         elapsed = self.history.elapsed(t, "exact")
@@ -278,37 +327,3 @@ class ExactGuidance(TaskGuidance):
             q = limited
         self.history.remember(q, t)
         return q
-
-    def _task_weights(self, terms: Terms) -> list[float]:
-        """:func:`sequential_weights` of the four tasks (:meth:`task_vectors`, with the
-        translation norms formed in the loop that forms the vectors, and the heading
-        tasks by their rates); sets the reports."""
-        pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
-        pff: list[float] = []
-        pfb: list[float] = []
-        n_ff = n_fb = 0.0
-        for a, b in self._rows_n:
-            z = a * pffx + b * pffy
-            pff.append(z)
-            if z > n_ff:
-                n_ff = z
-            elif -z > n_ff:
-                n_ff = -z
-            z = a * pfbx + b * pfby
-            pfb.append(z)
-            if z > n_fb:
-                n_fb = z
-            elif -z > n_fb:
-                n_fb = -z
-        ginf = self._ja_inf
-        # (wheel vector, or None for a heading task; its rate; its norm), priority order
-        tr1: _Task = (pff, 0.0, n_ff)
-        tr2: _Task = (pfb, 0.0, n_fb)
-        hd1: _Task = (None, wff, abs(wff) * ginf)
-        hd2: _Task = (None, wfb, abs(wfb) * ginf)
-        tasks = (tr1, tr2, hd1, hd2) if self._position_first else (hd1, hd2, tr1, tr2)
-        w, reported, caps, self.saturated = sequential_weights(tasks, self.c1, self._zeros,
-                                                               self._ja_n)
-        self.weights = tuple(reported)
-        self.capacities = tuple(caps)
-        return w

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.util.jit import kernel
+
 __all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose",
            "integrate_poses", "twist_map", "twists"]
 
@@ -83,6 +85,7 @@ def wheel_jacobian(
         return M / scale[:, None]
 
 
+@kernel
 def integrate_pose(x: float, y: float, phi: float, vx: float, vy: float, w: float,
                    dt: float) -> tuple[float, float, float]:
     """Exact pose after ``dt`` under a constant body twist ``(vx, vy, w)``.

@@ -1,6 +1,6 @@
 """Many closed-loop runs at once: :func:`simulate_batch`.
 
-``B`` runs of one closed-form law (:data:`~qpguide.guidance.batch.BATCHABLE`)
+``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`)
 on the kinematic plant, from ``B`` start poses and optionally with ``B``
 sets of gains, advance together: every guidance step is a handful of numpy
 operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
@@ -14,22 +14,25 @@ The reference is sampled once per guidance instant for the whole batch.
 ``solve_time`` of every run is the batch's command time of the step divided
 by ``B`` (the cost per run; no single run's command is timed alone).
 
-Two kernels (``kernel=``) compute the same runs:
+Every run's command is the law's own per-run arithmetic, the function the
+controller runs alone (:func:`~qpguide.guidance.batch.run_command`). Two
+kernels (``kernel=``) drive it and the plant over the batch, with the same
+results:
 
-- ``"numpy"``: the loop below, over :class:`~qpguide.guidance.batch.BatchLaw`;
-  the reference implementation, always available;
-- ``"numba"``: one compiled loop over steps and runs
-  (:mod:`qpguide.sim.batch_kernel`, with the per-run arithmetic of
-  :mod:`qpguide.guidance.compiled`), several times faster (``qpguide bench
-  batch``); it needs numba (``pip install 'qpguide[fast]'``). Its results are
-  those of the numpy path bit for bit (``tests/test_batch_kernel.py``).
+- ``"numba"`` (the default): one compiled loop over steps and runs
+  (:mod:`qpguide.sim.batch_kernel`), the law's arithmetic inlined into it.
   A compiled loop has no per-step time: each step's ``step_time`` is the
   loop's wall time divided by the number of steps. The first call in a
-  process compiles the loop (a few seconds), or loads it from numba's disk
-  cache (a few tenths), before the loop is timed.
+  process compiles the loop, or loads it from numba's disk cache, before the
+  loop is timed;
+- ``"numpy"``: the loop below, step by step, the commands of a step by
+  :class:`~qpguide.guidance.batch.BatchLaw` and the plant step in numpy over
+  the batch (:func:`~qpguide.robot.kinematics.twists`,
+  :func:`~qpguide.robot.kinematics.integrate_poses`); a second execution of
+  the plant and the series, which ``tests/test_batch.py`` holds against the
+  compiled loop and against ``simulate``.
 
-``kernel=None`` (the default) takes ``"numba"`` where numba is installed and
-``"numpy"`` otherwise.
+``kernel=None`` is ``"numba"``.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
-from qpguide.guidance.batch import BatchLaw
+from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
 from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
@@ -198,17 +201,8 @@ def _kernel(kernel: str | None) -> str:
     """The kernel ``kernel=`` selects (module docstring)."""
     if kernel is not None and kernel not in KERNELS:
         raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
-                          f"{', '.join(KERNELS)}, or None (numba where installed)")
-    if kernel == "numpy":
-        return kernel
-    from qpguide.guidance import compiled  # imports numba where installed
-
-    if compiled.available():
-        return "numba"
-    if kernel == "numba":
-        raise OptionError("kernel='numba' needs numba, which is not installed: "
-                          "pip install 'qpguide[fast]' (or kernel='numpy')")
-    return "numpy"
+                          f"{', '.join(KERNELS)}, or None (numba)")
+    return kernel or "numba"
 
 
 def _reference_error(dt: float, ref: Array, n: int) -> int:
@@ -220,13 +214,6 @@ def _reference_error(dt: float, ref: Array, n: int) -> int:
     s0 = t + ref[:n, 0] + ref[:n, 1] + ref[:n, 2] + ref[:n, 3] + ref[:n, 4] + ref[:n, 5]
     bad = np.flatnonzero(~np.isfinite(s0))
     return int(bad[0]) if bad.size else n
-
-
-def _overflow(run: int) -> NonFiniteInputError:
-    """:meth:`BatchLaw.command`'s error for run ``run``'s non-finite command."""
-    return NonFiniteInputError(f"non-finite command of run {run} of the batch: the inputs "
-                               "are finite but the command overflows: check the start "
-                               "poses and the reference")
 
 
 def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
@@ -241,8 +228,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     robot : Robot
         The plant's robot (and the controller's).
     controller : GuidanceLaw
-        A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its kind,
-        priority, gains and ``c1`` (where the batch gives none).
+        A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its
+        kernel, priority, gains and ``c1`` (where the batch gives none).
     reference : callable
         ``t -> RefSample``, shared by every run.
     poses0 : (B, 3) array_like
@@ -262,12 +249,10 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
         steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
-    kernel : {"numpy", "numba"}, optional
-        The implementation (module docstring): ``"numpy"``, the reference;
-        ``"numba"``, the compiled loop (the same results, bit for bit,
-        several times faster; ``step_time`` is its wall time per step).
-        ``None`` (default): ``"numba"`` where numba is installed, else
-        ``"numpy"``.
+    kernel : {"numba", "numpy"}, optional
+        The loop (module docstring): ``"numba"`` (``None``, the default), the
+        compiled loop (``step_time`` is its wall time per step); ``"numpy"``,
+        the loop in numpy over the batch (the same results, bit for bit).
 
     Returns
     -------
@@ -277,8 +262,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     ------
     OptionError
         A law without a batched form, gains of the wrong shape, a bad step,
-        duration, ``record`` or ``kernel``, ``kernel="numba"`` without numba,
-        or the controller built for another robot.
+        duration, ``record`` or ``kernel``, or the controller built for another
+        robot.
     NonFiniteInputError
         A non-finite start pose or reference sample, or a command that
         overflows (the same error from either kernel).
@@ -379,7 +364,7 @@ def _run_numpy(law: BatchLaw, refs: list[RefSample], n: int, dt: float, P: Array
         if full:
             qdot_cmd[k] = q
             twist[k] = xi
-            weights[k], capacities[k] = cmd.weights_and_capacities
+            weights[k], capacities[k] = cmd.weights, cmd.capacities
         x, y, phi = integrate_poses(x, y, phi, xi[0], xi[1], xi[2], dt, cmd.cos_phi,
                                     cmd.sin_phi)
         if full:
@@ -402,13 +387,12 @@ def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: 
     # the numpy path refuses the first non-finite reference sample when it reaches it:
     # run up to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)
-    c1 = law.c1 if law.kind in ("sigma", "exact") else np.ones(P.shape[0])
     final, bad_step, bad_run, wall = batch_kernel.run(
-        law.kind, law.position_first, ref, stop, dt, P,
-        (law.k11, law.k12, law.k22, law.kphi, c1), robot.J, robot.J_pinv,
+        law.kernel, law.position_first, ref, stop, dt, P,
+        (law.k11, law.k12, law.k22, law.kphi, law.c1), robot.J, robot.J_pinv,
         np.asarray(robot.qdot_max, dtype=float), full, out)
     if bad_step >= 0:
-        raise _overflow(bad_run)
+        raise overflow_error(bad_run)
     if stop < n:
         t, s = stop * dt, refs[stop]
         raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(s)}; "

@@ -1,14 +1,13 @@
-"""The compiled closed loop of :func:`~qpguide.sim.batch.simulate_batch` (numba, optional).
+"""The compiled closed loop of :func:`~qpguide.sim.batch.simulate_batch` (numba).
 
-``simulate_batch(..., kernel="numba")`` (the default where numba is
-installed) runs here: one compiled function advances every run of the batch
-through every step, with the per-run arithmetic of
-:mod:`qpguide.guidance.compiled`. Per step and per run it does what the numpy
-path (:class:`~qpguide.guidance.batch.BatchLaw` and ``simulate_batch``'s loop)
-does, operation for operation:
+``simulate_batch(..., kernel="numba")`` (the default) runs here: one compiled
+function advances every run of the batch through every step. Per step and per
+run it does what the numpy path (:class:`~qpguide.guidance.batch.BatchLaw` and
+``simulate_batch``'s loop) does, operation for operation:
 
-- the law's command from the true pose and the reference sample of the step
-  (the reference is sampled once per instant in Python and passed as a
+- the law's command from the true pose and the reference sample of the step,
+  :func:`~qpguide.guidance.batch.run_command` with the law's own kernel (the
+  reference is sampled once per instant in Python and passed as a
   ``(K + 1, 6)`` array ``(r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d)``);
 - the body twist ``J^+ qdot_cmd``, summed in wheel order
   (:func:`~qpguide.robot.kinematics.twists`, :func:`~qpguide.robot.kinematics.twist_map`);
@@ -17,224 +16,157 @@ does, operation for operation:
 - the series of :class:`~qpguide.sim.batch.BatchResult`: ``e_r``, ``e_phi``,
   ``load``, ``saturated``, ``change_load``, ``change_peak`` and, with
   ``full``, the pose, ``qdot_cmd``, the twist and the (4, B) weights and
-  capacities as :attr:`~qpguide.guidance.batch.BatchCommand.weights_and_capacities`
-  gives them.
+  capacities.
+
+The loop is one source, :func:`closed_loop`, specialised per law
+(:func:`~qpguide.util.jit.specialise`: the law's kernel is inlined into its
+own loop) and compiled by :func:`~qpguide.util.jit.compiled`, cached on disk
+and keyed by the digest of everything it inlines.
 
 The loop runs the batch in blocks of :data:`BLOCK` runs, each block through
 every step, run by run within a step (the series are stored time first, one
 column per run, so a step's writes are contiguous within a block), on one
 core. A command that is not finite (the arithmetic overflowed) stops the loop;
 :func:`run` returns the step and the run, and the caller raises the numpy
-path's error. Each run's command is checked as the scalar law checks it (its
-sum in wheel order is finite); the numpy path checks the sum over the whole
-batch, which differs only where finite wheel speeds of 1e300 rad/s and more sum
-to infinity.
-
-Importing this module imports numba where it is installed
-(:func:`qpguide.guidance.compiled.available`). The first call in a process
-compiles the loop (about 5 s) or loads it from numba's on-disk cache (about
-0.25 s; ``cache=True``, in ``__pycache__`` beside this file, or under
-``NUMBA_CACHE_DIR``), so that worker processes load it instead of compiling;
-:func:`run` does that before it times the loop. The cached loop is keyed by
-this file, by the contents of :mod:`qpguide.guidance.compiled`, whose
-functions it inlines, and by the constants those take from other modules
-(:func:`cache_key`, :func:`_loop_with`).
+path's error.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
-from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.guidance import compiled
-from qpguide.guidance.compiled import (
-    EXACT,
-    KINDS,
-    ROW_CAPACITIES,
-    ROW_Q,
-    ROW_WEIGHTS,
-    SIGMA,
-    baseline_command,
-    errors_and_tasks,
-    exact_command,
-    inline,
-    jit,
-    sigma_command,
-    workspace,
-)
-from qpguide.robot import kinematics
+from qpguide.guidance.batch import run_command
+from qpguide.guidance.workspace import ROW_CAPACITIES, ROW_Q, ROW_WEIGHTS, workspace
 from qpguide.robot.kinematics import integrate_pose
+from qpguide.util import jit
+from qpguide.util.jit import compiled, kernel, specialise
 
-__all__ = ["run", "closed_loop", "cache_key", "BLOCK", "loaded_from_cache"]
+__all__ = ["run", "closed_loop", "loop_for", "BLOCK", "loaded_from_cache"]
 
 Array = NDArray[np.float64]
 
-
-pose_step = inline(integrate_pose)
-""":func:`~qpguide.robot.kinematics.integrate_pose` itself, compiled and inlined into the
-loop (the one implementation of the pose step; LLVM shares its ``cos(phi)``, ``sin(phi)``
-with the law's)."""
-
 BLOCK = 256
 """Runs advanced together through every step, so that their state (poses, gains, previous
-commands) stays in the core's cache: on the paper's robot, 10 s at 100 Hz, a batch of
-10000 runs took 53 ns per run-step of sigma and 70 of exact in blocks of 256, 80 and 102
-step by step over the whole batch (blocks of 64 to 512 are within a few ns of 256)."""
+commands) stays in the core's cache (blocks of 64 to 512 run about as fast)."""
 
 
-def _loop_with(source_digest: str) -> Callable[..., tuple[int, int]]:
-    """:func:`closed_loop`, with ``source_digest`` in its closure.
+@kernel
+def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
+                x: Array, y: Array, phi: Array, k11: Array, k12: Array, k22: Array,
+                kphi: Array, c1: Array, J: Array, J_pinv: Array, qmax: Array, full: bool,
+                e_r: Array, e_phi: Array, load: Array, saturated: NDArray[np.bool_],
+                change_load: Array, change_peak: Array, pose: Array, qdot_cmd: Array,
+                twist: Array, weights: Array, capacities: Array, block: int
+                ) -> tuple[int, int]:
+    """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps.
 
-    numba keys a cached function by its own file and bytecode, not by the
-    functions it inlines from another file, nor by the globals they freeze;
-    it does key it by the contents of its closure. So :func:`cache_key` is
-    there, and an edit of a law or of one of its constants is compiled, not
-    served stale from the cache.
+    The runs go in blocks of ``block``: each block through every step, run
+    by run within a step (the runs are independent: the order changes no
+    result). The series are written at rows ``0 .. steps - 1`` (``pose`` at
+    rows ``1 .. steps``; row 0 is the caller's); with ``full`` False the full
+    series' arrays are not touched (they may be empty).
+
+    Returns
+    -------
+    (step, run)
+        ``(-1, -1)``, or the first step at which a command is not finite and,
+        within it, the first such run (as the numpy path, step by step over
+        the whole batch, meets it). The poses and series are then partial.
     """
-
-    @jit
-    def closed_loop(kind: int, position_first: bool, refs: Array, steps: int, dt: float,
-                    x: Array, y: Array, phi: Array, k11: Array, k12: Array, k22: Array,
-                    kphi: Array, c1: Array, J: Array, J_pinv: Array, qmax: Array, full: bool,
-                    e_r: Array, e_phi: Array, load: Array, saturated: NDArray[np.bool_],
-                    change_load: Array, change_peak: Array, pose: Array, qdot_cmd: Array,
-                    twist: Array, weights: Array, capacities: Array, block: int
-                    ) -> tuple[int, int]:
-        """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps.
-
-        The runs go in blocks of ``block``: each block through every step, run
-        by run within a step (the runs are independent: the order changes no
-        result). The series are written at rows ``0 .. steps - 1`` (``pose`` at
-        rows ``1 .. steps``; row 0 is the caller's); with ``full`` False the full
-        series' arrays are not touched (they may be empty).
-
-        Returns
-        -------
-        (step, run)
-            ``(-1, -1)``, or the first step at which a command is not finite and,
-            within it, the first such run (as the numpy path, step by step over
-            the whole batch, meets it). The poses and series are then partial.
-        """
-        if source_digest == "":  # never: the digest only keys numba's cache (_loop_with)
-            return -2, -2
-        B = x.size
-        N = qmax.size
-        ws, ja_inf = workspace(J, qmax)
-        q_prev = np.zeros((B, N))
-        bad_step, bad_run = -1, -1
-        for first in range(0, B, block):
-            last = min(first + block, B)
-            # after a refused command, a block need not run past the step it was refused at
-            n_steps = steps if bad_step < 0 else bad_step + 1
-            refused = False
-            for k in range(n_steps):
-                r_x, r_y, rdot_x, rdot_y = refs[k, 0], refs[k, 1], refs[k, 2], refs[k, 3]
-                phi_d, phidot_d = refs[k, 4], refs[k, 5]
-                for i in range(first, last):
-                    phi_i = phi[i]
-                    ex, ey, eph, _, _, pffx, pffy, pfbx, pfby, wff, wfb = errors_and_tasks(
-                        x[i], y[i], phi_i, r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d, k11[i],
-                        k12[i], k22[i], kphi[i])
-                    # the law's command into ws[ROW_Q], its reports into ws[ROW_WEIGHTS] and
-                    # ws[ROW_CAPACITIES] (one branch per law: see qpguide.guidance.compiled)
-                    if kind == SIGMA:
-                        sat, ok = sigma_command(position_first, c1[i], pffx, pffy, pfbx, pfby, wff,
-                                                wfb, ws, N, ja_inf)
-                    elif kind == EXACT:
-                        sat, ok = exact_command(position_first, c1[i], pffx, pffy, pfbx, pfby, wff,
-                                                wfb, ws, N, ja_inf)
-                    else:
-                        sat, ok = baseline_command(kind, pffx + pfbx, pffy + pfby, wff + wfb, ws,
-                                                   N)
-                    if not ok:
-                        if bad_step < 0 or k < bad_step:  # (blocks go in run order)
-                            bad_step, bad_run = k, i
-                        refused = True
-                        break
-                    e_r[k, i] = math.hypot(ex, ey)  # the errors of the true pose at t_k
-                    e_phi[k, i] = eph
-                    # J^+ q, summed in wheel order (twists / twist_map)
-                    q0 = ws[ROW_Q, 0]
-                    vx = J_pinv[0, 0] * q0
-                    vy = J_pinv[1, 0] * q0
-                    om = J_pinv[2, 0] * q0
-                    for j in range(1, N):
-                        qj = ws[ROW_Q, j]
-                        vx = vx + J_pinv[0, j] * qj
-                        vy = vy + J_pinv[1, j] * qj
-                        om = om + J_pinv[2, j] * qj
-                    # the metrics' series: the bound's load, the change from the previous command
-                    peak_load = 0.0
-                    cl = 0.0
-                    cp = 0.0
-                    for j in range(N):
-                        qj = ws[ROW_Q, j]
-                        m = qmax[j]
-                        z = math.fabs(qj) / m
-                        d = math.fabs(qj - q_prev[i, j])
-                        dn = d / m
-                        if j == 0:
-                            peak_load, cl, cp = z, dn, d
-                        else:
-                            if z > peak_load:
-                                peak_load = z
-                            cl = cl + dn
-                            if d > cp:
-                                cp = d
-                        q_prev[i, j] = qj
-                    load[k, i] = peak_load
-                    change_load[k, i] = cl / N
-                    change_peak[k, i] = cp
-                    saturated[k, i] = sat
-                    if full:
-                        for j in range(N):
-                            qdot_cmd[k, j, i] = ws[ROW_Q, j]
-                        twist[k, 0, i] = vx
-                        twist[k, 1, i] = vy
-                        twist[k, 2, i] = om
-                        for h in range(4):
-                            weights[k, h, i] = ws[ROW_WEIGHTS, h]
-                            capacities[k, h, i] = ws[ROW_CAPACITIES, h]
-                    # the exact pose step under the twist held over dt
-                    xn, yn, pn = pose_step(x[i], y[i], phi_i, vx, vy, om, dt)
-                    x[i] = xn
-                    y[i] = yn
-                    phi[i] = pn
-                    if full:
-                        pose[k + 1, 0, i] = xn
-                        pose[k + 1, 1, i] = yn
-                        pose[k + 1, 2, i] = pn
-                if refused:
+    B = x.size
+    N = qmax.size
+    ws, ja_inf = workspace(J, qmax)
+    q_prev = np.zeros((B, N))
+    bad_step, bad_run = -1, -1
+    for first in range(0, B, block):
+        last = min(first + block, B)
+        # after a refused command, a block need not run past the step it was refused at
+        n_steps = steps if bad_step < 0 else bad_step + 1
+        refused = False
+        for k in range(n_steps):
+            r_x, r_y, rdot_x, rdot_y = refs[k, 0], refs[k, 1], refs[k, 2], refs[k, 3]
+            phi_d, phidot_d = refs[k, 4], refs[k, 5]
+            for i in range(first, last):
+                phi_i = phi[i]
+                # the law's command into ws[ROW_Q], its reports into ws[ROW_WEIGHTS] and
+                # ws[ROW_CAPACITIES]
+                ex, ey, eph, _, _, sat, ok = run_command(
+                    ws, N, ja_inf, position_first, x[i], y[i], phi_i, r_x, r_y, rdot_x, rdot_y,
+                    phi_d, phidot_d, k11[i], k12[i], k22[i], kphi[i], c1[i])
+                if not ok:
+                    if bad_step < 0 or k < bad_step:  # (blocks go in run order)
+                        bad_step, bad_run = k, i
+                    refused = True
                     break
-        return bad_step, bad_run
+                e_r[k, i] = math.hypot(ex, ey)  # the errors of the true pose at t_k
+                e_phi[k, i] = eph
+                # J^+ q, summed in wheel order (twists / twist_map)
+                q0 = ws[ROW_Q, 0]
+                vx = J_pinv[0, 0] * q0
+                vy = J_pinv[1, 0] * q0
+                om = J_pinv[2, 0] * q0
+                for j in range(1, N):
+                    qj = ws[ROW_Q, j]
+                    vx = vx + J_pinv[0, j] * qj
+                    vy = vy + J_pinv[1, j] * qj
+                    om = om + J_pinv[2, j] * qj
+                # the metrics' series: the bound's load, the change from the previous command
+                peak_load = 0.0
+                cl = 0.0
+                cp = 0.0
+                for j in range(N):
+                    qj = ws[ROW_Q, j]
+                    m = qmax[j]
+                    z = math.fabs(qj) / m
+                    d = math.fabs(qj - q_prev[i, j])
+                    dn = d / m
+                    if j == 0:
+                        peak_load, cl, cp = z, dn, d
+                    else:
+                        if z > peak_load:
+                            peak_load = z
+                        cl = cl + dn
+                        if d > cp:
+                            cp = d
+                    q_prev[i, j] = qj
+                load[k, i] = peak_load
+                change_load[k, i] = cl / N
+                change_peak[k, i] = cp
+                saturated[k, i] = sat
+                if full:
+                    for j in range(N):
+                        qdot_cmd[k, j, i] = ws[ROW_Q, j]
+                    twist[k, 0, i] = vx
+                    twist[k, 1, i] = vy
+                    twist[k, 2, i] = om
+                    for h in range(4):
+                        weights[k, h, i] = ws[ROW_WEIGHTS, h]
+                        capacities[k, h, i] = ws[ROW_CAPACITIES, h]
+                # the exact pose step under the twist held over dt
+                xn, yn, pn = integrate_pose(x[i], y[i], phi_i, vx, vy, om, dt)
+                x[i] = xn
+                y[i] = yn
+                phi[i] = pn
+                if full:
+                    pose[k + 1, 0, i] = xn
+                    pose[k + 1, 1, i] = yn
+                    pose[k + 1, 2, i] = pn
+            if refused:
+                break
+    return bad_step, bad_run
 
-    return closed_loop
+
+def loop_for(law: Any) -> Any:
+    """:func:`closed_loop` calling ``law`` (a law class's ``kernel``), compiled."""
+    return compiled(specialise(closed_loop, law_command=law))
 
 
-def cache_key() -> str:
-    """What the cached loop is keyed by beyond this file: the digest of
-    :mod:`qpguide.guidance.compiled` and of :mod:`qpguide.robot.kinematics` (whose
-    :func:`~qpguide.robot.kinematics.integrate_pose` it inlines) and the values of the
-    constants the laws take from other modules (numba freezes globals into the machine
-    code), so that an edit of any is compiled, not loaded stale from the cache."""
-    h = hashlib.sha256(Path(compiled.__file__).read_bytes())
-    h.update(Path(kinematics.__file__).read_bytes())
-    h.update(repr(compiled.FROZEN_CONSTANTS).encode())
-    return h.hexdigest()
-
-
-closed_loop = _loop_with(cache_key())
-"""The compiled loop (its docstring says what it computes)."""
-
-
-def run(kind: str, position_first: bool, refs: Array, steps: int, dt: float,
+def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
         J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]]
         ) -> tuple[Array, int, int, float]:
@@ -245,8 +177,8 @@ def run(kind: str, position_first: bool, refs: Array, steps: int, dt: float,
 
     Parameters
     ----------
-    kind : str
-        The law (:data:`qpguide.guidance.compiled.KINDS`).
+    law : function
+        The law class's ``kernel`` (:mod:`qpguide.guidance.workspace`).
     position_first : bool
     refs : (K + 1, 6) array
         The reference samples.
@@ -285,15 +217,14 @@ def run(kind: str, position_first: bool, refs: Array, steps: int, dt: float,
         out["saturated"], out["change_load"], out["change_peak"], out.get("pose", empty3),
         out.get("qdot_cmd", empty3), out.get("twist", empty3), out.get("weights", empty3),
         out.get("capacities", empty3), BLOCK)
-    law, first = KINDS[kind], bool(position_first)
-    closed_loop(law, first, args[0], 0, *args[2:])  # compiles or loads: not timed
+    loop, first = loop_for(law), bool(position_first)
+    loop(first, args[0], 0, *args[2:])  # compiles or loads: not timed
     t0 = time.perf_counter()
-    bad_step, bad_run = closed_loop(law, first, *args)
+    bad_step, bad_run = loop(first, *args)
     wall = time.perf_counter() - t0
     return np.stack([x, y, phi], axis=1), int(bad_step), int(bad_run), wall
 
 
-def loaded_from_cache() -> bool:
-    """Whether this process loaded the loop from numba's disk cache (not compiled it)."""
-    stats: Any = getattr(closed_loop, "stats", None)
-    return stats is not None and sum(stats.cache_hits.values()) > 0
+def loaded_from_cache(law: Any) -> bool:
+    """Whether this process loaded ``law``'s loop from numba's disk cache (not compiled it)."""
+    return jit.loaded_from_cache(specialise(closed_loop, law_command=law))

@@ -1,0 +1,181 @@
+"""The arrays a closed-form law's per-run arithmetic reads and writes, and its shared steps.
+
+Every closed-form law (``unsaturated``, ``clip``, ``scale``, ``sigma``,
+``exact``) has one per-run function, a :func:`~qpguide.util.jit.kernel` of
+one signature::
+
+    law_command(ws, n, ja_inf, position_first, c1, pffx, pffy, pfbx, pfby, wff, wfb)
+        -> (saturated, finite)
+
+from the four tasks' terms of eqs. (38)-(41) / (47)-(50)
+(:func:`qpguide.tasks.task_terms`) to the wheel speeds, written into the
+command row of the workspace ``ws`` (:func:`workspace`) with the reported
+weights and capacities. The controller classes call it for one run, and
+``simulate_batch`` inlines it into its compiled loop over runs.
+
+Everything a command reads or writes is a row of one ``(WS_ROWS, max(N, 8))``
+array: a compiled function that takes several arrays pays an atomic
+reference-count increment and decrement on each where numba cannot prove them
+unneeded, which it cannot once arrays are used on some branches only (the
+laws' branches); with one array there is one pair, and numba prunes it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.util.jit import kernel
+
+__all__ = ["workspace", "WS_ROWS", "ROW_A", "ROW_B", "ROW_JA", "ROW_J0", "ROW_J1", "ROW_J2",
+           "ROW_QMAX", "ROW_Q", "ROW_WEIGHTS", "ROW_CAPACITIES", "ROW_FACTORS", "ROW_NORMS",
+           "ROW_P", "ROW_TASKS", "translation_norm", "task_norms", "task_rows", "bounded_wheel_speeds",
+           "weighted_command", "wheel_load"]
+
+Array = NDArray[np.float64]
+
+ROW_A, ROW_B, ROW_JA = 0, 1, 2
+"""Rows ``J[:, 0] / qdot_max``, ``J[:, 1] / qdot_max``, ``J[:, 2] / qdot_max``."""
+ROW_J0, ROW_J1, ROW_J2, ROW_QMAX = 3, 4, 5, 6
+"""``J``'s columns and ``qdot_max``."""
+ROW_Q = 7
+"""The command ``qdot`` [rad/s] (out)."""
+ROW_WEIGHTS, ROW_CAPACITIES = 8, 9
+"""The reported weights and capacities, priority order (out; the first four entries)."""
+ROW_FACTORS, ROW_NORMS, ROW_P = 10, 11, 12
+"""Scratch: the factors a law applies, the task norms, a partial sum of tasks."""
+ROW_TASKS = 13
+"""First of the four rows of normalised task vectors, priority order (scratch)."""
+WS_ROWS = ROW_TASKS + 4
+MIN_WIDTH = 8
+"""Columns beyond the wheels: room for the per-task rows of four tasks (and more)."""
+
+
+@kernel
+def workspace(J: Array, qmax: Array) -> tuple[Array, float]:
+    """The workspace of a robot, and ``max_j |J_a,j / qdot_max_j|``.
+
+    Parameters
+    ----------
+    J : (N, 3) array
+        The wheel Jacobian.
+    qmax : (N,) array
+        Wheel-speed limits [rad/s].
+    """
+    n = qmax.size
+    ws = np.zeros((WS_ROWS, max(n, MIN_WIDTH)))
+    ja_inf = 0.0
+    for j in range(n):
+        m = qmax[j]
+        ws[ROW_A, j] = J[j, 0] / m
+        ws[ROW_B, j] = J[j, 1] / m
+        g = J[j, 2] / m
+        ws[ROW_JA, j] = g
+        ws[ROW_J0, j] = J[j, 0]
+        ws[ROW_J1, j] = J[j, 1]
+        ws[ROW_J2, j] = J[j, 2]
+        ws[ROW_QMAX, j] = m
+        if math.fabs(g) > ja_inf:
+            ja_inf = math.fabs(g)
+    return ws, ja_inf
+
+
+@kernel
+def translation_norm(ws: Array, n: int, bx: float, by: float) -> float:
+    """``||J_n,l [bx, by]||_inf``: a translation task's norm in units of the wheel limits."""
+    m = 0.0
+    for j in range(n):
+        z = math.fabs(ws[ROW_A, j] * bx + ws[ROW_B, j] * by)
+        if z > m:
+            m = z
+    return m
+
+
+@kernel
+def wheel_load(ws: Array, n: int, vx: float, vy: float, w: float) -> float:
+    """``max_j |J [vx, vy, w]|_j / qdot_max_j``; NaN if a wheel speed is NaN."""
+    load = 0.0
+    for j in range(n):
+        z = math.fabs(ws[ROW_J0, j] * vx + ws[ROW_J1, j] * vy + ws[ROW_J2, j] * w)
+        z = z / ws[ROW_QMAX, j]
+        if z > load or z != z:
+            load = z
+    return load
+
+
+@kernel
+def bounded_wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float) -> bool:
+    """``qdot = J [vx, vy, w]`` into the command row, every ``|qdot_j| <= qdot_max_j`` exactly.
+
+    For a twist a law has scaled onto the bound: the weights reach the bound
+    in exact arithmetic, and the rounding of the weighted sums can put a wheel
+    a few ulps beyond it (1 + 4.4e-16 of its limit); that residue is clipped,
+    so the bound holds bit for bit. Returns whether the command is finite (one
+    sum is finite iff every term is; an overflow deserves the error too).
+    """
+    total = 0.0
+    for j in range(n):
+        v = ws[ROW_J0, j] * vx + ws[ROW_J1, j] * vy + ws[ROW_J2, j] * w
+        total += v
+        m = ws[ROW_QMAX, j]
+        ws[ROW_Q, j] = m if v > m else -m if v < -m else v
+    return math.isfinite(total)
+
+
+@kernel
+def task_norms(ws: Array, n: int, ja_inf: float, position_first: bool, pffx: float,
+               pffy: float, pfbx: float, pfby: float, wff: float, wfb: float) -> None:
+    """``||qdot_h||_inf`` of the four tasks in units of the wheel limits, priority order,
+    into the norms row.
+
+    A rotation task is ``J_a w``: its norm is ``|w| max_j |J_a,j / qdot_max_j|``,
+    equal bit for bit to the largest ``|J_a,j w| / qdot_max_j`` (rounding is
+    monotone and sign-symmetric).
+    """
+    n_pff = translation_norm(ws, n, pffx, pffy)
+    n_pfb = translation_norm(ws, n, pfbx, pfby)
+    n_hff = math.fabs(wff) * ja_inf
+    n_hfb = math.fabs(wfb) * ja_inf
+    if position_first:
+        ws[ROW_NORMS, 0], ws[ROW_NORMS, 1] = n_pff, n_pfb
+        ws[ROW_NORMS, 2], ws[ROW_NORMS, 3] = n_hff, n_hfb
+    else:
+        ws[ROW_NORMS, 0], ws[ROW_NORMS, 1] = n_hff, n_hfb
+        ws[ROW_NORMS, 2], ws[ROW_NORMS, 3] = n_pff, n_pfb
+
+
+@kernel
+def task_rows(ws: Array, n: int, ja_inf: float, position_first: bool, pffx: float,
+              pffy: float, pfbx: float, pfby: float, wff: float, wfb: float) -> None:
+    """The four tasks as wheel-speed vectors normalised by the limits, priority order,
+    into the task rows (``qdot_h / qdot_max``, eqs. (38)-(41) / (47)-(50)), and their
+    norms into the norms row (:func:`task_norms`)."""
+    first = ROW_TASKS if position_first else ROW_TASKS + 2
+    second = ROW_TASKS + 2 if position_first else ROW_TASKS
+    for j in range(n):
+        a = ws[ROW_A, j]
+        b = ws[ROW_B, j]
+        g = ws[ROW_JA, j]
+        ws[first, j] = a * pffx + b * pffy
+        ws[first + 1, j] = a * pfbx + b * pfby
+        ws[second, j] = g * wff
+        ws[second + 1, j] = g * wfb
+    task_norms(ws, n, ja_inf, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
+
+
+@kernel
+def weighted_command(ws: Array, n: int, position_first: bool, pffx: float, pffy: float,
+                     pfbx: float, pfby: float, wff: float, wfb: float) -> bool:
+    """eq. (33): the tasks weighted by the factors row (priority order), as wheel speeds
+    held within the bound (:func:`bounded_wheel_speeds`); returns whether they are
+    finite."""
+    if position_first:
+        a_pff, a_pfb = ws[ROW_FACTORS, 0], ws[ROW_FACTORS, 1]
+        a_wff, a_wfb = ws[ROW_FACTORS, 2], ws[ROW_FACTORS, 3]
+    else:
+        a_wff, a_wfb = ws[ROW_FACTORS, 0], ws[ROW_FACTORS, 1]
+        a_pff, a_pfb = ws[ROW_FACTORS, 2], ws[ROW_FACTORS, 3]
+    return bounded_wheel_speeds(ws, n, a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
+                                a_wff * wff + a_wfb * wfb)
