@@ -38,11 +38,12 @@ def wrap_angle(a: float) -> float:
     """Wrap an angle to ``(-pi, pi]`` [rad].
 
     ``fmod(x, 2 pi)`` is ``x`` itself (exactly, signed zeros included) for
-    ``|x| < 2 pi``, the usual case; the library call is made only beyond.
+    ``|x| < 2 pi``, the usual case; the library call is made only beyond
+    (numpy's, the C library's ``fmod``, which numba compiles too).
     """
     w = a + _PI
     if not -_TWO_PI < w < _TWO_PI:
-        w = math.fmod(w, _TWO_PI)
+        w = float(np.fmod(w, _TWO_PI))
     if w <= 0.0:
         w += _TWO_PI
     return w - _PI

@@ -28,6 +28,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,7 +97,7 @@ def _first_calls(robot_file: Path) -> str:
     first = time.perf_counter() - t0
     from qpguide.sim.batch_kernel import loaded_from_cache
 
-    how = "loaded from the cache" if loaded_from_cache(type(law).kernel) else "compiled"
+    how = "loaded from the cache" if loaded_from_cache(cast(Any, law).kernel) else "compiled"
     lines = [f"numba kernel, first call in this process: {first:.2f} s ({how}; numba imported "
              "before)"]
     with tempfile.TemporaryDirectory(prefix="qpguide-numba-") as cache:

@@ -198,6 +198,16 @@ class GuidanceLaw(ABC):
             If the pose or the reference sample holds NaN or infinity.
         """
 
+    @classmethod
+    def batched_options(cls) -> tuple[str, ...] | None:
+        """``None`` if the law has no batched form, else the options a batch may set per
+        run (beyond ``kr`` and ``kphi``); a run with another option is run alone."""
+        return None
+
+    def batchable(self) -> bool:
+        """Whether ``simulate_batch`` can run this law as it is configured."""
+        return type(self).batched_options() is not None
+
     def describe(self) -> dict[str, Any]:
         """The registry name and every option, JSON-able: exactly what rebuilds this law.
 
@@ -301,7 +311,7 @@ class TaskGuidance(GuidanceLaw):
         command otherwise (an optimiser).
     batch_options : tuple of str
         The options of the law a batch may set per run (beyond ``kr`` and
-        ``kphi``); a batched run with any other option is run alone.
+        ``kphi``; :meth:`batched_options`).
     """
 
     kernel: ClassVar[Any] = None
@@ -319,11 +329,13 @@ class TaskGuidance(GuidanceLaw):
         self._position_first = priority == "position"
         self.task_values: tuple[float, ...] = ()
 
-    def batchable(self) -> bool:
-        """Whether ``simulate_batch`` can run this law: its class declares its own
-        :attr:`kernel` (a subclass that inherits one may change the command, so it
-        is not batched)."""
-        return "kernel" in type(self).__dict__ and type(self).kernel is not None
+    @classmethod
+    def batched_options(cls) -> tuple[str, ...] | None:
+        """:attr:`batch_options` if the class declares its own :attr:`kernel` (a subclass
+        that inherits one may change the command, so it is not batched), else ``None``."""
+        if "kernel" not in cls.__dict__ or cls.kernel is None:
+            return None
+        return cls.batch_options
 
     def task_terms(self, t: float, pose: Sequence[float], reference: Reference) -> Terms:
         """The four tasks as body-frame twist components, eqs. (23)-(24) and (38)-(41).
@@ -367,8 +379,9 @@ class TaskGuidance(GuidanceLaw):
             raise NotImplementedError(f"{type(self).__name__} declares no kernel")
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         ws = self._ws
+        c1 = getattr(self, "c1", 1.0)  # the capacity of a law that has one
         self.saturated, finite = compiled(law)(ws, self._n, self._ja_inf, self._position_first,
-                                               getattr(self, "c1", 1.0), pffx, pffy, pfbx, pfby, wff, wfb)
+                                               c1, pffx, pffy, pfbx, pfby, wff, wfb)
         if refuse_overflow and not finite:
             raise self._non_finite_command()
         self.weights = tuple(ws[ROW_WEIGHTS, :4].tolist())

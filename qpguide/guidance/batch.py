@@ -103,7 +103,7 @@ def batch_commands(ws: Array, n: int, ja_inf: float, position_first: bool, x: Ar
 def batchable(controller: GuidanceLaw) -> bool:
     """Whether ``controller`` has a batched form (:func:`batch_law`): a closed-form law
     whose class declares its per-run ``kernel``
-    (:meth:`~qpguide.guidance.base.TaskGuidance.batchable`)."""
+    (:meth:`~qpguide.guidance.base.GuidanceLaw.batchable`)."""
     return isinstance(controller, TaskGuidance) and controller.batchable()
 
 

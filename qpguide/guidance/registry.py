@@ -20,8 +20,8 @@ from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
 
 __all__ = ["make_controller", "register", "available_controllers", "controller_class",
-           "controller_options",
-           "BUILTIN_CONTROLLERS"]
+           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW",
+           "EXACT_SCALING", "OPTIMAL_REFERENCES"]
 
 BUILTIN_CONTROLLERS: dict[str, str] = {
     "unsaturated": "qpguide.guidance.baselines:UnsaturatedGuidance",
@@ -33,6 +33,17 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
 }
 """The laws qpguide ships: name -> ``"module:Class"``."""
+
+PAPER_LAW = "sigma"
+"""The paper's closed-form law, eqs. (31)-(34): what the studies and the report judge."""
+
+EXACT_SCALING = "exact"
+"""The exact sequential scaling with the paper's tasks: how much of the bound ``PAPER_LAW``
+leaves unused, step by step."""
+
+OPTIMAL_REFERENCES = ("lexqp", "mpc")
+"""The laws that solve an optimisation problem: the references ``PAPER_LAW`` is judged
+against."""
 
 _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
@@ -74,6 +85,16 @@ def controller_class(name: str) -> type[GuidanceLaw]:
         return _REGISTERED[name]()
     raise OptionError(f"unknown controller {name!r}; available: "
                       f"{', '.join(available_controllers())}")
+
+
+def batch_options(name: str) -> tuple[str, ...] | None:
+    """The options a batch of controller ``name`` may set per run, or ``None`` if the law
+    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`).
+
+    A run of ``name`` with an option outside these (``exact`` with ``a_max``)
+    is run alone.
+    """
+    return controller_class(name).batched_options()
 
 
 def controller_options(name: str) -> tuple[str, ...]:

@@ -31,8 +31,8 @@ from qpguide.util.jit import kernel
 
 __all__ = ["workspace", "WS_ROWS", "ROW_A", "ROW_B", "ROW_JA", "ROW_J0", "ROW_J1", "ROW_J2",
            "ROW_QMAX", "ROW_Q", "ROW_WEIGHTS", "ROW_CAPACITIES", "ROW_FACTORS", "ROW_NORMS",
-           "ROW_P", "ROW_TASKS", "translation_norm", "task_norms", "task_rows", "bounded_wheel_speeds",
-           "weighted_command", "wheel_load"]
+           "ROW_P", "ROW_TASKS", "MIN_WIDTH", "translation_norm", "task_norms", "task_rows",
+           "bounded_wheel_speeds", "weighted_command", "wheel_load"]
 
 Array = NDArray[np.float64]
 

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from qpguide.guidance import registry
 from qpguide.metrics import TRIVIAL
 from qpguide.reporting.findings import decoupling_findings, slipping_runs
 from qpguide.reporting.style import variant_name
@@ -34,13 +35,15 @@ from qpguide.reporting.tables import (
     traction_exceeded,
     variant,
 )
+from qpguide.sim.plants import IDEAL_PLANT
 
 __all__ = ["HeadlineLine", "Headline", "headline", "experiment_sentences", "summary_findings"]
 
 Row = dict[str, Any]
 
-OPTIMAL_REFERENCES = ("lexqp", "mpc")
+OPTIMAL_REFERENCES = registry.OPTIMAL_REFERENCES
 """Controllers that solve an optimisation problem: the references ``sigma`` is judged against."""
+SIGMA, EXACT = registry.PAPER_LAW, registry.EXACT_SCALING
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,7 @@ def _ok(rows: Sequence[Row]) -> list[Row]:
 
 
 def _is_kinematic(r: Row) -> bool:
-    return str(r.get("plant_type", r["plant"])) == "kinematic"
+    return str(r.get("plant_type", r["plant"])) == IDEAL_PLANT
 
 
 def _headline_rows(rows: Sequence[Row]) -> tuple[tuple[str, str, str, str], list[Row]] | None:
@@ -214,14 +217,14 @@ def _conservatism(h: Headline) -> list[str]:
     by = {(ln.controller, ln.label, ln.priority): ln for ln in h.lines}
     out = []
     for prio in ("position", "heading"):
-        sigma = next((ln for (c, _, p), ln in by.items() if c == "sigma" and p == prio), None)
+        sigma = next((ln for (c, _, p), ln in by.items() if c == SIGMA and p == prio), None)
         if sigma is None:
             continue
         attr = f"settle_{prio}"
         low = "heading" if prio == "position" else "position"
         ts = getattr(sigma, attr)
-        others = [ln for (c, _, p), ln in by.items() if p == prio and c != "sigma"
-                  and c in ("exact", *OPTIMAL_REFERENCES)]
+        others = [ln for (c, _, p), ln in by.items() if p == prio and c != SIGMA
+                  and c in (EXACT, *OPTIMAL_REFERENCES)]
         if not others:
             continue
         parts = [f"{ln.label} {getattr(ln, attr):.2f} s ({_pct_longer(ts, getattr(ln, attr))})"
@@ -231,7 +234,7 @@ def _conservatism(h: Headline) -> list[str]:
                    f"the high-priority {prio}: sigma {ts:.2f} s against {_join(parts)}; of the "
                    f"{low}: sigma {getattr(sigma, f'settle_{low}'):.2f} s against "
                    f"{_join(low_parts)}.")
-    uses = [ln for ln in h.lines if ln.controller in ("sigma", "exact", *OPTIMAL_REFERENCES)
+    uses = [ln for ln in h.lines if ln.controller in (SIGMA, EXACT, *OPTIMAL_REFERENCES)
             and math.isfinite(ln.bound_use)]
     if uses:
         out.append("Fraction of the wheel bound used on the steps where the law limited the "
@@ -311,7 +314,7 @@ def _across_robots(rows: Sequence[Row]) -> list[str]:
         by = {(ln.controller, ln.priority): ln for ln in h.lines}
         parts = []
         for prio in ("position", "heading"):
-            sigma, exact = by.get(("sigma", prio)), by.get(("exact", prio))
+            sigma, exact = by.get((SIGMA, prio)), by.get((EXACT, prio))
             if sigma is None or exact is None:
                 continue
             a, b = getattr(sigma, f"settle_{prio}"), getattr(exact, f"settle_{prio}")

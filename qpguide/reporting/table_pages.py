@@ -9,6 +9,7 @@ from collections.abc import Iterator, Sequence
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 
+from qpguide.guidance.registry import PAPER_LAW
 from qpguide.reporting import tables as tb
 from qpguide.reporting.findings import findings
 from qpguide.reporting.layout import footer, page, tolerances
@@ -91,7 +92,7 @@ def gap_pages(res: Results) -> Iterator[Figure]:
     """
     items = []
     for r in res.rows:
-        if r.get("controller") != "sigma" or r.get("status") != "ok":
+        if r.get("controller") != PAPER_LAW or r.get("status") != "ok":
             continue
         gap = res.record(str(r["run_id"])).get("gap")
         if gap and "text" in gap:

@@ -51,6 +51,7 @@ from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
 from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
+from qpguide.sim.plants import IDEAL_PLANT
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
@@ -160,7 +161,7 @@ class BatchResult:
             "priority": controller.priority if controller.uses_priority else "none",
             "dt": float(self.t[1] - self.t[0]),
             "controller_options": jsonable(options),
-            "plant": "kinematic",
+            "plant": IDEAL_PLANT,
             "batch_size": n,
         }
         return SimResult(

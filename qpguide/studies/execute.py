@@ -26,13 +26,13 @@ from typing import Any, cast
 import numpy as np
 
 from qpguide.guidance.base import GuidanceLaw
-from qpguide.guidance.batch import BATCHABLE
-from qpguide.guidance.registry import make_controller
+from qpguide.guidance.registry import PAPER_LAW, batch_options, make_controller
 from qpguide.metrics import RunMetrics, batch_series, compute_metrics, series_metrics
 from qpguide.results.table import METRIC_FIELDS, STRING_COLUMNS
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.batch import BatchResult, simulate_batch
+from qpguide.sim.plants import IDEAL_PLANT
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec
@@ -130,13 +130,8 @@ def series_bytes(result: SimResult, series: str) -> bytes | None:
 
 MIN_BATCH = 12
 """Fewest runs worth a batch: below, :func:`~qpguide.sim.batch.simulate_batch` costs
-more than the runs one by one. Measured on the paper's robot, 10 s at 100 Hz, every
-series kept: a batch of 8 runs ran at 0.76 times the speed of the same runs one by one,
-of 16 at 1.47 times, of 32 at 2.9 times; break-even near 11. That is the numpy path's; the
-compiled kernel (numba) already runs a single run 3.6 (sigma) to 5.1 (exact) times as fast
-as ``simulate`` (``qpguide bench batch``), but each worker pays once for loading it (0.3 s,
-about 35 serial runs of that length; 4-6 s to compile on a fresh install), so a study with
-few batchable runs is faster without it, and the threshold stays."""
+more than the runs one by one (``qpguide bench batch``), as each worker loads the
+compiled loop of a law from numba's cache once (or compiles it on a fresh install)."""
 
 MAX_BATCH = 1000
 """Most runs in one batch. 1000 runs of 30 s at 100 Hz on three wheels hold about 120 MB
@@ -148,14 +143,16 @@ a study is interrupted during it."""
 def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
     """What runs must share to be executed as one batch, or ``None`` if ``spec`` cannot be.
 
-    A closed-form law (:data:`~qpguide.guidance.batch.BATCHABLE`, only ``c1``
-    among its options, so ``exact`` without ``a_max``) on the kinematic plant
-    without options; the runs of a batch share everything but the start pose,
-    the gains ``Kr``, ``Kphi``, the capacity ``c1`` and the controller label.
+    A law with a batched form and only the options a batch sets per run
+    (:func:`~qpguide.guidance.registry.batch_options`: ``c1``, so ``exact``
+    without ``a_max``) on the kinematic plant without options; the runs of a
+    batch share everything but the start pose, the gains ``Kr``, ``Kphi``, the
+    capacity ``c1`` and the controller label.
     """
     ctrl = spec.controller
-    if (ctrl.name not in BATCHABLE or set(ctrl.options) - {"c1"}
-            or spec.plant.plant != "kinematic" or spec.plant.options or spec.plant.lowlevel):
+    per_run = batch_options(ctrl.name)
+    if (per_run is None or set(ctrl.options) - set(per_run)
+            or spec.plant.plant != IDEAL_PLANT or spec.plant.options or spec.plant.lowlevel):
         return None
     return (spec.robot, spec.robot_path, json.dumps(spec.robot_overrides, sort_keys=True),
             spec.robot_assets, ctrl.name, spec.priority, spec.plant.name,
@@ -277,8 +274,8 @@ def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...
 
 def _explains_gap(spec: RunSpec) -> bool:
     """The paper's law on the kinematic plant from a named initial condition."""
-    return (spec.controller.name == "sigma" and not spec.controller.options
-            and spec.plant.plant == "kinematic" and spec.priority != "none"
+    return (spec.controller.name == PAPER_LAW and not spec.controller.options
+            and spec.plant.plant == IDEAL_PLANT and spec.priority != "none"
             and not spec.initial.name.startswith("random"))
 
 

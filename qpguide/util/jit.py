@@ -90,8 +90,8 @@ def _dispatcher(fn: Any, inline: bool) -> Any:
     copy = types.FunctionType(code, _compiled_globals(fn), code.co_name, fn.__defaults__,
                               fn.__closure__)
     copy.__qualname__ = fn.__qualname__
-    options = {"inline": "always"} if inline else {}
-    done = numba.njit(**options, **_OPTIONS)(copy)
+    options: dict[str, Any] = {**_OPTIONS, "inline": "always" if inline else "never"}
+    done = numba.njit(**options)(copy)
     _INLINED[key] = done
     return done
 
@@ -121,8 +121,15 @@ def digest(fn: Callable[..., Any]) -> str:
     """What compiling ``fn`` depends on, as a hex digest (module docstring).
 
     The bytecode of ``fn`` and of every kernel it reaches through its
-    globals, and the values of the ``int``, ``float``, ``bool``, ``str`` and
-    ``tuple`` globals among them (numba freezes those into the machine code).
+    globals, and the values of the ``int``, ``float``, ``bool``, ``str``,
+    ``tuple`` and array globals among them (numba freezes those into the
+    machine code).
+
+    Raises
+    ------
+    TypeError
+        ``fn`` or a kernel it reaches calls a Python function that is not a
+        kernel (numba could not compile it either).
     """
     h = hashlib.sha256()
     seen: set[int] = set()
@@ -144,6 +151,9 @@ def digest(fn: Callable[..., Any]) -> str:
                 visit(value)
             elif isinstance(value, bool | int | float | str | tuple):
                 h.update(f"{name}={value!r};".encode())
+            elif hasattr(value, "tobytes") and hasattr(value, "dtype"):  # a frozen array
+                h.update(f"{name}={value.dtype}{getattr(value, 'shape', ())};".encode())
+                h.update(value.tobytes())
             elif isinstance(value, types.FunctionType):
                 raise TypeError(f"{f.__qualname__} calls {name}, which is not a kernel: "
                                 "decorate it with qpguide.util.jit.kernel")
@@ -164,7 +174,7 @@ def _uses(fn: Any, names: frozenset[str], seen: set[int] | None = None) -> bool:
     return False
 
 
-def specialise(fn: F, **bound: Callable[..., Any]) -> F:
+def specialise(fn: Any, **bound: Callable[..., Any]) -> Any:
     """``fn`` with the globals named in ``bound`` replaced, also in the kernels it calls.
 
     A generic kernel (the batch loop, one run's command) calls its law by a
@@ -175,23 +185,22 @@ def specialise(fn: F, **bound: Callable[..., Any]) -> F:
     key = (fn, *sorted((name, id(v)) for name, v in bound.items()))
     done = _SPECIALISED.get(key)
     if done is not None:
-        return done  # type: ignore[no-any-return]
+        return done
     names = frozenset(bound)
-    g = dict(fn.__globals__)  # type: ignore[attr-defined]
+    g = dict(fn.__globals__)
     for name, value in _callees(fn):
         if name in names:
             g[name] = bound[name]
         elif value in _KERNELS and _uses(value, names):
             g[name] = specialise(value, **bound)
-    code = fn.__code__  # type: ignore[attr-defined]
-    copy = types.FunctionType(code, g, code.co_name, fn.__defaults__,  # type: ignore[attr-defined]
-                              fn.__closure__)  # type: ignore[attr-defined]
+    code = fn.__code__
+    copy = types.FunctionType(code, g, code.co_name, fn.__defaults__, fn.__closure__)
     suffix = ",".join(f"{v.__qualname__}" for _, v in sorted(bound.items()))
     copy.__qualname__ = f"{fn.__qualname__}[{suffix}]"
     copy.__doc__ = fn.__doc__
     kernel(copy)
     _SPECIALISED[key] = copy
-    return copy  # type: ignore[return-value]
+    return copy
 
 
 def _entry_template() -> Callable[..., Any]:
@@ -208,7 +217,7 @@ def _entry_template() -> Callable[..., Any]:
 _TEMPLATE = _entry_template()
 
 
-def compiled(fn: F) -> F:
+def compiled(fn: Any) -> Any:
     """``fn`` compiled by numba as an entry point for Python, cached on disk.
 
     One dispatcher per function (made once); its cache is keyed by
@@ -218,7 +227,7 @@ def compiled(fn: F) -> F:
     """
     done = _COMPILED.get(fn)
     if done is not None:
-        return done  # type: ignore[no-any-return]
+        return done
     import numba
 
     target = _dispatcher(fn, inline=False)
@@ -232,7 +241,7 @@ def compiled(fn: F) -> F:
     except RuntimeError:  # "cannot cache function ...: no locator available"
         dispatcher = numba.njit(cache=False, **_OPTIONS)(entry)
     _COMPILED[fn] = dispatcher
-    return dispatcher  # type: ignore[no-any-return]
+    return dispatcher
 
 
 def loaded_from_cache(fn: Callable[..., Any]) -> bool:

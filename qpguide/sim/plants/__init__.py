@@ -20,7 +20,8 @@ from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import Plant, PlantRun
 
-__all__ = ["PLANTS", "Plant", "PlantRun", "make_plant", "plant_class", "plant_options"]
+__all__ = ["PLANTS", "IDEAL_PLANT", "Plant", "PlantRun", "make_plant", "plant_class",
+           "plant_options"]
 
 PLANTS: dict[str, str] = {
     "kinematic": "qpguide.sim.plants.kinematic:KinematicPlant",
@@ -28,6 +29,10 @@ PLANTS: dict[str, str] = {
     "mujoco": "qpguide.sim.plants.mujoco_:MujocoPlant",
 }
 """Plant name -> ``"module:Class"``."""
+
+IDEAL_PLANT = "kinematic"
+"""The plant whose wheels realise every command at once: the one ``simulate_batch`` runs,
+and the one the motor-driven plants are compared with."""
 
 
 def plant_class(name: str) -> type[Plant]:
