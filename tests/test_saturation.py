@@ -106,3 +106,28 @@ def test_first_task_beyond_capacity_takes_it_all() -> None:
     np.testing.assert_array_equal(res.weights, [0.5, 0.0])
     np.testing.assert_array_equal(res.capacities, [1.0, 0.0])
     assert res.saturated
+
+
+def test_sigma_step_is_one_task_of_eqs_31_to_34() -> None:
+    """(weight, capacity left, scaled): below the capacity the task enters whole and uses
+    its norm; at or above it the task takes the whole capacity, exactly."""
+    from qpguide.saturation import sigma_step
+
+    assert sigma_step(0.0, 0.7) == (0.0, 0.7, False)  # a zero task uses nothing
+    assert sigma_step(0.25, 1.0) == (1.0, 0.75, False)
+    assert sigma_step(2.0, 0.5) == (0.25, 0.0, True)
+    assert sigma_step(0.5, 0.5) == (1.0, 0.0, False)  # on the capacity: whole, none left
+    assert sigma_step(0.3, 0.0) == (0.0, 0.0, True)  # no capacity: the task is stopped
+    # c_2 after a task of 0.1 from c_1 = 0.3 is 0.3 - 0.1 as rounded, not recomputed
+    assert sigma_step(0.1, 0.3)[1] == 0.3 - 0.1
+
+
+@given(st.floats(0.0, 1e3), st.floats(0.0, 1.0))
+def test_sigma_step_is_sigma_and_its_capacity(x: float, c: float) -> None:
+    from qpguide.saturation import sigma_step
+
+    w, left, scaled = sigma_step(x, c)
+    assert w == sigma(x, c)
+    assert x * w <= c or x * w == pytest.approx(c, rel=1e-15)  # min(x, c), eq. (34)
+    assert left == (c - x if 0.0 < x < c else 0.0 if x > 0.0 else c)
+    assert scaled == (x > 0.0 and w < 1.0)

@@ -4,8 +4,9 @@ One process (one core). A run-step is one guidance step of one run (a
 command and a plant step). ``simulate`` runs one run at a time, so its rate
 does not depend on ``B``: it is measured on a sample of the same starts.
 ``simulate_batch`` advances all ``B`` runs together, with each of its
-kernels side by side in the same run: ``numpy`` (the loop in numpy over the
-batch) and ``numba`` (the compiled loop); each is measured
+kernels side by side in the same run: ``numba`` (the compiled loop) and
+``numpy`` (the same loop as plain Python, a check rather than a way to run,
+measured up to :data:`PLAIN_MAX` runs only); each is measured
 keeping only the metrics' series (what a metrics-only study does) and
 keeping every series. The starts are seeded random errors as in
 ``montecarlo`` (most runs saturate for seconds), on the paper's Volksbot and
@@ -36,7 +37,7 @@ from numpy.typing import NDArray
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
-from qpguide.sim.batch import simulate_batch
+from qpguide.sim.batch import KERNELS, simulate_batch
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
@@ -44,6 +45,8 @@ MODELS = Path(__file__).resolve().parents[2] / "models"
 SIZES = (1, 100, 1000, 10000)
 LAWS = ("sigma", "exact")
 RECORDS = ("metrics", "full")
+PLAIN_MAX = 100
+"""Largest batch the plain-Python loop (``kernel="numpy"``) is timed on."""
 
 # A child process: import numba, then the first and a second call of the kernel [s].
 _FIRST_CALL = """
@@ -55,7 +58,7 @@ import numpy as np
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
-from qpguide.sim.batch import simulate_batch
+from qpguide.sim.batch import KERNELS, simulate_batch
 robot = load_robot(sys.argv[1])
 law = make_controller("sigma", robot)
 def call():
@@ -123,7 +126,6 @@ def run(quick: bool) -> str:
     duration, dt = (2.0, 0.01) if quick else (10.0, 0.01)
     steps = round(duration / dt)
     sizes = SIZES[:3] if quick else SIZES
-    kernels = ("numpy", "numba")
     notes = _first_calls(robot_file)
     rows = []
     rates: dict[tuple[str, str, str, int], float] = {}
@@ -139,9 +141,9 @@ def run(quick: bool) -> str:
             if quick:
                 reps = max(3, reps // 3)
             cells = [name, str(B), f"{serial_rate / 1e6:.3f}"]
-            for kernel in ("numpy", "numba"):
+            for kernel in KERNELS:
                 for record in RECORDS:
-                    if kernel not in kernels:
+                    if kernel == "numpy" and B > PLAIN_MAX:
                         cells.append("-")
                         continue
                     wall = _median_wall(
@@ -151,7 +153,7 @@ def run(quick: bool) -> str:
                     rates[(name, kernel, record, B)] = B * steps / wall
                     cells.append(f"{B * steps / wall / 1e6:.2f}")
             for record in RECORDS:
-                if "numba" in kernels:
+                if B <= PLAIN_MAX:
                     ratio = rates[(name, "numba", record, B)] / rates[(name, "numpy", record, B)]
                     cells.append(f"{ratio:.1f}x")
                 else:
@@ -164,8 +166,9 @@ def run(quick: bool) -> str:
         sigma, exact = (rates[(law, kernel, "metrics", B)] for law in ("sigma", "exact"))
         return f"{sigma / exact:.2f}"
 
-    ratio_rows = [[str(B)] + [slower(k, B) for k in kernels] for B in sizes]
-    ratios = format_table(["B"] + [f"exact / sigma (time, {k}, metrics)" for k in kernels],
+    ratio_rows = [[str(B)] + [slower(k, B) if k == "numba" or B <= PLAIN_MAX else "-"
+                              for k in KERNELS] for B in sizes]
+    ratios = format_table(["B"] + [f"exact / sigma (time, {k}, metrics)" for k in KERNELS],
                           ratio_rows)
     return (f"run-steps per second on one core [M/s], {duration:g} s runs at {1 / dt:g} Hz, "
             f"median over repetitions; numba rates exclude compiling\n{notes}\n{table}\n\n"

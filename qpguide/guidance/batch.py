@@ -4,8 +4,9 @@ Each run's command is :func:`run_command`: the tasks of
 :func:`~qpguide.tasks.task_terms`, then the law's own per-run function (its
 class's ``kernel``, :mod:`qpguide.guidance.workspace`), the two functions the
 controller runs alone (:meth:`~qpguide.guidance.base.TaskGuidance.command`).
-:class:`BatchLaw` and the compiled closed loop of ``simulate_batch`` run it,
-so a batched run equals the law run alone, bit for bit, by construction.
+The loop of ``simulate_batch`` runs it for every run, so a batched run equals
+the law run alone, bit for bit, by construction; :class:`BatchLaw` holds what
+the runs of a batch share and what each has of its own.
 
 Each run of a batch may have its own gains ``Kr``, ``Kphi`` and capacity
 ``c1``: a design sweep evaluates a whole population at once.
@@ -16,8 +17,6 @@ Each run of a batch may have its own gains ``Kr``, ``Kphi`` and capacity
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,13 +25,11 @@ from numpy.typing import ArrayLike, NDArray
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.guidance.base import GuidanceLaw, TaskGuidance, first_capacity
-from qpguide.guidance.workspace import ROW_CAPACITIES, ROW_Q, ROW_WEIGHTS, workspace
-from qpguide.references import RefSample
 from qpguide.tasks import position_gain, task_terms
-from qpguide.util.jit import compiled, kernel, specialise
+from qpguide.util.jit import kernel
 
-__all__ = ["BatchLaw", "BatchCommand", "batch_law", "batchable", "run_command",
-           "batch_commands", "law_command", "overflow_error"]
+__all__ = ["BatchLaw", "batch_law", "batchable", "run_command", "law_command",
+           "overflow_error"]
 
 Array = NDArray[np.float64]
 
@@ -67,39 +64,6 @@ def run_command(ws: Array, n: int, ja_inf: float, position_first: bool, x: float
     return ex, ey, e_phi, c, s, sat, ok
 
 
-@kernel
-def batch_commands(ws: Array, n: int, ja_inf: float, position_first: bool, x: Array,
-                   y: Array, phi: Array, ref: Array, k11: Array, k12: Array, k22: Array,
-                   kphi: Array, c1: Array, qdot: Array, flags: NDArray[np.bool_],
-                   errors: Array, weights: Array, capacities: Array) -> int:
-    """:func:`run_command` of every run into ``qdot`` (N, B), ``flags`` (B,) (saturated),
-    ``errors`` (5, B) (``ex, ey, e_phi, cos_phi, sin_phi``), ``weights`` and
-    ``capacities`` (4, B).
-
-    ``ref`` is the sample ``(r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d)``.
-    Returns the first run whose command is not finite, or -1 (the later runs
-    are then not computed).
-    """
-    for i in range(x.size):
-        ex, ey, e_phi, c, s, sat, ok = run_command(
-            ws, n, ja_inf, position_first, x[i], y[i], phi[i], ref[0], ref[1], ref[2], ref[3],
-            ref[4], ref[5], k11[i], k12[i], k22[i], kphi[i], c1[i])
-        if not ok:
-            return i
-        for j in range(n):
-            qdot[j, i] = ws[ROW_Q, j]
-        for h in range(4):
-            weights[h, i] = ws[ROW_WEIGHTS, h]
-            capacities[h, i] = ws[ROW_CAPACITIES, h]
-        flags[i] = sat
-        errors[0, i] = ex
-        errors[1, i] = ey
-        errors[2, i] = e_phi
-        errors[3, i] = c
-        errors[4, i] = s
-    return -1
-
-
 def batchable(controller: GuidanceLaw) -> bool:
     """Whether ``controller`` has a batched form (:func:`batch_law`): a closed-form law
     whose class declares its per-run ``kernel``
@@ -112,41 +76,6 @@ def overflow_error(run: int) -> NonFiniteInputError:
     return NonFiniteInputError(f"non-finite command of run {run} of the batch: the inputs "
                                "are finite but the command overflows: check the start "
                                "poses and the reference")
-
-
-@dataclass
-class BatchCommand:
-    """One step's commands of a batch.
-
-    Attributes
-    ----------
-    qdot : (N, B) array
-        Wheel-speed commands [rad/s].
-    saturated : (B,) bool array
-    ex, ey : (B,) arrays
-        ``e_r = r_d - r`` of eq. (23) at this step [m] (inertial frame).
-    e_phi : (B,) array
-        ``e_phi`` of eq. (24), wrapped to ``(-pi, pi]`` [rad].
-    cos_phi, sin_phi : (B,) arrays
-        The rotation the tasks were formed with (the simulator reuses it).
-    weights, capacities : (4, B) arrays
-        As the law reports them (priority order; NaN where undefined).
-    """
-
-    qdot: Array
-    saturated: NDArray[np.bool_]
-    ex: Array
-    ey: Array
-    e_phi: Array
-    cos_phi: Array
-    sin_phi: Array
-    weights: Array
-    capacities: Array
-
-    @property
-    def weights_and_capacities(self) -> tuple[Array, Array]:
-        """``(weights, capacities)``, (4, B) arrays as the law reports them."""
-        return self.weights, self.capacities
 
 
 def _per_run(name: str, value: ArrayLike | None, default: float, size: int) -> Array:
@@ -221,11 +150,7 @@ class BatchLaw:
                               "a law with that option (sigma, exact)")
         else:
             self.c1 = np.ones(size)  # (unused by the law)
-        robot = controller.robot
-        self.qmax = np.asarray(robot.qdot_max, dtype=float)[:, None]
-        self.J = np.ascontiguousarray(robot.J, dtype=float)
         self.position_first = controller.priority == "position"
-        self._ws, self._ja_inf = workspace(self.J, self.qmax[:, 0].copy())
 
     def gains(self, i: int) -> dict[str, Any]:
         """Run ``i``'s options as :meth:`GuidanceLaw.describe` gives them."""
@@ -235,37 +160,6 @@ class BatchLaw:
         if self.has_c1:
             out["c1"] = float(self.c1[i])
         return out
-
-    def command(self, t: float, x: Array, y: Array, phi: Array, ref: RefSample
-                ) -> BatchCommand:
-        """The commands of every run at time ``t`` from poses ``(x, y, phi)`` (each (B,)).
-
-        Raises
-        ------
-        NonFiniteInputError
-            A non-finite reference sample, or a command that overflows.
-        """
-        s0 = t + ref.r[0] + ref.r[1] + ref.rdot[0] + ref.rdot[1] + ref.phi + ref.phidot
-        if not math.isfinite(s0):
-            raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(ref)}; "
-                                      "check the reference")
-        B, N = self.size, self.J.shape[0]
-        qdot = np.empty((N, B))
-        flags = np.zeros(B, dtype=bool)
-        errors = np.empty((5, B))
-        weights = np.empty((4, B))
-        capacities = np.empty((4, B))
-        sample = np.array([ref.r[0], ref.r[1], ref.rdot[0], ref.rdot[1], ref.phi, ref.phidot],
-                          dtype=float)
-        step = compiled(specialise(batch_commands, law_command=self.kernel))
-        bad = step(self._ws, N, self._ja_inf, self.position_first,
-                   np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float),
-                   np.ascontiguousarray(phi, dtype=float), sample, self.k11, self.k12,
-                   self.k22, self.kphi, self.c1, qdot, flags, errors, weights, capacities)
-        if bad >= 0:
-            raise overflow_error(int(bad))
-        return BatchCommand(qdot, flags, errors[0], errors[1], errors[2], errors[3], errors[4],
-                            weights, capacities)
 
 
 def batch_law(controller: GuidanceLaw, size: int, *, kr: ArrayLike | None = None,

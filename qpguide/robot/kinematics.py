@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from qpguide.util.jit import kernel
 
 __all__ = ["wheel_row", "kinematic_matrix", "wheel_jacobian", "rotation", "integrate_pose",
-           "integrate_poses", "twist_map", "twists"]
+           "twist_map", "twists"]
 
 
 def rotation(a: float) -> NDArray[np.float64]:
@@ -115,41 +115,6 @@ def integrate_pose(x: float, y: float, phi: float, vx: float, vy: float, w: floa
     dxb = a * vx - b * vy
     dyb = b * vx + a * vy
     c, s = math.cos(phi), math.sin(phi)
-    return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th
-
-
-def integrate_poses(x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64],
-                    vx: NDArray[np.float64], vy: NDArray[np.float64], w: NDArray[np.float64],
-                    dt: float, cos_phi: NDArray[np.float64] | None = None,
-                    sin_phi: NDArray[np.float64] | None = None
-                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`integrate_pose` of every entry of equally shaped arrays: the same steps.
-
-    Parameters
-    ----------
-    x, y, phi : arrays
-        Poses [m, m, rad].
-    vx, vy, w : arrays
-        Body twists held over the step [m/s, m/s, rad/s].
-    dt : float
-        Step [s].
-    cos_phi, sin_phi : arrays, optional
-        ``cos(phi)`` and ``sin(phi)`` if the caller has them already.
-    """
-    th = w * dt
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.sin(th) / w
-        b = (1.0 - np.cos(th)) / w
-    small = np.abs(th) < 1e-4
-    if small.any():  # the series of integrate_pose, on those entries only
-        ts = th[small]
-        t2 = ts * ts
-        a[small] = dt * (1.0 - t2 / 6.0 + t2 * t2 / 120.0)
-        b[small] = dt * ts * (0.5 - t2 / 24.0)
-    dxb = a * vx - b * vy
-    dyb = b * vx + a * vy
-    c = np.cos(phi) if cos_phi is None else cos_phi
-    s = np.sin(phi) if sin_phi is None else sin_phi
     return x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + th
 
 

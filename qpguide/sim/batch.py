@@ -8,36 +8,30 @@ equals :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
 (``tests/test_batch.py``): the loop is the same as there, the law
 sees the true pose at ``t_k``, the command is held over the step, the body
 twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
-exactly under it (:func:`~qpguide.robot.kinematics.integrate_poses`).
+exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`).
 
 The reference is sampled once per guidance instant for the whole batch.
 ``solve_time`` of every run is the batch's command time of the step divided
 by ``B`` (the cost per run; no single run's command is timed alone).
 
 Every run's command is the law's own per-run arithmetic, the function the
-controller runs alone (:func:`~qpguide.guidance.batch.run_command`). Two
-kernels (``kernel=``) drive it and the plant over the batch, with the same
-results:
+controller runs alone (:func:`~qpguide.guidance.batch.run_command`), inside
+one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`). ``kernel=``
+says who runs that loop, with the same results bit for bit:
 
-- ``"numba"`` (the default): one compiled loop over steps and runs
-  (:mod:`qpguide.sim.batch_kernel`), the law's arithmetic inlined into it.
-  A compiled loop has no per-step time: each step's ``step_time`` is the
-  loop's wall time divided by the number of steps. The first call in a
-  process compiles the loop, or loads it from numba's disk cache, before the
-  loop is timed;
-- ``"numpy"``: the loop below, step by step, the commands of a step by
-  :class:`~qpguide.guidance.batch.BatchLaw` and the plant step in numpy over
-  the batch (:func:`~qpguide.robot.kinematics.twists`,
-  :func:`~qpguide.robot.kinematics.integrate_poses`); a second execution of
-  the plant and the series, which ``tests/test_batch.py`` holds against the
-  compiled loop and against ``simulate``.
+- ``"numba"`` (``None``, the default): compiled, the law's arithmetic
+  inlined into it. The first call in a process compiles the loop, or loads it
+  from numba's disk cache, before the loop is timed;
+- ``"numpy"``: the same functions as plain Python (on numpy arrays), far
+  slower: a check of the compiled code by another interpreter of its source
+  (``tests/test_batch.py``).
 
-``kernel=None`` is ``"numba"``.
+The loop has no per-step time: each step's ``step_time`` is its wall time
+divided by the number of steps.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,13 +43,11 @@ from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
-from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import IDEAL_PLANT
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
-from qpguide.util.arrays import sum_in_order
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "KERNELS", "MAX_BATCH_SAMPLES"]
@@ -67,7 +59,7 @@ RECORD_MODES = ("full", "metrics")
 what the metrics are computed from (:class:`BatchResult`)."""
 
 KERNELS = ("numpy", "numba")
-"""The implementations of :func:`simulate_batch` (``kernel=``; module docstring)."""
+"""Who runs the loop of :func:`simulate_batch` (``kernel=``; module docstring)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
 """Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
@@ -251,9 +243,9 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
     kernel : {"numba", "numpy"}, optional
-        The loop (module docstring): ``"numba"`` (``None``, the default), the
-        compiled loop (``step_time`` is its wall time per step); ``"numpy"``,
-        the loop in numpy over the batch (the same results, bit for bit).
+        Who runs the loop (module docstring): ``"numba"`` (``None``, the
+        default) compiles it; ``"numpy"`` runs it as plain Python (the same
+        results, bit for bit, far slower).
 
     Returns
     -------
@@ -307,11 +299,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                    twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
                    capacities=np.empty((n, 4, B)))
         out["pose"][0] = P.T
-    if which == "numba":
-        step_time, (x, y, phi) = _run_compiled(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot,
-                                               n, dt, P, full, out)
-    else:
-        step_time, (x, y, phi) = _run_numpy(law, refs, n, dt, P, full, out)
+    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot, n, dt,
+                                       P, full, out, which == "numba")
     e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
     e_phi[n] = wrap_angles(ref_phi[n] - phi)
     series: dict[str, Array] = {}
@@ -327,56 +316,11 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         _series=series, kernel=which)
 
 
-def _run_numpy(law: BatchLaw, refs: list[RefSample], n: int, dt: float, P: Array, full: bool,
-               out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The reference loop: :class:`BatchLaw` over the batch, step by step.
-
-    Returns each step's command time and the final poses.
-    """
-    robot = law.controller.robot
-    N = robot.n_wheels
-    B = P.shape[0]
-    x, y, phi = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
-    e_r, e_phi, load, saturated = out["e_r"], out["e_phi"], out["load"], out["saturated"]
-    change_load, change_peak = out["change_load"], out["change_peak"]
-    if full:
-        pose, qdot_cmd, twist = out["pose"], out["qdot_cmd"], out["twist"]
-        weights, capacities = out["weights"], out["capacities"]
-    step_time = np.empty(n)
-    qmax = law.qmax
-    Jp = robot.J_pinv
-    q_prev = np.zeros((N, B))
-    clock = time.perf_counter
-
-    for k in range(n):
-        t0 = clock()
-        cmd = law.command(k * dt, x, y, phi, refs[k])
-        step_time[k] = clock() - t0
-        q = cmd.qdot
-        e_r[k] = np.hypot(cmd.ex, cmd.ey)  # the errors of the true pose at t_k
-        e_phi[k] = cmd.e_phi
-        xi = twists(Jp, q)  # summed as the kinematic plant sums it
-        load[k] = (np.abs(q) / qmax).max(axis=0)
-        dq = np.abs(q - q_prev)
-        change_load[k] = sum_in_order(dq / qmax) / N
-        change_peak[k] = dq.max(axis=0)
-        saturated[k] = cmd.saturated
-        q_prev = q
-        if full:
-            qdot_cmd[k] = q
-            twist[k] = xi
-            weights[k], capacities[k] = cmd.weights, cmd.capacities
-        x, y, phi = integrate_poses(x, y, phi, xi[0], xi[1], xi[2], dt, cmd.cos_phi,
-                                    cmd.sin_phi)
-        if full:
-            pose[k + 1, 0], pose[k + 1, 1], pose[k + 1, 2] = x, y, phi
-    return step_time, (x, y, phi)
-
-
-def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
-                  ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
-                  out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The compiled loop (:mod:`qpguide.sim.batch_kernel`), with the numpy path's errors.
+def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
+              ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
+              out: dict[str, Any], compile_loop: bool
+              ) -> tuple[Array, tuple[Array, Array, Array]]:
+    """The loop of :mod:`qpguide.sim.batch_kernel`, compiled or as plain Python.
 
     Returns each step's share of the loop's wall time (compiling or loading the loop
     excluded) and the final poses.
@@ -385,13 +329,13 @@ def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: 
 
     robot = law.controller.robot
     ref = np.column_stack([ref_r, ref_rdot, ref_phi, ref_phidot])
-    # the numpy path refuses the first non-finite reference sample when it reaches it:
-    # run up to it, and raise its error unless a command overflowed before
+    # the first non-finite reference sample is refused when the loop reaches it: run up
+    # to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)
     final, bad_step, bad_run, wall = batch_kernel.run(
         law.kernel, law.position_first, ref, stop, dt, P,
         (law.k11, law.k12, law.k22, law.kphi, law.c1), robot.J, robot.J_pinv,
-        np.asarray(robot.qdot_max, dtype=float), full, out)
+        np.asarray(robot.qdot_max, dtype=float), full, out, compile_loop)
     if bad_step >= 0:
         raise overflow_error(bad_run)
     if stop < n:

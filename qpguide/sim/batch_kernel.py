@@ -103,7 +103,9 @@ def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
                         bad_step, bad_run = k, i
                     refused = True
                     break
-                e_r[k, i] = math.hypot(ex, ey)  # the errors of the true pose at t_k
+                # the errors of the true pose at t_k; np.hypot, the C library's in either
+                # interpreter (Python's math.hypot rounds otherwise on some arguments)
+                e_r[k, i] = np.hypot(ex, ey)
                 e_phi[k, i] = eph
                 # J^+ q, summed in wheel order (twists / twist_map)
                 q0 = ws[ROW_Q, 0]
@@ -168,8 +170,8 @@ def loop_for(law: Any) -> Any:
 
 def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
-        J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]]
-        ) -> tuple[Array, int, int, float]:
+        J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]],
+        compile_loop: bool = True) -> tuple[Array, int, int, float]:
     """:func:`closed_loop` on writable C-contiguous float64 copies of the inputs.
 
     Copies, so that every call has the one signature that is compiled and
@@ -194,6 +196,8 @@ def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         ``change_peak`` and, with ``full``, ``pose``, ``qdot_cmd``, ``twist``,
         ``weights``, ``capacities`` (as :func:`~qpguide.sim.batch.simulate_batch`
         allocates them), written in place.
+    compile_loop : bool
+        Run the compiled loop, or the same functions as plain Python.
 
     Returns
     -------
@@ -217,7 +221,8 @@ def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         out["saturated"], out["change_load"], out["change_peak"], out.get("pose", empty3),
         out.get("qdot_cmd", empty3), out.get("twist", empty3), out.get("weights", empty3),
         out.get("capacities", empty3), BLOCK)
-    loop, first = loop_for(law), bool(position_first)
+    first = bool(position_first)
+    loop = loop_for(law) if compile_loop else specialise(closed_loop, law_command=law)
     loop(first, args[0], 0, *args[2:])  # compiles or loads: not timed
     t0 = time.perf_counter()
     bad_step, bad_run = loop(first, *args)

@@ -117,6 +117,13 @@ def _callees(fn: Any) -> Iterator[tuple[str, Any]]:
             yield name, g[name]
 
 
+def _frozen(fn: Any) -> Iterator[tuple[str, Any]]:
+    """``(name, value)`` of the globals and closure variables ``fn`` refers to."""
+    yield from _callees(fn)
+    cells = fn.__closure__ or ()
+    yield from zip(fn.__code__.co_freevars, (c.cell_contents for c in cells), strict=True)
+
+
 def digest(fn: Callable[..., Any]) -> str:
     """What compiling ``fn`` depends on, as a hex digest (module docstring).
 
@@ -146,7 +153,7 @@ def digest(fn: Callable[..., Any]) -> str:
             if isinstance(c, types.CodeType):
                 h.update(marshal.dumps(c.co_code))
                 h.update(repr(c.co_consts).encode())
-        for name, value in _callees(f):
+        for name, value in _frozen(f):
             if value in _KERNELS:
                 visit(value)
             elif isinstance(value, bool | int | float | str | tuple):
