@@ -123,8 +123,7 @@ class RunMetrics:
     cmd_time_median, cmd_time_p99 : float
         Wall time per ``command`` call [s]. For a run of a batch
         (:func:`~qpguide.sim.batch.simulate_batch`), its share of the batch's
-        time per step: with the numpy path, of the batched command; with the
-        compiled kernel, of the whole step (command, plant step and the
+        time per step, of the whole step (command, plant step and the
         metrics' series), the same at every step, so both are equal.
     fallbacks : int
         Solver fallbacks.

@@ -20,7 +20,8 @@ eqs. (38)-(41) for position priority and (47)-(50) for heading priority::
 
 as body twists (each task is ``J`` times a twist with only translational or
 only rotational components) together with their infinity norms in units of
-each wheel's limit. Subclasses only decide the task weights.
+each wheel's limit. A closed-form law weights them in its own per-run
+function (:attr:`TaskGuidance.kernel`, ``docs/guide/kernels.md``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
-"""The compiled closed loop of :func:`~qpguide.sim.batch.simulate_batch` (numba).
+"""The closed loop of :func:`~qpguide.sim.batch.simulate_batch`, compiled by numba.
 
-``simulate_batch(..., kernel="numba")`` (the default) runs here: one compiled
-function advances every run of the batch through every step. Per step and per
-run it does what the numpy path (:class:`~qpguide.guidance.batch.BatchLaw` and
-``simulate_batch``'s loop) does, operation for operation:
+One function, :func:`closed_loop`, advances every run of the batch through
+every step; per step and per run it does what :func:`~qpguide.sim.simulate.simulate`
+on the kinematic plant does, operation for operation:
 
 - the law's command from the true pose and the reference sample of the step,
   :func:`~qpguide.guidance.batch.run_command` with the law's own kernel (the
@@ -18,17 +17,17 @@ run it does what the numpy path (:class:`~qpguide.guidance.batch.BatchLaw` and
   ``full``, the pose, ``qdot_cmd``, the twist and the (4, B) weights and
   capacities.
 
-The loop is one source, :func:`closed_loop`, specialised per law
-(:func:`~qpguide.util.jit.specialise`: the law's kernel is inlined into its
-own loop) and compiled by :func:`~qpguide.util.jit.compiled`, cached on disk
-and keyed by the digest of everything it inlines.
+The loop is specialised per law (:func:`~qpguide.util.jit.specialise`: the
+law's kernel is inlined into its own loop) and compiled by
+:func:`~qpguide.util.jit.compiled`, cached on disk and keyed by the digest of
+everything it inlines (``kernel="numba"``); ``kernel="numpy"`` runs the same
+functions as plain Python.
 
 The loop runs the batch in blocks of :data:`BLOCK` runs, each block through
 every step, run by run within a step (the series are stored time first, one
 column per run, so a step's writes are contiguous within a block), on one
 core. A command that is not finite (the arithmetic overflowed) stops the loop;
-:func:`run` returns the step and the run, and the caller raises the numpy
-path's error.
+:func:`run` returns the step and the run, and the caller raises the error.
 """
 
 from __future__ import annotations
@@ -75,8 +74,8 @@ def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
     -------
     (step, run)
         ``(-1, -1)``, or the first step at which a command is not finite and,
-        within it, the first such run (as the numpy path, step by step over
-        the whole batch, meets it). The poses and series are then partial.
+        within it, the first such run (as a loop step by step over the whole
+        batch meets it). The poses and series are then partial.
     """
     B = x.size
     N = qmax.size

@@ -145,14 +145,8 @@ def digest(fn: Callable[..., Any]) -> str:
         if id(f) in seen:
             return
         seen.add(id(f))
-        code = f.__code__
         h.update(f"{f.__module__}.{f.__qualname__}".encode())
-        h.update(marshal.dumps(code.co_code))
-        h.update(repr([c for c in code.co_consts if not isinstance(c, types.CodeType)]).encode())
-        for c in code.co_consts:
-            if isinstance(c, types.CodeType):
-                h.update(marshal.dumps(c.co_code))
-                h.update(repr(c.co_consts).encode())
+        h.update(marshal.dumps(f.__code__))  # bytecode, names, constants, nested code
         for name, value in _frozen(f):
             if value in _KERNELS:
                 visit(value)
@@ -214,7 +208,7 @@ def _entry_template() -> Callable[..., Any]:
     source_digest = ""
 
     def entry(*args: Any) -> Any:
-        if source_digest == "":  # never: the digest only keys numba's cache (module docstring)
+        if source_digest == "":  # (always false: the digest is there to key numba's cache)
             return _target(*args)  # type: ignore[name-defined]  # noqa: F821
         return _target(*args)  # type: ignore[name-defined]  # noqa: F821
 
