@@ -233,6 +233,8 @@ def test_the_first_overflow_in_time_is_reported(monkeypatch, block) -> None:
                                                 starts[:3], kernel, kr=kr[:3])
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_non_finite_reference_is_refused_by_both_kernels() -> None:
     """A reference sample that turns NaN: the same error at the same instant; an overflow
     at an earlier step is reported first."""

@@ -31,7 +31,6 @@ a stale load.
 from __future__ import annotations
 
 import hashlib
-import marshal
 import types
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
@@ -124,6 +123,18 @@ def _frozen(fn: Any) -> Iterator[tuple[str, Any]]:
     yield from zip(fn.__code__.co_freevars, (c.cell_contents for c in cells), strict=True)
 
 
+def _hash_code(h: Any, code: types.CodeType) -> None:
+    """Bytecode, names and constants of ``code`` and of the code nested in it (not
+    ``marshal.dumps``, whose output depends on reference counts)."""
+    h.update(code.co_code)
+    h.update(repr((code.co_names, code.co_freevars, code.co_argcount)).encode())
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _hash_code(h, const)
+        else:
+            h.update(repr(const).encode())
+
+
 def digest(fn: Callable[..., Any]) -> str:
     """What compiling ``fn`` depends on, as a hex digest (module docstring).
 
@@ -146,7 +157,7 @@ def digest(fn: Callable[..., Any]) -> str:
             return
         seen.add(id(f))
         h.update(f"{f.__module__}.{f.__qualname__}".encode())
-        h.update(marshal.dumps(f.__code__))  # bytecode, names, constants, nested code
+        _hash_code(h, f.__code__)
         for name, value in _frozen(f):
             if value in _KERNELS:
                 visit(value)
