@@ -359,6 +359,10 @@ class TaskGuidance(GuidanceLaw):
             ref.phidot, k11, k12, k22, self.heading_task.kphi)
         return (pffx, pffy, pfbx, pfby, wff, wfb, c, s)
 
+    def _wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
+        """``J [vx, vy, w]`` [rad/s]."""
+        return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
+
     def _translation_norm(self, bx: float, by: float) -> float:
         """``||J_n,l [bx, by]||_inf`` in units of the wheel limits."""
         return float(translation_norm(self._ws, self._n, bx, by))

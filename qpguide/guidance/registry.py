@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
+from qpguide.roles import EXACT_SCALING, OPTIMAL_REFERENCES, PAPER_LAW
 
 __all__ = ["make_controller", "register", "available_controllers", "controller_class",
            "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW",
@@ -32,18 +33,9 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "lexqp": "qpguide.guidance.lexqp.controller:LexQPGuidance",
     "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
 }
-"""The laws qpguide ships: name -> ``"module:Class"``."""
-
-PAPER_LAW = "sigma"
-"""The paper's closed-form law, eqs. (31)-(34): what the studies and the report judge."""
-
-EXACT_SCALING = "exact"
-"""The exact sequential scaling with the paper's tasks: how much of the bound ``PAPER_LAW``
-leaves unused, step by step."""
-
-OPTIMAL_REFERENCES = ("lexqp", "mpc")
-"""The laws that solve an optimisation problem: the references ``PAPER_LAW`` is judged
-against."""
+"""The laws qpguide ships: name -> ``"module:Class"``; the parts three of them play in
+the studies are :data:`PAPER_LAW`, :data:`EXACT_SCALING` and :data:`OPTIMAL_REFERENCES`
+(:mod:`qpguide.roles`)."""
 
 _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from qpguide.guidance import registry
 from qpguide.metrics import TRIVIAL
 from qpguide.reporting.findings import decoupling_findings, slipping_runs
 from qpguide.reporting.style import variant_name
@@ -35,15 +34,13 @@ from qpguide.reporting.tables import (
     traction_exceeded,
     variant,
 )
-from qpguide.sim.plants import IDEAL_PLANT
+from qpguide.roles import EXACT_SCALING, IDEAL_PLANT, OPTIMAL_REFERENCES, PAPER_LAW
 
 __all__ = ["HeadlineLine", "Headline", "headline", "experiment_sentences", "summary_findings"]
 
 Row = dict[str, Any]
 
-OPTIMAL_REFERENCES = registry.OPTIMAL_REFERENCES
-"""Controllers that solve an optimisation problem: the references ``sigma`` is judged against."""
-SIGMA, EXACT = registry.PAPER_LAW, registry.EXACT_SCALING
+SIGMA, EXACT = PAPER_LAW, EXACT_SCALING
 
 
 @dataclass(frozen=True)

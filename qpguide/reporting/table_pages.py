@@ -9,12 +9,12 @@ from collections.abc import Iterator, Sequence
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 
-from qpguide.guidance.registry import PAPER_LAW
 from qpguide.reporting import tables as tb
 from qpguide.reporting.findings import findings
 from qpguide.reporting.layout import footer, page, tolerances
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import style_table_cells
+from qpguide.roles import PAPER_LAW
 
 __all__ = ["tables_pages", "findings_pages"]
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.robot.model import Robot
+from qpguide.roles import IDEAL_PLANT
 from qpguide.sim.plants.base import Plant, PlantRun
 
 __all__ = ["PLANTS", "IDEAL_PLANT", "Plant", "PlantRun", "make_plant", "plant_class",
@@ -29,10 +30,6 @@ PLANTS: dict[str, str] = {
     "mujoco": "qpguide.sim.plants.mujoco_:MujocoPlant",
 }
 """Plant name -> ``"module:Class"``."""
-
-IDEAL_PLANT = "kinematic"
-"""The plant whose wheels realise every command at once: the one ``simulate_batch`` runs,
-and the one the motor-driven plants are compared with."""
 
 
 def plant_class(name: str) -> type[Plant]:
