@@ -172,7 +172,8 @@ class RunMetrics:
     peak_wheel_accel: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
-        """The fields by name (``dataclasses.asdict`` without its deep copies: 10x faster)."""
+        """The fields by name (``dataclasses.asdict`` without its deep copies: the values
+        are immutable floats and strings)."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 

@@ -125,8 +125,8 @@ def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
     ``vx = P[0, 0] q_0 + P[0, 1] q_1 + ...`` left to right, with no fused
     multiply-add, so that :func:`twists` (its numpy form over a batch) gives
     the same bits; a BLAS product may fuse or reorder. The function is
-    generated once per matrix, unrolled (a quarter of a microsecond for
-    three wheels, half of ``J_pinv.dot``).
+    generated once per matrix, unrolled (called once per step of a run: a
+    call on a few floats, not an array product).
 
     Parameters
     ----------
@@ -147,7 +147,7 @@ def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
     scope: dict[str, Any] = dict(consts)
     exec(compile(src, "<qpguide.robot.kinematics.twist_map>", "exec"), scope)  # noqa: S102
     fn: Callable[[NDArray[np.float64]], tuple[float, float, float]] = scope["twist"]
-    if len(_TWIST_MAPS) < 256:  # one per robot of a study: generating one costs 60 us
+    if len(_TWIST_MAPS) < 256:  # one per robot of a study, generated once
         _TWIST_MAPS[key] = fn
     return fn
 

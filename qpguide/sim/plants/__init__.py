@@ -56,7 +56,7 @@ def plant_options(name: str) -> tuple[str, ...]:
     return _constructor_options(plant_class(name))
 
 
-@functools.cache  # a class's signature does not change; inspecting it costs 0.1 ms a run
+@functools.cache  # a class's signature does not change: inspect it once, not every run
 def _constructor_options(cls: type[Plant]) -> tuple[str, ...]:
     out: list[str] = []
     for c in cls.__mro__:
