@@ -18,10 +18,11 @@ from numpy.typing import ArrayLike
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
+from qpguide.roles import EXACT_SCALING, OPTIMAL_REFERENCES, PAPER_LAW
 
 __all__ = ["make_controller", "register", "available_controllers", "controller_class",
-           "controller_options",
-           "BUILTIN_CONTROLLERS"]
+           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW",
+           "EXACT_SCALING", "OPTIMAL_REFERENCES"]
 
 BUILTIN_CONTROLLERS: dict[str, str] = {
     "unsaturated": "qpguide.guidance.baselines:UnsaturatedGuidance",
@@ -32,7 +33,9 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "lexqp": "qpguide.guidance.lexqp.controller:LexQPGuidance",
     "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
 }
-"""The laws qpguide ships: name -> ``"module:Class"``."""
+"""The laws qpguide ships: name -> ``"module:Class"``; the parts three of them play in
+the studies are :data:`PAPER_LAW`, :data:`EXACT_SCALING` and :data:`OPTIMAL_REFERENCES`
+(:mod:`qpguide.roles`)."""
 
 _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
@@ -74,6 +77,16 @@ def controller_class(name: str) -> type[GuidanceLaw]:
         return _REGISTERED[name]()
     raise OptionError(f"unknown controller {name!r}; available: "
                       f"{', '.join(available_controllers())}")
+
+
+def batch_options(name: str) -> tuple[str, ...] | None:
+    """The options a batch of controller ``name`` may set per run, or ``None`` if the law
+    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`).
+
+    A run of ``name`` with an option outside these (``exact`` with ``a_max``)
+    is run alone.
+    """
+    return controller_class(name).batched_options()
 
 
 def controller_options(name: str) -> tuple[str, ...]:

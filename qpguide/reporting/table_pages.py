@@ -14,6 +14,7 @@ from qpguide.reporting.findings import findings
 from qpguide.reporting.layout import footer, page, tolerances
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import style_table_cells
+from qpguide.roles import PAPER_LAW
 
 __all__ = ["tables_pages", "findings_pages"]
 
@@ -91,7 +92,7 @@ def gap_pages(res: Results) -> Iterator[Figure]:
     """
     items = []
     for r in res.rows:
-        if r.get("controller") != "sigma" or r.get("status") != "ok":
+        if r.get("controller") != PAPER_LAW or r.get("status") != "ok":
             continue
         gap = res.record(str(r["run_id"])).get("gap")
         if gap and "text" in gap:

@@ -1,6 +1,6 @@
 """Many closed-loop runs at once: :func:`simulate_batch`.
 
-``B`` runs of one closed-form law (:data:`~qpguide.guidance.batch.BATCHABLE`)
+``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`)
 on the kinematic plant, from ``B`` start poses and optionally with ``B``
 sets of gains, advance together: every guidance step is a handful of numpy
 operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
@@ -8,33 +8,30 @@ equals :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
 (``tests/test_batch.py``): the loop is the same as there, the law
 sees the true pose at ``t_k``, the command is held over the step, the body
 twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
-exactly under it (:func:`~qpguide.robot.kinematics.integrate_poses`).
+exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`).
 
 The reference is sampled once per guidance instant for the whole batch.
 ``solve_time`` of every run is the batch's command time of the step divided
 by ``B`` (the cost per run; no single run's command is timed alone).
 
-Two kernels (``kernel=``) compute the same runs:
+Every run's command is the law's own per-run arithmetic, the function the
+controller runs alone (:func:`~qpguide.guidance.batch.run_command`), inside
+one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`). ``kernel=``
+says who runs that loop, with the same results bit for bit:
 
-- ``"numpy"``: the loop below, over :class:`~qpguide.guidance.batch.BatchLaw`;
-  the reference implementation, always available;
-- ``"numba"``: one compiled loop over steps and runs
-  (:mod:`qpguide.sim.batch_kernel`, with the per-run arithmetic of
-  :mod:`qpguide.guidance.compiled`), several times faster (``qpguide bench
-  batch``); it needs numba (``pip install 'qpguide[fast]'``). Its results are
-  those of the numpy path bit for bit (``tests/test_batch_kernel.py``).
-  A compiled loop has no per-step time: each step's ``step_time`` is the
-  loop's wall time divided by the number of steps. The first call in a
-  process compiles the loop (a few seconds), or loads it from numba's disk
-  cache (a few tenths), before the loop is timed.
+- ``"numba"`` (``None``, the default): compiled, the law's arithmetic
+  inlined into it. The first call in a process compiles the loop, or loads it
+  from numba's disk cache, before the loop is timed;
+- ``"numpy"``: the same functions as plain Python (on numpy arrays), far
+  slower: a check of the compiled code by another interpreter of its source
+  (``tests/test_batch.py``).
 
-``kernel=None`` (the default) takes ``"numba"`` where numba is installed and
-``"numpy"`` otherwise.
+The loop has no per-step time: each step's ``step_time`` is its wall time
+divided by the number of steps.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,14 +41,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
-from qpguide.guidance.batch import BatchLaw
+from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
-from qpguide.robot.kinematics import integrate_poses, twists
 from qpguide.robot.model import Robot
+from qpguide.sim.plants import IDEAL_PLANT
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
-from qpguide.util.arrays import sum_in_order
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "KERNELS", "MAX_BATCH_SAMPLES"]
@@ -63,7 +59,7 @@ RECORD_MODES = ("full", "metrics")
 what the metrics are computed from (:class:`BatchResult`)."""
 
 KERNELS = ("numpy", "numba")
-"""The implementations of :func:`simulate_batch` (``kernel=``; module docstring)."""
+"""Who runs the loop of :func:`simulate_batch` (``kernel=``; module docstring)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
 """Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
@@ -157,7 +153,7 @@ class BatchResult:
             "priority": controller.priority if controller.uses_priority else "none",
             "dt": float(self.t[1] - self.t[0]),
             "controller_options": jsonable(options),
-            "plant": "kinematic",
+            "plant": IDEAL_PLANT,
             "batch_size": n,
         }
         return SimResult(
@@ -198,17 +194,8 @@ def _kernel(kernel: str | None) -> str:
     """The kernel ``kernel=`` selects (module docstring)."""
     if kernel is not None and kernel not in KERNELS:
         raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
-                          f"{', '.join(KERNELS)}, or None (numba where installed)")
-    if kernel == "numpy":
-        return kernel
-    from qpguide.guidance import compiled  # imports numba where installed
-
-    if compiled.available():
-        return "numba"
-    if kernel == "numba":
-        raise OptionError("kernel='numba' needs numba, which is not installed: "
-                          "pip install 'qpguide[fast]' (or kernel='numpy')")
-    return "numpy"
+                          f"{', '.join(KERNELS)}, or None (numba)")
+    return kernel or "numba"
 
 
 def _reference_error(dt: float, ref: Array, n: int) -> int:
@@ -220,13 +207,6 @@ def _reference_error(dt: float, ref: Array, n: int) -> int:
     s0 = t + ref[:n, 0] + ref[:n, 1] + ref[:n, 2] + ref[:n, 3] + ref[:n, 4] + ref[:n, 5]
     bad = np.flatnonzero(~np.isfinite(s0))
     return int(bad[0]) if bad.size else n
-
-
-def _overflow(run: int) -> NonFiniteInputError:
-    """:meth:`BatchLaw.command`'s error for run ``run``'s non-finite command."""
-    return NonFiniteInputError(f"non-finite command of run {run} of the batch: the inputs "
-                               "are finite but the command overflows: check the start "
-                               "poses and the reference")
 
 
 def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
@@ -241,8 +221,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     robot : Robot
         The plant's robot (and the controller's).
     controller : GuidanceLaw
-        A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its kind,
-        priority, gains and ``c1`` (where the batch gives none).
+        A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its
+        kernel, priority, gains and ``c1`` (where the batch gives none).
     reference : callable
         ``t -> RefSample``, shared by every run.
     poses0 : (B, 3) array_like
@@ -262,12 +242,10 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
         steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
-    kernel : {"numpy", "numba"}, optional
-        The implementation (module docstring): ``"numpy"``, the reference;
-        ``"numba"``, the compiled loop (the same results, bit for bit,
-        several times faster; ``step_time`` is its wall time per step).
-        ``None`` (default): ``"numba"`` where numba is installed, else
-        ``"numpy"``.
+    kernel : {"numba", "numpy"}, optional
+        Who runs the loop (module docstring): ``"numba"`` (``None``, the
+        default) compiles it; ``"numpy"`` runs it as plain Python (the same
+        results, bit for bit, far slower).
 
     Returns
     -------
@@ -277,8 +255,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     ------
     OptionError
         A law without a batched form, gains of the wrong shape, a bad step,
-        duration, ``record`` or ``kernel``, ``kernel="numba"`` without numba,
-        or the controller built for another robot.
+        duration, ``record`` or ``kernel``, or the controller built for another
+        robot.
     NonFiniteInputError
         A non-finite start pose or reference sample, or a command that
         overflows (the same error from either kernel).
@@ -321,11 +299,8 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                    twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
                    capacities=np.empty((n, 4, B)))
         out["pose"][0] = P.T
-    if which == "numba":
-        step_time, (x, y, phi) = _run_compiled(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot,
-                                               n, dt, P, full, out)
-    else:
-        step_time, (x, y, phi) = _run_numpy(law, refs, n, dt, P, full, out)
+    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot, n, dt,
+                                       P, full, out, which == "numba")
     e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
     e_phi[n] = wrap_angles(ref_phi[n] - phi)
     series: dict[str, Array] = {}
@@ -341,56 +316,11 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         _series=series, kernel=which)
 
 
-def _run_numpy(law: BatchLaw, refs: list[RefSample], n: int, dt: float, P: Array, full: bool,
-               out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The reference loop: :class:`BatchLaw` over the batch, step by step.
-
-    Returns each step's command time and the final poses.
-    """
-    robot = law.controller.robot
-    N = robot.n_wheels
-    B = P.shape[0]
-    x, y, phi = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
-    e_r, e_phi, load, saturated = out["e_r"], out["e_phi"], out["load"], out["saturated"]
-    change_load, change_peak = out["change_load"], out["change_peak"]
-    if full:
-        pose, qdot_cmd, twist = out["pose"], out["qdot_cmd"], out["twist"]
-        weights, capacities = out["weights"], out["capacities"]
-    step_time = np.empty(n)
-    qmax = law.qmax
-    Jp = robot.J_pinv
-    q_prev = np.zeros((N, B))
-    clock = time.perf_counter
-
-    for k in range(n):
-        t0 = clock()
-        cmd = law.command(k * dt, x, y, phi, refs[k])
-        step_time[k] = clock() - t0
-        q = cmd.qdot
-        e_r[k] = np.hypot(cmd.ex, cmd.ey)  # the errors of the true pose at t_k
-        e_phi[k] = cmd.e_phi
-        xi = twists(Jp, q)  # summed as the kinematic plant sums it
-        load[k] = (np.abs(q) / qmax).max(axis=0)
-        dq = np.abs(q - q_prev)
-        change_load[k] = sum_in_order(dq / qmax) / N
-        change_peak[k] = dq.max(axis=0)
-        saturated[k] = cmd.saturated
-        q_prev = q
-        if full:
-            qdot_cmd[k] = q
-            twist[k] = xi
-            weights[k], capacities[k] = cmd.weights_and_capacities
-        x, y, phi = integrate_poses(x, y, phi, xi[0], xi[1], xi[2], dt, cmd.cos_phi,
-                                    cmd.sin_phi)
-        if full:
-            pose[k + 1, 0], pose[k + 1, 1], pose[k + 1, 2] = x, y, phi
-    return step_time, (x, y, phi)
-
-
-def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
-                  ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
-                  out: dict[str, Any]) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The compiled loop (:mod:`qpguide.sim.batch_kernel`), with the numpy path's errors.
+def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
+              ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
+              out: dict[str, Any], compile_loop: bool
+              ) -> tuple[Array, tuple[Array, Array, Array]]:
+    """The loop of :mod:`qpguide.sim.batch_kernel`, compiled or as plain Python.
 
     Returns each step's share of the loop's wall time (compiling or loading the loop
     excluded) and the final poses.
@@ -399,16 +329,15 @@ def _run_compiled(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: 
 
     robot = law.controller.robot
     ref = np.column_stack([ref_r, ref_rdot, ref_phi, ref_phidot])
-    # the numpy path refuses the first non-finite reference sample when it reaches it:
-    # run up to it, and raise its error unless a command overflowed before
+    # the first non-finite reference sample is refused when the loop reaches it: run up
+    # to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)
-    c1 = law.c1 if law.kind in ("sigma", "exact") else np.ones(P.shape[0])
     final, bad_step, bad_run, wall = batch_kernel.run(
-        law.kind, law.position_first, ref, stop, dt, P,
-        (law.k11, law.k12, law.k22, law.kphi, c1), robot.J, robot.J_pinv,
-        np.asarray(robot.qdot_max, dtype=float), full, out)
+        law.kernel, law.position_first, ref, stop, dt, P,
+        (law.k11, law.k12, law.k22, law.kphi, law.c1), robot.J, robot.J_pinv,
+        np.asarray(robot.qdot_max, dtype=float), full, out, compile_loop)
     if bad_step >= 0:
-        raise _overflow(bad_run)
+        raise overflow_error(bad_run)
     if stop < n:
         t, s = stop * dt, refs[stop]
         raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(s)}; "

@@ -18,9 +18,11 @@ from typing import Any
 
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.robot.model import Robot
+from qpguide.roles import IDEAL_PLANT
 from qpguide.sim.plants.base import Plant, PlantRun
 
-__all__ = ["PLANTS", "Plant", "PlantRun", "make_plant", "plant_class", "plant_options"]
+__all__ = ["PLANTS", "IDEAL_PLANT", "Plant", "PlantRun", "make_plant", "plant_class",
+           "plant_options"]
 
 PLANTS: dict[str, str] = {
     "kinematic": "qpguide.sim.plants.kinematic:KinematicPlant",
@@ -54,7 +56,7 @@ def plant_options(name: str) -> tuple[str, ...]:
     return _constructor_options(plant_class(name))
 
 
-@functools.cache  # a class's signature does not change; inspecting it costs 0.1 ms a run
+@functools.cache  # a class's signature does not change: inspect it once, not every run
 def _constructor_options(cls: type[Plant]) -> tuple[str, ...]:
     out: list[str] = []
     for c in cls.__mro__:
