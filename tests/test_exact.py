@@ -8,7 +8,7 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
@@ -120,6 +120,8 @@ def test_exact_weights_dominate_sigma_and_both_keep_the_bound(
 @settings(max_examples=100, deadline=None)
 @given(robots(), poses(), references(), st.floats(0, 20), gains, gains,
        st.sampled_from(PRIORITIES), st.sampled_from([1.0, 0.7]))
+@example(volksbot(), (-1.424, 2.114, -2.5548866058981376e-05), paper_reference(), 9.127, 2.0,
+         2.0, "position", 1.0)
 def test_exact_agrees_with_a_sequence_of_osqp_qps_and_of_lps(
         robot: Robot, pose: tuple[float, float, float], ref: Reference, t: float, kr: float,
         kphi: float, priority: str, c1: float) -> None:
@@ -150,16 +152,14 @@ def test_exact_agrees_with_a_sequence_of_osqp_qps_and_of_lps(
                                np.array(sequential_lps(tasks, c1)) * norms, atol=1e-9)
     np.testing.assert_allclose(q, np.array(c.weights) @ (tasks * robot.qdot_max),
                                atol=1e-9 * float(robot.qdot_max.max()))
-    w, _ = exact_weights([list(v) for v in tasks], c1)
-    # The same weights from the numpy transcription of the tasks, where a weight is
-    # determined: a task below 1e-12 of the limit (e.g. a feed-forward of 1e-80 m/s) may
-    # round to 0 in one transcription and not in the other, and its weight is then set by
-    # rounding alone; what it puts on the wheels agrees either way.
-    determined = norms > 1e-12
-    np.testing.assert_allclose(np.array(w)[determined], np.array(c.weights)[determined],
-                               rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.array(w) * norms, np.array(c.weights) * norms, rtol=0,
-                               atol=1e-12)
+    # The ratio test on the law's own tasks gives the law's weights to the bit; the tasks
+    # agree with the numpy transcription to rounding. (Weights from the transcription's
+    # tasks may not: a task held back by a wheel at the bound gets the rounding residue
+    # of that wheel divided by its entry, e.g. 3.8e-12 against 0 in the @example.)
+    own = c.task_vectors(c.task_terms(t, pose, ref))
+    np.testing.assert_allclose(np.array(own), tasks, rtol=1e-12,
+                               atol=1e-15 * (1.0 + float(np.abs(tasks).max())))
+    assert exact_weights(own, c1)[0] == c.weights
 
 
 @settings(max_examples=200, deadline=None)
