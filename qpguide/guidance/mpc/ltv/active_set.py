@@ -98,8 +98,8 @@ def active_scale(y: Array) -> float:
 
 def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
                         hi: Array, upper: Index, lower: Index, scale: float | None,
-                        corrections: int = 0, *, equality: Index | None = None
-                        ) -> tuple[Array, Array] | None:
+                        corrections: int = 0, *, equality: Index | None = None,
+                        compiled: bool = False) -> tuple[Array, Array] | None:
     """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
 
     Parameters
@@ -123,6 +123,10 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
         returned, so this changes how often, never what, is accepted.
     equality : (m,) bool array, optional
         The equality rows; default ``lo == hi``.
+    compiled : bool
+        Each pass by :func:`.compiled.kkt_iteration` (numba; the same
+        arithmetic and the same LAPACK routine, without numpy's per-call
+        overhead), a singular banded system by SuperLU as here.
 
     Returns
     -------
@@ -136,6 +140,16 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     tol = 1e-9 * (1.0 + np.abs(hi))
     for _ in range(corrections + 1):
         act = eq | upper | lower
+        if compiled:
+            out = _compiled_pass(patterns, Pv, q, Ax, lo, hi, eq, upper, lower, scale, act)
+            if out is not None:
+                if not out[0]:
+                    return None
+                if out[1] is None:
+                    return out[2], out[3]
+                upper, lower = out[2], out[3]
+                continue
+            # The banded LU found the system singular: this pass as below, by SuperLU.
         actf = act.astype(float)
         values = patterns.kkt_values(Pv, Ax, actf)
         rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
@@ -154,6 +168,37 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
             return z, lam
         upper = (upper & ~drop_upper) | above
         lower = (lower & ~drop_lower) | below
+    return None
+
+
+def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
+                   hi: Array, eq: Index, upper: Index, lower: Index, scale: float | None,
+                   act: Index) -> tuple[bool, Any, Array, Array] | None:
+    """One pass of :func:`active_set_solution` by :func:`.compiled.kkt_iteration`.
+
+    ``(False, ...)``: no solution; ``(True, None, z, lam)``: the optimum;
+    ``(True, True, upper, lower)``: the corrected set; None: the banded LU
+    found the system singular.
+    """
+    from qpguide.guidance.mpc.ltv import compiled
+
+    n = patterns.problem.n_z
+    band = patterns.band_system(act)
+    sol = np.empty(n + lo.size)
+    up, low = upper.copy(), lower.copy()
+    code = compiled.kkt_iteration(
+        Pv, Ax, q, lo, hi, eq, up, low, -1.0 if scale is None else scale, band.order,
+        band.entries, band.index, band.kl, band.ku, band.ld, patterns.K_perm,
+        patterns.P_strict, patterns.A_rows, patterns.A_cols, patterns.K_indices,
+        patterns.K_indptr, n, sol)
+    if code == compiled.ACCEPTED:
+        return True, None, sol[:n], sol[n:]
+    if code == compiled.CORRECTED:
+        return True, True, up, low
+    if code == compiled.REJECTED:
+        return False, None, up, low
+    if code < 0:  # an argument LAPACK refused: a bug, not a singular set
+        raise ValueError(f"gbsv: argument {-code} is illegal")
     return None
 
 

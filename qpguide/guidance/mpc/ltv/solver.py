@@ -55,9 +55,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpguide import validate
-from qpguide.errors import SolverError
+from qpguide.errors import OptionError, SolverError
 from qpguide.guidance.mpc.discretisation import Linearisation, linearise
 from qpguide.guidance.mpc.lexicographic import search_multiplier
+from qpguide.guidance.mpc.ltv import compiled
 from qpguide.guidance.mpc.ltv.active_set import (
     SHORTCUT_CORRECTIONS,
     ActiveSetResult,
@@ -137,6 +138,12 @@ class LTVSolver:
         """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcut = validate.boolean("solver_options.shortcut",
                                          settings.pop("shortcut", True))
+        self.compiled = validate.boolean("solver_options.compiled",
+                                         settings.pop("compiled", compiled.available()))
+        """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
+        if self.compiled and not compiled.available():
+            raise OptionError("solver_options.compiled: numba is not installed; install it "
+                              "(pip install 'qpguide[fast]') or drop compiled=True")
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
@@ -169,6 +176,7 @@ class LTVSolver:
         self._Gp: dict[str, Array] = {}
         self._Up = np.zeros(int(n_res[-1]))
         self._lin: Linearisation | None = None
+        self._terms = np.empty((12, 0))
         self._new_workspaces()
         self.mu = problem.priority_weight
         """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
@@ -230,13 +238,23 @@ class LTVSolver:
         t0 = time.perf_counter()
         h = pb.intervals
         ubar = request.guess
-        lin = linearise(request.pose, ubar, h, curvature=self.curvature)
-        xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
-        # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left side
-        # as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
-        d = xbar - np.einsum("kij,kj->ki", B, ubar)
-        d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
-        deq = d.ravel()
+        Ax: Array | None = None
+        if self.compiled:
+            traj, A, B, terms, deq, Ax = compiled.step_data(
+                np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
+                h, self.patterns.A_perm, self.patterns.constraint_values)
+            self._terms = terms
+            lin = Linearisation(traj[1:], traj[:-1], A, B,
+                                tuple(terms) if self.curvature else None)
+            xbar, starts = lin.poses, lin.starts
+        else:
+            lin = linearise(request.pose, ubar, h, curvature=self.curvature)
+            xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
+            # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left
+            # side as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
+            d = xbar - np.einsum("kij,kj->ki", B, ubar)
+            d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
+            deq = d.ravel()
         lo = np.concatenate([deq, request.lo])
         hi = np.concatenate([deq, request.hi])
         coefficients = None
@@ -249,7 +267,9 @@ class LTVSolver:
             off = self.patterns.n_eq + pb.decoupled_offset
             lo[off:], hi[off:] = rows.lo, rows.hi
             self._equality = self._dynamics_rows | (lo == hi)
-        Ax = self.patterns.A_values(A, B, coefficients)
+            Ax = None
+        if Ax is None:
+            Ax = self.patterns.A_values(A, B, coefficients)
         x_ws = pb.join(xbar, ubar)
         self._lin, self._z_nominal = lin, x_ws
         p = request.p
@@ -271,8 +291,16 @@ class LTVSolver:
             self._P_curv = self._q_curv = None
         else:
             assert self._lin is not None
-            self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
-                                                          self._z_nominal)
+            if self.compiled:
+                pat = self.patterns
+                Pc, qc, ok = compiled.curvature_step(
+                    self._terms, lam, pat.curvature_slots, pat.curvature_take,
+                    pat.curvature_index, pat.P_rows.size, self._z_nominal)
+            if self.compiled and ok:
+                self._P_curv, self._q_curv = Pc, qc
+            else:  # (LAPACK's eigensolver failed in a block: numpy raises LinAlgError)
+                self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
+                                                              self._z_nominal)
         q = self._q(weights, p)
         Pv = self._p_values(weights)
         left = self._remaining(limit, t0)
@@ -325,7 +353,8 @@ class LTVSolver:
             guess = (none, none)
         lo, hi = self._bounds
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, *guess, None,
-                                  SHORTCUT_CORRECTIONS, equality=self._equality)
+                                  SHORTCUT_CORRECTIONS, equality=self._equality,
+                                  compiled=self.compiled)
         if sol is None:
             return None
         z, lam = sol
@@ -345,7 +374,8 @@ class LTVSolver:
         scale = active_scale(y)
         eq = self._equality
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
-                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq)
+                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq,
+                                  compiled=self.compiled)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
@@ -383,7 +413,7 @@ class LTVSolver:
         tol = 1e-9 * (1.0 + np.abs(hi))
         sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
                                   (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
-                                  equality=eq)
+                                  equality=eq, compiled=self.compiled)
         if sol is not None:
             return ActiveSetResult(*sol)
         return ActiveSetResult(z, np.zeros(lo.size))

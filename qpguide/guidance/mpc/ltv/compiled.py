@@ -1,0 +1,416 @@
+"""The LTV MPC's per-step arithmetic compiled (numba), optional: same values, less overhead.
+
+A step of :class:`~.solver.LTVSolver` is a few dozen small numpy operations
+on arrays of ``O(H)`` entries; each costs its call overhead, not its
+arithmetic. This module does the same arithmetic in compiled loops:
+
+- :func:`step_data`: the nominal trajectory, the Jacobians and the curvature
+  terms of :func:`~qpguide.guidance.mpc.discretisation.linearise`, the
+  dynamics' right-hand side ``d_k`` and the values of ``A`` on its pattern
+  (:meth:`~.patterns.QPPatterns.A_values`);
+- :func:`curvature_step`: the eigen-clipped curvature of
+  :func:`~.curvature.curvature_values` and ``C zbar``;
+- :func:`kkt_iteration`: one pass of
+  :func:`~.active_set.active_set_solution`'s loop: the KKT values, the
+  banded LU (LAPACK ``dgbsv``, the very routine
+  :func:`~.active_set.kkt_solve` calls, reached through
+  ``scipy.linalg.cython_lapack``), the residual, feasibility and sign checks
+  and the corrected active set.
+
+The operations are those of the numpy code, in its order (no ``fastmath``:
+LLVM neither reorders nor fuses them; ``math.sin``, ``math.cos`` are the C
+library's, which numpy calls too), with two exceptions that change results
+by rounding only: sums of three products are summed left to right where
+``np.einsum`` may pair them, and the 4x4 eigendecompositions of the
+curvature are cyclic Jacobi rotations instead of LAPACK's ``dsyevd``: the
+clipped matrix ``V max(w, 0) V'`` is the projection onto the positive
+semi-definite cone, a 1-Lipschitz function of the block, so both give it to
+rounding (``tests/test_mpc_compiled.py`` holds them to ``1e-12``). numba
+has ``np.linalg.eigh``, but it allocates LAPACK's workspace per block.
+
+numba is optional: without it :func:`available` is False and the solver
+uses its numpy path. ``cache=True``: compiled code is kept on disk
+(``__pycache__`` or ``NUMBA_CACHE_DIR``); the first use in a process
+compiles (a few seconds) or loads it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.guidance.mpc.discretisation import _JAC_SERIES, SERIES_THRESHOLD
+
+try:  # optional
+    import llvmlite.binding as llvm_binding
+    import numba
+    from numba.extending import get_cython_function_address
+except ImportError:  # pragma: no cover - exercised where numba is not installed
+    numba = None
+
+__all__ = ["available", "step_data", "curvature_step", "kkt_iteration", "ACCEPTED",
+           "CORRECTED", "REJECTED", "SINGULAR"]
+
+Array = NDArray[np.float64]
+F = TypeVar("F", bound=Callable[..., Any])
+
+ACCEPTED, CORRECTED, REJECTED, SINGULAR = 0, 1, 2, 3
+"""Outcomes of :func:`kkt_iteration`: the optimum; a corrected active set to try; no
+solution (non-finite, or the KKT residual too large); the banded LU found the system
+singular (the caller tries SuperLU, as :func:`~.active_set.kkt_solve` does)."""
+
+_KKT_RESIDUAL_TOL = 1e-8  # == active_set.KKT_RESIDUAL_TOL (checked by the tests)
+
+
+def available() -> bool:
+    """Whether numba is installed, so that the solver runs the compiled functions."""
+    return numba is not None
+
+
+def _jit(fn: F) -> F:
+    if numba is None:
+        return fn
+    try:
+        return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(fn))
+    except RuntimeError:  # no writable cache location
+        return cast(F, numba.njit(cache=False, error_model="numpy", nogil=True)(fn))
+
+
+_LWORK, _LIWORK = 1 + 6 * 4 + 2 * 4 * 4, 3 + 5 * 4
+"""``dsyevd``'s workspace for a 4x4 matrix with eigenvectors (what its query returns)."""
+
+
+def _lapack(name: str, n_args: int) -> Any:
+    """LAPACK's ``name`` (scipy's, all arguments pointers) as a function compiled code calls.
+
+    Bound by symbol name (``llvmlite.binding.add_symbol`` at import), not by an address
+    frozen into the code, so that numba can cache the functions that call it.
+    """
+    if numba is None:  # pragma: no cover
+        return None
+    symbol = f"qpguide_mpc_{name}"
+    llvm_binding.add_symbol(symbol, get_cython_function_address("scipy.linalg.cython_lapack",
+                                                                name))
+    return numba.types.ExternalFunction(symbol, numba.types.void(*[numba.types.voidptr]
+                                                                 * n_args))
+
+
+_dgbsv = _lapack("dgbsv", 10)
+_dsyevd = _lapack("dsyevd", 11)
+
+
+@_jit
+def _ab_terms(w: float, h: float) -> tuple[float, float, float, float, float, float]:
+    """:func:`~qpguide.guidance.mpc.discretisation._ab_terms` (order 2) of one element."""
+    th = w * h
+    th2 = th * th
+    ath = abs(th)
+    sn = math.sin(th)
+    cs = math.cos(th)
+    if ath < SERIES_THRESHOLD:
+        a = h * (1.0 - th2 / 6.0 + th2 * th2 / 120.0)
+        b = h * th * (0.5 - th2 / 24.0)
+    else:
+        a = sn / w
+        b = (1.0 - cs) / w
+    if ath < _JAC_SERIES:
+        da = h * h * th * (-1.0 / 3.0 + th2 / 30.0 - th2 * th2 / 840.0)
+        db = h * h * (0.5 - th2 / 8.0 + th2 * th2 / 144.0)
+        h3 = h * h * h
+        dda = h3 * (-1.0 / 3.0 + th2 / 10.0 - th2 * th2 / 168.0)
+        ddb = h3 * th * (-0.25 + th2 / 36.0 - th2 * th2 / 960.0)
+    else:
+        da = (th * cs - sn) / (w * w)
+        db = (th * sn - 1.0 + cs) / (w * w)
+        dda = (2.0 * sn - 2.0 * th * cs - th2 * sn) / (w * w * w)
+        ddb = (th2 * cs - 2.0 * th * sn + 2.0 - 2.0 * cs) / (w * w * w)
+    return a, b, da, db, dda, ddb
+
+
+@_jit
+def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array
+              ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """The linearisation about ``ubar`` from ``pose``, ``d`` and ``A``'s values, in one pass.
+
+    Parameters
+    ----------
+    pose : (3,) array
+    ubar : (H, 3) array
+        The nominal twists.
+    h : (H,) array
+        The intervals.
+    A_perm : int array
+        :attr:`~.patterns.QPPatterns.A_perm`.
+    cvals : array
+        The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`,
+        with the decoupled rows' coefficients written in).
+
+    Returns
+    -------
+    traj : (H + 1, 3) array
+        ``xbar_0..xbar_H``.
+    A, B : (H, 3, 3) arrays
+    terms : (12, H) array
+        The curvature terms of :class:`~qpguide.guidance.mpc.discretisation.Linearisation`.
+    deq : (3 H,) array
+        ``d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k`` (``A_0 x_0`` moved to the data).
+    Ax : array
+        The values of ``A`` on its pattern.
+    """
+    H = ubar.shape[0]
+    traj = np.empty((H + 1, 3))
+    A = np.zeros((H, 3, 3))
+    B = np.zeros((H, 3, 3))
+    terms = np.empty((12, H))
+    traj[0, 0], traj[0, 1], traj[0, 2] = pose[0], pose[1], pose[2]
+    for k in range(H):
+        vx, vy, w, hk = ubar[k, 0], ubar[k, 1], ubar[k, 2], h[k]
+        a, b, da, db, dda, ddb = _ab_terms(w, hk)
+        phi = traj[k, 2]
+        c, s = math.cos(phi), math.sin(phi)
+        dxb = a * vx - b * vy
+        dyb = b * vx + a * vy
+        traj[k + 1, 0] = traj[k, 0] + (c * dxb - s * dyb)
+        traj[k + 1, 1] = traj[k, 1] + (s * dxb + c * dyb)
+        traj[k + 1, 2] = phi + w * hk
+        A[k, 0, 0] = A[k, 1, 1] = A[k, 2, 2] = 1.0
+        A[k, 0, 2] = -s * dxb - c * dyb
+        A[k, 1, 2] = c * dxb - s * dyb
+        B[k, 0, 0] = c * a - s * b
+        B[k, 1, 0] = s * a + c * b
+        B[k, 0, 1] = -c * b - s * a
+        B[k, 1, 1] = -s * b + c * a
+        dxw = da * vx - db * vy
+        dyw = db * vx + da * vy
+        B[k, 0, 2] = c * dxw - s * dyw
+        B[k, 1, 2] = s * dxw + c * dyw
+        B[k, 2, 2] = hk
+        terms[0, k], terms[1, k], terms[2, k], terms[3, k] = c, s, a, b
+        terms[4, k], terms[5, k], terms[6, k], terms[7, k] = da, db, dxb, dyb
+        terms[8, k], terms[9, k] = dxw, dyw
+        terms[10, k] = dda * vx - ddb * vy
+        terms[11, k] = ddb * vx + dda * vy
+    deq = np.empty(3 * H)
+    for k in range(H):
+        for i in range(3):
+            # np.einsum's order of the three products: (0 + 2) + 1.
+            v = traj[k + 1, i] - (B[k, i, 0] * ubar[k, 0] + B[k, i, 2] * ubar[k, 2]
+                                  + B[k, i, 1] * ubar[k, 1])
+            if k > 0:
+                v -= (A[k, i, 0] * traj[k, 0] + A[k, i, 2] * traj[k, 2]
+                      + A[k, i, 1] * traj[k, 1])
+            deq[3 * k + i] = v
+    # The values in the order of QPPatterns.A_values, then permuted onto the pattern.
+    n_id, n_a = 3 * H, 9 * (H - 1)
+    vals = np.empty(n_id + n_a + 9 * H + cvals.size)
+    vals[:n_id] = 1.0
+    for k in range(1, H):
+        for i in range(3):
+            for j in range(3):
+                vals[n_id + 9 * (k - 1) + 3 * i + j] = -A[k, i, j]
+    for k in range(H):
+        for i in range(3):
+            for j in range(3):
+                vals[n_id + n_a + 9 * k + 3 * i + j] = -B[k, i, j]
+    vals[n_id + n_a + 9 * H:] = cvals
+    Ax = np.empty(A_perm.size)
+    for i in range(A_perm.size):
+        Ax[i] = vals[A_perm[i]]
+    return traj, A, B, terms, deq, Ax
+
+
+@_jit
+def _clip_psd(M: Array, work: Array, iwork: NDArray[np.int32], ints: NDArray[np.int32],
+              flags: NDArray[np.int8]) -> bool:
+    """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'`` of its eigenpairs.
+
+    The eigenpairs by LAPACK's ``dsyevd`` (lower triangle), as ``np.linalg.eigh``
+    computes them, and the product summed as ``np.einsum("ij,j,lj->il", ...)`` sums
+    it, so the bits are those of :func:`~.curvature.curvature_values`. False if LAPACK
+    fails (the block is left unchanged).
+    """
+    a = M.copy()  # column-major for LAPACK: the same numbers, M being symmetric
+    w = np.empty(4)
+    _dsyevd(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes,
+            w.ctypes, work.ctypes, ints[2:].ctypes, iwork.ctypes, ints[3:].ctypes,
+            ints[4:].ctypes)
+    if ints[4] != 0:
+        return False
+    for i in range(4):
+        for j in range(4):
+            acc = 0.0
+            for e in range(4):  # a[e, i]: component i of eigenvector e
+                acc += a[e, i] * max(w[e], 0.0) * a[e, j]
+            M[i, j] = acc
+    return True
+
+
+@_jit
+def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
+                   take: NDArray[np.int64], index: NDArray[np.int64], n_P: int,
+                   z_nominal: Array) -> tuple[Array, Array]:
+    """:func:`~.curvature.curvature_values` from the terms of :func:`step_data`.
+
+    Returns ``values`` on ``P``'s pattern (``n_P`` entries), ``C zbar`` and whether
+    every eigendecomposition succeeded.
+    """
+    H = lam.shape[0]
+    ok = True
+    blocks = np.zeros((H, 4, 4))
+    work = np.empty(_LWORK)
+    iwork = np.empty(_LIWORK, dtype=np.int32)
+    ints = np.array([4, 4, _LWORK, _LIWORK, 0], dtype=np.int32)
+    flags = np.array([ord("V"), ord("L")], dtype=np.int8)
+    for k in range(H):
+        c, s, a, b = terms[0, k], terms[1, k], terms[2, k], terms[3, k]
+        da, db, dxb, dyb = terms[4, k], terms[5, k], terms[6, k], terms[7, k]
+        dxw, dyw, dxww, dyww = terms[8, k], terms[9, k], terms[10, k], terms[11, k]
+        l0, l1 = lam[k, 0], lam[k, 1]
+        p1 = c * l0 + s * l1
+        p2 = -s * l0 + c * l1
+        # Minus the Hessian of lam' F (the Lagrangian term of the rows x_{k+1} - F).
+        blk = blocks[k]
+        blk[0, 0] = p1 * dxb + p2 * dyb  # -(-(...)): the same bits
+        blk[0, 1] = blk[1, 0] = -(p2 * a - p1 * b)
+        blk[0, 2] = blk[2, 0] = -(-p2 * b - p1 * a)
+        blk[0, 3] = blk[3, 0] = -(p2 * dxw - p1 * dyw)
+        blk[1, 3] = blk[3, 1] = -(p1 * da + p2 * db)
+        blk[2, 3] = blk[3, 2] = -(-p1 * db + p2 * da)
+        blk[3, 3] = -(p1 * dxww + p2 * dyww)
+        if k == 0:  # phi_0 is data, not a variable
+            for i in range(4):
+                blk[0, i] = blk[i, 0] = 0.0
+        if not _clip_psd(blk, work, iwork, ints, flags):
+            ok = False
+        if k == 0:
+            for i in range(4):
+                blk[0, i] = blk[i, 0] = 0.0
+    values = np.zeros(n_P)
+    flat = blocks.ravel()
+    for i in range(slots.size):
+        values[slots[i]] = flat[take[i]]
+    c_zbar = np.zeros(z_nominal.size)
+    for k in range(H):
+        for i in range(4):
+            if k == 0 and i == 0:
+                continue
+            # np.einsum's order of the four products: (0 + 2) + (1 + 3).
+            t = [blocks[k, i, j] * z_nominal[index[k, j]] for j in range(4)]
+            c_zbar[index[k, i]] = (t[0] + t[2]) + (t[1] + t[3])
+    return values, c_zbar, ok
+
+
+@_jit
+def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
+                  eq: NDArray[np.bool_], upper: NDArray[np.bool_], lower: NDArray[np.bool_],
+                  scale: float, order: NDArray[np.int64], entries: NDArray[np.int64],
+                  index: NDArray[np.int64], kl: int, ku: int, ld: int,
+                  K_perm: NDArray[np.int64], P_strict: NDArray[np.int64],
+                  A_rows: NDArray[np.int64], A_cols: NDArray[np.int64],
+                  K_indices: NDArray[np.int32], K_indptr: NDArray[np.int32], n: int,
+                  sol: Array) -> int:
+    """One pass of :func:`~.active_set.active_set_solution`'s loop.
+
+    Solves the KKT system of the active set ``eq | upper | lower`` (its band
+    form: ``order``, ``entries``, ``index``, ``kl``, ``ku``, ``ld`` of
+    :meth:`~.patterns.QPPatterns.band_system`) into ``sol`` (``z``, then the
+    multipliers) and checks it. ``scale < 0``: the sign tolerance scales with
+    the multipliers (:func:`~.active_set.active_scale`). On
+    :data:`CORRECTED`, ``upper`` and ``lower`` hold the corrected set (in place).
+
+    Returns
+    -------
+    :data:`ACCEPTED`, :data:`CORRECTED`, :data:`REJECTED` or :data:`SINGULAR`;
+    ``-info`` (negative) if LAPACK refused an argument.
+    """
+    m = lo.size
+    nk = n + m
+    act = np.empty(m)
+    for i in range(m):
+        act[i] = 1.0 if (eq[i] or upper[i] or lower[i]) else 0.0
+    n_P, n_s, n_A = Pv.size, P_strict.size, Ax.size
+    vals = np.empty(n_P + n_s + 2 * n_A + m)
+    vals[:n_P] = Pv
+    for i in range(n_s):
+        vals[n_P + i] = Pv[P_strict[i]]
+    for i in range(n_A):
+        av = Ax[i] * act[A_rows[i]]
+        vals[n_P + n_s + i] = av
+        vals[n_P + n_s + n_A + i] = av
+    for i in range(m):
+        vals[n_P + n_s + 2 * n_A + i] = act[i] - 1.0
+    values = np.empty(K_perm.size)
+    for i in range(K_perm.size):
+        values[i] = vals[K_perm[i]]
+    rhs = np.empty(nk)
+    for i in range(n):
+        rhs[i] = -q[i]
+    for i in range(m):
+        rhs[n + i] = (hi[i] if (upper[i] or eq[i]) else lo[i]) * act[i]
+    n_b = order.size
+    ab = np.zeros(n_b * ld)
+    for i in range(entries.size):
+        ab[index[i]] = values[entries[i]]
+    x = np.empty(n_b)
+    for i in range(n_b):
+        x[i] = rhs[order[i]]
+    ints = np.array([n_b, kl, ku, 1, ld, n_b, 0], dtype=np.int32)
+    ipiv = np.empty(max(n_b, 1), dtype=np.int32)
+    _dgbsv(ints[0:].ctypes, ints[1:].ctypes, ints[2:].ctypes, ints[3:].ctypes, ab.ctypes,
+           ints[4:].ctypes, ipiv.ctypes, x.ctypes, ints[5:].ctypes, ints[6:].ctypes)
+    info = ints[6]
+    if info > 0:
+        return SINGULAR
+    if info < 0:
+        return int(info)
+    sol[:] = 0.0
+    for i in range(n_b):
+        sol[order[i]] = x[i]
+    for i in range(nk):
+        if not math.isfinite(sol[i]):
+            return REJECTED
+    # The residual K sol - rhs, K in CSC order as scipy multiplies it.
+    Ks = np.zeros(nk)
+    for j in range(nk):
+        xj = sol[j]
+        for p in range(K_indptr[j], K_indptr[j + 1]):
+            Ks[K_indices[p]] += values[p] * xj
+    res = 0.0
+    rmax = 0.0
+    for i in range(nk):
+        res = max(res, abs(Ks[i] - rhs[i]))
+        rmax = max(rmax, abs(rhs[i]))
+    if not res <= _KKT_RESIDUAL_TOL * (1.0 + rmax):
+        return REJECTED
+    Az = np.zeros(m)
+    for i in range(n_A):
+        Az[A_rows[i]] += Ax[i] * sol[A_cols[i]]
+    s = scale
+    if s < 0.0:
+        ymax = 0.0
+        for i in range(m):
+            ymax = max(ymax, abs(sol[n + i]))
+        s = 1e-9 * (1.0 + ymax)
+    changed = False
+    for i in range(m):
+        tol = 1e-9 * (1.0 + abs(hi[i]))
+        lam = sol[n + i]
+        if act[i] == 0.0:
+            if Az[i] > hi[i] + tol:
+                upper[i] = True
+                changed = True
+            elif Az[i] < lo[i] - tol:
+                lower[i] = True
+                changed = True
+        else:
+            if upper[i] and lam < -s:
+                upper[i] = False
+                changed = True
+            if lower[i] and lam > s:
+                lower[i] = False
+                changed = True
+    return CORRECTED if changed else ACCEPTED
