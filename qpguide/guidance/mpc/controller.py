@@ -61,7 +61,8 @@ Array = NDArray[np.float64]
 
 VARIANTS = ("ltv", "nonlinear")
 PRIORITY_MODES = ("weighted", "lexicographic")
-SOLVERS: dict[str, tuple[str, ...]] = {"ltv": ("osqp",), "nonlinear": ("sqpmethod", "ipopt")}
+SOLVERS: dict[str, tuple[str, ...]] = {"ltv": ("osqp", "daqp"),
+                                       "nonlinear": ("sqpmethod", "ipopt")}
 """Solvers of each variant; the first is the default."""
 
 AT_BOUND = 1.0 - 1e-4
@@ -89,8 +90,13 @@ class MPCGuidance(GuidanceLaw):
         Weighted costs (``priority_weight : 1``), or high-priority cost first
         and the low-priority one subject to it (``lexicographic_tol``).
     solver : str, optional
-        ``"osqp"`` for ``"ltv"``; ``"sqpmethod"`` (SQP with OSQP as QP
-        solver, default) or ``"ipopt"`` for ``"nonlinear"``.
+        ``"ltv"``: ``"osqp"`` (default: the sparse QP, answered exactly by
+        the active-set shortcut, else by OSQP refined to the exact optimum
+        of its active set) or ``"daqp"`` (the QP condensed onto the twists
+        and solved densely by DAQP, :mod:`.ltv.condensed`: the same optimum
+        to DAQP's tolerances; faster at short horizons, ``qpguide bench
+        mpc``). ``"nonlinear"``: ``"sqpmethod"`` (SQP with OSQP as QP solver,
+        default) or ``"ipopt"``.
     a_max : float, (N,) array_like or "traction", optional
         Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``None``
         for none; ``"traction"``: the bounds of
@@ -115,8 +121,9 @@ class MPCGuidance(GuidanceLaw):
         period of the loop, announced by :meth:`start_run` (module
         docstring).
     solver_options : dict, optional
-        Options passed to the backend (OSQP settings for ``"ltv"``, CasADi
-        ``nlpsol`` options for ``"nonlinear"``).
+        Options passed to the backend (OSQP settings for ``"ltv"``, DAQP
+        settings with ``solver="daqp"``, CasADi ``nlpsol`` options for
+        ``"nonlinear"``).
     codegen : bool
         Nonlinear MPC only: generate C code of the NLP functions, compile it
         with the system C compiler at first use and load it; cached in the
@@ -155,6 +162,11 @@ class MPCGuidance(GuidanceLaw):
         if solver not in SOLVERS[variant]:
             raise OptionError(f"solver: {solver!r} is not a solver of variant {variant!r}; "
                               f"use one of {', '.join(SOLVERS[variant])}")
+        if solver == "daqp" and self.priority_mode != "weighted":
+            raise OptionError("solver: 'daqp' (the condensed QP) solves the weighted mode only: "
+                              "its stage 1 of the lexicographic mode weighs the other costs by "
+                              "1e-6, below DAQP's tolerances; use solver='osqp' or "
+                              "priority_mode='weighted'")
         self.solver = solver
         self.accel_limit = acceleration_limit(a_max, robot)
         self.traction = validate.boolean("traction", traction)
@@ -215,7 +227,8 @@ class MPCGuidance(GuidanceLaw):
         if self.variant == "ltv":
             from qpguide.guidance.mpc.ltv import LTVSolver
 
-            return LTVSolver(self.problem, self.priority_mode, self.lexicographic_tol, options)
+            return LTVSolver(self.problem, self.priority_mode, self.lexicographic_tol, options,
+                             qp=self.solver)
         from qpguide.guidance.mpc.nonlinear import NonlinearSolver
 
         return NonlinearSolver(self.problem, self.priority_mode, self.lexicographic_tol,

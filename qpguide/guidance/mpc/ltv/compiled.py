@@ -52,7 +52,7 @@ try:  # optional
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None
 
-__all__ = ["available", "step_data", "curvature_step", "kkt_iteration", "ACCEPTED",
+__all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "ACCEPTED",
            "CORRECTED", "REJECTED", "SINGULAR"]
 
 Array = NDArray[np.float64]
@@ -71,7 +71,9 @@ def available() -> bool:
     return numba is not None
 
 
-def _jit(fn: F) -> F:
+def jit(fn: F) -> F:
+    """``numba.njit`` as this module compiles: cached on disk, IEEE division, no fastmath;
+    ``fn`` itself without numba."""
     if numba is None:
         return fn
     try:
@@ -103,7 +105,7 @@ _dgbsv = _lapack("dgbsv", 10)
 _dsyevd = _lapack("dsyevd", 11)
 
 
-@_jit
+@jit
 def _ab_terms(w: float, h: float) -> tuple[float, float, float, float, float, float]:
     """:func:`~qpguide.guidance.mpc.discretisation._ab_terms` (order 2) of one element."""
     th = w * h
@@ -131,7 +133,7 @@ def _ab_terms(w: float, h: float) -> tuple[float, float, float, float, float, fl
     return a, b, da, db, dda, ddb
 
 
-@_jit
+@jit
 def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array
               ) -> tuple[Array, Array, Array, Array, Array, Array]:
     """The linearisation about ``ubar`` from ``pose``, ``d`` and ``A``'s values, in one pass.
@@ -223,7 +225,7 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     return traj, A, B, terms, deq, Ax
 
 
-@_jit
+@jit
 def _clip_psd(M: Array, work: Array, iwork: NDArray[np.int32], ints: NDArray[np.int32],
               flags: NDArray[np.int8]) -> bool:
     """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'`` of its eigenpairs.
@@ -249,7 +251,7 @@ def _clip_psd(M: Array, work: Array, iwork: NDArray[np.int32], ints: NDArray[np.
     return True
 
 
-@_jit
+@jit
 def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
                    take: NDArray[np.int64], index: NDArray[np.int64], n_P: int,
                    z_nominal: Array) -> tuple[Array, Array]:
@@ -304,7 +306,7 @@ def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
     return values, c_zbar, ok
 
 
-@_jit
+@jit
 def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
                   eq: NDArray[np.bool_], upper: NDArray[np.bool_], lower: NDArray[np.bool_],
                   scale: float, order: NDArray[np.int64], entries: NDArray[np.int64],

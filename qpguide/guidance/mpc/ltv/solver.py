@@ -65,6 +65,7 @@ from qpguide.guidance.mpc.ltv.active_set import (
     active_scale,
     active_set_solution,
 )
+from qpguide.guidance.mpc.ltv.condensed import condensed_solve
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
 from qpguide.guidance.mpc.ltv.patterns import COST_GROUPS, QPPatterns
 from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
@@ -76,7 +77,7 @@ from qpguide.guidance.mpc.problem import (
 )
 from qpguide.limits import solver_bounds
 
-__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION"]
+__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION", "QP_FORMULATIONS"]
 
 Array = NDArray[np.float64]
 
@@ -92,6 +93,10 @@ OSQP_SETTINGS: dict[str, Any] = {
     "verbose": False,
 }
 """OSQP settings of the LTV MPC; override any of them with ``solver_options``."""
+
+QP_FORMULATIONS = ("osqp", "daqp")
+"""The QP solvers of the LTV MPC (``MPCGuidance(solver=...)``): the sparse QP on OSQP and the
+active-set shortcut, or the condensed QP on DAQP (:mod:`.condensed`)."""
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED,)
 
@@ -117,17 +122,26 @@ class LTVSolver:
     lexicographic_tol : float
         Relative tolerance on the high-priority cost in stage 2.
     settings : dict, optional
-        OSQP settings overriding :data:`OSQP_SETTINGS`, and three switches of
-        this backend: ``refine`` (default True: replace OSQP's solution by
-        the exact one of its active set), ``curvature`` (default True: the
-        dynamics' curvature in ``P``) and ``shortcut`` (default True: try the
-        previous active set before OSQP).
+        OSQP settings overriding :data:`OSQP_SETTINGS` (DAQP settings with
+        ``qp="daqp"``), and four switches of this backend: ``refine``
+        (default True: replace OSQP's solution by the exact one of its active
+        set), ``curvature`` (default True: the dynamics' curvature in ``P``),
+        ``shortcut`` (default True: try the previous active set before OSQP)
+        and ``compiled`` (default: whether numba is installed; prepare the QP
+        and solve the active-set systems by :mod:`.compiled`, the same values
+        to the bit).
+    qp : {"osqp", "daqp"}
+        ``"osqp"``: the sparse QP, answered by the active-set shortcut or by
+        OSQP (refined); ``"daqp"``: the QP condensed onto the twists and
+        solved densely by DAQP (:mod:`.condensed`).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",
-                 lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None
-                 ) -> None:
+                 lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None,
+                 qp: str = "osqp") -> None:
         self.problem = problem
+        self.condensed = validate.choice("qp", qp, QP_FORMULATIONS) == "daqp"
+        """Solve the condensed QP by DAQP (:mod:`.condensed`) instead of the sparse one."""
         settings = dict(settings or {})
         self.refine = validate.boolean("solver_options.refine", settings.pop("refine", True))
         """Replace OSQP's solution by the exact solution of its active set."""
@@ -148,10 +162,14 @@ class LTVSolver:
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
+        self.daqp_iterations = 0
+        """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
         """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
-        self.settings = {**OSQP_SETTINGS, **settings}
+        self.daqp_settings = settings if self.condensed else {}
+        """DAQP settings of the condensed solves (``qp="daqp"``)."""
+        self.settings = {**OSQP_SETTINGS, **({} if self.condensed else settings)}
         self.patterns = QPPatterns(problem)
         pb = problem
         eps = STAGE1_REGULARISATION
@@ -306,7 +324,9 @@ class LTVSolver:
         left = self._remaining(limit, t0)
         if left is not None and left <= 0:
             return None, "time budget exhausted"
-        res: Any = self._shortcut(ws, Pv, q)
+        res: Any = self._condensed_solve(Pv, q) if self.condensed else self._shortcut(ws, Pv, q)
+        if res is None and self.condensed:
+            return None, "DAQP found no optimum of the condensed QP"
         if res is None:
             res = ws.solve(q, Pv if new_P or self.curvature else None,
                            lambda: self._remaining(limit, t0))
@@ -361,6 +381,18 @@ class LTVSolver:
         self.shortcuts += 1
         ws.warm_start(x=z, y=lam)
         return ActiveSetResult(z, lam)
+
+    def _condensed_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
+        """The QP solved in its condensed form by DAQP (:mod:`.condensed`), or None."""
+        assert self._lin is not None
+        lo, hi = self._bounds
+        out = condensed_solve(self.patterns, Pv, q, self._Ax, lo, hi, self._equality,
+                              self._lin.A, self._lin.B, self.daqp_settings)
+        if out is None:
+            return None
+        z, y, iterations = out
+        self.daqp_iterations += iterations
+        return ActiveSetResult(z, y)
 
     def _refine(self, res: Any, Pv: Array, q: Array) -> int:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.

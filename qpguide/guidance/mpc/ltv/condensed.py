@@ -1,0 +1,180 @@
+"""The LTV MPC's QP condensed onto the twists and solved densely by DAQP (``solver="daqp"``).
+
+The linearised dynamics ``x_{k+1} = A_k x_k + B_k u_k + d_k`` (:mod:`.solver`)
+give the poses as an affine function of the twists, ``x = Gamma u + chi``
+(``Gamma`` block lower triangular, ``Gamma_{k+1, j} = A_k Gamma_{k, j}`` and
+``Gamma_{k+1, k} = B_k``), so ``z = T u + t`` with ``T = [Gamma; I]``,
+``t = [chi; 0]``. The QP of the step becomes the dense QP in the ``3 H``
+twists::
+
+    min 1/2 u' (T' P T) u + (T' (P t + q))' u   s.t.  lo <= C_u u <= hi
+
+(the limit rows ``C`` hold twists only), which DAQP's dual active-set method
+solves exactly (to its tolerances). Its size does not depend on the number
+of limit rows, but forming ``T' P T`` costs ``O(H^3)``: it is the faster
+formulation at short horizons only (``qpguide bench mpc``).
+
+The multipliers are those of the sparse QP, so that the curvature term and
+the active sets of the next step are the same as with the sparse solver: the
+limits' are DAQP's, the dynamics' ``nu`` follow from the poses' part of the
+stationarity ``(P z + q)_x + E_x' nu = 0`` by a backward recursion
+(``nu_{H-1} = -g_{x_H}``, ``nu_{k-1} = -g_{x_k} + A_k' nu_k``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpguide.guidance.mpc.ltv.compiled import jit
+from qpguide.guidance.mpc.ltv.patterns import QPPatterns
+from qpguide.limits import solver_bounds
+
+__all__ = ["condensed_qp", "condensed_solve", "dynamics_multipliers", "DAQP_SETTINGS"]
+
+Array = NDArray[np.float64]
+
+DAQP_SETTINGS: dict[str, Any] = {}
+"""DAQP settings of the condensed solve (DAQP's defaults); ``solver_options`` overrides them."""
+
+
+@jit
+def condensed_qp(A: Array, B: Array, deq: Array, Pv: Array, P_rows: NDArray[np.integer[Any]],
+                 P_cols: NDArray[np.integer[Any]], q: Array
+                 ) -> tuple[Array, Array, Array, Array]:
+    """The condensed QP: ``T' P T``, ``T' (P t + q)``, ``Gamma`` and ``chi``.
+
+    Parameters
+    ----------
+    A, B : (H, 3, 3) arrays
+        The dynamics' Jacobians (``A_0`` multiplies the fixed ``x_0``, whose
+        term is in ``d_0``: unused).
+    deq : (3 H,) array
+        ``d_0..d_{H-1}``.
+    Pv, P_rows, P_cols : arrays
+        ``P``'s upper triangle: values, rows and columns.
+    q : (6 H,) array
+
+    Returns
+    -------
+    Hc : (3H, 3H) array
+        ``T' P T`` (symmetrised).
+    f : (3H,) array
+    Gamma : (3H, 3H) array
+    chi : (3H,) array
+        ``x_1..x_H = Gamma u + chi``.
+    """
+    H = B.shape[0]
+    nx = 3 * H
+    G = np.zeros((nx, nx))
+    chi = np.zeros(nx)
+    for k in range(H):
+        for i in range(3):
+            r = 3 * k + i
+            chi[r] = deq[r]
+            for j in range(3):
+                G[r, 3 * k + j] = B[k, i, j]
+            if k > 0:
+                for m in range(3):
+                    a = A[k, i, m]
+                    if a != 0.0:
+                        chi[r] += a * chi[3 * k - 3 + m]
+                        for c in range(3 * k):
+                            G[r, c] += a * G[3 * k - 3 + m, c]
+    # P T and P t, P from its upper triangle; T = [Gamma; I], t = [chi; 0].
+    PT = np.zeros((2 * nx, nx))
+    Pt = np.zeros(2 * nx)
+    for e in range(Pv.size):
+        r, c, v = np.int64(P_rows[e]), np.int64(P_cols[e]), Pv[e]
+        for side in range(2):
+            if side == 1 and r == c:
+                break
+            rr, cc = (r, c) if side == 0 else (c, r)
+            if cc < nx:
+                Pt[rr] += v * chi[cc]
+                for j in range(cc // 3 * 3 + 3):  # Gamma's row cc: the twists up to its stage
+                    PT[rr, j] += v * G[cc, j]
+            else:
+                PT[rr, cc - nx] += v
+    Hc = PT[nx:].copy()
+    for i in range(nx):  # Gamma' PT_x: Gamma's column j is zero above stage j // 3
+        for j in range(nx):
+            g = G[i, j]
+            if g != 0.0:
+                for m in range(nx):
+                    Hc[j, m] += g * PT[i, m]
+    for i in range(nx):
+        for j in range(i + 1, nx):
+            h = 0.5 * (Hc[i, j] + Hc[j, i])
+            Hc[i, j] = Hc[j, i] = h
+    f = Pt[nx:] + q[nx:]
+    gx = Pt[:nx] + q[:nx]
+    for i in range(nx):
+        for j in range(nx):
+            f[j] += G[i, j] * gx[i]
+    return Hc, f, G, chi
+
+
+def dynamics_multipliers(A: Array, g_x: Array) -> Array:
+    """``nu`` (3H,) solving ``E_x' nu = -g_x`` (module docstring), ``g_x = (P z + q)_x``."""
+    H = A.shape[0]
+    nu = np.empty(3 * H)
+    nu[-3:] = -g_x[-3:]
+    for k in range(H - 1, 0, -1):
+        nu[3 * k - 3:3 * k] = -g_x[3 * k - 3:3 * k] + A[k].T @ nu[3 * k:3 * k + 3]
+    return nu
+
+
+def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
+                    hi: Array, equality: NDArray[np.bool_], A: Array, B: Array,
+                    settings: dict[str, Any] | None = None
+                    ) -> tuple[Array, Array, int] | None:
+    """The sparse QP of :mod:`.solver` solved in its condensed form by DAQP.
+
+    Parameters
+    ----------
+    patterns : QPPatterns
+    Pv, q : arrays
+        ``P``'s values on its pattern (upper triangle) and the linear cost.
+    Ax, lo, hi : arrays
+        ``A = [E; C]``'s values on its pattern and its bounds (the first
+        ``3 H`` rows: the dynamics, ``lo = hi = d``).
+    equality : (m,) bool array
+        The rows held with equality (the dynamics, pinned decoupled rows).
+    A, B : (H, 3, 3) arrays
+        The dynamics' Jacobians.
+    settings : dict, optional
+        DAQP settings (:data:`DAQP_SETTINGS`).
+
+    Returns
+    -------
+    ``(z, y, iterations)``: the solution and the multipliers of every row of
+    ``A`` (OSQP's convention: ``P z + q + A' y = 0``, ``y > 0`` at an upper
+    bound); ``None`` if DAQP reports no optimum.
+    """
+    import daqp
+
+    pb = patterns.problem
+    H, n = pb.horizon, pb.n_z
+    n_eq = patterns.n_eq
+    Am = np.zeros(patterns.A_pattern.shape)
+    Am[patterns.A_rows, patterns.A_cols] = Ax
+    C = Am[n_eq:, 3 * H:]
+    Hc, f, G, chi = condensed_qp(A, B, hi[:n_eq], Pv, patterns.P_rows, patterns.P_cols, q)
+    lo_c, hi_c = lo[n_eq:], hi[n_eq:]
+    bl, bu = solver_bounds(lo_c, hi_c)
+    sense = np.where(equality[n_eq:], 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
+    u, _, flag, info = daqp.solve(Hc, f, C, bu, bl, sense, **{**DAQP_SETTINGS,
+                                                              **(settings or {})})
+    if flag not in (1, 2) or not np.all(np.isfinite(u)):
+        return None
+    u = np.asarray(u, dtype=float)
+    x = G @ u + chi
+    z = np.concatenate([x, u])
+    y = np.zeros(lo.size)
+    y[n_eq:] = info["lam"]
+    g = patterns.sym_times(Pv, z)[:3 * H] + q[:3 * H]
+    y[:n_eq] = dynamics_multipliers(A, g)
+    return z, y, int(info["iterations"])
