@@ -3,13 +3,16 @@
 Tables:
 
 0. the LTV MPC against a plain warm-started OSQP loop of the same problem
-   (:mod:`.mpc_plain`) for H = 5, 10, 20, 40, 80, both priorities, in one
-   run: both closed loops step in lockstep (so both see the same machine
-   load), time per ``command`` (median, p90) and the ratio; and what the plain
-   loop's eps 1e-6 answers cost: the difference of its command from the exact
-   optimum of the very QP it solved (by the MPC's active-set solver, checked),
-   and its closed loop's final position error and IAEs against the exact
-   MPC's closed loop;
+   (:mod:`.mpc_plain`) and against the LTV MPC on its condensed QP solved by
+   DAQP (``solver="daqp"``) for H = 5, 10, 20, 40, 80, both priorities, in
+   one run: the three closed loops step in lockstep (so all see the same
+   machine load; who goes first rotates), CPU time per ``command`` (median,
+   p90) and the ratios, with the load averages before and after; and what the
+   plain loop's eps 1e-6 answers cost: the difference of its command from the
+   exact optimum of the very QP it solved (by the MPC's active-set solver,
+   checked), and its closed loop's final position error and IAEs against the
+   exact MPC's closed loop; the condensed loop's largest position-error
+   difference from the exact one;
 1. time per ``command`` call (median, p99) for H = 10, 20, 40 on the paper
    scenario (Volksbot, circle, large initial error: the first seconds
    saturate), for the LTV/OSQP path and the nonlinear CasADi path
@@ -56,6 +59,15 @@ HORIZONS = (10, 20, 40)
 PLAIN_HORIZONS = (5, 10, 20, 40, 80)
 
 
+def _load() -> str:
+    """The machine's load averages (1, 5, 15 min), as ``uptime`` prints them."""
+    try:
+        one, five, fifteen = os.getloadavg()
+    except OSError:  # pragma: no cover - no load average on this platform
+        return "load unknown"
+    return f"load {one:.2f} {five:.2f} {fifteen:.2f}"
+
+
 def _plain_comparison(quick: bool) -> str:
     """Table 0 (module docstring)."""
     robot = load_robot(MODELS / "volksbot.toml")
@@ -66,18 +78,21 @@ def _plain_comparison(quick: bool) -> str:
     Jp = robot.J_pinv
     rows = []
     priorities = ("position",) if quick else ("position", "heading")
-    clock = time.perf_counter
+    clock = time.thread_time  # CPU time of this thread: the other processes' share is not in it
+    load_before = _load()
     for priority in priorities:
         for H in PLAIN_HORIZONS:
             mpc = MPCGuidance(robot, priority=priority, horizon=H, period=dt)
+            dense = MPCGuidance(robot, priority=priority, horizon=H, period=dt, solver="daqp")
             plain = PlainOSQPMPC(robot, priority=priority, horizon=H, period=dt)
             exact = ExactQP(plain)
-            for law in (mpc, plain):
+            laws: tuple[Any, ...] = (mpc, plain, dense)
+            for law in laws:
                 law.start_run(dt)
-            x_m = x_p = POSE0
-            t_m, t_p = np.empty(n), np.empty(n)
-            e_m, e_p = np.empty(n + 1), np.empty(n + 1)
-            f_m, f_p = np.empty(n + 1), np.empty(n + 1)
+            poses = [POSE0, POSE0, POSE0]
+            times = np.empty((3, n))
+            err = np.empty((3, n + 1))
+            err_phi = np.empty((3, n + 1))
             dq = np.empty(n)
             iters = np.empty(n)
             with warnings.catch_warnings():
@@ -85,55 +100,51 @@ def _plain_comparison(quick: bool) -> str:
                 for k in range(n):
                     t = k * dt
                     s = ref(t)
-                    e_m[k] = math.hypot(s.r[0] - x_m[0], s.r[1] - x_m[1])
-                    e_p[k] = math.hypot(s.r[0] - x_p[0], s.r[1] - x_p[1])
-                    f_m[k] = abs(math.remainder(s.phi - x_m[2], 2 * math.pi))
-                    f_p[k] = abs(math.remainder(s.phi - x_p[2], 2 * math.pi))
-                    # Alternate who goes first, so neither always finds the caches warm.
-                    if k % 2:
+                    for i, x in enumerate(poses):
+                        err[i, k] = math.hypot(s.r[0] - x[0], s.r[1] - x[1])
+                        err_phi[i, k] = abs(math.remainder(s.phi - x[2], 2 * math.pi))
+                    # Rotate who goes first, so that none always finds the caches warm.
+                    qs: list[Any] = [None, None, None]
+                    for j in range(3):
+                        i = (k + j) % 3
                         c0 = clock()
-                        q_m = mpc.command(t, x_m, ref)
-                        c1 = clock()
-                        q_p = plain.command(t, x_p, ref)
-                        c2 = clock()
-                        t_m[k], t_p[k] = c1 - c0, c2 - c1
-                    else:
-                        c0 = clock()
-                        q_p = plain.command(t, x_p, ref)
-                        c1 = clock()
-                        q_m = mpc.command(t, x_m, ref)
-                        c2 = clock()
-                        t_p[k], t_m[k] = c1 - c0, c2 - c1
+                        qs[i] = laws[i].command(t, poses[i], ref)
+                        times[i, k] = clock() - c0
                     iters[k] = plain.last_result.info.iter
                     # The exact optimum of the very QP the plain loop solved.
                     u0 = exact.first_twist()
                     dq[k] = (math.nan if u0 is None or plain.last_result.info.status_val != 1
                              else float(np.max(np.abs(robot.J @ (plain.last_result.x[
                                  3 * H:3 * H + 3] - u0)))))
-                    x_m = _step(x_m, Jp @ q_m, dt)
-                    x_p = _step(x_p, Jp @ q_p, dt)
+                    for i in range(3):
+                        poses[i] = _step(poses[i], Jp @ qs[i], dt)
             s = ref(n * dt)
-            e_m[n] = math.hypot(s.r[0] - x_m[0], s.r[1] - x_m[1])
-            e_p[n] = math.hypot(s.r[0] - x_p[0], s.r[1] - x_p[1])
-            f_m[n] = abs(math.remainder(s.phi - x_m[2], 2 * math.pi))
-            f_p[n] = abs(math.remainder(s.phi - x_p[2], 2 * math.pi))
-            med_m, med_p = float(np.median(t_m)), float(np.median(t_p))
-            rows.append([priority, str(H), f"{med_m * 1e3:.3f}", f"{med_p * 1e3:.3f}",
-                         f"{med_m / med_p:.2f}x",
-                         f"{np.percentile(t_m, 90) * 1e3:.3f}",
-                         f"{np.percentile(t_p, 90) * 1e3:.3f}",
+            for i, x in enumerate(poses):
+                err[i, n] = math.hypot(s.r[0] - x[0], s.r[1] - x[1])
+                err_phi[i, n] = abs(math.remainder(s.phi - x[2], 2 * math.pi))
+            med = np.median(times, axis=1)
+            rows.append([priority, str(H), f"{med[0] * 1e3:.3f}", f"{med[1] * 1e3:.3f}",
+                         f"{med[2] * 1e3:.3f}", f"{med[0] / med[1]:.2f}x",
+                         f"{med[0] / med[2]:.2f}x",
+                         f"{np.percentile(times[0], 90) * 1e3:.3f}",
+                         f"{np.percentile(times[1], 90) * 1e3:.3f}",
                          f"{np.median(iters):.0f}",
                          f"{np.nanmedian(dq):.1e} / {np.nanmax(dq):.1e}",
-                         f"{e_m[n]:.1e} / {e_p[n]:.1e}",
-                         f"{_iae(e_m, dt):.4f} / {_iae(e_p, dt):.4f}",
-                         f"{_iae(f_m, dt):.4f} / {_iae(f_p, dt):.4f}",
-                         f"{mpc.fallbacks} / {plain.failures} / {exact.failures}"])
-    head = [f"LTV MPC vs plain OSQP loop (volksbot, paper start, {duration:.0f} s at 100 Hz)",
-            "H", "mpc median [ms]", "plain median [ms]", "ratio", "mpc p90 [ms]",
-            "plain p90 [ms]", "plain OSQP iters",
+                         f"{np.max(np.abs(err[2] - err[0])):.1e}",
+                         f"{err[0, n]:.1e} / {err[1, n]:.1e}",
+                         f"{_iae(err[0], dt):.4f} / {_iae(err[1], dt):.4f}",
+                         f"{_iae(err_phi[0], dt):.4f} / {_iae(err_phi[1], dt):.4f}",
+                         f"{mpc.fallbacks} / {plain.failures} / {dense.fallbacks} / "
+                         f"{exact.failures}"])
+    head = [f"LTV MPC vs plain OSQP loop vs condensed DAQP (volksbot, paper start, "
+            f"{duration:.0f} s at 100 Hz, CPU time per command, lockstep; {load_before} "
+            f"before, {_load()} after)",
+            "H", "mpc median [ms]", "plain median [ms]", "daqp median [ms]", "mpc / plain",
+            "mpc / daqp", "mpc p90 [ms]", "plain p90 [ms]", "plain OSQP iters",
             "|J (u0_osqp - u0_exact)| same QP, median / max [rad/s]",
+            "max |e_r daqp - e_r exact| [m]",
             "final e_r exact / plain [m]", "IAE_r exact / plain", "IAE_phi exact / plain",
-            "fallbacks mpc / plain / exact not found"]
+            "fallbacks mpc / plain / daqp / exact not found"]
     return format_table(head, rows)
 
 
