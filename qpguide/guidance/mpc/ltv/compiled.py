@@ -46,11 +46,11 @@ from numpy.typing import NDArray
 from qpguide.guidance.mpc.discretisation import _JAC_SERIES, SERIES_THRESHOLD
 
 try:  # optional
-    import llvmlite.binding as llvm_binding
+    import llvmlite.binding as llvm_binding  # type: ignore[import-untyped]
     import numba
     from numba.extending import get_cython_function_address
 except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 __all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "ACCEPTED",
            "CORRECTED", "REJECTED", "SINGULAR"]
@@ -254,7 +254,7 @@ def _clip_psd(M: Array, work: Array, iwork: NDArray[np.int32], ints: NDArray[np.
 @jit
 def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
                    take: NDArray[np.int64], index: NDArray[np.int64], n_P: int,
-                   z_nominal: Array) -> tuple[Array, Array]:
+                   z_nominal: Array) -> tuple[Array, Array, bool]:
     """:func:`~.curvature.curvature_values` from the terms of :func:`step_data`.
 
     Returns ``values`` on ``P``'s pattern (``n_P`` entries), ``C zbar`` and whether

@@ -87,7 +87,7 @@ def condensed_qp(A: Array, B: Array, deq: Array, Pv: Array, P_rows: NDArray[np.i
     PT = np.zeros((2 * nx, nx))
     Pt = np.zeros(2 * nx)
     for e in range(Pv.size):
-        r, c, v = np.int64(P_rows[e]), np.int64(P_cols[e]), Pv[e]
+        r, c, v = int(P_rows[e]), int(P_cols[e]), Pv[e]
         for side in range(2):
             if side == 1 and r == c:
                 break
@@ -157,7 +157,7 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     import daqp
 
     pb = patterns.problem
-    H, n = pb.horizon, pb.n_z
+    H = pb.horizon
     n_eq = patterns.n_eq
     Am = np.zeros(patterns.A_pattern.shape)
     Am[patterns.A_rows, patterns.A_cols] = Ax
