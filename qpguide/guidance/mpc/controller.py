@@ -299,7 +299,7 @@ class MPCGuidance(GuidanceLaw):
         if self.accel_limit is not None or self.traction_model is not None:
             period = self.history.elapsed(t, "mpc")
         qdot_prev = self.history.qdot_prev
-        preview = pb.preview(t, x, reference)
+        preview = pb.preview(t, x, reference, getattr(self.backend, "preview_plan", None))
         u_prev = self.robot.J_pinv @ qdot_prev
         p = pb.parameters(x, preview, u_prev)
         lo, hi = pb.bounds(qdot_prev, period)

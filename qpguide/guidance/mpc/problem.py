@@ -72,6 +72,7 @@ the measured pose, so the command itself is decoupled exactly.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,6 +101,8 @@ __all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGU
            "DecoupledRows"]
 
 Array = NDArray[np.float64]
+PreviewPlan = Callable[[Array, Array, float, Array], tuple[Array, Array]]
+"""``(r_d, phi_d, phi_0, h) -> (phi, twists)``: :meth:`MPCProblem.preview`'s ``plan``."""
 
 GROUPS = ("position", "heading", "rate")
 """Residual groups of the cost."""
@@ -270,8 +273,8 @@ class MPCProblem:
         return np.concatenate([poses.ravel(), twists.ravel()])
 
     # -------------------------------------------------------------- parameters
-    def preview(self, t: float, pose: tuple[float, float, float], reference: Reference
-                ) -> Preview:
+    def preview(self, t: float, pose: tuple[float, float, float], reference: Reference,
+                plan: PreviewPlan | None = None) -> Preview:
         """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
 
         A :class:`~qpguide.references.PathHeadingReference` of the library's
@@ -280,6 +283,11 @@ class MPCProblem:
         (the same formulas); the reference is still called at ``t``, and if it
         does not give what the formulas give there, or for any other
         reference, it is called once per grid time.
+
+        ``plan``: a compiled form of the unwrapping of ``phi_d`` and of
+        :func:`~qpguide.guidance.mpc.discretisation.twist_between` for the
+        vectorised samples (:func:`~.ltv.compiled.preview_plan`: the same
+        values), or None.
         """
         h = self.intervals
         times = t + self.offsets
@@ -296,6 +304,12 @@ class MPCProblem:
                     and s0.phidot == phidot[0]):
                 r, phi, rdot, phidot = self._sample_each(times, pose, reference)
                 sampled = None
+        if sampled is not None and plan is not None:
+            phi, twist = plan(r, phid, pose[2] + wrap_angle(float(phid[0]) - pose[2]), h)
+            if np.isfinite(r).all() and np.isfinite(twist).all() and np.isfinite(rdot).all() \
+                    and np.isfinite(phidot).all():
+                return Preview(r, phi, twist, rdot, phidot)
+            # (not finite: the checks below say where)
         if sampled is not None:
             # The heading error of eq. (24), wrapped: the MPC steers the short way; then the
             # wrapped increments, summed in the order of the per-sample loop.

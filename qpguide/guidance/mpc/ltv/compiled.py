@@ -52,7 +52,8 @@ try:  # optional
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
-__all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "ACCEPTED",
+__all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "preview_plan",
+           "csr_times", "ACCEPTED",
            "CORRECTED", "REJECTED", "SINGULAR"]
 
 Array = NDArray[np.float64]
@@ -416,3 +417,60 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
                 lower[i] = False
                 changed = True
     return CORRECTED if changed else ACCEPTED
+
+
+@jit
+def preview_plan(r: Array, phid: Array, phi0: float, h: Array) -> tuple[Array, Array]:
+    """The unwrapped heading and the feed-forward plan of :meth:`~..problem.MPCProblem.preview`.
+
+    ``phi_0 = phi0`` (the wrapped error of eq. (24) added to the robot's
+    heading), then the increments of ``phid`` wrapped as
+    :func:`~..problem._wrap_array` wraps them, summed in order; the twists
+    :func:`~qpguide.guidance.mpc.discretisation.twist_between` of the poses
+    ``(r, phi)`` over the intervals ``h``.
+    """
+    n = phid.size
+    phi = np.empty(n)
+    phi[0] = phi0
+    two_pi = 2.0 * math.pi
+    for k in range(1, n):
+        w = np.fmod(phid[k] - phid[k - 1] + math.pi, two_pi)
+        if w <= 0.0:
+            w += two_pi
+        phi[k] = phi[k - 1] + (w - math.pi)
+    twist = np.empty((n - 1, 3))
+    for k in range(n - 1):
+        d0 = r[k + 1, 0] - r[k, 0]
+        d1 = r[k + 1, 1] - r[k, 1]
+        w = (phi[k + 1] - phi[k]) / h[k]
+        th = w * h[k]
+        th2 = th * th
+        if abs(th) < SERIES_THRESHOLD:
+            a = h[k] * (1.0 - th2 / 6.0 + th2 * th2 / 120.0)
+            b = h[k] * th * (0.5 - th2 / 24.0)
+        else:
+            a = math.sin(th) / w
+            b = (1.0 - math.cos(th)) / w
+        c, s = math.cos(phi[k]), math.sin(phi[k])
+        dxb = c * d0 + s * d1
+        dyb = -s * d0 + c * d1
+        det = a * a + b * b
+        twist[k, 0] = (a * dxb + b * dyb) / det
+        twist[k, 1] = (a * dyb - b * dxb) / det
+        twist[k, 2] = w
+    return phi, twist
+
+
+@jit
+def csr_times(indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, x: Array
+              ) -> Array:
+    """``M x`` for the CSR matrix ``(data, indices, indptr)``, summed as scipy sums it
+    (row by row, in the stored order, from zero)."""
+    n = indptr.size - 1
+    out = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            acc += data[p] * x[indices[p]]
+        out[i] = acc
+    return out

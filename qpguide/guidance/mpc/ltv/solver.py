@@ -158,6 +158,8 @@ class LTVSolver:
         if self.compiled and not compiled.available():
             raise OptionError("solver_options.compiled: numba is not installed; install it "
                               "(pip install 'qpguide[fast]') or drop compiled=True")
+        self.preview_plan = compiled.preview_plan if self.compiled else None
+        """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
@@ -222,9 +224,17 @@ class LTVSolver:
         """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
         self._p = p
         n = self.problem.n_z
-        Gp = self._G_all @ p
+        Gp = self._times(self._G_all, p)
         self._Gp = {g: Gp[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)}
-        self._Up = self._U_all @ p
+        self._Up = self._times(self._U_all, p)
+
+    def _times(self, M: sp.csr_matrix, x: Array) -> Array:
+        """``M x`` (compiled: the same sums in the same order)."""
+        if self.compiled:
+            out: Array = compiled.csr_times(M.indptr, M.indices, M.data, x)
+            return out
+        out = M @ x
+        return out
 
     def _q(self, weights: dict[str, float], p: Array) -> Array:
         if p is not self._p:
@@ -237,7 +247,7 @@ class LTVSolver:
 
     def _costs(self, z: Array) -> dict[str, float]:
         """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
-        r = self._S_all @ z + self._Up
+        r = self._times(self._S_all, z) + self._Up
         return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
     def last_qp(self) -> QPData:
