@@ -7,7 +7,8 @@ Modules, one job each:
 - :mod:`.problem` -- horizon, reference preview, cost residuals and limits,
   shared by both backends;
 - :mod:`.plan` -- the solve request, the plan and the backend interface;
-- :mod:`.ltv` -- linear time-varying MPC on OSQP (the fast path);
+- :mod:`.ltv` -- linear time-varying MPC: exact active-set solves on OSQP's
+  sparse QP (the fast path), or its condensed QP on DAQP;
 - :mod:`.nonlinear` -- multiple-shooting NLP in CasADi (SQP with OSQP, or IPOPT);
 - :mod:`.lexicographic` -- stage 2 of the lexicographic mode, shared by both;
 - :mod:`.codegen` -- optional C code of the NLP, compiled once and cached;

@@ -84,7 +84,7 @@ class MPCGuidance(GuidanceLaw):
         exceed the guidance period (the default looks about 2 s ahead and
         is re-solved at every guidance step).
     variant : {"ltv", "nonlinear"}
-        Linear time-varying MPC on OSQP (fast), or the nonlinear
+        Linear time-varying MPC (fast; ``solver`` picks its QP), or the nonlinear
         multiple-shooting MPC in CasADi.
     priority_mode : {"weighted", "lexicographic"}
         Weighted costs (``priority_weight : 1``), or high-priority cost first

@@ -5,7 +5,9 @@
 - :mod:`.patterns` -- the fixed sparsity of the QP and its KKT system;
 - :mod:`.curvature` -- the convexified curvature of the dynamics in the cost;
 - :mod:`.active_set` -- exact solutions from an active set (shortcut and refinement);
-- :mod:`.workspace` -- one OSQP problem and its warm-start state.
+- :mod:`.workspace` -- one OSQP problem and its warm-start state;
+- :mod:`.compiled` -- the per-step arithmetic compiled (numba, optional; the same values);
+- :mod:`.condensed` -- the QP condensed onto the twists, solved by DAQP (``solver="daqp"``).
 """
 
 from qpguide.guidance.mpc.ltv.active_set import SHORTCUT_CORRECTIONS

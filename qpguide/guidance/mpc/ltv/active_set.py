@@ -137,7 +137,7 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     """
     eq = lo == hi if equality is None else equality
     n = patterns.problem.n_z
-    tol = 1e-9 * (1.0 + np.abs(hi))
+    tol: Array | None = None
     for _ in range(corrections + 1):
         act = eq | upper | lower
         if compiled:
@@ -159,6 +159,8 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
         z = sol[:n]
         lam = sol[n:]
         Az = patterns.A_times(Ax, z)
+        if tol is None:
+            tol = 1e-9 * (1.0 + np.abs(hi))
         above = ~act & (Az > hi + tol)
         below = ~act & (Az < lo - tol)
         s = active_scale(lam) if scale is None else scale
