@@ -178,5 +178,8 @@ def test_refused_where_it_does_not_apply() -> None:
         MPCGuidance(volksbot(), period=0.01, solver="daqp", priority_mode="lexicographic")
     with pytest.raises(OptionError, match="not a solver of variant 'nonlinear'"):
         MPCGuidance(volksbot(), period=0.01, solver="daqp", variant="nonlinear")
-    c = MPCGuidance(volksbot(), period=0.01, solver="daqp")
+    with pytest.raises(OptionError, match="'bogus' is not a DAQP setting.*primal_tol"):
+        MPCGuidance(volksbot(), period=0.01, solver="daqp", solver_options={"bogus": 1})
+    c = MPCGuidance(volksbot(), period=0.01, solver="daqp", solver_options={"primal_tol": 1e-9})
     assert c.describe()["solver"] == "daqp"
+    assert isinstance(c.backend, LTVSolver) and c.backend.daqp_settings == {"primal_tol": 1e-9}

@@ -29,6 +29,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+from qpguide.guidance.mpc.ltv import compiled
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS",
@@ -182,8 +183,6 @@ def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Arr
     ``(True, True, upper, lower)``: the corrected set; None: the banded LU
     found the system singular.
     """
-    from qpguide.guidance.mpc.ltv import compiled
-
     n = patterns.problem.n_z
     band = patterns.band_system(act)
     sol = np.empty(n + lo.size)

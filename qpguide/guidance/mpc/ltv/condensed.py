@@ -28,11 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.errors import OptionError
 from qpguide.guidance.mpc.ltv.compiled import jit
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 from qpguide.limits import solver_bounds
 
-__all__ = ["condensed_qp", "condensed_solve", "dynamics_multipliers", "DAQP_SETTINGS"]
+__all__ = ["condensed_qp", "condensed_solve", "dynamics_multipliers", "daqp_settings",
+           "DAQP_SETTINGS"]
 
 Array = NDArray[np.float64]
 
@@ -117,6 +119,28 @@ def condensed_qp(A: Array, B: Array, deq: Array, Pv: Array, P_rows: NDArray[np.i
     return Hc, f, G, chi
 
 
+def daqp_settings(settings: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` checked against DAQP's settings (the keywords of ``daqp.solve``).
+
+    Raises
+    ------
+    OptionError
+        A key DAQP does not have.
+    """
+    import inspect
+
+    import daqp
+
+    data = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi",
+            "primal_start", "dual_start"}
+    known = sorted(set(inspect.signature(daqp.solve).parameters) - data)
+    unknown = sorted(set(settings) - set(known))
+    if unknown:
+        raise OptionError(f"solver_options: {', '.join(map(repr, unknown))} is not a DAQP "
+                          f"setting (solver='daqp'); use any of {', '.join(known)}")
+    return {**DAQP_SETTINGS, **settings}
+
+
 def dynamics_multipliers(A: Array, g_x: Array) -> Array:
     """``nu`` (3H,) solving ``E_x' nu = -g_x`` (module docstring), ``g_x = (P z + q)_x``."""
     H = A.shape[0]
@@ -146,7 +170,7 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     A, B : (H, 3, 3) arrays
         The dynamics' Jacobians.
     settings : dict, optional
-        DAQP settings (:data:`DAQP_SETTINGS`).
+        DAQP settings (:func:`daqp_settings`; default :data:`DAQP_SETTINGS`).
 
     Returns
     -------
@@ -166,8 +190,7 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     lo_c, hi_c = lo[n_eq:], hi[n_eq:]
     bl, bu = solver_bounds(lo_c, hi_c)
     sense = np.where(equality[n_eq:], 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
-    u, _, flag, info = daqp.solve(Hc, f, C, bu, bl, sense, **{**DAQP_SETTINGS,
-                                                              **(settings or {})})
+    u, _, flag, info = daqp.solve(Hc, f, C, bu, bl, sense, **(settings or DAQP_SETTINGS))
     if flag not in (1, 2) or not np.all(np.isfinite(u)):
         return None
     u = np.asarray(u, dtype=float)

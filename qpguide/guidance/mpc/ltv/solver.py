@@ -65,7 +65,7 @@ from qpguide.guidance.mpc.ltv.active_set import (
     active_scale,
     active_set_solution,
 )
-from qpguide.guidance.mpc.ltv.condensed import condensed_solve
+from qpguide.guidance.mpc.ltv.condensed import condensed_solve, daqp_settings
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
 from qpguide.guidance.mpc.ltv.patterns import COST_GROUPS, QPPatterns
 from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
@@ -169,7 +169,7 @@ class LTVSolver:
         """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
-        self.daqp_settings = settings if self.condensed else {}
+        self.daqp_settings = daqp_settings(settings) if self.condensed else {}
         """DAQP settings of the condensed solves (``qp="daqp"``)."""
         self.settings = {**OSQP_SETTINGS, **({} if self.condensed else settings)}
         self.patterns = QPPatterns(problem)
