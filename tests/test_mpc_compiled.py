@@ -21,7 +21,11 @@ from hypothesis import strategies as st
 
 from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
-from qpguide.guidance.mpc.discretisation import linearise
+from qpguide.guidance.mpc.discretisation import (
+    JACOBIAN_SERIES_THRESHOLD,
+    SERIES_THRESHOLD,
+    linearise,
+)
 from qpguide.guidance.mpc.ltv import active_set, compiled
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
 from qpguide.guidance.mpc.ltv.solver import LTVSolver
@@ -61,7 +65,8 @@ def test_step_data_is_the_numpy_linearisation(H: int, data: st.DataObject) -> No
                                         st.floats(-7, 7))), dtype=float)
     h = be.problem.intervals
     traj, A, B, terms, deq, Ax = compiled.step_data(pose, u, h, pat.A_perm,
-                                                    pat.constraint_values)
+                                                    pat.constraint_values, SERIES_THRESHOLD,
+                                                    JACOBIAN_SERIES_THRESHOLD)
     lin = linearise(pose, u, h)
     d = lin.poses - np.einsum("kij,kj->ki", lin.B, u)
     d[1:] -= np.einsum("kij,kj->ki", lin.A[1:], lin.poses[:-1])
@@ -96,10 +101,6 @@ def test_curvature_step_is_the_numpy_curvature(H: int, seed: int, lam_scale: flo
     C[pat.P_rows, pat.P_cols] = v2
     C[pat.P_cols, pat.P_rows] = v2
     assert np.linalg.eigvalsh(C).min() >= -1e-9 * max(1.0, np.abs(v2).max())
-
-
-def test_residual_tolerance_is_the_active_set_modules() -> None:
-    assert compiled._KKT_RESIDUAL_TOL == active_set.KKT_RESIDUAL_TOL
 
 
 def test_active_set_passes_agree_on_closed_loop_qps() -> None:

@@ -26,15 +26,16 @@ from numpy.typing import NDArray
 
 from qpguide.robot.kinematics import integrate_pose
 
-__all__ = ["SERIES_THRESHOLD", "pose_step", "pose_step_jacobians", "pose_step_curvature",
-           "twist_between", "pose_step_casadi", "rollout", "Linearisation", "linearise"]
+__all__ = ["SERIES_THRESHOLD", "JACOBIAN_SERIES_THRESHOLD", "pose_step", "pose_step_jacobians",
+           "pose_step_curvature", "twist_between", "pose_step_casadi", "rollout", "Linearisation",
+           "linearise"]
 
 Array = NDArray[np.float64]
 
 SERIES_THRESHOLD = 1e-4
 """``|w h|`` below which the fourth-order series replaces ``sin(w h) / w`` (as in the plant)."""
 
-_JAC_SERIES = 1e-2
+JACOBIAN_SERIES_THRESHOLD = 1e-2
 """``|w h|`` below which series replace the derivatives of ``a`` and ``b`` (error < 1e-13)."""
 
 
@@ -100,7 +101,7 @@ def _ab_terms(w: Array, h: Array | float, order: int
     b = pick(small, lambda: h * th * (0.5 - th2 / 24.0), lambda ws: (1.0 - sin_cos()[1]) / ws)
     if order < 1:
         return a, b, None, None, None, None
-    jsmall = ath < _JAC_SERIES
+    jsmall = ath < JACOBIAN_SERIES_THRESHOLD
     da = pick(jsmall, lambda: h * h * th * (-1.0 / 3.0 + th2 / 30.0 - th2 * th2 / 840.0),
               lambda wj: (th * sin_cos()[1] - sin_cos()[0]) / (wj * wj))
     db = pick(jsmall, lambda: h * h * (0.5 - th2 / 8.0 + th2 * th2 / 144.0),

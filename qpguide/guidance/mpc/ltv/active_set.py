@@ -191,7 +191,7 @@ def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Arr
         Pv, Ax, q, lo, hi, eq, up, low, -1.0 if scale is None else scale, band.order,
         band.entries, band.index, band.kl, band.ku, band.ld, patterns.K_perm,
         patterns.P_strict, patterns.A_rows, patterns.A_cols, patterns.K_indices,
-        patterns.K_indptr, n, sol)
+        patterns.K_indptr, n, KKT_RESIDUAL_TOL, sol)
     if code == compiled.ACCEPTED:
         return True, None, sol[:n], sol[n:]
     if code == compiled.CORRECTED:

@@ -43,8 +43,6 @@ from typing import Any, TypeVar, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.guidance.mpc.discretisation import _JAC_SERIES, SERIES_THRESHOLD
-
 try:  # optional
     import llvmlite.binding as llvm_binding  # type: ignore[import-untyped]
     import numba
@@ -63,8 +61,6 @@ ACCEPTED, CORRECTED, REJECTED, SINGULAR = 0, 1, 2, 3
 """Outcomes of :func:`kkt_iteration`: the optimum; a corrected active set to try; no
 solution (non-finite, or the KKT residual too large); the banded LU found the system
 singular (the caller tries SuperLU, as :func:`~.active_set.kkt_solve` does)."""
-
-_KKT_RESIDUAL_TOL = 1e-8  # == active_set.KKT_RESIDUAL_TOL (checked by the tests)
 
 
 def available() -> bool:
@@ -107,20 +103,23 @@ _dsyevd = _lapack("dsyevd", 11)
 
 
 @jit
-def _ab_terms(w: float, h: float) -> tuple[float, float, float, float, float, float]:
-    """:func:`~qpguide.guidance.mpc.discretisation._ab_terms` (order 2) of one element."""
+def _ab_terms(w: float, h: float, series: float, jacobian_series: float
+              ) -> tuple[float, float, float, float, float, float]:
+    """``a, b`` and their first and second derivatives in ``w`` of one element, as
+    :mod:`~qpguide.guidance.mpc.discretisation` computes them (its thresholds
+    ``SERIES_THRESHOLD``, ``JACOBIAN_SERIES_THRESHOLD`` are ``series``, ``jacobian_series``)."""
     th = w * h
     th2 = th * th
     ath = abs(th)
     sn = math.sin(th)
     cs = math.cos(th)
-    if ath < SERIES_THRESHOLD:
+    if ath < series:
         a = h * (1.0 - th2 / 6.0 + th2 * th2 / 120.0)
         b = h * th * (0.5 - th2 / 24.0)
     else:
         a = sn / w
         b = (1.0 - cs) / w
-    if ath < _JAC_SERIES:
+    if ath < jacobian_series:
         da = h * h * th * (-1.0 / 3.0 + th2 / 30.0 - th2 * th2 / 840.0)
         db = h * h * (0.5 - th2 / 8.0 + th2 * th2 / 144.0)
         h3 = h * h * h
@@ -135,7 +134,8 @@ def _ab_terms(w: float, h: float) -> tuple[float, float, float, float, float, fl
 
 
 @jit
-def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array
+def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
+              series: float, jacobian_series: float
               ) -> tuple[Array, Array, Array, Array, Array, Array]:
     """The linearisation about ``ubar`` from ``pose``, ``d`` and ``A``'s values, in one pass.
 
@@ -151,6 +151,10 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     cvals : array
         The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`,
         with the decoupled rows' coefficients written in).
+    series, jacobian_series : float
+        ``SERIES_THRESHOLD`` and ``JACOBIAN_SERIES_THRESHOLD`` of
+        :mod:`~qpguide.guidance.mpc.discretisation` (arguments, not globals: numba
+        would freeze a global of another file into its cached code).
 
     Returns
     -------
@@ -172,7 +176,7 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     traj[0, 0], traj[0, 1], traj[0, 2] = pose[0], pose[1], pose[2]
     for k in range(H):
         vx, vy, w, hk = ubar[k, 0], ubar[k, 1], ubar[k, 2], h[k]
-        a, b, da, db, dda, ddb = _ab_terms(w, hk)
+        a, b, da, db, dda, ddb = _ab_terms(w, hk, series, jacobian_series)
         phi = traj[k, 2]
         c, s = math.cos(phi), math.sin(phi)
         dxb = a * vx - b * vy
@@ -315,14 +319,15 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
                   K_perm: NDArray[np.int64], P_strict: NDArray[np.int64],
                   A_rows: NDArray[np.int64], A_cols: NDArray[np.int64],
                   K_indices: NDArray[np.int32], K_indptr: NDArray[np.int32], n: int,
-                  sol: Array) -> int:
+                  residual_tol: float, sol: Array) -> int:
     """One pass of :func:`~.active_set.active_set_solution`'s loop.
 
     Solves the KKT system of the active set ``eq | upper | lower`` (its band
     form: ``order``, ``entries``, ``index``, ``kl``, ``ku``, ``ld`` of
     :meth:`~.patterns.QPPatterns.band_system`) into ``sol`` (``z``, then the
     multipliers) and checks it. ``scale < 0``: the sign tolerance scales with
-    the multipliers (:func:`~.active_set.active_scale`). On
+    the multipliers (:func:`~.active_set.active_scale`); ``residual_tol``:
+    :data:`~.active_set.KKT_RESIDUAL_TOL`. On
     :data:`CORRECTED`, ``upper`` and ``lower`` hold the corrected set (in place).
 
     Returns
@@ -387,7 +392,7 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
     for i in range(nk):
         res = max(res, abs(Ks[i] - rhs[i]))
         rmax = max(rmax, abs(rhs[i]))
-    if not res <= _KKT_RESIDUAL_TOL * (1.0 + rmax):
+    if not res <= residual_tol * (1.0 + rmax):
         return REJECTED
     Az = np.zeros(m)
     for i in range(n_A):
@@ -420,14 +425,15 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
 
 
 @jit
-def preview_plan(r: Array, phid: Array, phi0: float, h: Array) -> tuple[Array, Array]:
+def preview_plan(r: Array, phid: Array, phi0: float, h: Array, series: float
+                 ) -> tuple[Array, Array]:
     """The unwrapped heading and the feed-forward plan of :meth:`~..problem.MPCProblem.preview`.
 
     ``phi_0 = phi0`` (the wrapped error of eq. (24) added to the robot's
     heading), then the increments of ``phid`` wrapped as
     :func:`~..problem._wrap_array` wraps them, summed in order; the twists
     :func:`~qpguide.guidance.mpc.discretisation.twist_between` of the poses
-    ``(r, phi)`` over the intervals ``h``.
+    ``(r, phi)`` over the intervals ``h`` (``series``: its ``SERIES_THRESHOLD``).
     """
     n = phid.size
     phi = np.empty(n)
@@ -445,7 +451,7 @@ def preview_plan(r: Array, phid: Array, phi0: float, h: Array) -> tuple[Array, A
         w = (phi[k + 1] - phi[k]) / h[k]
         th = w * h[k]
         th2 = th * th
-        if abs(th) < SERIES_THRESHOLD:
+        if abs(th) < series:
             a = h[k] * (1.0 - th2 / 6.0 + th2 * th2 / 120.0)
             b = h[k] * th * (0.5 - th2 / 24.0)
         else:

@@ -44,6 +44,7 @@ only ``P`` and ``q`` of a second workspace between solves.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -56,7 +57,12 @@ from numpy.typing import NDArray
 
 from qpguide import validate
 from qpguide.errors import OptionError, SolverError
-from qpguide.guidance.mpc.discretisation import Linearisation, linearise
+from qpguide.guidance.mpc.discretisation import (
+    JACOBIAN_SERIES_THRESHOLD,
+    SERIES_THRESHOLD,
+    Linearisation,
+    linearise,
+)
 from qpguide.guidance.mpc.lexicographic import search_multiplier
 from qpguide.guidance.mpc.ltv import compiled
 from qpguide.guidance.mpc.ltv.active_set import (
@@ -158,7 +164,8 @@ class LTVSolver:
         if self.compiled and not compiled.available():
             raise OptionError("solver_options.compiled: numba is not installed; install it "
                               "(pip install 'qpguide[fast]') or drop compiled=True")
-        self.preview_plan = compiled.preview_plan if self.compiled else None
+        self.preview_plan = (functools.partial(compiled.preview_plan, series=SERIES_THRESHOLD)
+                             if self.compiled else None)
         """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
@@ -270,7 +277,8 @@ class LTVSolver:
         if self.compiled:
             traj, A, B, terms, deq, Ax = compiled.step_data(
                 np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
-                h, self.patterns.A_perm, self.patterns.constraint_values)
+                h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
+                JACOBIAN_SERIES_THRESHOLD)
             self._terms = terms
             lin = Linearisation(traj[1:], traj[:-1], A, B,
                                 tuple(terms) if self.curvature else None)
