@@ -44,6 +44,7 @@ only ``P`` and ``q`` of a second workspace between solves.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -55,15 +56,22 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpguide import validate
-from qpguide.errors import SolverError
-from qpguide.guidance.mpc.discretisation import Linearisation, linearise
+from qpguide.errors import OptionError, SolverError
+from qpguide.guidance.mpc.discretisation import (
+    JACOBIAN_SERIES_THRESHOLD,
+    SERIES_THRESHOLD,
+    Linearisation,
+    linearise,
+)
 from qpguide.guidance.mpc.lexicographic import search_multiplier
+from qpguide.guidance.mpc.ltv import compiled
 from qpguide.guidance.mpc.ltv.active_set import (
     SHORTCUT_CORRECTIONS,
     ActiveSetResult,
     active_scale,
     active_set_solution,
 )
+from qpguide.guidance.mpc.ltv.condensed import condensed_solve, daqp_settings
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
 from qpguide.guidance.mpc.ltv.patterns import COST_GROUPS, QPPatterns
 from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
@@ -75,7 +83,7 @@ from qpguide.guidance.mpc.problem import (
 )
 from qpguide.limits import solver_bounds
 
-__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION"]
+__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION", "QP_FORMULATIONS"]
 
 Array = NDArray[np.float64]
 
@@ -91,6 +99,10 @@ OSQP_SETTINGS: dict[str, Any] = {
     "verbose": False,
 }
 """OSQP settings of the LTV MPC; override any of them with ``solver_options``."""
+
+QP_FORMULATIONS = ("osqp", "daqp")
+"""The QP solvers of the LTV MPC (``MPCGuidance(solver=...)``): the sparse QP on OSQP and the
+active-set shortcut, or the condensed QP on DAQP (:mod:`.condensed`)."""
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED,)
 
@@ -116,17 +128,26 @@ class LTVSolver:
     lexicographic_tol : float
         Relative tolerance on the high-priority cost in stage 2.
     settings : dict, optional
-        OSQP settings overriding :data:`OSQP_SETTINGS`, and three switches of
-        this backend: ``refine`` (default True: replace OSQP's solution by
-        the exact one of its active set), ``curvature`` (default True: the
-        dynamics' curvature in ``P``) and ``shortcut`` (default True: try the
-        previous active set before OSQP).
+        OSQP settings overriding :data:`OSQP_SETTINGS` (DAQP settings with
+        ``qp="daqp"``), and four switches of this backend: ``refine``
+        (default True: replace OSQP's solution by the exact one of its active
+        set), ``curvature`` (default True: the dynamics' curvature in ``P``),
+        ``shortcut`` (default True: try the previous active set before OSQP)
+        and ``compiled`` (default: whether numba is installed; prepare the QP
+        and solve the active-set systems by :mod:`.compiled`, the same values
+        to the bit).
+    qp : {"osqp", "daqp"}
+        ``"osqp"``: the sparse QP, answered by the active-set shortcut or by
+        OSQP (refined); ``"daqp"``: the QP condensed onto the twists and
+        solved densely by DAQP (:mod:`.condensed`).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",
-                 lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None
-                 ) -> None:
+                 lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None,
+                 qp: str = "osqp") -> None:
         self.problem = problem
+        self.condensed = validate.choice("qp", qp, QP_FORMULATIONS) == "daqp"
+        """Solve the condensed QP by DAQP (:mod:`.condensed`) instead of the sparse one."""
         settings = dict(settings or {})
         self.refine = validate.boolean("solver_options.refine", settings.pop("refine", True))
         """Replace OSQP's solution by the exact solution of its active set."""
@@ -137,14 +158,27 @@ class LTVSolver:
         """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcut = validate.boolean("solver_options.shortcut",
                                          settings.pop("shortcut", True))
+        self.compiled = validate.boolean("solver_options.compiled",
+                                         settings.pop("compiled", compiled.available()))
+        """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
+        if self.compiled and not compiled.available():
+            raise OptionError("solver_options.compiled: numba is not installed; install it "
+                              "(pip install 'qpguide[fast]') or drop compiled=True")
+        self.preview_plan = (functools.partial(compiled.preview_plan, series=SERIES_THRESHOLD)
+                             if self.compiled else None)
+        """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
         """Try the previous / unsaturated active set before OSQP."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
+        self.daqp_iterations = 0
+        """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
         """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
-        self.settings = {**OSQP_SETTINGS, **settings}
+        self.daqp_settings = daqp_settings(settings) if self.condensed else {}
+        """DAQP settings of the condensed solves (``qp="daqp"``)."""
+        self.settings = {**OSQP_SETTINGS, **({} if self.condensed else settings)}
         self.patterns = QPPatterns(problem)
         pb = problem
         eps = STAGE1_REGULARISATION
@@ -169,6 +203,7 @@ class LTVSolver:
         self._Gp: dict[str, Array] = {}
         self._Up = np.zeros(int(n_res[-1]))
         self._lin: Linearisation | None = None
+        self._terms = np.empty((12, 0))
         self._new_workspaces()
         self.mu = problem.priority_weight
         """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
@@ -196,9 +231,17 @@ class LTVSolver:
         """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
         self._p = p
         n = self.problem.n_z
-        Gp = self._G_all @ p
+        Gp = self._times(self._G_all, p)
         self._Gp = {g: Gp[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)}
-        self._Up = self._U_all @ p
+        self._Up = self._times(self._U_all, p)
+
+    def _times(self, M: sp.csr_matrix, x: Array) -> Array:
+        """``M x`` (compiled: the same sums in the same order)."""
+        if self.compiled:
+            out: Array = compiled.csr_times(M.indptr, M.indices, M.data, x)
+            return out
+        out = M @ x
+        return out
 
     def _q(self, weights: dict[str, float], p: Array) -> Array:
         if p is not self._p:
@@ -211,7 +254,7 @@ class LTVSolver:
 
     def _costs(self, z: Array) -> dict[str, float]:
         """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
-        r = self._S_all @ z + self._Up
+        r = self._times(self._S_all, z) + self._Up
         return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
     def last_qp(self) -> QPData:
@@ -230,13 +273,24 @@ class LTVSolver:
         t0 = time.perf_counter()
         h = pb.intervals
         ubar = request.guess
-        lin = linearise(request.pose, ubar, h, curvature=self.curvature)
-        xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
-        # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left side
-        # as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
-        d = xbar - np.einsum("kij,kj->ki", B, ubar)
-        d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
-        deq = d.ravel()
+        Ax: Array | None = None
+        if self.compiled:
+            traj, A, B, terms, deq, Ax = compiled.step_data(
+                np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
+                h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
+                JACOBIAN_SERIES_THRESHOLD)
+            self._terms = terms
+            lin = Linearisation(traj[1:], traj[:-1], A, B,
+                                tuple(terms) if self.curvature else None)
+            xbar, starts = lin.poses, lin.starts
+        else:
+            lin = linearise(request.pose, ubar, h, curvature=self.curvature)
+            xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
+            # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left
+            # side as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
+            d = xbar - np.einsum("kij,kj->ki", B, ubar)
+            d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
+            deq = d.ravel()
         lo = np.concatenate([deq, request.lo])
         hi = np.concatenate([deq, request.hi])
         coefficients = None
@@ -249,7 +303,9 @@ class LTVSolver:
             off = self.patterns.n_eq + pb.decoupled_offset
             lo[off:], hi[off:] = rows.lo, rows.hi
             self._equality = self._dynamics_rows | (lo == hi)
-        Ax = self.patterns.A_values(A, B, coefficients)
+            Ax = None
+        if Ax is None:
+            Ax = self.patterns.A_values(A, B, coefficients)
         x_ws = pb.join(xbar, ubar)
         self._lin, self._z_nominal = lin, x_ws
         p = request.p
@@ -271,14 +327,24 @@ class LTVSolver:
             self._P_curv = self._q_curv = None
         else:
             assert self._lin is not None
-            self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
-                                                          self._z_nominal)
+            if self.compiled:
+                pat = self.patterns
+                Pc, qc, ok = compiled.curvature_step(
+                    self._terms, lam, pat.curvature_slots, pat.curvature_take,
+                    pat.curvature_index, pat.P_rows.size, self._z_nominal)
+            if self.compiled and ok:
+                self._P_curv, self._q_curv = Pc, qc
+            else:  # (LAPACK's eigensolver failed in a block: numpy raises LinAlgError)
+                self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
+                                                              self._z_nominal)
         q = self._q(weights, p)
         Pv = self._p_values(weights)
         left = self._remaining(limit, t0)
         if left is not None and left <= 0:
             return None, "time budget exhausted"
-        res: Any = self._shortcut(ws, Pv, q)
+        res: Any = self._condensed_solve(Pv, q) if self.condensed else self._shortcut(ws, Pv, q)
+        if res is None and self.condensed:
+            return None, "DAQP found no optimum of the condensed QP"
         if res is None:
             res = ws.solve(q, Pv if new_P or self.curvature else None,
                            lambda: self._remaining(limit, t0))
@@ -325,13 +391,26 @@ class LTVSolver:
             guess = (none, none)
         lo, hi = self._bounds
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, *guess, None,
-                                  SHORTCUT_CORRECTIONS, equality=self._equality)
+                                  SHORTCUT_CORRECTIONS, equality=self._equality,
+                                  compiled=self.compiled)
         if sol is None:
             return None
         z, lam = sol
         self.shortcuts += 1
         ws.warm_start(x=z, y=lam)
         return ActiveSetResult(z, lam)
+
+    def _condensed_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
+        """The QP solved in its condensed form by DAQP (:mod:`.condensed`), or None."""
+        assert self._lin is not None
+        lo, hi = self._bounds
+        out = condensed_solve(self.patterns, Pv, q, self._Ax, lo, hi, self._equality,
+                              self._lin.A, self._lin.B, self.daqp_settings)
+        if out is None:
+            return None
+        z, y, iterations = out
+        self.daqp_iterations += iterations
+        return ActiveSetResult(z, y)
 
     def _refine(self, res: Any, Pv: Array, q: Array) -> int:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.
@@ -345,7 +424,8 @@ class LTVSolver:
         scale = active_scale(y)
         eq = self._equality
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
-                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq)
+                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq,
+                                  compiled=self.compiled)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
@@ -383,7 +463,7 @@ class LTVSolver:
         tol = 1e-9 * (1.0 + np.abs(hi))
         sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
                                   (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
-                                  equality=eq)
+                                  equality=eq, compiled=self.compiled)
         if sol is not None:
             return ActiveSetResult(*sol)
         return ActiveSetResult(z, np.zeros(lo.size))
