@@ -72,6 +72,8 @@ nav:
   - Guides:
       - Your trajectory and your hardware's timing: guide/user_problem.md
       - Results and design folders: guide/results-folders.md
+      - The compiled laws: guide/kernels.md
+      - The LTV MPC's speed: guide/ltv_mpc_speed.md
   - Method: method.md
   - Findings:
       - The paper's experiment: findings/paper-experiment.md
