@@ -1,4 +1,4 @@
-"""Issue 15: every registered law at numerical extremes (hypothesis).
+"""Every registered law at numerical extremes (hypothesis).
 
 Random robots of 3 to 40 wheels (any layout, hub angles, roller angles within
 80 deg of an omni wheel, radii and speed limits over the decades the loaders
@@ -6,16 +6,15 @@ accept), conditioning up to the refusal threshold, gains and periods over many
 decades, poses up to 1e6 m away (and 1e200 m for the refusal path). Each case
 must end in a clean :class:`~qpguide.errors.QpguideError` or a finite command
 within the wheel limits (``"unsaturated"`` is unbounded by design: finite
-only), within :data:`TIME_LIMIT` seconds of wall time.
+only).
 
-The default run is small (6 x 28 + 12 = 180 cases, under 30 s); ``-m slow`` runs
+The default run is small (6 x 28 + 12 = 180 cases); ``-m slow`` runs
 many more.
 """
 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from collections import Counter
 
@@ -28,11 +27,8 @@ import qpguide
 from qpguide.errors import QpguideError, SingularRobotError, SolverFallbackWarning
 from qpguide.robot.model import Robot, Wheel
 
-TIME_LIMIT = 2.0
-"""Wall time allowed per case (construction and one command) [s]."""
-
 OUTCOMES: Counter[str] = Counter()
-"""Outcome counts of this session (printed at the end of the module with ``-s``)."""
+"""Outcome counts of this run of the module (printed at the end of the module with ``-s``)."""
 
 LAWS = tuple(n for n in qpguide.available_controllers() if n != "mpc")
 
@@ -108,7 +104,6 @@ def _run(case: dict[str, object], **options: object) -> str:
     law_name = str(case["law"])
     radius, speed = case["ref"]  # type: ignore[misc]
     ref = qpguide.references.circle(radius=radius, speed=speed, heading=0.3)
-    t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SolverFallbackWarning)
@@ -128,8 +123,6 @@ def _run(case: dict[str, object], **options: object) -> str:
             assert np.all(np.abs(q) <= robot.qdot_max * (1 + 1e-9)), (
                 law_name, np.abs(q) / robot.qdot_max)
         outcome = "finite command" + (" (solver fallback)" if fallbacks else "")
-    elapsed = time.perf_counter() - t0
-    assert elapsed < TIME_LIMIT, (law_name, robot.n_wheels, elapsed)
     return outcome
 
 

@@ -1,6 +1,6 @@
 """Wall time of whole studies: ``montecarlo`` serial against two processes, the paper study.
 
-Targets (issue 6): near-linear speed-up of ``montecarlo`` on 2 cores, and the
+Targets: near-linear speed-up of ``montecarlo`` on 2 cores, and the
 kinematic paper study plus its report in under 30 s. Every study runs into a
 fresh temporary folder, so nothing is reused from an earlier run.
 
