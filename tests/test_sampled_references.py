@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import CubicSpline
 
 import qpguide.references as references
-from qpguide import make_controller, simulate
+from qpguide import compute_metrics, make_controller, simulate
 from qpguide.errors import InvalidInputError
 from qpguide.references import check_feasibility, circle, from_samples, load_samples
 from tests.factories import volksbot
@@ -221,3 +221,26 @@ def test_a_sampled_reference_runs_in_simulate() -> None:
     law = make_controller("sigma", robot, priority="position")
     res = simulate(robot, law, ref, (1.0, 0.0, 0.0), 12.0, 0.01)
     assert res.e_r[-1] < 1e-3 and np.all(res.ref_rdot[-100:] == 0.0)
+
+
+@pytest.mark.parametrize("rate", [10.0, 100.0])
+@pytest.mark.parametrize("priority", ["position", "heading"])
+def test_the_paper_circle_sampled_tracks_like_the_analytic_one(rate: float,
+                                                               priority: str) -> None:
+    """The paper's run (sigma, saturating start, 30 s) on the circle sampled at 10 and
+    100 Hz: settling times within 0.05 s and IAEs within 1 % of the analytic circle's."""
+    robot = volksbot()
+    t = np.arange(0.0, 30.0 + 0.5 / rate, 1.0 / rate)
+    a = 0.2 * t  # radius 1 m, 0.2 m/s, constant heading 0
+    sampled = from_samples(t, np.cos(a), np.sin(a), 0.0 * t, source=f"circle at {rate:g} Hz")
+    pose0 = (-1.0, -1.0, math.pi / 2)
+    metrics = []
+    for ref in (circle(1.0, 0.2), sampled):
+        law = make_controller("sigma", robot, priority=priority, kr=2.0, kphi=2.0)
+        metrics.append(compute_metrics(simulate(robot, law, ref, pose0, 30.0, 0.01)))
+    exact, got = metrics
+    assert math.isfinite(exact.settle_position) and math.isfinite(exact.settle_heading)
+    assert abs(got.settle_position - exact.settle_position) <= 0.05
+    assert abs(got.settle_heading - exact.settle_heading) <= 0.05
+    assert got.iae_position == pytest.approx(exact.iae_position, rel=0.01)
+    assert got.iae_heading == pytest.approx(exact.iae_heading, rel=0.01)
