@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import qpguide
@@ -17,6 +17,7 @@ from qpguide.guidance.lexqp.controller import LEVEL_IDLE
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
 from qpguide.saturation import IDLE_TASK, saturation_weights
+from qpguide.tasks import wrap_angle
 from tests.factories import paper_reference, poses, references, robots, volksbot
 
 PRIORITIES = ["position", "heading"]
@@ -180,14 +181,20 @@ unit = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
 @settings(max_examples=200, deadline=None)
 @given(robots(), poses(), references(), st.floats(0, 20), st.sampled_from(PRIORITIES),
        st.sampled_from(["sigma", "exact", "scale"]), unit)
+@example(volksbot(), (1.0, 0.0, 0.0),  # e_phi = -pi + 1 ulp: a step of 1e-10 wraps it to +pi
+         qpguide.references.circle(1.0, 0.0, heading=-3.1415926535897927), 0.0, "position",
+         "sigma", (0.0, 0.0, 1.0))
 def test_task_weights_are_continuous_away_from_the_switching_points(
         robot: Robot, pose: tuple[float, float, float], ref: Reference, t: float,
         priority: str, name: str, direction: tuple[float, float, float]) -> None:
     """A change of 1e-10 in the pose changes no weight by more than 1e-4, unless the state
-    is near a documented switch: a task near the idle threshold (or exactly 0), or, for
+    is near a documented switch: a task near the idle threshold (or exactly 0); a heading
+    error near +-pi, where the wrapped error e_phi changes sign (docs/method.md); or, for
     exact, a task with an entry near 0 (its sign decides whether a wheel at the bound
     blocks it)."""
     h = 1e-10
+    e_phi = wrap_angle(ref(t).phi - pose[2])
+    assume(abs(e_phi) < math.pi - 1e-6)
     c = make_controller(name, robot, priority=priority)
     assert isinstance(c, TaskGuidance)
     tasks = _tasks(c, t, pose, ref)
