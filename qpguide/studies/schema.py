@@ -885,7 +885,8 @@ def _references(f: StudyFile, source: Path, robots: tuple[RobotSpec, ...], fail:
                 raise fail(f"reference[{i}].type", f"invalid reference{where}: {exc}") from None
             covered = getattr(ref, "duration", math.inf)
             if not params.get("hold_last", True) and covered < f.duration:
-                what = params.get("file", "the inline samples")
+                what = (f"the samples of {params['file']}" if "file" in params
+                        else "the inline samples")
                 raise fail(f"reference[{i}]", f"{what} cover {covered:g} s, the study's "
                            f"duration is {f.duration:g} s", "set hold_last = true to hold the "
                            "last sample, or shorten duration")
