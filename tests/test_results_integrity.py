@@ -17,6 +17,7 @@ import pytest
 from qpguide.errors import StudyError
 from qpguide.reporting import write_report
 from qpguide.reporting.results import Results
+from qpguide.results.integrity import record_checksum
 from qpguide.results.packs import PACK_FORMAT, pack_name
 from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.sim.result import SimResult
@@ -136,6 +137,7 @@ def test_a_copied_series_is_detected_by_run_id_when_the_checksum_is_copied_too(
     rec_b = b.with_suffix(".json")
     rec = json.loads(rec_b.read_text())
     rec["series_sha256"] = json.loads(a.with_suffix(".json").read_text())["series_sha256"]
+    rec["record_sha256"] = record_checksum(rec)  # a careful forger signs the record too
     rec_b.write_text(json.dumps(rec))
     with pytest.raises(StudyError, match=f"time series of run '{a.stem}'"):
         Results(out)
@@ -315,6 +317,7 @@ def test_a_plain_format_series_is_refused_before_it_is_decoded(
     rec_path = npz.with_suffix(".json")
     rec = json.loads(rec_path.read_text())
     rec["series_sha256"] = hashlib.sha256(npz.read_bytes()).hexdigest()
+    rec["record_sha256"] = record_checksum(rec)
     rec_path.write_text(json.dumps(rec))
 
     def undecodable(*args: Any, **kwargs: Any) -> SimResult:

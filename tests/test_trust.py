@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import hashlib
+import importlib
 import io
 import json
 import os
@@ -104,7 +105,8 @@ def test_s3_an_mjcf_override_of_a_study_without_mujoco_is_not_copied(tmp_path: P
     text = STUDY.replace(
         f'robots = ["{(MODELS / "volksbot.toml").as_posix()}"]',
         f'robots = [{{ file = "{(MODELS / "volksbot.toml").as_posix()}", '
-        f'set = {{ "contact.mjcf" = "{secret.as_posix()}" }} }}]')
+        f'set = {{ "contact.mjcf" = "{secret.as_posix()}", '
+        '"contact.wheel_joints" = ["w1", "w2", "w3"] } }]')
     study = tmp_path / "s.toml"
     study.write_text(text, encoding="utf-8")
     run_study(load_study(study), tmp_path / "out", progress=False)
@@ -143,7 +145,7 @@ def test_s4_report_onto_a_fifo_exits_2_and_leaves_it(folder: tuple[Path, Path],
 def _edit_metric(path: Path, run_id: str | None = None) -> None:
     data = json.loads(path.read_text())
     rec = data["records"][run_id] if run_id else data
-    rec["metrics"]["settling_time"] = 0.123
+    rec["metrics"]["iae_position"] = 0.123
     path.write_text(json.dumps(data))
 
 
@@ -167,7 +169,8 @@ def test_d1_an_edited_metric_is_recomputed_on_resume_and_refused_by_the_report(
         Results(out)
     messages = _resume(out, study)
     assert any(path.name in m and "checksum" in m for m in messages), messages
-    assert json.loads(path.read_bytes())["metrics"] == json.loads(before)["metrics"]
+    again = json.loads(path.read_bytes())["metrics"]["iae_position"]
+    assert again == json.loads(before)["metrics"]["iae_position"] != 0.123
 
 
 def test_d1_an_edited_metric_in_a_pack_is_refused(folder: tuple[Path, Path]) -> None:
@@ -200,12 +203,18 @@ def test_d2_an_edited_cell_of_the_metrics_table_is_refused(folder: tuple[Path, P
     import csv
 
     rows = list(csv.reader(io.StringIO((out / "metrics.csv").read_text())))
-    col = rows[0].index("settling_time")
+    col = rows[0].index("iae_position")
     rows[1][col] = "0.5"
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(rows)
     (out / "metrics.csv").write_text(buf.getvalue())
-    with pytest.raises(StudyError, match="metrics.csv"):
+    with pytest.raises(StudyError, match="metrics.csv.*checksum"):
+        Results(out)
+    # the checksum in environment.json forged too: the row still differs from its record
+    env = json.loads((out / "environment.json").read_text())
+    env["metrics_sha256"] = hashlib.sha256((out / "metrics.csv").read_bytes()).hexdigest()
+    (out / "environment.json").write_text(json.dumps(env))
+    with pytest.raises(StudyError, match=r"metrics.csv: run .*iae_position is 0.5"):
         Results(out)
 
 
@@ -379,8 +388,9 @@ def test_c7_a_path_over_the_system_limit_is_refused_before_any_run(
 def _huge_study(tmp_path: Path, count: int, references: int) -> Path:
     refs = "".join(f'[[reference]]\nname = "r{i}"\ntype = "circle"\nradius = 1.0\n'
                    'speed = 0.2\n' for i in range(references))
-    text = study_preamble("huge") + '[[controller]]\nname = "sigma"\n' + refs + \
-        f"[random_initial]\ncount = {count}\nseed = 1\n"
+    text = (study_preamble("huge") + '[[controller]]\nname = "sigma"\n' + refs
+            + f"[random_initial]\ncount = {count}\nseed = 1\nposition_error = [0.1, 0.5]\n"
+            "heading_error_deg = [0.0, 30.0]\n")
     p = tmp_path / "huge.toml"
     p.write_text(text, encoding="utf-8")
     return p
@@ -390,7 +400,7 @@ def test_m1_a_study_over_the_run_cap_is_refused_before_it_is_expanded(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     study = load_study(_huge_study(tmp_path, 10_000, 30))
     monkeypatch.setattr(expand_mod, "_runs_for", lambda *a: pytest.fail("expanded"))
-    with pytest.raises(StudyError, match=r"300000 runs.*at most"):
+    with pytest.raises(StudyError, match=r"300000 runs.*more than the 200000"):
         run_study(study, tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
 
@@ -422,8 +432,9 @@ def test_m2_a_differential_evolution_over_the_cap_is_refused_before_any_evaluati
 def test_m3_a_design_under_the_cap_but_too_long_is_refused_with_the_measured_time(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from qpguide.design import evaluate, tune
-    from qpguide.design import tune as tune_mod
     from tests.test_design import write
+
+    tune_mod = importlib.import_module("qpguide.design.tune")  # the package names the function
 
     p = write(tmp_path, "popsize = 20\nmaxiter = 100")
     monkeypatch.setattr(tune_mod, "MAX_DESIGN_SECONDS", 1.0)

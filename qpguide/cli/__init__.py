@@ -4,10 +4,13 @@ Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``bench``. ``python -m qp
 is the same command.
 
 Errors never show a traceback unless asked for: bad input (a model, study or
-option error, or a file or folder that cannot be read or written) prints
-``qpguide VERB: error: <message>`` and exits 2; any other exception inside a
-command prints ``qpguide: internal error: <Type>: <message> (run with --debug
-for the traceback)`` and exits 1. ``--debug`` (before the verb) or the
+option error, a damaged or hostile results folder, or a file or folder that
+cannot be read or written) prints ``qpguide VERB: error: <message>`` and
+exits 2; a worker process that died (``qpguide run`` or ``tune``) exits 3
+(:data:`~qpguide.studies.runner.WORKER_DIED_EXIT`); any other exception
+inside a command prints ``qpguide: internal error: <Type>: <message> (run
+with --debug for the traceback)`` and exits 1; an interruption exits 130
+(:data:`EXIT_CODES`). ``--debug`` (before the verb) or the
 environment variable ``QPGUIDE_DEBUG=1`` prints the full traceback as well.
 """
 
@@ -22,7 +25,19 @@ from typing import Any
 
 from qpguide.errors import OptionError, QpguideError
 
-__all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled"]
+__all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled",
+           "EXIT_CODES", "SCHEDULER_HELP"]
+
+EXIT_CODES = ("exit status 1 if some run failed or for an internal error, 2 for bad input "
+              "(a study, model or option error, a damaged or hostile results folder, a file "
+              "that cannot be read or written), 3 if a worker process died (rerun to "
+              "resume, or with --jobs 1 to find the run), 130 if interrupted.")
+"""The exit statuses, as the help of the verbs gives them."""
+
+SCHEDULER_HELP = ("Dask's protocol unpickles the data the scheduler and its workers send, "
+                  "so a scheduler can run any code in this process: give only the address "
+                  "of a cluster you trust as you trust your own code (docs/guide/trust.md)")
+"""What ``--scheduler`` of ``run`` and ``tune`` says about trusting a scheduler."""
 
 DEBUG_ENV = "QPGUIDE_DEBUG"
 """Environment variable that, set to 1, makes every error print its traceback."""
@@ -67,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "initial conditions, and turn its results into a PDF report.",
         epilog="Examples: qpguide check-model models/volksbot.toml; qpguide run "
                "studies/paper_fig4.toml; qpguide report results/paper_fig4. "
-               "Run 'qpguide COMMAND --help' for the options of a command.")
+               "Run 'qpguide COMMAND --help' for the options of a command. Exit status: 0 "
+               f"on success; {EXIT_CODES} A results folder or study file from someone "
+               "else is untrusted input: see docs/guide/trust.md.")
     p.add_argument("--version", action="version", version=f"qpguide {__version__}",
                    help="print the version of qpguide and exit")
     p.add_argument("--debug", action="store_true",
@@ -94,8 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "initial conditions and plants of a study file, store the results in a "
                     "folder, print the metrics tables and write a PDF report. Running the "
                     "same command again reuses the finished runs (an interrupted study "
-                    "resumes). Exit status: 0 if every run succeeded, 1 if some run "
-                    "failed, 2 for an error in the study file, 130 if interrupted.")
+                    "resumes). Exit status: 0 if every run succeeded; " + EXIT_CODES)
     r.add_argument("study", help="study file (TOML), e.g. studies/paper_fig4.toml")
     r.add_argument("-o", "--output", metavar="FOLDER",
                    help="results folder (default: results/STUDY-NAME in the current "
@@ -111,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running Dask scheduler, e.g. tcp://host:8786, with "
                         "--executor dask (default: start a local cluster of N workers, "
-                        "N from --jobs)")
+                        f"N from --jobs). {SCHEDULER_HELP}")
     r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
                    help="write the PDF report to this file (default: report.pdf in the "
                         "results folder)")
@@ -131,7 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser(
         "report", help="turn a results folder into a PDF report",
         description="Write the PDF report of a results folder written by 'qpguide run' "
-                    "(the same folder always gives the same file).")
+                    "(the same folder always gives the same file). The folder is verified "
+                    "first (every record, series and row of metrics.csv against its "
+                    "checksum) and read under a shared lock. Exit status: 0 on success; "
+                    + EXIT_CODES)
     rep.add_argument("results", metavar="FOLDER", help="results folder written by 'qpguide run'")
     rep.add_argument("-o", "--output", metavar="PDF",
                      help="PDF file to write (default: report.pdf in the results folder)")
@@ -193,10 +212,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _dispatch(args)
     except QpguideError as exc:
+        from qpguide.studies.runner import WORKER_DIED_EXIT, WorkerDiedError
+
+        code = WORKER_DIED_EXIT if isinstance(exc, WorkerDiedError) else 2
         if debug:
             traceback.print_exc()
         print(f"qpguide {args.verb}: error: {_with_source(str(exc), source)}", file=sys.stderr)
-        return 2
+        return code
     except OSError as exc:
         # A file or folder that cannot be read or written (read-only results folder, a file
         # where a folder should be, disk full): the user's to fix, not a bug.

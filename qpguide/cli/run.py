@@ -12,9 +12,39 @@ from typing import Any, TextIO
 from qpguide.errors import OptionError
 from qpguide.reporting import tables as tb
 from qpguide.results.table import with_order
+from qpguide.util.safe_io import check_output_path
 
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables",
-           "check_writable_folder"]
+           "check_writable_folder", "print_warnings", "report_to"]
+
+
+
+def print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    """Print each distinct :class:`UserWarning` of ``caught`` on stderr, once, in order
+    (on every exit path of a command: a failure or an interruption keeps them)."""
+    for message in dict.fromkeys(str(w.message) for w in caught
+                                 if issubclass(w.category, UserWarning)):
+        print(f"warning: {message}", file=sys.stderr)
+
+
+def report_to(results: Path, pdf: Path) -> Any:
+    """Write the report of the folder ``results`` to ``pdf`` (:func:`write_report`) holding
+    the folder's shared lock (no 'qpguide run' or 'qpguide tune' rewrites it meanwhile).
+
+    Raises
+    ------
+    StudyError
+        ``pdf`` is a symbolic link, folder or special file
+        (:func:`~qpguide.util.safe_io.check_output_path`), or a writer holds the lock.
+    """
+    from qpguide.reporting import write_report
+    from qpguide.results.design import is_design_folder
+    from qpguide.results.folder import ResultsFolder
+
+    check_output_path(pdf, "report file")
+    locked = results / "evaluations" if is_design_folder(results) else results
+    with ResultsFolder(locked).reading():
+        return write_report(results, pdf)
 
 
 def check_writable_folder(folder: Path, what: str) -> None:
@@ -87,6 +117,9 @@ def run_command(args: argparse.Namespace) -> int:
     check_writable_folder(out, "-o" if args.output else "results folder")
     if args.report and Path(args.report).is_dir():
         raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
+    if not getattr(args, "no_report", False):
+        check_output_path(Path(args.report) if args.report else default_report_path(out),
+                          "--report")
     executor = args.executor
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -95,12 +128,14 @@ def run_command(args: argparse.Namespace) -> int:
                                 scheduler=args.scheduler, progress=not args.quiet,
                                 fresh=getattr(args, "fresh", False))
         except KeyboardInterrupt:
+            print_warnings(caught)
             print(f"qpguide run: interrupted; finished runs are stored in {out}, run the same "
                   "command again to resume", file=sys.stderr)
             return 130
-    for w in caught:
-        if issubclass(w.category, UserWarning):
-            print(f"warning: {w.message}", file=sys.stderr)
+        except BaseException:
+            print_warnings(caught)
+            raise
+    print_warnings(caught)
     print(f"study '{study.name}': {len(outcome.rows)} runs ({outcome.executed} executed, "
           f"{outcome.skipped} reused, {outcome.failed} failed) in {outcome.wall_time:.1f} s; "
           f"results in {out}/ ({', '.join(outcome.files)})\n")
@@ -108,21 +143,17 @@ def run_command(args: argparse.Namespace) -> int:
                       study.order_margin)
     print_tables(rows, outcome.feasibility, period=study.dt)
     if not getattr(args, "no_report", False):
-        from qpguide.reporting import write_report
-
         pdf = Path(args.report) if args.report else default_report_path(out)
-        info = write_report(out, pdf)
+        info = report_to(out, pdf)
         print(f"\nreport: {info.path} ({info.pages} pages)")
     return 1 if outcome.failed else 0
 
 
 def report_command(args: argparse.Namespace) -> int:
     """``qpguide report RESULTS_DIR [-o PDF]``."""
-    from qpguide.reporting import write_report
-
     # write_report opens (and verifies) the folder once; a second Results would hash it twice
     results = Path(args.results)
     pdf = Path(args.output) if args.output else default_report_path(results)
-    info = write_report(results, pdf)
+    info = report_to(results, pdf)
     print(f"report: {info.path} ({info.pages} pages)")
     return 0

@@ -15,6 +15,8 @@ __all__ = ["add_tune_parser", "tune_command"]
 
 def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
     """Add ``qpguide tune`` to the subparsers ``sub``."""
+    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP
+
     t = sub.add_parser(
         "tune", help="tune a controller's gains and options over a study's scenarios",
         description="Search the decision variables of the study file's [design] section "
@@ -26,7 +28,7 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
                     "history, the Pareto front of a second objective, sensitivity sweeps, "
                     "a study file that runs the tuned design, and a PDF report. Exit "
                     "status: 0 when every problem has a feasible design, 2 for an error in "
-                    "the study file or an infeasible design, 130 if interrupted.")
+                    "the study file or an infeasible design; " + EXIT_CODES)
     t.add_argument("study", help="study file (TOML) with a [design] section, e.g. "
                                  "studies/tune_paper.toml")
     t.add_argument("-o", "--output", metavar="FOLDER",
@@ -40,7 +42,8 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
                         "candidates; 'dask': one Dask cluster for the whole design (a "
                         "local one of N workers unless --scheduler)")
     t.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running Dask scheduler, with --executor dask")
+                   help="address of a running Dask scheduler, with --executor dask. "
+                        f"{SCHEDULER_HELP}")
     t.add_argument("--report", metavar="PDF",
                    help="write the PDF report to this file (default: report.pdf in the "
                         "design folder)")
@@ -53,10 +56,10 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
 
 def tune_command(args: argparse.Namespace) -> int:
     """``qpguide tune STUDY.toml [-o DIR] [--jobs N] [--executor dask ...]``."""
-    from qpguide.cli.run import check_writable_folder, default_report_path
+    from qpguide.cli.run import check_writable_folder, default_report_path, print_warnings, report_to
     from qpguide.design import InfeasibleDesignError, tune
     from qpguide.design.tune import default_folder
-    from qpguide.reporting import write_report
+    from qpguide.util.safe_io import check_output_path
     from qpguide.reporting.design_pages import DesignFolder, design_tables, scenario_table
     from qpguide.reporting.tables import to_text
     from qpguide.studies.schema import load_study
@@ -66,6 +69,9 @@ def tune_command(args: argparse.Namespace) -> int:
     check_writable_folder(out, "-o" if args.output else "design folder")
     if args.report and Path(args.report).is_dir():
         raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
+    if not args.no_report:
+        check_output_path(Path(args.report) if args.report else default_report_path(out),
+                          "--report")
 
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
@@ -78,16 +84,19 @@ def tune_command(args: argparse.Namespace) -> int:
                           scheduler=args.scheduler, progress=False, fresh=args.fresh,
                           log=None if args.quiet else log)
         except KeyboardInterrupt:
+            print_warnings(caught)
             print(f"qpguide tune: interrupted; the evaluations so far are stored in {out}, "
                   "run the same command again to resume", file=sys.stderr)
             return 130
         except InfeasibleDesignError as exc:
             if exc.result is None:
+                print_warnings(caught)
                 raise
             infeasible, result = exc, exc.result
-    for message in dict.fromkeys(str(w.message) for w in caught
-                                 if issubclass(w.category, UserWarning)):
-        print(f"warning: {message}", file=sys.stderr)
+        except BaseException:
+            print_warnings(caught)
+            raise
+    print_warnings(caught)
     print(f"design '{study.name}': {sum(len(p.history) for p in result.problems.values())} "
           f"candidates ({result.executed} runs simulated, {result.reused} reused) in "
           f"{result.wall_time:.1f} s; results in {out}/\n")
@@ -100,7 +109,7 @@ def tune_command(args: argparse.Namespace) -> int:
             print(f"tuned study: {out / p['tuned_study']}\n")
     if not args.no_report:
         pdf = Path(args.report) if args.report else default_report_path(out)
-        info = write_report(out, pdf)
+        info = report_to(out, pdf)
         print(f"report: {info.path} ({info.pages} pages)")
     if infeasible is not None:
         raise infeasible

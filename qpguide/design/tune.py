@@ -39,18 +39,30 @@ from qpguide.design.candidates import baseline_values, problem_specs
 from qpguide.design.evaluate import Evaluation, Evaluator, Request
 from qpguide.design.folder import EVALUATIONS_FOLDER, write_design_folder
 from qpguide.design.lockstep import run_side_by_side
-from qpguide.design.optimizers import differential_evolution_search, grid_search
+from qpguide.design.optimizers import de_candidates, differential_evolution_search, grid_search
 from qpguide.design.pareto import best_of, epsilon_levels, nondominated
 from qpguide.design.result import DesignResult, InfeasibleDesignError, ProblemResult, in_bounds
 from qpguide.design.schema import DesignSpec, Problem, parse_design
 from qpguide.design.sensitivity import sweep_points
 from qpguide.design.writeback import write_tuned_study
 from qpguide.errors import StudyError
+from qpguide.results.design import DesignFolder
 from qpguide.studies.expand import RunSpec, expand
 from qpguide.studies.runner import EXECUTORS, run_specs, worker_pool
 from qpguide.studies.schema import Study, load_study
 
-__all__ = ["tune", "default_folder"]
+__all__ = ["tune", "default_folder", "design_runs", "check_design_size", "MAX_DESIGN_RUNS",
+           "MEASURE_ABOVE", "MAX_DESIGN_SECONDS"]
+
+MAX_DESIGN_RUNS = 1_000_000
+"""Most runs a design may simulate (candidates x the scenarios of each): refused before
+anything runs, without measuring (:func:`check_design_size`)."""
+
+MEASURE_ABOVE = 20_000
+"""Above this many runs a design's time is estimated from one run measured first."""
+
+MAX_DESIGN_SECONDS = 48 * 3600.0
+"""Longest estimated wall time of a design accepted (:func:`check_design_size`)."""
 
 Log = Callable[[str], None]
 
@@ -136,6 +148,7 @@ def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int 
         raise StudyError(f"--executor: unknown value {executor!r}; use one of "
                          f"{', '.join(EXECUTORS)}")
     folder = Path(out) if out is not None else default_folder(study)
+    DesignFolder(folder)  # refuses a symbolic link at evaluations/ or tuned/
     specs = expand(study)
     base = {p.key: problem_specs(specs, p) for p in design.problems}
     for p in design.problems:
@@ -144,6 +157,7 @@ def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int 
                              f"'{p.controller.label}' has no run under {p.priority} priority "
                              "(fix: list it in the plants' 'controllers', or its priority "
                              "in 'priorities')")
+    check_design_size(study, design, base, jobs)
     problems: dict[str, ProblemResult] = {}
     with _workers(executor, jobs, scheduler) as workers:
         evaluator = Evaluator(study, design, base, folder / EVALUATIONS_FOLDER,
@@ -172,6 +186,67 @@ def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int 
         if pr.best is None:
             raise InfeasibleDesignError(_infeasible(study, design, pr), result)
     return result
+
+
+def design_runs(design: DesignSpec, base: Mapping[str, list[RunSpec]]) -> tuple[int, str]:
+    """Most runs the differential evolution of ``design`` simulates (every problem's
+    searches, with the epsilon levels of ``[design.pareto]``), and how they are counted;
+    ``(0, "")`` for a grid (capped by :data:`~qpguide.design.schema.MAX_GRID`)."""
+    opt = design.optimizer
+    if opt.method == "grid":
+        return 0, ""
+    total = 0
+    parts = []
+    for p in design.problems:
+        n_vars = len(p.variables)
+        searches = de_candidates(n_vars, opt.popsize, opt.maxiter)
+        how = f"popsize {opt.popsize} x {n_vars} variables x (maxiter {opt.maxiter} + 1)"
+        if design.pareto is not None and design.pareto.method == "epsilon":
+            searches += design.pareto.points * de_candidates(n_vars, opt.popsize,
+                                                             design.pareto.maxiter)
+            how += (f" + {design.pareto.points} epsilon levels x (pareto maxiter "
+                    f"{design.pareto.maxiter} + 1) generations")
+        total += searches * len(base[p.key])
+        parts.append(f"{p.key}: {searches} candidates ({how}) x {len(base[p.key])} scenarios")
+    return total, "; ".join(parts)
+
+
+def check_design_size(study: Study, design: DesignSpec, base: Mapping[str, list[RunSpec]],
+                      jobs: int) -> None:
+    """Refuse a design whose differential evolution is too large, before anything runs.
+
+    Over :data:`MAX_DESIGN_RUNS` runs it is refused at once, with the count;
+    over :data:`MEASURE_ABOVE`, one run is simulated (not stored) and the
+    design refused if its estimated wall time on ``jobs`` workers exceeds
+    :data:`MAX_DESIGN_SECONDS`.
+
+    Raises
+    ------
+    StudyError
+        Naming the study file, the estimate and the fix.
+    """
+    runs, how = design_runs(design, base)
+    fix = ("fix: a smaller [design.optimizer] popsize or maxiter, fewer variables or "
+           "scenarios, or the grid")
+    if runs > MAX_DESIGN_RUNS:
+        raise StudyError(f"{study.source}: field 'design.optimizer': the differential "
+                         f"evolution evaluates up to {runs} runs ({how}), more than the "
+                         f"{MAX_DESIGN_RUNS} evaluations a design may take at most; {fix}")
+    if runs <= MEASURE_ABOVE:
+        return
+    from qpguide.studies.execute import execute
+
+    first = next(iter(base.values()))[0]
+    t0 = time.perf_counter()
+    execute(first)
+    per_run = time.perf_counter() - t0
+    seconds = runs * per_run / max(jobs, 1)
+    if seconds > MAX_DESIGN_SECONDS:
+        raise StudyError(f"{study.source}: field 'design.optimizer': the differential "
+                         f"evolution evaluates up to {runs} runs ({how}); one run measured "
+                         f"{per_run:.3g} s, so the design would take about "
+                         f"{seconds / 3600:.3g} h on {jobs} workers, more than "
+                         f"{MAX_DESIGN_SECONDS / 3600:.3g} h; {fix}")
 
 
 def _logger(log: Log) -> Callable[[list[Evaluation]], None]:

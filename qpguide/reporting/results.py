@@ -112,8 +112,10 @@ class Results:
     def verify(self) -> None:
         """Check that every run of the metrics table has its files, and that they belong to it.
 
-        For every row of ``metrics.csv``: its record parses (a JSON object
-        of format 2 with a ``status`` of ``"ok"`` or ``"error"``, a string
+        ``metrics.csv`` has the checksum ``environment.json`` keeps, and
+        every row its record's status and metrics. For every row: its
+        record parses (a JSON object of format 3, with the checksum of its
+        contents, with a ``status`` of ``"ok"`` or ``"error"``, a string
         ``fingerprint``, this run id, ...); for a finished run that kept a
         time series, ``runs/<id>.npz`` exists, has the SHA-256 the record
         keeps (``"series_sha256"``), is of the compact format, and its
@@ -131,6 +133,7 @@ class Results:
         """
         for row in self.rows:
             run_id = str(row["run_id"])
+            self.folder.check_row(row)
             rec = self.record(run_id)
             if rec["status"] != "ok" and row.get("status") != "ok":
                 continue

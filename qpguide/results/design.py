@@ -37,9 +37,10 @@ from pathlib import Path
 from typing import Any
 
 from qpguide.errors import StudyError
-from qpguide.results.folder import ResultsFolder
+from qpguide.results.folder import MAX_FILE_BYTES, ResultsFolder
 from qpguide.results.integrity import format_problem
 from qpguide.util.atomic import atomic_write
+from qpguide.util.safe_io import check_no_link, read_bytes
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["DesignFolder", "is_design_folder", "DESIGN_KIND", "DESIGN_FORMAT",
@@ -62,11 +63,11 @@ Doc = dict[str, Any]
 def is_design_folder(folder: str | Path) -> bool:
     """Whether ``folder`` holds a ``design.json`` of ``qpguide tune``."""
     p = Path(folder) / "design.json"
-    if not p.is_file():
+    if p.is_symlink() or not p.is_file():
         return False
     try:
-        return json.loads(p.read_text(encoding="utf-8")).get("kind") == DESIGN_KIND
-    except (OSError, ValueError, AttributeError):
+        return json.loads(read_bytes(p, MAX_FILE_BYTES, "design.json")).get("kind") == DESIGN_KIND
+    except (OSError, ValueError, AttributeError, StudyError):
         return False
 
 
@@ -81,6 +82,8 @@ class DesignFolder:
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
+        for sub in (EVALUATIONS_FOLDER, "tuned"):
+            check_no_link(self.root / sub, self.root, f"{sub}/ folder")
         self.evaluations_folder = ResultsFolder(self.root / EVALUATIONS_FOLDER)
         """The results folder of every candidate's runs."""
 
@@ -103,7 +106,7 @@ class DesignFolder:
     def _read(self, name: str) -> Any:
         p = self.root / name
         try:
-            return json.loads(p.read_text(encoding="utf-8"))
+            return json.loads(read_bytes(p, MAX_FILE_BYTES, name))
         except FileNotFoundError:
             raise StudyError(f"{p}: missing (rerun 'qpguide tune' on the study to write "
                              "it)") from None

@@ -34,15 +34,27 @@ a full disk is a :class:`~qpguide.errors.StudyError` naming the path.
 
 Verified results
 ----------------
-Every record has ``"format": 2`` (:data:`~qpguide.results.integrity.RECORD_FORMAT`)
-and, when its run kept a time series, the SHA-256 of its ``.npz``
-(``"series_sha256"``); the ``meta`` of the ``.npz`` keeps the run id and
+Every record has ``"format": 3`` (:data:`~qpguide.results.integrity.RECORD_FORMAT`),
+the SHA-256 of its own contents (``"record_sha256"``) and, when its run kept a time
+series, the SHA-256 of its ``.npz`` (``"series_sha256"``); ``environment.json`` keeps
+the SHA-256 of ``metrics.csv`` (``"metrics_sha256"``), and the report checks every row
+of the table against its record (:meth:`ResultsFolder.table`). The ``meta`` of the ``.npz`` keeps the run id and
 fingerprint of its record. A resumed study reuses a run only if its record
 parses, its fingerprint is the run's, its ``.npz`` has that checksum and its
 ``meta`` names the same run and fingerprint (:meth:`ResultsFolder.check`);
 otherwise the run is computed again, with a warning naming the file when the
 file is damaged rather than merely out of date. The report checks the same
 and refuses a damaged folder.
+
+Untrusted folders
+-----------------
+A folder may come from someone else (``docs/guide/trust.md``): no file of it
+is opened through a symbolic link (``O_NOFOLLOW``; a link at ``runs/``,
+``models/`` or ``.lock`` is refused), no special file is read, every file is
+read up to a size limit, and a run id or robot name stored in it that is
+not one file name (``../../x``) is refused (:mod:`qpguide.util.safe_io`).
+The writer holds an exclusive ``flock`` on ``.lock``, the report a shared
+one (:meth:`ResultsFolder.reading`).
 
 A file of another format (a record, a pack, a series, ``environment.json``
 or a model's overrides written by another version of qpguide) is never read:
@@ -59,6 +71,7 @@ import json
 import math
 import os
 import secrets
+import stat
 import tomllib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -67,10 +80,13 @@ from typing import Any, Protocol
 
 from qpguide.errors import StudyError
 from qpguide.results.integrity import (
+    MAX_SERIES_BYTES,
+    RECORD_CHECKSUM,
     RECORD_FORMAT,
     SERIES_CHECKSUM,
     OtherFormatError,
     format_problem,
+    record_checksum,
     record_problem,
     series_bytes_problem,
     series_problem,
@@ -82,15 +98,29 @@ from qpguide.results.table import (
     METRIC_FIELDS,
     TABLE_COLUMNS,
     arrow_schema,
-    read_csv,
+    parse_csv,
     to_csv,
 )
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
-from qpguide.util.atomic import atomic_write
+from qpguide.util.atomic import atomic_write, remove_partial_writes
+from qpguide.util.safe_io import NAME_MAX, check_name, check_no_link, read_bytes
 
-__all__ = ["ResultsFolder", "ModelCopy", "Outcome", "REQUIRED_FILES"]
+__all__ = ["ResultsFolder", "ModelCopy", "Outcome", "REQUIRED_FILES", "MAX_FILE_BYTES",
+           "PATH_MAX", "TABLE_CHECKSUM"]
+
+MAX_FILE_BYTES = 1 << 30
+"""Most bytes a file of the folder other than a series may have to be read."""
+
+PATH_MAX = 4096
+"""Longest path the usual systems open (Linux's ``PATH_MAX``)."""
+
+TABLE_CHECKSUM = "metrics_sha256"
+"""Key of ``environment.json`` holding the SHA-256 (hex) of ``metrics.csv``."""
+
+_TMP_SUFFIX = len(".99999999.0123abcd.tmp") + 1
+"""Characters an atomic write's temporary name adds to a file name (a dot in front)."""
 
 REQUIRED_FILES = ("study.toml", "environment.json", "feasibility.json", "metrics.csv")
 """The files of a finished results folder (``timing.json`` is written last of all)."""
@@ -141,12 +171,61 @@ class ResultsFolder:
         self._holders: dict[str, set[Path]] = {}
         self._records: dict[str, dict[str, Any]] = {}
         self._damaged: list[tuple[Path, str]] = []
+        self._table_digest: str | None = None
         self.pack_problems: list[str] = []
         """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
-        """``runs/<run_id><suffix>``."""
+        """``runs/<run_id><suffix>``.
+
+        Raises
+        ------
+        StudyError
+            ``run_id`` is not one file name (it holds a ``/`` or is ``..``: it
+            would leave the folder).
+        """
+        check_name(run_id, "run id", self.root / "metrics.csv")
         return self.runs / f"{run_id}{suffix}"
+
+    def check_names(self, run_ids: Iterable[str], robots: Iterable[str]) -> None:
+        """Refuse, before any run, a file name or path the folder could not hold.
+
+        The longest names are the temporary files of atomic writes,
+        ``runs/.<run id>.npz.<pid>.<hex>.tmp`` and
+        ``models/.<robot>.overrides.json.<pid>.<hex>.tmp``: over
+        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or a path over
+        :data:`PATH_MAX`, the first run would fail to be stored.
+
+        Raises
+        ------
+        StudyError
+            Naming the run or robot, its length, the limit and the fix.
+        """
+        root = self.root.resolve()
+        for names, folder, suffix, what in ((run_ids, "runs", ".json", "run id"),
+                                            (robots, "models", ".overrides.json", "robot")):
+            for name in names:
+                check_name(name, what, self.root)
+                length = len(f"{name}{suffix}".encode()) + _TMP_SUFFIX
+                if length > NAME_MAX:
+                    raise StudyError(
+                        f"{self.root}: the {what} {name[:60]!r}... makes file names of "
+                        f"{length} bytes, over the file-system limit of {NAME_MAX}; give "
+                        "its robot, reference, initial condition, plant or controller a "
+                        "shorter name (a run id joins them with dots)")
+                path = root / folder / ("." + name + suffix + "x" * (_TMP_SUFFIX - 1))
+                if len(str(path).encode()) >= PATH_MAX:
+                    raise StudyError(
+                        f"{self.root}: the path of the {what} {name[:60]!r}... in this "
+                        f"folder is {len(str(path).encode())} bytes, over the system's "
+                        f"limit of {PATH_MAX}; choose a results folder with a shorter path "
+                        "(-o) or give the runs shorter names")
+
+    def _no_links(self) -> None:
+        """Refuse a symbolic link at ``runs/``, ``models/`` or ``.lock``."""
+        for p, what in ((self.runs, "runs/ folder"), (self.models, "models/ folder"),
+                        (self.root / ".lock", "lock file")):
+            check_no_link(p, self.root, what)
 
     def refuse_format(self, path: Path, problem: str) -> StudyError:
         """The error refusing a file of another format: it names the file and the rebuild.
@@ -181,6 +260,7 @@ class ResultsFolder:
             message names the path.
         """
         fix = "choose another -o folder"
+        self._no_links()
         for d, what in ((self.root, "the results folder"), (self.runs, "its runs/ folder")):
             if d.exists() and not d.is_dir():
                 raise StudyError(f"{d}: a file is in the way of {what}; move it away or "
@@ -204,6 +284,11 @@ class ResultsFolder:
             except OSError as exc:
                 raise StudyError(f"{d}: cannot write to this folder ({exc.strerror or exc}); "
                                  f"make it writable, free some space, or {fix}") from None
+
+    def remove_partial_writes(self) -> list[Path]:
+        """Remove the temporary files that interrupted atomic writes left in the folder,
+        ``runs/`` and ``models/``; returns them. For the writer holding the lock."""
+        return [p for d in (self.root, self.runs, self.models) for p in remove_partial_writes(d)]
 
     @contextlib.contextmanager
     def writing(self, what: str) -> Iterator[None]:
@@ -234,22 +319,84 @@ class ResultsFolder:
         except ImportError:  # not POSIX: no lock
             yield
             return
+        fd = self._open_lock(os.O_WRONLY | os.O_CREAT)
         try:
-            f = open(self.root / ".lock", "w")  # noqa: SIM115 - closed below
-        except OSError as exc:
-            raise StudyError(f"{self.root / '.lock'}: cannot create the lock file "
-                             f"({exc.strerror or exc}); choose another -o folder") from None
-        with f:
             try:
-                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                raise StudyError(f"{self.root}: another 'qpguide run' is writing to this "
-                                 "results folder; wait for it, or use another -o folder"
+                raise StudyError(f"{self.root}: another qpguide process ('qpguide run' or "
+                                 "'qpguide tune', or a 'qpguide report' reading it) is using "
+                                 "this results folder; wait for it, or use another -o folder"
                                  ) from None
             try:
                 yield
             finally:
-                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+    def _open_lock(self, flags: int) -> int:
+        """Open ``.lock`` (never through a link, never truncated); its descriptor.
+
+        Raises
+        ------
+        StudyError
+            ``.lock`` is a symbolic link or not a regular file, or cannot be opened.
+        """
+        path = self.root / ".lock"
+        check_no_link(path, self.root, "lock file")
+        try:
+            fd = os.open(path, flags | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0),
+                         0o666)
+        except OSError as exc:
+            check_no_link(path, self.root, "lock file")
+            raise StudyError(f"{path}: cannot open the lock file ({exc.strerror or exc}); "
+                             "choose another -o folder") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise StudyError(f"{path}: the lock file is not a regular file; remove it")
+        return fd
+
+    @contextlib.contextmanager
+    def reading(self) -> Iterator[None]:
+        """Hold a shared lock on the folder while reading it (the report): no writer
+        (:meth:`lock`) rewrites it meanwhile; several readers may read at once. A
+        folder without ``.lock`` that cannot be written (read-only media) is read
+        without a lock: no qpguide writes there.
+
+        Raises
+        ------
+        StudyError
+            A writer holds the lock, or ``.lock`` is a symbolic link or special file.
+        """
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            yield
+            return
+        if not self.root.is_dir():
+            yield  # refused by require_complete, naming the folder
+            return
+        flags = os.O_RDONLY
+        if not os.path.lexists(self.root / ".lock"):
+            if not os.access(self.root, os.W_OK):
+                yield
+                return
+            flags |= os.O_CREAT
+        fd = self._open_lock(flags)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except OSError:
+                raise StudyError(f"{self.root}: a 'qpguide run' or 'qpguide tune' is writing "
+                                 "to this results folder; wait for it to finish, then make "
+                                 "the report") from None
+            try:
+                yield
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
 
     def prepare(self, study_text: str, models: Iterable[ModelCopy],
                 feasibility: list[dict[str, Any]]) -> None:
@@ -272,6 +419,7 @@ class ResultsFolder:
             The folder cannot be written (:meth:`check_writable`).
         """
         self.check_writable()
+        self.remove_partial_writes()
         with self.writing("the study's files"):
             atomic_write(self.root / "study.toml", study_text.encode())
             atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
@@ -291,12 +439,16 @@ class ResultsFolder:
         """Give the record its format and the checksum of its series; write the series."""
         outcome.record["format"] = RECORD_FORMAT
         path = self.run_file(outcome.run_id, ".npz")
+        # the old record goes first: a kill before the new one is written leaves a run
+        # without a record (computed again, silently), not a record beside another series
+        self.run_file(outcome.run_id, ".json").unlink(missing_ok=True)
         if outcome.npz is not None:
             outcome.record[SERIES_CHECKSUM] = hashlib.sha256(outcome.npz).hexdigest()
             atomic_write(path, outcome.npz)
         else:
             outcome.record.pop(SERIES_CHECKSUM, None)
             path.unlink(missing_ok=True)
+        outcome.record[RECORD_CHECKSUM] = record_checksum(outcome.record)
         self._records.pop(outcome.run_id, None)
 
     def store(self, outcome: Outcome) -> None:
@@ -310,9 +462,9 @@ class ResultsFolder:
             A file cannot be written (no space left, the folder became read-only).
         """
         with self.writing(f"run {outcome.run_id}"):
+            self._unpack({outcome.run_id})
             self._stamp(outcome)
             atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
-            self._unpack({outcome.run_id})
 
     def store_batch(self, outcomes: Sequence[Outcome]) -> None:
         """Write the time series of a batch of runs (those that keep one), then their
@@ -332,13 +484,11 @@ class ResultsFolder:
         ids = [o.run_id for o in outcomes]
         self._packs()  # where these runs are stored now, read before anything is written
         with self.writing(f"the batch of runs {ids[0]} ... ({len(ids)} runs)"):
+            path = self.runs / pack_name(ids)
+            self._unpack(set(ids))  # as in _stamp: no old record outlives its series
             for o in outcomes:
                 self._stamp(o)
-            path = self.runs / pack_name(ids)
             atomic_write(path, pack_bytes({o.run_id: o.record for o in outcomes}))
-            for run_id in ids:
-                self.run_file(run_id, ".json").unlink(missing_ok=True)
-            self._unpack(set(ids), keep=path)
             packed = self._packs()
             for o in outcomes:
                 packed[o.run_id] = (o.record, path)
@@ -407,8 +557,13 @@ class ResultsFolder:
                 path.unlink(missing_ok=True)
 
     def write_table(self, rows: list[dict[str, Any]]) -> list[str]:
-        """Write ``metrics.csv`` and ``metrics.parquet``; returns the files written."""
-        atomic_write(self.root / "metrics.csv", to_csv(rows).encode())
+        """Write ``metrics.csv`` and ``metrics.parquet``; returns the files written.
+
+        The SHA-256 of ``metrics.csv`` goes into the ``environment.json``
+        written next (:meth:`write_environment`)."""
+        text = to_csv(rows).encode()
+        self._table_digest = hashlib.sha256(text).hexdigest()
+        atomic_write(self.root / "metrics.csv", text)
         written = ["metrics.csv"]
         try:
             import pyarrow as pa
@@ -424,7 +579,10 @@ class ResultsFolder:
         return written
 
     def write_environment(self, environment: dict[str, Any]) -> None:
-        """Write ``environment.json`` (:meth:`summarise`)."""
+        """Write ``environment.json`` (:meth:`summarise`), with the SHA-256 of the
+        ``metrics.csv`` written by :meth:`write_table`."""
+        if self._table_digest is not None:
+            environment = {**environment, TABLE_CHECKSUM: self._table_digest}
         atomic_write(self.root / "environment.json", _json_bytes(environment))
 
     def write_timing(self, timing: dict[str, Any]) -> None:
@@ -447,14 +605,15 @@ class ResultsFolder:
         if run_id in self._records:
             return self._records[run_id], path, None
         try:
-            with open(path, encoding="utf-8") as f:
-                rec = json.load(f)
+            rec = json.loads(read_bytes(path, MAX_FILE_BYTES, "run record"))
         except FileNotFoundError:
             packed = self._packs().get(run_id)
             if packed is None:
                 return None, path, None
             rec, pack = packed
             path = pack
+        except StudyError as exc:  # a link, a special file, too large
+            return None, path, f"cannot be used ({exc})"
         except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError
             return None, path, f"is not a readable JSON record ({type(exc).__name__}: {exc})"
         where = "" if path.suffix == ".json" and path.stem == run_id else \
@@ -580,6 +739,7 @@ class ResultsFolder:
         if not self.root.is_dir():
             raise StudyError(f"{self.root}: results folder not found (run 'qpguide run "
                              "STUDY.toml' first, or check the path)")
+        self._no_links()
         missing = [n for n in REQUIRED_FILES if not (self.root / n).exists()]
         if missing:
             raise StudyError(f"{self.root}: not a complete results folder, missing "
@@ -601,8 +761,7 @@ class ResultsFolder:
         """
         p = self.root / name
         try:
-            with open(p, encoding="utf-8") as f:
-                return json.load(f)
+            return json.loads(read_bytes(p, MAX_FILE_BYTES, name))
         except FileNotFoundError:
             raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
                              ) from None
@@ -620,19 +779,79 @@ class ResultsFolder:
 
     def timing(self) -> dict[str, Any]:
         """``timing.json``, or ``{}`` before the first invocation finished."""
-        if not (self.root / "timing.json").exists():
+        if not os.path.lexists(self.root / "timing.json"):
             return {}
         t: dict[str, Any] = self.read_json("timing.json")
         return t
 
     def study(self) -> dict[str, Any]:
-        """The study file as run, parsed."""
-        with open(self.root / "study.toml", "rb") as f:
-            return tomllib.load(f)
+        """The study file as run, parsed.
+
+        Raises
+        ------
+        StudyError
+            It is missing, not TOML or not UTF-8, naming it.
+        """
+        p = self.root / "study.toml"
+        try:
+            return tomllib.loads(read_bytes(p, MAX_FILE_BYTES, "study file").decode("utf-8"))
+        except FileNotFoundError:
+            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
+                             ) from None
+        except (OSError, ValueError) as exc:  # TOMLDecodeError, UnicodeDecodeError
+            raise self.refuse_damage(p, f"not a readable study file ({type(exc).__name__}: "
+                                     f"{exc})") from None
 
     def table(self) -> list[dict[str, Any]]:
-        """The rows of ``metrics.csv``, numbers as numbers."""
-        return read_csv(self.root / "metrics.csv")
+        """The rows of ``metrics.csv``, numbers as numbers, verified: the file has the
+        SHA-256 ``environment.json`` keeps (:data:`TABLE_CHECKSUM`: no row was removed
+        or edited), and every run id is one file name.
+
+        Raises
+        ------
+        StudyError
+            The table is missing, cut, edited or not CSV, naming it.
+        """
+        p = self.root / "metrics.csv"
+        try:
+            data = read_bytes(p, MAX_FILE_BYTES, "metrics table")
+            rows = parse_csv(data.decode("utf-8"))
+        except FileNotFoundError:
+            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
+                             ) from None
+        except (OSError, ValueError) as exc:
+            raise self.refuse_damage(p, f"not a readable metrics table ({exc})") from None
+        for row in rows:
+            check_name(str(row["run_id"]), "run id", p)
+        env = self.environment() or {}
+        if env.get(TABLE_CHECKSUM) != hashlib.sha256(data).hexdigest():
+            raise self.refuse_damage(p, "does not have the checksum (sha256) that "
+                                     "environment.json keeps: rows were removed, cut or edited")
+        return rows
+
+    def check_row(self, row: Mapping[str, Any]) -> None:
+        """Check a row of ``metrics.csv`` against its run's verified record: its status
+        and every metric (:data:`~qpguide.results.table.METRIC_FIELDS`).
+
+        Raises
+        ------
+        StudyError
+            A value differs (naming the table, the run and the column), or the
+            record is missing or damaged.
+        """
+        run_id = str(row["run_id"])
+        rec = self.verified_record(run_id)
+        expected = {"status": rec["status"],
+                    **{k: rec["metrics"].get(k, math.nan) for k in METRIC_FIELDS}}
+        for key, want in expected.items():
+            got = row.get(key)
+            same = got == want or (isinstance(got, float) and isinstance(want, float)
+                                   and math.isnan(got) and math.isnan(want))
+            if not same:
+                raise self.refuse_damage(self.root / "metrics.csv",
+                                         f"run {run_id}: {key} is {got!r} in the table but "
+                                         f"{want!r} in the run's record (the table was "
+                                         "edited)")
 
     def verified_record(self, run_id: str) -> dict[str, Any]:
         """The record of a run, for the report.
@@ -669,7 +888,7 @@ class ResultsFolder:
                              "series = \"none\" in the study, or a failed run); set series = "
                              "\"full\" or \"decimated\" and rerun the study for its time series")
         try:
-            data = path.read_bytes()
+            data = read_bytes(path, MAX_SERIES_BYTES, "time series")
         except FileNotFoundError:
             raise self.refuse_damage(path, "the time series of this finished run is missing"
                                      ) from None
@@ -704,9 +923,10 @@ class ResultsFolder:
             ``models/<name>.overrides.json`` is missing (a folder of an older
             format) or not a JSON table.
         """
+        check_name(name, "robot", self.root / "metrics.csv")
         extra = self.models / f"{name}.overrides.json"
         try:
-            data = json.loads(extra.read_text(encoding="utf-8"))
+            data = json.loads(read_bytes(extra, MAX_FILE_BYTES, "robot overrides"))
         except FileNotFoundError:
             raise self.refuse_format(extra, "missing: the copy of robot "
                                      f"'{name}' of a folder of an older format") from None
@@ -719,5 +939,19 @@ class ResultsFolder:
         return data
 
     def robot(self, name: str) -> Robot:
-        """The robot model as copied into the folder, with the study's overrides."""
-        return load_robot(self.models / f"{name}.toml", overrides=self.model_overrides(name))
+        """The robot model as copied into the folder, with the study's overrides.
+
+        Raises
+        ------
+        StudyError
+            The copy or the MJCF it names is a symbolic link or not in
+            ``models/`` (an overrides file naming another path).
+        """
+        overrides = self.model_overrides(name)
+        path = self.models / f"{name}.toml"
+        check_no_link(path, self.root, "robot model")
+        mjcf = overrides.get("contact.mjcf")
+        if mjcf is not None:
+            check_name(str(mjcf), "MJCF copy", self.models / f"{name}.overrides.json")
+            check_no_link(self.models / str(mjcf), self.root, "MJCF copy")
+        return load_robot(path, overrides=overrides)

@@ -14,7 +14,13 @@ refused):
   the compact format :data:`~qpguide.sim.result.COMPACT_FORMAT`, and its
   ``meta`` names the run and the record's fingerprint
   (:func:`series_problem`). No file is decompressed before its checksum
-  matched.
+  matched, nor before the sizes its zip container declares were found
+  under :data:`MAX_SERIES_BYTES`;
+- every record carries the SHA-256 of itself, all of it but that key
+  (:data:`RECORD_CHECKSUM`, :func:`record_checksum`): an edited metric,
+  status or fingerprint is found like a damaged file. It detects damage and
+  edits by hand, not a forgery: whoever writes a folder can compute it too
+  (``docs/guide/trust.md``).
 """
 
 from __future__ import annotations
@@ -29,14 +35,26 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.errors import StudyError
 from qpguide.sim.result import COMPACT_FORMAT
+from qpguide.util.safe_io import read_bytes
 
-__all__ = ["RECORD_FORMAT", "SERIES_CHECKSUM", "RECORD_TYPES", "SERIES_KINDS", "OtherFormatError",
+__all__ = ["RECORD_FORMAT", "SERIES_CHECKSUM", "RECORD_CHECKSUM", "MAX_SERIES_BYTES",
+           "record_checksum", "RECORD_TYPES", "SERIES_KINDS", "OtherFormatError",
            "format_problem", "record_problem", "series_problem", "series_bytes_problem"]
 
-RECORD_FORMAT = 2
+RECORD_FORMAT = 3
 """Version of the run records (``"format"`` of each). Records without one are of the
-first version, which kept no checksum for every series."""
+first version, which kept no checksum for every series; those of version 2 kept no
+checksum of their own (:data:`RECORD_CHECKSUM`)."""
+
+RECORD_CHECKSUM = "record_sha256"
+"""Key of a run record holding the SHA-256 (hex) of the record without this key
+(:func:`record_checksum`)."""
+
+MAX_SERIES_BYTES = 1 << 30
+"""Most bytes a time series may inflate to (the sizes its zip container and its header
+declare), and may have on disk: a full run of 10^6 steps keeps about 0.3 GB."""
 
 SERIES_CHECKSUM = "series_sha256"
 """Key of a run record holding the SHA-256 (hex) of its ``.npz``."""
@@ -77,6 +95,14 @@ def format_problem(found: Any, expected: int, what: str) -> str | None:
     return f"is {what} of an older format ({number}; this qpguide reads format {expected})"
 
 
+def record_checksum(rec: dict[str, Any]) -> str:
+    """SHA-256 (hex) of the record ``rec`` without :data:`RECORD_CHECKSUM`: of its JSON
+    with sorted keys and no spaces, which parsing and writing again leave unchanged."""
+    body = {k: v for k, v in rec.items() if k != RECORD_CHECKSUM}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True, default=list)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def record_problem(rec: Any, run_id: str | None = None) -> str | None:
     """What is wrong with a parsed run record of format :data:`RECORD_FORMAT`, or ``None``.
 
@@ -106,6 +132,10 @@ def record_problem(rec: Any, run_id: str | None = None) -> str | None:
         if not isinstance(rec[SERIES_CHECKSUM], str):
             return (f"has {SERIES_CHECKSUM!r} of type "
                     f"{type(rec[SERIES_CHECKSUM]).__name__}")
+    if rec.get(RECORD_CHECKSUM) != record_checksum(rec):
+        what = "lacks" if RECORD_CHECKSUM not in rec else "does not match"
+        return (f"{what} the checksum of its contents ({RECORD_CHECKSUM!r}): its metrics "
+                "or metadata were edited or damaged")
     return None
 
 
@@ -127,9 +157,11 @@ def series_problem(path: Path, run_id: str, fingerprint: str, checksum: str) -> 
         The file has its checksum but is not of the compact format of this qpguide.
     """
     try:
-        data = path.read_bytes()
+        data = read_bytes(path, MAX_SERIES_BYTES, "time series")
     except FileNotFoundError:
         return "is missing"
+    except StudyError as exc:  # a link, a special file, too large: named in the text
+        return f"cannot be used ({exc})"
     except OSError as exc:
         return f"cannot be read ({exc.strerror or exc})"
     return series_bytes_problem(data, run_id, fingerprint, checksum)
@@ -141,6 +173,9 @@ def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: s
     if hashlib.sha256(data).hexdigest() != checksum:
         return ("does not have the checksum (sha256) in its record: it is damaged, "
                 "truncated or was replaced")
+    declared = declared_size_problem(data)
+    if declared is not None:
+        return declared
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             header = json.loads(bytes(z["header_json"]).decode())
@@ -152,6 +187,11 @@ def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: s
             zipfile.BadZipFile, zlib.error) as exc:
         return f"is not a readable time-series file ({type(exc).__name__}: {exc})"
     found = storage.get("format") if isinstance(storage, dict) else None
+    if isinstance(storage, dict):
+        inflated = _declared_arrays(storage)
+        if inflated is None or inflated > MAX_SERIES_BYTES:
+            return (f"declares arrays of {inflated} bytes, more than {MAX_SERIES_BYTES} "
+                    "(or shapes that are not whole numbers): it is not a series qpguide wrote")
     problem = format_problem(found, COMPACT_FORMAT, "a time-series file")
     if problem is not None:
         raise OtherFormatError(problem)
@@ -162,3 +202,37 @@ def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: s
                 f"{fingerprint!r}")
     return None
 
+
+
+def declared_size_problem(data: bytes) -> str | None:
+    """Why the zip container ``data`` of a ``.npz`` is refused before anything in it is
+    inflated, or ``None``: the sizes it declares add up to more than
+    :data:`MAX_SERIES_BYTES` (a zip bomb), or it is not a zip file. ``zipfile`` never
+    inflates an entry beyond the size it declares."""
+    if len(data) > MAX_SERIES_BYTES:
+        return f"is {len(data)} bytes, more than {MAX_SERIES_BYTES}"
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            total = sum(i.file_size for i in z.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        return f"is not a readable time-series file ({type(exc).__name__}: {exc})"
+    if total > MAX_SERIES_BYTES:
+        return (f"declares {total} bytes once inflated, more than {MAX_SERIES_BYTES} (a "
+                "compressed file that inflates to far more than a run keeps): it is not a "
+                "series qpguide wrote")
+    return None
+
+
+def _declared_arrays(storage: dict[str, Any]) -> int | None:
+    """Bytes the arrays of a compact header declare (8 per element at most), or ``None``."""
+    arrays = storage.get("arrays")
+    if not isinstance(arrays, dict):
+        return 0
+    total = 0
+    for entry in arrays.values():
+        shape = entry.get("shape") if isinstance(entry, dict) else None
+        if not isinstance(shape, list) or not all(
+                isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
+            return None
+        total += 8 * int(np.prod(shape, dtype=object))
+    return total

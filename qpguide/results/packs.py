@@ -6,7 +6,7 @@ would otherwise write 10^4 small files (each taking a whole file-system
 block, about 40 MB, and one ``fsync`` each). Its records are therefore
 written together, atomically, as one JSON object::
 
-    {"format": "qpguide run records", "version": 2, "records": {run_id: record, ...}}
+    {"format": "qpguide run records", "version": 3, "records": {run_id: record, ...}}
 
 Each record is exactly what ``runs/<run_id>.json`` would hold, and is
 checked the same way (:func:`~qpguide.results.integrity.record_problem`).
@@ -26,7 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from qpguide.errors import StudyError
 from qpguide.results.integrity import RECORD_FORMAT, OtherFormatError, format_problem
+from qpguide.util.safe_io import read_bytes
 
 __all__ = ["PACK_FORMAT", "PACK_VERSION", "PACK_PREFIX", "pack_name", "pack_bytes",
            "read_pack", "pack_files", "PackIndex", "index_packs"]
@@ -35,6 +37,8 @@ PACK_FORMAT = "qpguide run records"
 PACK_VERSION = RECORD_FORMAT
 """Version of the pack format: that of the records it holds."""
 PACK_PREFIX = "batch-"
+MAX_PACK_BYTES = 1 << 30
+"""Most bytes a pack may have to be read."""
 _PACK_NAME = re.compile(r"batch-[0-9a-f]{16}\.json")
 
 
@@ -60,8 +64,9 @@ def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
         The file is a pack of another version than :data:`PACK_VERSION`.
     """
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+        data = json.loads(read_bytes(path, MAX_PACK_BYTES, "pack of run records"))
+    except StudyError as exc:  # a link, a special file, too large
+        return None, f"cannot be used ({exc})"
     except (OSError, ValueError) as exc:
         return None, f"is not readable JSON ({type(exc).__name__}: {exc})"
     if (not isinstance(data, dict) or data.get("format") != PACK_FORMAT

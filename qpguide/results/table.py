@@ -17,7 +17,7 @@ from typing import Any
 from qpguide.metrics import RunMetrics, decided_order
 
 __all__ = ["AXIS_COLUMNS", "METRIC_FIELDS", "FEASIBILITY_COLUMNS", "TABLE_COLUMNS",
-           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema",
+           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema", "parse_csv",
            "with_order"]
 
 AXIS_COLUMNS = ("run_id", "robot", "reference", "initial", "initial_kind", "plant",
@@ -65,9 +65,32 @@ def _parse(key: str, text: str) -> Any:
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv``, with numbers as numbers."""
+    """Rows of a ``metrics.csv``, with numbers as numbers (:func:`parse_csv`)."""
     with open(path, encoding="utf-8", newline="") as f:
-        return [{k: _parse(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return parse_csv(f.read())
+
+
+def parse_csv(text: str) -> list[dict[str, Any]]:
+    """Rows of the text of a ``metrics.csv``, with numbers as numbers.
+
+    Raises
+    ------
+    ValueError
+        A row has another number of cells than the header, or a cell that
+        is not a number where one is expected; the message gives the line.
+    """
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    rows = []
+    for row in reader:
+        if None in row or any(v is None for v in row.values()):
+            raise ValueError(f"line {reader.line_num} has {len(row) - (None in row)} cells "
+                             f"for the {len(reader.fieldnames or ())} columns of the header "
+                             "(the table is cut or edited)")
+        try:
+            rows.append({k: _parse(k, v) for k, v in row.items()})
+        except ValueError as exc:
+            raise ValueError(f"line {reader.line_num}: {exc}") from None
+    return rows
 
 
 def arrow_schema(pa: Any) -> Any:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -418,6 +419,19 @@ class _NewerFormatError(ValueError):
     """A compact file of another format version (:meth:`SimResult.from_npz` passes it on)."""
 
 
+def _inflate(blob: bytes, limit: int, name: str) -> bytes:
+    """``zlib.decompress(blob)``, refused once it yields more than ``limit`` bytes (the
+    array's declared shape at 8 bytes an element): a stream never inflates past it."""
+    d = zlib.decompressobj()
+    out = d.decompress(blob, limit + 1)
+    if len(out) <= limit and not d.unconsumed_tail:
+        out += d.flush()
+    if len(out) > limit or d.unconsumed_tail:
+        raise ValueError(f"array {name!r} inflates to more than the {limit} bytes its shape "
+                         "declares")
+    return out
+
+
 def _decode_compact(storage: dict[str, Any], payload: NDArray[np.uint8], path: Any
                     ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
     fmt = storage.get("format")
@@ -433,7 +447,8 @@ def _decode_compact(storage: dict[str, Any], payload: NDArray[np.uint8], path: A
     signals: dict[str, NDArray[Any]] = {}
     for name, entry in storage["arrays"].items():
         start, n = int(entry["offset"]), int(entry["length"])
-        data = zlib.decompress(raw[start:start + n]) if n else b""
+        data = _inflate(raw[start:start + n], 8 * math.prod(int(k) for k in entry["shape"]),
+                        name) if n else b""
         a = _decode(entry, data)
         if name.startswith("signal__"):
             signals[name[len("signal__"):]] = a

@@ -23,6 +23,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from qpguide.errors import StudyError
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.motor_driven import DEFAULT_LOWLEVEL
 from qpguide.studies.schema import (
@@ -34,7 +35,15 @@ from qpguide.studies.schema import (
     Study,
 )
 
-__all__ = ["RunSpec", "expand", "AXES", "robot_model", "model_assets", "with_fingerprints"]
+__all__ = ["RunSpec", "expand", "AXES", "robot_model", "model_assets", "with_fingerprints",
+           "count_runs", "check_size", "MAX_RUNS", "MAX_SAMPLES"]
+
+MAX_RUNS = 200_000
+"""Most runs a study may have: ``montecarlo_large`` has 10^4; a study of 10^6 runs keeps
+gigabytes of records and takes days."""
+
+MAX_SAMPLES = 1_000_000_000
+"""Most guidance steps a study may take over all its runs (runs x duration / dt)."""
 
 AXES = ("robot", "reference", "initial", "plant", "label", "priority")
 """The axes of a study, in run-id order."""
@@ -230,11 +239,61 @@ def _runs_for(study: Study, robot: RobotSpec, assets: tuple[str, ...], ref: Refe
     ]
 
 
+def count_runs(study: Study) -> int:
+    """The number of runs of ``study`` (``len(expand(study))``), counted from its axes
+    without listing them or reading a robot file."""
+    inits = len(study.initials) + (0 if study.random_initial is None
+                                   else study.random_initial.count)
+    per_plant = 0
+    for plant in study.plants:
+        per_plant += sum(len(c.priorities) for c in study.controllers
+                         if plant.controllers is None or c.label in plant.controllers)
+    return len(study.robots) * len(study.references) * inits * per_plant
+
+
+def check_size(study: Study, runs: int | None = None) -> None:
+    """Refuse a study of more than :data:`MAX_RUNS` runs or :data:`MAX_SAMPLES` steps.
+
+    Parameters
+    ----------
+    study : Study
+    runs : int, optional
+        Its number of runs (default :func:`count_runs`).
+
+    Raises
+    ------
+    StudyError
+        Naming the study file, the estimate (runs, steps, the records and
+        series they would keep) and the fix.
+    """
+    n = count_runs(study) if runs is None else runs
+    steps = max(1, round(study.duration / study.dt))
+    samples = n * steps
+    axes = (f"{len(study.robots)} robots x {len(study.references)} references x "
+            f"{len(study.initials) + (study.random_initial.count if study.random_initial else 0)}"
+            f" initial conditions x the plants, controllers and priorities")
+    if n > MAX_RUNS:
+        raise StudyError(f"{study.source}: the study has {n} runs ({axes}), more than the "
+                         f"{MAX_RUNS} a study may have (about {n * 2 // 1000} MB of records "
+                         f"alone, and {samples:.3g} guidance steps); fix: fewer entries on "
+                         "its axes, a smaller [random_initial] count, or several studies")
+    if samples > MAX_SAMPLES:
+        raise StudyError(f"{study.source}: the study takes {samples:.3g} samples, guidance steps ({n} "
+                         f"runs x {steps} steps of duration / dt), more than {MAX_SAMPLES:.0e}"
+                         "; fix: a shorter duration, a larger dt, or fewer runs")
+
+
 def expand(study: Study) -> list[RunSpec]:
     """All runs of ``study``, in axis order (robot, reference, initial, plant, controller).
 
     Named initial conditions come before the random samples of each reference.
+
+    Raises
+    ------
+    StudyError
+        The study is too large (:func:`check_size`): refused before any run is listed.
     """
+    check_size(study)
     runs: list[RunSpec] = []
     for robot in study.robots:
         assets = tuple(str(p) for p in model_assets(robot_model(robot.path, robot.overrides)))

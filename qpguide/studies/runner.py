@@ -43,10 +43,21 @@ from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, w
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
 
-__all__ = ["StudyOutcome", "run_study", "run_specs", "worker_pool", "feasibility_records",
+__all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs", "worker_pool", "feasibility_records",
            "preflight", "study_models", "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
+
+WORKER_DIED_EXIT = 3
+"""Exit status of ``qpguide run`` and ``qpguide tune`` when a worker process died
+(:class:`WorkerDiedError`): not bad input (2), not a failed run (1)."""
+
+
+class WorkerDiedError(StudyError):
+    """A worker process died (a crash in native code, or the system killing it): the
+    finished runs are stored; rerunning resumes. The command line exits with
+    :data:`WORKER_DIED_EXIT`."""
+
 
 PROGRESS_INTERVAL = 5.0
 """Seconds between the progress lines printed when stderr is not a terminal."""
@@ -133,11 +144,64 @@ def feasibility_records(study: Study) -> list[dict[str, Any]]:
     return out
 
 
-def study_models(study: Study) -> list[ModelCopy]:
+_USER_MJCF_KEYS = ("mjcf", "wheel_joints", "chassis_body")
+"""The ``[contact]`` keys of a user's MJCF model (:mod:`qpguide.robot.contact`)."""
+
+
+def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[ModelCopy]:
     """The robots of ``study`` as its results folder keeps them (model file, overrides and
-    the other files each is read from)."""
-    return [ModelCopy(rs.name, rs.path, rs.overrides,
-                      model_assets(robot_model(rs.path, rs.overrides))) for rs in study.robots]
+    the other files each is read from).
+
+    A user's MJCF file is copied only for a robot that a MuJoCo plant of the
+    runs ``specs`` (default: every run of the study) simulates, and only
+    once MuJoCo has parsed it: any file named by ``contact.mjcf`` would
+    otherwise be copied into the folder as it is. For another robot the
+    copy's overrides leave the MJCF out (``[contact]`` without it), so the
+    report rebuilds the robot from ``models/`` alone.
+
+    Raises
+    ------
+    StudyError
+        MuJoCo refuses the MJCF file of a robot it simulates, naming the file.
+    """
+    simulated = ({s.robot for s in specs if s.plant.plant == "mujoco"} if specs is not None
+                 else {rs.name for rs in study.robots if any(p.plant == "mujoco"
+                                                             for p in study.plants)})
+    out = []
+    for rs in study.robots:
+        robot = robot_model(rs.path, rs.overrides)
+        assets = model_assets(robot)
+        overrides: dict[str, Any] = dict(rs.overrides)
+        if assets and rs.name not in simulated:
+            assets, overrides = (), _without_user_mjcf(rs.path, overrides)
+        elif assets:
+            from qpguide.sim.plants.mujoco_model import build_model
+
+            try:
+                build_model(robot)
+            except QpguideError as exc:
+                raise StudyError(f"{study.source}: robot '{rs.name}': {exc}") from None
+        out.append(ModelCopy(rs.name, rs.path, overrides, assets))
+    return out
+
+
+def _without_user_mjcf(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` that rebuild the robot of ``path`` with its ``[contact]`` table but
+    without a user MJCF (:data:`_USER_MJCF_KEYS`)."""
+    import tomllib
+
+    with open(path, "rb") as f:
+        contact = dict(tomllib.load(f).get("contact", {}))
+    rest: dict[str, Any] = {}
+    for key, value in overrides.items():
+        head, _, tail = key.partition(".")
+        if head == "contact" and tail and "." not in tail:
+            contact[tail] = value
+        elif head != "contact":
+            rest[key] = value
+    for key in _USER_MJCF_KEYS:
+        contact.pop(key, None)
+    return {**rest, "contact": contact}
 
 
 def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
@@ -249,7 +313,7 @@ def _process(todo: Work, jobs: int, scheduler: str | None, pool: Any = None
     except BrokenProcessPool:
         # execute() catches every Python exception, so only a crash in native code
         # (a solver's segfault) or the system killing a worker gets here.
-        raise StudyError("a worker process died (a crash in native code, or out of memory); "
+        raise WorkerDiedError("a worker process died (a crash in native code, or out of memory); "
                          "the finished runs are stored: rerun to resume, or rerun with "
                          "--jobs 1 to see which run crashes") from None
     finally:
@@ -308,6 +372,9 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     executor : {"serial", "process", "dask"}
     scheduler : str, optional
         Dask scheduler address; ``None`` or ``"local"`` starts a local cluster.
+        Dask's protocol unpickles what the scheduler and its workers send:
+        connect only to a cluster you trust as you trust your own code
+        (``docs/guide/trust.md``).
     progress : bool
         Show progress on stderr: a progress bar (tqdm) on a terminal, else a
         plain line every :data:`PROGRESS_INTERVAL` seconds and at the end
@@ -363,15 +430,17 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
     if len(set(ids)) != len(ids):
         raise StudyError(f"{study.source}: two runs have the same id; give the entries "
                          "distinct names or labels")
+    folder = ResultsFolder(out, rebuild=fresh)
+    folder.check_names(ids, [rs.name for rs in study.robots])
     feas = feasibility_records(study)
     for f in feas:
         if not f["feasible"]:
             warnings.warn(f"{study.source}: robot '{f['robot']}', reference "
                           f"'{f['reference']}': {f['text']}; the convergence guarantee of "
                           "the paper does not apply", stacklevel=2)
-    folder = ResultsFolder(out, rebuild=fresh)
+    models = study_models(study, specs)
     with folder.lock():
-        folder.prepare(study.text, study_models(study), feas)
+        folder.prepare(study.text, models, feas)
         todo = []
         for s in specs:
             if fresh:

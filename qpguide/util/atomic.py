@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 import secrets
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "remove_partial_writes", "TMP_PATTERN"]
+
+TMP_PATTERN = re.compile(r"\..+\.[0-9]+\.[0-9a-f]{8}\.tmp")
+"""Name of the temporary file of an :func:`atomic_write` (``.<name>.<pid>.<hex>.tmp``)."""
 
 
 def atomic_write(path: str | Path, data: bytes) -> None:
@@ -15,19 +20,50 @@ def atomic_write(path: str | Path, data: bytes) -> None:
     The bytes go to a temporary file in the same folder, are flushed to disk
     (``fsync``) and the file is moved over ``path`` with :func:`os.replace`,
     which is atomic on POSIX and Windows. The file gets the usual permissions
-    (``0o666`` less the umask), like any file the user creates.
+    (``0o666`` less the umask), like any file the user creates. A symbolic
+    link at ``path`` is replaced, never followed.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written (no space left, read-only); its
+        ``filename`` is ``path``, the file being written, also when the
+        system names none (a full disk during ``write``).
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.parent / f".{p.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        if tmp.exists():
-            tmp.unlink()
-        raise
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, p)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
+    except OSError as exc:
+        if exc.filename == str(p):
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(p)) from None
+
+
+def remove_partial_writes(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that interrupted :func:`atomic_write` calls left in
+    ``folder`` (not in its subfolders); returns them. Call it only while holding the
+    folder's lock: another writer's temporary file would be removed."""
+    d = Path(folder)
+    removed = []
+    try:
+        entries = list(os.scandir(d))
+    except OSError:
+        return removed
+    for e in entries:
+        if TMP_PATTERN.fullmatch(e.name) and not e.is_dir(follow_symlinks=False):
+            with contextlib.suppress(OSError):
+                os.unlink(e.path)
+                removed.append(Path(e.path))
+    return removed

@@ -6,7 +6,10 @@ compiler turns it into a shared library, which ``nlpsol`` then loads instead
 of evaluating the expression graphs in its virtual machine. The library is
 cached under the user cache directory (``$XDG_CACHE_HOME/qpguide/mpc`` or
 ``~/.cache/qpguide/mpc``, never the repository), keyed by a hash of the
-generated source and the compiler, so it is compiled on first use only.
+generated source and the compiler, so it is compiled on first use only. The
+SHA-256 of each library compiled is stored beside it, and a cached library is
+loaded only if it still has it (:func:`verified_library`); otherwise it is
+compiled again.
 
 Measured (``qpguide bench mpc``, H = 20, paper scenario): the function
 evaluations of an SQP step take 0.018 ms instead of 0.063 ms (3.5x faster),
@@ -31,7 +34,8 @@ import casadi as ca
 
 from qpguide.errors import SolverError
 
-__all__ = ["cache_dir", "compiled_nlpsol", "COMPILER_FLAGS"]
+__all__ = ["cache_dir", "compiled_nlpsol", "COMPILER_FLAGS", "verified_library",
+           "record_library"]
 
 COMPILER_FLAGS = ("-O1", "-shared", "-fPIC")
 """Flags of the compile (``-O1``: most of ``-O2``'s speed at a fraction of its compile time)."""
@@ -49,6 +53,39 @@ def _compiler() -> str:
         raise SolverError("codegen=True needs a C compiler (gcc or cc on PATH, or $CC); "
                           "install one or use codegen=False")
     return cc
+
+
+def _hash_file(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def record_library(library: Path) -> None:
+    """Store the SHA-256 of a library just compiled beside it (``<name>.so.sha256``)."""
+    digest = hashlib.sha256(library.read_bytes()).hexdigest()
+    tmp = _hash_file(library).with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(digest + "\n", encoding="ascii")
+    tmp.replace(_hash_file(library))
+
+
+def verified_library(library: Path) -> bool:
+    """Whether the cached ``library`` has the SHA-256 recorded when it was compiled.
+
+    A library replaced in the cache (by another user or program), or one
+    without a recorded hash, is not loaded: :func:`compiled_nlpsol`
+    compiles it again. Neither file may be a symbolic link, and the library
+    must belong to this user and be writable by no one else.
+    """
+    digest_file = _hash_file(library)
+    if library.is_symlink() or digest_file.is_symlink() or not library.is_file():
+        return False
+    st = library.stat()
+    if (hasattr(os, "getuid") and st.st_uid != os.getuid()) or st.st_mode & 0o022:
+        return False
+    try:
+        want = digest_file.read_text(encoding="ascii").strip()
+        return hashlib.sha256(library.read_bytes()).hexdigest() == want
+    except (OSError, UnicodeDecodeError):
+        return False
 
 
 def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any], opts: dict[str, Any]) -> Any:
@@ -77,7 +114,7 @@ def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any], opts: dict[str,
         code = source.read_bytes()
         key = hashlib.sha256(code + cc.encode() + " ".join(COMPILER_FLAGS).encode()).hexdigest()
         target = cache_dir() / f"{name}-{key[:16]}.so"
-        if not target.exists():
+        if not verified_library(target):
             target.parent.mkdir(parents=True, exist_ok=True)
             partial = target.with_suffix(f".{os.getpid()}.tmp")
             done = subprocess.run([cc, *COMPILER_FLAGS, str(source), "-o", str(partial)],
@@ -85,5 +122,7 @@ def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any], opts: dict[str,
             if done.returncode != 0:
                 raise SolverError(f"codegen: compiling the MPC's NLP with {cc} failed:\n"
                                   f"{done.stderr[-2000:]}\nuse codegen=False", "compile error")
+            record_library(partial)
+            _hash_file(partial).replace(_hash_file(target))
             partial.replace(target)  # atomic: concurrent first uses never load a partial file
     return ca.nlpsol(name, plugin, str(target), opts)
