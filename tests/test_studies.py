@@ -480,7 +480,7 @@ def test_changing_the_study_reruns_only_what_changed(tmp_path: Path) -> None:
 def test_one_writer_per_results_folder(tmp_path: Path) -> None:
     study = load_study(write_study(tmp_path))
     with ResultsFolder(tmp_path / "out").lock():
-        with pytest.raises(StudyError, match="another 'qpguide run' is writing"):
+        with pytest.raises(StudyError, match="another 'qpguide run' or 'qpguide tune' is writing"):
             run_study(study, tmp_path / "out", progress=False)
     assert run_study(study, tmp_path / "out", progress=False).executed == 9
 

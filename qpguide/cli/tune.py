@@ -56,13 +56,18 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
 
 def tune_command(args: argparse.Namespace) -> int:
     """``qpguide tune STUDY.toml [-o DIR] [--jobs N] [--executor dask ...]``."""
-    from qpguide.cli.run import check_writable_folder, default_report_path, print_warnings, report_to
+    from qpguide.cli.run import (
+        check_writable_folder,
+        default_report_path,
+        print_warnings,
+        report_to,
+    )
     from qpguide.design import InfeasibleDesignError, tune
     from qpguide.design.tune import default_folder
-    from qpguide.util.safe_io import check_output_path
     from qpguide.reporting.design_pages import DesignFolder, design_tables, scenario_table
     from qpguide.reporting.tables import to_text
     from qpguide.studies.schema import load_study
+    from qpguide.util.safe_io import check_output_path
 
     study = load_study(args.study)
     out = Path(args.output) if args.output else default_folder(study)

@@ -40,8 +40,8 @@ from qpguide.errors import StudyError
 from qpguide.results.folder import MAX_FILE_BYTES, ResultsFolder
 from qpguide.results.integrity import format_problem
 from qpguide.util.atomic import atomic_write
-from qpguide.util.safe_io import check_no_link, read_bytes
 from qpguide.util.jsonable import jsonable
+from qpguide.util.safe_io import check_no_link, read_bytes
 
 __all__ = ["DesignFolder", "is_design_folder", "DESIGN_KIND", "DESIGN_FORMAT",
            "EVALUATIONS_FOLDER"]

@@ -38,10 +38,11 @@ Every record has ``"format": 3`` (:data:`~qpguide.results.integrity.RECORD_FORMA
 the SHA-256 of its own contents (``"record_sha256"``) and, when its run kept a time
 series, the SHA-256 of its ``.npz`` (``"series_sha256"``); ``environment.json`` keeps
 the SHA-256 of ``metrics.csv`` (``"metrics_sha256"``), and the report checks every row
-of the table against its record (:meth:`ResultsFolder.table`). The ``meta`` of the ``.npz`` keeps the run id and
-fingerprint of its record. A resumed study reuses a run only if its record
-parses, its fingerprint is the run's, its ``.npz`` has that checksum and its
-``meta`` names the same run and fingerprint (:meth:`ResultsFolder.check`);
+of the table against its record (:meth:`ResultsFolder.table`). The ``meta`` of the
+``.npz`` keeps the run id and fingerprint of its record. A resumed study reuses a
+run only if its record parses (with its checksum), its fingerprint is the run's,
+its ``.npz`` has that checksum and its ``meta`` names the same run and fingerprint
+(:meth:`ResultsFolder.check`);
 otherwise the run is computed again, with a warning naming the file when the
 file is damaged rather than merely out of date. The report checks the same
 and refuses a damaged folder.
@@ -324,10 +325,9 @@ class ResultsFolder:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                raise StudyError(f"{self.root}: another qpguide process ('qpguide run' or "
-                                 "'qpguide tune', or a 'qpguide report' reading it) is using "
-                                 "this results folder; wait for it, or use another -o folder"
-                                 ) from None
+                raise StudyError(f"{self.root}: another 'qpguide run' or 'qpguide tune' is "
+                                 "writing to this results folder, or a 'qpguide report' is "
+                                 "reading it; wait for it, or use another -o folder") from None
             try:
                 yield
             finally:

@@ -278,9 +278,9 @@ def check_size(study: Study, runs: int | None = None) -> None:
                          f"alone, and {samples:.3g} guidance steps); fix: fewer entries on "
                          "its axes, a smaller [random_initial] count, or several studies")
     if samples > MAX_SAMPLES:
-        raise StudyError(f"{study.source}: the study takes {samples:.3g} samples, guidance steps ({n} "
-                         f"runs x {steps} steps of duration / dt), more than {MAX_SAMPLES:.0e}"
-                         "; fix: a shorter duration, a larger dt, or fewer runs")
+        raise StudyError(f"{study.source}: the study takes {samples:.3g} samples, guidance "
+                         f"steps ({n} runs x {steps} steps of duration / dt), more than "
+                         f"{MAX_SAMPLES:.0e}; fix: a shorter duration, a larger dt, or fewer runs")
 
 
 def expand(study: Study) -> list[RunSpec]:

@@ -43,8 +43,9 @@ from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, w
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
 
-__all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs", "worker_pool", "feasibility_records",
-           "preflight", "study_models", "EXECUTORS", "usable_cores", "PROGRESS_INTERVAL"]
+__all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs",
+           "worker_pool", "feasibility_records", "preflight", "study_models", "EXECUTORS",
+           "usable_cores", "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
 

@@ -56,7 +56,7 @@ def remove_partial_writes(folder: str | Path) -> list[Path]:
     ``folder`` (not in its subfolders); returns them. Call it only while holding the
     folder's lock: another writer's temporary file would be removed."""
     d = Path(folder)
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(d))
     except OSError:
