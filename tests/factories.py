@@ -35,14 +35,7 @@ priorities = [{prios}]
 """
 
 
-def four_run_study(name: str, description: str) -> str:
-    """A study file of four short kinematic runs: clip and sigma (position priority) on the
-    paper's circle, from the paper's start and from a start near the path."""
-    return study_preamble(name, description) + """[[controller]]
-name = "clip"
-[[controller]]
-name = "sigma"
-[[reference]]
+_CIRCLE_FROM_PAPER_START = """[[reference]]
 name = "circle"
 type = "circle"
 radius = 1.0
@@ -50,10 +43,22 @@ speed = 0.2
 [[initial]]
 name = "paper"
 pose = [-1.0, -1.0, 90.0]
-[[initial]]
-name = "near"
-pose = [1.0, 0.1, 0.0]
 """
+
+
+def four_run_study(name: str, description: str) -> str:
+    """A study file of four short kinematic runs: clip and sigma (position priority) on the
+    paper's circle, from the paper's start and from a start near the path."""
+    return (study_preamble(name, description) + '[[controller]]\nname = "clip"\n'
+            '[[controller]]\nname = "sigma"\n' + _CIRCLE_FROM_PAPER_START
+            + '[[initial]]\nname = "near"\npose = [1.0, 0.1, 0.0]\n')
+
+
+def one_run_study(name: str, description: str) -> str:
+    """A study file of one short kinematic run: sigma (position priority) on the paper's
+    circle from the paper's start."""
+    return (study_preamble(name, description) + '[[controller]]\nname = "sigma"\n'
+            + _CIRCLE_FROM_PAPER_START)
 
 
 def volksbot() -> Robot:

@@ -22,20 +22,10 @@ from pathlib import Path
 import pytest
 
 from qpguide.cli import build_parser, main
-from tests.factories import study_preamble
+from tests.factories import one_run_study
 from tests.test_design import write as write_design_study
 
-ONE_RUN = study_preamble("attacks", "one short run") + """[[controller]]
-name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-"""
+ONE_RUN = one_run_study("attacks", "one short run")
 """A study of one run: the verbs read and write every kind of file of its folder."""
 
 Argv = Callable[[Path, Path, Path], list[str]]

@@ -7,6 +7,7 @@ warnings), M (unbounded work), L (names, pickles, libraries, exit codes).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import hashlib
@@ -14,9 +15,9 @@ import importlib
 import io
 import json
 import os
-import shutil
 import warnings
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,26 +33,27 @@ from qpguide.studies import expand as expand_mod
 from qpguide.studies import runner as runner_mod
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
-from tests.factories import MODELS, four_run_study, study_preamble
+from tests import test_results_integrity as integrity_tests
+from tests.factories import MODELS, study_preamble
 
-STUDY = four_run_study("trust", "four short runs")
-
-
-@pytest.fixture(scope="module")
-def pristine(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    tmp = tmp_path_factory.mktemp("trust")
-    study = tmp / "trust.toml"
-    study.write_text(STUDY, encoding="utf-8")
-    out = run_study(load_study(study), tmp / "out", progress=False)
-    assert (out.executed, out.failed) == (4, 0)
-    return tmp / "out", study
+STUDY = integrity_tests.STUDY
 
 
-@pytest.fixture
-def folder(pristine: tuple[Path, Path], tmp_path: Path) -> tuple[Path, Path]:
-    out = tmp_path / "out"
-    shutil.copytree(pristine[0], out, symlinks=True)
-    return out, pristine[1]
+pristine = integrity_tests.pristine
+"""A finished results folder of four runs and its study file (shared with the integrity
+tests)."""
+folder = integrity_tests.folder
+
+
+@contextlib.contextmanager
+def _writer_holds_the_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/.lock`` as a writer does (``flock`` LOCK_EX on its own descriptor)."""
+    fd = os.open(out / ".lock", os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        yield
+    finally:
+        os.close(fd)
 
 
 def _resume(out: Path, study: Path, **kw: Any) -> list[str]:
@@ -279,14 +281,10 @@ def test_c1_a_damaged_file_is_named_not_an_internal_error(
 def test_c2_report_waits_for_no_writer_and_refuses_while_one_holds_the_lock(
         folder: tuple[Path, Path]) -> None:
     out, _ = folder
-    fd = os.open(out / ".lock", os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with _writer_holds_the_lock(out):
         with pytest.raises(StudyError, match="is writing"), ResultsFolder(out).reading():
             pass
         assert main(["report", str(out), "-o", str(out / "r.pdf")]) == 2
-    finally:
-        os.close(fd)
     with ResultsFolder(out).reading():  # shared: two readers at once
         with ResultsFolder(out).reading():
             pass
@@ -503,10 +501,6 @@ def test_l4_a_dead_worker_has_its_own_exit_code(folder: tuple[Path, Path],
 
 def test_l4_the_lock_message_names_both_writers(folder: tuple[Path, Path]) -> None:
     out, _ = folder
-    fd = os.open(out / ".lock", os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        with pytest.raises(StudyError, match="'qpguide tune'"), ResultsFolder(out).lock():
-            pass
-    finally:
-        os.close(fd)
+    with _writer_holds_the_lock(out), pytest.raises(StudyError, match="'qpguide tune'"), \
+            ResultsFolder(out).lock():
+        pass

@@ -320,14 +320,24 @@ class ResultsFolder:
         except ImportError:  # not POSIX: no lock
             yield
             return
-        fd = self._open_lock(os.O_WRONLY | os.O_CREAT)
+        with self._flock(os.O_WRONLY | os.O_CREAT, fcntl.LOCK_EX,
+                         "another 'qpguide run' or 'qpguide tune' is writing to this results "
+                         "folder, or a 'qpguide report' is reading it; wait for it, or use "
+                         "another -o folder"):
+            yield
+
+    @contextlib.contextmanager
+    def _flock(self, flags: int, operation: int, busy: str) -> Iterator[None]:
+        """Hold ``flock(operation)`` on ``.lock`` opened with ``flags`` (:meth:`_open_lock`);
+        a :class:`StudyError` naming the folder and saying ``busy`` if it is held."""
+        import fcntl
+
+        fd = self._open_lock(flags)
         try:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, operation | fcntl.LOCK_NB)
             except OSError:
-                raise StudyError(f"{self.root}: another 'qpguide run' or 'qpguide tune' is "
-                                 "writing to this results folder, or a 'qpguide report' is "
-                                 "reading it; wait for it, or use another -o folder") from None
+                raise StudyError(f"{self.root}: {busy}") from None
             try:
                 yield
             finally:
@@ -383,20 +393,10 @@ class ResultsFolder:
                 yield
                 return
             flags |= os.O_CREAT
-        fd = self._open_lock(flags)
-        try:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except OSError:
-                raise StudyError(f"{self.root}: a 'qpguide run' or 'qpguide tune' is writing "
-                                 "to this results folder; wait for it to finish, then make "
-                                 "the report") from None
-            try:
-                yield
-            finally:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-        finally:
-            os.close(fd)
+        with self._flock(flags, fcntl.LOCK_SH, "a 'qpguide run' or 'qpguide tune' is "
+                         "writing to this results folder; wait for it to finish, then make "
+                         "the report"):
+            yield
 
     def prepare(self, study_text: str, models: Iterable[ModelCopy],
                 feasibility: list[dict[str, Any]]) -> None:
