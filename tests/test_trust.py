@@ -266,6 +266,7 @@ def test_d3_a_payload_inflating_beyond_its_declared_shape_is_refused(
 
 @pytest.mark.parametrize("name,damage", [
     ("environment.json", b"{not json"), ("feasibility.json", b"[1, 2"),
+    ("feasibility.json", b"[1, 2]"), ("feasibility.json", b"{}"),
     ("study.toml", b"name = = \n"), ("metrics.csv", None)])
 def test_c1_a_damaged_file_is_named_not_an_internal_error(
         folder: tuple[Path, Path], capsys: pytest.CaptureFixture[str], name: str,

@@ -15,7 +15,7 @@ __all__ = ["add_tune_parser", "tune_command"]
 
 def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
     """Add ``qpguide tune`` to the subparsers ``sub``."""
-    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP
+    from qpguide.cli.texts import EXIT_CODES, SCHEDULER_HELP
 
     t = sub.add_parser(
         "tune", help="tune a controller's gains and options over a study's scenarios",

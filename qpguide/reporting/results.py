@@ -91,8 +91,7 @@ class Results:
 
     @cached_property
     def feasibility(self) -> list[dict[str, Any]]:
-        feas: list[dict[str, Any]] = self.folder.read_json("feasibility.json")
-        return feas
+        return self.folder.feasibility()
 
     @cached_property
     def timing(self) -> dict[str, Any]:

@@ -769,6 +769,29 @@ class ResultsFolder:
             raise self.refuse_damage(p, f"not readable JSON ({type(exc).__name__}: {exc})"
                                      ) from None
 
+    def feasibility(self) -> list[dict[str, Any]]:
+        """``feasibility.json``: eqs. (36)-(37) per robot and reference, checked to be a
+        list of objects with ``robot`` and ``reference`` names, ``text`` and the numbers of
+        :data:`~qpguide.results.table.FEASIBILITY_COLUMNS`.
+
+        Raises
+        ------
+        StudyError
+            It is missing, not JSON or not of that shape, naming it.
+        """
+        p = self.root / "feasibility.json"
+        data = self.read_json("feasibility.json")
+        if not isinstance(data, list):
+            raise self.refuse_damage(p, f"is not a JSON list but {type(data).__name__}")
+        for i, f in enumerate(data):
+            ok = (isinstance(f, dict) and isinstance(f.get("robot"), str)
+                  and isinstance(f.get("reference"), str) and isinstance(f.get("text"), str)
+                  and all(isinstance(f.get(k), (int, float)) for k in FEASIBILITY_COLUMNS))
+            if not ok:
+                raise self.refuse_damage(p, f"entry {i} is not a feasibility record (robot, "
+                                         f"reference, text, {', '.join(FEASIBILITY_COLUMNS)})")
+        return data
+
     def environment(self) -> dict[str, Any] | None:
         """The stored ``environment.json``, or ``None`` (none yet, or not readable)."""
         try:
