@@ -12,7 +12,7 @@ from typing import Any, TextIO
 from qpguide.errors import OptionError
 from qpguide.reporting import tables as tb
 from qpguide.results.table import with_order
-from qpguide.util.safe_io import check_output_path
+from qpguide.util.safe_io import check_no_link, check_output_path
 
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables",
            "check_writable_folder", "print_warnings", "report_to"]
@@ -42,7 +42,10 @@ def report_to(results: Path, pdf: Path) -> Any:
     from qpguide.results.folder import ResultsFolder
 
     check_output_path(pdf, "report file")
-    locked = results / "evaluations" if is_design_folder(results) else results
+    locked = results
+    if is_design_folder(results):
+        locked = results / "evaluations"
+        check_no_link(locked, results, "evaluations/ folder")
     with ResultsFolder(locked).reading():
         return write_report(results, pdf)
 

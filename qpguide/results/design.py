@@ -86,6 +86,7 @@ class DesignFolder:
             check_no_link(self.root / sub, self.root, f"{sub}/ folder")
         self.evaluations_folder = ResultsFolder(self.root / EVALUATIONS_FOLDER)
         """The results folder of every candidate's runs."""
+        self.evaluations_folder.check_links()
 
     # -- writing ---------------------------------------------------------------------------
 

@@ -222,7 +222,7 @@ class ResultsFolder:
                         f"limit of {PATH_MAX}; choose a results folder with a shorter path "
                         "(-o) or give the runs shorter names")
 
-    def _no_links(self) -> None:
+    def check_links(self) -> None:
         """Refuse a symbolic link at ``runs/``, ``models/`` or ``.lock``."""
         for p, what in ((self.runs, "runs/ folder"), (self.models, "models/ folder"),
                         (self.root / ".lock", "lock file")):
@@ -261,7 +261,7 @@ class ResultsFolder:
             message names the path.
         """
         fix = "choose another -o folder"
-        self._no_links()
+        self.check_links()
         for d, what in ((self.root, "the results folder"), (self.runs, "its runs/ folder")):
             if d.exists() and not d.is_dir():
                 raise StudyError(f"{d}: a file is in the way of {what}; move it away or "
@@ -739,7 +739,7 @@ class ResultsFolder:
         if not self.root.is_dir():
             raise StudyError(f"{self.root}: results folder not found (run 'qpguide run "
                              "STUDY.toml' first, or check the path)")
-        self._no_links()
+        self.check_links()
         missing = [n for n in REQUIRED_FILES if not (self.root / n).exists()]
         if missing:
             raise StudyError(f"{self.root}: not a complete results folder, missing "
