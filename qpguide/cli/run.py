@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpguide.errors import OptionError
-from qpguide.reporting import tables as tb
 from qpguide.results.table import with_order
 from qpguide.util.safe_io import check_no_link, check_output_path
 
@@ -91,6 +90,8 @@ def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
     ``period`` is the guidance period [s]: solver lines whose 99th-percentile
     command time exceeds it are flagged.
     """
+    from qpguide.reporting import tables as tb  # matplotlib: not before a study is accepted
+
     out = file if file is not None else sys.stdout
     blocks = [tb.feasibility_table(feasibility), *tb.metrics_tables(rows), tb.order_table(rows),
               tb.solver_table(rows, period)]

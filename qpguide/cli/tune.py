@@ -64,8 +64,6 @@ def tune_command(args: argparse.Namespace) -> int:
     )
     from qpguide.design import InfeasibleDesignError, tune
     from qpguide.design.tune import default_folder
-    from qpguide.reporting.design_pages import DesignFolder, design_tables, scenario_table
-    from qpguide.reporting.tables import to_text
     from qpguide.studies.schema import load_study
     from qpguide.util.safe_io import check_output_path
 
@@ -105,6 +103,9 @@ def tune_command(args: argparse.Namespace) -> int:
     print(f"design '{study.name}': {sum(len(p.history) for p in result.problems.values())} "
           f"candidates ({result.executed} runs simulated, {result.reused} reused) in "
           f"{result.wall_time:.1f} s; results in {out}/\n")
+    from qpguide.reporting.design_pages import DesignFolder, design_tables, scenario_table
+    from qpguide.reporting.tables import to_text
+
     folder = DesignFolder(out)
     for table in design_tables(folder):
         print(to_text(table), end="\n\n")
