@@ -135,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("results", metavar="FOLDER", help="results folder written by 'qpguide run'")
     rep.add_argument("-o", "--output", metavar="PDF",
                      help="PDF file to write (default: report.pdf in the results folder)")
+    rep.add_argument("--jobs", type=_jobs, default=cores, metavar="N",
+                     help="number of processes that draw the pages at the same time "
+                          f"(default: {cores}, the CPU cores this process may use); 1 draws "
+                          "them one after another in this process; the file is the same "
+                          "for every N")
 
     b = sub.add_parser(
         "bench", help="time the laws, solvers, plants and whole studies on this computer",

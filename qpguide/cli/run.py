@@ -111,18 +111,18 @@ def run_command(args: argparse.Namespace) -> int:
         from qpguide.reporting import write_report
 
         pdf = Path(args.report) if args.report else default_report_path(out)
-        info = write_report(out, pdf)
+        info = write_report(out, pdf, jobs=getattr(args, "jobs", 1))
         print(f"\nreport: {info.path} ({info.pages} pages)")
     return 1 if outcome.failed else 0
 
 
 def report_command(args: argparse.Namespace) -> int:
-    """``qpguide report RESULTS_DIR [-o PDF]``."""
+    """``qpguide report RESULTS_DIR [-o PDF] [--jobs N]``."""
     from qpguide.reporting import write_report
 
     # write_report opens (and verifies) the folder once; a second Results would hash it twice
     results = Path(args.results)
     pdf = Path(args.output) if args.output else default_report_path(results)
-    info = write_report(results, pdf)
+    info = write_report(results, pdf, jobs=getattr(args, "jobs", 1))
     print(f"report: {info.path} ({info.pages} pages)")
     return 0

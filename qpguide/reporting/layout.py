@@ -46,5 +46,5 @@ def hide_unused(axes: Any, n: int, nr: int, nc: int) -> None:
     for j in range(n):
         if j + nc >= n:
             ax = axes[j // nc][j % nc]
-            ax.set_xlabel("$t$ [s]")
+            ax.set_xlabel("t [s]")
             ax.xaxis.set_tick_params(labelbottom=True)

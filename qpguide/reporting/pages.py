@@ -7,11 +7,17 @@ box plots of settling times and the error envelopes; the comparison tables,
 the findings, the conservatism step; the appendix (the study as run, the
 robot models, provenance). :mod:`qpguide.reporting.pdf` puts the summary and
 the contents (:mod:`qpguide.reporting.summary_pages`) in front.
+
+The body is a list of :class:`PageTask`: each draws its pages from the
+results folder alone (:func:`draw_task`), so that the tasks can be drawn in
+any process and in any order and their pages put together in task order
+(:func:`qpguide.reporting.pdf.write_report` with ``jobs > 1``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 from matplotlib.figure import Figure
@@ -31,9 +37,127 @@ from qpguide.reporting.style import variant_styles
 from qpguide.reporting.sweep_pages import sweep_pages
 from qpguide.reporting.table_pages import findings_pages, gap_pages, tables_pages
 
-__all__ = ["report_pages"]
+__all__ = ["report_pages", "PageTask", "page_tasks", "draw_task", "task_entries"]
 
 Row = dict[str, Any]
+Key = tuple[str, str, str, str]
+
+_SCENARIO_PAGES = {"paths": paths_page, "phase": phase_page, "wheels": wheels_page,
+                   "weights": weights_page}
+_SECTIONS = (("sweeps", "Sweeps of plant options", "sweeps"),
+             ("tables", "Comparison tables", "table"),
+             ("findings", "Findings (generated from the metrics table)", "findings"),
+             ("gap", "Why the paper's law is conservative: one step per sigma run", "gap"),
+             ("setup", "Appendix A: the study as run", "appendix"),
+             ("models", "Appendix B: robot models", "appendix"),
+             ("provenance", "Appendix C: provenance", "appendix"))
+"""``(kind, contents entry, section)`` of the pages after the scenarios, in order."""
+
+
+@dataclass(frozen=True)
+class PageTask:
+    """A piece of the report body: the pages of one kind for one robot or scenario.
+
+    Attributes
+    ----------
+    kind : str
+        What draws the pages: ``"robot"``, ``"paths"``, ``"phase"``, ``"wheels"``,
+        ``"weights"``, ``"random"``, or a section after the scenarios
+        (``"sweeps"``, ``"tables"``, ``"findings"``, ``"gap"``, ``"setup"``,
+        ``"models"``, ``"provenance"``).
+    section : str
+        Section of its pages (:attr:`qpguide.reporting.pdf.ReportInfo.sections`).
+    entry : str or None
+        Contents entry pointing at its first page (None: the task starts no entry).
+    entry_always : bool
+        The entry is listed even if the task draws no page (it then points at the
+        next page), as a scenario's is; otherwise only if it draws one.
+    robot : str
+        The robot of a ``"robot"`` task.
+    key : tuple of str
+        The scenario (robot, reference, initial condition, plant) of a scenario task.
+    """
+
+    kind: str
+    section: str
+    entry: str | None = None
+    entry_always: bool = False
+    robot: str = ""
+    key: Key = ("", "", "", "")
+
+
+def page_tasks(res: Results) -> list[PageTask]:
+    """The tasks of the body, in page order (:func:`draw_task` draws one)."""
+    tasks = [PageTask("robot", "robot", f"Robot '{name}': geometry, Lemma 1, feasible twists",
+                      True, robot=name) for name in res.robots()]
+    for key in dict.fromkeys(tb.scenario_of(r) for r in res.rows):
+        title = tb.scenario_title(key).capitalize()
+        if key[2] == "random":
+            tasks.append(PageTask("random", "random", title, True, key=key))
+            continue
+        tasks += [PageTask(kind, "scenario", title if i == 0 else None, i == 0, key=key)
+                  for i, kind in enumerate(_SCENARIO_PAGES)]
+    tasks += [PageTask(kind, section, title) for kind, title, section in _SECTIONS]
+    return tasks
+
+
+def _tables(res: Results) -> list[tb.Table]:
+    rows = res.rows
+    period = float(res.study.get("dt", 0.01))
+    tables = [tb.feasibility_table(res.feasibility), *tb.metrics_tables(rows),
+              tb.order_table(rows), tb.solver_table(rows, period)]
+    failures = tb.failure_table(rows)
+    if failures is not None:
+        tables.append(failures)
+    return tables
+
+
+def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
+    if task.kind == "robot":
+        yield robot_page(res, task.robot)
+    elif task.kind in _SCENARIO_PAGES or task.kind == "random":
+        rows = [r for r in res.rows if tb.scenario_of(r) == task.key]
+        styles = variant_styles(tb.variant(r) for r in res.rows)
+        if task.kind == "random":
+            yield from random_pages(res, task.key, rows, styles)
+        else:
+            fig = _SCENARIO_PAGES[task.kind](res, task.key, rows, styles)
+            if fig is not None:
+                yield fig
+    elif task.kind == "sweeps":
+        yield from sweep_pages(res)
+    elif task.kind == "tables":
+        yield from tables_pages(res, _tables(res))
+    elif task.kind == "findings":
+        yield from findings_pages(res)
+    elif task.kind == "gap":
+        yield from gap_pages(res)
+    elif task.kind == "setup":
+        yield from setup_pages(res)
+    elif task.kind == "models":
+        yield from model_pages(res)
+    elif task.kind == "provenance":
+        yield provenance_page(res)
+    else:
+        raise ValueError(f"unknown page task {task.kind!r}")
+
+
+def draw_task(res: Results, task: PageTask) -> Iterator[Figure]:
+    """The pages of ``task``, drawn from ``res`` alone; the time series it read are
+    released (:meth:`Results.forget`) once it is done.
+    """
+    try:
+        yield from _figures(res, task)
+    finally:
+        res.forget()
+
+
+def task_entries(task: PageTask, first: int, count: int) -> list[tuple[str, int]]:
+    """The contents entry of ``task`` (none or one) as ``(title, page index)``, given the
+    index ``first`` of its first page and the number ``count`` of its pages."""
+    if task.entry is None or not (task.entry_always or count > 0):
+        return []
+    return [(task.entry, first)]
 
 
 def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
@@ -45,56 +169,14 @@ def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
     res : Results
         The results folder.
     toc : list, optional
-        Filled with ``(entry title, index of its first page)`` as pages are
-        yielded (indices count the body pages from 0).
+        Filled with ``(entry title, index of its first page)`` as the tasks are
+        drawn (indices count the body pages from 0).
     """
-    rows = res.rows
-    styles = variant_styles(tb.variant(r) for r in rows)
-    n = 0
     entries = toc if toc is not None else []
-
-    def entry(title: str) -> None:
-        entries.append((title, n))
-
-    for name in res.robots():
-        entry(f"Robot '{name}': geometry, Lemma 1, feasible twists")
-        yield "robot", robot_page(res, name)
-        n += 1
-    scenarios: dict[tuple[str, str, str, str], list[Row]] = {}
-    for r in rows:
-        scenarios.setdefault(tb.scenario_of(r), []).append(r)
-    for key, rs in scenarios.items():
-        entry(tb.scenario_title(key).capitalize())
-        if key[2] == "random":
-            for fig in random_pages(res, key, rs, styles):
-                yield "random", fig
-                n += 1
-            continue
-        for make in (paths_page, phase_page, wheels_page, weights_page):
-            page = make(res, key, rs, styles)
-            if page is not None:
-                yield "scenario", page
-                n += 1
-        res.forget()
-    period = float(res.study.get("dt", 0.01))
-    tables = [tb.feasibility_table(res.feasibility), *tb.metrics_tables(rows),
-              tb.order_table(rows), tb.solver_table(rows, period)]
-    failures = tb.failure_table(rows)
-    if failures is not None:
-        tables.append(failures)
-    sections = (("Sweeps of plant options", "sweeps", sweep_pages(res)),
-                ("Comparison tables", "table", tables_pages(res, tables)),
-                ("Findings (generated from the metrics table)", "findings", findings_pages(res)),
-                ("Why the paper's law is conservative: one step per sigma run", "gap",
-                 gap_pages(res)),
-                ("Appendix A: the study as run", "appendix", setup_pages(res)),
-                ("Appendix B: robot models", "appendix", model_pages(res)),
-                ("Appendix C: provenance", "appendix", iter([provenance_page(res)])))
-    for title, section, figs in sections:
-        first = True
-        for fig in figs:
-            if first:
-                entry(title)
-                first = False
-            yield section, fig
+    n = 0
+    for task in page_tasks(res):
+        first = n
+        for fig in draw_task(res, task):
+            yield task.section, fig
             n += 1
+        entries += task_entries(task, first, n - first)

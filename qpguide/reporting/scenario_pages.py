@@ -29,10 +29,10 @@ from qpguide.reporting.style import (
     ABS_E_PHI,
     E_PHI,
     E_R,
-    QDOT,
-    QDOT_MAX,
+    PEAK_RATIO,
     VariantStyle,
     family_of,
+    log_axis,
     variant_name,
 )
 from qpguide.reporting.timeseries import (
@@ -206,7 +206,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         draw_error(ax_r, [(sim, st) for _, sim, st in crs], "e_r", ptol, others)
         draw_error(ax_phi, [(sim, st) for _, sim, st in crs], "e_phi", htol, others)
         ax_r.tick_params(labelbottom=False)
-        ax_phi.set_xlabel("$t$ [s]")
+        ax_phi.set_xlabel("t [s]")
         if j > 0:
             for ax in (axp, ax_r, ax_phi):
                 ax.set_ylabel("")
@@ -228,7 +228,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
     if any(r.get("lowlevel") == "pid" and r.get("plant_type") == "dynamic" for r in rows):
         note += " " + PID_REVERSAL_NOTE
     top = _note(fig, note, x=0.055)
-    leg = fig.legend(common, ["reference $r_d$", "start $r(0)$", "$r_d(0)$",
+    leg = fig.legend(common, ["reference $r_d$", "start r(0)", "$r_d(0)$",
                               f"tolerance ({E_R}: {ptol:g} m, {ABS_E_PHI}: {htol:g} rad)",
                               "the other laws"],
                      loc="lower left", bbox_to_anchor=(0.05, top), ncol=5, frameon=False,
@@ -285,7 +285,8 @@ def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
                         zorder=0)
     top = _note(fig, "Each run goes from its start (circle) towards the lower left. A path "
                 "that falls below the horizontal line while right of the vertical one settled "
-                f"the position first ({E_R} in tolerance, {ABS_E_PHI} not); one that crosses "
+                "the position first (position error in tolerance, heading error not); one "
+                "that crosses "
                 "the vertical line first settled the heading first. Errors below "
                 f"{ERROR_FLOOR:g} are drawn at it.", x=0.07)
     leg = fig.legend([Line2D([], [], color="black", linestyle=":", linewidth=0.9),
@@ -314,20 +315,19 @@ def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row
     for i, (r, sim, st) in enumerate(runs):
         ax = axes[i // nc][i % nc]
         ratio = r["max_bound_ratio"]
-        draw_wheel_speeds(ax, sim, f"{st['label']}\n$\\max\\,|\\dot q_j|/\\dot q_{{\\max}}$"
-                                   f" = {ratio:.2f}")
+        draw_wheel_speeds(ax, sim, f"{st['label']}\n{PEAK_RATIO} = {ratio:.2f}")
         if i % nc:
             ax.set_ylabel("")
     axes[0][0].set_xlim(t0, t1)
     hide_unused(axes, len(runs), nr, nc)
     for j in range(len(runs)):
         if j + nc >= len(runs):
-            axes[j // nc][j % nc].set_xlabel("$t$ [s]")
+            axes[j // nc][j % nc].set_xlabel("t [s]")
     handles, labels = axes[0][0].get_legend_handles_labels()
     handles.append(Line2D([], [], color="#d62728", linestyle="--", linewidth=0.9))
     labels.append(LIMIT_LABEL)
-    top = _note(fig, f"{QDOT}: commanded speed of wheel $j$ (wheels numbered 1..N as on the "
-                f"robot page); {QDOT_MAX}: its limit. "
+    top = _note(fig, "Solid: the commanded speed of each wheel (numbered 1..N as on the robot "
+                "page); dashed red: its limit. "
                 + _window_note(t0, t1, cut, event, duration))
     leg = fig.legend(handles, labels, loc="lower left", ncol=min(len(labels), 7),
                      frameon=False, bbox_to_anchor=(0.06, top), borderaxespad=0.0)
@@ -343,7 +343,7 @@ WEIGHTS_NOTE = (
     "level's desired velocity the command achieves, clipped to [0, 1] (the raw ratio is "
     "unbounded as the level's demand vanishes). A task below 1e-12 of the wheel limit is idle: "
     "weight 0 for sigma and exact (eq. (31) gives it 0; before, round-off ratios made it "
-    "flicker), a gap for lexqp (below 1e-6, the solver's accuracy). Capacity: $c_j$ of "
+    "flicker), a gap for lexqp (below 1e-6, the solver's accuracy). Capacity: c\u2c7c of "
     "eq. (34) (sigma) or the headroom left on the most loaded wheel (exact), as a fraction "
     "of the wheel limit; a zero weight under a positive capacity is not drawn.")
 """The note of the weights page: what "weight" means for each law."""
@@ -382,7 +382,7 @@ def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
     hide_unused(axes, len(runs), nr, nc)
     for j in range(len(runs)):
         if j + nc >= len(runs):
-            axes[j // nc][j % nc].set_xlabel("$t$ [s]")
+            axes[j // nc][j % nc].set_xlabel("t [s]")
     order = sorted(legend, key=lambda lab: (lab.startswith("capacity"), lab))
     note = (WEIGHTS_NOTE + " " + _window_note(t0, t1, cut, event, duration))
     if without:
@@ -447,6 +447,32 @@ def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
         yield _envelope_page(res, key, groups, styles)
 
 
+def _error_series(res: Results, rows: Sequence[Row], tols: tuple[float, float]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(t, e_r, |e_phi|, event)`` of the runs ``rows``: the time of the first run, the
+    errors of every run (one row each) and :func:`transient_end` of them all.
+
+    The runs are read one at a time and released (:meth:`Results.forget`) once their
+    errors are copied, so that memory holds two arrays of the errors, not every series
+    of a study of 10^4 random initial conditions.
+    """
+    e_r: list[np.ndarray] = []
+    abs_e_phi: list[np.ndarray] = []
+    event = transient_end((), [float(r[c]) for r in rows
+                               for c in ("settle_position", "settle_heading")], tols)
+    t = np.zeros(0)
+    for i, r in enumerate(rows):
+        sim = res.run(r["run_id"])
+        if i == 0:
+            t = np.array(sim.t)
+        event = max(event, transient_end([sim], (), tols))
+        e_r.append(np.array(sim.e_r))
+        abs_e_phi.append(np.abs(sim.e_phi))
+        del sim
+        res.forget()
+    return t, np.array(e_r), np.array(abs_e_phi), event
+
+
 def _envelope_page(res: Results, key: tuple[str, str, str, str],
                    groups: dict[tuple[str, str], list[Row]],
                    styles: dict[tuple[str, str], VariantStyle]) -> Figure:
@@ -465,22 +491,17 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
             ax.text(0.5, 0.5, "no successful run with a time series", ha="center",
                     transform=ax.transAxes)
             continue
-        sims = [res.run(r["run_id"]) for r in ok]
-        event = max(event, transient_end(
-            sims, [float(r[c]) for r in ok for c in ("settle_position", "settle_heading")],
-            (ptol, htol)))
-        t_all = sims[0].t
-        for arr, color, lab, tol in (
-                (np.array([s.e_r for s in sims]), "#1f77b4", f"{E_R} [m]", ptol),
-                (np.array([np.abs(s.e_phi) for s in sims]), "#d62728", f"{ABS_E_PHI} [rad]",
-                 htol)):
+        t_all, e_r, abs_e_phi, end = _error_series(res, ok, (ptol, htol))
+        event = max(event, end)
+        for arr, color, lab, tol in ((e_r, "#1f77b4", f"{E_R} [m]", ptol),
+                                     (abs_e_phi, "#d62728", f"{ABS_E_PHI} [rad]", htol)):
             arr = np.maximum(arr, ERROR_FLOOR)
             ax.fill_between(t_all, np.percentile(arr, 10, axis=0),
                             np.percentile(arr, 90, axis=0), color=color, alpha=0.18,
                             linewidth=0)
             ax.semilogy(t_all, np.median(arr, axis=0), color=color, label=f"{lab}: median")
             ax.axhline(tol, color=color, linestyle=":", linewidth=0.8)
-        res.forget()
+        log_axis(ax.yaxis)
         ax.set_title(f"{styles[v]['label']} ({len(ok)} runs)")
     hide_unused(axes, len(groups), nr, nc)
     note = "Shaded: 10-90 % of the runs at each time; dotted: the tolerances."

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Collection, Iterable
 from typing import Any
 
+from matplotlib.axis import Axis
+from matplotlib.ticker import Formatter, LogLocator, NullFormatter, NullLocator
+
 __all__ = ["style_table_cells", "PAGE", "RC", "VariantStyle", "variant_styles", "variant_name",
-           "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI"]
+           "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI",
+           "log_axis", "power_label", "PEAK_RATIO"]
 
 QDOT = r"$\dot q_j$"
 """Speed of wheel ``j`` (wheels numbered 1..N in every figure)."""
@@ -15,6 +20,9 @@ QDOT_MAX = r"$\dot q_{\max}$"
 E_R = r"$e_r$"
 E_PHI = r"$e_\phi$"
 ABS_E_PHI = r"$|e_\phi|$"
+PEAK_RATIO = "max wheel speed / limit"
+"""``max_j |qdot_j| / qdot_max`` in words: the title of every wheel panel holds it and its
+value, and in words it is text, not mathtext laid out anew for each panel."""
 
 PAGE = (11.69, 8.27)
 """A4 landscape [in]."""
@@ -129,3 +137,49 @@ def style_table_cells(tab: Any, n_rows: int, align_left: int,
             cell.set_text_props(ha="left")
         if i > 0 and i in highlight:
             cell.set_facecolor("#fde0dc")
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076"
+                                            "\u2077\u2078\u2079")
+
+
+def power_label(x: float) -> str:
+    """A tick value of a log axis in plain Unicode: ``1e-3`` -> ``"10⁻³"``, ``2e-3`` ->
+    ``"2·10⁻³"`` (the same text as matplotlib's mathtext labels, without mathtext)."""
+    if not (math.isfinite(x) and x > 0):
+        return ""
+    k = math.floor(math.log10(x) + 1e-9)
+    mantissa = x / 10.0**k
+    power = "10" + str(k).translate(_SUPERSCRIPT)
+    return power if abs(mantissa - 1.0) < 1e-6 else f"{mantissa:.3g}\u00b7{power}"
+
+
+class _PowerLabels(Formatter):
+    def __call__(self, x: float, pos: int | None = None) -> str:
+        return power_label(x)
+
+
+class _DecadeLocator(LogLocator):
+    """Ticks at the decades; at 1, 2 and 5 times them on an axis of under two decades,
+    which would otherwise show one labelled tick or none."""
+
+    def tick_values(self, vmin: float, vmax: float) -> Any:
+        lo, hi = min(vmin, vmax), max(vmin, vmax)
+        self.set_params(subs=(1.0, 2.0, 5.0) if 0 < lo and hi < 100 * lo else (1.0,))
+        return super().tick_values(vmin, vmax)
+
+
+def log_axis(axis: Axis) -> None:
+    """Label a log-scale axis at its decades in plain Unicode (``10⁻³``), without minor ticks.
+
+    Minor ticks (eight per decade, each a tick line and an empty label) and the
+    mathtext of matplotlib's default labels cost most of a page's drawing time
+    and say nothing the grid lines at the decades do not. Call it after the
+    last ``semilogy``/``loglog`` of the axes: setting a log scale resets the
+    tickers (of every axes sharing this axis).
+    """
+    axis.set_major_locator(_DecadeLocator(base=10.0))
+    axis.set_major_formatter(_PowerLabels())
+    axis.set_minor_locator(NullLocator())
+    axis.set_minor_formatter(NullFormatter())
+

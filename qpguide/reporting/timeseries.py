@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 
-from qpguide.reporting.style import ABS_E_PHI, E_R, QDOT, QDOT_MAX, math_symbol
+from qpguide.reporting.style import ABS_E_PHI, E_R, QDOT, QDOT_MAX, log_axis, math_symbol
 from qpguide.sim.result import SimResult
 
 __all__ = ["draw_paths", "draw_error", "draw_phase", "draw_wheel_speeds", "draw_weights",
@@ -104,11 +104,11 @@ def draw_paths(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]],
     if markers:
         x0, y0 = ref.pose[0, 0], ref.pose[0, 1]
         ax.plot([x0], [y0], marker="o", color="black", markersize=4, linestyle="none",
-                label="start $r(0)$", zorder=5)
+                label="start r(0)", zorder=5)
         ax.plot([ref.ref_r[0, 0]], [ref.ref_r[0, 1]], marker="x", color="black",
                 markersize=5, linestyle="none", label="$r_d(0)$", zorder=5)
-    ax.set_xlabel("$x$ [m]")
-    ax.set_ylabel("$y$ [m]")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
 
 
 def draw_error(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]], which: str,
@@ -127,6 +127,7 @@ def draw_error(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]], which
     ax.set_ylabel((E_R if which == "e_r" else ABS_E_PHI) + f" [{unit}]")
     ax.set_ylim(bottom=ERROR_FLOOR * 0.5)
     ax.set_xlim(runs[0][0].t[0], runs[0][0].t[-1])
+    log_axis(ax.yaxis)
 
 
 def draw_phase(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]],
@@ -150,6 +151,8 @@ def draw_phase(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]],
     ax.axvline(htol, color="black", linestyle=":", linewidth=0.9)
     ax.set_xlabel(ABS_E_PHI + " [rad]")
     ax.set_ylabel(E_R + " [m]")
+    log_axis(ax.xaxis)
+    log_axis(ax.yaxis)
 
 
 def draw_wheel_speeds(ax: Axes, res: SimResult, title: str) -> None:
