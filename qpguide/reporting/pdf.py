@@ -160,7 +160,9 @@ def write_report(results: str | Path, pdf: str | Path, jobs: int = 1) -> ReportI
         Output file; its folder is created.
     jobs : int
         Processes that draw the body pages (1: this process, one page after
-        another).
+        another). Above 1 the workers are started by "spawn", as those of the
+        study runner: a script that calls this needs the
+        ``if __name__ == "__main__":`` guard.
 
     Raises
     ------
@@ -193,7 +195,7 @@ def write_report(results: str | Path, pdf: str | Path, jobs: int = 1) -> ReportI
         runs[tb.scenario_of(r)] = runs.get(tb.scenario_of(r), 0) + 1
     shares = share_tasks([_cost(t, runs) for t in tasks], jobs)
     if len(shares) < 2:
-        drawn = [_draw_tasks(res, tasks, metadata)]
+        drawn = [_draw_tasks(res, [tasks[i] for i in share], metadata) for share in shares]
         with matplotlib.rc_context(cast(Any, RC)):
             summary, free = summary_pages(res)
     else:
