@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_jobs, default=cores, metavar="N",
                      help="number of processes that draw the pages at the same time "
                           f"(default: {cores}, the CPU cores this process may use); 1 draws "
-                          "them one after another in this process; the file is the same "
+                          "them one after another in this process; the pages are the same "
                           "for every N")
 
     b = sub.add_parser(
