@@ -26,9 +26,10 @@ def print_warnings(caught: list[warnings.WarningMessage]) -> None:
         print(f"warning: {message}", file=sys.stderr)
 
 
-def report_to(results: Path, pdf: Path) -> Any:
-    """Write the report of the folder ``results`` to ``pdf`` (:func:`write_report`) holding
-    the folder's shared lock (no 'qpguide run' or 'qpguide tune' rewrites it meanwhile).
+def report_to(results: Path, pdf: Path, jobs: int = 1) -> Any:
+    """Write the report of the folder ``results`` to ``pdf`` (:func:`write_report`, its
+    pages drawn by ``jobs`` processes) holding the folder's shared lock (no 'qpguide run'
+    or 'qpguide tune' rewrites it meanwhile).
 
     Raises
     ------
@@ -46,7 +47,7 @@ def report_to(results: Path, pdf: Path) -> Any:
         locked = results / "evaluations"
         check_no_link(locked, results, "evaluations/ folder")
     with ResultsFolder(locked).reading():
-        return write_report(results, pdf)
+        return write_report(results, pdf, jobs=jobs)
 
 
 def check_writable_folder(folder: Path, what: str) -> None:
@@ -148,16 +149,16 @@ def run_command(args: argparse.Namespace) -> int:
     print_tables(rows, outcome.feasibility, period=study.dt)
     if not getattr(args, "no_report", False):
         pdf = Path(args.report) if args.report else default_report_path(out)
-        info = report_to(out, pdf)
+        info = report_to(out, pdf, jobs=getattr(args, "jobs", 1))
         print(f"\nreport: {info.path} ({info.pages} pages)")
     return 1 if outcome.failed else 0
 
 
 def report_command(args: argparse.Namespace) -> int:
-    """``qpguide report RESULTS_DIR [-o PDF]``."""
+    """``qpguide report RESULTS_DIR [-o PDF] [--jobs N]``."""
     # write_report opens (and verifies) the folder once; a second Results would hash it twice
     results = Path(args.results)
     pdf = Path(args.output) if args.output else default_report_path(results)
-    info = report_to(results, pdf)
+    info = report_to(results, pdf, jobs=getattr(args, "jobs", 1))
     print(f"report: {info.path} ({info.pages} pages)")
     return 0
