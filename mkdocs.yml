@@ -72,6 +72,7 @@ nav:
   - Guides:
       - Your trajectory and your hardware's timing: guide/user_problem.md
       - Results and design folders: guide/results-folders.md
+      - Folders and files from someone else: guide/trust.md
       - The compiled laws: guide/kernels.md
       - The LTV MPC's speed: guide/ltv_mpc_speed.md
   - Method: method.md
