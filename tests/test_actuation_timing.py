@@ -63,12 +63,24 @@ def test_motor_driven_delay_is_the_commands_shifted_by_hand(plant: str) -> None:
     late, signals = _drive(plant, 0.01, q, actuation_delay=0.003)
     per_tick = np.repeat(q, ticks, axis=0)
     by_hand, _ = _drive(plant, 0.001, _shifted(per_tick, d))
-    assert np.array_equal(late, by_hand[::ticks])
-    assert np.array_equal(signals["pose_between"].reshape(-1, 3), by_hand[1:])
     start, _ = _drive(plant, 0.01, q, start_delay=0.014)
     held = per_tick.copy()
     held[:14] = 0.0
-    assert np.array_equal(start, _drive(plant, 0.001, held)[0][::ticks])
+    held_by_hand = _drive(plant, 0.001, held)[0]
+    _same_motion(late, by_hand[::ticks], plant)
+    _same_motion(signals["pose_between"].reshape(-1, 3), by_hand[1:], plant)
+    _same_motion(start, held_by_hand[::ticks], plant)
+
+
+def _same_motion(a: np.ndarray, b: np.ndarray, plant: str) -> None:
+    """Identical poses; on MuJoCo the heading, which the plant unwraps once per guidance
+    step from the quaternion's yaw, sums its unwrapping increments over steps of another
+    length in the by-hand plant, so it agrees to rounding (the positions to the bit)."""
+    if plant != "mujoco":
+        assert np.array_equal(a, b)
+        return
+    assert np.array_equal(a[:, :2], b[:, :2])
+    np.testing.assert_allclose(a[:, 2], b[:, 2], rtol=0, atol=1e-14)
 
 
 def test_timing_values_must_be_whole_periods_and_are_recorded() -> None:

@@ -45,8 +45,9 @@ VERBS: dict[str, Argv] = {
                                            "1", "--quiet", "--no-report"],
     "report": lambda folder, study, design: ["report", str(folder)],
     "bench": lambda folder, study, design: ["bench", "no-such-section"],
+    "schema": lambda folder, study, design: ["schema", "study"],
 }
-"""How each verb is given a folder (``bench`` takes none: it runs in the folder)."""
+"""How each verb is given a folder (``bench`` and ``schema`` take none: they run in it)."""
 
 
 def test_every_verb_of_the_parser_is_attacked() -> None:

@@ -291,25 +291,33 @@ class _MujocoRun(MotorDrivenRun):
                     "by resetting its state): lower [contact] timestep or soften the contact "
                     "(time_constant)")
             qd = qvel[index].tolist()
-            pose = self._planar_pose()
-            between[j] = pose
             if per_tick:
+                pose = self._planar_pose()
                 inc = zeros
                 if odometry:
                     new = [float(qpos[i]) for i in qadr]
                     inc = [a - b for a, b in zip(new, angles, strict=True)]
                     angles = new
                 sensor.tick(pose, inc)
+                between[j] = pose
+            else:
+                between[j] = self._planar_pose(keep=False)
+        if not per_tick:
+            # The heading is unwrapped once per guidance step, as the guidance reads it: an
+            # unwrap per tick would sum other increments and move its last bits.
+            pose = self._planar_pose()
         return qd, volt, tau, angles, pose
 
-    def _planar_pose(self) -> tuple[float, float, float]:
-        """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped."""
+    def _planar_pose(self, keep: bool = True) -> tuple[float, float, float]:
+        """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped from the last kept pose;
+        ``keep=False`` leaves the unwrapping where it was."""
         q = self.d.qpos
         fq = self.fq
         yaw = quat_yaw(q[fq + 3:fq + 7])
-        self.phi += wrap_angle(yaw - self.yaw)
-        self.yaw = yaw
-        return (float(q[fq]), float(q[fq + 1]), self.phi)
+        phi = self.phi + wrap_angle(yaw - self.yaw)
+        if keep:
+            self.phi, self.yaw = phi, yaw
+        return (float(q[fq]), float(q[fq + 1]), phi)
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
         meta, signals = self.record("mujoco", self.rigid.motor_model, SLIPPING_RATIO,
