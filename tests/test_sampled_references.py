@@ -244,3 +244,12 @@ def test_the_paper_circle_sampled_tracks_like_the_analytic_one(rate: float,
     assert abs(got.settle_heading - exact.settle_heading) <= 0.05
     assert got.iae_position == pytest.approx(exact.iae_position, rel=0.01)
     assert got.iae_heading == pytest.approx(exact.iae_heading, rel=0.01)
+
+
+def test_feasibility_over_the_samples_own_duration() -> None:
+    """``check_feasibility(robot, ref, ref.duration)`` with a duration that is no whole
+    number of steps queries no instant past the last sample."""
+    t, x, y, phi = _circle_samples(13, 1.236)
+    ref = from_samples(t, x, y, phi)
+    report = check_feasibility(volksbot(), ref, ref.duration)
+    assert report.feasible

@@ -122,17 +122,41 @@ def test_it_starts_and_ends_at_rest_and_holds() -> None:
     assert ref(ref.duration + 3.0).rdot == (0.0, 0.0)
 
 
-def test_an_acceleration_limit_slows_the_reference() -> None:
+def test_an_acceleration_limit_slows_the_reference_and_holds() -> None:
+    """Within the wheel speed bound and every wheel's acceleration limit, each reached."""
     w = [(0.0, 0.0, 0.0), (1.0, 1.0, 0.5), (2.0, 0.0, 0.0)]
     free = time_optimal(ROBOT, w)
-    slow = time_optimal(ROBOT, w, acceleration=5.0)
-    traction = time_optimal(ROBOT, w, traction=True)
-    a = float(np.min(traction_acceleration_limit(ROBOT)))
-    assert slow.duration > free.duration
-    assert traction.duration > free.duration if a < 1e3 else True
-    for ref in (slow, traction):
-        _, load, _ = _wheel_load(ROBOT, ref, 4001)
-        assert 1.0 - 1e-3 <= load.max() <= 1.0
+    short = [(0.0, 0.0, 0.0), (0.3, 0.0, 0.0)]  # too short to reach the speed bound
+    for path, limit in ((w, 5.0), (short, 0.5), (short, 2.0), (w, None)):
+        ref = time_optimal(ROBOT, path, acceleration=limit, traction=limit is None)
+        a = np.full(ROBOT.n_wheels, limit) if limit else traction_acceleration_limit(ROBOT)
+        ts, load, _ = _wheel_load(ROBOT, ref, 20001)
+        assert load.max() <= 1.0
+        # The spline's second derivative is linear between samples: its extremes are there.
+        accel = _wheel_accelerations(ROBOT, ref, np.union1d(ts, ref.times))
+        assert np.max(np.abs(accel) / a) <= 1.0 + 1e-3
+        # One of the two bounds is reached (time-optimal), to the margin the module keeps.
+        assert max(load.max(), np.max(np.abs(accel) / a)) >= 1.0 - 2e-3
+        if path is w and limit:
+            assert ref.duration > free.duration
+    # A tighter limit takes longer on the short path, where only it binds.
+    assert (time_optimal(ROBOT, short, acceleration=0.5).duration
+            > time_optimal(ROBOT, short, acceleration=2.0).duration)
+
+
+def _wheel_accelerations(robot: Robot, ref: SampledReference, ts: np.ndarray) -> np.ndarray:
+    """``d/dt J xi_d`` from the reference's own accelerations (no differencing):
+    ``xi_dot = (R^T rddot - phidot S R^T rdot, phiddot)`` with ``S = [[0, -1], [1, 0]]``."""
+    out = []
+    for t in ts:
+        s = ref(float(t))
+        (ax, ay), alpha = ref.acceleration(float(t))
+        c, sn = math.cos(s.phi), math.sin(s.phi)
+        bx, by = c * s.rdot[0] + sn * s.rdot[1], -sn * s.rdot[0] + c * s.rdot[1]
+        dx = c * ax + sn * ay + s.phidot * by
+        dy = -sn * ax + c * ay - s.phidot * bx
+        out.append(robot.J @ np.array([dx, dy, alpha]))
+    return np.array(out)
 
 
 def test_bad_waypoints_are_refused() -> None:

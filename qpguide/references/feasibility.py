@@ -142,7 +142,8 @@ def check_feasibility(robot: Robot, reference: Reference, duration: float, dt: f
     Jl = robot.Jl / qmax[:, None]
     ja_inf = float(np.max(np.abs(robot.Ja / qmax)))
     row_norm = float(np.max(np.hypot(Jl[:, 0], Jl[:, 1])))
-    ts = np.arange(0.0, duration + 0.5 * dt, dt)
+    # The last instant may fall up to dt/2 past duration: a sampled reference ends there.
+    ts = np.minimum(np.arange(0.0, duration + 0.5 * dt, dt), duration)
     rdot, phi, phidot = _samples(reference, ts)
     vx, vy = rdot[:, 0], rdot[:, 1]
     if heading_independent:

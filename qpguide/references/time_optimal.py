@@ -253,6 +253,25 @@ def _largest_load(robot: Robot, ref: SampledReference, bound: Array, n: int) -> 
     return top
 
 
+def _largest_acceleration_load(robot: Robot, ref: SampledReference, limit: Array,
+                               n: int) -> float:
+    """``max_t max_j |d/dt (J xi_d(t))_j| / limit_j`` of ``ref`` (``n`` sample intervals).
+
+    From the spline's own derivatives, ``d/dt xi = (R^T rddot - phidot S R^T rdot,
+    phiddot)`` with ``S`` the rotation by +90 deg, at the samples (where the spline's
+    second derivative, linear in between, has its extremes) and on a grid
+    :data:`CHECK_DENSITY` times finer.
+    """
+    grid = np.union1d(ref.times, np.linspace(0.0, ref.duration, CHECK_DENSITY * n + 1))
+    pose, vel, acc = ref.spline(grid), ref.spline(grid, 1), ref.spline(grid, 2)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    bx, by = c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1]
+    w = vel[:, 2]
+    body = np.column_stack([c * acc[:, 0] + s * acc[:, 1] + w * by,
+                            -s * acc[:, 0] + c * acc[:, 1] - w * bx, acc[:, 2]])
+    return float(np.max(np.abs(body @ robot.J.T) / limit))
+
+
 def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 0.8,
                  acceleration: float | ArrayLike | None = None, traction: bool = False,
                  hold_last: bool = True) -> SampledReference:
@@ -346,7 +365,12 @@ def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 
     n = times.size - 1
     ref = from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
                        source="time_optimal")
+    # Scaling time by `stretch` divides the wheel speeds by it and their accelerations by its
+    # square: the smallest stretch that keeps both within (1 - SPEED_MARGIN) of their bounds.
     stretch = _largest_load(robot, ref, bound, n) / (1.0 - SPEED_MARGIN)
+    if alim is not None:
+        stretch = max(stretch, math.sqrt(_largest_acceleration_load(robot, ref, alim, n)
+                                         / (1.0 - SPEED_MARGIN)))
     times = times * stretch
     times[0] = 0.0
     return from_samples(times, poses[:, 0], poses[:, 1], poses[:, 2], hold_last=hold_last,
