@@ -80,3 +80,11 @@ def test_a_line_per_law_and_priority_in_order_of_the_option() -> None:
     assert lines[0].x == (0.0, 0.2, 0.5) and lines[0].growth_e_r == (0.0, 0.02, 0.04)
     assert lines[1].x == (0.0,)
     assert sweep_findings({"plants": ["kinematic"]}, rows) == []
+
+
+def test_an_option_written_as_its_zero_default_joins_the_sweep() -> None:
+    plants = [{"name": "base", **CAMERA},
+              *({"name": f"lat{v}", **CAMERA, "actuation_delay": v, "start_delay": 0.0}
+                for v in (0.05, 0.1))]
+    sweep = next(s for s in plant_sweeps({"plants": plants}) if s.option == "actuation_delay")
+    assert sweep.values == (0.0, 0.05, 0.1)

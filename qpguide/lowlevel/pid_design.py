@@ -196,10 +196,10 @@ def _design_cached(torque_gain: float, emf_gain: float, resistance: float, induc
     bracket = next(((float(grid[k]), float(grid[k + 1])) for k in range(grid.size - 1)
                     if math.isfinite(errs[k]) and math.isfinite(errs[k + 1])
                     and errs[k] * errs[k + 1] <= 0), None)
-    tau = _motor_time_constant(P)
-    if bracket is None and bandwidth * tau < 1.0:
-        return _pole_cancellation(P, Pd, tau, Ts, bandwidth, phase_margin, inertia)
     if bracket is None:
+        tau = _motor_time_constant(P)
+        if bandwidth * tau < 1.0:
+            return _pole_cancellation(P, Pd, tau, Ts, bandwidth, phase_margin, inertia)
         raise OptionError(
             f"design_pid: no PI reaches bandwidth {bandwidth} rad/s with phase margin "
             f"{phase_margin} deg at Ts = {Ts} s on this wheel (plant poles at "
@@ -220,10 +220,24 @@ def _design_cached(torque_gain: float, emf_gain: float, resistance: float, induc
 
 
 def _motor_time_constant(P: Any) -> float:
-    """``tau`` [s] of the slowest pole of the wheel plant (the mechanical one, with back-EMF)."""
+    """``tau`` [s] of the slowest pole of the wheel plant (the mechanical one, with back-EMF).
+
+    Raises
+    ------
+    OptionError
+        The slowest pole is at 0 (no back-EMF and no viscous friction: nothing for a PI
+        zero to cancel) or complex.
+    """
     import control
 
-    return 1.0 / float(np.min(np.abs(np.real(control.poles(P)))))
+    poles = np.asarray(control.poles(P))
+    slow = poles[np.argmin(np.abs(np.real(poles)))]
+    if abs(np.real(slow)) == 0.0 or abs(np.imag(slow)) > 1e-9 * abs(slow):
+        raise OptionError(f"design_pid: the wheel plant's slowest pole is {complex(slow):.4g}, "
+                          "not a real stable pole a PI zero can cancel; give the motor a "
+                          "back-EMF constant or the wheel viscous friction in [dynamics], or "
+                          "ask for a bandwidth above the motor's pole")
+    return 1.0 / float(abs(np.real(slow)))
 
 
 def _pole_cancellation(P: Any, Pd: Any, tau: float, Ts: float, bandwidth: float,

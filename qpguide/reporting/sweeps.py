@@ -119,7 +119,9 @@ def plant_sweeps(study: Mapping[str, Any]) -> list[Sweep]:
             value = _number(f.get(key, 0.0 if key in ZERO_DEFAULT else None))
             if value is None:
                 continue
-            rest = tuple(sorted((k, repr(v)) for k, v in f.items() if k != key))
+            # An option written as its zero default is the same entry as one that omits it.
+            rest = tuple(sorted((k, repr(v)) for k, v in f.items()
+                                if k != key and not (k in ZERO_DEFAULT and _number(v) == 0.0)))
             groups.setdefault(rest, []).append((label, value))
         for rest, members in groups.items():
             if len({v for _, v in members}) < 3:

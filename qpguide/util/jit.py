@@ -246,7 +246,9 @@ def compiled(fn: Any) -> Any:
     code = _TEMPLATE.__code__
     g = {"_target": target, "__name__": __name__}
     entry = types.FunctionType(code, g, fn.__name__, None, (types.CellType(digest(fn)),))
-    entry.__qualname__ = fn.__qualname__
+    # numba names its cache index after the entry's qualname: one index per kernel, never
+    # shared by two kernels, whose concurrent first compiles could then swap their entries.
+    entry.__qualname__ = f"{fn.__module__}.{fn.__qualname__}"
     entry.__doc__ = fn.__doc__
     try:
         dispatcher = numba.njit(cache=True, **_OPTIONS)(entry)
