@@ -8,7 +8,7 @@ random) and plants; a candidate design is evaluated on every one of them.
 
 Its keys, units, ranges and defaults are declared once, in
 :class:`DesignSection` and the tables below it: they make the reference
-``docs/guide/file_formats.md`` and the JSON Schema printed by ``qpguide schema
+``docs/reference/file-formats.md`` and the JSON Schema printed by ``qpguide schema
 design`` (and the ``design`` property of ``qpguide schema study``).
 
 Unsettled runs. A settling time that is ``nan`` (the error never stays

@@ -51,7 +51,7 @@ DESIGN_KIND = "qpguide-design"
 
 DESIGN_FORMAT = 2
 """``design.json["format"]``: the version of the design folder's files (2: its
-evaluations are a results folder of run records of format 2,
+evaluations are a results folder of run records of
 :data:`~qpguide.results.integrity.RECORD_FORMAT`)."""
 
 EVALUATIONS_FOLDER = "evaluations"

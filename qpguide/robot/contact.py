@@ -2,7 +2,7 @@
 
 Optional in a model file; :mod:`qpguide.sim.plants.mujoco_` uses the defaults
 below when it is absent. Its keys are declared in :class:`ContactSection`
-(reference: ``docs/guide/file_formats.md``); a detailed model of your own
+(reference: ``docs/reference/file-formats.md``); a detailed model of your own
 (``mjcf``, ``wheel_joints``, ``chassis_body``) may replace the generated one.
 
 MuJoCo takes the larger of the two friction coefficients of a contact; the

@@ -5,7 +5,7 @@ it is optional for kinematic studies and required, through
 :meth:`qpguide.Robot.require_dynamics`, by every dynamic one. Its keys, units
 and ranges are declared once, in :class:`DynamicsSection` and the tables
 below it (``qpguide schema model`` prints them as a JSON Schema; the
-reference is ``docs/guide/file_formats.md``); per-wheel keys take one number
+reference is ``docs/reference/file-formats.md``); per-wheel keys take one number
 for every wheel or an array of N.
 
 The ranges live in one place, :data:`RANGES`: the file tables check them

@@ -3,7 +3,7 @@
 The keys are declared once, in :class:`ModelFile` and the tables below it
 (:class:`WheelTable`, :class:`qpguide.robot.dynparams.DynamicsSection`,
 :class:`qpguide.robot.contact.ContactSection`): their units, ranges and
-descriptions make the reference ``docs/guide/file_formats.md`` and the JSON
+descriptions make the reference ``docs/reference/file-formats.md`` and the JSON
 Schema printed by ``qpguide schema model``. Every key is checked and unknown
 keys are rejected; a value outside its plausible range is refused naming the
 file, the field, the range and the fix, e.g. ``models/x.toml: field

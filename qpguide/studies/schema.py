@@ -2,11 +2,15 @@
 
 A study is the product of its axes (robots x references x initial
 conditions x plants x controllers x priorities); :mod:`qpguide.studies.expand`
-turns it into runs. Paths are relative to the study file. Angles are in
-degrees in the file and in radians in the dataclasses. The keys, their units,
-ranges and defaults are declared once, in :class:`StudyFile` and the tables
-below it: they make the reference ``docs/guide/file_formats.md`` and the JSON
-Schema printed by ``qpguide schema study``. Unknown keys are rejected and
+turns it into runs. Paths are relative to the study file. Poses, headings,
+heading rates and ``estimate_error`` are in degrees in the file (keys ending
+in ``_deg``, and the third entry of ``pose`` and ``estimate_error``) and in
+radians in the dataclasses; the heading tolerance and the heading noise of
+``pose_noise`` and ``camera_noise`` are in radians in the file too, as every
+field's unit in the reference says. The keys, their units, ranges and
+defaults are declared once, in :class:`StudyFile` and the tables below it:
+they make the documentation's file-format reference and the JSON Schema
+printed by ``qpguide schema study``. Unknown keys are rejected and
 every error names the file, the field and the fix; booleans are TOML booleans
 (``compiled = "no"`` is an error, not true).
 

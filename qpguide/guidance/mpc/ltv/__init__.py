@@ -6,7 +6,7 @@
 - :mod:`.curvature` -- the convexified curvature of the dynamics in the cost;
 - :mod:`.active_set` -- exact solutions from an active set (shortcut and refinement);
 - :mod:`.workspace` -- one OSQP problem and its warm-start state;
-- :mod:`.compiled` -- the per-step arithmetic compiled (numba, optional; the same values);
+- :mod:`.compiled` -- the per-step arithmetic compiled (numba; the numpy path's values);
 - :mod:`.condensed` -- the QP condensed onto the twists, solved by DAQP (``solver="daqp"``).
 """
 

@@ -22,14 +22,12 @@ LLVM neither reorders nor fuses them; ``math.sin``, ``math.cos`` are the C
 library's, which numpy calls too), with two exceptions that change results
 by rounding only: sums of three products are summed left to right where
 ``np.einsum`` may pair them, and the 4x4 eigendecompositions of the
-curvature are cyclic Jacobi rotations instead of LAPACK's ``dsyevd``: the
-clipped matrix ``V max(w, 0) V'`` is the projection onto the positive
-semi-definite cone, a 1-Lipschitz function of the block, so both give it to
-rounding (``tests/test_mpc_compiled.py`` holds them to ``1e-12``). numba
-has ``np.linalg.eigh``, but it allocates LAPACK's workspace per block.
+curvature call LAPACK's ``dsyevd`` (as numpy does) through a workspace kept
+across blocks, where numba's ``np.linalg.eigh`` allocates one per block
+(``tests/test_mpc_compiled.py`` holds the results to ``1e-12``).
 
-numba is optional: without it :func:`available` is False and the solver
-uses its numpy path. ``cache=True``: compiled code is kept on disk
+numba is a dependency; :func:`available` is False only where it cannot be
+imported, and the solver then uses its numpy path. ``cache=True``: compiled code is kept on disk
 (``__pycache__`` or ``NUMBA_CACHE_DIR``); the first use in a process
 compiles (a few seconds) or loads it.
 """

@@ -162,8 +162,9 @@ class LTVSolver:
                                          settings.pop("compiled", compiled.available()))
         """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
         if self.compiled and not compiled.available():
-            raise OptionError("solver_options.compiled: numba is not installed; install it "
-                              "(pip install 'qpguide[fast]') or drop compiled=True")
+            raise OptionError("solver_options.compiled: numba is not importable here "
+                              "(pip install numba, a dependency of qpguide) or drop "
+                              "compiled=True")
         self.preview_plan = (functools.partial(compiled.preview_plan, series=SERIES_THRESHOLD)
                              if self.compiled else None)
         """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
