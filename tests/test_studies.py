@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -440,26 +439,31 @@ def test_interrupted_study_resumes_without_redoing_finished_runs(
 
 
 def test_killed_study_resumes(tmp_path: Path) -> None:
-    # Longer runs so the process is killed with some runs done and some not.
-    text = TINY.replace("duration = 4.0", "duration = 20.0").replace("dt = 0.02", "dt = 0.002")
-    path = write_study(tmp_path, text)
+    """SIGKILL right after the second run is stored (the process kills itself from the
+    runner's outcome hook, so where it dies does not depend on timing): a rerun reuses
+    the two runs byte for byte and computes the other seven."""
+    path = write_study(tmp_path)
     out = tmp_path / "out"
+    script = (
+        "import os, signal, sys\n"
+        "from qpguide.studies.runner import run_study\n"
+        "from qpguide.studies.schema import load_study\n"
+        "done = []\n"
+        "def hook(outcome):\n"
+        "    done.append(outcome.run_id)\n"
+        "    if len(done) == 2:\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n"
+        "run_study(load_study(sys.argv[1]), sys.argv[2], executor='serial', progress=False,\n"
+        "          on_outcome=hook)\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "qpguide", "run", str(path), "-o",
-                             str(out), "--no-report", "--quiet"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if len(list((out / "runs").glob("*.json"))) >= 2:
-            break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc = subprocess.run([sys.executable, "-c", script, str(path), str(out)], env=env,
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
     done = {p.name: p.read_bytes() for p in (out / "runs").glob("*.json")}
-    assert 2 <= len(done) < 9, "kill the study mid-way"
+    assert len(done) == 2
     assert not (out / "metrics.csv").exists()
     outcome = run_study(load_study(path), out, executor="serial", progress=False)
-    assert outcome.skipped == len(done) and outcome.executed == 9 - len(done)
+    assert (outcome.skipped, outcome.executed) == (2, 7)
     for name, data in done.items():
         assert (out / "runs" / name).read_bytes() == data
 
