@@ -408,3 +408,14 @@ def test_check_model_labels_the_substeps_by_motor_model() -> None:
     text = describe_dynamics(parse_robot(data, "v.toml"))
     assert "(inductive)" not in text
     assert "substeps per period: 1 (quasi-static motors, L = 0)" in text
+
+
+def test_check_model_names_each_coupled_mode_once(capsys: pytest.CaptureFixture[str]) -> None:
+    """The Volksbot's two translation modes share one inertia: one line, counted; and a
+    worst direction of -1e-17 rad prints as 0.0 deg, not -0.0."""
+    from qpguide.cli import main
+
+    assert main(["check-model", str(MODELS / "volksbot.toml")]) == 0
+    text = capsys.readouterr().out
+    assert text.count("translation (x2) inertia") == 1
+    assert text.count("translation inertia") == 0 and "-0.0 deg" not in text

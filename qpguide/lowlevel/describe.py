@@ -7,6 +7,7 @@ Put together with the other sections by
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -124,9 +125,20 @@ def describe_dynamics(robot: Robot) -> str:
         out.append("    coupled modes: wheels differ, no modal decoupling to report")
     else:
         out.append("    on the coupled modes of I (decentralised loops, robot at rest):")
+        # Modes of one inertia and label (the two translations of a symmetric robot) are one
+        # eigenspace: one line, with its dimension.
+        shown: list[list[Any]] = []
         for mode in modes:
-            a = mode.achieved
-            out.append(f"      {mode.label:11s} inertia {mode.inertia:.4g} kg m^2: {a.describe()}")
+            alike = [m for m in shown if m[0].label == mode.label
+                     and math.isclose(m[0].inertia, mode.inertia, rel_tol=1e-9)]
+            if alike:
+                alike[0][1] += 1
+            else:
+                shown.append([mode, 1])
+        for mode, count in shown:
+            label = mode.label if count == 1 else f"{mode.label} (x{count})"
+            out.append(f"      {label:15s} inertia {mode.inertia:.4g} kg m^2: "
+                       f"{mode.achieved.describe()}")
         worst = design_miss(d, modes)
         if worst > 0.1:
             out.append(f"    MISSES THE DESIGN by up to {100 * worst:.0f} % on the coupled modes: "

@@ -62,7 +62,7 @@ def describe_robot(robot: Robot) -> str:
     out.append(f"  top translational speed, best direction: {a.top_speed_best:.4f} m/s "
                f"at {math.degrees(a.best_direction):.1f} deg (body frame)")
     out.append(f"  largest speed reachable in every direction: {a.top_speed_isotropic:.4f} m/s "
-               f"(worst direction {math.degrees(a.worst_direction):.1f} deg)")
+               f"(worst direction {round(math.degrees(a.worst_direction), 1) + 0.0:.1f} deg)")
     out.append(f"  top yaw rate at zero translation: {a.top_yaw_rate:.4f} rad/s = "
                f"{math.degrees(a.top_yaw_rate):.1f} deg/s")
     return "\n".join(out)
