@@ -332,7 +332,8 @@ def summary_findings(rows: Sequence[Row], position_tol: float, heading_tol: floa
     same = ([r for r in rows if scenario_of(r)[:2] == found[0][:2]
              and r["plant"] == found[0][3]] if found else [])
     sections = [
-        ("Which task settles first (all runs)", _order_numbers(rows)),
+        ("Which task settles first (every scenario; runs that test the order)",
+         _order_numbers(rows)),
         (f"Decoupling ({found[0][3]} plant)" if found else "Decoupling",
          decoupling_findings(same, heading_tol, position_tol)),
         ("How conservative is sigma? (the scenario of the figure)",

@@ -49,7 +49,7 @@ def _draw_headline(ax: Axes, h: Headline, duration: float) -> None:
             if high:  # the high-priority task: outlined
                 ax.barh(yi + offset, v if math.isfinite(v) else duration, height=width,
                         color="none", edgecolor="k", linewidth=1.0)
-    ax.set_yticks(y, [ln.name for ln in lines])
+    ax.set_yticks(y, [ln.name for ln in lines], fontsize=7)  # the longest names fit
     ax.set_xlabel(r"settling time $t_s$ [s]" + (" (median over the runs)" if h.random else ""))
     finite = [v for ln in lines for v in (ln.settle_position, ln.settle_heading)
               if math.isfinite(v)]
@@ -140,8 +140,10 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
         ax = fig.add_axes((0.13, 0.12, 0.30, y - 0.2))
         _draw_headline(ax, h, float(res.study.get("duration", 30.0)))
         fig.text(0.03, 0.03, r"bound used: mean of $\max_j |\dot q_j| / \dot q_{\max,j}$ over "
-                 "the steps where the law limited the command ('-': never limited; > 1: the "
-                 "law exceeded the wheel bound)", fontsize=6.5, color="#333333", va="bottom")
+                 "the steps where the law limited the command, or, for a law that never limits "
+                 "it (unsaturated), where the command exceeded the wheel bound\n('-': no such "
+                 "step; > 1: the law exceeded the wheel bound)", fontsize=6.5, color="#333333",
+                 va="bottom")
     fig.text(0.47, y, "Findings in numbers (from the metrics table)", fontsize=10,
              fontweight="bold", va="top")
     rest, _ = _flow(fig, _findings_lines(res), 0.47, y - 0.035, 108)
