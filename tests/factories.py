@@ -61,6 +61,18 @@ def one_run_study(name: str, description: str) -> str:
             + _CIRCLE_FROM_PAPER_START)
 
 
+def finished_results(folder: Path, study_text: str) -> Path:
+    """``folder/results``: the study ``study_text`` (saved as ``folder/study.toml``) run into
+    it, serially, without progress output."""
+    from qpguide.studies.runner import run_study
+    from qpguide.studies.schema import load_study
+
+    study = folder / "study.toml"
+    study.write_text(study_text, encoding="utf-8")
+    run_study(load_study(study), folder / "results", progress=False)
+    return folder / "results"
+
+
 def volksbot() -> Robot:
     return qpguide.load_robot(MODELS / "volksbot.toml")
 

@@ -15,8 +15,7 @@ from qpguide.reporting import tables as tb
 from qpguide.reporting import write_report
 from qpguide.reporting.findings import findings
 from qpguide.results.table import read_csv
-from qpguide.studies.runner import run_study
-from qpguide.studies.schema import load_study
+from tests.factories import finished_results
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -55,11 +54,7 @@ heading_error_deg = [20.0, 120.0]
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("report")
-    study_file = tmp / "study.toml"
-    study_file.write_text(STUDY, encoding="utf-8")
-    run_study(load_study(study_file), tmp / "results", progress=False)
-    return tmp / "results"
+    return finished_results(tmp_path_factory.mktemp("report"), STUDY)
 
 
 @pytest.fixture(scope="module")

@@ -23,9 +23,7 @@ from qpguide.reporting.pages import page_tasks, report_pages
 from qpguide.reporting.pdf import share_tasks
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, log_axis, power_label
-from qpguide.studies.runner import run_study
-from qpguide.studies.schema import load_study
-from tests.factories import four_run_study
+from tests.factories import finished_results, four_run_study
 
 STUDY = four_run_study("parallel_report", "clip and sigma, two named starts, two random") + """
 [random_initial]
@@ -38,11 +36,7 @@ heading_error_deg = [20.0, 120.0]
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("parallel")
-    study = tmp / "study.toml"
-    study.write_text(STUDY, encoding="utf-8")
-    run_study(load_study(study), tmp / "results", progress=False)
-    return tmp / "results"
+    return finished_results(tmp_path_factory.mktemp("parallel"), STUDY)
 
 
 @pytest.fixture(scope="module")

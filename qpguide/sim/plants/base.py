@@ -34,7 +34,7 @@ from qpguide.errors import OptionError
 from qpguide.robot.model import Robot
 
 __all__ = ["Plant", "PlantRun", "ActuationTiming", "actuation_timing", "whole_periods",
-           "SetpointQueue", "ACTUATION_OPTIONS"]
+           "SetpointQueue"]
 
 Array = NDArray[np.float64]
 
@@ -123,10 +123,6 @@ class Plant(ABC):
 
 
 # ------------------------------------------------------------------ actuation timing
-
-ACTUATION_OPTIONS = ("actuation_delay", "start_delay")
-"""The actuation timing options every plant takes (:func:`actuation_timing`)."""
-
 
 @dataclass(frozen=True)
 class ActuationTiming:
