@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import qpguide.references
+import qpguide.studies.schema
 from qpguide.cli import main
 from qpguide.cli.schema import KINDS, file_schema, reference, reference_tables
 from qpguide.errors import StudyError
@@ -257,6 +258,8 @@ def planned(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, ...]]:
         return qpguide.references.constant_pose(waypoints[0][:2], waypoints[0][2])
 
     monkeypatch.setattr(qpguide.references, "time_optimal", time_optimal, raising=False)
+    # References planned by the stand-in must not outlive the test.
+    monkeypatch.setattr(qpguide.studies.schema, "_PLANNED", {})
     return calls
 
 
@@ -279,6 +282,18 @@ def test_waypoints_are_planned_per_robot(tmp_path: Path, planned: list[tuple[Any
     # an unbound reference of a study of several robots says how to bind it
     with pytest.raises(StudyError, match="planned for a robot"):
         study.references[0].build()
+
+
+def test_waypoints_are_planned_once_per_robot_object(tmp_path: Path,
+                                                     planned: list[tuple[Any, ...]]) -> None:
+    """The runner builds a run's reference for the robot it holds: planned once, reused."""
+    study = load_study(_study(tmp_path, WAYPOINTS))
+    spec = study.references[0]
+    robot, other = study.robots[0].load(), study.robots[0].load()
+    planned.clear()
+    first = spec.build(robot)
+    assert spec.build(robot) is first and len(planned) == 1
+    assert spec.build(other) is not first and len(planned) == 2
 
 
 @pytest.mark.parametrize("old, new, field, words", [

@@ -84,7 +84,7 @@ def execute(spec: RunSpec) -> RunOutcome:
         try:
             robot = run_robot(spec)
             controller = build_controller(spec, robot)
-            result = simulate(robot, controller, spec.reference.build(), spec.initial.pose,
+            result = simulate(robot, controller, spec.reference.build(robot), spec.initial.pose,
                               spec.duration, spec.dt, plant=spec.plant.plant,
                               lowlevel=spec.plant.lowlevel, **spec.plant.options)
             result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
@@ -175,7 +175,7 @@ def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
             kr = [np.array(law.position_task.matrix) for law in laws]
             kphi = [law.heading_task.kphi for law in laws]
             c1 = [cast(Any, law).c1 for law in laws] if hasattr(laws[0], "c1") else None
-            reference = first.reference.build()
+            reference = first.reference.build(robot)
             gap = [_explains_gap(s) for s in specs]
             full = first.series != "none" or any(gap)
             batch = simulate_batch(robot, laws[0], reference,
@@ -284,7 +284,7 @@ def _gap_record(spec: RunSpec, robot: Robot, result: Any) -> dict[str, Any]:
 
     kr = np.array(spec.kr) if isinstance(spec.kr, tuple) else spec.kr
     try:
-        g = largest_gap(robot, result, spec.reference.build(), spec.priority, kr, spec.kphi)
+        g = largest_gap(robot, result, spec.reference.build(robot), spec.priority, kr, spec.kphi)
     except Exception as exc:  # noqa: BLE001 - an explanation must not fail the run
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"t": g.t, "priority": g.priority, "sigma_bound_use": g.sigma_bound_use,

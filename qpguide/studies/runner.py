@@ -234,7 +234,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     robot = run_robot(spec)
-                    simulate(robot, build_controller(spec, robot), spec.reference.build(),
+                    simulate(robot, build_controller(spec, robot), spec.reference.build(robot),
                              spec.initial.pose, spec.dt, spec.dt, plant=spec.plant.plant,
                              lowlevel=spec.plant.lowlevel, **spec.plant.options)
             except (TypeError, ValueError, ModuleNotFoundError, QpguideError) as exc:

@@ -22,6 +22,7 @@ the study is executed.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -620,7 +621,26 @@ class ReferenceSpec:
                 raise StudyError(f"reference '{self.name}': a {self.type} reference is planned "
                                  "for a robot: use build(robot) or for_robot(spec)")
             robot = self.robot.load()
-        return table.build(robot)
+        if self.type not in ROBOT_REFERENCES:
+            return table.build(robot)
+        assert robot is not None
+        # Planning (toppra) costs a tenth of a second and its result depends on the
+        # parameters and the robot only: plan once per robot object, not once per run.
+        key = (json.dumps(self.params, sort_keys=True, default=str), id(robot))
+        hit = _PLANNED.get(key)
+        if hit is not None and hit[0] is robot:
+            return hit[1]
+        planned = table.build(robot)
+        if len(_PLANNED) >= MAX_PLANNED:
+            _PLANNED.clear()
+        _PLANNED[key] = (robot, planned)  # the robot is kept, so its id is not reused
+        return planned
+
+
+MAX_PLANNED = 32
+"""Planned references kept per process (:meth:`ReferenceSpec.build`)."""
+
+_PLANNED: dict[tuple[str, int], tuple[Robot, Any]] = {}
 
 
 @dataclass(frozen=True)
