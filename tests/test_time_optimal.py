@@ -166,5 +166,7 @@ def test_bad_waypoints_are_refused() -> None:
         time_optimal(ROBOT, [(0, 0, 0), (1, 0, 0), (1, 0, 0)])
     with pytest.raises(InvalidInputError, match="row 1: .* is not finite"):
         time_optimal(ROBOT, [(0, 0, 0), (1, math.nan, 0)])
+    with pytest.raises(ValueError, match=r"^acceleration: must be finite and > 0"):
+        time_optimal(ROBOT, [(0, 0, 0), (1, 0, 0)], acceleration=-1.0)
     with pytest.raises(ValueError, match="speed_fraction"):
         time_optimal(ROBOT, [(0, 0, 0), (1, 0, 0)], speed_fraction=1.5)

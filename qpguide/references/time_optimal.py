@@ -182,7 +182,10 @@ def _acceleration_bound(robot: Robot, acceleration: Any, traction: bool) -> Arra
 
     bounds = []
     if acceleration is not None:
-        limit = acceleration_limit(acceleration, robot)
+        try:
+            limit = acceleration_limit(acceleration, robot)
+        except OptionError as exc:  # it names its own argument, a_max
+            raise OptionError(f"acceleration: {str(exc).split(': ', 1)[-1]}") from None
         assert limit is not None
         bounds.append(limit.a_max)
     if validate.boolean("traction", traction):
