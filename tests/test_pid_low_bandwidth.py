@@ -71,10 +71,15 @@ def test_above_the_pole_the_margin_design_is_kept() -> None:
     assert pm == pytest.approx(d.phase_margin, abs=0.2)
 
 
-def test_a_slow_servo_runs_on_the_dynamic_plant() -> None:
+@pytest.mark.parametrize("bandwidth, low, high", [(0.5, 0.25, 0.45), (1.0, 0.5, 0.7)])
+def test_a_slow_servo_runs_on_the_dynamic_plant(bandwidth: float, low: float,
+                                                high: float) -> None:
+    """After 1 s a servo of bandwidth b has covered about 1 - exp(-b) of a held command
+    (0.39 at 0.5 rad/s, 0.63 at 1 rad/s; the command drifts a little as the robot moves,
+    hence the ranges, which tell the two bandwidths and the model's 30 rad/s apart)."""
     law = make_controller("sigma", ROBOT)
     res = simulate(ROBOT, law, constant_pose((0.5, 0.0)), (0.0, 0.0, 0.0), 1.0,
-                   plant="dynamic", lowlevel="pid", lowlevel_options={"bandwidth": 0.5})
-    assert res.meta["lowlevel_options"]["bandwidth"] == pytest.approx(0.5, rel=1e-3)
-    # a 0.5 rad/s servo follows a held step as 1 - exp(-0.5 t): the wheels lag far behind
-    assert float(np.max(np.abs(res.qdot))) < 0.5 * float(np.max(np.abs(res.qdot_cmd)))
+                   plant="dynamic", lowlevel="pid", lowlevel_options={"bandwidth": bandwidth})
+    assert res.meta["lowlevel_options"]["bandwidth"] == pytest.approx(bandwidth, rel=1e-3)
+    covered = np.abs(res.qdot[-1]) / np.abs(res.qdot_cmd[-1])
+    assert np.all((low < covered) & (covered < high)), covered
