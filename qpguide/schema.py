@@ -1,18 +1,9 @@
 """File schemas: pydantic models that read model and study files and say what they hold.
 
-A file kind is a tree of :class:`Table` models whose fields carry their checks
-as metadata (:class:`Num`, :class:`Int`, :class:`Bool`, :class:`Str`,
-:class:`StrList`, :class:`Vec`, :class:`Tagged`). The same declaration
-
-- validates a value with a message naming the file, the field's dotted path,
-  the range or the allowed values and the fix,
-  ``<file>: field '<path>': <problem> (<fix>)`` (:func:`validate_file`);
-  unknown keys are refused with the nearest allowed key (``difflib``);
-- gives the JSON Schema (draft 2020-12) of the file kind (:func:`json_schema`);
-- gives its reference table in Markdown (:func:`reference_markdown`).
-
-Files are read with :func:`read_toml_text`: UTF-8 TOML, nested at most
-:data:`MAX_DEPTH` levels, with integers within 64 bits.
+A file kind is a tree of :class:`Table` models whose fields carry a :class:`Check` as
+metadata. The same declaration validates a file (:func:`validate_file`: ``<file>: field
+'<path>': <problem> (<fix>)``, an unknown key with the nearest allowed one), gives its
+JSON Schema (:func:`json_schema`) and its reference tables (:func:`reference_markdown`).
 """
 
 from __future__ import annotations
@@ -50,25 +41,15 @@ MAX_INT = 2**63 - 1
 
 
 def read_toml(path: str | Path, error: type[Exception]) -> dict[str, Any]:
-    """Read a TOML file, turning I/O and syntax problems into ``error``.
-
-    Parameters
-    ----------
-    path : str or Path
-        File to read.
-    error : type
-        Exception class raised on failure (``ModelError`` or ``StudyError``).
-    """
+    """The parsed table of a TOML file (:func:`read_toml_text`)."""
     return read_toml_text(path, error)[0]
 
 
 def read_toml_text(path: str | Path, error: type[Exception]) -> tuple[dict[str, Any], str]:
-    """The parsed table and the text of a TOML file (:func:`read_toml`).
+    """The parsed table and the text of a model or study file (the one place they are read).
 
-    This is the one place model and study files are read. Every problem is an
-    ``error`` naming the file: not found, unreadable, not a file, larger than
-    :data:`MAX_FILE_BYTES`, not UTF-8, not TOML, nested deeper than
-    :data:`MAX_DEPTH`, or holding an integer beyond 64 bits.
+    Every problem is an ``error`` (``ModelError``, ``StudyError``) naming the file: not
+    found, not a file, too large, not UTF-8, not TOML, too deep, an integer beyond 64 bits.
     """
     p = Path(path)
     try:
@@ -104,8 +85,7 @@ def read_toml_text(path: str | Path, error: type[Exception]) -> tuple[dict[str, 
 def check_tree(data: Any, source: str, error: type[Exception]) -> None:
     """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond :data:`MAX_INT`.
 
-    Run by :func:`read_toml_text` on every file; call it on values from
-    elsewhere (command-line overrides) before they are validated.
+    Run on every file, and on values from elsewhere (overrides) before they are validated.
     """
     stack: list[tuple[Any, str, int]] = [(data, "", 0)]
     while stack:
@@ -139,6 +119,14 @@ def problem(text: str, fix: str = "", loc: tuple[str | int, ...] = ()) -> FieldV
     return FieldValueError(text + (f" ({fix})" if fix else ""), loc)
 
 
+def at(check: Check, v: Any, *loc: str | int) -> Any:
+    """``check.check(v)``, a problem located at ``loc`` within the field (an array entry)."""
+    try:
+        return check.check(v)
+    except FieldValueError as exc:
+        raise FieldValueError(exc.text, (*loc, *exc.loc)) from None
+
+
 _NAME = "\x00"
 
 
@@ -146,13 +134,12 @@ class _RawError(ValueError):
     pass
 
 
-def _validated(check: Callable[..., Any], *args: Any, loc: tuple[str | int, ...] = (),
-               **kwargs: Any) -> Any:
+def _validated(check: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
     """A :mod:`qpguide.validate` check, its message as a :class:`FieldValueError`."""
     try:
         return check(_NAME, *args, error=_RawError, **kwargs)
     except _RawError as exc:
-        raise FieldValueError(str(exc).removeprefix(_NAME + ": "), loc) from None
+        raise FieldValueError(str(exc).removeprefix(_NAME + ": ")) from None
 
 
 def short(v: Any, limit: int = 80) -> str:
@@ -162,16 +149,14 @@ def short(v: Any, limit: int = 80) -> str:
 
 
 class Check:
-    """Metadata of a field: its check and its JSON Schema (the reference reads it)."""
+    """Metadata of a field: its check (:meth:`check`) and its JSON Schema (:meth:`json`)."""
 
     def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> CoreSchema:
-        inner = self.input_schema(handler)
         return core_schema.no_info_plain_validator_function(
-            self.check, json_schema_input_schema=inner)
+            self.check, json_schema_input_schema=self.input_schema(handler))
 
     def __get_pydantic_json_schema__(self, cs: CoreSchema, handler: Any) -> dict[str, Any]:
-        js = self.json()
-        return js if js is not None else dict(handler(cs))
+        return self.json()
 
     def input_schema(self, handler: Any) -> CoreSchema | None:
         return None
@@ -179,8 +164,12 @@ class Check:
     def check(self, v: Any) -> Any:
         raise NotImplementedError
 
-    def json(self) -> dict[str, Any] | None:
-        return None
+    def json(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+
+def _with_unit(out: dict[str, Any], unit: str) -> dict[str, Any]:
+    return {**out, "unit": unit} if unit and unit != "-" else out
 
 
 @dataclass(frozen=True)
@@ -206,19 +195,17 @@ class Num(Check):
     @classmethod
     def of(cls, spec: tuple[float, float, str, str], **kw: Any) -> Num:
         """From a ``(lo, hi, unit, fix)`` range table entry."""
-        lo, hi, unit, fix = spec
-        return cls(lo, hi, unit, fix, **kw)
+        return cls(*spec, **kw)
 
-    def check(self, v: Any, loc: tuple[str | int, ...] = ()) -> float:
+    def check(self, v: Any) -> float:
         if self.inf_ok and v == "inf":
             return math.inf
         if (self.lo_open or self.hi_open or self.interval
                 or not (math.isfinite(self.lo) and math.isfinite(self.hi))):
             return float(_validated(validate.number, v, unit=self.unit, lo=self.lo, hi=self.hi,
-                                    lo_open=self.lo_open, hi_open=self.hi_open, fix=self.fix,
-                                    loc=loc))
+                                    lo_open=self.lo_open, hi_open=self.hi_open, fix=self.fix))
         return float(_validated(validate.within, v, self.lo, self.hi, unit=self.unit,
-                                fix=self.fix, zero_ok=self.zero_ok, loc=loc))
+                                fix=self.fix, zero_ok=self.zero_ok))
 
     def json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"type": "number"}
@@ -230,9 +217,7 @@ class Num(Check):
             out = {"anyOf": [{"const": 0}, out]}
         if self.inf_ok:
             out = {"anyOf": [out, {"const": "inf"}]}
-        if self.unit and self.unit != "-":
-            out["unit"] = self.unit
-        return out
+        return _with_unit(out, self.unit)
 
 
 @dataclass(frozen=True)
@@ -258,12 +243,8 @@ class Int(Check):
         return v
 
     def json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": "integer"}
-        if self.lo is not None:
-            out["minimum"] = self.lo
-        if self.hi is not None:
-            out["maximum"] = self.hi
-        return out
+        bounds = {"minimum": self.lo, "maximum": self.hi}
+        return {"type": "integer", **{k: v for k, v in bounds.items() if v is not None}}
 
 
 @dataclass(frozen=True)
@@ -292,9 +273,8 @@ class Str(Check):
         if self.choices and v not in self.choices:
             raise problem(f"unknown {self.what} {short(v)}",
                           f"use one of {', '.join(self.choices)}")
-        if self.pattern:
-            if not re.fullmatch(self.pattern, v):
-                raise problem(f"{v!r} is not a valid name", self.pattern_fix)
+        if self.pattern and not re.fullmatch(self.pattern, v):
+            raise problem(f"{v!r} is not a valid name", self.pattern_fix)
         return v
 
     def json(self) -> dict[str, Any]:
@@ -344,7 +324,6 @@ class Vec(Check):
     """A fixed-length array of numbers, component ``i`` checked by ``parts[i]``."""
 
     parts: tuple[Num, ...]
-    at_least: bool = False
 
     @classmethod
     def of(cls, n: int, num: Num) -> Vec:
@@ -356,16 +335,47 @@ class Vec(Check):
         if not isinstance(v, list | tuple) or len(v) != n:
             raise problem(f"must be an array of {n} numbers{f' [{units}]' if units else ''}, "
                           f"got {short(v)}")
-        return tuple(p.check(x, (i,)) for i, (p, x) in enumerate(zip(self.parts, v,
-                                                                     strict=True)))
+        return tuple(at(p, x, i) for i, (p, x) in enumerate(zip(self.parts, v, strict=True)))
 
     def json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": "array", "prefixItems": [p.json() for p in self.parts],
-                               "minItems": len(self.parts), "maxItems": len(self.parts)}
+        out = {"type": "array", "prefixItems": [p.json() for p in self.parts],
+               "minItems": len(self.parts), "maxItems": len(self.parts)}
         units = [p.unit for p in self.parts]
         if any(u and u != "-" for u in units):
             out["unit"] = units[0] if len(set(units)) == 1 else ", ".join(u or "-" for u in units)
         return out
+
+
+@dataclass(frozen=True)
+class Floats(Check):
+    """An array of at least ``min_items`` values, each checked by ``item``.
+
+    ``per_wheel``: a single value stands for every wheel (the length is checked later).
+    """
+
+    item: Check
+    min_items: int = 1
+    per_wheel: bool = False
+
+    def check(self, v: Any) -> Any:
+        if self.per_wheel and not isinstance(v, list):
+            return self.item.check(v)
+        if not self.per_wheel and (not isinstance(v, list | tuple) or len(v) < self.min_items):
+            raise problem(f"must be an array of at least {self.min_items} numbers, got "
+                          f"{short(v)}")
+        return tuple(at(self.item, x, i) for i, x in enumerate(v))
+
+    def json(self) -> dict[str, Any]:
+        one = self.item.json()
+        out: dict[str, Any] = {"type": "array", "items": one, "minItems": self.min_items}
+        if self.per_wheel:
+            out = {"anyOf": [one, out]}
+        return {**out, "unit": one["unit"]} if "unit" in one else out
+
+
+def PerWheel(item: Num | Int) -> Floats:
+    """One value for every wheel, or an array of one per wheel (the length is checked later)."""
+    return Floats(item, per_wheel=True)
 
 
 @dataclass(frozen=True)
@@ -390,9 +400,9 @@ class Tagged(Check):
             raise problem(f"must be a table, got {short(v)}")
         if len(self.members) == 1:
             return next(iter(self.members.values())).model_validate(v)
+        tag = v.get(self.key)
         if self.key not in v:
             raise problem("is missing", f"add it: one of {', '.join(self.members)}", (self.key,))
-        tag = v[self.key]
         if not isinstance(tag, str) or tag not in self.members:
             raise problem(f"unknown value {short(tag)}", f"use one of {', '.join(self.members)}",
                           (self.key,))
@@ -403,31 +413,6 @@ class Tagged(Check):
         if self.other is not None:
             js["anyOf"] = [self.other.json(), *js["anyOf"][1:]]
         return js
-
-
-@dataclass(frozen=True)
-class PerWheel(Check):
-    """One value for every wheel, or an array of one per wheel (the length is checked later)."""
-
-    item: Num | Int
-
-    def check(self, v: Any) -> Any:
-        if isinstance(v, list):
-            return tuple(self._one(x, (i,)) for i, x in enumerate(v))
-        return self._one(v, ())
-
-    def _one(self, v: Any, loc: tuple[str | int, ...]) -> Any:
-        if isinstance(self.item, Num):
-            return self.item.check(v, loc)
-        try:
-            return self.item.check(v)
-        except FieldValueError as exc:
-            raise FieldValueError(exc.text, loc) from None
-
-    def json(self) -> dict[str, Any]:
-        one = self.item.json()
-        out = {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
-        return {**out, "unit": one["unit"]} if "unit" in one else out
 
 
 @dataclass(frozen=True)
@@ -443,33 +428,11 @@ class FreeTable(Check):
             raise problem(f"must be {self.what}, got {short(v)}", self.fix)
         for k in self.bools:
             if k in v:
-                try:
-                    Bool().check(v[k])
-                except FieldValueError as exc:
-                    raise FieldValueError(exc.text, (k,)) from None
+                at(Bool(), v[k], k)
         return dict(v)
 
     def json(self) -> dict[str, Any]:
         return {"type": "object", "properties": {k: {"type": "boolean"} for k in self.bools}}
-
-
-@dataclass(frozen=True)
-class Floats(Check):
-    """An array of numbers, each checked by ``item``, at least ``min_items`` of them."""
-
-    item: Num
-    min_items: int = 1
-
-    def check(self, v: Any) -> tuple[float, ...]:
-        if not isinstance(v, list | tuple) or len(v) < self.min_items:
-            raise problem(f"must be an array of at least {self.min_items} numbers, got "
-                          f"{short(v)}")
-        return tuple(self.item.check(x, (i,)) for i, x in enumerate(v))
-
-    def json(self) -> dict[str, Any]:
-        one = self.item.json()
-        out = {"type": "array", "items": one, "minItems": self.min_items}
-        return {**out, "unit": one["unit"]} if "unit" in one else out
 
 
 def one_or_many(v: Any) -> Any:
@@ -491,8 +454,7 @@ class OneOrMany:
 class Table(BaseModel):
     """A TOML table: unknown keys refused (with a misspelling hint), missing keys named.
 
-    Subclasses declare their keys as fields (alias: the key in the file when
-    it is not a Python name); ``fields`` is the key list shown in messages.
+    Subclasses declare their keys as fields (alias: the key when it is not a Python name).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True,

@@ -1,12 +1,9 @@
-"""Contact parameters of a robot for the contact-physics plant: the ``[contact]`` section.
+"""The ``[contact]`` section of a model file: contact parameters of the contact-physics plant.
 
-Optional in a model file; :mod:`qpguide.sim.plants.mujoco_` uses the defaults
-below when it is absent. Its keys are declared in :class:`ContactSection`
-(reference: ``docs/reference/file-formats.md``); a detailed model of your own
-(``mjcf``, ``wheel_joints``, ``chassis_body``) may replace the generated one.
-
-MuJoCo takes the larger of the two friction coefficients of a contact; the
-plant's traction ratio is measured against that coefficient.
+Optional; :mod:`qpguide.sim.plants.mujoco_` uses the defaults when it is absent. A detailed
+model of your own (``mjcf``, ``wheel_joints``, ``chassis_body``) may replace the generated
+one. MuJoCo takes the larger of the two friction coefficients of a contact; the plant's
+traction ratio is measured against that coefficient.
 """
 
 from __future__ import annotations
@@ -51,55 +48,22 @@ ROLLER_DAMPING = Num(0.0, MAX_ROLLER_DAMPING, "N m s/rad",
                      "give the roller's axle friction in N m s/rad, e.g. 1e-5")
 
 
-def _field(key: str) -> str:
-    return f"field 'contact.{key}'"
-
-
 def _check(check: Any, key: str, value: Any) -> Any:
     return check_value(check, value, f"contact.{key}", ModelError)
 
 
 def friction_coefficient(name: str, value: Any, *, error: type[Exception] = ModelError) -> float:
-    """A friction coefficient: a number in ``(0, MAX_FRICTION]`` [-].
-
-    Parameters
-    ----------
-    name : str
-        The field or option, first word of the message.
-    value : object
-    error : type
-        Exception class raised (an option of a plant raises ``OptionError``).
-    """
+    """A friction coefficient in ``(0, MAX_FRICTION]``, or ``error("<name>: ...")``."""
     return validate.number(name, value, unit="-", lo=0.0, hi=MAX_FRICTION, lo_open=True,
                            error=error)
 
 
 @dataclass(frozen=True)
 class ContactParams:
-    """The ``[contact]`` section (module docstring).
+    """The ``[contact]`` section (:class:`ContactSection`), ``mjcf`` resolved.
 
-    Attributes
-    ----------
-    rollers : tuple of int
-        Passive rollers per wheel.
-    roller_friction, floor_friction : float or None
-        Friction coefficients [-]; ``None``: the robot's ``dynamics.mu``.
-    time_constant : float
-        Contact time constant [s] (MuJoCo ``solref[0]``); at least twice ``timestep``.
-    damping_ratio : float
-        Contact damping ratio [-] (MuJoCo ``solref[1]``).
-    impedance : (float, float, float)
-        MuJoCo ``solimp``: ``d0``, ``dwidth`` in (0, 1) and ``width`` [m].
-    timestep : float
-        Physics step [s].
-    roller_damping : float
-        Viscous friction of each roller on its axle [N m s/rad].
-    mjcf : Path or None
-        A user's MJCF file replacing the generated model.
-    wheel_joints : tuple of str
-        Names of its wheel hinge joints, in ``[[wheel]]`` order.
-    chassis_body : str or None
-        Its chassis body (default: the body of its free joint).
+    ``roller_friction``, ``floor_friction``: ``None`` for the robot's ``dynamics.mu``;
+    ``rollers``: one count for every wheel, one per wheel, or none (the default).
     """
 
     rollers: tuple[int, ...] = ()
@@ -124,16 +88,17 @@ class ContactParams:
             if getattr(self, key) is not None:
                 _check(FRICTION, key, getattr(self, key))
         _check(TIMESTEP, "timestep", self.timestep)
-        validate.number(_field("time_constant"), self.time_constant, unit="s",
+        validate.number("field 'contact.time_constant'", self.time_constant, unit="s",
                         lo=2.0 * self.timestep, hi=1.0, error=ModelError,
                         fix=TIME_CONSTANT.fix)
         _check(DAMPING_RATIO, "damping_ratio", self.damping_ratio)
         _check(IMPEDANCE, "impedance", list(self.impedance))
         _check(ROLLER_DAMPING, "roller_damping", self.roller_damping)
         if self.mjcf is None and (self.wheel_joints or self.chassis_body):
-            raise ModelError(f"{_field('wheel_joints')}: only with 'mjcf' (a model of your own)")
+            raise ModelError("field 'contact.wheel_joints': only with 'mjcf' (a model of your "
+                             "own)")
         if self.mjcf is not None and not self.wheel_joints:
-            raise ModelError(f"{_field('wheel_joints')}: is missing (with 'mjcf', name the "
+            raise ModelError("field 'contact.wheel_joints': is missing (with 'mjcf', name the "
                              "wheel hinge joints of your model, in [[wheel]] order)")
 
     def rollers_per_wheel(self, n_wheels: int) -> tuple[int, ...]:
@@ -180,14 +145,7 @@ class ContactSection(Table):
 
 
 def parse_contact(section: ContactSection, n_wheels: int, source: str) -> ContactParams:
-    """The :class:`ContactParams` of a validated ``[contact]`` section (paths relative to
-    ``source``).
-
-    Raises
-    ------
-    ModelError
-        Naming the file and the field.
-    """
+    """The :class:`ContactParams` of a validated section (``mjcf`` relative to ``source``)."""
     kw = section.model_dump(exclude_unset=True)
     if "rollers" in kw:
         raw = kw["rollers"]

@@ -1,17 +1,10 @@
 """Dynamics parameters of a robot: frozen dataclasses and their model-file section.
 
-A model file may carry a ``[dynamics]`` section (``docs/method.md``, section 6);
-it is optional for kinematic studies and required, through
-:meth:`qpguide.Robot.require_dynamics`, by every dynamic one. Its keys, units
-and ranges are declared once, in :class:`DynamicsSection` and the tables
-below it (``qpguide schema model`` prints them as a JSON Schema; the
-reference is ``docs/reference/file-formats.md``); per-wheel keys take one number
-for every wheel or an array of N.
-
-The ranges live in one place, :data:`RANGES`: the file tables check them
-naming the file, and the dataclasses check them again in their
-``__post_init__``, so parameters built in code are checked exactly as those
-read from a file.
+The optional ``[dynamics]`` section of a model file (``docs/method.md``, section 6) is
+required, through :meth:`qpguide.Robot.require_dynamics`, by every dynamic study. Its keys
+are declared once, in :class:`DynamicsSection` and the tables below it, with the ranges of
+:data:`RANGES`; the dataclasses check the same ranges, so parameters built in code are
+checked as those read from a file.
 """
 
 from __future__ import annotations
@@ -26,7 +19,7 @@ from pydantic import Field
 
 from qpguide import validate
 from qpguide.errors import ModelError
-from qpguide.schema import Num, PerWheel, Table, Vec, check_value
+from qpguide.schema import Floats, Num, PerWheel, Table, Vec, check_value
 
 __all__ = [
     "DynamicsParams",
@@ -77,16 +70,15 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
     "lowlevel.pid_bandwidth": (1e-2, 1e5, "rad/s", "give the closed-loop bandwidth in rad/s"),
     "lowlevel.computed_torque_kd": (1e-2, 1e5, "1/s", "give Kd in 1/s"),
 }
-"""Plausible range of every dynamics field: ``dotted key -> (lo, hi, unit, fix)``.
+"""Plausible range of every dynamics field: ``dotted key -> (lo, hi, unit, fix)``;
+``motor.inductance`` may also be 0 (quasi-static), ``motor.current_limit`` "inf" (none)."""
 
-``motor.inductance`` may also be 0 (quasi-static) and ``motor.current_limit``
-infinite (no limit); ``lowlevel.pid_phase_margin`` lies in (0, 180) deg.
-"""
-
-
-PHASE_MARGIN = Num(0.0, 180.0, "deg", "a phase margin lies in (0, 180) deg", lo_open=True,
-                   hi_open=True)
-"""Range of ``lowlevel.pid_phase_margin``."""
+NUM: dict[str, Num] = {
+    key: Num.of(spec, zero_ok=key == "motor.inductance", inf_ok=key == "motor.current_limit")
+    for key, spec in RANGES.items()}
+NUM["lowlevel.pid_phase_margin"] = Num(0.0, 180.0, "deg", "a phase margin lies in (0, 180) deg",
+                                       lo_open=True, hi_open=True)
+"""The check of every dynamics number, by dotted key."""
 
 
 def _frozen(a: Any) -> Array:
@@ -95,15 +87,9 @@ def _frozen(a: Any) -> Array:
     return out
 
 
-def _field(path: str) -> str:
-    return f"field 'dynamics.{path}'"
-
-
-def _in_range(key: str, value: Any, *, label: str | None = None) -> float:
-    """``value`` of the field ``key`` of :data:`RANGES`, checked against its range."""
-    lo, hi, unit, fix = RANGES[key]
-    return validate.within(_field(label or key), value, lo, hi, unit=unit, error=ModelError,
-                           fix=fix, zero_ok=key == "motor.inductance")
+def _in_range(key: str, value: Any, label: str = "") -> float:
+    """``value`` of the field ``key`` of :data:`NUM`, checked (``label``: its path)."""
+    return float(check_value(NUM[key], value, f"dynamics.{label or key}", ModelError))
 
 
 def _check_per_wheel(group: str, obj: Any, n: int, keys: Any) -> None:
@@ -112,32 +98,18 @@ def _check_per_wheel(group: str, obj: Any, n: int, keys: Any) -> None:
         a = getattr(obj, key)
         values = a.tolist() if a.ndim else [float(a)]
         if a.ndim > 1 or len(values) != n:
-            raise ModelError(f"{_field(f'{group}.{key}')}: must be one number or {n} numbers "
-                             f"(one per wheel) [{RANGES[f'{group}.{key}'][2]}], got {values!r}")
+            raise ModelError(f"field 'dynamics.{group}.{key}': must be one number or {n} "
+                             f"numbers (one per wheel) [{RANGES[f'{group}.{key}'][2]}], got "
+                             f"{values!r}")
         uniform = len(set(values)) <= 1
-        for h, v in enumerate(values):
-            if key == "current_limit" and v == math.inf:
-                continue
-            label = f"{group}.{key}" if uniform else f"{group}.{key}[{h}]"
-            _in_range(f"{group}.{key}", v, label=label)
-            if uniform:
-                break
+        for h, v in enumerate(values[:1] if uniform else values):
+            if v != math.inf or key != "current_limit":
+                _in_range(f"{group}.{key}", v, f"{group}.{key}" + ("" if uniform else f"[{h}]"))
 
 
 @dataclass(frozen=True, eq=False)
 class WheelDynamics:
-    """Per-wheel mechanical parameters, referred to the wheel axle.
-
-    Attributes
-    ----------
-    spin_inertia : (N,) array
-        Wheel about its axle, without the rotor [kg m^2], 0 to 100.
-    viscous_friction : (N,) array
-        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad], 0 to 1000.
-    coulomb_friction : (N,) array
-        Coulomb friction torque [N m], 0 to 1000 (regularised, see
-        :attr:`DynamicsParams.coulomb_speed`).
-    """
+    """Per-wheel mechanical parameters, referred to the wheel axle ([dynamics.wheel])."""
 
     spin_inertia: Array
     viscous_friction: Array
@@ -153,31 +125,10 @@ class WheelDynamics:
 
 @dataclass(frozen=True, eq=False)
 class MotorParams:
-    """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6.
+    """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6 ([dynamics.motor]).
 
-    ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``, ``|u| <= Vmax``,
-    ``|i| <= imax``.
-
-    Attributes
-    ----------
-    gear_ratio : (N,) array
-        ``G`` [-], 0.1 to 1e4.
-    gear_efficiency : (N,) array
-        ``eta`` [-], 0.01 to 1.
-    torque_constant : (N,) array
-        ``kt`` [N m/A], 1e-4 to 10.
-    back_emf_constant : (N,) array
-        ``ke`` [V s/rad], 1e-4 to 10.
-    resistance : (N,) array
-        ``R`` [Ohm], 1e-4 to 1000.
-    inductance : (N,) array
-        ``L`` [H], 1e-7 to 1, or 0; all zero means quasi-static motors (no mixing).
-    rotor_inertia : (N,) array
-        ``Jm`` [kg m^2], 0 to 1.
-    supply_voltage : (N,) array
-        ``Vmax`` [V], 0.1 to 1000.
-    current_limit : (N,) array
-        ``imax`` [A], 1e-3 to 1e4 (``inf``: no limit).
+    ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``, ``|u| <= Vmax``, ``|i| <= imax``;
+    all inductances zero: quasi-static motors.
     """
 
     gear_ratio: Array
@@ -198,12 +149,9 @@ class MotorParams:
             object.__setattr__(self, k, _frozen(getattr(self, k)))
         n = self.gear_ratio.size
         _check_per_wheel("motor", self, n, self.RULES)
-        if np.any(self.gear_efficiency > 1):
-            raise ModelError(f"{_field('motor.gear_efficiency')}: must be <= 1, got "
-                             f"{self.gear_efficiency.tolist()} (an efficiency lies in (0, 1])")
         L = self.inductance
         if np.any(L > 0) and np.any(L == 0):
-            raise ModelError(f"{_field('motor.inductance')}: mixes zero and non-zero values "
+            raise ModelError(f"field 'dynamics.motor.inductance': mixes zero and non-zero values "
                              f"{L.tolist()} (give every motor an inductance, or 0 for all: "
                              "quasi-static)")
 
@@ -240,24 +188,12 @@ class MotorParams:
 
 @dataclass(frozen=True)
 class LowLevelParams:
-    """Design targets of the low-level loops (:mod:`qpguide.lowlevel`).
+    """Design targets of the low-level loops (:mod:`qpguide.lowlevel`, [dynamics.lowlevel]).
 
-    Attributes
-    ----------
-    rate : float
-        Low-level loop rate [Hz], 1 Hz to 100 kHz.
-    pid_bandwidth : float
-        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s], 0.01 to 1e5.
-    pid_phase_margin : float
-        Phase margin of the per-wheel PID loop [deg], in (0, 180). Which
-        margins are reachable depends on the wheel: the design
-        (:func:`qpguide.lowlevel.pid_design.design_pid`) places the
-        crossover with a PI of positive gains, whose phase lies between -90
-        and 0 deg, so less than ``180 deg`` plus the plant's phase at the
-        crossover is reachable (about 99.5 deg for the Volksbot wheel at
-        30 rad/s); the design says so when a target is out of reach.
-    computed_torque_kd : float
-        ``Kd`` of computed torque [1/s], 0.01 to 1e5.
+    The reachable ``pid_phase_margin`` depends on the wheel: the PI of positive gains
+    (:func:`qpguide.lowlevel.pid_design.design_pid`) has a phase in (-90, 0) deg, so less
+    than ``180 deg`` plus the plant's phase at the crossover is reachable (about 99.5 deg for
+    the Volksbot wheel at 30 rad/s); the design says so when a target is out of reach.
     """
 
     rate: float = 1000.0
@@ -266,10 +202,8 @@ class LowLevelParams:
     computed_torque_kd: float = 30.0
 
     def __post_init__(self) -> None:
-        for k in ("rate", "pid_bandwidth", "computed_torque_kd"):
+        for k in ("rate", "pid_bandwidth", "pid_phase_margin", "computed_torque_kd"):
             _in_range(f"lowlevel.{k}", getattr(self, k))
-        check_value(PHASE_MARGIN, self.pid_phase_margin, "dynamics.lowlevel.pid_phase_margin",
-                    ModelError)
 
     @property
     def period(self) -> float:
@@ -279,29 +213,9 @@ class LowLevelParams:
 
 @dataclass(frozen=True, eq=False)
 class DynamicsParams:
-    """Everything a dynamic study needs beyond the kinematics.
+    """Everything a dynamic study needs beyond the kinematics (the [dynamics] section).
 
-    Attributes
-    ----------
-    mass : float
-        ``m`` [kg], the whole robot, 0.1 kg to 10 t.
-    yaw_inertia : float
-        ``Jz`` about the vertical axis through the centre of mass [kg m^2], 1e-5 to 1e5.
-    com_offset : (2,) array
-        Centre of mass from the reference point ``c``, body frame [m], each within +-10 m.
-    com_height : float
-        Height of the centre of mass [m], 0 to 10 m (load transfer under acceleration).
-    mu : float
-        Tyre-floor friction coefficient, 0.001 to 10; a wheel slips when its ground
-        force exceeds ``mu`` times its normal load.
-    coulomb_speed : float
-        Coulomb friction ``Fc sign(qdot)`` is regularised as
-        ``Fc tanh(qdot / coulomb_speed)`` [rad/s], 1e-4 to 100.
-    wheel : WheelDynamics
-    motor : MotorParams
-    lowlevel : LowLevelParams
-    source : str
-        File the parameters were read from.
+    ``source`` is the file the parameters were read from.
     """
 
     mass: float
@@ -318,16 +232,16 @@ class DynamicsParams:
     def __post_init__(self) -> None:
         com = np.asarray(self.com_offset, dtype=float)
         if com.shape != (2,):
-            raise ModelError(f"{_field('com_offset')}: must have 2 components [m], got "
+            raise ModelError(f"field 'dynamics.com_offset': must have 2 components [m], got "
                              f"{com.tolist()}")
         for i, v in enumerate(com):
-            _in_range("com_offset", float(v), label=f"com_offset[{i}]")
+            _in_range("com_offset", float(v), f"com_offset[{i}]")
         object.__setattr__(self, "com_offset", _frozen(com))
         for k in ("mass", "yaw_inertia", "mu", "coulomb_speed", "com_height"):
             object.__setattr__(self, k, _in_range(k, getattr(self, k)))
         n = self.wheel.spin_inertia.size
         if self.motor.gear_ratio.size != n:
-            raise ModelError(f"{_field('motor')}: parameters for {self.motor.gear_ratio.size} "
+            raise ModelError(f"field 'dynamics.motor': parameters for {self.motor.gear_ratio.size} "
                              f"wheels, the wheel section has {n}")
 
     @property
@@ -365,17 +279,12 @@ class DynamicsParams:
         )
 
 
-def _num(key: str) -> Any:
-    return Num.of(RANGES[key], zero_ok=key == "motor.inductance",
-                  inf_ok=key == "motor.current_limit")
-
-
 PW = float | tuple[float, ...]
 """A per-wheel value: one for every wheel, or one per wheel."""
 
 
-def _wheels(key: str) -> PerWheel:
-    return PerWheel(_num(key))
+def _wheels(key: str) -> Floats:
+    return PerWheel(NUM[key])
 
 
 class WheelSection(Table):
@@ -413,29 +322,29 @@ class MotorSection(Table):
 class LowLevelSection(Table):
     """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`)."""
 
-    rate: Annotated[float, _num("lowlevel.rate")] = Field(
+    rate: Annotated[float, NUM["lowlevel.rate"]] = Field(
         1000.0, description="low-level loop rate")
-    pid_bandwidth: Annotated[float, _num("lowlevel.pid_bandwidth")] = Field(
+    pid_bandwidth: Annotated[float, NUM["lowlevel.pid_bandwidth"]] = Field(
         30.0, description="closed-loop -3 dB bandwidth of the wheel PID")
-    pid_phase_margin: Annotated[float, PHASE_MARGIN] = Field(
+    pid_phase_margin: Annotated[float, NUM["lowlevel.pid_phase_margin"]] = Field(
         60.0, description="phase margin of the wheel PID loop")
-    computed_torque_kd: Annotated[float, _num("lowlevel.computed_torque_kd")] = Field(
+    computed_torque_kd: Annotated[float, NUM["lowlevel.computed_torque_kd"]] = Field(
         30.0, description="Kd of computed torque")
 
 
 class DynamicsSection(Table):
     """``[dynamics]``: mass, inertia, friction and motors, for the dynamic plants."""
 
-    mass: Annotated[float, _num("mass")] = Field(
+    mass: Annotated[float, NUM["mass"]] = Field(
         description="m, the whole robot including its wheels")
-    yaw_inertia: Annotated[float, _num("yaw_inertia")] = Field(
+    yaw_inertia: Annotated[float, NUM["yaw_inertia"]] = Field(
         description="Jz about the vertical axis through the centre of mass")
-    com_offset: Annotated[tuple[float, float], Vec.of(2, _num("com_offset"))] = Field(
+    com_offset: Annotated[tuple[float, float], Vec.of(2, NUM["com_offset"])] = Field(
         (0.0, 0.0), description="centre of mass from the reference point c, body frame")
-    com_height: Annotated[float, _num("com_height")] = Field(
+    com_height: Annotated[float, NUM["com_height"]] = Field(
         0.0, description="height of the centre of mass, for load transfer")
-    mu: Annotated[float, _num("mu")] = Field(description="tyre-floor friction coefficient")
-    coulomb_speed: Annotated[float, _num("coulomb_speed")] = Field(
+    mu: Annotated[float, NUM["mu"]] = Field(description="tyre-floor friction coefficient")
+    coulomb_speed: Annotated[float, NUM["coulomb_speed"]] = Field(
         0.05, description="Coulomb friction is regularised as tanh(qdot / coulomb_speed)")
     wheel: WheelSection = Field(description="per-wheel mechanical parameters")
     motor: MotorSection = Field(description="per-wheel motors")

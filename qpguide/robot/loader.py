@@ -1,18 +1,8 @@
 """Reading robot model files (TOML, SI units except angles in degrees).
 
-The keys are declared once, in :class:`ModelFile` and the tables below it
-(:class:`WheelTable`, :class:`qpguide.robot.dynparams.DynamicsSection`,
-:class:`qpguide.robot.contact.ContactSection`): their units, ranges and
-descriptions make the reference ``docs/reference/file-formats.md`` and the JSON
-Schema printed by ``qpguide schema model``. Every key is checked and unknown
-keys are rejected; a value outside its plausible range is refused naming the
-file, the field, the range and the fix, e.g. ``models/x.toml: field
-'wheel[0].radius': 5e-324 m is outside 0.001..2 m (fix: give the wheel radius
-in metres)``. The file must be UTF-8 TOML, nested at most
-:data:`qpguide.schema.MAX_DEPTH` levels, with integers within 64 bits.
-
-The optional ``[dynamics]`` section becomes :attr:`Robot.dynamics` and
-``[contact]`` becomes :attr:`Robot.contact`.
+The keys are declared once, in :class:`ModelFile` and the tables below it; the file-format
+reference and ``qpguide schema model`` are made from them. The optional ``[dynamics]``
+section becomes :attr:`Robot.dynamics` and ``[contact]`` becomes :attr:`Robot.contact`.
 """
 
 from __future__ import annotations
@@ -100,15 +90,9 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: 
                     ) -> dict[str, Any]:
     """A copy of the parsed model ``data`` with dotted keys replaced.
 
-    ``{"dynamics.mu": 0.3, "contact.rollers": 24}`` sets ``mu`` in the
-    ``[dynamics]`` table and ``rollers`` in ``[contact]`` (created if absent).
-    The result is validated like a file, so a misspelt key is refused by the
-    parser (naming it).
-
-    Raises
-    ------
-    ModelError
-        A key whose path runs through a value that is not a table.
+    ``{"dynamics.mu": 0.3}`` sets ``mu`` in ``[dynamics]`` (created if absent); the result
+    is validated like a file. A key whose path runs through a value that is not a table
+    raises ``ModelError``.
     """
     check_tree(dict(overrides), f"{source}: override", ModelError)
     out = copy.deepcopy(data)
@@ -132,7 +116,7 @@ def load_robot(path: str | Path, *, analysis_only: bool = False,
     Parameters
     ----------
     path : str or Path
-        TOML model file (see the module docstring for the schema).
+        TOML model file (``docs/reference/file-formats.md``).
     analysis_only : bool
         Accept a robot that violates Lemma 1, for inspection (``qpguide
         check-model``); such a robot is refused by every controller.
@@ -147,8 +131,7 @@ def load_robot(path: str | Path, *, analysis_only: bool = False,
     Raises
     ------
     ModelError
-        Malformed file: unknown, missing or mistyped key, non-physical value;
-        the message names the file and the field.
+        Any problem of the file, naming the file, the field and the fix.
     SingularRobotError
         The robot violates C.1 or C.2 of Lemma 1 and ``analysis_only`` is false.
     """

@@ -41,25 +41,9 @@ Values outside are refused (a wheel radius of 5e-324 m or a speed limit of
 
 @dataclass(frozen=True)
 class Wheel:
-    """One Swedish wheel, ``docs/method.md`` section 1.
+    """One Swedish wheel, ``docs/method.md`` section 1 (a ``[[wheel]]`` table).
 
-    Attributes
-    ----------
-    position : tuple of 2 floats
-        ``b_h``, wheel centre in the body frame [m].
-    hub_axis_deg : float
-        Direction of the hub axis ``n_h`` [deg].
-    gamma_deg : float
-        Roller angle ``gamma_h`` between rolling direction and hub axis [deg]:
-        0 for an omni wheel, +-45 for mecanum.
-    radius : float
-        ``rho_h`` [m], 0.001 to 2 m.
-    qdot_max : float
-        Wheel speed limit [rad/s], 1e-3 to 1e4 rad/s.
-
-    Every field has a plausible range (:data:`WHEEL_RANGES`): position
-    components within +-10 m, hub axis within +-360 deg, roller angle within
-    +-90 deg.
+    Every field has a plausible range (:data:`WHEEL_RANGES`).
     """
 
     position: tuple[float, float]

@@ -1,23 +1,11 @@
 """Study files: TOML in, frozen dataclasses out, every key checked.
 
-A study is the product of its axes (robots x references x initial
-conditions x plants x controllers x priorities); :mod:`qpguide.studies.expand`
-turns it into runs. Paths are relative to the study file. Poses, headings,
-heading rates and ``estimate_error`` are in degrees in the file (keys ending
-in ``_deg``, and the third entry of ``pose`` and ``estimate_error``) and in
-radians in the dataclasses; the heading tolerance and the heading noise of
-``pose_noise`` and ``camera_noise`` are in radians in the file too, as every
-field's unit in the reference says. The keys, their units, ranges and
-defaults are declared once, in :class:`StudyFile` and the tables below it:
-they make the documentation's file-format reference and the JSON Schema
-printed by ``qpguide schema study``. Unknown keys are rejected and
-every error names the file, the field and the fix; booleans are TOML booleans
-(``compiled = "no"`` is an error, not true).
-
-Random initial conditions are drawn once per study from ``seed`` (the same
-errors about every reference), so they are part of the study, not of the
-run order: the runs ``random000``, ``random001``, ... are the same however
-the study is executed.
+A study is the product of its axes (robots x references x initial conditions x plants x
+controllers x priorities); :mod:`qpguide.studies.expand` turns it into runs. The keys are
+declared once, in :class:`StudyFile` and the tables below it; the file-format reference
+and ``qpguide schema study`` are made from them. Angles are in degrees in the file (keys
+ending in ``_deg``) and in radians in the dataclasses. Random initial conditions are drawn
+once per study from ``seed``, so the runs ``random000``, ... do not depend on the run order.
 """
 
 from __future__ import annotations
@@ -52,6 +40,7 @@ from qpguide.schema import (
     Table,
     Tagged,
     Vec,
+    at,
     field_error,
     one_or_many,
     problem,
@@ -162,9 +151,8 @@ class Gain(Check):
                           "a c > b^2") from None
         if isinstance(v, int | float):
             return _r("kr").check(v)
-        entry = _r("kr_entry")
         for loc, x in (((0, 0), k11), ((0, 1), k12), ((1, 1), k22)):
-            entry.check(x, loc)
+            at(_r("kr_entry"), x, *loc)
         return ((k11, k12), (k12, k22))
 
     def json(self) -> dict[str, Any]:
@@ -304,14 +292,6 @@ REFERENCE_TYPES: tuple[str, ...] = ("constant_pose", "straight_line", "circle", 
 """Reference types a study may use (functions of :mod:`qpguide.references`)."""
 
 
-def _api(name: str) -> Any:
-    """``qpguide.references.<name>``, looked up when a reference is built."""
-    fn = getattr(references, name, None)
-    if fn is None:
-        raise ValueError(f"this version of qpguide has no qpguide.references.{name}")
-    return fn
-
-
 class ReferenceTable(Table):
     """``[[reference]]``: a reference; its keys depend on ``type``."""
 
@@ -426,9 +406,9 @@ class Samples(ReferenceTable):
 
     def build(self, robot: Robot | None) -> Any:
         if self.file is not None:
-            return _api("load_samples")(Path(self.file), hold_last=self.hold_last)
+            return references.load_samples(Path(self.file), hold_last=self.hold_last)
         assert self.phi_deg is not None
-        return _api("from_samples")(self.t, self.x, self.y,
+        return references.from_samples(self.t, self.x, self.y,
                                     [math.radians(p) for p in self.phi_deg],
                                     hold_last=self.hold_last)
 
@@ -450,7 +430,7 @@ class Waypoints(ReferenceTable):
 
     def build(self, robot: Robot | None) -> Any:
         points = [(x, y, math.radians(p)) for x, y, p in self.points]
-        return _api("time_optimal")(robot, points, speed_fraction=self.speed_fraction,
+        return references.time_optimal(robot, points, speed_fraction=self.speed_fraction,
                                     acceleration=self.acceleration, traction=self.traction,
                                     hold_last=self.hold_last)
 
@@ -532,19 +512,8 @@ class StudyFile(Table):
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """One ``[[controller]]`` entry.
-
-    Attributes
-    ----------
-    name : str
-        Registry name (:func:`qpguide.available_controllers`).
-    label : str
-        Unique label of this entry (tables, legends, run ids).
-    options : dict
-        Keyword options passed to :func:`qpguide.make_controller`.
-    priorities : tuple of str
-        Priorities to run; ``("none",)`` for a law that ignores the priority.
-    """
+    """One ``[[controller]]`` entry; ``priorities`` is ``("none",)`` for a law that ignores
+    the priority."""
 
     name: str
     label: str
@@ -554,17 +523,8 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """One entry of ``robots``: a model file, its label and the values that replace its own.
-
-    Attributes
-    ----------
-    name : str
-        Label of the robot axis.
-    path : Path
-        The model file, resolved.
-    overrides : dict
-        Dotted key -> value (:func:`qpguide.robot.loader.apply_overrides`).
-    """
+    """One entry of ``robots``: the model file (resolved), its label and its overrides
+    (:func:`qpguide.robot.loader.apply_overrides`)."""
 
     name: str
     path: Path
@@ -654,17 +614,8 @@ class InitialSpec:
 
 @dataclass(frozen=True)
 class RandomInitial:
-    """``[random_initial]``: seeded initial errors about the reference at ``t = 0``.
-
-    Attributes
-    ----------
-    count : int
-    seed : int
-    position_error : (lo, hi)
-        Range of ``|e_r(0)|`` [m]; the direction is uniform.
-    heading_error : (lo, hi)
-        Range of ``|e_phi(0)|`` [rad]; the sign is uniform.
-    """
+    """``[random_initial]``: seeded initial errors about the reference at ``t = 0``
+    (``heading_error`` in radians)."""
 
     count: int
     seed: int
@@ -692,42 +643,10 @@ class RandomInitial:
 
 @dataclass(frozen=True)
 class Study:
-    """A validated study file.
+    """A validated study file: the tables of :class:`StudyFile`, angles in radians.
 
-    Attributes
-    ----------
-    name, description : str
-    source : Path
-        The study file.
-    text : str
-        The file as read (copied into the results folder).
-    robots : tuple of RobotSpec
-        Robot model files, resolved, with their labels and overrides.
-    duration, dt : float
-        Simulated time and guidance period [s].
-    priorities : tuple of str
-    plants : tuple of PlantSpec
-    kr : float or ((a, b), (b, c))
-        ``Kr`` [1/s].
-    kphi : float
-        ``Kphi`` [1/s].
-    position_tol : float
-        [m].
-    heading_tol : float
-        [rad].
-    order_margin : float
-        :func:`qpguide.metrics.decided_order`: a run tests the convergence
-        order only when both errors start at least this many tolerances away.
-    controllers : tuple of ControllerSpec
-    references : tuple of ReferenceSpec
-    initials : tuple of InitialSpec
-        The named initial poses.
-    random_initial : RandomInitial or None
-    design : Mapping or None
-        The ``[design]`` table as written (:mod:`qpguide.design.schema` checks it).
-    series : {"full", "decimated", "none"}
-        ``[storage] series``: the time series each run keeps
-        (:data:`SERIES_MODES`).
+    ``source`` and ``text`` are the file and its text; ``design`` is the ``[design]``
+    table as written (:func:`qpguide.design.schema.parse_design` checks it).
     """
 
     name: str
@@ -763,9 +682,7 @@ def load_study(path: str | Path) -> Study:
     Raises
     ------
     StudyError
-        Malformed file, unknown key, missing or mistyped field, unknown
-        controller or reference type, robot file not found or invalid; the
-        message names the file and the field.
+        Any problem of the file, naming the file, the field and the fix.
     """
     p = Path(path)
     data, text = read_toml_text(p, StudyError)
