@@ -1,29 +1,10 @@
 """The ``[design]`` section of a study file: what to tune, against what, under which limits.
 
-:func:`qpguide.studies.schema.load_study` keeps the table as written
-(``Study.design``); :func:`parse_design` checks every key here, and every
-error names the file, the field and the fix. The scenario set of a design is
-the study itself: its robots, references, initial conditions (named and
-random) and plants; a candidate design is evaluated on every one of them.
-
-Its keys, units, ranges and defaults are declared once, in
-:class:`DesignSection` and the tables below it: they make the reference
-``docs/reference/file-formats.md`` and the JSON Schema printed by ``qpguide schema
-design`` (and the ``design`` property of ``qpguide schema study``).
-
-Unsettled runs. A settling time that is ``nan`` (the error never stays
-within its tolerance) counts as the run's duration: a censored value, worse
-than every settled run, so that the optimiser still sees a direction.
-
-The constraint ``first == priority``. It reads the order a run tests
-(:func:`qpguide.metrics.decided_order` with the study's ``order_margin``).
-A run passes when both tasks settle and the low-priority task does not
-settle before the high-priority one: in a decided run that is ``order ==
-priority`` (a tie passes). A ``trivial`` run (an error started close to its
-tolerance) passes on the same rule, and also when its low-priority error
-never left its tolerance (settling time 0, e.g. the undisturbed heading of
-the ``position_only`` start): it fails only when the low-priority task was
-out of tolerance and settled first.
+:func:`qpguide.studies.schema.load_study` keeps the table as written (``Study.design``);
+:func:`parse_design` checks it against :class:`DesignSection` (the file-format reference and
+``qpguide schema design`` are made from it) and the study. The scenario set of a design is
+the study itself: a candidate is evaluated on every run of it. How unsettled runs and the
+order constraint are scored: ``docs/user-guide/design.md``.
 """
 
 from __future__ import annotations
@@ -51,6 +32,7 @@ from qpguide.schema import (
     StrList,
     Table,
     Tagged,
+    at,
     field_error,
     problem,
     short,
@@ -92,21 +74,9 @@ _ORDER_NAMES = ("first", "order")
 
 @dataclass(frozen=True)
 class Variable:
-    """A decision variable.
-
-    Attributes
-    ----------
-    name : str
-        ``kr``, ``kphi`` or a keyword option of the controller.
-    lo, hi : float
-        Bounds, ``lo < hi``.
-    scale : {"linear", "log"}
-        The optimiser searches ``log10`` of the value with ``"log"``.
-    integer : bool
-        Whole values only.
-    controllers : tuple of str or None
-        Labels of the controllers it applies to (``None``: all).
-    """
+    """A decision variable: ``kr``, ``kphi`` or a keyword option of the controllers
+    (``controllers``: their labels, ``None`` for all), searched in ``log10`` with ``scale =
+    "log"``."""
 
     name: str
     lo: float
@@ -198,20 +168,8 @@ class Problem:
 
 @dataclass(frozen=True)
 class DesignSpec:
-    """A validated ``[design]`` section.
-
-    Attributes
-    ----------
-    problems : tuple of Problem
-        One per controller label and priority.
-    objective : Objective
-    constraints : tuple of Constraint
-    optimizer : OptimizerSpec
-    pareto : ParetoSpec or None
-    sensitivity : SensitivitySpec
-    source : str
-        The study file (for messages).
-    """
+    """A validated ``[design]`` section: one :class:`Problem` per controller label and
+    priority; ``source`` is the study file (for messages)."""
 
     problems: tuple[Problem, ...]
     objective: Objective
@@ -227,10 +185,10 @@ class Metric(Check):
     """A per-run metric (:data:`NUMERIC_METRICS`) or a derived one (:data:`DERIVED_METRICS`)."""
 
     def check(self, v: Any) -> str:
-        if v in NUMERIC_METRICS or v in DERIVED_METRICS:
-            return str(v)
         if not isinstance(v, str):
             raise problem(f"must be a string, got {short(v)}")
+        if v in NUMERIC_METRICS or v in DERIVED_METRICS:
+            return v
         known = [*NUMERIC_METRICS, *DERIVED_METRICS]
         near = difflib.get_close_matches(v, known, n=1)
         hint = f"did you mean '{near[0]}'? " if near else ""
@@ -247,7 +205,7 @@ class Bounds(Check):
     def check(self, v: Any) -> tuple[float, float]:
         if not isinstance(v, list | tuple) or len(v) != 2:
             raise problem(f"must be [lo, hi], got {short(v)}", "e.g. kr = [0.5, 8.0]")
-        lo, hi = (Num().check(x, (i,)) for i, x in enumerate(v))
+        lo, hi = (at(Num(), x, i) for i, x in enumerate(v))
         if not lo < hi:
             raise problem(f"must have lo < hi, got [{lo:g}, {hi:g}]",
                           "give the lower bound first, and a range of positive width")
@@ -265,13 +223,7 @@ class GridPoints(Check):
         one = Int(2, 1000, "give 2..1000 points")
         if not isinstance(v, Mapping):
             return one.check(v)
-        out = {}
-        for k, n in v.items():
-            try:
-                out[str(k)] = one.check(n)
-            except FieldValueError as exc:
-                raise FieldValueError(exc.text, (str(k),)) from None
-        return out
+        return {str(k): at(one, n, str(k)) for k, n in v.items()}
 
     def json(self) -> dict[str, Any]:
         one = Int(2, 1000).json()

@@ -2,8 +2,8 @@
 
 Pure functions of the metrics-table rows of one candidate (one row per
 scenario, :meth:`qpguide.studies.storage.ResultsFolder.table_rows`). The
-rules for unsettled runs and for the order constraint are those stated in
-:mod:`qpguide.design.schema`.
+rules for unsettled runs and for the order constraint are those of the user guide
+(``docs/user-guide/design.md``).
 """
 
 from __future__ import annotations

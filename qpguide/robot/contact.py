@@ -19,32 +19,22 @@ from qpguide.errors import ModelError
 from qpguide.schema import Int, Num, PerWheel, Str, StrList, Table, Vec, check_value
 
 __all__ = ["ContactParams", "ContactSection", "parse_contact", "friction_coefficient",
-           "SECTION", "DEFAULT_ROLLERS"]
-
-SECTION = "contact"
-"""Name of the model-file section."""
+           "DEFAULT_ROLLERS"]
 
 DEFAULT_ROLLERS = 12
 """Rollers per wheel when the model file does not say."""
 
-MIN_ROLLERS, MAX_ROLLERS = 3, 64
-
-
 MAX_FRICTION = 10.0
 """Largest friction coefficient accepted [-]."""
 
-MAX_ROLLER_DAMPING = 1.0
-"""Largest viscous friction of a roller on its axle accepted [N m s/rad]."""
-
-
-ROLLERS = Int(MIN_ROLLERS, MAX_ROLLERS, whole=True)
+ROLLERS = Int(3, 64, whole=True)
 FRICTION = Num(0.0, MAX_FRICTION, "-", lo_open=True)
 TIMESTEP = Num(1e-5, 0.01, "s", "MuJoCo needs small steps for stiff contacts", interval=True)
 TIME_CONSTANT = Num(0.0, 1.0, "s", "MuJoCo needs at least twice the timestep", interval=True)
 DAMPING_RATIO = Num(0.0, 10.0, "-", lo_open=True)
 IMPEDANCE = Vec((Num(0.0, 1.0, lo_open=True, hi_open=True),
                  Num(0.0, 1.0, lo_open=True, hi_open=True), Num(0.0, 0.1, "m", lo_open=True)))
-ROLLER_DAMPING = Num(0.0, MAX_ROLLER_DAMPING, "N m s/rad",
+ROLLER_DAMPING = Num(0.0, 1.0, "N m s/rad",
                      "give the roller's axle friction in N m s/rad, e.g. 1e-5")
 
 
@@ -144,25 +134,17 @@ class ContactSection(Table):
         None, description="with mjcf: its chassis body (default: the body of its free joint)")
 
 
-def parse_contact(section: ContactSection, n_wheels: int, source: str) -> ContactParams:
+def parse_contact(section: ContactSection, source: str) -> ContactParams:
     """The :class:`ContactParams` of a validated section (``mjcf`` relative to ``source``)."""
     kw = section.model_dump(exclude_unset=True)
-    if "rollers" in kw:
-        raw = kw["rollers"]
-        if isinstance(raw, tuple) and len(raw) != n_wheels:
-            raise ModelError(f"{source}: field 'contact.rollers': must be one number or "
-                             f"{n_wheels} numbers (one per wheel), got {len(raw)}")
-        kw["rollers"] = raw if isinstance(raw, tuple) else (raw,)
+    if isinstance(kw.get("rollers"), int):
+        kw["rollers"] = (kw["rollers"],)
     if "mjcf" in kw:
         path = Path(source).parent / kw["mjcf"]
         if not path.is_file():
             raise ModelError(f"{source}: field 'contact.mjcf': file {str(path)!r} not found "
                              "(give the path of your MJCF file relative to the model file)")
         kw["mjcf"] = path
-    if "wheel_joints" in kw and len(kw["wheel_joints"]) != n_wheels:
-        raise ModelError(f"{source}: field 'contact.wheel_joints': names "
-                         f"{len(kw['wheel_joints'])} joints, the model has {n_wheels} [[wheel]] "
-                         "tables (name one hinge joint per wheel, in order)")
     try:
         return ContactParams(**kw)
     except ModelError as exc:

@@ -28,13 +28,9 @@ __all__ = [
     "LowLevelParams",
     "parse_dynamics",
     "DynamicsSection",
-    "SECTION",
     "GRAVITY",
     "RANGES",
 ]
-
-SECTION = "dynamics"
-"""Name of the model-file section."""
 
 GRAVITY = 9.81
 """Standard gravity [m/s^2]."""

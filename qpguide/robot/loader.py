@@ -153,5 +153,5 @@ def parse_robot(data: dict[str, Any], source: str, *, analysis_only: bool = Fals
         source=source,
         analysis_only=analysis_only,
         dynamics=None if f.dynamics is None else parse_dynamics(f.dynamics, n, source),
-        contact=None if f.contact is None else parse_contact(f.contact, n, source),
+        contact=None if f.contact is None else parse_contact(f.contact, source),
     )

@@ -70,7 +70,6 @@ __all__ = [
     "parse_study",
     "MAX_STEPS",
     "RANGES",
-    "PLANT_OPTION_RANGES",
     "CONTROLLER_BOOLEANS",
 ]
 
@@ -243,14 +242,6 @@ class PlantTable(Table):
         None, description="fraction of the way the estimate moves to a camera fix")
     lowlevel_options: Annotated[dict[str, Any] | None, FreeTable(bools=LOWLEVEL_BOOLEANS)] = \
         Field(None, description="options of the low-level loop (checked by it)")
-
-
-PLANT_OPTION_RANGES: dict[str, Check] = {
-    k: next(m for m in f.metadata if isinstance(m, Check))
-    for k, f in PlantTable.model_fields.items()
-    if k not in ("plant", "lowlevel", "name", "controllers", "lowlevel_options")}
-"""Plant options checked at the study file (the plants check them again): ``option ->
-check``; other options are checked by the plant."""
 
 
 class GainsTable(Table):
