@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from hypothesis import assume
@@ -22,20 +23,29 @@ PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 
 
 def study_preamble(name: str, description: str = "", duration: float = 1.0, dt: float = 0.02,
-                   priorities: tuple[str, ...] = ("position",)) -> str:
-    """The top of a test study file on the Volksbot: name, robot, duration, step, priorities."""
-    prios = ", ".join(f'"{p}"' for p in priorities)
+                   priorities: tuple[str, ...] | None = ("position",),
+                   robot: str | Path = MODELS / "volksbot.toml") -> str:
+    """The top of a test study file: name, robot (the Volksbot), duration, step, priorities
+    (``None``: the default, both)."""
+    prios = ", ".join(f'"{p}"' for p in priorities or ())
     return f"""
 name = "{name}"
 description = "{description}"
-robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
+robots = ["{Path(robot).as_posix()}"]
 duration = {duration}
 dt = {dt}
-priorities = [{prios}]
-"""
+""" + ("" if priorities is None else f"priorities = [{prios}]\n")
 
 
-_CIRCLE_FROM_PAPER_START = """[[reference]]
+def laws(*names: str) -> str:
+    """A ``[[controller]]`` table for each law of ``names``."""
+    return "".join(f'[[controller]]\nname = "{n}"\n' for n in names)
+
+
+TOLERANCES = "[tolerances]\nposition = 0.02\nheading = 0.02\n"
+"""Position and heading tolerances of 2 cm and 0.02 rad."""
+
+PAPER_CIRCLE = """[[reference]]
 name = "circle"
 type = "circle"
 radius = 1.0
@@ -44,21 +54,39 @@ speed = 0.2
 name = "paper"
 pose = [-1.0, -1.0, 90.0]
 """
+"""The paper's circle (1 m at 0.2 m/s) and its start, ``[[initial]] paper``."""
+
+
+def random_initial(count: int, seed: int, position_error: tuple[float, float] = (0.5, 1.5),
+                   heading_error_deg: tuple[float, float] = (20.0, 120.0)) -> str:
+    """A ``[random_initial]`` table."""
+    return (f"[random_initial]\ncount = {count}\nseed = {seed}\n"
+            f"position_error = {list(position_error)}\n"
+            f"heading_error_deg = {list(heading_error_deg)}\n")
 
 
 def four_run_study(name: str, description: str) -> str:
     """A study file of four short kinematic runs: clip and sigma (position priority) on the
     paper's circle, from the paper's start and from a start near the path."""
-    return (study_preamble(name, description) + '[[controller]]\nname = "clip"\n'
-            '[[controller]]\nname = "sigma"\n' + _CIRCLE_FROM_PAPER_START
+    return (study_preamble(name, description) + laws("clip", "sigma") + PAPER_CIRCLE
             + '[[initial]]\nname = "near"\npose = [1.0, 0.1, 0.0]\n')
 
 
 def one_run_study(name: str, description: str) -> str:
     """A study file of one short kinematic run: sigma (position priority) on the paper's
     circle from the paper's start."""
-    return (study_preamble(name, description) + '[[controller]]\nname = "sigma"\n'
-            + _CIRCLE_FROM_PAPER_START)
+    return study_preamble(name, description) + laws("sigma") + PAPER_CIRCLE
+
+
+WriteStudy = Callable[..., Path]
+"""``write(text, name="study.toml") -> Path``: the ``study_file`` fixture of ``conftest.py``."""
+
+
+def write_study(folder: Path, text: str, name: str = "study.toml") -> Path:
+    """``folder/name``: the study file ``text``."""
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
 
 
 def finished_results(folder: Path, study_text: str) -> Path:
@@ -67,9 +95,7 @@ def finished_results(folder: Path, study_text: str) -> Path:
     from qpguide.studies.runner import run_study
     from qpguide.studies.schema import load_study
 
-    study = folder / "study.toml"
-    study.write_text(study_text, encoding="utf-8")
-    run_study(load_study(study), folder / "results", progress=False)
+    run_study(load_study(write_study(folder, study_text)), folder / "results", progress=False)
     return folder / "results"
 
 

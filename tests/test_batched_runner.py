@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from factories import MODELS, study_preamble
 
 import qpguide.studies.execute as execute_mod
 from qpguide.errors import StudyError
@@ -21,40 +20,19 @@ from qpguide.studies.execute import MIN_BATCH, plan_work
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
+from tests.factories import MODELS, PAPER_CIRCLE, laws, random_initial, study_preamble, write_study
 
 STARTS = 2 * MIN_BATCH + 3
 
 
 def _study(tmp_path: Path, series: str = "full", name: str = "batched",
            dt: float = 0.02) -> Path:
-    text = study_preamble(name, duration=2.0, dt=dt, priorities=("position", "heading")) + f"""
-[storage]
-series = "{series}"
-[[controller]]
-name = "sigma"
-[[controller]]
-name = "exact"
-label = "exact_c1"
-options = {{ c1 = 0.8 }}
-[[controller]]
-name = "lexqp"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-[random_initial]
-count = {STARTS}
-seed = 3
-position_error = [0.5, 2.0]
-heading_error_deg = [0.0, 180.0]
-"""
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return path
+    text = (study_preamble(name, duration=2.0, dt=dt, priorities=("position", "heading"))
+            + f'[storage]\nseries = "{series}"\n' + laws("sigma")
+            + '[[controller]]\nname = "exact"\nlabel = "exact_c1"\noptions = { c1 = 0.8 }\n'
+            + laws("lexqp") + PAPER_CIRCLE
+            + random_initial(STARTS, 3, (0.5, 2.0), (0.0, 180.0)))
+    return write_study(tmp_path, text, f"{name}.toml")
 
 
 def _rows(folder: Path) -> dict[str, dict[str, str]]:

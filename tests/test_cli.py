@@ -17,32 +17,14 @@ import pytest
 
 from qpguide.cli import main
 from qpguide.results.table import read_csv
+from tests.factories import MODELS, PAPER_CIRCLE, ROOT, TOLERANCES, laws, study_preamble
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
 
-STUDY = """
-name = "cli_tiny"
-description = "a tiny study through the command line"
-robots = ["{robot}"]
-duration = 12.0
-dt = 0.02
-[tolerances]
-position = 0.02
-heading = 0.02
-[[controller]]
-name = "clip"
-[[controller]]
-name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-"""
+def cli_study(robot: str | Path) -> str:
+    """Two laws on the paper's circle from its start, 12 s, through the command line."""
+    return (study_preamble("cli_tiny", "a tiny study through the command line", duration=12.0,
+                           priorities=None, robot=robot)
+            + TOLERANCES + laws("clip", "sigma") + PAPER_CIRCLE)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +36,7 @@ def ran(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     studies = tmp / "studies"
     studies.mkdir()
     # a path relative to the study file
-    (studies / "cli_tiny.toml").write_text(STUDY.format(robot="../models/volksbot.toml"))
+    (studies / "cli_tiny.toml").write_text(cli_study("../models/volksbot.toml"))
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main(["run", str(studies / "cli_tiny.toml"), "-o", str(tmp / "results"),
@@ -152,7 +134,7 @@ def test_second_run_reuses_everything(ran: tuple[Path, str],
 def test_malformed_study_files_exit_2_with_file_and_field(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: tuple[str, str],
         expected: str) -> None:
-    text = STUDY.format(robot=MODELS / "volksbot.toml").replace(*edit)
+    text = cli_study(MODELS / "volksbot.toml").replace(*edit)
     path = tmp_path / "broken.toml"
     path.write_text(text)
     assert main(["run", str(path), "-o", str(tmp_path / "r"), "--quiet"]) == 2
@@ -221,7 +203,7 @@ def test_progress_lines_when_stderr_is_not_a_terminal(
 
     monkeypatch.setattr(runner, "PROGRESS_INTERVAL", 0.05)
     path = tmp_path / "p.toml"
-    path.write_text(STUDY.format(robot=MODELS / "volksbot.toml").replace(
+    path.write_text(cli_study(MODELS / "volksbot.toml").replace(
         "dt = 0.02", "dt = 0.005"))
     assert main(["run", str(path), "-o", str(tmp_path / "r"), "--no-report",
                  "--jobs", "1"]) == 0
@@ -284,7 +266,7 @@ def _alive(pid: int) -> bool:
 def test_a_killed_run_leaves_no_worker_processes(tmp_path: Path) -> None:
     # runs of a few seconds each, so a worker is mid-run when its parent is killed
     path = tmp_path / "long.toml"
-    path.write_text(STUDY.format(robot=MODELS / "volksbot.toml").replace(
+    path.write_text(cli_study(MODELS / "volksbot.toml").replace(
         "duration = 12.0", "duration = 300.0").replace("dt = 0.02", "dt = 0.002"))
     proc = subprocess.Popen([sys.executable, "-m", "qpguide", "run", str(path), "-o",
                              str(tmp_path / "r"), "--jobs", "2", "--no-report", "--quiet"],

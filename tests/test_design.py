@@ -18,7 +18,7 @@ import pytest
 from qpguide.design import InfeasibleDesignError, tune
 from qpguide.design.result import in_bounds
 from qpguide.studies.schema import load_study
-from tests.factories import MODELS
+from tests.factories import laws, study_preamble
 
 DT = 0.1
 E0 = (0.02, 0.015)  # initial position errors of the two scenarios [m]
@@ -26,16 +26,7 @@ E0 = (0.02, 0.015)  # initial position errors of the two scenarios [m]
 
 def study_text(design: str, name: str = "deadbeat") -> str:
     """Two kinematic runs of sigma at a constant reference, plus ``design``."""
-    return f"""
-name = "{name}"
-robots = ["{(MODELS / 'volksbot.toml').as_posix()}"]
-duration = 2.0
-dt = {DT}
-priorities = ["position"]
-[[controller]]
-name = "sigma"
-[[controller]]
-name = "exact"
+    return (study_preamble(name, duration=2.0, dt=DT) + laws("sigma", "exact") + f"""
 [[reference]]
 name = "still"
 type = "constant_pose"
@@ -46,7 +37,7 @@ pose = [{E0[0]}, 0.0, 0.0]
 name = "y"
 pose = [0.0, -{E0[1]}, 0.0]
 {design}
-"""
+""")
 
 
 DESIGN = """

@@ -15,41 +15,19 @@ from qpguide.reporting import tables as tb
 from qpguide.reporting import write_report
 from qpguide.reporting.findings import findings
 from qpguide.results.table import read_csv
-from tests.factories import finished_results
+from tests.factories import (
+    PAPER_CIRCLE,
+    ROOT,
+    TOLERANCES,
+    finished_results,
+    laws,
+    random_initial,
+    study_preamble,
+)
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
-
-STUDY = f"""
-name = "report_study"
-description = "paper scenario, short: sigma against scale and exact"
-robots = ["{MODELS / 'volksbot.toml'}"]
-duration = 20.0
-dt = 0.02
-priorities = ["position", "heading"]
-[tolerances]
-position = 0.02
-heading = 0.02
-[[controller]]
-name = "scale"
-[[controller]]
-name = "sigma"
-[[controller]]
-name = "exact"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-[random_initial]
-count = 3
-seed = 7
-position_error = [0.5, 1.5]
-heading_error_deg = [20.0, 120.0]
-"""
+STUDY = (study_preamble("report_study", "paper scenario, short: sigma against scale and exact",
+                        duration=20.0, priorities=("position", "heading"))
+         + TOLERANCES + laws("scale", "sigma", "exact") + PAPER_CIRCLE + random_initial(3, 7))
 
 
 @pytest.fixture(scope="module")

@@ -23,15 +23,10 @@ from qpguide.reporting.pages import page_tasks, report_pages
 from qpguide.reporting.pdf import share_tasks
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, log_axis, power_label
-from tests.factories import finished_results, four_run_study
+from tests.factories import finished_results, four_run_study, random_initial
 
-STUDY = four_run_study("parallel_report", "clip and sigma, two named starts, two random") + """
-[random_initial]
-count = 3
-seed = 5
-position_error = [0.5, 1.5]
-heading_error_deg = [20.0, 120.0]
-"""
+STUDY = (four_run_study("parallel_report", "clip and sigma, two named starts, two random")
+         + random_initial(3, 5))
 
 
 @pytest.fixture(scope="module")

@@ -24,50 +24,27 @@ from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
 from qpguide.studies.storage import ResultsFolder
+from tests.factories import (
+    MODELS,
+    PAPER_CIRCLE,
+    ROOT,
+    STUDIES,
+    WriteStudy,
+    laws,
+    random_initial,
+    study_preamble,
+    write_study,
+)
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
-STUDIES = ROOT / "studies"
-
-TINY = f"""
-name = "tiny"
-description = "two laws, both priorities, a named and two random initial conditions"
-robots = ["{MODELS / 'volksbot.toml'}"]
-duration = 4.0
-dt = 0.02
-priorities = ["position", "heading"]
-plants = ["kinematic"]
-[gains]
-kr = 2.0
-kphi = 2.0
-[tolerances]
-position = 0.05
-heading = 0.05
-[[controller]]
-name = "clip"
-[[controller]]
-name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-heading_deg = 0.0
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-[random_initial]
-count = 2
-seed = 3
-position_error = [0.5, 1.0]
-heading_error_deg = [10.0, 90.0]
-"""
+TINY = (study_preamble("tiny", "two laws, both priorities, a named and two random initial "
+                      "conditions", duration=4.0, priorities=("position", "heading"))
+        + 'plants = ["kinematic"]\n[gains]\nkr = 2.0\nkphi = 2.0\n'
+        + "[tolerances]\nposition = 0.05\nheading = 0.05\n" + laws("clip", "sigma")
+        + PAPER_CIRCLE + random_initial(2, 3, (0.5, 1.0), (10.0, 90.0)))
 
 
-def write_study(tmp: Path, text: str = TINY, name: str = "tiny.toml") -> Path:
-    p = tmp / name
-    p.write_text(text, encoding="utf-8")
-    return p
+def write_tiny(tmp: Path, text: str = TINY, name: str = "tiny.toml") -> Path:
+    return write_study(tmp, text, name)
 
 
 def comparable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -81,84 +58,84 @@ def comparable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 # ---------------------------------------------------------------- schema: clear errors
 
-def _error(tmp: Path, text: str) -> str:
+def _error(study_file: WriteStudy, text: str) -> str:
     with pytest.raises(StudyError) as exc:
-        load_study(write_study(tmp, text, "bad.toml"))
+        load_study(study_file(text, "bad.toml"))
     msg = str(exc.value)
     assert "bad.toml" in msg
     return msg
 
 
-def test_unknown_key_is_refused_with_field_and_allowed_keys(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("duration = 4.0", "duration = 4.0\ndurration = 3.0"))
+def test_unknown_key_is_refused_with_field_and_allowed_keys(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("duration = 4.0", "duration = 4.0\ndurration = 3.0"))
     assert "field 'durration'" in msg and "unknown key" in msg and "duration" in msg
 
 
-def test_unknown_key_in_a_controller_table(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace('name = "sigma"', 'name = "sigma"\noptoins = {}'))
+def test_unknown_key_in_a_controller_table(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace('name = "sigma"', 'name = "sigma"\noptoins = {}'))
     assert "field 'controller[1].optoins'" in msg
 
 
-def test_unknown_reference_parameter(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("radius = 1.0", "radius = 1.0\nsize = 2.0"))
+def test_unknown_reference_parameter(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("radius = 1.0", "radius = 1.0\nsize = 2.0"))
     assert "field 'reference[0].size'" in msg and "radius" in msg
 
 
-def test_missing_key(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("duration = 4.0\n", ""))
+def test_missing_key(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("duration = 4.0\n", ""))
     assert "field 'duration': is missing" in msg
 
 
-def test_wrong_type(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("duration = 4.0", 'duration = "4 s"'))
+def test_wrong_type(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("duration = 4.0", 'duration = "4 s"'))
     assert "field 'duration'" in msg and "must be a number" in msg
 
 
-def test_unknown_controller_lists_the_available_ones(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace('name = "clip"', 'name = "sigmma"'))
+def test_unknown_controller_lists_the_available_ones(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace('name = "clip"', 'name = "sigmma"'))
     assert "field 'controller[0].name'" in msg and "sigmma" in msg
     for name in qpguide.available_controllers():
         assert name in msg
 
 
-def test_unknown_reference_type(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace('type = "circle"', 'type = "spiral"'))
+def test_unknown_reference_type(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace('type = "circle"', 'type = "spiral"'))
     assert "field 'reference[0].type'" in msg and "lemniscate" in msg
 
 
-def test_bad_robot_path(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace(str(MODELS / "volksbot.toml"), "nowhere/robot.toml"))
+def test_bad_robot_path(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace(str(MODELS / "volksbot.toml"), "nowhere/robot.toml"))
     assert "field 'robots[0]'" in msg and "not found" in msg and "relative to the study" in msg
 
 
-def test_duration_not_a_multiple_of_dt(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("dt = 0.02", "dt = 0.03"))
+def test_duration_not_a_multiple_of_dt(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("dt = 0.02", "dt = 0.03"))
     assert "field 'dt'" in msg
 
 
-def test_non_positive_definite_gain(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace("kr = 2.0", "kr = [[1.0, 2.0], [2.0, 1.0]]"))
+def test_non_positive_definite_gain(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace("kr = 2.0", "kr = [[1.0, 2.0], [2.0, 1.0]]"))
     assert "field 'gains.kr'" in msg and "positive definite" in msg
 
 
-def test_duplicate_labels_and_bad_ranges(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace('name = "clip"', 'name = "sigma"'))
+def test_duplicate_labels_and_bad_ranges(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace('name = "clip"', 'name = "sigma"'))
     assert "duplicate" in msg and "controller[1]" in msg
-    msg = _error(tmp_path, TINY.replace("position_error = [0.5, 1.0]",
+    msg = _error(study_file, TINY.replace("position_error = [0.5, 1.0]",
                                         "position_error = [1.0, 0.5]"))
     assert "field 'random_initial.position_error'" in msg
 
 
-def test_unknown_plant_and_priority(tmp_path: Path) -> None:
-    msg = _error(tmp_path, TINY.replace('plants = ["kinematic"]', 'plants = ["kinematik"]'))
+def test_unknown_plant_and_priority(study_file: WriteStudy) -> None:
+    msg = _error(study_file, TINY.replace('plants = ["kinematic"]', 'plants = ["kinematik"]'))
     assert "field 'plants[0]'" in msg and "kinematic" in msg
-    msg = _error(tmp_path, TINY.replace('priorities = ["position", "heading"]',
+    msg = _error(study_file, TINY.replace('priorities = ["position", "heading"]',
                                         'priorities = ["speed"]'))
     assert "field 'priorities'" in msg
 
 
 def test_unknown_controller_option_fails_before_the_runs(tmp_path: Path) -> None:
-    study = load_study(write_study(tmp_path, TINY.replace(
+    study = load_study(write_tiny(tmp_path, TINY.replace(
         'name = "sigma"', 'name = "sigma"\noptions = { c_1 = 0.5 }')))
     with pytest.raises(StudyError) as exc:
         run_study(study, tmp_path / "out", progress=False)
@@ -172,7 +149,7 @@ def test_unknown_controller_option_fails_before_the_runs(tmp_path: Path) -> None
 ])
 def test_bad_plant_options_fail_before_the_runs(tmp_path: Path, plant: str,
                                                 expected: str) -> None:
-    study = load_study(write_study(tmp_path, TINY.replace('plants = ["kinematic"]',
+    study = load_study(write_tiny(tmp_path, TINY.replace('plants = ["kinematic"]',
                                                           f"plants = [{plant}]")))
     with pytest.raises(StudyError) as exc:
         run_study(study, tmp_path / "out", progress=False)
@@ -202,14 +179,14 @@ def test_robot_tables_label_and_override_the_model_file(tmp_path: Path) -> None:
     "{vb}",
     {{ file = "{vb}", name = "volksbot_mu03", set = {{ "dynamics.mu" = 0.3 }} }},
 ]""")
-    study = load_study(write_study(tmp_path, text))
+    study = load_study(write_tiny(tmp_path, text))
     assert [r.name for r in study.robots] == ["volksbot", "volksbot_mu03"]
     runs = expand(study)
     by_robot = {r.robot: r for r in runs}
     assert execute_mod.run_robot(by_robot["volksbot_mu03"]).require_dynamics().mu == 0.3
     assert execute_mod.run_robot(by_robot["volksbot"]).require_dynamics().mu != 0.3
     # the override is part of the run's identity: changing it reruns the run
-    changed = expand(load_study(write_study(tmp_path, text.replace("0.3", "0.4"))))
+    changed = expand(load_study(write_tiny(tmp_path, text.replace("0.3", "0.4"))))
     fp = {r.run_id: r.fingerprint() for r in runs}
     assert all(fp[r.run_id] != r.fingerprint() for r in changed if r.robot == "volksbot_mu03")
     assert all(fp[r.run_id] == r.fingerprint() for r in changed if r.robot == "volksbot")
@@ -220,10 +197,10 @@ def test_robot_tables_label_and_override_the_model_file(tmp_path: Path) -> None:
     ('{ file = "VB", set = 0.3 }', "robots[0].set", "table of dotted keys"),
     ('{ file = "VB", nmae = "x" }', "robots[0].nmae", "unknown key"),
 ])
-def test_bad_robot_tables_name_the_field(tmp_path: Path, entry: str, field: str,
+def test_bad_robot_tables_name_the_field(study_file: WriteStudy, entry: str, field: str,
                                          words: str) -> None:
     vb = MODELS / "volksbot.toml"
-    msg = _error(tmp_path, TINY.replace(f'robots = ["{vb}"]',
+    msg = _error(study_file, TINY.replace(f'robots = ["{vb}"]',
                                         f"robots = [{entry.replace('VB', str(vb))}]"))
     assert f"field '{field}'" in msg and words in msg
 
@@ -247,7 +224,7 @@ def test_a_users_mjcf_is_part_of_the_fingerprint_and_of_the_results_folder(
                      'plants = [{ plant = "mujoco", lowlevel = "pid" }]')
             .replace("duration = 4.0", "duration = 0.2"))
     text = text[:text.index("[random_initial]")]
-    study = load_study(write_study(tmp_path, text))
+    study = load_study(write_tiny(tmp_path, text))
     runs = expand(study)
     assert runs and all(r.robot_assets == (str(tmp_path / "mine.xml"),) for r in runs)
     before = {r.run_id: r.fingerprint() for r in runs}
@@ -274,28 +251,29 @@ def test_runs_record_their_low_level_loop(tmp_path: Path) -> None:
     { plant = "dynamic" },
     { plant = "dynamic", lowlevel = "computed_torque" },
 ]""")
-    runs = expand(load_study(write_study(tmp_path, text)))
+    runs = expand(load_study(write_tiny(tmp_path, text)))
     assert {r.plant.name: r.axes["lowlevel"] for r in runs} == {
         "kinematic": "", "dynamic": "pid", "dynamic_computed_torque": "computed_torque"}
 
 
-def test_a_plant_can_run_a_subset_of_the_controllers(tmp_path: Path) -> None:
+def test_a_plant_can_run_a_subset_of_the_controllers(tmp_path: Path,
+                                                    study_file: WriteStudy) -> None:
     text = TINY.replace('plants = ["kinematic"]', """plants = [
     "kinematic",
     { plant = "dynamic", lowlevel = "pid", controllers = ["sigma"] },
 ]""")
-    runs = expand(load_study(write_study(tmp_path, text)))
+    runs = expand(load_study(write_tiny(tmp_path, text)))
     on_dynamic = {r.controller.label for r in runs if r.plant.name == "dynamic_pid"}
     on_kinematic = {r.controller.label for r in runs if r.plant.name == "kinematic"}
     assert on_dynamic == {"sigma"} and on_kinematic == {"clip", "sigma"}
-    msg = _error(tmp_path, text.replace('controllers = ["sigma"]', 'controllers = ["sigmaa"]'))
+    msg = _error(study_file, text.replace('controllers = ["sigma"]', 'controllers = ["sigmaa"]'))
     assert "field 'plants[1].controllers[0]'" in msg and "sigmaa" in msg and "clip" in msg
 
 
 # ---------------------------------------------------------------- expansion
 
 def test_expansion_is_the_product_and_baselines_run_once(tmp_path: Path) -> None:
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     runs = expand(study)
     # 3 initial conditions x (clip once + sigma twice)
     assert len(runs) == 3 * (1 + 2)
@@ -305,11 +283,11 @@ def test_expansion_is_the_product_and_baselines_run_once(tmp_path: Path) -> None
 
 
 def test_run_ids_do_not_depend_on_the_order_in_the_file(tmp_path: Path) -> None:
-    a = load_study(write_study(tmp_path))
+    a = load_study(write_tiny(tmp_path))
     swapped = TINY.replace('[[controller]]\nname = "clip"\n[[controller]]\nname = "sigma"',
                            '[[controller]]\nname = "sigma"\n[[controller]]\nname = "clip"')
     assert swapped != TINY
-    b = load_study(write_study(tmp_path, swapped, "swapped.toml"))
+    b = load_study(write_tiny(tmp_path, swapped, "swapped.toml"))
     fa = {r.run_id: r.fingerprint() for r in expand(a)}
     fb = {r.run_id: r.fingerprint() for r in expand(b)}
     assert fa == fb
@@ -317,7 +295,7 @@ def test_run_ids_do_not_depend_on_the_order_in_the_file(tmp_path: Path) -> None:
 
 def test_random_initial_conditions_are_seeded_errors_about_the_reference(
         tmp_path: Path) -> None:
-    study = load_study(write_study(tmp_path, TINY.replace("count = 2", "count = 50")))
+    study = load_study(write_tiny(tmp_path, TINY.replace("count = 2", "count = 50")))
     ri = study.random_initial
     assert ri is not None
     ref = study.references[0]
@@ -340,7 +318,7 @@ def test_random_initial_conditions_are_seeded_errors_about_the_reference(
 @pytest.fixture(scope="module")
 def serial_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict[str, Any]]]:
     tmp = tmp_path_factory.mktemp("serial")
-    study = load_study(write_study(tmp))
+    study = load_study(write_tiny(tmp))
     outcome = run_study(study, tmp / "out", progress=False)
     assert outcome.executed == 9 and outcome.failed == 0
     return tmp / "out", outcome.rows
@@ -386,7 +364,7 @@ def test_metrics_table_matches_compute_metrics_and_round_trips(
 
 def test_a_run_that_raises_is_recorded_and_the_study_goes_on(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     real = execute_mod.simulate
     target = "volksbot.circle.random001.kinematic.sigma.position"
 
@@ -414,7 +392,7 @@ def test_a_run_that_raises_is_recorded_and_the_study_goes_on(
 
 def test_interrupted_study_resumes_without_redoing_finished_runs(
         tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     stored: list[str] = []
 
     def interrupt(outcome: Any) -> None:
@@ -442,7 +420,7 @@ def test_killed_study_resumes(tmp_path: Path) -> None:
     """SIGKILL right after the second run is stored (the process kills itself from the
     runner's outcome hook, so where it dies does not depend on timing): a rerun reuses
     the two runs byte for byte and computes the other seven."""
-    path = write_study(tmp_path)
+    path = write_tiny(tmp_path)
     out = tmp_path / "out"
     script = (
         "import os, signal, sys\n"
@@ -469,20 +447,20 @@ def test_killed_study_resumes(tmp_path: Path) -> None:
 
 
 def test_changing_the_study_reruns_only_what_changed(tmp_path: Path) -> None:
-    path = write_study(tmp_path)
+    path = write_tiny(tmp_path)
     run_study(load_study(path), tmp_path / "out", progress=False)
     changed = TINY.replace('[[controller]]\nname = "clip"',
                            '[[controller]]\nname = "clip"\n[[controller]]\nname = "scale"')
-    outcome = run_study(load_study(write_study(tmp_path, changed)), tmp_path / "out",
+    outcome = run_study(load_study(write_tiny(tmp_path, changed)), tmp_path / "out",
                         progress=False)
     assert (outcome.executed, outcome.skipped) == (3, 9)
-    outcome = run_study(load_study(write_study(tmp_path, changed.replace(
+    outcome = run_study(load_study(write_tiny(tmp_path, changed.replace(
         "heading = 0.05", "heading = 0.02"))), tmp_path / "out", progress=False)
     assert outcome.executed == 12  # tolerances change every run's metrics
 
 
 def test_one_writer_per_results_folder(tmp_path: Path) -> None:
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     with ResultsFolder(tmp_path / "out").lock():
         with pytest.raises(StudyError, match="another 'qpguide run' or 'qpguide tune' is writing"):
             run_study(study, tmp_path / "out", progress=False)
@@ -491,7 +469,7 @@ def test_one_writer_per_results_folder(tmp_path: Path) -> None:
 
 def test_process_pool_gives_the_serial_metrics(
         tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     outcome = run_study(study, tmp_path / "out", jobs=2, executor="process", progress=False)
     assert comparable(outcome.rows) == comparable(serial_run[1])
     for r in serial_run[1]:
@@ -504,7 +482,7 @@ def test_process_pool_gives_the_serial_metrics(
 def test_dask_local_cluster_gives_the_serial_metrics(
         tmp_path: Path, serial_run: tuple[Path, list[dict[str, Any]]]) -> None:
     distributed = pytest.importorskip("distributed")
-    study = load_study(write_study(tmp_path))
+    study = load_study(write_tiny(tmp_path))
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         outcome = run_study(study, tmp_path / "out", executor="dask",
@@ -513,7 +491,7 @@ def test_dask_local_cluster_gives_the_serial_metrics(
 
 
 def test_infeasible_reference_is_warned_about_and_recorded(tmp_path: Path) -> None:
-    study = load_study(write_study(tmp_path, TINY.replace("speed = 0.2", "speed = 0.3")))
+    study = load_study(write_tiny(tmp_path, TINY.replace("speed = 0.2", "speed = 0.3")))
     with pytest.warns(UserWarning, match=r"eqs. \(36\)-\(37\)"):
         outcome = run_study(replace(study, random_initial=None), tmp_path / "out",
                             progress=False)
