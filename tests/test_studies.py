@@ -66,72 +66,34 @@ def _error(study_file: WriteStudy, text: str) -> str:
     return msg
 
 
-def test_unknown_key_is_refused_with_field_and_allowed_keys(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("duration = 4.0", "duration = 4.0\ndurration = 3.0"))
-    assert "field 'durration'" in msg and "unknown key" in msg and "duration" in msg
+VB = str(MODELS / "volksbot.toml")
 
 
-def test_unknown_key_in_a_controller_table(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace('name = "sigma"', 'name = "sigma"\noptoins = {}'))
-    assert "field 'controller[1].optoins'" in msg
-
-
-def test_unknown_reference_parameter(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("radius = 1.0", "radius = 1.0\nsize = 2.0"))
-    assert "field 'reference[0].size'" in msg and "radius" in msg
-
-
-def test_missing_key(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("duration = 4.0\n", ""))
-    assert "field 'duration': is missing" in msg
-
-
-def test_wrong_type(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("duration = 4.0", 'duration = "4 s"'))
-    assert "field 'duration'" in msg and "must be a number" in msg
-
-
-def test_unknown_controller_lists_the_available_ones(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace('name = "clip"', 'name = "sigmma"'))
-    assert "field 'controller[0].name'" in msg and "sigmma" in msg
-    for name in qpguide.available_controllers():
-        assert name in msg
-
-
-def test_unknown_reference_type(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace('type = "circle"', 'type = "spiral"'))
-    assert "field 'reference[0].type'" in msg and "lemniscate" in msg
-
-
-def test_bad_robot_path(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace(str(MODELS / "volksbot.toml"), "nowhere/robot.toml"))
-    assert "field 'robots[0]'" in msg and "not found" in msg and "relative to the study" in msg
-
-
-def test_duration_not_a_multiple_of_dt(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("dt = 0.02", "dt = 0.03"))
-    assert "field 'dt'" in msg
-
-
-def test_non_positive_definite_gain(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace("kr = 2.0", "kr = [[1.0, 2.0], [2.0, 1.0]]"))
-    assert "field 'gains.kr'" in msg and "positive definite" in msg
-
-
-def test_duplicate_labels_and_bad_ranges(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace('name = "clip"', 'name = "sigma"'))
-    assert "duplicate" in msg and "controller[1]" in msg
-    msg = _error(study_file, TINY.replace("position_error = [0.5, 1.0]",
-                                        "position_error = [1.0, 0.5]"))
-    assert "field 'random_initial.position_error'" in msg
-
-
-def test_unknown_plant_and_priority(study_file: WriteStudy) -> None:
-    msg = _error(study_file, TINY.replace('plants = ["kinematic"]', 'plants = ["kinematik"]'))
-    assert "field 'plants[0]'" in msg and "kinematic" in msg
-    msg = _error(study_file, TINY.replace('priorities = ["position", "heading"]',
-                                        'priorities = ["speed"]'))
-    assert "field 'priorities'" in msg
+@pytest.mark.parametrize(("old", "new", "needles"), [
+    ("duration = 4.0", "duration = 4.0\ndurration = 3.0",
+     ["field 'durration'", "unknown key", "duration"]),
+    ('name = "sigma"', 'name = "sigma"\noptoins = {}', ["field 'controller[1].optoins'"]),
+    ("radius = 1.0", "radius = 1.0\nsize = 2.0", ["field 'reference[0].size'", "radius"]),
+    ("duration = 4.0\n", "", ["field 'duration': is missing"]),
+    ("duration = 4.0", 'duration = "4 s"', ["field 'duration'", "must be a number"]),
+    ('name = "clip"', 'name = "sigmma"',
+     ["field 'controller[0].name'", "sigmma", *qpguide.available_controllers()]),
+    ('type = "circle"', 'type = "spiral"', ["field 'reference[0].type'", "lemniscate"]),
+    (VB, "nowhere/robot.toml", ["field 'robots[0]'", "not found", "relative to the study"]),
+    ("dt = 0.02", "dt = 0.03", ["field 'dt'"]),
+    ("kr = 2.0", "kr = [[1.0, 2.0], [2.0, 1.0]]", ["field 'gains.kr'", "positive definite"]),
+    ('name = "clip"', 'name = "sigma"', ["duplicate", "controller[1]"]),
+    ("position_error = [0.5, 1.0]", "position_error = [1.0, 0.5]",
+     ["field 'random_initial.position_error'"]),
+    ('plants = ["kinematic"]', 'plants = ["kinematik"]', ["field 'plants[0]'", "kinematic"]),
+    ('priorities = ["position", "heading"]', 'priorities = ["speed"]', ["field 'priorities'"]),
+])
+def test_a_bad_value_is_refused_naming_the_field(study_file: WriteStudy, old: str, new: str,
+                                                 needles: list[str]) -> None:
+    assert TINY.count(old) == 1
+    msg = _error(study_file, TINY.replace(old, new))
+    for needle in needles:
+        assert needle in msg, (needle, msg)
 
 
 def test_unknown_controller_option_fails_before_the_runs(tmp_path: Path) -> None:
