@@ -348,23 +348,9 @@ class DynamicsSection(Table):
 
 
 def parse_dynamics(section: DynamicsSection, n_wheels: int, source: str) -> DynamicsParams:
-    """The :class:`DynamicsParams` of a validated ``[dynamics]`` section.
-
-    Parameters
-    ----------
-    section : DynamicsSection
-        The validated table.
-    n_wheels : int
-        Number of ``[[wheel]]`` tables: the length of per-wheel arrays.
-    source : str
-        The model file, first word of every message.
-
-    Raises
-    ------
-    ModelError
-        A per-wheel array of another length, or values that disagree
-        (inductances zero and non-zero), naming the file and the field.
-    """
+    """The :class:`DynamicsParams` of a validated section for ``n_wheels`` wheels, or a
+    ``ModelError`` naming ``source`` and the field (a per-wheel array of another length,
+    inductances zero and non-zero)."""
     n = n_wheels
 
     def arr(group: str, key: str, v: Any) -> Array:
