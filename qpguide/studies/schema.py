@@ -398,10 +398,11 @@ class Samples(ReferenceTable):
     def build(self, robot: Robot | None) -> Any:
         if self.file is not None:
             return references.load_samples(Path(self.file), hold_last=self.hold_last)
+        assert self.t is not None and self.x is not None and self.y is not None
         assert self.phi_deg is not None
         return references.from_samples(self.t, self.x, self.y,
-                                    [math.radians(p) for p in self.phi_deg],
-                                    hold_last=self.hold_last)
+                                       [math.radians(p) for p in self.phi_deg],
+                                       hold_last=self.hold_last)
 
 
 class Waypoints(ReferenceTable):
@@ -420,10 +421,11 @@ class Waypoints(ReferenceTable):
     hold_last: Annotated[bool, Bool()] = Field(True, description="hold the last waypoint")
 
     def build(self, robot: Robot | None) -> Any:
+        assert robot is not None
         points = [(x, y, math.radians(p)) for x, y, p in self.points]
         return references.time_optimal(robot, points, speed_fraction=self.speed_fraction,
-                                    acceleration=self.acceleration, traction=self.traction,
-                                    hold_last=self.hold_last)
+                                       acceleration=self.acceleration, traction=self.traction,
+                                       hold_last=self.hold_last)
 
 
 REFERENCE_TABLES: dict[str, type[ReferenceTable]] = {
