@@ -537,35 +537,23 @@ def check_value(check: Check, value: Any, path: str, error: type[Exception]) -> 
 
 
 class _Schema(GenerateJsonSchema):
+    """Pydantic's JSON Schema without titles and without ``null`` (TOML has none)."""
+
     def field_title_should_be_set(self, schema: Any) -> bool:
         return False
+
+    def nullable_schema(self, schema: Any) -> dict[str, Any]:
+        return self.generate_inner(schema["schema"])
+
+    def default_schema(self, schema: Any) -> dict[str, Any]:
+        out = super().default_schema(schema)
+        return {k: v for k, v in out.items() if k != "default" or v is not None}
 
 
 def json_schema(model: type[BaseModel], title: str) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a file kind whose top table is ``model``."""
     out = model.model_json_schema(schema_generator=_Schema)
-    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **out, "title": title}
-    _drop_nulls(out)
-    return out
-
-
-def _drop_nulls(node: Any) -> None:
-    """Drop ``null`` (TOML has none) from defaults and alternatives, in place."""
-    if isinstance(node, dict):
-        if node.get("default", 0) is None:
-            del node["default"]
-        if "anyOf" in node:
-            alts = [a for a in node["anyOf"] if a != {"type": "null"}]
-            if len(alts) == 1:
-                del node["anyOf"]
-                node.update(alts[0])
-            else:
-                node["anyOf"] = alts
-        for v in node.values():
-            _drop_nulls(v)
-    elif isinstance(node, list):
-        for v in node:
-            _drop_nulls(v)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **out, "title": title}
 
 
 def _type_of(js: Mapping[str, Any]) -> str:
@@ -605,7 +593,6 @@ def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> st
                   "| key | type | unit | range | default | description |",
                   "|---|---|---|---|---|---|"]
         props = sub.model_json_schema(schema_generator=_Schema)["properties"]
-        _drop_nulls(props)
         for name, f in sub.model_fields.items():
             k = f.alias or name
             js = props.get(k, {})
