@@ -23,11 +23,15 @@ from qpguide.studies.expand import RunSpec
 from qpguide.studies.runner import run_specs
 from qpguide.studies.schema import Study
 
-__all__ = ["Evaluation", "Evaluator", "ROLES"]
+__all__ = ["Evaluation", "Evaluator", "ROLES", "SEARCH_ROLES"]
 
 ROLES = ("baseline", "search", "sensitivity", "pareto")
 """Why a candidate was evaluated: the study's own values, the optimiser, the sweep through
 the optimum, the epsilon-constraint search of the Pareto front."""
+
+SEARCH_ROLES = ("search", "pareto")
+"""The roles of the optimiser's own candidates: what a convergence history counts (not the
+study's values, not the sensitivity sweeps)."""
 
 
 @dataclass(frozen=True)

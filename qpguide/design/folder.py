@@ -61,6 +61,9 @@ def _problem(pr: ProblemResult, root: Path) -> dict[str, Any]:
         "convergence": pr.convergence,
         "pareto": [e.candidate for e in pr.pareto],
         "sensitivity": {k: [e.candidate for e in v] for k, v in pr.sensitivity.items()},
+        "sensitivity_center": (pr.sensitivity_center.candidate
+                               if pr.sensitivity_center is not None else None),
+        "sensitivity_rounds": pr.sensitivity_rounds,
         "tuned_study": (pr.tuned_study.relative_to(root).as_posix()
                         if pr.tuned_study is not None else None),
     }

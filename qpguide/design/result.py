@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qpguide.design.evaluate import Evaluation
+from qpguide.design.evaluate import SEARCH_ROLES, Evaluation
 from qpguide.design.schema import Problem
 from qpguide.errors import StudyError
 
@@ -26,20 +26,27 @@ def in_bounds(problem: Problem, values: Mapping[str, float]) -> bool:
 
 
 def convergence(history: Sequence[Evaluation], problem: Problem) -> list[dict[str, Any]]:
-    """Per batch: evaluations so far, feasible so far, and the best feasible objective so far
-    (``nan`` while none is feasible), counting candidates in the search space only."""
+    """Per batch of the optimiser: its evaluations so far, feasible so far, and the best
+    feasible objective so far (``nan`` while none is feasible).
+
+    Only the optimiser's candidates count (roles :data:`~qpguide.design.evaluate.SEARCH_ROLES`:
+    the search and the Pareto levels), in the search space; the study's values and the
+    sensitivity sweeps do not, so a sweep point that beats the search's best shows as the
+    best design, not as a step of the search.
+    """
     out = []
     best = math.inf
     n = n_ok = 0
-    for b in sorted({e.batch for e in history}):
-        for e in history:
+    searched = [e for e in history if e.role in SEARCH_ROLES]
+    for b in sorted({e.batch for e in searched}):
+        for e in searched:
             if e.batch != b:
                 continue
             n += 1
             if e.feasible and in_bounds(problem, e.values):
                 n_ok += 1
                 best = min(best, e.objective)
-        roles = sorted({e.role for e in history if e.batch == b})
+        roles = sorted({e.role for e in searched if e.batch == b})
         out.append({"batch": b, "role": "+".join(roles), "evaluations": n, "feasible": n_ok,
                     "best": best if math.isfinite(best) else math.nan})
     return out
@@ -65,7 +72,15 @@ class ProblemResult:
     pareto : list of Evaluation
         The non-dominated feasible designs (with ``[design.pareto]``).
     sensitivity : dict
-        Variable name -> the evaluations of its sweep through the optimum.
+        Variable name -> the evaluations of its sweep through
+        :attr:`sensitivity_center`.
+    sensitivity_center : Evaluation or None
+        The design the sweeps go through: :attr:`best_evaluation`, unless the
+        last round of sweeps allowed found a better one
+        (:mod:`qpguide.design.sensitivity`); ``None`` without sweeps.
+    sensitivity_rounds : int
+        Rounds of sweeps evaluated (each further one re-centred on a better
+        design the one before found).
     tuned_study : Path or None
         The study file that runs the best design.
     """
@@ -79,6 +94,8 @@ class ProblemResult:
     pareto: list[Evaluation] = field(default_factory=list)
     sensitivity: dict[str, list[Evaluation]] = field(default_factory=dict)
     tuned_study: Path | None = None
+    sensitivity_center: Evaluation | None = None
+    sensitivity_rounds: int = 0
 
     @property
     def key(self) -> str:

@@ -9,10 +9,15 @@ Per problem (a controller label under one priority):
 3. with ``[design.pareto] method = "epsilon"``, one further search per
    level of the second objective (:mod:`qpguide.design.pareto`);
 4. the sensitivity sweeps through the best design
-   (:mod:`qpguide.design.sensitivity`), as one batch;
+   (:mod:`qpguide.design.sensitivity`), one batch per round: when a sweep
+   point beats the design it goes through, the sweeps are made again
+   through that point (at most
+   :data:`~qpguide.design.sensitivity.MAX_SWEEP_ROUNDS` rounds);
 5. the best design is the feasible evaluation of least objective in the
-   search space (:func:`~qpguide.design.pareto.best_of`), and is written
-   back as a study file (:mod:`qpguide.design.writeback`).
+   search space (:func:`~qpguide.design.pareto.best_of`) over every phase
+   (search, Pareto levels, sweeps), so it is the sweeps' centre unless the
+   last round found a better one; it is written back as a study file
+   (:mod:`qpguide.design.writeback`).
 
 Every run is stored in ``<design>/evaluations/`` like a study run, so a
 second invocation (after an interruption, or to rebuild the folder) reads
@@ -43,7 +48,7 @@ from qpguide.design.optimizers import de_candidates, differential_evolution_sear
 from qpguide.design.pareto import best_of, epsilon_levels, nondominated
 from qpguide.design.result import DesignResult, InfeasibleDesignError, ProblemResult, in_bounds
 from qpguide.design.schema import DesignSpec, Problem, parse_design
-from qpguide.design.sensitivity import sweep_points
+from qpguide.design.sensitivity import sweep_through_best
 from qpguide.design.writeback import write_tuned_study
 from qpguide.errors import StudyError
 from qpguide.results.design import DesignFolder
@@ -302,24 +307,20 @@ def _solve(study: Study, design: DesignSpec, problem: Problem, ev: Evaluator,
             differential_evolution_search(problem, batch_of("pareto"), design.optimizer,
                                           n_cons, maxiter=design.pareto.maxiter, extra=extra)
         found = best_of(searchable())
-    sweeps: dict[str, list[Evaluation]] = {}
+    sweeps = None
     if found is not None:
-        plan = sweep_points(problem, found.values, design.sensitivity)
-        flat = [c for cands in plan.values() for c in cands]
-        if flat:
-            done = batch_of("sensitivity")(flat)
-            i = 0
-            for name, cands in plan.items():
-                sweeps[name] = done[i:i + len(cands)]
-                i += len(cands)
-        found = best_of(searchable())
+        sweeps = sweep_through_best(problem, found, design.sensitivity,
+                                    batch_of("sensitivity"), lambda: best_of(searchable()))
+        found = sweeps.best
     baseline = None
     if start is not None:
         baseline = next(e for e in history if e.values == start)
     front = nondominated(searchable()) if design.pareto is not None else []
     return ProblemResult(problem, dict(found.values) if found else None,
                          found.objective if found else math.nan, found, baseline,
-                         list(history), front, sweeps)
+                         list(history), front, sweeps.by_variable if sweeps else {},
+                         sensitivity_center=sweeps.center if sweeps and sweeps.rounds else None,
+                         sensitivity_rounds=sweeps.rounds if sweeps else 0)
 
 
 def _consolidate(study: Study, specs: list[RunSpec], folder: Path) -> None:

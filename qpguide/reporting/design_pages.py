@@ -106,7 +106,7 @@ def design_tables(d: DesignFolder) -> list[Table]:
     obj = doc["objective"]
     second = doc.get("pareto")
     header = ["problem", "variables (bounds)", "study's values", "objective", "tuned values",
-              "objective", "change", "evaluations"]
+              "objective", "change", "found by", "evaluations"]
     if second:
         header.insert(6, "second objective")
     rows = []
@@ -124,7 +124,7 @@ def design_tables(d: DesignFolder) -> list[Table]:
             change = f"{100 * (t_obj - b_obj) / abs(b_obj):+.1f} %"
         row = [p["key"], bounds, _values(base["values"]) if base else "-", b_txt,
                _values(p["best"]) if p["best"] else "none feasible", _fmt(t_obj), change,
-               str(p["evaluations"])]
+               found_by(p), str(p["evaluations"])]
         if second:
             row.insert(6, _fmt(best["second"]) if best else "-")
         rows.append(row)
@@ -135,9 +135,43 @@ def design_tables(d: DesignFolder) -> list[Table]:
             f"{second_text} Constraints in every scenario: {cons}. Study's values: its own "
             "gains and options (outside the bounds they are shown, not searched). A settling "
             "time that never settles counts as the run's duration. change: tuned against "
-            "the study's values.")
+            "the study's values. Tuned values: the best feasible design of every evaluation "
+            "(search, Pareto levels, sensitivity sweeps); found by: the phase that evaluated "
+            "it (a sweep point that beats the search's best is the best, and the sweeps are "
+            "then made again through it)."
+            + "".join(f" {p['key']}: {_off_center(p)}." for p in d.problems
+                      if _off_center(p)))
     return [Table(f"Design '{d.name}': tuned against the study's values", header, rows,
                   note, align_left=3)]
+
+
+def found_by(problem: Doc) -> str:
+    """The phase that evaluated the best design of ``problem`` (``"search"``,
+    ``"sweeps (2 rounds)"``, ...), ``"-"`` without one."""
+    best = problem.get("best_evaluation")
+    if not best:
+        return "-"
+    role = str(best.get("role", "?"))
+    if role == "baseline":
+        return "study's values"
+    if role == "sensitivity":
+        return f"sweeps ({_rounds(problem)})"
+    return role
+
+
+def _rounds(problem: Doc) -> str:
+    n = int(problem.get("sensitivity_rounds") or 0)
+    return f"{n} round{'s' if n != 1 else ''}"
+
+
+def _off_center(problem: Doc) -> str:
+    """What to say when the sweeps are not centred on the best design, else ``""``."""
+    center = problem.get("sensitivity_center")
+    best = problem.get("best_evaluation")
+    if not center or not best or best.get("candidate") == center:
+        return ""
+    return (f"the last round of sweeps allowed ({_rounds(problem)}) found a better design "
+            "than its centre: the best shown is that one, the sweeps go through the centre")
 
 
 SCENARIO_COLUMNS = ("settle_position", "settle_heading", "order", "iae_position",
@@ -208,8 +242,9 @@ def _draw_table(fig: Figure, table: Table, y: float, max_rows: int = 24) -> floa
     h = (len(chunk) + 1.8) * 0.026
     ax = fig.add_axes((0.03, y - h, 0.94, h))
     ax.axis("off")
-    lens = [max(7, min(40, max(len(str(c)) for c in col)))
-            for col in zip(table.header, *chunk, strict=True)]
+    # a header is bold and wraps at 16 characters: count it a little wider than its cells
+    lens = [max(7, min(40, max(min(len(h), 16) + 2, *(len(str(c)) for c in col))))
+            for h, *col in zip(table.header, *chunk, strict=True)]
     widths = [n / sum(lens) for n in lens]
     tab = ax.table(cellText=chunk, colLabels=[textwrap.fill(c, 16) for c in table.header],
                    colWidths=widths, cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))
@@ -287,8 +322,20 @@ def _summary_bars(fig: Figure, d: DesignFolder, top: float) -> None:
     ax.legend(loc="upper right")
 
 
+SEARCH_ROLES = ("search", "pareto")
+"""Roles of the optimiser's own evaluations (:data:`qpguide.design.evaluate.SEARCH_ROLES`):
+the convergence plot shows these only."""
+
+
+def search_evaluations(evs: Sequence[Doc]) -> list[Doc]:
+    """The optimiser's evaluations among ``evs`` (not the study's values, not the sweeps),
+    in order; a folder written before roles were recorded counts every evaluation."""
+    return [e for e in evs if e.get("role", "search") in SEARCH_ROLES]
+
+
 def _evaluations_xy(evs: Sequence[Doc]) -> tuple[list[float], list[float], list[bool]]:
-    xs = [float(e["index"]) for e in evs]
+    """Search evaluation number (0, 1, ...), objective and feasibility of ``evs``."""
+    xs = [float(i) for i in range(len(evs))]
     ys = [float(e["objective"]) for e in evs]
     ok = [bool(e["feasible"]) for e in evs]
     return xs, ys, ok
@@ -301,7 +348,7 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                f"{'; '.join(d.doc['constraints']) or 'none'}")
     evs = d.of(p["key"])
     ax = fig.add_axes((0.06, 0.1, 0.4, 0.76))
-    xs, ys, ok = _evaluations_xy(evs)
+    xs, ys, ok = _evaluations_xy(search_evaluations(evs))
     finite = [y for y in ys if math.isfinite(y)]
     top = max(finite) if finite else 1.0
     ax.scatter([x for x, f in zip(xs, ok, strict=True) if f],
@@ -314,9 +361,14 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
     cx = [c["evaluations"] - 1 for c in conv]
     cy = [c["best"] for c in conv]
     ax.step(cx, cy, where="post", color="#d62728", label="best feasible so far")
-    ax.set_xlabel("evaluation (in order)")
+    chosen = p.get("best_evaluation")
+    if chosen and chosen.get("role") not in SEARCH_ROLES and math.isfinite(
+            float(chosen["objective"])):
+        ax.axhline(float(chosen["objective"]), color="#d62728", linestyle="--",
+                   linewidth=0.8, label=f"best design ({found_by(p)})")
+    ax.set_xlabel("evaluation of the search (in order)")
     ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']})")
-    ax.set_title("convergence")
+    ax.set_title("convergence of the search (not the baseline, not the sweeps)")
     ax.legend(loc="upper right")
     ax2 = fig.add_axes((0.55, 0.1, 0.4, 0.76))
     names = [v["name"] for v in p["variables"]]
@@ -381,12 +433,18 @@ def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
         return None
     obj = d.doc["objective"]
     by_id = d.by_candidate(p["key"])
+    best = p.get("best") or {}
+    center_id = p.get("sensitivity_center")
+    center = dict(by_id[center_id]["values"]) if center_id in by_id else best
+    off = _off_center(p)
+    where = (f"the others at the best design ({_values(best)}), the sweeps' centre after "
+             f"{_rounds(p)}" if not off else
+             f"the others at the sweeps' centre ({_values(center)}); {off}")
     fig = page(f"{p['key']}: sensitivity around the optimum",
-               "the objective along each variable, the others at the best design; hollow: "
-               "violates a constraint in some scenario")
+               f"the objective along each variable, {where}; hollow: violates a constraint "
+               "in some scenario")
     n = len(sweeps)
     variables = {v["name"]: v for v in p["variables"]}
-    best = p.get("best") or {}
     for i, (name, ids) in enumerate(sweeps.items()):
         w = 0.88 / n
         ax = fig.add_axes((0.06 + i * w, 0.12, w - 0.06, 0.72))
@@ -401,7 +459,11 @@ def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
                    [y for y, e in zip(ys, evs, strict=True) if not e["feasible"]], s=16,
                    facecolor="none", edgecolor="#1f77b4")
         if name in best:
-            ax.axvline(best[name], color="#d62728", linewidth=0.8, label="best")
+            ax.axvline(best[name], color="#d62728", linewidth=0.8,
+                       label="best" + ("" if off else " (the sweeps' centre)"))
+        if off and name in center:
+            ax.axvline(center[name], color="#555555", linewidth=0.8, linestyle="--",
+                       label="the sweeps' centre")
         if variables[name]["scale"] == "log":
             ax.set_xscale("log")
             _plain_log(ax.xaxis)

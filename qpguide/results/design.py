@@ -6,7 +6,9 @@ Layout::
                                  and per problem its best design, baseline, convergence,
                                  Pareto front, sensitivity sweeps and the metrics of the
                                  best and the baseline design on every scenario
-    <design>/evaluations.json    every evaluation: problem, candidate id, role, batch,
+    <design>/evaluations.json    every evaluation: problem, candidate id, role (the phase
+                                 that asked for it first: baseline, search, pareto or
+                                 sensitivity), batch,
                                  values, objective, second objective, feasibility,
                                  violation per constraint, failing scenarios
     <design>/evaluations.csv     the same, one row per evaluation (a column per variable)
