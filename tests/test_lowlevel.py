@@ -419,3 +419,30 @@ def test_check_model_names_each_coupled_mode_once(capsys: pytest.CaptureFixture[
     text = capsys.readouterr().out
     assert text.count("translation (x2) inertia") == 1
     assert text.count("translation inertia") == 0 and "-0.0 deg" not in text
+
+
+@pytest.mark.parametrize("motor", [None, "quasi_static", "inductive"])
+def test_check_model_gives_the_pid_gains_a_plant_runs_with(motor: str | None) -> None:
+    """The gains ``check-model`` prints first are those of a plant at the model's rate with
+    the default motor model; the other motor model's gains are on their own labelled line."""
+    from qpguide.lowlevel.describe import describe_dynamics
+    from qpguide.sim import make_plant
+
+    robot = load_robot(MODELS / "volksbot.toml")
+    plant = make_plant("dynamic", robot, lowlevel="pid", motor=motor)
+    Ts = plant.timing(0.01).period
+    model = plant.motor_model(Ts)
+    servo = plant.lowlevel_loop(model, Ts)
+    assert isinstance(servo, PIDServo) and servo.designs is not None
+    g = servo.designs[0].gains
+    gains = f"Kp {g.kp:.4g} V s/rad, Ki {g.ki:.4g} V/rad"
+    text = describe_dynamics(robot).splitlines()
+    first = next(i for i, line in enumerate(text) if "every wheel: Kp" in line)
+    other = next(line for line in text if "with the plant option motor = " in line)
+    # L / R = 0.19 ms <= 0.25 ms at 1 kHz: the plants run quasi-static motors by default
+    assert model.motor_model == ("quasi_static" if motor is None else motor)
+    if model.motor_model == "quasi_static":
+        assert gains in text[first] and "for the quasi-static motor model" in text[first - 1]
+    else:
+        assert gains in other and "motor = 'inductive'" in other
+        assert gains not in text[first]

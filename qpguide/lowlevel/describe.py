@@ -14,9 +14,11 @@ import numpy as np
 from qpguide.errors import ModelError, OptionError, SizeLimitError
 from qpguide.lowlevel.pid_design import design_for_model, design_miss, modal_figures
 from qpguide.robot.dynamics import (
+    SETTLED_FRACTION,
     DynamicModel,
     dynamic_model,
     joint_space_matrices,
+    plant_motor_model,
     plant_substeps,
 )
 from qpguide.robot.model import Robot
@@ -29,6 +31,36 @@ def _fmt(a: np.ndarray, unit: str) -> str:
     if vals.size and np.allclose(vals, vals[0], rtol=1e-12, atol=0):
         return f"{vals[0]:.4g} {unit}".rstrip() + " (every wheel)"
     return ("[" + ", ".join(f"{v:.4g}" for v in vals) + f"] {unit}").rstrip()
+
+
+def _motor_note(p: Any, Ts: float, motor: str) -> str:
+    """Which motor model the PID design is for, and why the plants run it."""
+    tau = float(np.max(p.motor.electrical_time_constant))
+    if motor == "quasi_static":
+        why = (f"L / R = {tau * 1e3:.4g} ms <= {SETTLED_FRACTION:g} Ts" if tau > 0
+               else "no inductance")
+        return (f"for the quasi-static motor model (L = 0) the dynamic and MuJoCo plants run "
+                f"at {1.0 / Ts:.6g} Hz by default ({why}); the gains a run records")
+    return (f"for the inductive motor model the dynamic and MuJoCo plants run at "
+            f"{1.0 / Ts:.6g} Hz by default (L / R = {tau * 1e3:.4g} ms > "
+            f"{SETTLED_FRACTION:g} Ts); the gains a run records")
+
+
+def _other_motor_design(robot: Robot, p: Any, Ts: float, run_motor: str) -> str:
+    """The gains of a plant with the other ``motor`` option, ``""`` if there is none."""
+    if run_motor == "inductive" or float(np.min(p.motor.inductance)) <= 0.0:
+        other = "quasi_static"
+    else:
+        other = "inductive"
+    if other == run_motor:
+        return ""
+    try:
+        g = design_for_model(dynamic_model(robot, motor_model=other), Ts)[0].gains
+    except (OptionError, ModelError) as exc:
+        return f"    with motor = '{other}': DESIGN FAILED: {exc}"
+    return (f"    with the plant option motor = '{other}' the design differs: Kp {g.kp:.4g} "
+            f"V s/rad, Ki {g.ki:.4g} V/rad, anti-windup Tt {g.tt * 1e3:.1f} ms (the same "
+            "targets on that motor model)")
 
 
 def describe_dynamics(robot: Robot) -> str:
@@ -99,8 +131,12 @@ def describe_dynamics(robot: Robot) -> str:
     else:
         steps = f"{substeps(model)} (inductive), {n_qs} (quasi-static)"
     out.append(f"  low level at {ll.rate:.6g} Hz; plant RK4 substeps per period: {steps}")
+    # the plants design their PI on the motor model they run: check-model gives those gains
+    run_motor = plant_motor_model(p, Ts)
+    run_model = model if run_motor == model.motor_model else dynamic_model(
+        robot, motor_model=run_motor)
     try:
-        designs = design_for_model(model, Ts)
+        designs = design_for_model(run_model, Ts)
     except (OptionError, ModelError) as exc:
         out.append(f"  pid: DESIGN FAILED: {exc}")
         return "\n".join(out)
@@ -113,14 +149,18 @@ def describe_dynamics(robot: Robot) -> str:
            "the target (pole cancellation)")
     out.append(f"  pid (python-control design on the diagonal I_hh = {d.inertia:.4g} kg m^2, "
                f"targets {d.bandwidth:.4g} rad/s bandwidth, {d.phase_margin:.4g} deg phase "
-               f"margin{how}; verified on our own frequency grid):")
+               f"margin{how}; verified on our own frequency grid; {_motor_note(p, Ts, run_motor)}"
+               "):")
     for h, x in enumerate(designs if not same else designs[:1]):
         g = x.gains
         who = "every wheel" if same else f"wheel {h + 1}"
         out.append(f"    {who}: Kp {g.kp:.4g} V s/rad, Ki {g.ki:.4g} V/rad, Kd {g.kd:.4g}, "
                    f"anti-windup Tt {g.tt * 1e3:.1f} ms")
         out.append(f"      achieved: {x.achieved.describe()}")
-    modes = modal_figures(model, d)
+    other = _other_motor_design(robot, p, Ts, run_motor)
+    if other:
+        out.append(other)
+    modes = modal_figures(run_model, d)
     if modes is None:
         out.append("    coupled modes: wheels differ, no modal decoupling to report")
     else:

@@ -111,7 +111,8 @@ def setup_lines(res: Results) -> list[str]:
         if desc:
             lines.append(f"    ran with: {_json(desc)}")
     lines += ["", "plants (name: type, low-level loop, options as given; 'ran with': every "
-              "setting of the run, PID gains per wheel included)"]
+              "setting of the run, PID gains per wheel included, designed on the run's "
+              "'motor' model: Appendix B gives them, and those of the other motor model)"]
     for plant, rec in _first_records(res, lambda r: r["plant"]).items():
         spec = rec.get("plant_spec", {})
         lines.append(f"  {plant}: {spec.get('plant', rec.get('plant_type'))}"

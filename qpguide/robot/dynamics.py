@@ -63,6 +63,8 @@ __all__ = [
     "DynamicModel",
     "dynamic_model",
     "MOTOR_MODELS",
+    "SETTLED_FRACTION",
+    "plant_motor_model",
     "rigid_body_dynamics",
     "body_dynamics",
     "joint_space_dynamics",
@@ -85,6 +87,27 @@ Array = NDArray[np.float64]
 
 MOTOR_MODELS = ("inductive", "quasi_static")
 """Motor models: with the armature inductance as a state, or ``L = 0``."""
+
+SETTLED_FRACTION = 0.25
+"""Default motor model of the motor-driven plants: quasi-static when ``L / R`` is at most
+this fraction of the low-level period (the current then settles to within
+``exp(-4) = 2 %`` inside every period, so the loop cannot see the inductance), inductive
+otherwise (:func:`plant_motor_model`)."""
+
+
+def plant_motor_model(params: DynamicsParams, period: float, motor: str | None = None) -> str:
+    """The motor model a motor-driven plant runs at low-level period ``period`` [s].
+
+    ``motor`` (the plant's option) if given, else quasi-static when the largest
+    electrical time constant ``L / R`` is at most :data:`SETTLED_FRACTION` of
+    ``period`` (motors without inductance are always quasi-static), inductive
+    otherwise. The PID gains of the ``"pid"`` loop are designed on this model,
+    so ``qpguide check-model`` and a run's record give the same gains.
+    """
+    if motor is not None:
+        return validate.choice("motor", motor, MOTOR_MODELS)
+    tau_e = params.motor.electrical_time_constant
+    return "quasi_static" if float(tau_e.max()) <= SETTLED_FRACTION * period else "inductive"
 
 POSE = slice(0, 3)
 """``(x, y, phi)`` in the state vector."""

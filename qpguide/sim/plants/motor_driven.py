@@ -15,7 +15,7 @@ guidance law would. The low-level loop sees the true wheel speeds (encoders).
 Motors: the same brushed DC motor model (:mod:`qpguide.robot.motor`) on
 every plant, with its supply and driver current limits. By default the
 quasi-static model (``L = 0``) is used when the electrical time constant is
-at most :data:`SETTLED_FRACTION` of the low-level period (the current then
+at most :data:`~qpguide.robot.dynamics.SETTLED_FRACTION` of the low-level period (the current then
 settles inside every period, so the loop cannot see the inductance), the
 inductive one otherwise.
 
@@ -54,7 +54,13 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, QpguideError, SizeLimitError
 from qpguide.lowlevel import LowLevelController, make_lowlevel
-from qpguide.robot.dynamics import MOTOR_MODELS, DynamicModel, dynamic_model
+from qpguide.robot.dynamics import (
+    MOTOR_MODELS,
+    SETTLED_FRACTION,
+    DynamicModel,
+    dynamic_model,
+    plant_motor_model,
+)
 from qpguide.robot.dynparams import DynamicsParams
 from qpguide.robot.model import Robot
 from qpguide.sim.plants.base import (
@@ -85,10 +91,6 @@ or more), so 10 000 ticks cost 0.1 s per guidance step; a guidance step of
 10 ms at 1 kHz has 10. More means a low-level rate (or a guidance period)
 out of scale: :class:`~qpguide.errors.SizeLimitError` names both."""
 
-SETTLED_FRACTION = 0.25
-"""Default motor model: quasi-static when ``L / R`` is at most this fraction of the
-low-level period (the current then settles to within ``exp(-4) = 2 %`` inside
-every period, so the loop cannot see the inductance), inductive otherwise."""
 
 
 @dataclass(frozen=True)
@@ -221,10 +223,7 @@ class MotorDrivenPlant(Plant):
 
     def motor_model(self, Ts: float) -> DynamicModel:
         """The plant's rigid-body model with the run's motor model (module docstring)."""
-        motor = self.motor
-        if motor is None:
-            tau_e = self.base_model.params.motor.electrical_time_constant
-            motor = "quasi_static" if float(tau_e.max()) <= SETTLED_FRACTION * Ts else "inductive"
+        motor = plant_motor_model(self.base_model.params, Ts, self.motor)
         if motor == "quasi_static":
             return self.base_model
         return dynamic_model(self.robot, self.params, motor_model=motor)
