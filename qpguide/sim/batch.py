@@ -32,9 +32,14 @@ divided by the number of steps.
 
 from __future__ import annotations
 
+import copy
+import json
+import os
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,9 +53,11 @@ from qpguide.sim.plants import IDEAL_PLANT
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
+from qpguide.util.atomic import atomic_write
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["simulate_batch", "BatchResult", "RECORD_MODES", "KERNELS", "MAX_BATCH_SAMPLES"]
+__all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERNELS",
+           "MAX_BATCH_SAMPLES", "CHUNK_BYTES", "run_result"]
 
 Array = NDArray[np.float64]
 
@@ -64,6 +71,16 @@ KERNELS = ("numpy", "numba")
 MAX_BATCH_SAMPLES = 400_000_000
 """Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
 more is refused with the advice to record metrics only or to split the batch."""
+
+CHUNK_BYTES = 128 * 2**20
+"""Default size of one chunk of a batch written to disk (:func:`simulate_batch` ``out=``):
+as many runs as their series fit in 128 MiB."""
+
+STORED_BATCH_KIND = "qpguide-batch"
+"""``batch.json["kind"]`` of a folder of :class:`StoredBatch`."""
+
+STORED_BATCH_FORMAT = 1
+"""``batch.json["format"]``: the version of its layout."""
 
 
 @dataclass
@@ -141,37 +158,62 @@ class BatchResult:
         if not -n <= i < n:
             raise IndexError(f"run {i} of a batch of {n}")
         s = self._series
-        robot, law = self._robot, self._law
-        controller = law.controller
-        twist = np.ascontiguousarray(s["twist"][:, :, i])
-        options = controller.describe()
-        options.update(law.gains(i))
-        meta = {
-            "robot": robot.name,
-            "robot_source": robot.source,
-            "controller": controller.name,
-            "priority": controller.priority if controller.uses_priority else "none",
-            "dt": float(self.t[1] - self.t[0]),
-            "controller_options": jsonable(options),
-            "plant": IDEAL_PLANT,
-            "batch_size": n,
-        }
-        return SimResult(
-            t=self.t.copy(), pose=np.ascontiguousarray(s["pose"][:, :, i]),
-            ref_r=s["ref_r"].copy(), ref_rdot=s["ref_rdot"].copy(),
-            ref_phi=s["ref_phi"].copy(), ref_phidot=s["ref_phidot"].copy(),
-            e_r=self.e_r[:, i].copy(), e_phi=self.e_phi[:, i].copy(),
-            qdot_cmd=np.ascontiguousarray(s["qdot_cmd"][:, :, i]), qdot=twist @ robot.J.T,
-            twist=twist, weights=np.ascontiguousarray(s["weights"][:, :, i]),
-            capacities=np.ascontiguousarray(s["capacities"][:, :, i]),
-            saturated=self.saturated[:, i].copy(), solve_time=self.step_time / n,
-            qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
-            fallbacks=0, meta=meta, signals={},
-        )
+        run: dict[str, NDArray[Any]] = {name: np.ascontiguousarray(s[name][..., i])
+                                        for name in RUN_SERIES}
+        run.update(e_r=self.e_r[:, i].copy(), e_phi=self.e_phi[:, i].copy(),
+                   saturated=self.saturated[:, i].copy())
+        shared = {name: s[name].copy() for name in REFERENCE_SERIES}
+        return run_result(self._robot, self._law, self.t, shared, run, self.step_time, n, i)
 
     def __iter__(self) -> Iterator[SimResult]:
         for i in range(len(self)):
             yield self.result(i)
+
+
+RUN_SERIES = ("pose", "qdot_cmd", "twist", "weights", "capacities")
+"""Per-run series of a full record beyond the metrics' (time first, runs last in a
+:class:`BatchResult`)."""
+
+METRIC_SERIES = ("e_r", "e_phi", "load", "saturated", "change_load", "change_peak")
+"""The per-run series the metrics are computed from (both record modes)."""
+
+REFERENCE_SERIES = ("ref_r", "ref_rdot", "ref_phi", "ref_phidot")
+"""The reference's series, shared by every run of a batch."""
+
+
+def run_result(robot: Robot, law: BatchLaw, t: Array, shared: dict[str, Array],
+               run: dict[str, NDArray[Any]], step_time: Array, size: int, i: int
+               ) -> SimResult:
+    """Run ``i`` of a batch of ``size`` as :func:`~qpguide.sim.simulate.simulate` returns it.
+
+    ``run`` holds its own series (:data:`RUN_SERIES`, ``e_r``, ``e_phi``,
+    ``saturated``, time first), ``shared`` the reference's
+    (:data:`REFERENCE_SERIES`), ``law`` the gains of run ``i``
+    (:meth:`BatchLaw.gains`), ``step_time`` the batch's time per step [s].
+    """
+    controller = law.controller
+    twist = run["twist"]
+    options = controller.describe()
+    options.update(law.gains(i))
+    meta = {
+        "robot": robot.name,
+        "robot_source": robot.source,
+        "controller": controller.name,
+        "priority": controller.priority if controller.uses_priority else "none",
+        "dt": float(t[1] - t[0]),
+        "controller_options": jsonable(options),
+        "plant": IDEAL_PLANT,
+        "batch_size": size,
+    }
+    return SimResult(
+        t=t.copy(), pose=run["pose"], ref_r=shared["ref_r"], ref_rdot=shared["ref_rdot"],
+        ref_phi=shared["ref_phi"], ref_phidot=shared["ref_phidot"], e_r=run["e_r"],
+        e_phi=run["e_phi"], qdot_cmd=run["qdot_cmd"], qdot=twist @ robot.J.T,
+        twist=twist, weights=run["weights"], capacities=run["capacities"],
+        saturated=run["saturated"], solve_time=step_time / size,
+        qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
+        fallbacks=0, meta=meta, signals={},
+    )
 
 
 def _start_poses(poses0: ArrayLike) -> Array:
@@ -209,11 +251,28 @@ def _reference_error(dt: float, ref: Array, n: int) -> int:
     return int(bad[0]) if bad.size else n
 
 
+@overload
+def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
+                   poses0: ArrayLike, duration: float, dt: float = ..., *,
+                   kr: ArrayLike | None = ..., kphi: ArrayLike | None = ...,
+                   c1: ArrayLike | None = ..., record: str = ..., kernel: str | None = ...,
+                   out: None = ..., chunk: int | None = ...) -> BatchResult: ...
+
+
+@overload
+def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
+                   poses0: ArrayLike, duration: float, dt: float = ..., *,
+                   kr: ArrayLike | None = ..., kphi: ArrayLike | None = ...,
+                   c1: ArrayLike | None = ..., record: str = ..., kernel: str | None = ...,
+                   out: str | Path, chunk: int | None = ...) -> StoredBatch: ...
+
+
 def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                    poses0: ArrayLike, duration: float, dt: float = 0.01, *,
                    kr: ArrayLike | None = None, kphi: ArrayLike | None = None,
                    c1: ArrayLike | None = None, record: str = "full",
-                   kernel: str | None = None) -> BatchResult:
+                   kernel: str | None = None, out: str | Path | None = None,
+                   chunk: int | None = None) -> BatchResult | StoredBatch:
     """Simulate ``B`` runs of ``controller`` on the kinematic plant at once.
 
     Parameters
@@ -246,22 +305,39 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         Who runs the loop (module docstring): ``"numba"`` (``None``, the
         default) compiles it; ``"numpy"`` runs it as plain Python (the same
         results, bit for bit, far slower).
+    out : str or Path, optional
+        A folder to write the series to: the batch is computed ``chunk`` runs
+        at a time, each chunk's series written to ``out`` before the next
+        starts, and a :class:`StoredBatch` is returned that reads a run's
+        series from disk when asked. The memory then held is that of one
+        chunk, ``(8 N + 153) K chunk`` bytes with ``record="full"`` (``41 K
+        chunk`` with ``"metrics"``), plus ``(8 N + 153) K`` bytes per run
+        being read; the disk takes about the full batch's bytes. The runs
+        are the in-memory batch's, bit for bit. An existing folder is
+        replaced only if it holds a stored batch (its ``batch.json``) or
+        nothing.
+    chunk : int, optional
+        Runs per chunk, with ``out`` (default: as many as fit
+        :data:`CHUNK_BYTES`, at least one).
 
     Returns
     -------
-    BatchResult
+    BatchResult or StoredBatch
+        :class:`StoredBatch` with ``out``.
 
     Raises
     ------
     OptionError
         A law without a batched form, gains of the wrong shape, a bad step,
-        duration, ``record`` or ``kernel``, or the controller built for another
-        robot.
+        duration, ``record``, ``kernel``, ``chunk`` (or ``chunk`` without
+        ``out``), a folder ``out`` that holds other files, or the controller
+        built for another robot.
     NonFiniteInputError
         A non-finite start pose or reference sample, or a command that
         overflows (the same error from either kernel).
     SizeLimitError
-        More than :data:`MAX_BATCH_SAMPLES` samples to record.
+        More than :data:`MAX_BATCH_SAMPLES` samples to hold at once (one
+        chunk with ``out``).
     """
     if record not in RECORD_MODES:
         raise OptionError(f"record: unknown value {record!r}; use one of "
@@ -269,22 +345,56 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     if controller.robot is not robot:
         raise OptionError(f"simulate_batch: the controller was built for robot "
                           f"'{controller.robot.name}', not for '{robot.name}'")
+    if chunk is not None and out is None:
+        raise OptionError("chunk: only with out (the folder the chunks are written to); "
+                          "give out=FOLDER, or leave chunk out for a batch in memory")
     which = _kernel(kernel)
     n = step_count(duration, dt)
     P = _start_poses(poses0)
     B, N = P.shape[0], robot.n_wheels
     law = BatchLaw(controller, B, kr=kr, kphi=kphi, c1=c1)
     per_step = N + 20 if record == "full" else 6  # float64 samples per run-step
-    if n * B * per_step > MAX_BATCH_SAMPLES:
-        raise SizeLimitError(f"simulate_batch: {B} runs x {n} steps x {per_step} series "
-                             f"entries = {n * B * per_step} samples, more than "
+    size = B if out is None else _chunk_size(chunk, n, per_step, B)
+    if n * size * per_step > MAX_BATCH_SAMPLES:
+        raise SizeLimitError(f"simulate_batch: {size} runs x {n} steps x {per_step} series "
+                             f"entries = {n * size * per_step} samples, more than "
                              f"MAX_BATCH_SAMPLES = {MAX_BATCH_SAMPLES}; record='metrics', or "
-                             "split the start poses into smaller batches")
+                             "out=FOLDER to write the series in chunks, or split the start "
+                             "poses into smaller batches")
     refs = [reference(k * dt) for k in range(n + 1)]
-    ref_r = np.array([s.r for s in refs], dtype=float)
-    ref_rdot = np.array([s.rdot for s in refs], dtype=float)
-    ref_phi = np.array([s.phi for s in refs], dtype=float)
-    ref_phidot = np.array([s.phidot for s in refs], dtype=float)
+    shared = {"ref_r": np.array([s.r for s in refs], dtype=float),
+              "ref_rdot": np.array([s.rdot for s in refs], dtype=float),
+              "ref_phi": np.array([s.phi for s in refs], dtype=float),
+              "ref_phidot": np.array([s.phidot for s in refs], dtype=float)}
+    if out is None:
+        return _simulate(law, refs, shared, P, n, dt, record, which)
+    folder = _batch_folder(Path(out))
+    t = np.arange(n + 1, dtype=float) * dt
+    step_time = np.zeros(n)
+    final_pose = np.empty((B, 3))
+    bounds = [(a, min(a + size, B)) for a in range(0, B, size)]
+    for j, (a, b) in enumerate(bounds):
+        part = _simulate(_law_slice(law, a, b), refs, shared, P[a:b], n, dt, record, which)
+        _write_chunk(folder / _chunk_name(j), part)
+        step_time += part.step_time
+        final_pose[a:b] = part.final_pose
+        del part
+    for name, value in {"t": t, **shared, "final_pose": final_pose,
+                        "step_time": step_time}.items():
+        _save(folder / f"{name}.npy", value)
+    doc = {"kind": STORED_BATCH_KIND, "format": STORED_BATCH_FORMAT, "runs": B,
+           "steps": n, "dt": dt, "record": record, "kernel": which,
+           "chunks": [{"folder": _chunk_name(j), "start": a, "stop": b}
+                      for j, (a, b) in enumerate(bounds)]}
+    atomic_write(folder / "batch.json", (json.dumps(doc, indent=1) + "\n").encode())
+    return StoredBatch(folder, t, step_time, final_pose, record, which, bounds, robot, law,
+                       shared)
+
+
+def _simulate(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], P: Array,
+              n: int, dt: float, record: str, which: str) -> BatchResult:
+    """The runs of ``law`` from the start poses ``P``, in memory."""
+    B, N = P.shape[0], law.controller.robot.n_wheels
     e_r = np.empty((n + 1, B))
     e_phi = np.empty((n + 1, B))
     load = np.empty((n, B))
@@ -299,21 +409,224 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
                    twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
                    capacities=np.empty((n, 4, B)))
         out["pose"][0] = P.T
-    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, ref_rdot, ref_phi, ref_phidot, n, dt,
-                                       P, full, out, which == "numba")
+    ref_r, ref_phi = shared["ref_r"], shared["ref_phi"]
+    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, shared["ref_rdot"], ref_phi,
+                                       shared["ref_phidot"], n, dt, P, full, out,
+                                       which == "numba")
     e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
     e_phi[n] = wrap_angles(ref_phi[n] - phi)
     series: dict[str, Array] = {}
     if full:
-        series = {name: out[name] for name in ("pose", "qdot_cmd", "twist", "weights",
-                                               "capacities")}
-        series.update(ref_r=ref_r, ref_rdot=ref_rdot, ref_phi=ref_phi, ref_phidot=ref_phidot)
+        series = {name: out[name] for name in RUN_SERIES}
+        series.update(shared)
     return BatchResult(
         t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
         saturated=saturated, change_load=change_load, change_peak=change_peak,
         step_time=step_time,
-        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=robot, _law=law,
-        _series=series, kernel=which)
+        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=law.controller.robot,
+        _law=law, _series=series, kernel=which)
+
+
+def _chunk_size(chunk: int | None, n: int, per_step: int, runs: int) -> int:
+    """Runs per chunk: ``chunk``, or as many as :data:`CHUNK_BYTES` holds."""
+    if chunk is None:
+        return max(1, min(runs, CHUNK_BYTES // (8 * per_step * max(n, 1))))
+    if isinstance(chunk, bool) or not isinstance(chunk, int | np.integer) or chunk < 1:
+        raise OptionError(f"chunk: must be a whole number of runs >= 1, got {chunk!r}")
+    return min(int(chunk), runs)
+
+
+def _law_slice(law: BatchLaw, a: int, b: int) -> BatchLaw:
+    """The runs ``a:b`` of ``law`` (their gains and capacities)."""
+    part = copy.copy(law)
+    part.size = b - a
+    for name in ("k11", "k12", "k22", "kphi", "c1"):
+        setattr(part, name, getattr(law, name)[a:b])
+    return part
+
+
+def _chunk_name(j: int) -> str:
+    return f"chunk_{j:05d}"
+
+
+def _batch_folder(folder: Path) -> Path:
+    """``folder``, empty or holding a stored batch (whose files are then replaced)."""
+    if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+        raise OptionError(f"out: {folder} is not a folder; give a folder for the batch's "
+                          "series (it is created if missing)")
+    if folder.is_dir() and any(folder.iterdir()) and not (folder / "batch.json").is_file():
+        raise OptionError(f"out: {folder} holds files but no stored batch (batch.json); "
+                          "give an empty or new folder")
+    if (folder / "batch.json").is_file():
+        (folder / "batch.json").unlink()  # the folder is incomplete until it is written
+        for old in folder.glob("chunk_*"):
+            shutil.rmtree(old)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _save(path: Path, value: NDArray[Any]) -> None:
+    """``value`` as ``.npy`` at ``path``, atomically (a temporary file moved over it)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.save(f, value, allow_pickle=False)
+    os.replace(tmp, path)
+
+
+def _write_chunk(folder: Path, part: BatchResult) -> None:
+    """A chunk's per-run series, runs first (a run's series is then contiguous on disk)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    named: dict[str, NDArray[Any]] = {name: getattr(part, name) for name in METRIC_SERIES}
+    named.update({name: part._series[name] for name in RUN_SERIES if name in part._series})
+    for name, value in named.items():
+        _save(folder / f"{name}.npy", np.ascontiguousarray(np.moveaxis(value, -1, 0)))
+
+
+class StoredBatch:
+    """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
+
+    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s
+    series from its chunk and gives its :class:`SimResult`, equal to
+    :meth:`BatchResult.result` of the same batch in memory;
+    :meth:`chunks` gives each chunk as a :class:`BatchResult` (in memory one
+    at a time, e.g. for ``qpguide.metrics.batch_series``). The metrics'
+    series of the whole batch (:attr:`e_r` ...) are read when asked, ``41 K
+    B`` bytes.
+
+    Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel,
+    and each chunk's folder and runs ``start:stop``), ``t.npy``, the
+    reference's series ``ref_*.npy``, ``final_pose.npy``, ``step_time.npy``,
+    and per chunk ``chunk_<j>/<series>.npy``, runs down the first axis.
+
+    Attributes
+    ----------
+    folder : Path
+    t : (K+1,) array
+    step_time : (K,) array
+        Wall time of each step summed over the chunks [s].
+    final_pose : (B, 3) array
+    record, kernel : str
+    """
+
+    def __init__(self, folder: Path, t: Array, step_time: Array, final_pose: Array,
+                 record: str, kernel: str, bounds: list[tuple[int, int]], robot: Robot,
+                 law: BatchLaw, shared: dict[str, Array]) -> None:
+        self.folder = folder
+        self.t = t
+        self.step_time = step_time
+        self.final_pose = final_pose
+        self.record = record
+        self.kernel = kernel
+        self._bounds = bounds
+        self._robot = robot
+        self._law = law
+        self._shared = shared
+
+    def __len__(self) -> int:
+        return int(self.final_pose.shape[0])
+
+    @property
+    def chunk_bounds(self) -> list[tuple[int, int]]:
+        """Runs ``(start, stop)`` of each chunk."""
+        return list(self._bounds)
+
+    @property
+    def solve_time(self) -> Array:
+        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
+        return np.broadcast_to((self.step_time / len(self))[:, None],
+                               (self.step_time.size, len(self)))
+
+    def _where(self, i: int) -> tuple[int, int]:
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"run {i} of a batch of {n}")
+        i %= n
+        j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
+        return j, i - self._bounds[j][0]
+
+    def _read(self, j: int, name: str, row: int | None = None) -> NDArray[Any]:
+        """Series ``name`` of chunk ``j`` (runs first), or of its run ``row`` (time first)."""
+        path = self.folder / _chunk_name(j) / f"{name}.npy"
+        if row is None:
+            return np.load(path, allow_pickle=False)
+        return np.array(np.load(path, mmap_mode="r", allow_pickle=False)[row])
+
+    def result(self, i: int) -> SimResult:
+        """Run ``i``, read from disk, as :meth:`BatchResult.result` gives it.
+
+        Raises
+        ------
+        OptionError
+            Only the metrics' series were recorded (``record="metrics"``).
+        IndexError
+            No run ``i``.
+        """
+        if self.record != "full":
+            raise OptionError("StoredBatch.result: only the metrics' series were recorded; "
+                              "run simulate_batch with record='full' for the time series")
+        j, row = self._where(i)
+        run = {name: self._read(j, name, row) for name in (*RUN_SERIES, "e_r", "e_phi",
+                                                              "saturated")}
+        shared = {name: v.copy() for name, v in self._shared.items()}
+        return run_result(self._robot, self._law, self.t, shared, run, self.step_time,
+                          len(self), i % len(self))
+
+    def __iter__(self) -> Iterator[SimResult]:
+        for i in range(len(self)):
+            yield self.result(i)
+
+    def chunk(self, j: int) -> BatchResult:
+        """Chunk ``j`` as a :class:`BatchResult` of its runs, read from disk (its
+        ``step_time`` is the whole batch's)."""
+        a, b = self._bounds[j]
+        series = {name: np.moveaxis(self._read(j, name), 0, -1)
+                  for name in (*METRIC_SERIES, *(RUN_SERIES if self.record == "full" else ()))}
+        full = {name: series[name] for name in RUN_SERIES if name in series}
+        if full:
+            full.update(self._shared)
+        return BatchResult(t=self.t.copy(), **{k: series[k] for k in METRIC_SERIES},
+                           step_time=self.step_time, final_pose=self.final_pose[a:b],
+                           record=self.record, _robot=self._robot,
+                           _law=_law_slice(self._law, a, b), _series=full, kernel=self.kernel)
+
+    def chunks(self) -> Iterator[BatchResult]:
+        """Every chunk in order (:meth:`chunk`), one in memory at a time."""
+        for j in range(len(self._bounds)):
+            yield self.chunk(j)
+
+    def _metric(self, name: str) -> NDArray[Any]:
+        return np.concatenate([np.moveaxis(self._read(j, name), 0, -1)
+                               for j in range(len(self._bounds))], axis=-1)
+
+    @property
+    def e_r(self) -> Array:
+        """(K+1, B) array, read from disk (:class:`BatchResult`)."""
+        return self._metric("e_r")
+
+    @property
+    def e_phi(self) -> Array:
+        """(K+1, B) array, read from disk."""
+        return self._metric("e_phi")
+
+    @property
+    def load(self) -> Array:
+        """(K, B) array, read from disk."""
+        return self._metric("load")
+
+    @property
+    def saturated(self) -> NDArray[np.bool_]:
+        """(K, B) bool array, read from disk."""
+        return self._metric("saturated")
+
+    @property
+    def change_load(self) -> Array:
+        """(K, B) array, read from disk."""
+        return self._metric("change_load")
+
+    @property
+    def change_peak(self) -> Array:
+        """(K, B) array, read from disk."""
+        return self._metric("change_peak")
 
 
 def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
