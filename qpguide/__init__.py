@@ -8,7 +8,7 @@ The public API, importable from the top level:
 - :class:`RefSample` and :mod:`qpguide.references` -- references;
 - :func:`simulate`, :class:`SimResult`, :func:`make_plant`, :class:`Plant` --
   closed-loop simulation on the kinematic, dynamic and MuJoCo plants;
-- :func:`simulate_batch`, :class:`BatchResult` -- many runs of a closed-form
+- :func:`simulate_batch`, :class:`BatchResult`, :class:`StoredBatch` -- many runs of a closed-form
   law on the kinematic plant at once (starts and gains per run);
 - :func:`compute_metrics` -- per-run metrics;
 - the errors of :mod:`qpguide.errors` and :class:`SolverFallbackWarning`.
@@ -35,11 +35,20 @@ from qpguide.metrics import RunMetrics, compute_metrics
 from qpguide.references import RefSample, check_feasibility
 from qpguide.robot import Robot, Wheel, load_robot
 from qpguide.saturation import SaturationResult, priority_saturation, sigma
-from qpguide.sim import BatchResult, Plant, SimResult, make_plant, simulate, simulate_batch
+from qpguide.sim import (
+    BatchResult,
+    Plant,
+    SimResult,
+    StoredBatch,
+    make_plant,
+    simulate,
+    simulate_batch,
+)
 from qpguide.version import __version__
 
 __all__ = [
     "BatchResult",
+    "StoredBatch",
     "InfeasibleReferenceError",
     "InvalidInputError",
     "ModelError",

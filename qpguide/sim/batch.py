@@ -28,6 +28,14 @@ says who runs that loop, with the same results bit for bit:
 
 The loop has no per-step time: each step's ``step_time`` is its wall time
 divided by the number of steps.
+
+A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K``
+steps and ``N`` wheels, 1.8 GB for 10^4 runs of 10 s at 100 Hz on three
+wheels. With ``out=FOLDER`` (:func:`simulate_batch`) it is computed ``chunk``
+runs at a time, each chunk's series written to the folder before the next
+starts, and the :class:`StoredBatch` returned reads a run's series from disk
+when asked: the memory held is one chunk's, whatever the number of runs
+(``docs/performance.md`` gives measured peaks).
 """
 
 from __future__ import annotations
