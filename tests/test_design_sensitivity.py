@@ -26,23 +26,12 @@ from qpguide.reporting.design_pages import (
     found_by,
     search_evaluations,
 )
+from tests.test_design import DESIGN as BASE_DESIGN
 from tests.test_design import E0, closed_form_iae, study_text
 
-DESIGN = """
-[design]
-controller = "sigma"
-priority = "position"
-objective = "iae_position"
-aggregate = "max"
-[design.variables]
-kr = [3.0, 18.0]
-[design.optimizer]
-method = "grid"
-points = 4
-[design.sensitivity]
-points = 5
-span = 0.25
-"""
+DESIGN = BASE_DESIGN.format(optimizer='method = "grid"\npoints = 4', constraints="",
+                            sensitivity=5).replace("kr = [2.0, 18.0]", "kr = [3.0, 18.0]")
+"""The dead-beat design on a grid of 4 points, with 5-point sweeps of span 0.25."""
 
 GRID = [3.0, 8.0, 13.0, 18.0]
 

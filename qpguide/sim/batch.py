@@ -146,8 +146,7 @@ class BatchResult:
     @property
     def solve_time(self) -> Array:
         """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return np.broadcast_to((self.step_time / len(self))[:, None],
-                               (self.step_time.size, len(self)))
+        return _solve_time(self.step_time, len(self))
 
     def result(self, i: int) -> SimResult:
         """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
@@ -159,12 +158,8 @@ class BatchResult:
         IndexError
             No run ``i``.
         """
-        if self.record != "full":
-            raise OptionError("BatchResult.result: only the metrics' series were recorded; "
-                              "run simulate_batch with record='full' for the time series")
         n = len(self)
-        if not -n <= i < n:
-            raise IndexError(f"run {i} of a batch of {n}")
+        _check_run(self.record, i, n, "BatchResult")
         s = self._series
         run: dict[str, NDArray[Any]] = {name: np.ascontiguousarray(s[name][..., i])
                                         for name in RUN_SERIES}
@@ -176,6 +171,20 @@ class BatchResult:
     def __iter__(self) -> Iterator[SimResult]:
         for i in range(len(self)):
             yield self.result(i)
+
+
+def _solve_time(step_time: Array, runs: int) -> Array:
+    """(K, B): each run's share of the step's command time [s]."""
+    return np.broadcast_to((step_time / runs)[:, None], (step_time.size, runs))
+
+
+def _check_run(record: str, i: int, runs: int, who: str) -> None:
+    """Refuse run ``i`` of a batch of ``runs`` without its series, or out of range."""
+    if record != "full":
+        raise OptionError(f"{who}.result: only the metrics' series were recorded; run "
+                          "simulate_batch with record='full' for the time series")
+    if not -runs <= i < runs:
+        raise IndexError(f"run {i} of a batch of {runs}")
 
 
 RUN_SERIES = ("pose", "qdot_cmd", "twist", "weights", "capacities")
@@ -541,14 +550,11 @@ class StoredBatch:
     @property
     def solve_time(self) -> Array:
         """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return np.broadcast_to((self.step_time / len(self))[:, None],
-                               (self.step_time.size, len(self)))
+        return _solve_time(self.step_time, len(self))
 
     def _where(self, i: int) -> tuple[int, int]:
-        n = len(self)
-        if not -n <= i < n:
-            raise IndexError(f"run {i} of a batch of {n}")
-        i %= n
+        """Chunk and row of run ``i`` (``-B <= i < B``)."""
+        i %= len(self)
         j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
         return j, i - self._bounds[j][0]
 
@@ -562,16 +568,9 @@ class StoredBatch:
     def result(self, i: int) -> SimResult:
         """Run ``i``, read from disk, as :meth:`BatchResult.result` gives it.
 
-        Raises
-        ------
-        OptionError
-            Only the metrics' series were recorded (``record="metrics"``).
-        IndexError
-            No run ``i``.
+        Raises: as :meth:`BatchResult.result`.
         """
-        if self.record != "full":
-            raise OptionError("StoredBatch.result: only the metrics' series were recorded; "
-                              "run simulate_batch with record='full' for the time series")
+        _check_run(self.record, i, len(self), "StoredBatch")
         j, row = self._where(i)
         run = {name: self._read(j, name, row) for name in (*RUN_SERIES, "e_r", "e_phi",
                                                               "saturated")}
