@@ -155,7 +155,8 @@ def found_by(problem: Doc) -> str:
     if role == "baseline":
         return "study's values"
     if role == "sensitivity":
-        return f"sweeps ({_rounds(problem)})"
+        # a folder written before the sweeps were re-centred records no rounds
+        return f"sweeps ({_rounds(problem)})" if problem.get("sensitivity_rounds") else "sweeps"
     return role
 
 
@@ -441,8 +442,8 @@ def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
              f"{_rounds(p)}" if not off else
              f"the others at the sweeps' centre ({_values(center)}); {off}")
     fig = page(f"{p['key']}: sensitivity around the optimum",
-               f"the objective along each variable, {where}; hollow: violates a constraint "
-               "in some scenario")
+               textwrap.fill(f"the objective along each variable, {where}; hollow: violates "
+                             "a constraint in some scenario", 150))
     n = len(sweeps)
     variables = {v["name"]: v for v in p["variables"]}
     for i, (name, ids) in enumerate(sweeps.items()):
