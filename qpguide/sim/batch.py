@@ -47,7 +47,7 @@ import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, overload
+from typing import Any, cast, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -171,6 +171,22 @@ class BatchResult:
     def __iter__(self) -> Iterator[SimResult]:
         for i in range(len(self)):
             yield self.result(i)
+
+    def series(self, name: str) -> NDArray[Any]:
+        """Series ``name`` of every run, time first and runs last: one of
+        :data:`METRIC_SERIES`, or with ``record="full"`` of :data:`RUN_SERIES`.
+
+        Raises
+        ------
+        OptionError
+            Another name, or a full series of a batch that kept the metrics' only.
+        """
+        if name in METRIC_SERIES:
+            return cast(NDArray[Any], getattr(self, name))
+        if name in RUN_SERIES and name in self._series:
+            return self._series[name]
+        raise OptionError(f"BatchResult.series: no series {name!r} in this batch; it has "
+                          f"{', '.join((*METRIC_SERIES, *(RUN_SERIES if self._series else ())))}")
 
 
 def _solve_time(step_time: Array, runs: int) -> Array:
@@ -493,9 +509,8 @@ def _save(path: Path, value: NDArray[Any]) -> None:
 def _write_chunk(folder: Path, part: BatchResult) -> None:
     """A chunk's per-run series, runs first (a run's series is then contiguous on disk)."""
     folder.mkdir(parents=True, exist_ok=True)
-    named: dict[str, NDArray[Any]] = {name: getattr(part, name) for name in METRIC_SERIES}
-    named.update({name: part._series[name] for name in RUN_SERIES if name in part._series})
-    for name, value in named.items():
+    names = (*METRIC_SERIES, *(RUN_SERIES if part.record == "full" else ()))
+    for name, value in ((name, part.series(name)) for name in names):
         _save(folder / f"{name}.npy", np.ascontiguousarray(np.moveaxis(value, -1, 0)))
 
 
