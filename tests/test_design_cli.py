@@ -10,6 +10,7 @@ from pypdf import PdfReader
 
 from qpguide.cli import main
 from tests.test_design import DESIGN, study_text
+from tests.test_studies import folder_state
 
 PARETO = """
 [design.pareto]
@@ -75,6 +76,22 @@ def test_tune_again_reuses_every_run(tuned: tuple[Path, str],
     assert main(["tune", str(study), "-o", out, "--jobs", "1", "--quiet",
                  "--no-report"]) == 0
     assert "(0 runs simulated," in capsys.readouterr().out
+
+
+def test_tune_again_on_a_finished_folder_changes_no_file(
+        tuned: tuple[Path, str], capsys: pytest.CaptureFixture[str]) -> None:
+    study, out = tuned
+    command = ["tune", str(study), "-o", out, "--jobs", "1", "--quiet"]
+    if not (Path(out) / "report.pdf").exists():
+        assert main(command) == 0
+    before = folder_state(Path(out))
+    timing = json.loads((Path(out) / "design.json").read_text())["timing"]
+    capsys.readouterr()
+    assert main(command) == 0
+    printed = capsys.readouterr().out
+    assert "(0 runs simulated," in printed and "is up to date" in printed
+    assert folder_state(Path(out)) == before
+    assert timing["executed"] > 0 and timing["invocations"][-1]["executed"] == timing["executed"]
 
 
 def test_an_infeasible_design_exits_2_naming_the_constraint(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 import math
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 import qpguide
+from qpguide.cli import main
 from qpguide.errors import StudyError
 from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.studies import execute as execute_mod
@@ -344,6 +346,64 @@ def serial_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dic
     outcome = run_study(study, tmp / "out", progress=False)
     assert outcome.executed == 9 and outcome.failed == 0
     return tmp / "out", outcome.rows
+
+
+def folder_state(folder: Path) -> dict[str, tuple[str, int]]:
+    """Every file under ``folder``: its SHA-256 and modification time [ns]."""
+    return {p.relative_to(folder).as_posix(): (hashlib.sha256(p.read_bytes()).hexdigest(),
+                                               p.stat().st_mtime_ns)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_rerun_that_reuses_every_run_changes_no_file_and_redraws_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    study, out = write_study(tmp_path), tmp_path / "out"
+    command = ["run", str(study), "-o", str(out), "--jobs", "1", "--quiet"]
+    assert main(command) == 0
+    before = folder_state(out)
+    assert "report.pdf" in before and "timing.json" in before
+    capsys.readouterr()
+    assert main(command) == 0
+    printed = capsys.readouterr().out
+    assert "(0 executed, 9 reused, 0 failed)" in printed and "is up to date" in printed
+    assert folder_state(out) == before
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["executed"] == 9 and timing["runs"] == 9
+    assert timing["command"] == "qpguide " + " ".join(command)
+    assert timing["machine"]["cores"] >= 1 and timing["git_revision"] and timing["date"]
+    assert [i["executed"] for i in timing["invocations"]] == [9]
+    # another report file: that file is drawn, nothing else changes
+    assert main([*command, "--report", str(out / "other.pdf")]) == 0
+    after = folder_state(out)
+    assert set(after) == {*before, "other.pdf"}
+    assert {k: v for k, v in after.items() if k != "other.pdf"} == before
+    # a missing report, or one older than a file of the folder, is drawn again
+    (out / "report.pdf").unlink()
+    assert main(command) == 0
+    assert (out / "report.pdf").is_file()
+    drawn = (out / "report.pdf").stat().st_mtime_ns
+    os.utime(out / "metrics.csv", ns=(drawn + 1, drawn + 1))
+    assert main(command) == 0
+    assert (out / "report.pdf").stat().st_mtime_ns > drawn
+    assert json.loads((out / "timing.json").read_text()) == timing
+
+
+def test_a_rerun_that_adds_runs_lists_every_invocation(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    one = TINY.replace('[[controller]]\nname = "sigma"\n', "")
+    run_study(load_study(write_study(tmp_path, one)), out, progress=False)
+    first = json.loads((out / "timing.json").read_text())
+    outcome = run_study(load_study(write_study(tmp_path)), out, progress=False)
+    assert (outcome.executed, outcome.skipped) == (6, 3)
+    timing = json.loads((out / "timing.json").read_text())
+    assert [(i["executed"], i["skipped"]) for i in timing["invocations"]] == [(3, 0), (6, 3)]
+    assert timing["invocations"][0] == first["invocations"][0]
+    assert {k: timing[k] for k in ("executed", "skipped", "runs")} == {
+        "executed": 6, "skipped": 3, "runs": 9}
+    # computing every run again starts the list anew
+    run_study(load_study(write_study(tmp_path)), out, progress=False, fresh=True)
+    again = json.loads((out / "timing.json").read_text())
+    assert [i["executed"] for i in again["invocations"]] == [9]
 
 
 def test_results_folder_layout(serial_run: tuple[Path, list[dict[str, Any]]]) -> None:

@@ -203,13 +203,17 @@ def _with_source(msg: str, source: str | None) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; the exit status (module docstring)."""
+    from qpguide.util.provenance import invoked_as
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     debug = debug_enabled(getattr(args, "debug", False))
     source = {"check-model": getattr(args, "file", None),
               "run": getattr(args, "study", None),
               "tune": getattr(args, "study", None)}.get(args.verb)
     try:
-        return _dispatch(args)
+        with invoked_as(argv):
+            return _dispatch(args)
     except QpguideError as exc:
         from qpguide.studies.runner import WORKER_DIED_EXIT, WorkerDiedError
 

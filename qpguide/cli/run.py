@@ -14,8 +14,8 @@ from qpguide.results.table import with_order
 from qpguide.util.safe_io import check_no_link, check_output_path
 
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables",
-           "check_writable_folder", "print_warnings", "report_to"]
-
+           "check_writable_folder", "print_warnings", "report_to", "report_is_current",
+           "draw_report"]
 
 
 def print_warnings(caught: list[warnings.WarningMessage]) -> None:
@@ -48,6 +48,37 @@ def report_to(results: Path, pdf: Path, jobs: int = 1) -> Any:
         check_no_link(locked, results, "evaluations/ folder")
     with ResultsFolder(locked).reading():
         return write_report(results, pdf, jobs=jobs)
+
+
+def report_is_current(results: Path, pdf: Path) -> bool:
+    """Whether ``pdf`` exists and was written after every file of the folder ``results``
+    (its subfolders included; PDF files and ``.lock`` aside), so drawing it again
+    would draw the same report."""
+    try:
+        drawn = pdf.stat().st_mtime_ns
+    except OSError:
+        return False
+    for parent, _, names in os.walk(results):
+        for name in names:
+            if name == ".lock" or name.endswith(".pdf"):
+                continue
+            try:
+                if os.lstat(os.path.join(parent, name)).st_mtime_ns >= drawn:
+                    return False
+            except OSError:  # removed meanwhile
+                continue
+    return True
+
+
+def draw_report(results: Path, pdf: Path, jobs: int = 1) -> None:
+    """After ``qpguide run`` or ``qpguide tune``: write the report (:func:`report_to`)
+    unless it is current (:func:`report_is_current`), and say which."""
+    if report_is_current(results, pdf):
+        print(f"\nreport: {pdf} is up to date (nothing in {results}/ changed since it was "
+              f"drawn; 'qpguide report {results}' draws it again)")
+        return
+    info = report_to(results, pdf, jobs=jobs)
+    print(f"\nreport: {info.path} ({info.pages} pages)")
 
 
 def check_writable_folder(folder: Path, what: str) -> None:
@@ -149,8 +180,7 @@ def run_command(args: argparse.Namespace) -> int:
     print_tables(rows, outcome.feasibility, period=study.dt)
     if not getattr(args, "no_report", False):
         pdf = Path(args.report) if args.report else default_report_path(out)
-        info = report_to(out, pdf, jobs=getattr(args, "jobs", 1))
-        print(f"\nreport: {info.path} ({info.pages} pages)")
+        draw_report(out, pdf, jobs=getattr(args, "jobs", 1))
     return 1 if outcome.failed else 0
 
 

@@ -59,8 +59,8 @@ def tune_command(args: argparse.Namespace) -> int:
     from qpguide.cli.run import (
         check_writable_folder,
         default_report_path,
+        draw_report,
         print_warnings,
-        report_to,
     )
     from qpguide.design import InfeasibleDesignError, tune
     from qpguide.design.tune import default_folder
@@ -114,9 +114,7 @@ def tune_command(args: argparse.Namespace) -> int:
         if p.get("tuned_study"):
             print(f"tuned study: {out / p['tuned_study']}\n")
     if not args.no_report:
-        pdf = Path(args.report) if args.report else default_report_path(out)
-        info = report_to(out, pdf)
-        print(f"report: {info.path} ({info.pages} pages)")
+        draw_report(out, Path(args.report) if args.report else default_report_path(out))
     if infeasible is not None:
         raise infeasible
     return 0

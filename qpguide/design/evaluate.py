@@ -134,7 +134,8 @@ class Evaluator:
             specs += own
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            outcome = run_specs(self.study, specs, self.folder, **self.run_options)
+            outcome = run_specs(self.study, specs, self.folder, summarise=False,
+                                **self.run_options)
         for w in caught:
             self.warnings.setdefault(str(w.message), w.category)
         self.executed += outcome.executed

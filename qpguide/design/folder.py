@@ -17,9 +17,12 @@ from typing import Any
 from qpguide.design.evaluate import Evaluation
 from qpguide.design.result import DesignResult, ProblemResult
 from qpguide.design.schema import DesignSpec, Objective
+from qpguide.errors import StudyError
 from qpguide.results.design import DESIGN_FORMAT as FORMAT
 from qpguide.results.design import DESIGN_KIND, EVALUATIONS_FOLDER, DesignFolder
+from qpguide.results.provenance import invocation_record, run_provenance
 from qpguide.studies.schema import Study
+from qpguide.util import provenance
 
 __all__ = ["write_design_folder", "DESIGN_KIND", "FORMAT", "EVALUATIONS_FOLDER"]
 
@@ -66,6 +69,15 @@ def _problem(pr: ProblemResult, root: Path) -> dict[str, Any]:
     }
 
 
+def _stored_timing(root: Path) -> dict[str, Any]:
+    """The ``timing`` of the folder's ``design.json``, or ``{}`` (none, or not readable)."""
+    try:
+        timing = DesignFolder(root).doc.get("timing")
+    except StudyError:
+        return {}
+    return timing if isinstance(timing, dict) else {}
+
+
 def _csv(records: list[dict[str, Any]]) -> str:
     names = sorted({k for r in records for k in r["values"]})
     cols = ["problem", "candidate", "role", "batch", "index", *names, "objective", "second",
@@ -87,8 +99,19 @@ def _csv(records: list[dict[str, Any]]) -> str:
 
 def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
                         timing: Mapping[str, Any]) -> list[Path]:
-    """Write ``design.json``, ``evaluations.json`` and ``evaluations.csv``; the files."""
+    """Write ``design.json``, ``evaluations.json`` and ``evaluations.csv``; the files.
+
+    ``timing`` (wall time, run counts) goes into the ``timing`` of ``design.json``
+    with the command, revision and machine of this invocation
+    (:func:`~qpguide.results.provenance.invocation_record`), unless it
+    simulated no run and the folder has a ``timing`` already: that one stays,
+    so a rerun that reuses every run leaves the folder's files as they were.
+    """
     root = result.folder
+    stored = _stored_timing(root)
+    if timing.get("executed") or not stored:
+        stamp = run_provenance(provenance.environment(study.seed))
+        stored = invocation_record(timing, stamp, stored)
     records = [evaluation_record(e) for pr in result.problems.values() for e in pr.history]
     doc = {
         "study": {"name": study.name, "description": study.description,
@@ -103,7 +126,7 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
             **_objective(design.pareto.objective), "method": design.pareto.method,
             "points": design.pareto.points, "maxiter": design.pareto.maxiter},
         "sensitivity": {"points": design.sensitivity.points, "span": design.sensitivity.span},
-        "timing": dict(timing),
+        "timing": stored,
         "problems": [_problem(pr, root) for pr in result.problems.values()],
     }
     return DesignFolder(root).write(doc, records, _csv(records))

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from qpguide.design.schema import GAINS, Problem
-from qpguide.util.atomic import atomic_write
+from qpguide.util.atomic import update_file
 
 __all__ = ["tuned_study_text", "write_tuned_study", "dumps_toml"]
 
@@ -142,5 +142,5 @@ def tuned_study_text(text: str, source: Path, target: Path, problem: Problem,
 def write_tuned_study(text: str, source: Path, target: Path, problem: Problem,
                       values: Mapping[str, float]) -> Path:
     """Write :func:`tuned_study_text` to ``target`` (atomically) and return it."""
-    atomic_write(target, tuned_study_text(text, source, target, problem, values).encode())
+    update_file(target, tuned_study_text(text, source, target, problem, values).encode())
     return target

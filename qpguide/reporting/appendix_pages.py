@@ -167,7 +167,8 @@ def model_pages(res: Results) -> Iterator[Figure]:
 
 
 def provenance_items(res: Results) -> list[tuple[str, str]]:
-    """``(key, value)`` lines: versions, code revision, date, machine, seed, last invocation."""
+    """``(key, value)`` lines: versions, code revision, date, machine, seed, and the
+    invocations that computed the runs (``timing.json``)."""
     env = res.environment
     vers = env.get("versions", {})
     mach = env.get("machine", {})
@@ -186,11 +187,12 @@ def provenance_items(res: Results) -> list[tuple[str, str]]:
         items.append(("revision", f"{g.get('runs')} runs at {g.get('git_revision')}"
                       f"{' (uncommitted changes)' if g.get('dirty') else ''}, "
                       f"{g.get('first')} to {g.get('last')}"))
-    if timing:
-        items.append(("last invocation", f"{timing.get('executed')} runs executed, "
-                      f"{timing.get('skipped')} reused, {timing.get('executor')} executor, "
-                      f"{timing.get('jobs')} jobs, {timing.get('wall_time', math.nan):.1f} s "
-                      "wall"))
+    invocations = timing.get("invocations") if timing else None
+    for t in invocations if isinstance(invocations, list) else [timing] if timing else []:
+        items.append(("computed by", f"{t.get('command', 'an earlier qpguide')} on "
+                      f"{t.get('date', '?')}: {t.get('executed')} runs executed, "
+                      f"{t.get('skipped')} reused, {t.get('executor')} executor, "
+                      f"{t.get('jobs')} jobs, {t.get('wall_time', math.nan):.1f} s wall"))
     return items
 
 

@@ -39,7 +39,7 @@ from typing import Any
 from qpguide.errors import StudyError
 from qpguide.results.folder import MAX_FILE_BYTES, ResultsFolder
 from qpguide.results.integrity import format_problem
-from qpguide.util.atomic import atomic_write
+from qpguide.util.atomic import update_file
 from qpguide.util.jsonable import jsonable
 from qpguide.util.safe_io import check_no_link, read_bytes
 
@@ -93,13 +93,15 @@ class DesignFolder:
     def write(self, doc: Doc, evaluations: list[Doc], evaluations_csv: str) -> list[Path]:
         """Write ``evaluations.json``, ``evaluations.csv`` and then ``design.json``.
 
-        ``doc`` gets ``"kind"`` and ``"format"``. Returns the files written.
+        ``doc`` gets ``"kind"`` and ``"format"``; a file whose bytes would not
+        change is left as it is (:func:`~qpguide.util.atomic.update_file`).
+        Returns the files of the folder.
         """
         files = [self.root / "evaluations.json", self.root / "evaluations.csv",
                  self.root / "design.json"]
-        atomic_write(files[0], _json(evaluations))
-        atomic_write(files[1], evaluations_csv.encode())
-        atomic_write(files[2], _json({"kind": DESIGN_KIND, "format": DESIGN_FORMAT, **doc}))
+        update_file(files[0], _json(evaluations))
+        update_file(files[1], evaluations_csv.encode())
+        update_file(files[2], _json({"kind": DESIGN_KIND, "format": DESIGN_FORMAT, **doc}))
         return files
 
     # -- reading ---------------------------------------------------------------------------

@@ -6,7 +6,8 @@ Layout::
     <results>/environment.json    provenance of the runs present, versions, seed, format
                                   (:mod:`qpguide.results.provenance`)
     <results>/feasibility.json    eqs. (36)-(37) per robot and reference
-    <results>/timing.json         wall time of the last invocation, jobs, executor
+    <results>/timing.json         the invocations that computed the runs: command,
+                                  revision, machine, runs executed, wall time
     <results>/models/<robot>.toml copies of the robot model files (for the report), with
                                   <robot>.overrides.json and any other file it is read from
     <results>/runs/<id>.npz       time series of one run (compact format,
@@ -22,45 +23,22 @@ The study runner (:mod:`qpguide.studies.runner`) writes the folder through
 this class and the report (:class:`qpguide.reporting.results.Results`)
 reads it through it; no other module opens its files.
 
-Writing
--------
-Every file is written to a temporary name in the same folder and moved into
-place with :func:`os.replace`, so a killed study leaves whole files only. A
-run's record (its ``.json``, or its batch's pack) is written after its
-``.npz`` and marks it finished; a record lives in one place only. Before any
-run, :meth:`ResultsFolder.check_writable` makes the folder and ``runs/`` and
-creates and removes a file in each: a file in the way, a read-only folder or
-a full disk is a :class:`~qpguide.errors.StudyError` naming the path.
+Every file is written atomically (:mod:`qpguide.util.atomic`), and not at all
+when its bytes would not change; ``timing.json`` only by an invocation that
+computes runs. A rerun that reuses every run thus leaves every file and its
+modification time as they were. A run's record (its ``.json``, or its batch's
+pack) is written after its ``.npz`` and marks it finished; a record lives in
+one place only.
 
-Verified results
-----------------
-Every record has ``"format": 3`` (:data:`~qpguide.results.integrity.RECORD_FORMAT`),
-the SHA-256 of its own contents (``"record_sha256"``) and, when its run kept a time
-series, the SHA-256 of its ``.npz`` (``"series_sha256"``); ``environment.json`` keeps
-the SHA-256 of ``metrics.csv`` (``"metrics_sha256"``), and the report checks every row
-of the table against its record (:meth:`ResultsFolder.table`). The ``meta`` of the
-``.npz`` keeps the run id and fingerprint of its record. A resumed study reuses a
-run only if its record parses (with its checksum), its fingerprint is the run's,
-its ``.npz`` has that checksum and its ``meta`` names the same run and fingerprint
-(:meth:`ResultsFolder.check`);
-otherwise the run is computed again, with a warning naming the file when the
-file is damaged rather than merely out of date. The report checks the same
-and refuses a damaged folder.
-
-Untrusted folders
------------------
-A folder may come from someone else (``docs/guide/trust.md``): no file of it
-is opened through a symbolic link (``O_NOFOLLOW``; a link at ``runs/``,
-``models/`` or ``.lock`` is refused), no special file is read, every file is
-read up to a size limit, and a run id or robot name stored in it that is
-not one file name (``../../x``) is refused (:mod:`qpguide.util.safe_io`).
-The writer holds an exclusive ``flock`` on ``.lock``, the report a shared
-one (:meth:`ResultsFolder.reading`).
-
-A file of another format (a record, a pack, a series, ``environment.json``
-or a model's overrides written by another version of qpguide) is never read:
-the folder is refused, naming the file and the command that rebuilds it,
-``qpguide run STUDY --fresh -o FOLDER``.
+Records, series and the table carry checksums and are checked on resume
+(:meth:`ResultsFolder.check`: a damaged run is computed again, with a warning
+naming the file) and by the report, which refuses a damaged folder
+(``docs/guide/results-folders.md``). A folder from someone else is read
+through :mod:`qpguide.util.safe_io` (``docs/guide/trust.md``): no link, no
+special file, no file over a size limit, no stored name that is not one file
+name. The writer holds an exclusive ``flock`` on ``.lock``, the report a
+shared one. A file of another format is never read: the folder is refused,
+naming the file and the rebuild, ``qpguide run STUDY --fresh -o FOLDER``.
 """
 
 from __future__ import annotations
@@ -105,7 +83,7 @@ from qpguide.results.table import (
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
-from qpguide.util.atomic import atomic_write, remove_partial_writes
+from qpguide.util.atomic import atomic_write, remove_partial_writes, update_file
 from qpguide.util.safe_io import NAME_MAX, check_name, check_no_link, read_bytes
 
 __all__ = ["ResultsFolder", "ModelCopy", "Outcome", "REQUIRED_FILES", "MAX_FILE_BYTES",
@@ -421,8 +399,8 @@ class ResultsFolder:
         self.check_writable()
         self.remove_partial_writes()
         with self.writing("the study's files"):
-            atomic_write(self.root / "study.toml", study_text.encode())
-            atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
+            update_file(self.root / "study.toml", study_text.encode())
+            update_file(self.root / "feasibility.json", _json_bytes(feasibility))
             if self.models.exists() and not self.models.is_dir():
                 raise StudyError(f"{self.models}: a file is in the way of the models/ folder; "
                                  "move it away or choose another -o folder")
@@ -430,10 +408,10 @@ class ResultsFolder:
                 overrides = dict(m.overrides)
                 for asset in m.assets:
                     copy = f"{m.name}.{asset.name}"
-                    atomic_write(self.models / copy, asset.read_bytes())
+                    update_file(self.models / copy, asset.read_bytes())
                     overrides["contact.mjcf"] = copy
-                atomic_write(self.models / f"{m.name}.overrides.json", _json_bytes(overrides))
-                atomic_write(self.models / f"{m.name}.toml", m.path.read_bytes())
+                update_file(self.models / f"{m.name}.overrides.json", _json_bytes(overrides))
+                update_file(self.models / f"{m.name}.toml", m.path.read_bytes())
 
     def _stamp(self, outcome: Outcome) -> None:
         """Give the record its format and the checksum of its series; write the series."""
@@ -563,7 +541,7 @@ class ResultsFolder:
         written next (:meth:`write_environment`)."""
         text = to_csv(rows).encode()
         self._table_digest = hashlib.sha256(text).hexdigest()
-        atomic_write(self.root / "metrics.csv", text)
+        update_file(self.root / "metrics.csv", text)
         written = ["metrics.csv"]
         try:
             import pyarrow as pa
@@ -574,7 +552,7 @@ class ResultsFolder:
                                      schema=arrow_schema(pa))
         sink = pa.BufferOutputStream()
         pq.write_table(table, sink)
-        atomic_write(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
+        update_file(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
         written.append("metrics.parquet")
         return written
 
@@ -583,10 +561,10 @@ class ResultsFolder:
         ``metrics.csv`` written by :meth:`write_table`."""
         if self._table_digest is not None:
             environment = {**environment, TABLE_CHECKSUM: self._table_digest}
-        atomic_write(self.root / "environment.json", _json_bytes(environment))
+        update_file(self.root / "environment.json", _json_bytes(environment))
 
     def write_timing(self, timing: dict[str, Any]) -> None:
-        """Write ``timing.json``: wall time, executor, jobs and run counts of the invocation."""
+        """Write ``timing.json`` (:func:`~qpguide.results.provenance.invocation_record`)."""
         atomic_write(self.root / "timing.json", _json_bytes(timing))
 
     # -- records ---------------------------------------------------------------------------

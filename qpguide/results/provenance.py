@@ -18,12 +18,13 @@ invocation that reuses every run writes it unchanged: ``git_revision``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from qpguide.results.integrity import RECORD_FORMAT
+from qpguide.util.provenance import command_line
 
-__all__ = ["run_provenance", "summarise_provenance", "describe_provenance"]
+__all__ = ["run_provenance", "summarise_provenance", "describe_provenance", "invocation_record"]
 
 
 def run_provenance(environment: dict[str, Any]) -> dict[str, Any]:
@@ -110,3 +111,34 @@ def summarise_provenance(stamps: Sequence[dict[str, Any]], seed: int | None) -> 
         "machine": latest.get("machine", {}),
         "provenance": prov,
     }
+
+
+def invocation_record(counts: Mapping[str, Any], stamp: Mapping[str, Any],
+                      previous: Mapping[str, Any]) -> dict[str, Any]:
+    """The timing record after an invocation that computed runs.
+
+    Parameters
+    ----------
+    counts : mapping
+        Wall time, executor, jobs and run counts (``runs``, ``executed``) of
+        the invocation.
+    stamp : mapping
+        Its :func:`run_provenance` (revision, date, machine).
+    previous : mapping
+        The record before it (``{}``: none).
+
+    Returns
+    -------
+    dict
+        This invocation (``command``, ``git_revision``, ``dirty``, ``date``,
+        ``machine`` and ``counts``) and ``invocations``: every invocation
+        whose runs are present, oldest first (an invocation that computed every
+        run starts the list anew).
+    """
+    entry = {"command": command_line(), "git_revision": stamp.get("git_revision", "unknown"),
+             "dirty": stamp.get("dirty"), "date": stamp.get("date", ""),
+             "machine": stamp.get("machine", {}), **counts}
+    earlier = previous.get("invocations", [])
+    if not isinstance(earlier, list) or counts.get("executed", 0) >= counts.get("runs", 0):
+        earlier = []
+    return {**entry, "invocations": [*earlier, entry]}

@@ -36,7 +36,7 @@ from typing import Any
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
 from qpguide.results.folder import ModelCopy, ResultsFolder
-from qpguide.results.provenance import run_provenance
+from qpguide.results.provenance import invocation_record, run_provenance
 from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute_work, plan_work, run_robot
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
@@ -408,7 +408,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
 def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: int = 1,
               executor: str = "process", scheduler: str | None = None, progress: bool = True,
               fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None,
-              pool: Any = None) -> StudyOutcome:
+              pool: Any = None, summarise: bool = True) -> StudyOutcome:
     """Run the runs ``specs`` of ``study`` into the results folder ``out``.
 
     :func:`run_study` with its runs given: ``expand(study)``, or runs derived
@@ -416,7 +416,9 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
     run ids and gains). The folder, resumption, executors and outputs are
     those of :func:`run_study`, whose parameters these are; ``pool`` (with
     ``executor="process"``) is a :func:`worker_pool` to run them on instead
-    of a pool of this call's own.
+    of a pool of this call's own. ``summarise=False`` writes no metrics
+    table, ``environment.json`` or ``timing.json`` (a caller that makes one
+    more call over every run at the end, as a design's evaluations do).
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
@@ -477,14 +479,29 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         finally:
             bar.close()
         rows = folder.table_rows([(s.run_id, s.axes) for s in specs], feas)
-        with folder.writing("the metrics table and the environment record"):
-            files = folder.write_table(rows)
-            folder.write_environment(folder.summarise(ids, study.seed))
-            wall = time.perf_counter() - t0
-            folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
-                                 "runs": len(specs), "executed": len(todo),
-                                 "skipped": skipped, "failed": failed})
+        files: list[str] = []
+        if summarise:
+            with folder.writing("the metrics table and the environment record"):
+                files = folder.write_table(rows)
+                folder.write_environment(folder.summarise(ids, study.seed))
+                previous = _stored_timing(folder)
+                if todo or not previous:  # else the invocations that computed the runs stay
+                    stamp = stamp or run_provenance(provenance.environment(study.seed))
+                    counts = {"wall_time": time.perf_counter() - t0, "executor": executor,
+                              "jobs": jobs, "runs": len(specs), "executed": len(todo),
+                              "skipped": skipped, "failed": failed}
+                    folder.write_timing(invocation_record(counts, stamp, previous))
+        wall = time.perf_counter() - t0
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
+
+
+def _stored_timing(folder: ResultsFolder) -> dict[str, Any]:
+    """The folder's ``timing.json``, or ``{}`` (none, or not readable: it is rewritten)."""
+    try:
+        timing = folder.timing()
+    except StudyError:
+        return {}
+    return timing if isinstance(timing, dict) else {}
 
 
 def _duration(seconds: float) -> str:

@@ -8,7 +8,7 @@ import re
 import secrets
 from pathlib import Path
 
-__all__ = ["atomic_write", "remove_partial_writes", "TMP_PATTERN"]
+__all__ = ["atomic_write", "update_file", "remove_partial_writes", "TMP_PATTERN"]
 
 TMP_PATTERN = re.compile(r"\..+\.[0-9]+\.[0-9a-f]{8}\.tmp")
 """Name of the temporary file of an :func:`atomic_write` (``.<name>.<pid>.<hex>.tmp``)."""
@@ -49,6 +49,22 @@ def atomic_write(path: str | Path, data: bytes) -> None:
         if exc.filename == str(p):
             raise
         raise OSError(exc.errno, exc.strerror or str(exc), str(p)) from None
+
+
+def update_file(path: str | Path, data: bytes) -> bool:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_write`) unless it is a regular
+    file holding these bytes already; whether it was written.
+
+    A rerun that computes nothing new thus leaves the file, and its modification
+    time, as they were.
+    """
+    p = Path(path)
+    with contextlib.suppress(OSError):
+        if (not p.is_symlink() and p.is_file() and p.stat().st_size == len(data)
+                and p.read_bytes() == data):
+            return False
+    atomic_write(p, data)
+    return True
 
 
 def remove_partial_writes(folder: str | Path) -> list[Path]:

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import os
 import platform
+import shlex
 import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from contextvars import ContextVar
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from qpguide.version import __version__
 
-__all__ = ["environment", "machine", "versions", "git_revision"]
+__all__ = ["environment", "machine", "versions", "git_revision", "command_line",
+           "invoked_as"]
 
 PACKAGES = ("numpy", "scipy", "casadi", "osqp", "qpsolvers", "daqp", "mujoco", "control",
             "matplotlib")
@@ -71,6 +77,25 @@ def machine() -> dict[str, Any]:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "system": platform.platform(),
             "hostname": platform.node()}
+
+
+_COMMAND: ContextVar[str | None] = ContextVar("qpguide_command", default=None)
+
+
+@contextlib.contextmanager
+def invoked_as(argv: Sequence[str]) -> Iterator[None]:
+    """Make :func:`command_line` ``qpguide ARGV`` meanwhile (the command line's ``main``)."""
+    token = _COMMAND.set(shlex.join(["qpguide", *argv]))
+    try:
+        yield
+    finally:
+        _COMMAND.reset(token)
+
+
+def command_line() -> str:
+    """The command of this invocation as a shell would take it: ``qpguide ...`` under the
+    command line (:func:`invoked_as`), else the process's ``sys.argv``."""
+    return _COMMAND.get() or shlex.join(sys.argv)
 
 
 def environment(seed: int | None) -> dict[str, Any]:
