@@ -28,23 +28,10 @@ one step and a safe fallback is used instead (counted in ``fallbacks``).
 
 from __future__ import annotations
 
-__all__ = [
-    "QpguideError",
-    "ModelError",
-    "SingularRobotError",
-    "StudyError",
-    "OptionError",
-    "UnknownOptionError",
-    "SolverNotFoundError",
-    "SizeLimitError",
-    "InvalidInputError",
-    "NonFiniteInputError",
-    "NonFiniteCommandError",
-    "InfeasibleReferenceError",
-    "SolverError",
-    "SimulationError",
-    "SolverFallbackWarning",
-]
+__all__ = ["QpguideError", "ModelError", "SingularRobotError", "StudyError", "OptionError",
+           "UnknownOptionError", "SolverNotFoundError", "SizeLimitError", "InvalidInputError",
+           "NonFiniteInputError", "NonFiniteCommandError", "InfeasibleReferenceError",
+           "SolverError", "SimulationError", "SolverFallbackWarning"]
 
 
 class QpguideError(Exception):

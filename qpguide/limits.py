@@ -1,27 +1,12 @@
 """Wheel limits shared by every law that enforces them: speed, acceleration, command history.
 
 The closed-form laws enforce the wheel-speed limit through the saturation
-law; the QP and the MPC take the limits below as constraints on the wheel
-speeds ``qdot = J xi``. The acceleration limit is one implementation for
-every law that takes ``a_max``:
-
-- :func:`acceleration_limit` validates the option (one value, or one per
-  wheel, finite and > 0 [rad/s^2]);
-- :meth:`WheelAccelerationLimit.box` is the per-step box
-  ``qdot_prev -+ a_max dt`` for the time ``dt`` that elapsed since the
-  previous command;
-- :meth:`WheelAccelerationLimit.limit_change` moves from the previous command
-  towards a new one as far as that box allows;
-- :class:`CommandHistory` remembers the previous command and when it was
-  issued, so that ``dt`` is always the real period of the loop that calls
-  the law (the first command of a run uses the period the simulator
-  announces with :meth:`~qpguide.guidance.base.GuidanceLaw.start_run`);
-- :func:`limit_command` is the chain every solver-based law applies to its
-  command: onto the wheel-speed bound, then onto the acceleration box, then
-  within traction.
-
-:data:`SOLVER_INFINITY` and :func:`solver_bounds` are what the QP and the MPC
-give a solver for the open side of a constraint row.
+law; the QP and the MPC take these limits as constraints on ``qdot = J xi``.
+The acceleration limit ``|qdot - qdot_prev| <= a_max dt`` is one
+implementation for every law (:func:`acceleration_limit`), taken over the
+time ``dt`` that really elapsed since the previous command
+(:class:`CommandHistory`); :func:`limit_command` is the chain every
+solver-based law applies to its command.
 
 Traction (:class:`TractionModel`): the ground force each wheel needs for given
 wheel accelerations, and its normal load, from the rigid-body model of
@@ -109,21 +94,11 @@ class WheelAccelerationLimit:
 
     def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float,
                      qdot_max: Array) -> Array:
-        """Move from ``qdot_prev`` towards ``qdot`` as far as the box allows.
+        """Move from ``qdot_prev`` towards ``qdot`` [rad/s] as far as the box of ``elapsed``
+        [s] allows, within ``qdot_max``.
 
-        The change is scaled uniformly (so a change in ``range(J)`` stays in
-        it, and a convex combination of two commands within the speed bound
-        stays within it); the result is clipped by one ulp onto both boxes,
-        which the division can miss.
-
-        Parameters
-        ----------
-        qdot, qdot_prev : (N,) arrays
-            New and previous command [rad/s].
-        elapsed : float
-            Time since the previous command [s].
-        qdot_max : (N,) array
-            Wheel speed limits [rad/s].
+        The change is scaled uniformly, so a change in ``range(J)`` stays in
+        it; the result is clipped onto both boxes (the ulp the division can miss).
         """
         dq = qdot - qdot_prev
         room = self.a_max * elapsed
@@ -163,14 +138,10 @@ def acceleration_limit(a_max: float | ArrayLike | str | None, robot: Robot
 class TractionModel:
     """Ground forces and normal loads as linear functions of the wheel accelerations.
 
-    For wheel accelerations ``qdd`` in ``range(J)`` (a rigid chassis), the
-    ground torques are ``v = A qdd`` with ``A = J+' Mb J+`` (the chassis's
-    mass matrix seen from the wheels; the least-norm distribution for
-    N > 3), wheel ``h`` pushes on the floor with ``|v_h| / (rho_h |cos
-    gamma_h|)`` along its roller axis, and its normal load is ``N0_h +
-    (L qdd)_h`` with ``L`` the load transfer of the centre of mass's
-    acceleration (:func:`qpguide.robot.dynamics.dynamic_model`). Coriolis
-    and centripetal forces are left out (module docstring).
+    For ``qdd`` in ``range(J)`` the ground torques are ``v = A qdd`` with
+    ``A = J+' Mb J+`` (least-norm for N > 3), wheel ``h`` pushes with
+    ``|v_h| / (rho_h |cos gamma_h|)`` along its roller axis, and its normal
+    load is ``N0_h + (L qdd)_h`` (:func:`qpguide.robot.dynamics.dynamic_model`).
 
     Attributes
     ----------
@@ -202,55 +173,29 @@ class TractionModel:
         object.__setattr__(self, "_rows", (G, h))
 
     def rows(self) -> tuple[Array, Array]:
-        """``G qdd <= h``: ``|force_h| <= mu N_h`` as two rows per wheel (``2N x N``, ``2N``).
-
-        Row ``h`` is ``(f_h A_h - mu L_h) qdd <= mu N0_h``, row ``N + h`` the
-        same with ``-A_h``. Computed once (read-only arrays).
-        """
+        """``G qdd <= h``: ``|force_h| <= mu N_h`` as two rows per wheel (``2N x N``, ``2N``):
+        ``(f_h A_h -+ mu L_h) qdd <= mu N0_h`` (read-only arrays)."""
         return self._rows
 
     def twist_rows(self, J: Array) -> tuple[Array, Array]:
-        """The traction rows on the body twist: ``G J`` normalised to unit rows, and the norms.
-
-        For ``qdot = J xi`` the rows of :meth:`rows` on the change ``J xi -
-        qdot_prev`` read ``(G J / ||G J||) xi <= (h dt + G qdot_prev) / ||G
-        J||`` (:meth:`change_bounds`), row by row.
-
-        Parameters
-        ----------
-        J : (N, 3) array
-            Wheel Jacobian [rad/m, rad/m, rad/rad].
-
-        Returns
-        -------
-        rows : (2N, 3) array
-            ``G J / ||G J||`` (row norms 1).
-        norm : (2N,) array
-            ``||G J||`` of every row.
-        """
+        """The traction rows on the body twist: ``G J / ||G J||`` (``2N x 3``, unit rows)
+        and the norms ``||G J||``, so that the rows of :meth:`rows` on the change
+        ``J xi - qdot_prev`` read ``rows xi <=`` :meth:`change_bounds`."""
         G, _ = self._rows
         GJ = G @ J
         norm = np.linalg.norm(GJ, axis=1)
         return GJ / norm[:, None], norm
 
     def change_bounds(self, qdot_prev: Array, elapsed: float, norm: Array) -> Array:
-        """Right-hand sides of the rows of :meth:`twist_rows` for one step.
-
-        ``(h elapsed + G qdot_prev) / norm``: the command ``J xi`` may change
-        from ``qdot_prev`` by what keeps every wheel within traction over
-        ``elapsed`` [s]; ``norm`` is the second output of :meth:`twist_rows`.
-        """
+        """Right-hand sides ``(h elapsed + G qdot_prev) / norm`` of the rows of
+        :meth:`twist_rows` for a step of ``elapsed`` [s]."""
         G, h = self._rows
         return (h * elapsed + G @ qdot_prev) / norm
 
     def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float) -> Array:
-        """Move from ``qdot_prev`` towards ``qdot`` as far as every wheel's traction allows.
-
-        The rows of :meth:`rows` are homogeneous in the change ``qdot -
-        qdot_prev`` with positive right-hand sides, so a uniformly shorter
-        change keeps them (and, by convexity, any box both commands are in).
-        ``elapsed``: time since the previous command [s].
-        """
+        """Move from ``qdot_prev`` towards ``qdot`` as far as every wheel's traction allows
+        over ``elapsed`` [s]: the rows are homogeneous in the change, so a uniformly
+        shorter change keeps them (and any box both commands are in)."""
         G, h = self._rows
         lhs = G @ (qdot - qdot_prev)
         excess = float(np.max(lhs / (h * elapsed)))
@@ -291,12 +236,9 @@ def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
 def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
     """Per-wheel wheel-acceleration bounds [rad/s^2] that keep every wheel from slipping.
 
-    For any wheel accelerations with ``|qdd_k| <= a_k`` every wheel's ground
-    force stays within ``mu N_h`` (:class:`TractionModel`, whose assumptions
-    hold: no slip, rigid chassis, Coriolis and centripetal forces left out).
-    The bounds share one spin-up time ``T``: ``a_k = qdot_max_k / T``, with
-    ``T`` the shortest for which the worst case over the box meets the limit
-    on every wheel.
+    For any ``|qdd_k| <= a_k`` every wheel's ground force stays within ``mu N_h``
+    (:class:`TractionModel`). The bounds share the shortest spin-up time ``T``
+    for which that holds: ``a_k = qdot_max_k / T``.
 
     Parameters
     ----------
@@ -312,13 +254,9 @@ def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
 
 
 class CommandHistory:
-    """The previous command of a law and the time it was issued.
-
-    The acceleration limit of every law is taken over the time that really
-    elapsed between two commands, so a law obeys ``a_max`` whatever the
-    period of the loop that calls it. The first command of a run has no
-    predecessor but the robot at rest (``qdot = 0``); its period is the one
-    announced for the run (:meth:`reset` with ``period``).
+    """The previous command of a law and the time it was issued, so that ``a_max`` holds
+    whatever the period of the loop that calls the law. A run starts at rest; its first
+    command gets the period announced with :meth:`reset`.
 
     Parameters
     ----------
@@ -368,10 +306,8 @@ class CommandHistory:
 
 
 def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
-    """Scale ``qdot`` uniformly so that ``|qdot_j| <= qdot_max_j`` holds exactly.
-
-    Used on solver outputs, which meet the bound only to solver tolerance.
-    Scaling (rather than clipping) keeps ``qdot`` in ``range(J)``.
+    """Scale ``qdot`` uniformly (it stays in ``range(J)``) so that ``|qdot_j| <=
+    qdot_max_j`` holds exactly, not only to a solver's tolerance.
 
     Raises
     ------
@@ -391,11 +327,8 @@ def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
 def limit_command(qdot: Array, qdot_max: Array, qdot_prev: Array, elapsed: float,
                   accel: WheelAccelerationLimit | None = None,
                   traction: TractionModel | None = None) -> Array:
-    """The limits applied to a solver's command, in order, each from the previous command.
-
-    :func:`project_to_bound` onto ``|qdot_j| <= qdot_max_j``, then
-    :meth:`WheelAccelerationLimit.limit_change` (with ``accel``), then
-    :meth:`TractionModel.limit_change` (with ``traction``).
+    """The limits applied to a solver's command, in order: :func:`project_to_bound`, then
+    :meth:`WheelAccelerationLimit.limit_change`, then :meth:`TractionModel.limit_change`.
 
     Parameters
     ----------

@@ -8,13 +8,5 @@ from qpguide.guidance.registry import (
     register,
 )
 
-__all__ = [
-    "PRIORITIES",
-    "TASK_NAMES",
-    "GuidanceLaw",
-    "TaskGuidance",
-    "available_controllers",
-    "controller_class",
-    "make_controller",
-    "register",
-]
+__all__ = ["PRIORITIES", "TASK_NAMES", "GuidanceLaw", "TaskGuidance", "available_controllers",
+           "controller_class", "make_controller", "register"]

@@ -34,26 +34,7 @@ from qpguide.references.feasibility import FeasibilityReport, check_feasibility
 from qpguide.references.sampled import SampledReference, from_samples, load_samples
 from qpguide.references.time_optimal import time_optimal
 
-__all__ = [
-    "RefSample",
-    "Reference",
-    "Path",
-    "Heading",
-    "ConstantPoint",
-    "StraightLine",
-    "Circle",
-    "Lemniscate",
-    "ConstantHeading",
-    "HeadingRate",
-    "PathHeadingReference",
-    "constant_pose",
-    "straight_line",
-    "circle",
-    "lemniscate",
-    "FeasibilityReport",
-    "check_feasibility",
-    "SampledReference",
-    "from_samples",
-    "load_samples",
-    "time_optimal",
-]
+__all__ = ["RefSample", "Reference", "Path", "Heading", "ConstantPoint", "StraightLine", "Circle",
+           "Lemniscate", "ConstantHeading", "HeadingRate", "PathHeadingReference", "constant_pose",
+           "straight_line", "circle", "lemniscate", "FeasibilityReport", "check_feasibility",
+           "SampledReference", "from_samples", "load_samples", "time_optimal"]

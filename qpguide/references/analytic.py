@@ -15,23 +15,9 @@ from typing import NamedTuple, Protocol
 
 from qpguide import validate
 
-__all__ = [
-    "RefSample",
-    "Reference",
-    "Path",
-    "Heading",
-    "ConstantPoint",
-    "StraightLine",
-    "Circle",
-    "Lemniscate",
-    "ConstantHeading",
-    "HeadingRate",
-    "PathHeadingReference",
-    "constant_pose",
-    "straight_line",
-    "circle",
-    "lemniscate",
-]
+__all__ = ["RefSample", "Reference", "Path", "Heading", "ConstantPoint", "StraightLine", "Circle",
+           "Lemniscate", "ConstantHeading", "HeadingRate", "PathHeadingReference", "constant_pose",
+           "straight_line", "circle", "lemniscate"]
 
 
 class RefSample(NamedTuple):

@@ -52,7 +52,7 @@ import os
 import secrets
 import stat
 import tomllib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -167,13 +167,9 @@ class ResultsFolder:
         return self.runs / f"{run_id}{suffix}"
 
     def check_names(self, run_ids: Iterable[str], robots: Iterable[str]) -> None:
-        """Refuse, before any run, a file name or path the folder could not hold.
-
-        The longest names are the temporary files of atomic writes,
-        ``runs/.<run id>.npz.<pid>.<hex>.tmp`` and
-        ``models/.<robot>.overrides.json.<pid>.<hex>.tmp``: over
-        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or a path over
-        :data:`PATH_MAX`, the first run would fail to be stored.
+        """Refuse, before any run, a file name or path the folder could not hold: the
+        temporary name of an atomic write of a run's or robot's file over
+        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or its path over :data:`PATH_MAX`.
 
         Raises
         ------
@@ -207,11 +203,8 @@ class ResultsFolder:
             check_no_link(p, self.root, what)
 
     def refuse_format(self, path: Path, problem: str) -> StudyError:
-        """The error refusing a file of another format: it names the file and the rebuild.
-
-        The rebuild is ``qpguide run STUDY --fresh -o FOLDER``; for the
-        evaluations of a design folder, ``qpguide tune STUDY --fresh -o DESIGN``.
-        """
+        """The error refusing a file of another format, naming the file and the rebuild
+        (``qpguide run STUDY --fresh``, or ``qpguide tune`` for a design's evaluations)."""
         design = self.root.parent
         if self.root.name == "evaluations" and (design / "design.json").is_file():
             command, what = f"qpguide tune STUDY --fresh -o {design}", "design"
@@ -234,9 +227,8 @@ class ResultsFolder:
         Raises
         ------
         StudyError
-            A file is in the way of the folder or of ``runs/``, or a folder
-            cannot be created or written (read-only, no space left); the
-            message names the path.
+            A file is in the way, or a folder cannot be created or written,
+            naming the path.
         """
         fix = "choose another -o folder"
         self.check_links()
@@ -378,18 +370,14 @@ class ResultsFolder:
 
     def prepare(self, study_text: str, models: Iterable[ModelCopy],
                 feasibility: list[dict[str, Any]]) -> None:
-        """Check the folder can be written, then write the study file, robot copies and
-        feasibility.
+        """Check the folder can be written, then write the study file, feasibility and
+        robot copies.
 
-        ``environment.json`` is not touched here: it describes the runs
-        present and is written at the end (:meth:`write_environment`).
-
-        Each robot gets its model file as it is (``models/<name>.toml``), a copy
-        of any other file it is read from (a user's MJCF, as
-        ``models/<name>.<file name>``), and ``models/<name>.overrides.json``:
-        the dotted keys that rebuild the study's robot from these copies (its
-        overrides, and the MJCF pointed at the copy). The overrides are written
-        first, so a copy never sits beside overrides of an older run.
+        Each robot gets its model file (``models/<name>.toml``), a copy of any
+        other file it is read from (``models/<name>.<file name>``) and
+        ``models/<name>.overrides.json``, the dotted keys that rebuild it from
+        these copies, written first so that a copy never sits beside overrides
+        of an older run.
 
         Raises
         ------
@@ -430,9 +418,8 @@ class ResultsFolder:
         self._records.pop(outcome.run_id, None)
 
     def store(self, outcome: Outcome) -> None:
-        """Write a run's time series (if any) and then its record, each atomically.
-
-        The record gets ``"format"`` and the SHA-256 of the series (``"series_sha256"``).
+        """Write a run's time series (if any) and then its record (with ``"format"`` and
+        ``"series_sha256"``), each atomically.
 
         Raises
         ------
@@ -445,11 +432,8 @@ class ResultsFolder:
             atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
 
     def store_batch(self, outcomes: Sequence[Outcome]) -> None:
-        """Write the time series of a batch of runs (those that keep one), then their
-        records as one pack (:mod:`qpguide.results.packs`), each file atomically.
-
-        Records of these runs stored earlier elsewhere (their own ``.json``, or
-        another pack) are removed afterwards, so every record lives in one place.
+        """Write the time series of a batch of runs, then their records as one pack
+        (:mod:`qpguide.results.packs`); their records stored elsewhere are removed.
 
         Raises
         ------
@@ -473,12 +457,9 @@ class ResultsFolder:
                 self._holders[o.run_id] = {path}
 
     def _packs(self) -> dict[str, tuple[Any, Path]]:
-        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`).
-
-        Read once. The runs of a pack that cannot be read count as not run
-        (:meth:`damaged_packs`). Where a run is in
-        several packs (a write interrupted before the older copy was removed),
-        the newest pack's record counts; :meth:`_unpack` removes every copy.
+        """Run id -> (record, pack file) of every record pack, read once. The runs of a
+        pack that cannot be read count as not run (:meth:`damaged_packs`); of a run in
+        several packs the newest pack's record counts.
 
         Raises
         ------
@@ -496,9 +477,8 @@ class ResultsFolder:
         return self._packed
 
     def damaged_packs(self) -> list[str]:
-        """Move each record pack that cannot be read aside (``<name>.damaged``, kept for
-        inspection, out of the way of the report; its runs are computed again), and say
-        what is wrong with it: one text each naming the file. For the writer."""
+        """Move each record pack that cannot be read aside (``<name>.damaged``; its runs
+        are computed again); one text each naming the file. For the writer."""
         self._packs()
         for path, problem in self._damaged:
             self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
@@ -535,10 +515,8 @@ class ResultsFolder:
                 path.unlink(missing_ok=True)
 
     def write_table(self, rows: list[dict[str, Any]]) -> list[str]:
-        """Write ``metrics.csv`` and ``metrics.parquet``; returns the files written.
-
-        The SHA-256 of ``metrics.csv`` goes into the ``environment.json``
-        written next (:meth:`write_environment`)."""
+        """Write ``metrics.csv`` (its SHA-256 goes into :meth:`write_environment`) and
+        ``metrics.parquet``; their names."""
         text = to_csv(rows).encode()
         self._table_digest = hashlib.sha256(text).hexdigest()
         update_file(self.root / "metrics.csv", text)
@@ -570,9 +548,8 @@ class ResultsFolder:
     # -- records ---------------------------------------------------------------------------
 
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, Path, str | None]:
-        """The stored record of a run, where it is and ``None``; or ``None``, the file and
-        what is wrong with it (``None``, the file and ``None``: there is no record).
-        ``runs/<id>.json`` first, then the record packs.
+        """``(record, file, None)``, ``(None, file, problem)`` or, without a record,
+        ``(None, file, None)``; ``runs/<id>.json`` first, then the packs.
 
         Raises
         ------
@@ -607,8 +584,7 @@ class ResultsFolder:
         return rec, path, None
 
     def record(self, run_id: str) -> dict[str, Any] | None:
-        """The stored record of a run, or ``None`` (none, or one that does not parse:
-        :func:`~qpguide.results.integrity.record_problem`).
+        """The stored record of a run, or ``None`` (none, or one that does not parse).
 
         Raises
         ------
@@ -729,23 +705,27 @@ class ResultsFolder:
         if problem is not None:
             raise self.refuse_format(self.root / "environment.json", problem)
 
-    def read_json(self, name: str) -> Any:
-        """A JSON file of the folder, parsed.
+    def _parse(self, name: str, what: str, parse: Callable[[bytes], Any]) -> Any:
+        """``parse`` of the bytes of the folder's file ``name`` (a ``what``).
 
         Raises
         ------
         StudyError
-            It is missing or not JSON, naming it.
+            It is missing, or cannot be read or parsed, naming it.
         """
         p = self.root / name
         try:
-            return json.loads(read_bytes(p, MAX_FILE_BYTES, name))
+            return parse(read_bytes(p, MAX_FILE_BYTES, what))
         except FileNotFoundError:
             raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
                              ) from None
-        except (OSError, ValueError) as exc:
-            raise self.refuse_damage(p, f"not readable JSON ({type(exc).__name__}: {exc})"
-                                     ) from None
+        except (OSError, ValueError) as exc:  # JSON, TOML, CSV or UTF-8 errors
+            raise self.refuse_damage(p, f"not a readable {what} ({type(exc).__name__}: "
+                                     f"{exc})") from None
+
+    def read_json(self, name: str) -> Any:
+        """A JSON file of the folder, parsed (:meth:`_parse`)."""
+        return self._parse(name, "JSON file", json.loads)
 
     def feasibility(self) -> list[dict[str, Any]]:
         """``feasibility.json``: eqs. (36)-(37) per robot and reference, checked to be a
@@ -786,22 +766,8 @@ class ResultsFolder:
         return t
 
     def study(self) -> dict[str, Any]:
-        """The study file as run, parsed.
-
-        Raises
-        ------
-        StudyError
-            It is missing, not TOML or not UTF-8, naming it.
-        """
-        p = self.root / "study.toml"
-        try:
-            return tomllib.loads(read_bytes(p, MAX_FILE_BYTES, "study file").decode("utf-8"))
-        except FileNotFoundError:
-            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
-                             ) from None
-        except (OSError, ValueError) as exc:  # TOMLDecodeError, UnicodeDecodeError
-            raise self.refuse_damage(p, f"not a readable study file ({type(exc).__name__}: "
-                                     f"{exc})") from None
+        """The study file as run, parsed (:meth:`_parse`)."""
+        return self._parse("study.toml", "study file", lambda b: tomllib.loads(b.decode()))
 
     def table(self) -> list[dict[str, Any]]:
         """The rows of ``metrics.csv``, numbers as numbers, verified: the file has the
@@ -814,14 +780,8 @@ class ResultsFolder:
             The table is missing, cut, edited or not CSV, naming it.
         """
         p = self.root / "metrics.csv"
-        try:
-            data = read_bytes(p, MAX_FILE_BYTES, "metrics table")
-            rows = parse_csv(data.decode("utf-8"))
-        except FileNotFoundError:
-            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
-                             ) from None
-        except (OSError, ValueError) as exc:
-            raise self.refuse_damage(p, f"not a readable metrics table ({exc})") from None
+        data, rows = self._parse("metrics.csv", "metrics table",
+                                 lambda b: (b, parse_csv(b.decode())))
         for row in rows:
             check_name(str(row["run_id"]), "run id", p)
         env = self.environment() or {}

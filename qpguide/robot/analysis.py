@@ -14,18 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = [
-    "Lemma1Analysis",
-    "analyse",
-    "top_speed",
-    "translational_polygon",
-    "C1_TOL",
-    "RANK_TOL",
-    "ORTHOGONALITY_TOL",
-    "MAX_CONDITION",
-    "NUMERIC_RANGE",
-    "numeric_problems",
-]
+__all__ = ["Lemma1Analysis", "analyse", "top_speed", "translational_polygon", "C1_TOL", "RANK_TOL",
+           "ORTHOGONALITY_TOL", "MAX_CONDITION", "NUMERIC_RANGE", "numeric_problems"]
 
 C1_TOL = 1e-9
 """``|cos gamma_h|`` below this violates C.1."""

@@ -35,11 +35,9 @@ tau_f)``, and ``J' I J = Mb + J' Iw J`` recovers the body form.
 State layout of :func:`body_dynamics`: ``x = (x, y, phi, vx, vy, w[, i_1..i_N])``
 (currents only for inductive motors), input ``u`` = N terminal voltages [V].
 
-The equations are written once (:func:`_evaluate`) against the backend
-interface of :mod:`qpguide.robot.backends`: numpy gives the reference functions
-below, CasADi gives :func:`casadi_dynamics` and :func:`casadi_plant_step`
-(the simulator's integrator), so the two cannot drift apart; tests also
-compare them numerically.
+The equations are written once (:func:`_evaluate`) against the backends of
+:mod:`qpguide.robot.backends`: numpy gives the reference functions, CasADi
+:func:`casadi_dynamics` and :func:`casadi_plant_step` (the simulator's integrator).
 """
 
 from __future__ import annotations
@@ -59,27 +57,10 @@ from qpguide.robot.backends import CASADI, NUMPY, Ops
 from qpguide.robot.dynparams import GRAVITY, DynamicsParams
 from qpguide.robot.model import Robot
 
-__all__ = [
-    "DynamicModel",
-    "dynamic_model",
-    "MOTOR_MODELS",
-    "rigid_body_dynamics",
-    "body_dynamics",
-    "joint_space_dynamics",
-    "joint_space_matrices",
-    "body_coriolis",
-    "kinetic_energy",
-    "friction_torque",
-    "traction",
-    "Traction",
-    "normal_load_change",
-    "casadi_dynamics",
-    "casadi_plant_step",
-    "plant_substeps",
-    "MAX_SUBSTEPS",
-    "POSE",
-    "TWIST",
-]
+__all__ = ["DynamicModel", "dynamic_model", "MOTOR_MODELS", "rigid_body_dynamics", "body_dynamics",
+           "joint_space_dynamics", "joint_space_matrices", "body_coriolis", "kinetic_energy",
+           "friction_torque", "traction", "Traction", "normal_load_change", "casadi_dynamics",
+           "casadi_plant_step", "plant_substeps", "MAX_SUBSTEPS", "POSE", "TWIST"]
 
 Array = NDArray[np.float64]
 
@@ -92,14 +73,9 @@ TWIST = slice(3, 6)
 """``(vx, vy, w)`` in the state vector."""
 
 MAX_SUBSTEPS = 2000
-"""Most RK4 substeps per low-level period :func:`plant_substeps` accepts.
-
-The CasADi plant step is unrolled over its substeps, so building it costs
-time and memory in proportion (about 1.5 ms per substep); 2000 substeps per
-period cover a 1 kHz loop down to a 1 us step (the Volksbot needs 11).
-More means a time constant far below the period (a friction, a torque
-constant or an inductance out of scale, or a slow low-level rate), and
-:func:`plant_substeps` raises :class:`~qpguide.errors.SizeLimitError` naming it."""
+"""Most RK4 substeps per low-level period :func:`plant_substeps` accepts: the CasADi step
+is unrolled over them. More means a time constant far below the period (a parameter out
+of scale, or a slow low-level rate): :class:`~qpguide.errors.SizeLimitError` naming it."""
 
 _LOAD_FLOOR = 1e-9
 """A normal load at or below this [N] is a lifted wheel: traction ratio ``inf``."""
@@ -107,9 +83,7 @@ _LOAD_FLOOR = 1e-9
 
 @dataclass(frozen=True, eq=False)
 class DynamicModel:
-    """The plant's constant matrices, precomputed once per robot and parameter set.
-
-    Build it with :func:`dynamic_model`. Every array is read-only.
+    """The plant's constant matrices (:func:`dynamic_model`), read-only.
 
     Attributes
     ----------
@@ -313,14 +287,8 @@ def _evaluate(x: Any, u: Any, model: DynamicModel, ops: Ops, *,
 
 
 def normal_load_change(ground_torque: Any, model: DynamicModel, ops: Ops = NUMPY) -> Any:
-    """Change of the wheels' normal loads [N] under the ground torques ``v`` [N m].
-
-    The load transfer of the centre-of-mass acceleration they cause,
-    ``load_transfer (J_l' v / m)`` (:func:`dynamic_model`; zero for
-    ``com_height = 0``). ``v`` is one torque per wheel, ``(N,)``, or a matrix
-    ``(N, k)`` whose columns are mapped one by one (``(N, k)`` loads per unit
-    of each column).
-    """
+    """Change of the wheels' normal loads [N] under the ground torques ``v`` [N m], ``(N,)``
+    or ``(N, k)`` column by column: ``load_transfer (J_l' v / m)``."""
     a = ops.mtimes(ops.const(model.J[:, :2].T), ground_torque) / model.params.mass
     return ops.mtimes(ops.const(model.load_transfer), a)
 
@@ -328,13 +296,9 @@ def normal_load_change(ground_torque: Any, model: DynamicModel, ops: Ops = NUMPY
 def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any, Any, Any]:
     """Ground force per wheel, normal loads and their ratio to ``mu`` times the load.
 
-    The ground force on wheel ``h`` lies along its roller axis and is
-    ``f_h = v_h J_l[h]`` with ``v = tau - tau_f - Iw qddot`` the torque the
-    wheel passes to the ground (virtual power: ``J' v`` is the generalised
-    force on the chassis). The loads follow from the centre-of-mass
-    acceleration ``a = sum_h f_h / m``. A wheel whose load is at most
-    :data:`_LOAD_FLOOR` has lifted off: its ratio is ``inf`` whatever its
-    force (no ground force is available at all).
+    The force on wheel ``h`` is ``f_h = v_h J_l[h]`` along its roller axis, with
+    ``v = tau - tau_f - Iw qddot`` the torque it passes to the ground; a lifted
+    wheel (load at most :data:`_LOAD_FLOOR`) has ratio ``inf``.
     """
     J = ops.const(model.J)
     qdd = ops.mtimes(J, terms["xidot"])
@@ -435,10 +399,9 @@ def kinetic_energy(model: DynamicModel, xi: ArrayLike) -> float:
 def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
     """State rate in joint space: ``x = (x, y, phi, qdot_1..N[, i_1..N])``.
 
-    For N = 3 ``qddot = I^-1 (tau - (C(w) + F) qdot - tau_c)``; for N > 3 the
-    range-space solution ``qddot = J (J' I J)^-1 J' (tau - C(w) qdot - tau_f)``
-    (module docstring). An independent formulation of :func:`body_dynamics`,
-    for tests and for model-based controllers.
+    For N = 3 ``qddot = I^-1 (tau - (C(w) + F) qdot - tau_c)``, for N > 3 its
+    range-space solution (module docstring): an independent formulation of
+    :func:`body_dynamics`.
     """
     model = params
     n = model.n_wheels
@@ -468,11 +431,7 @@ def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicMo
 # CasADi: generated from the same equations.
 
 def casadi_dynamics(model: DynamicModel) -> Any:
-    """``casadi.Function("body_dynamics", [x, u], [xdot])`` of :func:`body_dynamics`.
-
-    Generated from the same code as the numpy function (SX graph), for the
-    MPC and for the simulator's integrator.
-    """
+    """``casadi.Function("body_dynamics", [x, u], [xdot])`` of :func:`body_dynamics` (SX)."""
     ops = CASADI.get()
     ca = ops.ca
     x = ca.SX.sym("x", model.n_states)
@@ -485,15 +444,10 @@ def plant_substeps(model: DynamicModel, period: float) -> int:
     """Fixed RK4 substeps per low-level period, suited to the plant's fastest mode.
 
     The step is at most half the electrical time constant ``L / R`` (inductive
-    motors; RK4 is stable to ``|lambda h| < 2.78``, and at ``lambda h = 1/2``
-    its one-step error on the fastest mode is 3e-4 of the transient) and at
-    most ``1 / lambda_mech``, a bound on the fastest mechanical rate: the
-    largest per-wheel damping (back-EMF, viscous friction and the slope of
-    the regularised Coulomb friction) over the smallest modal inertia, the
-    smallest generalised eigenvalue of the pencil ``(J' I J, J' J)`` (the
-    eigenvalues of ``I`` for N = 3; for N > 3 only the modes in
-    ``range(J)``, which a rigid chassis can move, as :func:`qpguide.lowlevel.pid.modal_figures`
-    does).
+    motors; RK4 is stable to ``|lambda h| < 2.78``) and at most the smallest
+    modal inertia (generalised eigenvalue of ``(J' I J, J' J)``, the modes in
+    ``range(J)``) over the largest per-wheel damping (back-EMF, viscous and
+    regularised Coulomb friction).
     """
     validate.positive("period", period, "s")
     p = model.params
@@ -555,8 +509,7 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
     substeps : int, optional
         Default :func:`plant_substeps`.
     compiled : bool
-        Generate C and compile it with the system C compiler (CasADi's
-        ``jit``, about 1 s once per function; 4x faster to evaluate). Raises
+        Compile generated C with the system C compiler (CasADi's ``jit``);
         ``RuntimeError`` if no compiler works.
     """
     ops = CASADI.get()

@@ -28,17 +28,8 @@ from qpguide import validate
 from qpguide.errors import ModelError
 from qpguide.schema import Num, PerWheel, Table, Vec, check_value
 
-__all__ = [
-    "DynamicsParams",
-    "WheelDynamics",
-    "MotorParams",
-    "LowLevelParams",
-    "parse_dynamics",
-    "DynamicsSection",
-    "SECTION",
-    "GRAVITY",
-    "RANGES",
-]
+__all__ = ["DynamicsParams", "WheelDynamics", "MotorParams", "LowLevelParams", "parse_dynamics",
+           "DynamicsSection", "SECTION", "GRAVITY", "RANGES"]
 
 SECTION = "dynamics"
 """Name of the model-file section."""
