@@ -1,16 +1,12 @@
 """The paper's task-priority saturation law, eqs. (31)-(35).
 
-One implementation, :func:`sigma_step` (one task of eqs. (31)-(34)), shared
-by the ``sigma`` controller (:mod:`qpguide.guidance.sigma_law`, plain Python
-and compiled into ``simulate_batch``) and the generic
-:func:`priority_saturation`: :func:`saturation_weights` turns the infinity
-norms of the (normalised) tasks into weights and capacities.
+One implementation, :func:`sigma_step` (one task of eqs. (31)-(34)), shared by
+the ``sigma`` controller (:mod:`qpguide.guidance.sigma_law`) and
+:func:`priority_saturation`.
 
-Per-wheel limits. The paper uses one bound ``qdot_max``. Here each wheel is
-normalised by its own limit, ``qdot_j / qdot_max_j``, and the law runs with
-the common bound 1 on the normalised speeds; for equal limits this is exactly
-the paper's law. Capacities are therefore reported as fractions of the
-wheel-speed limit: ``c_h`` of eq. (34) equals ``capacities[h] * qdot_max``.
+Per-wheel limits: each wheel is normalised by its own limit, ``qdot_j /
+qdot_max_j``, and the law runs with the bound 1 (for equal limits exactly the
+paper's law); capacities are fractions of the limit, ``c_h = capacities[h] qdot_max``.
 """
 
 from __future__ import annotations
@@ -30,54 +26,24 @@ __all__ = ["sigma", "sigma_step", "saturation_weights", "priority_saturation",
 IDLE_TASK = 1e-12
 """Task norm [fraction of the wheel-speed limit] below which a task counts as idle.
 
-Tasks at round-off level (a converged heading error of 4e-16 rad gives
-``||Ma Kphi e_phi||_inf ~ 5e-16`` of the limit) have weights set by rounding
-alone: ``sigma`` jumps between 0 (``x = 0``) and 1 (``0 < x < c``), and a
-ratio test divides a capacity residue of 2e-16 by them (``exact``'s 0.435 on
-the paper's ``position_only`` start). 1e-12 of the limit (8.7e-12 rad/s on the
-Volksbot) is far below anything a wheel can realise and four orders above
-the rounding of the normalised sums (~1e-16), so the weights of the tasks
-above it are determined to 1e-4 or better.
+A task at round-off level (a converged heading error) has a weight set by rounding
+alone: ``sigma`` jumps between 0 and 1. 1e-12 of the limit is far below anything a
+wheel can realise and four orders above the rounding of the normalised sums.
 """
 
 
 def report_weights(factors: Sequence[float], norms: Sequence[float],
                    threshold: float = IDLE_TASK) -> tuple[float, ...]:
-    """The reported weights: the law's factors, with every idle task's set to 0.
-
-    Parameters
-    ----------
-    factors : sequence of float
-        The factors the law multiplies each task by, priority order.
-    norms : sequence of float
-        ``||qdot_h||_inf`` of each task in units of the wheel limit.
-    threshold : float
-        :data:`IDLE_TASK` by default.
-
-    Returns
-    -------
-    tuple of float
-        ``factors[h]`` where ``norms[h] >= threshold``, else 0. What the idle
-        tasks contribute to the command is below ``threshold`` of the limit
-        each, so the weights reproduce the command to that.
-    """
+    """The reported weights: the law's ``factors`` (priority order), 0 for a task whose
+    norm ``||qdot_h||_inf`` (in units of the wheel limit) is below ``threshold``: the
+    weights reproduce the command to ``threshold`` of the limit per idle task."""
     return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
 
 
 def sigma(x: float, c: float) -> float:
-    """The saturation function of eq. (31).
-
-    ``sigma(x, c) = 0`` if ``x = 0``; ``1`` if ``0 < |x| < c``; ``c / |x|``
-    otherwise. Hence ``x * sigma(x, c)`` is ``x`` clipped to ``[-c, c]`` and
-    ``sigma(x, 0) = 0``.
-
-    Parameters
-    ----------
-    x : float
-        The quantity to saturate (here the infinity norm of a task).
-    c : float
-        Capacity, ``c >= 0``.
-    """
+    """The saturation function of eq. (31): ``sigma(x, c) = 0`` if ``x = 0``; ``1`` if
+    ``0 < |x| < c``; ``c / |x|`` otherwise (capacity ``c >= 0``). Hence ``x sigma(x, c)``
+    is ``x`` clipped to ``[-c, c]``."""
     return sigma_step(abs(x), c)[0]
 
 
@@ -97,11 +63,8 @@ def sigma_step(x: float, c: float) -> tuple[float, float, bool]:
     weight : float
         ``sigma(x, c)``: 0 for a zero task, 1 below ``c``, ``c / x`` above.
     capacity : float
-        ``c_{h+1} = c_h - x sigma(x, c_h)`` of eq. (34). When the task is
-        scaled (``x >= c``) it consumes all of its capacity: eq. (34) gives
-        ``c - x c / x = 0``. That zero is set exactly rather than computed,
-        so rounding cannot leave a residual capacity of 1e-17 that would let
-        a lower task through.
+        ``c_{h+1} = c_h - x sigma(x, c_h)`` of eq. (34); exactly 0 for a
+        scaled task (``x >= c``), so no rounding residue lets a lower task through.
     scaled : bool
         The task was scaled down (weight < 1 on a non-zero task).
     """
@@ -133,10 +96,6 @@ def saturation_weights(
         ``sigma(||qdot_h||, c_h)`` per task.
     capacities : tuple of float
         ``c_h`` per task.
-
-    Notes
-    -----
-    :func:`sigma_step` task by task.
     """
     weights = []
     caps = []
@@ -173,10 +132,8 @@ class SaturationResult:
 def priority_saturation(
     tasks: Sequence[ArrayLike], qdot_max: float | ArrayLike, c1: float = 1.0
 ) -> SaturationResult:
-    """Combine wheel-speed tasks in strict priority under the wheel limits.
-
-    Implements eqs. (33)-(34) for any number of tasks: ``||qdot_d||_inf <=
-    qdot_max`` always (eq. (35)).
+    """Combine wheel-speed tasks in strict priority under the wheel limits, eqs. (33)-(34)
+    for any number of tasks: ``||qdot_d||_inf <= qdot_max`` always (eq. (35)).
 
     Parameters
     ----------

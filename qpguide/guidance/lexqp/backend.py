@@ -26,15 +26,10 @@ degrade level 1.
 Level 2 has one or two variables and is a Euclidean projection: of ``w_d``
 onto an interval (position priority) or of ``R' v_d`` onto a polygon (heading
 priority). It is solved exactly in closed form (:func:`~.geometry.clamp_to_interval`,
-:func:`~.geometry.project_onto_polygon`) rather than by the QP solver. An iterative
-solver is the wrong tool there: whenever level 1 spends a component of the
-low-priority task to gain on its own (a yaw rate that frees wheel headroom
-for the translation, or the reverse), the level-2 set shrinks to a point or
-a segment, the multipliers stop being unique and ADMM stalls or, after a
-warm start from a distant step, reports the problem infeasible. With OSQP on
-level 2 this happened on 2 to 8 % of the steps of random-walk stress tests
-on random robots; the closed forms have no such case. Level 1 (three
-variables, a singular Hessian) is the QP, and goes to the solver.
+:func:`~.geometry.project_onto_polygon`): when level 1 spends a component of the
+low-priority task, the level-2 set shrinks to a point or a segment, the multipliers
+stop being unique and an iterative solver stalls. Level 1 (three variables, a
+singular Hessian) goes to the QP solver.
 
 Decoupled problem (the ``decoupled`` option of ``"lexqp"``). Each level may
 move only its own task's components; the others are held: at the value the
@@ -45,12 +40,9 @@ them)::
     level 1:  t1* = argmin ||t - d[I1]||^2   s.t.  lo <= Jn[:, I1] t + Jn[:, I2] h   <= hi
     level 2:  z*  = argmin ||z - d[I2]||^2   s.t.  lo <= Jn[:, I1] t1* + Jn[:, I2] z <= hi
 
-and ``xi[I1] = t1*``, ``xi[I2] = z*``. After the substitution of the held
-components both levels have the form of level 2 above, a projection onto an
-interval or a polygon, and both are solved by the same closed forms
-(:meth:`LexBackend.solve_decoupled`, shared by every backend): exact, with no
-iterative solver and no failure; level 1's set contains ``anchor[I1]`` and
-level 2's contains ``h``, so neither is empty.
+and ``xi[I1] = t1*``, ``xi[I2] = z*``: both levels are projections onto an interval
+or a polygon, solved by the same closed forms (:meth:`LexBackend.solve_decoupled`,
+every backend); level 1's set contains ``anchor[I1]`` and level 2's ``h``.
 
 The solvers, one per module: :mod:`.osqp_` (the default), :mod:`.qpsolvers_`,
 :mod:`.daqp_`; :mod:`.solvers` parses the ``solver`` option.
@@ -74,12 +66,9 @@ __all__ = ["EPS", "LexBackend", "SequentialBackend", "check_max_iter"]
 Array = NDArray[np.float64]
 
 EPS = 1e-7
-"""Absolute and relative tolerances of the iterative solvers.
-
-In units of the wheel limit (the rows of ``Jn`` are normalised), so a
-solution violates a wheel bound by at most about ``2 EPS`` of ``qdot_max_j``
-before :func:`~qpguide.limits.project_to_bound` removes the rest.
-"""
+"""Absolute and relative tolerances of the iterative solvers, in units of the wheel limit:
+a solution violates a bound by at most about ``2 EPS`` before
+:func:`~qpguide.limits.project_to_bound`."""
 
 
 class LexBackend(ABC):
@@ -160,13 +149,8 @@ class LexBackend(ABC):
         return xs, t1, lo2, hi2
 
     def solve_decoupled(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
-        """The optimum ``xi`` (3,) of the decoupled problem (module docstring).
-
-        Level 1 chooses ``xi[I1]`` with ``xi[I2]`` held at ``anchor[I2]``; level 2
-        chooses ``xi[I2]`` with ``xi[I1]`` held at level 1's choice. Each level is
-        the projection of its desired components onto the set the held ones leave,
-        solved exactly (:func:`~.geometry.clamp_to_interval`,
-        :func:`~.geometry.project_onto_polygon`); no solver is called.
+        """The optimum ``xi`` (3,) of the decoupled problem (module docstring), solved
+        exactly level by level; no solver is called.
 
         Parameters
         ----------
@@ -214,10 +198,8 @@ def _project(cols: list[list[float]], lo: list[float], hi: list[float],
 
 
 def check_max_iter(max_iter: int | None) -> int | None:
-    """Validate the ``max_iter`` option: ``None`` or an integer >= 1, returned as an ``int``.
-
-    A float with an integral value (``50.0``, as a TOML or JSON file may give
-    it) becomes that ``int``, which is what the solvers take.
+    """Validate the ``max_iter`` option: ``None`` or an integer >= 1 (``50.0`` too, as a
+    TOML or JSON file may give it), returned as an ``int``.
 
     Raises
     ------
@@ -231,13 +213,8 @@ def check_max_iter(max_iter: int | None) -> int | None:
 
 
 class SequentialBackend(LexBackend):
-    """A backend that solves level 1 with a QP solver, then level 2 in closed form.
-
-    Level 2, after substitution of the level-1 task value, is the projection
-    of the low-priority desired velocity onto an interval (one variable,
-    :func:`clamp_to_interval`) or a polygon (two variables,
-    :func:`project_onto_polygon`); see the module docstring for why.
-    """
+    """A backend that solves level 1 with a QP solver, then level 2 in closed form
+    (module docstring)."""
 
     @abstractmethod
     def level1(self, d: Array, lo: Array, hi: Array) -> Array:

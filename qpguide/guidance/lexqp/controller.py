@@ -1,14 +1,11 @@
 """``"lexqp"``: lexicographic (strict-priority) QP guidance in twist space.
 
 Decision variable: the body twist ``xi = [vx, vy, w]``, so the wheel speeds
-``qdot = J xi`` stay in ``range(J)`` (no fighting wheels for N > 3). Hard
-constraints from :mod:`qpguide.limits`: ``|J xi|_j <= qdot_max_j``
-(:class:`~qpguide.limits.WheelSpeedLimit`) and, with the ``a_max`` option,
-``|J xi - qdot_prev|_j <= a_max_j dt`` with ``dt`` the time since the
-previous command (:class:`~qpguide.limits.WheelAccelerationLimit`,
-:class:`~qpguide.limits.CommandHistory`). The desired velocities are
-those of the paper's tasks, eqs. (23)-(24) (:mod:`qpguide.tasks`, through
-:meth:`TaskGuidance.task_terms`)::
+``qdot = J xi`` stay in ``range(J)``. Hard constraints from :mod:`qpguide.limits`:
+``|J xi|_j <= qdot_max_j`` and, with ``a_max``, ``|J xi - qdot_prev|_j <= a_max_j dt``
+over the time since the previous command (with ``traction``, the traction rows).
+The desired velocities are those of the paper's tasks, eqs. (23)-(24)
+(:meth:`TaskGuidance.task_terms`)::
 
     position task:  v_d = rdot_d + Kr e_r  (inertial), i.e.  R(phi)' v_d  in the body frame
     heading task:   w_d = phidot_d + Kphi e_phi
@@ -18,87 +15,22 @@ Position priority::
     level 1:  min |R(phi) [vx, vy] - v_d|^2      (= |[vx, vy] - R(phi)' v_d|^2)
     level 2:  min (w - w_d)^2    keeping level 1's optimal [vx, vy]
 
-heading priority the other way round; every level subject to the limits.
+heading priority the other way round; every level subject to the limits. The
+decoupled problem (``decoupled=True``: each level moves only its own task's part
+of the twist), how it compares with ``exact`` and the weights are stated in
+``docs/method.md``, sections 7 and 8; the decoupled levels are solved exactly in
+closed form (:meth:`~qpguide.guidance.lexqp.backend.LexBackend.solve_decoupled`).
 
-Decoupled (option ``decoupled=True``). Each level may move only its own
-task's part of the twist, ``t = [vx, vy]`` for the position task, ``w`` for
-the heading task; the other part is held at what the level above chose, and
-on level 1 at ``h``: ``0`` (with ``a_max`` or ``traction``: the previous
-command's component, the one value known to meet the rate limits). With
-``Jn = [Jl | Ja]`` (``J`` with row ``j`` divided by ``qdot_max_j``), position
-priority::
-
-    level 1:  t* = argmin |t - R(phi)' v_d|^2   s.t.  |Jl t + Ja h|_j  <= 1   (h = 0)
-    level 2:  w* = argmin (w - w_d)^2          s.t.  |Jl t* + Ja w|_j <= 1
-
-heading priority::
-
-    level 1:  w* = argmin (w - w_d)^2          s.t.  |Jl h + Ja w|_j  <= 1   (h = 0)
-    level 2:  t* = argmin |t - R(phi)' v_d|^2   s.t.  |Jl t + Ja w*|_j <= 1
-
-(with ``a_max`` the bounds are the box of the speed and acceleration limits,
-with ``traction`` the traction rows are added, as for the coupled problem).
-A level therefore never spends the other task's component: under position
-priority the yaw rate is never used to free headroom for the translation,
-so an undisturbed heading stays undisturbed (as with ``sigma`` and
-``exact``). Unlike ``exact``, a level still chooses the direction of its own
-part (the closest point of a polygon to ``R' v_d``, not a point on the ray
-through it); ``exact``'s high-priority velocity, with the lower task at
-zero, is admissible for level 1, so level 1's error is never larger than
-``exact``'s high-priority error. Both levels are projections onto an
-interval or a polygon and are solved exactly in closed form
-(:meth:`~qpguide.guidance.lexqp.backend.LexBackend.solve_decoupled`): the
-``solver`` options do not change the result, and no step falls back. The
-unsaturated twist is returned when it solves both levels: when it is
-admissible *and* so is its level-1 part with the other part held at ``h``
-(``saturated`` is False exactly then).
-
-Keeping level 1's optimum. The level-1 objective is strictly convex in the
-high-priority task's velocity, so its optimal value ``t1*`` is unique; level
-2 imposes the *equality* ``xi[I1] = t1*`` (by substitution, see
-:mod:`qpguide.guidance.lexqp.backend`), and is then a projection onto an
-interval or a polygon, solved exactly in closed form
-(:mod:`qpguide.guidance.lexqp.geometry`). The only slack is the
-solver's on level 1: its solution is moved into the box before level 2 by at
-most about ``2e-7`` of the wheel limit (OSQP's tolerances are ``1e-7``), so
-the level-1 error exceeds the level-1 optimum by about ``1e-6`` at most (the
-tests check ``2e-6`` [m/s or rad/s] on the models, scaled by ``||J_n^+||`` on
-badly conditioned random robots), and the returned command meets the bound
-exactly after :func:`~qpguide.limits.project_to_bound`. DAQP's hierarchical
-mode keeps level 1 its own way, by fixing the level's slacks; it agrees with
-the sequential backends to the same tolerance.
-
-Difference to ``"exact"``. ``exact`` keeps the paper's task structure: it
-scales the fixed vectors ``rdot_d``, ``Kr e_r``, ``phidot_d``, ``Kphi e_phi``
-by weights in ``[0, 1]``, so the high-priority velocity keeps its direction
-and the low-priority task can only use what is left. ``lexqp`` minimises the
-high-priority *error* over every admissible twist: it may turn the
-high-priority velocity (the closest admissible point to ``v_d`` need not lie
-on the ray through it), and under position priority it may spin the robot
-when a rotation frees wheel-speed headroom for the translation (on a
-symmetric three-wheel robot the yaw rate adds the same amount to every
-wheel, which can centre the wheel speeds in their range). Its level-1 error
-is therefore never larger than that of ``exact`` or ``sigma``; the price is
-that the low-priority task can be pushed away from its own reference.
+How level 2 keeps level 1's optimum, and why it is solved in closed form:
+:mod:`qpguide.guidance.lexqp.backend`. The command meets the bound exactly after
+:func:`~qpguide.limits.project_to_bound`.
 
 When the unsaturated twist ``(R' v_d, w_d)`` is admissible it is the unique
-optimum of both levels (both errors zero) and is returned without calling a
-solver, so ``lexqp`` equals ``unsaturated`` there.
+optimum of both levels and is returned without calling a solver.
 
-Weights (``docs/method.md``, "Weights"). The QP has no task factors, so the
-weight of a level is the fraction of its desired velocity ``d`` that the
-command realises along ``d``: with ``a`` the level's components of the
-realised twist (``[vx, vy]`` against ``R(phi)' v_d``, or ``w`` against
-``w_d``), ``clip(<a, d> / |d|^2, 0, 1)``. 1 when the level is met (and when
-``a`` overshoots along ``d``), ``alpha`` when ``a = alpha d``, 0 when nothing
-of ``d`` is realised or the level is driven backwards (the QP may spin the
-robot against its heading reference to free headroom for the translation:
-the raw ratio reached -51.6 on the paper's ``position_only`` start, where
-``w_d`` is small). The clip keeps the weight a fraction in ``[0, 1]`` and
-continuous in ``a`` and ``d``; the sign of a backwards level shows in its
-error. NaN ("level idle", a gap in the plots) when ``||J_n d||_inf``, the
-desired velocity in units of the wheel limit, is below :data:`LEVEL_IDLE`:
-the solver's accuracy, under which the ratio is solver noise.
+Weights: per level ``clip(<a, d> / |d|^2, 0, 1)`` with ``d`` the level's desired
+velocity and ``a`` the same components of the realised twist; NaN ("level idle")
+when ``||J_n d||_inf`` is below :data:`LEVEL_IDLE`, the solver's accuracy.
 
 Solver failure (status other than solved, e.g. the iteration limit): the
 step uses ``"exact"`` (moved towards the previous command until it meets the
@@ -162,9 +94,8 @@ class LexQPGuidance(TaskGuidance):
         ``"osqp"`` (the default without ``traction``): OSQP's own API, set
         up once, updated and warm-started every step. With ``traction`` the
         default is ``"daqp-hierarchical"``: the traction rows barely
-        constrain the yaw rate, and on that degenerate level 1 OSQP's ADMM
-        hits its 4000 iterations on 11 of the 1500 steps of the paper start
-        (DAQP's active set solves every one). ``"daqp-hierarchical"``: DAQP's
+        constrain the yaw rate, a degenerate level 1 on which OSQP's ADMM
+        can hit its iteration limit. ``"daqp-hierarchical"``: DAQP's
         hierarchical mode, both levels in one call. ``"qpsolvers:NAME"``:
         any installed ``qpsolvers`` backend, the QP re-built and solved from
         scratch every step. See
@@ -190,9 +121,9 @@ class LexQPGuidance(TaskGuidance):
         Each level chooses only its own task's part of the twist (``[vx,
         vy]`` or ``w``), the other part held at what the level above chose (on
         level 1 at 0, or with ``a_max``/``traction`` at the previous
-        command's): the problems of the module docstring, "Decoupled", solved
-        exactly in closed form whatever ``solver`` says. ``False`` (default):
-        level 1 chooses the whole twist.
+        command's; ``docs/method.md`` section 7), solved exactly in closed
+        form whatever ``solver`` says. ``False`` (default): level 1 chooses
+        the whole twist.
 
     Attributes
     ----------
