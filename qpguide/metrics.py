@@ -40,13 +40,7 @@ def settling_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) 
     if the error never exceeds ``tol``; ``nan`` if it still exceeds it at the
     last sample (not settled).
     """
-    above = np.flatnonzero(np.abs(err) > tol)
-    if above.size == 0:
-        return 0.0
-    k = int(above[-1])
-    if k == t.size - 1:
-        return math.nan
-    return float(t[k + 1])
+    return float(_settling_times(t, np.asarray(err)[:, None], tol)[0])
 
 
 def convergence_order(ts_position: float, ts_heading: float) -> str:

@@ -1,25 +1,12 @@
 """The dynamic plant: rigid body plus DC motors, no slip, integrated by generated RK4 code.
 
-The rigid-body and motor equations of :mod:`qpguide.robot.dynamics` are
-integrated with fixed-step RK4 inside each low-level period, through a
-CasADi function generated from the same equations as
-:func:`~qpguide.robot.dynamics.body_dynamics`
-(:func:`~qpguide.robot.dynamics.casadi_plant_step`) and called through a
-preallocated buffer, so the Python loop only runs the low-level law: the
-1 kHz loop simulates tens of times faster than real time. The common loop
+The equations of :mod:`qpguide.robot.dynamics` are integrated with fixed-step
+RK4 inside each low-level period by a CasADi function generated from them
+(:func:`~qpguide.robot.dynamics.casadi_plant_step`), called through a
+preallocated buffer, so the Python loop only runs the low-level law. The loop
 structure (rates, motors, low-level loops, sensing) is
-:mod:`~qpguide.sim.plants.motor_driven`.
-
-Motors: the inductive model integrates the armature current with RK4 steps
-of at most ``L / (2R)``; the quasi-static model is the default when ``L / R``
-is small (the Volksbot's, omni4's and omni6's 0.19 ms against 1 ms; the
-Robotino's and the youBot's 0.6 ms are not, so they run inductive, with 4
-RK4 substeps per period). On the paper scenario (Volksbot, circle, sigma
-law, position priority, 10 s) the two motor models differ by at most
-8.4e-5 m in ``e_r`` with ``pid`` and 3.4e-5 m with ``computed_torque``
-(largest in the first 3 s, while the wheels spin up), and by under 1 % in
-the traction peak
-(``tests/test_dynamic_sim.py::test_quasi_static_and_inductive_motors_agree``).
+:mod:`~qpguide.sim.plants.motor_driven`; the inductive motor model takes RK4
+steps of at most ``L / (2R)``.
 
 The result's ``qdot`` and ``twist`` are the values at ``t_{k+1}``;
 ``signals`` hold, per guidance step (K rows): ``voltage`` (last applied)

@@ -7,28 +7,15 @@
     physics    inside each Ts              the plant's own integration
 
 The guidance command is held over its period, so the low-level loop gets the
-reference ``qdot_cmd`` with ``qddot_ref = 0``: computed torque then uses no
-acceleration feedforward (its ``I qddot_ref`` term is zero) and follows each
-held step with its ``Kd`` error dynamics, as a servo behind a sampled
-guidance law would. The low-level loop sees the true wheel speeds (encoders).
+reference ``qdot_cmd`` with ``qddot_ref = 0`` (no acceleration feedforward), and
+sees the true wheel speeds (encoders).
 
-Motors: the same brushed DC motor model (:mod:`qpguide.robot.motor`) on
-every plant, with its supply and driver current limits. By default the
-quasi-static model (``L = 0``) is used when the electrical time constant is
-at most :data:`SETTLED_FRACTION` of the low-level period (the current then
-settles inside every period, so the loop cannot see the inductance), the
-inductive one otherwise.
+Motors: the brushed DC motor model of :mod:`qpguide.robot.motor` with its supply
+and current limits; quasi-static (``L = 0``) by default when the electrical time
+constant is at most :data:`SETTLED_FRACTION` of the low-level period, else inductive.
 
-Sensing (:mod:`qpguide.sim.sensing`): the guidance sees the pose ``delay``
-seconds old (a whole number of low-level periods) plus seeded Gaussian
-noise ``pose_noise``.
-
-Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`):
-``actuation_delay`` (a whole number of low-level periods) is a FIFO between
-the guidance and the low-level loop, whose set-point is the command of that
-many periods before (zero before the first); ``start_delay`` (a whole
-number of low-level periods) gives the loop zero set-points until then,
-while the guidance and the reference clock run.
+Sensing (:mod:`qpguide.sim.sensing`) and actuation timing
+(:class:`~qpguide.sim.plants.base.ActuationTiming`) count whole low-level periods.
 
 Between guidance instants: every run records the true pose at every
 low-level period (``signals["pose_between"]``, ``(K, ticks, 3)``: step
@@ -78,12 +65,9 @@ DEFAULT_LOWLEVEL = "pid"
 """What the paper's robot ran."""
 
 MAX_TICKS_PER_STEP = 10_000
-"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts.
-
-Each tick is a Python-level low-level law call plus a plant step (about 10 us
-or more), so 10 000 ticks cost 0.1 s per guidance step; a guidance step of
-10 ms at 1 kHz has 10. More means a low-level rate (or a guidance period)
-out of scale: :class:`~qpguide.errors.SizeLimitError` names both."""
+"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts
+(each is a Python-level call); more means a low-level rate or a guidance period out of
+scale: :class:`~qpguide.errors.SizeLimitError` names both."""
 
 SETTLED_FRACTION = 0.25
 """Default motor model: quasi-static when ``L / R`` is at most this fraction of the
@@ -190,22 +174,18 @@ class MotorDrivenPlant(Plant):
             ``dt`` is not a whole number of low-level periods, or the delay is not.
         """
         Ts = 1.0 / self.rate
-        if not dt / Ts <= MAX_TICKS_PER_STEP + 0.5:
+        n = dt / Ts
+        ticks = (validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
+                 if n <= MAX_TICKS_PER_STEP + 0.5 else None)
+        if not n <= MAX_TICKS_PER_STEP + 0.5 or (ticks or 0) > MAX_TICKS_PER_STEP:
             raise SizeLimitError(
                 f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
-                f"lowlevel_rate option) with dt = {dt} s makes {dt / Ts:.3g} low-level ticks "
-                f"per guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; "
-                "lower the low-level rate or the guidance period dt")
-        ticks = validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
+                f"lowlevel_rate option) with dt = {dt} s makes {ticks or n:.6g} low-level "
+                f"ticks per guidance step, more than MAX_TICKS_PER_STEP = "
+                f"{MAX_TICKS_PER_STEP}; lower the low-level rate or the guidance period dt")
         if ticks is None:
             raise OptionError(f"dt = {dt} s is not a whole number of low-level periods "
                               f"{Ts} s (lowlevel_rate {self.rate} Hz); choose rates that divide")
-        if ticks > MAX_TICKS_PER_STEP:
-            raise SizeLimitError(
-                f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
-                f"lowlevel_rate option) with dt = {dt} s makes {ticks} low-level ticks per "
-                f"guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; lower "
-                "the low-level rate or the guidance period dt")
         Ts = dt / ticks
         delay = self.sensing.delay
         delay_ticks = validate.whole_multiple(delay, Ts, tol=1e-9)
