@@ -1,33 +1,14 @@
 """What the guidance law sees of the pose: feedback, delay and noise.
 
-The pose a motor-driven plant feeds back (``feedback``):
-
-``"truth"`` (default)
-    The true pose.
-``"odometry"``
-    Dead reckoning from the wheel encoders: every low-level period the
-    wheel-angle increments ``dq`` give the body twist ``J^+ dq / Ts``
-    (least squares for N > 3), and the estimate moves by it exactly
-    (:func:`~qpguide.robot.kinematics.integrate_pose`). Wheel slip, and the
-    geometric error of tilted rollers, make it drift.
-``"odometry+camera"``
-    Odometry corrected by absolute pose fixes, as on the paper's robot (a
-    30 Hz omnidirectional camera): a fix of the true pose plus seeded noise
-    ``camera_noise`` is taken at ``camera_rate`` and arrives
-    ``camera_delay`` later; it is propagated to the present by the odometry
-    recorded since it was taken (a delayed measurement is not stale), and
-    the estimate moves ``camera_gain`` of the way to it (1: replaced).
-
-The odometry starts on the true pose, or off it by ``estimate_error = (dx,
-dy, dphi)`` [m, m, rad] (world frame: the initial estimate is ``(x0 + dx,
-y0 + dy, phi0 + dphi)``), as a robot whose initial pose was measured
-wrongly; the camera's fixes then pull it back. With ``feedback="truth"``
-there is no estimate and the option is refused.
-
-On top of the fed-back pose, the guidance sees it ``delay`` seconds old (a
-whole number of low-level periods) with seeded Gaussian noise
-``pose_noise``. Metrics are always computed on the true pose; the result
-keeps what the guidance saw as ``signals["pose_measured"]``.
+The options and what they do: ``docs/user-guide/sensing.md``. ``"odometry"``
+dead-reckons every low-level period by the twist ``J^+ dq / Ts`` of the wheel-angle
+increments (:func:`~qpguide.robot.kinematics.integrate_pose`), from the true pose
+or off it by ``estimate_error = (dx, dy, dphi)`` (world frame; refused with
+``"truth"``). ``"odometry+camera"`` takes a fix of the true pose plus seeded noise
+at ``camera_rate``; it arrives ``camera_delay`` later, is propagated to the present
+by the odometry recorded since it was taken, and the estimate moves
+``camera_gain`` of the way to it. On top, the guidance sees the fed-back pose
+``delay`` old with seeded Gaussian noise ``pose_noise``.
 """
 
 from __future__ import annotations

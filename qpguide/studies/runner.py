@@ -1,22 +1,13 @@
 """Running a study: serially, on a process pool, or on a Dask cluster.
 
-:func:`run_study` expands the study, checks the references against
-eqs. (36)-(37) (a violation is warned about and recorded, not refused: the
-``aggressive`` study violates them on purpose), builds every controller once
-so that a misspelt option fails before hours of runs, skips the runs already
-finished in the results folder (and whose files are intact: a damaged,
-edited or swapped record or time series is computed again, with a warning
-naming the file; :meth:`~qpguide.results.folder.ResultsFolder.check`) and
-executes the rest. Workers only compute
-(:func:`qpguide.studies.execute.execute`); this process writes every file
-through the folder's owner (:class:`~qpguide.results.folder.ResultsFolder`),
-in completion order, and builds the metrics table in run order, so serial,
-``--jobs N`` and Dask give the same folder (wall times aside).
-
-Each robot file is parsed once in this process
-(:func:`~qpguide.studies.expand.robot_model`) and each run's fingerprint
-computed once (:func:`~qpguide.studies.expand.with_fingerprints`); the
-workers receive it with the run.
+:func:`run_study` expands the study, checks the references against eqs. (36)-(37)
+(a violation is warned about and recorded, not refused), builds every controller
+once so that a misspelt option fails before the runs, skips the runs already
+finished and intact in the results folder
+(:meth:`~qpguide.results.folder.ResultsFolder.check`) and executes the rest.
+Workers only compute (:func:`qpguide.studies.execute.execute`); this process
+writes every file through :class:`~qpguide.results.folder.ResultsFolder`, so
+serial, ``--jobs N`` and Dask give the same folder (wall times aside).
 """
 
 from __future__ import annotations
@@ -80,12 +71,8 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
-    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGTERM)``, the kernel's signal to a
-    child whose parent died. Elsewhere (or if that fails) a daemon thread
-    that ends the worker once ``os.getppid()`` is no longer the parent.
-    """
+    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL):
+    ``prctl(PR_SET_PDEATHSIG)`` on Linux, else a thread watching ``os.getppid()``."""
     armed = False
     if sys.platform.startswith("linux"):
         try:
@@ -150,15 +137,11 @@ _USER_MJCF_KEYS = ("mjcf", "wheel_joints", "chassis_body")
 
 
 def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[ModelCopy]:
-    """The robots of ``study`` as its results folder keeps them (model file, overrides and
-    the other files each is read from).
+    """The robots of ``study`` as its results folder keeps them (:class:`ModelCopy`).
 
-    A user's MJCF file is copied only for a robot that a MuJoCo plant of the
-    runs ``specs`` (default: every run of the study) simulates, and only
-    once MuJoCo has parsed it: any file named by ``contact.mjcf`` would
-    otherwise be copied into the folder as it is. For another robot the
-    copy's overrides leave the MJCF out (``[contact]`` without it), so the
-    report rebuilds the robot from ``models/`` alone.
+    A user's MJCF file is copied only for a robot that a MuJoCo plant of the runs
+    ``specs`` (default: every run) simulates, once MuJoCo has parsed it; another
+    robot's copy leaves the MJCF out, so the report rebuilds it from ``models/`` alone.
 
     Raises
     ------
@@ -277,12 +260,8 @@ def _new_pool(jobs: int) -> Any:
 
 @contextlib.contextmanager
 def worker_pool(jobs: int) -> Iterator[Any]:
-    """Worker processes shared by several :func:`run_specs` calls (``pool=``).
-
-    Each call of the process executor otherwise starts its own pool, and a
-    spawned worker takes about a second to import qpguide: a design that
-    evaluates one generation per call pays that every generation. The
-    workers end with this process, as those of a single call do.
+    """Worker processes shared by several :func:`run_specs` calls (``pool=``), so that a
+    design evaluating one generation per call does not start a pool every generation.
 
     Parameters
     ----------
@@ -392,13 +371,10 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     Raises
     ------
     StudyError
-        Bad arguments, a misspelt option (:func:`preflight`), or a results
-        folder that cannot be written (a file in the way of it or of its
-        ``runs/``, read-only, no space: checked before any run starts, and
-        again for every file written), naming the path; or a results folder
-        of another format (a record, pack or series written by another
-        version), naming the file and the command that rebuilds the folder,
-        ``qpguide run STUDY --fresh -o FOLDER`` (with ``fresh`` it is rebuilt).
+        Bad arguments, a misspelt option (:func:`preflight`), a results folder
+        that cannot be written (checked before any run starts), naming the path;
+        or a results folder of another format, naming the file and the rebuild
+        (with ``fresh`` it is rebuilt).
     """
     return run_specs(study, expand(study), out, jobs=jobs, executor=executor,
                      scheduler=scheduler, progress=progress, fresh=fresh,
@@ -514,12 +490,8 @@ def _duration(seconds: float) -> str:
 
 
 class _Progress:
-    """Progress of a study on stderr: tqdm on a terminal, plain lines otherwise.
-
-    The plain lines (a pipe, a log file, a batch job) come every
-    :data:`PROGRESS_INTERVAL` seconds from a timer thread, so a long run is
-    not silent, and once at the end.
-    """
+    """Progress of a study on stderr: tqdm on a terminal, otherwise a plain line every
+    :data:`PROGRESS_INTERVAL` seconds from a timer thread, and once at the end."""
 
     def __init__(self, name: str, total: int, reused: int, enabled: bool) -> None:
         self.name, self.total, self.reused = name, total, reused
