@@ -7,19 +7,12 @@ result, a :class:`SampledReference`, is a
 :data:`~qpguide.references.analytic.Reference` like the analytic ones, with
 ``acceleration(t)`` and a ``duration``.
 
-The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y``
-and the unwrapped ``phi`` (a heading step of more than ``pi`` between two
-samples is read as the shorter turn): twice continuously differentiable,
-so ``rdot_d``, ``phidot_d`` and the accelerations exist and are continuous
-everywhere inside the samples. Boundary conditions:
-
-- the start: *not-a-knot* (the first two intervals share one cubic), so the
-  spline's initial velocity is the one the samples imply;
-- the end, ``hold_last=False``: not-a-knot as well; a query past the last
-  sample is an error;
-- the end, ``hold_last=True``: *clamped*, zero velocity at the last sample,
-  so that holding the last pose at zero velocity afterwards keeps
-  ``rdot_d`` and ``phidot_d`` continuous (the acceleration may jump there).
+The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y`` and
+the unwrapped ``phi`` (a heading step over ``pi`` is the shorter turn), so the
+velocities and accelerations are continuous inside the samples. It is
+*not-a-knot* at the start and, with ``hold_last=False``, at the end; with
+``hold_last=True`` it is *clamped* to zero velocity at the last sample, so
+holding the last pose keeps ``rdot_d`` and ``phidot_d`` continuous.
 """
 
 from __future__ import annotations
@@ -50,10 +43,8 @@ FIELDS = ("t", "x", "y", "phi")
 
 
 class SampledReference:
-    """A reference interpolated through samples (module docstring).
-
-    Built by :func:`from_samples` or :func:`load_samples`; calling it at
-    ``t`` returns the :class:`~qpguide.references.analytic.RefSample`.
+    """A reference interpolated through samples (module docstring), built by
+    :func:`from_samples` or :func:`load_samples`.
 
     Attributes
     ----------
@@ -170,10 +161,8 @@ def from_samples(t: ArrayLike, x: ArrayLike, y: ArrayLike, phi: ArrayLike, *,
     phi : (n,) array_like
         Desired heading [rad]; unwrapped before the fit.
     hold_last : bool
-        Past the last sample, hold its pose at zero velocity (the spline is then
-        clamped to zero velocity there); ``False``: a query past it is an error
-        (a law that previews the reference, as the MPC does over its horizon,
-        queries it that far past the run's last instant).
+        Past the last sample, hold its pose at zero velocity; ``False``: a query
+        past it is an error (the MPC previews the reference a horizon past the run).
     source : str, optional
         Named in every error (a file name); default ``"samples"``.
 
@@ -250,9 +239,8 @@ def load_samples(path: str | FilePath, *, hold_last: bool = False) -> SampledRef
     ------
     InvalidInputError
         An unknown extension, a wrong header or missing array, a line that is not
-        four numbers, or bad samples (:func:`from_samples`); the file, the line or
-        row and the fix are named. Rows are counted from 0, the first sample
-        after the header (line 2 of a CSV file is row 0).
+        four numbers, or bad samples (:func:`from_samples`), naming the file, the
+        row (from 0: line 2 of a CSV file is row 0) and the fix.
     OSError
         The file cannot be read.
     """

@@ -19,18 +19,12 @@ a wheel acceleration limit (given, or the traction limit of
 :func:`~qpguide.limits.traction_acceleration_limit`) its joint-acceleration
 constraint. The reference starts and ends at rest.
 
-The timed path is sampled at toppra's grid times and :data:`SUBDIVISIONS`
-times between each two, and fitted by
-:func:`~qpguide.references.sampled.from_samples`, so the result is a
-:class:`~qpguide.references.sampled.SampledReference` like any other. Toppra
-enforces the limits at its grid points and the spline of the samples
-differs slightly from the timed path between them, so the fitted reference's
-wheel speeds are then evaluated on a grid :data:`CHECK_DENSITY` times finer
-than the samples, each maximum refined by a bounded scalar search, and its
-time axis stretched uniformly (which scales every
-velocity by the same factor and leaves the spline's shape unchanged) so
-that the largest is ``1 - SPEED_MARGIN`` of the bound: it reaches the bound
-on some wheel and exceeds it on none.
+The timed path is sampled at toppra's grid times and :data:`SUBDIVISIONS` times
+between, and fitted by :func:`~qpguide.references.sampled.from_samples`. Toppra
+enforces the limits at its grid points only, so the fitted reference's wheel
+speeds are evaluated :data:`CHECK_DENSITY` times finer, each maximum refined by a
+bounded scalar search, and its time axis stretched uniformly so that the largest
+is ``1 - SPEED_MARGIN`` of the bound.
 """
 
 from __future__ import annotations

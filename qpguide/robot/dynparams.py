@@ -8,10 +8,9 @@ below it (``qpguide schema model`` prints them as a JSON Schema; the
 reference is ``docs/reference/file-formats.md``); per-wheel keys take one number
 for every wheel or an array of N.
 
-The ranges live in one place, :data:`RANGES`: the file tables check them
-naming the file, and the dataclasses check them again in their
-``__post_init__``, so parameters built in code are checked exactly as those
-read from a file.
+The ranges live in one place, :data:`RANGES`, checked by the file tables and
+again by the dataclasses, so parameters built in code are checked as those read
+from a file.
 """
 
 from __future__ import annotations
@@ -117,17 +116,16 @@ def _check_per_wheel(group: str, obj: Any, n: int, keys: Any) -> None:
 
 @dataclass(frozen=True, eq=False)
 class WheelDynamics:
-    """Per-wheel mechanical parameters, referred to the wheel axle.
+    """Per-wheel mechanical parameters, referred to the wheel axle (ranges: :data:`RANGES`).
 
     Attributes
     ----------
     spin_inertia : (N,) array
-        Wheel about its axle, without the rotor [kg m^2], 0 to 100.
+        Wheel about its axle, without the rotor [kg m^2].
     viscous_friction : (N,) array
-        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad], 0 to 1000.
+        Diagonal of ``F`` in ``I qddot + (C(w) + F) qdot = tau`` [N m s/rad].
     coulomb_friction : (N,) array
-        Coulomb friction torque [N m], 0 to 1000 (regularised, see
-        :attr:`DynamicsParams.coulomb_speed`).
+        Coulomb friction torque [N m], regularised by :attr:`DynamicsParams.coulomb_speed`.
     """
 
     spin_inertia: Array
@@ -144,31 +142,22 @@ class WheelDynamics:
 
 @dataclass(frozen=True, eq=False)
 class MotorParams:
-    """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6.
-
-    ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``, ``|u| <= Vmax``,
-    ``|i| <= imax``.
+    """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6 (ranges:
+    :data:`RANGES`): ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``,
+    ``|u| <= Vmax``, ``|i| <= imax``.
 
     Attributes
     ----------
-    gear_ratio : (N,) array
-        ``G`` [-], 0.1 to 1e4.
-    gear_efficiency : (N,) array
-        ``eta`` [-], 0.01 to 1.
-    torque_constant : (N,) array
-        ``kt`` [N m/A], 1e-4 to 10.
-    back_emf_constant : (N,) array
-        ``ke`` [V s/rad], 1e-4 to 10.
-    resistance : (N,) array
-        ``R`` [Ohm], 1e-4 to 1000.
-    inductance : (N,) array
-        ``L`` [H], 1e-7 to 1, or 0; all zero means quasi-static motors (no mixing).
+    gear_ratio, gear_efficiency : (N,) arrays
+        ``G``, ``eta`` [-].
+    torque_constant, back_emf_constant : (N,) arrays
+        ``kt`` [N m/A], ``ke`` [V s/rad].
+    resistance, inductance : (N,) arrays
+        ``R`` [Ohm], ``L`` [H] (0 for every motor: quasi-static; no mixing).
     rotor_inertia : (N,) array
-        ``Jm`` [kg m^2], 0 to 1.
-    supply_voltage : (N,) array
-        ``Vmax`` [V], 0.1 to 1000.
-    current_limit : (N,) array
-        ``imax`` [A], 1e-3 to 1e4 (``inf``: no limit).
+        ``Jm`` [kg m^2].
+    supply_voltage, current_limit : (N,) arrays
+        ``Vmax`` [V], ``imax`` [A] (``inf``: no limit).
     """
 
     gear_ratio: Array
@@ -236,19 +225,14 @@ class LowLevelParams:
     Attributes
     ----------
     rate : float
-        Low-level loop rate [Hz], 1 Hz to 100 kHz.
+        Low-level loop rate [Hz].
     pid_bandwidth : float
-        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s], 0.01 to 1e5.
+        Closed-loop -3 dB bandwidth of the per-wheel PID [rad/s].
     pid_phase_margin : float
-        Phase margin of the per-wheel PID loop [deg], in (0, 180). Which
-        margins are reachable depends on the wheel: the design
-        (:func:`qpguide.lowlevel.pid_design.design_pid`) places the
-        crossover with a PI of positive gains, whose phase lies between -90
-        and 0 deg, so less than ``180 deg`` plus the plant's phase at the
-        crossover is reachable (about 99.5 deg for the Volksbot wheel at
-        30 rad/s); the design says so when a target is out of reach.
+        Phase margin of the per-wheel PID loop [deg], in (0, 180); what a wheel
+        can reach is :func:`qpguide.lowlevel.pid_design.design_pid`'s to say.
     computed_torque_kd : float
-        ``Kd`` of computed torque [1/s], 0.01 to 1e5.
+        ``Kd`` of computed torque [1/s].
     """
 
     rate: float = 1000.0
@@ -270,24 +254,23 @@ class LowLevelParams:
 
 @dataclass(frozen=True, eq=False)
 class DynamicsParams:
-    """Everything a dynamic study needs beyond the kinematics.
+    """Everything a dynamic study needs beyond the kinematics (ranges: :data:`RANGES`).
 
     Attributes
     ----------
     mass : float
-        ``m`` [kg], the whole robot, 0.1 kg to 10 t.
+        ``m`` [kg], the whole robot.
     yaw_inertia : float
-        ``Jz`` about the vertical axis through the centre of mass [kg m^2], 1e-5 to 1e5.
+        ``Jz`` about the vertical axis through the centre of mass [kg m^2].
     com_offset : (2,) array
-        Centre of mass from the reference point ``c``, body frame [m], each within +-10 m.
+        Centre of mass from the reference point ``c``, body frame [m].
     com_height : float
-        Height of the centre of mass [m], 0 to 10 m (load transfer under acceleration).
+        Height of the centre of mass [m] (load transfer under acceleration).
     mu : float
-        Tyre-floor friction coefficient, 0.001 to 10; a wheel slips when its ground
-        force exceeds ``mu`` times its normal load.
+        Tyre-floor friction coefficient: a wheel slips when its ground force
+        exceeds ``mu`` times its normal load.
     coulomb_speed : float
-        Coulomb friction ``Fc sign(qdot)`` is regularised as
-        ``Fc tanh(qdot / coulomb_speed)`` [rad/s], 1e-4 to 100.
+        Coulomb friction is regularised as ``Fc tanh(qdot / coulomb_speed)`` [rad/s].
     wheel : WheelDynamics
     motor : MotorParams
     lowlevel : LowLevelParams

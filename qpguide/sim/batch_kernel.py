@@ -1,33 +1,20 @@
 """The closed loop of :func:`~qpguide.sim.batch.simulate_batch`, compiled by numba.
 
 One function, :func:`closed_loop`, advances every run of the batch through
-every step; per step and per run it does what :func:`~qpguide.sim.simulate.simulate`
-on the kinematic plant does, operation for operation:
+every step, doing per step and run what :func:`~qpguide.sim.simulate.simulate`
+does on the kinematic plant, operation for operation: the law's command
+(:func:`~qpguide.guidance.batch.run_command`, the reference sampled once per
+instant in Python and passed as a ``(K + 1, 6)`` array), the body twist ``J^+
+qdot_cmd`` summed in wheel order, the exact pose step
+(:func:`~qpguide.robot.kinematics.integrate_pose`) and the series of
+:class:`~qpguide.sim.batch.BatchResult`.
 
-- the law's command from the true pose and the reference sample of the step,
-  :func:`~qpguide.guidance.batch.run_command` with the law's own kernel (the
-  reference is sampled once per instant in Python and passed as a
-  ``(K + 1, 6)`` array ``(r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d)``);
-- the body twist ``J^+ qdot_cmd``, summed in wheel order
-  (:func:`~qpguide.robot.kinematics.twists`, :func:`~qpguide.robot.kinematics.twist_map`);
-- the exact pose step (:func:`~qpguide.robot.kinematics.integrate_pose`,
-  with its series for ``|w dt| < 1e-4``);
-- the series of :class:`~qpguide.sim.batch.BatchResult`: ``e_r``, ``e_phi``,
-  ``load``, ``saturated``, ``change_load``, ``change_peak`` and, with
-  ``full``, the pose, ``qdot_cmd``, the twist and the (4, B) weights and
-  capacities.
-
-The loop is specialised per law (:func:`~qpguide.util.jit.specialise`: the
-law's kernel is inlined into its own loop) and compiled by
-:func:`~qpguide.util.jit.compiled`, cached on disk and keyed by the digest of
-everything it inlines (``kernel="numba"``); ``kernel="numpy"`` runs the same
-functions as plain Python.
-
-The loop runs the batch in blocks of :data:`BLOCK` runs, each block through
-every step, run by run within a step (the series are stored time first, one
-column per run, so a step's writes are contiguous within a block), on one
-core. A command that is not finite (the arithmetic overflowed) stops the loop;
-:func:`run` returns the step and the run, and the caller raises the error.
+The loop is specialised per law and compiled (:mod:`qpguide.util.jit`,
+``kernel="numba"``; ``kernel="numpy"`` runs the same functions as plain Python).
+It runs the batch in blocks of :data:`BLOCK` runs, each block through every step
+(the series are stored time first, so a step's writes are contiguous within a
+block). A command that is not finite stops the loop; :func:`run` returns the step
+and the run, and the caller raises the error.
 """
 
 from __future__ import annotations
@@ -64,11 +51,9 @@ def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
                 ) -> tuple[int, int]:
     """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps.
 
-    The runs go in blocks of ``block``: each block through every step, run
-    by run within a step (the runs are independent: the order changes no
-    result). The series are written at rows ``0 .. steps - 1`` (``pose`` at
-    rows ``1 .. steps``; row 0 is the caller's); with ``full`` False the full
-    series' arrays are not touched (they may be empty).
+    The runs go in blocks of ``block`` (they are independent: the order changes no
+    result). The series are written at rows ``0 .. steps - 1`` (``pose`` at rows
+    ``1 .. steps``); with ``full`` False the full series' arrays are not touched.
 
     Returns
     -------
@@ -171,10 +156,8 @@ def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
         J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]],
         compile_loop: bool = True) -> tuple[Array, int, int, float]:
-    """:func:`closed_loop` on writable C-contiguous float64 copies of the inputs.
-
-    Copies, so that every call has the one signature that is compiled and
-    cached (a read-only or strided array would be another).
+    """:func:`closed_loop` on writable C-contiguous float64 copies of the inputs (the one
+    signature that is compiled and cached).
 
     Parameters
     ----------

@@ -9,16 +9,11 @@ samples at the guidance instants are those the law used
 not report (the final one ``t_K``, every instant of a law that reports none,
 such as the MPC) are sampled at the end.
 
-Recording is part of the simulator's overhead per step, so it is cheap: what
-a step produces goes into :class:`array.array` buffers of C doubles at once,
-while it is in the cache, and nothing a step made outlives it. Most of it is
-one *row* per step, packed by one :class:`struct.Struct` call: the true pose
-at ``t_k``, the command, the law's weights, capacities and saturation flag,
-the command's wall time and the reference sample the law used. Kept as
-Python floats and converted at the end, the same numbers cost three times as
-much (the conversion walks objects scattered over the heap), and the tuples
-kept (the law's inputs) woke the garbage collector, whose passes over them
-cost as much again.
+Recording is part of the simulator's overhead per step: what a step produces
+goes at once into :class:`array.array` buffers of C doubles, most of it as one
+*row* packed by one :class:`struct.Struct` call, and nothing a step made
+outlives it (Python floats kept to the end cost far more, and wake the
+garbage collector).
 """
 
 from __future__ import annotations
@@ -48,12 +43,8 @@ REFERENCE_FIELDS = 6
 
 
 class Recorder:
-    """The time series of a run of ``n_steps`` guidance steps.
-
-    The loop records a step through the *sinks*: bound methods of
-    :class:`array.array` buffers (and of lists, of the unreported instants and
-    of the wheel speeds a plant reports), called directly, with no Python call
-    of the recorder's own.
+    """The time series of a run of ``n_steps`` guidance steps, recorded through the
+    *sinks*: bound methods of buffers, called directly by the loop.
 
     Parameters
     ----------
@@ -93,11 +84,8 @@ class Recorder:
         Returns
         -------
         row : callable
-            Takes the step's row, from :attr:`pack_row`: the true pose at
-            ``t_k``, the command ``qdot_cmd`` [rad/s], the law's weights,
-            capacities and ``saturated``, the wall time of the ``command``
-            call [s], and the reference sample the law used at ``t_k`` (NaN
-            where it reported none).
+            Takes the step's row, from :attr:`pack_row` (the reference sample
+            NaN where the law reported none).
         unreported : callable
             Takes ``k`` when the law did not report its sample of ``t_k``
             (the recorder then samples the reference there, at the end).
@@ -115,12 +103,9 @@ class Recorder:
             whose twist is not the rigid-body projection of the command
             (:attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`).
         qdot : callable
-            Takes its wheel speeds, kept until the end (so a plant gives a new
-            array each step, as :class:`~qpguide.sim.plants.PlantRun` does),
-            only from a plant that reports them (``qdot`` not ``None``): the
-            others roll without slip on a rigid chassis, and their speeds are
-            ``J xi`` of the recorded twist (formed once, at the end; so too
-            for a plant that reports them on some steps only).
+            Takes its wheel speeds (a new array each step, kept to the end),
+            only from a plant that reports them (``qdot`` not ``None``); the
+            others' are ``J xi`` of the recorded twist, formed at the end.
         """
         return self._twists.fromlist, self._qdots.append
 

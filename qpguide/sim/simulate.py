@@ -91,13 +91,9 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Returns
     -------
     SimResult
-        A motor-driven plant's result also holds the largest errors over every
-        low-level period of the run, and when they occur, in its ``meta``:
-        ``peak_e_r_between`` [m], ``peak_e_r_between_time`` [s],
-        ``peak_e_phi_between`` (of ``|e_phi|``) [rad] and
-        ``peak_e_phi_between_time`` [s] (:func:`errors_between`), so that a peak
-        between guidance instants is not missed
-        (:func:`~qpguide.metrics.compute_metrics` takes them).
+        A motor-driven plant's ``meta`` also holds the largest errors over every
+        low-level period of the run and when they occur (:func:`errors_between`),
+        which :func:`~qpguide.metrics.compute_metrics` takes.
 
     Raises
     ------
@@ -193,13 +189,8 @@ def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[s
 
 def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,
           rec: Recorder) -> None:
-    """The ``n`` guidance steps: measure, command (timed), record, advance, record.
-
-    Its cost beyond the ``command`` calls is the simulator's overhead per
-    step; every name the loop uses is bound to a local first, and what a step
-    records goes into the recorder's buffers at once (:mod:`qpguide.sim.recorder`),
-    most of it as one packed row.
-    """
+    """The ``n`` guidance steps: measure, command (timed), record, advance, record; every
+    name the loop uses is bound to a local first (the simulator's overhead per step)."""
     clock = time.perf_counter
     command = controller.command
     measured_pose = run.measured_pose
