@@ -108,25 +108,9 @@ def within(name: str, value: Any, lo: float, hi: float, *, unit: str = "",
     """A finite number in the plausible range ``[lo, hi]`` (``0`` too if ``zero_ok``).
 
     A value of the wrong sign gets the message of :func:`positive` or
-    :func:`nonnegative` (``must be finite and > 0``); a finite value of the
-    right sign outside the range reads
-    ``<name>: <value> <unit> is outside <lo>..<hi> <unit> (fix: <fix>)``.
-
-    Parameters
-    ----------
-    name : str
-        What the value is, first word of the message.
-    value : object
-    lo, hi : float
-        The plausible range, ``0 <= lo <= hi`` or ``lo < 0``.
-    unit : str
-        Unit shown in the message (``"-"`` for a pure number: not shown).
-    error : type
-        Exception class raised.
-    fix : str
-        What to do instead.
-    zero_ok : bool
-        ``0`` is accepted besides ``[lo, hi]`` (e.g. an inductance of 0: quasi-static).
+    :func:`nonnegative`; a finite value outside the range reads ``<name>: <value>
+    <unit> is outside <lo>..<hi> <unit> (fix: <fix>)``. ``lo < 0`` or ``0 <= lo <=
+    hi``; ``unit`` ``"-"`` is not shown; other parameters as for :func:`number`.
     """
     if lo > 0 and not zero_ok:
         x = positive(name, value, unit, error=error, fix=fix)
@@ -183,26 +167,8 @@ def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int |
 
 
 def whole_multiple(total: float, step: float, *, tol: float, minimum: int = 0) -> int | None:
-    """How many ``step`` make ``total``, if that is a whole number; else ``None``.
-
-    ``n = round(total / step)`` counts if ``n >= minimum`` and
-    ``|n step - total| <= tol``. The caller raises its own error (it knows
-    what the two periods are) and chooses the tolerance, absolute or
-    relative to one of them.
-
-    Parameters
-    ----------
-    total, step : float
-        Finite, ``step > 0`` (validated by the caller).
-    tol : float
-        Largest accepted ``|n step - total|``, in the unit of ``total``.
-    minimum : int
-        Smallest accepted ``n``.
-
-    Returns
-    -------
-    int or None
-    """
+    """``n = round(total / step)`` if ``n >= minimum`` and ``|n step - total| <= tol``
+    (finite values, ``step > 0``), else ``None``: the caller raises its own error."""
     n = round(total / step)
     if n < minimum or abs(n * step - total) > tol:
         return None

@@ -25,6 +25,7 @@ from typing import Any
 
 from qpguide.cli.texts import EXIT_CODES, SCHEDULER_HELP
 from qpguide.errors import OptionError, QpguideError
+from qpguide.util.provenance import usable_cores
 
 __all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled",
            "EXIT_CODES", "SCHEDULER_HELP"]
@@ -46,18 +47,6 @@ def _jobs(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be 1 or more, got {n}")
     return n
-
-
-def usable_cores() -> int:
-    """CPU cores this process may run on (its affinity mask where the system has one).
-
-    The same as :func:`qpguide.studies.runner.usable_cores`, without importing
-    the simulator just to print the help or the version.
-    """
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
                         f"N from --jobs). {SCHEDULER_HELP}")
     r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
                    help="write the PDF report to this file (default: report.pdf in the "
-                        "results folder)")
+                        "results folder), unless it is newer than every file of the folder")
     r.add_argument("--no-report", action="store_true",
                    help="write no PDF report (the metrics tables are still printed)")
     r.add_argument("--fresh", action="store_true",

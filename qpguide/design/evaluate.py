@@ -1,11 +1,8 @@
 """Evaluating candidate designs: a batch of candidates is one :func:`run_specs` call.
 
-The whole batch (a population of differential evolution, a grid, a
-sensitivity sweep) goes to the study runner at once, so the process pool,
-the Dask cluster or the batched kinematic path underneath get every run of
-it together. The runs are stored in the design's ``evaluations/`` results
-folder; a candidate already stored there with the same fingerprint is read
-back instead of simulated, which is how an interrupted design resumes.
+The whole batch (a population, a grid, a sensitivity sweep) goes to the study
+runner at once, into the design's ``evaluations/`` results folder; a candidate
+stored there with the same fingerprint is read back, so an interrupted design resumes.
 """
 
 from __future__ import annotations

@@ -14,9 +14,7 @@ Two ways to a front (``[design.pareto] method``), both scipy-only:
     ``maxiter`` generations each, with the design's seed. The front is then
     again the non-dominated set of everything evaluated.
 
-A multi-objective evolutionary library (pymoo's NSGA-II) would need a
-population of dozens for tens of generations, several thousand runs per
-front: too many for the motor-driven plants that make the trade-off real.
+(A multi-objective evolutionary library would need thousands of runs per front.)
 """
 
 from __future__ import annotations

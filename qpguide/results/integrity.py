@@ -1,26 +1,14 @@
 """Whether a run's record and time series are whole, of this format, and belong together.
 
-One set of checks, used by the owner of a results folder
-(:class:`qpguide.results.folder.ResultsFolder`) for the runner on resume (a
-damaged run is computed again) and for the report (a damaged folder is
-refused):
-
-- a record has ``"format": RECORD_FORMAT`` (:func:`format_problem`: a
-  record of another format is never read, the folder is rebuilt), and is a
-  JSON object with the keys of :data:`RECORD_TYPES` of their types
-  (:func:`record_problem`);
-- every record of a run that kept a time series carries the SHA-256 (hex)
-  of its ``.npz`` under :data:`SERIES_CHECKSUM`; the ``.npz`` has it, is of
-  the compact format :data:`~qpguide.sim.result.COMPACT_FORMAT`, and its
-  ``meta`` names the run and the record's fingerprint
-  (:func:`series_problem`). No file is decompressed before its checksum
-  matched, nor before the sizes its zip container declares were found
-  under :data:`MAX_SERIES_BYTES`;
-- every record carries the SHA-256 of itself, all of it but that key
-  (:data:`RECORD_CHECKSUM`, :func:`record_checksum`): an edited metric,
-  status or fingerprint is found like a damaged file. It detects damage and
-  edits by hand, not a forgery: whoever writes a folder can compute it too
-  (``docs/guide/trust.md``).
+One set of checks, used by :class:`qpguide.results.folder.ResultsFolder` on resume
+(a damaged run is computed again) and for the report (a damaged folder is refused):
+a record has ``"format": RECORD_FORMAT`` (:func:`format_problem`) and the keys of
+:data:`RECORD_TYPES` (:func:`record_problem`) and carries the SHA-256 of itself
+(:data:`RECORD_CHECKSUM`: an edit by hand is found like damage; not a defence
+against forgery, ``docs/guide/trust.md``) and of its ``.npz``
+(:data:`SERIES_CHECKSUM`), whose ``meta`` names the run and the record's
+fingerprint (:func:`series_problem`). No file is decompressed before its checksum
+matched and the sizes its zip container declares are under :data:`MAX_SERIES_BYTES`.
 """
 
 from __future__ import annotations

@@ -1,19 +1,15 @@
 """Record packs: the records of one batch of runs in one file, ``runs/batch-<id>.json``.
 
-A batch of runs (:func:`qpguide.sim.batch.simulate_batch`, executed by the
-study runner) finishes all at once, and a study of 10^4 metrics-only runs
-would otherwise write 10^4 small files (each taking a whole file-system
-block, about 40 MB, and one ``fsync`` each). Its records are therefore
-written together, atomically, as one JSON object::
+A batch of runs (:func:`qpguide.sim.batch.simulate_batch`) finishes all at once;
+rather than one small file and one ``fsync`` per run, its records are written
+together, atomically, as one JSON object::
 
     {"format": "qpguide run records", "version": 3, "records": {run_id: record, ...}}
 
 Each record is exactly what ``runs/<run_id>.json`` would hold, and is
 checked the same way (:func:`~qpguide.results.integrity.record_problem`).
-A run's record lives in one place only: the writer that stores a run again
-(alone or in another batch) removes it from the pack that held it
-(:mod:`qpguide.studies.storage`); readers look at ``runs/<run_id>.json``
-first, then the packs.
+A run's record lives in one place only (:class:`~qpguide.results.folder.ResultsFolder`);
+readers look at ``runs/<run_id>.json`` first, then the packs.
 """
 
 from __future__ import annotations

@@ -5,9 +5,7 @@ the same code runs in the calling process, in a process pool or on a Dask
 worker. Workers compute and return; only the calling process writes files
 (:mod:`qpguide.studies.storage`), so no two writers ever meet.
 
-Controllers and plants are found by name (:func:`qpguide.make_controller`,
-:func:`qpguide.simulate`): laws and plants added to the registry need no
-change here.
+Controllers and plants are found by name, so registered ones need no change here.
 """
 
 from __future__ import annotations
@@ -158,10 +156,9 @@ def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
 def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
     """Run ``specs`` (one :func:`batch_key`) as one batch; an exception is never raised.
 
-    Each outcome is the one :func:`execute` gives its run (the same series
-    and metrics, bit for bit: ``tests/test_batch.py``), with ``"batch_size"`` in its
-    record and the batch's wall time shared equally. If the batch raises,
-    every run is executed alone, so that each failure is recorded with its run.
+    Each outcome is the one :func:`execute` gives its run, bit for bit, with
+    ``"batch_size"`` and an equal share of the batch's wall time; if the batch
+    raises, every run is executed alone.
     """
     if len(specs) == 1:
         return [execute(specs[0])]

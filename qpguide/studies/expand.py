@@ -6,10 +6,8 @@ depend on the order of the entries in the file nor on how the runs are
 executed. :meth:`RunSpec.fingerprint` hashes everything that determines the
 result: a finished run is reused on resume only if its fingerprint matches.
 
-A study reads each robot file once: :func:`robot_model` parses a model file
-with its overrides once per content (memoised by resolved path, overrides
-and the SHA-256 of the file), and :func:`with_fingerprints` computes the
-fingerprint of every run once, reading each model file once.
+A study reads each robot file once (:func:`robot_model`,
+:func:`with_fingerprints`).
 """
 
 from __future__ import annotations
@@ -79,7 +77,6 @@ class RunSpec:
         [1/s].
     position_tol, heading_tol : float
         [m], [rad].
-    robot_assets : tuple of str
     series : {"full", "decimated", "none"}
         The time series the run keeps (``[storage] series``).
     """
@@ -173,13 +170,8 @@ def _fingerprint(spec: RunSpec, read: Callable[[str], bytes]) -> str:
 
 
 def with_fingerprints(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    """Copies of ``specs`` that carry their fingerprint, computed once each.
-
-    Each model file (and other robot file) is read once for all the runs.
-    The fingerprint travels with the copy to the worker that executes it
-    (a process pool or a Dask worker unpickles it), which reads no file for
-    it; ``specs`` themselves are left as they are.
-    """
+    """Copies of ``specs`` that carry their fingerprint, computed once each (each robot
+    file read once); the worker that executes a copy reads no file for it."""
     files: dict[str, bytes] = {}
 
     def read(path: str) -> bytes:
@@ -201,10 +193,8 @@ def _parse(path: str, overrides_json: str, digest: str) -> Robot:
 
 
 def robot_model(path: str | Path, overrides: Mapping[str, Any]) -> Robot:
-    """The robot of a model file with ``overrides``, parsed once per content in a process.
-
-    Memoised by the resolved path, the overrides and the SHA-256 of the file,
-    so an edited model file is parsed again.
+    """The robot of a model file with ``overrides``, parsed once per content in a process
+    (memoised by resolved path, overrides and the file's SHA-256).
 
     Raises
     ------

@@ -33,6 +33,7 @@ from qpguide.studies.execute import RunOutcome, build_controller, execute_work, 
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
+from qpguide.util.provenance import usable_cores
 
 __all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs",
            "worker_pool", "feasibility_records", "preflight", "study_models", "EXECUTORS",
@@ -53,14 +54,6 @@ class WorkerDiedError(StudyError):
 
 PROGRESS_INTERVAL = 5.0
 """Seconds between the progress lines printed when stderr is not a terminal."""
-
-
-def usable_cores() -> int:
-    """CPU cores this process may run on (its affinity mask where the system has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def _watch_parent(parent: int) -> None:

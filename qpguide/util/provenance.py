@@ -18,7 +18,7 @@ from typing import Any
 from qpguide.version import __version__
 
 __all__ = ["environment", "machine", "versions", "git_revision", "command_line",
-           "invoked_as"]
+           "invoked_as", "usable_cores"]
 
 PACKAGES = ("numpy", "scipy", "casadi", "osqp", "qpsolvers", "daqp", "mujoco", "control",
             "matplotlib")
@@ -62,6 +62,14 @@ def git_revision() -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return rev + ("+dirty" if dirty else "")
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def machine() -> dict[str, Any]:

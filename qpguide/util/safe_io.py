@@ -6,16 +6,6 @@ untrusted input (``docs/guide/trust.md``): a symbolic link planted in it
 must not make qpguide read or write a file outside it, a FIFO must not make
 it block, a device or a FIFO must not be replaced by an output, and a name
 stored in one of its files must not reach outside it.
-
-- :func:`read_bytes` opens with ``O_NOFOLLOW`` (and ``O_NONBLOCK``, so a FIFO
-  does not block), refuses anything but a regular file and reads at most a
-  given number of bytes;
-- :func:`check_no_link` refuses a symbolic link at a path or at any folder
-  between the root and it;
-- :func:`check_output_path` refuses a symbolic link, a folder or a special
-  file (device, FIFO, socket) as the file a command writes;
-- :func:`check_name` refuses a stored name that is not a single file-name
-  component (a ``/``, ``..``, a NUL, or over :data:`NAME_MAX` bytes).
 """
 
 from __future__ import annotations
@@ -27,18 +17,13 @@ from pathlib import Path
 from qpguide.errors import StudyError
 
 __all__ = ["NAME_MAX", "read_bytes", "read_text", "check_no_link", "check_output_path",
-           "check_name", "is_link"]
+           "check_name"]
 
 NAME_MAX = 255
 """Longest file name, in bytes, of the usual file systems (ext4, XFS, APFS, NTFS)."""
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _NONBLOCK = getattr(os, "O_NONBLOCK", 0)
-
-
-def is_link(path: Path) -> bool:
-    """Whether ``path`` is a symbolic link (not followed)."""
-    return os.path.islink(path)
 
 
 def check_no_link(path: str | Path, root: str | Path | None = None, what: str = "file") -> None:
@@ -126,11 +111,8 @@ def _kind(mode: int) -> str:
 
 
 def check_output_path(path: str | Path, option: str) -> None:
-    """Refuse ``path`` as a file a command writes unless it is a regular file or new.
-
-    The file is written to a temporary name and moved over ``path``
-    (:func:`~qpguide.util.atomic.atomic_write`): a symbolic link, a device
-    (``/dev/null``), a FIFO or a socket would be replaced by it.
+    """Refuse ``path`` as a file a command writes unless it is a regular file or new (an
+    atomic write would replace a link, a device such as ``/dev/null``, a FIFO or a socket).
 
     Raises
     ------
@@ -155,22 +137,14 @@ def check_output_path(path: str | Path, option: str) -> None:
 def check_name(name: str, what: str, where: str | Path) -> str:
     """``name`` if it is a single file-name component, else refuse it.
 
-    Parameters
-    ----------
-    name : str
-        A name stored in a file (a run id in ``metrics.csv``, a robot label)
-        that becomes part of a path.
-    what : str
-        What it names, for the message.
-    where : str or Path
-        The file it was read from, or the folder.
+    ``name`` is stored in a file (a run id, a robot label) and becomes part of a
+    path; ``what`` names it and ``where`` is the file it was read from.
 
     Raises
     ------
     StudyError
         ``name`` is empty, ``.`` or ``..``, holds a ``/``, ``\\`` or NUL, or
-        is longer than :data:`NAME_MAX` bytes: as a file name it would leave
-        the folder or could not be created.
+        is longer than :data:`NAME_MAX` bytes.
     """
     bad = (not name or name in (".", "..") or any(c in name for c in "/\\\0")
            or name.startswith(".."))
