@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.sim.batch import BatchResult
 from qpguide.sim.result import SimResult
-from qpguide.util.arrays import sum_in_order
 
 __all__ = ["RunMetrics", "MetricSeries", "series_metrics", "batch_series", "compute_metrics",
            "settling_time", "convergence_order", "decided_order", "POSITION_TOL", "HEADING_TOL",
@@ -239,7 +238,7 @@ class MetricSeries:
         return cls(t=result.t, e_r=result.e_r[:, None], e_phi=result.e_phi[:, None],
                    load=load[:, None], saturated=np.asarray(result.saturated)[:, None],
                    solve_time=result.solve_time[:, None],
-                   change_load=(sum_in_order((dq / result.qdot_max).T) / n)[:, None],
+                   change_load=(_time_sum((dq / result.qdot_max).T) / n)[:, None],
                    change_peak=np.max(dq, axis=1)[:, None],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
@@ -274,7 +273,7 @@ def _iae_rows(t: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.floa
 
 
 def _time_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Column sums of ``x`` (K, B) in time order: ``np.sum`` along the first axis sums
+    """Column sums of ``x`` (K, B), first row to last: ``np.sum`` along the first axis sums
     one column pairwise but several row by row, so a run's sum would depend on its batch."""
     return np.cumsum(x, axis=0)[-1] if x.shape[0] else np.zeros(x.shape[1])
 

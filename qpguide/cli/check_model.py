@@ -9,6 +9,7 @@ limits, the condition number and the dynamics, which do not exist for it.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -40,17 +41,10 @@ def check_model(file: str | Path, overrides: dict[str, Any]) -> int:
 
 def _same_line(M: np.ndarray) -> list[tuple[int, int]]:
     """Pairs of wheels (0-based) whose rows of ``M`` are parallel: they push along one line."""
-    pairs = []
-    for h in range(len(M)):
-        for k in range(h + 1, len(M)):
-            a, b = M[h], M[k]
-            na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
-            if na == 0.0 or nb == 0.0:
-                continue
-            sine = float(np.linalg.norm(np.cross(a, b))) / (na * nb)
-            if sine < PARALLEL_TOL:
-                pairs.append((h, k))
-    return pairs
+    norm = np.linalg.norm(M, axis=1)
+    return [(h, k) for h, k in itertools.combinations(range(len(M)), 2)
+            if norm[h] > 0 and norm[k] > 0
+            and np.linalg.norm(np.cross(M[h], M[k])) / (norm[h] * norm[k]) < PARALLEL_TOL]
 
 
 def singular_causes(robot: Robot) -> list[str]:
