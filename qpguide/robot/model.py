@@ -53,13 +53,11 @@ class Wheel:
         Roller angle ``gamma_h`` between rolling direction and hub axis [deg]:
         0 for an omni wheel, +-45 for mecanum.
     radius : float
-        ``rho_h`` [m], 0.001 to 2 m.
+        ``rho_h`` [m].
     qdot_max : float
-        Wheel speed limit [rad/s], 1e-3 to 1e4 rad/s.
+        Wheel speed limit [rad/s].
 
-    Every field has a plausible range (:data:`WHEEL_RANGES`): position
-    components within +-10 m, hub axis within +-360 deg, roller angle within
-    +-90 deg.
+    Every field has a plausible range, :data:`WHEEL_RANGES`.
     """
 
     position: tuple[float, float]
@@ -92,13 +90,10 @@ class Wheel:
 
 @dataclass(frozen=True, eq=False)
 class Robot:
-    """A Swedish-wheeled omnidirectional robot.
-
-    Build it with :func:`qpguide.load_robot` from a model file, or directly
-    from :class:`Wheel` objects. Construction validates the wheels and runs
-    the Lemma 1 analysis; a singular robot raises :class:`SingularRobotError`
-    unless ``analysis_only=True``, in which case it can be inspected but not
-    controlled.
+    """A Swedish-wheeled omnidirectional robot, from :func:`qpguide.load_robot` or from
+    :class:`Wheel` objects. Construction validates the wheels and runs the Lemma 1
+    analysis; a singular robot raises :class:`SingularRobotError` unless
+    ``analysis_only=True`` (it can then be inspected but not controlled).
 
     Attributes
     ----------

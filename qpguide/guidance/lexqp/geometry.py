@@ -96,13 +96,10 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
     of these points. ``feasible`` is a point known to satisfy the
     constraints; it is returned if rounding leaves every edge empty.
 
-    Scale: a target farther than :data:`FAR` times the polygon's size from
-    ``feasible`` is first moved along the ray from ``feasible`` to that
-    distance (error coordinates). Along a ray the projection onto a bounded
-    polygon is eventually constant, so this changes the answer only for a
-    ray within about ``1 / FAR`` rad of a vertex's normal cone boundary, and
-    it keeps every foot point exact where ``p - f a`` at ``|p| = 1e200`` would
-    cancel all digits (and ``**`` overflow). A non-finite ``p`` gives ``feasible``.
+    A target farther than :data:`FAR` times the polygon's size from ``feasible`` is
+    first moved along the ray from ``feasible`` to that distance (the projection is
+    eventually constant along a ray), so no foot point cancels all digits. A
+    non-finite ``p`` gives ``feasible``.
 
     Parameters
     ----------

@@ -21,13 +21,10 @@ Array = NDArray[np.float64]
 class OsqpWorkspace:
     """One OSQP problem, set up once; :meth:`solve` updates ``q, l, u`` and solves.
 
-    osqp 1.x's ``OSQP.solve`` copies every field of the solver info into a new
-    namespace and ``OSQP.update`` looks up constants and derivative caches on
-    every call; at three variables that costs more than the solve itself
-    (about 36 against 14 us per step here). The workspace therefore calls the
-    solver object behind the public interface (``OSQP._solver``, OSQP's
-    pybind11 ``OSQPSolver``: ``update_data_vec``, ``solve``, ``info``,
-    ``solution``) when it is there, and the public methods otherwise.
+    osqp 1.x's public ``solve`` and ``update`` cost more than the solve itself at
+    three variables, so the workspace calls the solver object behind them
+    (``OSQP._solver``, OSQP's pybind11 ``OSQPSolver``) when it is there, and the
+    public methods otherwise.
     """
 
     def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, Any]) -> None:
@@ -75,10 +72,8 @@ class OsqpWorkspace:
 class OsqpBackend(SequentialBackend):
     """OSQP's own API for level 1: one workspace, set up once and warm-started.
 
-    ``P = diag(1 on I1, 0 on I2)``, ``A = Jn``. The matrices never change, so
-    no step refactorises a KKT system: each step calls ``update(q, l, u)``
-    and ``solve``, warm-started from the previous solution. Settings, each
-    for a reason found on this problem:
+    ``P = diag(1 on I1, 0 on I2)``, ``A = Jn``: the matrices never change, so each
+    step only updates ``q, l, u`` and solves, warm-started. Settings:
 
     - ``eps_abs = eps_rel =`` :data:`EPS`, termination checked every 5
       iterations;
