@@ -154,31 +154,15 @@ class ActuationTiming:
 
 
 def actuation_timing(actuation_delay: Any = 0.0, start_delay: Any = 0.0) -> ActuationTiming:
-    """Validate the actuation timing options (finite and >= 0 [s]).
-
-    Whether they are whole numbers of periods is checked when a run starts
-    (:func:`whole_periods`), since the period is the run's.
-    """
+    """Validate the actuation timing options (finite and >= 0 [s]); whole numbers of
+    periods are checked when a run starts (:func:`whole_periods`)."""
     return ActuationTiming(validate.nonnegative("actuation_delay", actuation_delay, "s"),
                            validate.nonnegative("start_delay", start_delay, "s"))
 
 
 def whole_periods(name: str, value: float, period: float, what: str) -> int:
-    """``value / period`` if it is a whole number, else an error naming the nearest valid values.
-
-    Parameters
-    ----------
-    name : str
-        The option (``"actuation_delay"``).
-    value, period : float
-        [s].
-    what : str
-        What the period is (``"low-level periods"``, ``"guidance periods"``).
-
-    Raises
-    ------
-    OptionError
-    """
+    """``value / period`` [s / s] if it is a whole number, else an :class:`OptionError`
+    naming the option ``name``, the periods (``what``) and the nearest valid values."""
     n = validate.whole_multiple(value, period, tol=1e-9 * max(period, value))
     if n is None:
         below = math.floor(value / period) * period

@@ -6,11 +6,8 @@ chassis takes the least-squares twist), held over the step; the pose moves
 exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`). The
 guidance sees the true pose.
 
-Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`): with
-``actuation_delay`` (a whole number of guidance periods) the wheels realise
-the command of that many steps before, zero before the first; with
-``start_delay`` (a whole number of guidance periods) they stay at rest until
-then. ``estimate_error`` is refused: this plant feeds back the true pose.
+Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`) counts
+whole guidance periods.
 """
 
 from __future__ import annotations
