@@ -1,16 +1,11 @@
 """Several problems side by side: each runner call holds one batch of every problem.
 
-A design with several problems (sigma and exact, under each priority) would
-otherwise call the study runner once per batch per problem, and each call
-of the process executor starts a pool of worker processes (seconds). Here
-every problem's search runs in its own thread; when it needs a batch
-evaluated it hands the batch over and waits. The calling thread waits until
-every unfinished problem has handed one over, evaluates them all in one
-call, hands the results back, and repeats. The searches are deterministic
-each on its own, so the candidates, the evaluations and the result do not
-depend on how the batches were merged. The runner always runs in the
-calling thread, so an interruption (Ctrl-C) reaches it, stops the searches
-and leaves the finished runs stored.
+Every problem's search runs in its own thread and hands each batch it needs
+evaluated over; the calling thread waits until every unfinished problem has handed
+one over, evaluates them all in one runner call, hands the results back, and
+repeats. Each search is deterministic on its own, so the result does not depend on
+how the batches were merged; the runner runs in the calling thread, so Ctrl-C
+reaches it and leaves the finished runs stored.
 """
 
 from __future__ import annotations

@@ -3,17 +3,12 @@
 Both hand whole batches of candidates to a ``batch`` function (one call of
 the study runner per batch: :class:`~qpguide.design.evaluate.Evaluator`).
 
-Differential evolution runs with ``vectorized=True`` (so scipy passes the
-whole population at once; this implies ``updating="deferred"``), seeded with
-``rng=seed``, and without polishing (``polish=False``: the gradient-based
-polish would evaluate one candidate at a time, and settling times are step
-functions of the gains). Constraints go to scipy as one
-:class:`~scipy.optimize.NonlinearConstraint` whose components are the
-summed violations (Lampinen's rule: a feasible candidate beats an infeasible
-one, and of two infeasible ones the smaller violation wins). scipy calls the
-constraint function on the population first and the objective on its
-feasible members only; both read the same cached evaluations, so a
-population costs one batch.
+Differential evolution runs ``vectorized=True`` (the whole population at once),
+seeded with ``rng=seed``, without polishing (it would evaluate one candidate at a
+time, and settling times are step functions of the gains). Constraints go to scipy
+as one :class:`~scipy.optimize.NonlinearConstraint` of the summed violations
+(Lampinen's rule); the constraint and the objective read the same cached
+evaluations, so a population costs one batch.
 """
 
 from __future__ import annotations
