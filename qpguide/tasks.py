@@ -6,10 +6,8 @@ reference point, ``e_r = r_d - r``. Heading task (eq. (24)): desired yaw rate
 Both are split into a feed-forward and a feedback term because the paper's
 saturation law prioritises them separately (eqs. (38)-(41), (47)-(50)).
 
-The closed-form laws, the lexicographic QP and the MPC all take their errors
-and desired velocities from here; :func:`wrap_angle` and :func:`task_terms`
-are :func:`~qpguide.util.jit.kernel` functions, run as plain Python by the
-controllers and compiled into the batch loop.
+Every law takes its errors and desired velocities from here (:func:`task_terms`,
+a :func:`~qpguide.util.jit.kernel`).
 """
 
 from __future__ import annotations

@@ -215,21 +215,9 @@ def explain_step(robot: Robot, pose: Sequence[float], sample: RefSample,
 def largest_gap(robot: Robot, result: SimResult, reference: Reference,
                 priority: str = "position", kr: float | ArrayLike = 2.0,
                 kphi: float = 2.0) -> GapStep:
-    """The step of a run where ``exact`` uses the most more of the bound than ``sigma``.
-
-    Every state of ``result`` (typically a ``sigma`` run) is replayed through
-    both laws; the step with the largest difference in bound use is explained.
-
-    Parameters
-    ----------
-    robot : Robot
-    result : SimResult
-        A run whose states are scanned.
-    reference : callable
-        The run's reference.
-    priority, kr, kphi
-        As for :func:`~qpguide.guidance.registry.make_controller`.
-    """
+    """The step of the run ``result`` (with its ``reference``) where ``exact`` uses the most
+    more of the bound than ``sigma``: every state is replayed through both laws
+    (``priority``, ``kr``, ``kphi`` as for :func:`~qpguide.guidance.registry.make_controller`)."""
     sig = SigmaGuidance(robot, priority, kr, kphi)
     ex = ExactGuidance(robot, priority, kr, kphi)
     qmax = robot.qdot_max

@@ -1,18 +1,10 @@
 """The closed-form laws over a batch of ``B`` runs: one command of every run at once.
 
 Each run's command is :func:`run_command`: the tasks of
-:func:`~qpguide.tasks.task_terms`, then the law's own per-run function (its
-class's ``kernel``, :mod:`qpguide.guidance.workspace`), the two functions the
-controller runs alone (:meth:`~qpguide.guidance.base.TaskGuidance.command`).
-The loop of ``simulate_batch`` runs it for every run, so a batched run equals
-the law run alone, bit for bit, by construction; :class:`BatchLaw` holds what
-the runs of a batch share and what each has of its own.
-
-Each run of a batch may have its own gains ``Kr``, ``Kphi`` and capacity
-``c1``: a design sweep evaluates a whole population at once.
-
-:func:`batch_law` builds the batched form of a law object;
-:func:`batchable` says whether a law has one.
+:func:`~qpguide.tasks.task_terms`, then the law's own ``kernel``
+(:mod:`qpguide.guidance.workspace`), the two functions the controller runs alone,
+so a batched run equals the law run alone, bit for bit. Each run may have its own
+gains ``Kr``, ``Kphi`` and capacity ``c1`` (:class:`BatchLaw`, :func:`batch_law`).
 """
 
 from __future__ import annotations

@@ -14,10 +14,8 @@ weights and capacities. The controller classes call it for one run, and
 ``simulate_batch`` inlines it into its compiled loop over runs.
 
 Everything a command reads or writes is a row of one ``(WS_ROWS, max(N, 8))``
-array: a compiled function that takes several arrays pays an atomic
-reference-count increment and decrement on each where numba cannot prove them
-unneeded, which it cannot once arrays are used on some branches only (the
-laws' branches); with one array there is one pair, and numba prunes it.
+array: numba cannot prune the reference counting of arrays used on some branches
+only, and one array costs one pair.
 """
 
 from __future__ import annotations
@@ -109,11 +107,8 @@ def wheel_load(ws: Array, n: int, vx: float, vy: float, w: float) -> float:
 def bounded_wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float) -> bool:
     """``qdot = J [vx, vy, w]`` into the command row, every ``|qdot_j| <= qdot_max_j`` exactly.
 
-    For a twist a law has scaled onto the bound: the weights reach the bound
-    in exact arithmetic, and the rounding of the weighted sums can put a wheel
-    a few ulps beyond it (1 + 4.4e-16 of its limit); that residue is clipped,
-    so the bound holds bit for bit. Returns whether the command is finite (one
-    sum is finite iff every term is; an overflow deserves the error too).
+    The rounding of a law's weighted sums can put a wheel a few ulps beyond its
+    bound; that residue is clipped. Returns whether the command is finite.
     """
     total = 0.0
     for j in range(n):

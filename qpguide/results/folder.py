@@ -155,14 +155,8 @@ class ResultsFolder:
         """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
-        """``runs/<run_id><suffix>``.
-
-        Raises
-        ------
-        StudyError
-            ``run_id`` is not one file name (it holds a ``/`` or is ``..``: it
-            would leave the folder).
-        """
+        """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file
+        name (it would leave the folder)."""
         check_name(run_id, "run id", self.root / "metrics.csv")
         return self.runs / f"{run_id}{suffix}"
 
@@ -316,13 +310,8 @@ class ResultsFolder:
             os.close(fd)
 
     def _open_lock(self, flags: int) -> int:
-        """Open ``.lock`` (never through a link, never truncated); its descriptor.
-
-        Raises
-        ------
-        StudyError
-            ``.lock`` is a symbolic link or not a regular file, or cannot be opened.
-        """
+        """Open ``.lock`` (never through a link, never truncated); its descriptor. A
+        :class:`StudyError` if it is a link, not a regular file, or cannot be opened."""
         path = self.root / ".lock"
         check_no_link(path, self.root, "lock file")
         try:
@@ -459,13 +448,8 @@ class ResultsFolder:
     def _packs(self) -> dict[str, tuple[Any, Path]]:
         """Run id -> (record, pack file) of every record pack, read once. The runs of a
         pack that cannot be read count as not run (:meth:`damaged_packs`); of a run in
-        several packs the newest pack's record counts.
-
-        Raises
-        ------
-        StudyError
-            A pack of another format (unless :attr:`rebuild`: then it is removed).
-        """
+        several packs the newest pack's record counts. A pack of another format is
+        refused (with :attr:`rebuild`: removed)."""
         if self._packed is None:
             index = index_packs(self.runs)
             for path, problem in index.other_format:
@@ -549,13 +533,8 @@ class ResultsFolder:
 
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, Path, str | None]:
         """``(record, file, None)``, ``(None, file, problem)`` or, without a record,
-        ``(None, file, None)``; ``runs/<id>.json`` first, then the packs.
-
-        Raises
-        ------
-        StudyError
-            The record is of another format (:meth:`refuse_format`).
-        """
+        ``(None, file, None)``; ``runs/<id>.json`` first, then the packs. A record of
+        another format is refused (:meth:`refuse_format`)."""
         path = self.run_file(run_id, ".json")
         if run_id in self._records:
             return self._records[run_id], path, None
@@ -637,13 +616,8 @@ class ResultsFolder:
 
     def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
                         ) -> str | None:
-        """What is wrong with ``path`` as the series of this run, or ``None``.
-
-        Raises
-        ------
-        StudyError
-            The file has its checksum but is of another format.
-        """
+        """What is wrong with ``path`` as the series of this run, or ``None``; a series
+        of another format is refused (:meth:`refuse_format`)."""
         try:
             return series_problem(path, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
@@ -706,13 +680,8 @@ class ResultsFolder:
             raise self.refuse_format(self.root / "environment.json", problem)
 
     def _parse(self, name: str, what: str, parse: Callable[[bytes], Any]) -> Any:
-        """``parse`` of the bytes of the folder's file ``name`` (a ``what``).
-
-        Raises
-        ------
-        StudyError
-            It is missing, or cannot be read or parsed, naming it.
-        """
+        """``parse`` of the bytes of the folder's file ``name`` (a ``what``); a
+        :class:`StudyError` naming it if it is missing, or cannot be read or parsed."""
         p = self.root / name
         try:
             return parse(read_bytes(p, MAX_FILE_BYTES, what))

@@ -24,17 +24,12 @@ RANK_TOL = 1e-9
 ORTHOGONALITY_TOL = 1e-9
 """``|P_span(Ml) Ma| / |Ma|`` below this counts as orthogonal."""
 MAX_CONDITION = 1e8
-"""A robot whose ``cond(J)`` exceeds this is refused as numerically singular.
-
-Beyond it the least-squares inverse ``J+``, the QP solvers (OSQP factorises
-``J' J``-like KKT matrices) and the closed-form laws lose more than half of
-the double-precision digits: a wheel with ``|gamma|`` within about 1e-8 rad
-of 90 deg, or wheels of radii many decades apart, get here."""
+"""A robot whose ``cond(J)`` exceeds this is refused as numerically singular: beyond it
+``J+``, the QP solvers and the closed-form laws lose more than half of the digits."""
 NUMERIC_RANGE = 1e100
-"""Every row of ``J`` and of ``J / qdot_max`` must have a norm in
-``[1 / NUMERIC_RANGE, NUMERIC_RANGE]`` (and be finite): then the products the
-laws form (a task twist times a row, a limit times a top speed) neither
-overflow nor underflow in double precision (range 1e-308..1e308)."""
+"""Every row of ``J`` and of ``J / qdot_max`` must be finite with a norm in
+``[1 / NUMERIC_RANGE, NUMERIC_RANGE]``, so that the laws' products neither overflow
+nor underflow."""
 
 
 @dataclass(frozen=True)
@@ -191,14 +186,10 @@ def _projection_ratio(T: NDArray[np.float64], a: NDArray[np.float64]) -> float:
 
 
 def numeric_problems(J: NDArray[np.float64], qdot_max: NDArray[np.float64]) -> list[str]:
-    """Why ``J`` and ``qdot_max`` are beyond what the numerics can handle (empty if not).
-
-    Checked before any SVD, pseudo-inverse or solver sees ``J`` (an SVD of a
-    matrix holding ``inf`` may never return): every entry finite, every row
-    norm of ``J`` and of ``J / qdot_max`` within :data:`NUMERIC_RANGE`, and
-    ``cond(J) <= MAX_CONDITION``. Each message names the wheel or the
-    figure, the threshold and what to change.
-    """
+    """Why ``J`` and ``qdot_max`` are beyond what the numerics can handle (empty if not):
+    :data:`NUMERIC_RANGE` and :data:`MAX_CONDITION`, checked before any SVD sees ``J``
+    (one of a matrix holding ``inf`` may never return), each message naming the wheel
+    or the figure, the threshold and what to change."""
     out: list[str] = []
     with np.errstate(all="ignore"):
         Jn = J / qdot_max[:, None]
