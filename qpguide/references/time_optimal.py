@@ -43,8 +43,7 @@ if TYPE_CHECKING:
     from qpguide.robot.model import Robot
 
 __all__ = ["time_optimal", "wheel_speeds", "SPEED_MARGIN", "CHECK_DENSITY", "REFINE_WITHIN",
-           "REFINED_PEAKS",
-           "GRID_POINTS", "SAMPLE_STEP", "SUBDIVISIONS", "END_SUBDIVISIONS"]
+           "REFINED_PEAKS", "GRID_POINTS", "SAMPLE_STEP", "SUBDIVISIONS", "END_SUBDIVISIONS"]
 
 Array = NDArray[np.float64]
 

@@ -114,18 +114,12 @@ class MotorDrivenPlant(Plant):
         Low-level loop rate [Hz]; default from the model file (1 kHz).
     motor : {"inductive", "quasi_static"}, optional
         Default from the electrical time constant (module docstring).
-    pose_noise : (float, float)
-        Standard deviations of the measured position [m] and heading [rad].
-    delay : float
-        Pose measurement delay [s], a whole number of low-level periods.
-    seed : int
-        Seed of the measurement noise.
     params : DynamicsParams, optional
         Parameters replacing the robot's own.
     actuation_delay, start_delay : float
         [s], whole numbers of low-level periods (module docstring).
-    **sensing
-        Feedback options of :func:`qpguide.sim.sensing.sensor_options`.
+    pose_noise, delay, seed, **sensing
+        The feedback options of :func:`qpguide.sim.sensing.sensor_options`.
     """
 
     extra_options = SENSOR_OPTIONS
@@ -236,17 +230,11 @@ class MotorDrivenPlant(Plant):
 
 
 class MotorDrivenRun(PlantRun):
-    """What a run of every motor-driven plant shares.
-
-    The pose sensor, the actuation queue (:attr:`setpoints`, ``None``
-    without actuation timing), the per-step signal arrays (``voltage``,
-    ``current``, ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``;
-    ``between``: ``(K, ticks, 3)``, the true pose after each period), the
-    measurement the guidance saw at each step and the run's record. A
-    plant's run fills the arrays in its :meth:`advance`, whose loop calls
-    the low-level law every period and :func:`check_voltage` when a voltage
-    sum is not finite (written out in each loop: a method call per period
-    would slow it).
+    """What a run of every motor-driven plant shares: the pose sensor, the actuation
+    queue (:attr:`setpoints`, ``None`` without actuation timing), the per-step signal
+    arrays (``(K, N)``; ``measured`` ``(K, 3)``; ``between`` ``(K, ticks, 3)``, the
+    true pose after each period) and the run's record. A plant's :meth:`advance`
+    fills the arrays, calling :func:`check_voltage` when a voltage sum is not finite.
 
     Parameters
     ----------
@@ -321,30 +309,11 @@ def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
                 sensing: SensorOptions, traction_ratio: Array, threshold: float,
                 voltage: Array, current: Array, torque: Array, pose_measured: Array, *,
                 inclusive: bool) -> tuple[dict[str, Any], dict[str, Array]]:
-    """The ``meta`` and ``signals`` every motor-driven plant records.
-
-    Parameters
-    ----------
-    plant : str
-        The plant's name.
-    ll : LowLevelController
-        The low-level loop that ran.
-    Ts : float
-        Its period [s].
-    motor : str
-        Motor model that ran (``"quasi_static"`` or ``"inductive"``).
-    sensing : SensorOptions
-        The feedback and its options.
-    traction_ratio : ndarray, shape (K, N)
-        Per guidance step and wheel, the plant's traction ratio.
-    threshold : float
-        The plant's slip rule: a wheel counts as slipping (``traction_exceeded``)
-        where its ratio is above this (``inclusive``: at least this).
-    voltage, current, torque, pose_measured : ndarray
-        The signals of that name, per guidance step.
-    inclusive : bool
-        Whether a ratio equal to ``threshold`` counts as slipping.
-    """
+    """The ``meta`` and ``signals`` every motor-driven plant records: the plant's name,
+    the low-level loop ``ll`` that ran at period ``Ts`` [s], the motor model, the
+    feedback, the per-step signals and the slip rule (a wheel counts as slipping
+    where its ``traction_ratio`` (K, N) is above ``threshold``, or at least it if
+    ``inclusive``)."""
     K = traction_ratio.shape[0]
     peak = float(traction_ratio.max()) if K else 0.0
 
