@@ -82,13 +82,8 @@ def draw_report(results: Path, pdf: Path, jobs: int = 1) -> None:
 
 
 def check_writable_folder(folder: Path, what: str) -> None:
-    """Raise :class:`OptionError` naming ``folder`` if it cannot be a writable folder.
-
-    Creates nothing: ``folder`` must be a folder or not exist, and the nearest
-    existing folder above it must be writable (the results folder is created
-    and checked again by :mod:`qpguide.studies.storage`). ``what`` names the
-    option in the message (``"-o"``).
-    """
+    """Raise :class:`OptionError` naming ``folder`` and the option ``what`` (``"-o"``) if
+    it cannot be a writable folder; creates nothing (the results folder checks again)."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OptionError(f"{what} {folder}: is a file, not a folder (give the path of a "
@@ -107,21 +102,15 @@ def check_writable_folder(folder: Path, what: str) -> None:
 
 
 def default_report_path(results: Path) -> Path:
-    """``<results folder>/report.pdf``: beside the results it was made from.
-
-    Not ``reports/``, which holds the committed example reports: a user's run
-    must not overwrite files under version control.
-    """
+    """``<results folder>/report.pdf``: beside the results it was made from (not
+    ``reports/``, whose committed example reports a user's run must not overwrite)."""
     return Path(results) / "report.pdf"
 
 
 def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
                  file: TextIO | None = None, period: float | None = None) -> None:
-    """Print the feasibility, metrics, convergence-order and solver tables as plain text.
-
-    ``period`` is the guidance period [s]: solver lines whose 99th-percentile
-    command time exceeds it are flagged.
-    """
+    """Print the feasibility, metrics, convergence-order and solver tables as plain text;
+    solver lines whose 99th-percentile command time exceeds ``period`` [s] are flagged."""
     from qpguide.reporting import tables as tb  # matplotlib: not before a study is accepted
 
     out = file if file is not None else sys.stdout

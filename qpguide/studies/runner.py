@@ -182,14 +182,8 @@ def _without_user_mjcf(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
-    """Build every controller and take one step on every plant before the study runs.
-
-    Raises
-    ------
-    StudyError
-        A controller refuses its options, or a plant its options; the message
-        names the study file and the field.
-    """
+    """Build every controller and take one step on every plant before the study runs; a
+    :class:`StudyError` naming the study file and the field if one refuses its options."""
     src = str(study.source)
     seen_ctrl: set[tuple[str, str]] = set()
     seen_plant: set[tuple[str, str]] = set()
@@ -349,9 +343,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         connect only to a cluster you trust as you trust your own code
         (``docs/guide/trust.md``).
     progress : bool
-        Show progress on stderr: a progress bar (tqdm) on a terminal, else a
-        plain line every :data:`PROGRESS_INTERVAL` seconds and at the end
-        (runs done, failed, total, estimated time left).
+        Show progress on stderr: tqdm on a terminal, else a line every
+        :data:`PROGRESS_INTERVAL` seconds and at the end.
     fresh : bool
         Run every run again, even those finished in ``out``.
     on_outcome : callable, optional
