@@ -74,10 +74,8 @@ def wheel_jacobian(
 ) -> NDArray[np.float64]:
     """``J = diag(1 / (rho_h cos gamma_h)) M`` so that ``qdot = J xi`` (Lemma 1).
 
-    Wheels may differ in radius and (signed) roller angle. A wheel with
-    ``cos gamma_h = 0`` violates C.1; its row is huge or infinite, and the
-    Lemma 1 analysis (:mod:`qpguide.robot.analysis`), not this function,
-    reports it.
+    A wheel with ``cos gamma_h = 0`` violates C.1: its row is huge or infinite, and
+    the Lemma 1 analysis (:mod:`qpguide.robot.analysis`) reports it.
     """
     M = kinematic_matrix(positions, hub_axes, gammas)
     scale = np.array([r * math.cos(g) for r, g in zip(radii, gammas, strict=True)])
@@ -123,15 +121,9 @@ def twist_map(J_pinv: NDArray[np.float64]) -> Callable[[NDArray[np.float64]],
     """``qdot -> J^+ qdot`` as a function of plain floats, summed in wheel order.
 
     ``vx = P[0, 0] q_0 + P[0, 1] q_1 + ...`` left to right, with no fused
-    multiply-add, so that :func:`twists` (its numpy form over a batch) gives
-    the same bits; a BLAS product may fuse or reorder. The function is
-    generated once per matrix, unrolled (called once per step of a run: a
-    call on a few floats, not an array product).
-
-    Parameters
-    ----------
-    J_pinv : (3, N) array
-        The pseudo-inverse of the wheel Jacobian.
+    multiply-add (a BLAS product may fuse or reorder), so that :func:`twists`, its
+    numpy form over a batch, gives the same bits; generated once per ``J_pinv``
+    (3, N), unrolled.
     """
     P = np.asarray(J_pinv, dtype=float)
     key = (P.shape, P.tobytes())

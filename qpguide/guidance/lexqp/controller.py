@@ -79,8 +79,8 @@ _NAN2 = (math.nan, math.nan)
 
 LEVEL_IDLE = 1e-6
 """Desired velocity of a level [fraction of the wheel limit, ``||J_n d||_inf``] below
-which its weight is NaN: level 1 is accurate to ~1e-6 (see the module docstring), so
-``<a, d> / |d|^2`` below this is solver noise (8.7e-6 rad/s on the Volksbot)."""
+which its weight is NaN: level 1 is accurate to ~1e-6 (:mod:`qpguide.guidance.lexqp.backend`), so
+``<a, d> / |d|^2`` below this is solver noise."""
 
 
 class LexQPGuidance(TaskGuidance):
