@@ -99,10 +99,8 @@ class ProblemResult:
 class DesignResult:
     """The result of :func:`qpguide.design.tune`.
 
-    A design with one problem (one controller, one priority) answers
-    :attr:`best`, :attr:`objective`, :attr:`history` and :attr:`scenarios`
-    directly; with several, index it by problem key
-    (``result["sigma.position"].best``) or use :attr:`problems`.
+    With one problem it answers :attr:`best`, :attr:`objective`, :attr:`history` and
+    :attr:`scenarios` directly; with several, index it (``result["sigma.position"]``).
 
     Attributes
     ----------

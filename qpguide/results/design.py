@@ -16,17 +16,12 @@ Layout::
                                  holding every run of every candidate, <candidate>.<run id>
     <design>/report.pdf          the report (qpguide report <design>)
 
-``design.json`` has ``"kind": "qpguide-design"`` (:data:`DESIGN_KIND`), by
-which ``qpguide report`` tells a design folder from a study's, and
-``"format"`` (:data:`DESIGN_FORMAT`): a folder of another format is refused,
-naming the file and the command that rebuilds it. Every file is written
-atomically, ``design.json`` last (it marks the folder complete); floats are
-written as JSON numbers (``NaN`` and ``Infinity`` where a value is undefined
-or infinite).
-
-The design (:func:`qpguide.design.folder.write_design_folder`) writes the
-folder through this class and the report
-(:mod:`qpguide.reporting.design_pages`) reads it through it.
+``design.json`` has ``"kind"`` (:data:`DESIGN_KIND`), by which ``qpguide report``
+tells a design folder from a study's, and ``"format"`` (:data:`DESIGN_FORMAT`): a
+folder of another format is refused, naming the file and the rebuild. Every file is
+written atomically (and not at all when its bytes would not change), ``design.json``
+last: it marks the folder complete. :func:`qpguide.design.folder.write_design_folder`
+writes the folder through this class, :mod:`qpguide.reporting.design_pages` reads it.
 """
 
 from __future__ import annotations

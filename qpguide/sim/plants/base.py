@@ -59,15 +59,12 @@ class PlantRun(ABC):
     twist: tuple[float, float, float]
     qdot: Sequence[float] | Array | None
     measures_truth: ClassVar[bool] = False
-    """``True``: :meth:`measured_pose` is always :attr:`pose` (no sensor model); the
-    simulator then reads :attr:`pose` instead of calling it. A subclass that
-    overrides :meth:`measured_pose` (or :meth:`advance`, for :attr:`rigid_twist`)
-    sets the flag back to ``False``."""
+    """``True``: :meth:`measured_pose` is always :attr:`pose`, which the simulator then
+    reads instead (a subclass overriding :meth:`measured_pose` sets it back)."""
     rigid_twist: ClassVar[bool] = False
-    """``True``: :attr:`twist` is always the rigid-body projection ``J^+ qdot_cmd`` of
-    the step's command, summed in wheel order
-    (:func:`~qpguide.robot.kinematics.twist_map`); the recorder then forms
-    the twists from the commands at the end instead of recording them."""
+    """``True``: :attr:`twist` is always ``J^+ qdot_cmd`` summed in wheel order
+    (:func:`~qpguide.robot.kinematics.twist_map`), which the recorder then forms at the
+    end (a subclass overriding :meth:`advance` sets it back)."""
 
     @abstractmethod
     def measured_pose(self) -> tuple[float, float, float]:
@@ -173,22 +170,9 @@ def whole_periods(name: str, value: float, period: float, what: str) -> int:
 
 
 class SetpointQueue:
-    """The set-point each period of a run's actuation loop receives (:class:`ActuationTiming`).
-
-    Period ``i`` of step ``k`` (``i = k P + j``, ``P`` periods per guidance
-    step) receives the command of step ``(i - d) // P`` (``d`` the delay in
-    periods), or zeros while ``i < d`` or ``i < s`` (the start delay in
-    periods).
-
-    Parameters
-    ----------
-    delay, start : int
-        ``d`` and ``s`` [periods].
-    per_step : int
-        ``P``.
-    zeros : list of float
-        The zero set-point (one per wheel).
-    """
+    """The set-point each period of a run's actuation loop receives (:class:`ActuationTiming`):
+    period ``i = k P + j`` of step ``k`` (``P = per_step``) receives the command of step
+    ``(i - delay) // P``, or ``zeros`` while ``i < delay`` or ``i < start`` [periods]."""
 
     def __init__(self, delay: int, start: int, per_step: int, zeros: list[float]) -> None:
         self.delay, self.start, self.per_step = delay, start, per_step
