@@ -17,10 +17,9 @@ from typing import Any
 from qpguide.design.evaluate import Evaluation
 from qpguide.design.result import DesignResult, ProblemResult
 from qpguide.design.schema import DesignSpec, Objective
-from qpguide.errors import StudyError
 from qpguide.results.design import DESIGN_FORMAT as FORMAT
 from qpguide.results.design import DESIGN_KIND, EVALUATIONS_FOLDER, DesignFolder
-from qpguide.results.provenance import invocation_record, run_provenance
+from qpguide.results.provenance import invocation_record, run_provenance, stored_timing
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
 
@@ -69,15 +68,6 @@ def _problem(pr: ProblemResult, root: Path) -> dict[str, Any]:
     }
 
 
-def _stored_timing(root: Path) -> dict[str, Any]:
-    """The ``timing`` of the folder's ``design.json``, or ``{}`` (none, or not readable)."""
-    try:
-        timing = DesignFolder(root).doc.get("timing")
-    except StudyError:
-        return {}
-    return timing if isinstance(timing, dict) else {}
-
-
 def _csv(records: list[dict[str, Any]]) -> str:
     names = sorted({k for r in records for k in r["values"]})
     cols = ["problem", "candidate", "role", "batch", "index", *names, "objective", "second",
@@ -108,7 +98,7 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
     so a rerun that reuses every run leaves the folder's files as they were.
     """
     root = result.folder
-    stored = _stored_timing(root)
+    stored = stored_timing(lambda: DesignFolder(root).doc.get("timing"))
     if timing.get("executed") or not stored:
         stamp = run_provenance(provenance.environment(study.seed))
         stored = invocation_record(timing, stamp, stored)

@@ -18,13 +18,15 @@ invocation that reuses every run writes it unchanged: ``git_revision``
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from qpguide.errors import StudyError
 from qpguide.results.integrity import RECORD_FORMAT
 from qpguide.util.provenance import command_line
 
-__all__ = ["run_provenance", "summarise_provenance", "describe_provenance", "invocation_record"]
+__all__ = ["run_provenance", "summarise_provenance", "describe_provenance", "invocation_record",
+           "stored_timing"]
 
 
 def run_provenance(environment: dict[str, Any]) -> dict[str, Any]:
@@ -142,3 +144,12 @@ def invocation_record(counts: Mapping[str, Any], stamp: Mapping[str, Any],
     if not isinstance(earlier, list) or counts.get("executed", 0) >= counts.get("runs", 0):
         earlier = []
     return {**entry, "invocations": [*earlier, entry]}
+
+
+def stored_timing(read: Callable[[], Any]) -> dict[str, Any]:
+    """The timing record ``read`` returns, or ``{}`` (none, or not readable: it is rewritten)."""
+    try:
+        timing = read()
+    except StudyError:
+        return {}
+    return timing if isinstance(timing, dict) else {}

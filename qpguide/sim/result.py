@@ -109,12 +109,9 @@ class SimResult:
     def decimated(self, max_instants: int = DECIMATED_INSTANTS) -> SimResult:
         """This run at every ``m``-th guidance instant, at most ``max_instants`` of them.
 
-        ``m = ceil(K / (max_instants - 1))``; the instants ``0, m, 2m, ...``
-        and the last one are kept, with the commands held from them (rows
-        ``0, m, 2m, ...`` of the ``K``-row arrays), so the pose, errors and
-        reference keep their values and the wheel speeds are sampled, not
-        averaged. ``meta["decimation"]`` is ``m`` (1: a run of at most
-        ``max_instants`` instants, kept whole).
+        ``m = ceil(K / (max_instants - 1))``; the instants ``0, m, 2m, ...`` and the
+        last are kept with the commands held from them, so values are sampled, not
+        averaged. ``meta["decimation"]`` is ``m`` (1: kept whole).
 
         Parameters
         ----------
@@ -148,14 +145,10 @@ class SimResult:
         ----------
         path : str, Path or binary file
         compact : bool
-            ``False`` (default): every array as it is, in float64, one
-            ``.npy`` entry each (``np.load`` reads them by name).
-            ``True``: the compact format of the results folders (format 2,
-            :data:`COMPACT_FORMAT`): the arrays the report and the metrics
-            difference or threshold kept bit-exact (``t``, ``e_r``,
-            ``e_phi``, ``qdot_max``, ``saturated``, and the zero pattern of
-            ``weights`` and ``capacities``), the others at float32 precision;
-            about 10 times smaller. :meth:`from_npz` reads both.
+            ``False`` (default): every array as it is, in float64, one ``.npy``
+            entry each. ``True``: the compact format of the results folders
+            (:data:`COMPACT_FORMAT`, :mod:`qpguide.studies.storage`).
+            :meth:`from_npz` reads both.
         """
         if compact:
             arrays = _compact_arrays(self)
@@ -215,9 +208,8 @@ COMPACT_FORMAT = 2
 """Version of the compact ``.npz`` format written by ``to_npz(compact=True)``."""
 
 ZLIB_LEVEL = 3
-"""zlib level of the compact payload. Measured on a 30 s sigma run of 3001 samples:
-level 9 takes 18 ms for 41.4 kB, level 3 5.6 ms for 44.5 kB; compressing was the
-largest cost of a batched run."""
+"""zlib level of the compact payload: a few percent larger than level 9, several times
+faster (compressing is the largest cost of a batched run)."""
 
 FIXED_BITS = 24
 """Significant bits of a ``fixed`` column: float32's, at the column's largest magnitude."""

@@ -27,7 +27,7 @@ from typing import Any
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
 from qpguide.results.folder import ModelCopy, ResultsFolder
-from qpguide.results.provenance import invocation_record, run_provenance
+from qpguide.results.provenance import invocation_record, run_provenance, stored_timing
 from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute_work, plan_work, run_robot
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
@@ -446,7 +446,7 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
             with folder.writing("the metrics table and the environment record"):
                 files = folder.write_table(rows)
                 folder.write_environment(folder.summarise(ids, study.seed))
-                previous = _stored_timing(folder)
+                previous = stored_timing(folder.timing)
                 if todo or not previous:  # else the invocations that computed the runs stay
                     stamp = stamp or run_provenance(provenance.environment(study.seed))
                     counts = {"wall_time": time.perf_counter() - t0, "executor": executor,
@@ -456,14 +456,6 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         wall = time.perf_counter() - t0
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
 
-
-def _stored_timing(folder: ResultsFolder) -> dict[str, Any]:
-    """The folder's ``timing.json``, or ``{}`` (none, or not readable: it is rewritten)."""
-    try:
-        timing = folder.timing()
-    except StudyError:
-        return {}
-    return timing if isinstance(timing, dict) else {}
 
 
 def _duration(seconds: float) -> str:
