@@ -1,9 +1,7 @@
 """One registry of guidance laws: ``make_controller(name, robot, ...)``.
 
-The built-in laws are listed by module path and class name, imported on
-first use (the MPC imports CasADi; a law that is never asked for costs
-nothing). No law imports this module: the registry sits above the laws it
-lists. Research code adds its own laws with :func:`register`.
+The built-in laws are listed by module path and class name and imported on first
+use; no law imports this module. Research code adds its own with :func:`register`.
 """
 
 from __future__ import annotations
@@ -41,10 +39,8 @@ _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
 
 def register(name: str, loader: Callable[[], type[GuidanceLaw]]) -> None:
-    """Register a controller class under ``name`` (research code's own laws).
-
-    ``loader`` returns the class; it is called on first use, so a controller
-    whose optional dependency is missing costs nothing until asked for.
+    """Register a controller class under ``name`` (research code's own laws); ``loader``
+    returns the class on first use.
 
     Raises
     ------

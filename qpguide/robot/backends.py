@@ -1,10 +1,8 @@
 """Two backends for one set of equations: numpy (reference) and CasADi (generated code).
 
 The motor and rigid-body equations of :mod:`qpguide.robot.motor` and
-:mod:`qpguide.robot.dynamics` are written once against the small interface
-below; evaluating them with :data:`NUMPY` gives numbers, with :data:`CASADI`
-a symbolic expression from which CasADi functions (and the simulator's
-integrator) are generated. No equation is written twice.
+:mod:`qpguide.robot.dynamics` are written once against the interface below:
+:data:`NUMPY` evaluates them to numbers, :data:`CASADI` to symbolic expressions.
 
 Both backends propagate NaN through :meth:`Ops.clip` (CasADi's ``fmin`` and
 ``fmax`` return the other argument for a NaN, which would turn a NaN voltage
