@@ -46,9 +46,7 @@ class FeasibilityReport:
         ``1/2 - load``; eqs. (36)-(37) hold when both are positive.
     heading_independent : bool
         Whether the position load is the worst case over all robot headings
-        (``|rdot_d| max_j |Jl_j| / qdot_max_j``), which is what the guarantee
-        needs while the heading error is not yet zero; otherwise it is evaluated
-        with the robot on the reference heading.
+        (``|rdot_d| max_j |Jl_j| / qdot_max_j``; :func:`check_feasibility`).
     position_intervals, heading_intervals : tuple of (float, float)
         The time intervals ``[start, end]`` [s] of consecutive samples whose load
         is at least 1/2 (eq. (36), resp. (37), fails there); empty when it holds.

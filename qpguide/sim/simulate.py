@@ -157,10 +157,9 @@ def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[s
     Returns
     -------
     dict
-        ``peak_e_r_between``: ``max |r_d - r|`` [m] over those instants, and
-        ``peak_e_r_between_time`` [s]; ``peak_e_phi_between``:
-        ``max |wrap(phi_d - phi)|`` [rad], and ``peak_e_phi_between_time`` [s]
-        (NaN for a run of no steps).
+        ``peak_e_r_between`` (``max |r_d - r|`` [m]), ``peak_e_phi_between``
+        (``max |wrap(phi_d - phi)|`` [rad]) and their ``..._time`` [s] (NaN for
+        a run of no steps).
     """
     K, P = poses.shape[0], poses.shape[1]
     times = (np.arange(K, dtype=float)[:, None] * dt
