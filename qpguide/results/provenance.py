@@ -1,19 +1,13 @@
 """Provenance of a results folder: which code computed its runs, and when.
 
-Each run record has ``"provenance"`` (:func:`run_provenance`): the git
-revision (``git_revision``, without ``+dirty``), ``dirty`` (uncommitted
-changes to the package, models, studies or ``pyproject.toml``; ``None``
-outside git), ``date`` (UTC) and the package versions and machine of the
-invocation that computed the run. A reused run keeps its record untouched.
-``environment.json`` is written at the end of every invocation from the
-records of the study's runs only (:func:`summarise_provenance`), so an
-invocation that reuses every run writes it unchanged: ``git_revision``
-(with ``+dirty``) when all runs share one revision, else ``"mixed: ..."``;
-``date`` the latest and ``first_date`` the earliest computation date;
-``versions`` and ``machine`` those of the latest computation;
-``provenance`` the runs per revision and date range and a sentence
-(``text``) such as "110 runs computed at a07be60 (clean) on 2026-12-15
-11:13 UTC".
+Each run record has ``"provenance"`` (:func:`run_provenance`): the git revision
+(without ``+dirty``), ``dirty`` (uncommitted changes to what results depend on;
+``None`` outside git), the UTC ``date``, the versions and the machine of the
+invocation that computed it; a reused run keeps its record. ``environment.json``
+is summarised from the records of the study's runs only
+(:func:`summarise_provenance`): one revision or ``"mixed: ..."``, the first and
+last dates, the latest versions and machine, and the runs per revision with a
+sentence such as "110 runs computed at a07be60 (clean) on 2026-12-15 11:13 UTC".
 """
 
 from __future__ import annotations

@@ -15,17 +15,12 @@ multiply and an add into a fused multiply-add), IEEE division
 library's ``sin``, ``cos``, ``fmod`` and ``hypot``, which Python's ``math`` and
 numpy call too.
 
-The compiled code is cached on disk (numba's ``cache=True``: ``__pycache__``
-beside this file, or ``NUMBA_CACHE_DIR``). numba invalidates a cached function
-when the file that defines it changes, not when a function it inlines from
-another file or a constant it freezes changes. So every entry point is a
-closure whose cell holds :func:`digest` of everything compiled into it (numba
-keys its cache by the contents of a function's closure): the bytecode of each
-kernel it reaches through its globals, recursively, and the values of the
-numbers, strings and tuples those globals hold. The digest is computed from
-the functions themselves, so no list of modules or constants is kept by hand;
-an edit of any law, helper or constant gives another key and a compile, never
-a stale load.
+The compiled code is cached on disk (numba's ``cache=True``). numba invalidates a
+cached function when its own file changes, not when a function it inlines from
+another file or a constant it freezes does; so every entry point is a closure whose
+cell holds :func:`digest` of everything compiled into it (numba keys its cache by
+the closure's contents), computed from the functions themselves: an edit of any
+law, helper or constant gives another key and a compile, never a stale load.
 """
 
 from __future__ import annotations
