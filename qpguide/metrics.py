@@ -57,12 +57,9 @@ def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
                   heading_tol: float, margin: float = ORDER_MARGIN) -> str:
     """The convergence order a run tests: :func:`convergence_order`, or ``"trivial"``.
 
-    A task whose error starts close to its tolerance settles within a second
-    or so whatever the priority (an exponential decay at gain ``K`` needs
-    ``ln(e0 / tol) / K``: 1.15 s from ten tolerances at ``K = 2 /s``), so
-    "it settled first" says nothing about the law there. The order is
-    therefore decided only when both errors start at least ``margin`` times
-    their tolerances; otherwise the run is ``"trivial"``.
+    A task whose error starts close to its tolerance settles quickly whatever the
+    priority (``ln(e0 / tol) / K``), so the order is decided only when both errors
+    start at least ``margin`` times their tolerances; otherwise it is ``"trivial"``.
 
     Parameters
     ----------
@@ -174,12 +171,9 @@ class RunMetrics:
 
 @dataclass(frozen=True)
 class MetricSeries:
-    """What the metrics are computed from, for ``B`` runs on one time grid.
-
-    Time runs down the first axis, one column per run (the layout a batch
-    fills step by step). Sums over time are taken in time order
-    (:func:`_time_sum`), the same for one column as for many, so a run's
-    metrics do not depend on the batch it ran in.
+    """What the metrics are computed from, for ``B`` runs on one time grid: time down the
+    first axis, one column per run, summed in time order so that a run's metrics do not
+    depend on the batch it ran in.
 
     Attributes
     ----------

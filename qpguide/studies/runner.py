@@ -373,14 +373,11 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
               pool: Any = None, summarise: bool = True) -> StudyOutcome:
     """Run the runs ``specs`` of ``study`` into the results folder ``out``.
 
-    :func:`run_study` with its runs given: ``expand(study)``, or runs derived
-    from them (a design's candidates, :mod:`qpguide.design`, with their own
-    run ids and gains). The folder, resumption, executors and outputs are
-    those of :func:`run_study`, whose parameters these are; ``pool`` (with
-    ``executor="process"``) is a :func:`worker_pool` to run them on instead
-    of a pool of this call's own. ``summarise=False`` writes no metrics
-    table, ``environment.json`` or ``timing.json`` (a caller that makes one
-    more call over every run at the end, as a design's evaluations do).
+    :func:`run_study` (whose parameters these are) with its runs given: ``expand(study)``
+    or runs derived from them (a design's candidates). ``pool`` (with
+    ``executor="process"``) is a :func:`worker_pool` to run them on;
+    ``summarise=False`` writes no metrics table, ``environment.json`` or
+    ``timing.json`` (for a caller that makes a last call over every run, as a design does).
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
