@@ -20,7 +20,7 @@ cached function when its own file changes, not when a function it inlines from
 another file or a constant it freezes does; so every entry point is a closure whose
 cell holds :func:`digest` of everything compiled into it (numba keys its cache by
 the closure's contents), computed from the functions themselves: an edit of any
-law, helper or constant gives another key and a compile, never a stale load.
+law, function or constant gives another key and a compile, never a stale load.
 """
 
 from __future__ import annotations
