@@ -91,27 +91,17 @@ class LexQPGuidance(TaskGuidance):
     robot, priority, kr, kphi
         As for every controller (:class:`~qpguide.guidance.base.GuidanceLaw`).
     solver : str, optional
-        ``"osqp"`` (the default without ``traction``): OSQP's own API, set
-        up once, updated and warm-started every step. With ``traction`` the
-        default is ``"daqp-hierarchical"``: the traction rows barely
-        constrain the yaw rate, a degenerate level 1 on which OSQP's ADMM
-        can hit its iteration limit. ``"daqp-hierarchical"``: DAQP's
-        hierarchical mode, both levels in one call. ``"qpsolvers:NAME"``:
-        any installed ``qpsolvers`` backend, the QP re-built and solved from
-        scratch every step. See
-        :func:`~qpguide.guidance.lexqp.solvers.backend_names`.
+        ``"osqp"``, ``"daqp-hierarchical"`` or ``"qpsolvers:NAME"``
+        (:mod:`qpguide.guidance.lexqp.solvers`); default ``"osqp"``, with
+        ``traction`` ``"daqp-hierarchical"`` (the traction rows make level 1
+        degenerate, where OSQP's ADMM can hit its iteration limit).
     a_max : float, (N,) array_like or "traction", optional
-        Wheel acceleration limit [rad/s^2]: a command may differ from the
-        previous one by at most ``a_max`` times the time elapsed between
-        them (the first command of a run from rest, over the period given to
-        :meth:`start_run`); ``"traction"``: the bounds of
-        :func:`~qpguide.limits.traction_acceleration_limit`.
+        Wheel acceleration limit [rad/s^2] over the time since the previous
+        command (:func:`~qpguide.limits.acceleration_limit`).
     traction : bool
-        Add the per-wheel ground-force constraints of the rigid-body model
-        (:class:`~qpguide.limits.TractionModel`): ``|f_h| <= mu N_h`` for the
-        wheel accelerations ``(J xi - qdot_prev) / dt``, with load transfer;
-        linear in the command, and less conservative than a box on the
-        accelerations. Needs the robot's ``[dynamics]``.
+        Add the per-wheel ground-force constraints ``|f_h| <= mu N_h`` of
+        :class:`~qpguide.limits.TractionModel` (linear in the command, less
+        conservative than a box on the accelerations; needs ``[dynamics]``).
     max_iter : int, optional
         Iteration limit of the solver (its default when ``None``).
     solver_options : dict, optional
