@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 from qpguide import validate
 from qpguide.sim.batch import BatchResult
 from qpguide.sim.result import SimResult
-from qpguide.util.arrays import sum_in_order
 
 __all__ = ["RunMetrics", "MetricSeries", "series_metrics", "batch_series", "compute_metrics",
            "settling_time", "convergence_order", "decided_order", "POSITION_TOL", "HEADING_TOL",
@@ -40,13 +39,7 @@ def settling_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) 
     if the error never exceeds ``tol``; ``nan`` if it still exceeds it at the
     last sample (not settled).
     """
-    above = np.flatnonzero(np.abs(err) > tol)
-    if above.size == 0:
-        return 0.0
-    k = int(above[-1])
-    if k == t.size - 1:
-        return math.nan
-    return float(t[k + 1])
+    return float(_settling_times(t, np.asarray(err)[:, None], tol)[0])
 
 
 def convergence_order(ts_position: float, ts_heading: float) -> str:
@@ -64,12 +57,9 @@ def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
                   heading_tol: float, margin: float = ORDER_MARGIN) -> str:
     """The convergence order a run tests: :func:`convergence_order`, or ``"trivial"``.
 
-    A task whose error starts close to its tolerance settles within a second
-    or so whatever the priority (an exponential decay at gain ``K`` needs
-    ``ln(e0 / tol) / K``: 1.15 s from ten tolerances at ``K = 2 /s``), so
-    "it settled first" says nothing about the law there. The order is
-    therefore decided only when both errors start at least ``margin`` times
-    their tolerances; otherwise the run is ``"trivial"``.
+    A task whose error starts close to its tolerance settles quickly whatever the
+    priority (``ln(e0 / tol) / K``), so the order is decided only when both errors
+    start at least ``margin`` times their tolerances; otherwise it is ``"trivial"``.
 
     Parameters
     ----------
@@ -181,12 +171,9 @@ class RunMetrics:
 
 @dataclass(frozen=True)
 class MetricSeries:
-    """What the metrics are computed from, for ``B`` runs on one time grid.
-
-    Time runs down the first axis, one column per run (the layout a batch
-    fills step by step). Sums over time are taken in time order
-    (:func:`_time_sum`), the same for one column as for many, so a run's
-    metrics do not depend on the batch it ran in.
+    """What the metrics are computed from, for ``B`` runs on one time grid: time down the
+    first axis, one column per run, summed in time order so that a run's metrics do not
+    depend on the batch it ran in.
 
     Attributes
     ----------
@@ -245,7 +232,7 @@ class MetricSeries:
         return cls(t=result.t, e_r=result.e_r[:, None], e_phi=result.e_phi[:, None],
                    load=load[:, None], saturated=np.asarray(result.saturated)[:, None],
                    solve_time=result.solve_time[:, None],
-                   change_load=(sum_in_order((dq / result.qdot_max).T) / n)[:, None],
+                   change_load=(_time_sum((dq / result.qdot_max).T) / n)[:, None],
                    change_peak=np.max(dq, axis=1)[:, None],
                    fallbacks=np.array([int(result.fallbacks)]),
                    traction_peak=one("traction_peak"), slip_peak=one("slip_peak"),
@@ -280,7 +267,7 @@ def _iae_rows(t: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.floa
 
 
 def _time_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Column sums of ``x`` (K, B) in time order: ``np.sum`` along the first axis sums
+    """Column sums of ``x`` (K, B), first row to last: ``np.sum`` along the first axis sums
     one column pairwise but several row by row, so a run's sum would depend on its batch."""
     return np.cumsum(x, axis=0)[-1] if x.shape[0] else np.zeros(x.shape[1])
 

@@ -18,17 +18,12 @@ Layout::
                                  holding every run of every candidate, <candidate>.<run id>
     <design>/report.pdf          the report (qpguide report <design>)
 
-``design.json`` has ``"kind": "qpguide-design"`` (:data:`DESIGN_KIND`), by
-which ``qpguide report`` tells a design folder from a study's, and
-``"format"`` (:data:`DESIGN_FORMAT`): a folder of another format is refused,
-naming the file and the command that rebuilds it. Every file is written
-atomically, ``design.json`` last (it marks the folder complete); floats are
-written as JSON numbers (``NaN`` and ``Infinity`` where a value is undefined
-or infinite).
-
-The design (:func:`qpguide.design.folder.write_design_folder`) writes the
-folder through this class and the report
-(:mod:`qpguide.reporting.design_pages`) reads it through it.
+``design.json`` has ``"kind"`` (:data:`DESIGN_KIND`), by which ``qpguide report``
+tells a design folder from a study's, and ``"format"`` (:data:`DESIGN_FORMAT`): a
+folder of another format is refused, naming the file and the rebuild. Every file is
+written atomically (and not at all when its bytes would not change), ``design.json``
+last: it marks the folder complete. :func:`qpguide.design.folder.write_design_folder`
+writes the folder through this class, :mod:`qpguide.reporting.design_pages` reads it.
 """
 
 from __future__ import annotations
@@ -41,7 +36,7 @@ from typing import Any
 from qpguide.errors import StudyError
 from qpguide.results.folder import MAX_FILE_BYTES, ResultsFolder
 from qpguide.results.integrity import format_problem
-from qpguide.util.atomic import atomic_write
+from qpguide.util.atomic import update_file
 from qpguide.util.jsonable import jsonable
 from qpguide.util.safe_io import check_no_link, read_bytes
 
@@ -95,13 +90,15 @@ class DesignFolder:
     def write(self, doc: Doc, evaluations: list[Doc], evaluations_csv: str) -> list[Path]:
         """Write ``evaluations.json``, ``evaluations.csv`` and then ``design.json``.
 
-        ``doc`` gets ``"kind"`` and ``"format"``. Returns the files written.
+        ``doc`` gets ``"kind"`` and ``"format"``; a file whose bytes would not
+        change is left as it is (:func:`~qpguide.util.atomic.update_file`).
+        Returns the files of the folder.
         """
         files = [self.root / "evaluations.json", self.root / "evaluations.csv",
                  self.root / "design.json"]
-        atomic_write(files[0], _json(evaluations))
-        atomic_write(files[1], evaluations_csv.encode())
-        atomic_write(files[2], _json({"kind": DESIGN_KIND, "format": DESIGN_FORMAT, **doc}))
+        update_file(files[0], _json(evaluations))
+        update_file(files[1], evaluations_csv.encode())
+        update_file(files[2], _json({"kind": DESIGN_KIND, "format": DESIGN_FORMAT, **doc}))
         return files
 
     # -- reading ---------------------------------------------------------------------------

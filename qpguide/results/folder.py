@@ -6,7 +6,8 @@ Layout::
     <results>/environment.json    provenance of the runs present, versions, seed, format
                                   (:mod:`qpguide.results.provenance`)
     <results>/feasibility.json    eqs. (36)-(37) per robot and reference
-    <results>/timing.json         wall time of the last invocation, jobs, executor
+    <results>/timing.json         the invocations that computed the runs: command,
+                                  revision, machine, runs executed, wall time
     <results>/models/<robot>.toml copies of the robot model files (for the report), with
                                   <robot>.overrides.json and any other file it is read from
     <results>/runs/<id>.npz       time series of one run (compact format,
@@ -22,45 +23,22 @@ The study runner (:mod:`qpguide.studies.runner`) writes the folder through
 this class and the report (:class:`qpguide.reporting.results.Results`)
 reads it through it; no other module opens its files.
 
-Writing
--------
-Every file is written to a temporary name in the same folder and moved into
-place with :func:`os.replace`, so a killed study leaves whole files only. A
-run's record (its ``.json``, or its batch's pack) is written after its
-``.npz`` and marks it finished; a record lives in one place only. Before any
-run, :meth:`ResultsFolder.check_writable` makes the folder and ``runs/`` and
-creates and removes a file in each: a file in the way, a read-only folder or
-a full disk is a :class:`~qpguide.errors.StudyError` naming the path.
+Every file is written atomically (:mod:`qpguide.util.atomic`), and not at all
+when its bytes would not change; ``timing.json`` only by an invocation that
+computes runs. A rerun that reuses every run thus leaves every file and its
+modification time as they were. A run's record (its ``.json``, or its batch's
+pack) is written after its ``.npz`` and marks it finished; a record lives in
+one place only.
 
-Verified results
-----------------
-Every record has ``"format": 3`` (:data:`~qpguide.results.integrity.RECORD_FORMAT`),
-the SHA-256 of its own contents (``"record_sha256"``) and, when its run kept a time
-series, the SHA-256 of its ``.npz`` (``"series_sha256"``); ``environment.json`` keeps
-the SHA-256 of ``metrics.csv`` (``"metrics_sha256"``), and the report checks every row
-of the table against its record (:meth:`ResultsFolder.table`). The ``meta`` of the
-``.npz`` keeps the run id and fingerprint of its record. A resumed study reuses a
-run only if its record parses (with its checksum), its fingerprint is the run's,
-its ``.npz`` has that checksum and its ``meta`` names the same run and fingerprint
-(:meth:`ResultsFolder.check`);
-otherwise the run is computed again, with a warning naming the file when the
-file is damaged rather than merely out of date. The report checks the same
-and refuses a damaged folder.
-
-Untrusted folders
------------------
-A folder may come from someone else (``docs/guide/trust.md``): no file of it
-is opened through a symbolic link (``O_NOFOLLOW``; a link at ``runs/``,
-``models/`` or ``.lock`` is refused), no special file is read, every file is
-read up to a size limit, and a run id or robot name stored in it that is
-not one file name (``../../x``) is refused (:mod:`qpguide.util.safe_io`).
-The writer holds an exclusive ``flock`` on ``.lock``, the report a shared
-one (:meth:`ResultsFolder.reading`).
-
-A file of another format (a record, a pack, a series, ``environment.json``
-or a model's overrides written by another version of qpguide) is never read:
-the folder is refused, naming the file and the command that rebuilds it,
-``qpguide run STUDY --fresh -o FOLDER``.
+Records, series and the table carry checksums and are checked on resume
+(:meth:`ResultsFolder.check`: a damaged run is computed again, with a warning
+naming the file) and by the report, which refuses a damaged folder
+(``docs/guide/results-folders.md``). A folder from someone else is read
+through :mod:`qpguide.util.safe_io` (``docs/guide/trust.md``): no link, no
+special file, no file over a size limit, no stored name that is not one file
+name. The writer holds an exclusive ``flock`` on ``.lock``, the report a
+shared one. A file of another format is never read: the folder is refused,
+naming the file and the rebuild, ``qpguide run STUDY --fresh -o FOLDER``.
 """
 
 from __future__ import annotations
@@ -74,7 +52,7 @@ import os
 import secrets
 import stat
 import tomllib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -105,7 +83,7 @@ from qpguide.results.table import (
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.sim.result import SimResult
-from qpguide.util.atomic import atomic_write, remove_partial_writes
+from qpguide.util.atomic import atomic_write, remove_partial_writes, update_file
 from qpguide.util.safe_io import NAME_MAX, check_name, check_no_link, read_bytes
 
 __all__ = ["ResultsFolder", "ModelCopy", "Outcome", "REQUIRED_FILES", "MAX_FILE_BYTES",
@@ -177,25 +155,15 @@ class ResultsFolder:
         """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
-        """``runs/<run_id><suffix>``.
-
-        Raises
-        ------
-        StudyError
-            ``run_id`` is not one file name (it holds a ``/`` or is ``..``: it
-            would leave the folder).
-        """
+        """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file
+        name (it would leave the folder)."""
         check_name(run_id, "run id", self.root / "metrics.csv")
         return self.runs / f"{run_id}{suffix}"
 
     def check_names(self, run_ids: Iterable[str], robots: Iterable[str]) -> None:
-        """Refuse, before any run, a file name or path the folder could not hold.
-
-        The longest names are the temporary files of atomic writes,
-        ``runs/.<run id>.npz.<pid>.<hex>.tmp`` and
-        ``models/.<robot>.overrides.json.<pid>.<hex>.tmp``: over
-        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or a path over
-        :data:`PATH_MAX`, the first run would fail to be stored.
+        """Refuse, before any run, a file name or path the folder could not hold: the
+        temporary name of an atomic write of a run's or robot's file over
+        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or its path over :data:`PATH_MAX`.
 
         Raises
         ------
@@ -229,11 +197,8 @@ class ResultsFolder:
             check_no_link(p, self.root, what)
 
     def refuse_format(self, path: Path, problem: str) -> StudyError:
-        """The error refusing a file of another format: it names the file and the rebuild.
-
-        The rebuild is ``qpguide run STUDY --fresh -o FOLDER``; for the
-        evaluations of a design folder, ``qpguide tune STUDY --fresh -o DESIGN``.
-        """
+        """The error refusing a file of another format, naming the file and the rebuild
+        (``qpguide run STUDY --fresh``, or ``qpguide tune`` for a design's evaluations)."""
         design = self.root.parent
         if self.root.name == "evaluations" and (design / "design.json").is_file():
             command, what = f"qpguide tune STUDY --fresh -o {design}", "design"
@@ -256,9 +221,8 @@ class ResultsFolder:
         Raises
         ------
         StudyError
-            A file is in the way of the folder or of ``runs/``, or a folder
-            cannot be created or written (read-only, no space left); the
-            message names the path.
+            A file is in the way, or a folder cannot be created or written,
+            naming the path.
         """
         fix = "choose another -o folder"
         self.check_links()
@@ -346,13 +310,8 @@ class ResultsFolder:
             os.close(fd)
 
     def _open_lock(self, flags: int) -> int:
-        """Open ``.lock`` (never through a link, never truncated); its descriptor.
-
-        Raises
-        ------
-        StudyError
-            ``.lock`` is a symbolic link or not a regular file, or cannot be opened.
-        """
+        """Open ``.lock`` (never through a link, never truncated); its descriptor. A
+        :class:`StudyError` if it is a link, not a regular file, or cannot be opened."""
         path = self.root / ".lock"
         check_no_link(path, self.root, "lock file")
         try:
@@ -400,18 +359,14 @@ class ResultsFolder:
 
     def prepare(self, study_text: str, models: Iterable[ModelCopy],
                 feasibility: list[dict[str, Any]]) -> None:
-        """Check the folder can be written, then write the study file, robot copies and
-        feasibility.
+        """Check the folder can be written, then write the study file, feasibility and
+        robot copies.
 
-        ``environment.json`` is not touched here: it describes the runs
-        present and is written at the end (:meth:`write_environment`).
-
-        Each robot gets its model file as it is (``models/<name>.toml``), a copy
-        of any other file it is read from (a user's MJCF, as
-        ``models/<name>.<file name>``), and ``models/<name>.overrides.json``:
-        the dotted keys that rebuild the study's robot from these copies (its
-        overrides, and the MJCF pointed at the copy). The overrides are written
-        first, so a copy never sits beside overrides of an older run.
+        Each robot gets its model file (``models/<name>.toml``), a copy of any
+        other file it is read from (``models/<name>.<file name>``) and
+        ``models/<name>.overrides.json``, the dotted keys that rebuild it from
+        these copies, written first so that a copy never sits beside overrides
+        of an older run.
 
         Raises
         ------
@@ -421,8 +376,8 @@ class ResultsFolder:
         self.check_writable()
         self.remove_partial_writes()
         with self.writing("the study's files"):
-            atomic_write(self.root / "study.toml", study_text.encode())
-            atomic_write(self.root / "feasibility.json", _json_bytes(feasibility))
+            update_file(self.root / "study.toml", study_text.encode())
+            update_file(self.root / "feasibility.json", _json_bytes(feasibility))
             if self.models.exists() and not self.models.is_dir():
                 raise StudyError(f"{self.models}: a file is in the way of the models/ folder; "
                                  "move it away or choose another -o folder")
@@ -430,10 +385,10 @@ class ResultsFolder:
                 overrides = dict(m.overrides)
                 for asset in m.assets:
                     copy = f"{m.name}.{asset.name}"
-                    atomic_write(self.models / copy, asset.read_bytes())
+                    update_file(self.models / copy, asset.read_bytes())
                     overrides["contact.mjcf"] = copy
-                atomic_write(self.models / f"{m.name}.overrides.json", _json_bytes(overrides))
-                atomic_write(self.models / f"{m.name}.toml", m.path.read_bytes())
+                update_file(self.models / f"{m.name}.overrides.json", _json_bytes(overrides))
+                update_file(self.models / f"{m.name}.toml", m.path.read_bytes())
 
     def _stamp(self, outcome: Outcome) -> None:
         """Give the record its format and the checksum of its series; write the series."""
@@ -452,9 +407,8 @@ class ResultsFolder:
         self._records.pop(outcome.run_id, None)
 
     def store(self, outcome: Outcome) -> None:
-        """Write a run's time series (if any) and then its record, each atomically.
-
-        The record gets ``"format"`` and the SHA-256 of the series (``"series_sha256"``).
+        """Write a run's time series (if any) and then its record (with ``"format"`` and
+        ``"series_sha256"``), each atomically.
 
         Raises
         ------
@@ -467,11 +421,8 @@ class ResultsFolder:
             atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
 
     def store_batch(self, outcomes: Sequence[Outcome]) -> None:
-        """Write the time series of a batch of runs (those that keep one), then their
-        records as one pack (:mod:`qpguide.results.packs`), each file atomically.
-
-        Records of these runs stored earlier elsewhere (their own ``.json``, or
-        another pack) are removed afterwards, so every record lives in one place.
+        """Write the time series of a batch of runs, then their records as one pack
+        (:mod:`qpguide.results.packs`); their records stored elsewhere are removed.
 
         Raises
         ------
@@ -495,18 +446,10 @@ class ResultsFolder:
                 self._holders[o.run_id] = {path}
 
     def _packs(self) -> dict[str, tuple[Any, Path]]:
-        """Run id -> (record, pack file) of every record pack (:mod:`qpguide.results.packs`).
-
-        Read once. The runs of a pack that cannot be read count as not run
-        (:meth:`damaged_packs`). Where a run is in
-        several packs (a write interrupted before the older copy was removed),
-        the newest pack's record counts; :meth:`_unpack` removes every copy.
-
-        Raises
-        ------
-        StudyError
-            A pack of another format (unless :attr:`rebuild`: then it is removed).
-        """
+        """Run id -> (record, pack file) of every record pack, read once. The runs of a
+        pack that cannot be read count as not run (:meth:`damaged_packs`); of a run in
+        several packs the newest pack's record counts. A pack of another format is
+        refused (with :attr:`rebuild`: removed)."""
         if self._packed is None:
             index = index_packs(self.runs)
             for path, problem in index.other_format:
@@ -518,9 +461,8 @@ class ResultsFolder:
         return self._packed
 
     def damaged_packs(self) -> list[str]:
-        """Move each record pack that cannot be read aside (``<name>.damaged``, kept for
-        inspection, out of the way of the report; its runs are computed again), and say
-        what is wrong with it: one text each naming the file. For the writer."""
+        """Move each record pack that cannot be read aside (``<name>.damaged``; its runs
+        are computed again); one text each naming the file. For the writer."""
         self._packs()
         for path, problem in self._damaged:
             self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
@@ -557,13 +499,11 @@ class ResultsFolder:
                 path.unlink(missing_ok=True)
 
     def write_table(self, rows: list[dict[str, Any]]) -> list[str]:
-        """Write ``metrics.csv`` and ``metrics.parquet``; returns the files written.
-
-        The SHA-256 of ``metrics.csv`` goes into the ``environment.json``
-        written next (:meth:`write_environment`)."""
+        """Write ``metrics.csv`` (its SHA-256 goes into :meth:`write_environment`) and
+        ``metrics.parquet``; their names."""
         text = to_csv(rows).encode()
         self._table_digest = hashlib.sha256(text).hexdigest()
-        atomic_write(self.root / "metrics.csv", text)
+        update_file(self.root / "metrics.csv", text)
         written = ["metrics.csv"]
         try:
             import pyarrow as pa
@@ -574,7 +514,7 @@ class ResultsFolder:
                                      schema=arrow_schema(pa))
         sink = pa.BufferOutputStream()
         pq.write_table(table, sink)
-        atomic_write(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
+        update_file(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
         written.append("metrics.parquet")
         return written
 
@@ -583,24 +523,18 @@ class ResultsFolder:
         ``metrics.csv`` written by :meth:`write_table`."""
         if self._table_digest is not None:
             environment = {**environment, TABLE_CHECKSUM: self._table_digest}
-        atomic_write(self.root / "environment.json", _json_bytes(environment))
+        update_file(self.root / "environment.json", _json_bytes(environment))
 
     def write_timing(self, timing: dict[str, Any]) -> None:
-        """Write ``timing.json``: wall time, executor, jobs and run counts of the invocation."""
+        """Write ``timing.json`` (:func:`~qpguide.results.provenance.invocation_record`)."""
         atomic_write(self.root / "timing.json", _json_bytes(timing))
 
     # -- records ---------------------------------------------------------------------------
 
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, Path, str | None]:
-        """The stored record of a run, where it is and ``None``; or ``None``, the file and
-        what is wrong with it (``None``, the file and ``None``: there is no record).
-        ``runs/<id>.json`` first, then the record packs.
-
-        Raises
-        ------
-        StudyError
-            The record is of another format (:meth:`refuse_format`).
-        """
+        """``(record, file, None)``, ``(None, file, problem)`` or, without a record,
+        ``(None, file, None)``; ``runs/<id>.json`` first, then the packs. A record of
+        another format is refused (:meth:`refuse_format`)."""
         path = self.run_file(run_id, ".json")
         if run_id in self._records:
             return self._records[run_id], path, None
@@ -629,8 +563,7 @@ class ResultsFolder:
         return rec, path, None
 
     def record(self, run_id: str) -> dict[str, Any] | None:
-        """The stored record of a run, or ``None`` (none, or one that does not parse:
-        :func:`~qpguide.results.integrity.record_problem`).
+        """The stored record of a run, or ``None`` (none, or one that does not parse).
 
         Raises
         ------
@@ -683,13 +616,8 @@ class ResultsFolder:
 
     def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
                         ) -> str | None:
-        """What is wrong with ``path`` as the series of this run, or ``None``.
-
-        Raises
-        ------
-        StudyError
-            The file has its checksum but is of another format.
-        """
+        """What is wrong with ``path`` as the series of this run, or ``None``; a series
+        of another format is refused (:meth:`refuse_format`)."""
         try:
             return series_problem(path, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
@@ -751,23 +679,22 @@ class ResultsFolder:
         if problem is not None:
             raise self.refuse_format(self.root / "environment.json", problem)
 
-    def read_json(self, name: str) -> Any:
-        """A JSON file of the folder, parsed.
-
-        Raises
-        ------
-        StudyError
-            It is missing or not JSON, naming it.
-        """
+    def _parse(self, name: str, what: str, parse: Callable[[bytes], Any]) -> Any:
+        """``parse`` of the bytes of the folder's file ``name`` (a ``what``); a
+        :class:`StudyError` naming it if it is missing, or cannot be read or parsed."""
         p = self.root / name
         try:
-            return json.loads(read_bytes(p, MAX_FILE_BYTES, name))
+            return parse(read_bytes(p, MAX_FILE_BYTES, what))
         except FileNotFoundError:
             raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
                              ) from None
-        except (OSError, ValueError) as exc:
-            raise self.refuse_damage(p, f"not readable JSON ({type(exc).__name__}: {exc})"
-                                     ) from None
+        except (OSError, ValueError) as exc:  # JSON, TOML, CSV or UTF-8 errors
+            raise self.refuse_damage(p, f"not a readable {what} ({type(exc).__name__}: "
+                                     f"{exc})") from None
+
+    def read_json(self, name: str) -> Any:
+        """A JSON file of the folder, parsed (:meth:`_parse`)."""
+        return self._parse(name, "JSON file", json.loads)
 
     def feasibility(self) -> list[dict[str, Any]]:
         """``feasibility.json``: eqs. (36)-(37) per robot and reference, checked to be a
@@ -808,22 +735,8 @@ class ResultsFolder:
         return t
 
     def study(self) -> dict[str, Any]:
-        """The study file as run, parsed.
-
-        Raises
-        ------
-        StudyError
-            It is missing, not TOML or not UTF-8, naming it.
-        """
-        p = self.root / "study.toml"
-        try:
-            return tomllib.loads(read_bytes(p, MAX_FILE_BYTES, "study file").decode("utf-8"))
-        except FileNotFoundError:
-            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
-                             ) from None
-        except (OSError, ValueError) as exc:  # TOMLDecodeError, UnicodeDecodeError
-            raise self.refuse_damage(p, f"not a readable study file ({type(exc).__name__}: "
-                                     f"{exc})") from None
+        """The study file as run, parsed (:meth:`_parse`)."""
+        return self._parse("study.toml", "study file", lambda b: tomllib.loads(b.decode()))
 
     def table(self) -> list[dict[str, Any]]:
         """The rows of ``metrics.csv``, numbers as numbers, verified: the file has the
@@ -836,14 +749,8 @@ class ResultsFolder:
             The table is missing, cut, edited or not CSV, naming it.
         """
         p = self.root / "metrics.csv"
-        try:
-            data = read_bytes(p, MAX_FILE_BYTES, "metrics table")
-            rows = parse_csv(data.decode("utf-8"))
-        except FileNotFoundError:
-            raise StudyError(f"{p}: missing (rerun 'qpguide run' on the study to write it)"
-                             ) from None
-        except (OSError, ValueError) as exc:
-            raise self.refuse_damage(p, f"not a readable metrics table ({exc})") from None
+        data, rows = self._parse("metrics.csv", "metrics table",
+                                 lambda b: (b, parse_csv(b.decode())))
         for row in rows:
             check_name(str(row["run_id"]), "run id", p)
         env = self.environment() or {}

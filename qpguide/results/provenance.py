@@ -1,29 +1,26 @@
 """Provenance of a results folder: which code computed its runs, and when.
 
-Each run record has ``"provenance"`` (:func:`run_provenance`): the git
-revision (``git_revision``, without ``+dirty``), ``dirty`` (uncommitted
-changes to the package, models, studies or ``pyproject.toml``; ``None``
-outside git), ``date`` (UTC) and the package versions and machine of the
-invocation that computed the run. A reused run keeps its record untouched.
-``environment.json`` is written at the end of every invocation from the
-records of the study's runs only (:func:`summarise_provenance`), so an
-invocation that reuses every run writes it unchanged: ``git_revision``
-(with ``+dirty``) when all runs share one revision, else ``"mixed: ..."``;
-``date`` the latest and ``first_date`` the earliest computation date;
-``versions`` and ``machine`` those of the latest computation;
-``provenance`` the runs per revision and date range and a sentence
-(``text``) such as "110 runs computed at a07be60 (clean) on 2026-12-15
-11:13 UTC".
+Each run record has ``"provenance"`` (:func:`run_provenance`): the git revision
+(without ``+dirty``), ``dirty`` (uncommitted changes to what results depend on;
+``None`` outside git), the UTC ``date``, the versions and the machine of the
+invocation that computed it; a reused run keeps its record. ``environment.json``
+is summarised from the records of the study's runs only
+(:func:`summarise_provenance`): one revision or ``"mixed: ..."``, the first and
+last dates, the latest versions and machine, and the runs per revision with a
+sentence such as "110 runs computed at a07be60 (clean) on 2026-12-15 11:13 UTC".
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from qpguide.errors import StudyError
 from qpguide.results.integrity import RECORD_FORMAT
+from qpguide.util.provenance import command_line
 
-__all__ = ["run_provenance", "summarise_provenance", "describe_provenance"]
+__all__ = ["run_provenance", "summarise_provenance", "describe_provenance", "invocation_record",
+           "stored_timing"]
 
 
 def run_provenance(environment: dict[str, Any]) -> dict[str, Any]:
@@ -110,3 +107,43 @@ def summarise_provenance(stamps: Sequence[dict[str, Any]], seed: int | None) -> 
         "machine": latest.get("machine", {}),
         "provenance": prov,
     }
+
+
+def invocation_record(counts: Mapping[str, Any], stamp: Mapping[str, Any],
+                      previous: Mapping[str, Any]) -> dict[str, Any]:
+    """The timing record after an invocation that computed runs.
+
+    Parameters
+    ----------
+    counts : mapping
+        Wall time, executor, jobs and run counts (``runs``, ``executed``) of
+        the invocation.
+    stamp : mapping
+        Its :func:`run_provenance` (revision, date, machine).
+    previous : mapping
+        The record before it (``{}``: none).
+
+    Returns
+    -------
+    dict
+        This invocation (``command``, ``git_revision``, ``dirty``, ``date``,
+        ``machine`` and ``counts``) and ``invocations``: every invocation
+        whose runs are present, oldest first (an invocation that computed every
+        run starts the list anew).
+    """
+    entry = {"command": command_line(), "git_revision": stamp.get("git_revision", "unknown"),
+             "dirty": stamp.get("dirty"), "date": stamp.get("date", ""),
+             "machine": stamp.get("machine", {}), **counts}
+    earlier = previous.get("invocations", [])
+    if not isinstance(earlier, list) or counts.get("executed", 0) >= counts.get("runs", 0):
+        earlier = []
+    return {**entry, "invocations": [*earlier, entry]}
+
+
+def stored_timing(read: Callable[[], Any]) -> dict[str, Any]:
+    """The timing record ``read`` returns, or ``{}`` (none, or not readable: it is rewritten)."""
+    try:
+        timing = read()
+    except StudyError:
+        return {}
+    return timing if isinstance(timing, dict) else {}

@@ -76,13 +76,10 @@ class Wheel:
 
 @dataclass(frozen=True, eq=False)
 class Robot:
-    """A Swedish-wheeled omnidirectional robot.
-
-    Build it with :func:`qpguide.load_robot` from a model file, or directly
-    from :class:`Wheel` objects. Construction validates the wheels and runs
-    the Lemma 1 analysis; a singular robot raises :class:`SingularRobotError`
-    unless ``analysis_only=True``, in which case it can be inspected but not
-    controlled.
+    """A Swedish-wheeled omnidirectional robot, from :func:`qpguide.load_robot` or from
+    :class:`Wheel` objects. Construction validates the wheels and runs the Lemma 1
+    analysis; a singular robot raises :class:`SingularRobotError` unless
+    ``analysis_only=True`` (it can then be inspected but not controlled).
 
     Attributes
     ----------

@@ -1,22 +1,13 @@
 """Running a study: serially, on a process pool, or on a Dask cluster.
 
-:func:`run_study` expands the study, checks the references against
-eqs. (36)-(37) (a violation is warned about and recorded, not refused: the
-``aggressive`` study violates them on purpose), builds every controller once
-so that a misspelt option fails before hours of runs, skips the runs already
-finished in the results folder (and whose files are intact: a damaged,
-edited or swapped record or time series is computed again, with a warning
-naming the file; :meth:`~qpguide.results.folder.ResultsFolder.check`) and
-executes the rest. Workers only compute
-(:func:`qpguide.studies.execute.execute`); this process writes every file
-through the folder's owner (:class:`~qpguide.results.folder.ResultsFolder`),
-in completion order, and builds the metrics table in run order, so serial,
-``--jobs N`` and Dask give the same folder (wall times aside).
-
-Each robot file is parsed once in this process
-(:func:`~qpguide.studies.expand.robot_model`) and each run's fingerprint
-computed once (:func:`~qpguide.studies.expand.with_fingerprints`); the
-workers receive it with the run.
+:func:`run_study` expands the study, checks the references against eqs. (36)-(37)
+(a violation is warned about and recorded, not refused), builds every controller
+once so that a misspelt option fails before the runs, skips the runs already
+finished and intact in the results folder
+(:meth:`~qpguide.results.folder.ResultsFolder.check`) and executes the rest.
+Workers only compute (:func:`qpguide.studies.execute.execute`); this process
+writes every file through :class:`~qpguide.results.folder.ResultsFolder`, so
+serial, ``--jobs N`` and Dask give the same folder (wall times aside).
 """
 
 from __future__ import annotations
@@ -36,12 +27,13 @@ from typing import Any
 from qpguide.errors import QpguideError, StudyError
 from qpguide.references import check_feasibility
 from qpguide.results.folder import ModelCopy, ResultsFolder
-from qpguide.results.provenance import run_provenance
+from qpguide.results.provenance import invocation_record, run_provenance, stored_timing
 from qpguide.sim.simulate import simulate
 from qpguide.studies.execute import RunOutcome, build_controller, execute_work, plan_work, run_robot
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
+from qpguide.util.provenance import usable_cores
 
 __all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs",
            "worker_pool", "feasibility_records", "preflight", "study_models", "EXECUTORS",
@@ -64,14 +56,6 @@ PROGRESS_INTERVAL = 5.0
 """Seconds between the progress lines printed when stderr is not a terminal."""
 
 
-def usable_cores() -> int:
-    """CPU cores this process may run on (its affinity mask where the system has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def _watch_parent(parent: int) -> None:
     while True:
         if os.getppid() != parent:
@@ -80,12 +64,8 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
-    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGTERM)``, the kernel's signal to a
-    child whose parent died. Elsewhere (or if that fails) a daemon thread
-    that ends the worker once ``os.getppid()`` is no longer the parent.
-    """
+    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL):
+    ``prctl(PR_SET_PDEATHSIG)`` on Linux, else a thread watching ``os.getppid()``."""
     armed = False
     if sys.platform.startswith("linux"):
         try:
@@ -150,15 +130,11 @@ _USER_MJCF_KEYS = ("mjcf", "wheel_joints", "chassis_body")
 
 
 def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[ModelCopy]:
-    """The robots of ``study`` as its results folder keeps them (model file, overrides and
-    the other files each is read from).
+    """The robots of ``study`` as its results folder keeps them (:class:`ModelCopy`).
 
-    A user's MJCF file is copied only for a robot that a MuJoCo plant of the
-    runs ``specs`` (default: every run of the study) simulates, and only
-    once MuJoCo has parsed it: any file named by ``contact.mjcf`` would
-    otherwise be copied into the folder as it is. For another robot the
-    copy's overrides leave the MJCF out (``[contact]`` without it), so the
-    report rebuilds the robot from ``models/`` alone.
+    A user's MJCF file is copied only for a robot that a MuJoCo plant of the runs
+    ``specs`` (default: every run) simulates, once MuJoCo has parsed it; another
+    robot's copy leaves the MJCF out, so the report rebuilds it from ``models/`` alone.
 
     Raises
     ------
@@ -206,14 +182,8 @@ def _without_user_mjcf(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
-    """Build every controller and take one step on every plant before the study runs.
-
-    Raises
-    ------
-    StudyError
-        A controller refuses its options, or a plant its options; the message
-        names the study file and the field.
-    """
+    """Build every controller and take one step on every plant before the study runs; a
+    :class:`StudyError` naming the study file and the field if one refuses its options."""
     src = str(study.source)
     seen_ctrl: set[tuple[str, str]] = set()
     seen_plant: set[tuple[str, str]] = set()
@@ -277,12 +247,8 @@ def _new_pool(jobs: int) -> Any:
 
 @contextlib.contextmanager
 def worker_pool(jobs: int) -> Iterator[Any]:
-    """Worker processes shared by several :func:`run_specs` calls (``pool=``).
-
-    Each call of the process executor otherwise starts its own pool, and a
-    spawned worker takes about a second to import qpguide: a design that
-    evaluates one generation per call pays that every generation. The
-    workers end with this process, as those of a single call do.
+    """Worker processes shared by several :func:`run_specs` calls (``pool=``), so that a
+    design evaluating one generation per call does not start a pool every generation.
 
     Parameters
     ----------
@@ -377,9 +343,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
         connect only to a cluster you trust as you trust your own code
         (``docs/guide/trust.md``).
     progress : bool
-        Show progress on stderr: a progress bar (tqdm) on a terminal, else a
-        plain line every :data:`PROGRESS_INTERVAL` seconds and at the end
-        (runs done, failed, total, estimated time left).
+        Show progress on stderr: tqdm on a terminal, else a line every
+        :data:`PROGRESS_INTERVAL` seconds and at the end.
     fresh : bool
         Run every run again, even those finished in ``out``.
     on_outcome : callable, optional
@@ -392,13 +357,10 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     Raises
     ------
     StudyError
-        Bad arguments, a misspelt option (:func:`preflight`), or a results
-        folder that cannot be written (a file in the way of it or of its
-        ``runs/``, read-only, no space: checked before any run starts, and
-        again for every file written), naming the path; or a results folder
-        of another format (a record, pack or series written by another
-        version), naming the file and the command that rebuilds the folder,
-        ``qpguide run STUDY --fresh -o FOLDER`` (with ``fresh`` it is rebuilt).
+        Bad arguments, a misspelt option (:func:`preflight`), a results folder
+        that cannot be written (checked before any run starts), naming the path;
+        or a results folder of another format, naming the file and the rebuild
+        (with ``fresh`` it is rebuilt).
     """
     return run_specs(study, expand(study), out, jobs=jobs, executor=executor,
                      scheduler=scheduler, progress=progress, fresh=fresh,
@@ -408,15 +370,14 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
 def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: int = 1,
               executor: str = "process", scheduler: str | None = None, progress: bool = True,
               fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None,
-              pool: Any = None) -> StudyOutcome:
+              pool: Any = None, summarise: bool = True) -> StudyOutcome:
     """Run the runs ``specs`` of ``study`` into the results folder ``out``.
 
-    :func:`run_study` with its runs given: ``expand(study)``, or runs derived
-    from them (a design's candidates, :mod:`qpguide.design`, with their own
-    run ids and gains). The folder, resumption, executors and outputs are
-    those of :func:`run_study`, whose parameters these are; ``pool`` (with
-    ``executor="process"``) is a :func:`worker_pool` to run them on instead
-    of a pool of this call's own.
+    :func:`run_study` (whose parameters these are) with its runs given: ``expand(study)``
+    or runs derived from them (a design's candidates). ``pool`` (with
+    ``executor="process"``) is a :func:`worker_pool` to run them on;
+    ``summarise=False`` writes no metrics table, ``environment.json`` or
+    ``timing.json`` (for a caller that makes a last call over every run, as a design does).
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
@@ -477,14 +438,21 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         finally:
             bar.close()
         rows = folder.table_rows([(s.run_id, s.axes) for s in specs], feas)
-        with folder.writing("the metrics table and the environment record"):
-            files = folder.write_table(rows)
-            folder.write_environment(folder.summarise(ids, study.seed))
-            wall = time.perf_counter() - t0
-            folder.write_timing({"wall_time": wall, "executor": executor, "jobs": jobs,
-                                 "runs": len(specs), "executed": len(todo),
-                                 "skipped": skipped, "failed": failed})
+        files: list[str] = []
+        if summarise:
+            with folder.writing("the metrics table and the environment record"):
+                files = folder.write_table(rows)
+                folder.write_environment(folder.summarise(ids, study.seed))
+                previous = stored_timing(folder.timing)
+                if todo or not previous:  # else the invocations that computed the runs stay
+                    stamp = stamp or run_provenance(provenance.environment(study.seed))
+                    counts = {"wall_time": time.perf_counter() - t0, "executor": executor,
+                              "jobs": jobs, "runs": len(specs), "executed": len(todo),
+                              "skipped": skipped, "failed": failed}
+                    folder.write_timing(invocation_record(counts, stamp, previous))
+        wall = time.perf_counter() - t0
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
+
 
 
 def _duration(seconds: float) -> str:
@@ -497,12 +465,8 @@ def _duration(seconds: float) -> str:
 
 
 class _Progress:
-    """Progress of a study on stderr: tqdm on a terminal, plain lines otherwise.
-
-    The plain lines (a pipe, a log file, a batch job) come every
-    :data:`PROGRESS_INTERVAL` seconds from a timer thread, so a long run is
-    not silent, and once at the end.
-    """
+    """Progress of a study on stderr: tqdm on a terminal, otherwise a plain line every
+    :data:`PROGRESS_INTERVAL` seconds from a timer thread, and once at the end."""
 
     def __init__(self, name: str, total: int, reused: int, enabled: bool) -> None:
         self.name, self.total, self.reused = name, total, reused

@@ -7,10 +7,8 @@
     physics    inside each Ts              the plant's own integration
 
 The guidance command is held over its period, so the low-level loop gets the
-reference ``qdot_cmd`` with ``qddot_ref = 0``: computed torque then uses no
-acceleration feedforward (its ``I qddot_ref`` term is zero) and follows each
-held step with its ``Kd`` error dynamics, as a servo behind a sampled
-guidance law would. The low-level loop sees the true wheel speeds (encoders).
+reference ``qdot_cmd`` with ``qddot_ref = 0`` (no acceleration feedforward), and
+sees the true wheel speeds (encoders).
 
 Motors: the same brushed DC motor model (:mod:`qpguide.robot.motor`) on
 every plant, with its supply and driver current limits. By default the
@@ -19,16 +17,8 @@ at most :data:`~qpguide.robot.dynamics.SETTLED_FRACTION` of the low-level period
 settles inside every period, so the loop cannot see the inductance), the
 inductive one otherwise.
 
-Sensing (:mod:`qpguide.sim.sensing`): the guidance sees the pose ``delay``
-seconds old (a whole number of low-level periods) plus seeded Gaussian
-noise ``pose_noise``.
-
-Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`):
-``actuation_delay`` (a whole number of low-level periods) is a FIFO between
-the guidance and the low-level loop, whose set-point is the command of that
-many periods before (zero before the first); ``start_delay`` (a whole
-number of low-level periods) gives the loop zero set-points until then,
-while the guidance and the reference clock run.
+Sensing (:mod:`qpguide.sim.sensing`) and actuation timing
+(:class:`~qpguide.sim.plants.base.ActuationTiming`) count whole low-level periods.
 
 Between guidance instants: every run records the true pose at every
 low-level period (``signals["pose_between"]``, ``(K, ticks, 3)``: step
@@ -84,12 +74,9 @@ DEFAULT_LOWLEVEL = "pid"
 """What the paper's robot ran."""
 
 MAX_TICKS_PER_STEP = 10_000
-"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts.
-
-Each tick is a Python-level low-level law call plus a plant step (about 10 us
-or more), so 10 000 ticks cost 0.1 s per guidance step; a guidance step of
-10 ms at 1 kHz has 10. More means a low-level rate (or a guidance period)
-out of scale: :class:`~qpguide.errors.SizeLimitError` names both."""
+"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts
+(each is a Python-level call); more means a low-level rate or a guidance period out of
+scale: :class:`~qpguide.errors.SizeLimitError` names both."""
 
 
 
@@ -132,18 +119,12 @@ class MotorDrivenPlant(Plant):
         Low-level loop rate [Hz]; default from the model file (1 kHz).
     motor : {"inductive", "quasi_static"}, optional
         Default from the electrical time constant (module docstring).
-    pose_noise : (float, float)
-        Standard deviations of the measured position [m] and heading [rad].
-    delay : float
-        Pose measurement delay [s], a whole number of low-level periods.
-    seed : int
-        Seed of the measurement noise.
     params : DynamicsParams, optional
         Parameters replacing the robot's own.
     actuation_delay, start_delay : float
         [s], whole numbers of low-level periods (module docstring).
-    **sensing
-        Feedback options of :func:`qpguide.sim.sensing.sensor_options`.
+    pose_noise, delay, seed, **sensing
+        The feedback options of :func:`qpguide.sim.sensing.sensor_options`.
     """
 
     extra_options = SENSOR_OPTIONS
@@ -192,22 +173,18 @@ class MotorDrivenPlant(Plant):
             ``dt`` is not a whole number of low-level periods, or the delay is not.
         """
         Ts = 1.0 / self.rate
-        if not dt / Ts <= MAX_TICKS_PER_STEP + 0.5:
+        n = dt / Ts
+        ticks = (validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
+                 if n <= MAX_TICKS_PER_STEP + 0.5 else None)
+        if not n <= MAX_TICKS_PER_STEP + 0.5 or (ticks or 0) > MAX_TICKS_PER_STEP:
             raise SizeLimitError(
                 f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
-                f"lowlevel_rate option) with dt = {dt} s makes {dt / Ts:.3g} low-level ticks "
-                f"per guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; "
-                "lower the low-level rate or the guidance period dt")
-        ticks = validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
+                f"lowlevel_rate option) with dt = {dt} s makes {ticks or n:.6g} low-level "
+                f"ticks per guidance step, more than MAX_TICKS_PER_STEP = "
+                f"{MAX_TICKS_PER_STEP}; lower the low-level rate or the guidance period dt")
         if ticks is None:
             raise OptionError(f"dt = {dt} s is not a whole number of low-level periods "
                               f"{Ts} s (lowlevel_rate {self.rate} Hz); choose rates that divide")
-        if ticks > MAX_TICKS_PER_STEP:
-            raise SizeLimitError(
-                f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
-                f"lowlevel_rate option) with dt = {dt} s makes {ticks} low-level ticks per "
-                f"guidance step, more than MAX_TICKS_PER_STEP = {MAX_TICKS_PER_STEP}; lower "
-                "the low-level rate or the guidance period dt")
         Ts = dt / ticks
         delay = self.sensing.delay
         delay_ticks = validate.whole_multiple(delay, Ts, tol=1e-9)
@@ -255,17 +232,11 @@ class MotorDrivenPlant(Plant):
 
 
 class MotorDrivenRun(PlantRun):
-    """What a run of every motor-driven plant shares.
-
-    The pose sensor, the actuation queue (:attr:`setpoints`, ``None``
-    without actuation timing), the per-step signal arrays (``voltage``,
-    ``current``, ``torque``, ``ratio``: ``(K, N)``; ``measured``: ``(K, 3)``;
-    ``between``: ``(K, ticks, 3)``, the true pose after each period), the
-    measurement the guidance saw at each step and the run's record. A
-    plant's run fills the arrays in its :meth:`advance`, whose loop calls
-    the low-level law every period and :func:`check_voltage` when a voltage
-    sum is not finite (written out in each loop: a method call per period
-    would slow it).
+    """What a run of every motor-driven plant shares: the pose sensor, the actuation
+    queue (:attr:`setpoints`, ``None`` without actuation timing), the per-step signal
+    arrays (``(K, N)``; ``measured`` ``(K, 3)``; ``between`` ``(K, ticks, 3)``, the
+    true pose after each period) and the run's record. A plant's :meth:`advance`
+    fills the arrays, calling :func:`check_voltage` when a voltage sum is not finite.
 
     Parameters
     ----------
@@ -340,30 +311,11 @@ def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
                 sensing: SensorOptions, traction_ratio: Array, threshold: float,
                 voltage: Array, current: Array, torque: Array, pose_measured: Array, *,
                 inclusive: bool) -> tuple[dict[str, Any], dict[str, Array]]:
-    """The ``meta`` and ``signals`` every motor-driven plant records.
-
-    Parameters
-    ----------
-    plant : str
-        The plant's name.
-    ll : LowLevelController
-        The low-level loop that ran.
-    Ts : float
-        Its period [s].
-    motor : str
-        Motor model that ran (``"quasi_static"`` or ``"inductive"``).
-    sensing : SensorOptions
-        The feedback and its options.
-    traction_ratio : ndarray, shape (K, N)
-        Per guidance step and wheel, the plant's traction ratio.
-    threshold : float
-        The plant's slip rule: a wheel counts as slipping (``traction_exceeded``)
-        where its ratio is above this (``inclusive``: at least this).
-    voltage, current, torque, pose_measured : ndarray
-        The signals of that name, per guidance step.
-    inclusive : bool
-        Whether a ratio equal to ``threshold`` counts as slipping.
-    """
+    """The ``meta`` and ``signals`` every motor-driven plant records: the plant's name,
+    the low-level loop ``ll`` that ran at period ``Ts`` [s], the motor model, the
+    feedback, the per-step signals and the slip rule (a wheel counts as slipping
+    where its ``traction_ratio`` (K, N) is above ``threshold``, or at least it if
+    ``inclusive``)."""
     K = traction_ratio.shape[0]
     peak = float(traction_ratio.max()) if K else 0.0
 
