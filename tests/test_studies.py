@@ -297,7 +297,7 @@ def folder_state(folder: Path) -> dict[str, tuple[str, int]]:
 
 def test_a_rerun_that_reuses_every_run_changes_no_file_and_redraws_nothing(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    study, out = write_study(tmp_path), tmp_path / "out"
+    study, out = write_tiny(tmp_path), tmp_path / "out"
     command = ["run", str(study), "-o", str(out), "--jobs", "1", "--quiet"]
     assert main(command) == 0
     before = folder_state(out)
@@ -331,9 +331,9 @@ def test_a_rerun_that_reuses_every_run_changes_no_file_and_redraws_nothing(
 def test_a_rerun_that_adds_runs_lists_every_invocation(tmp_path: Path) -> None:
     out = tmp_path / "out"
     one = TINY.replace('[[controller]]\nname = "sigma"\n', "")
-    run_study(load_study(write_study(tmp_path, one)), out, progress=False)
+    run_study(load_study(write_tiny(tmp_path, one)), out, progress=False)
     first = json.loads((out / "timing.json").read_text())
-    outcome = run_study(load_study(write_study(tmp_path)), out, progress=False)
+    outcome = run_study(load_study(write_tiny(tmp_path)), out, progress=False)
     assert (outcome.executed, outcome.skipped) == (6, 3)
     timing = json.loads((out / "timing.json").read_text())
     assert [(i["executed"], i["skipped"]) for i in timing["invocations"]] == [(3, 0), (6, 3)]
@@ -341,7 +341,7 @@ def test_a_rerun_that_adds_runs_lists_every_invocation(tmp_path: Path) -> None:
     assert {k: timing[k] for k in ("executed", "skipped", "runs")} == {
         "executed": 6, "skipped": 3, "runs": 9}
     # computing every run again starts the list anew
-    run_study(load_study(write_study(tmp_path)), out, progress=False, fresh=True)
+    run_study(load_study(write_tiny(tmp_path)), out, progress=False, fresh=True)
     again = json.loads((out / "timing.json").read_text())
     assert [i["executed"] for i in again["invocations"]] == [9]
 
