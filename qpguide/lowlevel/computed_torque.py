@@ -22,12 +22,50 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from qpguide import validate
 from qpguide.lowlevel.base import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, dynamic_model, joint_space_matrices
-from qpguide.robot.motor import InverseMotor
+from qpguide.robot.motor import InverseMotor, inverse_current, inverse_voltage
+from qpguide.util.jit import kernel
 
-__all__ = ["ComputedTorque"]
+__all__ = ["ComputedTorque", "computed_torque_voltage", "CT_COLUMNS"]
+
+Array = NDArray[np.float64]
+
+CT_COLUMNS = ("(J+)_3h", "viscous friction", "Coulomb friction")
+"""Per-wheel columns of the computed-torque constants: the yaw-rate row of ``J+`` and
+the wheel's friction."""
+
+
+@kernel
+def computed_torque_voltage(qdot_ref: Any, qddot_ref: Any, qdot: Any, I: Any, C1: Any,
+                            rows: Any, M: Any, wc: float, kd: float, y: Any, out: Any) -> None:
+    """One period of the computed-torque law (module docstring): the voltages into ``out``.
+
+    The one implementation of the law (a kernel: plain Python on lists in
+    :meth:`ComputedTorque.voltage`, compiled into the MuJoCo plant's physics
+    loop). ``I`` and ``C1`` are the joint-space inertia and ``C(1)``,
+    ``rows`` the :data:`CT_COLUMNS`, ``M`` the inverse motor's rows
+    (:meth:`~qpguide.robot.motor.InverseMotor.constants`), ``wc`` the Coulomb
+    speed; ``y`` is scratch of N floats.
+    """
+    n = len(out)
+    w = 0.0
+    for h in range(n):
+        w += rows[h][0] * qdot[h]
+    for h in range(n):
+        y[h] = qddot_ref[h] + kd * (qdot_ref[h] - qdot[h])
+    for h in range(n):
+        Ih, Ch = I[h], C1[h]
+        tau = rows[h][1] * qdot[h] + rows[h][2] * math.tanh(qdot[h] / wc)
+        for k in range(n):
+            tau += w * Ch[k] * qdot[k] + Ih[k] * y[k]
+        out[h] = tau
+    inverse_current(out, M, out)
+    inverse_voltage(out, qdot, M, out)
 
 
 class ComputedTorque(LowLevelController):
@@ -66,33 +104,28 @@ class ComputedTorque(LowLevelController):
         inertia, C1 = joint_space_matrices(inner, 1.0)  # C(w) = w C(1)
         self._I = [[float(v) for v in row] for row in inertia]
         self._C1 = [[float(v) for v in row] for row in C1]
-        self._jw = [float(v) for v in inner.J_pinv[2]]
         p = inner.params
-        self._fv = [float(v) for v in p.wheel.viscous_friction]
-        self._fc = [float(v) for v in p.wheel.coulomb_friction]
+        self._rows = [[float(a), float(b), float(c)] for a, b, c in zip(
+            inner.J_pinv[2], p.wheel.viscous_friction, p.wheel.coulomb_friction, strict=True)]
         self._wc = float(p.coulomb_speed)
         self._motor = InverseMotor(p.motor)
 
     def reset(self) -> None:
         """Computed torque has no state."""
 
+    def constants(self) -> tuple[Array, Array, Array, Array, float]:
+        """``(I, C(1), rows, inverse motor, coulomb speed)`` as arrays, the arguments of
+        :func:`computed_torque_voltage` (``rows``: :data:`CT_COLUMNS` per wheel)."""
+        return (np.array(self._I), np.array(self._C1), np.array(self._rows),
+                self._motor.constants(), self._wc)
+
     def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
                 qdot: list[float]) -> list[float]:
         n = self.n_wheels
-        kd = self.kd
-        w = 0.0
-        for h in range(n):
-            w += self._jw[h] * qdot[h]
-        y = [qddot_ref[h] + kd * (qdot_ref[h] - qdot[h]) for h in range(n)]
-        torque = []
-        tanh = math.tanh
-        for h in range(n):
-            Ih, Ch = self._I[h], self._C1[h]
-            tau = self._fv[h] * qdot[h] + self._fc[h] * tanh(qdot[h] / self._wc)
-            for k in range(n):
-                tau += w * Ch[k] * qdot[k] + Ih[k] * y[k]
-            torque.append(tau)
-        return self._motor.voltage(self._motor.current(torque), qdot)
+        out = [0.0] * n
+        computed_torque_voltage(qdot_ref, qddot_ref, qdot, self._I, self._C1, self._rows,
+                                self._motor._rows, self._wc, self.kd, [0.0] * n, out)
+        return out
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()

@@ -34,13 +34,58 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from qpguide import validate
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.lowlevel.base import LowLevelController
 from qpguide.lowlevel.pid_design import PIDDesign, PIDGains, design_for_model
 from qpguide.robot.dynamics import DynamicModel
+from qpguide.util.jit import kernel
 
-__all__ = ["PIDServo"]
+__all__ = ["PIDServo", "pid_voltage", "PID_COLUMNS"]
+
+Array = NDArray[np.float64]
+
+PID_COLUMNS = ("kp", "ki Ts", "Ts / Tt", "Tf / (Tf + Ts)", "Kd / (Tf + Ts)", "Vmax", "ke G",
+               "R imax")
+"""Columns of :meth:`PIDServo.constants`, one row per wheel (``Ts / Tt`` is 0 without
+anti-windup, and at most 1)."""
+
+
+@kernel
+def pid_voltage(qdot_ref: Any, qdot: Any, yprev: Any, integ: Any, deriv: Any, P: Any,
+                has_d: bool, out: Any) -> None:
+    """One period of the per-wheel PID servos (module docstring): the voltages ``u_k`` into
+    ``out``.
+
+    The one implementation of the law (a kernel: plain Python on lists in
+    :meth:`PIDServo.voltage`, compiled into the MuJoCo plant's physics loop).
+    ``integ`` (``I'``), ``deriv`` (``D``) and ``yprev`` (the last measurement;
+    the measurement itself at the first period) are advanced in place; ``P``
+    holds the rows of :meth:`PIDServo.constants`.
+    """
+    for h in range(len(out)):
+        row = P[h]
+        y = qdot[h]
+        e = qdot_ref[h] - y
+        i = integ[h] + row[1] * e
+        v = row[0] * e + i
+        if has_d:
+            d = row[3] * deriv[h] - row[4] * (y - yprev[h])
+            deriv[h] = d
+            v += d
+        yprev[h] = y
+        vmax = row[5]
+        u = vmax if v > vmax else -vmax if v < -vmax else v
+        # The voltage the motor effectively gets: the current limit as a voltage band.
+        emf = row[6] * y
+        hi = emf + row[7]
+        lo = emf - row[7]
+        w = hi if u > hi else lo if u < lo else u
+        integ[h] = i + row[2] * (w - v)
+        out[h] = u
 
 
 def _as_gains(g: PIDGains | Mapping[str, float]) -> PIDGains:
@@ -101,8 +146,10 @@ class PIDServo(LowLevelController):
         self._dB = [x.kd / (x.tf + Ts) for x in g]
         self._has_d = any(x.kd > 0 for x in g)
         mp = model.params.motor
-        self._ke = [float(v) for v in mp.emf_gain]
-        self._rimax = [float(v) for v in mp.resistance * mp.current_limit]  # inf: no limit
+        ke = [float(v) for v in mp.emf_gain]
+        rimax = [float(v) for v in mp.resistance * mp.current_limit]  # inf: no limit
+        self._rows = [list(r) for r in zip(self._kp, self._kiTs, self._aw, self._dA, self._dB,
+                                           self._vmax, ke, rimax, strict=True)]
         self.reset()
 
     def reset(self) -> None:
@@ -111,29 +158,21 @@ class PIDServo(LowLevelController):
         self._d = [0.0] * n
         self._yprev: list[float] | None = None
 
+    @property
+    def has_derivative(self) -> bool:
+        """Whether some wheel's servo has a derivative term (``Kd > 0``)."""
+        return self._has_d
+
+    def constants(self) -> Array:
+        """``(N, 8)`` array of the :data:`PID_COLUMNS` per wheel (:func:`pid_voltage`)."""
+        return np.array(self._rows, dtype=float)
+
     def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
                 qdot: list[float]) -> list[float]:
-        out = []
-        yprev = self._yprev if self._yprev is not None else qdot
-        for h in range(self.n_wheels):
-            y = qdot[h]
-            e = qdot_ref[h] - y
-            integ = self._int[h] + self._kiTs[h] * e
-            v = self._kp[h] * e + integ
-            if self._has_d:
-                d = self._dA[h] * self._d[h] - self._dB[h] * (y - yprev[h])
-                self._d[h] = d
-                v += d
-            vmax = self._vmax[h]
-            u = vmax if v > vmax else -vmax if v < -vmax else v
-            # The voltage the motor effectively gets: the current limit as a voltage band.
-            emf = self._ke[h] * y
-            hi = emf + self._rimax[h]
-            lo = emf - self._rimax[h]
-            w = hi if u > hi else lo if u < lo else u
-            self._int[h] = integ + self._aw[h] * (w - v)
-            out.append(u)
-        self._yprev = list(qdot)
+        out = [0.0] * self.n_wheels
+        yprev = list(qdot) if self._yprev is None else self._yprev
+        pid_voltage(qdot_ref, qdot, yprev, self._int, self._d, self._rows, self._has_d, out)
+        self._yprev = yprev
         return out
 
     def describe(self) -> dict[str, Any]:

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from qpguide.robot.backends import NUMPY, Ops
 from qpguide.robot.dynparams import MotorParams
+from qpguide.util.jit import kernel
 
 __all__ = [
     "applied_voltage",
@@ -46,7 +47,13 @@ __all__ = [
     "wheel_torque",
     "voltage_for_torque",
     "InverseMotor",
+    "inverse_current",
+    "inverse_voltage",
+    "INVERSE_COLUMNS",
     "MotorDrive",
+    "drive_torque",
+    "drive_applied",
+    "MOTOR_COLUMNS",
     "motor_dynamics",
     "stall_current",
 ]
@@ -108,7 +115,7 @@ def wheel_torque(i: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
 
 
 class _WheelMotors:
-    """The per-wheel motor constants as plain floats, and the supply clip.
+    """The per-wheel motor constants as plain floats.
 
     Plain floats because numpy costs tens of microseconds per call on
     three-element arrays, and these run in a plant's or a loop's inner loop.
@@ -126,13 +133,34 @@ class _WheelMotors:
         self._imax = [float(v) for v in motor.current_limit]
         self._vmax = [float(v) for v in motor.supply_voltage]
 
-    def applied(self, u: list[float]) -> list[float]:
-        """The voltages ``u`` within the supply [V] (NaN stays NaN)."""
-        out = []
-        for h, v in enumerate(u):
-            vm = self._vmax[h]
-            out.append(vm if v > vm else -vm if v < -vm else v)
-        return out
+
+INVERSE_COLUMNS = ("kt", "imax", "R", "ke", "Vmax")
+"""Columns of :meth:`InverseMotor.constants`, one row per wheel."""
+
+
+@kernel
+def inverse_current(tau: Any, M: Any, out: Any) -> None:
+    """``tau / (eta G kt)`` within the current limit [A], into ``out`` (:class:`InverseMotor`;
+    ``M`` holds the rows of :meth:`InverseMotor.constants`)."""
+    for h in range(len(out)):
+        i = tau[h] / M[h][0]
+        imax = M[h][1]
+        out[h] = imax if i > imax else -imax if i < -imax else i
+
+
+@kernel
+def inverse_voltage(current: Any, qdot: Any, M: Any, out: Any) -> None:
+    """``R i + ke G qdot`` within the supply [V], into ``out`` (may be ``current`` itself;
+    NaN stays NaN).
+
+    The supply clip is written into this loop: a computed-torque loop calls
+    this every period, and a second pass costs it twice the time.
+    """
+    for h in range(len(out)):
+        row = M[h]
+        u = row[2] * current[h] + row[3] * qdot[h]
+        vm = row[4]
+        out[h] = vm if u > vm else -vm if u < -vm else u
 
 
 class InverseMotor(_WheelMotors):
@@ -141,40 +169,79 @@ class InverseMotor(_WheelMotors):
     ``i = tau / (eta G kt)`` clipped to the current limit, then
     ``u = R i + ke G qdot`` clipped to the supply. With ``L > 0`` the current
     lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a 1 kHz loop
-    does not see. The single implementation behind :func:`voltage_for_torque`
-    and the computed-torque loop.
+    does not see. The single implementation (:func:`inverse_current`,
+    :func:`inverse_voltage`) behind :func:`voltage_for_torque` and the
+    computed-torque loop.
 
     Parameters
     ----------
     motor : MotorParams
     """
 
+    def __init__(self, motor: MotorParams) -> None:
+        super().__init__(motor)
+        self._rows = [list(r) for r in zip(self._kt, self._imax, self._R, self._ke, self._vmax,
+                                           strict=True)]
+
+    def constants(self) -> Array:
+        """``(N, 5)`` array of the :data:`INVERSE_COLUMNS` per wheel."""
+        return np.array(self._rows, dtype=float)
+
     def current(self, tau: list[float]) -> list[float]:
         """``tau / (eta G kt)`` within the current limit [A]."""
-        out = []
-        for h, t in enumerate(tau):
-            i = t / self._kt[h]
-            imax = self._imax[h]
-            out.append(imax if i > imax else -imax if i < -imax else i)
+        out = [0.0] * self.n
+        inverse_current(tau, self._rows, out)
         return out
 
     def voltage(self, current: list[float], qdot: list[float]) -> list[float]:
-        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN).
-
-        The clip is :meth:`applied`'s, written into this loop: a computed-torque
-        loop calls this every period, and a second pass costs it twice the time.
-        """
-        out = []
-        R, ke, vmax = self._R, self._ke, self._vmax
-        for h, i in enumerate(current):
-            u = R[h] * i + ke[h] * qdot[h]
-            vm = vmax[h]
-            out.append(vm if u > vm else -vm if u < -vm else u)
+        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN)."""
+        out = [0.0] * self.n
+        inverse_voltage(current, qdot, self._rows, out)
         return out
 
 
+MOTOR_COLUMNS = ("ke", "R", "imax", "kt", "decay", "mean", "Vmax")
+"""Columns of :meth:`MotorDrive.constants`, one row per wheel."""
+
+
+@kernel
+def drive_applied(u: Any, C: Any, out: Any) -> None:
+    """The voltages ``u`` within the supply [V] into ``out`` (NaN stays NaN;
+    ``C``: the rows of :meth:`MotorDrive.constants`)."""
+    for h in range(len(out)):
+        vm = C[h][6]
+        v = u[h]
+        out[h] = vm if v > vm else -vm if v < -vm else v
+
+
+@kernel
+def drive_torque(u: Any, qdot: Any, current: Any, C: Any, quasi_static: bool, out: Any) -> None:
+    """Wheel torques [N m] over one step of held voltages ``u`` [V] (:class:`MotorDrive`).
+
+    The one implementation of the stepped motor (a kernel: plain Python on
+    lists, compiled into the MuJoCo plant's physics loop). ``u`` must be
+    within the supply; ``current`` [A] is advanced in place; ``C`` holds the
+    rows of :meth:`MotorDrive.constants`; the torques are written to ``out``.
+    """
+    for h in range(len(out)):
+        row = C[h]
+        iss = (u[h] - row[0] * qdot[h]) / row[1]
+        imax = row[2]
+        if quasi_static:
+            i = imax if iss > imax else -imax if iss < -imax else iss
+            current[h] = i
+            out[h] = row[3] * i
+            continue
+        i0 = current[h]
+        i1 = iss + (i0 - iss) * row[4]
+        mean = iss + (i0 - iss) * row[5]
+        current[h] = imax if i1 > imax else -imax if i1 < -imax else i1
+        mean = imax if mean > imax else -imax if mean < -imax else mean
+        out[h] = row[3] * mean
+
+
 class MotorDrive(_WheelMotors):
-    """The motors of every wheel under held voltages, stepped exactly, on plain floats.
+    """The motors of every wheel under held voltages, stepped exactly.
 
     For a plant that advances in steps ``h`` with the wheel speed known at the
     start of each step (the contact-physics plant). The quasi-static motor
@@ -183,8 +250,9 @@ class MotorDrive(_WheelMotors):
     ``i(h) = i_ss + (i_0 - i_ss) exp(-h R / L)``, ``i_ss = (u - ke G qdot) / R``
     (stable for any ``h``, also ``h >> L / R``); the torque of the step uses
     the mean current over it. Both clip the current to the driver limit.
-    Plain floats, as in :class:`InverseMotor`: this is a plant's inner loop.
-    :meth:`applied` clips the voltages to the supply.
+    The arithmetic is :func:`drive_torque`, which the MuJoCo plant's compiled
+    physics loop runs on :meth:`constants`; :meth:`torque` runs it on plain
+    floats. :meth:`applied` clips the voltages to the supply.
 
     Parameters
     ----------
@@ -198,38 +266,39 @@ class MotorDrive(_WheelMotors):
     def __init__(self, motor: MotorParams, quasi_static: bool, step: float) -> None:
         super().__init__(motor)
         self.quasi_static = quasi_static or motor.quasi_static
+        n = self.n
+        self._decay = [1.0] * n
+        self._mean = [1.0] * n
         if not self.quasi_static:
             tau = [float(v) for v in motor.electrical_time_constant]
             self._decay = [math.exp(-step / t) for t in tau]
             self._mean = [t / step * (1.0 - d) for t, d in zip(tau, self._decay, strict=True)]
-        self.current = [0.0] * self.n
+        self._rows = [list(r) for r in zip(self._ke, self._R, self._imax, self._kt, self._decay,
+                                           self._mean, self._vmax, strict=True)]
+        self.current = [0.0] * n
+
+    def constants(self) -> Array:
+        """``(N, 7)`` array of the :data:`MOTOR_COLUMNS` per wheel (``decay = mean = 1`` for
+        the quasi-static motor, which does not read them)."""
+        return np.array(self._rows, dtype=float)
 
     def reset(self) -> None:
         """Zero currents (the robot starts at rest)."""
         self.current = [0.0] * self.n
+
+    def applied(self, u: list[float]) -> list[float]:
+        """The voltages ``u`` within the supply [V] (NaN stays NaN; :func:`drive_applied`)."""
+        out = [0.0] * self.n
+        drive_applied(u, self._rows, out)
+        return out
 
     def torque(self, u: list[float], qdot: list[float]) -> list[float]:
         """Wheel torques [N m] over the next step under applied voltages ``u`` [V].
 
         ``u`` must already be within the supply (:meth:`applied`).
         """
-        out = []
-        cur = self.current
-        ke, R = self._ke, self._R
-        for h in range(self.n):
-            iss = (u[h] - ke[h] * qdot[h]) / R[h]
-            imax = self._imax[h]
-            if self.quasi_static:
-                i = imax if iss > imax else -imax if iss < -imax else iss
-                cur[h] = i
-                out.append(self._kt[h] * i)
-                continue
-            i0 = cur[h]
-            i1 = iss + (i0 - iss) * self._decay[h]
-            mean = iss + (i0 - iss) * self._mean[h]
-            cur[h] = imax if i1 > imax else -imax if i1 < -imax else i1
-            mean = imax if mean > imax else -imax if mean < -imax else mean
-            out.append(self._kt[h] * mean)
+        out = [0.0] * self.n
+        drive_torque(u, qdot, self.current, self._rows, self.quasi_static, out)
         return out
 
 

@@ -46,11 +46,13 @@ from numpy.typing import NDArray
 
 from qpguide import validate
 from qpguide.errors import OptionError, SimulationError, SizeLimitError
-from qpguide.lowlevel import LowLevelController
+from qpguide.lowlevel import ComputedTorque, LowLevelController, PIDServo
+from qpguide.lowlevel.computed_torque import computed_torque_voltage
+from qpguide.lowlevel.pid import pid_voltage
 from qpguide.robot.contact import friction_coefficient
 from qpguide.robot.dynamics import DynamicModel
 from qpguide.robot.model import Robot
-from qpguide.robot.motor import MotorDrive
+from qpguide.robot.motor import MotorDrive, drive_applied, drive_torque
 from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.plants.motor_driven import (
     LoopTiming,
@@ -62,11 +64,13 @@ from qpguide.sim.plants.mujoco_model import (
     MujocoModel,
     build_model,
     mujoco_warnings,
+    physics_step_function,
     quat_mul,
     quat_yaw,
     yaw_quat,
 )
 from qpguide.tasks import wrap_angle
+from qpguide.util.jit import compiled, kernel
 
 __all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS"]
 
@@ -87,6 +91,116 @@ tolerance, so the test allows 0.1 % below it."""
 
 _NO_LOAD = 1e-9
 """A wheel whose normal force is at or below this [N] has lost contact."""
+
+
+LAW_GIVEN, LAW_PID, LAW_COMPUTED_TORQUE = 0, 1, 2
+"""Who makes the voltages in :func:`physics_ticks`: the caller (any low-level loop, one
+period per call), the PID law or the computed-torque law (compiled)."""
+
+
+@kernel
+def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: Array) -> bool:
+    """Add this physics step's contact forces of each wheel to the step's impulse sums.
+
+    Per wheel, its contact sensor's contacts (:data:`.mujoco_model.CONTACT_SLOT`
+    values each, a zero normal past the last): into ``acc[h]`` the normal
+    force, ``mu`` times it and the tangential force vector in the world frame
+    ``f1 t1 + f2 t2``, ``t2 = n x t1`` (MuJoCo's frame: elliptic cones,
+    ``condim >= 3``, which :func:`.build_model` ensures). A contact outside the
+    solver (``efc_address < 0``) reports no force. Returns ``False`` when a
+    sensor reported as many contacts as it has room for (it may have dropped
+    some).
+    """
+    for h in range(sensors.shape[0]):
+        adr = sensors[h, 0]
+        count = sensors[h, 1]
+        mu = wheel_mu[h]
+        for c in range(count):
+            b = adr + c * 9
+            nx, ny, nz = sensordata[b + 3], sensordata[b + 4], sensordata[b + 5]
+            if nx == 0.0 and ny == 0.0 and nz == 0.0:
+                break
+            if c == count - 1:
+                return False
+            fn, f1, f2 = sensordata[b], sensordata[b + 1], sensordata[b + 2]
+            ax, ay, az = sensordata[b + 6], sensordata[b + 7], sensordata[b + 8]
+            acc[h, 0] += fn
+            acc[h, 1] += mu * fn
+            acc[h, 2] += f1 * ax + f2 * (ny * az - nz * ay)
+            acc[h, 3] += f1 * ay + f2 * (nz * ax - nx * az)
+            acc[h, 4] += f1 * az + f2 * (nx * ay - ny * ax)
+    return True
+
+
+@kernel
+def physics_ticks(step: Any, m: int, d: int, law: int, qrefs: Array, qvel: Array, qpos: Array,
+                  qfrc: Array, sensordata: Array, dofs: Any, qadr: Any, fq: int, sub: int,
+                  P: Array, pid_state: Array, has_d: bool, I: Array, C1: Array,
+                  ct_rows: Array, M: Array, wc: float, kd: float, scratch: Array,
+                  C: Array, quasi_static: bool, current: Array, sensors: Any,
+                  wheel_mu: Array, acc: Array, qd: Array, volt: Array, u: Array,
+                  tau: Array, between: Array, angles: Array, heading: Array,
+                  per_tick: bool, keep: bool) -> int:
+    """Low-level periods of a guidance step: law, motors and MuJoCo steps, compiled.
+
+    Per period ``j`` (a row of ``qrefs``, the wheel-speed set-points): the
+    voltages ``volt`` from the law (``law``: :data:`LAW_PID`,
+    :data:`LAW_COMPUTED_TORQUE`, or :data:`LAW_GIVEN`: ``volt`` as given, one
+    period); then ``sub`` physics steps, each with the motor torques
+    (:func:`~qpguide.robot.motor.drive_torque` on the wheel speeds at its
+    start) as ``qfrc_applied`` on the wheel hinges, MuJoCo's ``mj_step``
+    (``step``, called on the model and data addresses ``m`` and ``d``) and
+    :func:`accumulate_contacts`. After the period: the wheel speeds ``qd``, the
+    wheel angles ``angles[j]`` and the planar pose ``between[j]``, its
+    heading unwrapped from ``heading = (yaw, phi)`` of the last kept pose:
+    kept every period with ``per_tick``, else only after the last row with
+    ``keep`` (the guidance step's end, where the guidance reads it; an unwrap
+    per period would sum other increments and move its last bits).
+    ``pid_state`` rows: the integrators, the filtered derivatives and the
+    last measurements.
+
+    Returns 0, ``1 + j`` when the voltages of period ``j`` are not finite
+    (``volt`` holds them), or ``-(1 + j)`` when a contact sensor was full in
+    period ``j``.
+    """
+    n = qd.shape[0]
+    zeros = scratch[n:]
+    yaw0, phi0 = heading[0], heading[1]
+    for j in range(qrefs.shape[0]):
+        qref = qrefs[j]
+        if law == 1:
+            pid_voltage(qref, qd, pid_state[2], pid_state[0], pid_state[1], P, has_d, volt)
+        elif law == 2:
+            computed_torque_voltage(qref, zeros, qd, I, C1, ct_rows, M, wc, kd,
+                                    scratch[:n], volt)
+        total = 0.0
+        for h in range(n):
+            total += volt[h]
+        if not math.isfinite(total):  # one float test per period; sums may overflow
+            return 1 + j
+        drive_applied(volt, C, u)
+        for s_ in range(sub):
+            if s_:
+                for h in range(n):
+                    qd[h] = qvel[dofs[h]]
+            drive_torque(u, qd, current, C, quasi_static, tau)
+            for h in range(n):
+                qfrc[dofs[h]] = tau[h]
+            step(m, d)
+            if not accumulate_contacts(sensordata, sensors, wheel_mu, acc):
+                return -(1 + j)
+        for h in range(n):
+            qd[h] = qvel[dofs[h]]
+            angles[j, h] = qpos[qadr[h]]
+        yaw = quat_yaw(qpos[fq + 3:fq + 7])
+        phi = phi0 + wrap_angle(yaw - yaw0)
+        between[j, 0] = qpos[fq]
+        between[j, 1] = qpos[fq + 1]
+        between[j, 2] = phi
+        if per_tick or (keep and j == qrefs.shape[0] - 1):
+            yaw0, phi0 = yaw, phi
+    heading[0], heading[1] = yaw0, phi0
+    return 0
 
 
 class _MujocoRun(MotorDrivenRun):
@@ -112,8 +226,6 @@ class _MujocoRun(MotorDrivenRun):
         d.qpos[fq + 3:fq + 7] = quat_mul(yaw_quat(pose0[2]), mm.settled[fq + 3:fq + 7])
         with mujoco_warnings():
             mujoco.mj_forward(self.m, d)
-        self.dofs = mm.wheel_dofs.tolist()
-        self._dof_index = mm.wheel_dofs
         self.qadr = mm.wheel_qpos.tolist()
         self.fq, self.fd = fq, mm.free_dof
         self.J = plant.robot.J
@@ -123,95 +235,72 @@ class _MujocoRun(MotorDrivenRun):
         self.slip = np.empty((K, N))
         self.height = np.empty(K)
         self.tilt = np.empty(K)
-        self.qd = [float(d.qvel[j]) for j in self.dofs]
-        self.angles = [float(d.qpos[j]) for j in self.qadr]
-        self.yaw = quat_yaw(d.qpos[fq + 3:fq + 7])
-        self.phi = float(pose0[2])
         W = mujoco.mjtWarning
         self._bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
-        self._geom_wheel = mm.geom_wheel.tolist()
-        self._acc_n = [0.0] * N
-        self._acc_l = [0.0] * N
-        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
+        self._step = physics_step_function()
+        self._loop = compiled(physics_ticks)
+        # Exactly these classes: a subclass may have a law of its own.
+        self._law = (LAW_PID if type(ll) is PIDServo else
+                     LAW_COMPUTED_TORQUE if type(ll) is ComputedTorque else LAW_GIVEN)
+        # The arguments of the compiled loop, made once: views of MuJoCo's arrays (fixed
+        # for the data's life), the laws' and the motors' constants and their state.
+        self._qd = d.qvel[mm.wheel_dofs].copy()
+        self._pid = np.zeros((1, 1))
+        self._pid_state = np.zeros((3, N))
+        self._pid_state[2] = self._qd  # the first period's derivative is zero
+        self._has_d = False
+        if isinstance(ll, PIDServo):
+            self._pid, self._has_d = ll.constants(), ll.has_derivative
+        I_ = C1 = ct_rows = M = np.zeros((1, 1))
+        wc = kd = 1.0
+        if isinstance(ll, ComputedTorque):
+            I_, C1, ct_rows, M, wc = ll.constants()
+            kd = ll.kd
+        self._ct = (I_, C1, ct_rows, M, wc, kd)
+        self._motor_c = self.motor.constants()
+        self._current = np.zeros(N)
+        self._acc = np.zeros((N, 5))
+        self._volt = np.zeros(N)
+        self._u = np.zeros(N)
+        self._tau = np.zeros(N)
+        self._scratch = np.zeros(2 * N)
+        self._angles = np.empty((timing.ticks, N))
+        self._heading = np.array([quat_yaw(d.qpos[fq + 3:fq + 7]), float(pose0[2])])
+        self._qrefs = np.empty((timing.ticks, N))
+        self._wheel_angles = [float(d.qpos[j]) for j in self.qadr]
         self.motor.reset()
 
     # ---------------------------------------------------------------- contacts
-    def _accumulate_contacts(self) -> None:
-        """Add this physics step's contact forces of each wheel to the step's impulse sums.
-
-        The floor contacts of a wheel's rollers: normal force, ``mu`` times it,
-        and the tangential force vector in the world frame (plain floats: a
-        handful of contacts, where numpy's call overhead would dominate). A
-        contact's forces are read as normal, tangent, tangent (elliptic cones,
-        ``condim >= 3``, which :func:`.build_model` ensures); a contact outside
-        the solver (``efc_address < 0``, e.g. within a geom's margin but not
-        its gap) carries no force.
-        """
-        d = self.d
-        n = d.ncon
-        if n == 0:
-            return
-        con = d.contact
-        geom = con.geom.tolist()
-        adr = con.efc_address.tolist()
-        frame = con.frame.tolist()
-        friction = con.friction.tolist()
-        f = d.efc_force
-        gw = self._geom_wheel
-        acc_n, acc_l, acc_t = self._acc_n, self._acc_l, self._acc_t
-        for i in range(n):
-            g0, g1 = geom[i]
-            h = gw[g0] if gw[g0] >= 0 else gw[g1]
-            if h < 0:
-                continue
-            a = adr[i]
-            if a < 0:
-                continue
-            fn, f1, f2 = float(f[a]), float(f[a + 1]), float(f[a + 2])
-            fm = frame[i]
-            acc_n[h] += fn
-            acc_l[h] += friction[i][0] * fn
-            t = acc_t[h]
-            t[0] += f1 * fm[3] + f2 * fm[6]
-            t[1] += f1 * fm[4] + f2 * fm[7]
-            t[2] += f1 * fm[5] + f2 * fm[8]
-
     def _step_contacts(self, steps: int) -> tuple[Array, Array]:
         """Mean normal force [N] and traction ratio of each wheel over the step; then zero.
 
-        ``steps``: the physics steps the sums ran over. The ratio is the step's
-        tangential impulse over ``mu`` times its normal impulse: MuJoCo's
-        convex contact model makes a sliding contact chatter in the normal
-        direction (slip can only start with some normal motion), so
-        single-step forces of a slipping wheel are impulsive; their sums over
-        a guidance step obey Coulomb's law. ``inf`` for a wheel whose mean
-        normal force over the step is at most :data:`_NO_LOAD` (lifted).
+        ``steps``: the physics steps the sums (:func:`accumulate_contacts`) ran
+        over. The ratio is the step's tangential impulse over ``mu`` times its
+        normal impulse: MuJoCo's convex contact model makes a sliding contact
+        chatter in the normal direction (slip can only start with some normal
+        motion), so single-step forces of a slipping wheel are impulsive; their
+        sums over a guidance step obey Coulomb's law. ``inf`` for a wheel whose
+        mean normal force over the step is at most :data:`_NO_LOAD` (lifted).
         """
-        N = self.N
-        normal = np.array(self._acc_n) / steps
-        ratio = np.empty(N)
-        for h in range(N):
-            t = self._acc_t[h]
-            lim = self._acc_l[h]
-            tang = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-            ratio[h] = tang / lim if normal[h] > _NO_LOAD else math.inf
-        self._acc_n = [0.0] * N
-        self._acc_l = [0.0] * N
-        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
+        acc = self._acc
+        normal = acc[:, 0] / steps
+        tang = np.sqrt(acc[:, 2] * acc[:, 2] + acc[:, 3] * acc[:, 3] + acc[:, 4] * acc[:, 4])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(normal > _NO_LOAD, tang / acc[:, 1], math.inf)
+        acc.fill(0.0)
         return normal, ratio
 
     # ------------------------------------------------------------------- run
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
         d = self.d
-        sensor, motor = self.sensor, self.motor
         qvel, qpos = d.qvel, d.qpos
         fq = self.fq
         t = k * self.dt
         # MuJoCo's warnings become this run's error (not MUJOCO_LOG.TXT in the cwd).
         with mujoco_warnings() as heard:
             try:
-                qd, volt, tau, angles, pose = self._physics_ticks(k, t, qdot_cmd.tolist())
+                self._physics_ticks(k, t, qdot_cmd)
             except SimulationError as error:
                 if heard:
                     raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
@@ -219,9 +308,12 @@ class _MujocoRun(MotorDrivenRun):
         if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
-        sensor.end_step(pose)
+        last = self.between[k, -1]
+        pose = (float(last[0]), float(last[1]), float(last[2]))
+        self.sensor.end_step(pose)
         self.pose = pose
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        yaw = float(self._heading[0])
+        c, s = math.cos(yaw), math.sin(yaw)
         v = qvel[self.fd:self.fd + 3]
         quat = qpos[fq + 3:fq + 7]
         w_, x_, y_, z_ = (float(a) for a in quat)
@@ -231,93 +323,83 @@ class _MujocoRun(MotorDrivenRun):
         w = float(wz_row[0] * om[0] + wz_row[1] * om[1] + wz_row[2] * om[2])
         vx, vy = float(c * v[0] + s * v[1]), float(-s * v[0] + c * v[1])
         self.twist = (vx, vy, w)
-        qdot = np.array(qd)
+        qdot = self._qd.copy()
         self.qdot = qdot
         self.slip[k] = self.rc * (self.J @ np.array(self.twist) - qdot)
-        self.voltage[k] = volt
-        self.current[k] = motor.current
-        self.torque[k] = tau
+        self.voltage[k] = self._volt
+        self.current[k] = self._current
+        self.torque[k] = self._tau
         normal, ratio = self._step_contacts(self.ticks * self.substeps)
         self.ratio[k] = ratio
         self.normal[k] = normal
         self.height[k] = float(qpos[fq + 2])
         self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
-        self.qd, self.volt, self.angles = qd, volt, angles
 
-    def _physics_ticks(self, k: int, t: float, qref: list[float]
-                       ) -> tuple[list[float], list[float], list[float], list[float],
-                                  tuple[float, float, float]]:
-        """Guidance step ``k`` of low-level periods, motor updates and physics steps.
+    def _physics_ticks(self, k: int, t: float, qdot_cmd: Array) -> None:
+        """Guidance step ``k``: its low-level periods through :func:`physics_ticks`.
 
-        Returns the wheel speeds, voltages, torques, wheel angles and the planar
-        pose at its end.
+        The compiled laws run inside; any other low-level loop is called here
+        once per period, each period a call of :func:`physics_ticks`. Then the
+        pose sensor's periods, when it needs them.
         """
-        mj, m, d = self.mj, self.m, self.d
-        motor, sensor = self.motor, self.sensor
-        qadr = self.qadr
-        Ts, sub = self.Ts, self.substeps
-        per_tick, odometry = sensor.per_tick, sensor.odometry
-        zeros = self.zeros
-        ll = self.ll
-        qd, volt = self.qd, self.volt
-        tau: list[float] = zeros
-        angles = self.angles
-        pose = self.pose
-        late = None if self.setpoints is None else self.setpoints.step(k, qref)
+        qrefs = self._qrefs
+        late = None if self.setpoints is None else self.setpoints.step(k, qdot_cmd.tolist())
+        if late is None:
+            qrefs[:] = qdot_cmd
+        else:
+            qrefs[:] = late
         between = self.between[k]
-        qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
-        step = mj.mj_step
-        accumulate = self._accumulate_contacts
-        index = self._dof_index
-        warnings = [d.warning[w] for w in self._bad]
-        for j in range(self.ticks):
-            if late is not None:
-                qref = late[j]
-            volt = ll.voltage(qref, zeros, qd)
-            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
-                check_voltage(volt, ll, t + j * Ts)
-            u = motor.applied(volt)
-            for s_ in range(sub):
-                if s_:
-                    qd = qvel[index].tolist()
-                tau = motor.torque(u, qd)
-                qfrc[index] = tau
-                step(m, d)
-                accumulate()
-            if warnings[0].number or warnings[1].number or warnings[2].number or warnings[3].number:
-                raise SimulationError(
-                    f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
-                    f"t = {t + (j + 1) * Ts:.4g} s (an unstable simulation, which MuJoCo answers "
-                    "by resetting its state): lower [contact] timestep or soften the contact "
-                    "(time_constant)")
-            qd = qvel[index].tolist()
-            if per_tick:
-                pose = self._planar_pose()
-                inc = zeros
+        per_tick = self.sensor.per_tick
+        if self._law == LAW_GIVEN:
+            ll, zeros, qd = self.ll, self.zeros, self._qd
+            for j in range(self.ticks):
+                volt = ll.voltage(qrefs[j].tolist(), zeros, qd.tolist())
+                self._volt[:] = volt
+                self._run_loop(t + j * self.Ts, qrefs[j:j + 1], between[j:j + 1],
+                               self._angles[j:j + 1], per_tick, j == self.ticks - 1)
+        else:
+            self._run_loop(t, qrefs, between, self._angles, per_tick, True)
+        if per_tick:
+            sensor = self.sensor
+            odometry = sensor.odometry
+            old = self._wheel_angles
+            for j in range(self.ticks):
+                inc = self.zeros
                 if odometry:
-                    new = [float(qpos[i]) for i in qadr]
-                    inc = [a - b for a, b in zip(new, angles, strict=True)]
-                    angles = new
-                sensor.tick(pose, inc)
-                between[j] = pose
-            else:
-                between[j] = self._planar_pose(keep=False)
-        if not per_tick:
-            # The heading is unwrapped once per guidance step, as the guidance reads it: an
-            # unwrap per tick would sum other increments and move its last bits.
-            pose = self._planar_pose()
-        return qd, volt, tau, angles, pose
+                    new = self._angles[j].tolist()
+                    inc = [a - b for a, b in zip(new, old, strict=True)]
+                    old = new
+                p = between[j]
+                sensor.tick((float(p[0]), float(p[1]), float(p[2])), inc)
+            self._wheel_angles = old
 
-    def _planar_pose(self, keep: bool = True) -> tuple[float, float, float]:
-        """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped from the last kept pose;
-        ``keep=False`` leaves the unwrapping where it was."""
-        q = self.d.qpos
-        fq = self.fq
-        yaw = quat_yaw(q[fq + 3:fq + 7])
-        phi = self.phi + wrap_angle(yaw - self.yaw)
-        if keep:
-            self.phi, self.yaw = phi, yaw
-        return (float(q[fq]), float(q[fq + 1]), phi)
+    def _run_loop(self, t: float, qrefs: Array, between: Array, angles: Array,
+                  per_tick: bool, keep: bool) -> None:
+        """One call of :func:`physics_ticks` over the periods of ``qrefs`` from ``t``; its
+        failures as errors."""
+        d = self.d
+        status = self._loop(
+            self._step, self.m._address, d._address, self._law, qrefs, d.qvel, d.qpos,
+            d.qfrc_applied, d.sensordata, self.mm.wheel_dofs, self.mm.wheel_qpos, self.fq,
+            self.substeps, self._pid, self._pid_state, self._has_d, *self._ct, self._scratch,
+            self._motor_c, self.motor.quasi_static, self._current, self.mm.contact_sensors,
+            self.mm.wheel_mu, self._acc, self._qd, self._volt, self._u, self._tau, between,
+            angles, self._heading, per_tick, keep)
+        Ts = self.Ts
+        if status > 0:
+            check_voltage(self._volt, self.ll, t + (status - 1) * Ts)
+        if status < 0:
+            raise SimulationError(
+                f"mujoco plant: at t = {t + (-status - 1) * Ts:.4g} s a wheel has more contacts "
+                f"than its contact sensor reports ({self.mm.source} model); give its geoms "
+                "simpler shapes")
+        warning = d.warning
+        if any(warning[w].number for w in self._bad):
+            raise SimulationError(
+                f"mujoco plant: MuJoCo found the state or the accelerations non-finite between "
+                f"t = {t:.4g} s and {t + qrefs.shape[0] * Ts:.4g} s (an unstable simulation, "
+                "which MuJoCo answers by resetting its state): lower [contact] timestep or "
+                "soften the contact (time_constant)")
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
         meta, signals = self.record("mujoco", self.rigid.motor_model, SLIPPING_RATIO,

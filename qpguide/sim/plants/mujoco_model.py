@@ -35,6 +35,16 @@ force as normal, tangent, tangent, which holds for elliptic friction cones
 with ``condim >= 3``: a model with another cone, or wheel geoms of a lower
 ``condim``, is refused.
 
+Contact forces: the compiled model carries one MuJoCo contact sensor per
+wheel (the wheel body's subtree against anything, every contact reported:
+force in the contact frame, normal, first tangent), so that the plant's
+compiled loop reads every physics step's wheel contacts from ``sensordata``
+(:attr:`MujocoModel.contact_sensors`). A wheel's contacts against the
+robot's surroundings must share one friction coefficient (MuJoCo's mix of the
+two geoms': the larger, or the geom of higher ``priority``, or an explicit
+``<pair>``'s); a user's model whose wheel geoms meet the surroundings with
+several is refused.
+
 MuJoCo's warnings (an unstable state, which it answers by resetting the
 simulation) go to :func:`mujoco_warnings` wherever this package steps or
 evaluates a model, never to ``MUJOCO_LOG.TXT`` in the working directory.
@@ -58,8 +68,10 @@ from qpguide.errors import ModelError
 from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.model import Robot
+from qpguide.util.jit import kernel
 
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
+           "physics_step_function", "CONTACT_SLOT",
            "ROLLER_MASS_FRACTION", "SETTLE_TIME", "MAX_SETTLE_STEPS", "wheel_mass", "quat_yaw",
            "yaw_quat",
            "quat_mul"]
@@ -261,6 +273,12 @@ class MujocoModel:
         ``qpos`` of the robot at rest on its rollers at the origin, heading 0.
     mu : float
         Friction coefficient of the wheel-floor contacts (the larger of the pair).
+    contact_sensors : (N, 2) int array
+        Per wheel, the ``sensordata`` address of its contact sensor and the
+        contacts it reports (:data:`CONTACT_SLOT` values each: force in the
+        contact frame, normal, first tangent; zeros past the last contact).
+    wheel_mu : (N,) array
+        Friction coefficient of each wheel's contacts.
     """
 
     model: Any
@@ -275,6 +293,8 @@ class MujocoModel:
     rollers: tuple[RollerGeometry, ...]
     settled: Array
     mu: float
+    contact_sensors: NDArray[np.int64]
+    wheel_mu: Array
 
     @property
     def n_wheels(self) -> int:
@@ -308,6 +328,49 @@ def _mujoco() -> Any:
     except ImportError:
         raise ModelError("plant='mujoco' needs MuJoCo: pip install mujoco") from None
     return mujoco
+
+
+_STEP: list[Any] = []
+
+
+def physics_step_function() -> Any:
+    """MuJoCo's ``mj_step(const mjModel*, mjData*)`` as a ctypes function, for compiled code.
+
+    From the MuJoCo library the Python bindings run on (the one in the
+    ``mujoco`` package); checked to be that very library (a warning handler
+    the bindings set is seen through it), so that a compiled loop and the
+    bindings share MuJoCo's state. Looked up once per process.
+
+    Raises
+    ------
+    ModelError
+        The library is not found, or is another copy than the bindings'.
+    """
+    if _STEP:
+        return _STEP[0]
+    import ctypes
+    import glob
+    import os
+
+    mj = _mujoco()
+    where = os.path.dirname(mj.__file__)
+    found = sorted(p for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll")
+                   for p in glob.glob(os.path.join(where, pattern)))
+    if not found:
+        raise ModelError(f"plant='mujoco': no MuJoCo library in {where}; reinstall mujoco")
+    lib = ctypes.CDLL(found[0])
+    handler = ctypes.c_void_p.in_dll(lib, "mju_user_warning")
+    outside = handler.value
+    with mujoco_warnings():
+        inside = handler.value
+    if not inside or inside == outside:
+        raise ModelError(f"plant='mujoco': {found[0]} is not the MuJoCo library the Python "
+                         "bindings run on; reinstall mujoco")
+    fn = lib.mj_step
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    fn.restype = None
+    _STEP.append(fn)
+    return fn
 
 
 def _integrator(code: int) -> str:
@@ -425,9 +488,10 @@ def _settle(model: Any, free_qpos: int, free_dof: int, where: str) -> Array:
     return q
 
 
+@kernel
 def quat_yaw(q: Any) -> float:
     """Heading [rad] of the quaternion ``q = (w, x, y, z)``: the yaw of its z-y-x Euler angles."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
@@ -446,6 +510,10 @@ def quat_mul(a: Array, b: Array) -> Array:
 
 _CACHE: dict[tuple[Any, ...], tuple[Robot, MujocoModel]] = {}
 _CACHE_SIZE = 16
+
+CONTACT_SLOT = 9
+"""Values per contact a wheel's contact sensor reports: force (normal, tangent, tangent),
+normal, first tangent."""
 
 _FIX_CONE = ('use <option cone="elliptic"/> and condim="3" (or more) on the wheels\' '
              'roller geoms')
@@ -546,6 +614,10 @@ def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
     dofs, qpos, free_qpos, free_dof, chassis, geom_wheel = _locate(model, robot, contact, where)
     if contact.mjcf is not None:
         _check_user_condim(model, geom_wheel, contact.mjcf, where)
+    wheel_mu = _wheel_friction(model, geom_wheel, chassis, where)
+    spec = (_mujoco().MjSpec.from_file(str(contact.mjcf)) if contact.mjcf is not None
+            else _mujoco().MjSpec.from_string(xml))
+    model, sensors = _with_contact_sensors(spec, model, dofs, geom_wheel, where)
     settled = _settle(model, free_qpos, free_dof, where)
     wheel_geoms = np.flatnonzero(geom_wheel >= 0)
     floor = [g for g in range(model.ngeom) if geom_wheel[g] < 0]
@@ -554,4 +626,93 @@ def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
     return MujocoModel(model=model, xml=xml, source=source, wheel_dofs=dofs, wheel_qpos=qpos,
                        free_qpos=free_qpos, free_dof=free_dof, chassis_body=chassis,
                        geom_wheel=geom_wheel, rollers=rollers, settled=settled,
-                       mu=max(mu_w, mu_f))
+                       mu=max(mu_w, mu_f), contact_sensors=sensors, wheel_mu=wheel_mu)
+
+
+def _wheel_friction(model: Any, geom_wheel: NDArray[np.int64], chassis: int,
+                    where: str) -> Array:
+    """The one friction coefficient of each wheel's contacts with the robot's surroundings.
+
+    MuJoCo's mix for a geom pair: the friction of the geom of higher
+    ``priority``, the larger of the two at equal priority; an explicit
+    ``<pair>`` sets its own. The candidates are the pairs whose
+    ``contype``/``conaffinity`` let them collide, with every geom outside the
+    robot (the chassis body's subtree).
+
+    Raises
+    ------
+    ModelError
+        A wheel meets the surroundings with more than one coefficient.
+    """
+    robot_geoms = set(_subtree_geoms(model, chassis))
+    others = [o for o in range(model.ngeom) if o not in robot_geoms]
+    fr = model.geom_friction[:, 0]
+    prio = model.geom_priority
+    ct, ca = model.geom_contype, model.geom_conaffinity
+    n = int(geom_wheel.max()) + 1
+    found: list[set[float]] = [set() for _ in range(n)]
+    for g in np.flatnonzero(geom_wheel >= 0).tolist():
+        for o in others:
+            if not (int(ct[g]) & int(ca[o]) or int(ct[o]) & int(ca[g])):
+                continue
+            mix = (fr[g] if prio[g] > prio[o] else fr[o] if prio[o] > prio[g]
+                   else max(fr[g], fr[o]))
+            found[int(geom_wheel[g])].add(float(mix))
+    for p in range(model.npair):
+        g1, g2 = int(model.pair_geom1[p]), int(model.pair_geom2[p])
+        for g, o in ((g1, g2), (g2, g1)):
+            if geom_wheel[g] >= 0 and geom_wheel[o] < 0:
+                found[int(geom_wheel[g])].add(float(model.pair_friction[p][0]))
+    out = np.empty(n)
+    for h, values in enumerate(found):
+        if len(values) > 1:
+            raise ModelError(f"{where}: field 'contact.mjcf': wheel {h}'s geoms meet the floor "
+                             f"and the robot's surroundings with the friction coefficients "
+                             f"{sorted(values)}; the plant's traction ratio needs one per "
+                             "wheel: give the wheel's geoms (or their pairs) one friction")
+        out[h] = values.pop() if values else float(fr[geom_wheel == h].max())
+    return out
+
+
+def _with_contact_sensors(spec: Any, model: Any, dofs: NDArray[np.int64],
+                          geom_wheel: NDArray[np.int64], where: str
+                          ) -> tuple[Any, NDArray[np.int64]]:
+    """``model`` compiled again from ``spec`` with one contact sensor per wheel (module docstring).
+
+    Each reports up to four contacts per geom of its wheel, and one more: the
+    plant refuses a step that fills that last one (it may have dropped some).
+    Sensors do not change the physics. Returns the model and, per wheel, the
+    sensor's ``sensordata`` address and its contact count.
+    """
+    mj = _mujoco()
+    F = mj.mjtConDataField
+    data = (1 << int(F.mjCONDATA_FORCE)) | (1 << int(F.mjCONDATA_NORMAL)) | (
+        1 << int(F.mjCONDATA_TANGENT))
+    slots = []
+    for h, dof in enumerate(dofs.tolist()):
+        body = spec.bodies[int(model.dof_bodyid[dof])]
+        if not body.name:
+            body.name = f"qpguide_wheel{h}"
+        count = 4 * int(np.count_nonzero(geom_wheel == h)) + 1
+        sensor = spec.add_sensor()
+        sensor.name = f"qpguide_wheel{h}_contacts"
+        sensor.type = mj.mjtSensor.mjSENS_CONTACT
+        sensor.objtype = mj.mjtObj.mjOBJ_XBODY  # the body's subtree
+        sensor.objname = body.name
+        sensor.intprm[0] = data
+        sensor.intprm[1] = 0  # no reduction: every contact, in MuJoCo's order
+        sensor.intprm[2] = count
+        slots.append(count)
+    try:
+        compiled = spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"{where}: MuJoCo refused the model with its contact sensors: "
+                         f"{exc}") from None
+    first = model.nsensor
+    adr = [int(compiled.sensor_adr[first + h]) for h in range(len(slots))]
+    for h, n in enumerate(slots):
+        if int(compiled.sensor_dim[first + h]) != CONTACT_SLOT * n:
+            raise ModelError(f"{where}: MuJoCo {mj.__version__} lays out contact sensors "
+                             f"otherwise than the plant reads them (wheel {h}: "
+                             f"{int(compiled.sensor_dim[first + h])} values)")
+    return compiled, np.array([[a, n] for a, n in zip(adr, slots, strict=True)], dtype=np.int64)
