@@ -20,7 +20,7 @@ from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.loader import parse_robot
 from qpguide.schema import read_toml
-from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
+from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO, step_record, work_views
 from qpguide.sim.plants.mujoco_model import build_model
 from tests.factories import MODELS, PAPER_POSE0, paper_reference, volksbot, youbot
 
@@ -336,11 +336,16 @@ def test_a_lifted_wheel_is_judged_by_its_mean_normal_force() -> None:
     run = make_plant("mujoco", volksbot()).start((0.0, 0.0, 0.0), 0.01, 1)
     steps = 10
     # Wheel 0: 0.5 nN on average (lifted); wheel 1: 10 nN at mu = 0.05 (in contact).
-    run._acc_n = [5e-10 * steps, 1e-8 * steps, 10.0 * steps]
-    run._acc_l = [0.6 * 5e-10 * steps, 0.05 * 1e-8 * steps, 0.6 * 10.0 * steps]
-    run._acc_t = [[1e-10, 0.0, 0.0], [1e-10, 0.0, 0.0], [1.0, 0.0, 0.0]]
-    normal, ratio = run._step_contacts(steps)
+    # Per wheel: normal impulse, mu times it, tangential impulse vector (x, y, z).
+    acc = work_views(run._work, 3)[8]
+    acc[:] = [[5e-10 * steps, 0.6 * 5e-10 * steps, 1e-10, 0.0, 0.0],
+              [1e-8 * steps, 0.05 * 1e-8 * steps, 1e-10, 0.0, 0.0],
+              [10.0 * steps, 0.6 * 10.0 * steps, 1.0, 0.0, 0.0]]
+    out = np.zeros(6 * 3 + 5)
+    step_record(run._work, run.d.qvel, run.d.qpos, run.fq, run.mm.free_dof, steps, out)
+    ratio, normal = out[9:12], out[12:15]
     np.testing.assert_allclose(normal, [5e-10, 1e-8, 10.0])
+    assert not acc.any()  # the sums start again
     assert math.isinf(ratio[0])
     assert ratio[1] == pytest.approx(1e-10 / (0.05 * 1e-8 * steps))
     assert ratio[2] == pytest.approx(1.0 / (6.0 * steps))

@@ -1,13 +1,26 @@
-"""Simulation speed of the contact-physics plant (MuJoCo): wall seconds per simulated second.
+"""Simulation speed of the contact-physics plant (MuJoCo), and its loop against MuJoCo alone.
 
 The paper scenario (circle, sigma law, position priority) with 100 Hz guidance
 and each low-level loop at 1 kHz, physics at 1 ms, on the Volksbot (3 wheels)
 and the youBot (4 mecanum wheels), 12 rollers per wheel and 24 for the
 Volksbot; the target is at least 15x faster than real time for the Volksbot
-at 12 rollers. Beside it, the real-time factor of MuJoCo's ``mj_step`` alone
-(the robot at rest on the floor, nothing else computed): the ceiling the
-Python loop around it (low-level law, motors, contact impulses) is measured
-against.
+at 12 rollers (``simulate``, guidance law included).
+
+Beside it, the plant's own loop against the ceiling it runs under, in CPU
+time (:func:`time.process_time`, so that the ratio holds on a loaded
+machine), the two measured in turn, repetition by repetition:
+
+- **plant**: the plant alone (no guidance law), replaying the wheel-speed
+  commands of one ``simulate`` run: ``measured_pose`` and ``advance`` per
+  guidance step, everything the plant does (low-level law, motors, MuJoCo,
+  contact impulses, signals);
+- **mj_step**: a plain Python loop of ``mj_step`` on the same compiled model
+  (contact sensors included), from the same start, with the same forces: the
+  wheel torques that run applied, held over each guidance step.
+
+``plant / mj_step`` is the plain loop's CPU time over the plant's: 1 is a
+plant that costs nothing beyond MuJoCo's steps; the target is at least
+:data:`LOOP_TARGET`.
 """
 
 from __future__ import annotations
@@ -15,14 +28,16 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
 from qpguide.sim.plants.mujoco_ import MujocoPlant
-from qpguide.sim.plants.mujoco_model import MujocoModel, build_model, mujoco_warnings
+from qpguide.sim.plants.mujoco_model import build_model, mujoco_warnings
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
@@ -30,48 +45,78 @@ MODELS = Path(__file__).resolve().parents[2] / "models"
 TARGET = 15.0
 """Required speed-up over real time (Volksbot, 12 rollers, 1 ms physics)."""
 
+LOOP_TARGET = 0.8
+"""Required speed of the plant's loop as a fraction of a plain ``mj_step`` loop."""
 
-def _physics_alone(mm: MujocoModel, reps: int) -> float:
-    """Real-time factor of ``mj_step`` alone: the robot at rest on the floor."""
+POSE0 = (-1.0, -1.0, math.pi / 2)
+
+
+def _plant_alone(plant: MujocoPlant, commands: NDArray[np.float64], dt: float) -> float:
+    """CPU seconds of the plant replaying ``commands`` (one row per guidance step)."""
+    K = commands.shape[0]
+    t0 = time.process_time()
+    run = plant.start(POSE0, dt, K)
+    for k in range(K):
+        run.measured_pose()
+        run.advance(k, commands[k])
+    run.finish()
+    return time.process_time() - t0
+
+
+def _mj_step_alone(plant: MujocoPlant, torques: NDArray[np.float64], steps: int,
+                   dt: float) -> float:
+    """CPU seconds of plain ``mj_step`` on the plant's model: ``torques`` (one row per
+    guidance step) held over ``steps`` physics steps each, from the plant's start."""
     import mujoco
 
-    m = mm.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = mm.settled
-    steps = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(500):
-            mujoco.mj_step(m, d)
-        steps.append((time.perf_counter() - t0) / 500)
-    return float(m.opt.timestep) / float(np.median(steps))
+    run: Any = plant.start(POSE0, dt, 1)  # the same model and initial state
+    m, d = run.m, run.d
+    dofs = plant.model.wheel_dofs
+    step = mujoco.mj_step
+    qfrc = d.qfrc_applied
+    t0 = time.process_time()
+    with mujoco_warnings():
+        for tau in torques:
+            qfrc[dofs] = tau
+            for _ in range(steps):
+                step(m, d)
+    return time.process_time() - t0
 
 
 def run(quick: bool) -> str:
     duration = 3.0 if quick else 10.0
     reps = 3 if quick else 5
+    dt = 0.01
     ref = circle(radius=1.0, speed=0.2, heading=0.0)
-    pose0 = (-1.0, -1.0, math.pi / 2)
     rows = []
     for name, rollers in (("volksbot", 12), ("volksbot", 24), ("youbot", 12)):
         robot = load_robot(MODELS / f"{name}.toml", overrides={"contact.rollers": rollers})
-        mm = build_model(robot)  # built once: the plants of this robot get it from the cache
-        with mujoco_warnings():  # not into MUJOCO_LOG.TXT in the working directory
-            physics = _physics_alone(mm, reps)
+        build_model(robot)  # built once: the plants of this robot get it from the cache
         for lowlevel in ("pid", "computed_torque"):
             plant = MujocoPlant(robot, lowlevel)
             c = make_controller("sigma", robot, priority="position")
-            simulate(robot, c, ref, pose0, 0.1, 0.01, plant=plant)  # PID design, caches
+            simulate(robot, c, ref, POSE0, 0.1, dt, plant=plant)  # PID design, compiles
             walls = []
             for _ in range(reps):
                 t0 = time.perf_counter()
-                simulate(robot, c, ref, pose0, duration, 0.01, plant=plant)
+                res = simulate(robot, c, ref, POSE0, duration, dt, plant=plant)
                 walls.append(time.perf_counter() - t0)
-            per = np.median(walls) / duration
+            per = float(np.median(walls)) / duration
+            steps = plant.timing(dt).ticks * plant.substeps(plant.timing(dt).period)
+            commands = np.asarray(res.qdot_cmd)
+            torques = np.asarray(res.signals["torque"])
+            ours, plain = [], []
+            for _ in range(reps):  # interleaved: the machine's load hits both alike
+                ours.append(_plant_alone(plant, commands, dt))
+                plain.append(_mj_step_alone(plant, torques, steps, dt))
+            ratio = float(np.median(plain)) / float(np.median(ours))
             target = TARGET if (name, rollers) == ("volksbot", 12) else None
             rows.append([f"{name}, {rollers} rollers, {lowlevel}", f"{per:.4f}", f"{1 / per:.1f}x",
-                         f"{physics:.1f}x",
-                         "-" if target is None else ("yes" if 1 / per >= target else "NO")])
+                         "-" if target is None else ("yes" if 1 / per >= target else "NO"),
+                         f"{float(np.median(ours)) / duration:.4f}",
+                         f"{float(np.median(plain)) / duration:.4f}", f"{ratio:.2f}",
+                         "yes" if ratio >= LOOP_TARGET else "NO"])
     return format_table(
         [f"mujoco plant, sigma, guidance 100 Hz, low level 1 kHz, physics 1 ms, {duration:g} s",
-         "wall s / sim s", "real time", "mj_step alone", f">= {TARGET:g}x"], rows)
+         "wall s / sim s", "real time", f">= {TARGET:g}x", "plant CPU s / sim s",
+         "mj_step CPU s / sim s", "plant / mj_step", f">= {LOOP_TARGET:g}"], rows)

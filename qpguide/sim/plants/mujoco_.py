@@ -98,6 +98,64 @@ LAW_GIVEN, LAW_PID, LAW_COMPUTED_TORQUE = 0, 1, 2
 period per call), the PID law or the computed-torque law (compiled)."""
 
 
+STOP_NONE, STOP_VOLTAGE, STOP_CONTACTS, STOP_UNSTABLE = 0, 1, 2, 3
+"""Why :func:`physics_ticks` returned."""
+
+
+def work_size(n: int) -> int:
+    """Floats of the work buffer of :func:`work_views` for ``n`` wheels."""
+    return n * (8 + 3 + n + n + 3 + 5 + 7 + 3 + 5 + 7 + 2) + 4
+
+
+@kernel
+def work_views(work: Array, n: int) -> tuple[Array, ...]:
+    """The arrays of a run in one buffer of :func:`work_size` floats (one argument for the
+    compiled loop instead of twenty).
+
+    ``P`` (n, 8), the PID constants (:data:`~qpguide.lowlevel.pid.PID_COLUMNS`);
+    ``pid_state`` (3, n), its integrators, filtered derivatives and last
+    measurements; ``I``, ``C1`` (n, n), ``ct_rows`` (n, 3), ``M`` (n, 5), the
+    computed-torque constants (:meth:`~qpguide.lowlevel.computed_torque.ComputedTorque.constants`);
+    ``C`` (n, 7), the motors' (:data:`~qpguide.robot.motor.MOTOR_COLUMNS`);
+    ``J`` (n, 3); ``acc`` (n, 5), the step's contact impulse sums
+    (:func:`accumulate_contacts`); then per wheel (n each) ``current``,
+    ``qd``, ``volt``, ``u`` (applied), ``tau``, ``wheel_mu``, ``rc`` (``rho cos
+    gamma``); ``scratch`` (2 n); ``heading`` (yaw, phi of the last kept pose)
+    and ``wc``, ``kd`` (4 together).
+    """
+    o = 0
+    P = work[o:o + 8 * n].reshape((n, 8))
+    o += 8 * n
+    pid_state = work[o:o + 3 * n].reshape((3, n))
+    o += 3 * n
+    I = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    C1 = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    ct_rows = work[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    M = work[o:o + 5 * n].reshape((n, 5))
+    o += 5 * n
+    C = work[o:o + 7 * n].reshape((n, 7))
+    o += 7 * n
+    J = work[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    acc = work[o:o + 5 * n].reshape((n, 5))
+    o += 5 * n
+    vec = work[o:o + 7 * n].reshape((7, n))
+    o += 7 * n
+    scratch = work[o:o + 2 * n]
+    o += 2 * n
+    tail = work[o:o + 4]
+    return (P, pid_state, I, C1, ct_rows, M, C, J, acc, vec[0], vec[1], vec[2], vec[3],
+            vec[4], vec[5], vec[6], scratch, tail)
+
+
+RECORD_COLUMNS = ("voltage", "current", "torque", "traction_ratio", "normal_force", "slip")
+"""Per guidance step, the plant's row of signals: these, ``n`` values each, then the twist
+(3), ``height`` and ``tilt`` (:func:`step_record`)."""
+
+
 @kernel
 def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: Array) -> bool:
     """Add this physics step's contact forces of each wheel to the step's impulse sums.
@@ -133,74 +191,132 @@ def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: A
 
 
 @kernel
-def physics_ticks(step: Any, m: int, d: int, law: int, qrefs: Array, qvel: Array, qpos: Array,
-                  qfrc: Array, sensordata: Array, dofs: Any, qadr: Any, fq: int, sub: int,
-                  P: Array, pid_state: Array, has_d: bool, I: Array, C1: Array,
-                  ct_rows: Array, M: Array, wc: float, kd: float, scratch: Array,
-                  C: Array, quasi_static: bool, current: Array, sensors: Any,
-                  wheel_mu: Array, acc: Array, qd: Array, volt: Array, u: Array,
-                  tau: Array, between: Array, angles: Array, heading: Array,
-                  per_tick: bool, keep: bool) -> int:
+def step_record(work: Array, qvel: Array, qpos: Array, fq: int, fd: int, steps: int,
+                out: Array) -> None:
+    """The guidance step's signals into ``out`` (:data:`RECORD_COLUMNS`); the impulse sums
+    zeroed.
+
+    Traction: each wheel's mean normal force over the ``steps`` physics steps
+    and its tangential impulse over ``mu`` times its normal impulse (``inf``
+    for a mean normal force at most :data:`_NO_LOAD`: lifted). MuJoCo's convex
+    contact model makes a sliding contact chatter in the normal direction
+    (slip can only start with some normal motion), so single-step forces of a
+    slipping wheel are impulsive; their sums over a guidance step obey
+    Coulomb's law. Twist: the chassis velocity in the yaw frame and the
+    vertical angular velocity; ``slip = rho cos gamma ((J xi)_h - qdot_h)``;
+    the chassis height and tilt.
+    """
+    n = (out.shape[0] - 5) // 6
+    (_, _, _, _, _, _, _, J, acc, current, qd, volt, _, tau, _, rc, _,
+     tail) = work_views(work, n)
+    yaw = tail[0]
+    c, s = math.cos(yaw), math.sin(yaw)
+    w_, x_, y_, z_ = qpos[fq + 3], qpos[fq + 4], qpos[fq + 5], qpos[fq + 6]
+    r0, r1 = 2.0 * (x_ * z_ - w_ * y_), 2.0 * (y_ * z_ + w_ * x_)
+    r2 = 1.0 - 2.0 * (x_ * x_ + y_ * y_)
+    w = r0 * qvel[fd + 3] + r1 * qvel[fd + 4] + r2 * qvel[fd + 5]
+    vx = c * qvel[fd] + s * qvel[fd + 1]
+    vy = -s * qvel[fd] + c * qvel[fd + 1]
+    for h in range(n):
+        normal = acc[h, 0] / steps
+        tang = math.sqrt(acc[h, 2] * acc[h, 2] + acc[h, 3] * acc[h, 3] + acc[h, 4] * acc[h, 4])
+        out[h] = volt[h]
+        out[n + h] = current[h]
+        out[2 * n + h] = tau[h]
+        out[3 * n + h] = tang / acc[h, 1] if normal > _NO_LOAD else math.inf
+        out[4 * n + h] = normal
+        out[5 * n + h] = rc[h] * (J[h, 0] * vx + J[h, 1] * vy + J[h, 2] * w - qd[h])
+        for i in range(5):
+            acc[h, i] = 0.0
+    out[6 * n] = vx
+    out[6 * n + 1] = vy
+    out[6 * n + 2] = w
+    out[6 * n + 3] = qpos[fq + 2]
+    out[6 * n + 4] = math.acos(max(-1.0, min(1.0, r2)))
+
+
+@kernel
+def physics_ticks(step: Any, m: int, d: int, law: int, has_d: bool, quasi_static: bool,
+                  qrefs: Array, qvel: Array, qpos: Array, qfrc: Array, sensordata: Array,
+                  work: Array, index: Any, sensors: Any, warnings: Any, between: Array,
+                  angles: Array, per_tick: bool, keep: bool, steps: int, record_steps: int,
+                  out: Array) -> tuple[int, int]:
     """Low-level periods of a guidance step: law, motors and MuJoCo steps, compiled.
 
     Per period ``j`` (a row of ``qrefs``, the wheel-speed set-points): the
     voltages ``volt`` from the law (``law``: :data:`LAW_PID`,
     :data:`LAW_COMPUTED_TORQUE`, or :data:`LAW_GIVEN`: ``volt`` as given, one
-    period); then ``sub`` physics steps, each with the motor torques
+    period); then ``steps`` physics steps, each with the motor torques
     (:func:`~qpguide.robot.motor.drive_torque` on the wheel speeds at its
     start) as ``qfrc_applied`` on the wheel hinges, MuJoCo's ``mj_step``
     (``step``, called on the model and data addresses ``m`` and ``d``) and
     :func:`accumulate_contacts`. After the period: the wheel speeds ``qd``, the
     wheel angles ``angles[j]`` and the planar pose ``between[j]``, its
-    heading unwrapped from ``heading = (yaw, phi)`` of the last kept pose:
-    kept every period with ``per_tick``, else only after the last row with
-    ``keep`` (the guidance step's end, where the guidance reads it; an unwrap
-    per period would sum other increments and move its last bits).
-    ``pid_state`` rows: the integrators, the filtered derivatives and the
-    last measurements.
+    heading unwrapped from ``(yaw, phi)`` of the last kept pose: kept every
+    period with ``per_tick``, else only after the last row with ``keep`` (the
+    guidance step's end, where the guidance reads it; an unwrap per period
+    would sum other increments and move its last bits). With ``keep``, the
+    step's signals into ``out`` (:func:`step_record`, over ``record_steps``
+    physics steps).
 
-    Returns 0, ``1 + j`` when the voltages of period ``j`` are not finite
-    (``volt`` holds them), or ``-(1 + j)`` when a contact sensor was full in
-    period ``j``.
+    ``work``: :func:`work_views`; ``index``: the wheel hinges' velocity and
+    position addresses, the free joint's (``2 n + 2`` ints), then the
+    MuJoCo warnings that mean an unstable state; ``sensors``:
+    :attr:`.MujocoModel.contact_sensors`; ``warnings``: MuJoCo's warning
+    counts (``data.warning.number``).
+
+    Returns ``(STOP_NONE, rows)``, or where it stopped: ``(STOP_VOLTAGE, j)``
+    (the voltages of period ``j`` are not finite; ``volt`` holds them),
+    ``(STOP_CONTACTS, j)`` (a contact sensor was full) or ``(STOP_UNSTABLE,
+    j)`` (MuJoCo warned of a bad state, which it answers by resetting it).
     """
-    n = qd.shape[0]
+    n = sensors.shape[0]
+    (P, pid_state, I, C1, ct_rows, M, C, _, acc, current, qd, volt, u, tau, wheel_mu, _,
+     scratch, tail) = work_views(work, n)
+    fq, fd = index[2 * n], index[2 * n + 1]
     zeros = scratch[n:]
-    yaw0, phi0 = heading[0], heading[1]
-    for j in range(qrefs.shape[0]):
+    yaw0, phi0 = tail[0], tail[1]
+    rows = qrefs.shape[0]
+    for j in range(rows):
         qref = qrefs[j]
         if law == 1:
             pid_voltage(qref, qd, pid_state[2], pid_state[0], pid_state[1], P, has_d, volt)
         elif law == 2:
-            computed_torque_voltage(qref, zeros, qd, I, C1, ct_rows, M, wc, kd,
+            computed_torque_voltage(qref, zeros, qd, I, C1, ct_rows, M, tail[2], tail[3],
                                     scratch[:n], volt)
         total = 0.0
         for h in range(n):
             total += volt[h]
         if not math.isfinite(total):  # one float test per period; sums may overflow
-            return 1 + j
+            return STOP_VOLTAGE, j
         drive_applied(volt, C, u)
-        for s_ in range(sub):
+        for s_ in range(steps):
             if s_:
                 for h in range(n):
-                    qd[h] = qvel[dofs[h]]
+                    qd[h] = qvel[index[h]]
             drive_torque(u, qd, current, C, quasi_static, tau)
             for h in range(n):
-                qfrc[dofs[h]] = tau[h]
+                qfrc[index[h]] = tau[h]
             step(m, d)
             if not accumulate_contacts(sensordata, sensors, wheel_mu, acc):
-                return -(1 + j)
+                return STOP_CONTACTS, j
+        for w in index[2 * n + 2:]:
+            if warnings[w]:
+                return STOP_UNSTABLE, j
         for h in range(n):
-            qd[h] = qvel[dofs[h]]
-            angles[j, h] = qpos[qadr[h]]
+            qd[h] = qvel[index[h]]
+            angles[j, h] = qpos[index[n + h]]
         yaw = quat_yaw(qpos[fq + 3:fq + 7])
         phi = phi0 + wrap_angle(yaw - yaw0)
         between[j, 0] = qpos[fq]
         between[j, 1] = qpos[fq + 1]
         between[j, 2] = phi
-        if per_tick or (keep and j == qrefs.shape[0] - 1):
+        if per_tick or (keep and j == rows - 1):
             yaw0, phi0 = yaw, phi
-    heading[0], heading[1] = yaw0, phi0
-    return 0
+    tail[0], tail[1] = yaw0, phi0
+    if keep:
+        step_record(work, qvel, qpos, fq, fd, record_steps, out)
+    return STOP_NONE, rows
 
 
 class _MujocoRun(MotorDrivenRun):
@@ -226,76 +342,58 @@ class _MujocoRun(MotorDrivenRun):
         d.qpos[fq + 3:fq + 7] = quat_mul(yaw_quat(pose0[2]), mm.settled[fq + 3:fq + 7])
         with mujoco_warnings():
             mujoco.mj_forward(self.m, d)
-        self.qadr = mm.wheel_qpos.tolist()
-        self.fq, self.fd = fq, mm.free_dof
-        self.J = plant.robot.J
-        self.rc = np.array([w.radius * math.cos(w.gamma) for w in plant.robot.wheels])
+        self.fq = fq
         K = n_steps
-        self.normal = np.empty((K, N))
-        self.slip = np.empty((K, N))
-        self.height = np.empty(K)
-        self.tilt = np.empty(K)
+        # One row of signals per guidance step (RECORD_COLUMNS), written by the compiled loop;
+        # the signal arrays are views of it.
+        self._record = np.zeros((K, 6 * N + 5))
+        rec = self._record
+        (self.voltage, self.current, self.torque, self.ratio, self.normal,
+         self.slip) = (rec[:, i * N:(i + 1) * N] for i in range(6))
+        self.height = rec[:, 6 * N + 3]
+        self.tilt = rec[:, 6 * N + 4]
         W = mujoco.mjtWarning
-        self._bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
+        bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
         self._step = physics_step_function()
         self._loop = compiled(physics_ticks)
         # Exactly these classes: a subclass may have a law of its own.
         self._law = (LAW_PID if type(ll) is PIDServo else
                      LAW_COMPUTED_TORQUE if type(ll) is ComputedTorque else LAW_GIVEN)
-        # The arguments of the compiled loop, made once: views of MuJoCo's arrays (fixed
-        # for the data's life), the laws' and the motors' constants and their state.
-        self._qd = d.qvel[mm.wheel_dofs].copy()
-        self._pid = np.zeros((1, 1))
-        self._pid_state = np.zeros((3, N))
-        self._pid_state[2] = self._qd  # the first period's derivative is zero
+        self._work = np.zeros(work_size(N))
+        (P, pid_state, I_, C1, ct_rows, M, C, J, _, _, qd, _, _, _, wheel_mu, rc, _,
+         tail) = work_views(self._work, N)
+        self._views = work_views(self._work, N)
+        qd[:] = d.qvel[mm.wheel_dofs]
+        pid_state[2] = qd  # the first period's derivative is zero
         self._has_d = False
         if isinstance(ll, PIDServo):
-            self._pid, self._has_d = ll.constants(), ll.has_derivative
-        I_ = C1 = ct_rows = M = np.zeros((1, 1))
-        wc = kd = 1.0
+            P[:] = ll.constants()
+            self._has_d = ll.has_derivative
         if isinstance(ll, ComputedTorque):
-            I_, C1, ct_rows, M, wc = ll.constants()
-            kd = ll.kd
-        self._ct = (I_, C1, ct_rows, M, wc, kd)
-        self._motor_c = self.motor.constants()
-        self._current = np.zeros(N)
-        self._acc = np.zeros((N, 5))
-        self._volt = np.zeros(N)
-        self._u = np.zeros(N)
-        self._tau = np.zeros(N)
-        self._scratch = np.zeros(2 * N)
+            I_[:], C1[:], ct_rows[:], M[:], tail[2] = ll.constants()
+            tail[3] = ll.kd
+        C[:] = self.motor.constants()
+        J[:] = plant.robot.J
+        wheel_mu[:] = mm.wheel_mu
+        rc[:] = [w.radius * math.cos(w.gamma) for w in plant.robot.wheels]
+        tail[0], tail[1] = quat_yaw(d.qpos[fq + 3:fq + 7]), float(pose0[2])
+        self._index = np.concatenate([mm.wheel_dofs, mm.wheel_qpos, [fq, mm.free_dof],
+                                      [int(w) for w in bad]]).astype(np.int64)
         self._angles = np.empty((timing.ticks, N))
-        self._heading = np.array([quat_yaw(d.qpos[fq + 3:fq + 7]), float(pose0[2])])
         self._qrefs = np.empty((timing.ticks, N))
-        self._wheel_angles = [float(d.qpos[j]) for j in self.qadr]
+        # The loop's other arguments, fixed for the run (MuJoCo's arrays are views of the
+        # data's memory, which stays where it is for the data's life).
+        self._fixed = (self.m._address, d._address, self._law, self._has_d,
+                       self.motor.quasi_static)
+        self._arrays = (d.qvel, d.qpos, d.qfrc_applied, d.sensordata, self._work, self._index,
+                        mm.contact_sensors, d.warning.number)
+        self._wheel_angles = d.qpos[mm.wheel_qpos].tolist()
         self.motor.reset()
-
-    # ---------------------------------------------------------------- contacts
-    def _step_contacts(self, steps: int) -> tuple[Array, Array]:
-        """Mean normal force [N] and traction ratio of each wheel over the step; then zero.
-
-        ``steps``: the physics steps the sums (:func:`accumulate_contacts`) ran
-        over. The ratio is the step's tangential impulse over ``mu`` times its
-        normal impulse: MuJoCo's convex contact model makes a sliding contact
-        chatter in the normal direction (slip can only start with some normal
-        motion), so single-step forces of a slipping wheel are impulsive; their
-        sums over a guidance step obey Coulomb's law. ``inf`` for a wheel whose
-        mean normal force over the step is at most :data:`_NO_LOAD` (lifted).
-        """
-        acc = self._acc
-        normal = acc[:, 0] / steps
-        tang = np.sqrt(acc[:, 2] * acc[:, 2] + acc[:, 3] * acc[:, 3] + acc[:, 4] * acc[:, 4])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(normal > _NO_LOAD, tang / acc[:, 1], math.inf)
-        acc.fill(0.0)
-        return normal, ratio
 
     # ------------------------------------------------------------------- run
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
         d = self.d
-        qvel, qpos = d.qvel, d.qpos
-        fq = self.fq
         t = k * self.dt
         # MuJoCo's warnings become this run's error (not MUJOCO_LOG.TXT in the cwd).
         with mujoco_warnings() as heard:
@@ -305,35 +403,17 @@ class _MujocoRun(MotorDrivenRun):
                 if heard:
                     raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
                 raise
-        if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
+        if not math.isfinite(float(np.sum(d.qpos))) or not math.isfinite(float(np.sum(d.qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
         last = self.between[k, -1]
         pose = (float(last[0]), float(last[1]), float(last[2]))
         self.sensor.end_step(pose)
         self.pose = pose
-        yaw = float(self._heading[0])
-        c, s = math.cos(yaw), math.sin(yaw)
-        v = qvel[self.fd:self.fd + 3]
-        quat = qpos[fq + 3:fq + 7]
-        w_, x_, y_, z_ = (float(a) for a in quat)
-        wz_row = (2.0 * (x_ * z_ - w_ * y_), 2.0 * (y_ * z_ + w_ * x_),
-                  1.0 - 2.0 * (x_ * x_ + y_ * y_))
-        om = qvel[self.fd + 3:self.fd + 6]
-        w = float(wz_row[0] * om[0] + wz_row[1] * om[1] + wz_row[2] * om[2])
-        vx, vy = float(c * v[0] + s * v[1]), float(-s * v[0] + c * v[1])
-        self.twist = (vx, vy, w)
-        qdot = self._qd.copy()
-        self.qdot = qdot
-        self.slip[k] = self.rc * (self.J @ np.array(self.twist) - qdot)
-        self.voltage[k] = self._volt
-        self.current[k] = self._current
-        self.torque[k] = self._tau
-        normal, ratio = self._step_contacts(self.ticks * self.substeps)
-        self.ratio[k] = ratio
-        self.normal[k] = normal
-        self.height[k] = float(qpos[fq + 2])
-        self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
+        N = self.N
+        tw = self._record[k, 6 * N:6 * N + 3]
+        self.twist = (float(tw[0]), float(tw[1]), float(tw[2]))
+        self.qdot = self._views[10].copy()
 
     def _physics_ticks(self, k: int, t: float, qdot_cmd: Array) -> None:
         """Guidance step ``k``: its low-level periods through :func:`physics_ticks`.
@@ -350,15 +430,15 @@ class _MujocoRun(MotorDrivenRun):
             qrefs[:] = late
         between = self.between[k]
         per_tick = self.sensor.per_tick
+        out = self._record[k]
         if self._law == LAW_GIVEN:
-            ll, zeros, qd = self.ll, self.zeros, self._qd
+            ll, zeros, qd, volt = self.ll, self.zeros, self._views[10], self._views[11]
             for j in range(self.ticks):
-                volt = ll.voltage(qrefs[j].tolist(), zeros, qd.tolist())
-                self._volt[:] = volt
+                volt[:] = ll.voltage(qrefs[j].tolist(), zeros, qd.tolist())
                 self._run_loop(t + j * self.Ts, qrefs[j:j + 1], between[j:j + 1],
-                               self._angles[j:j + 1], per_tick, j == self.ticks - 1)
+                               self._angles[j:j + 1], per_tick, j == self.ticks - 1, out)
         else:
-            self._run_loop(t, qrefs, between, self._angles, per_tick, True)
+            self._run_loop(t, qrefs, between, self._angles, per_tick, True, out)
         if per_tick:
             sensor = self.sensor
             odometry = sensor.odometry
@@ -374,34 +454,29 @@ class _MujocoRun(MotorDrivenRun):
             self._wheel_angles = old
 
     def _run_loop(self, t: float, qrefs: Array, between: Array, angles: Array,
-                  per_tick: bool, keep: bool) -> None:
+                  per_tick: bool, keep: bool, out: Array) -> None:
         """One call of :func:`physics_ticks` over the periods of ``qrefs`` from ``t``; its
         failures as errors."""
-        d = self.d
-        status = self._loop(
-            self._step, self.m._address, d._address, self._law, qrefs, d.qvel, d.qpos,
-            d.qfrc_applied, d.sensordata, self.mm.wheel_dofs, self.mm.wheel_qpos, self.fq,
-            self.substeps, self._pid, self._pid_state, self._has_d, *self._ct, self._scratch,
-            self._motor_c, self.motor.quasi_static, self._current, self.mm.contact_sensors,
-            self.mm.wheel_mu, self._acc, self._qd, self._volt, self._u, self._tau, between,
-            angles, self._heading, per_tick, keep)
-        Ts = self.Ts
-        if status > 0:
-            check_voltage(self._volt, self.ll, t + (status - 1) * Ts)
-        if status < 0:
+        stop, j = self._loop(self._step, *self._fixed, qrefs, *self._arrays, between, angles,
+                             per_tick, keep, self.substeps, self.ticks * self.substeps, out)
+        at = t + j * self.Ts
+        if stop == STOP_VOLTAGE:
+            check_voltage(self._views[11], self.ll, at)
+        elif stop == STOP_CONTACTS:
             raise SimulationError(
-                f"mujoco plant: at t = {t + (-status - 1) * Ts:.4g} s a wheel has more contacts "
-                f"than its contact sensor reports ({self.mm.source} model); give its geoms "
-                "simpler shapes")
-        warning = d.warning
-        if any(warning[w].number for w in self._bad):
+                f"mujoco plant: at t = {at:.4g} s a wheel has more contacts than its contact "
+                f"sensor reports ({self.mm.source} model); give its geoms simpler shapes")
+        elif stop == STOP_UNSTABLE:
             raise SimulationError(
-                f"mujoco plant: MuJoCo found the state or the accelerations non-finite between "
-                f"t = {t:.4g} s and {t + qrefs.shape[0] * Ts:.4g} s (an unstable simulation, "
-                "which MuJoCo answers by resetting its state): lower [contact] timestep or "
-                "soften the contact (time_constant)")
+                f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
+                f"t = {at + self.Ts:.4g} s (an unstable simulation, which MuJoCo answers "
+                "by resetting its state): lower [contact] timestep or soften the contact "
+                "(time_constant)")
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
+        for name in ("voltage", "current", "torque", "ratio", "normal", "slip", "height",
+                     "tilt"):  # columns of the record: each signal its own array
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)))
         meta, signals = self.record("mujoco", self.rigid.motor_model, SLIPPING_RATIO,
                                     inclusive=True)
         slip = np.abs(self.slip)
