@@ -365,3 +365,125 @@ def test_an_unstable_model_at_rest_writes_no_mujoco_log(tmp_path: Path,
     assert mujoco.get_mju_user_warning() is None  # the handler is MuJoCo's own again
     assert str(error.value).startswith(f"{tmp_path / 'volksbot.toml'}: ")
     assert "[MuJoCo: Nan, Inf or huge value in QACC" in str(error.value)
+
+
+def reference_run(robot: qpguide.Robot, lowlevel: str, commands: Any, dt: float
+                  ) -> dict[str, Any]:
+    """The MuJoCo plant's run written out in Python, another formulation than the plant's.
+
+    Per low-level period the plant's low-level loop (its plain-Python call) on the
+    wheel speeds; per physics step the quasi-static motor of the dynamic plant
+    (:func:`~qpguide.robot.motor.quasi_static_current`, :func:`~qpguide.robot.motor.wheel_torque`,
+    numpy) as ``qfrc_applied``, ``mj_step`` of the bindings, and the wheels' contact forces
+    from ``mj_contactForce`` on ``data.contact`` (not the plant's contact sensors).
+    """
+    from qpguide.robot.motor import quasi_static_current, wheel_torque
+    from qpguide.sim.plants.mujoco_model import quat_yaw
+
+    plant = make_plant("mujoco", robot, lowlevel=lowlevel)
+    run: Any = plant.start(PAPER_POSE0, dt, 1)  # its initial state, model and loop
+    m, d, mm, ll = run.m, run.d, run.mm, run.ll
+    motor = run.rigid.params.motor
+    assert run.motor.quasi_static
+    ll.reset()
+    dofs = mm.wheel_dofs
+    steps = run.ticks * run.substeps
+    qd = d.qvel[dofs].copy()
+    out: dict[str, list[Any]] = {"pose": [], "qdot": [], "voltage": [], "torque": [],
+                                 "normal": [], "ratio": []}
+    force = np.zeros(6)
+    for cmd in commands:
+        acc_n, acc_l, acc_t = np.zeros(3), np.zeros(3), np.zeros((3, 3))
+        for _ in range(run.ticks):
+            volt = np.array(ll.voltage(list(cmd), [0.0] * 3, qd.tolist()))
+            for _ in range(run.substeps):
+                tau = wheel_torque(quasi_static_current(volt, d.qvel[dofs], motor), motor)
+                d.qfrc_applied[dofs] = tau
+                mujoco.mj_step(m, d)
+                for i in range(d.ncon):
+                    g0, g1 = d.contact.geom[i]
+                    h = mm.geom_wheel[g0] if mm.geom_wheel[g0] >= 0 else mm.geom_wheel[g1]
+                    if h < 0:
+                        continue
+                    mujoco.mj_contactForce(m, d, i, force)
+                    frame = d.contact.frame[i].reshape(3, 3)
+                    acc_n[h] += force[0]
+                    acc_l[h] += d.contact.friction[i][0] * force[0]
+                    acc_t[h] += force[1] * frame[1] + force[2] * frame[2]
+            qd = d.qvel[dofs].copy()
+        q = d.qpos[mm.free_qpos:mm.free_qpos + 7]
+        out["pose"].append([q[0], q[1], quat_yaw(q[3:])])
+        out["qdot"].append(qd)
+        out["voltage"].append(volt)
+        out["torque"].append(tau)
+        out["normal"].append(acc_n / steps)
+        out["ratio"].append(np.linalg.norm(acc_t, axis=1) / acc_l)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize("lowlevel", ["pid", "computed_torque"])
+def test_the_compiled_loop_runs_what_a_python_reference_run_does(lowlevel: str) -> None:
+    """The plant's compiled loop (laws, motors, mj_step, contact sensors) against
+    :func:`reference_run` on the same commands: the same trajectory, to rounding."""
+    robot = volksbot()
+    dt, K = 0.01, 40
+    res = simulate(robot, make_controller("sigma", robot, priority="position"),
+                   paper_reference(), PAPER_POSE0, K * dt, dt, plant="mujoco", lowlevel=lowlevel)
+    ref = reference_run(robot, lowlevel, res.qdot_cmd, dt)
+    pose = res.pose[1:].copy()
+    pose[:, 2] = np.angle(np.exp(1j * pose[:, 2]))  # the reference's heading is wrapped
+    np.testing.assert_allclose(pose, ref["pose"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.qdot, ref["qdot"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.signals["voltage"], ref["voltage"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.signals["torque"], ref["torque"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.signals["normal_force"], ref["normal"], rtol=1e-9)
+    np.testing.assert_allclose(res.signals["traction_ratio"], ref["ratio"], rtol=1e-9)
+    assert res.signals["torque"].std() > 0.1 and res.signals["traction_ratio"].max() > 0.5
+
+
+def test_the_stepped_motor_solves_the_motor_equation() -> None:
+    """drive_torque of the inductive motor against RK4 on current_derivative (the dynamic
+    plant's equation): the current after the step and the mean current over it."""
+    from qpguide.robot.motor import MotorDrive, current_derivative, limit_current
+
+    motor = youbot().require_dynamics().motor
+    h = 1e-3
+    drive = MotorDrive(motor, False, h)
+    assert not drive.quasi_static
+    n = motor.resistance.size
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        u = rng.uniform(-0.5, 0.5, n) * motor.supply_voltage
+        qdot = rng.uniform(-5.0, 5.0, n)
+        i0 = rng.uniform(-0.3, 0.3, n) * motor.current_limit
+        drive.current = i0.tolist()
+        tau = np.array(drive.torque(u.tolist(), qdot.tolist()))
+        # RK4 on (i, charge), di/dt from the motor equation, dq/dt = i: the mean current
+        # over the step is q(h) / h.
+        def f(x: Any, u: Any = u, qdot: Any = qdot) -> Any:
+            return np.concatenate([current_derivative(x[:n], u, qdot, motor), x[:n]])
+
+        x, sub = np.concatenate([i0, np.zeros(n)]), 200
+        hs = h / sub
+        for _ in range(sub):
+            k1 = f(x)
+            k2 = f(x + 0.5 * hs * k1)
+            k3 = f(x + 0.5 * hs * k2)
+            k4 = f(x + hs * k3)
+            x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        i, total = x[:n], x[n:] / h
+        np.testing.assert_allclose(drive.current, limit_current(i, motor), rtol=1e-9)
+        np.testing.assert_allclose(tau, motor.torque_gain * limit_current(total, motor),
+                                   rtol=1e-6)
+
+
+def test_a_wheel_that_meets_the_floor_with_two_frictions_is_refused(tmp_path: Path) -> None:
+    """The traction ratio needs one mu per wheel (the contact sensors report no geoms)."""
+    xml = build_model(volksbot()).xml
+    roller = 'contype="0" conaffinity="1" condim="3" friction="0.6 0 0"'
+    assert roller in xml
+    mixed = user_robot(tmp_path, xml.replace(
+        roller, 'contype="0" conaffinity="1" condim="3" friction="0.2 0 0" priority="1"', 1))
+    with pytest.raises(ModelError, match=r"volksbot\.toml: field 'contact\.mjcf': wheel 0's "
+                       r"geoms meet the floor .*\[0\.2, 0\.6\].*one friction"):
+        build_model(mixed)

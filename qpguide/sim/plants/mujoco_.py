@@ -11,6 +11,27 @@ rigid-body, no-slip model (:mod:`qpguide.robot.dynamics`) as its internal
 model, so here it meets a plant it does not know exactly. The PID gains are
 designed on the same rigid-body model.
 
+One compiled loop per guidance step (:func:`physics_ticks`, numba): the
+low-level law of every period (the PID and computed-torque laws are kernels,
+:func:`~qpguide.lowlevel.pid.pid_voltage` and
+:func:`~qpguide.lowlevel.computed_torque.computed_torque_voltage`, which the
+plain-Python :meth:`~qpguide.lowlevel.base.LowLevelController.voltage` of
+the dynamic plant runs too), the motors of every physics step
+(:func:`~qpguide.robot.motor.drive_torque`), MuJoCo's ``mj_step`` (called
+through ctypes on the model and data the bindings hold,
+:func:`.mujoco_model.physics_step_function`), the wheels' contact forces read
+from MuJoCo contact sensors in ``sensordata`` (:func:`accumulate_contacts`),
+MuJoCo's warnings, the poses between guidance instants and, at the step's
+end, its signals (:func:`step_record`). Python runs once per guidance step,
+so the plant costs little more than MuJoCo's own steps (``qpguide bench
+mujoco`` compares it with a plain ``mj_step`` loop on the same model and
+forces, ``docs/performance.md``). A low-level loop of another class (a
+:class:`~qpguide.lowlevel.base.LowLevelController` of your own, or a subclass)
+is called from Python once per period, the rest of the period still
+compiled. The compiled loop computes what the Python formulation computes,
+operation for operation, except the slip's ``J xi``, summed in wheel order
+(``tests/test_mujoco.py`` runs the plant against a Python reference run).
+
 Result (``t_{k+1}`` values, like the dynamic plant): ``pose``, body ``twist``
 (the yaw-frame velocity of ``c`` and the vertical angular velocity) and the
 wheel speeds ``qdot``. ``signals`` per guidance step: ``voltage`` [V],
@@ -72,7 +93,9 @@ from qpguide.sim.plants.mujoco_model import (
 from qpguide.tasks import wrap_angle
 from qpguide.util.jit import compiled, kernel
 
-__all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS"]
+__all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS", "physics_ticks",
+           "accumulate_contacts", "step_record", "work_views", "work_size", "LAW_GIVEN",
+           "LAW_PID", "LAW_COMPUTED_TORQUE", "RECORD_COLUMNS"]
 
 MAX_PHYSICS_STEPS = 20_000
 """Most MuJoCo steps per guidance step (low-level ticks x physics steps per tick).

@@ -708,6 +708,9 @@ def _with_contact_sensors(spec: Any, model: Any, dofs: NDArray[np.int64],
     except ValueError as exc:
         raise ModelError(f"{where}: MuJoCo refused the model with its contact sensors: "
                          f"{exc}") from None
+    # A model that switches its sensors off would read no contact force: the contact
+    # sensors compute from the step's constraint forces and change nothing in the physics.
+    compiled.opt.disableflags &= ~int(mj.mjtDisableBit.mjDSBL_SENSOR)
     first = model.nsensor
     adr = [int(compiled.sensor_adr[first + h]) for h in range(len(slots))]
     for h, n in enumerate(slots):
