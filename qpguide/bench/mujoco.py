@@ -96,12 +96,12 @@ def run(quick: bool) -> str:
             plant = MujocoPlant(robot, lowlevel)
             c = make_controller("sigma", robot, priority="position")
             simulate(robot, c, ref, POSE0, 0.1, dt, plant=plant)  # PID design, compiles
-            walls = []
+            cpu = []
             for _ in range(reps):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 res = simulate(robot, c, ref, POSE0, duration, dt, plant=plant)
-                walls.append(time.perf_counter() - t0)
-            per = float(np.median(walls)) / duration
+                cpu.append(time.process_time() - t0)
+            per = float(np.median(cpu)) / duration
             steps = plant.timing(dt).ticks * plant.substeps(plant.timing(dt).period)
             commands = np.asarray(res.qdot_cmd)
             torques = np.asarray(res.signals["torque"])
@@ -118,5 +118,5 @@ def run(quick: bool) -> str:
                          "yes" if ratio >= LOOP_TARGET else "NO"])
     return format_table(
         [f"mujoco plant, sigma, guidance 100 Hz, low level 1 kHz, physics 1 ms, {duration:g} s",
-         "wall s / sim s", "real time", f">= {TARGET:g}x", "plant CPU s / sim s",
+         "CPU s / sim s", "real time", f">= {TARGET:g}x", "plant CPU s / sim s",
          "mj_step CPU s / sim s", "plant / mj_step", f">= {LOOP_TARGET:g}"], rows)
