@@ -36,8 +36,10 @@ def test_no_module_imports_itself_through_others() -> None:
     assert [c for c in members.values() if len(c) > 1] == []
 
 
-PUBLIC_UNDERSCORE = frozenset({"os._exit"})
-"""Documented public functions whose names start with an underscore."""
+PUBLIC_UNDERSCORE = frozenset({"os._exit", "struct._address"})
+"""Documented public functions whose names start with an underscore, and the MuJoCo
+bindings' address of a C struct (no public name), read in one place
+(``qpguide.sim.plants.mujoco_model.struct_address``)."""
 
 
 def test_no_private_names_are_used_across_modules() -> None:

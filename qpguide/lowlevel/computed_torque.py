@@ -124,7 +124,7 @@ class ComputedTorque(LowLevelController):
         n = self.n_wheels
         out = [0.0] * n
         computed_torque_voltage(qdot_ref, qddot_ref, qdot, self._I, self._C1, self._rows,
-                                self._motor._rows, self._wc, self.kd, [0.0] * n, out)
+                                self._motor.rows, self._wc, self.kd, [0.0] * n, out)
         return out
 
     def describe(self) -> dict[str, Any]:

@@ -187,6 +187,12 @@ class InverseMotor(_WheelMotors):
         """``(N, 5)`` array of the :data:`INVERSE_COLUMNS` per wheel."""
         return np.array(self._rows, dtype=float)
 
+    @property
+    def rows(self) -> list[list[float]]:
+        """The :data:`INVERSE_COLUMNS` per wheel as plain floats (for the kernels run as
+        plain Python)."""
+        return self._rows
+
     def current(self, tau: list[float]) -> list[float]:
         """``tau / (eta G kt)`` within the current limit [A]."""
         out = [0.0] * self.n

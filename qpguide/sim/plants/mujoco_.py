@@ -88,6 +88,7 @@ from qpguide.sim.plants.mujoco_model import (
     physics_step_function,
     quat_mul,
     quat_yaw,
+    struct_address,
     yaw_quat,
 )
 from qpguide.tasks import wrap_angle
@@ -406,7 +407,7 @@ class _MujocoRun(MotorDrivenRun):
         self._qrefs = np.empty((timing.ticks, N))
         # The loop's other arguments, fixed for the run (MuJoCo's arrays are views of the
         # data's memory, which stays where it is for the data's life).
-        self._fixed = (self.m._address, d._address, self._law, self._has_d,
+        self._fixed = (struct_address(self.m), struct_address(d), self._law, self._has_d,
                        self.motor.quasi_static)
         self._arrays = (d.qvel, d.qpos, d.qfrc_applied, d.sensordata, self._work, self._index,
                         mm.contact_sensors, d.warning.number)

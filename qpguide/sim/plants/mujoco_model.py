@@ -71,7 +71,7 @@ from qpguide.robot.model import Robot
 from qpguide.util.jit import kernel
 
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
-           "physics_step_function", "CONTACT_SLOT",
+           "physics_step_function", "struct_address", "CONTACT_SLOT",
            "ROLLER_MASS_FRACTION", "SETTLE_TIME", "MAX_SETTLE_STEPS", "wheel_mass", "quat_yaw",
            "yaw_quat",
            "quat_mul"]
@@ -331,6 +331,15 @@ def _mujoco() -> Any:
 
 
 _STEP: list[Any] = []
+
+
+def struct_address(struct: Any) -> int:
+    """The address of the C struct behind a bindings' ``MjModel`` or ``MjData``.
+
+    The bindings' ``_address`` (no public name; MuJoCo's own binding tests
+    check it), read here only, for :func:`physics_step_function`'s callers.
+    """
+    return int(struct._address)
 
 
 def physics_step_function() -> Any:
