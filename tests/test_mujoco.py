@@ -487,3 +487,33 @@ def test_a_wheel_that_meets_the_floor_with_two_frictions_is_refused(tmp_path: Pa
     with pytest.raises(ModelError, match=r"volksbot\.toml: field 'contact\.mjcf': wheel 0's "
                        r"geoms meet the floor .*\[0\.2, 0\.6\].*one friction"):
         build_model(mixed)
+
+
+def test_a_low_level_loop_of_another_class_runs_from_python_with_the_same_result() -> None:
+    """A subclass of PIDServo (which might have a law of its own) is called from Python
+    every period; not overriding anything, it runs the compiled PID's trajectory exactly."""
+    from qpguide.lowlevel import PIDServo
+
+    class MyServo(PIDServo):
+        calls = 0
+
+        def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
+                    qdot: list[float]) -> list[float]:
+            MyServo.calls += 1
+            return super().voltage(qdot_ref, qddot_ref, qdot)
+
+    robot = volksbot()
+    law = make_controller("sigma", robot, priority="position")
+    compiled = simulate(robot, law, paper_reference(), PAPER_POSE0, 0.3, plant="mujoco",
+                        lowlevel="pid", feedback="odometry")
+    plant = make_plant("mujoco", robot, lowlevel="pid")
+    model = plant.motor_model(1e-3)
+    mine = MyServo(model, 1e-3)
+    assert mine.gains == plant.lowlevel_loop(model, 1e-3).gains
+    python = simulate(robot, law, paper_reference(), PAPER_POSE0, 0.3, plant="mujoco",
+                      lowlevel=mine, feedback="odometry")
+    assert MyServo.calls == 300
+    for name in ("pose", "qdot", "qdot_cmd", "twist"):
+        np.testing.assert_array_equal(getattr(python, name), getattr(compiled, name))
+    for name in ("voltage", "torque", "traction_ratio", "normal_force", "pose_measured"):
+        np.testing.assert_array_equal(python.signals[name], compiled.signals[name])

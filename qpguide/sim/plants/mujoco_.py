@@ -384,9 +384,9 @@ class _MujocoRun(MotorDrivenRun):
         self._law = (LAW_PID if type(ll) is PIDServo else
                      LAW_COMPUTED_TORQUE if type(ll) is ComputedTorque else LAW_GIVEN)
         self._work = np.zeros(work_size(N))
-        (P, pid_state, I_, C1, ct_rows, M, C, J, _, _, qd, _, _, _, wheel_mu, rc, _,
+        (P, pid_state, I_, C1, ct_rows, M, C, J, _, _, qd, volt, _, _, wheel_mu, rc, _,
          tail) = work_views(self._work, N)
-        self._views = work_views(self._work, N)
+        self._qd, self._volt = qd, volt  # the wheel speeds and voltages the loop leaves
         qd[:] = d.qvel[mm.wheel_dofs]
         pid_state[2] = qd  # the first period's derivative is zero
         self._has_d = False
@@ -437,7 +437,7 @@ class _MujocoRun(MotorDrivenRun):
         N = self.N
         tw = self._record[k, 6 * N:6 * N + 3]
         self.twist = (float(tw[0]), float(tw[1]), float(tw[2]))
-        self.qdot = self._views[10].copy()
+        self.qdot = self._qd.copy()
 
     def _physics_ticks(self, k: int, t: float, qdot_cmd: Array) -> None:
         """Guidance step ``k``: its low-level periods through :func:`physics_ticks`.
@@ -456,7 +456,7 @@ class _MujocoRun(MotorDrivenRun):
         per_tick = self.sensor.per_tick
         out = self._record[k]
         if self._law == LAW_GIVEN:
-            ll, zeros, qd, volt = self.ll, self.zeros, self._views[10], self._views[11]
+            ll, zeros, qd, volt = self.ll, self.zeros, self._qd, self._volt
             for j in range(self.ticks):
                 volt[:] = ll.voltage(qrefs[j].tolist(), zeros, qd.tolist())
                 self._run_loop(t + j * self.Ts, qrefs[j:j + 1], between[j:j + 1],
@@ -485,7 +485,7 @@ class _MujocoRun(MotorDrivenRun):
                              per_tick, keep, self.substeps, self.ticks * self.substeps, out)
         at = t + j * self.Ts
         if stop == STOP_VOLTAGE:
-            check_voltage(self._views[11], self.ll, at)
+            check_voltage(self._volt, self.ll, at)
         elif stop == STOP_CONTACTS:
             raise SimulationError(
                 f"mujoco plant: at t = {at:.4g} s a wheel has more contacts than its contact "
