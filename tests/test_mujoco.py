@@ -517,3 +517,21 @@ def test_a_low_level_loop_of_another_class_runs_from_python_with_the_same_result
         np.testing.assert_array_equal(getattr(python, name), getattr(compiled, name))
     for name in ("voltage", "torque", "traction_ratio", "normal_force", "pose_measured"):
         np.testing.assert_array_equal(python.signals[name], compiled.signals[name])
+
+
+def test_a_user_model_with_sensors_of_its_own_runs_as_the_generated_one(tmp_path: Path) -> None:
+    """The plant's contact sensors come after the model's own (found by name)."""
+    xml = build_model(volksbot()).xml
+    assert xml.rstrip().endswith("</mujoco>")
+    own = xml.rstrip().removesuffix("</mujoco>") + (
+        '<sensor><jointpos joint="wheel0"/><touch site="nowhere"/></sensor></mujoco>')
+    own = own.replace('<freejoint name="chassis" />',
+                      '<freejoint name="chassis" /><site name="nowhere" size="0.01" />')
+    robot = user_robot(tmp_path, own)
+    assert build_model(robot).model.nsensor == 2 + 3
+    res = simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0, 0.3,
+                   plant="mujoco")
+    gen = simulate(volksbot(), make_controller("sigma", volksbot()), paper_reference(),
+                   PAPER_POSE0, 0.3, plant="mujoco")
+    np.testing.assert_array_equal(res.pose, gen.pose)
+    np.testing.assert_array_equal(res.signals["traction_ratio"], gen.signals["traction_ratio"])

@@ -720,11 +720,12 @@ def _with_contact_sensors(spec: Any, model: Any, dofs: NDArray[np.int64],
     # A model that switches its sensors off would read no contact force: the contact
     # sensors compute from the step's constraint forces and change nothing in the physics.
     compiled.opt.disableflags &= ~int(mj.mjtDisableBit.mjDSBL_SENSOR)
-    first = model.nsensor
-    adr = [int(compiled.sensor_adr[first + h]) for h in range(len(slots))]
+    ids = [mj.mj_name2id(compiled, mj.mjtObj.mjOBJ_SENSOR, f"qpguide_wheel{h}_contacts")
+           for h in range(len(slots))]
+    adr = [int(compiled.sensor_adr[i]) for i in ids]
     for h, n in enumerate(slots):
-        if int(compiled.sensor_dim[first + h]) != CONTACT_SLOT * n:
+        if int(compiled.sensor_dim[ids[h]]) != CONTACT_SLOT * n:
             raise ModelError(f"{where}: MuJoCo {mj.__version__} lays out contact sensors "
                              f"otherwise than the plant reads them (wheel {h}: "
-                             f"{int(compiled.sensor_dim[first + h])} values)")
+                             f"{int(compiled.sensor_dim[ids[h]])} values)")
     return compiled, np.array([[a, n] for a, n in zip(adr, slots, strict=True)], dtype=np.int64)
