@@ -11,6 +11,27 @@ rigid-body, no-slip model (:mod:`qpguide.robot.dynamics`) as its internal
 model, so here it meets a plant it does not know exactly. The PID gains are
 designed on the same rigid-body model.
 
+One compiled loop per guidance step (:func:`physics_ticks`, numba): the
+low-level law of every period (the PID and computed-torque laws are kernels,
+:func:`~qpguide.lowlevel.pid.pid_voltage` and
+:func:`~qpguide.lowlevel.computed_torque.computed_torque_voltage`, which the
+plain-Python :meth:`~qpguide.lowlevel.base.LowLevelController.voltage` of
+the dynamic plant runs too), the motors of every physics step
+(:func:`~qpguide.robot.motor.drive_torque`), MuJoCo's ``mj_step`` (called
+through ctypes on the model and data the bindings hold,
+:func:`.mujoco_model.physics_step_function`), the wheels' contact forces read
+from MuJoCo contact sensors in ``sensordata`` (:func:`accumulate_contacts`),
+MuJoCo's warnings, the poses between guidance instants and, at the step's
+end, its signals (:func:`step_record`). Python runs once per guidance step,
+so the plant costs little more than MuJoCo's own steps (``qpguide bench
+mujoco`` compares it with a plain ``mj_step`` loop on the same model and
+forces, ``docs/performance.md``). A low-level loop of another class (a
+:class:`~qpguide.lowlevel.base.LowLevelController` of your own, or a subclass)
+is called from Python once per period, the rest of the period still
+compiled. The compiled loop computes what the Python formulation computes,
+operation for operation, except the slip's ``J xi``, summed in wheel order
+(``tests/test_mujoco.py`` runs the plant against a Python reference run).
+
 Result (``t_{k+1}`` values, like the dynamic plant): ``pose``, body ``twist``
 (the yaw-frame velocity of ``c`` and the vertical angular velocity) and the
 wheel speeds ``qdot``. ``signals`` per guidance step: ``voltage`` [V],
@@ -46,11 +67,13 @@ from numpy.typing import NDArray
 
 from qpguide import validate
 from qpguide.errors import OptionError, SimulationError, SizeLimitError
-from qpguide.lowlevel import LowLevelController
+from qpguide.lowlevel import ComputedTorque, LowLevelController, PIDServo
+from qpguide.lowlevel.computed_torque import computed_torque_voltage
+from qpguide.lowlevel.pid import pid_voltage
 from qpguide.robot.contact import friction_coefficient
 from qpguide.robot.dynamics import DynamicModel
 from qpguide.robot.model import Robot
-from qpguide.robot.motor import MotorDrive
+from qpguide.robot.motor import MotorDrive, drive_applied, drive_torque
 from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.plants.motor_driven import (
     LoopTiming,
@@ -62,13 +85,18 @@ from qpguide.sim.plants.mujoco_model import (
     MujocoModel,
     build_model,
     mujoco_warnings,
+    physics_step_function,
     quat_mul,
     quat_yaw,
+    struct_address,
     yaw_quat,
 )
 from qpguide.tasks import wrap_angle
+from qpguide.util.jit import compiled, kernel
 
-__all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS"]
+__all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS", "physics_ticks",
+           "accumulate_contacts", "step_record", "work_views", "work_size", "LAW_GIVEN",
+           "LAW_PID", "LAW_COMPUTED_TORQUE", "RECORD_COLUMNS"]
 
 MAX_PHYSICS_STEPS = 20_000
 """Most MuJoCo steps per guidance step (low-level ticks x physics steps per tick).
@@ -87,6 +115,232 @@ tolerance, so the test allows 0.1 % below it."""
 
 _NO_LOAD = 1e-9
 """A wheel whose normal force is at or below this [N] has lost contact."""
+
+
+LAW_GIVEN, LAW_PID, LAW_COMPUTED_TORQUE = 0, 1, 2
+"""Who makes the voltages in :func:`physics_ticks`: the caller (any low-level loop, one
+period per call), the PID law or the computed-torque law (compiled)."""
+
+
+STOP_NONE, STOP_VOLTAGE, STOP_CONTACTS, STOP_UNSTABLE = 0, 1, 2, 3
+"""Why :func:`physics_ticks` returned."""
+
+
+def work_size(n: int) -> int:
+    """Floats of the work buffer of :func:`work_views` for ``n`` wheels."""
+    return n * (8 + 3 + n + n + 3 + 5 + 7 + 3 + 5 + 7 + 2) + 4
+
+
+@kernel
+def work_views(work: Array, n: int) -> tuple[Array, ...]:
+    """The arrays of a run in one buffer of :func:`work_size` floats (one argument for the
+    compiled loop instead of twenty).
+
+    ``P`` (n, 8), the PID constants (:data:`~qpguide.lowlevel.pid.PID_COLUMNS`);
+    ``pid_state`` (3, n), its integrators, filtered derivatives and last
+    measurements; ``I``, ``C1`` (n, n), ``ct_rows`` (n, 3), ``M`` (n, 5), the
+    computed-torque constants (:meth:`~qpguide.lowlevel.computed_torque.ComputedTorque.constants`);
+    ``C`` (n, 7), the motors' (:data:`~qpguide.robot.motor.MOTOR_COLUMNS`);
+    ``J`` (n, 3); ``acc`` (n, 5), the step's contact impulse sums
+    (:func:`accumulate_contacts`); then per wheel (n each) ``current``,
+    ``qd``, ``volt``, ``u`` (applied), ``tau``, ``wheel_mu``, ``rc`` (``rho cos
+    gamma``); ``scratch`` (2 n); ``heading`` (yaw, phi of the last kept pose)
+    and ``wc``, ``kd`` (4 together).
+    """
+    o = 0
+    P = work[o:o + 8 * n].reshape((n, 8))
+    o += 8 * n
+    pid_state = work[o:o + 3 * n].reshape((3, n))
+    o += 3 * n
+    I = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    C1 = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    ct_rows = work[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    M = work[o:o + 5 * n].reshape((n, 5))
+    o += 5 * n
+    C = work[o:o + 7 * n].reshape((n, 7))
+    o += 7 * n
+    J = work[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    acc = work[o:o + 5 * n].reshape((n, 5))
+    o += 5 * n
+    vec = work[o:o + 7 * n].reshape((7, n))
+    o += 7 * n
+    scratch = work[o:o + 2 * n]
+    o += 2 * n
+    tail = work[o:o + 4]
+    return (P, pid_state, I, C1, ct_rows, M, C, J, acc, vec[0], vec[1], vec[2], vec[3],
+            vec[4], vec[5], vec[6], scratch, tail)
+
+
+RECORD_COLUMNS = ("voltage", "current", "torque", "traction_ratio", "normal_force", "slip")
+"""Per guidance step, the plant's row of signals: these, ``n`` values each, then the twist
+(3), ``height`` and ``tilt`` (:func:`step_record`)."""
+
+
+@kernel
+def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: Array) -> bool:
+    """Add this physics step's contact forces of each wheel to the step's impulse sums.
+
+    Per wheel, its contact sensor's contacts (:data:`.mujoco_model.CONTACT_SLOT`
+    values each, a zero normal past the last): into ``acc[h]`` the normal
+    force, ``mu`` times it and the tangential force vector in the world frame
+    ``f1 t1 + f2 t2``, ``t2 = n x t1`` (MuJoCo's frame: elliptic cones,
+    ``condim >= 3``, which :func:`.build_model` ensures). A contact outside the
+    solver (``efc_address < 0``) reports no force. Returns ``False`` when a
+    sensor reported as many contacts as it has room for (it may have dropped
+    some).
+    """
+    for h in range(sensors.shape[0]):
+        adr = sensors[h, 0]
+        count = sensors[h, 1]
+        mu = wheel_mu[h]
+        for c in range(count):
+            b = adr + c * 9
+            nx, ny, nz = sensordata[b + 3], sensordata[b + 4], sensordata[b + 5]
+            if nx == 0.0 and ny == 0.0 and nz == 0.0:
+                break
+            if c == count - 1:
+                return False
+            fn, f1, f2 = sensordata[b], sensordata[b + 1], sensordata[b + 2]
+            ax, ay, az = sensordata[b + 6], sensordata[b + 7], sensordata[b + 8]
+            acc[h, 0] += fn
+            acc[h, 1] += mu * fn
+            acc[h, 2] += f1 * ax + f2 * (ny * az - nz * ay)
+            acc[h, 3] += f1 * ay + f2 * (nz * ax - nx * az)
+            acc[h, 4] += f1 * az + f2 * (nx * ay - ny * ax)
+    return True
+
+
+@kernel
+def step_record(work: Array, qvel: Array, qpos: Array, fq: int, fd: int, steps: int,
+                out: Array) -> None:
+    """The guidance step's signals into ``out`` (:data:`RECORD_COLUMNS`); the impulse sums
+    zeroed.
+
+    Traction: each wheel's mean normal force over the ``steps`` physics steps
+    and its tangential impulse over ``mu`` times its normal impulse (``inf``
+    for a mean normal force at most :data:`_NO_LOAD`: lifted). MuJoCo's convex
+    contact model makes a sliding contact chatter in the normal direction
+    (slip can only start with some normal motion), so single-step forces of a
+    slipping wheel are impulsive; their sums over a guidance step obey
+    Coulomb's law. Twist: the chassis velocity in the yaw frame and the
+    vertical angular velocity; ``slip = rho cos gamma ((J xi)_h - qdot_h)``;
+    the chassis height and tilt.
+    """
+    n = (out.shape[0] - 5) // 6
+    (_, _, _, _, _, _, _, J, acc, current, qd, volt, _, tau, _, rc, _,
+     tail) = work_views(work, n)
+    yaw = tail[0]
+    c, s = math.cos(yaw), math.sin(yaw)
+    w_, x_, y_, z_ = qpos[fq + 3], qpos[fq + 4], qpos[fq + 5], qpos[fq + 6]
+    r0, r1 = 2.0 * (x_ * z_ - w_ * y_), 2.0 * (y_ * z_ + w_ * x_)
+    r2 = 1.0 - 2.0 * (x_ * x_ + y_ * y_)
+    w = r0 * qvel[fd + 3] + r1 * qvel[fd + 4] + r2 * qvel[fd + 5]
+    vx = c * qvel[fd] + s * qvel[fd + 1]
+    vy = -s * qvel[fd] + c * qvel[fd + 1]
+    for h in range(n):
+        normal = acc[h, 0] / steps
+        tang = math.sqrt(acc[h, 2] * acc[h, 2] + acc[h, 3] * acc[h, 3] + acc[h, 4] * acc[h, 4])
+        out[h] = volt[h]
+        out[n + h] = current[h]
+        out[2 * n + h] = tau[h]
+        out[3 * n + h] = tang / acc[h, 1] if normal > _NO_LOAD else math.inf
+        out[4 * n + h] = normal
+        out[5 * n + h] = rc[h] * (J[h, 0] * vx + J[h, 1] * vy + J[h, 2] * w - qd[h])
+        for i in range(5):
+            acc[h, i] = 0.0
+    out[6 * n] = vx
+    out[6 * n + 1] = vy
+    out[6 * n + 2] = w
+    out[6 * n + 3] = qpos[fq + 2]
+    out[6 * n + 4] = math.acos(max(-1.0, min(1.0, r2)))
+
+
+@kernel
+def physics_ticks(step: Any, m: int, d: int, law: int, has_d: bool, quasi_static: bool,
+                  qrefs: Array, qvel: Array, qpos: Array, qfrc: Array, sensordata: Array,
+                  work: Array, index: Any, sensors: Any, warnings: Any, between: Array,
+                  angles: Array, per_tick: bool, keep: bool, steps: int, record_steps: int,
+                  out: Array) -> tuple[int, int]:
+    """Low-level periods of a guidance step: law, motors and MuJoCo steps, compiled.
+
+    Per period ``j`` (a row of ``qrefs``, the wheel-speed set-points): the
+    voltages ``volt`` from the law (``law``: :data:`LAW_PID`,
+    :data:`LAW_COMPUTED_TORQUE`, or :data:`LAW_GIVEN`: ``volt`` as given, one
+    period); then ``steps`` physics steps, each with the motor torques
+    (:func:`~qpguide.robot.motor.drive_torque` on the wheel speeds at its
+    start) as ``qfrc_applied`` on the wheel hinges, MuJoCo's ``mj_step``
+    (``step``, called on the model and data addresses ``m`` and ``d``) and
+    :func:`accumulate_contacts`. After the period: the wheel speeds ``qd``, the
+    wheel angles ``angles[j]`` and the planar pose ``between[j]``, its
+    heading unwrapped from ``(yaw, phi)`` of the last kept pose: kept every
+    period with ``per_tick``, else only after the last row with ``keep`` (the
+    guidance step's end, where the guidance reads it; an unwrap per period
+    would sum other increments and move its last bits). With ``keep``, the
+    step's signals into ``out`` (:func:`step_record`, over ``record_steps``
+    physics steps).
+
+    ``work``: :func:`work_views`; ``index``: the wheel hinges' velocity and
+    position addresses, the free joint's (``2 n + 2`` ints), then the
+    MuJoCo warnings that mean an unstable state; ``sensors``:
+    :attr:`.MujocoModel.contact_sensors`; ``warnings``: MuJoCo's warning
+    counts (``data.warning.number``).
+
+    Returns ``(STOP_NONE, rows)``, or where it stopped: ``(STOP_VOLTAGE, j)``
+    (the voltages of period ``j`` are not finite; ``volt`` holds them),
+    ``(STOP_CONTACTS, j)`` (a contact sensor was full) or ``(STOP_UNSTABLE,
+    j)`` (MuJoCo warned of a bad state, which it answers by resetting it).
+    """
+    n = sensors.shape[0]
+    (P, pid_state, I, C1, ct_rows, M, C, _, acc, current, qd, volt, u, tau, wheel_mu, _,
+     scratch, tail) = work_views(work, n)
+    fq, fd = index[2 * n], index[2 * n + 1]
+    zeros = scratch[n:]
+    yaw0, phi0 = tail[0], tail[1]
+    rows = qrefs.shape[0]
+    for j in range(rows):
+        qref = qrefs[j]
+        if law == 1:
+            pid_voltage(qref, qd, pid_state[2], pid_state[0], pid_state[1], P, has_d, volt)
+        elif law == 2:
+            computed_torque_voltage(qref, zeros, qd, I, C1, ct_rows, M, tail[2], tail[3],
+                                    scratch[:n], volt)
+        total = 0.0
+        for h in range(n):
+            total += volt[h]
+        if not math.isfinite(total):  # one float test per period; sums may overflow
+            return STOP_VOLTAGE, j
+        drive_applied(volt, C, u)
+        for s_ in range(steps):
+            if s_:
+                for h in range(n):
+                    qd[h] = qvel[index[h]]
+            drive_torque(u, qd, current, C, quasi_static, tau)
+            for h in range(n):
+                qfrc[index[h]] = tau[h]
+            step(m, d)
+            if not accumulate_contacts(sensordata, sensors, wheel_mu, acc):
+                return STOP_CONTACTS, j
+        for w in index[2 * n + 2:]:
+            if warnings[w]:
+                return STOP_UNSTABLE, j
+        for h in range(n):
+            qd[h] = qvel[index[h]]
+            angles[j, h] = qpos[index[n + h]]
+        yaw = quat_yaw(qpos[fq + 3:fq + 7])
+        phi = phi0 + wrap_angle(yaw - yaw0)
+        between[j, 0] = qpos[fq]
+        between[j, 1] = qpos[fq + 1]
+        between[j, 2] = phi
+        if per_tick or (keep and j == rows - 1):
+            yaw0, phi0 = yaw, phi
+    tail[0], tail[1] = yaw0, phi0
+    if keep:
+        step_record(work, qvel, qpos, fq, fd, record_steps, out)
+    return STOP_NONE, rows
 
 
 class _MujocoRun(MotorDrivenRun):
@@ -112,214 +366,141 @@ class _MujocoRun(MotorDrivenRun):
         d.qpos[fq + 3:fq + 7] = quat_mul(yaw_quat(pose0[2]), mm.settled[fq + 3:fq + 7])
         with mujoco_warnings():
             mujoco.mj_forward(self.m, d)
-        self.dofs = mm.wheel_dofs.tolist()
-        self._dof_index = mm.wheel_dofs
-        self.qadr = mm.wheel_qpos.tolist()
-        self.fq, self.fd = fq, mm.free_dof
-        self.J = plant.robot.J
-        self.rc = np.array([w.radius * math.cos(w.gamma) for w in plant.robot.wheels])
+        self.fq = fq
         K = n_steps
-        self.normal = np.empty((K, N))
-        self.slip = np.empty((K, N))
-        self.height = np.empty(K)
-        self.tilt = np.empty(K)
-        self.qd = [float(d.qvel[j]) for j in self.dofs]
-        self.angles = [float(d.qpos[j]) for j in self.qadr]
-        self.yaw = quat_yaw(d.qpos[fq + 3:fq + 7])
-        self.phi = float(pose0[2])
+        # One row of signals per guidance step (RECORD_COLUMNS), written by the compiled loop;
+        # the signal arrays are views of it.
+        self._record = np.zeros((K, 6 * N + 5))
+        rec = self._record
+        (self.voltage, self.current, self.torque, self.ratio, self.normal,
+         self.slip) = (rec[:, i * N:(i + 1) * N] for i in range(6))
+        self.height = rec[:, 6 * N + 3]
+        self.tilt = rec[:, 6 * N + 4]
         W = mujoco.mjtWarning
-        self._bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
-        self._geom_wheel = mm.geom_wheel.tolist()
-        self._acc_n = [0.0] * N
-        self._acc_l = [0.0] * N
-        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
+        bad = [W.mjWARN_BADQACC, W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADCTRL]
+        self._step = physics_step_function()
+        self._loop = compiled(physics_ticks)
+        # Exactly these classes: a subclass may have a law of its own.
+        self._law = (LAW_PID if type(ll) is PIDServo else
+                     LAW_COMPUTED_TORQUE if type(ll) is ComputedTorque else LAW_GIVEN)
+        self._work = np.zeros(work_size(N))
+        (P, pid_state, I_, C1, ct_rows, M, C, J, _, _, qd, volt, _, _, wheel_mu, rc, _,
+         tail) = work_views(self._work, N)
+        self._qd, self._volt = qd, volt  # the wheel speeds and voltages the loop leaves
+        qd[:] = d.qvel[mm.wheel_dofs]
+        pid_state[2] = qd  # the first period's derivative is zero
+        self._has_d = False
+        if isinstance(ll, PIDServo):
+            P[:] = ll.constants()
+            self._has_d = ll.has_derivative
+        if isinstance(ll, ComputedTorque):
+            I_[:], C1[:], ct_rows[:], M[:], tail[2] = ll.constants()
+            tail[3] = ll.kd
+        C[:] = self.motor.constants()
+        J[:] = plant.robot.J
+        wheel_mu[:] = mm.wheel_mu
+        rc[:] = [w.radius * math.cos(w.gamma) for w in plant.robot.wheels]
+        tail[0], tail[1] = quat_yaw(d.qpos[fq + 3:fq + 7]), float(pose0[2])
+        self._index = np.concatenate([mm.wheel_dofs, mm.wheel_qpos, [fq, mm.free_dof],
+                                      [int(w) for w in bad]]).astype(np.int64)
+        self._angles = np.empty((timing.ticks, N))
+        self._qrefs = np.empty((timing.ticks, N))
+        # The loop's other arguments, fixed for the run (MuJoCo's arrays are views of the
+        # data's memory, which stays where it is for the data's life).
+        self._fixed = (struct_address(self.m), struct_address(d), self._law, self._has_d,
+                       self.motor.quasi_static)
+        self._arrays = (d.qvel, d.qpos, d.qfrc_applied, d.sensordata, self._work, self._index,
+                        mm.contact_sensors, d.warning.number)
+        self._wheel_angles = d.qpos[mm.wheel_qpos].tolist()
         self.motor.reset()
-
-    # ---------------------------------------------------------------- contacts
-    def _accumulate_contacts(self) -> None:
-        """Add this physics step's contact forces of each wheel to the step's impulse sums.
-
-        The floor contacts of a wheel's rollers: normal force, ``mu`` times it,
-        and the tangential force vector in the world frame (plain floats: a
-        handful of contacts, where numpy's call overhead would dominate). A
-        contact's forces are read as normal, tangent, tangent (elliptic cones,
-        ``condim >= 3``, which :func:`.build_model` ensures); a contact outside
-        the solver (``efc_address < 0``, e.g. within a geom's margin but not
-        its gap) carries no force.
-        """
-        d = self.d
-        n = d.ncon
-        if n == 0:
-            return
-        con = d.contact
-        geom = con.geom.tolist()
-        adr = con.efc_address.tolist()
-        frame = con.frame.tolist()
-        friction = con.friction.tolist()
-        f = d.efc_force
-        gw = self._geom_wheel
-        acc_n, acc_l, acc_t = self._acc_n, self._acc_l, self._acc_t
-        for i in range(n):
-            g0, g1 = geom[i]
-            h = gw[g0] if gw[g0] >= 0 else gw[g1]
-            if h < 0:
-                continue
-            a = adr[i]
-            if a < 0:
-                continue
-            fn, f1, f2 = float(f[a]), float(f[a + 1]), float(f[a + 2])
-            fm = frame[i]
-            acc_n[h] += fn
-            acc_l[h] += friction[i][0] * fn
-            t = acc_t[h]
-            t[0] += f1 * fm[3] + f2 * fm[6]
-            t[1] += f1 * fm[4] + f2 * fm[7]
-            t[2] += f1 * fm[5] + f2 * fm[8]
-
-    def _step_contacts(self, steps: int) -> tuple[Array, Array]:
-        """Mean normal force [N] and traction ratio of each wheel over the step; then zero.
-
-        ``steps``: the physics steps the sums ran over. The ratio is the step's
-        tangential impulse over ``mu`` times its normal impulse: MuJoCo's
-        convex contact model makes a sliding contact chatter in the normal
-        direction (slip can only start with some normal motion), so
-        single-step forces of a slipping wheel are impulsive; their sums over
-        a guidance step obey Coulomb's law. ``inf`` for a wheel whose mean
-        normal force over the step is at most :data:`_NO_LOAD` (lifted).
-        """
-        N = self.N
-        normal = np.array(self._acc_n) / steps
-        ratio = np.empty(N)
-        for h in range(N):
-            t = self._acc_t[h]
-            lim = self._acc_l[h]
-            tang = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-            ratio[h] = tang / lim if normal[h] > _NO_LOAD else math.inf
-        self._acc_n = [0.0] * N
-        self._acc_l = [0.0] * N
-        self._acc_t = [[0.0, 0.0, 0.0] for _ in range(N)]
-        return normal, ratio
 
     # ------------------------------------------------------------------- run
     def advance(self, k: int, qdot_cmd: Array) -> None:
         self.measured[k] = self._k_measured
         d = self.d
-        sensor, motor = self.sensor, self.motor
-        qvel, qpos = d.qvel, d.qpos
-        fq = self.fq
         t = k * self.dt
         # MuJoCo's warnings become this run's error (not MUJOCO_LOG.TXT in the cwd).
         with mujoco_warnings() as heard:
             try:
-                qd, volt, tau, angles, pose = self._physics_ticks(k, t, qdot_cmd.tolist())
+                self._physics_ticks(k, t, qdot_cmd)
             except SimulationError as error:
                 if heard:
                     raise SimulationError(f"{error} [MuJoCo: {heard[0].strip()}]") from None
                 raise
-        if not math.isfinite(float(np.sum(qpos))) or not math.isfinite(float(np.sum(qvel))):
+        if not math.isfinite(float(np.sum(d.qpos))) or not math.isfinite(float(np.sum(d.qvel))):
             raise SimulationError(f"mujoco plant: the state became non-finite at t = "
                                   f"{t + self.dt:.4g} s; lower [contact] timestep")
-        sensor.end_step(pose)
+        last = self.between[k, -1]
+        pose = (float(last[0]), float(last[1]), float(last[2]))
+        self.sensor.end_step(pose)
         self.pose = pose
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        v = qvel[self.fd:self.fd + 3]
-        quat = qpos[fq + 3:fq + 7]
-        w_, x_, y_, z_ = (float(a) for a in quat)
-        wz_row = (2.0 * (x_ * z_ - w_ * y_), 2.0 * (y_ * z_ + w_ * x_),
-                  1.0 - 2.0 * (x_ * x_ + y_ * y_))
-        om = qvel[self.fd + 3:self.fd + 6]
-        w = float(wz_row[0] * om[0] + wz_row[1] * om[1] + wz_row[2] * om[2])
-        vx, vy = float(c * v[0] + s * v[1]), float(-s * v[0] + c * v[1])
-        self.twist = (vx, vy, w)
-        qdot = np.array(qd)
-        self.qdot = qdot
-        self.slip[k] = self.rc * (self.J @ np.array(self.twist) - qdot)
-        self.voltage[k] = volt
-        self.current[k] = motor.current
-        self.torque[k] = tau
-        normal, ratio = self._step_contacts(self.ticks * self.substeps)
-        self.ratio[k] = ratio
-        self.normal[k] = normal
-        self.height[k] = float(qpos[fq + 2])
-        self.tilt[k] = math.acos(max(-1.0, min(1.0, wz_row[2])))
-        self.qd, self.volt, self.angles = qd, volt, angles
+        N = self.N
+        tw = self._record[k, 6 * N:6 * N + 3]
+        self.twist = (float(tw[0]), float(tw[1]), float(tw[2]))
+        self.qdot = self._qd.copy()
 
-    def _physics_ticks(self, k: int, t: float, qref: list[float]
-                       ) -> tuple[list[float], list[float], list[float], list[float],
-                                  tuple[float, float, float]]:
-        """Guidance step ``k`` of low-level periods, motor updates and physics steps.
+    def _physics_ticks(self, k: int, t: float, qdot_cmd: Array) -> None:
+        """Guidance step ``k``: its low-level periods through :func:`physics_ticks`.
 
-        Returns the wheel speeds, voltages, torques, wheel angles and the planar
-        pose at its end.
+        The compiled laws run inside; any other low-level loop is called here
+        once per period, each period a call of :func:`physics_ticks`. Then the
+        pose sensor's periods, when it needs them.
         """
-        mj, m, d = self.mj, self.m, self.d
-        motor, sensor = self.motor, self.sensor
-        qadr = self.qadr
-        Ts, sub = self.Ts, self.substeps
-        per_tick, odometry = sensor.per_tick, sensor.odometry
-        zeros = self.zeros
-        ll = self.ll
-        qd, volt = self.qd, self.volt
-        tau: list[float] = zeros
-        angles = self.angles
-        pose = self.pose
-        late = None if self.setpoints is None else self.setpoints.step(k, qref)
+        qrefs = self._qrefs
+        late = None if self.setpoints is None else self.setpoints.step(k, qdot_cmd.tolist())
+        if late is None:
+            qrefs[:] = qdot_cmd
+        else:
+            qrefs[:] = late
         between = self.between[k]
-        qfrc, qvel, qpos = d.qfrc_applied, d.qvel, d.qpos
-        step = mj.mj_step
-        accumulate = self._accumulate_contacts
-        index = self._dof_index
-        warnings = [d.warning[w] for w in self._bad]
-        for j in range(self.ticks):
-            if late is not None:
-                qref = late[j]
-            volt = ll.voltage(qref, zeros, qd)
-            if not math.isfinite(sum(volt)):  # one float test per tick; sums may overflow
-                check_voltage(volt, ll, t + j * Ts)
-            u = motor.applied(volt)
-            for s_ in range(sub):
-                if s_:
-                    qd = qvel[index].tolist()
-                tau = motor.torque(u, qd)
-                qfrc[index] = tau
-                step(m, d)
-                accumulate()
-            if warnings[0].number or warnings[1].number or warnings[2].number or warnings[3].number:
-                raise SimulationError(
-                    f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
-                    f"t = {t + (j + 1) * Ts:.4g} s (an unstable simulation, which MuJoCo answers "
-                    "by resetting its state): lower [contact] timestep or soften the contact "
-                    "(time_constant)")
-            qd = qvel[index].tolist()
-            if per_tick:
-                pose = self._planar_pose()
-                inc = zeros
+        per_tick = self.sensor.per_tick
+        out = self._record[k]
+        if self._law == LAW_GIVEN:
+            ll, zeros, qd, volt = self.ll, self.zeros, self._qd, self._volt
+            for j in range(self.ticks):
+                volt[:] = ll.voltage(qrefs[j].tolist(), zeros, qd.tolist())
+                self._run_loop(t + j * self.Ts, qrefs[j:j + 1], between[j:j + 1],
+                               self._angles[j:j + 1], per_tick, j == self.ticks - 1, out)
+        else:
+            self._run_loop(t, qrefs, between, self._angles, per_tick, True, out)
+        if per_tick:
+            sensor = self.sensor
+            odometry = sensor.odometry
+            old = self._wheel_angles
+            for j in range(self.ticks):
+                inc = self.zeros
                 if odometry:
-                    new = [float(qpos[i]) for i in qadr]
-                    inc = [a - b for a, b in zip(new, angles, strict=True)]
-                    angles = new
-                sensor.tick(pose, inc)
-                between[j] = pose
-            else:
-                between[j] = self._planar_pose(keep=False)
-        if not per_tick:
-            # The heading is unwrapped once per guidance step, as the guidance reads it: an
-            # unwrap per tick would sum other increments and move its last bits.
-            pose = self._planar_pose()
-        return qd, volt, tau, angles, pose
+                    new = self._angles[j].tolist()
+                    inc = [a - b for a, b in zip(new, old, strict=True)]
+                    old = new
+                p = between[j]
+                sensor.tick((float(p[0]), float(p[1]), float(p[2])), inc)
+            self._wheel_angles = old
 
-    def _planar_pose(self, keep: bool = True) -> tuple[float, float, float]:
-        """``(x, y, phi)`` of the chassis now, ``phi`` unwrapped from the last kept pose;
-        ``keep=False`` leaves the unwrapping where it was."""
-        q = self.d.qpos
-        fq = self.fq
-        yaw = quat_yaw(q[fq + 3:fq + 7])
-        phi = self.phi + wrap_angle(yaw - self.yaw)
-        if keep:
-            self.phi, self.yaw = phi, yaw
-        return (float(q[fq]), float(q[fq + 1]), phi)
+    def _run_loop(self, t: float, qrefs: Array, between: Array, angles: Array,
+                  per_tick: bool, keep: bool, out: Array) -> None:
+        """One call of :func:`physics_ticks` over the periods of ``qrefs`` from ``t``; its
+        failures as errors."""
+        stop, j = self._loop(self._step, *self._fixed, qrefs, *self._arrays, between, angles,
+                             per_tick, keep, self.substeps, self.ticks * self.substeps, out)
+        at = t + j * self.Ts
+        if stop == STOP_VOLTAGE:
+            check_voltage(self._volt, self.ll, at)
+        elif stop == STOP_CONTACTS:
+            raise SimulationError(
+                f"mujoco plant: at t = {at:.4g} s a wheel has more contacts than its contact "
+                f"sensor reports ({self.mm.source} model); give its geoms simpler shapes")
+        elif stop == STOP_UNSTABLE:
+            raise SimulationError(
+                f"mujoco plant: MuJoCo found the state or the accelerations non-finite at "
+                f"t = {at + self.Ts:.4g} s (an unstable simulation, which MuJoCo answers "
+                "by resetting its state): lower [contact] timestep or soften the contact "
+                "(time_constant)")
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
+        for name in ("voltage", "current", "torque", "ratio", "normal", "slip", "height",
+                     "tilt"):  # columns of the record: each signal its own array
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)))
         meta, signals = self.record("mujoco", self.rigid.motor_model, SLIPPING_RATIO,
                                     inclusive=True)
         slip = np.abs(self.slip)
