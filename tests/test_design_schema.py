@@ -21,7 +21,7 @@ GOOD = {
 
 
 def section(**changes: str) -> str:
-    """The issue's example [design] with tables replaced (``""``: the top table)."""
+    """The example [design] section with tables replaced (``""``: the top table)."""
     parts = {**GOOD, **changes}
     out = f"[design]\n{parts['']}\n"
     for name in ("variables", "optimizer", "pareto", "sensitivity"):

@@ -1,4 +1,4 @@
-"""Issue 15: implausible inputs are refused naming file, field and range; no CLI traceback."""
+"""Implausible inputs are refused naming file, field and range; no CLI traceback."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 15: guards where the numerics can run away, one test per defect.
+"""Guards where the numerics can run away, one test per defect.
 
 Each test fails (hangs, returns NaN or raises a foreign exception) without its guard.
 """

@@ -98,7 +98,7 @@ def test_reported_weights_are_the_laws_factors_where_a_task_is_not_idle(
 
 
 def test_a_round_off_task_has_weight_zero_whatever_rounding_leaves() -> None:
-    """Issue 12 item 5: on the paper's position_only start the heading error is ~4e-16 rad
+    """On the paper's position_only start the heading error is ~4e-16 rad
     while Kr e_r takes the whole bound; the ratio test used to report 0 or 0.435 for
     Kphi e_phi from one step to the next. Now it is idle: weight 0 and capacity 0."""
     robot = volksbot()
@@ -131,7 +131,7 @@ def test_exact_capacities_hide_no_rounding_residue_on_the_paper_run() -> None:
 @pytest.mark.parametrize("pose0", [(-1.0, -1.0, math.pi / 2), (-1.0, -1.0, 0.0)])
 def test_lexqp_weights_stay_fractions_on_the_paper_starts(
         priority: str, pose0: tuple[float, float, float]) -> None:
-    """Issue 11 item 4: the heading level went to -51.6 (position_only, position priority)
+    """The heading level once went to -51.6 (position_only, position priority)
     and to 1.07; it is now a fraction in [0, 1], NaN when idle."""
     robot = volksbot()
     res = simulate(robot, make_controller("lexqp", robot, priority=priority),
@@ -216,13 +216,20 @@ def test_task_weights_are_continuous_away_from_the_switching_points(
 
 @settings(max_examples=60, deadline=None)
 @given(poses(), references(), st.floats(0, 20), st.sampled_from(PRIORITIES), unit)
+# Just inside the switch at e_phi = pi (a heading error of exactly pi flips the turn under a
+# perturbation of the heading, which the test leaves out).
+@example(pose=(0.0, 0.0, 0.0), ref=qpguide.references.circle(1.0, 0.0, heading=math.pi - 2e-3),
+         t=0.0, priority="position", direction=(0.0, 0.0, -1.0))
 def test_lexqp_weights_are_continuous_away_from_idle_levels(
         pose: tuple[float, float, float], ref: Reference, t: float, priority: str,
         direction: tuple[float, float, float]) -> None:
     """The QP's solution moves little for a small change of state, and so does the
-    clipped fraction; solver tolerance (~1e-7 of the limit) bounds how little."""
+    clipped fraction; solver tolerance (~1e-7 of the limit) bounds how little. Away from a
+    heading error of +-pi, where the wrapped error e_phi changes sign and the law turns the
+    other way (docs/method.md)."""
     robot = volksbot()
     h = 1e-6
+    assume(abs(wrap_angle(ref(t).phi - pose[2])) < math.pi - 1e-3)
     c = make_controller("lexqp", robot, priority=priority)
     assert isinstance(c, TaskGuidance)
     pffx, pffy, pfbx, pfby, wff, wfb, _, _ = c.task_terms(t, pose, ref)
