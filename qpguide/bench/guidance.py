@@ -3,9 +3,11 @@
 Four tables, side by side in one run:
 
 1. the closed-form laws per call, on a sweep of poses (saturating and not);
-2. ``exact`` against ``sigma`` (the paper's law, eqs. (31)-(34)) on the
-   steps both saturate and on the steps neither does, timed in alternating
-   blocks, with the ratio per block pair;
+2. ``sigma`` (the paper's law, eqs. (31)-(34)) against ``exact`` and against
+   the bench's plain-Python transcription of eqs. (31)-(34)
+   (:class:`~.sigma_plain.PlainSigma`) on the steps both laws saturate and on
+   the steps neither does: CPU time per call in alternating blocks (the three
+   see the same machine load), with the ratios per block triple;
 3. the 30 s paper scenario at 100 Hz (Sec. IV, Fig. 4) on the kinematic
    plant: wall time, the mean command time per step (which shows how fast
    the machine runs in that minute), and the simulator's overhead per step
@@ -25,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from qpguide.bench.sigma_plain import PlainSigma
 from qpguide.bench.timing import time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.registry import make_controller
@@ -108,11 +111,10 @@ def _split_poses(robot: Robot, ref: Reference, count: int
     return sat, free
 
 
-def _block_time(law: GuidanceLaw, ref: Reference,
+def _block_time(command: Callable[[float, Any, Reference], Any], ref: Reference,
                 points: Sequence[tuple[float, tuple[float, float, float]]]) -> float:
-    """Mean time per call [s] over one pass of ``points``."""
-    command = law.command
-    clock = time.perf_counter
+    """Mean CPU time per call [s] over one pass of ``points``."""
+    clock = time.process_time
     t0 = clock()
     for t, pose in points:
         command(t, pose, ref)
@@ -126,29 +128,26 @@ def _exact_vs_sigma(quick: bool) -> str:
     rows = []
     for model in ("volksbot", "youbot", "omni6"):
         robot = load_robot(MODELS / f"{model}.toml")
-        sig = make_controller("sigma", robot)
-        ex = make_controller("exact", robot)
+        commands = (make_controller("sigma", robot).command,
+                    make_controller("exact", robot).command, PlainSigma(robot).command)
         for label, points in zip(("saturated", "unsaturated"),
                                  _split_poses(robot, ref, count), strict=True):
             if not points:
                 continue
-            ts: list[float] = []
-            te: list[float] = []
-            ratio: list[float] = []
-            _block_time(sig, ref, points)
-            _block_time(ex, ref, points)
-            for _ in range(reps):  # alternating blocks: both see the same machine load
-                a = _block_time(sig, ref, points)
-                b = _block_time(ex, ref, points)
-                ts.append(a)
-                te.append(b)
-                ratio.append(b / a)
+            times: list[list[float]] = [[], [], []]
+            for command in commands:
+                _block_time(command, ref, points)
+            for r in range(reps):  # alternating blocks: all see the same machine load
+                for j in range(3):
+                    i = (r + j) % 3  # who goes first rotates
+                    times[i].append(_block_time(commands[i], ref, points))
+            ts, te, tp = (np.array(v) for v in times)
             rows.append([f"{model} (N={robot.n_wheels})", label, str(len(points)),
-                         f"{statistics.median(ts) * 1e6:.2f}",
-                         f"{statistics.median(te) * 1e6:.2f}",
-                         f"{statistics.median(ratio):.3f}"])
+                         f"{np.median(ts) * 1e6:.2f}", f"{np.median(te) * 1e6:.2f}",
+                         f"{np.median(tp) * 1e6:.2f}", f"{np.median(te / ts):.3f}",
+                         f"{np.median(ts / tp):.3f}"])
     return format_table(["robot", "steps", "poses", "sigma [us]", "exact [us]",
-                         "exact/sigma"], rows)
+                         "plain eqs. (31)-(34) [us]", "exact / sigma", "sigma / plain"], rows)
 
 
 def _paper_scenario(quick: bool) -> str:
@@ -231,7 +230,8 @@ def _per_call(quick: bool) -> str:
 
 SECTIONS: tuple[tuple[str, Callable[[bool], str]], ...] = (
     ("per call, pose sweep", _per_call),
-    ("exact against sigma, alternating blocks", _exact_vs_sigma),
+    ("sigma against exact and a plain transcription of eqs. (31)-(34), CPU time, "
+     "alternating blocks", _exact_vs_sigma),
     ("simulate on the kinematic plant", _paper_scenario),
     ("cost against the number of wheels (regular N-gon of omni wheels; mpc in quick mode "
      "up to N = 8)", _wheel_counts),
