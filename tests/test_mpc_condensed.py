@@ -72,10 +72,11 @@ def test_condensed_optimum_is_the_sparse_optimum(robot_name: str, H: int, priori
     # OSQP's own eps 1e-6 answer where its active set had no exact solution.
     assume(not c.fallbacks and not be.dense_solves and be.shortcuts + be.refined > exact_before)
     qp = be.last_qp()
-    assert c.last_plan is not None and be._lin is not None
+    assert c.last_plan is not None
+    lin = be._linearisation()
     z_exact = be.problem.join(c.last_plan.poses, c.last_plan.twists)
     out = condensed_solve(be.patterns, qp.P.data, qp.q, qp.A.data, qp.l, qp.u, be._equality,
-                          be._lin.A, be._lin.B)
+                          lin.A, lin.B)
     assert out is not None
     z, y, _ = out
     P = (qp.P + qp.P.T).toarray()

@@ -7,7 +7,8 @@ Tables:
    DAQP (``solver="daqp"``) for H = 5, 10, 20, 40, 80, both priorities, in
    one run: the three closed loops step in lockstep (so all see the same
    machine load; who goes first rotates), CPU time per ``command`` (median,
-   p90) and the ratios, with the load averages before and after; and what the
+   p90) and the ratios, with the load averages at the table's start and end and
+   how busy the CPUs were in between (also printed for the whole section); and what the
    plain loop's eps 1e-6 answers cost: the difference of its command from the
    exact optimum of the very QP it solved (by the MPC's active-set solver,
    checked), and its closed loop's final position error and IAEs against the
@@ -59,13 +60,52 @@ HORIZONS = (10, 20, 40)
 PLAIN_HORIZONS = (5, 10, 20, 40, 80)
 
 
-def _load() -> str:
+class _Load:
+    """The machine's load over a stretch of the bench: read at its start, and at its end.
+
+    The load averages (1, 5, 15 min, as ``uptime`` prints them) at both ends, and
+    how busy the machine's CPUs were in between (``/proc/stat``, Linux), with this
+    process's share of it (its CPU time over the wall time).
+    """
+
+    def __init__(self) -> None:
+        self.start = _load_averages()
+        self._stat = _cpu_jiffies()
+        self._wall = time.perf_counter()
+        self._cpu = time.process_time()
+
+    def report(self) -> str:
+        """The load at the start and now, and the CPUs' use in between."""
+        end = _load_averages()
+        text = f"{self.start} at the start, {end} at the end"
+        stat = _cpu_jiffies()
+        wall = time.perf_counter() - self._wall
+        if self._stat is not None and stat is not None and wall > 0:
+            busy = (stat[0] - self._stat[0]) / max(stat[1] - self._stat[1], 1)
+            own = (time.process_time() - self._cpu) / wall / (os.cpu_count() or 1)
+            text += (f"; CPUs {100 * busy:.0f} % busy in between, this process "
+                     f"{100 * own:.0f} % of them")
+        return text
+
+
+def _load_averages() -> str:
     """The machine's load averages (1, 5, 15 min), as ``uptime`` prints them."""
     try:
         one, five, fifteen = os.getloadavg()
     except OSError:  # pragma: no cover - no load average on this platform
         return "load unknown"
     return f"load {one:.2f} {five:.2f} {fifteen:.2f}"
+
+
+def _cpu_jiffies() -> tuple[int, int] | None:
+    """``(busy, total)`` CPU time of the whole machine since boot (``/proc/stat``), or None."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle + iowait
+    return sum(fields) - idle, sum(fields)
 
 
 def _plain_comparison(quick: bool) -> str:
@@ -79,7 +119,7 @@ def _plain_comparison(quick: bool) -> str:
     rows = []
     priorities = ("position",) if quick else ("position", "heading")
     clock = time.thread_time  # CPU time of this thread: the other processes' share is not in it
-    load_before = _load()
+    load = _Load()
     for priority in priorities:
         for H in PLAIN_HORIZONS:
             mpc = MPCGuidance(robot, priority=priority, horizon=H, period=dt)
@@ -137,8 +177,7 @@ def _plain_comparison(quick: bool) -> str:
                          f"{mpc.fallbacks} / {plain.failures} / {dense.fallbacks} / "
                          f"{exact.failures}"])
     head = [f"LTV MPC vs plain OSQP loop vs condensed DAQP (volksbot, paper start, "
-            f"{duration:.0f} s at 100 Hz, CPU time per command, lockstep; {load_before} "
-            f"before, {_load()} after)",
+            f"{duration:.0f} s at 100 Hz, CPU time per command, lockstep; {load.report()})",
             "H", "mpc median [ms]", "plain median [ms]", "daqp median [ms]", "mpc / plain",
             "mpc / daqp", "mpc p90 [ms]", "plain p90 [ms]", "plain OSQP iters",
             "|J (u0_osqp - u0_exact)| same QP, median / max [rad/s]",
@@ -378,8 +417,10 @@ def _codegen_study() -> str:
 
 
 def run(quick: bool) -> str:
+    load = _Load()
     parts = [_plain_comparison(quick), _step_times(quick), _sqp_study(quick),
              _warm_start_study()]
     if not quick:
         parts.append(_codegen_study())
+    parts.append(f"machine load over the mpc section: {load.report()}")
     return "\n\n".join(parts)

@@ -285,7 +285,8 @@ class MPCGuidance(GuidanceLaw):
     # ---------------------------------------------------------------- command
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
         x = (float(pose[0]), float(pose[1]), float(pose[2]))
-        if not (math.isfinite(t) and all(math.isfinite(v) for v in x)):
+        if not (math.isfinite(t) and math.isfinite(x[0]) and math.isfinite(x[1])
+                and math.isfinite(x[2])):
             raise NonFiniteInputError(f"non-finite input at t = {t}: pose = {tuple(pose)}; "
                                       "check the state estimate")
         if self.problem is None:
@@ -353,6 +354,10 @@ class MPCGuidance(GuidanceLaw):
             return self._plan.twists
         assert self.problem is not None
         offsets = self.problem.offsets
+        shift = getattr(self.backend, "shifted_plan", None)
+        if shift is not None:  # compiled: the same indices
+            out: Array = shift(offsets, t - self._t_plan, self._plan.twists, feedforward)
+            return out
         j = np.searchsorted(offsets, t - self._t_plan + offsets[:-1] + 1e-9, side="right") - 1
         inside = j < self.horizon
         guess = feedforward.copy()

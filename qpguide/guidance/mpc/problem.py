@@ -101,8 +101,9 @@ __all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGU
            "DecoupledRows"]
 
 Array = NDArray[np.float64]
-PreviewPlan = Callable[[Array, Array, float, Array], tuple[Array, Array]]
-"""``(r_d, phi_d, phi_0, h) -> (phi, twists)``: :meth:`MPCProblem.preview`'s ``plan``."""
+PreviewPlan = Callable[[Array, Array, float, Array, Array, Array], tuple[Array, Array, bool]]
+"""``(r_d, phi_d, phi_0, h, rdot_d, phidot_d) -> (phi, twists, finite)``:
+:meth:`MPCProblem.preview`'s ``plan``."""
 
 GROUPS = ("position", "heading", "rate")
 """Residual groups of the cost."""
@@ -286,8 +287,8 @@ class MPCProblem:
 
         ``plan``: a compiled form of the unwrapping of ``phi_d`` and of
         :func:`~qpguide.guidance.mpc.discretisation.twist_between` for the
-        vectorised samples (:func:`~.ltv.compiled.preview_plan`: the same
-        values), or None.
+        vectorised samples, which also says whether the samples are finite
+        (:func:`~.ltv.compiled.preview_plan`: the same values), or None.
         """
         h = self.intervals
         times = t + self.offsets
@@ -305,9 +306,9 @@ class MPCProblem:
                 r, phi, rdot, phidot = self._sample_each(times, pose, reference)
                 sampled = None
         if sampled is not None and plan is not None:
-            phi, twist = plan(r, phid, pose[2] + wrap_angle(float(phid[0]) - pose[2]), h)
-            if np.isfinite(r).all() and np.isfinite(twist).all() and np.isfinite(rdot).all() \
-                    and np.isfinite(phidot).all():
+            phi, twist, finite = plan(r, phid, pose[2] + wrap_angle(float(phid[0]) - pose[2]), h,
+                                      rdot, phidot)
+            if finite:
                 return Preview(r, phi, twist, rdot, phidot)
             # (not finite: the checks below say where)
         if sampled is not None:

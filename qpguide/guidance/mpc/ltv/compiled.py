@@ -49,7 +49,7 @@ except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
 __all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "preview_plan",
-           "csr_times", "ACCEPTED",
+           "csr_times", "cost_values", "active_rows", "shifted_plan", "ACCEPTED",
            "CORRECTED", "REJECTED", "SINGULAR"]
 
 Array = NDArray[np.float64]
@@ -304,8 +304,11 @@ def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
             if k == 0 and i == 0:
                 continue
             # np.einsum's order of the four products: (0 + 2) + (1 + 3).
-            t = [blocks[k, i, j] * z_nominal[index[k, j]] for j in range(4)]
-            c_zbar[index[k, i]] = (t[0] + t[2]) + (t[1] + t[3])
+            t0 = blocks[k, i, 0] * z_nominal[index[k, 0]]
+            t1 = blocks[k, i, 1] * z_nominal[index[k, 1]]
+            t2 = blocks[k, i, 2] * z_nominal[index[k, 2]]
+            t3 = blocks[k, i, 3] * z_nominal[index[k, 3]]
+            c_zbar[index[k, i]] = (t0 + t2) + (t1 + t3)
     return values, c_zbar, ok
 
 
@@ -423,15 +426,16 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
 
 
 @jit
-def preview_plan(r: Array, phid: Array, phi0: float, h: Array, series: float
-                 ) -> tuple[Array, Array]:
+def preview_plan(r: Array, phid: Array, phi0: float, h: Array, rdot: Array, phidot: Array,
+                 series: float) -> tuple[Array, Array, bool]:
     """The unwrapped heading and the feed-forward plan of :meth:`~..problem.MPCProblem.preview`.
 
     ``phi_0 = phi0`` (the wrapped error of eq. (24) added to the robot's
     heading), then the increments of ``phid`` wrapped as
     :func:`~..problem._wrap_array` wraps them, summed in order; the twists
     :func:`~qpguide.guidance.mpc.discretisation.twist_between` of the poses
-    ``(r, phi)`` over the intervals ``h`` (``series``: its ``SERIES_THRESHOLD``).
+    ``(r, phi)`` over the intervals ``h`` (``series``: its ``SERIES_THRESHOLD``);
+    and whether ``r``, the twists, ``rdot`` and ``phidot`` are all finite.
     """
     n = phid.size
     phi = np.empty(n)
@@ -462,7 +466,77 @@ def preview_plan(r: Array, phid: Array, phi0: float, h: Array, series: float
         twist[k, 0] = (a * dxb + b * dyb) / det
         twist[k, 1] = (a * dyb - b * dxb) / det
         twist[k, 2] = w
-    return phi, twist
+    # One sum is finite iff every term is (an overflow deserves the check too).
+    total = 0.0
+    for k in range(n):
+        total += r[k, 0] + r[k, 1] + rdot[k, 0] + rdot[k, 1] + phidot[k]
+    for k in range(n - 1):
+        total += twist[k, 0] + twist[k, 1] + twist[k, 2]
+    return phi, twist, math.isfinite(total)
+
+
+@jit
+def cost_values(Gp: Array, P_groups: Array, g0: int, g1: int, g2: int, w0: float, w1: float,
+                w2: float, q_curv: Array, P_curv: Array) -> tuple[Array, Array]:
+    """``P``'s values and ``q`` of the weights ``w0, w1, w2`` of the groups ``g0, g1, g2``.
+
+    ``Gp``: the groups' ``G_g p`` stacked (``n_z`` each), ``P_groups``: their
+    Hessians on ``P``'s pattern (one row each); the weighted sums in the order
+    of the solver's ``_weighted_sum`` (``w0 a0``, plus ``w1 a1``, plus ``w2
+    a2``), then the curvature's ``P_curv`` added to ``P`` and ``q_curv`` taken
+    from ``q`` (empty arrays: no curvature term).
+    """
+    n_P = P_groups.shape[1]
+    Pv = np.empty(n_P)
+    for i in range(n_P):
+        v = w0 * P_groups[g0, i]
+        v = v + w1 * P_groups[g1, i]
+        v = v + w2 * P_groups[g2, i]
+        if P_curv.size:
+            v = v + P_curv[i]
+        Pv[i] = v
+    n = Gp.size // P_groups.shape[0]
+    q = np.empty(n)
+    for i in range(n):
+        v = w0 * Gp[g0 * n + i]
+        v = v + w1 * Gp[g1 * n + i]
+        v = v + w2 * Gp[g2 * n + i]
+        if q_curv.size:
+            v = v - q_curv[i]
+        q[i] = v
+    return Pv, q
+
+
+@jit
+def active_rows(y: Array, equality: NDArray[np.bool_]) -> tuple[NDArray[np.bool_],
+                                                                NDArray[np.bool_]]:
+    """The inequality rows active at their upper and at their lower bound in a solution
+    with multipliers ``y``: beyond :func:`~.active_set.active_scale` of them."""
+    m = y.size
+    ymax = 0.0
+    for i in range(m):
+        ymax = max(ymax, abs(y[i]))
+    scale = 1e-9 * (1.0 + ymax)
+    upper = np.zeros(m, dtype=np.bool_)
+    lower = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        if not equality[i]:
+            upper[i] = y[i] > scale
+            lower[i] = y[i] < -scale
+    return upper, lower
+
+
+@jit
+def shifted_plan(offsets: Array, elapsed: float, twists: Array, feedforward: Array) -> Array:
+    """The plan ``twists`` made ``elapsed`` [s] ago at the grid times of now, completed by the
+    feed-forward plan (the MPC's guess; the index computation of its numpy form)."""
+    H = twists.shape[0]
+    out = feedforward.copy()
+    for k in range(H):
+        j = np.searchsorted(offsets, elapsed + offsets[k] + 1e-9, side="right") - 1
+        if j < H:
+            out[k] = twists[j]
+    return out
 
 
 @jit

@@ -44,7 +44,6 @@ only ``P`` and ``q`` of a second workspace between solves.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass
@@ -165,10 +164,11 @@ class LTVSolver:
             raise OptionError("solver_options.compiled: numba is not importable here "
                               "(pip install numba, a dependency of qpguide) or drop "
                               "compiled=True")
-        self.preview_plan = (functools.partial(compiled.preview_plan, series=SERIES_THRESHOLD)
-                             if self.compiled else None)
+        self.preview_plan = self._preview_plan if self.compiled else None
         """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
-        """Try the previous / unsaturated active set before OSQP."""
+        self.shifted_plan = compiled.shifted_plan if self.compiled else None
+        """The compiled shift of the previous plan to the new grid times (the controller's
+        guess), or None."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
@@ -201,9 +201,14 @@ class LTVSolver:
         n_res = np.cumsum([0] + [pb.S[g].shape[0] for g in COST_GROUPS])
         self._res_slices = {g: slice(int(n_res[i]), int(n_res[i + 1]))
                             for i, g in enumerate(COST_GROUPS)}
-        self._Gp: dict[str, Array] = {}
+        self._Gp_all = np.zeros(len(COST_GROUPS) * pb.n_z)
         self._Up = np.zeros(int(n_res[-1]))
+        self._group = {g: i for i, g in enumerate(COST_GROUPS)}
+        self._P_groups = np.vstack([self.patterns.P_group_values[g] for g in COST_GROUPS])
+        self._none = np.empty(0)
         self._lin: Linearisation | None = None
+        self._step: tuple[Array, Array, Array, Array] | None = None
+        """The compiled step's ``traj, A, B, terms`` (:meth:`_linearisation` builds ``_lin``)."""
         self._terms = np.empty((12, 0))
         self._new_workspaces()
         self.mu = problem.priority_weight
@@ -228,13 +233,34 @@ class LTVSolver:
         vals = _weighted_sum(self.patterns.P_group_values, weights)
         return vals + self._P_curv if self._P_curv is not None else vals
 
+    def _preview_plan(self, r: Array, phid: Array, phi0: float, h: Array, rdot: Array,
+                      phidot: Array) -> tuple[Array, Array, bool]:
+        """:func:`.compiled.preview_plan` (the preview's ``plan``)."""
+        out: tuple[Array, Array, bool] = compiled.preview_plan(r, phid, phi0, h, rdot, phidot,
+                                                               SERIES_THRESHOLD)
+        return out
+
     def _set_parameters(self, p: Array) -> None:
         """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
         self._p = p
-        n = self.problem.n_z
-        Gp = self._times(self._G_all, p)
-        self._Gp = {g: Gp[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)}
+        self._Gp_all = self._times(self._G_all, p)
         self._Up = self._times(self._U_all, p)
+
+    def _cost_values(self, weights: dict[str, float], p: Array) -> tuple[Array, Array]:
+        """``P``'s values and ``q`` of the weighted cost (:meth:`_p_values`, :meth:`_q`)."""
+        if not self.compiled or len(weights) != 3:
+            return self._p_values(weights), self._q(weights, p)
+        if p is not self._p:
+            self._set_parameters(p)
+        (g0, w0), (g1, w1), (g2, w2) = weights.items()
+        group = self._group
+        none = self._none
+        curv = self._P_curv is not None
+        out: tuple[Array, Array] = compiled.cost_values(
+            self._Gp_all, self._P_groups, group[g0], group[g1], group[g2], float(w0),
+            float(w1), float(w2), self._q_curv if curv else none,
+            self._P_curv if curv else none)
+        return out
 
     def _times(self, M: sp.csr_matrix, x: Array) -> Array:
         """``M x`` (compiled: the same sums in the same order)."""
@@ -247,7 +273,9 @@ class LTVSolver:
     def _q(self, weights: dict[str, float], p: Array) -> Array:
         if p is not self._p:
             self._set_parameters(p)
-        q = _weighted_sum(self._Gp, weights)
+        n = self.problem.n_z
+        q = _weighted_sum({g: self._Gp_all[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)},
+                          weights)
         if self._q_curv is not None:
             # The curvature term is 1/2 (z - zbar)' C (z - zbar) about the nominal zbar.
             q = q - self._q_curv
@@ -281,11 +309,11 @@ class LTVSolver:
                 h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
                 JACOBIAN_SERIES_THRESHOLD)
             self._terms = terms
-            lin = Linearisation(traj[1:], traj[:-1], A, B,
-                                tuple(terms) if self.curvature else None)
-            xbar, starts = lin.poses, lin.starts
+            self._step, self._lin = (traj, A, B, terms), None
+            xbar, starts = traj[1:], traj[:-1]
         else:
             lin = linearise(request.pose, ubar, h, curvature=self.curvature)
+            self._step, self._lin = None, lin
             xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
             # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left
             # side as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
@@ -308,13 +336,22 @@ class LTVSolver:
         if Ax is None:
             Ax = self.patterns.A_values(A, B, coefficients)
         x_ws = pb.join(xbar, ubar)
-        self._lin, self._z_nominal = lin, x_ws
+        self._z_nominal = x_ws
         p = request.p
         self._set_parameters(p)
         limit = request.time_limit
         if self.mode == "weighted":
             return self._solve_one(self._qp, pb.weighted(), p, Ax, lo, hi, x_ws, limit, t0)
         return self._solve_lexicographic(p, Ax, lo, hi, x_ws, limit, t0)
+
+    def _linearisation(self) -> Linearisation:
+        """The linearisation of this step (built from the compiled step's arrays when asked)."""
+        if self._lin is None:
+            assert self._step is not None
+            traj, A, B, terms = self._step
+            self._lin = Linearisation(traj[1:], traj[:-1], A, B,
+                                      tuple(terms) if self.curvature else None)
+        return self._lin
 
     def _remaining(self, limit: float | None, t0: float) -> float | None:
         if limit is None:
@@ -327,7 +364,6 @@ class LTVSolver:
         if lam is None:
             self._P_curv = self._q_curv = None
         else:
-            assert self._lin is not None
             if self.compiled:
                 pat = self.patterns
                 Pc, qc, ok = compiled.curvature_step(
@@ -336,10 +372,10 @@ class LTVSolver:
             if self.compiled and ok:
                 self._P_curv, self._q_curv = Pc, qc
             else:  # (LAPACK's eigensolver failed in a block: numpy raises LinAlgError)
-                self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
+                self._P_curv, self._q_curv = curvature_values(self.patterns,
+                                                              self._linearisation(), lam,
                                                               self._z_nominal)
-        q = self._q(weights, p)
-        Pv = self._p_values(weights)
+        Pv, q = self._cost_values(weights, p)
         left = self._remaining(limit, t0)
         if left is not None and left <= 0:
             return None, "time budget exhausted"
@@ -364,9 +400,12 @@ class LTVSolver:
                 if dense is not None:
                     res = dense
         if res.info.status_val in _SOLVED:
-            scale = active_scale(res.y)
-            inequality = ~self._equality
-            ws.active = ((res.y > scale) & inequality, (res.y < -scale) & inequality)
+            if self.compiled:
+                ws.active = compiled.active_rows(res.y, self._equality)
+            else:
+                scale = active_scale(res.y)
+                inequality = ~self._equality
+                ws.active = ((res.y > scale) & inequality, (res.y < -scale) & inequality)
             if self.curvature:
                 ws.multipliers = res.y[:self.patterns.n_eq].reshape(-1, 3).copy()
         return res, str(res.info.status)
@@ -403,10 +442,10 @@ class LTVSolver:
 
     def _condensed_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
         """The QP solved in its condensed form by DAQP (:mod:`.condensed`), or None."""
-        assert self._lin is not None
         lo, hi = self._bounds
+        lin = self._linearisation()
         out = condensed_solve(self.patterns, Pv, q, self._Ax, lo, hi, self._equality,
-                              self._lin.A, self._lin.B, self.daqp_settings)
+                              lin.A, lin.B, self.daqp_settings)
         if out is None:
             return None
         z, y, iterations = out
