@@ -173,3 +173,25 @@ def test_closed_loop_commands_equal_the_numpy_path(robot_name: str, H: int, prio
             v = robot.J_pinv @ q0
             x = integrate_pose(x[0], x[1], x[2], float(v[0]), float(v[1]), float(v[2]), 0.01)
     assert saturated > 0  # the limits took part
+
+
+@pytest.mark.parametrize("flag", [False, True])
+def test_plan_costs_are_the_problem_costs(flag: bool) -> None:
+    """The costs a plan reports (computed when first read) are ``|S_g z + U_g p|^2`` of its
+    solution, by :meth:`MPCProblem.costs`, at every step of a saturated closed loop."""
+    c = MPCGuidance(volksbot(), horizon=10, period=0.01, solver_options={"compiled": flag})
+    be = c.backend
+    assert isinstance(be, LTVSolver)
+    ref = circle(radius=1.0, speed=0.2)
+    x = (-1.0, -1.0, math.pi / 2)
+    for k in range(20):
+        q = c.command(0.01 * k, x, ref)
+        plan = c.last_plan
+        assert plan is not None
+        z = be.problem.join(plan.poses, plan.twists)
+        want = be.problem.costs(z, be._p)
+        assert set(plan.costs) == set(want) and len(plan.costs) == 3
+        for g, v in want.items():
+            assert abs(plan.costs[g] - v) <= 1e-12 * max(1.0, abs(v))
+        v = volksbot().J_pinv @ q
+        x = integrate_pose(x[0], x[1], x[2], float(v[0]), float(v[1]), float(v[2]), 0.01)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -62,8 +63,9 @@ class Plan:
         ``u_0..u_{H-1}`` [m/s, m/s, rad/s].
     poses : (H, 3) array
         Predicted ``x_1..x_H`` [m, m, rad].
-    costs : dict of str to float
-        ``J_position``, ``J_heading``, ``J_rate`` of the solution.
+    costs : mapping of str to float
+        ``J_position``, ``J_heading``, ``J_rate`` of the solution (the LTV
+        MPC computes them when first read).
     iterations : int
         Solver iterations over all stages (QP iterations for OSQP, SQP or
         interior-point iterations for the nonlinear MPC).
@@ -78,7 +80,7 @@ class Plan:
     status: str
     twists: Array
     poses: Array
-    costs: dict[str, float] = field(default_factory=dict)
+    costs: Mapping[str, float] = field(default_factory=dict)
     iterations: int = 0
     solves: int = 0
     high_bound: float = float("nan")

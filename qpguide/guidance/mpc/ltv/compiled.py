@@ -48,9 +48,9 @@ try:  # optional
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
-__all__ = ["available", "jit", "step_data", "curvature_step", "kkt_iteration", "preview_plan",
-           "csr_times", "cost_values", "active_rows", "shifted_plan", "ACCEPTED",
-           "CORRECTED", "REJECTED", "SINGULAR"]
+__all__ = ["available", "jit", "step_data", "step_qp_data", "curvature_step", "kkt_iteration",
+           "preview_plan", "csr_times", "cost_values", "active_rows", "shifted_plan",
+           "ACCEPTED", "CORRECTED", "REJECTED", "SINGULAR"]
 
 Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -171,6 +171,48 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     A = np.zeros((H, 3, 3))
     B = np.zeros((H, 3, 3))
     terms = np.empty((12, H))
+    deq = np.empty(3 * H)
+    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
+                    deq)
+    return traj, A, B, terms, deq, Ax
+
+
+@jit
+def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
+                 series: float, jacobian_series: float, lo_limits: Array, hi_limits: Array,
+                 traj: Array, A: Array, B: Array, terms: Array
+                 ) -> tuple[Array, Array, Array, Array]:
+    """:func:`step_data` into ``traj``, ``A`` (zeros off its pattern), ``B`` (likewise) and
+    ``terms``, and the QP's data of the step from it: the row bounds ``lo = [d;
+    lo_limits]``, ``hi = [d; hi_limits]``, the nominal ``zbar = [xbar_1..xbar_H,
+    ubar]`` and ``A``'s values (new arrays)."""
+    H = ubar.shape[0]
+    n_eq = 3 * H
+    m = n_eq + lo_limits.size
+    lo = np.empty(m)
+    hi = np.empty(m)
+    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
+                    lo)
+    for i in range(n_eq):
+        hi[i] = lo[i]
+    for i in range(lo_limits.size):
+        lo[n_eq + i] = lo_limits[i]
+        hi[n_eq + i] = hi_limits[i]
+    z = np.empty(6 * H)
+    for k in range(H):
+        for i in range(3):
+            z[3 * k + i] = traj[k + 1, i]
+            z[n_eq + 3 * k + i] = ubar[k, i]
+    return lo, hi, z, Ax
+
+
+@jit
+def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
+               series: float, jacobian_series: float, traj: Array, A: Array, B: Array,
+               terms: Array, deq: Array) -> Array:
+    """:func:`step_data` into the given arrays (``deq``: its first ``3 H`` entries);
+    returns ``A``'s values."""
+    H = ubar.shape[0]
     traj[0, 0], traj[0, 1], traj[0, 2] = pose[0], pose[1], pose[2]
     for k in range(H):
         vx, vy, w, hk = ubar[k, 0], ubar[k, 1], ubar[k, 2], h[k]
@@ -199,7 +241,6 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
         terms[8, k], terms[9, k] = dxw, dyw
         terms[10, k] = dda * vx - ddb * vy
         terms[11, k] = ddb * vx + dda * vy
-    deq = np.empty(3 * H)
     for k in range(H):
         for i in range(3):
             # np.einsum's order of the three products: (0 + 2) + 1.
@@ -225,7 +266,7 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     Ax = np.empty(A_perm.size)
     for i in range(A_perm.size):
         Ax[i] = vals[A_perm[i]]
-    return traj, A, B, terms, deq, Ax
+    return Ax
 
 
 @jit

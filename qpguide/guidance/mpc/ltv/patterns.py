@@ -289,7 +289,7 @@ class QPPatterns:
         """
         n = self.problem.n_z
         nk = self.K_shape[0]
-        key = b"" if active is None else np.packbits(active).tobytes()
+        key = b"" if active is None else active.tobytes()  # one byte per row: cheaper than packed
         band = self._bands.get(key)
         if band is not None:
             return band

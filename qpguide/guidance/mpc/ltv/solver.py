@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -207,6 +208,11 @@ class LTVSolver:
         self._P_groups = np.vstack([self.patterns.P_group_values[g] for g in COST_GROUPS])
         self._none = np.empty(0)
         self._lin: Linearisation | None = None
+        H = pb.horizon
+        self._step_arrays = (np.empty((H + 1, 3)), np.zeros((H, 3, 3)), np.zeros((H, 3, 3)),
+                             np.empty((12, H)))
+        """``traj, A, B, terms`` of :func:`.compiled.step_qp_data`, written every step (the
+        entries of ``A`` and ``B`` off their patterns stay zero)."""
         self._step: tuple[Array, Array, Array, Array] | None = None
         """The compiled step's ``traj, A, B, terms`` (:meth:`_linearisation` builds ``_lin``)."""
         self._terms = np.empty((12, 0))
@@ -254,12 +260,11 @@ class LTVSolver:
             self._set_parameters(p)
         (g0, w0), (g1, w1), (g2, w2) = weights.items()
         group = self._group
-        none = self._none
-        curv = self._P_curv is not None
+        q_curv = self._none if self._q_curv is None else self._q_curv
+        P_curv = self._none if self._P_curv is None else self._P_curv
         out: tuple[Array, Array] = compiled.cost_values(
             self._Gp_all, self._P_groups, group[g0], group[g1], group[g2], float(w0),
-            float(w1), float(w2), self._q_curv if curv else none,
-            self._P_curv if curv else none)
+            float(w1), float(w2), q_curv, P_curv)
         return out
 
     def _times(self, M: sp.csr_matrix, x: Array) -> Array:
@@ -283,8 +288,7 @@ class LTVSolver:
 
     def _costs(self, z: Array) -> dict[str, float]:
         """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
-        r = self._times(self._S_all, z) + self._Up
-        return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
+        return dict(_GroupCosts(self, z, self._Up))
 
     def last_qp(self) -> QPData:
         """The weighted QP of the last solve, as OSQP saw it (for benchmarks and tests)."""
@@ -304,13 +308,15 @@ class LTVSolver:
         ubar = request.guess
         Ax: Array | None = None
         if self.compiled:
-            traj, A, B, terms, deq, Ax = compiled.step_data(
+            # This step's trajectory, Jacobians and curvature terms, in arrays kept for it.
+            traj, A, B, terms = self._step_arrays
+            lo, hi, x_ws, Ax = compiled.step_qp_data(
                 np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
                 h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
-                JACOBIAN_SERIES_THRESHOLD)
+                JACOBIAN_SERIES_THRESHOLD, request.lo, request.hi, traj, A, B, terms)
             self._terms = terms
-            self._step, self._lin = (traj, A, B, terms), None
-            xbar, starts = traj[1:], traj[:-1]
+            self._step, self._lin = self._step_arrays, None
+            starts = traj[:-1]
         else:
             lin = linearise(request.pose, ubar, h, curvature=self.curvature)
             self._step, self._lin = None, lin
@@ -320,8 +326,9 @@ class LTVSolver:
             d = xbar - np.einsum("kij,kj->ki", B, ubar)
             d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
             deq = d.ravel()
-        lo = np.concatenate([deq, request.lo])
-        hi = np.concatenate([deq, request.hi])
+            lo = np.concatenate([deq, request.lo])
+            hi = np.concatenate([deq, request.hi])
+            x_ws = pb.join(xbar, ubar)
         coefficients = None
         if pb.decoupled:
             if request.preview is None:
@@ -335,7 +342,6 @@ class LTVSolver:
             Ax = None
         if Ax is None:
             Ax = self.patterns.A_values(A, B, coefficients)
-        x_ws = pb.join(xbar, ubar)
         self._z_nominal = x_ws
         p = request.p
         self._set_parameters(p)
@@ -531,7 +537,8 @@ class LTVSolver:
             return Plan(False, status, nan, nan, {}, iters, solves, bound)
         z = res.x.copy()
         poses, twists = pb.split(z)
-        return Plan(True, status, twists, poses, self._costs(z), iters, solves, bound)
+        return Plan(True, status, twists, poses, _GroupCosts(self, z, self._Up), iters, solves,
+                    bound)
 
     def _solve_lexicographic(self, p: Array, Ax: Array, lo: Array, hi: Array, x_ws: Array,
                              limit: float | None, t0: float) -> Plan:
@@ -571,6 +578,35 @@ class LTVSolver:
             self._set_parameters(p)
         r = self.problem.S[group] @ z + self._Up[self._res_slices[group]]
         return float(r @ r)
+
+
+class _GroupCosts(Mapping[str, float]):
+    """``J_g`` of every group of a plan (:meth:`LTVSolver._costs`), computed when first read:
+    the closed loop never reads them."""
+
+    def __init__(self, solver: LTVSolver, z: Array, Up: Array) -> None:
+        self._args: tuple[LTVSolver, Array, Array] | None = (solver, z, Up)
+        self._values: dict[str, float] = {}
+
+    def _evaluated(self) -> dict[str, float]:
+        if self._args is not None:
+            solver, z, Up = self._args
+            r = solver._times(solver._S_all, z) + Up
+            self._values = {g: float(r[sl] @ r[sl]) for g, sl in solver._res_slices.items()}
+            self._args = None
+        return self._values
+
+    def __getitem__(self, group: str) -> float:
+        return self._evaluated()[group]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._evaluated())
+
+    def __len__(self) -> int:
+        return len(self._evaluated())
+
+    def __repr__(self) -> str:
+        return repr(self._evaluated())
 
 
 def _finite(a: Any) -> bool:
