@@ -413,9 +413,9 @@ def test_an_active_set_solve_that_misses_its_kkt_system_is_refused(
     solve = active_set.kkt_solve
 
     def wrong(patterns: object, values: np.ndarray, rhs: np.ndarray,
-              active: object = None) -> np.ndarray | None:
+              active: object = None, superlu: bool = True) -> np.ndarray | None:
         """A factorisation whose solve is finite but off in the equality multipliers."""
-        sol = solve(patterns, values, rhs, active)  # type: ignore[arg-type]
+        sol = solve(patterns, values, rhs, active, superlu)  # type: ignore[arg-type]
         assert sol is not None
         # 100 times the residual accepted; no other check looks at these multipliers.
         sol[n_z:n_z + n_eq] += 1e-6 * (1.0 + np.abs(rhs).max())

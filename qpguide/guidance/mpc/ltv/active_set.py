@@ -20,6 +20,7 @@ to SuperLU, as all of them were before; either way the residual is checked.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -33,13 +34,22 @@ from qpguide.guidance.mpc.ltv import compiled
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["active_set_solution", "active_scale", "ActiveSetResult", "SHORTCUT_CORRECTIONS",
-           "KKT_RESIDUAL_TOL", "kkt_solve"]
+           "KKT_RESIDUAL_TOL", "kkt_solve", "independent_rows", "MAX_REDUCTIONS",
+           "DEPENDENCE_TOL"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
 
 SHORTCUT_CORRECTIONS = 3
 """Active-set corrections tried before a guess is given up."""
+
+MAX_REDUCTIONS = 2
+"""Times a singular active set may be reduced to independent rows in one solve
+(:func:`independent_rows`); each reduction adds a pass."""
+
+DEPENDENCE_TOL = 1e-9
+"""An active row whose part independent of the other active rows is below this fraction of
+the largest is dependent (:func:`independent_rows`)."""
 
 KKT_RESIDUAL_TOL = 1e-8
 """A KKT solve counts only if ``max|K sol - rhs| <= KKT_RESIDUAL_TOL (1 + max|rhs|)``.
@@ -54,16 +64,16 @@ as the optimum."""
 _GBSV = lapack.get_lapack_funcs("gbsv", dtype=np.float64)
 
 
-def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | None = None
-              ) -> Array | None:
+def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | None = None,
+              superlu: bool = True) -> Array | None:
     """The solution of the KKT system with the values ``values`` (:meth:`~.QPPatterns.kkt_values`).
 
     Banded LU in the stage-wise order (module docstring) of the rows that
     are active (``active``, a bool per row of ``A``; None: all rows): an
     inactive row's equation is ``-lambda_i = 0`` and its multiplier is set to
     zero, so it is left out of the factorisation. SuperLU on the whole system
-    if the banded LU finds it singular; ``None`` if both do (a singular
-    active set). Not checked here: :func:`active_set_solution` checks the
+    if the banded LU finds it singular (``superlu``, else ``None``); ``None``
+    if both do (a singular active set). Not checked here: :func:`active_set_solution` checks the
     residual of whatever this returns.
     """
     nk = rhs.size
@@ -78,6 +88,8 @@ def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | N
         return sol
     if info < 0:  # an argument LAPACK refused: a bug, not a singular set
         raise ValueError(f"gbsv: argument {-info} is illegal")
+    if not superlu:
+        return None
     K = sp.csc_matrix((values, patterns.K_indices, patterns.K_indptr), shape=patterns.K_shape)
     try:
         out: Array = spla.splu(K).solve(rhs)
@@ -137,46 +149,157 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
     :data:`KKT_RESIDUAL_TOL`).
     """
     eq = lo == hi if equality is None else equality
-    n = patterns.problem.n_z
-    tol: Array | None = None
-    for _ in range(corrections + 1):
+    passes, reductions = corrections + 1, 0
+    while passes > 0:
+        passes -= 1
         act = eq | upper | lower
         if compiled:
             out = _compiled_pass(patterns, Pv, q, Ax, lo, hi, eq, upper, lower, scale, act)
-            if out is not None:
-                if not out[0]:
-                    return None
-                if out[1] is None:
-                    return out[2], out[3]
-                upper, lower = out[2], out[3]
+        else:
+            out = _numpy_pass(patterns, Pv, q, Ax, lo, hi, eq, upper, lower, scale, act, False)
+        if out is None or not out[0]:
+            # Singular (by the banded LU) or rejected: at a degenerate vertex (more rows at
+            # their bounds than the twists they hold, as four wheels of a regular 4-gon at
+            # once) the rows that depend on the others are left out and the set solved again.
+            reduced = (independent_rows(patterns, Pv, q, Ax, lo, hi, eq, upper, lower)
+                       if reductions < MAX_REDUCTIONS else None)
+            if reduced is not None:
+                upper, lower = reduced
+                reductions += 1
+                passes += 1
                 continue
-            # The banded LU found the system singular: this pass as below, by SuperLU.
-        actf = act.astype(float)
-        values = patterns.kkt_values(Pv, Ax, actf)
-        rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
-        sol = kkt_solve(patterns, values, rhs, act)
-        if sol is None or not np.isfinite(sol).all() or not _solves(patterns, values, sol, rhs):
-            return None
-        z = sol[:n]
-        lam = sol[n:]
-        Az = patterns.A_times(Ax, z)
-        if tol is None:
-            tol = 1e-9 * (1.0 + np.abs(hi))
-        above = ~act & (Az > hi + tol)
-        below = ~act & (Az < lo - tol)
-        s = active_scale(lam) if scale is None else scale
-        drop_upper = upper & (lam < -s)
-        drop_lower = lower & (lam > s)
-        if not np.count_nonzero(above | below | drop_upper | drop_lower):
-            return z, lam
-        upper = (upper & ~drop_upper) | above
-        lower = (lower & ~drop_lower) | below
+            if out is not None:
+                return None
+            # No dependent rows: the singular banded system by SuperLU.
+            out = _numpy_pass(patterns, Pv, q, Ax, lo, hi, eq, upper, lower, scale, act, True)
+            if out is None or not out[0]:
+                return None
+        if out[1] is None:
+            return out[2], out[3]
+        upper, lower = out[2], out[3]
     return None
+
+
+def _numpy_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array, hi: Array,
+                eq: Index, upper: Index, lower: Index, scale: float | None, act: Index,
+                superlu: bool) -> tuple[bool, Any, Index, Index] | None:
+    """One pass of :func:`active_set_solution` in numpy (as :func:`_compiled_pass` returns
+    it); ``superlu``: a system the banded LU finds singular is given to SuperLU (else None)."""
+    n = patterns.problem.n_z
+    actf = act.astype(float)
+    values = patterns.kkt_values(Pv, Ax, actf)
+    rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
+    sol = kkt_solve(patterns, values, rhs, act, superlu=superlu)
+    if sol is None:
+        return None
+    if not np.isfinite(sol).all() or not _solves(patterns, values, sol, rhs):
+        return False, None, upper, lower
+    z = sol[:n]
+    lam = sol[n:]
+    Az = patterns.A_times(Ax, z)
+    tol = 1e-9 * (1.0 + np.abs(hi))
+    above = ~act & (Az > hi + tol)
+    below = ~act & (Az < lo - tol)
+    s = active_scale(lam) if scale is None else scale
+    drop_upper = upper & (lam < -s)
+    drop_lower = lower & (lam > s)
+    if not np.count_nonzero(above | below | drop_upper | drop_lower):
+        return True, None, z, lam
+    return True, True, (upper & ~drop_upper) | above, (lower & ~drop_lower) | below
+
+
+def independent_rows(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
+                     hi: Array, eq: Index, upper: Index, lower: Index
+                     ) -> tuple[Index, Index] | None:
+    """The active set without active inequality rows that depend on the other active rows.
+
+    The dynamics rows hold the poses with an identity each (``x_{k+1}``), and
+    the limit rows only the twists, so the active rows are independent iff
+    the active limit rows are. A QR factorisation with column pivoting of
+    their transpose (the equality rows among them projected out first, so
+    that only inequality rows are dropped) finds the rows beyond its
+    numerical rank (:data:`DEPENDENCE_TOL`). A dependent row ``d = sum_i c_i
+    r_i`` is at its bound whenever the rows it combines are, and the
+    optimum's multipliers are not unique: adding ``t`` to ``lambda_d`` and
+    ``-t c_i`` to each ``lambda_i`` keeps stationarity. The set's KKT system
+    without ``d`` gives the member ``t = 0``; if its signs are wrong, the
+    nearest ``t`` with the right signs (for ``d`` and the rows it combines)
+    zeroes some ``lambda_i``, and row ``i`` is left out instead of ``d``.
+    Whether the result is the optimum is still decided by the checks of
+    :func:`active_set_solution`.
+
+    Returns ``(upper, lower)`` without the dependent rows, or None if no
+    active inequality row depends on the others.
+    """
+    from scipy.linalg import lstsq, qr
+
+    n_eq, n = patterns.n_eq, patterns.problem.n_z
+    act = eq | upper | lower
+    act[:n_eq] = False  # the dynamics rows: independent (docstring)
+    rows = np.flatnonzero(act)
+    ineq = rows[~eq[rows]]
+    if ineq.size == 0:
+        return None
+    pos = np.full(act.size, -1)
+    pos[rows] = np.arange(rows.size)
+    mask = pos[patterns.A_rows] >= 0
+    M = np.zeros((rows.size, n))
+    M[pos[patterns.A_rows[mask]], patterns.A_cols[mask]] = Ax[mask]
+    Mi = M[pos[ineq]]
+    fixed = M[pos[rows[eq[rows]]]]
+    if fixed.size:
+        U, sv, _ = np.linalg.svd(fixed.T, full_matrices=False)
+        basis = U[:, sv > DEPENDENCE_TOL * sv.max()]
+        Mi = Mi - (Mi @ basis) @ basis.T
+    _, R, piv = qr(Mi.T, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.count_nonzero(d > DEPENDENCE_TOL * d.max())) if d.size and d.max() > 0 else 0
+    if rank == ineq.size:
+        return None
+    drop, keep = ineq[piv[rank:]], ineq[piv[:rank]]
+    up, low = upper.copy(), lower.copy()
+    up[drop] = False
+    low[drop] = False
+    # The member t = 0 of the multipliers, from the reduced set's KKT system.
+    act = eq | up | low
+    actf = act.astype(float)
+    values = patterns.kkt_values(Pv, Ax, actf)
+    rhs = np.concatenate([-q, np.where(up | eq, hi, lo) * actf])
+    sol = kkt_solve(patterns, values, rhs, act, superlu=False)
+    if sol is None or not np.isfinite(sol).all():
+        return up, low
+    lam = sol[n:]
+    # c: each dropped row as a combination of the kept ones (the rows as Mi holds them).
+    c = lstsq(Mi[piv[:rank]].T, Mi[piv[rank:]].T)[0]
+    sign_keep = np.where(upper[keep], 1.0, -1.0)  # upper rows: lambda >= 0, lower: <= 0
+    for j, row in enumerate(drop):
+        sd = 1.0 if upper[row] else -1.0
+        lo_t, hi_t = (0.0, math.inf) if sd > 0 else (-math.inf, 0.0)
+        # sign_i (lam_i - t c_i) >= 0 for every kept row i it combines.
+        a = sign_keep * lam[keep]
+        b = sign_keep * c[:, j]
+        zero_at = np.full(keep.size, math.nan)
+        nz = np.abs(c[:, j]) > DEPENDENCE_TOL * max(1.0, float(np.abs(c[:, j]).max()))
+        zero_at[nz] = a[nz] / b[nz]
+        for r in np.flatnonzero(nz):
+            if b[r] > 0:
+                hi_t = min(hi_t, zero_at[r])
+            else:
+                lo_t = max(lo_t, zero_at[r])
+        if lo_t > hi_t or lo_t <= 0.0 <= hi_t:
+            continue  # no member with the right signs, or t = 0 has them
+        t = lo_t if lo_t > 0.0 else hi_t  # the nearest to t = 0
+        i = int(np.flatnonzero(nz)[np.argmin(np.abs(zero_at[nz] - t))])
+        out = keep[i]
+        up[out] = low[out] = False
+        up[row], low[row] = bool(upper[row]), bool(lower[row])
+        lam[out] = 0.0  # (other dependencies that combine it see it left out)
+    return up, low
 
 
 def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
                    hi: Array, eq: Index, upper: Index, lower: Index, scale: float | None,
-                   act: Index) -> tuple[bool, Any, Array, Array] | None:
+                   act: Index) -> tuple[bool, Any, Index, Index] | None:
     """One pass of :func:`active_set_solution` by :func:`.compiled.kkt_iteration`.
 
     ``(False, ...)``: no solution; ``(True, None, z, lam)``: the optimum;

@@ -394,7 +394,14 @@ class LTVSolver:
             if res is None:
                 return None, "time budget exhausted"
             if res.info.status_val in _SOLVED and self.refine:
-                self.refined += self._refine(res, Pv, q)
+                if self._refine(res, Pv, q):
+                    self.refined += 1
+                else:
+                    # No exact solution from OSQP's active set (a degenerate vertex whose
+                    # corrections cycle): DAQP's, if that has one, else OSQP's answer.
+                    dense = self._dense_solve(Pv, q, exact_only=True)
+                    if dense is not None:
+                        res = dense
             elif self.refine and _finite(res.x) and _finite(res.y) and self._refine(res, Pv, q):
                 # OSQP stopped short ("solved inaccurate", iteration limit), but the
                 # active set of its iterate has an exact solution that passes the KKT
@@ -462,8 +469,12 @@ class LTVSolver:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.
 
         The rows OSQP reports active (equalities, and inequalities with a
-        non-zero dual), corrected as in the shortcut. Returns 1 if the
-        solution was replaced, else 0.
+        non-zero dual), corrected as in the shortcut; if that set fails, the
+        rows its primal solution holds at a bound (to ten times its
+        ``eps_abs``): at a degenerate vertex (more active rows than the twists
+        they hold) the optimum's multipliers are not unique and OSQP's may
+        leave out a row that is active. Returns 1 if the solution was
+        replaced, else 0.
         """
         lo, hi = self._bounds
         y = res.y
@@ -472,18 +483,26 @@ class LTVSolver:
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
                                   (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq,
                                   compiled=self.compiled)
+        if sol is None and _finite(res.x):
+            Az = self.patterns.A_times(self._Ax, res.x)
+            tol = 10.0 * float(self.settings["eps_abs"]) * (1.0 + np.abs(hi))
+            sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi,
+                                      (Az >= hi - tol) & ~eq, (Az <= lo + tol) & ~eq, None,
+                                      SHORTCUT_CORRECTIONS, equality=eq, compiled=self.compiled)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
         return 1
 
-    def _dense_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
+    def _dense_solve(self, Pv: Array, q: Array, exact_only: bool = False
+                     ) -> ActiveSetResult | None:
         """The QP solved densely by DAQP's dual active-set method, when OSQP could not.
 
         OSQP's ADMM can stall on this QP (its Hessian's condition number
         reaches 1e8 with 1000 : 1 weights); DAQP's active set is exact and
         costs a few milliseconds at these sizes. Counted in :attr:`dense_solves`;
-        ``None`` if DAQP fails too (the controller then falls back).
+        ``None`` if DAQP fails too (the controller then falls back), and with
+        ``exact_only`` if DAQP's active set has no exact solution either.
         """
         import daqp
 
@@ -501,7 +520,6 @@ class LTVSolver:
                                       sense)
         if flag not in (1, 2) or not _finite(x):
             return None
-        self.dense_solves += 1
         z = np.asarray(x, dtype=float)
         # Multipliers in this module's convention, from the exact solution of DAQP's active set
         # (read off the primal residuals): the curvature term and the next shortcut use them.
@@ -510,6 +528,9 @@ class LTVSolver:
         sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
                                   (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
                                   equality=eq, compiled=self.compiled)
+        if sol is None and exact_only:
+            return None
+        self.dense_solves += 1
         if sol is not None:
             return ActiveSetResult(*sol)
         return ActiveSetResult(z, np.zeros(lo.size))
