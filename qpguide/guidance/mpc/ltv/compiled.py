@@ -270,17 +270,16 @@ def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cv
 
 
 @jit
-def _clip_psd(M: Array, work: Array, iwork: NDArray[np.int32], ints: NDArray[np.int32],
-              flags: NDArray[np.int8]) -> bool:
+def _clip_psd(M: Array, a: Array, w: Array, work: Array, iwork: NDArray[np.int32],
+              ints: NDArray[np.int32], flags: NDArray[np.int8]) -> bool:
     """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'`` of its eigenpairs.
 
     The eigenpairs by LAPACK's ``dsyevd`` (lower triangle), as ``np.linalg.eigh``
     computes them, and the product summed as ``np.einsum("ij,j,lj->il", ...)`` sums
     it, so the bits are those of :func:`~.curvature.curvature_values`. False if LAPACK
-    fails (the block is left unchanged).
+    fails (the block is left unchanged). ``a`` (4, 4) and ``w`` (4,): scratch.
     """
-    a = M.copy()  # column-major for LAPACK: the same numbers, M being symmetric
-    w = np.empty(4)
+    a[:, :] = M  # column-major for LAPACK: the same numbers, M being symmetric
     _dsyevd(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes,
             w.ctypes, work.ctypes, ints[2:].ctypes, iwork.ctypes, ints[3:].ctypes,
             ints[4:].ctypes)
@@ -311,6 +310,8 @@ def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
     iwork = np.empty(_LIWORK, dtype=np.int32)
     ints = np.array([4, 4, _LWORK, _LIWORK, 0], dtype=np.int32)
     flags = np.array([ord("V"), ord("L")], dtype=np.int8)
+    a_scratch = np.empty((4, 4))
+    w_scratch = np.empty(4)
     for k in range(H):
         c, s, a, b = terms[0, k], terms[1, k], terms[2, k], terms[3, k]
         da, db, dxb, dyb = terms[4, k], terms[5, k], terms[6, k], terms[7, k]
@@ -330,7 +331,7 @@ def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
         if k == 0:  # phi_0 is data, not a variable
             for i in range(4):
                 blk[0, i] = blk[i, 0] = 0.0
-        if not _clip_psd(blk, work, iwork, ints, flags):
+        if not _clip_psd(blk, a_scratch, w_scratch, work, iwork, ints, flags):
             ok = False
         if k == 0:
             for i in range(4):
