@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -158,6 +158,7 @@ class LTVSolver:
         """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcut = validate.boolean("solver_options.shortcut",
                                          settings.pop("shortcut", True))
+        """Try the previous / unsaturated active set before OSQP."""
         self.compiled = validate.boolean("solver_options.compiled",
                                          settings.pop("compiled", compiled.available()))
         """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
@@ -173,9 +174,10 @@ class LTVSolver:
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
+        """Number of QP solves answered by DAQP's dense solve: OSQP could not finish, or
+        no exact solution came from OSQP's answer (:meth:`_refine`) but one from DAQP's."""
         self.daqp_iterations = 0
         """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
-        """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.daqp_settings = daqp_settings(settings) if self.condensed else {}
@@ -286,9 +288,11 @@ class LTVSolver:
             q = q - self._q_curv
         return q
 
-    def _costs(self, z: Array) -> dict[str, float]:
-        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
-        return dict(_GroupCosts(self, z, self._Up))
+    def _costs(self, z: Array, Up: Array | None = None) -> dict[str, float]:
+        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p`` (``Up``: the
+        ``U_g p`` of another step's)."""
+        r = self._times(self._S_all, z) + (self._Up if Up is None else Up)
+        return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
     def last_qp(self) -> QPData:
         """The weighted QP of the last solve, as OSQP saw it (for benchmarks and tests)."""
@@ -558,8 +562,9 @@ class LTVSolver:
             return Plan(False, status, nan, nan, {}, iters, solves, bound)
         z = res.x.copy()
         poses, twists = pb.split(z)
-        return Plan(True, status, twists, poses, _GroupCosts(self, z, self._Up), iters, solves,
-                    bound)
+        Up = self._Up
+        return Plan(True, status, twists, poses, _GroupCosts(lambda: self._costs(z, Up)), iters,
+                    solves, bound)
 
     def _solve_lexicographic(self, p: Array, Ax: Array, lo: Array, hi: Array, x_ws: Array,
                              limit: float | None, t0: float) -> Plan:
@@ -602,19 +607,17 @@ class LTVSolver:
 
 
 class _GroupCosts(Mapping[str, float]):
-    """``J_g`` of every group of a plan (:meth:`LTVSolver._costs`), computed when first read:
-    the closed loop never reads them."""
+    """``J_g`` of every group of a plan, computed by ``evaluate()`` when first read: the
+    closed loop never reads them."""
 
-    def __init__(self, solver: LTVSolver, z: Array, Up: Array) -> None:
-        self._args: tuple[LTVSolver, Array, Array] | None = (solver, z, Up)
+    def __init__(self, evaluate: Callable[[], dict[str, float]]) -> None:
+        self._evaluate: Callable[[], dict[str, float]] | None = evaluate
         self._values: dict[str, float] = {}
 
     def _evaluated(self) -> dict[str, float]:
-        if self._args is not None:
-            solver, z, Up = self._args
-            r = solver._times(solver._S_all, z) + Up
-            self._values = {g: float(r[sl] @ r[sl]) for g, sl in solver._res_slices.items()}
-            self._args = None
+        if self._evaluate is not None:
+            self._values = self._evaluate()
+            self._evaluate = None
         return self._values
 
     def __getitem__(self, group: str) -> float:
