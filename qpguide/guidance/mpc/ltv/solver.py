@@ -44,9 +44,9 @@ only ``P`` and ``q`` of a second workspace between solves.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -158,6 +158,7 @@ class LTVSolver:
         """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcut = validate.boolean("solver_options.shortcut",
                                          settings.pop("shortcut", True))
+        """Try the previous / unsaturated active set before OSQP."""
         self.compiled = validate.boolean("solver_options.compiled",
                                          settings.pop("compiled", compiled.available()))
         """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
@@ -165,16 +166,18 @@ class LTVSolver:
             raise OptionError("solver_options.compiled: numba is not importable here "
                               "(pip install numba, a dependency of qpguide) or drop "
                               "compiled=True")
-        self.preview_plan = (functools.partial(compiled.preview_plan, series=SERIES_THRESHOLD)
-                             if self.compiled else None)
+        self.preview_plan = self._preview_plan if self.compiled else None
         """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
-        """Try the previous / unsaturated active set before OSQP."""
+        self.shifted_plan = compiled.shifted_plan if self.compiled else None
+        """The compiled shift of the previous plan to the new grid times (the controller's
+        guess), or None."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
+        """Number of QP solves answered by DAQP's dense solve: OSQP could not finish, or
+        no exact solution came from OSQP's answer (:meth:`_refine`) but one from DAQP's."""
         self.daqp_iterations = 0
         """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
-        """Number of QP solves OSQP could not finish, answered by DAQP."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.daqp_settings = daqp_settings(settings) if self.condensed else {}
@@ -201,9 +204,19 @@ class LTVSolver:
         n_res = np.cumsum([0] + [pb.S[g].shape[0] for g in COST_GROUPS])
         self._res_slices = {g: slice(int(n_res[i]), int(n_res[i + 1]))
                             for i, g in enumerate(COST_GROUPS)}
-        self._Gp: dict[str, Array] = {}
+        self._Gp_all = np.zeros(len(COST_GROUPS) * pb.n_z)
         self._Up = np.zeros(int(n_res[-1]))
+        self._group = {g: i for i, g in enumerate(COST_GROUPS)}
+        self._P_groups = np.vstack([self.patterns.P_group_values[g] for g in COST_GROUPS])
+        self._none = np.empty(0)
         self._lin: Linearisation | None = None
+        H = pb.horizon
+        self._step_arrays = (np.empty((H + 1, 3)), np.zeros((H, 3, 3)), np.zeros((H, 3, 3)),
+                             np.empty((12, H)))
+        """``traj, A, B, terms`` of :func:`.compiled.step_qp_data`, written every step (the
+        entries of ``A`` and ``B`` off their patterns stay zero)."""
+        self._step: tuple[Array, Array, Array, Array] | None = None
+        """The compiled step's ``traj, A, B, terms`` (:meth:`_linearisation` builds ``_lin``)."""
         self._terms = np.empty((12, 0))
         self._new_workspaces()
         self.mu = problem.priority_weight
@@ -228,13 +241,33 @@ class LTVSolver:
         vals = _weighted_sum(self.patterns.P_group_values, weights)
         return vals + self._P_curv if self._P_curv is not None else vals
 
+    def _preview_plan(self, r: Array, phid: Array, phi0: float, h: Array, rdot: Array,
+                      phidot: Array) -> tuple[Array, Array, bool]:
+        """:func:`.compiled.preview_plan` (the preview's ``plan``)."""
+        out: tuple[Array, Array, bool] = compiled.preview_plan(r, phid, phi0, h, rdot, phidot,
+                                                               SERIES_THRESHOLD)
+        return out
+
     def _set_parameters(self, p: Array) -> None:
         """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
         self._p = p
-        n = self.problem.n_z
-        Gp = self._times(self._G_all, p)
-        self._Gp = {g: Gp[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)}
+        self._Gp_all = self._times(self._G_all, p)
         self._Up = self._times(self._U_all, p)
+
+    def _cost_values(self, weights: dict[str, float], p: Array) -> tuple[Array, Array]:
+        """``P``'s values and ``q`` of the weighted cost (:meth:`_p_values`, :meth:`_q`)."""
+        if not self.compiled or len(weights) != 3:
+            return self._p_values(weights), self._q(weights, p)
+        if p is not self._p:
+            self._set_parameters(p)
+        (g0, w0), (g1, w1), (g2, w2) = weights.items()
+        group = self._group
+        q_curv = self._none if self._q_curv is None else self._q_curv
+        P_curv = self._none if self._P_curv is None else self._P_curv
+        out: tuple[Array, Array] = compiled.cost_values(
+            self._Gp_all, self._P_groups, group[g0], group[g1], group[g2], float(w0),
+            float(w1), float(w2), q_curv, P_curv)
+        return out
 
     def _times(self, M: sp.csr_matrix, x: Array) -> Array:
         """``M x`` (compiled: the same sums in the same order)."""
@@ -247,15 +280,18 @@ class LTVSolver:
     def _q(self, weights: dict[str, float], p: Array) -> Array:
         if p is not self._p:
             self._set_parameters(p)
-        q = _weighted_sum(self._Gp, weights)
+        n = self.problem.n_z
+        q = _weighted_sum({g: self._Gp_all[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)},
+                          weights)
         if self._q_curv is not None:
             # The curvature term is 1/2 (z - zbar)' C (z - zbar) about the nominal zbar.
             q = q - self._q_curv
         return q
 
-    def _costs(self, z: Array) -> dict[str, float]:
-        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p``."""
-        r = self._times(self._S_all, z) + self._Up
+    def _costs(self, z: Array, Up: Array | None = None) -> dict[str, float]:
+        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p`` (``Up``: the
+        ``U_g p`` of another step's)."""
+        r = self._times(self._S_all, z) + (self._Up if Up is None else Up)
         return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
     def last_qp(self) -> QPData:
@@ -276,24 +312,27 @@ class LTVSolver:
         ubar = request.guess
         Ax: Array | None = None
         if self.compiled:
-            traj, A, B, terms, deq, Ax = compiled.step_data(
+            # This step's trajectory, Jacobians and curvature terms, in arrays kept for it.
+            traj, A, B, terms = self._step_arrays
+            lo, hi, x_ws, Ax = compiled.step_qp_data(
                 np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
                 h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
-                JACOBIAN_SERIES_THRESHOLD)
+                JACOBIAN_SERIES_THRESHOLD, request.lo, request.hi, traj, A, B, terms)
             self._terms = terms
-            lin = Linearisation(traj[1:], traj[:-1], A, B,
-                                tuple(terms) if self.curvature else None)
-            xbar, starts = lin.poses, lin.starts
+            self._step, self._lin = self._step_arrays, None
+            starts = traj[:-1]
         else:
             lin = linearise(request.pose, ubar, h, curvature=self.curvature)
+            self._step, self._lin = None, lin
             xbar, starts, A, B = lin.poses, lin.starts, lin.A, lin.B
             # d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k (the A_0 x_0 term moves to the left
             # side as data: x_0 = xbar_0 is fixed, so for k = 0 d_0 = xbar_1 - B_0 ubar_0).
             d = xbar - np.einsum("kij,kj->ki", B, ubar)
             d[1:] -= np.einsum("kij,kj->ki", A[1:], xbar[:-1])
             deq = d.ravel()
-        lo = np.concatenate([deq, request.lo])
-        hi = np.concatenate([deq, request.hi])
+            lo = np.concatenate([deq, request.lo])
+            hi = np.concatenate([deq, request.hi])
+            x_ws = pb.join(xbar, ubar)
         coefficients = None
         if pb.decoupled:
             if request.preview is None:
@@ -307,14 +346,22 @@ class LTVSolver:
             Ax = None
         if Ax is None:
             Ax = self.patterns.A_values(A, B, coefficients)
-        x_ws = pb.join(xbar, ubar)
-        self._lin, self._z_nominal = lin, x_ws
+        self._z_nominal = x_ws
         p = request.p
         self._set_parameters(p)
         limit = request.time_limit
         if self.mode == "weighted":
             return self._solve_one(self._qp, pb.weighted(), p, Ax, lo, hi, x_ws, limit, t0)
         return self._solve_lexicographic(p, Ax, lo, hi, x_ws, limit, t0)
+
+    def _linearisation(self) -> Linearisation:
+        """The linearisation of this step (built from the compiled step's arrays when asked)."""
+        if self._lin is None:
+            assert self._step is not None
+            traj, A, B, terms = self._step
+            self._lin = Linearisation(traj[1:], traj[:-1], A, B,
+                                      tuple(terms) if self.curvature else None)
+        return self._lin
 
     def _remaining(self, limit: float | None, t0: float) -> float | None:
         if limit is None:
@@ -327,7 +374,6 @@ class LTVSolver:
         if lam is None:
             self._P_curv = self._q_curv = None
         else:
-            assert self._lin is not None
             if self.compiled:
                 pat = self.patterns
                 Pc, qc, ok = compiled.curvature_step(
@@ -336,10 +382,10 @@ class LTVSolver:
             if self.compiled and ok:
                 self._P_curv, self._q_curv = Pc, qc
             else:  # (LAPACK's eigensolver failed in a block: numpy raises LinAlgError)
-                self._P_curv, self._q_curv = curvature_values(self.patterns, self._lin, lam,
+                self._P_curv, self._q_curv = curvature_values(self.patterns,
+                                                              self._linearisation(), lam,
                                                               self._z_nominal)
-        q = self._q(weights, p)
-        Pv = self._p_values(weights)
+        Pv, q = self._cost_values(weights, p)
         left = self._remaining(limit, t0)
         if left is not None and left <= 0:
             return None, "time budget exhausted"
@@ -352,7 +398,14 @@ class LTVSolver:
             if res is None:
                 return None, "time budget exhausted"
             if res.info.status_val in _SOLVED and self.refine:
-                self.refined += self._refine(res, Pv, q)
+                if self._refine(res, Pv, q):
+                    self.refined += 1
+                else:
+                    # No exact solution from OSQP's active set (a degenerate vertex whose
+                    # corrections cycle): DAQP's, if that has one, else OSQP's answer.
+                    dense = self._dense_solve(Pv, q, exact_only=True)
+                    if dense is not None:
+                        res = dense
             elif self.refine and _finite(res.x) and _finite(res.y) and self._refine(res, Pv, q):
                 # OSQP stopped short ("solved inaccurate", iteration limit), but the
                 # active set of its iterate has an exact solution that passes the KKT
@@ -364,9 +417,12 @@ class LTVSolver:
                 if dense is not None:
                     res = dense
         if res.info.status_val in _SOLVED:
-            scale = active_scale(res.y)
-            inequality = ~self._equality
-            ws.active = ((res.y > scale) & inequality, (res.y < -scale) & inequality)
+            if self.compiled:
+                ws.active = compiled.active_rows(res.y, self._equality)
+            else:
+                scale = active_scale(res.y)
+                inequality = ~self._equality
+                ws.active = ((res.y > scale) & inequality, (res.y < -scale) & inequality)
             if self.curvature:
                 ws.multipliers = res.y[:self.patterns.n_eq].reshape(-1, 3).copy()
         return res, str(res.info.status)
@@ -403,10 +459,10 @@ class LTVSolver:
 
     def _condensed_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
         """The QP solved in its condensed form by DAQP (:mod:`.condensed`), or None."""
-        assert self._lin is not None
         lo, hi = self._bounds
+        lin = self._linearisation()
         out = condensed_solve(self.patterns, Pv, q, self._Ax, lo, hi, self._equality,
-                              self._lin.A, self._lin.B, self.daqp_settings)
+                              lin.A, lin.B, self.daqp_settings)
         if out is None:
             return None
         z, y, iterations = out
@@ -417,8 +473,12 @@ class LTVSolver:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.
 
         The rows OSQP reports active (equalities, and inequalities with a
-        non-zero dual), corrected as in the shortcut. Returns 1 if the
-        solution was replaced, else 0.
+        non-zero dual), corrected as in the shortcut; if that set fails, the
+        rows its primal solution holds at a bound (to ten times its
+        ``eps_abs``): at a degenerate vertex (more active rows than the twists
+        they hold) the optimum's multipliers are not unique and OSQP's may
+        leave out a row that is active. Returns 1 if the solution was
+        replaced, else 0.
         """
         lo, hi = self._bounds
         y = res.y
@@ -427,18 +487,26 @@ class LTVSolver:
         sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
                                   (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq,
                                   compiled=self.compiled)
+        if sol is None and _finite(res.x):
+            Az = self.patterns.A_times(self._Ax, res.x)
+            tol = 10.0 * float(self.settings["eps_abs"]) * (1.0 + np.abs(hi))
+            sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi,
+                                      (Az >= hi - tol) & ~eq, (Az <= lo + tol) & ~eq, None,
+                                      SHORTCUT_CORRECTIONS, equality=eq, compiled=self.compiled)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
         return 1
 
-    def _dense_solve(self, Pv: Array, q: Array) -> ActiveSetResult | None:
+    def _dense_solve(self, Pv: Array, q: Array, exact_only: bool = False
+                     ) -> ActiveSetResult | None:
         """The QP solved densely by DAQP's dual active-set method, when OSQP could not.
 
         OSQP's ADMM can stall on this QP (its Hessian's condition number
         reaches 1e8 with 1000 : 1 weights); DAQP's active set is exact and
         costs a few milliseconds at these sizes. Counted in :attr:`dense_solves`;
-        ``None`` if DAQP fails too (the controller then falls back).
+        ``None`` if DAQP fails too (the controller then falls back), and with
+        ``exact_only`` if DAQP's active set has no exact solution either.
         """
         import daqp
 
@@ -456,7 +524,6 @@ class LTVSolver:
                                       sense)
         if flag not in (1, 2) or not _finite(x):
             return None
-        self.dense_solves += 1
         z = np.asarray(x, dtype=float)
         # Multipliers in this module's convention, from the exact solution of DAQP's active set
         # (read off the primal residuals): the curvature term and the next shortcut use them.
@@ -465,6 +532,9 @@ class LTVSolver:
         sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
                                   (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
                                   equality=eq, compiled=self.compiled)
+        if sol is None and exact_only:
+            return None
+        self.dense_solves += 1
         if sol is not None:
             return ActiveSetResult(*sol)
         return ActiveSetResult(z, np.zeros(lo.size))
@@ -492,7 +562,9 @@ class LTVSolver:
             return Plan(False, status, nan, nan, {}, iters, solves, bound)
         z = res.x.copy()
         poses, twists = pb.split(z)
-        return Plan(True, status, twists, poses, self._costs(z), iters, solves, bound)
+        Up = self._Up
+        return Plan(True, status, twists, poses, _GroupCosts(lambda: self._costs(z, Up)), iters,
+                    solves, bound)
 
     def _solve_lexicographic(self, p: Array, Ax: Array, lo: Array, hi: Array, x_ws: Array,
                              limit: float | None, t0: float) -> Plan:
@@ -532,6 +604,33 @@ class LTVSolver:
             self._set_parameters(p)
         r = self.problem.S[group] @ z + self._Up[self._res_slices[group]]
         return float(r @ r)
+
+
+class _GroupCosts(Mapping[str, float]):
+    """``J_g`` of every group of a plan, computed by ``evaluate()`` when first read: the
+    closed loop never reads them."""
+
+    def __init__(self, evaluate: Callable[[], dict[str, float]]) -> None:
+        self._evaluate: Callable[[], dict[str, float]] | None = evaluate
+        self._values: dict[str, float] = {}
+
+    def _evaluated(self) -> dict[str, float]:
+        if self._evaluate is not None:
+            self._values = self._evaluate()
+            self._evaluate = None
+        return self._values
+
+    def __getitem__(self, group: str) -> float:
+        return self._evaluated()[group]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._evaluated())
+
+    def __len__(self) -> int:
+        return len(self._evaluated())
+
+    def __repr__(self) -> str:
+        return repr(self._evaluated())
 
 
 def _finite(a: Any) -> bool:
