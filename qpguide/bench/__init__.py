@@ -24,6 +24,7 @@ SECTIONS: dict[str, str] = {
     "study": "qpguide.bench.study",
     "dynamic": "qpguide.bench.dynamic",
     "mujoco": "qpguide.bench.mujoco",
+    "report": "qpguide.bench.report",
 }
 """Section name -> module with ``run(quick: bool) -> str``."""
 

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from qpguide.bench.mpc_plain import ExactQP, PlainOSQPMPC
+from qpguide.bench.timing import Load
 from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
 from qpguide.guidance.mpc.ltv import LTVSolver
@@ -60,54 +61,6 @@ HORIZONS = (10, 20, 40)
 PLAIN_HORIZONS = (5, 10, 20, 40, 80)
 
 
-class _Load:
-    """The machine's load over a stretch of the bench: read at its start, and at its end.
-
-    The load averages (1, 5, 15 min, as ``uptime`` prints them) at both ends, and
-    how busy the machine's CPUs were in between (``/proc/stat``, Linux), with this
-    process's share of it (its CPU time over the wall time).
-    """
-
-    def __init__(self) -> None:
-        self.start = _load_averages()
-        self._stat = _cpu_jiffies()
-        self._wall = time.perf_counter()
-        self._cpu = time.process_time()
-
-    def report(self) -> str:
-        """The load at the start and now, and the CPUs' use in between."""
-        end = _load_averages()
-        text = f"{self.start} at the start, {end} at the end"
-        stat = _cpu_jiffies()
-        wall = time.perf_counter() - self._wall
-        if self._stat is not None and stat is not None and wall > 0:
-            busy = (stat[0] - self._stat[0]) / max(stat[1] - self._stat[1], 1)
-            own = (time.process_time() - self._cpu) / wall / (os.cpu_count() or 1)
-            text += (f"; CPUs {100 * busy:.0f} % busy in between, this process "
-                     f"{100 * own:.0f} % of them")
-        return text
-
-
-def _load_averages() -> str:
-    """The machine's load averages (1, 5, 15 min), as ``uptime`` prints them."""
-    try:
-        one, five, fifteen = os.getloadavg()
-    except OSError:  # pragma: no cover - no load average on this platform
-        return "load unknown"
-    return f"load {one:.2f} {five:.2f} {fifteen:.2f}"
-
-
-def _cpu_jiffies() -> tuple[int, int] | None:
-    """``(busy, total)`` CPU time of the whole machine since boot (``/proc/stat``), or None."""
-    try:
-        with open("/proc/stat", encoding="ascii") as f:
-            fields = [int(v) for v in f.readline().split()[1:]]
-    except (OSError, ValueError):
-        return None
-    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle + iowait
-    return sum(fields) - idle, sum(fields)
-
-
 def _plain_comparison(quick: bool) -> str:
     """Table 0 (module docstring)."""
     robot = load_robot(MODELS / "volksbot.toml")
@@ -119,7 +72,7 @@ def _plain_comparison(quick: bool) -> str:
     rows = []
     priorities = ("position",) if quick else ("position", "heading")
     clock = time.thread_time  # CPU time of this thread: the other processes' share is not in it
-    load = _Load()
+    load = Load()
     for priority in priorities:
         for H in PLAIN_HORIZONS:
             mpc = MPCGuidance(robot, priority=priority, horizon=H, period=dt)
@@ -417,7 +370,7 @@ def _codegen_study() -> str:
 
 
 def run(quick: bool) -> str:
-    load = _Load()
+    load = Load()
     parts = [_plain_comparison(quick), _step_times(quick), _sqp_study(quick),
              _warm_start_study()]
     if not quick:

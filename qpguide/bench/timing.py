@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Timing", "time_calls"]
+__all__ = ["Load", "Timing", "time_calls"]
 
 
 @dataclass(frozen=True)
@@ -34,3 +35,51 @@ def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
         fn(i)
         out[i] = clock() - t0
     return Timing(float(np.median(out)), float(np.percentile(out, 99)), n)
+
+
+class Load:
+    """The machine's load over a stretch of the bench: read at its start, and at its end.
+
+    The load averages (1, 5, 15 min, as ``uptime`` prints them) at both ends, and
+    how busy the machine's CPUs were in between (``/proc/stat``, Linux), with this
+    process's share of it (its CPU time over the wall time).
+    """
+
+    def __init__(self) -> None:
+        self.start = _load_averages()
+        self._stat = _cpu_jiffies()
+        self._wall = time.perf_counter()
+        self._cpu = time.process_time()
+
+    def report(self) -> str:
+        """The load at the start and now, and the CPUs' use in between."""
+        end = _load_averages()
+        text = f"{self.start} at the start, {end} at the end"
+        stat = _cpu_jiffies()
+        wall = time.perf_counter() - self._wall
+        if self._stat is not None and stat is not None and wall > 0:
+            busy = (stat[0] - self._stat[0]) / max(stat[1] - self._stat[1], 1)
+            own = (time.process_time() - self._cpu) / wall / (os.cpu_count() or 1)
+            text += (f"; CPUs {100 * busy:.0f} % busy in between, this process "
+                     f"{100 * own:.0f} % of them")
+        return text
+
+
+def _load_averages() -> str:
+    """The machine's load averages (1, 5, 15 min), as ``uptime`` prints them."""
+    try:
+        one, five, fifteen = os.getloadavg()
+    except OSError:  # pragma: no cover - no load average on this platform
+        return "load unknown"
+    return f"load {one:.2f} {five:.2f} {fifteen:.2f}"
+
+
+def _cpu_jiffies() -> tuple[int, int] | None:
+    """``(busy, total)`` CPU time of the whole machine since boot (``/proc/stat``), or None."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle + iowait
+    return sum(fields) - idle, sum(fields)
