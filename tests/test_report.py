@@ -203,7 +203,10 @@ def test_findings_state_counts_from_the_rows() -> None:
     assert "sigma (position): the position error settled first in 1 of 2 runs" in text
     assert "unsat exceeded the wheel-speed limit in 1 of 1 runs (max |qdot|/qdot_max = 3.500)" \
         in text
-    assert "e_phi started within its tolerance and grew under clip by 0.3 rad" in text
+    assert ("initial 'pos_only', kinematic plant: only the position was disturbed; e_phi, not "
+            "the high-priority task of these laws, exceeded its 0.01 rad tolerance (largest "
+            "value) under clip 0.3 rad: translation and rotation were not decoupled; it stayed "
+            "within its tolerance under sigma (position).") in text
     assert "clip: 2 solver fallbacks in 1 of 1 runs." in text
     order = tb.order_table(rows)
     sigma = next(r for r in order.rows if r[0] == "sigma")

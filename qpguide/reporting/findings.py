@@ -12,6 +12,7 @@ from typing import Any
 
 from qpguide.metrics import TRIVIAL
 from qpguide.reporting.style import variant_name
+from qpguide.reporting.sweeps import GROWTH_SEEN
 from qpguide.reporting.tables import (
     group_rows,
     nanmedian,
@@ -22,7 +23,7 @@ from qpguide.reporting.tables import (
     variant,
 )
 
-__all__ = ["findings", "decoupling_findings", "slipping_runs"]
+__all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "study_answers"]
 
 Row = dict[str, Any]
 
@@ -104,31 +105,69 @@ def _by_scenario(rows: Sequence[Row], initial_kind: str
     return out
 
 
+def _names(rows: Sequence[Row], peak: str, unit: str) -> str:
+    return ", ".join(f"{variant_name(*variant(r))} {r[peak]:.3g} {unit}"
+                     for r in sorted(rows, key=lambda r: -r[peak]))
+
+
 def decoupling_findings(rows: Sequence[Row], heading_tol: float, position_tol: float) -> list[str]:
-    """Growth of an error that started within its tolerance: the sign of lost decoupling."""
+    """Decoupling of translation and rotation, per scenario of a named start.
+
+    A start disturbs a task when its error starts outside its tolerance. Where
+    one task is disturbed and the other is not, the undisturbed error's
+    excursion (its largest value, ``peak_e_*``) is compared with its
+    tolerance: translation and rotation were *not decoupled* under a law for
+    which that error is not the high-priority task (the low-priority task, or
+    a task of a law without priorities) and its excursion exceeds the
+    tolerance (the tolerance is stated). A start that disturbs no task (on the
+    reference) tests no coupling: an excursion there is a lag of the start,
+    and is said so.
+    """
     out = []
+    tasks = (("heading", "peak_e_phi", "growth_e_phi", heading_tol, "rad", "e_phi"),
+             ("position", "peak_e_r", "growth_e_r", position_tol, "m", "e_r"))
     for key, rs in _by_scenario(rows, "named").items():
-        for err, peak, growth, tol, unit, name in (
-                ("heading", "peak_e_phi", "growth_e_phi", heading_tol, "rad", "e_phi"),
-                ("position", "peak_e_r", "growth_e_r", position_tol, "m", "e_r")):
-            starts = [r[peak] - r[growth] for r in rs]
-            if not all(s <= tol for s in starts):
+        disturbed = {task: not all(r[peak] - r[growth] <= tol for r in rs)
+                     for task, peak, growth, tol, _, _ in tasks}
+        if not any(disturbed.values()):
+            left = [(name, tol, unit, [r for r in rs if r[peak] > tol], peak)
+                    for _, peak, _, tol, unit, name in tasks]
+            s = (f"{scenario_title(key)}: both errors start within their tolerances, so the "
+                 "start disturbs no task and tests no coupling")
+            lags = [f"{name} left its {tol:g} {unit} tolerance under {_names(over, peak, unit)}"
+                    for name, tol, unit, over, peak in left if over]
+            if lags:
+                s += ("; still, " + "; ".join(lags) + " (a lag after the start, with no task "
+                      "to decouple from)")
+            out.append(s + ".")
+            continue
+        for task, peak, _growth, tol, unit, name in tasks:
+            other = "position" if task == "heading" else "heading"
+            if disturbed[task] or not disturbed[other]:
                 continue
-            grew = [(variant_name(*variant(r)), r[growth]) for r in rs if r[growth] > tol]
-            held = [variant_name(*variant(r)) for r in rs if r[growth] <= tol]
-            if not grew:
-                other = "position" if err == "heading" else "heading"
-                out.append(f"{scenario_title(key)}: only the {other} was disturbed, and no "
-                           f"law let {name} leave its tolerance.")
+            over = [r for r in rs if r[peak] > tol]
+            low = [r for r in over if r["priority"] != task]
+            rest = [r for r in over if r["priority"] == task]
+            if not over:
+                out.append(f"{scenario_title(key)}: only the {other} was disturbed, and no law "
+                           f"let {name} leave its {tol:g} {unit} tolerance (translation and "
+                           "rotation stayed decoupled).")
                 continue
-            worst = ", ".join(f"{n} by {g:.3g} {unit}" for n, g in
-                              sorted(grew, key=lambda x: -x[1]))
-            s = (f"{scenario_title(key)}: {name} started within its tolerance and grew under "
-                 f"{worst}")
+            parts = []
+            if low:
+                parts.append(f"{name}, not the high-priority task of these laws, exceeded its "
+                             f"{tol:g} {unit} tolerance (largest value) under "
+                             f"{_names(low, peak, unit)}: translation and rotation were not "
+                             "decoupled")
+            if rest:
+                parts.append(f"under {task} priority, where it is the high-priority task, "
+                             f"{name} left its {tol:g} {unit} tolerance too: "
+                             f"{_names(rest, peak, unit)}")
+            held = [variant_name(*variant(r)) for r in rs if r[peak] <= tol]
             if held:
-                s += f"; it stayed within {tol:g} {unit} under {', '.join(held)}"
-            out.append(s + " (growth of an undisturbed error: translation and rotation "
-                       "were not decoupled).")
+                parts.append(f"it stayed within its tolerance under {', '.join(held)}")
+            out.append(f"{scenario_title(key)}: only the {other} was disturbed; "
+                       + "; ".join(parts) + ".")
     return out
 
 
@@ -223,14 +262,14 @@ def slipping_runs(rows: Sequence[Row]) -> list[Row]:
             and math.isfinite(r["slip_rms"])]
 
 
-def _contact(rows: Sequence[Row]) -> list[str]:
-    """Contact physics: slip per law, what traction-aware limits buy, feedback, agreement."""
-    slip = slipping_runs(rows)
-    if not slip:
-        return []
+def _truth(rows: Sequence[Row]) -> list[Row]:
+    """Runs on contact physics fed back the true pose."""
+    return [r for r in slipping_runs(rows) if r.get("feedback", "truth") == "truth"]
+
+
+def _slip_per_robot(rows: Sequence[Row]) -> list[str]:
     out = []
-    truth = [r for r in slip if r.get("feedback", "truth") == "truth"]
-    for robot, rs in group_rows(truth, lambda r: r["robot"]).items():
+    for robot, rs in group_rows(_truth(rows), lambda r: r["robot"]).items():
         per = {}
         for v, vr in _variants(rs).items():
             per[variant_name(*v)] = (nanmedian([r["slip_rms"] for r in vr]),
@@ -239,7 +278,13 @@ def _contact(rows: Sequence[Row]) -> list[str]:
                         sorted(per.items(), key=lambda x: x[1][0]))
         out.append(f"robot {robot}: slip speed of the wheels, root mean square over a run "
                    f"(median over its runs) and largest, in mm/s: {txt}.")
-    # Traction-aware variants: a label ending in "_traction" beside the plain one.
+    return out
+
+
+def _traction_aware(rows: Sequence[Row]) -> list[str]:
+    """Traction-aware variants (a label ending in "_traction") against the plain law."""
+    truth = _truth(rows)
+    out = []
     labels = {r["label"] for r in truth}
     pairs = [(lab.removesuffix("_traction"), lab) for lab in sorted(labels)
              if lab.endswith("_traction") and lab.removesuffix("_traction") in labels]
@@ -250,20 +295,76 @@ def _contact(rows: Sequence[Row]) -> list[str]:
             keys = sorted(set(a) & set(b))
             if keys:
                 out.append(_traction_pair(a, b, keys, base, aware, prio))
-    # Early growth of the position error under position priority, per plant.
-    grow = group_rows((r for r in _ok(rows) if r["priority"] == "position"
-                       and r["initial_kind"] == "named"
-                       and r["peak_e_r"] - r["growth_e_r"] > 0.1),  # far from the path
-                      lambda r: r["plant"])
-    if len(grow) > 1:
-        txt = ", ".join(f"{plant} {1e3 * max(r['growth_e_r'] for r in g):.1f} mm"
-                        for plant, g in grow.items())
-        out.append(f"The paper's robot saw the position error grow during the first seconds "
-                   f"even under position priority. Here its largest growth above the initial "
-                   f"error (over the laws, from starts far from the path) is: {txt}.")
-    # Odometry: how often the order survives, and the final true error.
-    for fb in sorted({r.get("feedback", "truth") for r in slip} - {"truth"}):
-        rs = [r for r in slip if r.get("feedback") == fb and r["priority"] != "none"
+    return out
+
+
+FAR_FROM_PATH = 0.1
+"""Initial position error [m] of a start "far from the path" (the paper's start: 1.4 m)."""
+
+
+def slip_growth(rows: Sequence[Row]) -> list[str]:
+    """Does wheel slip explain the early growth of the position error?
+
+    Twin runs under position priority from starts far from the path
+    (:data:`FAR_FROM_PATH`): contact physics fed back the true pose against
+    the no-slip dynamic plant with the same robot, reference, start, law and
+    low-level loop. The growth counts when it reaches
+    :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`; the verdict follows from
+    the counts with and without slip.
+    """
+    dyn = _unique_by([r for r in _ok(rows) if r.get("plant_type") == "dynamic"
+                      and r.get("feedback", "truth") == "truth"], _plant_pair_key)
+    pairs = [(r, dyn[_plant_pair_key(r)]) for r in _truth(rows)
+             if r["priority"] == "position" and r["initial_kind"] == "named"
+             and r["peak_e_r"] - r["growth_e_r"] > FAR_FROM_PATH
+             and _plant_pair_key(r) in dyn]
+    if not pairs:
+        return []
+    seen = GROWTH_SEEN
+    only_slip = sum(c["growth_e_r"] >= seen > d["growth_e_r"] for c, d in pairs)
+    both = sum(c["growth_e_r"] >= seen and d["growth_e_r"] >= seen for c, d in pairs)
+    only_dry = sum(d["growth_e_r"] >= seen > c["growth_e_r"] for c, d in pairs)
+    diff = [1e3 * (c["growth_e_r"] - d["growth_e_r"]) for c, d in pairs]
+    if only_slip == 0 and both == 0 and only_dry == 0:
+        verdict = (f"neither plant grows it by {100 * seen:g} cm: these runs do not reproduce "
+                   "the paper's early growth, with or without slip")
+    elif only_slip == 0:
+        verdict = ("every run that grows it with slip grows it without slip too, so slip "
+                   "does not explain it")
+    elif both == 0 and only_dry == 0:
+        verdict = "it grows only where the wheels slip, so slip explains it in these runs"
+    else:
+        verdict = (f"slip alone explains it in {only_slip} of the {len(pairs)} runs; in "
+                   f"{both + only_dry} it grows by {100 * seen:g} cm without slip")
+    out = [f"Does wheel slip explain the paper's early error growth? Under position priority, "
+           f"from the starts far from the path ({len(pairs)} twin runs: contact physics with the "
+           f"true pose against the no-slip dynamic plant, same robot, start, law and wheel "
+           f"loop), e_r grows by at least {100 * seen:g} cm above its start in "
+           f"{only_slip + both} runs with slip and {both + only_dry} without; slip changes "
+           f"the growth by {nanmedian(diff):+.1f} mm (median; {min(diff):+.1f} to "
+           f"{max(diff):+.1f} mm): {verdict}."]
+    parts = []
+    by_robot: dict[str, list[tuple[Row, Row]]] = {}
+    for c, d in pairs:
+        by_robot.setdefault(c["robot"], []).append((c, d))
+    for robot, ps in by_robot.items():
+        parts.append(f"{robot} {1e3 * nanmedian([c['growth_e_r'] for c, _ in ps]):.1f} mm with "
+                     f"slip (slip rms {1e3 * nanmedian([c['slip_rms'] for c, _ in ps]):.1f} "
+                     f"mm/s), {1e3 * nanmedian([d['growth_e_r'] for _, d in ps]):.1f} mm "
+                     "without")
+    if len(parts) > 1:
+        out.append("Median growth of e_r in those runs, per robot: " + "; ".join(parts) + ".")
+    return out
+
+
+def _feedback(rows: Sequence[Row]) -> list[str]:
+    """Per pose feedback on contact physics: the order and the final true error."""
+    slip = slipping_runs(rows)
+    out = []
+    feedbacks = sorted({r.get("feedback", "truth") for r in slip},
+                       key=lambda f: (f != "truth", f))
+    for fb in feedbacks if len(feedbacks) > 1 else []:
+        rs = [r for r in slip if r.get("feedback", "truth") == fb and r["priority"] != "none"
               and observed_order(r) != TRIVIAL]
         if rs:
             kept = sum(r["first"] == r["priority"] for r in rs)
@@ -274,22 +375,42 @@ def _contact(rows: Sequence[Row]) -> list[str]:
                        f"{kept} of {len(rs)} runs that test the order; in {unsettled} of "
                        f"them the true errors did not both settle; true position error at the "
                        f"end {1e3 * final:.1f} mm (median), {1e3 * worst:.1f} mm (largest).")
-    # No-slip plant against contact physics on the same scenario, law and low-level loop,
-    # where no wheel slipped on either.
+    return out
+
+
+def _plant_agreement(rows: Sequence[Row]) -> list[str]:
+    """No-slip plant against contact physics on the same scenario, law and low-level loop,
+    where no wheel slipped on either."""
     dyn = _unique_by([r for r in _ok(rows) if r.get("plant_type") == "dynamic"
                       and r.get("feedback", "truth") == "truth"], _plant_pair_key)
     diffs = []
-    for r in truth:
+    for r in _truth(rows):
         d = dyn.get(_plant_pair_key(r))
         if d is not None and not traction_exceeded(r) and not traction_exceeded(d):
             diffs.append((abs(r["iae_position"] - d["iae_position"]),
                           abs(r["peak_e_r"] - d["peak_e_r"])))
-    if diffs:
-        out.append(f"Below the traction limit ({len(diffs)} runs where no wheel slipped on "
-                   f"either plant) the no-slip dynamic plant and contact physics differ by at "
-                   f"most {max(d[0] for d in diffs):.4f} m s in IAE_r and "
-                   f"{1e3 * max(d[1] for d in diffs):.2f} mm in the largest position error.")
-    return out
+    if not diffs:
+        return []
+    return [f"Below the traction limit ({len(diffs)} runs where no wheel slipped on "
+            f"either plant) the no-slip dynamic plant and contact physics differ by at "
+            f"most {max(d[0] for d in diffs):.4f} m s in IAE_r and "
+            f"{1e3 * max(d[1] for d in diffs):.2f} mm in the largest position error."]
+
+
+def _contact(rows: Sequence[Row]) -> list[str]:
+    """Contact physics: slip per law, the early growth, traction-aware limits, feedback,
+    agreement with the no-slip plant."""
+    return (_slip_per_robot(rows) + slip_growth(rows) + _traction_aware(rows)
+            + _feedback(rows) + _plant_agreement(rows))
+
+
+def study_answers(rows: Sequence[Row]) -> list[str]:
+    """What a contact-physics study asks, answered in numbers (page 1): does slip explain
+    the early growth (:func:`slip_growth`), what the pose feedback and the traction-aware
+    limits change, and where the no-slip plant agrees with contact physics."""
+    if not slipping_runs(rows):
+        return []
+    return slip_growth(rows) + _feedback(rows) + _traction_aware(rows) + _plant_agreement(rows)
 
 
 def _scenario_key(r: Row) -> tuple[str, ...]:

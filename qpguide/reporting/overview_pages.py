@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
+from collections.abc import Sequence
 from typing import Any
 
 from matplotlib.figure import Figure
@@ -14,14 +16,76 @@ from qpguide.reporting.robot_figure import draw_polytope, draw_robot, draw_top_s
 from qpguide.reporting.style import PAGE
 from qpguide.robot.describe import describe_robot
 
-__all__ = ["robot_page"]
+__all__ = ["robot_page", "robot_groups", "differing_parameters"]
 
 
 # ---------------------------------------------------------------- robot page
 
-def robot_page(res: Results, name: str) -> Figure:
+def _page_text(res: Results, name: str) -> str:
+    """What the robot page of ``name`` shows, but its name and file."""
+    return "\n".join(describe_robot(res.robot(name)).splitlines()[1:])
+
+
+def robot_groups(res: Results) -> list[tuple[str, ...]]:
+    """The robots of the study, grouped by the robot page they would draw.
+
+    Robots whose geometry, wheel limits and Lemma 1 analysis read the same
+    (say, one model file with a different friction coefficient each) share
+    one robot page; the groups are in run order.
+    """
+    groups: dict[str, list[str]] = {}
+    for name in res.robots():
+        groups.setdefault(_page_text(res, name), []).append(name)
+    return [tuple(g) for g in groups.values()]
+
+
+def _lookup(table: dict[str, Any], dotted: str) -> Any:
+    value: Any = table
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
+def differing_parameters(res: Results, names: Sequence[str]) -> list[tuple[str, list[Any]]]:
+    """``(dotted key, value of each robot of names)`` for the model parameters in which the
+    robots differ: their overrides of the study, against the value in their model copy
+    (``None``: neither sets it)."""
+    overrides = {n: res.robot_overrides(n) for n in names}
+    files = {}
+    for n in names:
+        files[n] = tomllib.loads((res.root / "models" / f"{n}.toml").read_text())
+    keys = sorted({k for o in overrides.values() for k in o} - {"contact.mjcf"})
+    out = []
+    for k in keys:
+        values = [overrides[n].get(k, _lookup(files[n], k)) for n in names]
+        if len({json.dumps(v, sort_keys=True) for v in values}) > 1:
+            out.append((k, values))
+    return out
+
+
+def _value(v: Any) -> str:
+    return "the model's default" if v is None else json.dumps(v)
+
+
+def robot_page(res: Results, name: str, same: Sequence[str] = ()) -> Figure:
+    """The robot page of ``name``, and of the robots ``same`` whose page reads the same
+    (:func:`robot_groups`): their differing parameters are listed under the title."""
     robot = res.robot(name)
-    fig = page(f"Robot '{name}': geometry, Lemma 1 and the feasible twists")
+    names = [name, *same]
+    if same:
+        title = "Robots " + ", ".join(f"'{n}'" for n in names)
+        differ = differing_parameters(res, names)
+        subtitle = ("the same geometry, wheels and Lemma 1 analysis; " + (
+            "they differ in " + "; ".join(
+                f"{k} = " + ", ".join(f"{_value(v)} ({n})" for n, v in
+                                      zip(names, vals, strict=True))
+                for k, vals in differ) if differ else
+            "their model copies differ only in what this page does not show (Appendix B)"))
+        fig = page(f"{title}: geometry, Lemma 1 and the feasible twists", subtitle)
+    else:
+        fig = page(f"Robot '{name}': geometry, Lemma 1 and the feasible twists")
     ax1 = fig.add_axes((0.06, 0.40, 0.28, 0.52))
     draw_robot(ax1, robot)
     speeds = []
@@ -48,7 +112,7 @@ def robot_page(res: Results, name: str) -> Figure:
     for x, chunk in ((0.03, lines[:split]), (0.60, right)):
         fig.text(x, 0.33, "\n".join(_clip(line, 120) for line in chunk[:30]),
                  fontsize=size, family="monospace", va="top")
-    footer(fig, res, f"robot {name}")
+    footer(fig, res, "robot " + ", ".join(names))
     return fig
 
 

@@ -16,15 +16,17 @@ any process and in any order and their pages put together in task order
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 from matplotlib.figure import Figure
 
+from qpguide.errors import StudyError
 from qpguide.reporting import tables as tb
 from qpguide.reporting.appendix_pages import model_pages, provenance_page, setup_pages
-from qpguide.reporting.overview_pages import robot_page
+from qpguide.reporting.overview_pages import robot_groups, robot_page
 from qpguide.reporting.results import Results
 from qpguide.reporting.scenario_pages import (
     paths_page,
@@ -74,6 +76,9 @@ class PageTask:
         next page), as a scenario's is; otherwise only if it draws one.
     robot : str
         The robot of a ``"robot"`` task.
+    same : tuple of str
+        The other robots a ``"robot"`` task's page stands for (the same page,
+        :func:`~qpguide.reporting.overview_pages.robot_groups`).
     key : tuple of str
         The scenario (robot, reference, initial condition, plant) of a scenario task.
     """
@@ -83,13 +88,16 @@ class PageTask:
     entry: str | None = None
     entry_always: bool = False
     robot: str = ""
+    same: tuple[str, ...] = ()
     key: Key = ("", "", "", "")
 
 
 def page_tasks(res: Results) -> list[PageTask]:
     """The tasks of the body, in page order (:func:`draw_task` draws one)."""
-    tasks = [PageTask("robot", "robot", f"Robot '{name}': geometry, Lemma 1, feasible twists",
-                      True, robot=name) for name in res.robots()]
+    tasks = [PageTask("robot", "robot", ("Robot " if len(group) == 1 else "Robots ")
+                      + ", ".join(f"'{n}'" for n in group) + ": geometry, Lemma 1, feasible "
+                      "twists", True, robot=group[0], same=group[1:])
+             for group in robot_groups(res)]
     for key in dict.fromkeys(tb.scenario_of(r) for r in res.rows):
         title = tb.scenario_title(key).capitalize()
         if key[2] == "random":
@@ -101,11 +109,44 @@ def page_tasks(res: Results) -> list[PageTask]:
     return tasks
 
 
+CSV_TABLES = {"metrics": "metrics_of_every_run.csv", "solver": "solver_per_plant.csv"}
+"""File names, in ``tables/`` of the results folder, of the long tables the PDF summarises."""
+
+
+def _to_csv(res: Results, table: tb.Table, name: str) -> str:
+    """Write ``table`` into the results folder; the sentence that names the file there."""
+    try:
+        res.folder.write_report_table(name, tb.table_csv(table))
+    except StudyError as exc:
+        return (f"The whole table could not be written into the results folder ({exc}); "
+                "metrics.csv there holds every metric of every run.")
+    return f"Every row: tables/{name} in the results folder."
+
+
 def _tables(res: Results) -> list[tb.Table]:
+    """The tables of the report; long ones are written as CSV into the results folder
+    (:data:`CSV_TABLES`) and summarised here (medians per group, the extreme runs)."""
     rows = res.rows
     period = float(res.study.get("dt", 0.01))
-    tables = [tb.feasibility_table(res.feasibility), *tb.metrics_tables(rows),
-              tb.order_table(rows), tb.solver_table(rows, period)]
+    per_scenario = tb.metrics_tables(rows)
+    named = [t for t, r in zip(per_scenario, dict.fromkeys(tb.scenario_of(r) for r in rows),
+                               strict=True) if r[2] != "random"]
+    random = [t for t in per_scenario if t not in named]
+    if tb.is_long(named):
+        where = _to_csv(res, tb.scenario_metrics_table(rows), CSV_TABLES["metrics"])
+        medians = tb.group_medians_table(rows)
+        extremes = tb.extreme_runs_table(rows)
+        per_scenario = [dataclasses.replace(medians, note=f"{where} {medians.note}"),
+                        dataclasses.replace(extremes, note=f"{where} {extremes.note}"),
+                        *random]
+    solver = tb.solver_table(rows, period)
+    if tb.is_long([solver]):
+        where = _to_csv(res, solver, CSV_TABLES["solver"])
+        summary = tb.solver_table(rows, period, per_plant=False)
+        solver = dataclasses.replace(summary, title=f"{summary.title}, over every plant",
+                                     note=f"{where} {summary.note}")
+    tables = [tb.feasibility_table(res.feasibility), *per_scenario,
+              tb.order_table(rows), solver]
     failures = tb.failure_table(rows)
     if failures is not None:
         tables.append(failures)
@@ -114,7 +155,7 @@ def _tables(res: Results) -> list[tb.Table]:
 
 def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
     if task.kind == "robot":
-        yield robot_page(res, task.robot)
+        yield robot_page(res, task.robot, task.same)
     elif task.kind in _SCENARIO_PAGES or task.kind == "random":
         rows = [r for r in res.rows if tb.scenario_of(r) == task.key]
         styles = variant_styles(tb.variant(r) for r in res.rows)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import matplotlib
+import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
@@ -58,12 +59,35 @@ def _pdf_date(d: datetime.datetime) -> str:
     return d.strftime("D:%Y%m%d%H%M%SZ")
 
 
+def _compact_images(pages: PdfPages) -> None:
+    """Keep only the pixels of the images drawn so far, not the buffers they were cut from.
+
+    The PDF file holds every image until it is closed; a rasterised axes'
+    image (:func:`~qpguide.reporting.style.raster`) is a view into a buffer of
+    the whole page, so without this a report would hold a page-sized buffer
+    per rasterised axes (gigabytes over a study of a hundred pages). The
+    images are keyed by identity, so the copies are keyed anew. Relies on the
+    PDF backend's ``_images`` table; without it, this does nothing.
+    """
+    images = getattr(getattr(pages, "_file", None), "_images", None)
+    if not isinstance(images, dict):
+        return
+    compact = {}
+    for image, name, ob in images.values():
+        if isinstance(image, np.ndarray) and image.base is not None:
+            image = image.copy()
+        compact[id(image)] = (image, name, ob)
+    images.clear()
+    images.update(compact)
+
+
 def _render(figures: Iterator[Figure] | Sequence[Figure], metadata: dict[str, Any]) -> bytes:
     buf = io.BytesIO()
     rc: Any = RC  # matplotlib types rcParams keys as literals
     with matplotlib.rc_context(rc), PdfPages(buf, metadata=metadata) as pages:
         for fig in figures:
             pages.savefig(fig)
+            _compact_images(pages)
     return buf.getvalue()
 
 

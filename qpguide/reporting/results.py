@@ -18,6 +18,7 @@ rebuilds it (``qpguide run STUDY --fresh -o FOLDER``).
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -172,8 +173,14 @@ class Results:
         self._runs.clear()
 
     def robot(self, name: str) -> Robot:
-        """The robot model as copied into the results folder (with the study's overrides)."""
-        return self.folder.robot(name)
+        """The robot model as copied into the results folder (with the study's overrides).
+
+        Its ``source`` is the copy's path relative to the folder
+        (``models/<name>.toml``), not where the folder happened to be on the
+        machine that ran the study, so that no page prints a machine path.
+        """
+        robot = self.folder.robot(name)
+        return dataclasses.replace(robot, source=f"models/{name}.toml")
 
     def robot_overrides(self, name: str) -> dict[str, Any]:
         """:meth:`qpguide.results.folder.ResultsFolder.model_overrides` of the folder."""

@@ -19,8 +19,10 @@ from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from qpguide.reporting import tables as tb
 from qpguide.reporting.layout import footer, grid, hide_unused, page, tolerances
@@ -33,6 +35,7 @@ from qpguide.reporting.style import (
     VariantStyle,
     family_of,
     log_axis,
+    raster,
     variant_name,
 )
 from qpguide.reporting.timeseries import (
@@ -426,11 +429,7 @@ def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
                         flierprops={"marker": "o", "markersize": 3.5,
                                     "markerfacecolor": "none"})
         for patch, v in zip(bp["boxes"], groups, strict=True):
-            patch.set_facecolor(styles[v]["color"])
-            patch.set_alpha(0.45)
-            patch.set_edgecolor(styles[v]["color"])
-            if v[1] == "heading":
-                patch.set_hatch("///")
+            _box_style(patch, styles[v]["color"], v[1])
         for med in bp["medians"]:
             med.set_zorder(5)
         ax.set_yticks(range(1, len(ticks) + 1), ticks, fontsize=7)
@@ -438,13 +437,38 @@ def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
         ax.set_title(f"settling time of the {what}")
     axes[0].invert_yaxis()
     axes[1].tick_params(labelleft=False)
-    _note(fig, "Boxes: quartiles over the runs that settled (hatched: heading priority), black "
-          "line: the median; whiskers 1.5 IQR; circles: outliers. Runs that did not settle by "
-          "the end are counted under each box, not drawn.", x=0.07)
+    prios = list(dict.fromkeys(v[1] for v in groups))
+    keys = [Patch(label=f"{p} priority" if p != "none" else "no task priority")
+            for p in prios]
+    for key_patch, p in zip(keys, prios, strict=True):
+        _box_style(key_patch, "#999999", p)
+    top = _note(fig, "Boxes: quartiles over the runs that settled (hatched: heading priority), "
+                "black line: the median; whiskers 1.5 IQR; circles: outliers. Runs that did not "
+                "settle by the end are counted under each box, not drawn.", x=0.07)
+    fig.legend(handles=keys, loc="lower left", bbox_to_anchor=(0.07, top), ncol=len(keys),
+               frameon=False, fontsize=7, borderaxespad=0.0)
     footer(fig, res, "settling times")
     yield fig
     if any(res.has_series(r["run_id"]) for r in rows if r["status"] == "ok"):
         yield _envelope_page(res, key, groups, styles)
+
+
+HATCH = {"heading": "///"}
+"""Hatch of a box by the run's priority (the others plain)."""
+HATCH_COLOR = "#222222"
+
+
+def _box_style(patch: Patch, color: str, priority: str) -> None:
+    """A box of the settling-time plot: translucent fill of the law's colour, opaque edge;
+    hatched (:data:`HATCH`) under heading priority.
+
+    The hatch has a colour of its own: hatch lines of the fill's colour vanish in
+    the PDF, where the fill and its hatch are one translucent pattern.
+    """
+    patch.set_facecolor(to_rgba(color, 0.45))
+    patch.set_edgecolor(color)
+    patch.set_hatch(HATCH.get(priority, ""))
+    patch.set_hatchcolor(HATCH_COLOR)
 
 
 def _error_series(res: Results, rows: Sequence[Row], tols: tuple[float, float]
@@ -498,8 +522,9 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
             arr = np.maximum(arr, ERROR_FLOOR)
             ax.fill_between(t_all, np.percentile(arr, 10, axis=0),
                             np.percentile(arr, 90, axis=0), color=color, alpha=0.18,
-                            linewidth=0)
-            ax.semilogy(t_all, np.median(arr, axis=0), color=color, label=f"{lab}: median")
+                            linewidth=0, **raster(ax, len(t_all), 1))
+            ax.semilogy(t_all, np.median(arr, axis=0), color=color, label=f"{lab}: median",
+                        **raster(ax, len(t_all), 2))
             ax.axhline(tol, color=color, linestyle=":", linewidth=0.8)
         log_axis(ax.yaxis)
         ax.set_title(f"{styles[v]['label']} ({len(ok)} runs)")

@@ -12,7 +12,7 @@ from matplotlib.ticker import Formatter, LogLocator, NullFormatter, NullLocator
 
 __all__ = ["style_table_cells", "PAGE", "RC", "VariantStyle", "variant_styles", "variant_name",
            "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI",
-           "log_axis", "power_label", "PEAK_RATIO"]
+           "log_axis", "power_label", "PEAK_RATIO", "DENSE_POINTS", "raster"]
 
 QDOT = r"$\dot q_j$"
 """Speed of wheel ``j`` (wheels numbered 1..N in every figure)."""
@@ -42,9 +42,37 @@ RC: dict[str, Any] = {
     "path.simplify": True,
     "axes.titley": 1.0,
     "axes.titlepad": 4.0,
+    "savefig.dpi": 150,
 }
 """rcParams of every page (TrueType fonts; fixed hash salt for reproducible output; a
-fixed title position, which spares matplotlib measuring every tick label to place it)."""
+fixed title position, which spares matplotlib measuring every tick label to place it;
+150 dpi for the dense series drawn as images, :func:`raster`)."""
+
+DENSE_POINTS = 400
+"""Points above which a series is drawn as an image in the PDF (:func:`raster`)."""
+
+RASTER_BELOW = 0.45
+"""Rasterisation z-order of an axes with dense series: under its grid, ticks and spines
+(z-order 0.5 and above), which stay vector."""
+
+
+def raster(ax: Any, n_points: int, layer: int = 0) -> dict[str, Any]:
+    """``plot`` keywords of a series of ``n_points`` in ``ax``: drawn as an image if dense.
+
+    A time series of 2000 samples drawn as a vector path costs the PDF tens of
+    kilobytes and the viewer its drawing time, and shows nothing more at the
+    page's resolution than an image of it. The dense series of an axes are put
+    below :data:`RASTER_BELOW` (``layer`` 0-3 orders them: the grey context,
+    the reference, the laws, their second lines) and drawn together into one
+    image with the axes' background; text, ticks and the sparse lines (limits,
+    tolerances, markers) stay vector above it. One image per axes, not one per
+    line: each rasterised artist on its own costs a figure-sized buffer.
+    """
+    if n_points <= DENSE_POINTS:
+        return {}
+    ax.set_rasterization_zorder(RASTER_BELOW)
+    return {"zorder": 0.05 + 0.1 * min(max(layer, 0), 3), "antialiased": False}
+
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2",
            "#17becf", "#bcbd22", "#7f7f7f")

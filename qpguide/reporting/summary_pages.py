@@ -146,7 +146,7 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
                  va="bottom")
     fig.text(0.47, y, "Findings in numbers (from the metrics table)", fontsize=10,
              fontweight="bold", va="top")
-    rest, _ = _flow(fig, _findings_lines(res), 0.47, y - 0.035, 108)
+    rest, _ = _flow(fig, _findings_lines(res), 0.47, y - 0.035, 108, bottom=0.07)
     footer(fig, res, "summary")
     figs = [fig]
     free = 0.0

@@ -7,6 +7,8 @@ into a README), :mod:`qpguide.reporting.pages` draws the same tables.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -15,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from qpguide.metrics import TRIVIAL
+from qpguide.reporting.style import variant_name
 from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
 from qpguide.util.text_table import format_table
 
@@ -29,6 +32,12 @@ __all__ = [
     "failure_table",
     "to_text",
     "variant",
+    "LONG_TABLE_ROWS",
+    "is_long",
+    "table_csv",
+    "scenario_metrics_table",
+    "group_medians_table",
+    "extreme_runs_table",
 ]
 
 Row = dict[str, Any]
@@ -221,6 +230,121 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
     return out
 
 
+LONG_TABLE_ROWS = 40
+"""Body rows above which tables go to a CSV file of the results folder and the PDF
+shows their summary (:func:`is_long`)."""
+
+
+def is_long(tables: Sequence[Table]) -> bool:
+    """Whether ``tables`` together hold more than :data:`LONG_TABLE_ROWS` body rows."""
+    return sum(len(t.rows) for t in tables) > LONG_TABLE_ROWS
+
+
+def table_csv(table: Table) -> str:
+    """``table`` as CSV text: its header, then its rows."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(table.header)
+    w.writerows(table.rows)
+    return buf.getvalue()
+
+
+SCENARIO_HEADER = ["robot", "reference", "initial", "plant"]
+
+
+def scenario_metrics_table(rows: Sequence[Row]) -> Table:
+    """Every run of a named start in one table: its scenario, then the columns of
+    :func:`metrics_tables` (traction columns empty where the plant has none)."""
+    named = [r for r in rows if r["initial_kind"] != "random"]
+    header = [*SCENARIO_HEADER, *METRICS_HEADER, "traction peak", "slip rms [mm/s]"]
+    body = [[*scenario_of(r), *_metrics_row(r),
+             _f(r.get("traction_peak", math.nan), nan=""),
+             _f(1e3 * r.get("slip_rms", math.nan), "{:.1f}", nan="")] for r in named]
+    return Table("Metrics of every run", header, body, METRICS_NOTE, align_left=6)
+
+
+def _high_settle(r: Row) -> float:
+    """The high-priority task's settling time (both tasks for a law without priorities);
+    ``inf``: it never settled."""
+    if r["priority"] == "none":
+        t = max(r["settle_position"], r["settle_heading"])
+    else:
+        t = r[f"settle_{r['priority']}"]
+    return math.inf if math.isnan(t) else float(t)
+
+
+def _group_line(name: str, rs: Sequence[Row]) -> list[str]:
+    ok = [r for r in rs if r["status"] == "ok"]
+    tested = [r for r in ok if r["priority"] != "none" and observed_order(r) != TRIVIAL]
+    slip = [r.get("slip_rms", math.nan) for r in ok]
+    over = [r for r in ok if _finite(r.get("traction_peak", math.nan))]
+    return [name, str(len(ok)),
+            f"{sum(r['first'] == r['priority'] for r in tested)}/{len(tested)}",
+            str(sum(not math.isfinite(_high_settle(r)) for r in ok)),
+            _settle(nanmedian([r["settle_position"] for r in ok])),
+            _settle(nanmedian([r["settle_heading"] for r in ok])),
+            _f(nanmedian([r["iae_position"] for r in ok])),
+            _f(nanmedian([r["iae_heading"] for r in ok])),
+            _f(_nanmax([r["growth_e_r"] for r in ok]), "{:.3f}"),
+            _f(_nanmax([r["max_bound_ratio"] for r in ok]), "{:.3f}"),
+            f"{sum(traction_exceeded(r) for r in over)}/{len(over)}" if over else "-",
+            _f(1e3 * nanmedian(slip), "{:.1f}")]
+
+
+def group_medians_table(rows: Sequence[Row]) -> Table:
+    """Medians of the runs of named starts per law and priority, then per value of each
+    scenario axis (robot, reference, initial condition, plant) with more than one value."""
+    named = [r for r in rows if r["initial_kind"] != "random"]
+    body = [_group_line(f"law {variant_name(*v)}", rs)
+            for v, rs in group_rows(named, variant).items()]
+    for i, axis in enumerate(SCENARIO_HEADER):
+        groups: dict[str, list[Row]] = {}
+        for r in named:
+            groups.setdefault(scenario_of(r)[i], []).append(r)
+        if len(groups) > 1:
+            body += [_group_line(f"{axis} {k}", rs) for k, rs in groups.items()]
+    return Table(
+        f"Medians per group over the {len(named)} runs of named starts",
+        ["group", "runs", "high first", "high never", "ts_r med [s]", "ts_phi med [s]",
+         "IAE_r med", "IAE_phi med", "e_r grow max", "|q|/qmax max", "slipped",
+         "slip rms med [mm/s]"], body,
+        "high first: runs where the high-priority task settled first, of those of a "
+        "task-priority law that test the order; high never: runs whose high-priority task "
+        "(both, for a law without priorities) never settled; med: median over the runs "
+        "(settled runs for ts); slipped: runs where a wheel slipped or would have "
+        "(traction peak at the plant's threshold), of those with a traction column; other "
+        "columns as in the metrics tables.", align_left=1)
+
+
+def extreme_runs_table(rows: Sequence[Row], n: int = 5) -> Table:
+    """The ``n`` runs of named starts whose high-priority task settled latest (or never)
+    and the ``n`` where it settled soonest."""
+    named = [r for r in rows if r["initial_kind"] != "random" and r["status"] == "ok"]
+    ranked = sorted(named, key=lambda r: (_high_settle(r), r["iae_position"]
+                                          + r["iae_heading"]))
+    worst = ranked[::-1][:n]
+    best = [r for r in ranked[:n] if all(r is not w for w in worst)]
+    header = ["", *SCENARIO_HEADER[1:], "law", "priority", "ts_r [s]", "ts_phi [s]", "first",
+              "IAE_r", "IAE_phi", "e_r grow", "|q|/qmax", "slip rms [mm/s]"]
+    body = [[kind, *scenario_of(r)[1:], r["label"], r["priority"],
+             _settle(r["settle_position"]), _settle(r["settle_heading"]), observed_order(r),
+             _f(r["iae_position"]), _f(r["iae_heading"]), _f(r["growth_e_r"], "{:.3f}"),
+             _f(r["max_bound_ratio"], "{:.3f}"),
+             _f(1e3 * r.get("slip_rms", math.nan), "{:.1f}")]
+            for kind, rs in (("latest", worst), ("soonest", best)) for r in rs]
+    robots = {r["robot"] for r in named}
+    title = (f"The {len(worst)} runs whose high-priority task settled latest and the "
+             f"{len(best)} where it settled soonest"
+             + (f" (robot {next(iter(robots))})" if len(robots) == 1 else ""))
+    if len(robots) > 1:
+        header.insert(1, "robot")
+        body = [[b[0], r["robot"], *b[1:]] for b, r in
+                zip(body, [*worst, *best], strict=True)]
+    return Table(title, header, body,
+                 "Ranked by the settling time of the high-priority task (both tasks for a law "
+                 "without priorities; 'never' last), ties by IAE_r + IAE_phi.", align_left=6)
+
+
 def traction_exceeded(r: Row) -> bool:
     """The run slipped or would have, by its plant's own rule.
 
@@ -258,7 +382,8 @@ def order_table(rows: Sequence[Row]) -> Table:
                  "order (not counted in 'as expected' nor in the first two counts).")
 
 
-def solver_table(rows: Sequence[Row], period: float | None = None) -> Table:
+def solver_table(rows: Sequence[Row], period: float | None = None,
+                 per_plant: bool = True) -> Table:
     """Command time and solver fallbacks per law and plant.
 
     Parameters
@@ -269,10 +394,16 @@ def solver_table(rows: Sequence[Row], period: float | None = None) -> Table:
         Guidance period [s]. A line whose worst 99th-percentile command time
         exceeds it is flagged (shaded, ``!!``): such a law could not run in
         real time at that period on the machine that measured it.
+    per_plant : bool
+        One line per law, priority and plant (False: per law and priority, over
+        every plant; the plant column then reads "all").
     """
     body: list[list[str]] = []
     slow: list[int] = []
-    for (label, prio, plant), rs in group_rows(rows, lambda r: (*variant(r), r["plant"])).items():
+    def key(r: Row) -> tuple[str, str, str]:
+        return (*variant(r), r["plant"] if per_plant else "all")
+
+    for (label, prio, plant), rs in group_rows(rows, key).items():
         ok = [r for r in rs if r["status"] == "ok"]
         fb = [int(r["fallbacks"]) for r in ok]
         warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))

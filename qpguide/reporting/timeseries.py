@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 
-from qpguide.reporting.style import ABS_E_PHI, E_R, QDOT, QDOT_MAX, log_axis, math_symbol
+from qpguide.reporting.style import ABS_E_PHI, E_R, QDOT, QDOT_MAX, log_axis, math_symbol, raster
 from qpguide.sim.result import SimResult
 
 __all__ = ["draw_paths", "draw_error", "draw_phase", "draw_wheel_speeds", "draw_weights",
@@ -98,9 +98,9 @@ def draw_paths(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]],
     """
     ref = runs[0][0]
     ax.plot(ref.ref_r[:, 0], ref.ref_r[:, 1], color="black", linewidth=2.2, alpha=0.3,
-            label="reference $r_d$", zorder=1)
+            label="reference $r_d$", **{"zorder": 1, **raster(ax, len(ref.ref_r), 1)})
     for res, style in runs:
-        ax.plot(res.pose[:, 0], res.pose[:, 1], **style)
+        ax.plot(res.pose[:, 0], res.pose[:, 1], **style, **raster(ax, len(res.pose), 2))
     if markers:
         x0, y0 = ref.pose[0, 0], ref.pose[0, 1]
         ax.plot([x0], [y0], marker="o", color="black", markersize=4, linestyle="none",
@@ -119,9 +119,9 @@ def draw_error(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]], which
     """
     i = 0 if which == "e_r" else 1
     for res in context:
-        ax.semilogy(res.t, _errors(res)[i], **CONTEXT)
+        ax.semilogy(res.t, _errors(res)[i], **{**CONTEXT, **raster(ax, len(res.t), 0)})
     for res, style in runs:
-        ax.semilogy(res.t, _errors(res)[i], **style)
+        ax.semilogy(res.t, _errors(res)[i], **style, **raster(ax, len(res.t), 2))
     ax.axhline(tol, color="black", linestyle=":", linewidth=0.9, label=f"tolerance {tol:g}")
     unit = "m" if which == "e_r" else "rad"
     ax.set_ylabel((E_R if which == "e_r" else ABS_E_PHI) + f" [{unit}]")
@@ -140,10 +140,10 @@ def draw_phase(ax: Axes, runs: Sequence[tuple[SimResult, dict[str, Any]]],
     """
     for res in context:
         e_r, e_phi = _errors(res)
-        ax.loglog(e_phi, e_r, **CONTEXT)
+        ax.loglog(e_phi, e_r, **{**CONTEXT, **raster(ax, len(e_r), 0)})
     for res, style in runs:
         e_r, e_phi = _errors(res)
-        ax.loglog(e_phi, e_r, **style)
+        ax.loglog(e_phi, e_r, **style, **raster(ax, len(e_r), 2))
         ax.plot([e_phi[0]], [e_r[0]], marker="o", markersize=3.5, linestyle="none",
                 color=style.get("color", "black"), zorder=4)
     ptol, htol = tols
@@ -165,10 +165,12 @@ def draw_wheel_speeds(ax: Axes, res: SimResult, title: str) -> None:
     realised = res.meta.get("plant", "kinematic") != "kinematic"
     for j in range(n):
         (line,) = ax.plot(tc, res.qdot_cmd[:, j], linewidth=0.9,
-                          label=f"wheel {j + 1}" + (" commanded" if realised else ""))
+                          label=f"wheel {j + 1}" + (" commanded" if realised else ""),
+                          **raster(ax, len(tc), 2))
         if realised:
             ax.plot(tc, res.qdot[:, j], linewidth=1.4, linestyle=":", alpha=0.9,
-                    color=line.get_color(), label=f"wheel {j + 1} realised")
+                    color=line.get_color(), label=f"wheel {j + 1} realised",
+                    **raster(ax, len(tc), 3))
     for q in sorted(set(np.round(res.qdot_max, 9).tolist())):
         ax.axhline(q, color="#d62728", linestyle="--", linewidth=0.9)
         ax.axhline(-q, color="#d62728", linestyle="--", linewidth=0.9)
@@ -207,11 +209,12 @@ def draw_weights(ax: Axes, res: SimResult, title: str) -> bool:
         with np.errstate(invalid="ignore"):
             w[(w == 0.0) & (c > 0.0)] = np.nan
         if np.any(np.isfinite(w)):
-            ax.plot(tc, w, color=color, linewidth=1.0, label=f"weight of {sym}")
+            ax.plot(tc, w, color=color, linewidth=1.0, label=f"weight of {sym}",
+                    **raster(ax, len(tc), 2))
             drawn = True
         if np.any(np.isfinite(c)):
             ax.plot(tc, c, color=color, linewidth=0.9, linestyle="--",
-                    label=f"capacity of {sym}")
+                    label=f"capacity of {sym}", **raster(ax, len(tc), 3))
             drawn = True
     ax.set_title(title)
     ax.set_xlim(res.t[0], res.t[-1])

@@ -16,6 +16,8 @@ Layout::
     <results>/runs/batch-<h>.json the records of one batch of runs, together
                                   (:mod:`qpguide.results.packs`)
     <results>/metrics.csv         one row per run (and metrics.parquet)
+    <results>/tables/<name>.csv   long tables of the report, which its PDF summarises
+                                  (:meth:`ResultsFolder.write_report_table`)
     <results>/.lock               held by the one writer (:meth:`ResultsFolder.lock`)
 
 The study runner (:mod:`qpguide.studies.runner`) writes the folder through
@@ -577,6 +579,31 @@ class ResultsFolder:
         atomic_write(self.root / "metrics.parquet", sink.getvalue().to_pybytes())
         written.append("metrics.parquet")
         return written
+
+    def write_report_table(self, name: str, text: str) -> Path:
+        """Write ``tables/<name>``, a long table of the report (CSV text), atomically.
+
+        The report's output, not the runs': nothing reads it back, and a rerun
+        of the report writes it anew. Returns its path.
+
+        Raises
+        ------
+        StudyError
+            ``name`` is not one file name, ``tables/`` is a symbolic link, or
+            the file cannot be written (the message names it).
+        """
+        check_name(name, "report table", self.root)
+        folder = self.root / "tables"
+        check_no_link(folder, self.root, "report tables folder")
+        path = folder / name
+        try:
+            folder.mkdir(exist_ok=True)
+            atomic_write(path, text.encode())
+        except OSError as exc:
+            raise StudyError(f"{exc.filename or path}: cannot write the report table "
+                             f"({exc.strerror or exc}); make the results folder writable "
+                             "or copy it, then draw the report again") from None
+        return path
 
     def write_environment(self, environment: dict[str, Any]) -> None:
         """Write ``environment.json`` (:meth:`summarise`), with the SHA-256 of the
