@@ -25,12 +25,13 @@ from tests.factories import MODELS, finished_results
 
 Row = dict[str, Any]
 
+VOLKSBOT = (MODELS / "volksbot.toml").as_posix()
 TWO_ROBOTS = f"""
 name = "two_mu"
 description = "one model file, two friction coefficients"
 robots = [
-  {{ file = "{(MODELS / 'volksbot.toml').as_posix()}", name = "low", set = {{ "dynamics.mu" = 0.3 }} }},
-  {{ file = "{(MODELS / 'volksbot.toml').as_posix()}", name = "nominal" }},
+  {{ file = "{VOLKSBOT}", name = "low", set = {{ "dynamics.mu" = 0.3 }} }},
+  {{ file = "{VOLKSBOT}", name = "nominal" }},
 ]
 duration = 1.0
 dt = 0.02

@@ -10,7 +10,8 @@ from typing import Any
 from matplotlib.axis import Axis
 from matplotlib.ticker import Formatter, LogLocator, NullFormatter, NullLocator
 
-__all__ = ["style_table_cells", "PAGE", "PAGE_DPI", "RC", "VariantStyle", "variant_styles", "variant_name",
+__all__ = ["style_table_cells", "PAGE", "PAGE_DPI", "RC", "VariantStyle", "variant_styles",
+           "variant_name",
            "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI",
            "log_axis", "power_label", "PEAK_RATIO", "DENSE_POINTS", "raster"]
 
