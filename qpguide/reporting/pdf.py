@@ -95,7 +95,7 @@ _WORKER_RESULTS: Results | None = None
 """The results folder of a report worker process (:func:`_init_worker`)."""
 
 _COST = {"robot": 1.0, "paths": 3.0, "phase": 2.0, "wheels": 1.5, "weights": 1.5,
-         "random": 3.0, "tables": 12.0, "models": 2.0, "findings": 1.5, "gap": 1.0,
+         "random": 3.0, "tables": 6.0, "models": 4.0, "findings": 2.5, "gap": 1.0,
          "setup": 1.0, "provenance": 0.2, "sweeps": 1.0}
 """Drawing time of a task, relative (a page of panels of a few runs is about 1.5)."""
 

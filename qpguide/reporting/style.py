@@ -48,11 +48,11 @@ RC: dict[str, Any] = {
     "path.simplify": True,
     "axes.titley": 1.0,
     "axes.titlepad": 4.0,
-    "savefig.dpi": 150,
+    "savefig.dpi": 120,
 }
 """rcParams of every page (TrueType fonts; fixed hash salt for reproducible output; a
 fixed title position, which spares matplotlib measuring every tick label to place it;
-150 dpi for the dense series drawn as images, :func:`raster`)."""
+120 dpi for the dense series drawn as images, :func:`raster`)."""
 
 DENSE_POINTS = 400
 """Points above which a series is drawn as an image in the PDF (:func:`raster`)."""
