@@ -35,7 +35,7 @@ priorities = [{prios}]
 """
 
 
-_CIRCLE_FROM_PAPER_START = """[[reference]]
+CIRCLE_FROM_PAPER_START = """[[reference]]
 name = "circle"
 type = "circle"
 radius = 1.0
@@ -44,13 +44,14 @@ speed = 0.2
 name = "paper"
 pose = [-1.0, -1.0, 90.0]
 """
+"""The paper's circle and start, as study-file tables."""
 
 
 def four_run_study(name: str, description: str) -> str:
     """A study file of four short kinematic runs: clip and sigma (position priority) on the
     paper's circle, from the paper's start and from a start near the path."""
     return (study_preamble(name, description) + '[[controller]]\nname = "clip"\n'
-            '[[controller]]\nname = "sigma"\n' + _CIRCLE_FROM_PAPER_START
+            '[[controller]]\nname = "sigma"\n' + CIRCLE_FROM_PAPER_START
             + '[[initial]]\nname = "near"\npose = [1.0, 0.1, 0.0]\n')
 
 
@@ -58,7 +59,7 @@ def one_run_study(name: str, description: str) -> str:
     """A study file of one short kinematic run: sigma (position priority) on the paper's
     circle from the paper's start."""
     return (study_preamble(name, description) + '[[controller]]\nname = "sigma"\n'
-            + _CIRCLE_FROM_PAPER_START)
+            + CIRCLE_FROM_PAPER_START)
 
 
 def finished_results(folder: Path, study_text: str) -> Path:

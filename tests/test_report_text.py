@@ -21,7 +21,7 @@ from qpguide.reporting.pdf import write_report
 from qpguide.reporting.results import Results
 from qpguide.reporting.scenario_pages import HATCH, random_pages
 from qpguide.reporting.style import variant_styles
-from tests.factories import MODELS, finished_results
+from tests.factories import CIRCLE_FROM_PAPER_START, MODELS, finished_results
 
 Row = dict[str, Any]
 
@@ -38,15 +38,7 @@ dt = 0.02
 priorities = ["position"]
 [[controller]]
 name = "sigma"
-[[reference]]
-name = "circle"
-type = "circle"
-radius = 1.0
-speed = 0.2
-[[initial]]
-name = "paper"
-pose = [-1.0, -1.0, 90.0]
-"""
+""" + CIRCLE_FROM_PAPER_START
 
 
 def test_report_names_no_machine_path_and_draws_one_page_for_robots_differing_in_mu(
