@@ -8,14 +8,14 @@ from typing import Any
 from matplotlib.figure import Figure
 
 from qpguide.reporting.results import Results
-from qpguide.reporting.style import PAGE, PAGE_DPI
+from qpguide.reporting.style import PAGE
 
 __all__ = ["page", "footer", "tolerances", "grid", "hide_unused"]
 
 
 def page(title: str, subtitle: str = "") -> Figure:
     """An empty A4 landscape page with a bold title and an optional subtitle line."""
-    fig = Figure(figsize=PAGE, dpi=PAGE_DPI)
+    fig = Figure(figsize=PAGE)
     fig.text(0.02, 0.975, title, fontsize=12, fontweight="bold", ha="left", va="top")
     if subtitle:
         fig.text(0.02, 0.945, subtitle, fontsize=9, ha="left", va="top", color="#333333")

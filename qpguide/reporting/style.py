@@ -10,7 +10,7 @@ from typing import Any
 from matplotlib.axis import Axis
 from matplotlib.ticker import Formatter, LogLocator, NullFormatter, NullLocator
 
-__all__ = ["style_table_cells", "PAGE", "PAGE_DPI", "RC", "VariantStyle", "variant_styles",
+__all__ = ["style_table_cells", "PAGE", "RC", "VariantStyle", "variant_styles",
            "variant_name",
            "family_of", "math_symbol", "QDOT", "QDOT_MAX", "E_R", "E_PHI", "ABS_E_PHI",
            "log_axis", "power_label", "PEAK_RATIO", "DENSE_POINTS", "raster"]
@@ -27,11 +27,6 @@ value, and in words it is text, not mathtext laid out anew for each panel."""
 
 PAGE = (11.69, 8.27)
 """A4 landscape [in]."""
-
-PAGE_DPI = 72.0
-"""Dots per inch of a page while it is laid out: the PDF's own 72, so that the text
-measured to place legends and notes is the text drawn (matplotlib caches text layouts
-and mathtext by resolution; at another one every label is laid out twice)."""
 
 RC: dict[str, Any] = {
     "font.size": 8.0,

@@ -13,7 +13,7 @@ from matplotlib.lines import Line2D
 
 from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
-from qpguide.reporting.style import PAGE, PAGE_DPI, variant_styles
+from qpguide.reporting.style import PAGE, variant_styles
 from qpguide.reporting.summary import Headline, experiment_sentences, headline, summary_findings
 from qpguide.reporting.sweep_pages import draw_growth
 from qpguide.reporting.sweeps import plant_sweeps, sweep_findings, sweep_lines
@@ -113,7 +113,7 @@ def summary_pages(res: Results) -> tuple[list[Figure], float]:
     """
     rows = res.rows
     ptol, htol = res.tolerances
-    fig = Figure(figsize=PAGE, dpi=PAGE_DPI)
+    fig = Figure(figsize=PAGE)
     fig.text(0.03, 0.965, f"Study '{res.name}': summary", fontsize=16, fontweight="bold",
              va="top")
     text = textwrap.wrap(" ".join(experiment_sentences(rows, res.study, (ptol, htol))), 185)
