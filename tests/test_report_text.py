@@ -10,6 +10,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import pytest
 from matplotlib.colors import to_hex
 from matplotlib.patches import Patch, PathPatch
 from pypdf import PdfReader
@@ -179,3 +180,17 @@ def test_the_hatched_boxes_are_the_heading_priority_ones_as_the_key_says() -> No
     assert isinstance(key["heading priority"], Patch)
     assert key["heading priority"].get_hatch() == "///"
     assert not key["position priority"].get_hatch()
+
+
+def test_recorded_commands_name_no_folder_of_this_machine(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    from qpguide.reporting.appendix_pages import _no_machine_paths
+    from qpguide.util.provenance import command_line, invoked_as
+
+    monkeypatch.chdir(tmp_path)
+    with invoked_as(["run", str(tmp_path / "studies" / "s.toml"), "-o", "/elsewhere/out"]):
+        assert command_line() == "qpguide run studies/s.toml -o /elsewhere/out"
+    assert not command_line().startswith("/")
+    assert _no_machine_paths("qpguide run s.toml -o /elsewhere/out") == (
+        "qpguide run s.toml -o .../out")
+    assert _no_machine_paths(None) == "an earlier qpguide"

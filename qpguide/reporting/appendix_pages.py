@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shlex
 import textwrap
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 from matplotlib.figure import Figure
@@ -190,11 +193,23 @@ def provenance_items(res: Results) -> list[tuple[str, str]]:
                       f"{g.get('first')} to {g.get('last')}"))
     invocations = timing.get("invocations") if timing else None
     for t in invocations if isinstance(invocations, list) else [timing] if timing else []:
-        items.append(("computed by", f"{t.get('command', 'an earlier qpguide')} on "
+        items.append(("computed by", f"{_no_machine_paths(t.get('command'))} on "
                       f"{t.get('date', '?')}: {t.get('executed')} runs executed, "
                       f"{t.get('skipped')} reused, {t.get('executor')} executor, "
                       f"{t.get('jobs')} jobs, {t.get('wall_time', math.nan):.1f} s wall"))
     return items
+
+
+def _no_machine_paths(command: object) -> str:
+    """The recorded command with each absolute path shown as ``.../NAME``: a report is read
+    on other machines, and where the files lay on this one tells them nothing."""
+    if not isinstance(command, str):
+        return "an earlier qpguide"
+    try:
+        words = shlex.split(command)
+    except ValueError:
+        return command
+    return shlex.join(f".../{Path(w).name}" if os.path.isabs(w) else w for w in words)
 
 
 def provenance_page(res: Results) -> Figure:

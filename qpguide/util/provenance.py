@@ -102,8 +102,27 @@ def invoked_as(argv: Sequence[str]) -> Iterator[None]:
 
 def command_line() -> str:
     """The command of this invocation as a shell would take it: ``qpguide ...`` under the
-    command line (:func:`invoked_as`), else the process's ``sys.argv``."""
-    return _COMMAND.get() or shlex.join(sys.argv)
+    command line (:func:`invoked_as`), else the interpreter's command line
+    (``python -m pytest ...``, ``python script.py ...``).
+
+    The record travels with a results folder and is printed in its report, so the
+    interpreter is named without its folder and every absolute path under the current
+    folder is made relative to it; other absolute paths are kept (they are what was run).
+    """
+    recorded = _COMMAND.get()
+    words = shlex.split(recorded) if recorded else [
+        Path(sys.orig_argv[0]).name if sys.orig_argv else "python", *sys.orig_argv[1:]]
+    return shlex.join(_relative(w) for w in words)
+
+
+def _relative(word: str) -> str:
+    """``word`` relative to the current folder if it is an absolute path below it."""
+    if not os.path.isabs(word):
+        return word
+    try:
+        return Path(word).relative_to(Path.cwd()).as_posix() or "."
+    except ValueError:
+        return word
 
 
 def environment(seed: int | None) -> dict[str, Any]:
