@@ -1,6 +1,6 @@
 """Time of the PDF report per page: one process against a pool of two.
 
-A study is run once into a temporary folder (``paper_fig4``, 134 runs and 64 pages;
+A study is run once into a temporary folder (``paper_fig4``, 134 runs;
 ``--quick``: ``aggressive``, 27 runs), then its report is drawn from that folder with
 ``jobs = 1`` and ``jobs = 2``, alternately, a few times. The table gives the median wall
 time of the whole report and per page, and the CPU time of this process (with ``jobs =

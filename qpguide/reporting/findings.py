@@ -302,6 +302,11 @@ FAR_FROM_PATH = 0.1
 """Initial position error [m] of a start "far from the path" (the paper's start: 1.4 m)."""
 
 
+def _signed(v: float) -> str:
+    """``v`` to 0.1 with its sign, ``+0.0`` for what rounds to zero (never ``-0.0``)."""
+    return f"{round(float(v), 1) + 0.0:+.1f}"
+
+
 def slip_growth(rows: Sequence[Row]) -> list[str]:
     """Does wheel slip explain the early growth of the position error?
 
@@ -341,8 +346,8 @@ def slip_growth(rows: Sequence[Row]) -> list[str]:
            f"true pose against the no-slip dynamic plant, same robot, start, law and wheel "
            f"loop), e_r grows by at least {100 * seen:g} cm above its start in "
            f"{only_slip + both} runs with slip and {both + only_dry} without; slip changes "
-           f"the growth by {nanmedian(diff):+.1f} mm (median; {min(diff):+.1f} to "
-           f"{max(diff):+.1f} mm): {verdict}."]
+           f"the growth by {_signed(nanmedian(diff))} mm (median; {_signed(min(diff))} to "
+           f"{_signed(max(diff))} mm): {verdict}."]
     parts = []
     by_robot: dict[str, list[tuple[Row, Row]]] = {}
     for c, d in pairs:

@@ -332,7 +332,7 @@ def summary_findings(rows: Sequence[Row], position_tol: float, heading_tol: floa
     same = ([r for r in rows if scenario_of(r)[:2] == found[0][:2]
              and r["plant"] == found[0][3]] if found else [])
     sections = [
-        ("The study's question, answered (contact physics)", study_answers(rows)),
+        ("Wheel slip: contact physics against the no-slip plant", study_answers(rows)),
         ("Which task settles first (every scenario; runs that test the order)",
          _order_numbers(rows)),
         (f"Decoupling ({found[0][3]} plant)" if found else "Decoupling",
