@@ -281,7 +281,8 @@ class ParetoTable(Table):
 
 
 class SensitivitySpec(Table):
-    """``[design.sensitivity]``: the objective along each variable through the optimum."""
+    """``[design.sensitivity]``: the objective along each variable through the best design
+    found (the sweeps are re-centred on any better point a sweep finds)."""
 
     points: Annotated[int, Int(0, 101, "give 0 (none) or 3..101")] = Field(
         7, description="points per variable (0: none)")
@@ -311,7 +312,7 @@ class DesignSection(Table):
     optimizer: OptimizerSpec = Field(OptimizerSpec.model_validate({}), description="the search")
     pareto: ParetoTable | None = Field(None, description="a second objective")
     sensitivity: SensitivitySpec = Field(SensitivitySpec.model_validate({}),
-                                          description="curves through the optimum")
+                                          description="curves through the best design")
 
 
 def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> DesignSpec:

@@ -7,7 +7,7 @@ the report can be rebuilt from the folder alone; the same folder gives the
 same bytes (the PDF dates are those of the evaluations). Pages: a summary of
 every problem (study's values against tuned ones), then per problem the
 search (convergence and the candidates evaluated), the sensitivity of the
-objective along each variable through the optimum, the Pareto front of the
+objective along each variable through the best design, the Pareto front of the
 two objectives (with ``[design.pareto]``) and the metrics of the best and
 the baseline design on every scenario; last the design as run and its
 provenance.
