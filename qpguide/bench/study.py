@@ -12,7 +12,7 @@ a study that runs 2.1x faster in full. So the start-up is measured on its
 own (the same study cut to two steps per run, pool against serial) and the
 table gives the speed-up measured on the sample, the speed-up of the runs
 (start-up taken out) and the one predicted for the whole study (start-up
-paid once). The load average is printed: other processes on the cores
+paid once). The machine's load at the start and the end is printed: other processes on the cores
 lower every parallel figure. The summed run time per law shows where the
 time goes. ``--quick`` runs 40 of the 100 random starts (320 runs, about 40 s in all):
 with 15 starts (120 runs) the sample's speed-up depended on which starts it drew (1.40x
@@ -22,13 +22,13 @@ measured 1.97x.
 
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from qpguide.bench.timing import Load
 from qpguide.reporting import write_report
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
@@ -80,18 +80,10 @@ def _startup(study: Study, jobs: int) -> float:
     return max(pooled - serial, 0.0)
 
 
-def _load() -> str:
-    try:
-        one, _, _ = os.getloadavg()
-    except (AttributeError, OSError):
-        return "load average unknown"
-    return f"load average {one:.2f} before the runs"
-
-
 def run(quick: bool) -> str:
     from qpguide.studies.runner import usable_cores
 
-    load = _load()
+    load = Load()
     mc = load_study(STUDIES / "montecarlo.toml")
     full_runs = len(expand(mc))
     if quick and mc.random_initial is not None:
@@ -132,4 +124,5 @@ def run(quick: bool) -> str:
     where = ("serial paper study" if not quick else
              "serial montecarlo sample (--quick: no paper study)")
     return (f"{table}\nsummed run time per law in the {where} [s]: {laws}\n"
-            f"({usable_cores()} usable cores, {load}; wall times include process start-up)")
+            f"({usable_cores()} usable cores; {load.report()}; wall times include process "
+            "start-up)")
