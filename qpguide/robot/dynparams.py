@@ -1,17 +1,17 @@
-"""Dynamics parameters of a robot: frozen dataclasses and their model-file section.
+"""Dynamics parameters of a robot: the ``[dynamics]`` model-file section and its arrays.
 
-The optional ``[dynamics]`` section of a model file (``docs/method.md``, section 6) is
-required, through :meth:`qpguide.Robot.require_dynamics`, by every dynamic study. Its keys
-are declared once, in :class:`DynamicsSection` and the tables below it, with the ranges of
-:data:`RANGES`; the dataclasses check the same ranges, so parameters built in code are
-checked as those read from a file.
+The section (``docs/method.md``, section 6) is required, through
+:meth:`qpguide.Robot.require_dynamics`, by every dynamic study. Its keys are declared in
+:class:`DynamicsSection` and the tables below it, with the ranges of :data:`RANGES`;
+:class:`DynamicsParams` holds them as per-wheel arrays and checks the same ranges, so
+parameters built in code are checked as those read from a file.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Annotated, Any
+from dataclasses import dataclass, field, fields, replace
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,7 @@ __all__ = [
     "DynamicsParams",
     "WheelDynamics",
     "MotorParams",
-    "LowLevelParams",
+    "LowLevelSection",
     "parse_dynamics",
     "DynamicsSection",
     "GRAVITY",
@@ -88,44 +88,51 @@ def _in_range(key: str, value: Any, label: str = "") -> float:
     return float(check_value(NUM[key], value, f"dynamics.{label or key}", ModelError))
 
 
-def _check_per_wheel(group: str, obj: Any, n: int, keys: Any) -> None:
-    """Check the per-wheel arrays ``keys`` of ``obj``: ``n`` values each within :data:`RANGES`."""
-    for key in keys:
-        a = getattr(obj, key)
-        values = a.tolist() if a.ndim else [float(a)]
-        if a.ndim > 1 or len(values) != n:
-            raise ModelError(f"field 'dynamics.{group}.{key}': must be one number or {n} "
-                             f"numbers (one per wheel) [{RANGES[f'{group}.{key}'][2]}], got "
-                             f"{values!r}")
-        uniform = len(set(values)) <= 1
-        for h, v in enumerate(values[:1] if uniform else values):
-            if v != math.inf or key != "current_limit":
-                _in_range(f"{group}.{key}", v, f"{group}.{key}" + ("" if uniform else f"[{h}]"))
+@dataclass(frozen=True, eq=False)
+class _PerWheel:
+    """Per-wheel arrays of the ``[dynamics.<GROUP>]`` table: frozen, one number or one per
+    wheel each, every value within :data:`RANGES`."""
+
+    GROUP: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        keys = [f.name for f in fields(self)]
+        for key in keys:
+            object.__setattr__(self, key, _frozen(getattr(self, key)))
+        n = getattr(self, keys[0]).size
+        for key in keys:
+            a = getattr(self, key)
+            values = a.tolist() if a.ndim else [float(a)]
+            path = f"{self.GROUP}.{key}"
+            if a.ndim > 1 or len(values) != n:
+                raise ModelError(f"field 'dynamics.{path}': must be one number or {n} numbers "
+                                 f"(one per wheel) [{RANGES[path][2]}], got {values!r}")
+            uniform = len(set(values)) <= 1
+            for h, v in enumerate(values[:1] if uniform else values):
+                if v != math.inf or key != "current_limit":
+                    _in_range(path, v, path + ("" if uniform else f"[{h}]"))
 
 
 @dataclass(frozen=True, eq=False)
-class WheelDynamics:
+class WheelDynamics(_PerWheel):
     """Per-wheel mechanical parameters, referred to the wheel axle ([dynamics.wheel])."""
+
+    GROUP = "wheel"
 
     spin_inertia: Array
     viscous_friction: Array
     coulomb_friction: Array
 
-    RULES = ("spin_inertia", "viscous_friction", "coulomb_friction")
-
-    def __post_init__(self) -> None:
-        for k in self.RULES:
-            object.__setattr__(self, k, _frozen(getattr(self, k)))
-        _check_per_wheel("wheel", self, self.spin_inertia.size, self.RULES)
-
 
 @dataclass(frozen=True, eq=False)
-class MotorParams:
+class MotorParams(_PerWheel):
     """Per-wheel brushed DC motor and gear, ``docs/method.md`` section 6 ([dynamics.motor]).
 
     ``L di/dt = u - R i - ke G qdot``, ``tau = eta G kt i``, ``|u| <= Vmax``, ``|i| <= imax``;
     all inductances zero: quasi-static motors.
     """
+
+    GROUP = "motor"
 
     gear_ratio: Array
     gear_efficiency: Array
@@ -137,14 +144,8 @@ class MotorParams:
     supply_voltage: Array
     current_limit: Array
 
-    RULES = ("gear_ratio", "gear_efficiency", "torque_constant", "back_emf_constant",
-             "resistance", "inductance", "rotor_inertia", "supply_voltage", "current_limit")
-
     def __post_init__(self) -> None:
-        for k in self.RULES:
-            object.__setattr__(self, k, _frozen(getattr(self, k)))
-        n = self.gear_ratio.size
-        _check_per_wheel("motor", self, n, self.RULES)
+        super().__post_init__()
         L = self.inductance
         if np.any(L > 0) and np.any(L == 0):
             raise ModelError(f"field 'dynamics.motor.inductance': mixes zero and non-zero values "
@@ -182,9 +183,48 @@ class MotorParams:
         return bool(np.all(self.inductance == 0.0))
 
 
-@dataclass(frozen=True)
-class LowLevelParams:
-    """Design targets of the low-level loops (:mod:`qpguide.lowlevel`, [dynamics.lowlevel]).
+PW = float | tuple[float, ...]
+"""A per-wheel value: one for every wheel, or one per wheel."""
+
+
+def _wheels(key: str) -> Floats:
+    return PerWheel(NUM[key])
+
+
+class WheelSection(Table):
+    """``[dynamics.wheel]``: per-wheel mechanical parameters, referred to the wheel axle."""
+
+    spin_inertia: Annotated[PW, _wheels("wheel.spin_inertia")] = Field(
+        description="spin inertia of the wheel (hub and rollers) about its axle, without the rotor")
+    viscous_friction: Annotated[PW, _wheels("wheel.viscous_friction")] = Field(
+        description="viscous friction at the wheel axle (diagonal of F)")
+    coulomb_friction: Annotated[PW, _wheels("wheel.coulomb_friction")] = Field(
+        0.0, description="Coulomb friction torque at the axle, regularised by coulomb_speed")
+
+
+class MotorSection(Table):
+    """``[dynamics.motor]``: per-wheel brushed DC motor and gear (``docs/method.md`` section 6)."""
+
+    gear_ratio: Annotated[PW, _wheels("motor.gear_ratio")] = Field(
+        description="G: motor speed = G qdot")
+    gear_efficiency: Annotated[PW, _wheels("motor.gear_efficiency")] = Field(
+        description="eta: tau = eta G kt i")
+    torque_constant: Annotated[PW, _wheels("motor.torque_constant")] = Field(description="kt")
+    back_emf_constant: Annotated[PW, _wheels("motor.back_emf_constant")] = Field(description="ke")
+    resistance: Annotated[PW, _wheels("motor.resistance")] = Field(
+        description="R, armature (terminal) resistance")
+    inductance: Annotated[PW, _wheels("motor.inductance")] = Field(
+        description="L, armature inductance; 0 for every motor means quasi-static")
+    rotor_inertia: Annotated[PW, _wheels("motor.rotor_inertia")] = Field(
+        description="Jm, motor rotor; reflected to the wheel as G^2 Jm")
+    supply_voltage: Annotated[PW, _wheels("motor.supply_voltage")] = Field(
+        description="Vmax: |u| <= Vmax")
+    current_limit: Annotated[PW, _wheels("motor.current_limit")] = Field(
+        math.inf, description='imax, the driver\'s current limit ("inf": none)')
+
+
+class LowLevelSection(Table):
+    """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`).
 
     The reachable ``pid_phase_margin`` depends on the wheel: the PI of positive gains
     (:func:`qpguide.lowlevel.pid_design.design_pid`) has a phase in (-90, 0) deg, so less
@@ -192,14 +232,14 @@ class LowLevelParams:
     the Volksbot wheel at 30 rad/s); the design says so when a target is out of reach.
     """
 
-    rate: float = 1000.0
-    pid_bandwidth: float = 30.0
-    pid_phase_margin: float = 60.0
-    computed_torque_kd: float = 30.0
-
-    def __post_init__(self) -> None:
-        for k in ("rate", "pid_bandwidth", "pid_phase_margin", "computed_torque_kd"):
-            _in_range(f"lowlevel.{k}", getattr(self, k))
+    rate: Annotated[float, NUM["lowlevel.rate"]] = Field(
+        1000.0, description="low-level loop rate")
+    pid_bandwidth: Annotated[float, NUM["lowlevel.pid_bandwidth"]] = Field(
+        30.0, description="closed-loop -3 dB bandwidth of the wheel PID")
+    pid_phase_margin: Annotated[float, NUM["lowlevel.pid_phase_margin"]] = Field(
+        60.0, description="phase margin of the wheel PID loop")
+    computed_torque_kd: Annotated[float, NUM["lowlevel.computed_torque_kd"]] = Field(
+        30.0, description="Kd of computed torque")
 
     @property
     def period(self) -> float:
@@ -207,11 +247,31 @@ class LowLevelParams:
         return 1.0 / self.rate
 
 
+class DynamicsSection(Table):
+    """``[dynamics]``: mass, inertia, friction and motors, for the dynamic plants."""
+
+    mass: Annotated[float, NUM["mass"]] = Field(
+        description="m, the whole robot including its wheels")
+    yaw_inertia: Annotated[float, NUM["yaw_inertia"]] = Field(
+        description="Jz about the vertical axis through the centre of mass")
+    com_offset: Annotated[tuple[float, float], Vec.of(2, NUM["com_offset"])] = Field(
+        (0.0, 0.0), description="centre of mass from the reference point c, body frame")
+    com_height: Annotated[float, NUM["com_height"]] = Field(
+        0.0, description="height of the centre of mass, for load transfer")
+    mu: Annotated[float, NUM["mu"]] = Field(description="tyre-floor friction coefficient")
+    coulomb_speed: Annotated[float, NUM["coulomb_speed"]] = Field(
+        0.05, description="Coulomb friction is regularised as tanh(qdot / coulomb_speed)")
+    wheel: WheelSection = Field(description="per-wheel mechanical parameters")
+    motor: MotorSection = Field(description="per-wheel motors")
+    lowlevel: LowLevelSection | None = Field(None, description="low-level design targets")
+
+
 @dataclass(frozen=True, eq=False)
 class DynamicsParams:
     """Everything a dynamic study needs beyond the kinematics (the [dynamics] section).
 
-    ``source`` is the file the parameters were read from.
+    The fields are those of :class:`DynamicsSection`, the per-wheel ones as arrays of one
+    value per wheel; ``source`` is the file the parameters were read from.
     """
 
     mass: float
@@ -222,7 +282,7 @@ class DynamicsParams:
     wheel: WheelDynamics
     motor: MotorParams
     coulomb_speed: float = 0.05
-    lowlevel: LowLevelParams = field(default_factory=LowLevelParams)
+    lowlevel: LowLevelSection = field(default_factory=lambda: LowLevelSection.model_validate({}))
     source: str = "<code>"
 
     def __post_init__(self) -> None:
@@ -275,101 +335,27 @@ class DynamicsParams:
         )
 
 
-PW = float | tuple[float, ...]
-"""A per-wheel value: one for every wheel, or one per wheel."""
-
-
-def _wheels(key: str) -> Floats:
-    return PerWheel(NUM[key])
-
-
-class WheelSection(Table):
-    """``[dynamics.wheel]``: per-wheel mechanical parameters, referred to the wheel axle."""
-
-    spin_inertia: Annotated[PW, _wheels("wheel.spin_inertia")] = Field(
-        description="spin inertia of the wheel (hub and rollers) about its axle, without the rotor")
-    viscous_friction: Annotated[PW, _wheels("wheel.viscous_friction")] = Field(
-        description="viscous friction at the wheel axle (diagonal of F)")
-    coulomb_friction: Annotated[PW, _wheels("wheel.coulomb_friction")] = Field(
-        0.0, description="Coulomb friction torque at the axle, regularised by coulomb_speed")
-
-
-class MotorSection(Table):
-    """``[dynamics.motor]``: per-wheel brushed DC motor and gear (``docs/method.md`` section 6)."""
-
-    gear_ratio: Annotated[PW, _wheels("motor.gear_ratio")] = Field(
-        description="G: motor speed = G qdot")
-    gear_efficiency: Annotated[PW, _wheels("motor.gear_efficiency")] = Field(
-        description="eta: tau = eta G kt i")
-    torque_constant: Annotated[PW, _wheels("motor.torque_constant")] = Field(description="kt")
-    back_emf_constant: Annotated[PW, _wheels("motor.back_emf_constant")] = Field(description="ke")
-    resistance: Annotated[PW, _wheels("motor.resistance")] = Field(
-        description="R, armature (terminal) resistance")
-    inductance: Annotated[PW, _wheels("motor.inductance")] = Field(
-        description="L, armature inductance; 0 for every motor means quasi-static")
-    rotor_inertia: Annotated[PW, _wheels("motor.rotor_inertia")] = Field(
-        description="Jm, motor rotor; reflected to the wheel as G^2 Jm")
-    supply_voltage: Annotated[PW, _wheels("motor.supply_voltage")] = Field(
-        description="Vmax: |u| <= Vmax")
-    current_limit: Annotated[PW, _wheels("motor.current_limit")] = Field(
-        math.inf, description='imax, the driver\'s current limit ("inf": none)')
-
-
-class LowLevelSection(Table):
-    """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`)."""
-
-    rate: Annotated[float, NUM["lowlevel.rate"]] = Field(
-        1000.0, description="low-level loop rate")
-    pid_bandwidth: Annotated[float, NUM["lowlevel.pid_bandwidth"]] = Field(
-        30.0, description="closed-loop -3 dB bandwidth of the wheel PID")
-    pid_phase_margin: Annotated[float, NUM["lowlevel.pid_phase_margin"]] = Field(
-        60.0, description="phase margin of the wheel PID loop")
-    computed_torque_kd: Annotated[float, NUM["lowlevel.computed_torque_kd"]] = Field(
-        30.0, description="Kd of computed torque")
-
-
-class DynamicsSection(Table):
-    """``[dynamics]``: mass, inertia, friction and motors, for the dynamic plants."""
-
-    mass: Annotated[float, NUM["mass"]] = Field(
-        description="m, the whole robot including its wheels")
-    yaw_inertia: Annotated[float, NUM["yaw_inertia"]] = Field(
-        description="Jz about the vertical axis through the centre of mass")
-    com_offset: Annotated[tuple[float, float], Vec.of(2, NUM["com_offset"])] = Field(
-        (0.0, 0.0), description="centre of mass from the reference point c, body frame")
-    com_height: Annotated[float, NUM["com_height"]] = Field(
-        0.0, description="height of the centre of mass, for load transfer")
-    mu: Annotated[float, NUM["mu"]] = Field(description="tyre-floor friction coefficient")
-    coulomb_speed: Annotated[float, NUM["coulomb_speed"]] = Field(
-        0.05, description="Coulomb friction is regularised as tanh(qdot / coulomb_speed)")
-    wheel: WheelSection = Field(description="per-wheel mechanical parameters")
-    motor: MotorSection = Field(description="per-wheel motors")
-    lowlevel: LowLevelSection | None = Field(None, description="low-level design targets")
-
-
 def parse_dynamics(section: DynamicsSection, n_wheels: int, source: str) -> DynamicsParams:
     """The :class:`DynamicsParams` of a validated section for ``n_wheels`` wheels, or a
     ``ModelError`` naming ``source`` and the field (a per-wheel array of another length,
     inductances zero and non-zero)."""
-    n = n_wheels
 
-    def arr(group: str, key: str, v: Any) -> Array:
-        if isinstance(v, tuple) and len(v) != n:
-            unit = RANGES[f"{group}.{key}"][2]
-            raise ModelError(f"{source}: field 'dynamics.{group}.{key}': must be one number or "
-                             f"an array of {n} numbers (one per wheel) [{unit}], got "
-                             f"{len(v)} values")
-        return np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
+    def arrays(group: str, table: Table) -> dict[str, Array]:
+        out = {}
+        for key in type(table).model_fields:
+            v = getattr(table, key)
+            if isinstance(v, tuple) and len(v) != n_wheels:
+                raise ModelError(f"{source}: field 'dynamics.{group}.{key}': must be one number "
+                                 f"or an array of {n_wheels} numbers (one per wheel) "
+                                 f"[{RANGES[f'{group}.{key}'][2]}], got {len(v)} values")
+            out[key] = np.broadcast_to(np.asarray(v, dtype=float), (n_wheels,)).copy()
+        return out
 
-    def group(name: str, table: Table) -> dict[str, Array]:
-        return {k: arr(name, k, getattr(table, k)) for k in type(table).model_fields}
-
-    wheel = group("wheel", section.wheel)
-    motor = group("motor", section.motor)
     top = section.model_dump(exclude={"wheel", "motor", "lowlevel"})
-    low = section.lowlevel.model_dump() if section.lowlevel else {}
     try:
-        return DynamicsParams(**top, wheel=WheelDynamics(**wheel), motor=MotorParams(**motor),
-                              lowlevel=LowLevelParams(**low), source=source)
+        return DynamicsParams(**top, wheel=WheelDynamics(**arrays("wheel", section.wheel)),
+                              motor=MotorParams(**arrays("motor", section.motor)),
+                              lowlevel=section.lowlevel or LowLevelSection.model_validate({}),
+                              source=source)
     except ModelError as exc:
         raise ModelError(f"{source}: {exc}") from None
