@@ -53,7 +53,7 @@ from scipy.linalg import eigh
 from qpguide import validate
 from qpguide.errors import ModelError, SizeLimitError
 from qpguide.robot import motor as motor_eqs
-from qpguide.robot.backends import CASADI, NUMPY, Ops
+from qpguide.robot.backends import NUMPY, Ops, casadi_ops
 from qpguide.robot.dynparams import GRAVITY, DynamicsParams
 from qpguide.robot.model import Robot
 
@@ -454,7 +454,7 @@ def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicMo
 
 def casadi_dynamics(model: DynamicModel) -> Any:
     """``casadi.Function("body_dynamics", [x, u], [xdot])`` of :func:`body_dynamics` (SX)."""
-    ops = CASADI.get()
+    ops = casadi_ops()
     ca = ops.ca
     x = ca.SX.sym("x", model.n_states)
     u = ca.SX.sym("u", model.n_wheels)
@@ -534,7 +534,7 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
         Compile generated C with the system C compiler (CasADi's ``jit``);
         ``RuntimeError`` if no compiler works.
     """
-    ops = CASADI.get()
+    ops = casadi_ops()
     ca = ops.ca
     n_sub = (plant_substeps(model, period) if substeps is None
              else validate.integer("substeps", substeps, minimum=1))
