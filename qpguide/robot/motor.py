@@ -1,30 +1,24 @@
-"""The brushed DC motor behind each wheel, docs/method.md section 6.
+"""The brushed DC motor behind each wheel, ``docs/method.md`` section 6.
 
 Per wheel, with gear ratio ``G`` (motor speed ``G qdot``)::
 
     L di/dt = u - R i - ke G qdot          tau = eta G kt i
     |u| <= Vmax (supply)                   |i| <= imax (driver current limit)
 
-``L = 0`` gives the quasi-static motor ``i = (u - ke G qdot) / R``. The driver
-limits the current cycle by cycle, far faster than any loop here, so the
-limit is a clip of ``i`` (of the quasi-static current, or of the inductive
-state after every integration step, :func:`limit_current`).
+``L = 0`` gives the quasi-static motor ``i = (u - ke G qdot) / R``. The driver limits the
+current cycle by cycle, far faster than any loop here, so the limit is a clip of ``i`` (of
+the quasi-static current, or of the inductive state after every integration step).
 
-Limitation (gear efficiency): ``tau = eta G kt i`` applies ``eta`` in all four
-quadrants, as docs/method.md section 6 writes it. When the wheel back-drives the
-motor (``tau qdot < 0``: braking, reversing) a real gear loses power in that
-direction too, and the torque per ampere at the wheel is ``G kt / eta``. The
-model understates it by the factor ``eta^2`` (0.72 for the Volksbot's 0.85):
-decelerations at the current limit take longer than on a real gear, and the
-energy balance of a back-driven wheel is wrong (the motor absorbs ``1 / eta``
-times the power the wheel delivers, so the gear creates energy). The driving
+Limitation (gear efficiency): ``eta`` applies in all four quadrants, as docs/method.md
+writes it. When the wheel back-drives the motor (``tau qdot < 0``: braking, reversing) a
+real gear's torque per ampere at the wheel is ``G kt / eta``: the model understates it by
+``eta^2`` (0.72 for the Volksbot's 0.85), so decelerations at the current limit take longer
+than on a real gear, and a back-driven wheel's energy balance is wrong. The driving
 quadrants are exact within the model.
 
-Every function takes the backend ``ops`` (:mod:`qpguide.robot.backends`) so the
-same equations serve numpy and the CasADi-generated integrator. With
+The functions take the backend ``ops`` (:mod:`qpguide.robot.backends`); with
 ``applied=True`` the voltage is taken as already clipped to the supply by
-:func:`applied_voltage` (the integrator clips a held voltage once per period
-instead of at every stage).
+:func:`applied_voltage` (the integrator clips a held voltage once per period).
 """
 
 from __future__ import annotations
@@ -39,24 +33,10 @@ from qpguide.robot.backends import NUMPY, Ops
 from qpguide.robot.dynparams import MotorParams
 from qpguide.util.jit import kernel
 
-__all__ = [
-    "applied_voltage",
-    "quasi_static_current",
-    "current_derivative",
-    "limit_current",
-    "wheel_torque",
-    "voltage_for_torque",
-    "InverseMotor",
-    "inverse_current",
-    "inverse_voltage",
-    "INVERSE_COLUMNS",
-    "MotorDrive",
-    "drive_torque",
-    "drive_applied",
-    "MOTOR_COLUMNS",
-    "motor_dynamics",
-    "stall_current",
-]
+__all__ = ["applied_voltage", "quasi_static_current", "current_derivative", "limit_current",
+           "wheel_torque", "voltage_for_torque", "InverseMotor", "inverse_current",
+           "inverse_voltage", "INVERSE_COLUMNS", "MotorDrive", "drive_torque", "drive_applied",
+           "MOTOR_COLUMNS", "motor_dynamics", "stall_current"]
 
 Array = NDArray[np.float64]
 
@@ -86,7 +66,7 @@ def quasi_static_current(u: Any, qdot: Any, motor: MotorParams, ops: Ops = NUMPY
     motor : MotorParams
     ops : backend
     applied : bool
-        ``u`` is already within the supply (module docstring).
+        ``u`` is already within the supply.
     """
     v = u if applied else applied_voltage(u, motor, ops)
     e = ops.const(motor.emf_gain) * qdot
@@ -95,10 +75,8 @@ def quasi_static_current(u: Any, qdot: Any, motor: MotorParams, ops: Ops = NUMPY
 
 def current_derivative(i: Any, u: Any, qdot: Any, motor: MotorParams, ops: Ops = NUMPY, *,
                        applied: bool = False) -> Any:
-    """``di/dt = (u - R i - ke G qdot) / L`` of the inductive motor [A/s].
-
-    ``u`` is clipped to the supply unless ``applied`` (module docstring).
-    """
+    """``di/dt = (u - R i - ke G qdot) / L`` of the inductive motor [A/s] (``u`` clipped to
+    the supply unless ``applied``)."""
     v = u if applied else applied_voltage(u, motor, ops)
     e = ops.const(motor.emf_gain) * qdot
     R = ops.const(motor.resistance)
@@ -106,42 +84,25 @@ def current_derivative(i: Any, u: Any, qdot: Any, motor: MotorParams, ops: Ops =
 
 
 def wheel_torque(i: Any, motor: MotorParams, ops: Ops = NUMPY) -> Any:
-    """``tau = eta G kt i``: torque at the wheel axle [N m].
-
-    ``eta`` applies in every quadrant, also when the wheel back-drives the
-    motor (a limitation, module docstring).
-    """
+    """``tau = eta G kt i``: torque at the wheel axle [N m] (``eta`` in every quadrant, a
+    limitation: module docstring)."""
     return ops.const(motor.torque_gain) * i
 
 
-class _WheelMotors:
-    """The per-wheel motor constants as plain floats.
-
-    Plain floats because numpy costs tens of microseconds per call on
-    three-element arrays, and these run in a plant's or a loop's inner loop.
-
-    Parameters
-    ----------
-    motor : MotorParams
-    """
-
-    def __init__(self, motor: MotorParams) -> None:
-        self.n = int(motor.resistance.size)
-        self._kt = [float(v) for v in motor.torque_gain]
-        self._ke = [float(v) for v in motor.emf_gain]
-        self._R = [float(v) for v in motor.resistance]
-        self._imax = [float(v) for v in motor.current_limit]
-        self._vmax = [float(v) for v in motor.supply_voltage]
+def _rows(*columns: Array) -> list[list[float]]:
+    """One row of plain floats per wheel: numpy costs tens of microseconds per call on
+    three-element arrays, and the kernels run in a plant's or a loop's inner loop."""
+    return [[float(v) for v in row] for row in zip(*columns, strict=True)]
 
 
 INVERSE_COLUMNS = ("kt", "imax", "R", "ke", "Vmax")
-"""Columns of :meth:`InverseMotor.constants`, one row per wheel."""
+"""Columns of :attr:`InverseMotor.rows`, one row per wheel."""
 
 
 @kernel
 def inverse_current(tau: Any, M: Any, out: Any) -> None:
-    """``tau / (eta G kt)`` within the current limit [A], into ``out`` (:class:`InverseMotor`;
-    ``M`` holds the rows of :meth:`InverseMotor.constants`)."""
+    """``tau / (eta G kt)`` within the current limit [A], into ``out`` (``M``: the rows of
+    :class:`InverseMotor`)."""
     for h in range(len(out)):
         i = tau[h] / M[h][0]
         imax = M[h][1]
@@ -163,47 +124,24 @@ def inverse_voltage(current: Any, qdot: Any, M: Any, out: Any) -> None:
         out[h] = vm if u > vm else -vm if u < -vm else u
 
 
-class InverseMotor(_WheelMotors):
-    """Inverse quasi-static motor of every wheel, on plain floats (a low-level loop's inner loop).
+class InverseMotor:
+    """Inverse quasi-static motor of every wheel: ``i = tau / (eta G kt)`` clipped to the
+    current limit, then ``u = R i + ke G qdot`` clipped to the supply.
 
-    ``i = tau / (eta G kt)`` clipped to the current limit, then
-    ``u = R i + ke G qdot`` clipped to the supply. With ``L > 0`` the current
-    lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a 1 kHz loop
-    does not see. The single implementation (:func:`inverse_current`,
-    :func:`inverse_voltage`) behind :func:`voltage_for_torque` and the
-    computed-torque loop.
-
-    Parameters
-    ----------
-    motor : MotorParams
+    With ``L > 0`` the current lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a
+    1 kHz loop does not see. :func:`inverse_current` and :func:`inverse_voltage` run on
+    :attr:`rows` (the :data:`INVERSE_COLUMNS` per wheel as plain floats), behind
+    :func:`voltage_for_torque` and the computed-torque loop.
     """
 
     def __init__(self, motor: MotorParams) -> None:
-        super().__init__(motor)
-        self._rows = [list(r) for r in zip(self._kt, self._imax, self._R, self._ke, self._vmax,
-                                           strict=True)]
+        self.n = int(motor.resistance.size)
+        self.rows = _rows(motor.torque_gain, motor.current_limit, motor.resistance,
+                          motor.emf_gain, motor.supply_voltage)
 
     def constants(self) -> Array:
-        """``(N, 5)`` array of the :data:`INVERSE_COLUMNS` per wheel."""
-        return np.array(self._rows, dtype=float)
-
-    @property
-    def rows(self) -> list[list[float]]:
-        """The :data:`INVERSE_COLUMNS` per wheel as plain floats (for the kernels run as
-        plain Python)."""
-        return self._rows
-
-    def current(self, tau: list[float]) -> list[float]:
-        """``tau / (eta G kt)`` within the current limit [A]."""
-        out = [0.0] * self.n
-        inverse_current(tau, self._rows, out)
-        return out
-
-    def voltage(self, current: list[float], qdot: list[float]) -> list[float]:
-        """``R i + ke G qdot`` within the supply [V] (NaN stays NaN)."""
-        out = [0.0] * self.n
-        inverse_voltage(current, qdot, self._rows, out)
-        return out
+        """``(N, 5)`` array of :attr:`rows`."""
+        return np.array(self.rows, dtype=float)
 
 
 MOTOR_COLUMNS = ("ke", "R", "imax", "kt", "decay", "mean", "Vmax")
@@ -224,10 +162,10 @@ def drive_applied(u: Any, C: Any, out: Any) -> None:
 def drive_torque(u: Any, qdot: Any, current: Any, C: Any, quasi_static: bool, out: Any) -> None:
     """Wheel torques [N m] over one step of held voltages ``u`` [V] (:class:`MotorDrive`).
 
-    The one implementation of the stepped motor (a kernel: plain Python on
-    lists, compiled into the MuJoCo plant's physics loop). ``u`` must be
-    within the supply; ``current`` [A] is advanced in place; ``C`` holds the
-    rows of :meth:`MotorDrive.constants`; the torques are written to ``out``.
+    The one implementation of the stepped motor (plain Python on lists, compiled into the
+    MuJoCo plant's physics loop). ``u`` must be within the supply; ``current`` [A] is
+    advanced in place; ``C`` holds the rows of :meth:`MotorDrive.constants`; the torques
+    are written to ``out``.
     """
     for h in range(len(out)):
         row = C[h]
@@ -246,19 +184,16 @@ def drive_torque(u: Any, qdot: Any, current: Any, C: Any, quasi_static: bool, ou
         out[h] = row[3] * mean
 
 
-class MotorDrive(_WheelMotors):
+class MotorDrive:
     """The motors of every wheel under held voltages, stepped exactly.
 
-    For a plant that advances in steps ``h`` with the wheel speed known at the
-    start of each step (the contact-physics plant). The quasi-static motor
-    gives ``i = clip((u - ke G qdot) / R, -imax, imax)``. The inductive motor
-    is integrated exactly over the step with ``u`` and ``qdot`` held:
-    ``i(h) = i_ss + (i_0 - i_ss) exp(-h R / L)``, ``i_ss = (u - ke G qdot) / R``
-    (stable for any ``h``, also ``h >> L / R``); the torque of the step uses
-    the mean current over it. Both clip the current to the driver limit.
-    The arithmetic is :func:`drive_torque`, which the MuJoCo plant's compiled
-    physics loop runs on :meth:`constants`; :meth:`torque` runs it on plain
-    floats. :meth:`applied` clips the voltages to the supply.
+    For a plant that advances in steps ``h`` with the wheel speed known at the start of
+    each step (the contact-physics plant). The quasi-static motor gives
+    ``i = clip((u - ke G qdot) / R, -imax, imax)``. The inductive motor is integrated
+    exactly over the step with ``u`` and ``qdot`` held: ``i(h) = i_ss + (i_0 - i_ss)
+    exp(-h R / L)``, ``i_ss = (u - ke G qdot) / R`` (stable for any ``h``, also
+    ``h >> L / R``); the torque of the step uses the mean current over it. Both clip the
+    current to the driver limit (:func:`drive_torque`).
 
     Parameters
     ----------
@@ -270,18 +205,17 @@ class MotorDrive(_WheelMotors):
     """
 
     def __init__(self, motor: MotorParams, quasi_static: bool, step: float) -> None:
-        super().__init__(motor)
+        self.n = int(motor.resistance.size)
         self.quasi_static = quasi_static or motor.quasi_static
-        n = self.n
-        self._decay = [1.0] * n
-        self._mean = [1.0] * n
+        decay = mean = np.ones(self.n)
         if not self.quasi_static:
-            tau = [float(v) for v in motor.electrical_time_constant]
-            self._decay = [math.exp(-step / t) for t in tau]
-            self._mean = [t / step * (1.0 - d) for t, d in zip(tau, self._decay, strict=True)]
-        self._rows = [list(r) for r in zip(self._ke, self._R, self._imax, self._kt, self._decay,
-                                           self._mean, self._vmax, strict=True)]
-        self.current = [0.0] * n
+            tau = motor.electrical_time_constant
+            decay = np.array([math.exp(-step / float(t)) for t in tau])
+            mean = np.array([float(t) / step * (1.0 - float(d))
+                             for t, d in zip(tau, decay, strict=True)])
+        self._rows = _rows(motor.emf_gain, motor.resistance, motor.current_limit,
+                           motor.torque_gain, decay, mean, motor.supply_voltage)
+        self.current = [0.0] * self.n
 
     def constants(self) -> Array:
         """``(N, 7)`` array of the :data:`MOTOR_COLUMNS` per wheel (``decay = mean = 1`` for
@@ -292,26 +226,16 @@ class MotorDrive(_WheelMotors):
         """Zero currents (the robot starts at rest)."""
         self.current = [0.0] * self.n
 
-    def applied(self, u: list[float]) -> list[float]:
-        """The voltages ``u`` within the supply [V] (NaN stays NaN; :func:`drive_applied`)."""
-        out = [0.0] * self.n
-        drive_applied(u, self._rows, out)
-        return out
-
     def torque(self, u: list[float], qdot: list[float]) -> list[float]:
-        """Wheel torques [N m] over the next step under applied voltages ``u`` [V].
-
-        ``u`` must already be within the supply (:meth:`applied`).
-        """
+        """Wheel torques [N m] over the next step under voltages ``u`` [V] within the supply."""
         out = [0.0] * self.n
         drive_torque(u, qdot, self.current, self._rows, self.quasi_static, out)
         return out
 
 
 def voltage_for_torque(tau: Array, qdot: Array, motor: MotorParams) -> tuple[Array, Array]:
-    """Inverse quasi-static motor: the voltage that makes torque ``tau`` at speed ``qdot``.
-
-    :class:`InverseMotor` on arrays.
+    """Inverse quasi-static motor (:class:`InverseMotor`): the voltage that makes torque
+    ``tau`` at speed ``qdot``.
 
     Returns
     -------
@@ -321,8 +245,10 @@ def voltage_for_torque(tau: Array, qdot: Array, motor: MotorParams) -> tuple[Arr
         Current the voltage asks for [A] (before the supply clip).
     """
     inv = InverseMotor(motor)
-    i = inv.current(np.asarray(tau, dtype=float).tolist())
-    u = inv.voltage(i, np.asarray(qdot, dtype=float).tolist())
+    i = [0.0] * inv.n
+    inverse_current(np.asarray(tau, dtype=float).tolist(), inv.rows, i)
+    u = [0.0] * inv.n
+    inverse_voltage(i, np.asarray(qdot, dtype=float).tolist(), inv.rows, u)
     return np.array(u), np.array(i)
 
 
