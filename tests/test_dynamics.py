@@ -255,8 +255,8 @@ def test_offset_reference_point_is_the_same_physical_robot() -> None:
     base = dynamic_model(load_robot(MODELS / "volksbot.toml"))
     off = dynamic_model(load_robot(MODELS / "volksbot_offset.toml"))
     d = np.array([-0.10, 0.0])  # centre of mass from c in the offset model
-    np.testing.assert_allclose(off.com_offset, d)  # the file describes the same robot
-    np.testing.assert_allclose(base.com_offset, 0.0)
+    np.testing.assert_allclose(off.params.com_offset, d)  # the file describes the same robot
+    np.testing.assert_allclose(base.params.com_offset, 0.0)
     assert np.allclose(np.array([w.position for w in off.robot.wheels]) - d,
                        [w.position for w in base.robot.wheels], atol=1e-9)
 
@@ -298,8 +298,8 @@ def test_normal_loads_balance_moments_under_acceleration() -> None:
     """
     robot = load_robot(MODELS / "volksbot_offset.toml")
     model = dynamic_model(robot)
-    m, h = model.mass, model.params.com_height
-    d = model.com_offset
+    m, h = model.params.mass, model.params.com_height
+    d = model.params.com_offset
     b = np.array([w.position for w in robot.wheels])
     x = np.zeros(model.n_states)
     x[3:6] = (0.3, -0.1, 0.8)
@@ -460,7 +460,7 @@ def test_stalled_motor_in_the_plant_draws_u_over_R_and_gives_its_torque(motor: s
 def test_traction_loads_and_forces() -> None:
     robot = load_robot(MODELS / "volksbot.toml")
     model = dynamic_model(robot)
-    m = model.mass
+    m = model.params.mass
     at_rest = traction(0.0, np.zeros(model.n_states), np.zeros(3), model)
     np.testing.assert_allclose(at_rest.normal_load, m * GRAVITY / 3)
     np.testing.assert_allclose(at_rest.ratio, 0.0, atol=1e-12)

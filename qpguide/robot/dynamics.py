@@ -1,7 +1,7 @@
 """Rigid body plus DC motors: the dynamic plant, one implementation for every use.
 
 Body-frame equations for any number of wheels N (docs/method.md section 6, eqs. (11)-(12)
-extended to a centre of mass at ``d = (dx, dy)`` from the reference point ``c``)::
+with the centre of mass at ``d = (dx, dy)`` from the reference point ``c``)::
 
     (Mb + J' Iw J) xidot + Cb(w) xi = J' (tau - tau_f(qdot)),       qdot = J xi
 
@@ -9,35 +9,28 @@ extended to a centre of mass at ``d = (dx, dy)`` from the reference point ``c``)
     Cb(w) = m w [[0, -1, -dx], [1, 0, -dy], [dx, dy, 0]]            (skew-symmetric)
     tau_f(qdot) = F qdot + Fc tanh(qdot / coulomb_speed)
 
-with ``xi = (vx, vy, w)`` the body twist of ``c``, ``Iw = diag(spin inertia +
-G^2 Jm)``, ``F`` the diagonal viscous friction, ``Jz`` the yaw inertia about the
-centre of mass. ``Cb(w) xi`` is the rate of change of the momentum seen in the
-rotating body frame; for ``d = 0`` it is the method's (docs/method.md) ``m w [-vy, vx, 0]'``. It
-does no work (``xi' Cb xi = 0``), so with ``tau = 0`` and no friction the
-kinetic energy ``1/2 xi' (Mb + J' Iw J) xi`` is conserved. The pose obeys
-``(xdot, ydot) = R(phi) (vx, vy)``, ``phidot = w``.
+with ``xi = (vx, vy, w)`` the body twist of ``c``, ``Iw = diag(spin inertia + G^2 Jm)``,
+``F`` the diagonal viscous friction, ``Jz`` the yaw inertia about the centre of mass.
+``Cb(w) xi`` (the method's ``m w [-vy, vx, 0]'`` for ``d = 0``) does no work, so with
+``tau = 0`` and no friction the kinetic energy ``1/2 xi' (Mb + J' Iw J) xi`` is conserved.
+The pose obeys ``(xdot, ydot) = R(phi) (vx, vy)``, ``phidot = w``.
 
-Joint-space form. For N = 3 (``J`` invertible) the same equations read::
+Joint-space form, for N = 3 (``J`` invertible)::
 
     I qddot + (C(w) + F) qdot + Fc tanh(qdot / coulomb_speed) = tau
     I = Iw + J^-T Mb J^-1    (positive definite, constant)
     C(w) = J^-T Cb(w) J^-1   (skew-symmetric, linear in the yaw rate)
 
-Range-space version for N > 3: the wheel speeds of a rigid chassis on
-non-slipping wheels lie in ``range(J)``. With ``J+ = (J'J)^-1 J'`` and
-``P = J J+`` the orthogonal projector onto ``range(J)``, ``I = Iw + J+' Mb J+``
-and ``C(w) = J+' Cb(w) J+``, the equations hold projected onto the range,
-``P (I qddot + (C(w) + F) qdot + tau_c - tau) = 0`` with ``qddot`` in
-``range(J)``; the torque component in ``null(J')`` only loads the rollers
-against each other. Solved: ``qddot = J (J' I J)^-1 J' (tau - C(w) qdot -
-tau_f)``, and ``J' I J = Mb + J' Iw J`` recovers the body form.
+For N > 3 the wheel speeds of a rigid chassis on non-slipping wheels lie in ``range(J)``:
+with ``J+ = (J'J)^-1 J'``, ``I = Iw + J+' Mb J+`` and ``C(w) = J+' Cb(w) J+`` the equations
+hold projected onto ``range(J)`` (a torque in ``null(J')`` only loads the rollers against
+each other), solved as ``qddot = J (J' I J)^-1 J' (tau - C(w) qdot - tau_f)``.
 
-State layout of :func:`body_dynamics`: ``x = (x, y, phi, vx, vy, w[, i_1..i_N])``
-(currents only for inductive motors), input ``u`` = N terminal voltages [V].
-
-The equations are written once (:func:`_evaluate`) against the backends of
-:mod:`qpguide.robot.backends`: numpy gives the reference functions, CasADi
-:func:`casadi_dynamics` and :func:`casadi_plant_step` (the simulator's integrator).
+State of :func:`body_dynamics`: ``x = (x, y, phi, vx, vy, w[, i_1..i_N])`` (currents only
+for inductive motors), input ``u`` = N terminal voltages [V]. The equations are written
+once (:func:`_evaluate`) against :mod:`qpguide.robot.backends`: numpy gives the reference
+functions, CasADi :func:`casadi_dynamics` and :func:`casadi_plant_step` (the simulator's
+integrator).
 """
 
 from __future__ import annotations
@@ -61,7 +54,7 @@ __all__ = ["DynamicModel", "dynamic_model", "MOTOR_MODELS", "SETTLED_FRACTION",
            "plant_motor_model", "rigid_body_dynamics", "body_dynamics", "joint_space_dynamics",
            "joint_space_matrices", "body_coriolis", "kinetic_energy", "friction_torque",
            "traction", "Traction", "normal_load_change", "casadi_dynamics", "casadi_plant_step",
-           "plant_substeps", "MAX_SUBSTEPS", "POSE", "TWIST"]
+           "plant_substeps", "MAX_SUBSTEPS"]
 
 Array = NDArray[np.float64]
 
@@ -78,21 +71,15 @@ otherwise (:func:`plant_motor_model`)."""
 def plant_motor_model(params: DynamicsParams, period: float, motor: str | None = None) -> str:
     """The motor model a motor-driven plant runs at low-level period ``period`` [s].
 
-    ``motor`` (the plant's option) if given, else quasi-static when the largest
-    electrical time constant ``L / R`` is at most :data:`SETTLED_FRACTION` of
-    ``period`` (motors without inductance are always quasi-static), inductive
-    otherwise. The PID gains of the ``"pid"`` loop are designed on this model,
-    so ``qpguide check-model`` and a run's record give the same gains.
+    ``motor`` (the plant's option) if given, else by the largest ``L / R`` and
+    :data:`SETTLED_FRACTION` (motors without inductance are quasi-static). The ``"pid"``
+    gains are designed on this model, so ``qpguide check-model`` and a run's record agree.
     """
     if motor is not None:
         return validate.choice("motor", motor, MOTOR_MODELS)
     tau_e = params.motor.electrical_time_constant
     return "quasi_static" if float(tau_e.max()) <= SETTLED_FRACTION * period else "inductive"
 
-POSE = slice(0, 3)
-"""``(x, y, phi)`` in the state vector."""
-TWIST = slice(3, 6)
-"""``(vx, vy, w)`` in the state vector."""
 
 MAX_SUBSTEPS = 2000
 """Most RK4 substeps per low-level period :func:`plant_substeps` accepts: the CasADi step
@@ -155,14 +142,6 @@ class DynamicModel:
     def n_states(self) -> int:
         """6, plus N currents for inductive motors."""
         return 6 if self.quasi_static else 6 + self.n_wheels
-
-    @property
-    def mass(self) -> float:
-        return self.params.mass
-
-    @property
-    def com_offset(self) -> Array:
-        return self.params.com_offset
 
 
 def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
