@@ -1,35 +1,24 @@
-"""Gain design of the ``"pid"`` wheel servos, with python-control, verified on our own grid.
+"""Gain design of the ``"pid"`` wheel servos with python-control, verified on our own grid.
 
-Gains are designed with python-control (:func:`design_pid`) for a stated
-closed-loop bandwidth and phase margin on the wheel's own plant, voltage to
-wheel speed (:func:`wheel_plant`), discretised with a zero-order hold: a PI
-(``Kd = 0``; the plant is first order but for the fast electrical pole, and a
-D term would only amplify encoder noise) whose crossover is placed so that
-the phase margin is exact and the closed-loop -3 dB bandwidth meets the
-target. Margins and bandwidth are then verified on our own frequency grid
-(:mod:`qpguide.lowlevel.loop`).
+:func:`design_pid` places a PI (``Kd = 0``: the plant is first order but for the fast
+electrical pole, and a D term would only amplify encoder noise) on the wheel's plant,
+voltage to wheel speed (:func:`wheel_plant`) under a zero-order hold, with its crossover
+where the phase margin is exact and the closed-loop -3 dB bandwidth meets the target; the
+figures are then verified by :mod:`qpguide.lowlevel.loop`.
 
-Low bandwidths (a slow servo, below the motor's own pole): the motor with
-its back-EMF is already a first-order lag ``K / (tau s + 1)`` of bandwidth
-``1 / tau`` (7.8 rad/s on the Volksbot wheel), and far below that pole it
-lags by less than the PI can make up, so no PI of positive gains puts the
-phase margin as low as asked there (the margin of any PI crossing over at
-``wc << 1 / tau`` is near 90 deg or more). There the PI's zero cancels the
-motor pole instead (``Ti = Kp / Ki = tau``, internal-model or lambda tuning):
-the loop is an integrator ``Kp K / (tau s)`` up to the fast electrical pole
-and the hold, the closed loop a first-order lag, and ``Kp`` is placed (by
-root finding on the verified -3 dB frequency) so that its bandwidth is the
-target; the phase margin is then what that loop has, near 90 deg and at
-least the target (:attr:`PIDDesign.method` ``"pole_cancellation"``; the
-exact-margin design is ``"phase_margin"``).
+Below the motor's pole (a slow servo): the motor with its back-EMF is a first-order lag
+``K / (tau s + 1)`` (7.8 rad/s on the Volksbot wheel), and the margin of any PI crossing
+over at ``wc << 1 / tau`` is near 90 deg or more, so a lower target is out of reach. There
+the PI's zero cancels the motor pole (``Ti = Kp / Ki = tau``, lambda tuning): the loop is
+an integrator ``Kp K / (tau s)`` up to the electrical pole and the hold, and ``Kp`` is placed
+by root finding on the verified bandwidth; the margin is what that loop has, at least the
+target (:attr:`PIDDesign.method` ``"pole_cancellation"``, else ``"phase_margin"``).
 
-Known trap (:func:`modal_figures`): the design plant uses the diagonal entry
-``I_hh`` of the joint-space inertia, but the wheels are coupled through the
-chassis. With identical wheels the decentralised loops decouple along the
-eigenvectors of ``I`` (translation and rotation), each with its own inertia;
-with the Volksbot's 1:8 gear the reflected rotor inertia is small against the
-chassis, so these differ from ``I_hh`` by factors up to three and the coupled
-modes miss the design.
+Known trap (:func:`modal_figures`): the design plant uses the diagonal ``I_hh`` of the
+joint-space inertia, but the chassis couples the wheels. With identical wheels the
+decentralised loops decouple along the eigenvectors of ``I`` (translation and rotation),
+whose inertias differ from ``I_hh`` by factors up to three with the Volksbot's 1:8 gear, so
+the coupled modes miss the design.
 """
 
 from __future__ import annotations
@@ -55,10 +44,7 @@ from qpguide.robot.dynamics import DynamicModel, joint_space_matrices
 
 __all__ = ["PIDGains", "PIDDesign", "ModalLoop", "wheel_plant", "design_pid",
            "design_for_model", "controller_tf", "modal_figures", "design_miss",
-           "BANDWIDTH_TOLERANCE", "DESIGN_METHODS"]
-
-DESIGN_METHODS = ("phase_margin", "pole_cancellation")
-"""How a PI was placed (:attr:`PIDDesign.method`, module docstring)."""
+           "BANDWIDTH_TOLERANCE"]
 
 BANDWIDTH_TOLERANCE = 1e-3
 """Relative deviation of the verified bandwidth from its target that a design accepts."""
@@ -111,10 +97,8 @@ class PIDDesign:
         Wheel inertia of the design plant, ``I_hh`` [kg m^2].
     achieved : LoopFigures
         Verified on the design plant.
-    method : str
-        ``"phase_margin"``: the margin is the target; ``"pole_cancellation"``:
-        a bandwidth below the motor's pole, the margin at least the target
-        (module docstring).
+    method : {"phase_margin", "pole_cancellation"}
+        How the PI was placed (module docstring).
     """
 
     gains: PIDGains
@@ -283,20 +267,16 @@ def design_pid(plant: tuple[float, float, float, float, float, float], period: f
     bandwidth : float
         Closed-loop -3 dB bandwidth [rad/s].
     phase_margin : float
-        [deg], in (0, 180). A PI of positive gains adds between -90 and 0 deg
-        of phase, so the reachable margins depend on the plant's phase at the
-        crossover: less than ``180 deg`` plus that phase (about 99.5 deg for
-        the Volksbot wheel at 30 rad/s; more than 90 deg is possible where the
-        plant lags less than 90 deg).
+        [deg], in (0, 180); the reachable margins depend on the plant
+        (:class:`~qpguide.robot.dynparams.LowLevelSection`).
 
     Returns
     -------
     PIDDesign
-        Its ``achieved`` figures are verified on our own frequency grid: stable,
-        bandwidth within :data:`BANDWIDTH_TOLERANCE` of the target, phase margin
-        within 0.1 deg of the target (``method="phase_margin"``) or, below the
-        motor's pole where that margin is out of a PI's reach, at least the
-        target (``method="pole_cancellation"``, module docstring).
+        Its ``achieved`` figures are verified: stable, bandwidth within
+        :data:`BANDWIDTH_TOLERANCE` of the target, phase margin within 0.1 deg of the
+        target (``method="phase_margin"``) or at least the target
+        (``method="pole_cancellation"``).
 
     Raises
     ------

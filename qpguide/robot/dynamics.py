@@ -146,12 +146,10 @@ class DynamicModel:
 
 def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
                   motor_model: str | None = None) -> DynamicModel:
-    """Precompute the plant of ``robot``.
+    """Precompute the plant of a regular ``robot``.
 
     Parameters
     ----------
-    robot : Robot
-        A regular robot.
     params : DynamicsParams, optional
         Default: the robot's ``[dynamics]`` section (:meth:`Robot.require_dynamics`).
     motor_model : {"inductive", "quasi_static"}, optional
@@ -160,9 +158,8 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
     Raises
     ------
     ModelError
-        Missing parameters or parameters for another number of wheels, an
-        inductive model of motors without inductance, or a centre of mass
-        outside the support polygon (a normal load <= 0).
+        Missing parameters or parameters for another number of wheels, an inductive model
+        of motors without inductance, or a centre of mass outside the support polygon.
     """
     robot.require_regular()
     p = robot.require_dynamics(params)
@@ -298,8 +295,7 @@ def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any
     """Ground force per wheel, normal loads and their ratio to ``mu`` times the load.
 
     The force on wheel ``h`` is ``f_h = v_h J_l[h]`` along its roller axis, with
-    ``v = tau - tau_f - Iw qddot`` the torque it passes to the ground; a lifted
-    wheel (load at most :data:`_LOAD_FLOOR`) has ratio ``inf``.
+    ``v = tau - tau_f - Iw qddot`` the torque it passes to the ground.
     """
     J = ops.const(model.J)
     qdd = ops.mtimes(J, terms["xidot"])
@@ -316,50 +312,29 @@ def _traction(terms: dict[str, Any], model: DynamicModel, ops: Ops) -> tuple[Any
 # numpy: the reference functions, (t, x, u, params) convention.
 
 def rigid_body_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
-    """State rate of the rigid body alone under wheel torques.
-
-    Parameters
-    ----------
-    t : float
-        Time [s] (time-invariant).
-    x : (6,) array_like
-        ``(x, y, phi, vx, vy, w)`` [m, m, rad, m/s, m/s, rad/s].
-    u : (N,) array_like
-        Wheel torques ``tau`` [N m].
-    params : DynamicModel
-    """
+    """State rate of the rigid body alone, ``x = (x, y, phi, vx, vy, w)`` [m, m, rad, m/s,
+    m/s, rad/s], under wheel torques ``u`` [N m] (time-invariant: ``t`` is unused)."""
     xa = np.asarray(x, dtype=float)
     posedot, xidot, _ = _rigid_body(xa, np.asarray(u, dtype=float), params, NUMPY)
     return np.concatenate([posedot, xidot])
 
 
 def body_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
-    """State rate of the motor-driven plant, body-frame form.
-
-    Parameters
-    ----------
-    t : float
-        Time [s].
-    x : (6,) or (6 + N,) array_like
-        Pose, body twist and (inductive motors) armature currents [A].
-    u : (N,) array_like
-        Terminal voltages [V] (clipped to the supply).
-    params : DynamicModel
-    """
+    """State rate of the motor-driven plant, body-frame form: ``x`` holds the pose, the body
+    twist and (inductive motors) the armature currents [A], ``u`` the terminal voltages [V]
+    (clipped to the supply)."""
     terms = _evaluate(np.asarray(x, dtype=float), np.asarray(u, dtype=float), params, NUMPY)
     return np.asarray(terms["xdot"])
 
 
 class Traction(NamedTuple):
-    """Ground contact of each wheel (:func:`traction`)."""
+    """Ground contact of each wheel (:func:`traction`): the demanded ground force [N], the
+    normal load [N] and ``force / (mu normal_load)`` (above 1 the wheel would slip; ``inf``
+    for a lifted wheel)."""
 
     force: Array
-    """Magnitude of the demanded ground force [N]."""
     normal_load: Array
-    """Normal load [N]."""
     ratio: Array
-    """``force / (mu normal_load)``; above 1 the wheel would slip; ``inf`` for a
-    lifted wheel (normal load <= 0)."""
 
 
 def traction(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Traction:
@@ -377,15 +352,8 @@ def body_coriolis(model: DynamicModel, w: float) -> Array:
 
 
 def joint_space_matrices(model: DynamicModel, w: float) -> tuple[Array, Array]:
-    """``I`` and ``C(w)`` of the joint-space form (range-space version for N > 3).
-
-    Returns
-    -------
-    I : (N, N) array
-        ``Iw + J+' Mb J+``, symmetric positive definite.
-    C : (N, N) array
-        ``J+' Cb(w) J+``, skew-symmetric.
-    """
+    """``I = Iw + J+' Mb J+`` (N, N) and ``C(w) = J+' Cb(w) J+`` (N, N) of the joint-space
+    form (``J+ = J^-1`` for N = 3)."""
     Jp = model.J_pinv
     inertia = np.diag(model.Iw) + Jp.T @ model.Mb @ Jp
     return inertia, Jp.T @ body_coriolis(model, w) @ Jp
@@ -398,12 +366,8 @@ def kinetic_energy(model: DynamicModel, xi: ArrayLike) -> float:
 
 
 def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
-    """State rate in joint space: ``x = (x, y, phi, qdot_1..N[, i_1..N])``.
-
-    For N = 3 ``qddot = I^-1 (tau - (C(w) + F) qdot - tau_c)``, for N > 3 its
-    range-space solution (module docstring): an independent formulation of
-    :func:`body_dynamics`.
-    """
+    """State rate in joint space, ``x = (x, y, phi, qdot_1..N[, i_1..N])``: the joint-space
+    form of the module docstring, an independent formulation of :func:`body_dynamics`."""
     model = params
     n = model.n_wheels
     xa = np.asarray(x, dtype=float)
