@@ -84,14 +84,12 @@ class Lemma1Analysis:
     worst_direction: float
     top_yaw_rate: float
     numeric: tuple[str, ...] = ()
-    """Why the numerics cannot handle the robot although Lemma 1 holds (non-finite
-    or out-of-range ``J`` or ``J / qdot_max``, ``cond(J) > MAX_CONDITION``);
-    empty when they can (:func:`numeric_problems`)."""
+    """Why the numerics cannot handle the robot although Lemma 1 holds
+    (:func:`numeric_problems`); empty when they can."""
 
     @property
     def singular(self) -> bool:
-        """True when C.1 fails for some wheel, C.2 fails, or the robot is numerically
-        singular (:attr:`numeric`: ill-conditioned or out of the float range)."""
+        """C.1 fails for some wheel, C.2 fails, or the robot is numerically singular."""
         return not (all(self.c1_ok) and self.c2_ok) or bool(self.numeric)
 
     @property
@@ -231,19 +229,8 @@ def analyse(
     cos_gamma: NDArray[np.float64],
     qdot_max: NDArray[np.float64],
 ) -> Lemma1Analysis:
-    """Run the Lemma 1 analysis and compute the speed limits.
-
-    Parameters
-    ----------
-    M : (N, 3) array
-        The paper's matrix, eq. (8).
-    J : (N, 3) array
-        Wheel Jacobian, ``qdot = J xi``.
-    cos_gamma : (N,) array
-        ``cos gamma_h`` per wheel.
-    qdot_max : (N,) array
-        Wheel speed limits [rad/s].
-    """
+    """The Lemma 1 analysis and the speed limits of ``M`` (eq. 8), ``J`` (``qdot = J xi``),
+    ``cos gamma_h`` and the wheel speed limits [rad/s] (one per wheel)."""
     c1 = tuple(bool(abs(c) > C1_TOL) for c in cos_gamma)
     sv = np.linalg.svd(M, compute_uv=False)
     rank = int(np.sum(sv > RANK_TOL * max(sv[0], 1e-300)))

@@ -34,22 +34,9 @@ def rotation(a: float) -> NDArray[np.float64]:
 def wheel_row(
     position: Sequence[float], hub_axis: float, gamma: float
 ) -> tuple[float, float, float]:
-    """Row ``h`` of ``M``: ``-[n_gh_x, n_gh_y, b_h . u_gh]``, eqs. (5)-(8).
-
-    Parameters
-    ----------
-    position : (2,) sequence
-        ``b_h``, wheel centre in the body frame [m].
-    hub_axis : float
-        Direction of the hub axis ``n_h`` [rad].
-    gamma : float
-        Roller angle ``gamma_h`` [rad].
-
-    Returns
-    -------
-    tuple of 3 floats
-        Such that ``rho_h cos(gamma_h) qdot_h = row . xi``.
-    """
+    """Row ``h`` of ``M``, eqs. (5)-(8): ``-[n_gh_x, n_gh_y, b_h . u_gh]``, such that
+    ``rho_h cos(gamma_h) qdot_h = row . xi``, for the wheel centre ``b_h`` (``position``,
+    body frame [m]), the direction of the hub axis ``n_h`` and the roller angle [rad]."""
     bx, by = float(position[0]), float(position[1])
     a_g = hub_axis + gamma  # direction of u_gh
     ugx, ugy = math.cos(a_g), math.sin(a_g)
@@ -91,16 +78,8 @@ def integrate_pose(x: float, y: float, phi: float, vx: float, vy: float, w: floa
     The body-frame velocity rotates with the chassis, so the inertial
     displacement is ``R(phi) [[sin(w dt), cos(w dt) - 1], [1 - cos(w dt),
     sin(w dt)]] [vx, vy] / w``; for ``|w dt| < 1e-4`` a fourth-order series
-    replaces the division (error below 1e-17 relative).
-
-    Parameters
-    ----------
-    x, y, phi : float
-        Pose [m, m, rad].
-    vx, vy, w : float
-        Body twist [m/s, m/s, rad/s].
-    dt : float
-        Step [s].
+    replaces the division (error below 1e-17 relative). Units: pose [m, m, rad], twist
+    [m/s, m/s, rad/s], ``dt`` [s].
     """
     th = w * dt
     if abs(th) < 1e-4:
@@ -149,12 +128,8 @@ _TWIST_MAPS: dict[tuple[tuple[int, ...], bytes], Callable[[NDArray[np.float64]],
 
 
 def twists(J_pinv: NDArray[np.float64], qdot: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``J^+ qdot`` for each column of ``qdot`` (N, B), summed as :func:`twist_map` does.
-
-    Returns
-    -------
-    (3, B) array
-    """
+    """``J^+ qdot`` (3, B) for each column of ``qdot`` (N, B), summed as :func:`twist_map`
+    does."""
     P = np.asarray(J_pinv, dtype=float)
     acc = P[:, 0:1] * qdot[0]
     for j in range(1, P.shape[1]):
