@@ -35,7 +35,6 @@ class LowLevelController(ABC):
         self.model = model
         self.period = validate.positive("period", period, "s")
         self.n_wheels = model.n_wheels
-        self._vmax = [float(v) for v in model.params.motor.supply_voltage]
 
     @abstractmethod
     def reset(self) -> None:

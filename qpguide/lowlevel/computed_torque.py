@@ -6,15 +6,11 @@ tau_c = tau`` (range-space version for N > 3, :mod:`qpguide.robot.dynamics`)::
     tau = (C(w) + F) qdot + tau_c(qdot) + I (qddot_ref + Kd (qdot_ref - qdot))
 
 gives ``qddot = qddot_ref + Kd (qdot_ref - qdot)`` when the model is exact: each
-wheel-speed error decays as ``exp(-Kd t)``, whatever the coupling. The yaw rate
-``w`` is the one the measured wheel speeds imply (``J+ qdot``). The torque is
-turned into a current ``tau / (eta G kt)`` (clipped to the driver limit) and a
-voltage ``R i + ke G qdot`` (clipped to the supply), the quasi-static inverse
-of :mod:`qpguide.robot.motor` (:class:`~qpguide.robot.motor.InverseMotor`).
-
-Model mismatch: the controller may be given mass, inertia and friction scaled
-by factors (:meth:`~qpguide.robot.dynparams.DynamicsParams.scaled`) while the
-plant keeps the true values.
+wheel-speed error decays as ``exp(-Kd t)``, whatever the coupling. The yaw rate ``w`` is
+the one the measured wheel speeds imply (``J+ qdot``); the torque becomes a voltage by
+:class:`~qpguide.robot.motor.InverseMotor`. For model mismatch studies the controller's
+model may have mass, inertia and friction scaled
+(:meth:`~qpguide.robot.dynparams.DynamicsParams.scaled`) while the plant keeps the true ones.
 """
 
 from __future__ import annotations
@@ -45,12 +41,10 @@ def computed_torque_voltage(qdot_ref: Any, qddot_ref: Any, qdot: Any, I: Any, C1
                             rows: Any, M: Any, wc: float, kd: float, y: Any, out: Any) -> None:
     """One period of the computed-torque law (module docstring): the voltages into ``out``.
 
-    The one implementation of the law (a kernel: plain Python on lists in
-    :meth:`ComputedTorque.voltage`, compiled into the MuJoCo plant's physics
-    loop). ``I`` and ``C1`` are the joint-space inertia and ``C(1)``,
-    ``rows`` the :data:`CT_COLUMNS`, ``M`` the inverse motor's rows
-    (:meth:`~qpguide.robot.motor.InverseMotor.constants`), ``wc`` the Coulomb
-    speed; ``y`` is scratch of N floats.
+    The one implementation of the law (plain Python on lists in :meth:`ComputedTorque.voltage`,
+    compiled into the MuJoCo plant's physics loop). ``I`` and ``C1`` are the joint-space
+    inertia and ``C(1)``, ``rows`` the :data:`CT_COLUMNS`, ``M`` the inverse motor's rows,
+    ``wc`` the Coulomb speed; ``y`` is scratch of N floats.
     """
     n = len(out)
     w = 0.0
@@ -95,12 +89,8 @@ class ComputedTorque(LowLevelController):
         self.factors = (validate.positive("mass_factor", mass_factor),
                         validate.positive("inertia_factor", inertia_factor),
                         validate.positive("friction_factor", friction_factor))
-        if self.factors == (1.0, 1.0, 1.0):
-            inner = model
-        else:
-            inner = dynamic_model(model.robot, model.params.scaled(*self.factors),
-                                  motor_model=model.motor_model)
-        self.inner = inner
+        inner = model if self.factors == (1.0, 1.0, 1.0) else dynamic_model(
+            model.robot, model.params.scaled(*self.factors), motor_model=model.motor_model)
         inertia, C1 = joint_space_matrices(inner, 1.0)  # C(w) = w C(1)
         self._I = [[float(v) for v in row] for row in inertia]
         self._C1 = [[float(v) for v in row] for row in C1]

@@ -1,8 +1,7 @@
 """``"pid"``: decentralised per-wheel PID velocity servos producing motor voltage.
 
 What the paper's Volksbot ran (docs/method.md section 5): one digital loop per motor,
-each knowing only its own wheel. The discrete law, per wheel, every period
-``Ts``::
+each knowing only its own wheel. The discrete law, per wheel, every period ``Ts``::
 
     e_k = r_k - y_k
     I_k = I'_{k-1} + Ki Ts e_k                          (backward-Euler integral)
@@ -11,21 +10,14 @@ each knowing only its own wheel. The discrete law, per wheel, every period
     w_k = clip(u_k, ke G y_k - R imax, ke G y_k + R imax)
     I'_k = I_k + (Ts / Tt) (w_k - v_k)                  (back-calculation anti-windup)
 
-The servo sends ``u_k``; the integrator tracks ``w_k``, the voltage the motor
-effectively receives. Two saturations act: the supply ``Vmax`` and the
-driver's current limit ``imax``, which binds first on the Volksbot (10 A
-through 0.611 Ohm is 6.1 V of drive beyond the back-EMF, against 24 V of
-supply). A clipped current ``i = clip((u - ke G qdot) / R, -imax, imax)`` is
-the current of the effective voltage ``w = clip(u, ke G qdot - R imax, ke G
-qdot + R imax)`` (exact for the quasi-static motor). For an inductive motor
-the driver holds ``i = +-imax`` with ``di/dt = 0`` once the limit is reached,
-so the same band is the effective voltage there; it is reached within a few
-``L / R`` of a change (0.19 ms on the Volksbot, 0.6 ms on the Robotino and the
-youBot, against 1 ms periods), so for those a part of the period sees less
-than the band, and the integrator's correction is slightly early, never wrong
-in sign.
-
-The gains come from :mod:`qpguide.lowlevel.pid_design` (or are given).
+The servo sends ``u_k``; the integrator tracks ``w_k``, the voltage the motor effectively
+receives under the supply ``Vmax`` and the driver's current limit ``imax`` (which binds
+first on the Volksbot: 10 A through 0.611 Ohm is 6.1 V beyond the back-EMF, against 24 V
+of supply). The band of ``w_k`` is exact for the quasi-static motor; an inductive one
+reaches it within a few ``L / R`` of a change (0.19 ms on the Volksbot, 0.6 ms on the
+Robotino and the youBot, against 1 ms periods), so the integrator's correction is then
+slightly early, never wrong in sign. The gains come from
+:mod:`qpguide.lowlevel.pid_design` (or are given).
 """
 
 from __future__ import annotations
@@ -139,17 +131,13 @@ class PIDServo(LowLevelController):
         self.gains = g
         Ts = self.period
         self.anti_windup = validate.boolean("anti_windup", anti_windup)
-        self._kp = [x.kp for x in g]
-        self._kiTs = [x.ki * Ts for x in g]
-        self._aw = [min(1.0, Ts / x.tt) if self.anti_windup else 0.0 for x in g]
-        self._dA = [x.tf / (x.tf + Ts) for x in g]
-        self._dB = [x.kd / (x.tf + Ts) for x in g]
-        self._has_d = any(x.kd > 0 for x in g)
+        self.has_derivative = any(x.kd > 0 for x in g)
         mp = model.params.motor
-        ke = [float(v) for v in mp.emf_gain]
-        rimax = [float(v) for v in mp.resistance * mp.current_limit]  # inf: no limit
-        self._rows = [list(r) for r in zip(self._kp, self._kiTs, self._aw, self._dA, self._dB,
-                                           self._vmax, ke, rimax, strict=True)]
+        rimax = mp.resistance * mp.current_limit  # inf: no limit
+        self._rows = [[x.kp, x.ki * Ts, min(1.0, Ts / x.tt) if self.anti_windup else 0.0,
+                       x.tf / (x.tf + Ts), x.kd / (x.tf + Ts), float(vmax), float(ke), float(ri)]
+                      for x, vmax, ke, ri in zip(g, mp.supply_voltage, mp.emf_gain, rimax,
+                                                 strict=True)]
         self.reset()
 
     def reset(self) -> None:
@@ -157,11 +145,6 @@ class PIDServo(LowLevelController):
         self._int = [0.0] * n
         self._d = [0.0] * n
         self._yprev: list[float] | None = None
-
-    @property
-    def has_derivative(self) -> bool:
-        """Whether some wheel's servo has a derivative term (``Kd > 0``)."""
-        return self._has_d
 
     def constants(self) -> Array:
         """``(N, 8)`` array of the :data:`PID_COLUMNS` per wheel (:func:`pid_voltage`)."""
@@ -171,7 +154,8 @@ class PIDServo(LowLevelController):
                 qdot: list[float]) -> list[float]:
         out = [0.0] * self.n_wheels
         yprev = list(qdot) if self._yprev is None else self._yprev
-        pid_voltage(qdot_ref, qdot, yprev, self._int, self._d, self._rows, self._has_d, out)
+        pid_voltage(qdot_ref, qdot, yprev, self._int, self._d, self._rows, self.has_derivative,
+                    out)
         self._yprev = yprev
         return out
 
