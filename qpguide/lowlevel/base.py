@@ -17,16 +17,14 @@ class LowLevelController(ABC):
     Parameters
     ----------
     model : DynamicModel
-        The plant as the controller knows it (computed torque may be given a
-        mismatched one).
+        The plant.
     period : float
         Sample period [s].
 
     Notes
     -----
-    :meth:`voltage` is called once per period with Python lists of floats
-    (this is the simulator's innermost loop; for N = 3..6 plain floats are
-    several times faster than numpy).
+    :meth:`voltage` is called once per period with Python lists of floats (the simulator's
+    innermost loop: for N = 3..6 plain floats are several times faster than numpy).
     """
 
     name: ClassVar[str] = ""
@@ -43,17 +41,9 @@ class LowLevelController(ABC):
     @abstractmethod
     def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
                 qdot: list[float]) -> list[float]:
-        """Motor voltages [V] for one period, within the supply.
-
-        Parameters
-        ----------
-        qdot_ref : list of N float
-            Wheel-speed reference [rad/s].
-        qddot_ref : list of N float
-            Its derivative [rad/s^2] (zero for a held reference).
-        qdot : list of N float
-            Measured wheel speeds [rad/s].
-        """
+        """Motor voltages [V] for one period, within the supply, from the wheel-speed
+        reference [rad/s], its derivative [rad/s^2] (zero for a held reference) and the
+        measured wheel speeds [rad/s]."""
 
     def describe(self) -> dict[str, Any]:
         """Options and gains, for result metadata (JSON-able)."""

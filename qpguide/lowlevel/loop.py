@@ -1,15 +1,11 @@
 """Margins, bandwidth and rise time of a discrete SISO loop, on our own frequency grid.
 
-python-control 0.10.2's ``margin()`` can report a wrong gain margin for
-discrete-time systems and its ``bandwidth()`` refuses them (it is defined for
-continuous-time systems only in that release), so every figure here is
-computed from the loop's frequency response ``L(exp(j w Ts))`` on a dense
-logarithmic grid up to the Nyquist frequency, with each crossing refined by
-root finding on the exact response. Only the transfer-function algebra, the
-discretisation and the step response come from python-control.
-
-:func:`closed_loop_bandwidth` is the one -3 dB routine, used by the analysis
-here and by the gain design (:mod:`qpguide.lowlevel.pid_design`).
+python-control 0.10.2's ``margin()`` can report a wrong gain margin for discrete-time
+systems and its ``bandwidth()`` refuses them, so every figure here comes from the loop's
+frequency response ``L(exp(j w Ts))`` on a dense logarithmic grid up to the Nyquist
+frequency, each crossing refined by root finding on the exact response. Only the
+transfer-function algebra, the discretisation and the step response come from
+python-control. :func:`closed_loop_bandwidth` is also the gain design's -3 dB routine.
 """
 
 from __future__ import annotations
@@ -30,12 +26,10 @@ GRID_POINTS = 4000
 """Points of the logarithmic frequency grid."""
 
 MAX_RESPONSE_SAMPLES = 20_000
-"""Most samples of the step response :func:`rise_time` simulates.
-
-The horizon is 12 time constants of the slowest closed-loop pole; a pole
-within 1e-6 of the unit circle (a huge wheel inertia, a tiny gain) would ask
-for millions of samples and make ``check-model`` take many seconds. Past the
-cap the rise time is ``nan`` unless the response has already crossed 90 %."""
+"""Most samples of the step response :func:`rise_time` simulates: its horizon of 12 time
+constants of the slowest closed-loop pole would be millions of samples for a pole within
+1e-6 of the unit circle. Past the cap the rise time is ``nan`` unless the response has
+already crossed 90 %."""
 
 
 def frequency_response(sys: Any, w: NDArray[np.float64] | float) -> Any:
@@ -124,11 +118,9 @@ def rise_time(closed_loop: Any, horizon: float | None = None) -> float:
 
 def closed_loop_bandwidth(loop_response: Callable[[Any], Any], grid: NDArray[np.float64],
                           dc_gain: float, grid_response: Any = None) -> float | None:
-    """-3 dB frequency of the closed loop ``L / (1 + L)`` [rad/s].
-
-    The first grid frequency where ``|L / (1 + L)|`` falls below
-    ``dc_gain / sqrt(2)``, refined by root finding between it and its
-    predecessor (the grid's first point if it is already below).
+    """-3 dB frequency of the closed loop ``L / (1 + L)`` [rad/s]: the first grid frequency
+    where ``|L / (1 + L)|`` falls below ``dc_gain / sqrt(2)``, refined by root finding
+    between it and its predecessor (the grid's first point if it is already below).
 
     Parameters
     ----------

@@ -21,16 +21,8 @@ from qpguide import validate
 from qpguide.errors import ModelError
 from qpguide.schema import Floats, Num, PerWheel, Table, Vec, check_value
 
-__all__ = [
-    "DynamicsParams",
-    "WheelDynamics",
-    "MotorParams",
-    "LowLevelSection",
-    "parse_dynamics",
-    "DynamicsSection",
-    "GRAVITY",
-    "RANGES",
-]
+__all__ = ["DynamicsParams", "WheelDynamics", "MotorParams", "LowLevelSection", "parse_dynamics",
+           "DynamicsSection", "GRAVITY", "RANGES"]
 
 GRAVITY = 9.81
 """Standard gravity [m/s^2]."""

@@ -32,19 +32,15 @@ WHEEL_RANGES: dict[str, tuple[float, float, str, str]] = {
     "radius": (1e-3, 2.0, "m", "give the wheel radius in metres"),
     "qdot_max": (1e-3, 1e4, "rad/s", "give the wheel speed limit in rad/s"),
 }
-"""Plausible range of every wheel field: ``field -> (lo, hi, unit, fix)``.
-
-Values outside are refused (a wheel radius of 5e-324 m or a speed limit of
-1e12 rad/s makes the guidance and the plants overflow or run forever).
-"""
+"""Plausible range of every wheel field, ``field -> (lo, hi, unit, fix)``: values outside
+are refused (a wheel radius of 5e-324 m or a speed limit of 1e12 rad/s makes the guidance
+and the plants overflow or run forever)."""
 
 
 @dataclass(frozen=True)
 class Wheel:
-    """One Swedish wheel, ``docs/method.md`` section 1 (a ``[[wheel]]`` table).
-
-    Every field has a plausible range (:data:`WHEEL_RANGES`).
-    """
+    """One Swedish wheel, ``docs/method.md`` section 1 (a ``[[wheel]]`` table); every field
+    has a plausible range (:data:`WHEEL_RANGES`)."""
 
     position: tuple[float, float]
     hub_axis_deg: float
@@ -249,11 +245,9 @@ class Robot:
         return p
 
     def twist_from_wheel_speeds(self, qdot: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Body twist realised by wheel speeds ``qdot`` (least squares for N > 3).
-
-        For N > 3 a command outside ``range(J)`` makes the wheels fight; a rigid
-        chassis on slipping wheels then moves with the least-squares twist.
-        """
+        """Body twist realised by wheel speeds ``qdot``: for N > 3 a command outside
+        ``range(J)`` makes the wheels fight, and a rigid chassis on slipping wheels moves
+        with the least-squares twist."""
         return self.J_pinv @ qdot
 
     def __repr__(self) -> str:
