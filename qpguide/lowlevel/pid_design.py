@@ -267,8 +267,10 @@ def design_pid(plant: tuple[float, float, float, float, float, float], period: f
     bandwidth : float
         Closed-loop -3 dB bandwidth [rad/s].
     phase_margin : float
-        [deg], in (0, 180); the reachable margins depend on the plant
-        (:class:`~qpguide.robot.dynparams.LowLevelSection`).
+        [deg], in (0, 180). A PI of positive gains adds between -90 and 0 deg of phase, so
+        less than ``180 deg`` plus the plant's phase at the crossover is reachable (about
+        99.5 deg for the Volksbot wheel at 30 rad/s); the design says so when a target is
+        out of reach.
 
     Returns
     -------

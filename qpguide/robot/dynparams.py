@@ -216,13 +216,7 @@ class MotorSection(Table):
 
 
 class LowLevelSection(Table):
-    """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`).
-
-    The reachable ``pid_phase_margin`` depends on the wheel: the PI of positive gains
-    (:func:`qpguide.lowlevel.pid_design.design_pid`) has a phase in (-90, 0) deg, so less
-    than ``180 deg`` plus the plant's phase at the crossover is reachable (about 99.5 deg for
-    the Volksbot wheel at 30 rad/s); the design says so when a target is out of reach.
-    """
+    """``[dynamics.lowlevel]``: design targets of the low-level loops (:mod:`qpguide.lowlevel`)."""
 
     rate: Annotated[float, NUM["lowlevel.rate"]] = Field(
         1000.0, description="low-level loop rate")
