@@ -53,18 +53,13 @@ def kinematic_matrix(
     return np.array([wheel_row(b, a, g) for b, a, g in rows])
 
 
-def wheel_jacobian(
-    positions: Sequence[Sequence[float]],
-    hub_axes: Sequence[float],
-    gammas: Sequence[float],
-    radii: Sequence[float],
-) -> NDArray[np.float64]:
+def wheel_jacobian(M: NDArray[np.float64], radii: Sequence[float], gammas: Sequence[float]
+                   ) -> NDArray[np.float64]:
     """``J = diag(1 / (rho_h cos gamma_h)) M`` so that ``qdot = J xi`` (Lemma 1).
 
     A wheel with ``cos gamma_h = 0`` violates C.1: its row is huge or infinite, and
     the Lemma 1 analysis (:mod:`qpguide.robot.analysis`) reports it.
     """
-    M = kinematic_matrix(positions, hub_axes, gammas)
     scale = np.array([r * math.cos(g) for r, g in zip(radii, gammas, strict=True)])
     with np.errstate(divide="ignore", invalid="ignore"):
         return M / scale[:, None]

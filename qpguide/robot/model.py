@@ -135,7 +135,7 @@ class Robot:
         gam = [w.gamma for w in wheels]
         M = kinematic_matrix(pos, hubs, gam)
         with np.errstate(all="ignore"):
-            J = wheel_jacobian(pos, hubs, gam, [w.radius for w in wheels])
+            J = wheel_jacobian(M, [w.radius for w in wheels], gam)
         qmax = np.array([w.qdot_max for w in wheels])
         cosg = np.cos(np.array(gam))
         an = analyse(M, J, cosg, qmax)
