@@ -1,72 +1,42 @@
 """The MPC problem shared by both variants: horizon, reference preview, cost, limits.
 
 Decision vector ``z = [x_1, ..., x_H, u_0, ..., u_{H-1}]`` (poses after each
-step, then the body twists held over each step), ``6 H`` entries; the
-current pose ``x_0`` is a parameter. The dynamics (exact step of
+step, then the body twists held over each step), ``6 H`` entries; the current
+pose ``x_0`` is a parameter. The dynamics (exact step of
 :mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the
-cost is a sum of squared residuals linear in ``(z, p)``::
+cost of each group ``"position"``, ``"heading"``, ``"rate"`` is a sum of
+squared residuals linear in ``(z, p)``, the same for both variants::
 
     residual_g = S_g z + U_g p,     J_g = |residual_g|^2
 
-with ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]`` the parameter vector, for
-the groups ``"position"``, ``"heading"`` and ``"rate"``. The LTV and the
-nonlinear MPC use the very same ``S_g, U_g``.
+with ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]``.
 
 Task costs. For a task with error ``e`` and gain ``K`` (``Kr`` of eq. (23),
-``Kphi`` of eq. (24), both from :mod:`qpguide.tasks`)::
+``Kphi`` of eq. (24))::
 
     J = sum_{k=0}^{H-1} h_k ( |K e_k|^2 + |(e_{k+1} - e_k) / h_k|^2 ) + e_H' K e_H
 
-The second term is the deviation of the realised velocity from the
-reference's mean velocity over the step (the feed-forward ``rdot_d``,
-``phidot_d`` averaged over it). This is the discretised cost of
-``int |K e|^2 + |edot|^2 dt`` whose unconstrained optimum, for the integrator
-``edot = desired velocity - velocity``, is exactly the task's feedback law
-``edot = -K e``, with optimal cost-to-go ``e' K e = 2 V`` (the task's
-Lyapunov function, used as the terminal term). So at long horizons and
-without saturation the MPC reproduces eqs. (23)-(24) with the same gains;
-when the wheels saturate it redistributes the effort over the horizon and
-between the tasks by the priority.
+the discretised ``int |K e|^2 + |edot|^2 dt``, whose unconstrained optimum for
+``edot = desired velocity - velocity`` is the task's feedback law ``edot = -K
+e`` with cost-to-go ``e' K e = 2 V`` (the Lyapunov function: the terminal
+term). Without saturation and at long horizons the MPC reproduces eqs.
+(23)-(24); when the wheels saturate it redistributes the effort over the
+horizon and between the tasks by the priority. Input-rate regularisation:
+``rate_weight sum_k |D (u_k - u_{k-1})|^2``, ``D = diag(1 / qdot_max) J``,
+``u_{-1}`` the twist of the last command.
 
-Input-rate regularisation: ``rate_weight sum_k |D (u_k - u_{k-1})|^2``,
-``D = diag(1 / qdot_max) J`` (wheel-speed changes in units of each wheel's
-limit), ``u_{-1}`` the twist of the last command.
-
-Time grid. The first interval is the guidance period ``h_0 = period`` (the
-twist ``u_0`` is the command, held for exactly that long), the others are the
-prediction step ``h_k = step``: a long step looks far ahead, and the command
-is still the optimal twist over the interval it is applied for. (With a
-uniform grid of ``step > period`` the command would be the plan's average
-over ``step`` and a curved reference would be tracked with a bias of about
-``|rddot_d| step / (2 K)``.)
+Time grid: ``h_0 = period`` (the command ``u_0`` is held exactly that long),
+then ``h_k = step``; with a uniform ``step > period`` a curved reference would
+be tracked with a bias of about ``|rddot_d| step / (2 K)``.
 
 Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``;
-with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the
-measured time since the last command, ``dt_k = h_{k-1}`` after); with
-``traction``, each wheel's ground force within ``mu`` times its load for the
-wheel accelerations ``J (u_k - u_{k-1}) / dt_k``
-(:class:`~qpguide.limits.TractionModel`, two rows per wheel and step).
-
-Decoupled (``decoupled=True``, ``docs/method.md`` section 7). A task's part
-of a stage's twist may only be what that task alone asks, scaled by a factor
-in ``[0, 1]``. The yaw rate is confined under both priorities: ``w_k = s_k
-wbar_k``, ``wbar_k = phidot_d(t_k) + Kphi (phi_d,k - phi_k)`` (eq. (24)), one
-row per stage (``w_k`` between ``0`` and ``wbar_k``). Under heading priority
-the body velocity is confined too: ``(vx, vy)_k = s'_k vbar_k``, ``vbar_k =
-R(phi_k)' (rdot_d(t_k) + Kr (r_d,k - r_k))`` (eq. (23)), two more rows per
-stage, ``e_k . v_k`` in ``[0, |vbar_k|]`` along ``e_k = vbar_k / |vbar_k|``
-and ``n_k . v_k = 0`` across it (``e_k = (1, 0)`` if ``vbar_k = 0``, which
-gives ``v_k = 0``). Under position priority the body velocity is free. The
-asymmetry is the kinematics': the heading enters the translation (``R(phi)``
-in the step and the body-frame wheel bound), so a free yaw rate is spent on
-the translation under either priority (measured: 0.89 rad under position
-priority, 1e-3 rad under heading priority, weighted, on the
-``position_only`` start), while the translation never enters the heading and
-can serve it only through the wheel bound, which the low-priority
-translation of heading priority would do. The pose ``x_k`` in ``wbar_k``,
-``vbar_k`` is the LTV MPC's nominal one (:meth:`MPCProblem.decoupled_rows`),
-so the rows are linear and always feasible (``s_k = 0``); at ``k = 0`` it is
-the measured pose, so the command itself is decoupled exactly.
+with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the measured
+time since the last command, ``dt_k = h_{k-1}`` after); with ``traction``, two
+rows per wheel and step (:class:`~qpguide.limits.TractionModel`). Decoupled
+(``decoupled=True``, ``docs/method.md`` section 7): ``w_k`` between 0 and
+``wbar_k`` (eq. (24)), and under heading priority ``v_k`` along ``vbar_k``
+(eq. (23)) between 0 and ``|vbar_k|`` and 0 across it (``e_k = (1, 0)`` if
+``vbar_k = 0``), at the LTV MPC's nominal poses (:meth:`MPCProblem.decoupled_rows`).
 """
 
 from __future__ import annotations
@@ -371,80 +341,43 @@ class MPCProblem:
         kphi = ht.feedback(1.0)
         l_phi = math.sqrt(2.0 * ht.lyapunov(1.0))
 
-        def r_col(k: int) -> int:  # offset of r_d,k in p
-            return 3 + 2 * k
+        def task(gain: Array, terminal: Array, ref_col: Callable[[int], int], pose_col: int
+                 ) -> tuple[Array, Array]:
+            """``S, U`` of a task's residuals, its error ``e_k = ref_k - pose_k[pose_col:]``."""
+            d = gain.shape[0]
 
-        def phi_col(k: int) -> int:
-            return 3 + 2 * (H + 1) + k
+            def rows(k: int, G: Array) -> tuple[Array, Array]:
+                """Rows ``G e_k`` split into their z and p parts."""
+                s = np.zeros((d, n_z))
+                u = np.zeros((d, n_p))
+                u[:, ref_col(k):ref_col(k) + d] += G
+                if k == 0:
+                    u[:, pose_col:pose_col + d] -= G
+                else:
+                    s[:, self.x_index(k) + pose_col:self.x_index(k) + pose_col + d] -= G
+                return s, u
 
-        up_col = 3 + 3 * (H + 1)
+            blocks = []
+            for k in range(H):
+                sh = sqrt_h[k]
+                blocks.append(rows(k, sh * gain))
+                (b_s, b_u), (c_s, c_u) = rows(k + 1, np.eye(d) / sh), rows(k, np.eye(d) / sh)
+                blocks.append((b_s - c_s, b_u - c_u))
+            blocks.append(rows(H, terminal))
+            return np.vstack([b[0] for b in blocks]), np.vstack([b[1] for b in blocks])
+
         S: dict[str, Array] = {}
         U: dict[str, Array] = {}
-        # Position: the error e_k = r_d,k - r_k; r_0 = x_0[:2] is a parameter.
-        rows_s, rows_u = [], []
+        # r_d,k and phi_d,k in p; r_0, phi_0 (x_0) are parameters.
+        S["position"], U["position"] = task(Kr, L_term, lambda k: 3 + 2 * k, 0)
+        S["heading"], U["heading"] = task(np.array([[kphi]]), np.array([[l_phi]]),
+                                          lambda k: 3 + 2 * (H + 1) + k, 2)
 
-        def pos_rows(k: int, G: Array) -> tuple[Array, Array]:
-            """Rows ``G e_k`` split into their z and p parts."""
-            s = np.zeros((2, n_z))
-            u = np.zeros((2, n_p))
-            u[:, r_col(k):r_col(k) + 2] += G
-            if k == 0:
-                u[:, 0:2] -= G
-            else:
-                s[:, self.x_index(k):self.x_index(k) + 2] -= G
-            return s, u
-
-        for k in range(H):
-            sh = sqrt_h[k]
-            a_s, a_u = pos_rows(k, sh * Kr)
-            rows_s.append(a_s)
-            rows_u.append(a_u)
-            b_s, b_u = pos_rows(k + 1, np.eye(2) / sh)
-            c_s, c_u = pos_rows(k, np.eye(2) / sh)
-            rows_s.append(b_s - c_s)
-            rows_u.append(b_u - c_u)
-        t_s, t_u = pos_rows(H, L_term)
-        rows_s.append(t_s)
-        rows_u.append(t_u)
-        S["position"], U["position"] = np.vstack(rows_s), np.vstack(rows_u)
-
-        rows_s, rows_u = [], []
-
-        def phi_row(k: int, g: float) -> tuple[Array, Array]:
-            s = np.zeros((1, n_z))
-            u = np.zeros((1, n_p))
-            u[0, phi_col(k)] += g
-            if k == 0:
-                u[0, 2] -= g
-            else:
-                s[0, self.x_index(k) + 2] -= g
-            return s, u
-
-        for k in range(H):
-            sh = sqrt_h[k]
-            a_s, a_u = phi_row(k, sh * kphi)
-            rows_s.append(a_s)
-            rows_u.append(a_u)
-            b_s, b_u = phi_row(k + 1, 1.0 / sh)
-            c_s, c_u = phi_row(k, 1.0 / sh)
-            rows_s.append(b_s - c_s)
-            rows_u.append(b_u - c_u)
-        t_s, t_u = phi_row(H, l_phi)
-        rows_s.append(t_s)
-        rows_u.append(t_u)
-        S["heading"], U["heading"] = np.vstack(rows_s), np.vstack(rows_u)
-
-        N = self.robot.n_wheels
         D = math.sqrt(self.rate_weight) * self.robot.J / self.robot.qdot_max[:, None]
-        s_rate = np.zeros((N * H, n_z))
-        u_rate = np.zeros((N * H, n_p))
-        for k in range(H):
-            rows = slice(N * k, N * (k + 1))
-            s_rate[rows, self.u_index(k):self.u_index(k) + 3] = D
-            if k == 0:
-                u_rate[rows, up_col:up_col + 3] = -D
-            else:
-                s_rate[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -D
+        u_rate = np.zeros((self.robot.n_wheels * H, n_p))
+        up_col = 3 + 3 * (H + 1)  # u_prev in p
+        u_rate[:D.shape[0], up_col:up_col + 3] = -D
+        s_rate = self._change_rows(D)
         S["rate"], U["rate"] = s_rate, u_rate
         return S, U
 
@@ -507,38 +440,40 @@ class MPCProblem:
         return (n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
                 + self.decoupled_rows_per_stage * self.horizon)
 
+    def _change_rows(self, M: Array) -> Array:
+        """Rows ``M (u_k - u_{k-1})`` of every stage on ``z`` (``u_{-1}`` is data)."""
+        n = M.shape[0]
+        out = np.zeros((n * self.horizon, self.n_z))
+        for k in range(self.horizon):
+            rows = slice(n * k, n * (k + 1))
+            out[rows, self.u_index(k):self.u_index(k) + 3] = M
+            if k > 0:
+                out[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -M
+        return out
+
     def _constraint_matrix(self) -> Array:
         H, N = self.horizon, self.robot.n_wheels
         J = self.robot.J
-        C = np.zeros((self.n_constraints, self.n_z))
+        speed = np.zeros((N * H, self.n_z))
         for k in range(H):
-            C[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
-        off = N * H
+            speed[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
+        blocks = [speed]
         if self.accel_limit is not None:
-            for k in range(H):
-                rows = slice(off + N * k, off + N * (k + 1))
-                C[rows, self.u_index(k):self.u_index(k) + 3] = J
-                if k > 0:
-                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -J
-            off += N * H
+            blocks.append(self._change_rows(J))
         if self._traction_twist is not None:
-            R, _ = self._traction_twist
-            for k in range(H):
-                rows = slice(off + 2 * N * k, off + 2 * N * (k + 1))
-                C[rows, self.u_index(k):self.u_index(k) + 3] = R
-                if k > 0:
-                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -R
-            off += 2 * N * H
+            blocks.append(self._change_rows(self._traction_twist[0]))
+        # Placeholders with the pattern of every step's decoupled rows (decoupled_rows gives
+        # the values).
         m = self.decoupled_rows_per_stage
+        dec = np.zeros((m * H, self.n_z))
         for k in range(H):
-            # Placeholders with the pattern of every step's rows (decoupled_rows gives values).
             iu = self.u_index(k)
             if m == 1:
-                C[off + k, iu + 2] = 1.0
+                dec[k, iu + 2] = 1.0
             elif m == 3:
-                C[off + 3 * k:off + 3 * k + 2, iu:iu + 2] = 1.0
-                C[off + 3 * k + 2, iu + 2] = 1.0
-        return C
+                dec[3 * k:3 * k + 2, iu:iu + 2] = 1.0
+                dec[3 * k + 2, iu + 2] = 1.0
+        return np.vstack(blocks + [dec])
 
     def _fixed_bounds(self) -> tuple[Array, Array]:
         """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go.
