@@ -56,17 +56,21 @@ twist_rows = st.tuples(st.floats(-2, 2), st.floats(-2, 2),
 
 @settings(max_examples=60, deadline=None)
 @given(H=st.integers(1, 30), data=st.data())
-def test_step_data_is_the_numpy_linearisation(H: int, data: st.DataObject) -> None:
-    """Poses, Jacobians, curvature terms, ``d`` and ``A``'s values: those of the numpy code."""
+def test_step_qp_data_is_the_numpy_linearisation(H: int, data: st.DataObject) -> None:
+    """Poses, Jacobians, curvature terms, ``d``, the bounds, ``zbar`` and ``A``'s values: those
+    of the numpy code."""
     be = backend(H)
     pat = be.patterns
     u = np.array(data.draw(st.lists(twist_rows, min_size=H, max_size=H)), dtype=float)
     pose = np.array(data.draw(st.tuples(st.floats(-5, 5), st.floats(-5, 5),
                                         st.floats(-7, 7))), dtype=float)
     h = be.problem.intervals
-    traj, A, B, terms, deq, Ax = compiled.step_data(pose, u, h, pat.A_perm,
-                                                    pat.constraint_values, SERIES_THRESHOLD,
-                                                    JACOBIAN_SERIES_THRESHOLD)
+    lo_limits, hi_limits = be.problem.bounds(np.zeros(3), 0.01)
+    traj, A, B = np.empty((H + 1, 3)), np.zeros((H, 3, 3)), np.zeros((H, 3, 3))
+    terms = np.empty((12, H))
+    lo, hi, zbar, Ax = compiled.step_qp_data(pose, u, h, pat.A_perm, pat.constraint_values,
+                                             SERIES_THRESHOLD, JACOBIAN_SERIES_THRESHOLD,
+                                             lo_limits, hi_limits, traj, A, B, terms)
     lin = linearise(pose, u, h)
     d = lin.poses - np.einsum("kij,kj->ki", lin.B, u)
     d[1:] -= np.einsum("kij,kj->ki", lin.A[1:], lin.poses[:-1])
@@ -74,7 +78,9 @@ def test_step_data_is_the_numpy_linearisation(H: int, data: st.DataObject) -> No
     assert np.array_equal(A, lin.A) and np.array_equal(B, lin.B)
     assert lin._terms is not None
     assert np.array_equal(terms, np.array(lin._terms))
-    assert close(deq, d.ravel())
+    assert close(lo[:3 * H], d.ravel()) and np.array_equal(lo[:3 * H], hi[:3 * H])
+    assert np.array_equal(lo[3 * H:], lo_limits) and np.array_equal(hi[3 * H:], hi_limits)
+    assert np.array_equal(zbar, be.problem.join(lin.poses, u))
     assert np.array_equal(Ax, pat.A_values(lin.A, lin.B))
 
 

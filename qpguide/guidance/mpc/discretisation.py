@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 from qpguide.robot.kinematics import integrate_pose
 
 __all__ = ["SERIES_THRESHOLD", "JACOBIAN_SERIES_THRESHOLD", "pose_step", "pose_step_jacobians",
-           "pose_step_curvature", "twist_between", "pose_step_casadi", "rollout", "Linearisation",
-           "linearise"]
+           "pose_step_curvature", "symmetric_blocks", "twist_between", "pose_step_casadi",
+           "rollout", "Linearisation", "linearise"]
 
 Array = NDArray[np.float64]
 
@@ -58,21 +58,13 @@ def rollout(pose: Sequence[float], twists: Array, h: Array) -> Array:
     return out
 
 
-def _ab(w: Array, h: Array | float) -> tuple[Array, Array, Array, Array]:
-    """``a, b`` and their derivatives in ``w``, elementwise, for the steps ``h``."""
-    a, b, da, db, _, _ = _ab_terms(w, h, 1)
-    assert da is not None and db is not None
-    return a, b, da, db
-
-
 def _ab_terms(w: Array, h: Array | float, order: int
               ) -> tuple[Array, Array, Array | None, Array | None, Array | None, Array | None]:
     """``a, b`` and their first (``order >= 1``) and second (``order >= 2``) derivatives in ``w``.
 
-    Each quantity is its series where ``|w h|`` is below the threshold and
-    its closed form elsewhere, evaluated only where needed: a branch that no
-    element takes is not computed (the values are those of ``np.where`` over
-    both, to the bit).
+    Each is its series where ``|w h|`` is below the threshold, its closed form
+    elsewhere; a branch no element takes is not computed (the values are those
+    of ``np.where`` over both, to the bit).
     """
     th = w * h
     th2 = th * th
@@ -118,39 +110,26 @@ def _ab_terms(w: Array, h: Array | float, order: int
     return a, b, da, db, dda, ddb
 
 
-def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
-                        ) -> tuple[Array, Array]:
-    """Jacobians of the exact step at ``K`` points, vectorised.
-
-    Parameters
-    ----------
-    poses : (K, 3) array
-        Poses ``x_k`` [m, m, rad].
-    twists : (K, 3) array
-        Body twists ``u_k`` [m/s, m/s, rad/s].
-    h : float or (K,) array
-        Step lengths [s].
-
-    Returns
-    -------
-    A, B : (K, 3, 3) arrays
-        ``dx_{k+1}/dx_k`` and ``dx_{k+1}/du_k``.
-    """
-    phi = poses[:, 2]
+def _step_terms(phi: Array, twists: Array, h: Array | float, curvature: bool
+                ) -> tuple[Array, ...]:
+    """``c, s, a, b, da, db, dxb, dyb, dxw, dyw`` of the step at ``(phi, twists)``, and with
+    ``curvature`` ``dxww, dyww``: ``(dxb, dyb)`` is the body displacement, ``w`` subscripts
+    its derivatives in ``w``."""
     vx, vy, w = twists[:, 0], twists[:, 1], twists[:, 2]
-    a, b, da, db = _ab(w, h)
+    a, b, da, db, dda, ddb = _ab_terms(w, h, 2 if curvature else 1)
+    assert da is not None and db is not None
     c, s = np.cos(phi), np.sin(phi)
-    dxb = a * vx - b * vy
-    dyb = b * vx + a * vy
-    A, B, _, _ = _step_jacobians(c, s, a, b, da, db, vx, vy, dxb, dyb, h)
-    return A, B
+    terms = (c, s, a, b, da, db, a * vx - b * vy, b * vx + a * vy, da * vx - db * vy,
+             db * vx + da * vy)
+    if not curvature:
+        return terms
+    assert dda is not None and ddb is not None
+    return terms + (dda * vx - ddb * vy, ddb * vx + dda * vy)
 
 
-def _step_jacobians(c: Array, s: Array, a: Array, b: Array, da: Array, db: Array, vx: Array,
-                    vy: Array, dxb: Array, dyb: Array, h: Array | float
-                    ) -> tuple[Array, Array, Array, Array]:
-    """``A = dx_{k+1}/dx_k`` and ``B = dx_{k+1}/du_k`` (K, 3, 3) of the exact step, from
-    its terms; also ``d(dxb, dyb)/dw`` (for the curvature)."""
+def _jacobians(terms: tuple[Array, ...], h: Array | float) -> tuple[Array, Array]:
+    """``A = dx_{k+1}/dx_k`` and ``B = dx_{k+1}/du_k`` (K, 3, 3) from :func:`_step_terms`."""
+    c, s, a, b, _, _, dxb, dyb, dxw, dyw = terms[:10]
     K = a.shape[0]
     A = np.zeros((K, 3, 3))
     A[:, 0, 0] = A[:, 1, 1] = A[:, 2, 2] = 1.0
@@ -162,29 +141,65 @@ def _step_jacobians(c: Array, s: Array, a: Array, b: Array, da: Array, db: Array
     B[:, 1, 0] = s * a + c * b
     B[:, 0, 1] = -c * b - s * a
     B[:, 1, 1] = -s * b + c * a
-    dxw = da * vx - db * vy
-    dyw = db * vx + da * vy
     B[:, 0, 2] = c * dxw - s * dyw
     B[:, 1, 2] = s * dxw + c * dyw
     B[:, 2, 2] = h
-    return A, B, dxw, dyw
+    return A, B
 
 
-def _ab2(w: Array, h: Array | float) -> tuple[Array, Array]:
-    """Second derivatives of ``a`` and ``b`` in ``w``, elementwise."""
-    _, _, _, _, dda, ddb = _ab_terms(w, h, 2)
-    assert dda is not None and ddb is not None
-    return dda, ddb
+def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
+                        ) -> tuple[Array, Array]:
+    """Jacobians ``A = dx_{k+1}/dx_k``, ``B = dx_{k+1}/du_k`` (K, 3, 3) of the exact step.
+
+    Parameters
+    ----------
+    poses : (K, 3) array
+        Poses ``x_k`` [m, m, rad].
+    twists : (K, 3) array
+        Body twists ``u_k`` [m/s, m/s, rad/s].
+    h : float or (K,) array
+        Step lengths [s].
+    """
+    return _jacobians(_step_terms(poses[:, 2], twists, h, False), h)
+
+
+_ENTRIES = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3), (3, 3))
+"""The distinct entries of a curvature block (:meth:`Linearisation.curvature_entries`)."""
+_FLAT = np.array([4 * i + j for i, j in _ENTRIES])
+_MIRROR = np.array([4 * j + i for i, j in _ENTRIES])
+
+
+def symmetric_blocks(entries: Array) -> Array:
+    """The symmetric (K, 4, 4) blocks of the seven distinct entries (7, K) (the others 0)."""
+    flat = np.zeros((entries.shape[1], 16))
+    flat[:, _FLAT] = entries.T
+    flat[:, _MIRROR] = entries.T
+    return flat.reshape(-1, 4, 4)
+
+
+def _curvature_entries(terms: tuple[Array, ...], lam: Array) -> Array:
+    """:meth:`Linearisation.curvature_entries` from :func:`_step_terms`."""
+    c, s, a, b, da, db, dxb, dyb, dxw, dyw, dxww, dyww = terms
+    l0, l1 = lam[:, 0], lam[:, 1]
+    p1 = c * l0 + s * l1
+    p2 = -s * l0 + c * l1
+    out = np.empty((7, c.size))
+    out[0] = -(p1 * dxb + p2 * dyb)
+    out[1] = p2 * a - p1 * b
+    out[2] = -p2 * b - p1 * a
+    out[3] = p2 * dxw - p1 * dyw
+    out[4] = p1 * da + p2 * db
+    out[5] = -p1 * db + p2 * da
+    out[6] = p1 * dxww + p2 * dyww
+    return out
 
 
 def pose_step_curvature(poses: Array, twists: Array, h: Array | float, lam: Array) -> Array:
-    """Hessian of ``lam' F(x, u)`` in ``(phi, vx, vy, w)`` at ``K`` points, vectorised.
+    """Hessian (K, 4, 4) of ``lam' F(x, u)`` in ``(phi, vx, vy, w)`` at ``K`` points.
 
-    ``F`` is the exact step; only the position rows are curved. With
-    ``(p1, p2) = R(phi)' (lam_x, lam_y)`` and the body displacement
-    ``d = [[a, -b], [b, a]] [vx, vy]``, ``lam' F = p' d`` plus terms linear in
-    the variables, so the second derivatives follow from ``a, b`` and their
-    derivatives in ``w``.
+    ``F`` is the exact step; only the position rows are curved: with ``(p1,
+    p2) = R(phi)' (lam_x, lam_y)`` and the body displacement ``d = [[a, -b],
+    [b, a]] [vx, vy]``, ``lam' F = p' d`` plus terms linear in the variables.
 
     Parameters
     ----------
@@ -193,31 +208,8 @@ def pose_step_curvature(poses: Array, twists: Array, h: Array | float, lam: Arra
         Step lengths [s].
     lam : (K, 3) array
         Multipliers of the rows ``x_{k+1} - F(x_k, u_k)``'s three components.
-
-    Returns
-    -------
-    (K, 4, 4) array
     """
-    phi = poses[:, 2]
-    vx, vy, w = twists[:, 0], twists[:, 1], twists[:, 2]
-    a, b, da, db = _ab(w, h)
-    dda, ddb = _ab2(w, h)
-    c, s = np.cos(phi), np.sin(phi)
-    p1 = c * lam[:, 0] + s * lam[:, 1]
-    p2 = -s * lam[:, 0] + c * lam[:, 1]
-    dxb, dyb = a * vx - b * vy, b * vx + a * vy
-    dxw, dyw = da * vx - db * vy, db * vx + da * vy
-    dxww, dyww = dda * vx - ddb * vy, ddb * vx + dda * vy
-    K = poses.shape[0]
-    Hs = np.zeros((K, 4, 4))
-    Hs[:, 0, 0] = -(p1 * dxb + p2 * dyb)
-    Hs[:, 0, 1] = Hs[:, 1, 0] = p2 * a - p1 * b
-    Hs[:, 0, 2] = Hs[:, 2, 0] = -p2 * b - p1 * a
-    Hs[:, 0, 3] = Hs[:, 3, 0] = p2 * dxw - p1 * dyw
-    Hs[:, 1, 3] = Hs[:, 3, 1] = p1 * da + p2 * db
-    Hs[:, 2, 3] = Hs[:, 3, 2] = -p1 * db + p2 * da
-    Hs[:, 3, 3] = p1 * dxww + p2 * dyww
-    return Hs
+    return symmetric_blocks(_curvature_entries(_step_terms(poses[:, 2], twists, h, True), lam))
 
 
 @dataclass(frozen=True)
@@ -243,36 +235,21 @@ class Linearisation:
     def curvature_entries(self, lam: Array) -> Array:
         """The seven distinct entries (7, K) of :func:`pose_step_curvature` for ``lam`` (K, 3).
 
-        In the order ``(0,0), (0,1), (0,2), (0,3), (1,3), (2,3), (3,3)`` of the
-        ``(phi, vx, vy, w)`` Hessian; the others are zero or their mirror. The
-        same expressions as :func:`pose_step_curvature`, so the same values.
+        In the order ``(0,0), (0,1), (0,2), (0,3), (1,3), (2,3), (3,3)``; the
+        others are zero or their mirror.
         """
         if self._terms is None:
             raise ValueError("linearise(..., curvature=False) keeps no curvature terms")
-        c, s, a, b, da, db, dxb, dyb, dxw, dyw, dxww, dyww = self._terms
-        l0, l1 = lam[:, 0], lam[:, 1]
-        p1 = c * l0 + s * l1
-        p2 = -s * l0 + c * l1
-        out = np.empty((7, c.size))
-        out[0] = -(p1 * dxb + p2 * dyb)
-        out[1] = p2 * a - p1 * b
-        out[2] = -p2 * b - p1 * a
-        out[3] = p2 * dxw - p1 * dyw
-        out[4] = p1 * da + p2 * db
-        out[5] = -p1 * db + p2 * da
-        out[6] = p1 * dxww + p2 * dyww
-        return out
+        return _curvature_entries(self._terms, lam)
 
 
 def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = True
               ) -> Linearisation:
-    """The nominal trajectory of ``twists`` (K, 3) from ``pose`` and its Jacobians, vectorised.
+    """The nominal trajectory of ``twists`` from ``pose`` and its Jacobians, vectorised.
 
     One evaluation of ``a, b`` and their derivatives serves the rollout, the
-    Jacobians and (``curvature=True``) the curvature of the step. The poses
-    equal :func:`rollout`'s to rounding (the headings exactly: the same sums
-    in the same order), ``A, B`` those of :func:`pose_step_jacobians` at
-    these poses.
+    Jacobians and the curvature. The poses equal :func:`rollout`'s to
+    rounding (the headings exactly: the same sums in the same order).
 
     Parameters
     ----------
@@ -286,29 +263,18 @@ def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = 
         Keep what :meth:`Linearisation.curvature_entries` needs.
     """
     K = twists.shape[0]
-    vx, vy, w = twists[:, 0], twists[:, 1], twists[:, 2]
-    a, b, da, db, dda, ddb = _ab_terms(w, h, 2 if curvature else 1)
-    assert da is not None and db is not None
-    th = w * h
     # The trajectory: each column the running sum of its increments from the start pose.
     traj = np.empty((K + 1, 3))
     traj[0] = pose[0], pose[1], pose[2]
-    traj[1:, 2] = th
+    traj[1:, 2] = twists[:, 2] * h
     np.add.accumulate(traj[:, 2], out=traj[:, 2])
-    phi = traj[:-1, 2]
-    c, s = np.cos(phi), np.sin(phi)
-    dxb = a * vx - b * vy
-    dyb = b * vx + a * vy
+    terms = _step_terms(traj[:-1, 2], twists, h, curvature)
+    c, s, dxb, dyb = terms[0], terms[1], terms[6], terms[7]
     traj[1:, 0] = c * dxb - s * dyb
     traj[1:, 1] = s * dxb + c * dyb
     np.add.accumulate(traj[:, :2], axis=0, out=traj[:, :2])
-    A, B, dxw, dyw = _step_jacobians(c, s, a, b, da, db, vx, vy, dxb, dyb, h)
-    terms = None
-    if curvature:
-        assert dda is not None and ddb is not None
-        terms = (c, s, a, b, da, db, dxb, dyb, dxw, dyw, dda * vx - ddb * vy,
-                 ddb * vx + dda * vy)
-    return Linearisation(traj[1:], traj[:-1], A, B, terms)
+    A, B = _jacobians(terms, h)
+    return Linearisation(traj[1:], traj[:-1], A, B, terms if curvature else None)
 
 
 def twist_between(poses: Array, h: Array | float) -> Array:

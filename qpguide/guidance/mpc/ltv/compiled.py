@@ -1,35 +1,14 @@
-"""The LTV MPC's per-step arithmetic compiled (numba), optional: same values, less overhead.
+"""The LTV MPC's per-step arithmetic compiled (numba): the numpy path's values, less overhead.
 
-A step of :class:`~.solver.LTVSolver` is a few dozen small numpy operations
-on arrays of ``O(H)`` entries; each costs its call overhead, not its
-arithmetic. This module does the same arithmetic in compiled loops:
-
-- :func:`step_data`: the nominal trajectory, the Jacobians and the curvature
-  terms of :func:`~qpguide.guidance.mpc.discretisation.linearise`, the
-  dynamics' right-hand side ``d_k`` and the values of ``A`` on its pattern
-  (:meth:`~.patterns.QPPatterns.A_values`);
-- :func:`curvature_step`: the eigen-clipped curvature of
-  :func:`~.curvature.curvature_values` and ``C zbar``;
-- :func:`kkt_iteration`: one pass of
-  :func:`~.active_set.active_set_solution`'s loop: the KKT values, the
-  banded LU (LAPACK ``dgbsv``, the very routine
-  :func:`~.active_set.kkt_solve` calls, reached through
-  ``scipy.linalg.cython_lapack``), the residual, feasibility and sign checks
-  and the corrected active set.
-
-The operations are those of the numpy code, in its order (no ``fastmath``:
-LLVM neither reorders nor fuses them; ``math.sin``, ``math.cos`` are the C
-library's, which numpy calls too), with two exceptions that change results
-by rounding only: sums of three products are summed left to right where
-``np.einsum`` may pair them, and the 4x4 eigendecompositions of the
-curvature call LAPACK's ``dsyevd`` (as numpy does) through a workspace kept
-across blocks, where numba's ``np.linalg.eigh`` allocates one per block
-(``tests/test_mpc_compiled.py`` holds the results to ``1e-12``).
-
-numba is a dependency; :func:`available` is False only where it cannot be
-imported, and the solver then uses its numpy path. ``cache=True``: compiled code is kept on disk
-(``__pycache__`` or ``NUMBA_CACHE_DIR``); the first use in a process
-compiles (a few seconds) or loads it.
+A step of :class:`~.solver.LTVSolver` is a few dozen small numpy operations,
+each costing its call overhead, not its arithmetic; these functions do the
+same operations in compiled loops, in numpy's order (no ``fastmath``; the C
+library's ``sin``, ``cos``; LAPACK's ``dgbsv`` and ``dsyevd`` through
+``scipy.linalg.cython_lapack``, as numpy and scipy call them), so the results
+are the numpy path's (``tests/test_mpc_compiled.py`` holds them to ``1e-12``;
+``docs/guide/ltv_mpc_speed.md``). :func:`available` is False only where numba
+cannot be imported; the solver then runs its numpy path. ``cache=True``: the
+compiled code is kept on disk (``__pycache__`` or ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
@@ -48,7 +27,7 @@ try:  # optional
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
-__all__ = ["available", "jit", "step_data", "step_qp_data", "curvature_step", "kkt_iteration",
+__all__ = ["available", "jit", "step_qp_data", "curvature_step", "kkt_iteration",
            "preview_plan", "csr_times", "cost_values", "active_rows", "shifted_plan",
            "ACCEPTED", "CORRECTED", "REJECTED", "SINGULAR"]
 
@@ -132,10 +111,11 @@ def _ab_terms(w: float, h: float, series: float, jacobian_series: float
 
 
 @jit
-def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
-              series: float, jacobian_series: float
-              ) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """The linearisation about ``ubar`` from ``pose``, ``d`` and ``A``'s values, in one pass.
+def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
+                 series: float, jacobian_series: float, lo_limits: Array, hi_limits: Array,
+                 traj: Array, A: Array, B: Array, terms: Array
+                 ) -> tuple[Array, Array, Array, Array]:
+    """The linearisation about ``ubar`` from ``pose`` and the QP's data of the step.
 
     Parameters
     ----------
@@ -147,72 +127,33 @@ def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cva
     A_perm : int array
         :attr:`~.patterns.QPPatterns.A_perm`.
     cvals : array
-        The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`,
-        with the decoupled rows' coefficients written in).
+        The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`).
     series, jacobian_series : float
         ``SERIES_THRESHOLD`` and ``JACOBIAN_SERIES_THRESHOLD`` of
         :mod:`~qpguide.guidance.mpc.discretisation` (arguments, not globals: numba
         would freeze a global of another file into its cached code).
+    lo_limits, hi_limits : arrays
+        The bounds of the limit rows.
+    traj, A, B, terms : arrays
+        Written: ``xbar_0..xbar_H`` (H + 1, 3), the Jacobians (H, 3, 3; zeros off
+        their patterns stay) and the curvature terms (12, H) of
+        :class:`~qpguide.guidance.mpc.discretisation.Linearisation`.
 
     Returns
     -------
-    traj : (H + 1, 3) array
-        ``xbar_0..xbar_H``.
-    A, B : (H, 3, 3) arrays
-    terms : (12, H) array
-        The curvature terms of :class:`~qpguide.guidance.mpc.discretisation.Linearisation`.
-    deq : (3 H,) array
-        ``d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k`` (``A_0 x_0`` moved to the data).
+    lo, hi : arrays
+        ``[d; lo_limits]``, ``[d; hi_limits]``, ``d_k = xbar_{k+1} - A_k xbar_k - B_k
+        ubar_k`` (``A_0 x_0`` moved to the data).
+    zbar : (6 H,) array
+        ``[xbar_1..xbar_H, ubar]``.
     Ax : array
-        The values of ``A`` on its pattern.
+        The values of ``A`` on its pattern (:meth:`~.patterns.QPPatterns.A_values`).
     """
-    H = ubar.shape[0]
-    traj = np.empty((H + 1, 3))
-    A = np.zeros((H, 3, 3))
-    B = np.zeros((H, 3, 3))
-    terms = np.empty((12, H))
-    deq = np.empty(3 * H)
-    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
-                    deq)
-    return traj, A, B, terms, deq, Ax
-
-
-@jit
-def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
-                 series: float, jacobian_series: float, lo_limits: Array, hi_limits: Array,
-                 traj: Array, A: Array, B: Array, terms: Array
-                 ) -> tuple[Array, Array, Array, Array]:
-    """:func:`step_data` into ``traj``, ``A`` (zeros off its pattern), ``B`` (likewise) and
-    ``terms``, and the QP's data of the step from it: the row bounds ``lo = [d;
-    lo_limits]``, ``hi = [d; hi_limits]``, the nominal ``zbar = [xbar_1..xbar_H,
-    ubar]`` and ``A``'s values (new arrays)."""
     H = ubar.shape[0]
     n_eq = 3 * H
     m = n_eq + lo_limits.size
     lo = np.empty(m)
     hi = np.empty(m)
-    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
-                    lo)
-    for i in range(n_eq):
-        hi[i] = lo[i]
-    for i in range(lo_limits.size):
-        lo[n_eq + i] = lo_limits[i]
-        hi[n_eq + i] = hi_limits[i]
-    z = np.empty(6 * H)
-    for k in range(H):
-        for i in range(3):
-            z[3 * k + i] = traj[k + 1, i]
-            z[n_eq + 3 * k + i] = ubar[k, i]
-    return lo, hi, z, Ax
-
-
-@jit
-def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
-               series: float, jacobian_series: float, traj: Array, A: Array, B: Array,
-               terms: Array, deq: Array) -> Array:
-    """:func:`step_data` into the given arrays (``deq``: its first ``3 H`` entries);
-    returns ``A``'s values."""
-    H = ubar.shape[0]
     traj[0, 0], traj[0, 1], traj[0, 2] = pose[0], pose[1], pose[2]
     for k in range(H):
         vx, vy, w, hk = ubar[k, 0], ubar[k, 1], ubar[k, 2], h[k]
@@ -249,24 +190,32 @@ def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cv
             if k > 0:
                 v -= (A[k, i, 0] * traj[k, 0] + A[k, i, 2] * traj[k, 2]
                       + A[k, i, 1] * traj[k, 1])
-            deq[3 * k + i] = v
+            lo[3 * k + i] = hi[3 * k + i] = v
+    for i in range(lo_limits.size):
+        lo[n_eq + i] = lo_limits[i]
+        hi[n_eq + i] = hi_limits[i]
+    z = np.empty(6 * H)
+    for k in range(H):
+        for i in range(3):
+            z[3 * k + i] = traj[k + 1, i]
+            z[n_eq + 3 * k + i] = ubar[k, i]
     # The values in the order of QPPatterns.A_values, then permuted onto the pattern.
-    n_id, n_a = 3 * H, 9 * (H - 1)
-    vals = np.empty(n_id + n_a + 9 * H + cvals.size)
-    vals[:n_id] = 1.0
+    n_a = 9 * (H - 1)
+    vals = np.empty(n_eq + n_a + 9 * H + cvals.size)
+    vals[:n_eq] = 1.0
     for k in range(1, H):
         for i in range(3):
             for j in range(3):
-                vals[n_id + 9 * (k - 1) + 3 * i + j] = -A[k, i, j]
+                vals[n_eq + 9 * (k - 1) + 3 * i + j] = -A[k, i, j]
     for k in range(H):
         for i in range(3):
             for j in range(3):
-                vals[n_id + n_a + 9 * k + 3 * i + j] = -B[k, i, j]
-    vals[n_id + n_a + 9 * H:] = cvals
+                vals[n_eq + n_a + 9 * k + 3 * i + j] = -B[k, i, j]
+    vals[n_eq + n_a + 9 * H:] = cvals
     Ax = np.empty(A_perm.size)
     for i in range(A_perm.size):
         Ax[i] = vals[A_perm[i]]
-    return Ax
+    return lo, hi, z, Ax
 
 
 @jit
@@ -298,7 +247,7 @@ def _clip_psd(M: Array, a: Array, w: Array, work: Array, iwork: NDArray[np.int32
 def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
                    take: NDArray[np.int64], index: NDArray[np.int64], n_P: int,
                    z_nominal: Array) -> tuple[Array, Array, bool]:
-    """:func:`~.curvature.curvature_values` from the terms of :func:`step_data`.
+    """:func:`~.curvature.curvature_values` from the terms of :func:`step_qp_data`.
 
     Returns ``values`` on ``P``'s pattern (``n_P`` entries), ``C zbar`` and whether
     every eigendecomposition succeeded.

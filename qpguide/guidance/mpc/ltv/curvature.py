@@ -16,18 +16,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.guidance.mpc.discretisation import Linearisation
+from qpguide.guidance.mpc.discretisation import Linearisation, symmetric_blocks
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["curvature_values"]
 
 Array = NDArray[np.float64]
-
-_ENTRIES = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3), (3, 3))
-"""The distinct entries of a block (:meth:`Linearisation.curvature_entries`)."""
-_FLAT = np.array([4 * i + j for i, j in _ENTRIES])
-_MIRROR = np.array([4 * j + i for i, j in _ENTRIES])
-
 
 def curvature_values(patterns: QPPatterns, lin: Linearisation, lam: Array, z_nominal: Array
                      ) -> tuple[Array, Array]:
@@ -50,13 +44,8 @@ def curvature_values(patterns: QPPatterns, lin: Linearisation, lam: Array, z_nom
     c_zbar : (6 H,) array
         ``C zbar``.
     """
-    H = lam.shape[0]
     # The Lagrangian term of the rows x_{k+1} - F(x_k, u_k) is -lam' F.
-    entries = -lin.curvature_entries(lam)
-    flat = np.zeros((H, 16))
-    flat[:, _FLAT] = entries.T
-    flat[:, _MIRROR] = entries.T
-    blocks = flat.reshape(H, 4, 4)
+    blocks = symmetric_blocks(-lin.curvature_entries(lam))
     blocks[0, 0, :] = blocks[0, :, 0] = 0.0  # phi_0 is data, not a variable
     w, V = np.linalg.eigh(blocks)
     clipped = np.einsum("kij,kj,klj->kil", V, np.maximum(w, 0.0), V)
