@@ -26,16 +26,12 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from qpguide.guidance.mpc.problem import MPCProblem
+from qpguide.guidance.mpc.problem import GROUPS, MPCProblem
 
-__all__ = ["QPPatterns", "COST_GROUPS", "BandSystem", "BAND_CACHE"]
+__all__ = ["QPPatterns", "BandSystem", "BAND_CACHE"]
 
 Array = NDArray[np.float64]
 Index = NDArray[Any]
-
-COST_GROUPS = ("position", "heading", "rate")
-"""Cost groups whose Hessians and gradient maps are precomputed."""
-
 
 BAND_CACHE = 16
 """Band forms of this many active sets are kept per problem (:meth:`QPPatterns.band_system`)."""
@@ -140,7 +136,7 @@ class QPPatterns:
         self.A_perm = ids.data.astype(np.int64) - 1
         self.A_pattern = ids
         # ---- cost: P on the union pattern of the groups (upper triangle)
-        Hs = {g: pb.hessian({g: 1.0}) for g in COST_GROUPS}
+        Hs = {g: pb.hessian({g: 1.0}) for g in GROUPS}
         mask = np.triu((np.abs(Hs["position"]) + np.abs(Hs["heading"]) + np.abs(Hs["rate"])) > 0)
         mask |= np.eye(pb.n_z, dtype=bool)
         for k in range(H):
@@ -158,7 +154,7 @@ class QPPatterns:
         self.P_rows, self.P_cols = pr, pc
         self.P_strict = np.flatnonzero(pr != pc)
         self.P_group_values = {g: Hm[pr, pc] for g, Hm in Hs.items()}
-        self.gradient_maps = {g: pb.gradient_map({g: 1.0}) for g in COST_GROUPS}
+        self.gradient_maps = {g: pb.gradient_map({g: 1.0}) for g in GROUPS}
         self._build_curvature_scatter()
         self._build_kkt()
 

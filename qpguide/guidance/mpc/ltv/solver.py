@@ -3,43 +3,28 @@
 The exact step is linearised about a nominal trajectory: the nominal twists
 ``ubar_k`` (the previous plan shifted to the current time, else the
 reference's feed-forward plan) and the poses ``xbar_k`` they reach from the
-measured pose (:func:`~qpguide.guidance.mpc.discretisation.linearise`, the
-rollout and the Jacobians in one vectorised pass), so the nominal is
-dynamically exact and the linearisation error is second order in the
-deviation from it::
+measured pose (:func:`~qpguide.guidance.mpc.discretisation.linearise`), so the
+linearisation error is second order in the deviation from it::
 
     x_{k+1} = xbar_{k+1} + A_k (x_k - xbar_k) + B_k (u_k - ubar_k)
 
-OSQP sees ``min 1/2 z' P z + q' z`` s.t. ``l <= [E_k; C] z <= u`` on a
-sparsity fixed at construction (:mod:`.patterns`); every step only the
-values change, through OSQP's own ``update``: ``q``, ``l``, ``u``, the
-``A_k``, ``B_k`` blocks, and ``P`` by the curvature term (:mod:`.curvature`).
-OSQP warm-starts from the nominal (which satisfies the linearised dynamics
-exactly) and keeps its previous duals (:mod:`.workspace`).
+The QP ``min 1/2 z' P z + q' z`` s.t. ``l <= [E_k; C] z <= u`` keeps the
+sparsity of :mod:`.patterns`; every step only values change (``q``, ``l``,
+``u``, ``A_k``, ``B_k``, and ``P`` by the curvature term of :mod:`.curvature`).
 
-Exact answers (:mod:`.active_set`). Before OSQP, the KKT system of the
-previous solution's active set (none at first) is solved, with up to
-:data:`~.active_set.SHORTCUT_CORRECTIONS` corrections; a solution that is
-feasible with multipliers of the right signs is the exact optimum and OSQP
-is skipped (measured on the paper start, circle, 30 s: 99 % of the solves,
-weighted and lexicographic). The KKT systems are solved by a banded LU
-(:mod:`.active_set`), ``O(H)``; per step the values are computed once
-(``G_g p`` and ``U_g p`` of every group, kept for the lexicographic stages'
-solves) and scattered into fixed patterns, and OSQP is touched only when it
-solves (its data and warm start wait in :mod:`.workspace`). When OSQP runs,
-its solution is replaced by the exact solution of its own active set, when
-that passes the same checks.
+Exact answers (:mod:`.active_set`): the KKT system of the previous solution's
+active set is solved first, with up to
+:data:`~.active_set.SHORTCUT_CORRECTIONS` corrections; a feasible solution
+with multipliers of the right signs is the optimum and OSQP is skipped
+(99 % of the solves on the paper start, circle, 30 s). When OSQP runs, its
+solution is replaced by the exact one of its own active set when that passes
+the same checks (else DAQP's). OSQP warm-starts from the nominal and keeps its
+duals (:mod:`.workspace`). Decoupled rows whose bounds meet are equalities.
 
-Decoupled rows (``decoupled=True``, :mod:`..problem`): their coefficients
-and bounds are computed along the same nominal trajectory, every step; rows
-whose bounds meet (a task that asks for nothing pins its part of the twist)
-are treated as equalities by the active-set solves.
-
-Lexicographic mode. Stage 1 minimises ``J_high`` (plus ``1e-6`` times the
-rest, to make the optimum unique) in its own OSQP workspace. Stage 2
-minimises ``J_low + J_rate`` subject to ``J_high <= (1 + tol) J_high* +
-atol`` through the scalarised problems of :mod:`..lexicographic`, updating
-only ``P`` and ``q`` of a second workspace between solves.
+Lexicographic mode: stage 1 minimises ``J_high`` (plus
+:data:`~..problem.STAGE1_REGULARISATION` times the rest) in its own OSQP
+workspace; stage 2 minimises ``J_low + J_rate`` subject to ``J_high <= (1 +
+tol) J_high* + atol`` through the scalarised problems of :mod:`..lexicographic`.
 """
 
 from __future__ import annotations
@@ -73,19 +58,21 @@ from qpguide.guidance.mpc.ltv.active_set import (
 )
 from qpguide.guidance.mpc.ltv.condensed import condensed_solve, daqp_settings
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
-from qpguide.guidance.mpc.ltv.patterns import COST_GROUPS, QPPatterns
+from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 from qpguide.guidance.mpc.ltv.workspace import QPWorkspace
 from qpguide.guidance.mpc.plan import Plan, SolveRequest
 from qpguide.guidance.mpc.problem import (
+    GROUPS,
     LEXICOGRAPHIC_ATOL,
     STAGE1_REGULARISATION,
     MPCProblem,
 )
 from qpguide.limits import solver_bounds
 
-__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS", "STAGE1_REGULARISATION", "QP_FORMULATIONS"]
+__all__ = ["LTVSolver", "QPData", "OSQP_SETTINGS"]
 
 Array = NDArray[np.float64]
+Index = NDArray[np.bool_]
 
 OSQP_SETTINGS: dict[str, Any] = {
     "eps_abs": 1e-6,
@@ -99,10 +86,6 @@ OSQP_SETTINGS: dict[str, Any] = {
     "verbose": False,
 }
 """OSQP settings of the LTV MPC; override any of them with ``solver_options``."""
-
-QP_FORMULATIONS = ("osqp", "daqp")
-"""The QP solvers of the LTV MPC (``MPCGuidance(solver=...)``): the sparse QP on OSQP and the
-active-set shortcut, or the condensed QP on DAQP (:mod:`.condensed`)."""
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED,)
 
@@ -119,7 +102,7 @@ class QPData:
 
 
 class LTVSolver:
-    """OSQP backend of the MPC (see the module docstring).
+    """LTV backend of the MPC (module docstring).
 
     Parameters
     ----------
@@ -129,59 +112,48 @@ class LTVSolver:
         Relative tolerance on the high-priority cost in stage 2.
     settings : dict, optional
         OSQP settings overriding :data:`OSQP_SETTINGS` (DAQP settings with
-        ``qp="daqp"``), and four switches of this backend: ``refine``
+        ``qp="daqp"``), and four switches: ``refine``, ``curvature``, ``shortcut``
         (default True: replace OSQP's solution by the exact one of its active
-        set), ``curvature`` (default True: the dynamics' curvature in ``P``),
-        ``shortcut`` (default True: try the previous active set before OSQP)
-        and ``compiled`` (default: whether numba is installed; prepare the QP
-        and solve the active-set systems by :mod:`.compiled`, the same values
-        to the bit).
+        set; the dynamics' curvature in ``P``; try the previous active set
+        before OSQP) and ``compiled`` (:mod:`.compiled`; default: whether numba
+        is installed).
     qp : {"osqp", "daqp"}
-        ``"osqp"``: the sparse QP, answered by the active-set shortcut or by
-        OSQP (refined); ``"daqp"``: the QP condensed onto the twists and
-        solved densely by DAQP (:mod:`.condensed`).
+        The sparse QP (shortcut, else OSQP refined), or the condensed QP on DAQP
+        (:mod:`.condensed`).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",
                  lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None,
                  qp: str = "osqp") -> None:
         self.problem = problem
-        self.condensed = validate.choice("qp", qp, QP_FORMULATIONS) == "daqp"
-        """Solve the condensed QP by DAQP (:mod:`.condensed`) instead of the sparse one."""
+        self.condensed = qp == "daqp"
         settings = dict(settings or {})
         self.refine = validate.boolean("solver_options.refine", settings.pop("refine", True))
-        """Replace OSQP's solution by the exact solution of its active set."""
         self.curvature = validate.boolean("solver_options.curvature",
                                           settings.pop("curvature", True))
-        """Add the convexified curvature of the dynamics to ``P``."""
-        self.refined = 0
-        """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcut = validate.boolean("solver_options.shortcut",
                                          settings.pop("shortcut", True))
-        """Try the previous / unsaturated active set before OSQP."""
         self.compiled = validate.boolean("solver_options.compiled",
                                          settings.pop("compiled", compiled.available()))
-        """Prepare the QP and solve the active-set systems by :mod:`.compiled` (numba)."""
         if self.compiled and not compiled.available():
             raise OptionError("solver_options.compiled: numba is not importable here "
                               "(pip install numba, a dependency of qpguide) or drop "
                               "compiled=True")
         self.preview_plan = self._preview_plan if self.compiled else None
-        """The compiled part of the reference preview (:meth:`MPCProblem.preview`'s ``plan``)."""
+        """:meth:`MPCProblem.preview`'s compiled ``plan``, or None."""
         self.shifted_plan = compiled.shifted_plan if self.compiled else None
-        """The compiled shift of the previous plan to the new grid times (the controller's
-        guess), or None."""
+        """The compiled shift of the previous plan to the new grid times, or None."""
+        self.refined = 0
+        """Number of OSQP solutions replaced by the exact active-set solution."""
         self.shortcuts = 0
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
-        """Number of QP solves answered by DAQP's dense solve: OSQP could not finish, or
-        no exact solution came from OSQP's answer (:meth:`_refine`) but one from DAQP's."""
+        """Number of QP solves answered by DAQP's dense solve (:meth:`_dense_solve`)."""
         self.daqp_iterations = 0
         """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.daqp_settings = daqp_settings(settings) if self.condensed else {}
-        """DAQP settings of the condensed solves (``qp="daqp"``)."""
         self.settings = {**OSQP_SETTINGS, **({} if self.condensed else settings)}
         self.patterns = QPPatterns(problem)
         pb = problem
@@ -189,35 +161,32 @@ class LTVSolver:
         self._w1 = {pb.high: 1.0, pb.low: eps, "rate": eps}
         n_eq = self.patterns.n_eq
         self._dynamics_rows = np.arange(n_eq + pb.n_constraints) < n_eq
+        # The rows with lo == hi: the dynamics, and the decoupled rows that pin a part of the
+        # twist (set every step).
         self._equality = self._dynamics_rows
-        """The rows with ``lo == hi``: the dynamics (the limits' bounds never meet), and with
-        ``decoupled`` the decoupled rows that pin a part of the twist (set every step)."""
         self._P_curv: Array | None = None
-        self._q_curv: Array | None = None
-        """``C zbar`` of the curvature term (with :attr:`_P_curv`)."""
+        self._q_curv: Array | None = None  # C zbar of the curvature term
         # The gradient maps and the residual matrices of the groups, stacked: one product
         # per step gives every group's part (the rows are those of each group's own matrix).
         groups = self.patterns.gradient_maps
-        self._G_all = sp.csr_matrix(sp.vstack([groups[g] for g in COST_GROUPS]))
-        self._S_all = sp.csr_matrix(sp.vstack([pb.S[g] for g in COST_GROUPS]))
-        self._U_all = sp.csr_matrix(sp.vstack([pb.U[g] for g in COST_GROUPS]))
-        n_res = np.cumsum([0] + [pb.S[g].shape[0] for g in COST_GROUPS])
+        self._G_all = sp.csr_matrix(sp.vstack([groups[g] for g in GROUPS]))
+        self._S_all = sp.csr_matrix(sp.vstack([pb.S[g] for g in GROUPS]))
+        self._U_all = sp.csr_matrix(sp.vstack([pb.U[g] for g in GROUPS]))
+        n_res = np.cumsum([0] + [pb.S[g].shape[0] for g in GROUPS])
         self._res_slices = {g: slice(int(n_res[i]), int(n_res[i + 1]))
-                            for i, g in enumerate(COST_GROUPS)}
-        self._Gp_all = np.zeros(len(COST_GROUPS) * pb.n_z)
+                            for i, g in enumerate(GROUPS)}
+        self._Gp_all = np.zeros(len(GROUPS) * pb.n_z)
         self._Up = np.zeros(int(n_res[-1]))
-        self._group = {g: i for i, g in enumerate(COST_GROUPS)}
-        self._P_groups = np.vstack([self.patterns.P_group_values[g] for g in COST_GROUPS])
+        self._group = {g: i for i, g in enumerate(GROUPS)}
+        self._P_groups = np.vstack([self.patterns.P_group_values[g] for g in GROUPS])
         self._none = np.empty(0)
         self._lin: Linearisation | None = None
         H = pb.horizon
+        # traj, A, B, terms of compiled.step_qp_data, written every step (the entries of A
+        # and B off their patterns stay zero); _step: they, when this step's (compiled).
         self._step_arrays = (np.empty((H + 1, 3)), np.zeros((H, 3, 3)), np.zeros((H, 3, 3)),
                              np.empty((12, H)))
-        """``traj, A, B, terms`` of :func:`.compiled.step_qp_data`, written every step (the
-        entries of ``A`` and ``B`` off their patterns stay zero)."""
         self._step: tuple[Array, Array, Array, Array] | None = None
-        """The compiled step's ``traj, A, B, terms`` (:meth:`_linearisation` builds ``_lin``)."""
-        self._terms = np.empty((12, 0))
         self._new_workspaces()
         self.mu = problem.priority_weight
         """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
@@ -281,7 +250,7 @@ class LTVSolver:
         if p is not self._p:
             self._set_parameters(p)
         n = self.problem.n_z
-        q = _weighted_sum({g: self._Gp_all[i * n:(i + 1) * n] for i, g in enumerate(COST_GROUPS)},
+        q = _weighted_sum({g: self._Gp_all[i * n:(i + 1) * n] for i, g in enumerate(GROUPS)},
                           weights)
         if self._q_curv is not None:
             # The curvature term is 1/2 (z - zbar)' C (z - zbar) about the nominal zbar.
@@ -289,8 +258,7 @@ class LTVSolver:
         return q
 
     def _costs(self, z: Array, Up: Array | None = None) -> dict[str, float]:
-        """``J_g = |S_g z + U_g p|^2`` of every group, for this step's ``p`` (``Up``: the
-        ``U_g p`` of another step's)."""
+        """``J_g = |S_g z + U_g p|^2`` of every group (``Up``: ``U_g p``, default this step's)."""
         r = self._times(self._S_all, z) + (self._Up if Up is None else Up)
         return {g: float(r[sl] @ r[sl]) for g, sl in self._res_slices.items()}
 
@@ -318,7 +286,6 @@ class LTVSolver:
                 np.asarray(request.pose, dtype=float), np.ascontiguousarray(ubar, dtype=float),
                 h, self.patterns.A_perm, self.patterns.constraint_values, SERIES_THRESHOLD,
                 JACOBIAN_SERIES_THRESHOLD, request.lo, request.hi, traj, A, B, terms)
-            self._terms = terms
             self._step, self._lin = self._step_arrays, None
             starts = traj[:-1]
         else:
@@ -351,7 +318,11 @@ class LTVSolver:
         self._set_parameters(p)
         limit = request.time_limit
         if self.mode == "weighted":
-            return self._solve_one(self._qp, pb.weighted(), p, Ax, lo, hi, x_ws, limit, t0)
+            self._load(self._qp, Ax, lo, hi)
+            # Primal warm start from the nominal; OSQP keeps the previous duals itself.
+            self._qp.warm_start(x=x_ws)
+            res, status = self._run(self._qp, pb.weighted(), p, limit, t0, False)
+            return self._plan(res, status, res.info.iter if res is not None else 0, 1)
         return self._solve_lexicographic(p, Ax, lo, hi, x_ws, limit, t0)
 
     def _linearisation(self) -> Linearisation:
@@ -377,7 +348,7 @@ class LTVSolver:
             if self.compiled:
                 pat = self.patterns
                 Pc, qc, ok = compiled.curvature_step(
-                    self._terms, lam, pat.curvature_slots, pat.curvature_take,
+                    self._step_arrays[3], lam, pat.curvature_slots, pat.curvature_take,
                     pat.curvature_index, pat.P_rows.size, self._z_nominal)
             if self.compiled and ok:
                 self._P_curv, self._q_curv = Pc, qc
@@ -428,17 +399,11 @@ class LTVSolver:
         return res, str(res.info.status)
 
     def _shortcut(self, ws: QPWorkspace, Pv: Array, q: Array) -> ActiveSetResult | None:
-        """The exact optimum from a guessed active set, without OSQP, if a guess is right.
+        """The exact optimum from the previous solution's active set (none at first), if right.
 
-        The guess is the active set of the workspace's previous solution (no
-        inequality active at the first solve), corrected up to
-        :data:`SHORTCUT_CORRECTIONS` times where it is violated (saturation
-        starting or ending). A feasible solution with multipliers of the
-        right signs satisfies the KKT conditions of the convex QP (``P`` is
-        positive semi-definite: the task Hessians plus the eigen-clipped
-        curvature), so it is the optimum OSQP would approximate. OSQP is
-        then skipped: its queued constraint data waits for its next solve,
-        and so does its warm start, this solution.
+        A feasible solution with multipliers of the right signs satisfies the
+        KKT conditions of the convex QP (``P`` is positive semi-definite), so it
+        is the optimum; OSQP's queued data and warm start wait for its next solve.
         """
         if not self.shortcut:
             return None
@@ -446,10 +411,7 @@ class LTVSolver:
         if guess is None:  # first solve: the unsaturated active set
             none = np.zeros(self._bounds[0].size, dtype=bool)
             guess = (none, none)
-        lo, hi = self._bounds
-        sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, *guess, None,
-                                  SHORTCUT_CORRECTIONS, equality=self._equality,
-                                  compiled=self.compiled)
+        sol = self._exact(Pv, q, *guess)
         if sol is None:
             return None
         z, lam = sol
@@ -469,30 +431,37 @@ class LTVSolver:
         self.daqp_iterations += iterations
         return ActiveSetResult(z, y)
 
+    def _exact(self, Pv: Array, q: Array, upper: Index, lower: Index,
+               scale: float | None = None) -> tuple[Array, Array] | None:
+        """:func:`~.active_set.active_set_solution` of this step's QP from ``upper, lower``."""
+        lo, hi = self._bounds
+        return active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, upper, lower, scale,
+                                   SHORTCUT_CORRECTIONS, equality=self._equality,
+                                   compiled=self.compiled)
+
+    def _exact_at(self, z: Array, tol: float, Pv: Array, q: Array) -> tuple[Array, Array] | None:
+        """:meth:`_exact` from the inequality rows ``z`` holds at a bound, to ``tol (1 + |hi|)``."""
+        lo, hi = self._bounds
+        Az = self.patterns.A_times(self._Ax, z)
+        tol_rows = tol * (1.0 + np.abs(hi))
+        eq = self._equality
+        return self._exact(Pv, q, (Az >= hi - tol_rows) & ~eq, (Az <= lo + tol_rows) & ~eq)
+
     def _refine(self, res: Any, Pv: Array, q: Array) -> int:
         """Replace OSQP's solution by the exact solution of its active set, if that is valid.
 
-        The rows OSQP reports active (equalities, and inequalities with a
-        non-zero dual), corrected as in the shortcut; if that set fails, the
-        rows its primal solution holds at a bound (to ten times its
-        ``eps_abs``): at a degenerate vertex (more active rows than the twists
-        they hold) the optimum's multipliers are not unique and OSQP's may
-        leave out a row that is active. Returns 1 if the solution was
-        replaced, else 0.
+        The rows OSQP reports active, corrected as in the shortcut; if that set
+        fails, the rows its primal solution holds at a bound (to ten times its
+        ``eps_abs``): at a degenerate vertex the optimum's multipliers are not
+        unique and OSQP's may leave out an active row. Returns 1 if the solution
+        was replaced, else 0.
         """
-        lo, hi = self._bounds
         y = res.y
         scale = active_scale(y)
         eq = self._equality
-        sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi, (y > scale) & ~eq,
-                                  (y < -scale) & ~eq, scale, SHORTCUT_CORRECTIONS, equality=eq,
-                                  compiled=self.compiled)
+        sol = self._exact(Pv, q, (y > scale) & ~eq, (y < -scale) & ~eq, scale)
         if sol is None and _finite(res.x):
-            Az = self.patterns.A_times(self._Ax, res.x)
-            tol = 10.0 * float(self.settings["eps_abs"]) * (1.0 + np.abs(hi))
-            sol = active_set_solution(self.patterns, Pv, q, self._Ax, lo, hi,
-                                      (Az >= hi - tol) & ~eq, (Az <= lo + tol) & ~eq, None,
-                                      SHORTCUT_CORRECTIONS, equality=eq, compiled=self.compiled)
+            sol = self._exact_at(res.x, 10.0 * float(self.settings["eps_abs"]), Pv, q)
         if sol is None:
             return 0
         res.x, res.y = sol  # exact multipliers too (the curvature term uses them)
@@ -503,8 +472,7 @@ class LTVSolver:
         """The QP solved densely by DAQP's dual active-set method, when OSQP could not.
 
         OSQP's ADMM can stall on this QP (its Hessian's condition number
-        reaches 1e8 with 1000 : 1 weights); DAQP's active set is exact and
-        costs a few milliseconds at these sizes. Counted in :attr:`dense_solves`;
+        reaches 1e8 with 1000 : 1 weights). Counted in :attr:`dense_solves`;
         ``None`` if DAQP fails too (the controller then falls back), and with
         ``exact_only`` if DAQP's active set has no exact solution either.
         """
@@ -517,21 +485,16 @@ class LTVSolver:
         A = pat.A_pattern.copy()
         A.data = self._Ax
         lo, hi = self._bounds
-        eq = self._equality
-        sense = np.where(eq, 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
+        sense = np.where(self._equality, 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
         bl, bu = solver_bounds(lo, hi)
         x, _, flag, info = daqp.solve(H + 1e-12 * np.eye(H.shape[0]), q, A.toarray(), bu, bl,
                                       sense)
         if flag not in (1, 2) or not _finite(x):
             return None
-        z = np.asarray(x, dtype=float)
         # Multipliers in this module's convention, from the exact solution of DAQP's active set
         # (read off the primal residuals): the curvature term and the next shortcut use them.
-        Az = pat.A_times(self._Ax, z)
-        tol = 1e-9 * (1.0 + np.abs(hi))
-        sol = active_set_solution(pat, Pv, q, self._Ax, lo, hi, (Az >= hi - tol) & ~eq,
-                                  (Az <= lo + tol) & ~eq, None, SHORTCUT_CORRECTIONS,
-                                  equality=eq, compiled=self.compiled)
+        z = np.asarray(x, dtype=float)
+        sol = self._exact_at(z, 1e-9, Pv, q)
         if sol is None and exact_only:
             return None
         self.dense_solves += 1
@@ -545,15 +508,7 @@ class LTVSolver:
         self._Ax = Ax
         self._bounds = (lo, hi)
 
-    def _solve_one(self, ws: QPWorkspace, weights: dict[str, float], p: Array, Ax: Array,
-                   lo: Array, hi: Array, x_ws: Array, limit: float | None, t0: float) -> Plan:
-        self._load(ws, Ax, lo, hi)
-        # Primal warm start from the nominal; OSQP keeps the previous duals itself.
-        ws.warm_start(x=x_ws)
-        res, status = self._run(ws, weights, p, limit, t0, False)
-        return self._plan(res, status, p, res.info.iter if res is not None else 0, 1)
-
-    def _plan(self, res: Any, status: str, p: Array, iters: int, solves: int,
+    def _plan(self, res: Any, status: str, iters: int, solves: int,
               bound: float = math.nan) -> Plan:
         pb = self.problem
         H = pb.horizon
@@ -576,7 +531,7 @@ class LTVSolver:
         ws1.warm_start(x=x_ws)
         res1, status1 = self._run(ws1, self._w1, p, limit, t0, False)
         if res1 is None or res1.info.status_val not in _SOLVED:
-            return self._plan(None, f"stage 1: {status1}", p, 0, 1)
+            return self._plan(None, f"stage 1: {status1}", 0, 1)
         iters = [int(res1.info.iter)]
         z1 = res1.x.copy()
         j_star = self._cost(hi_g, z1, p)
@@ -596,8 +551,8 @@ class LTVSolver:
         self.mu = out.mu
         if out.result is None:
             # No scalarised solve met the bound: stage 1's solution does.
-            return self._plan(res1, "solved (stage 1)", p, sum(iters), 1 + out.evaluations, bound)
-        return self._plan(out.result, "solved", p, sum(iters), 1 + out.evaluations, bound)
+            return self._plan(res1, "solved (stage 1)", sum(iters), 1 + out.evaluations, bound)
+        return self._plan(out.result, "solved", sum(iters), 1 + out.evaluations, bound)
 
     def _cost(self, group: str, z: Array, p: Array) -> float:
         if p is not self._p:
@@ -607,8 +562,7 @@ class LTVSolver:
 
 
 class _GroupCosts(Mapping[str, float]):
-    """``J_g`` of every group of a plan, computed by ``evaluate()`` when first read: the
-    closed loop never reads them."""
+    """``J_g`` of a plan's groups, by ``evaluate()`` when first read (the loop never reads)."""
 
     def __init__(self, evaluate: Callable[[], dict[str, float]]) -> None:
         self._evaluate: Callable[[], dict[str, float]] | None = evaluate
