@@ -1,25 +1,20 @@
 """``"mpc"``: priority-aware model predictive guidance.
 
 Every guidance step samples the reference over the horizon, solves the MPC
-of :mod:`.problem` (LTV/OSQP or nonlinear CasADi backend), applies the first
-twist as wheel speeds and keeps the plan. A step whose solve fails or
-exceeds the time budget falls back to the previous plan at the current time
-(the plan shifted by the elapsed steps), or, when no plan is left, to the
-``"exact"`` controller; each fallback is counted in ``fallbacks`` and the
-first of a run is warned about. The command is always projected onto the
-wheel bound (:func:`qpguide.limits.project_to_bound`) and, with ``a_max``,
-its change is scaled onto the acceleration bound over the time that elapsed
-since the previous command (:mod:`qpguide.limits`).
+of :mod:`.problem` (LTV or nonlinear backend), applies the first twist and
+keeps the plan. A failed or late solve falls back to the previous plan at the
+current time, or, when none is left, to the ``"exact"`` controller; fallbacks
+are counted in ``fallbacks`` and the first of a run is warned about. The
+command is projected onto the wheel bound and, with ``a_max`` or
+``traction``, onto the rate bounds over the time since the previous command
+(:func:`qpguide.limits.limit_command`).
 
-The guidance period. The first prediction interval is the period over which
-the command is held. Built without ``period``, the MPC takes it from the
-loop that runs it (:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`,
-which :func:`qpguide.simulate` calls with its ``dt``) and builds its problem
-then; built with ``period``, it refuses a loop of another period.
-
-Weights and capacities are NaN (``docs/method.md``, "Weights"): the MPC
-weighs the tasks' costs over a horizon, and no factor per task and step
-exists.
+The first prediction interval is the guidance period: built without
+``period``, the MPC takes it from the loop
+(:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`, called by
+:func:`qpguide.simulate` with its ``dt``); built with one, it refuses a loop
+of another period. Weights and capacities are NaN (``docs/method.md``,
+"Weights").
 """
 
 from __future__ import annotations
@@ -53,9 +48,8 @@ from qpguide.robot.model import Robot
 __all__ = ["MPCGuidance", "VARIANTS", "PRIORITY_MODES", "SOLVERS", "AT_BOUND", "MAX_HORIZON"]
 
 MAX_HORIZON = 1000
-"""Most prediction steps ``horizon`` the MPC accepts: its QP has ``6 H`` variables
-and ``(N + 9) H``-odd rows, set up (and factorised) once; at 1000 steps setup
-takes seconds and every solve milliseconds. The default is 20."""
+"""Most prediction steps ``horizon`` the MPC accepts (its QP has ``6 H`` variables; at 1000
+steps setup takes seconds and every solve milliseconds). The default is 20."""
 
 Array = NDArray[np.float64]
 
@@ -90,13 +84,11 @@ class MPCGuidance(GuidanceLaw):
         Weighted costs (``priority_weight : 1``), or high-priority cost first
         and the low-priority one subject to it (``lexicographic_tol``).
     solver : str, optional
-        ``"ltv"``: ``"osqp"`` (default: the sparse QP, answered exactly by
-        the active-set shortcut, else by OSQP refined to the exact optimum
-        of its active set) or ``"daqp"`` (the QP condensed onto the twists
-        and solved densely by DAQP, :mod:`.ltv.condensed`: the same optimum
-        to DAQP's tolerances; faster at short horizons, ``qpguide bench
-        mpc``). ``"nonlinear"``: ``"sqpmethod"`` (SQP with OSQP as QP solver,
-        default) or ``"ipopt"``.
+        ``"ltv"``: ``"osqp"`` (default: the sparse QP's exact optimum, by
+        the active-set shortcut or OSQP refined) or ``"daqp"`` (the QP
+        condensed onto the twists on DAQP, :mod:`.ltv.condensed`: the same
+        optimum to DAQP's tolerances; faster at short horizons).
+        ``"nonlinear"``: ``"sqpmethod"`` (SQP with OSQP, default) or ``"ipopt"``.
     a_max : float, (N,) array_like or "traction", optional
         Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``None``
         for none; ``"traction"``: the bounds of
@@ -116,26 +108,21 @@ class MPCGuidance(GuidanceLaw):
         Lexicographic mode: the high-priority cost may exceed its optimum by
         this fraction (plus ``1e-9``).
     period : float, optional
-        Guidance period [s]: the length of the first prediction interval
-        (the command is held that long; :mod:`.problem`). Default: the
-        period of the loop, announced by :meth:`start_run` (module
-        docstring).
+        Guidance period [s], the first prediction interval. Default: the
+        loop's, announced by :meth:`start_run` (module docstring).
     solver_options : dict, optional
         Options passed to the backend (OSQP settings for ``"ltv"``, DAQP
         settings with ``solver="daqp"``, CasADi ``nlpsol`` options for
         ``"nonlinear"``).
     codegen : bool
-        Nonlinear MPC only: generate C code of the NLP functions, compile it
-        with the system C compiler at first use and load it; cached in the
-        user cache directory (:mod:`.codegen`).
+        Nonlinear MPC only: compile C code of the NLP functions at first use,
+        cached in the user cache directory (:mod:`.codegen`).
     decoupled : bool
         LTV MPC only: a task's part of every stage's twist may only be what
-        that task alone asks, scaled by a factor in ``[0, 1]``: the yaw rate
-        always, the body velocity under heading priority (under position
-        priority it stays free; :mod:`.problem`, ``docs/method.md``
-        section 7). The command's confined parts are exactly scaled eqs.
-        (23), (24) at the measured pose: a task with zero error and a
-        reference at rest asks for nothing and is not moved.
+        that task alone asks (eqs. (23), (24)), scaled by a factor in ``[0,
+        1]``: the yaw rate always, the body velocity under heading priority
+        (``docs/method.md`` section 7). A task with zero error and a reference
+        at rest is not moved.
     """
 
     name = "mpc"
@@ -197,8 +184,7 @@ class MPCGuidance(GuidanceLaw):
         self.history = CommandHistory(robot.n_wheels)
         self._exact: GuidanceLaw | None = None
         self.last_plan: Plan | None = None
-        """The plan of the last successful solve."""
-        self.last_status = ""
+        """The plan of the last successful solve (of this run)."""
         if self.period_option is not None:
             self._build(self.period_option)
         self._reset_run()
@@ -235,11 +221,10 @@ class MPCGuidance(GuidanceLaw):
                                self.solver, options, codegen=self.codegen)
 
     def _reset_run(self) -> None:
-        self._plan: Plan | None = None
+        self.last_plan = None
         self._t_plan = 0.0
         self.history.reset(self.period)
         self._warned = False
-        self.last_plan = None
 
     def _prepare_run(self, period: float | None) -> None:
         """``period`` [s] builds the problem if the MPC was built without one.
@@ -309,14 +294,11 @@ class MPCGuidance(GuidanceLaw):
         self._backend_used = True
         plan = self.backend.solve(SolveRequest(x, p, lo, hi, guess, self.time_budget, preview))
         elapsed = time.perf_counter() - t0
-        self.last_status = plan.status
         if plan.ok and self.time_budget is not None and elapsed > self.time_budget:
             plan = Plan(False, f"time budget exceeded ({elapsed * 1e3:.2f} ms > "
                         f"{self.time_budget * 1e3:.2f} ms)", plan.twists, plan.poses)
-            self.last_status = plan.status
         if plan.ok:
-            self._plan, self._t_plan = plan, t
-            self.last_plan = plan
+            self.last_plan, self._t_plan = plan, t
             u0 = plan.twists[0]
             if pb.decoupled:
                 u0 = self._decouple(u0, x, t, reference, preview)
@@ -348,27 +330,27 @@ class MPCGuidance(GuidanceLaw):
 
     def _guess(self, t: float, feedforward: Array) -> Array:
         """The stored plan at the new grid times, completed by the feed-forward plan."""
-        if self._plan is None:
+        if self.last_plan is None:
             return feedforward
         if t == self._t_plan:
-            return self._plan.twists
+            return self.last_plan.twists
         assert self.problem is not None
         offsets = self.problem.offsets
         shift = getattr(self.backend, "shifted_plan", None)
         if shift is not None:  # compiled: the same indices
-            out: Array = shift(offsets, t - self._t_plan, self._plan.twists, feedforward)
+            out: Array = shift(offsets, t - self._t_plan, self.last_plan.twists, feedforward)
             return out
         j = np.searchsorted(offsets, t - self._t_plan + offsets[:-1] + 1e-9, side="right") - 1
         inside = j < self.horizon
         guess = feedforward.copy()
-        guess[inside] = self._plan.twists[j[inside]]
+        guess[inside] = self.last_plan.twists[j[inside]]
         return guess
 
     def _fallback(self, t: float, pose: tuple[float, float, float], reference: Reference,
                   status: str) -> Array:
         self.fallbacks += 1
-        j = self._plan_index(t) if self._plan is not None else self.horizon
-        use_plan = self._plan is not None and j < self.horizon
+        j = self._plan_index(t) if self.last_plan is not None else self.horizon
+        use_plan = self.last_plan is not None and j < self.horizon
         if not self._warned:
             self._warned = True
             what = "the previous plan" if use_plan else "the 'exact' controller"
@@ -377,8 +359,8 @@ class MPCGuidance(GuidanceLaw):
                           "controller.fallbacks; further ones in this run are not warned about",
                           SolverFallbackWarning, stacklevel=4)  # + the common command path
         if use_plan:
-            assert self._plan is not None and self.problem is not None
-            u = self._plan.twists[j]
+            assert self.last_plan is not None and self.problem is not None
+            u = self.last_plan.twists[j]
             if self.problem.decoupled:
                 u = self._decouple(u, pose, t, reference)
             return self.robot.J @ u
