@@ -1,20 +1,14 @@
 """Fixed sparsity of the LTV MPC's QP: the constraint matrix, the cost and the KKT system.
 
-The QP of every step has the same sparsity (:mod:`.solver`); only values
-change. :class:`QPPatterns` computes the patterns once per problem, with
-permutations that scatter the values of a step into them, so that a step
-never builds a sparse matrix from coordinates:
+:class:`QPPatterns` computes the patterns once per problem, with the
+permutations that scatter a step's values into them:
 
 - ``A = [E; C]``: the linearised dynamics ``x_{k+1} - A_k x_k - B_k u_k``
-  (identity, ``-A_k`` and ``-B_k`` blocks) over the limit rows ``C`` of
-  :class:`~qpguide.guidance.mpc.problem.MPCProblem`;
-- ``P``: the union of the task Hessians, the rate Hessian and the 4x4
-  blocks of the dynamics' curvature on ``(phi_k, u_k)`` (upper triangle);
-- the KKT matrix ``[[P, A'], [A, -diag(1 - active)]]`` of an active set
-  (:mod:`.active_set`), and its banded form: a stage-wise order of the
-  unknowns whose band does not grow with the horizon, the rows of the
-  inactive limits left out (:meth:`QPPatterns.band_system`, one index
-  computation per active set, kept).
+  over the limit rows ``C`` of :class:`~qpguide.guidance.mpc.problem.MPCProblem`;
+- ``P``: the union of the groups' Hessians and the 4x4 blocks of the
+  dynamics' curvature on ``(phi_k, u_k)`` (upper triangle);
+- the KKT matrix ``[[P, A'], [A, -diag(1 - active)]]`` of an active set and
+  its banded form (:meth:`QPPatterns.band_system`).
 """
 
 from __future__ import annotations
@@ -45,14 +39,12 @@ class BandSystem:
     ----------
     order : int array
         The KKT unknowns kept (``z`` and the active rows' multipliers), in band order.
-    entries : int array
-        The stored KKT entries (in the order of :meth:`QPPatterns.kkt_values`) between them.
-    index : int array
-        Where each of those entries goes in the band array ``(len(order), ld)``
-        (the transpose of LAPACK's Fortran-ordered ``AB``), flattened.
+    entries, index : int arrays
+        The stored KKT entries between them (in the order of :meth:`QPPatterns.kkt_values`),
+        and where each goes in the flattened band array ``(len(order), ld)`` (the
+        transpose of LAPACK's Fortran-ordered ``AB``).
     kl, ku, ld : int
-        Lower and upper bandwidth, and rows of ``AB`` (``2 kl + ku + 1``, room for the
-        pivoting's fill).
+        Lower and upper bandwidth, and rows of ``AB`` (``2 kl + ku + 1``).
     """
 
     order: NDArray[Any]
@@ -66,37 +58,26 @@ class BandSystem:
 class QPPatterns:
     """Sparsity patterns and scatter permutations of one MPC problem (module docstring).
 
-    Parameters
-    ----------
-    problem : MPCProblem
-
     Attributes
     ----------
     n_eq : int
         Equality rows (``3 H``, the dynamics).
-    A_pattern : (3H + m, 6H) csc_matrix
-        Pattern of ``A`` (values are placeholders).
+    A_pattern, P_pattern : csc_matrix
+        The patterns of ``A`` and of ``P`` (upper triangle); placeholder values.
     A_perm : (nnz,) int array
         ``A.data = vals[A_perm]`` for ``vals`` in the order of :meth:`A_values`.
-    A_rows, A_cols : int arrays
-        Row and column of every stored entry of ``A``.
-    P_pattern : csc_matrix
-        Pattern of ``P`` (upper triangle).
-    P_rows, P_cols : int arrays
-        Row and column of every stored entry of ``P``.
+    A_rows, A_cols, P_rows, P_cols : int arrays
+        Row and column of every stored entry.
     P_strict : int array
         Entries of ``P`` above the diagonal.
-    P_group_values : dict
-        Values of each group's Hessian on ``P``'s pattern.
-    gradient_maps : dict
-        ``q = G p`` of each group at ``z = 0``.
+    P_group_values, gradient_maps : dict
+        Each group's Hessian on ``P``'s pattern, and its ``G`` (``q = G p`` at ``z = 0``).
     curvature_slots, curvature_take : int arrays
         ``values[curvature_slots] = blocks.ravel()[curvature_take]`` puts the
         ``(H, 4, 4)`` curvature blocks into ``P``'s values.
     curvature_index : (H, 4) int array
-        The variables ``(phi_k, u_k)`` of each block (``phi_0``: data).
-    band_order : int array
-        The stage-wise order of the KKT unknowns (:meth:`band_system`).
+        The variables ``(phi_k, u_k)`` of each block (``phi_0`` is data: index 0
+        stands in, and its row and column are zero).
     """
 
     def __init__(self, problem: MPCProblem) -> None:
@@ -135,16 +116,17 @@ class QPPatterns:
                             shape=(3 * H + pb.n_constraints, pb.n_z)).tocsc()
         self.A_perm = ids.data.astype(np.int64) - 1
         self.A_pattern = ids
-        # ---- cost: P on the union pattern of the groups (upper triangle)
+        # ---- cost: P on the union pattern of the groups and the curvature (upper triangle)
         Hs = {g: pb.hessian({g: 1.0}) for g in GROUPS}
         mask = np.triu((np.abs(Hs["position"]) + np.abs(Hs["heading"]) + np.abs(Hs["rate"])) > 0)
         mask |= np.eye(pb.n_z, dtype=bool)
-        for k in range(H):
-            iu = pb.u_index(k)
-            idx = [iu, iu + 1, iu + 2] if k == 0 else [pb.x_index(k) + 2, iu, iu + 1, iu + 2]
+        # The variables of each curvature block: phi_k (-1: phi_0 is data), u_k.
+        blocks = [[-1 if k == 0 else pb.x_index(k) + 2] + [pb.u_index(k) + i for i in range(3)]
+                  for k in range(H)]
+        for idx in blocks:
             for a in idx:
                 for b in idx:
-                    if a <= b:
+                    if 0 <= a <= b:
                         mask[a, b] = True
         pat = sp.csc_matrix(mask.astype(float))
         pat.sort_indices()
@@ -155,46 +137,25 @@ class QPPatterns:
         self.P_strict = np.flatnonzero(pr != pc)
         self.P_group_values = {g: Hm[pr, pc] for g, Hm in Hs.items()}
         self.gradient_maps = {g: pb.gradient_map({g: 1.0}) for g in GROUPS}
-        self._build_curvature_scatter()
+        self._build_curvature_scatter(blocks)
         self._build_kkt()
 
-    def _build_curvature_scatter(self) -> None:
-        """Where the 4x4 curvature blocks on ``(phi_k, u_k)`` go in ``P``'s values.
-
-        ``values[curvature_slots] = blocks.reshape(H, 16)[:, curvature_take]``
-        (the blocks do not overlap, so every slot takes one entry);
-        ``curvature_index`` (H, 4) holds the variables of each block
-        (``phi_0`` is data: index 0 stands in, and its row and column are
-        zero).
-        """
-        pb = self.problem
-        H = pb.horizon
-        pr, pc = self.P_rows, self.P_cols
-        where = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(pr, pc, strict=True))}
-        index = np.zeros((H, 4), dtype=np.int64)
-        slots: list[list[int]] = []
-        take: list[int] = []
-        for k in range(H):
-            iu = pb.u_index(k)
-            idx = [-1, iu, iu + 1, iu + 2] if k == 0 else [pb.x_index(k) + 2, iu, iu + 1, iu + 2]
-            index[k] = [max(i, 0) for i in idx]
-            row: list[int] = []
-            for a in range(4):
-                for b in range(4):
-                    ia, ib = idx[a], idx[b]
-                    if ia < 0 or ib < 0 or ia > ib:
-                        continue
-                    row.append(where[(ia, ib)])
-                    if k == 0:
-                        take.append(4 * a + b)
-            slots.append(row)
-        # Block 0 lacks phi_0's row; the others take the same entries as block 1.
+    def _build_curvature_scatter(self, blocks: list[list[int]]) -> None:
+        """``curvature_slots``, ``curvature_take``, ``curvature_index`` of the blocks'
+        variables ``blocks`` (the blocks do not overlap: every slot takes one entry)."""
+        H = self.problem.horizon
+        where = {(int(a), int(b)): i
+                 for i, (a, b) in enumerate(zip(self.P_rows, self.P_cols, strict=True))}
+        # Block 0 lacks phi_0's row and column; the others take the same entries as block 1.
+        take0 = [4 * a + b for a in range(1, 4) for b in range(4) if a <= b]
         take1 = [4 * a + b for a in range(4) for b in range(4) if a <= b]
-        self.curvature_index = index
-        self.curvature_slots = np.array(slots[0] + [s for row in slots[1:] for s in row],
-                                        dtype=np.int64)
-        flat = np.array(take + [16 * k + t for k in range(1, H) for t in take1], dtype=np.int64)
-        self.curvature_take = flat
+        slots = [where[(blocks[k][t // 4], blocks[k][t % 4])]
+                 for k in range(H) for t in (take0 if k == 0 else take1)]
+        self.curvature_index = np.maximum(np.array(blocks, dtype=np.int64), 0)
+        self.curvature_slots = np.array(slots, dtype=np.int64)
+        self.curvature_take = np.array(take0 + [16 * k + t for k in range(1, H) for t in take1],
+                                       dtype=np.int64)
+
     def _build_kkt(self) -> None:
         """Fixed sparsity of ``[[P, A'], [A, -diag(1 - active)]]``, and its band form."""
         n = self.problem.n_z
@@ -218,18 +179,13 @@ class QPPatterns:
         self._build_band()
 
     def _build_band(self) -> None:
-        """A stage-wise order of the KKT unknowns that makes the KKT matrix banded.
+        """``band_order``: a stage-wise order of the KKT unknowns that makes the KKT matrix banded.
 
-        Every row and column of the KKT system belongs to a stage ``k``: ``u_k``,
-        the dynamics row ``x_{k+1} - A_k x_k - B_k u_k`` and ``x_{k+1}``, and
-        each limit row to the last stage whose twist it holds. Ordered stage by
-        stage, the matrix has a bandwidth of about two stages, whatever the
-        horizon, and a banded LU with partial pivoting (LAPACK ``gbsv``)
-        factorises it in ``O(H)``. Of the 24 orders of the four kinds of
-        unknowns within a stage, the one of the smallest band is kept.
-
-        Sets ``band_order``, the KKT unknown at each position
-        (:meth:`band_system` gives the band form of an active set).
+        Stage ``k`` holds ``u_k``, the dynamics row ``k`` and ``x_{k+1}``, and
+        each limit row belongs to the last stage whose twist it holds: the band
+        is about two stages wide whatever the horizon, so a banded LU (LAPACK
+        ``gbsv``) factorises it in ``O(H)``. Of the 24 orders of the four kinds
+        of unknowns within a stage, the one of the smallest band is kept.
         """
         import itertools
 
@@ -321,11 +277,6 @@ class QPPatterns:
         K.data = values
         out: Array = K @ x
         return out
-
-    def kkt_matrix(self, Pv: Array, Ax: Array, active: Array) -> sp.csc_matrix:
-        """The KKT matrix of an active set (``active``: float 0/1 per row of ``A``)."""
-        return sp.csc_matrix((self.kkt_values(Pv, Ax, active), self.K_indices, self.K_indptr),
-                             shape=self.K_shape)
 
     def A_values(self, A: Array, B: Array, decoupled: Array | None = None) -> Array:
         """Values of ``A`` in its pattern for the dynamics Jacobians ``A_k`` (H, 3, 3), ``B_k``.
