@@ -1,21 +1,14 @@
-"""Exact solutions of the LTV MPC's QP from an active set: one sparse LU of its KKT system.
+"""Exact solutions of the LTV MPC's QP from an active set: one LU of its KKT system.
 
 OSQP's termination test is relative to the largest terms of the KKT
-conditions; with task weights of 1000 : 1 that leaves errors in the
-low-priority directions which the closed loop integrates (0.15 m of position
-drift in 2 s on a feasible lemniscate, with OSQP reporting "solved"). Given
-a guess of the active set (OSQP's, or the previous step's), the KKT system
-of that set is solved exactly; the solution is accepted only if it solves
-that system (:data:`KKT_RESIDUAL_TOL`), is primal feasible and its
-multipliers have the right signs, i.e. if it is the optimum of the convex QP.
-Rejected sets are corrected by primal-dual active-set steps, a bounded number
-of times.
-
-The KKT system is solved by a banded LU with partial pivoting (LAPACK
-``gbsv``) in the stage-wise order of :class:`~.patterns.QPPatterns`, whose
-band does not grow with the horizon: ``O(H)`` work, no sparse matrix built
-per solve (:func:`kkt_solve`). A system the banded LU finds singular is given
-to SuperLU, as all of them were before; either way the residual is checked.
+conditions; with weights of 1000 : 1 that leaves errors in the low-priority
+directions which the closed loop integrates (0.15 m of drift in 2 s on a
+feasible lemniscate, OSQP reporting "solved"). Given a guess of the active set,
+its KKT system is solved exactly (a banded LU in the stage-wise order of
+:class:`~.patterns.QPPatterns`, ``O(H)``; SuperLU if that finds it singular);
+the solution is accepted only if it solves that system, is feasible and its
+multipliers have the right signs: the optimum of the convex QP. Rejected sets
+are corrected by primal-dual active-set steps, a bounded number of times.
 """
 
 from __future__ import annotations
@@ -52,13 +45,8 @@ DEPENDENCE_TOL = 1e-9
 the largest is dependent (:func:`independent_rows`)."""
 
 KKT_RESIDUAL_TOL = 1e-8
-"""A KKT solve counts only if ``max|K sol - rhs| <= KKT_RESIDUAL_TOL (1 + max|rhs|)``.
-
-SuperLU can report an illegal argument of a triangular solve ("On entry to
-DTRSV parameter number 6 had an illegal value") and still return a finite
-vector. The residuals measured on those solves are about ``1e-11``: the check
-rejects none of today's solves, and no solve that misses its system is accepted
-as the optimum."""
+"""A KKT solve counts only if ``max|K sol - rhs| <= KKT_RESIDUAL_TOL (1 + max|rhs|)`` (SuperLU
+can report an illegal argument of a triangular solve and still return a finite vector)."""
 
 
 _GBSV = lapack.get_lapack_funcs("gbsv", dtype=np.float64)
@@ -68,13 +56,10 @@ def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | N
               superlu: bool = True) -> Array | None:
     """The solution of the KKT system with the values ``values`` (:meth:`~.QPPatterns.kkt_values`).
 
-    Banded LU in the stage-wise order (module docstring) of the rows that
-    are active (``active``, a bool per row of ``A``; None: all rows): an
-    inactive row's equation is ``-lambda_i = 0`` and its multiplier is set to
-    zero, so it is left out of the factorisation. SuperLU on the whole system
-    if the banded LU finds it singular (``superlu``, else ``None``); ``None``
-    if both do (a singular active set). Not checked here: :func:`active_set_solution` checks the
-    residual of whatever this returns.
+    Banded LU of the rows ``active`` (a bool per row of ``A``; None: all
+    rows): an inactive row's multiplier is zero and left out. SuperLU on the
+    whole system if the banded LU finds it singular (``superlu``, else
+    ``None``); ``None`` if both do. The residual is not checked here.
     """
     nk = rhs.size
     band = patterns.band_system(active)
@@ -104,6 +89,14 @@ def _solves(patterns: QPPatterns, values: Array, sol: Array, rhs: Array) -> bool
     return residual <= KKT_RESIDUAL_TOL * (1.0 + float(np.abs(rhs).max()))
 
 
+def _kkt_system(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array, hi: Array,
+                eq: Index, upper: Index, lower: Index) -> tuple[Array, Array]:
+    """The KKT values and right-hand side of the active set ``eq | upper | lower``."""
+    actf = (eq | upper | lower).astype(float)
+    values = patterns.kkt_values(Pv, Ax, actf)
+    return values, np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
+
+
 def active_scale(y: Array) -> float:
     """Multipliers beyond this magnitude mark a row active (relative to the largest)."""
     return 1e-9 * (1.0 + float(np.abs(y).max()))
@@ -129,24 +122,20 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
         Tolerance of the multiplier signs; None scales it with the
         solution's own multipliers.
     corrections : int
-        How many times a rejected active set may be corrected and solved
-        again: violated inactive rows are added at the bound they cross,
-        active rows with a multiplier of the wrong sign are dropped (a
-        primal-dual active-set step). Only a solution passing the checks is
-        returned, so this changes how often, never what, is accepted.
+        How many times a rejected set may be corrected (violated inactive rows
+        added at the bound they cross, active rows with a multiplier of the
+        wrong sign dropped) and solved again: this changes how often, never
+        what, is accepted.
     equality : (m,) bool array, optional
         The equality rows; default ``lo == hi``.
     compiled : bool
-        Each pass by :func:`.compiled.kkt_iteration` (numba; the same
-        arithmetic and the same LAPACK routine, without numpy's per-call
-        overhead), a singular banded system by SuperLU as here.
+        Each pass by :func:`.compiled.kkt_iteration` (the same values).
 
     Returns
     -------
-    The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``) and
-    its multipliers have the right signs, else None (also for a singular or
-    non-finite system, or a solve whose KKT residual exceeds
-    :data:`KKT_RESIDUAL_TOL`).
+    The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``), its
+    multipliers have the right signs and it solves its KKT system to
+    :data:`KKT_RESIDUAL_TOL`, else None.
     """
     eq = lo == hi if equality is None else equality
     passes, reductions = corrections + 1, 0
@@ -186,9 +175,7 @@ def _numpy_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
     """One pass of :func:`active_set_solution` in numpy (as :func:`_compiled_pass` returns
     it); ``superlu``: a system the banded LU finds singular is given to SuperLU (else None)."""
     n = patterns.problem.n_z
-    actf = act.astype(float)
-    values = patterns.kkt_values(Pv, Ax, actf)
-    rhs = np.concatenate([-q, np.where(upper | eq, hi, lo) * actf])
+    values, rhs = _kkt_system(patterns, Pv, q, Ax, lo, hi, eq, upper, lower)
     sol = kkt_solve(patterns, values, rhs, act, superlu=superlu)
     if sol is None:
         return None
@@ -213,20 +200,15 @@ def independent_rows(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: A
                      ) -> tuple[Index, Index] | None:
     """The active set without active inequality rows that depend on the other active rows.
 
-    The dynamics rows hold the poses with an identity each (``x_{k+1}``), and
-    the limit rows only the twists, so the active rows are independent iff
-    the active limit rows are. A QR factorisation with column pivoting of
-    their transpose (the equality rows among them projected out first, so
-    that only inequality rows are dropped) finds the rows beyond its
-    numerical rank (:data:`DEPENDENCE_TOL`). A dependent row ``d = sum_i c_i
-    r_i`` is at its bound whenever the rows it combines are, and the
-    optimum's multipliers are not unique: adding ``t`` to ``lambda_d`` and
-    ``-t c_i`` to each ``lambda_i`` keeps stationarity. The set's KKT system
-    without ``d`` gives the member ``t = 0``; if its signs are wrong, the
-    nearest ``t`` with the right signs (for ``d`` and the rows it combines)
-    zeroes some ``lambda_i``, and row ``i`` is left out instead of ``d``.
-    Whether the result is the optimum is still decided by the checks of
-    :func:`active_set_solution`.
+    The dynamics rows hold the poses (an identity each), the limit rows only
+    the twists, so only the active limit rows can be dependent: a QR
+    factorisation with column pivoting of their transpose (the equality rows
+    projected out first) finds those beyond its numerical rank
+    (:data:`DEPENDENCE_TOL`). A dependent row ``d = sum_i c_i r_i`` leaves the
+    multipliers a family (``lambda_d + t``, ``lambda_i - t c_i``); the member
+    ``t = 0`` comes from the KKT system without ``d``, and if its signs are
+    wrong the nearest ``t`` with the right ones zeroes some ``lambda_i``,
+    whose row is left out instead (``docs/guide/ltv_mpc_speed.md``).
 
     Returns ``(upper, lower)`` without the dependent rows, or None if no
     active inequality row depends on the others.
@@ -262,9 +244,7 @@ def independent_rows(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: A
     low[drop] = False
     # The member t = 0 of the multipliers, from the reduced set's KKT system.
     act = eq | up | low
-    actf = act.astype(float)
-    values = patterns.kkt_values(Pv, Ax, actf)
-    rhs = np.concatenate([-q, np.where(up | eq, hi, lo) * actf])
+    values, rhs = _kkt_system(patterns, Pv, q, Ax, lo, hi, eq, up, low)
     sol = kkt_solve(patterns, values, rhs, act, superlu=False)
     if sol is None or not np.isfinite(sol).all():
         return up, low
@@ -303,8 +283,7 @@ def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Arr
     """One pass of :func:`active_set_solution` by :func:`.compiled.kkt_iteration`.
 
     ``(False, ...)``: no solution; ``(True, None, z, lam)``: the optimum;
-    ``(True, True, upper, lower)``: the corrected set; None: the banded LU
-    found the system singular.
+    ``(True, True, upper, lower)``: the corrected set; None: singular.
     """
     n = patterns.problem.n_z
     band = patterns.band_system(act)
