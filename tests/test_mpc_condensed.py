@@ -78,7 +78,7 @@ def test_condensed_optimum_is_the_sparse_optimum(robot_name: str, H: int, priori
     out = condensed_solve(be.patterns, qp.P.data, qp.q, qp.A.data, qp.l, qp.u, be._equality,
                           lin.A, lin.B)
     assert out is not None
-    z, y, _ = out
+    z, y = out
     P = (qp.P + qp.P.T).toarray()
     P[np.diag_indices_from(P)] /= 2.0
     A = qp.A.toarray()

@@ -1,23 +1,13 @@
-"""C code generation of the nonlinear MPC's NLP functions, compiled once and cached.
+"""C code of the nonlinear MPC's NLP functions, compiled once and cached (``codegen=True``).
 
-CasADi generates C code for the functions a solver evaluates (objective and
-constraints, their derivatives, the Hessian of the Lagrangian); the system C
-compiler turns it into a shared library, which ``nlpsol`` then loads instead
-of evaluating the expression graphs in its virtual machine. The library is
-cached under the user cache directory (``$XDG_CACHE_HOME/qpguide/mpc`` or
-``~/.cache/qpguide/mpc``, never the repository), keyed by a hash of the
-generated source and the compiler, so it is compiled on first use only. The
-SHA-256 of each library compiled is stored beside it, and a cached library is
-loaded only if it still has it (:func:`verified_library`); otherwise it is
-compiled again.
-
-Measured (``qpguide bench mpc``, H = 20, paper scenario): the function
-evaluations of an SQP step take 0.018 ms instead of 0.063 ms (3.5x faster),
-but they are a few per cent of the step, which OSQP's QP solves and the
-Python-side bookkeeping dominate: the median step is unchanged (2.2 ms with,
-2.1 ms without, within the noise). Compiling takes a few seconds (``-O1``),
-once per problem shape; later builds load the cached library in
-milliseconds.
+CasADi generates C code of the functions a solver evaluates; the system C
+compiler builds a shared library, which ``nlpsol`` loads instead of
+evaluating the expression graphs. The library is cached under
+``$XDG_CACHE_HOME/qpguide/mpc`` (or ``~/.cache/qpguide/mpc``), keyed by a hash
+of the source and the compiler, with its SHA-256 beside it: a cached library
+is loaded only if it still has it (:func:`verified_library`). Measured (H =
+20): the function evaluations take 0.018 ms instead of 0.063 ms, a few per
+cent of the step, whose median is unchanged; compiling takes a few seconds.
 """
 
 from __future__ import annotations
@@ -70,10 +60,8 @@ def record_library(library: Path) -> None:
 def verified_library(library: Path) -> bool:
     """Whether the cached ``library`` has the SHA-256 recorded when it was compiled.
 
-    A library replaced in the cache (by another user or program), or one
-    without a recorded hash, is not loaded: :func:`compiled_nlpsol`
-    compiles it again. Neither file may be a symbolic link, and the library
-    must belong to this user and be writable by no one else.
+    Neither file may be a symbolic link, and the library must belong to this
+    user and be writable by no one else; otherwise it is compiled again.
     """
     digest_file = _hash_file(library)
     if library.is_symlink() or digest_file.is_symlink() or not library.is_file():
@@ -89,18 +77,8 @@ def verified_library(library: Path) -> bool:
 
 
 def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any], opts: dict[str, Any]) -> Any:
-    """``nlpsol(name, plugin, nlp, opts)`` with its functions compiled to C and cached.
-
-    Parameters
-    ----------
-    name, plugin : str
-        As for :func:`casadi.nlpsol`.
-    nlp : dict
-        The symbolic NLP (``x``, ``p``, ``f``, ``g``).
-    opts : dict
-        Solver options (also used to generate the code, so that e.g. a
-        user-supplied ``hess_lag`` is part of it).
-    """
+    """``casadi.nlpsol(name, plugin, nlp, opts)`` with its functions compiled to C and cached
+    (``opts`` also generate the code, so that e.g. a ``hess_lag`` is part of it)."""
     reference = ca.nlpsol(name, plugin, nlp, opts)
     cc = _compiler()
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,20 +1,14 @@
 """Stage 2 of the lexicographic MPC, shared by both backends.
 
-Stage 1 gives the optimum ``J_high*`` of the high-priority cost. Stage 2 is::
-
-    min  J_low + J_rate    s.t.  J_high <= bound = (1 + tol) J_high* + atol
-
-The bound is a quadratic, not a linear, constraint. For the convex LTV problem
-(and locally for the nonlinear one) its solution minimises the scalarised
-cost ``J_low + J_rate + mu J_high`` for the constraint's multiplier ``mu``,
-and ``J_high`` of that minimiser decreases monotonically in ``mu``
-(Lagrangian duality; Slater's condition holds since ``bound > J_high*``).
-:func:`search_multiplier` finds the smallest ``mu`` whose minimiser meets the
-bound, to within a factor 1.05 or once at least half of the slack
-``bound - J_high*`` is used, with a safeguarded secant search in
-``(log mu, log(J_high - J_high*))`` (the excess falls like a power of
-``mu``), starting from the previous step's ``mu``. Every solution it returns
-satisfies the bound.
+Stage 1 gives ``J_high*``; stage 2 is ``min J_low + J_rate  s.t.  J_high <=
+bound = (1 + tol) J_high* + atol``. For the convex LTV problem (locally for the
+nonlinear one) its solution minimises ``J_low + J_rate + mu J_high`` for the
+constraint's multiplier ``mu``, and ``J_high`` of that minimiser decreases
+monotonically in ``mu`` (Lagrangian duality). :func:`search_multiplier` finds
+the smallest ``mu`` whose minimiser meets the bound (to a factor 1.05, or once
+half of the slack is used) by a safeguarded secant search in ``(log mu,
+log(J_high - J_high*))``, from the previous step's ``mu``; every solution it
+returns meets the bound.
 """
 
 from __future__ import annotations
@@ -42,11 +36,9 @@ class MultiplierSearch(Generic[T]):
     Attributes
     ----------
     result : T or None
-        The solution with the smallest feasible ``mu``; ``None`` if no
-        evaluated ``mu`` met the bound (the caller then keeps stage 1's).
+        The solution with the smallest feasible ``mu``; ``None`` if none met the bound.
     mu : float
-        That ``mu`` (or the largest tried, times 10, when none was feasible):
-        the next step starts from it.
+        That ``mu`` (else the last tried, times 10): the next step starts from it.
     evaluations : int
         Scalarised solves made.
     failed : bool

@@ -1,59 +1,27 @@
 """The nonlinear MPC: a CasADi multiple-shooting NLP, solved by SQP with OSQP or by IPOPT.
 
-Variables ``z`` (poses and twists, :mod:`.problem`), parameters ``p``; the
-constraints are the exact step as equalities (multiple shooting, CasADi
-counterpart :func:`~.discretisation.pose_step_casadi`) and the linear wheel
-limits ``lo <= C z <= hi``. The cost is the same sum of squared residuals as
-the LTV MPC. Solvers are built once per controller and warm-started by the
-previous primal and dual solution (shifted to the current time by the
-controller).
+The variables, parameters and cost are those of :mod:`.problem`; the
+constraints are the exact step as equalities
+(:func:`~.discretisation.pose_step_casadi`) and the linear limits ``lo <= C z
+<= hi``. Solvers are built once per controller and warm-started by the
+previous primal and dual solution.
 
-SQP with OSQP (``solver="sqpmethod"``), as measured in ``qpguide bench mpc``
-(first 150 steps of the paper run, H = 20, against IPOPT's solutions):
-
-1. CasADi's defaults do not work at all here: the exact Hessian of the
-   Lagrangian carries the dynamics' curvature times the multipliers and is
-   indefinite, and OSQP (a convex solver) rejects the QP ("KKT matrix is not
-   quasidefinite"); no step is usable. CasADi's ``convexify_strategy``
-   ``"eigen-clip"``/``"eigen-reflect"`` fail on the first iteration in CasADi
-   3.8.2 (``stats()`` raises "basic_string: construction from null"),
-   ``"regularize"`` does not converge within 100 iterations.
-2. With a Gauss-Newton Hessian ``2 sum_g w_g S_g' S_g`` (passed as
-   ``hess_lag``: constant, positive semi-definite, exact for the cost) the
-   SQP converges, but only linearly, at about 0.75 per iteration while the
-   wheels saturate. Two causes. (a) The neglected curvature is not small:
-   the rotation ``R(phi)`` couples the heading to the position, and under
-   position priority the position multipliers (weight 1000) times that
-   curvature dominate the heading's own Gauss-Newton curvature (weight 1),
-   so the low-priority directions converge slowly; near the reference the
-   residuals and multipliers vanish and the SQP converges in 1-2
-   iterations. (b) CasADi runs OSQP at ``eps = 1e-3`` without polishing and
-   checks termination every 25 iterations, so every QP takes >= 25 ADMM
-   iterations and its inexact steps cap the attainable accuracy (and 20 % of
-   the iterates violate the wheel limits by more than 1e-6).
-3. Fix used here: the Gauss-Newton Hessian, OSQP at ``eps = 1e-6`` with
-   polishing and termination checked every 5 iterations, and a real-time
-   iteration: at most 5 SQP iterations per guidance step, the last iterate's
-   twists kept when they meet the wheel limits (its plan is made
-   dynamically exact by rolling them out), and the next step warm-started
-   from it. The iterates track the optimum over the steps: the median cost
-   gap to IPOPT is about 1e-6 (worst 8e-2, on the very first, cold step).
-   Pass ``solver_options={"hessian_approximation": "exact"}`` for CasADi's
-   behaviour and ``{"max_iter": 50}`` for converged solves.
-
-Warm start. CasADi's OSQP interface passes the QP's ``x0`` and
-``lam_a0``/``lam_x0`` to OSQP, and it takes effect (measured on an LTV QP
-re-solved from its solution: 113 iterations cold, 30 with the primal warm
-start, 112 with the dual one alone, 1 with both).
+SQP with OSQP (``solver="sqpmethod"``). CasADi's exact Hessian of the
+Lagrangian is indefinite here (the dynamics' curvature times the
+multipliers), and OSQP rejects its QPs; CasADi's convexifications fail or do
+not converge. So the default is a Gauss-Newton Hessian ``2 sum_g w_g S_g'
+S_g`` (``hess_lag``: exact for the cost), OSQP at ``eps = 1e-6`` with
+polishing, and a real-time iteration: at most 5 SQP iterations per guidance
+step, the last iterate's twists kept when they meet the wheel limits (to
+:data:`PRIMAL_TOL`; its plan rolled out to be dynamically exact), the next
+step warm-started from it (median cost gap to IPOPT about 1e-6, ``qpguide
+bench mpc``). ``solver_options={"hessian_approximation": "exact"}`` gives
+CasADi's behaviour, ``{"max_iter": 50}`` converged solves.
 
 Lexicographic mode: stage 1 minimises ``J_high + 1e-6 (J_low + J_rate)``;
-stage 2 minimises ``J_low + J_rate`` subject to ``J_high <= (1 + tol)
-J_high* + atol`` through the scalarised NLPs ``J_low + J_rate + mu J_high``
-(``mu`` a parameter of one NLP built once) of :mod:`.lexicographic`. Writing
-the bound as a constraint row instead was measured to fail with
-``sqpmethod``: its curvature enters the QPs only through the multiplier, so
-from a cold multiplier the first QP treats the bound as a half-space and
-steps far away, and the SQP does not recover within the iteration limit.
+stage 2 the scalarised NLPs ``J_low + J_rate + mu J_high`` (``mu`` a
+parameter of one NLP built once) of :mod:`.lexicographic` (the bound as a
+constraint row makes ``sqpmethod`` step far away from a cold multiplier).
 """
 
 from __future__ import annotations
@@ -125,7 +93,7 @@ HESSIANS = ("convexified", "gauss-newton", "exact", "limited-memory")
 
 
 class NonlinearSolver:
-    """CasADi backend of the MPC (see the module docstring).
+    """CasADi backend of the MPC (module docstring).
 
     Parameters
     ----------
@@ -163,6 +131,7 @@ class NonlinearSolver:
         X = ca.reshape(z[:3 * H], 3, H)
         U = ca.reshape(z[3 * H:], 3, H)
         starts = ca.horzcat(p[0:3], X[:, :H - 1]) if H > 1 else p[0:3]
+        self._starts_twists = (starts, U)
         Fmap = F.map(H)
         g_dyn = ca.vec(X - Fmap(starts, U, self._h_row))
         g_lin = ca.mtimes(_dm(pb.C), z)
@@ -236,12 +205,8 @@ class NonlinearSolver:
 
     def _gauss_newton(self, z: Any, p: Any, g: Any, weights: dict[str, Any],
                       convexified: bool) -> Any:
-        """``hess_lag``: ``lam_f 2 sum_g w_g S_g'S_g``, exact for the cost.
-
-        ``convexified`` adds, for each step, the exact curvature of the dynamics
-        ``-lam_k' d2F(x_k, u_k)`` on ``(phi_k, u_k)``, shifted by its Gershgorin
-        bound so that the block is positive semi-definite.
-        """
+        """``hess_lag``: ``lam_f 2 sum_g w_g S_g'S_g``; ``convexified`` adds each step's
+        ``-lam_k' d2F(x_k, u_k)`` on ``(phi_k, u_k)``, shifted by its Gershgorin bound."""
         pb = self.problem
         H = pb.horizon
         lam_f = ca.SX.sym("lam_f")
@@ -261,9 +226,7 @@ class NonlinearSolver:
             off = ca.sum2(ca.fabs(B)) - ca.fabs(ca.diag(B))
             shift = ca.mmax(ca.fmax(off - ca.diag(B), 0))
             Bc = ca.Function("Bc", [xs, us, ls, hs], [B + shift * ca.SX.eye(4)])
-            X = ca.reshape(z[:3 * H], 3, H)
-            U = ca.reshape(z[3 * H:], 3, H)
-            starts = ca.horzcat(p[0:3], X[:, :H - 1]) if H > 1 else p[0:3]
+            starts, U = self._starts_twists
             lam_dyn = ca.reshape(lam_g[:3 * H], 3, H)
             blocks = Bc.map(H)(starts, U, lam_dyn, self._h_row)
             Hd = ca.SX(pb.n_z, pb.n_z)

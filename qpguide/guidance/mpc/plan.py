@@ -30,14 +30,12 @@ class SolveRequest:
     lo, hi : arrays
         Bounds of the linear constraints ``C z``.
     guess : (H, 3) array
-        Twists to linearise about (LTV) or to start from (nonlinear)
-        [m/s, m/s, rad/s]: the previous plan shifted to the current time,
-        else the reference's feed-forward plan.
+        Twists to linearise about (LTV) or start from (nonlinear) [m/s, m/s,
+        rad/s]: the previous plan shifted to now, else the feed-forward plan.
     time_limit : float or None
         Wall time allowed for the whole solve [s].
     preview : Preview or None
-        The reference on the grid; needed by the decoupled rows, whose values
-        and bounds the LTV backend computes along its nominal trajectory.
+        The reference on the grid (the decoupled rows need it).
     """
 
     pose: tuple[float, float, float]
@@ -59,16 +57,12 @@ class Plan:
         The solver reported success (and met its time limit).
     status : str
         The solver's own status (of the failing stage when not ``ok``).
-    twists : (H, 3) array
-        ``u_0..u_{H-1}`` [m/s, m/s, rad/s].
-    poses : (H, 3) array
-        Predicted ``x_1..x_H`` [m, m, rad].
+    twists, poses : (H, 3) arrays
+        ``u_0..u_{H-1}`` [m/s, m/s, rad/s] and the predicted ``x_1..x_H`` [m, m, rad].
     costs : mapping of str to float
-        ``J_position``, ``J_heading``, ``J_rate`` of the solution (the LTV
-        MPC computes them when first read).
+        ``J_position``, ``J_heading``, ``J_rate`` of the solution.
     iterations : int
-        Solver iterations over all stages (QP iterations for OSQP, SQP or
-        interior-point iterations for the nonlinear MPC).
+        Solver iterations over all stages (QP, SQP or interior-point).
     solves : int
         Number of solver calls (1, or more in the lexicographic mode).
     high_bound : float

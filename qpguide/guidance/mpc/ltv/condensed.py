@@ -1,24 +1,16 @@
 """The LTV MPC's QP condensed onto the twists and solved densely by DAQP (``solver="daqp"``).
 
-The linearised dynamics ``x_{k+1} = A_k x_k + B_k u_k + d_k`` (:mod:`.solver`)
-give the poses as an affine function of the twists, ``x = Gamma u + chi``
-(``Gamma`` block lower triangular, ``Gamma_{k+1, j} = A_k Gamma_{k, j}`` and
-``Gamma_{k+1, k} = B_k``), so ``z = T u + t`` with ``T = [Gamma; I]``,
-``t = [chi; 0]``. The QP of the step becomes the dense QP in the ``3 H``
-twists::
+The linearised dynamics give the poses as ``x = Gamma u + chi`` (``Gamma``
+block lower triangular: ``Gamma_{k+1, j} = A_k Gamma_{k, j}``, ``Gamma_{k+1,
+k} = B_k``), so ``z = T u + t`` with ``T = [Gamma; I]``, ``t = [chi; 0]``, and
+the step's QP becomes the dense QP in the ``3 H`` twists::
 
     min 1/2 u' (T' P T) u + (T' (P t + q))' u   s.t.  lo <= C_u u <= hi
 
-(the limit rows ``C`` hold twists only), which DAQP's dual active-set method
-solves exactly (to its tolerances). Its size does not depend on the number
-of limit rows, but forming ``T' P T`` costs ``O(H^3)``: it is the faster
-formulation at short horizons only (``qpguide bench mpc``).
-
-The multipliers are those of the sparse QP, so that the curvature term and
-the active sets of the next step are the same as with the sparse solver: the
+solved by DAQP's dual active-set method (forming ``T' P T`` costs ``O(H^3)``:
+faster at short horizons only). The multipliers are the sparse QP's: the
 limits' are DAQP's, the dynamics' ``nu`` follow from the poses' part of the
-stationarity ``(P z + q)_x + E_x' nu = 0`` by a backward recursion
-(``nu_{H-1} = -g_{x_H}``, ``nu_{k-1} = -g_{x_k} + A_k' nu_k``).
+stationarity by a backward recursion (:func:`dynamics_multipliers`).
 """
 
 from __future__ import annotations
@@ -46,27 +38,11 @@ DAQP_SETTINGS: dict[str, Any] = {}
 def condensed_qp(A: Array, B: Array, deq: Array, Pv: Array, P_rows: NDArray[np.integer[Any]],
                  P_cols: NDArray[np.integer[Any]], q: Array
                  ) -> tuple[Array, Array, Array, Array]:
-    """The condensed QP: ``T' P T``, ``T' (P t + q)``, ``Gamma`` and ``chi``.
+    """The condensed QP: ``T' P T`` (symmetrised), ``T' (P t + q)``, ``Gamma`` and ``chi``.
 
-    Parameters
-    ----------
-    A, B : (H, 3, 3) arrays
-        The dynamics' Jacobians (``A_0`` multiplies the fixed ``x_0``, whose
-        term is in ``d_0``: unused).
-    deq : (3 H,) array
-        ``d_0..d_{H-1}``.
-    Pv, P_rows, P_cols : arrays
-        ``P``'s upper triangle: values, rows and columns.
-    q : (6 H,) array
-
-    Returns
-    -------
-    Hc : (3H, 3H) array
-        ``T' P T`` (symmetrised).
-    f : (3H,) array
-    Gamma : (3H, 3H) array
-    chi : (3H,) array
-        ``x_1..x_H = Gamma u + chi``.
+    ``A, B`` (H, 3, 3): the dynamics' Jacobians (``A_0`` unused: its term is in
+    ``d_0``); ``deq``: ``d_0..d_{H-1}``; ``Pv, P_rows, P_cols``: ``P``'s upper
+    triangle; ``q``: the linear cost.
     """
     H = B.shape[0]
     nx = 3 * H
@@ -154,29 +130,17 @@ def dynamics_multipliers(A: Array, g_x: Array) -> Array:
 def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array,
                     hi: Array, equality: NDArray[np.bool_], A: Array, B: Array,
                     settings: dict[str, Any] | None = None
-                    ) -> tuple[Array, Array, int] | None:
+                    ) -> tuple[Array, Array] | None:
     """The sparse QP of :mod:`.solver` solved in its condensed form by DAQP.
 
-    Parameters
-    ----------
-    patterns : QPPatterns
-    Pv, q : arrays
-        ``P``'s values on its pattern (upper triangle) and the linear cost.
-    Ax, lo, hi : arrays
-        ``A = [E; C]``'s values on its pattern and its bounds (the first
-        ``3 H`` rows: the dynamics, ``lo = hi = d``).
-    equality : (m,) bool array
-        The rows held with equality (the dynamics, pinned decoupled rows).
-    A, B : (H, 3, 3) arrays
-        The dynamics' Jacobians.
-    settings : dict, optional
-        DAQP settings (:func:`daqp_settings`; default :data:`DAQP_SETTINGS`).
+    ``Pv, q, Ax, lo, hi``: the sparse QP's values on its patterns and bounds
+    (the first ``3 H`` rows the dynamics, ``lo = hi = d``); ``equality``: the
+    rows held with equality; ``A, B``: the dynamics' Jacobians; ``settings``:
+    DAQP settings (:func:`daqp_settings`; default :data:`DAQP_SETTINGS`).
 
-    Returns
-    -------
-    ``(z, y, iterations)``: the solution and the multipliers of every row of
-    ``A`` (OSQP's convention: ``P z + q + A' y = 0``, ``y > 0`` at an upper
-    bound); ``None`` if DAQP reports no optimum.
+    Returns ``(z, y)``, the solution and the multipliers of every row of ``A``
+    (OSQP's convention: ``P z + q + A' y = 0``, ``y > 0`` at an upper bound),
+    or ``None`` if DAQP reports no optimum.
     """
     import daqp
 
@@ -200,4 +164,4 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     y[n_eq:] = info["lam"]
     g = patterns.sym_times(Pv, z)[:3 * H] + q[:3 * H]
     y[:n_eq] = dynamics_multipliers(A, g)
-    return z, y, int(info["iterations"])
+    return z, y

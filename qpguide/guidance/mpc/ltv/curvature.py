@@ -1,14 +1,11 @@
 """The dynamics' curvature in the LTV MPC's cost: one convexified SQP step.
 
-With weights 1000 : 1 the optimiser of the plain linearisation exploits the
-linear model's ``dx+/dw``, whose sign flips with ``w`` (``sin(w h)/w`` is
-even in ``w``): the curvature the linearisation drops decides the
-low-priority input, and the yaw rate chatters by 1.2 rad/s between steps on
-the paper start. The cost therefore includes ``1/2 (z - zbar)' C (z - zbar)``
-with ``C`` the Hessian of ``-lambda' F`` on ``(phi_k, u_k)``, ``lambda`` the
-dynamics multipliers of the previous solve, eigen-clipped per block to be
-positive semi-definite (measured: the flips drop to 0.2 rad/s, as with the
-nonlinear MPC's 0.15 rad/s).
+With weights 1000 : 1 the plain linearisation's optimiser exploits the
+linear model's ``dx+/dw``, whose sign flips with ``w``: the yaw rate chatters
+by 1.2 rad/s between steps on the paper start. The cost therefore includes
+``1/2 (z - zbar)' C (z - zbar)``, ``C`` the Hessian of ``-lambda' F`` on
+``(phi_k, u_k)`` for the previous solve's dynamics multipliers, eigen-clipped
+per block to be positive semi-definite (the flips drop to 0.2 rad/s).
 """
 
 from __future__ import annotations
@@ -25,24 +22,11 @@ Array = NDArray[np.float64]
 
 def curvature_values(patterns: QPPatterns, lin: Linearisation, lam: Array, z_nominal: Array
                      ) -> tuple[Array, Array]:
-    """Values on ``P``'s pattern of the eigen-clipped dynamics curvature ``C``, and ``C zbar``.
+    """The eigen-clipped curvature ``C`` on ``P``'s pattern (upper triangle), and ``C zbar``.
 
-    Parameters
-    ----------
-    patterns : QPPatterns
-    lin : Linearisation
-        The nominal trajectory (:func:`~qpguide.guidance.mpc.discretisation.linearise`).
-    lam : (H, 3) array
-        Multipliers of the dynamics rows ``x_{k+1} - F(x_k, u_k)`` of the previous solve.
-    z_nominal : (6 H,) array
-        The nominal ``zbar`` (the curvature term is ``1/2 (z - zbar)' C (z - zbar)``).
-
-    Returns
-    -------
-    values : (nnz(P),) array
-        ``C`` on ``P``'s pattern (upper triangle).
-    c_zbar : (6 H,) array
-        ``C zbar``.
+    ``lin``: the nominal trajectory; ``lam`` (H, 3): the multipliers of the
+    dynamics rows ``x_{k+1} - F(x_k, u_k)`` of the previous solve;
+    ``z_nominal``: ``zbar``.
     """
     # The Lagrangian term of the rows x_{k+1} - F(x_k, u_k) is -lam' F.
     blocks = symmetric_blocks(-lin.curvature_entries(lam))

@@ -149,8 +149,6 @@ class LTVSolver:
         """Number of QP solves answered by a guessed active set, without OSQP."""
         self.dense_solves = 0
         """Number of QP solves answered by DAQP's dense solve (:meth:`_dense_solve`)."""
-        self.daqp_iterations = 0
-        """DAQP iterations of the condensed solves, summed (``qp="daqp"``)."""
         self.mode = mode
         self.tol = lexicographic_tol
         self.daqp_settings = daqp_settings(settings) if self.condensed else {}
@@ -425,11 +423,7 @@ class LTVSolver:
         lin = self._linearisation()
         out = condensed_solve(self.patterns, Pv, q, self._Ax, lo, hi, self._equality,
                               lin.A, lin.B, self.daqp_settings)
-        if out is None:
-            return None
-        z, y, iterations = out
-        self.daqp_iterations += iterations
-        return ActiveSetResult(z, y)
+        return None if out is None else ActiveSetResult(*out)
 
     def _exact(self, Pv: Array, q: Array, upper: Index, lower: Index,
                scale: float | None = None) -> tuple[Array, Array] | None:

@@ -23,24 +23,15 @@ class QPWorkspace:
     The weighted MPC has one; the lexicographic MPC two (stage 1 with a fixed
     ``P``, stage 2 whose ``P`` changes with the multiplier).
 
-    Parameters
-    ----------
-    patterns : QPPatterns
-    settings : dict
-        OSQP settings.
-    P_values : array
-        Initial values of ``P`` on its pattern.
-
     Attributes
     ----------
-    osqp : osqp.OSQP
     multipliers : (H, 3) array or None
         Dynamics multipliers of the last solution (the curvature term's ``lambda``).
     active : (upper, lower) bool arrays or None
-        Active set of the last solution (the active-set shortcut's guess).
+        Active set of the last solution (the shortcut's guess).
     pending : (Ax, lo, hi) or None
-        Constraint data queued for the next OSQP solve: a step answered by
-        the shortcut does not touch OSQP, so its data waits here.
+        Constraint data queued for the next OSQP solve (a step the shortcut
+        answers does not touch OSQP).
     warm : (x, y or None) or None
         The warm start queued for the next OSQP solve (:meth:`warm_start`).
     """
@@ -60,12 +51,8 @@ class QPWorkspace:
         self.warm: tuple[Array, Array | None] | None = None
 
     def warm_start(self, x: Array, y: Array | None = None) -> None:
-        """Queue OSQP's warm start: ``x``, and ``y`` if given (else the duals stay).
-
-        Applied just before the next solve's data update, where OSQP's own
-        ``warm_start`` calls made since the last solve would have left it: the
-        last ``x``, the last ``y`` given (else OSQP's own iterate).
-        """
+        """Queue OSQP's warm start for the next solve: ``x``, and ``y`` if given (else the last
+        ``y`` given, or OSQP's own duals)."""
         y_prev = None if self.warm is None else self.warm[1]
         self.warm = (x, y if y is not None else y_prev)
 
@@ -74,12 +61,8 @@ class QPWorkspace:
         self.pending = (Ax, lo, hi)
 
     def solve(self, q: Array, Pv: Array | None, time_left: Callable[[], float | None]) -> Any:
-        """One OSQP solve on the queued data; ``None`` if no time is left.
-
-        ``Pv``: new values of ``P`` (``None`` keeps the current ones);
-        ``time_left()``: the remaining time budget [s] (``None``: no budget),
-        asked after the data update.
-        """
+        """One OSQP solve on the queued data and ``Pv`` (new values of ``P``, or None); ``None``
+        if ``time_left()`` [s, None: no budget], asked after the data update, is not positive."""
         if self.warm is not None:
             x, y = self.warm
             self.warm = None
