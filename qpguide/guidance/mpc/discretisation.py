@@ -6,12 +6,9 @@ by (see :func:`qpguide.robot.kinematics.integrate_pose`, the plant's own step)::
     x+ = x + R(phi) [[a, -b], [b, a]] [vx, vy],   phi+ = phi + w h,
     a = sin(w h) / w,   b = (1 - cos(w h)) / w
 
-This module adds what an MPC needs on top of that one numeric step: its
-Jacobians ``A = dx+/dx``, ``B = dx+/du`` (for the linear time-varying MPC), its
-exact inverse (the twist that moves one pose to another in one step, for the
-reference's feed-forward plan) and its CasADi counterpart (for the nonlinear
-MPC). The CasADi step uses the same small-angle series as the numeric one, so
-the two agree to rounding.
+This module adds what an MPC needs: the step's Jacobians and curvature (LTV
+MPC), its exact inverse (the feed-forward plan) and its CasADi counterpart
+(nonlinear MPC, the same small-angle series: equal to rounding).
 """
 
 from __future__ import annotations
@@ -46,10 +43,7 @@ def pose_step(pose: Sequence[float], twist: Sequence[float], h: float
 
 
 def rollout(pose: Sequence[float], twists: Array, h: Array) -> Array:
-    """Poses ``x_1..x_H`` (H, 3) reached from ``pose`` under ``twists`` (H, 3).
-
-    ``h`` (H,) are the step lengths [s].
-    """
+    """Poses ``x_1..x_H`` (H, 3) reached from ``pose`` under ``twists`` (H, 3) over ``h`` [s]."""
     out = np.empty((twists.shape[0], 3))
     x, y, phi = float(pose[0]), float(pose[1]), float(pose[2])
     for k, ((vx, vy, w), hk) in enumerate(zip(twists.tolist(), h.tolist(), strict=True)):
@@ -245,22 +239,11 @@ class Linearisation:
 
 def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = True
               ) -> Linearisation:
-    """The nominal trajectory of ``twists`` from ``pose`` and its Jacobians, vectorised.
+    """The nominal trajectory of ``twists`` (K, 3) over ``h`` (K,) [s] from ``pose`` and its
+    Jacobians, vectorised (``curvature``: keep what :meth:`Linearisation.curvature_entries`
+    needs).
 
-    One evaluation of ``a, b`` and their derivatives serves the rollout, the
-    Jacobians and the curvature. The poses equal :func:`rollout`'s to
-    rounding (the headings exactly: the same sums in the same order).
-
-    Parameters
-    ----------
-    pose : (3,) sequence of float
-        Start pose [m, m, rad].
-    twists : (K, 3) array
-        Body twists [m/s, m/s, rad/s].
-    h : (K,) array
-        Step lengths [s].
-    curvature : bool
-        Keep what :meth:`Linearisation.curvature_entries` needs.
+    The poses equal :func:`rollout`'s to rounding (the headings exactly).
     """
     K = twists.shape[0]
     # The trajectory: each column the running sum of its increments from the start pose.
@@ -278,23 +261,12 @@ def linearise(pose: Sequence[float], twists: Array, h: Array, curvature: bool = 
 
 
 def twist_between(poses: Array, h: Array | float) -> Array:
-    """The twists that move ``poses[k]`` to ``poses[k + 1]`` in one step ``h`` exactly.
+    """The twists (K, 3) [m/s, m/s, rad/s] that move ``poses[k]`` to ``poses[k + 1]`` in one
+    step ``h`` [s] exactly.
 
-    The exact inverse of :func:`pose_step`: ``w = dphi / h`` and the body
-    displacement ``R(phi)' dr`` solved through ``[[a, -b], [b, a]]``
-    (invertible for ``|w h| < 2 pi``).
-
-    Parameters
-    ----------
-    poses : (K+1, 3) array
-        Poses, ``phi`` not wrapped [m, m, rad].
-    h : float or (K,) array
-        Step lengths [s].
-
-    Returns
-    -------
-    (K, 3) array
-        Body twists [m/s, m/s, rad/s].
+    The exact inverse of :func:`pose_step`: ``w = dphi / h`` and ``R(phi)' dr``
+    solved through ``[[a, -b], [b, a]]`` (invertible for ``|w h| < 2 pi``);
+    ``poses`` (K+1, 3) [m, m, rad], ``phi`` not wrapped.
     """
     d = poses[1:] - poses[:-1]
     phi = poses[:-1, 2]
@@ -312,25 +284,11 @@ def twist_between(poses: Array, h: Array | float) -> Array:
 
 
 def pose_step_casadi(pose: Any, twist: Any, h: Any) -> Any:
-    """CasADi expression of the exact step, equal to :func:`pose_step` to rounding.
+    """The next pose (CasADi (3, 1)) after ``h`` [s] from ``pose`` under ``twist`` (SX or MX
+    (3, 1)), equal to :func:`pose_step` to rounding.
 
-    Parameters
-    ----------
-    pose, twist : casadi.SX or casadi.MX (3, 1)
-        Pose [m, m, rad] and body twist [m/s, m/s, rad/s].
-    h : float or casadi scalar
-        Step [s].
-
-    Returns
-    -------
-    casadi expression (3, 1)
-        The next pose.
-
-    Notes
-    -----
-    Both branches of the small-angle switch are evaluated by CasADi, so the
-    exact branch divides by a ``w`` moved away from zero; the switch then
-    selects the series, whose derivatives are exact at ``w = 0``.
+    CasADi evaluates both branches of the small-angle switch, so the exact one
+    divides by a ``w`` moved away from zero.
     """
     w = twist[2]
     th = w * h

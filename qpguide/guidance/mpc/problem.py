@@ -92,18 +92,14 @@ class Preview:
 
     Attributes
     ----------
-    r : (H+1, 2) array
-        ``r_d(t_k)`` [m].
-    phi : (H+1,) array
-        ``phi_d(t_k)`` unwrapped to lie within ``pi`` of the robot's heading
-        at ``k = 0`` and continuous along the horizon [rad].
+    r, rdot : (H+1, 2) arrays
+        ``r_d(t_k)`` [m], ``rdot_d(t_k)`` [m/s].
+    phi, phidot : (H+1,) arrays
+        ``phi_d(t_k)``, unwrapped within ``pi`` of the robot's heading at ``k =
+        0`` and continuous along the horizon [rad]; ``phidot_d(t_k)`` [rad/s].
     twist : (H, 3) array
-        The feed-forward plan: body twists that move the reference pose from
-        ``t_k`` to ``t_{k+1}`` exactly in one interval [m/s, m/s, rad/s].
-    rdot : (H+1, 2) array
-        ``rdot_d(t_k)`` [m/s] (the decoupled rows).
-    phidot : (H+1,) array
-        ``phidot_d(t_k)`` [rad/s] (the decoupled rows).
+        The feed-forward plan: the body twists that move the reference pose
+        from ``t_k`` to ``t_{k+1}`` in one interval [m/s, m/s, rad/s].
     """
 
     r: Array
@@ -120,13 +116,12 @@ class DecoupledRows:
     Attributes
     ----------
     coefficients : (m, 3) array
-        Row ``i`` of stage ``k`` is ``coefficients[i] . u_k``
-        (``m = rows_per_stage H``).
+        Row ``i`` of stage ``k`` is ``coefficients[i] . u_k``.
     lo, hi : (m,) arrays
-        Its bounds.
+        Their bounds.
     own : (H, 3) array
-        The low-priority task's own part of the twist of each stage
-        (``(0, 0, wbar_k)`` or ``(vbar_k, 0)``) at the nominal poses.
+        Each stage's ``(vbar_k, wbar_k)`` at the nominal poses (``vbar_k = 0`` under
+        position priority): the tasks' own asks.
     """
 
     coefficients: Array
@@ -137,32 +132,24 @@ class DecoupledRows:
 
 @dataclass(frozen=True, eq=False)
 class MPCProblem:
-    """Horizon, cost and limits of the MPC, built once per controller.
+    """Horizon, cost and limits of the MPC, built once per controller (module docstring).
 
     Parameters
     ----------
     robot : Robot
-    horizon : int
-        ``H``, number of prediction steps.
-    step : float
-        ``h``, prediction step [s] (of the intervals after the first).
-    period : float
-        ``h_0``, the first interval: the guidance period [s].
+    horizon, step, period : int, float, float
+        ``H`` prediction steps of ``h`` [s] after the first, ``h_0`` (the guidance period) [s].
     position_task, heading_task : PositionTask, HeadingTask
         The tasks of :mod:`qpguide.tasks` (gains ``Kr``, ``Kphi``).
     priority : {"position", "heading"}
         The high-priority task.
-    priority_weight : float
-        Weight of the high-priority task cost in the weighted mode (the
-        low-priority task has weight 1).
-    rate_weight : float
-        Weight of the input-rate regularisation.
-    accel_limit : WheelAccelerationLimit or None
-        Wheel acceleration limits.
-    traction : TractionModel or None
-        Ground-force constraints of every step.
+    priority_weight, rate_weight : float
+        Weighted mode: the high-priority cost's weight (the low one's is 1); the
+        input-rate regularisation's weight.
+    accel_limit, traction : WheelAccelerationLimit, TractionModel or None
+        The rate limits of every step.
     decoupled : bool
-        Add the decoupled rows (module docstring) after the other limits.
+        Add the decoupled rows after the other limits.
     """
 
     robot: Robot
@@ -188,8 +175,7 @@ class MPCProblem:
     _traction_twist: tuple[Array, Array] | None = field(init=False, repr=False)
     """``TractionModel.twist_rows(J)``: the unit traction rows and their norms."""
     _bounds_fixed: tuple[Array, Array] = field(init=False, repr=False)
-    """The bounds of :meth:`bounds` but for the rows of ``u_0``'s change (which :meth:`bounds`
-    writes every step)."""
+    """The bounds of :meth:`bounds` but for the rows of ``u_0``'s change."""
 
     def __post_init__(self) -> None:
         validate.choice("priority", self.priority, PRIORITIES)
@@ -248,17 +234,17 @@ class MPCProblem:
                 plan: PreviewPlan | None = None) -> Preview:
         """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
 
-        A :class:`~qpguide.references.PathHeadingReference` of the library's
-        own path and heading types (or a wrapper of one that names it as its
-        ``wrapped`` attribute) is evaluated vectorised from their attributes
-        (the same formulas); the reference is still called at ``t``, and if it
-        does not give what the formulas give there, or for any other
-        reference, it is called once per grid time.
+        The library's own path and heading types (:func:`_sample_vectorised`)
+        are evaluated vectorised, the reference still called at ``t`` and
+        sampled time by time if it does not give the same there; any other
+        reference is called once per grid time. ``plan``: the compiled
+        unwrapping and feed-forward plan of vectorised samples
+        (:func:`~.ltv.compiled.preview_plan`, the same values), or None.
 
-        ``plan``: a compiled form of the unwrapping of ``phi_d`` and of
-        :func:`~qpguide.guidance.mpc.discretisation.twist_between` for the
-        vectorised samples, which also says whether the samples are finite
-        (:func:`~.ltv.compiled.preview_plan`: the same values), or None.
+        Raises
+        ------
+        NonFiniteInputError
+            A sample on the horizon is not finite.
         """
         h = self.intervals
         times = t + self.offsets
@@ -275,17 +261,17 @@ class MPCProblem:
                     and s0.phidot == phidot[0]):
                 r, phi, rdot, phidot = self._sample_each(times, pose, reference)
                 sampled = None
-        if sampled is not None and plan is not None:
-            phi, twist, finite = plan(r, phid, pose[2] + wrap_angle(float(phid[0]) - pose[2]), h,
-                                      rdot, phidot)
-            if finite:
-                return Preview(r, phi, twist, rdot, phidot)
-            # (not finite: the checks below say where)
         if sampled is not None:
             # The heading error of eq. (24), wrapped: the MPC steers the short way; then the
             # wrapped increments, summed in the order of the per-sample loop.
+            phi0 = pose[2] + wrap_angle(float(phid[0]) - pose[2])
+            if plan is not None:
+                phi, twist, finite = plan(r, phid, phi0, h, rdot, phidot)
+                if finite:
+                    return Preview(r, phi, twist, rdot, phidot)
+                # (not finite: the checks below say where)
             phi = np.empty(times.size)
-            phi[0] = pose[2] + wrap_angle(float(phid[0]) - pose[2])
+            phi[0] = phi0
             phi[1:] = _wrap_array(phid[1:] - phid[:-1])
             np.add.accumulate(phi, out=phi)
         if not (np.isfinite(r).all() and np.isfinite(phi).all() and np.isfinite(rdot).all()
@@ -476,11 +462,8 @@ class MPCProblem:
         return np.vstack(blocks + [dec])
 
     def _fixed_bounds(self) -> tuple[Array, Array]:
-        """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go.
-
-        The wheel-speed box of every step, and the acceleration and traction
-        bounds of the steps after the first: fixed by the problem. Read-only.
-        """
+        """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go
+        (read-only)."""
         H = self.horizon
         lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
         lo = [np.tile(lo_v, H)]
@@ -513,12 +496,8 @@ class MPCProblem:
         return out
 
     def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
-        """``lo <= C z <= hi``.
-
-        The fixed rows come from the problem; only those of ``u_0``'s change
-        (acceleration box, traction) depend on the step. The decoupled rows'
-        bounds are zero here: they depend on the nominal trajectory, and the
-        LTV backend writes them (:meth:`decoupled_rows`).
+        """``lo <= C z <= hi``: only the rows of ``u_0``'s change depend on the step; the
+        decoupled rows' bounds are zero here (the LTV backend writes them, :meth:`decoupled_rows`).
 
         Parameters
         ----------
@@ -544,14 +523,9 @@ class MPCProblem:
     def decoupled_rows(self, starts: Array, preview: Preview) -> DecoupledRows:
         """The decoupled rows (module docstring) about the nominal poses ``starts``.
 
-        Parameters
-        ----------
-        starts : (K, 3) array
-            Pose at the start of each interval: ``x_0`` (measured), then the
-            nominal ``xbar_1..xbar_{H-1}`` [m, m, rad] (``K = H``; fewer
-            rows give the rows of the first ``K`` stages).
-        preview : Preview
-            The reference on the grid.
+        ``starts`` (K, 3): the pose at the start of each interval, ``x_0``
+        (measured), then the nominal ``xbar_1..xbar_{K-1}`` [m, m, rad] (``K =
+        H``; fewer give the rows of the first ``K`` stages).
         """
         H = starts.shape[0]
         phi = starts[:, 2]
@@ -588,12 +562,8 @@ class MPCProblem:
         return DecoupledRows(coef, lo, hi, own)
 
     def decouple(self, twist: Array, own: Array) -> Array:
-        """``twist`` with its low-priority part projected onto ``s own``, ``s`` in ``[0, 1]``.
-
-        Applied to the command (``own`` of stage 0, at the measured pose): it
-        removes the solver's tolerance from the decoupling, and moves nothing
-        the QP's exact solution already has there.
-        """
+        """``twist`` with its confined parts projected onto ``s own``, ``s`` in ``[0, 1]``: applied
+        to the command (``own`` at the measured pose), it removes the solver's tolerance."""
         out = np.array(twist, dtype=float)
         out[2] = min(max(out[2], min(own[2], 0.0)), max(own[2], 0.0))
         if self.priority == "position":
