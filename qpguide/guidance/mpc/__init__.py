@@ -1,19 +1,7 @@
-"""Priority-aware model predictive guidance (``make_controller("mpc", ...)``).
-
-Modules, one job each:
-
-- :mod:`.discretisation` -- the exact pose step, its Jacobians, inverse and
-  CasADi counterpart;
-- :mod:`.problem` -- horizon, reference preview, cost residuals and limits,
-  shared by both backends;
-- :mod:`.plan` -- the solve request, the plan and the backend interface;
-- :mod:`.ltv` -- linear time-varying MPC: exact active-set solves on OSQP's
-  sparse QP (the fast path), or its condensed QP on DAQP;
-- :mod:`.nonlinear` -- multiple-shooting NLP in CasADi (SQP with OSQP, or IPOPT);
-- :mod:`.lexicographic` -- stage 2 of the lexicographic mode, shared by both;
-- :mod:`.codegen` -- optional C code of the NLP, compiled once and cached;
-- :mod:`.controller` -- the guidance law: fallbacks, projection onto the bounds.
-"""
+"""Priority-aware model predictive guidance (``make_controller("mpc", ...)``): the law
+(:mod:`.controller`), its problem (:mod:`.problem`, :mod:`.discretisation`), the solve's
+request and plan (:mod:`.plan`), the LTV (:mod:`.ltv`) and nonlinear (:mod:`.nonlinear`,
+:mod:`.codegen`) backends and the lexicographic mode's stage 2 (:mod:`.lexicographic`)."""
 
 from qpguide.guidance.mpc.controller import PRIORITY_MODES, SOLVERS, VARIANTS, MPCGuidance
 from qpguide.guidance.mpc.problem import MPCProblem

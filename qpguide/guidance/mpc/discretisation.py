@@ -143,17 +143,8 @@ def _jacobians(terms: tuple[Array, ...], h: Array | float) -> tuple[Array, Array
 
 def pose_step_jacobians(poses: Array, twists: Array, h: Array | float
                         ) -> tuple[Array, Array]:
-    """Jacobians ``A = dx_{k+1}/dx_k``, ``B = dx_{k+1}/du_k`` (K, 3, 3) of the exact step.
-
-    Parameters
-    ----------
-    poses : (K, 3) array
-        Poses ``x_k`` [m, m, rad].
-    twists : (K, 3) array
-        Body twists ``u_k`` [m/s, m/s, rad/s].
-    h : float or (K,) array
-        Step lengths [s].
-    """
+    """Jacobians ``A = dx_{k+1}/dx_k``, ``B = dx_{k+1}/du_k`` (K, 3, 3) of the exact step at
+    the poses (K, 3) [m, m, rad] and body twists (K, 3) [m/s, m/s, rad/s], steps ``h`` [s]."""
     return _jacobians(_step_terms(poses[:, 2], twists, h, False), h)
 
 
@@ -189,19 +180,11 @@ def _curvature_entries(terms: tuple[Array, ...], lam: Array) -> Array:
 
 
 def pose_step_curvature(poses: Array, twists: Array, h: Array | float, lam: Array) -> Array:
-    """Hessian (K, 4, 4) of ``lam' F(x, u)`` in ``(phi, vx, vy, w)`` at ``K`` points.
+    """Hessian (K, 4, 4) of ``lam' F(x, u)`` in ``(phi, vx, vy, w)`` at ``poses``, ``twists``
+    (K, 3), steps ``h`` [s], for the multipliers ``lam`` (K, 3) of ``x_{k+1} - F(x_k, u_k)``.
 
-    ``F`` is the exact step; only the position rows are curved: with ``(p1,
-    p2) = R(phi)' (lam_x, lam_y)`` and the body displacement ``d = [[a, -b],
-    [b, a]] [vx, vy]``, ``lam' F = p' d`` plus terms linear in the variables.
-
-    Parameters
-    ----------
-    poses, twists : (K, 3) arrays
-    h : float or (K,) array
-        Step lengths [s].
-    lam : (K, 3) array
-        Multipliers of the rows ``x_{k+1} - F(x_k, u_k)``'s three components.
+    ``F`` is the exact step: with ``(p1, p2) = R(phi)' (lam_x, lam_y)`` and the
+    body displacement ``d``, ``lam' F = p' d`` plus terms linear in the variables.
     """
     return symmetric_blocks(_curvature_entries(_step_terms(poses[:, 2], twists, h, True), lam))
 

@@ -55,17 +55,10 @@ def search_multiplier(solve: Callable[[float], tuple[T, float] | None], j_star: 
                       bound: float, mu0: float) -> MultiplierSearch[T]:
     """Find the smallest ``mu`` whose scalarised minimiser keeps ``J_high <= bound``.
 
-    Parameters
-    ----------
-    solve : callable
-        ``mu -> (solution, J_high)`` of ``min J_low + J_rate + mu J_high``, or
-        ``None`` if the solver failed.
-    j_star : float
-        Stage 1's ``J_high*``.
-    bound : float
-        ``(1 + tol) J_high* + atol``.
-    mu0 : float
-        First ``mu`` to try (the previous step's).
+    ``solve``: ``mu -> (solution, J_high)`` of ``min J_low + J_rate + mu
+    J_high``, or ``None`` if the solver failed; ``j_star``: stage 1's
+    ``J_high*``; ``bound``: ``(1 + tol) J_high* + atol``; ``mu0``: the first
+    ``mu`` (the previous step's).
     """
     slack = bound - j_star
     best: tuple[float, T] | None = None  # feasible, smallest mu

@@ -95,18 +95,10 @@ HESSIANS = ("convexified", "gauss-newton", "exact", "limited-memory")
 class NonlinearSolver:
     """CasADi backend of the MPC (module docstring).
 
-    Parameters
-    ----------
-    problem : MPCProblem
-    mode : {"weighted", "lexicographic"}
-    lexicographic_tol : float
-    solver : {"sqpmethod", "ipopt"}
-    options : dict
-        ``nlpsol`` options overriding the defaults. For ``"sqpmethod"``,
-        ``{"hessian_approximation": "exact"}`` drops the Gauss-Newton Hessian
-        and ``{"qpsol_options": {"osqp": {...}}}`` replaces the OSQP settings.
-    codegen : bool
-        Generate, compile and cache C code of the NLP functions (:mod:`.codegen`).
+    ``options``: ``nlpsol`` options overriding the defaults; for
+    ``"sqpmethod"``, ``{"hessian_approximation": ...}`` (one of :data:`HESSIANS`)
+    and ``{"qpsol_options": {"osqp": {...}}}`` replace the Hessian and the OSQP
+    settings. ``codegen``: C code of the NLP functions (:mod:`.codegen`).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",

@@ -108,32 +108,16 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
                         compiled: bool = False) -> tuple[Array, Array] | None:
     """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
 
-    Parameters
-    ----------
-    patterns : QPPatterns
-    Pv, q : arrays
-        Values of ``P`` on its pattern (upper triangle) and the linear cost.
-    Ax, lo, hi : arrays
-        Values of ``A`` on its pattern and the row bounds.
-    upper, lower : (m,) bool arrays
-        Inequality rows active at their upper / lower bound (the equality
-        rows are always active; inactive rows get ``lambda_i = 0``).
-    scale : float, optional
-        Tolerance of the multiplier signs; None scales it with the
-        solution's own multipliers.
-    corrections : int
-        How many times a rejected set may be corrected (violated inactive rows
-        added at the bound they cross, active rows with a multiplier of the
-        wrong sign dropped) and solved again: this changes how often, never
-        what, is accepted.
-    equality : (m,) bool array, optional
-        The equality rows; default ``lo == hi``.
-    compiled : bool
-        Each pass by :func:`.compiled.kkt_iteration` (the same values).
+    ``Pv, q, Ax, lo, hi``: the QP's values on its patterns and its bounds;
+    ``upper, lower``: the inequality rows active at their upper / lower bound
+    (the ``equality`` rows, default ``lo == hi``, always are); ``scale``: the
+    tolerance of the multiplier signs (None: scaled with the multipliers);
+    ``corrections``: how many times a rejected set may be corrected (violated
+    rows added, rows with a multiplier of the wrong sign dropped) and solved
+    again, which changes how often, never what, is accepted; ``compiled``: each
+    pass by :func:`.compiled.kkt_iteration` (the same values).
 
-    Returns
-    -------
-    The primal-dual solution if it is feasible (to ``1e-9 (1 + |hi|)``), its
+    Returns the solution if it is feasible (to ``1e-9 (1 + |hi|)``), its
     multipliers have the right signs and it solves its KKT system to
     :data:`KKT_RESIDUAL_TOL`, else None.
     """

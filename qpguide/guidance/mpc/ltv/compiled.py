@@ -61,11 +61,8 @@ _LWORK, _LIWORK = 1 + 6 * 4 + 2 * 4 * 4, 3 + 5 * 4
 
 
 def _lapack(name: str, n_args: int) -> Any:
-    """LAPACK's ``name`` (scipy's, all arguments pointers) as a function compiled code calls.
-
-    Bound by symbol name (``llvmlite.binding.add_symbol`` at import), not by an address
-    frozen into the code, so that numba can cache the functions that call it.
-    """
+    """LAPACK's ``name`` (scipy's, all arguments pointers) as a function compiled code calls,
+    bound by symbol name so that numba can cache the functions that call it."""
     if numba is None:  # pragma: no cover
         return None
     symbol = f"qpguide_mpc_{name}"
@@ -221,13 +218,8 @@ def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], 
 @jit
 def _clip_psd(M: Array, a: Array, w: Array, work: Array, iwork: NDArray[np.int32],
               ints: NDArray[np.int32], flags: NDArray[np.int8]) -> bool:
-    """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'`` of its eigenpairs.
-
-    The eigenpairs by LAPACK's ``dsyevd`` (lower triangle), as ``np.linalg.eigh``
-    computes them, and the product summed as ``np.einsum("ij,j,lj->il", ...)`` sums
-    it, so the bits are those of :func:`~.curvature.curvature_values`. False if LAPACK
-    fails (the block is left unchanged). ``a`` (4, 4) and ``w`` (4,): scratch.
-    """
+    """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'``: ``dsyevd`` as ``np.linalg.eigh``
+    calls it, the product summed as ``np.einsum`` sums it; False if LAPACK fails."""
     a[:, :] = M  # column-major for LAPACK: the same numbers, M being symmetric
     _dsyevd(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes,
             w.ctypes, work.ctypes, ints[2:].ctypes, iwork.ctypes, ints[3:].ctypes,
@@ -312,20 +304,13 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
                   A_rows: NDArray[np.int64], A_cols: NDArray[np.int64],
                   K_indices: NDArray[np.int32], K_indptr: NDArray[np.int32], n: int,
                   residual_tol: float, sol: Array) -> int:
-    """One pass of :func:`~.active_set.active_set_solution`'s loop.
+    """One pass of :func:`~.active_set.active_set_solution`'s loop, into ``sol`` (``z``, then the
+    multipliers).
 
-    Solves the KKT system of the active set ``eq | upper | lower`` (its band
-    form: ``order``, ``entries``, ``index``, ``kl``, ``ku``, ``ld`` of
-    :meth:`~.patterns.QPPatterns.band_system`) into ``sol`` (``z``, then the
-    multipliers) and checks it. ``scale < 0``: the sign tolerance scales with
-    the multipliers (:func:`~.active_set.active_scale`); ``residual_tol``:
-    :data:`~.active_set.KKT_RESIDUAL_TOL`. On
-    :data:`CORRECTED`, ``upper`` and ``lower`` hold the corrected set (in place).
-
-    Returns
-    -------
-    :data:`ACCEPTED`, :data:`CORRECTED`, :data:`REJECTED` or :data:`SINGULAR`;
-    ``-info`` (negative) if LAPACK refused an argument.
+    The band form is :meth:`~.patterns.QPPatterns.band_system`'s; ``scale < 0``:
+    the sign tolerance scales with the multipliers. Returns :data:`ACCEPTED`,
+    :data:`CORRECTED` (``upper`` and ``lower`` corrected in place),
+    :data:`REJECTED`, :data:`SINGULAR`, or ``-info`` if LAPACK refused an argument.
     """
     m = lo.size
     nk = n + m
@@ -419,15 +404,8 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
 @jit
 def preview_plan(r: Array, phid: Array, phi0: float, h: Array, rdot: Array, phidot: Array,
                  series: float) -> tuple[Array, Array, bool]:
-    """The unwrapped heading and the feed-forward plan of :meth:`~..problem.MPCProblem.preview`.
-
-    ``phi_0 = phi0`` (the wrapped error of eq. (24) added to the robot's
-    heading), then the increments of ``phid`` wrapped as
-    :func:`~..problem._wrap_array` wraps them, summed in order; the twists
-    :func:`~qpguide.guidance.mpc.discretisation.twist_between` of the poses
-    ``(r, phi)`` over the intervals ``h`` (``series``: its ``SERIES_THRESHOLD``);
-    and whether ``r``, the twists, ``rdot`` and ``phidot`` are all finite.
-    """
+    """The unwrapped heading, the feed-forward plan and whether the samples are finite, as
+    :meth:`~..problem.MPCProblem.preview` computes them (``phi0``: the heading at ``k = 0``)."""
     n = phid.size
     phi = np.empty(n)
     phi[0] = phi0
@@ -469,14 +447,8 @@ def preview_plan(r: Array, phid: Array, phi0: float, h: Array, rdot: Array, phid
 @jit
 def cost_values(Gp: Array, P_groups: Array, g0: int, g1: int, g2: int, w0: float, w1: float,
                 w2: float, q_curv: Array, P_curv: Array) -> tuple[Array, Array]:
-    """``P``'s values and ``q`` of the weights ``w0, w1, w2`` of the groups ``g0, g1, g2``.
-
-    ``Gp``: the groups' ``G_g p`` stacked (``n_z`` each), ``P_groups``: their
-    Hessians on ``P``'s pattern (one row each); the weighted sums in the order
-    of the solver's ``_weighted_sum`` (``w0 a0``, plus ``w1 a1``, plus ``w2
-    a2``), then the curvature's ``P_curv`` added to ``P`` and ``q_curv`` taken
-    from ``q`` (empty arrays: no curvature term).
-    """
+    """``P``'s values and ``q`` of the weights ``w0, w1, w2`` of the groups ``g0, g1, g2``, summed
+    in the solver's order, with the curvature's ``P_curv``, ``q_curv`` (empty: none)."""
     n_P = P_groups.shape[1]
     Pv = np.empty(n_P)
     for i in range(n_P):
