@@ -307,7 +307,10 @@ class MPCGuidance(GuidanceLaw):
             qdot = self._fallback(t, x, reference, plan.status)
         if not math.isfinite(sum(np.asarray(qdot, dtype=float).tolist())):
             raise non_finite_command(t, x, reference(t))
-        qdot = self._limit(qdot, period)
+        # Projected onto the wheel bound, the change scaled onto the rate bounds.
+        qdot = limit_command(np.asarray(qdot, dtype=float), self.robot.qdot_max,
+                             self.history.qdot_prev, period, self.accel_limit,
+                             self.traction_model)
         self.saturated = bool((np.abs(qdot) / self.robot.qdot_max).max() >= AT_BOUND)
         self.history.remember(qdot, t)
         return qdot
@@ -364,17 +367,8 @@ class MPCGuidance(GuidanceLaw):
             if self.problem.decoupled:
                 u = self._decouple(u, pose, t, reference)
             return self.robot.J @ u
-        return self._exact_controller().command(t, pose, reference)
-
-    def _exact_controller(self) -> GuidanceLaw:
         if self._exact is None:
             self._exact = ExactGuidance(self.robot, priority=self.priority,
                                         kr=self.position_task.matrix,
                                         kphi=self.heading_task.kphi)
-        return self._exact
-
-    def _limit(self, qdot: Array, period: float) -> Array:
-        """Project onto the wheel bound, then scale the change onto the acceleration bound."""
-        return limit_command(np.asarray(qdot, dtype=float), self.robot.qdot_max,
-                             self.history.qdot_prev, period, self.accel_limit,
-                             self.traction_model)
+        return self._exact.command(t, pose, reference)

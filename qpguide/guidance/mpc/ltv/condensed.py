@@ -25,13 +25,9 @@ from qpguide.guidance.mpc.ltv.compiled import jit
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 from qpguide.limits import solver_bounds
 
-__all__ = ["condensed_qp", "condensed_solve", "dynamics_multipliers", "daqp_settings",
-           "DAQP_SETTINGS"]
+__all__ = ["condensed_qp", "condensed_solve", "dynamics_multipliers", "daqp_settings"]
 
 Array = NDArray[np.float64]
-
-DAQP_SETTINGS: dict[str, Any] = {}
-"""DAQP settings of the condensed solve (DAQP's defaults); ``solver_options`` overrides them."""
 
 
 @jit
@@ -114,7 +110,7 @@ def daqp_settings(settings: dict[str, Any]) -> dict[str, Any]:
     if unknown:
         raise OptionError(f"solver_options: {', '.join(map(repr, unknown))} is not a DAQP "
                           f"setting (solver='daqp'); use any of {', '.join(known)}")
-    return {**DAQP_SETTINGS, **settings}
+    return dict(settings)
 
 
 def dynamics_multipliers(A: Array, g_x: Array) -> Array:
@@ -136,7 +132,7 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     ``Pv, q, Ax, lo, hi``: the sparse QP's values on its patterns and bounds
     (the first ``3 H`` rows the dynamics, ``lo = hi = d``); ``equality``: the
     rows held with equality; ``A, B``: the dynamics' Jacobians; ``settings``:
-    DAQP settings (:func:`daqp_settings`; default :data:`DAQP_SETTINGS`).
+    DAQP settings (:func:`daqp_settings`; default DAQP's).
 
     Returns ``(z, y)``, the solution and the multipliers of every row of ``A``
     (OSQP's convention: ``P z + q + A' y = 0``, ``y > 0`` at an upper bound),
@@ -154,7 +150,7 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
     lo_c, hi_c = lo[n_eq:], hi[n_eq:]
     bl, bu = solver_bounds(lo_c, hi_c)
     sense = np.where(equality[n_eq:], 5, 0).astype(np.intc)  # 5: an equality (DAQP's flag)
-    u, _, flag, info = daqp.solve(Hc, f, C, bu, bl, sense, **(settings or DAQP_SETTINGS))
+    u, _, flag, info = daqp.solve(Hc, f, C, bu, bl, sense, **(settings or {}))
     if flag not in (1, 2) or not np.all(np.isfinite(u)):
         return None
     u = np.asarray(u, dtype=float)
