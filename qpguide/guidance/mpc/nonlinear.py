@@ -1,27 +1,17 @@
 """The nonlinear MPC: a CasADi multiple-shooting NLP, solved by SQP with OSQP or by IPOPT.
 
-The variables, parameters and cost are those of :mod:`.problem`; the
-constraints are the exact step as equalities
-(:func:`~.discretisation.pose_step_casadi`) and the linear limits ``lo <= C z
-<= hi``. Solvers are built once per controller and warm-started by the
-previous primal and dual solution.
-
-SQP with OSQP (``solver="sqpmethod"``). CasADi's exact Hessian of the
-Lagrangian is indefinite here (the dynamics' curvature times the
-multipliers), and OSQP rejects its QPs; CasADi's convexifications fail or do
-not converge. So the default is a Gauss-Newton Hessian ``2 sum_g w_g S_g'
-S_g`` (``hess_lag``: exact for the cost), OSQP at ``eps = 1e-6`` with
-polishing, and a real-time iteration: at most 5 SQP iterations per guidance
-step, the last iterate's twists kept when they meet the wheel limits (to
-:data:`PRIMAL_TOL`; its plan rolled out to be dynamically exact), the next
-step warm-started from it (median cost gap to IPOPT about 1e-6, ``qpguide
-bench mpc``). ``solver_options={"hessian_approximation": "exact"}`` gives
-CasADi's behaviour, ``{"max_iter": 50}`` converged solves.
-
-Lexicographic mode: stage 1 minimises ``J_high + 1e-6 (J_low + J_rate)``;
-stage 2 the scalarised NLPs ``J_low + J_rate + mu J_high`` (``mu`` a
-parameter of one NLP built once) of :mod:`.lexicographic` (the bound as a
-constraint row makes ``sqpmethod`` step far away from a cold multiplier).
+The cost and limits are :mod:`.problem`'s, the exact step an equality
+(:func:`~.discretisation.pose_step_casadi`); solvers are built once and
+warm-started by the previous primal and dual solution. CasADi's exact
+Hessian is indefinite here (OSQP rejects its QPs), so ``sqpmethod`` gets a
+Gauss-Newton Hessian ``2 sum_g w_g S_g' S_g`` (exact for the cost), OSQP at
+``eps = 1e-6`` with polishing, and a real-time iteration: at most 5 SQP
+iterations per step, the last iterate's twists kept when they meet the wheel
+limits (:data:`PRIMAL_TOL`; the plan rolled out), the next step warm-started
+from it (median cost gap to IPOPT about 1e-6). ``solver_options=
+{"hessian_approximation": "exact"}`` gives CasADi's behaviour, ``{"max_iter":
+50}`` converged solves. Lexicographic stage 2: the scalarised NLP ``J_low +
+J_rate + mu J_high``, ``mu`` a parameter (:mod:`.lexicographic`).
 """
 
 from __future__ import annotations

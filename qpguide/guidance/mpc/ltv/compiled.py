@@ -112,39 +112,17 @@ def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], 
                  series: float, jacobian_series: float, lo_limits: Array, hi_limits: Array,
                  traj: Array, A: Array, B: Array, terms: Array
                  ) -> tuple[Array, Array, Array, Array]:
-    """The linearisation about ``ubar`` from ``pose`` and the QP's data of the step.
+    """The linearisation about the nominal twists ``ubar`` from ``pose``, and the step's QP data.
 
-    Parameters
-    ----------
-    pose : (3,) array
-    ubar : (H, 3) array
-        The nominal twists.
-    h : (H,) array
-        The intervals.
-    A_perm : int array
-        :attr:`~.patterns.QPPatterns.A_perm`.
-    cvals : array
-        The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`).
-    series, jacobian_series : float
-        ``SERIES_THRESHOLD`` and ``JACOBIAN_SERIES_THRESHOLD`` of
-        :mod:`~qpguide.guidance.mpc.discretisation` (arguments, not globals: numba
-        would freeze a global of another file into its cached code).
-    lo_limits, hi_limits : arrays
-        The bounds of the limit rows.
-    traj, A, B, terms : arrays
-        Written: ``xbar_0..xbar_H`` (H + 1, 3), the Jacobians (H, 3, 3; zeros off
-        their patterns stay) and the curvature terms (12, H) of
-        :class:`~qpguide.guidance.mpc.discretisation.Linearisation`.
-
-    Returns
-    -------
-    lo, hi : arrays
-        ``[d; lo_limits]``, ``[d; hi_limits]``, ``d_k = xbar_{k+1} - A_k xbar_k - B_k
-        ubar_k`` (``A_0 x_0`` moved to the data).
-    zbar : (6 H,) array
-        ``[xbar_1..xbar_H, ubar]``.
-    Ax : array
-        The values of ``A`` on its pattern (:meth:`~.patterns.QPPatterns.A_values`).
+    Writes ``traj`` (``xbar_0..xbar_H``), ``A``, ``B`` (zeros off their patterns
+    stay) and the curvature ``terms`` of
+    :class:`~qpguide.guidance.mpc.discretisation.Linearisation`; returns ``lo =
+    [d; lo_limits]``, ``hi = [d; hi_limits]`` (``d_k = xbar_{k+1} - A_k xbar_k -
+    B_k ubar_k``, ``A_0 x_0`` moved to the data), ``zbar = [xbar_1..xbar_H,
+    ubar]`` and ``A``'s values (:meth:`~.patterns.QPPatterns.A_values`, from the
+    limit rows' ``cvals``). ``series``, ``jacobian_series``: the thresholds of
+    :mod:`~qpguide.guidance.mpc.discretisation` (arguments: numba would freeze a
+    global of another file into its cached code).
     """
     H = ubar.shape[0]
     n_eq = 3 * H

@@ -58,26 +58,12 @@ class BandSystem:
 class QPPatterns:
     """Sparsity patterns and scatter permutations of one MPC problem (module docstring).
 
-    Attributes
-    ----------
-    n_eq : int
-        Equality rows (``3 H``, the dynamics).
-    A_pattern, P_pattern : csc_matrix
-        The patterns of ``A`` and of ``P`` (upper triangle); placeholder values.
-    A_perm : (nnz,) int array
-        ``A.data = vals[A_perm]`` for ``vals`` in the order of :meth:`A_values`.
-    A_rows, A_cols, P_rows, P_cols : int arrays
-        Row and column of every stored entry.
-    P_strict : int array
-        Entries of ``P`` above the diagonal.
-    P_group_values, gradient_maps : dict
-        Each group's Hessian on ``P``'s pattern, and its ``G`` (``q = G p`` at ``z = 0``).
-    curvature_slots, curvature_take : int arrays
-        ``values[curvature_slots] = blocks.ravel()[curvature_take]`` puts the
-        ``(H, 4, 4)`` curvature blocks into ``P``'s values.
-    curvature_index : (H, 4) int array
-        The variables ``(phi_k, u_k)`` of each block (``phi_0`` is data: index 0
-        stands in, and its row and column are zero).
+    ``A_pattern``, ``P_pattern`` (upper triangle) hold placeholder values;
+    ``A.data = vals[A_perm]`` for ``vals`` in the order of :meth:`A_values`;
+    ``P_group_values``: each group's Hessian on ``P``'s pattern, ``gradient_maps``
+    its ``G`` (``q = G p`` at ``z = 0``); ``values[curvature_slots] =
+    blocks.ravel()[curvature_take]`` puts the ``(H, 4, 4)`` curvature blocks on
+    the variables ``curvature_index`` (``phi_0``, data: index 0, zero) into ``P``.
     """
 
     def __init__(self, problem: MPCProblem) -> None:

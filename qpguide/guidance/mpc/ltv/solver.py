@@ -1,30 +1,16 @@
-"""The linear time-varying MPC on OSQP: one QP per step on fixed patterns.
+"""The linear time-varying MPC: one QP per step on fixed patterns (:mod:`.patterns`).
 
-The exact step is linearised about a nominal trajectory: the nominal twists
-``ubar_k`` (the previous plan shifted to the current time, else the
-reference's feed-forward plan) and the poses ``xbar_k`` they reach from the
-measured pose (:func:`~qpguide.guidance.mpc.discretisation.linearise`), so the
-linearisation error is second order in the deviation from it::
-
-    x_{k+1} = xbar_{k+1} + A_k (x_k - xbar_k) + B_k (u_k - ubar_k)
-
-The QP ``min 1/2 z' P z + q' z`` s.t. ``l <= [E_k; C] z <= u`` keeps the
-sparsity of :mod:`.patterns`; every step only values change (``q``, ``l``,
-``u``, ``A_k``, ``B_k``, and ``P`` by the curvature term of :mod:`.curvature`).
-
-Exact answers (:mod:`.active_set`): the KKT system of the previous solution's
-active set is solved first, with up to
-:data:`~.active_set.SHORTCUT_CORRECTIONS` corrections; a feasible solution
-with multipliers of the right signs is the optimum and OSQP is skipped
-(99 % of the solves on the paper start, circle, 30 s). When OSQP runs, its
-solution is replaced by the exact one of its own active set when that passes
-the same checks (else DAQP's). OSQP warm-starts from the nominal and keeps its
-duals (:mod:`.workspace`). Decoupled rows whose bounds meet are equalities.
-
-Lexicographic mode: stage 1 minimises ``J_high`` (plus
+The exact step is linearised about the nominal twists ``ubar_k`` (the previous
+plan shifted to now, else the feed-forward plan) and the poses ``xbar_k`` they
+reach from the measured pose, ``x_{k+1} = xbar_{k+1} + A_k (x_k - xbar_k) +
+B_k (u_k - ubar_k)``; the dynamics' curvature enters ``P`` (:mod:`.curvature`).
+The KKT system of the previous solution's active set is solved first
+(:mod:`.active_set`); a feasible solution with multipliers of the right signs
+is the optimum and OSQP is skipped (99 % of the solves on the paper start).
+Else OSQP's solution is replaced by the exact one of its own active set, or
+DAQP's. Lexicographic mode: stage 1 minimises ``J_high`` (plus
 :data:`~..problem.STAGE1_REGULARISATION` times the rest) in its own OSQP
-workspace; stage 2 minimises ``J_low + J_rate`` subject to ``J_high <= (1 +
-tol) J_high* + atol`` through the scalarised problems of :mod:`..lexicographic`.
+workspace, stage 2 goes through :mod:`..lexicographic`.
 """
 
 from __future__ import annotations
@@ -104,22 +90,12 @@ class QPData:
 class LTVSolver:
     """LTV backend of the MPC (module docstring).
 
-    Parameters
-    ----------
-    problem : MPCProblem
-    mode : {"weighted", "lexicographic"}
-    lexicographic_tol : float
-        Relative tolerance on the high-priority cost in stage 2.
-    settings : dict, optional
-        OSQP settings overriding :data:`OSQP_SETTINGS` (DAQP settings with
-        ``qp="daqp"``), and four switches: ``refine``, ``curvature``, ``shortcut``
-        (default True: replace OSQP's solution by the exact one of its active
-        set; the dynamics' curvature in ``P``; try the previous active set
-        before OSQP) and ``compiled`` (:mod:`.compiled`; default: whether numba
-        is installed).
-    qp : {"osqp", "daqp"}
-        The sparse QP (shortcut, else OSQP refined), or the condensed QP on DAQP
-        (:mod:`.condensed`).
+    ``settings``: OSQP settings overriding :data:`OSQP_SETTINGS` (DAQP settings
+    with ``qp="daqp"``, the condensed QP of :mod:`.condensed`), and four
+    switches: ``refine``, ``curvature``, ``shortcut`` (default True: replace
+    OSQP's solution by the exact one of its active set; the dynamics' curvature
+    in ``P``; try the previous active set before OSQP) and ``compiled``
+    (:mod:`.compiled`; default: whether numba is installed).
     """
 
     def __init__(self, problem: MPCProblem, mode: str = "weighted",

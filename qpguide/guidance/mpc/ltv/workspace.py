@@ -18,22 +18,13 @@ Index = NDArray[Any]
 
 
 class QPWorkspace:
-    """An OSQP problem set up once on the fixed patterns, and its warm-start state.
+    """An OSQP problem set up once on the fixed patterns, and its warm-start state (one per
+    weighted MPC, two per lexicographic MPC).
 
-    The weighted MPC has one; the lexicographic MPC two (stage 1 with a fixed
-    ``P``, stage 2 whose ``P`` changes with the multiplier).
-
-    Attributes
-    ----------
-    multipliers : (H, 3) array or None
-        Dynamics multipliers of the last solution (the curvature term's ``lambda``).
-    active : (upper, lower) bool arrays or None
-        Active set of the last solution (the shortcut's guess).
-    pending : (Ax, lo, hi) or None
-        Constraint data queued for the next OSQP solve (a step the shortcut
-        answers does not touch OSQP).
-    warm : (x, y or None) or None
-        The warm start queued for the next OSQP solve (:meth:`warm_start`).
+    ``multipliers``: the last solution's dynamics multipliers (the curvature's
+    ``lambda``); ``active``: its active set (the shortcut's guess); ``pending``,
+    ``warm``: the constraint data and warm start queued for the next OSQP solve
+    (a step the shortcut answers does not touch OSQP).
     """
 
     def __init__(self, patterns: QPPatterns, settings: dict[str, Any], P_values: Array) -> None:
