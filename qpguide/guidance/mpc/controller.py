@@ -197,7 +197,17 @@ class MPCGuidance(GuidanceLaw):
                                   self.priority_weight, self.rate_weight, self.accel_limit,
                                   self.traction_model, self.decoupled)
         try:
-            self.backend = self._backend(self.solver_options)
+            if self.variant == "ltv":
+                from qpguide.guidance.mpc.ltv import LTVSolver
+
+                self.backend = LTVSolver(self.problem, self.priority_mode, self.lexicographic_tol,
+                                         self.solver_options, qp=self.solver)
+            else:
+                from qpguide.guidance.mpc.nonlinear import NonlinearSolver
+
+                self.backend = NonlinearSolver(self.problem, self.priority_mode,
+                                               self.lexicographic_tol, self.solver,
+                                               self.solver_options, codegen=self.codegen)
         except QpguideError:
             raise
         except Exception as exc:  # the solver's own setup error (e.g. OSQPException)
@@ -207,18 +217,6 @@ class MPCGuidance(GuidanceLaw):
                 f"ill-conditioned (cond(J) = {self.robot.analysis.condition_number:.3g}) or the "
                 "options extreme (horizon, step, weights)", status=type(exc).__name__) from exc
         self._backend_used = False
-
-    def _backend(self, options: dict[str, Any]) -> PlanSolver:
-        assert self.problem is not None
-        if self.variant == "ltv":
-            from qpguide.guidance.mpc.ltv import LTVSolver
-
-            return LTVSolver(self.problem, self.priority_mode, self.lexicographic_tol, options,
-                             qp=self.solver)
-        from qpguide.guidance.mpc.nonlinear import NonlinearSolver
-
-        return NonlinearSolver(self.problem, self.priority_mode, self.lexicographic_tol,
-                               self.solver, options, codegen=self.codegen)
 
     def _reset_run(self) -> None:
         self.last_plan = None
@@ -325,12 +323,6 @@ class MPCGuidance(GuidanceLaw):
         own = pb.decoupled_rows(np.asarray([pose], dtype=float), preview).own[0]
         return pb.decouple(u, own)
 
-    def _plan_index(self, t: float) -> int:
-        """Index of the interval of the stored plan that contains ``t`` (``H`` if past its end)."""
-        assert self.problem is not None
-        j = int(np.searchsorted(self.problem.offsets, t - self._t_plan + 1e-9, side="right")) - 1
-        return min(max(j, 0), self.horizon)
-
     def _guess(self, t: float, feedforward: Array) -> Array:
         """The stored plan at the new grid times, completed by the feed-forward plan."""
         if self.last_plan is None:
@@ -352,7 +344,12 @@ class MPCGuidance(GuidanceLaw):
     def _fallback(self, t: float, pose: tuple[float, float, float], reference: Reference,
                   status: str) -> Array:
         self.fallbacks += 1
-        j = self._plan_index(t) if self.last_plan is not None else self.horizon
+        assert self.problem is not None
+        j = self.horizon  # the interval of the stored plan that contains t (H: past its end)
+        if self.last_plan is not None:
+            j = int(np.searchsorted(self.problem.offsets, t - self._t_plan + 1e-9,
+                                    side="right")) - 1
+            j = min(max(j, 0), self.horizon)
         use_plan = self.last_plan is not None and j < self.horizon
         if not self._warned:
             self._warned = True
@@ -362,7 +359,7 @@ class MPCGuidance(GuidanceLaw):
                           "controller.fallbacks; further ones in this run are not warned about",
                           SolverFallbackWarning, stacklevel=4)  # + the common command path
         if use_plan:
-            assert self.last_plan is not None and self.problem is not None
+            assert self.last_plan is not None
             u = self.last_plan.twists[j]
             if self.problem.decoupled:
                 u = self._decouple(u, pose, t, reference)

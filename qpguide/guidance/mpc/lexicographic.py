@@ -31,19 +31,10 @@ MAX_EVALUATIONS = 8
 
 @dataclass(frozen=True)
 class MultiplierSearch(Generic[T]):
-    """Outcome of :func:`search_multiplier`.
-
-    Attributes
-    ----------
-    result : T or None
-        The solution with the smallest feasible ``mu``; ``None`` if none met the bound.
-    mu : float
-        That ``mu`` (else the last tried, times 10): the next step starts from it.
-    evaluations : int
-        Scalarised solves made.
-    failed : bool
-        A solve failed (the search stopped there).
-    """
+    """Outcome of :func:`search_multiplier`: the ``result`` of the smallest feasible ``mu``
+    (None if none met the bound), that ``mu`` (else the last tried, times 10: the next step
+    starts from it), the scalarised solves made (``evaluations``), and whether a solve
+    ``failed`` (the search stopped there)."""
 
     result: T | None
     mu: float

@@ -111,18 +111,9 @@ class Preview:
 
 @dataclass(frozen=True)
 class DecoupledRows:
-    """The decoupled rows of one step (:meth:`MPCProblem.decoupled_rows`).
-
-    Attributes
-    ----------
-    coefficients : (m, 3) array
-        Row ``i`` of stage ``k`` is ``coefficients[i] . u_k``.
-    lo, hi : (m,) arrays
-        Their bounds.
-    own : (H, 3) array
-        Each stage's ``(vbar_k, wbar_k)`` at the nominal poses (``vbar_k = 0`` under
-        position priority): the tasks' own asks.
-    """
+    """The decoupled rows of one step (:meth:`MPCProblem.decoupled_rows`): row ``i`` of stage
+    ``k`` is ``coefficients[i] . u_k`` within ``lo[i], hi[i]``; ``own`` (H, 3): each stage's
+    ``(vbar_k, wbar_k)`` at the nominal poses (``vbar_k = 0`` under position priority)."""
 
     coefficients: Array
     lo: Array
@@ -367,15 +358,11 @@ class MPCProblem:
         S["rate"], U["rate"] = s_rate, u_rate
         return S, U
 
-    def residual(self, group: str, z: Array, p: Array) -> Array:
-        """``S_g z + U_g p``."""
-        return self.S[group] @ z + self.U[group] @ p
-
     def costs(self, z: Array, p: Array) -> dict[str, float]:
         """``J_g = |S_g z + U_g p|^2`` of every group."""
         out = {}
         for g in GROUPS:
-            r = self.residual(g, z, p)
+            r = self.S[g] @ z + self.U[g] @ p
             out[g] = float(r @ r)
         return out
 
@@ -587,13 +574,10 @@ def _wrap_array(a: Array) -> Array:
 
 def _sample_vectorised(reference: Reference, times: Array
                        ) -> tuple[Array, Array, Array, Array] | None:
-    """``r_d, rdot_d`` (n, 2), ``phi_d, phidot_d`` (n,) at ``times``, or None.
-
-    Only for a :class:`~qpguide.references.PathHeadingReference` whose path
-    and heading are exactly of the library's types (a subclass may override
-    a method): their formulas, evaluated on the array, from their public
-    attributes. None: the caller samples the reference one time at a time.
-    """
+    """``r_d, rdot_d`` (n, 2), ``phi_d, phidot_d`` (n,) at ``times`` by the formulas of the
+    library's own path and heading types (exactly those: a subclass may override a method),
+    for a :class:`~qpguide.references.PathHeadingReference` or a wrapper that names one as
+    its ``wrapped``; None for any other reference."""
     base: object = reference
     for _ in range(8):  # a wrapper that names what it wraps, as the simulator's recorder
         if type(base) is PathHeadingReference:
@@ -601,31 +585,25 @@ def _sample_vectorised(reference: Reference, times: Array
         base = getattr(base, "wrapped", None)
     if type(base) is not PathHeadingReference:
         return None
-    assert isinstance(base, PathHeadingReference)
     path, heading = base.path, base.heading
     n = times.size
     r = np.empty((n, 2))
     rdot = np.empty((n, 2))
-    tp = type(path)
-    if tp is Circle:
-        assert isinstance(path, Circle)
+    if type(path) is Circle:
         a = path.phase + path.speed / path.radius * times
         ca, sa = np.cos(a), np.sin(a)
         r[:, 0] = path.center[0] + path.radius * ca
         r[:, 1] = path.center[1] + path.radius * sa
         rdot[:, 0] = -path.speed * sa
         rdot[:, 1] = path.speed * ca
-    elif tp is StraightLine:
-        assert isinstance(path, StraightLine)
+    elif type(path) is StraightLine:
         r[:, 0] = path.start[0] + times * path.vel[0]
         r[:, 1] = path.start[1] + times * path.vel[1]
         rdot[:] = path.vel
-    elif tp is ConstantPoint:
-        assert isinstance(path, ConstantPoint)
+    elif type(path) is ConstantPoint:
         r[:] = path.point
         rdot[:] = 0.0
-    elif tp is Lemniscate:
-        assert isinstance(path, Lemniscate)
+    elif type(path) is Lemniscate:
         f = path.frequency
         th = f * times
         sn, cs = np.sin(th), np.cos(th)
@@ -635,13 +613,10 @@ def _sample_vectorised(reference: Reference, times: Array
         rdot[:, 1] = path.size * f * np.cos(2.0 * th)
     else:
         return None
-    th_type = type(heading)
-    if th_type is ConstantHeading:
-        assert isinstance(heading, ConstantHeading)
+    if type(heading) is ConstantHeading:
         phi = np.full(n, float(heading.value))
         phidot = np.zeros(n)
-    elif th_type is HeadingRate:
-        assert isinstance(heading, HeadingRate)
+    elif type(heading) is HeadingRate:
         phi = heading.initial + heading.omega * times
         phidot = np.full(n, float(heading.omega))
     else:

@@ -35,16 +35,11 @@ BAND_CACHE = 16
 class BandSystem:
     """The KKT system of one active set in LAPACK band storage (:meth:`QPPatterns.band_system`).
 
-    Attributes
-    ----------
-    order : int array
-        The KKT unknowns kept (``z`` and the active rows' multipliers), in band order.
-    entries, index : int arrays
-        The stored KKT entries between them (in the order of :meth:`QPPatterns.kkt_values`),
-        and where each goes in the flattened band array ``(len(order), ld)`` (the
-        transpose of LAPACK's Fortran-ordered ``AB``).
-    kl, ku, ld : int
-        Lower and upper bandwidth, and rows of ``AB`` (``2 kl + ku + 1``).
+    ``order``: the KKT unknowns kept (``z`` and the active rows' multipliers) in
+    band order; ``entries``: the stored KKT entries between them (in the order of
+    :meth:`QPPatterns.kkt_values`), ``index``: where each goes in the flattened
+    band array ``(len(order), ld)`` (LAPACK's Fortran-ordered ``AB``, transposed);
+    ``kl``, ``ku``: the bandwidths; ``ld = 2 kl + ku + 1``.
     """
 
     order: NDArray[Any]
