@@ -1,13 +1,9 @@
 """C code of the nonlinear MPC's NLP functions, compiled once and cached (``codegen=True``).
 
-CasADi generates C code of the functions a solver evaluates; the system C
-compiler builds a shared library, which ``nlpsol`` loads instead of
-evaluating the expression graphs. The library is cached under
-``$XDG_CACHE_HOME/qpguide/mpc`` (or ``~/.cache/qpguide/mpc``), keyed by a hash
-of the source and the compiler, with its SHA-256 beside it: a cached library
-is loaded only if it still has it (:func:`verified_library`). Measured (H =
-20): the function evaluations take 0.018 ms instead of 0.063 ms, a few per
-cent of the step, whose median is unchanged; compiling takes a few seconds.
+The library is cached under ``$XDG_CACHE_HOME/qpguide/mpc`` (or ``~/.cache/qpguide/mpc``),
+keyed by a hash of the source and the compiler, and loaded only while it has the SHA-256
+recorded beside it (:func:`verified_library`). Measured (H = 20): the function evaluations
+take 0.018 ms instead of 0.063 ms, a few per cent of the step; compiling takes seconds.
 """
 
 from __future__ import annotations

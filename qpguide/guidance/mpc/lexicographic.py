@@ -1,15 +1,9 @@
-"""Stage 2 of the lexicographic MPC, shared by both backends.
-
-Stage 1 gives ``J_high*``; stage 2 is ``min J_low + J_rate  s.t.  J_high <=
-bound = (1 + tol) J_high* + atol``. For the convex LTV problem (locally for the
-nonlinear one) its solution minimises ``J_low + J_rate + mu J_high`` for the
-constraint's multiplier ``mu``, and ``J_high`` of that minimiser decreases
-monotonically in ``mu`` (Lagrangian duality). :func:`search_multiplier` finds
-the smallest ``mu`` whose minimiser meets the bound (to a factor 1.05, or once
-half of the slack is used) by a safeguarded secant search in ``(log mu,
-log(J_high - J_high*))``, from the previous step's ``mu``; every solution it
-returns meets the bound.
-"""
+"""Stage 2 of the lexicographic MPC (both backends): ``min J_low + J_rate`` s.t. ``J_high <=
+bound = (1 + tol) J_high* + atol``, through the scalarised ``J_low + J_rate + mu J_high``
+whose minimiser's ``J_high`` decreases monotonically in the multiplier ``mu`` (Lagrangian
+duality; locally for the nonlinear MPC). :func:`search_multiplier` finds the smallest
+``mu`` that meets the bound by a safeguarded secant search in ``(log mu, log(J_high -
+J_high*))``; every solution it returns meets the bound."""
 
 from __future__ import annotations
 

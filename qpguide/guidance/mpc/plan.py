@@ -19,24 +19,12 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class SolveRequest:
-    """One MPC problem instance.
-
-    Attributes
-    ----------
-    pose : (3,) tuple
-        Current pose ``x_0`` [m, m, rad].
-    p : (n_p,) array
-        Parameter vector of :class:`~qpguide.guidance.mpc.problem.MPCProblem`.
-    lo, hi : arrays
-        Bounds of the linear constraints ``C z``.
-    guess : (H, 3) array
-        Twists to linearise about (LTV) or start from (nonlinear) [m/s, m/s,
-        rad/s]: the previous plan shifted to now, else the feed-forward plan.
-    time_limit : float or None
-        Wall time allowed for the whole solve [s].
-    preview : Preview or None
-        The reference on the grid (the decoupled rows need it).
-    """
+    """One MPC problem instance: the current pose ``x_0`` [m, m, rad], the parameter vector
+    ``p`` and the bounds ``lo``, ``hi`` of ``C z`` of
+    :class:`~qpguide.guidance.mpc.problem.MPCProblem`, the twists to linearise about or
+    start from (``guess``, (H, 3): the previous plan shifted to now, else the feed-forward
+    plan), the wall time allowed for the whole solve [s] and the reference on the grid
+    (``preview``: the decoupled rows need it)."""
 
     pose: tuple[float, float, float]
     p: Array

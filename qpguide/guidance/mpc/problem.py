@@ -88,19 +88,10 @@ backends): makes the stage-1 optimum unique."""
 
 @dataclass(frozen=True)
 class Preview:
-    """The reference sampled at the grid times ``t_k`` (``t_0 = t``), ``k = 0..H``.
-
-    Attributes
-    ----------
-    r, rdot : (H+1, 2) arrays
-        ``r_d(t_k)`` [m], ``rdot_d(t_k)`` [m/s].
-    phi, phidot : (H+1,) arrays
-        ``phi_d(t_k)``, unwrapped within ``pi`` of the robot's heading at ``k =
-        0`` and continuous along the horizon [rad]; ``phidot_d(t_k)`` [rad/s].
-    twist : (H, 3) array
-        The feed-forward plan: the body twists that move the reference pose
-        from ``t_k`` to ``t_{k+1}`` in one interval [m/s, m/s, rad/s].
-    """
+    """The reference at the grid times ``t_k`` (``t_0 = t``, ``k = 0..H``): ``r_d``, ``rdot_d``
+    (H+1, 2), ``phi_d`` (unwrapped within ``pi`` of the robot's heading at ``k = 0``,
+    continuous along the horizon), ``phidot_d`` (H+1,), and the feed-forward plan ``twist``
+    (H, 3): the body twists that move the reference pose from ``t_k`` to ``t_{k+1}``."""
 
     r: Array
     phi: Array
@@ -125,22 +116,10 @@ class DecoupledRows:
 class MPCProblem:
     """Horizon, cost and limits of the MPC, built once per controller (module docstring).
 
-    Parameters
-    ----------
-    robot : Robot
-    horizon, step, period : int, float, float
-        ``H`` prediction steps of ``h`` [s] after the first, ``h_0`` (the guidance period) [s].
-    position_task, heading_task : PositionTask, HeadingTask
-        The tasks of :mod:`qpguide.tasks` (gains ``Kr``, ``Kphi``).
-    priority : {"position", "heading"}
-        The high-priority task.
-    priority_weight, rate_weight : float
-        Weighted mode: the high-priority cost's weight (the low one's is 1); the
-        input-rate regularisation's weight.
-    accel_limit, traction : WheelAccelerationLimit, TractionModel or None
-        The rate limits of every step.
-    decoupled : bool
-        Add the decoupled rows after the other limits.
+    ``horizon`` ``H`` steps of ``step`` [s] after the first, ``period`` [s];
+    ``priority_weight``: the high-priority cost's weight in the weighted mode (the
+    low one's is 1); ``accel_limit``, ``traction``: the rate limits of every step;
+    ``decoupled``: the decoupled rows after the other limits.
     """
 
     robot: Robot

@@ -1,14 +1,11 @@
 """Exact solutions of the LTV MPC's QP from an active set: one LU of its KKT system.
 
-OSQP's termination test is relative to the largest terms of the KKT
-conditions; with weights of 1000 : 1 that leaves errors in the low-priority
-directions which the closed loop integrates (0.15 m of drift in 2 s on a
-feasible lemniscate, OSQP reporting "solved"). Given a guess of the active set,
-its KKT system is solved exactly (a banded LU in the stage-wise order of
-:class:`~.patterns.QPPatterns`, ``O(H)``; SuperLU if that finds it singular);
-the solution is accepted only if it solves that system, is feasible and its
-multipliers have the right signs: the optimum of the convex QP. Rejected sets
-are corrected by primal-dual active-set steps, a bounded number of times.
+OSQP's relative termination leaves errors in the low-priority directions that the closed
+loop integrates (0.15 m of drift in 2 s on a feasible lemniscate, OSQP "solved"). The KKT
+system of a guessed active set is solved exactly (a banded LU, ``O(H)``; SuperLU if that
+finds it singular) and accepted only if it is solved, feasible and its multipliers have
+the right signs: the convex QP's optimum. Rejected sets are corrected a bounded number
+of times.
 """
 
 from __future__ import annotations

@@ -1,14 +1,10 @@
 """The LTV MPC's per-step arithmetic compiled (numba): the numpy path's values, less overhead.
 
-A step of :class:`~.solver.LTVSolver` is a few dozen small numpy operations,
-each costing its call overhead, not its arithmetic; these functions do the
-same operations in compiled loops, in numpy's order (no ``fastmath``; the C
-library's ``sin``, ``cos``; LAPACK's ``dgbsv`` and ``dsyevd`` through
-``scipy.linalg.cython_lapack``, as numpy and scipy call them), so the results
-are the numpy path's (``tests/test_mpc_compiled.py`` holds them to ``1e-12``;
-``docs/guide/ltv_mpc_speed.md``). :func:`available` is False only where numba
-cannot be imported; the solver then runs its numpy path. ``cache=True``: the
-compiled code is kept on disk (``__pycache__`` or ``NUMBA_CACHE_DIR``).
+The same operations as the numpy code, in its order (no ``fastmath``; the C library's
+``sin``, ``cos``; LAPACK's ``dgbsv`` and ``dsyevd`` through ``scipy.linalg.cython_lapack``),
+so the same results (``docs/guide/ltv_mpc_speed.md``). :func:`available` is False only
+where numba cannot be imported (the solver then runs its numpy path); the compiled code
+is cached on disk (``__pycache__`` or ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations

@@ -1,16 +1,10 @@
 """The LTV MPC's QP condensed onto the twists and solved densely by DAQP (``solver="daqp"``).
 
-The linearised dynamics give the poses as ``x = Gamma u + chi`` (``Gamma``
-block lower triangular: ``Gamma_{k+1, j} = A_k Gamma_{k, j}``, ``Gamma_{k+1,
-k} = B_k``), so ``z = T u + t`` with ``T = [Gamma; I]``, ``t = [chi; 0]``, and
-the step's QP becomes the dense QP in the ``3 H`` twists::
-
-    min 1/2 u' (T' P T) u + (T' (P t + q))' u   s.t.  lo <= C_u u <= hi
-
-solved by DAQP's dual active-set method (forming ``T' P T`` costs ``O(H^3)``:
-faster at short horizons only). The multipliers are the sparse QP's: the
-limits' are DAQP's, the dynamics' ``nu`` follow from the poses' part of the
-stationarity by a backward recursion (:func:`dynamics_multipliers`).
+The linearised dynamics give ``x = Gamma u + chi`` (``Gamma_{k+1, j} = A_k Gamma_{k, j}``,
+``Gamma_{k+1, k} = B_k``), so ``z = T u + t`` with ``T = [Gamma; I]``, ``t = [chi; 0]``: the
+dense QP ``min 1/2 u' (T' P T) u + (T' (P t + q))' u`` s.t. ``lo <= C_u u <= hi`` in the
+``3 H`` twists (``O(H^3)`` to form: faster at short horizons only). The multipliers are the
+sparse QP's: the limits' are DAQP's, the dynamics' follow by a backward recursion.
 """
 
 from __future__ import annotations

@@ -1,11 +1,9 @@
 """The dynamics' curvature in the LTV MPC's cost: one convexified SQP step.
 
-With weights 1000 : 1 the plain linearisation's optimiser exploits the
-linear model's ``dx+/dw``, whose sign flips with ``w``: the yaw rate chatters
-by 1.2 rad/s between steps on the paper start. The cost therefore includes
-``1/2 (z - zbar)' C (z - zbar)``, ``C`` the Hessian of ``-lambda' F`` on
-``(phi_k, u_k)`` for the previous solve's dynamics multipliers, eigen-clipped
-per block to be positive semi-definite (the flips drop to 0.2 rad/s).
+The plain linearisation's optimiser exploits ``dx+/dw``, whose sign flips with ``w`` (the
+yaw rate chatters by 1.2 rad/s on the paper start); the cost therefore includes ``1/2 (z -
+zbar)' C (z - zbar)``, ``C`` the Hessian of ``-lambda' F`` on ``(phi_k, u_k)`` for the previous
+solve's multipliers, eigen-clipped per block (the flips drop to 0.2 rad/s).
 """
 
 from __future__ import annotations

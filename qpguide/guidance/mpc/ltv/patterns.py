@@ -1,15 +1,8 @@
-"""Fixed sparsity of the LTV MPC's QP: the constraint matrix, the cost and the KKT system.
-
-:class:`QPPatterns` computes the patterns once per problem, with the
-permutations that scatter a step's values into them:
-
-- ``A = [E; C]``: the linearised dynamics ``x_{k+1} - A_k x_k - B_k u_k``
-  over the limit rows ``C`` of :class:`~qpguide.guidance.mpc.problem.MPCProblem`;
-- ``P``: the union of the groups' Hessians and the 4x4 blocks of the
-  dynamics' curvature on ``(phi_k, u_k)`` (upper triangle);
-- the KKT matrix ``[[P, A'], [A, -diag(1 - active)]]`` of an active set and
-  its banded form (:meth:`QPPatterns.band_system`).
-"""
+"""Fixed sparsity of the LTV MPC's QP, computed once per problem (:class:`QPPatterns`), with
+the permutations that scatter a step's values into it: ``A = [E; C]`` (the linearised
+dynamics ``x_{k+1} - A_k x_k - B_k u_k`` over the limit rows ``C``), ``P`` (the groups'
+Hessians and the curvature blocks on ``(phi_k, u_k)``, upper triangle), and the KKT matrix
+``[[P, A'], [A, -diag(1 - active)]]`` of an active set in banded form."""
 
 from __future__ import annotations
 
