@@ -70,16 +70,12 @@ class MPCGuidance(GuidanceLaw):
     ----------
     robot, priority, kr, kphi
         As for every controller (:class:`~qpguide.guidance.base.GuidanceLaw`);
-        ``kr``, ``kphi`` set the task costs (see :mod:`.problem`).
-    horizon : int
-        ``H``, prediction steps (>= 1).
-    step : float
-        ``h``, prediction step [s] of the intervals after the first; may
-        exceed the guidance period (the default looks about 2 s ahead and
-        is re-solved at every guidance step).
+        ``kr``, ``kphi`` set the task costs (:mod:`.problem`).
+    horizon, step : int, float
+        ``H >= 1`` prediction steps of ``h`` [s] after the first (the default
+        looks about 2 s ahead, re-solved at every guidance step).
     variant : {"ltv", "nonlinear"}
-        Linear time-varying MPC (fast; ``solver`` picks its QP), or the nonlinear
-        multiple-shooting MPC in CasADi.
+        Linear time-varying MPC (fast), or the multiple-shooting NLP in CasADi.
     priority_mode : {"weighted", "lexicographic"}
         Weighted costs (``priority_weight : 1``), or high-priority cost first
         and the low-priority one subject to it (``lexicographic_tol``).
@@ -90,20 +86,17 @@ class MPCGuidance(GuidanceLaw):
         optimum to DAQP's tolerances; faster at short horizons).
         ``"nonlinear"``: ``"sqpmethod"`` (SQP with OSQP, default) or ``"ipopt"``.
     a_max : float, (N,) array_like or "traction", optional
-        Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``None``
-        for none; ``"traction"``: the bounds of
-        :func:`~qpguide.limits.traction_acceleration_limit`.
+        Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``"traction"``:
+        :func:`~qpguide.limits.traction_acceleration_limit`'s.
     traction : bool
-        Constrain every step's ground forces within ``mu`` times the normal
-        loads (:class:`~qpguide.limits.TractionModel`); needs the robot's
-        ``[dynamics]``.
+        Keep every step's ground forces within ``mu`` times the normal loads
+        (:class:`~qpguide.limits.TractionModel`; needs the robot's ``[dynamics]``).
     time_budget : float, optional
         Wall time allowed per solve [s]; a slower solve is discarded and
-        counted as a fallback. ``None``: no budget.
-    priority_weight : float
-        Weighted mode: weight of the high-priority cost.
-    rate_weight : float
-        Weight of the input-rate regularisation (>= 0).
+        counted as a fallback.
+    priority_weight, rate_weight : float
+        Weighted mode: the high-priority cost's weight; the input-rate
+        regularisation's weight (>= 0).
     lexicographic_tol : float
         Lexicographic mode: the high-priority cost may exceed its optimum by
         this fraction (plus ``1e-9``).
@@ -111,9 +104,8 @@ class MPCGuidance(GuidanceLaw):
         Guidance period [s], the first prediction interval. Default: the
         loop's, announced by :meth:`start_run` (module docstring).
     solver_options : dict, optional
-        Options passed to the backend (OSQP settings for ``"ltv"``, DAQP
-        settings with ``solver="daqp"``, CasADi ``nlpsol`` options for
-        ``"nonlinear"``).
+        The backend's options: OSQP settings (``"ltv"``), DAQP settings
+        (``solver="daqp"``) or CasADi ``nlpsol`` options (``"nonlinear"``).
     codegen : bool
         Nonlinear MPC only: compile C code of the NLP functions at first use,
         cached in the user cache directory (:mod:`.codegen`).

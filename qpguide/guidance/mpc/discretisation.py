@@ -54,12 +54,8 @@ def rollout(pose: Sequence[float], twists: Array, h: Array) -> Array:
 
 def _ab_terms(w: Array, h: Array | float, order: int
               ) -> tuple[Array, Array, Array | None, Array | None, Array | None, Array | None]:
-    """``a, b`` and their first (``order >= 1``) and second (``order >= 2``) derivatives in ``w``.
-
-    Each is its series where ``|w h|`` is below the threshold, its closed form
-    elsewhere; a branch no element takes is not computed (the values are those
-    of ``np.where`` over both, to the bit).
-    """
+    """``a, b`` and their first (``order >= 1``) and second (``order >= 2``) derivatives in ``w``:
+    series below the thresholds, closed forms above (a branch no element takes is skipped)."""
     th = w * h
     th2 = th * th
     ath = np.abs(th)
@@ -191,17 +187,8 @@ def pose_step_curvature(poses: Array, twists: Array, h: Array | float, lam: Arra
 
 @dataclass(frozen=True)
 class Linearisation:
-    """A nominal trajectory and the exact step's derivatives along it (:func:`linearise`).
-
-    Attributes
-    ----------
-    poses : (K, 3) array
-        ``xbar_1..xbar_K`` reached from the start pose under the twists.
-    starts : (K, 3) array
-        ``xbar_0..xbar_{K-1}``: the pose at the start of each step.
-    A, B : (K, 3, 3) arrays
-        :func:`pose_step_jacobians` at ``(starts, twists)``.
-    """
+    """A nominal trajectory (``poses`` ``xbar_1..xbar_K``, ``starts`` ``xbar_0..xbar_{K-1}``) and
+    the exact step's Jacobians ``A``, ``B`` along it (:func:`linearise`)."""
 
     poses: Array
     starts: Array

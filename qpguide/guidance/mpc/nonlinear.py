@@ -227,8 +227,7 @@ class NonlinearSolver:
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
     def solver_stats(self, stage: str = "main") -> dict[str, Any]:
-        """CasADi's statistics of the last solve of ``stage`` (``"main"``, ``"stage1"``,
-        ``"stage2"``): iteration counts, wall times of the functions and the QPs."""
+        """CasADi's statistics of the last solve of ``"main"``, ``"stage1"`` or ``"stage2"``."""
         stats: dict[str, Any] = self._solvers[stage].stats()
         return stats
 

@@ -72,8 +72,7 @@ __all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGU
 
 Array = NDArray[np.float64]
 PreviewPlan = Callable[[Array, Array, float, Array, Array, Array], tuple[Array, Array, bool]]
-"""``(r_d, phi_d, phi_0, h, rdot_d, phidot_d) -> (phi, twists, finite)``:
-:meth:`MPCProblem.preview`'s ``plan``."""
+"""``(r_d, phi_d, phi_0, h, rdot_d, phidot_d) -> (phi, twists, finite)``."""
 
 GROUPS = ("position", "heading", "rate")
 """Residual groups of the cost."""
@@ -204,17 +203,11 @@ class MPCProblem:
                 plan: PreviewPlan | None = None) -> Preview:
         """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
 
-        The library's own path and heading types (:func:`_sample_vectorised`)
-        are evaluated vectorised, the reference still called at ``t`` and
-        sampled time by time if it does not give the same there; any other
-        reference is called once per grid time. ``plan``: the compiled
-        unwrapping and feed-forward plan of vectorised samples
-        (:func:`~.ltv.compiled.preview_plan`, the same values), or None.
-
-        Raises
-        ------
-        NonFiniteInputError
-            A sample on the horizon is not finite.
+        The library's own types are sampled vectorised (:func:`_sample_vectorised`;
+        time by time if the reference gives otherwise at ``t``), any other
+        reference once per grid time; ``plan``: the compiled unwrapping and
+        feed-forward plan (:func:`~.ltv.compiled.preview_plan`), or None. Raises
+        :class:`~qpguide.errors.NonFiniteInputError` for a non-finite sample.
         """
         h = self.intervals
         times = t + self.offsets
@@ -386,8 +379,7 @@ class MPCProblem:
 
     @property
     def n_constraints(self) -> int:
-        """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction,
-        decoupled rows."""
+        """Rows of :attr:`C`: wheel speeds, their changes, traction, decoupled rows."""
         n = self.n_speed_rows
         return (n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
                 + self.decoupled_rows_per_stage * self.horizon)
@@ -428,8 +420,7 @@ class MPCProblem:
         return np.vstack(blocks + [dec])
 
     def _fixed_bounds(self) -> tuple[Array, Array]:
-        """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go
-        (read-only)."""
+        """``lo``, ``hi`` of :meth:`bounds`, zeros for the rows of ``u_0``'s change (read-only)."""
         H = self.horizon
         lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
         lo = [np.tile(lo_v, H)]
@@ -462,15 +453,10 @@ class MPCProblem:
         return out
 
     def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
-        """``lo <= C z <= hi``: only the rows of ``u_0``'s change depend on the step; the
-        decoupled rows' bounds are zero here (the LTV backend writes them, :meth:`decoupled_rows`).
+        """``lo <= C z <= hi`` after the command ``qdot_prev`` [rad/s] of ``period`` [s] ago.
 
-        Parameters
-        ----------
-        qdot_prev : (N,) array
-            The last command [rad/s] (the acceleration limit of ``u_0``).
-        period : float
-            Time since the last command [s].
+        Only the rows of ``u_0``'s change depend on the step; the decoupled rows'
+        bounds are zero here (the LTV backend writes them, :meth:`decoupled_rows`).
         """
         N = self.robot.n_wheels
         lo, hi = (b.copy() for b in self._bounds_fixed)

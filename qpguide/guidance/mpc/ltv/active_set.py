@@ -51,13 +51,9 @@ _GBSV = lapack.get_lapack_funcs("gbsv", dtype=np.float64)
 
 def kkt_solve(patterns: QPPatterns, values: Array, rhs: Array, active: Index | None = None,
               superlu: bool = True) -> Array | None:
-    """The solution of the KKT system with the values ``values`` (:meth:`~.QPPatterns.kkt_values`).
-
-    Banded LU of the rows ``active`` (a bool per row of ``A``; None: all
-    rows): an inactive row's multiplier is zero and left out. SuperLU on the
-    whole system if the banded LU finds it singular (``superlu``, else
-    ``None``); ``None`` if both do. The residual is not checked here.
-    """
+    """The solution of the KKT system of ``values`` (:meth:`~.QPPatterns.kkt_values`), unchecked:
+    a banded LU of the ``active`` rows (None: all; the others' multipliers are zero), else
+    (with ``superlu``) SuperLU on the whole system; ``None`` if singular."""
     nk = rhs.size
     band = patterns.band_system(active)
     sol = np.zeros(nk)
@@ -153,8 +149,7 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
 def _numpy_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Array, hi: Array,
                 eq: Index, upper: Index, lower: Index, scale: float | None, act: Index,
                 superlu: bool) -> tuple[bool, Any, Index, Index] | None:
-    """One pass of :func:`active_set_solution` in numpy (as :func:`_compiled_pass` returns
-    it); ``superlu``: a system the banded LU finds singular is given to SuperLU (else None)."""
+    """One pass of :func:`active_set_solution` in numpy, as :func:`_compiled_pass` returns it."""
     n = patterns.problem.n_z
     values, rhs = _kkt_system(patterns, Pv, q, Ax, lo, hi, eq, upper, lower)
     sol = kkt_solve(patterns, values, rhs, act, superlu=superlu)
@@ -181,18 +176,13 @@ def independent_rows(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: A
                      ) -> tuple[Index, Index] | None:
     """The active set without active inequality rows that depend on the other active rows.
 
-    The dynamics rows hold the poses (an identity each), the limit rows only
-    the twists, so only the active limit rows can be dependent: a QR
-    factorisation with column pivoting of their transpose (the equality rows
-    projected out first) finds those beyond its numerical rank
-    (:data:`DEPENDENCE_TOL`). A dependent row ``d = sum_i c_i r_i`` leaves the
-    multipliers a family (``lambda_d + t``, ``lambda_i - t c_i``); the member
-    ``t = 0`` comes from the KKT system without ``d``, and if its signs are
-    wrong the nearest ``t`` with the right ones zeroes some ``lambda_i``,
-    whose row is left out instead (``docs/guide/ltv_mpc_speed.md``).
-
-    Returns ``(upper, lower)`` without the dependent rows, or None if no
-    active inequality row depends on the others.
+    Only the active limit rows can be dependent (the dynamics rows hold the
+    poses): a QR factorisation with column pivoting of their transpose (the
+    equality rows projected out) finds those beyond its numerical rank. Of the
+    multipliers' family (``lambda_d + t``, ``lambda_i - t c_i`` for ``d = sum_i c_i
+    r_i``), the member with the right signs nearest to ``t = 0`` is kept, and the
+    row whose multiplier it zeroes is left out instead of ``d``
+    (``docs/guide/ltv_mpc_speed.md``). None if no active row depends on the others.
     """
     from scipy.linalg import lstsq, qr
 

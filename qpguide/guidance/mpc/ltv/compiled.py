@@ -42,8 +42,7 @@ def available() -> bool:
 
 
 def jit(fn: F) -> F:
-    """``numba.njit`` as this module compiles: cached on disk, IEEE division, no fastmath;
-    ``fn`` itself without numba."""
+    """``numba.njit``: cached, IEEE division, no fastmath (``fn`` itself without numba)."""
     if numba is None:
         return fn
     try:
@@ -57,8 +56,7 @@ _LWORK, _LIWORK = 1 + 6 * 4 + 2 * 4 * 4, 3 + 5 * 4
 
 
 def _lapack(name: str, n_args: int) -> Any:
-    """LAPACK's ``name`` (scipy's, all arguments pointers) as a function compiled code calls,
-    bound by symbol name so that numba can cache the functions that call it."""
+    """LAPACK's ``name`` (scipy's) for compiled code, bound by symbol name (cacheable)."""
     if numba is None:  # pragma: no cover
         return None
     symbol = f"qpguide_mpc_{name}"
@@ -447,8 +445,7 @@ def cost_values(Gp: Array, P_groups: Array, g0: int, g1: int, g2: int, w0: float
 @jit
 def active_rows(y: Array, equality: NDArray[np.bool_]) -> tuple[NDArray[np.bool_],
                                                                 NDArray[np.bool_]]:
-    """The inequality rows active at their upper and at their lower bound in a solution
-    with multipliers ``y``: beyond :func:`~.active_set.active_scale` of them."""
+    """The inequality rows active at their upper, lower bound (:func:`.active_set.active_scale`)."""
     m = y.size
     ymax = 0.0
     for i in range(m):
@@ -465,8 +462,7 @@ def active_rows(y: Array, equality: NDArray[np.bool_]) -> tuple[NDArray[np.bool_
 
 @jit
 def shifted_plan(offsets: Array, elapsed: float, twists: Array, feedforward: Array) -> Array:
-    """The plan ``twists`` made ``elapsed`` [s] ago at the grid times of now, completed by the
-    feed-forward plan (the MPC's guess; the index computation of its numpy form)."""
+    """The plan made ``elapsed`` [s] ago at the grid times of now (the controller's guess)."""
     H = twists.shape[0]
     out = feedforward.copy()
     for k in range(H):
@@ -479,8 +475,7 @@ def shifted_plan(offsets: Array, elapsed: float, twists: Array, feedforward: Arr
 @jit
 def csr_times(indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, x: Array
               ) -> Array:
-    """``M x`` for the CSR matrix ``(data, indices, indptr)``, summed as scipy sums it
-    (row by row, in the stored order, from zero)."""
+    """``M x`` for the CSR matrix ``(data, indices, indptr)``, summed as scipy sums it."""
     n = indptr.size - 1
     out = np.empty(n)
     for i in range(n):

@@ -121,16 +121,12 @@ def condensed_solve(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Ar
                     hi: Array, equality: NDArray[np.bool_], A: Array, B: Array,
                     settings: dict[str, Any] | None = None
                     ) -> tuple[Array, Array] | None:
-    """The sparse QP of :mod:`.solver` solved in its condensed form by DAQP.
+    """The sparse QP of :mod:`.solver` (values on its patterns, bounds, ``equality`` rows,
+    the dynamics' Jacobians ``A``, ``B``) solved in its condensed form by DAQP (``settings``:
+    :func:`daqp_settings`).
 
-    ``Pv, q, Ax, lo, hi``: the sparse QP's values on its patterns and bounds
-    (the first ``3 H`` rows the dynamics, ``lo = hi = d``); ``equality``: the
-    rows held with equality; ``A, B``: the dynamics' Jacobians; ``settings``:
-    DAQP settings (:func:`daqp_settings`; default DAQP's).
-
-    Returns ``(z, y)``, the solution and the multipliers of every row of ``A``
-    (OSQP's convention: ``P z + q + A' y = 0``, ``y > 0`` at an upper bound),
-    or ``None`` if DAQP reports no optimum.
+    Returns ``(z, y)``, the multipliers in OSQP's convention (``P z + q + A' y = 0``,
+    ``y > 0`` at an upper bound), or ``None`` if DAQP reports no optimum.
     """
     import daqp
 

@@ -115,8 +115,7 @@ class QPPatterns:
         self._build_kkt()
 
     def _build_curvature_scatter(self, blocks: list[list[int]]) -> None:
-        """``curvature_slots``, ``curvature_take``, ``curvature_index`` of the blocks'
-        variables ``blocks`` (the blocks do not overlap: every slot takes one entry)."""
+        """``curvature_slots``, ``curvature_take``, ``curvature_index`` of the blocks' variables."""
         H = self.problem.horizon
         where = {(int(a), int(b)): i
                  for i, (a, b) in enumerate(zip(self.P_rows, self.P_cols, strict=True))}
@@ -206,13 +205,8 @@ class QPPatterns:
         self._bands: dict[bytes, BandSystem] = {}
 
     def band_system(self, active: Index | None = None) -> BandSystem:
-        """The band form of the KKT system of the active rows ``active`` (None: all rows).
-
-        The unknowns kept are ``z`` and the multipliers of the active rows, in
-        :attr:`band_order`; computed once per active set and kept (the active
-        set rarely changes from one solve to the next; at most
-        :data:`BAND_CACHE` sets are kept).
-        """
+        """The band form of the KKT system of the rows ``active`` (None: all rows), in
+        :attr:`band_order`; kept for the last :data:`BAND_CACHE` active sets."""
         n = self.problem.n_z
         nk = self.K_shape[0]
         key = b"" if active is None else active.tobytes()  # one byte per row: cheaper than packed

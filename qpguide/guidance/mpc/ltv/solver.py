@@ -373,12 +373,8 @@ class LTVSolver:
         return res, str(res.info.status)
 
     def _shortcut(self, ws: QPWorkspace, Pv: Array, q: Array) -> ActiveSetResult | None:
-        """The exact optimum from the previous solution's active set (none at first), if right.
-
-        A feasible solution with multipliers of the right signs satisfies the
-        KKT conditions of the convex QP (``P`` is positive semi-definite), so it
-        is the optimum; OSQP's queued data and warm start wait for its next solve.
-        """
+        """The exact optimum from the previous solution's active set (none at first), if right
+        (``P`` is positive semi-definite); OSQP's queued data wait for its next solve."""
         if not self.shortcut:
             return None
         guess = ws.active
@@ -418,14 +414,9 @@ class LTVSolver:
         return self._exact(Pv, q, (Az >= hi - tol_rows) & ~eq, (Az <= lo + tol_rows) & ~eq)
 
     def _refine(self, res: Any, Pv: Array, q: Array) -> int:
-        """Replace OSQP's solution by the exact solution of its active set, if that is valid.
-
-        The rows OSQP reports active, corrected as in the shortcut; if that set
-        fails, the rows its primal solution holds at a bound (to ten times its
-        ``eps_abs``): at a degenerate vertex the optimum's multipliers are not
-        unique and OSQP's may leave out an active row. Returns 1 if the solution
-        was replaced, else 0.
-        """
+        """1 if OSQP's solution was replaced by the exact one of the rows its duals mark active,
+        else of those its primal holds at a bound (at a degenerate vertex the duals may leave
+        out an active row); else 0."""
         y = res.y
         scale = active_scale(y)
         eq = self._equality
@@ -439,13 +430,9 @@ class LTVSolver:
 
     def _dense_solve(self, Pv: Array, q: Array, exact_only: bool = False
                      ) -> ActiveSetResult | None:
-        """The QP solved densely by DAQP's dual active-set method, when OSQP could not.
-
-        OSQP's ADMM can stall on this QP (its Hessian's condition number
-        reaches 1e8 with 1000 : 1 weights). Counted in :attr:`dense_solves`;
-        ``None`` if DAQP fails too (the controller then falls back), and with
-        ``exact_only`` if DAQP's active set has no exact solution either.
-        """
+        """The QP solved densely by DAQP, when OSQP could not (its ADMM can stall at a condition
+        number of 1e8); ``None`` if DAQP fails too, or with ``exact_only`` if its active set
+        has no exact solution."""
         import daqp
 
         pat = self.patterns
