@@ -257,7 +257,6 @@ class MPCGuidance(GuidanceLaw):
                  codegen=self.codegen, decoupled=self.decoupled)
         return d
 
-    # ---------------------------------------------------------------- command
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
         x = (float(pose[0]), float(pose[1]), float(pose[2]))
         if not (math.isfinite(t) and math.isfinite(x[0]) and math.isfinite(x[1])

@@ -153,7 +153,6 @@ class NonlinearSolver:
         """Lexicographic mode: the multiplier of the last stage 2 (the next one starts there)."""
         self._warm: dict[str, tuple[Array, Array] | None] = {k: None for k in self._solvers}
 
-    # ----------------------------------------------------------------- build
     def _nlpsol(self, name: str, z: Any, p: Any, f: Any, g: Any, weights: dict[str, Any]
                 ) -> Any:
         """One ``nlpsol`` of the cost ``sum_g weights[g] J_g`` (weights may be parameters)."""
@@ -235,7 +234,6 @@ class NonlinearSolver:
         self._warm = {k: None for k in self._solvers}
         self.mu = self.problem.priority_weight
 
-    # ----------------------------------------------------------------- solve
     def _call(self, key: str, z0: Array, p: Array, lbg: Array, ubg: Array,
               pose: tuple[float, float, float] | None = None) -> tuple[bool, str, Array, int]:
         solver = self._solvers[key]

@@ -160,7 +160,6 @@ class MPCProblem:
         object.__setattr__(self, "C", sp.csc_matrix(self._constraint_matrix()))
         object.__setattr__(self, "_bounds_fixed", self._fixed_bounds())
 
-    # ------------------------------------------------------------------ layout
     @property
     def n_z(self) -> int:
         """Number of decision variables, ``6 H``."""
@@ -198,7 +197,6 @@ class MPCProblem:
         """Inverse of :meth:`split`."""
         return np.concatenate([poses.ravel(), twists.ravel()])
 
-    # -------------------------------------------------------------- parameters
     def preview(self, t: float, pose: tuple[float, float, float], reference: Reference,
                 plan: PreviewPlan | None = None) -> Preview:
         """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
@@ -274,7 +272,6 @@ class MPCProblem:
         return np.concatenate([np.asarray(pose, dtype=float), preview.r.ravel(), preview.phi,
                                u_prev])
 
-    # -------------------------------------------------------------------- cost
     def _residuals(self) -> tuple[dict[str, Array], dict[str, Array]]:
         H = self.horizon
         n_z, n_p = self.n_z, self.n_p
@@ -359,7 +356,6 @@ class MPCProblem:
         """Group weights of the weighted mode."""
         return {self.high: self.priority_weight, self.low: 1.0, "rate": 1.0}
 
-    # ------------------------------------------------------------- constraints
     @property
     def n_speed_rows(self) -> int:
         return self.robot.n_wheels * self.horizon
@@ -471,7 +467,6 @@ class MPCProblem:
                                                               self._traction_twist[1])
         return lo, hi
 
-    # ------------------------------------------------------------- decoupled
     def decoupled_rows(self, starts: Array, preview: Preview) -> DecoupledRows:
         """The decoupled rows (module docstring) about the nominal poses ``starts``.
 

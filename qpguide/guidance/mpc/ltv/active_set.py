@@ -11,6 +11,7 @@ of times.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -276,18 +277,10 @@ def _compiled_pass(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo: Arr
     return None
 
 
-class ActiveSetInfo:
-    """The ``info`` of an :class:`ActiveSetResult`: solved, no OSQP iterations."""
-
-    status = "solved"
-    status_val = osqp.SolverStatus.OSQP_SOLVED
-    iter = 0
-
-
 class ActiveSetResult:
     """A QP solution from a guessed active set, shaped like OSQP's (``x``, ``y``, ``info``)."""
 
-    info = ActiveSetInfo()
+    info = SimpleNamespace(status="solved", status_val=osqp.SolverStatus.OSQP_SOLVED, iter=0)
 
     def __init__(self, x: Array, y: Array) -> None:
         self.x = x

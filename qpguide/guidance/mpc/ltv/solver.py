@@ -179,17 +179,16 @@ class LTVSolver:
         self._q_curv = None
         self._new_workspaces()
 
-    # ------------------------------------------------------------ cost pieces
-    def _p_values(self, weights: dict[str, float]) -> Array:
-        vals = _weighted_sum(self.patterns.P_group_values, weights)
-        return vals + self._P_curv if self._P_curv is not None else vals
-
     def _preview_plan(self, r: Array, phid: Array, phi0: float, h: Array, rdot: Array,
                       phidot: Array) -> tuple[Array, Array, bool]:
         """:func:`.compiled.preview_plan` (the preview's ``plan``)."""
         out: tuple[Array, Array, bool] = compiled.preview_plan(r, phid, phi0, h, rdot, phidot,
                                                                SERIES_THRESHOLD)
         return out
+
+    def _p_values(self, weights: dict[str, float]) -> Array:
+        vals = _weighted_sum(self.patterns.P_group_values, weights)
+        return vals + self._P_curv if self._P_curv is not None else vals
 
     def _set_parameters(self, p: Array) -> None:
         """Keep ``G_g p`` and ``U_g p`` of every group for the solves of this step."""
@@ -246,7 +245,6 @@ class LTVSolver:
         lo, hi = self._bounds
         return QPData(P, self._q(weights, self._p), A, lo, hi)
 
-    # ------------------------------------------------------------------ solve
     def solve(self, request: SolveRequest) -> Plan:
         pb = self.problem
         t0 = time.perf_counter()
@@ -461,7 +459,7 @@ class LTVSolver:
 
     def _load(self, ws: QPWorkspace, Ax: Array, lo: Array, hi: Array) -> None:
         """Queue the constraint data for ``ws``'s next solve (and keep it for the exact solves)."""
-        ws.queue(Ax, lo, hi)
+        ws.pending = (Ax, lo, hi)
         self._Ax = Ax
         self._bounds = (lo, hi)
 

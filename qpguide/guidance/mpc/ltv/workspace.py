@@ -47,10 +47,6 @@ class QPWorkspace:
         y_prev = None if self.warm is None else self.warm[1]
         self.warm = (x, y if y is not None else y_prev)
 
-    def queue(self, Ax: Array, lo: Array, hi: Array) -> None:
-        """Queue this step's constraint data for the next OSQP solve."""
-        self.pending = (Ax, lo, hi)
-
     def solve(self, q: Array, Pv: Array | None, time_left: Callable[[], float | None]) -> Any:
         """One OSQP solve on the queued data and ``Pv`` (new values of ``P``, or None); ``None``
         if ``time_left()`` [s, None: no budget], asked after the data update, is not positive."""
