@@ -1,20 +1,12 @@
 """``"mpc"``: priority-aware model predictive guidance.
 
-Every guidance step samples the reference over the horizon, solves the MPC
-of :mod:`.problem` (LTV or nonlinear backend), applies the first twist and
-keeps the plan. A failed or late solve falls back to the previous plan at the
-current time, or, when none is left, to the ``"exact"`` controller; fallbacks
-are counted in ``fallbacks`` and the first of a run is warned about. The
-command is projected onto the wheel bound and, with ``a_max`` or
-``traction``, onto the rate bounds over the time since the previous command
-(:func:`qpguide.limits.limit_command`).
-
-The first prediction interval is the guidance period: built without
-``period``, the MPC takes it from the loop
-(:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`, called by
-:func:`qpguide.simulate` with its ``dt``); built with one, it refuses a loop
-of another period. Weights and capacities are NaN (``docs/method.md``,
-"Weights").
+Every step solves the MPC of :mod:`.problem`, applies the first twist and keeps the plan;
+a failed or late solve falls back to the previous plan at the current time, else to the
+``"exact"`` controller (counted in ``fallbacks``, the first of a run warned about). The
+command is projected onto the bounds (:func:`qpguide.limits.limit_command`). The first
+prediction interval is the guidance period: without ``period`` the MPC takes the loop's
+(:meth:`~qpguide.guidance.base.GuidanceLaw.start_run`); with one it refuses another.
+Weights and capacities are NaN (``docs/method.md``, "Weights").
 """
 
 from __future__ import annotations
@@ -217,13 +209,8 @@ class MPCGuidance(GuidanceLaw):
         self._warned = False
 
     def _prepare_run(self, period: float | None) -> None:
-        """``period`` [s] builds the problem if the MPC was built without one.
-
-        Raises
-        ------
-        OptionError
-            ``period`` differs from the ``period`` option the MPC was built with.
-        """
+        """``period`` [s] builds the problem if the MPC was built without one; raises
+        :class:`~qpguide.errors.OptionError` if it differs from the ``period`` option."""
         if period is None:
             return
         if self.period_option is not None:

@@ -1,14 +1,9 @@
 """Exact discretisation of the pose kinematics under a body twist held over a step.
 
-The pose ``x = (x, y, phi)`` moves under a constant body twist ``u = (vx, vy, w)``
-by (see :func:`qpguide.robot.kinematics.integrate_pose`, the plant's own step)::
-
-    x+ = x + R(phi) [[a, -b], [b, a]] [vx, vy],   phi+ = phi + w h,
-    a = sin(w h) / w,   b = (1 - cos(w h)) / w
-
-This module adds what an MPC needs: the step's Jacobians and curvature (LTV
-MPC), its exact inverse (the feed-forward plan) and its CasADi counterpart
-(nonlinear MPC, the same small-angle series: equal to rounding).
+The plant's step (:func:`qpguide.robot.kinematics.integrate_pose`), ``x+ = x + R(phi)
+[[a, -b], [b, a]] [vx, vy]``, ``phi+ = phi + w h``, ``a = sin(w h) / w``, ``b = (1 - cos(w
+h)) / w``, and what an MPC needs of it: its Jacobians and curvature (LTV MPC), its exact
+inverse (the feed-forward plan) and its CasADi counterpart (nonlinear MPC, equal to rounding).
 """
 
 from __future__ import annotations

@@ -1,15 +1,10 @@
 """The MPC problem shared by both variants: horizon, reference preview, cost, limits.
 
 Decision vector ``z = [x_1, ..., x_H, u_0, ..., u_{H-1}]`` (poses after each
-step, then the body twists held over each step), ``6 H`` entries; the current
-pose ``x_0`` is a parameter. The dynamics (exact step of
-:mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the
-cost of each group ``"position"``, ``"heading"``, ``"rate"`` is a sum of
-squared residuals linear in ``(z, p)``, the same for both variants::
-
-    residual_g = S_g z + U_g p,     J_g = |residual_g|^2
-
-with ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]``.
+step, then the body twists held over each step); the dynamics (the exact step of
+:mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the cost
+of each group ``"position"``, ``"heading"``, ``"rate"`` is ``J_g = |S_g z + U_g
+p|^2``, the same for both variants, ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]``.
 
 Task costs. For a task with error ``e`` and gain ``K`` (``Kr`` of eq. (23),
 ``Kphi`` of eq. (24))::

@@ -100,20 +100,12 @@ def active_set_solution(patterns: QPPatterns, Pv: Array, q: Array, Ax: Array, lo
                         hi: Array, upper: Index, lower: Index, scale: float | None,
                         corrections: int = 0, *, equality: Index | None = None,
                         compiled: bool = False) -> tuple[Array, Array] | None:
-    """``(z, lambda)`` solving the KKT system of an active set, if it is the optimum.
-
-    ``Pv, q, Ax, lo, hi``: the QP's values on its patterns and its bounds;
-    ``upper, lower``: the inequality rows active at their upper / lower bound
-    (the ``equality`` rows, default ``lo == hi``, always are); ``scale``: the
-    tolerance of the multiplier signs (None: scaled with the multipliers);
-    ``corrections``: how many times a rejected set may be corrected (violated
-    rows added, rows with a multiplier of the wrong sign dropped) and solved
-    again, which changes how often, never what, is accepted; ``compiled``: each
-    pass by :func:`.compiled.kkt_iteration` (the same values).
-
-    Returns the solution if it is feasible (to ``1e-9 (1 + |hi|)``), its
-    multipliers have the right signs and it solves its KKT system to
-    :data:`KKT_RESIDUAL_TOL`, else None.
+    """``(z, lambda)`` of the active set ``upper | lower | equality`` (default ``lo == hi``) of
+    the QP ``Pv, q, Ax, lo, hi``, if feasible (to ``1e-9 (1 + |hi|)``), with multipliers of
+    the right signs (to ``scale``, None: scaled with them) and solving its KKT system to
+    :data:`KKT_RESIDUAL_TOL`; else None. A rejected set is corrected (violated rows added,
+    wrong signs dropped) and solved again up to ``corrections`` times: this changes how
+    often, never what, is accepted. ``compiled``: by :func:`.compiled.kkt_iteration`.
     """
     eq = lo == hi if equality is None else equality
     passes, reductions = corrections + 1, 0

@@ -86,13 +86,8 @@ def condensed_qp(A: Array, B: Array, deq: Array, Pv: Array, P_rows: NDArray[np.i
 
 
 def daqp_settings(settings: dict[str, Any]) -> dict[str, Any]:
-    """``settings`` checked against DAQP's settings (the keywords of ``daqp.solve``).
-
-    Raises
-    ------
-    OptionError
-        A key DAQP does not have.
-    """
+    """``settings`` checked against DAQP's (the keywords of ``daqp.solve``); raises
+    :class:`~qpguide.errors.OptionError` for a key DAQP does not have."""
     import inspect
 
     import daqp
