@@ -78,14 +78,14 @@ class MPCGuidance(GuidanceLaw):
         optimum to DAQP's tolerances; faster at short horizons).
         ``"nonlinear"``: ``"sqpmethod"`` (SQP with OSQP, default) or ``"ipopt"``.
     a_max : float, (N,) array_like or "traction", optional
-        Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`); ``"traction"``:
-        :func:`~qpguide.limits.traction_acceleration_limit`'s.
+        Wheel acceleration limits [rad/s^2] (:mod:`qpguide.limits`; ``None``: none);
+        ``"traction"``: :func:`~qpguide.limits.traction_acceleration_limit`'s.
     traction : bool
         Keep every step's ground forces within ``mu`` times the normal loads
         (:class:`~qpguide.limits.TractionModel`; needs the robot's ``[dynamics]``).
     time_budget : float, optional
-        Wall time allowed per solve [s]; a slower solve is discarded and
-        counted as a fallback.
+        Wall time allowed per solve [s] (``None``: no budget); a slower solve
+        is discarded and counted as a fallback.
     priority_weight, rate_weight : float
         Weighted mode: the high-priority cost's weight; the input-rate
         regularisation's weight (>= 0).

@@ -156,8 +156,8 @@ class LTVSolver:
         self._none = np.empty(0)
         self._lin: Linearisation | None = None
         H = pb.horizon
-        # traj, A, B, terms of compiled.step_qp_data, written every step (the entries of A
-        # and B off their patterns stay zero); _step: they, when this step's (compiled).
+        # traj, A, B, terms of compiled.step_qp_data, written every step (A and B stay zero
+        # off their patterns); _step holds them when this step was compiled.
         self._step_arrays = (np.empty((H + 1, 3)), np.zeros((H, 3, 3)), np.zeros((H, 3, 3)),
                              np.empty((12, H)))
         self._step: tuple[Array, Array, Array, Array] | None = None
