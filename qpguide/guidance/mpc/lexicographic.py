@@ -1,21 +1,9 @@
-"""Stage 2 of the lexicographic MPC, shared by both backends.
-
-Stage 1 gives the optimum ``J_high*`` of the high-priority cost. Stage 2 is::
-
-    min  J_low + J_rate    s.t.  J_high <= bound = (1 + tol) J_high* + atol
-
-The bound is a quadratic, not a linear, constraint. For the convex LTV problem
-(and locally for the nonlinear one) its solution minimises the scalarised
-cost ``J_low + J_rate + mu J_high`` for the constraint's multiplier ``mu``,
-and ``J_high`` of that minimiser decreases monotonically in ``mu``
-(Lagrangian duality; Slater's condition holds since ``bound > J_high*``).
-:func:`search_multiplier` finds the smallest ``mu`` whose minimiser meets the
-bound, to within a factor 1.05 or once at least half of the slack
-``bound - J_high*`` is used, with a safeguarded secant search in
-``(log mu, log(J_high - J_high*))`` (the excess falls like a power of
-``mu``), starting from the previous step's ``mu``. Every solution it returns
-satisfies the bound.
-"""
+"""Stage 2 of the lexicographic MPC (both backends): ``min J_low + J_rate`` s.t. ``J_high <=
+bound = (1 + tol) J_high* + atol``, through the scalarised ``J_low + J_rate + mu J_high``
+whose minimiser's ``J_high`` decreases monotonically in the multiplier ``mu`` (Lagrangian
+duality; locally for the nonlinear MPC). :func:`search_multiplier` finds the smallest
+``mu`` that meets the bound by a safeguarded secant search in ``(log mu, log(J_high -
+J_high*))``; every solution it returns meets the bound."""
 
 from __future__ import annotations
 
@@ -37,21 +25,10 @@ MAX_EVALUATIONS = 8
 
 @dataclass(frozen=True)
 class MultiplierSearch(Generic[T]):
-    """Outcome of :func:`search_multiplier`.
-
-    Attributes
-    ----------
-    result : T or None
-        The solution with the smallest feasible ``mu``; ``None`` if no
-        evaluated ``mu`` met the bound (the caller then keeps stage 1's).
-    mu : float
-        That ``mu`` (or the largest tried, times 10, when none was feasible):
-        the next step starts from it.
-    evaluations : int
-        Scalarised solves made.
-    failed : bool
-        A solve failed (the search stopped there).
-    """
+    """Outcome of :func:`search_multiplier`: the ``result`` of the smallest feasible ``mu``
+    (None if none met the bound), that ``mu`` (else the last tried, times 10: the next step
+    starts from it), the scalarised solves made (``evaluations``), and whether a solve
+    ``failed`` (the search stopped there)."""
 
     result: T | None
     mu: float
@@ -63,17 +40,10 @@ def search_multiplier(solve: Callable[[float], tuple[T, float] | None], j_star: 
                       bound: float, mu0: float) -> MultiplierSearch[T]:
     """Find the smallest ``mu`` whose scalarised minimiser keeps ``J_high <= bound``.
 
-    Parameters
-    ----------
-    solve : callable
-        ``mu -> (solution, J_high)`` of ``min J_low + J_rate + mu J_high``, or
-        ``None`` if the solver failed.
-    j_star : float
-        Stage 1's ``J_high*``.
-    bound : float
-        ``(1 + tol) J_high* + atol``.
-    mu0 : float
-        First ``mu`` to try (the previous step's).
+    ``solve``: ``mu -> (solution, J_high)`` of ``min J_low + J_rate + mu
+    J_high``, or ``None`` if the solver failed; ``j_star``: stage 1's
+    ``J_high*``; ``bound``: ``(1 + tol) J_high* + atol``; ``mu0``: the first
+    ``mu`` (the previous step's).
     """
     slack = bound - j_star
     best: tuple[float, T] | None = None  # feasible, smallest mu

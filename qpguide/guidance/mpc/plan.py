@@ -19,26 +19,12 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class SolveRequest:
-    """One MPC problem instance.
-
-    Attributes
-    ----------
-    pose : (3,) tuple
-        Current pose ``x_0`` [m, m, rad].
-    p : (n_p,) array
-        Parameter vector of :class:`~qpguide.guidance.mpc.problem.MPCProblem`.
-    lo, hi : arrays
-        Bounds of the linear constraints ``C z``.
-    guess : (H, 3) array
-        Twists to linearise about (LTV) or to start from (nonlinear)
-        [m/s, m/s, rad/s]: the previous plan shifted to the current time,
-        else the reference's feed-forward plan.
-    time_limit : float or None
-        Wall time allowed for the whole solve [s].
-    preview : Preview or None
-        The reference on the grid; needed by the decoupled rows, whose values
-        and bounds the LTV backend computes along its nominal trajectory.
-    """
+    """One MPC problem instance: the current pose ``x_0`` [m, m, rad], the parameter vector
+    ``p`` and the bounds ``lo``, ``hi`` of ``C z`` of
+    :class:`~qpguide.guidance.mpc.problem.MPCProblem`, the twists to linearise about or
+    start from (``guess``, (H, 3): the previous plan shifted to now, else the feed-forward
+    plan), the wall time allowed for the whole solve [s] and the reference on the grid
+    (``preview``: the decoupled rows need it)."""
 
     pose: tuple[float, float, float]
     p: Array
@@ -59,16 +45,12 @@ class Plan:
         The solver reported success (and met its time limit).
     status : str
         The solver's own status (of the failing stage when not ``ok``).
-    twists : (H, 3) array
-        ``u_0..u_{H-1}`` [m/s, m/s, rad/s].
-    poses : (H, 3) array
-        Predicted ``x_1..x_H`` [m, m, rad].
+    twists, poses : (H, 3) arrays
+        ``u_0..u_{H-1}`` [m/s, m/s, rad/s] and the predicted ``x_1..x_H`` [m, m, rad].
     costs : mapping of str to float
-        ``J_position``, ``J_heading``, ``J_rate`` of the solution (the LTV
-        MPC computes them when first read).
+        ``J_position``, ``J_heading``, ``J_rate`` of the solution.
     iterations : int
-        Solver iterations over all stages (QP iterations for OSQP, SQP or
-        interior-point iterations for the nonlinear MPC).
+        Solver iterations over all stages (QP, SQP or interior-point).
     solves : int
         Number of solver calls (1, or more in the lexicographic mode).
     high_bound : float

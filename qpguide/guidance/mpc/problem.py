@@ -1,72 +1,37 @@
 """The MPC problem shared by both variants: horizon, reference preview, cost, limits.
 
 Decision vector ``z = [x_1, ..., x_H, u_0, ..., u_{H-1}]`` (poses after each
-step, then the body twists held over each step), ``6 H`` entries; the
-current pose ``x_0`` is a parameter. The dynamics (exact step of
-:mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the
-cost is a sum of squared residuals linear in ``(z, p)``::
-
-    residual_g = S_g z + U_g p,     J_g = |residual_g|^2
-
-with ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]`` the parameter vector, for
-the groups ``"position"``, ``"heading"`` and ``"rate"``. The LTV and the
-nonlinear MPC use the very same ``S_g, U_g``.
+step, then the body twists held over each step); the dynamics (the exact step of
+:mod:`~qpguide.guidance.mpc.discretisation`) are the only nonlinearity; the cost
+of each group ``"position"``, ``"heading"``, ``"rate"`` is ``J_g = |S_g z + U_g
+p|^2``, the same for both variants, ``p = [x_0, r_d,0..H, phi_d,0..H, u_prev]``.
 
 Task costs. For a task with error ``e`` and gain ``K`` (``Kr`` of eq. (23),
-``Kphi`` of eq. (24), both from :mod:`qpguide.tasks`)::
+``Kphi`` of eq. (24))::
 
     J = sum_{k=0}^{H-1} h_k ( |K e_k|^2 + |(e_{k+1} - e_k) / h_k|^2 ) + e_H' K e_H
 
-The second term is the deviation of the realised velocity from the
-reference's mean velocity over the step (the feed-forward ``rdot_d``,
-``phidot_d`` averaged over it). This is the discretised cost of
-``int |K e|^2 + |edot|^2 dt`` whose unconstrained optimum, for the integrator
-``edot = desired velocity - velocity``, is exactly the task's feedback law
-``edot = -K e``, with optimal cost-to-go ``e' K e = 2 V`` (the task's
-Lyapunov function, used as the terminal term). So at long horizons and
-without saturation the MPC reproduces eqs. (23)-(24) with the same gains;
-when the wheels saturate it redistributes the effort over the horizon and
-between the tasks by the priority.
+the discretised ``int |K e|^2 + |edot|^2 dt``, whose unconstrained optimum for
+``edot = desired velocity - velocity`` is the task's feedback law ``edot = -K
+e`` with cost-to-go ``e' K e = 2 V`` (the Lyapunov function: the terminal
+term). Without saturation and at long horizons the MPC reproduces eqs.
+(23)-(24); when the wheels saturate it redistributes the effort over the
+horizon and between the tasks by the priority. Input-rate regularisation:
+``rate_weight sum_k |D (u_k - u_{k-1})|^2``, ``D = diag(1 / qdot_max) J``,
+``u_{-1}`` the twist of the last command.
 
-Input-rate regularisation: ``rate_weight sum_k |D (u_k - u_{k-1})|^2``,
-``D = diag(1 / qdot_max) J`` (wheel-speed changes in units of each wheel's
-limit), ``u_{-1}`` the twist of the last command.
-
-Time grid. The first interval is the guidance period ``h_0 = period`` (the
-twist ``u_0`` is the command, held for exactly that long), the others are the
-prediction step ``h_k = step``: a long step looks far ahead, and the command
-is still the optimal twist over the interval it is applied for. (With a
-uniform grid of ``step > period`` the command would be the plan's average
-over ``step`` and a curved reference would be tracked with a bias of about
-``|rddot_d| step / (2 K)``.)
+Time grid: ``h_0 = period`` (the command ``u_0`` is held exactly that long),
+then ``h_k = step``; with a uniform ``step > period`` a curved reference would
+be tracked with a bias of about ``|rddot_d| step / (2 K)``.
 
 Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``;
-with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the
-measured time since the last command, ``dt_k = h_{k-1}`` after); with
-``traction``, each wheel's ground force within ``mu`` times its load for the
-wheel accelerations ``J (u_k - u_{k-1}) / dt_k``
-(:class:`~qpguide.limits.TractionModel`, two rows per wheel and step).
-
-Decoupled (``decoupled=True``, ``docs/method.md`` section 7). A task's part
-of a stage's twist may only be what that task alone asks, scaled by a factor
-in ``[0, 1]``. The yaw rate is confined under both priorities: ``w_k = s_k
-wbar_k``, ``wbar_k = phidot_d(t_k) + Kphi (phi_d,k - phi_k)`` (eq. (24)), one
-row per stage (``w_k`` between ``0`` and ``wbar_k``). Under heading priority
-the body velocity is confined too: ``(vx, vy)_k = s'_k vbar_k``, ``vbar_k =
-R(phi_k)' (rdot_d(t_k) + Kr (r_d,k - r_k))`` (eq. (23)), two more rows per
-stage, ``e_k . v_k`` in ``[0, |vbar_k|]`` along ``e_k = vbar_k / |vbar_k|``
-and ``n_k . v_k = 0`` across it (``e_k = (1, 0)`` if ``vbar_k = 0``, which
-gives ``v_k = 0``). Under position priority the body velocity is free. The
-asymmetry is the kinematics': the heading enters the translation (``R(phi)``
-in the step and the body-frame wheel bound), so a free yaw rate is spent on
-the translation under either priority (measured: 0.89 rad under position
-priority, 1e-3 rad under heading priority, weighted, on the
-``position_only`` start), while the translation never enters the heading and
-can serve it only through the wheel bound, which the low-priority
-translation of heading priority would do. The pose ``x_k`` in ``wbar_k``,
-``vbar_k`` is the LTV MPC's nominal one (:meth:`MPCProblem.decoupled_rows`),
-so the rows are linear and always feasible (``s_k = 0``); at ``k = 0`` it is
-the measured pose, so the command itself is decoupled exactly.
+with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the measured
+time since the last command, ``dt_k = h_{k-1}`` after); with ``traction``, two
+rows per wheel and step (:class:`~qpguide.limits.TractionModel`). Decoupled
+(``decoupled=True``, ``docs/method.md`` section 7): ``w_k`` between 0 and
+``wbar_k`` (eq. (24)), and under heading priority ``v_k`` along ``vbar_k``
+(eq. (23)) between 0 and ``|vbar_k|`` and 0 across it (``e_k = (1, 0)`` if
+``vbar_k = 0``), at the LTV MPC's nominal poses (:meth:`MPCProblem.decoupled_rows`).
 """
 
 from __future__ import annotations
@@ -102,8 +67,7 @@ __all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGU
 
 Array = NDArray[np.float64]
 PreviewPlan = Callable[[Array, Array, float, Array, Array, Array], tuple[Array, Array, bool]]
-"""``(r_d, phi_d, phi_0, h, rdot_d, phidot_d) -> (phi, twists, finite)``:
-:meth:`MPCProblem.preview`'s ``plan``."""
+"""``(r_d, phi_d, phi_0, h, rdot_d, phidot_d) -> (phi, twists, finite)``."""
 
 GROUPS = ("position", "heading", "rate")
 """Residual groups of the cost."""
@@ -118,23 +82,10 @@ backends): makes the stage-1 optimum unique."""
 
 @dataclass(frozen=True)
 class Preview:
-    """The reference sampled at the grid times ``t_k`` (``t_0 = t``), ``k = 0..H``.
-
-    Attributes
-    ----------
-    r : (H+1, 2) array
-        ``r_d(t_k)`` [m].
-    phi : (H+1,) array
-        ``phi_d(t_k)`` unwrapped to lie within ``pi`` of the robot's heading
-        at ``k = 0`` and continuous along the horizon [rad].
-    twist : (H, 3) array
-        The feed-forward plan: body twists that move the reference pose from
-        ``t_k`` to ``t_{k+1}`` exactly in one interval [m/s, m/s, rad/s].
-    rdot : (H+1, 2) array
-        ``rdot_d(t_k)`` [m/s] (the decoupled rows).
-    phidot : (H+1,) array
-        ``phidot_d(t_k)`` [rad/s] (the decoupled rows).
-    """
+    """The reference at the grid times ``t_k`` (``t_0 = t``, ``k = 0..H``): ``r_d``, ``rdot_d``
+    (H+1, 2), ``phi_d`` (unwrapped within ``pi`` of the robot's heading at ``k = 0``,
+    continuous along the horizon), ``phidot_d`` (H+1,), and the feed-forward plan ``twist``
+    (H, 3): the body twists that move the reference pose from ``t_k`` to ``t_{k+1}``."""
 
     r: Array
     phi: Array
@@ -145,19 +96,9 @@ class Preview:
 
 @dataclass(frozen=True)
 class DecoupledRows:
-    """The decoupled rows of one step (:meth:`MPCProblem.decoupled_rows`).
-
-    Attributes
-    ----------
-    coefficients : (m, 3) array
-        Row ``i`` of stage ``k`` is ``coefficients[i] . u_k``
-        (``m = rows_per_stage H``).
-    lo, hi : (m,) arrays
-        Its bounds.
-    own : (H, 3) array
-        The low-priority task's own part of the twist of each stage
-        (``(0, 0, wbar_k)`` or ``(vbar_k, 0)``) at the nominal poses.
-    """
+    """The decoupled rows of one step (:meth:`MPCProblem.decoupled_rows`): row ``i`` of stage
+    ``k`` is ``coefficients[i] . u_k`` within ``lo[i], hi[i]``; ``own`` (H, 3): each stage's
+    ``(vbar_k, wbar_k)`` at the nominal poses (``vbar_k = 0`` under position priority)."""
 
     coefficients: Array
     lo: Array
@@ -167,32 +108,12 @@ class DecoupledRows:
 
 @dataclass(frozen=True, eq=False)
 class MPCProblem:
-    """Horizon, cost and limits of the MPC, built once per controller.
+    """Horizon, cost and limits of the MPC, built once per controller (module docstring).
 
-    Parameters
-    ----------
-    robot : Robot
-    horizon : int
-        ``H``, number of prediction steps.
-    step : float
-        ``h``, prediction step [s] (of the intervals after the first).
-    period : float
-        ``h_0``, the first interval: the guidance period [s].
-    position_task, heading_task : PositionTask, HeadingTask
-        The tasks of :mod:`qpguide.tasks` (gains ``Kr``, ``Kphi``).
-    priority : {"position", "heading"}
-        The high-priority task.
-    priority_weight : float
-        Weight of the high-priority task cost in the weighted mode (the
-        low-priority task has weight 1).
-    rate_weight : float
-        Weight of the input-rate regularisation.
-    accel_limit : WheelAccelerationLimit or None
-        Wheel acceleration limits.
-    traction : TractionModel or None
-        Ground-force constraints of every step.
-    decoupled : bool
-        Add the decoupled rows (module docstring) after the other limits.
+    ``horizon`` ``H`` steps of ``step`` [s] after the first, ``period`` [s];
+    ``priority_weight``: the high-priority cost's weight in the weighted mode (the
+    low one's is 1); ``accel_limit``, ``traction``: the rate limits of every step;
+    ``decoupled``: the decoupled rows after the other limits.
     """
 
     robot: Robot
@@ -218,8 +139,7 @@ class MPCProblem:
     _traction_twist: tuple[Array, Array] | None = field(init=False, repr=False)
     """``TractionModel.twist_rows(J)``: the unit traction rows and their norms."""
     _bounds_fixed: tuple[Array, Array] = field(init=False, repr=False)
-    """The bounds of :meth:`bounds` but for the rows of ``u_0``'s change (which :meth:`bounds`
-    writes every step)."""
+    """The bounds of :meth:`bounds` but for the rows of ``u_0``'s change."""
 
     def __post_init__(self) -> None:
         validate.choice("priority", self.priority, PRIORITIES)
@@ -235,7 +155,6 @@ class MPCProblem:
         object.__setattr__(self, "C", sp.csc_matrix(self._constraint_matrix()))
         object.__setattr__(self, "_bounds_fixed", self._fixed_bounds())
 
-    # ------------------------------------------------------------------ layout
     @property
     def n_z(self) -> int:
         """Number of decision variables, ``6 H``."""
@@ -273,22 +192,15 @@ class MPCProblem:
         """Inverse of :meth:`split`."""
         return np.concatenate([poses.ravel(), twists.ravel()])
 
-    # -------------------------------------------------------------- parameters
     def preview(self, t: float, pose: tuple[float, float, float], reference: Reference,
                 plan: PreviewPlan | None = None) -> Preview:
         """Sample ``reference`` at the grid times ``t_k`` and build the feed-forward plan.
 
-        A :class:`~qpguide.references.PathHeadingReference` of the library's
-        own path and heading types (or a wrapper of one that names it as its
-        ``wrapped`` attribute) is evaluated vectorised from their attributes
-        (the same formulas); the reference is still called at ``t``, and if it
-        does not give what the formulas give there, or for any other
-        reference, it is called once per grid time.
-
-        ``plan``: a compiled form of the unwrapping of ``phi_d`` and of
-        :func:`~qpguide.guidance.mpc.discretisation.twist_between` for the
-        vectorised samples, which also says whether the samples are finite
-        (:func:`~.ltv.compiled.preview_plan`: the same values), or None.
+        The library's own types are sampled vectorised (:func:`_sample_vectorised`;
+        time by time if the reference gives otherwise at ``t``), any other
+        reference once per grid time; ``plan``: the compiled unwrapping and
+        feed-forward plan (:func:`~.ltv.compiled.preview_plan`), or None. Raises
+        :class:`~qpguide.errors.NonFiniteInputError` for a non-finite sample.
         """
         h = self.intervals
         times = t + self.offsets
@@ -305,17 +217,17 @@ class MPCProblem:
                     and s0.phidot == phidot[0]):
                 r, phi, rdot, phidot = self._sample_each(times, pose, reference)
                 sampled = None
-        if sampled is not None and plan is not None:
-            phi, twist, finite = plan(r, phid, pose[2] + wrap_angle(float(phid[0]) - pose[2]), h,
-                                      rdot, phidot)
-            if finite:
-                return Preview(r, phi, twist, rdot, phidot)
-            # (not finite: the checks below say where)
         if sampled is not None:
             # The heading error of eq. (24), wrapped: the MPC steers the short way; then the
             # wrapped increments, summed in the order of the per-sample loop.
+            phi0 = pose[2] + wrap_angle(float(phid[0]) - pose[2])
+            if plan is not None:
+                phi, twist, finite = plan(r, phid, phi0, h, rdot, phidot)
+                if finite:
+                    return Preview(r, phi, twist, rdot, phidot)
+                # (not finite: the checks below say where)
             phi = np.empty(times.size)
-            phi[0] = pose[2] + wrap_angle(float(phid[0]) - pose[2])
+            phi[0] = phi0
             phi[1:] = _wrap_array(phid[1:] - phid[:-1])
             np.add.accumulate(phi, out=phi)
         if not (np.isfinite(r).all() and np.isfinite(phi).all() and np.isfinite(rdot).all()
@@ -355,7 +267,6 @@ class MPCProblem:
         return np.concatenate([np.asarray(pose, dtype=float), preview.r.ravel(), preview.phi,
                                u_prev])
 
-    # -------------------------------------------------------------------- cost
     def _residuals(self) -> tuple[dict[str, Array], dict[str, Array]]:
         H = self.horizon
         n_z, n_p = self.n_z, self.n_p
@@ -371,92 +282,51 @@ class MPCProblem:
         kphi = ht.feedback(1.0)
         l_phi = math.sqrt(2.0 * ht.lyapunov(1.0))
 
-        def r_col(k: int) -> int:  # offset of r_d,k in p
-            return 3 + 2 * k
+        def task(gain: Array, terminal: Array, ref_col: Callable[[int], int], pose_col: int
+                 ) -> tuple[Array, Array]:
+            """``S, U`` of a task's residuals, its error ``e_k = ref_k - pose_k[pose_col:]``."""
+            d = gain.shape[0]
 
-        def phi_col(k: int) -> int:
-            return 3 + 2 * (H + 1) + k
+            def rows(k: int, G: Array) -> tuple[Array, Array]:
+                """Rows ``G e_k`` split into their z and p parts."""
+                s = np.zeros((d, n_z))
+                u = np.zeros((d, n_p))
+                u[:, ref_col(k):ref_col(k) + d] += G
+                if k == 0:
+                    u[:, pose_col:pose_col + d] -= G
+                else:
+                    s[:, self.x_index(k) + pose_col:self.x_index(k) + pose_col + d] -= G
+                return s, u
 
-        up_col = 3 + 3 * (H + 1)
+            blocks = []
+            for k in range(H):
+                sh = sqrt_h[k]
+                blocks.append(rows(k, sh * gain))
+                (b_s, b_u), (c_s, c_u) = rows(k + 1, np.eye(d) / sh), rows(k, np.eye(d) / sh)
+                blocks.append((b_s - c_s, b_u - c_u))
+            blocks.append(rows(H, terminal))
+            return np.vstack([b[0] for b in blocks]), np.vstack([b[1] for b in blocks])
+
         S: dict[str, Array] = {}
         U: dict[str, Array] = {}
-        # Position: the error e_k = r_d,k - r_k; r_0 = x_0[:2] is a parameter.
-        rows_s, rows_u = [], []
+        # r_d,k and phi_d,k in p; r_0, phi_0 (x_0) are parameters.
+        S["position"], U["position"] = task(Kr, L_term, lambda k: 3 + 2 * k, 0)
+        S["heading"], U["heading"] = task(np.array([[kphi]]), np.array([[l_phi]]),
+                                          lambda k: 3 + 2 * (H + 1) + k, 2)
 
-        def pos_rows(k: int, G: Array) -> tuple[Array, Array]:
-            """Rows ``G e_k`` split into their z and p parts."""
-            s = np.zeros((2, n_z))
-            u = np.zeros((2, n_p))
-            u[:, r_col(k):r_col(k) + 2] += G
-            if k == 0:
-                u[:, 0:2] -= G
-            else:
-                s[:, self.x_index(k):self.x_index(k) + 2] -= G
-            return s, u
-
-        for k in range(H):
-            sh = sqrt_h[k]
-            a_s, a_u = pos_rows(k, sh * Kr)
-            rows_s.append(a_s)
-            rows_u.append(a_u)
-            b_s, b_u = pos_rows(k + 1, np.eye(2) / sh)
-            c_s, c_u = pos_rows(k, np.eye(2) / sh)
-            rows_s.append(b_s - c_s)
-            rows_u.append(b_u - c_u)
-        t_s, t_u = pos_rows(H, L_term)
-        rows_s.append(t_s)
-        rows_u.append(t_u)
-        S["position"], U["position"] = np.vstack(rows_s), np.vstack(rows_u)
-
-        rows_s, rows_u = [], []
-
-        def phi_row(k: int, g: float) -> tuple[Array, Array]:
-            s = np.zeros((1, n_z))
-            u = np.zeros((1, n_p))
-            u[0, phi_col(k)] += g
-            if k == 0:
-                u[0, 2] -= g
-            else:
-                s[0, self.x_index(k) + 2] -= g
-            return s, u
-
-        for k in range(H):
-            sh = sqrt_h[k]
-            a_s, a_u = phi_row(k, sh * kphi)
-            rows_s.append(a_s)
-            rows_u.append(a_u)
-            b_s, b_u = phi_row(k + 1, 1.0 / sh)
-            c_s, c_u = phi_row(k, 1.0 / sh)
-            rows_s.append(b_s - c_s)
-            rows_u.append(b_u - c_u)
-        t_s, t_u = phi_row(H, l_phi)
-        rows_s.append(t_s)
-        rows_u.append(t_u)
-        S["heading"], U["heading"] = np.vstack(rows_s), np.vstack(rows_u)
-
-        N = self.robot.n_wheels
         D = math.sqrt(self.rate_weight) * self.robot.J / self.robot.qdot_max[:, None]
-        s_rate = np.zeros((N * H, n_z))
-        u_rate = np.zeros((N * H, n_p))
-        for k in range(H):
-            rows = slice(N * k, N * (k + 1))
-            s_rate[rows, self.u_index(k):self.u_index(k) + 3] = D
-            if k == 0:
-                u_rate[rows, up_col:up_col + 3] = -D
-            else:
-                s_rate[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -D
+        u_rate = np.zeros((self.robot.n_wheels * H, n_p))
+        up_col = 3 + 3 * (H + 1)  # u_prev in p
+        u_rate[:D.shape[0], up_col:up_col + 3] = -D
+        s_rate = self._change_rows(D)
         S["rate"], U["rate"] = s_rate, u_rate
         return S, U
-
-    def residual(self, group: str, z: Array, p: Array) -> Array:
-        """``S_g z + U_g p``."""
-        return self.S[group] @ z + self.U[group] @ p
 
     def costs(self, z: Array, p: Array) -> dict[str, float]:
         """``J_g = |S_g z + U_g p|^2`` of every group."""
         out = {}
         for g in GROUPS:
-            r = self.residual(g, z, p)
+            r = self.S[g] @ z + self.U[g] @ p
             out[g] = float(r @ r)
         return out
 
@@ -481,7 +351,6 @@ class MPCProblem:
         """Group weights of the weighted mode."""
         return {self.high: self.priority_weight, self.low: 1.0, "rate": 1.0}
 
-    # ------------------------------------------------------------- constraints
     @property
     def n_speed_rows(self) -> int:
         return self.robot.n_wheels * self.horizon
@@ -501,51 +370,48 @@ class MPCProblem:
 
     @property
     def n_constraints(self) -> int:
-        """Rows of :attr:`C`: wheel speeds, wheel-speed changes (``a_max``), traction,
-        decoupled rows."""
+        """Rows of :attr:`C`: wheel speeds, their changes, traction, decoupled rows."""
         n = self.n_speed_rows
         return (n * (1 + (self.accel_limit is not None) + 2 * (self.traction is not None))
                 + self.decoupled_rows_per_stage * self.horizon)
 
+    def _change_rows(self, M: Array) -> Array:
+        """Rows ``M (u_k - u_{k-1})`` of every stage on ``z`` (``u_{-1}`` is data)."""
+        n = M.shape[0]
+        out = np.zeros((n * self.horizon, self.n_z))
+        for k in range(self.horizon):
+            rows = slice(n * k, n * (k + 1))
+            out[rows, self.u_index(k):self.u_index(k) + 3] = M
+            if k > 0:
+                out[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -M
+        return out
+
     def _constraint_matrix(self) -> Array:
         H, N = self.horizon, self.robot.n_wheels
         J = self.robot.J
-        C = np.zeros((self.n_constraints, self.n_z))
+        speed = np.zeros((N * H, self.n_z))
         for k in range(H):
-            C[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
-        off = N * H
+            speed[N * k:N * (k + 1), self.u_index(k):self.u_index(k) + 3] = J
+        blocks = [speed]
         if self.accel_limit is not None:
-            for k in range(H):
-                rows = slice(off + N * k, off + N * (k + 1))
-                C[rows, self.u_index(k):self.u_index(k) + 3] = J
-                if k > 0:
-                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -J
-            off += N * H
+            blocks.append(self._change_rows(J))
         if self._traction_twist is not None:
-            R, _ = self._traction_twist
-            for k in range(H):
-                rows = slice(off + 2 * N * k, off + 2 * N * (k + 1))
-                C[rows, self.u_index(k):self.u_index(k) + 3] = R
-                if k > 0:
-                    C[rows, self.u_index(k - 1):self.u_index(k - 1) + 3] = -R
-            off += 2 * N * H
+            blocks.append(self._change_rows(self._traction_twist[0]))
+        # Placeholders with the pattern of every step's decoupled rows (decoupled_rows gives
+        # the values).
         m = self.decoupled_rows_per_stage
+        dec = np.zeros((m * H, self.n_z))
         for k in range(H):
-            # Placeholders with the pattern of every step's rows (decoupled_rows gives values).
             iu = self.u_index(k)
             if m == 1:
-                C[off + k, iu + 2] = 1.0
+                dec[k, iu + 2] = 1.0
             elif m == 3:
-                C[off + 3 * k:off + 3 * k + 2, iu:iu + 2] = 1.0
-                C[off + 3 * k + 2, iu + 2] = 1.0
-        return C
+                dec[3 * k:3 * k + 2, iu:iu + 2] = 1.0
+                dec[3 * k + 2, iu + 2] = 1.0
+        return np.vstack(blocks + [dec])
 
     def _fixed_bounds(self) -> tuple[Array, Array]:
-        """``lo``, ``hi`` of :meth:`bounds` with zeros where the rows of ``u_0``'s change go.
-
-        The wheel-speed box of every step, and the acceleration and traction
-        bounds of the steps after the first: fixed by the problem. Read-only.
-        """
+        """``lo``, ``hi`` of :meth:`bounds`, zeros for the rows of ``u_0``'s change (read-only)."""
         H = self.horizon
         lo_v, hi_v = WheelSpeedLimit(self.robot.qdot_max).box()
         lo = [np.tile(lo_v, H)]
@@ -578,19 +444,10 @@ class MPCProblem:
         return out
 
     def bounds(self, qdot_prev: Array, period: float) -> tuple[Array, Array]:
-        """``lo <= C z <= hi``.
+        """``lo <= C z <= hi`` after the command ``qdot_prev`` [rad/s] of ``period`` [s] ago.
 
-        The fixed rows come from the problem; only those of ``u_0``'s change
-        (acceleration box, traction) depend on the step. The decoupled rows'
-        bounds are zero here: they depend on the nominal trajectory, and the
-        LTV backend writes them (:meth:`decoupled_rows`).
-
-        Parameters
-        ----------
-        qdot_prev : (N,) array
-            The last command [rad/s] (the acceleration limit of ``u_0``).
-        period : float
-            Time since the last command [s].
+        Only the rows of ``u_0``'s change depend on the step; the decoupled rows'
+        bounds are zero here (the LTV backend writes them, :meth:`decoupled_rows`).
         """
         N = self.robot.n_wheels
         lo, hi = (b.copy() for b in self._bounds_fixed)
@@ -605,18 +462,12 @@ class MPCProblem:
                                                               self._traction_twist[1])
         return lo, hi
 
-    # ------------------------------------------------------------- decoupled
     def decoupled_rows(self, starts: Array, preview: Preview) -> DecoupledRows:
         """The decoupled rows (module docstring) about the nominal poses ``starts``.
 
-        Parameters
-        ----------
-        starts : (K, 3) array
-            Pose at the start of each interval: ``x_0`` (measured), then the
-            nominal ``xbar_1..xbar_{H-1}`` [m, m, rad] (``K = H``; fewer
-            rows give the rows of the first ``K`` stages).
-        preview : Preview
-            The reference on the grid.
+        ``starts`` (K, 3): the pose at the start of each interval, ``x_0``
+        (measured), then the nominal ``xbar_1..xbar_{K-1}`` [m, m, rad] (``K =
+        H``; fewer give the rows of the first ``K`` stages).
         """
         H = starts.shape[0]
         phi = starts[:, 2]
@@ -653,12 +504,8 @@ class MPCProblem:
         return DecoupledRows(coef, lo, hi, own)
 
     def decouple(self, twist: Array, own: Array) -> Array:
-        """``twist`` with its low-priority part projected onto ``s own``, ``s`` in ``[0, 1]``.
-
-        Applied to the command (``own`` of stage 0, at the measured pose): it
-        removes the solver's tolerance from the decoupling, and moves nothing
-        the QP's exact solution already has there.
-        """
+        """``twist`` with its confined parts projected onto ``s own``, ``s`` in ``[0, 1]``: applied
+        to the command (``own`` at the measured pose), it removes the solver's tolerance."""
         out = np.array(twist, dtype=float)
         out[2] = min(max(out[2], min(own[2], 0.0)), max(own[2], 0.0))
         if self.priority == "position":
@@ -682,13 +529,10 @@ def _wrap_array(a: Array) -> Array:
 
 def _sample_vectorised(reference: Reference, times: Array
                        ) -> tuple[Array, Array, Array, Array] | None:
-    """``r_d, rdot_d`` (n, 2), ``phi_d, phidot_d`` (n,) at ``times``, or None.
-
-    Only for a :class:`~qpguide.references.PathHeadingReference` whose path
-    and heading are exactly of the library's types (a subclass may override
-    a method): their formulas, evaluated on the array, from their public
-    attributes. None: the caller samples the reference one time at a time.
-    """
+    """``r_d, rdot_d`` (n, 2), ``phi_d, phidot_d`` (n,) at ``times`` by the formulas of the
+    library's own path and heading types (exactly those: a subclass may override a method),
+    for a :class:`~qpguide.references.PathHeadingReference` or a wrapper that names one as
+    its ``wrapped``; None for any other reference."""
     base: object = reference
     for _ in range(8):  # a wrapper that names what it wraps, as the simulator's recorder
         if type(base) is PathHeadingReference:
@@ -696,31 +540,25 @@ def _sample_vectorised(reference: Reference, times: Array
         base = getattr(base, "wrapped", None)
     if type(base) is not PathHeadingReference:
         return None
-    assert isinstance(base, PathHeadingReference)
     path, heading = base.path, base.heading
     n = times.size
     r = np.empty((n, 2))
     rdot = np.empty((n, 2))
-    tp = type(path)
-    if tp is Circle:
-        assert isinstance(path, Circle)
+    if type(path) is Circle:
         a = path.phase + path.speed / path.radius * times
         ca, sa = np.cos(a), np.sin(a)
         r[:, 0] = path.center[0] + path.radius * ca
         r[:, 1] = path.center[1] + path.radius * sa
         rdot[:, 0] = -path.speed * sa
         rdot[:, 1] = path.speed * ca
-    elif tp is StraightLine:
-        assert isinstance(path, StraightLine)
+    elif type(path) is StraightLine:
         r[:, 0] = path.start[0] + times * path.vel[0]
         r[:, 1] = path.start[1] + times * path.vel[1]
         rdot[:] = path.vel
-    elif tp is ConstantPoint:
-        assert isinstance(path, ConstantPoint)
+    elif type(path) is ConstantPoint:
         r[:] = path.point
         rdot[:] = 0.0
-    elif tp is Lemniscate:
-        assert isinstance(path, Lemniscate)
+    elif type(path) is Lemniscate:
         f = path.frequency
         th = f * times
         sn, cs = np.sin(th), np.cos(th)
@@ -730,13 +568,10 @@ def _sample_vectorised(reference: Reference, times: Array
         rdot[:, 1] = path.size * f * np.cos(2.0 * th)
     else:
         return None
-    th_type = type(heading)
-    if th_type is ConstantHeading:
-        assert isinstance(heading, ConstantHeading)
+    if type(heading) is ConstantHeading:
         phi = np.full(n, float(heading.value))
         phidot = np.zeros(n)
-    elif th_type is HeadingRate:
-        assert isinstance(heading, HeadingRate)
+    elif type(heading) is HeadingRate:
         phi = heading.initial + heading.omega * times
         phidot = np.full(n, float(heading.omega))
     else:

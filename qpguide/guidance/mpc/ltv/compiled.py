@@ -1,35 +1,10 @@
-"""The LTV MPC's per-step arithmetic compiled (numba), optional: same values, less overhead.
+"""The LTV MPC's per-step arithmetic compiled (numba): the numpy path's values, less overhead.
 
-A step of :class:`~.solver.LTVSolver` is a few dozen small numpy operations
-on arrays of ``O(H)`` entries; each costs its call overhead, not its
-arithmetic. This module does the same arithmetic in compiled loops:
-
-- :func:`step_data`: the nominal trajectory, the Jacobians and the curvature
-  terms of :func:`~qpguide.guidance.mpc.discretisation.linearise`, the
-  dynamics' right-hand side ``d_k`` and the values of ``A`` on its pattern
-  (:meth:`~.patterns.QPPatterns.A_values`);
-- :func:`curvature_step`: the eigen-clipped curvature of
-  :func:`~.curvature.curvature_values` and ``C zbar``;
-- :func:`kkt_iteration`: one pass of
-  :func:`~.active_set.active_set_solution`'s loop: the KKT values, the
-  banded LU (LAPACK ``dgbsv``, the very routine
-  :func:`~.active_set.kkt_solve` calls, reached through
-  ``scipy.linalg.cython_lapack``), the residual, feasibility and sign checks
-  and the corrected active set.
-
-The operations are those of the numpy code, in its order (no ``fastmath``:
-LLVM neither reorders nor fuses them; ``math.sin``, ``math.cos`` are the C
-library's, which numpy calls too), with two exceptions that change results
-by rounding only: sums of three products are summed left to right where
-``np.einsum`` may pair them, and the 4x4 eigendecompositions of the
-curvature call LAPACK's ``dsyevd`` (as numpy does) through a workspace kept
-across blocks, where numba's ``np.linalg.eigh`` allocates one per block
-(``tests/test_mpc_compiled.py`` holds the results to ``1e-12``).
-
-numba is a dependency; :func:`available` is False only where it cannot be
-imported, and the solver then uses its numpy path. ``cache=True``: compiled code is kept on disk
-(``__pycache__`` or ``NUMBA_CACHE_DIR``); the first use in a process
-compiles (a few seconds) or loads it.
+The same operations as the numpy code, in its order (no ``fastmath``; the C library's
+``sin``, ``cos``; LAPACK's ``dgbsv`` and ``dsyevd`` through ``scipy.linalg.cython_lapack``),
+so the same results (``docs/guide/ltv_mpc_speed.md``). :func:`available` is False only
+where numba cannot be imported (the solver then runs its numpy path); the compiled code
+is cached on disk (``__pycache__`` or ``NUMBA_CACHE_DIR``).
 """
 
 from __future__ import annotations
@@ -48,7 +23,7 @@ try:  # optional
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
 
-__all__ = ["available", "jit", "step_data", "step_qp_data", "curvature_step", "kkt_iteration",
+__all__ = ["available", "jit", "step_qp_data", "curvature_step", "kkt_iteration",
            "preview_plan", "csr_times", "cost_values", "active_rows", "shifted_plan",
            "ACCEPTED", "CORRECTED", "REJECTED", "SINGULAR"]
 
@@ -67,8 +42,7 @@ def available() -> bool:
 
 
 def jit(fn: F) -> F:
-    """``numba.njit`` as this module compiles: cached on disk, IEEE division, no fastmath;
-    ``fn`` itself without numba."""
+    """``numba.njit``: cached, IEEE division, no fastmath (``fn`` itself without numba)."""
     if numba is None:
         return fn
     try:
@@ -82,11 +56,7 @@ _LWORK, _LIWORK = 1 + 6 * 4 + 2 * 4 * 4, 3 + 5 * 4
 
 
 def _lapack(name: str, n_args: int) -> Any:
-    """LAPACK's ``name`` (scipy's, all arguments pointers) as a function compiled code calls.
-
-    Bound by symbol name (``llvmlite.binding.add_symbol`` at import), not by an address
-    frozen into the code, so that numba can cache the functions that call it.
-    """
+    """LAPACK's ``name`` (scipy's) for compiled code, bound by symbol name (cacheable)."""
     if numba is None:  # pragma: no cover
         return None
     symbol = f"qpguide_mpc_{name}"
@@ -132,87 +102,27 @@ def _ab_terms(w: float, h: float, series: float, jacobian_series: float
 
 
 @jit
-def step_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
-              series: float, jacobian_series: float
-              ) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """The linearisation about ``ubar`` from ``pose``, ``d`` and ``A``'s values, in one pass.
-
-    Parameters
-    ----------
-    pose : (3,) array
-    ubar : (H, 3) array
-        The nominal twists.
-    h : (H,) array
-        The intervals.
-    A_perm : int array
-        :attr:`~.patterns.QPPatterns.A_perm`.
-    cvals : array
-        The values of the limit rows (:attr:`~.patterns.QPPatterns.constraint_values`,
-        with the decoupled rows' coefficients written in).
-    series, jacobian_series : float
-        ``SERIES_THRESHOLD`` and ``JACOBIAN_SERIES_THRESHOLD`` of
-        :mod:`~qpguide.guidance.mpc.discretisation` (arguments, not globals: numba
-        would freeze a global of another file into its cached code).
-
-    Returns
-    -------
-    traj : (H + 1, 3) array
-        ``xbar_0..xbar_H``.
-    A, B : (H, 3, 3) arrays
-    terms : (12, H) array
-        The curvature terms of :class:`~qpguide.guidance.mpc.discretisation.Linearisation`.
-    deq : (3 H,) array
-        ``d_k = xbar_{k+1} - A_k xbar_k - B_k ubar_k`` (``A_0 x_0`` moved to the data).
-    Ax : array
-        The values of ``A`` on its pattern.
-    """
-    H = ubar.shape[0]
-    traj = np.empty((H + 1, 3))
-    A = np.zeros((H, 3, 3))
-    B = np.zeros((H, 3, 3))
-    terms = np.empty((12, H))
-    deq = np.empty(3 * H)
-    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
-                    deq)
-    return traj, A, B, terms, deq, Ax
-
-
-@jit
 def step_qp_data(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
                  series: float, jacobian_series: float, lo_limits: Array, hi_limits: Array,
                  traj: Array, A: Array, B: Array, terms: Array
                  ) -> tuple[Array, Array, Array, Array]:
-    """:func:`step_data` into ``traj``, ``A`` (zeros off its pattern), ``B`` (likewise) and
-    ``terms``, and the QP's data of the step from it: the row bounds ``lo = [d;
-    lo_limits]``, ``hi = [d; hi_limits]``, the nominal ``zbar = [xbar_1..xbar_H,
-    ubar]`` and ``A``'s values (new arrays)."""
+    """The linearisation about the nominal twists ``ubar`` from ``pose``, and the step's QP data.
+
+    Writes ``traj`` (``xbar_0..xbar_H``), ``A``, ``B`` (zeros off their patterns
+    stay) and the curvature ``terms`` of
+    :class:`~qpguide.guidance.mpc.discretisation.Linearisation`; returns ``lo =
+    [d; lo_limits]``, ``hi = [d; hi_limits]`` (``d_k = xbar_{k+1} - A_k xbar_k -
+    B_k ubar_k``, ``A_0 x_0`` moved to the data), ``zbar = [xbar_1..xbar_H,
+    ubar]`` and ``A``'s values (:meth:`~.patterns.QPPatterns.A_values`, from the
+    limit rows' ``cvals``). ``series``, ``jacobian_series``: the thresholds of
+    :mod:`~qpguide.guidance.mpc.discretisation` (arguments: numba would freeze a
+    global of another file into its cached code).
+    """
     H = ubar.shape[0]
     n_eq = 3 * H
     m = n_eq + lo_limits.size
     lo = np.empty(m)
     hi = np.empty(m)
-    Ax = _step_into(pose, ubar, h, A_perm, cvals, series, jacobian_series, traj, A, B, terms,
-                    lo)
-    for i in range(n_eq):
-        hi[i] = lo[i]
-    for i in range(lo_limits.size):
-        lo[n_eq + i] = lo_limits[i]
-        hi[n_eq + i] = hi_limits[i]
-    z = np.empty(6 * H)
-    for k in range(H):
-        for i in range(3):
-            z[3 * k + i] = traj[k + 1, i]
-            z[n_eq + 3 * k + i] = ubar[k, i]
-    return lo, hi, z, Ax
-
-
-@jit
-def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cvals: Array,
-               series: float, jacobian_series: float, traj: Array, A: Array, B: Array,
-               terms: Array, deq: Array) -> Array:
-    """:func:`step_data` into the given arrays (``deq``: its first ``3 H`` entries);
-    returns ``A``'s values."""
-    H = ubar.shape[0]
     traj[0, 0], traj[0, 1], traj[0, 2] = pose[0], pose[1], pose[2]
     for k in range(H):
         vx, vy, w, hk = ubar[k, 0], ubar[k, 1], ubar[k, 2], h[k]
@@ -249,36 +159,39 @@ def _step_into(pose: Array, ubar: Array, h: Array, A_perm: NDArray[np.int64], cv
             if k > 0:
                 v -= (A[k, i, 0] * traj[k, 0] + A[k, i, 2] * traj[k, 2]
                       + A[k, i, 1] * traj[k, 1])
-            deq[3 * k + i] = v
+            lo[3 * k + i] = hi[3 * k + i] = v
+    for i in range(lo_limits.size):
+        lo[n_eq + i] = lo_limits[i]
+        hi[n_eq + i] = hi_limits[i]
+    z = np.empty(6 * H)
+    for k in range(H):
+        for i in range(3):
+            z[3 * k + i] = traj[k + 1, i]
+            z[n_eq + 3 * k + i] = ubar[k, i]
     # The values in the order of QPPatterns.A_values, then permuted onto the pattern.
-    n_id, n_a = 3 * H, 9 * (H - 1)
-    vals = np.empty(n_id + n_a + 9 * H + cvals.size)
-    vals[:n_id] = 1.0
+    n_a = 9 * (H - 1)
+    vals = np.empty(n_eq + n_a + 9 * H + cvals.size)
+    vals[:n_eq] = 1.0
     for k in range(1, H):
         for i in range(3):
             for j in range(3):
-                vals[n_id + 9 * (k - 1) + 3 * i + j] = -A[k, i, j]
+                vals[n_eq + 9 * (k - 1) + 3 * i + j] = -A[k, i, j]
     for k in range(H):
         for i in range(3):
             for j in range(3):
-                vals[n_id + n_a + 9 * k + 3 * i + j] = -B[k, i, j]
-    vals[n_id + n_a + 9 * H:] = cvals
+                vals[n_eq + n_a + 9 * k + 3 * i + j] = -B[k, i, j]
+    vals[n_eq + n_a + 9 * H:] = cvals
     Ax = np.empty(A_perm.size)
     for i in range(A_perm.size):
         Ax[i] = vals[A_perm[i]]
-    return Ax
+    return lo, hi, z, Ax
 
 
 @jit
 def _clip_psd(M: Array, a: Array, w: Array, work: Array, iwork: NDArray[np.int32],
               ints: NDArray[np.int32], flags: NDArray[np.int8]) -> bool:
-    """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'`` of its eigenpairs.
-
-    The eigenpairs by LAPACK's ``dsyevd`` (lower triangle), as ``np.linalg.eigh``
-    computes them, and the product summed as ``np.einsum("ij,j,lj->il", ...)`` sums
-    it, so the bits are those of :func:`~.curvature.curvature_values`. False if LAPACK
-    fails (the block is left unchanged). ``a`` (4, 4) and ``w`` (4,): scratch.
-    """
+    """``M`` (4, 4, symmetric) replaced by ``V max(w, 0) V'``: ``dsyevd`` as ``np.linalg.eigh``
+    calls it, the product summed as ``np.einsum`` sums it; False if LAPACK fails."""
     a[:, :] = M  # column-major for LAPACK: the same numbers, M being symmetric
     _dsyevd(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes,
             w.ctypes, work.ctypes, ints[2:].ctypes, iwork.ctypes, ints[3:].ctypes,
@@ -298,7 +211,7 @@ def _clip_psd(M: Array, a: Array, w: Array, work: Array, iwork: NDArray[np.int32
 def curvature_step(terms: Array, lam: Array, slots: NDArray[np.int64],
                    take: NDArray[np.int64], index: NDArray[np.int64], n_P: int,
                    z_nominal: Array) -> tuple[Array, Array, bool]:
-    """:func:`~.curvature.curvature_values` from the terms of :func:`step_data`.
+    """:func:`~.curvature.curvature_values` from the terms of :func:`step_qp_data`.
 
     Returns ``values`` on ``P``'s pattern (``n_P`` entries), ``C zbar`` and whether
     every eigendecomposition succeeded.
@@ -363,20 +276,13 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
                   A_rows: NDArray[np.int64], A_cols: NDArray[np.int64],
                   K_indices: NDArray[np.int32], K_indptr: NDArray[np.int32], n: int,
                   residual_tol: float, sol: Array) -> int:
-    """One pass of :func:`~.active_set.active_set_solution`'s loop.
+    """One pass of :func:`~.active_set.active_set_solution`'s loop, into ``sol`` (``z``, then the
+    multipliers).
 
-    Solves the KKT system of the active set ``eq | upper | lower`` (its band
-    form: ``order``, ``entries``, ``index``, ``kl``, ``ku``, ``ld`` of
-    :meth:`~.patterns.QPPatterns.band_system`) into ``sol`` (``z``, then the
-    multipliers) and checks it. ``scale < 0``: the sign tolerance scales with
-    the multipliers (:func:`~.active_set.active_scale`); ``residual_tol``:
-    :data:`~.active_set.KKT_RESIDUAL_TOL`. On
-    :data:`CORRECTED`, ``upper`` and ``lower`` hold the corrected set (in place).
-
-    Returns
-    -------
-    :data:`ACCEPTED`, :data:`CORRECTED`, :data:`REJECTED` or :data:`SINGULAR`;
-    ``-info`` (negative) if LAPACK refused an argument.
+    The band form is :meth:`~.patterns.QPPatterns.band_system`'s; ``scale < 0``:
+    the sign tolerance scales with the multipliers. Returns :data:`ACCEPTED`,
+    :data:`CORRECTED` (``upper`` and ``lower`` corrected in place),
+    :data:`REJECTED`, :data:`SINGULAR`, or ``-info`` if LAPACK refused an argument.
     """
     m = lo.size
     nk = n + m
@@ -470,15 +376,8 @@ def kkt_iteration(Pv: Array, Ax: Array, q: Array, lo: Array, hi: Array,
 @jit
 def preview_plan(r: Array, phid: Array, phi0: float, h: Array, rdot: Array, phidot: Array,
                  series: float) -> tuple[Array, Array, bool]:
-    """The unwrapped heading and the feed-forward plan of :meth:`~..problem.MPCProblem.preview`.
-
-    ``phi_0 = phi0`` (the wrapped error of eq. (24) added to the robot's
-    heading), then the increments of ``phid`` wrapped as
-    :func:`~..problem._wrap_array` wraps them, summed in order; the twists
-    :func:`~qpguide.guidance.mpc.discretisation.twist_between` of the poses
-    ``(r, phi)`` over the intervals ``h`` (``series``: its ``SERIES_THRESHOLD``);
-    and whether ``r``, the twists, ``rdot`` and ``phidot`` are all finite.
-    """
+    """The unwrapped heading, the feed-forward plan and whether the samples are finite, as
+    :meth:`~..problem.MPCProblem.preview` computes them (``phi0``: the heading at ``k = 0``)."""
     n = phid.size
     phi = np.empty(n)
     phi[0] = phi0
@@ -520,14 +419,8 @@ def preview_plan(r: Array, phid: Array, phi0: float, h: Array, rdot: Array, phid
 @jit
 def cost_values(Gp: Array, P_groups: Array, g0: int, g1: int, g2: int, w0: float, w1: float,
                 w2: float, q_curv: Array, P_curv: Array) -> tuple[Array, Array]:
-    """``P``'s values and ``q`` of the weights ``w0, w1, w2`` of the groups ``g0, g1, g2``.
-
-    ``Gp``: the groups' ``G_g p`` stacked (``n_z`` each), ``P_groups``: their
-    Hessians on ``P``'s pattern (one row each); the weighted sums in the order
-    of the solver's ``_weighted_sum`` (``w0 a0``, plus ``w1 a1``, plus ``w2
-    a2``), then the curvature's ``P_curv`` added to ``P`` and ``q_curv`` taken
-    from ``q`` (empty arrays: no curvature term).
-    """
+    """``P``'s values and ``q`` of the weights ``w0, w1, w2`` of the groups ``g0, g1, g2``, summed
+    in the solver's order, with the curvature's ``P_curv``, ``q_curv`` (empty: none)."""
     n_P = P_groups.shape[1]
     Pv = np.empty(n_P)
     for i in range(n_P):
@@ -552,8 +445,7 @@ def cost_values(Gp: Array, P_groups: Array, g0: int, g1: int, g2: int, w0: float
 @jit
 def active_rows(y: Array, equality: NDArray[np.bool_]) -> tuple[NDArray[np.bool_],
                                                                 NDArray[np.bool_]]:
-    """The inequality rows active at their upper and at their lower bound in a solution
-    with multipliers ``y``: beyond :func:`~.active_set.active_scale` of them."""
+    """The inequality rows active at their upper, lower bound (:func:`.active_set.active_scale`)."""
     m = y.size
     ymax = 0.0
     for i in range(m):
@@ -570,8 +462,7 @@ def active_rows(y: Array, equality: NDArray[np.bool_]) -> tuple[NDArray[np.bool_
 
 @jit
 def shifted_plan(offsets: Array, elapsed: float, twists: Array, feedforward: Array) -> Array:
-    """The plan ``twists`` made ``elapsed`` [s] ago at the grid times of now, completed by the
-    feed-forward plan (the MPC's guess; the index computation of its numpy form)."""
+    """The plan made ``elapsed`` [s] ago at the grid times of now (the controller's guess)."""
     H = twists.shape[0]
     out = feedforward.copy()
     for k in range(H):
@@ -584,8 +475,7 @@ def shifted_plan(offsets: Array, elapsed: float, twists: Array, feedforward: Arr
 @jit
 def csr_times(indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, x: Array
               ) -> Array:
-    """``M x`` for the CSR matrix ``(data, indices, indptr)``, summed as scipy sums it
-    (row by row, in the stored order, from zero)."""
+    """``M x`` for the CSR matrix ``(data, indices, indptr)``, summed as scipy sums it."""
     n = indptr.size - 1
     out = np.empty(n)
     for i in range(n):

@@ -1,14 +1,9 @@
 """The dynamics' curvature in the LTV MPC's cost: one convexified SQP step.
 
-With weights 1000 : 1 the optimiser of the plain linearisation exploits the
-linear model's ``dx+/dw``, whose sign flips with ``w`` (``sin(w h)/w`` is
-even in ``w``): the curvature the linearisation drops decides the
-low-priority input, and the yaw rate chatters by 1.2 rad/s between steps on
-the paper start. The cost therefore includes ``1/2 (z - zbar)' C (z - zbar)``
-with ``C`` the Hessian of ``-lambda' F`` on ``(phi_k, u_k)``, ``lambda`` the
-dynamics multipliers of the previous solve, eigen-clipped per block to be
-positive semi-definite (measured: the flips drop to 0.2 rad/s, as with the
-nonlinear MPC's 0.15 rad/s).
+The plain linearisation's optimiser exploits ``dx+/dw``, whose sign flips with ``w`` (the
+yaw rate chatters by 1.2 rad/s on the paper start); the cost therefore includes ``1/2 (z -
+zbar)' C (z - zbar)``, ``C`` the Hessian of ``-lambda' F`` on ``(phi_k, u_k)`` for the previous
+solve's multipliers, eigen-clipped per block (the flips drop to 0.2 rad/s).
 """
 
 from __future__ import annotations
@@ -16,47 +11,23 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qpguide.guidance.mpc.discretisation import Linearisation
+from qpguide.guidance.mpc.discretisation import Linearisation, symmetric_blocks
 from qpguide.guidance.mpc.ltv.patterns import QPPatterns
 
 __all__ = ["curvature_values"]
 
 Array = NDArray[np.float64]
 
-_ENTRIES = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3), (3, 3))
-"""The distinct entries of a block (:meth:`Linearisation.curvature_entries`)."""
-_FLAT = np.array([4 * i + j for i, j in _ENTRIES])
-_MIRROR = np.array([4 * j + i for i, j in _ENTRIES])
-
-
 def curvature_values(patterns: QPPatterns, lin: Linearisation, lam: Array, z_nominal: Array
                      ) -> tuple[Array, Array]:
-    """Values on ``P``'s pattern of the eigen-clipped dynamics curvature ``C``, and ``C zbar``.
+    """The eigen-clipped curvature ``C`` on ``P``'s pattern (upper triangle), and ``C zbar``.
 
-    Parameters
-    ----------
-    patterns : QPPatterns
-    lin : Linearisation
-        The nominal trajectory (:func:`~qpguide.guidance.mpc.discretisation.linearise`).
-    lam : (H, 3) array
-        Multipliers of the dynamics rows ``x_{k+1} - F(x_k, u_k)`` of the previous solve.
-    z_nominal : (6 H,) array
-        The nominal ``zbar`` (the curvature term is ``1/2 (z - zbar)' C (z - zbar)``).
-
-    Returns
-    -------
-    values : (nnz(P),) array
-        ``C`` on ``P``'s pattern (upper triangle).
-    c_zbar : (6 H,) array
-        ``C zbar``.
+    ``lin``: the nominal trajectory; ``lam`` (H, 3): the multipliers of the
+    dynamics rows ``x_{k+1} - F(x_k, u_k)`` of the previous solve;
+    ``z_nominal``: ``zbar``.
     """
-    H = lam.shape[0]
     # The Lagrangian term of the rows x_{k+1} - F(x_k, u_k) is -lam' F.
-    entries = -lin.curvature_entries(lam)
-    flat = np.zeros((H, 16))
-    flat[:, _FLAT] = entries.T
-    flat[:, _MIRROR] = entries.T
-    blocks = flat.reshape(H, 4, 4)
+    blocks = symmetric_blocks(-lin.curvature_entries(lam))
     blocks[0, 0, :] = blocks[0, :, 0] = 0.0  # phi_0 is data, not a variable
     w, V = np.linalg.eigh(blocks)
     clipped = np.einsum("kij,kj,klj->kil", V, np.maximum(w, 0.0), V)
