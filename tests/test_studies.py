@@ -20,12 +20,12 @@ import pytest
 import qpguide
 from qpguide.cli import main
 from qpguide.errors import StudyError
+from qpguide.results.folder import ResultsFolder
 from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.studies import execute as execute_mod
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
-from qpguide.studies.storage import ResultsFolder
 from tests.factories import (
     MODELS,
     PAPER_CIRCLE,

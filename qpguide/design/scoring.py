@@ -1,7 +1,7 @@
 """Scoring a candidate design: its metrics rows -> objective, constraint violations.
 
 Pure functions of the metrics-table rows of one candidate (one row per
-scenario, :meth:`qpguide.studies.storage.ResultsFolder.table_rows`). The
+scenario, :meth:`qpguide.results.folder.ResultsFolder.table_rows`). The
 rules for unsettled runs and for the order constraint are those of the user guide
 (``docs/user-guide/design.md``).
 """

@@ -21,26 +21,11 @@ Layout::
                                   (:meth:`ResultsFolder.write_report_table`)
     <results>/.lock               held by the one writer (:meth:`ResultsFolder.lock`)
 
-The study runner (:mod:`qpguide.studies.runner`) writes the folder through
-this class and the report (:class:`qpguide.reporting.results.Results`)
-reads it through it; no other module opens its files.
-
-Every file is written atomically (:mod:`qpguide.util.atomic`), and not at all
-when its bytes would not change; ``timing.json`` only by an invocation that
-computes runs. A rerun that reuses every run thus leaves every file and its
-modification time as they were. A run's record (its ``.json``, or its batch's
-pack) is written after its ``.npz`` and marks it finished; a record lives in
-one place only.
-
-Records, series and the table carry checksums and are checked on resume
-(:meth:`ResultsFolder.check`: a damaged run is computed again, with a warning
-naming the file) and by the report, which refuses a damaged folder
-(``docs/guide/results-folders.md``). A folder from someone else is read
-through :mod:`qpguide.util.safe_io` (``docs/guide/trust.md``): no link, no
-special file, no file over a size limit, no stored name that is not one file
-name. The writer holds an exclusive ``flock`` on ``.lock``, the report a
-shared one. A file of another format is never read: the folder is refused,
-naming the file and the rebuild, ``qpguide run STUDY --fresh -o FOLDER``.
+The runner writes the folder and the report reads it through this class only. Every
+file is written atomically, and not at all when its bytes would not change; a run's
+record is written after its ``.npz`` and marks it finished. Checks, damage and other
+formats: ``docs/guide/results-folders.md``; a folder from someone else:
+``docs/guide/trust.md``.
 """
 
 from __future__ import annotations
@@ -113,9 +98,8 @@ def _json_bytes(obj: Any) -> bytes:
 
 @dataclass(frozen=True)
 class ModelCopy:
-    """A robot of the study as the folder keeps it (:meth:`ResultsFolder.prepare`): its
-    label ``name``, its model file ``path``, the dotted keys ``overrides`` replacing the
-    file's values, and the other files it is read from, ``assets`` (a user's MJCF)."""
+    """A robot as the folder keeps it: label, model file, dotted-key overrides, and the
+    other files it is read from (a user's MJCF)."""
 
     name: str
     path: Path
@@ -124,7 +108,7 @@ class ModelCopy:
 
 
 class Outcome(Protocol):
-    """A computed run as the folder stores it (:class:`qpguide.studies.execute.RunOutcome`)."""
+    """A computed run (:class:`qpguide.studies.execute.RunOutcome`)."""
 
     run_id: str
     record: dict[str, Any]
@@ -132,15 +116,14 @@ class Outcome(Protocol):
 
 
 class ResultsFolder:
-    """The one writer and reader of a study's results folder (the module docstring).
+    """The one writer and reader of a study's results folder.
 
     Parameters
     ----------
     root : str or Path
-        The folder.
     rebuild : bool
-        The writer computes every run again (``qpguide run --fresh``): packs
-        of another format are removed instead of refused.
+        Every run is computed again (``--fresh``): packs of another format are
+        removed instead of refused.
     """
 
     def __init__(self, root: str | Path, *, rebuild: bool = False) -> None:
@@ -157,21 +140,13 @@ class ResultsFolder:
         """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
-        """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file
-        name (it would leave the folder)."""
+        """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file name."""
         check_name(run_id, "run id", self.root / "metrics.csv")
         return self.runs / f"{run_id}{suffix}"
 
     def check_names(self, run_ids: Iterable[str], robots: Iterable[str]) -> None:
-        """Refuse, before any run, a file name or path the folder could not hold: the
-        temporary name of an atomic write of a run's or robot's file over
-        :data:`~qpguide.util.safe_io.NAME_MAX` bytes, or its path over :data:`PATH_MAX`.
-
-        Raises
-        ------
-        StudyError
-            Naming the run or robot, its length, the limit and the fix.
-        """
+        """Refuse, before any run, a run's or robot's file whose temporary name would
+        exceed :data:`~qpguide.util.safe_io.NAME_MAX` bytes or its path :data:`PATH_MAX`."""
         root = self.root.resolve()
         for names, folder, suffix, what in ((run_ids, "runs", ".json", "run id"),
                                             (robots, "models", ".overrides.json", "robot")):
@@ -199,8 +174,7 @@ class ResultsFolder:
             check_no_link(p, self.root, what)
 
     def refuse_format(self, path: Path, problem: str) -> StudyError:
-        """The error refusing a file of another format, naming the file and the rebuild
-        (``qpguide run STUDY --fresh``, or ``qpguide tune`` for a design's evaluations)."""
+        """The error refusing a file of another format, naming the file and the rebuild."""
         design = self.root.parent
         if self.root.name == "evaluations" and (design / "design.json").is_file():
             command, what = f"qpguide tune STUDY --fresh -o {design}", "design"
@@ -211,21 +185,15 @@ class ResultsFolder:
                           f"file of these {what})")
 
     def refuse_damage(self, path: Path, problem: str) -> StudyError:
-        """The error of the report refusing a damaged file: it names the file and the fix."""
+        """The error refusing a damaged file, naming it and the fix."""
         return StudyError(f"{path}: {problem}; rerun `qpguide run STUDY -o {self.root}` (STUDY: "
                           "the study file of these results) to recompute it")
 
     # -- writing ---------------------------------------------------------------------------
 
     def check_writable(self) -> None:
-        """Make the folder and ``runs/``, and create and remove a file in each.
-
-        Raises
-        ------
-        StudyError
-            A file is in the way, or a folder cannot be created or written,
-            naming the path.
-        """
+        """Make the folder and ``runs/`` and write a probe file in each; a
+        :class:`StudyError` naming the path if that fails."""
         fix = "choose another -o folder"
         self.check_links()
         for d, what in ((self.root, "the results folder"), (self.runs, "its runs/ folder")):
@@ -253,8 +221,7 @@ class ResultsFolder:
                                  f"make it writable, free some space, or {fix}") from None
 
     def remove_partial_writes(self) -> list[Path]:
-        """Remove the temporary files that interrupted atomic writes left in the folder,
-        ``runs/`` and ``models/``; returns them. For the writer holding the lock."""
+        """Remove (and return) the temporary files of interrupted atomic writes."""
         return [p for d in (self.root, self.runs, self.models) for p in remove_partial_writes(d)]
 
     @contextlib.contextmanager
@@ -272,14 +239,8 @@ class ResultsFolder:
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Hold an exclusive lock on the folder (one writer at a time; POSIX ``flock``).
-
-        Raises
-        ------
-        StudyError
-            Another process holds the lock, or the folder cannot be written
-            (:meth:`check_writable`).
-        """
+        """Hold an exclusive ``flock`` on the folder (one writer at a time); a
+        :class:`StudyError` if another process holds it or the folder cannot be written."""
         self.check_writable()
         try:
             import fcntl
@@ -294,8 +255,7 @@ class ResultsFolder:
 
     @contextlib.contextmanager
     def _flock(self, flags: int, operation: int, busy: str) -> Iterator[None]:
-        """Hold ``flock(operation)`` on ``.lock`` opened with ``flags`` (:meth:`_open_lock`);
-        a :class:`StudyError` naming the folder and saying ``busy`` if it is held."""
+        """Hold ``flock(operation)`` on ``.lock``; a :class:`StudyError` saying ``busy``."""
         import fcntl
 
         fd = self._open_lock(flags)
@@ -312,8 +272,7 @@ class ResultsFolder:
             os.close(fd)
 
     def _open_lock(self, flags: int) -> int:
-        """Open ``.lock`` (never through a link, never truncated); its descriptor. A
-        :class:`StudyError` if it is a link, not a regular file, or cannot be opened."""
+        """The descriptor of ``.lock``, never opened through a link nor truncated."""
         path = self.root / ".lock"
         check_no_link(path, self.root, "lock file")
         try:
@@ -330,10 +289,8 @@ class ResultsFolder:
 
     @contextlib.contextmanager
     def reading(self) -> Iterator[None]:
-        """Hold a shared lock on the folder while reading it (the report): no writer
-        (:meth:`lock`) rewrites it meanwhile; several readers may read at once. A
-        folder without ``.lock`` that cannot be written (read-only media) is read
-        without a lock: no qpguide writes there.
+        """Hold a shared lock while reading (the report); a read-only folder without
+        ``.lock`` is read unlocked.
 
         Raises
         ------
@@ -361,20 +318,9 @@ class ResultsFolder:
 
     def prepare(self, study_text: str, models: Iterable[ModelCopy],
                 feasibility: list[dict[str, Any]]) -> None:
-        """Check the folder can be written, then write the study file, feasibility and
-        robot copies.
-
-        Each robot gets its model file (``models/<name>.toml``), a copy of any
-        other file it is read from (``models/<name>.<file name>``) and
-        ``models/<name>.overrides.json``, the dotted keys that rebuild it from
-        these copies, written first so that a copy never sits beside overrides
-        of an older run.
-
-        Raises
-        ------
-        StudyError
-            The folder cannot be written (:meth:`check_writable`).
-        """
+        """Write the study file, feasibility and robot copies: ``models/<name>.toml``,
+        ``models/<name>.<file name>`` for each asset, and ``models/<name>.overrides.json``
+        (written first, so a copy never sits beside overrides of an older run)."""
         self.check_writable()
         self.remove_partial_writes()
         with self.writing("the study's files"):
@@ -409,28 +355,16 @@ class ResultsFolder:
         self._records.pop(outcome.run_id, None)
 
     def store(self, outcome: Outcome) -> None:
-        """Write a run's time series (if any) and then its record (with ``"format"`` and
-        ``"series_sha256"``), each atomically.
-
-        Raises
-        ------
-        StudyError
-            A file cannot be written (no space left, the folder became read-only).
-        """
+        """Write a run's time series (if any), then its record; a :class:`StudyError`
+        if a file cannot be written."""
         with self.writing(f"run {outcome.run_id}"):
             self._unpack({outcome.run_id})
             self._stamp(outcome)
             atomic_write(self.run_file(outcome.run_id, ".json"), _json_bytes(outcome.record))
 
     def store_batch(self, outcomes: Sequence[Outcome]) -> None:
-        """Write the time series of a batch of runs, then their records as one pack
-        (:mod:`qpguide.results.packs`); their records stored elsewhere are removed.
-
-        Raises
-        ------
-        StudyError
-            A file cannot be written (no space left, the folder became read-only).
-        """
+        """:meth:`store` for a batch: the records go into one pack
+        (:mod:`qpguide.results.packs`) and are removed from anywhere else."""
         if len(outcomes) == 1:
             self.store(outcomes[0])
             return
@@ -448,10 +382,8 @@ class ResultsFolder:
                 self._holders[o.run_id] = {path}
 
     def _packs(self) -> dict[str, tuple[Any, Path]]:
-        """Run id -> (record, pack file) of every record pack, read once. The runs of a
-        pack that cannot be read count as not run (:meth:`damaged_packs`); of a run in
-        several packs the newest pack's record counts. A pack of another format is
-        refused (with :attr:`rebuild`: removed)."""
+        """Run id -> (record, pack file), read once; a pack of another format is refused
+        (with :attr:`rebuild`: removed)."""
         if self._packed is None:
             index = index_packs(self.runs)
             for path, problem in index.other_format:
@@ -463,8 +395,7 @@ class ResultsFolder:
         return self._packed
 
     def damaged_packs(self) -> list[str]:
-        """Move each record pack that cannot be read aside (``<name>.damaged``; its runs
-        are computed again); one text each naming the file. For the writer."""
+        """Move each unreadable pack aside (``<name>.damaged``); one warning text each."""
         self._packs()
         for path, problem in self._damaged:
             self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
@@ -501,8 +432,7 @@ class ResultsFolder:
                 path.unlink(missing_ok=True)
 
     def write_table(self, rows: list[dict[str, Any]]) -> list[str]:
-        """Write ``metrics.csv`` (its SHA-256 goes into :meth:`write_environment`) and
-        ``metrics.parquet``; their names."""
+        """Write ``metrics.csv`` and ``metrics.parquet``; their names."""
         text = to_csv(rows).encode()
         self._table_digest = hashlib.sha256(text).hexdigest()
         update_file(self.root / "metrics.csv", text)
@@ -521,16 +451,13 @@ class ResultsFolder:
         return written
 
     def write_report_table(self, name: str, text: str) -> Path:
-        """Write ``tables/<name>``, a long table of the report (CSV text), atomically.
-
-        The report's output, not the runs': nothing reads it back, and a rerun
-        of the report writes it anew. Returns its path.
+        """Write ``tables/<name>``, a long table of the report; its path.
 
         Raises
         ------
         StudyError
             ``name`` is not one file name, ``tables/`` is a symbolic link, or
-            the file cannot be written (the message names it).
+            the file cannot be written.
         """
         check_name(name, "report table", self.root)
         folder = self.root / "tables"
@@ -546,22 +473,19 @@ class ResultsFolder:
         return path
 
     def write_environment(self, environment: dict[str, Any]) -> None:
-        """Write ``environment.json`` (:meth:`summarise`), with the SHA-256 of the
-        ``metrics.csv`` written by :meth:`write_table`."""
+        """Write ``environment.json`` with the SHA-256 of ``metrics.csv``."""
         if self._table_digest is not None:
             environment = {**environment, TABLE_CHECKSUM: self._table_digest}
         update_file(self.root / "environment.json", _json_bytes(environment))
 
     def write_timing(self, timing: dict[str, Any]) -> None:
-        """Write ``timing.json`` (:func:`~qpguide.results.provenance.invocation_record`)."""
+        """Write ``timing.json``."""
         atomic_write(self.root / "timing.json", _json_bytes(timing))
 
     # -- records ---------------------------------------------------------------------------
 
     def _read_record(self, run_id: str) -> tuple[dict[str, Any] | None, Path, str | None]:
-        """``(record, file, None)``, ``(None, file, problem)`` or, without a record,
-        ``(None, file, None)``; ``runs/<id>.json`` first, then the packs. A record of
-        another format is refused (:meth:`refuse_format`)."""
+        """``(record, file, problem)``, from ``runs/<id>.json`` or else the packs."""
         path = self.run_file(run_id, ".json")
         if run_id in self._records:
             return self._records[run_id], path, None
@@ -590,13 +514,8 @@ class ResultsFolder:
         return rec, path, None
 
     def record(self, run_id: str) -> dict[str, Any] | None:
-        """The stored record of a run, or ``None`` (none, or one that does not parse).
-
-        Raises
-        ------
-        StudyError
-            The record is of another format.
-        """
+        """The stored record of a run, or ``None``; a :class:`StudyError` if it is of
+        another format."""
         return self._read_record(run_id)[0]
 
     def check(self, run_id: str, fingerprint: str) -> tuple[bool, str | None]:
@@ -605,18 +524,14 @@ class ResultsFolder:
         Returns
         -------
         reuse : bool
-            The run finished with status ``"ok"`` and this fingerprint, and
-            its ``.npz`` belongs to its record.
+            The run finished ``"ok"`` with this fingerprint and its ``.npz`` belongs to it.
         warning : str or None
-            Why the run is computed again when a file is damaged, edited or
-            does not belong to its run (naming the file); ``None`` when it is
-            reused, has no record, failed, or was computed for another study
-            or robot (the usual reasons to run it again).
+            Why a damaged, edited or misplaced run is computed again, naming the file.
 
         Raises
         ------
         StudyError
-            A record or series of another format (:meth:`refuse_format`).
+            A record or series of another format.
         """
         npz_path = self.run_file(run_id, ".npz")
         rerun = "; computing the run again"
@@ -643,8 +558,7 @@ class ResultsFolder:
 
     def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
                         ) -> str | None:
-        """What is wrong with ``path`` as the series of this run, or ``None``; a series
-        of another format is refused (:meth:`refuse_format`)."""
+        """:func:`~qpguide.results.integrity.series_problem`, another format refused."""
         try:
             return series_problem(path, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
@@ -652,8 +566,7 @@ class ResultsFolder:
                                      ) from None
 
     def summarise(self, run_ids: Sequence[str], seed: int | None) -> dict[str, Any]:
-        """The ``environment.json`` of the runs ``run_ids`` present (those without a record
-        are left out; :func:`~qpguide.results.provenance.summarise_provenance`)."""
+        """The ``environment.json`` of the runs ``run_ids`` that have a record."""
         stamps = []
         for run_id in run_ids:
             rec = self.record(run_id)
@@ -683,14 +596,8 @@ class ResultsFolder:
     # -- reading (the report) ----------------------------------------------------------------
 
     def require_complete(self) -> None:
-        """Check the folder exists and holds :data:`REQUIRED_FILES` of this format.
-
-        Raises
-        ------
-        StudyError
-            The folder is missing or incomplete, or its ``environment.json``
-            is of another format.
-        """
+        """Refuse a folder that is missing, lacks :data:`REQUIRED_FILES` or is of
+        another format (:class:`StudyError`)."""
         if not self.root.is_dir():
             raise StudyError(f"{self.root}: results folder not found (run 'qpguide run "
                              "STUDY.toml' first, or check the path)")
@@ -707,8 +614,7 @@ class ResultsFolder:
             raise self.refuse_format(self.root / "environment.json", problem)
 
     def _parse(self, name: str, what: str, parse: Callable[[bytes], Any]) -> Any:
-        """``parse`` of the bytes of the folder's file ``name`` (a ``what``); a
-        :class:`StudyError` naming it if it is missing, or cannot be read or parsed."""
+        """``parse`` of the bytes of file ``name``; a :class:`StudyError` naming it."""
         p = self.root / name
         try:
             return parse(read_bytes(p, MAX_FILE_BYTES, what))
@@ -724,15 +630,8 @@ class ResultsFolder:
         return self._parse(name, "JSON file", json.loads)
 
     def feasibility(self) -> list[dict[str, Any]]:
-        """``feasibility.json``: eqs. (36)-(37) per robot and reference, checked to be a
-        list of objects with ``robot`` and ``reference`` names, ``text`` and the numbers of
-        :data:`~qpguide.results.table.FEASIBILITY_COLUMNS`.
-
-        Raises
-        ------
-        StudyError
-            It is missing, not JSON or not of that shape, naming it.
-        """
+        """``feasibility.json`` (eqs. (36)-(37) per robot and reference), checked: a
+        :class:`StudyError` if it is missing, not JSON or not of that shape."""
         p = self.root / "feasibility.json"
         data = self.read_json("feasibility.json")
         if not isinstance(data, list):
@@ -766,15 +665,8 @@ class ResultsFolder:
         return self._parse("study.toml", "study file", lambda b: tomllib.loads(b.decode()))
 
     def table(self) -> list[dict[str, Any]]:
-        """The rows of ``metrics.csv``, numbers as numbers, verified: the file has the
-        SHA-256 ``environment.json`` keeps (:data:`TABLE_CHECKSUM`: no row was removed
-        or edited), and every run id is one file name.
-
-        Raises
-        ------
-        StudyError
-            The table is missing, cut, edited or not CSV, naming it.
-        """
+        """The rows of ``metrics.csv``, verified against :data:`TABLE_CHECKSUM`; a
+        :class:`StudyError` if it is missing, cut, edited or not CSV."""
         p = self.root / "metrics.csv"
         data, rows = self._parse("metrics.csv", "metrics table",
                                  lambda b: (b, parse_csv(b.decode())))
@@ -787,15 +679,8 @@ class ResultsFolder:
         return rows
 
     def check_row(self, row: Mapping[str, Any]) -> None:
-        """Check a row of ``metrics.csv`` against its run's verified record: its status
-        and every metric (:data:`~qpguide.results.table.METRIC_FIELDS`).
-
-        Raises
-        ------
-        StudyError
-            A value differs (naming the table, the run and the column), or the
-            record is missing or damaged.
-        """
+        """Refuse (:class:`StudyError`) a row of ``metrics.csv`` whose status or a
+        metric differs from its run's verified record."""
         run_id = str(row["run_id"])
         rec = self.verified_record(run_id)
         expected = {"status": rec["status"],
@@ -811,14 +696,8 @@ class ResultsFolder:
                                          "edited)")
 
     def verified_record(self, run_id: str) -> dict[str, Any]:
-        """The record of a run, for the report.
-
-        Raises
-        ------
-        StudyError
-            The record is missing, is not JSON, lacks a key or has one of the
-            wrong type (:meth:`refuse_damage`), or is of another format.
-        """
+        """The record of a run; a :class:`StudyError` if it is missing, damaged or of
+        another format."""
         rec, path, problem = self._read_record(run_id)
         if problem is not None:
             raise self.refuse_damage(path, f"the run's record {problem}")
@@ -830,14 +709,8 @@ class ResultsFolder:
         return rec
 
     def verified_series(self, run_id: str) -> bytes:
-        """The bytes of ``runs/<id>.npz``, checked against the run's record.
-
-        Raises
-        ------
-        StudyError
-            The run kept no series, or its file is missing, damaged, of another
-            run or fingerprint, or of another format.
-        """
+        """The bytes of ``runs/<id>.npz``, checked against the run's record; a
+        :class:`StudyError` if the run kept none or it does not belong."""
         rec = self.verified_record(run_id)
         path = self.run_file(run_id, ".npz")
         if rec["series"] == "none" or rec["status"] != "ok":
@@ -872,14 +745,8 @@ class ResultsFolder:
                                      ) from None
 
     def model_overrides(self, name: str) -> dict[str, Any]:
-        """The dotted keys that rebuild robot ``name`` from its copy in ``models/``.
-
-        Raises
-        ------
-        StudyError
-            ``models/<name>.overrides.json`` is missing (a folder of an older
-            format) or not a JSON table.
-        """
+        """The dotted keys that rebuild robot ``name`` from its copy in ``models/``; a
+        :class:`StudyError` if ``<name>.overrides.json`` is missing or not a table."""
         check_name(name, "robot", self.root / "metrics.csv")
         extra = self.models / f"{name}.overrides.json"
         try:
@@ -896,14 +763,8 @@ class ResultsFolder:
         return data
 
     def robot(self, name: str) -> Robot:
-        """The robot model as copied into the folder, with the study's overrides.
-
-        Raises
-        ------
-        StudyError
-            The copy or the MJCF it names is a symbolic link or not in
-            ``models/`` (an overrides file naming another path).
-        """
+        """The robot as copied into the folder; a :class:`StudyError` if the copy or
+        its MJCF is a link or not in ``models/``."""
         overrides = self.model_overrides(name)
         path = self.models / f"{name}.toml"
         check_no_link(path, self.root, "robot model")

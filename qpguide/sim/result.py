@@ -147,7 +147,7 @@ class SimResult:
         compact : bool
             ``False`` (default): every array as it is, in float64, one ``.npy``
             entry each. ``True``: the compact format of the results folders
-            (:data:`COMPACT_FORMAT`, :mod:`qpguide.studies.storage`).
+            (:data:`COMPACT_FORMAT`, ``docs/user-guide/storage.md``).
             :meth:`from_npz` reads both.
         """
         if compact:
@@ -336,7 +336,7 @@ def _float32_keeps_pattern(a: NDArray[np.float64]) -> bool:
 
 
 def _encode(name: str, a: NDArray[Any], meta: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
-    """The codec of one array (see :mod:`qpguide.studies.storage` for the list)."""
+    """The codec of one array (``docs/user-guide/storage.md`` lists them)."""
     a = np.asarray(a)
     entry: dict[str, Any] = {"shape": list(a.shape), "dtype": a.dtype.str}
     if name == "t":

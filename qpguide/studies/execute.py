@@ -1,11 +1,8 @@
 """One run, anywhere: build robot, controller and reference, simulate, measure.
 
-:func:`execute` is a top-level function of a picklable :class:`RunSpec`, so
-the same code runs in the calling process, in a process pool or on a Dask
-worker. Workers compute and return; only the calling process writes files
-(:mod:`qpguide.studies.storage`), so no two writers ever meet.
-
-Controllers and plants are found by name, so registered ones need no change here.
+:func:`execute` is a top-level function of a picklable :class:`RunSpec`, so the same
+code runs here, in a process pool or on a Dask worker; workers compute and return, only
+the calling process writes files. Controllers and plants are found by name.
 """
 
 from __future__ import annotations
@@ -39,19 +36,9 @@ __all__ = ["RunOutcome", "execute", "execute_batch", "execute_work", "plan_work"
 
 @dataclass
 class RunOutcome:
-    """What a worker returns.
-
-    Attributes
-    ----------
-    run_id : str
-    record : dict
-        JSON-able: the run description, fingerprint, ``status`` (``"ok"`` or
-        ``"error"``), ``error`` text and traceback, warnings, metrics and the
-        wall time of the run [s].
-    npz : bytes or None
-        The :class:`~qpguide.sim.result.SimResult` as ``.npz`` bytes in the
-        compact format (``to_npz(compact=True)``; ``None`` if the run raised).
-    """
+    """What a worker returns: the JSON-able ``record`` (description, fingerprint,
+    ``status`` ``"ok"`` or ``"error"``, error and traceback, warnings, metrics, wall time
+    [s]) and the compact ``.npz`` bytes of the series (``None`` if none is kept)."""
 
     run_id: str
     record: dict[str, Any]
@@ -59,17 +46,30 @@ class RunOutcome:
 
 
 def run_robot(spec: RunSpec) -> Robot:
-    """The run's robot: its model file with the study's overrides (parsed once per process,
-    :func:`~qpguide.studies.expand.robot_model`)."""
+    """The run's robot (:func:`~qpguide.studies.expand.robot_model`)."""
     return robot_model(spec.robot_path, spec.robot_overrides)
 
 
 def build_controller(spec: RunSpec, robot: Robot) -> GuidanceLaw:
     """The run's controller, from the registry."""
     prio = spec.priority if spec.priority != "none" else "position"
-    kr = np.array(spec.kr) if isinstance(spec.kr, tuple) else spec.kr
-    return make_controller(spec.controller.name, robot, priority=prio, kr=kr, kphi=spec.kphi,
-                           **spec.controller.options)
+    return make_controller(spec.controller.name, robot, priority=prio, kr=_kr(spec),
+                           kphi=spec.kphi, **spec.controller.options)
+
+
+def _kr(spec: RunSpec) -> Any:
+    return np.array(spec.kr) if isinstance(spec.kr, tuple) else spec.kr
+
+
+def _name(result: SimResult, spec: RunSpec, fingerprint: str) -> None:
+    """Write what identifies the run into the result's ``meta``."""
+    result.meta.update(run_id=spec.run_id, fingerprint=fingerprint, label=spec.controller.label,
+                       reference=spec.reference.name, initial=spec.initial.name,
+                       plant_label=spec.plant.name)
+
+
+def _texts(caught: list[warnings.WarningMessage]) -> list[str]:
+    return sorted({f"{w.category.__name__}: {w.message}" for w in caught})
 
 
 def execute(spec: RunSpec) -> RunOutcome:
@@ -85,10 +85,7 @@ def execute(spec: RunSpec) -> RunOutcome:
             result = simulate(robot, controller, spec.reference.build(robot), spec.initial.pose,
                               spec.duration, spec.dt, plant=spec.plant.plant,
                               lowlevel=spec.plant.lowlevel, **spec.plant.options)
-            result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
-                               label=spec.controller.label,
-                               reference=spec.reference.name, initial=spec.initial.name,
-                               plant_label=spec.plant.name)
+            _name(result, spec, record["fingerprint"])
             metrics = compute_metrics(result, spec.position_tol, spec.heading_tol)
             npz = series_bytes(result, spec.series)
             record.update(status="ok", error="", traceback="",
@@ -102,13 +99,13 @@ def execute(spec: RunSpec) -> RunOutcome:
                           metrics={k: "" if k in STRING_COLUMNS else math.nan
                                    for k in METRIC_FIELDS})
     record["wall_time"] = time.perf_counter() - t0
-    record["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+    record["warnings"] = _texts(caught)
     return RunOutcome(spec.run_id, record, npz)
 
 
 def series_bytes(result: SimResult, series: str) -> bytes | None:
-    """What a run keeps of its time series: the compact ``.npz`` of ``result``, of its
-    decimated copy (:meth:`~qpguide.sim.result.SimResult.decimated`), or nothing."""
+    """The compact ``.npz`` of ``result`` (``series="full"``), of its decimated copy, or
+    ``None``."""
     if series == "none":
         return None
     if series == "decimated":
@@ -122,24 +119,18 @@ def series_bytes(result: SimResult, series: str) -> bytes | None:
 
 MIN_BATCH = 12
 """Fewest runs worth a batch: below, :func:`~qpguide.sim.batch.simulate_batch` costs
-more than the runs one by one (``qpguide bench batch``), as each worker loads the
-compiled loop of a law from numba's cache once (or compiles it on a fresh install)."""
+more than the runs one by one (``qpguide bench batch``)."""
 
 MAX_BATCH = 1000
-"""Most runs in one batch. 1000 runs of 30 s at 100 Hz on three wheels hold about 120 MB
-of series while they keep metrics only and about 530 MB while they keep every series
-(also for a decimated study, which decimates afterwards); and a whole batch is lost when
-a study is interrupted during it."""
+"""Most runs in one batch: 1000 runs of 30 s at 100 Hz on three wheels hold about 530 MB
+of series (120 MB keeping metrics only), and an interrupted batch is lost whole."""
 
 
 def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
-    """What runs must share to be executed as one batch, or ``None`` if ``spec`` cannot be.
-
-    A law with a batched form and only the options a batch sets per run
-    (:func:`~qpguide.guidance.registry.batch_options`: ``c1``, so ``exact``
-    without ``a_max``) on the kinematic plant without options; the runs of a
-    batch share everything but the start pose, the gains ``Kr``, ``Kphi``, the
-    capacity ``c1`` and the controller label.
+    """What runs must share to be executed as one batch, or ``None`` if ``spec`` cannot be:
+    a law with a batched form and only per-run options
+    (:func:`~qpguide.guidance.registry.batch_options`), on the kinematic plant without
+    options. A batch's runs differ only in start pose, ``Kr``, ``Kphi``, ``c1`` and label.
     """
     ctrl = spec.controller
     per_run = batch_options(ctrl.name)
@@ -154,11 +145,10 @@ def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
 
 
 def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
-    """Run ``specs`` (one :func:`batch_key`) as one batch; an exception is never raised.
+    """Run ``specs`` (one :func:`batch_key`) as one batch; never raises.
 
-    Each outcome is the one :func:`execute` gives its run, bit for bit, with
-    ``"batch_size"`` and an equal share of the batch's wall time; if the batch
-    raises, every run is executed alone.
+    Each outcome is :func:`execute`'s, bit for bit, with ``"batch_size"`` and an equal
+    share of the wall time; if the batch raises, every run is executed alone.
     """
     if len(specs) == 1:
         return [execute(specs[0])]
@@ -183,7 +173,7 @@ def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
                                      first.heading_tol)
         except Exception:  # noqa: BLE001 - every run again alone, each failure with its run
             return [execute(s) for s in specs]
-    texts = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+    texts = _texts(caught)
     outcomes: list[RunOutcome] = []
     alone: list[RunOutcome] = []
     for i, spec in enumerate(specs):
@@ -200,20 +190,14 @@ def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
 
 def _batched_outcome(spec: RunSpec, i: int, batch: BatchResult, metrics: RunMetrics, full: bool,
                      gap: bool, robot: Robot, warning_texts: list[str]) -> RunOutcome:
-    """Run ``i`` of a batch as :func:`execute` records it (``wall_time`` set by the caller).
-
-    The batch's warnings are recorded with each of its runs (a batch has one
-    command path; which run a warning came from is not known).
-    """
+    """Run ``i`` of a batch as :func:`execute` records it, with all the batch's warnings."""
     record: dict[str, Any] = {**spec.description(), "fingerprint": spec.fingerprint(),
                               "status": "ok", "error": "", "traceback": "",
                               "metrics": _jsonable_metrics(metrics), "batch_size": len(batch)}
     npz = None
     if full:
         result = batch.result(i)
-        result.meta.update(run_id=spec.run_id, fingerprint=record["fingerprint"],
-                           label=spec.controller.label, reference=spec.reference.name,
-                           initial=spec.initial.name, plant_label=spec.plant.name)
+        _name(result, spec, record["fingerprint"])
         npz = series_bytes(result, spec.series)
         if gap:
             record["gap"] = _gap_record(spec, robot, result)
@@ -222,7 +206,7 @@ def _batched_outcome(spec: RunSpec, i: int, batch: BatchResult, metrics: RunMetr
 
 
 def execute_work(item: Sequence[RunSpec]) -> list[RunOutcome]:
-    """Run one item of work: one run (:func:`execute`) or a batch (:func:`execute_batch`)."""
+    """:func:`execute` of one run, or :func:`execute_batch` of several."""
     if len(item) == 1:
         return [execute(item[0])]
     return execute_batch(item)
@@ -230,12 +214,8 @@ def execute_work(item: Sequence[RunSpec]) -> list[RunOutcome]:
 
 def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...]]:
     """The items of work of ``specs``: batches of runs that share a :func:`batch_key`,
-    single runs for the rest.
-
-    A group is split into about equal batches of at most :data:`MAX_BATCH`
-    runs, at least one per worker (so ``--jobs 2`` shares a group between
-    two workers) and of at least :data:`MIN_BATCH` runs; groups smaller than
-    that run one by one. Batches come first, in the order of their first run.
+    first, then single runs. A group is split into about equal batches of
+    :data:`MIN_BATCH` to :data:`MAX_BATCH` runs, one per worker at least.
     """
     groups: dict[tuple[Any, ...], list[RunSpec]] = {}
     singles: list[tuple[RunSpec, ...]] = []
@@ -271,17 +251,13 @@ def _explains_gap(spec: RunSpec) -> bool:
 
 
 def _gap_record(spec: RunSpec, robot: Robot, result: Any) -> dict[str, Any]:
-    """Where the paper's law leaves the most of the bound unused, wheel by wheel.
-
-    Replays the run's states through ``sigma`` and ``exact``
-    (:func:`qpguide.analysis.gap.largest_gap`); the text goes into the run's
-    record, so the report can show it without importing a controller.
-    """
+    """Where the paper's law leaves the most of the bound unused
+    (:func:`qpguide.analysis.gap.largest_gap`), for the run's record."""
     from qpguide.analysis.gap import largest_gap
 
-    kr = np.array(spec.kr) if isinstance(spec.kr, tuple) else spec.kr
     try:
-        g = largest_gap(robot, result, spec.reference.build(robot), spec.priority, kr, spec.kphi)
+        g = largest_gap(robot, result, spec.reference.build(robot), spec.priority, _kr(spec),
+                        spec.kphi)
     except Exception as exc:  # noqa: BLE001 - an explanation must not fail the run
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"t": g.t, "priority": g.priority, "sigma_bound_use": g.sigma_bound_use,

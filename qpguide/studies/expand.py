@@ -1,13 +1,9 @@
 """A study is the product of its axes: :func:`expand` lists its runs with stable ids.
 
-A run id names its place on every axis,
-``<robot>.<reference>.<initial>.<plant>.<label>.<priority>``, so it does not
-depend on the order of the entries in the file nor on how the runs are
-executed. :meth:`RunSpec.fingerprint` hashes everything that determines the
-result: a finished run is reused on resume only if its fingerprint matches.
-
-A study reads each robot file once (:func:`robot_model`,
-:func:`with_fingerprints`).
+A run id, ``<robot>.<reference>.<initial>.<plant>.<label>.<priority>``, names its place
+on every axis, independent of the order of the entries and of the execution.
+:meth:`RunSpec.fingerprint` hashes everything that determines the result: a finished run
+is reused on resume only if its fingerprint matches.
 """
 
 from __future__ import annotations
@@ -37,8 +33,7 @@ __all__ = ["RunSpec", "expand", "AXES", "robot_model", "model_assets", "with_fin
            "count_runs", "check_size", "MAX_RUNS", "MAX_SAMPLES"]
 
 MAX_RUNS = 200_000
-"""Most runs a study may have: ``montecarlo_large`` has 10^4; a study of 10^6 runs keeps
-gigabytes of records and takes days."""
+"""Most runs a study may have (``montecarlo_large`` has 10^4)."""
 
 MAX_SAMPLES = 1_000_000_000
 """Most guidance steps a study may take over all its runs (runs x duration / dt)."""
@@ -51,34 +46,11 @@ AXES = ("robot", "reference", "initial", "plant", "label", "priority")
 class RunSpec:
     """Everything one run needs; picklable, so it can go to another process or machine.
 
-    Attributes
-    ----------
-    run_id : str
-    robot : str
-        Robot label (model file stem, or its ``name`` in the study).
-    robot_path : str
-        Model file, absolute.
-    robot_overrides : dict
-        Values replacing the model file's, by dotted key.
-    robot_assets : tuple of str
-        Other files the robot is read from (a user's MJCF), absolute; their
-        bytes are part of the fingerprint.
-    controller : ControllerSpec
-    priority : str
-        ``"position"``, ``"heading"`` or ``"none"`` (a law that ignores it).
-    plant : PlantSpec
-    reference : ReferenceSpec
-    initial : InitialSpec
-    duration, dt : float
-        [s].
-    kr : float or ((a, b), (b, c))
-        [1/s].
-    kphi : float
-        [1/s].
-    position_tol, heading_tol : float
-        [m], [rad].
-    series : {"full", "decimated", "none"}
-        The time series the run keeps (``[storage] series``).
+    ``robot`` is the robot's label, ``robot_path`` its model file (absolute),
+    ``robot_assets`` the other files it is read from (a user's MJCF; their bytes are
+    part of the fingerprint); ``priority`` is ``"none"`` for a law that ignores it.
+    Units: ``duration``, ``dt`` [s]; ``kr``, ``kphi`` [1/s]; ``position_tol`` [m],
+    ``heading_tol`` [rad].
     """
 
     run_id: str
@@ -139,13 +111,9 @@ class RunSpec:
         }
 
     def fingerprint(self) -> str:
-        """SHA-256 (16 hex digits) of :meth:`description`, the robot's files and the version.
-
-        The value :func:`with_fingerprints` fixed for this run, if it did, else
-        computed from the files now. A code change within one qpguide version
-        does not change it: rerun with ``qpguide run --fresh`` after changing a
-        controller.
-        """
+        """SHA-256 (16 hex digits) of :meth:`description`, the robot's files and the
+        version (as :func:`with_fingerprints` fixed it, if it did). A code change within
+        one version does not change it: rerun with ``--fresh`` after changing a law."""
         fixed = self.__dict__.get("_fingerprint")
         if isinstance(fixed, str):
             return fixed
@@ -153,12 +121,10 @@ class RunSpec:
 
 
 def _read_model(path: str) -> bytes:
-    """The bytes of a model file (or another file a robot is read from)."""
     return Path(path).read_bytes()
 
 
 def _fingerprint(spec: RunSpec, read: Callable[[str], bytes]) -> str:
-    """:meth:`RunSpec.fingerprint` with the files read by ``read``."""
     from qpguide.version import __version__
 
     h = hashlib.sha256(json.dumps(spec.description(), sort_keys=True, default=list).encode())
@@ -170,8 +136,7 @@ def _fingerprint(spec: RunSpec, read: Callable[[str], bytes]) -> str:
 
 
 def with_fingerprints(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    """Copies of ``specs`` that carry their fingerprint, computed once each (each robot
-    file read once); the worker that executes a copy reads no file for it."""
+    """Copies of ``specs`` carrying their fingerprint (each robot file read once)."""
     files: dict[str, bytes] = {}
 
     def read(path: str) -> bytes:
@@ -193,14 +158,8 @@ def _parse(path: str, overrides_json: str, digest: str) -> Robot:
 
 
 def robot_model(path: str | Path, overrides: Mapping[str, Any]) -> Robot:
-    """The robot of a model file with ``overrides``, parsed once per content in a process
-    (memoised by resolved path, overrides and the file's SHA-256).
-
-    Raises
-    ------
-    ModelError
-        The model file is invalid (:meth:`RobotSpec.load`).
-    """
+    """The robot of a model file with ``overrides``, parsed once per content in a process;
+    a :class:`~qpguide.errors.ModelError` if it is invalid."""
     p = Path(path).resolve()
     digest = hashlib.sha256(_read_model(str(p))).hexdigest()
     return _parse(str(p), json.dumps(dict(overrides), sort_keys=True, default=list), digest)
@@ -230,8 +189,7 @@ def _runs_for(study: Study, robot: RobotSpec, assets: tuple[str, ...], ref: Refe
 
 
 def count_runs(study: Study) -> int:
-    """The number of runs of ``study`` (``len(expand(study))``), counted from its axes
-    without listing them or reading a robot file."""
+    """``len(expand(study))``, counted without listing the runs."""
     inits = len(study.initials) + (0 if study.random_initial is None
                                    else study.random_initial.count)
     per_plant = 0
@@ -242,20 +200,8 @@ def count_runs(study: Study) -> int:
 
 
 def check_size(study: Study, runs: int | None = None) -> None:
-    """Refuse a study of more than :data:`MAX_RUNS` runs or :data:`MAX_SAMPLES` steps.
-
-    Parameters
-    ----------
-    study : Study
-    runs : int, optional
-        Its number of runs (default :func:`count_runs`).
-
-    Raises
-    ------
-    StudyError
-        Naming the study file, the estimate (runs, steps, the records and
-        series they would keep) and the fix.
-    """
+    """Refuse (:class:`StudyError`) a study of more than :data:`MAX_RUNS` runs (default
+    :func:`count_runs`) or :data:`MAX_SAMPLES` steps, naming the estimate and the fix."""
     n = count_runs(study) if runs is None else runs
     steps = max(1, round(study.duration / study.dt))
     samples = n * steps
@@ -274,15 +220,8 @@ def check_size(study: Study, runs: int | None = None) -> None:
 
 
 def expand(study: Study) -> list[RunSpec]:
-    """All runs of ``study``, in axis order (robot, reference, initial, plant, controller).
-
-    Named initial conditions come before the random samples of each reference.
-
-    Raises
-    ------
-    StudyError
-        The study is too large (:func:`check_size`): refused before any run is listed.
-    """
+    """All runs of ``study``, in axis order, named initial conditions before random ones;
+    a :class:`StudyError` if it is too large (:func:`check_size`)."""
     check_size(study)
     runs: list[RunSpec] = []
     for robot in study.robots:

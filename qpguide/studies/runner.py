@@ -1,13 +1,9 @@
 """Running a study: serially, on a process pool, or on a Dask cluster.
 
-:func:`run_study` expands the study, checks the references against eqs. (36)-(37)
-(a violation is warned about and recorded, not refused), builds every controller
-once so that a misspelt option fails before the runs, skips the runs already
-finished and intact in the results folder
-(:meth:`~qpguide.results.folder.ResultsFolder.check`) and executes the rest.
-Workers only compute (:func:`qpguide.studies.execute.execute`); this process
-writes every file through :class:`~qpguide.results.folder.ResultsFolder`, so
-serial, ``--jobs N`` and Dask give the same folder (wall times aside).
+:func:`run_study` expands the study, warns about references that violate eqs. (36)-(37),
+builds every controller once (a misspelt option fails before the runs), reuses the runs
+finished and intact in the results folder and executes the rest. Workers only compute;
+this process writes every file, so serial, ``--jobs N`` and Dask give the same folder.
 """
 
 from __future__ import annotations
@@ -42,14 +38,12 @@ __all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "
 EXECUTORS = ("serial", "process", "dask")
 
 WORKER_DIED_EXIT = 3
-"""Exit status of ``qpguide run`` and ``qpguide tune`` when a worker process died
-(:class:`WorkerDiedError`): not bad input (2), not a failed run (1)."""
+"""Exit status of ``qpguide run`` and ``qpguide tune`` when a worker process died."""
 
 
 class WorkerDiedError(StudyError):
-    """A worker process died (a crash in native code, or the system killing it): the
-    finished runs are stored; rerunning resumes. The command line exits with
-    :data:`WORKER_DIED_EXIT`."""
+    """A worker process died (a crash in native code, or the system killing it); the
+    finished runs are stored and rerunning resumes."""
 
 
 PROGRESS_INTERVAL = 5.0
@@ -64,8 +58,8 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
-    """Make a pool worker end with its parent, even when the parent is killed (SIGKILL):
-    ``prctl(PR_SET_PDEATHSIG)`` on Linux, else a thread watching ``os.getppid()``."""
+    """End a pool worker with its parent, even a killed one (``PR_SET_PDEATHSIG`` or a
+    thread watching ``os.getppid()``)."""
     armed = False
     if sys.platform.startswith("linux"):
         try:
@@ -95,7 +89,7 @@ class StudyOutcome:
     executed, skipped, failed : int
         Runs executed now, reused from an earlier invocation, and failed.
     wall_time : float
-        Wall time of the invocation [s].
+        [s].
     feasibility : list of dict
         Eqs. (36)-(37) per robot and reference.
     files : list of str
@@ -126,20 +120,14 @@ def feasibility_records(study: Study) -> list[dict[str, Any]]:
 
 
 _USER_MJCF_KEYS = ("mjcf", "wheel_joints", "chassis_body")
-"""The ``[contact]`` keys of a user's MJCF model (:mod:`qpguide.robot.contact`)."""
+"""The ``[contact]`` keys of a user's MJCF model."""
 
 
 def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[ModelCopy]:
     """The robots of ``study`` as its results folder keeps them (:class:`ModelCopy`).
 
-    A user's MJCF file is copied only for a robot that a MuJoCo plant of the runs
-    ``specs`` (default: every run) simulates, once MuJoCo has parsed it; another
-    robot's copy leaves the MJCF out, so the report rebuilds it from ``models/`` alone.
-
-    Raises
-    ------
-    StudyError
-        MuJoCo refuses the MJCF file of a robot it simulates, naming the file.
+    A user's MJCF is kept only for a robot a MuJoCo plant of ``specs`` (default: every
+    run) simulates, once MuJoCo has parsed it; a :class:`StudyError` if it refuses it.
     """
     simulated = ({s.robot for s in specs if s.plant.plant == "mujoco"} if specs is not None
                  else {rs.name for rs in study.robots if any(p.plant == "mujoco"
@@ -163,8 +151,7 @@ def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[M
 
 
 def _without_user_mjcf(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
-    """``overrides`` that rebuild the robot of ``path`` with its ``[contact]`` table but
-    without a user MJCF (:data:`_USER_MJCF_KEYS`)."""
+    """``overrides`` that rebuild the robot of ``path`` without its user MJCF."""
     import tomllib
 
     with open(path, "rb") as f:
@@ -182,8 +169,8 @@ def _without_user_mjcf(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
-    """Build every controller and take one step on every plant before the study runs; a
-    :class:`StudyError` naming the study file and the field if one refuses its options."""
+    """Build every controller and step every plant once; a :class:`StudyError` naming the
+    field if one refuses its options."""
     src = str(study.source)
     seen_ctrl: set[tuple[str, str]] = set()
     seen_plant: set[tuple[str, str]] = set()
@@ -214,8 +201,7 @@ def preflight(study: Study, specs: Sequence[RunSpec]) -> None:
 
 
 def _entry_index(entries: Sequence[Any], entry: Any) -> int | str:
-    """Index of ``entry`` in the study's list, by equality, else by name or label (a run
-    derived from the entry, e.g. a design candidate with other options), else ``"?"``."""
+    """Index of ``entry`` in the study's list, by equality, else by label or name."""
     if entry in entries:
         return list(entries).index(entry)
     key = getattr(entry, "label", None) or getattr(entry, "name", None)
@@ -226,7 +212,6 @@ def _entry_index(entries: Sequence[Any], entry: Any) -> int | str:
 
 
 Work = Sequence[tuple[RunSpec, ...]]
-"""Items of work (:func:`~qpguide.studies.execute.plan_work`): a run, or a batch of runs."""
 
 
 def _serial(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
@@ -247,14 +232,7 @@ def _new_pool(jobs: int) -> Any:
 
 @contextlib.contextmanager
 def worker_pool(jobs: int) -> Iterator[Any]:
-    """Worker processes shared by several :func:`run_specs` calls (``pool=``), so that a
-    design evaluating one generation per call does not start a pool every generation.
-
-    Parameters
-    ----------
-    jobs : int
-        Worker processes (>= 1).
-    """
+    """``jobs`` worker processes shared by several :func:`run_specs` calls (``pool=``)."""
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
     pool = _new_pool(jobs)
@@ -339,9 +317,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     executor : {"serial", "process", "dask"}
     scheduler : str, optional
         Dask scheduler address; ``None`` or ``"local"`` starts a local cluster.
-        Dask's protocol unpickles what the scheduler and its workers send:
-        connect only to a cluster you trust as you trust your own code
-        (``docs/guide/trust.md``).
+        Connect only to a cluster you trust (``docs/guide/trust.md``).
     progress : bool
         Show progress on stderr: tqdm on a terminal, else a line every
         :data:`PROGRESS_INTERVAL` seconds and at the end.
@@ -357,10 +333,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, executor: str = "
     Raises
     ------
     StudyError
-        Bad arguments, a misspelt option (:func:`preflight`), a results folder
-        that cannot be written (checked before any run starts), naming the path;
-        or a results folder of another format, naming the file and the rebuild
-        (with ``fresh`` it is rebuilt).
+        Bad arguments, a misspelt option, a results folder that cannot be written
+        (before any run starts) or of another format (rebuilt with ``fresh``).
     """
     return run_specs(study, expand(study), out, jobs=jobs, executor=executor,
                      scheduler=scheduler, progress=progress, fresh=fresh,
@@ -371,13 +345,10 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
               executor: str = "process", scheduler: str | None = None, progress: bool = True,
               fresh: bool = False, on_outcome: Callable[[RunOutcome], None] | None = None,
               pool: Any = None, summarise: bool = True) -> StudyOutcome:
-    """Run the runs ``specs`` of ``study`` into the results folder ``out``.
+    """:func:`run_study` of the runs ``specs`` (e.g. a design's candidates).
 
-    :func:`run_study` (whose parameters these are) with its runs given: ``expand(study)``
-    or runs derived from them (a design's candidates). ``pool`` (with
-    ``executor="process"``) is a :func:`worker_pool` to run them on;
-    ``summarise=False`` writes no metrics table, ``environment.json`` or
-    ``timing.json`` (for a caller that makes a last call over every run, as a design does).
+    ``pool``: a :func:`worker_pool` (``executor="process"``); ``summarise=False`` writes
+    no metrics table, ``environment.json`` or ``timing.json``.
     """
     if jobs < 1:
         raise StudyError(f"--jobs: must be >= 1, got {jobs}")
@@ -454,7 +425,6 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         return StudyOutcome(rows, len(todo), skipped, failed, wall, feas, files)
 
 
-
 def _duration(seconds: float) -> str:
     s = int(round(seconds))
     if s < 60:
@@ -465,8 +435,7 @@ def _duration(seconds: float) -> str:
 
 
 class _Progress:
-    """Progress of a study on stderr: tqdm on a terminal, otherwise a plain line every
-    :data:`PROGRESS_INTERVAL` seconds from a timer thread, and once at the end."""
+    """Progress on stderr: tqdm on a terminal, else a line every :data:`PROGRESS_INTERVAL` s."""
 
     def __init__(self, name: str, total: int, reused: int, enabled: bool) -> None:
         self.name, self.total, self.reused = name, total, reused

@@ -74,8 +74,7 @@ __all__ = [
 ]
 
 MAX_STEPS = 10**6
-"""Most guidance steps (``duration / dt``) of one run: a run records a few dozen numbers per
-step, so 10^6 steps are some hundred MB; more would exhaust the memory."""
+"""Most guidance steps (``duration / dt``) of one run (some hundred MB of series)."""
 
 RANGES: dict[str, tuple[float, float, str, str]] = {
     "duration": (1e-3, 1e6, "s", "give the simulated time in seconds"),
@@ -527,11 +526,6 @@ class RobotSpec:
         """The robot, with the overrides applied."""
         return load_robot(self.path, overrides=self.overrides)
 
-    def assets(self) -> tuple[Path, ...]:
-        """Files besides the model file that the robot is read from (a user's MJCF)."""
-        contact = self.load().contact
-        return () if contact is None or contact.mjcf is None else (Path(contact.mjcf),)
-
 
 @dataclass(frozen=True)
 class PlantSpec:
@@ -549,12 +543,8 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """One ``[[reference]]`` entry; ``params`` in file units (degrees), paths resolved.
-
-    ``robot`` is the robot a time-optimal (``waypoints``) reference is planned
-    for: :func:`qpguide.studies.expand.expand` binds every robot of the study
-    in turn (:meth:`for_robot`); a study with one robot binds it at load time.
-    """
+    """One ``[[reference]]`` entry; ``params`` in file units (degrees), paths resolved;
+    ``robot``: the robot a ``waypoints`` reference is planned for (:meth:`for_robot`)."""
 
     name: str
     type: str
@@ -598,7 +588,7 @@ _PLANNED: dict[tuple[str, int], tuple[Robot, Any]] = {}
 
 @dataclass(frozen=True)
 class InitialSpec:
-    """An initial pose ``(x [m], y [m], phi [rad])``; ``sample`` is set for random ones."""
+    """An initial pose ``(x [m], y [m], phi [rad])``; ``sample``: index of a random one."""
 
     name: str
     pose: tuple[float, float, float]
@@ -636,11 +626,9 @@ class RandomInitial:
 
 @dataclass(frozen=True)
 class Study:
-    """A validated study file: the tables of :class:`StudyFile`, angles in radians.
-
-    ``source`` and ``text`` are the file and its text; ``design`` is the ``[design]``
-    table as written (:func:`qpguide.design.schema.parse_design` checks it).
-    """
+    """A validated study file: the tables of :class:`StudyFile`, angles in radians;
+    ``source`` and ``text``: the file and its text; ``design``: the ``[design]`` table as
+    written (:func:`qpguide.design.schema.parse_design` checks it)."""
 
     name: str
     description: str
@@ -683,7 +671,7 @@ def load_study(path: str | Path) -> Study:
 
 
 def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
-    """Validate an already parsed study table (see :func:`load_study`)."""
+    """:func:`load_study` of an already parsed table."""
     src = str(source)
     f: StudyFile = validate_file(StudyFile, data, src, StudyError)
 
