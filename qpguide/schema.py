@@ -46,11 +46,8 @@ def read_toml(path: str | Path, error: type[Exception]) -> dict[str, Any]:
 
 
 def read_toml_text(path: str | Path, error: type[Exception]) -> tuple[dict[str, Any], str]:
-    """The parsed table and the text of a model or study file (the one place they are read).
-
-    Every problem is an ``error`` (``ModelError``, ``StudyError``) naming the file: not
-    found, not a file, too large, not UTF-8, not TOML, too deep, an integer beyond 64 bits.
-    """
+    """The parsed table and the text of a model or study file; any problem is an ``error``
+    (``ModelError``, ``StudyError``) naming the file."""
     p = Path(path)
     try:
         raw = p.read_bytes() if p.stat().st_size <= MAX_FILE_BYTES else None
@@ -83,10 +80,7 @@ def read_toml_text(path: str | Path, error: type[Exception]) -> tuple[dict[str, 
 
 
 def check_tree(data: Any, source: str, error: type[Exception]) -> None:
-    """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond :data:`MAX_INT`.
-
-    Run on every file, and on values from elsewhere (overrides) before they are validated.
-    """
+    """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond :data:`MAX_INT`."""
     stack: list[tuple[Any, str, int]] = [(data, "", 0)]
     while stack:
         value, where, depth = stack.pop()
@@ -120,7 +114,7 @@ def problem(text: str, fix: str = "", loc: tuple[str | int, ...] = ()) -> FieldV
 
 
 def at(check: Check, v: Any, *loc: str | int) -> Any:
-    """``check.check(v)``, a problem located at ``loc`` within the field (an array entry)."""
+    """``check.check(v)``, a problem located at ``loc`` within the field."""
     try:
         return check.check(v)
     except FieldValueError as exc:
@@ -135,7 +129,7 @@ class _RawError(ValueError):
 
 
 def _validated(check: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-    """A :mod:`qpguide.validate` check, its message as a :class:`FieldValueError`."""
+    """A :mod:`qpguide.validate` check raising :class:`FieldValueError`."""
     try:
         return check(_NAME, *args, error=_RawError, **kwargs)
     except _RawError as exc:
@@ -176,10 +170,9 @@ def _with_unit(out: dict[str, Any], unit: str) -> dict[str, Any]:
 class Num(Check):
     """A finite real number (TOML integer or float, not a boolean) within ``[lo, hi]``.
 
-    ``lo_open``/``hi_open`` exclude a bound; ``zero_ok`` accepts 0 besides;
-    ``inf_ok`` accepts the string ``"inf"`` (a limit that does not bind);
-    ``interval``: a value outside reads "must be a finite number in [lo, hi]"
-    rather than "is outside lo..hi".
+    ``lo_open``/``hi_open`` exclude a bound; ``zero_ok`` accepts 0 besides; ``inf_ok``
+    accepts ``"inf"``; ``interval``: "must be a finite number in [lo, hi]" rather than
+    "is outside lo..hi".
     """
 
     lo: float = -math.inf
@@ -348,10 +341,8 @@ class Vec(Check):
 
 @dataclass(frozen=True)
 class Floats(Check):
-    """An array of at least ``min_items`` values, each checked by ``item``.
-
-    ``per_wheel``: a single value stands for every wheel (the length is checked later).
-    """
+    """An array of at least ``min_items`` values, each checked by ``item`` (``per_wheel``:
+    or a single value for every wheel)."""
 
     item: Check
     min_items: int = 1
@@ -452,10 +443,7 @@ class OneOrMany:
 
 
 class Table(BaseModel):
-    """A TOML table: unknown keys refused (with a misspelling hint), missing keys named.
-
-    Subclasses declare their keys as fields (alias: the key when it is not a Python name).
-    """
+    """A TOML table: unknown keys refused (with a misspelling hint), missing keys named."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True,
                               arbitrary_types_allowed=True)
@@ -574,13 +562,8 @@ def _type_of(js: Mapping[str, Any]) -> str:
 
 
 def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> str:
-    """The reference of a file kind as Markdown: one table per TOML table.
-
-    Headed ``## title`` unless ``title`` is empty. Columns: key, type, unit, range (or
-    allowed values), default, description;
-    a table inside another is headed by its dotted key (``[dynamics.motor]``,
-    ``[[wheel]]``, ``[[reference]] type = "circle"``).
-    """
+    """The reference of a file kind as Markdown (headed ``## title`` unless it is empty):
+    one table per TOML table, headed by its dotted key (``[[reference]] type = "circle"``)."""
     lines = [f"## {title}", ""] if title else []
     for key, sub in _tables(model, root):
         doc = (sub.__doc__ or "").strip().split("\n\n")[0]
@@ -606,7 +589,7 @@ def reference_markdown(model: type[BaseModel], title: str, root: str = "") -> st
 
 
 def _range_of(js: Mapping[str, Any]) -> str:
-    """The range or the allowed values of a JSON Schema node, as the reference shows them."""
+    """The range or the allowed values of a JSON Schema node."""
     if "anyOf" in js:
         return " or ".join(dict.fromkeys(r for a in js["anyOf"] if (r := _range_of(a))))
     if "const" in js:

@@ -1,17 +1,9 @@
 """The ``qpguide`` command line: a thin layer over the library, no logic of its own.
 
-Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``bench``. ``python -m qpguide``
-is the same command.
-
-Errors never show a traceback unless asked for: bad input (a model, study or
-option error, a damaged or hostile results folder, or a file or folder that
-cannot be read or written) prints ``qpguide VERB: error: <message>`` and
-exits 2; a worker process that died (``qpguide run`` or ``tune``) exits 3
-(:data:`~qpguide.studies.runner.WORKER_DIED_EXIT`); any other exception
-inside a command prints ``qpguide: internal error: <Type>: <message> (run
-with --debug for the traceback)`` and exits 1; an interruption exits 130
-(:data:`EXIT_CODES`). ``--debug`` (before the verb) or the
-environment variable ``QPGUIDE_DEBUG=1`` prints the full traceback as well.
+Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``schema``, ``bench``. Bad input
+prints ``qpguide VERB: error: <message>`` and any other exception ``qpguide: internal
+error: ...``, without a traceback unless ``--debug`` or ``QPGUIDE_DEBUG=1`` asks for it;
+the exit statuses are :data:`EXIT_CODES`.
 """
 
 from __future__ import annotations
@@ -23,12 +15,22 @@ import traceback
 from collections.abc import Sequence
 from typing import Any
 
-from qpguide.cli.texts import EXIT_CODES, SCHEDULER_HELP
 from qpguide.errors import OptionError, QpguideError
 from qpguide.util.provenance import usable_cores
 
 __all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled",
            "EXIT_CODES", "SCHEDULER_HELP"]
+
+EXIT_CODES = ("exit status 1 if some run failed or for an internal error, 2 for bad input "
+              "(a study, model or option error, a damaged or hostile results folder, a file "
+              "that cannot be read or written), 3 if a worker process died (rerun to "
+              "resume, or with --jobs 1 to find the run), 130 if interrupted.")
+"""The exit statuses, as the help of the verbs gives them."""
+
+SCHEDULER_HELP = ("Dask's protocol unpickles the data the scheduler and its workers send, "
+                  "so a scheduler can run any code in this process: give only the address "
+                  "of a cluster you trust as you trust your own code (docs/guide/trust.md)")
+"""What ``--scheduler`` of ``run`` and ``tune`` says about trusting a scheduler."""
 
 DEBUG_ENV = "QPGUIDE_DEBUG"
 """Environment variable that, set to 1, makes every error print its traceback."""
@@ -156,13 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
-    """``["dynamics.mu=0.3", ...]`` as dotted key -> value (a TOML value, else the text).
-
-    Raises
-    ------
-    OptionError
-        An item without ``=`` or without a key.
-    """
+    """``["dynamics.mu=0.3", ...]`` as dotted key -> value (a TOML value, else the text);
+    an :class:`OptionError` for an item without ``=`` or a key."""
     import tomllib
 
     out: dict[str, Any] = {}
@@ -234,7 +231,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    """Run the verb of ``args``."""
     if args.verb == "check-model":
         from qpguide.cli.check_model import check_model
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -14,22 +16,48 @@ from qpguide.results.table import with_order
 from qpguide.util.safe_io import check_no_link, check_output_path
 
 __all__ = ["run_command", "report_command", "default_report_path", "print_tables",
-           "check_writable_folder", "print_warnings", "report_to", "report_is_current",
-           "draw_report"]
+           "check_writable_folder", "print_warnings", "printed_warnings", "study_folder",
+           "report_to", "report_is_current", "draw_report"]
 
 
 def print_warnings(caught: list[warnings.WarningMessage]) -> None:
-    """Print each distinct :class:`UserWarning` of ``caught`` on stderr, once, in order
-    (on every exit path of a command: a failure or an interruption keeps them)."""
+    """Print each distinct :class:`UserWarning` of ``caught`` on stderr, once, in order."""
     for message in dict.fromkeys(str(w.message) for w in caught
                                  if issubclass(w.category, UserWarning)):
         print(f"warning: {message}", file=sys.stderr)
 
 
+@contextlib.contextmanager
+def printed_warnings() -> Iterator[None]:
+    """Collect the warnings of a command and print them (:func:`print_warnings`) on every
+    exit path: a failure or an interruption keeps them."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            print_warnings(caught)
+
+
+def study_folder(args: argparse.Namespace, default: Any, what: str) -> tuple[Any, Path, Path]:
+    """The study of ``run`` or ``tune``, its output folder (``-o``, else ``default(study)``,
+    named ``what`` in errors) and the report's path, checked before anything runs."""
+    from qpguide.studies.schema import load_study
+
+    study = load_study(args.study)
+    out = Path(args.output) if args.output else default(study)
+    check_writable_folder(out, "-o" if args.output else what)
+    if args.report and Path(args.report).is_dir():
+        raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
+    pdf = Path(args.report) if args.report else default_report_path(out)
+    if not args.no_report:
+        check_output_path(pdf, "--report")
+    return study, out, pdf
+
+
 def report_to(results: Path, pdf: Path, jobs: int = 1) -> Any:
-    """Write the report of the folder ``results`` to ``pdf`` (:func:`write_report`, its
-    pages drawn by ``jobs`` processes) holding the folder's shared lock (no 'qpguide run'
-    or 'qpguide tune' rewrites it meanwhile).
+    """Write the report of the folder ``results`` to ``pdf`` (its pages drawn by ``jobs``
+    processes) holding the folder's shared lock.
 
     Raises
     ------
@@ -51,9 +79,8 @@ def report_to(results: Path, pdf: Path, jobs: int = 1) -> Any:
 
 
 def report_is_current(results: Path, pdf: Path) -> bool:
-    """Whether ``pdf`` exists and was written after every file of the folder ``results``
-    (its subfolders included; PDF files and ``.lock`` aside), so drawing it again
-    would draw the same report."""
+    """Whether ``pdf`` was written after every file of ``results`` (PDF files and ``.lock``
+    aside), so drawing it again would draw the same report."""
     try:
         drawn = pdf.stat().st_mtime_ns
     except OSError:
@@ -71,8 +98,7 @@ def report_is_current(results: Path, pdf: Path) -> bool:
 
 
 def draw_report(results: Path, pdf: Path, jobs: int = 1) -> None:
-    """After ``qpguide run`` or ``qpguide tune``: write the report (:func:`report_to`)
-    unless it is current (:func:`report_is_current`), and say which."""
+    """Write the report unless it is current (:func:`report_is_current`), and say which."""
     if report_is_current(results, pdf):
         print(f"\nreport: {pdf} is up to date (nothing in {results}/ changed since it was "
               f"drawn; 'qpguide report {results}' draws it again)")
@@ -82,8 +108,8 @@ def draw_report(results: Path, pdf: Path, jobs: int = 1) -> None:
 
 
 def check_writable_folder(folder: Path, what: str) -> None:
-    """Raise :class:`OptionError` naming ``folder`` and the option ``what`` (``"-o"``) if
-    it cannot be a writable folder; creates nothing (the results folder checks again)."""
+    """Raise :class:`OptionError` naming ``folder`` and the option ``what`` if it cannot
+    be a writable folder; creates nothing."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OptionError(f"{what} {folder}: is a file, not a folder (give the path of a "
@@ -129,47 +155,28 @@ def print_tables(rows: list[dict[str, Any]], feasibility: list[dict[str, Any]],
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """``qpguide run STUDY.toml [-o DIR] [--jobs N] [--executor dask --scheduler ADDR]``.
-
-    Prints the metrics table and writes the report unless ``--no-report``.
-    Returns 0, 1 if some run failed, 130 if interrupted (rerun to resume).
-    """
+    """``qpguide run``: print the metrics tables and write the report unless
+    ``--no-report``; 0, 1 if some run failed, 130 if interrupted (rerun to resume)."""
     from qpguide.studies.runner import run_study
-    from qpguide.studies.schema import load_study
 
-    study = load_study(args.study)
-    out = Path(args.output) if args.output else Path("results") / study.name
-    check_writable_folder(out, "-o" if args.output else "results folder")
-    if args.report and Path(args.report).is_dir():
-        raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
-    if not getattr(args, "no_report", False):
-        check_output_path(Path(args.report) if args.report else default_report_path(out),
-                          "--report")
-    executor = args.executor
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            outcome = run_study(study, out, jobs=args.jobs, executor=executor,
+    study, out, pdf = study_folder(args, lambda s: Path("results") / s.name, "results folder")
+    try:
+        with printed_warnings():
+            outcome = run_study(study, out, jobs=args.jobs, executor=args.executor,
                                 scheduler=args.scheduler, progress=not args.quiet,
-                                fresh=getattr(args, "fresh", False))
-        except KeyboardInterrupt:
-            print_warnings(caught)
-            print(f"qpguide run: interrupted; finished runs are stored in {out}, run the same "
-                  "command again to resume", file=sys.stderr)
-            return 130
-        except BaseException:
-            print_warnings(caught)
-            raise
-    print_warnings(caught)
+                                fresh=args.fresh)
+    except KeyboardInterrupt:
+        print(f"qpguide run: interrupted; finished runs are stored in {out}, run the same "
+              "command again to resume", file=sys.stderr)
+        return 130
     print(f"study '{study.name}': {len(outcome.rows)} runs ({outcome.executed} executed, "
           f"{outcome.skipped} reused, {outcome.failed} failed) in {outcome.wall_time:.1f} s; "
           f"results in {out}/ ({', '.join(outcome.files)})\n")
     rows = with_order(outcome.rows, study.position_tol, study.heading_tol,
                       study.order_margin)
     print_tables(rows, outcome.feasibility, period=study.dt)
-    if not getattr(args, "no_report", False):
-        pdf = Path(args.report) if args.report else default_report_path(out)
-        draw_report(out, pdf, jobs=getattr(args, "jobs", 1))
+    if not args.no_report:
+        draw_report(out, pdf, jobs=args.jobs)
     return 1 if outcome.failed else 0
 
 
@@ -178,6 +185,6 @@ def report_command(args: argparse.Namespace) -> int:
     # write_report opens (and verifies) the folder once; a second Results would hash it twice
     results = Path(args.results)
     pdf = Path(args.output) if args.output else default_report_path(results)
-    info = report_to(results, pdf, jobs=getattr(args, "jobs", 1))
+    info = report_to(results, pdf, jobs=args.jobs)
     print(f"report: {info.path} ({info.pages} pages)")
     return 0

@@ -4,18 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import warnings
-from pathlib import Path
 from typing import Any
-
-from qpguide.errors import OptionError
 
 __all__ = ["add_tune_parser", "tune_command"]
 
 
 def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
     """Add ``qpguide tune`` to the subparsers ``sub``."""
-    from qpguide.cli.texts import EXIT_CODES, SCHEDULER_HELP
+    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP
 
     t = sub.add_parser(
         "tune", help="tune a controller's gains and options over a study's scenarios",
@@ -55,51 +51,31 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """``qpguide tune STUDY.toml [-o DIR] [--jobs N] [--executor dask ...]``."""
-    from qpguide.cli.run import (
-        check_writable_folder,
-        default_report_path,
-        draw_report,
-        print_warnings,
-    )
+    """``qpguide tune``: print the tuned designs and write the report unless ``--no-report``."""
+    from qpguide.cli.run import draw_report, printed_warnings, study_folder
     from qpguide.design import InfeasibleDesignError, tune
     from qpguide.design.tune import default_folder
-    from qpguide.studies.schema import load_study
-    from qpguide.util.safe_io import check_output_path
 
-    study = load_study(args.study)
-    out = Path(args.output) if args.output else default_folder(study)
-    check_writable_folder(out, "-o" if args.output else "design folder")
-    if args.report and Path(args.report).is_dir():
-        raise OptionError(f"--report {args.report}: is a folder; give the PDF file to write")
-    if not args.no_report:
-        check_output_path(Path(args.report) if args.report else default_report_path(out),
-                          "--report")
+    study, out, pdf = study_folder(args, default_folder, "design folder")
 
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
     infeasible: InfeasibleDesignError | None = None
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            result = tune(study, out, jobs=args.jobs, executor=args.executor,
-                          scheduler=args.scheduler, progress=False, fresh=args.fresh,
-                          log=None if args.quiet else log)
-        except KeyboardInterrupt:
-            print_warnings(caught)
-            print(f"qpguide tune: interrupted; the evaluations so far are stored in {out}, "
-                  "run the same command again to resume", file=sys.stderr)
-            return 130
-        except InfeasibleDesignError as exc:
-            if exc.result is None:
-                print_warnings(caught)
-                raise
-            infeasible, result = exc, exc.result
-        except BaseException:
-            print_warnings(caught)
-            raise
-    print_warnings(caught)
+    try:
+        with printed_warnings():
+            try:
+                result = tune(study, out, jobs=args.jobs, executor=args.executor,
+                              scheduler=args.scheduler, progress=False, fresh=args.fresh,
+                              log=None if args.quiet else log)
+            except InfeasibleDesignError as exc:
+                if exc.result is None:
+                    raise
+                infeasible, result = exc, exc.result
+    except KeyboardInterrupt:
+        print(f"qpguide tune: interrupted; the evaluations so far are stored in {out}, "
+              "run the same command again to resume", file=sys.stderr)
+        return 130
     print(f"design '{study.name}': {sum(len(p.history) for p in result.problems.values())} "
           f"candidates ({result.executed} runs simulated, {result.reused} reused) in "
           f"{result.wall_time:.1f} s; results in {out}/\n")
@@ -114,7 +90,7 @@ def tune_command(args: argparse.Namespace) -> int:
         if p.get("tuned_study"):
             print(f"tuned study: {out / p['tuned_study']}\n")
     if not args.no_report:
-        draw_report(out, Path(args.report) if args.report else default_report_path(out))
+        draw_report(out, pdf)
     if infeasible is not None:
         raise infeasible
     return 0

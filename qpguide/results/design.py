@@ -18,12 +18,8 @@ Layout::
                                  holding every run of every candidate, <candidate>.<run id>
     <design>/report.pdf          the report (qpguide report <design>)
 
-``design.json`` has ``"kind"`` (:data:`DESIGN_KIND`), by which ``qpguide report``
-tells a design folder from a study's, and ``"format"`` (:data:`DESIGN_FORMAT`): a
-folder of another format is refused, naming the file and the rebuild. Every file is
-written atomically (and not at all when its bytes would not change), ``design.json``
-last: it marks the folder complete. :func:`qpguide.design.folder.write_design_folder`
-writes the folder through this class, :mod:`qpguide.reporting.design_pages` reads it.
+Every file is written atomically (not at all when its bytes would not change),
+``design.json`` last: it marks the folder complete.
 """
 
 from __future__ import annotations
@@ -44,15 +40,12 @@ __all__ = ["DesignFolder", "is_design_folder", "DESIGN_KIND", "DESIGN_FORMAT",
            "EVALUATIONS_FOLDER"]
 
 DESIGN_KIND = "qpguide-design"
-"""``design.json["kind"]`` of a design folder."""
+"""``design.json["kind"]``: how ``qpguide report`` tells a design folder from a study's."""
 
 DESIGN_FORMAT = 2
-"""``design.json["format"]``: the version of the design folder's files (2: its
-evaluations are a results folder of run records of
-:data:`~qpguide.results.integrity.RECORD_FORMAT`)."""
+"""``design.json["format"]``: a folder of another format is refused."""
 
 EVALUATIONS_FOLDER = "evaluations"
-"""The results folder of the candidates' runs, inside the design folder."""
 
 Doc = dict[str, Any]
 
@@ -69,31 +62,20 @@ def is_design_folder(folder: str | Path) -> bool:
 
 
 class DesignFolder:
-    """A design folder: written by ``qpguide tune``, read by its report.
-
-    Parameters
-    ----------
-    root : str or Path
-        The folder.
-    """
+    """A design folder: written by ``qpguide tune``, read by its report."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         for sub in (EVALUATIONS_FOLDER, "tuned"):
             check_no_link(self.root / sub, self.root, f"{sub}/ folder")
         self.evaluations_folder = ResultsFolder(self.root / EVALUATIONS_FOLDER)
-        """The results folder of every candidate's runs."""
         self.evaluations_folder.check_links()
 
     # -- writing ---------------------------------------------------------------------------
 
     def write(self, doc: Doc, evaluations: list[Doc], evaluations_csv: str) -> list[Path]:
-        """Write ``evaluations.json``, ``evaluations.csv`` and then ``design.json``.
-
-        ``doc`` gets ``"kind"`` and ``"format"``; a file whose bytes would not
-        change is left as it is (:func:`~qpguide.util.atomic.update_file`).
-        Returns the files of the folder.
-        """
+        """Write ``evaluations.json``, ``evaluations.csv`` and then ``design.json`` (``doc``
+        with ``"kind"`` and ``"format"``); the files."""
         files = [self.root / "evaluations.json", self.root / "evaluations.csv",
                  self.root / "design.json"]
         update_file(files[0], _json(evaluations))
@@ -116,14 +98,8 @@ class DesignFolder:
 
     @cached_property
     def doc(self) -> Doc:
-        """``design.json``, parsed.
-
-        Raises
-        ------
-        StudyError
-            Not a design folder, a file that does not parse, or a folder of
-            another format; naming the file.
-        """
+        """``design.json``; a :class:`StudyError` naming it if the folder is not a design
+        folder, it does not parse or is of another format."""
         if not is_design_folder(self.root):
             raise StudyError(f"{self.root}: not a design folder (no design.json of 'qpguide "
                              "tune'; run 'qpguide tune STUDY.toml' first)")

@@ -1,13 +1,7 @@
 """Whether a run's record and time series are whole, of this format, and belong together.
 
-One set of checks, used by :class:`qpguide.results.folder.ResultsFolder` on resume
-(a damaged run is computed again) and for the report (a damaged folder is refused):
-a record has ``"format": RECORD_FORMAT`` (:func:`format_problem`) and the keys of
-:data:`RECORD_TYPES` (:func:`record_problem`) and carries the SHA-256 of itself
-(:data:`RECORD_CHECKSUM`: an edit by hand is found like damage; not a defence
-against forgery, ``docs/guide/trust.md``) and of its ``.npz``
-(:data:`SERIES_CHECKSUM`), whose ``meta`` names the run and the record's
-fingerprint (:func:`series_problem`). No file is decompressed before its checksum
+The checks of :class:`qpguide.results.folder.ResultsFolder`, on resume and for the
+report (``docs/guide/results-folders.md``). No file is decompressed before its checksum
 matched and the sizes its zip container declares are under :data:`MAX_SERIES_BYTES`.
 """
 
@@ -32,17 +26,13 @@ __all__ = ["RECORD_FORMAT", "SERIES_CHECKSUM", "RECORD_CHECKSUM", "MAX_SERIES_BY
            "format_problem", "record_problem", "series_problem", "series_bytes_problem"]
 
 RECORD_FORMAT = 3
-"""Version of the run records (``"format"`` of each). Records without one are of the
-first version, which kept no checksum for every series; those of version 2 kept no
-checksum of their own (:data:`RECORD_CHECKSUM`)."""
+"""Version of the run records (``"format"`` of each; 2 kept no checksum of their own)."""
 
 RECORD_CHECKSUM = "record_sha256"
-"""Key of a run record holding the SHA-256 (hex) of the record without this key
-(:func:`record_checksum`)."""
+"""Key of a run record holding the SHA-256 (hex) of the record without this key."""
 
 MAX_SERIES_BYTES = 1 << 30
-"""Most bytes a time series may inflate to (the sizes its zip container and its header
-declare), and may have on disk: a full run of 10^6 steps keeps about 0.3 GB."""
+"""Most bytes a time series may have on disk or declare inflated (10^6 steps: 0.3 GB)."""
 
 SERIES_CHECKSUM = "series_sha256"
 """Key of a run record holding the SHA-256 (hex) of its ``.npz``."""
@@ -59,12 +49,8 @@ RECORD_TYPES: dict[str, tuple[type, ...]] = {
 
 
 class OtherFormatError(ValueError):
-    """A file of a results folder is of another format than this qpguide writes.
-
-    Its text says what was found; ``path`` is the file, where the check knows
-    it. The owner of the folder names the file and the command that rebuilds
-    the folder.
-    """
+    """A file of a results folder is of another format; ``text`` says what was found,
+    ``path`` is the file where the check knows it."""
 
     def __init__(self, text: str, path: Path | None = None) -> None:
         super().__init__(text)
@@ -84,21 +70,14 @@ def format_problem(found: Any, expected: int, what: str) -> str | None:
 
 
 def record_checksum(rec: dict[str, Any]) -> str:
-    """SHA-256 (hex) of the record ``rec`` without :data:`RECORD_CHECKSUM`: of its JSON
-    with sorted keys and no spaces, which parsing and writing again leave unchanged."""
+    """SHA-256 (hex) of the compact, key-sorted JSON of ``rec`` without its checksum."""
     body = {k: v for k, v in rec.items() if k != RECORD_CHECKSUM}
     text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True, default=list)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def record_problem(rec: Any, run_id: str | None = None) -> str | None:
-    """What is wrong with a parsed run record of format :data:`RECORD_FORMAT`, or ``None``.
-
-    A usable record is a JSON object with the keys of :data:`RECORD_TYPES`
-    of their types, ``status`` ``"ok"`` or ``"error"``, ``series`` one of
-    :data:`SERIES_KINDS`, the run id ``run_id`` (when given) and, when the
-    run finished and kept a time series, its checksum (a string).
-    """
+    """What is wrong with a parsed run record of format :data:`RECORD_FORMAT`, or ``None``."""
     if not isinstance(rec, dict):
         return f"is not a JSON object but {type(rec).__name__}"
     missing = [k for k in RECORD_TYPES if k not in rec]
@@ -128,22 +107,9 @@ def record_problem(rec: Any, run_id: str | None = None) -> str | None:
 
 
 def series_problem(path: Path, run_id: str, fingerprint: str, checksum: str) -> str | None:
-    """What is wrong with the time series of a run, or ``None`` if it belongs to its record.
-
-    Parameters
-    ----------
-    path : Path
-        ``runs/<id>.npz``.
-    run_id, fingerprint : str
-        What its ``meta`` must name (``meta["run_id"]``, ``meta["fingerprint"]``).
-    checksum : str
-        The SHA-256 its record keeps.
-
-    Raises
-    ------
-    OtherFormatError
-        The file has its checksum but is not of the compact format of this qpguide.
-    """
+    """What is wrong with ``runs/<id>.npz`` as the series of the run whose record keeps
+    ``checksum`` and ``fingerprint``, or ``None``; :class:`OtherFormatError` if it has its
+    checksum but another compact format."""
     try:
         data = read_bytes(path, MAX_SERIES_BYTES, "time series")
     except FileNotFoundError:
@@ -191,12 +157,9 @@ def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: s
     return None
 
 
-
 def declared_size_problem(data: bytes) -> str | None:
-    """Why the zip container ``data`` of a ``.npz`` is refused before anything in it is
-    inflated, or ``None``: the sizes it declares add up to more than
-    :data:`MAX_SERIES_BYTES` (a zip bomb), or it is not a zip file. ``zipfile`` never
-    inflates an entry beyond the size it declares."""
+    """Why the zip container of a ``.npz`` is refused before anything is inflated (a zip
+    bomb, or not a zip file), or ``None``."""
     if len(data) > MAX_SERIES_BYTES:
         return f"is {len(data)} bytes, more than {MAX_SERIES_BYTES}"
     try:

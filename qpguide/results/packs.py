@@ -1,15 +1,10 @@
 """Record packs: the records of one batch of runs in one file, ``runs/batch-<id>.json``.
 
-A batch of runs (:func:`qpguide.sim.batch.simulate_batch`) finishes all at once;
-rather than one small file and one ``fsync`` per run, its records are written
-together, atomically, as one JSON object::
+A batch finishes all at once, so its records are written together, atomically::
 
     {"format": "qpguide run records", "version": 3, "records": {run_id: record, ...}}
 
-Each record is exactly what ``runs/<run_id>.json`` would hold, and is
-checked the same way (:func:`~qpguide.results.integrity.record_problem`).
-A run's record lives in one place only (:class:`~qpguide.results.folder.ResultsFolder`);
-readers look at ``runs/<run_id>.json`` first, then the packs.
+each exactly what ``runs/<run_id>.json`` would hold; readers look there first.
 """
 
 from __future__ import annotations
@@ -51,14 +46,8 @@ def pack_bytes(records: Mapping[str, dict[str, Any]]) -> bytes:
 
 
 def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
-    """The records of a pack (run id -> record, each unchecked) and ``None``, or ``None``
-    and what is wrong with the file.
-
-    Raises
-    ------
-    OtherFormatError
-        The file is a pack of another version than :data:`PACK_VERSION`.
-    """
+    """``(records, None)`` (unchecked) or ``(None, problem)``; :class:`OtherFormatError`
+    for a pack of another version."""
     try:
         data = json.loads(read_bytes(path, MAX_PACK_BYTES, "pack of run records"))
     except StudyError as exc:  # a link, a special file, too large
@@ -75,11 +64,8 @@ def read_pack(path: Path) -> tuple[dict[str, Any] | None, str | None]:
 
 
 def pack_files(runs: Path) -> list[Path]:
-    """The pack files of a ``runs/`` folder, by name: ``batch-`` and 16 hex digits.
-
-    A run's own record is never taken for one: run ids have a dot between
-    each of their six parts (a robot may well be called ``batch-bot``).
-    """
+    """The pack files of a ``runs/`` folder: ``batch-`` and 16 hex digits (a run id has
+    dots, so a run's own record is never taken for one)."""
     if not runs.is_dir():
         return []
     return sorted(p for p in runs.glob(f"{PACK_PREFIX}*.json") if _PACK_NAME.fullmatch(p.name))
@@ -87,21 +73,9 @@ def pack_files(runs: Path) -> list[Path]:
 
 @dataclass
 class PackIndex:
-    """Where every packed record of a ``runs/`` folder is (:func:`index_packs`).
-
-    Attributes
-    ----------
-    records : dict
-        Run id -> (record, pack file). Where a run is in several packs (a write
-        interrupted before the older copy was removed), the newest pack's.
-    holders : dict
-        Run id -> every pack file that holds it.
-    damaged : list of (Path, str)
-        Packs that cannot be read, and what is wrong with each.
-    other_format : list of (Path, str)
-        Packs of another version (:func:`read_pack`), and what was found;
-        their records are not read.
-    """
+    """Where every packed record of a ``runs/`` folder is: run id -> (record, newest pack),
+    run id -> every pack holding it, and the unreadable and other-version packs with
+    their problems."""
 
     records: dict[str, tuple[Any, Path]] = field(default_factory=dict)
     holders: dict[str, set[Path]] = field(default_factory=dict)

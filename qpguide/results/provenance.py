@@ -1,13 +1,9 @@
 """Provenance of a results folder: which code computed its runs, and when.
 
-Each run record has ``"provenance"`` (:func:`run_provenance`): the git revision
-(without ``+dirty``), ``dirty`` (uncommitted changes to what results depend on;
-``None`` outside git), the UTC ``date``, the versions and the machine of the
-invocation that computed it; a reused run keeps its record. ``environment.json``
-is summarised from the records of the study's runs only
-(:func:`summarise_provenance`): one revision or ``"mixed: ..."``, the first and
-last dates, the latest versions and machine, and the runs per revision with a
-sentence such as "110 runs computed at a07be60 (clean) on 2026-12-15 11:13 UTC".
+Each run record keeps the provenance of the invocation that computed it
+(:func:`run_provenance`); ``environment.json`` summarises those of the study's runs
+(:func:`summarise_provenance`), e.g. "110 runs computed at a07be60 (clean) on
+2026-12-15 11:13 UTC".
 """
 
 from __future__ import annotations
@@ -24,7 +20,8 @@ __all__ = ["run_provenance", "summarise_provenance", "describe_provenance", "inv
 
 
 def run_provenance(environment: dict[str, Any]) -> dict[str, Any]:
-    """What a run's record keeps of the environment of the invocation that computed it."""
+    """A run's ``"provenance"``: git revision (without ``+dirty``), ``dirty`` (``None``
+    outside git), UTC ``date``, versions and machine of the invocation."""
     rev = str(environment.get("git_revision", "unknown"))
     dirty: bool | None = rev.endswith("+dirty")
     rev = rev.removesuffix("+dirty")
@@ -52,11 +49,8 @@ def _date_text(first: str, last: str) -> str:
 
 
 def describe_provenance(groups: Sequence[dict[str, Any]], total: int) -> str:
-    """One sentence: how many runs were computed at which revision, when.
-
-    ``groups`` as in ``environment.json`` (``provenance.groups``): one per
-    revision and dirty state, with ``runs``, ``first`` and ``last`` dates.
-    """
+    """One sentence: how many runs were computed at which revision, when (``groups``:
+    ``provenance.groups`` of ``environment.json``)."""
     if not groups:
         return "no runs"
     parts = [f"{g['runs']} {'run' if g['runs'] == 1 else 'runs'} computed at "
@@ -68,11 +62,9 @@ def describe_provenance(groups: Sequence[dict[str, Any]], total: int) -> str:
 
 
 def summarise_provenance(stamps: Sequence[dict[str, Any]], seed: int | None) -> dict[str, Any]:
-    """``environment.json`` from the provenance of each run present (the module docstring).
-
-    It has ``"format"``: the format of the folder
-    (:data:`~qpguide.results.integrity.RECORD_FORMAT`).
-    """
+    """``environment.json`` from the provenance of each run present: one revision or
+    ``"mixed: ..."``, first and last dates, the latest versions and machine, the runs per
+    revision, and the folder's ``"format"``."""
     groups: dict[tuple[str, bool | None], dict[str, Any]] = {}
     for p in stamps:
         key = (str(p.get("git_revision", "unknown")), p.get("dirty"))
@@ -111,26 +103,9 @@ def summarise_provenance(stamps: Sequence[dict[str, Any]], seed: int | None) -> 
 
 def invocation_record(counts: Mapping[str, Any], stamp: Mapping[str, Any],
                       previous: Mapping[str, Any]) -> dict[str, Any]:
-    """The timing record after an invocation that computed runs.
-
-    Parameters
-    ----------
-    counts : mapping
-        Wall time, executor, jobs and run counts (``runs``, ``executed``) of
-        the invocation.
-    stamp : mapping
-        Its :func:`run_provenance` (revision, date, machine).
-    previous : mapping
-        The record before it (``{}``: none).
-
-    Returns
-    -------
-    dict
-        This invocation (``command``, ``git_revision``, ``dirty``, ``date``,
-        ``machine`` and ``counts``) and ``invocations``: every invocation
-        whose runs are present, oldest first (an invocation that computed every
-        run starts the list anew).
-    """
+    """The timing record after an invocation that computed runs: its command,
+    :func:`run_provenance` ``stamp`` and ``counts``, and ``invocations``, every invocation
+    whose runs are present after the ``previous`` record, oldest first."""
     entry = {"command": command_line(), "git_revision": stamp.get("git_revision", "unknown"),
              "dirty": stamp.get("dirty"), "date": stamp.get("date", ""),
              "machine": stamp.get("machine", {}), **counts}
@@ -141,7 +116,7 @@ def invocation_record(counts: Mapping[str, Any], stamp: Mapping[str, Any],
 
 
 def stored_timing(read: Callable[[], Any]) -> dict[str, Any]:
-    """The timing record ``read`` returns, or ``{}`` (none, or not readable: it is rewritten)."""
+    """The timing record ``read`` returns, or ``{}`` if it is not readable."""
     try:
         timing = read()
     except StudyError:

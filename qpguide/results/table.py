@@ -1,9 +1,7 @@
 """The metrics table: its columns and its CSV form, shared by the runner and the report.
 
-One row per run: the run's axes, its status, every field of
-:class:`~qpguide.metrics.RunMetrics`, the feasibility loads of its robot and
-reference (eqs. (36)-(37)), its wall time and its number of warnings. Floats
-are written with ``repr`` so the CSV round-trips exactly.
+One row per run (:data:`TABLE_COLUMNS`); floats are written with ``repr`` so the CSV
+round-trips exactly.
 """
 
 from __future__ import annotations
@@ -27,7 +25,8 @@ METRIC_FIELDS: tuple[str, ...] = tuple(RunMetrics.__dataclass_fields__)
 FEASIBILITY_COLUMNS = ("position_load", "heading_load", "feasible")
 TABLE_COLUMNS: tuple[str, ...] = (*AXIS_COLUMNS, "status", "error", *METRIC_FIELDS,
                                   *FEASIBILITY_COLUMNS, "wall_time", "n_warnings")
-"""Columns of ``metrics.csv`` and ``metrics.parquet``, in order."""
+"""Columns of ``metrics.csv`` and ``metrics.parquet``: axes, status, metrics, the
+feasibility of eqs. (36)-(37), wall time and number of warnings."""
 STRING_COLUMNS = frozenset({*AXIS_COLUMNS, "status", "error", "first"})
 WALL_TIME_COLUMNS = frozenset({"cmd_time_median", "cmd_time_p99", "wall_time"})
 """Columns that measure wall time: they differ between two executions of the same runs."""
@@ -71,14 +70,8 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
 
 
 def parse_csv(text: str) -> list[dict[str, Any]]:
-    """Rows of the text of a ``metrics.csv``, with numbers as numbers.
-
-    Raises
-    ------
-    ValueError
-        A row has another number of cells than the header, or a cell that
-        is not a number where one is expected; the message gives the line.
-    """
+    """Rows of the text of a ``metrics.csv``, with numbers as numbers; a ``ValueError``
+    naming the line of a cut row or a cell that is not a number."""
     reader = csv.DictReader(io.StringIO(text, newline=""))
     rows = []
     for row in reader:
@@ -94,10 +87,7 @@ def parse_csv(text: str) -> list[dict[str, Any]]:
 
 
 def arrow_schema(pa: Any) -> Any:
-    """The Parquet schema (``pa`` is the ``pyarrow`` module).
-
-    Integers (fallbacks, n_warnings) are float64: a failed run has NaN there.
-    """
+    """The Parquet schema (``pa``: ``pyarrow``); integers are float64 (NaN if failed)."""
     return pa.schema([
         pa.field(k, pa.string() if k in STRING_COLUMNS
                  else pa.bool_() if k == "feasible" else pa.float64())
@@ -107,13 +97,8 @@ def arrow_schema(pa: Any) -> Any:
 
 def with_order(rows: list[dict[str, Any]], position_tol: float, heading_tol: float,
                margin: float) -> list[dict[str, Any]]:
-    """The rows with an ``"order"`` entry: the convergence order each run tests.
-
-    :func:`qpguide.metrics.decided_order` of the row's ``first`` and initial
-    errors (its peak minus its growth); a failed run gets ``""``. The order
-    is derived, not stored, so a study's ``order_margin`` can change without
-    rerunning anything.
-    """
+    """The rows with ``"order"``, the convergence order each run tests
+    (:func:`qpguide.metrics.decided_order`; ``""`` if failed), derived, not stored."""
     out = []
     for r in rows:
         if r.get("status") != "ok":
