@@ -80,7 +80,8 @@ def read_toml_text(path: str | Path, error: type[Exception]) -> tuple[dict[str, 
 
 
 def check_tree(data: Any, source: str, error: type[Exception]) -> None:
-    """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond :data:`MAX_INT`."""
+    """Raise ``error`` for nesting deeper than :data:`MAX_DEPTH` or integers beyond
+    :data:`MAX_INT` (files, and values from elsewhere such as overrides)."""
     stack: list[tuple[Any, str, int]] = [(data, "", 0)]
     while stack:
         value, where, depth = stack.pop()

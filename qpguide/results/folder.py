@@ -242,25 +242,25 @@ class ResultsFolder:
         """Hold an exclusive ``flock`` on the folder (one writer at a time); a
         :class:`StudyError` if another process holds it or the folder cannot be written."""
         self.check_writable()
-        try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
-            yield
-            return
-        with self._flock(os.O_WRONLY | os.O_CREAT, fcntl.LOCK_EX,
+        with self._flock(os.O_WRONLY | os.O_CREAT, False,
                          "another 'qpguide run' or 'qpguide tune' is writing to this results "
                          "folder, or a 'qpguide report' is reading it; wait for it, or use "
                          "another -o folder"):
             yield
 
     @contextlib.contextmanager
-    def _flock(self, flags: int, operation: int, busy: str) -> Iterator[None]:
-        """Hold ``flock(operation)`` on ``.lock``; a :class:`StudyError` saying ``busy``."""
-        import fcntl
-
+    def _flock(self, flags: int, shared: bool, busy: str) -> Iterator[None]:
+        """Hold a shared or exclusive ``flock`` on ``.lock`` (none where there is no
+        ``fcntl``); a :class:`StudyError` saying ``busy``."""
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            yield
+            return
         fd = self._open_lock(flags)
         try:
             try:
+                operation = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
                 fcntl.flock(fd, operation | fcntl.LOCK_NB)
             except OSError:
                 raise StudyError(f"{self.root}: {busy}") from None
@@ -297,11 +297,6 @@ class ResultsFolder:
         StudyError
             A writer holds the lock, or ``.lock`` is a symbolic link or special file.
         """
-        try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
-            yield
-            return
         if not self.root.is_dir():
             yield  # refused by require_complete, naming the folder
             return
@@ -311,7 +306,7 @@ class ResultsFolder:
                 yield
                 return
             flags |= os.O_CREAT
-        with self._flock(flags, fcntl.LOCK_SH, "a 'qpguide run' or 'qpguide tune' is "
+        with self._flock(flags, True, "a 'qpguide run' or 'qpguide tune' is "
                          "writing to this results folder; wait for it to finish, then make "
                          "the report"):
             yield
@@ -406,21 +401,13 @@ class ResultsFolder:
         self._damaged = []
         return list(self.pack_problems)
 
-    def _unpack(self, run_ids: set[str], keep: Path | None = None) -> None:
-        """Remove ``run_ids`` from every pack but ``keep`` (they are stored anew)."""
+    def _unpack(self, run_ids: set[str]) -> None:
+        """Remove ``run_ids`` from every pack (they are stored anew)."""
         packed = self._packs()
         touched: set[Path] = set()
         for r in run_ids:
-            touched |= self._holders.get(r, set())
-        if keep is not None:
-            touched.discard(keep)
-        for r in run_ids:
-            held = self._holders.get(r)
-            if held is not None:
-                held.intersection_update({keep} if keep is not None else set())
-                if not held:
-                    del self._holders[r]
-                    packed.pop(r, None)
+            touched |= self._holders.pop(r, set())
+            packed.pop(r, None)
         for path in touched:
             records, _ = read_pack(path)
             if records is None:

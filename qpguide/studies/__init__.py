@@ -1,13 +1,8 @@
 """Study files -> runs -> results on disk (``qpguide run``).
 
-- :mod:`~qpguide.studies.schema`: the study file format, :func:`load_study`;
-- :mod:`~qpguide.studies.expand`: the product of the axes, :class:`RunSpec`;
-- :mod:`~qpguide.studies.execute`: one run, anywhere;
-- :mod:`~qpguide.studies.runner`: serial, process pool or Dask;
-- :mod:`qpguide.results.folder`: the results folder, atomic writes, resume.
-
-The metrics table format (:mod:`qpguide.results.table`) is shared with the
-report; the ``run`` verb is in :mod:`qpguide.cli`.
-
-Import the submodules directly; this package imports nothing itself.
+:mod:`~qpguide.studies.schema` reads a study file (:func:`load_study`),
+:mod:`~qpguide.studies.expand` lists its runs (:class:`RunSpec`),
+:mod:`~qpguide.studies.execute` computes one run anywhere and
+:mod:`~qpguide.studies.runner` runs them serially, on a process pool or on Dask, into a
+results folder (:mod:`qpguide.results.folder`). Import the submodules directly.
 """

@@ -445,7 +445,6 @@ class _Progress:
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.thread: threading.Thread | None = None
-        self.plain = False
         if not enabled or total - reused < 1:
             return
         stream = sys.stderr
@@ -459,7 +458,6 @@ class _Progress:
             self.bar = tqdm(total=total, initial=reused, desc=name, unit="run",
                             dynamic_ncols=True, file=stream)
             return
-        self.plain = True
         self.thread = threading.Thread(target=self._tick, daemon=True,
                                        name="qpguide-progress")
         self.thread.start()
