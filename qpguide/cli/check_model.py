@@ -1,10 +1,6 @@
-"""The ``check-model`` verb: the full description of a regular model, the cause of a singular one.
-
-A regular model gets :func:`qpguide.analysis.model_check.describe_model`. A
-singular one gets its wheels, ``M``, the Lemma 1 checks and, once, what is
-wrong and what to change: ``J`` is left out when some ``cos(gamma)`` is 0
-(it divides by it, and would show entries of 1e17), and so are the speed
-limits, the condition number and the dynamics, which do not exist for it.
+"""The ``check-model`` verb: the full description of a regular model, the cause of a singular
+one (without ``J`` when some ``cos(gamma)`` is 0, and without the speed limits and
+dynamics, which do not exist for it).
 """
 
 from __future__ import annotations

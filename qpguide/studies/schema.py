@@ -277,16 +277,11 @@ class ControllerTable(Table):
         None, description="override of the study's priorities")
 
 
-REFERENCE_TYPES: tuple[str, ...] = ("constant_pose", "straight_line", "circle", "lemniscate",
-                                     "samples", "waypoints")
-"""Reference types a study may use (functions of :mod:`qpguide.references`)."""
-
-
 class ReferenceTable(Table):
     """``[[reference]]``: a reference; its keys depend on ``type``."""
 
     name: Label = Field(description="label, unique")
-    type: Annotated[str, Str(REFERENCE_TYPES)] = Field(description="the reference type")
+    type: Annotated[str, Str()] = Field(description="the reference type")
 
     def build(self, robot: Robot | None) -> Any:
         raise NotImplementedError
@@ -430,7 +425,10 @@ class Waypoints(ReferenceTable):
 REFERENCE_TABLES: dict[str, type[ReferenceTable]] = {
     "constant_pose": ConstantPose, "straight_line": StraightLine, "circle": Circle,
     "lemniscate": Lemniscate, "samples": Samples, "waypoints": Waypoints}
-"""The table of every reference type (:data:`REFERENCE_TYPES`)."""
+"""The table of every reference type."""
+
+REFERENCE_TYPES: tuple[str, ...] = tuple(REFERENCE_TABLES)
+"""Reference types a study may use (functions of :mod:`qpguide.references`)."""
 
 ROBOT_REFERENCES = ("waypoints",)
 """Reference types planned for a robot: one reference per robot of the study."""
