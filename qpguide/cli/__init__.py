@@ -93,37 +93,30 @@ def build_parser() -> argparse.ArgumentParser:
                     "folder, print the metrics tables and write a PDF report. Running the "
                     "same command again reuses the finished runs (an interrupted study "
                     "resumes). Exit status: 0 if every run succeeded; " + EXIT_CODES)
-    r.add_argument("study", help="study file (TOML), e.g. studies/paper_fig4.toml")
-    r.add_argument("-o", "--output", metavar="FOLDER",
-                   help="results folder (default: results/STUDY-NAME in the current "
-                        "folder); runs already finished there are reused")
-    r.add_argument("--jobs", type=_jobs, default=cores, metavar="N",
-                   help="number of runs computed at the same time, each in its own "
-                        f"process (default: {cores}, the CPU cores this process may use); "
-                        "1 computes the runs one after another in this process")
-    r.add_argument("--executor", choices=("process", "dask"), default="process",
-                   help="where the runs are computed: 'process' (default) in worker "
-                        "processes on this computer, 'dask' on the workers of a Dask "
-                        "cluster (needs the distributed package; see --scheduler)")
-    r.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running Dask scheduler, e.g. tcp://host:8786, with "
-                        "--executor dask (default: start a local cluster of N workers, "
-                        f"N from --jobs). {SCHEDULER_HELP}")
-    r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
-                   help="write the PDF report to this file (default: report.pdf in the "
-                        "results folder), unless it is newer than every file of the folder")
-    r.add_argument("--no-report", action="store_true",
-                   help="write no PDF report (the metrics tables are still printed)")
-    r.add_argument("--fresh", action="store_true",
-                   help="compute every run again, even those already finished in the "
-                        "results folder")
-    r.add_argument("--quiet", action="store_true",
-                   help="show no progress: neither the progress bar on a terminal nor "
-                        "the line printed every 5 s when the output goes to a file or pipe")
+    add_study_options(r, cores, {
+        "study": "study file (TOML), e.g. studies/paper_fig4.toml",
+        "output": "results folder (default: results/STUDY-NAME in the current folder); runs "
+                  "already finished there are reused",
+        "jobs": "number of runs computed at the same time, each in its own process "
+                f"(default: {cores}, the CPU cores this process may use); 1 computes the "
+                "runs one after another in this process",
+        "executor": "where the runs are computed: 'process' (default) in worker processes "
+                    "on this computer, 'dask' on the workers of a Dask cluster (needs the "
+                    "distributed package; see --scheduler)",
+        "scheduler": "address of a running Dask scheduler, e.g. tcp://host:8786, with "
+                     "--executor dask (default: start a local cluster of N workers, N from "
+                     f"--jobs). {SCHEDULER_HELP}",
+        "report": "write the PDF report to this file (default: report.pdf in the results "
+                  "folder), unless it is newer than every file of the folder",
+        "no_report": "write no PDF report (the metrics tables are still printed)",
+        "fresh": "compute every run again, even those already finished in the results folder",
+        "quiet": "show no progress: neither the progress bar on a terminal nor the line "
+                 "printed every 5 s when the output goes to a file or pipe",
+    }, report={"nargs": "?", "const": "", "default": None})
 
     from qpguide.cli.tune import add_tune_parser
 
-    add_tune_parser(sub, cores, _jobs)
+    add_tune_parser(sub, cores)
 
     from qpguide.cli.schema import add_schema_parser
 
@@ -155,6 +148,21 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true",
                    help="fewer repetitions and smaller studies, to finish in about a minute")
     return p
+
+
+def add_study_options(p: argparse.ArgumentParser, cores: int, helps: dict[str, str],
+                      report: dict[str, Any] | None = None) -> None:
+    """The arguments ``run`` and ``tune`` share, with each verb's ``helps`` (by dest);
+    ``report``: more keywords of ``--report``."""
+    p.add_argument("study", help=helps["study"])
+    p.add_argument("-o", "--output", metavar="FOLDER", help=helps["output"])
+    p.add_argument("--jobs", type=_jobs, default=cores, metavar="N", help=helps["jobs"])
+    p.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help=helps["executor"])
+    p.add_argument("--scheduler", metavar="ADDRESS", help=helps["scheduler"])
+    p.add_argument("--report", metavar="PDF", help=helps["report"], **(report or {}))
+    for flag in ("no_report", "fresh", "quiet"):
+        p.add_argument("--" + flag.replace("_", "-"), action="store_true", help=helps[flag])
 
 
 def parse_settings(settings: Sequence[str]) -> dict[str, Any]:

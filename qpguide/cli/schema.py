@@ -1,9 +1,5 @@
-"""``qpguide schema``: the JSON Schema and the reference of each file kind.
-
-The schemas are those that validate the files (:mod:`qpguide.schema`):
-:class:`qpguide.robot.loader.ModelFile`, :class:`qpguide.studies.schema.StudyFile`
-and :class:`qpguide.design.schema.DesignSection`.
-"""
+"""``qpguide schema``: the JSON Schema and the reference of each file kind, made from the
+tables that validate the files (:mod:`qpguide.schema`)."""
 
 from __future__ import annotations
 
@@ -31,10 +27,7 @@ KINDS: dict[str, tuple[type[BaseModel], str]] = {
 
 
 def file_schema(kind: str) -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of ``kind`` (:data:`KINDS`).
-
-    The study schema holds the design schema as its ``design`` property.
-    """
+    """The JSON Schema (draft 2020-12) of ``kind`` (the study's holds the design's)."""
     model, title = KINDS[kind]
     out = json_schema(model, f"qpguide: {title}")
     if kind == "study":
@@ -51,17 +44,13 @@ DESIGN_NOTE = "a controller design for 'qpguide tune'"
 
 
 def reference(kind: str, title: bool = True) -> str:
-    """The Markdown reference of ``kind``: one table per TOML table (:func:`reference_markdown`).
-
-    The documentation's file-format page is built from it (``docs/hooks.py``), headed
-    by the page's own sections (``title=False``).
-    """
+    """The Markdown reference of ``kind`` (:func:`reference_markdown`)."""
     model, name = KINDS[kind]
     return reference_markdown(model, name if title else "", "design" if kind == "design" else "")
 
 
 def reference_tables(kind: str) -> str:
-    """:func:`reference` without its heading, for a page that heads it itself."""
+    """:func:`reference` without its heading (the documentation's file-format page)."""
     return reference(kind, title=False)
 
 

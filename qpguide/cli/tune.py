@@ -9,9 +9,9 @@ from typing import Any
 __all__ = ["add_tune_parser", "tune_command"]
 
 
-def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
+def add_tune_parser(sub: Any, cores: int) -> None:
     """Add ``qpguide tune`` to the subparsers ``sub``."""
-    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP
+    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP, add_study_options
 
     t = sub.add_parser(
         "tune", help="tune a controller's gains and options over a study's scenarios",
@@ -25,30 +25,23 @@ def add_tune_parser(sub: Any, cores: int, jobs_type: Any) -> None:
                     "a study file that runs the tuned design, and a PDF report. Exit "
                     "status: 0 when every problem has a feasible design, 2 for an error in "
                     "the study file or an infeasible design; " + EXIT_CODES)
-    t.add_argument("study", help="study file (TOML) with a [design] section, e.g. "
-                                 "studies/tune_paper.toml")
-    t.add_argument("-o", "--output", metavar="FOLDER",
-                   help="design folder (default: results/STUDY-NAME); evaluations already "
-                        "stored there are reused")
-    t.add_argument("--jobs", type=jobs_type, default=cores, metavar="N",
-                   help=f"runs computed at the same time (default: {cores}); 1 computes "
-                        "them in this process")
-    t.add_argument("--executor", choices=("process", "dask"), default="process",
-                   help="'process' (default): a pool of worker processes per batch of "
-                        "candidates; 'dask': one Dask cluster for the whole design (a "
-                        "local one of N workers unless --scheduler)")
-    t.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running Dask scheduler, with --executor dask. "
-                        f"{SCHEDULER_HELP}")
-    t.add_argument("--report", metavar="PDF",
-                   help="write the PDF report to this file (default: report.pdf in the "
-                        "design folder)")
-    t.add_argument("--no-report", action="store_true", help="write no PDF report")
-    t.add_argument("--fresh", action="store_true",
-                   help="simulate every evaluation again, even those stored in the folder")
-    t.add_argument("--quiet", action="store_true",
-                   help="print no progress (neither per batch nor per run)")
-
+    add_study_options(t, cores, {
+        "study": "study file (TOML) with a [design] section, e.g. studies/tune_paper.toml",
+        "output": "design folder (default: results/STUDY-NAME); evaluations already stored "
+                  "there are reused",
+        "jobs": f"runs computed at the same time (default: {cores}); 1 computes them in "
+                "this process",
+        "executor": "'process' (default): a pool of worker processes per batch of "
+                    "candidates; 'dask': one Dask cluster for the whole design (a local one "
+                    "of N workers unless --scheduler)",
+        "scheduler": "address of a running Dask scheduler, with --executor dask. "
+                     f"{SCHEDULER_HELP}",
+        "report": "write the PDF report to this file (default: report.pdf in the design "
+                  "folder)",
+        "no_report": "write no PDF report",
+        "fresh": "simulate every evaluation again, even those stored in the folder",
+        "quiet": "print no progress (neither per batch nor per run)",
+    })
 
 def tune_command(args: argparse.Namespace) -> int:
     """``qpguide tune``: print the tuned designs and write the report unless ``--no-report``."""

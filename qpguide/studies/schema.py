@@ -557,14 +557,13 @@ class ReferenceSpec:
         """The reference object of :mod:`qpguide.references` (for ``robot`` if given)."""
         table = REFERENCE_TABLES[self.type].model_validate(
             {"name": self.name, "type": self.type, **self.params})
-        if robot is None and self.type in ROBOT_REFERENCES:
+        if self.type not in ROBOT_REFERENCES:
+            return table.build(robot)
+        if robot is None:
             if self.robot is None:
                 raise StudyError(f"reference '{self.name}': a {self.type} reference is planned "
                                  "for a robot: use build(robot) or for_robot(spec)")
             robot = self.robot.load()
-        if self.type not in ROBOT_REFERENCES:
-            return table.build(robot)
-        assert robot is not None
         # Planning (toppra) costs a tenth of a second and its result depends on the
         # parameters and the robot only: plan once per robot object, not once per run.
         key = (json.dumps(self.params, sort_keys=True, default=str), id(robot))
