@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "folder, print the metrics tables and write a PDF report. Running the "
                     "same command again reuses the finished runs (an interrupted study "
                     "resumes). Exit status: 0 if every run succeeded; " + EXIT_CODES)
-    add_study_options(r, cores, {
+    _study_options(r, cores, {
         "study": "study file (TOML), e.g. studies/paper_fig4.toml",
         "output": "results folder (default: results/STUDY-NAME in the current folder); runs "
                   "already finished there are reused",
@@ -114,9 +114,35 @@ def build_parser() -> argparse.ArgumentParser:
                  "printed every 5 s when the output goes to a file or pipe",
     }, report={"nargs": "?", "const": "", "default": None})
 
-    from qpguide.cli.tune import add_tune_parser
-
-    add_tune_parser(sub, cores)
+    t = sub.add_parser(
+        "tune", help="tune a controller's gains and options over a study's scenarios",
+        description="Search the decision variables of the study file's [design] section "
+                    "(gains, controller options) for the design whose objective, a per-run "
+                    "metric aggregated over every scenario of the study, is least while "
+                    "the constraints hold in every scenario. Every evaluation is stored "
+                    "like a study run, so running the same command again resumes. Writes "
+                    "the best design with its metrics per scenario, the convergence "
+                    "history, the Pareto front of a second objective, sensitivity sweeps, "
+                    "a study file that runs the tuned design, and a PDF report. Exit "
+                    "status: 0 when every problem has a feasible design, 2 for an error in "
+                    "the study file or an infeasible design; " + EXIT_CODES)
+    _study_options(t, cores, {
+        "study": "study file (TOML) with a [design] section, e.g. studies/tune_paper.toml",
+        "output": "design folder (default: results/STUDY-NAME); evaluations already stored "
+                  "there are reused",
+        "jobs": f"runs computed at the same time (default: {cores}); 1 computes them in "
+                "this process",
+        "executor": "'process' (default): a pool of worker processes per batch of "
+                    "candidates; 'dask': one Dask cluster for the whole design (a local one "
+                    "of N workers unless --scheduler)",
+        "scheduler": "address of a running Dask scheduler, with --executor dask. "
+                     f"{SCHEDULER_HELP}",
+        "report": "write the PDF report to this file (default: report.pdf in the design "
+                  "folder)",
+        "no_report": "write no PDF report",
+        "fresh": "simulate every evaluation again, even those stored in the folder",
+        "quiet": "print no progress (neither per batch nor per run)",
+    })
 
     from qpguide.cli.schema import add_schema_parser
 
@@ -150,8 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def add_study_options(p: argparse.ArgumentParser, cores: int, helps: dict[str, str],
-                      report: dict[str, Any] | None = None) -> None:
+def _study_options(p: argparse.ArgumentParser, cores: int, helps: dict[str, str],
+                   report: dict[str, Any] | None = None) -> None:
     """The arguments ``run`` and ``tune`` share, with each verb's ``helps`` (by dest);
     ``report``: more keywords of ``--report``."""
     p.add_argument("study", help=helps["study"])

@@ -1,47 +1,12 @@
-"""The ``tune`` verb of the command line (argument handling and printing only)."""
+"""The ``tune`` verb of the command line (printing only)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
-__all__ = ["add_tune_parser", "tune_command"]
+__all__ = ["tune_command"]
 
-
-def add_tune_parser(sub: Any, cores: int) -> None:
-    """Add ``qpguide tune`` to the subparsers ``sub``."""
-    from qpguide.cli import EXIT_CODES, SCHEDULER_HELP, add_study_options
-
-    t = sub.add_parser(
-        "tune", help="tune a controller's gains and options over a study's scenarios",
-        description="Search the decision variables of the study file's [design] section "
-                    "(gains, controller options) for the design whose objective, a per-run "
-                    "metric aggregated over every scenario of the study, is least while "
-                    "the constraints hold in every scenario. Every evaluation is stored "
-                    "like a study run, so running the same command again resumes. Writes "
-                    "the best design with its metrics per scenario, the convergence "
-                    "history, the Pareto front of a second objective, sensitivity sweeps, "
-                    "a study file that runs the tuned design, and a PDF report. Exit "
-                    "status: 0 when every problem has a feasible design, 2 for an error in "
-                    "the study file or an infeasible design; " + EXIT_CODES)
-    add_study_options(t, cores, {
-        "study": "study file (TOML) with a [design] section, e.g. studies/tune_paper.toml",
-        "output": "design folder (default: results/STUDY-NAME); evaluations already stored "
-                  "there are reused",
-        "jobs": f"runs computed at the same time (default: {cores}); 1 computes them in "
-                "this process",
-        "executor": "'process' (default): a pool of worker processes per batch of "
-                    "candidates; 'dask': one Dask cluster for the whole design (a local one "
-                    "of N workers unless --scheduler)",
-        "scheduler": "address of a running Dask scheduler, with --executor dask. "
-                     f"{SCHEDULER_HELP}",
-        "report": "write the PDF report to this file (default: report.pdf in the design "
-                  "folder)",
-        "no_report": "write no PDF report",
-        "fresh": "simulate every evaluation again, even those stored in the folder",
-        "quiet": "print no progress (neither per batch nor per run)",
-    })
 
 def tune_command(args: argparse.Namespace) -> int:
     """``qpguide tune``: print the tuned designs and write the report unless ``--no-report``."""
