@@ -1,17 +1,9 @@
 """The ``qpguide`` command line: a thin layer over the library, no logic of its own.
 
-Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``bench``. ``python -m qpguide``
-is the same command.
-
-Errors never show a traceback unless asked for: bad input (a model, study or
-option error, a damaged or hostile results folder, or a file or folder that
-cannot be read or written) prints ``qpguide VERB: error: <message>`` and
-exits 2; a worker process that died (``qpguide run`` or ``tune``) exits 3
-(:data:`~qpguide.studies.runner.WORKER_DIED_EXIT`); any other exception
-inside a command prints ``qpguide: internal error: <Type>: <message> (run
-with --debug for the traceback)`` and exits 1; an interruption exits 130
-(:data:`EXIT_CODES`). ``--debug`` (before the verb) or the
-environment variable ``QPGUIDE_DEBUG=1`` prints the full traceback as well.
+Verbs: ``check-model``, ``run``, ``tune``, ``report``, ``schema``, ``bench``. Bad input
+prints ``qpguide VERB: error: <message>`` and any other exception ``qpguide: internal
+error: ...``, without a traceback unless ``--debug`` or ``QPGUIDE_DEBUG=1`` asks for it;
+the exit statuses are :data:`EXIT_CODES`.
 """
 
 from __future__ import annotations
@@ -23,12 +15,22 @@ import traceback
 from collections.abc import Sequence
 from typing import Any
 
-from qpguide.cli.texts import EXIT_CODES, SCHEDULER_HELP
 from qpguide.errors import OptionError, QpguideError
 from qpguide.util.provenance import usable_cores
 
 __all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled",
            "EXIT_CODES", "SCHEDULER_HELP"]
+
+EXIT_CODES = ("exit status 1 if some run failed or for an internal error, 2 for bad input "
+              "(a study, model or option error, a damaged or hostile results folder, a file "
+              "that cannot be read or written), 3 if a worker process died (rerun to "
+              "resume, or with --jobs 1 to find the run), 130 if interrupted.")
+"""The exit statuses, as the help of the verbs gives them."""
+
+SCHEDULER_HELP = ("Dask's protocol unpickles the data the scheduler and its workers send, "
+                  "so a scheduler can run any code in this process: give only the address "
+                  "of a cluster you trust as you trust your own code (docs/guide/trust.md)")
+"""What ``--scheduler`` of ``run`` and ``tune`` says about trusting a scheduler."""
 
 DEBUG_ENV = "QPGUIDE_DEBUG"
 """Environment variable that, set to 1, makes every error print its traceback."""
@@ -91,37 +93,56 @@ def build_parser() -> argparse.ArgumentParser:
                     "folder, print the metrics tables and write a PDF report. Running the "
                     "same command again reuses the finished runs (an interrupted study "
                     "resumes). Exit status: 0 if every run succeeded; " + EXIT_CODES)
-    r.add_argument("study", help="study file (TOML), e.g. studies/paper_fig4.toml")
-    r.add_argument("-o", "--output", metavar="FOLDER",
-                   help="results folder (default: results/STUDY-NAME in the current "
-                        "folder); runs already finished there are reused")
-    r.add_argument("--jobs", type=_jobs, default=cores, metavar="N",
-                   help="number of runs computed at the same time, each in its own "
-                        f"process (default: {cores}, the CPU cores this process may use); "
-                        "1 computes the runs one after another in this process")
-    r.add_argument("--executor", choices=("process", "dask"), default="process",
-                   help="where the runs are computed: 'process' (default) in worker "
-                        "processes on this computer, 'dask' on the workers of a Dask "
-                        "cluster (needs the distributed package; see --scheduler)")
-    r.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running Dask scheduler, e.g. tcp://host:8786, with "
-                        "--executor dask (default: start a local cluster of N workers, "
-                        f"N from --jobs). {SCHEDULER_HELP}")
-    r.add_argument("--report", nargs="?", const="", default=None, metavar="PDF",
-                   help="write the PDF report to this file (default: report.pdf in the "
-                        "results folder), unless it is newer than every file of the folder")
-    r.add_argument("--no-report", action="store_true",
-                   help="write no PDF report (the metrics tables are still printed)")
-    r.add_argument("--fresh", action="store_true",
-                   help="compute every run again, even those already finished in the "
-                        "results folder")
-    r.add_argument("--quiet", action="store_true",
-                   help="show no progress: neither the progress bar on a terminal nor "
-                        "the line printed every 5 s when the output goes to a file or pipe")
+    _study_options(r, cores, {
+        "study": "study file (TOML), e.g. studies/paper_fig4.toml",
+        "output": "results folder (default: results/STUDY-NAME in the current folder); runs "
+                  "already finished there are reused",
+        "jobs": "number of runs computed at the same time, each in its own process "
+                f"(default: {cores}, the CPU cores this process may use); 1 computes the "
+                "runs one after another in this process",
+        "executor": "where the runs are computed: 'process' (default) in worker processes "
+                    "on this computer, 'dask' on the workers of a Dask cluster (needs the "
+                    "distributed package; see --scheduler)",
+        "scheduler": "address of a running Dask scheduler, e.g. tcp://host:8786, with "
+                     "--executor dask (default: start a local cluster of N workers, N from "
+                     f"--jobs). {SCHEDULER_HELP}",
+        "report": "write the PDF report to this file (default: report.pdf in the results "
+                  "folder), unless it is newer than every file of the folder",
+        "no_report": "write no PDF report (the metrics tables are still printed)",
+        "fresh": "compute every run again, even those already finished in the results folder",
+        "quiet": "show no progress: neither the progress bar on a terminal nor the line "
+                 "printed every 5 s when the output goes to a file or pipe",
+    }, report={"nargs": "?", "const": "", "default": None})
 
-    from qpguide.cli.tune import add_tune_parser
-
-    add_tune_parser(sub, cores, _jobs)
+    t = sub.add_parser(
+        "tune", help="tune a controller's gains and options over a study's scenarios",
+        description="Search the decision variables of the study file's [design] section "
+                    "(gains, controller options) for the design whose objective, a per-run "
+                    "metric aggregated over every scenario of the study, is least while "
+                    "the constraints hold in every scenario. Every evaluation is stored "
+                    "like a study run, so running the same command again resumes. Writes "
+                    "the best design with its metrics per scenario, the convergence "
+                    "history, the Pareto front of a second objective, sensitivity sweeps, "
+                    "a study file that runs the tuned design, and a PDF report. Exit "
+                    "status: 0 when every problem has a feasible design, 2 for an error in "
+                    "the study file or an infeasible design; " + EXIT_CODES)
+    _study_options(t, cores, {
+        "study": "study file (TOML) with a [design] section, e.g. studies/tune_paper.toml",
+        "output": "design folder (default: results/STUDY-NAME); evaluations already stored "
+                  "there are reused",
+        "jobs": f"runs computed at the same time (default: {cores}); 1 computes them in "
+                "this process",
+        "executor": "'process' (default): a pool of worker processes per batch of "
+                    "candidates; 'dask': one Dask cluster for the whole design (a local one "
+                    "of N workers unless --scheduler)",
+        "scheduler": "address of a running Dask scheduler, with --executor dask. "
+                     f"{SCHEDULER_HELP}",
+        "report": "write the PDF report to this file (default: report.pdf in the design "
+                  "folder)",
+        "no_report": "write no PDF report",
+        "fresh": "simulate every evaluation again, even those stored in the folder",
+        "quiet": "print no progress (neither per batch nor per run)",
+    })
 
     from qpguide.cli.schema import add_schema_parser
 
@@ -155,14 +176,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
-    """``["dynamics.mu=0.3", ...]`` as dotted key -> value (a TOML value, else the text).
+def _study_options(p: argparse.ArgumentParser, cores: int, helps: dict[str, str],
+                   report: dict[str, Any] | None = None) -> None:
+    """The arguments ``run`` and ``tune`` share, with each verb's ``helps`` (by dest);
+    ``report``: more keywords of ``--report``."""
+    p.add_argument("study", help=helps["study"])
+    p.add_argument("-o", "--output", metavar="FOLDER", help=helps["output"])
+    p.add_argument("--jobs", type=_jobs, default=cores, metavar="N", help=helps["jobs"])
+    p.add_argument("--executor", choices=("process", "dask"), default="process",
+                   help=helps["executor"])
+    p.add_argument("--scheduler", metavar="ADDRESS", help=helps["scheduler"])
+    p.add_argument("--report", metavar="PDF", help=helps["report"], **(report or {}))
+    for flag in ("no_report", "fresh", "quiet"):
+        p.add_argument("--" + flag.replace("_", "-"), action="store_true", help=helps[flag])
 
-    Raises
-    ------
-    OptionError
-        An item without ``=`` or without a key.
-    """
+
+def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
+    """``["dynamics.mu=0.3", ...]`` as dotted key -> value (a TOML value, else the text);
+    an :class:`OptionError` for an item without ``=`` or a key."""
     import tomllib
 
     out: dict[str, Any] = {}
@@ -234,7 +265,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    """Run the verb of ``args``."""
     if args.verb == "check-model":
         from qpguide.cli.check_model import check_model
 
