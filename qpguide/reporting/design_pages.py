@@ -29,8 +29,10 @@ from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 
+from qpguide.metrics import ORDER_MARGIN, decided_order
 from qpguide.reporting.layout import page
-from qpguide.reporting.style import RC, style_table_cells
+from qpguide.reporting.style import RC
+from qpguide.reporting.table_pages import draw_table
 from qpguide.reporting.tables import Table
 from qpguide.results.design import DESIGN_KIND, is_design_folder
 from qpguide.results.design import DesignFolder as DesignFiles
@@ -220,13 +222,10 @@ def short_names(run_ids: Sequence[str]) -> list[str]:
 def _order(row: Mapping[str, Any], study: Mapping[str, Any]) -> str:
     if row.get("status") != "ok":
         return "failed"
-    e_r0 = float(row["peak_e_r"]) - float(row["growth_e_r"])
-    e_phi0 = float(row["peak_e_phi"]) - float(row["growth_e_phi"])
-    margin = float(study.get("order_margin", 10.0))
-    if e_r0 < margin * float(study["position_tol"]) or \
-            e_phi0 < margin * float(study["heading_tol"]):
-        return "trivial"
-    return str(row["first"])
+    return decided_order(str(row["first"]), float(row["peak_e_r"]) - float(row["growth_e_r"]),
+                         float(row["peak_e_phi"]) - float(row["growth_e_phi"]),
+                         float(study["position_tol"]), float(study["heading_tol"]),
+                         float(study.get("order_margin", ORDER_MARGIN)))
 
 
 # --- pages ----------------------------------------------------------------------------
@@ -237,31 +236,24 @@ def _footer(fig: Figure, d: DesignFolder, label: str) -> None:
 
 
 def _draw_table(fig: Figure, table: Table, y: float, max_rows: int = 24) -> float:
-    fig.text(0.03, y, table.title, fontsize=9.5, fontweight="bold", va="top")
-    y -= 0.03
     chunk = table.rows[:max_rows] or [["-"] * len(table.header)]
-    h = (len(chunk) + 1.8) * 0.026
-    ax = fig.add_axes((0.03, y - h, 0.94, h))
-    ax.axis("off")
     # a header is bold and wraps at 16 characters: count it a little wider than its cells
     lens = [max(7, min(40, max(min(len(h), 16) + 2, *(len(str(c)) for c in col))))
             for h, *col in zip(table.header, *chunk, strict=True)]
-    widths = [n / sum(lens) for n in lens]
-    tab = ax.table(cellText=chunk, colLabels=[textwrap.fill(c, 16) for c in table.header],
-                   colWidths=widths, cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))
-    tab.auto_set_font_size(False)
-    tab.set_fontsize(6.8)
-    style_table_cells(tab, len(chunk), table.align_left)
-    y -= h + 0.008
-    if len(table.rows) > max_rows:
-        fig.text(0.03, y, f"... {len(table.rows) - max_rows} more rows in design.json",
-                 fontsize=6.5, va="top")
-        y -= 0.02
-    if table.note:
-        lines = textwrap.wrap(table.note, 190)
-        fig.text(0.03, y, "\n".join(lines), fontsize=6.5, color="#333333", va="top")
-        y -= 0.016 * len(lines)
-    return y - 0.025
+    more = (f"... {len(table.rows) - max_rows} more rows in design.json"
+            if len(table.rows) > max_rows else "")
+    return draw_table(fig, table.title, table, chunk, y, [n / sum(lens) for n in lens], 16,
+                      6.8, more=more, note_chars=190)
+
+
+def _text_lines(fig: Figure, lines: Sequence[str], fontsize: float, step: float) -> float:
+    """``lines`` wrapped at 170 characters from the top of the page; returns the free ``y``."""
+    y = 0.9
+    for line in lines:
+        for w in textwrap.wrap(line, 170):
+            fig.text(0.03, y, w, fontsize=fontsize, va="top")
+            y -= step
+    return y
 
 
 def _summary_page(d: DesignFolder) -> Figure:
@@ -289,12 +281,7 @@ def _summary_page(d: DesignFolder) -> Figure:
     if doc.get("pareto"):
         p = doc["pareto"]
         lines.append(f"Second objective: {p['text']} (Pareto front by '{p['method']}').")
-    y = 0.9
-    for line in lines:
-        for w in textwrap.wrap(line, 170):
-            fig.text(0.03, y, w, fontsize=8, va="top")
-            y -= 0.022
-    y -= 0.01
+    y = _text_lines(fig, lines, 8, 0.022) - 0.01
     for table in design_tables(d):
         y = _draw_table(fig, table, y)
     _summary_bars(fig, d, y)
@@ -540,12 +527,7 @@ def _appendix_page(d: DesignFolder) -> Figure:
                                                if p.get("tuned_study")),
              "Every evaluation: evaluations.json / evaluations.csv; every run: "
              "evaluations/runs/<candidate>.<run id>.json and .npz."]
-    y = 0.9
-    for line in lines:
-        for w in textwrap.wrap(line, 170):
-            fig.text(0.03, y, w, fontsize=7.5, va="top")
-            y -= 0.02
-    y -= 0.02
+    y = _text_lines(fig, lines, 7.5, 0.02) - 0.02
     design = json.dumps({k: d.doc[k] for k in ("objective", "constraints", "optimizer",
                                                 "pareto", "sensitivity")}, indent=1)
     body = design.splitlines()[:60]

@@ -19,6 +19,7 @@ from qpguide.reporting.tables import (
     observed_order,
     scenario_of,
     scenario_title,
+    successful,
     traction_exceeded,
     variant,
 )
@@ -31,20 +32,9 @@ BOUND_SLACK = 1e-9
 """``max |qdot|/qmax`` above ``1 + BOUND_SLACK`` counts as a violated wheel limit."""
 
 
-def _ok(rows: Sequence[Row]) -> list[Row]:
-    return [r for r in rows if r["status"] == "ok"]
-
-
-def _variants(rows: Sequence[Row]) -> dict[tuple[str, str], list[Row]]:
-    out: dict[tuple[str, str], list[Row]] = {}
-    for r in rows:
-        out.setdefault(variant(r), []).append(r)
-    return out
-
-
 def _order(rows: Sequence[Row]) -> list[str]:
     out = []
-    for (label, prio), rs in _variants(_ok(rows)).items():
+    for (label, prio), rs in group_rows(successful(rows), variant).items():
         if prio == "none":
             continue
         order = [observed_order(r) for r in rs]
@@ -79,7 +69,7 @@ def _order(rows: Sequence[Row]) -> list[str]:
 def _bounds(rows: Sequence[Row]) -> list[str]:
     out = []
     kept = []
-    for (label, prio), rs in _variants(_ok(rows)).items():
+    for (label, prio), rs in group_rows(successful(rows), variant).items():
         worst = max(r["max_bound_ratio"] for r in rs)
         n_bad = sum(r["max_bound_ratio"] > 1.0 + BOUND_SLACK for r in rs)
         if n_bad:
@@ -98,11 +88,8 @@ def _bounds(rows: Sequence[Row]) -> list[str]:
 def _by_scenario(rows: Sequence[Row], initial_kind: str
                  ) -> dict[tuple[str, str, str, str], list[Row]]:
     """Successful runs with ``initial_kind`` ("named" or "random"), grouped by scenario."""
-    out: dict[tuple[str, str, str, str], list[Row]] = {}
-    for r in _ok(rows):
-        if r["initial_kind"] == initial_kind:
-            out.setdefault(scenario_of(r), []).append(r)
-    return out
+    return group_rows((r for r in successful(rows) if r["initial_kind"] == initial_kind),
+                      scenario_of)
 
 
 def _names(rows: Sequence[Row], peak: str, unit: str) -> str:
@@ -189,7 +176,7 @@ def _random_settling(rows: Sequence[Row]) -> list[str]:
     out = []
     for key, rs in _by_scenario(rows, "random").items():
         parts = []
-        for v, vr in _variants(rs).items():
+        for v, vr in group_rows(rs, variant).items():
             both = [max(r["settle_position"], r["settle_heading"]) for r in vr
                     if r["first"] != "unsettled"]
             if both:
@@ -207,7 +194,7 @@ def _feasibility(feas: Sequence[dict[str, Any]], rows: Sequence[Row]) -> list[st
     for f in feas:
         if f["feasible"]:
             continue
-        rs = [r for r in _ok(rows) if r["robot"] == f["robot"]
+        rs = [r for r in successful(rows) if r["robot"] == f["robot"]
               and r["reference"] == f["reference"]
               and r["max_bound_ratio"] <= 1.0 + BOUND_SLACK]
         settled = sum(r["first"] != "unsettled" for r in rs)
@@ -228,7 +215,7 @@ def _traction(rows: Sequence[Row]) -> list[str]:
     """Runs that slipped (contact physics) or would have (no-slip dynamic plant), per plant."""
     out = []
     plants: dict[str, list[Row]] = {}
-    for r in _ok(rows):
+    for r in successful(rows):
         p = r.get("traction_peak", math.nan)
         # inf marks a wheel that lifted off (zero or negative normal load).
         if isinstance(p, float) and not math.isnan(p):
@@ -258,7 +245,7 @@ def _traction(rows: Sequence[Row]) -> list[str]:
 
 def slipping_runs(rows: Sequence[Row]) -> list[Row]:
     """Successful runs on a plant where wheels can slip (contact physics)."""
-    return [r for r in _ok(rows) if isinstance(r.get("slip_rms"), float)
+    return [r for r in successful(rows) if isinstance(r.get("slip_rms"), float)
             and math.isfinite(r["slip_rms"])]
 
 
@@ -271,7 +258,7 @@ def _slip_per_robot(rows: Sequence[Row]) -> list[str]:
     out = []
     for robot, rs in group_rows(_truth(rows), lambda r: r["robot"]).items():
         per = {}
-        for v, vr in _variants(rs).items():
+        for v, vr in group_rows(rs, variant).items():
             per[variant_name(*v)] = (nanmedian([r["slip_rms"] for r in vr]),
                                      max(r["slip_peak"] for r in vr))
         txt = ", ".join(f"{n} {1e3 * m:.1f} (peak {1e3 * pk:.0f})" for n, (m, pk) in
@@ -317,8 +304,7 @@ def slip_growth(rows: Sequence[Row]) -> list[str]:
     :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`; the verdict follows from
     the counts with and without slip.
     """
-    dyn = _unique_by([r for r in _ok(rows) if r.get("plant_type") == "dynamic"
-                      and r.get("feedback", "truth") == "truth"], _plant_pair_key)
+    dyn = _dynamic_twins(rows)
     pairs = [(r, dyn[_plant_pair_key(r)]) for r in _truth(rows)
              if r["priority"] == "position" and r["initial_kind"] == "named"
              and r["peak_e_r"] - r["growth_e_r"] > FAR_FROM_PATH
@@ -386,8 +372,7 @@ def _feedback(rows: Sequence[Row]) -> list[str]:
 def _plant_agreement(rows: Sequence[Row]) -> list[str]:
     """No-slip plant against contact physics on the same scenario, law and low-level loop,
     where no wheel slipped on either."""
-    dyn = _unique_by([r for r in _ok(rows) if r.get("plant_type") == "dynamic"
-                      and r.get("feedback", "truth") == "truth"], _plant_pair_key)
+    dyn = _dynamic_twins(rows)
     diffs = []
     for r in _truth(rows):
         d = dyn.get(_plant_pair_key(r))
@@ -429,6 +414,12 @@ def _plant_pair_key(r: Row) -> tuple[str, ...]:
             r.get("lowlevel", ""))
 
 
+def _dynamic_twins(rows: Sequence[Row]) -> dict[Any, Row]:
+    """The no-slip dynamic-plant runs fed back the true pose, by :func:`_plant_pair_key`."""
+    return _unique_by([r for r in successful(rows) if r.get("plant_type") == "dynamic"
+                       and r.get("feedback", "truth") == "truth"], _plant_pair_key)
+
+
 def _unique_by(rows: Sequence[Row], key: Any, **match: str) -> dict[Any, Row]:
     """The rows matching ``match`` by ``key(row)``, leaving out keys held by several rows.
 
@@ -457,12 +448,12 @@ def _traction_pair(a: dict[Any, Row], b: dict[Any, Row], keys: Sequence[Any], ba
 
 
 def _solver(rows: Sequence[Row]) -> list[str]:
-    ok = _ok(rows)
+    ok = successful(rows)
     failed = [r for r in rows if r["status"] != "ok"]
     out = []
     fb = [(variant_name(*v), sum(int(r["fallbacks"]) for r in rs),
            sum(int(r["fallbacks"]) > 0 for r in rs), len(rs))
-          for v, rs in _variants(ok).items()]
+          for v, rs in group_rows(ok, variant).items()]
     with_fb = [x for x in fb if x[1] > 0]
     if with_fb:
         for name, total, n_runs, n in with_fb:

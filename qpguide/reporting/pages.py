@@ -1,23 +1,17 @@
-"""The body pages of a study report, each a matplotlib figure built from a results folder.
+"""The body pages of a study report, as :class:`PageTask` pieces drawn from the results
+folder alone (:func:`draw_task`), so that they can be drawn in any process and order and
+put together in task order (:func:`qpguide.reporting.pdf.write_report` with ``jobs > 1``).
 
-Order: one robot page per robot; per scenario (robot, reference, initial
-condition, plant) a page of paths and errors, the error phase plot, one of
-wheel speeds and one of task weights and capacities; per scenario of random initial conditions the
-box plots of settling times and the error envelopes; the comparison tables,
-the findings, the conservatism step; the appendix (the study as run, the
-robot models, provenance). :mod:`qpguide.reporting.pdf` puts the summary and
-the contents (:mod:`qpguide.reporting.summary_pages`) in front.
-
-The body is a list of :class:`PageTask`: each draws its pages from the
-results folder alone (:func:`draw_task`), so that the tasks can be drawn in
-any process and in any order and their pages put together in task order
-(:func:`qpguide.reporting.pdf.write_report` with ``jobs > 1``).
+Order: the robot pages; per scenario its paths and errors, error phase, wheel speeds and
+task weights (random initial conditions: settling-time boxes and error envelopes); the
+sweeps, tables, findings, conservatism steps and the appendix. The summary and contents
+(:mod:`qpguide.reporting.summary_pages`) go in front.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,10 +57,8 @@ class PageTask:
     Attributes
     ----------
     kind : str
-        What draws the pages: ``"robot"``, ``"paths"``, ``"phase"``, ``"wheels"``,
-        ``"weights"``, ``"random"``, or a section after the scenarios
-        (``"sweeps"``, ``"tables"``, ``"findings"``, ``"gap"``, ``"setup"``,
-        ``"models"``, ``"provenance"``).
+        What draws the pages: ``"robot"``, ``"random"``, a key of
+        :data:`_SCENARIO_PAGES` or a section after the scenarios (:data:`_SECTIONS`).
     section : str
         Section of its pages (:attr:`qpguide.reporting.pdf.ReportInfo.sections`).
     entry : str or None
@@ -114,7 +106,7 @@ CSV_TABLES = {"metrics": "metrics_of_every_run.csv", "solver": "solver_per_plant
 
 
 def _to_csv(res: Results, table: tb.Table, name: str) -> str:
-    """Write ``table`` into the results folder; the sentence that names the file there."""
+    """Write ``table`` into the results folder; the sentence that names the file."""
     try:
         res.folder.write_report_table(name, tb.table_csv(table))
     except StudyError as exc:
@@ -153,6 +145,13 @@ def _tables(res: Results) -> list[tb.Table]:
     return tables
 
 
+_SECTION_PAGES: dict[str, Callable[[Results], Iterator[Figure]]] = {
+    "sweeps": sweep_pages, "tables": lambda res: tables_pages(res, _tables(res)),
+    "findings": findings_pages, "gap": gap_pages, "setup": setup_pages,
+    "models": model_pages, "provenance": lambda res: iter([provenance_page(res)])}
+"""What draws the pages of each section after the scenarios (:data:`_SECTIONS`)."""
+
+
 def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
     if task.kind == "robot":
         yield robot_page(res, task.robot, task.same)
@@ -165,20 +164,8 @@ def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
             fig = _SCENARIO_PAGES[task.kind](res, task.key, rows, styles)
             if fig is not None:
                 yield fig
-    elif task.kind == "sweeps":
-        yield from sweep_pages(res)
-    elif task.kind == "tables":
-        yield from tables_pages(res, _tables(res))
-    elif task.kind == "findings":
-        yield from findings_pages(res)
-    elif task.kind == "gap":
-        yield from gap_pages(res)
-    elif task.kind == "setup":
-        yield from setup_pages(res)
-    elif task.kind == "models":
-        yield from model_pages(res)
-    elif task.kind == "provenance":
-        yield provenance_page(res)
+    elif task.kind in _SECTION_PAGES:
+        yield from _SECTION_PAGES[task.kind](res)
     else:
         raise ValueError(f"unknown page task {task.kind!r}")
 

@@ -1,19 +1,8 @@
-"""Reading a results folder written by ``qpguide run``: data only.
+"""The report's view of a results folder written by ``qpguide run``: data only.
 
-The report is built from these files and nothing else (no controller, no
-simulator): the metrics table, the per-run time series, the study file as
-run, the environment record and the copies of the robot model files. They
-are read through the folder's owner,
-:class:`~qpguide.results.folder.ResultsFolder`.
-
-Opening a folder verifies it (:meth:`Results.verify`): every run of the
-metrics table has a record that parses, and every finished run a time
-series that belongs to it (the SHA-256 its record keeps, and the run id
-and fingerprint in the series' ``meta``); a damaged folder is refused with
-a :class:`~qpguide.errors.StudyError` naming the file, rather than drawn
-from the wrong data or failing halfway through the report. A folder of
-another format is refused too, naming the file and the command that
-rebuilds it (``qpguide run STUDY --fresh -o FOLDER``).
+Everything is read through the folder's owner,
+:class:`~qpguide.results.folder.ResultsFolder`; no controller and no
+simulator is involved.
 """
 
 from __future__ import annotations
@@ -33,7 +22,7 @@ __all__ = ["Results"]
 
 
 class Results:
-    """A results folder, read lazily.
+    """A results folder, verified on opening (:meth:`verify`) and read lazily.
 
     Parameters
     ----------
@@ -44,8 +33,9 @@ class Results:
     ------
     StudyError
         The folder does not exist, lacks one of the files ``qpguide run``
-        writes, is of another format, or a run's record or time series is
-        damaged or does not belong to its run (:meth:`verify`).
+        writes, is of another format (the message names the file and the
+        command that rebuilds it, ``qpguide run STUDY --fresh -o FOLDER``), or
+        a run's record or time series is damaged or does not belong to its run.
     """
 
     def __init__(self, root: str | Path) -> None:
@@ -77,11 +67,8 @@ class Results:
 
     @cached_property
     def provenance(self) -> str:
-        """Which code computed the runs, and when: one sentence from ``environment.json``.
-
-        E.g. "110 runs computed at a07be60 (clean) on 2026-12-15 11:13 UTC", or
-        runs per revision when they differ.
-        """
+        """Which code computed the runs, and when, e.g. "110 runs computed at a07be60
+        (clean) on 2026-12-15 11:13 UTC" (``environment.json``)."""
         prov = self.environment.get("provenance")
         text = prov.get("text") if isinstance(prov, dict) else None
         if not isinstance(text, str):
@@ -105,24 +92,16 @@ class Results:
 
     @cached_property
     def rows(self) -> list[dict[str, Any]]:
-        """The metrics table, one dict per run, in run order, with the order each run tests
+        """The metrics table, one dict per run in run order, with the order each run tests
         (``"order"``, :func:`qpguide.results.table.with_order`)."""
         return with_order(self.folder.table(), *self.tolerances, self.order_margin)
 
     def verify(self) -> None:
-        """Check that every run of the metrics table has its files, and that they belong to it.
+        """Check every row of the metrics table against its record, and every time series
+        a finished run kept against the SHA-256, run id and fingerprint of its record.
 
-        ``metrics.csv`` has the checksum ``environment.json`` keeps, and
-        every row its record's status and metrics. For every row: its
-        record parses (a JSON object of format 3, with the checksum of its
-        contents, with a ``status`` of ``"ok"`` or ``"error"``, a string
-        ``fingerprint``, this run id, ...); for a finished run that kept a
-        time series, ``runs/<id>.npz`` exists, has the SHA-256 the record
-        keeps (``"series_sha256"``), is of the compact format, and its
-        ``meta`` names this run and the record's fingerprint.
-
-        Reading every series once costs about as much as hashing it: well
-        under a second for the 35 MB of an 800-run study.
+        Reading every series once costs about as much as hashing it: well under
+        a second for the 35 MB of an 800-run study.
 
         Raises
         ------
@@ -145,27 +124,19 @@ class Results:
         return self.record(run_id)["series"] != "none"
 
     def run(self, run_id: str) -> SimResult:
-        """Time series of one run (cached), verified against its record (:meth:`verify`).
+        """Time series of one run (cached), verified against its record.
 
         Raises
         ------
         StudyError
-            The run kept no time series (:meth:`has_series`), or its file is
-            missing or damaged.
+            The run kept no time series, or its file is missing or damaged.
         """
         if run_id not in self._runs:
             self._runs[run_id] = self.folder.series(run_id)
         return self._runs[run_id]
 
     def record(self, run_id: str) -> dict[str, Any]:
-        """The JSON record of one run (``runs/<id>.json`` or its batch's pack; cached).
-
-        Raises
-        ------
-        StudyError
-            The record is missing, is not JSON, lacks a key or has one of the
-            wrong type, or is of another format (:meth:`verify`).
-        """
+        """The verified JSON record of one run (:meth:`ResultsFolder.verified_record`)."""
         return self.folder.verified_record(run_id)
 
     def forget(self) -> None:
@@ -173,12 +144,8 @@ class Results:
         self._runs.clear()
 
     def robot(self, name: str) -> Robot:
-        """The robot model as copied into the results folder (with the study's overrides).
-
-        Its ``source`` is the copy's path relative to the folder
-        (``models/<name>.toml``), not where the folder happened to be on the
-        machine that ran the study, so that no page prints a machine path.
-        """
+        """The robot model as copied into the results folder (with the study's overrides);
+        its ``source`` is ``models/<name>.toml``, so that no page prints a machine path."""
         robot = self.folder.robot(name)
         return dataclasses.replace(robot, source=f"models/{name}.toml")
 

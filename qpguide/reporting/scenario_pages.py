@@ -101,18 +101,16 @@ def _family(r: Row) -> str:
 
 
 def _families(runs: Sequence[Run]) -> dict[str, list[Run]]:
-    fam: dict[str, list[Run]] = {}
-    for run in runs:
-        fam.setdefault(_family(run[0]), []).append(run)
-    return fam
+    return tb.group_rows(runs, lambda run: _family(run[0]))
 
 
-def _window(runs: Sequence[Run], tols: tuple[float, float]) -> tuple[float, float, bool, float]:
-    """``(t0, t1, cut, event)``: the time axes of a scenario, decided from its runs.
+Window = tuple[float, float, bool, float, float]
 
-    ``event``: the time by which every run settled, reached its final error level
-    and stopped limiting its command.
-    """
+
+def _window(runs: Sequence[Run], tols: tuple[float, float]) -> Window:
+    """``(t0, t1, cut, event, duration)``: the time axes of a scenario, from its runs;
+    ``event``: the time by which every run settled, reached its final error level and
+    stopped limiting its command."""
     sims = [sim for _, sim, _ in runs]
     settle = [float(r[c]) for r, _, _ in runs for c in ("settle_position", "settle_heading")]
     for sim in sims:
@@ -123,7 +121,7 @@ def _window(runs: Sequence[Run], tols: tuple[float, float]) -> tuple[float, floa
     t0 = float(sims[0].t[0])
     duration = max(float(s.t[-1]) for s in sims)
     t1, cut = time_window(duration - t0, event - t0)
-    return t0, t0 + t1, cut, event
+    return t0, t0 + t1, cut, event, duration
 
 
 def _window_note(t0: float, t1: float, cut: bool, event: float, duration: float,
@@ -184,8 +182,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
     cols = _column_grid(len(names))
     col_runs = [[run for i in c for run in fams[names[i]]] for c in cols]
     col_title = [" / ".join(_family_title(names[i], fams[names[i]]) for i in c) for c in cols]
-    t0, t1, cut, event = _window(runs, tolerances(res))
-    duration = max(float(s.t[-1]) for _, s, _ in runs)
+    window = _window(runs, (ptol, htol))
     fig = page("Paths and errors", tb.scenario_title(key))
     nc = len(cols)
     gs = fig.add_gridspec(2, nc, left=0.055, right=0.99, top=0.885, bottom=0.25,
@@ -218,7 +215,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         ax_p0 = ax_p0 if ax_p0 is not None else ax_phi
         col_axes.append(ax_phi)
     assert ax_r0 is not None
-    ax_r0.set_xlim(t0, t1)
+    ax_r0.set_xlim(*window[:2])
     common = [
         Line2D([], [], color="black", linewidth=2.2, alpha=0.3),
         Line2D([], [], marker="o", color="black", markersize=4, linestyle="none"),
@@ -227,7 +224,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         Line2D([], [], **CONTEXT),
     ]
     note = (f"Errors on log scales, below {ERROR_FLOOR:g} drawn at it. "
-            + _window_note(t0, t1, cut, event, duration))
+            + _window_note(*window))
     if any(r.get("lowlevel") == "pid" and r.get("plant_type") == "dynamic" for r in rows):
         note += " " + PID_REVERSAL_NOTE
     top = _note(fig, note, x=0.055)
@@ -286,22 +283,50 @@ def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         ax = axes[i // nc][i % nc]
         ax.fill_between([lo, htol], lo, ptol, color="#2ca02c", alpha=0.1, linewidth=0,
                         zorder=0)
-    top = _note(fig, "Each run goes from its start (circle) towards the lower left. A path "
-                "that falls below the horizontal line while right of the vertical one settled "
-                "the position first (position error in tolerance, heading error not); one "
-                "that crosses "
-                "the vertical line first settled the heading first. Errors below "
-                f"{ERROR_FLOOR:g} are drawn at it.", x=0.07)
-    leg = fig.legend([Line2D([], [], color="black", linestyle=":", linewidth=0.9),
-                Line2D([], [], marker="o", color="black", markersize=3.5, linestyle="none"),
-                Line2D([], [], **CONTEXT)],
-               [f"tolerances ({E_R}: {ptol:g} m, {ABS_E_PHI}: {htol:g} rad; both met: "
-                "green)", "start", "the other laws"],
-               loc="lower left", bbox_to_anchor=(0.07, top), ncol=3, frameon=False,
-               borderaxespad=0.0)
-    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
-    footer(fig, res, "error phase")
+    _finish(fig, res, "Each run goes from its start (circle) towards the lower left. A path "
+            "that falls below the horizontal line while right of the vertical one settled "
+            "the position first (position error in tolerance, heading error not); one that "
+            "crosses the vertical line first settled the heading first. Errors below "
+            f"{ERROR_FLOOR:g} are drawn at it.",
+            [Line2D([], [], color="black", linestyle=":", linewidth=0.9),
+             Line2D([], [], marker="o", color="black", markersize=3.5, linestyle="none"),
+             Line2D([], [], **CONTEXT)],
+            [f"tolerances ({E_R}: {ptol:g} m, {ABS_E_PHI}: {htol:g} rad; both met: green)",
+             "start", "the other laws"], "error phase", x=0.07, loc="lower left", ncol=3)
     return fig
+
+
+def _finish(fig: Figure, res: Results, note: str, handles: Sequence[Any],
+            labels: Sequence[str], section: str, x: float = 0.06, at: float | None = None,
+            **legend: Any) -> None:
+    """The note at the bottom left from ``x``, the legend above it (its left or centre at
+    ``at``, default ``x``), the axes above both, and the footer."""
+    top = _note(fig, note, x=x)
+    leg = fig.legend(handles, labels, frameon=False, borderaxespad=0.0,
+                     bbox_to_anchor=(x if at is None else at, top), **legend)
+    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
+    footer(fig, res, section)
+
+
+def _run_grid(res: Results, key: tuple[str, str, str, str], title: str, runs: Sequence[Run],
+              window: Window, draw: Any, sharey: bool, **adjust: float) -> Any:
+    """A page with one panel per run (``draw(ax, row, sim, style)``), sharing the time axis
+    ``window``; returns the page and its axes."""
+    nr, nc = grid(len(runs))
+    fig = page(title, tb.scenario_title(key))
+    axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=sharey)
+    fig.subplots_adjust(left=0.06, right=0.98, **adjust)
+    for i, (r, sim, st) in enumerate(runs):
+        ax = axes[i // nc][i % nc]
+        draw(ax, r, sim, st)
+        if i % nc:
+            ax.set_ylabel("")
+    axes[0][0].set_xlim(*window[:2])
+    hide_unused(axes, len(runs), nr, nc)
+    for j in range(len(runs)):
+        if j + nc >= len(runs):
+            axes[j // nc][j % nc].set_xlabel("t [s]")
+    return fig, axes
 
 
 def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
@@ -309,33 +334,19 @@ def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row
     runs = _scenario_runs(res, rows, styles)
     if not runs:
         return None
-    t0, t1, cut, event = _window(runs, tolerances(res))
-    duration = max(float(s.t[-1]) for _, s, _ in runs)
-    nr, nc = grid(len(runs))
-    fig = page("Wheel speeds against the limits", tb.scenario_title(key))
-    axes = fig.subplots(nr, nc, squeeze=False, sharex=True)
-    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.15, hspace=0.62, wspace=0.28)
-    for i, (r, sim, st) in enumerate(runs):
-        ax = axes[i // nc][i % nc]
-        ratio = r["max_bound_ratio"]
-        draw_wheel_speeds(ax, sim, f"{st['label']}\n{PEAK_RATIO} = {ratio:.2f}")
-        if i % nc:
-            ax.set_ylabel("")
-    axes[0][0].set_xlim(t0, t1)
-    hide_unused(axes, len(runs), nr, nc)
-    for j in range(len(runs)):
-        if j + nc >= len(runs):
-            axes[j // nc][j % nc].set_xlabel("t [s]")
+    window = _window(runs, tolerances(res))
+
+    def draw(ax: Axes, r: Row, sim: SimResult, st: VariantStyle) -> None:
+        draw_wheel_speeds(ax, sim, f"{st['label']}\n{PEAK_RATIO} = {r['max_bound_ratio']:.2f}")
+
+    fig, axes = _run_grid(res, key, "Wheel speeds against the limits", runs, window, draw,
+                          False, top=0.88, bottom=0.15, hspace=0.62, wspace=0.28)
     handles, labels = axes[0][0].get_legend_handles_labels()
     handles.append(Line2D([], [], color="#d62728", linestyle="--", linewidth=0.9))
     labels.append(LIMIT_LABEL)
-    top = _note(fig, "Solid: the commanded speed of each wheel (numbered 1..N as on the robot "
-                "page); dashed red: its limit. "
-                + _window_note(t0, t1, cut, event, duration))
-    leg = fig.legend(handles, labels, loc="lower left", ncol=min(len(labels), 7),
-                     frameon=False, bbox_to_anchor=(0.06, top), borderaxespad=0.0)
-    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
-    footer(fig, res, "wheel speeds")
+    _finish(fig, res, "Solid: the commanded speed of each wheel (numbered 1..N as on the "
+            "robot page); dashed red: its limit. " + _window_note(*window), handles, labels,
+            "wheel speeds", loc="lower left", ncol=min(len(labels), 7))
     return fig
 
 
@@ -365,36 +376,24 @@ def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
             if np.any(np.isfinite(x[1].weights)) or np.any(np.isfinite(x[1].capacities))]
     if not runs:
         return None
-    t0, t1, cut, event = _window(all_runs, tolerances(res))
-    duration = max(float(s.t[-1]) for _, s, _ in all_runs)
+    window = _window(all_runs, tolerances(res))
     without = [variant_name(*tb.variant(r)) for r in rows if r["status"] == "ok"
                and variant_name(*tb.variant(r)) not in {st["label"] for _, _, st in runs}]
-    nr, nc = grid(len(runs))
-    fig = page("Task weights and capacities", tb.scenario_title(key))
-    axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
-    fig.subplots_adjust(left=0.06, right=0.98, top=0.89, bottom=0.2, hspace=0.45, wspace=0.1)
     legend: dict[str, Any] = {}
-    for i, (_r, sim, st) in enumerate(runs):
-        ax = axes[i // nc][i % nc]
+
+    def draw(ax: Axes, r: Row, sim: SimResult, st: VariantStyle) -> None:
         draw_weights(ax, sim, st["label"])
-        if i % nc:
-            ax.set_ylabel("")
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(lab, h)
-    axes[0][0].set_xlim(t0, t1)
-    hide_unused(axes, len(runs), nr, nc)
-    for j in range(len(runs)):
-        if j + nc >= len(runs):
-            axes[j // nc][j % nc].set_xlabel("t [s]")
+
+    fig, _ = _run_grid(res, key, "Task weights and capacities", runs, window, draw, True,
+                       top=0.89, bottom=0.2, hspace=0.45, wspace=0.1)
     order = sorted(legend, key=lambda lab: (lab.startswith("capacity"), lab))
-    note = (WEIGHTS_NOTE + " " + _window_note(t0, t1, cut, event, duration))
+    note = WEIGHTS_NOTE + " " + _window_note(*window)
     if without:
         note += f" Not shown (no weights or capacities): {', '.join(without)}."
-    top = _note(fig, note)
-    leg = fig.legend([legend[k] for k in order], order, loc="lower center", ncol=4,
-                     frameon=False, bbox_to_anchor=(0.5, top), borderaxespad=0.0)
-    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
-    footer(fig, res, "weights and capacities")
+    _finish(fig, res, note, [legend[k] for k in order], order, "weights and capacities",
+            at=0.5, loc="lower center", ncol=4)
     return fig
 
 
@@ -408,9 +407,7 @@ _HORIZONTAL: dict[str, Any] = (
 
 def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
                  styles: dict[tuple[str, str], VariantStyle]) -> Iterator[Figure]:
-    groups: dict[tuple[str, str], list[Row]] = {}
-    for r in rows:
-        groups.setdefault(tb.variant(r), []).append(r)
+    groups = tb.group_rows(rows, tb.variant)
     names = [variant_name(*v) for v in groups]
     fig = page(f"Settling times over {len({r['initial'] for r in rows})} random initial "
                 "conditions", tb.scenario_title(key))
@@ -540,9 +537,6 @@ def _envelope_page(res: Results, key: tuple[str, str, str, str],
     for row in axes:
         row[0].set_ylabel("error [m] / [rad]")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    top = _note(fig, note, x=0.07)
-    leg = fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False,
-                     bbox_to_anchor=(0.5, top), borderaxespad=0.0)
-    fig.subplots_adjust(bottom=_top(fig, leg) + AXIS_ROOM)
-    footer(fig, res, "error envelopes")
+    _finish(fig, res, note, handles, labels, "error envelopes", x=0.07, at=0.5,
+            loc="lower center", ncol=2)
     return fig

@@ -31,6 +31,7 @@ from qpguide.reporting.tables import (
     observed_order,
     scenario_of,
     scenario_title,
+    successful,
     traction_exceeded,
     variant,
 )
@@ -74,16 +75,12 @@ class Headline:
     lines: list[HeadlineLine]
 
 
-def _ok(rows: Sequence[Row]) -> list[Row]:
-    return [r for r in rows if r["status"] == "ok"]
-
-
 def _is_kinematic(r: Row) -> bool:
     return str(r.get("plant_type", r["plant"])) == IDEAL_PLANT
 
 
 def _headline_rows(rows: Sequence[Row]) -> tuple[tuple[str, str, str, str], list[Row]] | None:
-    ok = _ok(rows)
+    ok = successful(rows)
     if not ok:
         return None
     kin = [r for r in ok if _is_kinematic(r)] or ok
@@ -132,7 +129,7 @@ def _join(items: Sequence[str]) -> str:
 def experiment_sentences(rows: Sequence[Row], study: dict[str, Any],
                          tolerances: tuple[float, float]) -> list[str]:
     """What was run, in three sentences, from the rows and the study file."""
-    ok = _ok(rows)
+    ok = successful(rows)
     robots = list(dict.fromkeys(r["robot"] for r in rows))
     refs = list(dict.fromkeys(r["reference"] for r in rows))
     named = list(dict.fromkeys(r["initial"] for r in rows if r["initial_kind"] == "named"))
@@ -169,7 +166,7 @@ def experiment_sentences(rows: Sequence[Row], study: dict[str, Any],
 def _order_numbers(rows: Sequence[Row]) -> list[str]:
     """Which task settled first, per law, counted over every run that tests the order."""
     out = []
-    by_prio = group_rows(_ok(rows), lambda r: r["priority"])
+    by_prio = group_rows(successful(rows), lambda r: r["priority"])
     for prio in ("position", "heading"):
         parts = []
         for (label, _), rs in group_rows(by_prio.get(prio, []), variant).items():
@@ -246,7 +243,7 @@ def _twin_key(r: Row) -> tuple[Any, ...]:
 
 def _plant_changes(rows: Sequence[Row]) -> list[str]:
     """What each motor-driven plant changes against the kinematic plant, on twin runs."""
-    ok = _ok(rows)
+    ok = successful(rows)
     kin = {_twin_key(r): r for r in ok if _is_kinematic(r)
            and r.get("feedback", "truth") == "truth"}
     out = []
@@ -270,18 +267,14 @@ def _plant_changes(rows: Sequence[Row]) -> list[str]:
                 parts.append(f"under position priority the position error grows by up to "
                              f"{1e3 * grow:.1f} mm above its start (kinematic plant "
                              f"{1e3 * kin_grow:.1f} mm)")
-            tested = [r for r, _ in prio_pairs if observed_order(r) != TRIVIAL]
-            if tested:
-                parts.append(f"the high-priority task settles first in "
-                             f"{sum(r['first'] == r['priority'] for r in tested)} of "
-                             f"{len(tested)} runs that test the order")
-        if not pairs:
-            tested = [r for r in rs if r["priority"] != "none"
-                      and observed_order(r) != TRIVIAL]
-            if tested:
-                parts.append(f"the high-priority task settles first in "
-                             f"{sum(r['first'] == r['priority'] for r in tested)} of "
-                             f"{len(tested)} runs that test the order")
+        # without twins, every task-priority run of the plant
+        prio_runs = ([r for r, _ in prio_pairs] if pairs
+                     else [r for r in rs if r["priority"] != "none"])
+        tested = [r for r in prio_runs if observed_order(r) != TRIVIAL]
+        if tested:
+            parts.append(f"the high-priority task settles first in "
+                         f"{sum(r['first'] == r['priority'] for r in tested)} of "
+                         f"{len(tested)} runs that test the order")
         traction = [r for r in rs if isinstance(r.get("traction_peak"), float)
                     and not math.isnan(r["traction_peak"])]
         if traction:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import textwrap
-from collections.abc import Iterator, Sequence
+from collections.abc import Collection, Iterator, Sequence
 
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
@@ -16,7 +16,7 @@ from qpguide.reporting.results import Results
 from qpguide.reporting.style import style_table_cells
 from qpguide.roles import PAPER_LAW
 
-__all__ = ["tables_pages", "findings_pages"]
+__all__ = ["tables_pages", "findings_pages", "draw_table"]
 
 
 def _col_widths(table: tb.Table) -> list[float]:
@@ -36,25 +36,29 @@ def _table_height(n_rows: int, note_lines: int) -> float:
     return 0.03 + (n_rows + 1.8) * ROW_H + 0.016 * note_lines + 0.025
 
 
-def _draw_table(fig: Figure, table: tb.Table, chunk: list[list[str]], first_row: int,
-                title: str, y: float) -> float:
-    """Draw ``chunk`` of ``table`` with its top at ``y``; returns the next free ``y``."""
+def draw_table(fig: Figure, title: str, table: tb.Table, chunk: list[list[str]], y: float,
+               widths: Sequence[float], header_chars: int, fontsize: float,
+               highlight: Collection[int] = (), more: str = "", note_chars: int = 200
+               ) -> float:
+    """Draw ``chunk`` of ``table`` under ``title`` with its top at ``y``, then the line
+    ``more`` (if any) and the note; returns the next free ``y``."""
     fig.text(0.03, y, title, fontsize=9.5, fontweight="bold", va="top")
     y -= 0.03
     h = (len(chunk) + 1.8) * ROW_H
     ax = fig.add_axes((0.03, y - h, 0.94, h))
     ax.axis("off")
-    header = [textwrap.fill(c, 14) for c in table.header]
-    tab = ax.table(cellText=chunk, colLabels=header, colWidths=_col_widths(table),
-                   cellLoc="right", bbox=Bbox.from_bounds(0.0, 0.0, 1.0, 1.0))
+    header = [textwrap.fill(c, header_chars) for c in table.header]
+    tab = ax.table(cellText=chunk, colLabels=header, colWidths=widths, cellLoc="right",
+                   bbox=Bbox.from_bounds(0.0, 0.0, 1.0, 1.0))
     tab.auto_set_font_size(False)
-    tab.set_fontsize(6.8 if len(table.header) > 10 else 7.5)
-    style_table_cells(tab, len(chunk), table.align_left,
-                      {i for i in range(1, len(chunk) + 1) if first_row + i - 1 in table.highlight})
+    tab.set_fontsize(fontsize)
+    style_table_cells(tab, len(chunk), table.align_left, highlight)
     y -= h + 0.008
-    note = table.note
-    if note:
-        lines = textwrap.wrap(note, 200)
+    if more:
+        fig.text(0.03, y, more, fontsize=6.5, va="top")
+        y -= 0.02
+    if table.note:
+        lines = textwrap.wrap(table.note, note_chars)
         fig.text(0.03, y, "\n".join(lines), fontsize=6.5, color="#333333", va="top")
         y -= 0.016 * len(lines)
     return y - 0.025
@@ -78,7 +82,9 @@ def tables_pages(res: Results, tables: Sequence[tb.Table]) -> Iterator[Figure]:
                 y = TOP - 0.02
             title = table.title + (f" (part {c + 1} of {len(chunks)})" if len(chunks) > 1
                                    else "")
-            y = _draw_table(fig, table, chunk, c * full, title, y)
+            shaded = {i for i in range(1, len(chunk) + 1) if c * full + i - 1 in table.highlight}
+            y = draw_table(fig, title, table, chunk, y, _col_widths(table), 14,
+                           6.8 if len(table.header) > 10 else 7.5, shaded)
     if fig is not None:
         footer(fig, res, "tables")
         yield fig

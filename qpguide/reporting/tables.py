@@ -12,7 +12,7 @@ import io
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -41,6 +41,7 @@ __all__ = [
 ]
 
 Row = dict[str, Any]
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -85,14 +86,19 @@ def observed_order(row: Row) -> str:
     return str(row["first"])
 
 
+def successful(rows: Iterable[Row]) -> list[Row]:
+    """The rows of the runs that did not raise (``status`` ``"ok"``)."""
+    return [r for r in rows if r["status"] == "ok"]
+
+
 def variant(row: Row) -> tuple[str, str]:
     """``(label, priority)``: one line of a comparison."""
     return (row["label"], row["priority"])
 
 
-def group_rows(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+def group_rows(rows: Iterable[T], key: Callable[[T], Any]) -> dict[Any, list[T]]:
     """The rows by ``key(row)``, groups and rows in first-seen order."""
-    out: dict[Any, list[Row]] = {}
+    out: dict[Any, list[T]] = {}
     for r in rows:
         out.setdefault(key(r), []).append(r)
     return out
@@ -173,7 +179,7 @@ def _nanmax(vals: Sequence[float]) -> float:
 
 
 def _random_row(label: str, prio: str, rs: list[Row]) -> list[str]:
-    ok = [r for r in rs if r["status"] == "ok"]
+    ok = successful(rs)
     settled = [r for r in ok if r["first"] != "unsettled"]
     tested = [r for r in ok if observed_order(r) != TRIVIAL]
     expected = "-" if prio == "none" else f"{sum(r['first'] == prio for r in tested)}/" \
@@ -274,7 +280,7 @@ def _high_settle(r: Row) -> float:
 
 
 def _group_line(name: str, rs: Sequence[Row]) -> list[str]:
-    ok = [r for r in rs if r["status"] == "ok"]
+    ok = successful(rs)
     tested = [r for r in ok if r["priority"] != "none" and observed_order(r) != TRIVIAL]
     slip = [r.get("slip_rms", math.nan) for r in ok]
     over = [r for r in ok if _finite(r.get("traction_peak", math.nan))]
@@ -363,7 +369,7 @@ def order_table(rows: Sequence[Row]) -> Table:
     """Convergence order: the expected high-priority task against the one that settled first."""
     body = []
     for (label, prio), rs in group_rows(rows, variant).items():
-        ok = [r for r in rs if r["status"] == "ok"]
+        ok = successful(rs)
         count = {k: sum(observed_order(r) == k for r in ok)
                  for k in ("position", "heading", "tie", "unsettled", TRIVIAL)}
         tested = len(ok) - count[TRIVIAL]
@@ -404,7 +410,7 @@ def solver_table(rows: Sequence[Row], period: float | None = None,
         return (*variant(r), r["plant"] if per_plant else "all")
 
     for (label, prio, plant), rs in group_rows(rows, key).items():
-        ok = [r for r in rs if r["status"] == "ok"]
+        ok = successful(rs)
         fb = [int(r["fallbacks"]) for r in ok]
         warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))
         p99 = _nanmax([r["cmd_time_p99"] for r in ok])
