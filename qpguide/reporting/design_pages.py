@@ -1,16 +1,10 @@
-"""The report of a design folder (``qpguide tune``): tables, pages and the PDF.
+"""The report of a design folder (``qpguide tune``), read through
+:class:`qpguide.results.design.DesignFolder` alone; the same folder gives the same bytes
+(the PDF dates are those of the evaluations).
 
-Reads, through :class:`qpguide.results.design.DesignFolder`, the files
-``qpguide tune`` writes (``design.json``, ``evaluations.json``,
-``evaluations/environment.json``) and nothing else, so
-the report can be rebuilt from the folder alone; the same folder gives the
-same bytes (the PDF dates are those of the evaluations). Pages: a summary of
-every problem (study's values against tuned ones), then per problem the
-search (convergence and the candidates evaluated), the sensitivity of the
-objective along each variable through the best design, the Pareto front of the
-two objectives (with ``[design.pareto]``) and the metrics of the best and
-the baseline design on every scenario; last the design as run and its
-provenance.
+Pages: a summary of every problem, then per problem the search, the sensitivity along
+each variable, the Pareto front (with ``[design.pareto]``) and the metrics of the best
+and the baseline design on every scenario; last the design as run and its provenance.
 """
 
 from __future__ import annotations
@@ -25,8 +19,10 @@ from pathlib import Path
 from typing import Any, cast
 
 import matplotlib
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 from matplotlib.transforms import Bbox
 
 from qpguide.metrics import ORDER_MARGIN, decided_order
@@ -43,7 +39,7 @@ __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table"
 
 Doc = dict[str, Any]
 
-_UNITS = {"settle": "s", "iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
+_UNITS = {"iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
           "iae_low": "", "peak_e_r": "m", "peak_e_phi": "rad", "peak_wheel_accel": "rad/s^2"}
 
 
@@ -58,12 +54,7 @@ def _fmt(v: Any, digits: int = 4) -> str:
         return "-"
     if isinstance(v, str):
         return v
-    x = float(v)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.{digits}g}"
+    return f"{float(v):.{digits}g}"
 
 
 def _values(values: Mapping[str, float]) -> str:
@@ -71,7 +62,7 @@ def _values(values: Mapping[str, float]) -> str:
 
 
 class DesignFolder(DesignFiles):
-    """A design folder, read (through :class:`qpguide.results.design.DesignFolder`).
+    """A design folder, read now (:class:`qpguide.results.design.DesignFolder`).
 
     Raises
     ------
@@ -321,14 +312,6 @@ def search_evaluations(evs: Sequence[Doc]) -> list[Doc]:
     return [e for e in evs if e.get("role", "search") in SEARCH_ROLES]
 
 
-def _evaluations_xy(evs: Sequence[Doc]) -> tuple[list[float], list[float], list[bool]]:
-    """Search evaluation number (0, 1, ...), objective and feasibility of ``evs``."""
-    xs = [float(i) for i in range(len(evs))]
-    ys = [float(e["objective"]) for e in evs]
-    ok = [bool(e["feasible"]) for e in evs]
-    return xs, ys, ok
-
-
 def _search_page(d: DesignFolder, p: Doc) -> Figure:
     obj = d.doc["objective"]
     fig = page(f"{p['key']}: the search",
@@ -336,7 +319,10 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                f"{'; '.join(d.doc['constraints']) or 'none'}")
     evs = d.of(p["key"])
     ax = fig.add_axes((0.06, 0.1, 0.4, 0.76))
-    xs, ys, ok = _evaluations_xy(search_evaluations(evs))
+    searched = search_evaluations(evs)
+    xs = [float(i) for i in range(len(searched))]
+    ys = [float(e["objective"]) for e in searched]
+    ok = [bool(e["feasible"]) for e in searched]
     finite = [y for y in ys if math.isfinite(y)]
     top = max(finite) if finite else 1.0
     ax.scatter([x for x, f in zip(xs, ok, strict=True) if f],
@@ -377,10 +363,8 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
             ax2.scatter([base[a]], [base[b]], marker="D", s=40, facecolor="none",
                         edgecolor="k", label="baseline", zorder=5)
         fig.colorbar(sc, ax=ax2, label=obj["metric"])
-        for axis, v in ((ax2.xaxis, p["variables"][0]), (ax2.yaxis, p["variables"][1])):
-            if v["scale"] == "log":
-                (ax2.set_xscale if axis is ax2.xaxis else ax2.set_yscale)("log")
-                _plain_log(axis)
+        _log_scale(ax2, "x", p["variables"][0])
+        _log_scale(ax2, "y", p["variables"][1])
         ax2.set_xlabel(a)
         ax2.set_ylabel(b)
         extra = f" ({', '.join(names[2:])} not shown)" if len(names) > 2 else ""
@@ -395,9 +379,7 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                     s=12, marker="x", color="#999999")
         if best:
             ax2.axvline(best[a], color="#d62728", label="best")
-        if p["variables"][0]["scale"] == "log":
-            ax2.set_xscale("log")
-            _plain_log(ax2.xaxis)
+        _log_scale(ax2, "x", p["variables"][0])
         ax2.set_xlabel(a)
         ax2.set_ylabel(obj["metric"])
         ax2.set_title("candidates evaluated")
@@ -406,13 +388,15 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
     return fig
 
 
-def _plain_log(axis: Any) -> None:
-    """Tick labels of a log axis as plain numbers (2, 5, 10), not powers of ten."""
-    from matplotlib.ticker import FuncFormatter
-
+def _log_scale(ax: Axes, which: str, variable: Doc) -> None:
+    """Axis ``which`` ("x", "y") on a log scale if ``variable`` has one, its tick labels
+    as plain numbers (2, 5, 10), not powers of ten."""
+    if variable["scale"] != "log":
+        return
+    getattr(ax, f"set_{which}scale")("log")
     fmt = FuncFormatter(lambda x, _: f"{x:g}")
-    axis.set_major_formatter(fmt)
-    axis.set_minor_formatter(fmt)
+    getattr(ax, f"{which}axis").set_major_formatter(fmt)
+    getattr(ax, f"{which}axis").set_minor_formatter(fmt)
 
 
 def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
@@ -452,9 +436,7 @@ def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
         if off and name in center:
             ax.axvline(center[name], color="#555555", linewidth=0.8, linestyle="--",
                        label="the sweeps' centre")
-        if variables[name]["scale"] == "log":
-            ax.set_xscale("log")
-            _plain_log(ax.xaxis)
+        _log_scale(ax, "x", variables[name])
         ax.set_xlabel(name)
         if i == 0:
             ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']}) [{_unit(obj['metric'])}]")

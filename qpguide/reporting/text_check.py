@@ -1,21 +1,9 @@
 """Finding text a reader cannot read on a drawn figure: overlapping or clipped labels.
 
-:func:`text_problems` collects every visible text artist of a figure (figure
-texts and legends; per axes its titles, axis labels, offset texts, tick labels,
-texts and annotations, legend and table cells), measures their window extents
-with the figure's renderer and reports
-
-- ``"overlap"``: two texts whose extents intersect by more than ``tol`` pixels in
-  both directions (a legend is one box: its entries never count against each
-  other; tick labels that merely touch pass with the default ``tol`` of 1 px);
-- ``"outside"``: a text whose extent leaves the figure;
-- ``"crosses axes"``: a text or annotation drawn in an axes that lies partly
-  inside and partly outside that axes' frame (it crosses a spine), or any text
-  (a label, a legend) that reaches into the frame of another axes.
-
-Extents are axis-aligned boxes, so a rotated text counts with its bounding box.
-
-Used by ``tests/test_report_figures.py`` on every page of a report.
+:func:`text_problems` measures every visible text of a figure (figure texts, legends as
+one box each, and per axes its titles, axis labels, offset texts, tick labels, texts,
+legend and table cells) with the figure's renderer, as axis-aligned boxes. Used by
+``tests/test_report_figures.py`` on every page of a report.
 """
 
 from __future__ import annotations
@@ -114,7 +102,7 @@ def text_items(fig: Figure) -> list[TextItem]:
             if title is not None and _text_ok(title):
                 add(f"title '{_short(title.get_text())}' ({an})", title, ax)
         if ax.axison:
-            for which, axis in _axes_axes(ax):
+            for which, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
                 if not axis.get_visible():
                     continue
                 if _text_ok(axis.label):
@@ -140,23 +128,14 @@ def text_items(fig: Figure) -> list[TextItem]:
 
 
 def _title(ax: Axes, loc: str) -> Text | None:
-    """The title artist at ``loc`` ("left", "center", "right"), found by its position.
-
-    Axes keep their three titles as children that are not in ``ax.texts``;
-    their horizontal alignment tells them apart.
-    """
-    align = {"left": "left", "center": "center", "right": "right"}[loc]
+    """The title artist at ``loc`` ("left", "center", "right"): a child of the axes not in
+    ``ax.texts``, told apart from the other two by its horizontal alignment."""
     for child in ax.get_children():
         if (isinstance(child, Text) and child not in ax.texts
-                and child.get_horizontalalignment() == align
+                and child.get_horizontalalignment() == loc
                 and child.get_transform() == ax.title.get_transform()):
             return child
     return None
-
-
-def _axes_axes(ax: Axes) -> list[tuple[str, Axis]]:
-    return [(name, axis) for name, axis in (("x", ax.xaxis), ("y", ax.yaxis))
-            if axis is not None]
 
 
 def _short(s: str, n: int = 40) -> str:
@@ -171,7 +150,12 @@ def _overlap(a: Bbox, b: Bbox, tol: float) -> bool:
 
 
 def text_problems(fig: Figure, tol: float = 1.0) -> list[TextProblem]:
-    """Overlapping texts, texts leaving the figure and texts crossing their axes' frame.
+    """Overlapping texts, texts leaving the figure and texts crossing an axes' frame.
+
+    ``"overlap"``: two texts whose boxes intersect by more than ``tol`` in both
+    directions (tick labels that merely touch pass); ``"outside"``: a text leaving the
+    figure; ``"crosses axes"``: a text drawn in an axes that lies partly outside its
+    frame, or any text that reaches into the frame of another axes.
 
     Parameters
     ----------
