@@ -1,8 +1,5 @@
-"""Findings: short sentences generated from the metrics table, never written by hand.
-
-Each finding states a count or a number read from the rows, so the report
-says what the runs show and nothing more.
-"""
+"""Findings: sentences generated from the metrics table, each stating a count or a number
+read from the rows, never written by hand."""
 
 from __future__ import annotations
 
@@ -14,6 +11,7 @@ from qpguide.metrics import TRIVIAL
 from qpguide.reporting.style import variant_name
 from qpguide.reporting.sweeps import GROWTH_SEEN
 from qpguide.reporting.tables import (
+    BOUND_SLACK,
     group_rows,
     nanmedian,
     observed_order,
@@ -27,10 +25,6 @@ from qpguide.reporting.tables import (
 __all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "study_answers"]
 
 Row = dict[str, Any]
-
-BOUND_SLACK = 1e-9
-"""``max |qdot|/qmax`` above ``1 + BOUND_SLACK`` counts as a violated wheel limit."""
-
 
 def _order(rows: Sequence[Row]) -> list[str]:
     out = []
@@ -297,12 +291,10 @@ def _signed(v: float) -> str:
 def slip_growth(rows: Sequence[Row]) -> list[str]:
     """Does wheel slip explain the early growth of the position error?
 
-    Twin runs under position priority from starts far from the path
-    (:data:`FAR_FROM_PATH`): contact physics fed back the true pose against
-    the no-slip dynamic plant with the same robot, reference, start, law and
-    low-level loop. The growth counts when it reaches
-    :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`; the verdict follows from
-    the counts with and without slip.
+    Compares twin runs under position priority from starts far from the path
+    (:data:`FAR_FROM_PATH`): contact physics fed back the true pose against the no-slip
+    dynamic plant with the same robot, reference, start, law and low-level loop; a
+    growth counts from :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`.
     """
     dyn = _dynamic_twins(rows)
     pairs = [(r, dyn[_plant_pair_key(r)]) for r in _truth(rows)
@@ -421,11 +413,8 @@ def _dynamic_twins(rows: Sequence[Row]) -> dict[Any, Row]:
 
 
 def _unique_by(rows: Sequence[Row], key: Any, **match: str) -> dict[Any, Row]:
-    """The rows matching ``match`` by ``key(row)``, leaving out keys held by several rows.
-
-    A key shared by two runs (say, two dynamic plants that differ only in an
-    option) has no single twin, so it is not compared at all.
-    """
+    """The rows matching ``match`` by ``key(row)``, leaving out keys held by several rows
+    (two dynamic plants that differ only in an option: no single twin to compare)."""
     groups = group_rows((r for r in rows if all(r[k] == v for k, v in match.items())), key)
     return {k: g[0] for k, g in groups.items() if len(g) == 1}
 

@@ -1,18 +1,6 @@
-"""The report's summary, computed from the metrics table: headline scenario and findings in numbers.
-
-Nothing here is written by hand: every number is read from the rows of
-``metrics.csv``, so page 1 of a report says what its runs measured.
-
-- :func:`headline` picks the scenario a reader looks at first (kinematic
-  plant, the first start that disturbs both tasks; the random starts
-  summarised by medians when there is no named one) and gives, per law and
-  priority, the settling time of each task and the fraction of the wheel
-  bound used on saturated steps;
-- :func:`experiment_sentences` says in three sentences what was run;
-- :func:`summary_findings` gives the findings in numbers: which task settles
-  first under each law, the decoupling test, how conservative ``sigma`` is
-  against ``exact`` and the optimal references, and what the motor-driven
-  plants change.
+"""The report's summary, read from the rows of ``metrics.csv`` alone: the headline
+scenario a reader looks at first (:func:`headline`), what was run
+(:func:`experiment_sentences`) and the findings in numbers (:func:`summary_findings`).
 """
 
 from __future__ import annotations
@@ -96,7 +84,11 @@ def _headline_rows(rows: Sequence[Row]) -> tuple[tuple[str, str, str, str], list
 
 
 def headline(rows: Sequence[Row]) -> Headline | None:
-    """The summary figure's scenario and one line per law and priority (``None``: no run ok)."""
+    """The summary figure's scenario and one line per law and priority (``None``: no run ok).
+
+    The scenario is on the kinematic plant (if any ran): the first named start that
+    disturbs both tasks, else the random starts (medians over their runs).
+    """
     found = _headline_rows(rows)
     if found is None:
         return None

@@ -1,11 +1,6 @@
-"""Sweeps of a plant option: the study's plant entries that differ in one number only.
-
-A study states a sweep by listing plant entries that are the same but for one
-option, e.g. ``start_delay`` = 0, 0.1, ..., 0.6 s on otherwise identical
-dynamic plants. :func:`plant_sweeps` finds them in the study as run, with no
-declaration of its own, and :func:`sweep_findings` states what the metrics
-table shows along each: how much the position error grows after the start
-(``growth_e_r``) and whether both errors still settle.
+"""Sweeps of a plant option: plant entries of the study that differ in one number only
+(e.g. ``start_delay`` = 0, 0.1, ..., 0.6 s), found with no declaration of their own, and
+what the metrics table shows along each (:func:`sweep_findings`).
 """
 
 from __future__ import annotations
@@ -51,8 +46,8 @@ class Sweep:
     plants : tuple of (str, float)
         ``(plant label, option value)``, by increasing value.
     fixed : str
-        The plant the entries share, e.g. ``"dynamic pid"``; every shared option
-        where two sweeps of one option would otherwise read the same.
+        The plant the entries share, e.g. ``"dynamic pid"`` (every shared option where
+        two sweeps of one option would otherwise read the same).
     """
 
     option: str
@@ -102,12 +97,9 @@ def _number(v: Any) -> float | None:
 
 
 def plant_sweeps(study: Mapping[str, Any]) -> list[Sweep]:
-    """The sweeps in a study's ``plants`` list (the study file as run).
-
-    A sweep is a set of at least three plant entries whose options are equal
-    except one number; an entry without that option counts as 0 for the
-    options of :data:`ZERO_DEFAULT`.
-    """
+    """The sweeps in a study's ``plants`` list: at least three plant entries whose options
+    are equal but one number (an entry without an option of :data:`ZERO_DEFAULT` sits
+    at 0 on its sweep)."""
     tables = [t for t in study.get("plants", []) if isinstance(t, Mapping) and "name" in t]
     flats = {str(t["name"]): _flat(t) for t in tables}
     keys = sorted({k for f in flats.values() for k, v in f.items() if _number(v) is not None}
@@ -187,14 +179,11 @@ def _line_sentence(sweep: Sweep, line: SweepLine) -> str:
 def sweep_findings(study: Mapping[str, Any], rows: Sequence[Row]) -> list[str]:
     """Which swept options reproduce an early growth of the position error, then each line.
 
-    An option *reproduces* the paper's observation at a value when, under
-    position priority (the error grows "even under position priority"; all
-    lines if no run has it), a run at that value grows the position error by
-    at least :data:`GROWTH_SEEN`, settles both errors and settles the
-    high-priority task first (as in the paper's run), while another run of the
-    same line grows it by less (so the option, not the start, makes the
-    difference). Values at which it grows but an error never settles or the
-    order breaks are named apart.
+    An option *reproduces* the paper's observation at a value when, under position
+    priority (all lines if no run has it), a run at that value grows the position error
+    by at least :data:`GROWTH_SEEN`, settles both errors, the high-priority one first,
+    while another run of the same line grows it by less. Values at which it grows but
+    an error never settles or the order breaks are named apart.
     """
     sweeps = [(s, ls) for s in plant_sweeps(study) if (ls := sweep_lines(s, rows))]
     if not sweeps:

@@ -21,27 +21,16 @@ from qpguide.reporting.style import variant_name
 from qpguide.sim.plants.mujoco_ import SLIPPING_RATIO
 from qpguide.util.text_table import format_table
 
-__all__ = [
-    "Table",
-    "observed_order",
-    "scenario_of",
-    "metrics_tables",
-    "order_table",
-    "solver_table",
-    "feasibility_table",
-    "failure_table",
-    "to_text",
-    "variant",
-    "LONG_TABLE_ROWS",
-    "is_long",
-    "table_csv",
-    "scenario_metrics_table",
-    "group_medians_table",
-    "extreme_runs_table",
-]
+__all__ = ["Table", "observed_order", "scenario_of", "metrics_tables", "order_table",
+           "solver_table", "feasibility_table", "failure_table", "to_text", "variant",
+           "LONG_TABLE_ROWS", "is_long", "table_csv", "scenario_metrics_table",
+           "group_medians_table", "extreme_runs_table"]
 
 Row = dict[str, Any]
 T = TypeVar("T")
+
+BOUND_SLACK = 1e-9
+"""``max |qdot|/qmax`` above ``1 + BOUND_SLACK`` counts as a violated wheel limit."""
 
 
 @dataclass(frozen=True)
@@ -73,11 +62,8 @@ def scenario_title(key: tuple[str, str, str, str]) -> str:
 def observed_order(row: Row) -> str:
     """The convergence order the run tests, ``"trivial"`` when it tests none.
 
-    ``row["order"]`` (:func:`qpguide.results.table.with_order`: both errors
-    must start at least ``order_margin`` times their tolerances); a row
-    without it (built by hand) is trivial when one error never left its
-    tolerance (settling time 0). A trivial run is not counted for or against
-    the expectation.
+    ``row["order"]`` (:func:`qpguide.results.table.with_order`); a row without it
+    (built by hand) is trivial when one error never left its tolerance.
     """
     if "order" in row:
         return str(row["order"])
@@ -206,7 +192,7 @@ def metrics_tables(rows: Sequence[Row]) -> list[Table]:
     out = []
     for key, rs in group_rows(rows, scenario_of).items():
         violated = [i for i, r in enumerate(rs) if r["status"] == "ok"
-                    and r["max_bound_ratio"] > 1.0 + 1e-9]
+                    and r["max_bound_ratio"] > 1.0 + BOUND_SLACK]
         if key[2] == "random":
             groups = group_rows(rs, variant)
             body = [_random_row(lab, prio, g) for (lab, prio), g in groups.items()]
@@ -352,12 +338,9 @@ def extreme_runs_table(rows: Sequence[Row], n: int = 5) -> Table:
 
 
 def traction_exceeded(r: Row) -> bool:
-    """The run slipped or would have, by its plant's own rule.
-
-    Contact physics (``plant_type`` ``"mujoco"``, or a row with a slip
-    column): the traction ratio reached :data:`~qpguide.sim.plants.mujoco_.SLIPPING_RATIO`.
-    The no-slip dynamic plant: the demanded ground force exceeded ``mu N``.
-    """
+    """The run slipped or would have: on contact physics (``plant_type`` ``"mujoco"``, or a
+    slip column) the traction ratio reached :data:`~qpguide.sim.plants.mujoco_.SLIPPING_RATIO`;
+    on the no-slip dynamic plant the demanded ground force exceeded ``mu N``."""
     peak = r.get("traction_peak", math.nan)
     if not isinstance(peak, float | int) or math.isnan(peak):
         return False
@@ -390,26 +373,13 @@ def order_table(rows: Sequence[Row]) -> Table:
 
 def solver_table(rows: Sequence[Row], period: float | None = None,
                  per_plant: bool = True) -> Table:
-    """Command time and solver fallbacks per law and plant.
-
-    Parameters
-    ----------
-    rows : sequence of dict
-        Rows of the metrics table.
-    period : float, optional
-        Guidance period [s]. A line whose worst 99th-percentile command time
-        exceeds it is flagged (shaded, ``!!``): such a law could not run in
-        real time at that period on the machine that measured it.
-    per_plant : bool
-        One line per law, priority and plant (False: per law and priority, over
-        every plant; the plant column then reads "all").
-    """
+    """Command time and solver fallbacks per law, priority and plant (``per_plant``
+    False: over every plant, the plant column reading "all"); a line whose worst
+    99th-percentile command time exceeds the guidance ``period`` [s] is shaded."""
     body: list[list[str]] = []
     slow: list[int] = []
-    def key(r: Row) -> tuple[str, str, str]:
-        return (*variant(r), r["plant"] if per_plant else "all")
-
-    for (label, prio, plant), rs in group_rows(rows, key).items():
+    groups = group_rows(rows, lambda r: (*variant(r), r["plant"] if per_plant else "all"))
+    for (label, prio, plant), rs in groups.items():
         ok = successful(rs)
         fb = [int(r["fallbacks"]) for r in ok]
         warned = sum(int(r["n_warnings"]) > 0 for r in rs if _finite(r.get("n_warnings")))
