@@ -1,12 +1,6 @@
-"""The appendix: everything needed to reproduce a run, and where the results came from.
-
-- :func:`setup_pages`: the study as run -- laws with their options, plants
-  with their low-level loops and options, references, the numeric start
-  poses, gains, tolerances, period and duration;
-- :func:`model_pages`: per robot the full ``qpguide check-model`` text
-  (geometry, Lemma 1, dynamics and motor parameters, PID gains and the
-  computed-torque settings, traction limits, the contact model);
-- :func:`provenance_page`: versions, code revision, date and machine of the runs.
+"""The appendix: the study as run (:func:`setup_pages`), the full ``qpguide check-model``
+text of every robot (:func:`model_pages`) and where the results came from
+(:func:`provenance_page`).
 """
 
 from __future__ import annotations
@@ -55,10 +49,6 @@ def _text_pages(res: Results, title: str, lines: Sequence[str], label: str,
 
 def _json(v: Any) -> str:
     return json.dumps(v, sort_keys=False, default=list)
-
-
-def _deg(rad: float) -> float:
-    return math.degrees(rad)
 
 
 def _first_records(res: Results, key: Any) -> dict[Any, dict[str, Any]]:
@@ -140,7 +130,7 @@ def setup_lines(res: Results) -> list[str]:
     for (robot, init), rec in list(poses.items())[:MAX_LISTED_STARTS]:
         x, y, phi = rec.get("pose0", (math.nan,) * 3)
         robot_txt = f"{robot} " if len(res.robots()) > 1 else ""
-        cells.append(f"{robot_txt}{init}: ({x:+.4f}, {y:+.4f}, {_deg(phi):+8.3f})")
+        cells.append(f"{robot_txt}{init}: ({x:+.4f}, {y:+.4f}, {math.degrees(phi):+8.3f})")
     width = max((len(c) for c in cells), default=0) + 3
     per_line = max(1, 170 // max(width, 1))
     for i in range(0, len(cells), per_line):
@@ -152,7 +142,8 @@ def setup_lines(res: Results) -> list[str]:
 
 
 def setup_pages(res: Results) -> Iterator[Figure]:
-    """Appendix A: the study as run."""
+    """Appendix A: the study as run (laws and plants with every option they ran with,
+    references, start poses, gains, tolerances, period and duration)."""
     yield from _text_pages(res, "Appendix A: the study as run (laws, plants, references, "
                            "start poses)", setup_lines(res), "appendix: study")
 

@@ -30,12 +30,12 @@ from qpguide.reporting.layout import page
 from qpguide.reporting.style import RC
 from qpguide.reporting.table_pages import draw_table
 from qpguide.reporting.tables import Table
-from qpguide.results.design import DESIGN_KIND, is_design_folder
 from qpguide.results.design import DesignFolder as DesignFiles
+from qpguide.results.design import is_design_folder
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
-           "design_pages", "write_design_pdf", "DESIGN_KIND"]
+           "design_pages", "write_design_pdf"]
 
 Doc = dict[str, Any]
 

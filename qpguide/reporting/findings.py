@@ -22,7 +22,8 @@ from qpguide.reporting.tables import (
     variant,
 )
 
-__all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "study_answers"]
+__all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "study_answers",
+           "traction_runs"]
 
 Row = dict[str, Any]
 
@@ -208,13 +209,7 @@ def _feasibility(feas: Sequence[dict[str, Any]], rows: Sequence[Row]) -> list[st
 def _traction(rows: Sequence[Row]) -> list[str]:
     """Runs that slipped (contact physics) or would have (no-slip dynamic plant), per plant."""
     out = []
-    plants: dict[str, list[Row]] = {}
-    for r in successful(rows):
-        p = r.get("traction_peak", math.nan)
-        # inf marks a wheel that lifted off (zero or negative normal load).
-        if isinstance(p, float) and not math.isnan(p):
-            plants.setdefault(r["plant"], []).append(r)
-    for plant, rs in plants.items():
+    for plant, rs in group_rows(traction_runs(rows), lambda r: r["plant"]).items():
         over = [r for r in rs if traction_exceeded(r)]
         lifted = [r for r in rs if math.isinf(r["traction_peak"])]
         finite = [r for r in rs if math.isfinite(r["traction_peak"])]
@@ -235,6 +230,13 @@ def _traction(rows: Sequence[Row]) -> list[str]:
                      f"({variant_name(*variant(hi))})")
         out.append(text + ".")
     return out
+
+
+def traction_runs(rows: Sequence[Row]) -> list[Row]:
+    """Successful runs with a traction peak (``inf``: a wheel lifted off, zero or negative
+    normal load)."""
+    return [r for r in successful(rows) if isinstance(r.get("traction_peak"), float)
+            and not math.isnan(r["traction_peak"])]
 
 
 def slipping_runs(rows: Sequence[Row]) -> list[Row]:

@@ -14,12 +14,11 @@ from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
 from qpguide.reporting.robot_figure import draw_polytope, draw_robot, draw_top_speed
 from qpguide.reporting.style import PAGE
+from qpguide.reporting.tables import group_rows
 from qpguide.robot.describe import describe_robot
 
 __all__ = ["robot_page", "robot_groups", "differing_parameters"]
 
-
-# ---------------------------------------------------------------- robot page
 
 def _page_text(res: Results, name: str) -> str:
     """What the robot page of ``name`` shows, but its name and file."""
@@ -27,15 +26,10 @@ def _page_text(res: Results, name: str) -> str:
 
 
 def robot_groups(res: Results) -> list[tuple[str, ...]]:
-    """The robots of the study, grouped by the robot page they would draw.
-
-    Robots whose geometry, wheel limits and Lemma 1 analysis read the same
-    (say, one model file with a different friction coefficient each) share
-    one robot page; the groups are in run order.
-    """
-    groups: dict[str, list[str]] = {}
-    for name in res.robots():
-        groups.setdefault(_page_text(res, name), []).append(name)
+    """The robots of the study in run order, grouped by the robot page they would draw:
+    robots whose geometry, wheel limits and Lemma 1 analysis read the same (say, one
+    model file with a different friction coefficient each) share one page."""
+    groups = group_rows(res.robots(), lambda name: _page_text(res, name))
     return [tuple(g) for g in groups.values()]
 
 
@@ -53,9 +47,7 @@ def differing_parameters(res: Results, names: Sequence[str]) -> list[tuple[str, 
     robots differ: their overrides of the study, against the value in their model copy
     (``None``: neither sets it)."""
     overrides = {n: res.robot_overrides(n) for n in names}
-    files = {}
-    for n in names:
-        files[n] = tomllib.loads((res.root / "models" / f"{n}.toml").read_text())
+    files = {n: tomllib.loads((res.root / "models" / f"{n}.toml").read_text()) for n in names}
     keys = sorted({k for o in overrides.values() for k in o} - {"contact.mjcf"})
     out = []
     for k in keys:

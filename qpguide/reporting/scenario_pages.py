@@ -1,12 +1,9 @@
 """Per-scenario pages: paths and errors, error phase, wheel speeds, task weights; random
 initial conditions.
 
-Laws are compared in small multiples: one column (or panel) per law family
-(:func:`~qpguide.reporting.style.family_of`: the laws without task priorities
-together, then each task-priority controller under both priorities), the
-other laws drawn thin and grey behind. Time axes end where the runs of the
-scenario stop changing (:func:`~qpguide.reporting.timeseries.transient_end`),
-never at a hard-coded time.
+Laws are compared in small multiples, one column or panel per law family
+(:func:`~qpguide.reporting.style.family_of`), the other laws thin and grey behind; time
+axes end where the runs stop changing (:func:`~qpguide.reporting.timeseries.transient_end`).
 """
 
 from __future__ import annotations
@@ -73,23 +70,14 @@ def _scenario_runs(res: Results, rows: Sequence[Row],
                    styles: dict[tuple[str, str], VariantStyle]) -> list[Run]:
     """The successful runs that kept a time series, with their plot styles, grouped by law
     family."""
-    out = []
-    for r in rows:
-        if r["status"] != "ok" or not res.has_series(r["run_id"]):
-            continue
-        out.append((r, res.run(r["run_id"]), dict(styles[tb.variant(r)])))
-    order = list(dict.fromkeys(_family(r) for r, _, _ in out))
-    return sorted(out, key=lambda x: order.index(_family(x[0])))
+    runs = [(r, res.run(r["run_id"]), dict(styles[tb.variant(r)])) for r in tb.successful(rows)
+            if res.has_series(r["run_id"])]
+    return [run for family in _families(runs).values() for run in family]
 
 
 def _top(fig: Figure, artist: Any) -> float:
     """Figure height (0..1) of the top of a drawn legend or text."""
     return float(artist.get_window_extent().y1 / fig.bbox.height)
-
-
-def _height(fig: Figure, artist: Any) -> float:
-    """Figure height (0..1) of a drawn legend or text."""
-    return float(artist.get_window_extent().height / fig.bbox.height)
 
 
 AXIS_ROOM = 0.07
@@ -234,7 +222,8 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
                      loc="lower left", bbox_to_anchor=(0.05, top), ncol=5, frameon=False,
                      fontsize=7, borderaxespad=0.0)
     legs = [_legend_column(fig, ax, crs) for ax, crs in zip(col_axes, col_runs, strict=True)]
-    y = _top(fig, leg) + 0.01 + max(_height(fig, lg) for lg in legs)
+    y = (_top(fig, leg) + 0.01
+         + float(max(lg.get_window_extent().height for lg in legs) / fig.bbox.height))
     for ax, lg in zip(col_axes, legs, strict=True):
         box = ax.get_position()
         lg.set_bbox_to_anchor((box.x0 + box.width / 2, y), transform=fig.transFigure)

@@ -11,7 +11,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from qpguide.metrics import TRIVIAL
-from qpguide.reporting.findings import decoupling_findings, slipping_runs, study_answers
+from qpguide.reporting.findings import (
+    decoupling_findings,
+    slipping_runs,
+    study_answers,
+    traction_runs,
+)
 from qpguide.reporting.style import variant_name
 from qpguide.reporting.tables import (
     group_rows,
@@ -267,8 +272,7 @@ def _plant_changes(rows: Sequence[Row]) -> list[str]:
             parts.append(f"the high-priority task settles first in "
                          f"{sum(r['first'] == r['priority'] for r in tested)} of "
                          f"{len(tested)} runs that test the order")
-        traction = [r for r in rs if isinstance(r.get("traction_peak"), float)
-                    and not math.isnan(r["traction_peak"])]
+        traction = traction_runs(rs)
         if traction:
             n_over = sum(traction_exceeded(r) for r in traction)
             contact = bool(slipping_runs(traction))
