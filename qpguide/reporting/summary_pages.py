@@ -11,10 +11,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from qpguide.reporting.findings import Headline, experiment_sentences, headline, summary_findings
 from qpguide.reporting.layout import footer, page
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import PAGE, variant_styles
-from qpguide.reporting.summary import Headline, experiment_sentences, headline, summary_findings
 from qpguide.reporting.sweep_pages import draw_growth
 from qpguide.reporting.sweeps import plant_sweeps, sweep_findings, sweep_lines
 from qpguide.reporting.tables import variant
@@ -69,25 +69,19 @@ def _draw_headline(ax: Axes, h: Headline, duration: float) -> None:
 
 
 def _findings_lines(res: Results) -> list[tuple[str, str]]:
-    ptol, htol = res.tolerances
+    sections = [("Sweeps of plant options", sweep_findings(res.study, res.rows)),
+                *summary_findings(res.rows, *res.tolerances)]
     out: list[tuple[str, str]] = []
-    swept = sweep_findings(res.study, res.rows)
-    if swept:
-        out.append(("h", "Sweeps of plant options"))
-        out += [("b", s) for s in swept]
-    for heading, sentences in summary_findings(res.rows, ptol, htol):
-        out.append(("h", heading))
-        out += [("b", s) for s in sentences]
+    for heading, sentences in sections:
+        if sentences:
+            out += [("h", heading), *(("b", s) for s in sentences)]
     return out
 
 
 def _flow(fig: Figure, items: list[tuple[str, str]], x: float, y: float, width: int,
           bottom: float = 0.05) -> tuple[list[tuple[str, str]], float]:
-    """Draw headings and bullets from ``y`` down.
-
-    Returns the items that did not fit (a continued section starts with its
-    heading again) and the first free ``y``.
-    """
+    """Draw headings and bullets from ``y`` down; returns the items that did not fit (a
+    continued section starts with its heading again) and the first free ``y``."""
     heading = ""
     for k, (kind, text) in enumerate(items):
         if kind == "h":
