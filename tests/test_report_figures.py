@@ -1,5 +1,5 @@
 """Every page of the report of a small real study is readable: no text overlaps another,
-crosses an axes' frame or leaves the page (qpguide.reporting.text_check); the checker
+crosses an axes' frame or leaves the page (tests/text_check.py); the checker
 itself finds deliberate defects, so the page test cannot pass vacuously."""
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from qpguide.reporting.pages import report_pages
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, family_of, math_symbol, variant_styles
 from qpguide.reporting.summary_pages import contents_fit, contents_pages, summary_pages
-from qpguide.reporting.text_check import describe, text_items, text_problems
 from qpguide.reporting.timeseries import time_window, transient_end
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
+from tests.text_check import describe, text_items, text_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -61,16 +61,13 @@ class PageTask:
         :data:`_SCENARIO_PAGES` or a section after the scenarios (:data:`_SECTIONS`).
     section : str
         Section of its pages (:attr:`qpguide.reporting.pdf.ReportInfo.sections`).
-    entry : str or None
-        Contents entry pointing at its first page (None: the task starts no entry).
-    entry_always : bool
-        The entry is listed even if the task draws no page (it then points at the
-        next page), as a scenario's is; otherwise only if it draws one.
-    robot : str
-        The robot of a ``"robot"`` task.
-    same : tuple of str
-        The other robots a ``"robot"`` task's page stands for (the same page,
-        :func:`~qpguide.reporting.overview_pages.robot_groups`).
+    entry, entry_always : str or None, bool
+        Contents entry pointing at its first page (None: none); listed only if the
+        task draws a page, unless ``entry_always`` (a scenario's: it then points at
+        the next page).
+    robot, same : str, tuple of str
+        The robot of a ``"robot"`` task, and the other robots its page stands for
+        (:func:`~qpguide.reporting.overview_pages.robot_groups`).
     key : tuple of str
         The scenario (robot, reference, initial condition, plant) of a scenario task.
     """
