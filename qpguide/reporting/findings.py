@@ -35,6 +35,7 @@ __all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "s
 
 Row = dict[str, Any]
 
+
 def _order(rows: Sequence[Row]) -> list[str]:
     out = []
     for (label, prio), rs in group_rows(successful(rows), variant).items():
@@ -51,10 +52,9 @@ def _order(rows: Sequence[Row]) -> list[str]:
              f"{len(tested)} runs that test the order")
         extra = []
         if other:
-            low = "e_phi" if prio == "position" else "e_r"
-            unit = "rad" if prio == "position" else "m"
-            peak, growth = ("peak_e_phi", "growth_e_phi") if prio == "position" \
-                else ("peak_e_r", "growth_e_r")
+            low, unit, peak, growth = (("e_phi", "rad", "peak_e_phi", "growth_e_phi")
+                                       if prio == "position"
+                                       else ("e_r", "m", "peak_e_r", "growth_e_r"))
             e0 = [r[peak] - r[growth] for r, o in zip(rs, order, strict=True)
                   if o not in (prio, "unsettled", "tie", TRIVIAL)]
             span = (f"= {e0[0]:.3g} {unit}" if len(e0) == 1

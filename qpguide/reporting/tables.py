@@ -290,9 +290,7 @@ def group_medians_table(rows: Sequence[Row]) -> Table:
     body = [_group_line(f"law {variant_name(*v)}", rs)
             for v, rs in group_rows(named, variant).items()]
     for i, axis in enumerate(SCENARIO_HEADER):
-        groups: dict[str, list[Row]] = {}
-        for r in named:
-            groups.setdefault(scenario_of(r)[i], []).append(r)
+        groups = group_rows(named, lambda r: scenario_of(r)[i])  # noqa: B023 - used at once
         if len(groups) > 1:
             body += [_group_line(f"{axis} {k}", rs) for k, rs in groups.items()]
     return Table(
