@@ -53,12 +53,7 @@ def _json(v: Any) -> str:
 
 def _first_records(res: Results, key: Any) -> dict[Any, dict[str, Any]]:
     """One run record per value of ``key(row)`` (the first run that has it)."""
-    out: dict[Any, dict[str, Any]] = {}
-    for r in res.rows:
-        k = key(r)
-        if k not in out:
-            out[k] = res.record(str(r["run_id"]))
-    return out
+    return {k: res.record(str(rs[0]["run_id"])) for k, rs in tb.group_rows(res.rows, key).items()}
 
 
 MAX_LISTED_STARTS = 200
