@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
 
 from matplotlib.figure import Figure
 
@@ -35,7 +34,6 @@ from qpguide.reporting.table_pages import findings_pages, gap_pages, tables_page
 
 __all__ = ["report_pages", "PageTask", "page_tasks", "draw_task", "task_entries"]
 
-Row = dict[str, Any]
 Key = tuple[str, str, str, str]
 
 _SCENARIO_PAGES = {"paths": paths_page, "phase": phase_page, "wheels": wheels_page,
