@@ -11,7 +11,7 @@ from __future__ import annotations
 import inspect
 import math
 import textwrap
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,7 @@ __all__ = ["paths_page", "phase_page", "wheels_page", "weights_page", "random_pa
 
 Row = dict[str, Any]
 Run = tuple[Row, SimResult, dict[str, Any]]
+DrawRun = Callable[[Axes, Row, SimResult, dict[str, Any]], None]
 
 NOTE: dict[str, Any] = {"fontsize": 7, "color": "#333333"}
 NOTE_CHARS = 140
@@ -298,7 +299,8 @@ def _finish(fig: Figure, res: Results, note: str, handles: Sequence[Any],
 
 
 def _run_grid(res: Results, key: tuple[str, str, str, str], title: str, runs: Sequence[Run],
-              window: Window, draw: Any, sharey: bool, **adjust: float) -> Any:
+              window: Window, draw: DrawRun, sharey: bool, **adjust: float
+              ) -> tuple[Figure, Any]:
     """A page with one panel per run (``draw(ax, row, sim, style)``), sharing the time axis
     ``window``; returns the page and its axes."""
     nr, nc = grid(len(runs))
@@ -325,7 +327,7 @@ def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row
         return None
     window = _window(runs, tolerances(res))
 
-    def draw(ax: Axes, r: Row, sim: SimResult, st: VariantStyle) -> None:
+    def draw(ax: Axes, r: Row, sim: SimResult, st: dict[str, Any]) -> None:
         draw_wheel_speeds(ax, sim, f"{st['label']}\n{PEAK_RATIO} = {r['max_bound_ratio']:.2f}")
 
     fig, axes = _run_grid(res, key, "Wheel speeds against the limits", runs, window, draw,
@@ -370,7 +372,7 @@ def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
                and variant_name(*tb.variant(r)) not in {st["label"] for _, _, st in runs}]
     legend: dict[str, Any] = {}
 
-    def draw(ax: Axes, r: Row, sim: SimResult, st: VariantStyle) -> None:
+    def draw(ax: Axes, r: Row, sim: SimResult, st: dict[str, Any]) -> None:
         draw_weights(ax, sim, st["label"])
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(lab, h)
