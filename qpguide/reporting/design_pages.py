@@ -1,16 +1,10 @@
-"""The report of a design folder (``qpguide tune``): tables, pages and the PDF.
+"""The report of a design folder (``qpguide tune``), read through
+:class:`qpguide.results.design.DesignFolder` alone; the same folder gives the same bytes
+(the PDF dates are those of the evaluations).
 
-Reads, through :class:`qpguide.results.design.DesignFolder`, the files
-``qpguide tune`` writes (``design.json``, ``evaluations.json``,
-``evaluations/environment.json``) and nothing else, so
-the report can be rebuilt from the folder alone; the same folder gives the
-same bytes (the PDF dates are those of the evaluations). Pages: a summary of
-every problem (study's values against tuned ones), then per problem the
-search (convergence and the candidates evaluated), the sensitivity of the
-objective along each variable through the best design, the Pareto front of the
-two objectives (with ``[design.pareto]``) and the metrics of the best and
-the baseline design on every scenario; last the design as run and its
-provenance.
+Pages: a summary of every problem, then per problem the search, the sensitivity along
+each variable, the Pareto front (with ``[design.pareto]``) and the metrics of the best
+and the baseline design on every scenario; last the design as run and its provenance.
 """
 
 from __future__ import annotations
@@ -25,23 +19,27 @@ from pathlib import Path
 from typing import Any, cast
 
 import matplotlib
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 from matplotlib.transforms import Bbox
 
+from qpguide.metrics import ORDER_MARGIN, decided_order
 from qpguide.reporting.layout import page
-from qpguide.reporting.style import RC, style_table_cells
+from qpguide.reporting.style import RC
+from qpguide.reporting.table_pages import draw_table
 from qpguide.reporting.tables import Table
-from qpguide.results.design import DESIGN_KIND, is_design_folder
 from qpguide.results.design import DesignFolder as DesignFiles
+from qpguide.results.design import is_design_folder
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
-           "design_pages", "write_design_pdf", "DESIGN_KIND"]
+           "design_pages", "write_design_pdf"]
 
 Doc = dict[str, Any]
 
-_UNITS = {"settle": "s", "iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
+_UNITS = {"iae_position": "m s", "iae_heading": "rad s", "iae_high": "",
           "iae_low": "", "peak_e_r": "m", "peak_e_phi": "rad", "peak_wheel_accel": "rad/s^2"}
 
 
@@ -56,12 +54,7 @@ def _fmt(v: Any, digits: int = 4) -> str:
         return "-"
     if isinstance(v, str):
         return v
-    x = float(v)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.{digits}g}"
+    return f"{float(v):.{digits}g}"
 
 
 def _values(values: Mapping[str, float]) -> str:
@@ -69,7 +62,7 @@ def _values(values: Mapping[str, float]) -> str:
 
 
 class DesignFolder(DesignFiles):
-    """A design folder, read (through :class:`qpguide.results.design.DesignFolder`).
+    """A design folder, read now (:class:`qpguide.results.design.DesignFolder`).
 
     Raises
     ------
@@ -220,13 +213,10 @@ def short_names(run_ids: Sequence[str]) -> list[str]:
 def _order(row: Mapping[str, Any], study: Mapping[str, Any]) -> str:
     if row.get("status") != "ok":
         return "failed"
-    e_r0 = float(row["peak_e_r"]) - float(row["growth_e_r"])
-    e_phi0 = float(row["peak_e_phi"]) - float(row["growth_e_phi"])
-    margin = float(study.get("order_margin", 10.0))
-    if e_r0 < margin * float(study["position_tol"]) or \
-            e_phi0 < margin * float(study["heading_tol"]):
-        return "trivial"
-    return str(row["first"])
+    return decided_order(str(row["first"]), float(row["peak_e_r"]) - float(row["growth_e_r"]),
+                         float(row["peak_e_phi"]) - float(row["growth_e_phi"]),
+                         float(study["position_tol"]), float(study["heading_tol"]),
+                         float(study.get("order_margin", ORDER_MARGIN)))
 
 
 # --- pages ----------------------------------------------------------------------------
@@ -237,31 +227,24 @@ def _footer(fig: Figure, d: DesignFolder, label: str) -> None:
 
 
 def _draw_table(fig: Figure, table: Table, y: float, max_rows: int = 24) -> float:
-    fig.text(0.03, y, table.title, fontsize=9.5, fontweight="bold", va="top")
-    y -= 0.03
     chunk = table.rows[:max_rows] or [["-"] * len(table.header)]
-    h = (len(chunk) + 1.8) * 0.026
-    ax = fig.add_axes((0.03, y - h, 0.94, h))
-    ax.axis("off")
     # a header is bold and wraps at 16 characters: count it a little wider than its cells
     lens = [max(7, min(40, max(min(len(h), 16) + 2, *(len(str(c)) for c in col))))
             for h, *col in zip(table.header, *chunk, strict=True)]
-    widths = [n / sum(lens) for n in lens]
-    tab = ax.table(cellText=chunk, colLabels=[textwrap.fill(c, 16) for c in table.header],
-                   colWidths=widths, cellLoc="right", bbox=Bbox.from_bounds(0, 0, 1, 1))
-    tab.auto_set_font_size(False)
-    tab.set_fontsize(6.8)
-    style_table_cells(tab, len(chunk), table.align_left)
-    y -= h + 0.008
-    if len(table.rows) > max_rows:
-        fig.text(0.03, y, f"... {len(table.rows) - max_rows} more rows in design.json",
-                 fontsize=6.5, va="top")
-        y -= 0.02
-    if table.note:
-        lines = textwrap.wrap(table.note, 190)
-        fig.text(0.03, y, "\n".join(lines), fontsize=6.5, color="#333333", va="top")
-        y -= 0.016 * len(lines)
-    return y - 0.025
+    more = (f"... {len(table.rows) - max_rows} more rows in design.json"
+            if len(table.rows) > max_rows else "")
+    return draw_table(fig, table.title, table, chunk, y, [n / sum(lens) for n in lens], 16,
+                      6.8, more=more, note_chars=190)
+
+
+def _text_lines(fig: Figure, lines: Sequence[str], fontsize: float, step: float) -> float:
+    """``lines`` wrapped at 170 characters from the top of the page; returns the free ``y``."""
+    y = 0.9
+    for line in lines:
+        for w in textwrap.wrap(line, 170):
+            fig.text(0.03, y, w, fontsize=fontsize, va="top")
+            y -= step
+    return y
 
 
 def _summary_page(d: DesignFolder) -> Figure:
@@ -289,12 +272,7 @@ def _summary_page(d: DesignFolder) -> Figure:
     if doc.get("pareto"):
         p = doc["pareto"]
         lines.append(f"Second objective: {p['text']} (Pareto front by '{p['method']}').")
-    y = 0.9
-    for line in lines:
-        for w in textwrap.wrap(line, 170):
-            fig.text(0.03, y, w, fontsize=8, va="top")
-            y -= 0.022
-    y -= 0.01
+    y = _text_lines(fig, lines, 8, 0.022) - 0.01
     for table in design_tables(d):
         y = _draw_table(fig, table, y)
     _summary_bars(fig, d, y)
@@ -334,14 +312,6 @@ def search_evaluations(evs: Sequence[Doc]) -> list[Doc]:
     return [e for e in evs if e.get("role", "search") in SEARCH_ROLES]
 
 
-def _evaluations_xy(evs: Sequence[Doc]) -> tuple[list[float], list[float], list[bool]]:
-    """Search evaluation number (0, 1, ...), objective and feasibility of ``evs``."""
-    xs = [float(i) for i in range(len(evs))]
-    ys = [float(e["objective"]) for e in evs]
-    ok = [bool(e["feasible"]) for e in evs]
-    return xs, ys, ok
-
-
 def _search_page(d: DesignFolder, p: Doc) -> Figure:
     obj = d.doc["objective"]
     fig = page(f"{p['key']}: the search",
@@ -349,7 +319,10 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                f"{'; '.join(d.doc['constraints']) or 'none'}")
     evs = d.of(p["key"])
     ax = fig.add_axes((0.06, 0.1, 0.4, 0.76))
-    xs, ys, ok = _evaluations_xy(search_evaluations(evs))
+    searched = search_evaluations(evs)
+    xs = [float(i) for i in range(len(searched))]
+    ys = [float(e["objective"]) for e in searched]
+    ok = [bool(e["feasible"]) for e in searched]
     finite = [y for y in ys if math.isfinite(y)]
     top = max(finite) if finite else 1.0
     ax.scatter([x for x, f in zip(xs, ok, strict=True) if f],
@@ -390,10 +363,8 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
             ax2.scatter([base[a]], [base[b]], marker="D", s=40, facecolor="none",
                         edgecolor="k", label="baseline", zorder=5)
         fig.colorbar(sc, ax=ax2, label=obj["metric"])
-        for axis, v in ((ax2.xaxis, p["variables"][0]), (ax2.yaxis, p["variables"][1])):
-            if v["scale"] == "log":
-                (ax2.set_xscale if axis is ax2.xaxis else ax2.set_yscale)("log")
-                _plain_log(axis)
+        _log_scale(ax2, "x", p["variables"][0])
+        _log_scale(ax2, "y", p["variables"][1])
         ax2.set_xlabel(a)
         ax2.set_ylabel(b)
         extra = f" ({', '.join(names[2:])} not shown)" if len(names) > 2 else ""
@@ -408,9 +379,7 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                     s=12, marker="x", color="#999999")
         if best:
             ax2.axvline(best[a], color="#d62728", label="best")
-        if p["variables"][0]["scale"] == "log":
-            ax2.set_xscale("log")
-            _plain_log(ax2.xaxis)
+        _log_scale(ax2, "x", p["variables"][0])
         ax2.set_xlabel(a)
         ax2.set_ylabel(obj["metric"])
         ax2.set_title("candidates evaluated")
@@ -419,13 +388,15 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
     return fig
 
 
-def _plain_log(axis: Any) -> None:
-    """Tick labels of a log axis as plain numbers (2, 5, 10), not powers of ten."""
-    from matplotlib.ticker import FuncFormatter
-
+def _log_scale(ax: Axes, which: str, variable: Doc) -> None:
+    """Axis ``which`` ("x", "y") on a log scale if ``variable`` has one, its tick labels
+    as plain numbers (2, 5, 10), not powers of ten."""
+    if variable["scale"] != "log":
+        return
+    getattr(ax, f"set_{which}scale")("log")
     fmt = FuncFormatter(lambda x, _: f"{x:g}")
-    axis.set_major_formatter(fmt)
-    axis.set_minor_formatter(fmt)
+    getattr(ax, f"{which}axis").set_major_formatter(fmt)
+    getattr(ax, f"{which}axis").set_minor_formatter(fmt)
 
 
 def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
@@ -465,9 +436,7 @@ def _sensitivity_page(d: DesignFolder, p: Doc) -> Figure | None:
         if off and name in center:
             ax.axvline(center[name], color="#555555", linewidth=0.8, linestyle="--",
                        label="the sweeps' centre")
-        if variables[name]["scale"] == "log":
-            ax.set_xscale("log")
-            _plain_log(ax.xaxis)
+        _log_scale(ax, "x", variables[name])
         ax.set_xlabel(name)
         if i == 0:
             ax.set_ylabel(f"{obj['metric']} ({obj['aggregate']}) [{_unit(obj['metric'])}]")
@@ -540,12 +509,7 @@ def _appendix_page(d: DesignFolder) -> Figure:
                                                if p.get("tuned_study")),
              "Every evaluation: evaluations.json / evaluations.csv; every run: "
              "evaluations/runs/<candidate>.<run id>.json and .npz."]
-    y = 0.9
-    for line in lines:
-        for w in textwrap.wrap(line, 170):
-            fig.text(0.03, y, w, fontsize=7.5, va="top")
-            y -= 0.02
-    y -= 0.02
+    y = _text_lines(fig, lines, 7.5, 0.02) - 0.02
     design = json.dumps({k: d.doc[k] for k in ("objective", "constraints", "optimizer",
                                                 "pareto", "sensitivity")}, indent=1)
     body = design.splitlines()[:60]
