@@ -126,7 +126,7 @@ class _Logging(SigmaGuidance):
         k = len(self.seen)
         if k % 3 == 2:
             self.seen.append(None)
-            q = self._wheel_speeds(0.0, 0.0, 0.0)
+            q = np.zeros(self.robot.n_wheels)
             self.weights = self.capacities = (0.0, 0.0, 0.0, 0.0)
             return q
         q = super().command(t, pose, reference)

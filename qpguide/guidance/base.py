@@ -1,27 +1,14 @@
 """What every guidance law is, and the task decomposition they share.
 
 A guidance law maps ``(t, pose, reference)`` to wheel speeds ``qdot`` (N,).
-A run begins with :meth:`GuidanceLaw.start_run`, which forgets the previous
-run and announces the loop's period (laws with an acceleration limit need it
-for the first command; later commands use the time that really elapsed).
-After each :meth:`GuidanceLaw.command` it exposes what the reports need:
-``weights`` and ``capacities`` of the last step (NaN where a law has no such
-notion), ``saturated``, the running count of solver ``fallbacks``, and the
-``inputs`` it used (time, pose and reference sample; the simulator records
-the reference from them instead of sampling it again). Each
-law defines its weights in its docstring; ``docs/method.md``, "Weights",
-collects the definitions. Every weight is in ``[0, 1]`` or NaN.
-
-:class:`TaskGuidance` forms the four tasks of the paper once per step,
-eqs. (38)-(41) for position priority and (47)-(50) for heading priority::
+:class:`TaskGuidance` forms the paper's four tasks once per step, eqs.
+(38)-(41) for position priority and (47)-(50) for heading priority::
 
     position: qdot_1 = J_l R' rdot_d, qdot_2 = J_l R' Kr e_r,
               qdot_3 = J_a phidot_d,  qdot_4 = J_a Kphi e_phi
 
-as body twists (each task is ``J`` times a twist with only translational or
-only rotational components) together with their infinity norms in units of
-each wheel's limit. A closed-form law weights them in its own per-run
-function (:attr:`TaskGuidance.kernel`, ``docs/guide/kernels.md``).
+and a closed-form law weights them in its per-run :attr:`TaskGuidance.kernel`
+(``docs/guide/kernels.md``); ``docs/method.md``, "Weights", defines each law's weights.
 """
 
 from __future__ import annotations
@@ -65,8 +52,7 @@ TASK_NAMES: dict[str, tuple[str, str, str, str]] = {
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 Terms = tuple[float, float, float, float, float, float, float, float]
-"""``(pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)``
-(:meth:`TaskGuidance.task_terms`)."""
+"""What :meth:`TaskGuidance.task_terms` returns."""
 
 
 class GuidanceLaw(ABC):
@@ -92,8 +78,7 @@ class GuidanceLaw(ABC):
         baselines); studies then run them once.
     weights, capacities : tuple of float
         Of the last step, in the order of :attr:`task_names`; each weight in
-        ``[0, 1]`` or NaN, as the law's docstring defines it
-        (``docs/method.md``, "Weights").
+        ``[0, 1]`` or NaN (``docs/method.md``, "Weights").
     saturated : bool
         Whether the last command was limited by the wheel bound.
     fallbacks : int
@@ -101,21 +86,16 @@ class GuidanceLaw(ABC):
     run_period : float or None
         The period announced by :meth:`start_run` [s] (``None`` before).
     inputs : tuple or None
-        ``(t, pose, reference(t))`` of the last command whose own time the law
-        sampled (:class:`TaskGuidance` on every command), the very objects it
-        used; ``None`` for a law that does not report them (the simulator then
-        samples the reference itself).
+        ``(t, pose, reference(t))`` the last command used (:class:`TaskGuidance`
+        on every command); ``None`` when a law does not report them (the
+        simulator then samples the reference itself).
     """
 
     name: ClassVar[str] = ""
     uses_priority: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
-        """Route every law's own :meth:`command` through :func:`_checked_command`.
-
-        The common command path: whatever a law computes, a NaN or infinite
-        wheel speed never leaves :meth:`command` (:class:`NonFiniteCommandError`).
-        """
+        """Route every law's own :meth:`command` through :func:`_checked_command`."""
         super().__init_subclass__(**kwargs)
         own = cls.__dict__.get("command")
         if own is not None and own not in _CHECKED:
@@ -173,11 +153,7 @@ class GuidanceLaw(ABC):
         self.reset()
 
     def _prepare_run(self, period: float | None) -> None:
-        """Check or build what a run at ``period`` needs, before :meth:`reset`.
-
-        Called by :meth:`start_run` with the validated period (``None`` if
-        none was announced); nothing by default.
-        """
+        """Check or build what a run at the validated ``period`` needs, before :meth:`reset`."""
         return None
 
     @abstractmethod
@@ -221,8 +197,7 @@ class GuidanceLaw(ABC):
 
 
 _CHECKED: set[Any] = set()
-"""The wrappers :func:`_checked_command` made (a subclass that reassigns one is not
-wrapped twice)."""
+"""The wrappers :func:`_checked_command` made (so none is wrapped twice)."""
 
 
 def _checked_command(command: Any) -> Any:
@@ -265,12 +240,7 @@ def _check_finite(t: float, pose: Sequence[float], ref: RefSample) -> None:
 
 
 def non_finite_command(t: float, pose: Sequence[float], ref: RefSample) -> NonFiniteInputError:
-    """The error for a command that is NaN or infinite although its inputs are finite.
-
-    Finite but extreme inputs (a reference ``1e308`` m away) overflow in the
-    task terms, and the weighting turns ``0 * inf`` into NaN, which no wheel
-    bound can hold; the message names the inputs as :func:`_check_finite` does.
-    """
+    """The error for a NaN or infinite command from finite (but extreme) inputs."""
     return NonFiniteInputError(
         f"non-finite command at t = {t}: pose = {tuple(pose)}, reference = {tuple(ref)}; the "
         "inputs are finite but the command overflows: check the state estimate and the "
@@ -298,21 +268,14 @@ def first_capacity(c1: float) -> float:
 class TaskGuidance(GuidanceLaw):
     """A law that weights the paper's four tasks, built once per robot.
 
-    A closed-form law declares its per-run arithmetic as :attr:`kernel`
-    (:mod:`qpguide.guidance.workspace`): :meth:`command` runs it for one run,
-    compiled, and ``simulate_batch`` inlines the same function into its loop
-    over runs. Declaring it makes the law batchable (:meth:`batchable`).
-
     Attributes
     ----------
     kernel : function or None
-        ``law_command(ws, n, ja_inf, position_first, c1, pffx, pffy, pfbx,
-        pfby, wff, wfb) -> (saturated, finite)``, a
-        :func:`~qpguide.util.jit.kernel`; ``None`` for a law that computes its
-        command otherwise (an optimiser).
+        The law's per-run arithmetic (:mod:`qpguide.guidance.workspace`), which
+        :meth:`command` runs compiled and ``simulate_batch`` inlines; declaring
+        it makes the law batchable. ``None`` for an optimiser.
     batch_options : tuple of str
-        The options of the law a batch may set per run (beyond ``kr`` and
-        ``kphi``; :meth:`batched_options`).
+        The options a batch may set per run beyond ``kr`` and ``kphi``.
     """
 
     kernel: ClassVar[Any] = None
@@ -328,12 +291,11 @@ class TaskGuidance(GuidanceLaw):
         self._J_rows = [(float(a), float(b), float(c)) for a, b, c in J]
         self._qmax = [float(q) for q in qmax]
         self._position_first = priority == "position"
-        self.task_values: tuple[float, ...] = ()
 
     @classmethod
     def batched_options(cls) -> tuple[str, ...] | None:
-        """:attr:`batch_options` if the class declares its own :attr:`kernel` (a subclass
-        that inherits one may change the command, so it is not batched), else ``None``."""
+        """:attr:`batch_options` if the class declares its own :attr:`kernel` (an inherited
+        one may not match the command), else ``None``."""
         if "kernel" not in cls.__dict__ or cls.kernel is None:
             return None
         return cls.batch_options
@@ -344,9 +306,7 @@ class TaskGuidance(GuidanceLaw):
         Returns
         -------
         (pff_x, pff_y, pfb_x, pfb_y, wff, wfb, cos_phi, sin_phi)
-            Body-frame ``R' rdot_d`` and ``R' Kr e_r`` [m/s], ``phidot_d`` and
-            ``Kphi e_phi`` [rad/s], and the rotation used
-            (:func:`~qpguide.tasks.task_terms`).
+            As :func:`~qpguide.tasks.task_terms` returns them.
         """
         if not math.isfinite(t):
             raise NonFiniteInputError(f"non-finite time t = {t}")
@@ -359,10 +319,6 @@ class TaskGuidance(GuidanceLaw):
             ref.phidot, k11, k12, k22, self.heading_task.kphi)
         return (pffx, pffy, pfbx, pfby, wff, wfb, c, s)
 
-    def _wheel_speeds(self, vx: float, vy: float, w: float) -> NDArray[np.float64]:
-        """``J [vx, vy, w]`` [rad/s]."""
-        return np.array([a * vx + b * vy + c * w for a, b, c in self._J_rows])
-
     def _translation_norm(self, bx: float, by: float) -> float:
         """``||J_n,l [bx, by]||_inf`` in units of the wheel limits."""
         return float(translation_norm(self._ws, self._n, bx, by))
@@ -371,14 +327,8 @@ class TaskGuidance(GuidanceLaw):
         return self._law_command(self.task_terms(t, pose, reference))
 
     def _law_command(self, terms: Terms, refuse_overflow: bool = True) -> NDArray[np.float64]:
-        """:attr:`kernel` of ``terms``, compiled; sets the reports.
-
-        Raises
-        ------
-        NonFiniteInputError
-            A wheel speed is NaN or infinite (:func:`non_finite_command`), unless
-            ``refuse_overflow`` is False.
-        """
+        """:attr:`kernel` of ``terms``, compiled; sets the reports and, with
+        ``refuse_overflow``, raises :func:`non_finite_command` for a non-finite command."""
         law = type(self).kernel
         if law is None:
             raise NotImplementedError(f"{type(self).__name__} declares no kernel")
@@ -394,19 +344,9 @@ class TaskGuidance(GuidanceLaw):
         return ws[ROW_Q, :self._n].copy()
 
     def task_vectors(self, terms: Terms) -> tuple[list[float], ...]:
-        """The four tasks as wheel-speed vectors normalised by the limits, priority order.
-
-        Parameters
-        ----------
-        terms : Terms
-            Of :meth:`task_terms`.
-
-        Returns
-        -------
-        4 lists of N floats
-            ``qdot_h / qdot_max`` of each task, highest priority first
-            (:func:`~qpguide.guidance.workspace.task_rows`).
-        """
+        """``qdot_h / qdot_max`` of the four tasks of ``terms`` (:meth:`task_terms`), as
+        lists of N floats, highest priority first
+        (:func:`~qpguide.guidance.workspace.task_rows`)."""
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = terms
         ws = self._ws.copy()
         task_rows(ws, self._n, self._ja_inf, self._position_first, pffx, pffy, pfbx, pfby,

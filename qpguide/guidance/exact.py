@@ -3,38 +3,17 @@
 Same task lists as the paper's law (eqs. (38)-(41), (47)-(50)); the weight of
 task ``h`` is the largest ``alpha_h`` in ``[0, 1]`` such that
 ``|sum_{k<=h} alpha_k qdot_k|_j <= qdot_max_j`` on every wheel, given the
-weights of the tasks above it. It solves "maximise alpha_1, then alpha_2, ..."
-exactly, by a ratio test per wheel, and is never more conservative than
-``sigma``: the paper bounds the partial sum with the triangle inequality,
-``||sum_k alpha_k qdot_k||_inf <= sum_k alpha_k ||qdot_k||_inf``, whose terms can
-sit on different wheels, and so reserves capacity that no wheel needs.
+weights of the tasks above it (a ratio test per wheel). Never more conservative
+than ``sigma``, whose triangle inequality
+``||sum_k alpha_k qdot_k||_inf <= sum_k alpha_k ||qdot_k||_inf`` reserves capacity
+that no wheel needs.
 
-With ``a_max`` (a wheel-acceleration limit, or ``"traction"``) each command
-also stays in the box ``[qdot_prev - a_max dt, qdot_prev + a_max dt]``, ``dt``
-the time since the previous command (:mod:`qpguide.limits`): the ratio test
-runs on the wheel-speed bound as without ``a_max``, and the change from the
-previous command is then scaled onto the box
-(:meth:`~qpguide.limits.WheelAccelerationLimit.limit_change`), which keeps
-the task structure and the direction of the change. A ratio test on the box
-itself cannot: the box need not contain zero, so the partial sums start
-outside it. Measured on the paper start (Volksbot, circle, traction bounds,
-dynamic plant): weighting each task by the largest ``alpha_h`` that keeps the
-wheels it moves in the box settled the heading first under position priority
-(3.85 s against 8.39 s) and the position first under heading priority, in
-every run; starting the sum at the box point nearest to rest left both tasks
-unsettled. Scaling the change keeps the priorities and settles the position
-in 6.06 s (5.97 s without the limit).
-
-Weights (``docs/method.md``, "Weights"). ``weights[h]`` is ``alpha_h``, the
-factor the command multiplies task ``h`` by (``qdot = J sum_h alpha_h task_h``),
-in ``[0, 1]``; an idle task (``||qdot_h||_inf`` below
-:data:`~qpguide.saturation.IDLE_TASK` of the limit) reports 0, as eq. (31)
-gives a zero task, whatever factor rounding gave it. ``capacities[h]`` is the
-headroom ``c1 - max_j |p_j|`` before task ``h``, reported as 0 below
-:data:`~qpguide.saturation.IDLE_TASK` (a residue of rounding, or a negative
-ulp). With ``a_max`` the weights are those of the speed-bounded target
-``q``; the command is ``qdot_prev + s (q - qdot_prev)`` with the ``s`` in
-``(0, 1]`` of :meth:`~qpguide.limits.WheelAccelerationLimit.limit_change`.
+With ``a_max`` the ratio test runs on the speed bound alone, and the change from
+the previous command is then scaled onto the acceleration box
+(:meth:`~qpguide.limits.WheelAccelerationLimit.limit_change`), which keeps the
+task structure: a ratio test on the box itself (which need not contain zero)
+reversed the priorities on the paper start (Volksbot, circle, traction bounds).
+Weights and capacities: ``docs/method.md``, "Weights".
 """
 
 from __future__ import annotations
@@ -78,20 +57,13 @@ _Task = tuple[list[float] | None, float, float]
 def sequential_scaling(ws: NDArray[np.float64], n: int, n_tasks: int, c1: float) -> bool:
     """The ratio test: each task's largest weight given the weighted sum of those above.
 
-    The one implementation of the law's weights (:func:`exact_command`,
-    :func:`exact_weights`).
-
     Parameters
     ----------
     ws : array
-        A workspace (:mod:`qpguide.guidance.workspace`) whose task rows hold
-        the ``n_tasks`` normalised task vectors (``N = n`` entries each) and
-        whose norms row holds their norms ``max_j |v_j|``, priority order.
-        The factors row receives the weights the command uses, the weights
-        row those reported (0 for an idle task), the capacities row the
-        headroom ``c1 - max_j |p_j|`` before each task (0 below
-        :data:`~qpguide.saturation.IDLE_TASK`), ``p`` the weighted sum of the
-        tasks above it.
+        A workspace (:mod:`qpguide.guidance.workspace`) whose task rows and
+        norms row hold the ``n_tasks`` normalised task vectors and their norms,
+        priority order. Receives the factors the command uses, the reported
+        weights (0 for an idle task) and capacities (headroom before each task).
     n, n_tasks : int
         Wheels and tasks.
     c1 : float
@@ -104,15 +76,10 @@ def sequential_scaling(ws: NDArray[np.float64], n: int, n_tasks: int, c1: float)
 
     Notes
     -----
-    For wheel ``j`` and task entry ``v_j`` the constraint
-    ``-c1 <= p_j + alpha v_j <= c1`` gives ``alpha <= (c1 - p_j) / v_j`` for
-    ``v_j > 0`` and ``alpha <= (c1 + p_j) / -v_j`` for ``v_j < 0``, computed
-    as ``(-c1 - p_j) / v_j`` (the same float: negation is exact and rounding
-    symmetric); ``alpha`` is the minimum of these ratios and 1. The test stops
-    at the first ratio ``<= 0``, which sets the weight to 0 whatever the other
-    wheels give; a task that fits on every wheel whatever the signs
-    (``load + ||v|| <= c1``) needs no test, and the first task scaled from
-    rest has ``alpha = c1 / ||v||``.
+    With ``p`` the weighted sum of the tasks above, ``-c1 <= p_j + alpha v_j <= c1``
+    gives ``alpha <= (c1 - p_j) / v_j`` for ``v_j > 0`` and ``(-c1 - p_j) / v_j``
+    for ``v_j < 0``; ``alpha`` is the minimum of these and 1, and the test stops
+    at the first ratio ``<= 0``.
     """
     nc1 = -c1
     load = 0.0  # max_j |p_j|
@@ -181,10 +148,8 @@ def sequential_scaling(ws: NDArray[np.float64], n: int, n_tasks: int, c1: float)
 def exact_command(ws: NDArray[np.float64], n: int, ja_inf: float, position_first: bool,
                   c1: float, pffx: float, pffy: float, pfbx: float, pfby: float, wff: float,
                   wfb: float) -> tuple[bool, bool]:
-    """``exact``'s command for one run (without ``a_max``): the four tasks
-    (:func:`~qpguide.guidance.workspace.task_rows`), their weights by
-    :func:`sequential_scaling`, the weighted command held within the bound.
-    Returns ``(saturated, finite)``."""
+    """``exact``'s command for one run without ``a_max``: :func:`sequential_scaling` of
+    the four tasks. Returns ``(saturated, finite)``."""
     task_rows(ws, n, ja_inf, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
     saturated = sequential_scaling(ws, n, 4, c1)
     return saturated, weighted_command(ws, n, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
@@ -217,18 +182,8 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
 
     Returns
     -------
-    weights : tuple of float
-        ``alpha_h`` in ``[0, 1]``, as :class:`ExactGuidance` reports them: an
-        idle task (norm below :data:`~qpguide.saturation.IDLE_TASK`) gets 0,
-        as ``sigma`` gives a zero task (eq. (31)).
-    capacities : tuple of float
-        ``c1 - max_j |p_j|`` before task ``h``, with ``p`` the weighted sum of
-        the tasks above it: the headroom on the most loaded wheel (0 below
-        :data:`~qpguide.saturation.IDLE_TASK`).
-
-    Notes
-    -----
-    :func:`sequential_scaling`, the ratio test of :class:`ExactGuidance`.
+    weights, capacities : tuple of float
+        As :class:`ExactGuidance` reports them (:func:`sequential_scaling`).
     """
     vectors = [[float(x) for x in v] for v in tasks]
     _, reported, caps, _ = _scaled(vectors, [max(max(v), -min(v)) for v in vectors], c1)
@@ -255,8 +210,7 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
     Returns
     -------
     weights, reported, capacities : lists of float
-        The factors the command uses; those reported (0 for an idle task);
-        the headroom before each task (0 below :data:`~qpguide.saturation.IDLE_TASK`).
+        The factors the command uses, and the weights and capacities reported.
     saturated : bool
         A non-zero task was scaled down.
     """
@@ -271,11 +225,6 @@ def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
 
 class ExactGuidance(TaskGuidance):
     """Exact sequential priority scaling; see the module docstring.
-
-    ``weights``: ``alpha_h``, the factor applied to task ``h`` (priority
-    order), in ``[0, 1]``; 0 for an idle task (below
-    :data:`~qpguide.saturation.IDLE_TASK` of the limit). ``capacities``: the
-    headroom before each task, 0 below :data:`~qpguide.saturation.IDLE_TASK`.
 
     Parameters
     ----------
@@ -310,8 +259,7 @@ class ExactGuidance(TaskGuidance):
                 "a_max": None if acc is None else acc.describe()}
 
     def batchable(self) -> bool:
-        """Batchable without an acceleration limit only: with one, the command depends
-        on the previous one through a time-varying box."""
+        """Batchable without an acceleration limit only."""
         return super().batchable() and self.accel_limit is None
 
     def command(self, t: float, pose: Sequence[float], reference: Reference

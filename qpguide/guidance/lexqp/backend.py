@@ -1,51 +1,25 @@
 """The two-level problem behind ``"lexqp"`` and the base classes of its solvers.
 
-Decision variable: the body twist ``xi = [vx, vy, w]``. With ``Jn`` the wheel
-Jacobian ``J`` with row ``j`` divided by ``qdot_max_j`` (so every wheel bound
-reads ``|.| <= 1``), a box ``lo <= Jn xi <= hi`` that holds the wheel-speed
-and, optionally, the wheel-acceleration limits, a desired twist ``d`` and a
-partition ``(I1, I2)`` of the twist components into the high- and the
-low-priority task::
+With ``Jn`` the wheel Jacobian with row ``j`` divided by ``qdot_max_j``, a box
+``lo <= Jn xi <= hi`` holding the speed (and optionally acceleration) limits, a
+desired twist ``d`` and the twist components ``I1`` of the high-priority task
+(``I2`` the rest; position priority ``I1 = (vx, vy)``)::
 
     level 1:  t1* = argmin ||xi[I1] - d[I1]||^2        s.t.  lo <= Jn xi <= hi
     level 2:  z*  = argmin ||xi[I2] - d[I2]||^2        s.t.  lo <= Jn xi <= hi,
                                                              xi[I1] = t1*
 
-Position priority: ``I1 = (vx, vy)``, ``I2 = (w,)``; heading priority the
-reverse. The level-1 objective is strictly convex in ``xi[I1]``, so its
-optimal task value ``t1*`` is unique and "keep level 1's optimum" is the
-equality ``xi[I1] = t1*``. The backends that solve the levels one after the
-other substitute it: level 2 has only the variables ``xi[I2]`` and the box
-shifted by ``Jn[:, I1] t1*``. Before the substitution the level-1 solution
-is moved into the box along the segment from an interior anchor point
-(:func:`~.geometry.pull_into_box`), so level 2 is feasible by construction; the move is
-of the order of the solver's feasibility tolerance (below ``1e-6`` of the
-wheel limit with the settings here), and it is the only way level 2 can
-degrade level 1.
+``t1*`` is unique (the objective is strictly convex in ``xi[I1]``), so level 2
+substitutes it. The level-1 solution is first pulled into the box along the
+segment from an interior anchor (:func:`~.geometry.pull_factor`, a move of the
+order of the solver's tolerance), so level 2 is feasible by construction. Level
+2, a projection onto an interval or a polygon, is solved exactly in closed form
+(:mod:`.geometry`): when level 1 spends a low-priority component its set
+degenerates and an iterative solver stalls.
 
-Level 2 has one or two variables and is a Euclidean projection: of ``w_d``
-onto an interval (position priority) or of ``R' v_d`` onto a polygon (heading
-priority). It is solved exactly in closed form (:func:`~.geometry.clamp_to_interval`,
-:func:`~.geometry.project_onto_polygon`): when level 1 spends a component of the
-low-priority task, the level-2 set shrinks to a point or a segment, the multipliers
-stop being unique and an iterative solver stalls. Level 1 (three variables, a
-singular Hessian) goes to the QP solver.
-
-Decoupled problem (the ``decoupled`` option of ``"lexqp"``). Each level may
-move only its own task's components; the others are held: at the value the
-level above chose, and, on level 1, at ``h = anchor[I2]`` (``0`` without
-rate limits, the previous twist with them: the one twist known to meet
-them)::
-
-    level 1:  t1* = argmin ||t - d[I1]||^2   s.t.  lo <= Jn[:, I1] t + Jn[:, I2] h   <= hi
-    level 2:  z*  = argmin ||z - d[I2]||^2   s.t.  lo <= Jn[:, I1] t1* + Jn[:, I2] z <= hi
-
-and ``xi[I1] = t1*``, ``xi[I2] = z*``: both levels are projections onto an interval
-or a polygon, solved by the same closed forms (:meth:`LexBackend.solve_decoupled`,
-every backend); level 1's set contains ``anchor[I1]`` and level 2's ``h``.
-
-The solvers, one per module: :mod:`.osqp_` (the default), :mod:`.qpsolvers_`,
-:mod:`.daqp_`; :mod:`.solvers` parses the ``solver`` option.
+Decoupled (``decoupled=True``): each level moves only its own components, the
+others held at what the level above chose (on level 1 at ``anchor[I2]``); both
+levels are then closed-form projections (:meth:`LexBackend.solve_decoupled`).
 """
 
 from __future__ import annotations
@@ -66,9 +40,7 @@ __all__ = ["EPS", "LexBackend", "SequentialBackend", "check_max_iter"]
 Array = NDArray[np.float64]
 
 EPS = 1e-7
-"""Absolute and relative tolerances of the iterative solvers, in units of the wheel limit:
-a solution violates a bound by at most about ``2 EPS`` before
-:func:`~qpguide.limits.project_to_bound`."""
+"""Absolute and relative tolerances of the iterative solvers [fraction of the wheel limit]."""
 
 
 class LexBackend(ABC):
@@ -100,7 +72,6 @@ class LexBackend(ABC):
         self._rows = self.Jn.tolist()
         self._cols1 = [[row[i] for i in self.first] for row in self._rows]
         self._cols2 = [[row[i] for i in self.second] for row in self._rows]
-        self._col2 = [c[0] for c in self._cols2]
 
     @abstractmethod
     def solve(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
@@ -123,17 +94,8 @@ class LexBackend(ABC):
 
     def _level2(self, x1: Array, lo: Array, hi: Array, anchor: Array
                 ) -> tuple[list[float], list[float], list[float], list[float]]:
-        """The level-1 solution moved into the box, its task value, and the level-2 box.
-
-        Returns
-        -------
-        x1 : list of 3 floats
-            Level-1 solution after :func:`pull_into_box` (feasible for level 2).
-        t1 : list of float
-            ``x1[I1]``, kept by level 2.
-        lo2, hi2 : lists of N floats
-            Box on ``Jn[:, I2] z``: the wheel box less the level-1 task's share.
-        """
+        """``(x1, t1, lo2, hi2)``: the level-1 solution pulled into the box, its task
+        value ``x1[I1]``, and the box on ``Jn[:, I2] z`` that level 2 keeps."""
         xs, an = x1.tolist(), anchor.tolist()
         lo_, hi_ = lo.tolist(), hi.tolist()
         s = pull_factor(self._rows, xs, an, lo_, hi_)
@@ -149,14 +111,8 @@ class LexBackend(ABC):
         return xs, t1, lo2, hi2
 
     def solve_decoupled(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
-        """The optimum ``xi`` (3,) of the decoupled problem (module docstring), solved
-        exactly level by level; no solver is called.
-
-        Parameters
-        ----------
-        d, lo, hi, anchor
-            As for :meth:`solve`; ``Jn anchor`` must lie in the box.
-        """
+        """The optimum ``xi`` (3,) of the decoupled problem, exactly, level by level
+        (parameters as for :meth:`solve`)."""
         an = anchor.tolist()
         lo_, hi_ = lo.tolist(), hi.tolist()
         first, second = self.first, self.second
@@ -187,25 +143,16 @@ def _shifted_box(lo: list[float], hi: list[float], cols: list[list[float]],
 
 def _project(cols: list[list[float]], lo: list[float], hi: list[float],
              target: Sequence[float], feasible: Sequence[float]) -> list[float]:
-    """``argmin |z - target|^2  s.t.  lo <= A z <= hi`` for one or two variables, exactly.
-
-    ``A`` has the rows ``cols``; ``feasible`` is a point of the set, returned if
-    rounding empties it.
-    """
+    """``argmin |z - target|^2  s.t.  lo <= A z <= hi`` (rows ``cols``), one or two variables;
+    ``feasible`` if rounding empties the set."""
     if len(target) == 1:
         return [clamp_to_interval([c[0] for c in cols], lo, hi, target[0], feasible[0])]
     return list(project_onto_polygon(cols, lo, hi, target, feasible))
 
 
 def check_max_iter(max_iter: int | None) -> int | None:
-    """Validate the ``max_iter`` option: ``None`` or an integer >= 1 (``50.0`` too, as a
-    TOML or JSON file may give it), returned as an ``int``.
-
-    Raises
-    ------
-    OptionError
-        Anything else, e.g. ``0``, ``50.5`` or ``True``.
-    """
+    """Validate the ``max_iter`` option: ``None`` or an integer >= 1 (``50.0`` too), as an
+    ``int``; else :class:`~qpguide.errors.OptionError`."""
     if max_iter is None:
         return None
     return validate.integer("max_iter", max_iter, minimum=1,
@@ -213,8 +160,13 @@ def check_max_iter(max_iter: int | None) -> int | None:
 
 
 class SequentialBackend(LexBackend):
-    """A backend that solves level 1 with a QP solver, then level 2 in closed form
-    (module docstring)."""
+    """A backend that solves level 1 with a QP solver, then level 2 in closed form."""
+
+    def __init__(self, Jn: Array, first: Sequence[int], max_iter: int | None = None,
+                 solver_options: Mapping[str, Any] | None = None) -> None:
+        super().__init__(Jn, first, max_iter, solver_options)
+        self._mask1 = np.zeros(3)
+        self._mask1[list(self.first)] = 1.0
 
     @abstractmethod
     def level1(self, d: Array, lo: Array, hi: Array) -> Array:
@@ -223,11 +175,6 @@ class SequentialBackend(LexBackend):
     def solve(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
         x1, t1, lo2, hi2 = self._level2(self.level1(d, lo, hi), lo, hi, anchor)
         second = self.second
-        z: Sequence[float]
-        if len(second) == 1:
-            i = second[0]
-            z = (clamp_to_interval(self._col2, lo2, hi2, float(d[i]), x1[i]),)
-        else:
-            z = project_onto_polygon(self._cols2, lo2, hi2, d[list(second)].tolist(),
-                                     [x1[i] for i in second])
+        z = _project(self._cols2, lo2, hi2, [float(d[i]) for i in second],
+                     [x1[i] for i in second])
         return self._assemble(t1, z)

@@ -1,49 +1,27 @@
 """``"lexqp"``: lexicographic (strict-priority) QP guidance in twist space.
 
-Decision variable: the body twist ``xi = [vx, vy, w]``, so the wheel speeds
-``qdot = J xi`` stay in ``range(J)``. Hard constraints from :mod:`qpguide.limits`:
-``|J xi|_j <= qdot_max_j`` and, with ``a_max``, ``|J xi - qdot_prev|_j <= a_max_j dt``
-over the time since the previous command (with ``traction``, the traction rows).
-The desired velocities are those of the paper's tasks, eqs. (23)-(24)
-(:meth:`TaskGuidance.task_terms`)::
+The decision variable is the body twist ``xi = [vx, vy, w]`` (so ``qdot = J xi``
+stays in ``range(J)``), under the limits of :mod:`qpguide.limits`. With the
+desired velocities of eqs. (23)-(24), position priority::
 
-    position task:  v_d = rdot_d + Kr e_r  (inertial), i.e.  R(phi)' v_d  in the body frame
-    heading task:   w_d = phidot_d + Kphi e_phi
+    level 1:  min |[vx, vy] - R(phi)' (rdot_d + Kr e_r)|^2
+    level 2:  min (w - (phidot_d + Kphi e_phi))^2    keeping level 1's optimal [vx, vy]
 
-Position priority::
-
-    level 1:  min |R(phi) [vx, vy] - v_d|^2      (= |[vx, vy] - R(phi)' v_d|^2)
-    level 2:  min (w - w_d)^2    keeping level 1's optimal [vx, vy]
-
-heading priority the other way round; every level subject to the limits. The
-decoupled problem (``decoupled=True``: each level moves only its own task's part
-of the twist), how it compares with ``exact`` and the weights are stated in
-``docs/method.md``, sections 7 and 8; the decoupled levels are solved exactly in
-closed form (:meth:`~qpguide.guidance.lexqp.backend.LexBackend.solve_decoupled`).
-
-How level 2 keeps level 1's optimum, and why it is solved in closed form:
-:mod:`qpguide.guidance.lexqp.backend`. The command meets the bound exactly after
-:func:`~qpguide.limits.project_to_bound`.
-
-When the unsaturated twist ``(R' v_d, w_d)`` is admissible it is the unique
-optimum of both levels and is returned without calling a solver.
-
-Weights: per level ``clip(<a, d> / |d|^2, 0, 1)`` with ``d`` the level's desired
-velocity and ``a`` the same components of the realised twist; NaN ("level idle")
-when ``||J_n d||_inf`` is below :data:`LEVEL_IDLE`, the solver's accuracy.
-
-Solver failure (status other than solved, e.g. the iteration limit): the
-step uses ``"exact"`` (moved towards the previous command until it meets the
-acceleration limit, if one is set), ``fallbacks`` counts it, and a
-:class:`~qpguide.errors.SolverFallbackWarning` is issued once per run
-(:meth:`reset` re-arms it).
+heading priority the other way round. The problem, its decoupled form and how
+it is solved: :mod:`qpguide.guidance.lexqp.backend` and ``docs/method.md``,
+sections 7 and 8 (weights). An admissible unsaturated twist is returned without
+calling a solver; a solver's command meets the bound exactly after
+:func:`~qpguide.limits.limit_command`. On a solver failure the step uses
+``"exact"``, counted in ``fallbacks``, with one
+:class:`~qpguide.errors.SolverFallbackWarning` per run.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -78,9 +56,8 @@ LEVEL_NAMES: dict[str, tuple[str, str]] = {
 _NAN2 = (math.nan, math.nan)
 
 LEVEL_IDLE = 1e-6
-"""Desired velocity of a level [fraction of the wheel limit, ``||J_n d||_inf``] below
-which its weight is NaN: level 1 is accurate to ~1e-6 (:mod:`qpguide.guidance.lexqp.backend`), so
-``<a, d> / |d|^2`` below this is solver noise."""
+"""Desired velocity of a level, ``||J_n d||_inf`` [fraction of the wheel limit], below
+which its weight is NaN: the solver's accuracy on level 1."""
 
 
 class LexQPGuidance(TaskGuidance):
@@ -99,35 +76,27 @@ class LexQPGuidance(TaskGuidance):
         Wheel acceleration limit [rad/s^2] over the time since the previous
         command (:func:`~qpguide.limits.acceleration_limit`).
     traction : bool
-        Add the per-wheel ground-force constraints ``|f_h| <= mu N_h`` of
-        :class:`~qpguide.limits.TractionModel` (linear in the command, less
-        conservative than a box on the accelerations; needs ``[dynamics]``).
+        Add the ground-force rows ``|f_h| <= mu N_h`` of
+        :class:`~qpguide.limits.TractionModel` (needs ``[dynamics]``).
     max_iter : int, optional
         Iteration limit of the solver (its default when ``None``).
     solver_options : dict, optional
         Settings of the solver, overriding the backend's own (OSQP settings,
         ``qpsolvers`` keyword arguments, or DAQP settings).
     decoupled : bool
-        Each level chooses only its own task's part of the twist (``[vx,
-        vy]`` or ``w``), the other part held at what the level above chose (on
-        level 1 at 0, or with ``a_max``/``traction`` at the previous
-        command's; ``docs/method.md`` section 7), solved exactly in closed
-        form whatever ``solver`` says. ``False`` (default): level 1 chooses
-        the whole twist.
+        Each level chooses only its own task's part of the twist, the other
+        held (``docs/method.md`` section 7), solved exactly in closed form
+        whatever ``solver`` says. ``False`` (default): level 1 chooses the
+        whole twist.
 
     Attributes
     ----------
     weights : (2,) tuple of float
         Achieved fraction ``clip(<a, d> / |d|^2, 0, 1)`` of each level's desired
-        velocity ``d`` (priority order, :data:`LEVEL_NAMES`); NaN when ``d`` is
-        below :data:`LEVEL_IDLE` of the wheel limit (see the module docstring).
-    capacities : (2,) tuple of float
-        NaN: the QP has no capacity bookkeeping.
+        velocity ``d`` (order of :data:`LEVEL_NAMES`); NaN below :data:`LEVEL_IDLE`.
     saturated : bool
-        The unsaturated twist violated a limit (with ``decoupled``: or its level-1
-        part did with the other part held), so the QP (or the fallback) ran.
-    fallbacks : int
-        Steps on which the solver failed and ``"exact"`` was used.
+        The unsaturated twist (with ``decoupled``: or its level-1 part, the
+        other held) violated a limit, so the QP (or the fallback) ran.
     constraint_rows : (M, 3) array
         The constraint rows on the twist given to the solver: ``J`` with
         row ``j`` divided by ``qdot_max_j``, then (with ``traction``) the
@@ -209,14 +178,6 @@ class LexQPGuidance(TaskGuidance):
                  decoupled=self.decoupled)
         return d
 
-    def _box(self) -> tuple[Array, Array]:
-        """``lo <= J xi <= hi`` [rad/s]: the speed box, intersected with the acceleration box."""
-        lo, hi = self.speed_limit.box()
-        if self.accel_limit is None:
-            return lo, hi
-        alo, ahi = self.accel_limit.box(self.history.qdot_prev, self._elapsed)
-        return np.maximum(lo, alo), np.minimum(hi, ahi)
-
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
         pffx, pffy, pfbx, pfby, wff, wfb, _, _ = self.task_terms(t, pose, reference)
         dx, dy, dw = pffx + pfbx, pffy + pfby, wff + wfb
@@ -226,24 +187,26 @@ class LexQPGuidance(TaskGuidance):
             raise self._non_finite_command()
         rate_limited = self.accel_limit is not None or self.traction_model is not None
         anchor = self._xi_prev if rate_limited else _ZERO3
+        fits: Callable[[Sequence[float]], bool]
         if not rate_limited:
             lo, hi = self._lo_n, self._hi_n
-            admissible = self._fits(q)
-            if admissible and self.decoupled:  # level 1 must meet its part, the rest held
-                admissible = self._fits(self._held_level1((dx, dy, dw), anchor))
+            fits = self._fits
         else:
             self._elapsed = self.history.elapsed(t, "lexqp")
-            blo, bhi = self._box()
+            blo, bhi = self.speed_limit.box()  # intersected with the acceleration box
+            if self.accel_limit is not None:
+                alo, ahi = self.accel_limit.box(self.history.qdot_prev, self._elapsed)
+                blo, bhi = np.maximum(blo, alo), np.minimum(bhi, ahi)
             lo, hi = blo / self._qmax_arr, bhi / self._qmax_arr
             if self.traction_model is not None:
                 tb = self.traction_model.change_bounds(self.history.qdot_prev, self._elapsed,
                                                        self._traction_norm)
                 lo = np.concatenate([lo, np.full(tb.size, -math.inf)])
                 hi = np.concatenate([hi, tb])
-            admissible = self._fits_rate_limited(q, blo, bhi)
-            if admissible and self.decoupled:
-                admissible = self._fits_rate_limited(
-                    self._held_level1((dx, dy, dw), anchor), blo, bhi)
+            fits = functools.partial(self._fits_rate_limited, blo=blo, bhi=bhi)
+        admissible = fits(q)
+        if admissible and self.decoupled:  # level 1 must meet its part, the rest held
+            admissible = fits(self._held_level1((dx, dy, dw), anchor))
         if admissible:
             self.saturated = False
             self._set_weights((dx, dy, dw), (dx, dy, dw))
@@ -309,12 +272,7 @@ class LexQPGuidance(TaskGuidance):
         return np.asarray(self._exact.command(t, pose, reference), dtype=float)
 
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:
-        """Achieved fraction ``clip(<a, d> / |d|^2, 0, 1)`` of each level's desired ``d``.
-
-        1 when the level is met or overshot along ``d``, ``alpha`` when ``a =
-        alpha d``, 0 when none of it is realised or it is driven backwards; NaN
-        when ``d`` is below :data:`LEVEL_IDLE` of the wheel limit.
-        """
+        """The weights: ``clip(<a, d> / |d|^2, 0, 1)`` per level, NaN below :data:`LEVEL_IDLE`."""
         if self._translation_norm(d[0], d[1]) >= LEVEL_IDLE:
             fv = _fraction((xi[0] * d[0] + xi[1] * d[1]) / (d[0] * d[0] + d[1] * d[1]))
         else:

@@ -21,10 +21,8 @@ Array = NDArray[np.float64]
 class OsqpWorkspace:
     """One OSQP problem, set up once; :meth:`solve` updates ``q, l, u`` and solves.
 
-    osqp 1.x's public ``solve`` and ``update`` cost more than the solve itself at
-    three variables, so the workspace calls the solver object behind them
-    (``OSQP._solver``, OSQP's pybind11 ``OSQPSolver``) when it is there, and the
-    public methods otherwise.
+    osqp 1.x's public ``solve`` and ``update`` cost more than a three-variable solve,
+    so the workspace calls the solver object behind them (``OSQP._solver``) if present.
     """
 
     def __init__(self, P: sp.csc_matrix, A: sp.csc_matrix, settings: dict[str, Any]) -> None:
@@ -39,12 +37,8 @@ class OsqpWorkspace:
         self._ext = ext if fast else None
 
     def solve(self, q: Array, lo: Array, hi: Array) -> tuple[Array | None, str, int]:
-        """``(x, status, iterations)``; ``x`` is None unless OSQP reports "solved".
-
-        An exception of OSQP itself (``OSQPException`` on data it cannot take)
-        and a "solved" ``x`` that is not finite are failures too (``x`` None,
-        the status says which), so the caller's fallback counts them.
-        """
+        """``(x, status, iterations)``; ``x`` is None unless OSQP reports "solved" with a
+        finite ``x`` (an exception of OSQP's is a failure too, named by the status)."""
         try:
             x, status, iters = self._solve(q, lo, hi)
         except Exception as exc:  # the backend boundary: nothing of OSQP's own escapes
@@ -70,28 +64,15 @@ class OsqpWorkspace:
 
 
 class OsqpBackend(SequentialBackend):
-    """OSQP's own API for level 1: one workspace, set up once and warm-started.
+    """OSQP's own API for level 1: ``P = diag(1 on I1, 0 on I2)``, ``A = Jn`` set up once;
+    each step updates ``q, l, u`` and solves, warm-started.
 
-    ``P = diag(1 on I1, 0 on I2)``, ``A = Jn``: the matrices never change, so each
-    step only updates ``q, l, u`` and solves, warm-started. Settings:
-
-    - ``eps_abs = eps_rel =`` :data:`EPS`, termination checked every 5
-      iterations;
-    - ``scaling = 0``: the rows of ``Jn`` are already normalised by the wheel
-      limits, and with Ruiz equilibration computed at set-up (where ``q = 0``)
-      the adaptive ``rho`` of OSQP 1.1 can collapse to its floor (1e-6) on
-      the first large ``q`` and never recover (iteration limit);
-    - ``adaptive_rho_interval = 25``: a fixed interval (not one derived from
-      timings) keeps runs reproducible;
-    - infeasibility tests at ``1e-9`` instead of ``1e-4``: the problem is
-      feasible (the anchor twist is) and bounded (``rank J = 3``) by
-      construction, so a certificate can only be a false alarm, which the
-      default tolerance raises on nearly degenerate boxes;
-    - no duality-gap test (``check_dualgap``, new in OSQP 1.x): at
-      degenerate optima the multipliers are not unique and can grow without
-      bound, so the gap test can fail although the primal and dual residuals
-      meet the tolerances;
-    - no polishing (OSQP 1.x prints to stdout when it polishes).
+    Settings: ``scaling = 0`` (the rows are normalised already; with Ruiz
+    equilibration at set-up OSQP 1.1's adaptive ``rho`` can collapse on the first
+    large ``q``); a fixed ``adaptive_rho_interval`` (reproducible runs);
+    infeasibility tests at ``1e-9`` (the problem is feasible and bounded by
+    construction, so a certificate is a false alarm); no duality-gap test (the
+    multipliers of degenerate optima are unbounded); no polishing (it prints).
     """
 
     name = "osqp"
@@ -107,11 +88,8 @@ class OsqpBackend(SequentialBackend):
         if max_iter is not None:
             settings["max_iter"] = max_iter
         settings.update(self.solver_options)
-        mask = np.zeros(3)
-        mask[list(self.first)] = 1.0
-        self._mask1 = mask
         try:
-            self.level1_workspace = OsqpWorkspace(sp.csc_matrix(np.diag(mask)),
+            self.level1_workspace = OsqpWorkspace(sp.csc_matrix(np.diag(self._mask1)),
                                                   sp.csc_matrix(self.Jn), settings)
         except (TypeError, ValueError) as exc:
             raise OptionError(f"solver_options: OSQP refused its settings {settings}: {exc}"

@@ -36,13 +36,9 @@ ITERATION_LIMIT_KEY = {"osqp": "max_iter", "proxqp": "max_iter", "clarabel": "ma
 
 
 class QpsolversBackend(SequentialBackend):
-    """Any ``qpsolvers`` backend; level 1 is built and solved from scratch every step.
-
-    The same problem as :class:`OsqpBackend`, as ``G xi <= h`` with
-    ``G = [Jn; -Jn]`` and ``h = [hi; -lo]``. Tight tolerances are passed to the
-    solvers whose setting names are known (:data:`QPSOLVERS_SETTINGS`).
-    ``qpsolvers`` rebuilds the solver's matrices on every call: this backend
-    is the reference that the set-up-once :class:`OsqpBackend` is compared with.
+    """Any ``qpsolvers`` backend: level 1 as ``G xi <= h`` (``G = [Jn; -Jn]``,
+    ``h = [hi; -lo]``), built and solved from scratch every step, with the tolerances
+    of :data:`QPSOLVERS_SETTINGS`; the reference for :class:`~.osqp_.OsqpBackend`.
 
     Parameters
     ----------
@@ -72,10 +68,7 @@ class QpsolversBackend(SequentialBackend):
                                  f"supported for {', '.join(sorted(ITERATION_LIMIT_KEY))}")
             self._kwargs[key] = max_iter
         self._kwargs.update(self.solver_options)
-        mask = np.zeros(3)
-        mask[list(self.first)] = 1.0
-        self._P1 = np.diag(mask)
-        self._mask1 = mask
+        self._P1 = np.diag(self._mask1)
         self._G1 = np.vstack([self.Jn, -self.Jn])
         self._solve_problem = qpsolvers.solve_problem
         self._problem = qpsolvers.Problem
