@@ -1,9 +1,8 @@
 """One error hierarchy for qpguide.
 
-Every error also subclasses the matching built-in (as python-control does with
-``ControlDimension(ValueError)``), so ``except ValueError`` keeps working in
-user code, and ``except qpguide.QpguideError`` catches every error qpguide
-raises for bad input. Messages name the file, the field and the fix.
+Every error also subclasses the matching built-in, so ``except ValueError`` keeps
+working, and ``except qpguide.QpguideError`` catches every error qpguide raises.
+Messages name the file, the field and the fix.
 
 Hierarchy::
 
@@ -22,8 +21,7 @@ Hierarchy::
     |-- SolverError (RuntimeError)           a solver failed and no fallback was available
     `-- SimulationError (RuntimeError)       a plant became unstable or non-finite
 
-:class:`SolverFallbackWarning` is the warning issued when a solver fails on
-one step and a safe fallback is used instead (counted in ``fallbacks``).
+and the warning :class:`SolverFallbackWarning`.
 """
 
 from __future__ import annotations
@@ -55,10 +53,8 @@ class OptionError(QpguideError, ValueError):
 
 
 class UnknownOptionError(OptionError, TypeError):
-    """An option name that the component does not have (often a misspelling).
-
-    Also a ``TypeError``, which is what Python raises for an unknown keyword.
-    """
+    """An option name that the component does not have (a ``TypeError`` too, as Python
+    raises for an unknown keyword)."""
 
 
 class SolverNotFoundError(OptionError):
@@ -66,12 +62,8 @@ class SolverNotFoundError(OptionError):
 
 
 class SizeLimitError(OptionError):
-    """A size derived from the options or the model exceeds its stated limit.
-
-    RK4 substeps per low-level period (:data:`qpguide.robot.dynamics.MAX_SUBSTEPS`),
-    low-level ticks per guidance step, simulation steps and samples, MPC horizon
-    steps: the message names the parameter that made it large and the fix.
-    """
+    """A size derived from the options or the model (RK4 substeps, low-level ticks,
+    simulation steps, MPC horizon steps) exceeds its stated limit."""
 
 
 class InvalidInputError(QpguideError, ValueError):
@@ -83,11 +75,7 @@ class NonFiniteInputError(InvalidInputError):
 
 
 class NonFiniteCommandError(NonFiniteInputError):
-    """A guidance law would return NaN or infinite wheel speeds from finite inputs.
-
-    Raised by the common command path of :class:`qpguide.guidance.base.GuidanceLaw`;
-    the message names the law, the time, the pose and the wheel limits.
-    """
+    """A guidance law would return NaN or infinite wheel speeds from finite inputs."""
 
 
 class InfeasibleReferenceError(InvalidInputError):
@@ -116,8 +104,5 @@ class SimulationError(QpguideError, RuntimeError):
 
 
 class SolverFallbackWarning(RuntimeWarning):
-    """A solver failed on some step and a fallback was used (counted in ``fallbacks``).
-
-    ``"lexqp"`` falls back to the closed-form ``"exact"`` law; ``"mpc"`` first to
-    its previous plan shifted by one step, then to ``"exact"``. Issued once per run.
-    """
+    """A solver failed on some step and a fallback was used (counted in ``fallbacks``;
+    issued once per run): ``"exact"``, for ``"mpc"`` first its previous plan."""

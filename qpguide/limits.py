@@ -1,26 +1,15 @@
 """Wheel limits shared by every law that enforces them: speed, acceleration, command history.
 
-The closed-form laws enforce the wheel-speed limit through the saturation
-law; the QP and the MPC take these limits as constraints on ``qdot = J xi``.
-The acceleration limit ``|qdot - qdot_prev| <= a_max dt`` is one
-implementation for every law (:func:`acceleration_limit`), taken over the
-time ``dt`` that really elapsed since the previous command
-(:class:`CommandHistory`); :func:`limit_command` is the chain every
-solver-based law applies to its command.
+The closed-form laws enforce the speed limit through their weights; the QP and the
+MPC take these limits as constraints on ``qdot = J xi``. The acceleration limit
+``|qdot - qdot_prev| <= a_max dt`` (:func:`acceleration_limit`) is taken over the
+time that really elapsed since the previous command (:class:`CommandHistory`).
 
-Traction (:class:`TractionModel`): the ground force each wheel needs for given
-wheel accelerations, and its normal load, from the rigid-body model of
-:mod:`qpguide.robot.dynamics` (``docs/method.md`` section 6), both linear in
-the accelerations. :func:`traction_acceleration_limit` turns them into
-per-wheel acceleration bounds that keep every wheel within ``mu N_h`` for
-any combination of accelerations within them; the QP and the MPC can take
-the force constraints themselves (``traction=True``), which are less
-conservative. Assumptions, stated where they are used: the wheels roll
-without slip on a rigid chassis, and the Coriolis and centripetal forces of
-the yaw motion (``m w v``) are left out (they are quadratic in the speeds, not
-linear in the accelerations: 0.04 m/s^2 on the paper's circle, against
-``mu g`` = 5.9 m/s^2; at the Volksbot's top speeds they would take up to
-0.87 m/s^2, 15 % of the traction).
+Traction (:class:`TractionModel`, ``docs/method.md`` section 6): each wheel's
+ground force and normal load, linear in the wheel accelerations, assuming rolling
+without slip on a rigid chassis and leaving out the Coriolis and centripetal
+forces ``m w v`` (0.04 m/s^2 on the paper's circle against ``mu g`` = 5.9 m/s^2;
+up to 0.87 m/s^2 at the Volksbot's top speeds).
 """
 
 from __future__ import annotations
@@ -51,13 +40,7 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class WheelSpeedLimit:
-    """``|J xi|_j <= qdot_max_j`` for every wheel.
-
-    Attributes
-    ----------
-    qdot_max : (N,) array
-        Wheel speed limits [rad/s].
-    """
+    """``|J xi|_j <= qdot_max_j`` for every wheel (``qdot_max`` (N,) [rad/s])."""
 
     qdot_max: Array
 
@@ -75,8 +58,7 @@ class WheelAccelerationLimit:
     a_max : (N,) array
         Wheel acceleration limits [rad/s^2].
     option : str, optional
-        The named option the limits were built from (``"traction"``), ``None``
-        when they were given as numbers (:func:`acceleration_limit`).
+        The named option the limits were built from (``"traction"``), else ``None``.
     """
 
     a_max: Array
@@ -95,11 +77,8 @@ class WheelAccelerationLimit:
     def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float,
                      qdot_max: Array) -> Array:
         """Move from ``qdot_prev`` towards ``qdot`` [rad/s] as far as the box of ``elapsed``
-        [s] allows, within ``qdot_max``.
-
-        The change is scaled uniformly, so a change in ``range(J)`` stays in
-        it; the result is clipped onto both boxes (the ulp the division can miss).
-        """
+        [s] allows, within ``qdot_max``: the change is scaled uniformly (it stays in
+        ``range(J)``), then clipped onto both boxes (the ulp the division can miss)."""
         dq = qdot - qdot_prev
         room = self.a_max * elapsed
         excess = float(np.max(np.abs(dq) / room))
@@ -120,7 +99,7 @@ def acceleration_limit(a_max: float | ArrayLike | str | None, robot: Robot
     OptionError
         Not finite and > 0, not one value per wheel, or another string.
     ModelError
-        ``"traction"`` for a robot without a ``[dynamics]`` section.
+        ``"traction"`` for a robot without ``[dynamics]``.
     """
     n = robot.n_wheels
     if a_max is None:
@@ -173,8 +152,8 @@ class TractionModel:
         object.__setattr__(self, "_rows", (G, h))
 
     def rows(self) -> tuple[Array, Array]:
-        """``G qdd <= h``: ``|force_h| <= mu N_h`` as two rows per wheel (``2N x N``, ``2N``):
-        ``(f_h A_h -+ mu L_h) qdd <= mu N0_h`` (read-only arrays)."""
+        """``G qdd <= h``: ``(f_h A_h -+ mu L_h) qdd <= mu N0_h``, two rows per wheel
+        (read-only)."""
         return self._rows
 
     def twist_rows(self, J: Array) -> tuple[Array, Array]:
@@ -194,8 +173,7 @@ class TractionModel:
 
     def limit_change(self, qdot: Array, qdot_prev: Array, elapsed: float) -> Array:
         """Move from ``qdot_prev`` towards ``qdot`` as far as every wheel's traction allows
-        over ``elapsed`` [s]: the rows are homogeneous in the change, so a uniformly
-        shorter change keeps them (and any box both commands are in)."""
+        over ``elapsed`` [s] (a uniformly shorter change keeps the rows)."""
         G, h = self._rows
         lhs = G @ (qdot - qdot_prev)
         excess = float(np.max(lhs / (h * elapsed)))
@@ -204,11 +182,8 @@ class TractionModel:
         return qdot_prev + (qdot - qdot_prev) / excess
 
     def worst_ratio(self, qdd_bound: Array) -> Array:
-        """Largest force over ``mu N_h`` of each wheel for any ``|qdd_k| <= qdd_bound_k``.
-
-        Exact: the largest value of ``|a . qdd| - mu c . qdd`` over a box is
-        ``max(sum_k |a_k - mu c_k|, sum_k |a_k + mu c_k|) qdd_bound_k``.
-        """
+        """Largest force over ``mu N_h`` of each wheel for any ``|qdd_k| <= qdd_bound_k``
+        (exact: the rows' absolute values times the bounds)."""
         G, h = self._rows
         worst = np.abs(G) @ qdd_bound
         n = self.A.shape[0]
@@ -234,11 +209,8 @@ def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
 
 
 def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
-    """Per-wheel wheel-acceleration bounds [rad/s^2] that keep every wheel from slipping.
-
-    For any ``|qdd_k| <= a_k`` every wheel's ground force stays within ``mu N_h``
-    (:class:`TractionModel`). The bounds share the shortest spin-up time ``T``
-    for which that holds: ``a_k = qdot_max_k / T``.
+    """Per-wheel acceleration bounds ``a_k = qdot_max_k / T`` [rad/s^2], ``T`` the shortest
+    spin-up time for which any ``|qdd_k| <= a_k`` keeps every wheel within ``mu N_h``.
 
     Parameters
     ----------
@@ -254,15 +226,8 @@ def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
 
 
 class CommandHistory:
-    """The previous command of a law and the time it was issued, so that ``a_max`` holds
-    whatever the period of the loop that calls the law. A run starts at rest; its first
-    command gets the period announced with :meth:`reset`.
-
-    Parameters
-    ----------
-    n : int
-        Number of wheels.
-    """
+    """The previous command of a law (``n`` wheels) and its time, so that ``a_max`` holds
+    whatever the loop's period; a run starts at rest."""
 
     def __init__(self, n: int) -> None:
         self.n = n
@@ -327,27 +292,9 @@ def project_to_bound(qdot: Array, qdot_max: Array) -> Array:
 def limit_command(qdot: Array, qdot_max: Array, qdot_prev: Array, elapsed: float,
                   accel: WheelAccelerationLimit | None = None,
                   traction: TractionModel | None = None) -> Array:
-    """The limits applied to a solver's command, in order: :func:`project_to_bound`, then
-    :meth:`WheelAccelerationLimit.limit_change`, then :meth:`TractionModel.limit_change`.
-
-    Parameters
-    ----------
-    qdot : (N,) array
-        The command [rad/s].
-    qdot_max : (N,) array
-        Wheel speed limits [rad/s].
-    qdot_prev : (N,) array
-        The previous command [rad/s].
-    elapsed : float
-        Time since the previous command [s] (unused without ``accel`` and ``traction``).
-    accel, traction : optional
-        The limits of the law, ``None`` for none.
-
-    Returns
-    -------
-    (N,) array
-        ``qdot`` itself (the same object) when no limit changed it.
-    """
+    """The limits applied to a solver's command [rad/s], in order: :func:`project_to_bound`,
+    :meth:`WheelAccelerationLimit.limit_change`, :meth:`TractionModel.limit_change`
+    (``elapsed`` [s] since ``qdot_prev``); ``qdot`` itself when no limit changed it."""
     out = project_to_bound(qdot, qdot_max)
     if accel is not None:
         out = accel.limit_change(out, qdot_prev, elapsed, qdot_max)

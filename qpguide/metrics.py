@@ -28,9 +28,6 @@ start at least this many times their tolerances (see :func:`decided_order`)."""
 TRIVIAL = "trivial"
 """The order of a run that does not test it (:func:`decided_order`)."""
 
-SATURATION_LEVEL = 1.0 - 1e-9
-"""A wheel at or above this fraction of its limit counts as at the bound."""
-
 
 def settling_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) -> float:
     """First time after which ``|err|`` stays within ``tol`` [s].
@@ -55,11 +52,9 @@ def convergence_order(ts_position: float, ts_heading: float) -> str:
 
 def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
                   heading_tol: float, margin: float = ORDER_MARGIN) -> str:
-    """The convergence order a run tests: :func:`convergence_order`, or ``"trivial"``.
-
-    A task whose error starts close to its tolerance settles quickly whatever the
-    priority (``ln(e0 / tol) / K``), so the order is decided only when both errors
-    start at least ``margin`` times their tolerances; otherwise it is ``"trivial"``.
+    """The convergence order a run tests: ``first``, or ``"trivial"`` unless both errors
+    start at least ``margin`` times their tolerances (a task that starts near its
+    tolerance settles quickly whatever the priority, in ``ln(e0 / tol) / K``).
 
     Parameters
     ----------
@@ -70,9 +65,8 @@ def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
     position_tol, heading_tol : float
         The settling tolerances [m], [rad].
     margin : float
-        Multiple of the tolerances (at least 1; default :data:`ORDER_MARGIN`).
-        With ``margin = 1`` only runs where an error starts within its
-        tolerance (settling time 0) are trivial.
+        Multiple of the tolerances, at least 1 (only runs that start settled are
+        trivial).
     """
     validate.number("order_margin", margin, lo=1.0)
     if e_r0 < margin * position_tol or e_phi0 < margin * heading_tol:
@@ -99,9 +93,8 @@ class RunMetrics:
         on the motor-driven plants, at every low-level period between them
         (``meta["peak_e_r_between"]``, :func:`qpguide.simulate`).
     growth_e_r, growth_e_phi : float
-        Largest error (as ``peak_e_r``, ``peak_e_phi``) minus the initial error
-        (> 0: the error grew at some point; the sign of decoupling loss when
-        only the other task was disturbed) [m], [rad].
+        Peak minus initial error [m], [rad] (> 0: the error grew, a loss of
+        decoupling when only the other task was disturbed).
     final_e_r, final_e_phi : float
         Errors at the end [m], [rad].
     max_bound_ratio : float
@@ -113,10 +106,8 @@ class RunMetrics:
         much of the wheel-speed bound a law actually uses while it saturates
         (``nan`` if it never saturates).
     cmd_time_median, cmd_time_p99 : float
-        Wall time per ``command`` call [s]. For a run of a batch
-        (:func:`~qpguide.sim.batch.simulate_batch`), its share of the batch's
-        time per step, of the whole step (command, plant step and the
-        metrics' series), the same at every step, so both are equal.
+        Wall time per ``command`` call [s]; for a run of a batch, its share of
+        the batch's whole step, so both are equal.
     fallbacks : int
         Solver fallbacks.
     traction_peak : float
@@ -130,11 +121,9 @@ class RunMetrics:
         wheels over the run [m/s] (:mod:`qpguide.sim.plants.mujoco_`); ``nan``
         for the plants without slip.
     command_tv : float
-        Control effort as the total variation of the wheel commands:
+        Control effort, the total variation of the wheel commands from rest:
         ``sum_k sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N``
-        from rest (``qdot_cmd[-1] = 0``), per wheel in units of its limit (a
-        command that swings the wheels from limit to limit once adds 2).
-        Grows with measurement noise and chatter.
+        (``qdot_cmd[-1] = 0``; one swing from limit to limit adds 2).
     peak_wheel_accel : float
         ``max_k,j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / dt`` [rad/s^2] from
         rest: the largest commanded change of a wheel speed per period.
@@ -164,16 +153,14 @@ class RunMetrics:
     peak_wheel_accel: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
-        """The fields by name (``dataclasses.asdict`` without its deep copies: the values
-        are immutable floats and strings)."""
+        """The fields by name (``dataclasses.asdict`` without its deep copies)."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 @dataclass(frozen=True)
 class MetricSeries:
-    """What the metrics are computed from, for ``B`` runs on one time grid: time down the
-    first axis, one column per run, summed in time order so that a run's metrics do not
-    depend on the batch it ran in.
+    """What the metrics are computed from, for ``B`` runs on one time grid (time down the
+    first axis, one column per run).
 
     Attributes
     ----------
@@ -187,19 +174,15 @@ class MetricSeries:
         The law limited the command on the step.
     solve_time : (K, B) array
         Wall time per command [s].
-    change_load : (K, B) array
-        ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (the
-        command's change at step ``k``, per wheel, in units of the limits;
-        ``qdot_cmd[-1] = 0``: the robot starts at rest).
-    change_peak : (K, B) array
-        ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s].
+    change_load, change_peak : (K, B) arrays
+        Step ``k``'s term of ``command_tv``, and of ``peak_wheel_accel`` times
+        ``dt`` [rad/s] (:class:`RunMetrics`).
     fallbacks : (B,) int array
     traction_peak, slip_peak, slip_rms : (B,) arrays
         The plant's measurements (NaN where the plant has none).
     peak_e_r_between, peak_e_phi_between : (B,) arrays
-        The largest ``e_r`` and ``|e_phi|`` over every low-level period of the
-        run (motor-driven plants; NaN where the guidance instants are the
-        plant's whole time grid).
+        The largest ``e_r`` and ``|e_phi|`` between the guidance instants
+        (motor-driven plants; else NaN).
     """
 
     t: NDArray[np.float64]
@@ -267,8 +250,8 @@ def _iae_rows(t: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.floa
 
 
 def _time_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Column sums of ``x`` (K, B), first row to last: ``np.sum`` along the first axis sums
-    one column pairwise but several row by row, so a run's sum would depend on its batch."""
+    """Column sums of ``x`` (K, B), first row to last (``np.sum`` sums one column pairwise,
+    several row by row: a run's sum would depend on its batch)."""
     return np.cumsum(x, axis=0)[-1] if x.shape[0] else np.zeros(x.shape[1])
 
 
@@ -279,10 +262,8 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
     Parameters
     ----------
     series : MetricSeries
-    position_tol : float
-        Position tolerance [m] for the settling time.
-    heading_tol : float
-        Heading tolerance [rad].
+    position_tol, heading_tol : float
+        Tolerances of the settling times [m], [rad].
     """
     validate.positive("position_tol", position_tol, "m")
     validate.positive("heading_tol", heading_tol, "rad")
@@ -340,14 +321,6 @@ def series_metrics(series: MetricSeries, position_tol: float = POSITION_TOL,
 
 def compute_metrics(result: SimResult, position_tol: float = POSITION_TOL,
                     heading_tol: float = HEADING_TOL) -> RunMetrics:
-    """Compute :class:`RunMetrics` of one run (:func:`series_metrics` of its series).
-
-    Parameters
-    ----------
-    result : SimResult
-    position_tol : float
-        Position tolerance [m] for the settling time.
-    heading_tol : float
-        Heading tolerance [rad].
-    """
+    """Compute :class:`RunMetrics` of one run (:func:`series_metrics` of its series, with
+    the same tolerances [m], [rad])."""
     return series_metrics(MetricSeries.of_result(result), position_tol, heading_tol)[0]

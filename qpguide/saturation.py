@@ -1,12 +1,9 @@
-"""The paper's task-priority saturation law, eqs. (31)-(35).
+"""The paper's task-priority saturation law, eqs. (31)-(35), one task at a time in
+:func:`sigma_step` (shared by the ``sigma`` controller and :func:`priority_saturation`).
 
-One implementation, :func:`sigma_step` (one task of eqs. (31)-(34)), shared by
-the ``sigma`` controller (:mod:`qpguide.guidance.sigma_law`) and
-:func:`priority_saturation`.
-
-Per-wheel limits: each wheel is normalised by its own limit, ``qdot_j /
-qdot_max_j``, and the law runs with the bound 1 (for equal limits exactly the
-paper's law); capacities are fractions of the limit, ``c_h = capacities[h] qdot_max``.
+Per-wheel limits: each wheel is normalised by its own limit and the law runs with
+the bound 1 (for equal limits exactly the paper's law); capacities are fractions of
+the limit.
 """
 
 from __future__ import annotations
@@ -24,19 +21,14 @@ __all__ = ["sigma", "sigma_step", "saturation_weights", "priority_saturation",
            "SaturationResult", "IDLE_TASK", "report_weights"]
 
 IDLE_TASK = 1e-12
-"""Task norm [fraction of the wheel-speed limit] below which a task counts as idle.
-
-A task at round-off level (a converged heading error) has a weight set by rounding
-alone: ``sigma`` jumps between 0 and 1. 1e-12 of the limit is far below anything a
-wheel can realise and four orders above the rounding of the normalised sums.
-"""
+"""Task norm [fraction of the wheel-speed limit] below which a task counts as idle
+(its weight would be set by rounding; ``docs/method.md``, "Weights")."""
 
 
 def report_weights(factors: Sequence[float], norms: Sequence[float],
                    threshold: float = IDLE_TASK) -> tuple[float, ...]:
-    """The reported weights: the law's ``factors`` (priority order), 0 for a task whose
-    norm ``||qdot_h||_inf`` (in units of the wheel limit) is below ``threshold``: the
-    weights reproduce the command to ``threshold`` of the limit per idle task."""
+    """The reported weights: the law's ``factors``, 0 for a task whose norm (in units of
+    the wheel limit) is below ``threshold``."""
     return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
 
 
@@ -61,12 +53,12 @@ def sigma_step(x: float, c: float) -> tuple[float, float, bool]:
     Returns
     -------
     weight : float
-        ``sigma(x, c)``: 0 for a zero task, 1 below ``c``, ``c / x`` above.
+        ``sigma(x, c)``.
     capacity : float
-        ``c_{h+1} = c_h - x sigma(x, c_h)`` of eq. (34); exactly 0 for a
-        scaled task (``x >= c``), so no rounding residue lets a lower task through.
+        ``c_{h+1} = c_h - x sigma(x, c_h)`` of eq. (34); exactly 0 for a scaled
+        task (``x >= c``), so no rounding residue lets a lower task through.
     scaled : bool
-        The task was scaled down (weight < 1 on a non-zero task).
+        Weight < 1 on a non-zero task.
     """
     if x == 0.0:
         return 0.0, c, False
@@ -87,15 +79,12 @@ def saturation_weights(
         ``||qdot_h||_inf`` of each task, highest priority first, in units of
         the wheel-speed limit.
     c1 : float
-        Capacity of the first task, ``0 <= c1 <= 1`` (eq. (34): ``c_1 <=
-        qdot_max``).
+        Capacity of the first task, ``0 <= c1 <= 1``.
 
     Returns
     -------
-    weights : tuple of float
-        ``sigma(||qdot_h||, c_h)`` per task.
-    capacities : tuple of float
-        ``c_h`` per task.
+    weights, capacities : tuple of float
+        ``sigma(||qdot_h||, c_h)`` and ``c_h`` per task.
     """
     weights = []
     caps = []
@@ -115,12 +104,10 @@ class SaturationResult:
     ----------
     qdot : (N,) array
         ``sum_h weights[h] * tasks[h]`` [rad/s], eq. (33).
-    weights : (n,) array
-        Task weights, ``sigma(||qdot_h||_inf, c_h)``.
-    capacities : (n,) array
-        Capacities ``c_h`` as fractions of the wheel-speed limit.
+    weights, capacities : (n,) arrays
+        ``sigma(||qdot_h||_inf, c_h)`` and ``c_h`` (fractions of the limit).
     saturated : bool
-        True when some task was scaled down (weight < 1 on a non-zero task).
+        Some task was scaled down (weight < 1 on a non-zero task).
     """
 
     qdot: NDArray[np.float64]
@@ -140,8 +127,7 @@ def priority_saturation(
     tasks : sequence of (N,) arrays
         Wheel-speed contributions ``qdot_h`` [rad/s], highest priority first.
     qdot_max : float or (N,) array
-        Wheel speed limit(s) [rad/s]. With per-wheel limits every wheel is
-        normalised by its own limit (see the module docstring).
+        Wheel speed limit(s) [rad/s].
     c1 : float
         Capacity of the first task as a fraction of the limit, in ``[0, 1]``.
 

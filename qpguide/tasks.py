@@ -1,13 +1,9 @@
-"""The two tasks of trajectory tracking, shared by every controller.
+"""The two tasks of trajectory tracking, shared by every controller (:func:`task_terms`).
 
-Position task (eq. (23)): desired inertial velocity ``rdot_d + Kr e_r`` of the
-reference point, ``e_r = r_d - r``. Heading task (eq. (24)): desired yaw rate
-``phidot_d + Kphi e_phi``, ``e_phi = phi_d - phi`` wrapped to ``(-pi, pi]``.
-Both are split into a feed-forward and a feedback term because the paper's
-saturation law prioritises them separately (eqs. (38)-(41), (47)-(50)).
-
-Every law takes its errors and desired velocities from here (:func:`task_terms`,
-a :func:`~qpguide.util.jit.kernel`).
+Position task (eq. (23)): desired velocity ``rdot_d + Kr e_r``, ``e_r = r_d - r``.
+Heading task (eq. (24)): desired yaw rate ``phidot_d + Kphi e_phi``, ``e_phi =
+phi_d - phi`` wrapped to ``(-pi, pi]``. Each is split into a feed-forward and a
+feedback term, which the paper's law prioritises separately (eqs. (38)-(41)).
 """
 
 from __future__ import annotations
@@ -33,12 +29,8 @@ _TWO_PI = 2.0 * math.pi
 
 @kernel
 def wrap_angle(a: float) -> float:
-    """Wrap an angle to ``(-pi, pi]`` [rad].
-
-    ``fmod(x, 2 pi)`` is ``x`` itself (exactly, signed zeros included) for
-    ``|x| < 2 pi``, the usual case; the library call is made only beyond
-    (numpy's, the C library's ``fmod``, which numba compiles too).
-    """
+    """Wrap an angle to ``(-pi, pi]`` [rad] (``fmod`` is called only where it is not the
+    identity, ``|a + pi| >= 2 pi``)."""
     w = a + _PI
     if not -_TWO_PI < w < _TWO_PI:
         w = float(np.fmod(w, _TWO_PI))
@@ -70,9 +62,8 @@ def task_terms(x: float, y: float, phi: float, r_x: float, r_y: float, rdot_x: f
     Returns
     -------
     (ex, ey, e_phi, cos_phi, sin_phi, pff_x, pff_y, pfb_x, pfb_y, wff, wfb)
-        ``e_r = r_d - r`` [m] (inertial), ``e_phi`` wrapped to ``(-pi, pi]``
-        [rad], the rotation used, body-frame ``R' rdot_d`` and ``R' Kr e_r``
-        [m/s], ``phidot_d`` and ``Kphi e_phi`` [rad/s] (eqs. (38)-(41)).
+        ``e_r`` [m] (inertial), ``e_phi`` [rad], the rotation used, body-frame
+        ``R' rdot_d`` and ``R' Kr e_r`` [m/s], ``phidot_d`` and ``Kphi e_phi`` [rad/s].
     """
     c = math.cos(phi)
     s = math.sin(phi)
@@ -93,12 +84,7 @@ def wrap_angles(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def position_gain(kr: float | ArrayLike) -> tuple[float, float, float]:
-    """Validate ``Kr`` (scalar > 0 or 2x2 symmetric positive definite).
-
-    Returns
-    -------
-    (k11, k12, k22) : tuple of float
-    """
+    """Validate ``Kr`` (scalar > 0 or 2x2 symmetric positive definite) as ``(k11, k12, k22)``."""
     if isinstance(kr, bool):
         raise OptionError(f"kr: must be a number or a 2x2 matrix [1/s], got {kr!r}")
     try:
@@ -121,13 +107,7 @@ def position_gain(kr: float | ArrayLike) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class PositionTask:
-    """The position task, eq. (23).
-
-    Attributes
-    ----------
-    kr : (k11, k12, k22)
-        The symmetric positive definite gain ``Kr`` [1/s].
-    """
+    """The position task, eq. (23), with gain ``kr = (k11, k12, k22)`` [1/s]."""
 
     kr: tuple[float, float, float]
 
@@ -167,13 +147,7 @@ class PositionTask:
 
 @dataclass(frozen=True)
 class HeadingTask:
-    """The heading task, eq. (24).
-
-    Attributes
-    ----------
-    kphi : float
-        Heading gain ``Kphi > 0`` [1/s].
-    """
+    """The heading task, eq. (24), with gain ``kphi > 0`` [1/s]."""
 
     kphi: float
 

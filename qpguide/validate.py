@@ -1,14 +1,9 @@
 """Validation of option values: one implementation of "finite and > 0" and its relatives.
 
 Every check raises an error of the given class (default
-:class:`~qpguide.errors.OptionError`) whose message reads
-``<name>: must be <condition> [<unit>], got <value>`` plus, where one is
-given, a hint on the fix. Callers that know the file prefix it
-(:mod:`qpguide.schema` for model and study files).
-
-Booleans are not numbers here: ``True`` is refused where a number is expected
-(``bool`` is a subclass of ``int`` in Python, which would make ``c1 = true``
-mean 1).
+:class:`~qpguide.errors.OptionError`) reading ``<name>: must be <condition>
+[<unit>], got <value>`` and, where given, a hint on the fix. Booleans are not
+numbers here (``c1 = true`` is refused, not read as 1).
 """
 
 from __future__ import annotations
@@ -54,26 +49,8 @@ def number(name: str, value: Any, *, unit: str = "", lo: float = -math.inf,
            error: type[Exception] = OptionError, fix: str = "") -> float:
     """A finite real number in ``[lo, hi]`` (an end is excluded with ``lo_open``/``hi_open``).
 
-    Parameters
-    ----------
-    name : str
-        What the value is (option or field name), first word of the message.
-    value : object
-        The value to check.
-    unit : str
-        Unit shown in the message.
-    lo, hi : float
-        Bounds.
-    lo_open, hi_open : bool
-        Exclude the bound.
-    error : type
-        Exception class raised.
-    fix : str
-        Hint appended to the message.
-
-    Returns
-    -------
-    float
+    ``name`` (the option or field) starts the message, ``unit`` is shown in it,
+    ``fix`` is appended as a hint, and ``error`` is the class raised.
     """
     if math.isfinite(lo) and math.isfinite(hi):
         left, right = "(" if lo_open else "[", ")" if hi_open else "]"
@@ -108,9 +85,9 @@ def within(name: str, value: Any, lo: float, hi: float, *, unit: str = "",
     """A finite number in the plausible range ``[lo, hi]`` (``0`` too if ``zero_ok``).
 
     A value of the wrong sign gets the message of :func:`positive` or
-    :func:`nonnegative`; a finite value outside the range reads ``<name>: <value>
-    <unit> is outside <lo>..<hi> <unit> (fix: <fix>)``. ``lo < 0`` or ``0 <= lo <=
-    hi``; ``unit`` ``"-"`` is not shown; other parameters as for :func:`number`.
+    :func:`nonnegative`, one outside the range ``<name>: <value> <unit> is outside
+    <lo>..<hi> <unit> (fix: <fix>)`` (unit ``"-"`` not shown); parameters as for
+    :func:`number`.
     """
     if lo > 0 and not zero_ok:
         x = positive(name, value, unit, error=error, fix=fix)

@@ -1,18 +1,8 @@
 """The baselines the paper discusses: no saturation, per-wheel clipping, uniform scaling.
 
-None of them depends on the priority: they act on the unsaturated command of
-eq. (26), which sums all four tasks.
-
-Weights (``docs/method.md``, "Weights"): the factor the command multiplies
-every task by: 1 for ``unsaturated``, the common scale ``s`` in ``(0, 1]`` for
-``scale`` (idle tasks included: the factor does not depend on the task), NaN
-for ``clip``, whose command is not a weighted sum of the tasks. Capacities:
-NaN (no capacity bookkeeping).
-
-Each law's arithmetic for one run is a :func:`~qpguide.util.jit.kernel`
-(:func:`unsaturated_command`, :func:`clip_command`, :func:`scale_command`),
-written once: the controllers run it compiled, and ``simulate_batch``
-inlines it into its loop over runs (:mod:`qpguide.guidance.workspace`).
+They act on the unsaturated command of eq. (26), whatever the priority; each law's
+per-run arithmetic is a kernel (:mod:`qpguide.guidance.workspace`). Weights:
+``docs/method.md``, "Weights".
 """
 
 from __future__ import annotations
@@ -58,7 +48,7 @@ def _report(ws: Array, weight: float) -> None:
 def _unsaturated_wheels(ws: Array, n: int, vx: float, vy: float, w: float,
                         clip: bool) -> tuple[bool, bool]:
     """``qdot = J [vx, vy, w]`` into the command row, clipped to the bound with ``clip``;
-    returns ``(a wheel beyond its limit, finite)`` (finite: its sum in wheel order)."""
+    returns ``(a wheel beyond its limit, finite)``."""
     total = 0.0
     beyond = False
     for j in range(n):
@@ -111,10 +101,7 @@ class _UnsaturatedTwist(TaskGuidance):
 
 
 class UnsaturatedGuidance(_UnsaturatedTwist):
-    """``"unsaturated"``: eq. (26) as it stands; ignores the wheel limits.
-
-    ``weights``: 1 for every task (each enters the command whole).
-    """
+    """``"unsaturated"``: eq. (26) as it stands; ignores the wheel limits."""
 
     name = "unsaturated"
     kernel = staticmethod(unsaturated_command)
@@ -128,11 +115,8 @@ class UnsaturatedGuidance(_UnsaturatedTwist):
 class ClipGuidance(_UnsaturatedTwist):
     """``"clip"``: each wheel clipped to its limit, as a saturating driver does.
 
-    Breaks the translation/rotation decoupling: the realised twist is no
-    longer the commanded one, in a direction that depends on which wheels
-    clip. For N > 3 the clipped speeds leave ``range(J)`` (wheels fight).
-
-    ``weights``: NaN: the clipped command is no weighted sum of the tasks.
+    Breaks the translation/rotation decoupling (the realised twist turns with the
+    wheels that clip); for N > 3 the clipped speeds leave ``range(J)``.
     """
 
     name = "clip"
@@ -140,13 +124,8 @@ class ClipGuidance(_UnsaturatedTwist):
 
 
 class ScaleGuidance(_UnsaturatedTwist):
-    """``"scale"``: the whole command scaled uniformly so the fastest wheel meets its limit.
-
-    Keeps the direction of the twist, slows every task alike, ignores priorities.
-
-    ``weights``: the scale ``s = min(1, 1 / max_j (|qdot_j| / qdot_max_j))`` on
-    every task, in ``(0, 1]``.
-    """
+    """``"scale"``: the whole command scaled uniformly so the fastest wheel meets its limit
+    (the twist's direction kept, every task slowed alike)."""
 
     name = "scale"
     kernel = staticmethod(scale_command)

@@ -1,10 +1,8 @@
 """The closed-form laws over a batch of ``B`` runs: one command of every run at once.
 
-Each run's command is :func:`run_command`: the tasks of
-:func:`~qpguide.tasks.task_terms`, then the law's own ``kernel``
-(:mod:`qpguide.guidance.workspace`), the two functions the controller runs alone,
-so a batched run equals the law run alone, bit for bit. Each run may have its own
-gains ``Kr``, ``Kphi`` and capacity ``c1`` (:class:`BatchLaw`, :func:`batch_law`).
+Each run's command is :func:`run_command`, the same two functions the controller
+runs alone (so a batched run equals it bit for bit), with the run's own gains
+``Kr``, ``Kphi`` and capacity ``c1`` (:class:`BatchLaw`).
 """
 
 from __future__ import annotations
@@ -20,8 +18,7 @@ from qpguide.guidance.base import GuidanceLaw, TaskGuidance, first_capacity
 from qpguide.tasks import position_gain, task_terms
 from qpguide.util.jit import kernel
 
-__all__ = ["BatchLaw", "batch_law", "batchable", "run_command", "law_command",
-           "overflow_error"]
+__all__ = ["BatchLaw", "batchable", "run_command", "law_command", "overflow_error"]
 
 Array = NDArray[np.float64]
 
@@ -41,15 +38,9 @@ def run_command(ws: Array, n: int, ja_inf: float, position_first: bool, x: float
                 phi_d: float, phidot_d: float, k11: float, k12: float, k22: float,
                 kphi: float, c1: float
                 ) -> tuple[float, float, float, float, float, bool, bool]:
-    """One run's command at the pose ``(x, y, phi)``: the tasks of eqs. (23)-(24) and
-    (38)-(41) / (47)-(50) (:func:`~qpguide.tasks.task_terms`), then :func:`law_command`.
-
-    Returns
-    -------
-    (ex, ey, e_phi, cos_phi, sin_phi, saturated, finite)
-        The errors, the rotation the tasks were formed with, and the law's
-        flags; the command and the reports are in the workspace.
-    """
+    """One run's command at the pose ``(x, y, phi)``: :func:`~qpguide.tasks.task_terms`,
+    then :func:`law_command`; returns ``(ex, ey, e_phi, cos_phi, sin_phi, saturated,
+    finite)``, the command and the reports in the workspace."""
     ex, ey, e_phi, c, s, pffx, pffy, pfbx, pfby, wff, wfb = task_terms(
         x, y, phi, r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d, k11, k12, k22, kphi)
     sat, ok = law_command(ws, n, ja_inf, position_first, c1, pffx, pffy, pfbx, pfby, wff, wfb)
@@ -57,9 +48,7 @@ def run_command(ws: Array, n: int, ja_inf: float, position_first: bool, x: float
 
 
 def batchable(controller: GuidanceLaw) -> bool:
-    """Whether ``controller`` has a batched form (:func:`batch_law`): a closed-form law
-    whose class declares its per-run ``kernel``
-    (:meth:`~qpguide.guidance.base.GuidanceLaw.batchable`)."""
+    """Whether ``controller`` has a batched form (:class:`BatchLaw`)."""
     return isinstance(controller, TaskGuidance) and controller.batchable()
 
 
@@ -87,16 +76,12 @@ class BatchLaw:
     Parameters
     ----------
     controller : TaskGuidance
-        A batchable law (:func:`batchable`): its kernel, robot, priority, and
-        its gains and ``c1`` where the batch gives none.
+        A batchable law (:func:`batchable`), whose gains and ``c1`` are the default.
     size : int
         ``B``, runs in the batch.
-    kr : (B,) or (B, 2, 2) array_like, optional
-        Each run's ``Kr`` [1/s] (validated as the law does).
-    kphi : (B,) array_like, optional
-        Each run's ``Kphi`` [1/s].
-    c1 : (B,) array_like, optional
-        Each run's ``c_1``, for a law with that option (``sigma``, ``exact``).
+    kr, kphi, c1 : (B,) array_like, optional
+        Each run's ``Kr`` [1/s] (also (B, 2, 2)), ``Kphi`` [1/s] and ``c_1`` (a law
+        with that option: ``sigma``, ``exact``).
 
     Raises
     ------
@@ -152,9 +137,3 @@ class BatchLaw:
         if self.has_c1:
             out["c1"] = float(self.c1[i])
         return out
-
-
-def batch_law(controller: GuidanceLaw, size: int, *, kr: ArrayLike | None = None,
-              kphi: ArrayLike | None = None, c1: ArrayLike | None = None) -> BatchLaw:
-    """The batched form of ``controller`` for ``size`` runs (:class:`BatchLaw`)."""
-    return BatchLaw(controller, size, kr=kr, kphi=kphi, c1=c1)

@@ -31,9 +31,8 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "lexqp": "qpguide.guidance.lexqp.controller:LexQPGuidance",
     "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
 }
-"""The laws qpguide ships: name -> ``"module:Class"``; the parts three of them play in
-the studies are :data:`PAPER_LAW`, :data:`EXACT_SCALING` and :data:`OPTIMAL_REFERENCES`
-(:mod:`qpguide.roles`)."""
+"""The laws qpguide ships: name -> ``"module:Class"`` (their parts in the studies:
+:mod:`qpguide.roles`)."""
 
 _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
@@ -77,11 +76,7 @@ def controller_class(name: str) -> type[GuidanceLaw]:
 
 def batch_options(name: str) -> tuple[str, ...] | None:
     """The options a batch of controller ``name`` may set per run, or ``None`` if the law
-    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`).
-
-    A run of ``name`` with an option outside these (``exact`` with ``a_max``)
-    is run alone.
-    """
+    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`)."""
     return controller_class(name).batched_options()
 
 
@@ -91,7 +86,6 @@ def controller_options(name: str) -> tuple[str, ...]:
 
 
 def _options_of(cls: type[GuidanceLaw]) -> tuple[str, ...]:
-    """Keyword options of the constructor of ``cls`` beyond ``priority``, ``kr`` and ``kphi``."""
     params = inspect.signature(cls.__init__).parameters
     return tuple(p for p in params if p not in ("self", "robot", "priority", "kr", "kphi"))
 
@@ -116,14 +110,12 @@ def make_controller(name: str, robot: Robot, priority: str = "position",
     kphi : float
         ``Kphi`` [1/s].
     **options
-        Controller-specific options (those :meth:`GuidanceLaw.describe`
-        reports).
+        Controller-specific options (those :meth:`GuidanceLaw.describe` reports).
 
     Raises
     ------
     UnknownOptionError
-        An option the law does not have (an ignored, misspelt option would
-        silently change results); also a ``TypeError``.
+        An option the law does not have (also a ``TypeError``).
     OptionError
         Unknown controller or a bad option value.
     """

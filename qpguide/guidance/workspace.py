@@ -1,21 +1,14 @@
 """The arrays a closed-form law's per-run arithmetic reads and writes, and its shared steps.
 
-Every closed-form law (``unsaturated``, ``clip``, ``scale``, ``sigma``,
-``exact``) has one per-run function, a :func:`~qpguide.util.jit.kernel` of
-one signature::
+Every closed-form law has one per-run :func:`~qpguide.util.jit.kernel`::
 
     law_command(ws, n, ja_inf, position_first, c1, pffx, pffy, pfbx, pfby, wff, wfb)
         -> (saturated, finite)
 
-from the four tasks' terms of eqs. (38)-(41) / (47)-(50)
-(:func:`qpguide.tasks.task_terms`) to the wheel speeds, written into the
-command row of the workspace ``ws`` (:func:`workspace`) with the reported
-weights and capacities. The controller classes call it for one run, and
-``simulate_batch`` inlines it into its compiled loop over runs.
-
-Everything a command reads or writes is a row of one ``(WS_ROWS, max(N, 8))``
-array: numba cannot prune the reference counting of arrays used on some branches
-only, and one array costs one pair.
+from the task terms of :func:`qpguide.tasks.task_terms` to the wheel speeds,
+weights and capacities in rows of the one workspace ``ws`` (:func:`workspace`;
+one array, as numba cannot prune the reference counting of arrays used on some
+branches only).
 """
 
 from __future__ import annotations
@@ -53,15 +46,8 @@ MIN_WIDTH = 8
 
 @kernel
 def workspace(J: Array, qmax: Array) -> tuple[Array, float]:
-    """The workspace of a robot, and ``max_j |J_a,j / qdot_max_j|``.
-
-    Parameters
-    ----------
-    J : (N, 3) array
-        The wheel Jacobian.
-    qmax : (N,) array
-        Wheel-speed limits [rad/s].
-    """
+    """The workspace of a robot (``J`` (N, 3), limits ``qmax`` [rad/s]), and
+    ``max_j |J_a,j / qdot_max_j|``."""
     n = qmax.size
     ws = np.zeros((WS_ROWS, max(n, MIN_WIDTH)))
     ja_inf = 0.0
@@ -105,11 +91,8 @@ def wheel_load(ws: Array, n: int, vx: float, vy: float, w: float) -> float:
 
 @kernel
 def bounded_wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float) -> bool:
-    """``qdot = J [vx, vy, w]`` into the command row, every ``|qdot_j| <= qdot_max_j`` exactly.
-
-    The rounding of a law's weighted sums can put a wheel a few ulps beyond its
-    bound; that residue is clipped. Returns whether the command is finite.
-    """
+    """``qdot = J [vx, vy, w]`` into the command row, the ulps of rounding beyond
+    ``qdot_max_j`` clipped; returns whether the command is finite."""
     total = 0.0
     for j in range(n):
         v = ws[ROW_J0, j] * vx + ws[ROW_J1, j] * vy + ws[ROW_J2, j] * w
@@ -123,12 +106,7 @@ def bounded_wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float) -> b
 def task_norms(ws: Array, n: int, ja_inf: float, position_first: bool, pffx: float,
                pffy: float, pfbx: float, pfby: float, wff: float, wfb: float) -> None:
     """``||qdot_h||_inf`` of the four tasks in units of the wheel limits, priority order,
-    into the norms row.
-
-    A rotation task is ``J_a w``: its norm is ``|w| max_j |J_a,j / qdot_max_j|``,
-    equal bit for bit to the largest ``|J_a,j w| / qdot_max_j`` (rounding is
-    monotone and sign-symmetric).
-    """
+    into the norms row (a rotation task's as ``|w| ja_inf``, the same float)."""
     n_pff = translation_norm(ws, n, pffx, pffy)
     n_pfb = translation_norm(ws, n, pfbx, pfby)
     n_hff = math.fabs(wff) * ja_inf
@@ -163,9 +141,7 @@ def task_rows(ws: Array, n: int, ja_inf: float, position_first: bool, pffx: floa
 @kernel
 def weighted_command(ws: Array, n: int, position_first: bool, pffx: float, pffy: float,
                      pfbx: float, pfby: float, wff: float, wfb: float) -> bool:
-    """eq. (33): the tasks weighted by the factors row (priority order), as wheel speeds
-    held within the bound (:func:`bounded_wheel_speeds`); returns whether they are
-    finite."""
+    """eq. (33): the tasks weighted by the factors row, as :func:`bounded_wheel_speeds`."""
     if position_first:
         a_pff, a_pfb = ws[ROW_FACTORS, 0], ws[ROW_FACTORS, 1]
         a_wff, a_wfb = ws[ROW_FACTORS, 2], ws[ROW_FACTORS, 3]

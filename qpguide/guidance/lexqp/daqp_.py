@@ -24,13 +24,9 @@ DAQP_HIERARCHICAL = "daqp-hierarchical"
 class DaqpHierarchicalBackend(LexBackend):
     """DAQP's hierarchical mode: both levels in one call of a persistent ``daqp.Model``.
 
-    Constraint rows, in priority order: the wheel box ``lo <= Jn xi <= hi``
-    (level 0), ``xi[I1] = d[I1]`` (level 1), ``xi[I2] = d[I2]`` (level 2);
-    ``break_points`` end each level. DAQP minimises the squared violation of
-    each level's rows while keeping the violations of the levels above it,
-    which is the problem of the module docstring (the level-1 task value is
-    kept by fixing its slacks). ``H = I`` only regularises directions no
-    level determines; there are none, since ``I1`` and ``I2`` cover the twist.
+    Rows in priority order: the wheel box ``lo <= Jn xi <= hi``, ``xi[I1] = d[I1]``,
+    ``xi[I2] = d[I2]``; DAQP minimises each level's squared violation keeping those
+    of the levels above, the problem of :mod:`.backend`.
     """
 
     name = DAQP_HIERARCHICAL

@@ -1,9 +1,6 @@
-"""Closed-form geometry of the level-2 problems: boxes, intervals and polygons.
-
-After the level-1 task value is substituted, level 2 of the lexicographic QP
-(:mod:`qpguide.guidance.lexqp.backend`) has one or two variables and is a
-Euclidean projection onto an interval or a polygon; these functions solve it
-exactly. :func:`pull_into_box` makes a level-1 solution feasible for level 2.
+"""Closed-form geometry of the level-2 problems of :mod:`qpguide.guidance.lexqp.backend`:
+exact projections onto an interval or a polygon, and the pull of a level-1 solution
+into the box.
 """
 
 from __future__ import annotations
@@ -24,21 +21,9 @@ FAR = 1e6
 
 
 def pull_into_box(x: Array, anchor: Array, Jn: Array, lo: Array, hi: Array) -> Array:
-    """Move ``x`` towards ``anchor`` until ``lo <= Jn x <= hi`` holds.
-
-    Returns ``anchor + s (x - anchor)`` with the largest ``s`` in ``[0, 1]``
-    that keeps every row in the box (a ratio test per wheel). ``anchor``
-    must satisfy the box; ``x`` is returned unchanged if it already does.
-
-    Parameters
-    ----------
-    x, anchor : (3,) arrays
-        Twists [m/s, m/s, rad/s].
-    Jn : (N, 3) array
-        Normalised wheel Jacobian.
-    lo, hi : (N,) arrays
-        Box on ``Jn x`` [fraction of the wheel limit].
-    """
+    """``anchor + s (x - anchor)`` with the largest ``s`` in ``[0, 1]`` that keeps
+    ``lo <= Jn x <= hi`` (a ratio test per wheel; ``anchor`` must be in the box);
+    ``x`` itself if it is in the box."""
     s = pull_factor(Jn.tolist(), x.tolist(), anchor.tolist(), lo.tolist(), hi.tolist())
     if s >= 1.0:
         return x
@@ -63,13 +48,9 @@ def pull_factor(rows: list[list[float]], x: list[float], anchor: list[float],
 
 def clamp_to_interval(a: Sequence[float], lo: Sequence[float], hi: Sequence[float],
                       target: float, feasible: float) -> float:
-    """Exact solution of ``min (z - target)^2  s.t.  lo <= a z <= hi`` (one variable).
-
-    The constraints leave the interval ``[max_j l_j, min_j u_j]`` with ``l_j, u_j``
-    the row bounds divided by ``a_j`` (swapped for ``a_j < 0``); the minimiser is
-    ``target`` clamped to it. ``feasible`` is a point known to satisfy the
-    constraints; it is returned if rounding empties the interval.
-    """
+    """Exact solution of ``min (z - target)^2  s.t.  lo <= a z <= hi`` (one variable):
+    ``target`` clamped to the interval the rows leave; ``feasible`` (a point known to
+    satisfy them) if rounding empties it."""
     zl, zh = -math.inf, math.inf
     for aj, lj, hj in zip(a, lo, hi, strict=True):
         if aj > 0.0:
@@ -86,20 +67,12 @@ def project_onto_polygon(A: Sequence[Sequence[float]], lo: Sequence[float],
                          tol: float = 1e-12) -> tuple[float, float]:
     """Exact solution of ``min |v - p|^2  s.t.  lo <= A v <= hi`` for ``v`` in the plane.
 
-    If ``p`` is outside, the closest point ``v*`` lies on the boundary, and
-    ``p - v*`` is in the cone of the outward normals of the lines active at
-    ``v*``, so ``p`` violates at least one of them, say line ``i``; ``v*`` is
-    then also the point of the polygon's edge on line ``i`` closest to ``p``.
-    For each violated line the edge is the segment of the line that the
-    other constraints leave (a one-dimensional clamp), and its point closest
-    to ``p`` is the foot of ``p`` clamped to it; the solution is the closest
-    of these points. ``feasible`` is a point known to satisfy the
-    constraints; it is returned if rounding leaves every edge empty.
-
-    A target farther than :data:`FAR` times the polygon's size from ``feasible`` is
-    first moved along the ray from ``feasible`` to that distance (the projection is
-    eventually constant along a ray), so no foot point cancels all digits. A
-    non-finite ``p`` gives ``feasible``.
+    An outside ``p`` violates a line active at the closest point ``v*``, and ``v*``
+    is the point of that line's edge closest to ``p``: for each violated line the
+    foot of ``p`` clamped to its edge; the solution is the closest of these.
+    ``feasible`` (a point known to satisfy the rows) is returned if rounding leaves
+    every edge empty, or for a non-finite ``p``; a target farther than :data:`FAR`
+    polygon sizes is first moved in along its ray from ``feasible``.
 
     Parameters
     ----------

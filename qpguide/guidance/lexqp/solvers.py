@@ -1,11 +1,6 @@
-"""The ``solver`` option of ``"lexqp"``: names, and the backend each one builds.
-
-``"osqp"`` (default): OSQP's own API, set up once, warm-started
-(:mod:`.osqp_`). ``"daqp-hierarchical"``: DAQP's hierarchical mode
-(:mod:`.daqp_`). ``"qpsolvers:NAME"``: ``qpsolvers`` backend ``NAME``,
-re-built every step (:mod:`.qpsolvers_`); ``"qpsolvers:osqp"`` is OSQP
-re-built every step. One spelling per solver: a bare ``NAME`` is refused
-with the spelling to use.
+"""The ``solver`` option of ``"lexqp"``: ``"osqp"`` (default, :mod:`.osqp_`),
+``"daqp-hierarchical"`` (:mod:`.daqp_`) or ``"qpsolvers:NAME"`` (:mod:`.qpsolvers_`,
+re-built every step); a bare ``NAME`` is refused with the spelling to use.
 """
 
 from __future__ import annotations
@@ -48,61 +43,48 @@ def backend_names() -> tuple[str, ...]:
 def make_backend(solver: str, Jn: Array, first: Sequence[int],
                  max_iter: int | None = None,
                  solver_options: Mapping[str, Any] | None = None) -> LexBackend:
-    """The backend named by ``solver`` (module docstring), built at the backend boundary.
-
-    Every failure of the solver's own setup (OSQP's ``OSQPException`` on an
-    ill-conditioned or degenerate ``Jn``, a backend's ``RuntimeError``) is a
-    :class:`~qpguide.errors.SolverError`; qpguide's own errors pass unchanged.
-
-    Parameters
-    ----------
-    solver : str
-    Jn, first, max_iter, solver_options
-        See :class:`~.backend.LexBackend`.
+    """The backend named by ``solver`` (module docstring; the other parameters as for
+    :class:`~.backend.LexBackend`).
 
     Raises
     ------
     SolverNotFoundError
         Unknown name, a bare ``qpsolvers`` name, or a solver that is not installed.
     SolverError
-        The solver refused to set up the problem.
+        The solver's own setup failed (an ill-conditioned ``Jn``, for instance).
     """
+    max_iter = check_max_iter(max_iter)
+    if not isinstance(solver, str):
+        raise SolverNotFoundError(f"solver: must be a string, got {solver!r}")
+    backend: type[LexBackend] = OsqpBackend
+    extra: dict[str, str] = {}
+    if solver == DAQP_HIERARCHICAL:
+        backend = DaqpHierarchicalBackend
+    elif solver != DEFAULT_SOLVER:
+        import qpsolvers
+
+        if not solver.startswith(QPSOLVERS_PREFIX):
+            hint = (f"; for the qpsolvers backend write '{QPSOLVERS_PREFIX}{solver}'"
+                    if solver in qpsolvers.available_solvers else "")
+            raise SolverNotFoundError(f"solver: unknown value {solver!r}{hint}; use one of "
+                                      f"{', '.join(backend_names())}")
+        name = solver[len(QPSOLVERS_PREFIX):]
+        if name not in qpsolvers.available_solvers:
+            raise SolverNotFoundError(
+                f"solver: unknown value {solver!r}; use one of {', '.join(backend_names())} "
+                f"(other qpsolvers backends: `pip install qpsolvers[{name}]`)")
+        backend, extra = QpsolversBackend, {"solver": name}
     try:
-        return _make_backend(solver, Jn, first, max_iter, solver_options)
-    except (QpguideError, ImportError):
+        return backend(Jn, first, max_iter, solver_options, **extra)
+    except ImportError:
+        if backend is DaqpHierarchicalBackend:
+            raise SolverNotFoundError("solver: 'daqp-hierarchical' needs DAQP; install it with "
+                                      "`pip install daqp`") from None
+        raise
+    except QpguideError:
         raise
     except Exception as exc:
         raise SolverError(f"lexqp: setting up solver {solver!r} failed: {type(exc).__name__}: "
                           f"{exc}; the normalised wheel Jacobian J / qdot_max may be too "
                           "ill-conditioned or extreme (check the radii and the limits)",
                           status=type(exc).__name__, problem=Jn) from exc
-
-
-def _make_backend(solver: str, Jn: Array, first: Sequence[int],
-                 max_iter: int | None = None,
-                 solver_options: Mapping[str, Any] | None = None) -> LexBackend:
-    """:func:`make_backend` without its translation of the solver's own set-up errors."""
-    max_iter = check_max_iter(max_iter)
-    if not isinstance(solver, str):
-        raise SolverNotFoundError(f"solver: must be a string, got {solver!r}")
-    if solver == DEFAULT_SOLVER:
-        return OsqpBackend(Jn, first, max_iter, solver_options)
-    if solver == DAQP_HIERARCHICAL:
-        try:
-            return DaqpHierarchicalBackend(Jn, first, max_iter, solver_options)
-        except ImportError:
-            raise SolverNotFoundError("solver: 'daqp-hierarchical' needs DAQP; install it with "
-                                      "`pip install daqp`") from None
-    import qpsolvers
-
-    if not solver.startswith(QPSOLVERS_PREFIX):
-        hint = (f"; for the qpsolvers backend write '{QPSOLVERS_PREFIX}{solver}'"
-                if solver in qpsolvers.available_solvers else "")
-        raise SolverNotFoundError(f"solver: unknown value {solver!r}{hint}; use one of "
-                                  f"{', '.join(backend_names())}")
-    name = solver[len(QPSOLVERS_PREFIX):]
-    if name not in qpsolvers.available_solvers:
-        raise SolverNotFoundError(
-            f"solver: unknown value {solver!r}; use one of {', '.join(backend_names())} "
-            f"(other qpsolvers backends: `pip install qpsolvers[{name}]`)")
-    return QpsolversBackend(Jn, first, max_iter, solver_options, solver=name)
