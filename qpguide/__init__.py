@@ -1,17 +1,10 @@
 """qpguide: task-priority guidance of Swedish-wheeled omnidirectional robots.
 
-The public API, importable from the top level:
-
-- :func:`load_robot`, :class:`Robot`, :class:`Wheel` -- models and Lemma 1;
-- :func:`make_controller`, :func:`available_controllers` -- the guidance laws;
-- :func:`sigma`, :func:`priority_saturation` -- the paper's saturation law;
-- :class:`RefSample` and :mod:`qpguide.references` -- references;
-- :func:`simulate`, :class:`SimResult`, :func:`make_plant`, :class:`Plant` --
-  closed-loop simulation on the kinematic, dynamic and MuJoCo plants;
-- :func:`simulate_batch`, :class:`BatchResult`, :class:`StoredBatch` -- many runs of a closed-form
-  law on the kinematic plant at once (starts and gains per run);
-- :func:`compute_metrics` -- per-run metrics;
-- the errors of :mod:`qpguide.errors` and :class:`SolverFallbackWarning`.
+The public API is importable from the top level: models (:func:`load_robot`), the
+guidance laws (:func:`make_controller`), the paper's saturation law (:func:`sigma`,
+:func:`priority_saturation`), references, closed-loop simulation (:func:`simulate`,
+and :func:`simulate_batch` for many runs of a closed-form law at once), per-run
+metrics (:func:`compute_metrics`) and the errors of :mod:`qpguide.errors`.
 """
 
 from qpguide import references

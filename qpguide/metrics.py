@@ -23,19 +23,14 @@ HEADING_TOL = 0.01
 """Default heading tolerance [rad]."""
 
 ORDER_MARGIN = 10.0
-"""Default of ``order_margin``: a run tests the convergence order only when both errors
-start at least this many times their tolerances (see :func:`decided_order`)."""
+"""Default ``margin`` (study key ``order_margin``) of :func:`decided_order`."""
 TRIVIAL = "trivial"
 """The order of a run that does not test it (:func:`decided_order`)."""
 
 
 def settling_time(t: NDArray[np.float64], err: NDArray[np.float64], tol: float) -> float:
-    """First time after which ``|err|`` stays within ``tol`` [s].
-
-    That is ``t[k + 1]`` for the last sample ``k`` where ``|err| > tol``; ``0``
-    if the error never exceeds ``tol``; ``nan`` if it still exceeds it at the
-    last sample (not settled).
-    """
+    """First time after which ``|err|`` stays within ``tol`` [s]: ``t[k + 1]`` for the last
+    sample ``k`` above ``tol``; ``0`` if none is, ``nan`` if the last one is."""
     return float(_settling_times(t, np.asarray(err)[:, None], tol)[0])
 
 
@@ -65,8 +60,8 @@ def decided_order(first: str, e_r0: float, e_phi0: float, position_tol: float,
     position_tol, heading_tol : float
         The settling tolerances [m], [rad].
     margin : float
-        Multiple of the tolerances, at least 1 (only runs that start settled are
-        trivial).
+        Multiple of the tolerances, at least 1 (1: only runs that start settled
+        are trivial).
     """
     validate.number("order_margin", margin, lo=1.0)
     if e_r0 < margin * position_tol or e_phi0 < margin * heading_tol:
@@ -84,14 +79,11 @@ class RunMetrics:
         Settling times [s] (:func:`settling_time`; ``nan`` if not settled).
     first : str
         :func:`convergence_order`.
-    iae_position : float
-        ``int |e_r| dt`` [m s].
-    iae_heading : float
-        ``int |e_phi| dt`` [rad s].
+    iae_position, iae_heading : float
+        ``int |e_r| dt`` [m s] and ``int |e_phi| dt`` [rad s].
     peak_e_r, peak_e_phi : float
-        Largest errors over the run [m], [rad]: at the guidance instants and,
-        on the motor-driven plants, at every low-level period between them
-        (``meta["peak_e_r_between"]``, :func:`qpguide.simulate`).
+        Largest errors [m], [rad], on the motor-driven plants also between the
+        guidance instants.
     growth_e_r, growth_e_phi : float
         Peak minus initial error [m], [rad] (> 0: the error grew, a loss of
         decoupling when only the other task was disturbed).
@@ -102,31 +94,26 @@ class RunMetrics:
     saturated_fraction : float
         Fraction of steps on which the controller limited the command.
     bound_use_saturated : float
-        Mean of ``max_j |qdot_cmd_j| / qdot_max_j`` over saturated steps: how
-        much of the wheel-speed bound a law actually uses while it saturates
-        (``nan`` if it never saturates).
+        Mean of ``max_j |qdot_cmd_j| / qdot_max_j`` over the saturated steps
+        (``nan`` if none).
     cmd_time_median, cmd_time_p99 : float
         Wall time per ``command`` call [s]; for a run of a batch, its share of
         the batch's whole step, so both are equal.
     fallbacks : int
         Solver fallbacks.
     traction_peak : float
-        Dynamic plant: peak over the run and the wheels of the demanded ground
-        force over ``mu`` times the normal load (> 1: a tyre would slip;
-        :mod:`qpguide.sim.plants.dynamic`); ``nan`` for the kinematic plant.
-        Contact-physics plant: the measured tangential impulse over ``mu``
-        times the normal impulse, per guidance step (1 at gross slip).
+        Peak demanded ground force over ``mu`` times the normal load (dynamic
+        plant; > 1: a tyre would slip), or measured tangential over ``mu``
+        times normal impulse (contact physics; 1 at gross slip); else ``nan``.
     slip_peak, slip_rms : float
-        Contact-physics plant: largest and root-mean-square slip speed of the
-        wheels over the run [m/s] (:mod:`qpguide.sim.plants.mujoco_`); ``nan``
-        for the plants without slip.
+        Largest and root-mean-square wheel slip speed [m/s] (contact physics;
+        else ``nan``).
     command_tv : float
         Control effort, the total variation of the wheel commands from rest:
         ``sum_k sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N``
         (``qdot_cmd[-1] = 0``; one swing from limit to limit adds 2).
     peak_wheel_accel : float
-        ``max_k,j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / dt`` [rad/s^2] from
-        rest: the largest commanded change of a wheel speed per period.
+        ``max_k,j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / dt`` [rad/s^2], from rest.
     """
 
     settle_position: float

@@ -111,22 +111,16 @@ class GuidanceLaw(ABC):
         self.position_task = PositionTask.with_gain(kr)
         self.heading_task = HeadingTask(kphi)  # validates kphi (refuses bools and strings)
         self.task_names: tuple[str, ...] = TASK_NAMES[priority]
+        GuidanceLaw.reset(self)  # the reports; a subclass's reset needs its own attributes
+
+    def reset(self) -> None:
+        """Forget the state of a previous run (warm starts, counters); the period announced
+        by the last :meth:`start_run` is kept."""
         self.weights: tuple[float, ...] = _NAN4
         self.capacities: tuple[float, ...] = _NAN4
         self.saturated = False
         self.fallbacks = 0
         self.inputs: tuple[float, Sequence[float], RefSample] | None = None
-
-    def reset(self) -> None:
-        """Forget the state of a previous run (warm starts, counters).
-
-        The period announced by the last :meth:`start_run` is kept.
-        """
-        self.weights = _NAN4
-        self.capacities = _NAN4
-        self.saturated = False
-        self.fallbacks = 0
-        self.inputs = None
 
     def start_run(self, period: float | None = None) -> None:
         """Begin a run: :meth:`reset`, and announce the loop's period.

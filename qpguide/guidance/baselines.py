@@ -14,17 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpguide.guidance.base import TaskGuidance
-from qpguide.guidance.workspace import (
-    ROW_CAPACITIES,
-    ROW_J0,
-    ROW_J1,
-    ROW_J2,
-    ROW_Q,
-    ROW_QMAX,
-    ROW_WEIGHTS,
-    bounded_wheel_speeds,
-    wheel_load,
-)
+from qpguide.guidance.workspace import ROW_CAPACITIES, ROW_WEIGHTS, wheel_load, wheel_speeds
 from qpguide.references import Reference
 from qpguide.util.jit import kernel
 
@@ -45,32 +35,13 @@ def _report(ws: Array, weight: float) -> None:
 
 
 @kernel
-def _unsaturated_wheels(ws: Array, n: int, vx: float, vy: float, w: float,
-                        clip: bool) -> tuple[bool, bool]:
-    """``qdot = J [vx, vy, w]`` into the command row, clipped to the bound with ``clip``;
-    returns ``(a wheel beyond its limit, finite)``."""
-    total = 0.0
-    beyond = False
-    for j in range(n):
-        v = ws[ROW_J0, j] * vx + ws[ROW_J1, j] * vy + ws[ROW_J2, j] * w
-        total += v
-        m = ws[ROW_QMAX, j]
-        if math.fabs(v) > m:
-            beyond = True
-        if clip:
-            v = m if v > m else -m if v < -m else v
-        ws[ROW_Q, j] = v
-    return beyond, math.isfinite(total)
-
-
-@kernel
 def unsaturated_command(ws: Array, n: int, ja_inf: float, position_first: bool, c1: float,
                         pffx: float, pffy: float, pfbx: float, pfby: float, wff: float,
                         wfb: float) -> tuple[bool, bool]:
     """eq. (26) as it stands: the unsaturated twist of eqs. (23)-(24) as wheel speeds.
     Returns ``(a wheel beyond its limit, finite)``."""
     _report(ws, 1.0)
-    return _unsaturated_wheels(ws, n, pffx + pfbx, pffy + pfby, wff + wfb, False)
+    return wheel_speeds(ws, n, pffx + pfbx, pffy + pfby, wff + wfb, False)
 
 
 @kernel
@@ -79,7 +50,7 @@ def clip_command(ws: Array, n: int, ja_inf: float, position_first: bool, c1: flo
                  wfb: float) -> tuple[bool, bool]:
     """Each wheel of eq. (26) clipped to its limit. Returns ``(clipped, finite)``."""
     _report(ws, _NAN)
-    return _unsaturated_wheels(ws, n, pffx + pfbx, pffy + pfby, wff + wfb, True)
+    return wheel_speeds(ws, n, pffx + pfbx, pffy + pfby, wff + wfb, True)
 
 
 @kernel
@@ -93,7 +64,7 @@ def scale_command(ws: Array, n: int, ja_inf: float, position_first: bool, c1: fl
     scaled = load > 1.0
     s = 1.0 / load if scaled else 1.0
     _report(ws, s)
-    return scaled, bounded_wheel_speeds(ws, n, s * vx, s * vy, s * w)
+    return scaled, wheel_speeds(ws, n, s * vx, s * vy, s * w, True)[1]
 
 
 class _UnsaturatedTwist(TaskGuidance):

@@ -43,14 +43,10 @@ from qpguide.saturation import IDLE_TASK
 from qpguide.util.jit import compiled, kernel
 
 __all__ = ["ExactGuidance", "exact_command", "sequential_scaling", "exact_weights",
-           "sequential_weights", "RELATIVE_ZERO"]
+           "RELATIVE_ZERO"]
 
 RELATIVE_ZERO = 1e-13
 """Task entries below this fraction of the task's largest entry count as zero."""
-
-_Task = tuple[list[float] | None, float, float]
-"""``(normalised wheel vector or None, heading rate, norm)`` of one task
-(:func:`sequential_weights`)."""
 
 
 @kernel
@@ -155,20 +151,6 @@ def exact_command(ws: NDArray[np.float64], n: int, ja_inf: float, position_first
     return saturated, weighted_command(ws, n, position_first, pffx, pffy, pfbx, pfby, wff, wfb)
 
 
-def _scaled(vectors: Sequence[Sequence[float]], norms: Sequence[float], c1: float
-            ) -> tuple[list[float], list[float], list[float], bool]:
-    """:func:`sequential_scaling` of task vectors given as sequences."""
-    n_tasks = len(vectors)
-    n = len(vectors[0]) if n_tasks else 0
-    ws = np.zeros((ROW_TASKS + max(n_tasks, 1), max(n, n_tasks, MIN_WIDTH)))
-    for h, v in enumerate(vectors):
-        ws[ROW_TASKS + h, :n] = v
-        ws[ROW_NORMS, h] = norms[h]
-    saturated = bool(compiled(sequential_scaling)(ws, n, n_tasks, float(c1)))
-    return (ws[ROW_FACTORS, :n_tasks].tolist(), ws[ROW_WEIGHTS, :n_tasks].tolist(),
-            ws[ROW_CAPACITIES, :n_tasks].tolist(), saturated)
-
-
 def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
                   ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Largest sequential weights that keep every normalised wheel speed within ``c1``.
@@ -186,41 +168,15 @@ def exact_weights(tasks: Sequence[Sequence[float]], c1: float = 1.0
         As :class:`ExactGuidance` reports them (:func:`sequential_scaling`).
     """
     vectors = [[float(x) for x in v] for v in tasks]
-    _, reported, caps, _ = _scaled(vectors, [max(max(v), -min(v)) for v in vectors], c1)
-    return tuple(reported), tuple(caps)
-
-
-def sequential_weights(tasks: Sequence[_Task], c1: float, zeros: list[float],
-                       ja: Sequence[float]) -> tuple[list[float], list[float], list[float], bool]:
-    """:func:`sequential_scaling` of tasks given as ``(vector or None, rate, norm)``.
-
-    Parameters
-    ----------
-    tasks : sequence of (vector or None, rate, norm)
-        Each task's normalised wheel vector (or ``None`` and its heading rate,
-        whose vector is ``J_a,j / qdot_max_j`` times the rate) and its norm
-        ``max_j |v_j|``, priority order.
-    c1 : float
-        Bound on every normalised wheel speed.
-    zeros : list of float
-        ``N`` zeros (gives the wheel count).
-    ja : sequence of float
-        ``J_a,j / qdot_max_j`` (for the heading tasks; empty if there are none).
-
-    Returns
-    -------
-    weights, reported, capacities : lists of float
-        The factors the command uses, and the weights and capacities reported.
-    saturated : bool
-        A non-zero task was scaled down.
-    """
-    vectors = [v if v is not None else [g * rate for g in ja] for v, rate, _ in tasks]
-    if not tasks:
-        vectors = []
-    elif len(vectors[0]) != len(zeros):
-        raise ValueError(f"sequential_weights: tasks of {len(vectors[0])} wheels, "
-                         f"{len(zeros)} zeros")
-    return _scaled(vectors, [vmax for _, _, vmax in tasks], c1)
+    norms = [max(max(v), -min(v)) for v in vectors]
+    n_tasks = len(vectors)
+    n = len(vectors[0]) if n_tasks else 0
+    ws = np.zeros((ROW_TASKS + max(n_tasks, 1), max(n, n_tasks, MIN_WIDTH)))
+    for h, v in enumerate(vectors):
+        ws[ROW_TASKS + h, :n] = v
+        ws[ROW_NORMS, h] = norms[h]
+    compiled(sequential_scaling)(ws, n, n_tasks, float(c1))
+    return tuple(ws[ROW_WEIGHTS, :n_tasks].tolist()), tuple(ws[ROW_CAPACITIES, :n_tasks].tolist())
 
 
 class ExactGuidance(TaskGuidance):

@@ -23,7 +23,7 @@ from qpguide.util.jit import kernel
 __all__ = ["workspace", "WS_ROWS", "ROW_A", "ROW_B", "ROW_JA", "ROW_J0", "ROW_J1", "ROW_J2",
            "ROW_QMAX", "ROW_Q", "ROW_WEIGHTS", "ROW_CAPACITIES", "ROW_FACTORS", "ROW_NORMS",
            "ROW_P", "ROW_TASKS", "MIN_WIDTH", "translation_norm", "task_norms", "task_rows",
-           "bounded_wheel_speeds", "weighted_command", "wheel_load"]
+           "wheel_speeds", "weighted_command", "wheel_load"]
 
 Array = NDArray[np.float64]
 
@@ -90,16 +90,23 @@ def wheel_load(ws: Array, n: int, vx: float, vy: float, w: float) -> float:
 
 
 @kernel
-def bounded_wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float) -> bool:
-    """``qdot = J [vx, vy, w]`` into the command row, the ulps of rounding beyond
-    ``qdot_max_j`` clipped; returns whether the command is finite."""
+def wheel_speeds(ws: Array, n: int, vx: float, vy: float, w: float,
+                 clip: bool) -> tuple[bool, bool]:
+    """``qdot = J [vx, vy, w]`` into the command row, clipped to ``qdot_max_j`` with ``clip``
+    (for a weighted sum, the ulps of rounding beyond it); returns ``(a wheel beyond its
+    limit, finite)``."""
     total = 0.0
+    beyond = False
     for j in range(n):
         v = ws[ROW_J0, j] * vx + ws[ROW_J1, j] * vy + ws[ROW_J2, j] * w
         total += v
         m = ws[ROW_QMAX, j]
-        ws[ROW_Q, j] = m if v > m else -m if v < -m else v
-    return math.isfinite(total)
+        if math.fabs(v) > m:
+            beyond = True
+        if clip:
+            v = m if v > m else -m if v < -m else v
+        ws[ROW_Q, j] = v
+    return beyond, math.isfinite(total)
 
 
 @kernel
@@ -141,12 +148,13 @@ def task_rows(ws: Array, n: int, ja_inf: float, position_first: bool, pffx: floa
 @kernel
 def weighted_command(ws: Array, n: int, position_first: bool, pffx: float, pffy: float,
                      pfbx: float, pfby: float, wff: float, wfb: float) -> bool:
-    """eq. (33): the tasks weighted by the factors row, as :func:`bounded_wheel_speeds`."""
+    """eq. (33): the tasks weighted by the factors row, as clipped :func:`wheel_speeds`;
+    returns whether they are finite."""
     if position_first:
         a_pff, a_pfb = ws[ROW_FACTORS, 0], ws[ROW_FACTORS, 1]
         a_wff, a_wfb = ws[ROW_FACTORS, 2], ws[ROW_FACTORS, 3]
     else:
         a_wff, a_wfb = ws[ROW_FACTORS, 0], ws[ROW_FACTORS, 1]
         a_pff, a_pfb = ws[ROW_FACTORS, 2], ws[ROW_FACTORS, 3]
-    return bounded_wheel_speeds(ws, n, a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
-                                a_wff * wff + a_wfb * wfb)
+    return wheel_speeds(ws, n, a_pff * pffx + a_pfb * pfbx, a_pff * pffy + a_pfb * pfby,
+                        a_wff * wff + a_wfb * wfb, True)[1]

@@ -273,11 +273,11 @@ class LexQPGuidance(TaskGuidance):
 
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:
         """The weights: ``clip(<a, d> / |d|^2, 0, 1)`` per level, NaN below :data:`LEVEL_IDLE`."""
+        fv = fw = math.nan
         if self._translation_norm(d[0], d[1]) >= LEVEL_IDLE:
-            fv = _fraction((xi[0] * d[0] + xi[1] * d[1]) / (d[0] * d[0] + d[1] * d[1]))
-        else:
-            fv = math.nan
-        fw = _fraction(xi[2] / d[2]) if abs(d[2]) * self._ja_inf >= LEVEL_IDLE else math.nan
+            fv = min(max((xi[0] * d[0] + xi[1] * d[1]) / (d[0] * d[0] + d[1] * d[1]), 0.0), 1.0)
+        if abs(d[2]) * self._ja_inf >= LEVEL_IDLE:
+            fw = min(max(xi[2] / d[2], 0.0), 1.0)
         self.weights = (fv, fw) if self._position_first else (fw, fv)
 
     def _remember(self, qdot: Array, xi: Array, t: float) -> None:
@@ -287,8 +287,3 @@ class LexQPGuidance(TaskGuidance):
 
 
 _ZERO3 = np.zeros(3)
-
-
-def _fraction(f: float) -> float:
-    """``f`` clipped to ``[0, 1]``."""
-    return 0.0 if f < 0.0 else 1.0 if f > 1.0 else f
