@@ -210,15 +210,8 @@ def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
 
 def traction_acceleration_limit(robot: Robot, mu: float | None = None) -> Array:
     """Per-wheel acceleration bounds ``a_k = qdot_max_k / T`` [rad/s^2], ``T`` the shortest
-    spin-up time for which any ``|qdd_k| <= a_k`` keeps every wheel within ``mu N_h``.
-
-    Parameters
-    ----------
-    robot : Robot
-        With a ``[dynamics]`` section.
-    mu : float, optional
-        Friction coefficient; default ``dynamics.mu``.
-    """
+    spin-up time for which any ``|qdd_k| <= a_k`` keeps every wheel within ``mu N_h``
+    (``robot`` with ``[dynamics]``; ``mu`` default ``dynamics.mu``)."""
     tm = traction_model(robot, mu)
     ratio = tm.worst_ratio(np.asarray(robot.qdot_max, dtype=float))
     scale = float(np.max(ratio))

@@ -128,12 +128,10 @@ class GuidanceLaw(ABC):
         Parameters
         ----------
         period : float, optional
-            Time between two commands of this run [s], as the caller will
-            call :meth:`command` (``qpguide.simulate`` passes its ``dt``).
-            Laws with an acceleration limit allow the first command a change
-            of ``a_max * period`` from rest; later commands use the time that
-            really elapsed. The MPC builds its horizon grid on it when it was
-            built without a ``period`` of its own.
+            Time between two commands of this run [s] (``qpguide.simulate``
+            passes its ``dt``): the first command's time step under an
+            acceleration limit, and the MPC's horizon grid when it has no
+            ``period`` of its own.
 
         Raises
         ------
@@ -172,7 +170,7 @@ class GuidanceLaw(ABC):
     @classmethod
     def batched_options(cls) -> tuple[str, ...] | None:
         """``None`` if the law has no batched form, else the options a batch may set per
-        run (beyond ``kr`` and ``kphi``); a run with another option is run alone."""
+        run beyond ``kr`` and ``kphi``."""
         return None
 
     def batchable(self) -> bool:
@@ -180,12 +178,8 @@ class GuidanceLaw(ABC):
         return type(self).batched_options() is not None
 
     def describe(self) -> dict[str, Any]:
-        """The registry name and every option, JSON-able: exactly what rebuilds this law.
-
-        ``d = law.describe(); name = d.pop("name"); make_controller(name,
-        robot, **d).describe() == law.describe()``. ``kr`` is the 2x2 gain
-        matrix as a nested list.
-        """
+        """The registry name and every option, JSON-able (``kr`` as a nested 2x2 list):
+        ``make_controller(name, robot, **options)`` rebuilds this law."""
         return {"name": self.name, "priority": self.priority, "kr": self.position_task.matrix,
                 "kphi": self.heading_task.kphi}
 

@@ -16,11 +16,10 @@ from numpy.typing import ArrayLike
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
-from qpguide.roles import EXACT_SCALING, OPTIMAL_REFERENCES, PAPER_LAW
+from qpguide.roles import PAPER_LAW
 
 __all__ = ["make_controller", "register", "available_controllers", "controller_class",
-           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW",
-           "EXACT_SCALING", "OPTIMAL_REFERENCES"]
+           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW"]
 
 BUILTIN_CONTROLLERS: dict[str, str] = {
     "unsaturated": "qpguide.guidance.baselines:UnsaturatedGuidance",

@@ -82,9 +82,9 @@ class LexBackend(ABC):
         d : (3,) array
             Desired twist [m/s, m/s, rad/s].
         lo, hi : (N,) arrays
-            Box on ``Jn xi``; must contain ``Jn anchor``.
+            Box on ``Jn xi``.
         anchor : (3,) array
-            A twist inside the box (used to make level 2 feasible).
+            A twist whose ``Jn anchor`` lies in the box.
 
         Raises
         ------

@@ -73,22 +73,19 @@ class QpsolversBackend(SequentialBackend):
         self._solve_problem = qpsolvers.solve_problem
         self._problem = qpsolvers.Problem
 
-    def _solve(self, label: str, P: Array, q: Array, G: Array, h: Array) -> Array:
-        problem = self._problem(P, q, G, h)
+    def level1(self, d: Array, lo: Array, hi: Array) -> Array:
+        h = np.concatenate([hi, -lo])
+        keep = np.isfinite(h)  # an unbounded side is no constraint
+        problem = self._problem(self._P1, -self._mask1 * d, self._G1[keep], h[keep])
         with warnings.catch_warnings():
             # qpsolvers warns on failure itself; lexqp issues one warning per run instead.
             warnings.simplefilter("ignore")
             try:
                 sol = self._solve_problem(problem, solver=self.solver, **self._kwargs)
             except Exception as exc:  # a backend may raise instead of reporting failure
-                raise SolverError(f"qpsolvers/{self.solver} {label}: {exc}", status=repr(exc),
+                raise SolverError(f"qpsolvers/{self.solver} level 1: {exc}", status=repr(exc),
                                   problem=problem) from exc
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
-            raise SolverError(f"qpsolvers/{self.solver} {label}: no solution found",
+            raise SolverError(f"qpsolvers/{self.solver} level 1: no solution found",
                               status="not found", problem=problem)
         return np.asarray(sol.x, dtype=float)
-
-    def level1(self, d: Array, lo: Array, hi: Array) -> Array:
-        h = np.concatenate([hi, -lo])
-        keep = np.isfinite(h)  # an unbounded side is no constraint
-        return self._solve("level 1", self._P1, -self._mask1 * d, self._G1[keep], h[keep])
