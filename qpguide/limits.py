@@ -191,13 +191,8 @@ class TractionModel:
 
 
 def traction_model(robot: Robot, mu: float | None = None) -> TractionModel:
-    """The :class:`TractionModel` of ``robot`` (``mu`` default: ``dynamics.mu``).
-
-    Raises
-    ------
-    ModelError
-        No ``[dynamics]`` section.
-    """
+    """The :class:`TractionModel` of ``robot`` (``mu`` default: ``dynamics.mu``;
+    :class:`~qpguide.errors.ModelError` without a ``[dynamics]`` section)."""
     model = dynamic_model(robot, motor_model="quasi_static")
     p = model.params
     mu_ = p.mu if mu is None else validate.positive("mu", mu, "-")

@@ -54,10 +54,8 @@ def task_terms(x: float, y: float, phi: float, r_x: float, r_y: float, rdot_x: f
     r_x, r_y, rdot_x, rdot_y, phi_d, phidot_d : float
         The reference sample ``r_d`` [m], ``rdot_d`` [m/s], ``phi_d`` [rad],
         ``phidot_d`` [rad/s].
-    k11, k12, k22 : float
-        ``Kr`` [1/s] (symmetric).
-    kphi : float
-        ``Kphi`` [1/s].
+    k11, k12, k22, kphi : float
+        The symmetric ``Kr`` and ``Kphi`` [1/s].
 
     Returns
     -------

@@ -236,13 +236,8 @@ def non_finite_command(t: float, pose: Sequence[float], ref: RefSample) -> NonFi
 
 
 def solver_settings(value: Any, name: str = "solver_options") -> dict[str, Any]:
-    """Validate a solver-settings option: ``None`` (none) or a dict; returns a copy.
-
-    Raises
-    ------
-    OptionError
-        Anything but ``None`` or a dict.
-    """
+    """Validate a solver-settings option, ``None`` (none) or a dict (else
+    :class:`~qpguide.errors.OptionError`); returns a copy."""
     if value is not None and not isinstance(value, dict):
         raise OptionError(f"{name}: must be a dict, got {value!r}")
     return dict(value or {})

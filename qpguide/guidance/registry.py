@@ -37,14 +37,9 @@ _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
 
 def register(name: str, loader: Callable[[], type[GuidanceLaw]]) -> None:
-    """Register a controller class under ``name`` (research code's own laws); ``loader``
-    returns the class on first use.
-
-    Raises
-    ------
-    OptionError
-        ``name`` is a built-in law's.
-    """
+    """Register a controller class under ``name`` (research code's own laws; a built-in
+    law's name raises :class:`~qpguide.errors.OptionError`); ``loader`` returns the class
+    when it is used."""
     if name in BUILTIN_CONTROLLERS:
         raise OptionError(f"register: {name!r} is a built-in controller; choose another name")
     _REGISTERED[name] = loader
@@ -56,13 +51,7 @@ def available_controllers() -> tuple[str, ...]:
 
 
 def controller_class(name: str) -> type[GuidanceLaw]:
-    """The class registered under ``name``.
-
-    Raises
-    ------
-    OptionError
-        Unknown name.
-    """
+    """The class registered under ``name`` (:class:`~qpguide.errors.OptionError` if none)."""
     if name in BUILTIN_CONTROLLERS:
         module, cls = BUILTIN_CONTROLLERS[name].split(":")
         law: type[GuidanceLaw] = getattr(importlib.import_module(module), cls)
