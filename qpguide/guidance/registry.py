@@ -16,11 +16,10 @@ from numpy.typing import ArrayLike
 from qpguide.errors import OptionError, UnknownOptionError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.robot.model import Robot
-from qpguide.roles import EXACT_SCALING, OPTIMAL_REFERENCES, PAPER_LAW
+from qpguide.roles import PAPER_LAW
 
 __all__ = ["make_controller", "register", "available_controllers", "controller_class",
-           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW",
-           "EXACT_SCALING", "OPTIMAL_REFERENCES"]
+           "controller_options", "batch_options", "BUILTIN_CONTROLLERS", "PAPER_LAW"]
 
 BUILTIN_CONTROLLERS: dict[str, str] = {
     "unsaturated": "qpguide.guidance.baselines:UnsaturatedGuidance",
@@ -31,22 +30,16 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "lexqp": "qpguide.guidance.lexqp.controller:LexQPGuidance",
     "mpc": "qpguide.guidance.mpc.controller:MPCGuidance",
 }
-"""The laws qpguide ships: name -> ``"module:Class"``; the parts three of them play in
-the studies are :data:`PAPER_LAW`, :data:`EXACT_SCALING` and :data:`OPTIMAL_REFERENCES`
-(:mod:`qpguide.roles`)."""
+"""The laws qpguide ships: name -> ``"module:Class"`` (their parts in the studies:
+:mod:`qpguide.roles`)."""
 
 _REGISTERED: dict[str, Callable[[], type[GuidanceLaw]]] = {}
 
 
 def register(name: str, loader: Callable[[], type[GuidanceLaw]]) -> None:
-    """Register a controller class under ``name`` (research code's own laws); ``loader``
-    returns the class on first use.
-
-    Raises
-    ------
-    OptionError
-        ``name`` is a built-in law's.
-    """
+    """Register a controller class under ``name`` (research code's own laws; a built-in
+    law's name raises :class:`~qpguide.errors.OptionError`); ``loader`` returns the class
+    when it is used."""
     if name in BUILTIN_CONTROLLERS:
         raise OptionError(f"register: {name!r} is a built-in controller; choose another name")
     _REGISTERED[name] = loader
@@ -58,13 +51,7 @@ def available_controllers() -> tuple[str, ...]:
 
 
 def controller_class(name: str) -> type[GuidanceLaw]:
-    """The class registered under ``name``.
-
-    Raises
-    ------
-    OptionError
-        Unknown name.
-    """
+    """The class registered under ``name`` (:class:`~qpguide.errors.OptionError` if none)."""
     if name in BUILTIN_CONTROLLERS:
         module, cls = BUILTIN_CONTROLLERS[name].split(":")
         law: type[GuidanceLaw] = getattr(importlib.import_module(module), cls)
@@ -77,11 +64,7 @@ def controller_class(name: str) -> type[GuidanceLaw]:
 
 def batch_options(name: str) -> tuple[str, ...] | None:
     """The options a batch of controller ``name`` may set per run, or ``None`` if the law
-    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`).
-
-    A run of ``name`` with an option outside these (``exact`` with ``a_max``)
-    is run alone.
-    """
+    has no batched form (:meth:`~qpguide.guidance.base.GuidanceLaw.batched_options`)."""
     return controller_class(name).batched_options()
 
 
@@ -91,7 +74,6 @@ def controller_options(name: str) -> tuple[str, ...]:
 
 
 def _options_of(cls: type[GuidanceLaw]) -> tuple[str, ...]:
-    """Keyword options of the constructor of ``cls`` beyond ``priority``, ``kr`` and ``kphi``."""
     params = inspect.signature(cls.__init__).parameters
     return tuple(p for p in params if p not in ("self", "robot", "priority", "kr", "kphi"))
 
@@ -116,14 +98,12 @@ def make_controller(name: str, robot: Robot, priority: str = "position",
     kphi : float
         ``Kphi`` [1/s].
     **options
-        Controller-specific options (those :meth:`GuidanceLaw.describe`
-        reports).
+        Controller-specific options (those :meth:`GuidanceLaw.describe` reports).
 
     Raises
     ------
     UnknownOptionError
-        An option the law does not have (an ignored, misspelt option would
-        silently change results); also a ``TypeError``.
+        An option the law does not have (also a ``TypeError``).
     OptionError
         Unknown controller or a bad option value.
     """

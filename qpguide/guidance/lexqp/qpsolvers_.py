@@ -36,13 +36,9 @@ ITERATION_LIMIT_KEY = {"osqp": "max_iter", "proxqp": "max_iter", "clarabel": "ma
 
 
 class QpsolversBackend(SequentialBackend):
-    """Any ``qpsolvers`` backend; level 1 is built and solved from scratch every step.
-
-    The same problem as :class:`OsqpBackend`, as ``G xi <= h`` with
-    ``G = [Jn; -Jn]`` and ``h = [hi; -lo]``. Tight tolerances are passed to the
-    solvers whose setting names are known (:data:`QPSOLVERS_SETTINGS`).
-    ``qpsolvers`` rebuilds the solver's matrices on every call: this backend
-    is the reference that the set-up-once :class:`OsqpBackend` is compared with.
+    """Any ``qpsolvers`` backend: level 1 as ``G xi <= h`` (``G = [Jn; -Jn]``,
+    ``h = [hi; -lo]``), built and solved from scratch every step, with the tolerances
+    of :data:`QPSOLVERS_SETTINGS`; the reference for :class:`~.osqp_.OsqpBackend`.
 
     Parameters
     ----------
@@ -72,30 +68,24 @@ class QpsolversBackend(SequentialBackend):
                                  f"supported for {', '.join(sorted(ITERATION_LIMIT_KEY))}")
             self._kwargs[key] = max_iter
         self._kwargs.update(self.solver_options)
-        mask = np.zeros(3)
-        mask[list(self.first)] = 1.0
-        self._P1 = np.diag(mask)
-        self._mask1 = mask
+        self._P1 = np.diag(self._mask1)
         self._G1 = np.vstack([self.Jn, -self.Jn])
         self._solve_problem = qpsolvers.solve_problem
         self._problem = qpsolvers.Problem
 
-    def _solve(self, label: str, P: Array, q: Array, G: Array, h: Array) -> Array:
-        problem = self._problem(P, q, G, h)
+    def level1(self, d: Array, lo: Array, hi: Array) -> Array:
+        h = np.concatenate([hi, -lo])
+        keep = np.isfinite(h)  # an unbounded side is no constraint
+        problem = self._problem(self._P1, -self._mask1 * d, self._G1[keep], h[keep])
         with warnings.catch_warnings():
             # qpsolvers warns on failure itself; lexqp issues one warning per run instead.
             warnings.simplefilter("ignore")
             try:
                 sol = self._solve_problem(problem, solver=self.solver, **self._kwargs)
             except Exception as exc:  # a backend may raise instead of reporting failure
-                raise SolverError(f"qpsolvers/{self.solver} {label}: {exc}", status=repr(exc),
+                raise SolverError(f"qpsolvers/{self.solver} level 1: {exc}", status=repr(exc),
                                   problem=problem) from exc
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
-            raise SolverError(f"qpsolvers/{self.solver} {label}: no solution found",
+            raise SolverError(f"qpsolvers/{self.solver} level 1: no solution found",
                               status="not found", problem=problem)
         return np.asarray(sol.x, dtype=float)
-
-    def level1(self, d: Array, lo: Array, hi: Array) -> Array:
-        h = np.concatenate([hi, -lo])
-        keep = np.isfinite(h)  # an unbounded side is no constraint
-        return self._solve("level 1", self._P1, -self._mask1 * d, self._G1[keep], h[keep])
