@@ -1,22 +1,10 @@
 """``simulate`` against ``simulate_batch``: run-steps per second of the closed-form laws.
 
-One process (one core). A run-step is one guidance step of one run (a
-command and a plant step). ``simulate`` runs one run at a time, so its rate
-does not depend on ``B``: it is measured on a sample of the same starts.
-``simulate_batch`` advances all ``B`` runs together, with each of its
-kernels side by side in the same run: ``numba`` (the compiled loop) and
-``numpy`` (the same loop as plain Python, a check rather than a way to run,
-measured up to :data:`PLAIN_MAX` runs only); each is measured
-keeping only the metrics' series (what a metrics-only study does) and
-keeping every series. The starts are seeded random errors as in
-``montecarlo`` (most runs saturate for seconds), on the paper's Volksbot and
-circle, 10 s at 100 Hz.
-
-The numba rates exclude compiling the loop: it is compiled (or loaded from
-numba's disk cache) by a first call before any timing, and that first
-call's time is printed once, with the time to compile the loop from an
-empty cache and to load it from the cache in a new process (each measured in
-a child process of its own, with a fresh ``NUMBA_CACHE_DIR``).
+One core; a run-step is one guidance step of one run. ``simulate_batch`` with the
+``numba`` and the ``numpy`` kernel (the latter up to :data:`PLAIN_MAX` runs), keeping
+the metrics' series or all, on seeded random starts about the paper's circle. The numba
+rates exclude compiling; the compile and cache-load times are measured in child
+processes with a fresh ``NUMBA_CACHE_DIR``.
 """
 
 from __future__ import annotations
@@ -27,13 +15,13 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.bench.timing import MODELS, median_wall
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
@@ -41,7 +29,6 @@ from qpguide.sim.batch import KERNELS, simulate_batch
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
 SIZES = (1, 100, 1000, 10000)
 LAWS = ("sigma", "exact")
 RECORDS = ("metrics", "full")
@@ -79,15 +66,6 @@ def _starts(n: int, seed: int = 1) -> NDArray[np.float64]:
     a = rng.uniform(-math.pi, math.pi, n)
     phi = rng.uniform(-math.pi, math.pi, n)
     return np.column_stack([1.0 + r * np.cos(a), r * np.sin(a), phi])
-
-
-def _median_wall(fn: Callable[[], object], reps: int) -> float:
-    walls = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        walls.append(time.perf_counter() - t0)
-    return float(np.median(walls))
 
 
 def _first_calls(robot_file: Path) -> str:
@@ -132,7 +110,7 @@ def run(quick: bool) -> str:
     for name in LAWS:
         law = make_controller(name, robot, priority="position")
         sample = _starts(10 if quick else 30)
-        serial = _median_wall(lambda law=law, sample=sample: [  # type: ignore[misc]
+        serial = median_wall(lambda law=law, sample=sample: [  # type: ignore[misc]
             simulate(robot, law, ref, p, duration, dt) for p in sample], 3 if quick else 5)
         serial_rate = len(sample) * steps / serial
         for B in sizes:
@@ -146,7 +124,7 @@ def run(quick: bool) -> str:
                     if kernel == "numpy" and B > PLAIN_MAX:
                         cells.append("-")
                         continue
-                    wall = _median_wall(
+                    wall = median_wall(
                         lambda law=law, starts=starts, kernel=kernel, record=record:  # type: ignore[misc]
                         simulate_batch(robot, law, ref, starts, duration, dt, record=record,
                                        kernel=kernel), reps)

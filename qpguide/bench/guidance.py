@@ -1,19 +1,10 @@
 """Time per ``command`` call of the guidance laws, and what the simulator adds to it.
 
-Four tables, side by side in one run:
-
-1. the closed-form laws per call, on a sweep of poses (saturating and not);
-2. ``sigma`` (the paper's law, eqs. (31)-(34)) against ``exact`` and against
-   the bench's plain-Python transcription of eqs. (31)-(34)
-   (:class:`~.sigma_plain.PlainSigma`) on the steps both laws saturate and on
-   the steps neither does: CPU time per call in alternating blocks (the three
-   see the same machine load), with the ratios per block triple;
-3. the 30 s paper scenario at 100 Hz (Sec. IV, Fig. 4) on the kinematic
-   plant: wall time, the mean command time per step (which shows how fast
-   the machine runs in that minute), and the simulator's overhead per step
-   beyond the ``command`` calls, ``(wall - sum of command times) / steps``;
-4. every law of the registry on regular N-gons of omni wheels, N = 3 to 16:
-   the median command time in closed loop on the paper scenario.
+Four tables: the closed-form laws per call on a sweep of poses; ``sigma`` against
+``exact`` and a plain transcription of eqs. (31)-(34) on saturated and unsaturated
+steps, in alternating blocks (all three see the same machine load); the 30 s paper
+scenario (Sec. IV, Fig. 4) with the simulator's overhead per step beyond ``command``;
+every law on regular N-gons of omni wheels.
 """
 
 from __future__ import annotations
@@ -22,13 +13,12 @@ import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpguide.bench.sigma_plain import PlainSigma
-from qpguide.bench.timing import time_calls
+from qpguide.bench.timing import MODELS, PAPER_POSE0, time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.registry import make_controller
 from qpguide.references import Reference, circle
@@ -37,9 +27,7 @@ from qpguide.robot.model import Robot, Wheel
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
 CONTROLLERS = ("unsaturated", "clip", "scale", "sigma", "exact")
-PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 WHEEL_COUNTS = (3, 4, 6, 8, 12, 16)
 LAWS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("unsaturated", "unsaturated", {}),

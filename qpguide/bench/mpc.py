@@ -1,29 +1,11 @@
 """The MPC: time per step against the horizon, the SQP/OSQP investigation, warm starts.
 
-Tables:
-
-0. the LTV MPC against a plain warm-started OSQP loop of the same problem
-   (:mod:`.mpc_plain`) and against the LTV MPC on its condensed QP solved by
-   DAQP (``solver="daqp"``) for H = 5, 10, 20, 40, 80, both priorities, in
-   one run: the three closed loops step in lockstep (so all see the same
-   machine load; who goes first rotates), CPU time per ``command`` (median,
-   p90) and the ratios, with the load averages at the table's start and end and
-   how busy the CPUs were in between (also printed for the whole section); and what the
-   plain loop's eps 1e-6 answers cost: the difference of its command from the
-   exact optimum of the very QP it solved (by the MPC's active-set solver,
-   checked), and its closed loop's final position error and IAEs against the
-   exact MPC's closed loop; the condensed loop's largest position-error
-   difference from the exact one;
-1. time per ``command`` call (median, p99) for H = 10, 20, 40 on the paper
-   scenario (Volksbot, circle, large initial error: the first seconds
-   saturate), for the LTV/OSQP path and the nonlinear CasADi path
-   (``sqpmethod`` with OSQP, and IPOPT), and the growth from H = 10 to 40;
-2. ``sqpmethod`` with OSQP under CasADi's defaults and with the settings used
-   here, on the same steps as IPOPT (iterations, time, cost gap to IPOPT);
-3. whether warm starts take effect: OSQP iterations on an LTV QP, cold and
-   warm, through OSQP's own API and through CasADi's ``conic("osqp")``
-   (iterations read from OSQP's own log, CasADi reports none);
-4. (full run only) the nonlinear MPC with and without C code generation.
+Tables: the LTV MPC against a plain warm-started OSQP loop of the same problem
+(:mod:`.mpc_plain`) and the condensed QP by DAQP, stepped in lockstep, with the cost of
+the plain loop's eps 1e-6 answers; time per ``command`` for H = 10, 20, 40 on the paper
+scenario, LTV and nonlinear paths; ``sqpmethod`` with OSQP under several settings
+against IPOPT; whether warm starts take effect in OSQP and CasADi's ``conic("osqp")``;
+(full run only) the nonlinear MPC with and without C code generation.
 """
 
 from __future__ import annotations
@@ -37,13 +19,12 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpguide.bench.mpc_plain import ExactQP, PlainOSQPMPC
-from qpguide.bench.timing import Load
+from qpguide.bench.timing import MODELS, PAPER_POSE0, Load
 from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.mpc import MPCGuidance
 from qpguide.guidance.mpc.ltv import LTVSolver
@@ -55,8 +36,6 @@ from qpguide.robot.loader import load_robot
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
-POSE0 = (-1.0, -1.0, math.pi / 2)
 HORIZONS = (10, 20, 40)
 PLAIN_HORIZONS = (5, 10, 20, 40, 80)
 
@@ -67,7 +46,7 @@ def _plain_comparison(quick: bool) -> str:
     duration = 2.0 if quick else 10.0
     dt = 0.01
     n = int(round(duration / dt))
-    ref = _reference()
+    ref = circle(1.0, 0.2)
     Jp = robot.J_pinv
     rows = []
     priorities = ("position",) if quick else ("position", "heading")
@@ -82,7 +61,7 @@ def _plain_comparison(quick: bool) -> str:
             laws: tuple[Any, ...] = (mpc, plain, dense)
             for law in laws:
                 law.start_run(dt)
-            poses = [POSE0, POSE0, POSE0]
+            poses = [PAPER_POSE0, PAPER_POSE0, PAPER_POSE0]
             times = np.empty((3, n))
             err = np.empty((3, n + 1))
             err_phi = np.empty((3, n + 1))
@@ -90,12 +69,14 @@ def _plain_comparison(quick: bool) -> str:
             iters = np.empty(n)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SolverFallbackWarning)
-                for k in range(n):
+                for k in range(n + 1):
                     t = k * dt
                     s = ref(t)
                     for i, x in enumerate(poses):
                         err[i, k] = math.hypot(s.r[0] - x[0], s.r[1] - x[1])
                         err_phi[i, k] = abs(math.remainder(s.phi - x[2], 2 * math.pi))
+                    if k == n:
+                        break
                     # Rotate who goes first, so that none always finds the caches warm.
                     qs: list[Any] = [None, None, None]
                     for j in range(3):
@@ -110,11 +91,8 @@ def _plain_comparison(quick: bool) -> str:
                              else float(np.max(np.abs(robot.J @ (plain.last_result.x[
                                  3 * H:3 * H + 3] - u0)))))
                     for i in range(3):
-                        poses[i] = _step(poses[i], Jp @ qs[i], dt)
-            s = ref(n * dt)
-            for i, x in enumerate(poses):
-                err[i, n] = math.hypot(s.r[0] - x[0], s.r[1] - x[1])
-                err_phi[i, n] = abs(math.remainder(s.phi - x[2], 2 * math.pi))
+                        vx, vy, w = (float(v) for v in Jp @ qs[i])
+                        poses[i] = integrate_pose(*poses[i], vx, vy, w, dt)
             med = np.median(times, axis=1)
             rows.append([priority, str(H), f"{med[0] * 1e3:.3f}", f"{med[1] * 1e3:.3f}",
                          f"{med[2] * 1e3:.3f}", f"{med[0] / med[1]:.2f}x",
@@ -140,21 +118,8 @@ def _plain_comparison(quick: bool) -> str:
     return format_table(head, rows)
 
 
-def _step(pose: tuple[float, float, float], twist: Any, dt: float
-          ) -> tuple[float, float, float]:
-    """The kinematic plant's step: the pose after ``dt`` under ``twist``."""
-    vx, vy, w = (float(v) for v in twist)
-    return integrate_pose(pose[0], pose[1], pose[2], vx, vy, w, dt)
-
-
 def _iae(e: Any, dt: float) -> float:
-    """Integral of ``|e|`` by the trapezoid rule."""
-    a = np.abs(np.asarray(e, dtype=float))
-    return float(dt * (a.sum() - 0.5 * (a[0] + a[-1])))
-
-
-def _reference() -> Any:
-    return circle(radius=1.0, speed=0.2, heading=0.0)
+    return float(np.trapezoid(np.abs(e), dx=dt))
 
 
 def _step_times(quick: bool) -> str:
@@ -171,7 +136,7 @@ def _step_times(quick: bool) -> str:
             c = MPCGuidance(robot, horizon=H, period=0.01, **opts)  # type: ignore[arg-type]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SolverFallbackWarning)
-                res = simulate(robot, c, _reference(), POSE0, duration, 0.01)
+                res = simulate(robot, c, circle(1.0, 0.2), PAPER_POSE0, duration, 0.01)
             st = res.solve_time
             sat = res.saturated
             medians[H] = float(np.median(st))
@@ -203,8 +168,8 @@ def _paper_requests(robot: Any, H: int, steps: int) -> Iterator[tuple[MPCGuidanc
         return plan
 
     setattr(lead.backend, "solve", spy)  # noqa: B010 (instrument the backend in place)
-    x = POSE0
-    ref = _reference()
+    x = PAPER_POSE0
+    ref = circle(1.0, 0.2)
     for k in range(steps):
         q = lead.command(0.01 * k, x, ref)
         vx, vy, w = (float(a) for a in robot.J_pinv @ q)
@@ -303,7 +268,7 @@ def _warm_start_study() -> str:
 
     robot = load_robot(MODELS / "volksbot.toml")
     c = MPCGuidance(robot, horizon=20, period=0.01)
-    c.command(0.0, POSE0, _reference())  # a saturated LTV QP instance
+    c.command(0.0, PAPER_POSE0, circle(1.0, 0.2))  # a saturated LTV QP instance
     be = c.backend
     assert isinstance(be, LTVSolver)
     qp_data = be.last_qp()
@@ -355,7 +320,7 @@ def _codegen_study() -> str:
         build = time.perf_counter() - t0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SolverFallbackWarning)
-            res = simulate(robot, c, _reference(), POSE0, 10.0, 0.01)
+            res = simulate(robot, c, circle(1.0, 0.2), PAPER_POSE0, 10.0, 0.01)
         be = c.backend
         assert isinstance(be, NonlinearSolver)
         stats = be.solver_stats()

@@ -1,19 +1,10 @@
 """The comparison of ``qpguide bench mpc``: a plain warm-started OSQP loop of the same LTV MPC.
 
-:class:`PlainOSQPMPC` is what a competent user writes in an afternoon for the
-problem of :class:`~qpguide.guidance.mpc.problem.MPCProblem` (weighted mode):
-the same decision vector, cost residuals ``S_g z + U_g p``, limit rows ``C``,
-linearisation about the shifted previous plan (the reference's feed-forward
-plan at first) and the same convexified dynamics curvature in ``P``. It is no
-straw man: OSQP is set up once on fixed sparsity, and every step only
-computes the values (vectorised numpy, the index of every changing entry
-precomputed), hands them to OSQP's ``update`` and solves warm-started from the
-nominal trajectory with the previous duals (eps 1e-6, OSQP's other defaults).
-The reference is sampled through its public interface, one call per grid time.
-
-Its answers are OSQP's, to ``eps_abs = eps_rel = 1e-6``; the LTV MPC of
-:mod:`qpguide.guidance.mpc.ltv` returns the exact optima of the same QP.
-:func:`accuracy` measures the difference on the same states.
+:class:`PlainOSQPMPC` is what a competent user writes for the problem of
+:class:`~qpguide.guidance.mpc.problem.MPCProblem` (weighted mode): OSQP set up once on
+fixed sparsity, each step only updating the values (vectorised, the changing entries'
+indices precomputed) and solving warm-started (eps 1e-6). :class:`ExactQP` solves the
+very QP exactly, to measure what eps 1e-6 costs.
 """
 
 from __future__ import annotations

@@ -1,38 +1,20 @@
 """Simulation speed of the contact-physics plant (MuJoCo), and its loop against MuJoCo alone.
 
-The paper scenario (circle, sigma law, position priority) with 100 Hz guidance
-and each low-level loop at 1 kHz, physics at 1 ms, on the Volksbot (3 wheels)
-and the youBot (4 mecanum wheels), 12 rollers per wheel and 24 for the
-Volksbot; the target is at least 15x faster than real time for the Volksbot
-at 12 rollers (``simulate``, guidance law included).
-
-Beside it, the plant's own loop against the ceiling it runs under, in CPU
-time (:func:`time.process_time`, so that the ratio holds on a loaded
-machine), the two measured in turn, repetition by repetition:
-
-- **plant**: the plant alone (no guidance law), replaying the wheel-speed
-  commands of one ``simulate`` run: ``measured_pose`` and ``advance`` per
-  guidance step, everything the plant does (low-level law, motors, MuJoCo,
-  contact impulses, signals);
-- **mj_step**: a plain Python loop of ``mj_step`` on the same compiled model
-  (contact sensors included), from the same start, with the same forces: the
-  wheel torques that run applied, held over each guidance step.
-
-``plant / mj_step`` is the plain loop's CPU time over the plant's: 1 is a
-plant that costs nothing beyond MuJoCo's steps; the target is at least
-:data:`LOOP_TARGET`.
+The paper scenario with 100 Hz guidance, each low-level loop at 1 kHz and 1 ms physics,
+against :data:`TARGET`; and, in CPU time, the plant replaying one run's commands against
+a plain ``mj_step`` loop of the same model with the same wheel torques (``plant /
+mj_step``, 1: the plant costs nothing beyond MuJoCo), against :data:`LOOP_TARGET`.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from qpguide.bench.timing import MODELS, PAPER_POSE0
 from qpguide.guidance.registry import make_controller
 from qpguide.references import circle
 from qpguide.robot.loader import load_robot
@@ -41,21 +23,18 @@ from qpguide.sim.plants.mujoco_model import build_model, mujoco_warnings
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
 TARGET = 15.0
 """Required speed-up over real time (Volksbot, 12 rollers, 1 ms physics)."""
 
 LOOP_TARGET = 0.8
 """Required speed of the plant's loop as a fraction of a plain ``mj_step`` loop."""
 
-POSE0 = (-1.0, -1.0, math.pi / 2)
-
 
 def _plant_alone(plant: MujocoPlant, commands: NDArray[np.float64], dt: float) -> float:
     """CPU seconds of the plant replaying ``commands`` (one row per guidance step)."""
     K = commands.shape[0]
     t0 = time.process_time()
-    run = plant.start(POSE0, dt, K)
+    run = plant.start(PAPER_POSE0, dt, K)
     for k in range(K):
         run.measured_pose()
         run.advance(k, commands[k])
@@ -69,7 +48,7 @@ def _mj_step_alone(plant: MujocoPlant, torques: NDArray[np.float64], steps: int,
     guidance step) held over ``steps`` physics steps each, from the plant's start."""
     import mujoco
 
-    run: Any = plant.start(POSE0, dt, 1)  # the same model and initial state
+    run: Any = plant.start(PAPER_POSE0, dt, 1)  # the same model and initial state
     m, d = run.m, run.d
     dofs = plant.model.wheel_dofs
     step = mujoco.mj_step
@@ -95,11 +74,11 @@ def run(quick: bool) -> str:
         for lowlevel in ("pid", "computed_torque"):
             plant = MujocoPlant(robot, lowlevel)
             c = make_controller("sigma", robot, priority="position")
-            simulate(robot, c, ref, POSE0, 0.1, dt, plant=plant)  # PID design, compiles
+            simulate(robot, c, ref, PAPER_POSE0, 0.1, dt, plant=plant)  # PID design, compiles
             cpu = []
             for _ in range(reps):
                 t0 = time.process_time()
-                res = simulate(robot, c, ref, POSE0, duration, dt, plant=plant)
+                res = simulate(robot, c, ref, PAPER_POSE0, duration, dt, plant=plant)
                 cpu.append(time.process_time() - t0)
             per = float(np.median(cpu)) / duration
             steps = plant.timing(dt).ticks * plant.substeps(plant.timing(dt).period)

@@ -1,28 +1,18 @@
 """Time per step of ``exact`` and ``lexqp`` beside ``sigma``, on saturated steps.
 
-The states are those of the paper scenario (circle of radius 1 m at 0.2 m/s,
-start at (-1 m, -1 m, 90 deg)) while ``lexqp`` saturates: every law then has
-to limit the command, so ``lexqp`` solves its QP on every timed call, and the
-states follow each other as in closed loop (what warm starts are for). Each
-law runs over the same sequence, several passes, after a reset.
-
-Rows: ``sigma`` and ``exact`` (closed form); ``lexqp`` with OSQP set up once
-and warm-started (level 1 by OSQP, level 2 in closed form); the same with
-the QP re-built and solved from scratch every step through ``qpsolvers``
-(``solve_problem``, which is what ``solve_qp`` calls); DAQP's hierarchical
-mode (both levels in one call); and, to show where the time of the default
-``lexqp`` goes, OSQP's own ``update`` + ``solve`` of level 1 alone.
+The states of the paper scenario while ``lexqp`` saturates (so it solves its QP on every
+call), in closed-loop order, several passes: ``lexqp`` with OSQP set up once, rebuilt
+from scratch through ``qpsolvers``, DAQP's hierarchical mode, and OSQP's own level 1.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from qpguide.bench.timing import Timing, time_calls
+from qpguide.bench.timing import MODELS, PAPER_POSE0, Timing, time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.lexqp import LexQPGuidance
 from qpguide.guidance.lexqp.osqp_ import OsqpBackend
@@ -35,8 +25,6 @@ from qpguide.util.text_table import format_table
 
 __all__ = ["run", "VARIANTS"]
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
-POSE0 = (-1.0, -1.0, math.pi / 2)
 
 VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("sigma", "sigma", {}),
@@ -51,7 +39,7 @@ VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
 def _saturated_states(robot: Robot, priority: str) -> list[tuple[float, tuple[float, ...]]]:
     """``(t, pose)`` of the paper scenario at the steps where ``lexqp`` saturates."""
     c = make_controller("lexqp", robot, priority=priority)
-    res = simulate(robot, c, circle(1.0, 0.2), POSE0, 30.0, 0.01)
+    res = simulate(robot, c, circle(1.0, 0.2), PAPER_POSE0, 30.0, 0.01)
     ks = np.flatnonzero(res.saturated)
     return [(float(res.t[k]), tuple(float(v) for v in res.pose[k])) for k in ks]
 

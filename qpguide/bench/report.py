@@ -1,12 +1,7 @@
 """Time of the PDF report per page: one process against a pool of two.
 
-A study is run once into a temporary folder (``paper_fig4``, 134 runs;
-``--quick``: ``aggressive``, 27 runs), then its report is drawn from that folder with
-``jobs = 1`` and ``jobs = 2``, alternately, a few times. The table gives the median wall
-time of the whole report and per page, and the CPU time of this process (with ``jobs =
-2`` most of the drawing is in the workers, so that column only shows what stays here:
-the summary pages and joining the PDF). The machine's load at the start and the end is
-printed, since the pool's gain depends on a free second core.
+A study is run once (``paper_fig4``; ``--quick``: ``aggressive``), then its report drawn
+with ``jobs = 1`` and ``jobs = 2`` alternately; the CPU time column is this process's only.
 """
 
 from __future__ import annotations
@@ -18,13 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from qpguide.bench.timing import Load
+from qpguide.bench.timing import STUDIES, Load
 from qpguide.reporting import write_report
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
 from qpguide.util.text_table import format_table
-
-STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 
 def run(quick: bool) -> str:

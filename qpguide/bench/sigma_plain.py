@@ -1,11 +1,7 @@
 """The bench's reference for ``sigma``: eqs. (31)-(34) transcribed plainly in Python.
 
-Not a controller of the library and used nowhere else: the comparison target
-of ``qpguide bench guidance`` (how much the compiled law's ``command()`` costs
-beyond a straightforward transcription of the paper's equations, measured in
-the same process). ``tests/test_bench_sigma_plain.py`` holds it to
-:class:`~qpguide.guidance.sigma_law.SigmaGuidance` on random inputs, so that
-the comparison is between two forms of the same law.
+The comparison target of ``qpguide bench guidance``, held to
+:class:`~qpguide.guidance.sigma_law.SigmaGuidance` by ``tests/test_bench_sigma_plain.py``.
 """
 
 from __future__ import annotations

@@ -1,23 +1,10 @@
 """Wall time of whole studies: ``montecarlo`` serial against two processes, the paper study.
 
-Targets: near-linear speed-up of ``montecarlo`` on 2 cores, and the
-kinematic paper study plus its report in under 30 s. Every study runs into a
-fresh temporary folder, so nothing is reused from an earlier run.
-
-The parallel speed-up of a sample of the runs is not the speed-up of the
-study: a pool pays a fixed start-up (spawning the workers, each importing
-qpguide, NumPy, SciPy and CasADi and building its first controllers) that a
-sample of a few seconds cannot amortise; ``--quick`` used to show 0.93x for
-a study that runs 2.1x faster in full. So the start-up is measured on its
-own (the same study cut to two steps per run, pool against serial) and the
-table gives the speed-up measured on the sample, the speed-up of the runs
-(start-up taken out) and the one predicted for the whole study (start-up
-paid once). The machine's load at the start and the end is printed: other processes on the cores
-lower every parallel figure. The summed run time per law shows where the
-time goes. ``--quick`` runs 40 of the 100 random starts (320 runs, about 40 s in all):
-with 15 starts (120 runs) the sample's speed-up depended on which starts it drew (1.40x
-measured against 1.89x for the real 800-run study on a quiet machine); with 40 it
-measured 1.97x.
+A pool's fixed start-up (spawning and importing in the workers) is measured on its own
+(the study cut to two steps per run), so the table gives the speed-up measured on the
+sample, that of the runs alone, and the one predicted for the whole study. ``--quick``
+runs 40 of the 100 random starts (with fewer, the sample's speed-up depends on which
+starts it drew).
 """
 
 from __future__ import annotations
@@ -28,14 +15,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from qpguide.bench.timing import Load
+from qpguide.bench.timing import STUDIES, Load
 from qpguide.reporting import write_report
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import PlantSpec, Study, load_study
 from qpguide.util.text_table import format_table
-
-STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,22 @@
-"""Timing helpers shared by every benchmark section."""
+"""Timing helpers and the paper scenario's data shared by every benchmark section."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Load", "Timing", "time_calls"]
+__all__ = ["Load", "Timing", "time_calls", "median_wall", "MODELS", "STUDIES", "PAPER_POSE0"]
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
+"""The start of the paper scenario (Sec. IV, Fig. 4) [m, m, rad]."""
 
 
 @dataclass(frozen=True)
@@ -35,6 +42,16 @@ def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
         fn(i)
         out[i] = clock() - t0
     return Timing(float(np.median(out)), float(np.percentile(out, 99)), n)
+
+
+def median_wall(fn: Callable[[], object], reps: int) -> float:
+    """Median wall time of ``reps`` calls of ``fn`` [s]."""
+    walls = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+    return float(np.median(walls))
 
 
 class Load:

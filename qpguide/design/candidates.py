@@ -1,11 +1,5 @@
-"""Candidate designs as study runs: a stable id from the values, and the runs it needs.
-
-A candidate is a value for every variable of a problem. Its id is a short
-hash of the values (rounded by :meth:`~qpguide.design.schema.Variable.round`
-before anything is simulated), so the same values always name the same runs,
-``<candidate id>.<run id of the scenario>``, and a resumed design finds the
-runs already stored.
-"""
+"""Candidate designs as study runs ``<candidate id>.<run id of the scenario>``: the id
+hashes the (rounded) values, so a resumed design finds the runs already stored."""
 
 from __future__ import annotations
 
@@ -51,11 +45,8 @@ def _option(var: Variable, value: float) -> Any:
 
 def candidate_specs(base: Sequence[RunSpec], problem: Problem, values: Values
                     ) -> list[RunSpec]:
-    """The runs of the candidate ``values`` on every scenario of ``base``.
-
-    ``kr`` and ``kphi`` replace the run's gains; every other variable is set
-    in the controller's options.
-    """
+    """The runs of the candidate ``values`` on every scenario of ``base``: ``kr`` and
+    ``kphi`` replace the run's gains, the other variables are controller options."""
     cid = candidate_id(values)
     by_name = {v.name: v for v in problem.variables}
     options = {k: _option(by_name[k], v) for k, v in values.items() if k not in GAINS}

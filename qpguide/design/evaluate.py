@@ -1,9 +1,5 @@
-"""Evaluating candidate designs: a batch of candidates is one :func:`run_specs` call.
-
-The whole batch (a population, a grid, a sensitivity sweep) goes to the study
-runner at once, into the design's ``evaluations/`` results folder; a candidate
-stored there with the same fingerprint is read back, so an interrupted design resumes.
-"""
+"""Evaluating candidate designs: a batch of candidates is one :func:`run_specs` call into
+the design's ``evaluations/`` results folder, which reads stored runs back."""
 
 from __future__ import annotations
 
@@ -33,27 +29,12 @@ study's values, not the sensitivity sweeps)."""
 
 @dataclass(frozen=True)
 class Evaluation:
-    """One evaluated candidate of one problem.
+    """One evaluated candidate of one problem (:attr:`Problem.key`).
 
-    Attributes
-    ----------
-    problem : str
-        :attr:`Problem.key`.
-    candidate : str
-        Its id (:func:`~qpguide.design.candidates.candidate_id`).
-    values : dict
-        Variable name -> value.
-    role : str
-        One of :data:`ROLES` (the first reason it was asked for).
-    batch : int
-        The evaluation batch (0, 1, ...: for DE the generation, from 0 for
-        the initial population) in which it was first evaluated.
-    index : int
-        Its place among the problem's evaluations.
-    score : Score
-    rows : list of dict
-        Its metrics-table rows, one per scenario, with ``"scenario"``: the run
-        id without the candidate.
+    ``role`` is the first of :data:`ROLES` it was asked for; ``batch`` the evaluation
+    batch it was first evaluated in (for DE the generation, 0: the initial population);
+    ``index`` its place among the problem's evaluations; ``rows`` its metrics-table rows,
+    with ``"scenario"``: the run id without the candidate.
     """
 
     problem: str
@@ -80,19 +61,9 @@ Request = tuple[Problem, Mapping[str, float], str]
 class Evaluator:
     """Evaluates batches of candidates of a design's problems, caching by candidate id.
 
-    Parameters
-    ----------
-    study : Study
-    design : DesignSpec
-    base : dict
-        Problem key -> the study's runs of that problem (its scenarios).
-    folder : Path
-        The results folder of the evaluations.
-    run_options : dict
-        Keywords of :func:`~qpguide.studies.runner.run_specs` (``jobs``,
-        ``executor``, ``scheduler``, ``progress``, ``fresh``).
-    on_batch : callable, optional
-        Called after every batch with the new evaluations.
+    ``base``: problem key -> its scenarios (the study's runs of it); ``run_options``:
+    keywords of :func:`~qpguide.studies.runner.run_specs`; ``on_batch`` is called after
+    every batch with the new evaluations.
     """
 
     def __init__(self, study: Study, design: DesignSpec, base: Mapping[str, Sequence[RunSpec]],
@@ -110,13 +81,10 @@ class Evaluator:
         self.specs: list[RunSpec] = []
         self.executed = 0
         self.reused = 0
-        self.warnings: dict[str, type[Warning]] = {}
 
     def evaluate(self, requests: Sequence[Request]) -> list[Evaluation]:
-        """Evaluate the candidates ``requests`` (problem, values, role) in one run_specs call.
-
-        Returns the evaluations in the order asked (cached ones included).
-        """
+        """The evaluations of ``requests`` (problem, values, role), in order; the new ones
+        in one run_specs call."""
         todo: dict[tuple[str, str], Request] = {}
         for problem, values, role in requests:
             key = (problem.key, candidate_id(values))
@@ -133,12 +101,10 @@ class Evaluator:
             own = candidate_specs(self.base[problem.key], problem, values)
             groups.append((key, (problem, values, role), own))
             specs += own
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
             outcome = run_specs(self.study, specs, self.folder, summarise=False,
                                 **self.run_options)
-        for w in caught:
-            self.warnings.setdefault(str(w.message), w.category)
         self.executed += outcome.executed
         self.reused += outcome.skipped
         self.specs += specs

@@ -1,10 +1,5 @@
-"""The design folder's contents: what ``qpguide tune`` writes and ``qpguide report`` reads.
-
-The layout, the format and the files are
-:class:`qpguide.results.design.DesignFolder`'s, which writes and reads them;
-this module turns a :class:`~qpguide.design.result.DesignResult` into the
-documents it writes.
-"""
+"""The documents of a design folder (:class:`qpguide.results.design.DesignFolder` writes
+and reads them) made from a :class:`~qpguide.design.result.DesignResult`."""
 
 from __future__ import annotations
 
@@ -94,11 +89,9 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
                         timing: Mapping[str, Any]) -> list[Path]:
     """Write ``design.json``, ``evaluations.json`` and ``evaluations.csv``; the files.
 
-    ``timing`` (wall time, run counts) goes into the ``timing`` of ``design.json``
-    with the command, revision and machine of this invocation
-    (:func:`~qpguide.results.provenance.invocation_record`), unless it
-    simulated no run and the folder has a ``timing`` already: that one stays,
-    so a rerun that reuses every run leaves the folder's files as they were.
+    ``timing`` goes into ``design.json`` with this invocation's provenance, unless it
+    simulated no run and the folder has a ``timing`` already (a rerun that reuses every
+    run leaves the files as they were).
     """
     root = result.folder
     stored = stored_timing(lambda: DesignFolder(root).doc.get("timing"))
@@ -115,8 +108,8 @@ def write_design_folder(result: DesignResult, design: DesignSpec, study: Study,
         "constraints": [c.text for c in design.constraints],
         "optimizer": {k: getattr(design.optimizer, k) for k in
                       ("method", "seed", "maxiter", "popsize", "tol", "init", "points")},
-        "pareto": None if design.pareto is None else {
-            **_objective(design.pareto.objective), "method": design.pareto.method,
+        "pareto": None if design.pareto is None or design.second is None else {
+            **_objective(design.second), "method": design.pareto.method,
             "points": design.pareto.points, "maxiter": design.pareto.maxiter},
         "sensitivity": {"points": design.sensitivity.points, "span": design.sensitivity.span},
         "timing": stored,

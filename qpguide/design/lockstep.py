@@ -1,11 +1,8 @@
 """Several problems side by side: each runner call holds one batch of every problem.
 
-Every problem's search runs in its own thread and hands each batch it needs
-evaluated over; the calling thread waits until every unfinished problem has handed
-one over, evaluates them all in one runner call, hands the results back, and
-repeats. Each search is deterministic on its own, so the result does not depend on
-how the batches were merged; the runner runs in the calling thread, so Ctrl-C
-reaches it and leaves the finished runs stored.
+Every search runs in its own thread; the calling thread waits for a batch from each
+unfinished one and evaluates them in one runner call (so Ctrl-C reaches the runner).
+Each search is deterministic on its own, so the merge does not change the result.
 """
 
 from __future__ import annotations

@@ -1,15 +1,5 @@
-"""The searches: scipy's differential evolution (vectorised), and a grid.
-
-Both hand whole batches of candidates to a ``batch`` function (one call of
-the study runner per batch: :class:`~qpguide.design.evaluate.Evaluator`).
-
-Differential evolution runs ``vectorized=True`` (the whole population at once),
-seeded with ``rng=seed``, without polishing (it would evaluate one candidate at a
-time, and settling times are step functions of the gains). Constraints go to scipy
-as one :class:`~scipy.optimize.NonlinearConstraint` of the summed violations
-(Lampinen's rule); the constraint and the objective read the same cached
-evaluations, so a population costs one batch.
-"""
+"""The searches: scipy's differential evolution (vectorised), and a grid; both hand whole
+batches of candidates to a ``batch`` function (one study-runner call each)."""
 
 from __future__ import annotations
 
@@ -52,20 +42,11 @@ def differential_evolution_search(problem: Problem, batch: Batch, opt: Optimizer
                                   extra: Extra | None = None) -> None:
     """Minimise the objective of ``problem`` by scipy's differential evolution.
 
-    Parameters
-    ----------
-    problem : Problem
-    batch : callable
-        Evaluates a list of candidates (:data:`Batch`).
-    opt : OptimizerSpec
-        ``seed``, ``maxiter``, ``popsize``, ``tol``, ``init``.
-    n_constraints : int
-        Number of constraints of the design (0: none passed to scipy).
-    maxiter : int, optional
-        Overrides ``opt.maxiter`` (the epsilon-constraint levels).
-    extra : callable, optional
-        A further constraint violation of an evaluation (``> 0``: violated),
-        e.g. an epsilon level of the second objective.
+    The whole population is one batch, without polishing (it would evaluate one
+    candidate at a time, and settling times are step functions of the gains); the
+    ``n_constraints`` violations, and ``extra`` (a further one, e.g. an epsilon level),
+    go to scipy as one :class:`~scipy.optimize.NonlinearConstraint` (Lampinen's rule).
+    ``maxiter`` overrides ``opt.maxiter``.
     """
     from scipy.optimize import NonlinearConstraint, differential_evolution
 
@@ -103,11 +84,8 @@ def differential_evolution_search(problem: Problem, batch: Batch, opt: Optimizer
 
 
 def grid_search(problem: Problem, batch: Batch, opt: OptimizerSpec) -> None:
-    """Evaluate the full grid of ``problem`` (``opt.points`` per variable) as one batch.
-
-    Points are evenly spaced in each variable's scale (log-spaced with
-    ``scale = "log"``), ends included; an integer variable takes whole values.
-    """
+    """Evaluate the full grid of ``problem`` as one batch: ``opt.points`` per variable,
+    evenly spaced in its scale, ends included (an integer variable: whole values)."""
     axes = []
     for v in problem.variables:
         n = grid_points(v, opt.points)

@@ -1,20 +1,8 @@
 """The Pareto front of a design's two objectives, and the pick of its best design.
 
-Two ways to a front (``[design.pareto] method``), both scipy-only:
-
-``"archive"`` (default)
-    The non-dominated designs among every feasible candidate evaluated
-    (initial population, generations, sensitivity sweeps): no extra runs,
-    but only as dense as the search sampled.
-``"epsilon"``
-    The epsilon-constraint method: for ``points`` levels of the second
-    objective, evenly spaced between its smallest and largest value on the
-    archive front, differential evolution minimises the first objective
-    subject to ``second <= level`` (a constraint beside the design's own),
-    ``maxiter`` generations each, with the design's seed. The front is then
-    again the non-dominated set of everything evaluated.
-
-(A multi-objective evolutionary library would need thousands of runs per front.)
+The front is the non-dominated set of every feasible candidate evaluated; with ``method =
+"epsilon"`` differential evolution first minimises the objective under each of ``points``
+levels of the second (:func:`epsilon_levels`).
 """
 
 from __future__ import annotations

@@ -26,14 +26,9 @@ def in_bounds(problem: Problem, values: Mapping[str, float]) -> bool:
 
 
 def convergence(history: Sequence[Evaluation], problem: Problem) -> list[dict[str, Any]]:
-    """Per batch of the optimiser: its evaluations so far, feasible so far, and the best
-    feasible objective so far (``nan`` while none is feasible).
-
-    Only the optimiser's candidates count (roles :data:`~qpguide.design.evaluate.SEARCH_ROLES`:
-    the search and the Pareto levels), in the search space; the study's values and the
-    sensitivity sweeps do not, so a sweep point that beats the search's best shows as the
-    best design, not as a step of the search.
-    """
+    """Per batch of the optimiser (roles :data:`~qpguide.design.evaluate.SEARCH_ROLES`
+    only): its evaluations so far, feasible so far (in the search space), and the best
+    feasible objective so far (``nan`` while none is feasible)."""
     out = []
     best = math.inf
     n = n_ok = 0
@@ -58,13 +53,9 @@ class ProblemResult:
 
     Attributes
     ----------
-    problem : Problem
     best : dict or None
-        Variable name -> value of the best feasible design (``None``: none
-        is feasible).
-    objective : float
-        Its aggregated objective (``nan`` without one).
-    best_evaluation : Evaluation or None
+        Variable name -> value of the best feasible design (``None``: none is feasible),
+        with its aggregated ``objective`` (``nan`` without one) and ``best_evaluation``.
     baseline : Evaluation or None
         The study's own values of the variables.
     history : list of Evaluation
@@ -72,15 +63,8 @@ class ProblemResult:
     pareto : list of Evaluation
         The non-dominated feasible designs (with ``[design.pareto]``).
     sensitivity : dict
-        Variable name -> the evaluations of its sweep through
-        :attr:`sensitivity_center`.
-    sensitivity_center : Evaluation or None
-        The design the sweeps go through: :attr:`best_evaluation`, unless the
-        last round of sweeps allowed found a better one
-        (:mod:`qpguide.design.sensitivity`); ``None`` without sweeps.
-    sensitivity_rounds : int
-        Rounds of sweeps evaluated (each further one re-centred on a better
-        design the one before found).
+        Variable name -> its sweep through ``sensitivity_center`` (the best design, unless
+        the last of the ``sensitivity_rounds`` found a better one; ``None`` without sweeps).
     tuned_study : Path or None
         The study file that runs the best design.
     """
@@ -103,8 +87,7 @@ class ProblemResult:
 
     @property
     def scenarios(self) -> list[dict[str, Any]]:
-        """The metrics-table rows of the best design, one per scenario (``"scenario"``:
-        the study's run id)."""
+        """The metrics-table rows of the best design, one per scenario."""
         return list(self.best_evaluation.rows) if self.best_evaluation else []
 
     @property
@@ -121,16 +104,12 @@ class DesignResult:
 
     Attributes
     ----------
-    study : str
-        The study's name.
-    folder : Path
-        The design folder.
     problems : dict
         Problem key -> :class:`ProblemResult`, in the design's order.
     wall_time : float
         [s].
     executed, reused : int
-        Runs simulated by this invocation, and read back from the folder.
+        Runs simulated by this invocation, and read back from the design folder.
     """
 
     study: str
@@ -172,10 +151,8 @@ class DesignResult:
 
 
 class InfeasibleDesignError(StudyError):
-    """No evaluated candidate of a problem satisfies the constraints in every scenario.
-
-    ``result`` holds the design as far as it went (its folder is written).
-    """
+    """No evaluated candidate of a problem satisfies the constraints in every scenario;
+    ``result`` holds the design as far as it went (its folder is written)."""
 
     def __init__(self, message: str, result: DesignResult | None = None) -> None:
         super().__init__(message)

@@ -1,10 +1,8 @@
 """The ``[design]`` section of a study file: what to tune, against what, under which limits.
 
-:func:`qpguide.studies.schema.load_study` keeps the table as written (``Study.design``);
-:func:`parse_design` checks it against :class:`DesignSection` (the file-format reference and
-``qpguide schema design`` are made from it) and the study. The scenario set of a design is
-the study itself: a candidate is evaluated on every run of it. How unsettled runs and the
-order constraint are scored: ``docs/user-guide/design.md``.
+:func:`parse_design` checks ``Study.design`` against :class:`DesignSection` (the source of
+the file-format reference and ``qpguide schema design``) and against the study, whose runs
+are the scenarios every candidate is evaluated on.
 """
 
 from __future__ import annotations
@@ -41,7 +39,7 @@ from qpguide.schema import (
 from qpguide.studies.schema import RANGES, ControllerSpec, Study
 
 __all__ = ["DesignSpec", "Problem", "Variable", "Constraint", "Objective", "OptimizerSpec",
-           "ParetoSpec", "SensitivitySpec", "parse_design", "DesignSection", "DERIVED_METRICS",
+           "ParetoTable", "SensitivitySpec", "parse_design", "DesignSection", "DERIVED_METRICS",
            "NUMERIC_METRICS", "AGGREGATES", "METHODS", "MAX_GRID", "GAINS"]
 
 DERIVED_METRICS: dict[str, tuple[str, str]] = {
@@ -74,9 +72,7 @@ _ORDER_NAMES = ("first", "order")
 
 @dataclass(frozen=True)
 class Variable:
-    """A decision variable: ``kr``, ``kphi`` or a keyword option of the controllers
-    (``controllers``: their labels, ``None`` for all), searched in ``log10`` with ``scale =
-    "log"``."""
+    """A decision variable of ``[design.variables]`` (:class:`VariableTable`)."""
 
     name: str
     lo: float
@@ -102,11 +98,8 @@ class Variable:
         return self.to_unit(self.lo), self.to_unit(self.hi)
 
     def round(self, value: float) -> float:
-        """``value`` within the bounds, to 6 significant digits (whole for an integer).
-
-        The rounded value is the one simulated and the one that names the
-        candidate, so a resumed design finds its evaluations.
-        """
+        """``value`` within the bounds, to 6 significant digits (whole for an integer): the
+        value simulated and hashed into the candidate's id."""
         v = min(max(float(value), self.lo), self.hi)
         if self.integer:
             return float(round(v))
@@ -128,11 +121,7 @@ class Objective:
 
 @dataclass(frozen=True)
 class Constraint:
-    """A constraint that must hold in every scenario.
-
-    ``metric == "first"`` is the order constraint (``first == priority``);
-    otherwise ``metric op bound``.
-    """
+    """``metric op bound`` in every scenario; ``metric == "first"``: the order constraint."""
 
     text: str
     metric: str
@@ -142,14 +131,6 @@ class Constraint:
     @property
     def is_order(self) -> bool:
         return self.metric == "first"
-
-
-@dataclass(frozen=True)
-class ParetoSpec:
-    objective: Objective
-    method: str = "archive"
-    points: int = 5
-    maxiter: int = 5
 
 
 @dataclass(frozen=True)
@@ -169,13 +150,14 @@ class Problem:
 @dataclass(frozen=True)
 class DesignSpec:
     """A validated ``[design]`` section: one :class:`Problem` per controller label and
-    priority; ``source`` is the study file (for messages)."""
+    priority; ``second``: the objective of ``pareto``; ``source``: the study file."""
 
     problems: tuple[Problem, ...]
     objective: Objective
     constraints: tuple[Constraint, ...]
     optimizer: OptimizerSpec
-    pareto: ParetoSpec | None
+    pareto: ParetoTable | None
+    second: Objective | None
     sensitivity: SensitivitySpec
     source: str
 
@@ -341,19 +323,16 @@ def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> Design
     objective = _objective(d, "", fail)
     constraints = _constraints(d, priorities, fail)
     variables = _variables(d, controllers, fail)
-    optimizer = _optimizer(d.optimizer, variables, fail)
-    pareto = None
+    _check_optimizer(d.optimizer, variables, fail)
+    second = None
     if d.pareto is not None:
         _only(d.pareto, ("points", "maxiter"), d.pareto.method == "archive",
               "applies to method = \"epsilon\" only", "remove it, or set method = \"epsilon\"",
               "pareto.", fail)
-        pareto = ParetoSpec(_objective(d.pareto, "pareto.", fail), d.pareto.method,
-                            d.pareto.points, d.pareto.maxiter)
-    s = d.sensitivity
-    if s.points in (1, 2):
-        raise fail("sensitivity.points", f"{s.points} points show no curve",
+        second = _objective(d.pareto, "pareto.", fail)
+    if d.sensitivity.points in (1, 2):
+        raise fail("sensitivity.points", f"{d.sensitivity.points} points show no curve",
                    "give 0 (none) or 3..101")
-    sensitivity = s
     problems = []
     for ctrl in controllers:
         own = tuple(v for v in variables if v.controllers is None or ctrl.label in v.controllers)
@@ -362,27 +341,20 @@ def parse_design(study: Study, table: Mapping[str, Any] | None = None) -> Design
                        "add a variable without 'controllers', or list the label in one")
         for prio in priorities[ctrl.label]:
             problems.append(Problem(ctrl, prio, own))
-    derived = [(k, o.metric) for k, o in (("objective", objective),
-                                          ("pareto.objective", pareto and pareto.objective))
-               if o and o.metric in DERIVED_METRICS]
-    for key, metric in derived:
-        if any(p.priority == "none" for p in problems):
-            raise fail(key, f"{metric!r} needs a task-priority law (a controller of the design "
-                       "ignores the priority)", "name the task's own metric, e.g. "
+    for key, o in (("objective", objective), ("pareto.objective", second)):
+        if o and o.metric in DERIVED_METRICS and any(p.priority == "none" for p in problems):
+            raise fail(key, f"{o.metric!r} needs a task-priority law (a controller of the "
+                       "design ignores the priority)", "name the task's own metric, e.g. "
                        "settle_position")
+    optimizer = d.optimizer
     if optimizer.method == "grid":
-        total = max(_grid_size(p.variables, optimizer.points) for p in problems)
+        total = max(math.prod(grid_points(v, optimizer.points) for v in p.variables)
+                    for p in problems)
         if total > MAX_GRID:
             raise fail("optimizer.points", f"the grid has {total} candidates, more than "
                        f"{MAX_GRID}", "use fewer points or differential_evolution")
-    return DesignSpec(tuple(problems), objective, constraints, optimizer, pareto, sensitivity,
-                      src)
-
-def _grid_size(variables: Sequence[Variable], points: Mapping[str, int] | int) -> int:
-    n = 1
-    for v in variables:
-        n *= grid_points(v, points)
-    return n
+    return DesignSpec(tuple(problems), objective, constraints, optimizer, d.pareto, second,
+                      d.sensitivity, src)
 
 
 def grid_points(v: Variable, points: Mapping[str, int] | int) -> int:
@@ -540,7 +512,7 @@ def _only(t: Table, keys: Sequence[str], applies: bool, text: str, fix: str, pre
             raise fail(f"{prefix}{k}", text, fix)
 
 
-def _optimizer(o: OptimizerSpec, variables: tuple[Variable, ...], fail: Any) -> OptimizerSpec:
+def _check_optimizer(o: OptimizerSpec, variables: tuple[Variable, ...], fail: Any) -> None:
     _only(o, ("points",), o.method != "grid", "applies to method = \"grid\" only",
           "remove it, or set method = \"grid\"", "optimizer.", fail)
     _only(o, ("maxiter", "popsize", "tol", "init"), o.method == "grid",
@@ -556,4 +528,3 @@ def _optimizer(o: OptimizerSpec, variables: tuple[Variable, ...], fail: Any) -> 
         for n in names:
             if n not in points:
                 raise fail(f"optimizer.points.{n}", "is missing", "add it")
-    return o

@@ -1,9 +1,6 @@
-"""Scoring a candidate design: its metrics rows -> objective, constraint violations.
+"""Scoring a candidate: its metrics-table rows (one per scenario) -> objective, violations.
 
-Pure functions of the metrics-table rows of one candidate (one row per
-scenario, :meth:`qpguide.studies.storage.ResultsFolder.table_rows`). The
-rules for unsettled runs and for the order constraint are those of the user guide
-(``docs/user-guide/design.md``).
+The rules for unsettled runs and the order constraint: ``docs/user-guide/design.md``.
 """
 
 from __future__ import annotations
@@ -28,22 +25,10 @@ FAILED_VIOLATION = 1e6
 
 @dataclass(frozen=True)
 class Score:
-    """The verdict on one candidate.
-
-    Attributes
-    ----------
-    objective : float
-        The aggregated objective (``inf`` if a run failed).
-    second : float or None
-        The aggregated second objective (``[design.pareto]``).
-    violations : dict
-        Constraint text -> summed violation over the scenarios (0: holds
-        everywhere).
-    failing : dict
-        Constraint text -> the scenarios (base run ids) where it fails.
-    errors : list of str
-        Errors of runs that raised.
-    """
+    """The verdict on one candidate: the aggregated objective (``inf`` if a run failed) and
+    second objective (``[design.pareto]``), per constraint text the summed violation over
+    the scenarios (0: holds) and the scenarios where it fails, and the errors of runs that
+    raised."""
 
     objective: float
     second: float | None
@@ -74,8 +59,8 @@ def scenario_value(row: Mapping[str, Any], metric: str, duration: float,
     Raises
     ------
     StudyError
-        Any other metric is ``nan`` there (not defined on the run's plant,
-        e.g. ``traction_peak`` on the kinematic plant); ``where`` names the field.
+        Any other metric is ``nan`` there (not defined on the run's plant); ``where``
+        names the field.
     """
     name = _metric_name(metric, str(row.get("priority", "position")))
     v = float(row[name])
@@ -103,10 +88,8 @@ def aggregate(values: Sequence[float], objective: Objective) -> float:
 def order_violation(row: Mapping[str, Any], duration: float) -> float:
     """Seconds by which the low-priority task settles before the high-priority one (0: passes).
 
-    Both tasks must settle (an unsettled run violates by ``duration`` plus
-    the lead of the other task); a low-priority error that never left its
-    tolerance (settling time 0) passes (module docstring of
-    :mod:`qpguide.design.schema`).
+    An unsettled run violates by ``duration`` plus the lead of the other task; a
+    low-priority error that never left its tolerance (settling time 0) passes.
     """
     prio = str(row["priority"])
     hi, lo = ("settle_heading", "settle_position") if prio == "heading" else \
@@ -141,19 +124,11 @@ def _violation(row: Mapping[str, Any], c: Constraint, duration: float, where: st
 def score(rows: Sequence[Mapping[str, Any]], design: DesignSpec, duration: float,
           position_tol: float, heading_tol: float, margin: float,
           base_ids: Sequence[str] | None = None) -> Score:
-    """Score the rows of one candidate (one per scenario).
+    """Score the metrics-table rows of one candidate (one per scenario).
 
-    Parameters
-    ----------
-    rows : sequence of dict
-        Metrics-table rows of the candidate's runs.
-    design : DesignSpec
-    duration : float
-        The runs' duration [s] (the value of an unsettled settling time).
-    position_tol, heading_tol, margin : float
-        The study's tolerances and ``order_margin`` (the ``order`` column).
-    base_ids : sequence of str, optional
-        The scenarios' names (run ids without the candidate), for ``failing``.
+    ``duration`` [s] is the value of an unsettled settling time; the tolerances and
+    ``margin`` (``order_margin``) make the ``order`` column; ``base_ids`` name the
+    scenarios in ``failing`` (default: the run ids).
     """
     names = list(base_ids) if base_ids is not None else [str(r["run_id"]) for r in rows]
     ordered = with_order([dict(r) for r in rows], position_tol, heading_tol, margin)
@@ -174,8 +149,8 @@ def score(rows: Sequence[Mapping[str, Any]], design: DesignSpec, duration: float
     objective = aggregate([scenario_value(r, design.objective.metric, duration, where)
                            for _, r in ok], design.objective)
     second = None
-    if design.pareto is not None:
-        p = design.pareto.objective
+    if design.second is not None:
+        p = design.second
         where = f"{design.source}: field 'design.pareto.objective'"
         second = aggregate([scenario_value(r, p.metric, duration, where) for _, r in ok], p)
     return Score(objective, second, violations, failing, [])

@@ -1,16 +1,4 @@
-"""The objective along each variable through the best design, the others held.
-
-For each variable, ``points`` values evenly spaced (in its scale) over
-``+-span`` of its range about the centre, clipped to the bounds; the centre
-itself is one of them. All sweeps of a problem are one batch.
-
-The sweeps are centred on the best design found (:func:`sweep_through_best`):
-the first round goes through the search's best; when a sweep point beats it,
-the sweeps are made again through that point, for at most
-:data:`MAX_SWEEP_ROUNDS` rounds. The design reported as best is then the
-centre of the sweeps shown, unless the last round allowed still found a
-better point (the report says so).
-"""
+"""The objective along each variable through the best design, the others held."""
 
 from __future__ import annotations
 
@@ -31,7 +19,9 @@ each further one through the better design the round before found."""
 
 def sweep_points(problem: Problem, center: Mapping[str, float], spec: SensitivitySpec
                  ) -> dict[str, list[dict[str, float]]]:
-    """Variable name -> the candidates of its sweep (ascending in the variable)."""
+    """Variable name -> the candidates of its sweep, ascending: ``points`` values evenly
+    spaced in its scale over ``+-span`` of its range about the centre (clipped to the
+    bounds), and the centre."""
     out: dict[str, list[dict[str, float]]] = {}
     if spec.points == 0:
         return out
@@ -48,20 +38,8 @@ def sweep_points(problem: Problem, center: Mapping[str, float], spec: Sensitivit
 
 @dataclass
 class Sweeps:
-    """The sensitivity sweeps of a problem and where they are centred.
-
-    Attributes
-    ----------
-    center : Evaluation
-        The design the sweeps (:attr:`by_variable`) go through.
-    best : Evaluation
-        The best design after the last round: :attr:`center`, unless the
-        last round allowed (:data:`MAX_SWEEP_ROUNDS`) found a better one.
-    rounds : int
-        Rounds of sweeps evaluated (1: the search's best was not beaten).
-    by_variable : dict
-        Variable name -> the evaluations of its sweep through :attr:`center`.
-    """
+    """The sweeps of a problem (:attr:`by_variable`) through :attr:`center`, after
+    :attr:`rounds` rounds; :attr:`best` is the centre unless the last round found better."""
 
     center: Evaluation
     best: Evaluation
@@ -73,28 +51,9 @@ def sweep_through_best(problem: Problem, start: Evaluation, spec: SensitivitySpe
                        batch: Callable[[list[dict[str, float]]], list[Evaluation]],
                        best: Callable[[], Evaluation | None],
                        max_rounds: int | None = None) -> Sweeps:
-    """Sweep through ``start``, and again through every better design a sweep finds.
-
-    Parameters
-    ----------
-    problem : Problem
-    start : Evaluation
-        The search's best design.
-    spec : SensitivitySpec
-        ``points`` and ``span`` (:func:`sweep_points`).
-    batch : callable
-        Evaluates a list of candidates as one batch (points evaluated before
-        come back from the evaluator's cache, not simulated again).
-    best : callable
-        The best design of everything evaluated so far
-        (:func:`~qpguide.design.pareto.best_of` over the search space).
-    max_rounds : int, optional
-        Cap on the rounds (default :data:`MAX_SWEEP_ROUNDS`).
-
-    Returns
-    -------
-    Sweeps
-    """
+    """Sweep through ``start`` (the search's best), and again through every better design
+    that ``best()`` (the best of everything evaluated) finds, for at most ``max_rounds``
+    (default :data:`MAX_SWEEP_ROUNDS`) rounds; each round is one ``batch``."""
     cap = MAX_SWEEP_ROUNDS if max_rounds is None else max_rounds
     out = Sweeps(center=start, best=start)
     center = start

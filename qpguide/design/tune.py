@@ -1,33 +1,10 @@
 """``tune``: solve every problem of a study's ``[design]`` and write the design folder.
 
-Per problem (a controller label under one priority):
-
-1. the study's own values of the variables (the *baseline*) and the
-   optimiser's first batch are evaluated together;
-2. differential evolution (or the grid) searches the bounds
-   (:mod:`qpguide.design.optimizers`);
-3. with ``[design.pareto] method = "epsilon"``, one further search per
-   level of the second objective (:mod:`qpguide.design.pareto`);
-4. the sensitivity sweeps through the best design
-   (:mod:`qpguide.design.sensitivity`), one batch per round: when a sweep
-   point beats the design it goes through, the sweeps are made again
-   through that point (at most
-   :data:`~qpguide.design.sensitivity.MAX_SWEEP_ROUNDS` rounds);
-5. the best design is the feasible evaluation of least objective in the
-   search space (:func:`~qpguide.design.pareto.best_of`) over every phase
-   (search, Pareto levels, sweeps), so it is the sweeps' centre unless the
-   last round found a better one; it is written back as a study file
-   (:mod:`qpguide.design.writeback`).
-
-Every run is stored in ``<design>/evaluations/`` like a study run, so a
-second invocation (after an interruption, or to rebuild the folder) reads
-the evaluations back instead of simulating them, and, the optimiser being
-seeded, proposes the same candidates.
-
-The problems are searched side by side (:mod:`qpguide.design.lockstep`):
-each runner call holds one batch of every problem. With
-``executor="dask"`` and no scheduler, one local cluster serves every batch
-of the design (started once, not per batch).
+Per problem: the study's own values (the baseline) with the optimiser's first batch, the
+search, the epsilon levels of ``[design.pareto]``, then the sensitivity sweeps through the
+best design. Every run is stored in ``<design>/evaluations/`` like a study run, so a
+second invocation reads them back, and the seeded optimiser proposes the same candidates.
+The problems are searched side by side (:mod:`qpguide.design.lockstep`).
 """
 
 from __future__ import annotations
@@ -85,15 +62,8 @@ def _workers(executor: str, jobs: int, scheduler: str | None) -> Iterator[dict[s
         with worker_pool(jobs) as pool:
             yield {"scheduler": scheduler, "pool": pool}
         return
-    with _scheduler(executor, jobs, scheduler) as address:
-        yield {"scheduler": address}
-
-
-@contextlib.contextmanager
-def _scheduler(executor: str, jobs: int, scheduler: str | None) -> Iterator[str | None]:
-    """The scheduler address every batch uses: a local Dask cluster started once."""
     if executor != "dask" or scheduler not in (None, "", "local"):
-        yield scheduler
+        yield {"scheduler": scheduler}
         return
     try:
         from distributed import LocalCluster
@@ -103,13 +73,9 @@ def _scheduler(executor: str, jobs: int, scheduler: str | None) -> Iterator[str 
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     try:
-        yield str(cluster.scheduler_address)
+        yield {"scheduler": str(cluster.scheduler_address)}
     finally:
         cluster.close()
-
-
-def _describe(values: Mapping[str, float]) -> str:
-    return ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
 
 
 def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int = 1,
@@ -218,12 +184,9 @@ def design_runs(design: DesignSpec, base: Mapping[str, list[RunSpec]]) -> tuple[
 
 def check_design_size(study: Study, design: DesignSpec, base: Mapping[str, list[RunSpec]],
                       jobs: int) -> None:
-    """Refuse a design whose differential evolution is too large, before anything runs.
-
-    Over :data:`MAX_DESIGN_RUNS` runs it is refused at once, with the count;
-    over :data:`MEASURE_ABOVE`, one run is simulated (not stored) and the
-    design refused if its estimated wall time on ``jobs`` workers exceeds
-    :data:`MAX_DESIGN_SECONDS`.
+    """Refuse a design whose differential evolution is too large, before anything runs:
+    over :data:`MAX_DESIGN_RUNS` runs, or, timed by one run above :data:`MEASURE_ABOVE`,
+    over :data:`MAX_DESIGN_SECONDS` on ``jobs`` workers.
 
     Raises
     ------
@@ -342,7 +305,8 @@ def _infeasible(study: Study, design: DesignSpec, pr: ProblemResult) -> str:
     else:
         broken = [f"'{k}' in {len(v)} of {len(closest.rows)} scenarios (e.g. {v[0]})"
                   for k, v in closest.score.failing.items() if v]
-        detail = (f"the closest, {_describe(closest.values)}, violates "
+        values = ", ".join(f"{k} = {v:.4g}" for k, v in closest.values.items())
+        detail = (f"the closest, {values}, violates "
                   f"{'; '.join(broken) or 'the constraints'}")
     return (f"{study.source}: field 'design.constraints': no candidate of {p.key} satisfies "
             f"the constraints in every scenario ({len(pr.history)} evaluated); {detail} "

@@ -1,11 +1,6 @@
-"""A tuned design written back as a study file that runs it.
-
-The file is the design's study with the tuned values in place: the gains
-``[gains]``, the tuned controller alone with its tuned options, its
-priority alone, no ``[design]`` and no ``[storage]`` table (the tuned study
-keeps its time series, for its report), robot paths relative to the new file,
-and ``name`` = ``<study>_<label>_<priority>``. ``qpguide run`` on it
-recomputes the best design on every scenario.
+"""A tuned design written back as a study file that runs it: the design's study with the
+tuned gains and options, the tuned controller and priority alone, no ``[design]`` or
+``[storage]``, robot paths relative to the new file, ``name`` = ``<study>_<label>_<priority>``.
 """
 
 from __future__ import annotations

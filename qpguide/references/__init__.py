@@ -1,14 +1,9 @@
 """References: what the robot is asked to follow, ``t -> RefSample``.
 
-- :mod:`.analytic`: paths (constant point, straight line, circle,
-  lemniscate) and headings (constant, constant rate) with exact derivatives;
-- :mod:`.sampled`: a cubic spline through samples ``(t, x, y, phi)``
-  (:func:`from_samples`, :func:`load_samples`: a planner's path, a logged
-  run, a CSV file);
-- :mod:`.time_optimal`: the fastest reference through waypoints within the
-  wheel limits (:func:`time_optimal`, with toppra);
-- :mod:`.feasibility`: the paper's feasibility conditions eqs. (36)-(37)
-  along any of them (:func:`check_feasibility`), and where they break.
+Analytic paths and headings (:func:`circle`, ...), a cubic spline through samples
+(:func:`from_samples`, :func:`load_samples`), the fastest reference through waypoints
+within the wheel limits (:func:`time_optimal`, with toppra), and the paper's feasibility
+conditions eqs. (36)-(37) along any of them (:func:`check_feasibility`).
 """
 
 from __future__ import annotations

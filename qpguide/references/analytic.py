@@ -1,10 +1,5 @@
-"""Analytic references: a path ``r_d(t)`` and an independent heading ``phi_d(t)``.
-
-Every reference is a callable ``t -> RefSample`` with exact derivatives.
-Paths (constant point, straight line, circle, lemniscate) and headings
-(constant, constant rate) combine freely: an omnidirectional robot need not
-face along its path (docs/method.md section 3).
-"""
+"""Analytic references: a path ``r_d(t)`` and an independent heading ``phi_d(t)``, with
+exact derivatives (an omnidirectional robot need not face along its path)."""
 
 from __future__ import annotations
 
@@ -190,11 +185,8 @@ class HeadingRate:
 
 @dataclass(frozen=True)
 class PathHeadingReference:
-    """A reference made of a :class:`Path` and a :class:`Heading`.
-
-    Calling it returns the :class:`RefSample` at time ``t``; ``phi_d`` is not
-    wrapped (errors are wrapped where they are formed).
-    """
+    """A reference made of a :class:`Path` and a :class:`Heading`; ``phi_d`` is not wrapped
+    (errors are wrapped where they are formed)."""
 
     path: Path
     heading: Heading

@@ -1,9 +1,4 @@
-"""The paper's feasibility conditions eqs. (36)-(37) along a reference, and where they break.
-
-:func:`check_feasibility` samples any reference (analytic, sampled or
-time-optimal) on a time grid and reports the worst load of each condition,
-when it occurs, and the time intervals over which a condition fails.
-"""
+"""The paper's feasibility conditions eqs. (36)-(37) along a reference, and where they break."""
 
 from __future__ import annotations
 
@@ -98,11 +93,8 @@ def _intervals(ts: Array, bad: NDArray[np.bool_]) -> Intervals:
 
 
 def _samples(reference: Reference, ts: Array) -> tuple[Array, Array, Array]:
-    """``rdot_d`` (n, 2), ``phi_d`` (n,) and ``phidot_d`` (n,) at ``ts``.
-
-    A reference with a vectorised ``samples(times)`` method (the sampled
-    references) is evaluated at once; any other one time by time.
-    """
+    """``rdot_d`` (n, 2), ``phi_d`` (n,) and ``phidot_d`` (n,) at ``ts`` (by the reference's
+    vectorised ``samples(times)`` where it has one)."""
     vectorised = getattr(reference, "samples", None)
     if callable(vectorised):
         _, rdot, phi, phidot = vectorised(ts)

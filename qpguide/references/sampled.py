@@ -1,18 +1,10 @@
-"""References from samples: a planner's path, a logged run, a CSV file.
+"""References from samples ``(t, x, y, phi)``: a planner's path, a logged run, a CSV file.
 
-:func:`from_samples` fits a cubic spline through samples ``(t, x, y, phi)``
-and :func:`load_samples` reads them from a CSV file (header ``t,x,y,phi``,
-``phi`` in radians) or an ``.npz`` file (arrays ``t, x, y, phi``). The
-result, a :class:`SampledReference`, is a
-:data:`~qpguide.references.analytic.Reference` like the analytic ones, with
-``acceleration(t)`` and a ``duration``.
-
-The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y`` and
-the unwrapped ``phi`` (a heading step over ``pi`` is the shorter turn), so the
-velocities and accelerations are continuous inside the samples. It is
-*not-a-knot* at the start and, with ``hold_last=False``, at the end; with
-``hold_last=True`` it is *clamped* to zero velocity at the last sample, so
-holding the last pose keeps ``rdot_d`` and ``phidot_d`` continuous.
+The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y`` and the
+unwrapped ``phi`` (a heading step over ``pi`` is the shorter turn): *not-a-knot* at the
+start and, with ``hold_last=False``, at the end; with ``hold_last=True`` *clamped* to
+zero velocity at the last sample, so holding the last pose keeps ``rdot_d`` and
+``phidot_d`` continuous.
 """
 
 from __future__ import annotations
@@ -32,19 +24,19 @@ __all__ = ["SampledReference", "from_samples", "load_samples", "MIN_SAMPLES", "T
 Array = NDArray[np.float64]
 
 MIN_SAMPLES = 4
-"""Fewest samples a cubic spline with a not-a-knot end needs (four coefficients)."""
+"""Fewest samples a cubic spline with a not-a-knot end needs."""
 
 TIME_TOL = 1e-9
 """Relative slack [-] of the time axis: a query within ``TIME_TOL * max(1, duration)``
 seconds past the last sample (the rounding of ``k dt``) reads the last sample."""
 
 FIELDS = ("t", "x", "y", "phi")
-"""The columns of a samples file, in order: time [s], position [m], heading [rad]."""
+"""The columns of a samples file: time [s], position [m], heading [rad]."""
 
 
 class SampledReference:
-    """A reference interpolated through samples (module docstring), built by
-    :func:`from_samples` or :func:`load_samples`.
+    """A :data:`~qpguide.references.analytic.Reference` interpolated through samples
+    (:func:`from_samples`, :func:`load_samples`).
 
     Attributes
     ----------
@@ -55,8 +47,6 @@ class SampledReference:
         query there raises :class:`~qpguide.errors.InvalidInputError`.
     source : str
         Where the samples came from (a file name, or ``"samples"``).
-    name : str
-        ``"samples"`` (the reference type, as the analytic references name theirs).
     times : (n,) array
         The sample times [s].
     """
@@ -124,11 +114,8 @@ class SampledReference:
         return (ax, ay), aphi
 
     def samples(self, times: ArrayLike) -> tuple[Array, Array, Array, Array]:
-        """``r_d`` (n, 2), ``rdot_d`` (n, 2), ``phi_d`` (n,), ``phidot_d`` (n,) at ``times``.
-
-        The vectorised form of calling the reference (scipy's evaluation of
-        the same spline; equal to it to rounding).
-        """
+        """``r_d`` (n, 2), ``rdot_d`` (n, 2), ``phi_d`` (n,), ``phidot_d`` (n,) at ``times``
+        (vectorised: equal to calling the reference to rounding)."""
         ts = np.asarray(times, dtype=float)
         for bad in (ts[~(ts >= 0.0)][:1], ts[ts > self.duration + self._slack][:1]):
             if bad.size:
@@ -150,7 +137,7 @@ def _fail(source: str, row: int | None, what: str, fix: str) -> InvalidInputErro
 
 def from_samples(t: ArrayLike, x: ArrayLike, y: ArrayLike, phi: ArrayLike, *,
                  hold_last: bool = False, source: str | None = None) -> SampledReference:
-    """A reference through the samples ``(t_i, x_i, y_i, phi_i)`` (module docstring).
+    """A reference through the samples ``(t_i, x_i, y_i, phi_i)`` (a cubic spline).
 
     Parameters
     ----------

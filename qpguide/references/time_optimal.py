@@ -1,30 +1,19 @@
 """Time-optimal references through waypoints under the wheel limits, with toppra.
 
-:func:`time_optimal` joins waypoints ``(x, y, phi)`` by one geometric path,
-a C2 cubic spline of position and heading together in a path parameter
-``s`` (the chord length of ``(x, y, l phi)``, ``l`` the robot's largest
-wheel distance from its centre, so that a pure turn advances ``s`` too),
-and gives it the fastest timing ``s(t)`` that keeps every wheel within
-``speed_fraction * qdot_max_j``, computed by toppra's reachability analysis
-(TOPP-RA). The wheel speeds of the path are those of the body-frame twist
-(docs/method.md section 2)::
+:func:`time_optimal` joins the waypoints ``(x, y, phi)`` by a C2 cubic spline in a path
+parameter ``s`` (the chord length of ``(x, y, l phi)``, ``l`` the robot's largest wheel
+distance from its centre, so that a pure turn advances ``s`` too) and gives it the
+fastest timing ``s(t)`` by toppra's reachability analysis (TOPP-RA). The joints toppra
+sees are the wheel angles, ``q'(s) = Jl R(phi)^T r'(s) + Ja phi'(s)`` (docs/method.md
+section 2): the speed limit is its joint-velocity constraint, a wheel acceleration limit
+(given, or the traction limit) its joint-acceleration constraint. The reference starts
+and ends at rest.
 
-    qdot = J xi,   xi = (R(phi)^T rdot, phidot)
-         = (Jl R(phi(s))^T r'(s) + Ja phi'(s)) sdot          (= q'(s) sdot)
-
-so the path toppra sees has the wheel angles as its joints, with
-derivatives ``q'(s)`` as above and ``q''(s) = Jl (R^T r'' + dR^T/dphi phi' r')
-+ Ja phi''``; the speed limit is toppra's joint-velocity constraint on it,
-a wheel acceleration limit (given, or the traction limit of
-:func:`~qpguide.limits.traction_acceleration_limit`) its joint-acceleration
-constraint. The reference starts and ends at rest.
-
-The timed path is sampled at toppra's grid times and :data:`SUBDIVISIONS` times
-between, and fitted by :func:`~qpguide.references.sampled.from_samples`. Toppra
-enforces the limits at its grid points only, so the fitted reference's wheel
-speeds are evaluated :data:`CHECK_DENSITY` times finer, each maximum refined by a
-bounded scalar search, and its time axis stretched uniformly so that the largest
-is ``1 - SPEED_MARGIN`` of the bound.
+The timed path is sampled (:data:`SUBDIVISIONS` times per grid interval) and fitted by
+:func:`~qpguide.references.sampled.from_samples`; since toppra enforces the limits at its
+grid points only, the fit's wheel speeds are checked :data:`CHECK_DENSITY` times finer,
+the maxima refined, and its time axis stretched so that the largest is ``1 -
+SPEED_MARGIN`` of the bound.
 """
 
 from __future__ import annotations
@@ -48,19 +37,16 @@ __all__ = ["time_optimal", "wheel_speeds", "SPEED_MARGIN", "CHECK_DENSITY", "REF
 Array = NDArray[np.float64]
 
 SPEED_MARGIN = 1e-4
-"""Fraction of the scaled wheel bound the time-optimal reference's largest wheel speed stays
-below (what the dense check cannot see between its points is far smaller)."""
+"""Fraction of the wheel bound the reference's largest wheel speed stays below."""
 
 CHECK_DENSITY = 16
 """Evaluation points per sample interval of the check of the fitted reference."""
 
 REFINE_WITHIN = 0.01
-"""The check refines every grid maximum of the wheel load within this fraction of the
-largest (a narrow peak between grid points is found by the refinement), the
-:data:`REFINED_PEAKS` largest of them."""
+"""The check refines the grid maxima of the wheel load within this fraction of the largest,
+at most :data:`REFINED_PEAKS` of them."""
 
 REFINED_PEAKS = 20
-"""Most grid maxima the check refines (a path whose load is flat has one at every point)."""
 
 GRID_POINTS = 400
 """Grid points of toppra's discretisation of the path (at least 50 per waypoint interval)."""
@@ -72,8 +58,7 @@ SUBDIVISIONS = 16
 """Samples per interval of toppra's grid, at least (:func:`_sample_times`)."""
 
 END_SUBDIVISIONS = 256
-"""Samples in the first and the last interval of toppra's grid, at least: there the profile
-leaves and reaches rest, within one interval when no acceleration limit is given."""
+"""Samples in the first and the last interval, where the profile leaves and reaches rest."""
 
 
 def wheel_speeds(robot: Robot, rdot: Array, phi: Array, phidot: Array) -> Array:
@@ -89,31 +74,15 @@ def wheel_speeds(robot: Robot, rdot: Array, phi: Array, phidot: Array) -> Array:
 
 
 class _WheelPath:
-    """The geometric path as toppra sees it: the wheel angles as functions of ``s``.
-
-    Only the derivatives matter to the constraints; order 0 returns the
-    pose path itself padded to the wheels' count (toppra never reads it
-    here, since the timing is taken from its profile).
-    """
+    """The geometric path as toppra sees it: the wheel angles as functions of ``s`` (only
+    the derivatives matter; order 0 is zeros, never read)."""
 
     def __init__(self, spline: Any, robot: Robot) -> None:
         self.spline = spline
         self.Jl = robot.Jl
         self.Ja = robot.Ja
-        self.n = robot.n_wheels
-        self.interval = np.array([float(spline.x[0]), float(spline.x[-1])])
-
-    @property
-    def dof(self) -> int:
-        return self.n
-
-    @property
-    def path_interval(self) -> Array:
-        return self.interval
-
-    @property
-    def waypoints(self) -> None:
-        return None
+        self.dof = robot.n_wheels
+        self.path_interval = np.array([float(spline.x[0]), float(spline.x[-1])])
 
     def __call__(self, s: Any, order: int = 0) -> Array:
         ss = np.atleast_1d(np.asarray(s, dtype=float))
@@ -122,7 +91,7 @@ class _WheelPath:
         phi = p[:, 2]
         c, sn = np.cos(phi), np.sin(phi)
         if order == 0:
-            out = np.zeros((ss.size, self.n))
+            out = np.zeros((ss.size, self.dof))
         elif order == 1:
             bx = c * d1[:, 0] + sn * d1[:, 1]
             by = -sn * d1[:, 0] + c * d1[:, 1]
@@ -139,15 +108,6 @@ class _WheelPath:
         else:
             raise ValueError(f"order {order} not available")
         return out if np.ndim(s) else out[0]
-
-    def eval(self, s: Any) -> Array:
-        return self(s, 0)
-
-    def evald(self, s: Any) -> Array:
-        return self(s, 1)
-
-    def evaldd(self, s: Any) -> Array:
-        return self(s, 2)
 
 
 def _waypoints(waypoints: ArrayLike) -> Array:
@@ -197,13 +157,9 @@ def _timing(ss: Array, sd: Array) -> tuple[Array, Array]:
 
 
 def _sample_times(grid_t: Array) -> Array:
-    """Toppra's grid times, each interval cut into :data:`SUBDIVISIONS` or more equal parts.
-
-    The profile's acceleration jumps at the grid times (at rest to the bound in one
-    interval when no acceleration limit is given); samples inside every interval let the
-    spline follow such a ramp instead of overshooting it (the first and the last,
-    :data:`END_SUBDIVISIONS`). No step is longer than :data:`SAMPLE_STEP`.
-    """
+    """Toppra's grid times, each interval cut into :data:`SUBDIVISIONS` (the first and the
+    last :data:`END_SUBDIVISIONS`) or more equal parts of at most :data:`SAMPLE_STEP`, so
+    that the spline follows the profile's acceleration jumps instead of overshooting."""
     steps = np.diff(grid_t)
     parts = np.maximum(SUBDIVISIONS, np.ceil(steps / SAMPLE_STEP)).astype(int)
     parts[[0, -1]] = np.maximum(parts[[0, -1]], END_SUBDIVISIONS)
@@ -221,12 +177,8 @@ def _path_position(times: Array, grid_t: Array, ss: Array, sd: Array, acc: Array
 
 
 def _largest_load(robot: Robot, ref: SampledReference, bound: Array, n: int) -> float:
-    """``max_t max_j |J xi_d(t)|_j / bound_j`` of ``ref`` (``n`` sample intervals).
-
-    On a grid :data:`CHECK_DENSITY` times finer than the samples, then refined
-    by bounded scalar maximisation around the grid maxima within
-    :data:`REFINE_WITHIN` of the largest.
-    """
+    """``max_t max_j |J xi_d(t)|_j / bound_j`` of ``ref`` (``n`` sample intervals), on a
+    grid :data:`CHECK_DENSITY` times finer, refined about its largest maxima."""
     from scipy.optimize import minimize_scalar
 
     def load(times: Array) -> Array:
@@ -251,13 +203,10 @@ def _largest_load(robot: Robot, ref: SampledReference, bound: Array, n: int) -> 
 
 def _largest_acceleration_load(robot: Robot, ref: SampledReference, limit: Array,
                                n: int) -> float:
-    """``max_t max_j |d/dt (J xi_d(t))_j| / limit_j`` of ``ref`` (``n`` sample intervals).
-
-    From the spline's own derivatives, ``d/dt xi = (R^T rddot - phidot S R^T rdot,
-    phiddot)`` with ``S`` the rotation by +90 deg, at the samples (where the spline's
-    second derivative, linear in between, has its extremes) and on a grid
-    :data:`CHECK_DENSITY` times finer.
-    """
+    """``max_t max_j |d/dt (J xi_d(t))_j| / limit_j`` of ``ref`` at the samples (the
+    extremes of the spline's piecewise-linear second derivative) and :data:`CHECK_DENSITY`
+    times finer; ``d/dt xi = (R^T rddot - phidot S R^T rdot, phiddot)``, ``S`` the rotation
+    by +90 deg."""
     grid = np.union1d(ref.times, np.linspace(0.0, ref.duration, CHECK_DENSITY * n + 1))
     pose, vel, acc = ref.spline(grid), ref.spline(grid, 1), ref.spline(grid, 2)
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])

@@ -15,20 +15,15 @@ TMP_PATTERN = re.compile(r"\..+\.[0-9]+\.[0-9a-f]{8}\.tmp")
 
 
 def atomic_write(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically.
-
-    The bytes go to a temporary file in the same folder, are flushed to disk
-    (``fsync``) and the file is moved over ``path`` with :func:`os.replace`,
-    which is atomic on POSIX and Windows. The file gets the usual permissions
-    (``0o666`` less the umask), like any file the user creates. A symbolic
-    link at ``path`` is replaced, never followed.
+    """Write ``data`` to ``path`` atomically: a temporary file in the same folder, flushed
+    (``fsync``) and moved over ``path`` (:func:`os.replace`), with the usual permissions;
+    a symbolic link at ``path`` is replaced, never followed.
 
     Raises
     ------
     OSError
-        The file cannot be written (no space left, read-only); its
-        ``filename`` is ``path``, the file being written, also when the
-        system names none (a full disk during ``write``).
+        The file cannot be written; its ``filename`` is ``path``, also when the system
+        names none (a full disk during ``write``).
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -52,12 +47,8 @@ def atomic_write(path: str | Path, data: bytes) -> None:
 
 
 def update_file(path: str | Path, data: bytes) -> bool:
-    """Write ``data`` to ``path`` atomically (:func:`atomic_write`) unless it is a regular
-    file holding these bytes already; whether it was written.
-
-    A rerun that computes nothing new thus leaves the file, and its modification
-    time, as they were.
-    """
+    """Write ``data`` to ``path`` atomically unless it is a regular file holding these bytes
+    already (its modification time then stays); whether it was written."""
     p = Path(path)
     with contextlib.suppress(OSError):
         if (not p.is_symlink() and p.is_file() and p.stat().st_size == len(data)

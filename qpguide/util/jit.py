@@ -1,26 +1,13 @@
 """One source for the closed-form laws' arithmetic, run by numba or by plain Python.
 
-A function decorated with :func:`kernel` stays a plain Python function (called
-from Python it runs as written) and numba compiles it, inlined, into any
-compiled function that calls it. The laws' per-run arithmetic, the tasks and
-the closed loop of ``simulate_batch`` are written so, once; :func:`compiled`
-makes the compiled entry points that Python calls, and :func:`specialise`
-binds the law a generic kernel calls (the batch loop is specialised per law,
-so each law's code is inlined into its own loop).
-
-Compilation follows IEEE arithmetic, so that the compiled and the plain runs
-agree bit for bit: no ``fastmath`` (LLVM neither reorders sums nor contracts a
-multiply and an add into a fused multiply-add), IEEE division
-(``error_model="numpy"``: ``x / 0`` is ``inf``, not an exception), and the C
-library's ``sin``, ``cos``, ``fmod`` and ``hypot``, which Python's ``math`` and
-numpy call too.
-
-The compiled code is cached on disk (numba's ``cache=True``). numba invalidates a
-cached function when its own file changes, not when a function it inlines from
-another file or a constant it freezes does; so every entry point is a closure whose
-cell holds :func:`digest` of everything compiled into it (numba keys its cache by
-the closure's contents), computed from the functions themselves: an edit of any
-law, function or constant gives another key and a compile, never a stale load.
+A :func:`kernel` stays a plain Python function and is inlined by numba into the compiled
+functions that call it; :func:`compiled` makes the entry points Python calls and
+:func:`specialise` binds the law a generic kernel calls. Compilation keeps IEEE
+arithmetic (no ``fastmath``, ``error_model="numpy"``), so compiled and plain runs agree
+bit for bit. numba's disk cache does not see edits of inlined functions or frozen
+constants, so each entry point is a closure whose cell holds :func:`digest` of
+everything compiled into it (numba keys its cache by it): an edit gives a compile,
+never a stale load.
 """
 
 from __future__ import annotations
@@ -35,26 +22,16 @@ __all__ = ["kernel", "compiled", "specialise", "digest", "is_kernel", "loaded_fr
 F = TypeVar("F", bound=Callable[..., Any])
 
 _OPTIONS: dict[str, Any] = {"error_model": "numpy", "nogil": True}
-"""What every compiled function is compiled with (module docstring)."""
-
 _KERNELS: set[Any] = set()
-"""The functions decorated with :func:`kernel` (and their specialised copies)."""
-
 _INLINED: dict[Any, Any] = {}
-"""Kernel -> its numba dispatcher, inlined into its callers (:func:`_dispatcher`)."""
 
 _COMPILED: dict[Any, Any] = {}
 _SPECIALISED: dict[tuple[Any, ...], Any] = {}
 
 
 def kernel(fn: F) -> F:
-    """Mark ``fn`` as compiled arithmetic: plain Python when called from Python, inlined
-    by numba into the compiled functions that call it.
-
-    ``fn`` may call only numba-compatible code: other kernels, ``math``, numpy
-    on arrays and scalars; it reads module constants through its globals
-    (:func:`digest` sees them).
-    """
+    """Mark ``fn`` as compiled arithmetic (module docstring); it may call only other
+    kernels, ``math`` and numpy, and reads module constants through its globals."""
     _KERNELS.add(fn)
     return fn
 
@@ -69,11 +46,8 @@ def _compiled_globals(fn: Any) -> dict[str, Any]:
 
 
 def _dispatcher(fn: Any, inline: bool) -> Any:
-    """numba's dispatcher of a copy of ``fn`` that calls the dispatchers of its kernels.
-
-    The plain functions stay plain: the compiled world is a copy of them, made once
-    (numba is imported on the first compile, not with the package).
-    """
+    """numba's dispatcher of a copy of ``fn`` that calls the dispatchers of its kernels
+    (made once; the plain functions stay plain)."""
     key = (fn, inline)
     done = _INLINED.get(key)
     if done is not None:
@@ -131,12 +105,8 @@ def _hash_code(h: Any, code: types.CodeType) -> None:
 
 
 def digest(fn: Callable[..., Any]) -> str:
-    """What compiling ``fn`` depends on, as a hex digest (module docstring).
-
-    The bytecode of ``fn`` and of every kernel it reaches through its
-    globals, and the values of the ``int``, ``float``, ``bool``, ``str``,
-    ``tuple`` and array globals among them (numba freezes those into the
-    machine code).
+    """What compiling ``fn`` depends on, as a hex digest: the bytecode of ``fn`` and of the
+    kernels it reaches, and the scalar, tuple and array globals numba freezes.
 
     Raises
     ------
@@ -182,13 +152,9 @@ def _uses(fn: Any, names: frozenset[str], seen: set[int] | None = None) -> bool:
 
 
 def specialise(fn: Any, **bound: Callable[..., Any]) -> Any:
-    """``fn`` with the globals named in ``bound`` replaced, also in the kernels it calls.
-
-    A generic kernel (the batch loop, one run's command) calls its law by a
-    global name (``law_command``); ``specialise(loop, law_command=sigma_command)``
-    is that kernel calling ``sigma_command``. The copy is a kernel itself,
-    plain Python when called from Python; copies are made once and reused.
-    """
+    """``fn`` with the globals named in ``bound`` replaced, also in the kernels it calls:
+    ``specialise(loop, law_command=sigma_command)`` is ``loop`` calling ``sigma_command``.
+    The copy is a kernel itself, made once."""
     key = (fn, *sorted((name, id(v)) for name, v in bound.items()))
     done = _SPECIALISED.get(key)
     if done is not None:
@@ -225,13 +191,8 @@ _TEMPLATE = _entry_template()
 
 
 def compiled(fn: Any) -> Any:
-    """``fn`` compiled by numba as an entry point for Python, cached on disk.
-
-    One dispatcher per function (made once); its cache is keyed by
-    :func:`digest` of ``fn`` (module docstring). Where numba finds no
-    writable place for its cache (a read-only install without
-    ``NUMBA_CACHE_DIR``), it is not cached: each process compiles.
-    """
+    """``fn`` compiled by numba as an entry point for Python (made once), cached on disk
+    under :func:`digest` of ``fn`` where numba finds a writable place for its cache."""
     done = _COMPILED.get(fn)
     if done is not None:
         return done

@@ -25,11 +25,8 @@ PACKAGES = ("numpy", "scipy", "casadi", "osqp", "qpsolvers", "daqp", "mujoco", "
 
 
 def versions() -> dict[str, str]:
-    """Versions of Python, of the running qpguide and of the packages results depend on.
-
-    qpguide's is the version of the code that runs (``qpguide.__version__``),
-    not the installed metadata, which an editable install leaves stale.
-    """
+    """Versions of Python, of the running qpguide (its ``__version__``, not the metadata
+    an editable install leaves stale) and of the packages results depend on."""
     out = {"python": platform.python_version(), "qpguide": __version__}
     for name in PACKAGES:
         try:
@@ -44,14 +41,8 @@ RESULT_SOURCES = ("qpguide", "models", "studies", "pyproject.toml")
 
 
 def git_revision() -> str:
-    """``git describe``-like revision of the qpguide source tree, ``"unknown"`` outside git.
-
-    ``+dirty`` is appended when what results depend on has uncommitted changes:
-    the package, the model and study files, ``pyproject.toml``
-    (:data:`RESULT_SOURCES`). Generated reports and documents do not count, so
-    rebuilding the committed reports one after another from a clean tree
-    stays clean.
-    """
+    """The revision of the qpguide source tree (``"unknown"`` outside git), with ``+dirty``
+    when :data:`RESULT_SOURCES` have uncommitted changes (generated reports do not count)."""
     root = Path(__file__).resolve().parents[2]
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
@@ -101,14 +92,9 @@ def invoked_as(argv: Sequence[str]) -> Iterator[None]:
 
 
 def command_line() -> str:
-    """The command of this invocation as a shell would take it: ``qpguide ...`` under the
-    command line (:func:`invoked_as`), else the interpreter's command line
-    (``python -m pytest ...``, ``python script.py ...``).
-
-    The record travels with a results folder and is printed in its report, so the
-    interpreter is named without its folder and every absolute path under the current
-    folder is made relative to it; other absolute paths are kept (they are what was run).
-    """
+    """The command of this invocation as a shell would take it: ``qpguide ...`` under
+    :func:`invoked_as`, else the interpreter's command line, named without its folder and
+    with absolute paths under the current folder made relative (it travels with results)."""
     recorded = _COMMAND.get()
     words = shlex.split(recorded) if recorded else [
         Path(sys.orig_argv[0]).name if sys.orig_argv else "python", *sys.orig_argv[1:]]

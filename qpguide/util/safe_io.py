@@ -1,12 +1,5 @@
-"""Files of a folder that may come from someone else: no symbolic link followed, no
-special file read or replaced, no name that leaves the folder.
-
-A results folder (or a design folder) received from another user is
-untrusted input (``docs/guide/trust.md``): a symbolic link planted in it
-must not make qpguide read or write a file outside it, a FIFO must not make
-it block, a device or a FIFO must not be replaced by an output, and a name
-stored in one of its files must not reach outside it.
-"""
+"""Files of a folder that may come from someone else (``docs/guide/trust.md``): no
+symbolic link followed, no special file read or replaced, no name that leaves the folder."""
 
 from __future__ import annotations
 
@@ -50,15 +43,8 @@ def check_no_link(path: str | Path, root: str | Path | None = None, what: str = 
 
 
 def read_bytes(path: str | Path, limit: int, what: str = "file") -> bytes:
-    """The bytes of the regular file ``path``, not following a symbolic link.
-
-    Parameters
-    ----------
-    path : str or Path
-    limit : int
-        Most bytes read; a larger file is refused before it is read.
-    what : str
-        What the file is, for the messages.
+    """The bytes of the regular file ``path`` (at most ``limit``; ``what`` it is names it in
+    the messages), not following a symbolic link.
 
     Raises
     ------
@@ -135,10 +121,8 @@ def check_output_path(path: str | Path, option: str) -> None:
 
 
 def check_name(name: str, what: str, where: str | Path) -> str:
-    """``name`` if it is a single file-name component, else refuse it.
-
-    ``name`` is stored in a file (a run id, a robot label) and becomes part of a
-    path; ``what`` names it and ``where`` is the file it was read from.
+    """``name`` (a run id, a robot label read from the file ``where``) if it is a single
+    file-name component, else refuse it.
 
     Raises
     ------
