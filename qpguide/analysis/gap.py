@@ -1,13 +1,9 @@
 """Why the paper's law is conservative: one step of ``sigma`` beside ``exact``.
 
-The capacities of eq. (34) subtract the infinity norm of each higher task,
-``c_{h+1} = c_h - alpha_h ||qdot_h||_inf``, as if every task loaded the same
-wheel. When the norms sit on different wheels, or the tasks have opposite
-signs on the loaded wheel, the partial sum ``sum_{k<=h} alpha_k qdot_k`` is
-far inside the bound (triangle inequality, eq. (35)), and the lower tasks are
-scaled down although a wheel would still have room. :func:`explain_step`
-lays one step out wheel by wheel; :func:`largest_gap` finds the step of a
-run where the difference is largest.
+The capacities of eq. (34), ``c_{h+1} = c_h - alpha_h ||qdot_h||_inf``, book every task
+as if it loaded the same wheel; when the norms sit on different wheels, or the tasks have
+opposite signs there, the partial sum is far inside the bound (eq. (35)) and the lower
+tasks are scaled down although a wheel still has room.
 """
 
 from __future__ import annotations
@@ -33,40 +29,16 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class GapStep:
-    """One step of ``sigma`` and ``exact`` from the same state.
+    """One step of ``sigma`` and ``exact`` from the same state, at ``t`` [s] and ``pose``
+    ``(x, y, phi)`` [m, m, rad].
 
-    All wheel speeds are fractions of each wheel's limit; tasks are in
-    priority order (:attr:`task_names`).
-
-    Attributes
-    ----------
-    t : float
-        Time [s].
-    pose : (3,) tuple of float
-        ``(x, y, phi)`` [m, m, rad].
-    priority : str
-    task_names : tuple of str
-    tasks : (4, N) array
-        The normalised task wheel speeds ``qdot_h / qdot_max``.
-    norms : (4,) array
-        ``||qdot_h||_inf``.
-    norm_wheels : tuple of int
-        Wheel (0-based) on which each norm sits.
-    sigma_weights, sigma_capacities : (4,) arrays
-        Eqs. (31)-(34).
-    exact_weights, exact_capacities : (4,) arrays
-        The ratio test of ``exact`` (capacity: headroom on the most loaded wheel).
-    sigma_partial : (4, N) array
-        ``sum_{k<=h} alpha_k qdot_k`` with sigma's weights: what the wheels
-        really carry after task ``h``.
-    sigma_partial_load : (4,) array
-        Its infinity norm per row.
-    sigma_booked_load : (4,) array
-        ``sum_{k<=h} alpha_k ||qdot_k||_inf``: what eq. (34) books for it.
-    sigma_load, exact_load : (N,) arrays
-        ``|qdot_j| / qdot_max_j`` of each law's command.
-    lexqp_load : (N,) array or None
-        The same for ``lexqp`` (if requested).
+    Wheel speeds are fractions of each wheel's limit, tasks in priority order: ``tasks``
+    (4, N) are ``qdot_h / qdot_max``, ``norms`` their infinity norms on ``norm_wheels``
+    (0-based); the weights and capacities are eqs. (31)-(34) and ``exact``'s ratio test;
+    ``sigma_partial`` (4, N) is ``sum_{k<=h} alpha_k qdot_k`` (what the wheels carry after
+    task ``h``), ``sigma_partial_load`` its norm per row, ``sigma_booked_load`` what eq.
+    (34) books, ``sum_{k<=h} alpha_k ||qdot_k||_inf``; ``*_load`` (N,) are ``|qdot_j| /
+    qdot_max_j`` of each law's command (``lexqp``'s if requested).
     """
 
     t: float
@@ -169,22 +141,10 @@ def _fixed(sample: RefSample) -> Reference:
 def explain_step(robot: Robot, pose: Sequence[float], sample: RefSample,
                  priority: str = "position", kr: float | ArrayLike = 2.0, kphi: float = 2.0,
                  t: float = 0.0, with_lexqp: bool = True) -> GapStep:
-    """Lay out one step of ``sigma`` and ``exact`` from the same state.
-
-    Parameters
-    ----------
-    robot : Robot
-    pose : (3,) sequence of float
-        ``(x, y, phi)`` [m, m, rad].
-    sample : RefSample
-        The reference at this step.
-    priority, kr, kphi
-        As for :func:`~qpguide.guidance.registry.make_controller`.
-    t : float
-        Time of the step [s] (only reported).
-    with_lexqp : bool
-        Also report the wheel loads of ``lexqp``.
-    """
+    """Lay out one step of ``sigma`` and ``exact`` from ``pose`` (``(x, y, phi)`` [m, m,
+    rad]) on the reference ``sample``, at the reported time ``t`` [s]; ``priority``,
+    ``kr``, ``kphi`` as for :func:`~qpguide.guidance.registry.make_controller`;
+    ``with_lexqp``: also the wheel loads of ``lexqp``."""
     ref = _fixed(sample)
     sig = SigmaGuidance(robot, priority, kr, kphi)
     ex = ExactGuidance(robot, priority, kr, kphi)

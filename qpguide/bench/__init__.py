@@ -1,9 +1,5 @@
-"""``qpguide bench``: medians over many repetitions, side by side in one run.
-
-Each section is a module of this package with a ``run(quick: bool) -> str``
-function, registered in :data:`SECTIONS`; sections whose optional
-dependency is missing report that instead of failing the whole run.
-"""
+"""``qpguide bench``: medians over many repetitions, side by side in one run; each section
+is a module with a ``run(quick: bool) -> str`` function (:data:`SECTIONS`)."""
 
 from __future__ import annotations
 
@@ -16,24 +12,9 @@ from collections.abc import Sequence
 
 __all__ = ["SECTIONS", "add_arguments", "build_parser", "main"]
 
-SECTIONS: dict[str, str] = {
-    "guidance": "qpguide.bench.guidance",
-    "batch": "qpguide.bench.batch",
-    "mpc": "qpguide.bench.mpc",
-    "qp": "qpguide.bench.qp",
-    "study": "qpguide.bench.study",
-    "dynamic": "qpguide.bench.dynamic",
-    "mujoco": "qpguide.bench.mujoco",
-    "report": "qpguide.bench.report",
-}
+SECTIONS: dict[str, str] = {name: f"qpguide.bench.{name}" for name in (
+    "guidance", "batch", "mpc", "qp", "study", "dynamic", "mujoco", "report")}
 """Section name -> module with ``run(quick: bool) -> str``."""
-
-
-def _machine() -> str:
-    from qpguide.util.provenance import machine
-
-    m = machine()
-    return f"{m['cpu']}, {m['cores']} cores, Python {platform.python_version()}"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -57,24 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = None,
          quick: bool = False) -> int:
-    """Run the benchmark sections and print their tables.
-
-    Parameters
-    ----------
-    argv : sequence of str, optional
-        Command-line arguments ``[SECTION ...] [--quick]`` (``python -m
-        qpguide.bench``); when given, they replace ``sections`` and ``quick``.
-        ``--help`` prints the usage and exits.
-    sections : sequence of str, optional
-        Sections to run (default: all).
-    quick : bool
-        Fewer repetitions.
-
-    Returns
-    -------
-    int
-        The exit status: 0, or 2 for an unknown section.
-    """
+    """Run the benchmark ``sections`` (default: all) and print their tables; the exit
+    status, 0, or 2 for an unknown section. ``argv`` (``[SECTION ...] [--quick]``, as
+    ``python -m qpguide.bench`` takes it) replaces ``sections`` and ``quick``."""
     if argv is not None:
         args = build_parser().parse_args(list(argv))
         quick = args.quick
@@ -85,7 +51,11 @@ def main(argv: Sequence[str] | None = None, sections: Sequence[str] | None = Non
         print(f"qpguide bench: unknown section(s) {', '.join(unknown)}; "
               f"available: {', '.join(SECTIONS)}", file=sys.stderr)
         return 2
-    print(f"qpguide bench, {time.strftime('%Y-%m-%d %H:%M')} on {_machine()}")
+    from qpguide.util.provenance import machine
+
+    m = machine()
+    print(f"qpguide bench, {time.strftime('%Y-%m-%d %H:%M')} on {m['cpu']}, {m['cores']} "
+          f"cores, Python {platform.python_version()}")
     print("times per call: median and 99th percentile over many repetitions\n")
     for n in names:
         mod = importlib.import_module(SECTIONS[n])

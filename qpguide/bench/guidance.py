@@ -50,19 +50,8 @@ def _pose(i: int) -> tuple[float, float, float]:
 
 def polygon_robot(n: int, radius: float = 0.2, wheel_radius: float = 0.05,
                   qdot_max: float = 10.0) -> Robot:
-    """``n`` omni wheels evenly spaced on a circle, hub axes radial (as ``models/omni4.toml``).
-
-    Parameters
-    ----------
-    n : int
-        Number of wheels, at least 3.
-    radius : float
-        Distance of each wheel centre from the body origin [m].
-    wheel_radius : float
-        ``rho`` [m].
-    qdot_max : float
-        Wheel speed limit [rad/s].
-    """
+    """``n >= 3`` omni wheels evenly spaced on a circle of ``radius`` [m], hub axes radial
+    (as ``models/omni4.toml``), of ``wheel_radius`` [m] and limit ``qdot_max`` [rad/s]."""
     wheels = []
     for i in range(n):
         a = 360.0 * i / n
@@ -181,17 +170,15 @@ def _wheel_counts(quick: bool) -> str:
     rows = []
     for label, name, options in LAWS:
         row = [label]
+        mpc = name == "mpc"
         for n in WHEEL_COUNTS:
-            if name == "mpc":
-                if quick and n > 8:
-                    row.append("-")
-                    continue
-                cost = _law_cost(robots[n], name, options, 0.3 if quick else 1.0, 1)
-                row.append(f"{cost * 1e6:.0f}")
-            else:
-                cost = _law_cost(robots[n], name, options, 5.0 if quick else 10.0,
-                                 1 if quick else 3)
-                row.append(f"{cost * 1e6:.2f}")
+            if mpc and quick and n > 8:
+                row.append("-")
+                continue
+            duration, reps = ((0.3 if quick else 1.0, 1) if mpc else
+                              (5.0 if quick else 10.0, 1 if quick else 3))
+            cost = _law_cost(robots[n], name, options, duration, reps)
+            row.append(f"{cost * 1e6:.0f}" if mpc else f"{cost * 1e6:.2f}")
         rows.append(row)
     return format_table(["median command [us], paper scenario"]
                         + [f"N={n}" for n in WHEEL_COUNTS], rows)

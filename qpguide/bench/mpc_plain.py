@@ -42,18 +42,9 @@ _TWO_PI = 2.0 * math.pi
 
 
 class PlainOSQPMPC(GuidanceLaw):
-    """The LTV MPC (weighted mode) as a plain warm-started OSQP loop (module docstring).
-
-    Parameters
-    ----------
-    robot, priority, kr, kphi
-        As for every controller.
-    horizon, step, period, priority_weight, rate_weight
-        As for :class:`~qpguide.guidance.mpc.MPCGuidance` (``period``: the
-        guidance period, the first prediction interval [s]).
-    settings : dict, optional
-        OSQP settings overriding :data:`PLAIN_SETTINGS`.
-    """
+    """The LTV MPC (weighted mode) as a plain warm-started OSQP loop (module docstring):
+    the options of :class:`~qpguide.guidance.mpc.MPCGuidance`, and OSQP ``settings``
+    overriding :data:`PLAIN_SETTINGS`."""
 
     name = "mpc_plain_osqp"
 
@@ -94,7 +85,6 @@ class PlainOSQPMPC(GuidanceLaw):
         self.P_base = P.data.copy()
         self.curv_keep = keep
         self.curv_slot = _positions(P, bi[keep], bj[keep])
-        self.curv_rows, self.curv_cols = bi[keep], bj[keep]
         # Constraints: [dynamics; C] z, the Jacobian blocks' slots in A.data precomputed.
         rows, cols, vals = [], [], []
         for k in range(H):
@@ -161,7 +151,7 @@ class PlainOSQPMPC(GuidanceLaw):
         phid = np.array([s.phi for s in samples])
         phi = np.empty_like(phid)
         phi[0] = x0[2] + _wrap(phid[0] - x0[2])
-        phi[1:] = phi[0] + np.cumsum(_wrap_array(np.diff(phid)))
+        phi[1:] = phi[0] + np.cumsum(_wrap(np.diff(phid)))
         ff = twist_between(np.column_stack([r, phi]), pb.intervals)
         u_prev = self.robot.J_pinv @ self._qdot_prev
         p = np.concatenate([x0, r.ravel(), phi, u_prev])
@@ -237,23 +227,14 @@ def _positions(M: sp.csc_matrix, rows: NDArray[Any], cols: NDArray[Any]) -> NDAr
     return out
 
 
-def _wrap(a: float) -> float:
+def _wrap(a: Any) -> Any:
+    """``a`` wrapped to ``[-pi, pi)``."""
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def _wrap_array(a: Array) -> Array:
-    out: Array = (a + math.pi) % _TWO_PI - math.pi
-    return out
-
-
 class ExactQP:
-    """The exact solution of a plain loop's last QP, by the LTV MPC's active-set solver.
-
-    The QP is mapped onto :class:`~qpguide.guidance.mpc.ltv.patterns.QPPatterns`
-    of the same problem and solved from OSQP's active set (then the previous
-    exact one), accepted only if it passes the KKT checks of
-    :func:`~qpguide.guidance.mpc.ltv.active_set.active_set_solution`.
-    """
+    """The exact solution of a plain loop's last QP by the LTV MPC's active-set solver,
+    from OSQP's active set (then the previous exact one), checked by its KKT tests."""
 
     def __init__(self, plain: PlainOSQPMPC) -> None:
         from qpguide.guidance.mpc.ltv.patterns import QPPatterns

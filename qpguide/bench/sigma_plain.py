@@ -19,17 +19,8 @@ __all__ = ["PlainSigma"]
 
 
 class PlainSigma:
-    """``qdot_d = sum_h qdot_h sigma(||qdot_h||_inf, c_h)`` in plain Python floats.
-
-    Parameters
-    ----------
-    robot : Robot
-    priority : {"position", "heading"}
-    kr : float or (2, 2) array_like
-        ``Kr`` of eq. (23) [1/s].
-    kphi : float
-        ``Kphi`` of eq. (24) [1/s].
-    """
+    """``qdot_d = sum_h qdot_h sigma(||qdot_h||_inf, c_h)`` in plain Python floats, with
+    ``kr`` the ``Kr`` of eq. (23) and ``kphi`` the ``Kphi`` of eq. (24) [1/s]."""
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0) -> None:

@@ -8,9 +8,8 @@ import inspect
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import Any
 
-from qpguide.design.schema import GAINS, Problem, Variable
+from qpguide.design.schema import GAINS, Problem
 from qpguide.guidance.registry import controller_class
 from qpguide.studies.expand import RunSpec
 from qpguide.studies.schema import Study
@@ -39,17 +38,13 @@ def problem_specs(specs: Sequence[RunSpec], problem: Problem) -> list[RunSpec]:
             and s.priority == problem.priority]
 
 
-def _option(var: Variable, value: float) -> Any:
-    return int(round(value)) if var.integer else float(value)
-
-
 def candidate_specs(base: Sequence[RunSpec], problem: Problem, values: Values
                     ) -> list[RunSpec]:
     """The runs of the candidate ``values`` on every scenario of ``base``: ``kr`` and
     ``kphi`` replace the run's gains, the other variables are controller options."""
     cid = candidate_id(values)
     by_name = {v.name: v for v in problem.variables}
-    options = {k: _option(by_name[k], v) for k, v in values.items() if k not in GAINS}
+    options = {k: by_name[k].option(v) for k, v in values.items() if k not in GAINS}
     out = []
     for spec in base:
         ctrl = replace(spec.controller, options={**spec.controller.options, **options})

@@ -93,6 +93,10 @@ class Variable:
         """The value of the optimiser's coordinate ``u``, rounded (:meth:`round`)."""
         return self.round(10.0 ** u if self.scale == "log" else u)
 
+    def option(self, value: float) -> float:
+        """``value`` as a controller option (an ``int`` for an integer variable)."""
+        return int(round(value)) if self.integer else float(value)
+
     @property
     def unit_bounds(self) -> tuple[float, float]:
         return self.to_unit(self.lo), self.to_unit(self.hi)

@@ -118,7 +118,7 @@ def tuned_study_text(text: str, source: Path, target: Path, problem: Problem,
         options = dict(entry.get("options", {}))
         for k, v in values.items():
             if k not in GAINS:
-                options[k] = int(round(v)) if by_name[k].integer else float(v)
+                options[k] = by_name[k].option(v)
         if options:
             entry["options"] = options
         kept.append(entry)
