@@ -13,7 +13,7 @@ from qpguide.design.evaluate import Evaluation
 from qpguide.design.schema import OptimizerSpec, Problem, Variable, grid_points
 
 __all__ = ["differential_evolution_search", "grid_search", "values_of", "Batch",
-           "de_population", "de_candidates"]
+           "de_candidates"]
 
 Batch = Callable[[list[dict[str, float]]], list[Evaluation]]
 """Evaluates the candidates (variable name -> value) as one batch."""
@@ -26,15 +26,10 @@ def values_of(variables: Sequence[Variable], u: NDArray[np.float64]) -> dict[str
     return {v.name: v.from_unit(float(x)) for v, x in zip(variables, u, strict=True)}
 
 
-def de_population(n_variables: int, popsize: int) -> int:
-    """Members of scipy's population: ``popsize`` per variable, at least 5."""
-    return max(5, popsize * n_variables)
-
-
 def de_candidates(n_variables: int, popsize: int, maxiter: int) -> int:
     """Most candidates one search of :func:`differential_evolution_search` evaluates: the
-    initial population and one population per generation (``maxiter``)."""
-    return de_population(n_variables, popsize) * (maxiter + 1)
+    initial population (``popsize`` per variable, at least 5) and one per generation."""
+    return max(5, popsize * n_variables) * (maxiter + 1)
 
 
 def differential_evolution_search(problem: Problem, batch: Batch, opt: OptimizerSpec,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,8 +12,7 @@ from qpguide.design.evaluate import SEARCH_ROLES, Evaluation
 from qpguide.design.schema import Problem
 from qpguide.errors import StudyError
 
-__all__ = ["ProblemResult", "DesignResult", "InfeasibleDesignError", "convergence",
-           "in_bounds"]
+__all__ = ["ProblemResult", "DesignResult", "InfeasibleDesignError", "in_bounds"]
 
 
 def in_bounds(problem: Problem, values: Mapping[str, float]) -> bool:
@@ -23,28 +22,6 @@ def in_bounds(problem: Problem, values: Mapping[str, float]) -> bool:
         if x is None or not v.lo <= x <= v.hi or (v.integer and x != round(x)):
             return False
     return True
-
-
-def convergence(history: Sequence[Evaluation], problem: Problem) -> list[dict[str, Any]]:
-    """Per batch of the optimiser (roles :data:`~qpguide.design.evaluate.SEARCH_ROLES`
-    only): its evaluations so far, feasible so far (in the search space), and the best
-    feasible objective so far (``nan`` while none is feasible)."""
-    out = []
-    best = math.inf
-    n = n_ok = 0
-    searched = [e for e in history if e.role in SEARCH_ROLES]
-    for b in sorted({e.batch for e in searched}):
-        for e in searched:
-            if e.batch != b:
-                continue
-            n += 1
-            if e.feasible and in_bounds(problem, e.values):
-                n_ok += 1
-                best = min(best, e.objective)
-        roles = sorted({e.role for e in searched if e.batch == b})
-        out.append({"batch": b, "role": "+".join(roles), "evaluations": n, "feasible": n_ok,
-                    "best": best if math.isfinite(best) else math.nan})
-    return out
 
 
 @dataclass
@@ -92,7 +69,25 @@ class ProblemResult:
 
     @property
     def convergence(self) -> list[dict[str, Any]]:
-        return convergence(self.history, self.problem)
+        """Per batch of the optimiser (roles :data:`~qpguide.design.evaluate.SEARCH_ROLES`
+        only): its evaluations so far, feasible so far (in the search space), and the best
+        feasible objective so far (``nan`` while none is feasible)."""
+        out = []
+        best = math.inf
+        n = n_ok = 0
+        searched = [e for e in self.history if e.role in SEARCH_ROLES]
+        for b in sorted({e.batch for e in searched}):
+            for e in searched:
+                if e.batch != b:
+                    continue
+                n += 1
+                if e.feasible and in_bounds(self.problem, e.values):
+                    n_ok += 1
+                    best = min(best, e.objective)
+            roles = sorted({e.role for e in searched if e.batch == b})
+            out.append({"batch": b, "role": "+".join(roles), "evaluations": n,
+                        "feasible": n_ok, "best": best if math.isfinite(best) else math.nan})
+        return out
 
 
 @dataclass

@@ -97,10 +97,6 @@ def tune(study: Study | str | Path, out: str | Path | None = None, *, jobs: int 
     log : callable, optional
         Called with one line per batch (problem, batch, best so far).
 
-    Returns
-    -------
-    DesignResult
-
     Raises
     ------
     StudyError

@@ -27,21 +27,18 @@ Intervals = tuple[tuple[float, float], ...]
 class FeasibilityReport:
     """The feasibility conditions eqs. (36)-(37) along a reference.
 
-    Loads are ``||J_n rdot_d||_inf`` and ``||J_n phidot_d||_inf`` with ``J_n``
-    the wheel Jacobian normalised by each wheel's limit, so each condition reads
-    ``load < 1/2`` and the margin is ``1/2 - load`` (a fraction of the limit).
+    Loads are ``||J_n rdot_d||_inf`` and ``||J_n phidot_d||_inf`` with ``J_n`` the wheel
+    Jacobian normalised by each wheel's limit: each condition reads ``load < 1/2``.
 
     Attributes
     ----------
     position_load, heading_load : float
-        Worst load over the samples.
-    position_time, heading_time : float
-        Time of the worst load (the worst margin) [s].
+        Worst load over the samples, at ``position_time``, ``heading_time`` [s].
     position_margin, heading_margin : float
         ``1/2 - load``; eqs. (36)-(37) hold when both are positive.
     heading_independent : bool
         Whether the position load is the worst case over all robot headings
-        (``|rdot_d| max_j |Jl_j| / qdot_max_j``; :func:`check_feasibility`).
+        (``|rdot_d| max_j |Jl_j| / qdot_max_j``).
     position_intervals, heading_intervals : tuple of (float, float)
         The time intervals ``[start, end]`` [s] of consecutive samples whose load
         is at least 1/2 (eq. (36), resp. (37), fails there); empty when it holds.
@@ -117,8 +114,6 @@ def check_feasibility(robot: Robot, reference: Reference, duration: float, dt: f
 
     Parameters
     ----------
-    robot : Robot
-    reference : Reference
     duration, dt : float
         Span and sampling step [s].
     heading_independent : bool

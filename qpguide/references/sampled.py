@@ -153,10 +153,6 @@ def from_samples(t: ArrayLike, x: ArrayLike, y: ArrayLike, phi: ArrayLike, *,
     source : str, optional
         Named in every error (a file name); default ``"samples"``.
 
-    Returns
-    -------
-    SampledReference
-
     Raises
     ------
     InvalidInputError

@@ -36,13 +36,13 @@ def kernel(fn: F) -> F:
     return fn
 
 
-def _compiled_globals(fn: Any) -> dict[str, Any]:
-    """``fn``'s globals with every kernel it calls replaced by that kernel's dispatcher."""
-    g = dict(fn.__globals__)
-    for name, value in _callees(fn):
-        if value in _KERNELS:
-            g[name] = _dispatcher(value, inline=True)
-    return g
+def _copy(fn: Any, g: dict[str, Any], qualname: str) -> Any:
+    """A copy of the function ``fn`` that reads the globals ``g``."""
+    code = fn.__code__
+    copy = types.FunctionType(code, g, code.co_name, fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = qualname
+    copy.__doc__ = fn.__doc__
+    return copy
 
 
 def _dispatcher(fn: Any, inline: bool) -> Any:
@@ -54,10 +54,11 @@ def _dispatcher(fn: Any, inline: bool) -> Any:
         return done
     import numba
 
-    code = fn.__code__
-    copy = types.FunctionType(code, _compiled_globals(fn), code.co_name, fn.__defaults__,
-                              fn.__closure__)
-    copy.__qualname__ = fn.__qualname__
+    g = dict(fn.__globals__)
+    for name, value in _callees(fn):
+        if value in _KERNELS:
+            g[name] = _dispatcher(value, inline=True)
+    copy = _copy(fn, g, fn.__qualname__)
     options: dict[str, Any] = {**_OPTIONS, "inline": "always" if inline else "never"}
     done = numba.njit(**options)(copy)
     _INLINED[key] = done
@@ -166,12 +167,8 @@ def specialise(fn: Any, **bound: Callable[..., Any]) -> Any:
             g[name] = bound[name]
         elif value in _KERNELS and _uses(value, names):
             g[name] = specialise(value, **bound)
-    code = fn.__code__
-    copy = types.FunctionType(code, g, code.co_name, fn.__defaults__, fn.__closure__)
     suffix = ",".join(f"{v.__qualname__}" for _, v in sorted(bound.items()))
-    copy.__qualname__ = f"{fn.__qualname__}[{suffix}]"
-    copy.__doc__ = fn.__doc__
-    kernel(copy)
+    copy = kernel(_copy(fn, g, f"{fn.__qualname__}[{suffix}]"))
     _SPECIALISED[key] = copy
     return copy
 
