@@ -67,8 +67,7 @@ def _plain_comparison(quick: bool) -> str:
             err_phi = np.empty((3, n + 1))
             dq = np.empty(n)
             iters = np.empty(n)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", SolverFallbackWarning)
+            with warnings.catch_warnings(action="ignore", category=SolverFallbackWarning):
                 for k in range(n + 1):
                     t = k * dt
                     s = ref(t)
@@ -134,8 +133,7 @@ def _step_times(quick: bool) -> str:
         medians = {}
         for H in HORIZONS:
             c = MPCGuidance(robot, horizon=H, period=0.01, **opts)  # type: ignore[arg-type]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", SolverFallbackWarning)
+            with warnings.catch_warnings(action="ignore", category=SolverFallbackWarning):
                 res = simulate(robot, c, circle(1.0, 0.2), PAPER_POSE0, duration, 0.01)
             st = res.solve_time
             sat = res.saturated
@@ -209,8 +207,7 @@ def _sqp_study(quick: bool) -> str:
         stats.append([])
     w = 1000.0
     ipopt_times = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SolverFallbackWarning)
+    with warnings.catch_warnings(action="ignore", category=SolverFallbackWarning):
         for _, req, ref_plan in _paper_requests(robot, H, steps):
             ref_cost = _weighted_cost(ref_plan, w)
             ipopt_times.append(0.0)
@@ -318,8 +315,7 @@ def _codegen_study() -> str:
         t0 = time.perf_counter()
         c = MPCGuidance(robot, variant="nonlinear", horizon=20, codegen=codegen, period=0.01)
         build = time.perf_counter() - t0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SolverFallbackWarning)
+        with warnings.catch_warnings(action="ignore", category=SolverFallbackWarning):
             res = simulate(robot, c, circle(1.0, 0.2), PAPER_POSE0, 10.0, 0.01)
         be = c.backend
         assert isinstance(be, NonlinearSolver)

@@ -26,8 +26,8 @@ def run(quick: bool) -> str:
     with tempfile.TemporaryDirectory(prefix="qpguide-bench-") as tmp:
         out = Path(tmp) / name
         t0 = time.perf_counter()
-        with warnings.catch_warnings():  # aggressive's references break eqs. (36)-(37) on purpose
-            warnings.simplefilter("ignore", UserWarning)
+        # aggressive's references break eqs. (36)-(37) on purpose
+        with warnings.catch_warnings(action="ignore", category=UserWarning):
             outcome = run_study(load_study(STUDIES / f"{name}.toml"), out, jobs=2,
                                 progress=False)
         t_run = time.perf_counter() - t0

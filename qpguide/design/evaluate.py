@@ -101,8 +101,7 @@ class Evaluator:
             own = candidate_specs(self.base[problem.key], problem, values)
             groups.append((key, (problem, values, role), own))
             specs += own
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(action="ignore"):
             outcome = run_specs(self.study, specs, self.folder, summarise=False,
                                 **self.run_options)
         self.executed += outcome.executed

@@ -12,13 +12,12 @@ from typing import Any
 from qpguide.design.evaluate import Evaluation
 from qpguide.design.result import DesignResult, ProblemResult
 from qpguide.design.schema import DesignSpec, Objective
-from qpguide.results.design import DESIGN_FORMAT as FORMAT
-from qpguide.results.design import DESIGN_KIND, EVALUATIONS_FOLDER, DesignFolder
+from qpguide.results.design import DesignFolder
 from qpguide.results.provenance import invocation_record, run_provenance, stored_timing
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
 
-__all__ = ["write_design_folder", "DESIGN_KIND", "FORMAT", "EVALUATIONS_FOLDER"]
+__all__ = ["write_design_folder"]
 
 
 def _objective(o: Objective) -> dict[str, Any]:
@@ -36,11 +35,7 @@ def evaluation_record(ev: Evaluation) -> dict[str, Any]:
 
 
 def _summary(ev: Evaluation | None) -> dict[str, Any] | None:
-    if ev is None:
-        return None
-    rec = evaluation_record(ev)
-    rec["scenarios"] = ev.rows
-    return rec
+    return None if ev is None else {**evaluation_record(ev), "scenarios": ev.rows}
 
 
 def _problem(pr: ProblemResult, root: Path) -> dict[str, Any]:

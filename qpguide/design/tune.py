@@ -19,7 +19,7 @@ from typing import Any
 
 from qpguide.design.candidates import baseline_values, problem_specs
 from qpguide.design.evaluate import Evaluation, Evaluator, Request
-from qpguide.design.folder import EVALUATIONS_FOLDER, write_design_folder
+from qpguide.design.folder import write_design_folder
 from qpguide.design.lockstep import run_side_by_side
 from qpguide.design.optimizers import de_candidates, differential_evolution_search, grid_search
 from qpguide.design.pareto import best_of, epsilon_levels, nondominated
@@ -28,7 +28,7 @@ from qpguide.design.schema import DesignSpec, Problem, parse_design
 from qpguide.design.sensitivity import sweep_through_best
 from qpguide.design.writeback import write_tuned_study
 from qpguide.errors import StudyError
-from qpguide.results.design import DesignFolder
+from qpguide.results.design import EVALUATIONS_FOLDER, DesignFolder
 from qpguide.studies.expand import RunSpec, expand
 from qpguide.studies.runner import EXECUTORS, run_specs, worker_pool
 from qpguide.studies.schema import Study, load_study
