@@ -53,12 +53,8 @@ def _per_law(rows: list[dict[str, Any]]) -> str:
 
 
 def _startup(study: Study, jobs: int) -> float:
-    """Fixed cost of a pool of ``jobs`` workers over this process [s].
-
-    The study cut to two guidance steps per run (same laws, same number of
-    runs), once with the pool and once serially: the difference is what the
-    pool adds besides computing the runs.
-    """
+    """Fixed cost of a pool of ``jobs`` workers [s]: the study cut to two steps per run,
+    pooled less serial."""
     tiny = replace(study, duration=2 * study.dt)
     serial = _run(tiny, 1, report=False).run
     pooled = _run(tiny, jobs, report=False).run

@@ -55,12 +55,8 @@ def median_wall(fn: Callable[[], object], reps: int) -> float:
 
 
 class Load:
-    """The machine's load over a stretch of the bench: read at its start, and at its end.
-
-    The load averages (1, 5, 15 min, as ``uptime`` prints them) at both ends, and
-    how busy the machine's CPUs were in between (``/proc/stat``, Linux), with this
-    process's share of it (its CPU time over the wall time).
-    """
+    """The machine's load over a stretch of the bench: the load averages at its start and
+    end, and how busy the CPUs were in between (``/proc/stat``), with this process's share."""
 
     def __init__(self) -> None:
         self.start = _load_averages()
@@ -92,7 +88,7 @@ def _load_averages() -> str:
 
 
 def _cpu_jiffies() -> tuple[int, int] | None:
-    """``(busy, total)`` CPU time of the whole machine since boot (``/proc/stat``), or None."""
+    """``(busy, total)`` CPU time of the machine since boot (``/proc/stat``), or None."""
     try:
         with open("/proc/stat", encoding="ascii") as f:
             fields = [int(v) for v in f.readline().split()[1:]]
