@@ -152,8 +152,7 @@ def _step_times(quick: bool) -> str:
     return format_table(head, rows)
 
 
-def _paper_requests(robot: Any, H: int, steps: int) -> Iterator[tuple[MPCGuidance, SolveRequest,
-                                                                      Plan]]:
+def _paper_requests(robot: Any, H: int, steps: int) -> Iterator[tuple[SolveRequest, Plan]]:
     """Closed loop under IPOPT; yields each step's request and IPOPT's plan."""
     lead = MPCGuidance(robot, variant="nonlinear", solver="ipopt", horizon=H, period=0.01)
     captured: list[tuple[SolveRequest, Plan]] = []
@@ -172,8 +171,7 @@ def _paper_requests(robot: Any, H: int, steps: int) -> Iterator[tuple[MPCGuidanc
         q = lead.command(0.01 * k, x, ref)
         vx, vy, w = (float(a) for a in robot.J_pinv @ q)
         x = integrate_pose(x[0], x[1], x[2], vx, vy, w, 0.01)
-        req, plan = captured[-1]
-        yield lead, req, plan
+        yield captured[-1]
 
 
 def _weighted_cost(plan: Plan, w: float) -> float:
@@ -206,11 +204,9 @@ def _sqp_study(quick: bool) -> str:
                                                opts)))
         stats.append([])
     w = 1000.0
-    ipopt_times = []
     with warnings.catch_warnings(action="ignore", category=SolverFallbackWarning):
-        for _, req, ref_plan in _paper_requests(robot, H, steps):
+        for req, ref_plan in _paper_requests(robot, H, steps):
             ref_cost = _weighted_cost(ref_plan, w)
-            ipopt_times.append(0.0)
             for (_, s), out in zip(solvers, stats, strict=True):
                 with _captured_stdout():  # CasADi prints the failing QPs of the exact Hessian
                     t0 = time.perf_counter()

@@ -112,11 +112,6 @@ class PlainOSQPMPC(GuidanceLaw):
         lo_c, hi_c = solver_bounds(*pb.bounds(np.zeros(robot.n_wheels), period))
         self.lo_c, self.hi_c = lo_c, hi_c
         self.n_eq = 3 * H
-        self.osqp: Any = None
-        self.plan: Array | None = None
-        self.t_plan = 0.0
-        self.lam: Array | None = None
-        self._qdot_prev = np.zeros(robot.n_wheels)
         self.last_result: Any = None
         """OSQP's result of the last solve."""
         self.last_qp: tuple[Array, Array, Array, Array, Array] | None = None
@@ -126,16 +121,13 @@ class PlainOSQPMPC(GuidanceLaw):
         """Steps whose OSQP solve did not report "solved" (the previous plan was used)."""
 
     def _setup(self) -> None:
-        qp = osqp.OSQP()
-        m = self.A.shape[0]
+        self.osqp = osqp.OSQP()
         lo = np.concatenate([np.zeros(self.n_eq), self.lo_c])
         hi = np.concatenate([np.zeros(self.n_eq), self.hi_c])
-        assert lo.size == m
-        qp.setup(self.P, np.zeros(self.problem.n_z), self.A, lo, hi, **self.settings)
-        self.osqp = qp
-        self.plan = None
+        self.osqp.setup(self.P, np.zeros(self.problem.n_z), self.A, lo, hi, **self.settings)
+        self.plan: Array | None = None
         self.t_plan = 0.0
-        self.lam = None
+        self.lam: Array | None = None
         self._qdot_prev = np.zeros(self.robot.n_wheels)
 
     def reset(self) -> None:
