@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("sections", nargs="*", metavar="SECTION",
                         help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
     parser.add_argument("--quick", action="store_true",
-                        help="fewer repetitions and smaller studies")
+                        help="fewer repetitions and smaller studies, to finish in about a "
+                             "minute")
 
 
 def build_parser() -> argparse.ArgumentParser:

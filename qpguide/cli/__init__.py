@@ -50,7 +50,7 @@ def _jobs(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qpguide.bench import SECTIONS
+    from qpguide.bench import add_arguments as add_bench_arguments
     from qpguide.version import __version__
 
     cores = usable_cores()
@@ -148,10 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmarks: medians and 99th percentiles of the time per call of "
                     "every guidance law, solver and plant, and the wall time of whole "
                     "studies serially and on two processes.")
-    b.add_argument("sections", nargs="*", metavar="SECTION",
-                   help=f"sections to run, any of: {', '.join(SECTIONS)} (default: all)")
-    b.add_argument("--quick", action="store_true",
-                   help="fewer repetitions and smaller studies, to finish in about a minute")
+    add_bench_arguments(b)
     return p
 
 

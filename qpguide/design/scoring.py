@@ -92,9 +92,8 @@ def order_violation(row: Mapping[str, Any], duration: float) -> float:
     low-priority error that never left its tolerance (settling time 0) passes.
     """
     prio = str(row["priority"])
-    hi, lo = ("settle_heading", "settle_position") if prio == "heading" else \
-        ("settle_position", "settle_heading")
-    ts_hi, ts_lo = float(row[hi]), float(row[lo])
+    ts_hi = float(row[_metric_name("settle_high", prio)])
+    ts_lo = float(row[_metric_name("settle_low", prio)])
     unsettled = math.isnan(ts_hi) or math.isnan(ts_lo)
     c_hi = duration if math.isnan(ts_hi) else ts_hi
     c_lo = duration if math.isnan(ts_lo) else ts_lo
