@@ -27,9 +27,6 @@ class Timing:
     p99: float
     n: int
 
-    def us(self) -> str:
-        return f"{self.median * 1e6:9.2f} {self.p99 * 1e6:9.2f}"
-
 
 def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
     """Time ``fn(i)`` for ``i = 0..n-1`` individually (after ``warmup`` calls)."""
