@@ -1,11 +1,4 @@
-"""References from samples ``(t, x, y, phi)``: a planner's path, a logged run, a CSV file.
-
-The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y`` and the
-unwrapped ``phi`` (a heading step over ``pi`` is the shorter turn): *not-a-knot* at the
-start and, with ``hold_last=False``, at the end; with ``hold_last=True`` *clamped* to
-zero velocity at the last sample, so holding the last pose keeps ``rdot_d`` and
-``phidot_d`` continuous.
-"""
+"""References from samples ``(t, x, y, phi)``: a planner's path, a logged run, a CSV file."""
 
 from __future__ import annotations
 
@@ -137,7 +130,12 @@ def _fail(source: str, row: int | None, what: str, fix: str) -> InvalidInputErro
 
 def from_samples(t: ArrayLike, x: ArrayLike, y: ArrayLike, phi: ArrayLike, *,
                  hold_last: bool = False, source: str | None = None) -> SampledReference:
-    """A reference through the samples ``(t_i, x_i, y_i, phi_i)`` (a cubic spline).
+    """A reference through the samples ``(t_i, x_i, y_i, phi_i)``.
+
+    The interpolant is :class:`scipy.interpolate.CubicSpline` of ``x``, ``y`` and the
+    unwrapped ``phi``: *not-a-knot* at the start and, with ``hold_last=False``, at the end;
+    with ``hold_last=True`` *clamped* to zero velocity at the last sample, so holding the
+    last pose keeps ``rdot_d`` and ``phidot_d`` continuous.
 
     Parameters
     ----------

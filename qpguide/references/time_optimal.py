@@ -1,20 +1,4 @@
-"""Time-optimal references through waypoints under the wheel limits, with toppra.
-
-:func:`time_optimal` joins the waypoints ``(x, y, phi)`` by a C2 cubic spline in a path
-parameter ``s`` (the chord length of ``(x, y, l phi)``, ``l`` the robot's largest wheel
-distance from its centre, so that a pure turn advances ``s`` too) and gives it the
-fastest timing ``s(t)`` by toppra's reachability analysis (TOPP-RA). The joints toppra
-sees are the wheel angles, ``q'(s) = Jl R(phi)^T r'(s) + Ja phi'(s)`` (docs/method.md
-section 2): the speed limit is its joint-velocity constraint, a wheel acceleration limit
-(given, or the traction limit) its joint-acceleration constraint. The reference starts
-and ends at rest.
-
-The timed path is sampled (:data:`SUBDIVISIONS` times per grid interval) and fitted by
-:func:`~qpguide.references.sampled.from_samples`; since toppra enforces the limits at its
-grid points only, the fit's wheel speeds are checked :data:`CHECK_DENSITY` times finer,
-the maxima refined, and its time axis stretched so that the largest is ``1 -
-SPEED_MARGIN`` of the bound.
-"""
+"""Time-optimal references through waypoints under the wheel limits, with toppra."""
 
 from __future__ import annotations
 
@@ -220,7 +204,18 @@ def _largest_acceleration_load(robot: Robot, ref: SampledReference, limit: Array
 def time_optimal(robot: Robot, waypoints: ArrayLike, *, speed_fraction: float = 0.8,
                  acceleration: float | ArrayLike | None = None, traction: bool = False,
                  hold_last: bool = True) -> SampledReference:
-    """The fastest reference through ``waypoints`` within the wheel limits (module docstring).
+    """The fastest reference through ``waypoints`` within the wheel limits.
+
+    The waypoints ``(x, y, phi)`` are joined by a C2 cubic spline in a path parameter
+    ``s`` (the chord length of ``(x, y, l phi)``, ``l`` the robot's largest wheel distance
+    from its centre, so that a pure turn advances ``s`` too), timed by toppra's
+    reachability analysis (TOPP-RA) with the wheel angles as joints, ``q'(s) = Jl
+    R(phi)^T r'(s) + Ja phi'(s)`` (docs/method.md section 2). The timed path is sampled
+    (:data:`SUBDIVISIONS` times per grid interval) and fitted by
+    :func:`~qpguide.references.sampled.from_samples`; since toppra enforces the limits at
+    its grid points only, the fit's wheel loads are checked :data:`CHECK_DENSITY` times
+    finer and its time axis stretched so that the largest is ``1 - SPEED_MARGIN`` of the
+    bound. The reference starts and ends at rest.
 
     Parameters
     ----------
