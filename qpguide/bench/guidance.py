@@ -1,19 +1,10 @@
 """Time per ``command`` call of the guidance laws, and what the simulator adds to it.
 
-Four tables, side by side in one run:
-
-1. the closed-form laws per call, on a sweep of poses (saturating and not);
-2. ``sigma`` (the paper's law, eqs. (31)-(34)) against ``exact`` and against
-   the bench's plain-Python transcription of eqs. (31)-(34)
-   (:class:`~.sigma_plain.PlainSigma`) on the steps both laws saturate and on
-   the steps neither does: CPU time per call in alternating blocks (the three
-   see the same machine load), with the ratios per block triple;
-3. the 30 s paper scenario at 100 Hz (Sec. IV, Fig. 4) on the kinematic
-   plant: wall time, the mean command time per step (which shows how fast
-   the machine runs in that minute), and the simulator's overhead per step
-   beyond the ``command`` calls, ``(wall - sum of command times) / steps``;
-4. every law of the registry on regular N-gons of omni wheels, N = 3 to 16:
-   the median command time in closed loop on the paper scenario.
+Four tables: the closed-form laws per call on a sweep of poses; ``sigma`` against
+``exact`` and a plain transcription of eqs. (31)-(34) on saturated and unsaturated
+steps, in alternating blocks (all three see the same machine load); the 30 s paper
+scenario (Sec. IV, Fig. 4) with the simulator's overhead per step beyond ``command``;
+every law on regular N-gons of omni wheels.
 """
 
 from __future__ import annotations
@@ -22,13 +13,12 @@ import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpguide.bench.sigma_plain import PlainSigma
-from qpguide.bench.timing import time_calls
+from qpguide.bench.timing import MODELS, PAPER_POSE0, time_calls
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.guidance.registry import make_controller
 from qpguide.references import Reference, circle
@@ -37,9 +27,7 @@ from qpguide.robot.model import Robot, Wheel
 from qpguide.sim.simulate import simulate
 from qpguide.util.text_table import format_table
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
 CONTROLLERS = ("unsaturated", "clip", "scale", "sigma", "exact")
-PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 WHEEL_COUNTS = (3, 4, 6, 8, 12, 16)
 LAWS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("unsaturated", "unsaturated", {}),
@@ -62,19 +50,8 @@ def _pose(i: int) -> tuple[float, float, float]:
 
 def polygon_robot(n: int, radius: float = 0.2, wheel_radius: float = 0.05,
                   qdot_max: float = 10.0) -> Robot:
-    """``n`` omni wheels evenly spaced on a circle, hub axes radial (as ``models/omni4.toml``).
-
-    Parameters
-    ----------
-    n : int
-        Number of wheels, at least 3.
-    radius : float
-        Distance of each wheel centre from the body origin [m].
-    wheel_radius : float
-        ``rho`` [m].
-    qdot_max : float
-        Wheel speed limit [rad/s].
-    """
+    """``n >= 3`` omni wheels evenly spaced on a circle of ``radius`` [m], hub axes radial
+    (as ``models/omni4.toml``), of ``wheel_radius`` [m] and limit ``qdot_max`` [rad/s]."""
     wheels = []
     for i in range(n):
         a = 360.0 * i / n
@@ -193,17 +170,15 @@ def _wheel_counts(quick: bool) -> str:
     rows = []
     for label, name, options in LAWS:
         row = [label]
+        mpc = name == "mpc"
         for n in WHEEL_COUNTS:
-            if name == "mpc":
-                if quick and n > 8:
-                    row.append("-")
-                    continue
-                cost = _law_cost(robots[n], name, options, 0.3 if quick else 1.0, 1)
-                row.append(f"{cost * 1e6:.0f}")
-            else:
-                cost = _law_cost(robots[n], name, options, 5.0 if quick else 10.0,
-                                 1 if quick else 3)
-                row.append(f"{cost * 1e6:.2f}")
+            if mpc and quick and n > 8:
+                row.append("-")
+                continue
+            duration, reps = ((0.3 if quick else 1.0, 1) if mpc else
+                              (5.0 if quick else 10.0, 1 if quick else 3))
+            cost = _law_cost(robots[n], name, options, duration, reps)
+            row.append(f"{cost * 1e6:.0f}" if mpc else f"{cost * 1e6:.2f}")
         rows.append(row)
     return format_table(["median command [us], paper scenario"]
                         + [f"N={n}" for n in WHEEL_COUNTS], rows)

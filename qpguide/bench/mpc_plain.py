@@ -1,19 +1,10 @@
 """The comparison of ``qpguide bench mpc``: a plain warm-started OSQP loop of the same LTV MPC.
 
-:class:`PlainOSQPMPC` is what a competent user writes in an afternoon for the
-problem of :class:`~qpguide.guidance.mpc.problem.MPCProblem` (weighted mode):
-the same decision vector, cost residuals ``S_g z + U_g p``, limit rows ``C``,
-linearisation about the shifted previous plan (the reference's feed-forward
-plan at first) and the same convexified dynamics curvature in ``P``. It is no
-straw man: OSQP is set up once on fixed sparsity, and every step only
-computes the values (vectorised numpy, the index of every changing entry
-precomputed), hands them to OSQP's ``update`` and solves warm-started from the
-nominal trajectory with the previous duals (eps 1e-6, OSQP's other defaults).
-The reference is sampled through its public interface, one call per grid time.
-
-Its answers are OSQP's, to ``eps_abs = eps_rel = 1e-6``; the LTV MPC of
-:mod:`qpguide.guidance.mpc.ltv` returns the exact optima of the same QP.
-:func:`accuracy` measures the difference on the same states.
+:class:`PlainOSQPMPC` is what a competent user writes for the problem of
+:class:`~qpguide.guidance.mpc.problem.MPCProblem` (weighted mode): OSQP set up once on
+fixed sparsity, each step only updating the values (vectorised, the changing entries'
+indices precomputed) and solving warm-started (eps 1e-6). :class:`ExactQP` solves the
+very QP exactly, to measure what eps 1e-6 costs.
 """
 
 from __future__ import annotations
@@ -51,18 +42,9 @@ _TWO_PI = 2.0 * math.pi
 
 
 class PlainOSQPMPC(GuidanceLaw):
-    """The LTV MPC (weighted mode) as a plain warm-started OSQP loop (module docstring).
-
-    Parameters
-    ----------
-    robot, priority, kr, kphi
-        As for every controller.
-    horizon, step, period, priority_weight, rate_weight
-        As for :class:`~qpguide.guidance.mpc.MPCGuidance` (``period``: the
-        guidance period, the first prediction interval [s]).
-    settings : dict, optional
-        OSQP settings overriding :data:`PLAIN_SETTINGS`.
-    """
+    """The LTV MPC (weighted mode) as a plain warm-started OSQP loop (module docstring):
+    the options of :class:`~qpguide.guidance.mpc.MPCGuidance`, and OSQP ``settings``
+    overriding :data:`PLAIN_SETTINGS`."""
 
     name = "mpc_plain_osqp"
 
@@ -103,7 +85,6 @@ class PlainOSQPMPC(GuidanceLaw):
         self.P_base = P.data.copy()
         self.curv_keep = keep
         self.curv_slot = _positions(P, bi[keep], bj[keep])
-        self.curv_rows, self.curv_cols = bi[keep], bj[keep]
         # Constraints: [dynamics; C] z, the Jacobian blocks' slots in A.data precomputed.
         rows, cols, vals = [], [], []
         for k in range(H):
@@ -131,11 +112,6 @@ class PlainOSQPMPC(GuidanceLaw):
         lo_c, hi_c = solver_bounds(*pb.bounds(np.zeros(robot.n_wheels), period))
         self.lo_c, self.hi_c = lo_c, hi_c
         self.n_eq = 3 * H
-        self.osqp: Any = None
-        self.plan: Array | None = None
-        self.t_plan = 0.0
-        self.lam: Array | None = None
-        self._qdot_prev = np.zeros(robot.n_wheels)
         self.last_result: Any = None
         """OSQP's result of the last solve."""
         self.last_qp: tuple[Array, Array, Array, Array, Array] | None = None
@@ -145,16 +121,13 @@ class PlainOSQPMPC(GuidanceLaw):
         """Steps whose OSQP solve did not report "solved" (the previous plan was used)."""
 
     def _setup(self) -> None:
-        qp = osqp.OSQP()
-        m = self.A.shape[0]
+        self.osqp = osqp.OSQP()
         lo = np.concatenate([np.zeros(self.n_eq), self.lo_c])
         hi = np.concatenate([np.zeros(self.n_eq), self.hi_c])
-        assert lo.size == m
-        qp.setup(self.P, np.zeros(self.problem.n_z), self.A, lo, hi, **self.settings)
-        self.osqp = qp
-        self.plan = None
+        self.osqp.setup(self.P, np.zeros(self.problem.n_z), self.A, lo, hi, **self.settings)
+        self.plan: Array | None = None
         self.t_plan = 0.0
-        self.lam = None
+        self.lam: Array | None = None
         self._qdot_prev = np.zeros(self.robot.n_wheels)
 
     def reset(self) -> None:
@@ -170,7 +143,7 @@ class PlainOSQPMPC(GuidanceLaw):
         phid = np.array([s.phi for s in samples])
         phi = np.empty_like(phid)
         phi[0] = x0[2] + _wrap(phid[0] - x0[2])
-        phi[1:] = phi[0] + np.cumsum(_wrap_array(np.diff(phid)))
+        phi[1:] = phi[0] + np.cumsum(_wrap(np.diff(phid)))
         ff = twist_between(np.column_stack([r, phi]), pb.intervals)
         u_prev = self.robot.J_pinv @ self._qdot_prev
         p = np.concatenate([x0, r.ravel(), phi, u_prev])
@@ -246,23 +219,14 @@ def _positions(M: sp.csc_matrix, rows: NDArray[Any], cols: NDArray[Any]) -> NDAr
     return out
 
 
-def _wrap(a: float) -> float:
+def _wrap(a: Any) -> Any:
+    """``a`` wrapped to ``[-pi, pi)``."""
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def _wrap_array(a: Array) -> Array:
-    out: Array = (a + math.pi) % _TWO_PI - math.pi
-    return out
-
-
 class ExactQP:
-    """The exact solution of a plain loop's last QP, by the LTV MPC's active-set solver.
-
-    The QP is mapped onto :class:`~qpguide.guidance.mpc.ltv.patterns.QPPatterns`
-    of the same problem and solved from OSQP's active set (then the previous
-    exact one), accepted only if it passes the KKT checks of
-    :func:`~qpguide.guidance.mpc.ltv.active_set.active_set_solution`.
-    """
+    """The exact solution of a plain loop's last QP by the LTV MPC's active-set solver,
+    from OSQP's active set (then the previous exact one), checked by its KKT tests."""
 
     def __init__(self, plain: PlainOSQPMPC) -> None:
         from qpguide.guidance.mpc.ltv.patterns import QPPatterns

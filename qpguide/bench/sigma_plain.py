@@ -1,11 +1,7 @@
 """The bench's reference for ``sigma``: eqs. (31)-(34) transcribed plainly in Python.
 
-Not a controller of the library and used nowhere else: the comparison target
-of ``qpguide bench guidance`` (how much the compiled law's ``command()`` costs
-beyond a straightforward transcription of the paper's equations, measured in
-the same process). ``tests/test_bench_sigma_plain.py`` holds it to
-:class:`~qpguide.guidance.sigma_law.SigmaGuidance` on random inputs, so that
-the comparison is between two forms of the same law.
+The comparison target of ``qpguide bench guidance``, held to
+:class:`~qpguide.guidance.sigma_law.SigmaGuidance` by ``tests/test_bench_sigma_plain.py``.
 """
 
 from __future__ import annotations
@@ -23,17 +19,8 @@ __all__ = ["PlainSigma"]
 
 
 class PlainSigma:
-    """``qdot_d = sum_h qdot_h sigma(||qdot_h||_inf, c_h)`` in plain Python floats.
-
-    Parameters
-    ----------
-    robot : Robot
-    priority : {"position", "heading"}
-    kr : float or (2, 2) array_like
-        ``Kr`` of eq. (23) [1/s].
-    kphi : float
-        ``Kphi`` of eq. (24) [1/s].
-    """
+    """``qdot_d = sum_h qdot_h sigma(||qdot_h||_inf, c_h)`` in plain Python floats, with
+    ``kr`` the ``Kr`` of eq. (23) and ``kphi`` the ``Kphi`` of eq. (24) [1/s]."""
 
     def __init__(self, robot: Robot, priority: str = "position", kr: float | ArrayLike = 2.0,
                  kphi: float = 2.0) -> None:

@@ -1,15 +1,22 @@
-"""Timing helpers shared by every benchmark section."""
+"""Timing helpers and the paper scenario's data shared by every benchmark section."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Load", "Timing", "time_calls"]
+__all__ = ["Load", "Timing", "time_calls", "median_wall", "MODELS", "STUDIES", "PAPER_POSE0"]
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
+"""The start of the paper scenario (Sec. IV, Fig. 4) [m, m, rad]."""
 
 
 @dataclass(frozen=True)
@@ -19,9 +26,6 @@ class Timing:
     median: float
     p99: float
     n: int
-
-    def us(self) -> str:
-        return f"{self.median * 1e6:9.2f} {self.p99 * 1e6:9.2f}"
 
 
 def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
@@ -37,13 +41,19 @@ def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
     return Timing(float(np.median(out)), float(np.percentile(out, 99)), n)
 
 
-class Load:
-    """The machine's load over a stretch of the bench: read at its start, and at its end.
+def median_wall(fn: Callable[[], object], reps: int) -> float:
+    """Median wall time of ``reps`` calls of ``fn`` [s]."""
+    walls = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+    return float(np.median(walls))
 
-    The load averages (1, 5, 15 min, as ``uptime`` prints them) at both ends, and
-    how busy the machine's CPUs were in between (``/proc/stat``, Linux), with this
-    process's share of it (its CPU time over the wall time).
-    """
+
+class Load:
+    """The machine's load over a stretch of the bench: the load averages at its start and
+    end, and how busy the CPUs were in between (``/proc/stat``), with this process's share."""
 
     def __init__(self) -> None:
         self.start = _load_averages()
@@ -75,7 +85,7 @@ def _load_averages() -> str:
 
 
 def _cpu_jiffies() -> tuple[int, int] | None:
-    """``(busy, total)`` CPU time of the whole machine since boot (``/proc/stat``), or None."""
+    """``(busy, total)`` CPU time of the machine since boot (``/proc/stat``), or None."""
     try:
         with open("/proc/stat", encoding="ascii") as f:
             fields = [int(v) for v in f.readline().split()[1:]]

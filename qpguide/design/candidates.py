@@ -1,11 +1,5 @@
-"""Candidate designs as study runs: a stable id from the values, and the runs it needs.
-
-A candidate is a value for every variable of a problem. Its id is a short
-hash of the values (rounded by :meth:`~qpguide.design.schema.Variable.round`
-before anything is simulated), so the same values always name the same runs,
-``<candidate id>.<run id of the scenario>``, and a resumed design finds the
-runs already stored.
-"""
+"""Candidate designs as study runs ``<candidate id>.<run id of the scenario>``: the id
+hashes the (rounded) values, so a resumed design finds the runs already stored."""
 
 from __future__ import annotations
 
@@ -14,9 +8,8 @@ import inspect
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import Any
 
-from qpguide.design.schema import GAINS, Problem, Variable
+from qpguide.design.schema import GAINS, Problem
 from qpguide.guidance.registry import controller_class
 from qpguide.studies.expand import RunSpec
 from qpguide.studies.schema import Study
@@ -45,20 +38,13 @@ def problem_specs(specs: Sequence[RunSpec], problem: Problem) -> list[RunSpec]:
             and s.priority == problem.priority]
 
 
-def _option(var: Variable, value: float) -> Any:
-    return int(round(value)) if var.integer else float(value)
-
-
 def candidate_specs(base: Sequence[RunSpec], problem: Problem, values: Values
                     ) -> list[RunSpec]:
-    """The runs of the candidate ``values`` on every scenario of ``base``.
-
-    ``kr`` and ``kphi`` replace the run's gains; every other variable is set
-    in the controller's options.
-    """
+    """The runs of the candidate ``values`` on every scenario of ``base``: ``kr`` and
+    ``kphi`` replace the run's gains, the other variables are controller options."""
     cid = candidate_id(values)
     by_name = {v.name: v for v in problem.variables}
-    options = {k: _option(by_name[k], v) for k, v in values.items() if k not in GAINS}
+    options = {k: by_name[k].option(v) for k, v in values.items() if k not in GAINS}
     out = []
     for spec in base:
         ctrl = replace(spec.controller, options={**spec.controller.options, **options})
