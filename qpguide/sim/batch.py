@@ -1,41 +1,21 @@
 """Many closed-loop runs at once: :func:`simulate_batch`.
 
-``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`)
-on the kinematic plant, from ``B`` start poses and optionally with ``B``
-sets of gains, advance together: every guidance step is a handful of numpy
-operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
-equals :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
-(``tests/test_batch.py``): the loop is the same as there, the law
-sees the true pose at ``t_k``, the command is held over the step, the body
-twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
-exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`).
+``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`) on the
+kinematic plant, from ``B`` start poses and optionally ``B`` sets of gains, advance
+together through one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`), each
+run's command the law's own per-run arithmetic
+(:func:`~qpguide.guidance.batch.run_command`). Each run equals
+:func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
+(``tests/test_batch.py``). The reference is sampled once per guidance instant for the
+whole batch. ``kernel="numba"`` (the default) compiles the loop (or loads it from numba's
+disk cache) before it is timed; ``kernel="numpy"`` runs the same functions as plain
+Python, far slower, with the same results. The loop has no per-step time: ``step_time``
+is its wall time over the steps, ``solve_time`` that over ``B``.
 
-The reference is sampled once per guidance instant for the whole batch.
-``solve_time`` of every run is the batch's command time of the step divided
-by ``B`` (the cost per run; no single run's command is timed alone).
-
-Every run's command is the law's own per-run arithmetic, the function the
-controller runs alone (:func:`~qpguide.guidance.batch.run_command`), inside
-one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`). ``kernel=``
-says who runs that loop, with the same results bit for bit:
-
-- ``"numba"`` (``None``, the default): compiled, the law's arithmetic
-  inlined into it. The first call in a process compiles the loop, or loads it
-  from numba's disk cache, before the loop is timed;
-- ``"numpy"``: the same functions as plain Python (on numpy arrays), far
-  slower: a check of the compiled code by another interpreter of its source
-  (``tests/test_batch.py``).
-
-The loop has no per-step time: each step's ``step_time`` is its wall time
-divided by the number of steps.
-
-A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K``
-steps and ``N`` wheels, 1.8 GB for 10^4 runs of 10 s at 100 Hz on three
-wheels. With ``out=FOLDER`` (:func:`simulate_batch`) it is computed ``chunk``
-runs at a time, each chunk's series written to the folder before the next
-starts, and the :class:`StoredBatch` returned reads a run's series from disk
-when asked: the memory held is one chunk's, whatever the number of runs
-(``docs/performance.md`` gives measured peaks).
+A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K`` steps and ``N``
+wheels (1.8 GB for 10^4 runs of 10 s at 100 Hz on three wheels); with ``out=FOLDER`` it is
+computed and written ``chunk`` runs at a time, and the :class:`StoredBatch` returned
+reads a run's series from disk when asked (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -70,19 +50,16 @@ __all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERN
 Array = NDArray[np.float64]
 
 RECORD_MODES = ("full", "metrics")
-"""What :func:`simulate_batch` keeps: every series of a :class:`SimResult`, or only
-what the metrics are computed from (:class:`BatchResult`)."""
+"""What :func:`simulate_batch` keeps: every series, or only the metrics' (:class:`BatchResult`)."""
 
 KERNELS = ("numpy", "numba")
 """Who runs the loop of :func:`simulate_batch` (``kernel=``; module docstring)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
-"""Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
-more is refused with the advice to record metrics only or to split the batch."""
+"""Most samples (steps x runs x series entries) one batch records, about 3.2 GB."""
 
 CHUNK_BYTES = 128 * 2**20
-"""Default size of one chunk of a batch written to disk (:func:`simulate_batch` ``out=``):
-as many runs as their series fit in 128 MiB."""
+"""Default size of one chunk of a batch written to disk (:func:`simulate_batch` ``out=``)."""
 
 STORED_BATCH_KIND = "qpguide-batch"
 """``batch.json["kind"]`` of a folder of :class:`StoredBatch`."""
@@ -91,15 +68,36 @@ STORED_BATCH_FORMAT = 1
 """``batch.json["format"]``: the version of its layout."""
 
 
+class _Runs:
+    """What both batch types share: ``len``, iteration over the runs and ``solve_time``."""
+
+    final_pose: Array
+    step_time: Array
+
+    def __len__(self) -> int:
+        return int(self.final_pose.shape[0])
+
+    def result(self, i: int) -> SimResult:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[SimResult]:
+        for i in range(len(self)):
+            yield self.result(i)
+
+    @property
+    def solve_time(self) -> Array:
+        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
+        runs = len(self)
+        return np.broadcast_to((self.step_time / runs)[:, None], (self.step_time.size, runs))
+
+
 @dataclass
-class BatchResult:
+class BatchResult(_Runs):
     """The runs of one :func:`simulate_batch` call.
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
-    :class:`SimResult` when every series was recorded (``record="full"``).
-    The per-step series the metrics need are kept in both modes, time down
-    the first axis and one column per run (``qpguide.metrics.batch_series``
-    turns them into metrics).
+    :class:`SimResult` with ``record="full"``. The metrics' series are kept in both
+    modes, time first and a column per run (``qpguide.metrics.batch_series``).
 
     Attributes
     ----------
@@ -115,14 +113,11 @@ class BatchResult:
     change_peak : (K, B) array
         ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
     step_time : (K,) array
-        Wall time of each step's batched command [s] (all runs together);
-        with the compiled kernel, which has no per-step time, the wall time
-        of its whole loop (commands and plant steps) divided by ``K``.
+        The wall time of the whole loop (all runs) over ``K`` [s].
     final_pose : (B, 3) array
         Pose of each run at the end.
     record : {"full", "metrics"}
     kernel : {"numpy", "numba"}
-        The implementation that computed the runs.
     """
 
     t: Array
@@ -139,14 +134,6 @@ class BatchResult:
     _law: BatchLaw = field(repr=False)
     _series: dict[str, Array] = field(default_factory=dict, repr=False)
     kernel: str = "numpy"
-
-    def __len__(self) -> int:
-        return int(self.e_r.shape[1])
-
-    @property
-    def solve_time(self) -> Array:
-        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return _solve_time(self.step_time, len(self))
 
     def result(self, i: int) -> SimResult:
         """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
@@ -168,30 +155,16 @@ class BatchResult:
         shared = {name: s[name].copy() for name in REFERENCE_SERIES}
         return run_result(self._robot, self._law, self.t, shared, run, self.step_time, n, i)
 
-    def __iter__(self) -> Iterator[SimResult]:
-        for i in range(len(self)):
-            yield self.result(i)
-
     def series(self, name: str) -> NDArray[Any]:
         """Series ``name`` of every run, time first and runs last: one of
-        :data:`METRIC_SERIES`, or with ``record="full"`` of :data:`RUN_SERIES`.
-
-        Raises
-        ------
-        OptionError
-            Another name, or a full series of a batch that kept the metrics' only.
-        """
+        :data:`METRIC_SERIES`, or with ``record="full"`` of :data:`RUN_SERIES` (else an
+        :class:`OptionError`)."""
         if name in METRIC_SERIES:
             return cast(NDArray[Any], getattr(self, name))
         if name in RUN_SERIES and name in self._series:
             return self._series[name]
         raise OptionError(f"BatchResult.series: no series {name!r} in this batch; it has "
                           f"{', '.join((*METRIC_SERIES, *(RUN_SERIES if self._series else ())))}")
-
-
-def _solve_time(step_time: Array, runs: int) -> Array:
-    """(K, B): each run's share of the step's command time [s]."""
-    return np.broadcast_to((step_time / runs)[:, None], (step_time.size, runs))
 
 
 def _check_run(record: str, i: int, runs: int, who: str) -> None:
@@ -217,13 +190,9 @@ REFERENCE_SERIES = ("ref_r", "ref_rdot", "ref_phi", "ref_phidot")
 def run_result(robot: Robot, law: BatchLaw, t: Array, shared: dict[str, Array],
                run: dict[str, NDArray[Any]], step_time: Array, size: int, i: int
                ) -> SimResult:
-    """Run ``i`` of a batch of ``size`` as :func:`~qpguide.sim.simulate.simulate` returns it.
-
-    ``run`` holds its own series (:data:`RUN_SERIES`, ``e_r``, ``e_phi``,
-    ``saturated``, time first), ``shared`` the reference's
-    (:data:`REFERENCE_SERIES`), ``law`` the gains of run ``i``
-    (:meth:`BatchLaw.gains`), ``step_time`` the batch's time per step [s].
-    """
+    """Run ``i`` of a batch of ``size`` as :func:`~qpguide.sim.simulate.simulate` returns it,
+    from its own series ``run`` (:data:`RUN_SERIES`, ``e_r``, ``e_phi``, ``saturated``, time
+    first), the reference's ``shared`` and the batch's ``step_time`` [s]."""
     controller = law.controller
     twist = run["twist"]
     options = controller.describe()
@@ -274,10 +243,8 @@ def _kernel(kernel: str | None) -> str:
 
 
 def _reference_error(dt: float, ref: Array, n: int) -> int:
-    """The first step whose reference sample :meth:`BatchLaw.command` refuses, else ``n``.
-
-    The same sum as there, element by element (so the same overflow to inf).
-    """
+    """The first step whose reference sample :meth:`BatchLaw.command` refuses (the same sum,
+    so the same overflow to inf), else ``n``."""
     t = np.arange(n, dtype=float) * dt
     s0 = t + ref[:n, 0] + ref[:n, 1] + ref[:n, 2] + ref[:n, 3] + ref[:n, 4] + ref[:n, 5]
     bad = np.flatnonzero(~np.isfinite(s0))
@@ -330,28 +297,19 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     c1 : (B,) array_like, optional
         Each run's ``c_1`` (``sigma`` and ``exact``).
     record : {"full", "metrics"}
-        ``"full"``: every series, so that :meth:`BatchResult.result` gives
-        each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
-        steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
+        ``"full"``: every series, so that :meth:`BatchResult.result` gives each run's
+        :class:`SimResult` (``(8 N + 153) K B`` bytes); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
     kernel : {"numba", "numpy"}, optional
-        Who runs the loop (module docstring): ``"numba"`` (``None``, the
-        default) compiles it; ``"numpy"`` runs it as plain Python (the same
-        results, bit for bit, far slower).
+        Who runs the loop (module docstring); ``None``: ``"numba"``.
     out : str or Path, optional
-        A folder to write the series to: the batch is computed ``chunk`` runs
-        at a time, each chunk's series written to ``out`` before the next
-        starts, and a :class:`StoredBatch` is returned that reads a run's
-        series from disk when asked. The memory then held is that of one
-        chunk, ``(8 N + 153) K chunk`` bytes with ``record="full"`` (``41 K
-        chunk`` with ``"metrics"``), plus ``(8 N + 153) K`` bytes per run
-        being read; the disk takes about the full batch's bytes. The runs
-        are the in-memory batch's, bit for bit. An existing folder is
-        replaced only if it holds a stored batch (its ``batch.json``) or
-        nothing.
+        A folder to write the series to, ``chunk`` runs at a time (the memory held is one
+        chunk's, plus a run's being read); a :class:`StoredBatch` is returned, its runs
+        the in-memory batch's bit for bit. An existing folder is replaced only if it
+        holds a stored batch (its ``batch.json``) or nothing.
     chunk : int, optional
-        Runs per chunk, with ``out`` (default: as many as fit
-        :data:`CHUNK_BYTES`, at least one).
+        Runs per chunk, with ``out`` (default: as many as fit :data:`CHUNK_BYTES`, at
+        least one).
 
     Returns
     -------
@@ -361,16 +319,14 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Raises
     ------
     OptionError
-        A law without a batched form, gains of the wrong shape, a bad step,
-        duration, ``record``, ``kernel``, ``chunk`` (or ``chunk`` without
-        ``out``), a folder ``out`` that holds other files, or the controller
-        built for another robot.
+        A law without a batched form, gains of the wrong shape, a bad step, duration,
+        ``record``, ``kernel`` or ``chunk`` (or ``chunk`` without ``out``), a folder
+        ``out`` that holds other files, or the controller built for another robot.
     NonFiniteInputError
-        A non-finite start pose or reference sample, or a command that
-        overflows (the same error from either kernel).
+        A non-finite start pose or reference sample, or a command that overflows.
     SizeLimitError
-        More than :data:`MAX_BATCH_SAMPLES` samples to hold at once (one
-        chunk with ``out``).
+        More than :data:`MAX_BATCH_SAMPLES` samples to hold at once (one chunk with
+        ``out``).
     """
     if record not in RECORD_MODES:
         raise OptionError(f"record: unknown value {record!r}; use one of "
@@ -514,16 +470,14 @@ def _write_chunk(folder: Path, part: BatchResult) -> None:
         _save(folder / f"{name}.npy", np.ascontiguousarray(np.moveaxis(value, -1, 0)))
 
 
-class StoredBatch:
+class StoredBatch(_Runs):
     """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s
     series from its chunk and gives its :class:`SimResult`, equal to
     :meth:`BatchResult.result` of the same batch in memory;
     :meth:`chunks` gives each chunk as a :class:`BatchResult` (in memory one
-    at a time, e.g. for ``qpguide.metrics.batch_series``). The metrics'
-    series of the whole batch (:attr:`e_r` ...) are read when asked, ``41 K
-    B`` bytes.
+    at a time, e.g. for ``qpguide.metrics.batch_series``).
 
     Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel,
     and each chunk's folder and runs ``start:stop``), ``t.npy``, the
@@ -538,7 +492,17 @@ class StoredBatch:
         Wall time of each step summed over the chunks [s].
     final_pose : (B, 3) array
     record, kernel : str
+    e_r, e_phi, load, saturated, change_load, change_peak : arrays
+        The metrics' series of the whole batch (:class:`BatchResult`), read from disk
+        when asked (``41 K B`` bytes).
     """
+
+    e_r: Array
+    e_phi: Array
+    load: Array
+    saturated: NDArray[np.bool_]
+    change_load: Array
+    change_peak: Array
 
     def __init__(self, folder: Path, t: Array, step_time: Array, final_pose: Array,
                  record: str, kernel: str, bounds: list[tuple[int, int]], robot: Robot,
@@ -554,18 +518,16 @@ class StoredBatch:
         self._law = law
         self._shared = shared
 
-    def __len__(self) -> int:
-        return int(self.final_pose.shape[0])
+    def __getattr__(self, name: str) -> NDArray[Any]:
+        if name in METRIC_SERIES:
+            return np.concatenate([np.moveaxis(self._read(j, name), 0, -1)
+                                   for j in range(len(self._bounds))], axis=-1)
+        raise AttributeError(f"'StoredBatch' object has no attribute {name!r}")
 
     @property
     def chunk_bounds(self) -> list[tuple[int, int]]:
         """Runs ``(start, stop)`` of each chunk."""
         return list(self._bounds)
-
-    @property
-    def solve_time(self) -> Array:
-        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return _solve_time(self.step_time, len(self))
 
     def _where(self, i: int) -> tuple[int, int]:
         """Chunk and row of run ``i`` (``-B <= i < B``)."""
@@ -593,10 +555,6 @@ class StoredBatch:
         return run_result(self._robot, self._law, self.t, shared, run, self.step_time,
                           len(self), i % len(self))
 
-    def __iter__(self) -> Iterator[SimResult]:
-        for i in range(len(self)):
-            yield self.result(i)
-
     def chunk(self, j: int) -> BatchResult:
         """Chunk ``j`` as a :class:`BatchResult` of its runs, read from disk (its
         ``step_time`` is the whole batch's)."""
@@ -616,50 +574,13 @@ class StoredBatch:
         for j in range(len(self._bounds)):
             yield self.chunk(j)
 
-    def _metric(self, name: str) -> NDArray[Any]:
-        return np.concatenate([np.moveaxis(self._read(j, name), 0, -1)
-                               for j in range(len(self._bounds))], axis=-1)
-
-    @property
-    def e_r(self) -> Array:
-        """(K+1, B) array, read from disk (:class:`BatchResult`)."""
-        return self._metric("e_r")
-
-    @property
-    def e_phi(self) -> Array:
-        """(K+1, B) array, read from disk."""
-        return self._metric("e_phi")
-
-    @property
-    def load(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("load")
-
-    @property
-    def saturated(self) -> NDArray[np.bool_]:
-        """(K, B) bool array, read from disk."""
-        return self._metric("saturated")
-
-    @property
-    def change_load(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("change_load")
-
-    @property
-    def change_peak(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("change_peak")
-
 
 def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
               ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
               out: dict[str, Any], compile_loop: bool
               ) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The loop of :mod:`qpguide.sim.batch_kernel`, compiled or as plain Python.
-
-    Returns each step's share of the loop's wall time (compiling or loading the loop
-    excluded) and the final poses.
-    """
+    """The loop of :mod:`qpguide.sim.batch_kernel`: each step's share of its wall time
+    (compiling or loading excluded) and the final poses."""
     from qpguide.sim import batch_kernel
 
     robot = law.controller.robot

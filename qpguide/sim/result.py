@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 __all__ = ["SimResult", "COMPACT_FORMAT", "FIXED_BITS", "DECIMATED_INSTANTS"]
 
 DECIMATED_INSTANTS = 301
-"""Instants a decimated run keeps at most (:meth:`SimResult.decimated`): 0.1 s steps
-over 30 s, enough for every plot of the report."""
+"""Instants a decimated run keeps at most (:meth:`SimResult.decimated`): 0.1 s steps over
+30 s."""
 
 _STATE_ARRAYS = frozenset({"t", "pose", "ref_r", "ref_rdot", "ref_phi", "ref_phidot", "e_r",
                            "e_phi"})
@@ -54,8 +54,8 @@ class SimResult:
     qdot_cmd : (K, N) array
         Commanded wheel speeds [rad/s].
     qdot : (K, N) array
-        Wheel speeds realised by the plant (kinematic plant: the rigid-body
-        projection ``J J^+ qdot_cmd``; dynamic plant: the value at ``t_{k+1}``).
+        Wheel speeds realised by the plant (kinematic: ``J J^+ qdot_cmd``; motor-driven:
+        the value at ``t_{k+1}``).
     twist : (K, 3) array
         Realised body twist ``(vx, vy, w)`` [m/s, m/s, rad/s].
     weights, capacities : (K, n_tasks) arrays
@@ -73,7 +73,7 @@ class SimResult:
     meta : dict
         Robot, controller, priority, plant, ``dt`` and options (JSON-able).
     signals : dict of str to array
-        Plant-specific series (dynamic plant: voltages, currents, torques, ...).
+        Plant-specific series (:mod:`qpguide.sim.plants`).
     """
 
     t: Array
@@ -107,16 +107,11 @@ class SimResult:
         return float(self.t[1] - self.t[0])
 
     def decimated(self, max_instants: int = DECIMATED_INSTANTS) -> SimResult:
-        """This run at every ``m``-th guidance instant, at most ``max_instants`` of them.
+        """This run at every ``m``-th guidance instant, at most ``max_instants`` (>= 3).
 
-        ``m = ceil(K / (max_instants - 1))``; the instants ``0, m, 2m, ...`` and the
-        last are kept with the commands held from them, so values are sampled, not
-        averaged. ``meta["decimation"]`` is ``m`` (1: kept whole).
-
-        Parameters
-        ----------
-        max_instants : int
-            At least 3.
+        ``m = ceil(K / (max_instants - 1))``; the instants ``0, m, 2m, ...`` and the last
+        are kept with the commands held from them (sampled, not averaged).
+        ``meta["decimation"]`` is ``m`` (1: kept whole).
         """
         if max_instants < 3:
             raise ValueError(f"max_instants: must be at least 3, got {max_instants}")
@@ -137,18 +132,12 @@ class SimResult:
                          signals=signals)
 
     def to_npz(self, path: str | Path | BinaryIO, *, compact: bool = False) -> None:
-        """Write to ``path`` (a file name or a binary file object; ``.npz``, no pickles).
+        """Write to ``path`` (a file name or a binary file object; ``.npz``, no pickles; not
+        atomic).
 
-        Not atomic: see the study runner.
-
-        Parameters
-        ----------
-        path : str, Path or binary file
-        compact : bool
-            ``False`` (default): every array as it is, in float64, one ``.npy``
-            entry each. ``True``: the compact format of the results folders
-            (:data:`COMPACT_FORMAT`, :mod:`qpguide.studies.storage`).
-            :meth:`from_npz` reads both.
+        ``compact=False``: every array as it is, one ``.npy`` entry each; ``True``: the
+        compact format of the results folders (:data:`COMPACT_FORMAT`,
+        :mod:`qpguide.studies.storage`). :meth:`from_npz` reads both.
         """
         if compact:
             arrays = _compact_arrays(self)
@@ -168,17 +157,13 @@ class SimResult:
     def from_npz(cls, path: str | Path | BinaryIO) -> SimResult:
         """Read a file written by :meth:`to_npz` (plain, or compact of :data:`COMPACT_FORMAT`).
 
-        A results folder keeps the compact format only, and checks it before
-        this reads it (:class:`qpguide.results.folder.ResultsFolder`).
-
         Raises
         ------
         ValueError
-            The file is not a SimResult ``.npz`` (not a zip, truncated,
-            damaged, entries missing or malformed) or is compact of another
-            format version; the message names the file.
+            Not a readable SimResult ``.npz`` (damaged, truncated, malformed), or compact
+            of another format version; the message names the file.
         OSError
-            The file cannot be opened (missing, no permission).
+            The file cannot be opened.
         """
         name = path if isinstance(path, (str, Path)) else getattr(path, "name", "<file>")
         try:
@@ -209,14 +194,13 @@ COMPACT_FORMAT = 2
 
 ZLIB_LEVEL = 3
 """zlib level of the compact payload: a few percent larger than level 9, several times
-faster (compressing is the largest cost of a batched run)."""
+faster."""
 
 FIXED_BITS = 24
 """Significant bits of a ``fixed`` column: float32's, at the column's largest magnitude."""
 
 _EXACT = ("t", "e_r", "e_phi")
-"""Kept bit-exact (float64): the metrics and the report's error plots threshold them
-(``t`` is usually stored as ``arange(K + 1) * dt``, checked to be bit-identical)."""
+"""Kept bit-exact (float64): the metrics and the report's error plots threshold them."""
 
 _FLOAT32 = ("weights", "capacities")
 """float32, with zero, sign and NaN kept exactly (the report masks ``w == 0 & c > 0``)."""
@@ -294,12 +278,10 @@ def _decode_bits(info: dict[str, Any], b: bytes, dtype: Any, shape: tuple[int, .
 def _encode_fixed(a: NDArray[np.float64]) -> tuple[dict[str, Any], bytes] | None:
     """Integer multiples of a power of two per column, rounded toward zero.
 
-    The step of a column is ``2**(floor(log2 max|x|) + 1 - FIXED_BITS)``: the
-    error is below one step (below ``2**(1 - FIXED_BITS) max|x|``) and a
-    stored value is never larger in magnitude than the computed one (bounds
-    such as ``|qdot_cmd| <= qdot_max`` still hold). ``None`` for arrays with
-    non-finite values. A column of subnormal values is stored exactly (its
-    step is the smallest subnormal, 2**-1074).
+    The step of a column is ``2**(floor(log2 max|x|) + 1 - FIXED_BITS)``: the error is
+    below one step and a stored value is never larger in magnitude than the computed one
+    (bounds such as ``|qdot_cmd| <= qdot_max`` still hold). ``None`` for arrays with
+    non-finite values.
     """
     cols = _columns(a)
     if not np.all(np.isfinite(cols)):
@@ -351,16 +333,10 @@ def _encode(name: str, a: NDArray[Any], meta: dict[str, Any]) -> tuple[dict[str,
             _shuffle(_narrowest(ns))
     if a.dtype != np.float64 or a.ndim == 0 or a.shape[0] < 4 or name in _RAW:
         return {**entry, "codec": "raw"}, a.tobytes()
-    if name in _EXACT:
+    if name in _EXACT or (name in _FLOAT32 and not _float32_keeps_pattern(a)):
         info, data = _encode_bits(a, np.float64, 3)
         return {**entry, "codec": "float64", **info}, data
-    if name in _FLOAT32:
-        if _float32_keeps_pattern(a):
-            info, data = _encode_bits(a, np.float32, 2)
-            return {**entry, "codec": "float32", **info}, data
-        info, data = _encode_bits(a, np.float64, 3)
-        return {**entry, "codec": "float64", **info}, data
-    fixed = _encode_fixed(a)
+    fixed = None if name in _FLOAT32 else _encode_fixed(a)
     if fixed is not None:
         return {**entry, "codec": "fixed", **fixed[0]}, fixed[1]
     info, data = _encode_bits(a, np.float32, 2)
@@ -412,8 +388,7 @@ class _NewerFormatError(ValueError):
 
 
 def _inflate(blob: bytes, limit: int, name: str) -> bytes:
-    """``zlib.decompress(blob)``, refused once it yields more than ``limit`` bytes (the
-    array's declared shape at 8 bytes an element): a stream never inflates past it."""
+    """``zlib.decompress(blob)``, refused once it yields more than ``limit`` bytes."""
     d = zlib.decompressobj()
     out = d.decompress(blob, limit + 1)
     if len(out) <= limit and not d.unconsumed_tail:

@@ -1,20 +1,11 @@
 """What every plant is: a robot's physics, validated once, started for each run.
 
-A :class:`Plant` is built for one robot with its options, which it checks at
-construction (an unknown option is refused by :func:`qpguide.sim.plants.make_plant`,
-a bad value by the plant). :meth:`Plant.start` begins a run from a pose at
-rest with a guidance period and returns a :class:`PlantRun`, which the
-simulator drives step by step:
-
-1. :meth:`PlantRun.measured_pose` -- the pose the guidance law sees at ``t_k``
-   (the truth, or a delayed, noisy or estimated one);
-2. :meth:`PlantRun.advance` -- hold the command ``qdot_cmd`` over ``[t_k, t_{k+1})``;
-   afterwards :attr:`PlantRun.pose`, :attr:`~PlantRun.twist` and
-   :attr:`~PlantRun.qdot` are the true values at ``t_{k+1}``;
-3. :meth:`PlantRun.finish` -- the plant's own time series and metadata.
-
-The simulator (:func:`qpguide.simulate`) records everything in one
-:class:`~qpguide.sim.recorder.Recorder`, whatever the plant.
+A :class:`Plant` checks its options when built (unknown ones are refused by
+:func:`qpguide.sim.plants.make_plant`); :meth:`Plant.start` returns a :class:`PlantRun`,
+which the simulator drives step by step: :meth:`~PlantRun.measured_pose` (what the law
+sees at ``t_k``), :meth:`~PlantRun.advance` (hold ``qdot_cmd`` over ``[t_k, t_{k+1})``;
+then :attr:`~PlantRun.pose`, :attr:`~PlantRun.twist` and :attr:`~PlantRun.qdot` are the
+true values at ``t_{k+1}``) and at the end :meth:`~PlantRun.finish`.
 """
 
 from __future__ import annotations
@@ -40,31 +31,28 @@ Array = NDArray[np.float64]
 
 
 class PlantRun(ABC):
-    """One run of a plant (see the module docstring).
+    """One run of a plant (module docstring).
 
     Attributes
     ----------
     pose : tuple of 3 floats
-        True pose ``(x, y, phi)`` at the current instant [m, m, rad]; ``phi``
-        is not wrapped.
+        True pose ``(x, y, phi)`` now [m, m, rad]; ``phi`` is not wrapped.
     twist : tuple of 3 floats
-        True body twist ``(vx, vy, w)`` held or reached over the last step
-        (see :attr:`rigid_twist`).
+        True body twist ``(vx, vy, w)`` held or reached over the last step.
     qdot : sequence of N floats or None
-        True wheel speeds [rad/s]; ``None`` when they are ``J xi`` of the twist
-        (no slip, rigid chassis: the recorder computes them once).
+        True wheel speeds [rad/s]; ``None`` when they are ``J xi`` of the twist (the
+        recorder forms them).
     """
 
     pose: tuple[float, float, float]
     twist: tuple[float, float, float]
     qdot: Sequence[float] | Array | None
     measures_truth: ClassVar[bool] = False
-    """``True``: :meth:`measured_pose` is always :attr:`pose`, which the simulator then
-    reads instead (a subclass overriding :meth:`measured_pose` sets it back)."""
+    """``True``: :meth:`measured_pose` is always :attr:`pose`, which the simulator reads
+    instead."""
     rigid_twist: ClassVar[bool] = False
-    """``True``: :attr:`twist` is always ``J^+ qdot_cmd`` summed in wheel order
-    (:func:`~qpguide.robot.kinematics.twist_map`), which the recorder then forms at the
-    end (a subclass overriding :meth:`advance` sets it back)."""
+    """``True``: :attr:`twist` is always ``J^+ qdot_cmd`` summed in wheel order, which the
+    recorder forms at the end."""
 
     @abstractmethod
     def measured_pose(self) -> tuple[float, float, float]:
@@ -80,7 +68,7 @@ class PlantRun(ABC):
 
 
 class Plant(ABC):
-    """A plant type bound to a robot (see the module docstring).
+    """A plant type bound to a robot (module docstring).
 
     Parameters
     ----------
@@ -92,8 +80,8 @@ class Plant(ABC):
     name : str
         Registry name (``"kinematic"``, ``"dynamic"``, ``"mujoco"``).
     extra_options : tuple of str
-        Keyword options the constructor passes on through ``**kwargs`` (so its
-        signature does not list them), for :func:`qpguide.sim.plants.plant_options`.
+        Options the constructor takes through ``**kwargs``
+        (:func:`qpguide.sim.plants.plant_options`).
     """
 
     name: ClassVar[str] = ""
@@ -105,21 +93,13 @@ class Plant(ABC):
 
     @abstractmethod
     def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
-        """Begin a run at rest at ``pose0`` with guidance period ``dt`` [s].
-
-        Raises
-        ------
-        OptionError
-            An option that does not fit this period (e.g. a low-level rate
-            that does not divide it).
-        """
+        """Begin a run at rest at ``pose0`` with guidance period ``dt`` [s]; an
+        :class:`OptionError` for an option that does not fit the period."""
 
     def describe(self) -> dict[str, Any]:
         """The plant's name and options (JSON-able), for result metadata."""
         return {"plant": self.name}
 
-
-# ------------------------------------------------------------------ actuation timing
 
 @dataclass(frozen=True)
 class ActuationTiming:
@@ -128,14 +108,12 @@ class ActuationTiming:
     Attributes
     ----------
     actuation_delay : float
-        Latency [s] from a command to the loop that realises it (the
-        low-level loop of a motor-driven plant, the wheels of the kinematic
-        one): a FIFO of whole periods of that loop, empty (zero set-points)
+        Latency [s] from a command to the loop that realises it (the low-level loop,
+        or the kinematic plant's wheels): whole periods of that loop, zero set-points
         at the start.
     start_delay : float
-        Dead time [s] at the start: until then the wheels get zero
-        set-points, while the reference clock runs and the guidance keeps
-        computing.
+        Dead time [s] at the start: zero set-points while the reference clock and the
+        guidance run.
     """
 
     actuation_delay: float = 0.0
@@ -148,6 +126,11 @@ class ActuationTiming:
     def describe(self) -> dict[str, float]:
         """The options as result metadata."""
         return {"actuation_delay": self.actuation_delay, "start_delay": self.start_delay}
+
+    def periods(self, period: float, what: str) -> tuple[int, int]:
+        """Both delays in whole periods ``period`` [s] of ``what`` (:func:`whole_periods`)."""
+        return (whole_periods("actuation_delay", self.actuation_delay, period, what),
+                whole_periods("start_delay", self.start_delay, period, what))
 
 
 def actuation_timing(actuation_delay: Any = 0.0, start_delay: Any = 0.0) -> ActuationTiming:
@@ -181,10 +164,8 @@ class SetpointQueue:
         self._first = 0  # the step of self._cmds[0]
 
     def step(self, k: int, qref: Any) -> list[Any] | None:
-        """The set-points of the ``P`` periods of step ``k`` whose command is ``qref``.
-
-        ``None`` when every period receives ``qref`` itself (no delay, past the start).
-        """
+        """The set-points of the ``P`` periods of step ``k`` whose command is ``qref``;
+        ``None`` when every one receives ``qref`` itself."""
         if len(self._cmds) == self._cmds.maxlen:
             self._first += 1
         self._cmds.append(qref)

@@ -1,23 +1,16 @@
 """The dynamic plant: rigid body plus DC motors, no slip, integrated by generated RK4 code.
 
-The equations of :mod:`qpguide.robot.dynamics` are integrated with fixed-step
-RK4 inside each low-level period by a CasADi function generated from them
-(:func:`~qpguide.robot.dynamics.casadi_plant_step`), called through a
-preallocated buffer, so the Python loop only runs the low-level law. The loop
-structure (rates, motors, low-level loops, sensing) is
-:mod:`~qpguide.sim.plants.motor_driven`; the inductive motor model takes RK4
-steps of at most ``L / (2R)``.
+The equations of :mod:`qpguide.robot.dynamics` are integrated by fixed-step RK4 in each
+low-level period by a generated CasADi function
+(:func:`~qpguide.robot.dynamics.casadi_plant_step`) called through preallocated buffers,
+so Python only runs the low-level law; the loop structure is :mod:`.motor_driven`.
 
-The result's ``qdot`` and ``twist`` are the values at ``t_{k+1}``;
-``signals`` hold, per guidance step (K rows): ``voltage`` (last applied)
-[V], ``current`` [A] and ``torque`` [N m] at ``t_{k+1}``,
-``traction_ratio`` (peak over the step of demanded ground force over ``mu``
-times the normal load, per wheel; > 1 means the tyre would slip) and
-``pose_measured`` (what the guidance saw). ``meta`` adds ``traction_peak``
-and ``traction_exceeded`` for the whole run, and ``wheel_lift``: a wheel's
-normal load fell to zero or below at some period boundary (its traction
-ratio is then ``inf``, so ``traction_exceeded`` holds too; the no-slip,
-no-tilt model is invalid from there on).
+Result (``t_{k+1}`` values): ``qdot``, ``twist``; ``signals`` per guidance step:
+``voltage`` (last applied) [V], ``current`` [A], ``torque`` [N m], ``traction_ratio``
+(peak over the step of demanded ground force over ``mu`` times the normal load, per
+wheel; > 1: the tyre would slip) and ``pose_measured``. ``meta`` adds ``traction_peak``,
+``traction_exceeded`` and ``wheel_lift`` (a wheel's normal load fell to zero or below:
+its ratio is ``inf`` and the no-slip, no-tilt model is invalid from there on).
 """
 
 from __future__ import annotations
@@ -171,17 +164,14 @@ class DynamicPlant(MotorDrivenPlant):
 
     Parameters
     ----------
-    robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
-        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
-    actuation_delay, start_delay
+    robot, lowlevel, **options
         As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
     substeps : int, optional
-        RK4 steps per low-level period; default from the time constants
+        RK4 steps per low-level period; default from the time constants, steps of at
+        most ``L / (2R)`` with the inductive motor
         (:func:`~qpguide.robot.dynamics.plant_substeps`).
     compiled : bool
         Compile the plant step to C (:func:`~qpguide.robot.dynamics.casadi_plant_step`).
-    **sensing
-        ``feedback`` and the camera options (:mod:`qpguide.sim.sensing`).
     """
 
     name = "dynamic"

@@ -1,13 +1,10 @@
 """The kinematic plant: the wheels realise every command at once, without slip.
 
-The body twist of a command is the rigid-body projection ``J^+ qdot_cmd``
-(for N > 3 a command outside ``range(J)`` makes the wheels fight, and the
-chassis takes the least-squares twist), held over the step; the pose moves
-exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`). The
-guidance sees the true pose.
-
-Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`) counts
-whole guidance periods.
+The body twist is ``J^+ qdot_cmd`` (for N > 3 the least-squares twist of a command outside
+``range(J)``), held over the step, and the pose moves exactly under it
+(:func:`~qpguide.robot.kinematics.integrate_pose`); the guidance sees the true pose.
+Actuation timing (:class:`~qpguide.sim.plants.base.ActuationTiming`) counts whole
+guidance periods.
 """
 
 from __future__ import annotations
@@ -26,7 +23,6 @@ from qpguide.sim.plants.base import (
     PlantRun,
     SetpointQueue,
     actuation_timing,
-    whole_periods,
 )
 from qpguide.sim.sensing import estimate_offset
 
@@ -105,14 +101,12 @@ class KinematicPlant(Plant):
         a = self.actuation
         if not a.active:
             return _KinematicRun(self.robot, pose0, dt)
-        delay = whole_periods("actuation_delay", a.actuation_delay, dt, "guidance periods")
-        start = whole_periods("start_delay", a.start_delay, dt, "guidance periods")
+        delay, start = a.periods(dt, "guidance periods")
         queue = SetpointQueue(delay, start, 1, [0.0] * self.robot.n_wheels)
         return _DelayedKinematicRun(self.robot, pose0, dt, queue, a)
 
     def describe(self) -> dict[str, Any]:
-        """The plant's name and, where set, its actuation timing (the default run records
-        only the name, as :func:`~qpguide.sim.batch.simulate_batch` does)."""
+        """The plant's name and, where set, its actuation timing."""
         out: dict[str, Any] = {"plant": self.name}
         if self.actuation.active:
             out.update(self.actuation.describe())

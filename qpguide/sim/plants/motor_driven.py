@@ -6,29 +6,15 @@
     low level  every Ts (default 1 ms)     qdot_cmd, measured qdot -> voltages (held)
     physics    inside each Ts              the plant's own integration
 
-The guidance command is held over its period, so the low-level loop gets the
-reference ``qdot_cmd`` with ``qddot_ref = 0`` (no acceleration feedforward), and
-sees the true wheel speeds (encoders).
-
-Motors: the same brushed DC motor model (:mod:`qpguide.robot.motor`) on
-every plant, with its supply and driver current limits. By default the
-quasi-static model (``L = 0``) is used when the electrical time constant is
-at most :data:`~qpguide.robot.dynamics.SETTLED_FRACTION` of the low-level period (the current then
-settles inside every period, so the loop cannot see the inductance), the
-inductive one otherwise.
-
-Sensing (:mod:`qpguide.sim.sensing`) and actuation timing
-(:class:`~qpguide.sim.plants.base.ActuationTiming`) count whole low-level periods.
-
-Between guidance instants: every run records the true pose at every
-low-level period (``signals["pose_between"]``, ``(K, ticks, 3)``: step
-``k``'s periods end at ``t_k + (j + 1) Ts``), from which
-:func:`qpguide.simulate` takes the error peaks between the guidance instants
-(into the result's ``meta``; the poses themselves are not kept).
-
-Every voltage a low-level loop returns is checked: a non-finite one raises
-:class:`~qpguide.errors.NonFiniteInputError` at once (a clip would silently
-turn NaN into a bound).
+The low-level loop gets ``qdot_cmd`` with ``qddot_ref = 0`` and the true wheel speeds
+(encoders); the motors are :mod:`qpguide.robot.motor`'s, with supply and driver current
+limits, quasi-static (``L = 0``) by default when the electrical time constant is at most
+:data:`~qpguide.robot.dynamics.SETTLED_FRACTION` of ``Ts``, inductive otherwise. Sensing
+(:mod:`qpguide.sim.sensing`) and actuation timing count whole low-level periods. Every
+run records the true pose at every low-level period (``signals["pose_between"]``,
+``(K, ticks, 3)``), from which :func:`qpguide.simulate` takes the error peaks between
+guidance instants. A non-finite voltage from a low-level loop raises
+:class:`~qpguide.errors.NonFiniteInputError` at once (a clip would turn NaN into a bound).
 """
 
 from __future__ import annotations
@@ -59,14 +45,12 @@ from qpguide.sim.plants.base import (
     PlantRun,
     SetpointQueue,
     actuation_timing,
-    whole_periods,
 )
 from qpguide.sim.sensing import SENSOR_OPTIONS, PoseSensor, SensorOptions, sensor_options
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["MotorDrivenPlant", "MotorDrivenRun", "LoopTiming", "DEFAULT_LOWLEVEL",
-           "MAX_TICKS_PER_STEP",
-           "SETTLED_FRACTION", "check_voltage", "loop_record"]
+           "MAX_TICKS_PER_STEP", "SETTLED_FRACTION", "check_voltage"]
 
 Array = NDArray[np.float64]
 
@@ -74,27 +58,14 @@ DEFAULT_LOWLEVEL = "pid"
 """What the paper's robot ran."""
 
 MAX_TICKS_PER_STEP = 10_000
-"""Most low-level loop periods per guidance step :meth:`MotorDrivenPlant.timing` accepts
-(each is a Python-level call); more means a low-level rate or a guidance period out of
-scale: :class:`~qpguide.errors.SizeLimitError` names both."""
-
+"""Most low-level periods per guidance step :meth:`MotorDrivenPlant.timing` accepts; more
+is a rate or a period out of scale (:class:`~qpguide.errors.SizeLimitError`)."""
 
 
 @dataclass(frozen=True)
 class LoopTiming:
-    """The rates of one run.
-
-    Attributes
-    ----------
-    period : float
-        Low-level period ``Ts`` [s], a whole fraction of the guidance period.
-    ticks : int
-        Low-level periods per guidance step.
-    delay_ticks : int
-        Pose measurement delay in low-level periods.
-    actuation_ticks, start_ticks : int
-        Actuation delay and start delay in low-level periods.
-    """
+    """The rates of one run: the low-level period ``Ts`` [s], and in low-level periods the
+    guidance step, the pose measurement delay, the actuation delay and the start delay."""
 
     period: float
     ticks: int
@@ -122,7 +93,8 @@ class MotorDrivenPlant(Plant):
     params : DynamicsParams, optional
         Parameters replacing the robot's own.
     actuation_delay, start_delay : float
-        [s], whole numbers of low-level periods (module docstring).
+        [s], whole numbers of low-level periods
+        (:class:`~qpguide.sim.plants.base.ActuationTiming`).
     pose_noise, delay, seed, **sensing
         The feedback options of :func:`qpguide.sim.sensing.sensor_options`.
     """
@@ -192,11 +164,8 @@ class MotorDrivenPlant(Plant):
             raise OptionError(f"delay: must be a whole number of low-level periods {Ts} s, got "
                               f"{delay}")
         self.sensing.check_period(Ts)
-        a = self.actuation
         return LoopTiming(Ts, ticks, delay_ticks,
-                          whole_periods("actuation_delay", a.actuation_delay, Ts,
-                                        "low-level periods"),
-                          whole_periods("start_delay", a.start_delay, Ts, "low-level periods"))
+                          *self.actuation.periods(Ts, "low-level periods"))
 
     def motor_model(self, Ts: float) -> DynamicModel:
         """The plant's rigid-body model with the run's motor model (module docstring)."""
@@ -234,23 +203,9 @@ class MotorDrivenPlant(Plant):
 class MotorDrivenRun(PlantRun):
     """What a run of every motor-driven plant shares: the pose sensor, the actuation
     queue (:attr:`setpoints`, ``None`` without actuation timing), the per-step signal
-    arrays (``(K, N)``; ``measured`` ``(K, 3)``; ``between`` ``(K, ticks, 3)``, the
-    true pose after each period) and the run's record. A plant's :meth:`advance`
-    fills the arrays, calling :func:`check_voltage` when a voltage sum is not finite.
-
-    Parameters
-    ----------
-    plant : MotorDrivenPlant
-    pose0 : (x, y, phi)
-        Initial pose, at rest.
-    dt : float
-        Guidance period [s].
-    n_steps : int
-        ``K``, guidance steps.
-    timing : LoopTiming
-    ll : LowLevelController
-        The run's low-level loop (reset here).
-    """
+    arrays that the plant's :meth:`advance` fills (``(K, N)``; ``measured`` ``(K, 3)``;
+    ``between`` ``(K, ticks, 3)``) and the run's record, for ``n_steps`` guidance steps
+    of ``dt`` [s] from ``pose0`` at rest; ``ll`` is reset here."""
 
     def __init__(self, plant: MotorDrivenPlant, pose0: tuple[float, float, float], dt: float,
                  n_steps: int, timing: LoopTiming, ll: LowLevelController) -> None:
@@ -287,12 +242,33 @@ class MotorDrivenRun(PlantRun):
 
     def record(self, plant: str, motor: str, threshold: float, *, inclusive: bool
                ) -> tuple[dict[str, Any], dict[str, Array]]:
-        """:func:`loop_record` of this run, with the plant's slip rule."""
-        meta, signals = loop_record(plant, self.ll, self.Ts, motor, self.sensor.options,
-                                    self.ratio, threshold, self.voltage, self.current,
-                                    self.torque, self.measured, inclusive=inclusive)
-        meta.update(self.actuation.describe())
-        signals["pose_between"] = self.between
+        """The ``meta`` and ``signals`` of every motor-driven plant, with its slip rule: a
+        wheel slips where its traction ratio is above ``threshold`` (or at it, ``inclusive``)."""
+        ratio = self.ratio
+        K = ratio.shape[0]
+        peak = float(ratio.max()) if K else 0.0
+
+        def exceeded(value: Any) -> Any:
+            return value >= threshold if inclusive else value > threshold
+
+        ll = self.ll
+        meta = {
+            "plant": plant,
+            "lowlevel": ll.name,
+            "lowlevel_rate": 1.0 / self.Ts,
+            "lowlevel_options": jsonable(ll.describe()),
+            "motor": motor,
+            **jsonable(self.sensor.options.describe()),
+            "traction_peak": peak,
+            "traction_exceeded": bool(exceeded(peak)),
+            "traction_exceeded_fraction": (float(np.mean(exceeded(ratio.max(axis=1))))
+                                           if K else 0.0),
+            "wheel_lift": bool(np.isinf(ratio).any()),
+            **self.actuation.describe(),
+        }
+        signals = {"voltage": self.voltage, "current": self.current, "torque": self.torque,
+                   "traction_ratio": ratio, "pose_measured": self.measured,
+                   "pose_between": self.between}
         return meta, signals
 
 
@@ -304,37 +280,3 @@ def check_voltage(volt: Any, ll: LowLevelController, t: float) -> None:
             f"low-level loop {ll.name or type(ll).__name__!r}: returned the non-finite "
             f"voltage(s) {[float(volt[h]) for h in bad]} for wheel(s) {bad} at "
             f"t = {t:.6g} s; a low-level loop must return finite voltages [V]")
-
-
-
-def loop_record(plant: str, ll: LowLevelController, Ts: float, motor: str,
-                sensing: SensorOptions, traction_ratio: Array, threshold: float,
-                voltage: Array, current: Array, torque: Array, pose_measured: Array, *,
-                inclusive: bool) -> tuple[dict[str, Any], dict[str, Array]]:
-    """The ``meta`` and ``signals`` every motor-driven plant records: the plant's name,
-    the low-level loop ``ll`` that ran at period ``Ts`` [s], the motor model, the
-    feedback, the per-step signals and the slip rule (a wheel counts as slipping
-    where its ``traction_ratio`` (K, N) is above ``threshold``, or at least it if
-    ``inclusive``)."""
-    K = traction_ratio.shape[0]
-    peak = float(traction_ratio.max()) if K else 0.0
-
-    def exceeded(ratio: Any) -> Any:
-        return ratio >= threshold if inclusive else ratio > threshold
-
-    meta = {
-        "plant": plant,
-        "lowlevel": ll.name,
-        "lowlevel_rate": 1.0 / Ts,
-        "lowlevel_options": jsonable(ll.describe()),
-        "motor": motor,
-        **jsonable(sensing.describe()),
-        "traction_peak": peak,
-        "traction_exceeded": bool(exceeded(peak)),
-        "traction_exceeded_fraction": (float(np.mean(exceeded(traction_ratio.max(axis=1))))
-                                       if K else 0.0),
-        "wheel_lift": bool(np.isinf(traction_ratio).any()),
-    }
-    signals = {"voltage": voltage, "current": current, "torque": torque,
-               "traction_ratio": traction_ratio, "pose_measured": pose_measured}
-    return meta, signals

@@ -1,60 +1,30 @@
 """The contact-physics plant on MuJoCo: passive rollers, friction, wheels that slip.
 
-The robot of :mod:`.mujoco_model` (generated from the model file, or a user's
-MJCF) runs behind the same DC motors and low-level loops as the dynamic plant
-(:mod:`.motor_driven`): every low-level period the loop maps the wheel-speed
-reference and the measured wheel speeds (the hinges' velocities: encoders) to
-voltages; the motors (:class:`~qpguide.robot.motor.MotorDrive`) turn them into
-axle torques at every physics step; MuJoCo advances the chassis, the wheels
-and every roller against the floor. Computed torque keeps the project's
-rigid-body, no-slip model (:mod:`qpguide.robot.dynamics`) as its internal
-model, so here it meets a plant it does not know exactly. The PID gains are
-designed on the same rigid-body model.
+The robot of :mod:`.mujoco_model` runs behind the DC motors and low-level loops of the
+dynamic plant (:mod:`.motor_driven`; ``docs/user-guide/plants.md``). One compiled loop
+per guidance step (:func:`physics_ticks`, numba) runs the low-level law of every period
+(:func:`~qpguide.lowlevel.pid.pid_voltage`,
+:func:`~qpguide.lowlevel.computed_torque.computed_torque_voltage`), the motors of every
+physics step (:func:`~qpguide.robot.motor.drive_torque`), MuJoCo's ``mj_step`` through
+ctypes (:func:`.mujoco_model.physics_step_function`), the wheels' contact sensors
+(:func:`accumulate_contacts`) and the step's signals (:func:`step_record`); it computes
+what a Python formulation would, operation for operation, except the slip's ``J xi``,
+summed in wheel order (``tests/test_mujoco.py``). A low-level loop of another class is
+called from Python once per period.
 
-One compiled loop per guidance step (:func:`physics_ticks`, numba): the
-low-level law of every period (the PID and computed-torque laws are kernels,
-:func:`~qpguide.lowlevel.pid.pid_voltage` and
-:func:`~qpguide.lowlevel.computed_torque.computed_torque_voltage`, which the
-plain-Python :meth:`~qpguide.lowlevel.base.LowLevelController.voltage` of
-the dynamic plant runs too), the motors of every physics step
-(:func:`~qpguide.robot.motor.drive_torque`), MuJoCo's ``mj_step`` (called
-through ctypes on the model and data the bindings hold,
-:func:`.mujoco_model.physics_step_function`), the wheels' contact forces read
-from MuJoCo contact sensors in ``sensordata`` (:func:`accumulate_contacts`),
-MuJoCo's warnings, the poses between guidance instants and, at the step's
-end, its signals (:func:`step_record`). Python runs once per guidance step,
-so the plant costs little more than MuJoCo's own steps (``qpguide bench
-mujoco`` compares it with a plain ``mj_step`` loop on the same model and
-forces, ``docs/performance.md``). A low-level loop of another class (a
-:class:`~qpguide.lowlevel.base.LowLevelController` of your own, or a subclass)
-is called from Python once per period, the rest of the period still
-compiled. The compiled loop computes what the Python formulation computes,
-operation for operation, except the slip's ``J xi``, summed in wheel order
-(``tests/test_mujoco.py`` runs the plant against a Python reference run).
+Result (``t_{k+1}`` values): ``pose``, body ``twist`` (yaw-frame velocity of ``c``, vertical
+angular velocity), ``qdot``. ``signals`` per guidance step: ``voltage`` [V], ``current``
+[A], ``torque`` [N m]; ``slip`` [m/s], ``rho_h cos gamma_h ((J xi)_h - qdot_h)``;
+``traction_ratio``, each wheel's tangential contact impulse over the step against ``mu``
+times its normal impulse (1 at gross slip, ``inf`` without contact over the whole step);
+``normal_force`` [N], its mean over the step; ``height`` [m], ``tilt`` [rad];
+``pose_measured``. ``meta`` adds the peaks. Impulses over a step, not forces of a physics
+step: MuJoCo's convex contact model makes a sliding roller chatter, its normal force
+alternating between zero and a multiple of its load, while its impulse over a guidance
+step obeys Coulomb's law.
 
-Result (``t_{k+1}`` values, like the dynamic plant): ``pose``, body ``twist``
-(the yaw-frame velocity of ``c`` and the vertical angular velocity) and the
-wheel speeds ``qdot``. ``signals`` per guidance step: ``voltage`` [V],
-``current`` [A], ``torque`` [N m]; ``slip`` [m/s], the residual of the rolling
-constraint ``rho_h cos gamma_h ((J xi)_h - qdot_h)`` of each wheel (its slip
-speed along the driven direction; zero without slip); ``traction_ratio``, each
-wheel's tangential contact impulse over the step against ``mu`` times its
-normal impulse (1 at gross slip, ``inf`` for a wheel without contact over the
-whole step); ``normal_force`` [N], its mean over the step; ``height`` [m] and
-``tilt`` [rad] of the chassis; ``pose_measured`` (what the guidance saw).
-``meta`` adds the peaks.
-
-Impulses over a step rather than forces of a physics step: MuJoCo's convex
-contact model (which drops strict complementarity, so that slip can only
-start with some motion along the normal) makes a sliding roller chatter on
-the floor; under gross slip its normal force alternates between zero and a
-multiple of its load from one millisecond to the next, while its impulse over
-a guidance step stays the load and obeys Coulomb's law
-(``tests/test_mujoco.py`` measures both).
-
-A MuJoCo warning (an unstable or non-finite state, which MuJoCo answers by
-resetting the simulation) stops the run with a
-:class:`~qpguide.errors.SimulationError`, never a silent wrong number.
+A MuJoCo warning (an unstable or non-finite state) stops the run with a
+:class:`~qpguide.errors.SimulationError`.
 """
 
 from __future__ import annotations
@@ -99,19 +69,15 @@ __all__ = ["MujocoPlant", "SLIPPING_RATIO", "MAX_PHYSICS_STEPS", "physics_ticks"
            "LAW_PID", "LAW_COMPUTED_TORQUE", "RECORD_COLUMNS"]
 
 MAX_PHYSICS_STEPS = 20_000
-"""Most MuJoCo steps per guidance step (low-level ticks x physics steps per tick).
-
-A MuJoCo step of the generated robot costs tens of microseconds, so this is
-about a second of computing per guidance step; more is a ``[contact]
-timestep`` far below the guidance period (:class:`~qpguide.errors.SizeLimitError`)."""
+"""Most MuJoCo steps per guidance step (about a second of computing); more is a
+``[contact] timestep`` far below the guidance period (:class:`~qpguide.errors.SizeLimitError`)."""
 
 Array = NDArray[np.float64]
 
 SLIPPING_RATIO = 1.0 - 1e-3
-"""The MuJoCo plant's slip rule: a wheel counts as slipping (``traction_exceeded``)
-where its traction ratio is at least this. Contact physics caps the ratio at 1
-(Coulomb's law), and a sliding contact sits at 1 to within the solver's
-tolerance, so the test allows 0.1 % below it."""
+"""The MuJoCo plant's slip rule: a wheel slips (``traction_exceeded``) where its traction
+ratio is at least this; Coulomb's law caps it at 1, which a sliding contact meets to within
+the solver's tolerance."""
 
 _NO_LOAD = 1e-9
 """A wheel whose normal force is at or below this [N] has lost contact."""
@@ -133,20 +99,10 @@ def work_size(n: int) -> int:
 
 @kernel
 def work_views(work: Array, n: int) -> tuple[Array, ...]:
-    """The arrays of a run in one buffer of :func:`work_size` floats (one argument for the
-    compiled loop instead of twenty).
-
-    ``P`` (n, 8), the PID constants (:data:`~qpguide.lowlevel.pid.PID_COLUMNS`);
-    ``pid_state`` (3, n), its integrators, filtered derivatives and last
-    measurements; ``I``, ``C1`` (n, n), ``ct_rows`` (n, 3), ``M`` (n, 5), the
-    computed-torque constants (:meth:`~qpguide.lowlevel.computed_torque.ComputedTorque.constants`);
-    ``C`` (n, 7), the motors' (:data:`~qpguide.robot.motor.MOTOR_COLUMNS`);
-    ``J`` (n, 3); ``acc`` (n, 5), the step's contact impulse sums
-    (:func:`accumulate_contacts`); then per wheel (n each) ``current``,
-    ``qd``, ``volt``, ``u`` (applied), ``tau``, ``wheel_mu``, ``rc`` (``rho cos
-    gamma``); ``scratch`` (2 n); ``heading`` (yaw, phi of the last kept pose)
-    and ``wc``, ``kd`` (4 together).
-    """
+    """The arrays of a run in one buffer of :func:`work_size` floats: the PID constants
+    and state, the computed-torque and motor constants, ``J``, the contact impulse sums,
+    the per-wheel vectors ``current, qd, volt, u, tau, wheel_mu, rc``, scratch and a tail
+    of ``(yaw, phi)`` of the last kept pose and ``wc, kd``."""
     o = 0
     P = work[o:o + 8 * n].reshape((n, 8))
     o += 8 * n
@@ -184,14 +140,9 @@ RECORD_COLUMNS = ("voltage", "current", "torque", "traction_ratio", "normal_forc
 def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: Array) -> bool:
     """Add this physics step's contact forces of each wheel to the step's impulse sums.
 
-    Per wheel, its contact sensor's contacts (:data:`.mujoco_model.CONTACT_SLOT`
-    values each, a zero normal past the last): into ``acc[h]`` the normal
-    force, ``mu`` times it and the tangential force vector in the world frame
-    ``f1 t1 + f2 t2``, ``t2 = n x t1`` (MuJoCo's frame: elliptic cones,
-    ``condim >= 3``, which :func:`.build_model` ensures). A contact outside the
-    solver (``efc_address < 0``) reports no force. Returns ``False`` when a
-    sensor reported as many contacts as it has room for (it may have dropped
-    some).
+    Into ``acc[h]``: the normal force, ``mu`` times it and the world-frame tangential
+    force ``f1 t1 + f2 t2``, ``t2 = n x t1`` (elliptic cones, :func:`.build_model`).
+    ``False`` when a sensor's contacts filled its room (it may have dropped some).
     """
     for h in range(sensors.shape[0]):
         adr = sensors[h, 0]
@@ -217,19 +168,8 @@ def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: A
 @kernel
 def step_record(work: Array, qvel: Array, qpos: Array, fq: int, fd: int, steps: int,
                 out: Array) -> None:
-    """The guidance step's signals into ``out`` (:data:`RECORD_COLUMNS`); the impulse sums
-    zeroed.
-
-    Traction: each wheel's mean normal force over the ``steps`` physics steps
-    and its tangential impulse over ``mu`` times its normal impulse (``inf``
-    for a mean normal force at most :data:`_NO_LOAD`: lifted). MuJoCo's convex
-    contact model makes a sliding contact chatter in the normal direction
-    (slip can only start with some normal motion), so single-step forces of a
-    slipping wheel are impulsive; their sums over a guidance step obey
-    Coulomb's law. Twist: the chassis velocity in the yaw frame and the
-    vertical angular velocity; ``slip = rho cos gamma ((J xi)_h - qdot_h)``;
-    the chassis height and tilt.
-    """
+    """The guidance step's signals over ``steps`` physics steps into ``out``
+    (:data:`RECORD_COLUMNS`, module docstring); the impulse sums zeroed."""
     n = (out.shape[0] - 5) // 6
     (_, _, _, _, _, _, _, J, acc, current, qd, volt, _, tau, _, rc, _,
      tail) = work_views(work, n)
@@ -265,34 +205,21 @@ def physics_ticks(step: Any, m: int, d: int, law: int, has_d: bool, quasi_static
                   work: Array, index: Any, sensors: Any, warnings: Any, between: Array,
                   angles: Array, per_tick: bool, keep: bool, steps: int, record_steps: int,
                   out: Array) -> tuple[int, int]:
-    """Low-level periods of a guidance step: law, motors and MuJoCo steps, compiled.
+    """Low-level periods of a guidance step (rows of ``qrefs``): law, motors and MuJoCo
+    steps, compiled.
 
-    Per period ``j`` (a row of ``qrefs``, the wheel-speed set-points): the
-    voltages ``volt`` from the law (``law``: :data:`LAW_PID`,
-    :data:`LAW_COMPUTED_TORQUE`, or :data:`LAW_GIVEN`: ``volt`` as given, one
-    period); then ``steps`` physics steps, each with the motor torques
-    (:func:`~qpguide.robot.motor.drive_torque` on the wheel speeds at its
-    start) as ``qfrc_applied`` on the wheel hinges, MuJoCo's ``mj_step``
-    (``step``, called on the model and data addresses ``m`` and ``d``) and
-    :func:`accumulate_contacts`. After the period: the wheel speeds ``qd``, the
-    wheel angles ``angles[j]`` and the planar pose ``between[j]``, its
-    heading unwrapped from ``(yaw, phi)`` of the last kept pose: kept every
-    period with ``per_tick``, else only after the last row with ``keep`` (the
-    guidance step's end, where the guidance reads it; an unwrap per period
-    would sum other increments and move its last bits). With ``keep``, the
-    step's signals into ``out`` (:func:`step_record`, over ``record_steps``
-    physics steps).
+    Per period: the voltages from ``law`` (:data:`LAW_GIVEN`: ``volt`` as given, one
+    period), then ``steps`` physics steps of motor torques, ``mj_step`` (``step`` on the
+    model and data addresses ``m``, ``d``) and :func:`accumulate_contacts`; then the wheel
+    speeds, angles and planar pose ``between[j]``, its heading unwrapped from the last
+    kept pose: kept every period with ``per_tick``, else only at the step's end with
+    ``keep`` (an unwrap per period would move the last bits). With ``keep``, the step's
+    signals (:func:`step_record` over ``record_steps``). ``index``: the wheel hinges'
+    velocity and position addresses, the free joint's, then the warnings that mean an
+    unstable state.
 
-    ``work``: :func:`work_views`; ``index``: the wheel hinges' velocity and
-    position addresses, the free joint's (``2 n + 2`` ints), then the
-    MuJoCo warnings that mean an unstable state; ``sensors``:
-    :attr:`.MujocoModel.contact_sensors`; ``warnings``: MuJoCo's warning
-    counts (``data.warning.number``).
-
-    Returns ``(STOP_NONE, rows)``, or where it stopped: ``(STOP_VOLTAGE, j)``
-    (the voltages of period ``j`` are not finite; ``volt`` holds them),
-    ``(STOP_CONTACTS, j)`` (a contact sensor was full) or ``(STOP_UNSTABLE,
-    j)`` (MuJoCo warned of a bad state, which it answers by resetting it).
+    Returns ``(STOP_NONE, rows)``, or ``(STOP_VOLTAGE | STOP_CONTACTS | STOP_UNSTABLE, j)``:
+    the period it stopped at.
     """
     n = sensors.shape[0]
     (P, pid_state, I, C1, ct_rows, M, C, _, acc, current, qd, volt, u, tau, wheel_mu, _,
@@ -351,7 +278,6 @@ class _MujocoRun(MotorDrivenRun):
 
         super().__init__(plant, pose0, dt, n_steps, timing, ll)
         N = self.N
-        self.mj = mujoco
         self.mm = mm
         self.m = mm.model
         self.d = mujoco.MjData(self.m)
@@ -440,12 +366,8 @@ class _MujocoRun(MotorDrivenRun):
         self.qdot = self._qd.copy()
 
     def _physics_ticks(self, k: int, t: float, qdot_cmd: Array) -> None:
-        """Guidance step ``k``: its low-level periods through :func:`physics_ticks`.
-
-        The compiled laws run inside; any other low-level loop is called here
-        once per period, each period a call of :func:`physics_ticks`. Then the
-        pose sensor's periods, when it needs them.
-        """
+        """Guidance step ``k`` through :func:`physics_ticks` (a period a call for a law it
+        does not compile), then the pose sensor's periods."""
         qrefs = self._qrefs
         late = None if self.setpoints is None else self.setpoints.step(k, qdot_cmd.tolist())
         if late is None:
@@ -524,18 +446,12 @@ class MujocoPlant(MotorDrivenPlant):
 
     Parameters
     ----------
-    robot, lowlevel, lowlevel_options, lowlevel_rate, motor, pose_noise, delay, seed, params
-        As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
-    actuation_delay, start_delay
+    robot, lowlevel, **options
         As for :class:`~qpguide.sim.plants.motor_driven.MotorDrivenPlant`.
     floor_friction : float, optional
         The floor's friction coefficient [-], replacing the model file's
-        (``[contact] floor_friction``, else ``dynamics.mu``). MuJoCo takes the
-        larger of it and the rollers' friction, so a value below the rollers'
-        changes nothing (:mod:`qpguide.robot.contact`); a user's MJCF keeps
-        its own.
-    **sensing
-        ``feedback`` and the camera options (:mod:`qpguide.sim.sensing`).
+        (``[contact] floor_friction``, else ``dynamics.mu``); MuJoCo takes the larger of
+        it and the rollers'. A user's MJCF keeps its own.
 
     Raises
     ------
@@ -553,13 +469,7 @@ class MujocoPlant(MotorDrivenPlant):
         self.model = build_model(robot, self.floor_friction)
 
     def substeps(self, Ts: float) -> int:
-        """Physics steps per low-level period.
-
-        Raises
-        ------
-        OptionError
-            The physics step does not divide the low-level period.
-        """
+        """Physics steps per low-level period ``Ts`` [s] (an :class:`OptionError` unless whole)."""
         h = float(self.model.model.opt.timestep)
         if not Ts / h <= MAX_PHYSICS_STEPS + 0.5:
             raise SizeLimitError(f"{self.robot.source}: field 'contact.timestep': {h} s is "

@@ -1,56 +1,28 @@
 """The MuJoCo model of a robot: generated from its model file, or a user's own MJCF file.
 
-Generated model (any number of wheels, omni and mecanum/Swedish wheels):
+Generated model (``docs/user-guide/plants.md``), any number of omni or mecanum wheels:
 
-- **chassis**: a body with a free joint whose origin is the reference point
-  ``c`` on the floor, body frame as in the kinematic model (``docs/method.md``
-  section 1). Its mass and centre of mass make the whole robot's mass ``m``
-  and centre of mass (``dynamics.com_offset``, ``dynamics.com_height``); its
-  yaw inertia makes the whole robot's (wheels locked) ``dynamics.yaw_inertia``;
-  its roll and pitch inertias are half of that (a flat chassis; an assumption,
-  the model file has no such figures).
-- **wheel h**: a body at ``b_h`` and height ``rho_h`` on a hinge about the hub
-  axis ``n_h`` (positive rotation moves the robot along ``u_h = n_h x k``),
-  with the reflected rotor inertia ``G^2 Jm`` as armature, the viscous
-  friction as damping and the Coulomb friction as MuJoCo's dry
-  ``frictionloss``. Its mass is ``2 I / rho^2`` (a disc with the wheel's spin
-  inertia ``I``; an assumption), 30 % of it in the rollers; the hub's inertia
-  makes the wheel's spin inertia exactly ``dynamics.wheel.spin_inertia``.
-- **rollers**: ``n`` passive rollers per wheel on their own hinges, as
-  ellipsoids of semi-axes ``(r, r, h)`` with ``r = rho sin(pi / n)`` and
-  ``h^2 = r^2 + r (rho - r) / cos^2 gamma`` (the ellipsoid's profile then has
-  the wheel's curvature at the contact), centred at ``rho - r`` from the hub in
-  the wheel plane, the roller axis tangent to the wheel circle turned by
-  ``gamma`` about the radius (so that at the contact it is ``n_gh``). Rollers
-  collide only with the floor (``contype 0``, ``conaffinity 1``).
-- **physics**: ``implicitfast`` integration, elliptic friction cones, the
-  Newton solver; contact stiffness and impedance from ``[contact]``
-  (:mod:`qpguide.robot.contact`).
+- **chassis**: a free body whose origin is ``c`` on the floor; its mass, centre of mass
+  and yaw inertia make the whole robot's ``m``, ``dynamics.com_offset``,
+  ``dynamics.com_height`` and ``dynamics.yaw_inertia`` (wheels locked); roll and pitch
+  inertias half the yaw's (an assumption).
+- **wheel h**: a hinge about ``n_h`` at ``b_h``, height ``rho_h``, with armature ``G^2 Jm``,
+  the viscous friction as damping and the Coulomb friction as ``frictionloss``; mass
+  ``2 I / rho^2`` (a disc, an assumption), :data:`ROLLER_MASS_FRACTION` of it in the
+  rollers; the hub makes the spin inertia exactly ``dynamics.wheel.spin_inertia``.
+- **rollers**: passive hinges, ellipsoids of semi-axes ``(r, r, h)``, ``r = rho sin(pi /
+  n)``, ``h^2 = r^2 + r (rho - r) / cos^2 gamma`` (the wheel's curvature at the contact),
+  centred at ``rho - r`` from the hub, axis tangent to the wheel circle turned by
+  ``gamma``; they collide only with the floor.
 
-A user's MJCF file (``[contact] mjcf``) is loaded as it is; ``wheel_joints``
-names its wheel hinges in ``[[wheel]]`` order and the chassis is the body of
-its free joint (or ``chassis_body``). Every geom below a wheel joint's body
-counts as that wheel's for the contact forces. The plant reads a contact's
-force as normal, tangent, tangent, which holds for elliptic friction cones
-with ``condim >= 3``: a model with another cone, or wheel geoms of a lower
-``condim``, is refused.
-
-Contact forces: the compiled model carries one MuJoCo contact sensor per
-wheel (the wheel body's subtree against anything, every contact reported:
-force in the contact frame, normal, first tangent), so that the plant's
-compiled loop reads every physics step's wheel contacts from ``sensordata``
-(:attr:`MujocoModel.contact_sensors`). A wheel's contacts against the
-robot's surroundings must share one friction coefficient (MuJoCo's mix of the
-two geoms': the larger, or the geom of higher ``priority``, or an explicit
-``<pair>``'s); a user's model whose wheel geoms meet the surroundings with
-several is refused.
-
-MuJoCo's warnings (an unstable state, which it answers by resetting the
-simulation) go to :func:`mujoco_warnings` wherever this package steps or
-evaluates a model, never to ``MUJOCO_LOG.TXT`` in the working directory.
-
-Before a run the robot settles on its rollers at rest (:attr:`MujocoModel.settled`),
-so a run does not start with a drop into the soft contact.
+A user's MJCF (``[contact] mjcf``) is loaded as it is: ``wheel_joints`` names its wheel
+hinges in ``[[wheel]]`` order, the chassis is the body of its free joint (or
+``chassis_body``), every geom below a wheel joint's body is that wheel's; it needs
+elliptic cones, ``condim >= 3`` on the wheel geoms and one friction coefficient per
+wheel against the surroundings. Every compiled model carries one contact sensor per
+wheel (:attr:`MujocoModel.contact_sensors`), and settles at rest on its rollers before a
+run (:attr:`MujocoModel.settled`). MuJoCo's warnings go to :func:`mujoco_warnings`, never
+to ``MUJOCO_LOG.TXT``.
 """
 
 from __future__ import annotations
@@ -111,8 +83,9 @@ def roller_geometry(rho: float, gamma: float, count: int) -> RollerGeometry:
     return RollerGeometry(count, r, h)
 
 
-def _roller_frames(gamma: float, count: int) -> list[tuple[Array, Array, Array]]:
-    """``(e_r, x_axis, y_axis)`` of each roller in the wheel frame (z = hub axis, x = up)."""
+def _roller_frames(gamma: float, count: int) -> list[tuple[Array, Array]]:
+    """``(e_r, y_axis)`` of each roller in the wheel frame (z = hub axis, x = up); its x axis
+    is ``e_r``."""
     out = []
     ez = np.array([0.0, 0.0, 1.0])
     for j in range(count):
@@ -121,26 +94,21 @@ def _roller_frames(gamma: float, count: int) -> list[tuple[Array, Array, Array]]
         et = np.array([-math.sin(th), math.cos(th), 0.0])
         axis = math.cos(gamma) * et - math.sin(gamma) * ez
         yr = np.cross(axis, er)
-        out.append((er, er, yr))
+        out.append((er, yr))
     return out
 
 
 def wheel_mass(spin: float, rho: float) -> float:
-    """Mass of a wheel of the generated model [kg]: ``2 I / rho^2``.
-
-    A disc of radius ``rho`` [m] with the wheel's spin inertia ``I`` [kg m^2]
-    (an assumption, module docstring).
-    """
+    """Mass [kg] of a generated wheel: a disc of radius ``rho`` [m] and spin inertia ``I``
+    [kg m^2], ``2 I / rho^2``."""
     return 2.0 * spin / (rho * rho)
 
 
 def _wheel_masses(spin: float, rho: float, gamma: float, geo: RollerGeometry
                   ) -> tuple[float, float, float, float, float]:
-    """``(wheel mass, roller mass, roller I_perp, roller I_axis, hub spin inertia)``.
-
-    The rollers' share of the spin inertia about the hub axis is computed
-    exactly from their inertia tensors; the hub takes the rest.
-    """
+    """``(wheel mass, roller mass, roller I_perp, roller I_axis, hub spin inertia)``: the hub
+    takes the spin inertia the rollers' exact share leaves (at least 10 %, else the rollers
+    get half the mass fraction)."""
     m_w = wheel_mass(spin, rho)
     frac = ROLLER_MASS_FRACTION
     while True:
@@ -159,19 +127,9 @@ def _wheel_masses(spin: float, rho: float, gamma: float, geo: RollerGeometry
 
 def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | None = None,
                   chassis_yaw_inertia: float | None = None) -> str:
-    """The MJCF text of ``robot``'s generated model (module docstring).
-
-    Parameters
-    ----------
-    robot : Robot
-        With a ``[dynamics]`` section.
-    contact : ContactParams
-    floor_friction : float, optional
-        Overrides the floor's friction coefficient.
-    chassis_yaw_inertia : float, optional
-        The chassis body's own yaw inertia [kg m^2]; :func:`build_model`
-        computes it so that the whole robot's is ``dynamics.yaw_inertia``.
-    """
+    """The MJCF text of ``robot``'s generated model (module docstring), with the floor's
+    friction ``floor_friction`` and the chassis body's own yaw inertia [kg m^2], which
+    :func:`build_model` sets so that the whole robot's is ``dynamics.yaw_inertia``."""
     p = robot.require_dynamics()
     mu_roller, mu_floor = contact.friction(p.mu)
     if floor_friction is not None:
@@ -215,9 +173,9 @@ def generate_mjcf(robot: Robot, contact: ContactParams, floor_friction: float | 
         ET.SubElement(body, "inertial", pos="0 0 0", mass=_v(m_hub),
                       diaginertia=_v([max(0.55 * hub, _TINY_INERTIA),
                                       max(0.55 * hub, _TINY_INERTIA), max(hub, _TINY_INERTIA)]))
-        for j, (er, xr, yr) in enumerate(_roller_frames(gamma, geo.count)):
+        for j, (er, yr) in enumerate(_roller_frames(gamma, geo.count)):
             rb = ET.SubElement(body, "body", name=f"wheel{h}_roller{j}",
-                               pos=_v((rho - geo.radius) * er), xyaxes=_v([*xr, *yr]))
+                               pos=_v((rho - geo.radius) * er), xyaxes=_v([*er, *yr]))
             ET.SubElement(rb, "joint", name=f"wheel{h}_roller{j}", type="hinge", axis="0 0 1",
                           damping=_v(contact.roller_damping))
             ET.SubElement(rb, "inertial", pos="0 0 0", mass=_v(m_r),
@@ -255,28 +213,23 @@ class MujocoModel:
 
     Attributes
     ----------
-    model : mujoco.MjModel
-    xml : str
-        The MJCF text (generated, or the user's file).
-    source : str
-        Where it came from (``"generated"`` or the file).
+    xml, source : str
+        The MJCF text; ``"generated"`` or the user's file.
     wheel_dofs, wheel_qpos : (N,) int arrays
         Velocity and position addresses of the wheel hinges.
     free_qpos, free_dof : int
         Addresses of the chassis's free joint.
-    chassis_body : int
     geom_wheel : (ngeom,) int array
-        Wheel of each geom (-1 for geoms of no wheel, e.g. the floor).
+        Wheel of each geom (-1: none, e.g. the floor).
     rollers : tuple of RollerGeometry
         Generated rollers (empty for a user's model).
     settled : (nq,) array
-        ``qpos`` of the robot at rest on its rollers at the origin, heading 0.
+        ``qpos`` at rest on the rollers at the origin, heading 0.
     mu : float
-        Friction coefficient of the wheel-floor contacts (the larger of the pair).
+        Friction of the wheel-floor contacts (the larger of the pair).
     contact_sensors : (N, 2) int array
-        Per wheel, the ``sensordata`` address of its contact sensor and the
-        contacts it reports (:data:`CONTACT_SLOT` values each: force in the
-        contact frame, normal, first tangent; zeros past the last contact).
+        Per wheel, its contact sensor's ``sensordata`` address and contact count
+        (:data:`CONTACT_SLOT` values each, zeros past the last contact).
     wheel_mu : (N,) array
         Friction coefficient of each wheel's contacts.
     """
@@ -295,10 +248,6 @@ class MujocoModel:
     mu: float
     contact_sensors: NDArray[np.int64]
     wheel_mu: Array
-
-    @property
-    def n_wheels(self) -> int:
-        return int(self.wheel_dofs.size)
 
     def describe(self) -> str:
         """A summary for ``check-model``."""
@@ -334,26 +283,17 @@ _STEP: list[Any] = []
 
 
 def struct_address(struct: Any) -> int:
-    """The address of the C struct behind a bindings' ``MjModel`` or ``MjData``.
-
-    The bindings' ``_address`` (no public name; MuJoCo's own binding tests
-    check it), read here only, for :func:`physics_step_function`'s callers.
-    """
+    """The address of the C struct behind a bindings' ``MjModel`` or ``MjData`` (their
+    ``_address``, which has no public name; read here only)."""
     return int(struct._address)
 
 
 def physics_step_function() -> Any:
     """MuJoCo's ``mj_step(const mjModel*, mjData*)`` as a ctypes function, for compiled code.
 
-    From the MuJoCo library the Python bindings run on (the one in the
-    ``mujoco`` package); checked to be that very library (a warning handler
-    the bindings set is seen through it), so that a compiled loop and the
-    bindings share MuJoCo's state. Looked up once per process.
-
-    Raises
-    ------
-    ModelError
-        The library is not found, or is another copy than the bindings'.
+    From the library the bindings run on, checked by seeing their warning handler through
+    it (so that both share MuJoCo's state); looked up once per process. A
+    :class:`ModelError` when the library is missing or another copy.
     """
     if _STEP:
         return _STEP[0]
@@ -448,13 +388,9 @@ def _locate(model: Any, robot: Robot, contact: ContactParams, where: str
 
 
 class mujoco_warnings:  # noqa: N801 -- used as a function: ``with mujoco_warnings() as heard``
-    """Inside the block, MuJoCo's warnings are collected in the list it yields.
-
-    Without a handler MuJoCo appends every warning to ``MUJOCO_LOG.TXT`` in
-    the working directory; with this one the caller decides (the plant turns
-    them into its error). The previous handler is restored on exit. A class
-    rather than a generator: the plant enters it once per guidance step.
-    """
+    """Inside the block, MuJoCo's warnings go to the list it yields (not to
+    ``MUJOCO_LOG.TXT``); the previous handler is restored on exit. A class, not a
+    generator: the plant enters it once per guidance step."""
 
     def __init__(self) -> None:
         self._mj = _mujoco()
@@ -559,7 +495,8 @@ def _check_user_condim(model: Any, geom_wheel: NDArray[np.int64], path: Path,
 
 def _generated_model(robot: Robot, contact: ContactParams, floor_friction: float | None,
                      where: str) -> tuple[Any, str]:
-    """The compiled generated model and its MJCF text (two passes, module docstring)."""
+    """The compiled generated model and its MJCF text (a second pass sets the chassis's yaw
+    inertia)."""
     mj = _mujoco()
     p = robot.require_dynamics()
     first = generate_mjcf(robot, contact, floor_friction)
@@ -582,17 +519,14 @@ def _generated_model(robot: Robot, contact: ContactParams, floor_friction: float
 
 
 def build_model(robot: Robot, floor_friction: float | None = None) -> MujocoModel:
-    """The compiled, settled MuJoCo model of ``robot`` (cached per robot and friction).
-
-    The cache holds the robot itself, so a new robot never gets the model of
-    a dead one whose ``id`` it reuses.
+    """The compiled, settled MuJoCo model of ``robot`` (cached per robot, held by the cache
+    so that a new robot never gets a dead one's, and friction).
 
     Raises
     ------
     ModelError
-        No ``[dynamics]`` section, a user MJCF file whose joints do not match
-        or whose contacts the plant cannot read (module docstring), or
-        parameters MuJoCo cannot simulate.
+        No ``[dynamics]`` section, a user MJCF file that does not match or whose contacts
+        the plant cannot read (module docstring), or parameters MuJoCo cannot simulate.
     """
     key = (id(robot), robot.source, floor_friction)
     hit = _CACHE.get(key)
@@ -640,19 +574,9 @@ def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
 
 def _wheel_friction(model: Any, geom_wheel: NDArray[np.int64], chassis: int,
                     where: str) -> Array:
-    """The one friction coefficient of each wheel's contacts with the robot's surroundings.
-
-    MuJoCo's mix for a geom pair: the friction of the geom of higher
-    ``priority``, the larger of the two at equal priority; an explicit
-    ``<pair>`` sets its own. The candidates are the pairs whose
-    ``contype``/``conaffinity`` let them collide, with every geom outside the
-    robot (the chassis body's subtree).
-
-    Raises
-    ------
-    ModelError
-        A wheel meets the surroundings with more than one coefficient.
-    """
+    """The one friction coefficient of each wheel's contacts with the geoms outside the
+    chassis's subtree that may collide with it (MuJoCo's mix: the geom of higher
+    ``priority``, else the larger; a ``<pair>``'s own); a :class:`ModelError` for several."""
     robot_geoms = set(_subtree_geoms(model, chassis))
     others = [o for o in range(model.ngeom) if o not in robot_geoms]
     fr = model.geom_friction[:, 0]
@@ -686,13 +610,9 @@ def _wheel_friction(model: Any, geom_wheel: NDArray[np.int64], chassis: int,
 def _with_contact_sensors(spec: Any, model: Any, dofs: NDArray[np.int64],
                           geom_wheel: NDArray[np.int64], where: str
                           ) -> tuple[Any, NDArray[np.int64]]:
-    """``model`` compiled again from ``spec`` with one contact sensor per wheel (module docstring).
-
-    Each reports up to four contacts per geom of its wheel, and one more: the
-    plant refuses a step that fills that last one (it may have dropped some).
-    Sensors do not change the physics. Returns the model and, per wheel, the
-    sensor's ``sensordata`` address and its contact count.
-    """
+    """``model`` compiled again from ``spec`` with one contact sensor per wheel, and per
+    wheel its ``sensordata`` address and contact count: four per geom and one more, which
+    the plant refuses to see filled (it may have dropped some)."""
     mj = _mujoco()
     F = mj.mjtConDataField
     data = (1 << int(F.mjCONDATA_FORCE)) | (1 << int(F.mjCONDATA_NORMAL)) | (
