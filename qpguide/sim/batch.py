@@ -38,11 +38,11 @@ from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import IDEAL_PLANT
+from qpguide.sim.recorder import run_meta
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
 from qpguide.util.atomic import atomic_write
-from qpguide.util.jsonable import jsonable
 
 __all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERNELS",
            "MAX_BATCH_SAMPLES", "CHUNK_BYTES", "run_result"]
@@ -69,16 +69,42 @@ STORED_BATCH_FORMAT = 1
 
 
 class _Runs:
-    """What both batch types share: ``len``, iteration over the runs and ``solve_time``."""
+    """What both batch types share: ``len``, the runs' results and ``solve_time``."""
 
+    t: Array
     final_pose: Array
     step_time: Array
+    record: str
+    _robot: Robot
+    _law: BatchLaw
 
     def __len__(self) -> int:
         return int(self.final_pose.shape[0])
 
-    def result(self, i: int) -> SimResult:
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
+        """Run ``i``'s own series (time first) and the reference's."""
         raise NotImplementedError
+
+    def result(self, i: int) -> SimResult:
+        """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
+
+        Raises
+        ------
+        OptionError
+            Only the metrics' series were recorded (``record="metrics"``).
+        IndexError
+            No run ``i``.
+        """
+        runs = len(self)
+        if self.record != "full":
+            raise OptionError(f"{type(self).__name__}.result: only the metrics' series were "
+                              "recorded; run simulate_batch with record='full' for the time "
+                              "series")
+        if not -runs <= i < runs:
+            raise IndexError(f"run {i} of a batch of {runs}")
+        run, shared = self._run_series(i % runs)
+        return run_result(self._robot, self._law, self.t, shared, run, self.step_time, runs,
+                          i % runs)
 
     def __iter__(self) -> Iterator[SimResult]:
         for i in range(len(self)):
@@ -96,8 +122,9 @@ class BatchResult(_Runs):
     """The runs of one :func:`simulate_batch` call.
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
-    :class:`SimResult` with ``record="full"``. The metrics' series are kept in both
-    modes, time first and a column per run (``qpguide.metrics.batch_series``).
+    :class:`SimResult` with ``record="full"`` (else an :class:`OptionError`; no run ``i``:
+    an :class:`IndexError`). The metrics' series are kept in both modes, time first and a
+    column per run (``qpguide.metrics.batch_series``).
 
     Attributes
     ----------
@@ -114,6 +141,8 @@ class BatchResult(_Runs):
         ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
     step_time : (K,) array
         The wall time of the whole loop (all runs) over ``K`` [s].
+    solve_time : (K, B) array
+        Each run's share of it, ``step_time / B`` [s].
     final_pose : (B, 3) array
         Pose of each run at the end.
     record : {"full", "metrics"}
@@ -135,25 +164,13 @@ class BatchResult(_Runs):
     _series: dict[str, Array] = field(default_factory=dict, repr=False)
     kernel: str = "numpy"
 
-    def result(self, i: int) -> SimResult:
-        """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
-
-        Raises
-        ------
-        OptionError
-            Only the metrics' series were recorded (``record="metrics"``).
-        IndexError
-            No run ``i``.
-        """
-        n = len(self)
-        _check_run(self.record, i, n, "BatchResult")
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
         s = self._series
         run: dict[str, NDArray[Any]] = {name: np.ascontiguousarray(s[name][..., i])
                                         for name in RUN_SERIES}
         run.update(e_r=self.e_r[:, i].copy(), e_phi=self.e_phi[:, i].copy(),
                    saturated=self.saturated[:, i].copy())
-        shared = {name: s[name].copy() for name in REFERENCE_SERIES}
-        return run_result(self._robot, self._law, self.t, shared, run, self.step_time, n, i)
+        return run, {name: s[name].copy() for name in REFERENCE_SERIES}
 
     def series(self, name: str) -> NDArray[Any]:
         """Series ``name`` of every run, time first and runs last: one of
@@ -165,15 +182,6 @@ class BatchResult(_Runs):
             return self._series[name]
         raise OptionError(f"BatchResult.series: no series {name!r} in this batch; it has "
                           f"{', '.join((*METRIC_SERIES, *(RUN_SERIES if self._series else ())))}")
-
-
-def _check_run(record: str, i: int, runs: int, who: str) -> None:
-    """Refuse run ``i`` of a batch of ``runs`` without its series, or out of range."""
-    if record != "full":
-        raise OptionError(f"{who}.result: only the metrics' series were recorded; run "
-                          "simulate_batch with record='full' for the time series")
-    if not -runs <= i < runs:
-        raise IndexError(f"run {i} of a batch of {runs}")
 
 
 RUN_SERIES = ("pose", "qdot_cmd", "twist", "weights", "capacities")
@@ -197,16 +205,8 @@ def run_result(robot: Robot, law: BatchLaw, t: Array, shared: dict[str, Array],
     twist = run["twist"]
     options = controller.describe()
     options.update(law.gains(i))
-    meta = {
-        "robot": robot.name,
-        "robot_source": robot.source,
-        "controller": controller.name,
-        "priority": controller.priority if controller.uses_priority else "none",
-        "dt": float(t[1] - t[0]),
-        "controller_options": jsonable(options),
-        "plant": IDEAL_PLANT,
-        "batch_size": size,
-    }
+    meta = {**run_meta(robot, controller, float(t[1] - t[0]), options), "plant": IDEAL_PLANT,
+            "batch_size": size}
     return SimResult(
         t=t.copy(), pose=run["pose"], ref_r=shared["ref_r"], ref_rdot=shared["ref_rdot"],
         ref_phi=shared["ref_phi"], ref_phidot=shared["ref_phidot"], e_r=run["e_r"],
@@ -232,14 +232,6 @@ def _start_poses(poses0: ArrayLike) -> Array:
         i = int(np.flatnonzero(bad)[0])
         raise NonFiniteInputError(f"poses0[{i}]: must be finite, got {P[i].tolist()}")
     return P
-
-
-def _kernel(kernel: str | None) -> str:
-    """The kernel ``kernel=`` selects (module docstring)."""
-    if kernel is not None and kernel not in KERNELS:
-        raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
-                          f"{', '.join(KERNELS)}, or None (numba)")
-    return kernel or "numba"
 
 
 def _reference_error(dt: float, ref: Array, n: int) -> int:
@@ -337,7 +329,10 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     if chunk is not None and out is None:
         raise OptionError("chunk: only with out (the folder the chunks are written to); "
                           "give out=FOLDER, or leave chunk out for a batch in memory")
-    which = _kernel(kernel)
+    if kernel is not None and kernel not in KERNELS:
+        raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
+                          f"{', '.join(KERNELS)}, or None (numba)")
+    which = kernel or "numba"
     n = step_count(duration, dt)
     P = _start_poses(poses0)
     B, N = P.shape[0], robot.n_wheels
@@ -384,36 +379,28 @@ def _simulate(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], P:
               n: int, dt: float, record: str, which: str) -> BatchResult:
     """The runs of ``law`` from the start poses ``P``, in memory."""
     B, N = P.shape[0], law.controller.robot.n_wheels
-    e_r = np.empty((n + 1, B))
-    e_phi = np.empty((n + 1, B))
-    load = np.empty((n, B))
-    saturated = np.empty((n, B), dtype=bool)
-    change_load = np.empty((n, B))
-    change_peak = np.empty((n, B))
     full = record == "full"
-    out: dict[str, Any] = {"e_r": e_r, "e_phi": e_phi, "load": load, "saturated": saturated,
-                           "change_load": change_load, "change_peak": change_peak}
+    out: dict[str, Any] = {"e_r": np.empty((n + 1, B)), "e_phi": np.empty((n + 1, B)),
+                           "load": np.empty((n, B)), "saturated": np.empty((n, B), dtype=bool),
+                           "change_load": np.empty((n, B)), "change_peak": np.empty((n, B))}
     if full:
         out.update(pose=np.empty((n + 1, 3, B)), qdot_cmd=np.empty((n, N, B)),
                    twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
                    capacities=np.empty((n, 4, B)))
         out["pose"][0] = P.T
-    ref_r, ref_phi = shared["ref_r"], shared["ref_phi"]
-    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, shared["ref_rdot"], ref_phi,
-                                       shared["ref_phidot"], n, dt, P, full, out,
+    step_time, (x, y, phi) = _run_loop(law, refs, shared, n, dt, P, full, out,
                                        which == "numba")
-    e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
-    e_phi[n] = wrap_angles(ref_phi[n] - phi)
+    ref_r = shared["ref_r"]
+    out["e_r"][n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
+    out["e_phi"][n] = wrap_angles(shared["ref_phi"][n] - phi)
     series: dict[str, Array] = {}
     if full:
         series = {name: out[name] for name in RUN_SERIES}
         series.update(shared)
     return BatchResult(
-        t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
-        saturated=saturated, change_load=change_load, change_peak=change_peak,
-        step_time=step_time,
-        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=law.controller.robot,
-        _law=law, _series=series, kernel=which)
+        t=np.arange(n + 1, dtype=float) * dt, **{name: out[name] for name in METRIC_SERIES},
+        step_time=step_time, final_pose=np.stack([x, y, phi], axis=1), record=record,
+        _robot=law.controller.robot, _law=law, _series=series, kernel=which)
 
 
 def _chunk_size(chunk: int | None, n: int, per_step: int, runs: int) -> int:
@@ -470,6 +457,7 @@ def _write_chunk(folder: Path, part: BatchResult) -> None:
         _save(folder / f"{name}.npy", np.ascontiguousarray(np.moveaxis(value, -1, 0)))
 
 
+@dataclass(eq=False)
 class StoredBatch(_Runs):
     """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
 
@@ -497,26 +485,16 @@ class StoredBatch(_Runs):
         when asked (``41 K B`` bytes).
     """
 
-    e_r: Array
-    e_phi: Array
-    load: Array
-    saturated: NDArray[np.bool_]
-    change_load: Array
-    change_peak: Array
-
-    def __init__(self, folder: Path, t: Array, step_time: Array, final_pose: Array,
-                 record: str, kernel: str, bounds: list[tuple[int, int]], robot: Robot,
-                 law: BatchLaw, shared: dict[str, Array]) -> None:
-        self.folder = folder
-        self.t = t
-        self.step_time = step_time
-        self.final_pose = final_pose
-        self.record = record
-        self.kernel = kernel
-        self._bounds = bounds
-        self._robot = robot
-        self._law = law
-        self._shared = shared
+    folder: Path
+    t: Array = field(repr=False)
+    step_time: Array = field(repr=False)
+    final_pose: Array = field(repr=False)
+    record: str
+    kernel: str
+    _bounds: list[tuple[int, int]]
+    _robot: Robot = field(repr=False)
+    _law: BatchLaw = field(repr=False)
+    _shared: dict[str, Array] = field(repr=False)
 
     def __getattr__(self, name: str) -> NDArray[Any]:
         if name in METRIC_SERIES:
@@ -529,12 +507,6 @@ class StoredBatch(_Runs):
         """Runs ``(start, stop)`` of each chunk."""
         return list(self._bounds)
 
-    def _where(self, i: int) -> tuple[int, int]:
-        """Chunk and row of run ``i`` (``-B <= i < B``)."""
-        i %= len(self)
-        j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
-        return j, i - self._bounds[j][0]
-
     def _read(self, j: int, name: str, row: int | None = None) -> NDArray[Any]:
         """Series ``name`` of chunk ``j`` (runs first), or of its run ``row`` (time first)."""
         path = self.folder / _chunk_name(j) / f"{name}.npy"
@@ -542,18 +514,12 @@ class StoredBatch(_Runs):
             return np.load(path, allow_pickle=False)
         return np.array(np.load(path, mmap_mode="r", allow_pickle=False)[row])
 
-    def result(self, i: int) -> SimResult:
-        """Run ``i``, read from disk, as :meth:`BatchResult.result` gives it.
-
-        Raises: as :meth:`BatchResult.result`.
-        """
-        _check_run(self.record, i, len(self), "StoredBatch")
-        j, row = self._where(i)
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
+        j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
+        row = i - self._bounds[j][0]
         run = {name: self._read(j, name, row) for name in (*RUN_SERIES, "e_r", "e_phi",
                                                               "saturated")}
-        shared = {name: v.copy() for name, v in self._shared.items()}
-        return run_result(self._robot, self._law, self.t, shared, run, self.step_time,
-                          len(self), i % len(self))
+        return run, {name: v.copy() for name, v in self._shared.items()}
 
     def chunk(self, j: int) -> BatchResult:
         """Chunk ``j`` as a :class:`BatchResult` of its runs, read from disk (its
@@ -575,16 +541,15 @@ class StoredBatch(_Runs):
             yield self.chunk(j)
 
 
-def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
-              ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
-              out: dict[str, Any], compile_loop: bool
+def _run_loop(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], n: int,
+              dt: float, P: Array, full: bool, out: dict[str, Any], compile_loop: bool
               ) -> tuple[Array, tuple[Array, Array, Array]]:
     """The loop of :mod:`qpguide.sim.batch_kernel`: each step's share of its wall time
     (compiling or loading excluded) and the final poses."""
     from qpguide.sim import batch_kernel
 
     robot = law.controller.robot
-    ref = np.column_stack([ref_r, ref_rdot, ref_phi, ref_phidot])
+    ref = np.column_stack([shared[name] for name in REFERENCE_SERIES])
     # the first non-finite reference sample is refused when the loop reaches it: run up
     # to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)

@@ -1,20 +1,15 @@
 """The closed loop of :func:`~qpguide.sim.batch.simulate_batch`, compiled by numba.
 
-One function, :func:`closed_loop`, advances every run of the batch through
-every step, doing per step and run what :func:`~qpguide.sim.simulate.simulate`
-does on the kinematic plant, operation for operation: the law's command
-(:func:`~qpguide.guidance.batch.run_command`, the reference sampled once per
-instant in Python and passed as a ``(K + 1, 6)`` array), the body twist ``J^+
-qdot_cmd`` summed in wheel order, the exact pose step
+:func:`closed_loop` advances every run of the batch through every step, doing per step
+and run what :func:`~qpguide.sim.simulate.simulate` does on the kinematic plant,
+operation for operation: the law's command (:func:`~qpguide.guidance.batch.run_command`,
+on the reference samples as a ``(K + 1, 6)`` array), the body twist ``J^+ qdot_cmd``
+summed in wheel order, the exact pose step
 (:func:`~qpguide.robot.kinematics.integrate_pose`) and the series of
-:class:`~qpguide.sim.batch.BatchResult`.
-
-The loop is specialised per law and compiled (:mod:`qpguide.util.jit`,
-``kernel="numba"``; ``kernel="numpy"`` runs the same functions as plain Python).
-It runs the batch in blocks of :data:`BLOCK` runs, each block through every step
-(the series are stored time first, so a step's writes are contiguous within a
-block). A command that is not finite stops the loop; :func:`run` returns the step
-and the run, and the caller raises the error.
+:class:`~qpguide.sim.batch.BatchResult`. It is specialised per law and compiled
+(:mod:`qpguide.util.jit`; ``kernel="numpy"`` runs the same functions as plain Python),
+and runs the batch in blocks of :data:`BLOCK` runs, each through every step. A command
+that is not finite stops it; the caller raises the error.
 """
 
 from __future__ import annotations
@@ -49,18 +44,12 @@ def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
                 change_load: Array, change_peak: Array, pose: Array, qdot_cmd: Array,
                 twist: Array, weights: Array, capacities: Array, block: int
                 ) -> tuple[int, int]:
-    """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps.
+    """Advance the runs from ``(x, y, phi)`` (updated in place) through ``steps`` steps, in
+    blocks of ``block`` runs, writing the series at rows ``0 .. steps - 1`` (``pose`` at
+    ``1 .. steps``; the full series only with ``full``).
 
-    The runs go in blocks of ``block`` (they are independent: the order changes no
-    result). The series are written at rows ``0 .. steps - 1`` (``pose`` at rows
-    ``1 .. steps``); with ``full`` False the full series' arrays are not touched.
-
-    Returns
-    -------
-    (step, run)
-        ``(-1, -1)``, or the first step at which a command is not finite and,
-        within it, the first such run (as a loop step by step over the whole
-        batch meets it). The poses and series are then partial.
+    Returns ``(-1, -1)``, or the first step at which a command is not finite and, within
+    it, the first such run (the poses and series are then partial).
     """
     B = x.size
     N = qmax.size
@@ -156,39 +145,14 @@ def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
         poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
         J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]],
         compile_loop: bool = True) -> tuple[Array, int, int, float]:
-    """:func:`closed_loop` on writable C-contiguous float64 copies of the inputs (the one
-    signature that is compiled and cached).
+    """:func:`closed_loop` of the law class's ``kernel`` ``law`` on writable C-contiguous
+    float64 copies of the inputs (the one signature compiled and cached), compiled or as
+    plain Python; ``out`` holds the series as :func:`~qpguide.sim.batch.simulate_batch`
+    allocates them, written in place.
 
-    Parameters
-    ----------
-    law : function
-        The law class's ``kernel`` (:mod:`qpguide.guidance.workspace`).
-    position_first : bool
-    refs : (K + 1, 6) array
-        The reference samples.
-    steps : int
-        Steps to run (at most ``K``).
-    dt : float
-    poses0 : (B, 3) array
-    gains : (k11, k12, k22, kphi, c1), each (B,)
-    J, J_pinv, qmax : arrays of the robot
-    full : bool
-    out : dict of arrays
-        ``e_r``, ``e_phi``, ``load``, ``saturated``, ``change_load``,
-        ``change_peak`` and, with ``full``, ``pose``, ``qdot_cmd``, ``twist``,
-        ``weights``, ``capacities`` (as :func:`~qpguide.sim.batch.simulate_batch`
-        allocates them), written in place.
-    compile_loop : bool
-        Run the compiled loop, or the same functions as plain Python.
-
-    Returns
-    -------
-    final_pose : (B, 3) array
-    step, run : int
-        As :func:`closed_loop` returns them.
-    wall : float
-        Wall time of the loop [s]: not of compiling it, or loading it from the
-        cache (a call of no steps does that first).
+    Returns ``(final_pose, step, run, wall)``: the ``(B, 3)`` final poses, the step and
+    run of :func:`closed_loop` and the loop's wall time [s], without compiling or loading
+    it (a call of no steps does that first).
     """
     def f64(a: NDArray[np.generic]) -> Array:
         return np.array(a, dtype=np.float64, order="C", copy=True)

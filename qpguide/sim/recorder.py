@@ -1,19 +1,13 @@
 """The one recorder of a closed-loop run: collects the time series of a :class:`SimResult`.
 
-The simulator writes what each command and each plant step produce through
-the recorder's *sinks* (:meth:`Recorder.command_sinks`,
-:meth:`Recorder.state_sinks`), whatever the plant. The result is assembled
-once, at the end, with the errors formed from the true poses. The reference
-samples at the guidance instants are those the law used
-(:attr:`~qpguide.guidance.base.GuidanceLaw.inputs`); only the instants it did
-not report (the final one ``t_K``, every instant of a law that reports none,
-such as the MPC) are sampled at the end.
-
-Recording is part of the simulator's overhead per step: what a step produces
-goes at once into :class:`array.array` buffers of C doubles, most of it as one
-*row* packed by one :class:`struct.Struct` call, and nothing a step made
-outlives it (Python floats kept to the end cost far more, and wake the
-garbage collector).
+The simulator writes what each command and each plant step produce through the
+recorder's *sinks* (:meth:`Recorder.command_sinks`, :meth:`Recorder.state_sinks`),
+whatever the plant, and the result is assembled once at the end, the errors formed from
+the true poses and the reference samples those the law used
+(:attr:`~qpguide.guidance.base.GuidanceLaw.inputs`; the others are sampled at the end).
+A step's values go at once into :class:`array.array` buffers of C doubles, mostly as one
+row packed by one :class:`struct.Struct` call: Python floats kept to the end cost far
+more, and wake the garbage collector.
 """
 
 from __future__ import annotations
@@ -34,7 +28,7 @@ from qpguide.sim.result import SimResult
 from qpguide.tasks import wrap_angles
 from qpguide.util.jsonable import jsonable
 
-__all__ = ["Recorder", "REFERENCE_FIELDS"]
+__all__ = ["Recorder", "REFERENCE_FIELDS", "run_meta"]
 
 Array = NDArray[np.float64]
 
@@ -43,27 +37,16 @@ REFERENCE_FIELDS = 6
 
 
 class Recorder:
-    """The time series of a run of ``n_steps`` guidance steps, recorded through the
-    *sinks*: bound methods of buffers, called directly by the loop.
-
-    Parameters
-    ----------
-    n_steps : int
-        ``K``, guidance steps.
-    n_wheels : int
-    n_tasks : int
-        Length of the controller's ``weights`` and ``capacities``.
+    """The time series of a run of ``n_steps`` guidance steps of ``n_wheels`` wheels and
+    ``n_tasks`` tasks, recorded through the *sinks*: bound methods of buffers, called
+    directly by the loop.
 
     Attributes
     ----------
     pack_row : callable
-        ``pack_row(x, y, phi, *qdot_cmd, *weights, *capacities, saturated,
-        solve_time, x_d, y_d, xdot_d, ydot_d, phi_d, phidot_d) -> bytes``: a
-        step's row (:attr:`row_size` floats) for the ``row`` sink;
-        :class:`struct.error` if the law's command, weights or capacities
-        have another length, or are not numbers.
-    row_size : int
-        ``3 + n_wheels + 2 n_tasks + 2 + REFERENCE_FIELDS``.
+        ``pack_row(x, y, phi, *qdot_cmd, *weights, *capacities, saturated, solve_time,
+        x_d, y_d, xdot_d, ydot_d, phi_d, phidot_d) -> bytes``: a step's row for the
+        ``row`` sink (:class:`struct.error` for values of another length, or not numbers).
     """
 
     def __init__(self, n_steps: int, n_wheels: int, n_tasks: int) -> None:
@@ -79,34 +62,18 @@ class Recorder:
         self._qdots: list[Sequence[float] | Array] = []
 
     def command_sinks(self) -> tuple[Callable[[bytes], None], Callable[[int], None]]:
-        """Where the loop puts what each step produces before the plant moves.
-
-        Returns
-        -------
-        row : callable
-            Takes the step's row, from :attr:`pack_row` (the reference sample
-            NaN where the law reported none).
-        unreported : callable
-            Takes ``k`` when the law did not report its sample of ``t_k``
-            (the recorder then samples the reference there, at the end).
-        """
+        """Where the loop puts what each step produces before the plant moves: ``row``
+        takes the step's :attr:`pack_row` (the reference sample NaN where the law reported
+        none), ``unreported`` takes ``k`` when the law did not report its sample of
+        ``t_k``."""
         return self._rows.frombytes, self._unreported.append
 
     def state_sinks(self) -> tuple[Callable[[list[float]], None],
                                    Callable[[Sequence[float] | Array], None]]:
-        """Where the loop puts what the plant reports after step ``k``, beyond its pose.
-
-        Returns
-        -------
-        twist : callable
-            Takes a list of the plant's body twist (3 floats), only from a plant
-            whose twist is not the rigid-body projection of the command
-            (:attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`).
-        qdot : callable
-            Takes its wheel speeds (a new array each step, kept to the end),
-            only from a plant that reports them (``qdot`` not ``None``); the
-            others' are ``J xi`` of the recorded twist, formed at the end.
-        """
+        """Where the loop puts what the plant reports after a step beyond its pose:
+        ``twist`` takes its body twist (a list of 3 floats) unless it is
+        :attr:`~qpguide.sim.plants.base.PlantRun.rigid_twist`, ``qdot`` its wheel speeds (a
+        new array each step) unless they are ``J xi`` of the twist."""
         return self._twists.fromlist, self._qdots.append
 
     def final_pose(self, pose: Sequence[float]) -> None:
@@ -114,8 +81,8 @@ class Recorder:
         self._final_pose = [float(v) for v in pose]
 
     def _reference_samples(self, reference: Reference, t: Array, recorded: Array) -> Array:
-        """``(K+1, 6)``: the samples at ``t_0..t_K``, those the law used (``recorded``,
-        ``(K, 6)``) and the others (``t_K`` at least) from ``reference``."""
+        """``(K+1, 6)``: the samples at ``t_0..t_K``, those the law used (``recorded``) and
+        the others (``t_K`` at least) from ``reference``."""
         n = self.n_steps
         out = np.empty((n + 1, REFERENCE_FIELDS))
         out[:n] = recorded
@@ -126,14 +93,8 @@ class Recorder:
 
     def result(self, robot: Robot, controller: GuidanceLaw, reference: Reference, dt: float,
                meta: dict[str, Any], signals: dict[str, Array]) -> SimResult:
-        """Convert the series, form the errors and build the :class:`SimResult`.
-
-        Parameters
-        ----------
-        reference : callable
-            The run's reference: it samples the instants the law did not
-            report, ``t_K`` at least.
-        """
+        """Convert the series, form the errors and build the :class:`SimResult`
+        (``reference`` samples the instants the law did not report)."""
         n, m, N = self.n_steps, self.n_tasks, self.n_wheels
         rows = _floats(self._rows)
         if rows.size != n * self.row_size or self._final_pose is None:
@@ -163,14 +124,7 @@ class Recorder:
         ref_phi = ref[:, 4].copy()
         e = ref_r - pose[:, :2]
         e_phi = wrap_angles(ref_phi - pose[:, 2])
-        full_meta = {
-            "robot": robot.name,
-            "robot_source": robot.source,
-            "controller": controller.name,
-            "priority": controller.priority if controller.uses_priority else "none",
-            "dt": dt,
-            "controller_options": jsonable(controller.describe()),
-        }
+        full_meta = run_meta(robot, controller, dt, controller.describe())
         full_meta.update(meta)
         return SimResult(
             t=t, pose=pose, ref_r=ref_r, ref_rdot=ref[:, 2:4].copy(), ref_phi=ref_phi,
@@ -180,6 +134,20 @@ class Recorder:
             qdot_max=np.array(robot.qdot_max), task_names=list(controller.task_names),
             fallbacks=int(controller.fallbacks), meta=full_meta, signals=signals,
         )
+
+
+def run_meta(robot: Robot, controller: GuidanceLaw, dt: float,
+             options: dict[str, Any]) -> dict[str, Any]:
+    """The ``meta`` every run's result starts with: robot, controller, priority, ``dt`` [s]
+    and the controller's ``options``."""
+    return {
+        "robot": robot.name,
+        "robot_source": robot.source,
+        "controller": controller.name,
+        "priority": controller.priority if controller.uses_priority else "none",
+        "dt": dt,
+        "controller_options": jsonable(options),
+    }
 
 
 def _floats(values: array[float]) -> Array:

@@ -37,7 +37,7 @@ Pose = tuple[float, float, float]
 Array = NDArray[np.float64]
 
 
-def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
+def _noise_pair(name: str, value: Any) -> tuple[float, float]:
     if isinstance(value, int | float) and not isinstance(value, bool):
         if value != 0:
             raise OptionError(f"{name}: give (sigma_position [m], sigma_heading [rad]), got the "
@@ -51,17 +51,13 @@ def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
     if len(vals) != 2:
         raise OptionError(f"{name}: must be (sigma_position [m], sigma_heading [rad]), finite "
                           f"and >= 0, got {value!r}")
-    return (validate.nonnegative(f"{name}[0]", vals[0], units.split(",")[0]),
-            validate.nonnegative(f"{name}[1]", vals[1], units.split(",")[1].strip()))
+    return (validate.nonnegative(f"{name}[0]", vals[0], "m"),
+            validate.nonnegative(f"{name}[1]", vals[1], "rad"))
 
 
 def estimate_offset(value: Any) -> tuple[float, float, float]:
-    """Validate ``estimate_error``: three finite numbers ``(dx [m], dy [m], dphi [rad])``.
-
-    Raises
-    ------
-    OptionError
-    """
+    """Validate ``estimate_error``: three finite numbers ``(dx [m], dy [m], dphi [rad])``
+    (else an :class:`OptionError`)."""
     try:
         vals = tuple(value)
     except TypeError:
@@ -134,9 +130,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
                    feedback: str = "truth", camera_rate: Any = None, camera_delay: Any = None,
                    camera_noise: Any = None, camera_gain: Any = None,
                    estimate_error: Any = (0.0, 0.0, 0.0)) -> SensorOptions:
-    """Validate the sensing options (module docstring).
-
-    ``seed`` is an integer >= 0 or ``None``.
+    """Validate the sensing options (module docstring; :class:`SensorOptions`).
 
     Raises
     ------
@@ -144,7 +138,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         A bad value, a camera option without ``feedback="odometry+camera"``, or
         a non-zero ``estimate_error`` with ``feedback="truth"``.
     """
-    noise = _noise_pair("pose_noise", pose_noise, "m, rad")
+    noise = _noise_pair("pose_noise", pose_noise)
     d = validate.nonnegative("delay", delay, "s")
     if seed is not None:
         # An int: the camera's stream is spawned from SeedSequence(seed), which takes no
@@ -171,7 +165,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         camera_delay=0.0 if camera_delay is None else validate.nonnegative(
             "camera_delay", camera_delay, "s"),
         camera_noise=(0.0, 0.0) if camera_noise is None else _noise_pair(
-            "camera_noise", camera_noise, "m, rad"),
+            "camera_noise", camera_noise),
         camera_gain=1.0 if camera_gain is None else validate.fraction("camera_gain",
                                                                       camera_gain),
         estimate_error=offset)
@@ -195,34 +189,21 @@ def relative(a: Pose, b: Pose) -> Pose:
 
 
 class PoseSensor:
-    """The pose measurement of one run (module docstring).
-
-    Parameters
-    ----------
-    options : SensorOptions
-    pose0 : (x, y, phi)
-        Initial pose (the robot starts at rest; the odometry starts on it plus
-        ``options.estimate_error``).
-    J_pinv : (3, N) array
-        Least-squares inverse of the wheel Jacobian (odometry).
-    period : float
-        Low-level period ``Ts`` [s].
-    delay_ticks : int
-        Measurement delay in low-level periods.
+    """The pose measurement of one run (module docstring), from ``pose0`` at rest (the
+    odometry's from ``pose0`` plus ``options.estimate_error``), with the wheels'
+    ``J_pinv``, the low-level ``period`` [s] and the delay in periods.
 
     Attributes
     ----------
     per_tick : bool
-        Whether the plant must call :meth:`tick` every low-level period
-        (delay or odometry); otherwise :meth:`end_step` after each guidance step.
+        The plant must call :meth:`tick` every low-level period (delay or odometry), else
+        :meth:`end_step` after each guidance step.
     odometry, camera : bool
         The feedback dead-reckons from the wheels; it also takes camera fixes.
     estimate : (x, y, phi)
-        The odometry's pose estimate (corrected by the fixes with the camera).
+        The odometry's estimate (corrected by the fixes).
     dead_reckoning : (x, y, phi)
-        With the camera, the uncorrected dead reckoning the fixes are propagated
-        with; without it, the estimate is the dead reckoning and this stays
-        at the initial pose.
+        With the camera, the uncorrected dead reckoning the fixes are propagated with.
     """
 
     def __init__(self, options: SensorOptions, pose0: Pose, J_pinv: Array, period: float,
@@ -287,10 +268,8 @@ class PoseSensor:
             self.fixes += 1
 
     def tick(self, true_pose: Pose, wheel_increment: Any) -> None:
-        """One low-level period has passed: the true pose now, the wheel-angle increments [rad].
-
-        Only called when :attr:`per_tick` (a delay or odometry).
-        """
+        """One low-level period has passed: the true pose now, the wheel-angle increments
+        [rad] (only when :attr:`per_tick`)."""
         self._tick += 1
         if self.odometry:
             self._dead_reckon(wheel_increment)

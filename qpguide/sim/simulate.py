@@ -24,24 +24,16 @@ from qpguide.tasks import wrap_angles
 __all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES", "errors_between"]
 
 MAX_STEPS = 10_000_000
-"""Most guidance steps (``duration / dt``) one :func:`simulate` run accepts.
-
-At a few microseconds per step of the fastest law this is about a minute of
-computing; far more is a ``dt`` or a ``duration`` in the wrong unit."""
+"""Most guidance steps (``duration / dt``) one :func:`simulate` run accepts (about a minute
+of the fastest law; more is a ``dt`` or a ``duration`` in the wrong unit)."""
 
 MAX_SAMPLES = 50_000_000
-"""Most ``steps x wheels`` samples one run records (the recorder holds several
-series of that size: 50 M samples are 400 MB per array)."""
+"""Most ``steps x wheels`` samples one run records (400 MB per array)."""
 
 
 def step_count(duration: float, dt: float) -> int:
-    """Number of guidance steps of ``duration`` [s] at period ``dt`` [s].
-
-    Raises
-    ------
-    OptionError
-        Either is not finite and > 0, or ``dt`` does not divide ``duration``.
-    """
+    """Number of guidance steps of ``duration`` [s] at period ``dt`` [s]; an
+    :class:`OptionError` unless both are finite and > 0 and ``dt`` divides ``duration``."""
     validate.positive("duration", duration, "s")
     validate.positive("dt", dt, "s")
     if not duration / dt <= MAX_STEPS + 0.5:  # before round(), which overflows on inf
@@ -80,9 +72,8 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
     dt : float
         Guidance period [s]; the command is held over each period.
     plant : {"kinematic", "dynamic", "mujoco"} or Plant
-        A plant name (:data:`PLANTS`; its options follow as keywords), or a
-        plant object built for ``robot`` (:mod:`qpguide.sim.plants`), which
-        can be reused across runs.
+        A plant name (its options follow as keywords), or a plant object built for
+        ``robot`` (:func:`~qpguide.sim.plants.make_plant`), reusable across runs.
     lowlevel : str or LowLevelController, optional
         Low-level loop of a motor-driven plant (``"pid"``, ``"computed_torque"``).
     **plant_options
@@ -143,23 +134,11 @@ def simulate(robot: Robot, controller: GuidanceLaw, reference: Reference,
 def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[str, float]:
     """The largest errors of a run on the plant's own time grid, and when they occur.
 
-    Parameters
-    ----------
-    reference : Reference
-        Sampled at every period (at once where it has a vectorised
-        ``samples(times)`` method, as the sampled references do).
-    poses : (K, P, 3) array
-        True pose at the end of each of the ``P`` periods of every step:
-        ``poses[k, j]`` at ``t_k + (j + 1) dt / P``.
-    dt : float
-        Guidance period [s].
-
-    Returns
-    -------
-    dict
-        ``peak_e_r_between`` (``max |r_d - r|`` [m]), ``peak_e_phi_between``
-        (``max |wrap(phi_d - phi)|`` [rad]) and their ``..._time`` [s] (NaN for
-        a run of no steps).
+    ``poses`` ``(K, P, 3)``: the true pose at the end of each of the ``P`` periods of every
+    guidance step of ``dt`` [s], ``poses[k, j]`` at ``t_k + (j + 1) dt / P``; the reference
+    is sampled there (at once by its ``samples(times)`` where it has one). Returns
+    ``peak_e_r_between`` (``max |r_d - r|`` [m]), ``peak_e_phi_between`` (``max
+    |wrap(phi_d - phi)|`` [rad]) and their ``..._time`` [s] (NaN for a run of no steps).
     """
     K, P = poses.shape[0], poses.shape[1]
     times = (np.arange(K, dtype=float)[:, None] * dt
@@ -188,8 +167,8 @@ def errors_between(reference: Reference, poses: np.ndarray, dt: float) -> dict[s
 
 def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run: PlantRun,
           rec: Recorder) -> None:
-    """The ``n`` guidance steps: measure, command (timed), record, advance, record; every
-    name the loop uses is bound to a local first (the simulator's overhead per step)."""
+    """The ``n`` guidance steps: measure, command (timed), record, advance, record (every name
+    bound to a local first: the overhead per step)."""
     clock = time.perf_counter
     command = controller.command
     measured_pose = run.measured_pose
@@ -231,8 +210,7 @@ def _loop(n: int, dt: float, controller: GuidanceLaw, reference: Reference, run:
 
 
 _NO_SAMPLE = RefSample((math.nan, math.nan), (math.nan, math.nan), math.nan, math.nan)
-"""What the loop records for an instant whose reference sample the law did not report
-(the recorder samples the reference there at the end)."""
+"""What the loop records for an instant whose reference sample the law did not report."""
 
 
 def _bad_report(controller: GuidanceLaw, values: list[Any], n_wheels: int, n_tasks: int,

@@ -1,12 +1,8 @@
-"""Plants: the physics a guidance law is run on, one module each.
+"""Plants: the physics a guidance law is run on, one module each (:data:`PLANTS`).
 
-- ``"kinematic"`` (:mod:`.kinematic`): the wheels realise every command at once;
-- ``"dynamic"`` (:mod:`.dynamic`): rigid body and DC motors, no slip;
-- ``"mujoco"`` (:mod:`.mujoco_`): contact physics on MuJoCo, rollers that
-  slip (imported only when asked for).
-
-:func:`make_plant` builds one by name and refuses options the plant does not
-have; :mod:`.base` says what a plant is.
+``"kinematic"``: the wheels realise every command at once; ``"dynamic"``: rigid body and
+DC motors, no slip; ``"mujoco"``: contact physics, rollers that slip (imported only when
+asked for). :func:`make_plant` builds one by name; :mod:`.base` says what a plant is.
 """
 
 from __future__ import annotations
@@ -33,13 +29,7 @@ PLANTS: dict[str, str] = {
 
 
 def plant_class(name: str) -> type[Plant]:
-    """The class of plant ``name``.
-
-    Raises
-    ------
-    OptionError
-        Unknown name.
-    """
+    """The class of plant ``name`` (an :class:`OptionError` for an unknown name)."""
     if not isinstance(name, str) or name not in PLANTS:
         raise OptionError(f"plant: unknown value {name!r}; use one of {', '.join(PLANTS)}")
     module, cls = PLANTS[name].split(":")
@@ -48,11 +38,8 @@ def plant_class(name: str) -> type[Plant]:
 
 
 def plant_options(name: str) -> tuple[str, ...]:
-    """Keyword options of plant ``name``.
-
-    Those of its constructor and its base classes' constructors, then the
-    options they pass on (:attr:`Plant.extra_options`).
-    """
+    """Keyword options of plant ``name``: its constructors', then those they pass on
+    (:attr:`Plant.extra_options`)."""
     return _constructor_options(plant_class(name))
 
 

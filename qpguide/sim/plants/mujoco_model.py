@@ -253,9 +253,11 @@ class MujocoModel:
         """A summary for ``check-model``."""
         m = self.model
         opt = m.opt
-        lines = [f"contact physics (MuJoCo {_mujoco().__version__}, {self.source} model): "
+        mj = _mujoco()
+        integrator = str(mj.mjtIntegrator(opt.integrator).name).removeprefix("mjINT_").lower()
+        lines = [f"contact physics (MuJoCo {mj.__version__}, {self.source} model): "
                  f"{m.nbody - 1} bodies, {m.nv} degrees of freedom, step {opt.timestep * 1e3:g} "
-                 f"ms, {_integrator(opt.integrator)}, elliptic cones, Newton solver"]
+                 f"ms, {integrator}, elliptic cones, Newton solver"]
         if self.rollers:
             g = self.rollers[0]
             same = all(r == g for r in self.rollers)
@@ -322,15 +324,10 @@ def physics_step_function() -> Any:
     return fn
 
 
-def _integrator(code: int) -> str:
-    mj = _mujoco()
-    return str(mj.mjtIntegrator(code).name).removeprefix("mjINT_").lower()
-
-
-def _compile(xml: str, where: str, assets: dict[str, bytes] | None = None) -> Any:
+def _compile(xml: str, where: str) -> Any:
     mj = _mujoco()
     try:
-        return mj.MjModel.from_xml_string(xml, assets or {})
+        return mj.MjModel.from_xml_string(xml)
     except ValueError as exc:
         raise ModelError(f"{where}: MuJoCo refused the model: {exc}") from None
 
@@ -406,7 +403,7 @@ class mujoco_warnings:  # noqa: N801 -- used as a function: ``with mujoco_warnin
         self._mj.set_mju_user_warning(self._previous)
 
 
-def _settle(model: Any, free_qpos: int, free_dof: int, where: str) -> Array:
+def _settle(model: Any, free_qpos: int, where: str) -> Array:
     """``qpos`` at rest on the rollers: drop from contact and let the soft contact settle."""
     mj = _mujoco()
     data = mj.MjData(model)
@@ -561,7 +558,7 @@ def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
     spec = (_mujoco().MjSpec.from_file(str(contact.mjcf)) if contact.mjcf is not None
             else _mujoco().MjSpec.from_string(xml))
     model, sensors = _with_contact_sensors(spec, model, dofs, geom_wheel, where)
-    settled = _settle(model, free_qpos, free_dof, where)
+    settled = _settle(model, free_qpos, where)
     wheel_geoms = np.flatnonzero(geom_wheel >= 0)
     floor = [g for g in range(model.ngeom) if geom_wheel[g] < 0]
     mu_w = float(np.max(model.geom_friction[wheel_geoms, 0]))
