@@ -24,6 +24,7 @@ import copy
 import json
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,7 @@ from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
 from qpguide.util.atomic import atomic_write
+from qpguide.util.jit import specialise
 
 __all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERNELS",
            "MAX_BATCH_SAMPLES", "CHUNK_BYTES", "run_result"]
@@ -269,25 +271,17 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
 
     Parameters
     ----------
-    robot : Robot
-        The plant's robot (and the controller's).
+    robot, reference, duration, dt
+        As for :func:`~qpguide.sim.simulate.simulate` (the robot also the controller's,
+        the reference shared by every run).
     controller : GuidanceLaw
         A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its
         kernel, priority, gains and ``c1`` (where the batch gives none).
-    reference : callable
-        ``t -> RefSample``, shared by every run.
     poses0 : (B, 3) array_like
         Start poses ``(x, y, phi)`` [m, m, rad]; every run starts at rest.
-    duration : float
-        Simulated time [s], a whole number of ``dt``.
-    dt : float
-        Guidance period [s].
-    kr : (B,) or (B, 2, 2) array_like, optional
-        Each run's ``Kr`` [1/s].
-    kphi : (B,) array_like, optional
-        Each run's ``Kphi`` [1/s].
-    c1 : (B,) array_like, optional
-        Each run's ``c_1`` (``sigma`` and ``exact``).
+    kr, kphi, c1 : array_like, optional
+        Each run's ``Kr`` [1/s] (``(B,)`` or ``(B, 2, 2)``), ``Kphi`` [1/s] and ``c_1``
+        (``sigma`` and ``exact``), ``(B,)`` each.
     record : {"full", "metrics"}
         ``"full"``: every series, so that :meth:`BatchResult.result` gives each run's
         :class:`SimResult` (``(8 N + 153) K B`` bytes); ``"metrics"``: only what the
@@ -461,16 +455,13 @@ def _write_chunk(folder: Path, part: BatchResult) -> None:
 class StoredBatch(_Runs):
     """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
 
-    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s
-    series from its chunk and gives its :class:`SimResult`, equal to
-    :meth:`BatchResult.result` of the same batch in memory;
-    :meth:`chunks` gives each chunk as a :class:`BatchResult` (in memory one
-    at a time, e.g. for ``qpguide.metrics.batch_series``).
+    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s series from
+    its chunk and gives the :class:`SimResult` of the batch in memory; :meth:`chunks` gives
+    each chunk as a :class:`BatchResult`, one in memory at a time.
 
-    Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel,
-    and each chunk's folder and runs ``start:stop``), ``t.npy``, the
-    reference's series ``ref_*.npy``, ``final_pose.npy``, ``step_time.npy``,
-    and per chunk ``chunk_<j>/<series>.npy``, runs down the first axis.
+    Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel, and each
+    chunk's folder and runs ``start:stop``), ``t.npy``, ``ref_*.npy``,
+    ``final_pose.npy``, ``step_time.npy``, and ``chunk_<j>/<series>.npy``, runs first.
 
     Attributes
     ----------
@@ -544,23 +535,38 @@ class StoredBatch(_Runs):
 def _run_loop(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], n: int,
               dt: float, P: Array, full: bool, out: dict[str, Any], compile_loop: bool
               ) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The loop of :mod:`qpguide.sim.batch_kernel`: each step's share of its wall time
-    (compiling or loading excluded) and the final poses."""
+    """:func:`~qpguide.sim.batch_kernel.closed_loop`, compiled or as plain Python, on
+    writable C-contiguous float64 copies of the inputs (the one signature compiled and
+    cached): each step's share of its wall time (compiling or loading excluded) and the
+    final poses."""
     from qpguide.sim import batch_kernel
+
+    def f64(a: ArrayLike) -> Array:
+        return np.array(a, dtype=np.float64, order="C", copy=True)
 
     robot = law.controller.robot
     ref = np.column_stack([shared[name] for name in REFERENCE_SERIES])
     # the first non-finite reference sample is refused when the loop reaches it: run up
     # to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)
-    final, bad_step, bad_run, wall = batch_kernel.run(
-        law.kernel, law.position_first, ref, stop, dt, P,
-        (law.k11, law.k12, law.k22, law.kphi, law.c1), robot.J, robot.J_pinv,
-        np.asarray(robot.qdot_max, dtype=float), full, out, compile_loop)
+    x, y, phi = f64(P[:, 0]), f64(P[:, 1]), f64(P[:, 2])
+    gains = (f64(g) for g in (law.k11, law.k12, law.k22, law.kphi, law.c1))
+    empty3 = np.empty((0, 0, 0))
+    args: tuple[Any, ...] = (
+        f64(ref), stop, float(dt), x, y, phi, *gains, f64(robot.J), f64(robot.J_pinv),
+        f64(robot.qdot_max), full, *(out[name] for name in METRIC_SERIES),
+        *(out.get(name, empty3) for name in RUN_SERIES), batch_kernel.BLOCK)
+    first = bool(law.position_first)
+    loop = (batch_kernel.loop_for(law.kernel) if compile_loop
+            else specialise(batch_kernel.closed_loop, law_command=law.kernel))
+    loop(first, args[0], 0, *args[2:])  # compiles or loads: not timed
+    t0 = time.perf_counter()
+    bad_step, bad_run = loop(first, *args)
+    wall = time.perf_counter() - t0
     if bad_step >= 0:
-        raise overflow_error(bad_run)
+        raise overflow_error(int(bad_run))
     if stop < n:
         t, s = stop * dt, refs[stop]
         raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(s)}; "
                                   "check the reference")
-    return np.full(n, wall / n), (final[:, 0], final[:, 1], final[:, 2])
+    return np.full(n, wall / n), (x, y, phi)

@@ -15,7 +15,6 @@ that is not finite stops it; the caller raises the error.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -27,7 +26,7 @@ from qpguide.robot.kinematics import integrate_pose
 from qpguide.util import jit
 from qpguide.util.jit import compiled, kernel, specialise
 
-__all__ = ["run", "closed_loop", "loop_for", "BLOCK", "loaded_from_cache"]
+__all__ = ["closed_loop", "loop_for", "BLOCK", "loaded_from_cache"]
 
 Array = NDArray[np.float64]
 
@@ -139,41 +138,6 @@ def closed_loop(position_first: bool, refs: Array, steps: int, dt: float,
 def loop_for(law: Any) -> Any:
     """:func:`closed_loop` calling ``law`` (a law class's ``kernel``), compiled."""
     return compiled(specialise(closed_loop, law_command=law))
-
-
-def run(law: Any, position_first: bool, refs: Array, steps: int, dt: float,
-        poses0: Array, gains: tuple[Array, Array, Array, Array, Array], J: Array,
-        J_pinv: Array, qmax: Array, full: bool, out: dict[str, NDArray[np.generic]],
-        compile_loop: bool = True) -> tuple[Array, int, int, float]:
-    """:func:`closed_loop` of the law class's ``kernel`` ``law`` on writable C-contiguous
-    float64 copies of the inputs (the one signature compiled and cached), compiled or as
-    plain Python; ``out`` holds the series as :func:`~qpguide.sim.batch.simulate_batch`
-    allocates them, written in place.
-
-    Returns ``(final_pose, step, run, wall)``: the ``(B, 3)`` final poses, the step and
-    run of :func:`closed_loop` and the loop's wall time [s], without compiling or loading
-    it (a call of no steps does that first).
-    """
-    def f64(a: NDArray[np.generic]) -> Array:
-        return np.array(a, dtype=np.float64, order="C", copy=True)
-
-    empty3 = np.empty((0, 0, 0))
-    P = f64(poses0)
-    x, y, phi = f64(P[:, 0]), f64(P[:, 1]), f64(P[:, 2])
-    k11, k12, k22, kphi, c1 = (f64(g) for g in gains)
-    args: tuple[Any, ...] = (
-        f64(refs), int(steps), float(dt), x, y, phi, k11, k12, k22, kphi, c1, f64(J),
-        f64(J_pinv), f64(qmax), bool(full), out["e_r"], out["e_phi"], out["load"],
-        out["saturated"], out["change_load"], out["change_peak"], out.get("pose", empty3),
-        out.get("qdot_cmd", empty3), out.get("twist", empty3), out.get("weights", empty3),
-        out.get("capacities", empty3), BLOCK)
-    first = bool(position_first)
-    loop = loop_for(law) if compile_loop else specialise(closed_loop, law_command=law)
-    loop(first, args[0], 0, *args[2:])  # compiles or loads: not timed
-    t0 = time.perf_counter()
-    bad_step, bad_run = loop(first, *args)
-    wall = time.perf_counter() - t0
-    return np.stack([x, y, phi], axis=1), int(bad_step), int(bad_run), wall
 
 
 def loaded_from_cache(law: Any) -> bool:

@@ -258,11 +258,12 @@ def _narrowest(u: NDArray[np.uint64]) -> NDArray[Any]:
     return u
 
 
-def _encode_bits(a: NDArray[Any], dtype: Any, order: int) -> tuple[dict[str, Any], bytes]:
+def _encode_bits(entry: dict[str, Any], a: NDArray[Any], dtype: Any, order: int
+                 ) -> tuple[dict[str, Any], bytes]:
     """Lossless: the bit patterns of ``a`` (as ``dtype``), differenced along time."""
-    uint = np.uint32 if np.dtype(dtype).itemsize == 4 else np.uint64
-    v = _delta(_columns(a.astype(dtype)).view(uint), order)
-    return {"order": order}, _shuffle(v)
+    single = np.dtype(dtype).itemsize == 4
+    v = _delta(_columns(a.astype(dtype)).view(np.uint32 if single else np.uint64), order)
+    return {**entry, "codec": "float32" if single else "float64", "order": order}, _shuffle(v)
 
 
 def _decode_bits(info: dict[str, Any], b: bytes, dtype: Any, shape: tuple[int, ...]
@@ -334,13 +335,11 @@ def _encode(name: str, a: NDArray[Any], meta: dict[str, Any]) -> tuple[dict[str,
     if a.dtype != np.float64 or a.ndim == 0 or a.shape[0] < 4 or name in _RAW:
         return {**entry, "codec": "raw"}, a.tobytes()
     if name in _EXACT or (name in _FLOAT32 and not _float32_keeps_pattern(a)):
-        info, data = _encode_bits(a, np.float64, 3)
-        return {**entry, "codec": "float64", **info}, data
+        return _encode_bits(entry, a, np.float64, 3)
     fixed = None if name in _FLOAT32 else _encode_fixed(a)
     if fixed is not None:
         return {**entry, "codec": "fixed", **fixed[0]}, fixed[1]
-    info, data = _encode_bits(a, np.float32, 2)
-    return {**entry, "codec": "float32", **info}, data
+    return _encode_bits(entry, a, np.float32, 2)
 
 
 def _decode(entry: dict[str, Any], b: bytes) -> NDArray[Any]:

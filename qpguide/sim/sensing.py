@@ -211,7 +211,6 @@ class PoseSensor:
         self.options = options
         self.sig_r, self.sig_phi = options.pose_noise
         self.rng = np.random.default_rng(options.seed)
-        self.delay_ticks = delay_ticks
         self.odometry = options.feedback != "truth"
         if self.odometry:
             dx, dy, dphi = options.estimate_error
