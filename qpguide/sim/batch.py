@@ -130,17 +130,9 @@ class BatchResult(_Runs):
 
     Attributes
     ----------
-    t : (K+1,) array
-        Time [s].
-    e_r, e_phi : (K+1, B) arrays
-        Position error norm [m] and wrapped heading error [rad] of each run.
-    load : (K, B) array
-        ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
-    saturated : (K, B) bool array
-    change_load : (K, B) array
-        ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (from rest).
-    change_peak : (K, B) array
-        ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
+    t, e_r, e_phi, load, saturated, change_load, change_peak : arrays
+        Time [s] and the metrics' series of each run, as
+        :class:`qpguide.metrics.MetricSeries` defines them.
     step_time : (K,) array
         The wall time of the whole loop (all runs) over ``K`` [s].
     solve_time : (K, B) array

@@ -1,14 +1,13 @@
 """What the guidance law sees of the pose: feedback, delay and noise.
 
-The options and what they do: ``docs/user-guide/sensing.md``. ``"odometry"``
-dead-reckons every low-level period by the twist ``J^+ dq / Ts`` of the wheel-angle
-increments (:func:`~qpguide.robot.kinematics.integrate_pose`), from the true pose
-or off it by ``estimate_error = (dx, dy, dphi)`` (world frame; refused with
-``"truth"``). ``"odometry+camera"`` takes a fix of the true pose plus seeded noise
-at ``camera_rate``; it arrives ``camera_delay`` later, is propagated to the present
-by the odometry recorded since it was taken, and the estimate moves
-``camera_gain`` of the way to it. On top, the guidance sees the fed-back pose
-``delay`` old with seeded Gaussian noise ``pose_noise``.
+The options: ``docs/user-guide/sensing.md``. ``"odometry"`` dead-reckons every low-level
+period by the twist ``J^+ dq / Ts`` of the wheel-angle increments
+(:func:`~qpguide.robot.kinematics.integrate_pose`), from the true pose plus
+``estimate_error = (dx, dy, dphi)`` (world frame). With ``"odometry+camera"``, a fix
+(the true pose plus seeded noise) arrives ``camera_delay`` after it was taken, is
+propagated to the present by the odometry since, and the estimate moves ``camera_gain``
+of the way to it. The guidance sees the fed-back pose ``delay`` old, with seeded Gaussian
+noise ``pose_noise``.
 """
 
 from __future__ import annotations

@@ -44,9 +44,6 @@ def step_count(duration: float, dt: float) -> int:
     if n is None:
         raise OptionError(f"duration {duration} s is not a whole number of steps dt = {dt} s; "
                           "choose dt that divides the duration")
-    if n > MAX_STEPS:
-        raise SizeLimitError(f"duration {duration} s at dt = {dt} s is {n} guidance steps, more "
-                             f"than MAX_STEPS = {MAX_STEPS}; raise dt or shorten the duration")
     return n
 
 

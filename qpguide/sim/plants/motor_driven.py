@@ -146,14 +146,13 @@ class MotorDrivenPlant(Plant):
         """
         Ts = 1.0 / self.rate
         n = dt / Ts
-        ticks = (validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
-                 if n <= MAX_TICKS_PER_STEP + 0.5 else None)
-        if not n <= MAX_TICKS_PER_STEP + 0.5 or (ticks or 0) > MAX_TICKS_PER_STEP:
+        if not n <= MAX_TICKS_PER_STEP + 0.5:
             raise SizeLimitError(
                 f"lowlevel_rate {self.rate:.6g} Hz ('dynamics.lowlevel.rate' or the plant's "
-                f"lowlevel_rate option) with dt = {dt} s makes {ticks or n:.6g} low-level "
+                f"lowlevel_rate option) with dt = {dt} s makes {n:.6g} low-level "
                 f"ticks per guidance step, more than MAX_TICKS_PER_STEP = "
                 f"{MAX_TICKS_PER_STEP}; lower the low-level rate or the guidance period dt")
+        ticks = validate.whole_multiple(dt, Ts, tol=1e-9 * dt, minimum=1)
         if ticks is None:
             raise OptionError(f"dt = {dt} s is not a whole number of low-level periods "
                               f"{Ts} s (lowlevel_rate {self.rate} Hz); choose rates that divide")
