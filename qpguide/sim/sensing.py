@@ -152,22 +152,19 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
     camera = {"camera_rate": camera_rate, "camera_delay": camera_delay,
               "camera_noise": camera_noise, "camera_gain": camera_gain}
     given = sorted(k for k, v in camera.items() if v is not None)
-    if mode != "odometry+camera":
-        if given:
-            raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
-                              f"feedback={mode!r}")
-        return SensorOptions(noise, d, seed, mode, estimate_error=offset)
-    return SensorOptions(
-        noise, d, seed, mode,
-        camera_rate=30.0 if camera_rate is None else validate.positive("camera_rate",
-                                                                       camera_rate, "Hz"),
-        camera_delay=0.0 if camera_delay is None else validate.nonnegative(
-            "camera_delay", camera_delay, "s"),
-        camera_noise=(0.0, 0.0) if camera_noise is None else _noise_pair(
-            "camera_noise", camera_noise),
-        camera_gain=1.0 if camera_gain is None else validate.fraction("camera_gain",
-                                                                      camera_gain),
-        estimate_error=offset)
+    if given and mode != "odometry+camera":
+        raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
+                          f"feedback={mode!r}")
+    chosen: dict[str, Any] = {}  # the others keep SensorOptions' defaults
+    if camera_rate is not None:
+        chosen["camera_rate"] = validate.positive("camera_rate", camera_rate, "Hz")
+    if camera_delay is not None:
+        chosen["camera_delay"] = validate.nonnegative("camera_delay", camera_delay, "s")
+    if camera_noise is not None:
+        chosen["camera_noise"] = _noise_pair("camera_noise", camera_noise)
+    if camera_gain is not None:
+        chosen["camera_gain"] = validate.fraction("camera_gain", camera_gain)
+    return SensorOptions(noise, d, seed, mode, estimate_error=offset, **chosen)
 
 
 SENSOR_OPTIONS: tuple[str, ...] = tuple(inspect.signature(sensor_options).parameters)

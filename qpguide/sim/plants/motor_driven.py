@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from qpguide import validate
 from qpguide.errors import NonFiniteInputError, OptionError, QpguideError, SizeLimitError
-from qpguide.lowlevel import LowLevelController, make_lowlevel
+from qpguide.lowlevel import LOWLEVELS, LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import (
     MOTOR_MODELS,
     SETTLED_FRACTION,
@@ -124,8 +124,6 @@ class MotorDrivenPlant(Plant):
             self.lowlevel: str | LowLevelController = lowlevel
         else:
             name = DEFAULT_LOWLEVEL if lowlevel is None else lowlevel
-            from qpguide.lowlevel import LOWLEVELS
-
             self.lowlevel = validate.choice("lowlevel", name, LOWLEVELS)
         if lowlevel_options is not None and not isinstance(lowlevel_options, Mapping):
             raise OptionError(f"lowlevel_options: must be a dict, got "
