@@ -1,41 +1,21 @@
 """Many closed-loop runs at once: :func:`simulate_batch`.
 
-``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`)
-on the kinematic plant, from ``B`` start poses and optionally with ``B``
-sets of gains, advance together: every guidance step is a handful of numpy
-operations on arrays of ``B`` entries instead of ``B`` Python calls. Each run
-equals :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
-(``tests/test_batch.py``): the loop is the same as there, the law
-sees the true pose at ``t_k``, the command is held over the step, the body
-twist is the rigid-body projection ``J^+ qdot_cmd`` and the pose moves
-exactly under it (:func:`~qpguide.robot.kinematics.integrate_pose`).
+``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`) on the
+kinematic plant, from ``B`` start poses and optionally ``B`` sets of gains, advance
+together through one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`), each
+run's command the law's own per-run arithmetic
+(:func:`~qpguide.guidance.batch.run_command`). Each run equals
+:func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
+(``tests/test_batch.py``). The reference is sampled once per guidance instant for the
+whole batch. ``kernel="numba"`` (the default) compiles the loop (or loads it from numba's
+disk cache) before it is timed; ``kernel="numpy"`` runs the same functions as plain
+Python, far slower, with the same results. The loop has no per-step time: ``step_time``
+is its wall time over the steps, ``solve_time`` that over ``B``.
 
-The reference is sampled once per guidance instant for the whole batch.
-``solve_time`` of every run is the batch's command time of the step divided
-by ``B`` (the cost per run; no single run's command is timed alone).
-
-Every run's command is the law's own per-run arithmetic, the function the
-controller runs alone (:func:`~qpguide.guidance.batch.run_command`), inside
-one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`). ``kernel=``
-says who runs that loop, with the same results bit for bit:
-
-- ``"numba"`` (``None``, the default): compiled, the law's arithmetic
-  inlined into it. The first call in a process compiles the loop, or loads it
-  from numba's disk cache, before the loop is timed;
-- ``"numpy"``: the same functions as plain Python (on numpy arrays), far
-  slower: a check of the compiled code by another interpreter of its source
-  (``tests/test_batch.py``).
-
-The loop has no per-step time: each step's ``step_time`` is its wall time
-divided by the number of steps.
-
-A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K``
-steps and ``N`` wheels, 1.8 GB for 10^4 runs of 10 s at 100 Hz on three
-wheels. With ``out=FOLDER`` (:func:`simulate_batch`) it is computed ``chunk``
-runs at a time, each chunk's series written to the folder before the next
-starts, and the :class:`StoredBatch` returned reads a run's series from disk
-when asked: the memory held is one chunk's, whatever the number of runs
-(``docs/performance.md`` gives measured peaks).
+A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K`` steps and ``N``
+wheels (1.8 GB for 10^4 runs of 10 s at 100 Hz on three wheels); with ``out=FOLDER`` it is
+computed and written ``chunk`` runs at a time, and the :class:`StoredBatch` returned
+reads a run's series from disk when asked (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -44,6 +24,7 @@ import copy
 import json
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,11 +39,12 @@ from qpguide.guidance.batch import BatchLaw, overflow_error
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
 from qpguide.sim.plants import IDEAL_PLANT
+from qpguide.sim.recorder import run_meta
 from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import step_count
 from qpguide.tasks import wrap_angles
 from qpguide.util.atomic import atomic_write
-from qpguide.util.jsonable import jsonable
+from qpguide.util.jit import specialise
 
 __all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERNELS",
            "MAX_BATCH_SAMPLES", "CHUNK_BYTES", "run_result"]
@@ -70,19 +52,16 @@ __all__ = ["simulate_batch", "BatchResult", "StoredBatch", "RECORD_MODES", "KERN
 Array = NDArray[np.float64]
 
 RECORD_MODES = ("full", "metrics")
-"""What :func:`simulate_batch` keeps: every series of a :class:`SimResult`, or only
-what the metrics are computed from (:class:`BatchResult`)."""
+"""What :func:`simulate_batch` keeps: every series, or only the metrics' (:class:`BatchResult`)."""
 
 KERNELS = ("numpy", "numba")
 """Who runs the loop of :func:`simulate_batch` (``kernel=``; module docstring)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
-"""Most samples (steps x runs x series entries) one batch records, about 3.2 GB;
-more is refused with the advice to record metrics only or to split the batch."""
+"""Most samples (steps x runs x series entries) one batch records, about 3.2 GB."""
 
 CHUNK_BYTES = 128 * 2**20
-"""Default size of one chunk of a batch written to disk (:func:`simulate_batch` ``out=``):
-as many runs as their series fit in 128 MiB."""
+"""Default size of one chunk of a batch written to disk (:func:`simulate_batch` ``out=``)."""
 
 STORED_BATCH_KIND = "qpguide-batch"
 """``batch.json["kind"]`` of a folder of :class:`StoredBatch`."""
@@ -91,38 +70,77 @@ STORED_BATCH_FORMAT = 1
 """``batch.json["format"]``: the version of its layout."""
 
 
+class _Runs:
+    """What both batch types share: ``len``, the runs' results and ``solve_time``."""
+
+    t: Array
+    final_pose: Array
+    step_time: Array
+    record: str
+    _robot: Robot
+    _law: BatchLaw
+
+    def __len__(self) -> int:
+        return int(self.final_pose.shape[0])
+
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
+        """Run ``i``'s own series (time first) and the reference's."""
+        raise NotImplementedError
+
+    def result(self, i: int) -> SimResult:
+        """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
+
+        Raises
+        ------
+        OptionError
+            Only the metrics' series were recorded (``record="metrics"``).
+        IndexError
+            No run ``i``.
+        """
+        runs = len(self)
+        if self.record != "full":
+            raise OptionError(f"{type(self).__name__}.result: only the metrics' series were "
+                              "recorded; run simulate_batch with record='full' for the time "
+                              "series")
+        if not -runs <= i < runs:
+            raise IndexError(f"run {i} of a batch of {runs}")
+        run, shared = self._run_series(i % runs)
+        return run_result(self._robot, self._law, self.t, shared, run, self.step_time, runs,
+                          i % runs)
+
+    def __iter__(self) -> Iterator[SimResult]:
+        for i in range(len(self)):
+            yield self.result(i)
+
+    @property
+    def solve_time(self) -> Array:
+        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
+        runs = len(self)
+        return np.broadcast_to((self.step_time / runs)[:, None], (self.step_time.size, runs))
+
+
 @dataclass
-class BatchResult:
+class BatchResult(_Runs):
     """The runs of one :func:`simulate_batch` call.
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
-    :class:`SimResult` when every series was recorded (``record="full"``).
-    The per-step series the metrics need are kept in both modes, time down
-    the first axis and one column per run (``qpguide.metrics.batch_series``
-    turns them into metrics).
+    :class:`SimResult` with ``record="full"`` (else an :class:`OptionError`; no run ``i``:
+    an :class:`IndexError`). The metrics' series are kept in both modes, time first and a
+    column per run (``qpguide.metrics.batch_series``).
 
     Attributes
     ----------
-    t : (K+1,) array
-        Time [s].
-    e_r, e_phi : (K+1, B) arrays
-        Position error norm [m] and wrapped heading error [rad] of each run.
-    load : (K, B) array
-        ``max_j |qdot_cmd_j| / qdot_max_j`` per step.
-    saturated : (K, B) bool array
-    change_load : (K, B) array
-        ``sum_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]| / qdot_max_j / N`` (from rest).
-    change_peak : (K, B) array
-        ``max_j |qdot_cmd[k, j] - qdot_cmd[k-1, j]|`` [rad/s] (from rest).
+    t, e_r, e_phi, load, saturated, change_load, change_peak : arrays
+        Time [s] and the metrics' series of each run, as
+        :class:`qpguide.metrics.MetricSeries` defines them.
     step_time : (K,) array
-        Wall time of each step's batched command [s] (all runs together);
-        with the compiled kernel, which has no per-step time, the wall time
-        of its whole loop (commands and plant steps) divided by ``K``.
+        The wall time of the whole loop (all runs) over ``K`` [s].
+    solve_time : (K, B) array
+        Each run's share of it, ``step_time / B`` [s].
     final_pose : (B, 3) array
         Pose of each run at the end.
     record : {"full", "metrics"}
     kernel : {"numpy", "numba"}
-        The implementation that computed the runs.
     """
 
     t: Array
@@ -140,67 +158,24 @@ class BatchResult:
     _series: dict[str, Array] = field(default_factory=dict, repr=False)
     kernel: str = "numpy"
 
-    def __len__(self) -> int:
-        return int(self.e_r.shape[1])
-
-    @property
-    def solve_time(self) -> Array:
-        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return _solve_time(self.step_time, len(self))
-
-    def result(self, i: int) -> SimResult:
-        """Run ``i`` as :func:`~qpguide.sim.simulate.simulate` returns it.
-
-        Raises
-        ------
-        OptionError
-            Only the metrics' series were recorded (``record="metrics"``).
-        IndexError
-            No run ``i``.
-        """
-        n = len(self)
-        _check_run(self.record, i, n, "BatchResult")
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
         s = self._series
         run: dict[str, NDArray[Any]] = {name: np.ascontiguousarray(s[name][..., i])
                                         for name in RUN_SERIES}
         run.update(e_r=self.e_r[:, i].copy(), e_phi=self.e_phi[:, i].copy(),
                    saturated=self.saturated[:, i].copy())
-        shared = {name: s[name].copy() for name in REFERENCE_SERIES}
-        return run_result(self._robot, self._law, self.t, shared, run, self.step_time, n, i)
-
-    def __iter__(self) -> Iterator[SimResult]:
-        for i in range(len(self)):
-            yield self.result(i)
+        return run, {name: s[name].copy() for name in REFERENCE_SERIES}
 
     def series(self, name: str) -> NDArray[Any]:
         """Series ``name`` of every run, time first and runs last: one of
-        :data:`METRIC_SERIES`, or with ``record="full"`` of :data:`RUN_SERIES`.
-
-        Raises
-        ------
-        OptionError
-            Another name, or a full series of a batch that kept the metrics' only.
-        """
+        :data:`METRIC_SERIES`, or with ``record="full"`` of :data:`RUN_SERIES` (else an
+        :class:`OptionError`)."""
         if name in METRIC_SERIES:
             return cast(NDArray[Any], getattr(self, name))
         if name in RUN_SERIES and name in self._series:
             return self._series[name]
         raise OptionError(f"BatchResult.series: no series {name!r} in this batch; it has "
                           f"{', '.join((*METRIC_SERIES, *(RUN_SERIES if self._series else ())))}")
-
-
-def _solve_time(step_time: Array, runs: int) -> Array:
-    """(K, B): each run's share of the step's command time [s]."""
-    return np.broadcast_to((step_time / runs)[:, None], (step_time.size, runs))
-
-
-def _check_run(record: str, i: int, runs: int, who: str) -> None:
-    """Refuse run ``i`` of a batch of ``runs`` without its series, or out of range."""
-    if record != "full":
-        raise OptionError(f"{who}.result: only the metrics' series were recorded; run "
-                          "simulate_batch with record='full' for the time series")
-    if not -runs <= i < runs:
-        raise IndexError(f"run {i} of a batch of {runs}")
 
 
 RUN_SERIES = ("pose", "qdot_cmd", "twist", "weights", "capacities")
@@ -217,27 +192,15 @@ REFERENCE_SERIES = ("ref_r", "ref_rdot", "ref_phi", "ref_phidot")
 def run_result(robot: Robot, law: BatchLaw, t: Array, shared: dict[str, Array],
                run: dict[str, NDArray[Any]], step_time: Array, size: int, i: int
                ) -> SimResult:
-    """Run ``i`` of a batch of ``size`` as :func:`~qpguide.sim.simulate.simulate` returns it.
-
-    ``run`` holds its own series (:data:`RUN_SERIES`, ``e_r``, ``e_phi``,
-    ``saturated``, time first), ``shared`` the reference's
-    (:data:`REFERENCE_SERIES`), ``law`` the gains of run ``i``
-    (:meth:`BatchLaw.gains`), ``step_time`` the batch's time per step [s].
-    """
+    """Run ``i`` of a batch of ``size`` as :func:`~qpguide.sim.simulate.simulate` returns it,
+    from its own series ``run`` (:data:`RUN_SERIES`, ``e_r``, ``e_phi``, ``saturated``, time
+    first), the reference's ``shared`` and the batch's ``step_time`` [s]."""
     controller = law.controller
     twist = run["twist"]
     options = controller.describe()
     options.update(law.gains(i))
-    meta = {
-        "robot": robot.name,
-        "robot_source": robot.source,
-        "controller": controller.name,
-        "priority": controller.priority if controller.uses_priority else "none",
-        "dt": float(t[1] - t[0]),
-        "controller_options": jsonable(options),
-        "plant": IDEAL_PLANT,
-        "batch_size": size,
-    }
+    meta = {**run_meta(robot, controller, float(t[1] - t[0]), options), "plant": IDEAL_PLANT,
+            "batch_size": size}
     return SimResult(
         t=t.copy(), pose=run["pose"], ref_r=shared["ref_r"], ref_rdot=shared["ref_rdot"],
         ref_phi=shared["ref_phi"], ref_phidot=shared["ref_phidot"], e_r=run["e_r"],
@@ -265,19 +228,9 @@ def _start_poses(poses0: ArrayLike) -> Array:
     return P
 
 
-def _kernel(kernel: str | None) -> str:
-    """The kernel ``kernel=`` selects (module docstring)."""
-    if kernel is not None and kernel not in KERNELS:
-        raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
-                          f"{', '.join(KERNELS)}, or None (numba)")
-    return kernel or "numba"
-
-
 def _reference_error(dt: float, ref: Array, n: int) -> int:
-    """The first step whose reference sample :meth:`BatchLaw.command` refuses, else ``n``.
-
-    The same sum as there, element by element (so the same overflow to inf).
-    """
+    """The first step whose reference sample :meth:`BatchLaw.command` refuses (the same sum,
+    so the same overflow to inf), else ``n``."""
     t = np.arange(n, dtype=float) * dt
     s0 = t + ref[:n, 0] + ref[:n, 1] + ref[:n, 2] + ref[:n, 3] + ref[:n, 4] + ref[:n, 5]
     bad = np.flatnonzero(~np.isfinite(s0))
@@ -310,48 +263,31 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
 
     Parameters
     ----------
-    robot : Robot
-        The plant's robot (and the controller's).
+    robot, reference, duration, dt
+        As for :func:`~qpguide.sim.simulate.simulate` (the robot also the controller's,
+        the reference shared by every run).
     controller : GuidanceLaw
         A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its
         kernel, priority, gains and ``c1`` (where the batch gives none).
-    reference : callable
-        ``t -> RefSample``, shared by every run.
     poses0 : (B, 3) array_like
         Start poses ``(x, y, phi)`` [m, m, rad]; every run starts at rest.
-    duration : float
-        Simulated time [s], a whole number of ``dt``.
-    dt : float
-        Guidance period [s].
-    kr : (B,) or (B, 2, 2) array_like, optional
-        Each run's ``Kr`` [1/s].
-    kphi : (B,) array_like, optional
-        Each run's ``Kphi`` [1/s].
-    c1 : (B,) array_like, optional
-        Each run's ``c_1`` (``sigma`` and ``exact``).
+    kr, kphi, c1 : array_like, optional
+        Each run's ``Kr`` [1/s] (``(B,)`` or ``(B, 2, 2)``), ``Kphi`` [1/s] and ``c_1``
+        (``sigma`` and ``exact``), ``(B,)`` each.
     record : {"full", "metrics"}
-        ``"full"``: every series, so that :meth:`BatchResult.result` gives
-        each run's :class:`SimResult` (``(8 N + 153) K B`` bytes for ``K``
-        steps of ``B`` runs of ``N`` wheels); ``"metrics"``: only what the
+        ``"full"``: every series, so that :meth:`BatchResult.result` gives each run's
+        :class:`SimResult` (``(8 N + 153) K B`` bytes); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
     kernel : {"numba", "numpy"}, optional
-        Who runs the loop (module docstring): ``"numba"`` (``None``, the
-        default) compiles it; ``"numpy"`` runs it as plain Python (the same
-        results, bit for bit, far slower).
+        Who runs the loop (module docstring); ``None``: ``"numba"``.
     out : str or Path, optional
-        A folder to write the series to: the batch is computed ``chunk`` runs
-        at a time, each chunk's series written to ``out`` before the next
-        starts, and a :class:`StoredBatch` is returned that reads a run's
-        series from disk when asked. The memory then held is that of one
-        chunk, ``(8 N + 153) K chunk`` bytes with ``record="full"`` (``41 K
-        chunk`` with ``"metrics"``), plus ``(8 N + 153) K`` bytes per run
-        being read; the disk takes about the full batch's bytes. The runs
-        are the in-memory batch's, bit for bit. An existing folder is
-        replaced only if it holds a stored batch (its ``batch.json``) or
-        nothing.
+        A folder to write the series to, ``chunk`` runs at a time (the memory held is one
+        chunk's, plus a run's being read); a :class:`StoredBatch` is returned, its runs
+        the in-memory batch's bit for bit. An existing folder is replaced only if it
+        holds a stored batch (its ``batch.json``) or nothing.
     chunk : int, optional
-        Runs per chunk, with ``out`` (default: as many as fit
-        :data:`CHUNK_BYTES`, at least one).
+        Runs per chunk, with ``out`` (default: as many as fit :data:`CHUNK_BYTES`, at
+        least one).
 
     Returns
     -------
@@ -361,16 +297,14 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     Raises
     ------
     OptionError
-        A law without a batched form, gains of the wrong shape, a bad step,
-        duration, ``record``, ``kernel``, ``chunk`` (or ``chunk`` without
-        ``out``), a folder ``out`` that holds other files, or the controller
-        built for another robot.
+        A law without a batched form, gains of the wrong shape, a bad step, duration,
+        ``record``, ``kernel`` or ``chunk`` (or ``chunk`` without ``out``), a folder
+        ``out`` that holds other files, or the controller built for another robot.
     NonFiniteInputError
-        A non-finite start pose or reference sample, or a command that
-        overflows (the same error from either kernel).
+        A non-finite start pose or reference sample, or a command that overflows.
     SizeLimitError
-        More than :data:`MAX_BATCH_SAMPLES` samples to hold at once (one
-        chunk with ``out``).
+        More than :data:`MAX_BATCH_SAMPLES` samples to hold at once (one chunk with
+        ``out``).
     """
     if record not in RECORD_MODES:
         raise OptionError(f"record: unknown value {record!r}; use one of "
@@ -381,7 +315,10 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     if chunk is not None and out is None:
         raise OptionError("chunk: only with out (the folder the chunks are written to); "
                           "give out=FOLDER, or leave chunk out for a batch in memory")
-    which = _kernel(kernel)
+    if kernel is not None and kernel not in KERNELS:
+        raise OptionError(f"kernel: unknown value {kernel!r}; use one of "
+                          f"{', '.join(KERNELS)}, or None (numba)")
+    which = kernel or "numba"
     n = step_count(duration, dt)
     P = _start_poses(poses0)
     B, N = P.shape[0], robot.n_wheels
@@ -428,36 +365,28 @@ def _simulate(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], P:
               n: int, dt: float, record: str, which: str) -> BatchResult:
     """The runs of ``law`` from the start poses ``P``, in memory."""
     B, N = P.shape[0], law.controller.robot.n_wheels
-    e_r = np.empty((n + 1, B))
-    e_phi = np.empty((n + 1, B))
-    load = np.empty((n, B))
-    saturated = np.empty((n, B), dtype=bool)
-    change_load = np.empty((n, B))
-    change_peak = np.empty((n, B))
     full = record == "full"
-    out: dict[str, Any] = {"e_r": e_r, "e_phi": e_phi, "load": load, "saturated": saturated,
-                           "change_load": change_load, "change_peak": change_peak}
+    out: dict[str, Any] = {"e_r": np.empty((n + 1, B)), "e_phi": np.empty((n + 1, B)),
+                           "load": np.empty((n, B)), "saturated": np.empty((n, B), dtype=bool),
+                           "change_load": np.empty((n, B)), "change_peak": np.empty((n, B))}
     if full:
         out.update(pose=np.empty((n + 1, 3, B)), qdot_cmd=np.empty((n, N, B)),
                    twist=np.empty((n, 3, B)), weights=np.empty((n, 4, B)),
                    capacities=np.empty((n, 4, B)))
         out["pose"][0] = P.T
-    ref_r, ref_phi = shared["ref_r"], shared["ref_phi"]
-    step_time, (x, y, phi) = _run_loop(law, refs, ref_r, shared["ref_rdot"], ref_phi,
-                                       shared["ref_phidot"], n, dt, P, full, out,
+    step_time, (x, y, phi) = _run_loop(law, refs, shared, n, dt, P, full, out,
                                        which == "numba")
-    e_r[n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
-    e_phi[n] = wrap_angles(ref_phi[n] - phi)
+    ref_r = shared["ref_r"]
+    out["e_r"][n] = np.hypot(ref_r[n, 0] - x, ref_r[n, 1] - y)
+    out["e_phi"][n] = wrap_angles(shared["ref_phi"][n] - phi)
     series: dict[str, Array] = {}
     if full:
         series = {name: out[name] for name in RUN_SERIES}
         series.update(shared)
     return BatchResult(
-        t=np.arange(n + 1, dtype=float) * dt, e_r=e_r, e_phi=e_phi, load=load,
-        saturated=saturated, change_load=change_load, change_peak=change_peak,
-        step_time=step_time,
-        final_pose=np.stack([x, y, phi], axis=1), record=record, _robot=law.controller.robot,
-        _law=law, _series=series, kernel=which)
+        t=np.arange(n + 1, dtype=float) * dt, **{name: out[name] for name in METRIC_SERIES},
+        step_time=step_time, final_pose=np.stack([x, y, phi], axis=1), record=record,
+        _robot=law.controller.robot, _law=law, _series=series, kernel=which)
 
 
 def _chunk_size(chunk: int | None, n: int, per_step: int, runs: int) -> int:
@@ -514,21 +443,17 @@ def _write_chunk(folder: Path, part: BatchResult) -> None:
         _save(folder / f"{name}.npy", np.ascontiguousarray(np.moveaxis(value, -1, 0)))
 
 
-class StoredBatch:
+@dataclass(eq=False)
+class StoredBatch(_Runs):
     """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
 
-    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s
-    series from its chunk and gives its :class:`SimResult`, equal to
-    :meth:`BatchResult.result` of the same batch in memory;
-    :meth:`chunks` gives each chunk as a :class:`BatchResult` (in memory one
-    at a time, e.g. for ``qpguide.metrics.batch_series``). The metrics'
-    series of the whole batch (:attr:`e_r` ...) are read when asked, ``41 K
-    B`` bytes.
+    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s series from
+    its chunk and gives the :class:`SimResult` of the batch in memory; :meth:`chunks` gives
+    each chunk as a :class:`BatchResult`, one in memory at a time.
 
-    Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel,
-    and each chunk's folder and runs ``start:stop``), ``t.npy``, the
-    reference's series ``ref_*.npy``, ``final_pose.npy``, ``step_time.npy``,
-    and per chunk ``chunk_<j>/<series>.npy``, runs down the first axis.
+    Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel, and each
+    chunk's folder and runs ``start:stop``), ``t.npy``, ``ref_*.npy``,
+    ``final_pose.npy``, ``step_time.npy``, and ``chunk_<j>/<series>.npy``, runs first.
 
     Attributes
     ----------
@@ -538,40 +463,32 @@ class StoredBatch:
         Wall time of each step summed over the chunks [s].
     final_pose : (B, 3) array
     record, kernel : str
+    e_r, e_phi, load, saturated, change_load, change_peak : arrays
+        The metrics' series of the whole batch (:class:`BatchResult`), read from disk
+        when asked (``41 K B`` bytes).
     """
 
-    def __init__(self, folder: Path, t: Array, step_time: Array, final_pose: Array,
-                 record: str, kernel: str, bounds: list[tuple[int, int]], robot: Robot,
-                 law: BatchLaw, shared: dict[str, Array]) -> None:
-        self.folder = folder
-        self.t = t
-        self.step_time = step_time
-        self.final_pose = final_pose
-        self.record = record
-        self.kernel = kernel
-        self._bounds = bounds
-        self._robot = robot
-        self._law = law
-        self._shared = shared
+    folder: Path
+    t: Array = field(repr=False)
+    step_time: Array = field(repr=False)
+    final_pose: Array = field(repr=False)
+    record: str
+    kernel: str
+    _bounds: list[tuple[int, int]]
+    _robot: Robot = field(repr=False)
+    _law: BatchLaw = field(repr=False)
+    _shared: dict[str, Array] = field(repr=False)
 
-    def __len__(self) -> int:
-        return int(self.final_pose.shape[0])
+    def __getattr__(self, name: str) -> NDArray[Any]:
+        if name in METRIC_SERIES:
+            return np.concatenate([np.moveaxis(self._read(j, name), 0, -1)
+                                   for j in range(len(self._bounds))], axis=-1)
+        raise AttributeError(f"'StoredBatch' object has no attribute {name!r}")
 
     @property
     def chunk_bounds(self) -> list[tuple[int, int]]:
         """Runs ``(start, stop)`` of each chunk."""
         return list(self._bounds)
-
-    @property
-    def solve_time(self) -> Array:
-        """(K, B) array: each run's share of the step's command time, ``step_time / B`` [s]."""
-        return _solve_time(self.step_time, len(self))
-
-    def _where(self, i: int) -> tuple[int, int]:
-        """Chunk and row of run ``i`` (``-B <= i < B``)."""
-        i %= len(self)
-        j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
-        return j, i - self._bounds[j][0]
 
     def _read(self, j: int, name: str, row: int | None = None) -> NDArray[Any]:
         """Series ``name`` of chunk ``j`` (runs first), or of its run ``row`` (time first)."""
@@ -580,22 +497,12 @@ class StoredBatch:
             return np.load(path, allow_pickle=False)
         return np.array(np.load(path, mmap_mode="r", allow_pickle=False)[row])
 
-    def result(self, i: int) -> SimResult:
-        """Run ``i``, read from disk, as :meth:`BatchResult.result` gives it.
-
-        Raises: as :meth:`BatchResult.result`.
-        """
-        _check_run(self.record, i, len(self), "StoredBatch")
-        j, row = self._where(i)
+    def _run_series(self, i: int) -> tuple[dict[str, NDArray[Any]], dict[str, Array]]:
+        j = next(k for k, (a, b) in enumerate(self._bounds) if a <= i < b)
+        row = i - self._bounds[j][0]
         run = {name: self._read(j, name, row) for name in (*RUN_SERIES, "e_r", "e_phi",
                                                               "saturated")}
-        shared = {name: v.copy() for name, v in self._shared.items()}
-        return run_result(self._robot, self._law, self.t, shared, run, self.step_time,
-                          len(self), i % len(self))
-
-    def __iter__(self) -> Iterator[SimResult]:
-        for i in range(len(self)):
-            yield self.result(i)
+        return run, {name: v.copy() for name, v in self._shared.items()}
 
     def chunk(self, j: int) -> BatchResult:
         """Chunk ``j`` as a :class:`BatchResult` of its runs, read from disk (its
@@ -616,65 +523,42 @@ class StoredBatch:
         for j in range(len(self._bounds)):
             yield self.chunk(j)
 
-    def _metric(self, name: str) -> NDArray[Any]:
-        return np.concatenate([np.moveaxis(self._read(j, name), 0, -1)
-                               for j in range(len(self._bounds))], axis=-1)
 
-    @property
-    def e_r(self) -> Array:
-        """(K+1, B) array, read from disk (:class:`BatchResult`)."""
-        return self._metric("e_r")
-
-    @property
-    def e_phi(self) -> Array:
-        """(K+1, B) array, read from disk."""
-        return self._metric("e_phi")
-
-    @property
-    def load(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("load")
-
-    @property
-    def saturated(self) -> NDArray[np.bool_]:
-        """(K, B) bool array, read from disk."""
-        return self._metric("saturated")
-
-    @property
-    def change_load(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("change_load")
-
-    @property
-    def change_peak(self) -> Array:
-        """(K, B) array, read from disk."""
-        return self._metric("change_peak")
-
-
-def _run_loop(law: BatchLaw, refs: list[RefSample], ref_r: Array, ref_rdot: Array,
-              ref_phi: Array, ref_phidot: Array, n: int, dt: float, P: Array, full: bool,
-              out: dict[str, Any], compile_loop: bool
+def _run_loop(law: BatchLaw, refs: list[RefSample], shared: dict[str, Array], n: int,
+              dt: float, P: Array, full: bool, out: dict[str, Any], compile_loop: bool
               ) -> tuple[Array, tuple[Array, Array, Array]]:
-    """The loop of :mod:`qpguide.sim.batch_kernel`, compiled or as plain Python.
-
-    Returns each step's share of the loop's wall time (compiling or loading the loop
-    excluded) and the final poses.
-    """
+    """:func:`~qpguide.sim.batch_kernel.closed_loop`, compiled or as plain Python, on
+    writable C-contiguous float64 copies of the inputs (the one signature compiled and
+    cached): each step's share of its wall time (compiling or loading excluded) and the
+    final poses."""
     from qpguide.sim import batch_kernel
 
+    def f64(a: ArrayLike) -> Array:
+        return np.array(a, dtype=np.float64, order="C", copy=True)
+
     robot = law.controller.robot
-    ref = np.column_stack([ref_r, ref_rdot, ref_phi, ref_phidot])
+    ref = np.column_stack([shared[name] for name in REFERENCE_SERIES])
     # the first non-finite reference sample is refused when the loop reaches it: run up
     # to it, and raise its error unless a command overflowed before
     stop = _reference_error(dt, ref, n)
-    final, bad_step, bad_run, wall = batch_kernel.run(
-        law.kernel, law.position_first, ref, stop, dt, P,
-        (law.k11, law.k12, law.k22, law.kphi, law.c1), robot.J, robot.J_pinv,
-        np.asarray(robot.qdot_max, dtype=float), full, out, compile_loop)
+    x, y, phi = f64(P[:, 0]), f64(P[:, 1]), f64(P[:, 2])
+    gains = (f64(g) for g in (law.k11, law.k12, law.k22, law.kphi, law.c1))
+    empty3 = np.empty((0, 0, 0))
+    args: tuple[Any, ...] = (
+        f64(ref), stop, float(dt), x, y, phi, *gains, f64(robot.J), f64(robot.J_pinv),
+        f64(robot.qdot_max), full, *(out[name] for name in METRIC_SERIES),
+        *(out.get(name, empty3) for name in RUN_SERIES), batch_kernel.BLOCK)
+    first = bool(law.position_first)
+    loop = (batch_kernel.loop_for(law.kernel) if compile_loop
+            else specialise(batch_kernel.closed_loop, law_command=law.kernel))
+    loop(first, args[0], 0, *args[2:])  # compiles or loads: not timed
+    t0 = time.perf_counter()
+    bad_step, bad_run = loop(first, *args)
+    wall = time.perf_counter() - t0
     if bad_step >= 0:
-        raise overflow_error(bad_run)
+        raise overflow_error(int(bad_run))
     if stop < n:
         t, s = stop * dt, refs[stop]
         raise NonFiniteInputError(f"non-finite input at t = {t}: reference = {tuple(s)}; "
                                   "check the reference")
-    return np.full(n, wall / n), (final[:, 0], final[:, 1], final[:, 2])
+    return np.full(n, wall / n), (x, y, phi)

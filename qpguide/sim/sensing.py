@@ -1,14 +1,13 @@
 """What the guidance law sees of the pose: feedback, delay and noise.
 
-The options and what they do: ``docs/user-guide/sensing.md``. ``"odometry"``
-dead-reckons every low-level period by the twist ``J^+ dq / Ts`` of the wheel-angle
-increments (:func:`~qpguide.robot.kinematics.integrate_pose`), from the true pose
-or off it by ``estimate_error = (dx, dy, dphi)`` (world frame; refused with
-``"truth"``). ``"odometry+camera"`` takes a fix of the true pose plus seeded noise
-at ``camera_rate``; it arrives ``camera_delay`` later, is propagated to the present
-by the odometry recorded since it was taken, and the estimate moves
-``camera_gain`` of the way to it. On top, the guidance sees the fed-back pose
-``delay`` old with seeded Gaussian noise ``pose_noise``.
+The options: ``docs/user-guide/sensing.md``. ``"odometry"`` dead-reckons every low-level
+period by the twist ``J^+ dq / Ts`` of the wheel-angle increments
+(:func:`~qpguide.robot.kinematics.integrate_pose`), from the true pose plus
+``estimate_error = (dx, dy, dphi)`` (world frame). With ``"odometry+camera"``, a fix
+(the true pose plus seeded noise) arrives ``camera_delay`` after it was taken, is
+propagated to the present by the odometry since, and the estimate moves ``camera_gain``
+of the way to it. The guidance sees the fed-back pose ``delay`` old, with seeded Gaussian
+noise ``pose_noise``.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ Pose = tuple[float, float, float]
 Array = NDArray[np.float64]
 
 
-def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
+def _noise_pair(name: str, value: Any) -> tuple[float, float]:
     if isinstance(value, int | float) and not isinstance(value, bool):
         if value != 0:
             raise OptionError(f"{name}: give (sigma_position [m], sigma_heading [rad]), got the "
@@ -51,17 +50,13 @@ def _noise_pair(name: str, value: Any, units: str) -> tuple[float, float]:
     if len(vals) != 2:
         raise OptionError(f"{name}: must be (sigma_position [m], sigma_heading [rad]), finite "
                           f"and >= 0, got {value!r}")
-    return (validate.nonnegative(f"{name}[0]", vals[0], units.split(",")[0]),
-            validate.nonnegative(f"{name}[1]", vals[1], units.split(",")[1].strip()))
+    return (validate.nonnegative(f"{name}[0]", vals[0], "m"),
+            validate.nonnegative(f"{name}[1]", vals[1], "rad"))
 
 
 def estimate_offset(value: Any) -> tuple[float, float, float]:
-    """Validate ``estimate_error``: three finite numbers ``(dx [m], dy [m], dphi [rad])``.
-
-    Raises
-    ------
-    OptionError
-    """
+    """Validate ``estimate_error``: three finite numbers ``(dx [m], dy [m], dphi [rad])``
+    (else an :class:`OptionError`)."""
     try:
         vals = tuple(value)
     except TypeError:
@@ -134,9 +129,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
                    feedback: str = "truth", camera_rate: Any = None, camera_delay: Any = None,
                    camera_noise: Any = None, camera_gain: Any = None,
                    estimate_error: Any = (0.0, 0.0, 0.0)) -> SensorOptions:
-    """Validate the sensing options (module docstring).
-
-    ``seed`` is an integer >= 0 or ``None``.
+    """Validate the sensing options (module docstring; :class:`SensorOptions`).
 
     Raises
     ------
@@ -144,7 +137,7 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
         A bad value, a camera option without ``feedback="odometry+camera"``, or
         a non-zero ``estimate_error`` with ``feedback="truth"``.
     """
-    noise = _noise_pair("pose_noise", pose_noise, "m, rad")
+    noise = _noise_pair("pose_noise", pose_noise)
     d = validate.nonnegative("delay", delay, "s")
     if seed is not None:
         # An int: the camera's stream is spawned from SeedSequence(seed), which takes no
@@ -159,22 +152,19 @@ def sensor_options(*, pose_noise: Any = (0.0, 0.0), delay: Any = 0.0, seed: Any 
     camera = {"camera_rate": camera_rate, "camera_delay": camera_delay,
               "camera_noise": camera_noise, "camera_gain": camera_gain}
     given = sorted(k for k, v in camera.items() if v is not None)
-    if mode != "odometry+camera":
-        if given:
-            raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
-                              f"feedback={mode!r}")
-        return SensorOptions(noise, d, seed, mode, estimate_error=offset)
-    return SensorOptions(
-        noise, d, seed, mode,
-        camera_rate=30.0 if camera_rate is None else validate.positive("camera_rate",
-                                                                       camera_rate, "Hz"),
-        camera_delay=0.0 if camera_delay is None else validate.nonnegative(
-            "camera_delay", camera_delay, "s"),
-        camera_noise=(0.0, 0.0) if camera_noise is None else _noise_pair(
-            "camera_noise", camera_noise, "m, rad"),
-        camera_gain=1.0 if camera_gain is None else validate.fraction("camera_gain",
-                                                                      camera_gain),
-        estimate_error=offset)
+    if given and mode != "odometry+camera":
+        raise OptionError(f"{', '.join(given)}: only with feedback='odometry+camera', got "
+                          f"feedback={mode!r}")
+    chosen: dict[str, Any] = {}  # the others keep SensorOptions' defaults
+    if camera_rate is not None:
+        chosen["camera_rate"] = validate.positive("camera_rate", camera_rate, "Hz")
+    if camera_delay is not None:
+        chosen["camera_delay"] = validate.nonnegative("camera_delay", camera_delay, "s")
+    if camera_noise is not None:
+        chosen["camera_noise"] = _noise_pair("camera_noise", camera_noise)
+    if camera_gain is not None:
+        chosen["camera_gain"] = validate.fraction("camera_gain", camera_gain)
+    return SensorOptions(noise, d, seed, mode, estimate_error=offset, **chosen)
 
 
 SENSOR_OPTIONS: tuple[str, ...] = tuple(inspect.signature(sensor_options).parameters)
@@ -195,34 +185,21 @@ def relative(a: Pose, b: Pose) -> Pose:
 
 
 class PoseSensor:
-    """The pose measurement of one run (module docstring).
-
-    Parameters
-    ----------
-    options : SensorOptions
-    pose0 : (x, y, phi)
-        Initial pose (the robot starts at rest; the odometry starts on it plus
-        ``options.estimate_error``).
-    J_pinv : (3, N) array
-        Least-squares inverse of the wheel Jacobian (odometry).
-    period : float
-        Low-level period ``Ts`` [s].
-    delay_ticks : int
-        Measurement delay in low-level periods.
+    """The pose measurement of one run (module docstring), from ``pose0`` at rest (the
+    odometry's from ``pose0`` plus ``options.estimate_error``), with the wheels'
+    ``J_pinv``, the low-level ``period`` [s] and the delay in periods.
 
     Attributes
     ----------
     per_tick : bool
-        Whether the plant must call :meth:`tick` every low-level period
-        (delay or odometry); otherwise :meth:`end_step` after each guidance step.
+        The plant must call :meth:`tick` every low-level period (delay or odometry), else
+        :meth:`end_step` after each guidance step.
     odometry, camera : bool
         The feedback dead-reckons from the wheels; it also takes camera fixes.
     estimate : (x, y, phi)
-        The odometry's pose estimate (corrected by the fixes with the camera).
+        The odometry's estimate (corrected by the fixes).
     dead_reckoning : (x, y, phi)
-        With the camera, the uncorrected dead reckoning the fixes are propagated
-        with; without it, the estimate is the dead reckoning and this stays
-        at the initial pose.
+        With the camera, the uncorrected dead reckoning the fixes are propagated with.
     """
 
     def __init__(self, options: SensorOptions, pose0: Pose, J_pinv: Array, period: float,
@@ -230,7 +207,6 @@ class PoseSensor:
         self.options = options
         self.sig_r, self.sig_phi = options.pose_noise
         self.rng = np.random.default_rng(options.seed)
-        self.delay_ticks = delay_ticks
         self.odometry = options.feedback != "truth"
         if self.odometry:
             dx, dy, dphi = options.estimate_error
@@ -287,10 +263,8 @@ class PoseSensor:
             self.fixes += 1
 
     def tick(self, true_pose: Pose, wheel_increment: Any) -> None:
-        """One low-level period has passed: the true pose now, the wheel-angle increments [rad].
-
-        Only called when :attr:`per_tick` (a delay or odometry).
-        """
+        """One low-level period has passed: the true pose now, the wheel-angle increments
+        [rad] (only when :attr:`per_tick`)."""
         self._tick += 1
         if self.odometry:
             self._dead_reckon(wheel_increment)
