@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from qpguide.reporting.results import Results
@@ -16,6 +17,7 @@ __all__ = ["page", "footer", "tolerances", "grid", "hide_unused"]
 def page(title: str, subtitle: str = "") -> Figure:
     """An empty A4 landscape page with a bold title and an optional subtitle line."""
     fig = Figure(figsize=PAGE)
+    FigureCanvasAgg(fig)  # one renderer (and text-size cache) measures all the page places
     fig.text(0.02, 0.975, title, fontsize=12, fontweight="bold", ha="left", va="top")
     if subtitle:
         fig.text(0.02, 0.945, subtitle, fontsize=9, ha="left", va="top", color="#333333")

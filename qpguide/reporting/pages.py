@@ -183,14 +183,16 @@ def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
         raise ValueError(f"unknown page task {task.kind!r}")
 
 
-def draw_task(res: Results, task: PageTask) -> Iterator[Figure]:
+def draw_task(res: Results, task: PageTask, keep: bool = False) -> Iterator[Figure]:
     """The pages of ``task``, drawn from ``res`` alone; the time series it read are
-    released (:meth:`Results.forget`) once it is done.
+    released (:meth:`Results.forget`) once it is done, unless ``keep`` (the next task
+    draws the same runs).
     """
     try:
         yield from _figures(res, task)
     finally:
-        res.forget()
+        if not keep:
+            res.forget()
 
 
 def task_entries(task: PageTask, first: int, count: int) -> list[tuple[str, int]]:

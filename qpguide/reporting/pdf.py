@@ -8,12 +8,15 @@ draws it.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import io
-from collections.abc import Iterator, Sequence
+import itertools
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -62,12 +65,9 @@ def _pdf_date(d: datetime.datetime) -> str:
 def _compact_images(pages: PdfPages) -> None:
     """Keep only the pixels of the images drawn so far, not the buffers they were cut from.
 
-    The PDF file holds every image until it is closed; a rasterised axes'
-    image (:func:`~qpguide.reporting.style.raster`) is a view into a buffer of
-    the whole page, so without this a report would hold a page-sized buffer
-    per rasterised axes (gigabytes over a study of a hundred pages). The
-    images are keyed by identity, so the copies are keyed anew. Relies on the
-    PDF backend's ``_images`` table; without it, this does nothing.
+    A rasterised axes' image (:func:`~qpguide.reporting.style.raster`) is a view into a
+    buffer of the whole page, which the PDF file would hold until closed (gigabytes over
+    a hundred pages). Relies on the PDF backend's ``_images`` table (keyed by identity).
     """
     images = getattr(getattr(pages, "_file", None), "_images", None)
     if not isinstance(images, dict):
@@ -98,6 +98,8 @@ _COST = {"robot": 1.0, "paths": 3.0, "phase": 2.0, "wheels": 1.5, "weights": 1.5
          "random": 3.0, "tables": 6.0, "models": 4.0, "findings": 2.5, "gap": 1.0,
          "setup": 1.0, "provenance": 0.2, "sweeps": 1.0}
 """Drawing time of a task, relative (a page of panels of a few runs is about 1.5)."""
+_SCENARIO = ("paths", "phase", "wheels", "weights")
+"""Tasks that draw the runs of one scenario."""
 
 
 def _init_worker(res: Results) -> None:
@@ -105,33 +107,33 @@ def _init_worker(res: Results) -> None:
     _WORKER_RESULTS = res
 
 
-def _draw_tasks(res: Results, tasks: Sequence[PageTask], metadata: dict[str, Any]
+def _draw_tasks(res: Results, tasks: Sequence[PageTask], metadata: dict[str, Any],
+                then: Callable[[list[int]], Iterator[Figure]] | None = None
                 ) -> tuple[bytes, list[int]]:
-    """The pages of ``tasks``, in the order given, as one PDF, and the page count of each."""
+    """The pages of ``tasks`` in the order given, then those ``then`` draws from their page
+    counts, as one PDF, and the page count of each task; a scenario's runs are read once."""
     counts = [0] * len(tasks)
 
     def figures() -> Iterator[Figure]:
         for i, task in enumerate(tasks):
-            for fig in draw_task(res, task):
+            keep = task.kind in _SCENARIO and [t.key for t in tasks[i + 1:i + 2]] == [task.key]
+            for fig in draw_task(res, task, keep):
                 counts[i] += 1
                 yield fig
+        if then is not None:
+            yield from then(counts)
 
-    with matplotlib.rc_context(cast(Any, RC)):
-        data = _render(figures(), metadata)
-    return data, counts
+    return _render(figures(), metadata), counts
 
 
-def _worker_tasks(tasks: Sequence[PageTask], metadata: dict[str, Any]
-                  ) -> tuple[bytes, list[int]]:
+def _worker_tasks(tasks: Sequence[PageTask], metadata: dict[str, Any]) -> tuple[bytes, list[int]]:
     assert _WORKER_RESULTS is not None, "a report worker started without its results folder"
     return _draw_tasks(_WORKER_RESULTS, tasks, metadata)
 
 
-def _cost(task: PageTask, runs: dict[tuple[str, str, str, str], int]) -> float:
-    base = _COST.get(task.kind, 1.0)
-    if task.kind in ("paths", "phase", "wheels", "weights"):
-        return base * (1.0 + runs.get(task.key, 0) / 16.0)
-    return base
+def _cost(task: PageTask, runs: Counter[tuple[str, str, str, str]]) -> float:
+    scale = 1.0 + runs.get(task.key, 0) / 16.0 if task.kind in _SCENARIO else 1.0
+    return _COST.get(task.kind, 1.0) * scale
 
 
 def share_tasks(costs: Sequence[float], jobs: int) -> list[list[int]]:
@@ -167,12 +169,12 @@ def write_report(results: str | Path, pdf: str | Path, jobs: int = 1) -> ReportI
     The body pages (:func:`~qpguide.reporting.pages.page_tasks`) are drawn
     first, so that the summary and the contents in front of them can give
     their page numbers; the PDF outline (bookmarks) holds the same entries.
-    With ``jobs > 1`` the tasks are shared among that many worker processes
-    (:func:`share_tasks`), each drawing its share into a PDF of its own while
-    this process draws the summary, and the pages are put together in task
-    order: the same pages and text as with ``jobs = 1``, and, for the same
-    ``jobs``, the same bytes (each share embeds its own font subsets, so the
-    bytes differ between values of ``jobs``).
+    With ``jobs > 1`` the tasks (a scenario's together) are shared among this
+    process and ``jobs - 1`` workers (:func:`share_tasks`), each drawing its
+    share into a PDF of its own, this one then the summary and the contents,
+    and the pages are put together in task order: the same pages and text as
+    with ``jobs = 1``, and, for the same ``jobs``, the same bytes (each share
+    embeds its own font subsets, so the bytes differ between values of ``jobs``).
 
     Parameters
     ----------
@@ -214,65 +216,61 @@ def write_report(results: str | Path, pdf: str | Path, jobs: int = 1) -> ReportI
         "ModDate": date,
     }
     tasks = page_tasks(res)
-    runs: dict[tuple[str, str, str, str], int] = {}
-    for r in res.rows:
-        runs[tb.scenario_of(r)] = runs.get(tb.scenario_of(r), 0) + 1
-    shares = share_tasks([_cost(t, runs) for t in tasks], jobs)
-    if len(shares) < 2:
-        drawn = [_draw_tasks(res, [tasks[i] for i in share], metadata) for share in shares]
-        with matplotlib.rc_context(cast(Any, RC)):
-            summary, free = summary_pages(res)
-    else:
-        with _pool(res, len(shares)) as pool:
-            futures = [pool.submit(_worker_tasks, [tasks[i] for i in share], metadata)
-                       for share in shares]
-            try:
-                with matplotlib.rc_context(cast(Any, RC)):
-                    summary, free = summary_pages(res)
-                drawn = [f.result() for f in futures]
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
-    # where the pages of each task are: (PDF of its process, index of its first page there)
-    where: dict[int, tuple[int, int]] = {}
-    for k, (share, (_, counts)) in enumerate(zip(shares, drawn, strict=True)):
-        start = 0
-        for i, count in zip(share, counts, strict=True):
-            where[i] = (k, start)
-            start += count
-    count_of = {i: c for share, (_, counts) in zip(shares, drawn, strict=True)
-                for i, c in zip(share, counts, strict=True)}
-    toc: list[tuple[str, int]] = []
+    runs = Counter(tb.scenario_of(r) for r in res.rows)
+    # a scenario's tasks stay together, so that one process reads its runs, once
+    units = [list(unit) for _, unit in itertools.groupby(
+        range(len(tasks)), lambda i: tasks[i].key if tasks[i].kind in _SCENARIO else -i)]
+    shares = [[i for u in share for i in units[u]] for share in share_tasks(
+        [sum(_cost(tasks[i], runs) for i in unit) for unit in units], jobs)] or [[]]
+    entries: list[tuple[str, int]] = []
     sections: list[str] = []
-    for i, task in enumerate(tasks):
-        toc += task_entries(task, len(sections), count_of[i])
-        sections += [task.section] * count_of[i]
-    with matplotlib.rc_context(cast(Any, RC)):
+    others: list[tuple[bytes, list[int]]] = []
+
+    def front(counts: list[int]) -> Iterator[Figure]:
+        """The summary, then the contents once every process has drawn, into this PDF."""
+        summary, free = summary_pages(res)
+        yield from summary[:-1]
+        others.extend(f.result() for f in futures)
+        count_of = dict(zip(itertools.chain(*shares),
+                            itertools.chain(counts, *(c for _, c in others)), strict=True))
+        toc: list[tuple[str, int]] = []
+        for i, task in enumerate(tasks):
+            toc += task_entries(task, len(sections), count_of[i])
+            sections.extend([task.section] * count_of[i])
         n_entries = len(toc) + 2
         shared = len(summary) == 2 and contents_fit(n_entries, free)
-        n_contents = 0 if shared else contents_page_count(n_entries)
-        front_n = len(summary) + n_contents
-        entries = [("Summary", 0), ("Contents", len(summary) - 1 if shared else len(summary)),
-                   *((title, front_n + index) for title, index in toc)]
+        n_front = len(summary) + (0 if shared else contents_page_count(n_entries))
+        entries.extend([("Summary", 0), ("Contents", len(summary) - (1 if shared else 0)),
+                        *((title, n_front + index) for title, index in toc)])
         contents = contents_pages(res, entries, summary[-1] if shared else None, free)
-        front_pdf = _render([*summary, *contents], metadata)
+        sections[:0] = ["summary"] * len(summary) + ["contents"] * len(contents)
+        yield summary[-1]
+        yield from contents
+
+    with (_pool(res, len(shares) - 1) if len(shares) > 1 else contextlib.nullcontext()) as pool:
+        futures = [pool.submit(_worker_tasks, [tasks[i] for i in share], metadata)
+                   for share in shares[1:]] if pool is not None else []
+        try:
+            drawn = [_draw_tasks(res, [tasks[i] for i in shares[0]], metadata, front), *others]
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
     writer = PdfWriter()
-    writer.append(PdfReader(io.BytesIO(front_pdf)))
-    readers = [PdfReader(io.BytesIO(data)) if sum(counts) else None for data, counts in drawn]
-    for i in range(len(tasks)):
-        k, start = where[i]
-        reader = readers[k]
-        for j in range(start, start + count_of[i]):
-            assert reader is not None
-            writer.add_page(reader.pages[j])
+    body: list[list[Any]] = [[] for _ in tasks]
+    front_pages: list[Any] = []  # after the body pages of this process' PDF
+    for (data, counts), share in zip(drawn, shares, strict=True):
+        pages = iter(PdfReader(io.BytesIO(data)).pages if data else ())
+        for i, count in zip(share, counts, strict=True):
+            body[i] = list(itertools.islice(pages, count))
+        front_pages += pages
+    for page in [*front_pages, *itertools.chain(*body)]:
+        writer.add_page(page)
     for title, index in entries:
         writer.add_outline_item(title=title, page_number=index)
     writer.add_metadata({f"/{k}": (_pdf_date(v) if isinstance(v, datetime.datetime) else v)
                          for k, v in metadata.items()})
     out_buf = io.BytesIO()
     writer.write(out_buf)
-    out = Path(pdf)
-    atomic_write(out, out_buf.getvalue())
-    front = ["summary"] * len(summary) + ["contents"] * n_contents
-    return ReportInfo(out, front_n + len(sections), front + sections)
+    atomic_write(Path(pdf), out_buf.getvalue())
+    return ReportInfo(Path(pdf), len(sections), sections)
