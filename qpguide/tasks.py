@@ -9,7 +9,6 @@ feedback term, which the paper's law prioritises separately (eqs. (38)-(41)).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +16,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from qpguide import validate
 from qpguide.errors import OptionError
-from qpguide.references import RefSample
 from qpguide.util.jit import kernel
 
 __all__ = ["wrap_angle", "wrap_angles", "task_terms", "PositionTask", "HeadingTask",
@@ -105,7 +103,8 @@ def position_gain(kr: float | ArrayLike) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class PositionTask:
-    """The position task, eq. (23), with gain ``kr = (k11, k12, k22)`` [1/s]."""
+    """The position task, eq. (23), with gain ``kr = (k11, k12, k22)`` [1/s] (its terms:
+    :func:`task_terms`)."""
 
     kr: tuple[float, float, float]
 
@@ -120,52 +119,13 @@ class PositionTask:
         k11, k12, k22 = self.kr
         return [[k11, k12], [k12, k22]]
 
-    @staticmethod
-    def error(pose: Sequence[float], ref: RefSample) -> tuple[float, float]:
-        """``e_r = r_d - r`` in the inertial frame [m]."""
-        r = ref.r
-        return (r[0] - pose[0], r[1] - pose[1])
-
-    def feedback(self, e: tuple[float, float]) -> tuple[float, float]:
-        """``Kr e_r`` [m/s] (inertial)."""
-        k11, k12, k22 = self.kr
-        return (k11 * e[0] + k12 * e[1], k12 * e[0] + k22 * e[1])
-
-    @staticmethod
-    def feedforward(ref: RefSample) -> tuple[float, float]:
-        """``rdot_d`` [m/s] (inertial)."""
-        v = ref.rdot
-        return (v[0], v[1])
-
-    def lyapunov(self, e: tuple[float, float]) -> float:
-        """``V1 = 1/2 e_r' Kr e_r`` [m^2/s]."""
-        k11, k12, k22 = self.kr
-        return 0.5 * (k11 * e[0] * e[0] + 2.0 * k12 * e[0] * e[1] + k22 * e[1] * e[1])
-
 
 @dataclass(frozen=True)
 class HeadingTask:
-    """The heading task, eq. (24), with gain ``kphi > 0`` [1/s]."""
+    """The heading task, eq. (24), with gain ``kphi > 0`` [1/s] (its terms:
+    :func:`task_terms`)."""
 
     kphi: float
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kphi", validate.positive("kphi", self.kphi, "1/s"))
-
-    @staticmethod
-    def error(pose: Sequence[float], ref: RefSample) -> float:
-        """``e_phi = phi_d - phi`` wrapped to ``(-pi, pi]`` [rad]."""
-        return wrap_angle(ref.phi - pose[2])
-
-    def feedback(self, e: float) -> float:
-        """``Kphi e_phi`` [rad/s]."""
-        return self.kphi * e
-
-    @staticmethod
-    def feedforward(ref: RefSample) -> float:
-        """``phidot_d`` [rad/s]."""
-        return ref.phidot
-
-    def lyapunov(self, e: float) -> float:
-        """``V2 = 1/2 Kphi e_phi^2`` [rad^2/s]."""
-        return 0.5 * self.kphi * e * e

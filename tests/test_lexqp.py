@@ -17,15 +17,10 @@ import qpguide
 from qpguide import RefSample, compute_metrics, make_controller, simulate
 from qpguide.errors import SolverFallbackWarning
 from qpguide.guidance.lexqp import backend_names
-from qpguide.guidance.lexqp.geometry import (
-    clamp_to_interval,
-    project_onto_polygon,
-    pull_into_box,
-)
+from qpguide.guidance.lexqp.geometry import clamp_to_interval, project_onto_polygon, pull_factor
 from qpguide.references import Reference
-from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
-from qpguide.tasks import HeadingTask, PositionTask
+from qpguide.tasks import task_terms
 from tests.factories import (
     PAPER_POSE0,
     paper_reference,
@@ -55,10 +50,8 @@ def level1_tol(robot: Robot) -> float:
 def desired_twist(pose: tuple[float, float, float], s: RefSample, kr: float,
                   kphi: float) -> np.ndarray:
     """Body-frame ``[R' (rdot_d + Kr e_r), phidot_d + Kphi e_phi]`` from :mod:`qpguide.tasks`."""
-    pt, ht = PositionTask.with_gain(kr), HeadingTask(kphi)
-    v = np.add(pt.feedforward(s), pt.feedback(pt.error(pose, s)))
-    w = ht.feedforward(s) + ht.feedback(ht.error(pose, s))
-    return np.array([*(rotation(pose[2]).T @ v), w])
+    terms = task_terms(*pose, *s.r, *s.rdot, s.phi, s.phidot, kr, 0.0, kr, kphi)
+    return np.array([terms[5] + terms[7], terms[6] + terms[8], terms[9] + terms[10]])
 
 
 def level_errors(robot: Robot, qdot: np.ndarray, d: np.ndarray, priority: str
@@ -413,6 +406,17 @@ def test_interval_clamp_is_the_one_dimensional_qp(
     grid = np.linspace(z - 1.0, z + 1.0, 2001)
     ok = np.all((np.outer(grid, a) >= lo - 1e-12) & (np.outer(grid, a) <= hi + 1e-12), axis=1)
     assert abs(z - target) <= float(np.min(np.abs(grid[ok] - target))) + 1e-12
+
+
+def pull_into_box(x: np.ndarray, anchor: np.ndarray, Jn: np.ndarray, lo: np.ndarray,
+                  hi: np.ndarray) -> np.ndarray:
+    """``anchor + s (x - anchor)`` with the largest ``s`` in ``[0, 1]`` that keeps
+    ``lo <= Jn x <= hi`` (a ratio test per wheel; ``anchor`` must be in the box);
+    ``x`` itself if it is in the box."""
+    s = pull_factor(Jn.tolist(), x.tolist(), anchor.tolist(), lo.tolist(), hi.tolist())
+    if s >= 1.0:
+        return x
+    return anchor + s * (x - anchor)
 
 
 def test_pull_into_box_is_a_ratio_test() -> None:

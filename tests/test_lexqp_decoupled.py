@@ -26,9 +26,8 @@ import qpguide
 from qpguide import RefSample, compute_metrics, make_controller, simulate
 from qpguide.errors import OptionError
 from qpguide.references import Reference
-from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
-from qpguide.tasks import HeadingTask, PositionTask
+from qpguide.tasks import task_terms
 from tests.factories import MODELS, PAPER_POSE0, paper_reference, poses, references, robots
 
 PRIORITIES = ["position", "heading"]
@@ -51,10 +50,8 @@ def model(name: str) -> Robot:
 def desired_twist(pose: tuple[float, float, float], s: RefSample, kr: float,
                   kphi: float) -> np.ndarray:
     """Body-frame ``[R' (rdot_d + Kr e_r), phidot_d + Kphi e_phi]`` from :mod:`qpguide.tasks`."""
-    pt, ht = PositionTask.with_gain(kr), HeadingTask(kphi)
-    v = np.add(pt.feedforward(s), pt.feedback(pt.error(pose, s)))
-    w = ht.feedforward(s) + ht.feedback(ht.error(pose, s))
-    return np.array([*(rotation(pose[2]).T @ v), w])
+    terms = task_terms(*pose, *s.r, *s.rdot, s.phi, s.phidot, kr, 0.0, kr, kphi)
+    return np.array([terms[5] + terms[7], terms[6] + terms[8], terms[9] + terms[10]])
 
 
 def parts(priority: str) -> tuple[list[int], list[int]]:

@@ -29,6 +29,7 @@ from qpguide.guidance.mpc.discretisation import (
 from qpguide.guidance.mpc.ltv import active_set, compiled
 from qpguide.guidance.mpc.ltv.curvature import curvature_values
 from qpguide.guidance.mpc.ltv.solver import LTVSolver
+from qpguide.guidance.mpc.problem import GROUPS, MPCProblem
 from qpguide.references import Reference, circle, lemniscate
 from qpguide.robot.kinematics import integrate_pose
 from qpguide.robot.loader import load_robot
@@ -181,10 +182,19 @@ def test_closed_loop_commands_equal_the_numpy_path(robot_name: str, H: int, prio
     assert saturated > 0  # the limits took part
 
 
+def problem_costs(problem: MPCProblem, z: np.ndarray, p: np.ndarray) -> dict[str, float]:
+    """``J_g = |S_g z + U_g p|^2`` of every group."""
+    out = {}
+    for g in GROUPS:
+        r = problem.S[g] @ z + problem.U[g] @ p
+        out[g] = float(r @ r)
+    return out
+
+
 @pytest.mark.parametrize("flag", [False, True])
 def test_plan_costs_are_the_problem_costs(flag: bool) -> None:
     """The costs a plan reports (computed when first read) are ``|S_g z + U_g p|^2`` of its
-    solution, by :meth:`MPCProblem.costs`, at every step of a saturated closed loop."""
+    solution, by :func:`problem_costs`, at every step of a saturated closed loop."""
     c = MPCGuidance(volksbot(), horizon=10, period=0.01, solver_options={"compiled": flag})
     be = c.backend
     assert isinstance(be, LTVSolver)
@@ -195,7 +205,7 @@ def test_plan_costs_are_the_problem_costs(flag: bool) -> None:
         plan = c.last_plan
         assert plan is not None
         z = be.problem.join(plan.poses, plan.twists)
-        want = be.problem.costs(z, be._p)
+        want = problem_costs(be.problem, z, be._p)
         assert set(plan.costs) == set(want) and len(plan.costs) == 3
         for g, v in want.items():
             assert abs(plan.costs[g] - v) <= 1e-12 * max(1.0, abs(v))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
@@ -10,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from qpguide.guidance.mpc.discretisation import (
-    pose_step,
     pose_step_casadi,
     pose_step_curvature,
     pose_step_jacobians,
@@ -18,6 +18,13 @@ from qpguide.guidance.mpc.discretisation import (
     twist_between,
 )
 from qpguide.robot.kinematics import integrate_pose
+
+
+def pose_step(pose: Sequence[float], twist: Sequence[float], h: float
+              ) -> tuple[float, float, float]:
+    """Pose after ``h`` [s] under the body twist ``twist`` [m/s, m/s, rad/s] (the plant's step)."""
+    return integrate_pose(pose[0], pose[1], pose[2], twist[0], twist[1], twist[2], h)
+
 
 _x = ca.SX.sym("x", 3)
 _u = ca.SX.sym("u", 3)

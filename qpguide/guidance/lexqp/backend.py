@@ -102,13 +102,7 @@ class LexBackend(ABC):
         if s < 1.0:
             xs = [a + s * (v - a) for v, a in zip(xs, an, strict=True)]
         t1 = [xs[i] for i in self.first]
-        if len(t1) == 1:
-            shifts = [c[0] * t1[0] for c in self._cols1]
-        else:
-            shifts = [c[0] * t1[0] + c[1] * t1[1] for c in self._cols1]
-        lo2 = [lj - sj for lj, sj in zip(lo_, shifts, strict=True)]
-        hi2 = [hj - sj for hj, sj in zip(hi_, shifts, strict=True)]
-        return xs, t1, lo2, hi2
+        return (xs, t1, *_shifted_box(lo_, hi_, self._cols1, t1))
 
     def solve_decoupled(self, d: Array, lo: Array, hi: Array, anchor: Array) -> Array:
         """The optimum ``xi`` (3,) of the decoupled problem, exactly, level by level

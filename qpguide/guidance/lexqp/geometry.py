@@ -8,31 +8,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-from numpy.typing import NDArray
-
-__all__ = ["pull_into_box", "pull_factor", "clamp_to_interval", "project_onto_polygon", "FAR"]
-
-Array = NDArray[np.float64]
+__all__ = ["pull_factor", "clamp_to_interval", "project_onto_polygon", "FAR"]
 
 FAR = 1e6
 """A projection target farther than this many polygon sizes is moved in along its ray
 (:func:`project_onto_polygon`)."""
 
 
-def pull_into_box(x: Array, anchor: Array, Jn: Array, lo: Array, hi: Array) -> Array:
-    """``anchor + s (x - anchor)`` with the largest ``s`` in ``[0, 1]`` that keeps
-    ``lo <= Jn x <= hi`` (a ratio test per wheel; ``anchor`` must be in the box);
-    ``x`` itself if it is in the box."""
-    s = pull_factor(Jn.tolist(), x.tolist(), anchor.tolist(), lo.tolist(), hi.tolist())
-    if s >= 1.0:
-        return x
-    return anchor + s * (x - anchor)
-
-
 def pull_factor(rows: list[list[float]], x: list[float], anchor: list[float],
                  lo: list[float], hi: list[float]) -> float:
-    """The ``s`` of :func:`pull_into_box` (plain floats: N <= 8 rows are faster so)."""
+    """The largest ``s`` in ``[0, 1]`` with ``lo <= rows (anchor + s (x - anchor)) <= hi`` (a
+    ratio test per wheel; ``anchor`` must be in the box; plain floats are faster for N <= 8)."""
     x0, x1, x2 = x
     a0, a1, a2 = anchor
     s = 1.0

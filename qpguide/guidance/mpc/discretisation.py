@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from qpguide.robot.kinematics import integrate_pose
 
-__all__ = ["SERIES_THRESHOLD", "JACOBIAN_SERIES_THRESHOLD", "pose_step", "pose_step_jacobians",
+__all__ = ["SERIES_THRESHOLD", "JACOBIAN_SERIES_THRESHOLD", "pose_step_jacobians",
            "pose_step_curvature", "symmetric_blocks", "twist_between", "pose_step_casadi",
            "rollout", "Linearisation", "linearise"]
 
@@ -29,12 +29,6 @@ SERIES_THRESHOLD = 1e-4
 
 JACOBIAN_SERIES_THRESHOLD = 1e-2
 """``|w h|`` below which series replace the derivatives of ``a`` and ``b`` (error < 1e-13)."""
-
-
-def pose_step(pose: Sequence[float], twist: Sequence[float], h: float
-              ) -> tuple[float, float, float]:
-    """Pose after ``h`` [s] under the body twist ``twist`` [m/s, m/s, rad/s] (the plant's step)."""
-    return integrate_pose(pose[0], pose[1], pose[2], twist[0], twist[1], twist[2], h)
 
 
 def rollout(pose: Sequence[float], twists: Array, h: Array) -> Array:
@@ -229,7 +223,7 @@ def twist_between(poses: Array, h: Array | float) -> Array:
     """The twists (K, 3) [m/s, m/s, rad/s] that move ``poses[k]`` to ``poses[k + 1]`` in one
     step ``h`` [s] exactly.
 
-    The exact inverse of :func:`pose_step`: ``w = dphi / h`` and ``R(phi)' dr``
+    The exact inverse of the plant's step (module docstring): ``w = dphi / h`` and ``R(phi)' dr``
     solved through ``[[a, -b], [b, a]]`` (invertible for ``|w h| < 2 pi``);
     ``poses`` (K+1, 3) [m, m, rad], ``phi`` not wrapped.
     """
@@ -250,7 +244,7 @@ def twist_between(poses: Array, h: Array | float) -> Array:
 
 def pose_step_casadi(pose: Any, twist: Any, h: Any) -> Any:
     """The next pose (CasADi (3, 1)) after ``h`` [s] from ``pose`` under ``twist`` (SX or MX
-    (3, 1)), equal to :func:`pose_step` to rounding.
+    (3, 1)), equal to the plant's step to rounding.
 
     CasADi evaluates both branches of the small-angle switch, so the exact one
     divides by a ``w`` moved away from zero.

@@ -27,11 +27,8 @@ be tracked with a bias of about ``|rddot_d| step / (2 K)``.
 Constraints every step (:mod:`qpguide.limits`): ``|J u_k|_j <= qdot_max_j``;
 with ``a_max``, ``|J (u_k - u_{k-1})|_j <= a_max_j dt_k`` (``dt_0`` the measured
 time since the last command, ``dt_k = h_{k-1}`` after); with ``traction``, two
-rows per wheel and step (:class:`~qpguide.limits.TractionModel`). Decoupled
-(``decoupled=True``, ``docs/method.md`` section 7): ``w_k`` between 0 and
-``wbar_k`` (eq. (24)), and under heading priority ``v_k`` along ``vbar_k``
-(eq. (23)) between 0 and ``|vbar_k|`` and 0 across it (``e_k = (1, 0)`` if
-``vbar_k = 0``), at the LTV MPC's nominal poses (:meth:`MPCProblem.decoupled_rows`).
+rows per wheel and step (:class:`~qpguide.limits.TractionModel`); the decoupled rows
+of :meth:`MPCProblem.decoupled_rows` (``docs/method.md`` section 7).
 """
 
 from __future__ import annotations
@@ -60,7 +57,7 @@ from qpguide.references import (
     StraightLine,
 )
 from qpguide.robot.model import Robot
-from qpguide.tasks import HeadingTask, PositionTask, wrap_angle
+from qpguide.tasks import HeadingTask, PositionTask, wrap_angle, wrap_angles
 
 __all__ = ["MPCProblem", "Preview", "GROUPS", "LEXICOGRAPHIC_ATOL", "STAGE1_REGULARISATION",
            "DecoupledRows"]
@@ -228,7 +225,7 @@ class MPCProblem:
                 # (not finite: the checks below say where)
             phi = np.empty(times.size)
             phi[0] = phi0
-            phi[1:] = _wrap_array(phid[1:] - phid[:-1])
+            phi[1:] = wrap_angles(phid[1:] - phid[:-1])
             np.add.accumulate(phi, out=phi)
         if not (np.isfinite(r).all() and np.isfinite(phi).all() and np.isfinite(rdot).all()
                 and np.isfinite(phidot).all()):
@@ -251,11 +248,11 @@ class MPCProblem:
         for k in range(n):
             s = reference(float(times[k]))
             r[k] = s.r
-            rdot[k] = self.position_task.feedforward(s)
-            phidot[k] = self.heading_task.feedforward(s)
+            rdot[k] = s.rdot
+            phidot[k] = s.phidot
             if k == 0:
                 # The heading error of eq. (24), wrapped: the MPC steers the short way.
-                phi[0] = pose[2] + HeadingTask.error(pose, s)
+                phi[0] = pose[2] + wrap_angle(s.phi - pose[2])
             else:
                 phi[k] = phi[k - 1] + wrap_angle(s.phi - prev)
             prev = s.phi
@@ -271,16 +268,12 @@ class MPCProblem:
         H = self.horizon
         n_z, n_p = self.n_z, self.n_p
         sqrt_h = np.sqrt(self.intervals)
-        # Gain matrices from the tasks themselves (one definition of each task).
-        pt, ht = self.position_task, self.heading_task
-        Kr = np.array([pt.feedback((1.0, 0.0)), pt.feedback((0.0, 1.0))]).T
-        # Terminal weight: the Hessian of 2 V1 (= Kr), and its symmetric square root.
-        P_term = np.diag([2.0 * pt.lyapunov((1.0, 0.0)), 2.0 * pt.lyapunov((0.0, 1.0))])
-        P_term[0, 1] = P_term[1, 0] = pt.lyapunov((1.0, 1.0)) - 0.5 * (P_term[0, 0] + P_term[1, 1])
-        ev, V = np.linalg.eigh(P_term)
+        Kr = np.array(self.position_task.matrix)
+        # Terminal weight: the symmetric square root of the Hessian of 2 V1 = e_r' Kr e_r (Kr).
+        ev, V = np.linalg.eigh(Kr)
         L_term = V @ np.diag(np.sqrt(ev)) @ V.T
-        kphi = ht.feedback(1.0)
-        l_phi = math.sqrt(2.0 * ht.lyapunov(1.0))
+        kphi = self.heading_task.kphi
+        l_phi = math.sqrt(kphi)
 
         def task(gain: Array, terminal: Array, ref_col: Callable[[int], int], pose_col: int
                  ) -> tuple[Array, Array]:
@@ -321,14 +314,6 @@ class MPCProblem:
         s_rate = self._change_rows(D)
         S["rate"], U["rate"] = s_rate, u_rate
         return S, U
-
-    def costs(self, z: Array, p: Array) -> dict[str, float]:
-        """``J_g = |S_g z + U_g p|^2`` of every group."""
-        out = {}
-        for g in GROUPS:
-            r = self.S[g] @ z + self.U[g] @ p
-            out[g] = float(r @ r)
-        return out
 
     def hessian(self, weights: dict[str, float]) -> Array:
         """Dense ``2 sum_g w_g S_g' S_g`` (the Hessian of the weighted cost in ``z``)."""
@@ -463,7 +448,9 @@ class MPCProblem:
         return lo, hi
 
     def decoupled_rows(self, starts: Array, preview: Preview) -> DecoupledRows:
-        """The decoupled rows (module docstring) about the nominal poses ``starts``.
+        """The decoupled rows about the nominal poses ``starts``: ``w_k`` between 0 and
+        ``wbar_k`` (eq. (24)), and under heading priority ``v_k`` along ``vbar_k`` (eq.
+        (23)) between 0 and ``|vbar_k|`` and 0 across it (along ``(1, 0)`` if ``vbar_k = 0``).
 
         ``starts`` (K, 3): the pose at the start of each interval, ``x_0``
         (measured), then the nominal ``xbar_1..xbar_{K-1}`` [m, m, rad] (``K =
@@ -477,8 +464,8 @@ class MPCProblem:
         lo = np.zeros(m * H)
         hi = np.zeros(m * H)
         # eq. (24) along the nominal; phi_d is unwrapped as in the heading cost, and at k = 0
-        # phi_d,0 - phi_0 is the wrapped error of HeadingTask. The yaw row is the last one.
-        wbar = preview.phidot[:H] + self.heading_task.feedback(1.0) * (preview.phi[:H] - phi)
+        # phi_d,0 - phi_0 is the wrapped error of eq. (24). The yaw row is the last one.
+        wbar = preview.phidot[:H] + self.heading_task.kphi * (preview.phi[:H] - phi)
         own[:, 2] = wbar
         coef[m - 1::m, 2] = 1.0
         lo[m - 1::m] = np.minimum(wbar, 0.0)
@@ -515,16 +502,6 @@ class MPCProblem:
         s = 0.0 if n2 == 0.0 else min(max(float(out[:2] @ v) / n2, 0.0), 1.0)
         out[:2] = s * v
         return out
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap_array(a: Array) -> Array:
-    """:func:`~qpguide.tasks.wrap_angle` elementwise (the same operations)."""
-    w = np.fmod(a + math.pi, _TWO_PI)
-    out: Array = np.where(w <= 0.0, w + _TWO_PI, w) - math.pi
-    return out
 
 
 def _sample_vectorised(reference: Reference, times: Array
