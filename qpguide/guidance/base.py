@@ -30,7 +30,6 @@ from qpguide.guidance.workspace import (
     ROW_TASKS,
     ROW_WEIGHTS,
     task_rows,
-    translation_norm,
     workspace,
 )
 from qpguide.references import Reference, RefSample
@@ -301,10 +300,6 @@ class TaskGuidance(GuidanceLaw):
             pose[0], pose[1], pose[2], ref.r[0], ref.r[1], ref.rdot[0], ref.rdot[1], ref.phi,
             ref.phidot, k11, k12, k22, self.heading_task.kphi)
         return (pffx, pffy, pfbx, pfby, wff, wfb, c, s)
-
-    def _translation_norm(self, bx: float, by: float) -> float:
-        """``||J_n,l [bx, by]||_inf`` in units of the wheel limits."""
-        return float(translation_norm(self._ws, self._n, bx, by))
 
     def command(self, t: float, pose: Sequence[float], reference: Reference) -> NDArray[np.float64]:
         return self._law_command(self.task_terms(t, pose, reference))

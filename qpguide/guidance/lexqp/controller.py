@@ -33,6 +33,7 @@ from qpguide.guidance.base import TaskGuidance, solver_settings
 from qpguide.guidance.exact import ExactGuidance
 from qpguide.guidance.lexqp.backend import check_max_iter
 from qpguide.guidance.lexqp.solvers import DAQP_HIERARCHICAL, DEFAULT_SOLVER, make_backend
+from qpguide.guidance.workspace import translation_norm
 from qpguide.limits import (
     CommandHistory,
     WheelSpeedLimit,
@@ -274,7 +275,7 @@ class LexQPGuidance(TaskGuidance):
     def _set_weights(self, xi: Sequence[float], d: Sequence[float]) -> None:
         """The weights: ``clip(<a, d> / |d|^2, 0, 1)`` per level, NaN below :data:`LEVEL_IDLE`."""
         fv = fw = math.nan
-        if self._translation_norm(d[0], d[1]) >= LEVEL_IDLE:
+        if translation_norm(self._ws, self._n, d[0], d[1]) >= LEVEL_IDLE:
             fv = min(max((xi[0] * d[0] + xi[1] * d[1]) / (d[0] * d[0] + d[1] * d[1]), 0.0), 1.0)
         if abs(d[2]) * self._ja_inf >= LEVEL_IDLE:
             fw = min(max(xi[2] / d[2], 0.0), 1.0)
