@@ -273,7 +273,7 @@ def test_random_initial_conditions_are_seeded_errors_about_the_reference(
     assert np.all((e_phi >= math.radians(10) - 1e-12) & (e_phi <= math.radians(90) + 1e-12))
     signs = {np.sign(s0.phi - p.pose[2]) for p in poses}
     assert signs == {-1.0, 1.0}
-    other = replace(ri, seed=ri.seed + 1).poses(ref)
+    other = ri.model_copy(update={"seed": ri.seed + 1}).poses(ref)
     assert [p.pose for p in other] != [p.pose for p in poses]
 
 

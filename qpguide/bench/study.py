@@ -87,7 +87,7 @@ def run(quick: bool) -> str:
     mc = load_study(STUDIES / "montecarlo.toml")
     full_runs = len(expand(mc))
     if quick and mc.random_initial is not None:
-        mc = replace(mc, random_initial=replace(mc.random_initial, count=40))
+        mc = replace(mc, random_initial=mc.random_initial.model_copy(update={"count": 40}))
     rows = []
     _run(replace(mc, duration=2 * mc.dt), 1, report=False)  # imports and caches warm
     m1 = _run(mc, 1, report=False)

@@ -161,7 +161,7 @@ class Gain(Check):
 
 @dataclass(frozen=True)
 class ErrorRange(Check):
-    """``[lo, hi]`` with ``0 <= lo <= hi <= upper``."""
+    """``[lo, hi]`` with ``0 <= lo <= hi <= upper`` (returned in radians if ``unit`` is deg)."""
 
     upper: float
     unit: str
@@ -171,7 +171,7 @@ class ErrorRange(Check):
         if not 0.0 <= lo <= hi <= self.upper:
             raise problem(f"must be [lo, hi] with 0 <= lo <= hi <= {self.upper:g} [{self.unit}], "
                           f"got [{lo}, {hi}]")
-        return lo, hi
+        return (math.radians(lo), math.radians(hi)) if self.unit == "deg" else (lo, hi)
 
     def json(self) -> dict[str, Any]:
         one = {"type": "number", "minimum": 0, "maximum": self.upper}
@@ -442,7 +442,7 @@ class InitialTable(Table):
         (_r("point"), _r("point"), _r("pose_phi")))] = Field(description="[x m, y m, phi deg]")
 
 
-class RandomTable(Table):
+class RandomInitial(Table):
     """``[random_initial]``: seeded initial errors about the reference at t = 0."""
 
     count: Annotated[int, Int(1, 10_000, "at most 10000 random initial conditions per "
@@ -451,8 +451,26 @@ class RandomTable(Table):
     position_error: Annotated[tuple[float, float], ErrorRange(RANGES["position_error"][1],
                                                               "m")] = Field(
         description="range of |e_r(0)|; the direction is uniform")
-    heading_error_deg: Annotated[tuple[float, float], ErrorRange(180.0, "deg")] = Field(
-        description="range of |e_phi(0)|; the sign is uniform")
+    heading_error: Annotated[tuple[float, float], ErrorRange(180.0, "deg")] = Field(
+        alias="heading_error_deg", description="range of |e_phi(0)|; the sign is uniform")
+
+    def sample_errors(self) -> list[tuple[float, float, float]]:
+        """``(e_x, e_y, e_phi)`` for every sample, in order [m, m, rad]."""
+        rng = np.random.default_rng(self.seed)
+        rad = rng.uniform(*self.position_error, size=self.count)
+        direction = rng.uniform(-math.pi, math.pi, size=self.count)
+        mag = rng.uniform(*self.heading_error, size=self.count)
+        sign = np.where(rng.uniform(size=self.count) < 0.5, -1.0, 1.0)
+        return [(float(r * math.cos(d)), float(r * math.sin(d)), float(s * m))
+                for r, d, m, s in zip(rad, direction, mag, sign, strict=True)]
+
+    def poses(self, ref: ReferenceSpec) -> list[InitialSpec]:
+        """Initial poses ``r_d(0) - e_r``, ``phi_d(0) - e_phi`` about ``ref``."""
+        s0 = ref.build()(0.0)
+        width = len(str(self.count - 1))
+        return [InitialSpec(f"random{k:0{max(width, 3)}d}",
+                            (s0.r[0] - ex, s0.r[1] - ey, s0.phi - ephi), sample=k)
+                for k, (ex, ey, ephi) in enumerate(self.sample_errors())]
 
 
 class StorageTable(Table):
@@ -493,7 +511,7 @@ class StudyFile(Table):
         description="the references, [[reference]] tables")
     initial: Annotated[list[InitialTable], OneOrMany()] = Field(
         default_factory=list, description="named initial poses (optional with random_initial)")
-    random_initial: RandomTable | None = Field(None, description="seeded initial errors")
+    random_initial: RandomInitial | None = Field(None, description="seeded initial errors")
     storage: StorageTable = Field(StorageTable.model_validate({}),
                                   description="what each run keeps")
     design: Annotated[dict[str, Any] | None, FreeTable(fix="use a [design] table")] = Field(
@@ -593,35 +611,6 @@ class InitialSpec:
 
 
 @dataclass(frozen=True)
-class RandomInitial:
-    """``[random_initial]``: seeded initial errors about the reference at ``t = 0``
-    (``heading_error`` in radians)."""
-
-    count: int
-    seed: int
-    position_error: tuple[float, float]
-    heading_error: tuple[float, float]
-
-    def sample_errors(self) -> list[tuple[float, float, float]]:
-        """``(e_x, e_y, e_phi)`` for every sample, in order [m, m, rad]."""
-        rng = np.random.default_rng(self.seed)
-        rad = rng.uniform(*self.position_error, size=self.count)
-        direction = rng.uniform(-math.pi, math.pi, size=self.count)
-        mag = rng.uniform(*self.heading_error, size=self.count)
-        sign = np.where(rng.uniform(size=self.count) < 0.5, -1.0, 1.0)
-        return [(float(r * math.cos(d)), float(r * math.sin(d)), float(s * m))
-                for r, d, m, s in zip(rad, direction, mag, sign, strict=True)]
-
-    def poses(self, ref: ReferenceSpec) -> list[InitialSpec]:
-        """Initial poses ``r_d(0) - e_r``, ``phi_d(0) - e_phi`` about ``ref``."""
-        s0 = ref.build()(0.0)
-        width = len(str(self.count - 1))
-        return [InitialSpec(f"random{k:0{max(width, 3)}d}",
-                            (s0.r[0] - ex, s0.r[1] - ey, s0.phi - ephi), sample=k)
-                for k, (ex, ey, ephi) in enumerate(self.sample_errors())]
-
-
-@dataclass(frozen=True)
 class Study:
     """A validated study file: the tables of :class:`StudyFile`, angles in radians;
     ``source`` and ``text``: the file and its text; ``design``: the ``[design]`` table as
@@ -696,14 +685,10 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
     initials = tuple(InitialSpec(i.name, (i.pose[0], i.pose[1], math.radians(i.pose[2])))
                      for i in f.initial)
     _unique("initial", [i.name for i in initials], fail)
-    ri = f.random_initial
-    random_initial = None if ri is None else RandomInitial(
-        ri.count, ri.seed, ri.position_error,
-        (math.radians(ri.heading_error_deg[0]), math.radians(ri.heading_error_deg[1])))
-    if not initials and random_initial is None:
+    if not initials and f.random_initial is None:
         raise fail("initial", "is missing",
                    "add [[initial]] tables with a pose, or a [random_initial] table")
-    if random_initial is not None and any(i.name.startswith("random") for i in initials):
+    if f.random_initial is not None and any(i.name.startswith("random") for i in initials):
         raise fail("initial", "names starting with 'random' are reserved for [random_initial] "
                    "samples", "rename the initial condition")
     return Study(name=f.name, description=f.description, source=source, text=text,
@@ -711,7 +696,7 @@ def parse_study(data: Mapping[str, Any], source: Path, text: str = "") -> Study:
                  plants=plants, kr=f.gains.kr, kphi=f.gains.kphi,
                  position_tol=f.tolerances.position, heading_tol=f.tolerances.heading,
                  controllers=controllers, references=refs, initials=initials,
-                 random_initial=random_initial, order_margin=f.tolerances.order_margin,
+                 random_initial=f.random_initial, order_margin=f.tolerances.order_margin,
                  design=f.design, series=f.storage.series)
 
 
