@@ -163,10 +163,6 @@ class Check:
         raise NotImplementedError
 
 
-def _with_unit(out: dict[str, Any], unit: str) -> dict[str, Any]:
-    return {**out, "unit": unit} if unit and unit != "-" else out
-
-
 @dataclass(frozen=True)
 class Num(Check):
     """A finite real number (TOML integer or float, not a boolean) within ``[lo, hi]``.
@@ -185,11 +181,6 @@ class Num(Check):
     zero_ok: bool = False
     inf_ok: bool = False
     interval: bool = False
-
-    @classmethod
-    def of(cls, spec: tuple[float, float, str, str], **kw: Any) -> Num:
-        """From a ``(lo, hi, unit, fix)`` range table entry."""
-        return cls(*spec, **kw)
 
     def check(self, v: Any) -> float:
         if self.inf_ok and v == "inf":
@@ -211,7 +202,7 @@ class Num(Check):
             out = {"anyOf": [{"const": 0}, out]}
         if self.inf_ok:
             out = {"anyOf": [out, {"const": "inf"}]}
-        return _with_unit(out, self.unit)
+        return {**out, "unit": self.unit} if self.unit and self.unit != "-" else out
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,7 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
 ``motor.inductance`` may also be 0 (quasi-static), ``motor.current_limit`` "inf" (none)."""
 
 NUM: dict[str, Num] = {
-    key: Num.of(spec, zero_ok=key == "motor.inductance", inf_ok=key == "motor.current_limit")
+    key: Num(*spec, zero_ok=key == "motor.inductance", inf_ok=key == "motor.current_limit")
     for key, spec in RANGES.items()}
 NUM["lowlevel.pid_phase_margin"] = Num(0.0, 180.0, "deg", "a phase margin lies in (0, 180) deg",
                                        lo_open=True, hi_open=True)

@@ -35,7 +35,7 @@ __all__ = ["load_robot", "parse_robot", "apply_overrides", "ModelFile", "WheelTa
 
 
 def _wheel(key: str, **kw: Any) -> Num:
-    return Num.of(WHEEL_RANGES[key], **kw)
+    return Num(*WHEEL_RANGES[key], **kw)
 
 
 class WheelTable(Table):

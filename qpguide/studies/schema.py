@@ -101,15 +101,12 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
 CONTROLLER_BOOLEANS = ("traction", "decoupled", "codegen")
 """Boolean keyword options of the controllers (the controllers check them again)."""
 
-LOWLEVEL_BOOLEANS = ("anti_windup",)
-"""Boolean keys of a plant's ``lowlevel_options``."""
-
 SERIES_MODES = ("full", "decimated", "none")
 """Values of ``[storage] series``: every time series, a decimated copy, or none."""
 
 
 def _r(name: str, **kw: Any) -> Num:
-    return Num.of(RANGES[name], **kw)
+    return Num(*RANGES[name], **kw)
 
 
 NAME = Str(pattern=r"[A-Za-z0-9_-]+",
@@ -239,7 +236,7 @@ class PlantTable(Table):
         None, description="standard deviations of a camera fix")
     camera_gain: Annotated[float | None, Num(0.0, 1.0, lo_open=True)] = Field(
         None, description="fraction of the way the estimate moves to a camera fix")
-    lowlevel_options: Annotated[dict[str, Any] | None, FreeTable(bools=LOWLEVEL_BOOLEANS)] = \
+    lowlevel_options: Annotated[dict[str, Any] | None, FreeTable(bools=("anti_windup",))] = \
         Field(None, description="options of the low-level loop (checked by it)")
 
 
