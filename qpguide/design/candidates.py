@@ -61,7 +61,8 @@ def candidate_specs(base: Sequence[RunSpec], problem: Problem, values: Values
     options = {k: _option(by_name[k], v) for k, v in values.items() if k not in GAINS}
     out = []
     for spec in base:
-        ctrl = replace(spec.controller, options={**spec.controller.options, **options})
+        ctrl = spec.controller.model_copy(
+            update={"options": {**spec.controller.options, **options}})
         out.append(replace(spec, run_id=f"{cid}.{spec.run_id}",
                            kr=float(values["kr"]) if "kr" in values else spec.kr,
                            kphi=float(values["kphi"]) if "kphi" in values else spec.kphi,

@@ -262,15 +262,15 @@ class TolerancesTable(Table):
                                   "(qpguide.metrics.decided_order)")
 
 
-class ControllerTable(Table):
+class ControllerSpec(Table):
     """``[[controller]]``: a guidance law (laws that ignore the priority run once)."""
 
     name: Annotated[str, ControllerName()] = Field(description="the law")
-    label: Label | None = Field(None, description="unique label (default: name)")
+    label: Label = Field(None, description="unique label (default: name)")
     options: Annotated[dict[str, Any], FreeTable(bools=CONTROLLER_BOOLEANS)] = Field(
         default_factory=dict, description="keyword options of the law's class (its boolean "
                                           "ones true or false)")
-    priorities: Annotated[tuple[str, ...] | None, PRIORITY_LIST] = Field(
+    priorities: Annotated[tuple[str, ...], PRIORITY_LIST] = Field(
         None, description="override of the study's priorities")
 
 
@@ -501,7 +501,7 @@ class StudyFile(Table):
     gains: GainsTable = Field(GainsTable.model_validate({}), description="the gains")
     tolerances: TolerancesTable = Field(TolerancesTable.model_validate({}),
                                         description="tolerances of the settling times")
-    controller: Annotated[list[ControllerTable], OneOrMany()] = Field(
+    controller: Annotated[list[ControllerSpec], OneOrMany()] = Field(
         description="the laws, [[controller]] tables")
     reference: Annotated[list[Annotated[ReferenceTable, Tagged("type", REFERENCE_TABLES)]],
                          OneOrMany()] = Field(
@@ -513,17 +513,6 @@ class StudyFile(Table):
                                   description="what each run keeps")
     design: Annotated[dict[str, Any] | None, FreeTable(fix="use a [design] table")] = Field(
         None, description="a controller design for 'qpguide tune' (qpguide.design.schema)")
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """One ``[[controller]]`` entry; ``priorities`` is ``("none",)`` for a law that ignores
-    the priority."""
-
-    name: str
-    label: str
-    options: dict[str, Any]
-    priorities: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -610,8 +599,9 @@ class InitialSpec:
 @dataclass(frozen=True)
 class Study:
     """A validated study file: the tables of :class:`StudyFile`, angles in radians;
-    ``source`` and ``text``: the file and its text; ``design``: the ``[design]`` table as
-    written (:func:`qpguide.design.schema.parse_design` checks it)."""
+    ``source`` and ``text``: the file and its text; ``controllers``: each with its label and
+    priorities set (``("none",)`` for a law that ignores the priority); ``design``: the
+    ``[design]`` table as written (:func:`qpguide.design.schema.parse_design` checks it)."""
 
     name: str
     description: str
@@ -757,7 +747,7 @@ def _controllers(f: StudyFile, priorities: tuple[str, ...], fail: Any
     for c in f.controller:
         own = tuple(dict.fromkeys(c.priorities)) if c.priorities is not None else priorities
         prios = own if controller_class(c.name).uses_priority else ("none",)
-        out.append(ControllerSpec(c.name, c.label or c.name, dict(c.options), prios))
+        out.append(c.model_copy(update={"label": c.label or c.name, "priorities": prios}))
     if not out:
         raise fail("controller", "is empty", "add at least one [[controller]] table")
     _unique("controller", [c.label for c in out], fail)
