@@ -19,9 +19,7 @@ from qpguide.robot.dynamics import (
     casadi_dynamics,
     casadi_plant_step,
     dynamic_model,
-    joint_space_dynamics,
     joint_space_matrices,
-    kinetic_energy,
     plant_substeps,
     rigid_body_dynamics,
     traction,
@@ -34,13 +32,15 @@ from qpguide.robot.dynparams import (
 )
 from qpguide.robot.loader import parse_robot
 from qpguide.robot.model import Robot, Wheel
-from qpguide.robot.motor import (
+from qpguide.robot.motor import quasi_static_current
+from qpguide.schema import read_toml
+from tests.reference_dynamics import (
+    joint_space_dynamics,
+    kinetic_energy,
     motor_dynamics,
-    quasi_static_current,
     stall_current,
     voltage_for_torque,
 )
-from qpguide.schema import read_toml
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 

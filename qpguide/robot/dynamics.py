@@ -51,8 +51,8 @@ from qpguide.robot.dynparams import GRAVITY, DynamicsParams
 from qpguide.robot.model import Robot
 
 __all__ = ["DynamicModel", "dynamic_model", "MOTOR_MODELS", "SETTLED_FRACTION",
-           "plant_motor_model", "rigid_body_dynamics", "body_dynamics", "joint_space_dynamics",
-           "joint_space_matrices", "body_coriolis", "kinetic_energy", "friction_torque",
+           "plant_motor_model", "rigid_body_dynamics", "body_dynamics",
+           "joint_space_matrices", "body_coriolis", "friction_torque",
            "traction", "Traction", "normal_load_change", "casadi_dynamics", "casadi_plant_step",
            "plant_substeps", "MAX_SUBSTEPS"]
 
@@ -357,39 +357,6 @@ def joint_space_matrices(model: DynamicModel, w: float) -> tuple[Array, Array]:
     Jp = model.J_pinv
     inertia = np.diag(model.Iw) + Jp.T @ model.Mb @ Jp
     return inertia, Jp.T @ body_coriolis(model, w) @ Jp
-
-
-def kinetic_energy(model: DynamicModel, xi: ArrayLike) -> float:
-    """``1/2 xi' (Mb + J' Iw J) xi`` [J]."""
-    v = np.asarray(xi, dtype=float)
-    return float(0.5 * v @ model.M_total @ v)
-
-
-def joint_space_dynamics(t: float, x: ArrayLike, u: ArrayLike, params: DynamicModel) -> Array:
-    """State rate in joint space, ``x = (x, y, phi, qdot_1..N[, i_1..N])``: the joint-space
-    form of the module docstring, an independent formulation of :func:`body_dynamics`."""
-    model = params
-    n = model.n_wheels
-    xa = np.asarray(x, dtype=float)
-    ua = np.asarray(u, dtype=float)
-    qd = xa[3:3 + n]
-    mp = model.params.motor
-    if model.quasi_static:
-        i = motor_eqs.quasi_static_current(ua, qd, mp)
-        tail: list[Array] = []
-    else:
-        i = xa[3 + n:3 + 2 * n]
-        tail = [motor_eqs.current_derivative(i, ua, qd, mp)]
-    tau = motor_eqs.wheel_torque(i, mp)
-    xi = model.J_pinv @ qd
-    inertia, C = joint_space_matrices(model, float(xi[2]))
-    rhs = tau - C @ qd - friction_torque(qd, model)
-    if n == 3:
-        qdd = np.linalg.solve(inertia, rhs)
-    else:
-        J = model.J
-        qdd = J @ np.linalg.solve(J.T @ inertia @ J, J.T @ rhs)
-    return np.concatenate([_pose_rate(xa[2], xi, NUMPY), qdd, *tail])
 
 
 # ----------------------------------------------------------------------------------------

@@ -34,9 +34,9 @@ from qpguide.robot.dynparams import MotorParams
 from qpguide.util.jit import kernel
 
 __all__ = ["applied_voltage", "quasi_static_current", "current_derivative", "limit_current",
-           "wheel_torque", "voltage_for_torque", "InverseMotor", "inverse_current",
+           "wheel_torque", "InverseMotor", "inverse_current",
            "inverse_voltage", "INVERSE_COLUMNS", "MotorDrive", "drive_torque", "drive_applied",
-           "MOTOR_COLUMNS", "motor_dynamics", "stall_current"]
+           "MOTOR_COLUMNS"]
 
 Array = NDArray[np.float64]
 
@@ -130,8 +130,8 @@ class InverseMotor:
 
     With ``L > 0`` the current lags by ``L / R`` (0.2 ms for the Volksbot's motors), which a
     1 kHz loop does not see. :func:`inverse_current` and :func:`inverse_voltage` run on
-    :attr:`rows` (the :data:`INVERSE_COLUMNS` per wheel as plain floats), behind
-    :func:`voltage_for_torque` and the computed-torque loop.
+    :attr:`rows` (the :data:`INVERSE_COLUMNS` per wheel as plain floats), behind the
+    computed-torque loop.
     """
 
     def __init__(self, motor: MotorParams) -> None:
@@ -231,47 +231,3 @@ class MotorDrive:
         out = [0.0] * self.n
         drive_torque(u, qdot, self.current, self._rows, self.quasi_static, out)
         return out
-
-
-def voltage_for_torque(tau: Array, qdot: Array, motor: MotorParams) -> tuple[Array, Array]:
-    """Inverse quasi-static motor (:class:`InverseMotor`): the voltage that makes torque
-    ``tau`` at speed ``qdot``.
-
-    Returns
-    -------
-    u : (N,) array
-        Voltage [V], within ``[-Vmax, Vmax]``.
-    i : (N,) array
-        Current the voltage asks for [A] (before the supply clip).
-    """
-    inv = InverseMotor(motor)
-    i = [0.0] * inv.n
-    inverse_current(np.asarray(tau, dtype=float).tolist(), inv.rows, i)
-    u = [0.0] * inv.n
-    inverse_voltage(i, np.asarray(qdot, dtype=float).tolist(), inv.rows, u)
-    return np.array(u), np.array(i)
-
-
-def motor_dynamics(t: float, x: Array, u: Array, params: MotorParams) -> Array:
-    """``di/dt`` in the ``(t, x, u, params)`` convention.
-
-    Parameters
-    ----------
-    t : float
-        Time [s] (the motor is time-invariant).
-    x : (N,) array
-        Armature currents ``i`` [A].
-    u : (2N,) array
-        Terminal voltages [V] followed by the wheel speeds [rad/s].
-    params : MotorParams
-        With every inductance > 0.
-    """
-    n = params.resistance.size
-    u = np.asarray(u, dtype=float)
-    return np.asarray(current_derivative(np.asarray(x, dtype=float), u[:n], u[n:], params))
-
-
-def stall_current(u: Array, motor: MotorParams) -> Array:
-    """Steady current of a stalled motor (``qdot = 0``): ``u / R`` within the limits [A]."""
-    return np.asarray(quasi_static_current(np.asarray(u, dtype=float),
-                                           np.zeros_like(motor.resistance), motor))
