@@ -69,10 +69,8 @@ otherwise (:func:`plant_motor_model`)."""
 
 
 def plant_motor_model(params: DynamicsParams, period: float, motor: str | None = None) -> str:
-    """The motor model a motor-driven plant runs at low-level period ``period`` [s].
-
-    ``motor`` (the plant's option) if given, else by the largest ``L / R`` and
-    :data:`SETTLED_FRACTION` (motors without inductance are quasi-static). The ``"pid"``
+    """The motor model a motor-driven plant runs at low-level period ``period`` [s]:
+    ``motor`` (the plant's option) if given, else by :data:`SETTLED_FRACTION`. The ``"pid"``
     gains are designed on this model, so ``qpguide check-model`` and a run's record agree.
     """
     if motor is not None:
@@ -150,6 +148,7 @@ def dynamic_model(robot: Robot, params: DynamicsParams | None = None, *,
 
     Parameters
     ----------
+    robot : Robot
     params : DynamicsParams, optional
         Default: the robot's ``[dynamics]`` section (:meth:`Robot.require_dynamics`).
     motor_model : {"inductive", "quasi_static"}, optional

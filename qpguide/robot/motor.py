@@ -185,15 +185,13 @@ def drive_torque(u: Any, qdot: Any, current: Any, C: Any, quasi_static: bool, ou
 
 
 class MotorDrive:
-    """The motors of every wheel under held voltages, stepped exactly.
+    """The motors of every wheel under held voltages, stepped exactly (:func:`drive_torque`).
 
     For a plant that advances in steps ``h`` with the wheel speed known at the start of
-    each step (the contact-physics plant). The quasi-static motor gives
-    ``i = clip((u - ke G qdot) / R, -imax, imax)``. The inductive motor is integrated
-    exactly over the step with ``u`` and ``qdot`` held: ``i(h) = i_ss + (i_0 - i_ss)
-    exp(-h R / L)``, ``i_ss = (u - ke G qdot) / R`` (stable for any ``h``, also
-    ``h >> L / R``); the torque of the step uses the mean current over it. Both clip the
-    current to the driver limit (:func:`drive_torque`).
+    each step (the contact-physics plant). The inductive motor is integrated exactly over
+    the step with ``u`` and ``qdot`` held: ``i(h) = i_ss + (i_0 - i_ss) exp(-h R / L)``,
+    ``i_ss = (u - ke G qdot) / R`` (stable for any ``h``, also ``h >> L / R``); the torque
+    of the step uses the mean current over it. The current is clipped to the driver limit.
 
     Parameters
     ----------
