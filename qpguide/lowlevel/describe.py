@@ -36,14 +36,14 @@ def _fmt(a: np.ndarray, unit: str) -> str:
 def _motor_note(p: Any, Ts: float, motor: str) -> str:
     """Which motor model the PID design is for, and why the plants run it."""
     tau = float(np.max(p.motor.electrical_time_constant))
+    ratio = f"L / R = {tau * 1e3:.4g} ms"
     if motor == "quasi_static":
-        why = (f"L / R = {tau * 1e3:.4g} ms <= {SETTLED_FRACTION:g} Ts" if tau > 0
-               else "no inductance")
-        return (f"for the quasi-static motor model (L = 0) the dynamic and MuJoCo plants run "
-                f"at {1.0 / Ts:.6g} Hz by default ({why}); the gains a run records")
-    return (f"for the inductive motor model the dynamic and MuJoCo plants run at "
-            f"{1.0 / Ts:.6g} Hz by default (L / R = {tau * 1e3:.4g} ms > "
-            f"{SETTLED_FRACTION:g} Ts); the gains a run records")
+        name = "quasi-static motor model (L = 0)"
+        why = f"{ratio} <= {SETTLED_FRACTION:g} Ts" if tau > 0 else "no inductance"
+    else:
+        name, why = "inductive motor model", f"{ratio} > {SETTLED_FRACTION:g} Ts"
+    return (f"for the {name} the dynamic and MuJoCo plants run at {1.0 / Ts:.6g} Hz by "
+            f"default ({why}); the gains a run records")
 
 
 def _other_motor_design(robot: Robot, p: Any, Ts: float, run_motor: str) -> str:
