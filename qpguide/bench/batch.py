@@ -16,7 +16,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,22 +41,22 @@ import sys, time
 t0 = time.perf_counter()
 import numba
 t1 = time.perf_counter()
-import numpy as np
-from qpguide.guidance.registry import make_controller
-from qpguide.references import circle
-from qpguide.robot.loader import load_robot
-from qpguide.sim.batch import KERNELS, simulate_batch
-robot = load_robot(sys.argv[1])
-law = make_controller("sigma", robot)
-def call():
-    simulate_batch(robot, law, circle(1.0, 0.2), np.zeros((2, 3)), 0.1, kernel="numba")
-t2 = time.perf_counter()
-call()
-t3 = time.perf_counter()
-call()
-t4 = time.perf_counter()
-print(t1 - t0, t3 - t2, t4 - t3)
+from qpguide.bench.batch import _kernel_calls
+print(t1 - t0, *_kernel_calls(sys.argv[1], 2)[1])
 """
+
+
+def _kernel_calls(robot_file: str | Path, n: int) -> tuple[Any, list[float]]:
+    """``sigma`` on ``robot_file`` and the wall times [s] of ``n`` calls of its numba kernel
+    (2 runs x 10 steps each)."""
+    robot = load_robot(robot_file)
+    law = make_controller("sigma", robot)
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        simulate_batch(robot, law, circle(1.0, 0.2), np.zeros((2, 3)), 0.1, kernel="numba")
+        times.append(time.perf_counter() - t0)
+    return law, times
 
 
 def _starts(n: int, seed: int = 1) -> NDArray[np.float64]:
@@ -71,14 +71,10 @@ def _starts(n: int, seed: int = 1) -> NDArray[np.float64]:
 def _first_calls(robot_file: Path) -> str:
     """The kernel's first call in this process, and compile / cache-load times measured in
     child processes on a fresh cache."""
-    robot = load_robot(robot_file)
-    law = make_controller("sigma", robot)
-    t0 = time.perf_counter()
-    simulate_batch(robot, law, circle(1.0, 0.2), np.zeros((2, 3)), 0.1, kernel="numba")
-    first = time.perf_counter() - t0
+    law, (first,) = _kernel_calls(robot_file, 1)
     from qpguide.sim.batch_kernel import loaded_from_cache
 
-    how = "loaded from the cache" if loaded_from_cache(cast(Any, law).kernel) else "compiled"
+    how = "loaded from the cache" if loaded_from_cache(law.kernel) else "compiled"
     lines = [f"numba kernel, first call in this process: {first:.2f} s ({how}; numba imported "
              "before)"]
     with tempfile.TemporaryDirectory(prefix="qpguide-numba-") as cache:

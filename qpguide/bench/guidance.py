@@ -30,12 +30,7 @@ from qpguide.util.text_table import format_table
 CONTROLLERS = ("unsaturated", "clip", "scale", "sigma", "exact")
 WHEEL_COUNTS = (3, 4, 6, 8, 12, 16)
 LAWS: tuple[tuple[str, str, dict[str, Any]], ...] = (
-    ("unsaturated", "unsaturated", {}),
-    ("clip", "clip", {}),
-    ("scale", "scale", {}),
-    ("sigma", "sigma", {}),
-    ("exact", "exact", {}),
-    ("lexqp", "lexqp", {}),
+    *((name, name, {}) for name in (*CONTROLLERS, "lexqp")),
     ("lexqp decoupled", "lexqp", {"decoupled": True}),
     ("mpc", "mpc", {}),
 )

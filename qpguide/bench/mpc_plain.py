@@ -9,7 +9,6 @@ very QP exactly, to measure what eps 1e-6 costs.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -29,6 +28,7 @@ from qpguide.guidance.mpc.problem import MPCProblem
 from qpguide.limits import project_to_bound, solver_bounds
 from qpguide.references import Reference
 from qpguide.robot.model import Robot
+from qpguide.tasks import wrap_angles
 
 __all__ = ["PlainOSQPMPC", "PLAIN_SETTINGS", "ExactQP"]
 
@@ -37,8 +37,6 @@ Array = NDArray[np.float64]
 PLAIN_SETTINGS: dict[str, Any] = {"eps_abs": 1e-6, "eps_rel": 1e-6, "warm_starting": True,
                                   "verbose": False}
 """OSQP settings of the plain loop: eps 1e-6, warm start, OSQP's defaults otherwise."""
-
-_TWO_PI = 2.0 * math.pi
 
 
 class PlainOSQPMPC(GuidanceLaw):
@@ -142,8 +140,8 @@ class PlainOSQPMPC(GuidanceLaw):
         r = np.array([s.r for s in samples])
         phid = np.array([s.phi for s in samples])
         phi = np.empty_like(phid)
-        phi[0] = x0[2] + _wrap(phid[0] - x0[2])
-        phi[1:] = phi[0] + np.cumsum(_wrap(np.diff(phid)))
+        phi[0] = x0[2] + wrap_angles(phid[0] - x0[2])
+        phi[1:] = phi[0] + np.cumsum(wrap_angles(np.diff(phid)))
         ff = twist_between(np.column_stack([r, phi]), pb.intervals)
         u_prev = self.robot.J_pinv @ self._qdot_prev
         p = np.concatenate([x0, r.ravel(), phi, u_prev])
@@ -217,11 +215,6 @@ def _positions(M: sp.csc_matrix, rows: NDArray[Any], cols: NDArray[Any]) -> NDAr
             raise ValueError(f"entry ({a}, {b}) is not stored")
         out[i] = lo + int(hit[0])
     return out
-
-
-def _wrap(a: Any) -> Any:
-    """``a`` wrapped to ``[-pi, pi)``."""
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 class ExactQP:

@@ -81,17 +81,17 @@ class Variable:
     integer: bool = False
     controllers: tuple[str, ...] | None = None
 
-    @property
-    def is_gain(self) -> bool:
-        return self.name in GAINS
-
     def to_unit(self, value: float) -> float:
         """The value in the optimiser's coordinate (``log10`` for a log scale)."""
         return math.log10(value) if self.scale == "log" else float(value)
 
     def from_unit(self, u: float) -> float:
-        """The value of the optimiser's coordinate ``u``, rounded (:meth:`round`)."""
-        return self.round(10.0 ** u if self.scale == "log" else u)
+        """The value of the optimiser's coordinate ``u`` within the bounds, to 6 significant
+        digits (whole for an integer): the value simulated and hashed into the candidate's id."""
+        v = min(max(10.0 ** u if self.scale == "log" else float(u), self.lo), self.hi)
+        if self.integer:
+            return float(round(v))
+        return float(f"{v:.6g}")
 
     def option(self, value: float) -> float:
         """``value`` as a controller option (an ``int`` for an integer variable)."""
@@ -100,14 +100,6 @@ class Variable:
     @property
     def unit_bounds(self) -> tuple[float, float]:
         return self.to_unit(self.lo), self.to_unit(self.hi)
-
-    def round(self, value: float) -> float:
-        """``value`` within the bounds, to 6 significant digits (whole for an integer): the
-        value simulated and hashed into the candidate's id."""
-        v = min(max(float(value), self.lo), self.hi)
-        if self.integer:
-            return float(round(v))
-        return float(f"{v:.6g}")
 
 
 @dataclass(frozen=True)
@@ -485,7 +477,7 @@ def _variables(d: DesignSection, controllers: list[ControllerSpec], fail: Any
 def _check_variable(where: str, var: Variable, controllers: list[ControllerSpec],
                     fail: Any) -> None:
     """Bounds within the study's ranges; controller options that the controller has."""
-    if var.is_gain:
+    if var.name in GAINS:
         lo, hi, unit, _ = RANGES[var.name]
         if var.lo < lo or var.hi > hi:
             raise fail(where, f"[{var.lo:g}, {var.hi:g}] leaves {lo:g}..{hi:g} {unit}",
