@@ -25,7 +25,6 @@ class Timing:
 
     median: float
     p99: float
-    n: int
 
 
 def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
@@ -38,7 +37,7 @@ def time_calls(fn: Callable[[int], object], n: int, warmup: int = 50) -> Timing:
         t0 = clock()
         fn(i)
         out[i] = clock() - t0
-    return Timing(float(np.median(out)), float(np.percentile(out, 99)), n)
+    return Timing(float(np.median(out)), float(np.percentile(out, 99)))
 
 
 def median_wall(fn: Callable[[], object], reps: int) -> float:
