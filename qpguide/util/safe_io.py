@@ -9,7 +9,7 @@ from pathlib import Path
 
 from qpguide.errors import StudyError
 
-__all__ = ["NAME_MAX", "read_bytes", "read_text", "check_no_link", "check_output_path",
+__all__ = ["NAME_MAX", "read_bytes", "check_no_link", "check_output_path",
            "check_name"]
 
 NAME_MAX = 255
@@ -77,11 +77,6 @@ def read_bytes(path: str | Path, limit: int, what: str = "file") -> bytes:
         raise StudyError(f"{p}: grew beyond the {limit} bytes a {what} may have while "
                          "it was read")
     return data
-
-
-def read_text(path: str | Path, limit: int, what: str = "file") -> str:
-    """:func:`read_bytes` decoded as UTF-8 (``UnicodeDecodeError`` is a ``ValueError``)."""
-    return read_bytes(path, limit, what).decode("utf-8")
 
 
 def _kind(mode: int) -> str:
