@@ -53,6 +53,7 @@ priority, under heading priority)."""
 
 NUMERIC_METRICS: tuple[str, ...] = tuple(m for m in METRIC_FIELDS if m not in STRING_COLUMNS)
 """Per-run metrics an objective or a constraint may name (besides :data:`DERIVED_METRICS`)."""
+_METRICS = (*NUMERIC_METRICS, *DERIVED_METRICS)
 
 AGGREGATES = ("max", "mean", "quantile")
 METHODS = ("differential_evolution", "grid")
@@ -165,15 +166,15 @@ class Metric(Check):
     def check(self, v: Any) -> str:
         if not isinstance(v, str):
             raise problem(f"must be a string, got {short(v)}")
-        if v in NUMERIC_METRICS or v in DERIVED_METRICS:
+        if v in _METRICS:
             return v
-        known = [*NUMERIC_METRICS, *DERIVED_METRICS]
-        near = difflib.get_close_matches(v, known, n=1)
+        near = difflib.get_close_matches(v, _METRICS, n=1)
         hint = f"did you mean '{near[0]}'? " if near else ""
-        raise problem(f"unknown metric {v!r}", f"{hint}use a per-run metric: {', '.join(known)}")
+        raise problem(f"unknown metric {v!r}",
+                      f"{hint}use a per-run metric: {', '.join(_METRICS)}")
 
     def json(self) -> dict[str, Any]:
-        return {"type": "string", "enum": [*NUMERIC_METRICS, *DERIVED_METRICS]}
+        return {"type": "string", "enum": list(_METRICS)}
 
 
 @dataclass(frozen=True)
