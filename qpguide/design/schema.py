@@ -53,6 +53,7 @@ priority, under heading priority)."""
 
 NUMERIC_METRICS: tuple[str, ...] = tuple(m for m in METRIC_FIELDS if m not in STRING_COLUMNS)
 """Per-run metrics an objective or a constraint may name (besides :data:`DERIVED_METRICS`)."""
+_METRICS = (*NUMERIC_METRICS, *DERIVED_METRICS)
 
 AGGREGATES = ("max", "mean", "quantile")
 METHODS = ("differential_evolution", "grid")
@@ -81,17 +82,17 @@ class Variable:
     integer: bool = False
     controllers: tuple[str, ...] | None = None
 
-    @property
-    def is_gain(self) -> bool:
-        return self.name in GAINS
-
     def to_unit(self, value: float) -> float:
         """The value in the optimiser's coordinate (``log10`` for a log scale)."""
         return math.log10(value) if self.scale == "log" else float(value)
 
     def from_unit(self, u: float) -> float:
-        """The value of the optimiser's coordinate ``u``, rounded (:meth:`round`)."""
-        return self.round(10.0 ** u if self.scale == "log" else u)
+        """The value of the optimiser's coordinate ``u`` within the bounds, to 6 significant
+        digits (whole for an integer): the value simulated and hashed into the candidate's id."""
+        v = min(max(10.0 ** u if self.scale == "log" else float(u), self.lo), self.hi)
+        if self.integer:
+            return float(round(v))
+        return float(f"{v:.6g}")
 
     def option(self, value: float) -> float:
         """``value`` as a controller option (an ``int`` for an integer variable)."""
@@ -100,14 +101,6 @@ class Variable:
     @property
     def unit_bounds(self) -> tuple[float, float]:
         return self.to_unit(self.lo), self.to_unit(self.hi)
-
-    def round(self, value: float) -> float:
-        """``value`` within the bounds, to 6 significant digits (whole for an integer): the
-        value simulated and hashed into the candidate's id."""
-        v = min(max(float(value), self.lo), self.hi)
-        if self.integer:
-            return float(round(v))
-        return float(f"{v:.6g}")
 
 
 @dataclass(frozen=True)
@@ -173,15 +166,15 @@ class Metric(Check):
     def check(self, v: Any) -> str:
         if not isinstance(v, str):
             raise problem(f"must be a string, got {short(v)}")
-        if v in NUMERIC_METRICS or v in DERIVED_METRICS:
+        if v in _METRICS:
             return v
-        known = [*NUMERIC_METRICS, *DERIVED_METRICS]
-        near = difflib.get_close_matches(v, known, n=1)
+        near = difflib.get_close_matches(v, _METRICS, n=1)
         hint = f"did you mean '{near[0]}'? " if near else ""
-        raise problem(f"unknown metric {v!r}", f"{hint}use a per-run metric: {', '.join(known)}")
+        raise problem(f"unknown metric {v!r}",
+                      f"{hint}use a per-run metric: {', '.join(_METRICS)}")
 
     def json(self) -> dict[str, Any]:
-        return {"type": "string", "enum": [*NUMERIC_METRICS, *DERIVED_METRICS]}
+        return {"type": "string", "enum": list(_METRICS)}
 
 
 @dataclass(frozen=True)
@@ -485,7 +478,7 @@ def _variables(d: DesignSection, controllers: list[ControllerSpec], fail: Any
 def _check_variable(where: str, var: Variable, controllers: list[ControllerSpec],
                     fail: Any) -> None:
     """Bounds within the study's ranges; controller options that the controller has."""
-    if var.is_gain:
+    if var.name in GAINS:
         lo, hi, unit, _ = RANGES[var.name]
         if var.lo < lo or var.hi > hi:
             raise fail(where, f"[{var.lo:g}, {var.hi:g}] leaves {lo:g}..{hi:g} {unit}",
