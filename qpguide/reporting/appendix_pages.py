@@ -1,7 +1,5 @@
-"""The appendix: the study as run (:func:`setup_pages`), the full ``qpguide check-model``
-text of every robot (:func:`model_pages`) and where the results came from
-(:func:`provenance_page`).
-"""
+"""The appendix: the study as run, the ``qpguide check-model`` text of every robot and
+the provenance of the results."""
 
 from __future__ import annotations
 
@@ -147,10 +145,8 @@ def model_pages(res: Results) -> Iterator[Figure]:
     """Appendix B: per robot, the full model check (dynamics, PID, computed torque, contact)."""
     for name in res.robots():
         text = describe_model(res.robot(name))
-        settings = "".join(f" --set {k}={json.dumps(v)}"
-                           for k, v in res.robot_overrides(name).items())
-        lines = [f"the same text: qpguide check-model <results folder>/models/{name}.toml"
-                 f"{settings}", "", *text.splitlines()]
+        lines = [f"the same text: qpguide {res.check_model_command(name)}", "",
+                 *text.splitlines()]
         yield from _text_pages(res, f"Appendix B: robot '{name}' -- geometry, Lemma 1, "
                                "dynamics, low-level loops, traction, contact", lines,
                                f"appendix: robot {name}")

@@ -1,11 +1,6 @@
-"""The report of a design folder (``qpguide tune``), read through
-:class:`qpguide.results.design.DesignFolder` alone; the same folder gives the same bytes
-(the PDF dates are those of the evaluations).
-
-Pages: a summary of every problem, then per problem the search, the sensitivity along
-each variable, the Pareto front (with ``[design.pareto]``) and the metrics of the best
-and the baseline design on every scenario; last the design as run and its provenance.
-"""
+"""The report of a design folder (``qpguide tune``): a summary, per problem the search,
+sensitivity, Pareto front and scenario metrics, then the design as run. The same folder
+gives the same bytes (the PDF dates are those of the evaluations)."""
 
 from __future__ import annotations
 
@@ -62,14 +57,8 @@ def _values(values: Mapping[str, float]) -> str:
 
 
 class DesignFolder(DesignFiles):
-    """A design folder, read now (:class:`qpguide.results.design.DesignFolder`).
-
-    Raises
-    ------
-    StudyError
-        Not a design folder, a file that does not parse, or a folder of
-        another format; naming the file.
-    """
+    """A design folder, read now: a :class:`StudyError` naming the file if it is not one,
+    does not parse or is of another format."""
 
     def __init__(self, root: str | Path) -> None:
         super().__init__(root)
@@ -541,14 +530,8 @@ def _date(d: DesignFolder) -> datetime.datetime:
 
 
 def write_design_pdf(folder: str | Path, pdf: str | Path) -> tuple[int, list[str]]:
-    """Write the design report of ``folder`` to ``pdf`` (atomically).
-
-    Returns
-    -------
-    pages : int
-    sections : list of str
-        The section of each page.
-    """
+    """Write the design report of ``folder`` to ``pdf`` (atomically); returns the number
+    of pages and the section of each."""
     from qpguide.version import __version__
 
     d = DesignFolder(folder)

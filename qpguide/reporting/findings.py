@@ -1,10 +1,6 @@
-"""Findings: sentences generated from the metrics table, each stating a count or a number
-read from the rows, never written by hand.
-
-:func:`findings` gives the Findings section; the summary on page 1 has the headline
-scenario a reader looks at first (:func:`headline`), what was run
-(:func:`experiment_sentences`) and the findings in numbers (:func:`summary_findings`).
-"""
+"""Sentences generated from the metrics table, each stating a count or a number read from
+the rows: the Findings section (:func:`findings`) and the summary page's headline scenario,
+experiment and findings in numbers."""
 
 from __future__ import annotations
 
@@ -299,13 +295,10 @@ def _signed(v: float) -> str:
 
 
 def slip_growth(rows: Sequence[Row]) -> list[str]:
-    """Does wheel slip explain the early growth of the position error?
-
-    Compares twin runs under position priority from starts far from the path
-    (:data:`FAR_FROM_PATH`): contact physics fed back the true pose against the no-slip
-    dynamic plant with the same robot, reference, start, law and low-level loop; a
-    growth counts from :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`.
-    """
+    """Does wheel slip explain the early growth of the position error? Twin runs under
+    position priority from starts farther than :data:`FAR_FROM_PATH` from the path:
+    contact physics (true pose) against the no-slip dynamic plant, growths from
+    :data:`~qpguide.reporting.sweeps.GROWTH_SEEN`."""
     dyn = _dynamic_twins(rows)
     pairs = [(r, dyn[_plant_pair_key(r)]) for r in _truth(rows)
              if r["priority"] == "position" and r["initial_kind"] == "named"
@@ -397,9 +390,8 @@ def _contact(rows: Sequence[Row]) -> list[str]:
 
 
 def study_answers(rows: Sequence[Row]) -> list[str]:
-    """What a contact-physics study asks, answered in numbers (page 1): does slip explain
-    the early growth (:func:`slip_growth`), what the pose feedback and the traction-aware
-    limits change, and where the no-slip plant agrees with contact physics."""
+    """What a contact-physics study asks (slip and the early growth, pose feedback,
+    traction-aware limits, agreement with the no-slip plant), answered in numbers."""
     if not slipping_runs(rows):
         return []
     return slip_growth(rows) + _feedback(rows) + _traction_aware(rows) + _plant_agreement(rows)
@@ -483,9 +475,6 @@ def findings(rows: Sequence[Row], feasibility: Sequence[dict[str, Any]],
 
 # ------------------------------------------------------------------ the summary page
 
-SIGMA, EXACT = PAPER_LAW, EXACT_SCALING
-
-
 @dataclass(frozen=True)
 class HeadlineLine:
     """One law and priority on the headline scenario (medians over runs for random starts)."""
@@ -498,10 +487,6 @@ class HeadlineLine:
     bound_use: float
     """Mean over saturated steps of the largest wheel load ``max_j |qdot_j| / qdot_max_j``
     (``nan``: the law never limited the command)."""
-    max_bound_ratio: float
-    first: str
-    """Task that settled first (named start) or ``"k/n"`` high-priority-first counts."""
-    runs: int
 
     @property
     def name(self) -> str:
@@ -512,9 +497,17 @@ class HeadlineLine:
 class Headline:
     """The scenario of the summary figure and its lines."""
 
-    title: str
-    random: bool
+    key: tuple[str, str, str, str]
     lines: list[HeadlineLine]
+
+    @property
+    def random(self) -> bool:
+        """Random initial conditions: the lines hold medians over their runs."""
+        return self.key[2] == "random"
+
+    @property
+    def title(self) -> str:
+        return scenario_title(self.key) + (" (medians over the runs)" if self.random else "")
 
 
 def _is_kinematic(r: Row) -> bool:
@@ -547,23 +540,14 @@ def headline(rows: Sequence[Row]) -> Headline | None:
     if found is None:
         return None
     key, rs = found
-    random = key[2] == "random"
     lines = []
     for (label, prio), vr in group_rows(rs, variant).items():
-        if random:
-            tested = [r for r in vr if observed_order(r) != TRIVIAL]
-            first = ("-" if prio == "none"
-                     else f"{sum(r['first'] == prio for r in tested)}/{len(tested)}")
-        else:
-            first = observed_order(vr[0])
         lines.append(HeadlineLine(
             label, str(vr[0]["controller"]), prio,
             nanmedian(r["settle_position"] for r in vr),
             nanmedian(r["settle_heading"] for r in vr),
-            nanmedian(r["bound_use_saturated"] for r in vr),
-            max(r["max_bound_ratio"] for r in vr), first, len(vr)))
-    title = scenario_title(key)
-    return Headline(title + (" (medians over the runs)" if random else ""), random, lines)
+            nanmedian(r["bound_use_saturated"] for r in vr)))
+    return Headline(key, lines)
 
 
 def _join(items: Sequence[str]) -> str:
@@ -657,14 +641,14 @@ def _conservatism(h: Headline) -> list[str]:
     by = {(ln.controller, ln.label, ln.priority): ln for ln in h.lines}
     out = []
     for prio in ("position", "heading"):
-        sigma = next((ln for (c, _, p), ln in by.items() if c == SIGMA and p == prio), None)
+        sigma = next((ln for (c, _, p), ln in by.items() if c == PAPER_LAW and p == prio), None)
         if sigma is None:
             continue
         attr = f"settle_{prio}"
         low = "heading" if prio == "position" else "position"
         ts = getattr(sigma, attr)
-        others = [ln for (c, _, p), ln in by.items() if p == prio and c != SIGMA
-                  and c in (EXACT, *OPTIMAL_REFERENCES)]
+        others = [ln for (c, _, p), ln in by.items() if p == prio and c != PAPER_LAW
+                  and c in (EXACT_SCALING, *OPTIMAL_REFERENCES)]
         if not others:
             continue
         parts = [f"{ln.label} {getattr(ln, attr):.2f} s ({_pct_longer(ts, getattr(ln, attr))})"
@@ -674,8 +658,8 @@ def _conservatism(h: Headline) -> list[str]:
                    f"the high-priority {prio}: sigma {ts:.2f} s against {_join(parts)}; of the "
                    f"{low}: sigma {getattr(sigma, f'settle_{low}'):.2f} s against "
                    f"{_join(low_parts)}.")
-    uses = [ln for ln in h.lines if ln.controller in (SIGMA, EXACT, *OPTIMAL_REFERENCES)
-            and math.isfinite(ln.bound_use)]
+    uses = [ln for ln in h.lines if math.isfinite(ln.bound_use)
+            and ln.controller in (PAPER_LAW, EXACT_SCALING, *OPTIMAL_REFERENCES)]
     if uses:
         out.append("Fraction of the wheel bound used on the steps where the law limited the "
                    "command (mean of the largest wheel load): "
@@ -749,7 +733,7 @@ def _across_robots(rows: Sequence[Row]) -> list[str]:
         by = {(ln.controller, ln.priority): ln for ln in h.lines}
         parts = []
         for prio in ("position", "heading"):
-            sigma, exact = by.get((SIGMA, prio)), by.get((EXACT, prio))
+            sigma, exact = by.get((PAPER_LAW, prio)), by.get((EXACT_SCALING, prio))
             if sigma is None or exact is None:
                 continue
             a, b = getattr(sigma, f"settle_{prio}"), getattr(exact, f"settle_{prio}")
@@ -765,15 +749,14 @@ def summary_findings(rows: Sequence[Row], position_tol: float, heading_tol: floa
                      ) -> list[tuple[str, list[str]]]:
     """Findings in numbers for the summary page: ``(heading, sentences)``, empty ones left out."""
     h = headline(rows)
-    found = _headline_rows(rows)
     # The decoupling test on the headline robot, reference and plant (all of them: Findings).
-    same = ([r for r in rows if scenario_of(r)[:2] == found[0][:2]
-             and r["plant"] == found[0][3]] if found else [])
+    same = ([r for r in rows if scenario_of(r)[:2] == h.key[:2]
+             and r["plant"] == h.key[3]] if h else [])
     sections = [
         ("Wheel slip: contact physics against the no-slip plant", study_answers(rows)),
         ("Which task settles first (every scenario; runs that test the order)",
          _order_numbers(rows)),
-        (f"Decoupling ({found[0][3]} plant)" if found else "Decoupling",
+        (f"Decoupling ({h.key[3]} plant)" if h else "Decoupling",
          decoupling_findings(same, heading_tol, position_tol)),
         ("How conservative is sigma? (the scenario of the figure)",
          _conservatism(h) if h else []),

@@ -47,7 +47,8 @@ def differing_parameters(res: Results, names: Sequence[str]) -> list[tuple[str, 
     robots differ: their overrides of the study, against the value in their model copy
     (``None``: neither sets it)."""
     overrides = {n: res.robot_overrides(n) for n in names}
-    files = {n: tomllib.loads((res.root / "models" / f"{n}.toml").read_text()) for n in names}
+    files = {n: res.folder._parse(f"models/{n}.toml", "robot model",
+                                  lambda b: tomllib.loads(b.decode())) for n in names}
     keys = sorted({k for o in overrides.values() for k in o} - {"contact.mjcf"})
     out = []
     for k in keys:
@@ -94,10 +95,8 @@ def robot_page(res: Results, name: str, same: Sequence[str] = ()) -> Figure:
                  (len(lines) + 1) // 2)
     right = lines[split:]
     if robot.dynamics is not None:
-        settings = "".join(f" --set {k}={json.dumps(v)}"
-                           for k, v in res.robot_overrides(name).items())
         right += ["", "(dynamics, PID design, traction and contact: Appendix B, or qpguide",
-                  f" check-model <results folder>/models/{name}.toml{settings})"]
+                  f" {res.check_model_command(name)})"]
     # The text fills the band below the figures (0.31 of the page) at most at 6.5 pt.
     n_lines = max(len(lines[:split]), len(right[:30]))
     size = min(6.5, 0.29 * PAGE[1] * 72.0 / (1.18 * max(n_lines, 1)))

@@ -1,12 +1,6 @@
-"""The body pages of a study report, as :class:`PageTask` pieces drawn from the results
-folder alone (:func:`draw_task`), so that they can be drawn in any process and order and
-put together in task order (:func:`qpguide.reporting.pdf.write_report` with ``jobs > 1``).
-
-Order: the robot pages; per scenario its paths and errors, error phase, wheel speeds and
-task weights (random initial conditions: settling-time boxes and error envelopes); the
-sweeps, tables, findings, conservatism steps and the appendix. The summary and contents
-(:mod:`qpguide.reporting.summary_pages`) go in front.
-"""
+"""The body pages of a study report as :class:`PageTask` pieces, each drawn from the
+results folder alone (:func:`draw_task`), so that processes can draw them in any order:
+the robot pages, the pages of each scenario, then the sections of :data:`_SECTIONS`."""
 
 from __future__ import annotations
 
@@ -50,24 +44,12 @@ _SECTIONS = (("sweeps", "Sweeps of plant options", "sweeps"),
 
 @dataclass(frozen=True)
 class PageTask:
-    """A piece of the report body: the pages of one kind for one robot or scenario.
+    """The pages of one ``kind`` (``"robot"``, ``"random"``, a key of
+    :data:`_SCENARIO_PAGES` or of :data:`_SECTIONS`) for one robot or scenario ``key``.
 
-    Attributes
-    ----------
-    kind : str
-        What draws the pages: ``"robot"``, ``"random"``, a key of
-        :data:`_SCENARIO_PAGES` or a section after the scenarios (:data:`_SECTIONS`).
-    section : str
-        Section of its pages (:attr:`qpguide.reporting.pdf.ReportInfo.sections`).
-    entry, entry_always : str or None, bool
-        Contents entry pointing at its first page (None: none); listed only if the
-        task draws a page, unless ``entry_always`` (a scenario's: it then points at
-        the next page).
-    robot, same : str, tuple of str
-        The robot of a ``"robot"`` task, and the other robots its page stands for
-        (:func:`~qpguide.reporting.overview_pages.robot_groups`).
-    key : tuple of str
-        The scenario (robot, reference, initial condition, plant) of a scenario task.
+    ``entry`` is the contents entry of its first page, listed only if the task draws a
+    page unless ``entry_always``; ``same``: the other robots a robot page stands for
+    (:func:`~qpguide.reporting.overview_pages.robot_groups`).
     """
 
     kind: str
@@ -166,9 +148,7 @@ def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
 
 
 def draw_task(res: Results, task: PageTask) -> Iterator[Figure]:
-    """The pages of ``task``, drawn from ``res`` alone; the time series it read are
-    released (:meth:`Results.forget`) once it is done.
-    """
+    """The pages of ``task``; the time series it read are released once it is done."""
     try:
         yield from _figures(res, task)
     finally:
@@ -185,16 +165,8 @@ def task_entries(task: PageTask, first: int, count: int) -> list[tuple[str, int]
 
 def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
                  ) -> Iterator[tuple[str, Figure]]:
-    """``(section, figure)`` for every body page, in order.
-
-    Parameters
-    ----------
-    res : Results
-        The results folder.
-    toc : list, optional
-        Filled with ``(entry title, index of its first page)`` as the tasks are
-        drawn (indices count the body pages from 0).
-    """
+    """``(section, figure)`` for every body page, in order; ``toc`` is filled with
+    ``(entry title, index of its first page counted from 0 in the body)``."""
     entries = toc if toc is not None else []
     n = 0
     for task in page_tasks(res):

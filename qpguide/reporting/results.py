@@ -1,13 +1,10 @@
-"""The report's view of a results folder written by ``qpguide run``: data only.
-
-Everything is read through the folder's owner,
-:class:`~qpguide.results.folder.ResultsFolder`; no controller and no
-simulator is involved.
-"""
+"""The report's view of a results folder written by ``qpguide run``, read through
+:class:`~qpguide.results.folder.ResultsFolder` alone."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -22,12 +19,8 @@ __all__ = ["Results"]
 
 
 class Results:
-    """A results folder, verified on opening (:meth:`verify`) and read lazily.
-
-    Parameters
-    ----------
-    root : str or Path
-        Folder written by ``qpguide run``.
+    """A results folder written by ``qpguide run``, verified on opening (:meth:`verify`)
+    and read lazily.
 
     Raises
     ------
@@ -98,18 +91,8 @@ class Results:
 
     def verify(self) -> None:
         """Check every row of the metrics table against its record, and every time series
-        a finished run kept against the SHA-256, run id and fingerprint of its record.
-
-        Reading every series once costs about as much as hashing it: well under
-        a second for the 35 MB of an 800-run study.
-
-        Raises
-        ------
-        StudyError
-            Naming the file, what is wrong with it and the fix (rerun the
-            study into this folder: the resume recomputes exactly the damaged
-            runs; a folder of another format: rebuild it with ``--fresh``).
-        """
+        a finished run kept against the SHA-256, run id and fingerprint of its record
+        (a :class:`StudyError` naming the file and the fix, as in the class)."""
         for row in self.rows:
             run_id = str(row["run_id"])
             self.folder.check_row(row)
@@ -124,13 +107,8 @@ class Results:
         return self.record(run_id)["series"] != "none"
 
     def run(self, run_id: str) -> SimResult:
-        """Time series of one run (cached), verified against its record.
-
-        Raises
-        ------
-        StudyError
-            The run kept no time series, or its file is missing or damaged.
-        """
+        """Time series of one run (cached), verified against its record; a
+        :class:`StudyError` if it kept none or its file is missing or damaged."""
         if run_id not in self._runs:
             self._runs[run_id] = self.folder.series(run_id)
         return self._runs[run_id]
@@ -152,6 +130,12 @@ class Results:
     def robot_overrides(self, name: str) -> dict[str, Any]:
         """:meth:`qpguide.results.folder.ResultsFolder.model_overrides` of the folder."""
         return self.folder.model_overrides(name)
+
+    def check_model_command(self, name: str) -> str:
+        """The ``qpguide check-model`` command that prints the model of robot ``name``."""
+        settings = "".join(f" --set {k}={json.dumps(v)}"
+                           for k, v in self.robot_overrides(name).items())
+        return f"check-model <results folder>/models/{name}.toml{settings}"
 
     def robots(self) -> list[str]:
         """Robot labels in run order."""

@@ -1,10 +1,5 @@
-"""Per-scenario pages: paths and errors, error phase, wheel speeds, task weights; random
-initial conditions.
-
-Laws are compared in small multiples, one column or panel per law family
-(:func:`~qpguide.reporting.style.family_of`), the other laws thin and grey behind; time
-axes end where the runs stop changing (:func:`~qpguide.reporting.timeseries.transient_end`).
-"""
+"""Per-scenario pages (paths and errors, error phase, wheel speeds, task weights; random
+initial conditions), one column or panel per law family, the other laws grey behind."""
 
 from __future__ import annotations
 
@@ -447,12 +442,8 @@ HATCH_COLOR = "#222222"
 
 
 def _box_style(patch: Patch, color: str, priority: str) -> None:
-    """A box of the settling-time plot: translucent fill of the law's colour, opaque edge;
-    hatched (:data:`HATCH`) under heading priority.
-
-    The hatch has a colour of its own: hatch lines of the fill's colour vanish in
-    the PDF, where the fill and its hatch are one translucent pattern.
-    """
+    """A translucent box of the law's colour, hatched (:data:`HATCH`) under heading
+    priority in a colour of its own (of the fill's colour it would vanish in the PDF)."""
     patch.set_facecolor(to_rgba(color, 0.45))
     patch.set_edgecolor(color)
     patch.set_hatch(HATCH.get(priority, ""))
@@ -461,13 +452,8 @@ def _box_style(patch: Patch, color: str, priority: str) -> None:
 
 def _error_series(res: Results, rows: Sequence[Row], tols: tuple[float, float]
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """``(t, e_r, |e_phi|, event)`` of the runs ``rows``: the time of the first run, the
-    errors of every run (one row each) and :func:`transient_end` of them all.
-
-    The runs are read one at a time and released (:meth:`Results.forget`) once their
-    errors are copied, so that memory holds two arrays of the errors, not every series
-    of a study of 10^4 random initial conditions.
-    """
+    """``(t, e_r, |e_phi|, event)``: the first run's time, every run's errors (a row each)
+    and their :func:`transient_end`; each run is released once copied (10^4 runs fit)."""
     e_r: list[np.ndarray] = []
     abs_e_phi: list[np.ndarray] = []
     event = transient_end((), [float(r[c]) for r in rows

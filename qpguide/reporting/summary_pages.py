@@ -100,11 +100,8 @@ def _flow(fig: Figure, items: list[tuple[str, str]], x: float, y: float, width: 
 
 
 def summary_pages(res: Results) -> tuple[list[Figure], float]:
-    """Pages 1-2: the experiment in three sentences, the headline figure, findings in numbers.
-
-    Returns the pages and the free height at the bottom of page 2 (0 when
-    there is no page 2), where :func:`contents_pages` can go.
-    """
+    """Pages 1-2 (the experiment, the headline figure, findings in numbers) and the free
+    height at the bottom of page 2 for :func:`contents_pages` (0: no page 2)."""
     rows = res.rows
     ptol, htol = res.tolerances
     fig = Figure(figsize=PAGE)
@@ -186,11 +183,8 @@ def _draw_contents(fig: Figure, entries: Sequence[TocEntry], top: float, per_col
 
 def contents_pages(res: Results, entries: Sequence[TocEntry], on: Figure | None = None,
                    free: float = 0.0) -> list[Figure]:
-    """The table of contents, one line per entry with its page number (1-based).
-
-    Drawn under the summary's continuation page ``on`` when it fits in its
-    free height ``free`` (see :func:`contents_fit`); otherwise on pages of its own.
-    """
+    """The table of contents (1-based page numbers): under the summary's page ``on`` if it
+    fits in its free height ``free`` (:func:`contents_fit`), else on pages of its own."""
     if on is not None and contents_fit(len(entries), free):
         _draw_contents(on, entries, free - 0.01, _contents_lines(free))
         return []

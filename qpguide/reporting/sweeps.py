@@ -1,7 +1,5 @@
-"""Sweeps of a plant option: plant entries of the study that differ in one number only
-(e.g. ``start_delay`` = 0, 0.1, ..., 0.6 s), found with no declaration of their own, and
-what the metrics table shows along each (:func:`sweep_findings`).
-"""
+"""Sweeps of a plant option (plant entries of the study that differ in one number only,
+e.g. ``start_delay`` = 0, 0.1, ..., 0.6 s) and what the metrics show along each."""
 
 from __future__ import annotations
 
@@ -37,18 +35,9 @@ GROWTH_SEEN = 0.01
 
 @dataclass(frozen=True)
 class Sweep:
-    """Plant entries equal in every option but ``option``.
-
-    Attributes
-    ----------
-    option : str
-        Dotted option name, e.g. ``"start_delay"`` or ``"lowlevel_options.bandwidth"``.
-    plants : tuple of (str, float)
-        ``(plant label, option value)``, by increasing value.
-    fixed : str
-        The plant the entries share, e.g. ``"dynamic pid"`` (every shared option where
-        two sweeps of one option would otherwise read the same).
-    """
+    """Plant entries equal in every option but the dotted ``option``: ``plants`` holds
+    ``(plant label, option value)`` by increasing value, ``fixed`` the plant they share
+    (``"dynamic pid"``; every shared option where two sweeps would read the same)."""
 
     option: str
     plants: tuple[tuple[str, float], ...]

@@ -91,11 +91,8 @@ def tables_pages(res: Results, tables: Sequence[tb.Table]) -> Iterator[Figure]:
 
 
 def gap_pages(res: Results) -> Iterator[Figure]:
-    """One concrete step per sigma run where eq. (34) books capacity no wheel uses.
-
-    The explanation is computed by the runner (``record["gap"]``); this page only
-    lays out its text, two runs to a page.
-    """
+    """One step per sigma run where eq. (34) books capacity no wheel uses (the runner's
+    ``record["gap"]``), two runs to a page."""
     items = []
     for r in res.rows:
         if r.get("controller") != PAPER_LAW or r.get("status") != "ok":

@@ -1,9 +1,5 @@
-"""Tables of a study, from the metrics table alone: printed by ``qpguide run``, drawn in the PDF.
-
-Every function takes the rows of ``metrics.csv`` (dicts) and returns
-:class:`Table` objects; :func:`to_text` gives the plain-text form (pasteable
-into a README), :mod:`qpguide.reporting.pages` draws the same tables.
-"""
+"""Tables of a study from the rows of ``metrics.csv``: printed by ``qpguide run``
+(:func:`to_text`), drawn in the PDF."""
 
 from __future__ import annotations
 
@@ -60,11 +56,8 @@ def scenario_title(key: tuple[str, str, str, str]) -> str:
 
 
 def observed_order(row: Row) -> str:
-    """The convergence order the run tests, ``"trivial"`` when it tests none.
-
-    ``row["order"]`` (:func:`qpguide.results.table.with_order`); a row without it
-    (built by hand) is trivial when one error never left its tolerance.
-    """
+    """The convergence order the run tests (``row["order"]``), ``"trivial"`` when none; a
+    row without it (built by hand) is trivial when one error never left its tolerance."""
     if "order" in row:
         return str(row["order"])
     if row["settle_position"] == 0.0 or row["settle_heading"] == 0.0:
@@ -184,11 +177,7 @@ def _random_row(label: str, prio: str, rs: list[Row]) -> list[str]:
 
 
 def metrics_tables(rows: Sequence[Row]) -> list[Table]:
-    """One table per scenario (robot, reference, initial condition, plant).
-
-    Named initial conditions give one line per run; the random initial
-    conditions of a scenario are summarised over their runs.
-    """
+    """One table per scenario: a line per run of a named start, per law over random ones."""
     out = []
     for key, rs in group_rows(rows, scenario_of).items():
         violated = [i for i, r in enumerate(rs) if r["status"] == "ok"
