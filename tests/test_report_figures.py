@@ -17,13 +17,13 @@ from matplotlib.figure import Figure
 
 from qpguide.reporting import scenario_pages as sp
 from qpguide.reporting import tables as tb
-from qpguide.reporting.pages import report_pages
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, family_of, math_symbol, variant_styles
 from qpguide.reporting.summary_pages import contents_fit, contents_pages, summary_pages
 from qpguide.reporting.timeseries import time_window, transient_end
 from qpguide.studies.runner import run_study
 from qpguide.studies.schema import load_study
+from tests.report_pages import report_pages
 from tests.text_check import describe, text_items, text_problems
 
 ROOT = Path(__file__).resolve().parents[1]

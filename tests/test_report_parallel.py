@@ -19,11 +19,12 @@ from qpguide.errors import OptionError
 from qpguide.reporting import scenario_pages as sp
 from qpguide.reporting import tables as tb
 from qpguide.reporting import write_report
-from qpguide.reporting.pages import page_tasks, report_pages
+from qpguide.reporting.pages import page_tasks
 from qpguide.reporting.pdf import share_tasks
 from qpguide.reporting.results import Results
 from qpguide.reporting.style import RC, log_axis, power_label
 from tests.factories import finished_results, four_run_study, random_initial
+from tests.report_pages import report_pages
 
 STUDY = (four_run_study("parallel_report", "clip and sigma, two named starts, two random")
          + random_initial(3, 5))

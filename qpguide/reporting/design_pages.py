@@ -20,13 +20,14 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 from matplotlib.transforms import Bbox
 
-from qpguide.metrics import ORDER_MARGIN, decided_order
+from qpguide.metrics import ORDER_MARGIN
 from qpguide.reporting.layout import page
 from qpguide.reporting.style import RC
 from qpguide.reporting.table_pages import draw_table
 from qpguide.reporting.tables import Table
 from qpguide.results.design import DesignFolder as DesignFiles
 from qpguide.results.design import is_design_folder
+from qpguide.results.table import with_order
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
@@ -200,12 +201,9 @@ def short_names(run_ids: Sequence[str]) -> list[str]:
 
 
 def _order(row: Mapping[str, Any], study: Mapping[str, Any]) -> str:
-    if row.get("status") != "ok":
-        return "failed"
-    return decided_order(str(row["first"]), float(row["peak_e_r"]) - float(row["growth_e_r"]),
-                         float(row["peak_e_phi"]) - float(row["growth_e_phi"]),
-                         float(study["position_tol"]), float(study["heading_tol"]),
+    (done,) = with_order([dict(row)], float(study["position_tol"]), float(study["heading_tol"]),
                          float(study.get("order_margin", ORDER_MARGIN)))
+    return str(done["order"]) or "failed"
 
 
 # --- pages ----------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from qpguide.reporting.style import variant_styles
 from qpguide.reporting.sweep_pages import sweep_pages
 from qpguide.reporting.table_pages import findings_pages, gap_pages, tables_pages
 
-__all__ = ["report_pages", "PageTask", "page_tasks", "draw_task", "task_entries"]
+__all__ = ["PageTask", "page_tasks", "draw_task", "task_entries"]
 
 Key = tuple[str, str, str, str]
 
@@ -162,16 +162,3 @@ def task_entries(task: PageTask, first: int, count: int) -> list[tuple[str, int]
         return []
     return [(task.entry, first)]
 
-
-def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
-                 ) -> Iterator[tuple[str, Figure]]:
-    """``(section, figure)`` for every body page, in order; ``toc`` is filled with
-    ``(entry title, index of its first page counted from 0 in the body)``."""
-    entries = toc if toc is not None else []
-    n = 0
-    for task in page_tasks(res):
-        first = n
-        for fig in draw_task(res, task):
-            yield task.section, fig
-            n += 1
-        entries += task_entries(task, first, n - first)

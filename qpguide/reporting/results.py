@@ -78,16 +78,12 @@ class Results:
     def timing(self) -> dict[str, Any]:
         return self.folder.timing()
 
-    @property
-    def order_margin(self) -> float:
-        """``[tolerances] order_margin`` of the study (default of qpguide.metrics)."""
-        return float(self.study.get("tolerances", {}).get("order_margin", ORDER_MARGIN))
-
     @cached_property
     def rows(self) -> list[dict[str, Any]]:
         """The metrics table, one dict per run in run order, with the order each run tests
         (``"order"``, :func:`qpguide.results.table.with_order`)."""
-        return with_order(self.folder.table(), *self.tolerances, self.order_margin)
+        margin = float(self.study.get("tolerances", {}).get("order_margin", ORDER_MARGIN))
+        return with_order(self.folder.table(), *self.tolerances, margin)
 
     def verify(self) -> None:
         """Check every row of the metrics table against its record, and every time series
