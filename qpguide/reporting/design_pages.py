@@ -350,13 +350,10 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
             ax2.scatter([base[a]], [base[b]], marker="D", s=40, facecolor="none",
                         edgecolor="k", label="baseline", zorder=5)
         fig.colorbar(sc, ax=ax2, label=obj["metric"])
-        _log_scale(ax2, "x", p["variables"][0])
         _log_scale(ax2, "y", p["variables"][1])
-        ax2.set_xlabel(a)
         ax2.set_ylabel(b)
         extra = f" ({', '.join(names[2:])} not shown)" if len(names) > 2 else ""
         ax2.set_title(f"candidates evaluated{extra}; x: violates a constraint")
-        ax2.legend(loc="upper right")
     else:
         a = names[0]
         ax2.scatter([e["values"][a] for e in evs if e["feasible"]],
@@ -366,11 +363,11 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                     s=12, marker="x", color="#999999")
         if best:
             ax2.axvline(best[a], color="#d62728", label="best")
-        _log_scale(ax2, "x", p["variables"][0])
-        ax2.set_xlabel(a)
         ax2.set_ylabel(obj["metric"])
         ax2.set_title("candidates evaluated")
-        ax2.legend(loc="upper right")
+    _log_scale(ax2, "x", p["variables"][0])
+    ax2.set_xlabel(a)
+    ax2.legend(loc="upper right")
     _footer(fig, d, p["key"])
     return fig
 

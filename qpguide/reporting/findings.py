@@ -14,6 +14,7 @@ from qpguide.reporting.style import variant_name
 from qpguide.reporting.sweeps import GROWTH_SEEN
 from qpguide.reporting.tables import (
     BOUND_SLACK,
+    Row,
     group_rows,
     nanmedian,
     observed_order,
@@ -28,8 +29,6 @@ from qpguide.roles import EXACT_SCALING, IDEAL_PLANT, OPTIMAL_REFERENCES, PAPER_
 __all__ = ["findings", "decoupling_findings", "slipping_runs", "slip_growth", "study_answers",
            "traction_runs", "HeadlineLine", "Headline", "headline", "experiment_sentences",
            "summary_findings"]
-
-Row = dict[str, Any]
 
 
 def _order(rows: Sequence[Row]) -> list[str]:
@@ -99,15 +98,10 @@ def _names(rows: Sequence[Row], peak: str, unit: str) -> str:
 def decoupling_findings(rows: Sequence[Row], heading_tol: float, position_tol: float) -> list[str]:
     """Decoupling of translation and rotation, per scenario of a named start.
 
-    A start disturbs a task when its error starts outside its tolerance. Where
-    one task is disturbed and the other is not, the undisturbed error's
-    excursion (its largest value, ``peak_e_*``) is compared with its
-    tolerance: translation and rotation were *not decoupled* under a law for
-    which that error is not the high-priority task (the low-priority task, or
-    a task of a law without priorities) and its excursion exceeds the
-    tolerance (the tolerance is stated). A start that disturbs no task (on the
-    reference) tests no coupling: an excursion there is a lag of the start,
-    and is said so.
+    Where a start disturbs one task only (its error starts outside its tolerance), the
+    two were *not decoupled* under a law for which the other error is not the
+    high-priority task and its largest value (``peak_e_*``) exceeds its tolerance. A
+    start that disturbs no task tests no coupling: an excursion there is a lag.
     """
     out = []
     tasks = (("heading", "peak_e_phi", "growth_e_phi", heading_tol, "rad", "e_phi"),
@@ -531,11 +525,9 @@ def _headline_rows(rows: Sequence[Row]) -> tuple[tuple[str, str, str, str], list
 
 
 def headline(rows: Sequence[Row]) -> Headline | None:
-    """The summary figure's scenario and one line per law and priority (``None``: no run ok).
-
-    The scenario is on the kinematic plant (if any ran): the first named start that
-    disturbs both tasks, else the random starts (medians over their runs).
-    """
+    """The summary figure's scenario (on the kinematic plant if any ran: the first named
+    start that disturbs both tasks, else the random starts) and one line per law and
+    priority; ``None`` if no run succeeded."""
     found = _headline_rows(rows)
     if found is None:
         return None

@@ -32,14 +32,18 @@ Key = tuple[str, str, str, str]
 
 _SCENARIO_PAGES = {"paths": paths_page, "phase": phase_page, "wheels": wheels_page,
                    "weights": weights_page}
-_SECTIONS = (("sweeps", "Sweeps of plant options", "sweeps"),
-             ("tables", "Comparison tables", "table"),
-             ("findings", "Findings (generated from the metrics table)", "findings"),
-             ("gap", "Why the paper's law is conservative: one step per sigma run", "gap"),
-             ("setup", "Appendix A: the study as run", "appendix"),
-             ("models", "Appendix B: robot models", "appendix"),
-             ("provenance", "Appendix C: provenance", "appendix"))
-"""``(kind, contents entry, section)`` of the pages after the scenarios, in order."""
+Pages = Callable[[Results], Iterator[Figure]]
+_SECTIONS: dict[str, tuple[str, str, Pages]] = {
+    "sweeps": ("Sweeps of plant options", "sweeps", sweep_pages),
+    "tables": ("Comparison tables", "table", lambda res: tables_pages(res, _tables(res))),
+    "findings": ("Findings (generated from the metrics table)", "findings", findings_pages),
+    "gap": ("Why the paper's law is conservative: one step per sigma run", "gap", gap_pages),
+    "setup": ("Appendix A: the study as run", "appendix", setup_pages),
+    "models": ("Appendix B: robot models", "appendix", model_pages),
+    "provenance": ("Appendix C: provenance", "appendix",
+                   lambda res: iter([provenance_page(res)]))}
+"""``kind: (contents entry, section, what draws its pages)`` of the pages after the
+scenarios, in order."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,7 @@ def page_tasks(res: Results) -> list[PageTask]:
             continue
         tasks += [PageTask(kind, "scenario", title if i == 0 else None, i == 0, key=key)
                   for i, kind in enumerate(_SCENARIO_PAGES)]
-    tasks += [PageTask(kind, section, title) for kind, title, section in _SECTIONS]
+    tasks += [PageTask(kind, section, title) for kind, (title, section, _) in _SECTIONS.items()]
     return tasks
 
 
@@ -122,13 +126,6 @@ def _tables(res: Results) -> list[tb.Table]:
     return tables
 
 
-_SECTION_PAGES: dict[str, Callable[[Results], Iterator[Figure]]] = {
-    "sweeps": sweep_pages, "tables": lambda res: tables_pages(res, _tables(res)),
-    "findings": findings_pages, "gap": gap_pages, "setup": setup_pages,
-    "models": model_pages, "provenance": lambda res: iter([provenance_page(res)])}
-"""What draws the pages of each section after the scenarios (:data:`_SECTIONS`)."""
-
-
 def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
     if task.kind == "robot":
         yield robot_page(res, task.robot, task.same)
@@ -141,8 +138,8 @@ def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
             fig = _SCENARIO_PAGES[task.kind](res, task.key, rows, styles)
             if fig is not None:
                 yield fig
-    elif task.kind in _SECTION_PAGES:
-        yield from _SECTION_PAGES[task.kind](res)
+    elif task.kind in _SECTIONS:
+        yield from _SECTIONS[task.kind][2](res)
     else:
         raise ValueError(f"unknown page task {task.kind!r}")
 

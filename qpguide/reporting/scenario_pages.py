@@ -46,9 +46,8 @@ from qpguide.sim.result import SimResult
 
 __all__ = ["paths_page", "phase_page", "wheels_page", "weights_page", "random_pages"]
 
-Row = dict[str, Any]
-Run = tuple[Row, SimResult, dict[str, Any]]
-DrawRun = Callable[[Axes, Row, SimResult, dict[str, Any]], None]
+Run = tuple[tb.Row, SimResult, dict[str, Any]]
+DrawRun = Callable[[Axes, tb.Row, SimResult, dict[str, Any]], None]
 
 NOTE: dict[str, Any] = {"fontsize": 7, "color": "#333333"}
 NOTE_CHARS = 140
@@ -62,7 +61,7 @@ def _note(fig: Figure, text: str, x: float = 0.06) -> float:
     return 0.012 + len(lines) * 7 * 1.25 * 1.15 / (72 * fig.get_figheight()) + 0.006
 
 
-def _scenario_runs(res: Results, rows: Sequence[Row],
+def _scenario_runs(res: Results, rows: Sequence[tb.Row],
                    styles: dict[tuple[str, str], VariantStyle]) -> list[Run]:
     """The successful runs that kept a time series, with their plot styles, grouped by law
     family."""
@@ -80,7 +79,7 @@ AXIS_ROOM = 0.07
 """Figure height kept under the lowest axes for its tick labels and x label."""
 
 
-def _family(r: Row) -> str:
+def _family(r: tb.Row) -> str:
     return family_of(str(r.get("controller", r["label"])), str(r["priority"]))
 
 
@@ -154,7 +153,7 @@ def _column_grid(n: int, max_cols: int = 6) -> list[list[int]]:
     return [list(range(i, min(n, i + per))) for i in range(0, n, per)]
 
 
-def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[tb.Row],
                styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
     """Paths, ``e_r`` and ``|e_phi|``: one column per law family, the others grey behind."""
     runs = _scenario_runs(res, rows, styles)
@@ -233,7 +232,7 @@ def paths_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
     return fig
 
 
-def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[tb.Row],
                styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
     """``e_r`` against ``|e_phi|`` (log-log), one panel per law family: which task settles first."""
     runs = _scenario_runs(res, rows, styles)
@@ -253,19 +252,14 @@ def phase_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row]
         ax.set_title(_family_title(name, frs))
         ax.legend(loc="best", fontsize=6.5, framealpha=0.85)
     hide_unused(axes, len(fams), nr, nc)
-    for i in range(len(fams)):
-        ax = axes[i // nc][i % nc]
-        if i % nc:
-            ax.set_ylabel("")
-        if i + nc < len(fams):
-            ax.set_xlabel("")
-        else:
-            ax.set_xlabel(ABS_E_PHI + " [rad]")
     lo = ERROR_FLOOR * 0.5
     axes[0][0].set_xlim(left=lo)
     axes[0][0].set_ylim(bottom=lo)
     for i in range(len(fams)):
         ax = axes[i // nc][i % nc]
+        if i % nc:
+            ax.set_ylabel("")
+        ax.set_xlabel("" if i + nc < len(fams) else ABS_E_PHI + " [rad]")
         ax.fill_between([lo, htol], lo, ptol, color="#2ca02c", alpha=0.1, linewidth=0,
                         zorder=0)
     _finish(fig, res, "Each run goes from its start (circle) towards the lower left. A path "
@@ -315,14 +309,14 @@ def _run_grid(res: Results, key: tuple[str, str, str, str], title: str, runs: Se
     return fig, axes
 
 
-def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+def wheels_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[tb.Row],
                 styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
     runs = _scenario_runs(res, rows, styles)
     if not runs:
         return None
     window = _window(runs, tolerances(res))
 
-    def draw(ax: Axes, r: Row, sim: SimResult, st: dict[str, Any]) -> None:
+    def draw(ax: Axes, r: tb.Row, sim: SimResult, st: dict[str, Any]) -> None:
         draw_wheel_speeds(ax, sim, f"{st['label']}\n{PEAK_RATIO} = {r['max_bound_ratio']:.2f}")
 
     fig, axes = _run_grid(res, key, "Wheel speeds against the limits", runs, window, draw,
@@ -355,7 +349,7 @@ PID_REVERSAL_NOTE = (
 periodic error spikes (measured there; on contact physics they are lost in the chatter)."""
 
 
-def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[tb.Row],
                  styles: dict[tuple[str, str], VariantStyle]) -> Figure | None:
     all_runs = _scenario_runs(res, rows, styles)
     runs = [x for x in all_runs
@@ -367,7 +361,7 @@ def weights_page(res: Results, key: tuple[str, str, str, str], rows: Sequence[Ro
                and variant_name(*tb.variant(r)) not in {st["label"] for _, _, st in runs}]
     legend: dict[str, Any] = {}
 
-    def draw(ax: Axes, r: Row, sim: SimResult, st: dict[str, Any]) -> None:
+    def draw(ax: Axes, r: tb.Row, sim: SimResult, st: dict[str, Any]) -> None:
         draw_weights(ax, sim, st["label"])
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(lab, h)
@@ -391,7 +385,7 @@ _HORIZONTAL: dict[str, Any] = (
 """Horizontal boxes (law names read horizontally), for every supported matplotlib."""
 
 
-def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[Row],
+def random_pages(res: Results, key: tuple[str, str, str, str], rows: Sequence[tb.Row],
                  styles: dict[tuple[str, str], VariantStyle]) -> Iterator[Figure]:
     groups = tb.group_rows(rows, tb.variant)
     names = [variant_name(*v) for v in groups]
@@ -450,7 +444,7 @@ def _box_style(patch: Patch, color: str, priority: str) -> None:
     patch.set_hatchcolor(HATCH_COLOR)
 
 
-def _error_series(res: Results, rows: Sequence[Row], tols: tuple[float, float]
+def _error_series(res: Results, rows: Sequence[tb.Row], tols: tuple[float, float]
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """``(t, e_r, |e_phi|, event)``: the first run's time, every run's errors (a row each)
     and their :func:`transient_end`; each run is released once copied (10^4 runs fit)."""
@@ -472,7 +466,7 @@ def _error_series(res: Results, rows: Sequence[Row], tols: tuple[float, float]
 
 
 def _envelope_page(res: Results, key: tuple[str, str, str, str],
-                   groups: dict[tuple[str, str], list[Row]],
+                   groups: dict[tuple[str, str], list[tb.Row]],
                    styles: dict[tuple[str, str], VariantStyle]) -> Figure:
     """Per law: median and 10-90 % band of ``e_r`` and ``|e_phi|`` over the random runs."""
     ptol, htol = tolerances(res)

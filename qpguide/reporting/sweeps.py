@@ -9,12 +9,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from qpguide.reporting.style import variant_name
-from qpguide.reporting.tables import group_rows, variant
+from qpguide.reporting.tables import Row, group_rows, variant
 
 __all__ = ["Sweep", "SweepLine", "plant_sweeps", "sweep_lines", "sweep_findings",
            "ZERO_DEFAULT", "OPTION_UNITS"]
-
-Row = dict[str, Any]
 
 ZERO_DEFAULT = frozenset({"start_delay", "actuation_delay", "delay", "camera_delay"})
 """Options whose default is 0: an entry without them sits at 0 on their sweep."""
@@ -168,11 +166,9 @@ def _line_sentence(sweep: Sweep, line: SweepLine) -> str:
 def sweep_findings(study: Mapping[str, Any], rows: Sequence[Row]) -> list[str]:
     """Which swept options reproduce an early growth of the position error, then each line.
 
-    An option *reproduces* the paper's observation at a value when, under position
-    priority (all lines if no run has it), a run at that value grows the position error
-    by at least :data:`GROWTH_SEEN`, settles both errors, the high-priority one first,
-    while another run of the same line grows it by less. Values at which it grows but
-    an error never settles or the order breaks are named apart.
+    An option *reproduces* it at a value where a run under position priority (any, if
+    none has it) grows it by :data:`GROWTH_SEEN` or more and settles both errors, the
+    high-priority one first, while another run of the line grows it by less.
     """
     sweeps = [(s, ls) for s in plant_sweeps(study) if (ls := sweep_lines(s, rows))]
     if not sweeps:
