@@ -1,11 +1,6 @@
-"""The report of a design folder (``qpguide tune``), read through
-:class:`qpguide.results.design.DesignFolder` alone; the same folder gives the same bytes
-(the PDF dates are those of the evaluations).
-
-Pages: a summary of every problem, then per problem the search, the sensitivity along
-each variable, the Pareto front (with ``[design.pareto]``) and the metrics of the best
-and the baseline design on every scenario; last the design as run and its provenance.
-"""
+"""The report of a design folder (``qpguide tune``): a summary, per problem the search,
+sensitivity, Pareto front and scenario metrics, then the design as run. The same folder
+gives the same bytes (the PDF dates are those of the evaluations)."""
 
 from __future__ import annotations
 
@@ -25,13 +20,14 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 from matplotlib.transforms import Bbox
 
-from qpguide.metrics import ORDER_MARGIN, decided_order
+from qpguide.metrics import ORDER_MARGIN
 from qpguide.reporting.layout import page
 from qpguide.reporting.style import RC
 from qpguide.reporting.table_pages import draw_table
 from qpguide.reporting.tables import Table
 from qpguide.results.design import DesignFolder as DesignFiles
 from qpguide.results.design import is_design_folder
+from qpguide.results.table import with_order
 from qpguide.util.atomic import atomic_write
 
 __all__ = ["DesignFolder", "is_design_folder", "design_tables", "scenario_table", "short_names",
@@ -62,14 +58,8 @@ def _values(values: Mapping[str, float]) -> str:
 
 
 class DesignFolder(DesignFiles):
-    """A design folder, read now (:class:`qpguide.results.design.DesignFolder`).
-
-    Raises
-    ------
-    StudyError
-        Not a design folder, a file that does not parse, or a folder of
-        another format; naming the file.
-    """
+    """A design folder, read now: a :class:`StudyError` naming the file if it is not one,
+    does not parse or is of another format."""
 
     def __init__(self, root: str | Path) -> None:
         super().__init__(root)
@@ -211,12 +201,9 @@ def short_names(run_ids: Sequence[str]) -> list[str]:
 
 
 def _order(row: Mapping[str, Any], study: Mapping[str, Any]) -> str:
-    if row.get("status") != "ok":
-        return "failed"
-    return decided_order(str(row["first"]), float(row["peak_e_r"]) - float(row["growth_e_r"]),
-                         float(row["peak_e_phi"]) - float(row["growth_e_phi"]),
-                         float(study["position_tol"]), float(study["heading_tol"]),
+    (done,) = with_order([dict(row)], float(study["position_tol"]), float(study["heading_tol"]),
                          float(study.get("order_margin", ORDER_MARGIN)))
+    return str(done["order"]) or "failed"
 
 
 # --- pages ----------------------------------------------------------------------------
@@ -363,13 +350,10 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
             ax2.scatter([base[a]], [base[b]], marker="D", s=40, facecolor="none",
                         edgecolor="k", label="baseline", zorder=5)
         fig.colorbar(sc, ax=ax2, label=obj["metric"])
-        _log_scale(ax2, "x", p["variables"][0])
         _log_scale(ax2, "y", p["variables"][1])
-        ax2.set_xlabel(a)
         ax2.set_ylabel(b)
         extra = f" ({', '.join(names[2:])} not shown)" if len(names) > 2 else ""
         ax2.set_title(f"candidates evaluated{extra}; x: violates a constraint")
-        ax2.legend(loc="upper right")
     else:
         a = names[0]
         ax2.scatter([e["values"][a] for e in evs if e["feasible"]],
@@ -379,11 +363,11 @@ def _search_page(d: DesignFolder, p: Doc) -> Figure:
                     s=12, marker="x", color="#999999")
         if best:
             ax2.axvline(best[a], color="#d62728", label="best")
-        _log_scale(ax2, "x", p["variables"][0])
-        ax2.set_xlabel(a)
         ax2.set_ylabel(obj["metric"])
         ax2.set_title("candidates evaluated")
-        ax2.legend(loc="upper right")
+    _log_scale(ax2, "x", p["variables"][0])
+    ax2.set_xlabel(a)
+    ax2.legend(loc="upper right")
     _footer(fig, d, p["key"])
     return fig
 
@@ -541,14 +525,8 @@ def _date(d: DesignFolder) -> datetime.datetime:
 
 
 def write_design_pdf(folder: str | Path, pdf: str | Path) -> tuple[int, list[str]]:
-    """Write the design report of ``folder`` to ``pdf`` (atomically).
-
-    Returns
-    -------
-    pages : int
-    sections : list of str
-        The section of each page.
-    """
+    """Write the design report of ``folder`` to ``pdf`` (atomically); returns the number
+    of pages and the section of each."""
     from qpguide.version import __version__
 
     d = DesignFolder(folder)

@@ -1,12 +1,6 @@
-"""The body pages of a study report, as :class:`PageTask` pieces drawn from the results
-folder alone (:func:`draw_task`), so that they can be drawn in any process and order and
-put together in task order (:func:`qpguide.reporting.pdf.write_report` with ``jobs > 1``).
-
-Order: the robot pages; per scenario its paths and errors, error phase, wheel speeds and
-task weights (random initial conditions: settling-time boxes and error envelopes); the
-sweeps, tables, findings, conservatism steps and the appendix. The summary and contents
-(:mod:`qpguide.reporting.summary_pages`) go in front.
-"""
+"""The body pages of a study report as :class:`PageTask` pieces, each drawn from the
+results folder alone (:func:`draw_task`), so that processes can draw them in any order:
+the robot pages, the pages of each scenario, then the sections of :data:`_SECTIONS`."""
 
 from __future__ import annotations
 
@@ -32,42 +26,34 @@ from qpguide.reporting.style import variant_styles
 from qpguide.reporting.sweep_pages import sweep_pages
 from qpguide.reporting.table_pages import findings_pages, gap_pages, tables_pages
 
-__all__ = ["report_pages", "PageTask", "page_tasks", "draw_task", "task_entries"]
+__all__ = ["PageTask", "page_tasks", "draw_task", "task_entries"]
 
 Key = tuple[str, str, str, str]
 
 _SCENARIO_PAGES = {"paths": paths_page, "phase": phase_page, "wheels": wheels_page,
                    "weights": weights_page}
-_SECTIONS = (("sweeps", "Sweeps of plant options", "sweeps"),
-             ("tables", "Comparison tables", "table"),
-             ("findings", "Findings (generated from the metrics table)", "findings"),
-             ("gap", "Why the paper's law is conservative: one step per sigma run", "gap"),
-             ("setup", "Appendix A: the study as run", "appendix"),
-             ("models", "Appendix B: robot models", "appendix"),
-             ("provenance", "Appendix C: provenance", "appendix"))
-"""``(kind, contents entry, section)`` of the pages after the scenarios, in order."""
+Pages = Callable[[Results], Iterator[Figure]]
+_SECTIONS: dict[str, tuple[str, str, Pages]] = {
+    "sweeps": ("Sweeps of plant options", "sweeps", sweep_pages),
+    "tables": ("Comparison tables", "table", lambda res: tables_pages(res, _tables(res))),
+    "findings": ("Findings (generated from the metrics table)", "findings", findings_pages),
+    "gap": ("Why the paper's law is conservative: one step per sigma run", "gap", gap_pages),
+    "setup": ("Appendix A: the study as run", "appendix", setup_pages),
+    "models": ("Appendix B: robot models", "appendix", model_pages),
+    "provenance": ("Appendix C: provenance", "appendix",
+                   lambda res: iter([provenance_page(res)]))}
+"""``kind: (contents entry, section, what draws its pages)`` of the pages after the
+scenarios, in order."""
 
 
 @dataclass(frozen=True)
 class PageTask:
-    """A piece of the report body: the pages of one kind for one robot or scenario.
+    """The pages of one ``kind`` (``"robot"``, ``"random"``, a key of
+    :data:`_SCENARIO_PAGES` or of :data:`_SECTIONS`) for one robot or scenario ``key``.
 
-    Attributes
-    ----------
-    kind : str
-        What draws the pages: ``"robot"``, ``"random"``, a key of
-        :data:`_SCENARIO_PAGES` or a section after the scenarios (:data:`_SECTIONS`).
-    section : str
-        Section of its pages (:attr:`qpguide.reporting.pdf.ReportInfo.sections`).
-    entry, entry_always : str or None, bool
-        Contents entry pointing at its first page (None: none); listed only if the
-        task draws a page, unless ``entry_always`` (a scenario's: it then points at
-        the next page).
-    robot, same : str, tuple of str
-        The robot of a ``"robot"`` task, and the other robots its page stands for
-        (:func:`~qpguide.reporting.overview_pages.robot_groups`).
-    key : tuple of str
-        The scenario (robot, reference, initial condition, plant) of a scenario task.
+    ``entry`` is the contents entry of its first page, listed only if the task draws a
+    page unless ``entry_always``; ``same``: the other robots a robot page stands for
+    (:func:`~qpguide.reporting.overview_pages.robot_groups`).
     """
 
     kind: str
@@ -92,7 +78,7 @@ def page_tasks(res: Results) -> list[PageTask]:
             continue
         tasks += [PageTask(kind, "scenario", title if i == 0 else None, i == 0, key=key)
                   for i, kind in enumerate(_SCENARIO_PAGES)]
-    tasks += [PageTask(kind, section, title) for kind, title, section in _SECTIONS]
+    tasks += [PageTask(kind, section, title) for kind, (title, section, _) in _SECTIONS.items()]
     return tasks
 
 
@@ -140,13 +126,6 @@ def _tables(res: Results) -> list[tb.Table]:
     return tables
 
 
-_SECTION_PAGES: dict[str, Callable[[Results], Iterator[Figure]]] = {
-    "sweeps": sweep_pages, "tables": lambda res: tables_pages(res, _tables(res)),
-    "findings": findings_pages, "gap": gap_pages, "setup": setup_pages,
-    "models": model_pages, "provenance": lambda res: iter([provenance_page(res)])}
-"""What draws the pages of each section after the scenarios (:data:`_SECTIONS`)."""
-
-
 def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
     if task.kind == "robot":
         yield robot_page(res, task.robot, task.same)
@@ -159,17 +138,15 @@ def _figures(res: Results, task: PageTask) -> Iterator[Figure]:
             fig = _SCENARIO_PAGES[task.kind](res, task.key, rows, styles)
             if fig is not None:
                 yield fig
-    elif task.kind in _SECTION_PAGES:
-        yield from _SECTION_PAGES[task.kind](res)
+    elif task.kind in _SECTIONS:
+        yield from _SECTIONS[task.kind][2](res)
     else:
         raise ValueError(f"unknown page task {task.kind!r}")
 
 
 def draw_task(res: Results, task: PageTask, keep: bool = False) -> Iterator[Figure]:
-    """The pages of ``task``, drawn from ``res`` alone; the time series it read are
-    released (:meth:`Results.forget`) once it is done, unless ``keep`` (the next task
-    draws the same runs).
-    """
+    """The pages of ``task``; the time series it read are released once it is done,
+    unless ``keep`` (the next task draws the same runs)."""
     try:
         yield from _figures(res, task)
     finally:
@@ -184,24 +161,3 @@ def task_entries(task: PageTask, first: int, count: int) -> list[tuple[str, int]
         return []
     return [(task.entry, first)]
 
-
-def report_pages(res: Results, toc: list[tuple[str, int]] | None = None
-                 ) -> Iterator[tuple[str, Figure]]:
-    """``(section, figure)`` for every body page, in order.
-
-    Parameters
-    ----------
-    res : Results
-        The results folder.
-    toc : list, optional
-        Filled with ``(entry title, index of its first page)`` as the tasks are
-        drawn (indices count the body pages from 0).
-    """
-    entries = toc if toc is not None else []
-    n = 0
-    for task in page_tasks(res):
-        first = n
-        for fig in draw_task(res, task):
-            yield task.section, fig
-            n += 1
-        entries += task_entries(task, first, n - first)
