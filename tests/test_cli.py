@@ -268,23 +268,28 @@ def test_a_killed_run_leaves_no_worker_processes(tmp_path: Path) -> None:
     path = tmp_path / "long.toml"
     path.write_text(cli_study(MODELS / "volksbot.toml").replace(
         "duration = 12.0", "duration = 300.0").replace("dt = 0.02", "dt = 0.002"))
-    proc = subprocess.Popen([sys.executable, "-m", "qpguide", "run", str(path), "-o",
+    armed = tmp_path / "armed"
+    armed.mkdir()
+    # the workers mark themselves once armed: a worker killed while still importing (seconds
+    # on a loaded machine) ends only when its initializer runs, so kill after that
+    launch = "import sys\nfrom tests.armed_workers import main\nsys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", launch, "run", str(path), "-o",
                              str(tmp_path / "r"), "--jobs", "2", "--no-report", "--quiet"],
-                            env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            env={**os.environ, "PYTHONPATH": str(ROOT),
+                                 "QPGUIDE_TEST_ARMED": str(armed)},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
     workers: list[int] = []
-    while time.monotonic() < deadline and len(workers) < 2:
+    while time.monotonic() < deadline and proc.poll() is None and len(workers) < 2:
         time.sleep(0.2)
-        workers = [c for c in _children(proc.pid)
-                   if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode(
-                       errors="replace")] if proc.poll() is None else []
+        marked = {int(p.name) for p in armed.iterdir()}
+        workers = [c for c in _children(proc.pid) if c in marked]
     assert len(workers) >= 2, "the workers did not start"
-    time.sleep(1.0)  # inside their first runs
     everyone = _children(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    deadline = time.monotonic() + 5
+    # armed workers get SIGTERM from the kernel: wait for them to be gone, not a guessed time
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(_alive(p) for p in everyone):
         time.sleep(0.1)
     assert not [p for p in everyone if _alive(p)], "orphaned worker processes"
