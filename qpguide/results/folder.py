@@ -55,7 +55,6 @@ from qpguide.results.integrity import (
     record_checksum,
     record_problem,
     series_bytes_problem,
-    series_problem,
 )
 from qpguide.results.packs import index_packs, pack_bytes, pack_name, read_pack
 from qpguide.results.provenance import summarise_provenance
@@ -545,9 +544,23 @@ class ResultsFolder:
 
     def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
                         ) -> str | None:
-        """:func:`~qpguide.results.integrity.series_problem`, another format refused."""
+        """What is wrong with ``runs/<id>.npz`` as the series of the run whose record keeps
+        ``checksum`` and ``fingerprint``, or ``None``; another format refused."""
         try:
-            return series_problem(path, run_id, fingerprint, checksum)
+            data = read_bytes(path, MAX_SERIES_BYTES, "time series")
+        except FileNotFoundError:
+            return "is missing"
+        except StudyError as exc:  # a link, a special file, too large: named in the text
+            return f"cannot be used ({exc})"
+        except OSError as exc:
+            return f"cannot be read ({exc.strerror or exc})"
+        return self._bytes_problem(path, data, run_id, fingerprint, checksum)
+
+    def _bytes_problem(self, path: Path, data: bytes, run_id: str, fingerprint: str,
+                       checksum: str) -> str | None:
+        """:func:`~qpguide.results.integrity.series_bytes_problem`, another format refused."""
+        try:
+            return series_bytes_problem(data, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
             raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
                                      ) from None
@@ -712,11 +725,8 @@ class ResultsFolder:
         except OSError as exc:
             raise self.refuse_damage(path, f"the run's time series cannot be read "
                                      f"({exc.strerror or exc})") from None
-        try:
-            problem = series_bytes_problem(data, run_id, rec["fingerprint"], rec[SERIES_CHECKSUM])
-        except OtherFormatError as exc:
-            raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
-                                     ) from None
+        problem = self._bytes_problem(path, data, run_id, rec["fingerprint"],
+                                      rec[SERIES_CHECKSUM])
         if problem is not None:
             raise self.refuse_damage(path, f"the run's time series {problem}")
         return data

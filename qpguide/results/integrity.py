@@ -17,13 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from qpguide.errors import StudyError
 from qpguide.sim.result import COMPACT_FORMAT
-from qpguide.util.safe_io import read_bytes
 
 __all__ = ["RECORD_FORMAT", "SERIES_CHECKSUM", "RECORD_CHECKSUM", "MAX_SERIES_BYTES",
            "record_checksum", "RECORD_TYPES", "SERIES_KINDS", "OtherFormatError",
-           "format_problem", "record_problem", "series_problem", "series_bytes_problem"]
+           "format_problem", "record_problem", "series_bytes_problem"]
 
 RECORD_FORMAT = 3
 """Version of the run records (``"format"`` of each; 2 kept no checksum of their own)."""
@@ -38,7 +36,7 @@ SERIES_CHECKSUM = "series_sha256"
 """Key of a run record holding the SHA-256 (hex) of its ``.npz``."""
 
 SERIES_KINDS = ("full", "decimated", "none")
-"""What a run keeps of its time series (``[storage] series`` of the study)."""
+"""Values of ``[storage] series``: every time series, a decimated copy, or none."""
 
 RECORD_TYPES: dict[str, tuple[type, ...]] = {
     "format": (int,), "run_id": (str,), "status": (str,), "error": (str,),
@@ -106,24 +104,11 @@ def record_problem(rec: Any, run_id: str | None = None) -> str | None:
     return None
 
 
-def series_problem(path: Path, run_id: str, fingerprint: str, checksum: str) -> str | None:
-    """What is wrong with ``runs/<id>.npz`` as the series of the run whose record keeps
-    ``checksum`` and ``fingerprint``, or ``None``; :class:`OtherFormatError` if it has its
-    checksum but another compact format."""
-    try:
-        data = read_bytes(path, MAX_SERIES_BYTES, "time series")
-    except FileNotFoundError:
-        return "is missing"
-    except StudyError as exc:  # a link, a special file, too large: named in the text
-        return f"cannot be used ({exc})"
-    except OSError as exc:
-        return f"cannot be read ({exc.strerror or exc})"
-    return series_bytes_problem(data, run_id, fingerprint, checksum)
-
-
 def series_bytes_problem(data: bytes, run_id: str, fingerprint: str, checksum: str
                          ) -> str | None:
-    """:func:`series_problem` of the bytes of a run's ``.npz`` already read."""
+    """What is wrong with the bytes of ``runs/<id>.npz`` as the series of the run whose
+    record keeps ``checksum`` and ``fingerprint``, or ``None``; :class:`OtherFormatError`
+    if it has its checksum but another compact format."""
     if hashlib.sha256(data).hexdigest() != checksum:
         return ("does not have the checksum (sha256) in its record: it is damaged, "
                 "truncated or was replaced")

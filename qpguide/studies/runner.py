@@ -242,14 +242,11 @@ def worker_pool(jobs: int) -> Iterator[Any]:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _process(todo: Work, jobs: int, scheduler: str | None, pool: Any = None
+def _process(todo: Work, jobs: int, scheduler: str | None, pool: Any
              ) -> Iterator[list[RunOutcome]]:
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    own = pool is None
-    if own:
-        pool = _new_pool(jobs)
     futures = []
     try:
         futures = [pool.submit(execute_work, item) for item in todo]
@@ -261,12 +258,9 @@ def _process(todo: Work, jobs: int, scheduler: str | None, pool: Any = None
         raise WorkerDiedError("a worker process died (a crash in native code, or out of memory); "
                          "the finished runs are stored: rerun to resume, or rerun with "
                          "--jobs 1 to see which run crashes") from None
-    finally:
-        if own:
-            pool.shutdown(wait=True, cancel_futures=True)
-        else:  # a shared pool stays up: only this call's work that has not started goes
-            for fut in futures:
-                fut.cancel()
+    finally:  # a shared pool stays up: only this call's work that has not started goes
+        for fut in futures:
+            fut.cancel()
 
 
 def _dask(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutcome]]:
@@ -297,7 +291,7 @@ def _dask(todo: Work, jobs: int, scheduler: str | None) -> Iterator[list[RunOutc
 
 
 _BACKENDS: dict[str, Callable[[Work, int, str | None], Iterator[list[RunOutcome]]]] = {
-    "serial": _serial, "process": _process, "dask": _dask,
+    "serial": _serial, "dask": _dask,
 }
 
 
@@ -394,18 +388,21 @@ def run_specs(study: Study, specs: Sequence[RunSpec], out: str | Path, *, jobs: 
         failed = 0
         bar = _Progress(study.name, len(specs), skipped, progress)
         try:
-            backend = (_BACKENDS[executor] if pool is None or executor != "process"
-                       else functools.partial(_process, pool=pool))
-            for outcomes in backend(plan_work(todo, jobs), jobs, scheduler):
-                for outcome in outcomes:
-                    outcome.record["provenance"] = stamp
-                folder.store_batch(outcomes)
-                for outcome in outcomes:
-                    if outcome.record["status"] != "ok":
-                        failed += 1
-                    if on_outcome is not None:
-                        on_outcome(outcome)
-                    bar.update(outcome.record["status"] != "ok")
+            with contextlib.ExitStack() as stack:
+                if executor == "process" and pool is None:
+                    pool = stack.enter_context(worker_pool(jobs))
+                backend = (functools.partial(_process, pool=pool) if executor == "process"
+                           else _BACKENDS[executor])
+                for outcomes in backend(plan_work(todo, jobs), jobs, scheduler):
+                    for outcome in outcomes:
+                        outcome.record["provenance"] = stamp
+                    folder.store_batch(outcomes)
+                    for outcome in outcomes:
+                        if outcome.record["status"] != "ok":
+                            failed += 1
+                        if on_outcome is not None:
+                            on_outcome(outcome)
+                        bar.update(outcome.record["status"] != "ok")
         finally:
             bar.close()
         rows = folder.table_rows([(s.run_id, s.axes) for s in specs], feas)

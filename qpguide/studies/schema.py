@@ -25,6 +25,7 @@ from qpguide.errors import ModelError, StudyError
 from qpguide.guidance.base import PRIORITIES
 from qpguide.guidance.registry import available_controllers, controller_class
 from qpguide.metrics import HEADING_TOL, ORDER_MARGIN, POSITION_TOL
+from qpguide.results.integrity import SERIES_KINDS as SERIES_MODES
 from qpguide.robot.loader import load_robot
 from qpguide.robot.model import Robot
 from qpguide.schema import (
@@ -103,9 +104,6 @@ CONTROLLER_BOOLEANS = ("traction", "decoupled", "codegen")
 
 LOWLEVEL_BOOLEANS = ("anti_windup",)
 """Boolean keys of a plant's ``lowlevel_options``."""
-
-SERIES_MODES = ("full", "decimated", "none")
-"""Values of ``[storage] series``: every time series, a decimated copy, or none."""
 
 
 def _r(name: str, **kw: Any) -> Num:
