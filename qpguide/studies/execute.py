@@ -30,7 +30,7 @@ from qpguide.sim.result import SimResult
 from qpguide.sim.simulate import simulate
 from qpguide.studies.expand import RunSpec, robot_model
 
-__all__ = ["RunOutcome", "execute", "execute_batch", "execute_work", "plan_work", "batch_key",
+__all__ = ["RunOutcome", "execute", "execute_work", "plan_work", "batch_key",
            "series_bytes", "build_controller", "run_robot", "MIN_BATCH", "MAX_BATCH"]
 
 
@@ -144,11 +144,12 @@ def batch_key(spec: RunSpec) -> tuple[Any, ...] | None:
             spec.dt, spec.position_tol, spec.heading_tol, spec.series)
 
 
-def execute_batch(specs: Sequence[RunSpec]) -> list[RunOutcome]:
-    """Run ``specs`` (one :func:`batch_key`) as one batch; never raises.
+def execute_work(specs: Sequence[RunSpec]) -> list[RunOutcome]:
+    """Run one item of :func:`plan_work`: one run (:func:`execute`), or several of one
+    :func:`batch_key` as one batch; never raises.
 
-    Each outcome is :func:`execute`'s, bit for bit, with ``"batch_size"`` and an equal
-    share of the wall time; if the batch raises, every run is executed alone.
+    Each outcome of a batch is :func:`execute`'s, bit for bit, with ``"batch_size"`` and an
+    equal share of the wall time; if the batch raises, every run is executed alone.
     """
     if len(specs) == 1:
         return [execute(specs[0])]
@@ -203,13 +204,6 @@ def _batched_outcome(spec: RunSpec, i: int, batch: BatchResult, metrics: RunMetr
             record["gap"] = _gap_record(spec, robot, result)
     record["warnings"] = warning_texts
     return RunOutcome(spec.run_id, record, npz)
-
-
-def execute_work(item: Sequence[RunSpec]) -> list[RunOutcome]:
-    """:func:`execute` of one run, or :func:`execute_batch` of several."""
-    if len(item) == 1:
-        return [execute(item[0])]
-    return execute_batch(item)
 
 
 def plan_work(specs: Sequence[RunSpec], workers: int) -> list[tuple[RunSpec, ...]]:

@@ -123,15 +123,13 @@ _USER_MJCF_KEYS = ("mjcf", "wheel_joints", "chassis_body")
 """The ``[contact]`` keys of a user's MJCF model."""
 
 
-def study_models(study: Study, specs: Sequence[RunSpec] | None = None) -> list[ModelCopy]:
+def study_models(study: Study, specs: Sequence[RunSpec]) -> list[ModelCopy]:
     """The robots of ``study`` as its results folder keeps them (:class:`ModelCopy`).
 
-    A user's MJCF is kept only for a robot a MuJoCo plant of ``specs`` (default: every
-    run) simulates, once MuJoCo has parsed it; a :class:`StudyError` if it refuses it.
+    A user's MJCF is kept only for a robot a MuJoCo plant of ``specs`` simulates, once
+    MuJoCo has parsed it; a :class:`StudyError` if it refuses it.
     """
-    simulated = ({s.robot for s in specs if s.plant.plant == "mujoco"} if specs is not None
-                 else {rs.name for rs in study.robots if any(p.plant == "mujoco"
-                                                             for p in study.plants)})
+    simulated = {s.robot for s in specs if s.plant.plant == "mujoco"}
     out = []
     for rs in study.robots:
         robot = robot_model(rs.path, rs.overrides)
