@@ -18,18 +18,11 @@ from qpguide.errors import NonFiniteInputError, OptionError
 from qpguide.util.jit import kernel
 
 __all__ = ["sigma", "sigma_step", "saturation_weights", "priority_saturation",
-           "SaturationResult", "IDLE_TASK", "report_weights"]
+           "SaturationResult", "IDLE_TASK"]
 
 IDLE_TASK = 1e-12
 """Task norm [fraction of the wheel-speed limit] below which a task counts as idle
 (its weight would be set by rounding; ``docs/method.md``, "Weights")."""
-
-
-def report_weights(factors: Sequence[float], norms: Sequence[float],
-                   threshold: float = IDLE_TASK) -> tuple[float, ...]:
-    """The reported weights: the law's ``factors``, 0 for a task whose norm (in units of
-    the wheel limit) is below ``threshold``."""
-    return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
 
 
 def sigma(x: float, c: float) -> float:

@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from hypothesis import assume
 from hypothesis import strategies as st
 
 import qpguide
 from qpguide.references import PathHeadingReference
+from qpguide.results.table import parse_csv
 from qpguide.robot.model import Robot, Wheel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,6 +22,15 @@ STUDIES = ROOT / "studies"
 
 PAPER_POSE0 = (-1.0, -1.0, math.pi / 2)
 """The paper study's initial pose: saturates the Volksbot for several seconds."""
+
+WALL_TIME_COLUMNS = frozenset({"cmd_time_median", "cmd_time_p99", "wall_time"})
+"""Columns that measure wall time: they differ between two executions of the same runs."""
+
+
+def read_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a ``metrics.csv``, with numbers as numbers (:func:`parse_csv`)."""
+    with open(path, encoding="utf-8", newline="") as f:
+        return parse_csv(f.read())
 
 
 def study_preamble(name: str, description: str = "", duration: float = 1.0, dt: float = 0.02,

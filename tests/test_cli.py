@@ -16,8 +16,15 @@ from pathlib import Path
 import pytest
 
 from qpguide.cli import main
-from qpguide.results.table import read_csv
-from tests.factories import MODELS, PAPER_CIRCLE, ROOT, TOLERANCES, laws, study_preamble
+from tests.factories import (
+    MODELS,
+    PAPER_CIRCLE,
+    ROOT,
+    TOLERANCES,
+    laws,
+    read_csv,
+    study_preamble,
+)
 
 
 def cli_study(robot: str | Path) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import osqp
@@ -18,9 +19,17 @@ from qpguide.guidance.exact import exact_weights
 from qpguide.references import Reference
 from qpguide.robot.kinematics import rotation
 from qpguide.robot.model import Robot
-from qpguide.saturation import IDLE_TASK, report_weights, saturation_weights
+from qpguide.saturation import IDLE_TASK, saturation_weights
 from qpguide.tasks import wrap_angle
 from tests.factories import PAPER_POSE0, paper_reference, poses, references, robots, volksbot
+
+
+def report_weights(factors: Sequence[float], norms: Sequence[float],
+                   threshold: float = IDLE_TASK) -> tuple[float, ...]:
+    """The reported weights: the law's ``factors``, 0 for a task whose norm (in units of
+    the wheel limit) is below ``threshold``."""
+    return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
+
 
 PRIORITIES = ["position", "heading"]
 gains = st.floats(0.2, 5.0)

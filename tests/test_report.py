@@ -14,7 +14,6 @@ from qpguide.errors import StudyError
 from qpguide.reporting import tables as tb
 from qpguide.reporting import write_report
 from qpguide.reporting.findings import findings
-from qpguide.results.table import read_csv
 from tests.factories import (
     PAPER_CIRCLE,
     ROOT,
@@ -22,6 +21,7 @@ from tests.factories import (
     finished_results,
     laws,
     random_initial,
+    read_csv,
     study_preamble,
 )
 

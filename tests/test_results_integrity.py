@@ -19,13 +19,12 @@ from qpguide.reporting import write_report
 from qpguide.reporting.results import Results
 from qpguide.results.integrity import record_checksum
 from qpguide.results.packs import PACK_FORMAT, pack_name
-from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.sim.result import SimResult
 from qpguide.studies import runner as runner_mod
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import StudyOutcome, run_study
 from qpguide.studies.schema import load_study
-from tests.factories import four_run_study
+from tests.factories import WALL_TIME_COLUMNS, four_run_study, read_csv
 
 STUDY = four_run_study("integrity", "four short runs")
 

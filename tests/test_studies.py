@@ -21,7 +21,6 @@ import qpguide
 from qpguide.cli import main
 from qpguide.errors import StudyError
 from qpguide.results.folder import ResultsFolder
-from qpguide.results.table import WALL_TIME_COLUMNS, read_csv
 from qpguide.studies import execute as execute_mod
 from qpguide.studies.expand import expand
 from qpguide.studies.runner import run_study
@@ -31,9 +30,11 @@ from tests.factories import (
     PAPER_CIRCLE,
     ROOT,
     STUDIES,
+    WALL_TIME_COLUMNS,
     WriteStudy,
     laws,
     random_initial,
+    read_csv,
     study_preamble,
     write_study,
 )

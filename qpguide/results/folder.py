@@ -135,8 +135,6 @@ class ResultsFolder:
         self._records: dict[str, dict[str, Any]] = {}
         self._damaged: list[tuple[Path, str]] = []
         self._table_digest: str | None = None
-        self.pack_problems: list[str] = []
-        """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
         """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file name."""
@@ -391,14 +389,14 @@ class ResultsFolder:
     def damaged_packs(self) -> list[str]:
         """Move each unreadable pack aside (``<name>.damaged``); one warning text each."""
         self._packs()
+        problems = []
         for path, problem in self._damaged:
-            self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
-                                      f"runs are computed again (the file is kept as "
-                                      f"{path.name}.damaged)")
+            problems.append(f"{path}: the pack of run records {problem}; its runs are "
+                            f"computed again (the file is kept as {path.name}.damaged)")
             with contextlib.suppress(OSError):
                 path.replace(path.with_name(path.name + ".damaged"))
         self._damaged = []
-        return list(self.pack_problems)
+        return problems
 
     def _unpack(self, run_ids: set[str]) -> None:
         """Remove ``run_ids`` from every pack (they are stored anew)."""

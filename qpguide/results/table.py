@@ -9,14 +9,12 @@ from __future__ import annotations
 import csv
 import io
 import math
-from pathlib import Path
 from typing import Any
 
 from qpguide.metrics import RunMetrics, decided_order
 
 __all__ = ["AXIS_COLUMNS", "METRIC_FIELDS", "FEASIBILITY_COLUMNS", "TABLE_COLUMNS",
-           "STRING_COLUMNS", "WALL_TIME_COLUMNS", "to_csv", "read_csv", "arrow_schema", "parse_csv",
-           "with_order"]
+           "STRING_COLUMNS", "to_csv", "arrow_schema", "parse_csv", "with_order"]
 
 AXIS_COLUMNS = ("run_id", "robot", "reference", "initial", "initial_kind", "plant",
                 "plant_type", "lowlevel", "feedback", "label", "controller", "priority")
@@ -28,8 +26,6 @@ TABLE_COLUMNS: tuple[str, ...] = (*AXIS_COLUMNS, "status", "error", *METRIC_FIEL
 """Columns of ``metrics.csv`` and ``metrics.parquet``: axes, status, metrics, the
 feasibility of eqs. (36)-(37), wall time and number of warnings."""
 STRING_COLUMNS = frozenset({*AXIS_COLUMNS, "status", "error", "first"})
-WALL_TIME_COLUMNS = frozenset({"cmd_time_median", "cmd_time_p99", "wall_time"})
-"""Columns that measure wall time: they differ between two executions of the same runs."""
 
 
 def _cell(v: Any) -> Any:
@@ -61,12 +57,6 @@ def _parse(key: str, text: str) -> Any:
     if key in ("fallbacks", "n_warnings") and v.is_integer():
         return int(v)
     return v
-
-
-def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv``, with numbers as numbers (:func:`parse_csv`)."""
-    with open(path, encoding="utf-8", newline="") as f:
-        return parse_csv(f.read())
 
 
 def parse_csv(text: str) -> list[dict[str, Any]]:
