@@ -23,15 +23,16 @@ from qpguide.saturation import IDLE_TASK, saturation_weights
 from qpguide.tasks import wrap_angle
 from tests.factories import PAPER_POSE0, paper_reference, poses, references, robots, volksbot
 
-PRIORITIES = ["position", "heading"]
-gains = st.floats(0.2, 5.0)
-
 
 def report_weights(factors: Sequence[float], norms: Sequence[float],
                    threshold: float = IDLE_TASK) -> tuple[float, ...]:
     """The reported weights: the law's ``factors``, 0 for a task whose norm (in units of
     the wheel limit) is below ``threshold``."""
     return tuple(f if x >= threshold else 0.0 for f, x in zip(factors, norms, strict=True))
+
+
+PRIORITIES = ["position", "heading"]
+gains = st.floats(0.2, 5.0)
 
 
 def normalised_tasks(robot: Robot, pose: tuple[float, float, float], s: RefSample, kr: float,

@@ -55,7 +55,6 @@ from qpguide.results.integrity import (
     record_checksum,
     record_problem,
     series_bytes_problem,
-    series_problem,
 )
 from qpguide.results.packs import index_packs, pack_bytes, pack_name, read_pack
 from qpguide.results.provenance import summarise_provenance
@@ -136,8 +135,6 @@ class ResultsFolder:
         self._records: dict[str, dict[str, Any]] = {}
         self._damaged: list[tuple[Path, str]] = []
         self._table_digest: str | None = None
-        self.pack_problems: list[str] = []
-        """Packs that could not be read (their runs count as not run), one text each."""
 
     def run_file(self, run_id: str, suffix: str) -> Path:
         """``runs/<run_id><suffix>``; a :class:`StudyError` if ``run_id`` is not one file name."""
@@ -392,14 +389,14 @@ class ResultsFolder:
     def damaged_packs(self) -> list[str]:
         """Move each unreadable pack aside (``<name>.damaged``); one warning text each."""
         self._packs()
+        problems = []
         for path, problem in self._damaged:
-            self.pack_problems.append(f"{path}: the pack of run records {problem}; its "
-                                      f"runs are computed again (the file is kept as "
-                                      f"{path.name}.damaged)")
+            problems.append(f"{path}: the pack of run records {problem}; its runs are "
+                            f"computed again (the file is kept as {path.name}.damaged)")
             with contextlib.suppress(OSError):
                 path.replace(path.with_name(path.name + ".damaged"))
         self._damaged = []
-        return list(self.pack_problems)
+        return problems
 
     def _unpack(self, run_ids: set[str]) -> None:
         """Remove ``run_ids`` from every pack (they are stored anew)."""
@@ -545,9 +542,23 @@ class ResultsFolder:
 
     def _series_problem(self, path: Path, run_id: str, fingerprint: str, checksum: str
                         ) -> str | None:
-        """:func:`~qpguide.results.integrity.series_problem`, another format refused."""
+        """What is wrong with ``runs/<id>.npz`` as the series of the run whose record keeps
+        ``checksum`` and ``fingerprint``, or ``None``; another format refused."""
         try:
-            return series_problem(path, run_id, fingerprint, checksum)
+            data = read_bytes(path, MAX_SERIES_BYTES, "time series")
+        except FileNotFoundError:
+            return "is missing"
+        except StudyError as exc:  # a link, a special file, too large: named in the text
+            return f"cannot be used ({exc})"
+        except OSError as exc:
+            return f"cannot be read ({exc.strerror or exc})"
+        return self._bytes_problem(path, data, run_id, fingerprint, checksum)
+
+    def _bytes_problem(self, path: Path, data: bytes, run_id: str, fingerprint: str,
+                       checksum: str) -> str | None:
+        """:func:`~qpguide.results.integrity.series_bytes_problem`, another format refused."""
+        try:
+            return series_bytes_problem(data, run_id, fingerprint, checksum)
         except OtherFormatError as exc:
             raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
                                      ) from None
@@ -712,11 +723,8 @@ class ResultsFolder:
         except OSError as exc:
             raise self.refuse_damage(path, f"the run's time series cannot be read "
                                      f"({exc.strerror or exc})") from None
-        try:
-            problem = series_bytes_problem(data, run_id, rec["fingerprint"], rec[SERIES_CHECKSUM])
-        except OtherFormatError as exc:
-            raise self.refuse_format(path, f"the time series of run {run_id} {exc.text}"
-                                     ) from None
+        problem = self._bytes_problem(path, data, run_id, rec["fingerprint"],
+                                      rec[SERIES_CHECKSUM])
         if problem is not None:
             raise self.refuse_damage(path, f"the run's time series {problem}")
         return data
