@@ -36,6 +36,8 @@ integrator).
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -476,7 +478,10 @@ def casadi_plant_step(model: DynamicModel, period: float, substeps: int | None =
     aux = ca.vertcat(end["qdot"], end["current"], end["torque"])
     opts: dict[str, Any] = {}
     if compiled:
+        # The C source and the shared object go to the temporary folder: in the current
+        # one they would stay behind whenever a process ends without destroying them.
         opts = {"jit": True, "compiler": "shell",
-                "jit_options": {"flags": ["-O1"], "verbose": False}}
+                "jit_options": {"flags": ["-O1"], "verbose": False,
+                                "directory": tempfile.gettempdir() + os.sep}}
     return ca.Function("plant_step", [x0, u, peak], [xk, aux, ca.fmax(peak, ca.fmax(r0, r1))],
                        ["x", "u", "peak"], ["x_next", "aux", "peak_next"], opts)
