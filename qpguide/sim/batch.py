@@ -1,21 +1,11 @@
 """Many closed-loop runs at once: :func:`simulate_batch`.
 
 ``B`` runs of one closed-form law (:func:`~qpguide.guidance.batch.batchable`) on the
-kinematic plant, from ``B`` start poses and optionally ``B`` sets of gains, advance
-together through one loop over steps and runs (:mod:`qpguide.sim.batch_kernel`), each
-run's command the law's own per-run arithmetic
-(:func:`~qpguide.guidance.batch.run_command`). Each run equals
+kinematic plant advance together through one loop over steps and runs
+(:mod:`qpguide.sim.batch_kernel`), each run's command the law's own per-run arithmetic
+(:func:`~qpguide.guidance.batch.run_command`), so that each run equals
 :func:`~qpguide.sim.simulate.simulate` from its start, bit for bit
-(``tests/test_batch.py``). The reference is sampled once per guidance instant for the
-whole batch. ``kernel="numba"`` (the default) compiles the loop (or loads it from numba's
-disk cache) before it is timed; ``kernel="numpy"`` runs the same functions as plain
-Python, far slower, with the same results. The loop has no per-step time: ``step_time``
-is its wall time over the steps, ``solve_time`` that over ``B``.
-
-A batch with every series holds ``(8 N + 153) K`` bytes per run of ``K`` steps and ``N``
-wheels (1.8 GB for 10^4 runs of 10 s at 100 Hz on three wheels); with ``out=FOLDER`` it is
-computed and written ``chunk`` runs at a time, and the :class:`StoredBatch` returned
-reads a run's series from disk when asked (``docs/performance.md``).
+(``tests/test_batch.py``; memory and speed: ``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -55,7 +45,7 @@ RECORD_MODES = ("full", "metrics")
 """What :func:`simulate_batch` keeps: every series, or only the metrics' (:class:`BatchResult`)."""
 
 KERNELS = ("numpy", "numba")
-"""Who runs the loop of :func:`simulate_batch` (``kernel=``; module docstring)."""
+"""Who runs the loop of :func:`simulate_batch` (``kernel=``)."""
 
 MAX_BATCH_SAMPLES = 400_000_000
 """Most samples (steps x runs x series entries) one batch records, about 3.2 GB."""
@@ -265,7 +255,7 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
     ----------
     robot, reference, duration, dt
         As for :func:`~qpguide.sim.simulate.simulate` (the robot also the controller's,
-        the reference shared by every run).
+        the reference shared by every run and sampled once per guidance instant).
     controller : GuidanceLaw
         A closed-form law (:func:`~qpguide.guidance.batch.batchable`): its
         kernel, priority, gains and ``c1`` (where the batch gives none).
@@ -279,7 +269,9 @@ def simulate_batch(robot: Robot, controller: GuidanceLaw, reference: Reference,
         :class:`SimResult` (``(8 N + 153) K B`` bytes); ``"metrics"``: only what the
         metrics need (``41 K B`` bytes).
     kernel : {"numba", "numpy"}, optional
-        Who runs the loop (module docstring); ``None``: ``"numba"``.
+        ``"numba"`` (``None``) compiles the loop (or loads it from numba's disk cache)
+        before it is timed; ``"numpy"`` runs the same functions as plain Python, far
+        slower, with the same results.
     out : str or Path, optional
         A folder to write the series to, ``chunk`` runs at a time (the memory held is one
         chunk's, plus a run's being read); a :class:`StoredBatch` is returned, its runs

@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,9 +25,10 @@ from qpguide.errors import OptionError
 from qpguide.robot.model import Robot
 
 __all__ = ["Plant", "PlantRun", "ActuationTiming", "actuation_timing", "whole_periods",
-           "SetpointQueue"]
+           "SetpointQueue", "IdCache"]
 
 Array = NDArray[np.float64]
+T = TypeVar("T")
 
 
 class PlantRun(ABC):
@@ -50,7 +51,7 @@ class PlantRun(ABC):
     measures_truth: ClassVar[bool] = False
     """``True``: :meth:`measured_pose` is always :attr:`pose`, which the simulator reads
     instead."""
-    rigid_twist: ClassVar[bool] = False
+    rigid_twist: bool = False
     """``True``: :attr:`twist` is always ``J^+ qdot_cmd`` summed in wheel order, which the
     recorder forms at the end."""
 
@@ -176,3 +177,24 @@ class SetpointQueue:
         lo = max(d, self.start)
         cmds, first = self._cmds, self._first
         return [self.zeros if i < lo else cmds[(i - d) // P - first] for i in range(i0, i0 + P)]
+
+
+class IdCache(Generic[T]):
+    """The last ``size`` values built, keyed by the ids of the objects they were built from
+    and held with them, so that a new object at a dead one's id never gets its value."""
+
+    def __init__(self, size: int = 16) -> None:
+        self.size = size
+        self._entries: dict[tuple[Any, ...], tuple[tuple[Any, ...], T]] = {}
+
+    def get(self, owners: tuple[Any, ...], key: tuple[Any, ...], build: Callable[[], T]) -> T:
+        """The value for ``owners`` and ``key`` (hashable), built by ``build()`` if missing."""
+        full = (*(id(o) for o in owners), *key)
+        hit = self._entries.get(full)
+        if hit is not None and all(a is b for a, b in zip(hit[0], owners, strict=True)):
+            return hit[1]
+        value = build()
+        if len(self._entries) >= self.size:
+            self._entries.pop(next(iter(self._entries)))
+        self._entries[full] = (owners, value)
+        return value

@@ -26,7 +26,7 @@ from qpguide.errors import OptionError, SimulationError
 from qpguide.lowlevel import LowLevelController
 from qpguide.robot.dynamics import DynamicModel, casadi_plant_step, plant_substeps
 from qpguide.robot.model import Robot
-from qpguide.sim.plants.base import PlantRun
+from qpguide.sim.plants.base import IdCache, PlantRun
 from qpguide.sim.plants.motor_driven import (
     LoopTiming,
     MotorDrivenPlant,
@@ -43,27 +43,23 @@ TRACTION_LIMIT = 1.0
 wheel counts as slipping (``traction_exceeded``) where that force is strictly above
 ``mu`` times its normal load, a traction ratio strictly above this."""
 
-_STEP_CACHE: dict[tuple[Any, ...], tuple[Any, DynamicModel]] = {}
-_STEP_CACHE_SIZE = 16
+_STEPS: IdCache[Any] = IdCache()
 
 
 def _plant_step(model: DynamicModel, period: float, substeps: int, compiled: bool) -> Any:
     """The generated plant step, cached per robot, parameters, motor model and step."""
-    key = (id(model.robot), id(model.params), model.motor_model, period, substeps, compiled)
-    hit = _STEP_CACHE.get(key)
-    if hit is not None and hit[1].robot is model.robot and hit[1].params is model.params:
-        return hit[0]
-    try:
-        fn = casadi_plant_step(model, period, substeps, compiled=compiled)
-    except RuntimeError as exc:
-        if not compiled:
-            raise
-        raise OptionError(f"compiled=True: CasADi could not compile the plant step ({exc}); "
-                          "install a C compiler (gcc) or use compiled=False") from None
-    if len(_STEP_CACHE) >= _STEP_CACHE_SIZE:
-        _STEP_CACHE.pop(next(iter(_STEP_CACHE)))
-    _STEP_CACHE[key] = (fn, model)
-    return fn
+    def build() -> Any:
+        try:
+            return casadi_plant_step(model, period, substeps, compiled=compiled)
+        except RuntimeError as exc:
+            if not compiled:
+                raise
+            raise OptionError(f"compiled=True: CasADi could not compile the plant step "
+                              f"({exc}); install a C compiler (gcc) or use compiled=False"
+                              ) from None
+
+    return _STEPS.get((model.robot, model.params),
+                      (model.motor_model, period, substeps, compiled), build)
 
 
 class _DynamicRun(MotorDrivenRun):

@@ -32,22 +32,31 @@ Array = NDArray[np.float64]
 
 
 class _KinematicRun(PlantRun):
-    rigid_twist = True  # J^+ qdot_cmd: the recorder forms the twists from the commands
     measures_truth = True  # the guidance sees the true pose
 
-    def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float) -> None:
+    def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float,
+                 queue: SetpointQueue | None, timing: ActuationTiming) -> None:
         # summed in wheel order, as simulate_batch sums it: the same bits
         self._twist_of = twist_map(robot.J_pinv)
         self._dt = dt
+        self.queue = queue
+        # without a queue the twist is J^+ qdot_cmd: the recorder forms it from the commands
+        self.rigid_twist = queue is None
         self.pose = pose0
         self.twist = (0.0, 0.0, 0.0)
         self.qdot = None
         self.meta: dict[str, Any] = {"plant": "kinematic"}
+        if queue is not None:
+            self.meta.update(timing.describe())
 
     def measured_pose(self) -> tuple[float, float, float]:
         return self.pose
 
     def advance(self, k: int, qdot_cmd: Array) -> None:
+        if self.queue is not None:  # the wheels realise an earlier command
+            late = self.queue.step(k, qdot_cmd.tolist())
+            if late is not None:
+                qdot_cmd = np.asarray(late[0], dtype=float)
         vx, vy, w = self._twist_of(qdot_cmd)
         self.twist = (vx, vy, w)
         x, y, phi = self.pose
@@ -55,22 +64,6 @@ class _KinematicRun(PlantRun):
 
     def finish(self) -> tuple[dict[str, Any], dict[str, Array]]:
         return dict(self.meta), {}
-
-
-class _DelayedKinematicRun(_KinematicRun):
-    """A run whose wheels realise the commands late (:class:`SetpointQueue`, one per step)."""
-
-    rigid_twist = False  # the twist is that of an earlier command: recorded as it happens
-
-    def __init__(self, robot: Robot, pose0: tuple[float, float, float], dt: float,
-                 queue: SetpointQueue, timing: ActuationTiming) -> None:
-        super().__init__(robot, pose0, dt)
-        self.queue = queue
-        self.meta.update(timing.describe())
-
-    def advance(self, k: int, qdot_cmd: Array) -> None:
-        late = self.queue.step(k, qdot_cmd.tolist())
-        super().advance(k, qdot_cmd if late is None else np.asarray(late[0], dtype=float))
 
 
 class KinematicPlant(Plant):
@@ -99,11 +92,11 @@ class KinematicPlant(Plant):
 
     def start(self, pose0: tuple[float, float, float], dt: float, n_steps: int) -> PlantRun:
         a = self.actuation
-        if not a.active:
-            return _KinematicRun(self.robot, pose0, dt)
-        delay, start = a.periods(dt, "guidance periods")
-        queue = SetpointQueue(delay, start, 1, [0.0] * self.robot.n_wheels)
-        return _DelayedKinematicRun(self.robot, pose0, dt, queue, a)
+        queue = None
+        if a.active:
+            delay, start = a.periods(dt, "guidance periods")
+            queue = SetpointQueue(delay, start, 1, [0.0] * self.robot.n_wheels)
+        return _KinematicRun(self.robot, pose0, dt, queue, a)
 
     def describe(self) -> dict[str, Any]:
         """The plant's name and, where set, its actuation timing."""

@@ -40,6 +40,7 @@ from qpguide.errors import ModelError
 from qpguide.robot.contact import ContactParams
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.model import Robot
+from qpguide.sim.plants.base import IdCache
 from qpguide.util.jit import kernel
 
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
@@ -450,8 +451,7 @@ def quat_mul(a: Array, b: Array) -> Array:
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
-_CACHE: dict[tuple[Any, ...], tuple[Robot, MujocoModel]] = {}
-_CACHE_SIZE = 16
+_MODELS: IdCache[MujocoModel] = IdCache()
 
 CONTACT_SLOT = 9
 """Values per contact a wheel's contact sensor reports: force (normal, tangent, tangent),
@@ -525,16 +525,11 @@ def build_model(robot: Robot, floor_friction: float | None = None) -> MujocoMode
         No ``[dynamics]`` section, a user MJCF file that does not match or whose contacts
         the plant cannot read (module docstring), or parameters MuJoCo cannot simulate.
     """
-    key = (id(robot), robot.source, floor_friction)
-    hit = _CACHE.get(key)
-    if hit is not None and hit[0] is robot:
-        return hit[1]
-    with mujoco_warnings():
-        out = _build(robot, floor_friction)
-    if len(_CACHE) >= _CACHE_SIZE:
-        _CACHE.pop(next(iter(_CACHE)))
-    _CACHE[key] = (robot, out)
-    return out
+    def build() -> MujocoModel:
+        with mujoco_warnings():
+            return _build(robot, floor_friction)
+
+    return _MODELS.get((robot,), (robot.source, floor_friction), build)
 
 
 def _build(robot: Robot, floor_friction: float | None) -> MujocoModel:
