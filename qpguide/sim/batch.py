@@ -114,9 +114,8 @@ class BatchResult(_Runs):
     """The runs of one :func:`simulate_batch` call.
 
     ``len(batch)`` runs; ``batch.result(i)`` (or iterating) gives run ``i``'s
-    :class:`SimResult` with ``record="full"`` (else an :class:`OptionError`; no run ``i``:
-    an :class:`IndexError`). The metrics' series are kept in both modes, time first and a
-    column per run (``qpguide.metrics.batch_series``).
+    :class:`SimResult` (:meth:`result`). The metrics' series are kept in both modes, time
+    first and a column per run (``qpguide.metrics.batch_series``).
 
     Attributes
     ----------
@@ -439,8 +438,7 @@ def _write_chunk(folder: Path, part: BatchResult) -> None:
 class StoredBatch(_Runs):
     """The runs of a :func:`simulate_batch` call with ``out``: their series on disk.
 
-    ``len(batch)`` runs; ``batch.result(i)`` (or iterating) reads run ``i``'s series from
-    its chunk and gives the :class:`SimResult` of the batch in memory; :meth:`chunks` gives
+    As :class:`BatchResult`, run ``i``'s series read from its chunk; :meth:`chunks` gives
     each chunk as a :class:`BatchResult`, one in memory at a time.
 
     Layout of the folder: ``batch.json`` (runs, steps, dt, record, kernel, and each

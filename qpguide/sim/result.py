@@ -144,9 +144,7 @@ class SimResult:
         else:
             arrays = {k: getattr(self, k) for k in self.ARRAYS}
             arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
-            header = {"task_names": self.task_names, "fallbacks": self.fallbacks,
-                      "meta": self.meta}
-            arrays["header_json"] = _json_array(header)
+            arrays["header_json"] = _header(self)
         if isinstance(path, (str, Path)):
             with open(path, "wb") as f:
                 _save(f, arrays, compact)
@@ -216,8 +214,11 @@ def _save(f: BinaryIO, arrays: dict[str, Any], compact: bool) -> None:
         np.savez_compressed(f, **arrays)
 
 
-def _json_array(obj: Any) -> NDArray[np.uint8]:
-    return np.frombuffer(json.dumps(obj).encode(), dtype=np.uint8)
+def _header(res: SimResult, **more: Any) -> NDArray[np.uint8]:
+    """The ``header_json`` entry: the non-array fields of ``res`` (and ``more``) as JSON."""
+    header = {"task_names": res.task_names, "fallbacks": res.fallbacks, "meta": res.meta,
+              **more}
+    return np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
 
 
 def _shuffle(v: NDArray[Any]) -> bytes:
@@ -376,9 +377,8 @@ def _compact_arrays(res: SimResult) -> dict[str, NDArray[Any]]:
         index[name] = entry
         chunks.append(blob)
         offset += len(blob)
-    header = {"task_names": res.task_names, "fallbacks": res.fallbacks, "meta": res.meta,
-              "storage": {"format": COMPACT_FORMAT, "arrays": index}}
-    return {"header_json": _json_array(header),
+    storage = {"format": COMPACT_FORMAT, "arrays": index}
+    return {"header_json": _header(res, storage=storage),
             "payload": np.frombuffer(b"".join(chunks), dtype=np.uint8)}
 
 

@@ -1,30 +1,18 @@
-"""The contact-physics plant on MuJoCo: passive rollers, friction, wheels that slip.
+"""The contact-physics plant on MuJoCo (``docs/user-guide/plants.md``).
 
-The robot of :mod:`.mujoco_model` runs behind the DC motors and low-level loops of the
-dynamic plant (:mod:`.motor_driven`; ``docs/user-guide/plants.md``). One compiled loop
-per guidance step (:func:`physics_ticks`, numba) runs the low-level law of every period
-(:func:`~qpguide.lowlevel.pid.pid_voltage`,
-:func:`~qpguide.lowlevel.computed_torque.computed_torque_voltage`), the motors of every
-physics step (:func:`~qpguide.robot.motor.drive_torque`), MuJoCo's ``mj_step`` through
-ctypes (:func:`.mujoco_model.physics_step_function`), the wheels' contact sensors
-(:func:`accumulate_contacts`) and the step's signals (:func:`step_record`); it computes
+The robot of :mod:`.mujoco_model` runs behind the motors and low-level loops of
+:mod:`.motor_driven`. :func:`physics_ticks` (numba, one call per guidance step) computes
 what a Python formulation would, operation for operation, except the slip's ``J xi``,
-summed in wheel order (``tests/test_mujoco.py``). A low-level loop of another class is
-called from Python once per period.
+summed in wheel order (``tests/test_mujoco.py``).
 
 Result (``t_{k+1}`` values): ``pose``, body ``twist`` (yaw-frame velocity of ``c``, vertical
 angular velocity), ``qdot``. ``signals`` per guidance step: ``voltage`` [V], ``current``
-[A], ``torque`` [N m]; ``slip`` [m/s], ``rho_h cos gamma_h ((J xi)_h - qdot_h)``;
-``traction_ratio``, each wheel's tangential contact impulse over the step against ``mu``
-times its normal impulse (1 at gross slip, ``inf`` without contact over the whole step);
-``normal_force`` [N], its mean over the step; ``height`` [m], ``tilt`` [rad];
-``pose_measured``. ``meta`` adds the peaks. Impulses over a step, not forces of a physics
-step: MuJoCo's convex contact model makes a sliding roller chatter, its normal force
-alternating between zero and a multiple of its load, while its impulse over a guidance
-step obeys Coulomb's law.
-
-A MuJoCo warning (an unstable or non-finite state) stops the run with a
-:class:`~qpguide.errors.SimulationError`.
+[A], ``torque`` [N m], ``slip`` [m/s], ``traction_ratio`` (``inf`` without contact over
+the whole step), ``normal_force`` [N] (its mean over the step), ``height`` [m], ``tilt``
+[rad], ``pose_measured``; ``meta`` adds the peaks. The ratio is of impulses over a step,
+not forces of a physics step: MuJoCo's convex contact model makes a sliding roller
+chatter, its normal force alternating between zero and a multiple of its load, while its
+impulse over a guidance step obeys Coulomb's law.
 """
 
 from __future__ import annotations

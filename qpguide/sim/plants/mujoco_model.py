@@ -335,13 +335,9 @@ def _compile(xml: str, where: str) -> Any:
 
 def _subtree_geoms(model: Any, body: int) -> list[int]:
     bodies = {body}
-    for b in range(model.nbody):
-        parent = b
-        while parent > 0:
-            if parent in bodies:
-                bodies.add(b)
-                break
-            parent = int(model.body_parentid[parent])
+    for b in range(body + 1, model.nbody):  # MuJoCo numbers a parent before its children
+        if int(model.body_parentid[b]) in bodies:
+            bodies.add(b)
     return [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies]
 
 
