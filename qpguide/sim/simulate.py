@@ -15,13 +15,13 @@ from qpguide.errors import NonFiniteInputError, OptionError, SizeLimitError
 from qpguide.guidance.base import GuidanceLaw
 from qpguide.references import Reference, RefSample
 from qpguide.robot.model import Robot
-from qpguide.sim.plants import PLANTS, Plant, make_plant
+from qpguide.sim.plants import Plant, make_plant
 from qpguide.sim.plants.base import PlantRun
 from qpguide.sim.recorder import Recorder
 from qpguide.sim.result import SimResult
 from qpguide.tasks import wrap_angles
 
-__all__ = ["simulate", "step_count", "PLANTS", "MAX_STEPS", "MAX_SAMPLES", "errors_between"]
+__all__ = ["simulate", "step_count", "MAX_STEPS", "MAX_SAMPLES", "errors_between"]
 
 MAX_STEPS = 10_000_000
 """Most guidance steps (``duration / dt``) one :func:`simulate` run accepts (about a minute

@@ -100,7 +100,5 @@ class KinematicPlant(Plant):
 
     def describe(self) -> dict[str, Any]:
         """The plant's name and, where set, its actuation timing."""
-        out: dict[str, Any] = {"plant": self.name}
-        if self.actuation.active:
-            out.update(self.actuation.describe())
-        return out
+        timing = self.actuation.describe() if self.actuation.active else {}
+        return {**super().describe(), **timing}

@@ -32,7 +32,6 @@ from qpguide.errors import NonFiniteInputError, OptionError, QpguideError, SizeL
 from qpguide.lowlevel import LOWLEVELS, LowLevelController, make_lowlevel
 from qpguide.robot.dynamics import (
     MOTOR_MODELS,
-    SETTLED_FRACTION,
     DynamicModel,
     dynamic_model,
     plant_motor_model,
@@ -50,7 +49,7 @@ from qpguide.sim.sensing import SENSOR_OPTIONS, PoseSensor, SensorOptions, senso
 from qpguide.util.jsonable import jsonable
 
 __all__ = ["MotorDrivenPlant", "MotorDrivenRun", "LoopTiming", "DEFAULT_LOWLEVEL",
-           "MAX_TICKS_PER_STEP", "SETTLED_FRACTION", "check_voltage"]
+           "MAX_TICKS_PER_STEP", "check_voltage"]
 
 Array = NDArray[np.float64]
 
