@@ -70,27 +70,8 @@ def estimate_offset(value: Any) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class SensorOptions:
-    """The validated sensing options of a plant (module docstring).
-
-    Attributes
-    ----------
-    pose_noise : (float, float)
-        Standard deviations of the measured position [m] and heading [rad].
-    delay : float
-        Measurement delay [s].
-    seed : int or None
-        Seed of the noise, an integer >= 0 (``None``: fresh entropy).
-    feedback : str
-        One of :data:`FEEDBACK`.
-    camera_rate, camera_delay : float
-        Fix rate [Hz] and delay [s] (``"odometry+camera"``).
-    camera_noise : (float, float)
-        Standard deviations of a fix [m], [rad].
-    camera_gain : float
-        Fraction of the way the estimate moves to a fix, in (0, 1].
-    estimate_error : (float, float, float)
-        Initial error of the odometry's estimate [m, m, rad].
-    """
+    """The validated sensing options of a plant (meaning, units and defaults:
+    ``docs/user-guide/sensing.md``)."""
 
     pose_noise: tuple[float, float]
     delay: float

@@ -2,10 +2,8 @@
 
 A :class:`Plant` checks its options when built (unknown ones are refused by
 :func:`qpguide.sim.plants.make_plant`); :meth:`Plant.start` returns a :class:`PlantRun`,
-which the simulator drives step by step: :meth:`~PlantRun.measured_pose` (what the law
-sees at ``t_k``), :meth:`~PlantRun.advance` (hold ``qdot_cmd`` over ``[t_k, t_{k+1})``;
-then :attr:`~PlantRun.pose`, :attr:`~PlantRun.twist` and :attr:`~PlantRun.qdot` are the
-true values at ``t_{k+1}``) and at the end :meth:`~PlantRun.finish`.
+which the simulator drives step by step (:meth:`~PlantRun.measured_pose`,
+:meth:`~PlantRun.advance`, then :meth:`~PlantRun.finish`).
 """
 
 from __future__ import annotations
@@ -32,7 +30,8 @@ T = TypeVar("T")
 
 
 class PlantRun(ABC):
-    """One run of a plant (module docstring).
+    """One run of a plant (module docstring); after :meth:`advance` of step ``k`` the
+    attributes are the true values at ``t_{k+1}``.
 
     Attributes
     ----------
