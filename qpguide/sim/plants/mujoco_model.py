@@ -46,8 +46,7 @@ from qpguide.util.jit import kernel
 __all__ = ["MujocoModel", "build_model", "generate_mjcf", "mujoco_warnings",
            "physics_step_function", "struct_address", "CONTACT_SLOT",
            "ROLLER_MASS_FRACTION", "SETTLE_TIME", "MAX_SETTLE_STEPS", "wheel_mass", "quat_yaw",
-           "yaw_quat",
-           "quat_mul"]
+           "yaw_quat", "quat_mul"]
 
 Array = NDArray[np.float64]
 
