@@ -105,4 +105,5 @@ class SimulationError(QpguideError, RuntimeError):
 
 class SolverFallbackWarning(RuntimeWarning):
     """A solver failed on some step and a fallback was used (counted in ``fallbacks``;
-    issued once per run): ``"exact"``, for ``"mpc"`` first its previous plan."""
+    issued once per run). ``"lexqp"`` falls back to the closed-form ``"exact"`` law;
+    ``"mpc"`` first to its previous plan shifted by one step, then to ``"exact"``."""
