@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from collections.abc import Sequence
 from typing import Any
 
@@ -47,8 +46,7 @@ def differing_parameters(res: Results, names: Sequence[str]) -> list[tuple[str, 
     robots differ: their overrides of the study, against the value in their model copy
     (``None``: neither sets it)."""
     overrides = {n: res.robot_overrides(n) for n in names}
-    files = {n: res.folder._parse(f"models/{n}.toml", "robot model",
-                                  lambda b: tomllib.loads(b.decode())) for n in names}
+    files = {n: res.folder.model_file(n) for n in names}
     keys = sorted({k for o in overrides.values() for k in o} - {"contact.mjcf"})
     out = []
     for k in keys:

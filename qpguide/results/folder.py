@@ -662,6 +662,12 @@ class ResultsFolder:
         """The study file as run, parsed (:meth:`_parse`)."""
         return self._parse("study.toml", "study file", lambda b: tomllib.loads(b.decode()))
 
+    def model_file(self, name: str) -> dict[str, Any]:
+        """The copy ``models/<name>.toml`` of robot ``name``'s model file, parsed."""
+        data: dict[str, Any] = self._parse(f"models/{name}.toml", "robot model",
+                                           lambda b: tomllib.loads(b.decode()))
+        return data
+
     def table(self) -> list[dict[str, Any]]:
         """The rows of ``metrics.csv``, verified against :data:`TABLE_CHECKSUM`; a
         :class:`StudyError` if it is missing, cut, edited or not CSV."""
