@@ -271,10 +271,11 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and ps")
 def test_a_killed_run_leaves_no_worker_processes(tmp_path: Path) -> None:
-    # runs of a few seconds each, so a worker is mid-run when its parent is killed
+    # MuJoCo runs of 1000 s, half a minute or more of work each: a worker that outlived its
+    # parent would still be running its first run when the wait after the kill ends
     path = tmp_path / "long.toml"
     path.write_text(cli_study(MODELS / "volksbot.toml").replace(
-        "duration = 12.0", "duration = 300.0").replace("dt = 0.02", "dt = 0.002"))
+        "duration = 12.0", 'duration = 1000.0\nplants = ["mujoco"]'))
     armed = tmp_path / "armed"
     armed.mkdir()
     # the workers mark themselves once armed: a worker killed while still importing (seconds
@@ -295,8 +296,8 @@ def test_a_killed_run_leaves_no_worker_processes(tmp_path: Path) -> None:
     everyone = _children(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    # armed workers get SIGTERM from the kernel: wait for them to be gone, not a guessed time
-    deadline = time.monotonic() + 60
+    # armed workers get SIGTERM from the kernel at once; the wait is far shorter than a run
+    deadline = time.monotonic() + 10
     while time.monotonic() < deadline and any(_alive(p) for p in everyone):
         time.sleep(0.1)
     assert not [p for p in everyone if _alive(p)], "orphaned worker processes"
