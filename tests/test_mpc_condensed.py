@@ -184,3 +184,5 @@ def test_refused_where_it_does_not_apply() -> None:
     c = MPCGuidance(volksbot(), period=0.01, solver="daqp", solver_options={"primal_tol": 1e-9})
     assert c.describe()["solver"] == "daqp"
     assert isinstance(c.backend, LTVSolver) and c.backend.daqp_settings == {"primal_tol": 1e-9}
+    with pytest.raises(OptionError, match="qp: unknown value 'DAQP'; use one of osqp, daqp"):
+        LTVSolver(c.backend.problem, qp="DAQP")

@@ -201,6 +201,9 @@ def test_a_users_mjcf_is_part_of_the_fingerprint_and_of_the_results_folder(
     assert robot.contact.mjcf.parent == (tmp_path / "out" / "models").resolve()
     assert robot.contact.mjcf.read_text() == xml
     assert res.robot_overrides("mine") == {"contact.mjcf": "mine.mine.xml"}
+    assert res.folder.model_file("mine")["name"] == robot.name
+    with pytest.raises(StudyError, match="robot"):
+        res.folder.model_file("../../outside")
     from qpguide.reporting.overview_pages import robot_page
 
     page = "\n".join(t.get_text() for t in robot_page(res, "mine").texts)

@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+from scipy.integrate import trapezoid
 
 from qpguide.bench.mpc_plain import ExactQP, PlainOSQPMPC
 from qpguide.bench.timing import MODELS, PAPER_POSE0, Load
@@ -118,7 +119,7 @@ def _plain_comparison(quick: bool) -> str:
 
 
 def _iae(e: Any, dt: float) -> float:
-    return float(np.trapezoid(np.abs(e), dx=dt))
+    return float(trapezoid(np.abs(e), dx=dt))
 
 
 def _step_times(quick: bool) -> str:

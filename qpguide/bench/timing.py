@@ -78,7 +78,7 @@ def _load_averages() -> str:
     """The machine's load averages (1, 5, 15 min), as ``uptime`` prints them."""
     try:
         one, five, fifteen = os.getloadavg()
-    except OSError:  # pragma: no cover - no load average on this platform
+    except (AttributeError, OSError):  # pragma: no cover - no load average on this platform
         return "load unknown"
     return f"load {one:.2f} {five:.2f} {fifteen:.2f}"
 

@@ -114,6 +114,10 @@ class Outcome(Protocol):
     npz: bytes | None
 
 
+def _toml(data: bytes) -> dict[str, Any]:
+    return tomllib.loads(data.decode())
+
+
 class ResultsFolder:
     """The one writer and reader of a study's results folder.
 
@@ -660,13 +664,12 @@ class ResultsFolder:
 
     def study(self) -> dict[str, Any]:
         """The study file as run, parsed (:meth:`_parse`)."""
-        return self._parse("study.toml", "study file", lambda b: tomllib.loads(b.decode()))
+        return self._parse("study.toml", "study file", _toml)
 
     def model_file(self, name: str) -> dict[str, Any]:
         """The copy ``models/<name>.toml`` of robot ``name``'s model file, parsed."""
-        data: dict[str, Any] = self._parse(f"models/{name}.toml", "robot model",
-                                           lambda b: tomllib.loads(b.decode()))
-        return data
+        check_name(name, "robot", self.root / "metrics.csv")
+        return self._parse(f"models/{name}.toml", "robot model", _toml)
 
     def table(self) -> list[dict[str, Any]]:
         """The rows of ``metrics.csv``, verified against :data:`TABLE_CHECKSUM`; a

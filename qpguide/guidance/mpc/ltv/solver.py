@@ -102,7 +102,7 @@ class LTVSolver:
                  lexicographic_tol: float = 1e-3, settings: dict[str, Any] | None = None,
                  qp: str = "osqp") -> None:
         self.problem = problem
-        self.condensed = qp == "daqp"
+        self.condensed = validate.choice("qp", qp, ("osqp", "daqp")) == "daqp"
         settings = dict(settings or {})
         self.refine = validate.boolean("solver_options.refine", settings.pop("refine", True))
         self.curvature = validate.boolean("solver_options.curvature",
