@@ -185,7 +185,7 @@ def test_every_option_has_a_help_text_for_users(verb: str) -> None:
         assert "`" not in action.help and "TODO" not in action.help
     text = p.format_help()
     if verb == "run":
-        from qpguide.studies.runner import usable_cores
+        from qpguide.util.provenance import usable_cores
 
         assert f"(default: {usable_cores()}, the CPU cores" in text
         assert "--executor" in text and "Dask" in text

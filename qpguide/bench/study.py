@@ -62,7 +62,7 @@ def _startup(study: Study, jobs: int) -> float:
 
 
 def run(quick: bool) -> str:
-    from qpguide.studies.runner import usable_cores
+    from qpguide.util.provenance import usable_cores
 
     load = Load()
     mc = load_study(STUDIES / "montecarlo.toml")

@@ -18,8 +18,8 @@ from typing import Any
 from qpguide.errors import OptionError, QpguideError
 from qpguide.util.provenance import usable_cores
 
-__all__ = ["main", "build_parser", "parse_settings", "usable_cores", "debug_enabled",
-           "EXIT_CODES", "SCHEDULER_HELP"]
+__all__ = ["main", "build_parser", "parse_settings", "debug_enabled", "EXIT_CODES",
+           "SCHEDULER_HELP"]
 
 EXIT_CODES = ("exit status 1 if some run failed or for an internal error, 2 for bad input "
               "(a study, model or option error, a damaged or hostile results folder, a file "

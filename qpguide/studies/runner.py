@@ -29,11 +29,10 @@ from qpguide.studies.execute import RunOutcome, build_controller, execute_work, 
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
-from qpguide.util.provenance import usable_cores
 
 __all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs",
            "worker_pool", "feasibility_records", "preflight", "study_models", "EXECUTORS",
-           "usable_cores", "PROGRESS_INTERVAL"]
+           "PROGRESS_INTERVAL"]
 
 EXECUTORS = ("serial", "process", "dask")
 
