@@ -15,8 +15,10 @@ import pytest
 import qpguide
 from qpguide import ModelError, make_controller, make_plant, simulate
 from qpguide.guidance.base import GuidanceLaw
+from qpguide.lowlevel import LowLevelController
 from qpguide.references import Reference, circle, constant_pose
 from qpguide.robot.contact import ContactParams
+from qpguide.robot.dynamics import dynamic_model
 from qpguide.robot.dynparams import GRAVITY
 from qpguide.robot.loader import parse_robot
 from qpguide.schema import read_toml
@@ -166,6 +168,37 @@ def test_the_same_inputs_give_bit_identical_results() -> None:
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
     for key in a.signals:
         np.testing.assert_array_equal(a.signals[key], b.signals[key])
+
+
+class _FullVoltage(LowLevelController):
+    """A user-supplied loop that always asks far beyond the supply."""
+
+    name = "full"
+
+    def __init__(self, model: Any, period: float, volts: float) -> None:
+        super().__init__(model, period)
+        self.volts = volts
+
+    def reset(self) -> None:
+        pass
+
+    def voltage(self, qdot_ref: list[float], qddot_ref: list[float],
+                qdot: list[float]) -> list[float]:
+        return [self.volts] * len(qdot)
+
+
+def test_finite_voltages_whose_sum_overflows_are_clipped_to_the_supply() -> None:
+    """Three voltages of 1e308 sum to inf but are finite: the supply clips them, as it
+    clips 1e3 V, and the run must be the same."""
+    robot = volksbot()
+    model = dynamic_model(robot, motor_model="quasi_static")
+    runs = [simulate(robot, make_controller("sigma", robot), paper_reference(), PAPER_POSE0,
+                     0.1, plant="mujoco", lowlevel=_FullVoltage(model, 1e-3, v))
+            for v in (1e3, 1e308)]
+    for key in ("pose", "twist", "qdot"):
+        np.testing.assert_array_equal(getattr(runs[0], key), getattr(runs[1], key))
+    np.testing.assert_array_equal(runs[0].signals["current"], runs[1].signals["current"])
+    assert np.abs(runs[0].qdot).max() > 0.1  # the wheels did turn
 
 
 @pytest.mark.parametrize("name", ["sigma", "exact", "lexqp", "scale", "clip"])

@@ -226,8 +226,10 @@ def physics_ticks(step: Any, m: int, d: int, law: int, has_d: bool, quasi_static
         total = 0.0
         for h in range(n):
             total += volt[h]
-        if not math.isfinite(total):  # one float test per period; sums may overflow
-            return STOP_VOLTAGE, j
+        if not math.isfinite(total):  # one float test per period; only then per wheel,
+            for h in range(n):  # since finite voltages may sum to an overflow
+                if not math.isfinite(volt[h]):
+                    return STOP_VOLTAGE, j
         drive_applied(volt, C, u)
         for s_ in range(steps):
             if s_:
