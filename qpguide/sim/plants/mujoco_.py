@@ -40,6 +40,7 @@ from qpguide.sim.plants.motor_driven import (
     check_voltage,
 )
 from qpguide.sim.plants.mujoco_model import (
+    CONTACT_SLOT,
     MujocoModel,
     build_model,
     mujoco_warnings,
@@ -137,7 +138,7 @@ def accumulate_contacts(sensordata: Array, sensors: Any, wheel_mu: Array, acc: A
         count = sensors[h, 1]
         mu = wheel_mu[h]
         for c in range(count):
-            b = adr + c * 9
+            b = adr + c * CONTACT_SLOT
             nx, ny, nz = sensordata[b + 3], sensordata[b + 4], sensordata[b + 5]
             if nx == 0.0 and ny == 0.0 and nz == 0.0:
                 break
@@ -218,9 +219,9 @@ def physics_ticks(step: Any, m: int, d: int, law: int, has_d: bool, quasi_static
     rows = qrefs.shape[0]
     for j in range(rows):
         qref = qrefs[j]
-        if law == 1:
+        if law == LAW_PID:
             pid_voltage(qref, qd, pid_state[2], pid_state[0], pid_state[1], P, has_d, volt)
-        elif law == 2:
+        elif law == LAW_COMPUTED_TORQUE:
             computed_torque_voltage(qref, zeros, qd, I, C1, ct_rows, M, tail[2], tail[3],
                                     scratch[:n], volt)
         total = 0.0

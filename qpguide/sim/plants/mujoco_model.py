@@ -27,6 +27,7 @@ to ``MUJOCO_LOG.TXT``.
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -281,15 +282,13 @@ def _mujoco() -> Any:
     return mujoco
 
 
-_STEP: list[Any] = []
-
-
 def struct_address(struct: Any) -> int:
     """The address of the C struct behind a bindings' ``MjModel`` or ``MjData`` (their
     ``_address``, which has no public name; read here only)."""
     return int(struct._address)
 
 
+@functools.cache
 def physics_step_function() -> Any:
     """MuJoCo's ``mj_step(const mjModel*, mjData*)`` as a ctypes function, for compiled code.
 
@@ -297,8 +296,6 @@ def physics_step_function() -> Any:
     it (so that both share MuJoCo's state); looked up once per process. A
     :class:`ModelError` when the library is missing or another copy.
     """
-    if _STEP:
-        return _STEP[0]
     import ctypes
     import glob
     import os
@@ -320,7 +317,6 @@ def physics_step_function() -> Any:
     fn = lib.mj_step
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     fn.restype = None
-    _STEP.append(fn)
     return fn
 
 
