@@ -12,6 +12,7 @@ import contextlib
 import datetime
 import io
 import itertools
+import os
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ from qpguide.reporting.summary_pages import (
     summary_pages,
 )
 from qpguide.util.atomic import atomic_write
+from qpguide.util.workers import end_with_parent
 
 __all__ = ["ReportInfo", "write_report", "share_tasks"]
 
@@ -102,8 +104,9 @@ _SCENARIO = ("paths", "phase", "wheels", "weights")
 """Tasks that draw the runs of one scenario."""
 
 
-def _init_worker(res: Results) -> None:
+def _init_worker(res: Results, parent: int) -> None:
     global _WORKER_RESULTS
+    end_with_parent(parent)
     _WORKER_RESULTS = res
 
 
@@ -160,7 +163,7 @@ def _pool(res: Results, jobs: int) -> Any:
     # "spawn", as the study runner: workers start clean. They receive the verified
     # Results (records and metrics table, no time series), so none verifies the folder again.
     return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker, initargs=(res,))
+                               initializer=_init_worker, initargs=(res, os.getpid()))
 
 
 def write_report(results: str | Path, pdf: str | Path, jobs: int = 1) -> ReportInfo:

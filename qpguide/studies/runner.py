@@ -29,6 +29,7 @@ from qpguide.studies.execute import RunOutcome, build_controller, execute_work, 
 from qpguide.studies.expand import RunSpec, expand, model_assets, robot_model, with_fingerprints
 from qpguide.studies.schema import Study
 from qpguide.util import provenance
+from qpguide.util.workers import end_with_parent
 
 __all__ = ["WorkerDiedError", "WORKER_DIED_EXIT", "StudyOutcome", "run_study", "run_specs",
            "worker_pool", "feasibility_records", "preflight", "study_models", "EXECUTORS",
@@ -49,32 +50,10 @@ PROGRESS_INTERVAL = 5.0
 """Seconds between the progress lines printed when stderr is not a terminal."""
 
 
-def _watch_parent(parent: int) -> None:
-    while True:
-        if os.getppid() != parent:
-            os._exit(1)
-        time.sleep(0.5)
-
-
 def _worker_init(parent: int) -> None:
-    """End a pool worker with its parent, even a killed one (``PR_SET_PDEATHSIG`` or a
-    thread watching ``os.getppid()``)."""
-    armed = False
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-            import signal
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            pr_set_pdeathsig = 1
-            armed = libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0) == 0
-        except (OSError, AttributeError):
-            armed = False
-    if os.getppid() != parent:  # the parent died before the signal was armed
-        os._exit(1)
-    if not armed:
-        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
-                         name="qpguide-parent-watch").start()
+    """The study pool's initializer: the worker ends with its parent
+    (:func:`qpguide.util.workers.end_with_parent`)."""
+    end_with_parent(parent)
 
 
 @dataclass
